@@ -1,0 +1,21 @@
+"""spraypath core: grid maps and the planning pipeline, headless (numpy, scipy, numba; no viser).
+
+Public names are re-exported here; the code lives in one module per concern.
+"""
+
+from .grid import GridMap as GridMap
+from .grid import as_cell as as_cell
+from .results import PlanMetrics as PlanMetrics
+from .results import PlanResult as PlanResult
+from .results import SearchTrace as SearchTrace
+from .results import path_metrics as path_metrics
+
+# --- maps: readers, writers, generators (core.io) ---
+
+# --- planners (core.planners) ---
+
+# --- safety: unsafe segments, Q-learning, B-spline, pipeline (core.safety) ---
+
+# --- control: robot, DWA, world simulation (core.control) ---
+
+# --- experiments (core.experiments) ---

@@ -1,0 +1,313 @@
+"""Occupancy grid: the one map type every part of spraypath shares.
+
+Conventions (see ``docs/conventions.md``):
+
+* ``occupancy[y, x]`` is ``True`` for an obstacle cell. ``x`` is the column, ``y`` the row.
+  Cells are addressed as ``(x, y)`` tuples or ``(N, 2)`` integer arrays of ``[x, y]``.
+* ``resolution`` is metres per cell; ``origin`` is the map-frame position [m] of the *outer
+  corner* of cell (0, 0). The centre of cell (x, y) is ``origin + (x + 0.5, y + 0.5) * resolution``.
+  Row ``y = 0`` is the bottom of the map in the map frame (ROS convention); file readers that store
+  rows top-down (PGM, PNG) flip on load.
+* The grid is immutable. An edit returns a new :class:`GridMap`, so a derived field (clearance,
+  entropy, the obstacle KD-tree) can never go stale: each is computed lazily, once, per instance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Iterable, Sequence
+
+import numpy as np
+from scipy import ndimage
+
+__all__ = ["GridMap", "Cell", "as_cell"]
+
+Cell = tuple[int, int]
+"""A grid cell as ``(x, y)``: column, row."""
+
+_SQRT2 = math.sqrt(2.0)
+
+
+def as_cell(value: Sequence[int] | np.ndarray, *, name: str = "cell") -> Cell:
+    """Return ``value`` as an ``(x, y)`` tuple of Python ints, or raise ValueError naming it."""
+    try:
+        x, y = value  # type: ignore[misc]
+        xi, yi = int(x), int(y)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be two integers (x, y), got {value!r}") from exc
+    if xi != x or yi != y:
+        raise ValueError(f"{name} must be integer cell coordinates (x, y), got {value!r}")
+    return (xi, yi)
+
+
+@dataclass(frozen=True, eq=False)
+class GridMap:
+    """An immutable occupancy grid with metric metadata and lazily cached derived fields.
+
+    Build one with ``GridMap(occupancy, resolution=0.1, origin=(0.0, 0.0))``; edit with
+    :meth:`with_obstacles`, :meth:`with_free` or :meth:`with_occupancy`, which return new grids.
+    """
+
+    occupancy: np.ndarray
+    """Bool array ``[H, W]``, ``True`` = obstacle. Stored as a read-only copy."""
+    resolution: float = 1.0
+    """Cell size [m/cell]. Must be finite and > 0."""
+    origin: tuple[float, float] = (0.0, 0.0)
+    """Map-frame position [m] of the outer corner of cell (0, 0)."""
+    name: str = ""
+    """Free-form label (the file or generator spec it came from)."""
+    meta: dict = field(default_factory=dict, repr=False)
+    """Extra metadata carried through save/load (e.g. generator parameters, ROS yaw)."""
+
+    def __post_init__(self) -> None:
+        occ = np.asarray(self.occupancy)
+        if occ.ndim != 2:
+            raise ValueError(f"occupancy must be a 2-D array [H, W], got shape {occ.shape}")
+        if occ.shape[0] < 1 or occ.shape[1] < 1:
+            raise ValueError(f"occupancy must have at least one cell, got shape {occ.shape}")
+        if occ.dtype != np.bool_:
+            if not np.issubdtype(occ.dtype, np.number):
+                raise ValueError(f"occupancy must be boolean or numeric, got dtype {occ.dtype}")
+            occ = occ != 0
+        occ = np.array(occ, dtype=np.bool_, copy=True, order="C")
+        occ.setflags(write=False)
+        object.__setattr__(self, "occupancy", occ)
+        res = float(self.resolution)
+        if not math.isfinite(res) or res <= 0.0:
+            raise ValueError(f"resolution must be a finite number > 0 [m/cell], got {self.resolution!r}")
+        object.__setattr__(self, "resolution", res)
+        try:
+            ox, oy = (float(v) for v in self.origin)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"origin must be (x, y) in metres, got {self.origin!r}") from exc
+        if not (math.isfinite(ox) and math.isfinite(oy)):
+            raise ValueError(f"origin must be finite, got {self.origin!r}")
+        object.__setattr__(self, "origin", (ox, oy))
+        object.__setattr__(self, "meta", dict(self.meta))
+
+    # ------------------------------------------------------------------ shape and bounds
+    @property
+    def height(self) -> int:
+        """Number of rows (cells along y)."""
+        return int(self.occupancy.shape[0])
+
+    @property
+    def width(self) -> int:
+        """Number of columns (cells along x)."""
+        return int(self.occupancy.shape[1])
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(height, width)``, numpy order."""
+        return (self.height, self.width)
+
+    @property
+    def size_m(self) -> tuple[float, float]:
+        """Map extent ``(width_m, height_m)`` [m]."""
+        return (self.width * self.resolution, self.height * self.resolution)
+
+    @property
+    def obstacle_fraction(self) -> float:
+        """Fraction of cells that are obstacles."""
+        return float(self.occupancy.mean())
+
+    def in_bounds(self, cell: Sequence[int]) -> bool:
+        """True if cell ``(x, y)`` lies on the map."""
+        x, y = int(cell[0]), int(cell[1])
+        return 0 <= x < self.width and 0 <= y < self.height
+
+    def is_free(self, cell: Sequence[int]) -> bool:
+        """True if cell ``(x, y)`` is on the map and not an obstacle."""
+        return self.in_bounds(cell) and not bool(self.occupancy[int(cell[1]), int(cell[0])])
+
+    def check_free_cell(self, cell: Sequence[int], *, name: str = "cell") -> Cell:
+        """Validate ``cell`` for planning: on the map and free, else ValueError with cell and metres."""
+        c = as_cell(cell, name=name)
+        if not self.in_bounds(c):
+            raise ValueError(
+                f"{name} {c} is off the map (map is {self.width} x {self.height} cells, "
+                f"x in [0, {self.width - 1}], y in [0, {self.height - 1}])"
+            )
+        if self.occupancy[c[1], c[0]]:
+            wx, wy = self.cell_to_world(c)
+            raise ValueError(f"{name} {c} (at {wx:.3f}, {wy:.3f} m) is an obstacle cell")
+        return c
+
+    # ------------------------------------------------------------------ frames
+    def cell_to_world(self, cell: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Cell ``(x, y)`` (or ``(N, 2)`` cells) -> map-frame metres of the cell centre(s)."""
+        c = np.asarray(cell, dtype=np.float64)
+        return (c + 0.5) * self.resolution + np.asarray(self.origin)
+
+    def world_to_cell(self, xy_m: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Map-frame metres ``(x, y)`` (or ``(N, 2)``) -> integer cell(s) containing the point(s).
+
+        Points off the map give cells off the map; check with :meth:`in_bounds`.
+        """
+        p = np.asarray(xy_m, dtype=np.float64)
+        return np.floor((p - np.asarray(self.origin)) / self.resolution).astype(np.int64)
+
+    def world_to_grid(self, xy_m: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Map-frame metres -> continuous cell coordinates (cell centres at integers)."""
+        p = np.asarray(xy_m, dtype=np.float64)
+        return (p - np.asarray(self.origin)) / self.resolution - 0.5
+
+    # ------------------------------------------------------------------ derived fields (cached)
+    @cached_property
+    def clearance_cells(self) -> np.ndarray:
+        """Distance [cells] from each cell centre to the nearest obstacle cell centre, ``[H, W]``.
+
+        ``scipy.ndimage.distance_transform_edt`` on the free mask: 0 on obstacles, 1 beside an
+        obstacle orthogonally, sqrt(2) diagonally. The map border is not an obstacle; a map with no
+        obstacle at all has ``inf`` everywhere. Read-only.
+        """
+        if not self.occupancy.any():
+            out = np.full(self.shape, np.inf)
+        else:
+            out = ndimage.distance_transform_edt(~self.occupancy)
+        out = np.asarray(out, dtype=np.float64)
+        out.setflags(write=False)
+        return out
+
+    @cached_property
+    def clearance_m(self) -> np.ndarray:
+        """:attr:`clearance_cells` in metres."""
+        out = self.clearance_cells * self.resolution
+        out.setflags(write=False)
+        return out
+
+    @cached_property
+    def obstacle_centres_m(self) -> np.ndarray:
+        """``(K, 2)`` map-frame centres [m] of all obstacle cells."""
+        ys, xs = np.nonzero(self.occupancy)
+        return self.cell_to_world(np.stack([xs, ys], axis=1))
+
+    @cached_property
+    def _obstacle_tree(self):
+        from scipy.spatial import cKDTree
+
+        ys, xs = np.nonzero(self.occupancy)
+        return cKDTree(np.stack([xs, ys], axis=1).astype(np.float64)) if len(xs) else None
+
+    def clearance_at(self, xy_m: np.ndarray) -> np.ndarray:
+        """Exact distance [m] from map-frame point(s) to the nearest obstacle cell's *square*.
+
+        Unlike :attr:`clearance_cells` (centre to centre), this measures to the cell's boundary,
+        which is what a circular robot of radius r must keep above r. 0 inside an obstacle cell,
+        ``inf`` if the map has no obstacle. Points off the map are measured the same way (the
+        border is not an obstacle). ``(N, 2)`` in gives ``(N,)`` out; one ``(2,)`` point gives a
+        scalar.
+        """
+        p = np.atleast_2d(np.asarray(xy_m, dtype=np.float64))
+        tree = self._obstacle_tree
+        if tree is None:
+            out = np.full(len(p), np.inf)
+        else:
+            g = (p - np.asarray(self.origin)) / self.resolution - 0.5  # continuous cell coords
+            k = min(16, tree.n)
+            d, idx = tree.query(g, k=k)
+            d = np.asarray(d).reshape(len(g), k)
+            idx = np.asarray(idx).reshape(len(g), k)
+            centres = tree.data[idx]  # (N, k, 2)
+            delta = np.maximum(np.abs(g[:, None, :] - centres) - 0.5, 0.0)
+            sq = np.sqrt((delta**2).sum(axis=2)).min(axis=1)
+            # The nearest square lies among centres within d0 + (sqrt(2) - 1) / 2 of the point; the
+            # k = 16 nearest nearly always cover that. Where they may not, ask the tree for all.
+            need = np.nonzero(d[:, -1] < d[:, 0] + 0.2072)[0] if k == 16 else []
+            for i in need:
+                near = tree.query_ball_point(g[i], d[i, 0] + 0.2072)
+                c = tree.data[near]
+                dd = np.maximum(np.abs(g[i] - c) - 0.5, 0.0)
+                sq[i] = np.sqrt((dd**2).sum(axis=1)).min()
+            out = sq * self.resolution
+        return out if np.ndim(xy_m) > 1 else out[0]
+
+    @cached_property
+    def inner_ring_entropy(self) -> np.ndarray:
+        """Local occupancy entropy [bits] of each cell's 8-neighbour inner ring, ``[H, W]``.
+
+        With p the fraction of the 8 inner-ring cells that are obstacles (off-map counts as
+        obstacle), H = -p log2 p - (1 - p) log2 (1 - p). H > 0 exactly when the inner ring holds an
+        obstacle, the test adaptive A* uses to switch connectivity (Fig 5-6). Read-only.
+        """
+        occ = np.pad(self.occupancy.astype(np.float64), 1, constant_values=1.0)
+        kernel = np.ones((3, 3))
+        kernel[1, 1] = 0.0
+        counts = ndimage.convolve(occ, kernel, mode="constant", cval=1.0)[1:-1, 1:-1]
+        p = counts / 8.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            h = -(p * np.log2(p) + (1 - p) * np.log2(1 - p))
+        h = np.nan_to_num(h, nan=0.0)
+        h.setflags(write=False)
+        return h
+
+    # ------------------------------------------------------------------ edits (return new grids)
+    def with_occupancy(self, occupancy: np.ndarray) -> "GridMap":
+        """A new grid with the same metadata and the given occupancy (same shape)."""
+        occ = np.asarray(occupancy)
+        if occ.shape != self.shape:
+            raise ValueError(f"occupancy shape {occ.shape} does not match the map's {self.shape}")
+        return GridMap(occ, resolution=self.resolution, origin=self.origin, name=self.name, meta=self.meta)
+
+    def _edit(self, cells: Iterable[Sequence[int]] | np.ndarray, value: bool) -> "GridMap":
+        c = np.asarray(list(cells) if not isinstance(cells, np.ndarray) else cells, dtype=np.int64)
+        if c.size == 0:
+            return self
+        c = c.reshape(-1, 2)
+        bad = (c[:, 0] < 0) | (c[:, 0] >= self.width) | (c[:, 1] < 0) | (c[:, 1] >= self.height)
+        if bad.any():
+            raise ValueError(f"cell {tuple(int(v) for v in c[bad][0])} is off the map ({self.width} x {self.height})")
+        occ = self.occupancy.copy()
+        occ[c[:, 1], c[:, 0]] = value
+        new = self.with_occupancy(occ)
+        if value and "clearance_cells" in self.__dict__:
+            # Adding obstacles only lowers distances: new EDT = min(old EDT, distance to the new
+            # cells), which is exact and cheap when few cells are added.
+            new.__dict__["clearance_cells"] = _clearance_after_adding(self.clearance_cells, c)
+        return new
+
+    def with_obstacles(self, cells: Iterable[Sequence[int]] | np.ndarray) -> "GridMap":
+        """A new grid with the given ``(x, y)`` cells made obstacles."""
+        return self._edit(cells, True)
+
+    def with_free(self, cells: Iterable[Sequence[int]] | np.ndarray) -> "GridMap":
+        """A new grid with the given ``(x, y)`` cells made free."""
+        return self._edit(cells, False)
+
+    def toggled(self, cell: Sequence[int]) -> "GridMap":
+        """A new grid with one cell's state flipped."""
+        c = as_cell(cell)
+        if not self.in_bounds(c):
+            raise ValueError(f"cell {c} is off the map ({self.width} x {self.height})")
+        return self._edit([c], not bool(self.occupancy[c[1], c[0]]))
+
+    def __repr__(self) -> str:
+        return (
+            f"GridMap({self.width}x{self.height} cells, {self.resolution:g} m/cell, origin={self.origin}, "
+            f"obstacles={self.obstacle_fraction:.1%}, name={self.name!r})"
+        )
+
+
+def _clearance_after_adding(old: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Exact EDT after adding obstacle ``cells`` to a grid whose EDT was ``old`` [cells]."""
+    h, w = old.shape
+    out = np.array(old, dtype=np.float64, copy=True)
+    if len(cells) > 64:  # many cells: a full recompute is simpler and as fast
+        mask = out == 0
+        mask[cells[:, 1], cells[:, 0]] = True
+        out = ndimage.distance_transform_edt(~mask).astype(np.float64)
+        out.setflags(write=False)
+        return out
+    finite = old[np.isfinite(old)]
+    reach = float(finite.max()) if finite.size else float(max(h, w)) * _SQRT2
+    for x, y in cells:
+        r = int(math.ceil(min(reach, max(h, w) * _SQRT2)))
+        x0, x1 = max(0, x - r), min(w, x + r + 1)
+        y0, y1 = max(0, y - r), min(h, y + r + 1)
+        yy, xx = np.mgrid[y0:y1, x0:x1]
+        d = np.hypot(xx - x, yy - y)
+        np.minimum(out[y0:y1, x0:x1], d, out=out[y0:y1, x0:x1])
+    out.setflags(write=False)
+    return out

@@ -1,0 +1,205 @@
+"""The one result type every grid planner returns, and the path metrics it carries.
+
+A planner is a function ``plan_*(grid, start, goal, *, params) -> PlanResult``. Failures are data:
+``success=False`` with a ``reason``; only malformed arguments raise ``ValueError`` at the boundary.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .grid import GridMap
+
+__all__ = [
+    "PlanMetrics",
+    "SearchTrace",
+    "PlanResult",
+    "path_metrics",
+    "UNSAFE_CLEARANCE_CELLS",
+    "turning_angles_deg",
+    "path_length_cells",
+]
+
+UNSAFE_CLEARANCE_CELLS = math.sqrt(2.0) + 1e-9
+"""A node is *unsafe* (the paper's Table 4/5 count) when an obstacle lies in its 8-neighbourhood,
+i.e. its centre-to-centre clearance is <= sqrt(2) cells. See docs/paper-notes.md, "unsafe nodes"."""
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a
+
+
+def path_length_cells(path_cells: np.ndarray) -> float:
+    """Polyline length [cells] of an ``(N, 2)`` path."""
+    p = np.asarray(path_cells, dtype=np.float64)
+    if len(p) < 2:
+        return 0.0
+    return float(np.hypot(*np.diff(p, axis=0).T).sum())
+
+
+def turning_angles_deg(points: np.ndarray) -> np.ndarray:
+    """Absolute heading change [deg] at each interior vertex of a polyline (``N - 2`` values).
+
+    Repeated points are skipped so a zero-length step does not count as a turn.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    if len(p) >= 2:
+        keep = np.ones(len(p), dtype=bool)
+        keep[1:] = np.any(np.diff(p, axis=0) != 0, axis=1)
+        p = p[keep]
+    if len(p) < 3:
+        return np.zeros(0)
+    d = np.diff(p, axis=0)
+    h = np.arctan2(d[:, 1], d[:, 0])
+    turn = np.abs((np.diff(h) + np.pi) % (2 * np.pi) - np.pi)
+    return np.degrees(turn)
+
+
+@dataclass(frozen=True)
+class PlanMetrics:
+    """What the paper's Tables 4-5 report, plus clearance and turning figures."""
+
+    length_cells: float = 0.0
+    """Polyline length [cells] (the paper's "path length (grid unit)")."""
+    length_m: float = 0.0
+    """Polyline length [m]."""
+    path_nodes: int = 0
+    """Number of waypoints in the path, start and goal included (the paper's "number of nodes")."""
+    expanded: int = 0
+    """Nodes popped from the open list and expanded."""
+    time_s: float = 0.0
+    """Wall time of the search [s] (compiled code; excludes one-off JIT compile)."""
+    unsafe_nodes: int = 0
+    """Path nodes with an obstacle in their 8-neighbourhood (clearance <= sqrt(2) cells)."""
+    min_clearance_cells: float = math.inf
+    """Smallest centre-to-centre clearance over the path nodes [cells]."""
+    min_clearance_m: float = math.inf
+    """:attr:`min_clearance_cells` in metres."""
+    mean_turn_deg: float = 0.0
+    """Mean absolute heading change over interior vertices [deg]."""
+    max_turn_deg: float = 0.0
+    """Largest absolute heading change at any vertex [deg]."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON dict (infinities become ``None``)."""
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
+
+
+def path_metrics(grid: GridMap, path_cells: np.ndarray, *, expanded: int = 0, time_s: float = 0.0) -> PlanMetrics:
+    """Metrics of an ``(N, 2)`` ``[x, y]`` cell path on ``grid``."""
+    p = np.asarray(path_cells, dtype=np.int64).reshape(-1, 2)
+    if len(p) == 0:
+        return PlanMetrics(expanded=int(expanded), time_s=float(time_s))
+    clear = grid.clearance_cells[p[:, 1], p[:, 0]]
+    turns = turning_angles_deg(p)
+    length = path_length_cells(p)
+    mc = float(clear.min())
+    return PlanMetrics(
+        length_cells=length,
+        length_m=length * grid.resolution,
+        path_nodes=int(len(p)),
+        expanded=int(expanded),
+        time_s=float(time_s),
+        unsafe_nodes=int(np.count_nonzero(clear <= UNSAFE_CLEARANCE_CELLS)),
+        min_clearance_cells=mc,
+        min_clearance_m=mc * grid.resolution,
+        mean_turn_deg=float(turns.mean()) if len(turns) else 0.0,
+        max_turn_deg=float(turns.max()) if len(turns) else 0.0,
+    )
+
+
+@dataclass(frozen=True)
+class SearchTrace:
+    """What the studio animates: the search in the order it happened.
+
+    ``expanded_cells[i]`` is the i-th node expanded. For adaptive A*, ``connectivity[i]`` (5, 8, 13
+    or 16) is the neighbourhood chosen there and ``entropy[i]`` the inner-ring entropy [bits] behind
+    the choice; for fixed-neighbourhood planners both are empty. ``open_cells`` is the open list
+    when the search stopped.
+    """
+
+    expanded_cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int32))
+    connectivity: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
+    entropy: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    open_cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int32))
+
+    def __post_init__(self) -> None:
+        for name in ("expanded_cells", "connectivity", "entropy", "open_cells"):
+            object.__setattr__(self, name, _readonly(np.asarray(getattr(self, name))))
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """One planner run: the path in cells and metres, its metrics, and the search trace."""
+
+    planner: str
+    """Planner name (``traditional``, ``adaptive``, ``fixed5`` ...)."""
+    success: bool
+    """True when a path from start to goal was found."""
+    reason: str
+    """Why the planner failed ("" on success)."""
+    start: tuple[int, int]
+    goal: tuple[int, int]
+    path_cells: np.ndarray
+    """``(N, 2)`` int ``[x, y]`` cells, start first; empty on failure."""
+    path_m: np.ndarray
+    """``(N, 2)`` map-frame cell centres [m]."""
+    metrics: PlanMetrics
+    trace: SearchTrace = field(default_factory=SearchTrace)
+    params: Any = None
+    """The frozen parameter object the planner ran with."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "path_cells", _readonly(np.asarray(self.path_cells, dtype=np.int64).reshape(-1, 2)))
+        object.__setattr__(self, "path_m", _readonly(np.asarray(self.path_m, dtype=np.float64).reshape(-1, 2)))
+
+    @classmethod
+    def from_path(
+        cls,
+        planner: str,
+        grid: GridMap,
+        start: tuple[int, int],
+        goal: tuple[int, int],
+        path_cells: np.ndarray | None,
+        *,
+        expanded: int,
+        time_s: float,
+        reason: str = "",
+        trace: SearchTrace | None = None,
+        params: Any = None,
+    ) -> "PlanResult":
+        """Build a result (success iff ``path_cells`` is non-empty), computing metrics and metres."""
+        p = np.zeros((0, 2), np.int64) if path_cells is None else np.asarray(path_cells, np.int64).reshape(-1, 2)
+        ok = len(p) > 0
+        return cls(
+            planner=planner,
+            success=ok,
+            reason="" if ok else (reason or "no path found"),
+            start=tuple(int(v) for v in start),  # type: ignore[arg-type]
+            goal=tuple(int(v) for v in goal),  # type: ignore[arg-type]
+            path_cells=p,
+            path_m=grid.cell_to_world(p) if ok else np.zeros((0, 2)),
+            metrics=path_metrics(grid, p, expanded=expanded, time_s=time_s),
+            trace=trace if trace is not None else SearchTrace(),
+            params=params,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON form written by ``spraypath plan --out``."""
+        return {
+            "planner": self.planner,
+            "success": self.success,
+            "reason": self.reason,
+            "start": list(self.start),
+            "goal": list(self.goal),
+            "cells": self.path_cells.tolist(),
+            "points_m": self.path_m.tolist(),
+            "metrics": self.metrics.to_dict(),
+            "params": asdict(self.params) if self.params is not None and hasattr(self.params, "__dataclass_fields__") else None,
+        }
