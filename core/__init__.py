@@ -19,3 +19,9 @@ from .results import path_metrics as path_metrics
 # --- control: robot, DWA, world simulation (core.control) ---
 
 # --- experiments (core.experiments) ---
+
+# --- export: path and metrics files (core.export) ---
+from .export import metrics_to_json as metrics_to_json
+from .export import path_to_csv as path_to_csv
+from .export import path_to_json as path_to_json
+from .export import path_to_ros_yaml as path_to_ros_yaml

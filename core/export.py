@@ -1,0 +1,226 @@
+"""Headless exporters: a planned path as CSV, JSON or a ROS ``nav_msgs/Path`` YAML, metrics as JSON.
+
+Every exporter writes **metres in the map frame** (``docs/conventions.md``): the path's points are
+map-frame positions such as :attr:`core.results.PlanResult.path_m` or a smoothed curve, never cells.
+Each pose also carries a heading ``yaw_rad`` (the direction of travel: the heading of the segment
+leaving the point, the last point repeating the previous heading), because ``nav_msgs/Path``
+poses need an orientation and a controller following a CSV usually wants one.
+
+Each writer has a reader (``read_path_csv``, ``read_path_json``, ``read_path_ros_yaml``) that
+parses the text back into an ``(N, 2)`` array, so an export can be checked by a round trip. The
+studio only calls these; it never formats a path itself.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import asdict, is_dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+__all__ = [
+    "path_yaws_rad",
+    "path_to_csv",
+    "path_to_json",
+    "path_to_ros_yaml",
+    "metrics_to_json",
+    "read_path_csv",
+    "read_path_json",
+    "read_path_ros_yaml",
+    "PATH_CSV_COLUMNS",
+]
+
+PATH_CSV_COLUMNS = ("index", "x_m", "y_m", "yaw_rad", "s_m")
+"""Columns of :func:`path_to_csv`: waypoint index, map-frame position [m], heading [rad], arc
+length from the first point [m]."""
+
+
+def _as_points(points_m: Any) -> np.ndarray:
+    p = np.asarray(points_m, dtype=np.float64)
+    if p.size == 0:
+        return np.zeros((0, 2))
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ValueError(f"path points must be an (N, 2) array of map-frame metres, got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise ValueError("path points must be finite (found NaN or inf)")
+    return p
+
+
+def path_yaws_rad(points_m: Any) -> np.ndarray:
+    """Heading [rad] at each point of an ``(N, 2)`` polyline: the direction of the segment that
+    leaves it; the last point repeats the previous heading. Repeated points inherit the heading
+    of the previous point (0 for a path that never moves)."""
+    p = _as_points(points_m)
+    n = len(p)
+    yaw = np.zeros(n)
+    if n < 2:
+        return yaw
+    d = np.diff(p, axis=0)
+    moving = np.hypot(d[:, 0], d[:, 1]) > 0
+    seg = np.arctan2(d[:, 1], d[:, 0])
+    last = 0.0
+    if moving.any():
+        last = float(seg[np.argmax(moving)])  # a path that starts with a repeat takes the first real heading
+    for i in range(n - 1):
+        if moving[i]:
+            last = float(seg[i])
+        yaw[i] = last
+    yaw[-1] = last
+    return yaw
+
+
+def _arc_length(p: np.ndarray) -> np.ndarray:
+    if len(p) == 0:
+        return np.zeros(0)
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+
+
+def path_to_csv(points_m: Any) -> str:
+    """The path as CSV with a header row (:data:`PATH_CSV_COLUMNS`), metres and radians."""
+    p = _as_points(points_m)
+    yaw = path_yaws_rad(p)
+    s = _arc_length(p)
+    out = io.StringIO()
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(PATH_CSV_COLUMNS)
+    for i, ((x, y), th, si) in enumerate(zip(p, yaw, s)):
+        w.writerow([i, f"{x:.6f}", f"{y:.6f}", f"{th:.6f}", f"{si:.6f}"])
+    return out.getvalue()
+
+
+def read_path_csv(text: str) -> np.ndarray:
+    """Parse :func:`path_to_csv` output back into an ``(N, 2)`` array [m]."""
+    rows = list(csv.DictReader(io.StringIO(text)))
+    if rows and not {"x_m", "y_m"} <= set(rows[0]):
+        raise ValueError(f"CSV has no x_m, y_m columns (columns: {sorted(rows[0])})")
+    return np.array([[float(r["x_m"]), float(r["y_m"])] for r in rows], dtype=np.float64).reshape(-1, 2)
+
+
+def _plain(value: Any) -> Any:
+    """JSON-safe copy: dataclasses to dicts, numpy to lists, non-finite floats to None."""
+    if is_dataclass(value) and not isinstance(value, type):
+        return _plain(asdict(value))
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        f = float(value)
+        return f if math.isfinite(f) else None
+    if value is None or isinstance(value, str):
+        return value
+    return str(value)
+
+
+def path_to_json(
+    points_m: Any,
+    *,
+    frame_id: str = "map",
+    cells: Any = None,
+    planner: str | None = None,
+    metrics: Any = None,
+    extra: Mapping[str, Any] | None = None,
+) -> str:
+    """The path as a JSON document: ``{"frame_id", "units": "m", "points_m": [[x, y], ...],
+    "yaw_rad": [...], "length_m", "cells"?, "planner"?, "metrics"?, ...extra}``.
+
+    ``metrics`` may be a :class:`core.results.PlanMetrics`, any dataclass or a dict.
+    """
+    p = _as_points(points_m)
+    doc: dict[str, Any] = {
+        "frame_id": frame_id,
+        "units": "m",
+        "points_m": [[round(float(x), 6), round(float(y), 6)] for x, y in p],
+        "yaw_rad": [round(float(v), 6) for v in path_yaws_rad(p)],
+        "length_m": float(_arc_length(p)[-1]) if len(p) else 0.0,
+    }
+    if cells is not None:
+        c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+        doc["cells"] = c.tolist()
+    if planner is not None:
+        doc["planner"] = planner
+    if metrics is not None:
+        doc["metrics"] = _plain(metrics.to_dict() if hasattr(metrics, "to_dict") else metrics)
+    if extra:
+        doc.update(_plain(dict(extra)))
+    return json.dumps(doc, indent=2)
+
+
+def read_path_json(text: str) -> np.ndarray:
+    """Parse :func:`path_to_json` output back into an ``(N, 2)`` array [m]."""
+    doc = json.loads(text)
+    if "points_m" not in doc:
+        raise ValueError("JSON path has no 'points_m' key")
+    return np.asarray(doc["points_m"], dtype=np.float64).reshape(-1, 2)
+
+
+def path_to_ros_yaml(points_m: Any, *, frame_id: str = "map", stamp_s: float = 0.0, z_m: float = 0.0) -> str:
+    """The path as a ROS 2 ``nav_msgs/msg/Path`` in YAML (the ``ros2 topic echo`` layout).
+
+    ``header: {stamp: {sec, nanosec}, frame_id}`` and one ``geometry_msgs/PoseStamped`` per point,
+    position in metres in ``frame_id`` and orientation the yaw as a unit quaternion about +z.
+    ``ros2 topic pub /plan nav_msgs/msg/Path "$(cat path.yaml)"`` publishes it.
+    """
+    p = _as_points(points_m)
+    if not math.isfinite(stamp_s) or stamp_s < 0:
+        raise ValueError(f"stamp_s must be a finite time >= 0 [s], got {stamp_s!r}")
+    sec = int(math.floor(stamp_s))
+    nanosec = int(round((stamp_s - sec) * 1e9))
+    if nanosec >= 1_000_000_000:
+        sec, nanosec = sec + 1, 0
+    fid = json.dumps(str(frame_id))  # a quoted YAML scalar, safe for any frame name
+    lines = ["header:", "  stamp:", f"    sec: {sec}", f"    nanosec: {nanosec}", f"  frame_id: {fid}", "poses:"]
+    if len(p) == 0:
+        lines[-1] = "poses: []"
+    for (x, y), yaw in zip(p, path_yaws_rad(p)):
+        lines += [
+            "- header:",
+            "    stamp:",
+            f"      sec: {sec}",
+            f"      nanosec: {nanosec}",
+            f"    frame_id: {fid}",
+            "  pose:",
+            "    position:",
+            f"      x: {x:.6f}",
+            f"      y: {y:.6f}",
+            f"      z: {z_m:.6f}",
+            "    orientation:",
+            "      x: 0.0",
+            "      y: 0.0",
+            f"      z: {math.sin(yaw / 2):.9f}",
+            f"      w: {math.cos(yaw / 2):.9f}",
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def read_path_ros_yaml(text: str) -> np.ndarray:
+    """Parse a ``nav_msgs/Path`` YAML (ours or ``ros2 topic echo``'s) into ``(N, 2)`` [m]."""
+    import yaml
+
+    doc = yaml.safe_load(text)
+    if not isinstance(doc, dict) or "poses" not in doc:
+        raise ValueError("not a nav_msgs/Path YAML: no 'poses' key")
+    pts = [[float(ps["pose"]["position"]["x"]), float(ps["pose"]["position"]["y"])] for ps in doc["poses"] or []]
+    return np.asarray(pts, dtype=np.float64).reshape(-1, 2)
+
+
+def metrics_to_json(metrics: Any, *, extra: Mapping[str, Any] | None = None) -> str:
+    """Metrics as pretty JSON: a :class:`core.results.PlanMetrics` (or any dataclass/dict), or a
+    sequence of them (one per planner); infinities become ``null``."""
+    if isinstance(metrics, Sequence) and not isinstance(metrics, (str, bytes, Mapping)):
+        doc: Any = [_plain(m.to_dict() if hasattr(m, "to_dict") else m) for m in metrics]
+    else:
+        doc = _plain(metrics.to_dict() if hasattr(metrics, "to_dict") else metrics)
+    if extra:
+        doc = {"metrics": doc, **_plain(dict(extra))}
+    return json.dumps(doc, indent=2)
