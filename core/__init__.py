@@ -11,6 +11,13 @@ from .results import SearchTrace as SearchTrace
 from .results import path_metrics as path_metrics
 
 # --- maps: readers, writers, generators (core.io) ---
+from .generators import TunnelParams as TunnelParams
+from .generators import paper_start_goal as paper_start_goal
+from .generators import random_map as random_map
+from .generators import tunnel_map as tunnel_map
+from .io import MapFormatError as MapFormatError
+from .io import load_map as load_map
+from .io import save_map as save_map
 
 # --- planners (core.planners) ---
 

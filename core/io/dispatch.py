@@ -1,0 +1,236 @@
+"""One map argument for every command: a file, a generator spec or a bundled preset.
+
+Accepted forms of ``spec`` (:func:`load_map`):
+
+* a file path, read by its extension: ``.map`` MovingAI, ``.yaml``/``.yml`` ROS map_server,
+  ``.png``/``.pgm`` image (dark = obstacle), ``.npz`` spraypath native;
+* ``random:SIZE:DENSITY:SEED[:RESOLUTION]``: the paper's random map, SIZE = ``N`` or ``WxH``
+  (``random:200:0.1:1``), with the paper's start/goal in ``meta``;
+* ``tunnel:SEED[:RESOLUTION]``: the coal-mine roadway generator (``tunnel:7`` is the bundled map);
+* ``preset:NAME``: a bundled map in ``assets/`` or ``assets/presets/`` (extension optional); a
+  bare name that is not a file in the working directory is looked up the same way.
+
+:func:`save_map` writes by extension: ``.yaml``/``.yml`` (ROS YAML + PGM beside it), ``.npz``,
+``.png``/``.pgm``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from ..grid import GridMap
+from .errors import MapFormatError
+from .image import IMAGE_SUFFIXES, load_image_map, save_image_map
+from .native import NATIVE_SUFFIX, load_native_map, save_native_map
+from .ros import ROS_SUFFIXES, load_ros_map, save_ros_map
+
+__all__ = ["load_map", "save_map", "describe_map", "list_presets", "ACCEPTED_FORMS", "WRITABLE_SUFFIXES", "MAP_SUFFIXES"]
+
+MAP_SUFFIXES = (".map",) + ROS_SUFFIXES + IMAGE_SUFFIXES + (NATIVE_SUFFIX,)
+"""File name endings :func:`load_map` reads."""
+WRITABLE_SUFFIXES = ROS_SUFFIXES + (NATIVE_SUFFIX,) + IMAGE_SUFFIXES
+"""File name endings :func:`save_map` writes."""
+
+ACCEPTED_FORMS = (
+    "a map file (.map MovingAI, .yaml/.yml ROS map_server, .png/.pgm image, .npz spraypath), "
+    "random:SIZE:DENSITY:SEED[:RESOLUTION] (SIZE = N or WxH, e.g. random:200:0.1:1), "
+    "tunnel:SEED[:RESOLUTION] (e.g. tunnel:7), or preset:NAME (a bundled map)"
+)
+"""The map argument forms, for error messages and ``--help``."""
+
+
+def _bad(spec: str, what: str) -> MapFormatError:
+    return MapFormatError(f"bad map spec {spec!r}: {what}. Accepted: {ACCEPTED_FORMS}")
+
+
+def _int(spec: str, field: str, text: str, *, minimum: int) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise _bad(spec, f"{field} must be an integer, got {text!r}") from None
+    if v < minimum:
+        raise _bad(spec, f"{field} must be >= {minimum}, got {v}")
+    return v
+
+
+def _float(spec: str, field: str, text: str, *, lo: float, hi: float, lo_open: bool = False) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise _bad(spec, f"{field} must be a number, got {text!r}") from None
+    ok = math.isfinite(v) and (v > lo if lo_open else v >= lo) and v <= hi
+    if not ok:
+        raise _bad(spec, f"{field} must be in {'(' if lo_open else '['}{lo:g}, {hi:g}], got {text!r}")
+    return v
+
+
+def _load_random(spec: str) -> GridMap:
+    from ..generators import random_map
+
+    parts = spec.split(":")
+    if len(parts) not in (4, 5):
+        raise _bad(spec, "random needs random:SIZE:DENSITY:SEED[:RESOLUTION]")
+    size_text = parts[1].lower()
+    if "x" in size_text:
+        wh = size_text.split("x")
+        if len(wh) != 2:
+            raise _bad(spec, f"SIZE must be N or WxH, got {parts[1]!r}")
+        size = (_int(spec, "SIZE width", wh[0], minimum=1), _int(spec, "SIZE height", wh[1], minimum=1))
+    else:
+        n = _int(spec, "SIZE", size_text, minimum=1)
+        size = (n, n)
+    density = _float(spec, "DENSITY", parts[2], lo=0.0, hi=1.0)
+    seed = _int(spec, "SEED", parts[3], minimum=0)
+    res = _float(spec, "RESOLUTION", parts[4], lo=0.0, hi=math.inf, lo_open=True) if len(parts) == 5 else 1.0
+    if size[0] * size[1] > 25_000_000:
+        raise _bad(spec, f"SIZE {size[0]}x{size[1]} is too large (at most 25 million cells)")
+    try:
+        grid = random_map(size, density, seed=seed, resolution=res, name=spec)
+    except ValueError as exc:
+        raise _bad(spec, str(exc)) from None
+    grid.meta["generator"]["spec"] = spec
+    return _tag(grid, "random", spec)
+
+
+def _load_tunnel(spec: str) -> GridMap:
+    from ..generators import tunnel_map
+
+    parts = spec.split(":")
+    if len(parts) not in (2, 3):
+        raise _bad(spec, "tunnel needs tunnel:SEED[:RESOLUTION]")
+    seed = _int(spec, "SEED", parts[1], minimum=0)
+    overrides = {}
+    if len(parts) == 3:
+        overrides["resolution"] = _float(spec, "RESOLUTION", parts[2], lo=0.0, hi=1.0, lo_open=True)
+    try:
+        grid = tunnel_map(seed, name=spec, **overrides)
+    except ValueError as exc:
+        raise _bad(spec, str(exc)) from None
+    grid.meta["generator"]["spec"] = spec
+    return _tag(grid, "tunnel", spec)
+
+
+def _tag(grid: GridMap, fmt: str, source: str) -> GridMap:
+    grid.meta["format"] = fmt
+    grid.meta["source"] = source
+    return grid
+
+
+def list_presets() -> list[str]:
+    """Names (file names relative to ``assets/``) of the bundled maps."""
+    from ..assets import assets_dir
+
+    root = assets_dir()
+    out = []
+    for folder in (root, root / "presets"):
+        if folder.is_dir():
+            for f in sorted(folder.iterdir()):
+                if not f.is_file() or f.suffix.lower() not in MAP_SUFFIXES:
+                    continue
+                if f.suffix.lower() in IMAGE_SUFFIXES and any(f.with_suffix(s).is_file() for s in ROS_SUFFIXES):
+                    continue  # the image of a ROS map, listed as its YAML
+                out.append(str(f.relative_to(root)))
+    return out
+
+
+def _find_preset(name: str) -> Path | None:
+    from ..assets import assets_dir
+
+    root = assets_dir()
+    for folder in (root, root / "presets"):
+        cand = folder / name
+        if cand.is_file() and cand.suffix.lower() in MAP_SUFFIXES:
+            return cand
+        for suffix in MAP_SUFFIXES:
+            c = folder / f"{name}{suffix}"
+            if c.is_file():
+                return c
+    return None
+
+
+def _load_file(path: Path, *, unknown_is_obstacle: bool, image_threshold: float) -> GridMap:
+    suffix = path.suffix.lower()
+    if suffix == ".map":
+        from .movingai import load_movingai_map
+
+        return load_movingai_map(path)
+    if suffix in ROS_SUFFIXES:
+        return load_ros_map(path, unknown_is_obstacle=unknown_is_obstacle)
+    if suffix in IMAGE_SUFFIXES:
+        return load_image_map(path, threshold=image_threshold)
+    if suffix == NATIVE_SUFFIX:
+        return load_native_map(path)
+    raise MapFormatError(f"{path}: unknown map file type {path.suffix or '(no extension)'!r}. Accepted: {ACCEPTED_FORMS}")
+
+
+def load_map(spec: str | Path, *, unknown_is_obstacle: bool = True, image_threshold: float = 0.5) -> GridMap:
+    """Load a map from any accepted form (see the module docstring).
+
+    ``unknown_is_obstacle`` applies to ROS maps' unknown cells (False: they are free);
+    ``image_threshold`` is the brightness below which an image pixel is an obstacle.
+    A spec that fits no form raises :class:`MapFormatError` naming it and listing the forms.
+    """
+    if isinstance(spec, Path):
+        text = str(spec)
+    elif isinstance(spec, str):
+        text = spec.strip()
+    else:
+        raise MapFormatError(f"map spec must be a string or path, got {type(spec).__name__}. Accepted: {ACCEPTED_FORMS}")
+    if not text:
+        raise _bad(text, "empty")
+    head = text.split(":", 1)[0].lower() if ":" in text else ""
+    if head == "random":
+        return _load_random(text)
+    if head == "tunnel":
+        return _load_tunnel(text)
+    if head == "preset":
+        name = text.split(":", 1)[1]
+        found = _find_preset(name) if name else None
+        if found is None:
+            raise _bad(text, f"no bundled map named {name!r} (bundled: {', '.join(list_presets()) or 'none'})")
+        return _load_file(found, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold)
+    path = Path(text).expanduser()
+    if path.is_file():
+        return _load_file(path, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold)
+    if path.exists():
+        raise MapFormatError(f"{path}: is not a file. Accepted: {ACCEPTED_FORMS}")
+    if len(path.parts) == 1:
+        found = _find_preset(text)
+        if found is not None:
+            return _load_file(found, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold)
+    if path.suffix.lower() in MAP_SUFFIXES:
+        raise MapFormatError(f"{path}: map file not found")
+    raise _bad(text, "no such file, and not a generator spec")
+
+
+def save_map(grid: GridMap, path: str | Path) -> list[Path]:
+    """Write ``grid`` by the extension of ``path``; returns every file written.
+
+    ``.yaml``/``.yml``: ROS map_server YAML plus a PGM beside it; ``.npz``: native; ``.png``/``.pgm``:
+    image. Other extensions raise :class:`MapFormatError` listing the writable ones.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix in ROS_SUFFIXES:
+        return list(save_ros_map(grid, path))
+    if suffix == NATIVE_SUFFIX:
+        return [save_native_map(grid, path)]
+    if suffix in IMAGE_SUFFIXES:
+        return [save_image_map(grid, path)]
+    raise MapFormatError(
+        f"{path}: cannot write maps of type {path.suffix or '(no extension)'!r}; writable: "
+        f"{', '.join(WRITABLE_SUFFIXES)} (ROS YAML + PGM, spraypath .npz, image)"
+    )
+
+
+def describe_map(grid: GridMap) -> str:
+    """One line: size in cells and metres, resolution, origin, obstacle share, start/goal."""
+    wm, hm = grid.size_m
+    text = (
+        f"{grid.width} x {grid.height} cells ({wm:g} m x {hm:g} m), {grid.resolution:g} m/cell, "
+        f"origin ({grid.origin[0]:g}, {grid.origin[1]:g}) m, {grid.obstacle_fraction:.1%} obstacles"
+    )
+    if grid.meta.get("start") is not None and grid.meta.get("goal") is not None:
+        text += f", start {tuple(grid.meta['start'])}, goal {tuple(grid.meta['goal'])}"
+    return text

@@ -1,0 +1,184 @@
+"""Plain image maps (PNG, PGM): read with a brightness threshold, write black-on-white.
+
+Image rows are stored top row first; the map frame has row ``y = 0`` at the bottom, so rows are
+flipped on read and on write (``docs/conventions.md``). Reading: a pixel whose normalised
+brightness (mean of its colour channels, 0 = black, 1 = white) is below ``threshold`` is an
+obstacle ("dark = obstacle"), unless ``negate``. Writing: obstacle 0 (black), free 255 (white).
+
+The writers also store the grid's resolution, origin, name and metadata (JSON) in the file, as a
+``spraypath`` PNG text chunk or a ``# spraypath {...}`` PGM header comment; the reader restores
+them when present, so save then load gives back the same :class:`GridMap`. Files written by other
+tools simply have none, and get ``resolution`` (default 1 m/cell) and ``origin`` (default 0, 0).
+
+The pixel decoding (:func:`read_image_channels`) is shared with the ROS map_server reader.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..grid import GridMap
+from .errors import MapFormatError
+from .meta import meta_from_json, meta_to_json
+
+__all__ = ["load_image_map", "save_image_map", "read_image_channels", "write_pgm", "IMAGE_SUFFIXES"]
+
+IMAGE_SUFFIXES = (".png", ".pgm")
+"""File name endings read and written as plain image maps."""
+
+_TEXT_KEY = "spraypath"
+_PGM_COMMENT = b"# spraypath "
+
+
+def read_image_channels(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """Decode an image file into ``(colour, alpha)``, top row first.
+
+    ``colour`` is ``float64 [H, W, C]`` in [0, 1] (C = 1 for grey, 3 for colour; 16-bit images are
+    divided by 65535, 8-bit by 255, as ImageMagick's ``scaleQuantumToDouble`` does for map_server);
+    ``alpha`` is ``float64 [H, W]`` in [0, 1] (1 = opaque) or ``None`` if the image has none.
+    Raises :class:`MapFormatError` naming the file if it is missing, unreadable or truncated.
+    """
+    from PIL import Image, UnidentifiedImageError
+
+    if not path.is_file():
+        raise MapFormatError(f"{path}: image file not found")
+    try:
+        with Image.open(path) as im:
+            im.load()
+            mode = im.mode
+            if mode == "P":
+                im = im.convert("RGBA" if "transparency" in im.info else "RGB")
+                mode = im.mode
+            elif mode == "1":
+                im = im.convert("L")
+                mode = "L"
+            elif mode in ("PA",):
+                im = im.convert("RGBA")
+                mode = "RGBA"
+            arr = np.asarray(im)
+    except UnidentifiedImageError:
+        raise MapFormatError(f"{path}: not a readable image (unknown or corrupt format)") from None
+    except (OSError, SyntaxError, ValueError) as exc:  # Pillow: truncated data, bad header
+        raise MapFormatError(f"{path}: cannot read image: {exc}") from None
+    if mode in ("L", "LA", "La", "RGB", "RGBA", "RGBa", "RGBX"):
+        scale = 255.0
+    elif mode.startswith("I;16") or mode == "I":
+        scale = 65535.0
+    else:
+        raise MapFormatError(f"{path}: unsupported image mode {mode!r} (use grey, grey+alpha, RGB or RGBA)")
+    a = arr.astype(np.float64) / scale
+    if a.ndim == 2:
+        return a[:, :, None], None
+    if mode in ("LA", "La"):
+        return a[:, :, :1], a[:, :, 1]
+    if mode in ("RGBA", "RGBa"):
+        return a[:, :, :3], a[:, :, 3]
+    return a[:, :, :3], None
+
+
+def _stored_fields(path: Path) -> dict | None:
+    """The ``spraypath`` metadata a writer of this module stored in the file, or None."""
+    text = None
+    if path.suffix.lower() == ".png":
+        from PIL import Image
+
+        try:
+            with Image.open(path) as im:
+                text = im.info.get(_TEXT_KEY) if hasattr(im, "info") else None
+        except OSError:
+            return None
+    else:
+        with open(path, "rb") as fh:
+            head = fh.read(1 << 16)
+        i = head.find(b"\n" + _PGM_COMMENT)
+        if i >= 0:
+            j = head.find(b"\n", i + 1)
+            if j > 0:
+                text = head[i + 1 + len(_PGM_COMMENT) : j].decode("utf-8", "replace")
+    if not text:
+        return None
+    try:
+        fields = json.loads(text)
+    except json.JSONDecodeError:
+        return None
+    return fields if isinstance(fields, dict) else None
+
+
+def load_image_map(
+    path: str | Path,
+    *,
+    threshold: float = 0.5,
+    negate: bool = False,
+    resolution: float | None = None,
+    origin: tuple[float, float] | None = None,
+) -> GridMap:
+    """Read a PNG/PGM image as an occupancy grid: brightness < ``threshold`` is an obstacle.
+
+    ``threshold`` in [0, 1] is on the normalised brightness (mean of the colour channels; alpha is
+    ignored). ``negate=True`` makes bright pixels obstacles instead. ``resolution`` [m/cell] and
+    ``origin`` [m] override what the file stores (a file written by :func:`save_image_map`), else
+    1 m/cell at (0, 0). Rows are flipped: the image's bottom row is ``y = 0``.
+    """
+    path = Path(path)
+    t = float(threshold)
+    if not (0.0 <= t <= 1.0):
+        raise ValueError(f"image threshold must be in [0, 1] (normalised brightness), got {threshold!r}")
+    colour, _alpha = read_image_channels(path)
+    shade = colour.mean(axis=2)
+    occ = (shade > t) if negate else (shade < t)
+    stored = _stored_fields(path) or {}
+    res = resolution if resolution is not None else stored.get("resolution", 1.0)
+    org = origin if origin is not None else stored.get("origin", (0.0, 0.0))
+    meta = meta_from_json(stored.get("meta", {}), source=path)
+    meta.update({"format": "image", "source": str(path), "image": {"threshold": t, "negate": bool(negate)}})
+    try:
+        return GridMap(occ[::-1], resolution=res, origin=tuple(org), name=stored.get("name", path.name), meta=meta)
+    except (TypeError, ValueError) as exc:
+        raise MapFormatError(f"{path}: bad stored spraypath metadata: {exc}") from None
+
+
+def write_pgm(path: Path, pixels: np.ndarray, *, comment: str | None = None) -> None:
+    """Write 8-bit grey ``pixels [H, W]`` (top row first) as a binary PGM (P5), with a comment."""
+    pixels = np.ascontiguousarray(pixels, dtype=np.uint8)
+    h, w = pixels.shape
+    head = b"P5\n"
+    if comment is not None:
+        head += _PGM_COMMENT + comment.replace("\n", " ").encode("utf-8") + b"\n"
+    head += f"{w} {h}\n255\n".encode("ascii")
+    with open(path, "wb") as fh:
+        fh.write(head)
+        fh.write(pixels.tobytes())
+
+
+def _stored_json(grid: GridMap) -> str:
+    fields = {
+        "resolution": grid.resolution,
+        "origin": list(grid.origin),
+        "name": grid.name,
+        "meta": meta_to_json(grid.meta),
+    }
+    return json.dumps(fields, separators=(",", ":"), allow_nan=False)
+
+
+def save_image_map(grid: GridMap, path: str | Path) -> Path:
+    """Write ``grid`` as a PNG or PGM: obstacle black (0), free white (255), top row = ``y = H-1``.
+
+    Resolution, origin, name and metadata go into the file (see the module docstring).
+    """
+    path = Path(path)
+    pixels = np.where(grid.occupancy[::-1], 0, 255).astype(np.uint8)
+    suffix = path.suffix.lower()
+    if suffix == ".pgm":
+        write_pgm(path, pixels, comment=_stored_json(grid))
+    elif suffix == ".png":
+        from PIL import Image, PngImagePlugin
+
+        info = PngImagePlugin.PngInfo()
+        info.add_text(_TEXT_KEY, _stored_json(grid))
+        Image.fromarray(pixels).save(path, format="PNG", pnginfo=info)
+    else:
+        raise MapFormatError(f"{path}: not an image file name (use {' or '.join(IMAGE_SUFFIXES)})")
+    return path

@@ -1,0 +1,132 @@
+"""spraypath's native map file: one ``.npz`` holding the grid and all its metadata, exactly.
+
+Arrays in the archive (``numpy.savez_compressed``, no pickles):
+
+* ``format``: the string ``"spraypath-map"``; ``version``: int, currently 1.
+* ``shape``: int ``[H, W]``; ``occupancy_bits``: ``numpy.packbits`` of ``occupancy[y, x]`` in C order
+  (a plain bool array ``occupancy [H, W]`` is accepted instead, for hand-made files).
+* ``resolution``: float [m/cell]; ``origin``: float ``[x, y]`` [m]; ``name``: string.
+* ``meta_json``: ``GridMap.meta`` as JSON (start/goal come back as ``(x, y)`` tuples).
+
+Save then load gives back the same occupancy, resolution, origin, name and metadata.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from ..grid import GridMap
+from .errors import MapFormatError
+from .meta import dumps_meta, meta_from_json
+
+__all__ = ["load_native_map", "save_native_map", "NATIVE_SUFFIX", "FORMAT_TAG", "VERSION"]
+
+NATIVE_SUFFIX = ".npz"
+FORMAT_TAG = "spraypath-map"
+VERSION = 1
+
+
+def save_native_map(grid: GridMap, path: str | Path) -> Path:
+    """Write ``grid`` to ``path`` (``.npz``); the file name must end in ``.npz``."""
+    path = Path(path)
+    if path.suffix.lower() != NATIVE_SUFFIX:
+        raise MapFormatError(f"{path}: a native spraypath map is written to a .npz file")
+    with open(path, "wb") as fh:  # a file object stops numpy from appending another .npz
+        np.savez_compressed(
+            fh,
+            format=np.array(FORMAT_TAG),
+            version=np.array(VERSION, dtype=np.int64),
+            shape=np.array(grid.shape, dtype=np.int64),
+            occupancy_bits=np.packbits(grid.occupancy.ravel()),
+            resolution=np.array(grid.resolution, dtype=np.float64),
+            origin=np.array(grid.origin, dtype=np.float64),
+            name=np.array(grid.name),
+            meta_json=np.array(dumps_meta(grid.meta)),
+        )
+    return path
+
+
+def _scalar_str(z, key: str, path: Path) -> str:
+    a = z[key]
+    if a.shape != () or a.dtype.kind != "U":
+        raise MapFormatError(f"{path}: '{key}' must be a string, got an array of {a.dtype} with shape {a.shape}")
+    return str(a)
+
+
+def load_native_map(path: str | Path) -> GridMap:
+    """Read a ``.npz`` written by :func:`save_native_map`, validating every field.
+
+    Raises :class:`MapFormatError` naming the file and the field that is wrong.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise MapFormatError(f"{path}: native map file not found")
+    try:
+        z = np.load(path, allow_pickle=False)
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise MapFormatError(f"{path}: not a spraypath .npz map ({exc})") from None
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        raise MapFormatError(f"{path}: not a spraypath .npz map (a single .npy array)")
+    try:
+        with z:
+            keys = set(z.files)
+            if "occupancy" in keys:
+                required = {"occupancy", "resolution", "origin"}
+            else:
+                required = {"shape", "occupancy_bits", "resolution", "origin"}
+            missing = sorted(required - keys)
+            if missing:
+                raise MapFormatError(f"{path}: missing field(s) {', '.join(missing)}")
+            if "format" in keys and _scalar_str(z, "format", path) != FORMAT_TAG:
+                raise MapFormatError(f"{path}: 'format' is {str(z['format'])!r}, expected {FORMAT_TAG!r}")
+            if "version" in keys:
+                v = z["version"]
+                if v.shape != () or v.dtype.kind not in "iu" or int(v) > VERSION or int(v) < 1:
+                    raise MapFormatError(f"{path}: unsupported version {v!r} (this spraypath reads 1..{VERSION})")
+            if "occupancy" in keys:
+                occ = z["occupancy"]
+                if occ.ndim != 2 or occ.dtype != np.bool_ or 0 in occ.shape:
+                    raise MapFormatError(f"{path}: 'occupancy' must be a non-empty 2-D bool array, got {occ.dtype} {occ.shape}")
+            else:
+                shape = z["shape"]
+                if shape.shape != (2,) or shape.dtype.kind not in "iu" or (shape < 1).any():
+                    raise MapFormatError(f"{path}: 'shape' must be two positive integers [H, W], got {shape!r}")
+                h, w = (int(s) for s in shape)
+                bits = z["occupancy_bits"]
+                if bits.ndim != 1 or bits.dtype != np.uint8:
+                    raise MapFormatError(f"{path}: 'occupancy_bits' must be a 1-D uint8 array, got {bits.dtype} {bits.shape}")
+                need = (h * w + 7) // 8
+                if bits.size != need:
+                    raise MapFormatError(f"{path}: 'occupancy_bits' has {bits.size} bytes, a {w} x {h} map needs {need}")
+                occ = np.unpackbits(bits, count=h * w).astype(bool).reshape(h, w)
+            res = z["resolution"]
+            if res.shape != () or res.dtype.kind not in "fiu" or not math.isfinite(float(res)) or float(res) <= 0:
+                raise MapFormatError(f"{path}: 'resolution' must be a finite number > 0 [m/cell], got {res!r}")
+            origin = z["origin"]
+            if origin.shape != (2,) or origin.dtype.kind not in "fiu" or not np.isfinite(origin).all():
+                raise MapFormatError(f"{path}: 'origin' must be two finite numbers [x, y] in metres, got {origin!r}")
+            name = _scalar_str(z, "name", path) if "name" in keys else path.name
+            meta = {}
+            if "meta_json" in keys:
+                text = _scalar_str(z, "meta_json", path)
+                try:
+                    meta = json.loads(text)
+                except json.JSONDecodeError as exc:
+                    raise MapFormatError(f"{path}: 'meta_json' is not valid JSON ({exc})") from None
+            meta = meta_from_json(meta, source=f"{path}: meta_json")
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        if isinstance(exc, MapFormatError):
+            raise
+        raise MapFormatError(f"{path}: corrupt .npz map ({exc})") from None
+    h, w = occ.shape
+    for key in ("start", "goal"):
+        if meta.get(key) is not None and not (0 <= meta[key][0] < w and 0 <= meta[key][1] < h):
+            raise MapFormatError(f"{path}: meta {key} {meta[key]} lies outside the {w} x {h} map")
+    meta["format"] = "native"
+    meta["source"] = str(path)
+    return GridMap(occ, resolution=float(res), origin=(float(origin[0]), float(origin[1])), name=name, meta=meta)

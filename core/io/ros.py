@@ -1,0 +1,258 @@
+"""ROS map_server maps: a YAML file of metadata beside an image (PGM, PNG), read and write.
+
+Semantics follow Nav2's ``nav2_map_server/src/map_io.cpp`` (``loadMapYaml``, ``loadMapFromFile``):
+
+* ``image``: the image file, absolute or relative to the YAML's folder.
+* ``resolution`` [m/pixel]; ``origin`` ``[x, y, yaw]``: pose of the image's lower-left pixel's outer
+  corner. A :class:`GridMap` is never rotated, so yaw is kept in ``meta["origin_yaw_rad"]``.
+* Per pixel, ``shade`` in [0, 1] is the mean of its R, G, B channels (for trinary mode with an
+  alpha channel the alpha is averaged in as a fourth channel, as map_server does); the occupancy
+  probability is ``p = 1 - shade`` (``p = shade`` if ``negate``), i.e. ``p = (255 - v) / 255`` for an
+  8-bit grey value ``v``.
+* ``mode: trinary`` (default): occupied if ``p > occupied_thresh``, free if ``p < free_thresh``,
+  else unknown. ``mode: scale``: the same, except any pixel that is not fully opaque is unknown
+  (map_server would give the in-between pixels a cost 1-99; a boolean grid calls them unknown).
+  ``mode: raw``: the grey value ``v = round(255 * shade)`` *is* the occupancy in percent (``negate``
+  ignored, as in map_server); ``v`` in 0..100 is thresholded as ``p = v / 100``, ``v > 100`` is
+  unknown.
+* Unknown cells are obstacles unless ``unknown_is_obstacle=False`` (then free).
+* Image rows run top-down; ``y = 0`` is the image's *bottom* row, so the centre of cell ``(x, y)``
+  is ``origin + (x + 0.5, y + 0.5) * resolution``.
+
+``image``, ``resolution`` and ``origin`` are required; ``negate`` (0), ``occupied_thresh`` (0.65),
+``free_thresh`` (0.25) and ``mode`` (trinary) default to map_server's saver values when absent.
+Extra keys ``spraypath_start``/``spraypath_goal`` (cells ``[x, y]``), ``spraypath_name`` and
+``spraypath_meta`` carry spraypath's metadata; map_server ignores keys it does not know.
+
+The writer saves a trinary PGM (0 occupied, 254 free) and the YAML beside it, so that save then
+load gives the same grid, resolution, origin, yaw, start/goal and metadata.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..grid import GridMap
+from .errors import MapFormatError
+from .image import _stored_json, read_image_channels, write_pgm
+from .meta import meta_cell, meta_from_json, meta_to_json
+
+__all__ = ["load_ros_map", "save_ros_map", "ROS_SUFFIXES", "MODES"]
+
+ROS_SUFFIXES = (".yaml", ".yml")
+"""File name endings read and written as ROS map_server YAML."""
+
+MODES = ("trinary", "scale", "raw")
+"""map_server's map modes."""
+
+_DEFAULTS = {"negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.25, "mode": "trinary"}
+_OCCUPIED_PIXEL = 0
+_FREE_PIXEL = 254
+
+
+def _number(doc: dict, key: str, path: Path) -> float:
+    value = doc[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise MapFormatError(f"{path}: '{key}' must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise MapFormatError(f"{path}: '{key}' must be finite, got {value!r}")
+    return value
+
+
+def _read_yaml(path: Path) -> dict:
+    import yaml
+
+    if not path.is_file():
+        raise MapFormatError(f"{path}: map YAML file not found")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise MapFormatError(f"{path}: not a text YAML file (byte {exc.start} is not UTF-8)") from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        where = ""
+        mark = getattr(exc, "problem_mark", None)
+        if mark is not None:
+            where = f" at line {mark.line + 1}, column {mark.column + 1}"
+        problem = getattr(exc, "problem", None) or exc.__class__.__name__
+        raise MapFormatError(f"{path}: not valid YAML{where}: {problem}") from None
+    if not isinstance(doc, dict):
+        raise MapFormatError(
+            f"{path}: expected a mapping of map_server keys (image, resolution, origin, ...), "
+            f"got {'an empty file' if doc is None else type(doc).__name__}"
+        )
+    return doc
+
+
+def _parse(doc: dict, path: Path) -> dict[str, Any]:
+    missing = [k for k in ("image", "resolution", "origin") if k not in doc]
+    if missing:
+        raise MapFormatError(f"{path}: missing required key(s) {', '.join(missing)} (map_server needs image, resolution, origin)")
+    out: dict[str, Any] = {}
+    image = doc["image"]
+    if not isinstance(image, str) or not image.strip():
+        raise MapFormatError(f"{path}: 'image' must be a non-empty file name, got {image!r}")
+    out["image"] = image
+    res = _number(doc, "resolution", path)
+    if res <= 0:
+        raise MapFormatError(f"{path}: 'resolution' must be > 0 [m/pixel], got {doc['resolution']!r}")
+    out["resolution"] = res
+    origin = doc["origin"]
+    if not isinstance(origin, list) or len(origin) != 3:
+        raise MapFormatError(f"{path}: 'origin' must be a list [x, y, yaw] of 3 numbers, got {origin!r}")
+    vals = []
+    for i, v in enumerate(origin):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+            raise MapFormatError(f"{path}: 'origin' element {i} must be a finite number, got {v!r}")
+        vals.append(float(v))
+    out["origin"] = vals
+    for key in ("occupied_thresh", "free_thresh"):
+        t = _number(doc, key, path) if key in doc else _DEFAULTS[key]
+        if not (0.0 <= t <= 1.0):
+            raise MapFormatError(f"{path}: '{key}' must be in [0, 1], got {doc[key]!r}")
+        out[key] = float(t)
+    if not out["free_thresh"] < out["occupied_thresh"]:
+        raise MapFormatError(
+            f"{path}: 'free_thresh' ({out['free_thresh']}) must be smaller than "
+            f"'occupied_thresh' ({out['occupied_thresh']})"
+        )
+    negate = doc.get("negate", _DEFAULTS["negate"])
+    if negate not in (0, 1) or isinstance(negate, float):  # True/False compare equal to 1/0
+        raise MapFormatError(f"{path}: 'negate' must be 0 or 1 (or true/false), got {negate!r}")
+    out["negate"] = int(negate)
+    mode = doc.get("mode", _DEFAULTS["mode"])
+    if not isinstance(mode, str) or mode.lower() not in MODES:
+        raise MapFormatError(f"{path}: 'mode' must be one of {', '.join(MODES)}, got {mode!r}")
+    out["mode"] = mode.lower()
+    return out
+
+
+def classify_pixels(
+    colour: np.ndarray, alpha: np.ndarray | None, *, mode: str, negate: bool, occupied_thresh: float, free_thresh: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """map_server's pixel rule: ``(occupied, unknown)`` bool masks, top row first (see module doc)."""
+    rgb_sum = colour.sum(axis=2) * (3.0 / colour.shape[2])  # grey counts as R = G = B
+    if mode == "raw":
+        v = np.rint(rgb_sum / 3.0 * 255.0)
+        unknown = v > 100
+        p = v / 100.0
+    else:
+        if mode == "trinary" and alpha is not None:
+            shade = (rgb_sum + alpha) / 4.0
+        else:
+            shade = rgb_sum / 3.0
+        p = shade if negate else 1.0 - shade
+        unknown = np.zeros(p.shape, dtype=bool)
+        if mode == "scale" and alpha is not None:
+            unknown |= alpha < 1.0
+    occupied = (p > occupied_thresh) & ~unknown
+    free = (p < free_thresh) & ~unknown
+    unknown = ~(occupied | free)
+    return occupied, unknown
+
+
+def load_ros_map(path: str | Path, *, unknown_is_obstacle: bool = True) -> GridMap:
+    """Read a ROS map_server YAML and its image into a :class:`GridMap` (see the module docstring).
+
+    Every problem raises :class:`MapFormatError` naming the file: a missing or non-YAML file, a
+    document that is not a mapping, missing keys, wrong types, a resolution that is not > 0,
+    thresholds outside [0, 1] or ``free_thresh >= occupied_thresh``, an unknown mode, an image that
+    does not exist or cannot be decoded.
+    """
+    path = Path(path)
+    doc = _read_yaml(path)
+    p = _parse(doc, path)
+    image_path = Path(p["image"])
+    if not image_path.is_absolute():
+        image_path = path.parent / image_path
+    if not image_path.is_file():
+        raise MapFormatError(f"{path}: image {p['image']!r} not found (looked for {image_path})")
+    try:
+        colour, alpha = read_image_channels(image_path)
+    except MapFormatError as exc:
+        raise MapFormatError(f"{path}: cannot load its image: {exc}") from None
+    occupied, unknown = classify_pixels(
+        colour, alpha, mode=p["mode"], negate=bool(p["negate"]),
+        occupied_thresh=p["occupied_thresh"], free_thresh=p["free_thresh"],
+    )
+    occ = occupied | unknown if unknown_is_obstacle else occupied
+    occ = occ[::-1]  # image row 0 is the top; map row y = 0 is the bottom
+
+    meta = meta_from_json(doc.get("spraypath_meta"), source=f"{path}: spraypath_meta")
+    h, w = occ.shape
+    for key in ("start", "goal"):
+        yaml_key = f"spraypath_{key}"
+        if doc.get(yaml_key) is not None:
+            cell = meta_cell(doc[yaml_key], key=yaml_key, source=path)
+            if not (0 <= cell[0] < w and 0 <= cell[1] < h):
+                raise MapFormatError(f"{path}: {yaml_key} {list(cell)} lies outside the {w} x {h} map")
+            meta[key] = cell
+    meta["origin_yaw_rad"] = p["origin"][2]
+    meta["format"] = "ros"
+    meta["source"] = str(path)
+    meta["ros"] = {
+        "image": str(image_path),
+        "mode": p["mode"],
+        "negate": p["negate"],
+        "occupied_thresh": p["occupied_thresh"],
+        "free_thresh": p["free_thresh"],
+        "unknown_cells": int(unknown.sum()),
+        "unknown_is_obstacle": bool(unknown_is_obstacle),
+    }
+    name = doc.get("spraypath_name")
+    name = name if isinstance(name, str) and name else path.name
+    return GridMap(occ, resolution=p["resolution"], origin=(p["origin"][0], p["origin"][1]), name=name, meta=meta)
+
+
+def save_ros_map(grid: GridMap, path: str | Path) -> tuple[Path, Path]:
+    """Write ``grid`` as ``path`` (YAML) plus a trinary PGM beside it; returns ``(yaml, pgm)``.
+
+    The PGM has the YAML's name with ``.pgm``: 0 for obstacles, 254 for free cells, top row first.
+    ``meta["start"]``/``["goal"]`` become ``spraypath_start``/``spraypath_goal``, the yaw comes from
+    ``meta["origin_yaw_rad"]`` (default 0) and the rest of the metadata goes to ``spraypath_meta``.
+    """
+    import yaml
+
+    path = Path(path)
+    if path.suffix.lower() not in ROS_SUFFIXES:
+        raise MapFormatError(f"{path}: a ROS map is written to a .yaml file")
+    pgm = path.with_suffix(".pgm")
+    pixels = np.where(grid.occupancy[::-1], _OCCUPIED_PIXEL, _FREE_PIXEL).astype(np.uint8)
+    write_pgm(pgm, pixels, comment=_stored_json(grid))
+
+    meta = meta_to_json(grid.meta)
+    yaw = float(meta.pop("origin_yaw_rad", 0.0) or 0.0)
+    start, goal = meta.pop("start", None), meta.pop("goal", None)
+    doc: dict[str, Any] = {
+        "image": pgm.name,
+        "mode": "trinary",
+        "resolution": grid.resolution,
+        "origin": [grid.origin[0], grid.origin[1], yaw],
+        "negate": 0,
+        "occupied_thresh": _DEFAULTS["occupied_thresh"],
+        "free_thresh": _DEFAULTS["free_thresh"],
+    }
+    extra: dict[str, Any] = {}
+    if grid.name:
+        extra["spraypath_name"] = grid.name
+    if start is not None:
+        extra["spraypath_start"] = [int(v) for v in start]
+    if goal is not None:
+        extra["spraypath_goal"] = [int(v) for v in goal]
+    if meta:
+        extra["spraypath_meta"] = meta
+    text = (
+        "# ROS map_server map written by spraypath. Pixels: 0 occupied, 254 free; y = 0 is the\n"
+        "# image's bottom row. map_server ignores the spraypath_* keys (start/goal are cells [x, y]).\n"
+    )
+    text += yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
+    if extra:
+        text += yaml.safe_dump(extra, sort_keys=False, default_flow_style=None)
+    path.write_text(text, encoding="utf-8")
+    return path, pgm
