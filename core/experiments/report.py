@@ -1,0 +1,605 @@
+"""Write an experiment's output folder: report.md, records.csv, summary.csv, ratios.csv, PNG plots.
+
+The report puts our table beside the paper's (Tables 4-5), the adaptive/traditional ratios of
+both, the verdict on each of the paper's claims (computed by :mod:`core.experiments.analysis`, not
+written by hand), the paper's own inconsistencies (:func:`paper_tables.paper_consistency`) and the
+definitions behind our numbers. Plots need matplotlib (the optional extra ``plots``); without it
+the report says so and the rest is written.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import platform
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from . import analysis as an
+from . import paper_tables as pt
+from .sweep import Record
+
+__all__ = ["RunInfo", "write_report", "write_csv", "read_csv", "markdown_table", "PIPELINE_METRICS"]
+
+PLANNER_LABEL = {"traditional": "Traditional A*", "adaptive": "Adaptive A*"}
+
+
+@dataclass
+class RunInfo:
+    """How the sweep was run, for the report header."""
+
+    experiment: str
+    command: str = ""
+    wall_s: float = 0.0
+    executor: str = "serial"
+    n_tasks: int = 0
+    seeds: tuple[int, ...] = ()
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+# ----------------------------------------------------------------------------------------- CSV
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ""
+    return str(v)
+
+
+def write_csv(path: Path, rows: Sequence[Record]) -> list[str]:
+    """Write ``rows`` (union of keys, first-seen order) to ``path``; return the column names."""
+    cols: list[str] = []
+    for r in rows:
+        for k in r:
+            if k not in cols:
+                cols.append(k)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for r in rows:
+            w.writerow([_cell(r.get(c)) for c in cols])
+    return cols
+
+
+def _parse(v: str) -> Any:
+    if v == "":
+        return None
+    if v in ("True", "False"):
+        return v == "True"
+    try:
+        return int(v)
+    except ValueError:
+        pass
+    try:
+        return float(v)
+    except ValueError:
+        return v
+
+
+def read_csv(path: Path) -> list[Record]:
+    """Read a CSV written by :func:`write_csv` back into typed records (ints, floats, bools, None)."""
+    with open(path, newline="") as f:
+        return [{k: _parse(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+# ------------------------------------------------------------------------------------ markdown
+def markdown_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    """A GitHub-flavoured Markdown table."""
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    for r in rows:
+        out.append("| " + " | ".join(str(c) for c in r) + " |")
+    return "\n".join(out)
+
+
+def _ms(mean: Any, std: Any, scale: float = 1.0, digits: int = 3) -> str:
+    if mean is None:
+        return "n/a"
+    m, s = mean * scale, (std or 0.0) * scale
+    return f"{m:.{digits}g} ± {s:.2g}"
+
+
+def _num(mean: Any, std: Any, digits: int = 1) -> str:
+    if mean is None:
+        return "n/a"
+    return f"{mean:.{digits}f} ± {(std or 0.0):.{digits}f}"
+
+
+def _ratio(v: Any) -> str:
+    return "n/a" if v is None else f"{v:.3f}"
+
+
+def _stat(s: pt.Stat | None) -> str:
+    return "n/a" if s is None else str(s)
+
+
+def _find(summary: Sequence[Record], size: int, density: float, variant: str) -> Record:
+    for r in summary:
+        if r["size"] == size and abs(float(r["density"]) - density) < 1e-9 and r["variant"] == variant:
+            return r
+    return {}
+
+
+def _configs(summary: Sequence[Record]) -> list[tuple[int, float]]:
+    return sorted({(r["size"], float(r["density"])) for r in summary})
+
+
+def _fail_note(row: Record) -> str:
+    n = row.get("n_failed") or 0
+    return f" ({n} failed)" if n else ""
+
+
+def _table4_md(summary: Sequence[Record], ratio_rows: Sequence[Record]) -> list[str]:
+    lines = []
+    head = [
+        "Map", "Algorithm", "Search time, ours [ms]", "paper [s]", "Path length, ours", "paper",
+        "Path nodes, ours", "paper", "Unsafe nodes, ours", "paper", "Expanded, ours",
+    ]
+    rows = []
+    for size, d in _configs(summary):
+        for v in ("traditional", "adaptive"):
+            r = _find(summary, size, d, v)
+            if not r:
+                continue
+            p = pt.table4_row(size, v) if abs(d - 0.1) < 1e-9 else None
+            rows.append([
+                f"{size}x{size}" + ("" if abs(d - 0.1) < 1e-9 else f" at {d:.0%}"),
+                PLANNER_LABEL.get(v, v) + _fail_note(r),
+                _ms(r.get("time_s_mean"), r.get("time_s_std"), 1000.0),
+                _stat(p.time_s if p else None),
+                _num(r.get("length_cells_mean"), r.get("length_cells_std"), 2),
+                _stat(p.length_cells if p else None),
+                _num(r.get("path_nodes_mean"), r.get("path_nodes_std")),
+                _stat(p.path_nodes if p else None),
+                _num(r.get("unsafe_nodes_mean"), r.get("unsafe_nodes_std")),
+                _stat(p.unsafe_nodes if p else None),
+                _num(r.get("expanded_mean"), r.get("expanded_std"), 0),
+            ])
+    lines += ["## Table 4: ours beside the paper's", "", markdown_table(head, rows), ""]
+    head = ["Map", "time, ours", "paper", "length, ours", "paper", "path nodes, ours", "paper",
+            "unsafe nodes, ours", "paper", "expanded, ours"]
+    rows = [
+        [f"{r['size']}x{r['size']}", _ratio(r["time_s"]), _ratio(r.get("paper_time_s")),
+         _ratio(r["length_cells"]), _ratio(r.get("paper_length_cells")),
+         _ratio(r["path_nodes"]), _ratio(r.get("paper_path_nodes")),
+         _ratio(r["unsafe_nodes"]), _ratio(r.get("paper_unsafe_nodes")), _ratio(r["expanded"])]
+        for r in ratio_rows
+    ]
+    lines += ["### Adaptive / traditional ratios of the means", "", markdown_table(head, rows), ""]
+    return lines
+
+
+def _table5_md(summary: Sequence[Record], ratio_rows: Sequence[Record]) -> list[str]:
+    head = ["Obstacle rate", "Algorithm", "Path length, ours", "paper", "Path nodes, ours", "paper",
+            "Unsafe nodes, ours", "paper", "Search time, ours [ms]", "Expanded, ours"]
+    rows = []
+    for size, d in _configs(summary):
+        for v in ("traditional", "adaptive"):
+            r = _find(summary, size, d, v)
+            if not r:
+                continue
+            p = pt.table5_row(d, v) if size == 50 else None
+            rows.append([
+                f"{d:.0%}" + ("" if size == 50 else f" ({size}x{size})"),
+                PLANNER_LABEL.get(v, v) + _fail_note(r),
+                _num(r.get("length_cells_mean"), r.get("length_cells_std"), 2),
+                _stat(p.length_cells if p else None),
+                _num(r.get("path_nodes_mean"), r.get("path_nodes_std")),
+                _stat(p.path_nodes if p else None),
+                _num(r.get("unsafe_nodes_mean"), r.get("unsafe_nodes_std")),
+                _stat(p.unsafe_nodes if p else None),
+                _ms(r.get("time_s_mean"), r.get("time_s_std"), 1000.0),
+                _num(r.get("expanded_mean"), r.get("expanded_std"), 0),
+            ])
+    lines = ["## Table 5: ours beside the paper's", "", markdown_table(head, rows), ""]
+    head = ["Obstacle rate", "length adaptive/trad., ours", "paper (means)", "length trad./adaptive, ours",
+            "paper (printed 'Length Ratio')", "nodes adaptive/trad., ours", "paper (means)",
+            "nodes trad./adaptive, ours", "paper (printed 'Node Ratio')", "unsafe adaptive/trad., ours", "paper"]
+    rows = []
+    for r in ratio_rows:
+        p = pt.table5_row(float(r["density"]), "traditional") if r["size"] == 50 else None
+        inv = lambda x: None if not x else 1.0 / x  # noqa: E731
+        rows.append([
+            f"{float(r['density']):.0%}",
+            _ratio(r["length_cells"]), _ratio(r.get("paper_length_cells")),
+            _ratio(inv(r["length_cells"])), _stat(p.length_ratio if p else None),
+            _ratio(r["path_nodes"]), _ratio(r.get("paper_path_nodes")),
+            _ratio(inv(r["path_nodes"])), _stat(p.node_ratio if p else None),
+            _ratio(r["unsafe_nodes"]), _ratio(r.get("paper_unsafe_nodes")),
+        ])
+    lines += [
+        "### Ratios",
+        "",
+        "The paper's printed *Length Ratio* and *Node Ratio* are traditional/adaptive, although "
+        "Sec 3.1 calls them 'improved vs. traditional' (see *The paper's own consistency* below); "
+        "both directions are shown.",
+        "",
+        markdown_table(head, rows),
+        "",
+    ]
+    return lines
+
+
+# ------------------------------------------------------------------------------ claims and why
+def _mean_of(summary: Sequence[Record], variant: str, metric: str) -> float | None:
+    vals = [r.get(f"{metric}_mean") for r in summary if r["variant"] == variant]
+    vals = [v for v in vals if v is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+def _why(res: an.ClaimResult, summary: Sequence[Record], ratio_rows: Sequence[Record], corner_cutting: bool) -> str:
+    """One data-driven explanation per claim, built from the measured numbers."""
+    m = res.claim.metric
+    ours = [v for v in res.ours_pct if v is not None]
+    mean_ours = float(np.mean(ours)) if ours else 0.0
+    if m == "time_s":
+        t_ms = _mean_of(summary, "traditional", "time_s")
+        exp = [r.get("expanded") for r in ratio_rows if r.get("expanded")]
+        exp_r = float(np.mean(exp)) if exp else None
+        s = (
+            f"Our searches are compiled (numba) and take {t_ms * 1e3:.2g} ms on average, the paper's are "
+            f"MATLAB 2024b timings of 0.4-15 s that include interpreter (and likely plotting) overhead, so "
+            f"only the ratio can be compared. "
+        ) if t_ms else ""
+        if exp_r is not None:
+            s += (
+                f"Adaptive A* expands {exp_r:.2f}x as many nodes as traditional A*, but each of its "
+                f"expansions evaluates up to 16 moves with Eq 7's segment-distance test and the Eq 6 heading "
+                f"term, against 8 plain moves; "
+                + ("the extra work per node outweighs the fewer expansions here." if mean_ours > 0
+                   else "the fewer expansions outweigh the extra work per node.")
+            )
+        return s
+    if m == "path_nodes":
+        steps = []
+        for v in ("traditional", "adaptive"):
+            ln, nn = _mean_of(summary, v, "length_cells"), _mean_of(summary, v, "path_nodes")
+            steps.append(None if not ln or not nn or nn <= 1 else ln / (nn - 1))
+        s = "Path nodes are the waypoints of the returned path, start and goal included (docs/paper-notes.md). "
+        if steps[0] and steps[1]:
+            s += (
+                f"A waypoint reduction needs longer steps: our mean step is {steps[1]:.2f} cells for adaptive "
+                f"A* and {steps[0]:.2f} for traditional A* (knight moves are 2.24 cells, diagonal 1.41); "
+            )
+            s += (
+                "adaptive A* rarely takes knight moves here, so the counts stay close."
+                if steps[1] < steps[0] * 1.15
+                else "its knight moves cover more ground per node."
+            )
+        return s
+    if m == "length_cells":
+        cut = "allowed to cut corners (as in the paper's Fig 7a)" if corner_cutting else "run without corner cutting"
+        return (
+            f"Adaptive A* is {mean_ours:+.1f}% longer on average: Eq 7 discards moves that pass within the "
+            f"safety threshold of an obstacle and C(n) penalises turns, so it detours; traditional A* is "
+            f"{cut} "
+            f"and finds the 8-connected optimum."
+        )
+    if m == "unsafe_nodes":
+        fr = []
+        for v in ("traditional", "adaptive"):
+            u, n = _mean_of(summary, v, "unsafe_nodes"), _mean_of(summary, v, "path_nodes")
+            fr.append(None if u is None or not n else u / n)
+        s = "Unsafe node = obstacle in the node's 8-neighbourhood (clearance <= sqrt(2) cells, docs/paper-notes.md). "
+        if fr[0] is not None and fr[1] is not None:
+            s += (
+                f"{fr[0]:.0%} of traditional and {fr[1]:.0%} of adaptive path nodes are unsafe. "
+                f"Eq 7 keeps each *segment* at least the safety threshold from obstacle centres, which "
+                f"stops vertex-grazing moves but does not keep the *nodes* out of obstacles' 8-neighbourhoods; "
+                f"at 10% random obstacles about 57% of free cells have one (1 - 0.9^8)."
+            )
+        return s
+    return ""
+
+
+def _claims_md(results: Sequence[an.ClaimResult], summary, ratio_rows, corner_cutting: bool) -> list[str]:
+    head = ["Claim", "Source", "Band tested", "Ours", "Verdict", "Paper's own table", "Why"]
+    rows = []
+    for r in results:
+        cfg = lambda c: f"{c[0]}" if r.claim.experiment == "table4" else f"{c[1]:.0%}"  # noqa: E731
+        ours = ", ".join(f"{cfg(c)}: {an.fmt_pct(v)}" for c, v in zip(r.configs, r.ours_pct)) or "n/a"
+        paper = ", ".join(f"{cfg(c)}: {an.fmt_pct(v)}" for c, v in zip(r.configs, r.paper_pct)) or "n/a"
+        verdict = f"**{r.verdict}**" + ("" if r.same_direction else " (opposite direction)")
+        rows.append([
+            r.claim.text, r.claim.source, r.claim.band, ours, verdict,
+            f"{paper} ({r.paper_verdict})", _why(r, summary, ratio_rows, corner_cutting),
+        ])
+    n_agree = sum(r.verdict == "agrees" for r in results)
+    n_part = sum(r.verdict == "partly" for r in results)
+    n_dis = sum(r.verdict == "disagrees" for r in results)
+    lines = [
+        "## Verdicts on the paper's claims",
+        "",
+        f"Each claim is a band on the adaptive/traditional change `100 * (ratio - 1)` of the means, "
+        f"tested on every configuration it covers: **agrees** = all inside the band, **partly** = some, "
+        f"**disagrees** = none. The same test is applied to the paper's own table. "
+        f"Summary: {n_agree} agree, {n_part} partly, {n_dis} disagree.",
+        "",
+        markdown_table(head, rows),
+        "",
+    ]
+    return lines
+
+
+def _consistency_md() -> list[str]:
+    checks = pt.paper_consistency()
+    bad = [c for c in checks if not c.consistent]
+    lines = [
+        "## The paper's own consistency",
+        "",
+        f"{len(bad)} of {len(checks)} checks: statements that do not follow from the paper's own tables (recomputed by "
+        "`core.experiments.paper_tables.paper_consistency`). These are the paper's inconsistencies, not "
+        "disagreements with our runs:",
+        "",
+    ]
+    lines.append(markdown_table(
+        ["Check", "Where", "Printed / claimed", "Recomputed from its table"],
+        [[c.name, c.source, c.printed, c.recomputed] for c in bad],
+    ))
+    lines.append("")
+    return lines
+
+
+def _decisions_md(info: RunInfo, records: Sequence[Record]) -> list[str]:
+    cc = info.options.get("corner_cutting", True)
+    redrawn = sorted({(r["size"], r["density"], r["seed"], r["map_seed"]) for r in records if (r.get("redraws") or 0) > 0})
+    failed = sorted({(r["size"], r["density"], r["seed"], r["variant"], r.get("reason", "")) for r in records if not r.get("success")})
+    lines = [
+        "## Definitions and decisions behind these numbers",
+        "",
+        "- **Maps**: `core.generators.random_map(size, density, seed=s)`: exactly round(density * N^2) obstacle "
+        "cells drawn uniformly without replacement (numpy `default_rng(s)`, not MATLAB's `rng(s)`, so the maps "
+        "are not the paper's maps), start and goal kept free. Start/goal: the paper's pairs as 0-based cells.",
+        f"- **Disconnected maps** are redrawn, not counted: if start and goal are not 4-connected (= connected "
+        f"for 8-connected moves without corner cutting), seed s is replaced by s + {1000} k, k = 1, 2, ...; "
+        f"{len(redrawn)} map(s) redrawn in this run"
+        + (": " + ", ".join(f"{s}x{s} {d:.0%} seed {sd} -> {ms}" for s, d, sd, ms in redrawn) if redrawn else "")
+        + ".",
+        f"- **Failures**: a planner that finds no path on an accepted map is counted (column n_failed) and left "
+        f"out of the means; means are over the maps where both planners succeeded. {len(failed)} failure(s)"
+        + (": " + "; ".join(f"{s}x{s} {d:.0%} seed {sd} {v}: {why}" for s, d, sd, v, why in failed[:10]) if failed else "")
+        + ".",
+        f"- **Traditional A*** uses corner cutting = **{cc}** (option `--no-corner-cutting`): the paper's Fig 7a "
+        "shows its baseline grazing obstacle vertices, and its 200x200 lengths fit corner-cutting optima.",
+        "- **Path nodes** = waypoints of the returned path incl. start and goal; **unsafe nodes** = path nodes with "
+        "an obstacle in their 8-neighbourhood; **expanded** = nodes popped from the open list "
+        "(docs/paper-notes.md, 'Definitions shared by all stages').",
+        "- **Search time**: wall time of the compiled search (numba), JIT compilation excluded by a warm-up run "
+        "per process; it is the only field that varies from run to run. The paper's times are MATLAB 2024b on an "
+        "i5-8300H and include MATLAB overhead; compare ratios only.",
+        "- **Statistics**: mean and sample standard deviation (ddof = 1, as MATLAB's `std`) over the seeds.",
+        "",
+    ]
+    return lines
+
+
+def _header_md(info: RunInfo, title: str, source: str) -> list[str]:
+    import numpy
+
+    try:
+        import numba
+
+        nb = numba.__version__
+    except ImportError:  # pragma: no cover
+        nb = "n/a"
+    return [
+        f"# spraypath experiment {info.experiment}: {title}",
+        "",
+        f"Paper: {source}. Command: `{info.command or 'spraypath experiment ' + info.experiment}`.",
+        "",
+        f"{info.n_tasks} maps, seeds {_seed_text(info.seeds)}, run {info.executor} in {info.wall_s:.2f} s wall "
+        f"(Python {platform.python_version()}, numpy {numpy.__version__}, numba {nb}, {os.cpu_count()} CPUs).",
+        "",
+    ]
+
+
+def _seed_text(seeds: Sequence[int]) -> str:
+    s = sorted(set(seeds))
+    if s and s == list(range(s[0], s[-1] + 1)) and len(s) > 2:
+        return f"{s[0]}..{s[-1]}"
+    return ", ".join(map(str, s)) or "n/a"
+
+
+# ------------------------------------------------------------------------------------ pipeline
+PIPELINE_METRICS = (
+    "time_s",
+    "length_cells",
+    "path_nodes",
+    "unsafe_before",
+    "unsafe_after",
+    "min_clearance_before_cells",
+    "min_clearance_after_cells",
+    "mean_turn_deg",
+    "max_turn_deg",
+    "segments_replanned",
+    "track_success",
+    "track_min_clearance_m",
+    "track_duration_s",
+    "track_collisions",
+)
+"""Metrics summarised for the pipeline ablations (those a runner does not produce are skipped)."""
+
+
+def _pipeline_md(summary: Sequence[Record]) -> list[str]:
+    present = [m for m in PIPELINE_METRICS if any(r.get(f"{m}_mean") is not None for r in summary)]
+    head = ["Map", "Variant", "success"] + [m.replace("_", " ") for m in present]
+    rows = []
+    for size, d in _configs(summary):
+        for r in [x for x in summary if x["size"] == size and abs(float(x["density"]) - d) < 1e-9]:
+            ok = r["n_maps"] - r["n_failed"]
+            cells = []
+            for m in present:
+                mean, std = r.get(f"{m}_mean"), r.get(f"{m}_std")
+                if mean is None:
+                    cells.append("n/a")
+                elif m == "time_s":
+                    cells.append(_ms(mean, std, 1000.0) + " ms")
+                elif m == "track_success":
+                    cells.append(f"{mean:.0%}")
+                else:
+                    cells.append(_num(mean, std, 2))
+            rows.append([f"{size}x{size} at {d:.0%}", r["variant"], f"{ok}/{r['n_maps']}"] + cells)
+    return ["## Pipeline ablations", "", markdown_table(head, rows), ""]
+
+
+# ---------------------------------------------------------------------------------------- plots
+def _plots(out: Path, experiment: str, summary: Sequence[Record], ratio_rows: Sequence[Record]) -> tuple[list[str], str]:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return [], "Plots skipped: matplotlib is not installed (pip install 'spraypath[plots]')."
+    files = []
+    if experiment in ("table4", "table5") and ratio_rows:
+        xs = [f"{r['size']}" if experiment == "table4" else f"{float(r['density']):.0%}" for r in ratio_rows]
+        metrics = [("path_nodes", "path nodes"), ("length_cells", "length"), ("unsafe_nodes", "unsafe nodes")]
+        if experiment == "table4":
+            metrics.append(("time_s", "search time"))
+        fig, axes = plt.subplots(1, len(metrics), figsize=(3.4 * len(metrics), 3.2), constrained_layout=True)
+        for ax, (m, label) in zip(np.atleast_1d(axes), metrics):
+            x = np.arange(len(xs))
+            ours = [np.nan if r[m] is None else r[m] for r in ratio_rows]
+            paper = [np.nan if r.get(f"paper_{m}") is None else r[f"paper_{m}"] for r in ratio_rows]
+            ax.bar(x - 0.2, ours, 0.4, label="ours")
+            ax.bar(x + 0.2, paper, 0.4, label="paper")
+            ax.axhline(1.0, color="k", lw=0.8)
+            ax.set_xticks(x, xs)
+            ax.set_title(f"{label}: adaptive / traditional")
+            ax.set_xlabel("map size" if experiment == "table4" else "obstacle rate")
+        np.atleast_1d(axes)[0].legend(loc="lower left", fontsize=8, framealpha=0.9)
+        fig.savefig(out / "ratios.png", dpi=110)
+        plt.close(fig)
+        files.append("ratios.png")
+
+        fig, axes = plt.subplots(1, 3, figsize=(11, 3.3), constrained_layout=True)
+        for ax, (m, label) in zip(axes, metrics[:3]):
+            for v, c in (("traditional", "C0"), ("adaptive", "C1")):
+                ys, es, ps, pe = [], [], [], []
+                for r in ratio_rows:
+                    s = _find(summary, r["size"], float(r["density"]), v)
+                    ys.append(s.get(f"{m}_mean") or np.nan)
+                    es.append(s.get(f"{m}_std") or 0.0)
+                    prow = (pt.table4_row(r["size"], v) if experiment == "table4" else pt.table5_row(float(r["density"]), v))
+                    st = getattr(prow, m, None) if prow else None
+                    ps.append(st.mean if st else np.nan)
+                    pe.append(st.std if st else 0.0)
+                x = np.arange(len(xs))
+                ax.errorbar(x - 0.05, ys, es, fmt="o-", color=c, label=f"{v} (ours)", capsize=3)
+                ax.errorbar(x + 0.05, ps, pe, fmt="s--", color=c, alpha=0.6, label=f"{v} (paper)", capsize=3)
+            ax.set_xticks(np.arange(len(xs)), xs)
+            ax.set_title(label)
+        axes[0].legend(fontsize=7)
+        fig.savefig(out / "metrics.png", dpi=110)
+        plt.close(fig)
+        files.append("metrics.png")
+    elif experiment == "pipeline" and summary:
+        present = [m for m in ("unsafe_before", "unsafe_after", "min_clearance_after_cells", "length_cells")
+                   if any(r.get(f"{m}_mean") is not None for r in summary)]
+        if present:
+            variants = list(dict.fromkeys(r["variant"] for r in summary))
+            cfgs = _configs(summary)
+            fig, axes = plt.subplots(1, len(present), figsize=(3.6 * len(present), 3.4), constrained_layout=True)
+            for ax, m in zip(np.atleast_1d(axes), present):
+                x = np.arange(len(cfgs))
+                w = 0.8 / max(1, len(variants))
+                for i, v in enumerate(variants):
+                    ys = [(_find(summary, s, d, v).get(f"{m}_mean") or np.nan) for s, d in cfgs]
+                    ax.bar(x + (i - (len(variants) - 1) / 2) * w, ys, w, label=v)
+                ax.set_xticks(x, [f"{s}" for s, _ in cfgs])
+                ax.set_title(m.replace("_", " "))
+            np.atleast_1d(axes)[0].legend(fontsize=7)
+            fig.savefig(out / "pipeline.png", dpi=110)
+            plt.close(fig)
+            files.append("pipeline.png")
+    return files, ""
+
+
+# ---------------------------------------------------------------------------------------- main
+def _verdict_lines(results: Sequence[an.ClaimResult]) -> list[str]:
+    out = []
+    for r in results:
+        cfg = (lambda c: f"{c[0]}") if r.claim.experiment == "table4" else (lambda c: f"{c[1]:.0%}")
+        ours = ", ".join(f"{cfg(c)}: {an.fmt_pct(v)}" for c, v in zip(r.configs, r.ours_pct))
+        out.append(f"  {r.verdict:<9} {r.claim.text} [{r.claim.band}] -- ours {ours} (paper's own table: {r.paper_verdict})")
+    return out
+
+
+def write_report(
+    out_dir: str | os.PathLike,
+    records: Sequence[Record],
+    info: RunInfo,
+    *,
+    title: str = "",
+    source: str = "",
+    plots: bool = True,
+) -> tuple[dict[str, Path], str]:
+    """Write the output folder for one experiment.
+
+    Returns ``({"report": path, "records": ..., "summary": ..., ...}, console_text)``; the console
+    text is the tables and one verdict line per claim, for the CLI to print.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    exp = info.experiment
+    paths: dict[str, Path] = {}
+    write_csv(out / "records.csv", records)
+    paths["records"] = out / "records.csv"
+    metrics = an.ASTAR_METRICS if exp in ("table4", "table5") else PIPELINE_METRICS
+    summary = an.summarise(records, metrics=metrics)
+    write_csv(out / "summary.csv", summary)
+    paths["summary"] = out / "summary.csv"
+    all_ratios: list[Record] = an.ratios(summary) if exp in ("table4", "table5") else []
+    if all_ratios:
+        write_csv(out / "ratios.csv", all_ratios)
+        paths["ratios"] = out / "ratios.csv"
+    lines = _header_md(info, title, source)
+    console: list[str] = []
+    labels = list(dict.fromkeys((r.get("params") or "") for r in summary))
+    files: list[str] = []
+    note = "" if plots else "Plots skipped (--no-plots)."
+    for gi, label in enumerate(labels):
+        sub = [r for r in summary if (r.get("params") or "") == label]
+        rat = [r for r in all_ratios if (r.get("params") or "") == label]
+        part: list[str] = []
+        if label:
+            part += [f"# Parameters: {label}", ""]
+        if exp in ("table4", "table5"):
+            tables = _table4_md(sub, rat) if exp == "table4" else _table5_md(sub, rat)
+            results = an.evaluate_claims(rat, exp)
+            part += tables
+            part += _claims_md(results, sub, rat, bool(info.options.get("corner_cutting", True)))
+            console += ([f"== {label}"] if label else []) + tables
+            console += ["Verdicts on the paper's claims (ours vs its band):"] + _verdict_lines(results) + [""]
+        else:
+            tables = _pipeline_md(sub)
+            part += tables
+            console += ([f"== {label}"] if label else []) + tables
+        if plots:
+            sub_dir = out if gi == 0 else out / f"params{gi}"
+            sub_dir.mkdir(exist_ok=True)
+            fs, note = _plots(sub_dir, exp, sub, rat)
+            fs = [str((sub_dir / f).relative_to(out)) for f in fs]
+            part += [f"![{f}]({f})" for f in fs] + ([""] if fs else [])
+            files += fs
+        lines += part
+    if exp in ("table4", "table5"):
+        lines += _consistency_md()
+        bad = sum(not c.consistent for c in pt.paper_consistency())
+        console.append(f"The paper's own tables: {bad} statements do not follow from them (see report.md).")
+    lines += _decisions_md(info, records)
+    lines += ["## Files", ""]
+    lines += [f"- `{p.name}`" for p in paths.values()]
+    lines += [f"- `{f}`" for f in files]
+    if note:
+        lines += ["", note]
+    lines.append("")
+    (out / "report.md").write_text("\n".join(lines))
+    paths["report"] = out / "report.md"
+    for f in files:
+        paths[f] = out / f
+    return paths, "\n".join(console)
