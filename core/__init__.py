@@ -20,6 +20,13 @@ from .io import load_map as load_map
 from .io import save_map as save_map
 
 # --- planners (core.planners) ---
+from .planners import PLANNERS as PLANNERS
+from .planners import AdaptiveAStarParams as AdaptiveAStarParams
+from .planners import AStarParams as AStarParams
+from .planners import plan as plan
+from .planners import plan_adaptive_astar as plan_adaptive_astar
+from .planners import plan_fixed as plan_fixed
+from .planners import plan_traditional_astar as plan_traditional_astar
 
 # --- safety: unsafe segments, Q-learning, B-spline, pipeline (core.safety) ---
 

@@ -1,0 +1,87 @@
+"""What every grid planner does around the compiled search: validate, time, build the result."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..grid import Cell, GridMap
+from ..results import PlanResult, SearchTrace
+from . import _kernel
+
+
+def validate(grid: GridMap, start, goal) -> tuple[Cell, Cell]:
+    """Check the arguments at the API boundary: a GridMap, and start/goal free cells on it."""
+    if not isinstance(grid, GridMap):
+        raise ValueError(f"grid must be a core.GridMap, got {type(grid).__name__}")
+    s = grid.check_free_cell(start, name="start")
+    g = grid.check_free_cell(goal, name="goal")
+    return s, g
+
+
+def timed_search(grid: GridMap, start: Cell, goal: Cell, **kwargs) -> tuple[dict, float]:
+    """Run the kernel (compiled beforehand, so the time excludes JIT) and return (output, seconds)."""
+    _kernel.warm_up()
+    t0 = time.perf_counter()
+    out = _kernel.run_search(grid.occupancy, start, goal, **kwargs)
+    return out, time.perf_counter() - t0
+
+
+def exists_8_path(grid: GridMap, start: Cell, goal: Cell, *, corner_cutting: bool) -> bool:
+    """True if an 8-connected path joins start and goal (exhaustive search; the legality rule applies).
+
+    A knight move needs the three cells it crosses free, which form an orthogonal chain, so this
+    also decides 16-connected reachability.
+    """
+    return _kernel.run_search(grid.occupancy, start, goal, mode=8, corner_cutting=corner_cutting)["found"]
+
+
+def no_path_reason(grid: GridMap, start: Cell, goal: Cell, n_expanded: int, *, corner_cutting: bool) -> str | None:
+    """The reason text when no 8-connected path exists at all, else None (the planner is to blame)."""
+    head = f"goal unreachable: open list exhausted after {n_expanded} expansions"
+    if exists_8_path(grid, start, goal, corner_cutting=corner_cutting):
+        return None
+    if not corner_cutting:
+        if exists_8_path(grid, start, goal, corner_cutting=True):
+            return (
+                f"{head}; no 8-connected path joins start and goal without corner cutting "
+                "(one exists if diagonal moves may cut corners: corner_cutting=True)"
+            )
+        return f"{head}; no 8-connected path joins start and goal (they lie in separate free regions)"
+    return f"{head}; no 8-connected path joins start and goal, even cutting corners (separate free regions)"
+
+
+def build_result(
+    name: str,
+    grid: GridMap,
+    start: Cell,
+    goal: Cell,
+    out: dict,
+    time_s: float,
+    params,
+    *,
+    reason: str = "",
+    record_connectivity: bool = False,
+) -> PlanResult:
+    """Turn the kernel output into a :class:`PlanResult` with metrics and the search trace."""
+    order = out["order"]
+    if record_connectivity:
+        conn = out["conn"].astype(np.int8)
+        ent = grid.inner_ring_entropy[order[:, 1], order[:, 0]].astype(np.float32) if len(order) else np.zeros(0, np.float32)
+    else:
+        conn = np.zeros(0, np.int8)
+        ent = np.zeros(0, np.float32)
+    trace = SearchTrace(expanded_cells=order, connectivity=conn, entropy=ent, open_cells=out["open"])
+    return PlanResult.from_path(
+        name,
+        grid,
+        start,
+        goal,
+        out["path"] if out["found"] else None,
+        expanded=len(order),
+        time_s=time_s,
+        reason=reason,
+        trace=trace,
+        params=params,
+    )

@@ -1,0 +1,220 @@
+"""Adaptive A* (paper Sec 2.1.2, Eq 3-7, Fig 5-6), every term switchable to measure its effect.
+
+In the paper's order:
+
+1. **Evaluation function, Eq 3-5.** f(n) = g(n) + (1 + r/R) h(n) + C(n), with h the Euclidean
+   distance to the goal (Eq 2), R the start -> goal distance and r the node -> goal distance (the
+   paper prints Eq 4 and Eq 5 identically; we read them from the text). The stage weight is 2 at
+   the start and falls to 1 at the goal (:func:`stage_weight`). C(n) is added to f only, as Eq 3
+   writes it, never accumulated into g.
+2. **Heading penalty C(n), Eq 6** (:func:`heading_penalty`): the distance of the candidate child
+   from the line through (grandparent, parent), divided by the step length, i.e. the sine of the
+   turning angle, in [0, 1]; 1 for turns over 90 deg. The printed Eq 6 is a dot product, not the
+   perpendicular distance the text describes; we compute the distance. At the start (no
+   grandparent) C = 0. Scaled by ``heading_weight``.
+3. **Connectivity switching, Fig 5-6** (:func:`select_connectivity`): is there an obstacle in the
+   parent's inner ring (off-map counts; equivalently ``grid.inner_ring_entropy > 0``)? Does the
+   movement quadrant (grandparent -> parent) equal the target quadrant (parent -> goal)? No
+   obstacle: 5 if same, 8 if not; obstacle: 13 if same, 16 if not. At the start the movement
+   direction is the direction to the goal, so 5 or 13. The 5/13 patterns are those of
+   :mod:`core.planners.fixed`.
+4. **Child-node safety filter, Eq 7** (:func:`safety_distance`): when the parent's inner ring holds
+   obstacles, discard a candidate child if any of those obstacle cell centres lies closer than
+   ``safety_threshold_cells`` (strict) to the SEGMENT parent -> child. The printed Eq 7 is a
+   point-to-line distance (and, like Eq 6, printed as a dot product); a line would discard moves
+   away from an obstacle behind the parent, so we use the segment.
+
+The node state is the cell; parent pointers give the heading (as the paper's MATLAB does). An open
+node takes a new parent when that lowers its f (= lowers g + C(n), h being the same). Closed nodes
+are never reopened. With the stage weight > 1 the search is not optimal; that is the paper's
+trade (shorter search, longer path). Move legality is that of every planner
+(:mod:`core.planners.neighbourhoods`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Sequence
+
+import numpy as np
+
+from ..grid import GridMap
+from ..results import PlanResult
+from . import _kernel
+from ._common import build_result, no_path_reason, timed_search, validate
+from .neighbourhoods import INNER_RING, segment_distance
+
+__all__ = [
+    "AdaptiveAStarParams",
+    "plan_adaptive_astar",
+    "stage_weight",
+    "heading_penalty",
+    "quadrants_match",
+    "select_connectivity",
+    "safety_distance",
+    "safety_violations",
+]
+
+_MAX_THRESHOLD = 1.5
+
+
+@dataclass(frozen=True)
+class AdaptiveAStarParams:
+    """Parameters of adaptive A*; each paper term can be switched off to measure its effect."""
+
+    stage_weight: bool = True
+    """Use the stage weight (1 + r/R) on h (Eq 3-5). False: weight 1 (plain A* cost). Paper: on."""
+    heading_penalty: bool = True
+    """Add the heading penalty C(n) of Eq 6 to f. Paper: on."""
+    heading_weight: float = 1.0
+    """Multiplier of C(n) [cells of cost per unit of C], finite and >= 0. The paper adds C(n)
+    unscaled (1.0). Ignored when ``heading_penalty`` is False."""
+    adaptive_connectivity: bool = True
+    """Switch among 5/8/13/16 neighbourhoods per node (Fig 5-6). False: fixed 8. Paper: on."""
+    safety_filter: bool = True
+    """Discard child nodes too close to inner-ring obstacles (Eq 7). Paper: on."""
+    safety_threshold_cells: float = 1.0
+    """Eq 7 threshold [cells], in [0, 1.5]: a child is discarded when an inner-ring obstacle centre
+    lies strictly closer than this to the segment parent -> child. The paper gives no value; 1.0
+    forbids grazing an obstacle vertex diagonally (0.707) and knight moves squeezing past (0.894)
+    while straight moves alongside a wall (1.0) stay allowed. Above sqrt(2) every move out of a
+    cell beside an obstacle would be discarded."""
+    corner_cutting: bool = False
+    """Allow a diagonal move beside one blocked orthogonal cell (never between two). With the
+    safety filter on at threshold >= 0.71 such moves are discarded anyway. Default False."""
+
+    def __post_init__(self) -> None:
+        for name in ("stage_weight", "heading_penalty", "adaptive_connectivity", "safety_filter", "corner_cutting"):
+            v = getattr(self, name)
+            if not isinstance(v, bool):
+                raise ValueError(f"AdaptiveAStarParams.{name} must be True or False, got {v!r}")
+        w = self.heading_weight
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
+            raise ValueError(f"AdaptiveAStarParams.heading_weight must be a finite number >= 0, got {w!r}")
+        t = self.safety_threshold_cells
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or not 0 <= t <= _MAX_THRESHOLD:
+            raise ValueError(
+                f"AdaptiveAStarParams.safety_threshold_cells must be a number in [0, {_MAX_THRESHOLD}] cells, got {t!r}"
+            )
+        object.__setattr__(self, "heading_weight", float(w))
+        object.__setattr__(self, "safety_threshold_cells", float(t))
+
+
+# ----------------------------------------------------------------------------- Eq 3-5
+def stage_weight(r: float, big_r: float) -> float:
+    """Stage-adjusted heuristic weight of Eq 3: 1 + r/R (2 at the start, 1 at the goal; 1 if R = 0)."""
+    return 1.0 + float(r) / float(big_r) if big_r > 0 else 1.0
+
+
+# ----------------------------------------------------------------------------- Eq 6
+def heading_penalty(grandparent: Sequence[float], parent: Sequence[float], child: Sequence[float]) -> float:
+    """Heading penalty C(n), Eq 6: distance of ``child`` from the line (grandparent, parent) per unit step.
+
+    Equals the sine of the turning angle, in [0, 1]; 1 for any turn over 90 deg. Runs the compiled
+    function the search uses.
+    """
+    ax, ay = float(parent[0]) - float(grandparent[0]), float(parent[1]) - float(grandparent[1])
+    bx, by = float(child[0]) - float(parent[0]), float(child[1]) - float(parent[1])
+    return float(_kernel.heading_penalty(ax, ay, bx, by))
+
+
+# ----------------------------------------------------------------------------- Fig 5-6
+def quadrants_match(movement: Sequence[float], target: Sequence[float]) -> bool:
+    """Fig 5a: the movement and target vectors lie in the same closed quadrant (no opposite signs)."""
+    return bool(_kernel.quadrants_match(float(movement[0]), float(movement[1]), float(target[0]), float(target[1])))
+
+
+def select_connectivity(ring_has_obstacle: bool, movement: Sequence[float], target: Sequence[float]) -> int:
+    """Fig 5-6: the neighbourhood size (5, 8, 13 or 16) adaptive A* samples at a parent node."""
+    return int(
+        _kernel.select_connectivity(
+            bool(ring_has_obstacle), float(movement[0]), float(movement[1]), float(target[0]), float(target[1])
+        )
+    )
+
+
+# ----------------------------------------------------------------------------- Eq 7
+def safety_distance(obstacle: Sequence[float], parent: Sequence[float], child: Sequence[float]) -> float:
+    """Eq 7 as we compute it: distance [cells] from an obstacle cell centre to the segment parent -> child."""
+    return segment_distance(obstacle, parent, child)
+
+
+def safety_violations(grid: GridMap, path_cells: np.ndarray, threshold_cells: float) -> list[tuple[int, tuple[int, int], float]]:
+    """Steps of a path that break Eq 7: ``(step index, obstacle cell, distance)`` for each inner-ring
+    obstacle of the step's parent (off-map cells included) closer than ``threshold_cells`` to the step."""
+    p = np.asarray(path_cells, dtype=np.int64).reshape(-1, 2)
+    out = []
+    for i in range(len(p) - 1):
+        a, b = p[i], p[i + 1]
+        for cx, cy in INNER_RING:
+            o = (int(a[0]) + cx, int(a[1]) + cy)
+            if grid.is_free(o):
+                continue
+            d = segment_distance(o, a, b)
+            if d < threshold_cells - 1e-9:
+                out.append((i, o, d))
+    return out
+
+
+# ----------------------------------------------------------------------------- the planner
+def _run(grid: GridMap, s, g, params: AdaptiveAStarParams):
+    return timed_search(
+        grid,
+        s,
+        g,
+        mode=_kernel.MODE_ADAPTIVE if params.adaptive_connectivity else 8,
+        corner_cutting=params.corner_cutting,
+        stage_weight=params.stage_weight,
+        heading_weight=params.heading_weight if params.heading_penalty else 0.0,
+        safety_threshold_cells=params.safety_threshold_cells if params.safety_filter else None,
+    )
+
+
+def _moves(n: int) -> str:
+    return f"{n} move" if n == 1 else f"{n} moves"
+
+
+def _failure_reason(grid: GridMap, s, g, out: dict, params: AdaptiveAStarParams) -> str:
+    """Say why adaptive A* found no path: no path at all, or which of its restrictions closed it.
+
+    Re-runs the search with the Eq 7 filter off, and with fixed 8-connectivity, to tell which
+    restriction discarded the moves that would have reached the goal (only on failure, so it
+    costs nothing on success).
+    """
+    n = len(out["order"])
+    base = no_path_reason(grid, s, g, n, corner_cutting=params.corner_cutting)
+    if base is not None:
+        return base
+    head = f"goal unreachable: open list exhausted after {n} expansions; a path exists under 8-connectivity"
+    safety = (
+        f"the Eq 7 safety filter (threshold {params.safety_threshold_cells:g} cells) discarded "
+        f"{_moves(out['n_safety'])}"
+    )
+    pattern = f"the 5/13-neighbourhoods (no backward moves) left out {_moves(out['n_pattern'])}"
+    ok_unfiltered = params.safety_filter and _run(grid, s, g, replace(params, safety_filter=False))[0]["found"]
+    ok_unrestricted = params.adaptive_connectivity and _run(grid, s, g, replace(params, adaptive_connectivity=False))[0]["found"]
+    if ok_unfiltered and ok_unrestricted:
+        return f"{head}, but {safety} and {pattern}; switching off either one finds a path"
+    if ok_unfiltered:
+        return f"{head}, but the Eq 7 safety filter closed every gap: {safety}"
+    if ok_unrestricted:
+        return f"{head}, but the connectivity restriction cut it off: {pattern}"
+    return f"{head}, but {safety} and {pattern}; only switching off both finds a path"
+
+
+def plan_adaptive_astar(grid: GridMap, start, goal, *, params: AdaptiveAStarParams | None = None) -> PlanResult:
+    """Adaptive A* (Eq 3-7, Fig 5-6) from cell ``start`` to cell ``goal`` (both ``(x, y)``).
+
+    The trace records, per expanded node, the neighbourhood size chosen (``trace.connectivity``;
+    8 throughout when ``adaptive_connectivity`` is off) and the inner-ring entropy behind it
+    (``trace.entropy``). Raises ValueError for a start/goal off the map, blocked or not integer; no
+    path is a failed result whose reason says which restriction, if any, closed the way.
+    """
+    params = AdaptiveAStarParams() if params is None else params
+    if not isinstance(params, AdaptiveAStarParams):
+        raise ValueError(f"adaptive A* takes AdaptiveAStarParams, got {type(params).__name__}")
+    s, g = validate(grid, start, goal)
+    out, dt = _run(grid, s, g, params)
+    reason = "" if out["found"] else _failure_reason(grid, s, g, out, params)
+    return build_result("adaptive", grid, s, g, out, dt, params, reason=reason, record_connectivity=True)
