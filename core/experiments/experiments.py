@@ -297,7 +297,10 @@ def run_astar_map(task: Task) -> list[Record]:
         else:
             res = plan(grid, start, goal, planner=v, params=_planner_params(task, v))
             rec.update(success=bool(res.success), reason=res.reason)
-            rec.update(_metric_fields(res.metrics))
+            fields = _metric_fields(res.metrics)
+            if not res.success:  # a failed search has no path: keep only what the search did
+                fields = {k: (v if k in ("expanded", "time_s") else None) for k, v in fields.items()}
+            rec.update(fields)
             n = rec.get("path_nodes") or 0
             rec["unsafe_fraction"] = (rec["unsafe_nodes"] / n) if n else None
         out.append(rec)

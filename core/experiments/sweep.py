@@ -167,12 +167,12 @@ def is_timing_field(name: str) -> bool:
 
 
 def comparable(records: Iterable[Record]) -> list[Record]:
-    """``records`` without their wall-clock fields, with NaN as None: equal for equal inputs."""
+    """``records`` without their wall-clock fields, NaN and "" as None (as a CSV round trip gives)."""
     out = []
     for r in records:
         out.append(
             {
-                k: (None if isinstance(v, float) and math.isnan(v) else v)
+                k: (None if (isinstance(v, float) and math.isnan(v)) or v == "" else v)
                 for k, v in r.items()
                 if not is_timing_field(k)
             }
@@ -307,9 +307,9 @@ def _run_pool(tasks: list[Task], workers: int, col: _Collector, bar, chunk_size:
 
 
 def _run_dask(tasks: list[Task], scheduler: Any, col: _Collector, bar, chunk_size: int | None, timeout_s: float) -> None:
+    client, owned = _connect(scheduler, timeout_s)
     import distributed
 
-    client, owned = _connect(scheduler, timeout_s)
     try:
         n_slots = max(1, sum(client.nthreads().values()))
         size = chunk_size or _default_chunk(len(tasks), n_slots)

@@ -1,0 +1,399 @@
+"""core.experiments: the paper's tables as data, the sweep engine (serial = pool = Dask), the report, the CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from core.experiments import (
+    TABLE4,
+    TABLE5,
+    RunInfo,
+    SweepError,
+    Task,
+    build_tasks,
+    comparable,
+    draw_map,
+    evaluate_claims,
+    paper_consistency,
+    ratios,
+    read_csv,
+    run_sweep,
+    run_task,
+    summarise,
+    write_report,
+)
+from core.experiments.analysis import CLAIMS, Claim
+from core.experiments.experiments import REDRAW_STRIDE, apply_overrides
+from core.experiments.paper_tables import PAPER_START_GOAL, table4_row, table5_row
+
+PAPER_DIR = Path(__file__).resolve().parent.parent.parent / "shared" / "paper"
+
+
+# ------------------------------------------------------------------------------ paper tables
+def _paper_text() -> str:
+    files = sorted(PAPER_DIR.glob("*.txt"))
+    if not files:
+        pytest.skip(f"paper text not found in {PAPER_DIR}")
+    return "\n".join(f.read_text() for f in files)
+
+
+def _stats(cells: list[str]) -> list[tuple[float, float] | None]:
+    out = []
+    for c in cells:
+        c = c.strip()
+        if not c:
+            out.append(None)
+        elif "±" in c:
+            m, s = c.split("±")
+            out.append((float(m), float(s)))
+        else:
+            out.append((float(c), 0.0))
+    return out
+
+
+def test_table4_matches_the_paper_text_cell_by_cell():
+    text = _paper_text()
+    block = text[text.index("Table 4. Experimental data") :]
+    rows = []
+    size = None
+    for line in block.splitlines()[2:]:
+        if "±" not in line:
+            if rows:
+                break
+            continue
+        cells = line.split("\t")
+        if cells[0].strip():
+            size = int(cells[0].split("×")[0])
+        planner = "traditional" if cells[1].startswith("Traditional") else "adaptive"
+        rows.append((size, planner, _stats(cells[2:6])))
+    assert len(rows) == len(TABLE4) == 8
+    for (size, planner, stats), row in zip(rows, TABLE4):
+        assert (row.size, row.planner) == (size, planner)
+        mine = [row.time_s, row.length_cells, row.path_nodes, row.unsafe_nodes]
+        assert [(s.mean, s.std) for s in mine] == stats
+
+
+def test_table5_matches_the_paper_text_cell_by_cell():
+    text = _paper_text()
+    block = text[text.index("Table 5. Comparison of result parameters") :]
+    rows = []
+    density = None
+    for line in block.splitlines()[2:]:
+        if "algorithm" not in line:
+            if rows:
+                break
+            continue
+        cells = line.split("\t")
+        if cells[0].strip():
+            density = float(cells[0].strip().rstrip("%")) / 100.0
+        planner = "traditional" if cells[1].startswith("Traditional") else "adaptive"
+        rows.append((density, planner, _stats(cells[2:7])))
+    assert len(rows) == len(TABLE5) == 10
+    for (density, planner, (length, lratio, nodes, nratio, unsafe)), row in zip(rows, TABLE5):
+        assert (row.density, row.planner) == (pytest.approx(density), planner)
+        assert (row.length_cells.mean, row.length_cells.std) == length
+        assert (row.path_nodes.mean, row.path_nodes.std) == nodes
+        assert (row.unsafe_nodes.mean, row.unsafe_nodes.std) == unsafe
+        got_l = None if row.length_ratio is None else (row.length_ratio.mean, row.length_ratio.std)
+        got_n = None if row.node_ratio is None else (row.node_ratio.mean, row.node_ratio.std)
+        assert (got_l, got_n) == (lratio, nratio)
+
+
+def test_start_goal_pairs_match_sec_321():
+    text = _paper_text()
+    for size, (s, g) in PAPER_START_GOAL.items():
+        assert f"{size}×{size} map: start point = ({s[0]}, {s[1]}); goal point = ({g[0]}, {g[1]})" in text
+
+
+def test_table5_printed_ratios_are_traditional_over_adaptive():
+    """The paper calls them 'improved vs traditional' (Sec 3.1); they are the inverse: flagged."""
+    for d in (0.0, 0.05, 0.10, 0.15, 0.20):
+        t, a = table5_row(d, "traditional"), table5_row(d, "adaptive")
+        assert t.length_ratio.mean == pytest.approx(t.length_cells.mean / a.length_cells.mean, abs=0.01)
+        assert t.node_ratio.mean == pytest.approx(t.path_nodes.mean / a.path_nodes.mean, abs=0.01)
+        if d > 0:  # at 0% the two lengths are 3% apart, so both directions cannot be told apart by 0.01 at 5%+
+            assert abs(t.length_ratio.mean - a.length_cells.mean / t.length_cells.mean) > 0.01
+    flagged = {c.name for c in paper_consistency() if not c.consistent}
+    assert {f"table5_length_ratio_{p}pct" for p in (0, 5, 10, 15, 20)} <= flagged
+    assert {f"table5_node_ratio_{p}pct" for p in (0, 5, 10, 15, 20)} <= flagged
+
+
+def test_paper_consistency_recomputes_from_the_tables():
+    checks = {c.name: c for c in paper_consistency()}
+    # Its node claim does follow from Table 4 (26.7% - 33% fewer) ...
+    assert checks["table4_nodes_about_30pct_fewer"].consistent
+    # ... its 35-50% unsafe claim does not (30x30 has 73% fewer), nor the 10% +- 1 length growth (30x30: 17%).
+    assert not checks["table4_unsafe_35_50pct_fewer"].consistent
+    assert not checks["table4_length_growth_10pct_pm1"].consistent
+    # An 8-connected path from (3,3) to (48,45) is at least 3 + 42 sqrt 2 = 62.40 long; the paper prints 61.98.
+    assert not checks["lower_bound_table4_50x50_traditional"].consistent
+    assert checks["lower_bound_table4_200_traditional"].consistent
+    # Table 4's 50x50 row and Table 5's 10% row share their means.
+    t4, t5 = table4_row(50, "adaptive"), table5_row(0.10, "adaptive")
+    assert t4.length_cells.mean == pytest.approx(t5.length_cells.mean, abs=0.01)
+
+
+# ------------------------------------------------------------------------------ sweep engine
+SMALL = dict(sizes=(30,), seeds=(1, 2, 3))
+
+
+def _small_tasks() -> list[Task]:
+    return build_tasks("table4", **SMALL) + build_tasks("table5", densities=(0.0, 0.2), seeds=(4, 5))
+
+
+@pytest.fixture(scope="module")
+def serial_records():
+    return run_sweep(_small_tasks())
+
+
+def test_sweep_record_shape(serial_records):
+    tasks = _small_tasks()
+    assert len(serial_records) == sum(len(t.variants) for t in tasks)
+    for r in serial_records:
+        assert r["variant"] in ("traditional", "adaptive")
+        if r["success"]:
+            assert r["path_nodes"] >= 2 and 0 <= r["unsafe_nodes"] <= r["path_nodes"]
+        else:  # a counted failure (adaptive A*'s Eq 7 filter can close a passage): reason, no path metrics
+            assert r["variant"] == "adaptive" and r["reason"] and r["path_nodes"] is None
+        assert all(v is None or isinstance(v, (int, float, str, bool)) for v in r.values())
+    assert all(r["success"] for r in serial_records if r["variant"] == "traditional")
+    # Order follows the tasks.
+    assert [(r["experiment"], r["size"], r["density"], r["seed"]) for r in serial_records[::2]] == [
+        (t.experiment, t.size, t.density, t.seed) for t in tasks
+    ]
+
+
+def test_run_task_is_pure(serial_records):
+    t = _small_tasks()[1]
+    again = comparable(run_task(t))
+    assert again == comparable(serial_records[2:4])
+    other = comparable(run_task(dataclasses.replace(t, seed=t.seed + 50)))
+    assert other != again
+
+
+def test_pool_equals_serial(serial_records):
+    pooled = run_sweep(_small_tasks(), workers=2, chunk_size=2)
+    assert comparable(pooled) == comparable(serial_records)
+
+
+def test_dask_local_cluster_equals_serial(serial_records):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            got = run_sweep(_small_tasks(), scheduler=client, chunk_size=3)
+    assert comparable(got) == comparable(serial_records)
+
+
+def test_unreachable_scheduler_is_a_clear_error():
+    pytest.importorskip("distributed")
+    with pytest.raises(SweepError, match="cannot reach the Dask scheduler"):
+        run_sweep(_small_tasks()[:1], scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0)
+
+
+def test_missing_dask_is_a_clear_error(monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    with pytest.raises(SweepError, match="needs dask.distributed"):
+        run_sweep(_small_tasks()[:1], scheduler="tcp://127.0.0.1:8786")
+
+
+def test_unknown_experiment_and_bad_workers():
+    with pytest.raises(SweepError, match="unknown experiment"):
+        run_sweep([Task("nope", 30, 0.1, 1, ("adaptive",))])
+    with pytest.raises(SweepError, match="workers"):
+        run_sweep(_small_tasks()[:1], workers=0)
+    with pytest.raises(ValueError, match="density"):
+        Task("table4", 30, 1.5, 1, ("adaptive",))
+
+
+def test_comparable_drops_only_wall_clock_fields():
+    rec = {"time_s": 0.1, "stage_time_s": 2.0, "track_duration_s": 3.0, "x": math.nan, "n": 1}
+    assert comparable([rec]) == [{"track_duration_s": 3.0, "x": None, "n": 1}]
+
+
+# ------------------------------------------------------------------------------ maps and redraws
+def test_redraws_give_connected_maps_with_derived_seeds():
+    from core.generators import random_map
+    from core.planners import AStarParams, plan
+
+    start, goal = (1, 1), (10, 10)
+    redrawn = 0
+    for seed in range(12):
+        grid, map_seed, k = draw_map(12, 0.42, seed, start, goal)
+        assert map_seed == seed + REDRAW_STRIDE * k
+        if grid is None:
+            continue
+        redrawn += k > 0
+        # Oracle: traditional A* without corner cutting (4-connectivity's equivalent) finds a path.
+        res = plan(grid, start, goal, planner="traditional", params=AStarParams(corner_cutting=False))
+        assert res.success
+        # And the draw before the accepted one was disconnected.
+        if k > 0:
+            prev = random_map(12, 0.42, seed=seed + REDRAW_STRIDE * (k - 1), keep_free=(start, goal))
+            assert not plan(prev, start, goal, planner="traditional", params=AStarParams(corner_cutting=False)).success
+    assert redrawn > 0  # 42% obstacles on 12x12 disconnects some maps
+
+
+def test_apply_overrides_nested_and_unknown():
+    @dataclasses.dataclass(frozen=True)
+    class Inner:
+        alpha: float = 0.1
+
+    @dataclasses.dataclass(frozen=True)
+    class Outer:
+        q: Inner = Inner()
+        flag: bool = True
+
+    o = apply_overrides(Outer(), {"q.alpha": 1, "flag": False})
+    assert o == Outer(q=Inner(alpha=1.0), flag=False) and isinstance(o.q.alpha, float)
+    with pytest.raises(ValueError, match="no field 'beta'"):
+        apply_overrides(Outer(), {"q.beta": 1})
+    with pytest.raises(ValueError, match="true or false"):
+        apply_overrides(Outer(), {"flag": 3})
+
+
+# ------------------------------------------------------------------------------ analysis
+def _fake(seed, variant, ok=True, **m):
+    base = dict(experiment="table4", params="", size=30, density=0.1, seed=seed, variant=variant, success=ok, redraws=0)
+    return base | m
+
+
+def test_summarise_pairs_maps_and_matches_numpy():
+    recs = []
+    rng = np.random.default_rng(0)
+    vals = {}
+    for s in range(1, 7):
+        for v in ("traditional", "adaptive"):
+            x = float(rng.uniform(10, 20))
+            ok = not (s == 3 and v == "adaptive")
+            recs.append(_fake(s, v, ok, length_cells=x if ok else None))
+            vals[(s, v)] = x
+    rows = {r["variant"]: r for r in summarise(recs, metrics=("length_cells",))}
+    assert rows["adaptive"]["n_failed"] == 1 and rows["traditional"]["n_failed"] == 0
+    paired = [s for s in range(1, 7) if s != 3]
+    for v in ("traditional", "adaptive"):
+        x = np.array([vals[(s, v)] for s in paired])
+        assert rows[v]["n_paired"] == 5
+        assert rows[v]["length_cells_mean"] == pytest.approx(x.mean())
+        assert rows[v]["length_cells_std"] == pytest.approx(x.std(ddof=1))
+
+
+def test_claim_verdicts_follow_the_numbers():
+    c = Claim("k", "table4", "about 30% fewer", "x", "path_nodes", -40.0, -20.0)
+    rows = [dict(size=s, density=0.1, path_nodes=r, paper_path_nodes=0.7) for s, r in ((30, 0.7), (50, 0.95))]
+    (res,) = evaluate_claims(rows, "table4", claims=(c,))
+    assert res.verdict == "partly" and res.paper_verdict == "agrees" and res.same_direction
+    rows[0]["path_nodes"] = 1.1
+    (res,) = evaluate_claims(rows, "table4", claims=(c,))
+    assert res.verdict == "disagrees" and not res.same_direction
+
+
+def test_paper_own_ratios_pass_its_node_claim():
+    """Feeding the paper's own Table 4 means through ratios() reproduces its 'about 30% fewer nodes'."""
+    recs = []
+    for row in TABLE4:
+        recs.append(
+            _fake(1, row.planner, size=row.size, path_nodes=row.path_nodes.mean, length_cells=row.length_cells.mean,
+                  unsafe_nodes=row.unsafe_nodes.mean, time_s=row.time_s.mean)
+        )
+    rr = ratios(summarise(recs, metrics=("path_nodes", "length_cells", "unsafe_nodes", "time_s")),
+                metrics=("path_nodes", "length_cells", "unsafe_nodes", "time_s"))
+    for r in rr:
+        for m in ("path_nodes", "length_cells", "unsafe_nodes", "time_s"):
+            assert r[m] == pytest.approx(r[f"paper_{m}"])
+    by = {c.claim.key: c for c in evaluate_claims(rr, "table4")}
+    assert by["nodes_30pct_fewer"].verdict == "agrees"
+    assert by["unsafe_35_50pct_fewer"].verdict == "partly"  # 30x30: 73% fewer
+    assert {c.key for c in CLAIMS if c.experiment == "table4"} == set(by)
+
+
+# ------------------------------------------------------------------------------ report files
+def test_report_files_parse(tmp_path, serial_records):
+    recs4 = [r for r in serial_records if r["experiment"] == "table4"]
+    paths, console = write_report(tmp_path / "t4", recs4, RunInfo("table4", n_tasks=3, seeds=(1, 2, 3)), plots=False)
+    back = read_csv(paths["records"])
+    assert len(back) == len(recs4)
+    assert list(back[0]) == list(recs4[0])
+    assert comparable(back) == comparable(recs4)
+    summary = read_csv(paths["summary"])
+    assert {(r["size"], r["variant"]) for r in summary} == {(30, "traditional"), (30, "adaptive")}
+    assert {"length_cells_mean", "length_cells_std", "n_failed", "n_paired"} <= set(summary[0])
+    md = paths["report"].read_text()
+    assert "## Table 4: ours beside the paper's" in md and "## Verdicts on the paper's claims" in md
+    assert "36.284 ± 1.2" in md and "42.614 ± 1.5" in md  # the paper's 30x30 cells
+    ours = next(r for r in summary if r["variant"] == "adaptive")["length_cells_mean"]
+    assert f"{ours:.2f}" in md  # our mean, beside it
+    assert "table5_length_ratio_10pct" in md  # the paper's own inconsistency, flagged
+    assert "Table 4" in console and "Verdicts on the paper's claims" in console
+
+    recs5 = [r for r in serial_records if r["experiment"] == "table5"]
+    paths5, _ = write_report(tmp_path / "t5", recs5, RunInfo("table5"), plots=False)
+    md5 = paths5["report"].read_text()
+    assert "## Table 5: ours beside the paper's" in md5 and "61.55 ± 1.5" in md5 and "1.033 ± 0.05" in md5
+    assert len(read_csv(paths5["ratios"])) == 2
+
+
+def test_plots_written_or_skipped(tmp_path, serial_records, monkeypatch):
+    recs4 = [r for r in serial_records if r["experiment"] == "table4"]
+    pytest.importorskip("matplotlib")
+    paths, _ = write_report(tmp_path / "a", recs4, RunInfo("table4"))
+    assert paths["ratios.png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    paths, _ = write_report(tmp_path / "b", recs4, RunInfo("table4"))
+    assert "matplotlib is not installed" in paths["report"].read_text()
+    assert not list((tmp_path / "b").glob("*.png"))
+
+
+# ------------------------------------------------------------------------------ CLI
+def test_cli_tiny_run(tmp_path, capsys):
+    from studio.cli import main
+
+    out = tmp_path / "o"
+    rc = main(["experiment", "table5", "--seeds", "2", "--densities", "0%,10%", "--out", str(out),
+               "--no-plots", "--no-progress"])
+    assert rc == 0
+    assert len(read_csv(out / "records.csv")) == 2 * 2 * 2
+    assert "Table 5" in capsys.readouterr().out
+
+
+def test_cli_param_grid(tmp_path):
+    from studio.cli import main
+
+    out = tmp_path / "g"
+    rc = main(["experiment", "table4", "--sizes", "30", "--seeds", "1", "--out", str(out), "--no-plots",
+               "--no-progress", "--param", "adaptive.safety_threshold_cells=1.0,1.5"])
+    assert rc == 0
+    recs = read_csv(out / "records.csv")
+    assert sorted({r["params"] for r in recs}) == [
+        "adaptive.safety_threshold_cells=1.0",
+        "adaptive.safety_threshold_cells=1.5",
+    ]
+    assert (out / "report.md").read_text().count("# Parameters:") == 2
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["experiment", "table9"],
+        ["experiment", "table4", "--seeds", "x"],
+        ["experiment", "table4", "--seeds", "0"],
+        ["experiment", "table4", "--sizes", "3"],
+        ["experiment", "table4", "--densities", "10"],
+        ["experiment", "table4", "--densities", "150%"],
+        ["experiment", "table4", "--workers", "0"],
+        ["experiment", "table4", "--param", "adaptive.nope=1", "--sizes", "30", "--seeds", "1"],
+        ["experiment", "table4", "--param", "foo=1"],
+    ],
+)
+def test_cli_bad_options_exit_2_with_one_line(argv, capsys):
+    from studio.cli import main
+
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("spraypath experiment: error:"), err
