@@ -39,6 +39,7 @@ ASTAR_METRICS = (
     "time_s",
     "length_cells",
     "path_nodes",
+    "turn_nodes",
     "unsafe_nodes",
     "expanded",
     "min_clearance_cells",
@@ -118,6 +119,7 @@ def paper_ratio(experiment: str, size: int, density: float, metric: str) -> floa
         a, t = pt.table4_row(size, "adaptive"), pt.table4_row(size, "traditional")
     else:
         return None
+    metric = {"turn_nodes": "path_nodes"}.get(metric, metric)  # the paper has one node count
     if a is None or t is None or not hasattr(a, metric):
         return None
     am, tm = getattr(a, metric).mean, getattr(t, metric).mean
@@ -184,6 +186,8 @@ class Claim:
 CLAIMS: tuple[Claim, ...] = (
     Claim("nodes_30pct_fewer", "table4", "about 30% fewer path nodes", "Abstract; Sec 4.1.1",
           "path_nodes", -40.0, -20.0),
+    Claim("turn_nodes_30pct_fewer", "table4", "about 30% fewer path nodes, reading nodes as turning points",
+          "Abstract; Sec 4.1.1 (alternative reading)", "turn_nodes", -40.0, -20.0),
     Claim("length_10pct_longer", "table4", "paths about 10% longer", "Abstract; Sec 4.1.1; Sec 4.1.3 ('10% ± 1')",
           "length_cells", 5.0, 15.0),
     Claim("unsafe_35_50pct_fewer", "table4", "35-50% fewer unsafe nodes", "Sec 4.1.1",
@@ -200,6 +204,8 @@ CLAIMS: tuple[Claim, ...] = (
           "length_cells", 5.0, 25.0, densities=(0.10, 0.15, 0.20)),
     Claim("t5_fewer_nodes_all", "table5", "fewer nodes than traditional A* at every density", "Sec 4.1.2",
           "path_nodes", -100.0, -5.0),
+    Claim("t5_fewer_turn_nodes_all", "table5", "fewer nodes at every density, reading nodes as turning points",
+          "Sec 4.1.2 (alternative reading)", "turn_nodes", -100.0, -5.0),
     Claim("t5_unsafe_40pct_20", "table5", "unsafe nodes 40% ± 5 fewer at 20% obstacles", "Sec 4.1.3",
           "unsafe_nodes", -45.0, -35.0, densities=(0.20,)),
 )

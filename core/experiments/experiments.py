@@ -44,6 +44,7 @@ __all__ = [
     "start_goal_for",
     "apply_overrides",
     "validate_task",
+    "turn_nodes",
 ]
 
 MAX_REDRAWS = 50
@@ -301,10 +302,24 @@ def run_astar_map(task: Task) -> list[Record]:
             if not res.success:  # a failed search has no path: keep only what the search did
                 fields = {k: (v if k in ("expanded", "time_s") else None) for k, v in fields.items()}
             rec.update(fields)
+            rec["turn_nodes"] = turn_nodes(res.path_cells) if res.success else None
             n = rec.get("path_nodes") or 0
             rec["unsafe_fraction"] = (rec["unsafe_nodes"] / n) if n else None
         out.append(rec)
     return out
+
+
+def turn_nodes(path_cells: np.ndarray) -> int:
+    """Start, goal and every waypoint where the move changes: an alternative reading of "path nodes".
+
+    A straight run of equal moves counts once, so this is the node count of the path with its
+    collinear waypoints removed (what a MATLAB plot of the path's corners would show).
+    """
+    p = np.asarray(path_cells, dtype=np.int64).reshape(-1, 2)
+    if len(p) < 3:
+        return int(len(p))
+    d = np.diff(p, axis=0)
+    return int(2 + np.count_nonzero(np.any(d[1:] != d[:-1], axis=1)))
 
 
 def _warm_astar() -> None:

@@ -166,7 +166,8 @@ def paper_consistency() -> list[PaperCheck]:
     time for 50x50 to 200x200", "35-50% fewer unsafe nodes"; Sec 4.1.3's "10% ± 1 length growth on
     30x30 to 200x200", "45 -> 23 nodes at 5%", "50% ± 5 fewer unsafe nodes on 200x200", "40% ± 5 on
     50x50 at 20%"; lengths against geometric lower bounds (8-connected optimum, straight line);
-    and Table 4's 50x50 row against Table 5's 10% row (the same experiment).
+    Table 4's 50x50 row against Table 5's 10% row (the same experiment); and the mean step
+    length / (nodes - 1) against the longest move of each planner (sqrt 2, sqrt 5).
     """
     checks: list[PaperCheck] = []
     t4 = {(r.size, r.planner): r for r in TABLE4}
@@ -347,6 +348,23 @@ def paper_consistency() -> list[PaperCheck]:
             same_means and same_stds,
         )
     )
+    # If "path nodes" are the waypoints of a grid path, length / (nodes - 1) is the mean step, at most
+    # sqrt(2) for 8-connected traditional A* and sqrt(5) (a knight move) for the 16-connected adaptive A*.
+    rows = [(f"Table 4 {r.size}x{r.size} {r.planner}", r) for r in TABLE4]
+    rows += [(f"Table 5 {r.density:.0%} {r.planner}", r) for r in TABLE5]
+    for label, r in rows:
+        limit = math.sqrt(2.0) if r.planner == "traditional" else math.sqrt(5.0)
+        step = r.length_cells.mean / (r.path_nodes.mean - 1.0)
+        checks.append(
+            PaperCheck(
+                "mean_step_" + label.lower().replace("table ", "table").replace(" ", "_").replace("%", "pct"),
+                label,
+                f"length {r.length_cells.mean:g} over {r.path_nodes.mean:g} path nodes",
+                f"mean step {step:.3f} cells; a {'8' if r.planner == 'traditional' else '16'}-connected step is "
+                f"at most {limit:.3f}" + (", so these 'nodes' cannot all be waypoints" if step > limit + 1e-9 else ""),
+                step <= limit + 1e-9,
+            )
+        )
     share = {s: 100.0 * t4[(s, "traditional")].unsafe_nodes.mean / t4[(s, "traditional")].path_nodes.mean for s in sizes}
     checks.append(
         PaperCheck(

@@ -132,11 +132,18 @@ def _fail_note(row: Record) -> str:
     return f" ({n} failed)" if n else ""
 
 
+_LEGEND = (
+    "Mean ± sample std over the seeds. *Path nodes* = waypoints of the path (our reading of the paper's "
+    "'number of path nodes'); *turn nodes* = start, goal and the waypoints where the move changes (an "
+    "alternative reading); *expanded* = nodes popped from the open list. Times: ours in ms, the paper's in s."
+)
+
+
 def _table4_md(summary: Sequence[Record], ratio_rows: Sequence[Record]) -> list[str]:
     lines = []
     head = [
         "Map", "Algorithm", "Search time, ours [ms]", "paper [s]", "Path length, ours", "paper",
-        "Path nodes, ours", "paper", "Unsafe nodes, ours", "paper", "Expanded, ours",
+        "Path nodes, ours", "paper", "Turn nodes, ours", "Unsafe nodes, ours", "paper", "Expanded, ours",
     ]
     rows = []
     for size, d in _configs(summary):
@@ -154,17 +161,18 @@ def _table4_md(summary: Sequence[Record], ratio_rows: Sequence[Record]) -> list[
                 _stat(p.length_cells if p else None),
                 _num(r.get("path_nodes_mean"), r.get("path_nodes_std")),
                 _stat(p.path_nodes if p else None),
+                _num(r.get("turn_nodes_mean"), r.get("turn_nodes_std")),
                 _num(r.get("unsafe_nodes_mean"), r.get("unsafe_nodes_std")),
                 _stat(p.unsafe_nodes if p else None),
                 _num(r.get("expanded_mean"), r.get("expanded_std"), 0),
             ])
-    lines += ["## Table 4: ours beside the paper's", "", markdown_table(head, rows), ""]
+    lines += ["## Table 4: ours beside the paper's", "", _LEGEND, "", markdown_table(head, rows), ""]
     head = ["Map", "time, ours", "paper", "length, ours", "paper", "path nodes, ours", "paper",
-            "unsafe nodes, ours", "paper", "expanded, ours"]
+            "turn nodes, ours", "unsafe nodes, ours", "paper", "expanded, ours"]
     rows = [
         [f"{r['size']}x{r['size']}", _ratio(r["time_s"]), _ratio(r.get("paper_time_s")),
          _ratio(r["length_cells"]), _ratio(r.get("paper_length_cells")),
-         _ratio(r["path_nodes"]), _ratio(r.get("paper_path_nodes")),
+         _ratio(r["path_nodes"]), _ratio(r.get("paper_path_nodes")), _ratio(r.get("turn_nodes")),
          _ratio(r["unsafe_nodes"]), _ratio(r.get("paper_unsafe_nodes")), _ratio(r["expanded"])]
         for r in ratio_rows
     ]
@@ -174,7 +182,7 @@ def _table4_md(summary: Sequence[Record], ratio_rows: Sequence[Record]) -> list[
 
 def _table5_md(summary: Sequence[Record], ratio_rows: Sequence[Record]) -> list[str]:
     head = ["Obstacle rate", "Algorithm", "Path length, ours", "paper", "Path nodes, ours", "paper",
-            "Unsafe nodes, ours", "paper", "Search time, ours [ms]", "Expanded, ours"]
+            "Turn nodes, ours", "Unsafe nodes, ours", "paper", "Search time, ours [ms]", "Expanded, ours"]
     rows = []
     for size, d in _configs(summary):
         for v in ("traditional", "adaptive"):
@@ -189,15 +197,17 @@ def _table5_md(summary: Sequence[Record], ratio_rows: Sequence[Record]) -> list[
                 _stat(p.length_cells if p else None),
                 _num(r.get("path_nodes_mean"), r.get("path_nodes_std")),
                 _stat(p.path_nodes if p else None),
+                _num(r.get("turn_nodes_mean"), r.get("turn_nodes_std")),
                 _num(r.get("unsafe_nodes_mean"), r.get("unsafe_nodes_std")),
                 _stat(p.unsafe_nodes if p else None),
                 _ms(r.get("time_s_mean"), r.get("time_s_std"), 1000.0),
                 _num(r.get("expanded_mean"), r.get("expanded_std"), 0),
             ])
-    lines = ["## Table 5: ours beside the paper's", "", markdown_table(head, rows), ""]
+    lines = ["## Table 5: ours beside the paper's", "", _LEGEND, "", markdown_table(head, rows), ""]
     head = ["Obstacle rate", "length adaptive/trad., ours", "paper (means)", "length trad./adaptive, ours",
             "paper (printed 'Length Ratio')", "nodes adaptive/trad., ours", "paper (means)",
-            "nodes trad./adaptive, ours", "paper (printed 'Node Ratio')", "unsafe adaptive/trad., ours", "paper"]
+            "nodes trad./adaptive, ours", "paper (printed 'Node Ratio')", "turn nodes adaptive/trad., ours",
+            "unsafe adaptive/trad., ours", "paper"]
     rows = []
     for r in ratio_rows:
         p = pt.table5_row(float(r["density"]), "traditional") if r["size"] == 50 else None
@@ -207,7 +217,7 @@ def _table5_md(summary: Sequence[Record], ratio_rows: Sequence[Record]) -> list[
             _ratio(r["length_cells"]), _ratio(r.get("paper_length_cells")),
             _ratio(inv(r["length_cells"])), _stat(p.length_ratio if p else None),
             _ratio(r["path_nodes"]), _ratio(r.get("paper_path_nodes")),
-            _ratio(inv(r["path_nodes"])), _stat(p.node_ratio if p else None),
+            _ratio(inv(r["path_nodes"])), _stat(p.node_ratio if p else None), _ratio(r.get("turn_nodes")),
             _ratio(r["unsafe_nodes"]), _ratio(r.get("paper_unsafe_nodes")),
         ])
     lines += [
@@ -253,11 +263,21 @@ def _why(res: an.ClaimResult, summary: Sequence[Record], ratio_rows: Sequence[Re
                    else "the fewer expansions outweigh the extra work per node.")
             )
         return s
-    if m == "path_nodes":
+    if m in ("path_nodes", "turn_nodes"):
         steps = []
         for v in ("traditional", "adaptive"):
             ln, nn = _mean_of(summary, v, "length_cells"), _mean_of(summary, v, "path_nodes")
             steps.append(None if not ln or not nn or nn <= 1 else ln / (nn - 1))
+        if m == "turn_nodes":
+            tn = [_mean_of(summary, v, "turn_nodes") for v in ("traditional", "adaptive")]
+            pn = [_mean_of(summary, v, "path_nodes") for v in ("traditional", "adaptive")]
+            if None in tn or None in pn:
+                return ""
+            return (
+                f"Counting only start, goal and turning waypoints, traditional A* has {tn[0]:.1f} of its {pn[0]:.1f} "
+                f"waypoints and adaptive A* {tn[1]:.1f} of {pn[1]:.1f}: the heading penalty C(n) (Eq 6) gives "
+                f"adaptive A* {'fewer' if tn[1] < tn[0] else 'no fewer'} turns."
+            )
         s = "Path nodes are the waypoints of the returned path, start and goal included (docs/paper-notes.md). "
         if steps[0] and steps[1]:
             s += (
@@ -268,6 +288,13 @@ def _why(res: an.ClaimResult, summary: Sequence[Record], ratio_rows: Sequence[Re
                 "adaptive A* rarely takes knight moves here, so the counts stay close."
                 if steps[1] < steps[0] * 1.15
                 else "its knight moves cover more ground per node."
+            )
+        bad = [c for c in pt.paper_consistency() if c.name.startswith("mean_step") and not c.consistent]
+        if bad:
+            s += (
+                f" The paper's own figures imply mean steps longer than a knight move in {len(bad)} rows ("
+                + ", ".join(c.source for c in bad)
+                + "), so its 'nodes' cannot all be waypoints there."
             )
         return s
     if m == "length_cells":
