@@ -14,15 +14,40 @@ spraypath_meta:
   generator:
     kind: tunnel
     seed: 7
-    params: {resolution: 0.2, length_m: 40.0, height_m: 20.0, roadway_width_min_m: 4.0,
-      roadway_width_max_m: 6.0, roadway_centre_y_m: 6.5, meander_m: 1.0, meander_wavelength_m: 24.0,
-      wall_wavelength_m: 8.0, wall_roughness_m: 0.2, roughness_wavelength_m: 1.2,
-      return_roadway: true, return_centre_y_m: 15.5, return_width_min_m: 4.0, return_width_max_m: 5.0,
-      crosscut_spacing_m: 14.0, crosscut_jitter_m: 1.5, crosscut_width_min_m: 4.0,
-      crosscut_width_max_m: 5.0, crosscut_meander_m: 0.3, branch_count: 1, equipment_count: 3,
-      equipment_length_min_m: 2.0, equipment_length_max_m: 4.0, equipment_depth_min_m: 1.0,
-      equipment_depth_max_m: 1.5, rubble_count: 10, rubble_radius_min_m: 0.15, rubble_radius_max_m: 0.4,
-      rubble_wall_offset_m: 1.2, end_margin_m: 1.5, keepout_m: 2.5, min_passage_m: 1.2}
+    params:
+      resolution: 0.2
+      length_m: 40.0
+      height_m: 20.0
+      roadway_width_min_m: 4.0
+      roadway_width_max_m: 6.0
+      roadway_centre_y_m: 6.5
+      meander_m: 1.0
+      meander_wavelength_m: 24.0
+      wall_wavelength_m: 8.0
+      wall_roughness_m: 0.2
+      roughness_wavelength_m: 1.2
+      return_roadway: true
+      return_centre_y_m: 15.5
+      return_width_min_m: 4.0
+      return_width_max_m: 5.0
+      crosscut_spacing_m: 14.0
+      crosscut_jitter_m: 1.5
+      crosscut_width_min_m: 4.0
+      crosscut_width_max_m: 5.0
+      crosscut_meander_m: 0.3
+      branch_count: 1
+      equipment_count: 3
+      equipment_length_min_m: 2.0
+      equipment_length_max_m: 4.0
+      equipment_depth_min_m: 1.0
+      equipment_depth_max_m: 1.5
+      rubble_count: 10
+      rubble_radius_min_m: 0.15
+      rubble_radius_max_m: 0.4
+      rubble_wall_offset_m: 1.2
+      end_margin_m: 1.5
+      keepout_m: 2.5
+      min_passage_m: 1.2
     spec: tunnel:7
   tunnel:
     main_centre_y_m: 6.5

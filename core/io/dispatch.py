@@ -25,7 +25,7 @@ from .image import IMAGE_SUFFIXES, load_image_map, save_image_map
 from .native import NATIVE_SUFFIX, load_native_map, save_native_map
 from .ros import ROS_SUFFIXES, load_ros_map, save_ros_map
 
-__all__ = ["load_map", "save_map", "describe_map", "list_presets", "ACCEPTED_FORMS", "WRITABLE_SUFFIXES", "MAP_SUFFIXES"]
+__all__ = ["load_map", "save_map", "load_tunnel_spec", "describe_map", "list_presets", "ACCEPTED_FORMS", "WRITABLE_SUFFIXES", "MAP_SUFFIXES"]
 
 MAP_SUFFIXES = (".map",) + ROS_SUFFIXES + IMAGE_SUFFIXES + (NATIVE_SUFFIX,)
 """File name endings :func:`load_map` reads."""
@@ -93,14 +93,18 @@ def _load_random(spec: str) -> GridMap:
     return _tag(grid, "random", spec)
 
 
-def _load_tunnel(spec: str) -> GridMap:
+def load_tunnel_spec(spec: str, **overrides) -> GridMap:
+    """``tunnel:SEED[:RESOLUTION]`` with extra :class:`~core.generators.TunnelParams` overrides.
+
+    The overrides (and the spec's resolution) are recorded in ``meta["generator"]["overrides"]``.
+    """
     from ..generators import tunnel_map
 
     parts = spec.split(":")
-    if len(parts) not in (2, 3):
+    if len(parts) not in (2, 3) or parts[0].lower() != "tunnel":
         raise _bad(spec, "tunnel needs tunnel:SEED[:RESOLUTION]")
     seed = _int(spec, "SEED", parts[1], minimum=0)
-    overrides = {}
+    overrides = dict(overrides)
     if len(parts) == 3:
         overrides["resolution"] = _float(spec, "RESOLUTION", parts[2], lo=0.0, hi=1.0, lo_open=True)
     try:
@@ -108,6 +112,8 @@ def _load_tunnel(spec: str) -> GridMap:
     except ValueError as exc:
         raise _bad(spec, str(exc)) from None
     grid.meta["generator"]["spec"] = spec
+    if overrides:
+        grid.meta["generator"]["overrides"] = overrides
     return _tag(grid, "tunnel", spec)
 
 
@@ -183,7 +189,7 @@ def load_map(spec: str | Path, *, unknown_is_obstacle: bool = True, image_thresh
     if head == "random":
         return _load_random(text)
     if head == "tunnel":
-        return _load_tunnel(text)
+        return load_tunnel_spec(text)
     if head == "preset":
         name = text.split(":", 1)[1]
         found = _find_preset(name) if name else None

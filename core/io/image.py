@@ -24,7 +24,7 @@ from ..grid import GridMap
 from .errors import MapFormatError
 from .meta import meta_from_json, meta_to_json
 
-__all__ = ["load_image_map", "save_image_map", "read_image_channels", "write_pgm", "IMAGE_SUFFIXES"]
+__all__ = ["load_image_map", "save_image_map", "read_image_channels", "brightness", "write_pgm", "IMAGE_SUFFIXES"]
 
 IMAGE_SUFFIXES = (".png", ".pgm")
 """File name endings read and written as plain image maps."""
@@ -33,12 +33,13 @@ _TEXT_KEY = "spraypath"
 _PGM_COMMENT = b"# spraypath "
 
 
-def read_image_channels(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
-    """Decode an image file into ``(colour, alpha)``, top row first.
+def read_image_channels(path: Path) -> tuple[np.ndarray, np.ndarray | None, int]:
+    """Decode an image file into ``(colour, alpha, maxval)``, top row first, as integers.
 
-    ``colour`` is ``float64 [H, W, C]`` in [0, 1] (C = 1 for grey, 3 for colour; 16-bit images are
-    divided by 65535, 8-bit by 255, as ImageMagick's ``scaleQuantumToDouble`` does for map_server);
-    ``alpha`` is ``float64 [H, W]`` in [0, 1] (1 = opaque) or ``None`` if the image has none.
+    ``colour`` is ``int64 [H, W, C]`` (C = 1 for grey, 3 for colour), ``alpha`` ``int64 [H, W]``
+    (``maxval`` = opaque) or ``None`` if the image has none; ``maxval`` is 255 for 8-bit images and
+    65535 for 16-bit ones. Callers form brightness as ``channel sum / (count * maxval)`` in one
+    division, as map_server does (ImageMagick's ``scaleQuantumToDouble`` of the channel mean).
     Raises :class:`MapFormatError` naming the file if it is missing, unreadable or truncated.
     """
     from PIL import Image, UnidentifiedImageError
@@ -48,35 +49,39 @@ def read_image_channels(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
     try:
         with Image.open(path) as im:
             im.load()
-            mode = im.mode
-            if mode == "P":
+            if im.mode == "P":
                 im = im.convert("RGBA" if "transparency" in im.info else "RGB")
-                mode = im.mode
-            elif mode == "1":
+            elif im.mode == "1":
                 im = im.convert("L")
-                mode = "L"
-            elif mode in ("PA",):
+            elif im.mode == "PA":
                 im = im.convert("RGBA")
-                mode = "RGBA"
+            mode = im.mode
             arr = np.asarray(im)
     except UnidentifiedImageError:
         raise MapFormatError(f"{path}: not a readable image (unknown or corrupt format)") from None
     except (OSError, SyntaxError, ValueError) as exc:  # Pillow: truncated data, bad header
         raise MapFormatError(f"{path}: cannot read image: {exc}") from None
-    if mode in ("L", "LA", "La", "RGB", "RGBA", "RGBa", "RGBX"):
-        scale = 255.0
+    if mode in ("L", "LA", "RGB", "RGBA", "RGBX"):
+        maxval = 255
     elif mode.startswith("I;16") or mode == "I":
-        scale = 65535.0
+        maxval = 65535
     else:
         raise MapFormatError(f"{path}: unsupported image mode {mode!r} (use grey, grey+alpha, RGB or RGBA)")
-    a = arr.astype(np.float64) / scale
+    a = arr.astype(np.int64)
     if a.ndim == 2:
-        return a[:, :, None], None
-    if mode in ("LA", "La"):
-        return a[:, :, :1], a[:, :, 1]
-    if mode in ("RGBA", "RGBa"):
-        return a[:, :, :3], a[:, :, 3]
-    return a[:, :, :3], None
+        return a[:, :, None], None, maxval
+    if mode == "LA":
+        return a[:, :, :1], a[:, :, 1], maxval
+    if mode == "RGBA":
+        return a[:, :, :3], a[:, :, 3], maxval
+    return a[:, :, :3], None, maxval
+
+
+def brightness(colour: np.ndarray, maxval: int) -> np.ndarray:
+    """Mean of the colour channels in [0, 1] (grey counts as R = G = B), ``float64 [H, W]``."""
+    if colour.shape[2] == 1:
+        return colour[:, :, 0] / float(maxval)
+    return colour.sum(axis=2) / (3.0 * maxval)
 
 
 def _stored_fields(path: Path) -> dict | None:
@@ -126,8 +131,8 @@ def load_image_map(
     t = float(threshold)
     if not (0.0 <= t <= 1.0):
         raise ValueError(f"image threshold must be in [0, 1] (normalised brightness), got {threshold!r}")
-    colour, _alpha = read_image_channels(path)
-    shade = colour.mean(axis=2)
+    colour, _alpha, maxval = read_image_channels(path)
+    shade = brightness(colour, maxval)
     occ = (shade > t) if negate else (shade < t)
     stored = _stored_fields(path) or {}
     res = resolution if resolution is not None else stored.get("resolution", 1.0)

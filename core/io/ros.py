@@ -38,7 +38,7 @@ import numpy as np
 
 from ..grid import GridMap
 from .errors import MapFormatError
-from .image import _stored_json, read_image_channels, write_pgm
+from .image import _stored_json, brightness, read_image_channels, write_pgm
 from .meta import meta_cell, meta_from_json, meta_to_json
 
 __all__ = ["load_ros_map", "save_ros_map", "ROS_SUFFIXES", "MODES"]
@@ -134,23 +134,27 @@ def _parse(doc: dict, path: Path) -> dict[str, Any]:
 
 
 def classify_pixels(
-    colour: np.ndarray, alpha: np.ndarray | None, *, mode: str, negate: bool, occupied_thresh: float, free_thresh: float
+    colour: np.ndarray, alpha: np.ndarray | None, maxval: int, *, mode: str, negate: bool,
+    occupied_thresh: float, free_thresh: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """map_server's pixel rule: ``(occupied, unknown)`` bool masks, top row first (see module doc)."""
-    rgb_sum = colour.sum(axis=2) * (3.0 / colour.shape[2])  # grey counts as R = G = B
+    """map_server's pixel rule: ``(occupied, unknown)`` bool masks, top row first (see module doc).
+
+    ``colour``/``alpha`` are integer channel values up to ``maxval`` (:func:`read_image_channels`).
+    """
     if mode == "raw":
-        v = np.rint(rgb_sum / 3.0 * 255.0)
+        v = np.rint(brightness(colour, maxval) * 255.0)
         unknown = v > 100
         p = v / 100.0
     else:
         if mode == "trinary" and alpha is not None:
-            shade = (rgb_sum + alpha) / 4.0
+            rgb = colour[:, :, 0] * 3 if colour.shape[2] == 1 else colour.sum(axis=2)
+            shade = (rgb + alpha) / (4.0 * maxval)
         else:
-            shade = rgb_sum / 3.0
+            shade = brightness(colour, maxval)
         p = shade if negate else 1.0 - shade
         unknown = np.zeros(p.shape, dtype=bool)
         if mode == "scale" and alpha is not None:
-            unknown |= alpha < 1.0
+            unknown |= alpha < maxval
     occupied = (p > occupied_thresh) & ~unknown
     free = (p < free_thresh) & ~unknown
     unknown = ~(occupied | free)
@@ -174,11 +178,11 @@ def load_ros_map(path: str | Path, *, unknown_is_obstacle: bool = True) -> GridM
     if not image_path.is_file():
         raise MapFormatError(f"{path}: image {p['image']!r} not found (looked for {image_path})")
     try:
-        colour, alpha = read_image_channels(image_path)
+        colour, alpha, maxval = read_image_channels(image_path)
     except MapFormatError as exc:
         raise MapFormatError(f"{path}: cannot load its image: {exc}") from None
     occupied, unknown = classify_pixels(
-        colour, alpha, mode=p["mode"], negate=bool(p["negate"]),
+        colour, alpha, maxval, mode=p["mode"], negate=bool(p["negate"]),
         occupied_thresh=p["occupied_thresh"], free_thresh=p["free_thresh"],
     )
     occ = occupied | unknown if unknown_is_obstacle else occupied
@@ -208,6 +212,21 @@ def load_ros_map(path: str | Path, *, unknown_is_obstacle: bool = True) -> GridM
     name = doc.get("spraypath_name")
     name = name if isinstance(name, str) and name else path.name
     return GridMap(occ, resolution=p["resolution"], origin=(p["origin"][0], p["origin"][1]), name=name, meta=meta)
+
+
+def _dump_yaml(doc: dict) -> str:
+    """YAML with block mappings and short lists of scalars in flow style (``origin: [x, y, yaw]``)."""
+    import yaml
+
+    class _Dumper(yaml.SafeDumper):
+        pass
+
+    def _list(dumper, data):
+        flat = all(isinstance(v, (int, float, str, bool)) or v is None for v in data)
+        return dumper.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=flat)
+
+    _Dumper.add_representer(list, _list)
+    return yaml.dump(doc, Dumper=_Dumper, sort_keys=False, default_flow_style=False, allow_unicode=True)
 
 
 def save_ros_map(grid: GridMap, path: str | Path) -> tuple[Path, Path]:
@@ -251,8 +270,8 @@ def save_ros_map(grid: GridMap, path: str | Path) -> tuple[Path, Path]:
         "# ROS map_server map written by spraypath. Pixels: 0 occupied, 254 free; y = 0 is the\n"
         "# image's bottom row. map_server ignores the spraypath_* keys (start/goal are cells [x, y]).\n"
     )
-    text += yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
+    text += _dump_yaml(doc)
     if extra:
-        text += yaml.safe_dump(extra, sort_keys=False, default_flow_style=None)
+        text += _dump_yaml(extra)
     path.write_text(text, encoding="utf-8")
     return path, pgm

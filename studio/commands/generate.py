@@ -44,7 +44,8 @@ def _parse_overrides(items: list[str]) -> dict:
             else:
                 out[name] = float(text)
         except ValueError:
-            raise ValueError(f"--set {item!r}: {name} must be a {kind}, got {text!r}") from None
+            what = {"bool": "true or false", "int": "an integer"}.get(str(kind), "a number")
+            raise ValueError(f"--set {item!r}: {name} must be {what}, got {text!r}") from None
     return out
 
 
@@ -58,18 +59,9 @@ def run(args: argparse.Namespace) -> int:
     if args.overrides:
         if kind != "tunnel":
             raise ValueError("--set applies to tunnel:SEED specs only")
-        from core.generators import tunnel_map
-        from core.io.dispatch import _bad
+        from core.io.dispatch import load_tunnel_spec
 
-        parts = spec.split(":")
-        if len(parts) not in (2, 3) or not parts[1].isdigit():
-            raise _bad(spec, "tunnel needs tunnel:SEED[:RESOLUTION]")
-        overrides = _parse_overrides(args.overrides)
-        if len(parts) == 3:
-            overrides.setdefault("resolution", float(parts[2]))
-        grid = tunnel_map(int(parts[1]), name=spec, **overrides)
-        grid.meta["generator"]["spec"] = spec
-        grid.meta["generator"]["overrides"] = overrides
+        grid = load_tunnel_spec(spec, **_parse_overrides(args.overrides))
     else:
         grid = load_map(spec)
     written = save_map(grid, args.out)
