@@ -38,18 +38,17 @@ def exists_8_path(grid: GridMap, start: Cell, goal: Cell, *, corner_cutting: boo
 
 
 def no_path_reason(grid: GridMap, start: Cell, goal: Cell, n_expanded: int, *, corner_cutting: bool) -> str | None:
-    """The reason text when no 8-connected path exists at all, else None (the planner is to blame)."""
-    head = f"goal unreachable: open list exhausted after {n_expanded} expansions"
+    """The reason text when no 8-connected path exists at all, else None (the planner is to blame).
+
+    Corner cutting never changes which cells are connected (a diagonal that may cut a corner has
+    a free orthogonal cell beside it, hence an orthogonal detour), only how long paths are.
+    """
     if exists_8_path(grid, start, goal, corner_cutting=corner_cutting):
         return None
-    if not corner_cutting:
-        if exists_8_path(grid, start, goal, corner_cutting=True):
-            return (
-                f"{head}; no 8-connected path joins start and goal without corner cutting "
-                "(one exists if diagonal moves may cut corners: corner_cutting=True)"
-            )
-        return f"{head}; no 8-connected path joins start and goal (they lie in separate free regions)"
-    return f"{head}; no 8-connected path joins start and goal, even cutting corners (separate free regions)"
+    return (
+        f"goal unreachable: open list exhausted after {n_expanded} expansions; no 8-connected path "
+        "joins start and goal (they lie in separate free regions)"
+    )
 
 
 def build_result(
