@@ -33,6 +33,9 @@ from .planners import plan_traditional_astar as plan_traditional_astar
 # --- control: robot, DWA, world simulation (core.control) ---
 
 # --- experiments (core.experiments) ---
+from .experiments import build_tasks as build_tasks
+from .experiments import run_sweep as run_sweep
+from .experiments import write_report as write_report
 
 # --- export: path and metrics files (core.export) ---
 from .export import metrics_to_json as metrics_to_json
