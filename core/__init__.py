@@ -29,6 +29,19 @@ from .planners import plan_fixed as plan_fixed
 from .planners import plan_traditional_astar as plan_traditional_astar
 
 # --- safety: unsafe segments, Q-learning, B-spline, pipeline (core.safety) ---
+from .safety import BSplineParams as BSplineParams
+from .safety import PipelineParams as PipelineParams
+from .safety import PipelineResult as PipelineResult
+from .safety import QLearningParams as QLearningParams
+from .safety import RepairResult as RepairResult
+from .safety import SegmentRepair as SegmentRepair
+from .safety import SmoothResult as SmoothResult
+from .safety import UnsafeSegment as UnsafeSegment
+from .safety import find_unsafe_segments as find_unsafe_segments
+from .safety import repair_path as repair_path
+from .safety import replan_segment as replan_segment
+from .safety import run_pipeline as run_pipeline
+from .safety import smooth_bspline as smooth_bspline
 
 # --- control: robot, DWA, world simulation (core.control) ---
 

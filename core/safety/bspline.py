@@ -1,0 +1,486 @@
+"""Clearance-keeping cubic B-spline smoothing of a grid path (Sec 2.2, Eq 8-10; Sec 4.5 (4)).
+
+The curve is Eq 8, ``B(u) = sum_j P_j H_{j,3}(u)``: a cubic B-spline whose control points are the
+path nodes (the paper's "cubic uniform B-spline" post-processing), on a clamped uniform knot
+vector so that it starts at the start and ends at the goal. The basis functions ``H_{j,k}`` of
+Eq 9-10 (Cox-de Boor) are evaluated by :class:`scipy.interpolate.BSpline` (de Boor's algorithm);
+nothing here re-implements them.
+
+A B-spline cuts corners, and a robot of radius ``r`` following it may touch a wall the grid path
+kept clear of (PythonRobotics issue #1230 reports exactly this for its smoother). So the curve is
+checked against the obstacle squares (:meth:`GridMap.clearance_at`) and fixed where it cuts too
+close, locally: the multiplicity of the control points of the offending knot span is raised (a
+doubled control point pulls the curve towards the node; a tripled one makes the curve pass
+through the node along the straight polyline edges on either side, i.e. "keep the polyline
+locally"). Repeat until no span is violated.
+
+**The guarantee** (docs/paper-notes.md, "Eq 8-10 B-spline"). With ``b = robot_radius_m +
+margin_m``: every point of the curve on the knot span of control points ``C_i..C_{i+3}`` has
+clearance ``>= min(b, c_i)``, where ``c_i`` is the exact minimum clearance of the grid polyline
+between the path nodes those control points stand for. So where the polyline keeps ``b`` the
+curve keeps ``b``; where the polyline itself is closer than ``b`` the curve is never closer than
+the polyline it replaces, there. The check runs on samples at most ``check_step_cells`` apart
+along the curve; clearance is 1-Lipschitz, so between two samples it can be lower by at most half
+that step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+from scipy.interpolate import BSpline
+
+from ..grid import GridMap
+from .segments import check_path_cells
+
+__all__ = ["BSplineParams", "SmoothResult", "smooth_bspline", "polyline_clearance_m"]
+
+
+@dataclass(frozen=True)
+class BSplineParams:
+    """Cubic B-spline smoothing (Eq 8-10) with a clearance guarantee."""
+
+    spacing_m: float | None = None
+    """Spacing [m] of the returned samples along the curve; None = half a grid cell. Must be > 0."""
+    robot_radius_m: float = 0.4
+    """Robot radius [m] the curve must keep from every obstacle square. Must be >= 0."""
+    margin_m: float = 0.1
+    """Extra clearance [m] on top of the radius. Must be >= 0."""
+    degree: int = 3
+    """B-spline degree. The paper's curve is cubic; fixed at 3."""
+    check_step_cells: float = 0.1
+    """Spacing [cells] of the clearance check samples along the curve. Must be in (0, 1]."""
+    max_iterations: int = 10
+    """Rounds of local fixing (raising control point multiplicity). Must be in [1, 100]."""
+
+    def __post_init__(self) -> None:
+        def num(name: str, v) -> float:
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(float(v)):
+                raise ValueError(f"{name} must be a finite number, got {v!r}")
+            return float(v)
+
+        if self.spacing_m is not None and num("spacing_m", self.spacing_m) <= 0.0:
+            raise ValueError(f"spacing_m must be > 0 [m] (or None), got {self.spacing_m!r}")
+        if num("robot_radius_m", self.robot_radius_m) < 0.0:
+            raise ValueError(f"robot_radius_m must be >= 0 [m], got {self.robot_radius_m!r}")
+        if num("margin_m", self.margin_m) < 0.0:
+            raise ValueError(f"margin_m must be >= 0 [m], got {self.margin_m!r}")
+        if self.degree != 3 or isinstance(self.degree, bool):
+            raise ValueError(f"degree must be 3 (the paper's cubic B-spline), got {self.degree!r}")
+        c = num("check_step_cells", self.check_step_cells)
+        if not 0.0 < c <= 1.0:
+            raise ValueError(f"check_step_cells must be in (0, 1] [cells], got {self.check_step_cells!r}")
+        it = self.max_iterations
+        if isinstance(it, bool) or not isinstance(it, (int, np.integer)) or not 1 <= it <= 100:
+            raise ValueError(f"max_iterations must be an integer in [1, 100], got {it!r}")
+
+    @property
+    def bound_m(self) -> float:
+        """Required clearance ``robot_radius_m + margin_m`` [m]."""
+        return float(self.robot_radius_m) + float(self.margin_m)
+
+
+def _ro(a) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class SmoothResult:
+    """A smoothed path: samples, their headings and curvature, clearance, and where it fell back."""
+
+    points_m: np.ndarray
+    """``(M, 2)`` map-frame samples [m], ``spacing_m`` apart along the curve, start and goal included."""
+    heading_rad: np.ndarray
+    """``(M,)`` tangent direction at each sample [rad]."""
+    curvature_1pm: np.ndarray
+    """``(M,)`` signed curvature ``(x'y'' - y'x'') / |v|^3`` [1/m]; NaN where the curve stops at a
+    kept polyline corner (zero speed: the tangent turns there at once)."""
+    max_curvature_1pm: float
+    """Largest ``|curvature|`` over the regular samples [1/m] (kept corners are counted in
+    ``kept_corners`` and show in ``max_heading_change_deg``)."""
+    max_heading_change_deg: float
+    """Largest heading change between consecutive samples [deg]."""
+    length_m: float
+    """Length of the curve [m]."""
+    min_clearance_m: float
+    """Smallest exact clearance (distance to the nearest obstacle square, as
+    :meth:`GridMap.clearance_at`) over the check samples [m]."""
+    polyline_min_clearance_m: float
+    """Exact smallest clearance of the polyline the curve replaces [m]."""
+    bound_m: float
+    """``robot_radius_m + margin_m`` [m]."""
+    meets_bound: bool
+    """True when ``min_clearance_m >= bound_m`` everywhere (else the polyline itself is closer than
+    the bound somewhere, and the curve keeps the polyline's clearance there)."""
+    multiplicity: np.ndarray
+    """``(N,)`` multiplicity of each path node as a control point: 1 plain, 2 tightened, 3 the
+    curve keeps the polyline through that node."""
+    kept_corners: int
+    """Nodes with multiplicity 3 where the polyline turns (the curve has a corner there)."""
+    iterations: int
+    """Fixing rounds used (1 = the plain spline was already clear)."""
+    control_points_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    """``(K, 2)`` the control points of the final spline (repeats included) [m]."""
+
+    def __post_init__(self) -> None:
+        for name in ("points_m", "heading_rad", "curvature_1pm", "multiplicity", "control_points_m"):
+            object.__setattr__(self, name, _ro(np.asarray(getattr(self, name))))
+
+    @property
+    def fallback_nodes(self) -> np.ndarray:
+        """Indices of the path nodes whose multiplicity was raised (the parts that fell back)."""
+        return np.nonzero(self.multiplicity > 1)[0]
+
+    @property
+    def polyline_nodes(self) -> np.ndarray:
+        """Indices of the path nodes the curve passes through along the polyline (multiplicity 3)."""
+        return np.nonzero(self.multiplicity >= 3)[0]
+
+    def to_dict(self) -> dict:
+        """Plain-JSON summary with the samples."""
+
+        def f(v: float):
+            return None if not math.isfinite(v) else v
+
+        return {
+            "points_m": self.points_m.tolist(),
+            "max_curvature_1pm": f(self.max_curvature_1pm),
+            "max_heading_change_deg": f(self.max_heading_change_deg),
+            "length_m": self.length_m,
+            "min_clearance_m": f(self.min_clearance_m),
+            "polyline_min_clearance_m": f(self.polyline_min_clearance_m),
+            "bound_m": self.bound_m,
+            "meets_bound": self.meets_bound,
+            "fallback_nodes": self.fallback_nodes.tolist(),
+            "kept_corners": self.kept_corners,
+            "iterations": self.iterations,
+        }
+
+
+# ---------------------------------------------------------------------------------------------
+# exact polyline clearance (numba)
+# ---------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _point_box(px, py, x0, y0, x1, y1):
+    dx = max(x0 - px, 0.0, px - x1)
+    dy = max(y0 - py, 0.0, py - y1)
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@njit(cache=True)
+def _point_segment(px, py, ax, ay, bx, by):
+    vx, vy = bx - ax, by - ay
+    ll = vx * vx + vy * vy
+    t = 0.0
+    if ll > 0.0:
+        t = ((px - ax) * vx + (py - ay) * vy) / ll
+        t = min(1.0, max(0.0, t))
+    qx, qy = ax + t * vx - px, ay + t * vy - py
+    return math.sqrt(qx * qx + qy * qy)
+
+
+@njit(cache=True)
+def _segment_hits_box(ax, ay, bx, by, x0, y0, x1, y1):
+    """Liang-Barsky: does segment AB meet the closed box?"""
+    t0, t1 = 0.0, 1.0
+    dx, dy = bx - ax, by - ay
+    for k in range(4):
+        if k == 0:
+            p, q = -dx, ax - x0
+        elif k == 1:
+            p, q = dx, x1 - ax
+        elif k == 2:
+            p, q = -dy, ay - y0
+        else:
+            p, q = dy, y1 - ay
+        if p == 0.0:
+            if q < 0.0:
+                return False
+        else:
+            r = q / p
+            if p < 0.0:
+                if r > t1:
+                    return False
+                if r > t0:
+                    t0 = r
+            else:
+                if r < t0:
+                    return False
+                if r < t1:
+                    t1 = r
+    return True
+
+
+@njit(cache=True)
+def _edge_clearance(occ, pts, cap):
+    """Exact distance [cells] from each polyline edge ``pts[i] -> pts[i+1]`` (continuous cell
+    coordinates, centres at integers) to the nearest obstacle square, capped at ``cap``."""
+    h, w = occ.shape
+    n = pts.shape[0]
+    out = np.full(max(n - 1, 0), cap)
+    reach = int(math.ceil(cap)) + 1
+    for i in range(n - 1):
+        ax, ay, bx, by = pts[i, 0], pts[i, 1], pts[i + 1, 0], pts[i + 1, 1]
+        lo_x = max(0, int(math.floor(min(ax, bx))) - reach)
+        hi_x = min(w - 1, int(math.ceil(max(ax, bx))) + reach)
+        lo_y = max(0, int(math.floor(min(ay, by))) - reach)
+        hi_y = min(h - 1, int(math.ceil(max(ay, by))) + reach)
+        best = cap
+        for y in range(lo_y, hi_y + 1):
+            for x in range(lo_x, hi_x + 1):
+                if not occ[y, x]:
+                    continue
+                x0, y0, x1, y1 = x - 0.5, y - 0.5, x + 0.5, y + 0.5
+                if _point_box(ax, ay, x0, y0, x1, y1) - 1.5 >= best:
+                    if _point_box(bx, by, x0, y0, x1, y1) - 1.5 >= best and _point_box(
+                        0.5 * (ax + bx), 0.5 * (ay + by), x0, y0, x1, y1
+                    ) - 1.5 >= best:
+                        continue
+                if _segment_hits_box(ax, ay, bx, by, x0, y0, x1, y1):
+                    best = 0.0
+                    break
+                d = min(_point_box(ax, ay, x0, y0, x1, y1), _point_box(bx, by, x0, y0, x1, y1))
+                d = min(d, _point_segment(x0, y0, ax, ay, bx, by), _point_segment(x1, y0, ax, ay, bx, by))
+                d = min(d, _point_segment(x0, y1, ax, ay, bx, by), _point_segment(x1, y1, ax, ay, bx, by))
+                if d < best:
+                    best = d
+            if best == 0.0:
+                break
+        out[i] = best
+    return out
+
+
+@njit(cache=True)
+def _point_clearance(occ, pts, cap):
+    """Exact distance [cells] from each point (continuous cell coordinates) to the nearest
+    obstacle square, capped at ``cap``. Cells beyond the map are not obstacles."""
+    h, w = occ.shape
+    n = pts.shape[0]
+    out = np.full(n, cap)
+    reach = int(math.ceil(cap)) + 1
+    for i in range(n):
+        px, py = pts[i, 0], pts[i, 1]
+        cx, cy = int(math.floor(px + 0.5)), int(math.floor(py + 0.5))
+        best = cap
+        for y in range(max(0, cy - reach), min(h - 1, cy + reach) + 1):
+            for x in range(max(0, cx - reach), min(w - 1, cx + reach) + 1):
+                if occ[y, x]:
+                    d = _point_box(px, py, x - 0.5, y - 0.5, x + 0.5, y + 0.5)
+                    if d < best:
+                        best = d
+        out[i] = best
+    return out
+
+
+def _clearance_capped_m(grid: GridMap, xy_m: np.ndarray, cap_m: float) -> np.ndarray:
+    """Exact clearance [m] of points, capped at ``cap_m`` (equal to :meth:`GridMap.clearance_at`
+    wherever that is below the cap)."""
+    g = np.ascontiguousarray(grid.world_to_grid(xy_m))
+    return _point_clearance(grid.occupancy, g, float(cap_m / grid.resolution)) * grid.resolution
+
+
+def polyline_clearance_m(grid: GridMap, points_m: np.ndarray, *, cap_m: float = math.inf) -> np.ndarray:
+    """Exact distance [m] from each edge of a map-frame polyline to the nearest obstacle square.
+
+    Capped at ``cap_m`` (the scan only looks that far; ``inf`` is replaced by the map diagonal).
+    ``(N, 2)`` in, ``(N - 1,)`` out.
+    """
+    p = np.ascontiguousarray(grid.world_to_grid(np.asarray(points_m, np.float64).reshape(-1, 2)))
+    diag = math.hypot(grid.width, grid.height) + 2.0
+    cap = min(diag, cap_m / grid.resolution) if math.isfinite(cap_m) else diag
+    return _edge_clearance(grid.occupancy, p, float(cap)) * grid.resolution
+
+
+# ---------------------------------------------------------------------------------------------
+# the spline
+# ---------------------------------------------------------------------------------------------
+
+
+def _as_points_m(path, grid: GridMap, units: str) -> np.ndarray:
+    a = np.asarray(path)
+    if a.size == 0:
+        return np.zeros((0, 2))
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise ValueError(f"path must be an (N, 2) array, got shape {a.shape}")
+    if units not in ("auto", "cells", "m"):
+        raise ValueError(f"units must be 'auto', 'cells' or 'm', got {units!r}")
+    if units == "cells" or (units == "auto" and np.issubdtype(a.dtype, np.integer)):
+        return grid.cell_to_world(check_path_cells(grid, a, name="path"))
+    if not np.issubdtype(a.dtype, np.number):
+        raise ValueError(f"path must be numeric, got dtype {a.dtype}")
+    p = a.astype(np.float64)
+    if not np.isfinite(p).all():
+        raise ValueError("path points must be finite (no NaN or inf)")
+    return p
+
+
+def _clamped_uniform_knots(m: int) -> np.ndarray:
+    """Clamped uniform knot vector for ``m`` control points of a cubic (length ``m + 4``)."""
+    inner = np.arange(1, m - 3) / (m - 3)
+    return np.concatenate([np.zeros(4), inner, np.ones(4)])
+
+
+def _samples_per_span(ctrl: np.ndarray, step: float) -> np.ndarray:
+    """Parameter samples: each knot span gets enough for ``step`` spacing (by its control polygon)."""
+    seg = np.hypot(*np.diff(ctrl, axis=0).T)
+    n_spans = len(ctrl) - 3
+    poly = seg[:-2] + seg[1:-1] + seg[2:]  # control-polygon length over C_i..C_{i+3}
+    counts = np.maximum(2, np.ceil(poly / step).astype(np.int64) + 1)
+    span = np.repeat(np.arange(n_spans), counts)
+    first = np.repeat(np.cumsum(counts) - counts, counts)
+    frac = (np.arange(counts.sum()) - first) / counts[span]
+    u = np.append((span + frac) / n_spans, 1.0)
+    return u, np.append(span, n_spans - 1)
+
+
+def smooth_bspline(
+    path,
+    grid: GridMap,
+    *,
+    params: BSplineParams = BSplineParams(),
+    units: str = "auto",
+) -> SmoothResult:
+    """Smooth a path with a clearance-keeping cubic B-spline (Eq 8-10), sampled every ``spacing_m``.
+
+    ``path`` is an ``(N, 2)`` array of cells ``[x, y]`` (integer dtype, or ``units="cells"``) or of
+    map-frame metres (float dtype, or ``units="m"``). See the module docstring for the guarantee.
+    """
+    if not isinstance(params, BSplineParams):
+        raise ValueError(f"params must be a BSplineParams, got {type(params).__name__}")
+    if not isinstance(grid, GridMap):
+        raise ValueError(f"grid must be a GridMap, got {type(grid).__name__}")
+    pts = _as_points_m(path, grid, units)
+    res = grid.resolution
+    bound = params.bound_m
+    spacing = float(params.spacing_m) if params.spacing_m is not None else 0.5 * res
+    if len(pts):
+        keep = np.ones(len(pts), bool)
+        keep[1:] = np.any(np.diff(pts, axis=0) != 0, axis=1)
+        node_of = np.nonzero(keep)[0]  # index in the given path of each distinct node
+        pts = pts[keep]
+    n = len(pts)
+    if n == 0:
+        raise ValueError("path is empty")
+    if n == 1:
+        c = float(grid.clearance_at(pts[0]))
+        return SmoothResult(
+            points_m=pts.copy(), heading_rad=np.zeros(1), curvature_1pm=np.zeros(1), max_curvature_1pm=0.0,
+            max_heading_change_deg=0.0, length_m=0.0, min_clearance_m=c, polyline_min_clearance_m=c,
+            bound_m=bound, meets_bound=c >= bound, multiplicity=np.ones(len(keep), np.int64), kept_corners=0,
+            iterations=1, control_points_m=pts.copy(),
+        )
+
+    # Nodes as control points; fewer than 4 distinct nodes: add edge midpoints (same polyline).
+    orig = np.arange(n, dtype=np.float64)  # fractional index: midpoints sit between nodes
+    ctrl_nodes = pts
+    while len(ctrl_nodes) < 4:
+        mids = 0.5 * (ctrl_nodes[:-1] + ctrl_nodes[1:])
+        both = np.empty((2 * len(ctrl_nodes) - 1, 2))
+        both[0::2], both[1::2] = ctrl_nodes, mids
+        o = np.empty(2 * len(orig) - 1)
+        o[0::2], o[1::2] = orig, 0.5 * (orig[:-1] + orig[1:])
+        ctrl_nodes, orig = both, o
+    nv = len(ctrl_nodes)
+
+    # Exact clearance of each polyline edge, capped at the bound (only the part below it matters).
+    edge_clear = polyline_clearance_m(grid, ctrl_nodes, cap_m=bound + res)
+    poly_min = float(edge_clear.min()) if len(edge_clear) else math.inf
+    if poly_min >= bound + res - 1e-12:  # the cap: report the true minimum
+        poly_min = float(polyline_clearance_m(grid, ctrl_nodes).min())
+
+    cap = bound + res  # the checks need exact values only below the bound
+    mult = np.ones(nv, np.int64)
+    mult[0] = mult[-1] = 1  # the clamped knots already pin the ends
+    step = float(params.check_step_cells) * res
+    iterations = 0
+    while True:
+        iterations += 1
+        vidx = np.repeat(np.arange(nv), mult)  # control point -> vertex
+        ctrl = ctrl_nodes[vidx]
+        t = _clamped_uniform_knots(len(ctrl))
+        spline = BSpline(t, ctrl, 3, extrapolate=False)
+        u, span = _samples_per_span(ctrl, step)
+        xy = spline(u)
+        clear = _clearance_capped_m(grid, xy, cap)
+        # Requirement of span i: min(bound, polyline clearance between vertices vidx[i]..vidx[i+3]).
+        # (A span's four control points always cover 1 to 3 polyline edges: multiplicity <= 3.)
+        lo, hi = vidx[:-3], vidx[3:]
+        req = np.full(len(lo), np.inf)
+        for k in range(3):
+            has = lo + k < hi
+            req[has] = np.minimum(req[has], edge_clear[lo[has] + k])
+        req = np.minimum(req, bound)
+        bad_spans = np.unique(span[clear < req[span] - 1e-9])
+        if len(bad_spans) == 0 or iterations >= int(params.max_iterations):
+            break
+        raised = False
+        for i in bad_spans.tolist():
+            verts = vidx[i : i + 4]
+            inner = [v for v in verts[1:3] if mult[v] < 3]
+            cand = inner if inner else [v for v in verts if mult[v] < 3]
+            for v in set(cand):
+                mult[v] += 1
+                raised = True
+        if not raised:
+            break
+
+    # Output samples: uniform arc length over the dense samples.
+    d = np.hypot(*np.diff(xy, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(d)])
+    length = float(s[-1])
+    n_out = max(2, int(math.ceil(length / spacing)) + 1)
+    s_out = np.linspace(0.0, length, n_out) if length > 0 else np.zeros(2)
+    u_out = np.interp(s_out, s, u)
+    u_out[0], u_out[-1] = 0.0, 1.0
+    pout = spline(u_out)
+    d1 = spline.derivative(1)(u_out)
+    d2 = spline.derivative(2)(u_out)
+    speed = np.hypot(d1[:, 0], d1[:, 1])
+    regular = speed > 1e-9 * max(1.0, float(np.median(speed)) if len(speed) else 1.0)
+    curv = np.full(len(u_out), np.nan)
+    curv[regular] = (d1[regular, 0] * d2[regular, 1] - d1[regular, 1] * d2[regular, 0]) / speed[regular] ** 3
+    heading = np.arctan2(d1[:, 1], d1[:, 0])
+    chord = np.diff(pout, axis=0)
+    chord_h = np.arctan2(chord[:, 1], chord[:, 0]) if len(chord) else np.zeros(0)
+    for i in np.nonzero(~regular)[0]:  # zero speed: use the chord after (or before) the sample
+        heading[i] = chord_h[min(i, len(chord_h) - 1)] if len(chord_h) else 0.0
+    dh = np.abs((np.diff(heading) + np.pi) % (2 * np.pi) - np.pi)
+    finite = curv[np.isfinite(curv)]
+
+    # Multiplicity per given path node (midpoints added for short paths are not nodes).
+    node_mult = np.ones(len(keep), np.int64)
+    is_node = orig == np.round(orig)
+    node_mult[node_of[orig[is_node].astype(np.int64)]] = mult[is_node]
+    turns = np.zeros(nv, bool)
+    if nv >= 3:
+        e = np.diff(ctrl_nodes, axis=0)
+        cross = e[:-1, 0] * e[1:, 1] - e[:-1, 1] * e[1:, 0]
+        dot = (e[:-1] * e[1:]).sum(axis=1)
+        turns[1:-1] = (np.abs(cross) > 1e-12 * (np.abs(dot) + 1)) | (dot < 0)
+    min_clear = float(clear.min())
+    if min_clear >= cap - 1e-12:  # everything beyond the cap: measure the true minimum
+        min_clear = float(np.min(grid.clearance_at(xy)))
+    return SmoothResult(
+        points_m=pout,
+        heading_rad=heading,
+        curvature_1pm=curv,
+        max_curvature_1pm=float(np.abs(finite).max()) if len(finite) else 0.0,
+        max_heading_change_deg=float(np.degrees(dh.max())) if len(dh) else 0.0,
+        length_m=length,
+        min_clearance_m=min_clear,
+        polyline_min_clearance_m=poly_min,
+        bound_m=bound,
+        meets_bound=min_clear >= bound - 1e-9,
+        multiplicity=node_mult,
+        kept_corners=int(np.count_nonzero((mult >= 3) & turns)),
+        iterations=iterations,
+        control_points_m=ctrl,
+    )
+

@@ -1,0 +1,266 @@
+"""The fused pipeline of Fig 1: A* -> unsafe segments -> Q-learning repair -> B-spline smoothing.
+
+One call, :func:`run_pipeline`, runs the stages a ``mode`` names and keeps every stage's result
+and metrics, so the studio and the experiments can show the path before and after each stage.
+The ablations the paper compares are modes of the same call:
+
+=========================  ===========  ==========  ==========
+mode                       A*           Q-learning  B-spline
+=========================  ===========  ==========  ==========
+``traditional``            traditional  -           -
+``adaptive``               adaptive     -           -
+``adaptive+q``             adaptive     yes         -
+``full``                   adaptive     yes         yes
+``traditional+bspline``    traditional  -           yes
+=========================  ===========  ==========  ==========
+
+Any ``{traditional|adaptive}[+q][+bspline]`` is accepted (``full`` = ``adaptive+q+bspline``). The
+unsafe segments (Sec 2.3.2) are found on the A* path in every mode, so the "before" is always
+there. The final path is the repaired cell path (or the A* path without ``+q``); the smoothed
+curve, when asked for, is in :attr:`PipelineResult.smoothed_m`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field, is_dataclass
+from typing import Any
+
+import numpy as np
+
+from ..grid import GridMap
+from ..planners import AdaptiveAStarParams, AStarParams, plan
+from ..results import PlanMetrics, PlanResult, path_metrics
+from .bspline import BSplineParams, SmoothResult, smooth_bspline
+from .qlearning import QLearningParams, RepairResult, repair_path
+from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS, UnsafeSegment, find_unsafe_segments
+
+__all__ = ["MODES", "PipelineParams", "StageMetrics", "PipelineResult", "run_pipeline", "parse_mode"]
+
+MODES = ("traditional", "adaptive", "adaptive+q", "full", "traditional+bspline")
+"""The ablations the paper compares (others of the form ``planner[+q][+bspline]`` work too)."""
+
+
+def parse_mode(mode: str) -> tuple[str, bool, bool]:
+    """``mode`` -> ``(planner, repair, smooth)``; ValueError naming the accepted forms."""
+    if not isinstance(mode, str):
+        raise ValueError(f"mode must be a string such as {', '.join(MODES)}; got {mode!r}")
+    m = mode.strip().lower()
+    if m == "full":
+        m = "adaptive+q+bspline"
+    parts = m.split("+")
+    extras = parts[1:]
+    ok = parts[0] in ("traditional", "adaptive") and len(set(extras)) == len(extras) and set(extras) <= {"q", "bspline"}
+    if not ok:
+        raise ValueError(f"mode must be one of {', '.join(MODES)} (or planner[+q][+bspline]), got {mode!r}")
+    return parts[0], "q" in extras, "bspline" in extras
+
+
+@dataclass(frozen=True)
+class PipelineParams:
+    """Every stage's parameters, and which stages run."""
+
+    mode: str = "full"
+    """Which stages run, see :data:`MODES`. Default ``"full"`` (adaptive A* + Q-learning + B-spline)."""
+    adaptive: AdaptiveAStarParams = field(default_factory=AdaptiveAStarParams)
+    """Adaptive A* (Eq 3-7), used by the ``adaptive*``/``full`` modes."""
+    traditional: AStarParams = field(default_factory=AStarParams)
+    """Traditional A* (Eq 1-2), used by the ``traditional*`` modes."""
+    segment_threshold_cells: float = DEFAULT_SEGMENT_THRESHOLD_CELLS
+    """Unsafe-segment threshold [cells]: a node is unsafe at clearance <= this (Sec 2.3.2: 2).
+    Must be finite and >= 0."""
+    qlearning: QLearningParams = field(default_factory=QLearningParams)
+    """Q-learning repair (Eq 11-15)."""
+    bspline: BSplineParams = field(default_factory=BSplineParams)
+    """B-spline smoothing (Eq 8-10)."""
+
+    def __post_init__(self) -> None:
+        parse_mode(self.mode)
+        for name, cls in (("adaptive", AdaptiveAStarParams), ("traditional", AStarParams),
+                          ("qlearning", QLearningParams), ("bspline", BSplineParams)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"PipelineParams.{name} must be a {cls.__name__}, got {type(getattr(self, name)).__name__}")
+        t = self.segment_threshold_cells
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t < 0:
+            raise ValueError(f"PipelineParams.segment_threshold_cells must be a finite number >= 0 [cells], got {t!r}")
+
+    @property
+    def planner(self) -> str:
+        """``"adaptive"`` or ``"traditional"``."""
+        return parse_mode(self.mode)[0]
+
+    @property
+    def repair(self) -> bool:
+        """True when the Q-learning stage runs."""
+        return parse_mode(self.mode)[1]
+
+    @property
+    def smooth(self) -> bool:
+        """True when the B-spline stage runs."""
+        return parse_mode(self.mode)[2]
+
+
+@dataclass(frozen=True)
+class StageMetrics:
+    """One stage's figures: the path after the stage, and the stage's own time."""
+
+    name: str
+    """``"astar"``, ``"segments"``, ``"qlearning"`` or ``"bspline"``."""
+    time_s: float
+    """Wall time of the stage [s]."""
+    metrics: PlanMetrics
+    """Metrics of the cell path after this stage (for ``bspline``: of the cell path it smoothed)."""
+    extra: dict = field(default_factory=dict)
+    """Stage-specific figures (segment counts, curvature, exact clearance of the curve, ...)."""
+
+    def to_dict(self) -> dict:
+        d = {"name": self.name, "time_s": self.time_s, "metrics": self.metrics.to_dict()}
+        d.update({k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in self.extra.items()})
+        return d
+
+
+@dataclass(frozen=True)
+class PipelineResult:
+    """Everything one pipeline run produced, stage by stage."""
+
+    mode: str
+    """The mode that ran."""
+    success: bool
+    """True when A* found a path (the later stages never fail: they keep what they cannot improve)."""
+    reason: str
+    """Why it failed ("" on success)."""
+    start: tuple[int, int]
+    goal: tuple[int, int]
+    plan: PlanResult
+    """The A* result."""
+    segments: tuple[UnsafeSegment, ...]
+    """Unsafe segments of the A* path (Sec 2.3.2), found in every mode."""
+    repair: RepairResult | None
+    """The Q-learning repair (None unless the mode has ``+q``)."""
+    smooth: SmoothResult | None
+    """The B-spline (None unless the mode has ``+bspline``)."""
+    final_path_cells: np.ndarray
+    """``(N, 2)`` the final cell path: repaired if repaired, else the A* path."""
+    final_path_m: np.ndarray
+    """``(N, 2)`` map-frame centres [m] of :attr:`final_path_cells`."""
+    metrics: PlanMetrics
+    """Metrics of :attr:`final_path_cells`; ``time_s`` is the whole pipeline, ``expanded`` A*'s."""
+    stages: tuple[StageMetrics, ...]
+    """Per-stage figures, in order."""
+    params: PipelineParams
+
+    def __post_init__(self) -> None:
+        for name, dt in (("final_path_cells", np.int64), ("final_path_m", np.float64)):
+            a = np.ascontiguousarray(np.asarray(getattr(self, name), dt).reshape(-1, 2))
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
+    @property
+    def smoothed_m(self) -> np.ndarray | None:
+        """``(M, 2)`` the smoothed curve [m], or None without the B-spline stage."""
+        return None if self.smooth is None else self.smooth.points_m
+
+
+    def stage(self, name: str) -> StageMetrics:
+        """The stage called ``name``; KeyError if it did not run."""
+        for s in self.stages:
+            if s.name == name:
+                return s
+        raise KeyError(f"stage {name!r} did not run (stages: {', '.join(s.name for s in self.stages)})")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON written by ``spraypath plan --planner pipeline``: the keys of
+        :meth:`PlanResult.to_dict` plus ``mode``, ``stages`` and ``smoothed_m``."""
+        return {
+            "planner": "pipeline",
+            "mode": self.mode,
+            "success": self.success,
+            "reason": self.reason,
+            "start": list(self.start),
+            "goal": list(self.goal),
+            "cells": self.final_path_cells.tolist(),
+            "points_m": self.final_path_m.tolist(),
+            "metrics": self.metrics.to_dict(),
+            "stages": [s.to_dict() for s in self.stages],
+            "smoothed_m": None if self.smooth is None else self.smooth.points_m.tolist(),
+            "segments": [s.to_dict() for s in self.segments],
+            "repairs": None if self.repair is None else [r.to_dict() for r in self.repair.repairs],
+            "params": _params_dict(self.params),
+        }
+
+
+def _params_dict(p: Any) -> Any:
+    if is_dataclass(p):
+        return asdict(p)
+    return None
+
+
+def _stage(name: str, grid: GridMap, cells: np.ndarray, t_s: float, expanded: int = 0, **extra) -> StageMetrics:
+    return StageMetrics(name=name, time_s=t_s, metrics=path_metrics(grid, cells, expanded=expanded, time_s=t_s), extra=extra)
+
+
+def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = PipelineParams()) -> PipelineResult:
+    """Plan from ``start`` to ``goal`` (cells ``(x, y)``) with the stages ``params.mode`` names.
+
+    Raises ValueError for a bad start/goal (off the map, blocked) or bad params; no path is a
+    failed result (``success=False`` and the planner's reason).
+    """
+    if not isinstance(params, PipelineParams):
+        raise ValueError(f"params must be a PipelineParams, got {type(params).__name__}")
+    if not isinstance(grid, GridMap):
+        raise ValueError(f"grid must be a GridMap, got {type(grid).__name__}")
+    planner, do_repair, do_smooth = parse_mode(params.mode)
+    t_all = time.perf_counter()
+
+    t0 = time.perf_counter()
+    pr = plan(grid, start, goal, planner=planner, params=params.adaptive if planner == "adaptive" else params.traditional)
+    t_plan = time.perf_counter() - t0
+    stages = [_stage("astar", grid, pr.path_cells, t_plan, pr.metrics.expanded, planner=planner,
+                     search_time_s=pr.metrics.time_s)]
+    if not pr.success:
+        return PipelineResult(
+            mode=params.mode, success=False, reason=pr.reason, start=pr.start, goal=pr.goal, plan=pr, segments=(),
+            repair=None, smooth=None, final_path_cells=np.zeros((0, 2), np.int64), final_path_m=np.zeros((0, 2)),
+            metrics=path_metrics(grid, np.zeros((0, 2), np.int64), expanded=pr.metrics.expanded,
+                                 time_s=time.perf_counter() - t_all),
+            stages=tuple(stages), params=params,
+        )
+
+    t0 = time.perf_counter()
+    segs = find_unsafe_segments(grid, pr.path_cells, threshold_cells=params.segment_threshold_cells)
+    t_seg = time.perf_counter() - t0
+    stages.append(_stage("segments", grid, pr.path_cells, t_seg, n_segments=len(segs),
+                         segment_unsafe_nodes=int(sum(s.n_unsafe for s in segs)),
+                         threshold_cells=float(params.segment_threshold_cells)))
+
+    cells = pr.path_cells
+    rep = None
+    if do_repair:
+        t0 = time.perf_counter()
+        rep = repair_path(grid, cells, params=params.qlearning, seg_threshold_cells=params.segment_threshold_cells)
+        t_rep = time.perf_counter() - t0
+        cells = rep.path_cells
+        after = find_unsafe_segments(grid, cells, threshold_cells=params.segment_threshold_cells)
+        stages.append(_stage("qlearning", grid, cells, t_rep, n_segments=len(rep.segments), n_accepted=rep.n_accepted,
+                             loops_removed=rep.loops_removed, segments_after=len(after),
+                             segment_unsafe_nodes_after=int(sum(s.n_unsafe for s in after))))
+
+    sm = None
+    if do_smooth:
+        t0 = time.perf_counter()
+        sm = smooth_bspline(cells, grid, params=params.bspline)
+        t_sm = time.perf_counter() - t0
+        stages.append(_stage("bspline", grid, cells, t_sm, length_m_curve=sm.length_m, min_clearance_m_curve=sm.min_clearance_m,
+                             polyline_min_clearance_m=sm.polyline_min_clearance_m, bound_m=sm.bound_m,
+                             meets_bound=sm.meets_bound, max_curvature_1pm=sm.max_curvature_1pm,
+                             max_heading_change_deg=sm.max_heading_change_deg, fallback_nodes=int(len(sm.fallback_nodes)),
+                             kept_corners=sm.kept_corners, samples=int(len(sm.points_m))))
+
+    total = time.perf_counter() - t_all
+    return PipelineResult(
+        mode=params.mode, success=True, reason="", start=pr.start, goal=pr.goal, plan=pr, segments=segs,
+        repair=rep, smooth=sm, final_path_cells=cells, final_path_m=grid.cell_to_world(cells),
+        metrics=path_metrics(grid, cells, expanded=pr.metrics.expanded, time_s=total),
+        stages=tuple(stages), params=params,
+    )

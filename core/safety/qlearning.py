@@ -1,0 +1,770 @@
+"""Q-learning re-planning of unsafe path segments (Sec 2.3, Eq 11-15).
+
+Each unsafe segment (:mod:`core.safety.segments`) becomes a small Markov decision process over the
+cells of a local window: the bounding box of the path from its sub-start to its sub-goal, grown by
+``window_margin_cells`` and clipped to the map.
+
+* **State (Eq 11)** ``s_t = (x_t, y_t, O_t)``. On a static map the 8-neighbour obstacle vector
+  ``O_t`` is a function of the cell, so the cell alone indexes the Q-table: one row per window cell.
+* **Actions (Eq 12)** the 8 moves Up, Down, Left, Right, Up-Left, Up-Right, Down-Left, Down-Right
+  (``ACTIONS``, map frame: Up is +y).
+* **Transitions (Eq 13)** deterministic. A *collision* is a move into an obstacle cell, off the
+  window, or diagonally past a blocked orthogonal cell (no corner cutting, as the planners). On a
+  collision the agent stays where it is and the episode goes on (it pays ``reward_collision``).
+* **Reward (Eq 14)** ``reward_goal`` on entering the sub-goal (the episode ends); ``reward_collision``
+  on a collision; otherwise ``-step_cost - distance_weight * d_goal(s') - clearance_weight *
+  max(0, clearance_target_cells - clearance(s'))``, charged on the cell ``s'`` the move enters.
+  The paper prints ``-1 + lambda * d_goal``, which pays the agent for walking away from the goal;
+  we take the sign that penalises distance (docs/paper-notes.md, "Eq 11-15 Q-learning"). The
+  clearance term is ours (Fig 12 shows the new segment moving away from the walls, which Eq 14
+  alone does not reward); ``clearance_weight = 0`` gives Eq 14 exactly.
+* **Update (Eq 15)** ``Q(s,a) += alpha * (r + gamma * max_a' Q(s',a') - Q(s,a))``; no bootstrap
+  from the terminal sub-goal. Epsilon-greedy with ties broken at random; epsilon may decay per
+  episode (the abstract's "adaptive exploration strategy"); Q starts at 0, which, with every step
+  reward negative, makes untried actions look best and so explores systematically.
+
+The learning loop, the greedy rollout and a reachability check are numba kernels with a private
+xorshift64* generator seeded from ``params.seed`` and the segment's index, so the same seed gives
+the same trace and path, and no global random state is touched.
+
+After learning, the greedy policy is rolled out from the sub-start. The new segment replaces the
+old one only if it reaches the sub-goal, is legal (8-connected steps on free cells, no corner
+cutting: true by construction, and checked again), and its minimum clearance is no lower than the
+old segment's. Otherwise the old one stays and :attr:`SegmentRepair.reason` says why.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from ..grid import GridMap
+from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS, UnsafeSegment, check_path_cells, find_unsafe_segments
+
+__all__ = [
+    "ACTIONS",
+    "ACTION_NAMES",
+    "QLearningParams",
+    "QLearningTrace",
+    "SegmentRepair",
+    "RepairResult",
+    "replan_segment",
+    "repair_path",
+    "is_legal_step",
+    "legal_steps",
+    "remove_loops",
+]
+
+ACTIONS = np.array([[0, 1], [0, -1], [-1, 0], [1, 0], [-1, 1], [1, 1], [-1, -1], [1, -1]], dtype=np.int64)
+"""Eq 12, as ``[dx, dy]`` rows in the map frame (+y is Up)."""
+ACTION_NAMES = ("Up", "Down", "Left", "Right", "Up-Left", "Up-Right", "Down-Left", "Down-Right")
+
+_DX = ACTIONS[:, 0].copy()
+_DY = ACTIONS[:, 1].copy()
+
+
+def _check(name: str, value, lo: float, hi: float, *, lo_open: bool = False, hi_open: bool = False, integer: bool = False):
+    """Raise ValueError naming field, value and range unless ``value`` is a finite number in range."""
+    rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number in {rng}, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) and not (v == hi == math.inf):
+        raise ValueError(f"{name} must be a finite number in {rng}, got {value!r}")
+    if integer and v != int(v):
+        raise ValueError(f"{name} must be an integer in {rng}, got {value!r}")
+    if v < lo or v > hi or (lo_open and v == lo) or (hi_open and v == hi):
+        raise ValueError(f"{name} must be in {rng}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class QLearningParams:
+    """Tabular Q-learning for one unsafe segment. Defaults: Sec 3.1 and Eq 14, plus our choices."""
+
+    alpha: float = 0.1
+    """Learning rate of Eq 15 [-]. Paper Sec 3.1. Must be in (0, 1]."""
+    gamma: float = 0.9
+    """Discount factor of Eq 15 [-]. Paper Sec 3.1. Must be in [0, 1)."""
+    epsilon: float = 0.2
+    """Exploration rate of the epsilon-greedy policy at the first episode [-]. Paper Sec 3.1. In [0, 1]."""
+    epsilon_decay: float = 1.0
+    """Per-episode factor on epsilon (the abstract's "adaptive exploration") [-]. 1 = constant (the
+    paper's 0.2 throughout). Must be in (0, 1]."""
+    epsilon_min: float = 0.0
+    """Floor for the decayed epsilon [-]. Must be in [0, epsilon]."""
+    reward_goal: float = 100.0
+    """Reward on entering the sub-goal [-]. Eq 14. Must be > 0."""
+    reward_collision: float = -50.0
+    """Reward of a collision (obstacle, off the window, cut corner) [-]. Eq 14. Must be < 0."""
+    step_cost: float = 1.0
+    """Constant cost of every other step (the ``-1`` of Eq 14) [-]. Must be >= 0."""
+    distance_weight: float = 0.2
+    """lambda of Eq 14: cost per cell of Euclidean distance to the sub-goal [1/cell]. Must be >= 0."""
+    clearance_weight: float = 1.0
+    """Cost per cell of clearance missing below ``clearance_target_cells`` [1/cell]. Ours, not in
+    the paper (see module doc); 0 gives Eq 14 exactly. Must be >= 0."""
+    clearance_target_cells: float = 3.0
+    """Clearance above which a cell costs nothing extra [cells]. Must be > 0."""
+    q_init: str = "heuristic"
+    """Initial Q-table: ``"heuristic"`` (optimistic values of the straight obstacle-free run to
+    the sub-goal, see ``_init_q``; ours, learns far faster) or ``"zero"`` (all 0, the textbook
+    start; the paper does not say). Either converges to the same Q*."""
+    episodes: int = 2000
+    """Cap on learning episodes per segment, each from the sub-start (see ``check_every``).
+    Must be in [1, 1_000_000]."""
+    check_every: int = 50
+    """Every this many episodes the greedy route is rolled out; 0 = never (run all episodes).
+    Must be in [0, 1_000_000]."""
+    patience: int = 3
+    """Stop learning once the greedy route has reached the sub-goal, unchanged, at this many
+    checks in a row. Must be in [1, 1_000]."""
+    max_steps_per_episode: int | None = None
+    """Step cap per episode; None = 4 x (window width + height). Must be in [1, 10_000_000]."""
+    window_margin_cells: int = 3
+    """Cells added on each side of the segment's bounding box to make the learning window.
+    Must be in [0, 10_000]."""
+    seed: int = 0
+    """Seed of the kernel's generator (mixed with the segment's index). Must be an int >= 0."""
+    trace_max_episodes: int = 200
+    """At most this many episodes' trajectories are kept in the trace (evenly spaced, first and
+    last included). Must be in [0, 100_000]; 1 keeps only the last."""
+    trace_max_points: int = 200
+    """Each kept trajectory is subsampled to at most this many points (ends kept). In [2, 100_000]."""
+
+    def __post_init__(self) -> None:
+        _check("alpha", self.alpha, 0.0, 1.0, lo_open=True)
+        _check("gamma", self.gamma, 0.0, 1.0, hi_open=True)
+        _check("epsilon", self.epsilon, 0.0, 1.0)
+        _check("epsilon_decay", self.epsilon_decay, 0.0, 1.0, lo_open=True)
+        _check("epsilon_min", self.epsilon_min, 0.0, float(self.epsilon))
+        _check("reward_goal", self.reward_goal, 0.0, 1e12, lo_open=True)
+        _check("reward_collision", self.reward_collision, -1e12, 0.0, hi_open=True)
+        _check("step_cost", self.step_cost, 0.0, 1e12)
+        _check("distance_weight", self.distance_weight, 0.0, 1e12)
+        _check("clearance_weight", self.clearance_weight, 0.0, 1e12)
+        _check("clearance_target_cells", self.clearance_target_cells, 0.0, 1e12, lo_open=True)
+        if self.q_init not in ("heuristic", "zero"):
+            raise ValueError(f"q_init must be 'heuristic' or 'zero', got {self.q_init!r}")
+        _check("episodes", self.episodes, 1, 1_000_000, integer=True)
+        _check("check_every", self.check_every, 0, 1_000_000, integer=True)
+        _check("patience", self.patience, 1, 1_000, integer=True)
+        if self.max_steps_per_episode is not None:
+            _check("max_steps_per_episode", self.max_steps_per_episode, 1, 10_000_000, integer=True)
+        _check("window_margin_cells", self.window_margin_cells, 0, 10_000, integer=True)
+        _check("seed", self.seed, 0, 2**63 - 1, integer=True)
+        _check("trace_max_episodes", self.trace_max_episodes, 0, 100_000, integer=True)
+        _check("trace_max_points", self.trace_max_points, 2, 100_000, integer=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# numba kernels
+# ---------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _splitmix64(x):
+    x = x + np.uint64(0x9E3779B97F4A7C15)
+    z = x
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(cache=True)
+def _rand(state):
+    """xorshift64*: a float in [0, 1) from the 1-element uint64 ``state`` (advanced in place)."""
+    x = state[0]
+    x ^= x >> np.uint64(12)
+    x ^= x << np.uint64(25)
+    x ^= x >> np.uint64(27)
+    state[0] = x
+    return float((x * np.uint64(0x2545F4914F6CDD1D)) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True)
+def _transitions(blocked, clear, gx, gy, dx, dy, step_cost, lam, w_clear, c_target):
+    """Eq 13 and Eq 14 tabulated: next state (-1 = collision) and reward of each (cell, action)."""
+    h, w = blocked.shape
+    n = h * w
+    nxt = np.full((n, 8), -1, np.int32)
+    rew = np.zeros((n, 8), np.float64)
+    for y in range(h):
+        for x in range(w):
+            if blocked[y, x]:
+                continue
+            s = y * w + x
+            for a in range(8):
+                nx = x + dx[a]
+                ny = y + dy[a]
+                if nx < 0 or ny < 0 or nx >= w or ny >= h or blocked[ny, nx]:
+                    continue
+                if dx[a] != 0 and dy[a] != 0 and (blocked[y, nx] or blocked[ny, x]):
+                    continue  # diagonal past a blocked corner
+                nxt[s, a] = ny * w + nx
+                d = math.sqrt(float((nx - gx) * (nx - gx) + (ny - gy) * (ny - gy)))
+                short = c_target - clear[ny, nx]
+                r = -step_cost - lam * d
+                if short > 0.0:
+                    r -= w_clear * short
+                rew[s, a] = r
+    return nxt, rew
+
+
+@njit(cache=True)
+def _init_q(nxt, rew, goal, width, gamma, step_cost, lam, r_goal, r_col):
+    """Optimistic Q-table from the obstacle-free, clearance-free straight run to the goal.
+
+    ``V0(k)`` for a cell ``k`` king moves (Chebyshev distance) from the goal: ``V0(1) = r_goal``,
+    ``V0(k) = -step_cost - lam * (k - 1) + gamma * V0(k - 1)`` (the cell entered next is at
+    least ``k - 1`` cells from the goal, and its Euclidean distance is at least that). Every real
+    route is at least as long and pays at least as much, so ``V0 >= V*``: the table is optimistic,
+    and the greedy agent heads for the goal and learns where walls and clearance cost more.
+    ``Q0(s, a) = r(s, a) + gamma * V0(s')``, with ``s' = s`` and ``r = r_col`` on a collision.
+    """
+    n = nxt.shape[0]
+    gx = goal % width
+    gy = goal // width
+    kmax = 0
+    cheb = np.empty(n, np.int64)
+    for s in range(n):
+        k = max(abs(s % width - gx), abs(s // width - gy))
+        cheb[s] = k
+        if k > kmax:
+            kmax = k
+    v = np.zeros(kmax + 1, np.float64)
+    if kmax >= 1:
+        v[1] = r_goal
+    for k in range(2, kmax + 1):
+        v[k] = -step_cost - lam * (k - 1) + gamma * v[k - 1]
+    q = np.zeros((n, 8), np.float64)
+    for s in range(n):
+        for a in range(8):
+            t = nxt[s, a]
+            if t < 0:
+                q[s, a] = r_col + gamma * v[cheb[s]]
+            elif t == goal:
+                q[s, a] = r_goal
+            else:
+                q[s, a] = rew[s, a] + gamma * v[cheb[t]]
+    return q
+
+
+@njit(cache=True)
+def _reachable(nxt, start, goal):
+    """Breadth-first search over the tabulated moves: True if ``goal`` is reachable from ``start``."""
+    n = nxt.shape[0]
+    seen = np.zeros(n, np.bool_)
+    queue = np.empty(n, np.int32)
+    queue[0] = start
+    seen[start] = True
+    head, tail = 0, 1
+    while head < tail:
+        s = queue[head]
+        head += 1
+        if s == goal:
+            return True
+        for a in range(8):
+            t = nxt[s, a]
+            if t >= 0 and not seen[t]:
+                seen[t] = True
+                queue[tail] = t
+                tail += 1
+    return False
+
+
+@njit(cache=True)
+def _greedy(q, nxt, start, goal):
+    """Greedy rollout: returns (states, status). 0 reached the goal, 1 collision, 2 revisited a cell."""
+    n = nxt.shape[0]
+    seen = np.zeros(n, np.bool_)
+    out = np.empty(n + 1, np.int32)
+    s = start
+    out[0] = s
+    m = 1
+    seen[s] = True
+    while s != goal:
+        a = 0
+        best = q[s, 0]
+        for b in range(1, 8):
+            if q[s, b] > best:
+                best = q[s, b]
+                a = b
+        t = nxt[s, a]
+        if t < 0:
+            return out[:m], 1
+        if seen[t]:
+            return out[:m], 2
+        seen[t] = True
+        out[m] = t
+        m += 1
+        s = t
+    return out[:m], 0
+
+
+@njit(cache=True)
+def _store(tr_pts, tr_len, tr_ep, k, e, traj, m, max_pts, width, x0, y0):
+    """Write trajectory ``traj[:m]`` of episode ``e`` into slot ``k``, subsampled to ``max_pts``."""
+    n = m if m <= max_pts else max_pts
+    for i in range(n):
+        j = i if m <= max_pts else int(round(i * (m - 1) / (max_pts - 1)))
+        tr_pts[k, i, 0] = traj[j] % width + x0
+        tr_pts[k, i, 1] = traj[j] // width + y0
+    tr_len[k] = n
+    tr_ep[k] = e
+
+
+@njit(cache=True)
+def _learn(
+    nxt, rew, start, goal, episodes, max_steps, alpha, gamma, eps0, eps_decay, eps_min,
+    r_goal, r_col, seed, n_keep, max_pts, width, x0, y0, check_every, patience, q0,
+):
+    """Eq 15 over at most ``episodes`` episodes from ``start``.
+
+    ``q0`` is the initial Q-table. Returns ``(q, returns, lengths, tr_pts, tr_len, tr_ep, n_tr, ran)``. Every ``check_every``
+    episodes (0 = never) the greedy route is rolled out; learning stops once it has reached the
+    goal along the same route at ``patience`` checks in a row (``ran`` episodes were run). The
+    trace keeps at most ``n_keep`` evenly spaced episodes: every ``stride``-th one, and when the
+    buffer is full every other kept one is dropped and the stride doubles; the last episode is
+    always kept. Trajectories are written as grid cells (window offset ``x0, y0`` added).
+    """
+    q = q0.copy()
+    returns = np.zeros(episodes, np.float64)
+    lengths = np.zeros(episodes, np.int32)
+    tr_pts = np.zeros((n_keep, max_pts, 2), np.int32)
+    tr_len = np.zeros(n_keep, np.int32)
+    tr_ep = np.zeros(n_keep, np.int32)
+    n_tr = 0
+    stride = 1
+    traj = np.empty(max_steps + 1, np.int32)
+    state = np.empty(1, np.uint64)
+    state[0] = _splitmix64(np.uint64(seed))
+    if state[0] == np.uint64(0):
+        state[0] = np.uint64(0x9E3779B97F4A7C15)
+    eps = eps0
+    prev = np.empty(0, np.int32)
+    stable = 0
+    ran = episodes
+    m = 1
+    for e in range(episodes):
+        s = start
+        g = 0.0
+        traj[0] = s
+        m = 1
+        for _t in range(max_steps):
+            # epsilon-greedy action, ties broken uniformly at random
+            if _rand(state) < eps:
+                a = int(_rand(state) * 8.0)
+                if a > 7:
+                    a = 7
+            else:
+                best = q[s, 0]
+                a = 0
+                ties = 1
+                for b in range(1, 8):
+                    v = q[s, b]
+                    if v > best:
+                        best = v
+                        a = b
+                        ties = 1
+                    elif v == best:
+                        ties += 1
+                        if _rand(state) * ties < 1.0:
+                            a = b
+            t = nxt[s, a]
+            done = False
+            if t < 0:  # collision: stay, pay
+                r = r_col
+                t = s
+            elif t == goal:
+                r = r_goal
+                done = True
+            else:
+                r = rew[s, a]
+            if done:
+                target = r
+            else:
+                mq = q[t, 0]
+                for b in range(1, 8):
+                    if q[t, b] > mq:
+                        mq = q[t, b]
+                target = r + gamma * mq
+            q[s, a] += alpha * (target - q[s, a])  # Eq 15
+            g += r
+            s = t
+            traj[m] = s
+            m += 1
+            if done:
+                break
+        returns[e] = g
+        lengths[e] = m - 1
+        if n_keep > 0 and e % stride == 0:
+            if n_tr == n_keep:  # thin: keep every other, double the stride
+                half = 0
+                for i in range(0, n_tr, 2):
+                    tr_pts[half] = tr_pts[i]
+                    tr_len[half] = tr_len[i]
+                    tr_ep[half] = tr_ep[i]
+                    half += 1
+                n_tr = half
+                stride *= 2
+            if e % stride == 0 and n_tr < n_keep:
+                _store(tr_pts, tr_len, tr_ep, n_tr, e, traj, m, max_pts, width, x0, y0)
+                n_tr += 1
+        eps = eps * eps_decay
+        if eps < eps_min:
+            eps = eps_min
+        if check_every > 0 and (e + 1) % check_every == 0:
+            route, status = _greedy(q, nxt, start, goal)
+            if status == 0 and route.shape[0] == prev.shape[0] and np.all(route == prev):
+                stable += 1
+            else:
+                stable = 1 if status == 0 else 0
+            prev = route.copy()
+            if stable >= patience:
+                ran = e + 1
+                break
+    last = ran - 1
+    if n_keep > 0 and (n_tr == 0 or tr_ep[n_tr - 1] != last):
+        k = n_tr if n_tr < n_keep else n_keep - 1
+        _store(tr_pts, tr_len, tr_ep, k, last, traj, m, max_pts, width, x0, y0)
+        n_tr = k + 1
+    return q, returns[:ran], lengths[:ran], tr_pts[:n_tr], tr_len[:n_tr], tr_ep[:n_tr], n_tr, ran
+
+
+# ---------------------------------------------------------------------------------------------
+# results
+# ---------------------------------------------------------------------------------------------
+
+
+def _ro(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class QLearningTrace:
+    """What the studio animates for one segment's learning; bounded in size by the params.
+
+    Coordinates are grid cells ``[x, y]`` (not window-relative). ``points[i, :lengths[i]]`` is the
+    trajectory of episode ``episodes[i]``, subsampled to at most ``trace_max_points`` points.
+    ``policy[y, x]`` / ``max_q[y, x]`` are indexed relative to the window's lower-left corner
+    ``(window[0], window[1])``.
+    """
+
+    window: tuple[int, int, int, int] = (0, 0, -1, -1)
+    """``(x0, y0, x1, y1)`` inclusive cell bounds of the learning window."""
+    returns: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    """Undiscounted return of every episode, ``(E,)``."""
+    episode_lengths: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    """Steps taken in every episode, ``(E,)``."""
+    episodes: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    """Indices of the episodes whose trajectories are kept, ``(K,)``."""
+    points: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 2), np.int32))
+    """``(K, P, 2)`` kept trajectories (padded with zeros past ``lengths``)."""
+    lengths: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    """``(K,)`` number of valid points of each kept trajectory."""
+    policy: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int8))
+    """``(h, w)`` greedy action (index into :data:`ACTIONS`) per window cell; -1 on obstacles."""
+    max_q: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.float32))
+    """``(h, w)`` max over actions of Q per window cell; NaN on obstacles."""
+
+    def __post_init__(self) -> None:
+        for name in ("returns", "episode_lengths", "episodes", "points", "lengths", "policy", "max_q"):
+            object.__setattr__(self, name, _ro(np.asarray(getattr(self, name))))
+
+    def trajectory(self, i: int) -> np.ndarray:
+        """The ``i``-th kept trajectory as an ``(n, 2)`` array of cells."""
+        return self.points[i, : int(self.lengths[i])]
+
+
+@dataclass(frozen=True)
+class SegmentRepair:
+    """The outcome of re-planning one unsafe segment."""
+
+    segment: UnsafeSegment
+    """The segment, as found on the path given to :func:`replan_segment`."""
+    accepted: bool
+    """True when the learned route replaced the old one."""
+    reason: str
+    """Why the old route was kept ("" when accepted)."""
+    old_cells: np.ndarray
+    """``(k, 2)`` the old route, sub-start to sub-goal inclusive."""
+    new_cells: np.ndarray
+    """``(m, 2)`` the greedy rollout, sub-start first (reaching the sub-goal or not); empty if no
+    learning ran."""
+    old_min_clearance_cells: float
+    """Min clearance of the old route's replaceable nodes (strictly between the end points) [cells]."""
+    new_min_clearance_cells: float
+    """Min clearance of the rollout's nodes strictly between the end points [cells] (inf if none;
+    NaN if no learning ran)."""
+    time_s: float
+    """Wall time of this repair [s]."""
+    trace: QLearningTrace = field(default_factory=QLearningTrace)
+
+    @property
+    def cells(self) -> np.ndarray:
+        """The route in effect, sub-start to sub-goal inclusive: new if accepted, else old."""
+        return self.new_cells if self.accepted else self.old_cells
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "old_cells", _ro(np.asarray(self.old_cells, np.int64).reshape(-1, 2)))
+        object.__setattr__(self, "new_cells", _ro(np.asarray(self.new_cells, np.int64).reshape(-1, 2)))
+
+    def to_dict(self) -> dict:
+        """Plain-JSON summary (without the trace arrays)."""
+
+        def f(v: float):
+            return None if not math.isfinite(v) else v
+
+        return {
+            "segment": self.segment.to_dict(),
+            "accepted": self.accepted,
+            "reason": self.reason,
+            "old_cells": self.old_cells.tolist(),
+            "new_cells": self.new_cells.tolist(),
+            "old_min_clearance_cells": f(self.old_min_clearance_cells),
+            "new_min_clearance_cells": f(self.new_min_clearance_cells),
+            "window": list(self.trace.window),
+            "time_s": self.time_s,
+        }
+
+
+@dataclass(frozen=True)
+class RepairResult:
+    """All unsafe segments of a path, each one's repair, and the repaired path."""
+
+    original_cells: np.ndarray
+    """``(N, 2)`` the path given."""
+    path_cells: np.ndarray
+    """``(M, 2)`` the repaired path (loops cut, see :func:`remove_loops`)."""
+    segments: tuple[UnsafeSegment, ...]
+    """Unsafe segments of the original path, in order."""
+    repairs: tuple[SegmentRepair, ...]
+    """One repair per segment, same order."""
+    loops_removed: int
+    """Nodes dropped by cutting loops where repaired routes crossed the path."""
+    time_s: float
+    """Wall time of all repairs [s]."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "original_cells", _ro(np.asarray(self.original_cells, np.int64).reshape(-1, 2)))
+        object.__setattr__(self, "path_cells", _ro(np.asarray(self.path_cells, np.int64).reshape(-1, 2)))
+
+    @property
+    def n_accepted(self) -> int:
+        """Number of segments whose learned route was accepted."""
+        return sum(r.accepted for r in self.repairs)
+
+
+# ---------------------------------------------------------------------------------------------
+# helpers
+# ---------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _legal_kernel(occ, p):
+    h, w = occ.shape
+    n = p.shape[0]
+    ok = np.zeros(max(n - 1, 0), np.bool_)
+    for i in range(n - 1):
+        ax, ay, bx, by = p[i, 0], p[i, 1], p[i + 1, 0], p[i + 1, 1]
+        dx, dy = bx - ax, by - ay
+        if max(abs(dx), abs(dy)) != 1:
+            continue
+        if not (0 <= ax < w and 0 <= ay < h and 0 <= bx < w and 0 <= by < h):
+            continue
+        if occ[ay, ax] or occ[by, bx]:
+            continue
+        if dx != 0 and dy != 0 and (occ[ay, bx] or occ[by, ax]):
+            continue
+        ok[i] = True
+    return ok
+
+
+def legal_steps(grid: GridMap, path_cells) -> np.ndarray:
+    """Per step of an ``(N, 2)`` path: True if it is one 8-connected move between free cells that
+    does not cut a corner (both orthogonal cells beside a diagonal move free). ``(N - 1,)`` bool."""
+    p = np.ascontiguousarray(np.asarray(path_cells, np.int64).reshape(-1, 2))
+    return _legal_kernel(grid.occupancy, p)
+
+
+def is_legal_step(grid: GridMap, a, b) -> bool:
+    """True if ``a -> b`` is one 8-connected move between free cells without cutting a corner."""
+    return bool(legal_steps(grid, np.array([a, b], np.int64))[0])
+
+
+def remove_loops(path_cells: np.ndarray) -> np.ndarray:
+    """Cut every loop: when a cell appears again, drop everything between its two visits.
+
+    Only nodes are removed and each remaining step is a step of the input, so legality is kept and
+    no node's clearance can fall.
+    """
+    p = np.asarray(path_cells, np.int64).reshape(-1, 2)
+    out: list[tuple[int, int]] = []
+    where: dict[tuple[int, int], int] = {}
+    for x, y in p.tolist():
+        c = (x, y)
+        j = where.get(c)
+        if j is not None:
+            for dropped in out[j + 1 :]:
+                where.pop(dropped, None)
+            del out[j + 1 :]
+            continue
+        where[c] = len(out)
+        out.append(c)
+    return np.asarray(out, np.int64).reshape(-1, 2)
+
+
+def _min_clear(grid: GridMap, cells: np.ndarray) -> float:
+    if len(cells) == 0:
+        return math.inf
+    return float(grid.clearance_cells[cells[:, 1], cells[:, 0]].min())
+
+
+# ---------------------------------------------------------------------------------------------
+# public API
+# ---------------------------------------------------------------------------------------------
+
+
+def replan_segment(
+    grid: GridMap,
+    path_cells,
+    segment: UnsafeSegment,
+    *,
+    params: QLearningParams = QLearningParams(),
+) -> SegmentRepair:
+    """Re-plan one unsafe segment of ``path_cells`` by tabular Q-learning in a local window.
+
+    ``segment`` must come from :func:`find_unsafe_segments` on the same path. Returns a
+    :class:`SegmentRepair`; the old route stays (``accepted=False``) with a reason when the window
+    holds no collision-free route, the greedy rollout does not reach the sub-goal, or the new
+    route's min clearance is lower than the old one's.
+    """
+    if not isinstance(params, QLearningParams):
+        raise ValueError(f"params must be a QLearningParams, got {type(params).__name__}")
+    if not isinstance(segment, UnsafeSegment):
+        raise ValueError(f"segment must be an UnsafeSegment, got {type(segment).__name__}")
+    p = check_path_cells(grid, path_cells)
+    ss, sg = segment.sub_start_index, segment.sub_goal_index
+    if not (0 <= ss <= sg < len(p)) or tuple(p[ss]) != segment.sub_start or tuple(p[sg]) != segment.sub_goal:
+        raise ValueError("segment does not belong to path_cells (find it with find_unsafe_segments on this path)")
+    return _replan(grid, p, segment, params)
+
+
+def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearningParams) -> SegmentRepair:
+    """:func:`replan_segment` after validation."""
+    t0 = time.perf_counter()
+    ss, sg = segment.sub_start_index, segment.sub_goal_index
+    old = p[ss : sg + 1]
+    old_min = _min_clear(grid, old[1:-1])
+
+    def keep(reason: str, new=np.zeros((0, 2), np.int64), new_min=math.nan, trace=QLearningTrace()) -> SegmentRepair:
+        return SegmentRepair(
+            segment=segment, accepted=False, reason=reason, old_cells=old, new_cells=new,
+            old_min_clearance_cells=old_min, new_min_clearance_cells=new_min,
+            time_s=time.perf_counter() - t0, trace=trace,
+        )
+
+    if sg - ss < 2:
+        return keep("nothing to re-plan: the unsafe run is only the fixed start or goal node")
+
+    # Window: bounding box of the old route + margin, clipped to the map.
+    m = int(params.window_margin_cells)
+    x0 = max(0, int(old[:, 0].min()) - m)
+    y0 = max(0, int(old[:, 1].min()) - m)
+    x1 = min(grid.width - 1, int(old[:, 0].max()) + m)
+    y1 = min(grid.height - 1, int(old[:, 1].max()) + m)
+    win = (x0, y0, x1, y1)
+    blocked = np.ascontiguousarray(grid.occupancy[y0 : y1 + 1, x0 : x1 + 1])
+    clear = np.ascontiguousarray(grid.clearance_cells[y0 : y1 + 1, x0 : x1 + 1])
+    clear = np.where(np.isfinite(clear), clear, 1e9)
+    h, w = blocked.shape
+    sx, sy = segment.sub_start[0] - x0, segment.sub_start[1] - y0
+    gx, gy = segment.sub_goal[0] - x0, segment.sub_goal[1] - y0
+    start, goal = sy * w + sx, gy * w + gx
+    nxt, rew = _transitions(
+        blocked, clear, gx, gy, _DX, _DY, float(params.step_cost), float(params.distance_weight),
+        float(params.clearance_weight), float(params.clearance_target_cells),
+    )
+    if not _reachable(nxt, start, goal):
+        return keep("no collision-free route in the window", trace=QLearningTrace(window=win))
+
+    episodes = int(params.episodes)
+    max_steps = int(params.max_steps_per_episode) if params.max_steps_per_episode is not None else 4 * (w + h)
+    seed = (int(params.seed) * 0x9E3779B1 + 0x632BE5AB * (segment.first_index + 1)) % (2**63)
+    if params.q_init == "heuristic":
+        q0 = _init_q(
+            nxt, rew, goal, w, float(params.gamma), float(params.step_cost), float(params.distance_weight),
+            float(params.reward_goal), float(params.reward_collision),
+        )
+    else:
+        q0 = np.zeros((h * w, 8), np.float64)
+    q, returns, lengths, tr_pts, tr_len, tr_ep, _n_tr, ran = _learn(
+        nxt, rew, start, goal, episodes, max_steps, float(params.alpha), float(params.gamma),
+        float(params.epsilon), float(params.epsilon_decay), float(params.epsilon_min),
+        float(params.reward_goal), float(params.reward_collision), seed, int(params.trace_max_episodes),
+        int(params.trace_max_points), w, x0, y0, int(params.check_every), int(params.patience), q0,
+    )
+    states, status = _greedy(q, nxt, start, goal)
+
+    qw = q.reshape(h, w, 8)
+    policy = np.where(blocked, -1, qw.argmax(axis=2)).astype(np.int8)
+    max_q = np.where(blocked, np.nan, qw.max(axis=2)).astype(np.float32)
+    trace = QLearningTrace(
+        window=win, returns=returns.astype(np.float32), episode_lengths=lengths, episodes=tr_ep,
+        points=tr_pts, lengths=tr_len, policy=policy, max_q=max_q,
+    )
+    new = np.stack([states % w + x0, states // w + y0], axis=1).astype(np.int64)
+    new_min = _min_clear(grid, new[1:-1]) if status == 0 else math.nan
+    if status != 0:
+        why = "it hit an obstacle or the window edge" if status == 1 else "it ran into a loop"
+        return keep(f"greedy rollout did not reach the sub-goal ({why})", new, new_min, trace)
+    if not legal_steps(grid, new).all():  # pragma: no cover - the kernel only makes legal moves
+        return keep("learned route is not legal (8-connected, free, no corner cutting)", new, new_min, trace)
+    if new_min < old_min - 1e-9:
+        return keep(f"new segment's min clearance {new_min:.2f} < old {old_min:.2f}", new, new_min, trace)
+    return SegmentRepair(
+        segment=segment, accepted=True, reason="", old_cells=old, new_cells=new,
+        old_min_clearance_cells=old_min, new_min_clearance_cells=new_min,
+        time_s=time.perf_counter() - t0, trace=trace,
+    )
+
+
+def repair_path(
+    grid: GridMap,
+    path_cells,
+    *,
+    params: QLearningParams = QLearningParams(),
+    seg_threshold_cells: float = DEFAULT_SEGMENT_THRESHOLD_CELLS,
+) -> RepairResult:
+    """Find every unsafe segment of ``path_cells`` and re-plan each by Q-learning (Sec 2.3.2).
+
+    Each segment is re-planned on the original path (its end points are safe nodes, or the fixed
+    start/goal, and are never moved). The accepted routes are spliced in, and loops, where a new
+    route crosses the path, are cut. Every node of the result is a node of the original path or
+    of an accepted route, so the result's min clearance is never lower than the original's.
+    """
+    t0 = time.perf_counter()
+    p = check_path_cells(grid, path_cells)
+    segs = find_unsafe_segments(grid, p, threshold_cells=seg_threshold_cells)
+    if not isinstance(params, QLearningParams):
+        raise ValueError(f"params must be a QLearningParams, got {type(params).__name__}")
+    repairs = tuple(_replan(grid, p, s, params) for s in segs)
+    pieces: list[np.ndarray] = []
+    cursor = 0
+    for s, r in zip(segs, repairs):
+        pieces.append(p[cursor : s.sub_start_index])
+        pieces.append(r.cells[:-1])
+        cursor = s.sub_goal_index
+    pieces.append(p[cursor:])
+    joined = np.concatenate(pieces, axis=0) if len(p) else np.zeros((0, 2), np.int64)
+    out = remove_loops(joined)
+    return RepairResult(
+        original_cells=p, path_cells=out, segments=segs, repairs=repairs,
+        loops_removed=len(joined) - len(out), time_s=time.perf_counter() - t0,
+    )
