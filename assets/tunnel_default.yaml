@@ -9,7 +9,7 @@ occupied_thresh: 0.65
 free_thresh: 0.25
 spraypath_name: tunnel:7
 spraypath_start: [7, 36]
-spraypath_goal: [192, 28]
+spraypath_goal: [192, 76]
 spraypath_meta:
   generator:
     kind: tunnel
@@ -44,8 +44,9 @@ spraypath_meta:
       rubble_count: 10
       rubble_radius_min_m: 0.15
       rubble_radius_max_m: 0.4
-      rubble_wall_offset_m: 1.2
+      rubble_wall_offset_m: 2.0
       end_margin_m: 1.5
+      goal_in_return_roadway: true
       keepout_m: 2.5
       min_passage_m: 1.2
     spec: tunnel:7
@@ -58,8 +59,8 @@ spraypath_meta:
     - [24.68, 29.699]
     - [17.813, 22.818]
     equipment_boxes_m:
+    - [36.844, 6.914, 39.244, 7.967]
     - [31.541, 3.164, 35.232, 4.547]
     - [5.727, 4.632, 9.091, 5.807]
-    - [35.96, 12.989, 38.159, 14.484]
     rubble_heaps: 10
     carved: false

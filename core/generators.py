@@ -211,10 +211,13 @@ class TunnelParams:
     """Smallest disc radius of a rubble heap [m]. > 0."""
     rubble_radius_max_m: float = 0.4
     """Largest disc radius of a rubble heap [m]. >= rubble_radius_min_m."""
-    rubble_wall_offset_m: float = 1.2
-    """Rubble heaps lie within this distance of a wall [m]. >= 0."""
+    rubble_wall_offset_m: float = 2.0
+    """Rubble heaps lie within this distance of a wall [m] (2 m reaches the middle of a 4 m roadway). >= 0."""
     end_margin_m: float = 1.5
-    """Start and goal lie this far from the map's left and right ends, on the main centreline [m]."""
+    """Start and goal lie this far from the map's left and right ends, on a roadway centreline [m]."""
+    goal_in_return_roadway: bool = True
+    """Put the goal in the return roadway (the path must then turn through a cross-cut, past pillar
+    corners) rather than at the far end of the main roadway. Ignored without a return roadway."""
     keepout_m: float = 2.5
     """No equipment or rubble within this distance of the start or the goal [m]. >= 0.5."""
     min_passage_m: float = 1.2
@@ -318,10 +321,11 @@ def tunnel_map(seed, *, params: TunnelParams | None = None, name: str | None = N
     """A coal-mine roadway map (see :class:`TunnelParams`), deterministic under ``seed``.
 
     Keyword ``overrides`` replace fields of ``params`` (``tunnel_map(7, resolution=0.1)``).
-    ``meta["start"]``/``meta["goal"]`` hold cells near the left and right ends of the main roadway's
-    centreline, each with >= 0.5 m clearance and connected to the other (checked with
+    ``meta["start"]``/``meta["goal"]`` hold cells near the left end of the main roadway and the
+    right end of the return roadway (or of the main one: ``goal_in_return_roadway``), on the
+    centrelines, each with >= 0.5 m clearance and connected to the other (checked with
     ``scipy.ndimage.label`` on 4-connected free cells; if equipment or rubble cut them apart, a
-    ``min_passage_m`` band is cleared along the centreline and ``meta["tunnel"]["carved"]`` is True).
+    ``min_passage_m`` band is cleared along every centreline and ``meta["tunnel"]["carved"]`` is True).
     ``meta["tunnel"]`` also records the features: cross-cut, branch and equipment positions [m].
     """
     p = params if params is not None else TunnelParams()
@@ -360,6 +364,7 @@ def tunnel_map(seed, *, params: TunnelParams | None = None, name: str | None = N
     br_x = br_x[: p.branch_count]
     junctions: list[list[float]] = []
     crosscuts, branches = [], []
+    cuts: list[tuple[_Passage, int]] = []  # cross-cut passages and their junction column
     for kind, xs_k in (("crosscut", cc_x), ("branch", br_x)):
         for xk in xs_k:
             cut = _Passage(r_cc, ys, xk, p.crosscut_meander_m, p.crosscut_width_min_m, p.crosscut_width_max_m, p)
@@ -368,6 +373,7 @@ def tunnel_map(seed, *, params: TunnelParams | None = None, name: str | None = N
                 assert ret is not None
                 span = (Y >= main.centre[i]) & (Y <= ret.centre[i])
                 crosscuts.append(round(xk, 3))
+                cuts.append((cut, i))
             else:
                 span = Y <= main.centre[i]
                 branches.append(round(xk, 3))
@@ -376,12 +382,13 @@ def tunnel_map(seed, *, params: TunnelParams | None = None, name: str | None = N
     rock = ~free
 
     # Start and goal on the main centreline near each end.
-    def cell_at(x_m: float) -> tuple[int, int]:
+    def cell_at(road: _Passage, x_m: float) -> tuple[int, int]:
         i = int(np.clip(math.floor(x_m / res), 0, w - 1))
-        j = int(np.clip(math.floor(main.centre[i] / res), 0, h - 1))
+        j = int(np.clip(math.floor(road.centre[i] / res), 0, h - 1))
         return (i, j)
 
-    start, goal = cell_at(p.end_margin_m), cell_at(p.length_m - p.end_margin_m)
+    goal_road = ret if (ret is not None and p.goal_in_return_roadway) else main
+    start, goal = cell_at(main, p.end_margin_m), cell_at(goal_road, p.length_m - p.end_margin_m)
     ends_m = np.array([[(c[0] + 0.5) * res, (c[1] + 0.5) * res] for c in (start, goal)])
 
     def near_ends(x0, y0, x1, y1, margin):
@@ -447,7 +454,14 @@ def tunnel_map(seed, *, params: TunnelParams | None = None, name: str | None = N
     carved = False
     labels, _ = ndimage.label(~occ)
     if labels[start[1], start[0]] == 0 or labels[start[1], start[0]] != labels[goal[1], goal[0]]:
-        band = (np.abs(Y - main.centre[None, :]) <= p.min_passage_m / 2) & (X >= ends_m[0, 0]) & (X <= ends_m[1, 0])
+        # Clear a band along every centreline (roadways, and cross-cuts between the two roadway
+        # centrelines). Centrelines are >= 2 m from rock by construction, so only clutter goes.
+        half = p.min_passage_m / 2
+        band = np.zeros_like(rock)
+        for road in roadways:
+            band |= np.abs(Y - road.centre[None, :]) <= half
+        for cut, i in cuts:
+            band |= (np.abs(X - cut.centre[:, None]) <= half) & (Y >= main.centre[i]) & (Y <= ret.centre[i])
         occ = occ & ~(band & ~rock)
         carved = True
         labels, _ = ndimage.label(~occ)

@@ -150,6 +150,18 @@ def test_start_goal_free_clear_and_connected(seed):
     assert _connected(g, start, goal)
 
 
+def test_goal_in_the_return_roadway_or_the_main_one():
+    g = tunnel_map(4)
+    p = TunnelParams()
+    gy = (g.meta["goal"][1] + 0.5) * g.resolution
+    sy = (g.meta["start"][1] + 0.5) * g.resolution
+    assert abs(gy - p.return_centre_y_m) <= p.meander_m + g.resolution
+    assert abs(sy - p.roadway_centre_y_m) <= p.meander_m + g.resolution
+    h = tunnel_map(4, goal_in_return_roadway=False)
+    assert abs((h.meta["goal"][1] + 0.5) * h.resolution - p.roadway_centre_y_m) <= p.meander_m + h.resolution
+    assert h.meta["goal"][0] == g.meta["goal"][0] and _connected(h, h.meta["start"], h.meta["goal"])
+
+
 def test_heavy_clutter_is_carved_open():
     # Many machines and rubble heaps: some seeds block the roadway; the generator must clear a band.
     carved = 0
