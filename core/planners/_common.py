@@ -11,6 +11,11 @@ from ..results import PlanResult, SearchTrace
 from . import _kernel
 
 
+def expansions(n: int) -> str:
+    """``"1 expansion"``, ``"5 expansions"``."""
+    return f"{n} expansion" if n == 1 else f"{n} expansions"
+
+
 def validate(grid: GridMap, start, goal) -> tuple[Cell, Cell]:
     """Check the arguments at the API boundary: a GridMap, and start/goal free cells on it."""
     if not isinstance(grid, GridMap):
@@ -46,7 +51,7 @@ def no_path_reason(grid: GridMap, start: Cell, goal: Cell, n_expanded: int, *, c
     if exists_8_path(grid, start, goal, corner_cutting=corner_cutting):
         return None
     return (
-        f"goal unreachable: open list exhausted after {n_expanded} expansions; no 8-connected path "
+        f"goal unreachable: open list exhausted after {expansions(n_expanded)}; no 8-connected path "
         "joins start and goal (they lie in separate free regions)"
     )
 

@@ -42,7 +42,7 @@ import numpy as np
 from ..grid import GridMap
 from ..results import PlanResult
 from . import _kernel
-from ._common import build_result, no_path_reason, timed_search, validate
+from ._common import build_result, expansions, no_path_reason, timed_search, validate
 from .neighbourhoods import INNER_RING, segment_distance
 
 __all__ = [
@@ -186,7 +186,7 @@ def _failure_reason(grid: GridMap, s, g, out: dict, params: AdaptiveAStarParams)
     base = no_path_reason(grid, s, g, n, corner_cutting=params.corner_cutting)
     if base is not None:
         return base
-    head = f"goal unreachable: open list exhausted after {n} expansions; a path exists under 8-connectivity"
+    head = f"goal unreachable: open list exhausted after {expansions(n)}; a path exists under 8-connectivity"
     safety = (
         f"the Eq 7 safety filter (threshold {params.safety_threshold_cells:g} cells) discarded "
         f"{_moves(out['n_safety'])}"

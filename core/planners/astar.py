@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 from ..grid import GridMap
 from ..results import PlanResult
-from ._common import build_result, no_path_reason, timed_search, validate
+from ._common import build_result, expansions, no_path_reason, timed_search, validate
 
 __all__ = ["AStarParams", "plan_traditional_astar"]
 
@@ -50,6 +50,6 @@ def plan_traditional_astar(grid: GridMap, start, goal, *, params: AStarParams | 
     reason = ""
     if not out["found"]:
         reason = no_path_reason(grid, s, g, len(out["order"]), corner_cutting=params.corner_cutting) or (
-            f"goal unreachable: open list exhausted after {len(out['order'])} expansions"
+            f"goal unreachable: open list exhausted after {expansions(len(out['order']))}"
         )
     return build_result("traditional", grid, s, g, out, dt, params, reason=reason)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from ..grid import GridMap
 from ..results import PlanResult
-from ._common import build_result, no_path_reason, timed_search, validate
+from ._common import build_result, expansions, no_path_reason, timed_search, validate
 from .astar import AStarParams
 from .neighbourhoods import CONNECTIVITIES
 
@@ -39,7 +39,7 @@ def plan_fixed(grid: GridMap, start, goal, *, connectivity: int, params: AStarPa
     if not out["found"]:
         n = len(out["order"])
         reason = no_path_reason(grid, s, g, n, corner_cutting=params.corner_cutting) or (
-            f"goal unreachable: open list exhausted after {n} expansions; a path exists under "
+            f"goal unreachable: open list exhausted after {expansions(n)}; a path exists under "
             f"8-connectivity, but the fixed {connectivity}-neighbourhood never steps backward: it left "
             f"out {out['n_pattern']} legal backward move(s)"
         )
