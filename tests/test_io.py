@@ -224,6 +224,8 @@ BAD_YAML = {
     "mode": ("image: m.pgm\nresolution: 0.1\norigin: [0, 0, 0]\nmode: fancy\n", "'mode' must be one of"),
     "negate": ("image: m.pgm\nresolution: 0.1\norigin: [0, 0, 0]\nnegate: 2\n", "'negate' must be 0 or 1"),
     "start": ("image: m.pgm\nresolution: 0.1\norigin: [0, 0, 0]\nspraypath_start: [9, 0]\n", "spraypath_start [9, 0] lies outside"),
+    "meta_goal": ("image: m.pgm\nresolution: 0.1\norigin: [0, 0, 0]\nspraypath_meta: {goal: [0, 3]}\n", "spraypath_meta: goal (0, 3) lies outside"),
+    "meta_list": ("image: m.pgm\nresolution: 0.1\norigin: [0, 0, 0]\nspraypath_meta: [1]\n", "stored metadata must be a mapping"),
     "start_text": ("image: m.pgm\nresolution: 0.1\norigin: [0, 0, 0]\nspraypath_goal: [a, 0]\n", "spraypath_goal must be a cell"),
 }
 
@@ -286,6 +288,22 @@ def test_image_threshold_and_negate(tmp_path):
     assert g.resolution == 0.25 and g.origin == (1.0, 2.0)
     g = load_map(str(tmp_path / "g.png"), image_threshold=0.8)
     assert g.occupancy.sum() == 5 and g.resolution == 1.0 and g.origin == (0.0, 0.0)
+
+
+def test_image_stored_metadata_is_used_checked_or_ignored(tmp_path):
+    px = b"\x00\xfe"
+    (tmp_path / "ok.pgm").write_bytes(b'P5\n# spraypath {"resolution": 0.5, "origin": [1, 2], "meta": {"start": [1, 0]}}\n2 1\n255\n' + px)
+    g = load_map(str(tmp_path / "ok.pgm"))
+    assert g.resolution == 0.5 and g.origin == (1.0, 2.0) and g.meta["start"] == (1, 0)
+    (tmp_path / "junk.pgm").write_bytes(b"P5\n# spraypath {not json\n2 1\n255\n" + px)
+    g = load_map(str(tmp_path / "junk.pgm"))
+    assert g.resolution == 1.0 and g.occupancy.tolist() == [[True, False]]
+    (tmp_path / "res.pgm").write_bytes(b'P5\n# spraypath {"resolution": -1}\n2 1\n255\n' + px)
+    with pytest.raises(MapFormatError, match=r"res\.pgm: bad stored spraypath metadata.*resolution"):
+        load_map(str(tmp_path / "res.pgm"))
+    (tmp_path / "start.pgm").write_bytes(b'P5\n# spraypath {"meta": {"start": [5, 0]}}\n2 1\n255\n' + px)
+    with pytest.raises(MapFormatError, match=r"start\.pgm.*start \(5, 0\) lies outside the 2 x 1 map"):
+        load_map(str(tmp_path / "start.pgm"))
 
 
 # --------------------------------------------------------------------------- round trips
@@ -387,7 +405,7 @@ BAD_NATIVE = {
     "version": (dict(version=np.array(99)), "unsupported version"),
     "meta_json": (dict(meta_json=np.array("{not json")), "'meta_json' is not valid JSON"),
     "meta_list": (dict(meta_json=np.array("[1, 2]")), "stored metadata must be a mapping"),
-    "meta_start": (dict(meta_json=np.array(json.dumps({"start": [4, 0]}))), "meta start (4, 0) lies outside"),
+    "meta_start": (dict(meta_json=np.array(json.dumps({"start": [4, 0]}))), "meta: start (4, 0) lies outside"),
     "meta_goal": (dict(meta_json=np.array(json.dumps({"goal": [1.5, 0]}))), "goal must be a cell"),
     "name": (dict(name=np.array([1, 2])), "'name' must be a string"),
 }

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..grid import GridMap
 from .errors import MapFormatError
-from .meta import meta_from_json, meta_to_json
+from .meta import check_meta_cells, meta_from_json, meta_to_json
 
 __all__ = ["load_image_map", "save_image_map", "read_image_channels", "brightness", "write_pgm", "IMAGE_SUFFIXES"]
 
@@ -95,14 +95,12 @@ def _stored_fields(path: Path) -> dict | None:
                 text = im.info.get(_TEXT_KEY) if hasattr(im, "info") else None
         except OSError:
             return None
-    else:
+    else:  # our writer puts the comment on the line right after the magic number
         with open(path, "rb") as fh:
-            head = fh.read(1 << 16)
-        i = head.find(b"\n" + _PGM_COMMENT)
-        if i >= 0:
-            j = head.find(b"\n", i + 1)
-            if j > 0:
-                text = head[i + 1 + len(_PGM_COMMENT) : j].decode("utf-8", "replace")
+            magic = fh.readline(8)
+            line = fh.readline() if magic in (b"P5\n", b"P2\n") else b""
+        if line.startswith(_PGM_COMMENT):
+            text = line[len(_PGM_COMMENT) :].decode("utf-8", "replace")
     if not text:
         return None
     try:
@@ -138,6 +136,7 @@ def load_image_map(
     res = resolution if resolution is not None else stored.get("resolution", 1.0)
     org = origin if origin is not None else stored.get("origin", (0.0, 0.0))
     meta = meta_from_json(stored.get("meta", {}), source=path)
+    check_meta_cells(meta, occ.shape[1], occ.shape[0], source=f"{path}: stored spraypath metadata")
     meta.update({"format": "image", "source": str(path), "image": {"threshold": t, "negate": bool(negate)}})
     try:
         return GridMap(occ[::-1], resolution=res, origin=tuple(org), name=stored.get("name", path.name), meta=meta)

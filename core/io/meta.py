@@ -25,7 +25,7 @@ import numpy as np
 
 from .errors import MapFormatError
 
-__all__ = ["TRANSIENT_KEYS", "meta_to_json", "meta_from_json", "meta_cell", "dumps_meta"]
+__all__ = ["TRANSIENT_KEYS", "meta_to_json", "meta_from_json", "meta_cell", "dumps_meta", "check_meta_cells"]
 
 TRANSIENT_KEYS = frozenset({"format", "source", "ros", "image", "native"})
 """Meta keys a reader sets about the load itself; writers leave them out."""
@@ -84,6 +84,14 @@ def meta_from_json(meta: Any, *, source: object) -> dict:
         if key in out and out[key] is not None:
             out[key] = meta_cell(out[key], key=key, source=source)
     return out
+
+
+def check_meta_cells(meta: dict, width: int, height: int, *, source: object) -> None:
+    """MapFormatError naming ``source`` if ``meta["start"]``/``["goal"]`` lie off a ``width x height`` map."""
+    for key in ("start", "goal"):
+        c = meta.get(key)
+        if c is not None and not (0 <= c[0] < width and 0 <= c[1] < height):
+            raise MapFormatError(f"{source}: {key} {tuple(c)} lies outside the {width} x {height} map")
 
 
 def dumps_meta(meta: dict) -> str:

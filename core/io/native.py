@@ -22,7 +22,7 @@ import numpy as np
 
 from ..grid import GridMap
 from .errors import MapFormatError
-from .meta import dumps_meta, meta_from_json
+from .meta import check_meta_cells, dumps_meta, meta_from_json
 
 __all__ = ["load_native_map", "save_native_map", "NATIVE_SUFFIX", "FORMAT_TAG", "VERSION"]
 
@@ -123,10 +123,7 @@ def load_native_map(path: str | Path) -> GridMap:
         if isinstance(exc, MapFormatError):
             raise
         raise MapFormatError(f"{path}: corrupt .npz map ({exc})") from None
-    h, w = occ.shape
-    for key in ("start", "goal"):
-        if meta.get(key) is not None and not (0 <= meta[key][0] < w and 0 <= meta[key][1] < h):
-            raise MapFormatError(f"{path}: meta {key} {meta[key]} lies outside the {w} x {h} map")
+    check_meta_cells(meta, occ.shape[1], occ.shape[0], source=f"{path}: meta")
     meta["format"] = "native"
     meta["source"] = str(path)
     return GridMap(occ, resolution=float(res), origin=(float(origin[0]), float(origin[1])), name=name, meta=meta)

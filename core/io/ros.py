@@ -39,7 +39,7 @@ import numpy as np
 from ..grid import GridMap
 from .errors import MapFormatError
 from .image import _stored_json, brightness, read_image_channels, write_pgm
-from .meta import meta_cell, meta_from_json, meta_to_json
+from .meta import check_meta_cells, meta_cell, meta_from_json, meta_to_json
 
 __all__ = ["load_ros_map", "save_ros_map", "ROS_SUFFIXES", "MODES"]
 
@@ -197,6 +197,7 @@ def load_ros_map(path: str | Path, *, unknown_is_obstacle: bool = True) -> GridM
             if not (0 <= cell[0] < w and 0 <= cell[1] < h):
                 raise MapFormatError(f"{path}: {yaml_key} {list(cell)} lies outside the {w} x {h} map")
             meta[key] = cell
+    check_meta_cells(meta, w, h, source=f"{path}: spraypath_meta")
     meta["origin_yaw_rad"] = p["origin"][2]
     meta["format"] = "ros"
     meta["source"] = str(path)
