@@ -85,13 +85,19 @@ class UnsafeSegment:
         }
 
 
+def _number(name: str, v) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number, got {v!r}")
+    return float(v)
+
+
 def _threshold_cells(grid: GridMap, threshold_cells: float, threshold_m: float | None) -> float:
     if threshold_m is not None:
-        t = float(threshold_m)
+        t = _number("threshold_m", threshold_m)
         if not math.isfinite(t) or t < 0.0:
             raise ValueError(f"threshold_m must be a finite number >= 0 [m], got {threshold_m!r}")
         return t / grid.resolution
-    t = float(threshold_cells)
+    t = _number("threshold_cells", threshold_cells)
     if not math.isfinite(t) or t < 0.0:
         raise ValueError(f"threshold_cells must be a finite number >= 0 [cells], got {threshold_cells!r}")
     return t

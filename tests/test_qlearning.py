@@ -1,0 +1,331 @@
+"""Q-learning re-planning (Eq 11-15): determinism, legality, clearance never lost, the reasons an
+old segment stays, bounded traces, and parameter validation."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy import ndimage
+
+from core import GridMap, plan
+from core.safety import (
+    ACTIONS,
+    QLearningParams,
+    find_unsafe_segments,
+    legal_steps,
+    repair_path,
+    replan_segment,
+)
+from core.safety.qlearning import _DX, _DY, _transitions, is_legal_step, remove_loops
+
+
+def _grid(w: int, h: int, obstacles) -> GridMap:
+    occ = np.zeros((h, w), bool)
+    for x, y in obstacles:
+        occ[y, x] = True
+    return GridMap(occ)
+
+
+def _wall_case():
+    """A path hugging a wall (clearance 1) in open space: Fig 12's situation."""
+    g = _grid(30, 20, [(x, 10) for x in range(5, 26)])
+    path = np.array([[x, 9] for x in range(30)])
+    return g, path
+
+
+def _clear(g: GridMap, cells: np.ndarray) -> np.ndarray:
+    return g.clearance_cells[cells[:, 1], cells[:, 0]]
+
+
+# ------------------------------------------------------------------ learning does its job
+
+
+def test_wall_hugging_segment_moves_away_from_the_wall():
+    g, path = _wall_case()
+    (seg,) = find_unsafe_segments(g, path)
+    rep = replan_segment(g, path, seg)
+    assert rep.accepted, rep.reason
+    assert rep.reason == ""
+    new = rep.new_cells
+    assert tuple(new[0]) == seg.sub_start and tuple(new[-1]) == seg.sub_goal
+    assert legal_steps(g, new).all()
+    assert rep.old_min_clearance_cells == pytest.approx(1.0)
+    assert rep.new_min_clearance_cells > rep.old_min_clearance_cells  # it really gains clearance
+    assert rep.new_min_clearance_cells == pytest.approx(_clear(g, new[1:-1]).min())
+    x0, y0, x1, y1 = rep.trace.window
+    assert (new[:, 0] >= x0).all() and (new[:, 0] <= x1).all() and (new[:, 1] >= y0).all() and (new[:, 1] <= y1).all()
+    assert rep.cells is rep.new_cells
+
+
+def test_clearance_term_is_what_avoids_a_tight_gap():
+    # Old route detours at clearance >= 2 around a one-cell gap; straight through the gap is as
+    # short but passes at clearance 1. Eq 14 alone (clearance_weight 0) takes the gap and the repair
+    # is refused; with the clearance term the learned route keeps its distance.
+    g = _grid(11, 12, [(5, 4), (5, 6)])
+    path = np.array([(0, 5), (1, 6), (2, 7), (3, 8), (4, 8), (5, 8), (6, 8), (7, 8), (8, 7), (9, 6), (10, 5)])
+    (seg,) = find_unsafe_segments(g, path, threshold_cells=100.0)
+    plain = replan_segment(g, path, seg, params=QLearningParams(clearance_weight=0.0))
+    assert not plain.accepted
+    assert plain.reason == "new segment's min clearance 1.00 < old 2.00"
+    assert plain.cells is plain.old_cells
+    assert plain.new_min_clearance_cells < plain.old_min_clearance_cells
+    kept = replan_segment(g, path, seg)
+    assert kept.accepted and kept.new_min_clearance_cells >= kept.old_min_clearance_cells
+
+
+def test_no_collision_free_route_in_the_window_keeps_the_segment():
+    # A diagonal wall x + y = 19 across the whole map; the hand-built path crosses it by cutting the
+    # corner between two wall cells, which no legal move can do.
+    g = _grid(20, 20, [(x, 19 - x) for x in range(20)])
+    path = np.array([[i, i] for i in range(20)])
+    segs = find_unsafe_segments(g, path)
+    (seg,) = [s for s in segs if s.first_index <= 9 <= s.last_index]
+    rep = replan_segment(g, path, seg)
+    assert not rep.accepted
+    assert rep.reason == "no collision-free route in the window"
+    assert np.array_equal(rep.cells, path[seg.sub_start_index : seg.sub_goal_index + 1])
+    assert len(rep.new_cells) == 0 and math.isnan(rep.new_min_clearance_cells)
+    out = repair_path(g, path)
+    assert not any(r.accepted for r in out.repairs if r.segment.first_index == seg.first_index)
+    assert np.array_equal(out.path_cells[out.path_cells[:, 0] + out.path_cells[:, 1] == 20][:1], [[10, 10]])
+
+
+def test_failed_greedy_rollout_keeps_the_segment_with_a_reason():
+    g, path = _wall_case()
+    (seg,) = find_unsafe_segments(g, path)
+    p = QLearningParams(q_init="zero", episodes=1, check_every=0)
+    rep = replan_segment(g, path, seg, params=p)
+    assert not rep.accepted
+    assert rep.reason.startswith("greedy rollout did not reach the sub-goal")
+    assert rep.cells is rep.old_cells
+    assert len(rep.trace.returns) == 1
+
+
+def test_segment_of_only_the_fixed_start_is_left_alone():
+    path = np.array([[x, 5] for x in range(20)])
+    g = _grid(20, 11, [(0, 7)])  # only the start (0, 5) is within 2 of (0, 7)
+    (seg,) = find_unsafe_segments(g, path)
+    assert seg.touches_start and seg.sub_goal_index == 1
+    rep = replan_segment(g, path, seg)
+    assert not rep.accepted and rep.reason.startswith("nothing to re-plan")
+
+
+def test_segment_touching_start_keeps_the_start():
+    g = _grid(30, 20, [(x, 10) for x in range(0, 20)])
+    path = np.array([[x, 9] for x in range(30)])
+    (seg,) = find_unsafe_segments(g, path)
+    assert seg.touches_start
+    rep = replan_segment(g, path, seg)
+    assert rep.accepted, rep.reason
+    assert tuple(rep.new_cells[0]) == (0, 9)
+    out = repair_path(g, path)
+    assert tuple(out.path_cells[0]) == (0, 9) and tuple(out.path_cells[-1]) == (29, 9)
+
+
+# ------------------------------------------------------------------ determinism and traces
+
+
+def test_same_seed_same_trace_and_path_different_seed_differs():
+    g, path = _wall_case()
+    (seg,) = find_unsafe_segments(g, path)
+    a = replan_segment(g, path, seg, params=QLearningParams(seed=7))
+    b = replan_segment(g, path, seg, params=QLearningParams(seed=7))
+    c = replan_segment(g, path, seg, params=QLearningParams(seed=8))
+    assert np.array_equal(a.new_cells, b.new_cells)
+    for name in ("returns", "episode_lengths", "episodes", "points", "lengths", "policy"):
+        assert np.array_equal(getattr(a.trace, name), getattr(b.trace, name)), name
+    assert np.array_equal(a.trace.max_q, b.trace.max_q, equal_nan=True)
+    assert not np.array_equal(a.trace.returns[:50], c.trace.returns[:50])
+
+
+def test_trace_is_bounded_and_consistent():
+    g, path = _wall_case()
+    (seg,) = find_unsafe_segments(g, path)
+    p = QLearningParams(trace_max_episodes=10, trace_max_points=5, check_every=0, episodes=137)
+    tr = replan_segment(g, path, seg, params=p).trace
+    assert len(tr.returns) == len(tr.episode_lengths) == 137
+    assert 2 <= len(tr.episodes) <= 10
+    assert tr.episodes[0] == 0 and tr.episodes[-1] == 136
+    assert np.all(np.diff(tr.episodes) > 0)
+    assert tr.points.shape == (len(tr.episodes), 5, 2)
+    assert np.all(tr.lengths <= 5) and np.all(tr.lengths >= 2)
+    x0, y0, x1, y1 = tr.window
+    h, w = y1 - y0 + 1, x1 - x0 + 1
+    assert tr.policy.shape == (h, w) and tr.max_q.shape == (h, w)
+    blocked = g.occupancy[y0 : y1 + 1, x0 : x1 + 1]
+    assert np.all(tr.policy[blocked] == -1) and np.all(tr.policy[~blocked] >= 0)
+    assert np.isnan(tr.max_q[blocked]).all() and np.isfinite(tr.max_q[~blocked]).all()
+    for i in range(len(tr.episodes)):
+        t = tr.trajectory(i)
+        assert tuple(t[0]) == seg.sub_start  # each episode starts at the sub-start
+        assert (t[:, 0] >= x0).all() and (t[:, 0] <= x1).all() and (t[:, 1] >= y0).all() and (t[:, 1] <= y1).all()
+        assert not g.occupancy[t[:, 1], t[:, 0]].any()
+    full = replan_segment(g, path, seg, params=replace(p, trace_max_points=1000)).trace
+    # Unsubsampled, a kept trajectory has one point per step (plus the start).
+    for i, e in enumerate(full.episodes):
+        assert full.lengths[i] == min(full.episode_lengths[e] + 1, 1000)
+
+
+def test_early_stop_runs_fewer_episodes_and_trace_ends_at_the_last():
+    g, path = _wall_case()
+    (seg,) = find_unsafe_segments(g, path)
+    rep = replan_segment(g, path, seg, params=QLearningParams(episodes=5000, check_every=50, patience=3))
+    n = len(rep.trace.returns)
+    assert n < 5000 and n % 50 == 0
+    assert rep.trace.episodes[-1] == n - 1
+
+
+def test_eq14_exactly_without_the_clearance_term():
+    g, _ = _wall_case()
+    blocked = np.ascontiguousarray(g.occupancy)
+    clear = np.ascontiguousarray(g.clearance_cells)
+    gx, gy = 20, 3
+    nxt, rew = _transitions(blocked, clear, gx, gy, _DX, _DY, 1.0, 0.2, 0.0, 3.0)
+    w = g.width
+    for s, a in [(3 * w + 3, 0), (9 * w + 12, 3), (5 * w + 6, 7)]:
+        t = nxt[s, a]
+        assert t == (s // w + ACTIONS[a, 1]) * w + s % w + ACTIONS[a, 0]
+        d = math.hypot(t % w - gx, t // w - gy)
+        assert rew[s, a] == pytest.approx(-1.0 - 0.2 * d)  # -1 - lambda * d_goal (sign: see paper-notes)
+    assert nxt[9 * w + 10, 0] == -1  # Up from (10, 9) hits the wall at (10, 10)
+    assert nxt[9 * w + 4, 5] == -1  # Up-Right from (4, 9) cuts the wall's corner (5, 10)
+    _, rew_c = _transitions(blocked, clear, gx, gy, _DX, _DY, 1.0, 0.2, 2.0, 3.0)
+    s, a = 9 * w + 12, 3  # into (13, 9): clearance 1, 2 short of the target 3
+    assert rew_c[s, a] == pytest.approx(rew[s, a] - 2.0 * 2.0)
+
+
+# ------------------------------------------------------------------ repaired paths: legal, never lose clearance
+
+
+def _check_repair(g: GridMap, path: np.ndarray, out) -> None:
+    new = out.path_cells
+    assert tuple(new[0]) == tuple(path[0]) and tuple(new[-1]) == tuple(path[-1])
+    assert not g.occupancy[new[:, 1], new[:, 0]].any()
+    old_steps = {(tuple(a), tuple(b)) for a, b in zip(path[:-1].tolist(), path[1:].tolist())}
+    ok = legal_steps(g, new)
+    for i, (a, b) in enumerate(zip(new[:-1].tolist(), new[1:].tolist())):
+        assert ok[i] or (tuple(a), tuple(b)) in old_steps, (a, b)
+    assert _clear(g, new).min() >= _clear(g, path).min() - 1e-12
+    assert len({tuple(c) for c in new.tolist()}) == len(new)  # no loops
+    for r in out.repairs:
+        if r.accepted:
+            assert r.new_min_clearance_cells >= r.old_min_clearance_cells - 1e-12
+            assert legal_steps(g, r.new_cells).all()
+        else:
+            assert r.reason
+
+
+def test_repair_on_paper_like_map_is_legal_and_keeps_clearance(paper_map):
+    g, start, goal = paper_map
+    res = plan(g, start, goal, planner="traditional")
+    out = repair_path(g, res.path_cells)
+    _check_repair(g, res.path_cells, out)
+    assert out.n_accepted >= 1
+    after = find_unsafe_segments(g, out.path_cells)
+    assert sum(s.n_unsafe for s in after) < sum(s.n_unsafe for s in out.segments)
+
+
+def test_repair_of_adaptive_astar_path_is_legal(paper_map):
+    g, start, goal = paper_map
+    res = plan(g, start, goal, planner="adaptive")
+    _check_repair(g, res.path_cells, repair_path(g, res.path_cells))
+
+
+@pytest.fixture(scope="module")
+def paper_map():
+    from core import random_map
+
+    g = random_map(50, 0.1, seed=3)
+    return g, (3, 3), (48, 45)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 100_000), density=st.floats(0.05, 0.3), size=st.integers(12, 32))
+def test_repair_property_on_random_maps(seed, density, size):
+    rng = np.random.default_rng(seed)
+    occ = rng.random((size, size)) < density
+    lab, n = ndimage.label(~occ)
+    if n == 0:
+        return
+    big = np.argmax(np.bincount(lab.ravel())[1:]) + 1
+    ys, xs = np.nonzero(lab == big)
+    if len(xs) < 2:
+        return
+    i, j = rng.choice(len(xs), size=2, replace=False)
+    g = GridMap(occ)
+    res = plan(g, (int(xs[i]), int(ys[i])), (int(xs[j]), int(ys[j])), planner="traditional")
+    if not res.success:
+        return
+    params = QLearningParams(seed=int(rng.integers(0, 1000)), window_margin_cells=int(rng.integers(0, 5)))
+    _check_repair(g, res.path_cells, repair_path(g, res.path_cells, params=params))
+
+
+# ------------------------------------------------------------------ helpers
+
+
+def test_legal_steps_matches_the_definition():
+    g = _grid(5, 5, [(2, 2), (3, 1)])
+    path = np.array([[0, 0], [1, 1], [2, 1], [3, 2], [4, 2], [4, 4], [3, 3], [2, 2]])
+    ok = legal_steps(g, path)
+    # (2,1)->(3,2) cuts between (3,1) and (2,2); (4,2)->(4,4) jumps; (3,3)->(2,2) enters an obstacle.
+    assert ok.tolist() == [True, True, False, True, False, True, False]
+    assert [is_legal_step(g, a, b) for a, b in zip(path[:-1], path[1:])] == ok.tolist()
+    assert legal_steps(g, np.zeros((1, 2), int)).shape == (0,)
+
+
+def test_remove_loops_cuts_revisits():
+    p = np.array([[0, 0], [1, 0], [2, 0], [2, 1], [1, 0], [1, 1], [2, 1], [3, 1]])
+    assert remove_loops(p).tolist() == [[0, 0], [1, 0], [1, 1], [2, 1], [3, 1]]
+    assert remove_loops(np.array([[0, 0], [1, 1]])).tolist() == [[0, 0], [1, 1]]
+
+
+def test_replan_rejects_a_foreign_segment_and_bad_params():
+    g, path = _wall_case()
+    (seg,) = find_unsafe_segments(g, path)
+    with pytest.raises(ValueError, match="does not belong"):
+        replan_segment(g, path[::-1], seg)
+    with pytest.raises(ValueError, match="QLearningParams"):
+        replan_segment(g, path, seg, params={"alpha": 0.1})  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="UnsafeSegment"):
+        replan_segment(g, path, (1, 2))  # type: ignore[arg-type]
+
+
+# ------------------------------------------------------------------ parameter validation
+
+
+@pytest.mark.parametrize(
+    "field, bad",
+    [
+        ("alpha", 0.0), ("alpha", 1.5), ("alpha", math.nan), ("alpha", -0.1),
+        ("gamma", 1.0), ("gamma", -0.1), ("gamma", math.nan),
+        ("epsilon", 1.1), ("epsilon", -0.01), ("epsilon", math.inf),
+        ("epsilon_decay", 0.0), ("epsilon_decay", 1.01),
+        ("epsilon_min", 0.5), ("epsilon_min", -1.0),
+        ("reward_goal", 0.0), ("reward_goal", -100.0), ("reward_goal", math.nan),
+        ("reward_collision", 0.0), ("reward_collision", 50.0),
+        ("step_cost", -1.0), ("distance_weight", -0.2), ("distance_weight", math.nan),
+        ("clearance_weight", -1.0), ("clearance_weight", math.inf), ("clearance_target_cells", 0.0),
+        ("episodes", 0), ("episodes", 2.5), ("episodes", -3), ("episodes", math.nan),
+        ("check_every", -1), ("patience", 0),
+        ("max_steps_per_episode", 0), ("max_steps_per_episode", 1.5),
+        ("window_margin_cells", -1), ("window_margin_cells", 0.5),
+        ("seed", -1), ("seed", 1.5), ("seed", True),
+        ("trace_max_episodes", -1), ("trace_max_points", 1),
+        ("q_init", "random"), ("alpha", "0.1"),
+    ],
+)
+def test_bad_params_raise_naming_the_field(field, bad):
+    with pytest.raises(ValueError, match=field):
+        QLearningParams(**{field: bad})
+
+
+def test_default_params_are_the_papers():
+    p = QLearningParams()
+    assert (p.alpha, p.gamma, p.epsilon) == (0.1, 0.9, 0.2)  # Sec 3.1
+    assert (p.reward_goal, p.reward_collision, p.step_cost, p.distance_weight) == (100.0, -50.0, 1.0, 0.2)  # Eq 14
+    assert p.epsilon_decay == 1.0
