@@ -8,10 +8,10 @@ cached function changes, so a kernel must not depend on compiled helpers in othe
 Data layout: the occupancy grid is padded by 2 obstacle cells on every side and flattened, so a
 neighbour is ``u + offset`` with no bounds check (a knight move reaches 2 cells) and off-map
 cells read as obstacles. Per node, in preallocated arrays: ``state`` (0 unseen, 1 open,
-2 closed), ``g``, ``f``, ``parent``; the open list is a binary heap of ``(f, h, node)``
-with lazy deletion, ordered by ``f`` with ties broken toward smaller ``h``; in the rare case it
-fills its ``n`` slots, stale entries are compacted out. Only ``state`` is zero-filled; the other arrays are written on discovery,
-so a search touches memory in proportion to what it explores. A closed node is never reopened,
+2 closed), ``g``, ``parent``, ``pos``; the open list is a binary heap of ``(f, h, node)`` with
+decrease-key, ordered by ``f`` with ties broken toward smaller ``h`` (larger g). Only ``state``
+is zero-filled; the other arrays are written on discovery, so a search touches memory in
+proportion to what it explores. A closed node is never reopened,
 so there are at most ``H * W`` expansions: the search always ends.
 
 Callers validate everything first (see :func:`run_search`); nothing here raises.
@@ -32,9 +32,10 @@ MODE_ADAPTIVE = 0
 
 
 # ----------------------------------------------------------------------------- open list
-# A binary min-heap with its keys stored inline (hf = f, hh = h for ties, hn = node), so a sift
-# never chases node ids into the big per-node arrays (that cache-misses on large grids). A node
-# whose f improves is pushed again; the stale entry is skipped when popped (lazy deletion).
+# A binary min-heap with decrease-key. Keys live inline (hf = f, hh = h for ties, hn = node) so a
+# sift never chases node ids into the big per-node arrays (that cache-misses on large grids);
+# pos[node] is the node's slot, so an improved node moves up in place instead of being pushed
+# again (a stale duplicate would cost a full pop later). At most one entry per node: n slots.
 
 
 @njit(cache=True, inline="always")
@@ -43,64 +44,27 @@ def _before(fa, ha, fb, hb):
     return fa < fb or (fa == fb and ha < hb)
 
 
-@njit(cache=True)
-def _compact(hf, hh, hn, size, state, f):
-    """Drop stale entries (node closed, or f since improved) and re-heapify in place; new size.
-
-    Each open node then has exactly one entry, so the heap fits in ``n`` slots again. Called only
-    when the heap is full, which needs many more improvements than a grid search makes.
-    """
-    k = 0
-    for i in range(size):
-        v = hn[i]
-        if state[v] == 1 and hf[i] == f[v]:
-            hf[k] = hf[i]
-            hh[k] = hh[i]
-            hn[k] = v
-            k += 1
-    for start in range((k - 2) // 2, -1, -1):  # Floyd's heapify
-        i = start
-        fv = hf[i]
-        hv = hh[i]
-        node = hn[i]
-        while True:
-            child = 2 * i + 1
-            if child >= k:
-                break
-            right = child + 1
-            if right < k and _before(hf[right], hh[right], hf[child], hh[child]):
-                child = right
-            if not _before(hf[child], hh[child], fv, hv):
-                break
-            hf[i] = hf[child]
-            hh[i] = hh[child]
-            hn[i] = hn[child]
-            i = child
-        hf[i] = fv
-        hh[i] = hv
-        hn[i] = node
-    return k
-
-
 @njit(cache=True, inline="always")
-def _push(hf, hh, hn, size, fv, hv, node):
-    """Insert at slot ``size`` (capacity checked by the caller) and sift up."""
-    i = size
+def _sift_up(hf, hh, hn, pos, i, fv, hv, node):
+    """Place ``node`` with key (fv, hv) at slot ``i`` or above it."""
     while i > 0:
         parent = (i - 1) >> 1
         if not _before(fv, hv, hf[parent], hh[parent]):
             break
         hf[i] = hf[parent]
         hh[i] = hh[parent]
-        hn[i] = hn[parent]
+        moved = hn[parent]
+        hn[i] = moved
+        pos[moved] = i
         i = parent
     hf[i] = fv
     hh[i] = hv
     hn[i] = node
+    pos[node] = i
 
 
 @njit(cache=True, inline="always")
-def _pop(hf, hh, hn, size):
+def _pop(hf, hh, hn, pos, size):
     """Remove the root of a heap of ``size`` entries and return its node (size - 1 remain)."""
     top = hn[0]
     size -= 1
@@ -120,11 +84,14 @@ def _pop(hf, hh, hn, size):
                 break
             hf[i] = hf[child]
             hh[i] = hh[child]
-            hn[i] = hn[child]
+            moved = hn[child]
+            hn[i] = moved
+            pos[moved] = i
             i = child
         hf[i] = fv
         hh[i] = hv
         hn[i] = node
+        pos[node] = i
     return top
 
 
@@ -206,43 +173,43 @@ def search(
 
     f = g + w h + c C(n), with h the Euclidean distance to the goal (Eq 2).
 
-    Returns ``(found, path, order, conn, open_nodes, n_safety, n_pattern)``: the path as padded
-    indices start first (empty if not found), the expansion order, the neighbourhood size used at
-    each expansion, the open list at the end, the number of otherwise-legal moves the Eq 7 filter
-    discarded and the number of legal inner-ring moves a 5/13 pattern left out.
+    Returns ``(found, path, order, conn, open_cells, n_safety, n_pattern)``: the path as
+    ``(N, 2)`` int32 cells ``[x, y]`` start first (empty if not found), the expanded cells in
+    order, the neighbourhood size used at each expansion, the open list at the end, the number of
+    otherwise-legal moves the Eq 7 filter discarded and the number of legal inner-ring moves a
+    5/13 pattern left out.
     """
     n = occ.size
     state = np.zeros(n, np.uint8)
     g = np.empty(n, np.float64)
-    f = np.empty(n, np.float64)
     parent = np.empty(n, np.int32)
-    # heap capacity n: np.empty only reserves it; pages are touched as the heap grows
+    pos = np.empty(n, np.int32)
+    # heap capacity n (one entry per node at most): np.empty only reserves it
     hf = np.empty(n, np.float64)
     hh = np.empty(n, np.float64)
     hn = np.empty(n, np.int32)
-    order = np.empty(n, np.int32)
+    order = np.empty((n, 2), np.int32)
     conn = np.empty(n, np.int8)
 
     big_r = math.sqrt(float((sx - gx) ** 2 + (sy - gy) ** 2))
     h0 = big_r
     g[start] = 0.0
-    f[start] = (1.0 + (1.0 if (stage_weight and big_r > 0.0) else 0.0)) * h0
     parent[start] = -1
-    hf[0] = f[start]
+    hf[0] = (2.0 if (stage_weight and big_r > 0.0) else 1.0) * h0
     hh[0] = h0
     hn[0] = start
+    pos[start] = 0
     state[start] = 1
     size = 1
+    need_heading = mode == MODE_ADAPTIVE or mode == 5 or mode == 13 or heading_weight > 0.0
     n_exp = 0
     n_safety = 0
     n_pattern = 0
     found = False
 
     while size > 0:
-        u = _pop(hf, hh, hn, size)
+        u = _pop(hf, hh, hn, pos, size)
         size -= 1
-        if state[u] == 2:  # stale entry of a node already expanded
-            continue
         state[u] = 2
         if u == goal:
             found = True
@@ -258,7 +225,11 @@ def search(
         # Movement vector: grandparent -> parent (the last move); at the start, toward the goal.
         p = parent[u]
         has_heading = p >= 0
-        if has_heading:
+        mx = 0
+        my = 0
+        if not need_heading:
+            pass
+        elif has_heading:
             py = p // wp - PAD
             px = p - (py + PAD) * wp - PAD
             mx = ux - px
@@ -272,7 +243,8 @@ def search(
         else:
             size_n = mode
         heading = snap_heading(mx, my) if (size_n == 5 or size_n == 13) else 0
-        order[n_exp] = u
+        order[n_exp, 0] = ux
+        order[n_exp, 1] = uy
         conn[n_exp] = size_n
         n_exp += 1
 
@@ -288,7 +260,8 @@ def search(
             v = u + move_off[m]
             if m >= 8 and occ[v] != 0:
                 continue
-            if state[v] == 2:
+            sv = state[v]
+            if sv == 2:
                 continue
             if m < 8 and (size_n == 5 or size_n == 13):
                 d = (m - heading) % 8
@@ -312,15 +285,18 @@ def search(
             if heading_weight > 0.0 and has_heading:
                 nf += heading_weight * heading_penalty(mx, my, dx, dy)
 
-            if state[v] == 0 or nf < f[v]:
+            if sv == 0:
                 state[v] = 1
                 g[v] = ng
-                f[v] = nf
                 parent[v] = u
-                if size == n:
-                    size = _compact(hf, hh, hn, size, state, f)
-                _push(hf, hh, hn, size, nf, hv, v)
+                _sift_up(hf, hh, hn, pos, size, nf, hv, v)
                 size += 1
+            else:
+                i = pos[v]
+                if nf < hf[i]:  # a better parent: f falls, the node moves up in place
+                    g[v] = ng
+                    parent[v] = u
+                    _sift_up(hf, hh, hn, pos, i, nf, hv, v)
 
     if found:
         k = 0
@@ -328,38 +304,133 @@ def search(
         while v != -1:
             k += 1
             v = parent[v]
-        path = np.empty(k, np.int32)
+        path = np.empty((k, 2), np.int32)
         v = goal
         while v != -1:
             k -= 1
-            path[k] = v
+            vy = v // wp
+            path[k, 0] = v - vy * wp - PAD
+            path[k, 1] = vy - PAD
             v = parent[v]
     else:
-        path = np.empty(0, np.int32)
-    # the open list: live heap entries, each node once
-    open_nodes = np.empty(size, np.int32)
-    k = 0
+        path = np.empty((0, 2), np.int32)
+    open_cells = np.empty((size, 2), np.int32)
     for i in range(size):
         v = hn[i]
-        if state[v] == 1:
-            state[v] = 3
-            open_nodes[k] = v
+        vy = v // wp
+        open_cells[i, 0] = v - vy * wp - PAD
+        open_cells[i, 1] = vy - PAD
+    return found, path, order[:n_exp].copy(), conn[:n_exp].copy(), open_cells, n_safety, n_pattern
+
+
+@njit(cache=True)
+def search_plain(occ, wp, start, goal, gx, gy, n_moves, move_off, move_dx, move_dy, move_cost, ring_off, required, any_free):
+    """:func:`search` for plain A* (Eq 1-2) over the first ``n_moves`` moves (8 or 16): no stage
+    weight, heading, pattern or safety terms, so the hot loop carries no branch for them.
+
+    Same arguments and results as :func:`search` (``conn`` holds ``n_moves`` throughout; the two
+    counters are 0). The tests check both kernels against the same scipy oracle.
+    """
+    n = occ.size
+    state = np.zeros(n, np.uint8)
+    g = np.empty(n, np.float64)
+    parent = np.empty(n, np.int32)
+    pos = np.empty(n, np.int32)
+    hf = np.empty(n, np.float64)
+    hh = np.empty(n, np.float64)
+    hn = np.empty(n, np.int32)
+    order = np.empty((n, 2), np.int32)
+
+    sy = start // wp - PAD
+    sx = start - (sy + PAD) * wp - PAD
+    h0 = math.sqrt(float((sx - gx) ** 2 + (sy - gy) ** 2))
+    g[start] = 0.0
+    parent[start] = -1
+    hf[0] = h0
+    hh[0] = h0
+    hn[0] = start
+    pos[start] = 0
+    state[start] = 1
+    size = 1
+    n_exp = 0
+    found = False
+
+    while size > 0:
+        u = _pop(hf, hh, hn, pos, size)
+        size -= 1
+        state[u] = 2
+        if u == goal:
+            found = True
+            break
+        uy = u // wp - PAD
+        ux = u - (uy + PAD) * wp - PAD
+        order[n_exp, 0] = ux
+        order[n_exp, 1] = uy
+        n_exp += 1
+        ring = 0
+        for j in range(8):
+            if occ[u + ring_off[j]] != 0:
+                ring |= 1 << j
+        gu = g[u]
+        for m in range(n_moves):
+            if (ring & required[m]) != 0:
+                continue
+            a = any_free[m]
+            if a != 0 and (ring & a) == a:
+                continue
+            v = u + move_off[m]
+            if m >= 8 and occ[v] != 0:
+                continue
+            sv = state[v]
+            if sv == 2:
+                continue
+            ng = gu + move_cost[m]
+            if sv == 0:
+                vx = ux + move_dx[m]
+                vy = uy + move_dy[m]
+                hv = math.sqrt(float((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy)))
+                state[v] = 1
+                g[v] = ng
+                parent[v] = u
+                _sift_up(hf, hh, hn, pos, size, ng + hv, hv, v)
+                size += 1
+            elif ng < g[v]:
+                i = pos[v]
+                hv = hh[i]
+                g[v] = ng
+                parent[v] = u
+                _sift_up(hf, hh, hn, pos, i, ng + hv, hv, v)
+
+    if found:
+        k = 0
+        v = goal
+        while v != -1:
             k += 1
-    return found, path, order[:n_exp].copy(), conn[:n_exp].copy(), open_nodes[:k].copy(), n_safety, n_pattern
+            v = parent[v]
+        path = np.empty((k, 2), np.int32)
+        v = goal
+        while v != -1:
+            k -= 1
+            vy = v // wp
+            path[k, 0] = v - vy * wp - PAD
+            path[k, 1] = vy - PAD
+            v = parent[v]
+    else:
+        path = np.empty((0, 2), np.int32)
+    open_cells = np.empty((size, 2), np.int32)
+    for i in range(size):
+        v = hn[i]
+        vy = v // wp
+        open_cells[i, 0] = v - vy * wp - PAD
+        open_cells[i, 1] = vy - PAD
+    conn = np.full(n_exp, n_moves, np.int8)
+    return found, path, order[:n_exp].copy(), conn, open_cells, 0, 0
 
 
 # ----------------------------------------------------------------------------- Python side
 def pad_occupancy(occupancy: np.ndarray) -> np.ndarray:
     """Occupancy ``[H, W]`` bool -> padded ``[H + 4, W + 4]`` uint8, off-map cells = 1."""
     return np.pad(occupancy.astype(np.uint8), PAD, constant_values=1)
-
-
-def unpad(indices: np.ndarray, wp: int) -> np.ndarray:
-    """Padded flat indices -> ``(N, 2)`` int32 cells ``[x, y]``."""
-    idx = np.asarray(indices, dtype=np.int64)
-    y = idx // wp - PAD
-    x = idx % wp - PAD
-    return np.stack([x, y], axis=1).astype(np.int32)
 
 
 def move_tables(wp: int):
@@ -374,6 +445,23 @@ def move_tables(wp: int):
     return off, dx, dy, cost, ring
 
 
+_MASKS: dict = {}
+
+
+def _masks(corner_cutting: bool, threshold: float | None):
+    """Legality and Eq 7 masks, built once per setting (private copies the kernel only reads)."""
+    key = (corner_cutting, None if threshold is None else float(threshold))
+    if key not in _MASKS:
+        from .neighbourhoods import legality_masks, safety_masks
+
+        required, any_free = legality_masks(corner_cutting)
+        forbidden = np.zeros(16, np.int64) if threshold is None else safety_masks(float(threshold))
+        if len(_MASKS) > 64:
+            _MASKS.clear()
+        _MASKS[key] = (required, any_free, forbidden)
+    return _MASKS[key]
+
+
 def run_search(
     occupancy: np.ndarray,
     start: tuple[int, int],
@@ -385,50 +473,39 @@ def run_search(
     heading_weight: float = 0.0,
     safety_threshold_cells: float | None = None,
 ):
-    """Validate-free wrapper: pad the grid, build the tables, run :func:`search`, unpad the output.
+    """Validate-free wrapper: pad the grid, build the tables, run :func:`search_plain` (plain
+    8/16-connected A*) or :func:`search` (everything else).
 
     ``start`` and ``goal`` must already be free cells on the map (callers use
     ``GridMap.check_free_cell``). Returns a dict with ``found``, ``path`` (``(N, 2)`` cells),
     ``order`` (``(K, 2)`` expanded cells), ``conn`` (int8 per expansion), ``open`` (cells),
     ``n_safety``, ``n_pattern``.
     """
-    from .neighbourhoods import legality_masks, safety_masks
-
     occ = pad_occupancy(occupancy)
     wp = occ.shape[1]
     flat = occ.ravel()
     off, dx, dy, cost, ring = move_tables(wp)
-    required, any_free = legality_masks(bool(corner_cutting))
-    forbidden = np.zeros(16, np.int64) if safety_threshold_cells is None else safety_masks(float(safety_threshold_cells))
+    required, any_free, forbidden = _masks(bool(corner_cutting), safety_threshold_cells)
     s = (start[1] + PAD) * wp + start[0] + PAD
     t = (goal[1] + PAD) * wp + goal[0] + PAD
-    found, path, order, conn, open_nodes, n_safety, n_pattern = search(
-        flat,
-        np.int64(wp),
-        np.int64(s),
-        np.int64(t),
-        np.int64(start[0]),
-        np.int64(start[1]),
-        np.int64(goal[0]),
-        np.int64(goal[1]),
-        np.int64(mode),
-        off,
-        dx,
-        dy,
-        cost,
-        ring,
-        required,
-        any_free,
-        forbidden,
-        bool(stage_weight),
-        float(heading_weight),
-    )
+    plain = mode in (8, 16) and not stage_weight and heading_weight == 0.0 and safety_threshold_cells is None
+    if plain:
+        found, path, order, conn, open_nodes, n_safety, n_pattern = search_plain(
+            flat, np.int64(wp), np.int64(s), np.int64(t), np.int64(goal[0]), np.int64(goal[1]),
+            np.int64(mode), off, dx, dy, cost, ring, required, any_free,
+        )
+    else:
+        found, path, order, conn, open_nodes, n_safety, n_pattern = search(
+            flat, np.int64(wp), np.int64(s), np.int64(t), np.int64(start[0]), np.int64(start[1]),
+            np.int64(goal[0]), np.int64(goal[1]), np.int64(mode), off, dx, dy, cost, ring,
+            required, any_free, forbidden, bool(stage_weight), float(heading_weight),
+        )
     return {
         "found": bool(found),
-        "path": unpad(path, wp),
-        "order": unpad(order, wp),
+        "path": path,
+        "order": order,
         "conn": conn,
-        "open": unpad(open_nodes, wp),
+        "open": open_nodes,
         "n_safety": int(n_safety),
         "n_pattern": int(n_pattern),
     }
@@ -438,10 +515,11 @@ _warm = False
 
 
 def warm_up() -> None:
-    """Compile (or load from the on-disk cache) the kernel once, so timed runs exclude it."""
+    """Compile (or load from the on-disk cache) both kernels once, so timed runs exclude it."""
     global _warm
     if not _warm:
         occ = np.zeros((3, 3), dtype=bool)
         run_search(occ, (0, 0), (2, 2), mode=MODE_ADAPTIVE, corner_cutting=False, stage_weight=True,
                    heading_weight=1.0, safety_threshold_cells=1.0)
+        run_search(occ, (0, 0), (2, 2), mode=8, corner_cutting=False)
         _warm = True

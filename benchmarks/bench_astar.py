@@ -1,0 +1,176 @@
+"""Benchmark: traditional and adaptive A* against scipy's Dijkstra and a pure-Python heapq A*.
+
+Maps are the paper's random maps (``core.generators.random_map``, seed 1) at 30 ... 2000 cells a
+side and 10% / 20% obstacles, start and goal from ``paper_start_goal`` ((3, 3) -> the paper's goal
+up to 200, (N - 5, N - 5) above). All four searches use the same 8-connected graph without corner
+cutting. Printed per map: medians [ms] of
+
+* ``trad``: ``plan_traditional_astar`` end to end (validation, padding, kernel, PlanResult with
+  metrics; the map's clearance field is cached on the grid by a warm-up call first);
+* ``kernel``: the kernel part of that (``metrics.time_s``);
+* ``adapt``: ``plan_adaptive_astar`` with the paper's settings, end to end;
+* ``scipy``: ``scipy.sparse.csgraph.dijkstra(G, indices=start)`` (single source, all targets; the
+  graph build ``build`` is timed apart and excluded);
+* ``python``: a plain heapq A* in pure Python (fewer repetitions at 1000, skipped at 2000);
+
+and the ratios scipy/trad and python/trad (> 1 = ours faster), expansions of both A*s, and
+whether the lengths agree with scipy. Then the numba compile time in a fresh process with an
+empty cache, and the start-up of a second process that loads the kernel from that cache.
+
+Run: ``python benchmarks/bench_astar.py`` (about 2 minutes on 2 cores; ``--quick`` for 30-200).
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from scipy.sparse.csgraph import dijkstra  # noqa: E402
+
+from core.generators import random_map  # noqa: E402
+from core.planners import AStarParams, plan_adaptive_astar, plan_traditional_astar  # noqa: E402
+from core.planners.graph import grid_graph, node_index  # noqa: E402
+
+SIZES = (30, 50, 100, 200, 500, 1000, 2000)
+DENSITIES = (0.1, 0.2)
+_SQRT2 = math.sqrt(2.0)
+
+
+def python_astar(occ: np.ndarray, start, goal) -> tuple[float, int]:
+    """Plain heapq A* (8-connected, Euclidean h, no corner cutting): (length, expansions)."""
+    h, w = occ.shape
+    blocked = occ.ravel().tolist()
+    n = h * w
+    g = [math.inf] * n
+    closed = [False] * n
+    gx, gy = goal
+    s = start[1] * w + start[0]
+    t = goal[1] * w + goal[0]
+    g[s] = 0.0
+    heap = [(math.hypot(start[0] - gx, start[1] - gy), s)]
+    moves = [(1, 0, 1.0), (-1, 0, 1.0), (0, 1, 1.0), (0, -1, 1.0),
+             (1, 1, _SQRT2), (-1, 1, _SQRT2), (1, -1, _SQRT2), (-1, -1, _SQRT2)]
+    expanded = 0
+    while heap:
+        _, u = heapq.heappop(heap)
+        if closed[u]:
+            continue
+        closed[u] = True
+        if u == t:
+            return g[u], expanded
+        expanded += 1
+        uy, ux = divmod(u, w)
+        for dx, dy, c in moves:
+            vx, vy = ux + dx, uy + dy
+            if not (0 <= vx < w and 0 <= vy < h):
+                continue
+            v = vy * w + vx
+            if blocked[v] or closed[v]:
+                continue
+            if dx and dy and (blocked[uy * w + vx] or blocked[vy * w + ux]):
+                continue
+            ng = g[u] + c
+            if ng < g[v]:
+                g[v] = ng
+                heapq.heappush(heap, (ng + math.hypot(vx - gx, vy - gy), v))
+    return math.inf, expanded
+
+
+def median_time(fn, reps: int) -> tuple[float, object]:
+    times, out = [], None
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+def bench_map(n: int, density: float) -> dict:
+    grid = random_map(n, density, seed=1)
+    s, t = grid.meta["start"], grid.meta["goal"]
+    reps = 7 if n <= 200 else (5 if n <= 500 else 3)
+    params = AStarParams(corner_cutting=False)
+    plan_traditional_astar(grid, s, t, params=params)  # warm: kernel loaded, clearance cached
+    plan_adaptive_astar(grid, s, t)
+    trad_s, trad = median_time(lambda: plan_traditional_astar(grid, s, t, params=params), reps)
+    kern_s = statistics.median(plan_traditional_astar(grid, s, t, params=params).metrics.time_s for _ in range(reps))
+    adapt_s, adapt = median_time(lambda: plan_adaptive_astar(grid, s, t), reps)
+    t0 = time.perf_counter()
+    graph = grid_graph(grid, connectivity=8, corner_cutting=False)
+    build_s = time.perf_counter() - t0
+    src, dst = node_index(grid, s), node_index(grid, t)
+    scipy_s, dist = median_time(lambda: dijkstra(graph, directed=True, indices=src), reps)
+    py_reps = 5 if n <= 200 else (3 if n <= 500 else (1 if n <= 1000 else 0))
+    py_s, py = (median_time(lambda: python_astar(grid.occupancy, s, t), py_reps) if py_reps else (math.nan, None))
+    best = float(dist[dst])
+    agree = trad.success and math.isclose(trad.metrics.length_cells, best, abs_tol=1e-6)
+    if py is not None:
+        agree = agree and math.isclose(py[0], best, abs_tol=1e-6)
+    return {
+        "n": n, "density": density, "reps": reps, "py_reps": py_reps,
+        "trad": trad_s, "kernel": kern_s, "adapt": adapt_s, "scipy": scipy_s, "build": build_s, "python": py_s,
+        "exp_trad": trad.metrics.expanded, "exp_adapt": adapt.metrics.expanded,
+        "len_trad": trad.metrics.length_cells, "len_adapt": adapt.metrics.length_cells if adapt.success else math.nan,
+        "adapt_ok": adapt.success, "agree": agree,
+    }
+
+
+def compile_times() -> tuple[float, float]:
+    """(cold, warm) seconds for a fresh process to import core.planners and finish one plan."""
+    code = (
+        "import time; t=time.perf_counter(); import numpy as np; "
+        "from core.planners import plan_adaptive_astar; from core.grid import GridMap; "
+        "plan_adaptive_astar(GridMap(np.zeros((5, 5), bool)), (0, 0), (4, 4)); "
+        "print(time.perf_counter()-t)"
+    )
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(REPO))
+        run = lambda: float(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                                           check=True, cwd=REPO).stdout.strip())  # noqa: E731
+        cold = run()
+        warm = run()
+    return cold, warm
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="sizes 30-200 only")
+    args = ap.parse_args()
+    sizes = [n for n in SIZES if n <= 200] if args.quick else SIZES
+    cold, warm = compile_times()
+    ms = lambda v: "-" if math.isnan(v) else (f"{v * 1e3:.3g}" if v < 1 else f"{v * 1e3:.0f}")  # noqa: E731
+    ratio = lambda a, b: "-" if math.isnan(a) else f"{a / b:.2f}"  # noqa: E731
+    print("| map | trad ms | kernel ms | adapt ms | scipy ms (build) | python ms | scipy/trad | python/trad "
+          "| expanded trad / adapt | length trad / adapt | agree |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for n in sizes:
+        for d in DENSITIES:
+            r = bench_map(n, d)
+            py = ms(r["python"]) + ("" if r["py_reps"] in (0, 5) else f" (x{r['py_reps']})")
+            print(
+                f"| {n}x{n} {d:.0%} | {ms(r['trad'])} | {ms(r['kernel'])} | {ms(r['adapt'])} | "
+                f"{ms(r['scipy'])} ({ms(r['build'])}) | {py} | {ratio(r['scipy'], r['trad'])} | "
+                f"{ratio(r['python'], r['trad'])} | {r['exp_trad']} / {r['exp_adapt']} | "
+                f"{r['len_trad']:.1f} / {r['len_adapt']:.1f}{'' if r['adapt_ok'] else ' (fail)'} | "
+                f"{'yes' if r['agree'] else 'NO'} |",
+                flush=True,
+            )
+    print(f"\nnumba: cold process (empty cache, compile) {cold:.2f} s to first plan; "
+          f"second process (loads the cache) {warm:.2f} s")
+
+
+if __name__ == "__main__":
+    main()
