@@ -132,6 +132,11 @@ class SmoothResult:
             object.__setattr__(self, name, _ro(np.asarray(getattr(self, name))))
 
     @property
+    def max_curvature(self) -> float:
+        """Alias of :attr:`max_curvature_1pm` [1/m]."""
+        return self.max_curvature_1pm
+
+    @property
     def fallback_nodes(self) -> np.ndarray:
         """Indices of the path nodes whose multiplicity was raised (the parts that fell back)."""
         return np.nonzero(self.multiplicity > 1)[0]

@@ -65,6 +65,8 @@ ACTION_NAMES = ("Up", "Down", "Left", "Right", "Up-Left", "Up-Right", "Down-Left
 
 _DX = ACTIONS[:, 0].copy()
 _DY = ACTIONS[:, 1].copy()
+_DXc = (0, 0, -1, 1, -1, 1, -1, 1)  # the same, as constants for the compiled driver
+_DYc = (1, -1, 0, 0, 1, 1, -1, -1)
 
 
 def _check(name: str, value, lo: float, hi: float, *, lo_open: bool = False, hi_open: bool = False, integer: bool = False):
@@ -313,6 +315,9 @@ def _store(tr_pts, tr_len, tr_ep, k, e, traj, m, max_pts, width, x0, y0):
         j = i if m <= max_pts else int(round(i * (m - 1) / (max_pts - 1)))
         tr_pts[k, i, 0] = traj[j] % width + x0
         tr_pts[k, i, 1] = traj[j] // width + y0
+    for i in range(n, tr_pts.shape[1]):
+        tr_pts[k, i, 0] = 0
+        tr_pts[k, i, 1] = 0
     tr_len[k] = n
     tr_ep[k] = e
 
@@ -324,17 +329,19 @@ def _learn(
 ):
     """Eq 15 over at most ``episodes`` episodes from ``start``.
 
-    ``q0`` is the initial Q-table. Returns ``(q, returns, lengths, tr_pts, tr_len, tr_ep, n_tr, ran)``. Every ``check_every``
+    ``q0`` is the initial Q-table (updated in place). Returns ``(q, returns, lengths, tr_pts, tr_len, tr_ep, n_tr, ran)``. Every ``check_every``
     episodes (0 = never) the greedy route is rolled out; learning stops once it has reached the
     goal along the same route at ``patience`` checks in a row (``ran`` episodes were run). The
     trace keeps at most ``n_keep`` evenly spaced episodes: every ``stride``-th one, and when the
     buffer is full every other kept one is dropped and the stride doubles; the last episode is
     always kept. Trajectories are written as grid cells (window offset ``x0, y0`` added).
     """
-    q = q0.copy()
+    q = q0
     returns = np.zeros(episodes, np.float64)
     lengths = np.zeros(episodes, np.int32)
-    tr_pts = np.zeros((n_keep, max_pts, 2), np.int32)
+    n_keep = min(n_keep, episodes)
+    max_pts = min(max_pts, max_steps + 1)
+    tr_pts = np.empty((n_keep, max_pts, 2), np.int32)
     tr_len = np.zeros(n_keep, np.int32)
     tr_ep = np.zeros(n_keep, np.int32)
     n_tr = 0
@@ -433,6 +440,46 @@ def _learn(
         _store(tr_pts, tr_len, tr_ep, k, last, traj, m, max_pts, width, x0, y0)
         n_tr = k + 1
     return q, returns[:ran], lengths[:ran], tr_pts[:n_tr], tr_len[:n_tr], tr_ep[:n_tr], n_tr, ran
+
+
+@njit(cache=True)
+def _solve(blocked, clear, sx, sy, gx, gy, fp, ip):
+    """One segment, start to finish, in one compiled call (Eq 13-15, the greedy rollout, the trace).
+
+    ``fp`` = [step_cost, lambda, clearance_weight, clearance_target, gamma, r_goal, r_col, alpha,
+    epsilon, epsilon_decay, epsilon_min]; ``ip`` = [episodes, max_steps, seed, n_keep, max_pts, x0,
+    y0, check_every, patience, heuristic_init]. ``reachable`` False means nothing else was computed.
+    """
+    h, w = blocked.shape
+    s0, s1 = sy * w + sx, gy * w + gx
+    nxt, rew = _transitions(blocked, clear, gx, gy, _DXc, _DYc, fp[0], fp[1], fp[2], fp[3])
+    if not _reachable(nxt, s0, s1):
+        e32 = np.zeros(0, np.int32)
+        return (False, np.zeros((0, 0), np.int8), np.zeros((0, 0), np.float32), np.zeros(0, np.float64),
+                e32, np.zeros((0, 0, 2), np.int32), e32, e32, e32, 0)
+    if ip[9] == 1:
+        q = _init_q(nxt, rew, s1, w, fp[4], fp[0], fp[1], fp[5], fp[6])
+    else:
+        q = np.zeros((h * w, 8), np.float64)
+    q, returns, lengths, tr_pts, tr_len, tr_ep, _n, _ran = _learn(
+        nxt, rew, s0, s1, ip[0], ip[1], fp[7], fp[4], fp[8], fp[9], fp[10], fp[5], fp[6], ip[2],
+        ip[3], ip[4], w, ip[5], ip[6], ip[7], ip[8], q,
+    )
+    route, status = _greedy(q, nxt, s0, s1)
+    policy = np.full((h, w), -1, np.int8)
+    max_q = np.full((h, w), np.nan, np.float32)
+    for y in range(h):
+        for x in range(w):
+            if blocked[y, x]:
+                continue
+            s = y * w + x
+            best = 0
+            for b in range(1, 8):
+                if q[s, b] > q[s, best]:
+                    best = b
+            policy[y, x] = best
+            max_q[y, x] = q[s, best]
+    return (True, policy, max_q, returns, lengths, tr_pts, tr_len, tr_ep, route, status)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -686,35 +733,20 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
     h, w = blocked.shape
     sx, sy = segment.sub_start[0] - x0, segment.sub_start[1] - y0
     gx, gy = segment.sub_goal[0] - x0, segment.sub_goal[1] - y0
-    start, goal = sy * w + sx, gy * w + gx
-    nxt, rew = _transitions(
-        blocked, clear, gx, gy, _DX, _DY, float(params.step_cost), float(params.distance_weight),
-        float(params.clearance_weight), float(params.clearance_target_cells),
-    )
-    if not _reachable(nxt, start, goal):
-        return keep("no collision-free route in the window", trace=QLearningTrace(window=win))
-
-    episodes = int(params.episodes)
     max_steps = int(params.max_steps_per_episode) if params.max_steps_per_episode is not None else 4 * (w + h)
     seed = (int(params.seed) * 0x9E3779B1 + 0x632BE5AB * (segment.first_index + 1)) % (2**63)
-    if params.q_init == "heuristic":
-        q0 = _init_q(
-            nxt, rew, goal, w, float(params.gamma), float(params.step_cost), float(params.distance_weight),
-            float(params.reward_goal), float(params.reward_collision),
-        )
-    else:
-        q0 = np.zeros((h * w, 8), np.float64)
-    q, returns, lengths, tr_pts, tr_len, tr_ep, _n_tr, ran = _learn(
-        nxt, rew, start, goal, episodes, max_steps, float(params.alpha), float(params.gamma),
-        float(params.epsilon), float(params.epsilon_decay), float(params.epsilon_min),
-        float(params.reward_goal), float(params.reward_collision), seed, int(params.trace_max_episodes),
-        int(params.trace_max_points), w, x0, y0, int(params.check_every), int(params.patience), q0,
-    )
-    states, status = _greedy(q, nxt, start, goal)
-
-    qw = q.reshape(h, w, 8)
-    policy = np.where(blocked, -1, qw.argmax(axis=2)).astype(np.int8)
-    max_q = np.where(blocked, np.nan, qw.max(axis=2)).astype(np.float32)
+    fp = np.array([
+        params.step_cost, params.distance_weight, params.clearance_weight, params.clearance_target_cells,
+        params.gamma, params.reward_goal, params.reward_collision, params.alpha, params.epsilon,
+        params.epsilon_decay, params.epsilon_min,
+    ], np.float64)
+    ip = np.array([
+        params.episodes, max_steps, seed, params.trace_max_episodes, params.trace_max_points, x0, y0,
+        params.check_every, params.patience, 1 if params.q_init == "heuristic" else 0,
+    ], np.int64)
+    ok, policy, max_q, returns, lengths, tr_pts, tr_len, tr_ep, states, status = _solve(blocked, clear, sx, sy, gx, gy, fp, ip)
+    if not ok:
+        return keep("no collision-free route in the window", trace=QLearningTrace(window=win))
     trace = QLearningTrace(
         window=win, returns=returns.astype(np.float32), episode_lengths=lengths, episodes=tr_ep,
         points=tr_pts, lengths=tr_len, policy=policy, max_q=max_q,

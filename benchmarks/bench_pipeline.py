@@ -1,0 +1,84 @@
+"""The fused pipeline on the paper's 200x200 / 10% maps: time per mode and per stage, and what
+each stage does to the path (unsafe nodes, min clearance, length).
+
+Seeds 1-10 of ``random_map(200, 0.1)``, start (3, 3), goal (195, 195) (Sec 3.2.1). Each mode runs
+``--repeats`` times per map after one warm-up run (JIT compile / cache load excluded); a map's time
+is the median of its repeats, and the table gives the median over the maps. The named peer is
+traditional A* alone (the paper's baseline), run in the same process: the ratio says what the
+safety stages cost on top of a plain search.
+
+Run: ``/work/venv/bin/python benchmarks/bench_pipeline.py [--repeats 3] [--seeds 10]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from core import random_map  # noqa: E402
+from core.safety import MODES, PipelineParams, run_pipeline  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--seeds", type=int, default=10)
+    args = ap.parse_args()
+    maps = [random_map(200, 0.1, seed=s) for s in range(1, args.seeds + 1)]
+    start, goal = (3, 3), (195, 195)
+    for m in MODES:  # warm-up: compile / load every kernel once
+        run_pipeline(maps[0], start, goal, params=PipelineParams(mode=m))
+
+    results: dict[str, list] = {m: [] for m in MODES}
+    for g in maps:
+        for m in MODES:
+            p = PipelineParams(mode=m)
+            times, last = [], None
+            for _ in range(args.repeats):
+                t = time.perf_counter()
+                last = run_pipeline(g, start, goal, params=p)
+                times.append(time.perf_counter() - t)
+            results[m].append((statistics.median(times), last))
+
+    med = statistics.median
+    print(f"200x200 / 10% obstacles, seeds 1-{args.seeds}, start {start} goal {goal}; median over maps of "
+          f"the median of {args.repeats} runs")
+    print(f"{'mode':<22} {'total ms':>8} {'vs trad':>7} {'astar':>6} {'q':>6} {'bspline':>7} "
+          f"{'unsafe':>6} {'minclr':>6} {'length':>7} {'nodes':>5} {'maxturn':>7} {'ok':>5}")
+    base = med(t for t, _ in results["traditional"])
+    for m in MODES:
+        rows = results[m]
+        tot = med(t for t, _ in rows)
+
+        def stage_ms(name: str) -> str:
+            vals = [r.stage(name).time_s for _, r in rows if any(s.name == name for s in r.stages)]
+            return f"{med(vals) * 1e3:.1f}" if vals else "-"
+
+        ok = sum(r.success for _, r in rows)
+        print(f"{m:<22} {tot * 1e3:>8.1f} {tot / base:>6.1f}x {stage_ms('astar'):>6} {stage_ms('qlearning'):>6} "
+              f"{stage_ms('bspline'):>7} {med(r.metrics.unsafe_nodes for _, r in rows):>6.0f} "
+              f"{med(r.metrics.min_clearance_cells for _, r in rows):>6.2f} {med(r.metrics.length_cells for _, r in rows):>7.1f} "
+              f"{med(r.metrics.path_nodes for _, r in rows):>5.0f} {med(r.metrics.max_turn_deg for _, r in rows):>7.1f} "
+              f"{ok:>2}/{len(rows)}")
+    full = [r for _, r in results["full"]]
+    segs = [len(r.segments) for r in full]
+    acc = [r.repair.n_accepted for r in full]
+    rep_t = [rp.time_s for r in full for rp in r.repair.repairs]
+    sm = [r.smooth for r in full]
+    print(f"full: segments per map median {med(segs):.0f}, accepted {med(acc):.0f}; per-segment repair median "
+          f"{med(rep_t) * 1e3:.2f} ms, max {max(rep_t) * 1e3:.1f} ms")
+    print(f"full: smoothed curve max curvature median {med(s.max_curvature_1pm for s in sm):.2f} 1/m, max heading "
+          f"change median {med(s.max_heading_change_deg for s in sm):.1f} deg, min clearance median "
+          f"{med(s.min_clearance_m for s in sm):.3f} m (bound {sm[0].bound_m:.2f} m, met on "
+          f"{sum(s.meets_bound for s in sm)}/{len(sm)}), fallback nodes median {med(len(s.fallback_nodes) for s in sm):.0f}")
+    t_full = med(t for t, _ in results["full"])
+    print(f"full pipeline median {t_full * 1e3:.1f} ms (target < 100 ms)")
+
+
+if __name__ == "__main__":
+    main()
