@@ -389,6 +389,8 @@ def test_cli_param_grid(tmp_path):
         ["experiment", "table4", "--workers", "0"],
         ["experiment", "table4", "--param", "adaptive.nope=1", "--sizes", "30", "--seeds", "1"],
         ["experiment", "table4", "--param", "foo=1"],
+        ["experiment", "pipeline", "--param", "tracking.dwa.nope=1", "--sizes", "30", "--seeds", "1"],
+        ["experiment", "pipeline", "--param", "pipeline.qlearning.alpha=x", "--sizes", "30", "--seeds", "1"],
     ],
 )
 def test_cli_bad_options_exit_2_with_one_line(argv, capsys):
@@ -397,3 +399,64 @@ def test_cli_bad_options_exit_2_with_one_line(argv, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("spraypath experiment: error:"), err
+
+
+# ------------------------------------------------------------------------------ pipeline ablations
+@pytest.fixture(scope="module")
+def pipeline_records():
+    from core.experiments.experiments import PIPELINE_VARIANTS
+
+    return run_sweep(build_tasks("pipeline", sizes=(30,), seeds=(1,), variants=PIPELINE_VARIANTS))
+
+
+def test_pipeline_records_before_after(pipeline_records):
+    by = {r["variant"]: r for r in pipeline_records}
+    assert set(by) == {"traditional", "traditional+bspline", "adaptive", "adaptive+q", "full", "adaptive+dwa", "full+dwa"}
+    for v in ("traditional", "traditional+bspline", "adaptive", "adaptive+q", "full"):
+        r = by[v]
+        assert r["success"] and r["path_nodes"] >= 2
+        assert r["astar_time_s"] is not None and r["time_s"] >= r["astar_time_s"]
+        if "+q" not in v and v != "full":  # no repair: the final path is the A* path
+            assert (r["unsafe_after"], r["seg_unsafe_after"]) == (r["unsafe_before"], r["seg_unsafe_before"])
+            assert r["length_cells"] == pytest.approx(r["length_before_cells"])
+    # The same A* path enters adaptive, adaptive+q and full; full = adaptive+q then smoothed.
+    assert by["adaptive"]["unsafe_before"] == by["adaptive+q"]["unsafe_before"] == by["full"]["unsafe_before"]
+    assert by["full"]["unsafe_after"] == by["adaptive+q"]["unsafe_after"]
+    assert by["full"]["curve_length_m"] is not None and by["adaptive+q"].get("curve_length_m") is None
+    for v in ("adaptive+dwa", "full+dwa"):
+        r = by[v]
+        assert isinstance(r["track_success"], bool) and r["track_collisions"] in (0, 1)
+        assert r["track_success"] == (r["track_reason"] == "goal")
+        assert r["plan_source"].startswith("pipeline" if v == "full+dwa" else "adaptive")
+
+
+def test_pipeline_tracking_is_deterministic(pipeline_records):
+    t = build_tasks("pipeline", sizes=(30,), seeds=(1,), variants=("full+dwa",))[0]
+    again = comparable(run_task(t))
+    assert again == comparable([r for r in pipeline_records if r["variant"] == "full+dwa"])
+    assert "track_dwa_step_time_s" not in again[0]  # wall clock, dropped
+
+
+def test_pipeline_pool_equals_serial():
+    tasks = build_tasks("pipeline", sizes=(30,), seeds=(2, 3), variants=("adaptive", "adaptive+q", "full"))
+    assert comparable(run_sweep(tasks, workers=2, chunk_size=1)) == comparable(run_sweep(tasks))
+
+
+def test_pipeline_report(tmp_path, pipeline_records):
+    paths, console = write_report(tmp_path, pipeline_records, RunInfo("pipeline"), plots=False)
+    md = paths["report"].read_text()
+    assert "## Pipeline ablations: planning stages" in md and "## Pipeline ablations: DWA tracking" in md
+    assert "## Verdicts on the paper's pipeline claims" in md
+    summary = read_csv(paths["summary"])
+    assert {r["variant"] for r in summary} == {r["variant"] for r in pipeline_records}
+    assert len(read_csv(paths["records"])) == len(pipeline_records)
+
+
+def test_pipeline_claims_follow_the_numbers():
+    from core.experiments.analysis import PipelineClaim, evaluate_pipeline_claims
+
+    c = PipelineClaim("k", "t", "s", ("adaptive+q", "unsafe_after"), "<", ("adaptive", "unsafe_after"))
+    rows = [dict(size=s, density=0.1, variant=v, unsafe_after_mean=u)
+            for s, v, u in ((30, "adaptive", 10.0), (30, "adaptive+q", 6.0), (50, "adaptive", 10.0), (50, "adaptive+q", 12.0))]
+    (res,) = evaluate_pipeline_claims(rows, claims=(c,))
+    assert res.holds == (True, False) and res.verdict == "partly"

@@ -33,6 +33,10 @@ __all__ = [
     "evaluate_claims",
     "paper_ratio",
     "paired_seeds",
+    "PIPELINE_METRICS",
+    "PipelineClaim",
+    "PIPELINE_CLAIMS",
+    "evaluate_pipeline_claims",
 ]
 
 ASTAR_METRICS = (
@@ -47,6 +51,39 @@ ASTAR_METRICS = (
     "max_turn_deg",
 )
 """Metrics summarised for the A* tables (Table 4 / Table 5)."""
+
+PIPELINE_METRICS = (
+    "time_s",
+    "astar_time_s",
+    "qlearning_time_s",
+    "bspline_time_s",
+    "length_cells",
+    "path_nodes",
+    "turn_nodes",
+    "unsafe_before",
+    "unsafe_after",
+    "seg_unsafe_before",
+    "seg_unsafe_after",
+    "min_clearance_before_cells",
+    "min_clearance_after_cells",
+    "mean_turn_deg",
+    "max_turn_deg",
+    "segments_before",
+    "segments_after",
+    "segments_replanned",
+    "curve_length_m",
+    "curve_min_clearance_m",
+    "curve_max_turn_deg",
+    "curve_max_curvature_1pm",
+    "track_success",
+    "track_collisions",
+    "track_distance_m",
+    "track_time_to_goal_s",
+    "track_min_clearance_static_m",
+    "track_min_clearance_moving_m",
+    "track_replans",
+)
+"""Metrics summarised for the pipeline ablations (those a variant does not produce stay empty)."""
 
 _GROUP = ("experiment", "params", "size", "density", "variant")
 _CFG = _GROUP[:4]
@@ -260,6 +297,83 @@ def evaluate_claims(ratio_rows: Sequence[Record], experiment: str, claims: Seque
                 same_direction=same,
             )
         )
+    return out
+
+
+# ------------------------------------------------------------------------------ pipeline claims
+@dataclass(frozen=True)
+class PipelineClaim:
+    """A qualitative claim of the paper about the pipeline stages, as a comparison of two means.
+
+    Holds for one configuration when ``mean(lhs) OP rhs``, ``rhs`` being another (variant, metric)
+    mean or a number. The paper gives no figures for these, so there is no paper column.
+    """
+
+    key: str
+    text: str
+    source: str
+    lhs: tuple[str, str]
+    op: str
+    rhs: tuple[str, str] | float
+
+    def describe(self) -> str:
+        r = f"{self.rhs[1]}({self.rhs[0]})" if isinstance(self.rhs, tuple) else f"{self.rhs:g}"
+        return f"{self.lhs[1]}({self.lhs[0]}) {self.op} {r}"
+
+
+PIPELINE_CLAIMS: tuple[PipelineClaim, ...] = (
+    PipelineClaim("q_fewer_unsafe", "Q-learning re-planning of unsafe segments improves safety (fewer unsafe nodes)",
+                  "Sec 2.3.2; Sec 4.3; Sec 4.5 (3)", ("adaptive+q", "unsafe_after"), "<", ("adaptive", "unsafe_after")),
+    PipelineClaim("q_fewer_threshold_nodes", "after the repair fewer nodes lie within the Sec 2.3.2 threshold (<= 2 cells)",
+                  "Sec 2.3.2; Fig 12", ("adaptive+q", "seg_unsafe_after"), "<", ("adaptive+q", "seg_unsafe_before")),
+    PipelineClaim("q_keeps_clearance", "the repair does not bring the path closer to obstacles",
+                  "Sec 4.3 ('increasing clearance')", ("adaptive+q", "min_clearance_after_cells"), ">=",
+                  ("adaptive", "min_clearance_after_cells")),
+    PipelineClaim("bspline_smoother", "cubic B-spline smoothing reduces sharp turning angles",
+                  "Sec 2.2; Sec 4.5 (4)", ("full", "curve_max_turn_deg"), "<", ("adaptive+q", "max_turn_deg")),
+    PipelineClaim("dwa_avoids", "with DWA the robot avoids the moving and the unknown static obstacle (>= 90% of runs reach the goal)",
+                  "Sec 4.4; Fig 13", ("full+dwa", "track_success"), ">=", 0.9),
+    PipelineClaim("dwa_no_collision", "no collisions while tracking the fused path", "Sec 4.4",
+                  ("full+dwa", "track_collisions"), "<=", 0.0),
+    PipelineClaim("q_longer_tracked_path", "the fusion with Q-learning yields a longer driven path than adaptive A* + DWA",
+                  "Sec 4.4 (Fig 13b vs 13a)", ("full+dwa", "track_distance_m"), ">", ("adaptive+dwa", "track_distance_m")),
+)
+"""The paper's statements about the fused pipeline (Sec 4.3-4.5), as computed comparisons."""
+
+
+@dataclass(frozen=True)
+class PipelineClaimResult:
+    claim: PipelineClaim
+    configs: tuple[tuple[int, float], ...]
+    lhs: tuple[float | None, ...]
+    rhs: tuple[float | None, ...]
+    holds: tuple[bool | None, ...]
+    verdict: str
+
+
+_OPS = {"<": lambda a, b: a < b, "<=": lambda a, b: a <= b, ">": lambda a, b: a > b, ">=": lambda a, b: a >= b}
+
+
+def evaluate_pipeline_claims(summary: Sequence[Record], claims: Sequence[PipelineClaim] = PIPELINE_CLAIMS) -> list[PipelineClaimResult]:
+    """Test each pipeline claim per (size, density) on the summary's means."""
+    cfgs = sorted({(r["size"], float(r["density"])) for r in summary})
+    out = []
+    for c in claims:
+        ls, rs, hs = [], [], []
+        for size, d in cfgs:
+            a = _find(summary, size, d, c.lhs[0])
+            lv = None if a is None else a.get(f"{c.lhs[1]}_mean")
+            if isinstance(c.rhs, tuple):
+                b = _find(summary, size, d, c.rhs[0])
+                rv = None if b is None else b.get(f"{c.rhs[1]}_mean")
+            else:
+                rv = float(c.rhs)
+            ls.append(lv)
+            rs.append(rv)
+            hs.append(None if lv is None or rv is None else bool(_OPS[c.op](lv, rv)))
+        known = [h for h in hs if h is not None]
+        verdict = "n/a" if not known else ("agrees" if all(known) else ("partly" if any(known) else "disagrees"))
+        out.append(PipelineClaimResult(c, tuple(cfgs), tuple(ls), tuple(rs), tuple(hs), verdict))
     return out
 
 

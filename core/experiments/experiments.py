@@ -45,6 +45,7 @@ __all__ = [
     "apply_overrides",
     "validate_task",
     "turn_nodes",
+    "TRACKING_VARIANTS",
 ]
 
 MAX_REDRAWS = 50
@@ -73,10 +74,12 @@ PIPELINE_VARIANTS = (
     "adaptive",
     "adaptive+q",
     "full",
+    "adaptive+dwa",
     "full+dwa",
 )
 """Pipeline ablations: A* only (traditional, adaptive), + Q-learning, + B-spline (``full`` =
-adaptive + Q + B-spline), + DWA tracking of the full pipeline's path in the simulated world."""
+adaptive + Q + B-spline), + DWA tracking (Sec 4.4, Fig 13: adaptive A* + DWA, and the full
+pipeline + DWA) past one moving and one unknown static obstacle placed from the map seed."""
 
 EXPERIMENTS: dict[str, ExperimentDef] = {
     "table4": ExperimentDef(
@@ -103,7 +106,7 @@ EXPERIMENTS: dict[str, ExperimentDef] = {
         "pipeline",
         "The fused pipeline and its ablations",
         "Sec 2 (Fig 1), Sec 4.3-4.4",
-        sizes=(30, 50, 100),
+        sizes=(30, 50),
         densities=(0.10,),
         seeds=tuple(range(1, 11)),
         variants=PIPELINE_VARIANTS,
@@ -175,6 +178,7 @@ def draw_map(size: int, density: float, seed: int, start: tuple[int, int], goal:
         map_seed = seed + REDRAW_STRIDE * k
         grid = random_map(size, density, seed=map_seed, keep_free=(start, goal))
         if _connected(grid.occupancy, start, goal):
+            grid.clearance_cells  # noqa: B018 - computed (and cached) once here, outside every timed stage
             return grid, map_seed, k
     return None, map_seed, MAX_REDRAWS + 1
 
@@ -263,7 +267,11 @@ def validate_task(task: Task) -> None:
             _planner_params(task, v)
     elif task.experiment == "pipeline":
         for v in task.variants:
-            if not v.endswith("+dwa"):
+            if v in TRACKING_VARIANTS:
+                _tracking_kwargs(task)
+            elif v.endswith("+dwa"):
+                raise ValueError(f"unknown tracking variant {v!r}; choose from {', '.join(TRACKING_VARIANTS)}")
+            else:
                 _pipeline_params(task, v)
 
 
@@ -334,16 +342,50 @@ def _warm_astar() -> None:
 
 
 # ---------------------------------------------------------------------------- pipeline runner
+TRACKING_VARIANTS = {"adaptive+dwa": False, "full+dwa": True}
+"""Tracking variants -> whether the global path comes from the full pipeline (else adaptive A*)."""
+
+
 def _pipeline_params(task: Task, mode: str):
+    """PipelineParams for ``mode``: traditional A* with the task's corner rule, Q-learning seeded
+    from the map seed, then any ``pipeline.*`` overrides."""
+    from ..planners import AStarParams
     from ..safety.pipeline import PipelineParams
 
-    p = PipelineParams(mode=mode)
-    over = dict(_overrides_for(task, "pipeline"))
-    return apply_overrides(p, over)
+    base = PipelineParams(mode=mode)
+    base = dataclasses.replace(
+        base,
+        traditional=AStarParams(corner_cutting=bool(task.option("corner_cutting", True))),
+        qlearning=dataclasses.replace(base.qlearning, seed=task.seed),
+    )
+    return apply_overrides(base, _overrides_for(task, "pipeline"))
+
+
+def _tracking_kwargs(task: Task) -> dict[str, Any]:
+    """``run_tracking`` keyword arguments: the defaults, no candidate fans kept, ``tracking.*`` overrides."""
+    from ..control.dwa import DwaParams, RecoveryParams
+    from ..control.robot import RobotParams
+    from ..control.scenario import ScenarioParams
+    from ..control.simulate import SimParams
+
+    base = {"robot": RobotParams(), "dwa": DwaParams(), "recovery": RecoveryParams(),
+            "sim": SimParams(record_fan=False), "scenario": ScenarioParams()}
+    over = _overrides_for(task, "tracking")
+    groups: dict[str, dict[str, Any]] = {}
+    for k, v in over.items():
+        head, _, rest = k.partition(".")
+        if head not in base or not rest:
+            raise ValueError(f"--param tracking.{k}: expected tracking.{{{','.join(base)}}}.FIELD")
+        groups.setdefault(head, {})[rest] = v
+    return {k: apply_overrides(v, groups.get(k, {})) for k, v in base.items()}
 
 
 def run_pipeline_map(task: Task) -> list[Record]:
-    """Pipeline runner: each mode of ``task.variants`` on the seeded map; ``full+dwa`` also tracks."""
+    """Pipeline runner: each mode of ``task.variants`` on the seeded map; ``*+dwa`` also tracks it.
+
+    ``success`` is whether a global path was found (so the paired means keep every map on which
+    all planners succeeded); whether the robot then reached the goal is ``track_success``.
+    """
     from ..safety.pipeline import run_pipeline
 
     start, goal = _task_start_goal(task)
@@ -354,45 +396,94 @@ def run_pipeline_map(task: Task) -> list[Record]:
         rec = dict(base, variant=v)
         if grid is None:
             rec.update(success=False, reason=f"no connected map in {MAX_REDRAWS} redraws")
-            out.append(rec)
-            continue
-        if v.endswith("+dwa"):
-            rec.update(_run_tracking(task, grid, start, goal, mode=v[: -len("+dwa")]))
+        elif v in TRACKING_VARIANTS:
+            rec.update(_tracking_fields(task, grid, start, goal, use_pipeline=TRACKING_VARIANTS[v]))
         else:
-            res = run_pipeline(grid, start, goal, params=_pipeline_params(task, v))
-            rec.update(_pipeline_fields(res))
+            rec.update(_pipeline_fields(run_pipeline(grid, start, goal, params=_pipeline_params(task, v))))
         out.append(rec)
     return out
 
 
 def _pipeline_fields(res: Any) -> Record:
-    """Flatten a PipelineResult: before (A* stage) and after (final path) metrics, stage times."""
-    return _flatten_result(res)
-
-
-def _flatten_result(res: Any) -> Record:
-    rec: Record = {"success": bool(getattr(res, "success", False)), "reason": str(getattr(res, "reason", ""))}
-    fn = getattr(res, "to_record", None)
-    if callable(fn):
-        rec.update({k: _finite(v) for k, v in fn().items()})
+    """A PipelineResult as flat fields: before (the A* path) and after (the final path), per stage."""
+    rec: Record = {"success": bool(res.success), "reason": str(res.reason)}
+    before = res.plan.metrics
+    rec["time_s"] = float(res.metrics.time_s)
+    for st in res.stages:
+        rec[f"{st.name}_time_s"] = float(st.time_s)
+    if not res.success:
         return rec
-    metrics = getattr(res, "metrics", None)
-    if metrics is not None:
-        rec.update(_metric_fields(metrics))
+    after = res.metrics
+    rec.update(
+        length_cells=float(after.length_cells),
+        path_nodes=int(after.path_nodes),
+        turn_nodes=turn_nodes(res.final_path_cells),
+        expanded=int(before.expanded),
+        unsafe_before=int(before.unsafe_nodes),
+        unsafe_after=int(after.unsafe_nodes),
+        min_clearance_before_cells=_finite(float(before.min_clearance_cells)),
+        min_clearance_after_cells=_finite(float(after.min_clearance_cells)),
+        length_before_cells=float(before.length_cells),
+        mean_turn_deg=float(after.mean_turn_deg),
+        max_turn_deg=float(after.max_turn_deg),
+        segments_before=len(res.segments),
+    )
+    extra = {st.name: st.extra for st in res.stages}
+    seg = extra.get("segments", {})
+    rec["seg_unsafe_before"] = seg.get("segment_unsafe_nodes")
+    q = extra.get("qlearning")
+    if q is not None:
+        rec.update(segments_after=q.get("segments_after"), segments_replanned=q.get("n_accepted"),
+                   seg_unsafe_after=q.get("segment_unsafe_nodes_after"))
+    else:
+        rec.update(segments_after=len(res.segments), seg_unsafe_after=seg.get("segment_unsafe_nodes"))
+    b = extra.get("bspline")
+    if b is not None:
+        rec.update(
+            curve_length_m=_finite(b.get("length_m_curve")),
+            curve_min_clearance_m=_finite(b.get("min_clearance_m_curve")),
+            curve_max_curvature_1pm=_finite(b.get("max_curvature_1pm")),
+            curve_max_turn_deg=_finite(b.get("max_heading_change_deg")),
+            curve_meets_bound=b.get("meets_bound"),
+        )
     return rec
 
 
-def _run_tracking(task: Task, grid, start, goal, *, mode: str) -> Record:
+def _tracking_fields(task: Task, grid, start, goal, *, use_pipeline: bool) -> Record:
+    """Plan (the full pipeline or adaptive A*), add the Sec 4.4 obstacles from the map seed, track."""
+    import time
+
     from ..control.scenario import run_tracking
 
-    seed = task.seed  # tracking's stochastic parts (dynamic obstacles) follow the map seed
-    kwargs: dict[str, Any] = {"seed": seed}
-    res = run_tracking(grid, start, goal, **kwargs)
-    return _flatten_result(res)
+    t0 = time.perf_counter()
+    run = run_tracking(grid, start, goal, seed=task.seed, use_pipeline=use_pipeline, **_tracking_kwargs(task))
+    rec: Record = {"success": bool(run.plan.success), "reason": str(run.plan.reason), "plan_source": run.plan.source}
+    res = run.result
+    if res is not None:
+        m = res.metrics.to_dict()
+        ms = m.pop("dwa_step_ms_median", None)
+        rec.update({f"track_{k}": _finite(v) for k, v in m.items()})
+        rec["track_dwa_step_time_s"] = None if ms is None else ms / 1000.0  # wall clock: excluded from equality
+        rec["track_success"] = bool(res.metrics.success)
+        notes = getattr(run.scenario, "notes", ())
+        rec["scenario_notes"] = "; ".join(notes) if notes else ""
+    rec["time_s"] = time.perf_counter() - t0
+    return rec
 
 
 def _warm_pipeline() -> None:
+    """Compile every stage (A*, Q-learning, B-spline, DWA) once per process."""
+    from ..control.scenario import run_tracking
+    from ..generators import random_map
+    from ..safety.pipeline import PipelineParams, run_pipeline
+
     _warm_astar()
+    g = random_map(14, 0.1, seed=0, keep_free=((2, 2), (11, 11)))
+    for mode in ("traditional", "traditional+bspline", "adaptive+q", "full"):
+        run_pipeline(g, (2, 2), (11, 11), params=PipelineParams(mode=mode))
+    from ..control.simulate import SimParams
+
+    run_tracking(g, (2, 2), (11, 11), seed=0, sim=SimParams(record_fan=False, timeout_s=2.0))
 
 
 register_runner("table4", run_astar_map, warm=_warm_astar)

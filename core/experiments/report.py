@@ -431,45 +431,101 @@ def _seed_text(seeds: Sequence[int]) -> str:
 
 
 # ------------------------------------------------------------------------------------ pipeline
-PIPELINE_METRICS = (
-    "time_s",
-    "length_cells",
-    "path_nodes",
-    "unsafe_before",
-    "unsafe_after",
-    "min_clearance_before_cells",
-    "min_clearance_after_cells",
-    "mean_turn_deg",
-    "max_turn_deg",
-    "segments_replanned",
-    "track_success",
-    "track_min_clearance_m",
-    "track_duration_s",
-    "track_collisions",
-)
-"""Metrics summarised for the pipeline ablations (those a runner does not produce are skipped)."""
+PIPELINE_METRICS = an.PIPELINE_METRICS
+
+
+def _cell_of(r: Record, m: str, *, digits: int = 2, scale: float = 1.0) -> str:
+    mean = r.get(f"{m}_mean")
+    if mean is None:
+        return "-"
+    return _num(mean * scale, (r.get(f"{m}_std") or 0.0) * scale, digits)
+
+
+_VARIANT_ORDER = ("traditional", "traditional+bspline", "adaptive", "adaptive+q", "full", "adaptive+dwa", "full+dwa")
+
+
+def _variant_key(v: str) -> tuple[int, str]:
+    return (_VARIANT_ORDER.index(v) if v in _VARIANT_ORDER else len(_VARIANT_ORDER), v)
 
 
 def _pipeline_md(summary: Sequence[Record]) -> list[str]:
-    present = [m for m in PIPELINE_METRICS if any(r.get(f"{m}_mean") is not None for r in summary)]
-    head = ["Map", "Variant", "success"] + [m.replace("_", " ") for m in present]
-    rows = []
+    plan_rows, track_rows = [], []
     for size, d in _configs(summary):
-        for r in [x for x in summary if x["size"] == size and abs(float(x["density"]) - d) < 1e-9]:
-            ok = r["n_maps"] - r["n_failed"]
-            cells = []
-            for m in present:
-                mean, std = r.get(f"{m}_mean"), r.get(f"{m}_std")
-                if mean is None:
-                    cells.append("n/a")
-                elif m == "time_s":
-                    cells.append(_ms(mean, std, 1000.0) + " ms")
-                elif m == "track_success":
-                    cells.append(f"{mean:.0%}")
-                else:
-                    cells.append(_num(mean, std, 2))
-            rows.append([f"{size}x{size} at {d:.0%}", r["variant"], f"{ok}/{r['n_maps']}"] + cells)
-    return ["## Pipeline ablations", "", markdown_table(head, rows), ""]
+        here = [x for x in summary if x["size"] == size and abs(float(x["density"]) - d) < 1e-9]
+        for r in sorted(here, key=lambda x: _variant_key(x["variant"])):
+            ok = f"{r['n_maps'] - r['n_failed']}/{r['n_maps']}"
+            where = f"{size}x{size} at {d:.0%}"
+            if r["variant"] in ("adaptive+dwa", "full+dwa"):
+                rate = r.get("track_success_mean")
+                track_rows.append([
+                    where, r["variant"], ok, "-" if rate is None else f"{rate:.0%}",
+                    _cell_of(r, "track_collisions"), _cell_of(r, "track_distance_m", digits=1),
+                    _cell_of(r, "track_time_to_goal_s", digits=1), _cell_of(r, "track_min_clearance_static_m"),
+                    _cell_of(r, "track_min_clearance_moving_m"), _cell_of(r, "track_replans", digits=1),
+                    _cell_of(r, "time_s", digits=2),
+                ])
+            else:
+                turn = "curve_max_turn_deg" if r.get("curve_max_turn_deg_mean") is not None else "max_turn_deg"
+                plan_rows.append([
+                    where, r["variant"], ok, _cell_of(r, "unsafe_before", digits=1), _cell_of(r, "unsafe_after", digits=1),
+                    _cell_of(r, "seg_unsafe_before", digits=1), _cell_of(r, "seg_unsafe_after", digits=1),
+                    _cell_of(r, "min_clearance_before_cells"), _cell_of(r, "min_clearance_after_cells"),
+                    _cell_of(r, "segments_replanned", digits=1), _cell_of(r, "length_cells"),
+                    _cell_of(r, "curve_length_m"), _cell_of(r, "curve_min_clearance_m"), _cell_of(r, turn, digits=1) + (" (curve)" if turn.startswith("curve") else ""),
+                    _cell_of(r, "time_s", digits=2, scale=1000.0),
+                ])
+    lines = [
+        "## Pipeline ablations: planning stages",
+        "",
+        "Mean ± sample std over the paired maps. *Unsafe* = path nodes with an obstacle in their 8-neighbourhood "
+        "(Tables 4-5's count); *<= 2 cells* = nodes within the Sec 2.3.2 re-planning threshold; *before* = the A* "
+        "path, *after* = the final cell path; clearance = centre-to-centre [cells]; *max turn* of the B-spline "
+        "curve where the mode smooths, else of the cell path. `full` = adaptive A* + Q-learning + B-spline.",
+        "",
+        markdown_table(
+            ["Map", "Variant", "paths found", "unsafe before", "unsafe after", "<= 2 cells before", "<= 2 cells after",
+             "min clearance before", "after", "segments re-planned", "length [cells]", "curve length [m]",
+             "curve min clearance [m]", "max turn [deg]", "time [ms]"],
+            plan_rows,
+        ),
+        "",
+    ]
+    if track_rows:
+        lines += [
+            "## Pipeline ablations: DWA tracking (Sec 4.4)",
+            "",
+            "One moving and one unknown static obstacle per map, placed from the map seed "
+            "(`core.control.scenario.paper_scenario`). *planned* = a global path was found; *reached goal* = "
+            "share of runs that reached the goal without collision; clearances are robot-centre distances [m] "
+            "(a collision is < robot radius); time = wall time of plan + simulation [s].",
+            "",
+            markdown_table(
+                ["Map", "Variant", "planned", "reached goal", "collisions", "distance [m]", "time to goal [s]",
+                 "min clearance static [m]", "moving [m]", "re-plans", "wall time [s]"],
+                track_rows,
+            ),
+            "",
+        ]
+    return lines
+
+
+def _pipeline_claims_md(results: Sequence[an.PipelineClaimResult]) -> list[str]:
+    rows = []
+    for r in results:
+        per = ", ".join(
+            f"{c[0]}: {'n/a' if l is None else f'{l:.3g}'} vs {'n/a' if v is None else f'{v:.3g}'}"
+            for c, l, v in zip(r.configs, r.lhs, r.rhs)
+        )
+        rows.append([r.claim.text, r.claim.source, f"`{r.claim.describe()}`", per, f"**{r.verdict}**"])
+    return [
+        "## Verdicts on the paper's pipeline claims",
+        "",
+        "The paper gives no numbers for these (Sec 4.3-4.5 show single figures); each is tested as a comparison "
+        "of our means per map size: **agrees** = holds on every size, **partly** = on some, **disagrees** = none.",
+        "",
+        markdown_table(["Claim", "Source", "Test", "Ours per size (lhs vs rhs)", "Verdict"], rows),
+        "",
+    ]
 
 
 # ---------------------------------------------------------------------------------------- plots
@@ -528,7 +584,8 @@ def _plots(out: Path, experiment: str, summary: Sequence[Record], ratio_rows: Se
         present = [m for m in ("unsafe_before", "unsafe_after", "min_clearance_after_cells", "length_cells")
                    if any(r.get(f"{m}_mean") is not None for r in summary)]
         if present:
-            variants = list(dict.fromkeys(r["variant"] for r in summary))
+            variants = sorted(dict.fromkeys(r["variant"] for r in summary if not r["variant"].endswith("+dwa")),
+                              key=_variant_key)
             cfgs = _configs(summary)
             fig, axes = plt.subplots(1, len(present), figsize=(3.6 * len(present), 3.4), constrained_layout=True)
             for ax, m in zip(np.atleast_1d(axes), present):
@@ -604,8 +661,12 @@ def write_report(
             console += ["Verdicts on the paper's claims (ours vs its band):"] + _verdict_lines(results) + [""]
         else:
             tables = _pipeline_md(sub)
-            part += tables
+            results_p = an.evaluate_pipeline_claims(sub)
+            part += tables + _pipeline_claims_md(results_p)
             console += ([f"== {label}"] if label else []) + tables
+            console += ["Verdicts on the paper's pipeline claims:"] + [
+                f"  {r.verdict:<9} {r.claim.text} [{r.claim.describe()}]" for r in results_p
+            ] + [""]
         if plots:
             sub_dir = out if gi == 0 else out / f"params{gi}"
             sub_dir.mkdir(exist_ok=True)

@@ -44,8 +44,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-corner-cutting", action="store_true",
                    help="run traditional A* without corner cutting (default: corner cutting, as the paper's Fig 7a)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=V[,V...]",
-                   help="override a parameter: traditional.FIELD, adaptive.FIELD or pipeline.FIELD[.SUB] "
-                   "(e.g. adaptive.safety_threshold_cells=1.5); several values make a grid (repeatable)")
+                   help="override a parameter: traditional.FIELD, adaptive.FIELD (table4/5), pipeline.FIELD[.SUB] "
+                   "or tracking.{robot,dwa,recovery,sim,scenario}.FIELD (pipeline), e.g. "
+                   "adaptive.safety_threshold_cells=1.5 or pipeline.qlearning.alpha=0.1,0.2; several values "
+                   "make a grid (repeatable)")
     p.add_argument("--no-plots", action="store_true", help="do not draw PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)
@@ -143,9 +145,10 @@ def parse_params(items: list[str]) -> list[dict]:
         name, sep, vals = item.partition("=")
         name = name.strip()
         head = name.partition(".")[0]
-        if not sep or not vals.strip() or head not in ("traditional", "adaptive", "pipeline") or "." not in name:
+        if not sep or not vals.strip() or head not in ("traditional", "adaptive", "pipeline", "tracking") or "." not in name:
             raise ValueError(
-                f"--param {item!r}: expected traditional.FIELD=V, adaptive.FIELD=V or pipeline.FIELD=V (V may be V1,V2,...)"
+                f"--param {item!r}: expected traditional.FIELD=V, adaptive.FIELD=V, pipeline.FIELD[.SUB]=V or "
+                f"tracking.{{robot,dwa,recovery,sim,scenario}}.FIELD=V (V may be V1,V2,...)"
             )
         axes.append([(name, _value(v.strip())) for v in vals.split(",")])
     return [dict(combo) for combo in itertools.product(*axes)] if axes else [{}]
