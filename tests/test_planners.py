@@ -56,6 +56,25 @@ def test_snap_heading_8_directions_and_knights():
     assert snap_heading(10, 1) == 0 and snap_heading(0, 0) == 0
 
 
+def test_kernel_snap_heading_agrees_with_python():
+    from core.planners import _kernel
+
+    rng = np.random.default_rng(5)
+    for dx, dy in rng.integers(-50, 51, size=(500, 2)).tolist() + [(0, 0), (-1, 0), (0, -1), (-3, 0)]:
+        assert _kernel.snap_heading(dx, dy) == snap_heading(dx, dy), (dx, dy)
+
+
+def test_fixed13_ring_steps_follow_the_snapped_last_move():
+    g = random_map(60, 0.2, seed=4)
+    r = plan_fixed(g, g.meta["start"], g.meta["goal"], connectivity=13)
+    assert r.success
+    steps = np.diff(r.path_cells, axis=0).tolist()
+    assert any(tuple(s) in KNIGHT for s in steps)
+    for a, b in zip(steps[:-1], steps[1:]):
+        if tuple(b) in INNER_RING:
+            assert INNER_RING.index(tuple(b)) in forward_five(snap_heading(*a))
+
+
 def test_forward_five_is_within_90_degrees_of_heading():
     for k in range(8):
         five = forward_five(k)

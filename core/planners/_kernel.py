@@ -362,7 +362,7 @@ def search_plain(occ, wp, start, goal, gx, gy, n_moves, move_off, move_dx, move_
         if u == goal:
             found = True
             break
-        uy = u // wp - PAD
+        uy = np.int64(np.uint32(u) // np.uint32(wp)) - PAD  # unsigned: no floor-division fix-up
         ux = u - (uy + PAD) * wp - PAD
         order[n_exp, 0] = ux
         order[n_exp, 1] = uy
@@ -372,34 +372,36 @@ def search_plain(occ, wp, start, goal, gx, gy, n_moves, move_off, move_dx, move_
             if occ[u + ring_off[j]] != 0:
                 ring |= 1 << j
         gu = g[u]
-        for m in range(n_moves):
-            if (ring & required[m]) != 0:
-                continue
-            a = any_free[m]
-            if a != 0 and (ring & a) == a:
-                continue
-            v = u + move_off[m]
-            if m >= 8 and occ[v] != 0:
-                continue
-            sv = state[v]
-            if sv == 2:
-                continue
-            ng = gu + move_cost[m]
-            if sv == 0:
-                vx = ux + move_dx[m]
-                vy = uy + move_dy[m]
-                hv = math.sqrt(float((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy)))
-                state[v] = 1
-                g[v] = ng
-                parent[v] = u
-                _sift_up(hf, hh, hn, pos, size, ng + hv, hv, v)
-                size += 1
-            elif ng < g[v]:
-                i = pos[v]
-                hv = hh[i]
-                g[v] = ng
-                parent[v] = u
-                _sift_up(hf, hh, hn, pos, i, ng + hv, hv, v)
+        for k in range(n_moves // 8):  # the inner ring, then (16) the knight moves
+            for mm in range(8):  # a constant trip count, so the compiler unrolls it
+                m = 8 * k + mm
+                if (ring & required[m]) != 0:
+                    continue
+                a = any_free[m]
+                if a != 0 and (ring & a) == a:
+                    continue
+                v = u + move_off[m]
+                if k == 1 and occ[v] != 0:
+                    continue
+                sv = state[v]
+                if sv == 2:
+                    continue
+                ng = gu + move_cost[m]
+                if sv == 0:
+                    vx = ux + move_dx[m]
+                    vy = uy + move_dy[m]
+                    hv = math.sqrt(float((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy)))
+                    state[v] = 1
+                    g[v] = ng
+                    parent[v] = u
+                    _sift_up(hf, hh, hn, pos, size, ng + hv, hv, v)
+                    size += 1
+                elif ng < g[v]:
+                    i = pos[v]
+                    hv = hh[i]
+                    g[v] = ng
+                    parent[v] = u
+                    _sift_up(hf, hh, hn, pos, i, ng + hv, hv, v)
 
     if found:
         k = 0
