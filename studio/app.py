@@ -1,0 +1,533 @@
+"""The studio server: one viser server, one :class:`Session` per browser tab.
+
+``StudioApp(map_spec, host=..., port=..., workspace=...)`` loads the map (raising ValueError for
+a bad one before anything starts), starts viser on ``host:port`` (127.0.0.1 unless told
+otherwise) and, for every tab that connects:
+
+1. finds its session id (kept in the tab's localStorage) and restores that session from the
+   workspace, or starts a new one from the command-line map;
+2. builds the tab's own GUI (``client.gui``: a toolbar, then one tab per panel of
+   :mod:`studio.panels`) and scene (``client.scene`` drawn by a :class:`SceneLayer`);
+3. wires the editing gestures (click, modifier drags, rectangle selects) to session edits, and
+   session events to autosave, re-plan-on-edit, the toolbar and notifications.
+
+All gesture handling for a tab runs on that tab's own single-thread executor, so edits apply in
+the order they were made and never block viser's event loop; planning runs on the tab's
+:class:`PlanWorker`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import threading
+import time
+import traceback
+import uuid
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import fields, is_dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from core.grid import GridMap
+
+from . import panels as panel_registry
+from .geometry import CameraModel, brush_cells, line_cells, ray_floor_point, ray_to_cell, rect_select_cells
+from .planning import PlanWorker, planner_choices
+from .scene import SceneLayer, frame_camera, setup_lighting
+from .session import MODES, MapState, Session, ViewSettings, default_endpoints, new_session_id
+from .workspace import Workspace, default_workspace_root
+
+__all__ = ["StudioApp", "STORAGE_KEY"]
+
+STORAGE_KEY = "spraypath-session"
+"""localStorage key under which a browser tab remembers its session id."""
+
+_LEVEL_COLOUR = {"info": "blue", "warning": "yellow", "error": "red"}
+
+
+def _restore_params(settings: dict) -> dict[str, Any]:
+    """Params objects from their saved dicts, for the planners the core offers now."""
+    out: dict[str, Any] = {}
+    saved = settings.get("params") or {}
+    for c in planner_choices().values():
+        cls = c.params_cls
+        if cls is None or cls.__name__ not in saved or not isinstance(saved[cls.__name__], dict):
+            continue
+        try:
+            out[cls.__name__] = _build(cls, saved[cls.__name__])
+        except (TypeError, ValueError):
+            continue
+    return out
+
+
+def _build(cls: type, d: dict) -> Any:
+    kw = {}
+    for f in fields(cls):
+        if f.name not in d:
+            continue
+        v = d[f.name]
+        t = f.type if isinstance(f.type, type) else None
+        default = getattr(cls(), f.name)
+        if is_dataclass(default) and isinstance(v, dict):
+            v = _build(type(default), v)
+        elif isinstance(default, tuple) and isinstance(v, list):
+            v = tuple(v)
+        kw[f.name] = v
+    return cls(**kw)
+
+
+class StudioApp:
+    """The running studio. ``app.url`` is where to point a browser; ``app.stop()`` ends it."""
+
+    def __init__(
+        self,
+        map_spec: str | None = None,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        workspace: str | Path | None = None,
+        autosave: bool = True,
+        verbose: bool = True,
+        plan_on_connect: bool = True,
+        process_threshold_cells: int = 1_000_000,
+        session_lookup_timeout_s: float = 3.0,
+    ) -> None:
+        from core.io import load_map
+
+        self.explicit_map = map_spec is not None
+        if map_spec is None:
+            from core.assets import DEFAULT_MAP, asset_path
+
+            map_spec = str(asset_path(DEFAULT_MAP))
+        self.map_spec = str(map_spec)
+        self.initial_grid: GridMap = load_map(self.map_spec)  # a bad map fails here, before the server starts
+        for k in ("format", "source"):
+            self.initial_grid.meta.pop(k, None)
+        self.workspace: Workspace | None = Workspace(workspace or default_workspace_root()) if autosave else None
+        self.plan_on_connect = plan_on_connect
+        self.process_threshold_cells = int(process_threshold_cells)
+        self.session_lookup_timeout_s = float(session_lookup_timeout_s)
+        self.started_s = time.time()
+        self.sessions: dict[int, Session] = {}
+        """Live sessions by viser client id."""
+        self._live_ids: set[str] = set()
+        self._lock = threading.Lock()
+        self.connect_hooks: list[Callable[[Session], None]] = []
+        """Extensions: called with each new session after its GUI and scene are built."""
+
+        import viser
+
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):  # we print our own one-line URL
+            self.server = viser.ViserServer(host=host, port=port, label="spraypath studio", verbose=False)
+        self.host = host
+        self.server.gui.configure_theme(
+            control_width="large", show_share_button=False, brand_color=(214, 140, 30), dark_mode=True,
+        )
+        setup_lighting(self.server.scene)
+        self.server.scene.world_axes.visible = False
+        frame_camera(self.server.initial_camera, self.initial_grid)
+        self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self._on_disconnect)
+
+    # ------------------------------------------------------------------ lifecycle
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    @property
+    def url(self) -> str:
+        host = "localhost" if self.host in ("0.0.0.0", "") else self.host
+        if ":" in host and not host.startswith("["):
+            host = f"[{host}]"
+        return f"http://{host}:{self.port}"
+
+    def stop(self) -> None:
+        with self._lock:
+            sessions = list(self.sessions.values())
+        for s in sessions:
+            if s.worker is not None:
+                s.worker.stop()
+            if self.workspace is not None:
+                self.workspace.save(s)
+        if self.workspace is not None:
+            self.workspace.flush(10.0)
+        with contextlib.redirect_stdout(io.StringIO()):
+            self.server.stop()
+
+    # ------------------------------------------------------------------ sessions
+    def _claim_session_id(self, client: Any) -> tuple[str, bool]:
+        """``(session id, restored?)`` for a newly connected tab."""
+        sid = None
+        try:
+            sid = client.local_storage.get_item(STORAGE_KEY, timeout=self.session_lookup_timeout_s)
+        except (TimeoutError, RuntimeError):
+            sid = None
+        with self._lock:
+            if sid and sid not in self._live_ids and self.workspace is not None:
+                saved_at = None
+                d = None
+                try:
+                    d = self.workspace.session_dir(sid)
+                except ValueError:
+                    sid = None
+                if sid and d is not None and (d / "state.json").is_file():
+                    try:
+                        import json
+
+                        saved_at = float(json.loads((d / "state.json").read_text()).get("saved_at", 0))
+                    except (OSError, ValueError):
+                        saved_at = None
+                # An explicit map on the command line wins over work saved by an earlier run.
+                if sid and saved_at is not None and (not self.explicit_map or saved_at >= self.started_s):
+                    self._live_ids.add(sid)
+                    return sid, True
+            new = new_session_id()
+            self._live_ids.add(new)
+        try:
+            client.local_storage.set_item(STORAGE_KEY, new)
+        except Exception:
+            pass
+        return new, False
+
+    def new_session(self, session_id: str | None = None, *, restore: bool = False) -> Session:
+        """A session for a new tab: restored from the workspace, or the command-line map."""
+        saved = self.workspace.load(session_id) if (restore and session_id and self.workspace is not None) else None
+        if saved is not None:
+            session = Session(saved.state, session_id=session_id)
+            st = saved.settings or {}
+            if st.get("planner") in planner_choices():
+                session.planner = st["planner"]
+            session.auto_replan = bool(st.get("auto_replan", True))
+            for k, v in (st.get("view") or {}).items():
+                if hasattr(session.view, k):
+                    setattr(session.view, k, v)
+            session.params.update(_restore_params(st))
+            session.extras["restored_from"] = saved.saved_at
+        else:
+            grid = self.initial_grid
+            s, g = default_endpoints(grid)
+            session = Session(MapState(grid, s, g), session_id=session_id)
+            if "pipeline" in planner_choices():
+                session.planner = "pipeline"
+        session.app = self
+        session.workspace = self.workspace
+        return session
+
+    def _on_connect(self, client: Any) -> None:
+        try:
+            self._setup_client(client)
+        except Exception:
+            traceback.print_exc()
+            try:
+                client.add_notification("Studio error", "This tab could not be set up; see the server log.", color="red")
+            except Exception:
+                pass
+
+    def _setup_client(self, client: Any) -> None:
+        sid, restored = self._claim_session_id(client)
+        session = self.new_session(sid, restore=restored)
+        session.client = client
+        session.gui = client.gui
+        executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"edit-{sid}")
+        session.extras["executor"] = executor
+        session.worker = PlanWorker(session, process_threshold_cells=self.process_threshold_cells)
+        layer = SceneLayer(client.scene, session, on_node=lambda h, kind: self._attach_drag(session, h, kind))
+        session.layer = layer
+        with self._lock:
+            self.sessions[client.client_id] = session
+
+        self._build_gui(session)
+        layer.draw_all()
+        frame_camera(client.camera, session.grid)
+        self._wire(session)
+        for hook in list(self.connect_hooks):
+            try:
+                hook(session)
+            except Exception:
+                traceback.print_exc()
+        if self.workspace is not None:
+            self.workspace.save(session)
+        if restored:
+            ts = time.strftime("%Y-%m-%d %H:%M", time.localtime(session.extras.get("restored_from", time.time())))
+            session.notify("Workspace restored", f"Your last map ({session.grid.name or 'unnamed'}, saved {ts}) is back.", "info")
+        if self.plan_on_connect and session.start is not None and session.goal is not None:
+            session.request_plan()
+
+    def _on_disconnect(self, client: Any) -> None:
+        with self._lock:
+            session = self.sessions.pop(client.client_id, None)
+            if session is not None:
+                self._live_ids.discard(session.id)
+        if session is None:
+            return
+        if session.worker is not None:
+            session.worker.stop()
+        if session.layer is not None:
+            session.layer.close()
+        if self.workspace is not None:
+            self.workspace.save(session)
+        for fn in session.extras.get("cleanup", []):
+            try:
+                fn()
+            except Exception:
+                pass
+        ex = session.extras.get("executor")
+        if ex is not None:
+            ex.shutdown(wait=False)
+
+    # ------------------------------------------------------------------ GUI
+    def _build_gui(self, session: Session) -> None:
+        gui = session.gui
+        tb: dict[str, Any] = {}
+        session.extras["toolbar"] = tb
+        tb["status"] = gui.add_markdown(self._status_text(session))
+        tb["actions"] = gui.add_button_group("", ("Plan", "Cancel", "Undo", "Redo"))
+        tb["progress"] = gui.add_progress_bar(0.0, animated=True, visible=False, color="orange")
+        tb["plan_status"] = gui.add_markdown("", visible=False)
+
+        @tb["actions"].on_click
+        def _(e) -> None:
+            v = e.target.value
+            if v == "Plan":
+                session.request_plan()
+            elif v == "Cancel":
+                if session.worker is not None and not session.worker.cancel():
+                    session.notify("Nothing to cancel", "No plan is running.", "info")
+            elif v == "Undo":
+                self._run(session, session.undo)
+            elif v == "Redo":
+                self._run(session, session.redo)
+
+        for label, key, mod, fn in (
+            ("Undo", "Z", "cmd/ctrl", session.undo),
+            ("Redo", "Z", "cmd/ctrl+shift", session.redo),
+            ("Redo ", "Y", "cmd/ctrl", session.redo),
+            ("Plan", "enter", "cmd/ctrl", session.request_plan),
+        ):
+            try:
+                cmd = gui.add_command(label.strip(), hotkey=key, modifier=mod)
+                cmd.on_trigger(lambda _e, f=fn: self._run(session, f))
+            except Exception:
+                pass
+        try:
+            esc = gui.add_command("Cancel planning", hotkey="escape")
+            esc.on_trigger(lambda _e: session.worker.cancel() if session.worker else None)
+        except Exception:
+            pass
+
+        found = panel_registry.discover()
+        tabs_in_use = list(dict.fromkeys(list(panel_registry.TAB_ORDER) + [t for t, *_ in found]))
+        group = gui.add_tab_group()
+        built: dict[str, Any] = {}
+        session.extras["panels"] = built
+        session.extras["tabs"] = {}
+        for tab_name in tabs_in_use:
+            mods = [(o, n, m) for t, o, n, m in found if t == tab_name]
+            tab = group.add_tab(tab_name, icon=panel_registry.TAB_ICONS.get(tab_name))
+            session.extras["tabs"][tab_name] = tab
+            with tab:
+                if not mods:
+                    gui.add_markdown(panel_registry.PLACEHOLDERS.get(tab_name, ""))
+                for _o, name, mod in mods:
+                    try:
+                        built[name] = mod.build(session)
+                    except Exception as exc:
+                        traceback.print_exc()
+                        gui.add_markdown(f"**Panel `{name}` failed to load:** {exc}")
+
+    def _status_text(self, session: Session) -> str:
+        g = session.grid
+        wm, hm = g.size_m
+        s = "none" if session.start is None else f"({session.start[0]}, {session.start[1]})"
+        t = "none" if session.goal is None else f"({session.goal[0]}, {session.goal[1]})"
+        name = (g.name or "unnamed map").replace("|", "/")
+        return (
+            f"**{name}** &nbsp;·&nbsp; {g.width} x {g.height} cells, {g.resolution:g} m/cell ({wm:g} x {hm:g} m)  \n"
+            f"start {s} &nbsp;·&nbsp; goal {t} &nbsp;·&nbsp; {g.obstacle_fraction:.1%} walls &nbsp;·&nbsp; mode: {MODES[session.mode].lower()}"
+        )
+
+    # ------------------------------------------------------------------ wiring
+    def _run(self, session: Session, fn: Callable[..., Any], *args: Any) -> None:
+        """Run an edit on the session's own ordered executor."""
+        ex = session.extras.get("executor")
+
+        def job() -> None:
+            try:
+                fn(*args)
+            except Exception as exc:
+                traceback.print_exc()
+                session.notify("Edit failed", str(exc), "error")
+
+        if ex is None:
+            job()
+        else:
+            try:
+                ex.submit(job)
+            except RuntimeError:  # executor shut down (tab closing)
+                pass
+
+    def _wire(self, session: Session) -> None:
+        client = session.client
+        tb = session.extras["toolbar"]
+
+        def on_notify(title: str, body: str = "", level: str = "info") -> None:
+            try:
+                client.add_notification(title, body, color=_LEVEL_COLOUR.get(level, "blue"),
+                                        auto_close_seconds=8.0 if level == "error" else 4.0)
+            except Exception:
+                pass
+
+        session.on("notify", on_notify)
+
+        def on_state(old: MapState, new: MapState, label: str) -> None:
+            tb["status"].content = self._status_text(session)
+            og, ng = old.grid, new.grid
+            if og.shape != ng.shape or og.resolution != ng.resolution or og.origin != ng.origin:
+                frame_camera(client.camera, ng)
+            if self.workspace is not None:
+                self.workspace.save(session)
+            if session.auto_replan and new.start is not None and new.goal is not None:
+                session.request_plan()
+            elif session.plan is not None:
+                tb["plan_status"].content = "_Map edited: the plan shown is stale; press Plan._"
+                tb["plan_status"].visible = True
+
+        session.on("state", on_state)
+        session.on("mode", lambda mode: setattr(tb["status"], "content", self._status_text(session)))
+
+        def on_status(status: str, message: str = "", progress: float | None = None) -> None:
+            running = status == "running"
+            tb["progress"].visible = running
+            if running:
+                tb["progress"].value = 100.0 if progress is None else float(np.clip(progress * 100, 0, 100))
+            icon = {"done": "✔", "failed": "✖", "cancelled": "■", "running": "…"}.get(status, "")
+            tb["plan_status"].content = f"{icon} {message}" if message else ""
+            tb["plan_status"].visible = bool(message)
+
+        session.on("plan_status", on_status)
+
+        def on_view(key: str, value: Any) -> None:
+            if self.workspace is not None:
+                self.workspace.save(session)
+
+        session.on("view", on_view)
+
+        sc = client.scene
+
+        @sc.on_click()
+        def _(e) -> None:
+            self._run(session, self.handle_click, session, e.ray_origin, e.ray_direction)
+
+        @sc.on_click(modifier="shift")
+        def _(e) -> None:
+            self._run(session, self.handle_brush_click, session, e.ray_origin, e.ray_direction, True)
+
+        @sc.on_click(modifier="cmd/ctrl")
+        def _(e) -> None:
+            self._run(session, self.handle_brush_click, session, e.ray_origin, e.ray_direction, False)
+
+        @sc.on_rect_select(modifier="cmd/ctrl+shift")
+        def _(e) -> None:
+            self._run(session, self.handle_rect, session, CameraModel.from_viser(e.client.camera), e.screen_min, e.screen_max, True)
+
+        @sc.on_rect_select(modifier="alt")
+        def _(e) -> None:
+            self._run(session, self.handle_rect, session, CameraModel.from_viser(e.client.camera), e.screen_min, e.screen_max, False)
+
+    def _attach_drag(self, session: Session, handle: Any, kind: str) -> None:
+        for mod, obstacle in (("shift", True), ("cmd/ctrl", False)):
+
+            async def on_drag(e, obstacle=obstacle) -> None:
+                cam = CameraModel.from_viser(e.client.camera)
+                point = e.start_position if e.phase == "start" else e.end_position
+                self._run(session, self.handle_stroke, session, e.phase, cam, point, obstacle)
+
+            try:
+                handle.on_drag("left", modifier=mod)(on_drag)
+            except Exception:
+                traceback.print_exc()
+
+    # ------------------------------------------------------------------ gesture handlers (edit thread)
+    def _cell_of_ray(self, session: Session, origin, direction) -> tuple[int, int] | None:
+        return ray_to_cell(session.grid, origin, direction, wall_height_m=session.layer.wall_height_m if session.layer else 0.0)
+
+    def handle_click(self, session: Session, origin, direction) -> None:
+        """A plain click: the current mode's action at the clicked cell / floor point."""
+        mode = session.mode
+        if mode == "toggle":
+            cell = self._cell_of_ray(session, origin, direction)
+            if cell is not None:
+                session.toggle(cell)
+            return
+        if mode in ("start", "goal"):
+            cell = ray_to_cell(session.grid, origin, direction, wall_height_m=0.0)
+            hit_wall = self._cell_of_ray(session, origin, direction)
+            if hit_wall is not None and session.grid.occupancy[hit_wall[1], hit_wall[0]]:
+                cell = hit_wall  # let _set_endpoint refuse it with a message
+            if cell is not None:
+                (session.set_start if mode == "start" else session.set_goal)(cell)
+            return
+        p = ray_floor_point(origin, direction)
+        if p is None:
+            return
+        g = session.grid
+        if mode == "moving" and session.pending_heading is not None and session.pending_heading < len(session.obstacles):
+            i = session.pending_heading
+            o = session.obstacles[i]
+            d = p - o.xy
+            if float(np.hypot(*d)) > 1e-6:
+                session.update_obstacle(i, heading_rad=float(math.atan2(d[1], d[0])))
+            session.pending_heading = None
+            return
+        if not (g.origin[0] <= p[0] <= g.origin[0] + g.size_m[0] and g.origin[1] <= p[1] <= g.origin[1] + g.size_m[1]):
+            return
+        if mode in ("moving", "unknown"):
+            heading = 0.0
+            if session.goal is not None:
+                d = session.grid.cell_to_world(session.goal) - p
+                heading = float(math.atan2(d[1], d[0]))
+            i = session.place_obstacle(mode, (float(p[0]), float(p[1])), heading_rad=heading)
+            if mode == "moving" and i is not None:
+                session.pending_heading = i
+                session.notify("Moving obstacle placed", "Click again to aim it (its heading).", "info")
+        elif mode == "erase_marker":
+            i = session.nearest_obstacle(p, within_m=max(2 * session.obstacle_radius_m, 2 * g.resolution))
+            if i is not None:
+                session.remove_obstacle(i)
+
+    def handle_brush_click(self, session: Session, origin, direction, obstacle: bool) -> None:
+        cell = self._cell_of_ray(session, origin, direction)
+        if cell is not None:
+            session.paint(brush_cells(session.grid, np.array([cell]), session.brush_radius_cells), obstacle)
+
+    def handle_rect(self, session: Session, cam: CameraModel, smin, smax, obstacle: bool) -> None:
+        cells = rect_select_cells(session.grid, cam, smin, smax, wall_height_m=session.layer.wall_height_m if session.layer else 0.0)
+        n = session.paint(cells, obstacle, label=f"{'fill' if obstacle else 'clear'} rectangle")
+        if n == 0 and len(cells) == 0:
+            session.notify("Rectangle outside the map", "Drag the rectangle over map cells.", "info")
+
+    def handle_stroke(self, session: Session, phase: str, cam: CameraModel, point, obstacle: bool) -> None:
+        st = session.extras.setdefault("stroke", {})
+        origin = np.asarray(cam.position)
+        d = np.asarray(point, dtype=np.float64) - origin
+        n = float(np.linalg.norm(d))
+        if n < 1e-12:
+            return
+        cell = self._cell_of_ray(session, origin, d / n)
+        if phase == "start" or "id" not in st:
+            st.clear()
+            st["id"] = uuid.uuid4().hex
+            st["last"] = None
+        if cell is not None:
+            last = st.get("last")
+            centres = line_cells(last, cell) if last is not None else np.array([cell])
+            session.paint(brush_cells(session.grid, centres, session.brush_radius_cells), obstacle,
+                          label=f"{'paint' if obstacle else 'erase'} stroke", stroke=st["id"])
+            st["last"] = cell
+        if phase == "end":
+            st.clear()

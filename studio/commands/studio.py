@@ -1,0 +1,51 @@
+"""``spraypath studio [MAP]``: the interactive 3D studio in the browser (viser)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "studio",
+        help="open the interactive 3D studio (edit maps, plan, inspect, export) in the browser",
+        description="Start the spraypath studio and print its URL. Each browser tab gets its own "
+        "workspace; edits are autosaved and restored after a restart.",
+    )
+    p.add_argument(
+        "map", nargs="?", default=None, metavar="MAP",
+        help="map to open: a file (.map, .yaml, .pgm, .png, .npz), random:SIZE:DENSITY:SEED, tunnel:SEED or "
+        "preset:NAME (default: the bundled coal-mine roadway map)",
+    )
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1; 0.0.0.0 opens it to the network)")
+    p.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if taken)")
+    p.add_argument("--workspace", default=None, metavar="DIR",
+                   help="autosave folder (default ~/.spraypath/workspace or $SPRAYPATH_WORKSPACE)")
+    p.add_argument("--no-autosave", action="store_true", help="do not save or restore workspaces")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if not 0 <= args.port <= 65535:
+        raise ValueError(f"--port must be in [0, 65535], got {args.port}")
+    from studio.app import StudioApp
+
+    app = StudioApp(args.map, host=args.host, port=args.port, workspace=args.workspace, autosave=not args.no_autosave)
+    g = app.initial_grid
+    print(f"spraypath studio: {app.url}", flush=True)
+    print(
+        f"  map {g.name or args.map or 'default'}: {g.width} x {g.height} cells at {g.resolution:g} m/cell"
+        + (f"; workspace {app.workspace.root}" if app.workspace else "; autosave off"),
+        flush=True,
+    )
+    print("  open the URL in a browser; Ctrl+C stops the server", flush=True)
+    try:
+        while True:
+            time.sleep(3600)
+    except KeyboardInterrupt:
+        print("spraypath studio: stopping", file=sys.stderr, flush=True)
+    finally:
+        app.stop()
+    return 0

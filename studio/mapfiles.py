@@ -1,0 +1,162 @@
+"""Uploads and downloads of maps, GUI-free (the Map panel calls these).
+
+Uploads accepted: a MovingAI ``.map``, a ROS map as its ``.yaml`` and image (``.pgm``/``.png``)
+uploaded one after the other in either order, or both in one ``.zip``, a ``.png``/``.pgm`` image
+on its own (dark = obstacle), or a spraypath ``.npz``. Reading is ``core.io.load_map``'s: a bad
+file raises :class:`core.io.MapFormatError` (a ValueError) with a message naming the problem, and
+the caller keeps the current map.
+
+Downloads: the edited map as ROS YAML + PGM in a zip, or as the native ``.npz``; start and goal
+travel in the map's metadata.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+
+from core.grid import GridMap
+
+__all__ = ["UploadCollector", "map_zip_bytes", "map_npz_bytes", "safe_stem", "UPLOAD_SUFFIXES", "MAX_UPLOAD_BYTES"]
+
+UPLOAD_SUFFIXES = (".map", ".yaml", ".yml", ".pgm", ".png", ".npz", ".zip")
+MAX_UPLOAD_BYTES = 256 * 1024 * 1024
+
+
+def safe_stem(name: str, default: str = "map") -> str:
+    """A file-name-safe stem from a map name (``tunnel:7`` -> ``tunnel_7``)."""
+    s = re.sub(r"[^A-Za-z0-9._-]+", "_", (name or "").strip()).strip("._")
+    s = re.sub(r"\.(map|ya?ml|pgm|png|npz)$", "", s, flags=re.I)
+    return s[:80] or default
+
+
+def _with_endpoints(grid: GridMap, start, goal) -> GridMap:
+    meta = {k: v for k, v in grid.meta.items() if k not in ("format", "source", "ros", "image", "native")}
+    if start is not None:
+        meta["start"] = tuple(int(v) for v in start)
+    if goal is not None:
+        meta["goal"] = tuple(int(v) for v in goal)
+    return GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=grid.name, meta=meta)
+
+
+def map_zip_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = None) -> tuple[str, bytes]:
+    """``(file name, bytes)`` of a zip holding ``<stem>.yaml`` and ``<stem>.pgm`` (ROS map_server)."""
+    from core.io import save_map
+
+    stem = stem or safe_stem(grid.name)
+    g = _with_endpoints(grid, start, goal)
+    with tempfile.TemporaryDirectory(prefix="spraypath-dl-") as tmp:
+        files = save_map(g, Path(tmp) / f"{stem}.yaml")
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+            for f in files:
+                z.write(f, arcname=Path(f).name)
+    return f"{stem}.zip", buf.getvalue()
+
+
+def map_npz_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = None) -> tuple[str, bytes]:
+    """``(file name, bytes)`` of the native ``.npz``."""
+    from core.io import save_map
+
+    stem = stem or safe_stem(grid.name)
+    g = _with_endpoints(grid, start, goal)
+    with tempfile.TemporaryDirectory(prefix="spraypath-dl-") as tmp:
+        (f,) = save_map(g, Path(tmp) / f"{stem}.npz")
+        return f"{stem}.npz", Path(f).read_bytes()
+
+
+def _yaml_image_name(path: Path) -> str | None:
+    import yaml
+
+    try:
+        doc = yaml.safe_load(path.read_text(errors="replace"))
+    except yaml.YAMLError:
+        return None
+    img = doc.get("image") if isinstance(doc, dict) else None
+    return Path(str(img)).name if img else None
+
+
+class UploadCollector:
+    """Turns uploaded files into a map. ``add(name, content)`` returns ``(grid, message)``:
+    a :class:`GridMap` once a map is complete, or ``(None, what is still needed)`` after the
+    first half of a ROS pair. Raises ``ValueError`` (``MapFormatError``) for a bad file."""
+
+    def __init__(self) -> None:
+        self._dir = Path(tempfile.mkdtemp(prefix="spraypath-upload-"))
+        self._pending_yaml: Path | None = None
+
+    def close(self) -> None:
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+    def _store(self, name: str, content: bytes) -> Path:
+        p = self._dir / Path(name).name
+        p.write_bytes(content)
+        return p
+
+    def add(self, name: str, content: bytes) -> tuple[GridMap | None, str]:
+        from core.io import MapFormatError, load_map
+
+        base = Path(name or "").name
+        suffix = Path(base).suffix.lower()
+        if not base or suffix not in UPLOAD_SUFFIXES:
+            raise MapFormatError(
+                f"{base or '(no name)'}: not a map file; upload a MovingAI .map, a ROS .yaml and its .pgm/.png "
+                f"(or both in a .zip), a .png/.pgm image or a spraypath .npz"
+            )
+        if len(content) == 0:
+            raise MapFormatError(f"{base}: the file is empty")
+        if len(content) > MAX_UPLOAD_BYTES:
+            raise MapFormatError(f"{base}: {len(content) / 2**20:.0f} MiB is too large (limit {MAX_UPLOAD_BYTES // 2**20} MiB)")
+        if suffix == ".zip":
+            return self._add_zip(base, content)
+        path = self._store(base, content)
+        if suffix in (".yaml", ".yml"):
+            img = _yaml_image_name(path)
+            if img is None:
+                raise MapFormatError(f"{base}: not a ROS map YAML (no 'image:' key)")
+            if not (self._dir / img).is_file():
+                self._pending_yaml = path
+                return None, f"{base} received; now upload its image {img}"
+            self._pending_yaml = None
+            return self._load(path, load_map), ""
+        if suffix in (".pgm", ".png") and self._pending_yaml is not None and _yaml_image_name(self._pending_yaml) == base:
+            y = self._pending_yaml
+            self._pending_yaml = None
+            return self._load(y, load_map), ""
+        return self._load(path, load_map), ""
+
+    def _load(self, path: Path, load_map) -> GridMap:
+        grid = load_map(path)
+        if not grid.name:
+            grid = GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=path.stem, meta=grid.meta)
+        return grid
+
+    def _add_zip(self, base: str, content: bytes) -> tuple[GridMap | None, str]:
+        from core.io import MapFormatError, load_map
+
+        try:
+            zf = zipfile.ZipFile(io.BytesIO(content))
+        except zipfile.BadZipFile:
+            raise MapFormatError(f"{base}: not a valid zip file") from None
+        out = Path(tempfile.mkdtemp(dir=self._dir))
+        names = []
+        total = 0
+        with zf:
+            for info in zf.infolist():
+                n = Path(info.filename).name
+                if info.is_dir() or not n or Path(n).suffix.lower() not in UPLOAD_SUFFIXES[:-1]:
+                    continue
+                total += info.file_size
+                if total > MAX_UPLOAD_BYTES:
+                    raise MapFormatError(f"{base}: unpacks to more than {MAX_UPLOAD_BYTES // 2**20} MiB")
+                (out / n).write_bytes(zf.read(info))
+                names.append(n)
+        for pref in ((".yaml", ".yml"), (".map",), (".npz",), (".pgm", ".png")):
+            for n in sorted(names):
+                if Path(n).suffix.lower() in pref:
+                    return self._load(out / n, load_map), ""
+        raise MapFormatError(f"{base}: the zip holds no map file (.yaml+.pgm, .map, .npz, .png)")

@@ -1,0 +1,192 @@
+"""Geometry the studio sends: obstacle chunks as merged boxes, the roof arch, the robot model.
+
+Obstacles are drawn in square *chunks* of cells (32 x 32 up to 640-cell maps, larger above so a
+2000 x 2000 map stays at a few hundred scene nodes). Inside a chunk, runs of obstacle cells are
+greedily merged into rectangles (:func:`greedy_boxes`): each rectangle is one instance of a unit
+box in a batched mesh, so a toggle resends one chunk's rectangles and nothing else, and a solid
+roadway wall costs a handful of instances instead of one per cell.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "greedy_boxes",
+    "chunk_size_for",
+    "chunk_slices",
+    "unit_box",
+    "arch_mesh",
+    "robot_parts",
+    "cone_mesh",
+]
+
+
+@njit(cache=True)
+def _greedy_boxes(occ: np.ndarray) -> np.ndarray:
+    h, w = occ.shape
+    used = np.zeros((h, w), np.bool_)
+    out = np.empty((h * w, 4), np.int32)
+    n = 0
+    for y in range(h):
+        x = 0
+        while x < w:
+            if occ[y, x] and not used[y, x]:
+                x1 = x
+                while x1 + 1 < w and occ[y, x1 + 1] and not used[y, x1 + 1]:
+                    x1 += 1
+                y1 = y
+                while y1 + 1 < h:
+                    ok = True
+                    for xx in range(x, x1 + 1):
+                        if not occ[y1 + 1, xx] or used[y1 + 1, xx]:
+                            ok = False
+                            break
+                    if not ok:
+                        break
+                    y1 += 1
+                for yy in range(y, y1 + 1):
+                    for xx in range(x, x1 + 1):
+                        used[yy, xx] = True
+                out[n, 0] = x
+                out[n, 1] = y
+                out[n, 2] = x1 - x + 1
+                out[n, 3] = y1 - y + 1
+                n += 1
+                x = x1 + 1
+            else:
+                x += 1
+    return out[:n]
+
+
+def greedy_boxes(occ: np.ndarray) -> np.ndarray:
+    """Cover the True cells of a bool ``[H, W]`` array with disjoint rectangles.
+
+    Returns ``(K, 4)`` int32 rows ``[x0, y0, w, h]`` (cells, ``x`` the column). Greedy: each
+    rectangle takes the longest run along x from its first cell, then grows along y while the
+    whole run stays filled. Exact cover, not minimal.
+    """
+    a = np.ascontiguousarray(np.asarray(occ, dtype=np.bool_))
+    if a.ndim != 2:
+        raise ValueError(f"occupancy must be 2-D, got shape {a.shape}")
+    if a.size == 0 or not a.any():
+        return np.zeros((0, 4), np.int32)
+    return _greedy_boxes(a)
+
+
+def chunk_size_for(shape: tuple[int, int]) -> int:
+    """Chunk side [cells]: 32 up to 640-cell maps, then the multiple of 32 that keeps about 20
+    chunks a side (128 for 2000 x 2000)."""
+    side = max(int(shape[0]), int(shape[1]))
+    return 32 * max(1, math.ceil(side / (32 * 20)))
+
+
+def chunk_slices(shape: tuple[int, int], size: int):
+    """Yield ``(cx, cy, ys, xs)``: chunk index and the numpy slices of each chunk of ``shape``."""
+    h, w = int(shape[0]), int(shape[1])
+    for cy in range((h + size - 1) // size):
+        for cx in range((w + size - 1) // size):
+            yield cx, cy, slice(cy * size, min(h, (cy + 1) * size)), slice(cx * size, min(w, (cx + 1) * size))
+
+
+def unit_box() -> tuple[np.ndarray, np.ndarray]:
+    """Vertices ``(8, 3)`` and faces ``(12, 3)`` of the box [-0.5, 0.5]^2 x [0, 1] (outward
+    winding), the instance shape of the obstacle chunks: scale (w, h, height), place at the
+    rectangle's floor centre."""
+    v = np.array(
+        [[-0.5, -0.5, 0], [0.5, -0.5, 0], [0.5, 0.5, 0], [-0.5, 0.5, 0],
+         [-0.5, -0.5, 1], [0.5, -0.5, 1], [0.5, 0.5, 1], [-0.5, 0.5, 1]],
+        dtype=np.float32,
+    )  # fmt: skip
+    f = np.array(
+        [[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
+         [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]],
+        dtype=np.uint32,
+    )  # fmt: skip
+    return v, f
+
+
+def arch_mesh(length_m: float, span_m: float, rise_m: float, wall_m: float, *, segments: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """A roadway roof: straight side walls of height ``wall_m`` then a semi-elliptic arch of
+    ``rise_m``, spanning ``span_m`` across y and running ``length_m`` along x, centred on the
+    origin at floor level. Open surface (render double-sided)."""
+    prof = [(-span_m / 2, 0.0)]
+    for i in range(segments + 1):
+        a = math.pi * (1 - i / segments)
+        prof.append((span_m / 2 * math.cos(a), wall_m + rise_m * math.sin(a)))
+    prof.append((span_m / 2, 0.0))
+    prof = np.array(prof)
+    n = len(prof)
+    xs = np.array([-length_m / 2, length_m / 2])
+    verts = np.array([[x, y, z] for x in xs for (y, z) in prof], dtype=np.float32)
+    faces = []
+    for i in range(n - 1):
+        a, b = i, i + 1
+        c, d = n + i, n + i + 1
+        faces += [[a, c, b], [b, c, d]]
+    return verts, np.array(faces, dtype=np.uint32)
+
+
+def cone_mesh(radius: float, height: float, *, sections: int = 20) -> tuple[np.ndarray, np.ndarray]:
+    """A closed cone along +z, base at z = 0."""
+    import trimesh
+
+    m = trimesh.creation.cone(radius=radius, height=height, sections=sections)
+    return np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32)
+
+
+def robot_parts(radius_m: float) -> list[tuple[str, np.ndarray, np.ndarray, tuple[int, int, int]]]:
+    """The shotcrete robot as coloured parts ``(name, vertices, faces, rgb)`` in its body frame
+    (x forward, z up, origin at the footprint centre on the floor), scaled so the footprint fits
+    the circle of ``radius_m`` the planner and DWA assume.
+
+    Tracked chassis, a slewing turret, a two-section boom raised forward and a spray nozzle at
+    its tip, all from trimesh primitives.
+    """
+    import trimesh
+    from trimesh.transformations import rotation_matrix, translation_matrix
+
+    r = float(radius_m)
+    if not math.isfinite(r) or r <= 0:
+        raise ValueError(f"robot radius must be > 0 [m], got {radius_m!r}")
+    length, width = 1.7 * r, 1.05 * r  # diagonal ~ 2r: the footprint fits the circle
+    track_w, track_h = 0.24 * width, 0.28 * r
+    body_h = 0.32 * r
+    parts: list[tuple[str, trimesh.Trimesh, tuple[int, int, int]]] = []
+
+    def box(ext, centre):
+        m = trimesh.creation.box(extents=ext)
+        m.apply_translation(centre)
+        return m
+
+    for side in (-1, 1):
+        parts.append((f"track{'LR'[side > 0]}", box((length, track_w, track_h), (0, side * (width - track_w) / 2, track_h / 2)), (38, 38, 42)))
+    parts.append(("chassis", box((length * 0.92, width - 2 * track_w + 0.02 * r, body_h), (0, 0, track_h * 0.55 + body_h / 2)), (242, 184, 24)))
+    deck = track_h * 0.55 + body_h
+    parts.append(("cab", box((0.42 * r, 0.36 * width, 0.42 * r), (-0.45 * length + 0.21 * r, -0.28 * width, deck + 0.21 * r)), (60, 66, 74)))
+    parts.append(("tank", box((0.5 * length, 0.36 * width, 0.22 * r), (-0.16 * length, 0.27 * width, deck + 0.11 * r)), (200, 200, 196)))
+    turret = trimesh.creation.cylinder(radius=0.22 * r, height=0.22 * r, sections=24)
+    turret.apply_translation((0.18 * length, 0, deck + 0.11 * r))
+    parts.append(("turret", turret, (226, 120, 30)))
+    pivot = np.array([0.18 * length, 0.0, deck + 0.22 * r])
+    # Boom (travel position): first section raised 48 deg, second 12 deg, towards +x; nozzle
+    # pointing up-forward. It stays within ~1.3 r of the centre, over the footprint circle.
+    seg1, seg2 = 0.62 * r, 0.5 * r
+    a1, a2 = math.radians(48), math.radians(12)
+    p1 = pivot + seg1 * np.array([math.cos(a1), 0, math.sin(a1)])
+    p2 = p1 + seg2 * np.array([math.cos(a2), 0, math.sin(a2)])
+    for name, a, b, rad in (("boom1", pivot, p1, 0.075 * r), ("boom2", p1, p2, 0.055 * r)):
+        cyl = trimesh.creation.cylinder(radius=rad, segment=np.array([a, b]), sections=16)
+        parts.append((name, cyl, (226, 120, 30)))
+    joint = trimesh.creation.icosphere(subdivisions=2, radius=0.09 * r)
+    joint.apply_translation(p1)
+    parts.append(("joint", joint, (60, 66, 74)))
+    noz = trimesh.creation.cone(radius=0.07 * r, height=0.22 * r, sections=16)
+    up = math.radians(60)
+    noz.apply_transform(rotation_matrix(math.pi / 2 - up, (0, 1, 0)))
+    noz.apply_transform(translation_matrix(p2))
+    parts.append(("nozzle", noz, (170, 176, 186)))
+    return [(n, np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32), c) for n, m, c in parts]

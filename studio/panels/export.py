@@ -1,0 +1,97 @@
+"""Export tab: the path (CSV, JSON, ROS nav_msgs/Path YAML; metres, map frame), the metrics
+(JSON) and the scene (standalone HTML, .viser recording), as browser downloads."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..mapfiles import safe_stem
+
+TAB = "Export"
+ORDER = 10
+
+WHICH = ("Final path (smoothed if any)", "Raw A* path", "Smoothed curve")
+
+
+def path_for_export(outcome: Any, which: str) -> np.ndarray | None:
+    """The ``(N, 2)`` path [m] the dropdown names, or None if the plan has no such path."""
+    if outcome is None or not outcome.success:
+        return None
+    if which == WHICH[1]:
+        p = outcome.raw_path_m
+    elif which == WHICH[2]:
+        p = outcome.smoothed_m
+    else:
+        p = outcome.final_path_m
+    if p is None or len(p) == 0:
+        return None
+    return np.asarray(p, dtype=np.float64)
+
+
+def export_file(session: Any, kind: str, which: str = WHICH[0]) -> tuple[str, bytes]:
+    """``(file name, bytes)`` of one export; ValueError (shown to the user) if there is nothing
+    to export. ``kind``: ``csv``, ``json``, ``ros``, ``metrics``, ``html``, ``viser``."""
+    from core.export import metrics_to_json, path_to_csv, path_to_json, path_to_ros_yaml
+
+    out = session.plan
+    stem = safe_stem(session.grid.name, "spraypath")
+    if kind in ("html", "viser"):
+        from ..export_scene import scene_html, scene_recording
+
+        if kind == "html":
+            return f"{stem}-scene.html", scene_html(session).encode("utf-8")
+        return f"{stem}-scene.viser", scene_recording(session)
+    if out is None:
+        raise ValueError("nothing planned yet: press Plan first")
+    if kind == "metrics":
+        return f"{stem}-{out.planner}-metrics.json", metrics_to_json(out.metrics_dict()).encode()
+    p = path_for_export(out, which)
+    if p is None:
+        raise ValueError(f"the last plan has no {which.lower()}" + ("" if out.success else f" ({out.reason})"))
+    tag = f"{stem}-{out.planner}"
+    if kind == "csv":
+        return f"{tag}-path.csv", path_to_csv(p).encode()
+    if kind == "json":
+        cells = out.result.path_cells if which == WHICH[1] and out.result is not None else None
+        return f"{tag}-path.json", path_to_json(p, cells=cells, planner=out.planner, metrics=out.result.metrics if out.result else None,
+                                                extra={"map": out.metrics_dict()["map"], "path": which}).encode()
+    if kind == "ros":
+        return f"{tag}-path.yaml", path_to_ros_yaml(p, frame_id="map").encode()
+    raise ValueError(f"unknown export {kind!r}")
+
+
+def build(session: Any) -> dict[str, Any]:
+    gui = session.gui
+    h: dict[str, Any] = {}
+    gui.add_markdown("Paths are written in **metres in the map frame** (the map's origin and resolution applied).")
+    which = gui.add_dropdown("Path", WHICH, initial_value=WHICH[0])
+    h["which"] = which
+
+    def _send(kind: str) -> None:
+        try:
+            name, data = export_file(session, kind, which.value)
+        except (ValueError, OSError) as exc:
+            session.notify("Nothing exported", str(exc), "warning")
+            return
+        if session.client is not None:
+            session.client.send_file_download(name, data, save_immediately=True)
+
+    with gui.add_folder("Path", expand_by_default=True):
+        for kind, label in (("csv", "Path as CSV"), ("json", "Path as JSON"), ("ros", "Path as ROS nav_msgs/Path YAML")):
+            b = gui.add_button(label, icon="download")
+            b.on_click(lambda _e, k=kind: _send(k))
+            h[kind] = b
+    with gui.add_folder("Metrics", expand_by_default=True):
+        b = gui.add_button("Metrics as JSON", icon="download")
+        b.on_click(lambda _e: _send("metrics"))
+        h["metrics"] = b
+    with gui.add_folder("Scene", expand_by_default=True):
+        b = gui.add_button("Scene as standalone HTML", icon="download")
+        b.on_click(lambda _e: _send("html"))
+        h["html"] = b
+        b = gui.add_button("Scene as .viser recording", icon="download")
+        b.on_click(lambda _e: _send("viser"))
+        h["viser"] = b
+    return h

@@ -1,0 +1,196 @@
+"""Map tab: click modes and brush, undo/redo/clear, new random or tunnel maps, presets,
+upload and download, saved workspaces."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from ..mapfiles import UploadCollector, map_npz_bytes, map_zip_bytes, safe_stem
+from ..session import MODES
+
+TAB = "Map"
+ORDER = 10
+
+GESTURES = """\
+**Click** a cell: the mode's action. **Shift + drag**: paint walls; **Ctrl + drag**: erase
+(brush radius below). **Ctrl + Shift + drag**: fill a rectangle; **Alt + drag**: clear a
+rectangle. Plain drag orbits, right drag pans, wheel zooms. **Ctrl+Z / Ctrl+Shift+Z**: undo/redo.
+"""
+
+
+def _load_spec(session: Any, spec: str, label: str) -> None:
+    from core.io import load_map
+
+    client = session.client
+    note = client.add_notification("Loading map", spec, loading=True, with_close_button=False) if client else None
+    try:
+        t0 = time.perf_counter()
+        grid = load_map(spec)
+        session.load(grid, label)
+        if note is not None:
+            note.title, note.body, note.loading, note.with_close_button = "Map loaded", f"{label} ({time.perf_counter() - t0:.1f} s)", False, True
+            note.auto_close_seconds = 3.0
+    except (ValueError, OSError) as exc:
+        if note is not None:
+            note.remove()
+        session.notify("Map not loaded", str(exc), "error")
+
+
+def build(session: Any) -> dict[str, Any]:
+    gui = session.gui
+    h: dict[str, Any] = {}
+    labels = list(MODES.values())
+    key_of = {v: k for k, v in MODES.items()}
+
+    with gui.add_folder("Edit", expand_by_default=True):
+        mode = gui.add_dropdown("Click does", labels, initial_value=MODES[session.mode], hint="What a click on the map does.")
+        h["mode"] = mode
+
+        @mode.on_update
+        def _(_e) -> None:
+            session.set_mode(key_of[mode.value])
+
+        def _mode_changed(mode: str) -> None:
+            if MODES[mode] != h["mode"].value:
+                h["mode"].value = MODES[mode]
+
+        session.on("mode", _mode_changed)
+        gui.add_markdown(GESTURES)
+        brush = gui.add_slider("Brush radius [cells]", min=0, max=10, step=1, initial_value=int(session.brush_radius_cells),
+                               hint="Radius of the Shift/Ctrl-drag brush, centre to centre [cells]. 0 = one cell.")
+
+        @brush.on_update
+        def _(_e) -> None:
+            session.brush_radius_cells = float(brush.value)
+
+        with gui.add_folder("Placed obstacles (DWA)", expand_by_default=False):
+            rad = gui.add_number("Radius [m]", session.obstacle_radius_m, min=0.05, max=10.0, step=0.05,
+                                 hint="Footprint radius of the next placed obstacle [m].")
+            spd = gui.add_number("Speed [m/s]", session.obstacle_speed_mps, min=0.0, max=5.0, step=0.05,
+                                 hint="Speed of the next moving obstacle [m/s]; click twice: place, then aim.")
+
+            @rad.on_update
+            def _(_e) -> None:
+                if rad.value > 0:
+                    session.obstacle_radius_m = float(rad.value)
+
+            @spd.on_update
+            def _(_e) -> None:
+                if spd.value >= 0:
+                    session.obstacle_speed_mps = float(spd.value)
+
+            rm = gui.add_button("Remove all placed obstacles", icon="trash")
+
+            @rm.on_click
+            def _(_e) -> None:
+                from dataclasses import replace
+
+                if session.obstacles:
+                    session.apply(replace(session.state, obstacles=()), "remove placed obstacles")
+
+        clear = gui.add_button("Clear all walls", icon="trash", color="red", hint="Remove every obstacle cell (undoable).")
+
+        @clear.on_click
+        def _(_e) -> None:
+            session.clear()
+
+    with gui.add_folder("New map", expand_by_default=False):
+        w = gui.add_number("Width [cells]", 200, min=2, max=4000, step=1)
+        hh = gui.add_number("Height [cells]", 200, min=2, max=4000, step=1)
+        dens = gui.add_slider("Obstacle density", min=0.0, max=0.6, step=0.01, initial_value=0.1,
+                              hint="Fraction of obstacle cells (the paper uses 0.10 to 0.25).")
+        seed = gui.add_number("Seed", 1, min=0, max=2**31 - 1, step=1)
+        res = gui.add_number("Resolution [m/cell]", 1.0, min=0.01, max=10.0, step=0.01)
+        rnd = gui.add_button("New random map", icon="dice")
+
+        @rnd.on_click
+        def _(_e) -> None:
+            spec = f"random:{int(w.value)}x{int(hh.value)}:{float(dens.value):g}:{int(seed.value)}:{float(res.value):g}"
+            _load_spec(session, spec, spec)
+
+        gui.add_divider()
+        tseed = gui.add_number("Tunnel seed", 7, min=0, max=2**31 - 1, step=1,
+                               hint="Seed of the coal-mine roadway generator (tunnel:7 is the bundled map).")
+        tun = gui.add_button("New tunnel map", icon="wall")
+
+        @tun.on_click
+        def _(_e) -> None:
+            spec = f"tunnel:{int(tseed.value)}"
+            _load_spec(session, spec, spec)
+
+        gui.add_divider()
+        try:
+            from core.io import list_presets
+
+            presets = list_presets()
+        except ImportError:
+            presets = []
+        if presets:
+            pre = gui.add_dropdown("Preset", presets, initial_value=presets[0])
+            load = gui.add_button("Load preset")
+
+            @load.on_click
+            def _(_e) -> None:
+                _load_spec(session, f"preset:{pre.value}", pre.value)
+
+    collector = UploadCollector()
+    session.extras.setdefault("cleanup", []).append(collector.close)
+    with gui.add_folder("Open / save", expand_by_default=False):
+        up = gui.add_upload_button("Upload map", icon="upload",
+                                   hint="MovingAI .map; ROS .yaml then its .pgm (or both in a .zip); .png/.pgm image; .npz")
+        gui.add_markdown("A ROS map is two files: upload the `.yaml`, then its image (or a `.zip` of both).")
+
+        @up.on_upload
+        def _(_e) -> None:
+            f = up.value
+            try:
+                grid, msg = collector.add(f.name, f.content)
+            except (ValueError, OSError) as exc:
+                session.notify("Upload rejected; map unchanged", str(exc), "error")
+                return
+            if grid is None:
+                session.notify("Upload: one more file", msg, "info")
+                return
+            session.load(grid, f"upload {f.name}")
+            session.notify("Map uploaded", f"{f.name}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell", "info")
+
+        dz = gui.add_button("Download YAML + PGM (.zip)", icon="download")
+        dn = gui.add_button("Download native (.npz)", icon="download")
+
+        def _send(fn) -> None:
+            st = session.state
+            name, data = fn(st.grid, start=st.start, goal=st.goal, stem=safe_stem(st.grid.name, "spraypath-map"))
+            if session.client is not None:
+                session.client.send_file_download(name, data, save_immediately=True)
+
+        dz.on_click(lambda _e: _send(map_zip_bytes))
+        dn.on_click(lambda _e: _send(map_npz_bytes))
+
+    if session.workspace is not None:
+        with gui.add_folder("Saved workspaces", expand_by_default=False):
+            gui.add_markdown(f"Autosaved to `{session.workspace.root}` (this tab: `{session.id}`).")
+
+            def _options() -> list[str]:
+                out = []
+                for sid, ts in session.workspace.sessions()[:30]:
+                    out.append(f"{sid}  {time.strftime('%Y-%m-%d %H:%M', time.localtime(ts))}")
+                return out or ["(none)"]
+
+            pick = gui.add_dropdown("Saved", _options())
+            refresh = gui.add_button("Refresh list")
+            open_b = gui.add_button("Open in this tab")
+
+            @refresh.on_click
+            def _(_e) -> None:
+                pick.options = _options()
+
+            @open_b.on_click
+            def _(_e) -> None:
+                sid = pick.value.split()[0] if pick.value and pick.value != "(none)" else ""
+                saved = session.workspace.load(sid) if sid else None
+                if saved is None:
+                    session.notify("Nothing opened", f"no saved workspace {sid!r}", "warning")
+                    return
+                session.apply(saved.state, f"open workspace {sid}")
+    return h

@@ -1,0 +1,477 @@
+"""Planning for the studio: which planners exist, one run as data, and a worker off the event loop.
+
+* :func:`planner_choices` lists what the core offers (``core.planners.PLANNERS`` plus the fused
+  pipeline of ``core.safety.pipeline`` once it exists), each with its params dataclass, read from
+  the planner function's type hints so a new planner shows up without a studio change.
+* :func:`run_plan` runs one :class:`PlanRequest` and returns a :class:`PlanOutcome`: the core's
+  result plus the arrays the scene draws (raw path, repaired segments, smoothed curve, unsafe
+  nodes and segments), already in metres.
+* :class:`PlanWorker` runs requests on a background thread, one at a time, newest wins. A request
+  on a big map (or any, with ``process_threshold_cells=0``) runs in a child process, so Cancel
+  really stops it; otherwise Cancel discards the result when it arrives. Progress is reported
+  through the session's ``plan_status`` event.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import multiprocessing as mp
+import threading
+import time
+import traceback
+import typing
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from core.grid import Cell, GridMap
+from core.results import UNSAFE_CLEARANCE_CELLS, PlanResult
+
+__all__ = [
+    "PlannerChoice",
+    "planner_choices",
+    "PlanRequest",
+    "PlanOutcome",
+    "run_plan",
+    "PlanWorker",
+    "metrics_rows",
+]
+
+_LABELS = {
+    "traditional": "Traditional A* (8-connected)",
+    "fixed5": "Fixed 5-neighbourhood",
+    "fixed8": "Fixed 8-neighbourhood",
+    "fixed13": "Fixed 13-neighbourhood",
+    "fixed16": "Fixed 16-neighbourhood",
+    "adaptive": "Adaptive A* (5/8/13/16)",
+    "pipeline": "Fused: adaptive A* + Q-learning + B-spline",
+}
+_ORDER = ["pipeline", "adaptive", "traditional", "fixed5", "fixed8", "fixed13", "fixed16"]
+
+
+@dataclass(frozen=True)
+class PlannerChoice:
+    """One entry of the planner dropdown."""
+
+    key: str
+    label: str
+    params_cls: type | None
+    run: Callable[..., Any]
+    """``run(grid, start, goal, *, params) -> PlanResult | PipelineResult``."""
+    is_pipeline: bool = False
+
+
+def _params_class(fn: Callable[..., Any]) -> type | None:
+    """The dataclass of ``fn``'s ``params`` argument, from its type hints (``X | None``)."""
+    try:
+        hint = typing.get_type_hints(fn).get("params")
+    except Exception:
+        return None
+    cands = [hint] + list(typing.get_args(hint))
+    for c in cands:
+        if isinstance(c, type) and dataclasses.is_dataclass(c):
+            return c
+    return None
+
+
+def planner_choices() -> dict[str, PlannerChoice]:
+    """Planner key -> :class:`PlannerChoice`, in the order the dropdown shows them."""
+    out: dict[str, PlannerChoice] = {}
+    try:
+        from core.planners import PLANNERS
+    except ImportError:  # pragma: no cover - core.planners is part of the package
+        PLANNERS = {}
+    try:
+        from core.safety import pipeline as _pl  # type: ignore[attr-defined]
+
+        run_pipeline = getattr(_pl, "run_pipeline", None)
+    except ImportError:
+        run_pipeline = None
+    found: dict[str, PlannerChoice] = {}
+    if run_pipeline is not None:
+        found["pipeline"] = PlannerChoice("pipeline", _LABELS["pipeline"], _params_class(run_pipeline), run_pipeline, True)
+    for key, fn in PLANNERS.items():
+        found[key] = PlannerChoice(key, _LABELS.get(key, key), _params_class(fn), fn)
+    for key in _ORDER + sorted(found):
+        if key in found and key not in out:
+            out[key] = found[key]
+    return out
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """Everything one planning run needs (picklable, so it can go to a child process)."""
+
+    planner: str
+    grid: GridMap
+    start: Cell
+    goal: Cell
+    params: Any = None
+
+
+@dataclass(frozen=True)
+class PlanOutcome:
+    """One finished run, ready to draw: metres in the map frame throughout."""
+
+    planner: str
+    label: str
+    grid: GridMap
+    start: Cell
+    goal: Cell
+    elapsed_s: float
+    """Wall time of the whole request [s] (search, repair, smoothing and bookkeeping)."""
+    result: PlanResult | None = None
+    """The grid planner's result (for the pipeline: its A* stage)."""
+    pipeline: Any = None
+    """The pipeline's own result object, when the planner is the pipeline."""
+    error: str = ""
+    """Why nothing was planned (a bad start, an exception); "" otherwise."""
+    raw_path_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    repaired_segments_m: tuple[np.ndarray, ...] = ()
+    smoothed_m: np.ndarray | None = None
+    final_path_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    """What an export writes by default: the smoothed curve if any, else the repaired path, else raw."""
+    unsafe_nodes_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    unsafe_segments_m: tuple[np.ndarray, ...] = ()
+    extra_rows: tuple[tuple[str, str], ...] = ()
+    """Stage metrics beyond :class:`core.results.PlanMetrics` (label, formatted value)."""
+
+    @property
+    def success(self) -> bool:
+        return not self.error and self.result is not None and self.result.success
+
+    @property
+    def reason(self) -> str:
+        if self.error:
+            return self.error
+        if self.result is not None and not self.result.success:
+            return self.result.reason
+        return ""
+
+    def metrics_dict(self) -> dict[str, Any]:
+        """Metrics as plain data for the JSON export."""
+        d: dict[str, Any] = {
+            "planner": self.planner,
+            "success": self.success,
+            "reason": self.reason,
+            "start": list(self.start),
+            "goal": list(self.goal),
+            "elapsed_s": self.elapsed_s,
+            "map": {"name": self.grid.name, "width": self.grid.width, "height": self.grid.height, "resolution_m": self.grid.resolution, "origin_m": list(self.grid.origin)},
+        }
+        if self.result is not None:
+            d["metrics"] = self.result.metrics.to_dict()
+        pr = self.pipeline
+        if pr is not None and hasattr(pr, "stages"):
+            d["pipeline"] = {
+                "mode": getattr(pr, "mode", None),
+                "final_metrics": pr.metrics.to_dict() if getattr(pr, "metrics", None) is not None else None,
+                "stages": [s.to_dict() for s in pr.stages],
+                "unsafe_segments": len(getattr(pr, "segments", ()) or ()),
+            }
+        return d
+
+
+def _unsafe_of(grid: GridMap, path_cells: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """Unsafe nodes (Table 4-5 definition, core.results) and the unsafe runs (core.safety)."""
+    p = np.asarray(path_cells, dtype=np.int64).reshape(-1, 2)
+    if len(p) == 0:
+        return np.zeros((0, 2)), ()
+    clear = grid.clearance_cells[p[:, 1], p[:, 0]]
+    nodes = grid.cell_to_world(p[clear <= UNSAFE_CLEARANCE_CELLS])
+    segs: list[np.ndarray] = []
+    try:
+        from core.safety.segments import find_unsafe_segments
+
+        for s in find_unsafe_segments(grid, p):
+            i0, i1 = int(s.sub_start_index), int(s.sub_goal_index)
+            segs.append(grid.cell_to_world(p[i0 : i1 + 1]))
+    except ImportError:
+        pass
+    return nodes, tuple(segs)
+
+
+def run_plan(req: PlanRequest) -> PlanOutcome:
+    """Run one request and package it for drawing. Never raises for a planning failure: a bad
+    start/goal or an exception becomes ``PlanOutcome.error``."""
+    choices = planner_choices()
+    t0 = time.perf_counter()
+    choice = choices.get(req.planner)
+    base = dict(planner=req.planner, label=choice.label if choice else req.planner, grid=req.grid, start=req.start, goal=req.goal)
+    if choice is None:
+        return PlanOutcome(**base, elapsed_s=0.0, error=f"unknown planner {req.planner!r}")
+    params = req.params
+    if params is None and choice.params_cls is not None:
+        params = choice.params_cls()
+    try:
+        out = choice.run(req.grid, req.start, req.goal, params=params)
+    except ValueError as exc:
+        return PlanOutcome(**base, elapsed_s=time.perf_counter() - t0, error=str(exc))
+    except Exception as exc:  # a core bug: show it, keep the studio alive
+        traceback.print_exc()
+        return PlanOutcome(**base, elapsed_s=time.perf_counter() - t0, error=f"{type(exc).__name__}: {exc}")
+    elapsed = time.perf_counter() - t0
+    g = req.grid
+    if isinstance(out, PlanResult):
+        nodes, segs = _unsafe_of(g, out.path_cells)
+        return PlanOutcome(
+            **base, elapsed_s=elapsed, result=out, raw_path_m=np.asarray(out.path_m),
+            final_path_m=np.asarray(out.path_m), unsafe_nodes_m=nodes, unsafe_segments_m=segs,
+        )
+    return _pipeline_outcome(base, out, elapsed)
+
+
+def _pipeline_outcome(base: dict, pr: Any, elapsed: float) -> PlanOutcome:
+    """Package a ``core.safety.pipeline.PipelineResult``: A* stage, unsafe segments (on the A*
+    path), accepted Q-learning repairs, B-spline curve and per-stage figures."""
+    g: GridMap = base["grid"]
+    astar = getattr(pr, "plan", None)
+    if not isinstance(astar, PlanResult):
+        return PlanOutcome(**base, elapsed_s=elapsed, pipeline=pr, error="the pipeline returned no A* result")
+    raw = np.asarray(astar.path_m)
+    raw_cells = np.asarray(astar.path_cells)
+    reps: list[np.ndarray] = []
+    rep = getattr(pr, "repair", None)
+    for r in getattr(rep, "repairs", ()) or ():
+        if getattr(r, "accepted", False) and len(np.asarray(r.new_cells)) >= 2:
+            reps.append(g.cell_to_world(np.asarray(r.new_cells, dtype=np.float64)))
+    smoothed = getattr(pr, "smoothed_m", None)
+    if smoothed is not None:
+        smoothed = np.asarray(smoothed, dtype=np.float64).reshape(-1, 2)
+    final = smoothed if smoothed is not None and len(smoothed) else np.asarray(pr.final_path_m, dtype=np.float64).reshape(-1, 2)
+    nodes, _ = _unsafe_of(g, raw_cells)
+    segs: list[np.ndarray] = []
+    for sg in getattr(pr, "segments", ()) or ():
+        i0, i1 = int(sg.sub_start_index), int(sg.sub_goal_index)
+        segs.append(g.cell_to_world(raw_cells[i0 : i1 + 1].astype(np.float64)))
+    rows: list[tuple[str, str]] = [("Pipeline mode", str(getattr(pr, "mode", "")))]
+    for st in getattr(pr, "stages", ()) or ():
+        ex = st.extra or {}
+        if st.name == "astar":
+            rows.append(("A* stage", f"{ex.get('planner', '')}, {st.time_s * 1e3:.1f} ms"))
+        elif st.name == "segments":
+            rows.append(("Unsafe segments", f"{ex.get('n_segments', len(segs))} ({ex.get('segment_unsafe_nodes', 0)} nodes at <= {ex.get('threshold_cells', 2):g} cells)"))
+        elif st.name == "qlearning":
+            rows.append(("Q-learning repair", f"{ex.get('n_accepted', len(reps))}/{ex.get('n_segments', 0)} accepted, {ex.get('segments_after', 0)} left, {st.time_s * 1e3:.1f} ms"))
+        elif st.name == "bspline":
+            mc = ex.get("min_clearance_m_curve")
+            rows.append(("B-spline", f"{ex.get('length_m_curve', 0.0):.2f} m, {st.time_s * 1e3:.1f} ms"))
+            if mc is not None and math.isfinite(mc):
+                rows.append(("Curve min clearance", f"{mc:.2f} m (bound {ex.get('bound_m', 0.0):.2f} m{'' if ex.get('meets_bound', True) else ', NOT met'})"))
+            k = ex.get("max_curvature_1pm")
+            if k is not None and math.isfinite(k):
+                rows.append(("Curve max curvature", f"{k:.2f} 1/m"))
+    fm = getattr(pr, "metrics", None)
+    if fm is not None and pr.success:
+        rows.append(("Final cell path", f"{fm.length_m:.2f} m, {fm.path_nodes} nodes, {fm.unsafe_nodes} unsafe"))
+    err = "" if pr.success or not astar.success else ""
+    if not pr.success and astar.success:
+        err = str(pr.reason or "pipeline failed")
+    return PlanOutcome(
+        **base, elapsed_s=elapsed, result=astar, pipeline=pr, error=err,
+        raw_path_m=raw, repaired_segments_m=tuple(reps), smoothed_m=smoothed, final_path_m=final,
+        unsafe_nodes_m=nodes, unsafe_segments_m=tuple(segs), extra_rows=tuple(rows),
+    )
+
+
+def metrics_rows(outcome: PlanOutcome) -> list[tuple[str, str]]:
+    """(label, value with unit) rows for the metrics table."""
+    rows: list[tuple[str, str]] = [("Planner", outcome.label)]
+    if not outcome.success:
+        rows.append(("Result", f"no path: {outcome.reason}"))
+    r = outcome.result
+    if r is not None and r.success:
+        m = r.metrics
+        pre = "A* " if outcome.pipeline is not None else ""
+        rows += [
+            (f"{pre}path length", f"{m.length_m:.2f} m ({m.length_cells:.1f} cells)"),
+            (f"{pre}path nodes", f"{m.path_nodes}"),
+            ("Expanded nodes", f"{m.expanded}"),
+            ("Search time", f"{m.time_s * 1e3:.1f} ms"),
+            (f"{pre}unsafe nodes", f"{m.unsafe_nodes}"),
+            (f"{pre}min clearance", "none near" if not math.isfinite(m.min_clearance_m) else f"{m.min_clearance_m:.2f} m"),
+            (f"{pre}mean / max turn", f"{m.mean_turn_deg:.1f} / {m.max_turn_deg:.1f} deg"),
+        ]
+        rows = [(k[0].upper() + k[1:], v) for k, v in rows]
+    rows += list(outcome.extra_rows)
+    rows.append(("Total time", f"{outcome.elapsed_s * 1e3:.1f} ms"))
+    return rows
+
+
+# ------------------------------------------------------------------------------------ worker
+def _child_main(conn, req: PlanRequest) -> None:  # pragma: no cover - runs in a child process
+    try:
+        conn.send(("ok", run_plan(req)))
+    except BaseException as exc:
+        conn.send(("err", f"{type(exc).__name__}: {exc}"))
+    finally:
+        conn.close()
+
+
+class PlanWorker:
+    """One planning thread per session: ``submit`` a request, newest wins; ``cancel`` stops it.
+
+    ``session`` needs ``emit(event, **payload)`` and ``set_plan(outcome)`` (a
+    :class:`studio.session.Session`). Results of superseded or cancelled runs are dropped.
+    """
+
+    def __init__(self, session: Any, *, process_threshold_cells: int = 1_000_000, tick_s: float = 0.25) -> None:
+        self.session = session
+        self.process_threshold_cells = int(process_threshold_cells)
+        self.tick_s = tick_s
+        self._cv = threading.Condition()
+        self._pending: tuple[int, PlanRequest] | None = None
+        self._running: int | None = None
+        self._cancelled: set[int] = set()
+        self._next = 1
+        self._stop = False
+        self._proc: Any = None
+        self.last_outcome: PlanOutcome | None = None
+        self._thread = threading.Thread(target=self._loop, name=f"plan-{getattr(session, 'id', '?')}", daemon=True)
+        self._thread.start()
+
+    @property
+    def busy(self) -> bool:
+        with self._cv:
+            return self._pending is not None or self._running is not None
+
+    def submit(self, req: PlanRequest) -> int:
+        """Queue ``req``; a queued request is replaced, a running one cancelled."""
+        with self._cv:
+            job = self._next
+            self._next += 1
+            if self._pending is not None:
+                self._cancelled.add(self._pending[0])
+            if self._running is not None:
+                self._cancelled.add(self._running)
+                self._kill_child()
+            self._pending = (job, req)
+            self._cv.notify_all()
+        return job
+
+    def cancel(self) -> bool:
+        """Cancel the queued and the running request; True if there was one."""
+        with self._cv:
+            had = self._pending is not None or self._running is not None
+            if self._pending is not None:
+                self._cancelled.add(self._pending[0])
+                self._pending = None
+            if self._running is not None:
+                self._cancelled.add(self._running)
+                self._kill_child()
+            self._cv.notify_all()
+        if had:
+            self.session.emit("plan_status", status="cancelled", message="Planning cancelled", progress=None)
+        return had
+
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        """Block until nothing is queued or running (for tests and scripts)."""
+        end = time.monotonic() + timeout
+        with self._cv:
+            while self._pending is not None or self._running is not None:
+                left = end - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cv.wait(left)
+        return True
+
+    def stop(self) -> None:
+        with self._cv:
+            self._stop = True
+            self._kill_child()
+            self._cv.notify_all()
+
+    def _kill_child(self) -> None:
+        p = self._proc
+        if p is not None and p.is_alive():
+            p.terminate()
+
+    def _loop(self) -> None:
+        while True:
+            with self._cv:
+                while self._pending is None and not self._stop:
+                    self._cv.wait()
+                if self._stop:
+                    return
+                job, req = self._pending  # type: ignore[misc]
+                self._pending = None
+                self._running = job
+            try:
+                outcome = self._execute(job, req)
+            except Exception as exc:  # never let the worker die
+                traceback.print_exc()
+                outcome = PlanOutcome(req.planner, req.planner, req.grid, req.start, req.goal, 0.0, error=f"{type(exc).__name__}: {exc}")
+            with self._cv:
+                cancelled = job in self._cancelled
+                self._cancelled.discard(job)
+                self._running = None
+                self._cv.notify_all()
+            if cancelled or outcome is None:
+                continue
+            self.last_outcome = outcome
+            self.session.set_plan(outcome)
+            if outcome.success:
+                msg = f"{outcome.label}: {outcome.elapsed_s * 1e3:.0f} ms"
+                self.session.emit("plan_status", status="done", message=msg, progress=1.0)
+            else:
+                self.session.emit("plan_status", status="failed", message=outcome.reason, progress=None)
+
+    def _is_cancelled(self, job: int) -> bool:
+        with self._cv:
+            return job in self._cancelled or self._stop
+
+    def _execute(self, job: int, req: PlanRequest) -> PlanOutcome | None:
+        cells = req.grid.width * req.grid.height
+        self.session.emit("plan_status", status="running", message=f"Planning ({req.planner})...", progress=None)
+        if cells < self.process_threshold_cells:
+            box: dict[str, PlanOutcome] = {}
+            t = threading.Thread(target=lambda: box.setdefault("out", run_plan(req)), daemon=True)
+            t0 = time.perf_counter()
+            t.start()
+            while t.is_alive():
+                t.join(self.tick_s)
+                if self._is_cancelled(job):
+                    return None  # the thread finishes on its own; its result is dropped
+                if t.is_alive():
+                    self._tick(req, t0)
+            return box.get("out")
+        ctx = mp.get_context("spawn")
+        parent, child = ctx.Pipe(duplex=False)
+        proc = ctx.Process(target=_child_main, args=(child, req), daemon=True)
+        with self._cv:
+            self._proc = proc
+        t0 = time.perf_counter()
+        proc.start()
+        child.close()
+        try:
+            while True:
+                if parent.poll(self.tick_s):
+                    try:
+                        kind, payload = parent.recv()
+                    except EOFError:
+                        return None if self._is_cancelled(job) else PlanOutcome(
+                            req.planner, req.planner, req.grid, req.start, req.goal, time.perf_counter() - t0,
+                            error="the planning process ended without a result")
+                    if kind == "ok":
+                        return payload
+                    return PlanOutcome(req.planner, req.planner, req.grid, req.start, req.goal, time.perf_counter() - t0, error=payload)
+                if self._is_cancelled(job):
+                    return None
+                if not proc.is_alive() and not parent.poll(0):
+                    return None if self._is_cancelled(job) else PlanOutcome(
+                        req.planner, req.planner, req.grid, req.start, req.goal, time.perf_counter() - t0,
+                        error=f"the planning process died (exit code {proc.exitcode})")
+                self._tick(req, t0)
+        finally:
+            with self._cv:
+                self._proc = None
+            if proc.is_alive():
+                proc.terminate()
+            proc.join(1.0)
+            parent.close()
+
+    def _tick(self, req: PlanRequest, t0: float) -> None:
+        dt = time.perf_counter() - t0
+        self.session.emit("plan_status", status="running", message=f"Planning ({req.planner})... {dt:.1f} s", progress=None)

@@ -1,0 +1,680 @@
+"""The drawing layer: one :class:`SceneLayer` draws one session into one viser scene.
+
+The scene is the map frame, metres, +z up (``docs/conventions.md``). Node names::
+
+    /sp/floor                 the floor (a quad at z = 0; takes the paint/erase drags)
+    /sp/gridlines             cell grid lines
+    /sp/walls/c{cx}_{cy}      obstacle chunk: batched unit boxes, one per merged rectangle
+    /sp/roof                  semi-transparent roadway vault(s)
+    /sp/start, /sp/goal       markers;  /sp/robot   the shotcrete robot (a frame with its parts)
+    /sp/placed/{i}            placed moving / unknown static obstacles
+    /sp/plan/{raw,raw_nodes,repaired,smoothed,unsafe_nodes,unsafe_segments}
+    /sp/overlay/{connectivity,entropy,clearance,open_closed}   floor textures
+
+A grid edit re-sends only the chunks whose cells changed (a 32 x 32 chunk is a few hundred
+bytes to about 22 KB in the worst, checkerboard case), shadows are off everywhere, and a wall
+height change only rescales the chunk nodes. The layer listens to the session's ``state``,
+``plan`` and ``view`` events; extensions draw their own nodes under ``/sp/ext/<name>`` with
+:attr:`SceneLayer.scene` and may call :meth:`SceneLayer.draw_plan` with another outcome.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from typing import Any, Callable
+
+import numpy as np
+
+from core.grid import GridMap
+
+from . import overlays as ov
+from .meshing import arch_mesh, chunk_size_for, cone_mesh, greedy_boxes, robot_parts, unit_box
+from .session import MapState, Session
+
+__all__ = ["setup_lighting", "SceneLayer", "auto_wall_height_m", "marker_size_m", "frame_camera", "camera_pose_for", "ROOT"]
+
+ROOT = "/sp"
+_IDENTITY = (1.0, 0.0, 0.0, 0.0)
+WALL_RGB = np.array([96, 84, 72], dtype=np.float64)
+FLOOR_RGB = (72, 70, 66)
+ROOF_RGB = (196, 192, 182)
+
+
+def auto_wall_height_m(grid: GridMap) -> float:
+    """Default block height [m]: a cut-away view, 7% of the map's short side, between 2 cells
+    and 3 m (a roadway is about 3 m high), low enough to see into the roadways from above."""
+    wm, hm = grid.size_m
+    return float(np.clip(0.07 * min(wm, hm), 2.0 * grid.resolution, 3.0))
+
+
+def marker_size_m(grid: GridMap) -> float:
+    """Scale of the start/goal markers [m]: readable from a whole-map view, at least 2 cells."""
+    return float(max(2.0 * grid.resolution, 0.012 * max(grid.size_m)))
+
+
+def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
+    return (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+
+
+def _look_rotation(pos: np.ndarray, look: np.ndarray) -> np.ndarray:
+    """OpenCV camera-to-world rotation (x right, y down, z forward) looking from pos at look, +z up."""
+    fwd = look - pos
+    fwd = fwd / np.linalg.norm(fwd)
+    right = np.cross(fwd, [0.0, 0.0, 1.0])
+    if np.linalg.norm(right) < 1e-9:
+        right = np.array([1.0, 0.0, 0.0])
+    right = right / np.linalg.norm(right)
+    down = np.cross(fwd, right)
+    return np.column_stack([right, down, fwd])
+
+
+def _project(pos: np.ndarray, rot: np.ndarray, pts: np.ndarray, tan_v: float, aspect: float) -> np.ndarray:
+    pc = (pts - pos) @ rot
+    z = np.maximum(pc[:, 2], 1e-9)
+    return np.column_stack([(pc[:, 0] / z / (tan_v * aspect) + 1) / 2, (pc[:, 1] / z / tan_v + 1) / 2])
+
+
+def camera_pose_for(
+    grid: GridMap, view: str = "oblique", *, fov_rad: float = 1.309, aspect: float = 1.6, panel_fraction: float = 0.27,
+    height_m: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(position, look_at)`` framing the whole map (floor corners and wall tops) in the part of
+    the window the control panel (``panel_fraction`` of the width, on the right) leaves free:
+    ``"oblique"`` from the south (-y), 56 deg up, or ``"top"``."""
+    wm, hm = grid.size_m
+    ox, oy = grid.origin
+    h = auto_wall_height_m(grid) if height_m is None else float(height_m)
+    xs, ys = [ox, ox + wm], [oy, oy + hm]
+    pts = np.array([[x, y, z] for x in xs for y in ys for z in (0.0, h)])
+    u0, u1 = 0.03, max(0.3, 1.0 - panel_fraction - 0.02)
+    v0, v1 = 0.07, 0.95
+    tan_v = math.tan(fov_rad / 2)
+    if view == "top":
+        direction = np.array([0.0, -1e-3, 1.0])
+    else:
+        elev = math.radians(56)
+        direction = np.array([0.0, -math.cos(elev), math.sin(elev)])
+    direction = direction / np.linalg.norm(direction)
+    look = np.array([ox + wm / 2, oy + hm / 2, 0.0])
+    extent = max(wm, hm, 1e-3)
+    d = extent
+    for _ in range(6):
+        lo, hi = 1e-3 * extent, 1e3 * extent
+        for _ in range(40):  # smallest distance at which the projected box fits the free region
+            mid = math.sqrt(lo * hi)
+            pos = look + mid * direction
+            uv = _project(pos, _look_rotation(pos, look), pts, tan_v, aspect)
+            fits = (uv[:, 0].max() - uv[:, 0].min() <= u1 - u0) and (uv[:, 1].max() - uv[:, 1].min() <= v1 - v0)
+            lo, hi = (lo, mid) if fits else (mid, hi)
+        d = hi
+        pos = look + d * direction
+        rot = _look_rotation(pos, look)
+        uv = _project(pos, rot, pts, tan_v, aspect)
+        du = (u0 + u1) / 2 - (uv[:, 0].min() + uv[:, 0].max()) / 2
+        dv = (v0 + v1) / 2 - (uv[:, 1].min() + uv[:, 1].max()) / 2
+        dist = float(np.linalg.norm(pos - look))
+        # move the look-at point so the box centre lands on the region centre (right: -du, down: -dv)
+        shift = -(du * 2 * tan_v * aspect) * dist * rot[:, 0] - (dv * 2 * tan_v) * dist * rot[:, 1]
+        shift[2] = 0.0
+        look = look + shift
+    pos = look + d * direction
+    return pos, look
+
+
+def frame_camera(camera: Any, grid: GridMap, view: str = "oblique", *, height_m: float | None = None) -> None:
+    """Point a ``viser.CameraHandle`` (or ``server.initial_camera``) at the whole map."""
+    try:
+        aspect = float(getattr(camera, "aspect", 1.6) or 1.6)
+    except (TypeError, ValueError, ZeroDivisionError):
+        aspect = 1.6
+    pos, look = camera_pose_for(grid, view, aspect=aspect, height_m=height_m)
+    if hasattr(type(camera), "up_direction"):
+        camera.up_direction = (0.0, 0.0, 1.0)
+    elif hasattr(type(camera), "up"):
+        camera.up = (0.0, 0.0, 1.0)
+    camera.position = tuple(pos)
+    camera.look_at = tuple(look)
+    try:
+        camera.far = float(max(1000.0, 10 * max(grid.size_m)))
+        camera.near = float(max(0.01, 0.002 * min(grid.size_m)))
+    except (AttributeError, TypeError, ValueError):
+        pass
+
+
+def setup_lighting(scene: Any) -> None:
+    """Lights for a mine: no environment map, a warm hemisphere, a key light from the south-west
+    and a weak fill from the north-east, no shadows (cheap and readable)."""
+    try:
+        scene.configure_environment_map(hdri=None)
+    except Exception:
+        pass
+    scene.configure_default_lights(enabled=False, cast_shadow=False)
+    scene.add_light_hemisphere(f"{ROOT}_lights/hemi", sky_color=(226, 230, 238), ground_color=(70, 62, 54), intensity=1.1)
+    scene.add_light_directional(f"{ROOT}_lights/key", color=(255, 244, 228), intensity=1.9, position=(-40.0, -70.0, 100.0))
+    scene.add_light_directional(f"{ROOT}_lights/fill", color=(200, 214, 255), intensity=0.5, position=(60.0, 50.0, 40.0))
+
+
+def _polyline_segments(points_xy: np.ndarray, z: float) -> np.ndarray:
+    p = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    if len(p) < 2:
+        return np.zeros((0, 2, 3), np.float32)
+    p3 = np.column_stack([p, np.full(len(p), z)])
+    return np.stack([p3[:-1], p3[1:]], axis=1).astype(np.float32)
+
+
+class SceneLayer:
+    """Draws ``session`` into ``scene`` (a viser ``SceneApi``) and keeps it in step.
+
+    ``on_node(handle, kind)`` is called for every node that accepts editing gestures as it is
+    (re)created: ``kind`` is ``"floor"`` or ``"walls"``; the app attaches its drag callbacks there.
+    """
+
+    def __init__(self, scene: Any, session: Session, *, on_node: Callable[[Any, str], None] | None = None, subscribe: bool = True) -> None:
+        self.scene = scene
+        self.session = session
+        self.on_node = on_node
+        self.lock = threading.RLock()
+        self._grid: GridMap | None = None
+        self._chunk = 32
+        self._chunks: dict[tuple[int, int], Any] = {}
+        self._nodes: dict[str, Any] = {}
+        self._plan_nodes: dict[str, Any] = {}
+        self._overlay_nodes: dict[str, Any] = {}
+        self._overlay_key: dict[str, Any] = {}
+        self._box_v, self._box_f = unit_box()
+        self._robot_parts: dict[float, list] = {}
+        self._robot_r: float | None = None
+        self.outcome: Any = None
+        self._unsubs: list[Callable[[], None]] = []
+        if subscribe:
+            self._unsubs += [
+                session.on("state", self._on_state),
+                session.on("plan", self._on_plan),
+                session.on("view", self._on_view),
+            ]
+
+    def close(self) -> None:
+        for off in self._unsubs:
+            off()
+        self._unsubs.clear()
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def wall_height_m(self) -> float:
+        g = self.session.grid
+        h = float(self.session.view.wall_height_m)
+        return h if h > 0 else auto_wall_height_m(g)
+
+    def _put(self, key: str, handle: Any) -> Any:
+        self._nodes[key] = handle
+        return handle
+
+    def _drop(self, store: dict, key: str) -> None:
+        h = store.pop(key, None)
+        if h is not None:
+            try:
+                h.remove()
+            except Exception:
+                pass
+
+    # ------------------------------------------------------------------ whole scene
+    def draw_all(self) -> None:
+        """(Re)draw everything for the session's current state and plan."""
+        with self.lock:
+            st = self.session.state
+            self._draw_base(st.grid)
+            self._draw_all_chunks(st.grid)
+            self.draw_markers(st)
+            self.draw_plan(self.session.plan)
+
+    def _draw_base(self, grid: GridMap) -> None:
+        sc = self.scene
+        self._grid = grid
+        self._chunk = chunk_size_for(grid.shape)
+        for key in ("floor", "gridlines", "roof"):
+            self._drop(self._nodes, key)
+        for k in list(self._chunks):
+            self._drop(self._chunks, k)
+        wm, hm = grid.size_m
+        ox, oy = grid.origin
+        v = np.array([[ox, oy, 0], [ox + wm, oy, 0], [ox + wm, oy + hm, 0], [ox, oy + hm, 0]], np.float32)
+        f = np.array([[0, 1, 2], [0, 2, 3]], np.uint32)
+        floor = sc.add_mesh_simple(
+            f"{ROOT}/floor", v, f, color=FLOOR_RGB, flat_shading=True, side="double",
+            cast_shadow=False, receive_shadow=False,
+        )
+        self._put("floor", floor)
+        if self.on_node is not None:
+            self.on_node(floor, "floor")
+        view = self.session.view
+        centre = (ox + wm / 2, oy + hm / 2, 0.002 * max(grid.resolution, 0.01))
+        section = grid.resolution * (10 if max(grid.shape) <= 400 else 50)
+        self._put(
+            "gridlines",
+            sc.add_grid(
+                f"{ROOT}/gridlines", width=wm, height=hm, plane="xy", cell_size=grid.resolution,
+                section_size=section, cell_color=(86, 84, 80), section_color=(104, 101, 96),
+                cell_thickness=0.7, section_thickness=1.0, fade_distance=max(60.0, 3 * max(wm, hm)),
+                shadow_opacity=0.0, position=centre, visible=view.grid_lines and max(grid.shape) <= 1200,
+            ),
+        )
+        self._draw_roof(grid)
+
+    def _draw_roof(self, grid: GridMap) -> None:
+        self._drop(self._nodes, "roof")
+        h = self.wall_height_m
+        wm, hm = grid.size_m
+        ox, oy = grid.origin
+        vaults = []
+        tun = grid.meta.get("tunnel") if isinstance(grid.meta.get("tunnel"), dict) else None
+        gen = (grid.meta.get("generator") or {}).get("params", {}) if isinstance(grid.meta.get("generator"), dict) else {}
+        if tun and "main_centre_y_m" in tun:
+            meander = float(gen.get("meander_m", 0.0))
+            vaults.append((float(tun["main_centre_y_m"]), float(gen.get("roadway_width_max_m", 5.0)) + 2 * meander))
+            if gen.get("return_roadway") and "return_centre_y_m" in gen:
+                vaults.append((float(gen["return_centre_y_m"]), float(gen.get("return_width_max_m", 5.0)) + 2 * meander))
+        if not vaults:  # one vault over the whole map along its long side
+            vaults.append((None, None))
+        verts, faces = [], []
+        ribs = []
+        n = 0
+        for cy, span in vaults:
+            if cy is None:
+                along_x = wm >= hm
+                length, span = (wm, hm) if along_x else (hm, wm)
+                v, f = arch_mesh(length, span, 0.35 * span, h)
+                if not along_x:
+                    v = v[:, [1, 0, 2]].copy()
+                    f = f[:, ::-1].copy()
+                v = v + np.array([ox + wm / 2, oy + hm / 2, 0.0], np.float32)
+            else:
+                v, f = arch_mesh(wm, span, min(0.35 * span, 2.0), h)
+                v = v + np.array([ox + wm / 2, oy + cy, 0.0], np.float32)
+            verts.append(v)
+            faces.append(f + n)
+            n += len(v)
+            ribs.append(_arch_ribs(v))
+        self._drop(self._nodes, "roof_ribs")
+        rib_segs = np.concatenate(ribs) if ribs else np.zeros((0, 2, 3), np.float32)
+        if len(rib_segs):
+            self._put("roof_ribs", self.scene.add_line_segments(
+                f"{ROOT}/roof_ribs", rib_segs, (112, 108, 102), thickness=1.0, thickness_units="screen",
+                visible=self.session.view.roof))
+        self._put(
+            "roof",
+            self.scene.add_mesh_simple(
+                f"{ROOT}/roof", np.concatenate(verts), np.concatenate(faces), color=ROOF_RGB, opacity=0.10,
+                side="double", flat_shading=False, cast_shadow=False, receive_shadow=False,
+                visible=self.session.view.roof,
+            ),
+        )
+
+    # ------------------------------------------------------------------ walls
+    def _draw_all_chunks(self, grid: GridMap) -> None:
+        cs = self._chunk
+        occ = grid.occupancy
+        ys, xs = np.nonzero(occ)
+        keys = set(zip((xs // cs).tolist(), (ys // cs).tolist()))
+        for cx, cy in sorted(keys):
+            self._draw_chunk(grid, cx, cy)
+
+    def _draw_chunk(self, grid: GridMap, cx: int, cy: int) -> None:
+        cs = self._chunk
+        name = f"{ROOT}/walls/c{cx}_{cy}"
+        y0, x0 = cy * cs, cx * cs
+        sub = grid.occupancy[y0 : y0 + cs, x0 : x0 + cs]
+        boxes = greedy_boxes(sub)
+        if len(boxes) == 0:
+            self._drop(self._chunks, (cx, cy))
+            return
+        res = grid.resolution
+        bx = (x0 + boxes[:, 0] + boxes[:, 2] / 2.0) * res + grid.origin[0]
+        by = (y0 + boxes[:, 1] + boxes[:, 3] / 2.0) * res + grid.origin[1]
+        pos = np.column_stack([bx, by, np.zeros(len(boxes))]).astype(np.float32)
+        scl = np.column_stack([boxes[:, 2] * res, boxes[:, 3] * res, np.ones(len(boxes))]).astype(np.float32)
+        # Deterministic per-box shade so merged rock faces do not look like one plastic slab.
+        hsh = ((x0 + boxes[:, 0]) * 73856093 ^ (y0 + boxes[:, 1]) * 19349663) % 1000 / 1000.0
+        col = np.clip(WALL_RGB[None, :] * (0.9 + 0.16 * hsh[:, None]), 0, 255).astype(np.uint8)
+        wxyz = np.tile(np.array(_IDENTITY, np.float32), (len(boxes), 1))
+        h = self.scene.add_batched_meshes_simple(
+            name, self._box_v, self._box_f, batched_wxyzs=wxyz, batched_positions=pos, batched_scales=scl,
+            batched_colors=col, lod="off", flat_shading=True, cast_shadow=False, receive_shadow=False,
+            scale=(1.0, 1.0, self.wall_height_m), visible=self.session.view.walls,
+        )
+        self._chunks[(cx, cy)] = h
+        if self.on_node is not None:
+            self.on_node(h, "walls")
+
+    def update_grid(self, old: GridMap, new: GridMap) -> int:
+        """Redraw what changed from ``old`` to ``new``; returns the number of chunks re-sent
+        (-1 when the geometry changed and everything was redrawn)."""
+        with self.lock:
+            if self._grid is None or old.shape != new.shape or old.resolution != new.resolution or old.origin != new.origin:
+                self._draw_base(new)
+                self._draw_all_chunks(new)
+                self._overlay_key.clear()
+                return -1
+            self._grid = new
+            if old.occupancy is new.occupancy:
+                return 0
+            diff = old.occupancy != new.occupancy
+            ys, xs = np.nonzero(diff)
+            cs = self._chunk
+            keys = sorted(set(zip((xs // cs).tolist(), (ys // cs).tolist())))
+            for cx, cy in keys:
+                self._draw_chunk(new, cx, cy)
+            if keys:
+                for k in ("entropy", "clearance"):
+                    if self._overlay_key.get(k) is not None:
+                        self._overlay_key[k] = None
+                self._refresh_overlays()
+            return len(keys)
+
+    # ------------------------------------------------------------------ markers, robot, placed obstacles
+    def draw_markers(self, st: MapState) -> None:
+        with self.lock:
+            g = st.grid
+            s = marker_size_m(g)
+            for key, cell in (("start", st.start), ("goal", st.goal)):
+                self._drop(self._nodes, key)
+                self._drop(self._nodes, key + "_label")
+                if cell is None:
+                    continue
+                x, y = g.cell_to_world(cell)
+                col = ov.PATH_COLOURS[key]
+                v, f = _marker_mesh(s, flag=(key == "goal"))
+                self._put(key, self.scene.add_mesh_simple(f"{ROOT}/{key}", v, f, color=col, flat_shading=True,
+                                                          position=(x, y, 0.0), cast_shadow=False, receive_shadow=False))
+                self._put(key + "_label", self.scene.add_label(
+                    f"{ROOT}/{key}_label", "Start" if key == "start" else "Goal", position=(x, y, 3.4 * s),
+                    anchor="bottom-center", font_screen_scale=0.9))
+            self._draw_robot(st)
+            self._draw_placed(st)
+
+    def _robot_yaw(self, st: MapState) -> float:
+        out = self.outcome
+        g = st.grid
+        if st.start is None:
+            return 0.0
+        p0 = g.cell_to_world(st.start)
+        if out is not None and getattr(out, "start", None) == st.start:
+            path = out.smoothed_m if getattr(out, "smoothed_m", None) is not None and len(out.smoothed_m) > 1 else out.raw_path_m
+            if path is not None and len(path) > 1:
+                d = np.asarray(path[min(3, len(path) - 1)]) - p0
+                if np.hypot(*d) > 0:
+                    return float(math.atan2(d[1], d[0]))
+        if st.goal is not None:
+            d = g.cell_to_world(st.goal) - p0
+            return float(math.atan2(d[1], d[0]))
+        return 0.0
+
+    def robot_radius_m(self, grid: GridMap) -> float:
+        try:
+            from core.control.robot import RobotParams
+
+            r = RobotParams().radius_m
+        except ImportError:
+            r = 0.4
+        return float(max(r, 0.45 * grid.resolution))
+
+    def _draw_robot(self, st: MapState) -> None:
+        if st.start is None:
+            self._drop(self._nodes, "robot")
+            return
+        x, y = st.grid.cell_to_world(st.start)
+        yaw = self._robot_yaw(st)
+        r = round(self.robot_radius_m(st.grid), 4)
+        frame = self._nodes.get("robot")
+        if frame is None or self._robot_r != r:
+            self._drop(self._nodes, "robot")
+            frame = self.scene.add_frame(f"{ROOT}/robot", show_axes=False, position=(x, y, 0.0), wxyz=_yaw_quat(yaw),
+                                         visible=self.session.view.robot)
+            parts = self._robot_parts.get(r)
+            if parts is None:
+                parts = self._robot_parts[r] = robot_parts(r)
+            for name, v, f, col in parts:
+                self.scene.add_mesh_simple(f"{ROOT}/robot/{name}", v, f, color=col, flat_shading=True,
+                                           cast_shadow=False, receive_shadow=False)
+            self._robot_r = r
+            self._put("robot", frame)
+        else:
+            frame.position = (x, y, 0.0)
+            frame.wxyz = _yaw_quat(yaw)
+
+    def _draw_placed(self, st: MapState) -> None:
+        for k in [k for k in self._nodes if k.startswith("placed/")]:
+            self._drop(self._nodes, k)
+        s = marker_size_m(st.grid)
+        for i, o in enumerate(st.obstacles):
+            col = ov.PATH_COLOURS[o.kind]
+            height = min(1.8, 3.0 * s) if o.kind == "moving" else min(1.2, 2.0 * s)
+            v, f = _cylinder_mesh(o.radius_m, height, sections=24 if o.kind == "moving" else 6)
+            self._put(f"placed/{i}", self.scene.add_mesh_simple(
+                f"{ROOT}/placed/{i}", v, f, color=col, opacity=0.92 if o.kind == "moving" else 0.75,
+                flat_shading=True, position=(o.x_m, o.y_m, 0.0), cast_shadow=False, receive_shadow=False))
+            if o.kind == "moving":
+                L = max(o.radius_m * 1.5, o.speed_mps * 2.0)  # arrow: 2 s of travel
+                d = np.array([math.cos(o.heading_rad), math.sin(o.heading_rad)])
+                a = np.array([o.x_m, o.y_m]) + d * o.radius_m
+                b = a + d * L
+                z = height * 0.5
+                self._put(f"placed/{i}/arrow", self.scene.add_line_segments(
+                    f"{ROOT}/placed/{i}_arrow", np.array([[[*a, z], [*b, z]]], np.float32), col,
+                    thickness=4.0, thickness_units="screen"))
+                cv, cf = cone_mesh(0.35 * o.radius_m + 0.05, 0.8 * o.radius_m + 0.1)
+                # cone along +z -> along heading: rotate +z to +x (about y by +90 deg) then yaw
+                rot = _quat_mul(_yaw_quat(o.heading_rad), (math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0))
+                self._put(f"placed/{i}/tip", self.scene.add_mesh_simple(
+                    f"{ROOT}/placed/{i}_tip", cv, cf, color=col, position=(*b, z), wxyz=rot, flat_shading=True,
+                    cast_shadow=False, receive_shadow=False))
+            else:
+                self._put(f"placed/{i}/label", self.scene.add_label(
+                    f"{ROOT}/placed/{i}_label", "?", position=(o.x_m, o.y_m, height * 1.1), anchor="bottom-center"))
+
+    # ------------------------------------------------------------------ plan
+    def draw_plan(self, outcome: Any) -> None:
+        """Draw a :class:`studio.planning.PlanOutcome` (None clears the plan layers)."""
+        with self.lock:
+            self.outcome = outcome
+            for k in list(self._plan_nodes):
+                self._drop(self._plan_nodes, k)
+            self._overlay_key.pop("connectivity", None)
+            self._overlay_key.pop("open_closed", None)
+            if outcome is None:
+                self._refresh_overlays()
+                return
+            g = outcome.grid
+            view = self.session.view
+            z0 = max(0.02, 0.08 * g.resolution)
+            sc = self.scene
+            raw = outcome.raw_path_m
+            if raw is not None and len(raw) >= 2:
+                self._plan_nodes["raw"] = sc.add_line_segments(
+                    f"{ROOT}/plan/raw", _polyline_segments(raw, z0), ov.PATH_COLOURS["raw"], thickness=4.0,
+                    thickness_units="screen", visible=view.path_raw)
+            reps = [r for r in outcome.repaired_segments_m if len(r) >= 2]
+            if reps:
+                segs = np.concatenate([_polyline_segments(r, z0 * 1.6) for r in reps])
+                self._plan_nodes["repaired"] = sc.add_line_segments(
+                    f"{ROOT}/plan/repaired", segs, ov.PATH_COLOURS["repaired"], thickness=5.0, thickness_units="screen",
+                    visible=view.path_repaired)
+            sm = outcome.smoothed_m
+            if sm is not None and len(sm) >= 2:
+                self._plan_nodes["smoothed"] = sc.add_line_segments(
+                    f"{ROOT}/plan/smoothed", _polyline_segments(sm, z0 * 2.0), ov.PATH_COLOURS["smoothed"], thickness=5.0,
+                    thickness_units="screen", visible=view.path_smoothed)
+            useg = [u for u in outcome.unsafe_segments_m if len(u) >= 2]
+            if useg:
+                segs = np.concatenate([_polyline_segments(u, z0 * 0.8) for u in useg])
+                self._plan_nodes["unsafe_segments"] = sc.add_line_segments(
+                    f"{ROOT}/plan/unsafe_segments", segs, ov.PATH_COLOURS["unsafe"], thickness=9.0, thickness_units="screen",
+                    visible=view.unsafe)
+            un = outcome.unsafe_nodes_m
+            if un is not None and len(un):
+                pts = np.column_stack([un, np.full(len(un), z0 * 2.4)]).astype(np.float32)
+                self._plan_nodes["unsafe_nodes"] = sc.add_point_cloud(
+                    f"{ROOT}/plan/unsafe_nodes", pts, np.array(ov.PATH_COLOURS["unsafe"], np.uint8),
+                    point_size=0.55 * g.resolution, point_shape="circle", point_shading="flat", visible=view.unsafe)
+            self._refresh_overlays()
+            st = self.session.state
+            if st.start is not None and "robot" in self._nodes:
+                self._nodes["robot"].wxyz = _yaw_quat(self._robot_yaw(st))
+
+    # ------------------------------------------------------------------ overlays
+    _OVERLAYS = ("connectivity", "entropy", "clearance", "open_closed")
+
+    def _overlay_image(self, key: str) -> np.ndarray | None:
+        g = self.session.grid
+        out = self.outcome
+        if key == "entropy":
+            return ov.entropy_rgba(g)
+        if key == "clearance":
+            return ov.clearance_rgba(g)
+        if out is None or out.result is None or out.grid.shape != g.shape:
+            return None
+        tr = out.result.trace
+        if key == "connectivity":
+            fixed = {"traditional": 8, "fixed5": 5, "fixed8": 8, "fixed13": 13, "fixed16": 16}.get(out.result.planner, 8)
+            return ov.connectivity_rgba(out.grid, tr.expanded_cells, tr.connectivity, fixed=fixed)
+        if key == "open_closed":
+            return ov.open_closed_rgba(out.grid, tr.expanded_cells, tr.open_cells)
+        return None
+
+    def _refresh_overlays(self) -> None:
+        view = self.session.view
+        g = self.session.grid
+        for i, key in enumerate(self._OVERLAYS):
+            want = bool(getattr(view, f"overlay_{key}"))
+            ident = (id(self.outcome) if key in ("connectivity", "open_closed") else id(g), g.shape)
+            if not want:
+                h = self._overlay_nodes.get(key)
+                if h is not None:
+                    h.visible = False
+                continue
+            if self._overlay_key.get(key) == ident and key in self._overlay_nodes:
+                self._overlay_nodes[key].visible = True
+                continue
+            self._drop(self._overlay_nodes, key)
+            img = self._overlay_image(key)
+            self._overlay_key[key] = ident
+            if img is None:
+                continue
+            wm, hm = g.size_m
+            z = (0.004 + 0.003 * i) * max(1.0, g.resolution * 10)
+            self._overlay_nodes[key] = self.scene.add_image(
+                f"{ROOT}/overlay/{key}", ov.to_texture(img), render_width=wm, render_height=hm, format="png",
+                position=(g.origin[0] + wm / 2, g.origin[1] + hm / 2, z), cast_shadow=False, receive_shadow=False)
+
+    # ------------------------------------------------------------------ events
+    def _on_state(self, old: MapState, new: MapState, label: str) -> None:
+        with self.lock:
+            self.update_grid(old.grid, new.grid)
+            self.draw_markers(new)
+
+    def _on_plan(self, outcome: Any) -> None:
+        self.draw_plan(outcome)
+
+    def _on_view(self, key: str, value: Any) -> None:
+        with self.lock:
+            if key == "walls":
+                for h in self._chunks.values():
+                    h.visible = bool(value)
+            elif key == "wall_height_m":
+                hh = self.wall_height_m
+                for h in self._chunks.values():
+                    h.scale = (1.0, 1.0, hh)
+                self._draw_roof(self.session.grid)
+            elif key == "roof":
+                for k in ("roof", "roof_ribs"):
+                    if k in self._nodes:
+                        self._nodes[k].visible = bool(value)
+            elif key == "robot" and "robot" in self._nodes:
+                self._nodes["robot"].visible = bool(value)
+            elif key == "grid_lines" and "gridlines" in self._nodes:
+                self._nodes["gridlines"].visible = bool(value)
+            elif key in ("path_raw", "path_repaired", "path_smoothed", "unsafe"):
+                names = {"path_raw": ("raw", "raw_nodes"), "path_repaired": ("repaired",), "path_smoothed": ("smoothed",),
+                         "unsafe": ("unsafe_nodes", "unsafe_segments")}[key]
+                for n in names:
+                    if n in self._plan_nodes:
+                        self._plan_nodes[n].visible = bool(value)
+            elif key.startswith("overlay_"):
+                self._refresh_overlays()
+
+    # ------------------------------------------------------------------ introspection (tests, benchmarks)
+    @property
+    def chunk_size(self) -> int:
+        return self._chunk
+
+    @property
+    def chunk_keys(self) -> list[tuple[int, int]]:
+        return sorted(self._chunks)
+
+    @property
+    def plan_layers(self) -> list[str]:
+        return sorted(self._plan_nodes)
+
+    @property
+    def overlay_layers(self) -> list[str]:
+        return sorted(k for k, h in self._overlay_nodes.items() if getattr(h, "visible", True))
+
+
+def _arch_ribs(verts: np.ndarray, *, spacing_m: float = 2.5) -> np.ndarray:
+    """Steel-arch support lines over an :func:`arch_mesh` (its vertices, two end profiles),
+    every ``spacing_m`` along the roadway: ``(K, 2, 3)`` segments."""
+    v = np.asarray(verts, np.float64)
+    n = len(v) // 2
+    a, b = v[:n], v[n:]
+    axis = b[0] - a[0]
+    length = float(np.linalg.norm(axis))
+    if length <= 0:
+        return np.zeros((0, 2, 3), np.float32)
+    k = max(2, int(length / spacing_m) + 1)
+    out = []
+    for t in np.linspace(0.0, 1.0, k):
+        prof = a + t * axis
+        out.append(np.stack([prof[1:-2], prof[2:-1]], axis=1))  # skip the floor-level end points
+    return np.concatenate(out).astype(np.float32)
+
+
+def _quat_mul(a, b):
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return (
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+    )
+
+
+def _cylinder_mesh(radius: float, height: float, *, sections: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    import trimesh
+
+    m = trimesh.creation.cylinder(radius=radius, height=height, sections=sections)
+    m.apply_translation((0, 0, height / 2))
+    return np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32)
+
+
+def _marker_mesh(s: float, *, flag: bool) -> tuple[np.ndarray, np.ndarray]:
+    """A pad, a pole and a ball (start) or a flag (goal), base at the origin, size ``s`` [m]."""
+    import trimesh
+
+    parts = []
+    pad = trimesh.creation.cylinder(radius=0.55 * s, height=0.06 * s, sections=32)
+    pad.apply_translation((0, 0, 0.03 * s))
+    parts.append(pad)
+    pole = trimesh.creation.cylinder(radius=0.06 * s, height=3.0 * s, sections=12)
+    pole.apply_translation((0, 0, 1.5 * s))
+    parts.append(pole)
+    if flag:
+        fl = trimesh.creation.box(extents=(1.0 * s, 0.05 * s, 0.6 * s))
+        fl.apply_translation((0.5 * s, 0, 2.65 * s))
+        parts.append(fl)
+    else:
+        ball = trimesh.creation.icosphere(subdivisions=2, radius=0.32 * s)
+        ball.apply_translation((0, 0, 3.0 * s))
+        parts.append(ball)
+    m = trimesh.util.concatenate(parts)
+    return np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32)

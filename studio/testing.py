@@ -1,0 +1,146 @@
+"""A headless stand-in for a browser tab, for tests and benchmarks (no Chromium needed).
+
+:class:`FakeClient` speaks viser's websocket protocol: it connects with the ``viser-v<version>``
+subprotocol, reports a camera (which is what makes the server treat it as connected), answers
+localStorage requests from a dict (so it can "reload" with the same session id), decodes every
+frame the server sends (counting bytes per message type) and can send scene clicks and
+rectangle selects as the real client does.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import Counter
+from typing import Any
+
+import msgspec
+import numpy as np
+import zstandard
+
+__all__ = ["FakeClient", "frame_messages"]
+
+
+def frame_messages(frame: bytes) -> list[dict]:
+    """The message dicts of one server -> client websocket frame (binary payloads not resolved)."""
+    inner_len = int.from_bytes(frame[0:8], "little")
+    comp_len = int.from_bytes(frame[8:16], "little")
+    inner = zstandard.ZstdDecompressor().decompress(frame[16 : 16 + comp_len], max_output_size=inner_len)
+    doc = msgspec.msgpack.decode(inner)
+    return list(doc.get("messages", []))
+
+
+class FakeClient:
+    """One fake browser tab connected to a viser server on ``127.0.0.1:port``."""
+
+    def __init__(self, port: int, *, storage: dict[str, str] | None = None, aspect: float = 1.6, width: int = 1280) -> None:
+        import viser
+        from viser import _messages
+        from websockets.sync.client import connect
+
+        self._m = _messages
+        self.storage = storage if storage is not None else {}
+        """This tab's localStorage (share the dict between two clients to model one browser)."""
+        self.frames: list[tuple[float, int, list[str]]] = []
+        """``(time, bytes, message types)`` of every frame received."""
+        self.bytes_by_type: Counter = Counter()
+        self.lock = threading.Lock()
+        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=2**28,
+                          open_timeout=10)
+        self._closed = False
+        self._thread = threading.Thread(target=self._recv_loop, daemon=True)
+        self._thread.start()
+        self.camera = dict(
+            wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.0, 0.0, 10.0), fov=1.309, near=0.01, far=1000.0,
+            image_height=int(width / aspect), image_width=width, look_at=(0.0, 0.0, 0.0), up_direction=(0.0, 0.0, 1.0),
+        )
+        self.send_camera()
+
+    # ------------------------------------------------------------------ io
+    def _send(self, msg: Any) -> None:
+        self.ws.send(msgspec.msgpack.encode(msg.as_serializable_dict()))
+
+    def send_camera(self, **changes: Any) -> None:
+        self.camera.update(changes)
+        self._send(self._m.ViewerCameraMessage(**self.camera))
+
+    def _recv_loop(self) -> None:
+        while not self._closed:
+            try:
+                frame = self.ws.recv(timeout=0.5)
+            except TimeoutError:
+                continue
+            except Exception:
+                return
+            if not isinstance(frame, (bytes, bytearray)):
+                continue
+            try:
+                msgs = frame_messages(bytes(frame))
+            except Exception:
+                continue
+            types = [m.get("type", "?") for m in msgs]
+            with self.lock:
+                self.frames.append((time.monotonic(), len(frame), types))
+                for t in types:
+                    self.bytes_by_type[t] += len(frame) / max(1, len(types))
+            for m in msgs:
+                self._react(m)
+
+    def _react(self, m: dict) -> None:
+        t = m.get("type")
+        if t == "LocalStorageGetItemRequestMessage":
+            self._send(self._m.LocalStorageGetItemResponseMessage(value=self.storage.get(m["key"]), error=None,
+                                                                 request_uuid=m["request_uuid"]))
+        elif t == "LocalStorageSetItemMessage":
+            self.storage[m["key"]] = m["value"]
+        elif t == "LocalStorageRemoveItemMessage":
+            self.storage.pop(m["key"], None)
+
+    def close(self) -> None:
+        self._closed = True
+        try:
+            self.ws.close()
+        except Exception:
+            pass
+        self._thread.join(2.0)
+
+    # ------------------------------------------------------------------ gestures
+    def click(self, origin, direction, *, modifier: str | None = None, screen_pos=(0.5, 0.5)) -> None:
+        d = np.asarray(direction, dtype=np.float64)
+        d = d / np.linalg.norm(d)
+        self._send(self._m.ScenePointerMessage(
+            event_type="click", ray_origin=tuple(float(v) for v in origin), ray_direction=tuple(float(v) for v in d),
+            screen_pos=(tuple(float(v) for v in screen_pos),), modifier=modifier))
+
+    def click_cell(self, grid, cell, *, height_m: float = 10.0, modifier: str | None = None) -> None:
+        """Click straight down onto the floor centre of ``cell``."""
+        x, y = grid.cell_to_world(cell)
+        self.click((x, y, height_m), (0.0, 0.0, -1.0), modifier=modifier)
+
+    def rect_select(self, screen_min, screen_max, *, modifier: str | None = None) -> None:
+        self._send(self._m.ScenePointerMessage(
+            event_type="rect-select", ray_origin=None, ray_direction=None,
+            screen_pos=(tuple(map(float, screen_min)), tuple(map(float, screen_max))), modifier=modifier))
+
+    # ------------------------------------------------------------------ measuring
+    def mark(self) -> int:
+        with self.lock:
+            return len(self.frames)
+
+    def bytes_since(self, mark: int) -> int:
+        with self.lock:
+            return sum(b for _, b, _ in self.frames[mark:])
+
+    def types_since(self, mark: int) -> list[str]:
+        with self.lock:
+            return [t for _, _, ts in self.frames[mark:] for t in ts]
+
+    def wait_quiet(self, quiet_s: float = 0.3, timeout_s: float = 10.0) -> None:
+        """Wait until no frame has arrived for ``quiet_s``."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            with self.lock:
+                last = self.frames[-1][0] if self.frames else 0.0
+            if time.monotonic() - last >= quiet_s:
+                return
+            time.sleep(0.05)
