@@ -128,18 +128,24 @@ def bench_map(n: int, density: float) -> dict:
     }
 
 
-def compile_times() -> tuple[float, float]:
-    """(cold, warm) seconds for a fresh process to import core.planners and finish one plan."""
+def compile_times() -> tuple[tuple[float, float], tuple[float, float]]:
+    """((import s, first plan s) in a fresh process with an empty numba cache, the same for a
+    second process that finds the cache the first one wrote)."""
     code = (
         "import time; t=time.perf_counter(); import numpy as np; "
-        "from core.planners import plan_adaptive_astar; from core.grid import GridMap; "
-        "plan_adaptive_astar(GridMap(np.zeros((5, 5), bool)), (0, 0), (4, 4)); "
-        "print(time.perf_counter()-t)"
+        "from core.planners import plan_adaptive_astar, plan_traditional_astar; from core.grid import GridMap; "
+        "t1=time.perf_counter(); g=GridMap(np.zeros((5, 5), bool)); "
+        "plan_adaptive_astar(g, (0, 0), (4, 4)); plan_traditional_astar(g, (0, 0), (4, 4)); "
+        "print(t1-t, time.perf_counter()-t1)"
     )
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(REPO))
-        run = lambda: float(subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                                           check=True, cwd=REPO).stdout.strip())  # noqa: E731
+
+        def run() -> tuple[float, float]:
+            out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True, cwd=REPO)
+            a, b = out.stdout.split()
+            return float(a), float(b)
+
         cold = run()
         warm = run()
     return cold, warm
@@ -168,8 +174,9 @@ def main() -> None:
                 f"{'yes' if r['agree'] else 'NO'} |",
                 flush=True,
             )
-    print(f"\nnumba: cold process (empty cache, compile) {cold:.2f} s to first plan; "
-          f"second process (loads the cache) {warm:.2f} s")
+    print(f"\nnumba, fresh process with an empty cache: import {cold[0]:.2f} s, first plans (compile both "
+          f"kernels) {cold[1]:.2f} s; second process (loads that cache): import {warm[0]:.2f} s, first plans "
+          f"{warm[1]:.2f} s")
 
 
 if __name__ == "__main__":

@@ -20,6 +20,8 @@ def validate(grid: GridMap, start, goal) -> tuple[Cell, Cell]:
     """Check the arguments at the API boundary: a GridMap, and start/goal free cells on it."""
     if not isinstance(grid, GridMap):
         raise ValueError(f"grid must be a core.GridMap, got {type(grid).__name__}")
+    if (grid.width + 2 * _kernel.PAD) * (grid.height + 2 * _kernel.PAD) >= 2**31:
+        raise ValueError(f"map {grid.width} x {grid.height} is too large for the planners (node ids are int32)")
     s = grid.check_free_cell(start, name="start")
     g = grid.check_free_cell(goal, name="goal")
     return s, g

@@ -432,11 +432,26 @@ def search_plain(occ, wp, start, goal, gx, gy, n_moves, move_off, move_dx, move_
 # ----------------------------------------------------------------------------- Python side
 def pad_occupancy(occupancy: np.ndarray) -> np.ndarray:
     """Occupancy ``[H, W]`` bool -> padded ``[H + 4, W + 4]`` uint8, off-map cells = 1."""
-    return np.pad(occupancy.astype(np.uint8), PAD, constant_values=1)
+    h, w = occupancy.shape
+    out = np.ones((h + 2 * PAD, w + 2 * PAD), np.uint8)
+    out[PAD : PAD + h, PAD : PAD + w] = occupancy
+    return out
+
+
+_TABLES: dict = {}
 
 
 def move_tables(wp: int):
-    """Flat offsets, dx, dy and Euclidean costs of the 16 moves, and the 8 inner-ring offsets."""
+    """Flat offsets, dx, dy and Euclidean costs of the 16 moves, and the 8 inner-ring offsets
+    (for a padded row width ``wp``; cached, the kernel only reads them)."""
+    if wp not in _TABLES:
+        if len(_TABLES) > 64:
+            _TABLES.clear()
+        _TABLES[wp] = _move_tables(wp)
+    return _TABLES[wp]
+
+
+def _move_tables(wp: int):
     from .neighbourhoods import INNER_RING, MOVES
 
     dx = MOVES[:, 0].astype(np.int64)
