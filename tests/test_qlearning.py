@@ -106,6 +106,13 @@ def test_failed_greedy_rollout_keeps_the_segment_with_a_reason():
     assert len(rep.trace.returns) == 1
 
 
+def test_window_too_large_keeps_the_segment():
+    g, path = _wall_case()
+    (seg,) = find_unsafe_segments(g, path)
+    rep = replan_segment(g, path, seg, params=QLearningParams(max_window_cells=50))
+    assert not rep.accepted and rep.reason.startswith("window of ") and "max_window_cells=50" in rep.reason
+
+
 def test_segment_of_only_the_fixed_start_is_left_alone():
     path = np.array([[x, 5] for x in range(20)])
     g = _grid(20, 11, [(0, 7)])  # only the start (0, 5) is within 2 of (0, 7)
@@ -313,7 +320,7 @@ def test_replan_rejects_a_foreign_segment_and_bad_params():
         ("episodes", 0), ("episodes", 2.5), ("episodes", -3), ("episodes", math.nan),
         ("check_every", -1), ("patience", 0),
         ("max_steps_per_episode", 0), ("max_steps_per_episode", 1.5),
-        ("window_margin_cells", -1), ("window_margin_cells", 0.5),
+        ("window_margin_cells", -1), ("window_margin_cells", 0.5), ("max_window_cells", 0),
         ("seed", -1), ("seed", 1.5), ("seed", True),
         ("trace_max_episodes", -1), ("trace_max_points", 1),
         ("q_init", "random"), ("alpha", "0.1"),

@@ -129,6 +129,9 @@ class QLearningParams:
     window_margin_cells: int = 3
     """Cells added on each side of the segment's bounding box to make the learning window.
     Must be in [0, 10_000]."""
+    max_window_cells: int = 250_000
+    """Largest learning window [cells]; a segment whose window is larger is kept with a reason
+    (its Q-table would take 64 bytes per cell). Must be in [4, 100_000_000]."""
     seed: int = 0
     """Seed of the kernel's generator (mixed with the segment's index). Must be an int >= 0."""
     trace_max_episodes: int = 200
@@ -157,6 +160,7 @@ class QLearningParams:
         if self.max_steps_per_episode is not None:
             _check("max_steps_per_episode", self.max_steps_per_episode, 1, 10_000_000, integer=True)
         _check("window_margin_cells", self.window_margin_cells, 0, 10_000, integer=True)
+        _check("max_window_cells", self.max_window_cells, 4, 100_000_000, integer=True)
         _check("seed", self.seed, 0, 2**63 - 1, integer=True)
         _check("trace_max_episodes", self.trace_max_episodes, 0, 100_000, integer=True)
         _check("trace_max_points", self.trace_max_points, 2, 100_000, integer=True)
@@ -727,6 +731,9 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
     x1 = min(grid.width - 1, int(old[:, 0].max()) + m)
     y1 = min(grid.height - 1, int(old[:, 1].max()) + m)
     win = (x0, y0, x1, y1)
+    n_win = (x1 - x0 + 1) * (y1 - y0 + 1)
+    if n_win > params.max_window_cells:
+        return keep(f"window of {n_win} cells exceeds max_window_cells={params.max_window_cells}", trace=QLearningTrace(window=win))
     blocked = np.ascontiguousarray(grid.occupancy[y0 : y1 + 1, x0 : x1 + 1])
     clear = np.ascontiguousarray(grid.clearance_cells[y0 : y1 + 1, x0 : x1 + 1])
     clear = np.where(np.isfinite(clear), clear, 1e9)
