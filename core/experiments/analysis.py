@@ -78,6 +78,7 @@ PIPELINE_METRICS = (
     "track_success",
     "track_collisions",
     "track_distance_m",
+    "track_goal_distance_m",
     "track_time_to_goal_s",
     "track_min_clearance_static_m",
     "track_min_clearance_moving_m",
@@ -335,8 +336,9 @@ PIPELINE_CLAIMS: tuple[PipelineClaim, ...] = (
                   "Sec 4.4; Fig 13", ("full+dwa", "track_success"), ">=", 0.9),
     PipelineClaim("dwa_no_collision", "no collisions while tracking the fused path", "Sec 4.4",
                   ("full+dwa", "track_collisions"), "<=", 0.0),
-    PipelineClaim("q_longer_tracked_path", "the fusion with Q-learning yields a longer driven path than adaptive A* + DWA",
-                  "Sec 4.4 (Fig 13b vs 13a)", ("full+dwa", "track_distance_m"), ">", ("adaptive+dwa", "track_distance_m")),
+    PipelineClaim("q_longer_tracked_path", "the fusion with Q-learning yields a longer driven path than adaptive A* + DWA "
+                  "(runs that reached the goal)",
+                  "Sec 4.4 (Fig 13b vs 13a)", ("full+dwa", "track_goal_distance_m"), ">", ("adaptive+dwa", "track_goal_distance_m")),
 )
 """The paper's statements about the fused pipeline (Sec 4.3-4.5), as computed comparisons."""
 

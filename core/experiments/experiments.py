@@ -6,8 +6,9 @@ Each experiment is an :class:`ExperimentDef` (defaults from the paper) and a run
 * ``table4`` (Sec 3.2.1): 30, 50, 100, 200 cells at 10% obstacles, the paper's start/goal pairs,
   seeds 1..10 (MATLAB ``rng(1)``-``rng(10)``), traditional vs adaptive A*.
 * ``table5`` (Sec 3.2.1.1): the 50x50 map, (3,3)->(48,45), at 0, 5, 10, 15, 20% obstacles.
-* ``pipeline`` (Sec 2, 4.3-4.4): the fused pipeline and its ablations on the Table 4 maps: A* only,
-  + Q-learning, + B-spline, + DWA tracking.
+* ``pipeline`` (Sec 2, 4.3-4.4): the fused pipeline and its ablations on the Table 4 maps of 30 and
+  50 cells: A* only (traditional, adaptive), + Q-learning, + B-spline, and DWA tracking past one
+  moving and one unknown static obstacle (adaptive A* + DWA, full pipeline + DWA; Fig 13).
 
 **Disconnected maps** (decision, docs/paper-notes.md "Sec 3 experiments"): a map whose start and
 goal are not connected (4-connected free cells, which is exactly connectivity for 8-connected moves
@@ -465,6 +466,8 @@ def _tracking_fields(task: Task, grid, start, goal, *, use_pipeline: bool) -> Re
         rec.update({f"track_{k}": _finite(v) for k, v in m.items()})
         rec["track_dwa_step_time_s"] = None if ms is None else ms / 1000.0  # wall clock: excluded from equality
         rec["track_success"] = bool(res.metrics.success)
+        # driven length of the runs that reached the goal (a run that stopped early is not "shorter")
+        rec["track_goal_distance_m"] = _finite(float(res.metrics.distance_m)) if res.metrics.success else None
         notes = getattr(run.scenario, "notes", ())
         rec["scenario_notes"] = "; ".join(notes) if notes else ""
     rec["time_s"] = time.perf_counter() - t0

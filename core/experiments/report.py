@@ -459,7 +459,7 @@ def _pipeline_md(summary: Sequence[Record]) -> list[str]:
                 rate = r.get("track_success_mean")
                 track_rows.append([
                     where, r["variant"], ok, "-" if rate is None else f"{rate:.0%}",
-                    _cell_of(r, "track_collisions"), _cell_of(r, "track_distance_m", digits=1),
+                    _cell_of(r, "track_collisions"), _cell_of(r, "track_goal_distance_m", digits=1),
                     _cell_of(r, "track_time_to_goal_s", digits=1), _cell_of(r, "track_min_clearance_static_m"),
                     _cell_of(r, "track_min_clearance_moving_m"), _cell_of(r, "track_replans", digits=1),
                     _cell_of(r, "time_s", digits=2),
@@ -496,11 +496,11 @@ def _pipeline_md(summary: Sequence[Record]) -> list[str]:
             "",
             "One moving and one unknown static obstacle per map, placed from the map seed "
             "(`core.control.scenario.paper_scenario`). *planned* = a global path was found; *reached goal* = "
-            "share of runs that reached the goal without collision; clearances are robot-centre distances [m] "
+            "share of runs that reached the goal without collision; distance and time to goal over those runs; clearances are robot-centre distances [m] "
             "(a collision is < robot radius); time = wall time of plan + simulation [s].",
             "",
             markdown_table(
-                ["Map", "Variant", "planned", "reached goal", "collisions", "distance [m]", "time to goal [s]",
+                ["Map", "Variant", "planned", "reached goal", "collisions", "distance to goal [m]", "time to goal [s]",
                  "min clearance static [m]", "moving [m]", "re-plans", "wall time [s]"],
                 track_rows,
             ),
