@@ -31,7 +31,7 @@ def run(extra: list[str]) -> tuple[float, float]:
         t0 = time.perf_counter()
         out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, check=True).stdout
         total = time.perf_counter() - t0
-    sweep = float(re.search(r" in ([0-9.]+) s$", out.strip().splitlines()[-1]).group(1))
+    sweep = float(re.search(r" in ([0-9.]+) s; wrote", out).group(1))
     return total, sweep
 
 

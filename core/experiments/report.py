@@ -677,8 +677,10 @@ def write_report(
         lines += part
     if exp in ("table4", "table5"):
         lines += _consistency_md()
-        bad = sum(not c.consistent for c in pt.paper_consistency())
-        console.append(f"The paper's own tables: {bad} statements do not follow from them (see report.md).")
+        checks = pt.paper_consistency()
+        bad = sum(not c.consistent for c in checks)
+        console.append(f"{bad} of {len(checks)} checks on the paper's own numbers fail "
+                       "(report.md, 'The paper's own consistency').")
     lines += _decisions_md(info, records)
     lines += ["## Files", ""]
     lines += [f"- `{p.name}`" for p in paths.values()]

@@ -15,6 +15,7 @@ import os
 import shlex
 import sys
 import time
+from pathlib import Path
 
 EXPERIMENT_NAMES = ("table4", "table5", "pipeline")
 
@@ -178,8 +179,7 @@ def run(args: argparse.Namespace) -> int:
         tasks += ts
     out = args.out or os.path.join("spraypath-results", args.experiment)
     executor = f"on Dask ({args.scheduler})" if args.scheduler else (f"on {workers} processes" if workers > 1 else "serially")
-    print(f"spraypath experiment {args.experiment}: {len(tasks)} maps x {len(d.variants)} variants, {executor}",
-          file=sys.stderr)
+    out = Path(out)
     t0 = time.perf_counter()
     records = run_sweep(tasks, workers=workers, scheduler=args.scheduler, progress=not args.no_progress,
                         desc=args.experiment)
@@ -196,5 +196,7 @@ def run(args: argparse.Namespace) -> int:
     )
     paths, console = write_report(out, records, info, title=d.title, source=d.source, plots=not args.no_plots)
     print(console)
-    print(f"wrote {paths['report']} (+ {', '.join(p.name for k, p in paths.items() if k != 'report')}) in {wall:.2f} s")
+    others = ", ".join(str(p.relative_to(out)) for k, p in paths.items() if k != "report")
+    print(f"{len(tasks)} maps x {len(d.variants)} variants, run {executor} in {wall:.2f} s; "
+          f"wrote {paths['report']} (+ {others})")
     return 0
