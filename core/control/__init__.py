@@ -1,0 +1,43 @@
+"""Path tracking (paper Sec 2.4, 3.1, 4.4): the differential-drive robot (Eq 16-17), the Dynamic
+Window Approach with stuck recovery, a world with moving and unknown static obstacles, the
+simulation loop, and the paper's Section 4.4 scenario.
+
+One concern per module: :mod:`.robot`, :mod:`.dwa`, :mod:`.world`, :mod:`.simulate`,
+:mod:`.scenario`.
+"""
+
+from .dwa import ClearanceField as ClearanceField
+from .dwa import DwaParams as DwaParams
+from .dwa import DwaStep as DwaStep
+from .dwa import DwaTracker as DwaTracker
+from .dwa import RecoveryParams as RecoveryParams
+from .dwa import TrackPath as TrackPath
+from .dwa import clearance_field as clearance_field
+from .dwa import dwa_step as dwa_step
+from .dwa import dynamic_window as dynamic_window
+from .robot import RobotParams as RobotParams
+from .robot import RobotState as RobotState
+from .robot import arc_rollout as arc_rollout
+from .robot import arc_step as arc_step
+from .robot import euler_step as euler_step
+from .scenario import Scenario as Scenario
+from .scenario import ScenarioParams as ScenarioParams
+from .scenario import TrackingRun as TrackingRun
+from .scenario import paper_scenario as paper_scenario
+from .scenario import plan_for_tracking as plan_for_tracking
+from .scenario import run_tracking as run_tracking
+from .simulate import Event as Event
+from .simulate import SimParams as SimParams
+from .simulate import TrackMetrics as TrackMetrics
+from .simulate import TrackResult as TrackResult
+from .simulate import simulate as simulate
+from .world import MovingObstacle as MovingObstacle
+from .world import World as World
+from .world import WorldState as WorldState
+
+__all__ = [
+    "ClearanceField", "DwaParams", "DwaStep", "DwaTracker", "RecoveryParams", "TrackPath", "clearance_field",
+    "dwa_step", "dynamic_window", "RobotParams", "RobotState", "arc_rollout", "arc_step", "euler_step",
+    "Scenario", "ScenarioParams", "TrackingRun", "paper_scenario", "plan_for_tracking", "run_tracking",
+    "Event", "SimParams", "TrackMetrics", "TrackResult", "simulate", "MovingObstacle", "World", "WorldState",
+]

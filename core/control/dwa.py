@@ -1,0 +1,1032 @@
+"""Dynamic Window Approach (paper Sec 2.4) tracking a global path, with stuck detection and recovery.
+
+In the order of a control step:
+
+1. **Dynamic window.** From the current ``(v, omega)`` and the acceleration limits, the velocities
+   reachable within one control period ``dt_s``, clipped to the robot's limits (Sec 3.1:
+   v in [0, 1.5] m/s, omega in [-1.5, 1.5] rad/s). ``n_v x n_omega`` pairs are sampled on a grid.
+2. **Rollout.** Each pair is held for the prediction horizon (``horizon_s`` = 0.5 s, Sec 3.1) with
+   the closed-form arc (the exact limit of Eq 17, :mod:`core.control.robot`), checked every
+   ``check_step_m`` of arc length and at least every control period; then a *braking tail* follows
+   the same curvature at full deceleration until the robot stops. A pair is admissible only if the
+   whole rollout, tail included, keeps the footprint clear of the known static map (the exact
+   distance to the nearest obstacle *square*, :class:`ClearanceField`) and of the known moving
+   obstacles at their constant-velocity predicted positions at each rollout time. The tail is the
+   classical DWA admissibility condition (the robot can still stop before any obstacle it knows of).
+3. **Cost.** Weighted sum, each term normalised to about [0, 1]: heading error to the look-ahead
+   point on the global path (the smoothed curve when there is one), clearance over the horizon,
+   speed below the desired speed (which falls near the goal so the robot stops there), and the
+   distance from the rollout's end to the path. The cheapest admissible pair wins.
+4. **No silent sticking** (:class:`DwaTracker`). Progress is the arc length of the robot's projection
+   on the path; less than ``stuck_progress_m`` over ``stuck_window_s`` is "stuck". Recovery is
+   tried in stages: rotate in place toward the look-ahead point, push the look-ahead further
+   along the path, ask the caller to re-plan; a later resumption of progress is "recovered". This
+   is the failure PythonRobotics' DWA leaves to its users (its issues #379 and #252: the robot
+   faces the goal, an obstacle sits in front, the best velocity is 0 forever).
+
+All samples are evaluated in one numba kernel (:func:`_evaluate`); a 21 x 31 step takes well under
+1 ms (BENCHMARKS.md, "DWA").
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from numba import njit
+from scipy import ndimage
+
+from ..grid import GridMap
+from .robot import RobotParams, RobotState, _check, arc_rollout, wrap_angle
+
+__all__ = [
+    "ClearanceField",
+    "clearance_field",
+    "TrackPath",
+    "DwaParams",
+    "DwaStep",
+    "dwa_step",
+    "dynamic_window",
+    "visible_target",
+    "safety_bar",
+    "RecoveryParams",
+    "DwaTracker",
+    "TrackerOutput",
+    "OBSTACLE_COLUMNS",
+]
+
+OBSTACLE_COLUMNS = ("x_m", "y_m", "vx_mps", "vy_mps", "radius_m")
+"""Columns of the ``(K, 5)`` known-moving-obstacles array that :func:`dwa_step` takes."""
+
+
+# ====================================================================== static clearance field
+@njit(cache=True)
+def _static_clearance(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m):
+    """Distance [m] from (px, py) to the nearest obstacle square; 0 off the map.
+
+    ``feat`` holds, for every point of the half-cell lattice, the flat index of its nearest obstacle
+    lattice point; the candidates are the obstacle squares touching the features of the four
+    lattice points around (px, py). When the lattice distance already proves the clearance exceeds
+    ``far_m``, that lower bound is returned instead (callers treat anything above ``far_m`` alike).
+    """
+    gx = (px - ox) / res - 0.5
+    gy = (py - oy) / res - 0.5
+    if gx < -0.5 or gx > w - 0.5 or gy < -0.5 or gy > h - 0.5:
+        return 0.0
+    lj = 2.0 * gx + 1.0
+    li = 2.0 * gy + 1.0
+    j0 = int(math.floor(lj))
+    i0 = int(math.floor(li))
+    if j0 > lw - 2:
+        j0 = lw - 2
+    if i0 > lh - 2:
+        i0 = lh - 2
+    if j0 < 0:
+        j0 = 0
+    if i0 < 0:
+        i0 = 0
+    # lower bound from the nearest lattice point: exact there, 1-Lipschitz in between
+    jn = int(math.floor(lj + 0.5))
+    in_ = int(math.floor(li + 0.5))
+    if jn > lw - 1:
+        jn = lw - 1
+    if in_ > lh - 1:
+        in_ = lh - 1
+    dn = dist[in_ * lw + jn]
+    off = math.sqrt((lj - jn) ** 2 + (li - in_) ** 2) * 0.5
+    lower = (dn - off) * res
+    if lower > far_m:
+        return lower
+    best = math.inf
+    last = -2
+    for di in range(-1, 3):
+        ii = i0 + di
+        if ii < 0 or ii >= lh:
+            continue
+        for dj in range(-1, 3):
+            jj = j0 + dj
+            if jj < 0 or jj >= lw:
+                continue
+            q = feat[ii * lw + jj]
+            if q < 0 or q == last:
+                continue
+            last = q
+            qi = q // lw
+            qj = q - qi * lw
+            for cx in range((qj - 1) // 2, qj // 2 + 1):
+                if cx < 0 or cx >= w:
+                    continue
+                for cy in range((qi - 1) // 2, qi // 2 + 1):
+                    if cy < 0 or cy >= h or not occ[cy, cx]:
+                        continue
+                    ddx = abs(gx - cx) - 0.5
+                    ddy = abs(gy - cy) - 0.5
+                    if ddx < 0.0:
+                        ddx = 0.0
+                    if ddy < 0.0:
+                        ddy = 0.0
+                    d2 = ddx * ddx + ddy * ddy
+                    if d2 < best:
+                        best = d2
+    if best == math.inf:
+        return math.inf
+    return math.sqrt(best) * res
+
+
+@njit(cache=True)
+def _static_clearance_many(pts, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m):
+    out = np.empty(pts.shape[0])
+    for i in range(pts.shape[0]):
+        out[i] = _static_clearance(pts[i, 0], pts[i, 1], feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m)
+    return out
+
+
+def _lattice_mask(occ: np.ndarray) -> np.ndarray:
+    """Half-cell lattice ``(2H+1, 2W+1)``: True where the point lies in a closed obstacle square."""
+    h, w = occ.shape
+    mask = np.zeros((2 * h + 1, 2 * w + 1), dtype=bool)
+    for di in range(3):
+        for dj in range(3):
+            mask[di:di + 2 * h:2, dj:dj + 2 * w:2] |= occ
+    return mask
+
+
+def _lattice_edt(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distances [cells] (float32) and flat nearest-obstacle indices (int32, -1 if none) on a lattice."""
+    lh, lw = mask.shape
+    if not mask.any():
+        return np.full(mask.shape, np.inf, np.float32), np.full(mask.shape, -1, np.int32)
+    d, idx = ndimage.distance_transform_edt(~mask, sampling=0.5, return_indices=True)
+    feat = (idx[0].astype(np.int64) * lw + idx[1]).astype(np.int32)
+    return d.astype(np.float32), feat
+
+
+_FIELDS: "weakref.WeakKeyDictionary[GridMap, ClearanceField]" = weakref.WeakKeyDictionary()
+
+
+class ClearanceField:
+    """Exact distance to the nearest obstacle square for a disc robot, precomputed for one GridMap.
+
+    Built once per (immutable) grid: an EDT on the half-cell lattice ``(2H+1, 2W+1)`` (cell centres,
+    edge midpoints and corners), where the distance from a lattice point to the union of obstacle
+    squares is exactly the distance to the nearest obstacle lattice point. A query at any point
+    measures the obstacle squares touching the nearest features of the four surrounding lattice
+    points (equal to ``GridMap.clearance_at`` in our property tests; see tests/test_dwa.py).
+    Off the map counts as an obstacle (clearance 0): the robot must stay on its map.
+
+    Use :func:`clearance_field` (cached per grid instance, never stale because grids never change)
+    and :meth:`with_obstacles` for a local, exact update when sensed obstacles are added.
+    """
+
+    __slots__ = ("grid", "dist", "feat", "__weakref__")
+
+    def __init__(self, grid: GridMap, dist: np.ndarray, feat: np.ndarray) -> None:
+        self.grid = grid
+        self.dist = dist
+        self.feat = feat
+        for a in (self.dist, self.feat):
+            a.setflags(write=False)
+
+    @classmethod
+    def build(cls, grid: GridMap) -> "ClearanceField":
+        """Full lattice EDT of ``grid`` (prefer :func:`clearance_field`, which caches)."""
+        d, f = _lattice_edt(_lattice_mask(grid.occupancy))
+        return cls(grid, d, f)
+
+    def _args(self):
+        g = self.grid
+        return (self.feat.reshape(-1), self.dist.reshape(-1), g.occupancy, self.dist.shape[1], self.dist.shape[0],
+                g.width, g.height, g.resolution, g.origin[0], g.origin[1])
+
+    def at(self, points_m: np.ndarray, *, far_m: float = math.inf) -> np.ndarray:
+        """Clearance [m] at ``(N, 2)`` map-frame points (``(N,)``; a scalar for one ``(2,)`` point).
+
+        Values above ``far_m`` may be returned as a lower bound that is still above ``far_m``.
+        """
+        p = np.ascontiguousarray(np.atleast_2d(np.asarray(points_m, dtype=np.float64)))
+        out = _static_clearance_many(p, *self._args(), float(far_m))
+        return out if np.ndim(points_m) > 1 else float(out[0])
+
+    @property
+    def centre_clearance_m(self) -> np.ndarray:
+        """``[H, W]`` exact distance [m] from each cell centre to the nearest obstacle square."""
+        return self.dist[1::2, 1::2].astype(np.float64) * self.grid.resolution
+
+    def with_obstacles(self, cells: np.ndarray, *, cap_m: float = 3.0) -> "ClearanceField":
+        """The field of ``grid.with_obstacles(cells)``, updated in a window around the new cells.
+
+        Exact wherever the new clearance is <= ``cap_m``; elsewhere it stays a valid upper bound
+        above ``cap_m`` (the old obstacles are still there). The new field is cached for the new grid.
+        """
+        c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+        new_grid = self.grid.with_obstacles(c)
+        if len(c) == 0:
+            return self
+        if not np.isfinite(self.dist).any():  # the old map had no obstacle at all: rebuild
+            out = ClearanceField.build(new_grid)
+            _FIELDS[new_grid] = out
+            return out
+        lh, lw = self.dist.shape
+        e = int(math.ceil(2.0 * (cap_m / new_grid.resolution + 1.0)))  # window margin [lattice points]
+        i_lo, i_hi = 2 * int(c[:, 1].min()), 2 * int(c[:, 1].max()) + 2
+        j_lo, j_hi = 2 * int(c[:, 0].min()), 2 * int(c[:, 0].max()) + 2
+        # inner window: where the new cells can lower a clearance below cap; outer: its sources
+        ii0, ii1, ij0, ij1 = max(0, i_lo - e), min(lh - 1, i_hi + e), max(0, j_lo - e), min(lw - 1, j_hi + e)
+        oi0, oi1, oj0, oj1 = max(0, ii0 - e), min(lh - 1, ii1 + e), max(0, ij0 - e), min(lw - 1, ij1 + e)
+        # lattice rows oi0..oi1 cover cells (oi0 - 2)//2 .. oi1//2
+        cy0, cy1 = max(0, (oi0 - 2) // 2), min(new_grid.height - 1, oi1 // 2)
+        cx0, cx1 = max(0, (oj0 - 2) // 2), min(new_grid.width - 1, oj1 // 2)
+        sub_mask = _lattice_mask(new_grid.occupancy[cy0:cy1 + 1, cx0:cx1 + 1])
+        sub_d, sub_idx = _sub_edt(sub_mask)
+        # sub lattice point (a, b) is global lattice point (2*cy0 + a, 2*cx0 + b)
+        a0, a1 = ii0 - 2 * cy0, ii1 - 2 * cy0 + 1
+        b0, b1 = ij0 - 2 * cx0, ij1 - 2 * cx0 + 1
+        d_new = sub_d[a0:a1, b0:b1]
+        gi = sub_idx[0][a0:a1, b0:b1].astype(np.int64) + 2 * cy0
+        gj = sub_idx[1][a0:a1, b0:b1].astype(np.int64) + 2 * cx0
+        dist = np.array(self.dist, copy=True)
+        feat = np.array(self.feat, copy=True)
+        old = dist[ii0:ii1 + 1, ij0:ij1 + 1]
+        better = d_new < old
+        old[better] = d_new[better]
+        ftile = feat[ii0:ii1 + 1, ij0:ij1 + 1]
+        ftile[better] = (gi * lw + gj)[better].astype(np.int32)
+        out = ClearanceField(new_grid, dist, feat)
+        _FIELDS[new_grid] = out
+        return out
+
+
+def _sub_edt(mask: np.ndarray):
+    if not mask.any():
+        z = np.zeros(mask.shape, np.int32)
+        return np.full(mask.shape, np.inf, np.float32), (z, z)
+    d, idx = ndimage.distance_transform_edt(~mask, sampling=0.5, return_indices=True)
+    return d.astype(np.float32), (idx[0], idx[1])
+
+
+def clearance_field(grid: GridMap) -> ClearanceField:
+    """The :class:`ClearanceField` of ``grid``, built on first use and kept as long as the grid lives."""
+    if not isinstance(grid, GridMap):
+        raise ValueError(f"grid must be a GridMap, got {type(grid).__name__}")
+    f = _FIELDS.get(grid)
+    if f is None:
+        f = ClearanceField.build(grid)
+        _FIELDS[grid] = f
+    return f
+
+
+# ====================================================================== the global path
+@dataclass(frozen=True)
+class TrackPath:
+    """A global path as a polyline in metres with its cumulative arc length."""
+
+    points_m: np.ndarray
+    """``(N, 2)`` map-frame points [m], N >= 1, consecutive duplicates removed."""
+    s_m: np.ndarray
+    """``(N,)`` arc length [m] at each point, ``s_m[0] = 0``."""
+
+    @classmethod
+    def from_points(cls, path_m: np.ndarray | "TrackPath") -> "TrackPath":
+        """Validate an ``(N, 2)`` path [m] (finite, N >= 1) and drop repeated points."""
+        if isinstance(path_m, TrackPath):
+            return path_m
+        p = np.asarray(path_m, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != 2 or len(p) < 1:
+            raise ValueError(f"path_m must be an (N, 2) array of metres with N >= 1, got shape {p.shape}")
+        if not np.isfinite(p).all():
+            raise ValueError("path_m must be finite (no NaN or inf)")
+        keep = np.ones(len(p), dtype=bool)
+        keep[1:] = np.hypot(*np.diff(p, axis=0).T) > 1e-9
+        p = np.ascontiguousarray(p[keep])
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+        p.setflags(write=False)
+        s.setflags(write=False)
+        return cls(p, s)
+
+    @property
+    def length_m(self) -> float:
+        """Total length [m]."""
+        return float(self.s_m[-1])
+
+    @property
+    def goal_m(self) -> np.ndarray:
+        """Last point [m]."""
+        return self.points_m[-1]
+
+    def point_at(self, s: float) -> np.ndarray:
+        """Point [m] at arc length ``s`` (clamped to the path)."""
+        p, sm = self.points_m, self.s_m
+        if len(p) == 1 or s <= 0.0:
+            return p[0].copy()
+        if s >= sm[-1]:
+            return p[-1].copy()
+        i = int(np.searchsorted(sm, s, side="right")) - 1
+        u = (s - sm[i]) / (sm[i + 1] - sm[i])
+        return p[i] + u * (p[i + 1] - p[i])
+
+    def points_at(self, s: np.ndarray) -> np.ndarray:
+        """``(K, 2)`` points [m] at arc lengths ``s`` (clamped to the path)."""
+        s = np.asarray(s, dtype=np.float64)
+        if len(self.points_m) == 1:
+            return np.repeat(self.points_m[:1], len(s), axis=0)
+        return np.stack([np.interp(s, self.s_m, self.points_m[:, 0]), np.interp(s, self.s_m, self.points_m[:, 1])], axis=1)
+
+    def project(self, xy_m: np.ndarray, *, s_from: float = 0.0, s_to: float = math.inf) -> tuple[float, float]:
+        """``(s, distance)``: the nearest point of the part of the path in [s_from, s_to] to ``xy_m``."""
+        p, sm = self.points_m, self.s_m
+        q = np.asarray(xy_m, dtype=np.float64)
+        if len(p) == 1:
+            return 0.0, float(np.hypot(*(q - p[0])))
+        i0 = max(0, int(np.searchsorted(sm, s_from, side="right")) - 1)
+        i1 = min(len(p) - 1, int(np.searchsorted(sm, s_to, side="left")))
+        if i1 <= i0:
+            i1 = min(len(p) - 1, i0 + 1)
+            i0 = i1 - 1
+        a = p[i0:i1]
+        d = p[i0 + 1:i1 + 1] - a
+        L2 = (d**2).sum(axis=1)
+        u = np.clip(((q - a) * d).sum(axis=1) / L2, 0.0, 1.0)
+        near = a + u[:, None] * d
+        dist = np.hypot(*(near - q).T)
+        k = int(np.argmin(dist))
+        return float(sm[i0 + k] + u[k] * (sm[i0 + k + 1] - sm[i0 + k])), float(dist[k])
+
+    def window(self, s_from: float, s_to: float) -> np.ndarray:
+        """The points covering arc lengths [s_from, s_to] (at least two unless the path is a point)."""
+        sm = self.s_m
+        i0 = max(0, int(np.searchsorted(sm, s_from, side="right")) - 1)
+        i1 = min(len(sm) - 1, int(np.searchsorted(sm, s_to, side="left")))
+        if i1 <= i0:
+            i1 = min(len(sm) - 1, i0 + 1)
+            i0 = max(0, i1 - 1)
+        return self.points_m[i0:i1 + 1]
+
+
+# ====================================================================== DWA
+@dataclass(frozen=True)
+class DwaParams:
+    """DWA sampling, rollout and cost weights. Horizon from the paper (Sec 3.1); the rest ours."""
+
+    horizon_s: float = 0.5
+    """Prediction horizon [s]: how long each sampled (v, omega) is held. Paper Sec 3.1 ("prediction
+    time window 0.5"). Must be > 0."""
+    dt_s: float = 0.1
+    """Control period [s]: a new (v, omega) every dt_s; the dynamic window is what the acceleration
+    limits reach in dt_s; rollouts are checked at least this often. Must be > 0 and <= horizon_s."""
+    n_v: int = 21
+    """Linear-speed samples across the window (endpoints included). Must be >= 1."""
+    n_omega: int = 31
+    """Angular-speed samples across the window (odd keeps the current omega). Must be >= 1."""
+    check_step_m: float = 0.1
+    """Max arc length [m] between collision checks along a rollout. Must be > 0."""
+    braking_tail: bool = True
+    """Also check the full-braking stop after the horizon (the robot can still stop in time)."""
+    safety_margin_m: float = 0.05
+    """Clearance [m] beyond the robot radius a rollout keeps while it can. Within 1.5 margins of an
+    obstacle already, the bar is the current clearance less half a margin (never below
+    ``hard_margin_m``), so a robot that arrived at the bar can still edge into a passage exactly
+    as wide as the plan said (:func:`safety_bar`). Must be >= hard_margin_m."""
+    hard_margin_m: float = 0.01
+    """Clearance [m] beyond the robot radius no rollout may go below: covers the sampling between
+    collision checks (< 3 mm at check_step_m = 0.1 m). Must be >= 0."""
+    mover_growth_mps: float = 0.3
+    """Growth rate [m/s] of a moving obstacle's predicted disc along the rollout: at rollout time t
+    its radius is r + mover_growth_mps * t, for the turns and speed changes a constant-velocity
+    prediction misses (Sec 4.6.2: pedestrians change speed and direction). The mover's current
+    disc is checked as well (it may stop). Must be >= 0."""
+    lookahead_m: float = 1.5
+    """Look-ahead distance [m] along the path from the robot's projection to the heading target.
+    Must be > 0."""
+    clearance_influence_m: float = 1.0
+    """Clearance [m] beyond radius + margin at which the clearance cost reaches 0. Must be > 0."""
+    path_distance_scale_m: float = 0.5
+    """Distance [m] of the rollout's end from the path that costs 1. Must be > 0."""
+    w_heading: float = 1.0
+    """Weight of |heading error to the look-ahead point| / pi. Must be >= 0."""
+    w_clearance: float = 0.6
+    """Weight of the clearance cost (1 at the safety bar, 0 beyond the influence). Must be >= 0."""
+    w_speed: float = 0.8
+    """Weight of |desired speed - v| / v_max. Must be >= 0."""
+    w_path: float = 0.6
+    """Weight of the rollout end's distance to the path / path_distance_scale_m. Must be >= 0."""
+    goal_slowdown: float = 0.6
+    """Desired speed near the goal is sqrt(2 * goal_slowdown * accel * remaining), so the robot
+    arrives with room to stop. Must be in (0, 1]."""
+    fan_size: int = 15
+    """Candidate trajectories kept per step for drawing (the chosen one among them). Must be >= 0."""
+
+    def __post_init__(self) -> None:
+        _check("horizon_s", self.horizon_s, lo=0.0, lo_open=True, unit=" [s]")
+        _check("dt_s", self.dt_s, lo=0.0, hi=float(self.horizon_s), lo_open=True, unit=" [s]")
+        for name in ("n_v", "n_omega"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1 or v > 1000:
+                raise ValueError(f"{name} must be an integer in [1, 1000], got {v!r}")
+        if isinstance(self.fan_size, bool) or not isinstance(self.fan_size, (int, np.integer)) or self.fan_size < 0:
+            raise ValueError(f"fan_size must be an integer >= 0, got {self.fan_size!r}")
+        _check("check_step_m", self.check_step_m, lo=0.0, lo_open=True, unit=" [m]")
+        _check("hard_margin_m", self.hard_margin_m, lo=0.0, unit=" [m]")
+        _check("safety_margin_m", self.safety_margin_m, lo=float(self.hard_margin_m), unit=" [m]")
+        _check("mover_growth_mps", self.mover_growth_mps, lo=0.0, unit=" [m/s]")
+        _check("lookahead_m", self.lookahead_m, lo=0.0, lo_open=True, unit=" [m]")
+        _check("clearance_influence_m", self.clearance_influence_m, lo=0.0, lo_open=True, unit=" [m]")
+        _check("path_distance_scale_m", self.path_distance_scale_m, lo=0.0, lo_open=True, unit=" [m]")
+        for name in ("w_heading", "w_clearance", "w_speed", "w_path"):
+            _check(name, getattr(self, name), lo=0.0)
+        _check("goal_slowdown", self.goal_slowdown, lo=0.0, hi=1.0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class DwaStep:
+    """One DWA decision: the command, and every candidate for the studio to draw."""
+
+    v_mps: float
+    """Chosen linear speed [m/s] (a braking command when nothing is admissible)."""
+    omega_radps: float
+    """Chosen angular speed [rad/s]."""
+    cost: float
+    """Cost of the chosen pair (``inf`` when nothing is admissible)."""
+    ok: bool
+    """False when no sampled pair was admissible and the command is an emergency brake."""
+    target_m: np.ndarray
+    """``(2,)`` look-ahead point [m] the heading term aimed at."""
+    samples: np.ndarray
+    """``(S, 2)`` sampled ``[v, omega]``."""
+    costs: np.ndarray
+    """``(S,)`` cost per sample (``inf`` if inadmissible)."""
+    admissible: np.ndarray
+    """``(S,)`` bool."""
+    endpoints_m: np.ndarray
+    """``(S, 2)`` rollout end [m] after ``horizon_s``."""
+    min_clearance_m: np.ndarray
+    """``(S,)`` smallest clearance [m] over the horizon (static and moving, centre to surface)."""
+    trajectory: np.ndarray
+    """``(P, 3)`` ``[x, y, yaw]`` of the chosen rollout, start included (P = horizon / dt + 1)."""
+    fan: np.ndarray
+    """``(F, P, 2)`` rollouts of up to ``fan_size`` samples spread over the window (chosen first)."""
+    fan_admissible: np.ndarray
+    """``(F,)`` bool."""
+
+
+def dynamic_window(state: RobotState, robot: RobotParams, dt_s: float) -> tuple[float, float, float, float]:
+    """``(v_lo, v_hi, w_lo, w_hi)``: speeds reachable within ``dt_s`` under the limits (Sec 2.4).
+
+    A current speed outside the limits is pulled back toward them as fast as the accelerations
+    allow; the window is never empty.
+    """
+    dv, dw = robot.accel_mps2 * dt_s, robot.alpha_radps2 * dt_s
+    v_lo = max(robot.v_min_mps, state.v_mps - dv)
+    v_hi = min(robot.v_max_mps, state.v_mps + dv)
+    if v_lo > v_hi:  # current speed outside [v_min, v_max]
+        v_lo = v_hi = min(max(state.v_mps, robot.v_min_mps), robot.v_max_mps)
+    w_lo = max(-robot.omega_max_radps, state.omega_radps - dw)
+    w_hi = min(robot.omega_max_radps, state.omega_radps + dw)
+    if w_lo > w_hi:
+        w_lo = w_hi = min(max(state.omega_radps, -robot.omega_max_radps), robot.omega_max_radps)
+    return v_lo, v_hi, w_lo, w_hi
+
+
+@njit(cache=True)
+def _pose_on_arc(x0, y0, th0, s, kappa):
+    """Pose after arc length s (>= 0) along curvature kappa from (x0, y0, th0)."""
+    phi = kappa * s
+    if abs(phi) < 1e-6:
+        f = 1.0 - phi * phi / 6.0
+        g = phi / 2.0 - phi * phi * phi / 24.0
+    else:
+        f = math.sin(phi) / phi
+        g = (1.0 - math.cos(phi)) / phi
+    c0 = math.cos(th0)
+    s0 = math.sin(th0)
+    return x0 + s * (c0 * f - s0 * g), y0 + s * (s0 * f + c0 * g), th0 + phi
+
+
+@njit(cache=True)
+def _clear_moving(px, py, t, movers, growth):
+    """Clearance [m] from (px, py) at rollout time t to the known movers.
+
+    Each mover counts twice: at its constant-velocity prediction, the disc grown by ``growth * t``
+    (for turns and speed changes the prediction misses, Sec 4.6.2), and where it is now (it may
+    stop at any moment; checking the whole rollout and its braking tail against it means the robot
+    can always stop short of a mover that stops).
+    """
+    best = math.inf
+    for k in range(movers.shape[0]):
+        mx = movers[k, 0] + movers[k, 2] * t
+        my = movers[k, 1] + movers[k, 3] * t
+        d = math.sqrt((px - mx) ** 2 + (py - my) ** 2) - movers[k, 4] - growth * t
+        if d < best:
+            best = d
+        d = math.sqrt((px - movers[k, 0]) ** 2 + (py - movers[k, 1]) ** 2) - movers[k, 4]
+        if d < best:
+            best = d
+    return best
+
+
+@njit(cache=True)
+def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
+              feat, dist, occ, lw, lh, w, h, res, ox, oy,
+              movers, growth, path_pts, tx, ty, bar, radius, influence, v_des, v_max,
+              w_head, w_clear, w_speed, w_path, path_scale,
+              out_cost, out_adm, out_end, out_minc):
+    n_s = vs.shape[0]
+    far = bar + influence + 1e-9
+    n_seg = path_pts.shape[0] - 1
+    n_min = int(math.ceil(horizon / dt - 1e-9))
+    for i in range(n_s):
+        v = vs[i]
+        om = ws[i]
+        n = n_min
+        m = int(math.ceil(v * horizon / check_ds - 1e-9))
+        if m > n:
+            n = m
+        minc = math.inf
+        adm = True
+        ex = x0
+        ey = y0
+        eth = th0
+        for k in range(1, n + 1):
+            t = horizon * k / n
+            if v > 1e-12:
+                px, py, pth = _pose_on_arc(x0, y0, th0, v * t, om / v)
+            else:
+                px, py, pth = x0, y0, th0 + om * t
+            c = _static_clearance(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far)
+            cm = _clear_moving(px, py, t, movers, growth)
+            if cm < c:
+                c = cm
+            if c < minc:
+                minc = c
+            if c < bar:
+                adm = False
+                break
+            ex = px
+            ey = py
+            eth = pth
+        if not adm:
+            # still report where the rollout would end, for drawing
+            if v > 1e-12:
+                ex, ey, eth = _pose_on_arc(x0, y0, th0, v * horizon, om / v)
+            else:
+                ex, ey, eth = x0, y0, th0 + om * horizon
+        elif tail and v > 1e-12:
+            L = v * v / (2.0 * a_brake)
+            nt = int(math.ceil(L / check_ds - 1e-9))
+            kappa = om / v
+            for j in range(1, nt + 1):
+                sj = L * j / nt
+                disc = v * v - 2.0 * a_brake * sj
+                if disc < 0.0:
+                    disc = 0.0
+                tj = (v - math.sqrt(disc)) / a_brake
+                px, py, pth = _pose_on_arc(ex, ey, eth, sj, kappa)
+                c = _static_clearance(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far)
+                cm = _clear_moving(px, py, horizon + tj, movers, growth)
+                if cm < c:
+                    c = cm
+                if c < bar:
+                    adm = False
+                    break
+        out_end[i, 0] = ex
+        out_end[i, 1] = ey
+        out_end[i, 2] = eth
+        out_minc[i] = minc
+        out_adm[i] = adm
+        if not adm:
+            out_cost[i] = math.inf
+            continue
+        # heading to the look-ahead point, from the rollout's end
+        dxt = tx - ex
+        dyt = ty - ey
+        if dxt * dxt + dyt * dyt < 1e-12:
+            dxt = tx - x0
+            dyt = ty - y0
+        err = math.atan2(dyt, dxt) - eth
+        err = (err + math.pi) % (2.0 * math.pi) - math.pi
+        c_head = abs(err) / math.pi
+        # clearance over the horizon
+        c_clear = 1.0 - (minc - bar) / influence
+        if c_clear < 0.0:
+            c_clear = 0.0
+        # speed
+        c_speed = abs(v_des - v) / v_max
+        # distance from the end to the path window
+        best = math.inf
+        if n_seg < 1:
+            best = math.sqrt((ex - path_pts[0, 0]) ** 2 + (ey - path_pts[0, 1]) ** 2)
+        for sgi in range(n_seg):
+            ax = path_pts[sgi, 0]
+            ay = path_pts[sgi, 1]
+            bx = path_pts[sgi + 1, 0] - ax
+            by = path_pts[sgi + 1, 1] - ay
+            l2 = bx * bx + by * by
+            u = 0.0
+            if l2 > 0.0:
+                u = ((ex - ax) * bx + (ey - ay) * by) / l2
+                if u < 0.0:
+                    u = 0.0
+                elif u > 1.0:
+                    u = 1.0
+            d2 = (ex - ax - u * bx) ** 2 + (ey - ay - u * by) ** 2
+            if d2 < best:
+                best = d2
+        c_path = math.sqrt(best) / path_scale
+        out_cost[i] = w_head * c_head + w_clear * c_clear + w_speed * c_speed + w_path * c_path
+
+
+@njit(cache=True)
+def _first_visible(x0, y0, cand, feat, dist, occ, lw, lh, w, h, res, ox, oy, bar, step):
+    """Index of the first candidate point reachable in a straight line keeping ``bar`` clearance
+    (static map only); -1 if none."""
+    for k in range(cand.shape[0]):
+        dx = cand[k, 0] - x0
+        dy = cand[k, 1] - y0
+        L = math.sqrt(dx * dx + dy * dy)
+        n = int(math.ceil(L / step)) if L > 0 else 0
+        ok = True
+        for j in range(1, n + 1):
+            u = j / n
+            c = _static_clearance(x0 + u * dx, y0 + u * dy, feat, dist, occ, lw, lh, w, h, res, ox, oy, bar)
+            if c < bar:
+                ok = False
+                break
+        if ok:
+            return k
+    return -1
+
+
+@njit(cache=True)
+def _free_lengths(x0, y0, headings, l_max, step, feat, dist, occ, lw, lh, w, h, res, ox, oy, movers, bar):
+    """For each heading, how far [m] (up to l_max) a straight drive keeps ``bar`` from the static
+    map and from the movers where they are now."""
+    out = np.empty(headings.shape[0])
+    n = int(math.ceil(l_max / step))
+    for k in range(headings.shape[0]):
+        c = math.cos(headings[k])
+        sn = math.sin(headings[k])
+        free = l_max
+        for j in range(1, n + 1):
+            d = l_max * j / n
+            px = x0 + d * c
+            py = y0 + d * sn
+            cl = _static_clearance(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, bar)
+            for m in range(movers.shape[0]):
+                cm = math.sqrt((px - movers[m, 0]) ** 2 + (py - movers[m, 1]) ** 2) - movers[m, 4]
+                if cm < cl:
+                    cl = cm
+            if cl < bar:
+                free = l_max * (j - 1) / n
+                break
+        out[k] = free
+    return out
+
+
+def _as_obstacles(obstacles) -> np.ndarray:
+    if obstacles is None:
+        return np.zeros((0, 5))
+    o = np.asarray(obstacles, dtype=np.float64)
+    if o.size == 0:
+        return np.zeros((0, 5))
+    if o.ndim != 2 or o.shape[1] != 5:
+        raise ValueError(f"obstacles must be a (K, 5) array [x_m, y_m, vx_mps, vy_mps, radius_m], got shape {o.shape}")
+    if not np.isfinite(o).all():
+        raise ValueError("obstacles must be finite")
+    if (o[:, 4] < 0).any():
+        raise ValueError("obstacle radius_m must be >= 0")
+    return np.ascontiguousarray(o)
+
+
+def desired_speed(remaining_m: float, *, params: DwaParams, robot: RobotParams) -> float:
+    """Speed [m/s] the speed term aims at: v_max, falling near the end of the path to stop there."""
+    return min(robot.v_max_mps, math.sqrt(max(0.0, 2.0 * params.goal_slowdown * robot.accel_mps2 * remaining_m)))
+
+
+def safety_bar(c_now: float, *, params: DwaParams, robot: RobotParams) -> float:
+    """Clearance [m] every point of an admissible rollout keeps, given the current clearance.
+
+    ``radius + safety_margin`` normally; ``c_now - safety_margin / 2`` when that is lower, floored
+    at ``radius + hard_margin``. So each step may give up half a margin of clearance near an
+    obstacle, never more, and never the hard margin.
+    """
+    return max(robot.radius_m + params.hard_margin_m,
+               min(robot.radius_m + params.safety_margin_m, c_now - 0.5 * params.safety_margin_m))
+
+
+def visible_target(path: TrackPath, xy_m: np.ndarray, progress_s: float, lookahead_m: float,
+                   clearance: ClearanceField, *, bar: float) -> tuple[np.ndarray, float]:
+    """The look-ahead point: the furthest path point within ``lookahead_m`` ahead of ``progress_s``
+    that the robot could reach in a straight line keeping ``bar`` from the static map.
+
+    A plain look-ahead at a fixed distance cuts corners: around a pillar it lies behind the
+    corner, the heading term pulls the robot into the corner, the clearance term holds it back and
+    the best velocity is 0 (the trap of PythonRobotics issue #379). ``(point, s)``; the plain
+    look-ahead point when no candidate is visible.
+    """
+    step = max(0.5 * clearance.grid.resolution, 0.05)
+    k = int(min(40, max(2, math.ceil(lookahead_m / step))))
+    s_c = progress_s + lookahead_m * (1.0 - np.arange(k) / k)  # far to near
+    cand = np.ascontiguousarray(path.points_at(s_c))
+    i = _first_visible(float(xy_m[0]), float(xy_m[1]), cand, *clearance._args(), float(bar), step)
+    if i < 0:
+        return cand[0], float(s_c[0])
+    return cand[i], float(s_c[i])
+
+
+def dwa_step(
+    state: RobotState,
+    path_m: np.ndarray | TrackPath,
+    obstacles: np.ndarray | None = None,
+    *,
+    params: DwaParams = DwaParams(),
+    robot: RobotParams = RobotParams(),
+    clearance: ClearanceField | GridMap,
+    progress_s: float | None = None,
+    lookahead_m: float | None = None,
+) -> DwaStep:
+    """One DWA control step (Sec 2.4): sample the dynamic window, roll out, score, pick the cheapest.
+
+    ``obstacles`` are the known moving obstacles, ``(K, 5)`` ``[x, y, vx, vy, radius]`` (predicted
+    at constant velocity). ``clearance`` is the known static map (a :class:`ClearanceField`, or a
+    GridMap whose cached field is used). ``progress_s`` is the robot's arc length along the path
+    (projected here when None); ``lookahead_m`` overrides ``params.lookahead_m`` (recovery).
+    """
+    if not isinstance(state, RobotState):
+        raise ValueError(f"state must be a RobotState, got {type(state).__name__}")
+    if isinstance(clearance, GridMap):
+        clearance = clearance_field(clearance)
+    if not isinstance(clearance, ClearanceField):
+        raise ValueError(f"clearance must be a ClearanceField or GridMap, got {type(clearance).__name__}")
+    path = TrackPath.from_points(path_m)
+    movers = _as_obstacles(obstacles)
+    la = params.lookahead_m if lookahead_m is None else _check("lookahead_m", lookahead_m, lo=0.0, lo_open=True)
+    xy = np.array([state.x_m, state.y_m])
+    if progress_s is None:
+        progress_s, _ = path.project(xy)
+    fargs = clearance._args()
+
+    # the safety bar: radius + margin, lowered toward the current clearance when already inside it
+    c_static = _static_clearance(state.x_m, state.y_m, *fargs, math.inf)
+    c_now = min(c_static, _clear_moving(state.x_m, state.y_m, 0.0, movers, 0.0))
+    bar = safety_bar(c_now, params=params, robot=robot)
+
+    target, s_target = visible_target(path, xy, progress_s, la, clearance, bar=min(bar, c_static))
+    reach = robot.v_max_mps * params.horizon_s + robot.braking_distance_m(robot.v_max_mps)
+    window = np.ascontiguousarray(path.window(progress_s - 0.5, progress_s + la + reach))
+    remaining = max(path.length_m - progress_s, float(np.hypot(*(path.goal_m - xy))))
+    v_des = desired_speed(remaining, params=params, robot=robot)
+
+    v_lo, v_hi, w_lo, w_hi = dynamic_window(state, robot, params.dt_s)
+    vs1 = np.linspace(v_lo, v_hi, params.n_v) if params.n_v > 1 else np.array([v_hi])
+    ws1 = np.linspace(w_lo, w_hi, params.n_omega) if params.n_omega > 1 else np.array([0.5 * (w_lo + w_hi)])
+    vs = np.repeat(vs1, len(ws1))
+    ws = np.tile(ws1, len(vs1))
+    n_s = len(vs)
+
+    cost = np.empty(n_s)
+    adm = np.empty(n_s, dtype=np.bool_)
+    end = np.empty((n_s, 3))
+    minc = np.empty(n_s)
+    _evaluate(state.x_m, state.y_m, state.yaw_rad, vs, ws, params.horizon_s, params.dt_s, params.check_step_m,
+              params.braking_tail, robot.accel_mps2, *fargs, movers, params.mover_growth_mps, window, float(target[0]), float(target[1]),
+              bar, robot.radius_m, params.clearance_influence_m, v_des, robot.v_max_mps,
+              params.w_heading, params.w_clearance, params.w_speed, params.w_path, params.path_distance_scale_m,
+              cost, adm, end, minc)
+
+    if adm.any():
+        best = int(np.argmin(cost))
+        v_cmd, w_cmd, ok, best_cost = float(vs[best]), float(ws[best]), True, float(cost[best])
+    else:  # emergency brake along the current curvature
+        best = -1
+        v_cmd = v_lo
+        w_cmd = state.omega_radps * (v_cmd / state.v_mps) if state.v_mps > 1e-9 else min(max(0.0, w_lo), w_hi)
+        w_cmd = min(max(w_cmd, w_lo), w_hi)
+        ok, best_cost = False, math.inf
+
+    n_pts = int(math.ceil(params.horizon_s / params.dt_s - 1e-9))
+    times = np.linspace(0.0, params.horizon_s, n_pts + 1)
+    traj = arc_rollout(state.x_m, state.y_m, state.yaw_rad, np.array([v_cmd]), np.array([w_cmd]), times)[0]
+    # the fan: the chosen sample first, then an even spread over the window
+    k = min(params.fan_size, n_s)
+    if k > 0:
+        pick = np.unique(np.linspace(0, n_s - 1, k).round().astype(np.int64))
+        if best >= 0:
+            pick = np.concatenate([[best], pick[pick != best]])[:k]
+        fan = arc_rollout(state.x_m, state.y_m, state.yaw_rad, vs[pick], ws[pick], times)[..., :2]
+        fan_adm = adm[pick]
+    else:
+        fan = np.zeros((0, n_pts + 1, 2))
+        fan_adm = np.zeros(0, dtype=bool)
+    return DwaStep(
+        v_mps=v_cmd, omega_radps=w_cmd, cost=best_cost, ok=ok, target_m=target,
+        samples=np.stack([vs, ws], axis=1), costs=cost, admissible=adm, endpoints_m=end[:, :2],
+        min_clearance_m=minc, trajectory=traj, fan=fan, fan_admissible=fan_adm,
+    )
+
+
+# ====================================================================== tracking with recovery
+@dataclass(frozen=True)
+class RecoveryParams:
+    """Stuck detection and recovery (ours; the paper's DWA has none)."""
+
+    stuck_window_s: float = 5.0
+    """Window [s] over which progress along the path is measured. Must be > 0."""
+    stuck_progress_m: float = 0.2
+    """Progress [m] below which the robot is stuck over the window. Must be > 0."""
+    rotate_timeout_s: float = 3.0
+    """Max time [s] of turning in place toward the escape heading. Must be > 0."""
+    escape_m: float = 0.6
+    """Longest straight escape [m] the escape stage drives. Must be > 0."""
+    escape_min_m: float = 0.15
+    """Shortest free straight line [m] worth escaping along; with none, the stage only turns toward
+    the look-ahead point. Must be > 0."""
+    escape_timeout_s: float = 4.0
+    """Max time [s] of driving the escape. Must be > 0."""
+    rotate_tolerance_rad: float = 0.15
+    """Heading error [rad] at which rotating in place ends. Must be > 0."""
+    lookahead_gain: float = 3.0
+    """Look-ahead multiplier during the push-forward stage. Must be >= 1."""
+    lookahead_boost_s: float = 5.0
+    """Duration [s] of the push-forward stage. Must be > 0."""
+    max_recoveries: int = 6
+    """Stuck events allowed in one incident (between recoveries) before the run is declared stuck;
+    each goes one stage further: escape, push look-ahead, re-plan, escape, ... Must be >= 1."""
+
+    def __post_init__(self) -> None:
+        for name in ("stuck_window_s", "stuck_progress_m", "rotate_timeout_s", "rotate_tolerance_rad",
+                     "lookahead_boost_s", "escape_m", "escape_min_m", "escape_timeout_s"):
+            _check(name, getattr(self, name), lo=0.0, lo_open=True)
+        _check("lookahead_gain", self.lookahead_gain, lo=1.0)
+        m = self.max_recoveries
+        if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1:
+            raise ValueError(f"max_recoveries must be an integer >= 1, got {m!r}")
+
+
+RECOVERY_STAGES = ("escape", "lookahead", "replan")
+"""Recovery stages tried in turn on each stuck event: "escape" turns in place toward the free
+straight line (static map and movers where they are now) whose end is nearest the look-ahead
+point and drives along it; "lookahead" pushes the look-ahead further along the path; "replan"
+asks the caller for a new global path from here."""
+
+
+@dataclass(frozen=True)
+class TrackerOutput:
+    """What one tracker step decided."""
+
+    v_mps: float
+    omega_radps: float
+    mode: str
+    """One of "dwa"; in recovery "rotate" (turning in place), "escape" (DWA toward the escape
+    point), "lookahead" (DWA with a pushed look-ahead); "stopped" after giving up."""
+    dwa: DwaStep | None
+    """The DWA decision (None while rotating in place)."""
+    events: tuple[tuple[str, str], ...]
+    """``(kind, detail)`` pairs: "stuck", "recovered", "give_up"."""
+    replan: bool
+    """True when the tracker asks its caller to re-plan the global path from here."""
+    progress_s: float
+    """Arc length [m] of the robot's projection on the path."""
+
+
+class DwaTracker:
+    """Follows one global path with :func:`dwa_step`, watches progress, and recovers when stuck.
+
+    Stateful (progress history, recovery stage); the simulator owns one per run. Call
+    :meth:`set_path` after a re-plan.
+    """
+
+    def __init__(self, path_m, *, params: DwaParams = DwaParams(), robot: RobotParams = RobotParams(),
+                 recovery: RecoveryParams = RecoveryParams()) -> None:
+        self.params, self.robot, self.recovery = params, robot, recovery
+        self.n_stuck = 0
+        self.n_recovered = 0
+        self.gave_up = False
+        self._stage_i = 0
+        self._incident = 0  # stuck events since the last recovery
+        self._stuck_at: float | None = None
+        self._stuck_s = 0.0
+        self._escape_yaw = 0.0
+        self._escape_to: np.ndarray | None = None
+        self.set_path(path_m, t_s=0.0)
+
+    def set_path(self, path_m, *, t_s: float, state: RobotState | None = None) -> None:
+        """Track a new global path from time ``t_s`` (resets the progress history)."""
+        self.path = TrackPath.from_points(path_m)
+        self.progress_s = 0.0
+        if state is not None:
+            self.progress_s, _ = self.path.project(state.xy)
+        self._hist: list[tuple[float, float]] = [(t_s, self.progress_s)]
+        self._mode = "dwa"
+        self._mode_until = math.inf
+        self._stuck_s = self.progress_s  # "recovered" is measured on the new path
+
+    def _update_progress(self, xy: np.ndarray) -> None:
+        # monotone-ish projection: search a window around the last progress so loops do not jump
+        reach = self.params.lookahead_m * self.recovery.lookahead_gain + 2.0
+        s, _ = self.path.project(xy, s_from=self.progress_s - 1.0, s_to=self.progress_s + reach)
+        self.progress_s = max(s, self.progress_s - 1.0)
+
+    def step(self, t_s: float, state: RobotState, obstacles, clearance: ClearanceField) -> TrackerOutput:
+        """Decide the command at time ``t_s``."""
+        rp, events, replan = self.recovery, [], False
+        self._update_progress(state.xy)
+        self._hist.append((t_s, self.progress_s))
+        while len(self._hist) > 2 and self._hist[1][0] <= t_s - rp.stuck_window_s:
+            self._hist.pop(0)
+        remaining = self.path.length_m - self.progress_s
+
+        # recovered: progress resumed after a stuck event
+        if self._stuck_at is not None and self.progress_s - self._stuck_s >= rp.stuck_progress_m:
+            events.append(("recovered", f"progress {self.progress_s - self._stuck_s:.2f} m after stuck at "
+                                        f"t={self._stuck_at:.1f} s"))
+            self.n_recovered += 1
+            self._stuck_at = None
+            self._stage_i = 0
+            self._incident = 0
+        # stuck: too little progress over a full window
+        t0, s0 = self._hist[0]
+        if (not self.gave_up and t_s - t0 >= rp.stuck_window_s - 1e-9 and self.progress_s - s0 < rp.stuck_progress_m
+                and remaining > rp.stuck_progress_m and self._mode == "dwa"):
+            self.n_stuck += 1
+            self._incident += 1
+            if self._incident > rp.max_recoveries:
+                self.gave_up = True
+                events.append(("give_up", f"no progress after {rp.max_recoveries} recoveries"))
+            else:
+                stage = RECOVERY_STAGES[self._stage_i % len(RECOVERY_STAGES)]
+                self._stage_i += 1
+                events.append(("stuck", f"progress {self.progress_s - s0:.2f} m in {t_s - t0:.1f} s; trying {stage}"))
+                if self._stuck_at is None:
+                    self._stuck_at, self._stuck_s = t_s, self.progress_s
+                if stage == "escape":
+                    self._plan_escape(state, obstacles, clearance)
+                    self._mode, self._mode_until = "rotate", t_s + rp.rotate_timeout_s
+                elif stage == "lookahead":
+                    self._mode, self._mode_until = "lookahead", t_s + rp.lookahead_boost_s
+                else:
+                    replan = True
+            self._hist = [(t_s, self.progress_s)]
+
+        if self.gave_up:
+            v_lo, _, w_lo, w_hi = dynamic_window(state, self.robot, self.params.dt_s)
+            return TrackerOutput(v_lo, min(max(0.0, w_lo), w_hi), "stopped", None, tuple(events), replan,
+                                 self.progress_s)
+        if self._mode != "dwa" and t_s >= self._mode_until:
+            self._mode = "dwa"
+            self._hist = [(t_s, self.progress_s)]
+
+        if self._mode == "rotate":
+            err = float(wrap_angle(self._escape_yaw - state.yaw_rad))
+            v_lo, _, w_lo, w_hi = dynamic_window(state, self.robot, self.params.dt_s)
+            if abs(err) < rp.rotate_tolerance_rad and state.v_mps <= 1e-9:
+                if self._escape_to is not None:
+                    self._mode, self._mode_until = "escape", t_s + rp.escape_timeout_s
+                else:
+                    self._mode = "dwa"
+                    self._hist = [(t_s, self.progress_s)]
+            else:
+                # turn toward the escape heading, slowing so as to stop at err = 0
+                w_want = math.copysign(min(self.robot.omega_max_radps,
+                                           math.sqrt(2.0 * self.robot.alpha_radps2 * abs(err))), err)
+                if abs(err) < rp.rotate_tolerance_rad:
+                    w_want = 0.0
+                return TrackerOutput(v_lo, min(max(w_want, w_lo), w_hi), "rotate", None, tuple(events), replan,
+                                     self.progress_s)
+        if self._mode == "escape":
+            assert self._escape_to is not None
+            if float(np.hypot(*(self._escape_to - state.xy))) < 0.1:
+                self._mode = "dwa"
+                self._hist = [(t_s, self.progress_s)]
+            else:
+                seg = np.vstack([state.xy, self._escape_to])
+                d = dwa_step(state, seg, obstacles, params=self.params, robot=self.robot, clearance=clearance,
+                             progress_s=0.0, lookahead_m=float(np.hypot(*(seg[1] - seg[0]))))
+                return TrackerOutput(d.v_mps, d.omega_radps, "escape", d, tuple(events), replan, self.progress_s)
+        la = self.params.lookahead_m * (rp.lookahead_gain if self._mode == "lookahead" else 1.0)
+        d = dwa_step(state, self.path, obstacles, params=self.params, robot=self.robot, clearance=clearance,
+                     progress_s=self.progress_s, lookahead_m=la)
+        return TrackerOutput(d.v_mps, d.omega_radps, self._mode, d, tuple(events), replan, self.progress_s)
+
+    def _plan_escape(self, state: RobotState, obstacles, clearance: ClearanceField) -> None:
+        """Pick the escape: the free straight line whose end is nearest the look-ahead point."""
+        rp = self.recovery
+        movers = _as_obstacles(obstacles)
+        target = self.path.point_at(self.progress_s + self.params.lookahead_m)
+        fargs = clearance._args()
+        c_now = min(_static_clearance(state.x_m, state.y_m, *fargs, math.inf),
+                    _clear_moving(state.x_m, state.y_m, 0.0, movers, 0.0))
+        bar = safety_bar(c_now, params=self.params, robot=self.robot)
+        headings = state.yaw_rad + np.linspace(-math.pi, math.pi, 36, endpoint=False)
+        free = _free_lengths(state.x_m, state.y_m, headings, rp.escape_m, self.params.check_step_m, *fargs,
+                             movers, bar)
+        ends = state.xy + free[:, None] * np.stack([np.cos(headings), np.sin(headings)], axis=1)
+        score = np.hypot(*(ends - target).T) + 0.1 * np.abs(wrap_angle(headings - state.yaw_rad))
+        score[free < rp.escape_min_m] = np.inf
+        if np.isfinite(score).any():
+            k = int(np.argmin(score))
+            self._escape_yaw, self._escape_to = float(headings[k]), ends[k]
+        else:  # boxed in: just face the look-ahead point
+            self._escape_yaw = math.atan2(target[1] - state.y_m, target[0] - state.x_m)
+            self._escape_to = None

@@ -1,0 +1,469 @@
+"""The paper's Section 4.4 experiment: track the planned path past one moving and one unknown obstacle.
+
+"The real-time obstacle avoidance capability of the integrated system is evaluated by adding one
+moving obstacle and one unknown static obstacle to the original path" (Sec 4.4). The paper gives
+no placement, so :func:`paper_scenario` places both deterministically from a seed, relative to the
+path (docs/paper-notes.md, "Sec 4.4 scenario"):
+
+* the **unknown static obstacle** is a disc of cells centred on the path at 40-70 % of its length,
+  absent from the planning map; it must leave the goal reachable for the robot's footprint and
+  stay clear of start and goal (otherwise another spot, then a smaller disc, is tried);
+* the **moving obstacle** goes back and forth across the path, along the path's normal at 20-40 %
+  of its length, between the walls (or ``mover_span_m`` each side), timed to be on the path when
+  the robot, at ``arrival_speed_mps``, would get there.
+
+:func:`run_tracking` is the whole chain: plan (the safety pipeline when ``core.safety.pipeline`` is
+present, else adaptive A*) on the map inflated by the robot's radius, build the scenario, simulate.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from scipy import ndimage
+
+from ..grid import GridMap, as_cell
+from .dwa import DwaParams, RecoveryParams, TrackPath, clearance_field
+from .robot import RobotParams, RobotState, _check
+from .simulate import SimParams, TrackResult, simulate
+from .world import MovingObstacle, World
+
+__all__ = ["ScenarioParams", "Scenario", "paper_scenario", "PlannedPath", "plan_for_tracking", "make_replanner",
+           "cspace_grid", "TrackingRun", "run_tracking"]
+
+
+def _range(name: str, value, *, lo: float, hi: float = math.inf) -> tuple[float, float]:
+    try:
+        a, b = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a pair (low, high), got {value!r}") from None
+    if not (math.isfinite(a) and math.isfinite(b)) or a < lo or b > hi or a > b:
+        raise ValueError(f"{name} must satisfy {lo} <= low <= high <= {hi}, got {value!r}")
+    return (a, b)
+
+
+@dataclass(frozen=True)
+class ScenarioParams:
+    """Where and how big the Section 4.4 obstacles are (ours; the paper shows one figure)."""
+
+    static_fraction: tuple[float, float] = (0.4, 0.7)
+    """Range of path-length fractions for the unknown static obstacle's centre. Within [0, 1]."""
+    static_radius_m: float = 0.5
+    """Radius [m] of the unknown obstacle's disc of cells (at least the one cell under its centre).
+    Must be > 0."""
+    mover_fraction: tuple[float, float] = (0.2, 0.4)
+    """Range of path-length fractions where the mover crosses the path. Within [0, 1]."""
+    mover_radius_m: float = 0.3
+    """Mover disc radius [m] (a person). Must be > 0."""
+    mover_speed_mps: tuple[float, float] = (0.4, 0.8)
+    """Range of mover speeds [m/s] (Sec 4.6.2 has pedestrians at 0.5-1.5 m/s). Low >= 0."""
+    mover_span_m: float = 4.0
+    """Max distance [m] the mover goes on each side of the path (less where walls are closer).
+    Must be > 0."""
+    mover_end_gap_m: float = 0.3
+    """At each end of its route the mover keeps at least this gap [m] from a robot on the path
+    (so the robot can pass while the mover is at either end). Must be >= 0."""
+    mover_repeat: str = "pingpong"
+    """The mover's route: "pingpong" (back and forth across the path) or "once" (cross and stop)."""
+    arrival_speed_mps: float = 0.8
+    """Mean robot speed [m/s] assumed to time the mover's crossing. Must be > 0."""
+    sensor_range_m: float = 5.0
+    """The robot's sensor range [m] (World.sensor_range_m). Must be > 0."""
+    endpoint_clearance_m: float = 1.0
+    """Both obstacles stay at least this far [m] (surface to robot surface) from start and goal.
+    Must be >= 0."""
+    attempts: int = 24
+    """Placements tried per obstacle before giving up on it. Must be >= 1."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "static_fraction", _range("static_fraction", self.static_fraction, lo=0.0, hi=1.0))
+        object.__setattr__(self, "mover_fraction", _range("mover_fraction", self.mover_fraction, lo=0.0, hi=1.0))
+        object.__setattr__(self, "mover_speed_mps", _range("mover_speed_mps", self.mover_speed_mps, lo=0.0))
+        for name in ("static_radius_m", "mover_radius_m", "mover_span_m", "arrival_speed_mps", "sensor_range_m"):
+            _check(name, getattr(self, name), lo=0.0, lo_open=True)
+        _check("endpoint_clearance_m", self.endpoint_clearance_m, lo=0.0)
+        _check("mover_end_gap_m", self.mover_end_gap_m, lo=0.0)
+        if self.mover_repeat not in ("pingpong", "once"):
+            raise ValueError(f"mover_repeat must be 'pingpong' or 'once', got {self.mover_repeat!r}")
+        a = self.attempts
+        if isinstance(a, bool) or not isinstance(a, (int, np.integer)) or a < 1:
+            raise ValueError(f"attempts must be an integer >= 1, got {a!r}")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A Section 4.4 set-up: the true world, the path, the robot's start."""
+
+    world: World
+    path_m: np.ndarray
+    """The planned path [m] the robot tracks."""
+    start_state: RobotState
+    """At the path's start, facing along it, at rest."""
+    goal_m: np.ndarray
+    static_cells: np.ndarray
+    """``(n, 2)`` cells of the unknown static obstacle (empty if none could be placed)."""
+    static_centre_m: np.ndarray | None
+    crossing_m: np.ndarray | None
+    """Where the mover's route crosses the path (None if no mover could be placed)."""
+    seed: int
+    notes: tuple[str, ...] = ()
+    """What was placed where, and anything that could not be placed."""
+
+
+def cspace_grid(grid: GridMap, clearance_m: float, *, keep_free: tuple = ()) -> GridMap:
+    """The robot's configuration space: ``grid`` with every cell whose centre is closer than
+    ``clearance_m`` to an obstacle square made an obstacle.
+
+    ``keep_free`` holds ``(cell, min_m)`` pairs: that cell and its 8 neighbours stay free where their
+    centres keep at least ``min_m`` (so a robot standing just inside the margin can still leave).
+    """
+    cc = clearance_field(grid).centre_clearance_m
+    occ = grid.occupancy | (cc < clearance_m)
+    for cell, min_m in keep_free:
+        x, y = cell
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                cx, cy = x + dx, y + dy
+                if 0 <= cx < grid.width and 0 <= cy < grid.height and cc[cy, cx] >= min_m:
+                    occ[cy, cx] = False
+    return grid.with_occupancy(occ)
+
+
+@dataclass(frozen=True)
+class PlannedPath:
+    """A global path for tracking and how it was obtained."""
+
+    success: bool
+    path_m: np.ndarray
+    """``(N, 2)`` [m]; empty on failure."""
+    source: str
+    """"pipeline-smoothed", "pipeline-cells", "adaptive" (or another planner name), or "" on failure."""
+    reason: str = ""
+    details: dict = field(default_factory=dict)
+
+
+def _segment_clearance_ok(points_m: np.ndarray, grid: GridMap, min_m: float) -> np.ndarray:
+    """``(N-1,)`` bool: does each segment of the polyline keep ``min_m`` from every obstacle square?"""
+    p = np.asarray(points_m, dtype=np.float64)
+    if len(p) < 2:
+        return np.ones(0, dtype=bool)
+    step = 0.5 * grid.resolution
+    seg = np.diff(p, axis=0)
+    n = np.maximum(1, np.ceil(np.hypot(*seg.T) / step).astype(np.int64))
+    ids = np.repeat(np.arange(len(seg)), n + 1)
+    u = np.concatenate([np.linspace(0.0, 1.0, k + 1) for k in n])
+    pts = p[ids] + u[:, None] * seg[ids]
+    ok = clearance_field(grid).at(pts) >= min_m
+    return np.bincount(ids, weights=~ok, minlength=len(seg)) == 0
+
+
+def _repair(cells: np.ndarray, cs: GridMap, grid: GridMap, min_m: float) -> np.ndarray:
+    """Replace each segment that passes closer than ``min_m`` to an obstacle (a knight move past a
+    corner, a long Q-learning or smoothing shortcut) by the 8-connected A* path between its ends."""
+    from ..planners import plan
+
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    ok = _segment_clearance_ok(grid.cell_to_world(cells), grid, min_m)
+    if ok.all():
+        return cells
+    out = [cells[:1]]
+    for i, good in enumerate(ok):
+        a, b = cells[i], cells[i + 1]
+        if not good:
+            sub = plan(cs, tuple(int(v) for v in a), tuple(int(v) for v in b), planner="traditional")
+            if sub.success and len(sub.path_cells) >= 2:
+                out.append(np.asarray(sub.path_cells, dtype=np.int64)[1:])
+                continue
+        out.append(b[None, :])
+    return np.concatenate(out)
+
+
+def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotParams(),
+                      margin_m: float = DwaParams().safety_margin_m, use_pipeline: bool = True,
+                      planner: str = "adaptive") -> PlannedPath:
+    """Plan a path the disc robot can follow: on the map inflated by radius + margin.
+
+    Uses ``core.safety.pipeline.run_pipeline`` (adaptive A* + Q-learning + B-spline) when present
+    and ``use_pipeline``; its smoothed curve is taken when it keeps radius + margin/2 from every
+    obstacle of ``grid``, else its cell path. Without the pipeline (or if it fails), the
+    ``planner`` of ``core.planners`` on the same inflated map. Cell paths are then *repaired*:
+    every segment passing closer than radius + margin/2 to an obstacle (a 16-neighbourhood knight
+    move past a corner is the usual one) is replaced by the 8-connected A* path between its ends.
+    """
+    s = grid.check_free_cell(start, name="start")
+    g = grid.check_free_cell(goal, name="goal")
+    cs = cspace_grid(grid, robot.radius_m + margin_m, keep_free=((s, robot.radius_m), (g, robot.radius_m)))
+    keep_m = robot.radius_m + 0.5 * margin_m
+    details: dict[str, Any] = {"cspace_clearance_m": robot.radius_m + margin_m}
+    cells = None
+    source = ""
+    if use_pipeline:
+        try:
+            from ..safety.bspline import BSplineParams  # type: ignore[import-not-found]
+            from ..safety.pipeline import PipelineParams, run_pipeline  # type: ignore[import-not-found]
+        except ImportError as exc:
+            details["pipeline"] = f"unavailable ({exc})"
+        else:
+            if (cs.occupancy == grid.occupancy).all():
+                # coarse map: inflation changes nothing, so this is the paper's pipeline on the map
+                # itself, the curve keeping the radius (+ half our margin) from every obstacle square
+                bs = BSplineParams(robot_radius_m=robot.radius_m, margin_m=0.5 * margin_m)
+            else:
+                # fine map: on the inflated map the robot is a point; keep the curve a cell off it
+                bs = BSplineParams(robot_radius_m=0.0, margin_m=grid.resolution)
+            res = run_pipeline(cs, s, g, params=PipelineParams(bspline=bs))
+            details["pipeline"] = "ok" if res.success else f"failed: {res.reason}"
+            if res.success:
+                sm = getattr(res, "smoothed_m", None)
+                if sm is not None and len(sm) >= 2 and _segment_clearance_ok(np.asarray(sm), grid, keep_m).all():
+                    return PlannedPath(True, np.asarray(sm, dtype=np.float64), "pipeline-smoothed", "", details)
+                if sm is not None and len(sm) >= 2:
+                    details["smoothed"] = "rejected: passes closer than radius + margin/2 to an obstacle"
+                cells = np.asarray(res.final_path_cells)
+                source = "pipeline-cells"
+    if cells is None or not len(cells):
+        from ..planners import plan
+
+        pr = plan(cs, s, g, planner=planner)
+        if not pr.success and planner != "traditional":
+            # adaptive A* can miss a path that exists (its 5/13 patterns and Eq 7 filter): say so, use A*
+            details[planner] = f"failed: {pr.reason}"
+            pr, planner = plan(cs, s, g, planner="traditional"), "traditional"
+        if not pr.success:
+            return PlannedPath(False, np.zeros((0, 2)), "", f"{planner}: {pr.reason}", details)
+        cells, source = np.asarray(pr.path_cells), planner
+    fixed = _repair(cells, cs, grid, keep_m)
+    if len(fixed) != len(cells) or (fixed != cells).any():
+        details["repaired_segments"] = int((~_segment_clearance_ok(grid.cell_to_world(cells), grid, keep_m)).sum())
+        source += "+repaired"
+    return PlannedPath(True, grid.cell_to_world(fixed), source, "", details)
+
+
+def make_replanner(*, robot: RobotParams = RobotParams(), margin_m: float = DwaParams().safety_margin_m,
+                   use_pipeline: bool = False, planner: str = "adaptive"):
+    """A :data:`~core.control.simulate.Planner` for re-planning from the robot's position.
+
+    Re-plans use adaptive A* on the inflated known map by default (fast); the path starts at the
+    robot's position.
+    """
+    def replan(known: GridMap, xy_m: np.ndarray, goal_m: np.ndarray):
+        s = tuple(int(v) for v in known.world_to_cell(xy_m))
+        g = tuple(int(v) for v in known.world_to_cell(goal_m))
+        if not (known.is_free(s) and known.is_free(g)):
+            return None
+        pp = plan_for_tracking(known, s, g, robot=robot, margin_m=margin_m, use_pipeline=use_pipeline,
+                               planner=planner)
+        if not pp.success:
+            return None
+        # from the robot itself to its cell centre, then on (dropping that centre could cut a corner)
+        return np.vstack([np.asarray(xy_m, dtype=np.float64).reshape(1, 2), pp.path_m])
+    return replan
+
+
+def _reachable(grid: GridMap, start: tuple[int, int], goal: tuple[int, int], clearance_m: float) -> bool:
+    """Is ``goal`` 4-connected to ``start`` through cells whose centres keep ``clearance_m``?"""
+    cc = clearance_field(grid).centre_clearance_m
+    free = cc >= clearance_m
+    free[start[1], start[0]] = free[goal[1], goal[0]] = True
+    lab, _ = ndimage.label(free)
+    return bool(lab[start[1], start[0]] == lab[goal[1], goal[0]] != 0)
+
+
+def _disc_cells(grid: GridMap, centre: np.ndarray, radius_m: float) -> np.ndarray:
+    r_cells = int(math.ceil(radius_m / grid.resolution)) + 1
+    c0 = grid.world_to_cell(centre)
+    xs = np.arange(c0[0] - r_cells, c0[0] + r_cells + 1)
+    ys = np.arange(c0[1] - r_cells, c0[1] + r_cells + 1)
+    xx, yy = np.meshgrid(xs, ys)
+    cells = np.stack([xx.ravel(), yy.ravel()], axis=1)
+    cells = cells[(cells[:, 0] >= 0) & (cells[:, 0] < grid.width) & (cells[:, 1] >= 0) & (cells[:, 1] < grid.height)]
+    d = np.hypot(*(grid.cell_to_world(cells) - centre).T)
+    keep = (d <= radius_m) | ((cells == c0).all(axis=1))
+    cells = cells[keep]
+    return cells[~grid.occupancy[cells[:, 1], cells[:, 0]]]
+
+
+def _tangent(path: TrackPath, s: float) -> np.ndarray:
+    h = max(0.25, 0.5 * path.length_m / max(len(path.points_m), 1))
+    d = path.point_at(min(s + h, path.length_m)) - path.point_at(max(s - h, 0.0))
+    n = float(np.hypot(*d))
+    return d / n if n > 0 else np.array([1.0, 0.0])
+
+
+def paper_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, params: ScenarioParams = ScenarioParams(),
+                   robot: RobotParams = RobotParams()) -> Scenario:
+    """Place one unknown static obstacle on the path and one mover across it (Sec 4.4), from ``seed``.
+
+    ``grid`` is the planning map. Deterministic: the same grid, path and seed give the same
+    scenario. An obstacle that cannot be placed within ``params.attempts`` tries is left out and
+    said so in :attr:`Scenario.notes` (e.g. a path too short or corridors too narrow).
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(f"seed must be an integer, got {seed!r}")
+    path = TrackPath.from_points(path_m)
+    if len(path.points_m) < 2:
+        raise ValueError("path_m must have at least two distinct points")
+    rng = np.random.default_rng(int(seed))
+    L = path.length_m
+    start_xy, goal_xy = path.points_m[0], path.goal_m
+    start_c = as_cell(tuple(int(v) for v in grid.world_to_cell(start_xy)))
+    goal_c = as_cell(tuple(int(v) for v in grid.world_to_cell(goal_xy)))
+    bar = robot.radius_m + DwaParams().safety_margin_m
+    notes: list[str] = []
+
+    # --- the unknown static obstacle, on the path
+    static_cells = np.zeros((0, 2), np.int64)
+    static_centre = None
+    radius = params.static_radius_m
+    for attempt in range(params.attempts):
+        if attempt and attempt % 8 == 0:
+            radius *= 0.5  # hard to place: try a smaller one
+        f = rng.uniform(*params.static_fraction)
+        centre = path.point_at(f * L)
+        need = radius + robot.radius_m + params.endpoint_clearance_m
+        if min(np.hypot(*(centre - start_xy)), np.hypot(*(centre - goal_xy))) < need:
+            continue
+        cells = _disc_cells(grid, centre, radius)
+        if not len(cells):
+            continue
+        true = grid.with_obstacles(cells)
+        if not _reachable(true, start_c, goal_c, bar):
+            continue
+        static_cells, static_centre = cells, centre
+        notes.append(f"unknown static obstacle: {len(cells)} cell(s), radius {radius:.2f} m, at "
+                     f"({centre[0]:.2f}, {centre[1]:.2f}) m = {f:.0%} of the path")
+        break
+    else:
+        notes.append("unknown static obstacle: could not be placed (path too short or no detour)")
+    true_grid = grid.with_obstacles(static_cells)
+    tfield = clearance_field(true_grid)
+
+    # --- the mover, across the path
+    mover = None
+    crossing = None
+    rm = params.mover_radius_m
+    for _attempt in range(params.attempts):
+        f = rng.uniform(*params.mover_fraction)
+        u = rng.uniform(*params.mover_speed_mps)
+        forward = bool(rng.integers(2))
+        sc = f * L
+        c = path.point_at(sc)
+        need = rm + robot.radius_m + params.endpoint_clearance_m
+        if min(np.hypot(*(c - start_xy)), np.hypot(*(c - goal_xy))) < need:
+            continue
+        t_vec = _tangent(path, sc)
+        n_vec = np.array([-t_vec[1], t_vec[0]])
+        step = 0.5 * grid.resolution
+        ext = []
+        for sign in (-1.0, 1.0):
+            k = np.arange(1, int(params.mover_span_m / step) + 1) * step
+            pts = c + sign * k[:, None] * n_vec
+            ok = tfield.at(pts) >= rm + 0.05
+            first_bad = int(np.argmin(ok)) if not ok.all() else len(ok)
+            ext.append(float(k[first_bad - 1]) if first_bad > 0 else 0.0)
+        if tfield.at(c) < rm + 0.05:
+            continue
+        a_pt, b_pt = c - ext[0] * n_vec, c + ext[1] * n_vec
+        span = ext[0] + ext[1]
+        # at either end of its route the mover must leave the robot room on the path
+        if min(ext) < rm + bar + params.mover_end_gap_m:
+            continue
+        d_start = _seg_dist(start_xy, a_pt, b_pt)
+        d_goal = _seg_dist(goal_xy, a_pt, b_pt)
+        if min(d_start, d_goal) < need:
+            continue
+        t_meet = sc / params.arrival_speed_mps
+        if u <= 0.0:
+            phase = 0.0
+        else:
+            at = ext[0] if forward else 2 * span - ext[0]  # route distance where it is on the path
+            phase = ((at - t_meet * u) % (2 * span)) / u
+        if params.mover_repeat == "once":
+            # start so as to reach the crossing at t_meet, then carry on to the far end and stop
+            d0 = ext[0] - t_meet * u
+            if d0 < 0:
+                continue
+            phase = d0 / u if u > 0 else 0.0
+        mover = MovingObstacle(position_m=tuple(a_pt), radius_m=rm, waypoints_m=(tuple(a_pt), tuple(b_pt)),
+                               speed_mps=u, repeat=params.mover_repeat, phase_s=phase)
+        p0, _ = mover.route_state(0.0)
+        if np.hypot(*(p0 - start_xy)) < rm + robot.radius_m + 0.2:
+            mover = None
+            continue
+        crossing = c
+        notes.append(f"mover: radius {rm:.2f} m, {u:.2f} m/s, back and forth over {span:.2f} m across the path at "
+                     f"({c[0]:.2f}, {c[1]:.2f}) m = {f:.0%} of the path, on it at t = {t_meet:.1f} s")
+        break
+    else:
+        notes.append("mover: could not be placed (path too short or too narrow for a crossing)")
+
+    heading_pt = path.point_at(min(1.0, L))
+    d0 = heading_pt - start_xy
+    yaw = math.atan2(d0[1], d0[0]) if np.hypot(*d0) > 0 else 0.0
+    world = World(known=grid, unknown_cells=static_cells, movers=(mover,) if mover else (),
+                  sensor_range_m=params.sensor_range_m)
+    return Scenario(
+        world=world, path_m=path.points_m.copy(), start_state=RobotState(float(start_xy[0]), float(start_xy[1]), yaw),
+        goal_m=goal_xy.copy(), static_cells=static_cells, static_centre_m=static_centre, crossing_m=crossing,
+        seed=int(seed), notes=tuple(notes),
+    )
+
+
+def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    d = b - a
+    L2 = float(d @ d)
+    u = 0.0 if L2 == 0 else min(1.0, max(0.0, float((p - a) @ d) / L2))
+    return float(np.hypot(*(a + u * d - p)))
+
+
+@dataclass(frozen=True)
+class TrackingRun:
+    """Plan + scenario + simulation."""
+
+    plan: PlannedPath
+    scenario: Scenario | None
+    result: TrackResult | None
+
+    @property
+    def success(self) -> bool:
+        return self.result is not None and self.result.success
+
+    def to_dict(self, *, fan: bool = False) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "plan": {"success": self.plan.success, "source": self.plan.source, "reason": self.plan.reason,
+                     "details": self.plan.details, "path_m": np.round(self.plan.path_m, 5).tolist()},
+        }
+        if self.scenario is not None:
+            sc = self.scenario
+            out["scenario"] = {
+                "seed": sc.seed, "notes": list(sc.notes), "static_cells": sc.static_cells.tolist(),
+                "static_centre_m": None if sc.static_centre_m is None else np.round(sc.static_centre_m, 5).tolist(),
+                "crossing_m": None if sc.crossing_m is None else np.round(sc.crossing_m, 5).tolist(),
+                "movers": [{"radius_m": m.radius_m, "speed_mps": m.speed_mps, "waypoints_m": [list(p) for p in m.waypoints_m],
+                            "repeat": m.repeat, "phase_s": m.phase_s} for m in sc.world.movers],
+                "sensor_range_m": sc.world.sensor_range_m,
+            }
+        if self.result is not None:
+            out.update(self.result.to_dict(fan=fan))
+        return out
+
+
+def run_tracking(grid: GridMap, start, goal, *, seed: int, robot: RobotParams = RobotParams(),
+                 dwa: DwaParams = DwaParams(), recovery: RecoveryParams = RecoveryParams(),
+                 sim: SimParams = SimParams(), scenario: ScenarioParams = ScenarioParams(),
+                 use_pipeline: bool = True, replan: bool = True) -> TrackingRun:
+    """Plan from ``start`` to ``goal`` (cells), add the Sec 4.4 obstacles from ``seed``, and track.
+
+    A failed plan is data (``plan.success`` False, no scenario or result).
+    """
+    pp = plan_for_tracking(grid, start, goal, robot=robot, margin_m=dwa.safety_margin_m, use_pipeline=use_pipeline)
+    if not pp.success:
+        return TrackingRun(pp, None, None)
+    sc = paper_scenario(grid, pp.path_m, seed=seed, params=scenario, robot=robot)
+    planner = make_replanner(robot=robot, margin_m=dwa.safety_margin_m) if replan else None
+    res = simulate(grid, sc.world, sc.path_m, sc.start_state, sc.goal_m, robot=robot, dwa=dwa, recovery=recovery,
+                   sim=sim, planner=planner)
+    return TrackingRun(pp, sc, res)

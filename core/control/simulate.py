@@ -1,0 +1,420 @@
+"""The tracking simulation: step the world and the DWA-driven robot until goal, collision or timeout.
+
+Each control period ``dt_s`` (DwaParams):
+
+1. **Sense.** Unknown static cells within sensor range enter the known map (a new GridMap and a
+   locally updated clearance field); if that pulls any remaining path point below the safety bar
+   (robot radius + DWA margin) the global path is re-planned from the robot's position.
+2. **Decide.** :class:`~core.control.dwa.DwaTracker` runs :func:`~core.control.dwa.dwa_step` with
+   the known static map and the movers in sensor range (constant-velocity prediction), or a
+   recovery stage; a "replan" recovery calls the planner.
+3. **Move.** The robot follows the commanded (v, omega) exactly (closed-form arc) while the movers
+   move; both are checked in ``substeps`` sub-steps against the *true* world: static clearance with
+   the exact ``GridMap.clearance_at`` of the true map, movers disc to disc. A collision ends the
+   run, as do reaching the goal (within ``goal_tolerance_m``), giving up after repeated stuck
+   recoveries, and the timeout.
+
+Everything is deterministic: the same inputs give the same :class:`TrackResult`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from ..grid import GridMap
+from .dwa import ClearanceField, DwaParams, DwaTracker, RecoveryParams, TrackPath, clearance_field
+from .robot import RobotParams, RobotState, _check, arc_rollout
+from .world import World
+
+__all__ = ["SimParams", "Event", "TrackMetrics", "TrackResult", "simulate", "EVENT_KINDS", "Planner"]
+
+EVENT_KINDS = ("sensed", "replan", "stuck", "recovered", "collision", "goal", "timeout")
+"""Kinds of :class:`Event` (a run that gives up after repeated stuck recoveries ends with a
+"stuck" event whose detail says so)."""
+
+Planner = Callable[[GridMap, np.ndarray, np.ndarray], "np.ndarray | None"]
+"""``planner(known_grid, from_xy_m, goal_xy_m) -> (N, 2) path [m] or None`` (re-planning)."""
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Simulation settings (ours)."""
+
+    goal_tolerance_m: float = 0.3
+    """The goal is reached when the robot's centre is this close [m]. Must be > 0."""
+    timeout_s: float | None = None
+    """Simulated time limit [s]; None = 30 s + 4 x path length / v_max. Must be > 0."""
+    substeps: int = 4
+    """Collision checks per control period of the true motion. Must be >= 1."""
+    record_fan: bool = True
+    """Keep up to DwaParams.fan_size candidate rollouts per step for drawing."""
+
+    def __post_init__(self) -> None:
+        _check("goal_tolerance_m", self.goal_tolerance_m, lo=0.0, lo_open=True, unit=" [m]")
+        if self.timeout_s is not None:
+            _check("timeout_s", self.timeout_s, lo=0.0, lo_open=True, unit=" [s]")
+        s = self.substeps
+        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 1 or s > 100:
+            raise ValueError(f"substeps must be an integer in [1, 100], got {s!r}")
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something that happened during a run."""
+
+    t_s: float
+    """Simulated time [s]."""
+    kind: str
+    """One of :data:`EVENT_KINDS`."""
+    detail: str = ""
+    """Human-readable detail."""
+    xy_m: tuple[float, float] | None = None
+    """Robot position [m] at the event."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"t_s": round(self.t_s, 6), "kind": self.kind, "detail": self.detail,
+                "xy_m": None if self.xy_m is None else [round(v, 6) for v in self.xy_m]}
+
+
+@dataclass(frozen=True)
+class TrackMetrics:
+    """How the run went."""
+
+    success: bool
+    """Goal reached without collision."""
+    reason: str
+    """"goal", "collision", "stuck" or "timeout"."""
+    time_to_goal_s: float
+    """Simulated time [s] at the goal (``nan`` when not reached)."""
+    duration_s: float
+    """Simulated time [s] of the run."""
+    distance_m: float
+    """Distance travelled [m]."""
+    min_clearance_static_m: float
+    """Smallest robot-centre clearance [m] to the true static map (collision when < radius)."""
+    min_clearance_moving_m: float
+    """Smallest centre distance minus mover radius [m] (collision when < robot radius; ``inf`` with no movers)."""
+    collisions: int
+    """Number of collisions (0 or 1: a collision ends the run)."""
+    replans: int
+    """Successful global re-plans."""
+    stuck_events: int
+    recovered_events: int
+    sensed_cells: int
+    """Unknown cells that entered the known map."""
+    steps: int
+    """Control steps."""
+    dwa_step_ms_median: float
+    """Median wall time [ms] of a DWA step (informative only)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        out = {}
+        for k, v in self.__dict__.items():
+            out[k] = None if isinstance(v, float) and not math.isfinite(v) else v
+        return out
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """One tracking run: what the robot did, what the obstacles did, and why it ended."""
+
+    trajectory: np.ndarray
+    """``(N, 6)`` ``[t, x, y, yaw, v, omega]`` per control step, the start first."""
+    mover_positions: np.ndarray
+    """``(N, K, 2)`` mover centres [m] at the same times."""
+    mover_radii: np.ndarray
+    """``(K,)`` [m]."""
+    fan: np.ndarray
+    """``(N, F, P, 2)`` float32 candidate rollouts per step (NaN-padded; the chosen one first)."""
+    chosen: np.ndarray
+    """``(N, P, 2)`` float32 chosen rollout per step (NaN where none: recovery or last step)."""
+    targets: np.ndarray
+    """``(N, 2)`` look-ahead point per step (NaN while rotating)."""
+    modes: np.ndarray
+    """``(N,)`` str: "dwa", "rotate", "lookahead", "stopped" ("" on the last row)."""
+    events: tuple[Event, ...]
+    sensed_cells: np.ndarray
+    """``(n, 2)`` cells that entered the known map, in order."""
+    sensed_times_s: np.ndarray
+    """``(n,)`` when each was sensed."""
+    plans: tuple[tuple[float, np.ndarray], ...]
+    """``(t_s, path_m)`` of the initial path and every re-plan."""
+    known_grid: GridMap
+    """The known map at the end of the run."""
+    goal_m: np.ndarray
+    metrics: TrackMetrics
+
+    @property
+    def success(self) -> bool:
+        return self.metrics.success
+
+    def to_dict(self, *, fan: bool = False) -> dict[str, Any]:
+        """Plain-JSON dict (the candidate fan only when ``fan=True``: it is large)."""
+        def r(a):
+            return np.round(np.asarray(a, dtype=np.float64), 5).tolist()
+        out = {
+            "metrics": self.metrics.to_dict(),
+            "events": [e.to_dict() for e in self.events],
+            "trajectory": {"columns": ["t_s", "x_m", "y_m", "yaw_rad", "v_mps", "omega_radps"],
+                           "rows": r(self.trajectory)},
+            "obstacles": {"radii_m": r(self.mover_radii), "positions_m": r(self.mover_positions)},
+            "sensed": {"cells": self.sensed_cells.tolist(), "times_s": r(self.sensed_times_s)},
+            "plans": [{"t_s": float(t), "path_m": r(p)} for t, p in self.plans],
+            "goal_m": r(self.goal_m),
+            "modes": self.modes.tolist(),
+        }
+        if fan:
+            out["fan"] = [[[q for q in c if np.isfinite(q).all()] for c in step] for step in np.round(self.fan, 4).tolist()]
+        return out
+
+
+def _blocked_by_new(path: TrackPath, s_from: float, old: ClearanceField, new: ClearanceField, bar: float) -> bool:
+    """True when the new cells pull a remaining path point below ``bar``."""
+    step = 0.5 * new.grid.resolution
+    s = np.arange(max(0.0, s_from), path.length_m + step, step)
+    pts = np.array([path.point_at(v) for v in s]) if len(s) < 5000 else path.points_m
+    c_new = new.at(pts)
+    c_old = old.at(pts)
+    return bool(((c_new < bar) & (c_new < c_old - 1e-12)).any())
+
+
+def simulate(
+    grid_known: GridMap,
+    world: World,
+    path_m: np.ndarray,
+    start_state: RobotState,
+    goal_m: np.ndarray | None = None,
+    *,
+    robot: RobotParams = RobotParams(),
+    dwa: DwaParams = DwaParams(),
+    recovery: RecoveryParams = RecoveryParams(),
+    sim: SimParams = SimParams(),
+    planner: Planner | None = None,
+) -> TrackResult:
+    """Track ``path_m`` from ``start_state`` in ``world`` until goal, collision, stuck or timeout.
+
+    ``grid_known`` is what the robot knows at the start (normally ``world.known``). ``goal_m``
+    defaults to the path's end. ``planner`` re-plans the global path when a sensed obstacle blocks
+    it or a stuck recovery asks for it (no re-planning when None).
+    """
+    if not isinstance(grid_known, GridMap):
+        raise ValueError(f"grid_known must be a GridMap, got {type(grid_known).__name__}")
+    if not isinstance(world, World):
+        raise ValueError(f"world must be a World, got {type(world).__name__}")
+    if grid_known.shape != world.known.shape:
+        raise ValueError(f"grid_known shape {grid_known.shape} differs from the world's {world.known.shape}")
+    if not isinstance(start_state, RobotState):
+        raise ValueError(f"start_state must be a RobotState, got {type(start_state).__name__}")
+    path = TrackPath.from_points(path_m)
+    goal = path.goal_m.copy() if goal_m is None else np.asarray(goal_m, dtype=np.float64).reshape(2)
+    if not np.isfinite(goal).all():
+        raise ValueError(f"goal_m must be finite, got {goal_m!r}")
+    timeout = sim.timeout_s if sim.timeout_s is not None else 30.0 + 4.0 * path.length_m / robot.v_max_mps
+    dt = dwa.dt_s
+    n_max = int(math.ceil(timeout / dt - 1e-9))
+
+    ws = world.initial_state()
+    known = grid_known
+    field_ = clearance_field(known)
+    true_grid = world.true_grid
+    tracker = DwaTracker(path, params=dwa, robot=robot, recovery=recovery)
+    bar = robot.radius_m + dwa.safety_margin_m
+    n_pts = int(math.ceil(dwa.horizon_s / dt - 1e-9)) + 1
+    fan_k = dwa.fan_size if sim.record_fan else 0
+    radii = ws.radii
+
+    state = start_state
+    t = 0.0
+    rows = [state_row(t, state)]
+    movers_hist = [ws.positions.copy()]
+    fans: list[np.ndarray] = []
+    chosen: list[np.ndarray] = []
+    targets: list[np.ndarray] = []
+    modes: list[str] = []
+    events: list[Event] = []
+    sensed_c: list[np.ndarray] = []
+    sensed_t: list[np.ndarray] = []
+    plans: list[tuple[float, np.ndarray]] = [(0.0, path.points_m.copy())]
+    dwa_ms: list[float] = []
+    min_static = float(true_grid.clearance_at(state.xy))
+    min_moving = _moving_clearance(state.xy, ws.positions, radii)
+    distance = 0.0
+    reason = "timeout"
+    replans = 0
+    t_goal = math.nan
+
+    def ev(kind: str, detail: str = "") -> None:
+        events.append(Event(t, kind, detail, (state.x_m, state.y_m)))
+
+    def replan(why: str) -> None:
+        nonlocal replans
+        if planner is None:
+            ev("replan", f"{why}; no planner, keeping the path")
+            return
+        new_path = planner(known, state.xy, goal)
+        if new_path is None or len(new_path) < 1:
+            ev("replan", f"{why}; re-planning failed, keeping the path")
+            return
+        tracker.set_path(new_path, t_s=t, state=state)
+        plans.append((t, tracker.path.points_m.copy()))
+        replans += 1
+        ev("replan", f"{why}; new path {tracker.path.length_m:.2f} m")
+
+    if min_static < robot.radius_m or min_moving < robot.radius_m:
+        ev("collision", "the start pose already overlaps an obstacle")
+        reason = "collision"
+        n_max = 0
+    elif np.hypot(*(state.xy - goal)) <= sim.goal_tolerance_m:
+        ev("goal", "start is within the goal tolerance")
+        reason, t_goal, n_max = "goal", 0.0, 0
+
+    for _k in range(n_max):
+        # 1. sense unknown static cells
+        new_cells = ws.sense(state.xy)
+        if len(new_cells):
+            old_field = field_
+            field_ = field_.with_obstacles(new_cells)
+            known = field_.grid
+            sensed_c.append(new_cells)
+            sensed_t.append(np.full(len(new_cells), t))
+            centre = known.cell_to_world(new_cells).mean(axis=0)
+            ev("sensed", f"{len(new_cells)} unknown cell(s) around ({centre[0]:.2f}, {centre[1]:.2f}) m")
+            if _blocked_by_new(tracker.path, tracker.progress_s, old_field, field_, bar):
+                replan("sensed obstacle blocks the path")
+        # 2. decide
+        visible = ws.visible_movers(state.xy)
+        t0 = time.perf_counter()
+        out = tracker.step(t, state, visible, field_)
+        if out.dwa is not None:
+            dwa_ms.append((time.perf_counter() - t0) * 1e3)
+        for kind, detail in out.events:
+            if kind == "give_up":
+                ev("stuck", f"giving up: {detail}")
+            else:
+                ev(kind, detail)
+        if out.replan:
+            replan("stuck recovery")
+        modes.append(out.mode)
+        if out.dwa is not None:
+            d = out.dwa
+            targets.append(d.target_m)
+            chosen.append(d.trajectory[:, :2].astype(np.float32))
+            f = np.full((fan_k, n_pts, 2), np.nan, np.float32)
+            if fan_k:
+                f[: len(d.fan)] = d.fan[:fan_k]
+            fans.append(f)
+        else:
+            targets.append(np.full(2, np.nan))
+            chosen.append(np.full((n_pts, 2), np.nan, np.float32))
+            fans.append(np.full((fan_k, n_pts, 2), np.nan, np.float32))
+        if tracker.gave_up and state.v_mps <= 1e-9:
+            reason = "stuck"
+            break
+        # 3. move robot and movers together, checking the true world
+        v, w = out.v_mps, out.omega_radps
+        h = dt / sim.substeps
+        sub_t = np.arange(1, sim.substeps + 1) * h
+        poses = arc_rollout(state.x_m, state.y_m, state.yaw_rad, np.array([v]), np.array([w]), sub_t)[0]
+        hit = ""
+        cs_all = true_grid.clearance_at(poses[:, :2])
+        for j in range(sim.substeps):
+            p = poses[j, :2]
+            ws.step(h, p, robot.radius_m, robot_yaw_rad=float(poses[j, 2]), robot_stop_m=robot.braking_distance_m(v))
+            cs = float(cs_all[j])
+            cm = _moving_clearance(p, ws.positions, radii)
+            min_static, min_moving = min(min_static, cs), min(min_moving, cm)
+            if not _on_map(true_grid, p):
+                hit = "the robot left the map"
+            elif cs < robot.radius_m - 1e-9:
+                hit = f"static obstacle (clearance {cs:.3f} m < radius {robot.radius_m} m)"
+            elif cm < robot.radius_m - 1e-9:
+                hit = f"moving obstacle (clearance {cm:.3f} m < radius {robot.radius_m} m)"
+            if hit:
+                poses = poses[: j + 1]
+                break
+        end = poses[-1]
+        distance += float(np.hypot(*np.diff(np.vstack([state.xy, poses[:, :2]]), axis=0).T).sum())
+        t = round(t + (len(poses) * h), 9)
+        state = RobotState(float(end[0]), float(end[1]), float((end[2] + math.pi) % (2 * math.pi) - math.pi), v, w)
+        rows.append(state_row(t, state))
+        movers_hist.append(ws.positions.copy())
+        if hit:
+            ev("collision", hit)
+            reason = "collision"
+            break
+        if np.hypot(*(state.xy - goal)) <= sim.goal_tolerance_m:
+            ev("goal", f"reached in {t:.1f} s")
+            reason, t_goal = "goal", t
+            break
+    else:
+        if n_max > 0:
+            ev("timeout", f"no goal after {timeout:.1f} s")
+
+    n = len(rows)
+    k = len(radii)
+    # pad the per-step decision arrays for the final row
+    while len(fans) < n:
+        fans.append(np.full((fan_k, n_pts, 2), np.nan, np.float32))
+        chosen.append(np.full((n_pts, 2), np.nan, np.float32))
+        targets.append(np.full(2, np.nan))
+        modes.append("")
+    metrics = TrackMetrics(
+        success=reason == "goal",
+        reason=reason,
+        time_to_goal_s=t_goal,
+        duration_s=t,
+        distance_m=distance,
+        min_clearance_static_m=min_static,
+        min_clearance_moving_m=min_moving,
+        collisions=int(reason == "collision"),
+        replans=replans,
+        stuck_events=sum(e.kind == "stuck" for e in events),
+        recovered_events=sum(e.kind == "recovered" for e in events),
+        sensed_cells=int(sum(len(c) for c in sensed_c)),
+        steps=n - 1,
+        dwa_step_ms_median=float(np.median(dwa_ms)) if dwa_ms else math.nan,
+    )
+    return TrackResult(
+        trajectory=_ro(np.array(rows)),
+        mover_positions=_ro(np.array(movers_hist).reshape(n, k, 2)),
+        mover_radii=_ro(radii),
+        fan=_ro(np.array(fans, dtype=np.float32).reshape(n, fan_k, n_pts, 2)),
+        chosen=_ro(np.array(chosen, dtype=np.float32)),
+        targets=_ro(np.array(targets)),
+        modes=np.array(modes, dtype=str),
+        events=tuple(events),
+        sensed_cells=_ro(np.concatenate(sensed_c) if sensed_c else np.zeros((0, 2), np.int64)),
+        sensed_times_s=_ro(np.concatenate(sensed_t) if sensed_t else np.zeros(0)),
+        plans=tuple(plans),
+        known_grid=known,
+        goal_m=_ro(goal),
+        metrics=metrics,
+    )
+
+
+def state_row(t: float, s: RobotState) -> list[float]:
+    """``[t, x, y, yaw, v, omega]``."""
+    return [t, s.x_m, s.y_m, s.yaw_rad, s.v_mps, s.omega_radps]
+
+
+def _moving_clearance(p: np.ndarray, positions: np.ndarray, radii: np.ndarray) -> float:
+    if not len(radii):
+        return math.inf
+    return float((np.hypot(*(positions - p).T) - radii).min())
+
+
+def _on_map(g: GridMap, p: np.ndarray) -> bool:
+    lo = np.asarray(g.origin)
+    hi = lo + np.asarray(g.size_m)
+    return bool((p >= lo).all() and (p <= hi).all())
+
+
+def _ro(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a

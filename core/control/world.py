@@ -1,0 +1,299 @@
+"""The world the robot tracks its path in: the map it knows, and what it does not know yet.
+
+* **Known map**: the planning GridMap. The DWA reads its :class:`~core.control.dwa.ClearanceField`.
+* **Unknown static obstacles**: cells that are obstacles in the true world but free on the known
+  map. A cell is *sensed* once any point of its square lies within ``sensor_range_m`` of the robot's
+  centre (an omnidirectional range sensor; no occlusion, docs/paper-notes.md "Sec 4.4 scenario").
+  Sensed cells enter the known map through ``GridMap.with_obstacles`` (a new grid; its clearance and
+  the DWA's field are updated locally and exactly) and the simulator re-plans if the rest of the
+  path is now blocked or too close.
+* **Moving obstacles**: discs with a radius that either move at constant velocity and bounce off
+  the true map's obstacles and edges ("bounce"), or run along waypoints at a constant speed,
+  back and forth or in a loop ("waypoints"). The robot knows a mover's position and velocity while
+  the mover's disc is within ``sensor_range_m``; it predicts it at constant velocity.
+
+:class:`World` is the frozen description; :class:`WorldState` is the mutable state the simulator
+steps. Everything is deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from ..grid import GridMap
+from .dwa import clearance_field
+from .robot import _check
+
+__all__ = ["MovingObstacle", "World", "WorldState"]
+
+
+def _xy(value, name: str) -> np.ndarray:
+    a = np.asarray(value, dtype=np.float64).reshape(-1)
+    if a.shape != (2,) or not np.isfinite(a).all():
+        raise ValueError(f"{name} must be two finite numbers (x, y) [m], got {value!r}")
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class MovingObstacle:
+    """A moving disc: constant velocity with bounces, or along waypoints."""
+
+    position_m: tuple[float, float]
+    """Start position [m] (with waypoints: ignored, the first waypoint is the start)."""
+    velocity_mps: tuple[float, float] = (0.0, 0.0)
+    """Velocity [m/s] for "bounce" motion."""
+    radius_m: float = 0.3
+    """Disc radius [m]. Must be > 0."""
+    waypoints_m: tuple[tuple[float, float], ...] = ()
+    """Polyline [m] for "waypoints" motion (>= 2 points); empty = "bounce" motion."""
+    speed_mps: float = 0.0
+    """Speed [m/s] along the waypoints. Must be >= 0."""
+    repeat: str = "pingpong"
+    """Waypoints: "pingpong" (back and forth), "cycle" (last -> first -> ...) or "once" (stop at
+    the last waypoint)."""
+    phase_s: float = 0.0
+    """Waypoints: time [s] already travelled along the waypoints at t = 0 (where it starts)."""
+    start_time_s: float = 0.0
+    """Time [s] before which the obstacle stands still. Must be >= 0."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "position_m", tuple(float(v) for v in _xy(self.position_m, "position_m")))
+        object.__setattr__(self, "velocity_mps", tuple(float(v) for v in _xy(self.velocity_mps, "velocity_mps")))
+        _check("radius_m", self.radius_m, lo=0.0, lo_open=True, unit=" [m]")
+        _check("speed_mps", self.speed_mps, lo=0.0, unit=" [m/s]")
+        _check("phase_s", self.phase_s, lo=0.0, unit=" [s]")
+        _check("start_time_s", self.start_time_s, lo=0.0, unit=" [s]")
+        wp = tuple(tuple(float(v) for v in _xy(p, "waypoints_m[i]")) for p in self.waypoints_m)
+        if self.repeat not in ("pingpong", "cycle", "once"):
+            raise ValueError(f"repeat must be 'pingpong', 'cycle' or 'once', got {self.repeat!r}")
+        if len(wp) == 1:
+            raise ValueError("waypoints_m needs at least 2 points (or none for bounce motion)")
+        object.__setattr__(self, "waypoints_m", wp)
+
+    @property
+    def mode(self) -> str:
+        """"waypoints" or "bounce"."""
+        return "waypoints" if self.waypoints_m else "bounce"
+
+    @cached_property
+    def _route(self) -> tuple[np.ndarray, np.ndarray]:
+        p = np.asarray(self.waypoints_m, dtype=np.float64)
+        if self.repeat == "cycle":
+            p = np.vstack([p, p[:1]])
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+        return p, s
+
+    def route_state(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Waypoint motion: position [m] and velocity [m/s] after ``t_s`` of its own clock (closed
+        form; the clock is the simulation time unless the mover has waited for the robot)."""
+        p, s = self._route
+        total = float(s[-1])
+        moving = t_s >= self.start_time_s
+        d = self.phase_s * self.speed_mps + max(0.0, t_s - self.start_time_s) * self.speed_mps
+        if total <= 0.0:
+            return p[0].copy(), np.zeros(2)
+        direction = 1.0
+        if self.repeat == "cycle":
+            d = d % total
+        elif self.repeat == "once":
+            if d >= total:
+                return p[-1].copy(), np.zeros(2)
+        else:
+            d = d % (2.0 * total)
+            if d > total:
+                d, direction = 2.0 * total - d, -1.0
+        i = min(int(np.searchsorted(s, d, side="right")) - 1, len(p) - 2)
+        seg = p[i + 1] - p[i]
+        L = float(s[i + 1] - s[i])
+        u = (d - s[i]) / L if L > 0 else 0.0
+        vel = direction * seg / L * self.speed_mps if (L > 0 and moving) else np.zeros(2)
+        return p[i] + u * seg, vel
+
+
+@dataclass(frozen=True, eq=False)
+class World:
+    """The true world: the known map plus unknown static cells and moving obstacles."""
+
+    known: GridMap
+    """The planning map (what the robot knows at the start)."""
+    unknown_cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    """``(N, 2)`` ``[x, y]`` cells that are obstacles in the true world but free on ``known``."""
+    movers: tuple[MovingObstacle, ...] = ()
+    """The moving obstacles."""
+    sensor_range_m: float = 5.0
+    """Range [m] within which unknown cells and movers are seen (from the robot's centre). Ours
+    (a typical 2-D lidar in a tunnel). Must be > 0."""
+    movers_yield: bool = True
+    """A mover pauses instead of stepping into the robot's disc (a person does not walk into a
+    machine), so a collision always means the robot drove into something. False: movers are blind."""
+    yield_patience_s: float = 2.0
+    """After waiting this long [s] for the robot a mover turns round (back-and-forth routes and
+    bouncing movers), which ends a stand-off in a narrow roadway. Must be > 0."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.known, GridMap):
+            raise ValueError(f"known must be a GridMap, got {type(self.known).__name__}")
+        c = np.asarray(self.unknown_cells, dtype=np.int64).reshape(-1, 2)
+        if len(c):
+            bad = (c[:, 0] < 0) | (c[:, 0] >= self.known.width) | (c[:, 1] < 0) | (c[:, 1] >= self.known.height)
+            if bad.any():
+                raise ValueError(f"unknown cell {tuple(c[bad][0])} is off the map")
+            c = np.unique(c, axis=0)
+            c = c[~self.known.occupancy[c[:, 1], c[:, 0]]]  # already known: nothing to discover
+        c.setflags(write=False)
+        object.__setattr__(self, "unknown_cells", c)
+        movers = tuple(self.movers)
+        for m in movers:
+            if not isinstance(m, MovingObstacle):
+                raise ValueError(f"movers must be MovingObstacle, got {type(m).__name__}")
+        object.__setattr__(self, "movers", movers)
+        _check("sensor_range_m", self.sensor_range_m, lo=0.0, lo_open=True, unit=" [m]")
+        _check("yield_patience_s", self.yield_patience_s, lo=0.0, lo_open=True, unit=" [s]")
+
+    @cached_property
+    def true_grid(self) -> GridMap:
+        """The known map with the unknown static cells added (used for collisions and bounces)."""
+        return self.known.with_obstacles(self.unknown_cells)
+
+    def initial_state(self) -> "WorldState":
+        """A fresh :class:`WorldState` at t = 0."""
+        return WorldState(self)
+
+
+class WorldState:
+    """Mutable world state: time, mover positions and velocities, which unknown cells are sensed."""
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        self.t_s = 0.0
+        k = len(world.movers)
+        self._clock = np.zeros(k)  # waypoint movers: own clock, which stops while they wait
+        self._waited = np.zeros(k)  # how long each has been waiting for the robot [s]
+        self.positions = np.zeros((k, 2))
+        self.velocities = np.zeros((k, 2))
+        for i, m in enumerate(world.movers):
+            if m.mode == "waypoints":
+                self.positions[i], self.velocities[i] = m.route_state(0.0)
+            else:
+                self.positions[i] = m.position_m
+                self.velocities[i] = m.velocity_mps if m.start_time_s <= 0.0 else (0.0, 0.0)
+        self._bounce_v = np.array([m.velocity_mps for m in world.movers], dtype=np.float64).reshape(k, 2)
+        self.sensed = np.zeros(len(world.unknown_cells), dtype=bool)
+        c = world.unknown_cells
+        self._cell_lo = world.known.cell_to_world(c) - 0.5 * world.known.resolution if len(c) else np.zeros((0, 2))
+        self._cell_hi = self._cell_lo + world.known.resolution
+        g = world.true_grid
+        self._lo = np.asarray(g.origin, dtype=np.float64)
+        self._hi = self._lo + np.asarray(g.size_m)
+        self._true_field = clearance_field(g) if any(m.mode == "bounce" for m in world.movers) else None
+
+    @property
+    def radii(self) -> np.ndarray:
+        """``(K,)`` mover radii [m]."""
+        return np.array([m.radius_m for m in self.world.movers], dtype=np.float64)
+
+    def _blocked(self, p: np.ndarray, r: float) -> bool:
+        if (p - r < self._lo).any() or (p + r > self._hi).any():
+            return True
+        return self._true_field.at(p, far_m=r) < r
+
+    def _hits_robot(self, p: np.ndarray, old: np.ndarray, r: float, robot) -> bool:
+        """Would stepping from ``old`` to ``p`` enter the robot's disc or its stopping corridor?"""
+        if robot is None or not self.world.movers_yield:
+            return False
+        a, b, rr = robot
+        reach = r + rr + 0.02
+        d_new = _seg_dist(p, a, b)
+        return bool(d_new < reach and d_new <= _seg_dist(old, a, b))
+
+    def step(self, dt_s: float, robot_xy: np.ndarray | None = None, robot_radius_m: float = 0.0, *,
+             robot_yaw_rad: float = 0.0, robot_stop_m: float = 0.0) -> None:
+        """Advance the movers by ``dt_s``.
+
+        Yielding movers (``World.movers_yield``) wait rather than step into the robot's disc or
+        the corridor it needs to stop in (``robot_stop_m`` along ``robot_yaw_rad``): a person does
+        not step in front of a braking machine.
+        """
+        t1 = self.t_s + dt_s
+        robot = None
+        if robot_xy is not None:
+            a = np.asarray(robot_xy, dtype=np.float64)
+            b = a + robot_stop_m * np.array([math.cos(robot_yaw_rad), math.sin(robot_yaw_rad)])
+            robot = (a, b, robot_radius_m)
+        for i, m in enumerate(self.world.movers):
+            if m.mode == "waypoints":
+                p, v = m.route_state(self._clock[i] + dt_s)
+                if self._hits_robot(p, self.positions[i], m.radius_m, robot):
+                    self.velocities[i] = 0.0  # waits; its route clock stops
+                    self._waited[i] += dt_s
+                    if self._waited[i] >= self.world.yield_patience_s and m.repeat == "pingpong" and m.speed_mps > 0:
+                        # tired of waiting: turn round where it stands (mirror its route distance)
+                        total = float(m._route[1][-1])
+                        d = ((m.phase_s + self._clock[i]) * m.speed_mps) % (2.0 * total)
+                        period = 2.0 * total / m.speed_mps
+                        self._clock[i] = ((2.0 * total - d) / m.speed_mps - m.phase_s) % period
+                        self._waited[i] = 0.0
+                    continue
+                self._waited[i] = 0.0
+                self._clock[i] += dt_s
+                self.positions[i], self.velocities[i] = p, v
+                continue
+            if t1 <= m.start_time_s:
+                continue
+            v = self._bounce_v[i]
+            h = min(dt_s, t1 - m.start_time_s)
+            p = self.positions[i]
+            cand = p + v * h
+            if self._blocked(cand, m.radius_m):
+                # reflect the component(s) that run into the obstacle, in a fixed order
+                for flip in (np.array([-1.0, 1.0]), np.array([1.0, -1.0]), np.array([-1.0, -1.0])):
+                    c2 = p + v * flip * h
+                    if not self._blocked(c2, m.radius_m):
+                        v = v * flip
+                        cand = c2
+                        break
+                else:
+                    v, cand = -v, p  # boxed in: turn round and wait a step
+            self._bounce_v[i] = v
+            if self._hits_robot(cand, p, m.radius_m, robot):
+                self.velocities[i] = 0.0
+                self._waited[i] += dt_s
+                if self._waited[i] >= self.world.yield_patience_s:
+                    self._bounce_v[i] = -v  # turn round
+                    self._waited[i] = 0.0
+                continue
+            self._waited[i] = 0.0
+            self.positions[i] = cand
+            self.velocities[i] = v
+        self.t_s = t1
+
+    def visible_movers(self, xy_m: np.ndarray) -> np.ndarray:
+        """``(K', 5)`` ``[x, y, vx, vy, radius]`` of the movers whose disc is within sensor range."""
+        if not len(self.positions):
+            return np.zeros((0, 5))
+        r = self.radii
+        d = np.hypot(*(self.positions - np.asarray(xy_m)).T) - r
+        keep = d <= self.world.sensor_range_m
+        return np.column_stack([self.positions, self.velocities, r])[keep]
+
+    def sense(self, xy_m: np.ndarray) -> np.ndarray:
+        """Mark and return the ``(n, 2)`` unknown cells newly within sensor range of ``xy_m``."""
+        if not len(self.sensed):
+            return np.zeros((0, 2), np.int64)
+        q = np.asarray(xy_m, dtype=np.float64)
+        delta = np.maximum(np.maximum(self._cell_lo - q, q - self._cell_hi), 0.0)
+        new = (np.hypot(*delta.T) <= self.world.sensor_range_m) & ~self.sensed
+        self.sensed |= new
+        return self.world.unknown_cells[new]
+
+
+def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    d = b - a
+    L2 = float(d @ d)
+    u = 0.0 if L2 == 0.0 else min(1.0, max(0.0, float((p - a) @ d) / L2))
+    return float(math.hypot(*(a + u * d - p)))
