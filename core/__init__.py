@@ -44,6 +44,18 @@ from .safety import run_pipeline as run_pipeline
 from .safety import smooth_bspline as smooth_bspline
 
 # --- control: robot, DWA, world simulation (core.control) ---
+from .control import DwaParams as DwaParams
+from .control import MovingObstacle as MovingObstacle
+from .control import RobotParams as RobotParams
+from .control import RobotState as RobotState
+from .control import ScenarioParams as ScenarioParams
+from .control import SimParams as SimParams
+from .control import TrackResult as TrackResult
+from .control import World as World
+from .control import dwa_step as dwa_step
+from .control import paper_scenario as paper_scenario
+from .control import run_tracking as run_tracking
+from .control import simulate as simulate
 
 # --- experiments (core.experiments) ---
 from .experiments import build_tasks as build_tasks
