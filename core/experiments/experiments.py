@@ -53,6 +53,8 @@ MAX_REDRAWS = 50
 """How many times a disconnected map is redrawn before the task is reported as a failure."""
 REDRAW_STRIDE = 1000
 """Redraw k of seed s uses map seed ``s + REDRAW_STRIDE * k``."""
+TIME_REPEATS = 3
+"""Table 4/5 searches are run this many times per map; the fastest time is recorded."""
 
 
 @dataclass(frozen=True)
@@ -91,7 +93,7 @@ EXPERIMENTS: dict[str, ExperimentDef] = {
         densities=(0.10,),
         seeds=tuple(range(1, 11)),
         variants=("traditional", "adaptive"),
-        options=(("corner_cutting", True),),
+        options=(("corner_cutting", True), ("time_repeats", TIME_REPEATS)),
     ),
     "table5": ExperimentDef(
         "table5",
@@ -101,7 +103,7 @@ EXPERIMENTS: dict[str, ExperimentDef] = {
         densities=(0.0, 0.05, 0.10, 0.15, 0.20),
         seeds=tuple(range(1, 11)),
         variants=("traditional", "adaptive"),
-        options=(("corner_cutting", True),),
+        options=(("corner_cutting", True), ("time_repeats", TIME_REPEATS)),
     ),
     "pipeline": ExperimentDef(
         "pipeline",
@@ -305,9 +307,16 @@ def run_astar_map(task: Task) -> list[Record]:
         if grid is None:
             rec.update(success=False, reason=f"no connected map in {MAX_REDRAWS} redraws")
         else:
-            res = plan(grid, start, goal, planner=v, params=_planner_params(task, v))
+            params = _planner_params(task, v)
+            res = plan(grid, start, goal, planner=v, params=params)
+            # The search is deterministic; repeat it and keep the fastest time, which filters out
+            # interruptions on a shared machine (everything but the time is the same each repeat).
+            best = res.metrics.time_s
+            for _ in range(max(0, int(task.option("time_repeats", 1)) - 1)):
+                best = min(best, plan(grid, start, goal, planner=v, params=params).metrics.time_s)
             rec.update(success=bool(res.success), reason=res.reason)
             fields = _metric_fields(res.metrics)
+            fields["time_s"] = float(best)
             if not res.success:  # a failed search has no path: keep only what the search did
                 fields = {k: (v if k in ("expanded", "time_s") else None) for k, v in fields.items()}
             rec.update(fields)

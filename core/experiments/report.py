@@ -247,21 +247,25 @@ def _why(res: an.ClaimResult, summary: Sequence[Record], ratio_rows: Sequence[Re
     mean_ours = float(np.mean(ours)) if ours else 0.0
     if m == "time_s":
         t_ms = _mean_of(summary, "traditional", "time_s")
-        exp = [r.get("expanded") for r in ratio_rows if r.get("expanded")]
-        exp_r = float(np.mean(exp)) if exp else None
+        cfg_sizes = {c[0] for c in res.configs}
+        exp = {r["size"]: r.get("expanded") for r in ratio_rows if r["size"] in cfg_sizes and r.get("expanded")}
         s = (
-            f"Our searches are compiled (numba) and take {t_ms * 1e3:.2g} ms on average, the paper's are "
-            f"MATLAB 2024b timings of 0.4-15 s that include interpreter (and likely plotting) overhead, so "
-            f"only the ratio can be compared. "
+            f"Our searches are compiled (numba) and take {t_ms * 1e3:.2g} ms on average (fastest of "
+            f"repeated runs); the paper's are MATLAB 2024b timings of 0.4-15 s, about 1000x more, so they "
+            f"include interpreter (and likely plotting) overhead, and only the ratio can be compared. "
         ) if t_ms else ""
-        if exp_r is not None:
-            s += (
-                f"Adaptive A* expands {exp_r:.2f}x as many nodes as traditional A*, but each of its "
-                f"expansions evaluates up to 16 moves with Eq 7's segment-distance test and the Eq 6 heading "
-                f"term, against 8 plain moves; "
-                + ("the extra work per node outweighs the fewer expansions here." if mean_ours > 0
-                   else "the fewer expansions outweigh the extra work per node.")
-            )
+        if exp:
+            lo_e, hi_e = min(exp.values()), max(exp.values())
+            s += f"Adaptive A* expands {lo_e:.2f}-{hi_e:.2f}x as many nodes as traditional A* here. "
+            if mean_ours > 0:
+                s += ("Each of its expansions evaluates up to 16 moves with Eq 7's segment-distance test and the "
+                      "Eq 6 heading term, against 8 plain moves; the extra work per node outweighs the fewer "
+                      "expansions.")
+            elif mean_ours < res.claim.lo_pct:
+                s += ("In compiled code the search time follows the expansions, so the saving is much larger than "
+                      "the paper's; a fixed per-run MATLAB overhead would dilute its ratio toward 1.")
+            else:
+                s += "The fewer expansions outweigh the extra work per node (16 moves, Eq 7 checks)."
         return s
     if m in ("path_nodes", "turn_nodes"):
         steps = []
@@ -322,6 +326,26 @@ def _why(res: an.ClaimResult, summary: Sequence[Record], ratio_rows: Sequence[Re
     return ""
 
 
+def _how_outside(r: an.ClaimResult) -> str:
+    """For configurations outside the band: stronger than claimed, weaker, or the opposite way."""
+    lo, hi = r.claim.lo_pct, r.claim.hi_pct
+    mid = 0.5 * (lo + hi)
+    tags = []
+    for v in r.ours_pct:
+        if v is None or lo <= v <= hi:
+            continue
+        if lo <= 0.0 <= hi:  # a "no change" band
+            tags.append("outside")
+        elif v * mid < 0 or v == 0:
+            tags.append("opposite direction")
+        elif abs(v) > max(abs(lo), abs(hi)):
+            tags.append("stronger than claimed")
+        else:
+            tags.append("weaker than claimed")
+    tags = list(dict.fromkeys(tags))
+    return f" ({', '.join(tags)})" if tags else ""
+
+
 def _claims_md(results: Sequence[an.ClaimResult], summary, ratio_rows, corner_cutting: bool) -> list[str]:
     head = ["Claim", "Source", "Band tested", "Ours", "Verdict", "Paper's own table", "Why"]
     rows = []
@@ -329,7 +353,7 @@ def _claims_md(results: Sequence[an.ClaimResult], summary, ratio_rows, corner_cu
         cfg = lambda c: f"{c[0]}" if r.claim.experiment == "table4" else f"{c[1]:.0%}"  # noqa: E731
         ours = ", ".join(f"{cfg(c)}: {an.fmt_pct(v)}" for c, v in zip(r.configs, r.ours_pct)) or "n/a"
         paper = ", ".join(f"{cfg(c)}: {an.fmt_pct(v)}" for c, v in zip(r.configs, r.paper_pct)) or "n/a"
-        verdict = f"**{r.verdict}**" + ("" if r.same_direction else " (opposite direction)")
+        verdict = f"**{r.verdict}**" + _how_outside(r)
         rows.append([
             r.claim.text, r.claim.source, r.claim.band, ours, verdict,
             f"{paper} ({r.paper_verdict})", _why(r, summary, ratio_rows, corner_cutting),
@@ -609,7 +633,8 @@ def _verdict_lines(results: Sequence[an.ClaimResult]) -> list[str]:
     for r in results:
         cfg = (lambda c: f"{c[0]}") if r.claim.experiment == "table4" else (lambda c: f"{c[1]:.0%}")
         ours = ", ".join(f"{cfg(c)}: {an.fmt_pct(v)}" for c, v in zip(r.configs, r.ours_pct))
-        out.append(f"  {r.verdict:<9} {r.claim.text} [{r.claim.band}] -- ours {ours} (paper's own table: {r.paper_verdict})")
+        out.append(f"  {r.verdict:<9} {r.claim.text} [{r.claim.band}] -- ours {ours}{_how_outside(r)} "
+                   f"(paper's own table: {r.paper_verdict})")
     return out
 
 
