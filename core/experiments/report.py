@@ -419,7 +419,7 @@ def _decisions_md(info: RunInfo, records: Sequence[Record]) -> list[str]:
         "an obstacle in their 8-neighbourhood; **expanded** = nodes popped from the open list "
         "(docs/paper-notes.md, 'Definitions shared by all stages').",
         "- **Search time**: wall time of the compiled search (numba), JIT compilation excluded by a warm-up run "
-        "per process; it is the only field that varies from run to run. The paper's times are MATLAB 2024b on an "
+        "per process, fastest of 3 repeats per map (table4/table5); it is the only field that varies from run to run. The paper's times are MATLAB 2024b on an "
         "i5-8300H and include MATLAB overhead; compare ratios only.",
         "- **Statistics**: mean and sample standard deviation (ddof = 1, as MATLAB's `std`) over the seeds.",
         "",
