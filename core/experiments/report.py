@@ -256,7 +256,8 @@ def _why(res: an.ClaimResult, summary: Sequence[Record], ratio_rows: Sequence[Re
         ) if t_ms else ""
         if exp:
             lo_e, hi_e = min(exp.values()), max(exp.values())
-            s += f"Adaptive A* expands {lo_e:.2f}-{hi_e:.2f}x as many nodes as traditional A* here. "
+            span = f"{lo_e:.2f}" if f"{lo_e:.2f}" == f"{hi_e:.2f}" else f"{lo_e:.2f}-{hi_e:.2f}"
+            s += f"Adaptive A* expands {span}x as many nodes as traditional A* here. "
             if mean_ours > 0:
                 s += ("Each of its expansions evaluates up to 16 moves with Eq 7's segment-distance test and the "
                       "Eq 6 heading term, against 8 plain moves; the extra work per node outweighs the fewer "
