@@ -1,0 +1,557 @@
+"""Animate tab: watch the fused method work step by step: the A* search, the Q-learning repair of
+each unsafe segment, the B-spline, and the DWA tracking past a moving and an unknown obstacle.
+
+Compute runs the core off the event loop (a :class:`studio.animation.BackgroundTask`, with a
+progress bar and Cancel); the frames come from the core's traces (:mod:`studio.frames`) and are
+drawn by updating a fixed set of nodes (:mod:`studio.anim_draw`). Play, pause, step, speed and a
+frame slider drive a :class:`studio.animation.Player` ticked by a :class:`studio.animation.Ticker`
+thread. Plots (viser uPlot): the Q-learning learning curve and the DWA's v and omega over time,
+the part already played drawn bold up to the current frame. The whole run exports as a
+standalone HTML page or a ``.viser`` recording (:mod:`studio.recording`).
+
+Session state lives in ``session.extras["animate"]`` (the :class:`AnimatePanel`).
+"""
+
+from __future__ import annotations
+
+import html
+import threading
+import time
+import traceback
+from typing import Any
+
+import numpy as np
+
+from ..animation import SPEEDS, BackgroundTask, Player, Ticker
+from ..anim_draw import ANIM_ROOT, SceneHider, make_drawer
+from ..frames import AStarFrames, BSplineFrames, DwaFrames, QLearningFrames, SequenceFrames
+from ..mapfiles import safe_stem
+from ..runs import KINDS, AnimationRun, compute
+
+TAB = "Animate"
+ORDER = 10
+
+_PROCESS_CELLS = 1_000_000
+"""Maps at least this big compute in a child process, so Cancel really stops the work."""
+
+
+def frames_for(run: AnimationRun) -> Any:
+    """The frame builder of a computed run (None if there is nothing to animate)."""
+    pr = run.pipeline
+    tr = run.tracking
+    parts: list[tuple[str, Any]] = []
+    if run.kind in ("astar",) and run.plan is not None:
+        return AStarFrames(run.plan)
+    if run.kind == "qlearning" and pr is not None and pr.repair is not None:
+        return QLearningFrames(pr.repair)
+    if run.kind == "bspline" and pr is not None and pr.smooth is not None:
+        return BSplineFrames(pr.smooth)
+    if run.kind == "dwa" and tr is not None and tr.result is not None:
+        return DwaFrames(tr.result, scenario=tr.scenario)
+    if run.kind == "method" and pr is not None and pr.success:
+        parts.append(("1. Adaptive A* search", AStarFrames(pr.plan)))
+        if pr.repair is not None and pr.repair.repairs:
+            parts.append(("2. Q-learning repair of the unsafe segments", QLearningFrames(pr.repair)))
+        if pr.smooth is not None:
+            parts.append(("3. B-spline smoothing", BSplineFrames(pr.smooth)))
+        if tr is not None and tr.result is not None:
+            parts.append(("4. DWA tracking", DwaFrames(tr.result, scenario=tr.scenario)))
+        return SequenceFrames(parts)
+    return None
+
+
+def _part(frames: Any, n: int) -> tuple[Any, Any, str]:
+    """``(builder, local frame record, stage label)`` of global frame ``n``."""
+    if isinstance(frames, SequenceFrames):
+        i, k = frames.locate(n)
+        p = frames.parts[i]
+        return p.frames, p.frames.frame(k), p.label
+    return frames, frames.frame(n), frames.label
+
+
+class AnimatePanel:
+    """The Animate tab of one browser tab (one session)."""
+
+    def __init__(self, session: Any) -> None:
+        self.session = session
+        self.gui = session.gui
+        self.scene = session.layer.scene if session.layer is not None else session.client.scene
+        self.lock = threading.RLock()
+        self.player = Player(fps=20.0)
+        self.ticker: Ticker | None = None
+        self.task: BackgroundTask | None = None
+        self.run: AnimationRun | None = None
+        self.frames: Any = None
+        self.drawer: Any = None
+        self.hider = SceneHider(self.scene)
+        self.plots: dict[str, Any] = {}
+        self._plot_t = 0.0
+        self._plot_period_s = 0.12
+        self._closed = False
+        self._build()
+        self.player.on_frame(self._on_frame)
+        self.player.on_state(self._on_play_state)
+        session.on("plan", self._on_plan)
+        session.on("state", self._on_state)
+        session.extras.setdefault("cleanup", []).append(self.close)
+
+    # ------------------------------------------------------------------ GUI
+    def _build(self) -> None:
+        gui = self.gui
+        h: dict[str, Any] = {}
+        self.h = h
+        gui.add_markdown(
+            "Watch the method work **step by step** on the current map: choose what to animate, press "
+            "**Compute**, then play, pause, step or drag the frame slider.")
+        h["kind"] = gui.add_dropdown("Animation", tuple(KINDS.values()), initial_value=KINDS["method"],
+                                     hint="What to animate. 'Whole fused method' plays A*, Q-learning, B-spline and DWA one after another.")
+        with gui.add_folder("Options", expand_by_default=False):
+            h["seed"] = gui.add_number("Scenario seed", 0, min=0, max=2**31 - 1, step=1,
+                                       hint="Seed that places the Sec 4.4 moving and unknown obstacles on the path (DWA).")
+            h["placed"] = gui.add_checkbox("Use my placed obstacles", True,
+                                           hint="If you placed moving / unknown obstacles (Map tab), the DWA meets those instead of the Sec 4.4 ones.")
+            h["policy"] = gui.add_checkbox("Policy arrows (coloured by max-Q)", True,
+                                           hint="Q-learning result frames: the greedy action in every window cell.")
+            h["maxq"] = gui.add_checkbox("Max-Q heatmap", False, hint="Q-learning result frames: max over actions of Q per window cell.")
+            h["hide_plan"] = gui.add_checkbox("Hide the planned paths while animating", True)
+            h["follow"] = gui.add_checkbox("Camera follows the action", True,
+                                           hint="Zoom onto each Q-learning window and follow the robot while it drives; "
+                                                "the whole map for the A* search and the B-spline.")
+        row = gui.add_button_group("", ("Compute", "Cancel", "Clear"))
+        h["actions"] = row
+        h["progress"] = gui.add_progress_bar(0.0, animated=True, visible=False, color="orange")
+        h["status"] = gui.add_markdown("_Nothing computed yet._")
+        h["play"] = gui.add_button("Play", icon="player-play", disabled=True, color="orange")
+        h["steps"] = gui.add_button_group("", ("|<", "<", ">", ">|"))
+        h["speed"] = gui.add_dropdown("Speed", tuple(f"{s:g}x" for s in SPEEDS), initial_value="1x")
+        h["frame"] = gui.add_slider("Frame", min=0, max=1, step=1, initial_value=0, disabled=True)
+        h["caption"] = gui.add_html("")
+        self._make_plots()
+        h["events"] = gui.add_html("")
+        with gui.add_folder("Export this run", expand_by_default=False):
+            gui.add_markdown("<small>The map, paths and the animation in time, for viewing without the server.</small>")
+            h["rec_html"] = gui.add_button("Run as standalone HTML (plays offline)", icon="download")
+            h["rec_viser"] = gui.add_button("Run as .viser recording", icon="download")
+
+        @row.on_click
+        def _(e: Any) -> None:
+            v = e.target.value
+            if v == "Compute":
+                self.start_compute()
+            elif v == "Cancel":
+                self.cancel()
+            elif v == "Clear":
+                self.clear()
+
+        @h["play"].on_click
+        def _(_e: Any) -> None:
+            self.toggle_play()
+
+        @h["steps"].on_click
+        def _(e: Any) -> None:
+            v = e.target.value
+            if v == "|<":
+                self.player.pause()
+                self.player.seek(0)
+            elif v == "<":
+                self.player.step(-1)
+            elif v == ">":
+                self.player.step(1)
+            elif v == ">|":
+                self.player.pause()
+                self.player.seek(self.player.n_frames - 1)
+
+        @h["speed"].on_update
+        def _(_e: Any) -> None:
+            self.player.set_speed(float(h["speed"].value.rstrip("x")))
+
+        @h["frame"].on_update
+        def _(e: Any) -> None:
+            if e.client is None:  # our own update from _on_frame
+                return
+            self.player.seek(int(h["frame"].value))
+
+        for key in ("policy", "maxq"):
+            h[key].on_update(lambda _e: self._options_changed())
+        h["rec_html"].on_click(lambda _e: self.export(html=True))
+        h["rec_viser"].on_click(lambda _e: self.export(html=False))
+
+    def _options(self) -> dict[str, Any]:
+        r = None
+        if self.session.layer is not None and hasattr(self.session.layer, "robot_radius_m") and self.run is not None:
+            try:
+                r = float(self.session.layer.robot_radius_m(self.run.grid))
+            except Exception:
+                r = None
+        return {"policy": bool(self.h["policy"].value), "max_q": bool(self.h["maxq"].value), "robot_radius_m": r}
+
+    def _options_changed(self) -> None:
+        d = self.drawer
+        if d is not None and hasattr(d, "set_options"):
+            d.set_options(policy=bool(self.h["policy"].value), max_q=bool(self.h["maxq"].value))
+
+    def _kind(self) -> str:
+        label = self.h["kind"].value
+        return next(k for k, v in KINDS.items() if v == label)
+
+    # ------------------------------------------------------------------ compute
+    def start_compute(self, kind: str | None = None) -> BackgroundTask | None:
+        """Run the core for ``kind`` (default: the dropdown's) off the event loop."""
+        s = self.session
+        kind = kind or self._kind()
+        with s.lock:
+            st = s.state
+            if st.start is None or st.goal is None:
+                s.notify("Nothing to animate", "Place a start and a goal first.", "warning")
+                return None
+            grid, start, goal = st.grid, st.start, st.goal
+            placed = tuple(st.obstacles) if self.h["placed"].value else ()
+            from ..planning import planner_choices
+
+            choice = planner_choices().get(s.planner)
+            planner_params = s.params_for(choice.params_cls if choice else None)
+            try:
+                from core.safety import PipelineParams
+
+                pipe = s.params_for(PipelineParams)
+            except ImportError:
+                pipe = None
+            plan_result = None
+            out = s.plan
+            if kind == "astar" and out is not None and out.result is not None and out.grid is grid and \
+                    tuple(out.start) == tuple(start) and tuple(out.goal) == tuple(goal):
+                plan_result = out.result
+        seed = int(self.h["seed"].value)
+        self.cancel(quiet=True)
+        self.clear()
+        big = grid.width * grid.height >= _PROCESS_CELLS
+        kw = dict(planner=s.planner if s.planner != "pipeline" else "adaptive",
+                  planner_params=planner_params if s.planner != "pipeline" else None, pipeline=pipe, seed=seed,
+                  placed=placed, plan_result=plan_result)
+
+        def job(task: BackgroundTask) -> AnimationRun:
+            task.progress(0.0, f"Computing: {KINDS[kind]}")
+            if big:
+                from ..runs import call_in_process
+
+                return call_in_process(compute, kind, grid, start, goal, task=task, **kw)
+            return compute(kind, grid, start, goal, task=task, **kw)
+
+        h = self.h
+        h["progress"].value = 0.0
+        h["progress"].visible = True
+        h["status"].content = f"… Computing **{html.escape(KINDS[kind])}**"
+        task = BackgroundTask(job, name=f"anim-{s.id}", on_progress=self._on_progress, on_done=self._on_done,
+                              on_error=self._on_error, start=False)
+        self.task = task
+        task.start()
+        self._start_elapsed_ticker(task)
+        return task
+
+    def _start_elapsed_ticker(self, task: BackgroundTask) -> None:
+        def loop() -> None:
+            while task.running and not self._closed:
+                time.sleep(0.5)
+                if task.running and self.task is task:
+                    msg = task.last.message or "Computing"
+                    self.h["status"].content = f"… {html.escape(msg)} ({task.elapsed_s:.1f} s)"
+        threading.Thread(target=loop, daemon=True, name="anim-elapsed").start()
+
+    def _on_progress(self, fraction: float | None, message: str) -> None:
+        p = self.h["progress"]
+        p.value = 100.0 * (fraction if fraction is not None else 0.5)
+        self.h["status"].content = f"… {html.escape(message)}"
+
+    def _on_error(self, exc: BaseException) -> None:
+        self.h["progress"].visible = False
+        self.h["status"].content = f"✖ {html.escape(str(exc))}"
+        self.session.notify("Animation failed", str(exc), "error" if not isinstance(exc, ValueError) else "warning")
+
+    def cancel(self, *, quiet: bool = False) -> bool:
+        t = self.task
+        if t is None or not t.cancel():
+            if not quiet:
+                self.session.notify("Nothing to cancel", "No animation is being computed.", "info")
+            return False
+        self.h["progress"].visible = False
+        self.h["status"].content = "■ Cancelled"
+        return True
+
+    def _on_done(self, run: AnimationRun) -> None:
+        self.h["progress"].visible = False
+        try:
+            self.load(run)
+        except Exception as exc:
+            traceback.print_exc()
+            self._on_error(exc)
+
+    # ------------------------------------------------------------------ loading and drawing
+    def load(self, run: AnimationRun, *, play: bool = True) -> Any:
+        """Show a computed run: build its frames and drawer, reset the player (and play)."""
+        frames = frames_for(run)
+        if frames is None or frames.n_frames == 0:
+            why = "; ".join(run.notes) or "nothing to animate (no unsafe segment to repair, or no path)"
+            self.h["status"].content = f"✖ {html.escape(why)}"
+            self.session.notify("Nothing to animate", why, "warning")
+            return None
+        with self.lock:
+            self._drop_drawer()
+            self.run = run
+            self.frames = frames
+            self.drawer = make_drawer(self.scene, run.grid, frames, ANIM_ROOT, **self._options())
+            if self.h["hide_plan"].value:
+                self.hider.hide(self.drawer.hides())
+            self._build_plots(frames)
+        n = frames.n_frames
+        fr = self.h["frame"]
+        fr.max = max(1, n - 1)
+        fr.disabled = n <= 1
+        self.h["play"].disabled = n <= 1
+        self.player.set_fps(float(getattr(frames, "suggested_fps", 20.0)))
+        self.h["status"].content = (f"✔ **{html.escape(frames.label)}**: {n} frames, computed in {run.elapsed_s:.2f} s"
+                                    + (f" · {html.escape('; '.join(run.notes))}" if run.notes else ""))
+        self.player.load(n)
+        if play and n > 1:
+            self.play()
+        return frames
+
+    def _drop_drawer(self) -> None:
+        if self.drawer is not None:
+            try:
+                self.drawer.remove()
+            except Exception:
+                traceback.print_exc()
+        self.drawer = None
+        for p in self.plots.values():
+            p.visible = False
+
+    def clear(self) -> None:
+        """Remove the animation from the scene and put the studio's paths back."""
+        self.player.load(0)
+        with self.lock:
+            self._drop_drawer()
+            self.run = None
+            self.frames = None
+            self.hider.restore()
+        self.h["frame"].disabled = True
+        self.h["play"].disabled = True
+        self.h["caption"].content = ""
+        self.h["events"].content = ""
+
+    def _on_frame(self, n: int) -> None:
+        with self.lock:
+            if self.drawer is None or self.frames is None or n >= self.frames.n_frames:
+                return
+            self.drawer.show(n)
+            frames = self.frames
+        self.h["frame"].value = n
+        builder, fr, stage = _part(frames, n)
+        stale = self.run is not None and self.run.grid is not self.session.grid
+        self.h["caption"].content = (
+            f'<div style="font-size:0.85em"><b>{html.escape(stage)}</b> &nbsp;<span style="opacity:0.6">frame {n + 1} / '
+            f'{frames.n_frames}</span>{" &nbsp;<i>(map edited since)</i>" if stale else ""}<br>{html.escape(fr.caption)}</div>')
+        if isinstance(builder, DwaFrames):
+            self.h["events"].content = _events_html(fr.events)
+        elif self.h["events"].content:
+            self.h["events"].content = ""
+        if self.h["follow"].value:
+            self._follow(builder, fr)
+        now = time.monotonic()
+        if not self.player.playing or now - self._plot_t >= self._plot_period_s or n == frames.n_frames - 1:
+            self._plot_t = now
+            self._update_plots(builder, fr)
+
+    def _follow(self, builder: Any, fr: Any) -> None:
+        """Point this tab's camera at what the current frame is about (once per stage / segment,
+        every ~0.1 s for the robot)."""
+        cam = getattr(self.session.client, "camera", None)
+        if cam is None or self.run is None:
+            return
+        g = self.run.grid
+        if isinstance(builder, QLearningFrames):
+            key: Any = ("q", id(builder), fr.segment)
+        elif isinstance(builder, DwaFrames):
+            key = ("dwa", id(builder), int(time.monotonic() / 0.1))
+        else:
+            key = ("map", id(builder))
+        if key == getattr(self, "_cam_key", None):
+            return
+        self._cam_key = key
+        try:
+            if isinstance(builder, QLearningFrames):
+                x0, y0, x1, y1 = fr.window
+                lo = np.array([x0, y0]) * g.resolution + np.asarray(g.origin)
+                hi = np.array([x1 + 1, y1 + 1]) * g.resolution + np.asarray(g.origin)
+                c = (lo + hi) / 2
+                d = float(max(np.max(hi - lo), 12 * g.resolution)) * 1.5
+                look = np.array([c[0], c[1], 0.0])
+                pos = look + d * np.array([0.0, -0.55, 0.95])
+            elif isinstance(builder, DwaFrames):
+                x, y, _ = fr.pose
+                d = float(np.clip(0.25 * max(g.size_m), 3.0, 9.0))
+                look = np.array([x, y, 0.0])
+                pos = look + d * np.array([0.0, -0.75, 0.8])
+            else:
+                from ..scene import frame_camera
+
+                frame_camera(cam, g, "oblique")
+                return
+            cam.up_direction = (0.0, 0.0, 1.0)
+            cam.look_at = tuple(float(v) for v in look)
+            cam.position = tuple(float(v) for v in pos)
+        except Exception:
+            traceback.print_exc()
+
+    def _on_play_state(self, playing: bool) -> None:
+        b = self.h["play"]
+        b.label = "Pause" if playing else "Play"
+        b.icon = "player-pause" if playing else "player-play"
+        if not playing and self.frames is not None and self.player.n_frames:
+            builder, fr, _ = _part(self.frames, self.player.index)
+            self._update_plots(builder, fr)
+
+    def play(self) -> None:
+        if self.ticker is None or not self.ticker.alive:
+            self.ticker = Ticker(self.player, name=f"anim-ticker-{self.session.id}")
+        self.player.play()
+
+    def toggle_play(self) -> None:
+        if self.player.playing:
+            self.player.pause()
+        else:
+            self.play()
+
+    # ------------------------------------------------------------------ plots
+    def _make_plots(self) -> None:
+        """The two uPlot charts, made once inside the tab (hidden until an animation needs them).
+
+        uPlot reads NaN as a number (it breaks the auto range), so nothing is NaN-padded: each
+        chart holds the whole run, and the current frame is a cursor series on its own 0..1 scale
+        that is 1 at the current sample and 0 elsewhere (a one-sample spike, i.e. a vertical line).
+        """
+        from viser import uplot
+
+        gui = self.gui
+        axis = {"stroke": "#888", "grid": {"stroke": "#8883", "width": 1}, "ticks": {"stroke": "#8885"}}
+        x = np.arange(3, dtype=np.float64)
+        z = np.zeros(3)
+        cursor = uplot.Series(label="now", stroke="rgba(120,120,120,0.9)", width=1.5, scale="cur", points={"show": False})
+        cur_scale = {"cur": {"auto": False, "range": (0.0, 1.0)}}
+        no_axis = {"show": False, "scale": "cur"}
+        self.plots["q"] = gui.add_uplot(
+            (x, z, z),
+            (uplot.Series(label="episode"),
+             uplot.Series(label="return", stroke="rgb(230,110,0)", width=1.5, points={"show": False}),
+             cursor),
+            title="Learning curve: return per episode", scales={"x": {"time": False}, **cur_scale},
+            axes=(dict(axis, label="episode"), dict(axis, label="return"), no_axis),
+            legend={"live": False}, aspect=1.5, visible=False)
+        self.plots["dwa"] = gui.add_uplot(
+            (x, z, z, z),
+            (uplot.Series(label="t [s]"),
+             uplot.Series(label="v [m/s]", stroke="rgb(40,120,255)", width=2, scale="v", points={"show": False}),
+             uplot.Series(label="ω [rad/s]", stroke="rgb(230,60,150)", width=2, scale="w", points={"show": False}),
+             cursor),
+            title="Velocities over time", scales={"x": {"time": False}, "v": {"auto": True}, "w": {"auto": True}, **cur_scale},
+            axes=(dict(axis, label="t [s]"), dict(axis, label="v [m/s]", scale="v"),
+                  dict(axis, label="ω [rad/s]", scale="w", side=1), no_axis),
+            legend={"live": False}, aspect=1.5, visible=False)
+
+    def _build_plots(self, frames: Any) -> None:
+        for p in self.plots.values():
+            p.visible = False
+
+    @staticmethod
+    def _cursor(n: int, i: int) -> np.ndarray:
+        c = np.zeros(n)
+        if 0 <= i < n:
+            c[i] = 1.0
+        return c
+
+    def _update_plots(self, builder: Any, fr: Any) -> None:
+        qp = self.plots.get("q")
+        dp = self.plots.get("dwa")
+        if qp is not None:
+            qp.visible = isinstance(builder, QLearningFrames)
+        if dp is not None:
+            dp.visible = isinstance(builder, DwaFrames)
+        if qp is not None and isinstance(builder, QLearningFrames):
+            ret = np.asarray(fr.repair.trace.returns, dtype=np.float64)
+            if len(ret) < 2:
+                ret = np.concatenate([ret, ret, [0.0, 0.0]])[:2]
+            x = np.arange(1, len(ret) + 1, dtype=np.float64)
+            qp.data = (x, ret, self._cursor(len(ret), len(fr.returns) - 1))
+            title = f"Learning curve, segment {fr.segment + 1}/{fr.n_segments} (return per episode)"
+            if qp.title != title:
+                qp.title = title
+        if dp is not None and isinstance(builder, DwaFrames):
+            t, v, w = builder.velocity_series()
+            dp.data = (t, v, w, self._cursor(len(t), fr.step))
+
+    # ------------------------------------------------------------------ session events
+    def _on_plan(self, outcome: Any) -> None:
+        # the studio redrew its paths: keep them hidden while an animation is shown
+        if self.drawer is not None and self.h["hide_plan"].value:
+            self.hider.hide(self.drawer.hides())
+
+    def _on_state(self, old: Any, new: Any, label: str) -> None:
+        if self.drawer is not None and self.h["hide_plan"].value:
+            self.hider.hide(self.drawer.hides())
+
+    # ------------------------------------------------------------------ export
+    def export(self, *, html: bool) -> None:
+        """Send the run (map, paths, animation in time) as a download."""
+        s = self.session
+        if self.frames is None or self.run is None:
+            s.notify("Nothing to export", "Compute an animation first.", "warning")
+            return
+        frames, run = self.frames, self.run
+        opts = self._options()
+
+        def job(task: BackgroundTask) -> tuple[str, bytes]:
+            from ..recording import recording_bytes, recording_html
+
+            stem = f"{safe_stem(run.grid.name, 'spraypath')}-{run.kind}"
+            if html:
+                return f"{stem}-run.html", recording_html(s, frames, grid=run.grid, options=opts).encode("utf-8")
+            return f"{stem}-run.viser", recording_bytes(s, frames, grid=run.grid, options=opts)
+
+        def done(out: tuple[str, bytes]) -> None:
+            name, data = out
+            if s.client is not None:
+                s.client.send_file_download(name, data, save_immediately=True)
+            self.h["status"].content = f"✔ Exported {html_escape(name)} ({len(data) / 1e6:.1f} MB)"
+
+        self.h["status"].content = "… Recording the run"
+        BackgroundTask(job, name=f"rec-{s.id}", on_done=done, on_error=self._on_error)
+
+    # ------------------------------------------------------------------ lifecycle
+    def close(self) -> None:
+        self._closed = True
+        if self.task is not None:
+            self.task.cancel()
+        if self.ticker is not None:
+            self.ticker.cancel()
+
+
+def html_escape(s: str) -> str:
+    return html.escape(s)
+
+
+def _events_html(events: tuple[Any, ...]) -> str:
+    if not events:
+        return ""
+    icon = {"sensed": "👁", "replan": "↻", "stuck": "⚠", "recovered": "✔", "collision": "✖", "goal": "⚑", "timeout": "⌛"}
+    rows = "".join(
+        f'<tr><td style="padding:0 6px 0 0;opacity:0.7;white-space:nowrap">{e.t_s:.1f} s</td>'
+        f'<td style="padding:0 4px 0 0">{icon.get(e.kind, "•")}</td><td>{html.escape(e.kind)}'
+        f'{": " + html.escape(e.detail) if e.detail else ""}</td></tr>'
+        for e in events[-6:])
+    more = f'<div style="opacity:0.6">… {len(events) - 6} earlier</div>' if len(events) > 6 else ""
+    return f'<div style="font-size:0.8em"><b>Events</b>{more}<table>{rows}</table></div>'
+
+
+def build(session: Any) -> AnimatePanel:
+    panel = AnimatePanel(session)
+    session.extras["animate"] = panel
+    return panel
