@@ -403,3 +403,25 @@ def test_disconnected_regions_reason():
     for cc in (False, True):
         r = plan_traditional_astar(g, (0, 0), (2, 1), params=AStarParams(corner_cutting=cc))
         assert not r.success and "no 8-connected path" in r.reason
+
+
+# ----------------------------------------------------------------------------- larger maps vs scipy
+@pytest.mark.parametrize("connectivity, corner_cutting", [(8, False), (8, True), (16, False)])
+def test_plain_kernel_matches_scipy_on_large_maps(movingai_dir, connectivity, corner_cutting):
+    from core.io.movingai import load_movingai_map
+
+    rng = np.random.default_rng(11)
+    grids = [random_map(300, 0.25, seed=3), load_movingai_map(movingai_dir / "den520d.map")]
+    for g in grids:
+        free = np.argwhere(~g.occupancy)[:, ::-1]  # [x, y]
+        s = tuple(free[rng.integers(len(free))])
+        dist = dijkstra(grid_graph(g, connectivity=connectivity, corner_cutting=corner_cutting), indices=node_index(g, s))
+        for t in free[rng.integers(len(free), size=12)]:
+            t = tuple(t)
+            params = AStarParams(corner_cutting=corner_cutting)
+            r = plan_fixed(g, s, t, connectivity=connectivity, params=params)
+            best = dist[node_index(g, t)]
+            assert r.success == bool(np.isfinite(best))
+            if r.success:
+                assert r.metrics.length_cells == pytest.approx(best, abs=1e-6)
+                assert not path_violations(g, r.path_cells, corner_cutting=corner_cutting, allowed=(connectivity,))
