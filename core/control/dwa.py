@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 import weakref
+from functools import lru_cache
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -64,33 +65,31 @@ OBSTACLE_COLUMNS = ("x_m", "y_m", "vx_mps", "vy_mps", "radius_m")
 
 # ====================================================================== static clearance field
 @njit(cache=True)
-def _static_clearance(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m):
-    """Distance [m] from (px, py) to the nearest obstacle square; 0 off the map.
+def _static_clearance_pair(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m):
+    """``(estimate, lower)`` distance [m] from (px, py) to the nearest obstacle square; 0 off the map.
 
     ``feat`` holds, for every point of the half-cell lattice, the flat index of its nearest obstacle
-    lattice point; the candidates are the obstacle squares touching the features of the four
-    lattice points around (px, py). When the lattice distance already proves the clearance exceeds
-    ``far_m``, that lower bound is returned instead (callers treat anything above ``far_m`` alike).
+    lattice point; the candidates are the obstacle squares touching the features of the 4 x 4
+    lattice points around (px, py), and the result is exact (estimate = lower). When the lattice
+    distance already proves the clearance exceeds ``far_m``, the lattice is interpolated instead:
+    ``estimate`` is the bilinear value (smooth, for cost terms), ``lower`` a guaranteed lower bound
+    (the nearest lattice value less the distance to it; for skipping ahead safely).
     """
     gx = (px - ox) / res - 0.5
     gy = (py - oy) / res - 0.5
     if gx < -0.5 or gx > w - 0.5 or gy < -0.5 or gy > h - 0.5:
-        return 0.0
+        return 0.0, 0.0
     lj = 2.0 * gx + 1.0
     li = 2.0 * gy + 1.0
-    j0 = int(math.floor(lj))
-    i0 = int(math.floor(li))
+    j0 = int(lj)
+    i0 = int(li)
     if j0 > lw - 2:
         j0 = lw - 2
     if i0 > lh - 2:
         i0 = lh - 2
-    if j0 < 0:
-        j0 = 0
-    if i0 < 0:
-        i0 = 0
     # lower bound from the nearest lattice point: exact there, 1-Lipschitz in between
-    jn = int(math.floor(lj + 0.5))
-    in_ = int(math.floor(li + 0.5))
+    jn = int(lj + 0.5)
+    in_ = int(li + 0.5)
     if jn > lw - 1:
         jn = lw - 1
     if in_ > lh - 1:
@@ -99,9 +98,24 @@ def _static_clearance(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m)
     off = math.sqrt((lj - jn) ** 2 + (li - in_) ** 2) * 0.5
     lower = (dn - off) * res
     if lower > far_m:
-        return lower
+        fj = lj - j0
+        fi = li - i0
+        if fj > 1.0:
+            fj = 1.0
+        if fi > 1.0:
+            fi = 1.0
+        b = i0 * lw + j0
+        d00 = dist[b]
+        d01 = dist[b + 1]
+        d10 = dist[b + lw]
+        d11 = dist[b + lw + 1]
+        est = ((1 - fi) * ((1 - fj) * d00 + fj * d01) + fi * ((1 - fj) * d10 + fj * d11)) * res
+        if est < lower:
+            est = lower
+        return est, lower
     best = math.inf
-    last = -2
+    seen = np.empty(16, dtype=np.int64)
+    n_seen = 0
     for di in range(-1, 3):
         ii = i0 + di
         if ii < 0 or ii >= lh:
@@ -111,9 +125,17 @@ def _static_clearance(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m)
             if jj < 0 or jj >= lw:
                 continue
             q = feat[ii * lw + jj]
-            if q < 0 or q == last:
+            if q < 0:
                 continue
-            last = q
+            dup = False
+            for u in range(n_seen):
+                if seen[u] == q:
+                    dup = True
+                    break
+            if dup:
+                continue
+            seen[n_seen] = q
+            n_seen += 1
             qi = q // lw
             qj = q - qi * lw
             for cx in range((qj - 1) // 2, qj // 2 + 1):
@@ -132,8 +154,16 @@ def _static_clearance(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m)
                     if d2 < best:
                         best = d2
     if best == math.inf:
-        return math.inf
-    return math.sqrt(best) * res
+        return math.inf, math.inf
+    d = math.sqrt(best) * res
+    return d, d
+
+
+@njit(cache=True)
+def _static_clearance(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m):
+    """Distance [m] from (px, py) to the nearest obstacle square (0 off the map); exact up to
+    ``far_m``, an interpolated value above (see :func:`_static_clearance_pair`)."""
+    return _static_clearance_pair(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m)[0]
 
 
 @njit(cache=True)
@@ -533,7 +563,9 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
               w_head, w_clear, w_speed, w_path, path_scale,
               out_cost, out_adm, out_end, out_minc):
     n_s = vs.shape[0]
-    far = bar + influence + 1e-9
+    # exact square distances only where admissibility is in doubt; above, the lattice lower bound
+    # (off by at most 0.35 cell) is good enough for the clearance cost
+    far = bar + 0.05
     n_seg = path_pts.shape[0] - 1
     n_min = int(math.ceil(horizon / dt - 1e-9))
     for i in range(n_s):
@@ -548,13 +580,23 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
         ex = x0
         ey = y0
         eth = th0
+        # sphere tracing: clearance is 1-Lipschitz along the arc, so a point with clearance c
+        # proves the next (c - level) metres stay above level; skip static queries there
+        s_cost = -1.0  # up to this arc length the static clearance is >= bar + influence
+        s_adm = -1.0  # ... and >= bar
         for k in range(1, n + 1):
             t = horizon * k / n
+            sk = v * t
             if v > 1e-12:
-                px, py, pth = _pose_on_arc(x0, y0, th0, v * t, om / v)
+                px, py, pth = _pose_on_arc(x0, y0, th0, sk, om / v)
             else:
                 px, py, pth = x0, y0, th0 + om * t
-            c = _static_clearance(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far)
+            if sk <= s_cost:
+                c = bar + influence
+            else:
+                c, c_lo = _static_clearance_pair(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far)
+                s_cost = sk + c_lo - bar - influence
+                s_adm = sk + c_lo - bar
             cm = _clear_moving(px, py, t, movers, growth)
             if cm < c:
                 c = cm
@@ -583,7 +625,12 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
                     disc = 0.0
                 tj = (v - math.sqrt(disc)) / a_brake
                 px, py, pth = _pose_on_arc(ex, ey, eth, sj, kappa)
-                c = _static_clearance(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far)
+                sk = v * horizon + sj
+                if sk <= s_adm:
+                    c = bar
+                else:
+                    c, c_lo = _static_clearance_pair(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far)
+                    s_adm = sk + c_lo - bar
                 cm = _clear_moving(px, py, horizon + tj, movers, growth)
                 if cm < c:
                     c = cm
@@ -684,6 +731,36 @@ def _free_lengths(x0, y0, headings, l_max, step, feat, dist, occ, lw, lh, w, h, 
     return out
 
 
+@njit(cache=True)
+def _rollouts(x0, y0, th0, vs, ws, times):
+    """``(K, T, 3)`` closed-form poses of K constant commands at T times."""
+    out = np.empty((vs.shape[0], times.shape[0], 3))
+    for i in range(vs.shape[0]):
+        for k in range(times.shape[0]):
+            if vs[i] > 1e-12:
+                px, py, pth = _pose_on_arc(x0, y0, th0, vs[i] * times[k], ws[i] / vs[i])
+            else:
+                px, py, pth = x0, y0, th0 + ws[i] * times[k]
+            out[i, k, 0] = px
+            out[i, k, 1] = py
+            out[i, k, 2] = pth
+    return out
+
+
+@lru_cache(maxsize=64)
+def _unit(n: int) -> np.ndarray:
+    u = np.linspace(0.0, 1.0, n) if n > 1 else np.array([0.5])
+    u.setflags(write=False)
+    return u
+
+
+@lru_cache(maxsize=64)
+def _fan_pick(n_s: int, k: int) -> np.ndarray:
+    out = np.unique(np.linspace(0, n_s - 1, k).round().astype(np.int64))
+    out.setflags(write=False)
+    return out
+
+
 def _as_obstacles(obstacles) -> np.ndarray:
     if obstacles is None:
         return np.zeros((0, 5))
@@ -774,13 +851,17 @@ def dwa_step(
 
     target, s_target = visible_target(path, xy, progress_s, la, clearance, bar=min(bar, c_static))
     reach = robot.v_max_mps * params.horizon_s + robot.braking_distance_m(robot.v_max_mps)
-    window = np.ascontiguousarray(path.window(progress_s - 0.5, progress_s + la + reach))
+    window = path.window(progress_s - 0.5, progress_s + la + reach)
+    if len(window) > 33:  # a finely sampled curve: keep ~32 segments for the distance term
+        stride = int(math.ceil((len(window) - 1) / 32))
+        window = np.vstack([window[:-1:stride], window[-1:]])
+    window = np.ascontiguousarray(window)
     remaining = max(path.length_m - progress_s, float(np.hypot(*(path.goal_m - xy))))
     v_des = desired_speed(remaining, params=params, robot=robot)
 
     v_lo, v_hi, w_lo, w_hi = dynamic_window(state, robot, params.dt_s)
-    vs1 = np.linspace(v_lo, v_hi, params.n_v) if params.n_v > 1 else np.array([v_hi])
-    ws1 = np.linspace(w_lo, w_hi, params.n_omega) if params.n_omega > 1 else np.array([0.5 * (w_lo + w_hi)])
+    vs1 = v_lo + (v_hi - v_lo) * _unit(params.n_v) if params.n_v > 1 else np.array([v_hi])
+    ws1 = w_lo + (w_hi - w_lo) * _unit(params.n_omega)
     vs = np.repeat(vs1, len(ws1))
     ws = np.tile(ws1, len(vs1))
     n_s = len(vs)
@@ -806,19 +887,17 @@ def dwa_step(
         ok, best_cost = False, math.inf
 
     n_pts = int(math.ceil(params.horizon_s / params.dt_s - 1e-9))
-    times = np.linspace(0.0, params.horizon_s, n_pts + 1)
-    traj = arc_rollout(state.x_m, state.y_m, state.yaw_rad, np.array([v_cmd]), np.array([w_cmd]), times)[0]
-    # the fan: the chosen sample first, then an even spread over the window
+    times = params.horizon_s * _unit(n_pts + 1)
+    # the chosen rollout, then the fan: the chosen sample first and an even spread over the window
     k = min(params.fan_size, n_s)
-    if k > 0:
-        pick = np.unique(np.linspace(0, n_s - 1, k).round().astype(np.int64))
-        if best >= 0:
-            pick = np.concatenate([[best], pick[pick != best]])[:k]
-        fan = arc_rollout(state.x_m, state.y_m, state.yaw_rad, vs[pick], ws[pick], times)[..., :2]
-        fan_adm = adm[pick]
-    else:
-        fan = np.zeros((0, n_pts + 1, 2))
-        fan_adm = np.zeros(0, dtype=bool)
+    pick = _fan_pick(n_s, k) if k > 0 else np.zeros(0, np.int64)
+    if best >= 0 and k > 0:
+        pick = np.concatenate([[best], pick[pick != best]])[:k]
+    roll = _rollouts(state.x_m, state.y_m, state.yaw_rad, np.concatenate([[v_cmd], vs[pick]]),
+                     np.concatenate([[w_cmd], ws[pick]]), times)
+    traj = roll[0]
+    fan = roll[1:, :, :2]
+    fan_adm = adm[pick]
     return DwaStep(
         v_mps=v_cmd, omega_radps=w_cmd, cost=best_cost, ok=ok, target_m=target,
         samples=np.stack([vs, ws], axis=1), costs=cost, admissible=adm, endpoints_m=end[:, :2],
