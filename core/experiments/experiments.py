@@ -27,11 +27,10 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
-from .paper_tables import PAPER_START_GOAL
 from .sweep import Record, Task, register_runner
 
 __all__ = [
