@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import os
 import threading
 import time
 import traceback
@@ -92,7 +93,7 @@ class StudioApp:
         workspace: str | Path | None = None,
         autosave: bool = True,
         verbose: bool = True,
-        plan_on_connect: bool = True,
+        plan_on_connect: bool | None = None,
         process_threshold_cells: int = 1_000_000,
         session_lookup_timeout_s: float = 3.0,
     ) -> None:
@@ -108,6 +109,8 @@ class StudioApp:
         for k in ("format", "source"):
             self.initial_grid.meta.pop(k, None)
         self.workspace: Workspace | None = Workspace(workspace or default_workspace_root()) if autosave else None
+        if plan_on_connect is None:  # test hook: SPRAYPATH_STUDIO_INITIAL_PLAN=0 opens tabs unplanned
+            plan_on_connect = os.environ.get("SPRAYPATH_STUDIO_INITIAL_PLAN", "1") != "0"
         self.plan_on_connect = plan_on_connect
         self.process_threshold_cells = int(process_threshold_cells)
         self.session_lookup_timeout_s = float(session_lookup_timeout_s)
@@ -257,6 +260,7 @@ class StudioApp:
             session.notify("Workspace restored", f"Your last map ({session.grid.name or 'unnamed'}, saved {ts}) is back.", "info")
         if self.plan_on_connect and session.start is not None and session.goal is not None:
             session.request_plan()
+        session.extras["ready"] = time.time()
 
     def _on_disconnect(self, client: Any) -> None:
         with self._lock:
@@ -416,6 +420,7 @@ class StudioApp:
                 self.workspace.save(session)
 
         session.on("view", on_view)
+        session.on("plan", lambda outcome: self.workspace.save(session) if self.workspace is not None else None)
 
         sc = client.scene
 

@@ -49,8 +49,8 @@ def auto_wall_height_m(grid: GridMap) -> float:
 
 
 def marker_size_m(grid: GridMap) -> float:
-    """Scale of the start/goal markers [m]: readable from a whole-map view, at least 2 cells."""
-    return float(max(2.0 * grid.resolution, 0.012 * max(grid.size_m)))
+    """Scale of the start/goal markers [m]: readable from a whole-map view, at least 0.6 cell."""
+    return float(max(0.6 * grid.resolution, 0.012 * max(grid.size_m)))
 
 
 def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
@@ -186,6 +186,7 @@ class SceneLayer:
         self._robot_parts: dict[float, list] = {}
         self._robot_r: float | None = None
         self.outcome: Any = None
+        self.closed = False
         self._unsubs: list[Callable[[], None]] = []
         if subscribe:
             self._unsubs += [
@@ -195,6 +196,7 @@ class SceneLayer:
             ]
 
     def close(self) -> None:
+        self.closed = True
         for off in self._unsubs:
             off()
         self._unsubs.clear()
@@ -205,6 +207,14 @@ class SceneLayer:
         g = self.session.grid
         h = float(self.session.view.wall_height_m)
         return h if h > 0 else auto_wall_height_m(g)
+
+    @property
+    def roof_visible(self) -> bool:
+        """``view.roof``; None (the default) means: on for a generated roadway map only."""
+        v = self.session.view.roof
+        if v is None:
+            return isinstance(self.session.grid.meta.get("tunnel"), dict)
+        return bool(v)
 
     def _put(self, key: str, handle: Any) -> Any:
         self._nodes[key] = handle
@@ -300,13 +310,13 @@ class SceneLayer:
         if len(rib_segs):
             self._put("roof_ribs", self.scene.add_line_segments(
                 f"{ROOT}/roof_ribs", rib_segs, (112, 108, 102), thickness=1.0, thickness_units="screen",
-                visible=self.session.view.roof))
+                visible=self.roof_visible))
         self._put(
             "roof",
             self.scene.add_mesh_simple(
                 f"{ROOT}/roof", np.concatenate(verts), np.concatenate(faces), color=ROOF_RGB, opacity=0.10,
                 side="double", flat_shading=False, cast_shadow=False, receive_shadow=False,
-                visible=self.session.view.roof,
+                visible=self.roof_visible,
             ),
         )
 
@@ -515,7 +525,7 @@ class SceneLayer:
                 pts = np.column_stack([un, np.full(len(un), z0 * 2.4)]).astype(np.float32)
                 self._plan_nodes["unsafe_nodes"] = sc.add_point_cloud(
                     f"{ROOT}/plan/unsafe_nodes", pts, np.array(ov.PATH_COLOURS["unsafe"], np.uint8),
-                    point_size=0.55 * g.resolution, point_shape="circle", point_shading="flat", visible=view.unsafe)
+                    point_size=0.38 * g.resolution, point_shape="circle", point_shading="flat", visible=view.unsafe)
             self._refresh_overlays()
             st = self.session.state
             if st.start is not None and "robot" in self._nodes:
@@ -568,12 +578,16 @@ class SceneLayer:
 
     # ------------------------------------------------------------------ events
     def _on_state(self, old: MapState, new: MapState, label: str) -> None:
+        if self.closed:
+            return
         with self.lock:
-            self.update_grid(old.grid, new.grid)
-            self.draw_markers(new)
+            redrawn = self.update_grid(old.grid, new.grid)
+            if redrawn == -1 or old.start != new.start or old.goal != new.goal or old.obstacles != new.obstacles:
+                self.draw_markers(new)
 
     def _on_plan(self, outcome: Any) -> None:
-        self.draw_plan(outcome)
+        if not self.closed:
+            self.draw_plan(outcome)
 
     def _on_view(self, key: str, value: Any) -> None:
         with self.lock:
@@ -588,7 +602,7 @@ class SceneLayer:
             elif key == "roof":
                 for k in ("roof", "roof_ribs"):
                     if k in self._nodes:
-                        self._nodes[k].visible = bool(value)
+                        self._nodes[k].visible = self.roof_visible
             elif key == "robot" and "robot" in self._nodes:
                 self._nodes["robot"].visible = bool(value)
             elif key == "grid_lines" and "gridlines" in self._nodes:

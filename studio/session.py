@@ -149,7 +149,8 @@ class ViewSettings:
     """Display toggles; the scene layer reads them, the View panel writes them."""
 
     walls: bool = True
-    roof: bool = True
+    roof: bool | None = None
+    """None: on for generated roadway maps (they carry their roadways' geometry), off otherwise."""
     robot: bool = True
     grid_lines: bool = True
     wall_height_m: float = 0.0
@@ -192,6 +193,8 @@ class Session:
         self.auto_replan = True
         self.plan: Any = None
         """The last :class:`studio.planning.PlanOutcome` (None before the first plan)."""
+        self.plan_count = 0
+        """How many plans have finished in this session."""
         self.brush_radius_cells = 0.0
         self.obstacle_radius_m = 0.3
         self.obstacle_speed_mps = 0.5
@@ -485,6 +488,7 @@ class Session:
 
     def set_plan(self, outcome: Any) -> None:
         self.plan = outcome
+        self.plan_count += 1
         self.emit("plan", outcome=outcome)
 
 

@@ -122,6 +122,19 @@ class FakeClient:
             event_type="rect-select", ray_origin=None, ray_direction=None,
             screen_pos=(tuple(map(float, screen_min)), tuple(map(float, screen_max))), modifier=modifier))
 
+    def upload(self, component_uuid: str, filename: str, content: bytes, *, chunk: int = 512 * 1024) -> None:
+        """Upload a file through an upload button (its handle's ``_impl.uuid``), as the browser does."""
+        import uuid as _uuid
+
+        tid = _uuid.uuid4().hex
+        parts = [content[i : i + chunk] for i in range(0, len(content), chunk)]
+        self._send(self._m.FileTransferStartUpload(
+            source_component_uuid=component_uuid, transfer_uuid=tid, filename=filename,
+            mime_type="application/octet-stream", part_count=len(parts), size_bytes=len(content)))
+        for i, p in enumerate(parts):
+            self._send(self._m.FileTransferPart(source_component_uuid=component_uuid, transfer_uuid=tid, part_index=i,
+                                                content=p))
+
     # ------------------------------------------------------------------ measuring
     def mark(self) -> int:
         with self.lock:
@@ -135,9 +148,12 @@ class FakeClient:
         with self.lock:
             return [t for _, _, ts in self.frames[mark:] for t in ts]
 
-    def wait_quiet(self, quiet_s: float = 0.3, timeout_s: float = 10.0) -> None:
-        """Wait until no frame has arrived for ``quiet_s``."""
+    def wait_quiet(self, quiet_s: float = 0.3, timeout_s: float = 10.0, *, since: int | None = None) -> None:
+        """Wait until no frame has arrived for ``quiet_s`` (and, with ``since``, until at least one
+        frame arrived after that :meth:`mark`)."""
         end = time.monotonic() + timeout_s
+        while since is not None and self.mark() <= since and time.monotonic() < end:
+            time.sleep(0.005)
         while time.monotonic() < end:
             with self.lock:
                 last = self.frames[-1][0] if self.frames else 0.0

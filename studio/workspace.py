@@ -129,6 +129,7 @@ class Workspace:
 
         with session.lock:
             st = session.state
+            plan = _plan_summary(session)
             settings = {
                 "planner": session.planner,
                 "auto_replan": session.auto_replan,
@@ -158,6 +159,7 @@ class Workspace:
             "goal": list(st.goal) if st.goal is not None else None,
             "obstacles": [o.to_dict() for o in st.obstacles],
             "settings": settings,
+            "plan": plan,
         }
         tmp = d / "state.tmp.json"
         tmp.write_text(json.dumps(doc, indent=1))
@@ -199,6 +201,23 @@ class Workspace:
             except (TypeError, ValueError, KeyError):
                 continue
         return SavedSession(session_id, MapState(grid, start, goal, tuple(obs)), doc.get("settings", {}), float(doc.get("saved_at", 0.0)))
+
+
+def _plan_summary(session: Session) -> dict[str, Any] | None:
+    """What the last plan was (for people and test hooks; plans are recomputed, not restored)."""
+    out = session.plan
+    if out is None:
+        return None
+    p = getattr(out, "final_path_m", None)
+    return {
+        "count": session.plan_count,
+        "planner": out.planner,
+        "success": bool(out.success),
+        "reason": out.reason,
+        "elapsed_s": float(out.elapsed_s),
+        "final_points": 0 if p is None else int(len(p)),
+        "length_m": float(out.result.metrics.length_m) if out.result is not None and out.success else None,
+    }
 
 
 def _params_dict(p: Any) -> Any:

@@ -103,6 +103,7 @@ def build(session: Any) -> dict[str, Any]:
         seed = gui.add_number("Seed", 1, min=0, max=2**31 - 1, step=1)
         res = gui.add_number("Resolution [m/cell]", 1.0, min=0.01, max=10.0, step=0.01)
         rnd = gui.add_button("New random map", icon="dice")
+        h["new_random"] = rnd
 
         @rnd.on_click
         def _(_e) -> None:
@@ -113,6 +114,7 @@ def build(session: Any) -> dict[str, Any]:
         tseed = gui.add_number("Tunnel seed", 7, min=0, max=2**31 - 1, step=1,
                                hint="Seed of the coal-mine roadway generator (tunnel:7 is the bundled map).")
         tun = gui.add_button("New tunnel map", icon="wall")
+        h["new_tunnel"] = tun
 
         @tun.on_click
         def _(_e) -> None:
@@ -139,6 +141,7 @@ def build(session: Any) -> dict[str, Any]:
     with gui.add_folder("Open / save", expand_by_default=False):
         up = gui.add_upload_button("Upload map", icon="upload",
                                    hint="MovingAI .map; ROS .yaml then its .pgm (or both in a .zip); .png/.pgm image; .npz")
+        h["upload"] = up
         gui.add_markdown("A ROS map is two files: upload the `.yaml`, then its image (or a `.zip` of both).")
 
         @up.on_upload
@@ -166,6 +169,7 @@ def build(session: Any) -> dict[str, Any]:
 
         dz.on_click(lambda _e: _send(map_zip_bytes))
         dn.on_click(lambda _e: _send(map_npz_bytes))
+        h["download_zip"], h["download_npz"] = dz, dn
 
     if session.workspace is not None:
         with gui.add_folder("Saved workspaces", expand_by_default=False):

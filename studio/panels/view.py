@@ -42,7 +42,10 @@ def build(session: Any) -> dict[str, Any]:
                 frame_camera(session.client.camera, session.grid, "top" if grp.value == "Top" else "oblique")
 
     def _checkbox(key: str, label: str) -> None:
-        cb = gui.add_checkbox(label, bool(getattr(session.view, key)))
+        val = getattr(session.view, key)
+        if val is None and key == "roof" and session.layer is not None:
+            val = session.layer.roof_visible
+        cb = gui.add_checkbox(label, bool(val))
         h[key] = cb
         cb.on_update(lambda _e, k=key, c=cb: session.set_view(k, bool(c.value)))
 

@@ -1,0 +1,219 @@
+"""The studio on a real ViserServer (port 0) with headless websocket clients (studio.testing):
+clicks reach the right cell, two tabs are isolated, a reload restores the workspace, a toggle
+re-sends one small chunk, re-plan on edit, uploads and scene exports."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+
+from core.io import load_map
+from studio.app import STORAGE_KEY, StudioApp
+from studio.testing import FakeClient
+
+
+def wait_for(pred, timeout=20.0, step=0.05):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        v = pred()
+        if v:
+            return v
+        time.sleep(step)
+    raise AssertionError("condition not met in time")
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    ws = tmp_path_factory.mktemp("ws")
+    a = StudioApp("random:40x30:0.15:5", port=0, workspace=ws, verbose=False, session_lookup_timeout_s=2.0)
+    yield a
+    a.stop()
+
+
+def connect(app, storage=None):
+    before = set(app.sessions)
+    c = FakeClient(app.port, storage=storage)
+    (cid,) = wait_for(lambda: [k for k in app.sessions if k not in before][:1])
+    s = app.sessions[cid]
+    wait_for(lambda: "ready" in s.extras)
+    s.worker.wait_idle(30)
+    c.wait_quiet()
+    return c, s
+
+
+def free_cell_far_from(session, n=0):
+    g = session.grid
+    ys, xs = np.nonzero(~g.occupancy)
+    cells = [(int(x), int(y)) for x, y in zip(xs, ys) if (int(x), int(y)) not in (session.start, session.goal)]
+    return cells[len(cells) // 3 + n]
+
+
+def test_bound_to_localhost_and_url(app):
+    assert app.server.get_host() == "127.0.0.1"
+    assert app.url == f"http://127.0.0.1:{app.port}"
+
+
+def test_click_toggles_the_cell_under_the_ray_and_replans(app):
+    c, s = connect(app)
+    try:
+        cell = free_cell_far_from(s)
+        plans = []
+        s.on("plan", lambda outcome: plans.append(outcome))
+        c.click_cell(s.grid, cell)
+        wait_for(lambda: s.grid.occupancy[cell[1], cell[0]])
+        assert s.history_labels[-1] == f"toggle {cell}"
+        s.worker.wait_idle(30)
+        wait_for(lambda: plans and plans[-1].grid is s.grid)  # re-planned on the edited map
+        # an oblique click through the top of the new wall picks that wall again
+        h = s.layer.wall_height_m
+        x, y = s.grid.cell_to_world(cell)
+        c.click((x - 2.0, y, h + 2.0), (2.0, 0.0, -2.0 - 0.5 * h))
+        wait_for(lambda: not s.grid.occupancy[cell[1], cell[0]])
+        # undo and redo through the toolbar
+        s.extras["toolbar"]["actions"].value = "Undo"
+        wait_for(lambda: s.grid.occupancy[cell[1], cell[0]])
+    finally:
+        c.close()
+
+
+def test_two_tabs_are_isolated_and_reload_restores(app, tmp_path):
+    storage_a: dict = {}
+    a, sa = connect(app, storage_a)
+    b, sb = connect(app, {})
+    try:
+        assert sa.id != sb.id
+        assert storage_a[STORAGE_KEY] == sa.id
+        cell = free_cell_far_from(sa, 3)
+        a.click_cell(sa.grid, cell)
+        wait_for(lambda: sa.grid.occupancy[cell[1], cell[0]])
+        time.sleep(0.3)
+        assert not sb.grid.occupancy[cell[1], cell[0]]
+        # B's own edit does not leak into A
+        cell_b = free_cell_far_from(sb, 7)
+        b.click_cell(sb.grid, cell_b)
+        wait_for(lambda: sb.grid.occupancy[cell_b[1], cell_b[0]])
+        assert not sa.grid.occupancy[cell_b[1], cell_b[0]]
+        # the autosave file holds A's edit
+        app.workspace.flush(10)
+        saved = load_map(app.workspace.session_dir(sa.id) / "map.npz")
+        assert saved.occupancy[cell[1], cell[0]] and not saved.occupancy[cell_b[1], cell_b[0]]
+        state = json.loads((app.workspace.session_dir(sa.id) / "state.json").read_text())
+        assert state["session_id"] == sa.id
+        # a second tab of the same browser while A is open gets its own session
+        a2, sa2 = connect(app, storage_a)
+        try:
+            assert sa2.id != sa.id
+        finally:
+            a2.close()
+            wait_for(lambda: sa2.id not in app._live_ids)
+        storage_a[STORAGE_KEY] = sa.id
+        # reload A: same localStorage, its map comes back
+        a.close()
+        wait_for(lambda: sa.id not in app._live_ids)
+        a, sa_back = connect(app, storage_a)
+        assert sa_back.id == sa.id and sa_back is not sa
+        assert sa_back.grid.occupancy[cell[1], cell[0]]
+    finally:
+        a.close()
+        b.close()
+
+
+def test_rect_select_and_modifier_click_paint(app):
+    c, s = connect(app)
+    try:
+        from studio.geometry import CameraModel
+
+        cam = CameraModel.from_viser(s.client.camera)
+        g = s.grid
+        centre = np.array([*g.cell_to_world((g.width // 2, g.height // 2)), 0.0])
+        uv, _ = cam.project(np.array([centre - [1.0, 1.0, 0], centre + [1.0, 1.0, 0]]))
+        c.rect_select(uv.min(axis=0), uv.max(axis=0), modifier="cmd/ctrl+shift")
+        wait_for(lambda: s.history_labels and s.history_labels[-1] == "fill rectangle")
+        cx, cy = g.width // 2, g.height // 2
+        assert s.grid.occupancy[cy, cx]
+        c.rect_select(uv.min(axis=0), uv.max(axis=0), modifier="alt")
+        wait_for(lambda: s.history_labels[-1] == "clear rectangle")
+        assert not s.grid.occupancy[cy, cx]
+        cell = free_cell_far_from(s, 11)
+        c.click_cell(s.grid, cell, modifier="shift")
+        wait_for(lambda: s.grid.occupancy[cell[1], cell[0]])
+        c.click_cell(s.grid, cell, modifier="cmd/ctrl")
+        wait_for(lambda: not s.grid.occupancy[cell[1], cell[0]])
+    finally:
+        c.close()
+
+
+def test_click_modes_place_start_goal_and_obstacles(app):
+    c, s = connect(app)
+    try:
+        cell = free_cell_far_from(s, 20)
+        s.set_mode("start")
+        c.click_cell(s.grid, cell)
+        wait_for(lambda: s.start == cell)
+        s.set_mode("moving")
+        c.click_cell(s.grid, free_cell_far_from(s, 40))
+        wait_for(lambda: len(s.obstacles) == 1)
+        target = s.obstacles[0].xy + np.array([0.0, 3.0])
+        c.click((target[0], target[1], 5.0), (0, 0, -1))  # second click aims it: +y
+        wait_for(lambda: abs(s.obstacles[0].heading_rad - np.pi / 2) < 1e-6)
+        s.set_mode("unknown")
+        c.click_cell(s.grid, free_cell_far_from(s, 60))
+        wait_for(lambda: len(s.obstacles) == 2 and s.obstacles[1].kind == "unknown")
+        s.set_mode("toggle")
+    finally:
+        c.close()
+
+
+def test_bad_upload_notifies_and_keeps_the_map(app):
+    c, s = connect(app)
+    try:
+        up = s.extras["panels"]["map"]["upload"]
+        before = s.grid
+        mark = c.mark()
+        c.upload(up._impl.uuid, "broken.map", b"type octile\nheight 3\nwidth x\n")
+        wait_for(lambda: "NotificationShowMessage" in c.types_since(mark))
+        assert s.grid is before
+        good = load_map("random:12:0.1:2")
+        from studio.mapfiles import map_npz_bytes
+
+        name, data = map_npz_bytes(good)
+        c.upload(up._impl.uuid, name, data)
+        wait_for(lambda: s.grid.shape == (12, 12))
+    finally:
+        c.close()
+
+
+def test_export_buttons_send_downloads(app):
+    c, s = connect(app)
+    try:
+        panel = s.extras["panels"]["export"]
+        for key in ("csv", "json", "ros", "metrics", "html"):
+            mark = c.mark()
+            panel[key].value = True
+            wait_for(lambda: "FileTransferStartDownload" in c.types_since(mark), timeout=60)
+    finally:
+        c.close()
+
+
+def test_one_toggle_resends_only_its_chunk_under_32_kib(tmp_path):
+    a = StudioApp("random:200:0.2:3", port=0, workspace=tmp_path, verbose=False, session_lookup_timeout_s=1.0,
+                  plan_on_connect=False)
+    try:
+        c, s = connect(a)
+        s.auto_replan = False
+        c.wait_quiet(1.0)
+        cell = free_cell_far_from(s, 5)
+        mark = c.mark()
+        c.click_cell(s.grid, cell)
+        wait_for(lambda: s.grid.occupancy[cell[1], cell[0]])
+        c.wait_quiet(1.0, since=mark)
+        types = c.types_since(mark)
+        assert types.count("BatchedMeshesMessage") == 1, types  # one chunk, nothing else re-sent
+        assert "MeshMessage" not in types, types
+        assert c.bytes_since(mark) < 32 * 1024, c.bytes_since(mark)
+        c.close()
+    finally:
+        a.stop()
