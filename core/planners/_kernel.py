@@ -1,18 +1,19 @@
-"""The compiled best-first search every grid planner runs (numba, ``cache=True``).
+"""The compiled best-first searches every grid planner runs (numba, ``cache=True``).
 
-One kernel serves traditional A* (Eq 1-2), the fixed 5/8/13/16 neighbourhoods and adaptive A*
-(Eq 3-7); flags pick the neighbourhood rule and the extra cost terms. All compiled code lives in
-this one file on purpose: numba's on-disk cache is invalidated only when the file holding the
-cached function changes, so a kernel must not depend on compiled helpers in other files.
+Two kernels: :func:`search_plain` for plain A* (Eq 1-2) over 8 or 16 moves (traditional A*,
+fixed8, fixed16), with an exact bucket queue that only a consistent heuristic allows; and
+:func:`search` for everything else (fixed 5/13 neighbourhoods and adaptive A*, Eq 3-7), with a
+binary heap, where flags pick the neighbourhood rule and the extra cost terms. All compiled code
+lives in this one file on purpose: numba's on-disk cache is invalidated only when the file holding
+the cached function changes, so a kernel must not depend on compiled helpers in other files.
 
 Data layout: the occupancy grid is padded by 2 obstacle cells on every side and flattened, so a
 neighbour is ``u + offset`` with no bounds check (a knight move reaches 2 cells) and off-map
 cells read as obstacles. Per node, in preallocated arrays: ``state`` (0 unseen, 1 open,
-2 closed), ``g``, ``parent``, ``pos``; the open list is a binary heap of ``(f, h, node)`` with
-decrease-key, ordered by ``f`` with ties broken toward smaller ``h`` (larger g). Only ``state``
-is zero-filled; the other arrays are written on discovery, so a search touches memory in
-proportion to what it explores. A closed node is never reopened,
-so there are at most ``H * W`` expansions: the search always ends.
+2 closed), ``g``, ``parent`` and the open list's own fields. Ties in f break toward the smaller h
+(larger g). Only ``state`` is zero-filled; the other arrays are written on discovery, so a search
+touches memory in proportion to what it explores. A closed node is never reopened, so there are
+at most ``H * W`` expansions: the search always ends.
 
 Callers validate everything first (see :func:`run_search`); nothing here raises.
 """
@@ -31,7 +32,7 @@ MODE_ADAPTIVE = 0
 """``mode`` value: choose 5/8/13/16 per node (Fig 5-6). Other modes are the fixed size itself."""
 
 
-# ----------------------------------------------------------------------------- open list
+# ----------------------------------------------------------------------------- open list of search()
 # A binary min-heap with decrease-key. Keys live inline (hf = f, hh = h for ties, hn = node) so a
 # sift never chases node ids into the big per-node arrays (that cache-misses on large grids);
 # pos[node] is the node's slot, so an improved node moves up in place instead of being pushed
