@@ -160,6 +160,12 @@ def _static_clearance_pair(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, f
 
 
 @njit(cache=True)
+def _border_distance(px, py, w, h, res, ox, oy):
+    """Distance [m] from (px, py) to the map's edge (negative off the map)."""
+    return min(px - ox, ox + w * res - px, py - oy, oy + h * res - py)
+
+
+@njit(cache=True)
 def _static_clearance(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m):
     """Distance [m] from (px, py) to the nearest obstacle square (0 off the map); exact up to
     ``far_m``, an interpolated value above (see :func:`_static_clearance_pair`)."""
@@ -595,8 +601,9 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
                 c = bar + influence
             else:
                 c, c_lo = _static_clearance_pair(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far)
-                s_cost = sk + c_lo - bar - influence
-                s_adm = sk + c_lo - bar
+                bd = _border_distance(px, py, w, h, res, ox, oy)  # the centre must stay on the map
+                s_cost = sk + min(c_lo - bar - influence, bd)
+                s_adm = sk + min(c_lo - bar, bd)
             cm = _clear_moving(px, py, t, movers, growth)
             if cm < c:
                 c = cm
@@ -630,7 +637,7 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
                     c = bar
                 else:
                     c, c_lo = _static_clearance_pair(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far)
-                    s_adm = sk + c_lo - bar
+                    s_adm = sk + min(c_lo - bar, _border_distance(px, py, w, h, res, ox, oy))
                 cm = _clear_moving(px, py, horizon + tj, movers, growth)
                 if cm < c:
                     c = cm

@@ -1,0 +1,91 @@
+"""``spraypath track``: plan, add the paper's Section 4.4 obstacles, and track the path with DWA.
+
+    spraypath track MAP [--start X,Y] [--goal X,Y] [--seed N] [--out FILE.json]
+
+MAP is anything ``core.io.load_map`` reads (a file, ``random:SIZE:DENSITY:SEED``, ``tunnel:SEED``,
+``preset:NAME``). Start and goal are cells ``x,y`` (column, row); they default to the map's own
+(``meta["start"]``, ``meta["goal"]``). Prints the metrics and events; ``--out`` writes the
+trajectory, events, metrics, obstacles and plans as JSON. Exit status 0 when the robot reached the
+goal, 1 when the run failed (no plan, collision, stuck, timeout), 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _cell(text: str | None, name: str):
+    if text is None:
+        return None
+    parts = text.replace(" ", "").split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        return (int(parts[0]), int(parts[1]))
+    except ValueError:
+        raise ValueError(f"{name} must be a cell X,Y (two integers: column, row), got {text!r}") from None
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "track",
+        help="track the planned path with DWA past a moving and an unknown obstacle (paper Sec 4.4)",
+        description="Plan (adaptive A* + Q-learning + B-spline), add one moving obstacle crossing the "
+        "path and one unknown static obstacle on it (placed from --seed), and track the path with "
+        "the Dynamic Window Approach. Exit 0 when the goal is reached, 1 when the run fails, 2 on bad input.",
+    )
+    p.add_argument("map", metavar="MAP", help="map file or generator spec (random:SIZE:DENSITY:SEED, tunnel:SEED, preset:NAME)")
+    p.add_argument("--start", metavar="X,Y", help="start cell (column,row); default: the map's own start")
+    p.add_argument("--goal", metavar="X,Y", help="goal cell (column,row); default: the map's own goal")
+    p.add_argument("--seed", type=int, default=0, help="scenario seed: where the two obstacles go (default 0)")
+    p.add_argument("--out", metavar="FILE.json", help="write trajectory, events, metrics and obstacles as JSON")
+    p.add_argument("--fan", action="store_true", help="include the DWA candidate fans in --out (large)")
+    p.add_argument("--no-pipeline", action="store_true", help="plan with adaptive A* only (no Q-learning or B-spline)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from core.control import run_tracking
+    from core.io import load_map
+
+    start = _cell(args.start, "--start")
+    goal = _cell(args.goal, "--goal")
+    grid = load_map(args.map)
+    start = start if start is not None else grid.meta.get("start")
+    goal = goal if goal is not None else grid.meta.get("goal")
+    if start is None or goal is None:
+        raise ValueError(f"{args.map}: the map has no start/goal of its own; give --start X,Y and --goal X,Y")
+    out = Path(args.out) if args.out else None
+    if out is not None and out.suffix.lower() != ".json":
+        raise ValueError(f"--out must name a .json file, got {args.out!r}")
+
+    trun = run_tracking(grid, start, goal, seed=args.seed, use_pipeline=not args.no_pipeline)
+    print(f"map {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell; "
+          f"start {tuple(start)} goal {tuple(goal)}; seed {args.seed}")
+    print(f"plan: {trun.plan.source or 'failed'}" + (f" ({trun.plan.reason})" if trun.plan.reason else "")
+          + (f", {len(trun.plan.path_m)} points" if trun.plan.success else ""))
+    if trun.scenario is not None:
+        for note in trun.scenario.notes:
+            print(f"scenario: {note}")
+    if trun.result is not None:
+        for e in trun.result.events:
+            print(f"  t={e.t_s:7.2f} s  {e.kind:<9} {e.detail}")
+        m = trun.result.metrics
+        print(
+            f"result: {m.reason}; time to goal "
+            + (f"{m.time_to_goal_s:.1f} s" if m.success else "-")
+            + f"; distance {m.distance_m:.2f} m; min clearance static {m.min_clearance_static_m:.3f} m, "
+            f"moving {m.min_clearance_moving_m:.3f} m; collisions {m.collisions}; re-plans {m.replans}; "
+            f"stuck {m.stuck_events} / recovered {m.recovered_events}; DWA step {m.dwa_step_ms_median:.2f} ms median"
+        )
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(trun.to_dict(fan=args.fan)))
+        print(f"wrote {out}")
+    if not trun.success:
+        print("spraypath track: the robot did not reach the goal", file=sys.stderr)
+        return 1
+    return 0
