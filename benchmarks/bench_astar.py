@@ -3,7 +3,8 @@
 Maps are the paper's random maps (``core.generators.random_map``, seed 1) at 30 ... 2000 cells a
 side and 10% / 20% obstacles, start and goal from ``paper_start_goal`` ((3, 3) -> the paper's goal
 up to 200, (N - 5, N - 5) above). All four searches use the same 8-connected graph without corner
-cutting. Printed per map: medians [ms] of
+cutting. Printed per map: medians [ms] of 7 (<= 200), 5 (500) or 3 (>= 1000) interleaved
+repetitions (each repetition runs every method once) of
 
 * ``trad``: ``plan_traditional_astar`` end to end (validation, padding, kernel, PlanResult with
   metrics; the map's clearance field is cached on the grid by a warm-up call first);
@@ -11,13 +12,14 @@ cutting. Printed per map: medians [ms] of
 * ``adapt``: ``plan_adaptive_astar`` with the paper's settings, end to end;
 * ``scipy``: ``scipy.sparse.csgraph.dijkstra(G, indices=start)`` (single source, all targets; the
   graph build ``build`` is timed apart and excluded);
-* ``python``: a plain heapq A* in pure Python (fewer repetitions at 1000, skipped at 2000);
+* ``python``: a plain heapq A* in pure Python (5 repetitions up to 200, 3 at 500, 1 at 1000,
+  skipped at 2000);
 
 and the ratios scipy/trad and python/trad (> 1 = ours faster), expansions of both A*s, and
 whether the lengths agree with scipy. Then the numba compile time in a fresh process with an
 empty cache, and the start-up of a second process that loads the kernel from that cache.
 
-Run: ``python benchmarks/bench_astar.py`` (about 2 minutes on 2 cores; ``--quick`` for 30-200).
+Run: ``python benchmarks/bench_astar.py`` (about 1 minute on 2 cores; ``--quick`` for 30-200).
 """
 
 from __future__ import annotations
@@ -89,15 +91,6 @@ def python_astar(occ: np.ndarray, start, goal) -> tuple[float, int]:
     return math.inf, expanded
 
 
-def median_time(fn, reps: int) -> tuple[float, object]:
-    times, out = [], None
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
-
-
 def bench_map(n: int, density: float) -> dict:
     grid = random_map(n, density, seed=1)
     s, t = grid.meta["start"], grid.meta["goal"]
@@ -105,16 +98,34 @@ def bench_map(n: int, density: float) -> dict:
     params = AStarParams(corner_cutting=False)
     plan_traditional_astar(grid, s, t, params=params)  # warm: kernel loaded, clearance cached
     plan_adaptive_astar(grid, s, t)
-    trad_s, trad = median_time(lambda: plan_traditional_astar(grid, s, t, params=params), reps)
-    kern_s = statistics.median(plan_traditional_astar(grid, s, t, params=params).metrics.time_s for _ in range(reps))
-    adapt_s, adapt = median_time(lambda: plan_adaptive_astar(grid, s, t), reps)
     t0 = time.perf_counter()
     graph = grid_graph(grid, connectivity=8, corner_cutting=False)
     build_s = time.perf_counter() - t0
     src, dst = node_index(grid, s), node_index(grid, t)
-    scipy_s, dist = median_time(lambda: dijkstra(graph, directed=True, indices=src), reps)
     py_reps = 5 if n <= 200 else (3 if n <= 500 else (1 if n <= 1000 else 0))
-    py_s, py = (median_time(lambda: python_astar(grid.occupancy, s, t), py_reps) if py_reps else (math.nan, None))
+    runs = {
+        "trad": lambda: plan_traditional_astar(grid, s, t, params=params),
+        "adapt": lambda: plan_adaptive_astar(grid, s, t),
+        "scipy": lambda: dijkstra(graph, directed=True, indices=src),
+        "python": lambda: python_astar(grid.occupancy, s, t),
+    }
+    # Interleaved: each repetition runs every method once, so load from other processes on the
+    # shared machine hits all of them alike.
+    times: dict[str, list[float]] = {k: [] for k in runs}
+    out: dict = {}
+    kernel = []
+    for i in range(reps):
+        for k, fn in runs.items():
+            if k == "python" and i >= py_reps:
+                continue
+            t0 = time.perf_counter()
+            out[k] = fn()
+            times[k].append(time.perf_counter() - t0)
+        kernel.append(out["trad"].metrics.time_s)
+    med = {k: (statistics.median(v) if v else math.nan) for k, v in times.items()}
+    trad, adapt, dist, py = out["trad"], out["adapt"], out["scipy"], out.get("python")
+    trad_s, adapt_s, scipy_s, py_s = med["trad"], med["adapt"], med["scipy"], med["python"]
+    kern_s = statistics.median(kernel)
     best = float(dist[dst])
     agree = trad.success and math.isclose(trad.metrics.length_cells, best, abs_tol=1e-6)
     if py is not None:
