@@ -59,7 +59,12 @@ def _run_planner(grid, start, goal, args):
             from core.safety.pipeline import run_pipeline
         except ImportError:
             raise ValueError("pipeline not available (core.safety.pipeline is not installed yet)") from None
-        return run_pipeline(grid, start, goal)
+        from core.planners import AdaptiveAStarParams, AStarParams
+        from core.safety import PipelineParams
+
+        cut = bool(args.corner_cut)
+        params = PipelineParams(adaptive=AdaptiveAStarParams(corner_cutting=cut), traditional=AStarParams(corner_cutting=cut))
+        return run_pipeline(grid, start, goal, params=params)
     from core.planners import AdaptiveAStarParams, AStarParams, plan
 
     if args.planner == "adaptive":
@@ -99,6 +104,12 @@ def run(args: argparse.Namespace) -> int:
     grid = load_map(args.map)
     start = _endpoint(args.start, grid, "start")
     goal = _endpoint(args.goal, grid, "goal")
+    from core.warmup import warmup
+
+    # Compile (fresh install) or cache-load the kernels first, so time_s is the search's own.
+    t_warm = warmup("pipeline" if args.planner == "pipeline" else "planners")
+    if t_warm > 3.0:
+        print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
     result = _run_planner(grid, start, goal, args)
     data = result.to_dict()
     print(f"map      {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell")
