@@ -174,6 +174,7 @@ def test_moving_obstacle_on_collision_course_is_avoided():
     d = dwa_step(s, path, mover, clearance=g)
     free = dwa_step(s, path, None, clearance=g)
     assert d.admissible.sum() < free.admissible.sum()
+    assert np.isfinite(free.costs).all() and np.isfinite(d.costs[d.admissible]).all()  # an empty map
     # an admissible rollout keeps clear of where the mover will be and of where it is now
     for i in np.nonzero(d.admissible)[0]:
         v, w = d.samples[i]

@@ -65,83 +65,31 @@ OBSTACLE_COLUMNS = ("x_m", "y_m", "vx_mps", "vy_mps", "radius_m")
 
 # ====================================================================== static clearance field
 @njit(cache=True)
-def _static_clearance_pair(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m):
-    """``(estimate, lower)`` distance [m] from (px, py) to the nearest obstacle square; 0 off the map.
-
-    ``feat`` holds, for every point of the half-cell lattice, the flat index of its nearest obstacle
-    lattice point; the candidates are the obstacle squares touching the features of the 4 x 4
-    lattice points around (px, py), and the result is exact (estimate = lower). When the lattice
-    distance already proves the clearance exceeds ``far_m``, the lattice is interpolated instead:
-    ``estimate`` is the bilinear value (smooth, for cost terms), ``lower`` a guaranteed lower bound
-    (the nearest lattice value less the distance to it; for skipping ahead safely).
-    """
-    gx = (px - ox) / res - 0.5
-    gy = (py - oy) / res - 0.5
-    if gx < -0.5 or gx > w - 0.5 or gy < -0.5 or gy > h - 0.5:
-        return 0.0, 0.0
-    lj = 2.0 * gx + 1.0
-    li = 2.0 * gy + 1.0
-    j0 = int(lj)
-    i0 = int(li)
-    if j0 > lw - 2:
-        j0 = lw - 2
-    if i0 > lh - 2:
-        i0 = lh - 2
-    # lower bound from the nearest lattice point: exact there, 1-Lipschitz in between
-    jn = int(lj + 0.5)
-    in_ = int(li + 0.5)
-    if jn > lw - 1:
-        jn = lw - 1
-    if in_ > lh - 1:
-        in_ = lh - 1
-    dn = dist[in_ * lw + jn]
-    off = math.sqrt((lj - jn) ** 2 + (li - in_) ** 2) * 0.5
-    lower = (dn - off) * res
-    if lower > far_m:
-        fj = lj - j0
-        fi = li - i0
-        if fj > 1.0:
-            fj = 1.0
-        if fi > 1.0:
-            fi = 1.0
-        b = i0 * lw + j0
-        d00 = dist[b]
-        d01 = dist[b + 1]
-        d10 = dist[b + lw]
-        d11 = dist[b + lw + 1]
-        est = ((1 - fi) * ((1 - fj) * d00 + fj * d01) + fi * ((1 - fj) * d10 + fj * d11)) * res
-        if est < lower:
-            est = lower
-        return est, lower
+def _squares_near(gx, gy, i0, j0, lo, hi, feat, occ, lw, lh, w, h, sub):
+    """Smallest squared distance [cells^2] from (gx, gy) to the obstacle squares touching the
+    features of lattice points (i0 + lo .. i0 + hi - 1, j0 + lo .. j0 + hi - 1)."""
     best = math.inf
-    seen = np.empty(16, dtype=np.int64)
-    n_seen = 0
-    for di in range(-1, 3):
+    last1 = -1  # the two features measured last (neighbours mostly share features)
+    last2 = -1
+    for di in range(lo, hi):
         ii = i0 + di
         if ii < 0 or ii >= lh:
             continue
-        for dj in range(-1, 3):
+        for dj in range(lo, hi):
             jj = j0 + dj
             if jj < 0 or jj >= lw:
                 continue
             q = feat[ii * lw + jj]
-            if q < 0:
+            if q < 0 or q == last1 or q == last2:
                 continue
-            dup = False
-            for u in range(n_seen):
-                if seen[u] == q:
-                    dup = True
-                    break
-            if dup:
-                continue
-            seen[n_seen] = q
-            n_seen += 1
+            last2 = last1
+            last1 = q
             qi = q // lw
             qj = q - qi * lw
-            for cx in range((qj - 1) // 2, qj // 2 + 1):
+            for cx in range((qj - 1) // sub, qj // sub + 1):
                 if cx < 0 or cx >= w:
                     continue
-                for cy in range((qi - 1) // 2, qi // 2 + 1):
+                for cy in range((qi - 1) // sub, qi // sub + 1):
                     if cy < 0 or cy >= h or not occ[cy, cx]:
                         continue
                     ddx = abs(gx - cx) - 0.5
@@ -153,6 +101,70 @@ def _static_clearance_pair(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, f
                     d2 = ddx * ddx + ddy * ddy
                     if d2 < best:
                         best = d2
+    return best
+
+
+@njit(cache=True)
+def _static_clearance_pair(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m):
+    """``(estimate, lower)`` distance [m] from (px, py) to the nearest obstacle square; 0 off the map.
+
+    ``feat`` holds, for every point of the lattice, the flat index of its nearest obstacle
+    lattice point; the candidates are the obstacle squares touching the features of the 4 x 4
+    lattice points around (px, py), and the result is exact (estimate = lower). When the lattice
+    distance already proves the clearance exceeds ``far_m``, the lattice is interpolated instead:
+    ``estimate`` is the bilinear value (smooth, for cost terms), ``lower`` a guaranteed lower bound
+    (the best of the 4 surrounding lattice values less the distance to each; for skipping ahead).
+    """
+    gx = (px - ox) / res - 0.5
+    gy = (py - oy) / res - 0.5
+    if gx < -0.5 or gx > w - 0.5 or gy < -0.5 or gy > h - 0.5:
+        return 0.0, 0.0
+    sub = (lw - 1) // w  # lattice points per cell side
+    lj = sub * (gx + 0.5)
+    li = sub * (gy + 0.5)
+    j0 = int(lj)
+    i0 = int(li)
+    if j0 > lw - 2:
+        j0 = lw - 2
+    if i0 > lh - 2:
+        i0 = lh - 2
+    # a lower bound from the 4 lattice points around p: exact there and 1-Lipschitz in between, so
+    # max_i(d_i - |p - c_i|) (within 0.1 cell of the truth where the field is locally linear)
+    fj = lj - j0
+    fi = li - i0
+    if fj > 1.0:
+        fj = 1.0
+    if fi > 1.0:
+        fi = 1.0
+    b = i0 * lw + j0
+    d00 = dist[b]
+    d01 = dist[b + 1]
+    d10 = dist[b + lw]
+    d11 = dist[b + lw + 1]
+    sp = 1.0 / sub  # lattice spacing [cells]
+    lo = d00 - sp * math.sqrt(fi * fi + fj * fj)
+    t = d01 - sp * math.sqrt(fi * fi + (1.0 - fj) ** 2)
+    if t > lo:
+        lo = t
+    t = d10 - sp * math.sqrt((1.0 - fi) ** 2 + fj * fj)
+    if t > lo:
+        lo = t
+    t = d11 - sp * math.sqrt((1.0 - fi) ** 2 + (1.0 - fj) ** 2)
+    if t > lo:
+        lo = t
+    if lo == math.inf:  # no obstacle on the map at all
+        return math.inf, math.inf
+    lower = (lo - 1e-6 * (1.0 + lo)) * res  # the float32 lattice, rounded down
+    if lower > far_m:
+        est = ((1 - fi) * ((1 - fj) * d00 + fj * d01) + fi * ((1 - fj) * d10 + fj * d11)) * res
+        if est < lower:
+            est = lower
+        return est, lower
+    # the 2 x 2 lattice points around p find the nearest square whenever it is within half a cell
+    # (checked on 10^6 random points, tests/test_dwa.py); farther out, the 4 x 4 block does
+    best = _squares_near(gx, gy, i0, j0, 0, 2, feat, occ, lw, lh, w, h, sub)
+    if best >= 0.25:
+        best = min(best, _squares_near(gx, gy, i0, j0, -1, 3, feat, occ, lw, lh, w, h, sub))
     if best == math.inf:
         return math.inf, math.inf
     d = math.sqrt(best) * res
@@ -180,22 +192,34 @@ def _static_clearance_many(pts, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_
     return out
 
 
-def _lattice_mask(occ: np.ndarray) -> np.ndarray:
-    """Half-cell lattice ``(2H+1, 2W+1)``: True where the point lies in a closed obstacle square."""
+def lattice_subdivision(resolution_m: float, shape: tuple[int, int] = (1, 1), *, max_points: int = 4_000_000) -> int:
+    """Lattice points per cell side: even, so cell centres, edges and corners are lattice points;
+    fine enough for a spacing of at most 5 cm (2 at 0.1 m/cell and finer, 20 at 1 m/cell) unless
+    the lattice would exceed ``max_points`` (then coarser, never below 2). A finer lattice gives a
+    tighter cheap lower bound, so the DWA needs fewer exact queries."""
+    sub = 2 * max(1, int(math.ceil(resolution_m / 0.1 - 1e-9)))
+    h, w = shape
+    while sub > 2 and (sub * h + 1) * (sub * w + 1) > max_points:
+        sub -= 2
+    return sub
+
+
+def _lattice_mask(occ: np.ndarray, sub: int) -> np.ndarray:
+    """Lattice ``(sub*H+1, sub*W+1)``: True where the point lies in a closed obstacle square."""
     h, w = occ.shape
-    mask = np.zeros((2 * h + 1, 2 * w + 1), dtype=bool)
-    for di in range(3):
-        for dj in range(3):
-            mask[di:di + 2 * h:2, dj:dj + 2 * w:2] |= occ
+    mask = np.zeros((sub * h + 1, sub * w + 1), dtype=bool)
+    for di in range(sub + 1):
+        for dj in range(sub + 1):
+            mask[di:di + sub * h:sub, dj:dj + sub * w:sub] |= occ
     return mask
 
 
-def _lattice_edt(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _lattice_edt(mask: np.ndarray, sub: int) -> tuple[np.ndarray, np.ndarray]:
     """Distances [cells] (float32) and flat nearest-obstacle indices (int32, -1 if none) on a lattice."""
     lh, lw = mask.shape
     if not mask.any():
         return np.full(mask.shape, np.inf, np.float32), np.full(mask.shape, -1, np.int32)
-    d, idx = ndimage.distance_transform_edt(~mask, sampling=0.5, return_indices=True)
+    d, idx = ndimage.distance_transform_edt(~mask, sampling=1.0 / sub, return_indices=True)
     feat = (idx[0].astype(np.int64) * lw + idx[1]).astype(np.int32)
     return d.astype(np.float32), feat
 
@@ -206,12 +230,16 @@ _FIELDS: "weakref.WeakKeyDictionary[GridMap, ClearanceField]" = weakref.WeakKeyD
 class ClearanceField:
     """Exact distance to the nearest obstacle square for a disc robot, precomputed for one GridMap.
 
-    Built once per (immutable) grid: an EDT on the half-cell lattice ``(2H+1, 2W+1)`` (cell centres,
-    edge midpoints and corners), where the distance from a lattice point to the union of obstacle
-    squares is exactly the distance to the nearest obstacle lattice point. A query at any point
-    measures the obstacle squares touching the nearest features of the four surrounding lattice
-    points (equal to ``GridMap.clearance_at`` in our property tests; see tests/test_dwa.py).
-    Off the map counts as an obstacle (clearance 0): the robot must stay on its map.
+    Built once per (immutable) grid: an EDT with feature transform on a lattice of ``sub`` points
+    per cell side (``(sub*H+1, sub*W+1)``, ``sub`` even, :func:`lattice_subdivision`), which holds
+    the cell centres, edge midpoints and corners. Every coordinate of a lattice point is a multiple
+    of the spacing and so is every side of every obstacle square, so the nearest point of the
+    union of squares to a lattice point is itself a lattice point: the lattice EDT is exact there.
+    A query at any point measures the obstacle squares touching the features of the 2 x 2 (within
+    half a cell) or 4 x 4 surrounding lattice points (equal to ``GridMap.clearance_at`` on 10^6
+    random points; tests/test_dwa.py); the DWA asks for exactness only near its safety bar and
+    otherwise interpolates. Off the map counts as an obstacle (clearance 0): the robot must stay
+    on its map.
 
     Use :func:`clearance_field` (cached per grid instance, never stale because grids never change)
     and :meth:`with_obstacles` for a local, exact update when sensed obstacles are added.
@@ -229,8 +257,14 @@ class ClearanceField:
     @classmethod
     def build(cls, grid: GridMap) -> "ClearanceField":
         """Full lattice EDT of ``grid`` (prefer :func:`clearance_field`, which caches)."""
-        d, f = _lattice_edt(_lattice_mask(grid.occupancy))
+        sub = lattice_subdivision(grid.resolution, grid.shape)
+        d, f = _lattice_edt(_lattice_mask(grid.occupancy, sub), sub)
         return cls(grid, d, f)
+
+    @property
+    def sub(self) -> int:
+        """Lattice points per cell side (:func:`lattice_subdivision`)."""
+        return (self.dist.shape[1] - 1) // self.grid.width
 
     def _args(self):
         g = self.grid
@@ -249,7 +283,8 @@ class ClearanceField:
     @property
     def centre_clearance_m(self) -> np.ndarray:
         """``[H, W]`` exact distance [m] from each cell centre to the nearest obstacle square."""
-        return self.dist[1::2, 1::2].astype(np.float64) * self.grid.resolution
+        k = self.sub
+        return self.dist[k // 2::k, k // 2::k].astype(np.float64) * self.grid.resolution
 
     def with_obstacles(self, cells: np.ndarray, *, cap_m: float = 3.0) -> "ClearanceField":
         """The field of ``grid.with_obstacles(cells)``, updated in a window around the new cells.
@@ -266,23 +301,24 @@ class ClearanceField:
             _FIELDS[new_grid] = out
             return out
         lh, lw = self.dist.shape
-        e = int(math.ceil(2.0 * (cap_m / new_grid.resolution + 1.0)))  # window margin [lattice points]
-        i_lo, i_hi = 2 * int(c[:, 1].min()), 2 * int(c[:, 1].max()) + 2
-        j_lo, j_hi = 2 * int(c[:, 0].min()), 2 * int(c[:, 0].max()) + 2
+        k = self.sub
+        e = int(math.ceil(k * (cap_m / new_grid.resolution + 1.0)))  # window margin [lattice points]
+        i_lo, i_hi = k * int(c[:, 1].min()), k * int(c[:, 1].max()) + k
+        j_lo, j_hi = k * int(c[:, 0].min()), k * int(c[:, 0].max()) + k
         # inner window: where the new cells can lower a clearance below cap; outer: its sources
         ii0, ii1, ij0, ij1 = max(0, i_lo - e), min(lh - 1, i_hi + e), max(0, j_lo - e), min(lw - 1, j_hi + e)
         oi0, oi1, oj0, oj1 = max(0, ii0 - e), min(lh - 1, ii1 + e), max(0, ij0 - e), min(lw - 1, ij1 + e)
-        # lattice rows oi0..oi1 cover cells (oi0 - 2)//2 .. oi1//2
-        cy0, cy1 = max(0, (oi0 - 2) // 2), min(new_grid.height - 1, oi1 // 2)
-        cx0, cx1 = max(0, (oj0 - 2) // 2), min(new_grid.width - 1, oj1 // 2)
-        sub_mask = _lattice_mask(new_grid.occupancy[cy0:cy1 + 1, cx0:cx1 + 1])
-        sub_d, sub_idx = _sub_edt(sub_mask)
-        # sub lattice point (a, b) is global lattice point (2*cy0 + a, 2*cx0 + b)
-        a0, a1 = ii0 - 2 * cy0, ii1 - 2 * cy0 + 1
-        b0, b1 = ij0 - 2 * cx0, ij1 - 2 * cx0 + 1
+        # lattice rows oi0..oi1 touch cells (oi0 - k)//k .. oi1//k
+        cy0, cy1 = max(0, (oi0 - k) // k), min(new_grid.height - 1, oi1 // k)
+        cx0, cx1 = max(0, (oj0 - k) // k), min(new_grid.width - 1, oj1 // k)
+        sub_mask = _lattice_mask(new_grid.occupancy[cy0:cy1 + 1, cx0:cx1 + 1], k)
+        sub_d, sub_idx = _sub_edt(sub_mask, k)
+        # sub lattice point (a, b) is global lattice point (k*cy0 + a, k*cx0 + b)
+        a0, a1 = ii0 - k * cy0, ii1 - k * cy0 + 1
+        b0, b1 = ij0 - k * cx0, ij1 - k * cx0 + 1
         d_new = sub_d[a0:a1, b0:b1]
-        gi = sub_idx[0][a0:a1, b0:b1].astype(np.int64) + 2 * cy0
-        gj = sub_idx[1][a0:a1, b0:b1].astype(np.int64) + 2 * cx0
+        gi = sub_idx[0][a0:a1, b0:b1].astype(np.int64) + k * cy0
+        gj = sub_idx[1][a0:a1, b0:b1].astype(np.int64) + k * cx0
         dist = np.array(self.dist, copy=True)
         feat = np.array(self.feat, copy=True)
         old = dist[ii0:ii1 + 1, ij0:ij1 + 1]
@@ -295,11 +331,11 @@ class ClearanceField:
         return out
 
 
-def _sub_edt(mask: np.ndarray):
+def _sub_edt(mask: np.ndarray, sub: int):
     if not mask.any():
         z = np.zeros(mask.shape, np.int32)
         return np.full(mask.shape, np.inf, np.float32), (z, z)
-    d, idx = ndimage.distance_transform_edt(~mask, sampling=0.5, return_indices=True)
+    d, idx = ndimage.distance_transform_edt(~mask, sampling=1.0 / sub, return_indices=True)
     return d.astype(np.float32), (idx[0], idx[1])
 
 
@@ -541,6 +577,19 @@ def _pose_on_arc(x0, y0, th0, s, kappa):
 
 
 @njit(cache=True)
+def _arc_xy(x0, y0, c0, s0, s, phi, cphi, sphi):
+    """Position after arc length s with heading change phi, given cos/sin of the start heading
+    and of phi (the closed form of :func:`_pose_on_arc` without its trigonometry)."""
+    if abs(phi) < 1e-4:
+        f = 1.0 - phi * phi / 6.0
+        g = phi / 2.0 - phi * phi * phi / 24.0
+    else:
+        f = sphi / phi
+        g = (1.0 - cphi) / phi
+    return x0 + s * (c0 * f - s0 * g), y0 + s * (s0 * f + c0 * g)
+
+
+@njit(cache=True)
 def _clear_moving(px, py, t, movers, growth):
     """Clearance [m] from (px, py) at rollout time t to the known movers.
 
@@ -569,11 +618,13 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
               w_head, w_clear, w_speed, w_path, path_scale,
               out_cost, out_adm, out_end, out_minc):
     n_s = vs.shape[0]
-    # exact square distances only where admissibility is in doubt; above, the lattice lower bound
-    # (off by at most 0.35 cell) is good enough for the clearance cost
-    far = bar + 0.05
+    # exact square distances only where admissibility is in doubt (the lattice's lower bound is
+    # below the bar); above it the interpolated lattice is good enough for the clearance cost
+    far = bar
     n_seg = path_pts.shape[0] - 1
     n_min = int(math.ceil(horizon / dt - 1e-9))
+    c0 = math.cos(th0)
+    s0 = math.sin(th0)
     for i in range(n_s):
         v = vs[i]
         om = ws[i]
@@ -581,6 +632,13 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
         m = int(math.ceil(v * horizon / check_ds - 1e-9))
         if m > n:
             n = m
+        # poses at equal time steps: the heading change phi_k grows by a fixed step, so its cosine
+        # and sine follow by rotation (one sin/cos per rollout instead of one per point)
+        dphi = om * horizon / n
+        cd = math.cos(dphi)
+        sd = math.sin(dphi)
+        cp = 1.0
+        sp = 0.0
         minc = math.inf
         adm = True
         ex = x0
@@ -593,10 +651,13 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
         for k in range(1, n + 1):
             t = horizon * k / n
             sk = v * t
+            cp, sp = cp * cd - sp * sd, sp * cd + cp * sd
+            phi = dphi * k
+            pth = th0 + phi
             if v > 1e-12:
-                px, py, pth = _pose_on_arc(x0, y0, th0, sk, om / v)
+                px, py = _arc_xy(x0, y0, c0, s0, sk, phi, cp, sp)
             else:
-                px, py, pth = x0, y0, th0 + om * t
+                px, py = x0, y0
             if sk <= s_cost:
                 c = bar + influence
             else:
@@ -625,13 +686,21 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
             L = v * v / (2.0 * a_brake)
             nt = int(math.ceil(L / check_ds - 1e-9))
             kappa = om / v
+            ce = math.cos(eth)
+            se = math.sin(eth)
+            dphi = kappa * L / nt
+            cd = math.cos(dphi)
+            sd = math.sin(dphi)
+            cp = 1.0
+            sp = 0.0
             for j in range(1, nt + 1):
                 sj = L * j / nt
                 disc = v * v - 2.0 * a_brake * sj
                 if disc < 0.0:
                     disc = 0.0
                 tj = (v - math.sqrt(disc)) / a_brake
-                px, py, pth = _pose_on_arc(ex, ey, eth, sj, kappa)
+                cp, sp = cp * cd - sp * sd, sp * cd + cp * sd
+                px, py = _arc_xy(ex, ey, ce, se, sj, dphi * j, cp, sp)
                 sk = v * horizon + sj
                 if sk <= s_adm:
                     c = bar
