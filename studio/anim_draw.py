@@ -308,11 +308,9 @@ class QLearningDrawer(_Drawer):
         self.z = layer_z(g, 1.6)
         p_max = max([int(r.trace.points.shape[1]) for r in frames.repairs if r.trace.points.ndim == 3] + [2])
         self.n_traj = p_max - 1
-        cols = np.linspace(0, 1, self.n_traj)[:, None] * (np.array(COLOURS["trajectory_new"]) - np.array(COLOURS["trajectory_old"])) + np.array(COLOURS["trajectory_old"])
-        self._traj_cols = np.repeat(cols[:, None, :], 2, axis=1).astype(np.uint8)
         self._add("traj", scene.add_line_segments(
-            f"{root}/trajectory", fixed_polyline(np.zeros((0, 2)), self.n_traj, self.z), self._traj_cols,
-            thickness=3.5, thickness_units="screen"))
+            f"{root}/trajectory", fixed_polyline(np.zeros((0, 2)), self.n_traj, self.z), COLOURS["trajectory_new"],
+            thickness=4.0, thickness_units="screen"))
         s = float(max(0.45 * g.resolution, 0.05))
         self._add("agent", scene.add_icosphere(
             f"{root}/agent", radius=s, color=COLOURS["agent"], subdivisions=2, position=(0.0, 0.0, -10.0),
@@ -324,7 +322,7 @@ class QLearningDrawer(_Drawer):
             thickness_units="screen"))
         self._add("ends", scene.add_point_cloud(
             f"{root}/ends", np.zeros((2, 3), np.float32), np.array([[40, 200, 70], [230, 40, 200]], np.uint8),
-            point_size=0.9 * g.resolution, point_shape="circle", point_shading="flat"))
+            point_size=0.5 * g.resolution, point_shape="circle", point_shading="flat"))
         # accepted routes of every segment, shown once that segment is learned
         for i, rep in enumerate(frames.repairs):
             cells = rep.cells
@@ -369,13 +367,13 @@ class QLearningDrawer(_Drawer):
             v = (q - lo_q) / (hi_q - lo_q) if hi_q > lo_q else np.ones_like(q)
             d = _action_dirs()[pol[ys, xs].astype(np.int64)]
             centres = g.cell_to_world(np.column_stack([xs + x0, ys + y0]))
-            L = 0.36 * g.resolution
+            L = 0.4 * g.resolution
             a = np.column_stack([centres - d * L, np.full(len(xs), self.z * 1.1)])
             b = np.column_stack([centres + d * L, np.full(len(xs), self.z * 1.1)])
             k = "arrows"
             self.nodes[k] = sc.add_arrows(
                 f"{self.root}/arrows", np.stack([a, b], axis=1).astype(np.float32), ov.colormap(v, "turbo"),
-                shaft_radius=0.05 * g.resolution, head_radius=0.14 * g.resolution, head_length=0.28 * g.resolution,
+                shaft_radius=0.06 * g.resolution, head_radius=0.17 * g.resolution, head_length=0.32 * g.resolution,
                 visible=False)
             self._per_seg.append(k)
             img = np.zeros((mq.shape[0], mq.shape[1], 4), np.uint8)
@@ -523,7 +521,7 @@ class DwaDrawer(_Drawer):
         if self.fan_k and self.fan_p > 1:
             self._add("fan", scene.add_line_segments(
                 f"{root}/fan", np.zeros((self.fan_k * (self.fan_p - 1), 2, 3), np.float32) + np.array([0, 0, -10], np.float32),
-                COLOURS["fan"], thickness=1.5, thickness_units="screen"))
+                COLOURS["fan"], thickness=2.0, thickness_units="screen"))
         if self.chosen_p > 1:
             self._add("chosen", scene.add_line_segments(
                 f"{root}/chosen", fixed_polyline(np.zeros((0, 2)), self.chosen_p - 1, self.z * 1.2), COLOURS["chosen"],
@@ -550,7 +548,7 @@ class DwaDrawer(_Drawer):
             v, f = _cylinder(float(rr), height)
             p0 = np.asarray(tr.mover_positions[0, i])
             self._add(f"mover{i}", scene.add_mesh_simple(
-                f"{root}/mover{i}", v, f, color=COLOURS["mover"], opacity=0.95, flat_shading=True,
+                f"{root}/mover{i}", v, f, color=COLOURS["mover"], flat_shading=True,
                 position=(float(p0[0]), float(p0[1]), 0.0), cast_shadow=False, receive_shadow=False))
         # unknown static obstacle: a ghost of what is there, solid once sensed (one node per sensing step)
         wall_h = float(min(1.2, max(0.3, 3 * g.resolution)))
@@ -558,7 +556,7 @@ class DwaDrawer(_Drawer):
         if len(unknown):
             v, f = _boxes_mesh(g, unknown, wall_h, shrink=0.0)
             self._add("ghost", scene.add_mesh_simple(
-                f"{root}/ghost", v, f, color=COLOURS["ghost"], opacity=0.22, flat_shading=True, cast_shadow=False,
+                f"{root}/ghost", v, f, color=COLOURS["ghost"], opacity=0.35, flat_shading=True, cast_shadow=False,
                 receive_shadow=False))
             self._add("ghost_label", scene.add_label(
                 f"{root}/ghost_label", "unknown obstacle", position=tuple(g.cell_to_world(unknown).mean(axis=0)) + (wall_h * 1.6,),

@@ -24,19 +24,32 @@ import numpy as np
 
 from core.grid import GridMap
 
-__all__ = ["CHOICES", "DEFAULT_KEYS", "CompareEntry", "Comparison", "TableRow", "run_entry", "run_comparison",
+__all__ = ["CHOICES", "DESCRIPTIONS", "DEFAULT_KEYS", "CompareEntry", "Comparison", "TableRow", "run_entry", "run_comparison",
            "comparison_table", "table_html", "PALETTE"]
+
+DESCRIPTIONS: dict[str, str] = {
+    "traditional": "Traditional A*, 8-connected (Eq 1-2)",
+    "fixed5": "A* over the forward 5-neighbourhood",
+    "fixed8": "A* over the 8-neighbourhood",
+    "fixed13": "A* over the forward 13-neighbourhood",
+    "fixed16": "A* over the 16-neighbourhood",
+    "adaptive": "Adaptive A*: 5/8/13/16 by local entropy, heading penalty, Eq 7 filter (Eq 3-7)",
+    "adaptive+q": "Adaptive A*, then Q-learning re-planning of the unsafe segments (pipeline mode adaptive+q)",
+    "full": "The fused method: adaptive A* + Q-learning + B-spline (pipeline mode full)",
+    "traditional+bspline": "Traditional A* smoothed by the B-spline, no repair (pipeline mode traditional+bspline)",
+}
+"""What each entry runs (GUI hints)."""
 
 CHOICES: dict[str, str] = {
     "traditional": "Traditional A*",
-    "fixed5": "Fixed 5-neighbourhood",
-    "fixed8": "Fixed 8-neighbourhood",
-    "fixed13": "Fixed 13-neighbourhood",
-    "fixed16": "Fixed 16-neighbourhood",
+    "fixed5": "Fixed 5-nbhd",
+    "fixed8": "Fixed 8-nbhd",
+    "fixed13": "Fixed 13-nbhd",
+    "fixed16": "Fixed 16-nbhd",
     "adaptive": "Adaptive A*",
-    "adaptive+q": "Adaptive A* + Q-learning",
-    "full": "Fused (adaptive A* + Q + B-spline)",
-    "traditional+bspline": "Traditional A* + B-spline",
+    "adaptive+q": "Adaptive + Q",
+    "full": "Fused (full)",
+    "traditional+bspline": "Traditional + B-spline",
 }
 """Entry key -> label. Keys of ``core.planners.PLANNERS`` run that planner; the others are
 ``core.safety.pipeline`` modes."""
@@ -310,6 +323,9 @@ def table_html(cmp: Comparison, rows: list[TableRow] | None = None, *, colours: 
     foot = ('<div style="font-size:0.78em;opacity:0.7;margin-top:4px">Best per row in <b style="color:#2b8a3e">bold green</b> '
             '(&darr; lower is better, &uarr; higher); small print: difference to the first column. Metrics of the final '
             'cell path (core PlanMetrics); time is the search, or the whole pipeline for the fused modes.</div>')
+    if cmp.tracked:
+        foot += ('<div style="font-size:0.78em;opacity:0.7">Thin darker line of each colour: the path the robot '
+                 'actually drove (DWA).</div>')
     if cmp.tracked and cmp.scenario_notes:
         foot += ('<div style="font-size:0.78em;opacity:0.7">Tracking: one Sec 4.4 world for every column (seed '
                  f'{cmp.seed}): ' + html.escape("; ".join(cmp.scenario_notes)) + "</div>")

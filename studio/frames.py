@@ -23,8 +23,7 @@ Frame counts are bounded (``max_frames``): long traces are strided, the first an
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
@@ -158,7 +157,8 @@ class QFrame:
     n_episodes: int
     """Episodes run for this segment (``len(trace.returns)``)."""
     trajectory: np.ndarray
-    """``(n, 2)`` cells: ``trace.trajectory(kept)`` (empty on the result frame)."""
+    """``(n, 2)`` cells: ``trace.trajectory(kept)``, or its first points while the agent is walked
+    along it step by step (empty on the result frame)."""
     agent: tuple[int, int] | None
     """Where the agent is at the end of the trajectory shown."""
     returns: np.ndarray
@@ -179,22 +179,34 @@ class QLearningFrames:
     label = "Q-learning repair"
     suggested_fps = 20.0
 
-    def __init__(self, repair_result: Any, *, max_episode_frames: int = 120) -> None:
+    def __init__(self, repair_result: Any, *, max_episode_frames: int = 120, walk_episodes: int = 2,
+                 max_walk_frames: int = 30) -> None:
         self.repair_result = repair_result
         self.repairs = tuple(getattr(repair_result, "repairs", ()) or ())
-        rows: list[tuple[int, int | None]] = []  # (segment, kept index or None = result)
+        # rows: (segment, kept index or None = result frame, points shown or None = the whole trajectory)
+        rows: list[tuple[int, int | None, int | None]] = []
         for si, rep in enumerate(self.repairs):
             k = len(rep.trace.episodes)
-            for j in strided_steps(k, max(2, max_episode_frames)):
-                rows.append((si, int(j)))
-            rows.append((si, None))
+            kept = strided_steps(k, max(2, max_episode_frames))
+            # the first ``walk_episodes`` kept episodes and the last one are walked step by step, so the
+            # agent is seen exploring; the others show one frame per episode (the learning progresses)
+            walk = set(kept[: max(0, walk_episodes)].tolist()) | ({int(kept[-1])} if walk_episodes > 0 and len(kept) else set())
+            for j in kept:
+                j = int(j)
+                n_pts = int(rep.trace.lengths[j])
+                if j in walk and n_pts > 2:
+                    for m in strided_steps(n_pts, max(2, max_walk_frames))[1:]:
+                        rows.append((si, j, int(m) + 1))
+                else:
+                    rows.append((si, j, None))
+            rows.append((si, None, None))
         self._rows = rows
         self.n_frames = len(rows)
         self.segment_first_frame = tuple(next(i for i, r in enumerate(rows) if r[0] == s) for s in range(len(self.repairs)))
 
     def frame(self, n: int) -> QFrame:
         n = _check_index(n, self.n_frames)
-        si, j = self._rows[n]
+        si, j, m = self._rows[n]
         rep = self.repairs[si]
         tr = rep.trace
         n_ep = int(len(tr.returns))
@@ -211,12 +223,16 @@ class QLearningFrames:
                 cap = f"Segment {si + 1}/{len(self.repairs)}: no learning ran; {verdict}"
         else:
             ep = int(tr.episodes[j])
-            traj = np.asarray(tr.trajectory(j))
+            full = np.asarray(tr.trajectory(j))
+            traj = full if m is None else full[:m]
             agent = tuple(int(v) for v in traj[-1]) if len(traj) else None
-            reached = agent == tuple(rep.segment.sub_goal)
+            reached = tuple(full[-1]) == tuple(rep.segment.sub_goal) if len(full) else False
             cap = (f"Segment {si + 1}/{len(self.repairs)}, episode {ep + 1}/{n_ep}: return "
                    f"{float(tr.returns[ep]):.1f}, {int(tr.episode_lengths[ep])} steps, "
                    + ("reached the sub-goal" if reached else "did not reach the sub-goal"))
+            if m is not None and m < len(full):
+                cap = (f"Segment {si + 1}/{len(self.repairs)}, episode {ep + 1}/{n_ep}: the agent explores, "
+                       f"step {m - 1} of {len(full) - 1}" + (" (subsampled)" if int(tr.episode_lengths[ep]) > len(full) - 1 else ""))
         return QFrame(
             index=n, segment=si, n_segments=len(self.repairs), repair=rep, window=tuple(int(v) for v in tr.window),
             kept=j, episode=ep, n_episodes=n_ep, trajectory=traj, agent=agent,

@@ -72,7 +72,7 @@ def test_astar_frame_n_is_the_expansion_prefix(world, planner):
 # ------------------------------------------------------------------ Q-learning
 def test_qlearning_frames_follow_each_segment_trace(world):
     rep = world["pipeline"].repair
-    fr = QLearningFrames(rep, max_episode_frames=25)
+    fr = QLearningFrames(rep, max_episode_frames=25, walk_episodes=0)
     expect = sum(min(25, len(r.trace.episodes)) + 1 for r in rep.repairs)
     assert fr.n_frames == expect
     seen_segments = []
@@ -101,6 +101,22 @@ def test_qlearning_frames_follow_each_segment_trace(world):
     eps = [f.episode for f in f0]
     assert eps == sorted(eps) and eps[0] == int(rep.repairs[0].trace.episodes[0])
     assert eps[-1] == int(rep.repairs[0].trace.episodes[-1])
+
+
+def test_qlearning_walked_episodes_move_the_agent_along_the_trajectory(world):
+    rep = world["pipeline"].repair
+    fr = QLearningFrames(rep, max_episode_frames=25, walk_episodes=1, max_walk_frames=50)
+    tr = rep.repairs[0].trace
+    full = tr.trajectory(0)
+    walk = [fr.frame(n) for n in range(fr.n_frames) if fr.frame(n).segment == 0 and fr.frame(n).kept == 0]
+    assert len(walk) == len(full) - 1  # one frame per step of the first episode (short: no thinning)
+    for i, f in enumerate(walk):
+        assert np.array_equal(f.trajectory, full[: i + 2])  # a prefix of the episode's trajectory
+        assert f.agent == tuple(full[i + 1])
+        assert f.episode == int(tr.episodes[0])
+    assert len({f.agent for f in walk}) > 1  # the agent moves
+    last = [fr.frame(n) for n in range(fr.n_frames) if fr.frame(n).segment == 0 and fr.frame(n).kept == len(tr.episodes) - 1]
+    assert np.array_equal(last[-1].trajectory, tr.trajectory(len(tr.episodes) - 1))
 
 
 # ------------------------------------------------------------------ B-spline
@@ -250,7 +266,7 @@ def test_qlearning_drawer_trajectory_and_result(world, server):
         m = len(want) - 1
         assert np.allclose(pts[:m, 0, :2], want[:-1], atol=1e-5) and np.allclose(pts[:m, 1, :2], want[1:], atol=1e-5)
         assert np.allclose(d.nodes["agent"].position[:2], g.cell_to_world(f.agent))
-        last = fr.segment_first_frame[0] + min(10, len(rep.repairs[0].trace.episodes))
+        last = next(n for n in range(fr.n_frames) if fr.frame(n).segment == 0 and fr.frame(n).final)
         f = d.show(last)
         assert f.final and d.nodes["greedy"].visible and d.nodes["arrows"].visible and d.nodes["heat"].visible
         pol = rep.repairs[0].trace.policy

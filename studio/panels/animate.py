@@ -383,22 +383,29 @@ class AnimatePanel:
                 lo = np.array([x0, y0]) * g.resolution + np.asarray(g.origin)
                 hi = np.array([x1 + 1, y1 + 1]) * g.resolution + np.asarray(g.origin)
                 c = (lo + hi) / 2
-                d = float(max(np.max(hi - lo), 12 * g.resolution)) * 1.5
+                d = float(max(1.3 * np.max(hi - lo), 20 * g.resolution))
                 look = np.array([c[0], c[1], 0.0])
-                pos = look + d * np.array([0.0, -0.55, 0.95])
+                pos = look + d * np.array([0.0, -0.42, 0.91])  # steep (65 deg): the walls hide less of the window
             elif isinstance(builder, DwaFrames):
-                x, y, _ = fr.pose
-                d = float(np.clip(0.25 * max(g.size_m), 3.0, 9.0))
-                look = np.array([x, y, 0.0])
-                pos = look + d * np.array([0.0, -0.75, 0.8])
+                x, y, yaw = fr.pose
+                # a chase camera behind the robot; its heading follows the robot's smoothly while playing
+                prev = getattr(self, "_cam_yaw", None)
+                if prev is not None and self.player.playing:
+                    dy = (yaw - prev + np.pi) % (2 * np.pi) - np.pi
+                    yaw = prev + 0.2 * dy
+                self._cam_yaw = yaw
+                d = float(np.clip(0.18 * max(g.size_m), 4.0, 8.0))
+                h = np.array([np.cos(yaw), np.sin(yaw)])
+                look = np.array([x + 0.3 * d * h[0], y + 0.3 * d * h[1], 0.0])  # ahead: where obstacles come from
+                pos = np.array([x - 0.55 * d * h[0], y - 0.55 * d * h[1], 0.62 * d])
             else:
                 from ..scene import frame_camera
 
                 frame_camera(cam, g, "oblique")
                 return
             cam.up_direction = (0.0, 0.0, 1.0)
+            cam.position = tuple(float(v) for v in pos)  # viser: position moves look_at along; set look_at after
             cam.look_at = tuple(float(v) for v in look)
-            cam.position = tuple(float(v) for v in pos)
         except Exception:
             traceback.print_exc()
 

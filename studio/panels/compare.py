@@ -19,7 +19,7 @@ import numpy as np
 
 from ..animation import BackgroundTask
 from ..anim_draw import SceneHider, layer_z, polyline_segments
-from ..compare import CHOICES, DEFAULT_KEYS, PALETTE, Comparison, comparison_table, run_comparison, table_html
+from ..compare import CHOICES, DEFAULT_KEYS, DESCRIPTIONS, PALETTE, Comparison, comparison_table, run_comparison, table_html
 
 TAB = "Compare"
 ORDER = 10
@@ -52,18 +52,18 @@ class ComparePanel:
         self.h = h
         gui.add_markdown("Run several planners or pipeline ablations **on the same map** and see their paths together "
                          "and their metrics side by side.")
+        h["actions"] = gui.add_button_group("", ("Compare", "Cancel", "Clear"))
+        h["progress"] = gui.add_progress_bar(0.0, animated=True, visible=False, color="orange")
+        h["status"] = gui.add_markdown("_Tick two or more entries below and press **Compare**._")
+        h["table"] = gui.add_html("")
         with gui.add_folder("Planners and ablations", expand_by_default=True):
-            h["keys"] = {k: gui.add_checkbox(label, k in DEFAULT_KEYS) for k, label in CHOICES.items()}
+            h["keys"] = {k: gui.add_checkbox(label, k in DEFAULT_KEYS, hint=DESCRIPTIONS.get(k)) for k, label in CHOICES.items()}
         with gui.add_folder("Options", expand_by_default=False):
             h["track"] = gui.add_checkbox("Track each path with the DWA", False,
                                           hint="Drive every path through one Sec 4.4 world (a moving and an unknown obstacle); slower.")
             h["seed"] = gui.add_number("Scenario seed", 0, min=0, max=2**31 - 1, step=1,
                                        hint="Places the Sec 4.4 obstacles relative to the first column's path.")
             h["hide_plan"] = gui.add_checkbox("Hide the current plan while comparing", True)
-        h["actions"] = gui.add_button_group("", ("Compare", "Cancel", "Clear"))
-        h["progress"] = gui.add_progress_bar(0.0, animated=True, visible=False, color="orange")
-        h["status"] = gui.add_markdown("_Tick two or more entries and press **Compare**._")
-        h["table"] = gui.add_html("")
 
         @h["actions"].on_click
         def _(e: Any) -> None:
