@@ -263,10 +263,24 @@ def make_replanner(*, robot: RobotParams = RobotParams(), margin_m: float = DwaP
     return replan
 
 
-def _reachable(grid: GridMap, start: tuple[int, int], goal: tuple[int, int], clearance_m: float) -> bool:
-    """Is ``goal`` 4-connected to ``start`` through cells whose centres keep ``clearance_m``?"""
-    cc = clearance_field(grid).centre_clearance_m
-    free = cc >= clearance_m
+def _reachable(grid: GridMap, cells: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
+               clearance_m: float) -> bool:
+    """With ``cells`` added as obstacles, is ``goal`` 4-connected to ``start`` through cells whose
+    centres keep ``clearance_m`` from every obstacle square? (Uses the map's cached field plus the
+    exact distance to the few new squares, so no new field is built per try.)"""
+    free = clearance_field(grid).centre_clearance_m >= clearance_m
+    c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    if len(c):
+        r = int(math.ceil(clearance_m / grid.resolution)) + 1
+        x0, x1 = max(0, int(c[:, 0].min()) - r), min(grid.width, int(c[:, 0].max()) + r + 1)
+        y0, y1 = max(0, int(c[:, 1].min()) - r), min(grid.height, int(c[:, 1].max()) + r + 1)
+        yy, xx = np.mgrid[y0:y1, x0:x1]
+        near = np.full(xx.shape, np.inf)
+        for cx, cy in c:  # centre-to-square distance [cells] to each new cell
+            dx = np.maximum(np.abs(xx - cx) - 0.5, 0.0)
+            dy = np.maximum(np.abs(yy - cy) - 0.5, 0.0)
+            np.minimum(near, np.hypot(dx, dy), out=near)
+        free[y0:y1, x0:x1] &= near * grid.resolution >= clearance_m
     free[start[1], start[0]] = free[goal[1], goal[0]] = True
     lab, _ = ndimage.label(free)
     return bool(lab[start[1], start[0]] == lab[goal[1], goal[0]] != 0)
@@ -329,8 +343,7 @@ def paper_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, params: Scen
         cells = _disc_cells(grid, centre, radius)
         if not len(cells):
             continue
-        true = grid.with_obstacles(cells)
-        if not _reachable(true, start_c, goal_c, bar):
+        if not _reachable(grid, cells, start_c, goal_c, bar):
             continue
         static_cells, static_centre = cells, centre
         notes.append(f"unknown static obstacle: {len(cells)} cell(s), radius {radius:.2f} m, at "
@@ -338,8 +351,7 @@ def paper_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, params: Scen
         break
     else:
         notes.append("unknown static obstacle: could not be placed (path too short or no detour)")
-    true_grid = grid.with_obstacles(static_cells)
-    tfield = clearance_field(true_grid)
+    tfield = clearance_field(grid).with_obstacles(static_cells)  # local update, no rebuild
 
     # --- the mover, across the path
     mover = None

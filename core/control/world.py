@@ -190,7 +190,9 @@ class WorldState:
         g = world.true_grid
         self._lo = np.asarray(g.origin, dtype=np.float64)
         self._hi = self._lo + np.asarray(g.size_m)
-        self._true_field = clearance_field(g) if any(m.mode == "bounce" for m in world.movers) else None
+        # the true map's field for bounces: the known map's, updated locally (no rebuild)
+        self._true_field = (clearance_field(world.known).with_obstacles(world.unknown_cells)
+                            if any(m.mode == "bounce" for m in world.movers) else None)
 
     @property
     def radii(self) -> np.ndarray:
