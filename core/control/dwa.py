@@ -926,10 +926,11 @@ def dwa_step(
     bar = safety_bar(c_now, params=params, robot=robot)
 
     target, s_target = visible_target(path, xy, progress_s, la, clearance, bar=min(bar, c_static))
-    reach = robot.v_max_mps * params.horizon_s + robot.braking_distance_m(robot.v_max_mps)
-    window = path.window(progress_s - 0.5, progress_s + la + reach)
-    if len(window) > 33:  # a finely sampled curve: keep ~32 segments for the distance term
-        stride = int(math.ceil((len(window) - 1) / 32))
+    # the path near where the rollouts end (within v_max * horizon of the robot), for the distance term
+    reach = robot.v_max_mps * params.horizon_s + 1.0
+    window = path.window(progress_s - 1.0, progress_s + reach)
+    if len(window) > 17:  # a finely sampled curve: keep ~16 segments
+        stride = int(math.ceil((len(window) - 1) / 16))
         window = np.vstack([window[:-1:stride], window[-1:]])
     window = np.ascontiguousarray(window)
     remaining = max(path.length_m - progress_s, float(np.hypot(*(path.goal_m - xy))))
