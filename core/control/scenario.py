@@ -233,7 +233,9 @@ def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotP
             details[planner] = f"failed: {pr.reason}"
             pr, planner = plan(cs, s, g, planner="traditional"), "traditional"
         if not pr.success:
-            return PlannedPath(False, np.zeros((0, 2)), "", f"{planner}: {pr.reason}", details)
+            why = (f"no path for the robot's footprint (the map inflated by radius + margin = "
+                   f"{robot.radius_m + margin_m:.2f} m): {planner}: {pr.reason}")
+            return PlannedPath(False, np.zeros((0, 2)), "", why, details)
         cells, source = np.asarray(pr.path_cells), planner
     fixed = _repair(cells, cs, grid, keep_m)
     if len(fixed) != len(cells) or (fixed != cells).any():
