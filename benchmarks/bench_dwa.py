@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import sys
 import time
@@ -38,7 +39,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from core.control import DwaParams, RobotParams, RobotState, TrackPath, clearance_field, dwa_step  # noqa: E402
-from core.control.dwa import dynamic_window, safety_bar, visible_target  # noqa: E402
+from core.control.dwa import ClearanceField, dynamic_window, safety_bar, visible_target  # noqa: E402
 from core.control.scenario import plan_for_tracking  # noqa: E402
 from core.io import load_map  # noqa: E402
 
@@ -106,15 +107,18 @@ def peer_dwa(state: RobotState, target, ob, movers, window, p: DwaParams, r: Rob
 def scene(name: str):
     if name == "depot":
         g = load_map(ROS / "depot.yaml")
-        s, t, at = (60, 150), (540, 150), 8.0
+        s, t = (60, 150), (540, 150)
     elif name == "tunnel":
         g = load_map("tunnel:7")
-        s, t, at = g.meta["start"], g.meta["goal"], 6.0
+        s, t = g.meta["start"], g.meta["goal"]
     else:
         g = load_map("random:50:0.2:3")
-        s, t, at = g.meta["start"], g.meta["goal"], 12.0
+        s, t = g.meta["start"], g.meta["goal"]
     pp = plan_for_tracking(g, s, t)
     path = TrackPath.from_points(pp.path_m)
+    # the most demanding spot: the tightest point of the middle of the path
+    ss = np.linspace(0.2, 0.8, 200) * path.length_m
+    at = float(ss[int(np.argmin(clearance_field(g).at(path.points_at(ss))))])
     p0, p1 = path.point_at(at), path.point_at(at + 0.3)
     yaw = math.atan2(p1[1] - p0[1], p1[0] - p0[0])
     state = RobotState(float(p0[0]), float(p0[1]), yaw, 0.8, 0.2)
@@ -131,15 +135,17 @@ def main() -> None:
     args = ap.parse_args()
     p, r = DwaParams(), RobotParams()
     print(f"DWA step: {p.n_v} x {p.n_omega} = {p.n_v * p.n_omega} samples, horizon {p.horizon_s} s, "
-          f"control period {p.dt_s} s; ours x{args.repeats}, peer x{max(5, args.repeats // 20)}")
+          f"control period {p.dt_s} s; ours x{args.repeats}, peer x{max(5, args.repeats // 20)}; "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"{'scene':<8} {'res':>5} {'field [ms]':>10} {'ob pts':>6} {'ours [ms]':>9} {'peer [ms]':>9} "
           f"{'peer/ours':>9}  ours (v, w)      peer (v, w)")
     rows = []
     for name in ("depot", "tunnel", "random"):
         g, path, at, state, movers = scene(name)
         t0 = time.perf_counter()
-        f = clearance_field(g)
+        ClearanceField.build(g)  # what clearance_field(g) costs once per map (cached after)
         field_ms = (time.perf_counter() - t0) * 1e3
+        f = clearance_field(g)
         d = dwa_step(state, path, movers, clearance=f, progress_s=at)  # warm-up (JIT cache load)
         ours = []
         for _ in range(args.repeats):
@@ -163,7 +169,8 @@ def main() -> None:
         mo, mp = statistics.median(ours) * 1e3, statistics.median(peer) * 1e3
         rows.append((name, mo, mp))
         print(f"{name:<8} {g.resolution:>5g} {field_ms:>10.1f} {len(ob):>6d} {mo:>9.3f} {mp:>9.1f} {mp / mo:>8.0f}x"
-              f"  ({d.v_mps:.2f}, {d.omega_radps:+.2f})    ({u[0]:.2f}, {u[1]:+.2f})")
+              f"  ({d.v_mps:.2f}, {d.omega_radps:+.2f})    ({u[0]:.2f}, {u[1]:+.2f})   clearance {c_static:.2f} m, "
+              f"{int(d.admissible.sum())} admissible")
     worst = max(mo for _, mo, _ in rows)
     ratio = min(mp / mo for _, mo, mp in rows)
     print(f"worst median ours {worst:.3f} ms (target < 1 ms: {'met' if worst < 1 else 'NOT met'}); "
