@@ -1,6 +1,6 @@
 """Dynamic Window Approach (paper Sec 2.4) tracking a global path, with stuck detection and recovery.
 
-In the order of a control step:
+In the order of a control step (:func:`dwa_step`):
 
 1. **Dynamic window.** From the current ``(v, omega)`` and the acceleration limits, the velocities
    reachable within one control period ``dt_s``, clipped to the robot's limits (Sec 3.1:
@@ -9,39 +9,41 @@ In the order of a control step:
    the closed-form arc (the exact limit of Eq 17, :mod:`core.control.robot`), checked every
    ``check_step_m`` of arc length and at least every control period; then a *braking tail* follows
    the same curvature at full deceleration until the robot stops. A pair is admissible only if the
-   whole rollout, tail included, keeps the footprint clear of the known static map (the exact
-   distance to the nearest obstacle *square*, :class:`ClearanceField`) and of the known moving
-   obstacles at their constant-velocity predicted positions at each rollout time. The tail is the
-   classical DWA admissibility condition (the robot can still stop before any obstacle it knows of).
+   whole rollout, tail included, keeps the safety bar (:func:`safety_bar`) from the known static map
+   (the exact distance to the nearest obstacle *square*, :class:`ClearanceField`) and from the
+   known moving obstacles, at their constant-velocity predictions (grown for uncertainty) and where
+   they are now. The tail is the classical DWA admissibility condition: the robot can still stop
+   before any obstacle it knows of.
 3. **Cost.** Weighted sum, each term normalised to about [0, 1]: heading error to the look-ahead
-   point on the global path (the smoothed curve when there is one), clearance over the horizon,
-   speed below the desired speed (which falls near the goal so the robot stops there), and the
-   distance from the rollout's end to the path. The cheapest admissible pair wins.
-4. **No silent sticking** (:class:`DwaTracker`). Progress is the arc length of the robot's projection
-   on the path; less than ``stuck_progress_m`` over ``stuck_window_s`` is "stuck". Recovery is
-   tried in stages: rotate in place toward the look-ahead point, push the look-ahead further
-   along the path, ask the caller to re-plan; a later resumption of progress is "recovered". This
-   is the failure PythonRobotics' DWA leaves to its users (its issues #379 and #252: the robot
-   faces the goal, an obstacle sits in front, the best velocity is 0 forever).
+   point on the global path (the smoothed curve when there is one; the farthest point the robot
+   can reach in a straight line, :func:`visible_target`), clearance over the horizon, speed below
+   the desired speed (which falls near the goal so the robot stops there), and the distance from
+   the rollout's end to the path. The cheapest admissible pair wins.
+4. **No silent sticking** (:class:`DwaTracker`). Progress is the arc length of the robot's
+   projection on the path; less than ``stuck_progress_m`` over ``stuck_window_s`` is "stuck".
+   Recovery is tried in stages (:data:`RECOVERY_STAGES`): escape along a free straight line toward
+   the look-ahead point, push the look-ahead further along the path, ask the caller to re-plan; a
+   later resumption of progress is "recovered". This is the failure PythonRobotics' DWA leaves to
+   its users (its issue #379: the robot faces the goal, an obstacle sits in front, the best
+   velocity is 0 for ever; #252 asks whether it can run in real time).
 
-All samples are evaluated in one numba kernel (:func:`_evaluate`); a 21 x 31 step takes well under
-1 ms (BENCHMARKS.md, "DWA").
+All samples are evaluated in one numba kernel (:func:`_evaluate`); a 21 x 31 step takes about
+0.75 ms here, 100-160x faster than a PythonRobotics-style loop (BENCHMARKS.md, "DWA").
 """
 
 from __future__ import annotations
 
 import math
 import weakref
+from dataclasses import dataclass
 from functools import lru_cache
-from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 from numba import njit
 from scipy import ndimage
 
 from ..grid import GridMap
-from .robot import RobotParams, RobotState, _check, arc_rollout, wrap_angle
+from .robot import RobotParams, RobotState, _check, wrap_angle
 
 __all__ = [
     "ClearanceField",

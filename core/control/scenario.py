@@ -19,7 +19,7 @@ present, else adaptive A*) on the map inflated by the robot's radius, build the 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
