@@ -70,7 +70,7 @@ def far_pair(grid: GridMap, seed: int, max_m: float) -> tuple[tuple[int, int], t
 
 # ---------------------------------------------------------------- the paper's scenario, 20 seeds
 RANDOM_CASES = [("random:30:0.1:1", 0), ("random:30:0.1:2", 1), ("random:30:0.15:3", 2), ("random:40:0.15:5", 3),
-                ("random:30:0.2:7", 4), ("random:30:0.1:9", 5)]
+                ("random:30:0.2:7", 4), ("random:30:0.1:9", 5), ("random:40:0.1:11", 6), ("random:30:0.15:13", 7)]
 
 
 @pytest.mark.parametrize("spec, seed", RANDOM_CASES)
