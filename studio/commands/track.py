@@ -62,6 +62,11 @@ def run(args: argparse.Namespace) -> int:
     if out is not None and out.suffix.lower() != ".json":
         raise ValueError(f"--out must name a .json file, got {args.out!r}")
 
+    from core.warmup import warmup
+
+    t_warm = warmup("tracking")  # compile or cache-load the kernels before anything is timed
+    if t_warm > 3.0:
+        print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
     trun = run_tracking(grid, start, goal, seed=args.seed, use_pipeline=not args.no_pipeline)
     print(f"map {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell; "
           f"start {tuple(start)} goal {tuple(goal)}; seed {args.seed}")
