@@ -221,9 +221,11 @@ class AStarDrawer(_Drawer):
 
     kind = "astar"
 
-    def __init__(self, scene: Any, grid: GridMap, frames: AStarFrames, root: str, *, max_px: int = 1024) -> None:
+    def __init__(self, scene: Any, grid: GridMap, frames: AStarFrames, root: str, *, max_px: int | None = None) -> None:
         super().__init__(scene, grid, frames, root)
-        self.max_px = int(max_px)
+        # one texture per frame: crisp (2x or more) on small maps, subsampled to 512 px on big ones
+        # (a 1000 x 1000 search at full resolution is ~150 KB and ~100 ms of PNG per frame)
+        self.max_px = int(max_px) if max_px is not None else (1024 if max(grid.shape) <= 512 else 512)
         g = grid
         wm, hm = g.size_m
         r = frames.result

@@ -316,11 +316,11 @@ def table_html(cmp: Comparison, rows: list[TableRow] | None = None, *, colours: 
         for t, b, d in zip(r.texts, r.best, r.rel):
             style = "padding:2px 6px;text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap"
             if b:
-                style += ";font-weight:700;color:#2b8a3e;background:#2b8a3e14"
+                style += ";font-weight:700;color:#37b24d;background:#37b24d1f"
             extra = f'<br><span style="font-size:0.8em;opacity:0.65;font-weight:400">{html.escape(d)}</span>' if d else ""
             cells.append(f'<td style="{style}">{html.escape(t)}{extra}</td>')
         body.append("<tr>" + "".join(cells) + "</tr>")
-    foot = ('<div style="font-size:0.78em;opacity:0.7;margin-top:4px">Best per row in <b style="color:#2b8a3e">bold green</b> '
+    foot = ('<div style="font-size:0.78em;opacity:0.7;margin-top:4px">Best per row in <b style="color:#37b24d">bold green</b> '
             '(&darr; lower is better, &uarr; higher); small print: difference to the first column. Metrics of the final '
             'cell path (core PlanMetrics); time is the search, or the whole pipeline for the fused modes.</div>')
     if cmp.tracked:

@@ -177,7 +177,7 @@ class QLearningFrames:
 
     kind = "qlearning"
     label = "Q-learning repair"
-    suggested_fps = 20.0
+    suggested_fps = 25.0
 
     def __init__(self, repair_result: Any, *, max_episode_frames: int = 120, walk_episodes: int = 2,
                  max_walk_frames: int = 30) -> None:

@@ -86,7 +86,9 @@ class AnimatePanel:
         self.hider = SceneHider(self.scene)
         self.plots: dict[str, Any] = {}
         self._plot_t = 0.0
-        self._plot_period_s = 0.12
+        self._plot_period_s = 0.5
+        self._gui_t = 0.0
+        self._gui_period_s = 0.25
         self._closed = False
         self._build()
         self.player.on_frame(self._on_frame)
@@ -198,6 +200,8 @@ class AnimatePanel:
     def start_compute(self, kind: str | None = None) -> BackgroundTask | None:
         """Run the core for ``kind`` (default: the dropdown's) off the event loop."""
         s = self.session
+        if kind is not None and kind in KINDS and self._kind() != kind:
+            self.h["kind"].value = KINDS[kind]  # show what is being computed
         kind = kind or self._kind()
         with s.lock:
             st = s.state
@@ -252,9 +256,10 @@ class AnimatePanel:
         def loop() -> None:
             while task.running and not self._closed:
                 time.sleep(0.5)
-                if task.running and self.task is task:
-                    msg = task.last.message or "Computing"
-                    self.h["status"].content = f"… {html.escape(msg)} ({task.elapsed_s:.1f} s)"
+                with self.lock:  # load() writes its status under the same lock, after the task is done
+                    if task.status == "running" and self.task is task:
+                        msg = task.last.message or "Computing"
+                        self.h["status"].content = f"… {html.escape(msg)} ({task.elapsed_s:.1f} s)"
         threading.Thread(target=loop, daemon=True, name="anim-elapsed").start()
 
     def _on_progress(self, fraction: float | None, message: str) -> None:
@@ -308,8 +313,9 @@ class AnimatePanel:
         fr.disabled = n <= 1
         self.h["play"].disabled = n <= 1
         self.player.set_fps(float(getattr(frames, "suggested_fps", 20.0)))
-        self.h["status"].content = (f"✔ **{html.escape(frames.label)}**: {n} frames, computed in {run.elapsed_s:.2f} s"
-                                    + (f" · {html.escape('; '.join(run.notes))}" if run.notes else ""))
+        with self.lock:
+            self.h["status"].content = (f"✔ **{html.escape(frames.label)}**: {n} frames, computed in {run.elapsed_s:.2f} s"
+                                        + (f" · {html.escape('; '.join(run.notes))}" if run.notes else ""))
         self.player.load(n)
         if play and n > 1:
             self.play()
@@ -344,22 +350,35 @@ class AnimatePanel:
                 return
             self.drawer.show(n)
             frames = self.frames
-        self.h["frame"].value = n
         builder, fr, stage = _part(frames, n)
+        fps = float(getattr(builder, "suggested_fps", 20.0))
+        if abs(fps - self.player.fps) > 1e-9:  # each stage of the whole method plays at its own rate
+            self.player.set_fps(fps)
+        if self.h["follow"].value:
+            self._follow(builder, fr)
+        # The scene changes every frame; the panel's texts and plots follow at a few Hz while playing
+        # (each GUI update re-renders part of the page: at 30 Hz that would starve the browser).
+        now = time.monotonic()
+        playing = self.player.playing and n != frames.n_frames - 1
+        if not playing or now - self._gui_t >= self._gui_period_s:
+            self._gui_t = now
+            self._refresh_texts(frames, n, builder, fr, stage)
+        if not playing or now - self._plot_t >= self._plot_period_s:
+            self._plot_t = now
+            self._update_plots(builder, fr)
+
+    def _refresh_texts(self, frames: Any, n: int, builder: Any, fr: Any, stage: str) -> None:
+        self.h["frame"].value = n
         stale = self.run is not None and self.run.grid is not self.session.grid
         self.h["caption"].content = (
             f'<div style="font-size:0.85em"><b>{html.escape(stage)}</b> &nbsp;<span style="opacity:0.6">frame {n + 1} / '
             f'{frames.n_frames}</span>{" &nbsp;<i>(map edited since)</i>" if stale else ""}<br>{html.escape(fr.caption)}</div>')
         if isinstance(builder, DwaFrames):
-            self.h["events"].content = _events_html(fr.events)
+            ev = _events_html(fr.events)
+            if self.h["events"].content != ev:
+                self.h["events"].content = ev
         elif self.h["events"].content:
             self.h["events"].content = ""
-        if self.h["follow"].value:
-            self._follow(builder, fr)
-        now = time.monotonic()
-        if not self.player.playing or now - self._plot_t >= self._plot_period_s or n == frames.n_frames - 1:
-            self._plot_t = now
-            self._update_plots(builder, fr)
 
     def _follow(self, builder: Any, fr: Any) -> None:
         """Point this tab's camera at what the current frame is about (once per stage / segment,
@@ -413,8 +432,11 @@ class AnimatePanel:
         b = self.h["play"]
         b.label = "Pause" if playing else "Play"
         b.icon = "player-pause" if playing else "player-play"
-        if not playing and self.frames is not None and self.player.n_frames:
-            builder, fr, _ = _part(self.frames, self.player.index)
+        frames = self.frames
+        if not playing and frames is not None and self.player.n_frames:
+            n = self.player.index
+            builder, fr, stage = _part(frames, n)
+            self._refresh_texts(frames, n, builder, fr, stage)
             self._update_plots(builder, fr)
 
     def play(self) -> None:
