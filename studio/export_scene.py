@@ -40,13 +40,13 @@ def _draw(server: Any, session: Any) -> None:
     setup_lighting(server.scene)
     layer = SceneLayer(server.scene, session, subscribe=False)
     layer.draw_all()
-    pos, look = camera_pose_for(session.grid, "oblique")
+    pos, look = camera_pose_for(session.grid, "oblique", panel_fraction=0.0)
     server.initial_camera.position = tuple(pos)
     server.initial_camera.look_at = tuple(look)
     server.initial_camera.up = (0.0, 0.0, 1.0)
 
 
-def scene_html(session: Any, *, dark_mode: bool = False) -> str:
+def scene_html(session: Any, *, dark_mode: bool = True) -> str:
     """A self-contained HTML page of the session's scene (map, robot, markers, plan)."""
     with _LOCK, _scratch_server() as server:
         _draw(server, session)

@@ -93,16 +93,16 @@ def chunk_slices(shape: tuple[int, int], size: int):
 
 
 def unit_box() -> tuple[np.ndarray, np.ndarray]:
-    """Vertices ``(8, 3)`` and faces ``(12, 3)`` of the box [-0.5, 0.5]^2 x [0, 1] (outward
-    winding), the instance shape of the obstacle chunks: scale (w, h, height), place at the
-    rectangle's floor centre."""
+    """Vertices ``(8, 3)`` and faces ``(10, 3)`` of the box [-0.5, 0.5]^2 x [0, 1] (outward
+    winding; no bottom face, which stands on the floor and is never seen), the instance shape of
+    the obstacle chunks: scale (w, h, height), place at the rectangle's floor centre."""
     v = np.array(
         [[-0.5, -0.5, 0], [0.5, -0.5, 0], [0.5, 0.5, 0], [-0.5, 0.5, 0],
          [-0.5, -0.5, 1], [0.5, -0.5, 1], [0.5, 0.5, 1], [-0.5, 0.5, 1]],
         dtype=np.float32,
     )  # fmt: skip
     f = np.array(
-        [[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
+        [[4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
          [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]],
         dtype=np.uint32,
     )  # fmt: skip
@@ -143,8 +143,8 @@ def robot_parts(radius_m: float) -> list[tuple[str, np.ndarray, np.ndarray, tupl
     (x forward, z up, origin at the footprint centre on the floor), scaled so the footprint fits
     the circle of ``radius_m`` the planner and DWA assume.
 
-    Tracked chassis, a slewing turret, a two-section boom raised forward and a spray nozzle at
-    its tip, all from trimesh primitives.
+    Tracked chassis, cab, concrete hopper, a slewing turret with a two-section boom folded for
+    travel and the spray nozzle at its tip, all from trimesh primitives.
     """
     import trimesh
     from trimesh.transformations import rotation_matrix, translation_matrix
@@ -166,27 +166,32 @@ def robot_parts(radius_m: float) -> list[tuple[str, np.ndarray, np.ndarray, tupl
         parts.append((f"track{'LR'[side > 0]}", box((length, track_w, track_h), (0, side * (width - track_w) / 2, track_h / 2)), (38, 38, 42)))
     parts.append(("chassis", box((length * 0.92, width - 2 * track_w + 0.02 * r, body_h), (0, 0, track_h * 0.55 + body_h / 2)), (242, 184, 24)))
     deck = track_h * 0.55 + body_h
-    parts.append(("cab", box((0.42 * r, 0.36 * width, 0.42 * r), (-0.45 * length + 0.21 * r, -0.28 * width, deck + 0.21 * r)), (60, 66, 74)))
-    parts.append(("tank", box((0.5 * length, 0.36 * width, 0.22 * r), (-0.16 * length, 0.27 * width, deck + 0.11 * r)), (200, 200, 196)))
-    turret = trimesh.creation.cylinder(radius=0.22 * r, height=0.22 * r, sections=24)
-    turret.apply_translation((0.18 * length, 0, deck + 0.11 * r))
+    parts.append(("cab", box((0.34 * r, 0.3 * width, 0.36 * r), (0.02 * length, -0.3 * width, deck + 0.18 * r)), (52, 60, 70)))
+    parts.append(("lamp", box((0.04 * r, 0.5 * width, 0.06 * r), (0.46 * length, 0.0, track_h * 0.55 + body_h * 0.7)), (255, 244, 200)))
+    turret = trimesh.creation.cylinder(radius=0.2 * r, height=0.16 * r, sections=24)
+    turret.apply_translation((0.26 * length, 0, deck + 0.08 * r))
     parts.append(("turret", turret, (226, 120, 30)))
-    pivot = np.array([0.18 * length, 0.0, deck + 0.22 * r])
-    # Boom (travel position): first section raised 48 deg, second 12 deg, towards +x; nozzle
-    # pointing up-forward. It stays within ~1.3 r of the centre, over the footprint circle.
-    seg1, seg2 = 0.62 * r, 0.5 * r
-    a1, a2 = math.radians(48), math.radians(12)
-    p1 = pivot + seg1 * np.array([math.cos(a1), 0, math.sin(a1)])
-    p2 = p1 + seg2 * np.array([math.cos(a2), 0, math.sin(a2)])
-    for name, a, b, rad in (("boom1", pivot, p1, 0.075 * r), ("boom2", p1, p2, 0.055 * r)):
+    pivot = np.array([0.26 * length, 0.0, deck + 0.2 * r])
+    # Boom in travel position, folded over the body: the first section rises backwards, the
+    # second reaches forwards and up, the nozzle at its tip points forwards (the spray head).
+    seg1, seg2 = 0.62 * r, 0.78 * r
+    p1 = pivot + seg1 * np.array([-math.cos(math.radians(28)), 0, math.sin(math.radians(28))])
+    p2 = p1 + seg2 * np.array([math.cos(math.radians(14)), 0, math.sin(math.radians(14))])
+    post = trimesh.creation.box(extents=(0.12 * r, 0.16 * r, 0.2 * r))
+    post.apply_translation(pivot - np.array([0, 0, 0.06 * r]))
+    parts.append(("mast", post, (226, 120, 30)))
+    for name, a, b, rad in (("boom1", pivot, p1, 0.07 * r), ("boom2", p1, p2, 0.055 * r)):
         cyl = trimesh.creation.cylinder(radius=rad, segment=np.array([a, b]), sections=16)
-        parts.append((name, cyl, (226, 120, 30)))
-    joint = trimesh.creation.icosphere(subdivisions=2, radius=0.09 * r)
-    joint.apply_translation(p1)
-    parts.append(("joint", joint, (60, 66, 74)))
-    noz = trimesh.creation.cone(radius=0.07 * r, height=0.22 * r, sections=16)
-    up = math.radians(60)
-    noz.apply_transform(rotation_matrix(math.pi / 2 - up, (0, 1, 0)))
+        parts.append((name, cyl, (236, 128, 36)))
+    for name, at, rad in (("joint", p1, 0.09 * r), ("wrist", p2, 0.07 * r)):
+        j = trimesh.creation.icosphere(subdivisions=2, radius=rad)
+        j.apply_translation(at)
+        parts.append((name, j, (60, 66, 74)))
+    noz = trimesh.creation.cone(radius=0.065 * r, height=0.24 * r, sections=16)
+    noz.apply_transform(rotation_matrix(math.radians(70), (0, 1, 0)))  # +z -> forward and a little up
     noz.apply_transform(translation_matrix(p2))
-    parts.append(("nozzle", noz, (170, 176, 186)))
+    parts.append(("nozzle", noz, (190, 196, 206)))
+    hopper = trimesh.creation.box(extents=(0.34 * r, 0.5 * width, 0.22 * r))
+    hopper.apply_translation((-0.36 * length, 0.0, deck + 0.11 * r))
+    parts.append(("hopper", hopper, (150, 150, 146)))
     return [(n, np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32), c) for n, m, c in parts]

@@ -1,8 +1,10 @@
 """Floor-texture overlays: RGBA images of per-cell data, and the colours and legends they use.
 
 Each overlay is a ``[H, W, 4]`` uint8 image indexed like the grid (``[y, x]``, row 0 = y = 0,
-the bottom of the map). :func:`to_texture` flips it to image order (row 0 on top) and enlarges it
-with nearest-neighbour repeats so cells stay crisp when the browser filters the texture.
+the bottom of the map). viser's ``add_image`` puts an image's row 0 at the plane's -y edge, so
+the grid order is already right; :func:`to_texture` only enlarges it with nearest-neighbour
+repeats so cells stay crisp when the browser filters the texture (checked in a browser: the
+connectivity overlay lies under the path it came from).
 
 The numbers come from core (``GridMap.inner_ring_entropy``, ``GridMap.clearance_m``, the planner's
 ``SearchTrace``); this module only colours them.
@@ -125,10 +127,10 @@ def open_closed_rgba(grid: GridMap, expanded_cells: np.ndarray, open_cells: np.n
 
 
 def to_texture(rgba: np.ndarray, *, max_px: int = 2048) -> np.ndarray:
-    """Image-order texture: rows flipped (row 0 = top = largest y) and each cell repeated to
-    about ``max_px`` pixels on the long side (at most 8x), never larger than ``max_px`` unless the
-    grid itself is (then it is subsampled to ``max_px``)."""
-    img = np.ascontiguousarray(rgba[::-1])
+    """The texture for ``add_image``: grid order (row 0 = y = 0 at the -y edge), each cell
+    repeated to about ``max_px`` pixels on the long side (at most 8x); a grid larger than
+    ``max_px`` is subsampled to it."""
+    img = np.ascontiguousarray(rgba)
     h, w = img.shape[:2]
     side = max(h, w)
     if side > max_px:

@@ -301,6 +301,25 @@ def metrics_rows(outcome: PlanOutcome) -> list[tuple[str, str]]:
 
 
 # ------------------------------------------------------------------------------------ worker
+_WARM = threading.Lock()
+_warmed = False
+
+
+def _warm_up() -> None:
+    """Run every planner once on a tiny map so its compiled code exists before a fork."""
+    global _warmed
+    with _WARM:
+        if _warmed:
+            return
+        g = GridMap(np.zeros((6, 6), bool))
+        for key in planner_choices():
+            try:
+                run_plan(PlanRequest(key, g, (0, 0), (5, 5)))
+            except Exception:
+                pass
+        _warmed = True
+
+
 def _child_main(conn, req: PlanRequest) -> None:  # pragma: no cover - runs in a child process
     try:
         conn.send(("ok", run_plan(req)))
@@ -425,7 +444,7 @@ class PlanWorker:
     def _execute(self, job: int, req: PlanRequest) -> PlanOutcome | None:
         cells = req.grid.width * req.grid.height
         self.session.emit("plan_status", status="running", message=f"Planning ({req.planner})...", progress=None)
-        if cells < self.process_threshold_cells:
+        if cells < self.process_threshold_cells or "fork" not in mp.get_all_start_methods():
             box: dict[str, PlanOutcome] = {}
             t = threading.Thread(target=lambda: box.setdefault("out", run_plan(req)), daemon=True)
             t0 = time.perf_counter()
@@ -437,7 +456,11 @@ class PlanWorker:
                 if t.is_alive():
                     self._tick(req, t0)
             return box.get("out")
-        ctx = mp.get_context("spawn")
+        # fork, not spawn: a spawned child re-imports the main module, which for ``python -m
+        # studio`` is the CLI itself. The child only runs compiled core code and pipes the result
+        # back; _warm_up() compiles the kernels in the parent first, so no JIT lock is needed.
+        _warm_up()
+        ctx = mp.get_context("fork")
         parent, child = ctx.Pipe(duplex=False)
         proc = ctx.Process(target=_child_main, args=(child, req), daemon=True)
         with self._cv:

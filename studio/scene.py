@@ -77,11 +77,12 @@ def _project(pos: np.ndarray, rot: np.ndarray, pts: np.ndarray, tan_v: float, as
 
 def camera_pose_for(
     grid: GridMap, view: str = "oblique", *, fov_rad: float = 1.309, aspect: float = 1.6, panel_fraction: float = 0.27,
-    height_m: float | None = None,
+    height_m: float | None = None, azimuth_deg: float = 25.0, elevation_deg: float = 50.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(position, look_at)`` framing the whole map (floor corners and wall tops) in the part of
     the window the control panel (``panel_fraction`` of the width, on the right) leaves free:
-    ``"oblique"`` from the south (-y), 56 deg up, or ``"top"``."""
+    ``"oblique"`` from the south (-y; ``azimuth_deg`` turns the camera towards the west/-x),
+    ``elevation_deg`` up, or ``"top"``."""
     wm, hm = grid.size_m
     ox, oy = grid.origin
     h = auto_wall_height_m(grid) if height_m is None else float(height_m)
@@ -93,8 +94,8 @@ def camera_pose_for(
     if view == "top":
         direction = np.array([0.0, -1e-3, 1.0])
     else:
-        elev = math.radians(56)
-        direction = np.array([0.0, -math.cos(elev), math.sin(elev)])
+        elev, az = math.radians(elevation_deg), math.radians(azimuth_deg)
+        direction = np.array([-math.cos(elev) * math.sin(az), -math.cos(elev) * math.cos(az), math.sin(elev)])
     direction = direction / np.linalg.norm(direction)
     look = np.array([ox + wm / 2, oy + hm / 2, 0.0])
     extent = max(wm, hm, 1e-3)
@@ -122,13 +123,13 @@ def camera_pose_for(
     return pos, look
 
 
-def frame_camera(camera: Any, grid: GridMap, view: str = "oblique", *, height_m: float | None = None) -> None:
+def frame_camera(camera: Any, grid: GridMap, view: str = "oblique", *, height_m: float | None = None, **pose: Any) -> None:
     """Point a ``viser.CameraHandle`` (or ``server.initial_camera``) at the whole map."""
     try:
         aspect = float(getattr(camera, "aspect", 1.6) or 1.6)
     except (TypeError, ValueError, ZeroDivisionError):
         aspect = 1.6
-    pos, look = camera_pose_for(grid, view, aspect=aspect, height_m=height_m)
+    pos, look = camera_pose_for(grid, view, aspect=aspect, height_m=height_m, **pose)
     if hasattr(type(camera), "up_direction"):
         camera.up_direction = (0.0, 0.0, 1.0)
     elif hasattr(type(camera), "up"):
@@ -273,6 +274,9 @@ class SceneLayer:
 
     def _draw_roof(self, grid: GridMap) -> None:
         self._drop(self._nodes, "roof")
+        self._drop(self._nodes, "roof_ribs")
+        if not self.roof_visible:  # drawn when first shown: most maps never show it
+            return
         h = self.wall_height_m
         wm, hm = grid.size_m
         ox, oy = grid.origin
@@ -600,6 +604,8 @@ class SceneLayer:
                     h.scale = (1.0, 1.0, hh)
                 self._draw_roof(self.session.grid)
             elif key == "roof":
+                if self.roof_visible and "roof" not in self._nodes:
+                    self._draw_roof(self.session.grid)
                 for k in ("roof", "roof_ribs"):
                     if k in self._nodes:
                         self._nodes[k].visible = self.roof_visible
@@ -648,7 +654,8 @@ def _arch_ribs(verts: np.ndarray, *, spacing_m: float = 2.5) -> np.ndarray:
     out = []
     for t in np.linspace(0.0, 1.0, k):
         prof = a + t * axis
-        out.append(np.stack([prof[1:-2], prof[2:-1]], axis=1))  # skip the floor-level end points
+        p = prof[1:-1][::2]  # skip the floor-level end points; every other profile point is smooth enough
+        out.append(np.stack([p[:-1], p[1:]], axis=1))
     return np.concatenate(out).astype(np.float32)
 
 
@@ -686,9 +693,14 @@ def _marker_mesh(s: float, *, flag: bool) -> tuple[np.ndarray, np.ndarray]:
         fl = trimesh.creation.box(extents=(1.0 * s, 0.05 * s, 0.6 * s))
         fl.apply_translation((0.5 * s, 0, 2.65 * s))
         parts.append(fl)
-    else:
-        ball = trimesh.creation.icosphere(subdivisions=2, radius=0.32 * s)
-        ball.apply_translation((0, 0, 3.0 * s))
-        parts.append(ball)
+    else:  # the robot stands on the start: a ring and a pin floating above it, no pole through it
+        parts = [trimesh.creation.annulus(r_min=0.62 * s, r_max=0.8 * s, height=0.05 * s, sections=40)]
+        parts[0].apply_translation((0, 0, 0.025 * s))
+        pin = trimesh.creation.cone(radius=0.22 * s, height=0.55 * s, sections=20)
+        pin.apply_transform(trimesh.transformations.rotation_matrix(math.pi, (1, 0, 0)))
+        pin.apply_translation((0, 0, 2.6 * s))
+        ball = trimesh.creation.icosphere(subdivisions=2, radius=0.24 * s)
+        ball.apply_translation((0, 0, 2.75 * s))
+        parts += [pin, ball]
     m = trimesh.util.concatenate(parts)
     return np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32)
