@@ -217,3 +217,84 @@ def test_one_toggle_resends_only_its_chunk_under_32_kib(tmp_path):
         c.close()
     finally:
         a.stop()
+
+
+def test_every_map_plan_and_view_control_works(app):
+    c, s = connect(app)
+    try:
+        mp = s.extras["panels"]["map"]
+        # new random map from the GUI fields
+        mp["width"].value, mp["height"].value, mp["density"].value, mp["seed"].value = 25, 18, 0.1, 4
+        mp["resolution"].value = 0.5
+        mp["new_random"].value = True
+        wait_for(lambda: s.grid.shape == (18, 25) and s.grid.resolution == 0.5)
+        # new tunnel map, then a preset
+        mp["tunnel_seed"].value = 3
+        mp["new_tunnel"].value = True
+        wait_for(lambda: s.grid.name == "tunnel:3", timeout=60)
+        if "load_preset" in mp:
+            mp["load_preset"].value = True
+            wait_for(lambda: s.history_labels[-1] == mp["preset"].value, timeout=60)
+        n_walls = int(s.grid.occupancy.sum())
+        mp["clear"].value = True
+        wait_for(lambda: not s.grid.occupancy.any())
+        s.undo()
+        assert int(s.grid.occupancy.sum()) == n_walls
+        s.place_obstacle("unknown", tuple(s.grid.cell_to_world(s.start) + 0.5))
+        mp["remove_placed"].value = True
+        wait_for(lambda: s.obstacles == ())
+        # downloads arrive
+        for key in ("download_zip", "download_npz"):
+            mark = c.mark()
+            mp[key].value = True
+            wait_for(lambda: "FileTransferStartDownload" in c.types_since(mark))
+        # saved workspaces: refresh and open this tab's own save
+        app.workspace.flush(10)
+        mp["refresh_saved"].value = True
+        opts = [o for o in mp["saved"].options if o.split()[0] == s.id]
+        assert opts
+        mp["saved"].value = opts[0]
+        mp["open_saved"].value = True
+        # plan panel: planner choice re-plans with that planner; a bad parameter is refused
+        pp = s.extras["panels"]["plan"]
+        plans = []
+        s.on("plan", lambda outcome: plans.append(outcome))
+        label = next(o for o in pp["planner"].options if o.startswith("Traditional"))
+        pp["planner"].value = label
+        wait_for(lambda: plans and plans[-1].planner == "traditional")
+        form = pp["forms"]["AStarParams"][1]
+        from core.planners import AStarParams
+
+        assert form.value() == AStarParams()
+        adaptive_label = next(o for o in pp["planner"].options if o.startswith("Adaptive"))
+        pp["planner"].value = adaptive_label
+        wait_for(lambda: plans[-1].planner == "adaptive")
+        aform = pp["forms"]["AdaptiveAStarParams"][1]
+        field = next(h for n, (spec, h) in aform._inputs.items() if n == "safety_threshold_cells")
+        field.value = 9.0  # out of range: rejected, shown, not stored
+        assert pp["error"].visible and "safety_threshold_cells" in pp["error"].content
+        field.value = 0.5
+        wait_for(lambda: not pp["error"].visible)
+        assert s.params["AdaptiveAStarParams"].safety_threshold_cells == 0.5
+        pp["reset:AdaptiveAStarParams"].value = True
+        wait_for(lambda: s.params["AdaptiveAStarParams"].safety_threshold_cells == 1.0)
+        pp["auto"].value = False
+        assert not s.auto_replan
+        pp["auto"].value = True
+        # view panel: every toggle reaches the scene layer
+        vp = s.extras["panels"]["view"]
+        s.worker.wait_idle(30)
+        for key in ("overlay_connectivity", "overlay_entropy", "overlay_clearance", "overlay_open_closed"):
+            vp[key].value = True
+            wait_for(lambda: key.replace("overlay_", "") in s.layer.overlay_layers)
+            vp[key].value = False
+            wait_for(lambda: key.replace("overlay_", "") not in s.layer.overlay_layers)
+        for key in ("walls", "robot", "grid_lines", "path_raw", "unsafe"):
+            vp[key].value = False
+            assert getattr(s.view, key) is False
+            vp[key].value = True
+        vp["wall_height"].value = 0.5
+        assert s.layer.wall_height_m == 0.5
+        vp["camera"].value = "Top"
+    finally:
+        c.close()

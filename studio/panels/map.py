@@ -81,6 +81,7 @@ def build(session: Any) -> dict[str, Any]:
                     session.obstacle_speed_mps = float(spd.value)
 
             rm = gui.add_button("Remove all placed obstacles", icon="trash")
+            h["remove_placed"] = rm
 
             @rm.on_click
             def _(_e) -> None:
@@ -90,6 +91,7 @@ def build(session: Any) -> dict[str, Any]:
                     session.apply(replace(session.state, obstacles=()), "remove placed obstacles")
 
         clear = gui.add_button("Clear all walls", icon="trash", color="red", hint="Remove every obstacle cell (undoable).")
+        h["clear"] = clear
 
         @clear.on_click
         def _(_e) -> None:
@@ -102,6 +104,7 @@ def build(session: Any) -> dict[str, Any]:
                               hint="Fraction of obstacle cells (the paper uses 0.10 to 0.25).")
         seed = gui.add_number("Seed", 1, min=0, max=2**31 - 1, step=1)
         res = gui.add_number("Resolution [m/cell]", 1.0, min=0.01, max=10.0, step=0.01)
+        h.update(width=w, height=hh, density=dens, seed=seed, resolution=res)
         rnd = gui.add_button("New random map", icon="dice")
         h["new_random"] = rnd
 
@@ -113,6 +116,7 @@ def build(session: Any) -> dict[str, Any]:
         gui.add_divider()
         tseed = gui.add_number("Tunnel seed", 7, min=0, max=2**31 - 1, step=1,
                                hint="Seed of the coal-mine roadway generator (tunnel:7 is the bundled map).")
+        h["tunnel_seed"] = tseed
         tun = gui.add_button("New tunnel map", icon="wall")
         h["new_tunnel"] = tun
 
@@ -131,6 +135,7 @@ def build(session: Any) -> dict[str, Any]:
         if presets:
             pre = gui.add_dropdown("Preset", presets, initial_value=presets[0])
             load = gui.add_button("Load preset")
+            h["preset"], h["load_preset"] = pre, load
 
             @load.on_click
             def _(_e) -> None:
@@ -184,6 +189,7 @@ def build(session: Any) -> dict[str, Any]:
             pick = gui.add_dropdown("Saved", _options())
             refresh = gui.add_button("Refresh list")
             open_b = gui.add_button("Open in this tab")
+            h["saved"], h["refresh_saved"], h["open_saved"] = pick, refresh, open_b
 
             @refresh.on_click
             def _(_e) -> None:

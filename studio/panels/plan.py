@@ -54,6 +54,7 @@ def build(session: Any) -> dict[str, Any]:
     h["planner"] = planner
     auto = gui.add_checkbox("Re-plan after every edit", session.auto_replan,
                             hint="Plan again whenever the map, start, goal or a parameter changes.")
+    h["auto"] = auto
 
     @auto.on_update
     def _(_e) -> None:
@@ -68,6 +69,7 @@ def build(session: Any) -> dict[str, Any]:
 
     forms: dict[str, tuple[Any, ParamsForm, Any]] = {}
     err = gui.add_markdown("", visible=False)
+    h["error"] = err
 
     def _store(cls_name: str) -> None:
         folder, form, _ = forms[cls_name]
@@ -96,6 +98,7 @@ def build(session: Any) -> dict[str, Any]:
             reset = gui.add_button("Reset to paper defaults")
             reset.on_click(lambda _e, f=form, n=name: (f.reset(), _store(n)))
         forms[cls.__name__] = (folder, form, cls)
+        h[f"reset:{cls.__name__}"] = reset
     h["forms"] = forms
 
     def _show_forms() -> None:

@@ -35,11 +35,12 @@ def build(session: Any) -> dict[str, Any]:
     h: dict[str, Any] = {}
     with gui.add_folder("Camera", expand_by_default=True):
         grp = gui.add_button_group("View", ("Oblique", "Top"))
+        h["camera"] = grp
 
         @grp.on_click
         def _(e) -> None:
             if session.client is not None:
-                frame_camera(session.client.camera, session.grid, "top" if grp.value == "Top" else "oblique")
+                frame_camera(session.client.camera, session.grid, "top" if e.target.value == "Top" else "oblique")
 
     def _checkbox(key: str, label: str) -> None:
         val = getattr(session.view, key)
