@@ -130,7 +130,13 @@ class UploadCollector:
         return self._load(path, load_map), ""
 
     def _load(self, path: Path, load_map) -> GridMap:
-        grid = load_map(path)
+        from core.io import MapFormatError
+
+        try:
+            grid = load_map(path)
+        except (ValueError, OSError) as exc:  # name the uploaded file, not our temporary copy
+            msg = str(exc).replace(str(path), path.name).replace(str(path.parent) + "/", "")
+            raise MapFormatError(msg) from None
         if not grid.name:
             grid = GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=path.stem, meta=grid.meta)
         return grid
