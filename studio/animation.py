@@ -21,10 +21,17 @@ import traceback
 from dataclasses import dataclass
 from typing import Any, Callable
 
-__all__ = ["Player", "Ticker", "BackgroundTask", "TaskCancelled", "SPEEDS"]
+__all__ = ["Player", "Ticker", "BackgroundTask", "TaskCancelled", "SPEEDS", "md_escape"]
 
 SPEEDS = (0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
 """Speed factors the GUI offers (the player accepts any finite value > 0)."""
+
+
+def md_escape(text: str) -> str:
+    """Text for a GUI markdown element: HTML-escaped, and ``*`` / ``_`` kept literal ("A* search")."""
+    import html
+
+    return html.escape(str(text)).replace("*", "\\*").replace("_", "\\_")
 
 
 class Player:

@@ -220,3 +220,28 @@ def test_task_check_raises_once_cancelled():
     t.cancel()
     with pytest.raises(TaskCancelled):
         t.check()
+
+
+# ------------------------------------------------------------------ child process (big maps)
+def test_call_in_process_returns_and_cancel_terminates_the_child():
+    import math
+    import time as _time
+
+    from studio.runs import call_in_process
+
+    t = BackgroundTask(lambda task: call_in_process(math.sqrt, 16.0, task=task))
+    assert t.wait(60) and t.result == 4.0
+    started = threading.Event()
+    t2 = BackgroundTask(lambda task: (started.set(), call_in_process(_time.sleep, 120, task=task))[1])
+    assert started.wait(10)
+    t2.cancel()
+    assert t2.wait(30)  # the child is terminated: far sooner than its 120 s sleep
+    assert t2.status == "cancelled" and t2.result is None
+    with pytest.raises(ValueError, match="math domain error"):
+        call_in_process(math.sqrt, -1.0)
+
+
+def test_md_escape_keeps_asterisks_literal():
+    from studio.animation import md_escape
+
+    assert md_escape("A* search_1 <b>") == "A\\* search\\_1 &lt;b&gt;"

@@ -273,3 +273,28 @@ def test_qlearning_drawer_trajectory_and_result(world, server):
         assert len(d.nodes["arrows"].points) == int(np.count_nonzero(pol >= 0))
     finally:
         d.remove()
+
+
+def test_tracking_through_placed_obstacles_uses_them(world):
+    """Obstacles placed in the studio (Map tab) replace the Sec 4.4 ones: the world holds exactly
+    them, and the animation's frames come from that run."""
+    from studio.runs import placed_world, tracking_run
+    from studio.session import PlacedObstacle
+
+    g, s, t = world["grid"], world["start"], world["goal"]
+    path = world["tracking"].plan.path_m
+    mid = path[len(path) // 2]
+    placed = (PlacedObstacle("unknown", float(mid[0]), float(mid[1]), radius_m=0.4),
+              PlacedObstacle("moving", float(path[len(path) // 4][0]), float(path[len(path) // 4][1]) + 1.0,
+                             radius_m=0.3, heading_rad=-1.57, speed_mps=0.3))
+    w = placed_world(g, placed)
+    assert len(w.movers) == 1 and w.movers[0].velocity_mps[1] < 0 and len(w.unknown_cells) >= 1
+    centres = g.cell_to_world(w.unknown_cells)
+    assert np.all(np.hypot(*(centres - mid).T) <= 0.4 + g.resolution)
+    run = tracking_run(g, s, t, placed=placed)
+    assert run.scenario is not None and np.array_equal(run.scenario.world.unknown_cells, w.unknown_cells)
+    res = run.result
+    assert res.mover_positions.shape[1] == 1
+    assert np.allclose(res.mover_positions[0, 0], placed[1].xy)
+    fr = DwaFrames(res, scenario=run.scenario)
+    assert np.array_equal(fr.frame(fr.n_frames - 1).sensed_cells, res.sensed_cells)

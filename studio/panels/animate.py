@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..animation import SPEEDS, BackgroundTask, Player, Ticker
+from ..animation import md_escape as _md
 from ..anim_draw import ANIM_ROOT, SceneHider, make_drawer
 from ..frames import AStarFrames, BSplineFrames, DwaFrames, QLearningFrames, SequenceFrames
 from ..mapfiles import safe_stem
@@ -244,7 +245,7 @@ class AnimatePanel:
         h = self.h
         h["progress"].value = 0.0
         h["progress"].visible = True
-        h["status"].content = f"… Computing **{html.escape(KINDS[kind])}**"
+        h["status"].content = f"… Computing **{_md(KINDS[kind])}**"
         task = BackgroundTask(job, name=f"anim-{s.id}", on_progress=self._on_progress, on_done=self._on_done,
                               on_error=self._on_error, start=False)
         self.task = task
@@ -259,17 +260,17 @@ class AnimatePanel:
                 with self.lock:  # load() writes its status under the same lock, after the task is done
                     if task.status == "running" and self.task is task:
                         msg = task.last.message or "Computing"
-                        self.h["status"].content = f"… {html.escape(msg)} ({task.elapsed_s:.1f} s)"
+                        self.h["status"].content = f"… {_md(msg)} ({task.elapsed_s:.1f} s)"
         threading.Thread(target=loop, daemon=True, name="anim-elapsed").start()
 
     def _on_progress(self, fraction: float | None, message: str) -> None:
         p = self.h["progress"]
         p.value = 100.0 * (fraction if fraction is not None else 0.5)
-        self.h["status"].content = f"… {html.escape(message)}"
+        self.h["status"].content = f"… {_md(message)}"
 
     def _on_error(self, exc: BaseException) -> None:
         self.h["progress"].visible = False
-        self.h["status"].content = f"✖ {html.escape(str(exc))}"
+        self.h["status"].content = f"✖ {_md(str(exc))}"
         self.session.notify("Animation failed", str(exc), "error" if not isinstance(exc, ValueError) else "warning")
 
     def cancel(self, *, quiet: bool = False) -> bool:
@@ -296,7 +297,7 @@ class AnimatePanel:
         frames = frames_for(run)
         if frames is None or frames.n_frames == 0:
             why = "; ".join(run.notes) or "nothing to animate (no unsafe segment to repair, or no path)"
-            self.h["status"].content = f"✖ {html.escape(why)}"
+            self.h["status"].content = f"✖ {_md(why)}"
             self.session.notify("Nothing to animate", why, "warning")
             return None
         with self.lock:
@@ -314,8 +315,8 @@ class AnimatePanel:
         self.h["play"].disabled = n <= 1
         self.player.set_fps(float(getattr(frames, "suggested_fps", 20.0)))
         with self.lock:
-            self.h["status"].content = (f"✔ **{html.escape(frames.label)}**: {n} frames, computed in {run.elapsed_s:.2f} s"
-                                        + (f" · {html.escape('; '.join(run.notes))}" if run.notes else ""))
+            self.h["status"].content = (f"✔ **{_md(frames.label)}**: {n} frames, computed in {run.elapsed_s:.2f} s"
+                                        + (f" · {_md('; '.join(run.notes))}" if run.notes else ""))
         self.player.load(n)
         if play and n > 1:
             self.play()
@@ -549,7 +550,7 @@ class AnimatePanel:
             name, data = out
             if s.client is not None:
                 s.client.send_file_download(name, data, save_immediately=True)
-            self.h["status"].content = f"✔ Exported {html_escape(name)} ({len(data) / 1e6:.1f} MB)"
+            self.h["status"].content = f"✔ Exported {_md(name)} ({len(data) / 1e6:.1f} MB)"
 
         self.h["status"].content = "… Recording the run"
         BackgroundTask(job, name=f"rec-{s.id}", on_done=done, on_error=self._on_error)
@@ -563,8 +564,7 @@ class AnimatePanel:
             self.ticker.cancel()
 
 
-def html_escape(s: str) -> str:
-    return html.escape(s)
+
 
 
 def _events_html(events: tuple[Any, ...]) -> str:

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..animation import BackgroundTask
+from ..animation import md_escape as _md
 from ..anim_draw import SceneHider, layer_z, polyline_segments
 from ..compare import CHOICES, DEFAULT_KEYS, DESCRIPTIONS, PALETTE, Comparison, comparison_table, run_comparison, table_html
 
@@ -117,16 +118,16 @@ class ComparePanel:
             while task.running and not self._closed:
                 time.sleep(0.5)
                 if task.running and self.task is task:
-                    self.h["status"].content = f"… {html.escape(task.last.message or 'Comparing')} ({task.elapsed_s:.1f} s)"
+                    self.h["status"].content = f"… {_md(task.last.message or 'Comparing')} ({task.elapsed_s:.1f} s)"
         threading.Thread(target=loop, daemon=True, name="compare-elapsed").start()
 
     def _on_progress(self, fraction: float | None, message: str) -> None:
         self.h["progress"].value = 100.0 * (fraction if fraction is not None else 0.5)
-        self.h["status"].content = f"… {html.escape(message)}"
+        self.h["status"].content = f"… {_md(message)}"
 
     def _on_error(self, exc: BaseException) -> None:
         self.h["progress"].visible = False
-        self.h["status"].content = f"✖ {html.escape(str(exc))}"
+        self.h["status"].content = f"✖ {_md(str(exc))}"
         self.session.notify("Comparison failed", str(exc), "warning" if isinstance(exc, ValueError) else "error")
 
     def _on_done(self, cmp: Comparison) -> None:
@@ -173,7 +174,7 @@ class ComparePanel:
             rows = comparison_table(cmp)
             self.h["table"].content = table_html(cmp, rows)
             ok = sum(e.success for e in cmp.entries)
-            self.h["status"].content = (f"✔ {len(cmp.entries)} entries on {html.escape(g.name or 'the map')} in "
+            self.h["status"].content = (f"✔ {len(cmp.entries)} entries on {_md(g.name or 'the map')} in "
                                         f"{cmp.elapsed_s:.2f} s ({ok} found a path)")
 
     def _drop_nodes(self) -> None:

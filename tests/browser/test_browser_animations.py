@@ -5,7 +5,8 @@ pixels in the browser.
 
 Through the page's own controls: start a Q-learning animation and see the agent move, start a DWA
 tracking animation and see the robot drive (its node's position on the server changes while it
-plays, and the canvas changes), and run the comparison view and see two paths. Skipped when
+plays, and the canvas changes), download the run as a standalone HTML page, and run the
+comparison view and see two paths. Skipped when
 /usr/bin/chromium is missing, except with CI=true, where that fails. Never runs
 ``playwright install``.
 """
@@ -73,7 +74,7 @@ def page(studio):
 
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)
-        ctx = browser.new_context(viewport={"width": W, "height": H})
+        ctx = browser.new_context(viewport={"width": W, "height": H}, accept_downloads=True)
         pg = ctx.new_page()
         pg.goto(studio.url)
         pg.wait_for_selector("canvas", timeout=60_000)
@@ -139,10 +140,11 @@ def test_qlearning_animation_plays_in_the_page(page, session):
     assert _changed_pixels(_shot(page), img0) > 100
 
 
-def test_dwa_animation_drives_the_robot_in_the_page(page, session):
+def test_dwa_animation_drives_the_robot_in_the_page(page, session, tmp_path):
     from studio.frames import DwaFrames
 
     panel = session.extras["animate"]
+    page.get_by_role("tab", name="Animate").click()
     _compute_in_page(page, panel, "DWA tracking (moving + unknown obstacle)")
     assert isinstance(panel.frames, DwaFrames)
     res = panel.run.tracking.result
@@ -166,6 +168,26 @@ def test_dwa_animation_drives_the_robot_in_the_page(page, session):
     page.get_by_role("button", name=">|", exact=True).click()
     assert _wait(lambda: panel.player.index == panel.player.n_frames - 1, 10)
     assert np.allclose(robot.position[:2], res.trajectory[-1, 1:3])
+    # the whole run as a standalone page: a download that embeds viser's client and the recording
+    page.get_by_text("Export this run", exact=True).click()
+    with page.expect_download(timeout=60_000) as dl:
+        page.get_by_role("button", name="Run as standalone HTML (plays offline)").click()
+    assert dl.value.suggested_filename.endswith("-dwa-run.html")
+    text = Path(dl.value.path()).read_text()
+    assert "window.__VISER_EMBED_DATA__=" in text and len(text) > 100_000
+    # it plays on its own (embedded recording, no websocket): the picture changes over time
+    saved = tmp_path / dl.value.suggested_filename  # the download's own path has no .html suffix
+    dl.value.save_as(saved)
+    offline = page.context.new_page()
+    try:
+        offline.goto(saved.as_uri())
+        offline.wait_for_selector("canvas", timeout=60_000)
+        time.sleep(2.0)
+        a = _shot(offline)
+        time.sleep(3.0)
+        assert _changed_pixels(_shot(offline), a) > 200
+    finally:
+        offline.close()
     page.get_by_role("button", name="Clear", exact=True).first.click()
     assert _wait(lambda: panel.drawer is None, 10)
 
