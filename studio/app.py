@@ -269,6 +269,7 @@ class StudioApp:
                 self._live_ids.discard(session.id)
         if session is None:
             return
+        session.extras["closed"] = True
         if session.worker is not None:
             session.worker.stop()
         if session.layer is not None:
@@ -380,6 +381,8 @@ class StudioApp:
         tb = session.extras["toolbar"]
 
         def on_notify(title: str, body: str = "", level: str = "info") -> None:
+            if session.extras.get("closed"):
+                return
             try:
                 client.add_notification(title, body, color=_LEVEL_COLOUR.get(level, "blue"),
                                         auto_close_seconds=8.0 if level == "error" else 4.0)
@@ -389,6 +392,10 @@ class StudioApp:
         session.on("notify", on_notify)
 
         def on_state(old: MapState, new: MapState, label: str) -> None:
+            if session.extras.get("closed"):
+                if self.workspace is not None:
+                    self.workspace.save(session)
+                return
             tb["status"].content = self._status_text(session)
             og, ng = old.grid, new.grid
             if og.shape != ng.shape or og.resolution != ng.resolution or og.origin != ng.origin:
@@ -405,6 +412,8 @@ class StudioApp:
         session.on("mode", lambda mode: setattr(tb["status"], "content", self._status_text(session)))
 
         def on_status(status: str, message: str = "", progress: float | None = None) -> None:
+            if session.extras.get("closed"):
+                return
             running = status == "running"
             tb["progress"].visible = running
             if running:

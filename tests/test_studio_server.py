@@ -298,3 +298,33 @@ def test_every_map_plan_and_view_control_works(app):
         vp["camera"].value = "Top"
     finally:
         c.close()
+
+
+def test_server_restart_restores_the_tab_and_explicit_map_wins(tmp_path):
+    storage: dict = {}
+    a = StudioApp(None, port=0, workspace=tmp_path, verbose=False, session_lookup_timeout_s=2.0, plan_on_connect=False)
+    try:
+        c, s = connect(a, storage)
+        cell = free_cell_far_from(s, 9)
+        s.toggle(cell)
+        sid = s.id
+        c.close()
+    finally:
+        a.stop()  # flushes the autosave
+    b = StudioApp(None, port=0, workspace=tmp_path, verbose=False, session_lookup_timeout_s=2.0, plan_on_connect=False)
+    try:
+        c, s = connect(b, storage)
+        assert s.id == sid and s.grid.occupancy[cell[1], cell[0]]  # restart lost nothing
+        c.close()
+    finally:
+        b.stop()
+    # a map named on the command line opens instead; the earlier work stays saved under its id
+    d = StudioApp("random:20:0.1:9", port=0, workspace=tmp_path, verbose=False, session_lookup_timeout_s=2.0,
+                  plan_on_connect=False)
+    try:
+        c, s = connect(d, storage)
+        assert s.grid.shape == (20, 20) and s.id != sid
+        assert d.workspace.load(sid).state.grid.occupancy[cell[1], cell[0]]
+        c.close()
+    finally:
+        d.stop()
