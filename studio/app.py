@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import math
 import os
 import threading
@@ -39,7 +40,7 @@ from . import panels as panel_registry
 from .geometry import CameraModel, brush_cells, line_cells, ray_floor_point, ray_to_cell, rect_select_cells
 from .planning import PlanWorker, planner_choices
 from .scene import SceneLayer, frame_camera, setup_lighting
-from .session import MODES, MapState, Session, ViewSettings, default_endpoints, new_session_id
+from .session import MODES, MapState, Session, default_endpoints, new_session_id
 from .workspace import Workspace, default_workspace_root
 
 __all__ = ["StudioApp", "STORAGE_KEY"]
@@ -71,7 +72,6 @@ def _build(cls: type, d: dict) -> Any:
         if f.name not in d:
             continue
         v = d[f.name]
-        t = f.type if isinstance(f.type, type) else None
         default = getattr(cls(), f.name)
         if is_dataclass(default) and isinstance(v, dict):
             v = _build(type(default), v)
@@ -163,30 +163,28 @@ class StudioApp:
             self.server.stop()
 
     # ------------------------------------------------------------------ sessions
+    def _saved_at(self, sid: str) -> float | None:
+        """When session ``sid`` was last autosaved, or None if it was not (or is unreadable)."""
+        if self.workspace is None:
+            return None
+        try:
+            doc = json.loads((self.workspace.session_dir(sid) / "state.json").read_text())
+            return float(doc.get("saved_at", 0.0))
+        except (ValueError, OSError, TypeError):
+            return None
+
     def _claim_session_id(self, client: Any) -> tuple[str, bool]:
-        """``(session id, restored?)`` for a newly connected tab."""
-        sid = None
+        """``(session id, restored?)`` for a newly connected tab: the id the browser remembers,
+        if it has a saved workspace that no open tab holds (and, with an explicit MAP on the
+        command line, was saved during this run), else a new id, which the browser then keeps."""
         try:
             sid = client.local_storage.get_item(STORAGE_KEY, timeout=self.session_lookup_timeout_s)
         except (TimeoutError, RuntimeError):
             sid = None
         with self._lock:
-            if sid and sid not in self._live_ids and self.workspace is not None:
-                saved_at = None
-                d = None
-                try:
-                    d = self.workspace.session_dir(sid)
-                except ValueError:
-                    sid = None
-                if sid and d is not None and (d / "state.json").is_file():
-                    try:
-                        import json
-
-                        saved_at = float(json.loads((d / "state.json").read_text()).get("saved_at", 0))
-                    except (OSError, ValueError):
-                        saved_at = None
-                # An explicit map on the command line wins over work saved by an earlier run.
-                if sid and saved_at is not None and (not self.explicit_map or saved_at >= self.started_s):
+            if sid and sid not in self._live_ids:
+                saved_at = self._saved_at(sid)
+                if saved_at is not None and (not self.explicit_map or saved_at >= self.started_s):
                     self._live_ids.add(sid)
                     return sid, True
             new = new_session_id()

@@ -34,7 +34,7 @@ import threading
 import time
 import traceback
 import uuid
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any, Callable, Iterable
 
 import numpy as np
@@ -181,7 +181,8 @@ class Session:
         self._past: list[tuple[str, MapState]] = []
         self._future: list[tuple[str, MapState]] = []
         cells = state.grid.width * state.grid.height
-        self.max_history = max_history if max_history is not None else int(max(20, min(200, 4e8 / max(cells, 1))))
+        # about 100 MB of occupancy at most: 200 steps up to 500 x 500, 25 at 2000 x 2000
+        self.max_history = max_history if max_history is not None else int(max(20, min(200, 1e8 / max(cells, 1))))
         self._handlers: dict[str, list[Callable[..., None]]] = {}
         self._coalesce: str | None = None
         self.mode = "toggle"
@@ -293,7 +294,7 @@ class Session:
             if coalesce is not None and coalesce == self._coalesce and self._past and not self._future:
                 self._past[-1] = (label, self._past[-1][1])
             else:
-                self._past.append((label, old))
+                self._past.append((label, _lean(old)))
                 del self._past[: max(0, len(self._past) - self.max_history)]
             self._coalesce = coalesce
             self._future.clear()
@@ -490,6 +491,19 @@ class Session:
         self.plan = outcome
         self.plan_count += 1
         self.emit("plan", outcome=outcome)
+
+
+_DERIVED = ("clearance_cells", "clearance_m", "inner_ring_entropy", "obstacle_centres_m", "_obstacle_tree")
+
+
+def _lean(st: MapState) -> MapState:
+    """``st`` for the undo stack: on a big map, drop the grid's cached derived fields (clearance,
+    entropy, KD-tree: ~20 bytes per cell), which the grid recomputes if it becomes current again."""
+    g = st.grid
+    if g.width * g.height >= 250_000:
+        for k in _DERIVED:
+            g.__dict__.pop(k, None)
+    return st
 
 
 def _same_state(a: MapState, b: MapState) -> bool:
