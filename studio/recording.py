@@ -18,29 +18,15 @@ into it with a sleep of one frame period between frames.
 
 from __future__ import annotations
 
-import contextlib
 import io
-import threading
 from typing import Any, Callable
 
+from .export_scene import _LOCK, _scratch_server
 from .frames import SequenceFrames, strided_steps
 
 __all__ = ["record", "recording_bytes", "recording_html", "frame_schedule", "decode_recording"]
 
-_LOCK = threading.Lock()
-
-
-@contextlib.contextmanager
-def _scratch_server():
-    import viser
-
-    with contextlib.redirect_stdout(io.StringIO()):  # viser prints a banner for every server
-        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    try:
-        yield server
-    finally:
-        with contextlib.redirect_stdout(io.StringIO()):
-            server.stop()
+# One scratch viser server at a time, shared with the static scene export.
 
 
 def frame_schedule(frames: Any, *, max_frames: int = 1500) -> list[tuple[int, float]]:
