@@ -18,7 +18,6 @@ into it with a sleep of one frame period between frames.
 
 from __future__ import annotations
 
-import io
 from typing import Any, Callable
 
 from .export_scene import _LOCK, _scratch_server
