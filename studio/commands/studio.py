@@ -27,6 +27,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def _warm_in_background() -> None:
+    """Compile (first run on a machine) or cache-load the numba kernels off the event loop, so the
+    first Plan or animation does not wait for the JIT."""
+    import threading
+
+    def job() -> None:
+        from core.warmup import warmup
+
+        try:
+            took = warmup()
+        except Exception as exc:  # a failed warm-up only costs speed; planning reports real errors
+            print(f"  (kernel warm-up failed: {exc}; the first plan will compile instead)", file=sys.stderr, flush=True)
+            return
+        if took > 3.0:
+            print(f"  compiled the numba kernels in {took:.0f} s (cached for the next start)", flush=True)
+
+    threading.Thread(target=job, name="spraypath-warmup", daemon=True).start()
+
+
 def run(args: argparse.Namespace) -> int:
     if not 0 <= args.port <= 65535:
         raise ValueError(f"--port must be in [0, 65535], got {args.port}")
@@ -41,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
         flush=True,
     )
     print("  open the URL in a browser; Ctrl+C stops the server", flush=True)
+    _warm_in_background()
     try:
         while True:
             time.sleep(3600)
