@@ -114,6 +114,49 @@ def test_paper_scenario_tunnel(seed):
     assert "sensed" in kinds and "replan" in kinds  # the unknown obstacle was on the path
 
 
+# ---------------------------------------------------------------- the mover meets the robot
+def test_mover_meets_the_robot_and_is_avoided():
+    """Sec 4.4's point is that the DWA avoids a moving obstacle: the mover must actually come close.
+    Its crossing is timed by a mover-free dry run; timed by a fixed 0.8 m/s instead, the faster DWA
+    robot was past the crossing first and the mover stayed > 1.4 m away on most seeds of this map."""
+    g = load_map("tunnel:7")
+    gaps = []
+    for seed in range(4):
+        run = run_tracking(g, g.meta["start"], g.meta["goal"], seed=seed)
+        check_run(run)  # goal, no contact with the map or the mover
+        assert len(run.scenario.world.movers) == 1
+        assert any("the dry run" in n for n in run.scenario.notes), run.scenario.notes
+        gaps.append(run.result.metrics.min_clearance_moving_m - R.radius_m)  # surface to surface
+    assert sum(gap < 0.8 for gap in gaps) >= 3, gaps
+
+
+def test_mover_is_on_the_path_when_the_dry_run_robot_passes():
+    """``arrival`` times the mover: at the dry run's time of nearest approach it is on the crossing
+    (closed-form route, no robot to yield to), for back-and-forth and one-way movers alike."""
+    g = load_map("tunnel:7")
+    pp = plan_for_tracking(g, g.meta["start"], g.meta["goal"])
+    path = TrackPath.from_points(pp.path_m)
+    # a fake dry run: along the path at 0.37 m/s (slower than the 0.8 m/s default guess)
+    t = np.linspace(0.0, path.length_m / 0.37, 2000)
+    arrival = np.column_stack([t, path.points_at(t * 0.37)])
+    for repeat in ("pingpong", "once"):
+        p = ScenarioParams(mover_repeat=repeat)
+        guess = paper_scenario(g, pp.path_m, seed=5, params=p)
+        sc = paper_scenario(g, pp.path_m, seed=5, params=p, arrival=arrival)
+        assert np.array_equal(sc.crossing_m, guess.crossing_m)  # only the timing changes
+        m = sc.world.movers[0]
+        s_cross = path.project(sc.crossing_m)[0]
+        assert np.hypot(*(m.route_state(s_cross / 0.37)[0] - sc.crossing_m)) < 0.05
+        # without a dry run: on the crossing when a robot at arrival_speed_mps would be
+        t_guess = s_cross / p.arrival_speed_mps
+        assert np.hypot(*(guess.world.movers[0].route_state(t_guess)[0] - sc.crossing_m)) < 0.05
+        assert m != guess.world.movers[0]
+    with pytest.raises(ValueError, match="arrival"):
+        paper_scenario(g, pp.path_m, seed=5, arrival=np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="mover_timing"):
+        ScenarioParams(mover_timing="guess")
+
+
 # ---------------------------------------------------------------- scenario placement
 def test_scenario_is_deterministic_and_placed_relative_to_the_path():
     g = load_map("tunnel:7")

@@ -686,7 +686,7 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
                 ex, ey, eth = x0, y0, th0 + om * horizon
         elif tail and v > 1e-12:
             L = v * v / (2.0 * a_brake)
-            nt = int(math.ceil(L / check_ds - 1e-9))
+            nt = max(1, int(math.ceil(L / check_ds - 1e-9)))  # >= 1 even for a creeping v (L ~ 0)
             kappa = om / v
             ce = math.cos(eth)
             se = math.sin(eth)

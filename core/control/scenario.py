@@ -19,7 +19,7 @@ present, else adaptive A*) on the map inflated by the robot's radius, build the 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -68,8 +68,17 @@ class ScenarioParams:
     (so the robot can pass while the mover is at either end). Must be >= 0."""
     mover_repeat: str = "pingpong"
     """The mover's route: "pingpong" (back and forth across the path) or "once" (cross and stop)."""
+    mover_timing: str = "dry-run"
+    """How :func:`run_tracking` times the mover's crossing: "dry-run" (simulate the robot once
+    without the mover and put the mover on the path when that robot passes nearest the crossing)
+    or "speed" (``arrival_speed_mps``). :func:`paper_scenario` alone uses the speed unless given
+    ``arrival``."""
     arrival_speed_mps: float = 0.8
-    """Mean robot speed [m/s] assumed to time the mover's crossing. Must be > 0."""
+    """Mean robot speed [m/s] assumed to time the mover's crossing without a dry run (and when the
+    dry run never came within ``arrival_match_m`` of the crossing). Must be > 0."""
+    arrival_match_m: float = 1.0
+    """A dry run's nearest approach to the crossing must be within this [m] to time the mover.
+    Must be > 0."""
     sensor_range_m: float = 5.0
     """The robot's sensor range [m] (World.sensor_range_m). Must be > 0."""
     endpoint_clearance_m: float = 1.0
@@ -82,10 +91,13 @@ class ScenarioParams:
         object.__setattr__(self, "static_fraction", _range("static_fraction", self.static_fraction, lo=0.0, hi=1.0))
         object.__setattr__(self, "mover_fraction", _range("mover_fraction", self.mover_fraction, lo=0.0, hi=1.0))
         object.__setattr__(self, "mover_speed_mps", _range("mover_speed_mps", self.mover_speed_mps, lo=0.0))
-        for name in ("static_radius_m", "mover_radius_m", "mover_span_m", "arrival_speed_mps", "sensor_range_m"):
+        for name in ("static_radius_m", "mover_radius_m", "mover_span_m", "arrival_speed_mps", "arrival_match_m",
+                     "sensor_range_m"):
             _check(name, getattr(self, name), lo=0.0, lo_open=True)
         _check("endpoint_clearance_m", self.endpoint_clearance_m, lo=0.0)
         _check("mover_end_gap_m", self.mover_end_gap_m, lo=0.0)
+        if self.mover_timing not in ("dry-run", "speed"):
+            raise ValueError(f"mover_timing must be 'dry-run' or 'speed', got {self.mover_timing!r}")
         if self.mover_repeat not in ("pingpong", "once"):
             raise ValueError(f"mover_repeat must be 'pingpong' or 'once', got {self.mover_repeat!r}")
         a = self.attempts
@@ -310,15 +322,25 @@ def _tangent(path: TrackPath, s: float) -> np.ndarray:
 
 
 def paper_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, params: ScenarioParams = ScenarioParams(),
-                   robot: RobotParams = RobotParams()) -> Scenario:
+                   robot: RobotParams = RobotParams(), arrival: np.ndarray | None = None) -> Scenario:
     """Place one unknown static obstacle on the path and one mover across it (Sec 4.4), from ``seed``.
 
-    ``grid`` is the planning map. Deterministic: the same grid, path and seed give the same
-    scenario. An obstacle that cannot be placed within ``params.attempts`` tries is left out and
-    said so in :attr:`Scenario.notes` (e.g. a path too short or corridors too narrow).
+    ``grid`` is the planning map. Deterministic: the same grid, path, seed (and ``arrival``) give
+    the same scenario. An obstacle that cannot be placed within ``params.attempts`` tries is left
+    out and said so in :attr:`Scenario.notes` (e.g. a path too short or corridors too narrow).
+
+    ``arrival`` times the mover: ``(N, 3)`` ``[t_s, x_m, y_m]`` of the robot driving this scenario
+    without the mover (a :attr:`TrackResult.trajectory`'s first three columns); the mover is then on
+    the path when that robot passes nearest the crossing (if it came within
+    ``params.arrival_match_m``). Without it, a robot at ``params.arrival_speed_mps`` is assumed.
+    The placement does not depend on ``arrival``, only the mover's phase does.
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
         raise ValueError(f"seed must be an integer, got {seed!r}")
+    if arrival is not None:
+        arrival = np.asarray(arrival, dtype=np.float64)
+        if arrival.ndim != 2 or arrival.shape[1] < 3 or not len(arrival) or not np.isfinite(arrival[:, :3]).all():
+            raise ValueError(f"arrival must be a finite (N, 3) array [t_s, x_m, y_m], got shape {arrival.shape}")
     path = TrackPath.from_points(path_m)
     if len(path.points_m) < 2:
         raise ValueError("path_m must have at least two distinct points")
@@ -389,27 +411,34 @@ def paper_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, params: Scen
         d_goal = _seg_dist(goal_xy, a_pt, b_pt)
         if min(d_start, d_goal) < need:
             continue
-        t_meet = sc / params.arrival_speed_mps
+        t_meet, timed_by = sc / params.arrival_speed_mps, f"a robot at {params.arrival_speed_mps:g} m/s"
+        if arrival is not None:
+            dist = np.hypot(*(arrival[:, 1:3] - c).T)
+            k = int(np.argmin(dist))
+            if dist[k] <= params.arrival_match_m:
+                t_meet, timed_by = float(arrival[k, 0]), "the dry run"
         if u <= 0.0:
             phase = 0.0
         else:
             at = ext[0] if forward else 2 * span - ext[0]  # route distance where it is on the path
             phase = ((at - t_meet * u) % (2 * span)) / u
+        wait = 0.0
         if params.mover_repeat == "once":
-            # start so as to reach the crossing at t_meet, then carry on to the far end and stop
+            # start so as to reach the crossing at t_meet (waiting at the end first if it is far
+            # off), then carry on to the far end and stop
             d0 = ext[0] - t_meet * u
-            if d0 < 0:
-                continue
-            phase = d0 / u if u > 0 else 0.0
+            phase = max(d0, 0.0) / u if u > 0 else 0.0
+            wait = max(-d0, 0.0) / u if u > 0 else 0.0
         mover = MovingObstacle(position_m=tuple(a_pt), radius_m=rm, waypoints_m=(tuple(a_pt), tuple(b_pt)),
-                               speed_mps=u, repeat=params.mover_repeat, phase_s=phase)
+                               speed_mps=u, repeat=params.mover_repeat, phase_s=phase, start_time_s=wait)
         p0, _ = mover.route_state(0.0)
         if np.hypot(*(p0 - start_xy)) < rm + robot.radius_m + 0.2:
             mover = None
             continue
         crossing = c
         notes.append(f"mover: radius {rm:.2f} m, {u:.2f} m/s, back and forth over {span:.2f} m across the path at "
-                     f"({c[0]:.2f}, {c[1]:.2f}) m = {f:.0%} of the path, on it at t = {t_meet:.1f} s")
+                     f"({c[0]:.2f}, {c[1]:.2f}) m = {f:.0%} of the path, on it at t = {t_meet:.1f} s "
+                     f"(when {timed_by} gets there)")
         break
     else:
         notes.append("mover: could not be placed (path too short or too narrow for a crossing)")
@@ -471,13 +500,24 @@ def run_tracking(grid: GridMap, start, goal, *, seed: int, robot: RobotParams = 
                  use_pipeline: bool = True, replan: bool = True) -> TrackingRun:
     """Plan from ``start`` to ``goal`` (cells), add the Sec 4.4 obstacles from ``seed``, and track.
 
-    A failed plan is data (``plan.success`` False, no scenario or result).
+    A failed plan is data (``plan.success`` False, no scenario or result). With
+    ``scenario.mover_timing == "dry-run"`` the robot first drives the scenario without the mover
+    (up to the mover's latest possible crossing), and the mover is timed to meet it there.
     """
     pp = plan_for_tracking(grid, start, goal, robot=robot, margin_m=dwa.safety_margin_m, use_pipeline=use_pipeline)
     if not pp.success:
         return TrackingRun(pp, None, None)
     sc = paper_scenario(grid, pp.path_m, seed=seed, params=scenario, robot=robot)
     planner = make_replanner(robot=robot, margin_m=dwa.safety_margin_m) if replan else None
+    if scenario.mover_timing == "dry-run" and len(sc.world.movers):
+        # the same world without the mover; long enough to pass the latest possible crossing
+        w0 = replace(sc.world, movers=())
+        reach_m = scenario.mover_fraction[1] * TrackPath.from_points(sc.path_m).length_m
+        dry_sim = replace(sim, record_fan=False, timeout_s=15.0 + 3.0 * reach_m / robot.v_max_mps)
+        dry = simulate(grid, w0, sc.path_m, sc.start_state, sc.goal_m, robot=robot, dwa=dwa, recovery=recovery,
+                       sim=dry_sim, planner=planner)
+        sc = paper_scenario(grid, pp.path_m, seed=seed, params=scenario, robot=robot,
+                            arrival=dry.trajectory[:, :3])
     res = simulate(grid, sc.world, sc.path_m, sc.start_state, sc.goal_m, robot=robot, dwa=dwa, recovery=recovery,
                    sim=sim, planner=planner)
     return TrackingRun(pp, sc, res)
