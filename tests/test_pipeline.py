@@ -98,6 +98,22 @@ def test_every_mode_runs_its_stages(paper_200, mode):
     assert d["metrics"]["expanded"] == ref.metrics.expanded
 
 
+def test_full_mode_leaves_no_unsafe_node_on_the_default_map():
+    # The bundled default map: the single repair pass left 3 nodes beside a wall (and a curve at
+    # 0.14 m); the repair rounds take every node above the Sec 2.3.2 threshold.
+    g = load_map("tunnel:7")
+    one = run_pipeline(g, g.meta["start"], g.meta["goal"], params=PipelineParams(qlearning=QLearningParams(repair_rounds=1)))
+    r = run_pipeline(g, g.meta["start"], g.meta["goal"])
+    assert one.stage("qlearning").extra["segment_unsafe_nodes_after"] > 0
+    q = r.stage("qlearning").extra
+    assert q["segment_unsafe_nodes_after"] == 0 and q["segments_after"] == 0 and q["rounds"] >= 2
+    assert r.metrics.unsafe_nodes == 0 < r.plan.metrics.unsafe_nodes
+    assert r.metrics.min_clearance_cells > 2.0 >= one.metrics.min_clearance_cells
+    assert r.smooth.min_clearance_m > one.smooth.min_clearance_m
+    assert legal_steps(g, r.final_path_cells).all()
+    assert {rp["round"] for rp in r.to_dict()["repairs"]} == set(range(q["rounds"]))
+
+
 def test_full_mode_improves_safety_on_the_paper_map(paper_200):
     g, s, t = paper_200
     full = run_pipeline(g, s, t)

@@ -251,6 +251,109 @@ def paper_map():
     return g, (3, 3), (48, 45)
 
 
+# ------------------------------------------------------------------ repair rounds (ours)
+
+
+def _n_threshold_nodes(g: GridMap, cells: np.ndarray) -> int:
+    return int(sum(s.n_unsafe for s in find_unsafe_segments(g, cells)))
+
+
+def _safe_route_exists(g: GridMap, start, goal, thr: float = 2.0) -> bool:
+    """Oracle: an 8-connected route (no corner cutting) over cells with clearance > thr (scipy)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    ok = (~g.occupancy) & (g.clearance_cells > thr)
+    h, w = ok.shape
+    idx = np.arange(h * w).reshape(h, w)
+    rows, cols = [], []
+    for dx, dy in ACTIONS.tolist():
+        ys, xs = np.nonzero(ok)
+        nx, ny = xs + dx, ys + dy
+        inb = (nx >= 0) & (ny >= 0) & (nx < w) & (ny < h)
+        xs, ys, nx, ny = xs[inb], ys[inb], nx[inb], ny[inb]
+        keep = ok[ny, nx]
+        if dx and dy:
+            keep &= ~g.occupancy[ys, nx] & ~g.occupancy[ny, xs]
+        rows.append(idx[ys[keep], xs[keep]])
+        cols.append(idx[ny[keep], nx[keep]])
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    _, lab = connected_components(coo_matrix((np.ones(len(r)), (r, c)), shape=(h * w, h * w)), directed=False)
+    return bool(lab[idx[start[1], start[0]]] == lab[idx[goal[1], goal[0]]])
+
+
+@pytest.fixture(scope="module")
+def tunnel7():
+    from core import load_map
+
+    g = load_map("tunnel:7")
+    res = plan(g, g.meta["start"], g.meta["goal"], planner="adaptive")
+    return g, res.path_cells
+
+
+def test_repair_rounds_clear_the_default_map(tunnel7):
+    # tunnel:7 (the bundled default): the single pass leaves nodes by the wall although a route
+    # above the threshold exists (checked by the oracle, from the first to the last node of the
+    # path that is above it); the rounds remove every one of them.
+    g, path = tunnel7
+    c = g.clearance_cells[path[:, 1], path[:, 0]]
+    safe = np.nonzero(c > 2.0 + 1e-9)[0]
+    assert _safe_route_exists(g, tuple(path[safe[0]]), tuple(path[safe[-1]]))
+    one = repair_path(g, path, params=QLearningParams(repair_rounds=1))
+    out = repair_path(g, path)
+    assert one.rounds == 1 and {r.round for r in one.repairs} == {0}
+    assert _n_threshold_nodes(g, one.path_cells) > 0  # what the rounds are for
+    assert _n_threshold_nodes(g, out.path_cells) == 0
+    assert out.rounds >= 2 and max(r.round for r in out.repairs) == out.rounds - 1
+    _check_repair(g, path, out)
+    # round 0 of the default is the single pass itself
+    n0 = sum(r.round == 0 for r in out.repairs)
+    assert [r.to_dict() | {"time_s": 0} for r in out.repairs[:n0]] == [r.to_dict() | {"time_s": 0} for r in one.repairs]
+
+
+def test_later_rounds_only_take_improvements_and_never_add_threshold_nodes(paper_map):
+    g, start, goal = paper_map
+    for planner in ("adaptive", "traditional"):
+        path = plan(g, start, goal, planner=planner).path_cells
+        one = repair_path(g, path, params=QLearningParams(repair_rounds=1))
+        out = repair_path(g, path)
+        _check_repair(g, path, out)
+        assert _n_threshold_nodes(g, out.path_cells) <= _n_threshold_nodes(g, one.path_cells) <= _n_threshold_nodes(g, path)
+        assert _clear(g, out.path_cells).min() >= _clear(g, one.path_cells).min() - 1e-12
+        for r in out.repairs:
+            if r.round > 0 and r.accepted:
+                n_old = _n_threshold_nodes(g, r.old_cells[1:-1]) if len(r.old_cells) > 2 else 0
+                n_new = _n_threshold_nodes(g, r.new_cells[1:-1]) if len(r.new_cells) > 2 else 0
+                assert r.new_min_clearance_cells > r.old_min_clearance_cells or n_new < n_old
+            if r.round > 0:
+                x0, y0, x1, y1 = r.trace.window
+                s = r.segment
+                if x1 >= x0:  # the window grows with the round (unless clipped by the map)
+                    m = 3 * (r.round + 1)
+                    assert x0 == max(0, int(r.old_cells[:, 0].min()) - m)
+                    assert y1 == min(g.height - 1, int(r.old_cells[:, 1].max()) + m)
+                assert tuple(r.old_cells[0]) == s.sub_start and tuple(r.old_cells[-1]) == s.sub_goal
+
+
+def test_repair_rounds_are_deterministic_under_the_seed(tunnel7):
+    g, path = tunnel7
+    a, b = repair_path(g, path, params=QLearningParams(seed=5)), repair_path(g, path, params=QLearningParams(seed=5))
+    assert np.array_equal(a.path_cells, b.path_cells) and a.rounds == b.rounds
+    assert [(r.round, r.accepted, r.reason, r.new_cells.tolist()) for r in a.repairs] == [
+        (r.round, r.accepted, r.reason, r.new_cells.tolist()) for r in b.repairs]
+    for ra, rb in zip(a.repairs, b.repairs):
+        assert np.array_equal(ra.trace.returns, rb.trace.returns)
+
+
+def test_rounds_with_eq14_exactly_keep_the_clearance_weight_zero(tunnel7):
+    # clearance_weight 0 (Eq 14 exactly) stays 0 in every round: the result never depends on growth
+    g, path = tunnel7
+    a = repair_path(g, path, params=QLearningParams(clearance_weight=0.0))
+    b = repair_path(g, path, params=QLearningParams(clearance_weight=0.0, round_clearance_growth=50.0))
+    assert np.array_equal(a.path_cells, b.path_cells)
+    _check_repair(g, path, a)
+
+
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 100_000), density=st.floats(0.05, 0.3), size=st.integers(12, 32))
 def test_repair_property_on_random_maps(seed, density, size):
@@ -324,6 +427,8 @@ def test_replan_rejects_a_foreign_segment_and_bad_params():
         ("seed", -1), ("seed", 1.5), ("seed", True),
         ("trace_max_episodes", -1), ("trace_max_points", 1),
         ("q_init", "random"), ("alpha", "0.1"),
+        ("repair_rounds", 0), ("repair_rounds", 21), ("repair_rounds", 1.5),
+        ("round_clearance_growth", 0.5), ("round_clearance_growth", math.nan),
     ],
 )
 def test_bad_params_raise_naming_the_field(field, bad):

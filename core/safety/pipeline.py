@@ -17,7 +17,10 @@ mode                       A*           Q-learning  B-spline
 Any ``{traditional|adaptive}[+q][+bspline]`` is accepted (``full`` = ``adaptive+q+bspline``). The
 unsafe segments (Sec 2.3.2) are found on the A* path in every mode, so the "before" is always
 there. The final path is the repaired cell path (or the A* path without ``+q``); the smoothed
-curve, when asked for, is in :attr:`PipelineResult.smoothed_m`.
+curve, when asked for, is in :attr:`PipelineResult.smoothed_m`. The repair runs in rounds
+(``QLearningParams.repair_rounds``, default 3): segments still unsafe after a round are found on
+the repaired path and re-planned with a wider window and a stronger clearance term
+(docs/paper-notes.md, "Eq 11-15", "Repair rounds"); ``repair_rounds=1`` is the paper's single pass.
 """
 
 from __future__ import annotations
@@ -243,7 +246,7 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
         cells = rep.path_cells
         after = find_unsafe_segments(grid, cells, threshold_cells=params.segment_threshold_cells)
         stages.append(_stage("qlearning", grid, cells, t_rep, n_segments=len(rep.segments), n_accepted=rep.n_accepted,
-                             loops_removed=rep.loops_removed, segments_after=len(after),
+                             loops_removed=rep.loops_removed, rounds=rep.rounds, segments_after=len(after),
                              segment_unsafe_nodes_after=int(sum(s.n_unsafe for s in after))))
 
     sm = None

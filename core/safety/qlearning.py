@@ -31,10 +31,15 @@ After learning, the greedy policy is rolled out from the sub-start. The new segm
 old one only if it reaches the sub-goal, is legal (8-connected steps on free cells, no corner
 cutting: true by construction, and checked again), and its minimum clearance is no lower than the
 old segment's. Otherwise the old one stays and :attr:`SegmentRepair.reason` says why.
+
+:func:`repair_path` repeats this (ours, ``repair_rounds``): segments still unsafe on the repaired
+path are re-planned with a wider window and a stronger clearance term, and such a route is taken
+only if it also improves the one it replaces (round 0 alone is the paper's single pass).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -127,8 +132,27 @@ class QLearningParams:
     max_steps_per_episode: int | None = None
     """Step cap per episode; None = 4 x (window width + height). Must be in [1, 10_000_000]."""
     window_margin_cells: int = 3
-    """Cells added on each side of the segment's bounding box to make the learning window.
-    Must be in [0, 10_000]."""
+    """Cells added on each side of the segment's bounding box to make the learning window in the
+    first repair round; round ``k`` (0-based) uses ``window_margin_cells * (k + 1)`` (see
+    ``repair_rounds``). Must be in [0, 10_000]."""
+    repair_rounds: int = 3
+    """Rounds of :func:`repair_path` (ours; the paper re-plans each segment once, = 1). After a
+    round the unsafe segments of the repaired path are found again and those still unsafe are
+    re-planned with a wider window and a stronger clearance term (``round_clearance_growth``),
+    if the window holds a route whose nodes all keep more clearance than the segment's worst node;
+    a later round's route replaces the current one only if it passes the acceptance rule *and*
+    improves the route (higher min clearance, or fewer nodes at or below the threshold at the same
+    min). Stops early when a round changes nothing. Default 3: on ``tunnel:7`` round 0 leaves 3
+    nodes beside a wall, rounds 1-2 remove them; on the paper maps 72 -> 56 unsafe nodes
+    (docs/paper-notes.md, "Eq 11-15"). Must be in [1, 20]."""
+    round_clearance_growth: float = 3.0
+    """Factor on ``clearance_weight`` per repair round (round ``k`` uses ``clearance_weight *
+    round_clearance_growth**k``: 1, 3, 9; ours) [-]. A wider window alone does not help: with
+    gamma = 0.9 each extra step of a detour costs about ``(1 - gamma) * reward_goal`` = 10 of
+    discounted goal reward, far more than weight 1 saves per wall-side node, so the learned route
+    stays by the wall. Weight 9 outweighs it; using it from round 0 on every segment makes learning
+    slower and worse (more greedy rollouts that fail), so it is kept for the segments that need it.
+    ``clearance_weight = 0`` stays 0 (Eq 14 exactly) in every round. Must be in [1, 100]."""
     max_window_cells: int = 250_000
     """Largest learning window [cells]; a segment whose window is larger is kept with a reason
     (its Q-table would take 64 bytes per cell). Must be in [4, 100_000_000]."""
@@ -160,6 +184,8 @@ class QLearningParams:
         if self.max_steps_per_episode is not None:
             _check("max_steps_per_episode", self.max_steps_per_episode, 1, 10_000_000, integer=True)
         _check("window_margin_cells", self.window_margin_cells, 0, 10_000, integer=True)
+        _check("repair_rounds", self.repair_rounds, 1, 20, integer=True)
+        _check("round_clearance_growth", self.round_clearance_growth, 1.0, 100.0)
         _check("max_window_cells", self.max_window_cells, 4, 100_000_000, integer=True)
         _check("seed", self.seed, 0, 2**63 - 1, integer=True)
         _check("trace_max_episodes", self.trace_max_episodes, 0, 100_000, integer=True)
@@ -279,6 +305,36 @@ def _reachable(nxt, start, goal):
                 seen[t] = True
                 queue[tail] = t
                 tail += 1
+    return False
+
+
+@njit(cache=True)
+def _safe_route_exists(blocked, clear, thr, sx, sy, gx, gy):
+    """Breadth-first search over legal king moves (no corner cutting past ``blocked``) that enter
+    only cells with ``clear > thr`` (the goal excepted): True if one joins start to goal."""
+    h, w = blocked.shape
+    seen = np.zeros((h, w), np.bool_)
+    qx = np.empty(h * w, np.int32)
+    qy = np.empty(h * w, np.int32)
+    qx[0], qy[0] = sx, sy
+    seen[sy, sx] = True
+    head, tail = 0, 1
+    while head < tail:
+        x, y = qx[head], qy[head]
+        head += 1
+        if x == gx and y == gy:
+            return True
+        for a in range(8):
+            nx, ny = x + _DXc[a], y + _DYc[a]
+            if nx < 0 or ny < 0 or nx >= w or ny >= h or blocked[ny, nx] or seen[ny, nx]:
+                continue
+            if _DXc[a] != 0 and _DYc[a] != 0 and (blocked[y, nx] or blocked[ny, x]):
+                continue
+            if clear[ny, nx] <= thr and not (nx == gx and ny == gy):
+                continue
+            seen[ny, nx] = True
+            qx[tail], qy[tail] = nx, ny
+            tail += 1
     return False
 
 
@@ -556,6 +612,9 @@ class SegmentRepair:
     time_s: float
     """Wall time of this repair [s]."""
     trace: QLearningTrace = field(default_factory=QLearningTrace)
+    round: int = 0
+    """Repair round (0 = the first pass on the given path; ``k`` = a segment still unsafe after
+    round ``k - 1``, found on the path that round produced, window margin ``2**k`` times larger)."""
 
     @property
     def cells(self) -> np.ndarray:
@@ -582,6 +641,7 @@ class SegmentRepair:
             "new_min_clearance_cells": f(self.new_min_clearance_cells),
             "window": list(self.trace.window),
             "time_s": self.time_s,
+            "round": self.round,
         }
 
 
@@ -594,13 +654,16 @@ class RepairResult:
     path_cells: np.ndarray
     """``(M, 2)`` the repaired path (loops cut, see :func:`remove_loops`)."""
     segments: tuple[UnsafeSegment, ...]
-    """Unsafe segments of the original path, in order."""
+    """Unsafe segments re-planned, round by round: round 0's are those of the original path, in
+    order; round ``k``'s were found on the path after round ``k - 1`` (``repairs[i].round``)."""
     repairs: tuple[SegmentRepair, ...]
     """One repair per segment, same order."""
     loops_removed: int
     """Nodes dropped by cutting loops where repaired routes crossed the path."""
     time_s: float
     """Wall time of all repairs [s]."""
+    rounds: int = 1
+    """Repair rounds that ran (``<= params.repair_rounds``)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "original_cells", _ro(np.asarray(self.original_cells, np.int64).reshape(-1, 2)))
@@ -707,8 +770,13 @@ def replan_segment(
     return _replan(grid, p, segment, params)
 
 
-def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearningParams) -> SegmentRepair:
-    """:func:`replan_segment` after validation."""
+def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearningParams,
+            round_index: int = 0, safe_threshold_cells: float | None = None) -> SegmentRepair:
+    """:func:`replan_segment` after validation; ``round_index`` scales the window margin by
+    ``2**round_index`` and the clearance weight by ``round_clearance_growth**round_index`` and is
+    mixed into the seed (round 0 is :func:`replan_segment` itself). With ``safe_threshold_cells``
+    the segment is kept, without learning, unless the window holds a route whose every node
+    between the end points has a clearance above it (later rounds: nothing left to gain)."""
     t0 = time.perf_counter()
     ss, sg = segment.sub_start_index, segment.sub_goal_index
     old = p[ss : sg + 1]
@@ -718,14 +786,14 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
         return SegmentRepair(
             segment=segment, accepted=False, reason=reason, old_cells=old, new_cells=new,
             old_min_clearance_cells=old_min, new_min_clearance_cells=new_min,
-            time_s=time.perf_counter() - t0, trace=trace,
+            time_s=time.perf_counter() - t0, trace=trace, round=round_index,
         )
 
     if sg - ss < 2:
         return keep("nothing to re-plan: the unsafe run is only the fixed start or goal node")
 
     # Window: bounding box of the old route + margin, clipped to the map.
-    m = int(params.window_margin_cells)
+    m = int(params.window_margin_cells) * (round_index + 1)
     x0 = max(0, int(old[:, 0].min()) - m)
     y0 = max(0, int(old[:, 1].min()) - m)
     x1 = min(grid.width - 1, int(old[:, 0].max()) + m)
@@ -740,10 +808,15 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
     h, w = blocked.shape
     sx, sy = segment.sub_start[0] - x0, segment.sub_start[1] - y0
     gx, gy = segment.sub_goal[0] - x0, segment.sub_goal[1] - y0
+    if safe_threshold_cells is not None and not _safe_route_exists(
+            blocked, clear, float(safe_threshold_cells) + 1e-9, sx, sy, gx, gy):
+        return keep(f"no route in the round {round_index} window keeps a clearance above {safe_threshold_cells:.2f} cells",
+                    trace=QLearningTrace(window=win))
     max_steps = int(params.max_steps_per_episode) if params.max_steps_per_episode is not None else 4 * (w + h)
-    seed = (int(params.seed) * 0x9E3779B1 + 0x632BE5AB * (segment.first_index + 1)) % (2**63)
+    seed = (int(params.seed) * 0x9E3779B1 + 0x632BE5AB * (segment.first_index + 1) + 0x2545F491 * round_index) % (2**63)
     fp = np.array([
-        params.step_cost, params.distance_weight, params.clearance_weight, params.clearance_target_cells,
+        params.step_cost, params.distance_weight, params.clearance_weight * params.round_clearance_growth**round_index,
+        params.clearance_target_cells,
         params.gamma, params.reward_goal, params.reward_collision, params.alpha, params.epsilon,
         params.epsilon_decay, params.epsilon_min,
     ], np.float64)
@@ -770,7 +843,7 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
     return SegmentRepair(
         segment=segment, accepted=True, reason="", old_cells=old, new_cells=new,
         old_min_clearance_cells=old_min, new_min_clearance_cells=new_min,
-        time_s=time.perf_counter() - t0, trace=trace,
+        time_s=time.perf_counter() - t0, trace=trace, round=round_index,
     )
 
 
@@ -783,27 +856,65 @@ def repair_path(
 ) -> RepairResult:
     """Find every unsafe segment of ``path_cells`` and re-plan each by Q-learning (Sec 2.3.2).
 
-    Each segment is re-planned on the original path (its end points are safe nodes, or the fixed
-    start/goal, and are never moved). The accepted routes are spliced in, and loops, where a new
-    route crosses the path, are cut. Every node of the result is a node of the original path or
-    of an accepted route, so the result's min clearance is never lower than the original's.
+    Round 0 re-plans each segment of the original path (its end points are safe nodes, or the
+    fixed start/goal, and are never moved). The accepted routes are spliced in, and loops, where
+    a new route crosses the path, are cut. Then, up to ``params.repair_rounds - 1`` times, the
+    unsafe segments of the repaired path are found again and re-planned (round ``k``: window margin
+    ``(k + 1) * window_margin_cells``, clearance weight ``round_clearance_growth**k`` times the
+    base; skipped, with a reason, when no route in the window keeps every node above the
+    segment's min clearance, as then nothing can improve); such a route is spliced in only if it is accepted and improves on the
+    route it replaces (a higher min clearance, or as high with fewer nodes at or below the
+    threshold); otherwise ``accepted`` is False and the reason says so. Rounds stop early when one
+    changes nothing. Every node of the result is a node of the original path or of an accepted
+    route, so the result's min clearance is never lower than the original's.
     """
     t0 = time.perf_counter()
     p = check_path_cells(grid, path_cells)
-    segs = find_unsafe_segments(grid, p, threshold_cells=seg_threshold_cells)
     if not isinstance(params, QLearningParams):
         raise ValueError(f"params must be a QLearningParams, got {type(params).__name__}")
-    repairs = tuple(_replan(grid, p, s, params) for s in segs)
-    pieces: list[np.ndarray] = []
-    cursor = 0
-    for s, r in zip(segs, repairs):
-        pieces.append(p[cursor : s.sub_start_index])
-        pieces.append(r.cells[:-1])
-        cursor = s.sub_goal_index
-    pieces.append(p[cursor:])
-    joined = np.concatenate(pieces, axis=0) if len(p) else np.zeros((0, 2), np.int64)
-    out = remove_loops(joined)
+    all_segs: list[UnsafeSegment] = []
+    all_reps: list[SegmentRepair] = []
+    cur = p
+    loops = 0
+    rounds = 0
+    clear = grid.clearance_cells
+    thr = float(seg_threshold_cells) + 1e-9  # as find_unsafe_segments
+    for k in range(int(params.repair_rounds)):
+        segs = find_unsafe_segments(grid, cur, threshold_cells=seg_threshold_cells)
+        if not segs:
+            break
+        rounds += 1
+        reps = []
+        for s in segs:
+            r = _replan(grid, cur, s, params, k, None if k == 0 else s.min_clearance_cells)
+            if k > 0 and r.accepted:
+                old_in, new_in = r.old_cells[1:-1], r.new_cells[1:-1]
+                n_old = int(np.count_nonzero(clear[old_in[:, 1], old_in[:, 0]] <= thr))
+                n_new = int(np.count_nonzero(clear[new_in[:, 1], new_in[:, 0]] <= thr)) if len(new_in) else 0
+                better = r.new_min_clearance_cells > r.old_min_clearance_cells + 1e-9 or (
+                    r.new_min_clearance_cells >= r.old_min_clearance_cells - 1e-9 and n_new < n_old)
+                if not better:
+                    r = dataclasses.replace(r, accepted=False, reason=(
+                        f"round {k} route does not improve on the current one (min clearance "
+                        f"{r.new_min_clearance_cells:.2f} vs {r.old_min_clearance_cells:.2f}, "
+                        f"{n_new} vs {n_old} nodes <= threshold)"))
+            reps.append(r)
+        all_segs.extend(segs)
+        all_reps.extend(reps)
+        if not any(r.accepted for r in reps):
+            break
+        pieces: list[np.ndarray] = []
+        cursor = 0
+        for s, r in zip(segs, reps):
+            pieces.append(cur[cursor : s.sub_start_index])
+            pieces.append(r.cells[:-1])
+            cursor = s.sub_goal_index
+        pieces.append(cur[cursor:])
+        joined = np.concatenate(pieces, axis=0)
+        nxt = remove_loops(joined)
+        loops += len(joined) - len(nxt)
+        cur = nxt
     return RepairResult(
-        original_cells=p, path_cells=out, segments=segs, repairs=repairs,
-        loops_removed=len(joined) - len(out), time_s=time.perf_counter() - t0,
+        original_cells=p, path_cells=cur, segments=tuple(all_segs), repairs=tuple(all_reps),
+        loops_removed=loops, time_s=time.perf_counter() - t0, rounds=rounds,
     )
