@@ -259,7 +259,16 @@ def _pipeline_outcome(base: dict, pr: Any, elapsed: float) -> PlanOutcome:
             mc = ex.get("min_clearance_m_curve")
             rows.append(("B-spline", f"{ex.get('length_m_curve', 0.0):.2f} m, {st.time_s * 1e3:.1f} ms"))
             if mc is not None and math.isfinite(mc):
-                rows.append(("Curve min clearance", f"{mc:.2f} m (bound {ex.get('bound_m', 0.0):.2f} m{'' if ex.get('meets_bound', True) else ', NOT met'})"))
+                bound = ex.get("bound_m", 0.0)
+                poly = ex.get("polyline_min_clearance_m")
+                if ex.get("meets_bound", True):
+                    note = f"bound {bound:.2f} m met"
+                elif poly is not None and mc >= poly - 1e-6:
+                    # The grid path itself is closer than radius + margin: the curve keeps its clearance.
+                    note = f"bound {bound:.2f} m; the cell path itself keeps only {poly:.2f} m"
+                else:
+                    note = f"bound {bound:.2f} m NOT met"
+                rows.append(("Curve min clearance", f"{mc:.2f} m ({note})"))
             k = ex.get("max_curvature_1pm")
             if k is not None and math.isfinite(k):
                 rows.append(("Curve max curvature", f"{k:.2f} 1/m"))
