@@ -310,6 +310,13 @@ class QLearningDrawer(_Drawer):
         self.z = layer_z(g, 1.6)
         p_max = max([int(r.trace.points.shape[1]) for r in frames.repairs if r.trace.points.ndim == 3] + [2])
         self.n_traj = p_max - 1
+        g_max = max([int(r.trace.greedy_points.shape[1]) for r in frames.repairs
+                     if getattr(r.trace, "greedy_points", np.zeros((0,))).ndim == 3] + [2])
+        self.n_greedy_now = g_max - 1
+        # the current greedy route while learning (issue 6), under the agent's trajectory
+        self._add("greedy_now", scene.add_line_segments(
+            f"{root}/greedy_now", fixed_polyline(np.zeros((0, 2)), self.n_greedy_now, self.z), COLOURS["greedy"],
+            thickness=3.0, thickness_units="screen", visible=False))
         self._add("traj", scene.add_line_segments(
             f"{root}/trajectory", fixed_polyline(np.zeros((0, 2)), self.n_traj, self.z), COLOURS["trajectory_new"],
             thickness=4.0, thickness_units="screen"))
@@ -408,6 +415,12 @@ class QLearningDrawer(_Drawer):
         traj = g.cell_to_world(fr.trajectory) if len(fr.trajectory) else np.zeros((0, 2))
         self.nodes["traj"].points = fixed_polyline(traj, self.n_traj, self.z * 1.15)
         self.nodes["traj"].visible = not fr.final
+        g_now = getattr(fr, "greedy_now_cells", np.zeros((0, 2)))
+        if len(g_now) >= 2 and not fr.final:
+            self.nodes["greedy_now"].points = fixed_polyline(g.cell_to_world(g_now), self.n_greedy_now, self.z * 1.12)
+            self.nodes["greedy_now"].visible = True
+        else:
+            self.nodes["greedy_now"].visible = False
         ag = self.nodes["agent"]
         if fr.agent is not None:
             x, y = g.cell_to_world(fr.agent)
@@ -436,7 +449,7 @@ class QLearningDrawer(_Drawer):
         with self.lock:
             if self.frames.n_frames:
                 self.show(self.frames.n_frames - 1)
-            for k in ("traj", "agent", "window", "old", "ends", "greedy", "arrows", "heat"):
+            for k in ("traj", "greedy_now", "agent", "window", "old", "ends", "greedy", "arrows", "heat"):
                 if k in self.nodes:
                     self.nodes[k].visible = False
             for i in range(len(self.frames.repairs)):

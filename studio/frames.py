@@ -167,6 +167,12 @@ class QFrame:
     """The result frame: greedy rollout, policy and max-Q are the trace's final ones."""
     greedy_cells: np.ndarray
     """``repair.new_cells`` on the result frame, else empty."""
+    greedy_now_cells: np.ndarray
+    """``(n, 2)`` the current greedy route while learning (issue 6): the trace's latest kept greedy
+    route rolled out at or before ``episode`` (``trace.greedy_route(trace.greedy_index_at(episode))``);
+    empty before the first check and on the result frame."""
+    greedy_now_episode: int
+    """The episode after which :attr:`greedy_now_cells` was rolled out; -1 when there is none."""
     old_cells: np.ndarray
     """``repair.old_cells`` (the unsafe route being replaced)."""
     caption: str
@@ -233,11 +239,17 @@ class QLearningFrames:
             if m is not None and m < len(full):
                 cap = (f"Segment {si + 1}/{len(self.repairs)}, episode {ep + 1}/{n_ep}: the agent explores, "
                        f"step {m - 1} of {len(full) - 1}" + (" (subsampled)" if int(tr.episode_lengths[ep]) > len(full) - 1 else ""))
+        gi = -1
+        if j is not None and hasattr(tr, "greedy_index_at"):
+            gi = tr.greedy_index_at(ep)
+        g_now = np.asarray(tr.greedy_route(gi)) if gi >= 0 else _EMPTY2
+        g_ep = int(tr.greedy_episodes[gi]) if gi >= 0 else -1
         return QFrame(
             index=n, segment=si, n_segments=len(self.repairs), repair=rep, window=tuple(int(v) for v in tr.window),
             kept=j, episode=ep, n_episodes=n_ep, trajectory=traj, agent=agent,
             returns=np.asarray(tr.returns[: ep + 1]) if n_ep else np.zeros(0, np.float32),
             final=j is None, greedy_cells=np.asarray(rep.new_cells) if j is None else _EMPTY2,
+            greedy_now_cells=g_now, greedy_now_episode=g_ep,
             old_cells=np.asarray(rep.old_cells), caption=cap,
         )
 

@@ -103,6 +103,33 @@ def test_qlearning_frames_follow_each_segment_trace(world):
     assert eps[-1] == int(rep.repairs[0].trace.episodes[-1])
 
 
+def test_qlearning_frames_show_the_greedy_route_of_that_episode(world):
+    # issue 6: at an episode frame, the latest greedy route the kernel rolled out at or before it
+    rep = world["pipeline"].repair
+    fr = QLearningFrames(rep, max_episode_frames=40, walk_episodes=1)
+    shown = 0
+    for n in range(fr.n_frames):
+        f = fr.frame(n)
+        tr = f.repair.trace
+        if f.final:
+            assert len(f.greedy_now_cells) == 0 and f.greedy_now_episode == -1
+            continue
+        earlier = np.nonzero(tr.greedy_episodes <= f.episode)[0]
+        if len(earlier) == 0:
+            assert len(f.greedy_now_cells) == 0 and f.greedy_now_episode == -1
+            continue
+        i = int(earlier[-1])
+        assert f.greedy_now_episode == int(tr.greedy_episodes[i]) <= f.episode
+        assert np.array_equal(f.greedy_now_cells, tr.greedy_points[i, : tr.greedy_lengths[i]])
+        assert tuple(f.greedy_now_cells[0]) == f.repair.segment.sub_start
+        shown += 1
+    assert shown > 0
+    for r in rep.repairs:  # the last check's route is the result when learning stopped at a check
+        tr = r.trace
+        if len(tr.greedy_episodes) and int(tr.greedy_episodes[-1]) == len(tr.returns) - 1 and len(r.new_cells) <= tr.greedy_points.shape[1]:
+            assert np.array_equal(tr.greedy_route(len(tr.greedy_episodes) - 1), r.new_cells)
+
+
 def test_qlearning_walked_episodes_move_the_agent_along_the_trajectory(world):
     rep = world["pipeline"].repair
     fr = QLearningFrames(rep, max_episode_frames=25, walk_episodes=1, max_walk_frames=50)
@@ -266,6 +293,13 @@ def test_qlearning_drawer_trajectory_and_result(world, server):
         m = len(want) - 1
         assert np.allclose(pts[:m, 0, :2], want[:-1], atol=1e-5) and np.allclose(pts[:m, 1, :2], want[1:], atol=1e-5)
         assert np.allclose(d.nodes["agent"].position[:2], g.cell_to_world(f.agent))
+        late = next((n for n in range(fr.n_frames) if len(fr.frame(n).greedy_now_cells) >= 2), None)
+        if late is not None:  # the current greedy route is drawn while learning
+            f = d.show(late)
+            want = g.cell_to_world(f.greedy_now_cells)
+            pts = d.nodes["greedy_now"].points
+            m = len(want) - 1
+            assert d.nodes["greedy_now"].visible and np.allclose(pts[:m, 0, :2], want[:-1], atol=1e-5)
         last = next(n for n in range(fr.n_frames) if fr.frame(n).segment == 0 and fr.frame(n).final)
         f = d.show(last)
         assert f.final and d.nodes["greedy"].visible and d.nodes["arrows"].visible and d.nodes["heat"].visible

@@ -251,6 +251,24 @@ def paper_map():
     return g, (3, 3), (48, 45)
 
 
+def test_trace_keeps_bounded_greedy_routes_of_the_checks():
+    g, path = _wall_case()
+    (seg,) = find_unsafe_segments(g, path)
+    p = QLearningParams(episodes=300, check_every=5, patience=1000, trace_max_greedy=7)
+    rep = replan_segment(g, path, seg, params=p)
+    tr = rep.trace
+    ep = tr.greedy_episodes
+    assert 1 <= len(ep) <= 7 and (np.diff(ep) > 0).all() and ((ep + 1) % 5 == 0).all()
+    assert int(ep[-1]) == 299  # the last check is always kept
+    assert np.array_equal(tr.greedy_route(len(ep) - 1), rep.new_cells)  # no learning after it
+    for i in range(len(ep)):
+        r = tr.greedy_route(i)
+        assert tuple(r[0]) == seg.sub_start and len(r) <= p.trace_max_points
+    assert tr.greedy_index_at(int(ep[0]) - 1) == -1 and tr.greedy_index_at(int(ep[1])) == 1
+    none = replan_segment(g, path, seg, params=replace(p, trace_max_greedy=0)).trace
+    assert len(none.greedy_episodes) == 0 and none.greedy_points.shape[0] == 0
+
+
 # ------------------------------------------------------------------ repair rounds (ours)
 
 
@@ -429,6 +447,7 @@ def test_replan_rejects_a_foreign_segment_and_bad_params():
         ("q_init", "random"), ("alpha", "0.1"),
         ("repair_rounds", 0), ("repair_rounds", 21), ("repair_rounds", 1.5),
         ("round_clearance_growth", 0.5), ("round_clearance_growth", math.nan),
+        ("trace_max_greedy", -1), ("trace_max_greedy", 10_001),
     ],
 )
 def test_bad_params_raise_naming_the_field(field, bad):

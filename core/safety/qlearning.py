@@ -162,7 +162,12 @@ class QLearningParams:
     """At most this many episodes' trajectories are kept in the trace (evenly spaced, first and
     last included). Must be in [0, 100_000]; 1 keeps only the last."""
     trace_max_points: int = 200
-    """Each kept trajectory is subsampled to at most this many points (ends kept). In [2, 100_000]."""
+    """Each kept trajectory (and greedy route) is subsampled to at most this many points (ends
+    kept). In [2, 100_000]."""
+    trace_max_greedy: int = 40
+    """At most this many of the greedy routes rolled out every ``check_every`` episodes are kept in
+    the trace (evenly spaced, the last check included), for the studio's "greedy path while
+    learning". Must be in [0, 10_000]; 0 keeps none."""
 
     def __post_init__(self) -> None:
         _check("alpha", self.alpha, 0.0, 1.0, lo_open=True)
@@ -190,6 +195,7 @@ class QLearningParams:
         _check("seed", self.seed, 0, 2**63 - 1, integer=True)
         _check("trace_max_episodes", self.trace_max_episodes, 0, 100_000, integer=True)
         _check("trace_max_points", self.trace_max_points, 2, 100_000, integer=True)
+        _check("trace_max_greedy", self.trace_max_greedy, 0, 10_000, integer=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -385,7 +391,7 @@ def _store(tr_pts, tr_len, tr_ep, k, e, traj, m, max_pts, width, x0, y0):
 @njit(cache=True)
 def _learn(
     nxt, rew, start, goal, episodes, max_steps, alpha, gamma, eps0, eps_decay, eps_min,
-    r_goal, r_col, seed, n_keep, max_pts, width, x0, y0, check_every, patience, q0,
+    r_goal, r_col, seed, n_keep, max_pts, width, x0, y0, check_every, patience, q0, n_gkeep,
 ):
     """Eq 15 over at most ``episodes`` episodes from ``start``.
 
@@ -394,7 +400,10 @@ def _learn(
     goal along the same route at ``patience`` checks in a row (``ran`` episodes were run). The
     trace keeps at most ``n_keep`` evenly spaced episodes: every ``stride``-th one, and when the
     buffer is full every other kept one is dropped and the stride doubles; the last episode is
-    always kept. Trajectories are written as grid cells (window offset ``x0, y0`` added).
+    always kept. Trajectories are written as grid cells (window offset ``x0, y0`` added). The
+    greedy routes of the checks are kept the same way (at most ``n_gkeep``, the last check always
+    kept), each with the index of the episode after which it was rolled out: ``(g_pts, g_len, g_ep)``
+    are returned after ``ran``.
     """
     q = q0
     returns = np.zeros(episodes, np.float64)
@@ -411,6 +420,15 @@ def _learn(
     state[0] = _splitmix64(np.uint64(seed))
     if state[0] == np.uint64(0):
         state[0] = np.uint64(0x9E3779B97F4A7C15)
+    n_checks = episodes // check_every if check_every > 0 else 0
+    n_gkeep = min(n_gkeep, n_checks)
+    g_pts = np.empty((n_gkeep, max_pts, 2), np.int32)
+    g_len = np.zeros(n_gkeep, np.int32)
+    g_ep = np.zeros(n_gkeep, np.int32)
+    n_g = 0
+    g_stride = 1
+    last_route = np.empty(0, np.int32)
+    last_check = -1
     eps = eps0
     prev = np.empty(0, np.int32)
     stable = 0
@@ -486,6 +504,23 @@ def _learn(
             eps = eps_min
         if check_every > 0 and (e + 1) % check_every == 0:
             route, status = _greedy(q, nxt, start, goal)
+            c = (e + 1) // check_every - 1
+            if n_gkeep > 0:
+                last_route = route
+                last_check = e
+                if c % g_stride == 0:
+                    if n_g == n_gkeep:  # thin: keep every other, double the stride
+                        half = 0
+                        for i in range(0, n_g, 2):
+                            g_pts[half] = g_pts[i]
+                            g_len[half] = g_len[i]
+                            g_ep[half] = g_ep[i]
+                            half += 1
+                        n_g = half
+                        g_stride *= 2
+                    if c % g_stride == 0 and n_g < n_gkeep:
+                        _store(g_pts, g_len, g_ep, n_g, e, route, route.shape[0], max_pts, width, x0, y0)
+                        n_g += 1
             if status == 0 and route.shape[0] == prev.shape[0] and np.all(route == prev):
                 stable += 1
             else:
@@ -499,7 +534,12 @@ def _learn(
         k = n_tr if n_tr < n_keep else n_keep - 1
         _store(tr_pts, tr_len, tr_ep, k, last, traj, m, max_pts, width, x0, y0)
         n_tr = k + 1
-    return q, returns[:ran], lengths[:ran], tr_pts[:n_tr], tr_len[:n_tr], tr_ep[:n_tr], n_tr, ran
+    if n_gkeep > 0 and last_check >= 0 and (n_g == 0 or g_ep[n_g - 1] != last_check):
+        k = n_g if n_g < n_gkeep else n_gkeep - 1
+        _store(g_pts, g_len, g_ep, k, last_check, last_route, last_route.shape[0], max_pts, width, x0, y0)
+        n_g = k + 1
+    return (q, returns[:ran], lengths[:ran], tr_pts[:n_tr], tr_len[:n_tr], tr_ep[:n_tr], n_tr, ran,
+            g_pts[:n_g], g_len[:n_g], g_ep[:n_g])
 
 
 @njit(cache=True)
@@ -508,7 +548,8 @@ def _solve(blocked, clear, sx, sy, gx, gy, fp, ip):
 
     ``fp`` = [step_cost, lambda, clearance_weight, clearance_target, gamma, r_goal, r_col, alpha,
     epsilon, epsilon_decay, epsilon_min]; ``ip`` = [episodes, max_steps, seed, n_keep, max_pts, x0,
-    y0, check_every, patience, heuristic_init]. ``reachable`` False means nothing else was computed.
+    y0, check_every, patience, heuristic_init, n_greedy_keep]. ``reachable`` False means nothing else
+    was computed.
     """
     h, w = blocked.shape
     s0, s1 = sy * w + sx, gy * w + gx
@@ -516,14 +557,14 @@ def _solve(blocked, clear, sx, sy, gx, gy, fp, ip):
     if not _reachable(nxt, s0, s1):
         e32 = np.zeros(0, np.int32)
         return (False, np.zeros((0, 0), np.int8), np.zeros((0, 0), np.float32), np.zeros(0, np.float64),
-                e32, np.zeros((0, 0, 2), np.int32), e32, e32, e32, 0)
+                e32, np.zeros((0, 0, 2), np.int32), e32, e32, e32, 0, np.zeros((0, 0, 2), np.int32), e32, e32)
     if ip[9] == 1:
         q = _init_q(nxt, rew, s1, w, fp[4], fp[0], fp[1], fp[5], fp[6])
     else:
         q = np.zeros((h * w, 8), np.float64)
-    q, returns, lengths, tr_pts, tr_len, tr_ep, _n, _ran = _learn(
+    q, returns, lengths, tr_pts, tr_len, tr_ep, _n, _ran, g_pts, g_len, g_ep = _learn(
         nxt, rew, s0, s1, ip[0], ip[1], fp[7], fp[4], fp[8], fp[9], fp[10], fp[5], fp[6], ip[2],
-        ip[3], ip[4], w, ip[5], ip[6], ip[7], ip[8], q,
+        ip[3], ip[4], w, ip[5], ip[6], ip[7], ip[8], q, ip[10],
     )
     route, status = _greedy(q, nxt, s0, s1)
     policy = np.full((h, w), -1, np.int8)
@@ -539,7 +580,7 @@ def _solve(blocked, clear, sx, sy, gx, gy, fp, ip):
                     best = b
             policy[y, x] = best
             max_q[y, x] = q[s, best]
-    return (True, policy, max_q, returns, lengths, tr_pts, tr_len, tr_ep, route, status)
+    return (True, policy, max_q, returns, lengths, tr_pts, tr_len, tr_ep, route, status, g_pts, g_len, g_ep)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -579,14 +620,31 @@ class QLearningTrace:
     """``(h, w)`` greedy action (index into :data:`ACTIONS`) per window cell; -1 on obstacles."""
     max_q: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.float32))
     """``(h, w)`` max over actions of Q per window cell; NaN on obstacles."""
+    greedy_episodes: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    """``(G,)`` increasing: the episode after which each kept greedy route was rolled out (every
+    ``check_every`` episodes; at most ``trace_max_greedy`` kept, the last check included)."""
+    greedy_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 2), np.int32))
+    """``(G, P, 2)`` the greedy routes from the sub-start (reaching the sub-goal or not: it ends
+    where the greedy policy hit a wall or looped), subsampled to ``trace_max_points``."""
+    greedy_lengths: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    """``(G,)`` number of valid points of each kept greedy route."""
 
     def __post_init__(self) -> None:
-        for name in ("returns", "episode_lengths", "episodes", "points", "lengths", "policy", "max_q"):
+        for name in ("returns", "episode_lengths", "episodes", "points", "lengths", "policy", "max_q",
+                     "greedy_episodes", "greedy_points", "greedy_lengths"):
             object.__setattr__(self, name, _ro(np.asarray(getattr(self, name))))
 
     def trajectory(self, i: int) -> np.ndarray:
         """The ``i``-th kept trajectory as an ``(n, 2)`` array of cells."""
         return self.points[i, : int(self.lengths[i])]
+
+    def greedy_index_at(self, episode: int) -> int:
+        """Index of the latest kept greedy route rolled out at or before ``episode``; -1 if none."""
+        return int(np.searchsorted(self.greedy_episodes, int(episode), side="right")) - 1
+
+    def greedy_route(self, i: int) -> np.ndarray:
+        """The ``i``-th kept greedy route as an ``(n, 2)`` array of cells."""
+        return self.greedy_points[i, : int(self.greedy_lengths[i])]
 
 
 @dataclass(frozen=True)
@@ -822,14 +880,16 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
     ], np.float64)
     ip = np.array([
         params.episodes, max_steps, seed, params.trace_max_episodes, params.trace_max_points, x0, y0,
-        params.check_every, params.patience, 1 if params.q_init == "heuristic" else 0,
+        params.check_every, params.patience, 1 if params.q_init == "heuristic" else 0, params.trace_max_greedy,
     ], np.int64)
-    ok, policy, max_q, returns, lengths, tr_pts, tr_len, tr_ep, states, status = _solve(blocked, clear, sx, sy, gx, gy, fp, ip)
+    (ok, policy, max_q, returns, lengths, tr_pts, tr_len, tr_ep, states, status,
+     g_pts, g_len, g_ep) = _solve(blocked, clear, sx, sy, gx, gy, fp, ip)
     if not ok:
         return keep("no collision-free route in the window", trace=QLearningTrace(window=win))
     trace = QLearningTrace(
         window=win, returns=returns.astype(np.float32), episode_lengths=lengths, episodes=tr_ep,
         points=tr_pts, lengths=tr_len, policy=policy, max_q=max_q,
+        greedy_episodes=g_ep, greedy_points=g_pts, greedy_lengths=g_len,
     )
     new = np.stack([states % w + x0, states // w + y0], axis=1).astype(np.int64)
     new_min = _min_clear(grid, new[1:-1]) if status == 0 else math.nan
