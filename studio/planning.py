@@ -234,9 +234,13 @@ def _pipeline_outcome(base: dict, pr: Any, elapsed: float) -> PlanOutcome:
     raw_cells = np.asarray(astar.path_cells)
     reps: list[np.ndarray] = []
     rep = getattr(pr, "repair", None)
+    # Repairs run in rounds: a later round may replace an earlier accepted route, so draw only the
+    # accepted routes that are still part of the final path.
+    final_cells = {tuple(c) for c in np.asarray(getattr(pr, "final_path_cells", np.zeros((0, 2))), dtype=np.int64).tolist()}
     for r in getattr(rep, "repairs", ()) or ():
-        if getattr(r, "accepted", False) and len(np.asarray(r.new_cells)) >= 2:
-            reps.append(g.cell_to_world(np.asarray(r.new_cells, dtype=np.float64)))
+        new_cells = np.asarray(r.new_cells)
+        if getattr(r, "accepted", False) and len(new_cells) >= 2 and all(tuple(c) in final_cells for c in new_cells.astype(np.int64).tolist()):
+            reps.append(g.cell_to_world(new_cells.astype(np.float64)))
     smoothed = getattr(pr, "smoothed_m", None)
     if smoothed is not None:
         smoothed = np.asarray(smoothed, dtype=np.float64).reshape(-1, 2)
