@@ -111,23 +111,10 @@ def _ring(radius: float, z: float, n: int = 64) -> np.ndarray:
 
 
 def floor_texture(rgba: np.ndarray, *, max_px: int = 1024) -> np.ndarray:
-    """A grid-indexed ``[H, W, 4]`` image (row 0 = y = 0) as the texture of a floor ``add_image``.
-
-    viser draws an image on a plane rotated by pi about x (its OpenCV image convention), so image
-    row 0 lands at the plane's -y edge: grid order is already right and must NOT be flipped. Cells
-    are repeated (nearest neighbour, at most 8x) up to about ``max_px`` pixels on the long side so
-    they stay crisp under the browser's linear filtering.
-    """
-    img = np.ascontiguousarray(rgba)
-    h, w = img.shape[:2]
-    side = max(h, w)
-    if side > max_px:
-        step = int(np.ceil(side / max_px))
-        return np.ascontiguousarray(img[::step, ::step])
-    k = int(max(1, min(8, max_px // side)))
-    if k > 1:
-        img = np.repeat(np.repeat(img, k, axis=0), k, axis=1)
-    return img
+    """A grid-indexed ``[H, W, 4]`` image (row 0 = y = 0) as the texture of a floor ``add_image``:
+    :func:`studio.overlays.to_texture` (grid order is already right for viser's plane; cells
+    repeated up to about ``max_px`` pixels so they stay crisp), with the animations' default size."""
+    return ov.to_texture(rgba, max_px=max_px)
 
 
 def layer_z(grid: GridMap, level: float) -> float:
