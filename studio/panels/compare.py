@@ -152,7 +152,6 @@ class ComparePanel:
         """Draw every entry's path in its colour and fill the table."""
         with self.lock:
             self._drop_nodes()
-            self.comparison = cmp
             g = cmp.grid
             sc = self.scene
             n = len(cmp.entries)
@@ -171,6 +170,7 @@ class ComparePanel:
                         thickness=1.5, thickness_units="screen"))
             if self.h["hide_plan"].value:
                 self.hider.hide(_HIDE)
+            self.comparison = cmp  # published once its paths are drawn (readers poll it)
             rows = comparison_table(cmp)
             self.h["table"].content = table_html(cmp, rows)
             ok = sum(e.success for e in cmp.entries)

@@ -127,7 +127,7 @@ def test_qlearning_animation_plays_in_the_page(page, session):
     seen = set()
     frames = set()
     img0 = _shot(page)
-    end = time.monotonic() + 8
+    end = time.monotonic() + 30  # a deadline, not a timing: exits as soon as seen
     while time.monotonic() < end and (len(frames) < 5 or len(seen) < 2):
         frames.add(panel.player.index)
         seen.add(tuple(np.round(agent.position, 4)))
@@ -151,7 +151,7 @@ def test_dwa_animation_drives_the_robot_in_the_page(page, session, tmp_path):
     robot = panel.drawer.robot
     positions = []
     shots = [_shot(page)]
-    end = time.monotonic() + 10
+    end = time.monotonic() + 30  # a deadline: a loaded machine takes seconds per screenshot
     while time.monotonic() < end and len({p for p in positions}) < 4:
         time.sleep(0.5)
         positions.append(tuple(np.round(robot.position[:2], 4)))
@@ -203,8 +203,7 @@ def test_comparison_view_shows_two_paths(page, session):
     assert _wait(lambda: cb.value is False, 10)
     assert comp.selected() == ["traditional", "adaptive"]
     page.get_by_role("button", name="Compare", exact=True).click()
-    assert _wait(lambda: comp.comparison is not None, 60), comp.h["status"].content
-    assert len(comp.path_nodes) == 2
+    assert _wait(lambda: comp.comparison is not None and len(comp.path_nodes) == 2, 60), comp.h["status"].content
     assert _wait(lambda: page.get_by_text("Expanded nodes").count() >= 1, 15)  # the table is on the page
     time.sleep(1.5)
     after = _shot(page)
