@@ -146,14 +146,15 @@ def _track_all(grid: GridMap, entries: list[CompareEntry], seed: int, check: Cal
     from dataclasses import replace
 
     from core.control.robot import RobotState
-    from core.control.scenario import make_replanner, paper_scenario
+    from core.control.scenario import make_replanner, timed_scenario
     from core.control.simulate import simulate
 
     ok = [e for e in entries if e.success and len(e.path_m) >= 2]
     if not ok:
         return entries, ("nothing to track: no entry found a path",)
-    sc = paper_scenario(grid, ok[0].path_m, seed=int(seed))
     replanner = make_replanner()
+    # the mover is timed by a dry run along the first path, as in `spraypath track`
+    sc = timed_scenario(grid, np.asarray(ok[0].path_m, dtype=np.float64), seed=int(seed), planner=replanner)
     out = []
     n = len(entries)
     for i, e in enumerate(entries):

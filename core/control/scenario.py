@@ -32,7 +32,7 @@ from .simulate import SimParams, TrackResult, simulate
 from .world import MovingObstacle, World
 
 __all__ = ["ScenarioParams", "Scenario", "paper_scenario", "PlannedPath", "plan_for_tracking", "make_replanner",
-           "cspace_grid", "TrackingRun", "run_tracking"]
+           "cspace_grid", "TrackingRun", "run_tracking", "timed_scenario"]
 
 
 def _range(name: str, value, *, lo: float, hi: float = math.inf) -> tuple[float, float]:
@@ -494,6 +494,27 @@ class TrackingRun:
         return out
 
 
+def timed_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, robot: RobotParams = RobotParams(),
+                   dwa: DwaParams = DwaParams(), recovery: RecoveryParams = RecoveryParams(),
+                   sim: SimParams = SimParams(), scenario: ScenarioParams = ScenarioParams(),
+                   planner=None) -> Scenario:
+    """:func:`paper_scenario` on ``path_m``, with the mover timed as ``scenario.mover_timing`` says.
+
+    With ``"dry-run"`` the robot first drives the scenario without the mover (up to the mover's
+    latest possible crossing), and the mover is timed to meet it there; the placement is the same.
+    """
+    sc = paper_scenario(grid, path_m, seed=seed, params=scenario, robot=robot)
+    if scenario.mover_timing == "dry-run" and len(sc.world.movers):
+        # the same world without the mover; long enough to pass the latest possible crossing
+        w0 = replace(sc.world, movers=())
+        reach_m = scenario.mover_fraction[1] * TrackPath.from_points(sc.path_m).length_m
+        dry_sim = replace(sim, record_fan=False, timeout_s=15.0 + 3.0 * reach_m / robot.v_max_mps)
+        dry = simulate(grid, w0, sc.path_m, sc.start_state, sc.goal_m, robot=robot, dwa=dwa, recovery=recovery,
+                       sim=dry_sim, planner=planner)
+        sc = paper_scenario(grid, path_m, seed=seed, params=scenario, robot=robot, arrival=dry.trajectory[:, :3])
+    return sc
+
+
 def run_tracking(grid: GridMap, start, goal, *, seed: int, robot: RobotParams = RobotParams(),
                  dwa: DwaParams = DwaParams(), recovery: RecoveryParams = RecoveryParams(),
                  sim: SimParams = SimParams(), scenario: ScenarioParams = ScenarioParams(),
@@ -507,17 +528,9 @@ def run_tracking(grid: GridMap, start, goal, *, seed: int, robot: RobotParams = 
     pp = plan_for_tracking(grid, start, goal, robot=robot, margin_m=dwa.safety_margin_m, use_pipeline=use_pipeline)
     if not pp.success:
         return TrackingRun(pp, None, None)
-    sc = paper_scenario(grid, pp.path_m, seed=seed, params=scenario, robot=robot)
     planner = make_replanner(robot=robot, margin_m=dwa.safety_margin_m) if replan else None
-    if scenario.mover_timing == "dry-run" and len(sc.world.movers):
-        # the same world without the mover; long enough to pass the latest possible crossing
-        w0 = replace(sc.world, movers=())
-        reach_m = scenario.mover_fraction[1] * TrackPath.from_points(sc.path_m).length_m
-        dry_sim = replace(sim, record_fan=False, timeout_s=15.0 + 3.0 * reach_m / robot.v_max_mps)
-        dry = simulate(grid, w0, sc.path_m, sc.start_state, sc.goal_m, robot=robot, dwa=dwa, recovery=recovery,
-                       sim=dry_sim, planner=planner)
-        sc = paper_scenario(grid, pp.path_m, seed=seed, params=scenario, robot=robot,
-                            arrival=dry.trajectory[:, :3])
+    sc = timed_scenario(grid, pp.path_m, seed=seed, robot=robot, dwa=dwa, recovery=recovery, sim=sim,
+                        scenario=scenario, planner=planner)
     res = simulate(grid, sc.world, sc.path_m, sc.start_state, sc.goal_m, robot=robot, dwa=dwa, recovery=recovery,
                    sim=sim, planner=planner)
     return TrackingRun(pp, sc, res)
