@@ -374,6 +374,18 @@ def _greedy(q, nxt, start, goal):
 
 
 @njit(cache=True)
+def _thin(pts, lens, eps, n):
+    """Keep every other stored route (in place); returns how many remain."""
+    half = 0
+    for i in range(0, n, 2):
+        pts[half] = pts[i]
+        lens[half] = lens[i]
+        eps[half] = eps[i]
+        half += 1
+    return half
+
+
+@njit(cache=True)
 def _store(tr_pts, tr_len, tr_ep, k, e, traj, m, max_pts, width, x0, y0):
     """Write trajectory ``traj[:m]`` of episode ``e`` into slot ``k``, subsampled to ``max_pts``."""
     n = m if m <= max_pts else max_pts
@@ -488,13 +500,7 @@ def _learn(
         lengths[e] = m - 1
         if n_keep > 0 and e % stride == 0:
             if n_tr == n_keep:  # thin: keep every other, double the stride
-                half = 0
-                for i in range(0, n_tr, 2):
-                    tr_pts[half] = tr_pts[i]
-                    tr_len[half] = tr_len[i]
-                    tr_ep[half] = tr_ep[i]
-                    half += 1
-                n_tr = half
+                n_tr = _thin(tr_pts, tr_len, tr_ep, n_tr)
                 stride *= 2
             if e % stride == 0 and n_tr < n_keep:
                 _store(tr_pts, tr_len, tr_ep, n_tr, e, traj, m, max_pts, width, x0, y0)
@@ -510,13 +516,7 @@ def _learn(
                 last_check = e
                 if c % g_stride == 0:
                     if n_g == n_gkeep:  # thin: keep every other, double the stride
-                        half = 0
-                        for i in range(0, n_g, 2):
-                            g_pts[half] = g_pts[i]
-                            g_len[half] = g_len[i]
-                            g_ep[half] = g_ep[i]
-                            half += 1
-                        n_g = half
+                        n_g = _thin(g_pts, g_len, g_ep, n_g)
                         g_stride *= 2
                     if c % g_stride == 0 and n_g < n_gkeep:
                         _store(g_pts, g_len, g_ep, n_g, e, route, route.shape[0], max_pts, width, x0, y0)
