@@ -6,7 +6,7 @@ resolution: 0.2
 origin: [0.0, 0.0, 0.0]
 negate: 0
 occupied_thresh: 0.65
-free_thresh: 0.25
+free_thresh: 0.1
 spraypath_name: tunnel:7
 spraypath_start: [7, 36]
 spraypath_goal: [192, 76]

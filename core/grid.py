@@ -8,6 +8,15 @@ Conventions (see ``docs/conventions.md``):
   corner* of cell (0, 0). The centre of cell (x, y) is ``origin + (x + 0.5, y + 0.5) * resolution``.
   Row ``y = 0`` is the bottom of the map in the map frame (ROS convention); file readers that store
   rows top-down (PGM, PNG) flip on load.
+* ``unknown[y, x]`` marks cells nobody has observed (ROS trinary "unknown", SLAM's grey 205).
+  They are disjoint from the obstacles; planning treats them as obstacles unless told otherwise
+  (:meth:`GridMap.resolve_unknown`).
+* ``yaw_rad`` is the map origin's yaw (map_server's third ``origin`` value). All metres inside
+  spraypath are in the **grid frame**: the map frame rotated by ``-yaw_rad`` about ``origin``, in
+  which the cells are axis-aligned squares. It *is* the map frame when the yaw is 0 (all generated,
+  bundled and most SLAM maps). Everything a user takes out is converted with
+  :meth:`GridMap.to_map_frame` (points) and :meth:`GridMap.yaw_to_map_frame` (headings), exactly as
+  map_server defines the frame; :meth:`GridMap.from_map_frame` converts user input back.
 * The grid is immutable. An edit returns a new :class:`GridMap`, so a derived field (clearance,
   entropy, the obstacle KD-tree) can never go stale: each is computed lazily, once, per instance.
 """
@@ -59,7 +68,13 @@ class GridMap:
     name: str = ""
     """Free-form label (the file or generator spec it came from)."""
     meta: dict = field(default_factory=dict, repr=False)
-    """Extra metadata carried through save/load (e.g. generator parameters, ROS yaw)."""
+    """Extra metadata carried through save/load (e.g. generator parameters, start/goal)."""
+    unknown: np.ndarray | None = field(default=None, repr=False)
+    """Bool array ``[H, W]``, ``True`` = unknown (never observed). None = no unknown cells. Stored
+    as a read-only copy with obstacles removed (an obstacle is known)."""
+    yaw_rad: float = 0.0
+    """Yaw of the map origin [rad] (map_server ``origin[2]``), counter-clockwise. See the module
+    doc: it is applied to every output in metres. Must be finite."""
 
     def __post_init__(self) -> None:
         occ = np.asarray(self.occupancy)
@@ -86,6 +101,22 @@ class GridMap:
             raise ValueError(f"origin must be finite, got {self.origin!r}")
         object.__setattr__(self, "origin", (ox, oy))
         object.__setattr__(self, "meta", dict(self.meta))
+        if self.unknown is None:
+            unk = np.zeros(occ.shape, dtype=np.bool_)
+        else:
+            unk = np.asarray(self.unknown)
+            if unk.shape != occ.shape:
+                raise ValueError(f"unknown mask shape {unk.shape} does not match occupancy {occ.shape}")
+            unk = np.array(unk != 0, dtype=np.bool_, copy=True, order="C") & ~occ
+        unk.setflags(write=False)
+        object.__setattr__(self, "unknown", unk)
+        try:
+            yaw = float(self.yaw_rad)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"yaw_rad must be a number [rad], got {self.yaw_rad!r}") from exc
+        if not math.isfinite(yaw):
+            raise ValueError(f"yaw_rad must be finite [rad], got {self.yaw_rad!r}")
+        object.__setattr__(self, "yaw_rad", yaw)
 
     # ------------------------------------------------------------------ shape and bounds
     @property
@@ -113,6 +144,36 @@ class GridMap:
         """Fraction of cells that are obstacles."""
         return float(self.occupancy.mean())
 
+    @property
+    def unknown_fraction(self) -> float:
+        """Fraction of cells that are unknown."""
+        return float(self.unknown.mean())
+
+    @property
+    def has_unknown(self) -> bool:
+        """True if any cell is unknown."""
+        return bool(self.unknown.any())
+
+    @property
+    def known_free(self) -> np.ndarray:
+        """``[H, W]`` bool: observed and free."""
+        return ~(self.occupancy | self.unknown)
+
+    def resolve_unknown(self, policy: str = "obstacle") -> "GridMap":
+        """The grid planning sees: unknown cells become obstacles (``"obstacle"``, the default and
+        the safe choice) or free (``"free"``). Returns ``self`` when there is no unknown cell; the
+        result has no unknown cells and is cached per policy."""
+        if policy not in ("obstacle", "free"):
+            raise ValueError(f"unknown policy must be 'obstacle' or 'free', got {policy!r}")
+        if not self.has_unknown:
+            return self
+        cache = self.__dict__.setdefault("_resolved", {})
+        if policy not in cache:
+            occ = self.occupancy | self.unknown if policy == "obstacle" else self.occupancy
+            cache[policy] = GridMap(occ, resolution=self.resolution, origin=self.origin, name=self.name,
+                                    meta=self.meta, yaw_rad=self.yaw_rad)
+        return cache[policy]
+
     def in_bounds(self, cell: Sequence[int]) -> bool:
         """True if cell ``(x, y)`` lies on the map."""
         x, y = int(cell[0]), int(cell[1])
@@ -123,34 +184,83 @@ class GridMap:
         return self.in_bounds(cell) and not bool(self.occupancy[int(cell[1]), int(cell[0])])
 
     def check_free_cell(self, cell: Sequence[int], *, name: str = "cell") -> Cell:
-        """Validate ``cell`` for planning: on the map and free, else ValueError with cell and metres."""
-        c = as_cell(cell, name=name)
+        """Validate ``cell`` for planning: on the map and free, else :class:`~core.errors.OffMap`,
+        :class:`~core.errors.StartBlocked` or :class:`~core.errors.GoalBlocked` (all ValueError)
+        naming the cell and its map-frame metres."""
+        from .errors import OffMap, blocked_error
+
+        try:
+            c = as_cell(cell, name=name)
+        except ValueError as exc:
+            raise OffMap(str(exc)) from None
         if not self.in_bounds(c):
-            raise ValueError(
+            raise OffMap(
                 f"{name} {c} is off the map (map is {self.width} x {self.height} cells, "
                 f"x in [0, {self.width - 1}], y in [0, {self.height - 1}])"
             )
         if self.occupancy[c[1], c[0]]:
-            wx, wy = self.cell_to_world(c)
-            raise ValueError(f"{name} {c} (at {wx:.3f}, {wy:.3f} m) is an obstacle cell")
+            wx, wy = self.to_map_frame(self.cell_to_world(c))
+            raise blocked_error(name)(f"{name} {c} (at {wx:.3f}, {wy:.3f} m) is an obstacle cell")
+        if self.unknown[c[1], c[0]]:
+            wx, wy = self.to_map_frame(self.cell_to_world(c))
+            raise blocked_error(name)(f"{name} {c} (at {wx:.3f}, {wy:.3f} m) is in unknown (unmapped) space")
         return c
 
     # ------------------------------------------------------------------ frames
+    def to_map_frame(self, xy_m: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Grid-frame metres ``(x, y)`` (or ``(N, 2)``) -> map-frame metres: rotate by
+        :attr:`yaw_rad` about :attr:`origin` (map_server's frame). The identity when yaw is 0."""
+        p = np.asarray(xy_m, dtype=np.float64)
+        if self.yaw_rad == 0.0:
+            return p.copy()
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        o = np.asarray(self.origin)
+        d = p - o
+        out = np.empty_like(d)
+        out[..., 0] = c * d[..., 0] - s * d[..., 1]
+        out[..., 1] = s * d[..., 0] + c * d[..., 1]
+        return out + o
+
+    def from_map_frame(self, xy_m: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Map-frame metres -> grid-frame metres (the inverse of :meth:`to_map_frame`)."""
+        p = np.asarray(xy_m, dtype=np.float64)
+        if self.yaw_rad == 0.0:
+            return p.copy()
+        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
+        o = np.asarray(self.origin)
+        d = p - o
+        out = np.empty_like(d)
+        out[..., 0] = c * d[..., 0] + s * d[..., 1]
+        out[..., 1] = -s * d[..., 0] + c * d[..., 1]
+        return out + o
+
+    def yaw_to_map_frame(self, yaw_rad):
+        """Grid-frame heading(s) [rad] -> map-frame heading(s), wrapped to [-pi, pi)."""
+        a = np.asarray(yaw_rad, dtype=np.float64) + self.yaw_rad
+        out = (a + math.pi) % (2.0 * math.pi) - math.pi
+        return float(out) if out.ndim == 0 else out
+
     def cell_to_world(self, cell: Sequence[float] | np.ndarray) -> np.ndarray:
-        """Cell ``(x, y)`` (or ``(N, 2)`` cells) -> map-frame metres of the cell centre(s)."""
+        """Cell ``(x, y)`` (or ``(N, 2)`` cells) -> grid-frame metres of the cell centre(s) (the map
+        frame when :attr:`yaw_rad` is 0; see :meth:`to_map_frame`)."""
         c = np.asarray(cell, dtype=np.float64)
         return (c + 0.5) * self.resolution + np.asarray(self.origin)
 
     def world_to_cell(self, xy_m: Sequence[float] | np.ndarray) -> np.ndarray:
-        """Map-frame metres ``(x, y)`` (or ``(N, 2)``) -> integer cell(s) containing the point(s).
+        """Grid-frame metres ``(x, y)`` (or ``(N, 2)``) -> integer cell(s) containing the point(s).
 
         Points off the map give cells off the map; check with :meth:`in_bounds`.
         """
         p = np.asarray(xy_m, dtype=np.float64)
         return np.floor((p - np.asarray(self.origin)) / self.resolution).astype(np.int64)
 
+    def map_to_cell(self, xy_m: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Map-frame metres (what a user gives) -> integer cell(s): :meth:`from_map_frame` then
+        :meth:`world_to_cell`."""
+        return self.world_to_cell(self.from_map_frame(xy_m))
+
     def world_to_grid(self, xy_m: Sequence[float] | np.ndarray) -> np.ndarray:
-        """Map-frame metres -> continuous cell coordinates (cell centres at integers)."""
+        """Grid-frame metres -> continuous cell coordinates (cell centres at integers)."""
         p = np.asarray(xy_m, dtype=np.float64)
         return (p - np.asarray(self.origin)) / self.resolution - 0.5
 
@@ -179,6 +289,44 @@ class GridMap:
         return out
 
     @cached_property
+    def square_clearance_cells(self) -> np.ndarray:
+        """Exact distance [cells] from each cell centre to the nearest obstacle cell's *square*,
+        ``[H, W]`` (:func:`core.clearance.square_clearance_cells`): 0 on obstacles, 0.5 beside
+        one orthogonally. What a disc robot centred on the cell keeps. Read-only."""
+        from .clearance import square_clearance_cells
+
+        out = np.asarray(square_clearance_cells(self.occupancy), dtype=np.float64)
+        out.setflags(write=False)
+        return out
+
+    @cached_property
+    def square_clearance_m(self) -> np.ndarray:
+        """:attr:`square_clearance_cells` in metres."""
+        out = self.square_clearance_cells * self.resolution
+        out.setflags(write=False)
+        return out
+
+    def footprint_free(self, radius_m: float) -> np.ndarray:
+        """``[H, W]`` bool: cells a disc robot of ``radius_m`` may stand on and move between (the
+        configuration space), i.e. ``square_clearance_cells >= footprint_radius_cells(radius_m)``
+        (see :func:`core.clearance.footprint_radius_cells`). Cached per radius. Read-only."""
+        from .clearance import footprint_radius_cells
+
+        r = float(radius_m)
+        if not math.isfinite(r) or r < 0.0:
+            raise ValueError(f"radius_m must be a finite number >= 0 [m], got {radius_m!r}")
+        cache = self.__dict__.setdefault("_footprint_free", {})
+        if r not in cache:
+            if r == 0.0:
+                m = ~self.occupancy
+            else:
+                m = self.square_clearance_cells >= footprint_radius_cells(r, self.resolution) - 1e-12
+            m = np.ascontiguousarray(m)
+            m.setflags(write=False)
+            cache[r] = m
+        return cache[r]
+
+    @cached_property
     def obstacle_centres_m(self) -> np.ndarray:
         """``(K, 2)`` map-frame centres [m] of all obstacle cells."""
         ys, xs = np.nonzero(self.occupancy)
@@ -192,7 +340,7 @@ class GridMap:
         return cKDTree(np.stack([xs, ys], axis=1).astype(np.float64)) if len(xs) else None
 
     def clearance_at(self, xy_m: np.ndarray) -> np.ndarray:
-        """Exact distance [m] from map-frame point(s) to the nearest obstacle cell's *square*.
+        """Exact distance [m] from grid-frame point(s) to the nearest obstacle cell's *square*.
 
         Unlike :attr:`clearance_cells` (centre to centre), this measures to the cell's boundary,
         which is what a circular robot of radius r must keep above r. 0 inside an obstacle cell,
@@ -205,7 +353,7 @@ class GridMap:
         if tree is None:
             out = np.full(len(p), np.inf)
         else:
-            g = (p - np.asarray(self.origin)) / self.resolution - 0.5  # continuous cell coords
+            g = self.world_to_grid(p)  # continuous cell coords
             k = min(16, tree.n)
             d, idx = tree.query(g, k=k)
             d = np.asarray(d).reshape(len(g), k)
@@ -249,7 +397,14 @@ class GridMap:
         occ = np.asarray(occupancy)
         if occ.shape != self.shape:
             raise ValueError(f"occupancy shape {occ.shape} does not match the map's {self.shape}")
-        return GridMap(occ, resolution=self.resolution, origin=self.origin, name=self.name, meta=self.meta)
+        unk = self.unknown & ~occ.astype(bool) if self.has_unknown else None
+        return GridMap(occ, resolution=self.resolution, origin=self.origin, name=self.name, meta=self.meta,
+                       unknown=unk, yaw_rad=self.yaw_rad)
+
+    def with_unknown(self, unknown: np.ndarray | None) -> "GridMap":
+        """A new grid with the same obstacles and metadata and the given unknown mask."""
+        return GridMap(self.occupancy, resolution=self.resolution, origin=self.origin, name=self.name,
+                       meta=self.meta, unknown=unknown, yaw_rad=self.yaw_rad)
 
     def _edit(self, cells: Iterable[Sequence[int]] | np.ndarray, value: bool) -> "GridMap":
         c = np.asarray(list(cells) if not isinstance(cells, np.ndarray) else cells, dtype=np.int64)
@@ -262,6 +417,10 @@ class GridMap:
         occ = self.occupancy.copy()
         occ[c[:, 1], c[:, 0]] = value
         new = self.with_occupancy(occ)
+        if not value and new.has_unknown:  # painting free space marks it as known
+            unk = new.unknown.copy()
+            unk[c[:, 1], c[:, 0]] = False
+            new = new.with_unknown(unk)
         if value and "clearance_cells" in self.__dict__:
             # Adding obstacles only lowers distances: new EDT = min(old EDT, distance to the new
             # cells), which is exact and cheap when few cells are added.
@@ -286,7 +445,10 @@ class GridMap:
     def __repr__(self) -> str:
         return (
             f"GridMap({self.width}x{self.height} cells, {self.resolution:g} m/cell, origin={self.origin}, "
-            f"obstacles={self.obstacle_fraction:.1%}, name={self.name!r})"
+            + (f"yaw={self.yaw_rad:g} rad, " if self.yaw_rad else "")
+            + f"obstacles={self.obstacle_fraction:.1%}, "
+            + (f"unknown={self.unknown_fraction:.1%}, " if self.has_unknown else "")
+            + f"name={self.name!r})"
         )
 
 

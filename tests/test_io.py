@@ -73,17 +73,20 @@ def test_real_ros_maps_shape_resolution_origin_and_pixels(ros_maps_dir, name):
     assert (g.width, g.height) == (w, h)
     assert g.resolution == pytest.approx(float(doc["resolution"]))
     assert g.origin == pytest.approx((float(doc["origin"][0]), float(doc["origin"][1])))
-    assert g.meta["origin_yaw_rad"] == pytest.approx(float(doc["origin"][2]))
+    assert g.yaw_rad == pytest.approx(float(doc["origin"][2]))
     assert g.meta["format"] == "ros" and g.meta["source"] == str(yaml_path)
     # Pixel oracle: flip the image rows, apply map_server's trinary rule with the file's thresholds.
     v = np.asarray(Image.open(ros_maps_dir / doc["image"]), dtype=np.float64)[::-1]
     occupied, unknown = _expected_trinary(v, doc["occupied_thresh"], doc["free_thresh"], bool(doc["negate"]))
-    assert np.array_equal(g.occupancy, occupied | unknown)
+    # Unknown is its own state (ROS trinary): not an obstacle cell, but planned as one by default.
+    assert np.array_equal(g.occupancy, occupied)
+    assert np.array_equal(g.unknown, unknown)
+    assert np.array_equal(g.resolve_unknown("obstacle").occupancy, occupied | unknown)
     assert g.meta["ros"]["unknown_cells"] == int(unknown.sum())
     # depot's free_thresh 0.25 makes its grey 205 (p = 50/255 = 0.196) free; the others keep it unknown.
     assert (unknown.sum() > 0) == (name != "depot")
     g_free = load_map(str(yaml_path), unknown_is_obstacle=False)
-    assert np.array_equal(g_free.occupancy, occupied)
+    assert np.array_equal(g_free.occupancy, occupied) and not g_free.has_unknown
     # Cell centres: origin + (x + 0.5, y + 0.5) * resolution, and back.
     c = np.array([[0, 0], [w - 1, h - 1], [w // 3, h // 2]])
     centres = g.cell_to_world(c)
@@ -123,7 +126,7 @@ def test_trinary_thresholds_and_negate_match_map_server(tmp_path, negate, occ_th
     occupied, unknown = _expected_trinary(v[::-1].astype(float), occ_th, free_th, bool(negate))
     assert unknown.any() and occupied.any() and (~occupied & ~unknown).any()
     g = load_ros_map(path)
-    assert np.array_equal(g.occupancy, occupied | unknown)
+    assert np.array_equal(g.occupancy, occupied) and np.array_equal(g.unknown, unknown)
     assert np.array_equal(load_ros_map(path, unknown_is_obstacle=False).occupancy, occupied)
     assert g.meta["ros"]["unknown_cells"] == int(unknown.sum())
 
@@ -145,7 +148,7 @@ def test_raw_mode_uses_values_as_percent(tmp_path):
     # raw: value/100 thresholded; > 100 unknown; negate ignored (as in map_server).
     assert g.occupancy[0].tolist() == [False, False, False, True, True, False, False, False]
     assert g.meta["ros"]["unknown_cells"] == 2 + 3  # 50, 64 between thresholds; 101, 205, 255 unknown
-    assert load_ros_map(path).occupancy[0].tolist() == [False, True, True, True, True, True, True, True]
+    assert load_ros_map(path).resolve_unknown().occupancy[0].tolist() == [False, True, True, True, True, True, True, True]
 
 
 def test_scale_mode_alpha_is_unknown_and_trinary_averages_alpha(tmp_path):
@@ -338,22 +341,23 @@ def _meta_sans_transient(meta):
 
 @pytest.mark.parametrize("suffix", [".yaml", ".npz", ".png", ".pgm"])
 def test_round_trip_keeps_start_goal_yaw_and_meta(tmp_path, suffix):
-    g = GridMap(np.eye(6, 9, dtype=bool), resolution=0.05, origin=(-10.0, 2.5), name="eye",
-                meta={"start": (0, 5), "goal": (8, 0), "origin_yaw_rad": 0.25,
+    g = GridMap(np.eye(6, 9, dtype=bool), resolution=0.05, origin=(-10.0, 2.5), name="eye", yaw_rad=0.25,
+                meta={"start": (0, 5), "goal": (8, 0),
                       "generator": {"kind": "test", "params": {"a": 1.5, "b": [1, 2]}}, "note": "é"})
     save_map(g, tmp_path / f"m{suffix}")
     back = load_map(str(tmp_path / f"m{suffix}"))
     assert np.array_equal(back.occupancy, g.occupancy)
+    assert back.yaw_rad == pytest.approx(0.25)
     assert back.meta["start"] == (0, 5) and isinstance(back.meta["start"], tuple)
     assert _meta_sans_transient(back.meta) == {
-        "start": (0, 5), "goal": (8, 0), "origin_yaw_rad": 0.25,
+        "start": (0, 5), "goal": (8, 0),
         "generator": {"kind": "test", "params": {"a": 1.5, "b": [1, 2]}}, "note": "é",
     }
 
 
 def test_ros_writer_output_is_plain_map_server_input(tmp_path):
     g = GridMap(np.array([[True, False, False], [False, False, True]]), resolution=0.1, origin=(1.0, 2.0),
-                meta={"start": (1, 0), "goal": (1, 1), "origin_yaw_rad": -0.5})
+                meta={"start": (1, 0), "goal": (1, 1)}, yaw_rad=-0.5)
     yaml_path, pgm_path = save_ros_map(g, tmp_path / "out.yaml")
     assert pgm_path == tmp_path / "out.pgm"
     doc = yaml.safe_load(yaml_path.read_text())

@@ -155,14 +155,14 @@ def _find_preset(name: str) -> Path | None:
     return None
 
 
-def _load_file(path: Path, *, unknown_is_obstacle: bool, image_threshold: float) -> GridMap:
+def _load_file(path: Path, *, unknown_is_obstacle: bool, image_threshold: float, unknown_value: int | None = None) -> GridMap:
     suffix = path.suffix.lower()
     if suffix == ".map":
         from .movingai import load_movingai_map
 
         return load_movingai_map(path)
     if suffix in ROS_SUFFIXES:
-        return load_ros_map(path, unknown_is_obstacle=unknown_is_obstacle)
+        return load_ros_map(path, unknown_is_obstacle=unknown_is_obstacle, unknown_value=unknown_value)
     if suffix in IMAGE_SUFFIXES:
         return load_image_map(path, threshold=image_threshold)
     if suffix == NATIVE_SUFFIX:
@@ -170,7 +170,8 @@ def _load_file(path: Path, *, unknown_is_obstacle: bool, image_threshold: float)
     raise MapFormatError(f"{path}: unknown map file type {path.suffix or '(no extension)'!r}. Accepted: {ACCEPTED_FORMS}")
 
 
-def load_map(spec: str | Path, *, unknown_is_obstacle: bool = True, image_threshold: float = 0.5) -> GridMap:
+def load_map(spec: str | Path, *, unknown_is_obstacle: bool = True, image_threshold: float = 0.5,
+             unknown_value: int | None = None) -> GridMap:
     """Load a map from any accepted form (see the module docstring).
 
     ``unknown_is_obstacle`` applies to ROS maps' unknown cells (False: they are free);
@@ -195,16 +196,19 @@ def load_map(spec: str | Path, *, unknown_is_obstacle: bool = True, image_thresh
         found = _find_preset(name) if name else None
         if found is None:
             raise _bad(text, f"no bundled map named {name!r} (bundled: {', '.join(list_presets()) or 'none'})")
-        return _load_file(found, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold)
+        return _load_file(found, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold,
+                              unknown_value=unknown_value)
     path = Path(text).expanduser()
     if path.is_file():
-        return _load_file(path, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold)
+        return _load_file(path, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold,
+                              unknown_value=unknown_value)
     if path.exists():
         raise MapFormatError(f"{path}: is not a file. Accepted: {ACCEPTED_FORMS}")
     if len(path.parts) == 1:
         found = _find_preset(text)
         if found is not None:
-            return _load_file(found, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold)
+            return _load_file(found, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold,
+                              unknown_value=unknown_value)
     if path.suffix.lower() in MAP_SUFFIXES:
         raise MapFormatError(f"{path}: map file not found")
     raise _bad(text, "no such file, and not a generator spec")

@@ -139,7 +139,9 @@ def load_image_map(
     check_meta_cells(meta, occ.shape[1], occ.shape[0], source=f"{path}: stored spraypath metadata")
     meta.update({"format": "image", "source": str(path), "image": {"threshold": t, "negate": bool(negate)}})
     try:
-        return GridMap(occ[::-1], resolution=res, origin=tuple(org), name=stored.get("name", path.name), meta=meta)
+        yaw = stored.get("yaw_rad", meta.pop("origin_yaw_rad", 0.0))
+        return GridMap(occ[::-1], resolution=res, origin=tuple(org), name=stored.get("name", path.name), meta=meta,
+                       yaw_rad=yaw)
     except (TypeError, ValueError) as exc:
         raise MapFormatError(f"{path}: bad stored spraypath metadata: {exc}") from None
 
@@ -161,6 +163,7 @@ def _stored_json(grid: GridMap) -> str:
     fields = {
         "resolution": grid.resolution,
         "origin": list(grid.origin),
+        "yaw_rad": grid.yaw_rad,
         "name": grid.name,
         "meta": meta_to_json(grid.meta),
     }

@@ -47,6 +47,8 @@ def save_native_map(grid: GridMap, path: str | Path) -> Path:
             origin=np.array(grid.origin, dtype=np.float64),
             name=np.array(grid.name),
             meta_json=np.array(dumps_meta(grid.meta)),
+            unknown_bits=np.packbits(grid.unknown.ravel()),
+            yaw_rad=np.array(grid.yaw_rad, dtype=np.float64),
         )
     return path
 
@@ -119,6 +121,19 @@ def load_native_map(path: str | Path) -> GridMap:
                 except json.JSONDecodeError as exc:
                     raise MapFormatError(f"{path}: 'meta_json' is not valid JSON ({exc})") from None
             meta = meta_from_json(meta, source=f"{path}: meta_json")
+            unknown = None
+            if "unknown_bits" in keys:
+                ub = z["unknown_bits"]
+                hh, ww = occ.shape
+                if ub.ndim != 1 or ub.dtype != np.uint8 or ub.size != (hh * ww + 7) // 8:
+                    raise MapFormatError(f"{path}: 'unknown_bits' must be {(hh * ww + 7) // 8} uint8 bytes for a {ww} x {hh} map")
+                unknown = np.unpackbits(ub, count=hh * ww).astype(bool).reshape(hh, ww)
+            yaw = float(meta.pop("origin_yaw_rad", 0.0) or 0.0)
+            if "yaw_rad" in keys:
+                ya = z["yaw_rad"]
+                if ya.shape != () or ya.dtype.kind not in "fiu" or not math.isfinite(float(ya)):
+                    raise MapFormatError(f"{path}: 'yaw_rad' must be a finite number [rad], got {ya!r}")
+                yaw = float(ya)
     except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
         if isinstance(exc, MapFormatError):
             raise
@@ -126,4 +141,5 @@ def load_native_map(path: str | Path) -> GridMap:
     check_meta_cells(meta, occ.shape[1], occ.shape[0], source=f"{path}: meta")
     meta["format"] = "native"
     meta["source"] = str(path)
-    return GridMap(occ, resolution=float(res), origin=(float(origin[0]), float(origin[1])), name=name, meta=meta)
+    return GridMap(occ, resolution=float(res), origin=(float(origin[0]), float(origin[1])), name=name, meta=meta,
+                   unknown=unknown, yaw_rad=yaw)

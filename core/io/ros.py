@@ -4,7 +4,8 @@ Semantics follow Nav2's ``nav2_map_server/src/map_io.cpp`` (``loadMapYaml``, ``l
 
 * ``image``: the image file, absolute or relative to the YAML's folder.
 * ``resolution`` [m/pixel]; ``origin`` ``[x, y, yaw]``: pose of the image's lower-left pixel's outer
-  corner. A :class:`GridMap` is never rotated, so yaw is kept in ``meta["origin_yaw_rad"]``.
+  corner. The yaw becomes :attr:`GridMap.yaw_rad`: the grid stays axis-aligned in its own frame and
+  every output in metres is rotated into the map frame (:meth:`GridMap.to_map_frame`).
 * Per pixel, ``shade`` in [0, 1] is the mean of its R, G, B channels (for trinary mode with an
   alpha channel the alpha is averaged in as a fourth channel, as map_server does); the occupancy
   probability is ``p = 1 - shade`` (``p = shade`` if ``negate``), i.e. ``p = (255 - v) / 255`` for an
@@ -15,7 +16,13 @@ Semantics follow Nav2's ``nav2_map_server/src/map_io.cpp`` (``loadMapYaml``, ``l
   ``mode: raw``: the grey value ``v = round(255 * shade)`` *is* the occupancy in percent (``negate``
   ignored, as in map_server); ``v`` in 0..100 is thresholded as ``p = v / 100``, ``v > 100`` is
   unknown.
-* Unknown cells are obstacles unless ``unknown_is_obstacle=False`` (then free).
+* Unknown cells are kept as their own state (:attr:`GridMap.unknown`, ROS trinary); planning treats
+  them as obstacles unless asked otherwise. ``unknown_is_obstacle=False`` reads them as free.
+* SLAM tools (gmapping, slam_toolbox, cartographer's saver) write unknown space as grey 205, whose
+  ``p = 0.196`` reads as *free* under a ``free_thresh`` above 0.196 (e.g. Nav2's depot map's 0.25).
+  When such pixels cover more than :data:`UNKNOWN_GREY_WARN_FRACTION` of the image, the loader warns
+  once (:class:`UnknownGreyWarning`, also kept in ``meta["warnings"]``), and
+  ``unknown_value=205`` reads that exact value as unknown whatever the thresholds say.
 * Image rows run top-down; ``y = 0`` is the image's *bottom* row, so the centre of cell ``(x, y)``
   is ``origin + (x + 0.5, y + 0.5) * resolution``.
 
@@ -41,7 +48,18 @@ from .errors import MapFormatError
 from .image import _stored_json, brightness, read_image_channels, write_pgm
 from .meta import check_meta_cells, meta_cell, meta_from_json, meta_to_json
 
-__all__ = ["load_ros_map", "save_ros_map", "ROS_SUFFIXES", "MODES"]
+__all__ = ["load_ros_map", "save_ros_map", "ROS_SUFFIXES", "MODES", "UnknownGreyWarning",
+           "SLAM_UNKNOWN_VALUE", "UNKNOWN_GREY_WARN_FRACTION"]
+
+SLAM_UNKNOWN_VALUE = 205
+"""The grey value SLAM map savers write for unknown space."""
+
+UNKNOWN_GREY_WARN_FRACTION = 0.05
+"""Warn when pixels of value 205 that read as free cover more than this share of the image."""
+
+
+class UnknownGreyWarning(UserWarning):
+    """A map's thresholds read SLAM's unknown grey (205) as free space."""
 
 ROS_SUFFIXES = (".yaml", ".yml")
 """File name endings read and written as ROS map_server YAML."""
@@ -50,6 +68,7 @@ MODES = ("trinary", "scale", "raw")
 """map_server's map modes."""
 
 _DEFAULTS = {"negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.25, "mode": "trinary"}
+_WRITE_FREE_THRESH = 0.1  # below 205's p = 0.196, so the unknown grey we write reads back as unknown
 _OCCUPIED_PIXEL = 0
 _FREE_PIXEL = 254
 
@@ -161,7 +180,7 @@ def classify_pixels(
     return occupied, unknown
 
 
-def load_ros_map(path: str | Path, *, unknown_is_obstacle: bool = True) -> GridMap:
+def load_ros_map(path: str | Path, *, unknown_is_obstacle: bool = True, unknown_value: int | None = None) -> GridMap:
     """Read a ROS map_server YAML and its image into a :class:`GridMap` (see the module docstring).
 
     Every problem raises :class:`MapFormatError` naming the file: a missing or non-YAML file, a
@@ -185,8 +204,32 @@ def load_ros_map(path: str | Path, *, unknown_is_obstacle: bool = True) -> GridM
         colour, alpha, maxval, mode=p["mode"], negate=bool(p["negate"]),
         occupied_thresh=p["occupied_thresh"], free_thresh=p["free_thresh"],
     )
-    occ = occupied | unknown if unknown_is_obstacle else occupied
-    occ = occ[::-1]  # image row 0 is the top; map row y = 0 is the bottom
+    warnings_list: list[str] = []
+    grey = None
+    if colour.shape[2] == 1 and maxval == 255 and p["mode"] != "raw":
+        grey = colour[:, :, 0] == SLAM_UNKNOWN_VALUE
+    if unknown_value is not None:
+        v = int(unknown_value)
+        if not 0 <= v <= maxval:
+            raise MapFormatError(f"{path}: unknown_value must be a pixel value in [0, {maxval}], got {unknown_value!r}")
+        mask = np.all(colour == v, axis=2)
+        unknown = unknown | mask
+        occupied = occupied & ~mask
+    elif grey is not None:
+        share = float((grey & ~unknown & ~occupied).mean())
+        if share > UNKNOWN_GREY_WARN_FRACTION:
+            msg = (f"{path.name}: {share:.0%} of the pixels have value {SLAM_UNKNOWN_VALUE}, the grey SLAM tools write "
+                   f"for unknown space, and this map's free_thresh {p['free_thresh']:g} reads them as FREE; "
+                   f"pass --unknown-value {SLAM_UNKNOWN_VALUE} to read them as unknown")
+            warnings_list.append(msg)
+            import warnings as _w
+
+            _w.warn(msg, UnknownGreyWarning, stacklevel=2)
+    n_unknown = int(unknown.sum())
+    if not unknown_is_obstacle:
+        unknown = np.zeros_like(unknown)
+    occ = occupied[::-1]  # image row 0 is the top; map row y = 0 is the bottom
+    unk = unknown[::-1]
 
     meta = meta_from_json(doc.get("spraypath_meta"), source=f"{path}: spraypath_meta")
     h, w = occ.shape
@@ -198,7 +241,9 @@ def load_ros_map(path: str | Path, *, unknown_is_obstacle: bool = True) -> GridM
                 raise MapFormatError(f"{path}: {yaml_key} {list(cell)} lies outside the {w} x {h} map")
             meta[key] = cell
     check_meta_cells(meta, w, h, source=f"{path}: spraypath_meta")
-    meta["origin_yaw_rad"] = p["origin"][2]
+    meta.pop("origin_yaw_rad", None)
+    if warnings_list:
+        meta["warnings"] = warnings_list
     meta["format"] = "ros"
     meta["source"] = str(path)
     meta["ros"] = {
@@ -207,12 +252,14 @@ def load_ros_map(path: str | Path, *, unknown_is_obstacle: bool = True) -> GridM
         "negate": p["negate"],
         "occupied_thresh": p["occupied_thresh"],
         "free_thresh": p["free_thresh"],
-        "unknown_cells": int(unknown.sum()),
+        "unknown_cells": n_unknown,
         "unknown_is_obstacle": bool(unknown_is_obstacle),
+        "unknown_value": None if unknown_value is None else int(unknown_value),
     }
     name = doc.get("spraypath_name")
     name = name if isinstance(name, str) and name else path.name
-    return GridMap(occ, resolution=p["resolution"], origin=(p["origin"][0], p["origin"][1]), name=name, meta=meta)
+    return GridMap(occ, resolution=p["resolution"], origin=(p["origin"][0], p["origin"][1]), name=name, meta=meta,
+                   unknown=unk, yaw_rad=p["origin"][2])
 
 
 def _dump_yaml(doc: dict) -> str:
@@ -233,9 +280,9 @@ def _dump_yaml(doc: dict) -> str:
 def save_ros_map(grid: GridMap, path: str | Path) -> tuple[Path, Path]:
     """Write ``grid`` as ``path`` (YAML) plus a trinary PGM beside it; returns ``(yaml, pgm)``.
 
-    The PGM has the YAML's name with ``.pgm``: 0 for obstacles, 254 for free cells, top row first.
-    ``meta["start"]``/``["goal"]`` become ``spraypath_start``/``spraypath_goal``, the yaw comes from
-    ``meta["origin_yaw_rad"]`` (default 0) and the rest of the metadata goes to ``spraypath_meta``.
+    The PGM has the YAML's name with ``.pgm``: 0 for obstacles, 254 for free cells, 205 for unknown
+    cells, top row first. ``meta["start"]``/``["goal"]`` become ``spraypath_start``/``spraypath_goal``,
+    the yaw is :attr:`GridMap.yaw_rad` and the rest of the metadata goes to ``spraypath_meta``.
     """
     import yaml
 
@@ -244,10 +291,12 @@ def save_ros_map(grid: GridMap, path: str | Path) -> tuple[Path, Path]:
         raise MapFormatError(f"{path}: a ROS map is written to a .yaml file")
     pgm = path.with_suffix(".pgm")
     pixels = np.where(grid.occupancy[::-1], _OCCUPIED_PIXEL, _FREE_PIXEL).astype(np.uint8)
+    pixels[grid.unknown[::-1]] = SLAM_UNKNOWN_VALUE  # p = 0.196: unknown between free_thresh 0.1 and 0.65
     write_pgm(pgm, pixels, comment=_stored_json(grid))
 
     meta = meta_to_json(grid.meta)
-    yaw = float(meta.pop("origin_yaw_rad", 0.0) or 0.0)
+    meta.pop("warnings", None)
+    yaw = float(meta.pop("origin_yaw_rad", 0.0) or 0.0) or grid.yaw_rad
     start, goal = meta.pop("start", None), meta.pop("goal", None)
     doc: dict[str, Any] = {
         "image": pgm.name,
@@ -256,7 +305,7 @@ def save_ros_map(grid: GridMap, path: str | Path) -> tuple[Path, Path]:
         "origin": [grid.origin[0], grid.origin[1], yaw],
         "negate": 0,
         "occupied_thresh": _DEFAULTS["occupied_thresh"],
-        "free_thresh": _DEFAULTS["free_thresh"],
+        "free_thresh": _WRITE_FREE_THRESH,
     }
     extra: dict[str, Any] = {}
     if grid.name:
