@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import time
+import dataclasses
 from dataclasses import asdict, dataclass, field, is_dataclass
 from typing import Any
 
@@ -34,8 +35,10 @@ import numpy as np
 
 from ..grid import GridMap
 from ..planners import AdaptiveAStarParams, AStarParams, plan
-from ..results import PlanMetrics, PlanResult, path_metrics
-from .bspline import BSplineParams, SmoothResult, smooth_bspline
+from ..results import PlanMetrics, PlanResult
+from ..robot import RobotParams
+from .bspline import BSplineParams, SmoothResult, polyline_clearance_m, smooth_bspline
+from .profile import SafetyModel, SafetyParams, profile_metrics, reprofile, safety_model
 from .qlearning import QLearningParams, RepairResult, repair_path
 from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS, UnsafeSegment, find_unsafe_segments
 
@@ -76,12 +79,19 @@ class PipelineParams:
     qlearning: QLearningParams = field(default_factory=QLearningParams)
     """Q-learning repair (Eq 11-15)."""
     bspline: BSplineParams = field(default_factory=BSplineParams)
-    """B-spline smoothing (Eq 8-10)."""
+    """B-spline smoothing (Eq 8-10). Its ``robot_radius_m``/``margin_m`` are set from
+    :attr:`robot` when the pipeline runs (one robot model for every stage)."""
+    robot: RobotParams = field(default_factory=RobotParams)
+    """The robot: footprint (``radius_m``, ``margin_m``) for the robot profile and the B-spline."""
+    safety: SafetyParams = field(default_factory=SafetyParams)
+    """Safety profile (``robot``: metres and the footprint, default; ``paper``: the paper's cell
+    definitions) and how unknown cells are read. See :mod:`core.safety.profile`."""
 
     def __post_init__(self) -> None:
         parse_mode(self.mode)
         for name, cls in (("adaptive", AdaptiveAStarParams), ("traditional", AStarParams),
-                          ("qlearning", QLearningParams), ("bspline", BSplineParams)):
+                          ("qlearning", QLearningParams), ("bspline", BSplineParams),
+                          ("robot", RobotParams), ("safety", SafetyParams)):
             if not isinstance(getattr(self, name), cls):
                 raise ValueError(f"PipelineParams.{name} must be a {cls.__name__}, got {type(getattr(self, name)).__name__}")
         t = self.segment_threshold_cells
@@ -152,6 +162,13 @@ class PipelineResult:
     stages: tuple[StageMetrics, ...]
     """Per-stage figures, in order."""
     params: PipelineParams
+    safety: dict = field(default_factory=dict)
+    """How safe, in metres: the profile and thresholds (:meth:`SafetyModel.describe`),
+    ``smoothed_min_clearance_m`` (exact clearance of the curve's chords, None without the
+    B-spline) and ``footprint_clear`` (the robot's disc swept along the smoothed curve, or along
+    the cell path without it, touches no obstacle square)."""
+    grid: GridMap | None = field(default=None, repr=False, compare=False)
+    """The map planned on (for converting outputs to the map frame)."""
 
     def __post_init__(self) -> None:
         for name, dt in (("final_path_cells", np.int64), ("final_path_m", np.float64)):
@@ -175,6 +192,7 @@ class PipelineResult:
     def to_dict(self) -> dict[str, Any]:
         """The JSON written by ``spraypath plan --planner pipeline``: the keys of
         :meth:`PlanResult.to_dict` plus ``mode``, ``stages`` and ``smoothed_m``."""
+        to_map = self.grid.to_map_frame if self.grid is not None else np.asarray
         return {
             "planner": "pipeline",
             "mode": self.mode,
@@ -182,15 +200,54 @@ class PipelineResult:
             "reason": self.reason,
             "start": list(self.start),
             "goal": list(self.goal),
+            "frame": _frame_dict(self.grid),
+            "safety": self.safety.get("profile"),
+            "robot": {"radius_m": self.params.robot.radius_m, "margin_m": self.params.robot.margin_m},
             "cells": self.final_path_cells.tolist(),
-            "points_m": self.final_path_m.tolist(),
+            "points_m": to_map(self.final_path_m).tolist(),
             "metrics": self.metrics.to_dict(),
+            "smoothed_min_clearance_m": _finite(self.safety.get("smoothed_min_clearance_m")),
+            "footprint_clear": self.safety.get("footprint_clear"),
+            "safety_model": {k: v for k, v in self.safety.items() if k not in ("smoothed_min_clearance_m", "footprint_clear")},
             "stages": [s.to_dict() for s in self.stages],
-            "smoothed_m": None if self.smooth is None else self.smooth.points_m.tolist(),
+            "smoothed_m": None if self.smooth is None else to_map(self.smooth.points_m).tolist(),
             "segments": [s.to_dict() for s in self.segments],
             "repairs": None if self.repair is None else [r.to_dict() for r in self.repair.repairs],
             "params": _params_dict(self.params),
         }
+
+
+def _finite(v):
+    return None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
+
+
+def _frame_dict(grid: GridMap | None) -> dict | None:
+    """The map frame the metres are in: map_server's origin ``[x, y, yaw]`` and the resolution."""
+    if grid is None:
+        return None
+    return {"frame_id": "map", "origin": [grid.origin[0], grid.origin[1], grid.yaw_rad], "resolution_m": grid.resolution}
+
+
+def footprint_check(model: SafetyModel, points_m: np.ndarray, *, max_curvature_1pm: float = 0.0) -> tuple[float, bool]:
+    """``(min_clearance_m, footprint_clear)`` of a grid-frame curve sampled as ``points_m``.
+
+    The clearance is exact for the polyline through the samples (distance from each chord to the
+    nearest obstacle square, :func:`~core.safety.bspline.polyline_clearance_m`); the curve strays
+    from a chord of length ``L`` by at most ``kappa L^2 / 8`` (its sagitta), which is taken off
+    before comparing with the robot's radius. ``footprint_clear``: the disc swept along the curve
+    touches no obstacle square.
+    """
+    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
+    if len(p) == 0:
+        return math.inf, True
+    g = model.map_grid
+    if len(p) == 1:
+        c = float(g.clearance_at(p[0]))
+        return c, c >= model.robot.radius_m
+    edge = polyline_clearance_m(g, p)
+    chord = np.hypot(*np.diff(p, axis=0).T)
+    sag = max(float(max_curvature_1pm), 0.0) * chord**2 / 8.0 if math.isfinite(max_curvature_1pm) else np.full_like(chord, np.inf)
+    return float(edge.min()), bool((edge - sag >= model.robot.radius_m - 1e-9).all())
 
 
 def _params_dict(p: Any) -> Any:
@@ -199,8 +256,22 @@ def _params_dict(p: Any) -> Any:
     return None
 
 
-def _stage(name: str, grid: GridMap, cells: np.ndarray, t_s: float, expanded: int = 0, **extra) -> StageMetrics:
-    return StageMetrics(name=name, time_s=t_s, metrics=path_metrics(grid, cells, expanded=expanded, time_s=t_s), extra=extra)
+def _stage(name: str, model: SafetyModel, cells: np.ndarray, t_s: float, expanded: int = 0, **extra) -> StageMetrics:
+    return StageMetrics(name=name, time_s=t_s, metrics=profile_metrics(model, cells, expanded=expanded, time_s=t_s),
+                        extra=extra)
+
+
+def profile_qlearning_params(q: QLearningParams, model: SafetyModel) -> QLearningParams:
+    """The Q-learning parameters a profile runs with. Paper: ``q`` itself. Robot: the clearance term's
+    target and the window margin come from metres (``q.clearance_target_extra_m`` above the robot's
+    ``radius + margin``; ``q.window_margin_m``, at least ``q.window_margin_cells`` cells), so a 5 cm
+    map learns in a window wide enough to hold a route that keeps the footprint's bound."""
+    if model.profile != "robot":
+        return q
+    res = model.map_grid.resolution
+    target = (model.robot.bound_m + q.clearance_target_extra_m) / res
+    margin = max(int(q.window_margin_cells), int(math.ceil(q.window_margin_m / res - 1e-9)))
+    return dataclasses.replace(q, clearance_target_cells=target, window_margin_cells=margin)
 
 
 def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = PipelineParams()) -> PipelineResult:
@@ -215,55 +286,74 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
         raise ValueError(f"grid must be a GridMap, got {type(grid).__name__}")
     planner, do_repair, do_smooth = parse_mode(params.mode)
     t_all = time.perf_counter()
+    model = safety_model(grid, safety=params.safety, robot=params.robot,
+                         segment_threshold_cells=params.segment_threshold_cells)
+    endpoint_grid = grid if params.safety.unknown == "obstacle" else model.map_grid
+    s_cell = model.check_endpoint(start, name="start", grid=endpoint_grid)
+    g_cell = model.check_endpoint(goal, name="goal", grid=endpoint_grid)
+    safety_info = model.describe()
 
     t0 = time.perf_counter()
-    pr = plan(grid, start, goal, planner=planner, params=params.adaptive if planner == "adaptive" else params.traditional)
+    pr = plan(model.search_grid, s_cell, g_cell, planner=planner,
+              params=params.adaptive if planner == "adaptive" else params.traditional)
+    pr = reprofile(pr, model)
     t_plan = time.perf_counter() - t0
-    stages = [_stage("astar", grid, pr.path_cells, t_plan, pr.metrics.expanded, planner=planner,
+    stages = [_stage("astar", model, pr.path_cells, t_plan, pr.metrics.expanded, planner=planner,
                      search_time_s=pr.metrics.time_s)]
     if not pr.success:
         return PipelineResult(
             mode=params.mode, success=False, reason=pr.reason, start=pr.start, goal=pr.goal, plan=pr, segments=(),
             repair=None, smooth=None, final_path_cells=np.zeros((0, 2), np.int64), final_path_m=np.zeros((0, 2)),
-            metrics=path_metrics(grid, np.zeros((0, 2), np.int64), expanded=pr.metrics.expanded,
-                                 time_s=time.perf_counter() - t_all),
-            stages=tuple(stages), params=params,
+            metrics=profile_metrics(model, np.zeros((0, 2), np.int64), expanded=pr.metrics.expanded,
+                                    time_s=time.perf_counter() - t_all),
+            stages=tuple(stages), params=params, safety=dict(safety_info, footprint_clear=False,
+                                                             smoothed_min_clearance_m=None), grid=grid,
         )
 
+    seg_kw = dict(threshold_cells=model.segment_threshold_cells, clearance=model.clearance_cells, strict=model.strict)
     t0 = time.perf_counter()
-    segs = find_unsafe_segments(grid, pr.path_cells, threshold_cells=params.segment_threshold_cells)
+    segs = find_unsafe_segments(model.map_grid, pr.path_cells, **seg_kw)
     t_seg = time.perf_counter() - t0
-    stages.append(_stage("segments", grid, pr.path_cells, t_seg, n_segments=len(segs),
+    stages.append(_stage("segments", model, pr.path_cells, t_seg, n_segments=len(segs),
                          segment_unsafe_nodes=int(sum(s.n_unsafe for s in segs)),
-                         threshold_cells=float(params.segment_threshold_cells)))
+                         threshold_cells=float(model.segment_threshold_cells),
+                         threshold_m=float(model.segment_threshold_cells * grid.resolution)))
 
     cells = pr.path_cells
     rep = None
     if do_repair:
         t0 = time.perf_counter()
-        rep = repair_path(grid, cells, params=params.qlearning, seg_threshold_cells=params.segment_threshold_cells)
+        rep = repair_path(model.search_grid, cells, params=profile_qlearning_params(params.qlearning, model),
+                          seg_threshold_cells=model.segment_threshold_cells, clearance=model.clearance_cells,
+                          strict=model.strict)
         t_rep = time.perf_counter() - t0
         cells = rep.path_cells
-        after = find_unsafe_segments(grid, cells, threshold_cells=params.segment_threshold_cells)
-        stages.append(_stage("qlearning", grid, cells, t_rep, n_segments=len(rep.segments), n_accepted=rep.n_accepted,
+        after = find_unsafe_segments(model.map_grid, cells, **seg_kw)
+        stages.append(_stage("qlearning", model, cells, t_rep, n_segments=len(rep.segments), n_accepted=rep.n_accepted,
                              loops_removed=rep.loops_removed, rounds=rep.rounds, segments_after=len(after),
                              segment_unsafe_nodes_after=int(sum(s.n_unsafe for s in after))))
 
     sm = None
     if do_smooth:
         t0 = time.perf_counter()
-        sm = smooth_bspline(cells, grid, params=params.bspline)
+        bs = dataclasses.replace(params.bspline, robot_radius_m=params.robot.radius_m, margin_m=params.robot.margin_m)
+        sm = smooth_bspline(cells, model.map_grid, params=bs)
         t_sm = time.perf_counter() - t0
-        stages.append(_stage("bspline", grid, cells, t_sm, length_m_curve=sm.length_m, min_clearance_m_curve=sm.min_clearance_m,
+        stages.append(_stage("bspline", model, cells, t_sm, length_m_curve=sm.length_m, min_clearance_m_curve=sm.min_clearance_m,
                              polyline_min_clearance_m=sm.polyline_min_clearance_m, bound_m=sm.bound_m,
                              meets_bound=sm.meets_bound, max_curvature_1pm=sm.max_curvature_1pm,
                              max_heading_change_deg=sm.max_heading_change_deg, fallback_nodes=int(len(sm.fallback_nodes)),
                              kept_corners=sm.kept_corners, samples=int(len(sm.points_m))))
+        curve_min, clear_ok = footprint_check(model, sm.points_m, max_curvature_1pm=sm.max_curvature_1pm)
+    else:
+        curve_min, clear_ok = footprint_check(model, model.map_grid.cell_to_world(cells))
+        curve_min = None
+    safety_info = dict(safety_info, smoothed_min_clearance_m=curve_min, footprint_clear=clear_ok)
 
     total = time.perf_counter() - t_all
     return PipelineResult(
         mode=params.mode, success=True, reason="", start=pr.start, goal=pr.goal, plan=pr, segments=segs,
         repair=rep, smooth=sm, final_path_cells=cells, final_path_m=grid.cell_to_world(cells),
-        metrics=path_metrics(grid, cells, expanded=pr.metrics.expanded, time_s=total),
-        stages=tuple(stages), params=params,
+        metrics=profile_metrics(model, cells, expanded=pr.metrics.expanded, time_s=total),
+        stages=tuple(stages), params=params, safety=safety_info, grid=grid,
     )

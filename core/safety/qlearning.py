@@ -153,6 +153,13 @@ class QLearningParams:
     stays by the wall. Weight 9 outweighs it; using it from round 0 on every segment makes learning
     slower and worse (more greedy rollouts that fail), so it is kept for the segments that need it.
     ``clearance_weight = 0`` stays 0 (Eq 14 exactly) in every round. Must be in [1, 100]."""
+    clearance_target_extra_m: float = 0.1
+    """Robot safety profile only: the clearance term's target is the robot's ``radius + margin``
+    plus this [m] (the paper profile uses ``clearance_target_cells``). Ours. Must be >= 0."""
+    window_margin_m: float = 0.6
+    """Robot safety profile only: the first round's window margin [m] (at least
+    ``window_margin_cells`` cells), grown per round as ``window_margin_cells`` is; wide enough for a
+    route that keeps ``radius + margin`` beside the old one. Ours. Must be >= 0."""
     max_window_cells: int = 250_000
     """Largest learning window [cells]; a segment whose window is larger is kept with a reason
     (its Q-table would take 64 bytes per cell). Must be in [4, 100_000_000]."""
@@ -191,6 +198,8 @@ class QLearningParams:
         _check("window_margin_cells", self.window_margin_cells, 0, 10_000, integer=True)
         _check("repair_rounds", self.repair_rounds, 1, 20, integer=True)
         _check("round_clearance_growth", self.round_clearance_growth, 1.0, 100.0)
+        _check("clearance_target_extra_m", self.clearance_target_extra_m, 0.0, 1e6)
+        _check("window_margin_m", self.window_margin_m, 0.0, 1e6)
         _check("max_window_cells", self.max_window_cells, 4, 100_000_000, integer=True)
         _check("seed", self.seed, 0, 2**63 - 1, integer=True)
         _check("trace_max_episodes", self.trace_max_episodes, 0, 100_000, integer=True)
@@ -792,10 +801,10 @@ def remove_loops(path_cells: np.ndarray) -> np.ndarray:
     return np.asarray(out, np.int64).reshape(-1, 2)
 
 
-def _min_clear(grid: GridMap, cells: np.ndarray) -> float:
+def _min_clear(field: np.ndarray, cells: np.ndarray) -> float:
     if len(cells) == 0:
         return math.inf
-    return float(grid.clearance_cells[cells[:, 1], cells[:, 0]].min())
+    return float(field[cells[:, 1], cells[:, 0]].min())
 
 
 # ---------------------------------------------------------------------------------------------
@@ -809,8 +818,13 @@ def replan_segment(
     segment: UnsafeSegment,
     *,
     params: QLearningParams = QLearningParams(),
+    clearance: np.ndarray | None = None,
 ) -> SegmentRepair:
     """Re-plan one unsafe segment of ``path_cells`` by tabular Q-learning in a local window.
+
+    The agent moves on ``grid``'s free cells; ``clearance`` ``[H, W]`` [cells] is the field its
+    clearance term and the acceptance rule measure (default :attr:`GridMap.clearance_cells`; the
+    ``robot`` profile passes the configuration-space grid and the exact clearance of the real map).
 
     ``segment`` must come from :func:`find_unsafe_segments` on the same path. Returns a
     :class:`SegmentRepair`; the old route stays (``accepted=False``) with a reason when the window
@@ -825,11 +839,21 @@ def replan_segment(
     ss, sg = segment.sub_start_index, segment.sub_goal_index
     if not (0 <= ss <= sg < len(p)) or tuple(p[ss]) != segment.sub_start or tuple(p[sg]) != segment.sub_goal:
         raise ValueError("segment does not belong to path_cells (find it with find_unsafe_segments on this path)")
-    return _replan(grid, p, segment, params)
+    return _replan(grid, p, segment, params, clearance=_field(grid, clearance))
+
+
+def _field(grid: GridMap, clearance: np.ndarray | None) -> np.ndarray:
+    if clearance is None:
+        return grid.clearance_cells
+    c = np.asarray(clearance, dtype=np.float64)
+    if c.shape != grid.shape:
+        raise ValueError(f"clearance field shape {c.shape} does not match the map's {grid.shape}")
+    return c
 
 
 def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearningParams,
-            round_index: int = 0, safe_threshold_cells: float | None = None) -> SegmentRepair:
+            round_index: int = 0, safe_threshold_cells: float | None = None, *,
+            clearance: np.ndarray) -> SegmentRepair:
     """:func:`replan_segment` after validation; ``round_index`` scales the window margin by
     ``2**round_index`` and the clearance weight by ``round_clearance_growth**round_index`` and is
     mixed into the seed (round 0 is :func:`replan_segment` itself). With ``safe_threshold_cells``
@@ -838,7 +862,7 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
     t0 = time.perf_counter()
     ss, sg = segment.sub_start_index, segment.sub_goal_index
     old = p[ss : sg + 1]
-    old_min = _min_clear(grid, old[1:-1])
+    old_min = _min_clear(clearance, old[1:-1])
 
     def keep(reason: str, new=np.zeros((0, 2), np.int64), new_min=math.nan, trace=QLearningTrace()) -> SegmentRepair:
         return SegmentRepair(
@@ -861,7 +885,7 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
     if n_win > params.max_window_cells:
         return keep(f"window of {n_win} cells exceeds max_window_cells={params.max_window_cells}", trace=QLearningTrace(window=win))
     blocked = np.ascontiguousarray(grid.occupancy[y0 : y1 + 1, x0 : x1 + 1])
-    clear = np.ascontiguousarray(grid.clearance_cells[y0 : y1 + 1, x0 : x1 + 1])
+    clear = np.ascontiguousarray(clearance[y0 : y1 + 1, x0 : x1 + 1])
     clear = np.where(np.isfinite(clear), clear, 1e9)
     h, w = blocked.shape
     sx, sy = segment.sub_start[0] - x0, segment.sub_start[1] - y0
@@ -892,7 +916,7 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
         greedy_episodes=g_ep, greedy_points=g_pts, greedy_lengths=g_len,
     )
     new = np.stack([states % w + x0, states // w + y0], axis=1).astype(np.int64)
-    new_min = _min_clear(grid, new[1:-1]) if status == 0 else math.nan
+    new_min = _min_clear(clearance, new[1:-1]) if status == 0 else math.nan
     if status != 0:
         why = "it hit an obstacle or the window edge" if status == 1 else "it ran into a loop"
         return keep(f"greedy rollout did not reach the sub-goal ({why})", new, new_min, trace)
@@ -913,6 +937,8 @@ def repair_path(
     *,
     params: QLearningParams = QLearningParams(),
     seg_threshold_cells: float = DEFAULT_SEGMENT_THRESHOLD_CELLS,
+    clearance: np.ndarray | None = None,
+    strict: bool = False,
 ) -> RepairResult:
     """Find every unsafe segment of ``path_cells`` and re-plan each by Q-learning (Sec 2.3.2).
 
@@ -927,6 +953,10 @@ def repair_path(
     threshold); otherwise ``accepted`` is False and the reason says so. Rounds stop early when one
     changes nothing. Every node of the result is a node of the original path or of an accepted
     route, so the result's min clearance is never lower than the original's.
+
+    ``clearance`` and ``strict`` are as in :func:`~core.safety.segments.find_unsafe_segments` (the
+    ``robot`` profile: the agent moves on the configuration-space ``grid`` and clearance is the
+    real map's exact field, unsafe below the threshold).
     """
     t0 = time.perf_counter()
     p = check_path_cells(grid, path_cells)
@@ -937,20 +967,25 @@ def repair_path(
     cur = p
     loops = 0
     rounds = 0
-    clear = grid.clearance_cells
-    thr = float(seg_threshold_cells) + 1e-9  # as find_unsafe_segments
+    clear = _field(grid, clearance)
+    thr = float(seg_threshold_cells)
+
+    def n_unsafe(cells: np.ndarray) -> int:  # as find_unsafe_segments
+        c = clear[cells[:, 1], cells[:, 0]]
+        return int(np.count_nonzero(c < thr - 1e-9 if strict else c <= thr + 1e-9))
+
     for k in range(int(params.repair_rounds)):
-        segs = find_unsafe_segments(grid, cur, threshold_cells=seg_threshold_cells)
+        segs = find_unsafe_segments(grid, cur, threshold_cells=seg_threshold_cells, clearance=clear, strict=strict)
         if not segs:
             break
         rounds += 1
         reps = []
         for s in segs:
-            r = _replan(grid, cur, s, params, k, None if k == 0 else s.min_clearance_cells)
+            r = _replan(grid, cur, s, params, k, None if k == 0 else s.min_clearance_cells, clearance=clear)
             if k > 0 and r.accepted:
                 old_in, new_in = r.old_cells[1:-1], r.new_cells[1:-1]
-                n_old = int(np.count_nonzero(clear[old_in[:, 1], old_in[:, 0]] <= thr))
-                n_new = int(np.count_nonzero(clear[new_in[:, 1], new_in[:, 0]] <= thr)) if len(new_in) else 0
+                n_old = n_unsafe(old_in)
+                n_new = n_unsafe(new_in) if len(new_in) else 0
                 better = r.new_min_clearance_cells > r.old_min_clearance_cells + 1e-9 or (
                     r.new_min_clearance_cells >= r.old_min_clearance_cells - 1e-9 and n_new < n_old)
                 if not better:

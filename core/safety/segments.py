@@ -58,7 +58,7 @@ class UnsafeSegment:
     cells: np.ndarray
     """``(k, 2)`` int ``[x, y]`` cells of the unsafe run (``first_index..last_index``), read-only."""
     min_clearance_cells: float
-    """Smallest centre-to-centre clearance over the run [cells]."""
+    """Smallest clearance over the run [cells], on the field the segments were found with."""
     touches_start: bool
     """True when the start node itself is unsafe (the sub-start is the start, which cannot move)."""
     touches_goal: bool
@@ -131,19 +131,28 @@ def find_unsafe_segments(
     *,
     threshold_cells: float = DEFAULT_SEGMENT_THRESHOLD_CELLS,
     threshold_m: float | None = None,
+    clearance: np.ndarray | None = None,
+    strict: bool = False,
 ) -> tuple[UnsafeSegment, ...]:
     """Maximal runs of consecutive path nodes with ``clearance_cells <= threshold`` (Sec 2.3.2).
 
     ``threshold_m``, when given, overrides ``threshold_cells`` (converted with the grid's
-    resolution). Returns the segments in path order; the empty tuple when every node is safe.
+    resolution). ``clearance`` ``[H, W]`` [cells] replaces the field measured (default
+    :attr:`GridMap.clearance_cells`, the paper's centre-to-centre distance; the ``robot`` profile
+    passes the exact centre-to-square field), and ``strict=True`` makes a node unsafe at
+    ``clearance < threshold`` instead of ``<=`` (the robot profile's "closer than radius + margin").
+    Returns the segments in path order; the empty tuple when every node is safe.
     """
     t = _threshold_cells(grid, threshold_cells, threshold_m)
     p = check_path_cells(grid, path_cells)
     n = len(p)
     if n == 0:
         return ()
-    clear = grid.clearance_cells[p[:, 1], p[:, 0]]
-    unsafe = clear <= t + 1e-9
+    field = grid.clearance_cells if clearance is None else clearance
+    if field.shape != grid.shape:
+        raise ValueError(f"clearance field shape {field.shape} does not match the map's {grid.shape}")
+    clear = field[p[:, 1], p[:, 0]]
+    unsafe = clear < t - 1e-9 if strict else clear <= t + 1e-9
     if not unsafe.any():
         return ()
     # Run boundaries: where the unsafe flag switches on (+1) and off (-1).

@@ -1,0 +1,310 @@
+"""Safety profiles: how "safe" is measured, in the robot's metres or in the paper's grid cells.
+
+The paper measures safety in grid cells: an *unsafe node* lies within one grid unit of an obstacle
+(Sec 3.2.1), a segment is unsafe at "<= 2 grid units" (Sec 2.3.2) and Eq 7 discards moves that pass
+within one cell of an obstacle. On the paper's abstract 1-unit grids that is the whole story; on a
+real 5 cm SLAM map it means 5-10 cm, while the robot is 0.8 m wide. So spraypath has two profiles:
+
+``robot`` (the default for ``plan``, ``track``, the studio and every export)
+    * Every planner searches the **configuration space** of the robot's disc
+      (:class:`~core.robot.RobotParams` ``radius_m``): a cell is traversable only if the exact
+      distance from its centre to the nearest obstacle cell's *square* is at least the radius
+      (plus the sub-millimetre to centimetre allowance of
+      :func:`core.clearance.footprint_radius_cells` that makes every legal move between two such
+      cells keep the radius too, so the cell polyline keeps it, not only its nodes).
+    * A node is **unsafe** when that clearance is below ``radius_m + margin_m`` [m]; the
+      unsafe-segment threshold (Sec 2.3.2) is the same bound, so Q-learning re-plans exactly the
+      stretches closer than the bound, measuring the real map's exact clearance.
+    * The B-spline keeps ``radius_m + margin_m`` wherever the cell polyline does and never comes
+      closer than the polyline elsewhere (:mod:`core.safety.bspline`), hence never closer than the
+      radius: the footprint swept along the smoothed curve touches no obstacle.
+
+``paper`` (the default for ``experiment table4|table5``: the reproduction)
+    * Planners search the grid itself; unsafe nodes and segments use the paper's cell
+      definitions on the centre-to-centre clearance (:data:`core.results.UNSAFE_CLEARANCE_CELLS`,
+      :data:`core.safety.segments.DEFAULT_SEGMENT_THRESHOLD_CELLS`).
+
+Both profiles read unknown cells as obstacles unless ``unknown="free"``.
+
+:func:`safety_model` derives, once per map and robot, what every stage measures with (a
+:class:`SafetyModel`); :func:`plan_with_profile` runs one planner in a profile; the pipeline
+(:func:`core.safety.pipeline.run_pipeline`) uses the same model in every stage.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy import ndimage
+
+from ..clearance import footprint_radius_cells
+from ..errors import blocked_error
+from ..grid import Cell, GridMap
+from ..results import UNSAFE_CLEARANCE_CELLS, PlanResult, path_metrics
+from ..robot import RobotParams
+from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS
+
+__all__ = [
+    "SAFETY_PROFILES",
+    "UNKNOWN_POLICIES",
+    "SafetyParams",
+    "SafetyModel",
+    "safety_model",
+    "plan_with_profile",
+    "no_footprint_path_reason",
+]
+
+SAFETY_PROFILES = ("robot", "paper")
+"""The named safety profiles (see the module doc)."""
+
+UNKNOWN_POLICIES = ("obstacle", "free")
+"""How planning reads unknown cells."""
+
+
+@dataclass(frozen=True)
+class SafetyParams:
+    """Which safety profile the stages measure with, and how unknown space is read."""
+
+    profile: str = "robot"
+    """``"robot"`` (metres, the robot's footprint; default) or ``"paper"`` (the paper's grid-cell
+    definitions, for reproducing Tables 4-5). See :mod:`core.safety.profile`."""
+    unknown: str = "obstacle"
+    """How unknown (unmapped) cells are planned: ``"obstacle"`` (default, safe) or ``"free"``."""
+
+    def __post_init__(self) -> None:
+        if self.profile not in SAFETY_PROFILES:
+            raise ValueError(f"safety profile must be one of {', '.join(SAFETY_PROFILES)}, got {self.profile!r}")
+        if self.unknown not in UNKNOWN_POLICIES:
+            raise ValueError(f"unknown must be one of {', '.join(UNKNOWN_POLICIES)}, got {self.unknown!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class SafetyModel:
+    """What the stages measure safety with, for one map, robot and profile (derived, read-only)."""
+
+    profile: str
+    """``"robot"`` or ``"paper"``."""
+    robot: RobotParams
+    """The robot (its ``radius_m``/``margin_m`` matter in the robot profile only)."""
+    map_grid: GridMap
+    """The map with unknown cells resolved: the real obstacles clearance is measured to."""
+    search_grid: GridMap
+    """The grid planners and Q-learning move on: :attr:`map_grid` itself (paper) or its
+    configuration space (robot: obstacle = cell the footprint cannot occupy)."""
+    clearance_cells: np.ndarray
+    """``[H, W]`` clearance [cells] the unsafe tests read: exact centre-to-square (robot) or the
+    paper's centre-to-centre EDT."""
+    node_threshold_cells: float
+    """A path node is unsafe at clearance below (robot) / at or below (paper) this [cells]."""
+    segment_threshold_cells: float
+    """The unsafe-segment threshold of Sec 2.3.2 [cells] (robot: the same as the node's)."""
+    strict: bool
+    """True: unsafe at ``clearance < threshold`` (robot); False: at ``<= threshold`` (paper)."""
+    footprint_cells: float
+    """Clearance [cells] a cell needs to be traversable (robot), 0 in the paper profile."""
+    unknown: str = "obstacle"
+    """How unknown cells were read (:data:`UNKNOWN_POLICIES`)."""
+
+    @property
+    def bound_m(self) -> float:
+        """The clearance [m] a safe node keeps: ``radius + margin`` (robot); the node threshold in
+        metres (paper)."""
+        if self.profile == "robot":
+            return self.robot.bound_m
+        return self.node_threshold_cells * self.map_grid.resolution
+
+    def unsafe_mask(self, cells: np.ndarray, *, threshold_cells: float | None = None) -> np.ndarray:
+        """``(N,)`` bool: which ``(N, 2)`` cells are unsafe nodes (or unsafe at ``threshold_cells``)."""
+        p = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+        t = self.node_threshold_cells if threshold_cells is None else float(threshold_cells)
+        c = self.clearance_cells[p[:, 1], p[:, 0]]
+        return c < t - 1e-9 if self.strict else c <= t + 1e-9
+
+    def count_unsafe(self, cells: np.ndarray) -> int:
+        """Number of unsafe nodes among ``cells``."""
+        return int(np.count_nonzero(self.unsafe_mask(cells)))
+
+    def min_clearance_m(self, cells: np.ndarray) -> float:
+        """Exact smallest distance [m] from the cells' centres to an obstacle square (inf if none)."""
+        p = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+        if len(p) == 0:
+            return math.inf
+        return float(self.map_grid.square_clearance_m[p[:, 1], p[:, 0]].min())
+
+    def check_endpoint(self, cell, *, name: str, grid: GridMap | None = None) -> Cell:
+        """Validate a start/goal cell: on the map, free, known (unless unknown is read as free) and,
+        in the robot profile, with room for the footprint. Raises the named
+        :class:`~core.errors.PlanningError` with the cell, its map-frame metres and the numbers."""
+        g = self.map_grid if grid is None else grid
+        c = g.check_free_cell(cell, name=name)
+        if self.profile == "robot" and self.search_grid.occupancy[c[1], c[0]]:
+            have = float(self.map_grid.square_clearance_m[c[1], c[0]])
+            need = self.footprint_cells * self.map_grid.resolution
+            wx, wy = self.map_grid.to_map_frame(self.map_grid.cell_to_world(c))
+            raise blocked_error(name, footprint=True)(
+                f"{name} {c} at ({wx:.2f}, {wy:.2f}) m is {have:.2f} m from a wall; the robot needs "
+                f"{need:.2f} m (--robot-radius {self.robot.radius_m:.2f})"
+            )
+        return c
+
+    def describe(self) -> dict:
+        """Plain-JSON summary for results: profile, robot footprint and the thresholds in metres."""
+        res = self.map_grid.resolution
+        return {
+            "profile": self.profile,
+            "unknown": self.unknown,
+            "unsafe_rule": "clearance < threshold" if self.strict else "clearance <= threshold",
+            "clearance": "centre to obstacle square (exact)" if self.profile == "robot" else "centre to centre",
+            "unsafe_threshold_m": self.node_threshold_cells * res,
+            "segment_threshold_m": self.segment_threshold_cells * res,
+            "footprint_clearance_m": self.footprint_cells * res,
+        }
+
+
+def safety_model(
+    grid: GridMap,
+    *,
+    safety: SafetyParams = SafetyParams(),
+    robot: RobotParams = RobotParams(),
+    segment_threshold_cells: float = DEFAULT_SEGMENT_THRESHOLD_CELLS,
+) -> SafetyModel:
+    """Derive the :class:`SafetyModel` for ``grid`` (cached per grid, profile, unknown policy and
+    footprint, so repeated plans on one map pay for the fields once; grids are immutable, so the
+    cache can never go stale). ``segment_threshold_cells`` is the paper profile's Sec 2.3.2 value."""
+    if not isinstance(grid, GridMap):
+        raise ValueError(f"grid must be a core.GridMap, got {type(grid).__name__}")
+    if not isinstance(safety, SafetyParams):
+        raise ValueError(f"safety must be a SafetyParams, got {type(safety).__name__}")
+    if not isinstance(robot, RobotParams):
+        raise ValueError(f"robot must be a RobotParams, got {type(robot).__name__}")
+    key = (safety.profile, safety.unknown, float(segment_threshold_cells),
+           robot.radius_m if safety.profile == "robot" else None, robot.margin_m if safety.profile == "robot" else None)
+    cache = grid.__dict__.setdefault("_safety_models", {})
+    if key in cache:
+        m = cache[key]
+        return m if m.robot == robot else replace(m, robot=robot)
+    base = grid.resolve_unknown(safety.unknown)
+    if safety.profile == "paper":
+        model = SafetyModel(
+            profile="paper", robot=robot, map_grid=base, search_grid=base, clearance_cells=base.clearance_cells,
+            node_threshold_cells=UNSAFE_CLEARANCE_CELLS, segment_threshold_cells=float(segment_threshold_cells),
+            strict=False, footprint_cells=0.0, unknown=safety.unknown,
+        )
+    else:
+        free = base.footprint_free(robot.radius_m)
+        cspace = GridMap(~free, resolution=base.resolution, origin=base.origin, name=base.name, meta=base.meta,
+                         yaw_rad=base.yaw_rad)
+        b = robot.bound_m / base.resolution
+        model = SafetyModel(
+            profile="robot", robot=robot, map_grid=base, search_grid=cspace,
+            clearance_cells=base.square_clearance_cells, node_threshold_cells=b, segment_threshold_cells=b,
+            strict=True, footprint_cells=footprint_radius_cells(robot.radius_m, base.resolution),
+            unknown=safety.unknown,
+        )
+    if len(cache) > 8:
+        cache.clear()
+    cache[key] = model
+    return model
+
+
+def _bottleneck_clearance_cells(field: np.ndarray, start: Cell, goal: Cell) -> float:
+    """Largest ``t`` such that start and goal are joined through cells with ``field >= t`` (4-connected,
+    which joins the same cells as 8-connected moves without corner cutting); 0 if not even the
+    free cells join them."""
+    vals = np.unique(field[np.isfinite(field) & (field > 0)])
+    vals = np.concatenate([vals, [np.inf]]) if np.isinf(field).any() else vals
+    lo, hi = 0, len(vals) - 1
+    best = 0.0
+
+    def joined(t: float) -> bool:
+        lab, _ = ndimage.label(field >= t)
+        a, b = lab[start[1], start[0]], lab[goal[1], goal[0]]
+        return bool(a) and a == b
+
+    while lo <= hi:
+        mid = (lo + hi) // 2
+        if joined(float(vals[mid])):
+            best = float(vals[mid])
+            lo = mid + 1
+        else:
+            hi = mid - 1
+    return best
+
+
+def no_footprint_path_reason(model: SafetyModel, start: Cell, goal: Cell) -> str | None:
+    """Why the robot profile found no path: the numbers a user needs (robot radius, the widest
+    route's narrowest gap and where it is), or that not even a point robot gets through. None when
+    the footprint does fit through (then the planner itself is to blame)."""
+    g = model.map_grid
+    field = g.square_clearance_cells
+    r = model.robot.radius_m
+    t = _bottleneck_clearance_cells(field, start, goal)
+    if t >= model.footprint_cells - 1e-12:
+        return None
+    if t <= 0.0:
+        return (f"no path for a robot of radius {r:.2f} m, and none for a point robot either: start and goal "
+                "lie in separate free regions")
+    # Where is the bottleneck? Plan through the cells that keep t and take its narrowest node.
+    from ..planners import AStarParams, plan
+
+    wide = GridMap(field < t, resolution=g.resolution, origin=g.origin, yaw_rad=g.yaw_rad)
+    pr = plan(wide, start, goal, planner="traditional", params=AStarParams(corner_cutting=False))
+    gap_txt = ""
+    if pr.success and len(pr.path_cells):
+        c = field[pr.path_cells[:, 1], pr.path_cells[:, 0]]
+        k = int(np.argmin(c))
+        wx, wy = g.to_map_frame(g.cell_to_world(pr.path_cells[k]))
+        gap_txt = f" at ({wx:.2f}, {wy:.2f}) m"
+    gap_m = 2.0 * t * g.resolution
+    return (f"no path for a robot of radius {r:.2f} m; a point robot would pass, but the widest route narrows "
+            f"to a {gap_m:.2f} m gap{gap_txt} (clearance {t * g.resolution:.2f} m, the robot needs "
+            f"{model.footprint_cells * g.resolution:.2f} m; --robot-radius)")
+
+
+def plan_with_profile(
+    grid: GridMap,
+    start,
+    goal,
+    *,
+    planner: str = "adaptive",
+    params=None,
+    safety: SafetyParams = SafetyParams(),
+    robot: RobotParams = RobotParams(),
+) -> PlanResult:
+    """Run the planner named ``planner`` (:data:`core.planners.PLANNERS`) in a safety profile.
+
+    Robot profile: the planner searches the configuration space (:attr:`SafetyModel.search_grid`);
+    a start or goal the footprint cannot occupy raises :class:`~core.errors.FootprintBlocked`, and
+    a failed search says whether a point robot would have passed and where the gap is. The result's
+    metrics are measured on the real map (:attr:`SafetyModel.map_grid`): ``min_clearance_m`` exact
+    to the obstacle squares, ``unsafe_nodes`` by the profile's rule.
+    """
+    from ..planners import plan
+
+    model = safety_model(grid, safety=safety, robot=robot)
+    s = model.check_endpoint(start, name="start", grid=grid if safety.unknown == "obstacle" else model.map_grid)
+    g = model.check_endpoint(goal, name="goal", grid=grid if safety.unknown == "obstacle" else model.map_grid)
+    pr = plan(model.search_grid, s, g, planner=planner, params=params)
+    return reprofile(pr, model)
+
+
+def reprofile(pr: PlanResult, model: SafetyModel) -> PlanResult:
+    """``pr`` (planned on ``model.search_grid``) with metrics on the real map and, in the robot
+    profile, a failure reason that gives the footprint's numbers."""
+    metrics = profile_metrics(model, pr.path_cells, expanded=pr.metrics.expanded, time_s=pr.metrics.time_s)
+    reason = pr.reason
+    if not pr.success and model.profile == "robot":
+        reason = no_footprint_path_reason(model, pr.start, pr.goal) or pr.reason
+    return replace(pr, metrics=metrics, reason=reason)
+
+
+def profile_metrics(model: SafetyModel, cells: np.ndarray, *, expanded: int = 0, time_s: float = 0.0):
+    """:func:`core.results.path_metrics` on the real map, with ``unsafe_nodes`` by the profile's
+    rule and ``min_clearance_m`` the exact centre-to-square clearance."""
+    m = path_metrics(model.map_grid, cells, expanded=expanded, time_s=time_s)
+    p = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    if len(p) == 0:
+        return m
+    return replace(m, unsafe_nodes=model.count_unsafe(p), min_clearance_m=model.min_clearance_m(p))
