@@ -25,6 +25,7 @@ The map border is not an obstacle (as :meth:`GridMap.clearance_at`); a map witho
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from numba import njit
@@ -122,20 +123,80 @@ def square_clearance_cells(occupancy: np.ndarray) -> np.ndarray:
     return _rows(_columns(occ))
 
 
-def footprint_radius_cells(radius_m: float, resolution_m: float) -> float:
-    """Clearance [cells] a cell centre needs so that a disc of ``radius_m`` moving along any legal
-    grid move (orthogonal, diagonal without corner cutting, knight with its crossed cells free)
-    between two such cells keeps ``radius_m`` from every obstacle square.
+def _point_square(px: float, py: float, cx: int, cy: int) -> float:
+    dx = max(abs(px - cx) - 0.5, 0.0)
+    dy = max(abs(py - cy) - 0.5, 0.0)
+    return math.hypot(dx, dy)
 
-    A cell centre with clearance ``>= R`` has an obstacle-free open disc of radius ``R`` around it.
-    On an orthogonal move the point half-way, 1/2 cell from both ends, keeps ``radius_m`` if the
-    two discs of radius ``R`` cover the disc of radius ``radius_m`` around it, which needs
-    ``R = sqrt(r^2 + (1/2)^2)`` (``r`` in cells); the diagonal and knight moves, whose crossed
-    cells are free too, are covered by the same ``R`` once ``r >= 1/2`` (checked exactly in
-    tests/test_robot_safety.py). Below half a cell the 1-Lipschitz bound ``r + sqrt(2)/2`` is used.
-    At 0.4 m on a 5 cm map this adds 0.8 mm, on a 0.2 m map 12 mm.
+
+def _segment_square(ax: float, ay: float, bx: float, by: float, cx: int, cy: int) -> float:
+    """Exact distance from segment AB to the unit square centred on integer ``(cx, cy)``."""
+    x0, x1, y0, y1 = cx - 0.5, cx + 0.5, cy - 0.5, cy + 0.5
+    # intersection (Liang-Barsky)
+    t0, t1 = 0.0, 1.0
+    dx, dy = bx - ax, by - ay
+    hit = True
+    for p, q in ((-dx, ax - x0), (dx, x1 - ax), (-dy, ay - y0), (dy, y1 - ay)):
+        if p == 0.0:
+            if q < 0.0:
+                hit = False
+                break
+        else:
+            r = q / p
+            if p < 0.0:
+                t0 = max(t0, r)
+            else:
+                t1 = min(t1, r)
+            if t0 > t1:
+                hit = False
+                break
+    if hit:
+        return 0.0
+    best = min(_point_square(ax, ay, cx, cy), _point_square(bx, by, cx, cy))
+    ll = dx * dx + dy * dy
+    for qx, qy in ((x0, y0), (x0, y1), (x1, y0), (x1, y1)):
+        t = min(1.0, max(0.0, ((qx - ax) * dx + (qy - ay) * dy) / ll)) if ll > 0 else 0.0
+        best = min(best, math.hypot(ax + t * dx - qx, ay + t * dy - qy))
+    return best
+
+
+# The legal moves (up to symmetry) and the cells each needs free: orthogonal; diagonal with both
+# cells beside it (no corner cutting); knight with the two cells its segment crosses
+# (core.planners.neighbourhoods.through_cells).
+_MOVES = (
+    ((1, 0), ((0, 0), (1, 0))),
+    ((1, 1), ((0, 0), (1, 1), (1, 0), (0, 1))),
+    ((2, 1), ((0, 0), (2, 1), (1, 0), (1, 1))),
+)
+
+
+@lru_cache(maxsize=256)
+def footprint_radius_cells(radius_m: float, resolution_m: float) -> float:
+    """Clearance [cells] a cell centre must keep to be in the configuration space of a disc of
+    ``radius_m``: the smallest threshold ``T >= r`` (``r`` in cells) such that a disc moving along
+    *any* legal grid move between cells whose centre-to-square clearance is ``>= T`` (orthogonal,
+    diagonal without corner cutting, knight with its crossed cells free) keeps ``r`` from every
+    obstacle square, so the whole cell polyline keeps the radius, not only its nodes.
+
+    Computed exactly: for each move type, every obstacle square that comes closer than ``r`` to the
+    move's segment must be closer than ``T`` to one of the cells the move needs; ``T`` is ``r`` or
+    just above the largest such "allowed but violating" clearance. Obstacle squares sit on the
+    lattice, so for most radii ``T = r`` exactly (e.g. 0.4 m at 5 cm or 20 cm per cell); a radius
+    below half a cell needs ``T`` just above 0.5 cells, where a knight move could pass an obstacle
+    corner.
     """
     r = float(radius_m) / float(resolution_m)
-    if r >= 0.5:
-        return math.sqrt(r * r + 0.25)
-    return r + math.sqrt(0.5)
+    if not math.isfinite(r) or r < 0.0:
+        raise ValueError(f"radius must be finite and >= 0, got {radius_m!r} m at {resolution_m!r} m/cell")
+    if r == 0.0:
+        return 0.0
+    worst = -1.0
+    k = int(math.ceil(r)) + 3
+    for (mx, my), cells in _MOVES:
+        for ox in range(-k, k + mx + 1):
+            for oy in range(-k, k + my + 1):
+                if (ox, oy) in cells:
+                    continue
+                if _segment_square(0.0, 0.0, float(mx), float(my), ox, oy) < r - 1e-12:
+                    worst = max(worst, min(_point_square(float(cx), float(cy), ox, oy) for cx, cy in cells))
+    return r if worst < r - 1e-12 else worst + 1e-9
