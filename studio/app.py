@@ -54,9 +54,11 @@ _LEVEL_COLOUR = {"info": "blue", "warning": "yellow", "error": "red"}
 def _restore_params(settings: dict) -> dict[str, Any]:
     """Params objects from their saved dicts, for the planners the core offers now."""
     out: dict[str, Any] = {}
+    from core.robot import RobotParams
+    from core.safety.profile import SafetyParams
+
     saved = settings.get("params") or {}
-    for c in planner_choices().values():
-        cls = c.params_cls
+    for cls in [c.params_cls for c in planner_choices().values()] + [RobotParams, SafetyParams]:
         if cls is None or cls.__name__ not in saved or not isinstance(saved[cls.__name__], dict):
             continue
         try:

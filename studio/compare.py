@@ -122,19 +122,26 @@ def run_entry(grid: GridMap, start, goal, key: str, *, planner_params: dict[str,
 
     if key not in CHOICES:
         raise ValueError(f"unknown comparison entry {key!r}; one of {', '.join(CHOICES)}")
+    from core.robot import RobotParams
+    from core.safety.profile import SafetyParams, plan_with_profile
+
     pp = planner_params or {}
+    # the Plan tab's robot and safety profile (the robot profile by default) hold for every entry
+    robot = pp.get("RobotParams") if isinstance(pp.get("RobotParams"), RobotParams) else RobotParams()
+    safety = pp.get("SafetyParams") if isinstance(pp.get("SafetyParams"), SafetyParams) else SafetyParams()
     if key in PLANNERS:
         from core.planners import AdaptiveAStarParams, AStarParams
 
         cls = AdaptiveAStarParams if key == "adaptive" else AStarParams
         p = pp.get(cls.__name__)
-        r = plan(grid, start, goal, planner=key, params=p if isinstance(p, cls) else None)
+        r = plan_with_profile(grid, start, goal, planner=key, params=p if isinstance(p, cls) else None,
+                              safety=safety, robot=robot)
         return CompareEntry(key, CHOICES[key], r, np.asarray(r.path_m), None)
     from core.safety import PipelineParams, run_pipeline
 
     base = pipeline_params if isinstance(pipeline_params, PipelineParams) else pp.get("PipelineParams")
     base = base if isinstance(base, PipelineParams) else PipelineParams()
-    r = run_pipeline(grid, start, goal, params=replace(base, mode=key))
+    r = run_pipeline(grid, start, goal, params=replace(base, mode=key, robot=robot, safety=safety))
     sm = r.smoothed_m
     path = np.asarray(sm) if sm is not None and len(sm) >= 2 else np.asarray(r.final_path_m)
     return CompareEntry(key, CHOICES[key], r, path, None if sm is None else np.asarray(sm))

@@ -40,7 +40,8 @@ def _with_endpoints(grid: GridMap, start, goal) -> GridMap:
         meta["start"] = tuple(int(v) for v in start)
     if goal is not None:
         meta["goal"] = tuple(int(v) for v in goal)
-    return GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=grid.name, meta=meta)
+    return GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=grid.name, meta=meta,
+                   unknown=grid.unknown, yaw_rad=grid.yaw_rad)
 
 
 def map_zip_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = None) -> tuple[str, bytes]:
@@ -138,7 +139,8 @@ class UploadCollector:
             msg = str(exc).replace(str(path), path.name).replace(str(path.parent) + "/", "")
             raise MapFormatError(msg) from None
         if not grid.name:
-            grid = GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=path.stem, meta=grid.meta)
+            grid = GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=path.stem, meta=grid.meta,
+                           unknown=grid.unknown, yaw_rad=grid.yaw_rad)
         return grid
 
     def _add_zip(self, base: str, content: bytes) -> tuple[GridMap | None, str]:

@@ -160,8 +160,12 @@ class ParamsForm:
         initial: Any = None,
         on_change: Callable[[], None] | None = None,
         choices: dict[str, tuple] | None = None,
+        skip: tuple[str, ...] | frozenset[str] = (),
     ) -> None:
         self.cls = cls
+        self._skip = frozenset(skip)
+        """Fields with no input (another panel sets them): :meth:`value` keeps their initial value."""
+        self._fixed: dict[str, Any] = {}
         self.gui = gui
         self._on_change = on_change
         self._choices = dict(choices or {})
@@ -175,6 +179,9 @@ class ParamsForm:
             if spec.name in self._choices and spec.kind in ("text", "choice"):
                 spec = dataclasses.replace(spec, kind="choice", choices=tuple(self._choices[spec.name]))
             val = getattr(initial, spec.name)
+            if spec.name in self._skip:
+                self._fixed[spec.name] = val
+                continue
             hint = spec.doc or None
             if spec.kind == "nested":
                 title = f"{spec.name} ({spec.nested.__name__})"
@@ -219,6 +226,7 @@ class ParamsForm:
             kwargs[name] = v
         for name, form in self._nested.items():
             kwargs[name] = form.value()
+        kwargs.update(self._fixed)
         return self.cls(**kwargs)
 
     def set(self, obj: Any) -> None:
@@ -232,6 +240,8 @@ class ParamsForm:
                 h.value = v
         for name, form in self._nested.items():
             form.set(getattr(obj, name))
+        for name in self._fixed:
+            self._fixed[name] = getattr(obj, name)
 
     def reset(self) -> None:
         self.set(self.cls())

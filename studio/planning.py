@@ -27,7 +27,9 @@ from typing import Any, Callable
 import numpy as np
 
 from core.grid import Cell, GridMap
-from core.results import UNSAFE_CLEARANCE_CELLS, PlanResult
+from core.results import PlanMetrics, PlanResult
+from core.robot import RobotParams
+from core.safety.profile import SafetyModel, SafetyParams, plan_with_profile, safety_model
 
 __all__ = [
     "PlannerChoice",
@@ -37,6 +39,7 @@ __all__ = [
     "run_plan",
     "PlanWorker",
     "metrics_rows",
+    "footprint_samples",
 ]
 
 _LABELS = {
@@ -109,6 +112,12 @@ class PlanRequest:
     start: Cell
     goal: Cell
     params: Any = None
+    robot: RobotParams | None = None
+    """The robot (footprint radius and margin); None = :class:`core.robot.RobotParams` defaults.
+    For the pipeline it replaces ``PipelineParams.robot``."""
+    safety: SafetyParams | None = None
+    """Safety profile and unknown policy; None = the ``robot`` profile, unknown read as obstacle.
+    For the pipeline it replaces ``PipelineParams.safety``."""
 
 
 @dataclass(frozen=True)
@@ -137,6 +146,18 @@ class PlanOutcome:
     unsafe_segments_m: tuple[np.ndarray, ...] = ()
     extra_rows: tuple[tuple[str, str], ...] = ()
     """Stage metrics beyond :class:`core.results.PlanMetrics` (label, formatted value)."""
+    robot: RobotParams | None = None
+    """The robot the plan was made for."""
+    safety: dict = field(default_factory=dict)
+    """How safe, in metres (the core's): profile, thresholds (:meth:`SafetyModel.describe`),
+    ``smoothed_min_clearance_m`` (None without a smoothed curve) and ``footprint_clear``."""
+    final_metrics: PlanMetrics | None = None
+    """Metrics of the final cell path (the repaired path for the pipeline), on the real map."""
+    footprint_path_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    """``(N, 2)`` grid-frame samples [m] of the line the robot's footprint is swept along (the
+    smoothed curve, else the cell path), about half a cell apart."""
+    footprint_clearance_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """``(N,)`` exact clearance [m] (:meth:`GridMap.clearance_at`) of :attr:`footprint_path_m`."""
 
     @property
     def success(self) -> bool:
@@ -151,7 +172,8 @@ class PlanOutcome:
         return ""
 
     def metrics_dict(self) -> dict[str, Any]:
-        """Metrics as plain data for the JSON export."""
+        """Metrics as plain data for the JSON export (metres; positions in the map frame)."""
+        g = self.grid
         d: dict[str, Any] = {
             "planner": self.planner,
             "success": self.success,
@@ -159,10 +181,19 @@ class PlanOutcome:
             "start": list(self.start),
             "goal": list(self.goal),
             "elapsed_s": self.elapsed_s,
-            "map": {"name": self.grid.name, "width": self.grid.width, "height": self.grid.height, "resolution_m": self.grid.resolution, "origin_m": list(self.grid.origin)},
+            "map": {"name": g.name, "width": g.width, "height": g.height, "resolution_m": g.resolution,
+                    "origin_m": list(g.origin), "yaw_rad": g.yaw_rad},
+            "frame": {"frame_id": "map", "origin": [g.origin[0], g.origin[1], g.yaw_rad], "resolution_m": g.resolution},
+            "safety": self.safety.get("profile"),
+            "robot": None if self.robot is None else {"radius_m": self.robot.radius_m, "margin_m": self.robot.margin_m},
+            "smoothed_min_clearance_m": _finite(self.safety.get("smoothed_min_clearance_m")),
+            "footprint_clear": self.safety.get("footprint_clear"),
+            "safety_model": {k: v for k, v in self.safety.items() if k not in ("smoothed_min_clearance_m", "footprint_clear")},
         }
         if self.result is not None:
             d["metrics"] = self.result.metrics.to_dict()
+        if self.final_metrics is not None:
+            d["final_metrics"] = self.final_metrics.to_dict()
         pr = self.pipeline
         if pr is not None and hasattr(pr, "stages"):
             d["pipeline"] = {
@@ -174,23 +205,63 @@ class PlanOutcome:
         return d
 
 
-def _unsafe_of(grid: GridMap, path_cells: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
-    """Unsafe nodes (Table 4-5 definition, core.results) and the unsafe runs (core.safety)."""
+def _finite(v: Any) -> Any:
+    return None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
+
+
+def _unsafe_of(model: SafetyModel, path_cells: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """Unsafe nodes and unsafe runs (Sec 2.3.2) of a cell path, by the profile's rules
+    (robot: exact clearance < radius + margin; paper: the paper's cell definitions)."""
+    from core.safety.segments import find_unsafe_segments
+
+    g = model.map_grid
     p = np.asarray(path_cells, dtype=np.int64).reshape(-1, 2)
     if len(p) == 0:
         return np.zeros((0, 2)), ()
-    clear = grid.clearance_cells[p[:, 1], p[:, 0]]
-    nodes = grid.cell_to_world(p[clear <= UNSAFE_CLEARANCE_CELLS])
+    nodes = g.cell_to_world(p[model.unsafe_mask(p)])
     segs: list[np.ndarray] = []
-    try:
-        from core.safety.segments import find_unsafe_segments
-
-        for s in find_unsafe_segments(grid, p):
-            i0, i1 = int(s.sub_start_index), int(s.sub_goal_index)
-            segs.append(grid.cell_to_world(p[i0 : i1 + 1]))
-    except ImportError:
-        pass
+    for s in find_unsafe_segments(g, p, threshold_cells=model.segment_threshold_cells, clearance=model.clearance_cells,
+                                  strict=model.strict):
+        i0, i1 = int(s.sub_start_index), int(s.sub_goal_index)
+        segs.append(g.cell_to_world(p[i0 : i1 + 1]))
     return nodes, tuple(segs)
+
+
+def footprint_samples(grid: GridMap, points_m: np.ndarray, *, max_points: int = 20000) -> tuple[np.ndarray, np.ndarray]:
+    """``(samples, clearance)``: the polyline ``points_m`` (grid frame [m]) resampled about half a
+    cell apart (at most ``max_points`` samples, every vertex kept), and the exact clearance [m] of
+    each sample to the nearest obstacle square of ``grid`` (:meth:`GridMap.clearance_at`)."""
+    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
+    if len(p) < 2:
+        return p.copy(), (grid.clearance_at(p) if len(p) else np.zeros(0))
+    seg = np.hypot(*np.diff(p, axis=0).T)
+    total = float(seg.sum())
+    ds = max(0.5 * grid.resolution, total / max(1, max_points - len(p)))
+    parts = [p[:1]]
+    for a, b, L in zip(p[:-1], p[1:], seg):
+        k = max(1, int(math.ceil(L / ds)))
+        t = np.arange(1, k + 1)[:, None] / k
+        parts.append(a + (b - a) * t)
+    q = np.concatenate(parts)
+    return q, np.asarray(grid.clearance_at(q), dtype=np.float64).reshape(-1)
+
+
+def _safety_outcome(model: SafetyModel, cells: np.ndarray, line_m: np.ndarray | None, info: dict | None) -> dict[str, Any]:
+    """The ``safety`` dict, the final cell path's metrics and the footprint samples of one plan."""
+    from core.safety.pipeline import footprint_check
+    from core.safety.profile import profile_metrics
+
+    p = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    if info is None:  # a single planner: the footprint is swept along the cell path
+        if len(p):
+            _, clear = footprint_check(model, model.map_grid.cell_to_world(p))
+        else:
+            clear = False
+        info = dict(model.describe(), smoothed_min_clearance_m=None, footprint_clear=clear)
+    line = model.map_grid.cell_to_world(p) if line_m is None or len(line_m) < 2 else np.asarray(line_m, np.float64)
+    fp, fc = footprint_samples(model.map_grid, line) if len(line) else (np.zeros((0, 2)), np.zeros(0))
+    return dict(safety=dict(info), robot=model.robot, final_metrics=profile_metrics(model, p) if len(p) else None,
+                footprint_path_m=fp, footprint_clearance_m=fc)
 
 
 def run_plan(req: PlanRequest) -> PlanOutcome:
@@ -205,31 +276,39 @@ def run_plan(req: PlanRequest) -> PlanOutcome:
     params = req.params
     if params is None and choice.params_cls is not None:
         params = choice.params_cls()
+    robot = req.robot if isinstance(req.robot, RobotParams) else RobotParams()
+    safety = req.safety if isinstance(req.safety, SafetyParams) else SafetyParams()
     try:
-        out = choice.run(req.grid, req.start, req.goal, params=params)
+        if choice.is_pipeline:
+            params = dataclasses.replace(params, robot=robot, safety=safety)
+            out = choice.run(req.grid, req.start, req.goal, params=params)
+        else:
+            out = plan_with_profile(req.grid, req.start, req.goal, planner=req.planner, params=params,
+                                    safety=safety, robot=robot)
+        seg_kw = {"segment_threshold_cells": params.segment_threshold_cells} if choice.is_pipeline else {}
+        model = safety_model(req.grid, safety=safety, robot=robot, **seg_kw)
     except ValueError as exc:
         return PlanOutcome(**base, elapsed_s=time.perf_counter() - t0, error=str(exc))
     except Exception as exc:  # a core bug: show it, keep the studio alive
         traceback.print_exc()
         return PlanOutcome(**base, elapsed_s=time.perf_counter() - t0, error=f"{type(exc).__name__}: {exc}")
-    elapsed = time.perf_counter() - t0
-    g = req.grid
     if isinstance(out, PlanResult):
-        nodes, segs = _unsafe_of(g, out.path_cells)
+        nodes, segs = _unsafe_of(model, out.path_cells)
+        extra = _safety_outcome(model, out.path_cells, None, None) if out.success else dict(robot=robot)
         return PlanOutcome(
-            **base, elapsed_s=elapsed, result=out, raw_path_m=np.asarray(out.path_m),
-            final_path_m=np.asarray(out.path_m), unsafe_nodes_m=nodes, unsafe_segments_m=segs,
+            **base, elapsed_s=time.perf_counter() - t0, result=out, raw_path_m=np.asarray(out.path_m),
+            final_path_m=np.asarray(out.path_m), unsafe_nodes_m=nodes, unsafe_segments_m=segs, **extra,
         )
-    return _pipeline_outcome(base, out, elapsed)
+    return _pipeline_outcome(base, out, t0, model)
 
 
-def _pipeline_outcome(base: dict, pr: Any, elapsed: float) -> PlanOutcome:
+def _pipeline_outcome(base: dict, pr: Any, t0: float, model: SafetyModel) -> PlanOutcome:
     """Package a ``core.safety.pipeline.PipelineResult``: A* stage, unsafe segments (on the A*
     path), accepted Q-learning repairs, B-spline curve and per-stage figures."""
     g: GridMap = base["grid"]
     astar = getattr(pr, "plan", None)
     if not isinstance(astar, PlanResult):
-        return PlanOutcome(**base, elapsed_s=elapsed, pipeline=pr, error="the pipeline returned no A* result")
+        return PlanOutcome(**base, elapsed_s=time.perf_counter() - t0, pipeline=pr, error="the pipeline returned no A* result")
     raw = np.asarray(astar.path_m)
     raw_cells = np.asarray(astar.path_cells)
     reps: list[np.ndarray] = []
@@ -245,7 +324,7 @@ def _pipeline_outcome(base: dict, pr: Any, elapsed: float) -> PlanOutcome:
     if smoothed is not None:
         smoothed = np.asarray(smoothed, dtype=np.float64).reshape(-1, 2)
     final = smoothed if smoothed is not None and len(smoothed) else np.asarray(pr.final_path_m, dtype=np.float64).reshape(-1, 2)
-    nodes, _ = _unsafe_of(g, raw_cells)
+    nodes, _ = _unsafe_of(model, raw_cells)
     segs: list[np.ndarray] = []
     for sg in getattr(pr, "segments", ()) or ():
         i0, i1 = int(sg.sub_start_index), int(sg.sub_goal_index)
@@ -256,7 +335,9 @@ def _pipeline_outcome(base: dict, pr: Any, elapsed: float) -> PlanOutcome:
         if st.name == "astar":
             rows.append(("A* stage", f"{ex.get('planner', '')}, {st.time_s * 1e3:.1f} ms"))
         elif st.name == "segments":
-            rows.append(("Unsafe segments", f"{ex.get('n_segments', len(segs))} ({ex.get('segment_unsafe_nodes', 0)} nodes at <= {ex.get('threshold_cells', 2):g} cells)"))
+            rel = "<" if model.strict else "<="
+            thr_m = ex.get("threshold_m", ex.get("threshold_cells", 2) * g.resolution)
+            rows.append(("Unsafe segments", f"{ex.get('n_segments', len(segs))} ({ex.get('segment_unsafe_nodes', 0)} nodes at {rel} {thr_m:.2f} m)"))
         elif st.name == "qlearning":
             rows.append(("Q-learning repair", f"{ex.get('n_accepted', len(reps))}/{ex.get('n_segments', 0)} accepted, {ex.get('segments_after', 0)} left, {st.time_s * 1e3:.1f} ms"))
         elif st.name == "bspline":
@@ -279,35 +360,72 @@ def _pipeline_outcome(base: dict, pr: Any, elapsed: float) -> PlanOutcome:
     fm = getattr(pr, "metrics", None)
     if fm is not None and pr.success:
         rows.append(("Final cell path", f"{fm.length_m:.2f} m, {fm.path_nodes} nodes, {fm.unsafe_nodes} unsafe"))
-    err = "" if pr.success or not astar.success else ""
+    err = ""
     if not pr.success and astar.success:
         err = str(pr.reason or "pipeline failed")
+    extra: dict[str, Any] = dict(robot=model.robot, safety=dict(getattr(pr, "safety", {}) or {}))
+    if pr.success:
+        extra = _safety_outcome(model, pr.final_path_cells, smoothed, extra["safety"] or None)
     return PlanOutcome(
-        **base, elapsed_s=elapsed, result=astar, pipeline=pr, error=err,
+        **base, elapsed_s=time.perf_counter() - t0, result=astar, pipeline=pr, error=err,
         raw_path_m=raw, repaired_segments_m=tuple(reps), smoothed_m=smoothed, final_path_m=final,
-        unsafe_nodes_m=nodes, unsafe_segments_m=tuple(segs), extra_rows=tuple(rows),
+        unsafe_nodes_m=nodes, unsafe_segments_m=tuple(segs), extra_rows=tuple(rows), **extra,
     )
 
 
+def _profile_text(outcome: PlanOutcome) -> str:
+    sf, r = outcome.safety, outcome.robot
+    prof = sf.get("profile", "robot")
+    unk = sf.get("unknown", "obstacle")
+    if prof == "robot" and r is not None:
+        txt = f"robot (radius {r.radius_m:.2f} m + margin {r.margin_m:.2f} m)"
+    else:
+        txt = "paper (the paper's grid-cell definitions)"
+    return txt + ("; unknown read as free" if unk == "free" else "")
+
+
 def metrics_rows(outcome: PlanOutcome) -> list[tuple[str, str]]:
-    """(label, value with unit) rows for the metrics table."""
+    """(label, value with unit) rows for the metrics table: how safe first, in metres (profile,
+    exact min clearance of the cell path, of the smoothed curve, footprint clear, unsafe nodes),
+    then the search figures and the stages."""
     rows: list[tuple[str, str]] = [("Planner", outcome.label)]
     if not outcome.success:
         rows.append(("Result", f"no path: {outcome.reason}"))
+    sf = outcome.safety
+    if sf:
+        rows.append(("Safety profile", _profile_text(outcome)))
+    fm = outcome.final_metrics
+    if outcome.success and fm is not None:
+        mc = fm.min_clearance_m
+        rows.append(("Min clearance, cell path", "none near" if not math.isfinite(mc) else f"{mc:.2f} m (exact)"))
+        sm = sf.get("smoothed_min_clearance_m")
+        if sm is not None:
+            rows.append(("Min clearance, smoothed", "none near" if not math.isfinite(sm) else f"{sm:.2f} m (exact)"))
+        fc = sf.get("footprint_clear")
+        if fc is not None:
+            along = "smoothed curve" if sm is not None else "cell path"
+            rows.append(("Footprint clear", f"yes (swept along the {along})" if fc else f"NO: the robot touches a wall along the {along}"))
+        thr = sf.get("unsafe_threshold_m")
+        rel = "<" if "<=" not in str(sf.get("unsafe_rule", "<")) else "<="
+        rows.append(("Unsafe nodes", f"{fm.unsafe_nodes}" + (f" (clearance {rel} {thr:.2f} m)" if thr is not None else "")))
     r = outcome.result
     if r is not None and r.success:
         m = r.metrics
-        pre = "A* " if outcome.pipeline is not None else ""
+        pipe = outcome.pipeline is not None
+        pre = "A* " if pipe else ""
         rows += [
             (f"{pre}path length", f"{m.length_m:.2f} m ({m.length_cells:.1f} cells)"),
             (f"{pre}path nodes", f"{m.path_nodes}"),
             ("Expanded nodes", f"{m.expanded}"),
             ("Search time", f"{m.time_s * 1e3:.1f} ms"),
-            (f"{pre}unsafe nodes", f"{m.unsafe_nodes}"),
-            (f"{pre}min clearance", "none near" if not math.isfinite(m.min_clearance_m) else f"{m.min_clearance_m:.2f} m"),
-            (f"{pre}mean / max turn", f"{m.mean_turn_deg:.1f} / {m.max_turn_deg:.1f} deg"),
         ]
-        rows = [(k[0].upper() + k[1:], v) for k, v in rows]
+        if pipe:
+            rows += [
+                ("A* unsafe nodes", f"{m.unsafe_nodes}"),
+                ("A* min clearance", "none near" if not math.isfinite(m.min_clearance_m) else f"{m.min_clearance_m:.2f} m"),
+            ]
+        rows.append((f"{pre}mean / max turn", f"{m.mean_turn_deg:.1f} / {m.max_turn_deg:.1f} deg"))
+    rows = [(k[0].upper() + k[1:], v) for k, v in rows]
     rows += list(outcome.extra_rows)
     rows.append(("Total time", f"{outcome.elapsed_s * 1e3:.1f} ms"))
     return rows

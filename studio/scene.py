@@ -8,8 +8,14 @@ The scene is the map frame, metres, +z up (``docs/conventions.md``). Node names:
     /sp/roof                  semi-transparent roadway vault(s)
     /sp/start, /sp/goal       markers;  /sp/robot   the shotcrete robot (a frame with its parts)
     /sp/placed/{i}            placed moving / unknown static obstacles
+    /sp/unknown               unknown (unmapped) space: a flat dim floor texture, never walls
     /sp/plan/{raw,raw_nodes,repaired,smoothed,unsafe_nodes,unsafe_segments}
+    /sp/plan/{footprint,footprint_unsafe}   the robot's swept footprint (ribbon of its width)
     /sp/overlay/{connectivity,entropy,clearance,open_closed}   floor textures
+
+The scene is drawn in the grid frame (the map frame when the map's origin has no yaw); only
+``grid.occupancy`` becomes walls, ``grid.unknown`` is the flat unknown layer, and the camera frames
+the mapped (known) region, so a SLAM map that is mostly unknown shows its roadways.
 
 A grid edit re-sends only the chunks whose cells changed (a 32 x 32 chunk is a few hundred
 bytes to about 22 KB in the worst, checkerboard case), shadows are off everywhere, and a wall
@@ -32,25 +38,97 @@ from . import overlays as ov
 from .meshing import arch_mesh, chunk_size_for, cone_mesh, greedy_boxes, robot_parts, unit_box
 from .session import MapState, Session
 
-__all__ = ["setup_lighting", "SceneLayer", "auto_wall_height_m", "marker_size_m", "frame_camera", "camera_pose_for", "ROOT"]
+__all__ = ["setup_lighting", "SceneLayer", "auto_wall_height_m", "marker_size_m", "frame_camera", "camera_pose_for",
+           "known_box_m", "footprint_ribbon", "unknown_rgba", "ROOT"]
 
 ROOT = "/sp"
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 WALL_RGB = np.array([96, 84, 72], dtype=np.float64)
 FLOOR_RGB = (72, 70, 66)
 ROOF_RGB = (196, 192, 182)
+UNKNOWN_RGBA = (26, 28, 34, 255)
+"""Colour of unknown (unmapped) floor: darker than the known floor, flat."""
+FOOTPRINT_RGB = (120, 200, 255)
+FOOTPRINT_UNSAFE_RGB = (235, 30, 40)
+
+
+def known_box_m(grid: GridMap) -> tuple[float, float, float, float]:
+    """``(x0, y0, x1, y1)`` [m, grid frame] of the mapped (known: free or obstacle) region, padded
+    by 5% of its size (at least 2 cells) and clipped to the map; the whole map when nothing is
+    unknown (or nothing is known)."""
+    ox, oy = grid.origin
+    wm, hm = grid.size_m
+    whole = (ox, oy, ox + wm, oy + hm)
+    if not grid.has_unknown:
+        return whole
+    known = ~grid.unknown
+    cols, rows = np.nonzero(known.any(axis=0))[0], np.nonzero(known.any(axis=1))[0]
+    if len(cols) == 0:
+        return whole
+    r = grid.resolution
+    x0, x1 = ox + cols[0] * r, ox + (cols[-1] + 1) * r
+    y0, y1 = oy + rows[0] * r, oy + (rows[-1] + 1) * r
+    pad = max(2 * r, 0.05 * max(x1 - x0, y1 - y0))
+    return (max(ox, x0 - pad), max(oy, y0 - pad), min(ox + wm, x1 + pad), min(oy + hm, y1 + pad))
+
+
+def _view_size_m(grid: GridMap) -> tuple[float, float]:
+    x0, y0, x1, y1 = known_box_m(grid)
+    return (x1 - x0, y1 - y0)
 
 
 def auto_wall_height_m(grid: GridMap) -> float:
-    """Default block height [m]: a cut-away view, 7% of the map's short side, between 2 cells
-    and 3 m (a roadway is about 3 m high), low enough to see into the roadways from above."""
-    wm, hm = grid.size_m
+    """Default block height [m]: a cut-away view, 7% of the short side of the mapped region, between
+    2 cells and 3 m (a roadway is about 3 m high), low enough to see into the roadways from above."""
+    wm, hm = _view_size_m(grid)
     return float(np.clip(0.07 * min(wm, hm), 2.0 * grid.resolution, 3.0))
 
 
 def marker_size_m(grid: GridMap) -> float:
-    """Scale of the start/goal markers [m]: readable from a whole-map view, at least 0.6 cell."""
-    return float(max(0.6 * grid.resolution, 0.012 * max(grid.size_m)))
+    """Scale of the start/goal markers [m]: readable from a view of the mapped region, at least
+    0.6 cell."""
+    return float(max(0.6 * grid.resolution, 0.012 * max(_view_size_m(grid))))
+
+
+def unknown_rgba(grid: GridMap) -> np.ndarray:
+    """``[H, W, 4]`` uint8: :data:`UNKNOWN_RGBA` on unknown cells, transparent elsewhere."""
+    img = np.zeros((grid.height, grid.width, 4), np.uint8)
+    img[grid.unknown] = UNKNOWN_RGBA
+    return img
+
+
+def footprint_ribbon(points_m: np.ndarray, clearance_m: np.ndarray, radius_m: float, bound_m: float,
+                     z: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The robot's disc swept along ``points_m`` as a ribbon of width ``2 radius_m``:
+    ``(vertices (2N, 3), safe faces, unsafe faces)``. A quad between samples i and i+1 is unsafe
+    when either sample's clearance is below ``bound_m`` (radius + margin)."""
+    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
+    c = np.asarray(clearance_m, dtype=np.float64).reshape(-1)
+    empty = np.zeros((0, 3), np.uint32)
+    if len(p) < 2 or len(c) != len(p):
+        return np.zeros((0, 3), np.float32), empty, empty
+    d = np.diff(p, axis=0)
+    L = np.hypot(d[:, 0], d[:, 1])
+    keep = np.concatenate([[True], L > 1e-12])  # drop repeated samples
+    p, c = p[keep], c[keep]
+    if len(p) < 2:
+        return np.zeros((0, 3), np.float32), empty, empty
+    d = np.diff(p, axis=0)
+    d = d / np.hypot(d[:, 0], d[:, 1])[:, None]
+    t = np.vstack([d[:1], d[:-1] + d[1:], d[-1:]])
+    n = np.hypot(t[:, 0], t[:, 1])
+    bad = n < 1e-9  # a U-turn: use the incoming direction
+    t[bad] = np.vstack([d[:1], d])[bad]
+    t = t / np.hypot(t[:, 0], t[:, 1])[:, None]
+    normal = np.column_stack([-t[:, 1], t[:, 0]])
+    left, right = p + radius_m * normal, p - radius_m * normal
+    v = np.empty((2 * len(p), 3), np.float32)
+    v[0::2, :2], v[1::2, :2], v[:, 2] = left, right, z
+    i = np.arange(len(p) - 1, dtype=np.uint32)
+    quads = np.concatenate([np.column_stack([2 * i, 2 * i + 1, 2 * i + 2]), np.column_stack([2 * i + 1, 2 * i + 3, 2 * i + 2])])
+    unsafe = np.minimum(c[:-1], c[1:]) < bound_m - 1e-9
+    mask = np.concatenate([unsafe, unsafe])
+    return v, quads[~mask].astype(np.uint32), quads[mask].astype(np.uint32)
 
 
 def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
@@ -79,12 +157,13 @@ def camera_pose_for(
     grid: GridMap, view: str = "oblique", *, fov_rad: float = 1.309, aspect: float = 1.6, panel_fraction: float = 0.27,
     height_m: float | None = None, azimuth_deg: float = 25.0, elevation_deg: float = 50.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``(position, look_at)`` framing the whole map (floor corners and wall tops) in the part of
-    the window the control panel (``panel_fraction`` of the width, on the right) leaves free:
-    ``"oblique"`` from the south (-y; ``azimuth_deg`` turns the camera towards the west/-x),
-    ``elevation_deg`` up, or ``"top"``."""
-    wm, hm = grid.size_m
-    ox, oy = grid.origin
+    """``(position, look_at)`` framing the mapped region (:func:`known_box_m`: the whole map unless
+    it has unknown space; floor corners and wall tops) in the part of the window the control panel
+    (``panel_fraction`` of the width, on the right) leaves free: ``"oblique"`` from the south (-y;
+    ``azimuth_deg`` turns the camera towards the west/-x), ``elevation_deg`` up, or ``"top"``."""
+    bx0, by0, bx1, by1 = known_box_m(grid)
+    wm, hm = bx1 - bx0, by1 - by0
+    ox, oy = bx0, by0
     h = auto_wall_height_m(grid) if height_m is None else float(height_m)
     xs, ys = [ox, ox + wm], [oy, oy + hm]
     pts = np.array([[x, y, z] for x in xs for y in ys for z in (0.0, h)])
@@ -138,7 +217,7 @@ def frame_camera(camera: Any, grid: GridMap, view: str = "oblique", *, height_m:
     camera.look_at = tuple(look)
     try:
         camera.far = float(max(1000.0, 10 * max(grid.size_m)))
-        camera.near = float(max(0.01, 0.002 * min(grid.size_m)))
+        camera.near = float(max(0.01, 0.002 * min(_view_size_m(grid))))
     except (AttributeError, TypeError, ValueError):
         pass
 
@@ -194,6 +273,7 @@ class SceneLayer:
                 session.on("state", self._on_state),
                 session.on("plan", self._on_plan),
                 session.on("view", self._on_view),
+                session.on("robot", self._on_robot),
             ]
 
     def close(self) -> None:
@@ -236,6 +316,7 @@ class SceneLayer:
             st = self.session.state
             self._draw_base(st.grid)
             self._draw_all_chunks(st.grid)
+            self._draw_unknown(st.grid)
             self.draw_markers(st)
             self.draw_plan(self.session.plan)
 
@@ -324,6 +405,25 @@ class SceneLayer:
             ),
         )
 
+    # ------------------------------------------------------------------ unknown space
+    def _draw_unknown(self, grid: GridMap) -> None:
+        """Unknown cells as one flat dim texture just above the floor (below the overlays), never
+        as walls; nothing when the map has no unknown cell."""
+        self._drop(self._nodes, "unknown")
+        if not grid.has_unknown:
+            return
+        wm, hm = grid.size_m
+        z = 0.002 * max(1.0, grid.resolution * 10)
+        self._put("unknown", self.scene.add_image(
+            f"{ROOT}/unknown", ov.to_texture(unknown_rgba(grid)), render_width=wm, render_height=hm, format="png",
+            position=(grid.origin[0] + wm / 2, grid.origin[1] + hm / 2, z), cast_shadow=False, receive_shadow=False,
+            visible=bool(self.session.view.unknown)))
+
+    @property
+    def unknown_layer(self) -> Any:
+        """The unknown-space node (None when the map has no unknown cell)."""
+        return self._nodes.get("unknown")
+
     # ------------------------------------------------------------------ walls
     def _draw_all_chunks(self, grid: GridMap) -> None:
         cs = self._chunk
@@ -367,9 +467,12 @@ class SceneLayer:
             if self._grid is None or old.shape != new.shape or old.resolution != new.resolution or old.origin != new.origin:
                 self._draw_base(new)
                 self._draw_all_chunks(new)
+                self._draw_unknown(new)
                 self._overlay_key.clear()
                 return -1
             self._grid = new
+            if old.unknown is not new.unknown and not np.array_equal(old.unknown, new.unknown):
+                self._draw_unknown(new)
             if old.occupancy is new.occupancy:
                 return 0
             diff = old.occupancy != new.occupancy
@@ -424,12 +527,10 @@ class SceneLayer:
         return 0.0
 
     def robot_radius_m(self, grid: GridMap) -> float:
-        try:
-            from core.control.robot import RobotParams
-
-            r = RobotParams().radius_m
-        except ImportError:
-            r = 0.4
+        """Radius [m] of the robot model: the session's robot (the Plan tab's Robot section),
+        at least 0.45 cell so it stays visible on a coarse map."""
+        r = getattr(self.session, "robot", None)
+        r = float(r.radius_m) if r is not None else 0.4
         return float(max(r, 0.45 * grid.resolution))
 
     def _draw_robot(self, st: MapState) -> None:
@@ -524,6 +625,7 @@ class SceneLayer:
                 self._plan_nodes["unsafe_segments"] = sc.add_line_segments(
                     f"{ROOT}/plan/unsafe_segments", segs, ov.PATH_COLOURS["unsafe"], thickness=9.0, thickness_units="screen",
                     visible=view.unsafe)
+            self._draw_footprint(outcome, z0 * 0.5)
             un = outcome.unsafe_nodes_m
             if un is not None and len(un):
                 pts = np.column_stack([un, np.full(len(un), z0 * 2.4)]).astype(np.float32)
@@ -534,6 +636,22 @@ class SceneLayer:
             st = self.session.state
             if st.start is not None and "robot" in self._nodes:
                 self._nodes["robot"].wxyz = _yaw_quat(self._robot_yaw(st))
+
+    def _draw_footprint(self, outcome: Any, z: float) -> None:
+        """The robot's disc swept along the smoothed curve (or the cell path): a translucent
+        ribbon of the robot's width, red where the exact clearance is below radius + margin."""
+        robot = getattr(outcome, "robot", None)
+        pts = getattr(outcome, "footprint_path_m", None)
+        clr = getattr(outcome, "footprint_clearance_m", None)
+        if robot is None or pts is None or len(pts) < 2 or not outcome.success:
+            return
+        v, safe, unsafe = footprint_ribbon(pts, clr, robot.radius_m, robot.bound_m, z)
+        vis = bool(self.session.view.footprint)
+        for key, faces, col, op in (("footprint", safe, FOOTPRINT_RGB, 0.28), ("footprint_unsafe", unsafe, FOOTPRINT_UNSAFE_RGB, 0.55)):
+            if len(faces):
+                self._plan_nodes[key] = self.scene.add_mesh_simple(
+                    f"{ROOT}/plan/{key}", v, faces, color=col, opacity=op, side="double", flat_shading=True,
+                    cast_shadow=False, receive_shadow=False, visible=vis)
 
     # ------------------------------------------------------------------ overlays
     _OVERLAYS = ("connectivity", "entropy", "clearance", "open_closed")
@@ -593,6 +711,13 @@ class SceneLayer:
         if not self.closed:
             self.draw_plan(outcome)
 
+    def _on_robot(self, robot: Any = None, safety: Any = None) -> None:
+        """A new robot radius: redraw the robot model (the ribbon follows the next plan)."""
+        if self.closed:
+            return
+        with self.lock:
+            self._draw_robot(self.session.state)
+
     def _on_view(self, key: str, value: Any) -> None:
         with self.lock:
             if key == "walls":
@@ -613,9 +738,11 @@ class SceneLayer:
                 self._nodes["robot"].visible = bool(value)
             elif key == "grid_lines" and "gridlines" in self._nodes:
                 self._nodes["gridlines"].visible = bool(value)
-            elif key in ("path_raw", "path_repaired", "path_smoothed", "unsafe"):
+            elif key == "unknown" and "unknown" in self._nodes:
+                self._nodes["unknown"].visible = bool(value)
+            elif key in ("path_raw", "path_repaired", "path_smoothed", "unsafe", "footprint"):
                 names = {"path_raw": ("raw", "raw_nodes"), "path_repaired": ("repaired",), "path_smoothed": ("smoothed",),
-                         "unsafe": ("unsafe_nodes", "unsafe_segments")}[key]
+                         "unsafe": ("unsafe_nodes", "unsafe_segments"), "footprint": ("footprint", "footprint_unsafe")}[key]
                 for n in names:
                     if n in self._plan_nodes:
                         self._plan_nodes[n].visible = bool(value)

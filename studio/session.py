@@ -22,6 +22,9 @@ Events (``session.on(name, callback)``; callbacks get keyword arguments):
 ``notify``
     Something the user should read: ``title``, ``body``, ``level`` (``"info"``, ``"warning"``,
     ``"error"``).
+``robot``
+    The robot footprint or the safety profile changed: ``robot`` (:class:`core.robot.RobotParams`),
+    ``safety`` (:class:`core.safety.profile.SafetyParams`).
 
 Extensions (the animation and comparison panels) keep their own state in :attr:`Session.extras`
 and may define their own event names.
@@ -39,9 +42,12 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
+from core.errors import PlanningError
 from core.grid import Cell, GridMap
+from core.robot import RobotParams
+from core.safety.profile import SafetyParams, safety_model
 
-__all__ = ["PlacedObstacle", "MapState", "Session", "MODES", "default_endpoints", "new_session_id"]
+__all__ = ["PlacedObstacle", "MapState", "Session", "MODES", "default_endpoints", "map_warnings", "new_session_id"]
 
 MODES = {
     "toggle": "Toggle obstacle",
@@ -115,8 +121,16 @@ class MapState:
     obstacles: tuple[PlacedObstacle, ...] = ()
 
 
-def _nearest_free(grid: GridMap, target: tuple[float, float]) -> Cell | None:
-    free = ~grid.occupancy
+def _nearest_free(grid: GridMap, target: tuple[float, float], robot: RobotParams | None = None) -> Cell | None:
+    """The cell nearest ``target`` that is observed, free and (with ``robot``) roomy enough for its
+    footprint; the nearest known free cell if none is; None on a map without free cells."""
+    free = grid.known_free
+    if robot is not None:
+        roomy = free & grid.footprint_free(robot.radius_m)
+        if roomy.any():
+            free = roomy
+    if not free.any():
+        free = ~grid.occupancy
     if not free.any():
         return None
     ys, xs = np.nonzero(free)
@@ -124,24 +138,53 @@ def _nearest_free(grid: GridMap, target: tuple[float, float]) -> Cell | None:
     return (int(xs[i]), int(ys[i]))
 
 
-def default_endpoints(grid: GridMap) -> tuple[Cell | None, Cell | None]:
-    """Start and goal for a freshly loaded map: ``meta["start"/"goal"]`` when they are free
-    cells, else the free cells nearest the left and right ends of the map's middle row."""
+def _core_default_endpoints():
+    """``core.safety.profile.default_endpoints`` when the core has it (None otherwise)."""
+    try:
+        from core.safety.profile import default_endpoints as fn  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    return fn
+
+
+def default_endpoints(grid: GridMap, *, robot: RobotParams | None = None) -> tuple[Cell | None, Cell | None]:
+    """Start and goal for a freshly loaded map: ``meta["start"/"goal"]`` when they are known free
+    cells; else the core's defaults (:func:`core.safety.profile.default_endpoints`, when it
+    exists); else the known free cells nearest the left and right ends of the map's middle row
+    where the robot's footprint fits (never in unknown space when a known free cell exists)."""
+    robot = robot if robot is not None else RobotParams()
     out: list[Cell | None] = []
-    for key, target in (("start", (0.0, grid.height / 2)), ("goal", (grid.width - 1.0, grid.height / 2))):
+    fallback = None
+    for i, (key, target) in enumerate((("start", (0.0, grid.height / 2)), ("goal", (grid.width - 1.0, grid.height / 2)))):
         c = grid.meta.get(key)
         try:
             if c is not None:
                 cell = (int(c[0]), int(c[1]))
-                if grid.is_free(cell):
+                if grid.is_free(cell) and not grid.unknown[cell[1], cell[0]]:
                     out.append(cell)
                     continue
         except (TypeError, ValueError, IndexError):
             pass
-        out.append(_nearest_free(grid, target))
+        if fallback is None:
+            fallback = _from_core(grid, robot)
+        if fallback is not None:
+            out.append(fallback[i])
+            continue
+        out.append(_nearest_free(grid, target, robot))
     if out[0] is not None and out[0] == out[1]:
         out[1] = None
     return out[0], out[1]
+
+
+def _from_core(grid: GridMap, robot: RobotParams) -> tuple[Cell, Cell] | None:
+    fn = _core_default_endpoints()
+    if fn is None:
+        return None
+    try:
+        s, g = fn(grid, robot=robot)
+        return (int(s[0]), int(s[1])), (int(g[0]), int(g[1]))
+    except (ValueError, TypeError, IndexError):
+        return None
 
 
 @dataclass
@@ -159,6 +202,10 @@ class ViewSettings:
     path_repaired: bool = True
     path_smoothed: bool = True
     unsafe: bool = True
+    footprint: bool = True
+    """The robot's swept footprint along the path (red where it keeps less than radius + margin)."""
+    unknown: bool = True
+    """Unknown (unmapped) space as a flat dim layer on the floor."""
     overlay_connectivity: bool = False
     overlay_entropy: bool = False
     overlay_clearance: bool = False
@@ -369,7 +416,10 @@ class Session:
                     c = c[keep]
             if len(c) == 0:
                 return 0
-            changed = c[g.occupancy[c[:, 1], c[:, 0]] != obstacle]
+            if obstacle:
+                changed = c[~g.occupancy[c[:, 1], c[:, 0]]]
+            else:  # erasing also marks unknown cells as observed free
+                changed = c[g.occupancy[c[:, 1], c[:, 0]] | g.unknown[c[:, 1], c[:, 0]]]
             if len(changed) == 0:
                 return 0
             new = g.with_obstacles(changed) if obstacle else g.with_free(changed)
@@ -388,8 +438,10 @@ class Session:
             c = (int(cell[0]), int(cell[1]))
             if not self.grid.in_bounds(c):
                 return False
-            if self.grid.occupancy[c[1], c[0]]:
-                self.notify(f"{which.capitalize()} not moved", f"{c} is an obstacle cell.", "warning")
+            try:
+                self.check_endpoint(c, which)
+            except PlanningError as exc:
+                self.notify(f"{which.capitalize()} not moved", str(exc), "warning")
                 return False
             other = self.goal if which == "start" else self.start
             if other == c:
@@ -437,14 +489,57 @@ class Session:
             return self.apply(MapState(g.with_occupancy(np.zeros(g.shape, bool)), self.start, self.goal, ()), "clear")
 
     def load(self, grid: GridMap, label: str, *, keep_endpoints: bool = False) -> bool:
-        """Replace the map (undoable); start and goal from the map's meta unless kept and valid."""
+        """Replace the map (undoable); start and goal from the map's meta unless kept and valid.
+        The map's ``meta["warnings"]`` (e.g. SLAM grey read as free) become notices."""
         with self.lock:
-            s, g = default_endpoints(grid)
+            s, g = default_endpoints(grid, robot=self.robot)
             if keep_endpoints and self.start is not None and grid.is_free(self.start):
                 s = self.start
             if keep_endpoints and self.goal is not None and grid.is_free(self.goal) and self.goal != s:
                 g = self.goal
-            return self.apply(MapState(grid, s, g, ()), label)
+            done = self.apply(MapState(grid, s, g, ()), label)
+        if done:
+            for w in map_warnings(grid):
+                self.notify("Map warning", w, "warning")
+        return done
+
+    # ------------------------------------------------------------------ robot and safety
+    @property
+    def robot(self) -> RobotParams:
+        """The robot every plan of this tab uses (the Plan tab's Robot section)."""
+        return self.params_for(RobotParams)
+
+    @property
+    def safety(self) -> SafetyParams:
+        """The safety profile and unknown policy every plan of this tab uses (default: robot)."""
+        return self.params_for(SafetyParams)
+
+    def set_robot(self, robot: RobotParams | None = None, safety: SafetyParams | None = None) -> bool:
+        """Change the robot and/or the safety profile; emits ``robot`` and returns True if either
+        changed (the Plan tab re-plans)."""
+        with self.lock:
+            r = self.robot if robot is None else robot
+            sp = self.safety if safety is None else safety
+            if not isinstance(r, RobotParams) or not isinstance(sp, SafetyParams):
+                raise ValueError("set_robot needs a RobotParams and a SafetyParams")
+            if r == self.robot and sp == self.safety:
+                return False
+            self.params[RobotParams.__name__] = r
+            self.params[SafetyParams.__name__] = sp
+            self.modified_s = time.time()
+        self.emit("robot", robot=r, safety=sp)
+        return True
+
+    def safety_model(self, grid: GridMap | None = None):
+        """The core's :class:`~core.safety.profile.SafetyModel` of ``grid`` (default: the current
+        map) for this tab's robot and profile (cached on the immutable grid)."""
+        return safety_model(self.grid if grid is None else grid, safety=self.safety, robot=self.robot)
+
+    def check_endpoint(self, cell: Cell, which: str) -> Cell:
+        """``cell`` if the robot may start/end there, else the core's
+        :class:`~core.errors.PlanningError` (off the map, a wall, unknown, no room for the footprint)."""
+        m = self.safety_model()
+        return m.check_endpoint(cell, name=which, grid=self.grid if self.safety.unknown == "obstacle" else m.map_grid)
 
     # ------------------------------------------------------------------ view / mode
     def set_view(self, key: str, value: Any) -> None:
@@ -483,7 +578,7 @@ class Session:
                 return False
             choice = planner_choices().get(self.planner)
             params = self.params_for(choice.params_cls if choice else None)
-            req = PlanRequest(self.planner, st.grid, st.start, st.goal, params)
+            req = PlanRequest(self.planner, st.grid, st.start, st.goal, params, robot=self.robot, safety=self.safety)
         self.worker.submit(req)
         return True
 
@@ -493,7 +588,8 @@ class Session:
         self.emit("plan", outcome=outcome)
 
 
-_DERIVED = ("clearance_cells", "clearance_m", "inner_ring_entropy", "obstacle_centres_m", "_obstacle_tree")
+_DERIVED = ("clearance_cells", "clearance_m", "inner_ring_entropy", "obstacle_centres_m", "_obstacle_tree",
+            "square_clearance_cells", "square_clearance_m", "_footprint_free", "_safety_models", "_resolved")
 
 
 def _lean(st: MapState) -> MapState:
@@ -516,5 +612,17 @@ def _same_state(a: MapState, b: MapState) -> bool:
         ga.shape == gb.shape
         and ga.resolution == gb.resolution
         and ga.origin == gb.origin
+        and ga.yaw_rad == gb.yaw_rad
         and bool(np.array_equal(ga.occupancy, gb.occupancy))
+        and bool(np.array_equal(ga.unknown, gb.unknown))
     )
+
+
+def map_warnings(grid: GridMap) -> list[str]:
+    """The loader's warnings about ``grid`` (``meta["warnings"]``) as strings."""
+    w = grid.meta.get("warnings")
+    if isinstance(w, str):
+        return [w]
+    if isinstance(w, (list, tuple)):
+        return [str(x) for x in w if str(x).strip()]
+    return []

@@ -144,7 +144,8 @@ class Workspace:
             meta["start"] = tuple(st.start)
         if st.goal is not None:
             meta["goal"] = tuple(st.goal)
-        g = GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=grid.name, meta=meta)
+        g = GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=grid.name, meta=meta,
+                    unknown=grid.unknown, yaw_rad=grid.yaw_rad)
         tmp_map = d / "map.tmp.npz"
         save_map(g, tmp_map)
         os.replace(tmp_map, d / "map.npz")

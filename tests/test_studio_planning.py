@@ -11,7 +11,11 @@ from studio.planning import PlanRequest, run_plan
 def test_drawn_repairs_are_all_on_the_final_path():
     # tunnel:7 needs several repair rounds; a route replaced by a later round must not be drawn.
     g = core.load_map("tunnel:7")
-    out = run_plan(PlanRequest("pipeline", g, tuple(g.meta["start"]), tuple(g.meta["goal"])))
+    from core.safety.profile import SafetyParams
+
+    # the paper profile: its cell thresholds leave stretches that later rounds re-plan
+    out = run_plan(PlanRequest("pipeline", g, tuple(g.meta["start"]), tuple(g.meta["goal"]),
+                               safety=SafetyParams(profile="paper")))
     pr = out.pipeline
     assert pr is not None and pr.success
     rounds = {r.round for r in pr.repair.repairs if r.accepted}

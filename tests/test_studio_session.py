@@ -137,8 +137,11 @@ def test_run_plan_every_planner_and_metrics_rows():
 
 def test_pipeline_outcome_has_every_stage_layer():
     pytest.importorskip("core.safety.pipeline")
+    from core.robot import RobotParams
+
     g = load_map("tunnel:7")
-    out = run_plan(PlanRequest("pipeline", g, g.meta["start"], g.meta["goal"], None))
+    # robot profile (the default): a 0.3 m margin makes the A* path's tight stretches unsafe
+    out = run_plan(PlanRequest("pipeline", g, g.meta["start"], g.meta["goal"], None, robot=RobotParams(margin_m=0.3)))
     assert out.success
     assert out.smoothed_m is not None and len(out.smoothed_m) > len(out.raw_path_m)
     assert len(out.unsafe_segments_m) >= 1 and len(out.unsafe_nodes_m) >= 1
@@ -153,7 +156,10 @@ class FakeSession(Session):
 
 
 def test_worker_replans_on_edit_and_newest_wins():
+    from core.robot import RobotParams
+
     s = make_session()
+    s.set_robot(RobotParams(radius_m=0.1))  # small enough for the one-cell (0.5 m) gap below
     s.worker = PlanWorker(s)
     plans = []
     s.on("plan", lambda outcome: plans.append(outcome))

@@ -16,7 +16,8 @@ WHICH = ("Final path (smoothed if any)", "Raw A* path", "Smoothed curve")
 
 
 def path_for_export(outcome: Any, which: str) -> np.ndarray | None:
-    """The ``(N, 2)`` path [m] the dropdown names, or None if the plan has no such path."""
+    """The ``(N, 2)`` path [m, map frame: the map origin's yaw applied] the dropdown names, or None
+    if the plan has no such path."""
     if outcome is None or not outcome.success:
         return None
     if which == WHICH[1]:
@@ -27,7 +28,7 @@ def path_for_export(outcome: Any, which: str) -> np.ndarray | None:
         p = outcome.final_path_m
     if p is None or len(p) == 0:
         return None
-    return np.asarray(p, dtype=np.float64)
+    return np.asarray(outcome.grid.to_map_frame(np.asarray(p, dtype=np.float64)), dtype=np.float64)
 
 
 def export_file(session: Any, kind: str, which: str = WHICH[0]) -> tuple[str, bytes]:
@@ -54,9 +55,10 @@ def export_file(session: Any, kind: str, which: str = WHICH[0]) -> tuple[str, by
     if kind == "csv":
         return f"{tag}-path.csv", path_to_csv(p).encode()
     if kind == "json":
+        md = out.metrics_dict()
         cells = out.result.path_cells if which == WHICH[1] and out.result is not None else None
         return f"{tag}-path.json", path_to_json(p, cells=cells, planner=out.planner, metrics=out.result.metrics if out.result else None,
-                                                extra={"map": out.metrics_dict()["map"], "path": which}).encode()
+                                                extra={k: md[k] for k in ("map", "frame", "safety", "robot")} | {"path": which}).encode()
     if kind == "ros":
         return f"{tag}-path.yaml", path_to_ros_yaml(p, frame_id="map").encode()
     raise ValueError(f"unknown export {kind!r}")

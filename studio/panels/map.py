@@ -7,7 +7,7 @@ import time
 from typing import Any
 
 from ..mapfiles import UploadCollector, map_npz_bytes, map_zip_bytes, safe_stem
-from ..session import MODES
+from ..session import MODES, map_warnings
 
 TAB = "Map"
 ORDER = 10
@@ -37,9 +37,33 @@ def _load_spec(session: Any, spec: str, label: str) -> None:
         session.notify("Map not loaded", str(exc), "error")
 
 
+def warnings_markdown(grid: Any) -> str:
+    """The map's loader warnings (``meta["warnings"]``) as a notice for the Map tab ("" if none)."""
+    ws = map_warnings(grid)
+    if not ws:
+        return ""
+    return "**⚠ Map warning:** " + "  \n**⚠ Map warning:** ".join(w.replace("|", "/") for w in ws)
+
+
 def build(session: Any) -> dict[str, Any]:
     gui = session.gui
     h: dict[str, Any] = {}
+    md = warnings_markdown(session.grid)
+    h["warnings"] = gui.add_markdown(md, visible=bool(md))
+    if md and session.client is not None:  # the map this tab opens with: say it once, as a notice
+        for w in map_warnings(session.grid):
+            try:
+                session.client.add_notification("Map warning", w, color="yellow", auto_close_seconds=12.0)
+            except Exception:
+                pass
+
+    def _warnings_changed(old: Any, new: Any, label: str) -> None:
+        if old.grid.meta.get("warnings") != new.grid.meta.get("warnings"):
+            text = warnings_markdown(new.grid)
+            h["warnings"].content = text
+            h["warnings"].visible = bool(text)
+
+    session.on("state", _warnings_changed)
     labels = list(MODES.values())
     key_of = {v: k for k, v in MODES.items()}
 

@@ -1,13 +1,21 @@
-"""Plan tab: planner choice, every parameter of every stage (generated from core's params
-dataclasses, with the paper's defaults and units), re-plan on edit, and the metrics table."""
+"""Plan tab: planner choice, the robot (footprint radius, margin, safety profile, unknown space),
+every parameter of every stage (generated from core's params dataclasses, with the paper's
+defaults and units), re-plan on edit, and the metrics table (how safe first, in metres)."""
 
 from __future__ import annotations
 
 import html
 from typing import Any
 
-from ..params_gui import ParamsForm
+from ..params_gui import ParamsForm, field_docs
 from ..planning import metrics_rows, planner_choices
+
+ROBOT_FIELDS = ("radius_m", "margin_m")
+"""The :class:`core.robot.RobotParams` fields the Robot section edits (the rest keep defaults)."""
+SAFETY_FIELDS = ("profile", "unknown")
+"""The :class:`core.safety.profile.SafetyParams` fields the Robot section edits."""
+PIPELINE_SKIP = ("robot", "safety")
+"""PipelineParams fields the Robot section owns (not repeated in the pipeline's form)."""
 
 TAB = "Plan"
 ORDER = 10
@@ -41,6 +49,45 @@ def _mode_choices() -> dict[str, tuple]:
         return {}
 
 
+def _robot_section(session: Any, err: Any) -> dict[str, Any]:
+    """The Robot folder: the footprint every plan of this tab is made for, and the safety profile.
+    An edit re-plans (with re-plan on edit on); a bad value shows the core's message."""
+    from dataclasses import replace
+
+    from core.robot import RobotParams
+    from core.safety.profile import SAFETY_PROFILES, UNKNOWN_POLICIES, SafetyParams
+
+    gui = session.gui
+    h: dict[str, Any] = {}
+    rdoc, sdoc = field_docs(RobotParams), field_docs(SafetyParams)
+    robot, safety = session.robot, session.safety
+    with gui.add_folder("Robot", expand_by_default=True):
+        gui.add_markdown("<small>Every planner plans for this robot: in the <b>robot</b> profile it searches the "
+                         "cells the footprint fits and calls a node unsafe below radius + margin [m]; "
+                         "<b>paper</b> uses the paper's grid-cell definitions.</small>")
+        h["radius_m"] = gui.add_number("radius_m [m]", robot.radius_m, min=0.01, max=50.0, step=0.05, hint=rdoc.get("radius_m"))
+        h["margin_m"] = gui.add_number("margin_m [m]", robot.margin_m, min=0.0, max=50.0, step=0.05, hint=rdoc.get("margin_m"))
+        h["profile"] = gui.add_dropdown("profile", tuple(SAFETY_PROFILES), initial_value=safety.profile, hint=sdoc.get("profile"))
+        h["unknown"] = gui.add_dropdown("unknown", tuple(UNKNOWN_POLICIES), initial_value=safety.unknown, hint=sdoc.get("unknown"))
+
+    def _changed(_e=None) -> None:
+        try:
+            r = replace(session.robot, radius_m=float(h["radius_m"].value), margin_m=float(h["margin_m"].value))
+            sp = SafetyParams(profile=str(h["profile"].value), unknown=str(h["unknown"].value))
+        except (ValueError, TypeError) as exc:
+            err.content = f"**Invalid robot setting:** {exc}"
+            err.visible = True
+            return
+        err.visible = False
+        if session.set_robot(r, sp) and session.auto_replan:
+            session.request_plan()
+
+    for k in ROBOT_FIELDS + SAFETY_FIELDS:
+        h[k].on_update(_changed)
+    h["robot_changed"] = _changed
+    return h
+
+
 def build(session: Any) -> dict[str, Any]:
     gui = session.gui
     choices = planner_choices()
@@ -70,6 +117,7 @@ def build(session: Any) -> dict[str, Any]:
     forms: dict[str, tuple[Any, ParamsForm, Any]] = {}
     err = gui.add_markdown("", visible=False)
     h["error"] = err
+    h.update(_robot_section(session, err))
 
     def _store(cls_name: str) -> None:
         folder, form, _ = forms[cls_name]
@@ -94,7 +142,9 @@ def build(session: Any) -> dict[str, Any]:
         with folder:
             gui.add_markdown(f"<small>Used by: {html.escape(users)}. Hover a field for its unit, range and source.</small>")
             name = cls.__name__
-            form = ParamsForm(gui, cls, initial=session.params_for(cls), on_change=lambda n=name: _store(n), choices=_mode_choices())
+            skip = PIPELINE_SKIP if any(cc.is_pipeline and cc.params_cls is cls for cc in choices.values()) else ()
+            form = ParamsForm(gui, cls, initial=session.params_for(cls), on_change=lambda n=name: _store(n),
+                              choices=_mode_choices(), skip=skip)
             reset = gui.add_button("Reset to paper defaults")
             reset.on_click(lambda _e, f=form, n=name: (f.reset(), _store(n)))
         forms[cls.__name__] = (folder, form, cls)

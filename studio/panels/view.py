@@ -15,12 +15,14 @@ _LAYERS = [
     ("roof", "Roof arch"),
     ("robot", "Robot"),
     ("grid_lines", "Cell grid lines"),
+    ("unknown", "Unknown space (flat, dim)"),
 ]
 _PATHS = [
     ("path_raw", "A* path (raw)"),
     ("path_repaired", "Repaired segments"),
     ("path_smoothed", "Smoothed curve"),
     ("unsafe", "Unsafe nodes and segments"),
+    ("footprint", "Robot footprint (red: < radius + margin)"),
 ]
 _OVERLAYS = [
     ("overlay_connectivity", "Connectivity per expanded node"),
