@@ -46,8 +46,9 @@ _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 WALL_RGB = np.array([96, 84, 72], dtype=np.float64)
 FLOOR_RGB = (72, 70, 66)
 ROOF_RGB = (196, 192, 182)
-UNKNOWN_RGBA = (26, 28, 34, 255)
-"""Colour of unknown (unmapped) floor: darker than the known floor, flat."""
+UNKNOWN_RGBA = (44, 48, 64, 255)
+"""Colour of unknown (unmapped) floor: a flat dim slate, darker than the known floor and bluer
+than the background."""
 FOOTPRINT_RGB = (120, 200, 255)
 FOOTPRINT_UNSAFE_RGB = (235, 30, 40)
 
@@ -647,7 +648,7 @@ class SceneLayer:
             return
         v, safe, unsafe = footprint_ribbon(pts, clr, robot.radius_m, robot.bound_m, z)
         vis = bool(self.session.view.footprint)
-        for key, faces, col, op in (("footprint", safe, FOOTPRINT_RGB, 0.28), ("footprint_unsafe", unsafe, FOOTPRINT_UNSAFE_RGB, 0.55)):
+        for key, faces, col, op in (("footprint", safe, FOOTPRINT_RGB, 0.35), ("footprint_unsafe", unsafe, FOOTPRINT_UNSAFE_RGB, 0.55)):
             if len(faces):
                 self._plan_nodes[key] = self.scene.add_mesh_simple(
                     f"{ROOT}/plan/{key}", v, faces, color=col, opacity=op, side="double", flat_shading=True,

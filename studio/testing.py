@@ -160,3 +160,44 @@ class FakeClient:
             if time.monotonic() - last >= quiet_s:
                 return
             time.sleep(0.05)
+
+
+# ---------------------------------------------------------------------- without a server
+class RecordedNode:
+    """A scene node a :class:`RecordingScene` made: its kind, name, keyword arguments and the
+    arrays it was given (``args``), with the ``visible``/``remove()`` of a viser handle."""
+
+    def __init__(self, scene: "RecordingScene", kind: str, name: str, args: tuple, kw: dict) -> None:
+        self.scene, self.kind, self.name, self.args, self.kw = scene, kind, name, args, kw
+        self.visible = kw.get("visible", True)
+        self.removed = False
+        for k in ("position", "wxyz", "scale"):
+            setattr(self, k, kw.get(k))
+
+    def remove(self) -> None:
+        self.removed = True
+        if self.scene.nodes.get(self.name) is self:
+            del self.scene.nodes[self.name]
+
+    def on_drag(self, *a: Any, **k: Any):
+        return lambda fn: fn
+
+
+class RecordingScene:
+    """A stand-in for ``viser.SceneApi`` that records the live nodes by name (for drawing tests)."""
+
+    def __init__(self) -> None:
+        self.nodes: dict[str, RecordedNode] = {}
+
+    def __getattr__(self, attr: str):
+        if not attr.startswith("add_"):
+            raise AttributeError(attr)
+
+        def add(name: str, *args: Any, **kw: Any) -> RecordedNode:
+            old = self.nodes.get(name)
+            if old is not None:
+                old.removed = True
+            node = self.nodes[name] = RecordedNode(self, attr[4:], name, args, kw)
+            return node
+
+        return add
