@@ -126,7 +126,7 @@ def _nearest_free(grid: GridMap, target: tuple[float, float], robot: RobotParams
     footprint; the nearest known free cell if none is; None on a map without free cells."""
     free = grid.known_free
     if robot is not None:
-        roomy = free & grid.footprint_free(robot.radius_m)
+        roomy = free & grid.resolve_unknown("obstacle").footprint_free(robot.radius_m)  # unknown space is no room
         if roomy.any():
             free = roomy
     if not free.any():

@@ -438,7 +438,7 @@ def test_default_endpoints_stay_in_known_space_where_the_robot_fits(ros_maps_dir
     g = load_map(ros_maps_dir / "tb3_sandbox.yaml")
     assert g.unknown_fraction > 0.5
     s, t = default_endpoints(g)
-    fits = g.known_free & g.footprint_free(R.radius_m)
+    fits = g.known_free & g.resolve_unknown("obstacle").footprint_free(R.radius_m)
     for c in (s, t):
         assert c is not None and fits[c[1], c[0]], c
     assert s != t
