@@ -24,7 +24,7 @@ def _grid(w: int, h: int, obstacles, resolution: float = 1.0) -> GridMap:
 
 def far_apart_free_cells(grid: GridMap) -> tuple[tuple[int, int], tuple[int, int]]:
     """Two far-apart cells of the largest 4-connected free region (double sweep from its centroid)."""
-    lab, n = ndimage.label(~grid.occupancy)
+    lab, n = ndimage.label(grid.known_free)
     big = int(np.argmax(np.bincount(lab.ravel())[1:]) + 1)
     ys, xs = np.nonzero(lab == big)
     a = int(np.argmax(np.hypot(xs - xs.mean(), ys - ys.mean())))

@@ -11,7 +11,24 @@ import pytest
 from scipy import ndimage
 
 from core import GridMap, MapFormatError, load_map, plan, random_map
-from core.safety import MODES, PipelineParams, QLearningParams, legal_steps, run_pipeline
+from core.safety import MODES, QLearningParams, legal_steps
+from core.safety import PipelineParams as _PipelineParams
+from core.safety import run_pipeline as _run_pipeline
+from core.safety.profile import SafetyParams
+
+# These tests check the paper's pipeline (Sec 2.3.2, Eq 8-15) as the paper defines it, on the
+# paper's grids and the MovingAI maps (1 m cells): the ``paper`` safety profile. The ``robot``
+# profile (the default) is tested in tests/test_robot_safety.py.
+PAPER = SafetyParams(profile="paper")
+
+
+def PipelineParams(**kw):  # noqa: N802 - the paper-profile PipelineParams of this module
+    kw.setdefault("safety", PAPER)
+    return _PipelineParams(**kw)
+
+
+def run_pipeline(g, s, t, *, params=None):
+    return _run_pipeline(g, s, t, params=params if params is not None else PipelineParams())
 from core.safety.pipeline import parse_mode
 
 SHARED = Path(__file__).resolve().parent.parent.parent / "shared" / "benchmarks"
@@ -20,7 +37,7 @@ BENCH_MAPS = sorted(SHARED.glob("movingai/*.map")) + sorted(SHARED.glob("ros_map
 
 def far_apart_free_cells(grid: GridMap) -> tuple[tuple[int, int], tuple[int, int]]:
     """Two far-apart cells of the largest 4-connected free region (double sweep from its centroid)."""
-    lab, _ = ndimage.label(~grid.occupancy)
+    lab, _ = ndimage.label(grid.known_free)
     big = int(np.argmax(np.bincount(lab.ravel())[1:]) + 1)
     ys, xs = np.nonzero(lab == big)
     a = int(np.argmax(np.hypot(xs - xs.mean(), ys - ys.mean())))

@@ -57,7 +57,7 @@ def check_run(run, *, dwa: DwaParams = DwaParams()) -> None:
 
 def far_pair(grid: GridMap, seed: int, max_m: float) -> tuple[tuple[int, int], tuple[int, int]]:
     """Two cells of the largest free region (for the robot), about ``max_m`` apart."""
-    free = clearance_field(grid).centre_clearance_m >= R.radius_m + 0.2
+    free = (clearance_field(grid).centre_clearance_m >= R.radius_m + 0.2) & grid.known_free
     lab, _ = ndimage.label(free)
     big = np.argmax(np.bincount(lab.ravel())[1:]) + 1
     ys, xs = np.nonzero(lab == big)

@@ -195,18 +195,25 @@ def _repair(cells: np.ndarray, cs: GridMap, grid: GridMap, min_m: float) -> np.n
 
 def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotParams(),
                       margin_m: float = DwaParams().safety_margin_m, use_pipeline: bool = True,
-                      planner: str = "adaptive") -> PlannedPath:
+                      planner: str = "adaptive", unknown: str = "obstacle") -> PlannedPath:
     """Plan a path the disc robot can follow: on the map inflated by radius + margin.
 
     Uses ``core.safety.pipeline.run_pipeline`` (adaptive A* + Q-learning + B-spline) when present
     and ``use_pipeline``; its smoothed curve is taken when it keeps radius + margin/2 from every
     obstacle of ``grid``, else its cell path. Without the pipeline (or if it fails), the
-    ``planner`` of ``core.planners`` on the same inflated map. Cell paths are then *repaired*:
+    ``planner`` of ``core.planners`` on the same inflated map. Start and goal are checked as the
+    ``robot`` safety profile checks them (:meth:`core.safety.profile.SafetyModel.check_endpoint`:
+    the footprint must fit, with the numbers in the message); unknown cells are obstacles unless
+    ``unknown="free"``. Cell paths are then *repaired*:
     every segment passing closer than radius + margin/2 to an obstacle (a 16-neighbourhood knight
     move past a corner is the usual one) is replaced by the 8-connected A* path between its ends.
     """
-    s = grid.check_free_cell(start, name="start")
-    g = grid.check_free_cell(goal, name="goal")
+    from ..safety.profile import SafetyParams, no_footprint_path_reason, safety_model
+
+    model = safety_model(grid, safety=SafetyParams(profile="robot", unknown=unknown), robot=robot)
+    s = model.check_endpoint(start, name="start", grid=grid if unknown == "obstacle" else model.map_grid)
+    g = model.check_endpoint(goal, name="goal", grid=grid if unknown == "obstacle" else model.map_grid)
+    grid = model.map_grid  # unknown cells resolved
     cs = cspace_grid(grid, robot.radius_m + margin_m, keep_free=((s, robot.radius_m), (g, robot.radius_m)))
     keep_m = robot.radius_m + 0.5 * margin_m
     details: dict[str, Any] = {"cspace_clearance_m": robot.radius_m + margin_m}
@@ -226,7 +233,9 @@ def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotP
             else:
                 # fine map: on the inflated map the robot is a point; keep the curve a cell off it
                 bs = BSplineParams(robot_radius_m=0.0, margin_m=grid.resolution)
-            res = run_pipeline(cs, s, g, params=PipelineParams(bspline=bs))
+            # cs is already the robot's configuration space (inflated by radius + margin), so the
+            # pipeline runs on it with the paper's cell definitions (no second inflation)
+            res = run_pipeline(cs, s, g, params=PipelineParams(bspline=bs, safety=SafetyParams(profile="paper")))
             details["pipeline"] = "ok" if res.success else f"failed: {res.reason}"
             if res.success:
                 sm = getattr(res, "smoothed_m", None)
@@ -245,8 +254,9 @@ def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotP
             details[planner] = f"failed: {pr.reason}"
             pr, planner = plan(cs, s, g, planner="traditional"), "traditional"
         if not pr.success:
-            why = (f"no path for the robot's footprint (the map inflated by radius + margin = "
-                   f"{robot.radius_m + margin_m:.2f} m): {planner}: {pr.reason}")
+            why = no_footprint_path_reason(model, s, g) or (
+                f"no path for the robot's footprint (the map inflated by radius + margin = "
+                f"{robot.radius_m + margin_m:.2f} m): {planner}: {pr.reason}")
             return PlannedPath(False, np.zeros((0, 2)), "", why, details)
         cells, source = np.asarray(pr.path_cells), planner
     fixed = _repair(cells, cs, grid, keep_m)
@@ -474,7 +484,17 @@ class TrackingRun:
     def success(self) -> bool:
         return self.result is not None and self.result.success
 
-    def to_dict(self, *, fan: bool = False) -> dict[str, Any]:
+    def to_dict(self, *, fan: bool = False, grid: GridMap | None = None) -> dict[str, Any]:
+        """Plain-JSON dict. With ``grid``, every position and heading is in its map frame (the
+        origin's yaw applied, :meth:`GridMap.to_map_frame`); without it, in the grid frame."""
+        out = self._to_dict(fan=fan)
+        if grid is not None and grid.yaw_rad != 0.0:
+            _rotate_run_dict(out, grid)
+        if grid is not None:
+            out["frame"] = {"frame_id": "map", "origin": [grid.origin[0], grid.origin[1], grid.yaw_rad]}
+        return out
+
+    def _to_dict(self, *, fan: bool = False) -> dict[str, Any]:
         out: dict[str, Any] = {
             "plan": {"success": self.plan.success, "source": self.plan.source, "reason": self.plan.reason,
                      "details": self.plan.details, "path_m": np.round(self.plan.path_m, 5).tolist()},
@@ -492,6 +512,37 @@ class TrackingRun:
         if self.result is not None:
             out.update(self.result.to_dict(fan=fan))
         return out
+
+
+def _rotate_run_dict(d: dict[str, Any], grid: GridMap) -> None:
+    """Rotate every grid-frame position and heading of a :meth:`TrackingRun.to_dict` into the map frame."""
+    def pts(v):
+        a = np.asarray(v, dtype=np.float64)
+        return v if a.size == 0 else np.round(grid.to_map_frame(a), 5).tolist()
+
+    d["plan"]["path_m"] = pts(d["plan"]["path_m"])
+    sc = d.get("scenario")
+    if sc:
+        for k in ("static_centre_m", "crossing_m"):
+            if sc.get(k) is not None:
+                sc[k] = pts(sc[k])
+        for m in sc.get("movers", []):
+            m["waypoints_m"] = pts(m["waypoints_m"])
+    tr = d.get("trajectory")
+    if tr and tr["rows"]:
+        rows = np.asarray(tr["rows"], dtype=np.float64)
+        rows[:, 1:3] = grid.to_map_frame(rows[:, 1:3])
+        rows[:, 3] = grid.yaw_to_map_frame(rows[:, 3])
+        tr["rows"] = np.round(rows, 5).tolist()
+    ob = d.get("obstacles")
+    if ob and np.asarray(ob["positions_m"]).size:
+        ob["positions_m"] = pts(ob["positions_m"])
+    for p in d.get("plans", []):
+        p["path_m"] = pts(p["path_m"])
+    if "goal_m" in d:
+        d["goal_m"] = pts(d["goal_m"])
+    if "fan" in d:
+        d["fan"] = [[pts(c) if len(c) else c for c in step] for step in d["fan"]]
 
 
 def timed_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, robot: RobotParams = RobotParams(),
@@ -518,16 +569,18 @@ def timed_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, robot: Robot
 def run_tracking(grid: GridMap, start, goal, *, seed: int, robot: RobotParams = RobotParams(),
                  dwa: DwaParams = DwaParams(), recovery: RecoveryParams = RecoveryParams(),
                  sim: SimParams = SimParams(), scenario: ScenarioParams = ScenarioParams(),
-                 use_pipeline: bool = True, replan: bool = True) -> TrackingRun:
+                 use_pipeline: bool = True, replan: bool = True, unknown: str = "obstacle") -> TrackingRun:
     """Plan from ``start`` to ``goal`` (cells), add the Sec 4.4 obstacles from ``seed``, and track.
 
     A failed plan is data (``plan.success`` False, no scenario or result). With
     ``scenario.mover_timing == "dry-run"`` the robot first drives the scenario without the mover
     (up to the mover's latest possible crossing), and the mover is timed to meet it there.
     """
-    pp = plan_for_tracking(grid, start, goal, robot=robot, margin_m=dwa.safety_margin_m, use_pipeline=use_pipeline)
+    pp = plan_for_tracking(grid, start, goal, robot=robot, margin_m=dwa.safety_margin_m, use_pipeline=use_pipeline,
+                           unknown=unknown)
     if not pp.success:
         return TrackingRun(pp, None, None)
+    grid = grid.resolve_unknown(unknown)
     planner = make_replanner(robot=robot, margin_m=dwa.safety_margin_m) if replan else None
     sc = timed_scenario(grid, pp.path_m, seed=seed, robot=robot, dwa=dwa, recovery=recovery, sim=sim,
                         scenario=scenario, planner=planner)

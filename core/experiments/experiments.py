@@ -361,7 +361,10 @@ def _pipeline_params(task: Task, mode: str):
     from ..planners import AStarParams
     from ..safety.pipeline import PipelineParams
 
-    base = PipelineParams(mode=mode)
+    from ..safety.profile import SafetyParams
+
+    # The reproduction measures with the paper's cell definitions (the ``paper`` safety profile).
+    base = PipelineParams(mode=mode, safety=SafetyParams(profile="paper"))
     base = dataclasses.replace(
         base,
         traditional=AStarParams(corner_cutting=bool(task.option("corner_cutting", True))),

@@ -54,7 +54,7 @@ __all__ = ["load_ros_map", "save_ros_map", "ROS_SUFFIXES", "MODES", "UnknownGrey
 SLAM_UNKNOWN_VALUE = 205
 """The grey value SLAM map savers write for unknown space."""
 
-UNKNOWN_GREY_WARN_FRACTION = 0.05
+UNKNOWN_GREY_WARN_FRACTION = 0.02
 """Warn when pixels of value 205 that read as free cover more than this share of the image."""
 
 

@@ -214,6 +214,7 @@ def plan_adaptive_astar(grid: GridMap, start, goal, *, params: AdaptiveAStarPara
     params = AdaptiveAStarParams() if params is None else params
     if not isinstance(params, AdaptiveAStarParams):
         raise ValueError(f"adaptive A* takes AdaptiveAStarParams, got {type(params).__name__}")
+    grid = grid.resolve_unknown("obstacle") if isinstance(grid, GridMap) else grid  # unknown is never free here
     s, g = validate(grid, start, goal)
     out, dt = _run(grid, s, g, params)
     reason = "" if out["found"] else _failure_reason(grid, s, g, out, params)

@@ -45,6 +45,7 @@ def plan_traditional_astar(grid: GridMap, start, goal, *, params: AStarParams | 
     params = AStarParams() if params is None else params
     if not isinstance(params, AStarParams):
         raise ValueError(f"traditional A* takes AStarParams, got {type(params).__name__}")
+    grid = grid.resolve_unknown("obstacle") if isinstance(grid, GridMap) else grid  # unknown is never free here
     s, g = validate(grid, start, goal)
     out, dt = timed_search(grid, s, g, mode=8, corner_cutting=params.corner_cutting)
     reason = ""

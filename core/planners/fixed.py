@@ -33,6 +33,7 @@ def plan_fixed(grid: GridMap, start, goal, *, connectivity: int, params: AStarPa
     params = AStarParams() if params is None else params
     if not isinstance(params, AStarParams):
         raise ValueError(f"fixed-neighbourhood A* takes AStarParams, got {type(params).__name__}")
+    grid = grid.resolve_unknown("obstacle") if isinstance(grid, GridMap) else grid  # unknown is never free here
     s, g = validate(grid, start, goal)
     out, dt = timed_search(grid, s, g, mode=int(connectivity), corner_cutting=params.corner_cutting)
     reason = ""

@@ -294,7 +294,8 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
     safety_info = model.describe()
 
     t0 = time.perf_counter()
-    pr = plan(model.search_grid, s_cell, g_cell, planner=planner,
+    search = model.search_grid_for(s_cell, g_cell)
+    pr = plan(search, s_cell, g_cell, planner=planner,
               params=params.adaptive if planner == "adaptive" else params.traditional)
     pr = reprofile(pr, model)
     t_plan = time.perf_counter() - t0
@@ -323,7 +324,7 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
     rep = None
     if do_repair:
         t0 = time.perf_counter()
-        rep = repair_path(model.search_grid, cells, params=profile_qlearning_params(params.qlearning, model),
+        rep = repair_path(search, cells, params=profile_qlearning_params(params.qlearning, model),
                           seg_threshold_cells=model.segment_threshold_cells, clearance=model.clearance_cells,
                           strict=model.strict)
         t_rep = time.perf_counter() - t0

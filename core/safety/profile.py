@@ -37,6 +37,7 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 from ..clearance import footprint_radius_cells
@@ -54,6 +55,7 @@ __all__ = [
     "safety_model",
     "plan_with_profile",
     "no_footprint_path_reason",
+    "default_endpoints",
 ]
 
 SAFETY_PROFILES = ("robot", "paper")
@@ -139,15 +141,35 @@ class SafetyModel:
         :class:`~core.errors.PlanningError` with the cell, its map-frame metres and the numbers."""
         g = self.map_grid if grid is None else grid
         c = g.check_free_cell(cell, name=name)
-        if self.profile == "robot" and self.search_grid.occupancy[c[1], c[0]]:
+        if self.profile == "robot" and self.map_grid.square_clearance_m[c[1], c[0]] < self.robot.radius_m - 1e-9:
             have = float(self.map_grid.square_clearance_m[c[1], c[0]])
-            need = self.footprint_cells * self.map_grid.resolution
+            need = self.robot.radius_m
             wx, wy = self.map_grid.to_map_frame(self.map_grid.cell_to_world(c))
             raise blocked_error(name, footprint=True)(
                 f"{name} {c} at ({wx:.2f}, {wy:.2f}) m is {have:.2f} m from a wall; the robot needs "
                 f"{need:.2f} m (--robot-radius {self.robot.radius_m:.2f})"
             )
         return c
+
+    def search_grid_for(self, start: Cell, goal: Cell) -> GridMap:
+        """:attr:`search_grid`, with ``start`` and ``goal`` admitted when the disc fits there
+        (clearance >= radius) although they miss the configuration space's move allowance
+        (:func:`core.clearance.footprint_radius_cells`; only below half a cell of radius does that
+        allowance exceed the radius). Cached per pair."""
+        occ = self.search_grid.occupancy
+        blocked = [c for c in (start, goal) if occ[c[1], c[0]]]
+        if not blocked:
+            return self.search_grid
+        cache = self.__dict__.setdefault("_endpoint_grids", {})
+        key = (tuple(start), tuple(goal))
+        if key not in cache:
+            o = occ.copy()
+            for x, y in blocked:
+                o[y, x] = False
+            if len(cache) > 4:
+                cache.clear()
+            cache[key] = self.search_grid.with_occupancy(o)
+        return cache[key]
 
     def describe(self) -> dict:
         """Plain-JSON summary for results: profile, robot footprint and the thresholds in metres."""
@@ -286,7 +308,7 @@ def plan_with_profile(
     model = safety_model(grid, safety=safety, robot=robot)
     s = model.check_endpoint(start, name="start", grid=grid if safety.unknown == "obstacle" else model.map_grid)
     g = model.check_endpoint(goal, name="goal", grid=grid if safety.unknown == "obstacle" else model.map_grid)
-    pr = plan(model.search_grid, s, g, planner=planner, params=params)
+    pr = plan(model.search_grid_for(s, g), s, g, planner=planner, params=params)
     return reprofile(pr, model)
 
 
@@ -308,3 +330,73 @@ def profile_metrics(model: SafetyModel, cells: np.ndarray, *, expanded: int = 0,
     if len(p) == 0:
         return m
     return replace(m, unsafe_nodes=model.count_unsafe(p), min_clearance_m=model.min_clearance_m(p))
+
+
+@njit(cache=True)
+def _bfs4(free, sy, sx):
+    """4-connected BFS distances [steps] over ``free`` from (sx, sy); -1 where unreached."""
+    h, w = free.shape
+    dist = np.full((h, w), -1, np.int64)
+    qy = np.empty(h * w, np.int64)
+    qx = np.empty(h * w, np.int64)
+    head, tail = 0, 0
+    dist[sy, sx] = 0
+    qy[tail] = sy
+    qx[tail] = sx
+    tail += 1
+    while head < tail:
+        y, x = qy[head], qx[head]
+        head += 1
+        d = dist[y, x] + 1
+        for k in range(4):
+            ny = y + (1 if k == 0 else -1 if k == 1 else 0)
+            nx = x + (1 if k == 2 else -1 if k == 3 else 0)
+            if 0 <= ny < h and 0 <= nx < w and free[ny, nx] and dist[ny, nx] < 0:
+                dist[ny, nx] = d
+                qy[tail] = ny
+                qx[tail] = nx
+                tail += 1
+    return dist
+
+
+def default_endpoints(grid: GridMap, *, robot: RobotParams = RobotParams(),
+                      safety: SafetyParams = SafetyParams()) -> tuple[Cell, Cell]:
+    """A start and a goal for a map that has none of its own: two cells of the largest known-free
+    region the robot's footprint fits (configuration space; unknown space is never used), away
+    from the image border, far apart *along the free space*: the ends of a long geodesic found by
+    a double BFS sweep, each moved to the roomiest cell within 5% of the geodesic length of its
+    end. Raises :class:`~core.errors.PlanningError` when the footprint fits nowhere."""
+    from ..errors import PlanningError
+
+    model = safety_model(grid, safety=SafetyParams(profile="robot", unknown="obstacle"), robot=robot)
+    free = ~model.search_grid.occupancy
+    border = max(1, int(math.ceil(model.robot.bound_m / grid.resolution)))
+    if free.shape[0] > 2 * border and free.shape[1] > 2 * border:
+        free = free.copy()
+        free[:border, :] = False
+        free[-border:, :] = False
+        free[:, :border] = False
+        free[:, -border:] = False
+    lab, n = ndimage.label(free)
+    if n == 0:
+        raise PlanningError(f"no cell of the map has room for a robot of radius {robot.radius_m:.2f} m "
+                            "(--robot-radius); give --start and --goal")
+    sizes = np.bincount(lab.ravel())[1:]
+    region = lab == (int(np.argmax(sizes)) + 1)
+    ys, xs = np.nonzero(region)
+    clear = grid.square_clearance_cells
+    k = int(np.argmax(clear[ys, xs]))
+    d0 = _bfs4(region, int(ys[k]), int(xs[k]))
+    b = np.unravel_index(int(np.argmax(d0)), d0.shape)
+    db = _bfs4(region, int(b[0]), int(b[1]))
+    c = np.unravel_index(int(np.argmax(db)), db.shape)
+    dc = _bfs4(region, int(c[0]), int(c[1]))
+    span = int(db[c])
+
+    def roomiest(dist: np.ndarray) -> Cell:
+        near = (dist >= 0) & (dist <= max(1, span // 20))
+        yy, xx = np.nonzero(near)
+        j = int(np.argmax(clear[yy, xx]))
+        return (int(xx[j]), int(yy[j]))
+
+    return roomiest(db), roomiest(dc)

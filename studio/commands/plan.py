@@ -19,7 +19,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="plan a path on a map and print its metrics",
         description="Plan a path from START to GOAL (grid cells x,y) on MAP and print the metrics the "
         "paper's Tables 4-5 report. With --out, write the result as JSON (planner, success, reason, "
-        "cells, points_m, metrics).",
+        "cells, points_m, metrics, safety, robot, footprint_clear). Safety is measured for the robot's "
+        "footprint in metres by default (--safety robot); --safety paper uses the paper's grid-cell "
+        "definitions. Outputs in metres are in the map frame (the origin's yaw applied).",
     )
     p.add_argument("map", metavar="MAP",
                    help="a map file (.map, .yaml, .png, .pgm, .npz), random:SIZE:DENSITY:SEED, or tunnel:SEED")
@@ -30,6 +32,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--corner-cut", action="store_true",
                    help="let diagonal moves pass one blocked orthogonal cell (the paper's traditional A* does)")
     p.add_argument("--out", metavar="FILE.json", help="write the result as JSON")
+    from ._params import add_param_options
+
+    add_param_options(p, "plan")
     p.set_defaults(func=run)
 
 
@@ -44,34 +49,40 @@ def parse_cell(text: str, name: str) -> tuple[int, int]:
         raise ValueError(f"--{name} must be two integers X,Y (grid cells), got {text!r}") from None
 
 
-def _endpoint(args_value: str | None, grid, name: str) -> tuple[int, int]:
-    if args_value is not None:
-        return parse_cell(args_value, name)
-    meta = grid.meta.get(name)
-    if meta is None:
-        raise ValueError(f"no --{name} given and the map {grid.name or ''} has no {name} of its own; pass --{name} X,Y")
-    return int(meta[0]), int(meta[1])
+def _run_planner(grid, start, goal, args, sec: dict):
+    """Plan in the chosen safety profile; returns the result's JSON dict (metres in the map frame)."""
+    import dataclasses
 
-
-def _run_planner(grid, start, goal, args):
+    if args.corner_cut:
+        if sec["safety"].profile == "robot":
+            raise ValueError("--corner-cut needs --safety paper: in the robot profile a diagonal move keeps the "
+                             "footprint clear only with both cells beside it free")
+        sec["adaptive"] = dataclasses.replace(sec["adaptive"], corner_cutting=True)
+        sec["astar"] = dataclasses.replace(sec["astar"], corner_cutting=True)
     if args.planner == "pipeline":
-        try:
-            from core.safety.pipeline import run_pipeline
-        except ImportError:
-            raise ValueError("pipeline not available (core.safety.pipeline is not installed yet)") from None
-        from core.planners import AdaptiveAStarParams, AStarParams
-        from core.safety import PipelineParams
+        from core.safety import PipelineParams, run_pipeline
 
-        cut = bool(args.corner_cut)
-        params = PipelineParams(adaptive=AdaptiveAStarParams(corner_cutting=cut), traditional=AStarParams(corner_cutting=cut))
-        return run_pipeline(grid, start, goal, params=params)
-    from core.planners import AdaptiveAStarParams, AStarParams, plan
+        base = sec["pipeline"]
+        params = dataclasses.replace(base, adaptive=sec["adaptive"], traditional=sec["astar"], qlearning=sec["qlearning"],
+                                     bspline=sec["bspline"], robot=sec["robot"], safety=sec["safety"])
+        assert isinstance(params, PipelineParams)
+        return run_pipeline(grid, start, goal, params=params).to_dict()
+    from core.safety.pipeline import _frame_dict, footprint_check
+    from core.safety.profile import plan_with_profile, safety_model
 
-    if args.planner == "adaptive":
-        params = AdaptiveAStarParams(corner_cutting=args.corner_cut)
-    else:
-        params = AStarParams(corner_cutting=args.corner_cut)
-    return plan(grid, start, goal, planner=args.planner, params=params)
+    params = sec["adaptive"] if args.planner == "adaptive" else sec["astar"]
+    res = plan_with_profile(grid, start, goal, planner=args.planner, params=params, safety=sec["safety"],
+                            robot=sec["robot"])
+    model = safety_model(grid, safety=sec["safety"], robot=sec["robot"])
+    data = res.to_dict()
+    data["frame"] = _frame_dict(grid)
+    data["safety"] = sec["safety"].profile
+    data["robot"] = {"radius_m": sec["robot"].radius_m, "margin_m": sec["robot"].margin_m}
+    data["points_m"] = grid.to_map_frame(res.path_m).tolist()
+    data["smoothed_min_clearance_m"] = None
+    data["footprint_clear"] = footprint_check(model, res.path_m)[1] if res.success else False
+    data["safety_model"] = model.describe()
+    return data
 
 
 def _fmt(v) -> str:
@@ -99,21 +110,29 @@ def to_json(data: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.io import load_map
+    from ._params import endpoints_for_cli, list_params, load_map_for_cli, params_from_args
 
-    grid = load_map(args.map)
-    start = _endpoint(args.start, grid, "start")
-    goal = _endpoint(args.goal, grid, "goal")
+    if args.list_params:
+        print(list_params("plan"))
+        return 0
+    sec = params_from_args(args, "plan")
+    grid = load_map_for_cli(args, "plan")
+    start, goal, note = endpoints_for_cli(grid, args.start, args.goal, robot=sec["robot"], parse_cell=parse_cell)
+    if note:
+        print(note, file=sys.stderr)
     from core.warmup import warmup
 
     # Compile (fresh install) or cache-load the kernels first, so time_s is the search's own.
     t_warm = warmup("pipeline" if args.planner == "pipeline" else "planners")
     if t_warm > 3.0:
         print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
-    result = _run_planner(grid, start, goal, args)
-    data = result.to_dict()
-    print(f"map      {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell")
+    data = _run_planner(grid, start, goal, args, sec)
+    rb = sec["robot"]
+    print(f"map      {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell"
+          + (f", {grid.unknown_fraction:.0%} unknown" if grid.has_unknown else ""))
     print(f"planner  {data.get('planner', args.planner)}   start {list(start)} -> goal {list(goal)}")
+    print(f"safety   {sec['safety'].profile} profile: robot radius {rb.radius_m:.2f} m + margin {rb.margin_m:.2f} m"
+          if sec["safety"].profile == "robot" else "safety   paper profile (grid-cell definitions)")
     if args.out:
         with open(args.out, "w", encoding="utf-8") as fh:
             fh.write(to_json(data))
@@ -123,6 +142,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"wrote    {args.out}")
         return 1
     print(metrics_table(data["metrics"]))
+    if data.get("smoothed_min_clearance_m") is not None:
+        print(f"  {'smoothed_min_clearance_m':<19}  {data['smoothed_min_clearance_m']:.3f} m")
+    print(f"  footprint_clear      {data.get('footprint_clear')}")
     if args.out:
         print(f"wrote    {args.out}")
     return 0

@@ -44,20 +44,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="FILE.json", help="write trajectory, events, metrics and obstacles as JSON")
     p.add_argument("--fan", action="store_true", help="include the DWA candidate fans in --out (large)")
     p.add_argument("--no-pipeline", action="store_true", help="plan with adaptive A* only (no Q-learning or B-spline)")
+    from ._params import add_param_options
+
+    add_param_options(p, "track")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from core.control import run_tracking
-    from core.io import load_map
 
-    start = _cell(args.start, "--start")
-    goal = _cell(args.goal, "--goal")
-    grid = load_map(args.map)
-    start = start if start is not None else grid.meta.get("start")
-    goal = goal if goal is not None else grid.meta.get("goal")
-    if start is None or goal is None:
-        raise ValueError(f"{args.map}: the map has no start/goal of its own; give --start X,Y and --goal X,Y")
+    from ._params import endpoints_for_cli, list_params, load_map_for_cli, params_from_args
+
+    if args.list_params:
+        print(list_params("track"))
+        return 0
+    sec = params_from_args(args, "track")
+    if sec["safety"].profile != "robot":
+        raise ValueError("track always plans for the robot's footprint (--safety robot); --safety paper is for plan and experiment")
+    grid = load_map_for_cli(args, "track")
+    start, goal, note = endpoints_for_cli(grid, args.start, args.goal, robot=sec["robot"],
+                                          parse_cell=lambda t, n: _cell(t, f"--{n}"))
+    if note:
+        print(note, file=sys.stderr)
     out = Path(args.out) if args.out else None
     if out is not None and out.suffix.lower() != ".json":
         raise ValueError(f"--out must name a .json file, got {args.out!r}")
@@ -67,7 +75,10 @@ def run(args: argparse.Namespace) -> int:
     t_warm = warmup("tracking")  # compile or cache-load the kernels before anything is timed
     if t_warm > 3.0:
         print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
-    trun = run_tracking(grid, start, goal, seed=args.seed, use_pipeline=not args.no_pipeline)
+    if args.seed < 0:
+        raise ValueError(f"--seed must be an integer >= 0, got {args.seed}")
+    trun = run_tracking(grid, start, goal, seed=args.seed, use_pipeline=not args.no_pipeline, robot=sec["robot"],
+                        dwa=sec["dwa"], sim=sec["sim"], scenario=sec["scenario"], unknown=sec["safety"].unknown)
     print(f"map {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell; "
           f"start {tuple(start)} goal {tuple(goal)}; seed {args.seed}")
     print(f"plan: {trun.plan.source or 'failed'}" + (f" ({trun.plan.reason})" if trun.plan.reason else "")
@@ -88,7 +99,7 @@ def run(args: argparse.Namespace) -> int:
         )
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(trun.to_dict(fan=args.fan)))
+        out.write_text(json.dumps(trun.to_dict(fan=args.fan, grid=grid)))
         print(f"wrote {out}")
     if not trun.success:
         print("spraypath track: the robot did not reach the goal", file=sys.stderr)

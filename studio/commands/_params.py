@@ -1,0 +1,251 @@
+"""Parameters from the command line: ``--safety``, ``--robot-radius``, ``--margin``, ``--set
+section.field=VALUE`` (repeatable) and ``--params FILE.yaml``, for every field of every params
+dataclass a command uses.
+
+Values are parsed by the field's type (the same :func:`studio.params_gui.param_fields` the studio's
+forms are built from) and validated by the dataclass itself (its ``__post_init__``), exactly as
+the studio's forms are. A bad section, field or value raises ``ValueError`` with one line naming
+it, which the CLI prints with exit status 2.
+
+A ``--params`` file is a YAML mapping ``section: {field: value}``; ``--set`` wins over the file, and
+``--robot-radius``/``--margin``/``--safety``/``--unknown`` win over both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["add_param_options", "sections_for", "params_from_args", "SECTION_HELP"]
+
+SECTION_HELP = {
+    "robot": "core.robot.RobotParams: footprint (radius_m, margin_m) and speed limits",
+    "safety": "core.safety.SafetyParams: profile (robot|paper), unknown (obstacle|free)",
+    "astar": "core.planners.AStarParams: traditional and fixed-neighbourhood A*",
+    "adaptive": "core.planners.AdaptiveAStarParams: adaptive A* (Eq 3-7)",
+    "pipeline": "core.safety.PipelineParams: mode, segment_threshold_cells (paper profile)",
+    "qlearning": "core.safety.QLearningParams: the Q-learning repair (Eq 11-15)",
+    "bspline": "core.safety.BSplineParams: the B-spline (Eq 8-10)",
+    "dwa": "core.control.DwaParams: the DWA (track only)",
+    "sim": "core.control.SimParams: the simulation loop (track only)",
+    "scenario": "core.control.ScenarioParams: the Sec 4.4 obstacles (track only)",
+}
+
+
+def _classes() -> dict[str, type]:
+    from core.planners import AdaptiveAStarParams, AStarParams
+    from core.robot import RobotParams
+    from core.safety import BSplineParams, PipelineParams, QLearningParams
+    from core.safety.profile import SafetyParams
+
+    out: dict[str, type] = {
+        "robot": RobotParams, "safety": SafetyParams, "astar": AStarParams, "adaptive": AdaptiveAStarParams,
+        "pipeline": PipelineParams, "qlearning": QLearningParams, "bspline": BSplineParams,
+    }
+    try:
+        from core.control import DwaParams, ScenarioParams, SimParams
+
+        out.update({"dwa": DwaParams, "sim": SimParams, "scenario": ScenarioParams})
+    except ImportError:  # pragma: no cover - core.control always ships
+        pass
+    return out
+
+
+def sections_for(command: str) -> tuple[str, ...]:
+    """The ``--set`` sections a command accepts."""
+    base = ("robot", "safety", "astar", "adaptive", "pipeline", "qlearning", "bspline")
+    return base + (("dwa", "sim", "scenario") if command == "track" else ())
+
+
+def add_param_options(p: argparse.ArgumentParser, command: str) -> None:
+    """Add the safety/robot/parameter options to a subcommand's parser."""
+    g = p.add_argument_group("robot and safety")
+    g.add_argument("--safety", choices=("robot", "paper"), default=None,
+                   help="safety profile: robot (default: configuration space of the robot's footprint, "
+                        "unsafe = clearance < radius + margin, in metres) or paper (the paper's grid-cell "
+                        "definitions, as the Table 4/5 reproduction uses)")
+    g.add_argument("--robot-radius", metavar="M", type=str, default=None,
+                   help="robot footprint radius [m] (default 0.4)")
+    g.add_argument("--margin", metavar="M", type=str, default=None,
+                   help="safety margin on top of the radius [m] (default 0.1)")
+    g.add_argument("--unknown", choices=("obstacle", "free"), default=None,
+                   help="plan unknown (unmapped) cells as obstacles (default) or as free space")
+    g.add_argument("--unknown-value", metavar="V", type=str, default=None,
+                   help="read ROS map pixels of exactly this value as unknown whatever the YAML's thresholds "
+                        "say (205 is SLAM's unknown grey)")
+    secs = sections_for(command)
+    g.add_argument("--set", metavar="SECTION.FIELD=VALUE", action="append", default=[], dest="set_params",
+                   help="set any parameter field, repeatable; sections: " + ", ".join(secs)
+                        + " (see `spraypath " + command + " --list-params`)")
+    g.add_argument("--params", metavar="FILE.yaml", default=None,
+                   help="a YAML file of {section: {field: value}}; --set wins over it")
+    g.add_argument("--list-params", action="store_true",
+                   help="list every section and field with its default and unit, then exit")
+
+
+def list_params(command: str) -> str:
+    """Every section and field with default, unit and the docstring's first sentence."""
+    from studio.params_gui import param_fields
+
+    classes = _classes()
+    lines = []
+    for sec in sections_for(command):
+        lines.append(f"[{sec}]  {SECTION_HELP[sec]}")
+        for f in param_fields(classes[sec]):
+            if f.kind == "nested":
+                continue
+            doc = f.doc.split(". ")[0].rstrip(".") if f.doc else ""
+            lines.append(f"  {sec}.{f.name} = {f.default!r}  {('[' + f.unit + ']') if f.unit else ''}  {doc}".rstrip())
+    return "\n".join(lines)
+
+
+def _parse_value(sec: str, spec, text: Any) -> Any:
+    name = f"{sec}.{spec.name}"
+    if not isinstance(text, str):
+        return text  # from YAML: already typed; the dataclass validates it
+    t = text.strip()
+    if spec.kind == "bool":
+        low = t.lower()
+        if low in ("1", "true", "yes", "on"):
+            return True
+        if low in ("0", "false", "no", "off"):
+            return False
+        raise ValueError(f"--set {name} must be true or false, got {text!r}")
+    if spec.kind == "int":
+        try:
+            return int(t)
+        except ValueError:
+            raise ValueError(f"--set {name} must be an integer, got {text!r}") from None
+    if spec.kind == "float":
+        try:
+            return float(t)
+        except ValueError:
+            raise ValueError(f"--set {name} must be a number, got {text!r}") from None
+    if spec.kind == "optional":
+        if t.lower() in ("", "none", "null"):
+            return None
+        try:
+            return int(t) if spec.inner == "int" else float(t) if spec.inner == "float" else t
+        except ValueError:
+            raise ValueError(f"--set {name} must be a number or none, got {text!r}") from None
+    if spec.kind == "choice":
+        for c in spec.choices:
+            if str(c) == t:
+                return c
+        raise ValueError(f"--set {name} must be one of {', '.join(map(str, spec.choices))}, got {text!r}")
+    return t
+
+
+def _read_params_file(path: str) -> dict[str, dict[str, Any]]:
+    from core.io.yaml_safe import load_yaml_text
+
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"--params {path}: cannot read it ({exc.strerror or exc})") from None
+    doc = load_yaml_text(text, source=f"--params {path}")
+    if doc is None:
+        return {}
+    if not isinstance(doc, dict) or not all(isinstance(v, dict) for v in doc.values()):
+        raise ValueError(f"--params {path}: expected a mapping of section: {{field: value}}")
+    return {str(k): {str(f): v for f, v in d.items()} for k, d in doc.items()}
+
+
+def params_from_args(args: argparse.Namespace, command: str) -> dict[str, Any]:
+    """The params objects a command runs with, one per section, from ``--params``, ``--set`` and
+    the short options; ValueError (one line) for a bad section, field or value."""
+    from studio.params_gui import param_fields
+
+    classes = _classes()
+    allowed = sections_for(command)
+    raw: dict[str, dict[str, Any]] = {}
+    if getattr(args, "params", None):
+        for sec, d in _read_params_file(args.params).items():
+            raw.setdefault(sec, {}).update(d)
+    for item in getattr(args, "set_params", []) or []:
+        if "=" not in item or "." not in item.split("=", 1)[0]:
+            raise ValueError(f"--set expects SECTION.FIELD=VALUE (e.g. robot.radius_m=0.45), got {item!r}")
+        key, value = item.split("=", 1)
+        sec, fld = key.strip().split(".", 1)
+        raw.setdefault(sec, {})[fld] = value
+    short = {"robot": {}, "safety": {}}
+    if args.robot_radius is not None:
+        short["robot"]["radius_m"] = args.robot_radius
+    if args.margin is not None:
+        short["robot"]["margin_m"] = args.margin
+    if args.safety is not None:
+        short["safety"]["profile"] = args.safety
+    if args.unknown is not None:
+        short["safety"]["unknown"] = args.unknown
+    for sec, d in short.items():
+        raw.setdefault(sec, {}).update(d)
+    out: dict[str, Any] = {}
+    for sec in raw:
+        if sec not in allowed:
+            raise ValueError(f"unknown parameter section {sec!r}; sections: {', '.join(allowed)}")
+    for sec in allowed:
+        cls = classes[sec]
+        specs = {f.name: f for f in param_fields(cls) if f.kind != "nested"}
+        kw = {}
+        for fld, value in raw.get(sec, {}).items():
+            if fld not in specs:
+                raise ValueError(f"unknown parameter {sec}.{fld}; fields: {', '.join(specs)}")
+            kw[fld] = _parse_value(sec, specs[fld], value)
+        try:
+            out[sec] = cls(**kw)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"bad parameter in section {sec}: {exc}") from None
+    return out
+
+
+def unknown_value(args: argparse.Namespace) -> int | None:
+    """``--unknown-value`` as an int in [0, 255], or None."""
+    v = getattr(args, "unknown_value", None)
+    if v is None:
+        return None
+    try:
+        n = int(str(v).strip())
+    except ValueError:
+        raise ValueError(f"--unknown-value must be a pixel value 0..255, got {v!r}") from None
+    if not 0 <= n <= 255:
+        raise ValueError(f"--unknown-value must be a pixel value 0..255, got {v!r}")
+    return n
+
+
+
+
+def load_map_for_cli(args: argparse.Namespace, command: str):
+    """Load ``args.map`` with ``--unknown-value``; print each loader warning once as one line."""
+    import warnings
+
+    from core.io import load_map
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        grid = load_map(args.map, unknown_value=unknown_value(args))
+    seen = set()
+    for w in caught:
+        msg = str(w.message)
+        if msg not in seen:
+            seen.add(msg)
+            print(f"spraypath {command}: warning: {msg}", file=sys.stderr)
+    return grid
+
+
+def endpoints_for_cli(grid, start_text: str | None, goal_text: str | None, *, robot, parse_cell) -> tuple[tuple[int, int], tuple[int, int], str]:
+    """Start and goal cells: the options, else the map's own, else :func:`default_endpoints`
+    (a long geodesic through the largest free region the footprint fits); and a note saying which."""
+    from core.safety.profile import default_endpoints
+
+    s = parse_cell(start_text, "start") if start_text is not None else grid.meta.get("start")
+    g = parse_cell(goal_text, "goal") if goal_text is not None else grid.meta.get("goal")
+    note = ""
+    if s is None or g is None:
+        ds, dg = default_endpoints(grid, robot=robot)
+        note = "(the map has no start/goal of its own: chose the ends of a long route through its largest free region)"
+        s = s if s is not None else ds
+        g = g if g is not None else dg
+    return (int(s[0]), int(s[1])), (int(g[0]), int(g[1])), note
