@@ -241,6 +241,8 @@ def footprint_check(model: SafetyModel, points_m: np.ndarray, *, max_curvature_1
     if len(p) == 0:
         return math.inf, True
     g = model.map_grid
+    if not g.occupancy.any():
+        return math.inf, True
     if len(p) == 1:
         c = float(g.clearance_at(p[0]))
         return c, c >= model.robot.radius_m

@@ -255,6 +255,33 @@ def _bottleneck_clearance_cells(field: np.ndarray, start: Cell, goal: Cell) -> f
     return best
 
 
+def _gap_width_cells(occ: np.ndarray, cell, t: float) -> float:
+    """Width [cells] of the gap at ``cell`` (clearance ``t`` to the nearest obstacle square): ``t``
+    plus the free run from the cell centre straight away from that nearest square (0.05-cell steps)."""
+    h, w = occ.shape
+    x, y = int(cell[0]), int(cell[1])
+    k = int(math.ceil(t)) + 1
+    ys, xs = np.nonzero(occ[max(0, y - k): y + k + 1, max(0, x - k): x + k + 1])
+    if len(xs) == 0:
+        return 2.0 * t
+    xs, ys = xs + max(0, x - k), ys + max(0, y - k)
+    qx = np.clip(x, xs - 0.5, xs + 0.5)
+    qy = np.clip(y, ys - 0.5, ys + 0.5)
+    d = np.hypot(x - qx, y - qy)
+    j = int(np.argmin(d))
+    if d[j] <= 0:
+        return 0.0
+    ux, uy = (x - qx[j]) / d[j], (y - qy[j]) / d[j]
+    step, run = 0.05, 0.0
+    while run < 4.0 * t + 4.0:
+        px, py = x + ux * (run + step), y + uy * (run + step)
+        cx, cy = int(math.floor(px + 0.5)), int(math.floor(py + 0.5))
+        if not (0 <= cx < w and 0 <= cy < h) or occ[cy, cx]:
+            break
+        run += step
+    return float(d[j] + run)
+
+
 def no_footprint_path_reason(model: SafetyModel, start: Cell, goal: Cell) -> str | None:
     """Why the robot profile found no path: the numbers a user needs (robot radius, the widest
     route's narrowest gap and where it is), or that not even a point robot gets through. None when
@@ -274,12 +301,13 @@ def no_footprint_path_reason(model: SafetyModel, start: Cell, goal: Cell) -> str
     wide = GridMap(field < t, resolution=g.resolution, origin=g.origin, yaw_rad=g.yaw_rad)
     pr = plan(wide, start, goal, planner="traditional", params=AStarParams(corner_cutting=False))
     gap_txt = ""
+    gap_m = 2.0 * t * g.resolution
     if pr.success and len(pr.path_cells):
         c = field[pr.path_cells[:, 1], pr.path_cells[:, 0]]
         k = int(np.argmin(c))
         wx, wy = g.to_map_frame(g.cell_to_world(pr.path_cells[k]))
         gap_txt = f" at ({wx:.2f}, {wy:.2f}) m"
-    gap_m = 2.0 * t * g.resolution
+        gap_m = _gap_width_cells(g.occupancy, pr.path_cells[k], t) * g.resolution
     return (f"no path for a robot of radius {r:.2f} m; a point robot would pass, but the widest route narrows "
             f"to a {gap_m:.2f} m gap{gap_txt} (clearance {t * g.resolution:.2f} m, the robot needs "
             f"{model.footprint_cells * g.resolution:.2f} m; --robot-radius)")
