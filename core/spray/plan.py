@@ -1,0 +1,309 @@
+"""Spray plan: where to stop and spray, and a spray-pass route that keeps the best stand-off.
+
+**Stations** (:func:`spray_plan`): the candidate stops are the coverage poses; pose ``p`` can spray
+the elements it reaches (:attr:`CoverageResult.pair_pose`). Choosing few stops that spray every
+reachable element is set cover; the greedy rule (take the pose that adds the most uncovered area,
+ties to the better stand-off) is within ``ln(n) + 1`` of optimal (Chvatal 1979). The plan reports
+a lower bound on the optimum, the larger of
+
+* ``ceil(reachable area / largest area one pose reaches)``, and
+* the size of a set of elements no two of which one pose can spray (any plan needs a separate stop
+  for each), grown greedily from the elements with the fewest poses.
+
+After the greedy choice each element is sprayed from the chosen station with its best quality, and
+the stations are ordered along the path. A station's spraying time is its area over
+``spray_rate_m2pmin``; its material the area times the layer over (1 - rebound). Total time =
+driving (path length / ``drive_speed_mps``) + per station (``station_setup_s`` + spraying).
+
+**Spray pass** (:func:`standoff_pass`): a route that keeps the nozzle at the best stand-off from
+each rib: at every pose of the transit path, the offset point on the left (then the right) whose
+clearance is ``max(mid stand-off, robot radius + margin)`` (the wall offset inside the robot's
+configuration space), driven out along the left rib and back along the right (a there-and-back).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from ..grid import GridMap
+from .coverage import CoverageResult, spray_coverage
+from .params import SprayParams
+
+__all__ = ["Station", "SprayPlan", "spray_plan", "standoff_pass", "PassResult"]
+
+
+@dataclass(frozen=True)
+class Station:
+    """One stop: where, which elements, how long."""
+
+    pose_index: int
+    """Index into :attr:`CoverageResult.poses`."""
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    s_m: float
+    """Arc length along the path [m]."""
+    elements: np.ndarray
+    """Element ids ``r * B + b`` sprayed from here (read-only)."""
+    area_m2: float
+    spray_s: float
+    material_m3: float
+    aim_m: tuple[float, float, float]
+    """Area-weighted centre of the targets [m], map frame (where the boom points)."""
+
+    def to_dict(self, cov: CoverageResult) -> dict:
+        B = cov.surfaces.n_bands
+        r, b = np.divmod(self.elements, B)
+        return {
+            "x_m": self.x_m, "y_m": self.y_m, "yaw_rad": self.yaw_rad, "s_m": self.s_m,
+            "targets": int(len(self.elements)), "area_m2": self.area_m2, "spray_s": self.spray_s,
+            "material_m3": self.material_m3, "aim_m": list(self.aim_m),
+            "target_points_m": np.round(cov.target_m[r, b], 3).tolist(),
+            "target_bands": [cov.surfaces.bands[int(k)].name for k in b],
+        }
+
+
+@dataclass(frozen=True)
+class SprayPlan:
+    """Stations ordered along the path, with time and material."""
+
+    stations: tuple[Station, ...]
+    lower_bound: int
+    """No plan of the coverage's poses has fewer stations."""
+    reachable_elements: int
+    drive_s: float
+    spray_s: float
+    setup_s: float
+    material_m3: float
+
+    @property
+    def time_s(self) -> float:
+        """Driving + per-station set-up + spraying [s]."""
+        return self.drive_s + self.setup_s + self.spray_s
+
+    @property
+    def gap(self) -> int:
+        """Stations above the lower bound."""
+        return len(self.stations) - self.lower_bound
+
+
+def _pose_sets(cov: CoverageResult) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """CSR by pose of the pairs: ``(indptr, elems, order)``."""
+    P = len(cov.poses)
+    order = np.argsort(cov.pair_pose, kind="stable")
+    counts = np.bincount(cov.pair_pose, minlength=P)
+    indptr = np.concatenate([[0], np.cumsum(counts)])
+    return indptr, cov.pair_elem[order], order
+
+
+def spray_plan(cov: CoverageResult) -> SprayPlan:
+    """Greedy stations covering every element ``cov`` reaches (see the module docstring)."""
+    p = cov.params
+    area = cov.surfaces.area_m2.ravel()
+    n_el = len(area)
+    P = len(cov.poses)
+    drive = cov.path_length_m / p.drive_speed_mps
+    if len(cov.pair_pose) == 0:
+        return SprayPlan((), 0, 0, drive, 0.0, 0.0, 0.0)
+    indptr, elems, _ = _pose_sets(cov)
+    reach = np.zeros(n_el, bool)
+    reach[elems] = True
+    w = np.where(area > 0, area, 1e-9)  # zero-length diagonal rib cells still need a stop
+    left = reach.copy()
+    gain = np.add.reduceat(w[elems], indptr[:-1]) if len(elems) else np.zeros(P)
+    gain = np.where(np.diff(indptr) > 0, gain, 0.0)
+    max_set = float(gain.max())
+    chosen: list[int] = []
+    # lazy greedy: a pose's gain only falls as elements are taken
+    import heapq
+
+    heap = [(-g, i) for i, g in enumerate(gain) if g > 0]
+    heapq.heapify(heap)
+    while left.any() and heap:
+        g, i = heapq.heappop(heap)
+        e = elems[indptr[i]:indptr[i + 1]]
+        real = float(w[e[left[e]]].sum())
+        if real <= 0:
+            continue
+        if heap and real < -heap[0][0] - 1e-12:
+            heapq.heappush(heap, (-real, i))
+            continue
+        chosen.append(i)
+        left[e] = False
+    # lower bounds
+    lb_area = int(math.ceil(float(w[reach].sum()) / max_set - 1e-9)) if max_set > 0 else 0
+    poses_of = _elem_poses(cov, n_el)
+    lb_pack = _packing_bound(poses_of, indptr, elems, reach)
+    lb = max(lb_area, lb_pack, 1 if reach.any() else 0)
+    # assign each element to the chosen station with the best stand-off
+    chosen_set = np.zeros(P, bool)
+    chosen_set[chosen] = True
+    s_lo, s_hi = p.standoff_m
+    err = np.full(n_el, np.inf)
+    owner = np.full(n_el, -1)
+    k = chosen_set[cov.pair_pose]
+    pp, pe = cov.pair_pose[k], cov.pair_elem[k]
+    # stand-off of every chosen pair: recompute from the pose and the target (cheap, exact)
+    tgt = cov.target_m.reshape(-1, 3)[pe]
+    noz = cov.nozzle_m[pp]
+    from .coverage import band_nozzle_heights
+
+    nz = band_nozzle_heights(cov.surfaces.bands, p)[pe % cov.surfaces.n_bands]
+    d = np.sqrt(((tgt[:, :2] - noz) ** 2).sum(1) + (tgt[:, 2] - nz) ** 2)
+    e_err = np.maximum(s_lo - d, 0) + np.maximum(d - s_hi, 0)
+    o = np.lexsort((pp, e_err, pe))
+    first = np.ones(len(o), bool)
+    first[1:] = pe[o][1:] != pe[o][:-1]
+    owner[pe[o][first]] = pp[o][first]
+    err[pe[o][first]] = e_err[o][first]
+    stations = []
+    B = cov.surfaces.n_bands
+    rate = p.spray_rate_m2pmin / 60.0
+    for i in sorted(chosen, key=lambda j: (cov.pose_s_m[j], j)):
+        el = np.nonzero(owner == i)[0]
+        if len(el) == 0:
+            continue
+        a = float(area[el].sum())
+        t = cov.target_m.reshape(-1, 3)[el]
+        aim = tuple(float(v) for v in ((t * area[el, None]).sum(0) / a if a > 0 else t.mean(0)))
+        el.setflags(write=False)
+        x, y, yaw = cov.poses[i]
+        stations.append(Station(int(i), float(x), float(y), float(yaw), float(cov.pose_s_m[i]), el, a, a / rate,
+                                a * p.layer_thickness_m / (1.0 - p.rebound_fraction), aim))
+    spray = float(sum(s.spray_s for s in stations))
+    mat = float(sum(s.material_m3 for s in stations))
+    return SprayPlan(tuple(stations), int(lb), int(reach.sum()), drive, spray,
+                     len(stations) * p.station_setup_s, mat)
+
+
+def _elem_poses(cov: CoverageResult, n_el: int) -> tuple[np.ndarray, np.ndarray]:
+    order = np.argsort(cov.pair_elem, kind="stable")
+    counts = np.bincount(cov.pair_elem, minlength=n_el)
+    return np.concatenate([[0], np.cumsum(counts)]), cov.pair_pose[order]
+
+
+def _packing_bound(poses_of, indptr, elems, reach) -> int:
+    """Greedy set of elements pairwise without a common pose (each needs its own station)."""
+    eptr, eposes = poses_of
+    P = len(indptr) - 1
+    used = np.zeros(P, bool)
+    cnt = np.diff(eptr)
+    n = 0
+    for e in np.argsort(np.where(reach, cnt, np.iinfo(np.int64).max), kind="stable"):
+        if not reach[e]:
+            break
+        ps = eposes[eptr[e]:eptr[e + 1]]
+        if used[ps].any():
+            continue
+        n += 1
+        # every pose that can spray e is now "used": an element sharing any of them is not disjoint
+        used[ps] = True
+    return n
+
+
+@dataclass(frozen=True)
+class PassResult:
+    """A spray-pass route and how it compares with the transit path."""
+
+    path_m: np.ndarray
+    """``(N, 2)`` the pass route [m], map frame (out along the left rib, back along the right)."""
+    offset_m: float
+    """Target clearance from the rib the pass keeps [m]."""
+    min_clearance_m: float
+    """Least exact clearance of the route [m] (>= the robot radius + margin by construction)."""
+    transit: CoverageResult
+    spray: CoverageResult
+
+
+def _side_offsets(grid: GridMap, pts: np.ndarray, normal: np.ndarray, target: float, max_m: float) -> np.ndarray:
+    """Shift along ``normal`` [m] from each point to where the distance to the wall ahead along the
+    normal is ``target`` (0 when the wall is closer than that, capped at ``max_m``)."""
+    res = grid.resolution
+    steps = np.arange(0.0, max_m + target + res, res / 2.0)
+    probe = pts[:, None, :] + steps[None, :, None] * normal[:, None, :]
+    c = grid.world_to_cell(probe.reshape(-1, 2))
+    inside = (c[:, 0] >= 0) & (c[:, 0] < grid.width) & (c[:, 1] >= 0) & (c[:, 1] < grid.height)
+    blocked = np.ones(len(c), bool)
+    blocked[inside] = grid.occupancy[c[inside, 1], c[inside, 0]]
+    blocked[~inside] = False
+    blocked = blocked.reshape(len(pts), len(steps))
+    hit = np.where(blocked.any(1), blocked.argmax(1), len(steps) - 1)
+    wall = steps[hit]
+    wall = np.where(blocked.any(1), wall, np.inf)  # no wall within range: a junction or opening
+    return np.clip(wall - target, 0.0, max_m)
+
+
+def standoff_pass(grid: GridMap, path_m: np.ndarray, *, params: SprayParams = SprayParams(),
+                  robot_radius_m: float = 0.4, margin_m: float = 0.1) -> PassResult:
+    """The there-and-back spray pass of ``path_m`` (see the module docstring), with the coverage of
+    both routes. Where the roadway is too narrow to offset, the pass stays on the transit path."""
+    from .coverage import poses_along
+
+    p = np.asarray(path_m, dtype=np.float64).reshape(-1, 2)
+    poses, _ = poses_along(p, min(params.pose_step_m, 2 * grid.resolution))
+    pts = poses[:, :2]
+    # the nozzle sprays the rib horizontally: keep the mid stand-off from it, or the safe distance
+    s_mid = 0.5 * (params.standoff_m[0] + params.standoff_m[1])
+    safe = robot_radius_m + margin_m
+    target = max(s_mid, safe)
+    half_w = float(np.nanmedian(grid.clearance_at(pts))) if len(pts) else 0.0
+    max_shift = max(0.0, 3.0 * half_w)
+    legs = []
+    for side in (1.0, -1.0):
+        nrm = side * np.column_stack([-np.sin(poses[:, 2]), np.cos(poses[:, 2])])
+        off = _side_offsets(grid, pts, nrm, target, max_shift)
+        # openings (junctions) read as huge offsets: a running median, then smoothing, over ~2 m
+        k = max(3, int(round(2.0 / max(params.pose_step_m, grid.resolution))) | 1)
+        off = ndimage.median_filter(off, size=k, mode="nearest")
+        off = ndimage.uniform_filter1d(off, size=k, mode="nearest")
+        leg = pts + off[:, None] * nrm
+        # keep the route in configuration space: pull points back toward the transit path
+        for _ in range(12):
+            cl = grid.clearance_at(leg)
+            bad = cl < safe
+            if not bad.any():
+                break
+            off[bad] *= 0.6
+            off[bad & (off < 0.05)] = 0.0
+            leg = pts + off[:, None] * nrm
+        legs.append(leg)
+    route = np.vstack([legs[0], legs[1][::-1]])
+    # the cross-over at the far end and the return to the start are straight moves: check them
+    route = _safe_polyline(grid, route, safe, p)
+    cl = float(np.min(grid.clearance_at(route))) if len(route) else math.inf
+    transit = spray_coverage(grid, p, params=params)
+    spray = spray_coverage(grid, route, params=params)
+    route.setflags(write=False)
+    return PassResult(path_m=route, offset_m=target, min_clearance_m=cl, transit=transit, spray=spray)
+
+
+def _safe_polyline(grid: GridMap, route: np.ndarray, safe: float, transit: np.ndarray) -> np.ndarray:
+    """Densify the route and drop points closer than ``safe`` to a wall (replaced by the transit
+    path's nearest point, which the planner kept clear)."""
+    seg = np.hypot(*np.diff(route, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    step = grid.resolution / 2.0
+    q = np.linspace(0.0, s[-1], max(2, int(math.ceil(s[-1] / step)) + 1))
+    dense = np.column_stack([np.interp(q, s, route[:, 0]), np.interp(q, s, route[:, 1])])
+    cl = grid.clearance_at(dense)
+    bad = cl < safe
+    if bad.any():
+        from scipy.spatial import cKDTree
+
+        tp = _dense(transit, step)
+        _, j = cKDTree(tp).query(dense[bad])
+        dense[bad] = tp[j]
+    return dense
+
+
+def _dense(p: np.ndarray, step: float) -> np.ndarray:
+    if len(p) < 2:
+        return p
+    seg = np.hypot(*np.diff(p, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    q = np.linspace(0.0, s[-1], max(2, int(math.ceil(s[-1] / step)) + 1))
+    return np.column_stack([np.interp(q, s, p[:, 0]), np.interp(q, s, p[:, 1])])

@@ -1,0 +1,235 @@
+"""Spray surfaces: the rib cells of a 2-D grid, lifted to a roadway section split into height bands.
+
+A **rib cell** is an obstacle cell with a free 8-neighbour. Each rib cell carries
+
+* a unit normal into the free space (the gradient of the occupancy blurred over one cell; where
+  that vanishes, a thin wall, the direction of a free 4-neighbour),
+* a rib length: ``resolution * hypot(n_x, n_y)`` with ``n_x``, ``n_y`` its free faces across x
+  and y, which is exact for straight walls along the axes and for 45-degree staircases,
+* the wall above it: a vertical rib from the floor to ``wall_height_m``, then (when the roof arch is
+  known) a half-arch, semi-elliptic like the studio's roof (:func:`studio.meshing.arch_mesh`), that
+  rises ``rise`` over half the ``span``, leaning inward along the normal.
+
+The section is split into **bands** (:class:`Band`): ``rib_bands`` equal bands of the rib and
+``roof_bands`` bands of the half-arch at equal arch angles (default: lower rib, upper rib, shoulder,
+crown). An element is one (rib cell, band); its area is the rib length times the band's profile
+length (the arch's curvature along the roadway is ignored, and the two ribs of a roadway each own
+half of the crown).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from ..grid import GridMap
+from .params import SprayParams
+
+__all__ = ["Band", "RoofSection", "Surfaces", "roof_section", "rib_cells", "in_scope", "build_surfaces"]
+
+
+@dataclass(frozen=True)
+class Band:
+    """One height band of the roadway section above every rib cell."""
+
+    name: str
+    """``"rib 1"``.. from the floor up, then ``"shoulder"``/``"crown"`` (or ``"roof k"``)."""
+    kind: str
+    """``"rib"`` (vertical) or ``"roof"`` (the arch)."""
+    z_lo_m: float
+    """Lower edge height [m]."""
+    z_hi_m: float
+    """Upper edge height [m]."""
+    z_m: float
+    """Target height [m]: the band's middle (arch: at the middle arch angle)."""
+    inward_m: float
+    """Horizontal offset of the target from the rib face into the roadway [m] (0 for a rib band)."""
+    normal_h: float
+    """Horizontal part of the surface's unit normal (along the rib normal, into the roadway)."""
+    normal_z: float
+    """Vertical part of the surface's unit normal (negative: the arch faces down)."""
+    profile_m: float
+    """Length of the band's profile across the section [m] (its area per metre of rib)."""
+
+
+@dataclass(frozen=True)
+class RoofSection:
+    """The roadway roof over the ribs: spring line height, arch span and rise [m]."""
+
+    wall_height_m: float
+    span_m: float
+    rise_m: float
+    source: str
+    """``"tunnel generator"``, ``"params"`` or ``"none"``."""
+
+
+def roof_section(grid: GridMap, params: SprayParams) -> RoofSection:
+    """The roof the spray model assumes: the tunnel generator's arch where the map was generated
+    (the same ``min(0.35 span, 2 m)`` rise and ``roadway_width_max + 2 meander`` span the studio
+    draws), the params' values where given, else no arch."""
+    gen = grid.meta.get("generator") if isinstance(grid.meta.get("generator"), dict) else {}
+    gp = gen.get("params", {}) if isinstance(gen.get("params"), dict) else {}
+    is_tunnel = gen.get("kind") == "tunnel" or isinstance(grid.meta.get("tunnel"), dict)
+    span = params.roof_span_m
+    source = "params"
+    if span is None:
+        if is_tunnel and "roadway_width_max_m" in gp:
+            span = float(gp["roadway_width_max_m"]) + 2.0 * float(gp.get("meander_m", 0.0))
+            source = "tunnel generator"
+        else:
+            span = 5.0
+    rise = params.roof_rise_m
+    if rise is None:
+        if is_tunnel:
+            rise = min(0.35 * span, 2.0)
+            source = "tunnel generator"
+        else:
+            rise = 0.0
+    if rise <= 0.0:
+        source = "none"
+    return RoofSection(wall_height_m=params.wall_height_m, span_m=float(span), rise_m=float(rise), source=source)
+
+
+def _ellipse_arc(a: float, r: float, t0: float, t1: float, n: int = 32) -> float:
+    t = np.linspace(t0, t1, n + 1)
+    return float(np.hypot(np.diff(a * (1 - np.cos(t))), np.diff(r * np.sin(t))).sum())
+
+
+def make_bands(section: RoofSection, params: SprayParams) -> tuple[Band, ...]:
+    """The bands of the section: ``rib_bands`` of the rib, then ``roof_bands`` of the half-arch."""
+    out = []
+    h = section.wall_height_m
+    k = params.rib_bands
+    for i in range(k):
+        lo, hi = h * i / k, h * (i + 1) / k
+        out.append(Band(f"rib {i + 1}" if k > 1 else "rib", "rib", lo, hi, (lo + hi) / 2, 0.0, 1.0, 0.0, hi - lo))
+    if section.rise_m > 0.0:
+        a, r = section.span_m / 2.0, section.rise_m
+        m = params.roof_bands
+        names = ["shoulder", "crown"] if m == 2 else [f"roof {j + 1}" for j in range(m)]
+        for j in range(m):
+            t0, t1 = (math.pi / 2) * j / m, (math.pi / 2) * (j + 1) / m
+            tm = (t0 + t1) / 2
+            # point on the arch: inward u = a (1 - cos t), height h + r sin t; normal into the air
+            nh, nz = math.cos(tm) / a, -math.sin(tm) / r
+            nn = math.hypot(nh, nz)
+            out.append(Band(names[j], "roof", h + r * math.sin(t0), h + r * math.sin(t1), h + r * math.sin(tm),
+                            a * (1 - math.cos(tm)), nh / nn, nz / nn, _ellipse_arc(a, r, t0, t1)))
+    return tuple(out)
+
+
+def rib_cells(grid: GridMap) -> np.ndarray:
+    """``(R, 2)`` ``[x, y]`` of every obstacle cell with a free 8-neighbour (row-major order)."""
+    occ = grid.occupancy
+    free = ~occ
+    near_free = ndimage.binary_dilation(free, structure=np.ones((3, 3), bool))
+    ys, xs = np.nonzero(occ & near_free)
+    return np.stack([xs, ys], axis=1).astype(np.int64)
+
+
+@dataclass(frozen=True)
+class Surfaces:
+    """The rib cells in scope and the bands above them (arrays read-only)."""
+
+    cells: np.ndarray
+    """``(R, 2)`` rib cells ``[x, y]``."""
+    normal_grid: np.ndarray
+    """``(R, 2)`` unit normals into the free space, grid frame (x along columns, y along rows)."""
+    length_m: np.ndarray
+    """``(R,)`` rib length of each cell [m]."""
+    bands: tuple[Band, ...]
+    section: RoofSection
+    area_m2: np.ndarray
+    """``(R, B)`` element areas [m^2]."""
+
+    @property
+    def n_bands(self) -> int:
+        return len(self.bands)
+
+
+def _normals(grid: GridMap, cells: np.ndarray) -> np.ndarray:
+    occ = grid.occupancy.astype(np.float64)
+    blur = ndimage.gaussian_filter(occ, 1.0, mode="nearest")
+    gy = ndimage.sobel(blur, axis=0, mode="nearest")
+    gx = ndimage.sobel(blur, axis=1, mode="nearest")
+    x, y = cells[:, 0], cells[:, 1]
+    n = -np.stack([gx[y, x], gy[y, x]], axis=1)
+    norm = np.hypot(n[:, 0], n[:, 1])
+    weak = norm < 1e-3
+    if weak.any():  # thin walls: a free 4-neighbour's direction (incidence on ribs is two-sided)
+        h, w = grid.shape
+        fb = np.zeros((int(weak.sum()), 2))
+        for k, (cx, cy) in enumerate(cells[weak]):
+            for dx, dy in ((0, 1), (0, -1), (1, 0), (-1, 0), (1, 1), (-1, 1), (1, -1), (-1, -1)):
+                xx, yy = cx + dx, cy + dy
+                if 0 <= xx < w and 0 <= yy < h and not grid.occupancy[yy, xx]:
+                    fb[k] = (dx, dy)
+                    break
+        n[weak] = fb
+        norm = np.hypot(n[:, 0], n[:, 1])
+    return n / np.maximum(norm, 1e-12)[:, None]
+
+
+def _lengths(grid: GridMap, cells: np.ndarray) -> np.ndarray:
+    free = np.pad(~grid.occupancy, 1, constant_values=False)
+    x, y = cells[:, 0] + 1, cells[:, 1] + 1
+    nx = free[y, x - 1].astype(int) + free[y, x + 1]
+    ny = free[y - 1, x].astype(int) + free[y + 1, x]
+    return grid.resolution * np.hypot(nx, ny)
+
+
+def in_scope(grid: GridMap, cells: np.ndarray, points_m: np.ndarray, scope_m: float) -> np.ndarray:
+    """``(R,)`` bool: rib ``cells`` with a free 8-neighbour within ``scope_m`` of ``points_m``
+    measured *through the free space* (an octagonal geodesic distance: alternate 4- and
+    8-neighbour steps of one cell), so the far side of a pillar is not in a roadway's scope."""
+    pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
+    out = np.zeros(len(cells), bool)
+    if len(pts) == 0 or len(cells) == 0:
+        return out
+    c = grid.world_to_cell(pts)
+    ok = (c[:, 0] >= 0) & (c[:, 0] < grid.width) & (c[:, 1] >= 0) & (c[:, 1] < grid.height)
+    c = c[ok]
+    if len(c) == 0:
+        return out
+    n = int(math.ceil(scope_m / grid.resolution))
+    x0, y0 = max(0, int(c[:, 0].min()) - n - 2), max(0, int(c[:, 1].min()) - n - 2)
+    x1, y1 = min(grid.width, int(c[:, 0].max()) + n + 3), min(grid.height, int(c[:, 1].max()) + n + 3)
+    free = ~grid.occupancy[y0:y1, x0:x1]
+    seed = np.zeros_like(free)
+    seed[c[:, 1] - y0, c[:, 0] - x0] = True
+    seed &= free
+    cross = ndimage.generate_binary_structure(2, 1)
+    square = np.ones((3, 3), bool)
+    reached = seed
+    # n steps of an octagonal metric: a diagonal step every other step (max error ~8 %)
+    for k in range(n):
+        grown = ndimage.binary_dilation(reached, structure=square if k % 2 else cross) & free
+        if (grown == reached).all():
+            break
+        reached = grown
+    near = ndimage.binary_dilation(reached, structure=square)
+    xs, ys = cells[:, 0] - x0, cells[:, 1] - y0
+    inside = (xs >= 0) & (xs < x1 - x0) & (ys >= 0) & (ys < y1 - y0)
+    out[inside] = near[ys[inside], xs[inside]]
+    return out
+
+
+def build_surfaces(grid: GridMap, params: SprayParams, *, scope_points_m: np.ndarray | None = None) -> Surfaces:
+    """The rib cells within ``params.scope_m`` of ``scope_points_m`` through the free space
+    (:func:`in_scope`; map-frame points densely along the path; None: every rib cell), with
+    normals, lengths, bands and element areas."""
+    cells = rib_cells(grid)
+    if scope_points_m is not None and len(cells):
+        cells = cells[in_scope(grid, cells, scope_points_m, params.scope_m)]
+    section = roof_section(grid, params)
+    bands = make_bands(section, params)
+    normal = _normals(grid, cells) if len(cells) else np.zeros((0, 2))
+    length = _lengths(grid, cells) if len(cells) else np.zeros(0)
+    prof = np.array([b.profile_m for b in bands])
+    area = length[:, None] * prof[None, :]
+    for a in (cells, normal, length, area):
+        a.setflags(write=False)
+    return Surfaces(cells=cells, normal_grid=normal, length_m=length, bands=bands, section=section, area_m2=area)
