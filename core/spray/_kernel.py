@@ -97,18 +97,20 @@ def los_entry(occ, ax, ay, bx, by, tx, ty):
 
 
 @njit(cache=True)
-def visibility_pairs(occ, rib_index, rib_cells, rib_normal, band_z, band_u, band_ch, band_cz, noz, band_noz_z, res,
+def visibility_pairs(occ, rib_index, rib_face, rib_normal, band_z, band_u, band_ch, band_cz, noz, band_noz_z, res,
                      reach_lo, reach_hi, cos_min, out_pose, out_elem, out_dist, out_cos):
     """Every (pose, element) pair a pose can spray: line of sight, reach and incidence.
 
     ``noz`` ``(P, 2)``: nozzle positions (grid corner coordinates); ``band_noz_z`` ``(B,)`` the
     nozzle's height [m] when it sprays each band.
-    ``rib_index`` [H, W]: rib number per cell, -1 elsewhere; ``rib_cells`` ``(R, 2)``;
+    ``rib_index`` [H, W]: rib number per cell, -1 elsewhere; ``rib_face`` ``(R, 2)`` the point
+    where the normal from the cell's centre leaves the cell (its face, grid corner coordinates);
     ``rib_normal`` ``(R, 2)`` unit normals into the free space (grid frame). Bands (``B``): height
     ``band_z`` [m], inward offset ``band_u`` [cells] (0 for a vertical rib band, > 0 for a roof band
     above the roadway), and the 3-D normal ``(band_ch * n, band_cz)`` pointing into the air.
-    Element ``e = r * B + b``. A rib band's target is where the ray toward the rib cell's centre
-    enters the cell; a roof band's target is the point ``centre + (0.5 + u) n`` in the air.
+    Element ``e = r * B + b``. A rib band is aimed at the face point (a hair inside the cell) and
+    its target is where that ray enters the cell; a roof band's target is the point
+    ``face + u n`` in the air above the roadway.
 
     Writes up to ``len(out_pose)`` pairs: the pose, the element, the nozzle-to-surface distance [m]
     and cos(incidence). Returns the number of pairs found (more than the capacity means the
@@ -135,6 +137,10 @@ def visibility_pairs(occ, rib_index, rib_cells, rib_normal, band_z, band_u, band
                 ny = rib_normal[r, 1]
                 ccx = x + 0.5
                 ccy = y + 0.5
+                fx = rib_face[r, 0]
+                fy = rib_face[r, 1]
+                aimx = fx - 1e-7 * nx
+                aimy = fy - 1e-7 * ny
                 # horizontal distance to the nearest point of the cell: a cheap reach reject
                 qx = max(abs(ax - ccx) - 0.5, 0.0)
                 qy = max(abs(ay - ccy) - 0.5, 0.0)
@@ -145,14 +151,14 @@ def visibility_pairs(occ, rib_index, rib_cells, rib_normal, band_z, band_u, band
                     u = band_u[b]
                     if u <= 0.0:
                         if t_rib == -2.0:
-                            t_rib = los_entry(occ, ax, ay, ccx, ccy, x, y)
+                            t_rib = los_entry(occ, ax, ay, aimx, aimy, x, y)
                         if t_rib < 0.0:
                             continue
-                        sx = ax + t_rib * (ccx - ax)
-                        sy = ay + t_rib * (ccy - ay)
+                        sx = ax + t_rib * (aimx - ax)
+                        sy = ay + t_rib * (aimy - ay)
                     else:
-                        sx = ccx + (0.5 + u) * nx
-                        sy = ccy + (0.5 + u) * ny
+                        sx = fx + u * nx
+                        sy = fy + u * ny
                         if not (0.0 <= sx < w and 0.0 <= sy < h):
                             continue
                         if occ[int(math.floor(sy)), int(math.floor(sx))] != 0:

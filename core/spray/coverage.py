@@ -7,7 +7,8 @@ straight up to the height from which a jet along the band's normal has the mid s
 band: its own height), within ``nozzle_lift_m`` (:func:`band_nozzle_heights`). An element (rib cell,
 band; :mod:`core.spray.surfaces`) is **covered** when some pose
 
-1. sees it: the 2-D segment from the nozzle to the target crosses only free cells (an exact cell
+1. sees it: the 2-D segment from the nozzle to the target (a rib band: where the ray aimed at the
+   cell's face point enters the cell) crosses only free cells (an exact cell
    walk at the grid's resolution, :func:`core.spray._kernel.los_entry`; the walls are vertical, so
    the 3-D jet is blocked exactly when its floor projection is);
 2. reaches it: the 3-D nozzle-to-surface distance is within ``reach_m``;
@@ -220,7 +221,7 @@ def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams
         oe = np.empty(cap, np.int64)
         od = np.empty(cap)
         oc = np.empty(cap)
-        n = _kernel.visibility_pairs(occ, rib_index, np.ascontiguousarray(surf.cells), np.ascontiguousarray(surf.normal_grid),
+        n = _kernel.visibility_pairs(occ, rib_index, np.ascontiguousarray(surf.face_grid + 0.5), np.ascontiguousarray(surf.normal_grid),
                                      bz, bu, bh, bzn, noz_g, noz_z, grid.resolution, lo, hi, cos_min,
                                      op, oe, od, oc)
         if n <= cap:
@@ -243,7 +244,7 @@ def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams
     yaw = _yaw(grid)
     cy, sy = math.cos(yaw), math.sin(yaw)
     n_w = surf.normal_grid @ np.array([[cy, sy], [-sy, cy]])  # rotate grid-frame normals to the map frame
-    face = grid.cell_to_world(surf.cells) + 0.5 * grid.resolution * n_w if R else np.zeros((0, 2))
+    face = grid.cell_to_world(surf.face_grid) if R else np.zeros((0, 2))
     tgt = np.zeros((R, B, 3))
     for b, band in enumerate(surf.bands):
         tgt[:, b, :2] = face + band.inward_m * n_w

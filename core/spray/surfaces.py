@@ -2,7 +2,7 @@
 
 A **rib cell** is an obstacle cell with a free 8-neighbour. Each rib cell carries
 
-* a unit normal into the free space (the gradient of the occupancy blurred over one cell; where
+* a unit normal into the free space and the face point where the normal leaves the cell (the gradient of the occupancy blurred over one cell; where
   that vanishes, a thin wall, the direction of a free 4-neighbour),
 * a rib length: ``resolution * hypot(n_x, n_y)`` with ``n_x``, ``n_y`` its free faces across x
   and y, which is exact for straight walls along the axes and for 45-degree staircases,
@@ -138,6 +138,9 @@ class Surfaces:
     """``(R, 2)`` rib cells ``[x, y]``."""
     normal_grid: np.ndarray
     """``(R, 2)`` unit normals into the free space, grid frame (x along columns, y along rows)."""
+    face_grid: np.ndarray
+    """``(R, 2)`` where the normal from each cell's centre leaves the cell (the rib face the jet
+    is aimed at), grid coordinates with cell centres at integers (as :meth:`GridMap.world_to_grid`)."""
     length_m: np.ndarray
     """``(R,)`` rib length of each cell [m]."""
     bands: tuple[Band, ...]
@@ -230,6 +233,9 @@ def build_surfaces(grid: GridMap, params: SprayParams, *, scope_points_m: np.nda
     length = _lengths(grid, cells) if len(cells) else np.zeros(0)
     prof = np.array([b.profile_m for b in bands])
     area = length[:, None] * prof[None, :]
-    for a in (cells, normal, length, area):
+    m = np.maximum(np.abs(normal).max(axis=1), 1e-12) if len(cells) else np.ones(0)
+    face = cells + 0.5 * normal / m[:, None]
+    for a in (cells, normal, length, area, face):
         a.setflags(write=False)
-    return Surfaces(cells=cells, normal_grid=normal, length_m=length, bands=bands, section=section, area_m2=area)
+    return Surfaces(cells=cells, normal_grid=normal, face_grid=face, length_m=length, bands=bands, section=section,
+                    area_m2=area)
