@@ -12,7 +12,7 @@ import argparse
 import importlib
 import sys
 
-COMMANDS = ("plan", "track", "convert", "generate", "experiment", "studio")
+COMMANDS = ("plan", "track", "spray", "convert", "generate", "experiment", "studio")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -202,3 +202,94 @@ def best_per_element(n_elem, pose, elem, dist, cosv, s_lo, s_hi, best_pose, best
             best_pose[e] = pose[k]
             best_dist[e] = d
             best_cos[e] = cosv[k]
+
+
+@njit(cache=True)
+def geodesic_within(free, seeds_x, seeds_y, limit):
+    """Octile distance [cells] through ``free`` (bool [H, W]) from the seed cells, explored only up
+    to ``limit``: Dijkstra over 8 moves (1 and sqrt 2), a binary heap. Returns the distances
+    (inf beyond the limit or unreachable). Diagonal moves need both orthogonal cells free."""
+    h, w = free.shape
+    dist = np.full((h, w), np.inf)
+    cap = 16 * (seeds_x.shape[0] + 16)
+    hk = np.empty(cap)
+    hv = np.empty(cap, np.int64)
+    n = 0
+    for i in range(seeds_x.shape[0]):
+        x = seeds_x[i]
+        y = seeds_y[i]
+        if 0 <= x < w and 0 <= y < h and free[y, x] and dist[y, x] > 0.0:
+            dist[y, x] = 0.0
+            if n == cap:
+                cap *= 2
+                hk2 = np.empty(cap)
+                hv2 = np.empty(cap, np.int64)
+                hk2[:n] = hk[:n]
+                hv2[:n] = hv[:n]
+                hk, hv = hk2, hv2
+            hk[n] = 0.0
+            hv[n] = y * w + x
+            n += 1
+    r2 = math.sqrt(2.0)
+    while n > 0:
+        d = hk[0]
+        u = hv[0]
+        n -= 1
+        # pop: move the last to the root and sift down
+        if n > 0:
+            kk = hk[n]
+            vv = hv[n]
+            i = 0
+            while True:
+                c = 2 * i + 1
+                if c >= n:
+                    break
+                if c + 1 < n and hk[c + 1] < hk[c]:
+                    c += 1
+                if hk[c] >= kk:
+                    break
+                hk[i] = hk[c]
+                hv[i] = hv[c]
+                i = c
+            hk[i] = kk
+            hv[i] = vv
+        y = u // w
+        x = u - y * w
+        if d > dist[y, x]:
+            continue
+        for dy in range(-1, 2):
+            for dx in range(-1, 2):
+                if dx == 0 and dy == 0:
+                    continue
+                xx = x + dx
+                yy = y + dy
+                if not (0 <= xx < w and 0 <= yy < h) or not free[yy, xx]:
+                    continue
+                step = 1.0
+                if dx != 0 and dy != 0:
+                    if not free[y, xx] or not free[yy, x]:
+                        continue
+                    step = r2
+                nd = d + step
+                if nd > limit or nd >= dist[yy, xx]:
+                    continue
+                dist[yy, xx] = nd
+                if n == cap:
+                    cap *= 2
+                    hk2 = np.empty(cap)
+                    hv2 = np.empty(cap, np.int64)
+                    hk2[:n] = hk[:n]
+                    hv2[:n] = hv[:n]
+                    hk, hv = hk2, hv2
+                i = n
+                n += 1
+                while i > 0:
+                    pa = (i - 1) >> 1
+                    if hk[pa] <= nd:
+                        break
+                    hk[i] = hk[pa]
+                    hv[i] = hv[pa]
+                    i = pa
+                hk[i] = nd
+                hv[i] = yy * w + xx
+    return dist

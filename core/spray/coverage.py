@@ -176,8 +176,12 @@ def _scope_points(grid: GridMap, path_m: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(q, s, p[:, 0]), np.interp(q, s, p[:, 1])])
 
 
-def spray_coverage(grid: GridMap, path_m: np.ndarray, *, params: SprayParams = SprayParams()) -> CoverageResult:
-    """Coverage of the map-frame polyline ``path_m`` ``(N, 2)`` [m] (see the module docstring)."""
+def spray_coverage(grid: GridMap, path_m: np.ndarray, *, params: SprayParams = SprayParams(),
+                   scope_path_m: np.ndarray | None = None) -> CoverageResult:
+    """Coverage of the map-frame polyline ``path_m`` ``(N, 2)`` [m] (see the module docstring).
+
+    The surfaces are the rib within ``params.scope_m`` of ``scope_path_m`` (default: of the path
+    itself); pass another route's path to compare two routes on the same walls."""
     if not isinstance(grid, GridMap):
         raise ValueError(f"grid must be a GridMap, got {type(grid).__name__}")
     if not isinstance(params, SprayParams):
@@ -186,7 +190,8 @@ def spray_coverage(grid: GridMap, path_m: np.ndarray, *, params: SprayParams = S
     poses, s = poses_along(path_m, params.pose_step_m)
     p = np.asarray(path_m, dtype=np.float64).reshape(-1, 2)
     length = float(np.hypot(*np.diff(p, axis=0).T).sum()) if len(p) > 1 else 0.0
-    return coverage_from_poses(grid, poses, params=params, pose_s_m=s, scope_points_m=_scope_points(grid, p),
+    sp = p if scope_path_m is None else np.asarray(scope_path_m, dtype=np.float64).reshape(-1, 2)
+    return coverage_from_poses(grid, poses, params=params, pose_s_m=s, scope_points_m=_scope_points(grid, sp),
                                path_length_m=length, t0=t0)
 
 
@@ -215,7 +220,7 @@ def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams
     noz_z = band_nozzle_heights(surf.bands, params)
     cos_min = math.cos(math.radians(params.max_incidence_deg)) - 1e-12
     lo, hi = params.reach_m
-    cap = max(1024, len(poses) * 64 * B)
+    cap = max(4096, len(poses) * 24 * B)  # a retry (rare) re-runs the kernel with the exact count
     while True:
         op = np.empty(cap, np.int32)
         oe = np.empty(cap, np.int64)

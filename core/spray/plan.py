@@ -19,6 +19,7 @@ driving (path length / ``drive_speed_mps``) + per station (``station_setup_s`` +
 each rib: at every pose of the transit path, the offset point on the left (then the right) whose
 clearance is ``max(mid stand-off, robot radius + margin)`` (the wall offset inside the robot's
 configuration space), driven out along the left rib and back along the right (a there-and-back).
+Both routes are measured on the same walls: the rib in scope of the transit path.
 """
 
 from __future__ import annotations
@@ -276,7 +277,7 @@ def standoff_pass(grid: GridMap, path_m: np.ndarray, *, params: SprayParams = Sp
     route = _safe_polyline(grid, route, safe, p)
     cl = float(np.min(grid.clearance_at(route))) if len(route) else math.inf
     transit = spray_coverage(grid, p, params=params)
-    spray = spray_coverage(grid, route, params=params)
+    spray = spray_coverage(grid, route, params=params, scope_path_m=p)  # the same walls as the transit
     route.setflags(write=False)
     return PassResult(path_m=route, offset_m=target, min_clearance_m=cl, transit=transit, spray=spray)
 

@@ -124,8 +124,13 @@ def make_bands(section: RoofSection, params: SprayParams) -> tuple[Band, ...]:
 def rib_cells(grid: GridMap) -> np.ndarray:
     """``(R, 2)`` ``[x, y]`` of every obstacle cell with a free 8-neighbour (row-major order)."""
     occ = grid.occupancy
-    free = ~occ
-    near_free = ndimage.binary_dilation(free, structure=np.ones((3, 3), bool))
+    free = np.pad(~occ, 1, constant_values=False)
+    h, w = occ.shape
+    near_free = np.zeros_like(occ)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dx or dy:
+                near_free |= free[1 + dy:1 + dy + h, 1 + dx:1 + dx + w]
     ys, xs = np.nonzero(occ & near_free)
     return np.stack([xs, ys], axis=1).astype(np.int64)
 
@@ -154,21 +159,31 @@ class Surfaces:
 
 
 def _normals(grid: GridMap, cells: np.ndarray) -> np.ndarray:
-    occ = grid.occupancy.astype(np.float64)
-    blur = ndimage.gaussian_filter(occ, 1.0, mode="nearest")
-    gy = ndimage.sobel(blur, axis=0, mode="nearest")
-    gx = ndimage.sobel(blur, axis=1, mode="nearest")
+    """Unit normals into the free space: the Gaussian-weighted (sigma 1 cell, 5 x 5) mean offset of
+    the free cells around each rib cell, the gradient of the blurred occupancy at the cell (off-map
+    cells repeat the nearest edge cell). Where that vanishes (a thin wall), a free neighbour's
+    direction."""
+    occ = grid.occupancy
+    h, w = occ.shape
     x, y = cells[:, 0], cells[:, 1]
-    n = -np.stack([gx[y, x], gy[y, x]], axis=1)
+    n = np.zeros((len(cells), 2))
+    for dy in range(-2, 3):
+        yy = np.clip(y + dy, 0, h - 1)
+        for dx in range(-2, 3):
+            if dx == 0 and dy == 0:
+                continue
+            wgt = math.exp(-(dx * dx + dy * dy) / 2.0)
+            f = ~occ[yy, np.clip(x + dx, 0, w - 1)]
+            n[:, 0] += wgt * dx * f
+            n[:, 1] += wgt * dy * f
     norm = np.hypot(n[:, 0], n[:, 1])
-    weak = norm < 1e-3
-    if weak.any():  # thin walls: a free 4-neighbour's direction (incidence on ribs is two-sided)
-        h, w = grid.shape
+    weak = norm < 1e-6
+    if weak.any():  # thin walls: a free neighbour's direction (incidence on ribs is two-sided)
         fb = np.zeros((int(weak.sum()), 2))
         for k, (cx, cy) in enumerate(cells[weak]):
             for dx, dy in ((0, 1), (0, -1), (1, 0), (-1, 0), (1, 1), (-1, 1), (1, -1), (-1, -1)):
                 xx, yy = cx + dx, cy + dy
-                if 0 <= xx < w and 0 <= yy < h and not grid.occupancy[yy, xx]:
+                if 0 <= xx < w and 0 <= yy < h and not occ[yy, xx]:
                     fb[k] = (dx, dy)
                     break
         n[weak] = fb
@@ -186,37 +201,24 @@ def _lengths(grid: GridMap, cells: np.ndarray) -> np.ndarray:
 
 def in_scope(grid: GridMap, cells: np.ndarray, points_m: np.ndarray, scope_m: float) -> np.ndarray:
     """``(R,)`` bool: rib ``cells`` with a free 8-neighbour within ``scope_m`` of ``points_m``
-    measured *through the free space* (an octagonal geodesic distance: alternate 4- and
-    8-neighbour steps of one cell), so the far side of a pillar is not in a roadway's scope."""
+    measured *through the free space* (octile distance, Dijkstra over 8 moves from the points'
+    cells, :func:`core.spray._kernel.geodesic_within`), so the far side of a pillar is not in a
+    roadway's scope."""
+    from . import _kernel
+
     pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
     out = np.zeros(len(cells), bool)
     if len(pts) == 0 or len(cells) == 0:
         return out
-    c = grid.world_to_cell(pts)
-    ok = (c[:, 0] >= 0) & (c[:, 0] < grid.width) & (c[:, 1] >= 0) & (c[:, 1] < grid.height)
-    c = c[ok]
-    if len(c) == 0:
-        return out
-    n = int(math.ceil(scope_m / grid.resolution))
-    x0, y0 = max(0, int(c[:, 0].min()) - n - 2), max(0, int(c[:, 1].min()) - n - 2)
-    x1, y1 = min(grid.width, int(c[:, 0].max()) + n + 3), min(grid.height, int(c[:, 1].max()) + n + 3)
-    free = ~grid.occupancy[y0:y1, x0:x1]
-    seed = np.zeros_like(free)
-    seed[c[:, 1] - y0, c[:, 0] - x0] = True
-    seed &= free
-    cross = ndimage.generate_binary_structure(2, 1)
-    square = np.ones((3, 3), bool)
-    reached = seed
-    # n steps of an octagonal metric: a diagonal step every other step (max error ~8 %)
-    for k in range(n):
-        grown = ndimage.binary_dilation(reached, structure=square if k % 2 else cross) & free
-        if (grown == reached).all():
-            break
-        reached = grown
-    near = ndimage.binary_dilation(reached, structure=square)
-    xs, ys = cells[:, 0] - x0, cells[:, 1] - y0
-    inside = (xs >= 0) & (xs < x1 - x0) & (ys >= 0) & (ys < y1 - y0)
-    out[inside] = near[ys[inside], xs[inside]]
+    c = np.unique(grid.world_to_cell(pts), axis=0)
+    dist = _kernel.geodesic_within(np.ascontiguousarray(~grid.occupancy), np.ascontiguousarray(c[:, 0]),
+                                   np.ascontiguousarray(c[:, 1]), scope_m / grid.resolution)
+    reached = np.pad(np.isfinite(dist), 1, constant_values=False)
+    x, y = cells[:, 0] + 1, cells[:, 1] + 1
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dx or dy:
+                out |= reached[y + dy, x + dx]
     return out
 
 

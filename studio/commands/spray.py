@@ -1,0 +1,202 @@
+"""``spraypath spray MAP``: what a path lets the shotcrete robot spray, and where it must stop.
+
+    spraypath spray MAP [--plan PLAN.json | --start X,Y --goal X,Y] [--reach-m MIN,MAX]
+                        [--standoff-m MIN,MAX] [--pass transit|standoff] [--out SPRAY.json]
+                        [--csv STATIONS.csv]
+
+The path is the smoothed curve of a ``spraypath plan --planner pipeline --out PLAN.json`` (its
+``points_m`` otherwise), or, without ``--plan``, the pipeline's curve from START to GOAL (default:
+the map's own). ``--pass standoff`` drives a there-and-back pass that keeps the best stand-off from
+each rib instead, and compares it with the transit path. ``--out`` writes the report as JSON
+(``coverage``, ``area_coverage``, ``wall_length_m``, ``covered_length_m``, ``uncovered``,
+``stations``, ``time_s``, ``params``, ...); ``--csv`` one row per spray station. Exit status 0 on
+success, 1 when no path is found, 2 for bad input (one line on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "spray",
+        help="spray coverage of a path: what the nozzle reaches, spray stations, what is missed",
+        description="Which rib and roof stretches the robot can spray from a path (line of sight, reach, "
+        "incidence), a plan of spray stations (greedy set cover with a lower bound), the time (driving + "
+        "spraying) and material, and the uncovered stretches in metres. Exit 0 on success, 1 when no "
+        "path is found, 2 on bad input.",
+    )
+    p.add_argument("map", metavar="MAP",
+                   help="a map file (.map, .yaml, .png, .pgm, .npz), random:SIZE:DENSITY:SEED, or tunnel:SEED")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument("--plan", metavar="PLAN.json", help="the path from `spraypath plan --out` (smoothed_m, else points_m)")
+    p.add_argument("--start", metavar="X,Y", help="start cell (default: the map's own start)")
+    p.add_argument("--goal", metavar="X,Y", help="goal cell (default: the map's own goal)")
+    p.add_argument("--reach-m", metavar="MIN,MAX", help="nozzle-to-surface distances the jet sprays [m] (default 0.5,3.5)")
+    p.add_argument("--standoff-m", metavar="MIN,MAX", help="best stand-off range [m] (default 1.0,1.5)")
+    p.add_argument("--wall-height-m", metavar="H", type=float, help="rib height, floor to the roof's spring line [m] (default 2.5)")
+    p.add_argument("--pass", dest="route", choices=("transit", "standoff"), default="transit",
+                   help="transit: spray from the planned path; standoff: a there-and-back pass at the best stand-off")
+    p.add_argument("--out", metavar="SPRAY.json", help="write the spray report as JSON")
+    p.add_argument("--csv", metavar="STATIONS.csv", help="write the spray stations as CSV")
+    p.set_defaults(func=run)
+
+
+def _pair(text: str | None, name: str) -> tuple[float, float] | None:
+    if text is None:
+        return None
+    parts = text.replace(" ", "").split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        a, b = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise ValueError(f"--{name} must be two numbers MIN,MAX in metres, got {text!r}") from None
+    if not (math.isfinite(a) and math.isfinite(b)) or a < 0 or b < a or b <= 0:
+        raise ValueError(f"--{name} must be finite metres with 0 <= MIN <= MAX and MAX > 0, got {text!r}")
+    return (a, b)
+
+
+def _load_plan_path(path: str, grid):
+    import numpy as np
+
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"--plan {path}: no such file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"--plan {path}: not a readable JSON plan ({exc.__class__.__name__})") from None
+    if not isinstance(doc, dict):
+        raise ValueError(f"--plan {path}: expected a JSON object from `spraypath plan --out`")
+    if doc.get("success") is False:
+        raise ValueError(f"--plan {path}: the plan found no path ({doc.get('reason') or 'no reason given'})")
+    pts = doc.get("smoothed_m") or doc.get("points_m")
+    if not pts:
+        raise ValueError(f"--plan {path}: no 'smoothed_m' or 'points_m' path in it")
+    try:
+        arr = np.asarray(pts, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"--plan {path}: the path must be a list of [x_m, y_m] points") from None
+    if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) < 1 or not np.isfinite(arr).all():
+        raise ValueError(f"--plan {path}: the path must be a list of finite [x_m, y_m] points")
+    cells = grid.world_to_cell(arr)
+    off = (cells[:, 0] < 0) | (cells[:, 0] >= grid.width) | (cells[:, 1] < 0) | (cells[:, 1] >= grid.height)
+    if off.any():
+        i = int(np.argmax(off))
+        raise ValueError(f"--plan {path}: point {i} ({arr[i, 0]:.3f}, {arr[i, 1]:.3f} m) is off the map "
+                         f"{grid.name or ''} (is the plan for another map?)")
+    return arr
+
+
+def write_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically: a temp file in the same folder, fsync, os.replace."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent or Path(".")))
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def _check_out(path: str | None, suffix: str, name: str) -> None:
+    if path is None:
+        return
+    p = Path(path)
+    if p.suffix.lower() != suffix:
+        raise ValueError(f"--{name} must name a {suffix} file, got {path!r}")
+    if not (p.parent if str(p.parent) else Path(".")).is_dir():
+        raise ValueError(f"--{name} {path}: folder {p.parent} does not exist")
+
+
+def run(args: argparse.Namespace) -> int:
+    from core.io import load_map
+    from core.spray import SprayParams, spray_coverage, spray_plan, spray_report, standoff_pass, stations_csv
+
+    from .plan import _endpoint, to_json
+
+    reach = _pair(args.reach_m, "reach-m")
+    standoff = _pair(args.standoff_m, "standoff-m")
+    _check_out(args.out, ".json", "out")
+    _check_out(args.csv, ".csv", "csv")
+    kw = {}
+    if reach is not None:
+        kw["reach_m"] = reach
+    if standoff is not None:
+        kw["standoff_m"] = standoff
+    if args.wall_height_m is not None:
+        kw["wall_height_m"] = args.wall_height_m
+    params = SprayParams(**kw)
+    grid = load_map(args.map)
+    if args.plan and (args.start or args.goal):
+        raise ValueError("give either --plan or --start/--goal, not both")
+    from core.warmup import warmup
+
+    t_warm = warmup("pipeline")
+    if t_warm > 3.0:
+        print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
+    if args.plan:
+        path = _load_plan_path(args.plan, grid)
+        source = f"plan {args.plan}"
+    else:
+        from core.safety import run_pipeline
+
+        start = _endpoint(args.start, grid, "start")
+        goal = _endpoint(args.goal, grid, "goal")
+        pr = run_pipeline(grid, start, goal)
+        if not pr.success:
+            print(f"no path: {pr.reason}", file=sys.stderr)
+            return 1
+        path = pr.smoothed_m if pr.smoothed_m is not None and len(pr.smoothed_m) > 1 else pr.final_path_m
+        source = f"pipeline {list(start)} -> {list(goal)}"
+    from core.control import RobotParams
+
+    robot = RobotParams()
+    if args.route == "standoff":
+        res = standoff_pass(grid, path, params=params, robot_radius_m=robot.radius_m,
+                            margin_m=float(getattr(robot, "margin_m", 0.1)))
+        cov = res.spray
+        plan = spray_plan(cov)
+        transit_plan = spray_plan(res.transit)
+        data = spray_report(cov, plan, route="standoff", pass_result=res, transit_plan=transit_plan)
+    else:
+        cov = spray_coverage(grid, path, params=params)
+        plan = spray_plan(cov)
+        data = spray_report(cov, plan, route="transit")
+    print(f"map       {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell")
+    print(f"path      {source}; route {args.route}, {cov.path_length_m:.1f} m, {len(cov.poses)} poses")
+    sec = cov.surfaces.section
+    roof = f"arch span {sec.span_m:.1f} m rise {sec.rise_m:.1f} m ({sec.source})" if sec.rise_m > 0 else "no roof arch"
+    print(f"surfaces  rib {cov.wall_length_m:.1f} m, wall {sec.wall_height_m:g} m, {roof}; "
+          f"bands {', '.join(b.name for b in cov.surfaces.bands)}")
+    print(f"coverage  {cov.coverage:.1%} of the rib length ({cov.covered_length_m:.1f} m), {cov.area_coverage:.1%} of "
+          f"the area ({cov.covered_area_m2:.1f} of {cov.area_m2:.1f} m^2); good quality {cov.good_area_fraction:.1%}")
+    print(f"uncovered {cov.uncovered_length_m:.1f} m in {len(cov.uncovered)} stretches")
+    print(f"stations  {len(plan.stations)} (lower bound {plan.lower_bound}); time {plan.time_s / 60:.1f} min = drive "
+          f"{plan.drive_s / 60:.1f} + set-up {plan.setup_s / 60:.1f} + spray {plan.spray_s / 60:.1f}; material "
+          f"{plan.material_m3:.2f} m^3")
+    if "compare" in data:
+        t, s = data["compare"]["transit"], data["compare"]["standoff"]
+        print(f"compare   transit: {t['coverage']:.1%} coverage, {t['good_area_fraction']:.1%} good, {t['length_m']:.1f} m"
+              f"  |  standoff pass: {s['coverage']:.1%}, {s['good_area_fraction']:.1%} good, {s['length_m']:.1f} m")
+    if args.out:
+        write_atomic(args.out, to_json(data))
+        print(f"wrote     {args.out}")
+    if args.csv:
+        write_atomic(args.csv, stations_csv(cov, plan))
+        print(f"wrote     {args.csv}")
+    return 0
