@@ -115,8 +115,7 @@ def spray_plan(cov: CoverageResult) -> SprayPlan:
     reach[elems] = True
     w = np.where(area > 0, area, 1e-9)  # zero-length diagonal rib cells still need a stop
     left = reach.copy()
-    gain = np.add.reduceat(w[elems], indptr[:-1]) if len(elems) else np.zeros(P)
-    gain = np.where(np.diff(indptr) > 0, gain, 0.0)
+    gain = np.bincount(cov.pair_pose, weights=w[cov.pair_elem], minlength=P)
     max_set = float(gain.max())
     chosen: list[int] = []
     # lazy greedy: a pose's gain only falls as elements are taken
