@@ -307,3 +307,24 @@ def test_ros_map_coverage_runs_at_5cm(ros_maps_dir):
     cov = spray_coverage(g, pr.path_m)
     assert 0.0 < cov.coverage <= 1.0 and cov.wall_length_m > 0
     assert not (cov.covered & ~cov.covered).any()
+
+
+def test_timeline_sprays_every_station_target_once_and_ends_at_the_plan_time(tunnel7_path):
+    from core.spray import spray_timeline
+
+    g, path = tunnel7_path
+    cov = spray_coverage(g, path)
+    plan = spray_plan(cov)
+    tl = spray_timeline(cov, plan)
+    want = np.sort(np.concatenate([st.elements for st in plan.stations]))
+    np.testing.assert_array_equal(np.sort(tl.order), want)
+    assert tl.total_s == pytest.approx(plan.time_s)
+    t = [f.time_s for f in tl.frames]
+    d = [f.done for f in tl.frames]
+    assert t == sorted(t) and d == sorted(d) and d[-1] == len(want)
+    # bands fill from the floor up at every station
+    B = cov.surfaces.n_bands
+    for st in plan.stations:
+        pos = np.isin(tl.order, st.elements)
+        b = tl.order[pos] % B
+        assert list(b) == sorted(b)

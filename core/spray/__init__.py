@@ -17,6 +17,9 @@ from .plan import spray_plan as spray_plan
 from .plan import standoff_pass as standoff_pass
 from .report import spray_report as spray_report
 from .report import stations_csv as stations_csv
+from .timeline import SprayFrame as SprayFrame
+from .timeline import SprayTimeline as SprayTimeline
+from .timeline import spray_timeline as spray_timeline
 from .surfaces import Band as Band
 from .surfaces import RoofSection as RoofSection
 from .surfaces import Surfaces as Surfaces
@@ -27,5 +30,5 @@ from .surfaces import roof_section as roof_section
 __all__ = [
     "QUALITY", "Band", "CoverageResult", "PassResult", "RoofSection", "SprayParams", "SprayPlan", "Station",
     "Surfaces", "build_surfaces", "coverage_from_poses", "nozzle_points", "poses_along", "rib_cells", "roof_section",
-    "spray_coverage", "spray_plan", "spray_report", "standoff_pass", "stations_csv", "uncovered_polylines",
+    "spray_coverage", "spray_plan", "spray_report", "spray_timeline", "SprayFrame", "SprayTimeline", "standoff_pass", "stations_csv", "uncovered_polylines",
 ]

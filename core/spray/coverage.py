@@ -116,6 +116,10 @@ class CoverageResult:
     """... and the element ``r * B + b``."""
     target_m: np.ndarray
     """``(R, B, 3)`` map-frame target point of each element [m] (rib face, or on the arch)."""
+    face_m: np.ndarray
+    """``(R, 2)`` map-frame rib face points [m]."""
+    normal_m: np.ndarray
+    """``(R, 2)`` map-frame unit normals of the rib into the roadway."""
     coverage: float
     """Fraction of the rib length with every rib band covered, 0..1 (0 when there is no rib)."""
     area_coverage: float
@@ -267,11 +271,13 @@ def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams
         tot = float(surf.area_m2[:, b].sum())
         band_cov[band.name] = float(surf.area_m2[covered[:, b], b].sum() / tot) if tot > 0 else 0.0
     unc = uncovered_polylines(grid, surf.cells[~len_cov]) if R else []
-    _ro(covered, bp, bd, inc, quality, op, oe, tgt, poses, pose_s, noz_m)
+    face = np.ascontiguousarray(face)
+    n_w = np.ascontiguousarray(n_w)
+    _ro(covered, bp, bd, inc, quality, op, oe, tgt, poses, pose_s, noz_m, face, n_w)
     return CoverageResult(
         params=params, surfaces=surf, poses=poses, pose_s_m=pose_s, nozzle_m=noz_m, covered=covered,
         best_pose=bp.reshape(R, B), best_standoff_m=bd, best_incidence_deg=inc, quality=quality,
-        pair_pose=op, pair_elem=oe, target_m=tgt,
+        pair_pose=op, pair_elem=oe, target_m=tgt, face_m=face, normal_m=n_w,
         coverage=cov_len / wall if wall > 0 else 0.0, area_coverage=cov_area / area if area > 0 else 0.0,
         wall_length_m=wall, covered_length_m=cov_len, area_m2=area, covered_area_m2=cov_area,
         good_area_fraction=good_area / cov_area if cov_area > 0 else 0.0, band_coverage=band_cov,

@@ -53,6 +53,10 @@ class Band:
     """Vertical part of the surface's unit normal (negative: the arch faces down)."""
     profile_m: float
     """Length of the band's profile across the section [m] (its area per metre of rib)."""
+    inward_lo_m: float = 0.0
+    """Inward offset of the band's lower edge [m] (0 for a rib band)."""
+    inward_hi_m: float = 0.0
+    """Inward offset of the band's upper edge [m] (0 for a rib band)."""
 
 
 @dataclass(frozen=True)
@@ -117,7 +121,8 @@ def make_bands(section: RoofSection, params: SprayParams) -> tuple[Band, ...]:
             nh, nz = math.cos(tm) / a, -math.sin(tm) / r
             nn = math.hypot(nh, nz)
             out.append(Band(names[j], "roof", h + r * math.sin(t0), h + r * math.sin(t1), h + r * math.sin(tm),
-                            a * (1 - math.cos(tm)), nh / nn, nz / nn, _ellipse_arc(a, r, t0, t1)))
+                            a * (1 - math.cos(tm)), nh / nn, nz / nn, _ellipse_arc(a, r, t0, t1),
+                            a * (1 - math.cos(t0)), a * (1 - math.cos(t1))))
     return tuple(out)
 
 
