@@ -25,14 +25,15 @@ import pkgutil
 import traceback
 from types import ModuleType
 
-TAB_ORDER = ("Map", "Plan", "View", "Export", "Animate", "Compare")
+TAB_ORDER = ("Map", "Plan", "View", "Export", "Animate", "Compare", "Spray")
 """Tabs in display order (others a panel names are appended)."""
 
-TAB_ICONS = {"Map": "map", "Plan": "route", "View": "eye", "Export": "download", "Animate": "player-play", "Compare": "chart-bar"}
+TAB_ICONS = {"Map": "map", "Plan": "route", "View": "eye", "Export": "download", "Animate": "player-play", "Compare": "chart-bar", "Spray": "spray"}
 
 PLACEHOLDERS = {
     "Animate": "Animations of the search (A* expansion, Q-learning episodes, DWA driving) appear here.",
     "Compare": "Side-by-side comparison of planners appears here.",
+    "Spray": "Spray coverage of the planned path appears here.",
 }
 
 
