@@ -3,7 +3,8 @@
 Starts the studio from this checkout on a free port, opens it in Debian's ``/usr/bin/chromium``
 (software WebGL), waits for the first plan to be drawn, opens the Plan tab and saves the page.
 
-Run: ``python docs/screenshot.py [--out docs/studio.png] [--map MAP] [--wait 40]``
+Run: ``python docs/screenshot.py [--out docs/studio.png] [--map MAP] [--tab TAB] [--click BUTTON] [--wait 40]``;
+the Spray view: ``--out docs/studio-spray.png --tab Spray --click Compute``.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ def main() -> None:
     ap.add_argument("--out", default=str(REPO / "docs" / "studio.png"))
     ap.add_argument("--map", default=None, help="map to open (default: the bundled roadway map)")
     ap.add_argument("--tab", default="Plan", help="GUI tab to open before the shot")
+    ap.add_argument("--click", default=None, help="a button of that tab to press before the shot (e.g. Compute)")
     ap.add_argument("--wait", type=float, default=40.0, help="seconds to let software WebGL draw")
     args = ap.parse_args()
 
@@ -59,6 +61,9 @@ def main() -> None:
                 if args.tab:
                     page.get_by_role("tab", name=args.tab, exact=True).click()
                     time.sleep(5)
+                if args.click:
+                    page.get_by_role("button", name=args.click, exact=True).click()
+                    time.sleep(args.wait / 2)
                 page.screenshot(path=args.out)
                 browser.close()
             print(f"wrote {args.out}")

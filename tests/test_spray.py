@@ -201,7 +201,7 @@ def test_every_sprayed_element_has_a_clear_ray_from_its_station_within_reach(tun
                 others = squares[~((squares[:, 0] == cell[0]) & (squares[:, 1] == cell[1]))]
                 assert not seg_hits_squares(n, c, others, t_max=te).any()
             else:
-                target = face + band.inward_m / g.resolution * cov.surfaces.normal_grid[r]
+                target = face + band.inward_m / g.resolution * cov.surfaces.roof_normal_grid[r]
                 assert not seg_hits_squares(n, target, squares).any()
             z = min(max(band.z_m + s_mid * band.normal_z, p.nozzle_lift_m[0]), p.nozzle_lift_m[1])
             d = math.sqrt(float(((target - n) ** 2).sum()) * g.resolution**2 + (band.z_m - z) ** 2)

@@ -60,12 +60,16 @@ def test_coverage_is_drawn_on_the_walls_in_quality_colours(studio):
     cov = run.coverage
     walls = p.nodes["walls"]
     q = cov.quality.ravel()
-    assert len(walls.batched_positions) == q.size
-    col = np.asarray(walls.batched_colors)
+    B = cov.surfaces.n_bands
+    n_rib = sum(b.kind == "rib" for b in cov.surfaces.bands)
+    assert len(walls.batched_positions) == len(cov.surfaces.cells) * n_rib
+    assert len(walls.batched_positions) + len(p.nodes["roof"].batched_positions) == q.size
+    col = p.colours()
     assert (col[q == 2] == GOOD_RGB).all() and (col[q == 1] == FAIR_RGB).all() and (col[q == 0] == MISS_RGB).all()
     # the panels sit on the rib faces, bands stacked up the wall and onto the arch
-    pos = np.asarray(walls.batched_positions).reshape(len(cov.surfaces.cells), cov.surfaces.n_bands, 3)
-    assert np.allclose(pos[:, 0, 2], 0.0) and (pos[:, -1, 2] > cov.params.wall_height_m).all()
+    pos = np.asarray(walls.batched_positions).reshape(len(cov.surfaces.cells), n_rib, 3)
+    roof = np.asarray(p.nodes["roof"].batched_positions).reshape(len(cov.surfaces.cells), B - n_rib, 3)
+    assert np.allclose(pos[:, 0, 2], 0.0) and (roof[:, -1, 2] > cov.params.wall_height_m).all()
     d = np.hypot(*(pos[:, 0, :2] - cov.face_m).T)
     assert d.max() < 0.05
     # the 3D walls were raised to the rib height
@@ -85,18 +89,18 @@ def test_animation_fills_the_covered_surface_over_time(studio):
     run = p.run or _compute(p)
     tl = run.timeline
     p.player.seek(0)
-    col0 = np.asarray(p.nodes["walls"].batched_colors)
+    col0 = p.colours()
     q = run.coverage.quality.ravel()
     assert (col0[q > 0] == PENDING_RGB).all()
     mid = next(i for i, f in enumerate(tl.frames) if f.done > 0)
     p.player.seek(mid)
-    colm = np.asarray(p.nodes["walls"].batched_colors)
+    colm = p.colours()
     sprayed = tl.order[: tl.frames[mid].done]
     assert not (colm[sprayed] == PENDING_RGB).all(axis=1).any()
     assert p.nodes["jet"].visible == (tl.frames[mid].aim_m is not None)
     assert np.allclose(p.nodes["robot"].position[:2], tl.frames[mid].pose[:2])
     p.player.seek(tl.n_frames - 1)
-    coln = np.asarray(p.nodes["walls"].batched_colors)
+    coln = p.colours()
     assert ((coln == GOOD_RGB).all(axis=1) == (q == 2)).all()
 
 

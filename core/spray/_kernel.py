@@ -97,7 +97,7 @@ def los_entry(occ, ax, ay, bx, by, tx, ty):
 
 
 @njit(cache=True)
-def visibility_pairs(occ, rib_index, rib_face, rib_normal, band_z, band_u, band_ch, band_cz, noz, band_noz_z, res,
+def visibility_pairs(occ, rib_index, rib_face, rib_normal, roof_normal, band_z, band_u, band_ch, band_cz, noz, band_noz_z, res,
                      reach_lo, reach_hi, cos_min, out_pose, out_elem, out_dist, out_cos):
     """Every (pose, element) pair a pose can spray: line of sight, reach and incidence.
 
@@ -105,7 +105,8 @@ def visibility_pairs(occ, rib_index, rib_face, rib_normal, band_z, band_u, band_
     nozzle's height [m] when it sprays each band.
     ``rib_index`` [H, W]: rib number per cell, -1 elsewhere; ``rib_face`` ``(R, 2)`` the point
     where the normal from the cell's centre leaves the cell (its face, grid corner coordinates);
-    ``rib_normal`` ``(R, 2)`` unit normals into the free space (grid frame). Bands (``B``): height
+    ``rib_normal`` ``(R, 2)`` unit normals into the free space (grid frame); ``roof_normal``
+    ``(R, 2)`` the smoothed normals the roof bands lean along. Bands (``B``): height
     ``band_z`` [m], inward offset ``band_u`` [cells] (0 for a vertical rib band, > 0 for a roof band
     above the roadway), and the 3-D normal ``(band_ch * n, band_cz)`` pointing into the air.
     Element ``e = r * B + b``. A rib band is aimed at the face point (a hair inside the cell) and
@@ -157,8 +158,8 @@ def visibility_pairs(occ, rib_index, rib_face, rib_normal, band_z, band_u, band_
                         sx = ax + t_rib * (aimx - ax)
                         sy = ay + t_rib * (aimy - ay)
                     else:
-                        sx = fx + u * nx
-                        sy = fy + u * ny
+                        sx = fx + u * roof_normal[r, 0]
+                        sy = fy + u * roof_normal[r, 1]
                         if not (0.0 <= sx < w and 0.0 <= sy < h):
                             continue
                         if occ[int(math.floor(sy)), int(math.floor(sx))] != 0:
@@ -172,7 +173,7 @@ def visibility_pairs(occ, rib_index, rib_face, rib_normal, band_z, band_u, band_
                     if u > 0.0:
                         if los_entry(occ, ax, ay, sx, sy, -1, -1) < 0.0:
                             continue
-                        c = -(hx * band_ch[b] * nx + hy * band_ch[b] * ny + dz * band_cz[b]) / d
+                        c = -(hx * band_ch[b] * roof_normal[r, 0] + hy * band_ch[b] * roof_normal[r, 1] + dz * band_cz[b]) / d
                     else:
                         c = abs(hx * nx + hy * ny) / d
                     if c < cos_min:

@@ -120,6 +120,8 @@ class CoverageResult:
     """``(R, 2)`` map-frame rib face points [m]."""
     normal_m: np.ndarray
     """``(R, 2)`` map-frame unit normals of the rib into the roadway."""
+    roof_normal_m: np.ndarray
+    """``(R, 2)`` map-frame smoothed normals the roof bands lean along."""
     coverage: float
     """Fraction of the rib length with every rib band covered, 0..1 (0 when there is no rib)."""
     area_coverage: float
@@ -231,6 +233,7 @@ def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams
         od = np.empty(cap)
         oc = np.empty(cap)
         n = _kernel.visibility_pairs(occ, rib_index, np.ascontiguousarray(surf.face_grid + 0.5), np.ascontiguousarray(surf.normal_grid),
+                                     np.ascontiguousarray(surf.roof_normal_grid),
                                      bz, bu, bh, bzn, noz_g, noz_z, grid.resolution, lo, hi, cos_min,
                                      op, oe, od, oc)
         if n <= cap:
@@ -252,11 +255,13 @@ def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams
     # target points (map frame) for drawing and the boom
     yaw = _yaw(grid)
     cy, sy = math.cos(yaw), math.sin(yaw)
-    n_w = surf.normal_grid @ np.array([[cy, sy], [-sy, cy]])  # rotate grid-frame normals to the map frame
+    rot = np.array([[cy, sy], [-sy, cy]])  # rotates grid-frame row vectors to the map frame
+    n_w = surf.normal_grid @ rot
+    roof_w = surf.roof_normal_grid @ rot
     face = grid.cell_to_world(surf.face_grid) if R else np.zeros((0, 2))
     tgt = np.zeros((R, B, 3))
     for b, band in enumerate(surf.bands):
-        tgt[:, b, :2] = face + band.inward_m * n_w
+        tgt[:, b, :2] = face + band.inward_m * (roof_w if band.kind == "roof" else n_w)
         tgt[:, b, 2] = band.z_m
 
     rib = np.array([b.kind == "rib" for b in surf.bands])
@@ -277,7 +282,7 @@ def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams
     return CoverageResult(
         params=params, surfaces=surf, poses=poses, pose_s_m=pose_s, nozzle_m=noz_m, covered=covered,
         best_pose=bp.reshape(R, B), best_standoff_m=bd, best_incidence_deg=inc, quality=quality,
-        pair_pose=op, pair_elem=oe, target_m=tgt, face_m=face, normal_m=n_w,
+        pair_pose=op, pair_elem=oe, target_m=tgt, face_m=face, normal_m=n_w, roof_normal_m=np.ascontiguousarray(roof_w),
         coverage=cov_len / wall if wall > 0 else 0.0, area_coverage=cov_area / area if area > 0 else 0.0,
         wall_length_m=wall, covered_length_m=cov_len, area_m2=area, covered_area_m2=cov_area,
         good_area_fraction=good_area / cov_area if cov_area > 0 else 0.0, band_coverage=band_cov,

@@ -148,6 +148,9 @@ class Surfaces:
     """``(R, 2)`` rib cells ``[x, y]``."""
     normal_grid: np.ndarray
     """``(R, 2)`` unit normals into the free space, grid frame (x along columns, y along rows)."""
+    roof_normal_grid: np.ndarray
+    """``(R, 2)`` the normals smoothed along the rib (Gaussian over ~0.5 m): the arch follows the
+    roadway's course, not the rib's cell-scale roughness. Roof bands use these."""
     face_grid: np.ndarray
     """``(R, 2)`` where the normal from each cell's centre leaves the cell (the rib face the jet
     is aimed at), grid coordinates with cell centres at integers (as :meth:`GridMap.world_to_grid`)."""
@@ -196,6 +199,27 @@ def _normals(grid: GridMap, cells: np.ndarray) -> np.ndarray:
     return n / np.maximum(norm, 1e-12)[:, None]
 
 
+def _smooth_normals(cells: np.ndarray, normal: np.ndarray, radius_cells: float) -> np.ndarray:
+    """Gaussian (sigma = radius / 2) average of the unit normals of the rib cells within
+    ``radius_cells`` of each rib cell, renormalised (the cell's own normal where they cancel)."""
+    from scipy.spatial import cKDTree
+
+    if len(cells) < 2 or radius_cells <= 1.0:
+        return normal.copy()
+    tree = cKDTree(cells.astype(np.float64))
+    m = tree.sparse_distance_matrix(tree, radius_cells, output_type="coo_matrix")
+    w = np.exp(-2.0 * (m.data / radius_cells) ** 2)
+    out = np.zeros_like(normal)
+    for k in range(2):
+        out[:, k] = np.bincount(m.row, weights=w * normal[m.col, k], minlength=len(cells))
+    out += normal  # the cell itself (distance 0 entries are dropped by the sparse matrix)
+    nn = np.hypot(out[:, 0], out[:, 1])
+    weak = nn < 1e-6
+    out[weak] = normal[weak]
+    nn[weak] = 1.0
+    return out / nn[:, None]
+
+
 def _lengths(grid: GridMap, cells: np.ndarray) -> np.ndarray:
     free = np.pad(~grid.occupancy, 1, constant_values=False)
     x, y = cells[:, 0] + 1, cells[:, 1] + 1
@@ -242,7 +266,9 @@ def build_surfaces(grid: GridMap, params: SprayParams, *, scope_points_m: np.nda
     area = length[:, None] * prof[None, :]
     m = np.maximum(np.abs(normal).max(axis=1), 1e-12) if len(cells) else np.ones(0)
     face = cells + 0.5 * normal / m[:, None]
-    for a in (cells, normal, length, area, face):
+    has_roof = any(b.kind == "roof" for b in bands)
+    roof_n = _smooth_normals(cells, normal, max(2.0, 0.5 / grid.resolution)) if has_roof and len(cells) else normal.copy()
+    for a in (cells, normal, length, area, face, roof_n):
         a.setflags(write=False)
-    return Surfaces(cells=cells, normal_grid=normal, face_grid=face, length_m=length, bands=bands, section=section,
+    return Surfaces(cells=cells, normal_grid=normal, roof_normal_grid=roof_n, face_grid=face, length_m=length, bands=bands, section=section,
                     area_m2=area)

@@ -91,14 +91,16 @@ def element_boxes(cov: Any, res: float, *, thickness_m: float = 0.03, lift_m: fl
 
     surf = cov.surfaces
     R, B = len(surf.cells), surf.n_bands
-    n = np.column_stack([cov.normal_m, np.zeros(R)])
-    t = np.column_stack([-cov.normal_m[:, 1], cov.normal_m[:, 0], np.zeros(R)])
+    n_rib = np.column_stack([cov.normal_m, np.zeros(R)])
+    n_roof = np.column_stack([cov.roof_normal_m, np.zeros(R)])
     face = np.column_stack([cov.face_m, np.zeros(R)])
     width = np.maximum(surf.length_m, 0.5 * res)  # a cell touching the roadway only at a corner: a small panel
     pos = np.zeros((R, B, 3))
     rot = np.zeros((R, B, 3, 3))
     scl = np.zeros((R, B, 3))
     for b, band in enumerate(surf.bands):
+        n = n_roof if band.kind == "roof" else n_rib
+        t = np.column_stack([-n[:, 1], n[:, 0], np.zeros(R)])
         p0 = face + band.inward_lo_m * n + np.array([0, 0, band.z_lo_m]) + lift_m * n
         p1 = face + band.inward_hi_m * n + np.array([0, 0, band.z_hi_m]) + lift_m * n
         c = p1 - p0
@@ -217,6 +219,7 @@ class SprayPanel:
             h["raise"] = gui.add_checkbox("Draw the walls at the rib height", True,
                                           hint="Sets the 3D walls' height to the rib height so the coverage sits on them.")
             h["auto"] = gui.add_checkbox("Re-run when the plan changes", True)
+            h["roof"] = gui.add_checkbox("Show the roof bands", True, hint="Shoulder and crown panels on the arch (see-through).")
         with gui.add_folder("Export", expand_by_default=False):
             h["json"] = gui.add_button("Spray report (JSON)", icon="download")
             h["csv"] = gui.add_button("Spray stations (CSV)", icon="download")
@@ -237,6 +240,12 @@ class SprayPanel:
             if e.client is None:
                 return
             self.player.seek(int(h["frame"].value))
+
+        @h["roof"].on_update
+        def _(_e: Any) -> None:
+            with self.lock:
+                if "roof" in self.nodes:
+                    self.nodes["roof"].visible = bool(self.h["roof"].value)
 
         h["json"].on_click(lambda _e: self.export("json"))
         h["csv"].on_click(lambda _e: self.export("csv"))
@@ -338,11 +347,16 @@ class SprayPanel:
 
             bv, bf = unit_box()
             pos, wxyz, scl = element_boxes(cov, g.resolution)
-            if len(pos):
-                self.nodes["walls"] = sc.add_batched_meshes_simple(
-                    f"{ROOT}/coverage", bv, bf, batched_wxyzs=wxyz.astype(np.float32), batched_positions=pos.astype(np.float32),
-                    batched_scales=scl.astype(np.float32), batched_colors=element_colours(cov), lod="off",
-                    flat_shading=True, cast_shadow=False, receive_shadow=False)
+            roof = self._roof_mask(cov)
+            col = element_colours(cov)
+            for key, m, opacity in (("walls", ~roof, None), ("roof", roof, 0.55)):
+                if not m.any():
+                    continue
+                self.nodes[key] = sc.add_batched_meshes_simple(
+                    f"{ROOT}/{'coverage' if key == 'walls' else 'roof'}", bv, bf, batched_wxyzs=wxyz[m].astype(np.float32),
+                    batched_positions=pos[m].astype(np.float32), batched_scales=scl[m].astype(np.float32),
+                    batched_colors=col[m], opacity=opacity, lod="off", flat_shading=True, cast_shadow=False,
+                    receive_shadow=False, visible=key == "walls" or bool(self.h["roof"].value))
             z = layer_z(g, 2.2)
             self.nodes["route"] = sc.add_line_segments(
                 f"{ROOT}/route", polyline_segments(cov.poses[:, :2], z), PATH_RGB, thickness=3.0, thickness_units="screen")
@@ -395,6 +409,23 @@ class SprayPanel:
         self.player.load(n, index=max(0, n - 1))
 
     @staticmethod
+    def _roof_mask(cov: Any) -> np.ndarray:
+        """``(E,)`` True for the roof bands' elements (drawn see-through on their own node)."""
+        roof = np.array([b.kind == "roof" for b in cov.surfaces.bands])
+        return np.tile(roof, len(cov.surfaces.cells))
+
+    def colours(self) -> np.ndarray:
+        """``(E,)`` the colours drawn now, rib and roof nodes together (tests)."""
+        cov = self.run.coverage
+        roof = self._roof_mask(cov)
+        out = np.zeros((roof.size, 3), np.uint8)
+        if "walls" in self.nodes:
+            out[~roof] = np.asarray(self.nodes["walls"].batched_colors)
+        if "roof" in self.nodes:
+            out[roof] = np.asarray(self.nodes["roof"].batched_colors)
+        return out
+
+    @staticmethod
     def _pivots(poses: np.ndarray, p: Any) -> np.ndarray:
         from core.spray import nozzle_points
 
@@ -410,8 +441,12 @@ class SprayPanel:
             cov = run.coverage
             done = np.zeros(cov.covered.size, bool)
             done[run.timeline.order[: fr.done]] = True
+            col = element_colours(cov, done)
+            roof = self._roof_mask(cov)
             if "walls" in self.nodes:
-                self.nodes["walls"].batched_colors = element_colours(cov, done)
+                self.nodes["walls"].batched_colors = col[~roof]
+            if "roof" in self.nodes:
+                self.nodes["roof"].batched_colors = col[roof]
             robot = self.nodes.get("robot")
             if robot is not None:
                 x, y, yaw = fr.pose
