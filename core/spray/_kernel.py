@@ -207,90 +207,73 @@ def best_per_element(n_elem, pose, elem, dist, cosv, s_lo, s_hi, best_pose, best
 
 @njit(cache=True)
 def geodesic_within(free, seeds_x, seeds_y, limit):
-    """Octile distance [cells] through ``free`` (bool [H, W]) from the seed cells, explored only up
-    to ``limit``: Dijkstra over 8 moves (1 and sqrt 2), a binary heap. Returns the distances
-    (inf beyond the limit or unreachable). Diagonal moves need both orthogonal cells free."""
+    """Chamfer (5-7) distance [cells] through ``free`` (bool [H, W]) from the seed cells, explored
+    only up to ``limit`` cells: Dial's bucket queue over 8 moves (orthogonal 5, diagonal 7, i.e.
+    1 and 1.4 cells; diagonal moves need both orthogonal cells free). Returns the distances in cells
+    (inf beyond the limit or unreachable). Each cell is settled once: O(cells reached)."""
     h, w = free.shape
-    dist = np.full((h, w), np.inf)
-    cap = 16 * (seeds_x.shape[0] + 16)
-    hk = np.empty(cap)
-    hv = np.empty(cap, np.int64)
-    n = 0
+    big = np.iinfo(np.int64).max
+    dist = np.full((h, w), big, np.int64)
+    lim = int(math.floor(limit * 5.0 + 1e-9))
+    nb = 8  # > the largest edge weight: a circular array of buckets
+    cap = 1024
+    buckets = np.empty((nb, cap), np.int64)
+    count = np.zeros(nb, np.int64)
+    live = 0
     for i in range(seeds_x.shape[0]):
         x = seeds_x[i]
         y = seeds_y[i]
-        if 0 <= x < w and 0 <= y < h and free[y, x] and dist[y, x] > 0.0:
-            dist[y, x] = 0.0
-            if n == cap:
+        if 0 <= x < w and 0 <= y < h and free[y, x] and dist[y, x] != 0:
+            dist[y, x] = 0
+            if count[0] == cap:
+                nbk = np.empty((nb, 2 * cap), np.int64)
+                nbk[:, :cap] = buckets
+                buckets = nbk
                 cap *= 2
-                hk2 = np.empty(cap)
-                hv2 = np.empty(cap, np.int64)
-                hk2[:n] = hk[:n]
-                hv2[:n] = hv[:n]
-                hk, hv = hk2, hv2
-            hk[n] = 0.0
-            hv[n] = y * w + x
-            n += 1
-    r2 = math.sqrt(2.0)
-    while n > 0:
-        d = hk[0]
-        u = hv[0]
-        n -= 1
-        # pop: move the last to the root and sift down
-        if n > 0:
-            kk = hk[n]
-            vv = hv[n]
-            i = 0
-            while True:
-                c = 2 * i + 1
-                if c >= n:
-                    break
-                if c + 1 < n and hk[c + 1] < hk[c]:
-                    c += 1
-                if hk[c] >= kk:
-                    break
-                hk[i] = hk[c]
-                hv[i] = hv[c]
-                i = c
-            hk[i] = kk
-            hv[i] = vv
-        y = u // w
-        x = u - y * w
-        if d > dist[y, x]:
-            continue
-        for dy in range(-1, 2):
-            for dx in range(-1, 2):
-                if dx == 0 and dy == 0:
-                    continue
-                xx = x + dx
-                yy = y + dy
-                if not (0 <= xx < w and 0 <= yy < h) or not free[yy, xx]:
-                    continue
-                step = 1.0
-                if dx != 0 and dy != 0:
-                    if not free[y, xx] or not free[yy, x]:
+            buckets[0, count[0]] = y * w + x
+            count[0] += 1
+            live += 1
+    d = 0
+    while live > 0 and d <= lim:
+        b = d % nb
+        while count[b] > 0:
+            count[b] -= 1
+            live -= 1
+            u = buckets[b, count[b]]
+            y = u // w
+            x = u - y * w
+            if dist[y, x] != d:
+                continue  # a stale entry: settled earlier at a smaller distance
+            for dy in range(-1, 2):
+                for dx in range(-1, 2):
+                    if dx == 0 and dy == 0:
                         continue
-                    step = r2
-                nd = d + step
-                if nd > limit or nd >= dist[yy, xx]:
-                    continue
-                dist[yy, xx] = nd
-                if n == cap:
-                    cap *= 2
-                    hk2 = np.empty(cap)
-                    hv2 = np.empty(cap, np.int64)
-                    hk2[:n] = hk[:n]
-                    hv2[:n] = hv[:n]
-                    hk, hv = hk2, hv2
-                i = n
-                n += 1
-                while i > 0:
-                    pa = (i - 1) >> 1
-                    if hk[pa] <= nd:
-                        break
-                    hk[i] = hk[pa]
-                    hv[i] = hv[pa]
-                    i = pa
-                hk[i] = nd
-                hv[i] = yy * w + xx
-    return dist
+                    xx = x + dx
+                    yy = y + dy
+                    if not (0 <= xx < w and 0 <= yy < h) or not free[yy, xx]:
+                        continue
+                    step = 5
+                    if dx != 0 and dy != 0:
+                        if not free[y, xx] or not free[yy, x]:
+                            continue
+                        step = 7
+                    nd = d + step
+                    if nd > lim or nd >= dist[yy, xx]:
+                        continue
+                    dist[yy, xx] = nd
+                    nbi = nd % nb
+                    if count[nbi] == cap:
+                        nbk = np.empty((nb, 2 * cap), np.int64)
+                        nbk[:, :cap] = buckets
+                        buckets = nbk
+                        cap *= 2
+                    buckets[nbi, count[nbi]] = yy * w + xx
+                    count[nbi] += 1
+                    live += 1
+        d += 1
+    out = np.full((h, w), np.inf)
+    for y in range(h):
+        for x in range(w):
+            if dist[y, x] != big:
+                out[y, x] = dist[y, x] / 5.0
+    return out

@@ -226,7 +226,10 @@ def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams
     noz_z = band_nozzle_heights(surf.bands, params)
     cos_min = math.cos(math.radians(params.max_incidence_deg)) - 1e-12
     lo, hi = params.reach_m
-    cap = max(4096, len(poses) * 24 * B)  # a retry (rare) re-runs the kernel with the exact count
+    # room for every rib cell a pose's reach window can hold on two walls (a retry, rare, re-runs
+    # the kernel with the exact count)
+    per_pose = min(R, 4 * int(math.ceil(hi / grid.resolution)) + 8) * B
+    cap = int(min(max(4096, len(poses) * per_pose), 4_000_000))
     while True:
         op = np.empty(cap, np.int32)
         oe = np.empty(cap, np.int64)
@@ -239,7 +242,9 @@ def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams
         if n <= cap:
             break
         cap = int(n * 1.1) + 16
-    op, oe, od, oc = op[:n].copy(), oe[:n].copy(), od[:n].copy(), oc[:n].copy()
+    op, oe, od, oc = op[:n], oe[:n], od[:n], oc[:n]
+    if n < cap // 2:  # do not keep a mostly empty buffer alive
+        op, oe, od, oc = op.copy(), oe.copy(), od.copy(), oc.copy()
     n_el = R * B
     bp = np.full(n_el, -1, np.int64)
     bd = np.full(n_el, np.nan)

@@ -230,9 +230,9 @@ def _lengths(grid: GridMap, cells: np.ndarray) -> np.ndarray:
 
 def in_scope(grid: GridMap, cells: np.ndarray, points_m: np.ndarray, scope_m: float) -> np.ndarray:
     """``(R,)`` bool: rib ``cells`` with a free 8-neighbour within ``scope_m`` of ``points_m``
-    measured *through the free space* (octile distance, Dijkstra over 8 moves from the points'
-    cells, :func:`core.spray._kernel.geodesic_within`), so the far side of a pillar is not in a
-    roadway's scope."""
+    measured *through the free space* (a 5-7 chamfer distance over 8 moves from the points' cells,
+    :func:`core.spray._kernel.geodesic_within`), so the far side of a pillar is not in a roadway's
+    scope."""
     from . import _kernel
 
     pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
