@@ -328,3 +328,47 @@ def test_timeline_sprays_every_station_target_once_and_ends_at_the_plan_time(tun
         pos = np.isin(tl.order, st.elements)
         b = tl.order[pos] % B
         assert list(b) == sorted(b)
+
+
+def test_origin_yaw_changes_only_the_output_frame():
+    from core.spray import spray_report
+
+    occ = corridor(width_cells=10).occupancy
+    g0 = GridMap(occ, resolution=0.1, origin=(2.0, -1.0))
+    g1 = GridMap(occ, resolution=0.1, origin=(2.0, -1.0), yaw_rad=0.4)
+    path = np.array([[2.0 + 1e-6, 0.0], [8.0 - 1e-6, 0.0]])  # grid frame, the centreline
+    p = SprayParams(reach_m=(0.0, 1.0), **FLAT)
+    c0, c1 = spray_coverage(g0, path, params=p), spray_coverage(g1, path, params=p)
+    np.testing.assert_array_equal(c0.covered, c1.covered)
+    r0, r1 = spray_report(c0, spray_plan(c0)), spray_report(c1, spray_plan(c1))
+    assert r0["coverage"] == r1["coverage"] == 1.0
+    s0, s1 = r0["stations"][0], r1["stations"][0]
+    np.testing.assert_allclose(g1.to_map_frame(np.array([s0["x_m"], s0["y_m"]])), [s1["x_m"], s1["y_m"]], atol=1e-9)
+    assert s1["yaw_rad"] == pytest.approx(s0["yaw_rad"] + 0.4)
+    assert r1["frame"]["origin"] == [2.0, -1.0, 0.4]
+
+
+def test_unknown_space_is_neither_rib_nor_clear_air():
+    occ = np.zeros((20, 40), bool)
+    occ[15:] = True  # a wall above
+    unknown = np.zeros_like(occ)
+    unknown[:5] = True  # unmapped below
+    unknown[10, 20] = True  # an unknown cell between the nozzle and the wall
+    g = GridMap(occ, resolution=0.1, unknown=unknown)
+    p = SprayParams(reach_m=(0.0, 2.0), max_incidence_deg=80.0, rib_bands=1, scope_m=3.0, **FLAT)
+    pose = np.array([[2.05, 0.75, 0.0]])
+    cov = coverage_from_poses(g, pose, params=p)
+    assert (cov.surfaces.cells[:, 1] == 15).all()  # only the wall: unknown borders are no rib
+    # the unknown cell casts exactly the shadow an obstacle there would
+    un = unknown.copy()
+    un[10, 20] = False
+    ob = coverage_from_poses(GridMap(occ, resolution=0.1, unknown=un).with_obstacles([(20, 10)]), pose, params=p)
+    wall = ob.surfaces.cells[:, 1] == 15
+    np.testing.assert_array_equal(ob.surfaces.cells[wall], cov.surfaces.cells)
+    np.testing.assert_array_equal(ob.covered[wall], cov.covered)
+    shadowed = ~cov.covered[:, 0]
+    assert shadowed.any()
+    xs = cov.surfaces.cells[shadowed, 0]
+    # analytic: the cell [20, 21] x [10, 11] seen from (20.5, 7.5) shades x in [19, 22] on y = 15
+    # (the rib cells aimed at 19.5, 20.5, 21.5); cells 0, 1 and 39 are beyond the 2 m reach
+    assert set(xs.tolist()) == {0, 1, 19, 20, 21, 39}

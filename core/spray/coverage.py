@@ -19,6 +19,9 @@ Each covered element keeps its best pose: the smallest stand-off error (distance
 ``standoff_m``), then the smallest incidence; its quality is **good** when that stand-off is
 inside ``standoff_m`` and the incidence at most ``good_incidence_deg``, else **fair**.
 
+Frames: every point here is in grid-frame metres (as everywhere inside spraypath, see
+:mod:`core.grid`); :func:`core.spray.spray_report` converts what a user takes out to the map frame.
+
 Figures: ``coverage`` is the fraction of the rib length (the rib cells in scope) whose every rib
 band (floor to spring line) is covered; ``area_coverage`` the covered fraction of all elements'
 area, roof bands included; ``uncovered`` the stretches of rib not length-covered as polylines in
@@ -44,10 +47,6 @@ QUALITY = {0: "uncovered", 1: "fair", 2: "good"}
 """Quality codes of :attr:`CoverageResult.quality`."""
 
 
-def _yaw(grid: GridMap) -> float:
-    return float(getattr(grid, "yaw_rad", 0.0) or 0.0)
-
-
 def band_nozzle_heights(bands, params: SprayParams) -> np.ndarray:
     """``(B,)`` nozzle height [m] for each band: where a jet along the band's normal has the mid
     stand-off (rib bands: the band's height), clipped to ``nozzle_lift_m``."""
@@ -57,7 +56,7 @@ def band_nozzle_heights(bands, params: SprayParams) -> np.ndarray:
 
 
 def poses_along(path_m: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Poses ``(P, 3)`` ``[x, y, yaw]`` every ``step_m`` along a map-frame polyline (both ends
+    """Poses ``(P, 3)`` ``[x, y, yaw]`` every ``step_m`` along a polyline (both ends
     included; the yaw is the direction of travel), and their arc lengths ``(P,)`` [m]."""
     p = np.asarray(path_m, dtype=np.float64).reshape(-1, 2)
     if len(p) == 0:
@@ -82,7 +81,7 @@ def poses_along(path_m: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarr
 
 
 def nozzle_points(poses: np.ndarray, params: SprayParams) -> np.ndarray:
-    """``(P, 2)`` map-frame nozzle-pivot positions [m] of robot poses ``[x, y, yaw]``."""
+    """``(P, 2)`` nozzle-pivot positions [m] of robot poses ``[x, y, yaw]`` (same frame)."""
     c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
     f, l = params.boom_forward_m, params.boom_lateral_m
     return np.column_stack([poses[:, 0] + f * c - l * s, poses[:, 1] + f * s + l * c])
@@ -95,11 +94,11 @@ class CoverageResult:
     params: SprayParams
     surfaces: Surfaces
     poses: np.ndarray
-    """``(P, 3)`` robot poses ``[x_m, y_m, yaw_rad]`` along the path, map frame."""
+    """``(P, 3)`` robot poses ``[x_m, y_m, yaw_rad]`` along the path (grid frame)."""
     pose_s_m: np.ndarray
     """``(P,)`` arc length of each pose along the path [m]."""
     nozzle_m: np.ndarray
-    """``(P, 2)`` nozzle pivot positions, map frame [m]."""
+    """``(P, 2)`` nozzle pivot positions [m] (grid frame)."""
     covered: np.ndarray
     """``(R, B)`` bool."""
     best_pose: np.ndarray
@@ -115,13 +114,13 @@ class CoverageResult:
     pair_elem: np.ndarray
     """... and the element ``r * B + b``."""
     target_m: np.ndarray
-    """``(R, B, 3)`` map-frame target point of each element [m] (rib face, or on the arch)."""
+    """``(R, B, 3)`` target point of each element [m] (rib face, or on the arch; grid frame)."""
     face_m: np.ndarray
-    """``(R, 2)`` map-frame rib face points [m]."""
+    """``(R, 2)`` rib face points [m] (grid frame)."""
     normal_m: np.ndarray
-    """``(R, 2)`` map-frame unit normals of the rib into the roadway."""
+    """``(R, 2)`` unit normals of the rib into the roadway (grid frame)."""
     roof_normal_m: np.ndarray
-    """``(R, 2)`` map-frame smoothed normals the roof bands lean along."""
+    """``(R, 2)`` smoothed normals the roof bands lean along (grid frame)."""
     coverage: float
     """Fraction of the rib length with every rib band covered, 0..1 (0 when there is no rib)."""
     area_coverage: float
@@ -139,10 +138,12 @@ class CoverageResult:
     band_coverage: dict
     """Band name -> covered fraction of its area."""
     uncovered: list = field(default_factory=list)
-    """Uncovered rib stretches: a list of ``(N, 2)`` polylines [m], map frame (N = 1 for a lone cell)."""
+    """Uncovered rib stretches: a list of ``(N, 2)`` polylines [m] (grid frame; N = 1 for a lone cell)."""
     path_length_m: float = 0.0
     time_s: float = 0.0
     """Wall time of the computation [s]."""
+    grid: GridMap | None = None
+    """The map it was computed on (its :meth:`GridMap.to_map_frame` converts the points for output)."""
 
     @property
     def uncovered_length_m(self) -> float:
@@ -184,7 +185,7 @@ def _scope_points(grid: GridMap, path_m: np.ndarray) -> np.ndarray:
 
 def spray_coverage(grid: GridMap, path_m: np.ndarray, *, params: SprayParams = SprayParams(),
                    scope_path_m: np.ndarray | None = None) -> CoverageResult:
-    """Coverage of the map-frame polyline ``path_m`` ``(N, 2)`` [m] (see the module docstring).
+    """Coverage of the polyline ``path_m`` ``(N, 2)`` [m] (see the module docstring).
 
     The surfaces are the rib within ``params.scope_m`` of ``scope_path_m`` (default: of the path
     itself); pass another route's path to compare two routes on the same walls."""
@@ -215,7 +216,9 @@ def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams
     R, B = len(surf.cells), surf.n_bands
     noz_m = nozzle_points(poses, params)
     noz_g = np.ascontiguousarray(grid.world_to_grid(noz_m) + 0.5) if len(poses) else np.zeros((0, 2))
-    occ = np.ascontiguousarray(grid.occupancy.view(np.uint8))
+    from .surfaces import free_mask
+
+    occ = np.ascontiguousarray((~free_mask(grid)).view(np.uint8))  # unknown blocks the jet, as walls do
     rib_index = np.full(grid.shape, -1, np.int32)
     if R:
         rib_index[surf.cells[:, 1], surf.cells[:, 0]] = np.arange(R, dtype=np.int32)
@@ -257,12 +260,9 @@ def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams
     good = covered & (bd >= s_lo - 1e-9) & (bd <= s_hi + 1e-9) & (inc <= params.good_incidence_deg + 1e-9)
     quality = np.where(good, 2, np.where(covered, 1, 0)).astype(np.int8)
 
-    # target points (map frame) for drawing and the boom
-    yaw = _yaw(grid)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    rot = np.array([[cy, sy], [-sy, cy]])  # rotates grid-frame row vectors to the map frame
-    n_w = surf.normal_grid @ rot
-    roof_w = surf.roof_normal_grid @ rot
+    # target points (grid-frame metres, like every point inside spraypath) for drawing and the boom
+    n_w = np.array(surf.normal_grid, dtype=np.float64)
+    roof_w = np.array(surf.roof_normal_grid, dtype=np.float64)
     face = grid.cell_to_world(surf.face_grid) if R else np.zeros((0, 2))
     tgt = np.zeros((R, B, 3))
     for b, band in enumerate(surf.bands):
@@ -291,12 +291,12 @@ def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams
         coverage=cov_len / wall if wall > 0 else 0.0, area_coverage=cov_area / area if area > 0 else 0.0,
         wall_length_m=wall, covered_length_m=cov_len, area_m2=area, covered_area_m2=cov_area,
         good_area_fraction=good_area / cov_area if cov_area > 0 else 0.0, band_coverage=band_cov,
-        uncovered=unc, path_length_m=float(path_length_m), time_s=time.perf_counter() - t0,
+        uncovered=unc, path_length_m=float(path_length_m), time_s=time.perf_counter() - t0, grid=grid,
     )
 
 
 def uncovered_polylines(grid: GridMap, cells: np.ndarray) -> list[np.ndarray]:
-    """Chains of 8-connected rib cells as map-frame polylines [m] of their centres.
+    """Chains of 8-connected rib cells as polylines [m] of their centres (grid frame).
 
     Each connected group is walked from an end (a cell with the fewest neighbours), always to the
     nearest unvisited neighbour; where the walk must jump, a new polyline starts.

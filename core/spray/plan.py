@@ -44,6 +44,7 @@ class Station:
     pose_index: int
     """Index into :attr:`CoverageResult.poses`."""
     x_m: float
+    """Position [m] (grid frame; :meth:`to_dict` gives the map frame)."""
     y_m: float
     yaw_rad: float
     s_m: float
@@ -54,16 +55,25 @@ class Station:
     spray_s: float
     material_m3: float
     aim_m: tuple[float, float, float]
-    """Area-weighted centre of the targets [m], map frame (where the boom points)."""
+    """Area-weighted centre of the targets [m] (where the boom points; grid frame)."""
 
     def to_dict(self, cov: CoverageResult) -> dict:
+        """JSON-ready, positions and heading in the **map frame** (the grid's origin yaw applied)."""
         B = cov.surfaces.n_bands
         r, b = np.divmod(self.elements, B)
+        g = cov.grid
+        xy = g.to_map_frame(np.array([self.x_m, self.y_m])) if g is not None else np.array([self.x_m, self.y_m])
+        yaw = g.yaw_to_map_frame(self.yaw_rad) if g is not None else self.yaw_rad
+        aim = np.array(self.aim_m)
+        tp = cov.target_m[r, b]
+        if g is not None:
+            aim[:2] = g.to_map_frame(aim[:2])
+            tp = np.column_stack([g.to_map_frame(tp[:, :2]), tp[:, 2]]) if len(tp) else tp
         return {
-            "x_m": self.x_m, "y_m": self.y_m, "yaw_rad": self.yaw_rad, "s_m": self.s_m,
+            "x_m": float(xy[0]), "y_m": float(xy[1]), "yaw_rad": float(yaw), "s_m": self.s_m,
             "targets": int(len(self.elements)), "area_m2": self.area_m2, "spray_s": self.spray_s,
-            "material_m3": self.material_m3, "aim_m": list(self.aim_m),
-            "target_points_m": np.round(cov.target_m[r, b], 3).tolist(),
+            "material_m3": self.material_m3, "aim_m": [float(v) for v in aim],
+            "target_points_m": np.round(tp, 3).tolist(),
             "target_bands": [cov.surfaces.bands[int(k)].name for k in b],
         }
 
@@ -210,7 +220,7 @@ class PassResult:
     """A spray-pass route and how it compares with the transit path."""
 
     path_m: np.ndarray
-    """``(N, 2)`` the pass route [m], map frame (out along the left rib, back along the right)."""
+    """``(N, 2)`` the pass route [m] (grid frame; out along the left rib, back along the right)."""
     offset_m: float
     """Target clearance from the rib the pass keeps [m]."""
     min_clearance_m: float

@@ -39,14 +39,17 @@ def spray_report(cov: CoverageResult, plan: SprayPlan, *, route: str = "transit"
                  extra: dict | None = None) -> dict:
     """JSON-ready dict: ``coverage``, ``area_coverage``, ``wall_length_m``, ``covered_length_m``,
     ``uncovered`` (polylines [m]), ``stations`` (``x_m``, ``y_m``, ``yaw_rad``, ``targets``,
-    ``spray_s``, ...), ``time_s`` (driving + spraying), ``params``, and the details."""
+    ``spray_s``, ...), ``time_s`` (driving + spraying), ``params``, and the details. Every point
+    and heading is in the **map frame** (``frame``: map_server's origin and resolution)."""
+    g = cov.grid
+    to_map = g.to_map_frame if g is not None else np.asarray
     out = {
         "coverage": cov.coverage,
         "area_coverage": cov.area_coverage,
         "wall_length_m": cov.wall_length_m,
         "covered_length_m": cov.covered_length_m,
         "uncovered_length_m": cov.uncovered_length_m,
-        "uncovered": [np.round(p, 4).tolist() for p in cov.uncovered],
+        "uncovered": [np.round(to_map(p), 4).tolist() for p in cov.uncovered],
         "stations": [s.to_dict(cov) for s in plan.stations],
         "time_s": plan.time_s,
         "drive_s": plan.drive_s,
@@ -56,7 +59,9 @@ def spray_report(cov: CoverageResult, plan: SprayPlan, *, route: str = "transit"
         "station_lower_bound": plan.lower_bound,
         "route": route,
         "path_length_m": cov.path_length_m,
-        "path_m": np.round(_path_of(cov), 4).tolist(),
+        "path_m": np.round(to_map(_path_of(cov)), 4).tolist(),
+        "frame": None if g is None else {"frame_id": "map", "origin": [g.origin[0], g.origin[1], g.yaw_rad],
+                                         "resolution_m": g.resolution},
         "area_m2": cov.area_m2,
         "covered_area_m2": cov.covered_area_m2,
         "good_area_fraction": cov.good_area_fraction,
@@ -82,12 +87,14 @@ def _path_of(cov: CoverageResult) -> np.ndarray:
 
 
 def stations_csv(cov: CoverageResult, plan: SprayPlan) -> str:
-    """One row per station: order, position, heading, arc length, targets, area, time, material, aim."""
+    """One row per station: order, position, heading, arc length, targets, area, time, material,
+    aim; positions and headings in the map frame."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["station", "x_m", "y_m", "yaw_rad", "s_m", "targets", "area_m2", "spray_s", "material_m3",
                 "aim_x_m", "aim_y_m", "aim_z_m"])
     for i, s in enumerate(plan.stations):
-        w.writerow([i + 1, f"{s.x_m:.4f}", f"{s.y_m:.4f}", f"{s.yaw_rad:.5f}", f"{s.s_m:.3f}", len(s.elements),
-                    f"{s.area_m2:.4f}", f"{s.spray_s:.2f}", f"{s.material_m3:.5f}", *(f"{v:.4f}" for v in s.aim_m)])
+        d = s.to_dict(cov)
+        w.writerow([i + 1, f"{d['x_m']:.4f}", f"{d['y_m']:.4f}", f"{d['yaw_rad']:.5f}", f"{s.s_m:.3f}", len(s.elements),
+                    f"{s.area_m2:.4f}", f"{s.spray_s:.2f}", f"{s.material_m3:.5f}", *(f"{v:.4f}" for v in d["aim_m"])])
     return buf.getvalue()

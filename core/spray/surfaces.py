@@ -1,6 +1,7 @@
 """Spray surfaces: the rib cells of a 2-D grid, lifted to a roadway section split into height bands.
 
-A **rib cell** is an obstacle cell with a free 8-neighbour. Each rib cell carries
+A **rib cell** is an obstacle cell with a free 8-neighbour (known free: unknown, unmapped cells
+are neither rib nor air a jet is known to cross). Each rib cell carries
 
 * a unit normal into the free space and the face point where the normal leaves the cell (the gradient of the occupancy blurred over one cell; where
   that vanishes, a thin wall, the direction of a free 4-neighbour),
@@ -28,7 +29,7 @@ from scipy import ndimage
 from ..grid import GridMap
 from .params import SprayParams
 
-__all__ = ["Band", "RoofSection", "Surfaces", "roof_section", "rib_cells", "in_scope", "build_surfaces"]
+__all__ = ["Band", "RoofSection", "Surfaces", "roof_section", "free_mask", "rib_cells", "in_scope", "build_surfaces"]
 
 
 @dataclass(frozen=True)
@@ -126,10 +127,19 @@ def make_bands(section: RoofSection, params: SprayParams) -> tuple[Band, ...]:
     return tuple(out)
 
 
+def free_mask(grid: GridMap) -> np.ndarray:
+    """``[H, W]`` known free cells: not obstacles and not unknown (unmapped space is neither a wall
+    to spray nor air a jet is known to cross)."""
+    free = ~grid.occupancy
+    if grid.has_unknown:
+        free = free & ~grid.unknown
+    return free
+
+
 def rib_cells(grid: GridMap) -> np.ndarray:
-    """``(R, 2)`` ``[x, y]`` of every obstacle cell with a free 8-neighbour (row-major order)."""
+    """``(R, 2)`` ``[x, y]`` of every obstacle cell with a known free 8-neighbour (row-major order)."""
     occ = grid.occupancy
-    free = np.pad(~occ, 1, constant_values=False)
+    free = np.pad(free_mask(grid), 1, constant_values=False)
     h, w = occ.shape
     near_free = np.zeros_like(occ)
     for dy in (-1, 0, 1):
@@ -167,6 +177,7 @@ class Surfaces:
 
 
 def _normals(grid: GridMap, cells: np.ndarray) -> np.ndarray:
+    free_all = free_mask(grid)
     """Unit normals into the free space: the Gaussian-weighted (sigma 1 cell, 5 x 5) mean offset of
     the free cells around each rib cell, the gradient of the blurred occupancy at the cell (off-map
     cells repeat the nearest edge cell). Where that vanishes (a thin wall), a free neighbour's
@@ -181,7 +192,7 @@ def _normals(grid: GridMap, cells: np.ndarray) -> np.ndarray:
             if dx == 0 and dy == 0:
                 continue
             wgt = math.exp(-(dx * dx + dy * dy) / 2.0)
-            f = ~occ[yy, np.clip(x + dx, 0, w - 1)]
+            f = free_all[yy, np.clip(x + dx, 0, w - 1)]
             n[:, 0] += wgt * dx * f
             n[:, 1] += wgt * dy * f
     norm = np.hypot(n[:, 0], n[:, 1])
@@ -191,7 +202,7 @@ def _normals(grid: GridMap, cells: np.ndarray) -> np.ndarray:
         for k, (cx, cy) in enumerate(cells[weak]):
             for dx, dy in ((0, 1), (0, -1), (1, 0), (-1, 0), (1, 1), (-1, 1), (1, -1), (-1, -1)):
                 xx, yy = cx + dx, cy + dy
-                if 0 <= xx < w and 0 <= yy < h and not occ[yy, xx]:
+                if 0 <= xx < w and 0 <= yy < h and free_all[yy, xx]:
                     fb[k] = (dx, dy)
                     break
         n[weak] = fb
@@ -221,7 +232,7 @@ def _smooth_normals(cells: np.ndarray, normal: np.ndarray, radius_cells: float) 
 
 
 def _lengths(grid: GridMap, cells: np.ndarray) -> np.ndarray:
-    free = np.pad(~grid.occupancy, 1, constant_values=False)
+    free = np.pad(free_mask(grid), 1, constant_values=False)
     x, y = cells[:, 0] + 1, cells[:, 1] + 1
     nx = free[y, x - 1].astype(int) + free[y, x + 1]
     ny = free[y - 1, x].astype(int) + free[y + 1, x]
@@ -240,7 +251,7 @@ def in_scope(grid: GridMap, cells: np.ndarray, points_m: np.ndarray, scope_m: fl
     if len(pts) == 0 or len(cells) == 0:
         return out
     c = np.unique(grid.world_to_cell(pts), axis=0)
-    dist = _kernel.geodesic_within(np.ascontiguousarray(~grid.occupancy), np.ascontiguousarray(c[:, 0]),
+    dist = _kernel.geodesic_within(np.ascontiguousarray(free_mask(grid)), np.ascontiguousarray(c[:, 0]),
                                    np.ascontiguousarray(c[:, 1]), scope_m / grid.resolution)
     reached = np.pad(np.isfinite(dist), 1, constant_values=False)
     x, y = cells[:, 0] + 1, cells[:, 1] + 1

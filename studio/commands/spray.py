@@ -46,6 +46,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="transit: spray from the planned path; standoff: a there-and-back pass at the best stand-off")
     p.add_argument("--out", metavar="SPRAY.json", help="write the spray report as JSON")
     p.add_argument("--csv", metavar="STATIONS.csv", help="write the spray stations as CSV")
+    from ._params import add_param_options
+
+    add_param_options(p, "spray")
     p.set_defaults(func=run)
 
 
@@ -77,6 +80,17 @@ def _load_plan_path(path: str, grid):
         raise ValueError(f"--plan {path}: expected a JSON object from `spraypath plan --out`")
     if doc.get("success") is False:
         raise ValueError(f"--plan {path}: the plan found no path ({doc.get('reason') or 'no reason given'})")
+    frame = doc.get("frame")
+    if isinstance(frame, dict) and isinstance(frame.get("origin"), list) and len(frame["origin"]) == 3:
+        try:
+            o = [float(v) for v in frame["origin"]]
+            res = float(frame.get("resolution_m", grid.resolution))
+        except (TypeError, ValueError):
+            raise ValueError(f"--plan {path}: its 'frame' is not an origin [x, y, yaw] and a resolution") from None
+        mine = [grid.origin[0], grid.origin[1], grid.yaw_rad]
+        if any(abs(a - b) > 1e-6 for a, b in zip(o, mine)) or abs(res - grid.resolution) > 1e-9:
+            raise ValueError(f"--plan {path}: the plan's map frame (origin {o}, {res:g} m/cell) is not this map's "
+                             f"(origin {mine}, {grid.resolution:g} m/cell)")
     pts = doc.get("smoothed_m") or doc.get("points_m")
     if not pts:
         raise ValueError(f"--plan {path}: no 'smoothed_m' or 'points_m' path in it")
@@ -86,11 +100,13 @@ def _load_plan_path(path: str, grid):
         raise ValueError(f"--plan {path}: the path must be a list of [x_m, y_m] points") from None
     if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) < 1 or not np.isfinite(arr).all():
         raise ValueError(f"--plan {path}: the path must be a list of finite [x_m, y_m] points")
+    arr = grid.from_map_frame(arr)  # the plan's metres are in the map frame; ours in the grid frame
     cells = grid.world_to_cell(arr)
     off = (cells[:, 0] < 0) | (cells[:, 0] >= grid.width) | (cells[:, 1] < 0) | (cells[:, 1] >= grid.height)
     if off.any():
         i = int(np.argmax(off))
-        raise ValueError(f"--plan {path}: point {i} ({arr[i, 0]:.3f}, {arr[i, 1]:.3f} m) is off the map "
+        q = grid.to_map_frame(arr[i])
+        raise ValueError(f"--plan {path}: point {i} ({q[0]:.3f}, {q[1]:.3f} m) is off the map "
                          f"{grid.name or ''} (is the plan for another map?)")
     return arr
 
@@ -124,11 +140,16 @@ def _check_out(path: str | None, suffix: str, name: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.io import load_map
+    import dataclasses
+
     from core.spray import SprayParams, spray_coverage, spray_plan, spray_report, standoff_pass, stations_csv
 
-    from .plan import _endpoint, to_json
+    from ._params import endpoints_for_cli, list_params, load_map_for_cli, params_from_args
+    from .plan import parse_cell, to_json
 
+    if args.list_params:
+        print(list_params("spray"))
+        return 0
     reach = _pair(args.reach_m, "reach-m")
     standoff = _pair(args.standoff_m, "standoff-m")
     _check_out(args.out, ".json", "out")
@@ -141,34 +162,35 @@ def run(args: argparse.Namespace) -> int:
     if args.wall_height_m is not None:
         kw["wall_height_m"] = args.wall_height_m
     params = SprayParams(**kw)
-    grid = load_map(args.map)
+    sec = params_from_args(args, "spray")
     if args.plan and (args.start or args.goal):
         raise ValueError("give either --plan or --start/--goal, not both")
+    grid = load_map_for_cli(args, "spray")
     from core.warmup import warmup
 
     t_warm = warmup("pipeline")
     if t_warm > 3.0:
         print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
+    robot = sec["robot"]
     if args.plan:
         path = _load_plan_path(args.plan, grid)
         source = f"plan {args.plan}"
     else:
         from core.safety import run_pipeline
 
-        start = _endpoint(args.start, grid, "start")
-        goal = _endpoint(args.goal, grid, "goal")
-        pr = run_pipeline(grid, start, goal)
+        start, goal, note = endpoints_for_cli(grid, args.start, args.goal, robot=robot, parse_cell=parse_cell)
+        if note:
+            print(note, file=sys.stderr)
+        pp = dataclasses.replace(sec["pipeline"], adaptive=sec["adaptive"], traditional=sec["astar"],
+                                 qlearning=sec["qlearning"], bspline=sec["bspline"], robot=robot, safety=sec["safety"])
+        pr = run_pipeline(grid, start, goal, params=pp)
         if not pr.success:
             print(f"no path: {pr.reason}", file=sys.stderr)
             return 1
         path = pr.smoothed_m if pr.smoothed_m is not None and len(pr.smoothed_m) > 1 else pr.final_path_m
         source = f"pipeline {list(start)} -> {list(goal)}"
-    from core.control import RobotParams
-
-    robot = RobotParams()
     if args.route == "standoff":
-        res = standoff_pass(grid, path, params=params, robot_radius_m=robot.radius_m,
-                            margin_m=float(getattr(robot, "margin_m", 0.1)))
+        res = standoff_pass(grid, path, params=params, robot_radius_m=robot.radius_m, margin_m=robot.margin_m)
         cov = res.spray
         plan = spray_plan(cov)
         transit_plan = spray_plan(res.transit)

@@ -304,13 +304,10 @@ class SprayPanel:
             s.set_view("wall_height_m", params.wall_height_m)
         if self.task is not None:
             self.task.cancel()
-        try:
-            from core.control import RobotParams
+        from core.robot import RobotParams
 
-            rp = RobotParams()
-            radius, margin = float(rp.radius_m), float(getattr(rp, "margin_m", 0.1))
-        except ImportError:
-            radius, margin = 0.4, 0.1
+        rp = s.params_for(RobotParams)  # the robot the user set in the Plan tab (its defaults if none)
+        radius, margin = float(rp.radius_m), float(rp.margin_m)
 
         def job(task: BackgroundTask) -> SprayRun:
             task.progress(None, "Computing the spray coverage")
@@ -384,12 +381,9 @@ class SprayPanel:
             x, y, yaw = cov.poses[0]
             self.nodes["robot"] = sc.add_frame(f"{ROOT}/robot", show_axes=False, position=(float(x), float(y), 0.0),
                                                wxyz=yaw_quat(float(yaw)), visible=False)
-            try:
-                from core.control import RobotParams
+            from core.robot import RobotParams
 
-                rr = float(RobotParams().radius_m)
-            except ImportError:
-                rr = 0.4
+            rr = float(self.session.params_for(RobotParams).radius_m)
             for name, v, f, col in robot_parts(rr):
                 sc.add_mesh_simple(f"{ROOT}/robot/{name}", v, f, color=col, flat_shading=True, cast_shadow=False,
                                    receive_shadow=False)
