@@ -23,6 +23,8 @@ import io
 import json
 import math
 import os
+import re
+import sys
 import threading
 import time
 import traceback
@@ -40,13 +42,21 @@ from . import panels as panel_registry
 from .geometry import CameraModel, brush_cells, line_cells, ray_floor_point, ray_to_cell, rect_select_cells
 from .planning import PlanWorker, planner_choices
 from .scene import SceneLayer, frame_camera, setup_lighting
-from .session import MODES, MapState, Session, default_endpoints, new_session_id
-from .workspace import Workspace, default_workspace_root
+from .guard import ConnectionGate, UploadGate, gate_gui_updates, guarded_serve, is_loopback_host, new_token
+from .mapfiles import MAX_UPLOAD_BYTES
+from .session import (
+    MODES, MapState, Session, default_endpoints, is_secret, new_secret, secret_digest, session_id_from_secret,
+)
+from .workspace import BadWorkspace, SavedSession, Workspace, default_workspace_root
 
-__all__ = ["StudioApp", "STORAGE_KEY"]
+__all__ = ["StudioApp", "STORAGE_KEY", "BROWSER_KEY"]
 
 STORAGE_KEY = "spraypath-session"
-"""localStorage key under which a browser tab remembers its session id."""
+"""localStorage key under which a browser tab keeps its session secret (the id is derived from it)."""
+BROWSER_KEY = "spraypath-browser"
+"""localStorage key of the browser's own secret: which saved workspaces this browser may list."""
+
+_TOKEN = re.compile(r"^[A-Za-z0-9_-]{16,128}$")
 
 _LEVEL_COLOUR = {"info": "blue", "warning": "yellow", "error": "red"}
 
@@ -54,7 +64,9 @@ _LEVEL_COLOUR = {"info": "blue", "warning": "yellow", "error": "red"}
 def _restore_params(settings: dict) -> dict[str, Any]:
     """Params objects from their saved dicts, for the planners the core offers now."""
     out: dict[str, Any] = {}
-    saved = settings.get("params") or {}
+    saved = settings.get("params") if isinstance(settings, dict) else None
+    if not isinstance(saved, dict):
+        return out
     for c in planner_choices().values():
         cls = c.params_cls
         if cls is None or cls.__name__ not in saved or not isinstance(saved[cls.__name__], dict):
@@ -64,6 +76,18 @@ def _restore_params(settings: dict) -> dict[str, Any]:
         except (TypeError, ValueError):
             continue
     return out
+
+
+def _view_value_ok(view: Any, key: str, value: Any) -> bool:
+    """A saved view setting is restored only if the setting exists and the value has its type."""
+    if key.startswith("_") or not hasattr(view, key):
+        return False
+    default = type(view)().__getattribute__(key)
+    if isinstance(default, bool) or (key == "roof"):
+        return isinstance(value, bool) or (key == "roof" and value is None)
+    if isinstance(default, float):
+        return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and 0 <= value <= 100
+    return False
 
 
 def _build(cls: type, d: dict) -> Any:
@@ -82,7 +106,13 @@ def _build(cls: type, d: dict) -> Any:
 
 
 class StudioApp:
-    """The running studio. ``app.url`` is where to point a browser; ``app.stop()`` ends it."""
+    """The running studio. ``app.url`` is where to point a browser; ``app.stop()`` ends it.
+
+    Security (SECURITY.md): every HTTP request and websocket handshake passes a
+    :class:`studio.guard.ConnectionGate` (Host, Origin, and the access ``token`` when not on
+    loopback); every GUI value a tab sends is checked against its control; uploads are capped by
+    declared size and time; a tab reclaims only the session whose secret its browser holds.
+    """
 
     def __init__(
         self,
@@ -96,9 +126,16 @@ class StudioApp:
         plan_on_connect: bool | None = None,
         process_threshold_cells: int = 1_000_000,
         session_lookup_timeout_s: float = 3.0,
+        token: str | None = None,
+        allowed_hosts: tuple[str, ...] = (),
+        max_upload_bytes: int = MAX_UPLOAD_BYTES,
+        upload_timeout_s: float = 120.0,
+        save_timeout_s: float = 60.0,
     ) -> None:
         from core.io import load_map
 
+        if token is not None and not _TOKEN.match(token):
+            raise ValueError("--token must be 16 to 128 characters from A-Z, a-z, 0-9, '-' and '_'")
         self.explicit_map = map_spec is not None
         if map_spec is None:
             from core.assets import DEFAULT_MAP, asset_path
@@ -108,26 +145,31 @@ class StudioApp:
         self.initial_grid: GridMap = load_map(self.map_spec)  # a bad map fails here, before the server starts
         for k in ("format", "source"):
             self.initial_grid.meta.pop(k, None)
-        self.workspace: Workspace | None = Workspace(workspace or default_workspace_root()) if autosave else None
+        self.workspace: Workspace | None = (
+            Workspace(workspace or default_workspace_root(), save_timeout_s=save_timeout_s) if autosave else None
+        )
         if plan_on_connect is None:  # test hook: SPRAYPATH_STUDIO_INITIAL_PLAN=0 opens tabs unplanned
             plan_on_connect = os.environ.get("SPRAYPATH_STUDIO_INITIAL_PLAN", "1") != "0"
         self.plan_on_connect = plan_on_connect
         self.process_threshold_cells = int(process_threshold_cells)
         self.session_lookup_timeout_s = float(session_lookup_timeout_s)
+        self.max_upload_bytes = int(max_upload_bytes)
+        self.upload_timeout_s = float(upload_timeout_s)
         self.started_s = time.time()
         self.sessions: dict[int, Session] = {}
         """Live sessions by viser client id."""
         self._live_ids: set[str] = set()
         self._lock = threading.Lock()
+        self._stopping = threading.Event()
         self.connect_hooks: list[Callable[[Session], None]] = []
         """Extensions: called with each new session after its GUI and scene are built."""
 
-        import viser
-
-        out = io.StringIO()
-        with contextlib.redirect_stdout(out):  # we print our own one-line URL
-            self.server = viser.ViserServer(host=host, port=port, label="spraypath studio", verbose=False)
         self.host = host
+        self.requested_port = int(port)
+        self.token: str | None = token if token is not None else (None if is_loopback_host(host) else new_token())
+        """Access token required in every URL (``/t/<token>/``); None on loopback without ``--token``."""
+        self.gate = ConnectionGate(host, token=self.token, extra_hosts=tuple(allowed_hosts))
+        self.server = self._start_server(host, int(port))
         self.server.gui.configure_theme(
             control_width="large", show_share_button=False, brand_color=(214, 140, 30), dark_mode=True,
         )
@@ -136,6 +178,38 @@ class StudioApp:
         frame_camera(self.server.initial_camera, self.initial_grid)
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
+        self._reaper = threading.Thread(target=self._reap_loop, name="studio-upload-reaper", daemon=True)
+        self._reaper.start()
+
+    def _start_server(self, host: str, port: int) -> Any:
+        """A viser server behind :attr:`gate`. An address that cannot be bound raises OSError at
+        once (one line); only "address in use" moves on to the next port."""
+        import viser
+
+        box: dict[str, Any] = {}
+        done = threading.Event()
+
+        def make() -> None:
+            try:
+                box["server"] = viser.ViserServer(host=host, port=port, label="spraypath studio", verbose=False)
+            except BaseException as exc:  # reported below
+                box["error"] = exc
+            finally:
+                done.set()
+
+        out = io.StringIO()
+        with guarded_serve(self.gate), contextlib.redirect_stdout(out):  # we print our own one-line URL
+            threading.Thread(target=make, name="studio-viser-start", daemon=True).start()
+            while not done.wait(0.05):
+                if self.gate.bind_failed.is_set():
+                    break
+        if self.gate.bind_failed.is_set() and "server" not in box:
+            exc = self.gate.bind_error
+            why = (getattr(exc, "strerror", None) or str(exc) or type(exc).__name__) if exc is not None else "unknown error"
+            raise OSError(f"cannot listen on {host}:{port}: {why}")
+        if "error" in box:
+            raise box["error"]
+        return box["server"]
 
     # ------------------------------------------------------------------ lifecycle
     @property
@@ -143,13 +217,35 @@ class StudioApp:
         return self.server.get_port()
 
     @property
+    def port_note(self) -> str:
+        """"" or why the port differs from the one asked for (it was in use)."""
+        if self.requested_port and self.port != self.requested_port:
+            used = sorted(set(self.gate.ports_in_use))
+            taken = ", ".join(str(p) for p in used) if used else str(self.requested_port)
+            return f"port {taken} in use; serving on port {self.port} instead"
+        return ""
+
+    @property
+    def public_host(self) -> str:
+        """The host name a browser should use: the bound address, or this machine's name for a
+        wildcard bind (``0.0.0.0``)."""
+        h = self.host
+        if h in ("0.0.0.0", "", "::"):
+            import socket
+
+            h = socket.getfqdn() or socket.gethostname() or "localhost"
+        return h
+
+    @property
     def url(self) -> str:
-        host = "localhost" if self.host in ("0.0.0.0", "") else self.host
+        host = self.public_host
         if ":" in host and not host.startswith("["):
             host = f"[{host}]"
-        return f"http://{host}:{self.port}"
+        base = f"http://{host}:{self.port}"
+        return base + (f"/t/{self.token}/" if self.token else "")
 
     def stop(self) -> None:
+        self._stopping.set()
         with self._lock:
             sessions = list(self.sessions.values())
         for s in sessions:
@@ -158,57 +254,109 @@ class StudioApp:
             if self.workspace is not None:
                 self.workspace.save(s)
         if self.workspace is not None:
-            self.workspace.flush(10.0)
+            self.workspace.flush(60.0)
         with contextlib.redirect_stdout(io.StringIO()):
             self.server.stop()
 
+    def _reap_loop(self) -> None:
+        while not self._stopping.wait(1.0):
+            with self._lock:
+                gates = [s.extras.get("upload_gate") for s in self.sessions.values()]
+            for g in gates:
+                if g is not None:
+                    try:
+                        g.reap()
+                    except Exception:
+                        traceback.print_exc()
+
     # ------------------------------------------------------------------ sessions
-    def _saved_at(self, sid: str) -> float | None:
-        """When session ``sid`` was last autosaved, or None if it was not (or is unreadable)."""
-        if self.workspace is None:
-            return None
+    def _storage(self, client: Any, key: str) -> Any:
         try:
-            doc = json.loads((self.workspace.session_dir(sid) / "state.json").read_text())
-            return float(doc.get("saved_at", 0.0))
-        except (ValueError, OSError, TypeError):
+            return client.local_storage.get_item(key, timeout=self.session_lookup_timeout_s)
+        except Exception:
             return None
+
+    def _claim_session(self, client: Any) -> dict[str, Any]:
+        """Which session a newly connected tab gets.
+
+        The browser keeps a session *secret* (``STORAGE_KEY``) and a browser secret
+        (``BROWSER_KEY``). The session id is derived from the session secret, so a tab reclaims a
+        saved workspace only by presenting its secret; a value that is not a secret, or the secret
+        of a workspace another open tab holds, gets a new session (and a new secret). A saved
+        workspace is restored unless an explicit MAP was given on the command line and it was
+        saved before this run. A workspace that cannot be read is set aside (kept, renamed) and
+        the tab is told so. Returns ``{"sid", "saved", "owner", "notice"}``."""
+        secret = self._storage(client, STORAGE_KEY)
+        browser = self._storage(client, BROWSER_KEY)
+        if not is_secret(browser):
+            browser = new_secret()
+            with contextlib.suppress(Exception):
+                client.local_storage.set_item(BROWSER_KEY, browser)
+        out: dict[str, Any] = {"saved": None, "owner": secret_digest(browser), "notice": None}
+        with self._lock:
+            if is_secret(secret):
+                sid = session_id_from_secret(secret)
+                if sid not in self._live_ids:
+                    self._live_ids.add(sid)
+                    out["sid"] = sid
+        if "sid" in out and self.workspace is not None:
+            try:
+                saved = self.workspace.load(out["sid"])
+            except BadWorkspace as exc:
+                out["notice"] = self._set_aside(out["sid"], str(exc))
+                saved = None
+            if saved is not None and (not self.explicit_map or saved.saved_at >= self.started_s):
+                out["saved"] = saved
+            elif saved is not None:  # kept under its id; this run's map gets a session of its own
+                with self._lock:
+                    self._live_ids.discard(out.pop("sid"))
+        if "sid" not in out:
+            secret = new_secret()
+            with self._lock:
+                out["sid"] = session_id_from_secret(secret)
+                self._live_ids.add(out["sid"])
+            with contextlib.suppress(Exception):
+                client.local_storage.set_item(STORAGE_KEY, secret)
+        return out
+
+    def _set_aside(self, sid: str, why: str) -> tuple[str, str]:
+        try:
+            dest = self.workspace.set_aside(sid, why)  # type: ignore[union-attr]
+            kept = f"it was set aside on the server as `{dest.name}`"
+        except OSError as exc:
+            kept = f"it could not be moved aside ({exc.strerror or exc})"
+        print(f"spraypath studio: workspace {sid} not restored: {why}; {kept}", file=sys.stderr, flush=True)
+        return ("Workspace not restored", f"Your saved workspace could not be read ({why}); {kept}. This tab starts from the default map.")
 
     def _claim_session_id(self, client: Any) -> tuple[str, bool]:
-        """``(session id, restored?)`` for a newly connected tab: the id the browser remembers,
-        if it has a saved workspace that no open tab holds (and, with an explicit MAP on the
-        command line, was saved during this run), else a new id, which the browser then keeps."""
-        try:
-            sid = client.local_storage.get_item(STORAGE_KEY, timeout=self.session_lookup_timeout_s)
-        except (TimeoutError, RuntimeError):
-            sid = None
-        with self._lock:
-            if sid and sid not in self._live_ids:
-                saved_at = self._saved_at(sid)
-                if saved_at is not None and (not self.explicit_map or saved_at >= self.started_s):
-                    self._live_ids.add(sid)
-                    return sid, True
-            new = new_session_id()
-            self._live_ids.add(new)
-        try:
-            client.local_storage.set_item(STORAGE_KEY, new)
-        except Exception:
-            pass
-        return new, False
+        """``(session id, restored?)`` (kept for callers of the earlier API)."""
+        c = self._claim_session(client)
+        return c["sid"], c["saved"] is not None
 
-    def new_session(self, session_id: str | None = None, *, restore: bool = False) -> Session:
-        """A session for a new tab: restored from the workspace, or the command-line map."""
-        saved = self.workspace.load(session_id) if (restore and session_id and self.workspace is not None) else None
+    def new_session(self, session_id: str | None = None, *, restore: bool = False,
+                    saved: SavedSession | None = None) -> Session:
+        """A session for a new tab: restored from ``saved`` (or, with ``restore``, from the
+        workspace), or the command-line map."""
+        if saved is None and restore and session_id and self.workspace is not None:
+            try:
+                saved = self.workspace.load(session_id)
+            except BadWorkspace:
+                saved = None
         if saved is not None:
             session = Session(saved.state, session_id=session_id)
             st = saved.settings or {}
-            if st.get("planner") in planner_choices():
+            if isinstance(st.get("planner"), str) and st["planner"] in planner_choices():
                 session.planner = st["planner"]
-            session.auto_replan = bool(st.get("auto_replan", True))
-            for k, v in (st.get("view") or {}).items():
-                if hasattr(session.view, k):
+            if isinstance(st.get("auto_replan"), bool):
+                session.auto_replan = st["auto_replan"]
+            view = st.get("view")
+            for k, v in (view.items() if isinstance(view, dict) else ()):
+                if _view_value_ok(session.view, k, v):
                     setattr(session.view, k, v)
             session.params.update(_restore_params(st))
             session.extras["restored_from"] = saved.saved_at
+            session.owner = saved.owner
+            session.share_digests = list(saved.share_digests)
         else:
             grid = self.initial_grid
             s, g = default_endpoints(grid)
@@ -229,9 +377,59 @@ class StudioApp:
             except Exception:
                 pass
 
+    def _request_of(self, client: Any) -> Any:
+        """The websocket handshake request of ``client`` (path and headers), or None."""
+        conn = getattr(self.server, "_websock_server", None)
+        conn = getattr(conn, "_live_connections", {}).get(client.client_id) if conn is not None else None
+        return getattr(conn, "request", None)
+
+    def _open_share(self, share: str) -> tuple[SavedSession | None, str]:
+        sid, _, token = share.partition(".")
+        if self.workspace is None or not token or not self.workspace.share_matches(sid, token):
+            return None, "This share link is not valid (or the workspace is gone)."
+        try:
+            saved = self.workspace.load(sid)
+        except BadWorkspace:
+            saved = None
+        return (saved, "") if saved is not None else (None, "The shared workspace could not be read.")
+
     def _setup_client(self, client: Any) -> None:
-        sid, restored = self._claim_session_id(client)
-        session = self.new_session(sid, restore=restored)
+        conn = client.gui._websock_interface
+        holder: dict[str, Session] = {}
+
+        def refused(handle: Any, why: str) -> None:
+            label = getattr(handle._impl.props, "label", "") or "a control"
+            print(f"spraypath studio: refused a GUI value for {label!r}: {why}", file=sys.stderr, flush=True)
+            if "s" in holder:
+                holder["s"].notify("Value refused", f"{label}: {why}", "warning")
+
+        gate_gui_updates(client.gui, conn, refused)
+        upload_gate = UploadGate(
+            client.gui, conn, max_bytes=self.max_upload_bytes, timeout_s=self.upload_timeout_s,
+            notify=lambda title, body: holder["s"].notify(title, body, "error") if "s" in holder else None,
+        )
+        req = self._request_of(client)
+        page = self.gate.parse_path(req.path) if req is not None else None
+        claim = self._claim_session(client)
+        sid = claim["sid"]
+        shared_note = None
+        saved = claim["saved"]
+        if page and page.get("share"):
+            shared, err = self._open_share(page["share"])
+            if shared is not None:
+                saved = SavedSession(sid, shared.state, shared.settings, time.time())
+                shared_note = ("Shared workspace opened", "This tab holds your own copy of the shared workspace.")
+            else:
+                shared_note = ("Share link not opened", err)
+        session = self.new_session(sid, saved=saved)
+        session.owner = claim["owner"]
+        if shared_note is not None and saved is not None and saved.session_id == sid and "restored_from" in session.extras:
+            session.extras.pop("restored_from", None)
+        holder["s"] = session
+        session.extras["upload_gate"] = upload_gate
+        host = req.headers.get("Host") if req is not None else None
+        session.extras["base_url"] = (f"http://{host}" if host else self.url.rstrip("/").split("/t/")[0]) + (
+            f"/t/{self.token}/" if self.token else "/")
         session.client = client
         session.gui = client.gui
         executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"edit-{sid}")
@@ -253,12 +451,25 @@ class StudioApp:
                 traceback.print_exc()
         if self.workspace is not None:
             self.workspace.save(session)
-        if restored:
-            ts = time.strftime("%Y-%m-%d %H:%M", time.localtime(session.extras.get("restored_from", time.time())))
+        if claim["notice"] is not None:
+            session.notify(*claim["notice"], "warning")
+        if shared_note is not None:
+            session.notify(*shared_note, "info" if saved is not None else "warning")
+        elif "restored_from" in session.extras:
+            ts = time.strftime("%Y-%m-%d %H:%M", time.localtime(session.extras["restored_from"]))
             session.notify("Workspace restored", f"Your last map ({session.grid.name or 'unnamed'}, saved {ts}) is back.", "info")
         if self.plan_on_connect and session.start is not None and session.goal is not None:
             session.request_plan()
         session.extras["ready"] = time.time()
+
+    def share_link(self, session: Session) -> str:
+        """A new secret link that opens a copy of ``session``'s workspace in another browser."""
+        token = new_secret()
+        with session.lock:
+            session.share_digests.append(secret_digest(token))
+        if self.workspace is not None:
+            self.workspace.save(session)
+        return f"{session.extras.get('base_url', self.url.rstrip('/') + '/')}s/{session.id}.{token}"
 
     def _on_disconnect(self, client: Any) -> None:
         with self._lock:

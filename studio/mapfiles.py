@@ -17,7 +17,9 @@ import re
 import shutil
 import tempfile
 import zipfile
-from pathlib import Path
+from pathlib import Path, PurePosixPath
+
+import yaml
 
 from core.grid import GridMap
 
@@ -69,15 +71,52 @@ def map_npz_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = No
         return f"{stem}.npz", Path(f).read_bytes()
 
 
-def _yaml_image_name(path: Path) -> str | None:
-    import yaml
-
+def _yaml_image_ref(path: Path) -> str | None:
+    """The raw ``image:`` value of a ROS map YAML (None if it has none or is not YAML)."""
     try:
-        doc = yaml.safe_load(path.read_text(errors="replace"))
-    except yaml.YAMLError:
+        doc = yaml.load(path.read_text(errors="replace"), Loader=_NoAliasLoader)  # noqa: S506 (a SafeLoader)
+    except (yaml.YAMLError, RecursionError, ValueError):
         return None
     img = doc.get("image") if isinstance(doc, dict) else None
-    return Path(str(img)).name if img else None
+    return str(img) if img not in (None, "") else None
+
+
+def _yaml_image_name(path: Path) -> str | None:
+    img = _yaml_image_ref(path)
+    return PurePosixPath(img.replace("\\", "/")).name if img else None
+
+
+class _NoAliasLoader(yaml.SafeLoader):
+    """A SafeLoader that refuses YAML aliases (``*name``) instead of expanding them."""
+
+    def compose_node(self, parent, index):  # type: ignore[override]
+        if self.check_event(yaml.events.AliasEvent):
+            raise ValueError("YAML aliases are not accepted in an uploaded map")
+        return super().compose_node(parent, index)
+
+
+IMAGE_REF_REFUSED = "the YAML's image: must name a file inside the upload (a relative name, no absolute path, no '..')"
+"""The one message for any ``image:`` that points outside the upload: it says nothing about
+whether such a file exists on the server."""
+
+
+def _image_inside(yaml_path: Path, root: Path, base: str) -> None:
+    """Raise MapFormatError unless the YAML's ``image:`` names a file inside ``root``."""
+    from core.io import MapFormatError
+
+    img = _yaml_image_ref(yaml_path)
+    if img is None:
+        raise MapFormatError(f"{base}: not a ROS map YAML (no 'image:' key)")
+    p = PurePosixPath(img.replace("\\", "/"))
+    if p.is_absolute() or ".." in p.parts or re.match(r"^[A-Za-z]:", img) or "\x00" in img or img.startswith("~"):
+        raise MapFormatError(f"{base}: {IMAGE_REF_REFUSED}")
+    target = (yaml_path.parent / Path(*p.parts)).resolve()
+    try:
+        target.relative_to(root.resolve())
+    except ValueError:
+        raise MapFormatError(f"{base}: {IMAGE_REF_REFUSED}") from None
+    if not target.is_file():
+        raise MapFormatError(f"{base}: its image {p.name} is not in the upload; upload it too (or both in a .zip)")
 
 
 class UploadCollector:
@@ -115,9 +154,13 @@ class UploadCollector:
             return self._add_zip(base, content)
         path = self._store(base, content)
         if suffix in (".yaml", ".yml"):
-            img = _yaml_image_name(path)
-            if img is None:
+            ref = _yaml_image_ref(path)
+            if ref is None:
                 raise MapFormatError(f"{base}: not a ROS map YAML (no 'image:' key)")
+            p = PurePosixPath(ref.replace("\\", "/"))
+            if p.is_absolute() or ".." in p.parts or re.match(r"^[A-Za-z]:", ref) or ref.startswith("~"):
+                raise MapFormatError(f"{base}: {IMAGE_REF_REFUSED}")
+            img = p.name
             if not (self._dir / img).is_file():
                 self._pending_yaml = path
                 return None, f"{base} received; now upload its image {img}"
@@ -132,10 +175,12 @@ class UploadCollector:
     def _load(self, path: Path, load_map) -> GridMap:
         from core.io import MapFormatError
 
+        if path.suffix.lower() in (".yaml", ".yml"):
+            _image_inside(path, self._dir, path.name)
         try:
             grid = load_map(path)
         except (ValueError, OSError) as exc:  # name the uploaded file, not our temporary copy
-            msg = str(exc).replace(str(path), path.name).replace(str(path.parent) + "/", "")
+            msg = str(exc).replace(str(path), path.name).replace(str(path.parent) + "/", "").replace(str(self._dir) + "/", "")
             raise MapFormatError(msg) from None
         if not grid.name:
             grid = GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=path.stem, meta=grid.meta)

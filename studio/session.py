@@ -29,11 +29,13 @@ and may define their own event names.
 
 from __future__ import annotations
 
+import hashlib
 import math
+import re
+import secrets
 import threading
 import time
 import traceback
-import uuid
 from dataclasses import dataclass, replace
 from typing import Any, Callable, Iterable
 
@@ -41,7 +43,10 @@ import numpy as np
 
 from core.grid import Cell, GridMap
 
-__all__ = ["PlacedObstacle", "MapState", "Session", "MODES", "default_endpoints", "new_session_id"]
+__all__ = [
+    "PlacedObstacle", "MapState", "Session", "MODES", "default_endpoints", "new_session_id",
+    "new_secret", "session_id_from_secret", "secret_digest", "is_secret",
+]
 
 MODES = {
     "toggle": "Toggle obstacle",
@@ -54,9 +59,35 @@ MODES = {
 """Click modes: key -> label shown in the GUI."""
 
 
+_SECRET = re.compile(r"^[A-Za-z0-9_-]{32,128}$")
+
+
+def new_secret() -> str:
+    """A URL-safe random secret (256 bits): what a browser keeps to reclaim its session."""
+    return secrets.token_urlsafe(32)
+
+
+def is_secret(value: Any) -> bool:
+    """True if ``value`` looks like a secret :func:`new_secret` made (a string, 32-128 URL-safe chars)."""
+    return isinstance(value, str) and bool(_SECRET.match(value))
+
+
+def secret_digest(secret: str) -> str:
+    """SHA-256 of a secret (hex): what the server stores instead of the secret."""
+    return hashlib.sha256(secret.encode("utf-8")).hexdigest()
+
+
+def session_id_from_secret(secret: str) -> str:
+    """The session id (workspace folder name) a session secret unlocks: 24 hex digits of its
+    SHA-256. Ids are shown and stored; secrets only live in the owning browser. Knowing an id
+    does not give its secret, so setting a browser's stored value to another session's id (or
+    to anything but that session's secret) opens a different, empty session."""
+    return "s" + hashlib.sha256(("session:" + secret).encode("utf-8")).hexdigest()[:24]
+
+
 def new_session_id() -> str:
-    """A short random id naming a session's workspace folder."""
-    return uuid.uuid4().hex[:12]
+    """A random id for a session without a browser secret (headless use, tests)."""
+    return session_id_from_secret(new_secret())
 
 
 @dataclass(frozen=True)
@@ -207,6 +238,11 @@ class Session:
         """Extension state (animation, comparison): key by panel name."""
         self.created_s = time.time()
         self.modified_s = self.created_s
+        self.owner: str | None = None
+        """:func:`secret_digest` of the browser secret of the tab that made this session: only
+        tabs of that browser list it under Saved workspaces."""
+        self.share_digests: list[str] = []
+        """Digests of the share tokens handed out for this session (a share link opens a copy)."""
         # Runtime handles, set by studio.app for a live browser tab (None when headless):
         self.app: Any = None
         """The :class:`studio.app.StudioApp`."""

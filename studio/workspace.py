@@ -2,20 +2,38 @@
 
 Layout under the workspace root (default ``~/.spraypath/workspace``, ``--workspace DIR``)::
 
-    <root>/<session id>/map.npz      the edited map (core.io native format; start/goal in meta)
-    <root>/<session id>/state.json   start, goal, placed obstacles, planner, view, saved_at, revision
+    <root>/<session id>/map-<revision>.npz   the edited map (core.io native format; start/goal in meta)
+    <root>/<session id>/state.json           the manifest: which map file, start, goal, placed
+                                             obstacles, planner, view, owner, saved_at, revision
 
-A browser tab keeps its session id in localStorage, so a reload or a server restart brings the
-same tab back to the same folder; a second tab gets its own id and folder. Writes are atomic (a
-temporary file renamed into place) and run on one background thread, newest request wins, so a
-burst of edits on a 2000 x 2000 map costs one write, not one per edit. ``flush()`` waits for it.
+A browser tab keeps its session *secret* in localStorage; the session id is derived from it
+(:func:`studio.session.session_id_from_secret`), so a reload or a server restart brings the same
+tab back to the same folder, and no other tab can claim it.
+
+Durability: a save writes the new map file (temporary name, fsync, rename), then the manifest
+(temporary name, fsync, rename, fsync of the folder), and only then deletes the previous map file.
+``state.json`` is the commit point: a crash at any moment leaves a manifest naming a complete map
+file that matches it. Stray temporary files are removed when the workspace opens.
+
+Writes run on one dispatcher thread, newest request per session wins (a burst of edits on a
+2000 x 2000 map costs one write, not one per edit). Each write runs on its own thread with a time
+limit: a session whose save hangs (a pathological map) is reported and skipped, and every other
+session keeps saving. ``flush()`` waits for the queue.
+
+A folder whose files cannot be read back (``state.json`` not an object, fields of the wrong type,
+a garbage map) makes :meth:`Workspace.load` raise :class:`BadWorkspace`; the app then moves it
+aside with :meth:`Workspace.set_aside` (kept, renamed ``<id>.broken-<time>``) and says so.
 """
 
 from __future__ import annotations
 
+import hmac
 import json
+import math
 import os
 import re
+import secrets
+import shutil
 import threading
 import time
 from dataclasses import asdict
@@ -24,11 +42,12 @@ from typing import Any
 
 from core.grid import GridMap
 
-from .session import MapState, PlacedObstacle, Session
+from .session import MapState, PlacedObstacle, Session, secret_digest
 
-__all__ = ["Workspace", "default_workspace_root", "SavedSession"]
+__all__ = ["Workspace", "default_workspace_root", "SavedSession", "BadWorkspace"]
 
 _SID = re.compile(r"^[A-Za-z0-9_-]{4,64}$")
+_MAP_FILE = re.compile(r"^map(-[A-Za-z0-9]{1,40})?\.npz$")
 
 
 def default_workspace_root() -> Path:
@@ -37,20 +56,50 @@ def default_workspace_root() -> Path:
     return Path(env).expanduser() if env else Path.home() / ".spraypath" / "workspace"
 
 
+class BadWorkspace(ValueError):
+    """A saved session's files exist but cannot be restored; the message says why."""
+
+
 class SavedSession:
     """A session as read back from disk."""
 
-    def __init__(self, session_id: str, state: MapState, settings: dict[str, Any], saved_at: float) -> None:
+    def __init__(self, session_id: str, state: MapState, settings: dict[str, Any], saved_at: float,
+                 owner: str | None = None, share_digests: list[str] | None = None) -> None:
         self.session_id = session_id
         self.state = state
         self.settings = settings
         self.saved_at = saved_at
+        self.owner = owner
+        self.share_digests = list(share_digests or [])
+
+
+def _fsync_dir(d: Path) -> None:
+    try:
+        fd = os.open(d, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _fsync_file(p: Path) -> None:
+    with open(p, "rb+") as f:
+        os.fsync(f.fileno())
+
+
+def _is_cell(v: Any) -> bool:
+    return (isinstance(v, (list, tuple)) and len(v) == 2
+            and all(isinstance(x, int) and not isinstance(x, bool) for x in v))
 
 
 class Workspace:
     """The autosave folder. ``save(session)`` schedules a write; ``load(sid)`` reads one back."""
 
-    def __init__(self, root: str | Path) -> None:
+    def __init__(self, root: str | Path, *, save_timeout_s: float = 60.0) -> None:
         self.root = Path(root).expanduser()
         try:
             self.root.mkdir(parents=True, exist_ok=True)
@@ -58,31 +107,103 @@ class Workspace:
             raise OSError(f"cannot create the workspace folder {self.root}: {exc.strerror or exc}") from None
         if not os.access(self.root, os.W_OK):
             raise OSError(f"the workspace folder {self.root} is not writable")
+        self.save_timeout_s = float(save_timeout_s)
+        """Time limit of one session's save [s]; a slower save is reported and the others go on."""
         self._cv = threading.Condition()
         self._queue: dict[str, tuple[Session, int]] = {}
+        self._busy: set[str] = set()
+        self._stuck: set[str] = set()
         self._writing = 0
         self._revision: dict[str, int] = {}
         self.errors: list[str] = []
+        self.removed_tmp = self._clean_tmp()
+        """Stray temporary files removed when the workspace opened (left by a crash)."""
         self._thread = threading.Thread(target=self._loop, name="workspace-autosave", daemon=True)
         self._thread.start()
 
     # ------------------------------------------------------------------ paths
     def session_dir(self, session_id: str) -> Path:
-        if not _SID.match(session_id):
+        if not isinstance(session_id, str) or not _SID.match(session_id):
             raise ValueError(f"bad session id {session_id!r}")
         return self.root / session_id
 
-    def sessions(self) -> list[tuple[str, float]]:
-        """``(session id, saved_at)`` of every saved session, newest first."""
+    def map_path(self, session_id: str) -> Path:
+        """The map file the committed ``state.json`` of ``session_id`` names."""
+        d = self.session_dir(session_id)
+        try:
+            doc = json.loads((d / "state.json").read_text())
+            name = doc.get("map_file", "map.npz") if isinstance(doc, dict) else "map.npz"
+        except (OSError, ValueError):
+            name = "map.npz"
+        return d / (name if isinstance(name, str) and _MAP_FILE.match(name) else "map.npz")
+
+    def _clean_tmp(self) -> list[Path]:
         out = []
-        for d in self.root.iterdir() if self.root.is_dir() else []:
-            st = d / "state.json"
-            if d.is_dir() and _SID.match(d.name) and st.is_file() and (d / "map.npz").is_file():
-                try:
-                    out.append((d.name, float(json.loads(st.read_text()).get("saved_at", st.stat().st_mtime))))
-                except (OSError, ValueError):
-                    continue
+        try:
+            dirs = [d for d in self.root.iterdir() if d.is_dir() and _SID.match(d.name)]
+        except OSError:
+            return out
+        for d in dirs:
+            try:
+                for f in d.iterdir():
+                    if f.is_file() and (f.name.endswith(".tmp") or ".tmp." in f.name):
+                        f.unlink()
+                        out.append(f)
+            except OSError:
+                continue
+        return out
+
+    def _read_doc(self, d: Path) -> dict[str, Any] | None:
+        try:
+            doc = json.loads((d / "state.json").read_text())
+        except (OSError, ValueError, RecursionError):
+            return None
+        return doc if isinstance(doc, dict) else None
+
+    def sessions(self, owner: str | None) -> list[tuple[str, float]]:
+        """``(session id, saved_at)`` of the saved sessions of browser ``owner`` (a
+        :func:`studio.session.secret_digest`), newest first. ``owner=None`` lists none."""
+        if not owner:
+            return []
+        out = []
+        try:
+            dirs = list(self.root.iterdir())
+        except OSError:
+            return []
+        for d in dirs:
+            if not (_SID.match(d.name) and d.is_dir()):
+                continue
+            doc = self._read_doc(d)
+            if doc is None or not isinstance(doc.get("owner"), str) or not hmac.compare_digest(doc["owner"], owner):
+                continue
+            ts = doc.get("saved_at")
+            out.append((d.name, float(ts) if isinstance(ts, (int, float)) and math.isfinite(ts) else 0.0))
         return sorted(out, key=lambda t: -t[1])
+
+    def share_matches(self, session_id: str, token: str) -> bool:
+        """True if ``token`` is a share token handed out for ``session_id``."""
+        try:
+            d = self.session_dir(session_id)
+        except ValueError:
+            return False
+        doc = self._read_doc(d)
+        shares = doc.get("shares") if doc else None
+        if not isinstance(shares, list):
+            return False
+        want = secret_digest(token)
+        return any(isinstance(s, str) and hmac.compare_digest(s, want) for s in shares)
+
+    def set_aside(self, session_id: str, reason: str) -> Path:
+        """Move a session folder that cannot be restored out of the way (kept for the user);
+        returns its new path. The new name is not a session id, so it is never loaded again."""
+        d = self.session_dir(session_id)
+        dest = self.root / f"{session_id}.broken-{time.strftime('%Y%m%d-%H%M%S')}-{secrets.token_hex(2)}"
+        os.replace(d, dest)
+        try:
+            (dest / "WHY.txt").write_text(f"spraypath set this workspace aside: {reason}\n")
+        except OSError:
+            pass
+        return dest
 
     # ------------------------------------------------------------------ writing
     def save(self, session: Session) -> None:
@@ -94,7 +215,7 @@ class Workspace:
             self._cv.notify_all()
 
     def flush(self, timeout: float = 30.0) -> bool:
-        """Wait until every scheduled write is on disk."""
+        """Wait until every scheduled write is on disk (False on timeout or a stuck save)."""
         end = time.monotonic() + timeout
         with self._cv:
             while self._queue or self._writing:
@@ -104,27 +225,53 @@ class Workspace:
                 self._cv.wait(left)
         return True
 
+    @property
+    def stuck(self) -> set[str]:
+        """Sessions whose save is past its time limit (still running on its own thread)."""
+        with self._cv:
+            return set(self._stuck)
+
+    def _next(self) -> tuple[str, Session, int] | None:
+        for sid, (session, rev) in self._queue.items():
+            if sid not in self._busy:
+                del self._queue[sid]
+                return sid, session, rev
+        return None
+
     def _loop(self) -> None:
         while True:
             with self._cv:
-                while not self._queue:
+                while (item := self._next()) is None:
                     self._cv.wait()
-                sid, (session, rev) = next(iter(self._queue.items()))
-                del self._queue[sid]
+                sid, session, rev = item
+                self._busy.add(sid)
                 self._writing += 1
-            try:
-                self.write_now(session, revision=rev)
-            except Exception as exc:  # keep autosaving the others; report
-                msg = f"autosave of session {sid} failed: {exc}"
-                self.errors.append(msg)
-                session.notify("Autosave failed", str(exc), "error")
-            finally:
+            done = threading.Event()
+
+            def job(sid: str = sid, session: Session = session, rev: int = rev, done: threading.Event = done) -> None:
+                try:
+                    self.write_now(session, revision=rev)
+                except Exception as exc:  # keep autosaving the others; report
+                    self.errors.append(f"autosave of session {sid} failed: {exc}")
+                    session.notify("Autosave failed", str(exc) or type(exc).__name__, "error")
+                finally:
+                    with self._cv:
+                        self._busy.discard(sid)
+                        self._stuck.discard(sid)
+                        self._writing -= 1
+                        self._cv.notify_all()
+                    done.set()
+
+            threading.Thread(target=job, name=f"autosave-{sid}", daemon=True).start()
+            if not done.wait(self.save_timeout_s):
                 with self._cv:
-                    self._writing -= 1
-                    self._cv.notify_all()
+                    self._stuck.add(sid)
+                self.errors.append(f"autosave of session {sid} took over {self.save_timeout_s:g} s; other sessions go on")
+                session.notify("Autosave is stuck",
+                               f"Saving this workspace took over {self.save_timeout_s:g} s; your edits may not be saved.", "error")
 
     def write_now(self, session: Session, *, revision: int = 0) -> Path:
-        """Write ``session`` synchronously; returns its folder."""
+        """Write ``session`` synchronously (map file, then the ``state.json`` manifest); returns its folder."""
         from core.io import save_map
 
         with session.lock:
@@ -136,6 +283,8 @@ class Workspace:
                 "view": asdict(session.view),
                 "params": {k: _params_dict(v) for k, v in session.params.items()},
             }
+            owner = session.owner
+            shares = list(session.share_digests)
         d = self.session_dir(session.id)
         d.mkdir(parents=True, exist_ok=True)
         grid = st.grid
@@ -145,11 +294,17 @@ class Workspace:
         if st.goal is not None:
             meta["goal"] = tuple(st.goal)
         g = GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=grid.name, meta=meta)
-        tmp_map = d / "map.tmp.npz"
+        tag = f"{int(revision)}{secrets.token_hex(3)}"
+        map_name = f"map-{tag}.npz"
+        tmp_map = d / f"map-{tag}.tmp.npz"
         save_map(g, tmp_map)
-        os.replace(tmp_map, d / "map.npz")
+        _fsync_file(tmp_map)
+        os.replace(tmp_map, d / map_name)
         doc = {
             "session_id": session.id,
+            "map_file": map_name,
+            "owner": owner,
+            "shares": shares,
             "saved_at": time.time(),
             "revision": revision,
             "map_name": grid.name,
@@ -161,28 +316,60 @@ class Workspace:
             "settings": settings,
             "plan": plan,
         }
-        tmp = d / "state.tmp.json"
-        tmp.write_text(json.dumps(doc, indent=1))
-        os.replace(tmp, d / "state.json")
+        tmp = d / "state.json.tmp"
+        with open(tmp, "w") as f:
+            f.write(json.dumps(doc, indent=1))
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, d / "state.json")  # the commit point
+        _fsync_dir(d)
+        for old in d.iterdir():  # previous map files: no manifest names them any more
+            if old.name != map_name and _MAP_FILE.match(old.name):
+                try:
+                    old.unlink()
+                except OSError:
+                    pass
         return d
 
     # ------------------------------------------------------------------ reading
     def load(self, session_id: str) -> SavedSession | None:
-        """The saved session ``session_id``, or None if there is none (or it is unreadable)."""
+        """The saved session ``session_id``; None if there is none. Raises :class:`BadWorkspace`
+        (naming what is wrong) if its files exist but cannot be restored."""
         from core.io import load_map
 
         try:
             d = self.session_dir(session_id)
         except ValueError:
             return None
-        if not (d / "map.npz").is_file() or not (d / "state.json").is_file():
+        if not (d / "state.json").is_file():
             return None
         try:
             doc = json.loads((d / "state.json").read_text())
-            grid = load_map(d / "map.npz")
-        except (OSError, ValueError) as exc:
-            self.errors.append(f"cannot restore session {session_id}: {exc}")
-            return None
+        except (OSError, ValueError, RecursionError) as exc:
+            raise BadWorkspace(f"state.json is not readable JSON ({type(exc).__name__})") from None
+        if not isinstance(doc, dict):
+            raise BadWorkspace(f"state.json holds a {type(doc).__name__}, not an object")
+        map_file = doc.get("map_file", "map.npz")
+        if not isinstance(map_file, str) or not _MAP_FILE.match(map_file):
+            raise BadWorkspace("state.json names no valid map file")
+        for key, ok in (
+            ("start", lambda v: v is None or _is_cell(v)),
+            ("goal", lambda v: v is None or _is_cell(v)),
+            ("obstacles", lambda v: isinstance(v, list) and all(isinstance(o, dict) for o in v)),
+            ("settings", lambda v: isinstance(v, dict)),
+            ("saved_at", lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)),
+            ("owner", lambda v: v is None or isinstance(v, str)),
+            ("shares", lambda v: isinstance(v, list) and all(isinstance(s, str) for s in v)),
+        ):
+            if key in doc and not ok(doc[key]):
+                raise BadWorkspace(f"state.json field {key!r} has the wrong type ({type(doc[key]).__name__})")
+        if not (d / map_file).is_file():
+            raise BadWorkspace(f"the map file {map_file} is missing")
+        try:
+            grid = load_map(d / map_file)
+        except Exception as exc:  # a garbage file: any error of any reader
+            msg = str(exc).replace(str(d) + os.sep, "")
+            raise BadWorkspace(f"the map file {map_file} is not readable: {msg[:200]}") from None
         for k in ("format", "source", "native"):
             grid.meta.pop(k, None)
 
@@ -200,7 +387,12 @@ class Workspace:
                 obs.append(PlacedObstacle.from_dict(o))
             except (TypeError, ValueError, KeyError):
                 continue
-        return SavedSession(session_id, MapState(grid, start, goal, tuple(obs)), doc.get("settings", {}), float(doc.get("saved_at", 0.0)))
+        return SavedSession(session_id, MapState(grid, start, goal, tuple(obs)), doc.get("settings", {}),
+                            float(doc.get("saved_at", 0.0)), doc.get("owner"), doc.get("shares", []))
+
+    def remove(self, session_id: str) -> None:
+        """Delete a saved session (tests and tools)."""
+        shutil.rmtree(self.session_dir(session_id), ignore_errors=True)
 
 
 def _plan_summary(session: Session) -> dict[str, Any] | None:

@@ -12,6 +12,7 @@ import pytest
 
 from core.io import load_map
 from studio.app import STORAGE_KEY, StudioApp
+from studio.session import session_id_from_secret
 from studio.testing import FakeClient
 
 
@@ -85,7 +86,8 @@ def test_two_tabs_are_isolated_and_reload_restores(app, tmp_path):
     b, sb = connect(app, {})
     try:
         assert sa.id != sb.id
-        assert storage_a[STORAGE_KEY] == sa.id
+        secret_a = storage_a[STORAGE_KEY]  # the browser keeps a secret; the id is derived from it
+        assert session_id_from_secret(secret_a) == sa.id and secret_a != sa.id
         cell = free_cell_far_from(sa, 3)
         a.click_cell(sa.grid, cell)
         wait_for(lambda: sa.grid.occupancy[cell[1], cell[0]])
@@ -98,7 +100,7 @@ def test_two_tabs_are_isolated_and_reload_restores(app, tmp_path):
         assert not sa.grid.occupancy[cell_b[1], cell_b[0]]
         # the autosave file holds A's edit
         app.workspace.flush(10)
-        saved = load_map(app.workspace.session_dir(sa.id) / "map.npz")
+        saved = load_map(app.workspace.map_path(sa.id))
         assert saved.occupancy[cell[1], cell[0]] and not saved.occupancy[cell_b[1], cell_b[0]]
         state = json.loads((app.workspace.session_dir(sa.id) / "state.json").read_text())
         assert state["session_id"] == sa.id
@@ -109,7 +111,7 @@ def test_two_tabs_are_isolated_and_reload_restores(app, tmp_path):
         finally:
             a2.close()
             wait_for(lambda: sa2.id not in app._live_ids)
-        storage_a[STORAGE_KEY] = sa.id
+        storage_a[STORAGE_KEY] = secret_a
         # reload A: same localStorage, its map comes back
         a.close()
         wait_for(lambda: sa.id not in app._live_ids)

@@ -366,13 +366,17 @@ def test_workspace_round_trip_and_restore(tmp_path):
     ws.save(s)
     assert ws.flush(10)
     d = tmp_path / "ws" / s.id
-    assert (d / "map.npz").is_file() and (d / "state.json").is_file()
+    assert ws.map_path(s.id).is_file() and ws.map_path(s.id).parent == d and (d / "state.json").is_file()
     saved = ws.load(s.id)
     assert np.array_equal(saved.state.grid.occupancy, s.grid.occupancy)
     assert saved.state.start == s.start and saved.state.goal == s.goal
     assert saved.state.obstacles == s.obstacles
     assert saved.settings["planner"] == "traditional" and saved.settings["view"]["overlay_entropy"]
-    assert ws.sessions()[0][0] == s.id
+    assert ws.sessions(None) == []  # no owner, no listing
+    s.owner = "browser-a"
+    ws.save(s)
+    assert ws.flush(10)
+    assert ws.sessions("browser-a")[0][0] == s.id and ws.sessions("browser-b") == []
     assert ws.load("nosuchsession") is None
     assert ws.load("../../etc") is None
     # many quick saves coalesce, the last one wins

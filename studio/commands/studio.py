@@ -19,8 +19,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="map to open: a file (.map, .yaml, .pgm, .png, .npz), random:SIZE:DENSITY:SEED, tunnel:SEED or "
         "preset:NAME (default: the bundled coal-mine roadway map)",
     )
-    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1; 0.0.0.0 opens it to the network)")
-    p.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if taken)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to bind (default 127.0.0.1; anything else opens it to the network, needs a token: "
+                   "see SECURITY.md)")
+    p.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if it is in use)")
+    p.add_argument("--token", default=None, metavar="TOKEN",
+                   help="access token required in every URL (/t/TOKEN/); generated and printed when --host is not "
+                   "loopback, off on loopback unless given")
+    p.add_argument("--allow-host", action="append", default=[], metavar="NAME",
+                   help="another host name browsers may use to reach the studio (e.g. behind a proxy); repeatable")
     p.add_argument("--workspace", default=None, metavar="DIR",
                    help="autosave folder (default ~/.spraypath/workspace or $SPRAYPATH_WORKSPACE)")
     p.add_argument("--no-autosave", action="store_true", help="do not save or restore workspaces")
@@ -49,11 +56,26 @@ def _warm_in_background() -> None:
 def run(args: argparse.Namespace) -> int:
     if not 0 <= args.port <= 65535:
         raise ValueError(f"--port must be in [0, 65535], got {args.port}")
-    from studio.app import StudioApp
+    import signal
 
-    app = StudioApp(args.map, host=args.host, port=args.port, workspace=args.workspace, autosave=not args.no_autosave)
+    from studio.app import StudioApp
+    from studio.guard import is_loopback_host
+
+    app = StudioApp(args.map, host=args.host, port=args.port, workspace=args.workspace, autosave=not args.no_autosave,
+                    token=args.token, allowed_hosts=tuple(args.allow_host))
+
+    def _term(_signum, _frame) -> None:  # SIGTERM flushes the autosave like Ctrl+C
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _term)
     g = app.initial_grid
-    print(f"spraypath studio: {app.url}", flush=True)
+    if not is_loopback_host(args.host):
+        bar = "!" * 78
+        print(f"{bar}\n  WARNING: the studio listens on {args.host}, not only on this machine. Anyone who can reach\n"
+              f"  this address and has the URL below (with its token) can use the studio: edit maps,\n"
+              f"  upload files, run planners. Traffic is plain HTTP (use an SSH tunnel or a TLS proxy). See SECURITY.md.\n{bar}",
+              file=sys.stderr, flush=True)
+    print(f"spraypath studio: {app.url}" + (f"  ({app.port_note})" if app.port_note else ""), flush=True)
     print(
         f"  map {g.name or args.map or 'default'}: {g.width} x {g.height} cells at {g.resolution:g} m/cell"
         + (f"; workspace {app.workspace.root}" if app.workspace else "; autosave off"),
@@ -67,5 +89,7 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print("spraypath studio: stopping", file=sys.stderr, flush=True)
     finally:
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not cut the final save short
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         app.stop()
     return 0

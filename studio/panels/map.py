@@ -37,6 +37,28 @@ def _load_spec(session: Any, spec: str, label: str) -> None:
         session.notify("Map not loaded", str(exc), "error")
 
 
+def _out_of_range(handles: Any) -> str:
+    """"" if every number handle's value is within its own min/max (and whole if it started
+    whole), else what is wrong: the server's check, whatever the browser sent."""
+    import math
+
+    for hd in handles:
+        v, lo, hi = hd.value, getattr(hd, "min", None), getattr(hd, "max", None)
+        label = getattr(hd, "label", "value")
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+            return f"{label}: {v!r} is not a number"
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            return f"{label}: {v:g} is outside [{lo:g}, {hi:g}]"
+    return ""
+
+
+def _unexpected_upload_error(name: str, exc: Exception) -> str:
+    kind = type(exc).__name__
+    if "DecompressionBomb" in kind:
+        return f"{name}: the image is too large to decode safely (a decompression bomb?)"
+    return f"{name}: the file could not be read ({kind})"
+
+
 def build(session: Any) -> dict[str, Any]:
     gui = session.gui
     h: dict[str, Any] = {}
@@ -110,6 +132,10 @@ def build(session: Any) -> dict[str, Any]:
 
         @rnd.on_click
         def _(_e) -> None:
+            bad = _out_of_range((w, hh, dens, seed, res))
+            if bad:
+                session.notify("New map refused", bad, "warning")
+                return
             spec = f"random:{int(w.value)}x{int(hh.value)}:{float(dens.value):g}:{int(seed.value)}:{float(res.value):g}"
             _load_spec(session, spec, spec)
 
@@ -122,6 +148,10 @@ def build(session: Any) -> dict[str, Any]:
 
         @tun.on_click
         def _(_e) -> None:
+            bad = _out_of_range((tseed,))
+            if bad:
+                session.notify("New map refused", bad, "warning")
+                return
             spec = f"tunnel:{int(tseed.value)}"
             _load_spec(session, spec, spec)
 
@@ -139,7 +169,11 @@ def build(session: Any) -> dict[str, Any]:
 
             @load.on_click
             def _(_e) -> None:
-                _load_spec(session, f"preset:{pre.value}", pre.value)
+                name = pre.value
+                if name not in presets:  # the server's own list, whatever the browser sent
+                    session.notify("Preset refused", "not one of the listed presets", "warning")
+                    return
+                _load_spec(session, f"preset:{name}", name)
 
     collector = UploadCollector()
     session.extras.setdefault("cleanup", []).append(collector.close)
@@ -156,6 +190,12 @@ def build(session: Any) -> dict[str, Any]:
                 grid, msg = collector.add(f.name, f.content)
             except (ValueError, OSError) as exc:
                 session.notify("Upload rejected; map unchanged", str(exc), "error")
+                return
+            except Exception as exc:  # e.g. PIL's DecompressionBombError: the tab must hear of it too
+                import traceback
+
+                traceback.print_exc()
+                session.notify("Upload rejected; map unchanged", _unexpected_upload_error(f.name, exc), "error")
                 return
             if grid is None:
                 session.notify("Upload: one more file", msg, "info")
@@ -178,29 +218,54 @@ def build(session: Any) -> dict[str, Any]:
 
     if session.workspace is not None:
         with gui.add_folder("Saved workspaces", expand_by_default=False):
-            gui.add_markdown(f"Autosaved to `{session.workspace.root}` (this tab: `{session.id}`).")
+            gui.add_markdown(f"Autosaved on the server (this tab: `{session.id}`). Only this browser's "
+                             "workspaces are listed; share one with a link.")
 
-            def _options() -> list[str]:
-                out = []
-                for sid, ts in session.workspace.sessions()[:30]:
-                    out.append(f"{sid}  {time.strftime('%Y-%m-%d %H:%M', time.localtime(ts))}")
-                return out or ["(none)"]
+            def _owned() -> dict[str, str]:
+                out = {}
+                for sid, ts in session.workspace.sessions(session.owner)[:30]:
+                    out[f"{sid}  {time.strftime('%Y-%m-%d %H:%M', time.localtime(ts))}"] = sid
+                return out
 
-            pick = gui.add_dropdown("Saved", _options())
+            owned = {"map": _owned()}
+            pick = gui.add_dropdown("Saved", list(owned["map"]) or ["(none)"])
             refresh = gui.add_button("Refresh list")
             open_b = gui.add_button("Open in this tab")
+            share_b = gui.add_button("Share this workspace", icon="share",
+                                     hint="Make a secret link that opens a copy of this workspace in another browser.")
+            share_md = gui.add_markdown("", visible=False)
             h["saved"], h["refresh_saved"], h["open_saved"] = pick, refresh, open_b
+            h["share"], h["share_link"] = share_b, share_md
 
             @refresh.on_click
             def _(_e) -> None:
-                pick.options = _options()
+                owned["map"] = _owned()
+                pick.options = list(owned["map"]) or ["(none)"]
 
             @open_b.on_click
             def _(_e) -> None:
-                sid = pick.value.split()[0] if pick.value and pick.value != "(none)" else ""
-                saved = session.workspace.load(sid) if sid else None
+                sid = owned["map"].get(pick.value, "")
+                # checked again on the server: listed for this browser, and still owned by it
+                if not sid or sid not in dict(session.workspace.sessions(session.owner)):
+                    session.notify("Nothing opened", "pick one of this browser's saved workspaces", "warning")
+                    return
+                from ..workspace import BadWorkspace
+
+                try:
+                    saved = session.workspace.load(sid)
+                except BadWorkspace as exc:
+                    session.notify("Nothing opened", f"that workspace cannot be read: {exc}", "warning")
+                    return
                 if saved is None:
-                    session.notify("Nothing opened", f"no saved workspace {sid!r}", "warning")
+                    session.notify("Nothing opened", "that workspace is gone", "warning")
                     return
                 session.apply(saved.state, f"open workspace {sid}")
+
+            @share_b.on_click
+            def _(_e) -> None:
+                if session.app is None:
+                    return
+                link = session.app.share_link(session)
+                share_md.content = f"Share link (anyone with it gets a copy of this workspace):\n\n`{link}`"
+                share_md.visible = True
     return h

@@ -181,7 +181,8 @@ def test_click_on_a_cell_toggles_it_on_the_server(page, studio):
     _state(studio["ws"], pred=lambda s: s.get("plan") and s["plan"]["count"] > before["plan"]["count"])
     from core.io import load_map as _lm
 
-    saved = _lm(next(studio["ws"].glob("*/map.npz")))
+    sdir = next(studio["ws"].glob("*/state.json")).parent
+    saved = _lm(sdir / json.loads((sdir / "state.json").read_text())["map_file"])
     assert saved.occupancy[cell[1], cell[0]], f"cell {cell} was not toggled"
     assert after["revision"] > before["revision"]
 
