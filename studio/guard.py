@@ -142,6 +142,9 @@ class ConnectionGate:
 
     def check(self, headers: Any, path: str, *, websocket: bool) -> str | None:
         """Why this request is refused, or None if it may pass."""
+        get_all = getattr(headers, "get_all", None)
+        if get_all is not None and (len(get_all("Host")) != 1 or len(get_all("Origin")) > 1):
+            return "more than one Host or Origin header"
         hp = _split_host_port(headers.get("Host", ""))
         if hp is None or not self._host_ok(*hp):
             return f"Host {headers.get('Host', '')!r} is not an allowed name for this studio"

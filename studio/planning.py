@@ -333,13 +333,79 @@ def _warm_up() -> None:
         _warmed = True
 
 
-def _child_main(conn, req: PlanRequest) -> None:  # pragma: no cover - runs in a child process
+def _die_with_parent() -> None:  # pragma: no cover - runs in a child process
+    """In a planning child: exit as soon as the studio process is gone.
+
+    Two guards: on Linux the kernel sends SIGKILL when the child's parent (the forkserver, which
+    itself exits when the studio does) dies, even while compiled code holds the GIL; and a thread
+    waits on multiprocessing's parent sentinel (closed when the studio dies) and exits."""
+    import os
+    import signal
+    import sys
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+        except Exception:
+            pass
+    parent = mp.parent_process()
+    if parent is None:
+        return
+    sentinel = parent.sentinel
+
+    def watch() -> None:
+        from multiprocessing.connection import wait
+
+        try:
+            wait([sentinel])
+        except Exception:
+            pass
+        os._exit(3)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _child_main(conn, req: PlanRequest, target: Callable[[PlanRequest], Any] | None = None) -> None:  # pragma: no cover
+    _die_with_parent()
     try:
-        conn.send(("ok", run_plan(req)))
+        conn.send(("ok", (target or run_plan)(req)))
     except BaseException as exc:
-        conn.send(("err", f"{type(exc).__name__}: {exc}"))
+        try:
+            conn.send(("err", f"{type(exc).__name__}: {exc}"))
+        except Exception:
+            pass
     finally:
         conn.close()
+
+
+def _context() -> Any:
+    """forkserver where the platform has it, else spawn; never plain fork.
+
+    A forked child inherits every file descriptor of the studio: the listening socket (so a
+    killed studio's orphan kept the port and the restarted studio moved to port+1, a new origin
+    that lost every tab's session) and the read end of its own result pipe (so it blocked for
+    ever writing a result nobody would read). The forkserver is a clean process started with
+    only its own pipes; it preloads :mod:`studio.planning` and compiles the kernels once
+    (``_warm_up``), then forks each planning child from that state."""
+    if "forkserver" in mp.get_all_start_methods():
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["studio._plan_child"])
+        return ctx
+    return mp.get_context("spawn")
+
+
+def start_child(req: PlanRequest, target: Callable[[PlanRequest], Any] | None = None) -> tuple[Any, Any]:
+    """Start a planning child for ``req`` (``target(req)`` instead of :func:`run_plan`, for
+    tests; it must be importable). Returns ``(process, connection to read the result from)``."""
+    ctx = _context()
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child_main, args=(child, req, target), daemon=True, name="spraypath-plan")
+    proc.start()
+    child.close()
+    return proc, parent
 
 
 class PlanWorker:
@@ -452,12 +518,15 @@ class PlanWorker:
 
     def _is_cancelled(self, job: int) -> bool:
         with self._cv:
-            return job in self._cancelled or self._stop
+            return self._is_cancelled_locked(job)
+
+    def _is_cancelled_locked(self, job: int) -> bool:
+        return job in self._cancelled or self._stop
 
     def _execute(self, job: int, req: PlanRequest) -> PlanOutcome | None:
         cells = req.grid.width * req.grid.height
         self.session.emit("plan_status", status="running", message=f"Planning ({req.planner})...", progress=None)
-        if cells < self.process_threshold_cells or "fork" not in mp.get_all_start_methods():
+        if cells < self.process_threshold_cells:
             box: dict[str, PlanOutcome] = {}
             t = threading.Thread(target=lambda: box.setdefault("out", run_plan(req)), daemon=True)
             t0 = time.perf_counter()
@@ -469,18 +538,12 @@ class PlanWorker:
                 if t.is_alive():
                     self._tick(req, t0)
             return box.get("out")
-        # fork, not spawn: a spawned child re-imports the main module, which for ``python -m
-        # studio`` is the CLI itself. The child only runs compiled core code and pipes the result
-        # back; _warm_up() compiles the kernels in the parent first, so no JIT lock is needed.
-        _warm_up()
-        ctx = mp.get_context("fork")
-        parent, child = ctx.Pipe(duplex=False)
-        proc = ctx.Process(target=_child_main, args=(child, req), daemon=True)
+        t0 = time.perf_counter()
+        proc, parent = start_child(req)
         with self._cv:
             self._proc = proc
-        t0 = time.perf_counter()
-        proc.start()
-        child.close()
+            if self._is_cancelled_locked(job):
+                self._kill_child()
         try:
             while True:
                 if parent.poll(self.tick_s):

@@ -18,7 +18,12 @@ import msgspec
 import numpy as np
 import zstandard
 
-__all__ = ["FakeClient", "frame_messages"]
+__all__ = ["FakeClient", "frame_messages", "sleeping_plan"]
+
+
+def sleeping_plan(req: Any) -> None:
+    """A planning-child target for tests: sleeps ``req.params`` seconds (a planner that runs long)."""
+    time.sleep(float(req.params or 60.0))
 
 
 def frame_messages(frame: bytes) -> list[dict]:
@@ -33,7 +38,8 @@ def frame_messages(frame: bytes) -> list[dict]:
 class FakeClient:
     """One fake browser tab connected to a viser server on ``127.0.0.1:port``."""
 
-    def __init__(self, port: int, *, storage: dict[str, str] | None = None, aspect: float = 1.6, width: int = 1280) -> None:
+    def __init__(self, port: int, *, storage: dict[str, str] | None = None, aspect: float = 1.6, width: int = 1280,
+                 path: str = "", headers: dict[str, str] | None = None) -> None:
         import viser
         from viser import _messages
         from websockets.sync.client import connect
@@ -45,8 +51,8 @@ class FakeClient:
         """``(time, bytes, message types)`` of every frame received."""
         self.bytes_by_type: Counter = Counter()
         self.lock = threading.Lock()
-        self.ws = connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"], max_size=2**28,
-                          open_timeout=10)
+        self.ws = connect(f"ws://127.0.0.1:{port}{path}", subprotocols=[f"viser-v{viser.__version__}"], max_size=2**28,
+                          open_timeout=10, additional_headers=headers)
         self._closed = False
         self._thread = threading.Thread(target=self._recv_loop, daemon=True)
         self._thread.start()
@@ -121,6 +127,24 @@ class FakeClient:
         self._send(self._m.ScenePointerMessage(
             event_type="rect-select", ray_origin=None, ray_direction=None,
             screen_pos=(tuple(map(float, screen_min)), tuple(map(float, screen_max))), modifier=modifier))
+
+    def send_gui(self, component_uuid: str, updates: dict[str, Any]) -> None:
+        """Send a GUI update as a (possibly hostile) browser would: ``{"value": v}`` or anything."""
+        self._send(self._m.GuiUpdateMessage(uuid=component_uuid, updates=updates))
+
+    def start_upload(self, component_uuid: str, filename: str, *, size_bytes: int, part_count: int) -> str:
+        """Declare an upload (and send no parts); returns its transfer id."""
+        import uuid as _uuid
+
+        tid = _uuid.uuid4().hex
+        self._send(self._m.FileTransferStartUpload(
+            source_component_uuid=component_uuid, transfer_uuid=tid, filename=filename,
+            mime_type="application/octet-stream", part_count=part_count, size_bytes=size_bytes))
+        return tid
+
+    def send_part(self, component_uuid: str, transfer_id: str, index: int, content: bytes) -> None:
+        self._send(self._m.FileTransferPart(source_component_uuid=component_uuid, transfer_uuid=transfer_id,
+                                            part_index=index, content=content))
 
     def upload(self, component_uuid: str, filename: str, content: bytes, *, chunk: int = 512 * 1024) -> None:
         """Upload a file through an upload button (its handle's ``_impl.uuid``), as the browser does."""
