@@ -73,8 +73,12 @@ def map_npz_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = No
 
 def _yaml_image_ref(path: Path) -> str | None:
     """The raw ``image:`` value of a ROS map YAML (None if it has none or is not YAML)."""
+    from core.io import MapFormatError
+
     try:
         doc = yaml.load(path.read_text(errors="replace"), Loader=_NoAliasLoader)  # noqa: S506 (a SafeLoader)
+    except _AliasRefused:
+        raise MapFormatError(f"{path.name}: YAML aliases (*name) are not accepted in an uploaded map") from None
     except (yaml.YAMLError, RecursionError, ValueError):
         return None
     img = doc.get("image") if isinstance(doc, dict) else None
@@ -86,12 +90,16 @@ def _yaml_image_name(path: Path) -> str | None:
     return PurePosixPath(img.replace("\\", "/")).name if img else None
 
 
+class _AliasRefused(ValueError):
+    pass
+
+
 class _NoAliasLoader(yaml.SafeLoader):
     """A SafeLoader that refuses YAML aliases (``*name``) instead of expanding them."""
 
     def compose_node(self, parent, index):  # type: ignore[override]
         if self.check_event(yaml.events.AliasEvent):
-            raise ValueError("YAML aliases are not accepted in an uploaded map")
+            raise _AliasRefused("YAML aliases are not accepted in an uploaded map")
         return super().compose_node(parent, index)
 
 

@@ -356,6 +356,14 @@ def test_oversized_stalled_and_bomb_uploads_are_refused_with_a_notice(app):
         c.upload(uid, "bomb.png", _bomb_png())
         wait_for(lambda: len(notes) > n)
         assert notes[-1][0].startswith("Upload rejected") and "bomb.png" in notes[-1][1] and notes[-1][2] == "error"
+        # a YAML alias bomb (600 bytes that expand to 10^9 nodes) is refused, not expanded
+        bomb = "a: &a [x, x, x, x, x, x, x, x, x, x]\n" + "".join(
+            f"{chr(98 + i)}: &{chr(98 + i)} [" + ", ".join([f"*{chr(97 + i)}"] * 10) + "]\n" for i in range(8))
+        n = len(notes)
+        c.upload(uid, "bomb.zip", zip_of({"bomb.yaml": (bomb + "image: bomb.pgm\nresolution: 0.05\n").encode(),
+                                         "bomb.pgm": b"P5 2 2 255\n\x00\x00\x00\x00"}))
+        wait_for(lambda: len(notes) > n)
+        assert notes[-1][0].startswith("Upload rejected") and "aliases" in notes[-1][1]
         assert s.grid is before
     finally:
         c.close()
