@@ -2,4 +2,5 @@ import sys
 
 from studio.cli import main
 
-sys.exit(main())
+if __name__ == "__main__":  # a spawned/forkserver child re-imports the main module: do not run the CLI there
+    sys.exit(main())

@@ -414,16 +414,22 @@ class StudioApp:
         sid = claim["sid"]
         shared_note = None
         saved = claim["saved"]
-        if page and page.get("share"):
-            shared, err = self._open_share(page["share"])
+        share_digest = secret_digest(page["share"]) if page and page.get("share") else None
+        if share_digest is not None and not (saved is not None and saved.opened_share == share_digest):
+            shared, err = self._open_share(page["share"])  # type: ignore[index]
             if shared is not None:
                 saved = SavedSession(sid, shared.state, shared.settings, time.time())
                 shared_note = ("Shared workspace opened", "This tab holds your own copy of the shared workspace.")
             else:
+                share_digest = None
                 shared_note = ("Share link not opened", err)
         session = self.new_session(sid, saved=saved)
         session.owner = claim["owner"]
-        if shared_note is not None and saved is not None and saved.session_id == sid and "restored_from" in session.extras:
+        if share_digest is not None:
+            session.extras["opened_share"] = share_digest  # a reload of this link keeps this copy
+        elif saved is not None and saved.opened_share:
+            session.extras["opened_share"] = saved.opened_share
+        if shared_note is not None:
             session.extras.pop("restored_from", None)
         holder["s"] = session
         session.extras["upload_gate"] = upload_gate

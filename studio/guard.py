@@ -105,7 +105,8 @@ class ConnectionGate:
                     names.add(str(info[4][0]).lower())
             except OSError:
                 pass
-        names |= {h.strip("[]").lower() for h in extra_hosts if h}
+        self.extra_hosts = frozenset(h.strip("[]").lower() for h in extra_hosts if h)
+        """``--allow-host`` names (e.g. a TLS proxy's public name): accepted on any port."""
         self.allowed_hosts = frozenset(names)
         self.port: int | None = None
         """The bound port, set once the server listens (Origin and Host must name it)."""
@@ -117,12 +118,27 @@ class ConnectionGate:
         self.bind_failed = threading.Event()
 
     # ------------------------------------------------------------------ checks
-    def _host_ok(self, host: str | None, port: int | None) -> bool:
+    def _name_ok(self, host: str | None, port: int | None, *, ip_literal: bool) -> bool:
+        """``host[:port]`` names this studio: an ``--allow-host`` name (any port: a proxy), or a
+        loopback name, the bound address, this machine's names (wildcard bind) on our port; with
+        ``ip_literal`` (a Host header under a wildcard bind) any IP address on our port. A DNS
+        rebinding attack always arrives with the attacker's *name*, never an IP literal."""
         if not host:
             return False
-        if host.strip("[]") not in self.allowed_hosts and not is_loopback_host(host):
+        h = host.strip("[]")
+        if h in self.extra_hosts:
+            return True
+        if port is not None and self.port is not None and port != self.port:
             return False
-        return port is None or self.port is None or port == self.port
+        if h in self.allowed_hosts or is_loopback_host(h):
+            return True
+        if ip_literal and _is_wildcard(self.bind_host):
+            try:
+                ipaddress.ip_address(h)
+                return True
+            except ValueError:
+                return False
+        return False
 
     def parse_path(self, path: str) -> dict[str, str] | None:
         """``{"share": ...}`` (possibly empty) if ``path`` is a studio page path carrying the right
@@ -146,13 +162,16 @@ class ConnectionGate:
         if get_all is not None and (len(get_all("Host")) != 1 or len(get_all("Origin")) > 1):
             return "more than one Host or Origin header"
         hp = _split_host_port(headers.get("Host", ""))
-        if hp is None or not self._host_ok(*hp):
+        if hp is None or not self._name_ok(hp[0], hp[1], ip_literal=True):
             return f"Host {headers.get('Host', '')!r} is not an allowed name for this studio"
         origin = headers.get("Origin")
         if websocket and origin is not None:  # browsers always send it; other clients are not a web page
             try:
                 o = urlsplit(origin)
-                ok = o.scheme in ("http", "https") and self._host_ok((o.hostname or "").lower(), o.port)
+                oh, op = (o.hostname or "").lower(), o.port
+                default = {"http": 80, "https": 443}.get(o.scheme)
+                same_origin = default is not None and oh == hp[0] and (op or default) == (hp[1] or 80)
+                ok = default is not None and (same_origin or self._name_ok(oh, op or default, ip_literal=False))
             except ValueError:
                 ok = False
             if not ok:

@@ -71,6 +71,8 @@ class SavedSession:
         self.saved_at = saved_at
         self.owner = owner
         self.share_digests = list(share_digests or [])
+        self.opened_share: str | None = None
+        """Digest of the share link this session was copied from (a reload keeps the copy)."""
 
 
 def _fsync_dir(d: Path) -> None:
@@ -285,6 +287,7 @@ class Workspace:
             }
             owner = session.owner
             shares = list(session.share_digests)
+            opened_share = session.extras.get("opened_share")
         d = self.session_dir(session.id)
         d.mkdir(parents=True, exist_ok=True)
         grid = st.grid
@@ -305,6 +308,7 @@ class Workspace:
             "map_file": map_name,
             "owner": owner,
             "shares": shares,
+            "opened_share": opened_share if isinstance(opened_share, str) else None,
             "saved_at": time.time(),
             "revision": revision,
             "map_name": grid.name,
@@ -360,6 +364,7 @@ class Workspace:
             ("saved_at", lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)),
             ("owner", lambda v: v is None or isinstance(v, str)),
             ("shares", lambda v: isinstance(v, list) and all(isinstance(s, str) for s in v)),
+            ("opened_share", lambda v: v is None or isinstance(v, str)),
         ):
             if key in doc and not ok(doc[key]):
                 raise BadWorkspace(f"state.json field {key!r} has the wrong type ({type(doc[key]).__name__})")
@@ -387,8 +392,10 @@ class Workspace:
                 obs.append(PlacedObstacle.from_dict(o))
             except (TypeError, ValueError, KeyError):
                 continue
-        return SavedSession(session_id, MapState(grid, start, goal, tuple(obs)), doc.get("settings", {}),
-                            float(doc.get("saved_at", 0.0)), doc.get("owner"), doc.get("shares", []))
+        saved = SavedSession(session_id, MapState(grid, start, goal, tuple(obs)), doc.get("settings", {}),
+                             float(doc.get("saved_at", 0.0)), doc.get("owner"), doc.get("shares", []))
+        saved.opened_share = doc.get("opened_share")
+        return saved
 
     def remove(self, session_id: str) -> None:
         """Delete a saved session (tests and tools)."""

@@ -216,6 +216,26 @@ def test_cross_site_websocket_and_dns_rebinding_are_refused(app):
     assert _raw_status(p, f"localhost:{p}") == 200
 
 
+def test_wildcard_bind_accepts_its_own_addresses_but_not_other_origins_or_rebound_names():
+    from websockets.datastructures import Headers
+
+    from studio.guard import ConnectionGate
+
+    g = ConnectionGate("0.0.0.0", token="x" * 20, extra_hosts=("studio.example.org",))
+    g.port = 8080
+    tok = "/t/" + "x" * 20
+
+    def check(host, origin=None, path=tok):
+        h = Headers(Host=host) if origin is None else Headers(Host=host, Origin=origin)
+        return g.check(h, path, websocket=True)
+
+    assert check("192.168.1.7:8080", "http://192.168.1.7:8080") is None  # the page it served
+    assert check("192.168.1.7:8080", "http://1.2.3.4:8080") is not None  # a page elsewhere, same port
+    assert check("evil.example:8080", "http://evil.example:8080") is not None  # rebinding
+    assert check("studio.example.org", "https://studio.example.org") is None  # --allow-host (a TLS proxy)
+    assert check("192.168.1.7:8080", "http://192.168.1.7:8080", path="/") == "missing or wrong access token"
+
+
 def test_access_token_is_required_when_given_and_generated_off_loopback(tmp_path, monkeypatch, capsys):
     a = StudioApp("random:12:0.1:1", port=0, workspace=tmp_path, verbose=False, plan_on_connect=False,
                   token="t0ken-for-this-test-only")
@@ -300,9 +320,21 @@ def test_setting_the_stored_id_to_another_tabs_session_does_not_take_it_over(app
         link = app.share_link(sa2)
         app.workspace.flush(10)
         share_path = link.split(str(app.port), 1)[1].rstrip("/")
-        c, sc = connect(app, {}, path=share_path)
+        storage_c: dict = {}
+        c, sc = connect(app, storage_c, path=share_path)
         try:
             assert sc.id != sa.id and sc.grid.occupancy[cell[1], cell[0]]
+            other = next((x, y) for y in range(sc.grid.height) for x in range(sc.grid.width)
+                         if not sc.grid.occupancy[y, x] and (x, y) not in (sc.start, sc.goal, cell))
+            sc.toggle(other)  # the copy is the recipient's own: the owner's map does not change
+            app.workspace.flush(10)
+            assert not sa2.grid.occupancy[other[1], other[0]]
+        finally:
+            c.close()
+            wait_for(lambda: sc.id not in app._live_ids)
+        c, sc2 = connect(app, storage_c, path=share_path)  # reloading the link keeps the recipient's edits
+        try:
+            assert sc2.id == sc.id and sc2.grid.occupancy[other[1], other[0]]
         finally:
             c.close()
         forged = share_path.rsplit(".", 1)[0] + "." + new_secret()
