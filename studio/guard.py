@@ -265,6 +265,11 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(float(v))
 
 
+def _slack(lo: Any, hi: Any) -> float:
+    m = max(abs(float(x)) for x in (lo, hi, 1.0) if x is not None)
+    return 1e-9 * m
+
+
 def _fmt(v: Any) -> str:
     s = repr(v)
     return s if len(s) <= 60 else s[:57] + "..."
@@ -298,9 +303,9 @@ def check_gui_value(handle: Any, updates: Any) -> str | None:
         if not _is_number(v):
             return f"{_fmt(v)} is not a finite number"
         lo, hi = getattr(props, "min", None), getattr(props, "max", None)
-        if lo is not None and v < lo:
+        if lo is not None and v < lo - _slack(lo, hi):  # slack: a slider's min + k * step in floating point
             return f"{_fmt(v)} is below its minimum {lo:g}"
-        if hi is not None and v > hi:
+        if hi is not None and v > hi + _slack(lo, hi):
             return f"{_fmt(v)} is above its maximum {hi:g}"
         if isinstance(cur, int) and not isinstance(cur, bool) and float(v) != int(v):
             return f"{_fmt(v)} is not a whole number"
