@@ -622,3 +622,49 @@ def test_unbindable_address_fails_fast_in_one_line_and_only_a_taken_port_moves_o
             assert a.port != port and f"port {port} in use" in a.port_note and str(a.port) in a.port_note
         finally:
             a.stop()
+
+
+# ---------------------------------------------------------------------------------------------- 3 + 4, in Chromium
+@pytest.mark.browser
+def test_real_browser_needs_the_token_and_a_share_link_opens_a_copy(tmp_path):
+    chromium = "/usr/bin/chromium"
+    if not Path(chromium).exists():
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(f"{chromium} is missing and CI=true")
+        pytest.skip(f"{chromium} not found")
+    pw = pytest.importorskip("playwright.sync_api")
+    a = StudioApp("random:24x20:0.1:2", port=0, workspace=tmp_path, verbose=False, plan_on_connect=False,
+                  token="browser-test-token-0123456789")
+    args = ["--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--disable-gpu", "--no-sandbox",
+            "--disable-background-networking", "--disable-component-update", "--no-first-run"]
+    try:
+        with pw.sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=chromium, args=args, headless=True)
+            try:
+                ctx = browser.new_context(viewport={"width": 900, "height": 600})
+                pg = ctx.new_page()
+                resp = pg.goto(f"http://127.0.0.1:{a.port}/")
+                assert resp.status == 403 and not a.sessions  # no token: no page, no session
+                pg.goto(a.url)
+                pg.wait_for_selector("canvas", timeout=60_000)
+                s = wait_for(lambda: next(iter(a.sessions.values()), None), timeout=60)
+                wait_for(lambda: "ready" in s.extras, timeout=60)
+                free = next((x, y) for y in range(s.grid.height) for x in range(s.grid.width)
+                            if not s.grid.occupancy[y, x] and (x, y) not in (s.start, s.goal))
+                s.toggle(free)
+                link = a.share_link(s)
+                assert link.startswith(a.url) and "/s/" in link
+                a.workspace.flush(10)
+                other = browser.new_context(viewport={"width": 900, "height": 600})  # another browser profile
+                pg2 = other.new_page()
+                pg2.goto(link)
+                pg2.wait_for_selector("canvas", timeout=60_000)
+                s2 = wait_for(lambda: next((x for x in a.sessions.values() if x is not s), None), timeout=60)
+                wait_for(lambda: "ready" in s2.extras, timeout=60)
+                assert s2.id != s.id and s2.grid.occupancy[free[1], free[0]] and s2.owner != s.owner
+                other.close()
+                ctx.close()
+            finally:
+                browser.close()
+    finally:
+        a.stop()
