@@ -12,6 +12,7 @@ travel in the map's metadata.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import re
 import shutil
@@ -42,7 +43,7 @@ def _with_endpoints(grid: GridMap, start, goal) -> GridMap:
         meta["start"] = tuple(int(v) for v in start)
     if goal is not None:
         meta["goal"] = tuple(int(v) for v in goal)
-    return GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=grid.name, meta=meta)
+    return dataclasses.replace(grid, meta=meta)  # keeps unknown cells and the origin yaw
 
 
 def map_zip_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = None) -> tuple[str, bytes]:
@@ -191,7 +192,7 @@ class UploadCollector:
             msg = str(exc).replace(str(path), path.name).replace(str(path.parent) + "/", "").replace(str(self._dir) + "/", "")
             raise MapFormatError(msg) from None
         if not grid.name:
-            grid = GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=path.stem, meta=grid.meta)
+            grid = dataclasses.replace(grid, name=path.stem)
         return grid
 
     def _add_zip(self, base: str, content: bytes) -> tuple[GridMap | None, str]:

@@ -27,6 +27,7 @@ aside with :meth:`Workspace.set_aside` (kept, renamed ``<id>.broken-<time>``) an
 
 from __future__ import annotations
 
+import dataclasses
 import hmac
 import json
 import math
@@ -40,7 +41,6 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from core.grid import GridMap
 
 from .session import MapState, PlacedObstacle, Session, secret_digest
 
@@ -296,7 +296,7 @@ class Workspace:
             meta["start"] = tuple(st.start)
         if st.goal is not None:
             meta["goal"] = tuple(st.goal)
-        g = GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=grid.name, meta=meta)
+        g = dataclasses.replace(grid, meta=meta)  # keeps unknown cells and the origin yaw
         tag = f"{int(revision)}{secrets.token_hex(3)}"
         map_name = f"map-{tag}.npz"
         tmp_map = d / f"map-{tag}.tmp.npz"

@@ -566,7 +566,9 @@ def test_planner_child_holds_no_listening_socket_and_dies_with_the_studio(app, t
     g = load_map("random:10:0.0:1")
     proc, conn = start_child(PlanRequest("adaptive", g, (0, 0), (9, 9), 30.0), target=sleeping_plan)
     try:
-        wait_for(lambda: proc.is_alive() and _fds(proc.pid))
+        # running the target: its parent watch thread is up (so multiprocessing's set-up, which
+        # briefly holds the forkserver's own unix socket, is over)
+        wait_for(lambda: proc.is_alive() and len(os.listdir(f"/proc/{proc.pid}/task")) >= 2)
         assert not [f for f in _fds(proc.pid) if f.startswith("socket:")], _fds(proc.pid)
     finally:
         proc.terminate()
