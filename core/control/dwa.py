@@ -43,7 +43,7 @@ from numba import njit
 from scipy import ndimage
 
 from ..grid import GridMap
-from .robot import RobotParams, RobotState, _check, wrap_angle
+from .robot import RobotParams, RobotState, _check, arc_step, wrap_angle
 
 __all__ = [
     "ClearanceField",
@@ -491,6 +491,11 @@ class DwaParams:
     arrives with room to stop. Must be in (0, 1]."""
     fan_size: int = 15
     """Candidate trajectories kept per step for drawing (the chosen one among them). Must be >= 0."""
+    latency_steps: int = 0
+    """Known actuation delay [control periods] the tracker compensates (issue 15): it decides from
+    the pose predicted after the commands still in the pipeline, with the dynamic window around
+    the last of them, so the command fits the moment it reaches the wheels. 0 = none (the paper's
+    DWA). Must be in [0, 50]."""
 
     def __post_init__(self) -> None:
         _check("horizon_s", self.horizon_s, lo=0.0, lo_open=True, unit=" [s]")
@@ -501,6 +506,9 @@ class DwaParams:
                 raise ValueError(f"{name} must be an integer in [1, 1000], got {v!r}")
         if isinstance(self.fan_size, bool) or not isinstance(self.fan_size, (int, np.integer)) or self.fan_size < 0:
             raise ValueError(f"fan_size must be an integer >= 0, got {self.fan_size!r}")
+        k = self.latency_steps
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k <= 50:
+            raise ValueError(f"latency_steps must be an integer in [0, 50] [control periods], got {k!r}")
         _check("check_step_m", self.check_step_m, lo=0.0, lo_open=True, unit=" [m]")
         _check("hard_margin_m", self.hard_margin_m, lo=0.0, unit=" [m]")
         _check("safety_margin_m", self.safety_margin_m, lo=float(self.hard_margin_m), unit=" [m]")
@@ -1067,6 +1075,7 @@ class DwaTracker:
         self._stuck_s = 0.0
         self._escape_yaw = 0.0
         self._escape_to: np.ndarray | None = None
+        self._pending: list[tuple[float, float]] = [(0.0, 0.0)] * params.latency_steps  # issued, not applied yet
         self.set_path(path_m, t_s=0.0)
 
     def set_path(self, path_m, *, t_s: float, state: RobotState | None = None) -> None:
@@ -1087,7 +1096,22 @@ class DwaTracker:
         self.progress_s = max(s, self.progress_s - 1.0)
 
     def step(self, t_s: float, state: RobotState, obstacles, clearance: ClearanceField) -> TrackerOutput:
-        """Decide the command at time ``t_s``."""
+        """Decide the command at time ``t_s`` (with ``params.latency_steps``: for the pose predicted
+        when it will be applied)."""
+        if not self._pending:
+            return self._step(t_s, state, obstacles, clearance)
+        pred = state
+        for v, w in self._pending:  # the commands still on their way to the wheels
+            pred = arc_step(pred, v, w, self.params.dt_s)
+        movers = _as_obstacles(obstacles)
+        if len(movers):  # the movers, as far ahead at constant velocity
+            movers = movers.copy()
+            movers[:, :2] += movers[:, 2:4] * (len(self._pending) * self.params.dt_s)
+        out = self._step(t_s, pred, movers, clearance)
+        self._pending = self._pending[1:] + [(out.v_mps, out.omega_radps)]
+        return out
+
+    def _step(self, t_s: float, state: RobotState, obstacles, clearance: ClearanceField) -> TrackerOutput:
         rp, events, replan = self.recovery, [], False
         self._update_progress(state.xy)
         self._hist.append((t_s, self.progress_s))

@@ -14,7 +14,15 @@ Each control period ``dt_s`` (DwaParams):
    run, as do reaching the goal (within ``goal_tolerance_m``), giving up after repeated stuck
    recoveries, and the timeout.
 
-Everything is deterministic: the same inputs give the same :class:`TrackResult`.
+**Disturbances** (:mod:`core.control.disturbances`, optional): the DWA then decides from an
+estimated pose, sees the movers and the unknown cells through its noisy sensor, and its commands
+reach the wheels late and with slip; wandering pedestrians join the movers. Collisions and clearances
+are always measured on the *true* pose against the *true* world. With ``SimParams.exact_collisions``
+the stretch between two checks is also covered: clearance is 1-Lipschitz along the motion, so a
+stretch whose end clearances could dip below the radius in between is bisected until it provably
+does not (or a sample inside it collides).
+
+Everything is deterministic: the same inputs (and disturbance seed) give the same :class:`TrackResult`.
 """
 
 from __future__ import annotations
@@ -53,6 +61,9 @@ class SimParams:
     """Collision checks per control period of the true motion. Must be >= 1."""
     record_fan: bool = True
     """Keep up to DwaParams.fan_size candidate rollouts per step for drawing."""
+    exact_collisions: bool = False
+    """Also prove every stretch between two collision checks free (Lipschitz bisection down to
+    1 mm); False checks the ``substeps`` samples only (the behaviour before disturbances)."""
 
     def __post_init__(self) -> None:
         _check("goal_tolerance_m", self.goal_tolerance_m, lo=0.0, lo_open=True, unit=" [m]")
@@ -148,6 +159,12 @@ class TrackResult:
     """The known map at the end of the run."""
     goal_m: np.ndarray
     metrics: TrackMetrics
+    estimates: np.ndarray | None = None
+    """``(N, 3)`` ``[x, y, yaw]`` the robot believed at each control step (with pose noise; NaN on
+    the last row); None without disturbances (the belief is the truth)."""
+    misplaced_cells: int = 0
+    """Detected unknown cells that entered the known map elsewhere than their true cell (range noise
+    and pose error)."""
 
     @property
     def success(self) -> bool:
@@ -195,12 +212,16 @@ def simulate(
     recovery: RecoveryParams = RecoveryParams(),
     sim: SimParams = SimParams(),
     planner: Planner | None = None,
+    disturbances=None,
 ) -> TrackResult:
     """Track ``path_m`` from ``start_state`` in ``world`` until goal, collision, stuck or timeout.
 
     ``grid_known`` is what the robot knows at the start (normally ``world.known``). ``goal_m``
     defaults to the path's end. ``planner`` re-plans the global path when a sensed obstacle blocks
-    it or a stuck recovery asks for it (no re-planning when None).
+    it or a stuck recovery asks for it (no re-planning when None). ``disturbances`` (a
+    :class:`~core.control.disturbances.Disturbances`) adds pose noise, actuation delay and slip,
+    sensing noise and dropouts; its pedestrians must already be in ``world``
+    (:meth:`~core.control.disturbances.Disturbances.with_pedestrians`).
     """
     if not isinstance(grid_known, GridMap):
         raise ValueError(f"grid_known must be a GridMap, got {type(grid_known).__name__}")
@@ -218,6 +239,14 @@ def simulate(
     dt = dwa.dt_s
     n_max = int(math.ceil(timeout / dt - 1e-9))
 
+    dist_state = None
+    if disturbances is not None:
+        from .disturbances import Disturbances
+
+        if not isinstance(disturbances, Disturbances):
+            raise ValueError(f"disturbances must be a Disturbances, got {type(disturbances).__name__}")
+        dist_state = disturbances.start(dt) if disturbances.active else None
+    estimates: list[tuple[float, float, float]] = []
     ws = world.initial_state()
     known = grid_known
     field_ = clearance_field(known)
@@ -251,16 +280,20 @@ def simulate(
     def ev(kind: str, detail: str = "") -> None:
         events.append(Event(t, kind, detail, (state.x_m, state.y_m)))
 
-    def replan(why: str) -> None:
+    def replan(why: str, belief: RobotState) -> None:
         nonlocal replans
         if planner is None:
             ev("replan", f"{why}; no planner, keeping the path")
             return
-        new_path = planner(known, state.xy, goal)
+        try:
+            new_path = planner(known, belief.xy, goal)
+        except ValueError as exc:  # e.g. a noisy pose estimate inside an obstacle cell
+            ev("replan", f"{why}; re-planning failed ({exc}), keeping the path")
+            return
         if new_path is None or len(new_path) < 1:
             ev("replan", f"{why}; re-planning failed, keeping the path")
             return
-        tracker.set_path(new_path, t_s=t, state=state)
+        tracker.set_path(new_path, t_s=t, state=belief)
         plans.append((t, tracker.path.points_m.copy()))
         replans += 1
         ev("replan", f"{why}; new path {tracker.path.length_m:.2f} m")
@@ -274,8 +307,11 @@ def simulate(
         reason, t_goal, n_max = "goal", 0.0, 0
 
     for _k in range(n_max):
+        # what the robot believes: its pose (noisy localisation) and, through it, what it senses
+        est = state if dist_state is None else dist_state.estimate(state)
+        estimates.append((est.x_m, est.y_m, est.yaw_rad))
         # 1. sense unknown static cells
-        new_cells = ws.sense(state.xy)
+        new_cells = ws.sense(state.xy) if dist_state is None else dist_state.sense(ws, state, est, known)
         if len(new_cells):
             old_field = field_
             field_ = field_.with_obstacles(new_cells)
@@ -285,11 +321,13 @@ def simulate(
             centre = known.cell_to_world(new_cells).mean(axis=0)
             ev("sensed", f"{len(new_cells)} unknown cell(s) around ({centre[0]:.2f}, {centre[1]:.2f}) m")
             if _blocked_by_new(tracker.path, tracker.progress_s, old_field, field_, bar):
-                replan("sensed obstacle blocks the path")
+                replan("sensed obstacle blocks the path", est)
         # 2. decide
         visible = ws.visible_movers(state.xy)
+        if dist_state is not None:
+            visible = dist_state.observe_movers(visible, state, est)
         t0 = time.perf_counter()
-        out = tracker.step(t, state, visible, field_)
+        out = tracker.step(t, est, visible, field_)
         if out.dwa is not None:
             dwa_ms.append((time.perf_counter() - t0) * 1e3)
         for kind, detail in out.events:
@@ -298,7 +336,7 @@ def simulate(
             else:
                 ev(kind, detail)
         if out.replan:
-            replan("stuck recovery")
+            replan("stuck recovery", est)
         modes.append(out.mode)
         if out.dwa is not None:
             d = out.dwa
@@ -317,16 +355,34 @@ def simulate(
             break
         # 3. move robot and movers together, checking the true world
         v, w = out.v_mps, out.omega_radps
+        if dist_state is not None:
+            v, w = dist_state.actuate(v, w, robot)  # late and slipping
         h = dt / sim.substeps
         sub_t = np.arange(1, sim.substeps + 1) * h
         poses = arc_rollout(state.x_m, state.y_m, state.yaw_rad, np.array([v]), np.array([w]), sub_t)[0]
         hit = ""
         cs_all = true_grid.clearance_at(poses[:, :2])
+        prev_cs = float(true_grid.clearance_at(state.xy)) if sim.exact_collisions else 0.0
         for j in range(sim.substeps):
             p = poses[j, :2]
+            prev_movers = ws.positions.copy() if sim.exact_collisions else None
             ws.step(h, p, robot.radius_m, robot_yaw_rad=float(poses[j, 2]), robot_stop_m=robot.braking_distance_m(v))
             cs = float(cs_all[j])
             cm = _moving_clearance(p, ws.positions, radii)
+            if sim.exact_collisions:
+                a_pose = poses[j - 1] if j else np.array([state.x_m, state.y_m, state.yaw_rad])
+                u_hit, c_lo_s, c_lo_m = _between(true_grid, a_pose, v, w, h, prev_cs, cs, prev_movers, ws.positions,
+                                                 radii, robot.radius_m)
+                prev_cs = cs
+                if u_hit is not None:
+                    min_static, min_moving = min(min_static, c_lo_s), min(min_moving, c_lo_m)
+                    q = arc_rollout(a_pose[0], a_pose[1], a_pose[2], np.array([v]), np.array([w]),
+                                    np.array([u_hit * h]))[0, 0]
+                    poses = np.vstack([poses[:j], q[None, :]])
+                    hit = (f"static obstacle (clearance {c_lo_s:.3f} m < radius {robot.radius_m} m)"
+                           if c_lo_s < robot.radius_m - 1e-9 else
+                           f"moving obstacle (clearance {c_lo_m:.3f} m < radius {robot.radius_m} m)")
+                    break
             min_static, min_moving = min(min_static, cs), min(min_moving, cm)
             if not _on_map(true_grid, p):
                 hit = "the robot left the map"
@@ -363,6 +419,8 @@ def simulate(
         chosen.append(np.full((n_pts, 2), np.nan, np.float32))
         targets.append(np.full(2, np.nan))
         modes.append("")
+    while len(estimates) < n:
+        estimates.append((math.nan, math.nan, math.nan))
     metrics = TrackMetrics(
         success=reason == "goal",
         reason=reason,
@@ -394,12 +452,63 @@ def simulate(
         known_grid=known,
         goal_m=_ro(goal),
         metrics=metrics,
+        estimates=_ro(np.array(estimates, dtype=np.float64).reshape(n, 3)) if dist_state is not None else None,
+        misplaced_cells=0 if dist_state is None else dist_state.misplaced_cells,
     )
 
 
 def state_row(t: float, s: RobotState) -> list[float]:
     """``[t, x, y, yaw, v, omega]``."""
     return [t, s.x_m, s.y_m, s.yaw_rad, s.v_mps, s.omega_radps]
+
+
+def _between(true_grid: GridMap, a_pose: np.ndarray, v: float, w: float, h: float, c_a: float, c_b: float,
+             movers_a: np.ndarray, movers_b: np.ndarray, radii: np.ndarray, radius: float,
+             tol_m: float = 1e-3) -> tuple[float | None, float, float]:
+    """Cover the stretch between two collision checks: the robot on its arc from ``a_pose`` for
+    ``h`` seconds, the movers linearly from ``movers_a`` to ``movers_b``.
+
+    Static clearance is 1-Lipschitz in position and the robot moves ``|v| dt`` metres in ``dt``, so
+    over a piece of arc length ``L`` with end clearances ``c0, c1`` it stays above
+    ``(c0 + c1 - L) / 2``; the distance to a mover is Lipschitz with the relative speed. A piece
+    whose bound is below ``radius`` is halved and its midpoint sampled, until the bound clears it
+    or the piece is shorter than ``tol_m`` of motion (its samples decide). Returns ``(u, cs, cm)``:
+    ``u`` in (0, 1) the fraction of the stretch at the first colliding sample and the static and
+    moving clearances there, or ``(None, inf, inf)`` when the stretch is free.
+    """
+    speed = abs(v)
+    k = len(radii)
+    mv = (np.hypot(*(movers_b - movers_a).T) / h) if k else np.zeros(0)
+
+    def sample(u: float) -> tuple[float, np.ndarray]:
+        p = arc_rollout(a_pose[0], a_pose[1], a_pose[2], np.array([v]), np.array([w]), np.array([u * h]))[0, 0, :2]
+        m = movers_a + u * (movers_b - movers_a)
+        return float(true_grid.clearance_at(p)), (np.hypot(*(m - p).T) - radii if k else np.zeros(0))
+
+    def mover_dist(u: float) -> np.ndarray:
+        p = arc_rollout(a_pose[0], a_pose[1], a_pose[2], np.array([v]), np.array([w]), np.array([u * h]))[0, 0, :2]
+        m = movers_a + u * (movers_b - movers_a)
+        return np.hypot(*(m - p).T) - radii if k else np.zeros(0)
+
+    r = radius - 1e-9
+    stack = [(0.0, 1.0, c_a, c_b, mover_dist(0.0), mover_dist(1.0))]  # earliest piece on top
+    while stack:
+        u0, u1, s0, s1, m0, m1 = stack.pop()
+        dur = (u1 - u0) * h
+        ok_s = 0.5 * (s0 + s1 - speed * dur) >= r
+        ok_m = (not k) or bool((0.5 * (m0 + m1 - (speed + mv) * dur) >= r).all())
+        if ok_s and ok_m:
+            continue
+        reach = (speed + (float(mv.max()) if k else 0.0)) * dur
+        if reach <= tol_m:
+            continue  # both ends are free samples and nothing moves more than tol_m in between
+        um = 0.5 * (u0 + u1)
+        sm, mm = sample(um)
+        if sm < r or (k and float(mm.min()) < r):
+            return um, sm, (float(mm.min()) if k else math.inf)
+        stack.append((um, u1, sm, s1, mm, m1))
+        stack.append((u0, um, s0, sm, m0, mm))
+    return None, math.inf, math.inf
 
 
 def _moving_clearance(p: np.ndarray, positions: np.ndarray, radii: np.ndarray) -> float:

@@ -9,7 +9,9 @@
   path is now blocked or too close.
 * **Moving obstacles**: discs with a radius that either move at constant velocity and bounce off
   the true map's obstacles and edges ("bounce"), or run along waypoints at a constant speed,
-  back and forth or in a loop ("waypoints"). The robot knows a mover's position and velocity while
+  back and forth or in a loop ("waypoints"), or wander like pedestrians: bounce motion whose speed
+  and heading are redrawn at random times from the mover's own seed ("wander", Sec 4.6.2). The
+  robot knows a mover's position and velocity while
   the mover's disc is within ``sensor_range_m``; it predicts it at constant velocity.
 
 :class:`World` is the frozen description; :class:`WorldState` is the mutable state the simulator
@@ -60,6 +62,16 @@ class MovingObstacle:
     """Waypoints: time [s] already travelled along the waypoints at t = 0 (where it starts)."""
     start_time_s: float = 0.0
     """Time [s] before which the obstacle stands still. Must be >= 0."""
+    wander_seed: int | None = None
+    """Not None: "wander" motion (a pedestrian, paper Sec 4.6.2): bounce motion whose speed and
+    heading are redrawn from ``numpy.random.default_rng(wander_seed)`` at random times; the first
+    heading is ``velocity_mps``'s direction (random when it is zero). None: constant velocity."""
+    wander_speed_mps: tuple[float, float] = (0.5, 1.5)
+    """Wander: range [m/s] the speed is drawn from (uniform). Paper Sec 4.6.2: 0.5-1.5 m/s."""
+    wander_turn_s: tuple[float, float] = (1.0, 4.0)
+    """Wander: range [s] of the time between two changes of speed and direction (uniform). > 0."""
+    wander_turn_rad: float = math.pi
+    """Wander: largest |heading change| [rad] at a change (uniform in [-this, this]). In [0, pi]."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position_m", tuple(float(v) for v in _xy(self.position_m, "position_m")))
@@ -74,11 +86,31 @@ class MovingObstacle:
         if len(wp) == 1:
             raise ValueError("waypoints_m needs at least 2 points (or none for bounce motion)")
         object.__setattr__(self, "waypoints_m", wp)
+        if self.wander_seed is not None:
+            ws = self.wander_seed
+            if isinstance(ws, bool) or not isinstance(ws, (int, np.integer)) or ws < 0:
+                raise ValueError(f"wander_seed must be an integer >= 0 or None, got {ws!r}")
+            if wp:
+                raise ValueError("a wandering mover takes no waypoints_m")
+            object.__setattr__(self, "wander_seed", int(ws))
+        for name in ("wander_speed_mps", "wander_turn_s"):
+            try:
+                a, b = (float(v) for v in getattr(self, name))
+            except (TypeError, ValueError):
+                raise ValueError(f"{name} must be a pair (low, high), got {getattr(self, name)!r}") from None
+            lo = 0.0
+            if not (math.isfinite(a) and math.isfinite(b)) or a < lo or a > b or (name == "wander_turn_s" and a <= 0):
+                raise ValueError(f"{name} must satisfy {'0 <' if name == 'wander_turn_s' else '0 <='} low <= high, "
+                                 f"got {getattr(self, name)!r}")
+            object.__setattr__(self, name, (a, b))
+        _check("wander_turn_rad", self.wander_turn_rad, lo=0.0, hi=math.pi, unit=" [rad]")
 
     @property
     def mode(self) -> str:
-        """"waypoints" or "bounce"."""
-        return "waypoints" if self.waypoints_m else "bounce"
+        """"waypoints", "wander" or "bounce"."""
+        if self.waypoints_m:
+            return "waypoints"
+        return "wander" if self.wander_seed is not None else "bounce"
 
     @cached_property
     def _route(self) -> tuple[np.ndarray, np.ndarray]:
@@ -183,6 +215,21 @@ class WorldState:
                 self.positions[i] = m.position_m
                 self.velocities[i] = m.velocity_mps if m.start_time_s <= 0.0 else (0.0, 0.0)
         self._bounce_v = np.array([m.velocity_mps for m in world.movers], dtype=np.float64).reshape(k, 2)
+        # wandering movers: their own generator, speed/heading redrawn at random times
+        self._rngs: dict[int, np.random.Generator] = {}
+        self._next_turn = np.full(k, math.inf)
+        for i, m in enumerate(world.movers):
+            if m.mode != "wander":
+                continue
+            rng = np.random.default_rng(m.wander_seed)
+            v0 = np.asarray(m.velocity_mps)
+            heading = math.atan2(v0[1], v0[0]) if np.hypot(*v0) > 0 else rng.uniform(-math.pi, math.pi)
+            speed = rng.uniform(*m.wander_speed_mps)
+            self._bounce_v[i] = speed * np.array([math.cos(heading), math.sin(heading)])
+            if m.start_time_s <= 0.0:
+                self.velocities[i] = self._bounce_v[i]
+            self._next_turn[i] = m.start_time_s + rng.uniform(*m.wander_turn_s)
+            self._rngs[i] = rng
         self.sensed = np.zeros(len(world.unknown_cells), dtype=bool)
         c = world.unknown_cells
         self._cell_lo = world.known.cell_to_world(c) - 0.5 * world.known.resolution if len(c) else np.zeros((0, 2))
@@ -192,7 +239,7 @@ class WorldState:
         self._hi = self._lo + np.asarray(g.size_m)
         # the true map's field for bounces: the known map's, updated locally (no rebuild)
         self._true_field = (clearance_field(world.known).with_obstacles(world.unknown_cells)
-                            if any(m.mode == "bounce" for m in world.movers) else None)
+                            if any(m.mode != "waypoints" for m in world.movers) else None)
 
     @property
     def radii(self) -> np.ndarray:
@@ -247,6 +294,14 @@ class WorldState:
                 continue
             if t1 <= m.start_time_s:
                 continue
+            if i in self._rngs and t1 >= self._next_turn[i]:
+                # a pedestrian changes speed and direction (Sec 4.6.2)
+                rng = self._rngs[i]
+                vv = self._bounce_v[i]
+                heading = math.atan2(vv[1], vv[0]) + rng.uniform(-m.wander_turn_rad, m.wander_turn_rad)
+                speed = rng.uniform(*m.wander_speed_mps)
+                self._bounce_v[i] = speed * np.array([math.cos(heading), math.sin(heading)])
+                self._next_turn[i] = t1 + rng.uniform(*m.wander_turn_s)
             v = self._bounce_v[i]
             h = min(dt_s, t1 - m.start_time_s)
             p = self.positions[i]
@@ -287,11 +342,23 @@ class WorldState:
         """Mark and return the ``(n, 2)`` unknown cells newly within sensor range of ``xy_m``."""
         if not len(self.sensed):
             return np.zeros((0, 2), np.int64)
+        new = self.unsensed_in_range(xy_m)
+        self.sensed[new] = True
+        return self.world.unknown_cells[new]
+
+    def unsensed_in_range(self, xy_m: np.ndarray) -> np.ndarray:
+        """Indices into ``world.unknown_cells`` of the cells within sensor range of ``xy_m`` and not
+        sensed yet (nothing is marked: a noisy sensor, :mod:`core.control.disturbances`, may miss
+        some and :meth:`mark_sensed` the rest)."""
+        if not len(self.sensed):
+            return np.zeros(0, np.int64)
         q = np.asarray(xy_m, dtype=np.float64)
         delta = np.maximum(np.maximum(self._cell_lo - q, q - self._cell_hi), 0.0)
-        new = (np.hypot(*delta.T) <= self.world.sensor_range_m) & ~self.sensed
-        self.sensed |= new
-        return self.world.unknown_cells[new]
+        return np.flatnonzero((np.hypot(*delta.T) <= self.world.sensor_range_m) & ~self.sensed)
+
+    def mark_sensed(self, indices: np.ndarray) -> None:
+        """Mark unknown cells (indices into ``world.unknown_cells``) as sensed."""
+        self.sensed[np.asarray(indices, dtype=np.int64)] = True
 
 
 def _seg_dist(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:

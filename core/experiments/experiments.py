@@ -500,3 +500,5 @@ def _warm_pipeline() -> None:
 register_runner("table4", run_astar_map, warm=_warm_astar)
 register_runner("table5", run_astar_map, warm=_warm_astar)
 register_runner("pipeline", run_pipeline_map, warm=_warm_pipeline)
+
+from . import robustness as _robustness  # noqa: E402,F401 - registers the "robustness" runner (issue 15)

@@ -1,0 +1,358 @@
+"""Robustness sweep: DWA tracking under the disturbances of paper Sec 4.6.2, over conditions x seeds x maps.
+
+A run is one map, one seed and one **condition** (a :class:`~core.control.disturbances.Disturbances`
+without its seed, :data:`CONDITIONS`), tracked by one or more **DWA variants** (:data:`DWA_VARIANTS`:
+``baseline`` is today's :class:`~core.control.dwa.DwaParams`, ``improved`` the change the sweep
+motivated). Per map and seed, everything but the condition and variant is shared, so conditions
+and variants are compared on the same worlds:
+
+* the **map**: ``tunnel`` is the roadway generator ``tunnel:SEED`` (a map whose start and goal
+  cannot be joined for the robot's footprint is redrawn as ``tunnel:SEED+1000k``); ``tb3_sandbox``,
+  ``depot`` and ``warehouse`` are the Nav2 SLAM maps in ``shared/benchmarks/ros_maps`` (5 cm and
+  3 cm cells; tb3_sandbox is also bundled, so it runs without the shared folder), with a start and
+  goal drawn from the seed (:func:`nav2_start_goal`);
+* the **plan** (the full pipeline: adaptive A* + Q-learning + B-spline, on the map inflated by
+  radius + margin) and the **Sec 4.4 scenario** (one unknown static obstacle on the path, one
+  constant-velocity mover across it, timed by a nominal dry run with the baseline DWA);
+* the condition's random draws come from the run seed (each model on its own stream), its
+  pedestrians are placed from it.
+
+Each task (map, seed, condition) yields one flat record per variant; a record depends only on the
+task, so serial, pool and Dask sweeps give the same records (``*time_s`` fields aside). Runner
+``robustness`` in :data:`core.experiments.sweep.RUNNERS`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .sweep import Record, register_runner
+
+__all__ = ["Condition", "CONDITIONS", "DWA_VARIANTS", "MAPS", "RobustTask", "build_robust_tasks", "run_robust_task",
+           "nav2_start_goal", "resolve_map", "condition_disturbances", "available_maps", "ROS_MAPS_DIR",
+           "DEFAULT_MAPS", "world_for", "run_condition", "dwa_params"]
+
+ROS_MAPS_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "benchmarks" / "ros_maps"
+"""Where the Nav2 maps are looked for (``../shared/benchmarks/ros_maps`` beside the checkout)."""
+
+MAPS = ("tunnel", "tb3_sandbox", "depot", "warehouse")
+"""Map names a sweep accepts."""
+DEFAULT_MAPS = ("tunnel", "tb3_sandbox", "depot")
+"""The default maps (warehouse, 1674 x 1006 cells at 3 cm, is slow to plan on: ask for it)."""
+TUNNEL_REDRAWS = 5
+"""A tunnel map without a footprint path is redrawn this many times (seed + 1000 k)."""
+
+
+@dataclass(frozen=True)
+class Condition:
+    """A named set of disturbances (the seed is the run's)."""
+
+    name: str
+    description: str
+    disturbances: Any
+    """A :class:`~core.control.disturbances.Disturbances` (its seed is replaced by the run seed)."""
+
+
+def _conditions() -> dict[str, Condition]:
+    from ..control.disturbances import Actuation, Disturbances, Pedestrians, PoseNoise, RangeSensing
+
+    pose = PoseNoise(sigma_xy_m=0.05, sigma_yaw_rad=0.02, correlation_s=1.0)
+    act_delay = Actuation(delay_steps=2)
+    act_slip = Actuation(v_slip_sigma=0.1, omega_slip_sigma=0.1, v_bias=0.05, omega_bias=0.1)
+    sensing = RangeSensing(dropout=0.5, range_sigma_m=0.05, mover_sigma_m=0.05, mover_velocity_sigma_mps=0.1)
+    peds = Pedestrians(count=4)
+    c = [
+        Condition("nominal", "no disturbance (the paper's Sec 4.4 set-up)", Disturbances()),
+        Condition("pose", "localisation error: 5 cm and 0.02 rad (1.1 deg) standard deviation, 1 s correlation",
+                  Disturbances(pose=pose)),
+        Condition("delay", "commands applied 2 control periods (0.2 s) late", Disturbances(actuation=act_delay)),
+        Condition("slip", "executed v and omega off by a per-run bias (up to 5 % and 10 %) and 10 % noise per period",
+                  Disturbances(actuation=act_slip)),
+        Condition("sensing", "unknown cells missed with probability 0.5 per scan, 5 cm range noise; movers seen "
+                             "with 5 cm / 0.1 m/s noise", Disturbances(sensing=sensing)),
+        Condition("pedestrians", "4 pedestrians near the path: 0.5-1.5 m/s, new speed and heading every 1-4 s",
+                  Disturbances(pedestrians=peds)),
+        Condition("combined", "all of the above at once",
+                  Disturbances(pose=pose, actuation=dataclasses.replace(act_slip, delay_steps=2), sensing=sensing,
+                               pedestrians=peds)),
+    ]
+    return {x.name: x for x in c}
+
+
+CONDITIONS: dict[str, Condition] = _conditions()
+"""The built-in conditions by name."""
+
+DWA_VARIANTS: dict[str, dict[str, Any]] = {
+    "baseline": {},
+    "improved": {"latency_steps": "known"},
+}
+"""DWA variants -> DwaParams field overrides (``baseline``: today's defaults). ``"known"`` for
+``latency_steps`` means the robot's own actuation delay (the condition's ``delay_steps``: a robot
+knows its latency)."""
+
+
+def condition_disturbances(name: str, seed: int):
+    """The :class:`Disturbances` of condition ``name`` for run ``seed``."""
+    if name not in CONDITIONS:
+        raise ValueError(f"unknown condition {name!r}; choose from {', '.join(CONDITIONS)}")
+    return dataclasses.replace(CONDITIONS[name].disturbances, seed=int(seed))
+
+
+@dataclass(frozen=True)
+class RobustTask:
+    """One map, seed and condition, and the DWA variants to track it with. Picklable; its records
+    depend only on it."""
+
+    map: str
+    """A name of :data:`MAPS`."""
+    seed: int
+    """Run seed (tunnel map seed, Nav2 start/goal, scenario and disturbances). >= 0."""
+    condition: str
+    """A name of :data:`CONDITIONS`."""
+    variants: tuple[str, ...] = ("baseline", "improved")
+    """DWA variants (:data:`DWA_VARIANTS`)."""
+    use_pipeline: bool = True
+    """Plan with the full pipeline (else adaptive A* only, faster)."""
+    experiment: str = "robustness"
+    """The sweep runner's name."""
+
+    def __post_init__(self) -> None:
+        if self.map not in MAPS:
+            raise ValueError(f"unknown map {self.map!r}; choose from {', '.join(MAPS)}")
+        if isinstance(self.seed, bool) or int(self.seed) != self.seed or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        object.__setattr__(self, "seed", int(self.seed))
+        if self.condition not in CONDITIONS:
+            raise ValueError(f"unknown condition {self.condition!r}; choose from {', '.join(CONDITIONS)}")
+        v = tuple(str(x) for x in self.variants)
+        bad = [x for x in v if x not in DWA_VARIANTS]
+        if bad or not v:
+            raise ValueError(f"unknown DWA variant(s) {', '.join(bad) or '(none)'}; choose from {', '.join(DWA_VARIANTS)}")
+        object.__setattr__(self, "variants", v)
+
+
+def available_maps(names: Sequence[str] = DEFAULT_MAPS) -> tuple[tuple[str, ...], list[str]]:
+    """``(usable, notes)``: the maps of ``names`` that can be loaded here, and why others cannot."""
+    from ..assets import asset_path
+
+    usable, notes = [], []
+    for n in names:
+        if n == "tunnel":
+            usable.append(n)
+            continue
+        if (ROS_MAPS_DIR / f"{n}.yaml").is_file():
+            usable.append(n)
+            continue
+        try:
+            asset_path(f"presets/{n}.yaml")
+        except (FileNotFoundError, ValueError, LookupError):
+            notes.append(f"{n}: not found in {ROS_MAPS_DIR} nor bundled; skipped")
+        else:
+            usable.append(n)
+            notes.append(f"{n}: {ROS_MAPS_DIR} not found; using the bundled copy")
+    return tuple(usable), notes
+
+
+def build_robust_tasks(*, seeds: Sequence[int], conditions: Sequence[str] | None = None,
+                       maps: Sequence[str] = DEFAULT_MAPS, variants: Sequence[str] = ("baseline", "improved"),
+                       use_pipeline: bool = True) -> list[RobustTask]:
+    """Tasks in map -> seed -> condition order (so a chunk of consecutive tasks shares plans)."""
+    conds = tuple(conditions) if conditions else tuple(CONDITIONS)
+    return [RobustTask(m, int(s), c, tuple(variants), use_pipeline) for m in maps for s in seeds for c in conds]
+
+
+# ------------------------------------------------------------------------------ maps and plans
+_GRIDS: dict[str, Any] = {}
+
+
+def _nav2_grid(name: str):
+    if name not in _GRIDS:
+        from ..assets import asset_path
+        from ..io import load_map
+
+        p = ROS_MAPS_DIR / f"{name}.yaml"
+        _GRIDS[name] = load_map(p if p.is_file() else asset_path(f"presets/{name}.yaml"))
+    return _GRIDS[name]
+
+
+def nav2_start_goal(grid, seed: int, *, clearance_m: float = 0.55, min_m: float = 6.0, max_m: float = 15.0):
+    """Start and goal cells for a map without its own, drawn from ``seed``.
+
+    Both have centre clearance >= ``clearance_m`` (radius + margin + 0.1 m) and lie in the largest
+    8-connected region of such cells; the goal is ``min_m``-``max_m`` metres (straight line) from
+    the start (the widest range that exists when none is). Deterministic.
+    """
+    from scipy import ndimage
+
+    from ..control.dwa import clearance_field
+
+    ok = clearance_field(grid).centre_clearance_m >= clearance_m
+    lab, n = ndimage.label(ok, structure=np.ones((3, 3)))
+    if n == 0:
+        raise ValueError(f"{grid.name}: no cell has {clearance_m} m clearance for a start")
+    sizes = np.bincount(lab.ravel())[1:]
+    cells = np.argwhere(lab == 1 + int(np.argmax(sizes)))[:, ::-1]  # (x, y)
+    rng = np.random.default_rng([int(seed), 4242])
+    xy = grid.cell_to_world(cells)
+    for _ in range(50):
+        s = cells[rng.integers(len(cells))]
+        d = np.hypot(*(xy - grid.cell_to_world(s)).T)
+        cand = np.flatnonzero((d >= min_m) & (d <= max_m))
+        if len(cand):
+            g = cells[cand[rng.integers(len(cand))]]
+            return (int(s[0]), int(s[1])), (int(g[0]), int(g[1]))
+    s = cells[rng.integers(len(cells))]
+    d = np.hypot(*(xy - grid.cell_to_world(s)).T)
+    g = cells[int(np.argmax(d))]
+    return (int(s[0]), int(s[1])), (int(g[0]), int(g[1]))
+
+
+_PLANS: "OrderedDict[tuple, Any]" = OrderedDict()
+
+
+def resolve_map(name: str, seed: int, *, use_pipeline: bool = True):
+    """``(spec, grid, start, goal, plan)`` for a map name and seed (cached per process)."""
+    from ..control.scenario import plan_for_tracking
+
+    key = (name, int(seed), bool(use_pipeline))
+    if key in _PLANS:
+        _PLANS.move_to_end(key)
+        return _PLANS[key]
+    if name == "tunnel":
+        from ..io import load_map
+
+        for k in range(TUNNEL_REDRAWS + 1):
+            spec = f"tunnel:{int(seed) + 1000 * k}"
+            grid = load_map(spec)
+            start, goal = tuple(grid.meta["start"]), tuple(grid.meta["goal"])
+            pp = plan_for_tracking(grid, start, goal, use_pipeline=use_pipeline)
+            if pp.success:
+                break
+    else:
+        grid = _nav2_grid(name)
+        spec = name
+        start, goal = nav2_start_goal(grid, seed)
+        pp = plan_for_tracking(grid, start, goal, use_pipeline=use_pipeline)
+    out = (spec, grid, start, goal, pp)
+    _PLANS[key] = out
+    while len(_PLANS) > 6:
+        _PLANS.popitem(last=False)
+    return out
+
+
+_SCENARIOS: "OrderedDict[tuple, Any]" = OrderedDict()
+
+
+def world_for(name: str, seed: int, *, use_pipeline: bool = True):
+    """``(spec, grid, plan, scenario)``: the Sec 4.4 scenario of this map and seed, timed by a
+    nominal dry run with the baseline DWA (cached per process); scenario None without a plan."""
+    from ..control.scenario import make_replanner, timed_scenario
+    from ..control.simulate import SimParams
+
+    key = (name, int(seed), bool(use_pipeline))
+    if key in _SCENARIOS:
+        _SCENARIOS.move_to_end(key)
+        return _SCENARIOS[key]
+    spec, grid, start, goal, pp = resolve_map(name, seed, use_pipeline=use_pipeline)
+    sc = None
+    if pp.success:
+        sc = timed_scenario(grid, pp.path_m, seed=int(seed), sim=SimParams(record_fan=False),
+                            planner=make_replanner())
+    out = (spec, grid, pp, sc)
+    _SCENARIOS[key] = out
+    while len(_SCENARIOS) > 6:
+        _SCENARIOS.popitem(last=False)
+    return out
+
+
+def dwa_params(variant: str, condition: str = "nominal", overrides: dict | None = None):
+    """The :class:`DwaParams` of a DWA variant on a robot with ``condition``'s actuation."""
+    from ..control.dwa import DwaParams
+
+    if variant not in DWA_VARIANTS:
+        raise ValueError(f"unknown DWA variant {variant!r}; choose from {', '.join(DWA_VARIANTS)}")
+    over = dict(DWA_VARIANTS[variant], **(overrides or {}))
+    if over.get("latency_steps") == "known":
+        over["latency_steps"] = CONDITIONS[condition].disturbances.actuation.delay_steps
+    return dataclasses.replace(DwaParams(), **over)
+
+
+def run_condition(grid, scenario, *, condition: str, seed: int, variant: str = "baseline", record_fan: bool = False,
+                  dwa_overrides: dict | None = None):
+    """Track ``scenario`` under ``condition`` (run ``seed``) with DWA ``variant``:
+    ``(TrackResult, world)`` (the world with the condition's pedestrians)."""
+    from ..control.scenario import make_replanner
+    from ..control.simulate import SimParams, simulate
+
+    d = condition_disturbances(condition, seed)
+    world = d.with_pedestrians(scenario.world, scenario.path_m)
+    res = simulate(grid, world, scenario.path_m, scenario.start_state, scenario.goal_m, dwa=dwa_params(variant, condition, dwa_overrides),
+                   sim=SimParams(record_fan=record_fan, exact_collisions=True), planner=make_replanner(),
+                   disturbances=d)
+    return res, world
+
+
+def _f(v: Any) -> Any:
+    if isinstance(v, (np.floating, np.integer, np.bool_)):
+        v = v.item()
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def run_robust_task(task: RobustTask) -> list[Record]:
+    """The records of one task: one per DWA variant."""
+    from ..control.tracking_metrics import measure_run
+
+    t0 = time.perf_counter()
+    spec, grid, pp, sc = world_for(task.map, task.seed, use_pipeline=task.use_pipeline)
+    setup = time.perf_counter() - t0
+    base: Record = {"experiment": "robustness", "map": task.map, "map_spec": spec, "seed": task.seed,
+                    "condition": task.condition, "planned": bool(pp.success), "plan_source": pp.source,
+                    "path_length_m": _f(float(np.hypot(*np.diff(pp.path_m, axis=0).T).sum())) if pp.success else None}
+    out = []
+    for v in task.variants:
+        rec = dict(base, dwa=v)
+        if sc is None:
+            rec.update(success=False, reason=f"no plan: {pp.reason}", collisions=0)
+            out.append(rec)
+            continue
+        t1 = time.perf_counter()
+        res, world = run_condition(grid, sc, condition=task.condition, seed=task.seed, variant=v)
+        m = res.metrics
+        meas = measure_run(res)
+        rec.update(
+            success=bool(m.success), reason=m.reason, collisions=int(m.collisions),
+            min_clearance_m=_f(min(m.min_clearance_static_m, m.min_clearance_moving_m)),
+            min_clearance_static_m=_f(m.min_clearance_static_m), min_clearance_moving_m=_f(m.min_clearance_moving_m),
+            time_to_goal_s=_f(m.time_to_goal_s), sim_duration_s=_f(m.duration_s), distance_m=_f(m.distance_m),
+            path_error_mean_m=_f(meas.path_error_mean_m), path_error_p95_m=_f(meas.path_error_p95_m),
+            path_error_max_m=_f(meas.path_error_max_m), oscillation=_f(meas.oscillation),
+            reversals=meas.reversals, oscillating=meas.oscillating, replans=int(m.replans),
+            stuck_events=int(m.stuck_events), recovered_events=int(m.recovered_events),
+            sensed_cells=int(m.sensed_cells), misplaced_cells=int(res.misplaced_cells),
+            pedestrians=sum(mv.mode == "wander" for mv in world.movers), steps=int(m.steps),
+            run_time_s=time.perf_counter() - t1 + setup / len(task.variants),
+        )
+        out.append(rec)
+    return out
+
+
+def _warm() -> None:
+    from ..control.scenario import run_tracking
+    from ..control.simulate import SimParams
+    from ..generators import random_map
+
+    g = random_map(14, 0.1, seed=0, keep_free=((2, 2), (11, 11)))
+    run_tracking(g, (2, 2), (11, 11), seed=0, sim=SimParams(record_fan=False, timeout_s=2.0))
+
+
+register_runner("robustness", run_robust_task, warm=_warm)
