@@ -352,7 +352,7 @@ def place_pedestrians(true_grid: GridMap, path_m, params: Pedestrians, *, seed: 
     Each starts at a random path fraction, offset sideways by up to ``lateral_m``, on free ground
     (clearance >= its radius + 0.1 m on ``true_grid``), ``start_clearance_m`` from the path's ends
     and clear of the others; its wander seed comes from ``seed``. Fewer are returned when the map
-    has no room (each gets 60 tries).
+    has no room (each gets 200 tries).
     """
     from .dwa import clearance_field
 
@@ -366,7 +366,7 @@ def place_pedestrians(true_grid: GridMap, path_m, params: Pedestrians, *, seed: 
     out: list[MovingObstacle] = []
     placed: list[np.ndarray] = []
     for k in range(params.count):
-        for _ in range(60):
+        for _ in range(200):
             s = rng.uniform(*params.path_fraction) * L
             c = path.point_at(s)
             h = 0.25

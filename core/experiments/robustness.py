@@ -7,10 +7,10 @@ motivated). Per map and seed, everything but the condition and variant is shared
 and variants are compared on the same worlds:
 
 * the **map**: ``tunnel`` is the roadway generator ``tunnel:SEED`` (a map whose start and goal
-  cannot be joined for the robot's footprint is redrawn as ``tunnel:SEED+1000k``); ``tb3_sandbox``,
-  ``depot`` and ``warehouse`` are the Nav2 SLAM maps in ``shared/benchmarks/ros_maps`` (5 cm and
-  3 cm cells; tb3_sandbox is also bundled, so it runs without the shared folder), with a start and
-  goal drawn from the seed (:func:`nav2_start_goal`);
+  cannot be joined for the robot's footprint is redrawn as ``tunnel:SEED+1000k``); ``depot``,
+  ``warehouse`` and ``tb3_sandbox`` are the Nav2 SLAM maps in ``shared/benchmarks/ros_maps`` (5 cm
+  and 3 cm cells; tb3_sandbox is also bundled, so it runs without the shared folder; a missing map
+  is skipped with a note), with a start and goal drawn from the seed (:func:`nav2_start_goal`);
 * the **plan** (the full pipeline: adaptive A* + Q-learning + B-spline, on the map inflated by
   radius + margin) and the **Sec 4.4 scenario** (one unknown static obstacle on the path, one
   constant-velocity mover across it, timed by a nominal dry run with the baseline DWA);
@@ -45,8 +45,10 @@ ROS_MAPS_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "benchmar
 
 MAPS = ("tunnel", "tb3_sandbox", "depot", "warehouse")
 """Map names a sweep accepts."""
-DEFAULT_MAPS = ("tunnel", "tb3_sandbox", "depot")
-"""The default maps (warehouse, 1674 x 1006 cells at 3 cm, is slow to plan on: ask for it)."""
+DEFAULT_MAPS = ("tunnel", "depot")
+"""The default maps. tb3_sandbox (a TurtleBot world) has no room for the 0.4 m robot: its largest
+region with 0.55 m clearance spans 1.4 m, so its runs are 1 m long (ask for it to see); warehouse
+(1674 x 1006 cells at 3 cm) is slow to plan on: ask for it."""
 TUNNEL_REDRAWS = 5
 """A tunnel map without a footprint path is redrawn this many times (seed + 1000 k)."""
 
@@ -319,8 +321,13 @@ def run_robust_task(task: RobustTask) -> list[Record]:
                     "condition": task.condition, "planned": bool(pp.success), "plan_source": pp.source,
                     "path_length_m": _f(float(np.hypot(*np.diff(pp.path_m, axis=0).T).sum())) if pp.success else None}
     out = []
+    done: dict[Any, Record] = {}  # DwaParams -> record: variants that are the same DWA here run once
     for v in task.variants:
         rec = dict(base, dwa=v)
+        params = dwa_params(v, task.condition)
+        if sc is not None and params in done:
+            out.append(dict(done[params], dwa=v))
+            continue
         if sc is None:
             rec.update(success=False, reason=f"no plan: {pp.reason}", collisions=0)
             out.append(rec)
@@ -342,6 +349,7 @@ def run_robust_task(task: RobustTask) -> list[Record]:
             pedestrians=sum(mv.mode == "wander" for mv in world.movers), steps=int(m.steps),
             run_time_s=time.perf_counter() - t1 + setup / len(task.variants),
         )
+        done[params] = rec
         out.append(rec)
     return out
 

@@ -17,7 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-EXPERIMENT_NAMES = ("table4", "table5", "pipeline")
+EXPERIMENT_NAMES = ("table4", "table5", "pipeline", "robustness")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -30,7 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "100, 200 at 10%%, seeds 1..10); table5: Sec 3.2.1.1 (50x50 at 0-20%%); pipeline: A* only, "
         "+ Q-learning, + B-spline, + DWA tracking.",
     )
-    p.add_argument("experiment", metavar="{table4,table5,pipeline}", help="which experiment to run")
+    p.add_argument("experiment", metavar="{table4,table5,pipeline,robustness}",
+                   help="which experiment to run (robustness: DWA tracking under disturbances, issue 15)")
     p.add_argument("--seeds", metavar="SEEDS",
                    help="a count N (seeds 1..N), a range A-B, or a list 1,4,7 (default: 10, as the paper)")
     p.add_argument("--sizes", metavar="N,N,...", help="map sizes [cells], e.g. 30,50 (default: the paper's)")
@@ -51,6 +52,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    "make a grid (repeatable)")
     p.add_argument("--no-plots", action="store_true", help="do not draw PNG plots")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    from . import robustness as _robustness
+
+    _robustness.add_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -159,6 +163,10 @@ def parse_params(items: list[str]) -> list[dict]:
 def run(args: argparse.Namespace) -> int:
     if args.experiment not in EXPERIMENT_NAMES:
         raise ValueError(f"unknown experiment {args.experiment!r}; choose one of {', '.join(EXPERIMENT_NAMES)}")
+    if args.experiment == "robustness":
+        from . import robustness as _robustness
+
+        return _robustness.run(args)
     seeds = parse_seeds(args.seeds)
     sizes = parse_sizes(args.sizes)
     densities = parse_densities(args.densities)
