@@ -23,7 +23,30 @@ import numpy as np
 
 from core.grid import GridMap
 
-__all__ = ["AnimationRun", "KINDS", "compute", "pipeline_params", "tracking_run", "placed_world", "call_in_process"]
+__all__ = ["AnimationRun", "KINDS", "compute", "pipeline_params", "tracking_run", "placed_world", "call_in_process",
+           "CONDITION_LABELS", "condition_key", "condition_pair"]
+
+
+def _conditions() -> dict[str, str]:
+    from core.experiments.robustness import CONDITIONS
+
+    return {k: f"{k}: {c.description}" for k, c in CONDITIONS.items()}
+
+
+CONDITION_LABELS: dict[str, str] = _conditions()
+"""Disturbance conditions (``core.experiments.robustness.CONDITIONS``): key -> dropdown label."""
+
+
+def condition_key(value: Any) -> str:
+    """The condition key of a dropdown label or key; ValueError for anything else (a tab may send
+    any string)."""
+    v = str(value)
+    if v in CONDITION_LABELS:
+        return v
+    for k, label in CONDITION_LABELS.items():
+        if label == v:
+            return k
+    raise ValueError(f"unknown disturbance condition {v[:60]!r}; one of {', '.join(CONDITION_LABELS)}")
 
 KINDS = {
     "method": "Whole fused method (A*, Q-learning, B-spline, DWA)",
@@ -96,13 +119,74 @@ def placed_world(grid: GridMap, placed: Sequence[Any], *, sensor_range_m: float 
     return World(known=grid, unknown_cells=unknown, movers=tuple(movers), sensor_range_m=rng)
 
 
+def _scenario(grid: GridMap, start, goal, *, seed: int, placed: Sequence[Any]):
+    """``(plan, scenario)``: the plan and the Sec 4.4 scenario from ``seed`` (timed by a dry run), or
+    the placed obstacles' world; scenario None without a plan."""
+    from core.control.robot import RobotParams, RobotState
+    from core.control.scenario import Scenario, make_replanner, plan_for_tracking, timed_scenario
+
+    pp = plan_for_tracking(grid, start, goal)
+    if not pp.success:
+        return pp, None
+    path = np.asarray(pp.path_m, dtype=np.float64)
+    if not placed:
+        return pp, timed_scenario(grid, path, seed=int(seed), robot=RobotParams(), planner=make_replanner())
+    world = placed_world(grid, placed)
+    d = path[min(1, len(path) - 1)] - path[0]
+    yaw = float(math.atan2(d[1], d[0])) if np.hypot(*d) > 0 else 0.0
+    st = RobotState(float(path[0, 0]), float(path[0, 1]), yaw)
+    return pp, Scenario(world=world, path_m=path, start_state=st, goal_m=path[-1].copy(),
+                        static_cells=world.unknown_cells, static_centre_m=None, crossing_m=None, seed=int(seed),
+                        notes=(f"{len(world.movers)} moving and {len(world.unknown_cells)} unknown cell(s), placed in the studio",))
+
+
+def _disturbed(grid: GridMap, pp: Any, sc: Any, *, seed: int, condition: str, variant: str) -> Any:
+    """The ``TrackingRun`` of scenario ``sc`` under ``condition`` (its pedestrians join the world)."""
+    from dataclasses import replace
+
+    from core.control.scenario import TrackingRun
+    from core.experiments.robustness import run_condition
+
+    res, world = run_condition(grid, sc, condition=condition, seed=int(seed), variant=variant, record_fan=True)
+    notes = sc.notes + ((f"disturbance: {CONDITION_LABELS[condition]}",) if condition != "nominal" else ())
+    return TrackingRun(pp, replace(sc, world=world, notes=notes), res)
+
+
+def condition_pair(grid: GridMap, start, goal, *, seed: int = 0, conditions: Sequence[str] = ("nominal", "combined"),
+                   variant: str = "baseline", placed: Sequence[Any] = (), check: Callable[[], None] | None = None) -> tuple:
+    """The same plan and seeded world tracked under each of ``conditions`` (for the comparison
+    view): a tuple of ``TrackingRun`` (without a plan: one failed run per condition)."""
+    from core.control.scenario import TrackingRun
+
+    keys = [condition_key(c) for c in conditions]
+    s = grid.check_free_cell(start, name="start")
+    g = grid.check_free_cell(goal, name="goal")
+    pp, sc = _scenario(grid, s, g, seed=int(seed), placed=tuple(placed))
+    out = []
+    for k in keys:
+        if check is not None:
+            check()
+        out.append(TrackingRun(pp, None, None) if sc is None else _disturbed(grid, pp, sc, seed=seed, condition=k,
+                                                                             variant=variant))
+    return tuple(out)
+
+
 def tracking_run(grid: GridMap, start: tuple[int, int], goal: tuple[int, int], *, seed: int = 0,
-                 placed: Sequence[Any] = ()) -> Any:
+                 placed: Sequence[Any] = (), condition: str = "nominal", variant: str = "baseline") -> Any:
     """A ``TrackingRun``: with no placed obstacles the paper's Sec 4.4 scenario from ``seed``
-    (``run_tracking``); otherwise the same plan, tracked through the placed obstacles."""
+    (``run_tracking``); otherwise the same plan, tracked through the placed obstacles. A
+    ``condition`` other than "nominal" (or a DWA ``variant`` other than "baseline") adds that
+    condition's disturbances (``core.experiments.robustness``): noisy pose, delay, slip, sensing
+    noise, wandering pedestrians."""
     from core.control.scenario import Scenario, TrackingRun, make_replanner, plan_for_tracking, run_tracking
 
     placed = tuple(placed)
+    condition = condition_key(condition)
+    if condition != "nominal" or variant != "baseline":
+        pp, sc = _scenario(grid, start, goal, seed=int(seed), placed=placed)
+        if sc is None:
+            return TrackingRun(pp, None, None)
+        return _disturbed(grid, pp, sc, seed=int(seed), condition=condition, variant=variant)
     if not placed:
         return run_tracking(grid, start, goal, seed=int(seed))
     from core.control.dwa import DwaParams
@@ -128,12 +212,13 @@ def tracking_run(grid: GridMap, start: tuple[int, int], goal: tuple[int, int], *
 
 def compute(kind: str, grid: GridMap, start: tuple[int, int], goal: tuple[int, int], *, planner: str = "adaptive",
             planner_params: Any = None, pipeline: Any = None, seed: int = 0, placed: Sequence[Any] = (),
-            plan_result: Any = None, task: Any = None) -> AnimationRun:
+            plan_result: Any = None, task: Any = None, condition: str = "nominal", variant: str = "baseline") -> AnimationRun:
     """Run the core for animation ``kind`` (a key of :data:`KINDS`).
 
     ``plan_result`` (a PlanResult already computed for this map) is reused by "astar"; ``pipeline``
     (PipelineParams) parameterises the Q-learning / B-spline stages; ``seed`` places the Sec 4.4
-    obstacles; ``placed`` are the studio's placed obstacles (they replace the scenario's).
+    obstacles; ``placed`` are the studio's placed obstacles (they replace the scenario's);
+    ``condition`` and ``variant`` pick the DWA run's disturbances and DWA (:func:`tracking_run`).
     """
     if kind not in KINDS:
         raise ValueError(f"unknown animation {kind!r}; one of {', '.join(KINDS)}")
@@ -165,7 +250,7 @@ def compute(kind: str, grid: GridMap, start: tuple[int, int], goal: tuple[int, i
             notes.append(f"no path: {pr.reason}")
     if kind in ("dwa", "method") and not notes:
         say(0.45 if kind == "method" else 0.1, "Tracking with DWA" + (" through the placed obstacles" if placed else f" (Sec 4.4 scenario, seed {seed})"))
-        out["tracking"] = tracking_run(grid, s, g, seed=seed, placed=placed)
+        out["tracking"] = tracking_run(grid, s, g, seed=seed, placed=placed, condition=condition, variant=variant)
         tr = out["tracking"]
         if not tr.plan.success:
             notes.append(f"tracking: no path ({tr.plan.reason})")

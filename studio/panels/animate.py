@@ -27,7 +27,8 @@ from ..animation import md_escape as _md
 from ..anim_draw import ANIM_ROOT, SceneHider, make_drawer
 from ..frames import AStarFrames, BSplineFrames, DwaFrames, QLearningFrames, SequenceFrames
 from ..mapfiles import safe_stem
-from ..runs import KINDS, AnimationRun, compute
+from ..anim_draw import layer_z
+from ..runs import CONDITION_LABELS, KINDS, AnimationRun, compute, condition_key
 
 TAB = "Animate"
 ORDER = 10
@@ -111,6 +112,13 @@ class AnimatePanel:
         with gui.add_folder("Options", expand_by_default=False):
             h["seed"] = gui.add_number("Scenario seed", 0, min=0, max=2**31 - 1, step=1,
                                        hint="Seed that places the Sec 4.4 moving and unknown obstacles on the path (DWA).")
+            h["condition"] = gui.add_dropdown(
+                "Disturbance", tuple(CONDITION_LABELS.values()), initial_value=CONDITION_LABELS["nominal"],
+                hint="DWA tracking under one of the robustness conditions (issue 15): noisy pose (the cloud of "
+                     "believed positions is drawn), actuation delay, wheel slip, sensing noise, wandering pedestrians.")
+            h["latency"] = gui.add_checkbox("DWA compensates the actuation delay", False,
+                                            hint="The improved DWA: decides from the pose predicted after the commands "
+                                                 "still on their way to the wheels (DwaParams.latency_steps).")
             h["placed"] = gui.add_checkbox("Use my placed obstacles", True,
                                            hint="If you placed moving / unknown obstacles (Map tab), the DWA meets those instead of the Sec 4.4 ones.")
             h["policy"] = gui.add_checkbox("Policy arrows (coloured by max-Q)", True,
@@ -227,12 +235,18 @@ class AnimatePanel:
                     tuple(out.start) == tuple(start) and tuple(out.goal) == tuple(goal):
                 plan_result = out.result
         seed = int(self.h["seed"].value)
+        try:  # the dropdown's value comes from the tab: check it here
+            condition = condition_key(self.h["condition"].value)
+        except ValueError as exc:
+            s.notify("Unknown disturbance", str(exc), "warning")
+            return None
+        variant = "improved" if bool(self.h["latency"].value) else "baseline"
         self.cancel(quiet=True)
         self.clear()
         big = grid.width * grid.height >= _PROCESS_CELLS
         kw = dict(planner=s.planner if s.planner != "pipeline" else "adaptive",
                   planner_params=planner_params if s.planner != "pipeline" else None, pipeline=pipe, seed=seed,
-                  placed=placed, plan_result=plan_result)
+                  placed=placed, plan_result=plan_result, condition=condition, variant=variant)
 
         def job(task: BackgroundTask) -> AnimationRun:
             task.progress(0.0, f"Computing: {KINDS[kind]}")
@@ -322,7 +336,46 @@ class AnimatePanel:
             self.play()
         return frames
 
+    def _drop_belief(self) -> None:
+        node = getattr(self, "_belief", None)
+        if node is not None:
+            try:
+                node.remove()
+            except Exception:
+                pass
+        self._belief = None
+
+    def _draw_belief(self, builder: Any, fr: Any) -> None:
+        """The noisy pose estimates around the current step, a cloud of where the robot believed it
+        was (the last 2 s), drawn over the true pose (only under pose noise)."""
+        est = getattr(getattr(builder, "track", None), "estimates", None)
+        if est is None or not isinstance(builder, DwaFrames) or self.run is None:
+            return
+        k = int(fr.step)
+        pts = np.asarray(est[max(0, k - 20): k + 1, :2], dtype=np.float32)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        if not len(pts):
+            return
+        true = np.asarray(builder.traj[k, 1:3])
+        if float(np.abs(pts - true).max()) < 1e-9:
+            return  # no pose noise: the belief is the truth
+        if len(pts) < 21:  # a fixed count, so an update never changes the buffers' shapes
+            pts = np.vstack([np.repeat(pts[:1], 21 - len(pts), axis=0), pts])
+        z = layer_z(self.run.grid, 4.0)
+        p3 = np.column_stack([pts, np.full(len(pts), z, np.float32)]).astype(np.float32)
+        age = np.linspace(0.35, 1.0, len(p3))[:, None]
+        colors = (age * np.array([[255, 0, 200]]) + (1 - age) * np.array([[255, 255, 255]])).astype(np.uint8)
+        size = float(max(0.04, 0.5 * self.run.grid.resolution))
+        node = getattr(self, "_belief", None)
+        if node is None:
+            self._belief = self.scene.add_point_cloud(f"{ANIM_ROOT}/belief", p3, colors, point_size=size,
+                                                      precision="float32", point_shape="circle")
+        else:
+            node.points = p3
+            node.colors = colors
+
     def _drop_drawer(self) -> None:
+        self._drop_belief()
         if self.drawer is not None:
             try:
                 self.drawer.remove()
@@ -352,6 +405,8 @@ class AnimatePanel:
             self.drawer.show(n)
             frames = self.frames
         builder, fr, stage = _part(frames, n)
+        with self.lock:
+            self._draw_belief(builder, fr)
         fps = float(getattr(builder, "suggested_fps", 20.0))
         if abs(fps - self.player.fps) > 1e-9:  # each stage of the whole method plays at its own rate
             self.player.set_fps(fps)

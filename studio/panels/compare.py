@@ -5,6 +5,10 @@ best per row in bold green and each column's difference to the first (:mod:`stud
 The runs go through core off the event loop (:class:`studio.animation.BackgroundTask`, progress
 bar, Cancel). Paths are drawn under ``/sp/ext/compare``; state lives in
 ``session.extras["compare"]`` (the :class:`ComparePanel`).
+
+"Same seed, two disturbances" tracks one plan in one seeded Sec 4.4 world under two robustness
+conditions (``core.experiments.robustness``, issue 15) and draws both driven trajectories, the
+pedestrians' tracks and a table of the run measures (:func:`studio.runs.condition_pair`).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from ..animation import BackgroundTask
 from ..animation import md_escape as _md
 from ..anim_draw import SceneHider, layer_z, polyline_segments
 from ..compare import CHOICES, DEFAULT_KEYS, DESCRIPTIONS, PALETTE, Comparison, comparison_table, run_comparison, table_html
+from ..runs import CONDITION_LABELS, condition_key, condition_pair
 
 TAB = "Compare"
 ORDER = 10
@@ -40,6 +45,10 @@ class ComparePanel:
         self.lock = threading.RLock()
         self.task: BackgroundTask | None = None
         self.comparison: Comparison | None = None
+        self.conditions: tuple[tuple[str, Any], ...] | None = None
+        """The last two-condition comparison: ``((condition, TrackingRun), ...)`` (tests read it)."""
+        self.cond_task: BackgroundTask | None = None
+        self.cond_nodes: list[Any] = []
         self.nodes: list[Any] = []
         self.hider = SceneHider(self.scene)
         self._closed = False
@@ -65,6 +74,17 @@ class ComparePanel:
             h["seed"] = gui.add_number("Scenario seed", 0, min=0, max=2**31 - 1, step=1,
                                        hint="Places the Sec 4.4 obstacles relative to the first column's path.")
             h["hide_plan"] = gui.add_checkbox("Hide the current plan while comparing", True)
+        with gui.add_folder("Same seed, two disturbances", expand_by_default=False):
+            gui.add_markdown("<small>One plan and one seeded Sec 4.4 world (the seed above), tracked by the DWA under "
+                             "two robustness conditions: see what pose noise, delay, slip, sensing noise or "
+                             "pedestrians change.</small>")
+            labels = tuple(CONDITION_LABELS.values())
+            h["cond_a"] = gui.add_dropdown("Condition A", labels, initial_value=CONDITION_LABELS["nominal"])
+            h["cond_b"] = gui.add_dropdown("Condition B", labels, initial_value=CONDITION_LABELS["combined"])
+            h["cond_latency"] = gui.add_checkbox("DWA compensates the actuation delay", False)
+            h["cond_run"] = gui.add_button("Track under both", icon="player-play")
+            h["cond_table"] = gui.add_html("")
+        h["cond_run"].on_click(lambda _e: self.start_conditions())
 
         @h["actions"].on_click
         def _(e: Any) -> None:
@@ -140,12 +160,106 @@ class ComparePanel:
 
     def cancel(self) -> bool:
         t = self.task
-        if t is None or not t.cancel():
+        ct = self.cond_task
+        stopped_cond = ct is not None and ct.cancel()
+        if (t is None or not t.cancel()) and not stopped_cond:
             self.session.notify("Nothing to cancel", "No comparison is running.", "info")
             return False
         self.h["progress"].visible = False
         self.h["status"].content = "■ Cancelled"
         return True
+
+    # ------------------------------------------------------------------ two conditions
+    def start_conditions(self, a: str | None = None, b: str | None = None) -> BackgroundTask | None:
+        """Track the same seed under conditions ``a`` and ``b`` (default: the dropdowns') off the event loop."""
+        s = self.session
+        try:  # the dropdown values come from the tab: check them here
+            ka = condition_key(a if a is not None else self.h["cond_a"].value)
+            kb = condition_key(b if b is not None else self.h["cond_b"].value)
+        except ValueError as exc:
+            s.notify("Unknown disturbance", str(exc), "warning")
+            return None
+        with s.lock:
+            st = s.state
+            if st.start is None or st.goal is None:
+                s.notify("Nothing to track", "Place a start and a goal first.", "warning")
+                return None
+            grid, start, goal = st.grid, st.start, st.goal
+        seed = int(self.h["seed"].value)
+        variant = "improved" if bool(self.h["cond_latency"].value) else "baseline"
+        if self.cond_task is not None:
+            self.cond_task.cancel()
+
+        def job(task: BackgroundTask) -> tuple[Any, tuple[tuple[str, Any], ...]]:
+            task.progress(0.1, f"Tracking under {ka} and {kb} (seed {seed})")
+            runs = condition_pair(grid, start, goal, seed=seed, conditions=(ka, kb), variant=variant, check=task.check)
+            return grid, tuple(zip((ka, kb), runs))
+
+        self.h["progress"].value = 0.0
+        self.h["progress"].visible = True
+        self.h["status"].content = f"… Tracking seed {seed} under {_md(ka)} and {_md(kb)}"
+        task = BackgroundTask(job, name=f"compare-cond-{s.id}", on_progress=self._on_progress,
+                              on_done=self._on_conditions_done, on_error=self._on_error, start=False)
+        self.cond_task = task
+        task.start()
+        self._elapsed(task)
+        return task
+
+    def _on_conditions_done(self, out: tuple[Any, tuple[tuple[str, Any], ...]]) -> None:
+        self.h["progress"].visible = False
+        try:
+            self.show_conditions(*out)
+        except Exception as exc:
+            traceback.print_exc()
+            self._on_error(exc)
+
+    def show_conditions(self, grid: Any, runs: tuple[tuple[str, Any], ...]) -> None:
+        """Draw both driven trajectories (and the pedestrians' tracks) and fill the measures table."""
+        from core.control.tracking_metrics import measure_run
+
+        with self.lock:
+            for n in self.cond_nodes:
+                try:
+                    n.remove()
+                except Exception:
+                    pass
+            self.cond_nodes.clear()
+            rows: list[tuple[str, list[str]]] = [(k, []) for k in ("Reached the goal", "Collisions", "Min clearance [m]",
+                                                                   "Time to goal [s]", "Mean path error [m]",
+                                                                   "Turn reversals / m", "Oscillates", "Re-plans",
+                                                                   "Stuck events", "Pedestrians")]
+            for i, (cond, tr) in enumerate(runs):
+                col = PALETTE[i % len(PALETTE)]
+                res = tr.result
+                if res is None:
+                    for _k, vals in rows:
+                        vals.append("no plan")
+                    continue
+                self.cond_nodes.append(self.scene.add_line_segments(
+                    f"{ROOT}/cond{i}", polyline_segments(np.asarray(res.trajectory)[:, 1:3], layer_z(grid, 3.5 + 0.25 * i)),
+                    col, thickness=4.0 - 1.5 * i, thickness_units="screen"))
+                mp = np.asarray(res.mover_positions)
+                for j in range(mp.shape[1] if mp.ndim == 3 else 0):
+                    self.cond_nodes.append(self.scene.add_line_segments(
+                        f"{ROOT}/cond{i}_mover{j}", polyline_segments(mp[:, j], layer_z(grid, 3.2)),
+                        tuple(int(0.5 * c + 100) for c in col), thickness=1.0, thickness_units="screen"))
+                m = res.metrics
+                ms = measure_run(res)
+                peds = sum(getattr(mv, "mode", "") == "wander" for mv in tr.scenario.world.movers) if tr.scenario else 0
+                for (_k, vals), v in zip(rows, (
+                        "yes" if m.success else f"no ({m.reason})", str(m.collisions),
+                        f"{min(m.min_clearance_static_m, m.min_clearance_moving_m):.3f}",
+                        f"{m.time_to_goal_s:.1f}" if m.success else "-", f"{ms.path_error_mean_m:.3f}",
+                        f"{ms.oscillation:.3f}", "yes" if ms.oscillating else "no", str(m.replans),
+                        str(m.stuck_events), str(peds))):
+                    vals.append(v)
+            self.conditions = runs
+            head = "".join(
+                f'<th style="color:rgb{PALETTE[i % len(PALETTE)]}">{html.escape(c)}</th>' for i, (c, _t) in enumerate(runs))
+            body = "".join(f"<tr><td>{html.escape(k)}</td>" + "".join(f"<td>{html.escape(v)}</td>" for v in vals) + "</tr>"
+                           for k, vals in rows)
+            self.h["cond_table"].content = (f'<table style="font-size:0.8em"><tr><th></th>{head}</tr>{body}</table>')
+            self.h["status"].content = f"✔ Tracked the same seed under {_md(runs[0][0])} and {_md(runs[-1][0])}"
 
     # ------------------------------------------------------------------ drawing
     def show(self, cmp: Comparison) -> None:
@@ -188,6 +302,14 @@ class ComparePanel:
     def clear(self) -> None:
         with self.lock:
             self._drop_nodes()
+            for n in self.cond_nodes:
+                try:
+                    n.remove()
+                except Exception:
+                    pass
+            self.cond_nodes.clear()
+            self.conditions = None
+            self.h["cond_table"].content = ""
             self.comparison = None
             self.hider.restore()
         self.h["table"].content = ""
@@ -206,6 +328,8 @@ class ComparePanel:
         self._closed = True
         if self.task is not None:
             self.task.cancel()
+        if self.cond_task is not None:
+            self.cond_task.cancel()
 
 
 def build(session: Any) -> ComparePanel:
