@@ -205,9 +205,9 @@ def path_to_ros_yaml(points_m: Any, *, frame_id: str = "map", stamp_s: float = 0
 
 def read_path_ros_yaml(text: str) -> np.ndarray:
     """Parse a ``nav_msgs/Path`` YAML (ours or ``ros2 topic echo``'s) into ``(N, 2)`` [m]."""
-    import yaml
+    from .io.yamlsafe import load_yaml
 
-    doc = yaml.safe_load(text)
+    doc = load_yaml(text, source="nav_msgs/Path YAML")  # no aliases (a bomb), YAMLRefused otherwise
     if not isinstance(doc, dict) or "poses" not in doc:
         raise ValueError("not a nav_msgs/Path YAML: no 'poses' key")
     pts = [[float(ps["pose"]["position"]["x"]), float(ps["pose"]["position"]["y"])] for ps in doc["poses"] or []]

@@ -224,6 +224,11 @@ class TunnelParams:
     """If equipment and rubble cut the start from the goal, a band this wide is cleared along the
     main centreline [m]. > 0."""
 
+    def grid_size(self) -> tuple[int, int]:
+        """``(width, height)`` [cells] of the map these parameters give (length and height over
+        the resolution), known before anything is generated."""
+        return int(round(self.length_m / self.resolution)), int(round(self.height_m / self.resolution))
+
     def __post_init__(self) -> None:
         def check(name: str, ok: bool, rule: str) -> None:
             if not ok:
@@ -338,8 +343,7 @@ def tunnel_map(seed, *, params: TunnelParams | None = None, name: str | None = N
     r_main, r_ret, r_cc, r_eq, r_rub = rng.spawn(5)
 
     res = p.resolution
-    w = int(round(p.length_m / res))
-    h = int(round(p.height_m / res))
+    w, h = p.grid_size()
     xs = (np.arange(w) + 0.5) * res
     ys = (np.arange(h) + 0.5) * res
     X, Y = np.meshgrid(xs, ys)  # [H, W]

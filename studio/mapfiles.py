@@ -70,12 +70,13 @@ def map_npz_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = No
 
 
 def _yaml_image_name(path: Path) -> str | None:
-    import yaml
+    from core.io import MapFormatError
+    from core.io.yamlsafe import YAMLRefused, load_yaml
 
-    try:
-        doc = yaml.safe_load(path.read_text(errors="replace"))
-    except yaml.YAMLError:
-        return None
+    try:  # no aliases: an alias bomb is refused in one line naming the upload, not our temp path
+        doc = load_yaml(path.read_text(errors="replace"), source=path.name)
+    except YAMLRefused as exc:
+        raise MapFormatError(str(exc)) from None
     img = doc.get("image") if isinstance(doc, dict) else None
     return Path(str(img)).name if img else None
 

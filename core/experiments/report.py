@@ -19,6 +19,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..io.atomic import atomic_open, atomic_write_text
 from . import analysis as an
 from . import paper_tables as pt
 from .sweep import Record
@@ -41,6 +42,11 @@ class RunInfo:
     options: dict[str, Any] = field(default_factory=dict)
 
 
+def _savefig(fig, path: Path) -> None:
+    """``fig`` as a PNG at ``path``, written atomically."""
+    with atomic_open(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
+
 # ----------------------------------------------------------------------------------------- CSV
 def _cell(v: Any) -> str:
     if v is None:
@@ -57,7 +63,7 @@ def write_csv(path: Path, rows: Sequence[Record]) -> list[str]:
         for k in r:
             if k not in cols:
                 cols.append(k)
-    with open(path, "w", newline="") as f:
+    with atomic_open(path, "w", newline="") as f:  # a failed write keeps the previous file
         w = csv.writer(f)
         w.writerow(cols)
         for r in rows:
@@ -580,7 +586,7 @@ def _plots(out: Path, experiment: str, summary: Sequence[Record], ratio_rows: Se
             ax.set_title(f"{label}: adaptive / traditional")
             ax.set_xlabel("map size" if experiment == "table4" else "obstacle rate")
         np.atleast_1d(axes)[0].legend(loc="lower left", fontsize=8, framealpha=0.9)
-        fig.savefig(out / "ratios.png", dpi=110)
+        _savefig(fig, out / "ratios.png")
         plt.close(fig)
         files.append("ratios.png")
 
@@ -602,7 +608,7 @@ def _plots(out: Path, experiment: str, summary: Sequence[Record], ratio_rows: Se
             ax.set_xticks(np.arange(len(xs)), xs)
             ax.set_title(label)
         axes[0].legend(fontsize=7)
-        fig.savefig(out / "metrics.png", dpi=110)
+        _savefig(fig, out / "metrics.png")
         plt.close(fig)
         files.append("metrics.png")
     elif experiment == "pipeline" and summary:
@@ -622,7 +628,7 @@ def _plots(out: Path, experiment: str, summary: Sequence[Record], ratio_rows: Se
                 ax.set_xticks(x, [f"{s}" for s, _ in cfgs])
                 ax.set_title(m.replace("_", " "))
             np.atleast_1d(axes)[0].legend(fontsize=7)
-            fig.savefig(out / "pipeline.png", dpi=110)
+            _savefig(fig, out / "pipeline.png")
             plt.close(fig)
             files.append("pipeline.png")
     return files, ""
@@ -714,7 +720,7 @@ def write_report(
     if note:
         lines += ["", note]
     lines.append("")
-    (out / "report.md").write_text("\n".join(lines))
+    atomic_write_text(out / "report.md", "\n".join(lines))
     paths["report"] = out / "report.md"
     for f in files:
         paths[f] = out / f

@@ -6,6 +6,9 @@
   :mod:`~core.io.ros` (map_server YAML + PGM), :mod:`~core.io.image` (PNG/PGM with a threshold),
   :mod:`~core.io.native` (``.npz`` with metadata). Every reader rejects a bad file with a
   :class:`MapFormatError` naming the file and what is wrong.
+* Hardening shared by every reader and writer: one cell cap checked from headers before anything
+  is decoded (:mod:`~core.io.limits`, :class:`MapTooLarge`), YAML without aliases
+  (:mod:`~core.io.yamlsafe`), atomic writes (:mod:`~core.io.atomic`).
 """
 
 from .dispatch import ACCEPTED_FORMS as ACCEPTED_FORMS
@@ -14,6 +17,9 @@ from .dispatch import list_presets as list_presets
 from .dispatch import load_map as load_map
 from .dispatch import save_map as save_map
 from .errors import MapFormatError as MapFormatError
+from .errors import MapTooLarge as MapTooLarge
+from .limits import DEFAULT_MAX_CELLS as DEFAULT_MAX_CELLS
+from .limits import cell_limit as cell_limit
 from .image import load_image_map as load_image_map
 from .image import save_image_map as save_image_map
 from .movingai import Scenario as Scenario

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from ..grid import GridMap
 from .errors import MapFormatError
+from .limits import check_cells, resolve_limit
 from .image import IMAGE_SUFFIXES, load_image_map, save_image_map
 from .native import NATIVE_SUFFIX, load_native_map, save_native_map
 from .ros import ROS_SUFFIXES, load_ros_map, save_ros_map
@@ -65,7 +66,7 @@ def _float(spec: str, field: str, text: str, *, lo: float, hi: float, lo_open: b
     return v
 
 
-def _load_random(spec: str) -> GridMap:
+def _load_random(spec: str, *, max_cells: int | None = None) -> GridMap:
     from ..generators import random_map
 
     parts = spec.split(":")
@@ -83,8 +84,7 @@ def _load_random(spec: str) -> GridMap:
     density = _float(spec, "DENSITY", parts[2], lo=0.0, hi=1.0)
     seed = _int(spec, "SEED", parts[3], minimum=0)
     res = _float(spec, "RESOLUTION", parts[4], lo=0.0, hi=math.inf, lo_open=True) if len(parts) == 5 else 1.0
-    if size[0] * size[1] > 25_000_000:
-        raise _bad(spec, f"SIZE {size[0]}x{size[1]} is too large (at most 25 million cells)")
+    check_cells(size[0], size[1], what=f"map spec {spec!r}", limit=max_cells)
     try:
         grid = random_map(size, density, seed=seed, resolution=res, name=spec)
     except ValueError as exc:
@@ -93,12 +93,16 @@ def _load_random(spec: str) -> GridMap:
     return _tag(grid, "random", spec)
 
 
-def load_tunnel_spec(spec: str, **overrides) -> GridMap:
+def load_tunnel_spec(spec: str, *, max_cells: int | None = None, **overrides) -> GridMap:
     """``tunnel:SEED[:RESOLUTION]`` with extra :class:`~core.generators.TunnelParams` overrides.
 
     The overrides (and the spec's resolution) are recorded in ``meta["generator"]["overrides"]``.
+    The size the parameters give (length and height over resolution) is checked against
+    ``max_cells`` (None: the cap in force, :mod:`core.io.limits`) before anything is generated.
     """
-    from ..generators import tunnel_map
+    import dataclasses
+
+    from ..generators import TunnelParams, tunnel_map
 
     parts = spec.split(":")
     if len(parts) not in (2, 3) or parts[0].lower() != "tunnel":
@@ -108,7 +112,17 @@ def load_tunnel_spec(spec: str, **overrides) -> GridMap:
     if len(parts) == 3:
         overrides["resolution"] = _float(spec, "RESOLUTION", parts[2], lo=0.0, hi=1.0, lo_open=True)
     try:
-        grid = tunnel_map(seed, name=spec, **overrides)
+        bad = sorted(set(overrides) - {f.name for f in dataclasses.fields(TunnelParams)})
+        if bad:
+            raise ValueError(f"unknown TunnelParams field(s) {', '.join(bad)}")
+        params = TunnelParams(**overrides)
+    except (TypeError, ValueError) as exc:
+        raise _bad(spec, str(exc)) from None
+    width, height = params.grid_size()
+    check_cells(width, height, what=f"map spec {spec!r} ({params.length_m:g} m x {params.height_m:g} m at "
+                f"{params.resolution:g} m/cell)", limit=max_cells)
+    try:
+        grid = tunnel_map(seed, params=params, name=spec)
     except ValueError as exc:
         raise _bad(spec, str(exc)) from None
     grid.meta["generator"]["spec"] = spec
@@ -155,28 +169,35 @@ def _find_preset(name: str) -> Path | None:
     return None
 
 
-def _load_file(path: Path, *, unknown_is_obstacle: bool, image_threshold: float) -> GridMap:
+def _load_file(path: Path, *, unknown_is_obstacle: bool, image_threshold: float, max_cells: int) -> GridMap:
     suffix = path.suffix.lower()
     if suffix == ".map":
         from .movingai import load_movingai_map
 
-        return load_movingai_map(path)
+        return load_movingai_map(path, max_cells=max_cells)
     if suffix in ROS_SUFFIXES:
-        return load_ros_map(path, unknown_is_obstacle=unknown_is_obstacle)
+        return load_ros_map(path, unknown_is_obstacle=unknown_is_obstacle, max_cells=max_cells)
     if suffix in IMAGE_SUFFIXES:
-        return load_image_map(path, threshold=image_threshold)
+        return load_image_map(path, threshold=image_threshold, max_cells=max_cells)
     if suffix == NATIVE_SUFFIX:
-        return load_native_map(path)
+        return load_native_map(path, max_cells=max_cells)
     raise MapFormatError(f"{path}: unknown map file type {path.suffix or '(no extension)'!r}. Accepted: {ACCEPTED_FORMS}")
 
 
-def load_map(spec: str | Path, *, unknown_is_obstacle: bool = True, image_threshold: float = 0.5) -> GridMap:
+def load_map(
+    spec: str | Path, *, unknown_is_obstacle: bool = True, image_threshold: float = 0.5, max_cells: int | None = None,
+) -> GridMap:
     """Load a map from any accepted form (see the module docstring).
 
     ``unknown_is_obstacle`` applies to ROS maps' unknown cells (False: they are free);
     ``image_threshold`` is the brightness below which an image pixel is an obstacle.
-    A spec that fits no form raises :class:`MapFormatError` naming it and listing the forms.
+    A spec that fits no form raises :class:`MapFormatError` naming it and listing the forms; a map
+    with more than ``max_cells`` cells (None: the cap in force, :mod:`core.io.limits`) raises
+    :class:`MapTooLarge`, checked from the file's header or the generator's parameters before
+    anything is decoded or generated.
     """
+    max_cells = resolve_limit(max_cells)
+    opts = {"unknown_is_obstacle": unknown_is_obstacle, "image_threshold": image_threshold, "max_cells": max_cells}
     if isinstance(spec, Path):
         text = str(spec)
     elif isinstance(spec, str):
@@ -187,24 +208,24 @@ def load_map(spec: str | Path, *, unknown_is_obstacle: bool = True, image_thresh
         raise _bad(text, "empty")
     head = text.split(":", 1)[0].lower() if ":" in text else ""
     if head == "random":
-        return _load_random(text)
+        return _load_random(text, max_cells=max_cells)
     if head == "tunnel":
-        return load_tunnel_spec(text)
+        return load_tunnel_spec(text, max_cells=max_cells)
     if head == "preset":
         name = text.split(":", 1)[1]
         found = _find_preset(name) if name else None
         if found is None:
             raise _bad(text, f"no bundled map named {name!r} (bundled: {', '.join(list_presets()) or 'none'})")
-        return _load_file(found, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold)
+        return _load_file(found, **opts)
     path = Path(text).expanduser()
     if path.is_file():
-        return _load_file(path, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold)
+        return _load_file(path, **opts)
     if path.exists():
         raise MapFormatError(f"{path}: is not a file. Accepted: {ACCEPTED_FORMS}")
     if len(path.parts) == 1:
         found = _find_preset(text)
         if found is not None:
-            return _load_file(found, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold)
+            return _load_file(found, **opts)
     if path.suffix.lower() in MAP_SUFFIXES:
         raise MapFormatError(f"{path}: map file not found")
     raise _bad(text, "no such file, and not a generator spec")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["MapFormatError"]
+__all__ = ["MapFormatError", "MapTooLarge"]
 
 
 class MapFormatError(ValueError):
@@ -10,3 +10,16 @@ class MapFormatError(ValueError):
 
     A subclass of ValueError, so the CLI turns it into a one-line error (exit status 2).
     """
+
+
+class MapTooLarge(MapFormatError):
+    """A map whose size (read from a file header or a generator's parameters) exceeds the cell cap.
+
+    Raised before anything of the size is decoded or allocated (see :mod:`core.io.limits`);
+    ``cells`` is the size asked for and ``limit`` the cap in force.
+    """
+
+    def __init__(self, message: str, *, cells: int, limit: int) -> None:
+        super().__init__(message)
+        self.cells = int(cells)
+        self.limit = int(limit)

@@ -23,6 +23,7 @@ import numpy as np
 
 from ..grid import GridMap
 from .errors import MapFormatError
+from .limits import check_cells, resolve_limit
 
 __all__ = ["Scenario", "load_movingai_map", "load_movingai_scen", "PASSABLE", "BLOCKED"]
 
@@ -52,8 +53,12 @@ class Scenario:
     """Optimal 8-connected length [cells], costs 1 and sqrt(2), no corner cutting."""
 
 
-def _read_lines(path: Path) -> list[str]:
-    raw = path.read_bytes()  # OSError (missing file) propagates as is
+def _read_lines(path: Path, *, limit: int | None = None) -> list[str]:
+    if limit is None:
+        raw = path.read_bytes()  # OSError (missing file) propagates as is
+    else:
+        with open(path, "rb") as fh:
+            raw = fh.read(limit)
     try:
         text = raw.decode("ascii")
     except UnicodeDecodeError as exc:
@@ -76,14 +81,18 @@ def _header_int(path: Path, lines: list[str], i: int, key: str) -> int:
     return value
 
 
-def load_movingai_map(path: str | Path) -> GridMap:
+def load_movingai_map(path: str | Path, *, max_cells: int | None = None) -> GridMap:
     """Read a MovingAI ``.map`` file into a :class:`GridMap` (y = the file's row, 1 m/cell).
 
     Raises :class:`MapFormatError` naming the file and the problem (bad header, wrong row count
-    or width, an unknown character with its line and column); OSError if the file cannot be read.
+    or width, an unknown character with its line and column); :class:`MapTooLarge` if the header
+    declares more than ``max_cells`` cells (None: the cap in force, :mod:`core.io.limits`), before
+    the rows are read; OSError if the file cannot be read.
     """
     path = Path(path)
-    lines = _read_lines(path)
+    cap = resolve_limit(max_cells)
+    lines = _read_lines(path, limit=4096)  # the header; the rows are read once its size is checked
+    lines = lines[:4] if len(lines) > 4 else lines
     if not lines or lines[0].split()[:1] != ["type"] or len(lines[0].split()) != 2:
         got = lines[0] if lines else "an empty file"
         raise MapFormatError(f"{path}: line 1: expected 'type octile', got {got!r}")
@@ -100,6 +109,8 @@ def load_movingai_map(path: str | Path) -> GridMap:
             raise MapFormatError(f"{path}: line {i + 1}: expected 'height H' or 'width W', got {lines[i]!r}")
         keys[key] = _header_int(path, lines, i, key)
     height, width = keys["height"], keys["width"]
+    check_cells(width, height, what=f"{path}: MovingAI header", limit=cap)
+    lines = _read_lines(path)
     if len(lines) < 4 or lines[3].strip() != "map":
         got = lines[3] if len(lines) > 3 else "end of file"
         raise MapFormatError(f"{path}: line 4: expected 'map', got {got!r}")

@@ -21,7 +21,9 @@ from pathlib import Path
 import numpy as np
 
 from ..grid import GridMap
-from .errors import MapFormatError
+from .atomic import atomic_open
+from .errors import MapFormatError, MapTooLarge
+from .limits import check_cells, resolve_limit
 from .meta import check_meta_cells, dumps_meta, meta_from_json
 
 __all__ = ["load_native_map", "save_native_map", "NATIVE_SUFFIX", "FORMAT_TAG", "VERSION"]
@@ -29,14 +31,16 @@ __all__ = ["load_native_map", "save_native_map", "NATIVE_SUFFIX", "FORMAT_TAG", 
 NATIVE_SUFFIX = ".npz"
 FORMAT_TAG = "spraypath-map"
 VERSION = 1
+MAX_FIELD_BYTES = 64 * 1024 * 1024
+"""Largest array other than the occupancy that a ``.npz`` map may declare (name, metadata) [bytes]."""
 
 
 def save_native_map(grid: GridMap, path: str | Path) -> Path:
-    """Write ``grid`` to ``path`` (``.npz``); the file name must end in ``.npz``."""
+    """Write ``grid`` to ``path`` (``.npz``) atomically; the file name must end in ``.npz``."""
     path = Path(path)
     if path.suffix.lower() != NATIVE_SUFFIX:
         raise MapFormatError(f"{path}: a native spraypath map is written to a .npz file")
-    with open(path, "wb") as fh:  # a file object stops numpy from appending another .npz
+    with atomic_open(path, "wb") as fh:  # a file object stops numpy from appending another .npz
         np.savez_compressed(
             fh,
             format=np.array(FORMAT_TAG),
@@ -58,14 +62,72 @@ def _scalar_str(z, key: str, path: Path) -> str:
     return str(a)
 
 
-def load_native_map(path: str | Path) -> GridMap:
+def _read_npy_header(fp) -> tuple[tuple[int, ...], np.dtype]:
+    fmt = np.lib.format
+    version = fmt.read_magic(fp)
+    if version == (1, 0):
+        shape, _order, dtype = fmt.read_array_header_1_0(fp)
+    elif version == (2, 0):
+        shape, _order, dtype = fmt.read_array_header_2_0(fp)
+    else:
+        shape, _order, dtype = fmt._read_array_header(fp, version)  # (3, 0): utf8 field names
+    return tuple(int(s) for s in shape), dtype
+
+
+def npz_headers(path: Path) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """``{array name: (shape, dtype)}`` of every ``.npy`` member of a ``.npz``, from the headers
+    only (no array is decompressed). MapFormatError if the archive or a header is broken."""
+    out: dict[str, tuple[tuple[int, ...], np.dtype]] = {}
+    try:
+        with zipfile.ZipFile(path) as zf:
+            for info in zf.infolist():
+                if not info.filename.endswith(".npy"):
+                    continue
+                with zf.open(info) as fp:
+                    out[info.filename[:-4]] = _read_npy_header(fp)
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError, RuntimeError, NotImplementedError) as exc:
+        raise MapFormatError(f"{path}: not a spraypath .npz map ({exc})") from None
+    return out
+
+
+def _check_declared_sizes(path: Path, headers: dict, cap: int) -> None:
+    """Every array's declared size against the cell cap, before any array is read."""
+    for name, (shape, dtype) in headers.items():
+        if dtype.hasobject:
+            raise MapFormatError(f"{path}: '{name}' holds Python objects (pickles are not read)")
+        count = math.prod(shape)
+        if name == "occupancy" and len(shape) == 2:
+            check_cells(shape[1], shape[0], what=f"{path}: 'occupancy'", limit=cap)
+        elif name == "occupancy_bits":
+            if count > (cap + 7) // 8:
+                raise MapTooLarge(
+                    f"{path}: 'occupancy_bits' holds {count:,} bytes ({8 * count:,} cells), more than the cap "
+                    f"of {cap:,} cells", cells=8 * count, limit=cap,
+                )
+        elif count * dtype.itemsize > MAX_FIELD_BYTES:
+            raise MapTooLarge(
+                f"{path}: '{name}' declares {count * dtype.itemsize:,} bytes (at most {MAX_FIELD_BYTES:,})",
+                cells=count, limit=cap,
+            )
+
+
+def load_native_map(path: str | Path, *, max_cells: int | None = None) -> GridMap:
     """Read a ``.npz`` written by :func:`save_native_map`, validating every field.
 
-    Raises :class:`MapFormatError` naming the file and the field that is wrong.
+    Raises :class:`MapFormatError` naming the file and the field that is wrong, and
+    :class:`MapTooLarge` if the map has more than ``max_cells`` cells (None: the cap in force,
+    :mod:`core.io.limits`), checked from the ``.npy`` headers before any array is decompressed.
     """
     path = Path(path)
     if not path.is_file():
         raise MapFormatError(f"{path}: native map file not found")
+    cap = resolve_limit(max_cells)
+    if not zipfile.is_zipfile(path):
+        with open(path, "rb") as fh:
+            single = fh.read(6) == b"\x93NUMPY"
+        what = "a single .npy array" if single else "not a zip archive"
+        raise MapFormatError(f"{path}: not a spraypath .npz map ({what})")
+    _check_declared_sizes(path, npz_headers(path), cap)
     try:
         z = np.load(path, allow_pickle=False)
     except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
@@ -97,6 +159,7 @@ def load_native_map(path: str | Path) -> GridMap:
                 if shape.shape != (2,) or shape.dtype.kind not in "iu" or (shape < 1).any():
                     raise MapFormatError(f"{path}: 'shape' must be two positive integers [H, W], got {shape!r}")
                 h, w = (int(s) for s in shape)
+                check_cells(w, h, what=f"{path}: 'shape'", limit=cap)
                 bits = z["occupancy_bits"]
                 if bits.ndim != 1 or bits.dtype != np.uint8:
                     raise MapFormatError(f"{path}: 'occupancy_bits' must be a 1-D uint8 array, got {bits.dtype} {bits.shape}")

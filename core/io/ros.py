@@ -31,15 +31,18 @@ load gives the same grid, resolution, origin, yaw, start/goal and metadata.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..grid import GridMap
-from .errors import MapFormatError
-from .image import _stored_json, brightness, read_image_channels, write_pgm
+from .atomic import atomic_write_many
+from .errors import MapFormatError, MapTooLarge
+from .image import _stored_json, brightness, pgm_bytes, read_image_channels
 from .meta import check_meta_cells, meta_cell, meta_from_json, meta_to_json
+from .yamlsafe import MAX_YAML_BYTES, YAMLRefused, load_yaml
 
 __all__ = ["load_ros_map", "save_ros_map", "ROS_SUFFIXES", "MODES"]
 
@@ -54,34 +57,49 @@ _OCCUPIED_PIXEL = 0
 _FREE_PIXEL = 254
 
 
+_NUMBER_TEXT = re.compile(r"^\s*[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?\s*$")
+
+
+def _as_number(value: Any) -> float | None:
+    """``value`` as map_server's yaml-cpp ``as<double>()`` reads it: a YAML number, or a (quoted)
+    string holding a decimal number such as ``"0.05"`` or ``1e-3``; None if it is neither."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, (int, float)):
+        return float(value)
+    if isinstance(value, str) and len(value) <= 64 and _NUMBER_TEXT.match(value):
+        return float(value)
+    return None
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
 def _number(doc: dict, key: str, path: Path) -> float:
-    value = doc[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise MapFormatError(f"{path}: '{key}' must be a number, got {value!r}")
-    value = float(value)
+    value = _as_number(doc[key])
+    if value is None:
+        raise MapFormatError(f"{path}: '{key}' must be a number, got {_short(doc[key])}")
     if not math.isfinite(value):
-        raise MapFormatError(f"{path}: '{key}' must be finite, got {value!r}")
+        raise MapFormatError(f"{path}: '{key}' must be finite, got {_short(doc[key])}")
     return value
 
 
 def _read_yaml(path: Path) -> dict:
-    import yaml
-
     if not path.is_file():
         raise MapFormatError(f"{path}: map YAML file not found")
+    size = path.stat().st_size
+    if size > MAX_YAML_BYTES:
+        raise MapFormatError(f"{path}: a map YAML of {size:,} bytes is larger than the {MAX_YAML_BYTES:,} accepted")
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
         raise MapFormatError(f"{path}: not a text YAML file (byte {exc.start} is not UTF-8)") from None
     try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        where = ""
-        mark = getattr(exc, "problem_mark", None)
-        if mark is not None:
-            where = f" at line {mark.line + 1}, column {mark.column + 1}"
-        problem = getattr(exc, "problem", None) or exc.__class__.__name__
-        raise MapFormatError(f"{path}: not valid YAML{where}: {problem}") from None
+        doc = load_yaml(text, source=path)
+    except YAMLRefused as exc:
+        raise MapFormatError(str(exc)) from None
     if not isinstance(doc, dict):
         raise MapFormatError(
             f"{path}: expected a mapping of map_server keys (image, resolution, origin, ...), "
@@ -97,25 +115,26 @@ def _parse(doc: dict, path: Path) -> dict[str, Any]:
     out: dict[str, Any] = {}
     image = doc["image"]
     if not isinstance(image, str) or not image.strip():
-        raise MapFormatError(f"{path}: 'image' must be a non-empty file name, got {image!r}")
+        raise MapFormatError(f"{path}: 'image' must be a non-empty file name, got {_short(image)}")
     out["image"] = image
     res = _number(doc, "resolution", path)
     if res <= 0:
-        raise MapFormatError(f"{path}: 'resolution' must be > 0 [m/pixel], got {doc['resolution']!r}")
+        raise MapFormatError(f"{path}: 'resolution' must be > 0 [m/pixel], got {_short(doc['resolution'])}")
     out["resolution"] = res
     origin = doc["origin"]
     if not isinstance(origin, list) or len(origin) != 3:
-        raise MapFormatError(f"{path}: 'origin' must be a list [x, y, yaw] of 3 numbers, got {origin!r}")
+        raise MapFormatError(f"{path}: 'origin' must be a list [x, y, yaw] of 3 numbers, got {_short(origin)}")
     vals = []
     for i, v in enumerate(origin):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-            raise MapFormatError(f"{path}: 'origin' element {i} must be a finite number, got {v!r}")
-        vals.append(float(v))
+        f = _as_number(v)
+        if f is None or not math.isfinite(f):
+            raise MapFormatError(f"{path}: 'origin' element {i} must be a finite number, got {_short(v)}")
+        vals.append(f)
     out["origin"] = vals
     for key in ("occupied_thresh", "free_thresh"):
         t = _number(doc, key, path) if key in doc else _DEFAULTS[key]
         if not (0.0 <= t <= 1.0):
-            raise MapFormatError(f"{path}: '{key}' must be in [0, 1], got {doc[key]!r}")
+            raise MapFormatError(f"{path}: '{key}' must be in [0, 1], got {_short(doc[key])}")
         out[key] = float(t)
     if not out["free_thresh"] < out["occupied_thresh"]:
         raise MapFormatError(
@@ -124,11 +143,11 @@ def _parse(doc: dict, path: Path) -> dict[str, Any]:
         )
     negate = doc.get("negate", _DEFAULTS["negate"])
     if negate not in (0, 1) or isinstance(negate, float):  # True/False compare equal to 1/0
-        raise MapFormatError(f"{path}: 'negate' must be 0 or 1 (or true/false), got {negate!r}")
+        raise MapFormatError(f"{path}: 'negate' must be 0 or 1 (or true/false), got {_short(negate)}")
     out["negate"] = int(negate)
     mode = doc.get("mode", _DEFAULTS["mode"])
     if not isinstance(mode, str) or mode.lower() not in MODES:
-        raise MapFormatError(f"{path}: 'mode' must be one of {', '.join(MODES)}, got {mode!r}")
+        raise MapFormatError(f"{path}: 'mode' must be one of {', '.join(MODES)}, got {_short(mode)}")
     out["mode"] = mode.lower()
     return out
 
@@ -161,13 +180,15 @@ def classify_pixels(
     return occupied, unknown
 
 
-def load_ros_map(path: str | Path, *, unknown_is_obstacle: bool = True) -> GridMap:
+def load_ros_map(path: str | Path, *, unknown_is_obstacle: bool = True, max_cells: int | None = None) -> GridMap:
     """Read a ROS map_server YAML and its image into a :class:`GridMap` (see the module docstring).
 
     Every problem raises :class:`MapFormatError` naming the file: a missing or non-YAML file, a
     document that is not a mapping, missing keys, wrong types, a resolution that is not > 0,
     thresholds outside [0, 1] or ``free_thresh >= occupied_thresh``, an unknown mode, an image that
-    does not exist or cannot be decoded.
+    does not exist or cannot be decoded; YAML aliases (see :mod:`core.io.yamlsafe`). An image
+    larger than ``max_cells`` (None: the cap in force, :mod:`core.io.limits`) raises
+    :class:`MapTooLarge` from its header, before it is decoded.
     """
     path = Path(path)
     doc = _read_yaml(path)
@@ -178,7 +199,9 @@ def load_ros_map(path: str | Path, *, unknown_is_obstacle: bool = True) -> GridM
     if not image_path.is_file():
         raise MapFormatError(f"{path}: image {p['image']!r} not found (looked for {image_path})")
     try:
-        colour, alpha, maxval = read_image_channels(image_path)
+        colour, alpha, maxval = read_image_channels(image_path, max_cells=max_cells)
+    except MapTooLarge as exc:
+        raise MapTooLarge(f"{path}: its {exc}", cells=exc.cells, limit=exc.limit) from None
     except MapFormatError as exc:
         raise MapFormatError(f"{path}: cannot load its image: {exc}") from None
     occupied, unknown = classify_pixels(
@@ -233,6 +256,7 @@ def _dump_yaml(doc: dict) -> str:
 def save_ros_map(grid: GridMap, path: str | Path) -> tuple[Path, Path]:
     """Write ``grid`` as ``path`` (YAML) plus a trinary PGM beside it; returns ``(yaml, pgm)``.
 
+    Both are written atomically (:func:`core.io.atomic.atomic_write_many`).
     The PGM has the YAML's name with ``.pgm``: 0 for obstacles, 254 for free cells, top row first.
     ``meta["start"]``/``["goal"]`` become ``spraypath_start``/``spraypath_goal``, the yaw comes from
     ``meta["origin_yaw_rad"]`` (default 0) and the rest of the metadata goes to ``spraypath_meta``.
@@ -244,7 +268,7 @@ def save_ros_map(grid: GridMap, path: str | Path) -> tuple[Path, Path]:
         raise MapFormatError(f"{path}: a ROS map is written to a .yaml file")
     pgm = path.with_suffix(".pgm")
     pixels = np.where(grid.occupancy[::-1], _OCCUPIED_PIXEL, _FREE_PIXEL).astype(np.uint8)
-    write_pgm(pgm, pixels, comment=_stored_json(grid))
+    pgm_data = pgm_bytes(pixels, comment=_stored_json(grid))
 
     meta = meta_to_json(grid.meta)
     yaw = float(meta.pop("origin_yaw_rad", 0.0) or 0.0)
@@ -274,5 +298,7 @@ def save_ros_map(grid: GridMap, path: str | Path) -> tuple[Path, Path]:
     text += _dump_yaml(doc)
     if extra:
         text += _dump_yaml(extra)
-    path.write_text(text, encoding="utf-8")
+    # Both files are written and fsynced before either replaces its target: a failure (a full
+    # disk) leaves the previous pair intact, never a new PGM beside an old YAML.
+    atomic_write_many([(pgm, pgm_data), (path, text.encode("utf-8"))])
     return path, pgm

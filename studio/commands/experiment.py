@@ -179,7 +179,13 @@ def run(args: argparse.Namespace) -> int:
         tasks += ts
     out = args.out or os.path.join("spraypath-results", args.experiment)
     executor = f"on Dask ({args.scheduler})" if args.scheduler else (f"on {workers} processes" if workers > 1 else "serially")
-    out = Path(out)
+    from core.io.limits import check_cells
+
+    from studio.commands._common import check_out_dir
+
+    for t in tasks:  # every map the sweep would generate, against the cell cap, before it runs
+        check_cells(t.size, t.size, what=f"--sizes {t.size}", limit=None)
+    out = check_out_dir(out)  # fail now, not after the sweep
     t0 = time.perf_counter()
     records = run_sweep(tasks, workers=workers, scheduler=args.scheduler, progress=not args.no_progress,
                         desc=args.experiment)

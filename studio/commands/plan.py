@@ -115,8 +115,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"map      {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell")
     print(f"planner  {data.get('planner', args.planner)}   start {list(start)} -> goal {list(goal)}")
     if args.out:
-        with open(args.out, "w", encoding="utf-8") as fh:
-            fh.write(to_json(data))
+        from core.io.atomic import atomic_write_text
+
+        atomic_write_text(args.out, to_json(data))  # a full disk keeps the previous file
     if not data["success"]:
         print(f"no path: {data['reason']}", file=sys.stderr)
         if args.out:

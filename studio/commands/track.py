@@ -51,6 +51,9 @@ def run(args: argparse.Namespace) -> int:
     from core.control import run_tracking
     from core.io import load_map
 
+    from studio.commands._common import nonnegative_int
+
+    nonnegative_int(args.seed, "--seed")
     start = _cell(args.start, "--start")
     goal = _cell(args.goal, "--goal")
     grid = load_map(args.map)
@@ -87,8 +90,10 @@ def run(args: argparse.Namespace) -> int:
             f"stuck {m.stuck_events} / recovered {m.recovered_events}; DWA step {m.dwa_step_ms_median:.2f} ms median"
         )
     if out is not None:
+        from core.io.atomic import atomic_write_text
+
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(trun.to_dict(fan=args.fan)))
+        atomic_write_text(out, json.dumps(trun.to_dict(fan=args.fan)))  # a full disk keeps the previous file
         print(f"wrote {out}")
     if not trun.success:
         print("spraypath track: the robot did not reach the goal", file=sys.stderr)

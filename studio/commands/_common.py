@@ -1,0 +1,33 @@
+"""Helpers shared by the subcommands (not a subcommand itself; see :mod:`studio.cli`)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+__all__ = ["check_out_dir", "nonnegative_int"]
+
+
+def nonnegative_int(value: int, option: str) -> int:
+    """``value`` if it is >= 0, else a ValueError naming ``option`` (e.g. ``--seed``)."""
+    if value < 0:
+        raise ValueError(f"{option} must be an integer >= 0, got {value}")
+    return value
+
+
+def check_out_dir(path: str | os.PathLike, option: str = "--out") -> Path:
+    """Create the output folder ``path`` (and its parents) and prove it writable now, before any
+    long work runs: ValueError naming ``option`` and the folder otherwise. Returns the path."""
+    folder = Path(path)
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"{option} {str(folder)!r}: exists and is not a folder")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        import tempfile
+
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        reason = exc.strerror or exc.__class__.__name__
+        raise ValueError(f"{option} {str(folder)!r}: cannot write there ({reason})") from None
+    return folder
