@@ -169,14 +169,16 @@ def _find_preset(name: str) -> Path | None:
     return None
 
 
-def _load_file(path: Path, *, unknown_is_obstacle: bool, image_threshold: float, max_cells: int) -> GridMap:
+def _load_file(
+    path: Path, *, unknown_is_obstacle: bool, image_threshold: float, max_cells: int, unknown_value: int | None = None,
+) -> GridMap:
     suffix = path.suffix.lower()
     if suffix == ".map":
         from .movingai import load_movingai_map
 
         return load_movingai_map(path, max_cells=max_cells)
     if suffix in ROS_SUFFIXES:
-        return load_ros_map(path, unknown_is_obstacle=unknown_is_obstacle, max_cells=max_cells)
+        return load_ros_map(path, unknown_is_obstacle=unknown_is_obstacle, unknown_value=unknown_value, max_cells=max_cells)
     if suffix in IMAGE_SUFFIXES:
         return load_image_map(path, threshold=image_threshold, max_cells=max_cells)
     if suffix == NATIVE_SUFFIX:
@@ -185,7 +187,8 @@ def _load_file(path: Path, *, unknown_is_obstacle: bool, image_threshold: float,
 
 
 def load_map(
-    spec: str | Path, *, unknown_is_obstacle: bool = True, image_threshold: float = 0.5, max_cells: int | None = None,
+    spec: str | Path, *, unknown_is_obstacle: bool = True, image_threshold: float = 0.5,
+    unknown_value: int | None = None, max_cells: int | None = None,
 ) -> GridMap:
     """Load a map from any accepted form (see the module docstring).
 
@@ -197,7 +200,8 @@ def load_map(
     anything is decoded or generated.
     """
     max_cells = resolve_limit(max_cells)
-    opts = {"unknown_is_obstacle": unknown_is_obstacle, "image_threshold": image_threshold, "max_cells": max_cells}
+    opts = {"unknown_is_obstacle": unknown_is_obstacle, "image_threshold": image_threshold, "max_cells": max_cells,
+            "unknown_value": unknown_value}
     if isinstance(spec, Path):
         text = str(spec)
     elif isinstance(spec, str):
