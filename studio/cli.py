@@ -99,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
 
             traceback.print_exc()
         msg = str(exc).replace("\n", " ") or exc.__class__.__name__
-        if isinstance(exc, MapTooLarge):
+        if isinstance(exc, MapTooLarge) and exc.cells > exc.limit:
             msg += " (pass --max-cells N to raise the cap)"
         print(f"{prefix}: error: {msg}", file=sys.stderr)
         return 2

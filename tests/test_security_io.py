@@ -143,6 +143,16 @@ def test_png_whose_ihdr_declares_30000x30000_is_refused_from_its_header(tmp_path
     assert not (tmp_path / "o.npz").exists() and no_temp_files(tmp_path)
 
 
+def test_huge_png_with_the_cap_raised_past_pillows_own_limit_is_still_one_line(tmp_path, capsys):
+    f = tmp_path / "bomb.png"
+    f.write_bytes(png_declaring(30000, 30000))
+    rc, _, err = run(capsys, "convert", f, tmp_path / "o.npz", "--max-cells", "1000000000")
+    line = one_line(err)
+    assert rc == 2 and "30000 x 30000 image is more than Pillow's decompression-bomb limit" in line
+    assert "pass --max-cells" not in line
+    assert not (tmp_path / "o.npz").exists()
+
+
 def test_valid_compressed_png_just_over_the_cap_is_refused_before_decoding(tmp_path, monkeypatch):
     f = tmp_path / "dense.png"
     f.write_bytes(valid_png_bomb(5100, 5000))  # 25.5 M cells, a few hundred KB

@@ -54,7 +54,7 @@ def _pnm_size(fh) -> tuple[int, int] | None:
         if c == b"#" and not digits:
             fh.readline()  # a comment runs to the end of the line (ours holds the metadata JSON)
             continue
-        if c.isdigit() and len(digits) < 12:
+        if c.isdigit() and len(digits) < 64:
             digits += c
             continue
         if digits and (c == b"" or c.isspace() or c == b"#"):
@@ -129,9 +129,11 @@ def read_image_channels(path: Path, *, max_cells: int | None = None) -> tuple[np
             mode = im.mode
             arr = np.asarray(im)
     except Image.DecompressionBombError:  # only if the cap was raised above Pillow's own limit
+        size = f"{declared[0]} x {declared[1]} " if declared else ""
         raise MapTooLarge(
-            f"{path}: image larger than Pillow's decompression-bomb limit of {2 * Image.MAX_IMAGE_PIXELS:,} pixels",
-            cells=0, limit=cap,
+            f"{path}: a {size}image is more than Pillow's decompression-bomb limit of "
+            f"{2 * Image.MAX_IMAGE_PIXELS:,} pixels, whatever --max-cells says",
+            cells=declared[0] * declared[1] if declared else 0, limit=cap,
         ) from None
     except UnidentifiedImageError:
         raise MapFormatError(f"{path}: not a readable image (unknown or corrupt format)") from None
