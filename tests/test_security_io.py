@@ -183,13 +183,15 @@ def test_ros_yaml_pointing_at_a_huge_pgm_names_the_yaml_and_the_size(tmp_path):
     assert str(y) in str(info.value) and "40000 x 40000" in str(info.value)
 
 
-def test_other_image_format_named_png_with_huge_logical_size_is_refused(tmp_path):
-    # A GIF (not a PNG) under a .png name: its 65535 x 65535 logical screen is checked by size too.
-    gif = b"GIF89a" + struct.pack("<HHBBB", 65535, 65535, 0, 0, 0)
-    gif += b"," + struct.pack("<HHHHB", 0, 0, 65535, 65535, 0) + b"\x02\x02\x44\x01\x00;"
+@pytest.mark.parametrize("side", [6000, 65535])
+def test_other_image_format_named_png_with_huge_logical_size_is_refused(side, tmp_path):
+    # A GIF (not a PNG) under a .png name: its logical screen is checked from Pillow's lazy open,
+    # both under Pillow's own bomb limit (6000 x 6000 = 36 M) and over it (65535 x 65535).
+    gif = b"GIF89a" + struct.pack("<HHBBB", side, side, 0, 0, 0)
+    gif += b"," + struct.pack("<HHHHB", 0, 0, side, side, 0) + b"\x02\x02\x44\x01\x00;"
     f = tmp_path / "notpng.png"
     f.write_bytes(gif)
-    with pytest.raises(MapTooLarge):
+    with pytest.raises(MapTooLarge, match=f"{side} x {side}" if side == 6000 else "bomb"):
         load_map(f)
 
 

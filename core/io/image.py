@@ -128,11 +128,13 @@ def read_image_channels(path: Path, *, max_cells: int | None = None) -> tuple[np
                 im = im.convert("RGBA")
             mode = im.mode
             arr = np.asarray(im)
+    except MapTooLarge:
+        raise
     except Image.DecompressionBombError:  # only if the cap was raised above Pillow's own limit
         size = f"{declared[0]} x {declared[1]} " if declared else ""
         raise MapTooLarge(
             f"{path}: a {size}image is more than Pillow's decompression-bomb limit of "
-            f"{2 * Image.MAX_IMAGE_PIXELS:,} pixels, whatever --max-cells says",
+            f"{2 * Image.MAX_IMAGE_PIXELS:,} pixels, whatever the cell cap",
             cells=declared[0] * declared[1] if declared else 0, limit=cap,
         ) from None
     except UnidentifiedImageError:
