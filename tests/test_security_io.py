@@ -494,6 +494,13 @@ def test_full_disk_at_fsync_leaves_the_previous_file_intact_and_no_temp(tmp_path
     assert f.read_bytes() == b"previous content" and no_temp_files(tmp_path)
 
 
+def test_out_into_a_missing_folder_names_the_file_not_a_temp_name(tmp_path, capsys):
+    out = tmp_path / "no" / "such" / "dir" / "plan.json"
+    rc, _, err = run(capsys, "plan", "random:20:0.1:1", "--out", out)
+    line = err.strip().splitlines()[-1]
+    assert rc == 2 and str(out) in line and "No such file or directory" in line and ".tmp" not in line
+
+
 def test_exception_while_producing_content_leaves_the_previous_file_intact(tmp_path):
     f = tmp_path / "a.txt"
     f.write_text("previous")

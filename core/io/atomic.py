@@ -41,6 +41,8 @@ def _temp_for(path: Path) -> tuple[int, Path]:
             fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0), 0o666)
         except FileExistsError:
             continue
+        except OSError as exc:  # name the file the user asked for, not our temp name
+            raise type(exc)(exc.errno, exc.strerror, str(path)) from None
         return fd, tmp
     raise FileExistsError(errno.EEXIST, "could not create a unique temp file", str(path))  # pragma: no cover
 
