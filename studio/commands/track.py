@@ -75,8 +75,9 @@ def run(args: argparse.Namespace) -> int:
     t_warm = warmup("tracking")  # compile or cache-load the kernels before anything is timed
     if t_warm > 3.0:
         print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
-    if args.seed < 0:
-        raise ValueError(f"--seed must be an integer >= 0, got {args.seed}")
+    from studio.commands._common import nonnegative_int
+
+    nonnegative_int(args.seed, "--seed")
     trun = run_tracking(grid, start, goal, seed=args.seed, use_pipeline=not args.no_pipeline, robot=sec["robot"],
                         dwa=sec["dwa"], sim=sec["sim"], scenario=sec["scenario"], unknown=sec["safety"].unknown)
     print(f"map {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell; "
@@ -98,8 +99,10 @@ def run(args: argparse.Namespace) -> int:
             f"stuck {m.stuck_events} / recovered {m.recovered_events}; DWA step {m.dwa_step_ms_median:.2f} ms median"
         )
     if out is not None:
+        from core.io.atomic import atomic_write_text
+
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(trun.to_dict(fan=args.fan, grid=grid)))
+        atomic_write_text(out, json.dumps(trun.to_dict(fan=args.fan, grid=grid)))  # a full disk keeps the previous file
         print(f"wrote {out}")
     if not trun.success:
         print("spraypath track: the robot did not reach the goal", file=sys.stderr)
