@@ -128,10 +128,17 @@ class SearchTrace:
     connectivity: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int8))
     entropy: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     open_cells: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int32))
+    released_pattern: int = 0
+    """Times adaptive A*'s complete search released the moves its 5/13 patterns had deferred (the
+    open list had run empty); > 0 exactly when the paper's pruned search would have failed."""
+    released_safety: int = 0
+    """Times it released the moves Eq 7 had discarded (after the pattern moves were used up)."""
 
     def __post_init__(self) -> None:
         for name in ("expanded_cells", "connectivity", "entropy", "open_cells"):
             object.__setattr__(self, name, _readonly(np.asarray(getattr(self, name))))
+        for name in ("released_pattern", "released_safety"):
+            object.__setattr__(self, name, int(getattr(self, name)))
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from core.grid import GridMap
 from core.planners import PLANNERS, AdaptiveAStarParams, AStarParams, plan
+from core.planners.adaptive_astar import safety_violations
 from core.planners.graph import grid_graph
 
 RING = [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)]
@@ -137,15 +138,17 @@ def test_graph_module_matches_oracle_graph(problem, corner_cutting):
 @SETTINGS
 @given(
     problems(),
-    st.sampled_from(sorted(PLANNERS)),
+    st.sampled_from(sorted(PLANNERS) + ["adaptive-pruned"]),
     st.booleans(),
     st.sampled_from([0.5, 1.0, 1.2]),
 )
 def test_every_planner_path_is_legal_and_failures_explained(problem, name, corner_cutting, threshold):
     occ, s, g = problem
     grid = GridMap(occ)
-    if name == "adaptive":
-        params = AdaptiveAStarParams(corner_cutting=corner_cutting, safety_threshold_cells=threshold)
+    pruned = name == "adaptive-pruned"
+    if name.startswith("adaptive"):
+        name = "adaptive"
+        params = AdaptiveAStarParams(corner_cutting=corner_cutting, safety_threshold_cells=threshold, complete=not pruned)
     else:
         params = AStarParams(corner_cutting=corner_cutting)
     r = plan(grid, s, g, planner=name, params=params)
@@ -153,11 +156,11 @@ def test_every_planner_path_is_legal_and_failures_explained(problem, name, corne
     if r.success:
         assert reachable
         check_path(occ, r, s, g, corner_cutting, knights_allowed=name in ("adaptive", "fixed13", "fixed16"))
-        if name == "adaptive":
+        if name == "adaptive" and r.trace.released_safety == 0:
             assert_eq7_holds(occ, r.path_cells.tolist(), threshold)
     elif reachable:
-        # scipy finds a path and the planner does not: it must say which restriction closed it
-        assert name in ("adaptive", "fixed5", "fixed13"), f"{name} missed a path: {r.reason}"
+        # scipy finds a path and the planner does not: only the paper's pruned searches may, and say why
+        assert pruned or name in ("fixed5", "fixed13"), f"{name} missed a path: {r.reason}"
         assert "a path exists under 8-connectivity" in r.reason
         assert any(k in r.reason for k in ("safety filter", "connectivity restriction", "backward"))
     else:
@@ -188,9 +191,61 @@ def test_adaptive_switches_keep_paths_legal_and_safe(problem, sw, hp, ac, sf):
     r = plan(GridMap(occ), s, g, planner="adaptive", params=params)
     if r.success:
         check_path(occ, r, s, g, False, knights_allowed=ac)
-        if sf:
+        if sf and r.trace.released_safety == 0:
             assert_eq7_holds(occ, r.path_cells.tolist(), 1.0)
         tr = r.trace
         assert set(tr.connectivity.tolist()) <= ({5, 8, 13, 16} if ac else {8})
-    if not ac and not sf:  # full 8-neighbourhood, best-first: finds a path whenever one exists
-        assert r.success == math.isfinite(oracle_length(occ, s, g, RING, False))
+    # complete search: finds a path whenever one exists, whatever terms are on
+    assert r.success == math.isfinite(oracle_length(occ, s, g, RING, False))
+
+
+def eq7_graph(occ: np.ndarray, start, goal, threshold: float, inclusive: bool) -> sparse.csr_matrix:
+    """The moves adaptive A* may take without relaxing Eq 7, written out from the paper's rules: from
+    a cell with a clear inner ring the 8 ring moves; from a cell with an obstacle there the 16 moves
+    minus those passing an inner-ring obstacle closer than ``threshold`` (``inclusive``: or exactly
+    at it, moves out of the start and into the goal exempt). All of them legal."""
+    h, w = occ.shape
+    rows, cols = [], []
+    for y in range(h):
+        for x in range(w):
+            obstacles = [(cx, cy) for cx, cy in RING if not free(occ, x + cx, y + cy)]
+            for dx, dy in (RING + KNIGHTS) if obstacles else RING:
+                if not legal(occ, (x, y), (x + dx, y + dy), False):
+                    continue
+                exempt = inclusive and ((x, y) == tuple(start) or (x + dx, y + dy) == tuple(goal))
+                if not exempt:
+                    ds = []
+                    for cx, cy in obstacles:
+                        t = max(0.0, min(1.0, (cx * dx + cy * dy) / (dx * dx + dy * dy)))
+                        ds.append(math.hypot(cx - t * dx, cy - t * dy))
+                    if any((d <= threshold + 1e-9) if inclusive else (d < threshold - 1e-9) for d in ds):
+                        continue
+                rows.append(y * w + x)
+                cols.append((y + dy) * w + x + dx)
+    return sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(h * w, h * w))
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(problems(max_side=20), st.sampled_from(["strict", "inclusive"]), st.sampled_from([1.0, 1.2]))
+def test_adaptive_succeeds_iff_scipy_finds_a_path(problem, eq7, threshold):
+    """Completeness: adaptive A* (defaults, either Eq 7 mode) finds a path iff scipy's Dijkstra on the
+    8-connected graph does; and it relaxes Eq 7 only when no path keeps to Eq 7 (scipy on that graph)."""
+    occ, s, g = problem
+    grid = GridMap(occ)
+    r = plan(grid, s, g, planner="adaptive", params=AdaptiveAStarParams(eq7=eq7, safety_threshold_cells=threshold))
+    w = occ.shape[1]
+    reachable = math.isfinite(oracle_length(occ, s, g, RING, False))
+    assert r.success == reachable, r.reason
+    if not reachable:
+        assert "no 8-connected path" in r.reason
+        return
+    check_path(occ, r, s, g, False, knights_allowed=True)
+    safe = math.isfinite(dijkstra(eq7_graph(occ, s, g, threshold, eq7 == "inclusive"), indices=s[1] * w + s[0])[g[1] * w + g[0]])
+    assert (r.trace.released_safety == 0) == safe, "Eq 7 is relaxed exactly when no Eq 7-safe path exists"
+    if safe:
+        assert not safety_violations(grid, r.path_cells, threshold, eq7=eq7)
+    pruned = plan(grid, s, g, planner="adaptive", params=AdaptiveAStarParams(eq7=eq7, safety_threshold_cells=threshold, complete=False))
+    released = r.trace.released_pattern + r.trace.released_safety
+    assert pruned.success == (released == 0), "a release happens exactly where the paper's pruned search fails"
+    if pruned.success:
+        np.testing.assert_array_equal(pruned.path_cells, r.path_cells)

@@ -348,11 +348,18 @@ def test_pocket_start_forward_patterns_fail_and_say_why():
         r = plan_fixed(g, s, t, connectivity=c)
         assert not r.success
         assert "a path exists under 8-connectivity" in r.reason and "backward" in r.reason
-    r = plan_adaptive_astar(g, s, t)
+    # the paper's pruned adaptive search fails here and says why ...
+    r = plan_adaptive_astar(g, s, t, params=AdaptiveAStarParams(complete=False))
     assert not r.success
     assert "a path exists under 8-connectivity" in r.reason
     assert "connectivity restriction" in r.reason and "backward" in r.reason
     assert plan_adaptive_astar(g, s, t, params=AdaptiveAStarParams(adaptive_connectivity=False)).success
+    # ... the complete one releases the deferred backward moves once the open list runs empty
+    ok = plan_adaptive_astar(g, s, t)
+    assert ok.success and ok.trace.released_pattern >= 1 and ok.trace.released_safety == 0
+    assert tuple(ok.path_cells[0]) == s and tuple(ok.path_cells[-1]) == t
+    assert not path_violations(g, ok.path_cells, corner_cutting=False)
+    assert list(ok.path_cells[1]) == [2, 1], "the only way out of the pocket is the backward move"
 
 
 GAP = [  # a wall at x = 3 with a 1-cell gap at (3, 2)
@@ -370,10 +377,46 @@ def test_safety_filter_above_1_closes_a_1_cell_gap_and_says_so():
     assert _scipy_reaches(g, s, t)
     ok = plan_adaptive_astar(g, s, t)  # threshold 1: straight through the gap, alongside its sides
     assert ok.success and [3, 2] in ok.path_cells.tolist()
-    r = plan_adaptive_astar(g, s, t, params=AdaptiveAStarParams(safety_threshold_cells=1.2))
+    assert ok.trace.released_pattern == ok.trace.released_safety == 0
+    r = plan_adaptive_astar(g, s, t, params=AdaptiveAStarParams(safety_threshold_cells=1.2, complete=False))
     assert not r.success
     assert "a path exists under 8-connectivity" in r.reason
-    assert "Eq 7 safety filter closed every gap" in r.reason and "threshold 1.2" in r.reason
+    assert "Eq 7 safety filter" in r.reason and "closed every gap" in r.reason and "threshold 1.2" in r.reason
+    # complete: Eq 7's discarded moves are released last, only because no path keeps to it
+    c = plan_adaptive_astar(g, s, t, params=AdaptiveAStarParams(safety_threshold_cells=1.2))
+    assert c.success and c.trace.released_safety >= 1 and [3, 2] in c.path_cells.tolist()
+    assert safety_violations(g, c.path_cells, 1.2), "the released path breaks Eq 7 at the gap"
+
+
+def test_inclusive_eq7_closes_a_2_cell_corridor_strict_does_not():
+    # a 2-cell-wide corridor: every straight move in it runs exactly 1 cell from a wall
+    g = grid_from(["#########", ".........", ".........", "#########"])
+    s, t = (0, 1), (8, 2)
+    strict = plan_adaptive_astar(g, s, t, params=AdaptiveAStarParams(eq7="strict", complete=False))
+    assert strict.success and not safety_violations(g, strict.path_cells, 1.0, eq7="strict")
+    pruned = plan_adaptive_astar(g, s, t, params=AdaptiveAStarParams(eq7="inclusive", complete=False))
+    assert not pruned.success and "inclusive" in pruned.reason
+    full = plan_adaptive_astar(g, s, t, params=AdaptiveAStarParams(eq7="inclusive"))
+    assert full.success and full.trace.released_safety >= 1
+    assert safety_violations(g, full.path_cells, 1.0, eq7="inclusive")
+
+
+def test_inclusive_eq7_keeps_paths_off_walls_where_it_can():
+    # a 3-cell-wide corridor: the middle row keeps d > 1 from both walls
+    g = grid_from(["##########", "..........", "..........", "..........", "##########"])
+    s, t = (0, 1), (9, 3)
+    r = plan_adaptive_astar(g, s, t, params=AdaptiveAStarParams(eq7="inclusive"))
+    assert r.success and r.trace.released_safety == 0
+    assert not safety_violations(g, r.path_cells, 1.0, eq7="inclusive")
+    inner = r.path_cells[1:-1]
+    assert np.all(inner[:, 1] == 2), "between the exempt ends the path keeps to the middle row"
+
+
+def test_eq7_mode_is_checked():
+    with pytest.raises(ValueError, match="eq7"):
+        AdaptiveAStarParams(eq7="loose")
+    with pytest.raises(ValueError, match="complete"):
+        AdaptiveAStarParams(complete=1)
 
 
 def test_safety_filter_closes_corner_cut_diagonal_gap():

@@ -78,7 +78,9 @@ def build_result(
     else:
         conn = np.zeros(0, np.int8)
         ent = np.zeros(0, np.float32)
-    trace = SearchTrace(expanded_cells=order, connectivity=conn, entropy=ent, open_cells=out["open"])
+    trace = SearchTrace(expanded_cells=order, connectivity=conn, entropy=ent, open_cells=out["open"],
+                        released_pattern=int(out.get("rounds_pattern", 0)),
+                        released_safety=int(out.get("rounds_safety", 0)))
     return PlanResult.from_path(
         name,
         grid,

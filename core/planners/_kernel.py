@@ -142,6 +142,37 @@ def heading_penalty(ax, ay, bx, by):
 
 
 # ----------------------------------------------------------------------------- the search
+@njit(cache=True, inline="always")
+def _relax(state, g, parent, hf, hh, hn, pos, size, u, v, ux, uy, dx, dy, ng, gx, gy, big_r, stage_weight,
+           heading_weight, has_heading, mx, my):
+    """Offer the move u -> v (cost so far ``ng``) to the open list; return the new heap size.
+
+    f = g + w h + c C(n) (Eq 3-6). An unseen node is pushed; an open one takes u as its parent
+    when that lowers its f (it moves up in place).
+    """
+    vx = ux + dx
+    vy = uy + dy
+    hv = math.sqrt(float((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy)))
+    w = 1.0
+    if stage_weight and big_r > 0.0:
+        w = 1.0 + hv / big_r
+    nf = ng + w * hv
+    if heading_weight > 0.0 and has_heading:
+        nf += heading_weight * heading_penalty(mx, my, dx, dy)
+    if state[v] == 0:
+        state[v] = 1
+        g[v] = ng
+        parent[v] = u
+        _sift_up(hf, hh, hn, pos, size, nf, hv, v)
+        return size + 1
+    i = pos[v]
+    if nf < hf[i]:
+        g[v] = ng
+        parent[v] = u
+        _sift_up(hf, hh, hn, pos, i, nf, hv, v)
+    return size
+
+
 @njit(cache=True)
 def search(
     occ,
@@ -163,6 +194,8 @@ def search(
     forbidden,
     stage_weight,
     heading_weight,
+    complete,
+    exempt_ends,
 ):
     """Best-first search on the padded, flattened grid ``occ`` (uint8, 1 = obstacle).
 
@@ -174,11 +207,22 @@ def search(
 
     f = g + w h + c C(n), with h the Euclidean distance to the goal (Eq 2).
 
-    Returns ``(found, path, order, conn, open_cells, n_safety, n_pattern)``: the path as
-    ``(N, 2)`` int32 cells ``[x, y]`` start first (empty if not found), the expanded cells in
-    order, the neighbourhood size used at each expansion, the open list at the end, the number of
-    otherwise-legal moves the Eq 7 filter discarded and the number of legal inner-ring moves a
-    5/13 pattern left out.
+    ``exempt_ends``: the Eq 7 filter is not applied to a move out of the start or into the goal
+    (the ``inclusive`` mode). ``complete``: a legal move that the 5/13 pattern leaves out or that
+    Eq 7 discards is *deferred*, not dropped (per-node bit masks). Only when the open list runs
+    empty are deferred moves released into it, first the pattern's (Eq 7 still applies to them,
+    so a move that fails it is deferred again, to the second tier), then, if the open list runs
+    empty again with no pattern moves left, Eq 7's. Until the first release the search is exactly
+    the pruned one, so a release happens iff the pruned search finds no path. On failure every
+    legal move of every closed node has been tried: the closed set is closed under the legal
+    moves, so no path exists (docs/paper-notes.md, "Completeness").
+
+    Returns ``(found, path, order, conn, open_cells, n_safety, n_pattern, rounds_pattern,
+    rounds_safety)``: the path as ``(N, 2)`` int32 cells ``[x, y]`` start first (empty if not
+    found), the expanded cells in order, the neighbourhood size used at each expansion, the open
+    list at the end, the number of otherwise-legal moves the Eq 7 filter discarded, the number of
+    legal inner-ring moves a 5/13 pattern left out, and how many times deferred pattern / Eq 7
+    moves were released (0 and 0 when ``complete`` is False or the pruned search succeeded).
     """
     n = occ.size
     state = np.zeros(n, np.uint8)
@@ -191,6 +235,18 @@ def search(
     hn = np.empty(n, np.int32)
     order = np.empty((n, 2), np.int32)
     conn = np.empty(n, np.int8)
+    # deferred moves (complete search): bit m of dmask1[u] / dmask2[u] = move m of closed node u,
+    # left out by the 5/13 pattern / discarded by Eq 7; dlist* hold the nodes with a non-zero
+    # mask (written at expansion, so np.empty suffices: only expanded nodes are ever read)
+    nd = n if complete else 1
+    dmask1 = np.empty(nd, np.int32)
+    dmask2 = np.empty(nd, np.int32)
+    dlist1 = np.empty(nd, np.int32)
+    dlist2 = np.empty(2 * nd, np.int32)
+    n_d1 = 0
+    n_d2 = 0
+    rounds_pattern = 0
+    rounds_safety = 0
 
     big_r = math.sqrt(float((sx - gx) ** 2 + (sy - gy) ** 2))
     h0 = big_r
@@ -208,7 +264,62 @@ def search(
     n_pattern = 0
     found = False
 
-    while size > 0:
+    while True:
+        if size == 0:
+            if not complete or (n_d1 == 0 and n_d2 == 0):
+                break
+            # release deferred moves: the pattern's first, Eq 7's only when no pattern move is left
+            tier = 1 if n_d1 > 0 else 2
+            count = n_d1 if tier == 1 else n_d2
+            if tier == 1:
+                rounds_pattern += 1
+                n_d1 = 0
+            else:
+                rounds_safety += 1
+                n_d2 = 0
+            for k in range(count):
+                u = dlist1[k] if tier == 1 else dlist2[k]
+                bits = dmask1[u] if tier == 1 else dmask2[u]
+                if bits == 0:
+                    continue
+                if tier == 1:
+                    dmask1[u] = 0
+                else:
+                    dmask2[u] = 0
+                uy = u // wp - PAD
+                ux = u - (uy + PAD) * wp - PAD
+                ring = 0
+                for j in range(8):
+                    if occ[u + ring_off[j]] != 0:
+                        ring |= 1 << j
+                p = parent[u]
+                has_heading = p >= 0
+                mx = 0
+                my = 0
+                if has_heading:
+                    py = p // wp - PAD
+                    px = p - (py + PAD) * wp - PAD
+                    mx = ux - px
+                    my = uy - py
+                else:
+                    mx = gx - sx
+                    my = gy - sy
+                gu = g[u]
+                for m in range(16):
+                    if (bits >> m) & 1 == 0:
+                        continue
+                    v = u + move_off[m]
+                    if state[v] == 2:
+                        continue
+                    if tier == 1 and (ring & forbidden[m]) != 0 and not (exempt_ends and (u == start or v == goal)):
+                        if dmask2[u] == 0:
+                            dlist2[n_d2] = u
+                            n_d2 += 1
+                        dmask2[u] |= 1 << m
+                        continue
+                    size = _relax(state, g, parent, hf, hh, hn, pos, size, u, v, ux, uy, move_dx[m], move_dy[m],
+                                  gu + move_cost[m], gx, gy, big_r, stage_weight, heading_weight, has_heading, mx, my)
+            continue
         u = _pop(hf, hh, hn, pos, size)
         size -= 1
         state[u] = 2
@@ -250,6 +361,9 @@ def search(
         n_exp += 1
 
         m_end = 16 if (size_n == 13 or size_n == 16) else 8
+        if complete:
+            dmask1[u] = 0
+            dmask2[u] = 0
         gu = g[u]
         for m in range(m_end):
             # legality: inner-ring cells the move needs free, then (knights) the target cell
@@ -268,36 +382,23 @@ def search(
                 d = (m - heading) % 8
                 if d == 3 or d == 4 or d == 5:  # one of the three backward moves
                     n_pattern += 1
+                    if complete:
+                        if dmask1[u] == 0:
+                            dlist1[n_d1] = u
+                            n_d1 += 1
+                        dmask1[u] |= 1 << m
                     continue
-            if (ring & forbidden[m]) != 0:  # Eq 7 safety filter (forbidden = 0 when off)
+            # Eq 7 safety filter (forbidden = 0 when off)
+            if (ring & forbidden[m]) != 0 and not (exempt_ends and (u == start or v == goal)):
                 n_safety += 1
+                if complete:
+                    if dmask2[u] == 0:
+                        dlist2[n_d2] = u
+                        n_d2 += 1
+                    dmask2[u] |= 1 << m
                 continue
-
-            dx = move_dx[m]
-            dy = move_dy[m]
-            vx = ux + dx
-            vy = uy + dy
-            ng = gu + move_cost[m]
-            hv = math.sqrt(float((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy)))
-            w = 1.0
-            if stage_weight and big_r > 0.0:
-                w = 1.0 + hv / big_r
-            nf = ng + w * hv
-            if heading_weight > 0.0 and has_heading:
-                nf += heading_weight * heading_penalty(mx, my, dx, dy)
-
-            if sv == 0:
-                state[v] = 1
-                g[v] = ng
-                parent[v] = u
-                _sift_up(hf, hh, hn, pos, size, nf, hv, v)
-                size += 1
-            else:
-                i = pos[v]
-                if nf < hf[i]:  # a better parent: f falls, the node moves up in place
-                    g[v] = ng
-                    parent[v] = u
-                    _sift_up(hf, hh, hn, pos, i, nf, hv, v)
+            size = _relax(state, g, parent, hf, hh, hn, pos, size, u, v, ux, uy, move_dx[m], move_dy[m],
+                          gu + move_cost[m], gx, gy, big_r, stage_weight, heading_weight, has_heading, mx, my)
 
     if found:
         k = 0
@@ -321,7 +422,8 @@ def search(
         vy = v // wp
         open_cells[i, 0] = v - vy * wp - PAD
         open_cells[i, 1] = vy - PAD
-    return found, path, order[:n_exp].copy(), conn[:n_exp].copy(), open_cells, n_safety, n_pattern
+    return (found, path, order[:n_exp].copy(), conn[:n_exp].copy(), open_cells, n_safety, n_pattern,
+            rounds_pattern, rounds_safety)
 
 
 # ----------------------------------------------------------------------------- plain A*: bucket queue
@@ -543,14 +645,15 @@ def _move_tables(wp: int):
 _MASKS: dict = {}
 
 
-def _masks(corner_cutting: bool, threshold: float | None):
+def _masks(corner_cutting: bool, threshold: float | None, inclusive: bool = False):
     """Legality and Eq 7 masks, built once per setting (private copies the kernel only reads)."""
-    key = (corner_cutting, None if threshold is None else float(threshold))
+    key = (corner_cutting, None if threshold is None else float(threshold), bool(inclusive))
     if key not in _MASKS:
         from .neighbourhoods import legality_masks, safety_masks
 
         required, any_free = legality_masks(corner_cutting)
-        forbidden = np.zeros(16, np.int64) if threshold is None else safety_masks(float(threshold))
+        forbidden = (np.zeros(16, np.int64) if threshold is None
+                     else safety_masks(float(threshold), inclusive=bool(inclusive)))
         if len(_MASKS) > 64:
             _MASKS.clear()
         _MASKS[key] = (required, any_free, forbidden)
@@ -567,20 +670,25 @@ def run_search(
     stage_weight: bool = False,
     heading_weight: float = 0.0,
     safety_threshold_cells: float | None = None,
+    eq7_inclusive: bool = False,
+    complete: bool = False,
 ):
     """Validate-free wrapper: pad the grid, build the tables, run :func:`search_plain` (plain
     8/16-connected A*) or :func:`search` (everything else).
 
     ``start`` and ``goal`` must already be free cells on the map (callers use
-    ``GridMap.check_free_cell``). Returns a dict with ``found``, ``path`` (``(N, 2)`` cells),
-    ``order`` (``(K, 2)`` expanded cells), ``conn`` (int8 per expansion), ``open`` (cells),
-    ``n_safety``, ``n_pattern``.
+    ``GridMap.check_free_cell``). ``eq7_inclusive``: Eq 7 discards distances <= the threshold
+    (else <), and exempts moves out of the start and into the goal. ``complete``: defer, never
+    drop, the moves the 5/13 patterns and Eq 7 leave out (see :func:`search`). Returns a dict
+    with ``found``, ``path`` (``(N, 2)`` cells), ``order`` (``(K, 2)`` expanded cells), ``conn``
+    (int8 per expansion), ``open`` (cells), ``n_safety``, ``n_pattern``, ``rounds_pattern``,
+    ``rounds_safety``.
     """
     occ = pad_occupancy(occupancy)
     wp = occ.shape[1]
     flat = occ.ravel()
     off, dx, dy, cost, ring = move_tables(wp)
-    required, any_free, forbidden = _masks(bool(corner_cutting), safety_threshold_cells)
+    required, any_free, forbidden = _masks(bool(corner_cutting), safety_threshold_cells, bool(eq7_inclusive))
     s = (start[1] + PAD) * wp + start[0] + PAD
     t = (goal[1] + PAD) * wp + goal[0] + PAD
     plain = mode in (8, 16) and not stage_weight and heading_weight == 0.0 and safety_threshold_cells is None
@@ -589,11 +697,13 @@ def run_search(
             flat, np.int64(wp), np.int64(s), np.int64(t), np.int64(goal[0]), np.int64(goal[1]),
             np.int64(mode), off, dx, dy, cost, ring, required, any_free,
         )
+        rounds_pattern = rounds_safety = 0
     else:
-        found, path, order, conn, open_nodes, n_safety, n_pattern = search(
+        found, path, order, conn, open_nodes, n_safety, n_pattern, rounds_pattern, rounds_safety = search(
             flat, np.int64(wp), np.int64(s), np.int64(t), np.int64(start[0]), np.int64(start[1]),
             np.int64(goal[0]), np.int64(goal[1]), np.int64(mode), off, dx, dy, cost, ring,
-            required, any_free, forbidden, bool(stage_weight), float(heading_weight),
+            required, any_free, forbidden, bool(stage_weight), float(heading_weight), bool(complete),
+            bool(eq7_inclusive and safety_threshold_cells is not None),
         )
     return {
         "found": bool(found),
@@ -603,6 +713,8 @@ def run_search(
         "open": open_nodes,
         "n_safety": int(n_safety),
         "n_pattern": int(n_pattern),
+        "rounds_pattern": int(rounds_pattern),
+        "rounds_safety": int(rounds_safety),
     }
 
 
@@ -615,6 +727,6 @@ def warm_up() -> None:
     if not _warm:
         occ = np.zeros((3, 3), dtype=bool)
         run_search(occ, (0, 0), (2, 2), mode=MODE_ADAPTIVE, corner_cutting=False, stage_weight=True,
-                   heading_weight=1.0, safety_threshold_cells=1.0)
+                   heading_weight=1.0, safety_threshold_cells=1.0, complete=True)
         run_search(occ, (0, 0), (2, 2), mode=8, corner_cutting=False)
         _warm = True

@@ -19,8 +19,10 @@ In the paper's order:
    direction is the direction to the goal, so 5 or 13. The 5/13 patterns are those of
    :mod:`core.planners.fixed`.
 4. **Child-node safety filter, Eq 7** (:func:`safety_distance`): when the parent's inner ring holds
-   obstacles, discard a candidate child if any of those obstacle cell centres lies closer than
-   ``safety_threshold_cells`` (strict) to the SEGMENT parent -> child. The printed Eq 7 is a
+   obstacles, discard a candidate child if any of those obstacle cell centres lies too close to
+   the SEGMENT parent -> child: closer than ``safety_threshold_cells`` (``eq7="strict"``), or
+   closer or exactly at it with moves out of the start and into the goal exempt
+   (``eq7="inclusive"``, Sec 1.3's "greater than one grid unit"). The printed Eq 7 is a
    point-to-line distance (and, like Eq 6, printed as a dot product); a line would discard moves
    away from an obstacle behind the parent, so we use the segment.
 
@@ -29,6 +31,13 @@ node takes a new parent when that lowers its f (= lowers g + C(n), h being the s
 are never reopened. With the stage weight > 1 the search is not optimal; that is the paper's
 trade (shorter search, longer path). Move legality is that of every planner
 (:mod:`core.planners.neighbourhoods`).
+
+**Completeness** (``complete=True``, the default; docs/paper-notes.md "Completeness"): the moves
+the 5/13 patterns leave out and those Eq 7 discards are deferred, not dropped, and released only
+when the open list runs empty (pattern moves first, Eq 7's last). Where the paper's pruned search
+finds a path the result is identical to it; where it would report "no path" although one exists,
+the search goes on and finds one. So adaptive A* succeeds iff an 8-connected path exists.
+``complete=False`` is the paper's pruned search, which can miss paths.
 """
 
 from __future__ import annotations
@@ -43,10 +52,11 @@ from ..grid import GridMap
 from ..results import PlanResult
 from . import _kernel
 from ._common import build_result, expansions, no_path_reason, timed_search, validate
-from .neighbourhoods import INNER_RING, segment_distance
+from .neighbourhoods import INNER_RING, eq7_discards, segment_distance
 
 __all__ = [
     "AdaptiveAStarParams",
+    "EQ7_MODES",
     "plan_adaptive_astar",
     "stage_weight",
     "heading_penalty",
@@ -57,6 +67,8 @@ __all__ = [
 ]
 
 _MAX_THRESHOLD = 1.5
+EQ7_MODES = ("strict", "inclusive")
+"""The two readings of Eq 7's threshold (see :attr:`AdaptiveAStarParams.eq7`)."""
 
 
 @dataclass(frozen=True)
@@ -83,9 +95,22 @@ class AdaptiveAStarParams:
     corner_cutting: bool = False
     """Allow a diagonal move beside one blocked orthogonal cell (never between two). With the
     safety filter on at threshold >= 0.71 such moves are discarded anyway. Default False."""
+    eq7: str = "strict"
+    """Eq 7's comparison: ``"strict"`` discards a child when an inner-ring obstacle lies closer
+    than ``safety_threshold_cells`` to the step (d < 1: a straight move alongside a wall stays
+    allowed); ``"inclusive"`` discards d <= threshold (the paper's "distance greater than one grid
+    unit", Sec 1.3) and exempts moves out of the start and into the goal. The default is argued in
+    docs/paper-notes.md ("Eq 7: strict or inclusive")."""
+    complete: bool = True
+    """Defer (never drop) the moves the 5/13 patterns and Eq 7 leave out, releasing them only when
+    the open list runs empty, so a path is found whenever one exists (identical to the paper's
+    search wherever that succeeds). False: the paper's pruned search, which can miss a path."""
 
     def __post_init__(self) -> None:
-        for name in ("stage_weight", "heading_penalty", "adaptive_connectivity", "safety_filter", "corner_cutting"):
+        if self.eq7 not in EQ7_MODES:
+            raise ValueError(f"AdaptiveAStarParams.eq7 must be one of {', '.join(EQ7_MODES)}, got {self.eq7!r}")
+        for name in ("stage_weight", "heading_penalty", "adaptive_connectivity", "safety_filter", "corner_cutting",
+                     "complete"):
             v = getattr(self, name)
             if not isinstance(v, bool):
                 raise ValueError(f"AdaptiveAStarParams.{name} must be True or False, got {v!r}")
@@ -140,19 +165,27 @@ def safety_distance(obstacle: Sequence[float], parent: Sequence[float], child: S
     return segment_distance(obstacle, parent, child)
 
 
-def safety_violations(grid: GridMap, path_cells: np.ndarray, threshold_cells: float) -> list[tuple[int, tuple[int, int], float]]:
+def safety_violations(
+    grid: GridMap, path_cells: np.ndarray, threshold_cells: float, *, eq7: str = "strict"
+) -> list[tuple[int, tuple[int, int], float]]:
     """Steps of a path that break Eq 7: ``(step index, obstacle cell, distance)`` for each inner-ring
-    obstacle of the step's parent (off-map cells included) closer than ``threshold_cells`` to the step."""
+    obstacle of the step's parent (off-map cells included) that Eq 7 (mode ``eq7``) discards; in
+    ``inclusive`` mode the first and the last step are exempt."""
+    if eq7 not in EQ7_MODES:
+        raise ValueError(f"eq7 must be one of {', '.join(EQ7_MODES)}, got {eq7!r}")
+    inclusive = eq7 == "inclusive"
     p = np.asarray(path_cells, dtype=np.int64).reshape(-1, 2)
     out = []
     for i in range(len(p) - 1):
+        if inclusive and (i == 0 or i == len(p) - 2):
+            continue
         a, b = p[i], p[i + 1]
         for cx, cy in INNER_RING:
             o = (int(a[0]) + cx, int(a[1]) + cy)
             if grid.is_free(o):
                 continue
             d = segment_distance(o, a, b)
-            if d < threshold_cells - 1e-9:
+            if eq7_discards(d, threshold_cells, inclusive=inclusive):
                 out.append((i, o, d))
     return out
 
@@ -168,6 +201,8 @@ def _run(grid: GridMap, s, g, params: AdaptiveAStarParams):
         stage_weight=params.stage_weight,
         heading_weight=params.heading_weight if params.heading_penalty else 0.0,
         safety_threshold_cells=params.safety_threshold_cells if params.safety_filter else None,
+        eq7_inclusive=params.eq7 == "inclusive",
+        complete=params.complete,
     )
 
 
@@ -186,9 +221,11 @@ def _failure_reason(grid: GridMap, s, g, out: dict, params: AdaptiveAStarParams)
     base = no_path_reason(grid, s, g, n, corner_cutting=params.corner_cutting)
     if base is not None:
         return base
+    if params.complete:  # cannot happen (the complete search fails only without an 8-path): say so
+        return f"internal error: the complete search exhausted after {expansions(n)} although an 8-connected path exists"
     head = f"goal unreachable: open list exhausted after {expansions(n)}; a path exists under 8-connectivity"
     safety = (
-        f"the Eq 7 safety filter (threshold {params.safety_threshold_cells:g} cells) discarded "
+        f"the Eq 7 safety filter ({params.eq7}, threshold {params.safety_threshold_cells:g} cells) discarded "
         f"{_moves(out['n_safety'])}"
     )
     pattern = f"the 5/13-neighbourhoods (no backward moves) left out {_moves(out['n_pattern'])}"
@@ -208,8 +245,11 @@ def plan_adaptive_astar(grid: GridMap, start, goal, *, params: AdaptiveAStarPara
 
     The trace records, per expanded node, the neighbourhood size chosen (``trace.connectivity``;
     8 throughout when ``adaptive_connectivity`` is off) and the inner-ring entropy behind it
-    (``trace.entropy``). Raises ValueError for a start/goal off the map, blocked or not integer; no
-    path is a failed result whose reason says which restriction, if any, closed the way.
+    (``trace.entropy``), and how often deferred moves had to be released
+    (``trace.released_pattern`` / ``trace.released_safety``: non-zero exactly where the paper's
+    pruned search would have found no path). Raises ValueError for a start/goal off the map,
+    blocked or not integer; no path is a failed result whose reason says why (with
+    ``complete=True`` only "no 8-connected path"; otherwise which restriction closed the way).
     """
     params = AdaptiveAStarParams() if params is None else params
     if not isinstance(params, AdaptiveAStarParams):

@@ -39,6 +39,7 @@ __all__ = [
     "path_violations",
     "legality_masks",
     "safety_masks",
+    "eq7_discards",
     "segment_distance",
 ]
 
@@ -191,17 +192,27 @@ def legality_masks(corner_cutting: bool) -> tuple[np.ndarray, np.ndarray]:
     return required, any_free
 
 
-def safety_masks(threshold_cells: float) -> np.ndarray:
-    """Eq 7 as bit masks: bit ``j`` of ``forbidden[m]`` is set when an obstacle at inner-ring cell ``j``
-    lies closer than ``threshold_cells`` to the segment parent -> parent + MOVES[m].
+def eq7_discards(distance: float, threshold_cells: float, *, inclusive: bool = False) -> bool:
+    """Eq 7's test on one obstacle: ``distance < threshold`` (strict) or ``<= threshold`` (inclusive).
 
-    Distances are point-to-segment (see :func:`segment_distance`); "closer" is strict, with a
-    1e-9 tolerance so that a straight move alongside a wall (distance exactly 1) survives a
-    threshold of 1.
+    Both with a 1e-9 tolerance, so that a straight move alongside a wall (distance exactly 1)
+    survives a strict threshold of 1 and is discarded by an inclusive one.
+    """
+    if inclusive:
+        return distance <= threshold_cells + 1e-9
+    return distance < threshold_cells - 1e-9
+
+
+def safety_masks(threshold_cells: float, *, inclusive: bool = False) -> np.ndarray:
+    """Eq 7 as bit masks: bit ``j`` of ``forbidden[m]`` is set when an obstacle at inner-ring cell ``j``
+    lies closer than ``threshold_cells`` (``inclusive``: or exactly at it) to the segment parent ->
+    parent + MOVES[m].
+
+    Distances are point-to-segment (see :func:`segment_distance`), compared by :func:`eq7_discards`.
     """
     forbidden = np.zeros(16, dtype=np.int64)
     for m, (dx, dy) in enumerate(MOVES.tolist()):
         for j, c in enumerate(INNER_RING):
-            if segment_distance(c, (0, 0), (dx, dy)) < threshold_cells - 1e-9:
+            if eq7_discards(segment_distance(c, (0, 0), (dx, dy)), threshold_cells, inclusive=inclusive):
                 forbidden[m] |= 1 << j
     return forbidden
