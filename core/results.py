@@ -20,13 +20,22 @@ __all__ = [
     "PlanResult",
     "path_metrics",
     "UNSAFE_CLEARANCE_CELLS",
+    "UNSAFE_SQRT2_CELLS",
+    "SHARP_TURN_DEG",
     "turning_angles_deg",
     "path_length_cells",
 ]
 
-UNSAFE_CLEARANCE_CELLS = math.sqrt(2.0) + 1e-9
-"""A node is *unsafe* (the paper's Table 4/5 count) when an obstacle lies in its 8-neighbourhood,
-i.e. its centre-to-centre clearance is <= sqrt(2) cells. See docs/paper-notes.md, "unsafe nodes"."""
+UNSAFE_CLEARANCE_CELLS = 1.0 + 1e-9
+"""A node is *unsafe* in the ``paper`` profile (the paper's Table 4/5 count, "<= 1 grid unit") when
+its centre-to-centre clearance is <= 1 cell, i.e. an obstacle lies in its 4-neighbourhood. The
+paper's own traditional-A* unsafe shares fit this reading and not the 8-neighbourhood one
+(docs/paper-notes.md, "Unsafe nodes")."""
+UNSAFE_SQRT2_CELLS = math.sqrt(2.0) + 1e-9
+"""The second, wider count: an obstacle in the node's 8-neighbourhood (clearance <= sqrt(2) cells)."""
+SHARP_TURN_DEG = 45.0 + 1e-6
+"""A heading change above this [deg] counts in :attr:`PlanMetrics.turns_over_45` (a plain 8-connected
+path turns by exactly 45 deg; knight/diagonal switches turn by 18.4-36.9 deg)."""
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -76,7 +85,8 @@ class PlanMetrics:
     time_s: float = 0.0
     """Wall time of the search [s] (compiled code; excludes one-off JIT compile)."""
     unsafe_nodes: int = 0
-    """Path nodes with an obstacle in their 8-neighbourhood (clearance <= sqrt(2) cells)."""
+    """Path nodes the active safety definition calls unsafe: by default the ``paper`` profile's,
+    clearance <= 1 cell centre to centre (= :attr:`unsafe_le1`)."""
     min_clearance_cells: float = math.inf
     """Smallest centre-to-centre clearance over the path nodes [cells]."""
     min_clearance_m: float = math.inf
@@ -85,14 +95,32 @@ class PlanMetrics:
     """Mean absolute heading change over interior vertices [deg]."""
     max_turn_deg: float = 0.0
     """Largest absolute heading change at any vertex [deg]."""
+    unsafe_le1: int = 0
+    """Path nodes with clearance <= 1 cell (an obstacle in the 4-neighbourhood): the paper profile."""
+    unsafe_le_sqrt2: int = 0
+    """Path nodes with clearance <= sqrt(2) cells (an obstacle in the 8-neighbourhood)."""
+    turns_over_45: int = 0
+    """Interior vertices where the heading changes by more than 45 deg."""
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON dict (infinities become ``None``)."""
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
 
 
-def path_metrics(grid: GridMap, path_cells: np.ndarray, *, expanded: int = 0, time_s: float = 0.0) -> PlanMetrics:
-    """Metrics of an ``(N, 2)`` ``[x, y]`` cell path on ``grid``."""
+def path_metrics(
+    grid: GridMap,
+    path_cells: np.ndarray,
+    *,
+    expanded: int = 0,
+    time_s: float = 0.0,
+    unsafe_clearance_cells: float = UNSAFE_CLEARANCE_CELLS,
+) -> PlanMetrics:
+    """Metrics of an ``(N, 2)`` ``[x, y]`` cell path on ``grid``.
+
+    ``unsafe_nodes`` counts the nodes with centre-to-centre clearance <= ``unsafe_clearance_cells``
+    (default: the paper profile, 1 cell); ``unsafe_le1`` and ``unsafe_le_sqrt2`` are always the
+    two fixed cell definitions.
+    """
     p = np.asarray(path_cells, dtype=np.int64).reshape(-1, 2)
     if len(p) == 0:
         return PlanMetrics(expanded=int(expanded), time_s=float(time_s))
@@ -106,11 +134,14 @@ def path_metrics(grid: GridMap, path_cells: np.ndarray, *, expanded: int = 0, ti
         path_nodes=int(len(p)),
         expanded=int(expanded),
         time_s=float(time_s),
-        unsafe_nodes=int(np.count_nonzero(clear <= UNSAFE_CLEARANCE_CELLS)),
+        unsafe_nodes=int(np.count_nonzero(clear <= float(unsafe_clearance_cells))),
         min_clearance_cells=mc,
         min_clearance_m=mc * grid.resolution,
         mean_turn_deg=float(turns.mean()) if len(turns) else 0.0,
         max_turn_deg=float(turns.max()) if len(turns) else 0.0,
+        unsafe_le1=int(np.count_nonzero(clear <= UNSAFE_CLEARANCE_CELLS)),
+        unsafe_le_sqrt2=int(np.count_nonzero(clear <= UNSAFE_SQRT2_CELLS)),
+        turns_over_45=int(np.count_nonzero(turns > SHARP_TURN_DEG)),
     )
 
 

@@ -10,6 +10,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from core.generators import random_map
 from core.grid import GridMap
+from core.results import path_metrics
 from core.planners import (
     PLANNERS,
     AdaptiveAStarParams,
@@ -468,3 +469,21 @@ def test_plain_kernel_matches_scipy_on_large_maps(movingai_dir, connectivity, co
             if r.success:
                 assert r.metrics.length_cells == pytest.approx(best, abs=1e-6)
                 assert not path_violations(g, r.path_cells, corner_cutting=corner_cutting, allowed=(connectivity,))
+
+
+def test_path_metrics_unsafe_counts_and_turns_by_hand():
+    occ = np.zeros((5, 5), bool)
+    occ[2, 2] = True  # obstacle at cell (2, 2)
+    g = GridMap(occ)
+    path = np.array([(0, 0), (1, 0), (1, 1), (2, 1), (3, 1), (4, 3)])
+    # clearances: sqrt 8, sqrt 5, sqrt 2, 1, sqrt 2, sqrt 5; moves (1,0) (0,1) (1,0) (1,0) (1,2)
+    m = path_metrics(g, path)
+    assert (m.unsafe_le1, m.unsafe_le_sqrt2) == (1, 3)
+    assert m.unsafe_nodes == m.unsafe_le1  # the paper profile's definition
+    assert path_metrics(g, path, unsafe_clearance_cells=1.5).unsafe_nodes == 3
+    turn = math.degrees(math.atan2(2, 1))
+    assert m.turns_over_45 == 3
+    assert m.max_turn_deg == pytest.approx(90.0)
+    assert m.mean_turn_deg == pytest.approx((90 + 90 + 0 + turn) / 4)
+    straight8 = path_metrics(g, np.array([(0, 4), (1, 4), (2, 3)]))  # one 45-deg turn: not "over 45"
+    assert straight8.turns_over_45 == 0 and straight8.max_turn_deg == pytest.approx(45.0)
