@@ -29,7 +29,7 @@ from core.experiments import (
     write_report,
 )
 from core.experiments.analysis import CLAIMS, Claim
-from core.experiments.experiments import REDRAW_STRIDE, apply_overrides
+from core.experiments.experiments import ABLATIONS, ASTAR_VARIANTS, REDRAW_STRIDE, apply_overrides
 from core.experiments.paper_tables import PAPER_START_GOAL, table4_row, table5_row
 
 PAPER_DIR = Path(__file__).resolve().parent.parent.parent / "shared" / "paper"
@@ -155,24 +155,49 @@ def serial_records():
 def test_sweep_record_shape(serial_records):
     tasks = _small_tasks()
     assert len(serial_records) == sum(len(t.variants) for t in tasks)
+    nv = len(ASTAR_VARIANTS)
     for r in serial_records:
-        assert r["variant"] in ("traditional", "adaptive")
-        if r["success"]:
-            assert r["path_nodes"] >= 2 and 0 <= r["unsafe_nodes"] <= r["path_nodes"]
-        else:  # a counted failure (adaptive A*'s Eq 7 filter can close a passage): reason, no path metrics
-            assert r["variant"] == "adaptive" and r["reason"] and r["path_nodes"] is None
+        assert r["variant"] in ASTAR_VARIANTS
+        # the complete adaptive search (and every ablation of it) finds a path on every connected map
+        assert r["success"], r["reason"]
+        assert r["path_nodes"] >= 2 and 0 <= r["unsafe_le1"] <= r["unsafe_le_sqrt2"] <= r["path_nodes"]
+        assert r["unsafe_nodes"] == r["unsafe_le1"]  # the paper profile's count
+        assert 0 <= r["turns_over_45"] <= r["path_nodes"] - 2 and 0 <= r["mean_turn_deg"] <= r["max_turn_deg"] <= 180
+        assert 0 <= r["knight_steps"] <= r["path_nodes"] - 1
+        if r["variant"] in ("traditional", "adaptive:fixed8"):
+            assert r["knight_steps"] == 0
+        if r["variant"] == "traditional":
+            assert r["turns_over_45"] == 0 or r["max_turn_deg"] > 45
+        assert r["eq7_relaxed"] == (r["released_safety"] > 0)
         assert all(v is None or isinstance(v, (int, float, str, bool)) for v in r.values())
-    assert all(r["success"] for r in serial_records if r["variant"] == "traditional")
     # Order follows the tasks.
-    assert [(r["experiment"], r["size"], r["density"], r["seed"]) for r in serial_records[::2]] == [
+    assert [(r["experiment"], r["size"], r["density"], r["seed"]) for r in serial_records[::nv]] == [
         (t.experiment, t.size, t.density, t.seed) for t in tasks
     ]
 
 
+def test_ablation_variants_change_only_their_term(serial_records):
+    """Each ablation row is adaptive A* with one switch flipped: on the same map, the planner with the
+    same params reproduces the recorded path length, and the Eq 7 variants match adaptive in its mode."""
+    from core.experiments.experiments import _planner_params
+
+    t = _small_tasks()[0]
+    recs = {r["variant"]: r for r in serial_records[: len(ASTAR_VARIANTS)]}
+    base = _planner_params(t, "adaptive")
+    for v, fields in ABLATIONS.items():
+        params = _planner_params(t, v)
+        assert params == dataclasses.replace(base, **fields)
+    same = "adaptive:" + base.eq7
+    for k in ("length_cells", "path_nodes", "unsafe_le1", "expanded"):
+        assert recs[same][k] == recs["adaptive"][k]
+    assert recs["adaptive:fixed16"]["knight_steps"] >= 0
+
+
 def test_run_task_is_pure(serial_records):
     t = _small_tasks()[1]
+    nv = len(ASTAR_VARIANTS)
     again = comparable(run_task(t))
-    assert again == comparable(serial_records[2:4])
+    assert again == comparable(serial_records[nv : 2 * nv])
     other = comparable(run_task(dataclasses.replace(t, seed=t.seed + 50)))
     assert other != again
 
@@ -299,12 +324,12 @@ def test_paper_own_ratios_pass_its_node_claim():
     for row in TABLE4:
         recs.append(
             _fake(1, row.planner, size=row.size, path_nodes=row.path_nodes.mean, length_cells=row.length_cells.mean,
-                  unsafe_nodes=row.unsafe_nodes.mean, time_s=row.time_s.mean)
+                  unsafe_le1=row.unsafe_nodes.mean, time_s=row.time_s.mean)
         )
-    rr = ratios(summarise(recs, metrics=("path_nodes", "length_cells", "unsafe_nodes", "time_s")),
-                metrics=("path_nodes", "length_cells", "unsafe_nodes", "time_s"))
+    rr = ratios(summarise(recs, metrics=("path_nodes", "length_cells", "unsafe_le1", "time_s")),
+                metrics=("path_nodes", "length_cells", "unsafe_le1", "time_s"))
     for r in rr:
-        for m in ("path_nodes", "length_cells", "unsafe_nodes", "time_s"):
+        for m in ("path_nodes", "length_cells", "unsafe_le1", "time_s"):
             assert r[m] == pytest.approx(r[f"paper_{m}"])
     by = {c.claim.key: c for c in evaluate_claims(rr, "table4")}
     assert by["nodes_30pct_fewer"].verdict == "agrees"
@@ -321,7 +346,9 @@ def test_report_files_parse(tmp_path, serial_records):
     assert list(back[0]) == list(recs4[0])
     assert comparable(back) == comparable(recs4)
     summary = read_csv(paths["summary"])
-    assert {(r["size"], r["variant"]) for r in summary} == {(30, "traditional"), (30, "adaptive")}
+    assert {(r["size"], r["variant"]) for r in summary} == {(30, v) for v in ASTAR_VARIANTS}
+    assert {"unsafe_le1_mean", "unsafe_le_sqrt2_mean", "turns_over_45_mean", "knight_share_mean"} <= set(summary[0])
+    assert {"unsafe_le1", "unsafe_le_sqrt2", "turns_over_45", "mean_turn_deg", "max_turn_deg"} <= set(back[0])
     assert {"length_cells_mean", "length_cells_std", "n_failed", "n_paired"} <= set(summary[0])
     md = paths["report"].read_text()
     assert "## Table 4: ours beside the paper's" in md and "## Verdicts on the paper's claims" in md
@@ -330,6 +357,17 @@ def test_report_files_parse(tmp_path, serial_records):
     assert f"{ours:.2f}" in md  # our mean, beside it
     assert "table5_length_ratio_10pct" in md  # the paper's own inconsistency, flagged
     assert "Table 4" in console and "Verdicts on the paper's claims" in console
+    for section in ("## Ablations", "## Eq 7 sensitivity", "## Smoothness"):
+        assert section in md
+    # the explanations quote this run's numbers: the pooled ablation ratio of the length appears
+    from core.experiments.report import _pooled
+
+    rows = [r for r in summary]
+    for v in ("adaptive", "adaptive:no-stage", "adaptive:no-heading"):
+        assert f"{_pooled(rows, v, 'length_cells'):.3f}" in md
+    # ... and no template causal text remains
+    for stale in ("rarely takes knight moves", "gives adaptive A* fewer", "so it detours", "outweighs the fewer"):
+        assert stale not in md
 
     recs5 = [r for r in serial_records if r["experiment"] == "table5"]
     paths5, _ = write_report(tmp_path / "t5", recs5, RunInfo("table5"), plots=False)
@@ -357,8 +395,25 @@ def test_cli_tiny_run(tmp_path, capsys):
     rc = main(["experiment", "table5", "--seeds", "2", "--densities", "0%,10%", "--out", str(out),
                "--no-plots", "--no-progress"])
     assert rc == 0
-    assert len(read_csv(out / "records.csv")) == 2 * 2 * 2
+    assert len(read_csv(out / "records.csv")) == 2 * 2 * len(ASTAR_VARIANTS)
     assert "Table 5" in capsys.readouterr().out
+
+
+def test_cli_eq7_option(tmp_path, capsys):
+    from studio.cli import main
+
+    out = tmp_path / "e"
+    rc = main(["experiment", "table4", "--sizes", "30", "--seeds", "2", "--eq7", "inclusive", "--out", str(out),
+               "--no-plots", "--no-progress"])
+    assert rc == 0
+    recs = read_csv(out / "records.csv")
+    by = {(r["seed"], r["variant"]): r for r in recs}
+    for seed in (1, 2):  # --eq7 sets adaptive's mode: it equals the inclusive row, not (necessarily) the strict one
+        for k in ("length_cells", "path_nodes", "unsafe_le1"):
+            assert by[(seed, "adaptive")][k] == by[(seed, "adaptive:inclusive")][k]
+    assert "Eq 7 **inclusive**" in (out / "report.md").read_text()
+    assert main(["experiment", "table4", "--eq7", "loose"]) == 2
+    assert "--eq7" in capsys.readouterr().err
 
 
 def test_cli_param_grid(tmp_path):
@@ -410,18 +465,25 @@ def pipeline_records():
 
 def test_pipeline_records_before_after(pipeline_records):
     by = {r["variant"]: r for r in pipeline_records}
-    assert set(by) == {"traditional", "traditional+bspline", "adaptive", "adaptive+q", "full", "adaptive+dwa", "full+dwa"}
-    for v in ("traditional", "traditional+bspline", "adaptive", "adaptive+q", "full"):
+    assert set(by) == {"traditional", "traditional+bspline", "adaptive", "adaptive+q", "full", "adaptive+q:paper",
+                       "full:paper", "adaptive+dwa", "full+dwa"}
+    for v in ("traditional", "traditional+bspline", "adaptive", "adaptive+q", "full", "adaptive+q:paper", "full:paper"):
         r = by[v]
         assert r["success"] and r["path_nodes"] >= 2
         assert r["astar_time_s"] is not None and r["time_s"] >= r["astar_time_s"]
-        if "+q" not in v and v != "full":  # no repair: the final path is the A* path
+        if "+q" not in v and not v.startswith("full"):  # no repair: the final path is the A* path
             assert (r["unsafe_after"], r["seg_unsafe_after"]) == (r["unsafe_before"], r["seg_unsafe_before"])
             assert r["length_cells"] == pytest.approx(r["length_before_cells"])
     # The same A* path enters adaptive, adaptive+q and full; full = adaptive+q then smoothed.
     assert by["adaptive"]["unsafe_before"] == by["adaptive+q"]["unsafe_before"] == by["full"]["unsafe_before"]
     assert by["full"]["unsafe_after"] == by["adaptive+q"]["unsafe_after"]
     assert by["full"]["curve_length_m"] is not None and by["adaptive+q"].get("curve_length_m") is None
+    # the paper's Q-learning repairs the same A* path, with its own (single-round) result
+    assert by["adaptive+q:paper"]["unsafe_before"] == by["adaptive+q"]["unsafe_before"]
+    assert by["full:paper"]["unsafe_after"] == by["adaptive+q:paper"]["unsafe_after"]
+    for r in pipeline_records:
+        if r["success"] and r.get("unsafe_le_sqrt2_after") is not None:
+            assert r["unsafe_after"] <= r["unsafe_le_sqrt2_after"]
     for v in ("adaptive+dwa", "full+dwa"):
         r = by[v]
         assert isinstance(r["track_success"], bool) and r["track_collisions"] in (0, 1)
@@ -445,10 +507,23 @@ def test_pipeline_report(tmp_path, pipeline_records):
     paths, console = write_report(tmp_path, pipeline_records, RunInfo("pipeline"), plots=False)
     md = paths["report"].read_text()
     assert "## Pipeline ablations: planning stages" in md and "## Pipeline ablations: DWA tracking" in md
-    assert "## Verdicts on the paper's pipeline claims" in md
+    assert "## Verdicts on the paper's pipeline claims" in md and "## Our Q-learning against the paper's own" in md
     summary = read_csv(paths["summary"])
     assert {r["variant"] for r in summary} == {r["variant"] for r in pipeline_records}
     assert len(read_csv(paths["records"])) == len(pipeline_records)
+
+
+def test_paper_q_params():
+    from core.experiments.experiments import PAPER_Q, _pipeline_params
+
+    t = build_tasks("pipeline", sizes=(30,), seeds=(4,), variants=("full:paper",),
+                    options={"pipeline.qlearning.clearance_weight": 5.0})[0]
+    pp = _pipeline_params(t, "full:paper")
+    assert pp.mode == "full" and pp.qlearning.seed == 4
+    assert {k: getattr(pp.qlearning, k) for k in PAPER_Q} == PAPER_Q  # wins over --param
+    assert _pipeline_params(t, "full").qlearning.clearance_weight == 5.0
+    with pytest.raises(ValueError, match="suffix"):
+        _pipeline_params(t, "full:mine")
 
 
 def test_pipeline_claims_follow_the_numbers():

@@ -45,12 +45,21 @@ ASTAR_METRICS = (
     "path_nodes",
     "turn_nodes",
     "unsafe_nodes",
+    "unsafe_le1",
+    "unsafe_le_sqrt2",
     "expanded",
     "min_clearance_cells",
     "mean_turn_deg",
     "max_turn_deg",
+    "turns_over_45",
+    "knight_steps",
+    "knight_share",
+    "pruned_failed",
+    "eq7_relaxed",
 )
-"""Metrics summarised for the A* tables (Table 4 / Table 5)."""
+"""Metrics summarised for the A* tables (Table 4 / Table 5). ``pruned_failed``'s mean is the share of
+maps where the paper's pruned search would have found no path, ``eq7_relaxed``'s the share where no
+path keeps to Eq 7 (so the complete search relaxed it)."""
 
 PIPELINE_METRICS = (
     "time_s",
@@ -62,6 +71,9 @@ PIPELINE_METRICS = (
     "turn_nodes",
     "unsafe_before",
     "unsafe_after",
+    "unsafe_le_sqrt2_before",
+    "unsafe_le_sqrt2_after",
+    "turns_over_45",
     "seg_unsafe_before",
     "seg_unsafe_after",
     "min_clearance_before_cells",
@@ -157,7 +169,8 @@ def paper_ratio(experiment: str, size: int, density: float, metric: str) -> floa
         a, t = pt.table4_row(size, "adaptive"), pt.table4_row(size, "traditional")
     else:
         return None
-    metric = {"turn_nodes": "path_nodes"}.get(metric, metric)  # the paper has one node count
+    # the paper has one node count, and one unsafe count ("<= 1 grid unit": our unsafe_le1)
+    metric = {"turn_nodes": "path_nodes", "unsafe_le1": "unsafe_nodes"}.get(metric, metric)
     if a is None or t is None or not hasattr(a, metric):
         return None
     am, tm = getattr(a, metric).mean, getattr(t, metric).mean
@@ -229,7 +242,7 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("length_10pct_longer", "table4", "paths about 10% longer", "Abstract; Sec 4.1.1; Sec 4.1.3 ('10% ± 1')",
           "length_cells", 5.0, 15.0),
     Claim("unsafe_35_50pct_fewer", "table4", "35-50% fewer unsafe nodes", "Sec 4.1.1",
-          "unsafe_nodes", -55.0, -30.0),
+          "unsafe_le1", -55.0, -30.0),
     Claim("time_similar_30", "table4", "similar search time on 30x30", "Sec 4.1.1",
           "time_s", -10.0, 10.0, sizes=(30,)),
     Claim("time_10_20pct_less", "table4", "10-20% less search time on 50x50 to 200x200", "Sec 4.1.1",
@@ -245,7 +258,7 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("t5_fewer_turn_nodes_all", "table5", "fewer nodes at every density, reading nodes as turning points",
           "Sec 4.1.2 (alternative reading)", "turn_nodes", -100.0, -5.0),
     Claim("t5_unsafe_40pct_20", "table5", "unsafe nodes 40% ± 5 fewer at 20% obstacles", "Sec 4.1.3",
-          "unsafe_nodes", -45.0, -35.0, densities=(0.20,)),
+          "unsafe_le1", -45.0, -35.0, densities=(0.20,)),
 )
 """The paper's quantitative claims about adaptive vs traditional A*, with our tolerance bands."""
 

@@ -17,6 +17,12 @@ k = 1, 2, ... (at most :data:`MAX_REDRAWS`); records carry ``map_seed`` and ``re
 that still finds no path on an accepted map is a counted failure (``success=False``), and means
 are taken over the maps where every variant succeeded.
 
+**Ablations** (Table 4/5, measured explanations): beside ``adaptive`` every run also plans with
+one of its terms off (:data:`ABLATIONS`: C(n), the stage weight, the Eq 7 filter, adaptive
+connectivity replaced by fixed 8 or fixed 16) and with each Eq 7 mode (:data:`EQ7_VARIANTS`),
+all on the same map, so the report's explanations come from numbers of the same command. The
+option ``eq7`` (CLI ``--eq7``) sets the mode of ``adaptive`` and of every ablation.
+
 **Traditional A*** runs with ``corner_cutting=True`` by default: the paper's Fig 7 shows its
 baseline grazing obstacle vertices, and its 200x200 lengths fit corner-cutting optima. The option
 ``corner_cutting`` (CLI ``--no-corner-cutting``) switches it off.
@@ -34,6 +40,9 @@ import numpy as np
 from .sweep import Record, Task, register_runner
 
 __all__ = [
+    "ABLATIONS",
+    "EQ7_VARIANTS",
+    "PAPER_Q",
     "ExperimentDef",
     "EXPERIMENTS",
     "PIPELINE_VARIANTS",
@@ -76,12 +85,38 @@ PIPELINE_VARIANTS = (
     "adaptive",
     "adaptive+q",
     "full",
+    "adaptive+q:paper",
+    "full:paper",
     "adaptive+dwa",
     "full+dwa",
 )
 """Pipeline ablations: A* only (traditional, adaptive), + Q-learning, + B-spline (``full`` =
-adaptive + Q + B-spline), + DWA tracking (Sec 4.4, Fig 13: adaptive A* + DWA, and the full
-pipeline + DWA) past one moving and one unknown static obstacle placed from the map seed."""
+adaptive + Q + B-spline), the same with the paper's own Q-learning (``:paper``, :data:`PAPER_Q`),
++ DWA tracking (Sec 4.4, Fig 13: adaptive A* + DWA, and the full pipeline + DWA) past one moving
+and one unknown static obstacle placed from the map seed."""
+
+PAPER_Q = {"clearance_weight": 0.0, "repair_rounds": 1, "q_init": "zero"}
+"""The paper's own Q-learning (variants ``*:paper``): Eq 14 with only the sign fix, i.e. no
+clearance term, one repair round (each unsafe segment re-planned once), zero initial Q-table."""
+
+ABLATIONS: dict[str, dict[str, Any]] = {
+    "adaptive:no-heading": {"heading_penalty": False},
+    "adaptive:no-stage": {"stage_weight": False},
+    "adaptive:no-eq7": {"safety_filter": False},
+    "adaptive:fixed8": {"adaptive_connectivity": False, "fixed_connectivity": 8},
+    "adaptive:fixed16": {"adaptive_connectivity": False, "fixed_connectivity": 16},
+}
+"""Adaptive A* with one term switched off (C(n) of Eq 6, the stage weight of Eq 3-5, the Eq 7
+filter, adaptive connectivity of Fig 5-6 replaced by a fixed 8 or 16 neighbourhood)."""
+
+EQ7_VARIANTS: dict[str, dict[str, Any]] = {
+    "adaptive:strict": {"eq7": "strict"},
+    "adaptive:inclusive": {"eq7": "inclusive"},
+}
+"""Adaptive A* in each Eq 7 mode, whatever ``--eq7`` says (the report's sensitivity table)."""
+
+ASTAR_VARIANTS = ("traditional", "adaptive", *ABLATIONS, *EQ7_VARIANTS)
+"""Table 4/5 variants: the paper's two planners, then the ablations and the Eq 7 modes."""
 
 EXPERIMENTS: dict[str, ExperimentDef] = {
     "table4": ExperimentDef(
@@ -91,7 +126,7 @@ EXPERIMENTS: dict[str, ExperimentDef] = {
         sizes=(30, 50, 100, 200),
         densities=(0.10,),
         seeds=tuple(range(1, 11)),
-        variants=("traditional", "adaptive"),
+        variants=ASTAR_VARIANTS,
         options=(("corner_cutting", True), ("time_repeats", TIME_REPEATS)),
     ),
     "table5": ExperimentDef(
@@ -101,7 +136,7 @@ EXPERIMENTS: dict[str, ExperimentDef] = {
         sizes=(50,),
         densities=(0.0, 0.05, 0.10, 0.15, 0.20),
         seeds=tuple(range(1, 11)),
-        variants=("traditional", "adaptive"),
+        variants=ASTAR_VARIANTS,
         options=(("corner_cutting", True), ("time_repeats", TIME_REPEATS)),
     ),
     "pipeline": ExperimentDef(
@@ -264,8 +299,8 @@ def validate_task(task: Task) -> None:
         from ..planners import PLANNERS
 
         for v in task.variants:
-            if v not in PLANNERS:
-                raise ValueError(f"unknown planner {v!r}; choose from {', '.join(PLANNERS)}")
+            if v not in PLANNERS and v not in ABLATIONS and v not in EQ7_VARIANTS:
+                raise ValueError(f"unknown planner {v!r}; choose from {', '.join([*PLANNERS, *ABLATIONS, *EQ7_VARIANTS])}")
             _planner_params(task, v)
     elif task.experiment == "pipeline":
         for v in task.variants:
@@ -282,15 +317,35 @@ def _planner_params(task: Task, planner: str):
     """The parameter object for ``planner`` on this task, or None for the planner's defaults."""
     from .. import planners as P
 
+    if planner in ABLATIONS or planner in EQ7_VARIANTS:
+        base = _planner_params(task, "adaptive")
+        return dataclasses.replace(base, **{**ABLATIONS, **EQ7_VARIANTS}[planner])
     over = _overrides_for(task, planner)
     if planner == "traditional":
         base = P.AStarParams(corner_cutting=bool(task.option("corner_cutting", True)))
         return apply_overrides(base, over)
     if planner == "adaptive":
-        return apply_overrides(P.AdaptiveAStarParams(), over)
+        return apply_overrides(_adaptive_base(task), over)
     if over:
         raise ValueError(f"--param {planner}.*: only traditional and adaptive take parameters here")
     return None
+
+
+def _adaptive_base(task: Task):
+    """AdaptiveAStarParams with the task's Eq 7 mode (option ``eq7``; default the params' own)."""
+    from .. import planners as P
+
+    mode = task.option("eq7", None)
+    return P.AdaptiveAStarParams() if mode is None else P.AdaptiveAStarParams(eq7=str(mode))
+
+
+def knight_steps(path_cells: np.ndarray) -> int:
+    """Steps of a path that are knight moves (``(±1, ±2)`` / ``(±2, ±1)``)."""
+    p = np.asarray(path_cells, dtype=np.int64).reshape(-1, 2)
+    if len(p) < 2:
+        return 0
+    d = np.abs(np.diff(p, axis=0))
+    return int(np.count_nonzero(d.sum(axis=1) == 3))
 
 
 def run_astar_map(task: Task) -> list[Record]:
@@ -307,12 +362,13 @@ def run_astar_map(task: Task) -> list[Record]:
             rec.update(success=False, reason=f"no connected map in {MAX_REDRAWS} redraws")
         else:
             params = _planner_params(task, v)
-            res = plan(grid, start, goal, planner=v, params=params)
+            name = "adaptive" if (v in ABLATIONS or v in EQ7_VARIANTS) else v
+            res = plan(grid, start, goal, planner=name, params=params)
             # The search is deterministic; repeat it and keep the fastest time, which filters out
             # interruptions on a shared machine (everything but the time is the same each repeat).
             best = res.metrics.time_s
             for _ in range(max(0, int(task.option("time_repeats", 1)) - 1)):
-                best = min(best, plan(grid, start, goal, planner=v, params=params).metrics.time_s)
+                best = min(best, plan(grid, start, goal, planner=name, params=params).metrics.time_s)
             rec.update(success=bool(res.success), reason=res.reason)
             fields = _metric_fields(res.metrics)
             fields["time_s"] = float(best)
@@ -322,6 +378,14 @@ def run_astar_map(task: Task) -> list[Record]:
             rec["turn_nodes"] = turn_nodes(res.path_cells) if res.success else None
             n = rec.get("path_nodes") or 0
             rec["unsafe_fraction"] = (rec["unsafe_nodes"] / n) if n else None
+            k = knight_steps(res.path_cells) if res.success else None
+            rec["knight_steps"] = k
+            rec["knight_share"] = (k / (n - 1)) if k is not None and n > 1 else None
+            # > 0: the paper's pruned search (complete=False) finds no path on this map
+            rec["released_pattern"] = int(res.trace.released_pattern)
+            rec["released_safety"] = int(res.trace.released_safety)
+            rec["pruned_failed"] = bool(res.trace.released_pattern or res.trace.released_safety)
+            rec["eq7_relaxed"] = bool(res.trace.released_safety)  # no path keeps to Eq 7 on this map
         out.append(rec)
     return out
 
@@ -361,13 +425,20 @@ def _pipeline_params(task: Task, mode: str):
     from ..planners import AStarParams
     from ..safety.pipeline import PipelineParams
 
+    mode, _, flavour = mode.partition(":")
+    if flavour not in ("", "paper"):
+        raise ValueError(f"unknown pipeline variant suffix {flavour!r} (only ':paper')")
     base = PipelineParams(mode=mode)
     base = dataclasses.replace(
         base,
+        adaptive=_adaptive_base(task),
         traditional=AStarParams(corner_cutting=bool(task.option("corner_cutting", True))),
         qlearning=dataclasses.replace(base.qlearning, seed=task.seed),
     )
-    return apply_overrides(base, _overrides_for(task, "pipeline"))
+    base = apply_overrides(base, _overrides_for(task, "pipeline"))
+    if flavour == "paper":  # after the overrides: the paper's Q-learning whatever --param says
+        base = dataclasses.replace(base, qlearning=dataclasses.replace(base.qlearning, **PAPER_Q))
+    return base
 
 
 def _tracking_kwargs(task: Task) -> dict[str, Any]:
@@ -430,6 +501,9 @@ def _pipeline_fields(res: Any) -> Record:
         expanded=int(before.expanded),
         unsafe_before=int(before.unsafe_nodes),
         unsafe_after=int(after.unsafe_nodes),
+        unsafe_le_sqrt2_before=int(before.unsafe_le_sqrt2),
+        unsafe_le_sqrt2_after=int(after.unsafe_le_sqrt2),
+        turns_over_45=int(after.turns_over_45),
         min_clearance_before_cells=_finite(float(before.min_clearance_cells)),
         min_clearance_after_cells=_finite(float(after.min_clearance_cells)),
         length_before_cells=float(before.length_cells),

@@ -135,7 +135,10 @@ def _fail_note(row: Record) -> str:
 _LEGEND = (
     "Mean ± sample std over the seeds. *Path nodes* = waypoints of the path (our reading of the paper's "
     "'number of path nodes'); *turn nodes* = start, goal and the waypoints where the move changes (an "
-    "alternative reading); *expanded* = nodes popped from the open list. Times: ours in ms, the paper's in s."
+    "alternative reading); *unsafe <= 1* = path nodes whose centre-to-centre clearance is <= 1 cell (an "
+    "obstacle in the 4-neighbourhood: the paper profile's count, Sec 3.2.1's '<= 1 grid unit', which the "
+    "verdicts use); *unsafe <= sqrt 2* = an obstacle in the 8-neighbourhood (the wider count); *expanded* = "
+    "nodes popped from the open list. Times: ours in ms, the paper's in s."
 )
 
 
@@ -143,7 +146,8 @@ def _table4_md(summary: Sequence[Record], ratio_rows: Sequence[Record]) -> list[
     lines = []
     head = [
         "Map", "Algorithm", "Search time, ours [ms]", "paper [s]", "Path length, ours", "paper",
-        "Path nodes, ours", "paper", "Turn nodes, ours", "Unsafe nodes, ours", "paper", "Expanded, ours",
+        "Path nodes, ours", "paper", "Turn nodes, ours", "Unsafe <= 1, ours", "paper", "Unsafe <= sqrt 2, ours",
+        "Expanded, ours",
     ]
     rows = []
     for size, d in _configs(summary):
@@ -162,18 +166,20 @@ def _table4_md(summary: Sequence[Record], ratio_rows: Sequence[Record]) -> list[
                 _num(r.get("path_nodes_mean"), r.get("path_nodes_std")),
                 _stat(p.path_nodes if p else None),
                 _num(r.get("turn_nodes_mean"), r.get("turn_nodes_std")),
-                _num(r.get("unsafe_nodes_mean"), r.get("unsafe_nodes_std")),
+                _num(r.get("unsafe_le1_mean"), r.get("unsafe_le1_std")),
                 _stat(p.unsafe_nodes if p else None),
+                _num(r.get("unsafe_le_sqrt2_mean"), r.get("unsafe_le_sqrt2_std")),
                 _num(r.get("expanded_mean"), r.get("expanded_std"), 0),
             ])
     lines += ["## Table 4: ours beside the paper's", "", _LEGEND, "", markdown_table(head, rows), ""]
     head = ["Map", "time, ours", "paper", "length, ours", "paper", "path nodes, ours", "paper",
-            "turn nodes, ours", "unsafe nodes, ours", "paper", "expanded, ours"]
+            "turn nodes, ours", "unsafe <= 1, ours", "paper", "unsafe <= sqrt 2, ours", "expanded, ours"]
     rows = [
         [f"{r['size']}x{r['size']}", _ratio(r["time_s"]), _ratio(r.get("paper_time_s")),
          _ratio(r["length_cells"]), _ratio(r.get("paper_length_cells")),
          _ratio(r["path_nodes"]), _ratio(r.get("paper_path_nodes")), _ratio(r.get("turn_nodes")),
-         _ratio(r["unsafe_nodes"]), _ratio(r.get("paper_unsafe_nodes")), _ratio(r["expanded"])]
+         _ratio(r.get("unsafe_le1")), _ratio(r.get("paper_unsafe_le1")), _ratio(r.get("unsafe_le_sqrt2")),
+         _ratio(r["expanded"])]
         for r in ratio_rows
     ]
     lines += ["### Adaptive / traditional ratios of the means", "", markdown_table(head, rows), ""]
@@ -182,7 +188,8 @@ def _table4_md(summary: Sequence[Record], ratio_rows: Sequence[Record]) -> list[
 
 def _table5_md(summary: Sequence[Record], ratio_rows: Sequence[Record]) -> list[str]:
     head = ["Obstacle rate", "Algorithm", "Path length, ours", "paper", "Path nodes, ours", "paper",
-            "Turn nodes, ours", "Unsafe nodes, ours", "paper", "Search time, ours [ms]", "Expanded, ours"]
+            "Turn nodes, ours", "Unsafe <= 1, ours", "paper", "Unsafe <= sqrt 2, ours", "Search time, ours [ms]",
+            "Expanded, ours"]
     rows = []
     for size, d in _configs(summary):
         for v in ("traditional", "adaptive"):
@@ -198,8 +205,9 @@ def _table5_md(summary: Sequence[Record], ratio_rows: Sequence[Record]) -> list[
                 _num(r.get("path_nodes_mean"), r.get("path_nodes_std")),
                 _stat(p.path_nodes if p else None),
                 _num(r.get("turn_nodes_mean"), r.get("turn_nodes_std")),
-                _num(r.get("unsafe_nodes_mean"), r.get("unsafe_nodes_std")),
+                _num(r.get("unsafe_le1_mean"), r.get("unsafe_le1_std")),
                 _stat(p.unsafe_nodes if p else None),
+                _num(r.get("unsafe_le_sqrt2_mean"), r.get("unsafe_le_sqrt2_std")),
                 _ms(r.get("time_s_mean"), r.get("time_s_std"), 1000.0),
                 _num(r.get("expanded_mean"), r.get("expanded_std"), 0),
             ])
@@ -207,7 +215,7 @@ def _table5_md(summary: Sequence[Record], ratio_rows: Sequence[Record]) -> list[
     head = ["Obstacle rate", "length adaptive/trad., ours", "paper (means)", "length trad./adaptive, ours",
             "paper (printed 'Length Ratio')", "nodes adaptive/trad., ours", "paper (means)",
             "nodes trad./adaptive, ours", "paper (printed 'Node Ratio')", "turn nodes adaptive/trad., ours",
-            "unsafe adaptive/trad., ours", "paper"]
+            "unsafe <= 1 adaptive/trad., ours", "paper", "unsafe <= sqrt 2, ours"]
     rows = []
     for r in ratio_rows:
         p = pt.table5_row(float(r["density"]), "traditional") if r["size"] == 50 else None
@@ -218,7 +226,7 @@ def _table5_md(summary: Sequence[Record], ratio_rows: Sequence[Record]) -> list[
             _ratio(inv(r["length_cells"])), _stat(p.length_ratio if p else None),
             _ratio(r["path_nodes"]), _ratio(r.get("paper_path_nodes")),
             _ratio(inv(r["path_nodes"])), _stat(p.node_ratio if p else None), _ratio(r.get("turn_nodes")),
-            _ratio(r["unsafe_nodes"]), _ratio(r.get("paper_unsafe_nodes")),
+            _ratio(r.get("unsafe_le1")), _ratio(r.get("paper_unsafe_le1")), _ratio(r.get("unsafe_le_sqrt2")),
         ])
     lines += [
         "### Ratios",
@@ -240,91 +248,276 @@ def _mean_of(summary: Sequence[Record], variant: str, metric: str) -> float | No
     return float(np.mean(vals)) if vals else None
 
 
+ABLATION_LABEL = {
+    "adaptive": "adaptive A* (all terms)",
+    "adaptive:no-heading": "C(n) off (Eq 6)",
+    "adaptive:no-stage": "stage weight off (Eq 3-5)",
+    "adaptive:no-eq7": "Eq 7 filter off",
+    "adaptive:fixed8": "fixed 8 (no adaptive connectivity)",
+    "adaptive:fixed16": "fixed 16 (no adaptive connectivity)",
+}
+"""Rows of the ablation table, in order."""
+
+ABLATION_COLUMNS = (
+    ("time_s", "time"), ("length_cells", "length"), ("path_nodes", "path nodes"), ("turn_nodes", "turn nodes"),
+    ("unsafe_le1", "unsafe <= 1"), ("unsafe_le_sqrt2", "unsafe <= sqrt 2"), ("expanded", "expanded"),
+)
+"""The Table 4 columns each ablation row shows as a ratio to traditional A*."""
+
+
+def _ratio_to(summary: Sequence[Record], size: int, d: float, variant: str, metric: str, den: str = "traditional"):
+    a, t = _find(summary, size, d, variant), _find(summary, size, d, den)
+    am, tm = a.get(f"{metric}_mean"), t.get(f"{metric}_mean")
+    return None if am is None or not tm else am / tm
+
+
+def _pooled(summary: Sequence[Record], variant: str, metric: str, den: str = "traditional") -> float | None:
+    """Mean over the sweep's configurations of the per-configuration ratio variant/den (the
+    configurations where both exist)."""
+    vals = [_ratio_to(summary, s, d, variant, metric, den) for s, d in _configs(summary)]
+    vals = [v for v in vals if v is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+def _present(summary: Sequence[Record], variant: str) -> bool:
+    return any(r["variant"] == variant for r in summary)
+
+
+_MIN_GAP = 0.02
+"""Below this distance of the adaptive/traditional ratio from 1 an ablation's "share of the gap" is
+not quoted (it would divide by noise)."""
+
+
+def _ablation_effects(summary: Sequence[Record], metric: str) -> str:
+    """One measured sentence: the pooled adaptive/traditional ratio of ``metric`` and what each
+    ablation makes of it, with the share of the gap to traditional A* (ratio 1) it removes."""
+    full = _pooled(summary, "adaptive", metric)
+    if full is None:
+        return ""
+    parts = []
+    best = None
+    for v, label in ABLATION_LABEL.items():
+        if v == "adaptive" or not _present(summary, v):
+            continue
+        x = _pooled(summary, v, metric)
+        if x is None:
+            continue
+        gap = full - 1.0
+        share = None if abs(gap) < _MIN_GAP else (full - x) / gap
+        parts.append(f"{label} {x:.3f}" + ("" if share is None else f" ({share:+.0%} of the gap)"))
+        if share is not None and (best is None or share > best[1]):
+            best = (label, share, x)
+    if not parts:
+        return ""
+    s = f"Ablations (ratio to traditional A*, mean over the configurations; adaptive A* {full:.3f}): " + "; ".join(parts) + ". "
+    if abs(full - 1.0) < _MIN_GAP:
+        s += f"Adaptive A* is within {_MIN_GAP:.0%} of traditional A* here, so no share of the gap is computed. "
+    elif best is not None and best[1] > 0:
+        s += f"Largest single effect: {best[0]} ({full:.3f} -> {best[2]:.3f}). "
+    elif best is not None:
+        s += "No single term switched off brings it closer to traditional A*. "
+    return s
+
+
 def _why(res: an.ClaimResult, summary: Sequence[Record], ratio_rows: Sequence[Record], corner_cutting: bool) -> str:
-    """One data-driven explanation per claim, built from the measured numbers."""
+    """The measured explanation of one claim: only numbers computed in this run (and the paper's table)."""
     m = res.claim.metric
-    ours = [v for v in res.ours_pct if v is not None]
-    mean_ours = float(np.mean(ours)) if ours else 0.0
+    cfgs = [c for c in res.configs]
     if m == "time_s":
-        t_ms = _mean_of(summary, "traditional", "time_s")
-        cfg_sizes = {c[0] for c in res.configs}
-        exp = {r["size"]: r.get("expanded") for r in ratio_rows if r["size"] in cfg_sizes and r.get("expanded")}
-        s = (
-            f"Our searches are compiled (numba) and take {t_ms * 1e3:.2g} ms on average (fastest of "
-            f"repeated runs); the paper's are MATLAB 2024b timings of 0.4-15 s, about 1000x more, so they "
-            f"include interpreter (and likely plotting) overhead, and only the ratio can be compared. "
-        ) if t_ms else ""
-        if exp:
-            lo_e, hi_e = min(exp.values()), max(exp.values())
-            span = f"{lo_e:.2f}" if f"{lo_e:.2f}" == f"{hi_e:.2f}" else f"{lo_e:.2f}-{hi_e:.2f}"
-            s += f"Adaptive A* expands {span}x as many nodes as traditional A* here. "
-            if mean_ours > 0:
-                s += ("Each of its expansions evaluates up to 16 moves with Eq 7's segment-distance test and the "
-                      "Eq 6 heading term, against 8 plain moves; the extra work per node outweighs the fewer "
-                      "expansions.")
-            elif mean_ours < res.claim.lo_pct:
-                s += ("In compiled code the search time follows the expansions, so the saving is much larger than "
-                      "the paper's; a fixed per-run MATLAB overhead would dilute its ratio toward 1.")
-            else:
-                s += "The fewer expansions outweigh the extra work per node (16 moves, Eq 7 checks)."
-        return s
+        sub = [r for r in summary if (r["size"], float(r["density"])) in cfgs]
+        t_ms = _mean_of(sub, "traditional", "time_s")
+        a_ms = _mean_of(sub, "adaptive", "time_s")
+        s = ""
+        if t_ms is not None and a_ms is not None:
+            s += (f"Our compiled searches take {t_ms * 1e3:.3g} ms (traditional) and {a_ms * 1e3:.3g} ms (adaptive) "
+                  f"on average (fastest of repeated runs); the paper's MATLAB times are seconds, so only ratios compare. ")
+        exp = [_ratio_to(summary, c[0], c[1], "adaptive", "expanded") for c in cfgs]
+        tim = [_ratio_to(summary, c[0], c[1], "adaptive", "time_s") for c in cfgs]
+        if all(e is not None for e in exp) and exp:
+            s += ("Expanded nodes adaptive/traditional: " + ", ".join(f"{e:.2f}" for e in exp)
+                  + "; time: " + ", ".join("n/a" if t is None else f"{t:.2f}" for t in tim) + ". ")
+            ok = [(e, t) for e, t in zip(exp, tim) if t is not None]
+            if ok:
+                per = [t / e for e, t in ok]
+                s += f"Time per expansion, adaptive/traditional: {min(per):.2f}-{max(per):.2f}. "
+        return s + _ablation_effects([r for r in summary if (r["size"], float(r["density"])) in cfgs], "time_s")
+    sub = [r for r in summary if (r["size"], float(r["density"])) in cfgs]
     if m in ("path_nodes", "turn_nodes"):
-        steps = []
-        for v in ("traditional", "adaptive"):
-            ln, nn = _mean_of(summary, v, "length_cells"), _mean_of(summary, v, "path_nodes")
-            steps.append(None if not ln or not nn or nn <= 1 else ln / (nn - 1))
         if m == "turn_nodes":
-            tn = [_mean_of(summary, v, "turn_nodes") for v in ("traditional", "adaptive")]
-            pn = [_mean_of(summary, v, "path_nodes") for v in ("traditional", "adaptive")]
+            tn = [_mean_of(sub, v, "turn_nodes") for v in ("traditional", "adaptive")]
+            pn = [_mean_of(sub, v, "path_nodes") for v in ("traditional", "adaptive")]
+            sh = [_mean_of(sub, v, "turns_over_45") for v in ("traditional", "adaptive")]
             if None in tn or None in pn:
                 return ""
-            return (
-                f"Counting only start, goal and turning waypoints, traditional A* has {tn[0]:.1f} of its {pn[0]:.1f} "
-                f"waypoints and adaptive A* {tn[1]:.1f} of {pn[1]:.1f}: the heading penalty C(n) (Eq 6) gives "
-                f"adaptive A* {'fewer' if tn[1] < tn[0] else 'no fewer'} turns."
-            )
+            s = f"Turn nodes: traditional {tn[0]:.1f} of {pn[0]:.1f} waypoints, adaptive {tn[1]:.1f} of {pn[1]:.1f}. "
+            if None not in sh:
+                s += f"Turns above 45 deg: traditional {sh[0]:.1f}, adaptive {sh[1]:.1f} per path. "
+            noc = _mean_of(sub, "adaptive:no-heading", "turn_nodes")
+            noc45 = _mean_of(sub, "adaptive:no-heading", "turns_over_45")
+            if noc is not None and noc45 is not None and sh[1] is not None:
+                rel = "fewer" if tn[1] < noc else ("more" if tn[1] > noc else "as many")
+                s += (f"C(n) off: {noc:.1f} turn nodes and {noc45:.1f} turns above 45 deg; on: {tn[1]:.1f} and "
+                      f"{sh[1]:.1f} ({rel} turn nodes with C(n)). ")
+            return s + _ablation_effects(sub, "turn_nodes")
+        steps, ks = [], []
+        for v in ("traditional", "adaptive"):
+            ln, nn = _mean_of(sub, v, "length_cells"), _mean_of(sub, v, "path_nodes")
+            steps.append(None if not ln or not nn or nn <= 1 else ln / (nn - 1))
+            ks.append(_mean_of(sub, v, "knight_share"))
         s = "Path nodes are the waypoints of the returned path, start and goal included (docs/paper-notes.md). "
         if steps[0] and steps[1]:
-            s += (
-                f"A waypoint reduction needs longer steps: our mean step is {steps[1]:.2f} cells for adaptive "
-                f"A* and {steps[0]:.2f} for traditional A* (knight moves are 2.24 cells, diagonal 1.41); "
-            )
-            s += (
-                "adaptive A* rarely takes knight moves here, so the counts stay close."
-                if steps[1] < steps[0] * 1.15
-                else "its knight moves cover more ground per node."
-            )
+            s += (f"Mean step: adaptive {steps[1]:.2f} cells, traditional {steps[0]:.2f} (knight 2.24, diagonal 1.41, "
+                  f"straight 1). ")
+        if ks[1] is not None:
+            kn = _mean_of(sub, "adaptive", "knight_steps")
+            s += f"Knight moves are {ks[1]:.0%} of adaptive A*'s steps ({kn:.1f} per path). "
+        s += _ablation_effects(sub, "path_nodes")
         bad = [c for c in pt.paper_consistency() if c.name.startswith("mean_step") and not c.consistent]
         if bad:
-            s += (
-                f" The paper's own figures imply mean steps longer than a knight move in {len(bad)} rows ("
-                + ", ".join(c.source for c in bad)
-                + "), so its 'nodes' cannot all be waypoints there."
-            )
+            s += (f"The paper's own figures imply mean steps longer than a knight move in {len(bad)} rows ("
+                  + ", ".join(c.source for c in bad) + "), so its 'nodes' cannot all be waypoints there.")
         return s
     if m == "length_cells":
-        cut = "allowed to cut corners (as in the paper's Fig 7a)" if corner_cutting else "run without corner cutting"
-        return (
-            f"Adaptive A* is {mean_ours:+.1f}% longer on average: Eq 7 discards moves that pass within the "
-            f"safety threshold of an obstacle and C(n) penalises turns, so it detours; traditional A* is "
-            f"{cut} "
-            f"and finds the 8-connected optimum."
-        )
-    if m == "unsafe_nodes":
-        fr = []
+        cut = "with corner cutting" if corner_cutting else "without corner cutting"
+        mean_ours = [v for v in res.ours_pct if v is not None]
+        s = (f"Adaptive A* is {np.mean(mean_ours):+.1f}% longer on average; traditional A* ({cut}) returns the "
+             f"8-connected optimum. ") if mean_ours else ""
+        return s + _ablation_effects(sub, "length_cells")
+    if m in ("unsafe_le1", "unsafe_nodes"):
+        s = "Unsafe = clearance <= 1 cell centre to centre (an obstacle in the 4-neighbourhood). "
+        fr = {}
         for v in ("traditional", "adaptive"):
-            u, n = _mean_of(summary, v, "unsafe_nodes"), _mean_of(summary, v, "path_nodes")
-            fr.append(None if u is None or not n else u / n)
-        s = "Unsafe node = obstacle in the node's 8-neighbourhood (clearance <= sqrt(2) cells, docs/paper-notes.md). "
-        if fr[0] is not None and fr[1] is not None:
-            s += (
-                f"{fr[0]:.0%} of traditional and {fr[1]:.0%} of adaptive path nodes are unsafe. "
-                f"Eq 7 keeps each *segment* at least the safety threshold from obstacle centres, which "
-                f"stops vertex-grazing moves but does not keep the *nodes* out of obstacles' 8-neighbourhoods; "
-                f"at 10% random obstacles about 57% of free cells have one (1 - 0.9^8)."
-            )
-        return s
+            n = _mean_of(sub, v, "path_nodes")
+            for k in ("unsafe_le1", "unsafe_le_sqrt2"):
+                u = _mean_of(sub, v, k)
+                fr[(v, k)] = None if u is None or not n else u / n
+        if None not in fr.values():
+            s += (f"Share of path nodes unsafe: traditional {fr[('traditional', 'unsafe_le1')]:.0%}, adaptive "
+                  f"{fr[('adaptive', 'unsafe_le1')]:.0%} (<= sqrt 2: {fr[('traditional', 'unsafe_le_sqrt2')]:.0%} and "
+                  f"{fr[('adaptive', 'unsafe_le_sqrt2')]:.0%}). ")
+        dens = sorted({c[1] for c in cfgs})
+        s += "A random free cell has an obstacle among its 4 / 8 neighbours with probability " + ", ".join(
+            f"{1 - (1 - p) ** 4:.0%} / {1 - (1 - p) ** 8:.0%} at {p:.0%}" for p in dens) + ". "
+        return s + _ablation_effects(sub, "unsafe_le1")
     return ""
+
+
+def _ablation_md(summary: Sequence[Record]) -> list[str]:
+    """Each ablation's effect on every Table 4 column, per configuration, as ratios to traditional A*."""
+    if not any(_present(summary, v) for v in ABLATION_LABEL if v != "adaptive"):
+        return []
+    head = ["Map", "Variant"] + [lab for _, lab in ABLATION_COLUMNS] + [
+        "knight share", "turns > 45 deg", "mean turn [deg]", "max turn [deg]"]
+    rows = []
+    for size, d in _configs(summary):
+        where = f"{size}x{size} at {d:.0%}"
+        for v in ["traditional", *ABLATION_LABEL]:
+            r = _find(summary, size, d, v)
+            if not r:
+                continue
+            cells = [where, ABLATION_LABEL.get(v, "traditional A*") + _fail_note(r)]
+            cells += ["1" if v == "traditional" else _ratio(_ratio_to(summary, size, d, v, m)) for m, _ in ABLATION_COLUMNS]
+            ks = r.get("knight_share_mean")
+            cells += ["-" if ks is None else f"{ks:.0%}", _num(r.get("turns_over_45_mean"), r.get("turns_over_45_std")),
+                      _num(r.get("mean_turn_deg_mean"), r.get("mean_turn_deg_std")),
+                      _num(r.get("max_turn_deg_mean"), r.get("max_turn_deg_std"))]
+            rows.append(cells)
+    return [
+        "## Ablations: what each term of adaptive A* does",
+        "",
+        "Every map is also planned with one term of adaptive A* switched off (same map, same Eq 7 mode). "
+        "Ratio columns are means of the variant over traditional A*'s on the same maps (1 = no difference); "
+        "the last four are the variant's own means: share of steps that are knight moves, heading changes "
+        "above 45 deg per path, mean and largest heading change at a waypoint. The 'Why' column of the verdicts "
+        "quotes these rows.",
+        "",
+        markdown_table(head, rows),
+        "",
+    ]
+
+
+def _eq7_md(summary: Sequence[Record]) -> list[str]:
+    """The Eq 7 sensitivity table: both modes on the same maps."""
+    modes = [v for v in ("adaptive:strict", "adaptive:inclusive") if _present(summary, v)]
+    if not modes:
+        return []
+    head = ["Map", "Eq 7", "length", "length / trad.", "path nodes", "unsafe <= 1", "/ trad.", "unsafe <= sqrt 2",
+            "/ trad.", "paper's pruned search fails", "Eq 7 relaxed"]
+    rows = []
+    for size, d in _configs(summary):
+        for v in modes:
+            r = _find(summary, size, d, v)
+            if not r:
+                continue
+            pf, rs = r.get("pruned_failed_mean"), r.get("eq7_relaxed_mean")
+            rows.append([
+                f"{size}x{size} at {d:.0%}", v.split(":")[1],
+                _num(r.get("length_cells_mean"), r.get("length_cells_std"), 2),
+                _ratio(_ratio_to(summary, size, d, v, "length_cells")),
+                _num(r.get("path_nodes_mean"), r.get("path_nodes_std")),
+                _num(r.get("unsafe_le1_mean"), r.get("unsafe_le1_std")),
+                _ratio(_ratio_to(summary, size, d, v, "unsafe_le1")),
+                _num(r.get("unsafe_le_sqrt2_mean"), r.get("unsafe_le_sqrt2_std")),
+                _ratio(_ratio_to(summary, size, d, v, "unsafe_le_sqrt2")),
+                _count_of(r, pf),
+                _count_of(r, rs),
+            ])
+    return [
+        "## Eq 7 sensitivity: strict (d < 1) or inclusive (d <= 1, start and goal exempt)",
+        "",
+        "Both modes on the same maps. *Paper's pruned search fails* = maps on which the paper's search "
+        "(moves outside the 5/13 patterns and Eq 7 discards dropped, `complete=False`) finds no path although "
+        "one exists; our complete search still finds one there. *Eq 7 relaxed* = maps on which no path keeps to "
+        "Eq 7, so the complete search had to release Eq 7's discarded moves (its path then breaks Eq 7 where it must).",
+        "",
+        markdown_table(head, rows),
+        "",
+    ]
+
+
+def _count_of(r: Record, share: float | None) -> str:
+    """A boolean's mean over the paired maps as ``k/n``."""
+    n = r.get("n_paired") or 0
+    return "n/a" if share is None else f"{round(share * n)}/{n}"
+
+
+def _smooth_md(summary: Sequence[Record]) -> list[str]:
+    """Smoothness by heading change, not by turn-node count."""
+    rows = []
+    for size, d in _configs(summary):
+        for v in ("traditional", "adaptive"):
+            r = _find(summary, size, d, v)
+            if not r or r.get("turns_over_45_mean") is None:
+                continue
+            ks = r.get("knight_share_mean")
+            rows.append([f"{size}x{size} at {d:.0%}", PLANNER_LABEL.get(v, v),
+                         _num(r.get("turn_nodes_mean"), r.get("turn_nodes_std")),
+                         _num(r.get("turns_over_45_mean"), r.get("turns_over_45_std")),
+                         _num(r.get("mean_turn_deg_mean"), r.get("mean_turn_deg_std")),
+                         _num(r.get("max_turn_deg_mean"), r.get("max_turn_deg_std")),
+                         "-" if ks is None else f"{ks:.0%}"])
+    if not rows:
+        return []
+    t45 = [_mean_of(summary, v, "turns_over_45") for v in ("traditional", "adaptive")]
+    tn = [_mean_of(summary, v, "turn_nodes") for v in ("traditional", "adaptive")]
+    mt = [_mean_of(summary, v, "max_turn_deg") for v in ("traditional", "adaptive")]
+    text = ""
+    if None not in t45 and None not in tn and None not in mt:
+        text = (f"Over this sweep, traditional A* has {tn[0]:.1f} turn nodes and {t45[0]:.1f} turns above 45 deg per "
+                f"path, adaptive A* {tn[1]:.1f} and {t45[1]:.1f}; the largest heading change averages {mt[0]:.0f} deg "
+                f"and {mt[1]:.0f} deg. By turns above 45 deg adaptive A* is "
+                f"{'smoother' if t45[1] < t45[0] else ('no smoother' if t45[1] == t45[0] else 'rougher')}; by its "
+                f"largest turn it is {'smoother' if mt[1] < mt[0] else 'not smoother'}.")
+    return [
+        "## Smoothness: heading changes",
+        "",
+        "A turn node counts a knight/diagonal switch of 18-37 deg like a right angle, so smoothness is judged by "
+        "heading changes: turns above 45 deg per path, mean and largest change at a waypoint [deg]. " + text,
+        "",
+        markdown_table(["Map", "Algorithm", "turn nodes", "turns > 45 deg", "mean turn [deg]", "max turn [deg]",
+                        "knight share"], rows),
+        "",
+    ]
 
 
 def _how_outside(r: an.ClaimResult) -> str:
@@ -416,9 +609,14 @@ def _decisions_md(info: RunInfo, records: Sequence[Record]) -> list[str]:
         + ".",
         f"- **Traditional A*** uses corner cutting = **{cc}** (option `--no-corner-cutting`): the paper's Fig 7a "
         "shows its baseline grazing obstacle vertices, and its 200x200 lengths fit corner-cutting optima.",
-        "- **Path nodes** = waypoints of the returned path incl. start and goal; **unsafe nodes** = path nodes with "
-        "an obstacle in their 8-neighbourhood; **expanded** = nodes popped from the open list "
-        "(docs/paper-notes.md, 'Definitions shared by all stages').",
+        "- **Path nodes** = waypoints of the returned path incl. start and goal; **unsafe nodes** (paper profile) = "
+        "path nodes with centre-to-centre clearance <= 1 cell (`unsafe_le1`, an obstacle in the 4-neighbourhood; "
+        "the verdicts use it), with the 8-neighbourhood count (<= sqrt 2, `unsafe_le_sqrt2`) beside it; "
+        "**expanded** = nodes popped from the open list (docs/paper-notes.md, 'Unsafe nodes').",
+        f"- **Adaptive A*** runs with Eq 7 **{info.options.get('eq7', 'strict')}** (option `--eq7`) and its complete "
+        "search: moves its 5/13 patterns leave out and those Eq 7 discards are deferred and released only when the "
+        "open list runs empty, so it finds a path on every connected map and is identical to the paper's search "
+        "wherever that succeeds (docs/paper-notes.md, 'Completeness').",
         "- **Search time**: wall time of the compiled search (numba), JIT compilation excluded by a warm-up run "
         "per process, fastest of 3 repeats per map (table4/table5); it is the only field that varies from run to run. The paper's times are MATLAB 2024b on an "
         "i5-8300H and include MATLAB overhead; compare ratios only.",
@@ -466,7 +664,8 @@ def _cell_of(r: Record, m: str, *, digits: int = 2, scale: float = 1.0) -> str:
     return _num(mean * scale, (r.get(f"{m}_std") or 0.0) * scale, digits)
 
 
-_VARIANT_ORDER = ("traditional", "traditional+bspline", "adaptive", "adaptive+q", "full", "adaptive+dwa", "full+dwa")
+_VARIANT_ORDER = ("traditional", "traditional+bspline", "adaptive", "adaptive+q", "full", "adaptive+q:paper", "full:paper",
+                  "adaptive+dwa", "full+dwa")
 
 
 def _variant_key(v: str) -> tuple[int, str]:
@@ -493,6 +692,7 @@ def _pipeline_md(summary: Sequence[Record]) -> list[str]:
                 turn = "curve_max_turn_deg" if r.get("curve_max_turn_deg_mean") is not None else "max_turn_deg"
                 plan_rows.append([
                     where, r["variant"], ok, _cell_of(r, "unsafe_before", digits=1), _cell_of(r, "unsafe_after", digits=1),
+                    _cell_of(r, "unsafe_le_sqrt2_before", digits=1), _cell_of(r, "unsafe_le_sqrt2_after", digits=1),
                     _cell_of(r, "seg_unsafe_before", digits=1), _cell_of(r, "seg_unsafe_after", digits=1),
                     _cell_of(r, "min_clearance_before_cells"), _cell_of(r, "min_clearance_after_cells"),
                     _cell_of(r, "segments_replanned", digits=1), _cell_of(r, "length_cells"),
@@ -502,13 +702,16 @@ def _pipeline_md(summary: Sequence[Record]) -> list[str]:
     lines = [
         "## Pipeline ablations: planning stages",
         "",
-        "Mean ± sample std over the paired maps. *Unsafe* = path nodes with an obstacle in their 8-neighbourhood "
-        "(Tables 4-5's count); *<= 2 cells* = nodes within the Sec 2.3.2 re-planning threshold; *before* = the A* "
-        "path, *after* = the final cell path; clearance = centre-to-centre [cells]; *max turn* of the B-spline "
-        "curve where the mode smooths, else of the cell path. `full` = adaptive A* + Q-learning + B-spline.",
+        "Mean ± sample std over the paired maps. *Unsafe* = path nodes with clearance <= 1 cell (Tables 4-5's "
+        "count, paper profile); *<= sqrt 2* = an obstacle in the 8-neighbourhood; *<= 2 cells* = nodes within the "
+        "Sec 2.3.2 re-planning threshold; *before* = the A* path, *after* = the final cell path; clearance = "
+        "centre-to-centre [cells]; *max turn* of the B-spline curve where the mode smooths, else of the cell path. "
+        "`full` = adaptive A* + Q-learning + B-spline; `:paper` = the same with the paper's own Q-learning "
+        "(Eq 14 with the sign fix only: no clearance term, one repair round, zero initial Q).",
         "",
         markdown_table(
-            ["Map", "Variant", "paths found", "unsafe before", "unsafe after", "<= 2 cells before", "<= 2 cells after",
+            ["Map", "Variant", "paths found", "unsafe before", "unsafe after", "<= sqrt 2 before", "<= sqrt 2 after",
+             "<= 2 cells before", "<= 2 cells after",
              "min clearance before", "after", "segments re-planned", "length [cells]", "curve length [m]",
              "curve min clearance [m]", "max turn [deg]", "time [ms]"],
             plan_rows,
@@ -531,6 +734,52 @@ def _pipeline_md(summary: Sequence[Record]) -> list[str]:
             ),
             "",
         ]
+    return lines
+
+
+def _paper_q_md(summary: Sequence[Record]) -> list[str]:
+    """Each pipeline claim with our Q-learning and with the paper's own (``:paper`` variants)."""
+    if not any(r["variant"].endswith(":paper") for r in summary):
+        return []
+    swap = {"adaptive+q": "adaptive+q:paper", "full": "full:paper"}
+    ours = an.evaluate_pipeline_claims(summary)
+    paper_claims = []
+    for c in an.PIPELINE_CLAIMS:
+        if c.lhs[0] not in swap and not (isinstance(c.rhs, tuple) and c.rhs[0] in swap):
+            continue
+        rhs = (swap.get(c.rhs[0], c.rhs[0]), c.rhs[1]) if isinstance(c.rhs, tuple) else c.rhs
+        paper_claims.append(an.PipelineClaim(c.key, c.text, c.source, (swap.get(c.lhs[0], c.lhs[0]), c.lhs[1]), c.op, rhs))
+    paper = {r.claim.key: r for r in an.evaluate_pipeline_claims(summary, paper_claims)}
+    rows, depends = [], []
+    for r in ours:
+        pr = paper.get(r.claim.key)
+        if pr is None:
+            continue
+        fmt = lambda res: ", ".join(  # noqa: E731
+            f"{c[0]}: {'n/a' if a is None else f'{a:.3g}'} vs {'n/a' if b is None else f'{b:.3g}'}"
+            for c, a, b in zip(res.configs, res.lhs, res.rhs))
+        if r.verdict == "agrees" and pr.verdict != "agrees":
+            note = "holds only with our additions"
+            depends.append(r.claim.text)
+        elif r.verdict == pr.verdict:
+            note = "same verdict"
+        else:
+            note = f"ours {r.verdict}, paper's {pr.verdict}"
+        rows.append([r.claim.text, f"`{pr.claim.describe()}`", fmt(r), f"**{r.verdict}**", fmt(pr), f"**{pr.verdict}**", note])
+    lines = [
+        "## Our Q-learning against the paper's own",
+        "",
+        "The same claims with the paper's Q-learning (`*:paper`: Eq 14 with only the sign fix; no clearance term, "
+        "one repair round, zero initial Q-table) in place of ours (clearance term, up to 3 repair rounds with wider "
+        "windows, heuristic initial Q). Both keep our acceptance rule (a re-planned segment replaces the old one "
+        "only if it keeps more clearance).",
+        "",
+        markdown_table(["Claim", "Test (paper's Q)", "ours per size", "verdict", "paper's Q per size", "verdict", ""], rows),
+        "",
+        ("Improvements that depend on our additions: " + "; ".join(depends) + ".") if depends
+        else "No claim holds with our Q-learning and fails with the paper's.",
+        "",
+    ]
     return lines
 
 
@@ -565,7 +814,7 @@ def _plots(out: Path, experiment: str, summary: Sequence[Record], ratio_rows: Se
     files = []
     if experiment in ("table4", "table5") and ratio_rows:
         xs = [f"{r['size']}" if experiment == "table4" else f"{float(r['density']):.0%}" for r in ratio_rows]
-        metrics = [("path_nodes", "path nodes"), ("length_cells", "length"), ("unsafe_nodes", "unsafe nodes")]
+        metrics = [("path_nodes", "path nodes"), ("length_cells", "length"), ("unsafe_le1", "unsafe nodes (<= 1)")]
         if experiment == "table4":
             metrics.append(("time_s", "search time"))
         fig, axes = plt.subplots(1, len(metrics), figsize=(3.4 * len(metrics), 3.2), constrained_layout=True)
@@ -683,12 +932,14 @@ def write_report(
             results = an.evaluate_claims(rat, exp)
             part += tables
             part += _claims_md(results, sub, rat, bool(info.options.get("corner_cutting", True)))
-            console += ([f"== {label}"] if label else []) + tables
+            extra = _smooth_md(sub) + _ablation_md(sub) + _eq7_md(sub)
+            part += extra
+            console += ([f"== {label}"] if label else []) + tables + _eq7_md(sub)
             console += ["Verdicts on the paper's claims (ours vs its band):"] + _verdict_lines(results) + [""]
         else:
             tables = _pipeline_md(sub)
             results_p = an.evaluate_pipeline_claims(sub)
-            part += tables + _pipeline_claims_md(results_p)
+            part += tables + _pipeline_claims_md(results_p) + _paper_q_md(sub)
             console += ([f"== {label}"] if label else []) + tables
             console += ["Verdicts on the paper's pipeline claims:"] + [
                 f"  {r.verdict:<9} {r.claim.text} [{r.claim.describe()}]" for r in results_p

@@ -83,7 +83,11 @@ class AdaptiveAStarParams:
     """Multiplier of C(n) [cells of cost per unit of C], finite and >= 0. The paper adds C(n)
     unscaled (1.0). Ignored when ``heading_penalty`` is False."""
     adaptive_connectivity: bool = True
-    """Switch among 5/8/13/16 neighbourhoods per node (Fig 5-6). False: fixed 8. Paper: on."""
+    """Switch among 5/8/13/16 neighbourhoods per node (Fig 5-6). False: the fixed
+    ``fixed_connectivity`` neighbourhood. Paper: on."""
+    fixed_connectivity: int = 8
+    """Neighbourhood used at every node when ``adaptive_connectivity`` is False: 8 (inner ring) or
+    16 (plus knight moves). Ignored otherwise. Default 8."""
     safety_filter: bool = True
     """Discard child nodes too close to inner-ring obstacles (Eq 7). Paper: on."""
     safety_threshold_cells: float = 1.0
@@ -114,6 +118,8 @@ class AdaptiveAStarParams:
             v = getattr(self, name)
             if not isinstance(v, bool):
                 raise ValueError(f"AdaptiveAStarParams.{name} must be True or False, got {v!r}")
+        if self.fixed_connectivity not in (8, 16) or isinstance(self.fixed_connectivity, bool):
+            raise ValueError(f"AdaptiveAStarParams.fixed_connectivity must be 8 or 16, got {self.fixed_connectivity!r}")
         w = self.heading_weight
         if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
             raise ValueError(f"AdaptiveAStarParams.heading_weight must be a finite number >= 0, got {w!r}")
@@ -196,7 +202,7 @@ def _run(grid: GridMap, s, g, params: AdaptiveAStarParams):
         grid,
         s,
         g,
-        mode=_kernel.MODE_ADAPTIVE if params.adaptive_connectivity else 8,
+        mode=_kernel.MODE_ADAPTIVE if params.adaptive_connectivity else params.fixed_connectivity,
         corner_cutting=params.corner_cutting,
         stage_weight=params.stage_weight,
         heading_weight=params.heading_weight if params.heading_penalty else 0.0,
@@ -230,7 +236,8 @@ def _failure_reason(grid: GridMap, s, g, out: dict, params: AdaptiveAStarParams)
     )
     pattern = f"the 5/13-neighbourhoods (no backward moves) left out {_moves(out['n_pattern'])}"
     ok_unfiltered = params.safety_filter and _run(grid, s, g, replace(params, safety_filter=False))[0]["found"]
-    ok_unrestricted = params.adaptive_connectivity and _run(grid, s, g, replace(params, adaptive_connectivity=False))[0]["found"]
+    ok_unrestricted = params.adaptive_connectivity and _run(
+        grid, s, g, replace(params, adaptive_connectivity=False, fixed_connectivity=8))[0]["found"]
     if ok_unfiltered and ok_unrestricted:
         return f"{head}, but {safety} and {pattern}; switching off either one finds a path"
     if ok_unfiltered:

@@ -44,6 +44,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="DIR", help="output folder (default ./spraypath-results/<experiment>)")
     p.add_argument("--no-corner-cutting", action="store_true",
                    help="run traditional A* without corner cutting (default: corner cutting, as the paper's Fig 7a)")
+    p.add_argument("--eq7", metavar="{strict,inclusive}",
+                   help="Eq 7's threshold test for adaptive A* (and the pipeline): strict discards a child closer "
+                   "than 1 cell to an inner-ring obstacle, inclusive also at exactly 1 cell with start and goal "
+                   "exempt (default: AdaptiveAStarParams' own, see docs/paper-notes.md)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=V[,V...]",
                    help="override a parameter: traditional.FIELD, adaptive.FIELD (table4/5), pipeline.FIELD[.SUB] "
                    "or tracking.{robot,dwa,recovery,sim,scenario}.FIELD (pipeline), e.g. "
@@ -164,6 +168,11 @@ def run(args: argparse.Namespace) -> int:
     densities = parse_densities(args.densities)
     workers = parse_workers(args.workers)
     grid = parse_params(args.param)
+    from core.planners.adaptive_astar import EQ7_MODES, AdaptiveAStarParams
+
+    eq7 = args.eq7 if args.eq7 is not None else AdaptiveAStarParams().eq7
+    if eq7 not in EQ7_MODES:
+        raise ValueError(f"--eq7 {args.eq7!r}: choose one of {', '.join(EQ7_MODES)}")
 
     from core.experiments import EXPERIMENTS, RunInfo, build_tasks, run_sweep, write_report
     from core.experiments.experiments import validate_task
@@ -171,7 +180,7 @@ def run(args: argparse.Namespace) -> int:
     d = EXPERIMENTS[args.experiment]
     tasks = []
     for point in grid:
-        opts = {"corner_cutting": not args.no_corner_cutting, **point}
+        opts = {"corner_cutting": not args.no_corner_cutting, "eq7": eq7, **point}
         if point:
             opts["params_label"] = " ".join(f"{k}={v}" for k, v in point.items())
         ts = build_tasks(args.experiment, sizes=sizes, densities=densities, seeds=seeds, options=opts)
@@ -192,7 +201,7 @@ def run(args: argparse.Namespace) -> int:
         executor=executor,
         n_tasks=len(tasks),
         seeds=tuple(sorted({t.seed for t in tasks})),
-        options={"corner_cutting": not args.no_corner_cutting},
+        options={"corner_cutting": not args.no_corner_cutting, "eq7": eq7},
     )
     paths, console = write_report(out, records, info, title=d.title, source=d.source, plots=not args.no_plots)
     print(console)
