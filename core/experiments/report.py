@@ -604,7 +604,7 @@ def _decisions_md(info: RunInfo, records: Sequence[Record]) -> list[str]:
         + (": " + ", ".join(f"{s}x{s} {d:.0%} seed {sd} -> {ms}" for s, d, sd, ms in redrawn) if redrawn else "")
         + ".",
         f"- **Failures**: a planner that finds no path on an accepted map is counted (column n_failed) and left "
-        f"out of the means; means are over the maps where both planners succeeded. {len(failed)} failure(s)"
+        f"out of the means; means are over the maps where every variant succeeded. {len(failed)} failure(s)"
         + (": " + "; ".join(f"{s}x{s} {d:.0%} seed {sd} {v}: {why}" for s, d, sd, v, why in failed[:10]) if failed else "")
         + ".",
         f"- **Traditional A*** uses corner cutting = **{cc}** (option `--no-corner-cutting`): the paper's Fig 7a "
@@ -619,7 +619,7 @@ def _decisions_md(info: RunInfo, records: Sequence[Record]) -> list[str]:
         "wherever that succeeds (docs/paper-notes.md, 'Completeness').",
         "- **Search time**: wall time of the compiled search (numba), JIT compilation excluded by a warm-up run "
         "per process, fastest of 3 repeats per map (table4/table5); it is the only field that varies from run to run. The paper's times are MATLAB 2024b on an "
-        "i5-8300H and include MATLAB overhead; compare ratios only.",
+        "i5-8300H, seconds against our milliseconds; compare ratios only.",
         "- **Statistics**: mean and sample standard deviation (ddof = 1, as MATLAB's `std`) over the seeds.",
         "",
     ]

@@ -235,9 +235,10 @@ def search(
     hn = np.empty(n, np.int32)
     order = np.empty((n, 2), np.int32)
     conn = np.empty(n, np.int8)
-    # deferred moves (complete search): bit m of dmask1[u] / dmask2[u] = move m of closed node u,
-    # left out by the 5/13 pattern / discarded by Eq 7; dlist* hold the nodes with a non-zero
-    # mask (written at expansion, so np.empty suffices: only expanded nodes are ever read)
+    # deferred moves (complete search): bit m of dmask1[e] / dmask2[e] = move m of the e-th
+    # expanded node, left out by the 5/13 pattern / discarded by Eq 7; dlist* hold the expansion
+    # indices with a non-zero mask. Indexed by expansion, not by node, so the writes are
+    # sequential (no page touched per scattered node); written at expansion, so np.empty suffices.
     nd = n if complete else 1
     dmask1 = np.empty(nd, np.int32)
     dmask2 = np.empty(nd, np.int32)
@@ -278,16 +279,17 @@ def search(
                 rounds_safety += 1
                 n_d2 = 0
             for k in range(count):
-                u = dlist1[k] if tier == 1 else dlist2[k]
-                bits = dmask1[u] if tier == 1 else dmask2[u]
+                ei = dlist1[k] if tier == 1 else dlist2[k]
+                bits = dmask1[ei] if tier == 1 else dmask2[ei]
                 if bits == 0:
                     continue
                 if tier == 1:
-                    dmask1[u] = 0
+                    dmask1[ei] = 0
                 else:
-                    dmask2[u] = 0
-                uy = u // wp - PAD
-                ux = u - (uy + PAD) * wp - PAD
+                    dmask2[ei] = 0
+                ux = order[ei, 0]
+                uy = order[ei, 1]
+                u = (uy + PAD) * wp + ux + PAD
                 ring = 0
                 for j in range(8):
                     if occ[u + ring_off[j]] != 0:
@@ -312,10 +314,10 @@ def search(
                     if state[v] == 2:
                         continue
                     if tier == 1 and (ring & forbidden[m]) != 0 and not (exempt_ends and (u == start or v == goal)):
-                        if dmask2[u] == 0:
-                            dlist2[n_d2] = u
+                        if dmask2[ei] == 0:
+                            dlist2[n_d2] = ei
                             n_d2 += 1
-                        dmask2[u] |= 1 << m
+                        dmask2[ei] |= 1 << m
                         continue
                     size = _relax(state, g, parent, hf, hh, hn, pos, size, u, v, ux, uy, move_dx[m], move_dy[m],
                                   gu + move_cost[m], gx, gy, big_r, stage_weight, heading_weight, has_heading, mx, my)
@@ -361,9 +363,10 @@ def search(
         n_exp += 1
 
         m_end = 16 if (size_n == 13 or size_n == 16) else 8
+        ei = n_exp - 1
         if complete:
-            dmask1[u] = 0
-            dmask2[u] = 0
+            dmask1[ei] = 0
+            dmask2[ei] = 0
         gu = g[u]
         for m in range(m_end):
             # legality: inner-ring cells the move needs free, then (knights) the target cell
@@ -383,19 +386,19 @@ def search(
                 if d == 3 or d == 4 or d == 5:  # one of the three backward moves
                     n_pattern += 1
                     if complete:
-                        if dmask1[u] == 0:
-                            dlist1[n_d1] = u
+                        if dmask1[ei] == 0:
+                            dlist1[n_d1] = ei
                             n_d1 += 1
-                        dmask1[u] |= 1 << m
+                        dmask1[ei] |= 1 << m
                     continue
             # Eq 7 safety filter (forbidden = 0 when off)
             if (ring & forbidden[m]) != 0 and not (exempt_ends and (u == start or v == goal)):
                 n_safety += 1
                 if complete:
-                    if dmask2[u] == 0:
-                        dlist2[n_d2] = u
+                    if dmask2[ei] == 0:
+                        dlist2[n_d2] = ei
                         n_d2 += 1
-                    dmask2[u] |= 1 << m
+                    dmask2[ei] |= 1 << m
                 continue
             size = _relax(state, g, parent, hf, hh, hn, pos, size, u, v, ux, uy, move_dx[m], move_dy[m],
                           gu + move_cost[m], gx, gy, big_r, stage_weight, heading_weight, has_heading, mx, my)
