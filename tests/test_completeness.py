@@ -16,6 +16,7 @@ from core.io.movingai import load_movingai_map, load_movingai_scen
 from core.planners import AdaptiveAStarParams, plan_adaptive_astar
 from core.planners.neighbourhoods import path_violations
 from core.safety.pipeline import PipelineParams, run_pipeline
+from core.safety.profile import SafetyParams
 
 MOVINGAI = Path(__file__).resolve().parent.parent.parent / "shared" / "benchmarks" / "movingai"  # as conftest.py
 SCENS = sorted(p.name for p in MOVINGAI.glob("*.scen")) if MOVINGAI.is_dir() else []
@@ -64,10 +65,13 @@ def test_adaptive_solves_every_scenario_line(movingai_dir, scen_name, eq7):
 
 @pytest.mark.parametrize("scen_name", SCENS)
 def test_pipeline_solves_every_scenario_line(movingai_dir, scen_name):
+    """The full pipeline in the paper profile: MovingAI maps are abstract unit grids (the scenarios
+    put starts beside walls, where the robot profile's 0.4 m disc on 1 m cells does not fit)."""
     grid, scens = _load(movingai_dir, scen_name)
+    params = PipelineParams(mode="full", safety=SafetyParams(profile="paper"))
     missed = []
     for s in scens:
-        res = run_pipeline(grid, s.start, s.goal, params=PipelineParams(mode="full"))
+        res = run_pipeline(grid, s.start, s.goal, params=params)
         if not res.success:
             missed.append((s.start, s.goal, res.reason))
             continue

@@ -226,7 +226,11 @@ def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotP
             else:
                 # fine map: on the inflated map the robot is a point; keep the curve a cell off it
                 bs = BSplineParams(robot_radius_m=0.0, margin_m=grid.resolution)
-            res = run_pipeline(cs, s, g, params=PipelineParams(bspline=bs))
+            from ..safety.profile import SafetyParams  # type: ignore[import-not-found]
+
+            # cs is already the configuration space: the pipeline measures on it in cells (paper
+            # profile); its robot profile would inflate it a second time
+            res = run_pipeline(cs, s, g, params=PipelineParams(bspline=bs, safety=SafetyParams(profile="paper")))
             details["pipeline"] = "ok" if res.success else f"failed: {res.reason}"
             if res.success:
                 sm = getattr(res, "smoothed_m", None)

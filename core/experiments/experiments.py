@@ -420,17 +420,22 @@ TRACKING_VARIANTS = {"adaptive+dwa": False, "full+dwa": True}
 
 
 def _pipeline_params(task: Task, mode: str):
-    """PipelineParams for ``mode``: traditional A* with the task's corner rule, Q-learning seeded
-    from the map seed, then any ``pipeline.*`` overrides."""
+    """PipelineParams for ``mode``: the ``paper`` safety profile (option ``safety``), adaptive A* in
+    the task's Eq 7 mode, traditional A* with the task's corner rule, Q-learning seeded from the map
+    seed, then any ``pipeline.*`` overrides; ``mode:paper`` then gets the paper's Q-learning."""
     from ..planners import AStarParams
     from ..safety.pipeline import PipelineParams
 
     mode, _, flavour = mode.partition(":")
     if flavour not in ("", "paper"):
         raise ValueError(f"unknown pipeline variant suffix {flavour!r} (only ':paper')")
+    from ..safety.profile import SafetyParams
+
     base = PipelineParams(mode=mode)
     base = dataclasses.replace(
         base,
+        # the reproduction measures with the paper's cell definitions (unsafe <= 1 cell, segments <= 2)
+        safety=SafetyParams(profile=str(task.option("safety", "paper"))),
         adaptive=_adaptive_base(task),
         traditional=AStarParams(corner_cutting=bool(task.option("corner_cutting", True))),
         qlearning=dataclasses.replace(base.qlearning, seed=task.seed),
