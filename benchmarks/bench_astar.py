@@ -9,7 +9,9 @@ repetitions (each repetition runs every method once) of
 * ``trad``: ``plan_traditional_astar`` end to end (validation, padding, kernel, PlanResult with
   metrics; the map's clearance field is cached on the grid by a warm-up call first);
 * ``kernel``: the kernel part of that (``metrics.time_s``);
-* ``adapt``: ``plan_adaptive_astar`` with the paper's settings, end to end;
+* ``adapt``: ``plan_adaptive_astar`` with the paper's settings, end to end (its complete search);
+* ``pruned``: the same with ``complete=False`` (the paper's pruned search): the peer for the cost
+  of completeness, reported as adapt/pruned;
 * ``scipy``: ``scipy.sparse.csgraph.dijkstra(G, indices=start)`` (single source, all targets; the
   graph build ``build`` is timed apart and excluded);
 * ``python``: a plain heapq A* in pure Python (5 repetitions up to 200, 3 at 500, 1 at 1000,
@@ -43,7 +45,7 @@ sys.path.insert(0, str(REPO))
 from scipy.sparse.csgraph import dijkstra  # noqa: E402
 
 from core.generators import random_map  # noqa: E402
-from core.planners import AStarParams, plan_adaptive_astar, plan_traditional_astar  # noqa: E402
+from core.planners import AdaptiveAStarParams, AStarParams, plan_adaptive_astar, plan_traditional_astar  # noqa: E402
 from core.planners.graph import grid_graph, node_index  # noqa: E402
 
 SIZES = (30, 50, 100, 200, 500, 1000, 2000)
@@ -91,6 +93,9 @@ def python_astar(occ: np.ndarray, start, goal) -> tuple[float, int]:
     return math.inf, expanded
 
 
+PRUNED = AdaptiveAStarParams(complete=False)
+
+
 def bench_map(n: int, density: float) -> dict:
     grid = random_map(n, density, seed=1)
     s, t = grid.meta["start"], grid.meta["goal"]
@@ -106,6 +111,7 @@ def bench_map(n: int, density: float) -> dict:
     runs = {
         "trad": lambda: plan_traditional_astar(grid, s, t, params=params),
         "adapt": lambda: plan_adaptive_astar(grid, s, t),
+        "pruned": lambda: plan_adaptive_astar(grid, s, t, params=PRUNED),
         "scipy": lambda: dijkstra(graph, directed=True, indices=src),
         "python": lambda: python_astar(grid.occupancy, s, t),
     }
@@ -132,7 +138,7 @@ def bench_map(n: int, density: float) -> dict:
         agree = agree and math.isclose(py[0], best, abs_tol=1e-6)
     return {
         "n": n, "density": density, "reps": reps, "py_reps": py_reps,
-        "trad": trad_s, "kernel": kern_s, "adapt": adapt_s, "scipy": scipy_s, "build": build_s, "python": py_s,
+        "trad": trad_s, "kernel": kern_s, "adapt": adapt_s, "pruned": med["pruned"], "scipy": scipy_s, "build": build_s, "python": py_s,
         "exp_trad": trad.metrics.expanded, "exp_adapt": adapt.metrics.expanded,
         "len_trad": trad.metrics.length_cells, "len_adapt": adapt.metrics.length_cells if adapt.success else math.nan,
         "adapt_ok": adapt.success, "agree": agree,
@@ -170,15 +176,16 @@ def main() -> None:
     cold, warm = compile_times()
     ms = lambda v: "-" if math.isnan(v) else (f"{v * 1e3:.3g}" if v < 1 else f"{v * 1e3:.0f}")  # noqa: E731
     ratio = lambda a, b: "-" if math.isnan(a) else f"{a / b:.2f}"  # noqa: E731
-    print("| map | trad ms | kernel ms | adapt ms | scipy ms (build) | python ms | scipy/trad | python/trad "
+    print("| map | trad ms | kernel ms | adapt ms | adapt/pruned | scipy ms (build) | python ms | scipy/trad | python/trad "
           "| expanded trad / adapt | length trad / adapt | agree |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for n in sizes:
         for d in DENSITIES:
             r = bench_map(n, d)
             py = ms(r["python"]) + ("" if r["py_reps"] in (0, 5) else f" (x{r['py_reps']})")
             print(
                 f"| {n}x{n} {d:.0%} | {ms(r['trad'])} | {ms(r['kernel'])} | {ms(r['adapt'])} | "
+                f"{ratio(r['adapt'], r['pruned'])} | "
                 f"{ms(r['scipy'])} ({ms(r['build'])}) | {py} | {ratio(r['scipy'], r['trad'])} | "
                 f"{ratio(r['python'], r['trad'])} | {r['exp_trad']} / {r['exp_adapt']} | "
                 f"{r['len_trad']:.1f} / {r['len_adapt']:.1f}{'' if r['adapt_ok'] else ' (fail)'} | "

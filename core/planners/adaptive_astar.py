@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Sequence
+from typing import Literal, Sequence
 
 import numpy as np
 
@@ -99,7 +99,7 @@ class AdaptiveAStarParams:
     corner_cutting: bool = False
     """Allow a diagonal move beside one blocked orthogonal cell (never between two). With the
     safety filter on at threshold >= 0.71 such moves are discarded anyway. Default False."""
-    eq7: str = "strict"
+    eq7: Literal["strict", "inclusive"] = "strict"
     """Eq 7's comparison: ``"strict"`` discards a child when an inner-ring obstacle lies closer
     than ``safety_threshold_cells`` to the step (d < 1: a straight move alongside a wall stays
     allowed); ``"inclusive"`` discards d <= threshold (the paper's "distance greater than one grid
