@@ -49,6 +49,16 @@ PATH_COLOURS: dict[str, tuple[int, int, int]] = {
     "unknown": (150, 90, 210),
 }
 
+UNKNOWN_RGBA = (44, 48, 64, 255)
+"""Colour of unknown (unmapped) floor: a flat dim slate, darker than the known floor and bluer
+than the background."""
+FLOOR_RGB = (72, 70, 66)
+"""Colour of the (known) floor."""
+FOOTPRINT_RGB = (120, 200, 255)
+"""The robot's swept footprint where it keeps radius + margin."""
+FOOTPRINT_UNSAFE_RGB = (235, 30, 40)
+"""The robot's swept footprint where it keeps less than radius + margin."""
+
 # Control points of two perceptual maps (sampled from matplotlib's inferno and turbo).
 _INFERNO = np.array(
     [[0, 0, 4], [40, 11, 84], [101, 21, 110], [159, 42, 99], [212, 72, 66], [245, 125, 21], [250, 193, 39], [252, 255, 164]],
@@ -171,6 +181,10 @@ def legend_html(resolution_m: float) -> str:
         + _swatch(P["repaired"], "Q-learning repair")
         + _swatch(P["smoothed"], "B-spline")
         + _swatch(P["unsafe"], "unsafe nodes / segments"),
+        "<b>Robot footprint</b> (swept along the path)<br>"
+        + _swatch(FOOTPRINT_RGB, "clearance &ge; radius + margin")
+        + _swatch(FOOTPRINT_UNSAFE_RGB, "clearance &lt; radius + margin"),
+        "<b>Floor</b><br>" + _swatch(FLOOR_RGB, "mapped") + _swatch(UNKNOWN_RGBA[:3], "unknown (unmapped)"),
         "<b>Markers</b><br>"
         + _swatch(P["start"], "start")
         + _swatch(P["goal"], "goal")

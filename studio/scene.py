@@ -10,7 +10,7 @@ The scene is the map frame, metres, +z up (``docs/conventions.md``). Node names:
     /sp/placed/{i}            placed moving / unknown static obstacles
     /sp/unknown               unknown (unmapped) space: a flat dim floor texture, never walls
     /sp/plan/{raw,raw_nodes,repaired,smoothed,unsafe_nodes,unsafe_segments}
-    /sp/plan/{footprint,footprint_unsafe}   the robot's swept footprint (ribbon of its width)
+    /sp/plan/footprint        the robot's swept footprint (a floor texture: a ribbon of its width)
     /sp/overlay/{connectivity,entropy,clearance,open_closed}   floor textures
 
 The scene is drawn in the grid frame (the map frame when the map's origin has no yaw); only
@@ -39,18 +39,16 @@ from .meshing import arch_mesh, chunk_size_for, cone_mesh, greedy_boxes, robot_p
 from .session import MapState, Session
 
 __all__ = ["setup_lighting", "SceneLayer", "auto_wall_height_m", "marker_size_m", "frame_camera", "camera_pose_for",
-           "known_box_m", "footprint_ribbon", "unknown_rgba", "ROOT"]
+           "known_box_m", "footprint_rgba", "unknown_rgba", "ROOT"]
 
 ROOT = "/sp"
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 WALL_RGB = np.array([96, 84, 72], dtype=np.float64)
-FLOOR_RGB = (72, 70, 66)
+FLOOR_RGB = ov.FLOOR_RGB
 ROOF_RGB = (196, 192, 182)
-UNKNOWN_RGBA = (44, 48, 64, 255)
-"""Colour of unknown (unmapped) floor: a flat dim slate, darker than the known floor and bluer
-than the background."""
-FOOTPRINT_RGB = (120, 200, 255)
-FOOTPRINT_UNSAFE_RGB = (235, 30, 40)
+UNKNOWN_RGBA = ov.UNKNOWN_RGBA
+FOOTPRINT_RGB = ov.FOOTPRINT_RGB
+FOOTPRINT_UNSAFE_RGB = ov.FOOTPRINT_UNSAFE_RGB
 
 
 def known_box_m(grid: GridMap) -> tuple[float, float, float, float]:
@@ -98,38 +96,43 @@ def unknown_rgba(grid: GridMap) -> np.ndarray:
     return img
 
 
-def footprint_ribbon(points_m: np.ndarray, clearance_m: np.ndarray, radius_m: float, bound_m: float,
-                     z: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The robot's disc swept along ``points_m`` as a ribbon of width ``2 radius_m``:
-    ``(vertices (2N, 3), safe faces, unsafe faces)``. A quad between samples i and i+1 is unsafe
-    when either sample's clearance is below ``bound_m`` (radius + margin)."""
+def footprint_rgba(points_m: np.ndarray, clearance_m: np.ndarray, radius_m: float, bound_m: float, *,
+                   pixel_m: float, max_px: int = 2048) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+    """The robot's disc swept along the polyline ``points_m`` (grid frame [m]) as a floor texture:
+    ``(rgba [h, w, 4] in grid order (row 0 at -y), (x0, y0, x1, y1) [m] it covers)``. A pixel is
+    covered when its centre lies within ``radius_m`` of the polyline (the exact swept disc, up to
+    one pixel); it is red (:data:`FOOTPRINT_UNSAFE_RGB`) when the nearest stretch of the path keeps
+    less than ``bound_m`` (radius + margin; the smaller clearance of the stretch's two samples),
+    else :data:`FOOTPRINT_RGB`. Pixels are ``pixel_m`` wide, coarser if the texture would exceed
+    ``max_px`` a side."""
+    from scipy import ndimage
+
     p = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
     c = np.asarray(clearance_m, dtype=np.float64).reshape(-1)
-    empty = np.zeros((0, 3), np.uint32)
-    if len(p) < 2 or len(c) != len(p):
-        return np.zeros((0, 3), np.float32), empty, empty
-    d = np.diff(p, axis=0)
-    L = np.hypot(d[:, 0], d[:, 1])
-    keep = np.concatenate([[True], L > 1e-12])  # drop repeated samples
-    p, c = p[keep], c[keep]
-    if len(p) < 2:
-        return np.zeros((0, 3), np.float32), empty, empty
-    d = np.diff(p, axis=0)
-    d = d / np.hypot(d[:, 0], d[:, 1])[:, None]
-    t = np.vstack([d[:1], d[:-1] + d[1:], d[-1:]])
-    n = np.hypot(t[:, 0], t[:, 1])
-    bad = n < 1e-9  # a U-turn: use the incoming direction
-    t[bad] = np.vstack([d[:1], d])[bad]
-    t = t / np.hypot(t[:, 0], t[:, 1])[:, None]
-    normal = np.column_stack([-t[:, 1], t[:, 0]])
-    left, right = p + radius_m * normal, p - radius_m * normal
-    v = np.empty((2 * len(p), 3), np.float32)
-    v[0::2, :2], v[1::2, :2], v[:, 2] = left, right, z
-    i = np.arange(len(p) - 1, dtype=np.uint32)
-    quads = np.concatenate([np.column_stack([2 * i, 2 * i + 1, 2 * i + 2]), np.column_stack([2 * i + 1, 2 * i + 3, 2 * i + 2])])
-    unsafe = np.minimum(c[:-1], c[1:]) < bound_m - 1e-9
-    mask = np.concatenate([unsafe, unsafe])
-    return v, quads[~mask].astype(np.uint32), quads[mask].astype(np.uint32)
+    r = float(radius_m)
+    lo, hi = p.min(axis=0) - r - 2 * pixel_m, p.max(axis=0) + r + 2 * pixel_m
+    px = float(max(pixel_m, (hi - lo).max() / max_px))
+    w, h = (int(math.ceil(v)) for v in (hi - lo) / px)
+    # the polyline, densified to half a pixel; each point carries its stretch's clearance
+    pts, cl = [p[:1]], [c[:1]]
+    for i in range(len(p) - 1):
+        L = float(np.hypot(*(p[i + 1] - p[i])))
+        k = max(1, int(math.ceil(L / (0.5 * px))))
+        t = np.arange(1, k + 1)[:, None] / k
+        pts.append(p[i] + (p[i + 1] - p[i]) * t)
+        cl.append(np.full(k, min(c[i], c[i + 1])))
+    q, qc = np.concatenate(pts), np.concatenate(cl)
+    ij = np.clip(np.floor((q - lo) / px).astype(np.int64), 0, [w - 1, h - 1])
+    seed_c = np.full((h, w), np.inf)
+    np.minimum.at(seed_c, (ij[:, 1], ij[:, 0]), qc)
+    seeds = np.isfinite(seed_c)
+    dist, (iy, ix) = ndimage.distance_transform_edt(~seeds, return_indices=True)
+    inside = dist * px <= r
+    tight = seed_c[iy, ix] < bound_m - 1e-9
+    img = np.zeros((h, w, 4), np.uint8)
+    img[inside & ~tight] = (*FOOTPRINT_RGB, 92)
+    img[inside & tight] = (*FOOTPRINT_UNSAFE_RGB, 150)
+    return img, (float(lo[0]), float(lo[1]), float(lo[0] + w * px), float(lo[1] + h * px))
 
 
 def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
@@ -626,7 +629,7 @@ class SceneLayer:
                 self._plan_nodes["unsafe_segments"] = sc.add_line_segments(
                     f"{ROOT}/plan/unsafe_segments", segs, ov.PATH_COLOURS["unsafe"], thickness=9.0, thickness_units="screen",
                     visible=view.unsafe)
-            self._draw_footprint(outcome, z0 * 0.5)
+            self._draw_footprint(outcome, z0 * 0.6)
             un = outcome.unsafe_nodes_m
             if un is not None and len(un):
                 pts = np.column_stack([un, np.full(len(un), z0 * 2.4)]).astype(np.float32)
@@ -640,19 +643,20 @@ class SceneLayer:
 
     def _draw_footprint(self, outcome: Any, z: float) -> None:
         """The robot's disc swept along the smoothed curve (or the cell path): a translucent
-        ribbon of the robot's width, red where the exact clearance is below radius + margin."""
+        ribbon of the robot's width on the floor, red where the exact clearance is below radius +
+        margin (:func:`footprint_rgba`; a texture, so tight turns draw the true swept area)."""
         robot = getattr(outcome, "robot", None)
         pts = getattr(outcome, "footprint_path_m", None)
         clr = getattr(outcome, "footprint_clearance_m", None)
         if robot is None or pts is None or len(pts) < 2 or not outcome.success:
             return
-        v, safe, unsafe = footprint_ribbon(pts, clr, robot.radius_m, robot.bound_m, z)
-        vis = bool(self.session.view.footprint)
-        for key, faces, col, op in (("footprint", safe, FOOTPRINT_RGB, 0.35), ("footprint_unsafe", unsafe, FOOTPRINT_UNSAFE_RGB, 0.55)):
-            if len(faces):
-                self._plan_nodes[key] = self.scene.add_mesh_simple(
-                    f"{ROOT}/plan/{key}", v, faces, color=col, opacity=op, side="double", flat_shading=True,
-                    cast_shadow=False, receive_shadow=False, visible=vis)
+        g = outcome.grid
+        img, (x0, y0, x1, y1) = footprint_rgba(pts, clr, robot.radius_m, robot.bound_m,
+                                               pixel_m=min(0.5 * g.resolution, robot.radius_m / 6))
+        self._plan_nodes["footprint"] = self.scene.add_image(
+            f"{ROOT}/plan/footprint", img, render_width=x1 - x0, render_height=y1 - y0, format="png",
+            position=((x0 + x1) / 2, (y0 + y1) / 2, z), cast_shadow=False, receive_shadow=False,
+            visible=bool(self.session.view.footprint))
 
     # ------------------------------------------------------------------ overlays
     _OVERLAYS = ("connectivity", "entropy", "clearance", "open_closed")
@@ -743,7 +747,7 @@ class SceneLayer:
                 self._nodes["unknown"].visible = bool(value)
             elif key in ("path_raw", "path_repaired", "path_smoothed", "unsafe", "footprint"):
                 names = {"path_raw": ("raw", "raw_nodes"), "path_repaired": ("repaired",), "path_smoothed": ("smoothed",),
-                         "unsafe": ("unsafe_nodes", "unsafe_segments"), "footprint": ("footprint", "footprint_unsafe")}[key]
+                         "unsafe": ("unsafe_nodes", "unsafe_segments"), "footprint": ("footprint",)}[key]
                 for n in names:
                     if n in self._plan_nodes:
                         self._plan_nodes[n].visible = bool(value)

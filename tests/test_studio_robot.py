@@ -20,7 +20,7 @@ from core.grid import GridMap
 from core.robot import RobotParams
 from core.safety.profile import SafetyParams, safety_model
 from studio.planning import PlanRequest, metrics_rows, run_plan
-from studio.scene import SceneLayer, camera_pose_for, footprint_ribbon, known_box_m
+from studio.scene import SceneLayer, camera_pose_for, footprint_rgba, known_box_m
 from studio.session import MapState, Session, default_endpoints
 from studio.testing import RecordingScene
 
@@ -216,23 +216,39 @@ def test_robot_settings_survive_a_workspace_round_trip(tmp_path):
 
 
 # ------------------------------------------------------------------ (b) the swept footprint
-def test_footprint_ribbon_geometry():
-    pts = np.column_stack([np.linspace(0, 4, 9), np.zeros(9)])
-    clr = np.array([1, 1, 1, 0.45, 0.45, 1, 1, 1, 1.0])
-    v, safe, unsafe = footprint_ribbon(pts, clr, 0.4, 0.5, z=0.01)
-    assert v.shape == (18, 3)
-    np.testing.assert_allclose(np.sort(np.unique(np.round(v[:, 1], 6))), [-0.4, 0.4])
-    assert len(safe) + len(unsafe) == 2 * 8
-    # quads 2, 3, 4 touch a sample below the bound: red
-    red_x = np.unique(np.round(v[unsafe.ravel(), 0], 6))
-    np.testing.assert_allclose(red_x, [1.0, 1.5, 2.0, 2.5])
-    # a turn keeps the width: every vertex is radius from its sample
-    ang = np.linspace(0, math.pi / 2, 20)
-    arc = np.column_stack([np.cos(ang), np.sin(ang)]) * 3
-    v, safe, unsafe = footprint_ribbon(arc, np.ones(20), 0.4, 0.5)
-    d = np.hypot(*(v[0::2, :2] - arc).T)
-    np.testing.assert_allclose(d, 0.4, atol=1e-6)
-    assert len(unsafe) == 0
+def _pixel_centres(img, box):
+    h, w = img.shape[:2]
+    px = (box[2] - box[0]) / w
+    xs = box[0] + (np.arange(w) + 0.5) * px
+    ys = box[1] + (np.arange(h) + 0.5) * px
+    return np.meshgrid(xs, ys), px
+
+
+def _dist_to_polyline(X, Y, p):
+    d = np.full(X.shape, np.inf)
+    for a, b in zip(p[:-1], p[1:]):
+        ab = b - a
+        t = np.clip(((X - a[0]) * ab[0] + (Y - a[1]) * ab[1]) / max(ab @ ab, 1e-18), 0, 1)
+        d = np.minimum(d, np.hypot(X - a[0] - t * ab[0], Y - a[1] - t * ab[1]))
+    return d
+
+
+def test_footprint_texture_is_the_swept_disc_red_where_tight():
+    # an L-shaped path, sampled 5 cm apart, with a corner far sharper than the radius (a ribbon
+    # mesh offset by the radius folds over itself there); samples near the corner keep 0.45 m
+    leg = np.arange(0.0, 2.0, 0.05)
+    p = np.vstack([np.column_stack([leg, 0 * leg]), np.column_stack([0 * leg + 2.0, leg]), [[2.0, 2.0]]])
+    c = np.where((p[:, 0] > 1.8) & (p[:, 1] < 0.2), 0.45, 1.0)
+    img, box = footprint_rgba(p, c, 0.4, 0.5, pixel_m=0.02)
+    (X, Y), px = _pixel_centres(img, box)
+    d = _dist_to_polyline(X, Y, p)
+    on = img[..., 3] > 0
+    assert np.all(on[d <= 0.4 - 1.5 * px]) and not np.any(on[d > 0.4 + 1.5 * px])  # the union of discs
+    red = on & (img[..., 0] > 200) & (img[..., 1] < 100)
+    tight = p[c < 0.5]
+    near_tight = np.min([np.hypot(X - a, Y - b) for a, b in tight], axis=0)
+    assert np.all(red[near_tight <= 0.02]) and not np.any(red[on & (X < 1.3)]) and not np.any(red[on & (Y > 0.7)])
+    assert red.any() and (on & ~red).any()
 
 
 def test_footprint_is_drawn_along_the_smoothed_curve_red_where_tight():
@@ -250,20 +266,27 @@ def test_footprint_is_drawn_along_the_smoothed_curve_red_where_tight():
     layer = SceneLayer(scene, sess)
     layer.draw_all()
     sess.set_plan(out)
-    red = scene.nodes["/sp/plan/footprint_unsafe"]
-    blue = scene.nodes["/sp/plan/footprint"]
-    v, faces = red.args[0], red.args[1]
-    # red quads sit where the clearance is below radius + margin, i.e. in the doorway
-    centres = v[faces.ravel(), :2]
-    assert len(faces) > 0 and np.all(np.abs(centres[:, 0] - g.cell_to_world((30, 0))[0]) < 1.5)
-    n_tight = int(np.count_nonzero(fc < R.bound_m))
-    assert len(faces) >= n_tight  # every tight sample colours the quads on both of its sides
-    assert len(blue.args[1]) > 0
-    # the View toggle hides both meshes
+    node = scene.nodes["/sp/plan/footprint"]
+    assert node.kind == "image" and node.kw["position"][2] < 0.1
+    img = node.args[0]
+    x0 = node.kw["position"][0] - node.kw["render_width"] / 2
+    y0 = node.kw["position"][1] - node.kw["render_height"] / 2
+    (X, Y), px = _pixel_centres(img, (x0, y0, x0 + node.kw["render_width"], y0 + node.kw["render_height"]))
+    d = _dist_to_polyline(X, Y, fp)
+    on = img[..., 3] > 0
+    assert np.all(on[d <= R.radius_m - 1.5 * px]) and not np.any(on[d > R.radius_m + 1.5 * px])
+    red = on & (img[..., 0] > 200) & (img[..., 1] < 100)
+    # red only round the doorway (the wall at x = 30), where the clearance is below radius + margin
+    door_x = g.cell_to_world((30, 0))[0]
+    assert red.any() and np.all(np.abs(X[red] - door_x) < 1.2)
+    tight = fp[fc < R.bound_m - 1e-9]
+    ij = np.floor((tight - [x0, y0]) / px).astype(int)  # the pixels holding a tight sample
+    assert len(tight) and np.all(red[ij[:, 1], ij[:, 0]])
+    # the View toggle hides it
     sess.set_view("footprint", False)
-    assert not red.visible and not blue.visible
+    assert not node.visible
     sess.set_view("footprint", True)
-    assert red.visible and blue.visible
+    assert node.visible
 
 
 # ------------------------------------------------------------------ (c) unknown space is not walls

@@ -189,8 +189,15 @@ def test_bad_upload_notifies_and_keeps_the_map(app):
 
 
 def test_export_buttons_send_downloads(app):
+    from core.robot import RobotParams
+
     c, s = connect(app)
     try:
+        # a 0.4 m robot needs more than half a 1 m cell beside a wall: this random map boxes it in
+        s.set_robot(RobotParams(radius_m=0.2))
+        s.request_plan()
+        s.worker.wait_idle(60)
+        wait_for(lambda: s.plan is not None and s.plan.success, timeout=60)
         panel = s.extras["panels"]["export"]
         for key in ("csv", "json", "ros", "metrics", "html"):
             mark = c.mark()

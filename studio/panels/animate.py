@@ -226,7 +226,10 @@ class AnimatePanel:
             try:
                 from core.safety import PipelineParams
 
-                pipe = s.params_for(PipelineParams)
+                from dataclasses import replace as _replace
+
+                # the Plan tab's Robot section owns the footprint and the safety profile
+                pipe = _replace(s.params_for(PipelineParams), robot=s.robot, safety=s.safety)
             except ImportError:
                 pipe = None
             plan_result = None
