@@ -248,13 +248,20 @@ def footprint_samples(grid: GridMap, points_m: np.ndarray, *, max_points: int = 
 
 def _safety_outcome(model: SafetyModel, cells: np.ndarray, line_m: np.ndarray | None, info: dict | None) -> dict[str, Any]:
     """The ``safety`` dict, the final cell path's metrics and the footprint samples of one plan."""
-    from core.safety.pipeline import footprint_check
+    from core.safety.bspline import polyline_clearance_m
     from core.safety.profile import profile_metrics
 
     p = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     if info is None:  # a single planner: the footprint is swept along the cell path
-        if len(p):
-            _, clear = footprint_check(model, model.map_grid.cell_to_world(p))
+        g = model.map_grid
+        r = model.robot.radius_m
+        if len(p) >= 2:
+            # exact distance of each chord to the obstacle squares, scanned only as far as the
+            # radius matters (uncapped, the scan covers the whole map for every chord)
+            edge = polyline_clearance_m(g, g.cell_to_world(p), cap_m=r + 2.0 * g.resolution)
+            clear = bool((edge >= r - 1e-9).all())
+        elif len(p) == 1:
+            clear = bool(g.clearance_at(g.cell_to_world(p[0])) >= r - 1e-9)
         else:
             clear = False
         info = dict(model.describe(), smoothed_min_clearance_m=None, footprint_clear=clear)

@@ -465,3 +465,22 @@ def test_default_endpoints_stay_in_known_space_where_the_robot_fits(ros_maps_dir
     for c in (s, t):
         assert c is not None and fits[c[1], c[0]], c
     assert s != t
+
+
+def test_footprint_clear_of_a_single_planner_agrees_with_a_dense_brute_force_check():
+    g = room(door=(16, 25))
+    for safety in (SafetyParams(), SafetyParams(profile="paper")):
+        out = run_plan(PlanRequest("adaptive", g, (10, 20), (50, 20), safety=safety))
+        assert out.success
+        p = out.raw_path_m
+        dense = np.concatenate([a + (b - a) * np.linspace(0, 1, 60)[:, None] for a, b in zip(p[:-1], p[1:])])
+        brute = brute_clearance_m(g, dense).min()
+        # a chord's exact clearance lies within 1/120 of its length of the densest samples' minimum
+        step = np.hypot(*np.diff(p, axis=0).T).max() / 59
+        if out.safety["footprint_clear"]:
+            assert brute >= R.radius_m - 1e-9
+        else:
+            assert brute < R.radius_m + step / 2
+    assert run_plan(PlanRequest("adaptive", g, (10, 20), (50, 20))).safety["footprint_clear"] is True
+    assert run_plan(PlanRequest("adaptive", g, (31, 5), (31, 34), safety=SafetyParams(profile="paper"))
+                    ).safety["footprint_clear"] is False
