@@ -34,6 +34,11 @@ def studio(tmp_path_factory):
     client = FakeClient(app.port)
     assert _wait(lambda: app.sessions and "compare" in next(iter(app.sessions.values())).extras, 30)
     session = next(iter(app.sessions.values()))
+    from core.safety.profile import SafetyParams
+
+    # the paper profile (the Plan tab's Robot section): its cell thresholds give small_tunnel the
+    # one unsafe segment the Q-learning animations need (the robot profile's path keeps 0.5 m)
+    session.set_robot(safety=SafetyParams(profile="paper"))
     yield app, client, session
     client.close()
     app.stop()

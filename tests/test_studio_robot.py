@@ -77,6 +77,7 @@ class _Handle:
         self.content = kw.get("content", "")
         self.visible = kw.get("visible", True)
         self.options = kw.get("options")
+        self.min, self.max = kw.get("min"), kw.get("max")
         self._upd, self._click = [], []
 
     def on_update(self, cb):
@@ -188,8 +189,17 @@ def test_session_requests_carry_its_robot_and_the_robot_section_replans():
     h["unknown"].set("free")
     assert sess.worker.requests[-1].safety == SafetyParams(profile="paper", unknown="free")
     n = len(sess.worker.requests)
-    h["margin_m"].set(-1.0)  # refused with the core's message, nothing re-planned
+    h["margin_m"].set(-1.0)  # refused with a message naming the field, nothing re-planned
     assert h["error"].visible and "margin_m" in h["error"].content
+    h["margin_m"].set(0.1)
+    assert not h["error"].visible
+    h["radius_m"].set(float("nan"))  # the core's own check
+    assert h["error"].visible and "radius_m" in h["error"].content
+    h["radius_m"].set(0.25)
+    n = len(sess.worker.requests)
+    h["radius_m"].set(500.0)  # beyond the input's own range: the browser may send anything
+    assert h["error"].visible and "radius_m" in h["error"].content
+    assert len(sess.worker.requests) == n and sess.robot.radius_m == 0.25
     assert len(sess.worker.requests) == n and sess.robot.margin_m == R.margin_m
     # the pipeline run replaces the form's robot and profile with the Robot section's
     out = run_plan(replace(sess.worker.requests[-1], planner="pipeline", params=form.value(),

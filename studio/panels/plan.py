@@ -72,6 +72,10 @@ def _robot_section(session: Any, err: Any) -> dict[str, Any]:
 
     def _changed(_e=None) -> None:
         try:
+            for k in ROBOT_FIELDS:  # the server's check of what the browser sent
+                v, lo, hi = float(h[k].value), getattr(h[k], "min", None), getattr(h[k], "max", None)
+                if (lo is not None and v < lo) or (hi is not None and v > hi):
+                    raise ValueError(f"{k} must be in [{lo:g}, {hi:g}] [m], got {v:g}")
             r = replace(session.robot, radius_m=float(h["radius_m"].value), margin_m=float(h["margin_m"].value))
             sp = SafetyParams(profile=str(h["profile"].value), unknown=str(h["unknown"].value))
         except (ValueError, TypeError) as exc:
@@ -79,7 +83,11 @@ def _robot_section(session: Any, err: Any) -> dict[str, Any]:
             err.visible = True
             return
         err.visible = False
-        if session.set_robot(r, sp) and session.auto_replan:
+        if not session.set_robot(r, sp):
+            return
+        if session.workspace is not None:  # autosave the robot with the tab's other settings
+            session.workspace.save(session)
+        if session.auto_replan:
             session.request_plan()
 
     for k in ROBOT_FIELDS + SAFETY_FIELDS:

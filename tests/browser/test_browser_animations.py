@@ -86,7 +86,13 @@ def page(studio):
 
 @pytest.fixture(scope="module")
 def session(studio, page):
-    return next(iter(studio.sessions.values()))
+    from core.safety.profile import SafetyParams
+
+    s = next(iter(studio.sessions.values()))
+    # the paper profile (the Plan tab's Robot section): its cell thresholds give small_tunnel the
+    # one unsafe segment the Q-learning animation needs (the robot profile's path keeps 0.5 m)
+    s.set_robot(safety=SafetyParams(profile="paper"))
+    return s
 
 
 def _shot(page) -> np.ndarray:
