@@ -19,11 +19,13 @@ from tests._anim_maps import small_tunnel
 @pytest.fixture(scope="module")
 def world():
     from core.control.scenario import run_tracking
-    from core.safety import run_pipeline
+    from core.safety import PipelineParams, run_pipeline
+    from core.safety.profile import SafetyParams
 
     g = small_tunnel()
     s, t = default_endpoints(g)
-    pr = run_pipeline(g, s, t)
+    # the paper profile: on this 0.4 m map its cell thresholds give the Q-learning frames a segment
+    pr = run_pipeline(g, s, t, params=PipelineParams(safety=SafetyParams(profile="paper")))
     tr = run_tracking(g, s, t, seed=0)
     assert pr.success and pr.repair is not None and len(pr.repair.repairs) >= 1
     assert tr.result is not None

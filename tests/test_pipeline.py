@@ -198,7 +198,8 @@ def test_cli_plan_with_pipeline_writes_stages_and_curve(tmp_path):
     from studio.cli import main
 
     out = tmp_path / "p.json"
-    rc = main(["plan", "random:60:0.1:2", "--start", "3,3", "--goal", "55,55", "--planner", "pipeline", "--out", str(out)])
+    rc = main(["plan", "random:60:0.1:2", "--start", "3,3", "--goal", "55,55", "--planner", "pipeline", "--out", str(out),
+               "--safety", "paper"])
     assert rc == 0
     d = json.loads(out.read_text())
     assert d["planner"] == "pipeline" and d["success"]

@@ -22,7 +22,8 @@ METRIC_KEYS = {"length_cells", "path_nodes", "expanded", "time_s", "unsafe_nodes
 @pytest.mark.parametrize("planner", ["traditional", "adaptive", "fixed5", "fixed8", "fixed13", "fixed16"])
 def test_plan_writes_json(tmp_path, capsys, planner):
     out = tmp_path / "r.json"
-    rc = main(["plan", "random:40:0.1:2", "--start", "3,3", "--goal", "35,35", "--planner", planner, "--out", str(out)])
+    rc = main(["plan", "random:40:0.1:2", "--start", "3,3", "--goal", "35,35", "--planner", planner, "--out", str(out),
+               "--safety", "paper"])  # the paper's 1 m grids: its cell definitions
     assert rc == 0
     data = json.loads(out.read_text())
     assert KEYS <= data.keys() and METRIC_KEYS <= data["metrics"].keys()
@@ -35,7 +36,8 @@ def test_plan_writes_json(tmp_path, capsys, planner):
 
 def test_plan_uses_map_start_goal_and_corner_cut(tmp_path):
     out = tmp_path / "r.json"
-    assert main(["plan", "random:50:0.1:1", "--planner", "traditional", "--corner-cut", "--out", str(out)]) == 0
+    assert main(["plan", "random:50:0.1:1", "--planner", "traditional", "--corner-cut", "--out", str(out),
+                 "--safety", "paper"]) == 0
     data = json.loads(out.read_text())
     assert data["start"] == [3, 3] and data["goal"] == [48, 45]
     assert data["params"]["corner_cutting"] is True
@@ -45,7 +47,7 @@ def test_failed_plan_exits_1_with_reason(tmp_path, capsys):
     m = tmp_path / "walled.map"
     m.write_text("type octile\nheight 3\nwidth 5\nmap\n..@..\n..@..\n..@..\n")
     out = tmp_path / "r.json"
-    rc = main(["plan", str(m), "--start", "0,0", "--goal", "4,2", "--out", str(out)])
+    rc = main(["plan", str(m), "--start", "0,0", "--goal", "4,2", "--out", str(out), "--safety", "paper"])
     assert rc == 1
     assert "no 8-connected path" in capsys.readouterr().err
     data = json.loads(out.read_text())
@@ -68,16 +70,21 @@ def test_user_errors_exit_2_one_line(capsys, argv, words):
         assert w in err
 
 
-def test_map_without_start_needs_start(tmp_path, capsys):
+def test_map_without_start_gets_default_endpoints(tmp_path, capsys):
     m = tmp_path / "open.map"
-    m.write_text("type octile\nheight 2\nwidth 2\nmap\n..\n..\n")
-    assert main(["plan", str(m)]) == 2
-    assert "--start" in capsys.readouterr().err
+    m.write_text("type octile\nheight 6\nwidth 12\nmap\n" + "............\n" * 6)
+    out = tmp_path / "d.json"
+    assert main(["plan", str(m), "--out", str(out)]) == 0
+    assert "has no start/goal of its own" in capsys.readouterr().err
+    d = json.loads(out.read_text())
+    (sx, sy), (gx, gy) = d["start"], d["goal"]
+    assert abs(gx - sx) >= 6  # far apart along the free space, off the border
+    assert all(0 < v < 11 for v in (sx, gx)) and all(0 < v < 5 for v in (sy, gy))
 
 
 def test_pipeline_planner(tmp_path, capsys):
     out = tmp_path / "p.json"
-    rc = main(["plan", "random:30:0.1:1", "--planner", "pipeline", "--out", str(out)])
+    rc = main(["plan", "random:30:0.1:1", "--planner", "pipeline", "--out", str(out), "--safety", "paper"])
     if importlib.util.find_spec("core.safety.pipeline") is None:
         assert rc == 2 and "pipeline not available" in capsys.readouterr().err
     else:
@@ -95,7 +102,7 @@ def test_subprocess_exit_codes(tmp_path):
     m = tmp_path / "m.map"
     m.write_text("type octile\nheight 3\nwidth 4\nmap\n....\n.@..\n....\n")
     ok = _spraypath("plan", str(m), "--start", "0,0", "--goal", "3,2", "--planner", "traditional",
-                    "--out", str(tmp_path / "r.json"), cwd=tmp_path)
+                    "--out", str(tmp_path / "r.json"), "--safety", "paper", cwd=tmp_path)
     assert ok.returncode == 0, ok.stderr
     assert json.loads((tmp_path / "r.json").read_text())["metrics"]["path_nodes"] >= 3
     blocked = _spraypath("plan", str(m), "--start", "1,1", "--goal", "3,2", cwd=tmp_path)
