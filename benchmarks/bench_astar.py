@@ -115,13 +115,14 @@ def bench_map(n: int, density: float) -> dict:
         "scipy": lambda: dijkstra(graph, directed=True, indices=src),
         "python": lambda: python_astar(grid.occupancy, s, t),
     }
-    # Interleaved: each repetition runs every method once, so load from other processes on the
-    # shared machine hits all of them alike.
+    # Interleaved: each repetition runs every method once (alternating the order), so load from
+    # other processes on the shared machine, and cache state, hit all of them alike.
     times: dict[str, list[float]] = {k: [] for k in runs}
     out: dict = {}
     kernel = []
     for i in range(reps):
-        for k, fn in runs.items():
+        # every other repetition in reverse order, so no method always runs right after another
+        for k, fn in (list(runs.items())[::-1] if i % 2 else runs.items()):
             if k == "python" and i >= py_reps:
                 continue
             t0 = time.perf_counter()
