@@ -38,7 +38,9 @@ def test_every_entry_is_the_core_result_on_the_same_map(setup, cmp):
     assert [e.key for e in cmp.entries] == ["traditional", "adaptive", "fixed16", "full"]
     for e in cmp.entries:
         if e.key in ("traditional", "adaptive", "fixed16"):
-            ref = plan(g, s, t, planner=e.key)
+            from core.safety.profile import plan_with_profile
+
+            ref = plan_with_profile(g, s, t, planner=e.key)  # the studio plans in the robot profile
             assert np.array_equal(e.result.path_cells, ref.path_cells)
             assert np.array_equal(e.path_m, ref.path_m) and e.smoothed_m is None
         else:

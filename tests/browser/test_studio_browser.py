@@ -29,7 +29,8 @@ ARGS = [
     "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--disable-gpu", "--no-sandbox",
     "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run",
 ]
-MAP = "random:30x24:0.12:11"
+MAP = "random:30x24:0.12:11:2"
+"""2 m cells: the 0.4 m robot (the studio's default robot profile) fits through every free cell."""
 W, H = 1280, 800
 
 
