@@ -4,6 +4,9 @@ Accepted forms of ``spec`` (:func:`load_map`):
 
 * a file path, read by its extension: ``.map`` MovingAI, ``.yaml``/``.yml`` ROS map_server,
   ``.png``/``.pgm`` image (dark = obstacle), ``.npz`` spraypath native;
+* a ROS 2 bag: a rosbag2 directory (holding ``metadata.yaml``) or a ``.mcap``/``.db3`` file, read
+  from its ``nav_msgs/msg/OccupancyGrid`` topic ``map_topic`` (default ``/map``) at ``map_time_s``
+  (default: the latest message); see :mod:`core.io.rosbag` (needs the optional ``rosbags``);
 * ``random:SIZE:DENSITY:SEED[:RESOLUTION]``: the paper's random map, SIZE = ``N`` or ``WxH``
   (``random:200:0.1:1``), with the paper's start/goal in ``meta``;
 * ``tunnel:SEED[:RESOLUTION]``: the coal-mine roadway generator (``tunnel:7`` is the bundled map);
@@ -24,16 +27,18 @@ from .errors import MapFormatError
 from .image import IMAGE_SUFFIXES, load_image_map, save_image_map
 from .native import NATIVE_SUFFIX, load_native_map, save_native_map
 from .ros import ROS_SUFFIXES, load_ros_map, save_ros_map
+from .rosbag import BAG_SUFFIXES, is_bag_path, load_bag_map
 
 __all__ = ["load_map", "save_map", "load_tunnel_spec", "describe_map", "list_presets", "ACCEPTED_FORMS", "WRITABLE_SUFFIXES", "MAP_SUFFIXES"]
 
-MAP_SUFFIXES = (".map",) + ROS_SUFFIXES + IMAGE_SUFFIXES + (NATIVE_SUFFIX,)
-"""File name endings :func:`load_map` reads."""
+MAP_SUFFIXES = (".map",) + ROS_SUFFIXES + IMAGE_SUFFIXES + (NATIVE_SUFFIX,) + BAG_SUFFIXES
+"""File name endings :func:`load_map` reads (a rosbag2 directory is read as well)."""
 WRITABLE_SUFFIXES = ROS_SUFFIXES + (NATIVE_SUFFIX,) + IMAGE_SUFFIXES
 """File name endings :func:`save_map` writes."""
 
 ACCEPTED_FORMS = (
     "a map file (.map MovingAI, .yaml/.yml ROS map_server, .png/.pgm image, .npz spraypath), "
+    "a ROS 2 bag (rosbag2 directory, .mcap or .db3, with a nav_msgs/OccupancyGrid topic), "
     "random:SIZE:DENSITY:SEED[:RESOLUTION] (SIZE = N or WxH, e.g. random:200:0.1:1), "
     "tunnel:SEED[:RESOLUTION] (e.g. tunnel:7), or preset:NAME (a bundled map)"
 )
@@ -155,8 +160,11 @@ def _find_preset(name: str) -> Path | None:
     return None
 
 
-def _load_file(path: Path, *, unknown_is_obstacle: bool, image_threshold: float) -> GridMap:
+def _load_file(path: Path, *, unknown_is_obstacle: bool, image_threshold: float, map_topic: str = "/map",
+               map_time_s: float | None = None) -> GridMap:
     suffix = path.suffix.lower()
+    if suffix in BAG_SUFFIXES or path.is_dir():
+        return load_bag_map(path, topic=map_topic, time_s=map_time_s, unknown_is_obstacle=unknown_is_obstacle)
     if suffix == ".map":
         from .movingai import load_movingai_map
 
@@ -170,11 +178,14 @@ def _load_file(path: Path, *, unknown_is_obstacle: bool, image_threshold: float)
     raise MapFormatError(f"{path}: unknown map file type {path.suffix or '(no extension)'!r}. Accepted: {ACCEPTED_FORMS}")
 
 
-def load_map(spec: str | Path, *, unknown_is_obstacle: bool = True, image_threshold: float = 0.5) -> GridMap:
+def load_map(spec: str | Path, *, unknown_is_obstacle: bool = True, image_threshold: float = 0.5,
+             map_topic: str = "/map", map_time_s: float | None = None) -> GridMap:
     """Load a map from any accepted form (see the module docstring).
 
-    ``unknown_is_obstacle`` applies to ROS maps' unknown cells (False: they are free);
-    ``image_threshold`` is the brightness below which an image pixel is an obstacle.
+    ``unknown_is_obstacle`` applies to ROS maps' and bags' unknown cells (False: they are free);
+    ``image_threshold`` is the brightness below which an image pixel is an obstacle;
+    ``map_topic`` / ``map_time_s`` pick a bag's OccupancyGrid topic and message (seconds after the
+    bag's start; None = the latest), and are ignored for other forms.
     A spec that fits no form raises :class:`MapFormatError` naming it and listing the forms.
     """
     if isinstance(spec, Path):
@@ -197,8 +208,11 @@ def load_map(spec: str | Path, *, unknown_is_obstacle: bool = True, image_thresh
             raise _bad(text, f"no bundled map named {name!r} (bundled: {', '.join(list_presets()) or 'none'})")
         return _load_file(found, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold)
     path = Path(text).expanduser()
-    if path.is_file():
-        return _load_file(path, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold)
+    if path.is_file() or (path.is_dir() and is_bag_path(path)):
+        return _load_file(path, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold,
+                          map_topic=map_topic, map_time_s=map_time_s)
+    if path.is_dir():
+        raise MapFormatError(f"{path}: is a directory but not a rosbag2 bag (no metadata.yaml in it). Accepted: {ACCEPTED_FORMS}")
     if path.exists():
         raise MapFormatError(f"{path}: is not a file. Accepted: {ACCEPTED_FORMS}")
     if len(path.parts) == 1:

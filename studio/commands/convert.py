@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from ._bagopts import add_map_source_options, map_source_kwargs
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -13,19 +15,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "OUT by its extension: .yaml (ROS map_server YAML + PGM beside it), .npz (spraypath native, "
         "keeps all metadata), .png/.pgm (image, black = obstacle).",
     )
-    p.add_argument("input", metavar="IN", help="map to read: a file path or a generator spec")
+    p.add_argument("input", metavar="IN", help="map to read: a file path, a ROS 2 bag or a generator spec")
     p.add_argument("output", metavar="OUT", help="file to write (.yaml, .yml, .npz, .png, .pgm)")
     p.add_argument("--unknown-free", action="store_true",
-                   help="treat unknown cells of a ROS map as free (default: obstacles)")
+                   help="treat unknown cells of a ROS map or bag as free (default: obstacles)")
     p.add_argument("--threshold", type=float, default=0.5, metavar="T",
                    help="for image input: brightness in [0, 1] below which a pixel is an obstacle (default 0.5)")
+    add_map_source_options(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from core.io import describe_map, load_map, save_map
 
-    grid = load_map(args.input, unknown_is_obstacle=not args.unknown_free, image_threshold=args.threshold)
+    grid = load_map(args.input, unknown_is_obstacle=not args.unknown_free, image_threshold=args.threshold,
+                    **map_source_kwargs(args))
     written = save_map(grid, args.output)
     print(f"wrote {', '.join(str(p) for p in written)}: {describe_map(grid)}")
     return 0

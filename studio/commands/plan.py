@@ -1,5 +1,8 @@
 """``spraypath plan MAP --start X,Y --goal X,Y``: plan one path, print its metrics, write JSON.
 
+MAP may be a ROS 2 bag (``--map-topic``, ``--map-time``); ``--out-bag DIR`` writes the map, the
+smoothed curve and the cell path as a ROS 2 bag (:func:`core.export_bag.write_plan_bag`).
+
 Exit status: 0 on a path, 1 when the planner finds none (the reason is printed), 2 for a bad map,
 a blocked or off-map start/goal, or a bad option (one line on stderr, via ``studio.cli``).
 """
@@ -9,6 +12,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+
+from ._bagopts import add_bag_out_options, add_map_source_options, check_bag_out, map_source_kwargs
 
 PLANNER_CHOICES = ("traditional", "adaptive", "fixed5", "fixed8", "fixed13", "fixed16", "pipeline")
 
@@ -22,7 +27,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "cells, points_m, metrics).",
     )
     p.add_argument("map", metavar="MAP",
-                   help="a map file (.map, .yaml, .png, .pgm, .npz), random:SIZE:DENSITY:SEED, or tunnel:SEED")
+                   help="a map file (.map, .yaml, .png, .pgm, .npz), a ROS 2 bag (directory, .mcap, .db3), "
+                        "random:SIZE:DENSITY:SEED, or tunnel:SEED")
     p.add_argument("--start", metavar="X,Y", help="start cell (default: the map's own start, if it has one)")
     p.add_argument("--goal", metavar="X,Y", help="goal cell (default: the map's own goal, if it has one)")
     p.add_argument("--planner", choices=PLANNER_CHOICES, default="adaptive",
@@ -30,6 +36,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--corner-cut", action="store_true",
                    help="let diagonal moves pass one blocked orthogonal cell (the paper's traditional A* does)")
     p.add_argument("--out", metavar="FILE.json", help="write the result as JSON")
+    add_bag_out_options(p, "/map, /plan (the smoothed curve) and /plan_cells (the cell path)")
+    add_map_source_options(p)
     p.set_defaults(func=run)
 
 
@@ -101,7 +109,8 @@ def to_json(data: dict) -> str:
 def run(args: argparse.Namespace) -> int:
     from core.io import load_map
 
-    grid = load_map(args.map)
+    out_bag = check_bag_out(args)  # a bad --out-bag fails before any work
+    grid = load_map(args.map, **map_source_kwargs(args))
     start = _endpoint(args.start, grid, "start")
     goal = _endpoint(args.goal, grid, "goal")
     from core.warmup import warmup
@@ -121,8 +130,30 @@ def run(args: argparse.Namespace) -> int:
         print(f"no path: {data['reason']}", file=sys.stderr)
         if args.out:
             print(f"wrote    {args.out}")
+        if out_bag is not None:
+            print(f"no bag written to {out_bag}: there is no path", file=sys.stderr)
         return 1
     print(metrics_table(data["metrics"]))
     if args.out:
         print(f"wrote    {args.out}")
+    if out_bag is not None:
+        from core.export_bag import write_plan_bag
+
+        counts = write_plan_bag(out_bag, grid, curve_m=plan_curve_m(result), cells=plan_cells(result),
+                                storage=args.bag_format)
+        print(f"wrote    {out_bag} ({args.bag_format} bag: {', '.join(counts)})")
     return 0
+
+
+def plan_curve_m(result):
+    """The path a robot follows, in metres: the pipeline's smoothed curve when there is one, else
+    the centres of the cell path."""
+    sm = getattr(result, "smoothed_m", None)
+    if sm is not None and len(sm) >= 2:
+        return sm
+    return result.final_path_m if hasattr(result, "final_path_m") else result.path_m
+
+
+def plan_cells(result):
+    """The cell path (the pipeline's final one, or the planner's)."""
+    return result.final_path_cells if hasattr(result, "final_path_cells") else result.path_cells

@@ -1,11 +1,12 @@
 """``spraypath track``: plan, add the paper's Section 4.4 obstacles, and track the path with DWA.
 
-    spraypath track MAP [--start X,Y] [--goal X,Y] [--seed N] [--out FILE.json]
+    spraypath track MAP [--start X,Y] [--goal X,Y] [--seed N] [--out FILE.json] [--out-bag DIR]
 
 MAP is anything ``core.io.load_map`` reads (a file, ``random:SIZE:DENSITY:SEED``, ``tunnel:SEED``,
-``preset:NAME``). Start and goal are cells ``x,y`` (column, row); they default to the map's own
+``preset:NAME``, a ROS 2 bag with ``--map-topic``/``--map-time``). Start and goal are cells ``x,y`` (column, row); they default to the map's own
 (``meta["start"]``, ``meta["goal"]``). Prints the metrics and events; ``--out`` writes the
-trajectory, events, metrics, obstacles and plans as JSON. Exit status 0 when the robot reached the
+trajectory, events, metrics, obstacles and plans as JSON; ``--out-bag`` the run as a ROS 2 bag
+(:func:`core.export_bag.write_track_bag`: /map, /plan, /odom, /cmd_vel, /obstacles). Exit status 0 when the robot reached the
 goal, 1 when the run failed (no plan, collision, stuck, timeout), 2 on bad input.
 """
 
@@ -15,6 +16,8 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+from ._bagopts import add_bag_out_options, add_map_source_options, check_bag_out, map_source_kwargs
 
 
 def _cell(text: str | None, name: str):
@@ -44,6 +47,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="FILE.json", help="write trajectory, events, metrics and obstacles as JSON")
     p.add_argument("--fan", action="store_true", help="include the DWA candidate fans in --out (large)")
     p.add_argument("--no-pipeline", action="store_true", help="plan with adaptive A* only (no Q-learning or B-spline)")
+    add_bag_out_options(p, "the run (/map, /plan, /odom at the control rate, /cmd_vel, /obstacles markers)")
+    add_map_source_options(p)
     p.set_defaults(func=run)
 
 
@@ -53,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
 
     start = _cell(args.start, "--start")
     goal = _cell(args.goal, "--goal")
-    grid = load_map(args.map)
+    out_bag = check_bag_out(args)  # a bad --out-bag fails before any work
+    grid = load_map(args.map, **map_source_kwargs(args))
     start = start if start is not None else grid.meta.get("start")
     goal = goal if goal is not None else grid.meta.get("goal")
     if start is None or goal is None:
@@ -90,6 +96,11 @@ def run(args: argparse.Namespace) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(trun.to_dict(fan=args.fan)))
         print(f"wrote {out}")
+    if out_bag is not None:
+        from core.export_bag import write_track_bag
+
+        counts = write_track_bag(out_bag, grid, trun, storage=args.bag_format)
+        print(f"wrote {out_bag} ({args.bag_format} bag: " + ", ".join(f"{t} {n}" for t, n in counts.items()) + ")")
     if not trun.success:
         print("spraypath track: the robot did not reach the goal", file=sys.stderr)
         return 1
