@@ -1,6 +1,9 @@
 """Plans and tracking runs as ROS 2 bags that ``ros2 bag play``, RViz and Foxglove read.
 
-Everything is in metres in the map's frame (``meta["frame_id"]``, default ``map``), stamped with
+Everything is in metres in the map's frame (``meta["frame_id"]``, default ``map``): points and
+headings computed in the grid frame are rotated by :attr:`GridMap.yaw_rad` about the origin
+(:meth:`GridMap.to_map_frame`, :meth:`GridMap.yaw_to_map_frame`), so a map with a yawed origin
+lines up with its OccupancyGrid in RViz. Messages are stamped with
 ROS time: the bag starts at ``stamp_ns`` (the current wall-clock time unless given) and a run's
 message at simulated time ``t`` is recorded at ``stamp_ns + t``, its header stamped the same.
 Message types are ROS 2 Humble's (:data:`core.io.rosbag.ROS_DISTRO`).
@@ -53,28 +56,29 @@ def _now_ns() -> int:
     return time.time_ns()
 
 
-def _unknown_mask(grid: GridMap) -> np.ndarray | None:
-    u = getattr(grid, "unknown", None)
-    return None if u is None else np.asarray(u, dtype=bool)
-
-
 def _cells_m(grid: GridMap, cells: Any) -> np.ndarray:
+    """Map-frame centres [m] of ``(N, 2)`` cells."""
     c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-    return grid.cell_to_world(c).reshape(-1, 2)
+    return grid.to_map_frame(grid.cell_to_world(c).reshape(-1, 2))
+
+
+def _map_m(grid: GridMap, points_m: Any) -> np.ndarray:
+    """Grid-frame points [m] -> map-frame points [m]."""
+    return grid.to_map_frame(np.asarray(points_m, dtype=np.float64).reshape(-1, 2))
 
 
 def write_plan_bag(path: str | Path, grid: GridMap, *, curve_m: Any, cells: Any = None, stamp_ns: int | None = None,
                    storage: str = "mcap") -> dict[str, int]:
-    """Write ``/map``, ``/plan`` (``curve_m``, ``(N, 2)`` [m]) and ``/plan_cells`` (``cells``,
-    ``(M, 2)`` cells, if given) to a new bag directory ``path``; returns messages per topic."""
+    """Write ``/map``, ``/plan`` (``curve_m``, ``(N, 2)`` grid-frame metres, as planners return
+    them) and ``/plan_cells`` (``cells``, ``(M, 2)`` cells, if given) to a new bag directory
+    ``path``; returns messages per topic."""
     from .io import rosbag as rb
 
     t0 = _now_ns() if stamp_ns is None else int(stamp_ns)
     frame = rb._frame(grid)
     with rb.BagWriter(path, storage=storage) as bag:
-        bag.write("/map", rb.grid_to_occupancy_grid(grid, stamp_ns=t0, frame_id=frame, unknown=_unknown_mask(grid)),
-                  t0, latched=True)
-        bag.write("/plan", rb.path_msg(np.asarray(curve_m, dtype=np.float64), stamp_ns=t0, frame_id=frame), t0, latched=True)
+        bag.write("/map", rb.grid_to_occupancy_grid(grid, stamp_ns=t0, frame_id=frame), t0, latched=True)
+        bag.write("/plan", rb.path_msg(_map_m(grid, curve_m), stamp_ns=t0, frame_id=frame), t0, latched=True)
         if cells is not None:
             bag.write("/plan_cells", rb.path_msg(_cells_m(grid, cells), stamp_ns=t0, frame_id=frame), t0, latched=True)
         counts = bag.counts
@@ -104,18 +108,20 @@ def write_track_bag(path: str | Path, grid: GridMap, run: Any, *, stamp_ns: int 
 
     res = run.result
     with rb.BagWriter(path, storage=storage) as bag:
-        bag.write("/map", rb.grid_to_occupancy_grid(grid, stamp_ns=t0, frame_id=frame, unknown=_unknown_mask(grid)),
-                  t0, latched=True)
+        bag.write("/map", rb.grid_to_occupancy_grid(grid, stamp_ns=t0, frame_id=frame), t0, latched=True)
         if run.plan.success:
             pm = np.asarray(run.plan.path_m, dtype=np.float64)
             cells = _is_cell_path(grid, pm)
             if cells is not None:
-                bag.write("/plan_cells", rb.path_msg(pm, stamp_ns=t0, frame_id=frame), t0, latched=True)
+                bag.write("/plan_cells", rb.path_msg(_cells_m(grid, cells), stamp_ns=t0, frame_id=frame), t0, latched=True)
             plans = res.plans if res is not None else ((0.0, pm),)
             for t_s, p in plans:
-                bag.write("/plan", rb.path_msg(np.asarray(p), stamp_ns=at(t_s), frame_id=frame), at(t_s), latched=True)
+                bag.write("/plan", rb.path_msg(_map_m(grid, p), stamp_ns=at(t_s), frame_id=frame), at(t_s), latched=True)
         if res is not None:
-            traj = np.asarray(res.trajectory, dtype=np.float64)
+            traj = np.array(res.trajectory, dtype=np.float64)
+            traj[:, 1:3] = _map_m(grid, traj[:, 1:3])
+            traj[:, 3] = grid.yaw_to_map_frame(traj[:, 3])
+            movers = np.asarray(res.mover_positions, dtype=np.float64)
             sc = run.scenario
             static_pts = _cells_m(grid, sc.static_cells) if sc is not None and len(sc.static_cells) else np.zeros((0, 2))
             sensed_pts = _cells_m(grid, res.sensed_cells) if len(res.sensed_cells) else np.zeros((0, 2))
@@ -131,7 +137,7 @@ def write_track_bag(path: str | Path, grid: GridMap, run: Any, *, stamp_ns: int 
                     bag.write("/cmd_vel", rb.twist_msg(0.0, 0.0), ns)  # the run is over: stop
                 markers = []
                 for k, r in enumerate(radii):
-                    mx, my = res.mover_positions[i, k]
+                    mx, my = _map_m(grid, movers[i, k])[0]
                     markers.append(rb.marker("cylinder", ns="movers", id=k, stamp_ns=ns, frame_id=frame, xy_m=(mx, my),
                                              z_m=0.25, scale=(2 * r, 2 * r, 0.5), rgba=_MOVER_RGBA))
                 if len(static_pts):

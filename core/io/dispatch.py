@@ -160,8 +160,8 @@ def _find_preset(name: str) -> Path | None:
     return None
 
 
-def _load_file(path: Path, *, unknown_is_obstacle: bool, image_threshold: float, map_topic: str = "/map",
-               map_time_s: float | None = None) -> GridMap:
+def _load_file(path: Path, *, unknown_is_obstacle: bool, image_threshold: float, unknown_value: int | None = None,
+               map_topic: str = "/map", map_time_s: float | None = None) -> GridMap:
     suffix = path.suffix.lower()
     if suffix in BAG_SUFFIXES or path.is_dir():
         return load_bag_map(path, topic=map_topic, time_s=map_time_s, unknown_is_obstacle=unknown_is_obstacle)
@@ -170,7 +170,7 @@ def _load_file(path: Path, *, unknown_is_obstacle: bool, image_threshold: float,
 
         return load_movingai_map(path)
     if suffix in ROS_SUFFIXES:
-        return load_ros_map(path, unknown_is_obstacle=unknown_is_obstacle)
+        return load_ros_map(path, unknown_is_obstacle=unknown_is_obstacle, unknown_value=unknown_value)
     if suffix in IMAGE_SUFFIXES:
         return load_image_map(path, threshold=image_threshold)
     if suffix == NATIVE_SUFFIX:
@@ -179,7 +179,7 @@ def _load_file(path: Path, *, unknown_is_obstacle: bool, image_threshold: float,
 
 
 def load_map(spec: str | Path, *, unknown_is_obstacle: bool = True, image_threshold: float = 0.5,
-             map_topic: str = "/map", map_time_s: float | None = None) -> GridMap:
+             unknown_value: int | None = None, map_topic: str = "/map", map_time_s: float | None = None) -> GridMap:
     """Load a map from any accepted form (see the module docstring).
 
     ``unknown_is_obstacle`` applies to ROS maps' and bags' unknown cells (False: they are free);
@@ -206,19 +206,21 @@ def load_map(spec: str | Path, *, unknown_is_obstacle: bool = True, image_thresh
         found = _find_preset(name) if name else None
         if found is None:
             raise _bad(text, f"no bundled map named {name!r} (bundled: {', '.join(list_presets()) or 'none'})")
-        return _load_file(found, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold)
+        return _load_file(found, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold,
+                              unknown_value=unknown_value)
     path = Path(text).expanduser()
     if path.is_file() or (path.is_dir() and is_bag_path(path)):
         return _load_file(path, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold,
-                          map_topic=map_topic, map_time_s=map_time_s)
+                          unknown_value=unknown_value, map_topic=map_topic, map_time_s=map_time_s)
     if path.is_dir():
-        raise MapFormatError(f"{path}: is a directory but not a rosbag2 bag (no metadata.yaml in it). Accepted: {ACCEPTED_FORMS}")
+        raise MapFormatError(f"{path}: is not a file, and not a rosbag2 bag directory (no metadata.yaml in it). Accepted: {ACCEPTED_FORMS}")
     if path.exists():
         raise MapFormatError(f"{path}: is not a file. Accepted: {ACCEPTED_FORMS}")
     if len(path.parts) == 1:
         found = _find_preset(text)
         if found is not None:
-            return _load_file(found, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold)
+            return _load_file(found, unknown_is_obstacle=unknown_is_obstacle, image_threshold=image_threshold,
+                              unknown_value=unknown_value)
     if path.suffix.lower() in MAP_SUFFIXES:
         raise MapFormatError(f"{path}: map file not found")
     raise _bad(text, "no such file, and not a generator spec")

@@ -5,6 +5,7 @@ Keys with a fixed meaning:
 * ``"start"``, ``"goal"``: cells ``(x, y)`` as tuples of ints (a map's suggested task; generators
   and the bundled map set them, ``spraypath plan`` uses them when ``--start``/``--goal`` are absent).
 * ``"origin_yaw_rad"``: the ROS map origin's yaw; a :class:`GridMap` itself is never rotated.
+* ``"frame_id"``: the ROS frame a map came in (a bag's ``header.frame_id``); bags we write use it.
 * ``"generator"``: how a generated map was made (kind, spec, seed, parameters).
 * ``"format"``, ``"source"``: which reader produced the grid and from what file or spec; plus one
   key named after the format (``"ros"``, ``"image"``) with that reader's settings. These describe
@@ -27,7 +28,7 @@ from .errors import MapFormatError
 
 __all__ = ["TRANSIENT_KEYS", "meta_to_json", "meta_from_json", "meta_cell", "dumps_meta", "check_meta_cells"]
 
-TRANSIENT_KEYS = frozenset({"format", "source", "ros", "image", "native"})
+TRANSIENT_KEYS = frozenset({"format", "source", "ros", "image", "native", "bag"})
 """Meta keys a reader sets about the load itself; writers leave them out."""
 
 

@@ -13,15 +13,18 @@ recorded at or before ``time_s`` seconds after the bag's first message. The mess
 * ``data`` is row-major starting with cell (0, 0): ``data[y * width + x]`` is cell ``(x, y)``,
   i.e. ``occupancy[y, x]`` (no image flip: row ``y = 0`` is the first row of ``data``);
 * ``info.origin`` is the pose of cell (0, 0)'s outer corner in ``header.frame_id``: its position's
-  x, y is :attr:`GridMap.origin`, its quaternion's yaw (about +z) the grid's origin yaw. A pose
-  tilted out of the plane (roll or pitch) is rejected;
+  x, y is :attr:`GridMap.origin`, its quaternion's yaw (about +z) :attr:`GridMap.yaw_rad` (the grid
+  frame is the map frame rotated by that yaw about the origin; every output in metres is rotated
+  back with :meth:`GridMap.to_map_frame`). A pose tilted out of the plane (roll or pitch) is
+  rejected;
 * ``-1`` is unknown; ``0..100`` is an occupancy probability ``p = v / 100``, thresholded like
   map_server's trinary mode: occupied if ``p > occupied_thresh``, free if ``p < free_thresh``,
   else unknown (defaults 0.65 and 0.25, map_server's); any other value is unknown.
-* unknown cells are obstacles unless ``unknown_is_obstacle=False`` (as for YAML maps).
+* unknown cells are :attr:`GridMap.unknown` (their own state, disjoint from the obstacles; planning
+  treats them as obstacles), or free with ``unknown_is_obstacle=False``, as for YAML maps.
 
-``meta["bag"]`` records the bag, topic, message time, frame and unknown-cell count;
-``meta["origin_yaw_rad"]`` the yaw; ``meta["frame_id"]`` the map's frame.
+``meta["bag"]`` records the bag, topic, message time, thresholds and unknown-cell count (one load's
+facts, not saved by other writers); ``meta["frame_id"]`` the map's frame (``header.frame_id``).
 
 Every problem is one :class:`MapFormatError` line naming the bag and the topics it does have: no
 such topic, a topic of another type, a truncated or unreadable bag, an empty or malformed grid.
@@ -30,7 +33,7 @@ such topic, a topic of another type, a truncated or unreadable bag, an empty or 
 reads), MCAP by default or sqlite3 on request, written in a temporary folder beside the target and
 moved into place when complete, so a failed export leaves nothing half-written. It never replaces
 an existing path. :func:`grid_to_occupancy_grid` is the inverse of the reading rules (100 occupied,
-0 free, -1 unknown); the message builders (``path_msg``, ``odometry_msg``, ``twist_msg``,
+0 free, -1 for :attr:`GridMap.unknown`); the message builders (``path_msg``, ``odometry_msg``, ``twist_msg``,
 ``marker_*``) are what :mod:`core.export_bag` composes.
 """
 
@@ -377,10 +380,8 @@ def occupancy_grid_to_grid(
     if not (math.isfinite(ox) and math.isfinite(oy)):
         raise MapFormatError(f"{source}: origin position ({pos.x}, {pos.y}) is not finite")
     yaw = quaternion_to_yaw(float(ori.x), float(ori.y), float(ori.z), float(ori.w), source=source)
-    occ = occupied | unknown if unknown_is_obstacle else occupied
     frame = str(msg.header.frame_id or "map")
     meta = {
-        "origin_yaw_rad": yaw,
         "frame_id": frame,
         "bag": {
             "frame_id": frame,
@@ -391,21 +392,17 @@ def occupancy_grid_to_grid(
             "origin_z_m": float(pos.z),
         },
     }
-    return GridMap(occ, resolution=res, origin=(ox, oy), name=name, meta=meta)
+    return GridMap(occupied, resolution=res, origin=(ox, oy), name=name, meta=meta,
+                   unknown=unknown if unknown_is_obstacle else None, yaw_rad=yaw)
 
 
-def grid_to_occupancy_grid(grid: GridMap, *, stamp_ns: int = 0, frame_id: str | None = None,
-                           unknown: np.ndarray | None = None) -> Any:
+def grid_to_occupancy_grid(grid: GridMap, *, stamp_ns: int = 0, frame_id: str | None = None) -> Any:
     """A :class:`GridMap` as a ``nav_msgs/msg/OccupancyGrid``: 100 obstacle, 0 free, -1 for
-    ``unknown`` cells (bool ``[H, W]``, optional), row-major from cell (0, 0), the origin pose at
-    ``grid.origin`` with the yaw of ``meta["origin_yaw_rad"]``."""
+    :attr:`GridMap.unknown`, row-major from cell (0, 0); the origin pose at ``grid.origin`` facing
+    :attr:`GridMap.yaw_rad`; ``header.frame_id`` ``frame_id`` or ``meta["frame_id"]`` or ``map``."""
     data = np.where(grid.occupancy, 100, 0).astype(np.int8)
-    if unknown is not None:
-        u = np.asarray(unknown, dtype=bool)
-        if u.shape != grid.shape:
-            raise ValueError(f"unknown mask shape {u.shape} does not match the grid's {grid.shape}")
-        data[u] = -1
-    yaw = float(grid.meta.get("origin_yaw_rad", 0.0) or 0.0)
+    data[grid.unknown] = -1
+    yaw = float(grid.yaw_rad)
     return new_msg(
         OCCUPANCY_GRID,
         header=_header(stamp_ns, frame_id or _frame(grid)),
