@@ -17,6 +17,8 @@ recorded at or before ``time_s`` seconds after the bag's first message. The mess
   frame is the map frame rotated by that yaw about the origin; every output in metres is rotated
   back with :meth:`GridMap.to_map_frame`). A pose tilted out of the plane (roll or pitch) is
   rejected;
+* ``info.resolution`` is a float32 on the wire: it is read as the shortest decimal that is that
+  float32 (``0.05``, not ``0.05000000074505806``), so a map's resolution survives a round trip;
 * ``-1`` is unknown; ``0..100`` is an occupancy probability ``p = v / 100``, thresholded like
   map_server's trinary mode: occupied if ``p > occupied_thresh``, free if ``p < free_thresh``,
   else unknown (defaults 0.65 and 0.25, map_server's); any other value is unknown.
@@ -360,7 +362,8 @@ def occupancy_grid_to_grid(
     _check_thresh(occupied_thresh, free_thresh)
     info = msg.info
     w, h = int(info.width), int(info.height)
-    res = float(info.resolution)
+    # float32 on the wire: take the shortest decimal that is that float32 (0.05, not 0.0500000007)
+    res = float(np.format_float_positional(np.float32(info.resolution), unique=True, trim="-"))
     if w < 1 or h < 1:
         raise MapFormatError(f"{source}: the grid is empty ({w} x {h} cells)")
     if not (math.isfinite(res) and res > 0):
