@@ -96,6 +96,7 @@ class StudioApp:
         plan_on_connect: bool | None = None,
         process_threshold_cells: int = 1_000_000,
         session_lookup_timeout_s: float = 3.0,
+        map_options: dict | None = None,
     ) -> None:
         from core.io import load_map
 
@@ -105,7 +106,8 @@ class StudioApp:
 
             map_spec = str(asset_path(DEFAULT_MAP))
         self.map_spec = str(map_spec)
-        self.initial_grid: GridMap = load_map(self.map_spec)  # a bad map fails here, before the server starts
+        # a bad map fails here, before the server starts; map_options: load_map's map_topic/map_time_s (bags)
+        self.initial_grid: GridMap = load_map(self.map_spec, **(map_options or {}))
         for k in ("format", "source"):
             self.initial_grid.meta.pop(k, None)
         self.workspace: Workspace | None = Workspace(workspace or default_workspace_root()) if autosave else None

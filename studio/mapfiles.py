@@ -2,7 +2,10 @@
 
 Uploads accepted: a MovingAI ``.map``, a ROS map as its ``.yaml`` and image (``.pgm``/``.png``)
 uploaded one after the other in either order, or both in one ``.zip``, a ``.png``/``.pgm`` image
-on its own (dark = obstacle), or a spraypath ``.npz``. Reading is ``core.io.load_map``'s: a bad
+on its own (dark = obstacle), a spraypath ``.npz``, or a ROS 2 bag: its ``.mcap``/``.db3`` file or
+a ``.zip`` of the rosbag2 folder. A bag with several ``nav_msgs/OccupancyGrid`` topics is not
+loaded at once: :attr:`UploadCollector.bag_topics` lists them and :meth:`UploadCollector.open_bag_topic`
+opens the one picked (checked against that list). Reading is ``core.io.load_map``'s: a bad
 file raises :class:`core.io.MapFormatError` (a ValueError) with a message naming the problem, and
 the caller keeps the current map.
 
@@ -23,7 +26,7 @@ from core.grid import GridMap
 
 __all__ = ["UploadCollector", "map_zip_bytes", "map_npz_bytes", "safe_stem", "UPLOAD_SUFFIXES", "MAX_UPLOAD_BYTES"]
 
-UPLOAD_SUFFIXES = (".map", ".yaml", ".yml", ".pgm", ".png", ".npz", ".zip")
+UPLOAD_SUFFIXES = (".map", ".yaml", ".yml", ".pgm", ".png", ".npz", ".mcap", ".db3", ".zip")
 MAX_UPLOAD_BYTES = 256 * 1024 * 1024
 
 
@@ -40,7 +43,8 @@ def _with_endpoints(grid: GridMap, start, goal) -> GridMap:
         meta["start"] = tuple(int(v) for v in start)
     if goal is not None:
         meta["goal"] = tuple(int(v) for v in goal)
-    return GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=grid.name, meta=meta)
+    return GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=grid.name, meta=meta,
+                   unknown=grid.unknown, yaw_rad=grid.yaw_rad)
 
 
 def map_zip_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = None) -> tuple[str, bytes]:
@@ -88,6 +92,9 @@ class UploadCollector:
     def __init__(self) -> None:
         self._dir = Path(tempfile.mkdtemp(prefix="spraypath-upload-"))
         self._pending_yaml: Path | None = None
+        self._pending_bag: Path | None = None
+        self.bag_topics: list[str] = []
+        """OccupancyGrid topics of the last uploaded bag, when it has several (else empty)."""
 
     def close(self) -> None:
         shutil.rmtree(self._dir, ignore_errors=True)
@@ -105,7 +112,8 @@ class UploadCollector:
         if not base or suffix not in UPLOAD_SUFFIXES:
             raise MapFormatError(
                 f"{base or '(no name)'}: not a map file; upload a MovingAI .map, a ROS .yaml and its .pgm/.png "
-                f"(or both in a .zip), a .png/.pgm image or a spraypath .npz"
+                f"(or both in a .zip), a .png/.pgm image, a spraypath .npz, or a ROS 2 bag (.mcap, .db3, "
+                f"or its folder in a .zip)"
             )
         if len(content) == 0:
             raise MapFormatError(f"{base}: the file is empty")
@@ -113,6 +121,11 @@ class UploadCollector:
             raise MapFormatError(f"{base}: {len(content) / 2**20:.0f} MiB is too large (limit {MAX_UPLOAD_BYTES // 2**20} MiB)")
         if suffix == ".zip":
             return self._add_zip(base, content)
+        if suffix in (".mcap", ".db3"):
+            d = Path(tempfile.mkdtemp(dir=self._dir))
+            p = d / base
+            p.write_bytes(content)
+            return self._add_bag(p, p.name)
         path = self._store(base, content)
         if suffix in (".yaml", ".yml"):
             img = _yaml_image_name(path)
@@ -129,6 +142,30 @@ class UploadCollector:
             return self._load(y, load_map), ""
         return self._load(path, load_map), ""
 
+    def _add_bag(self, path: Path, label: str) -> tuple[GridMap | None, str]:
+        """A bag: its one OccupancyGrid topic, ``/map``'s error if it has none, or a pick."""
+        from core.io import MapFormatError, load_map
+        from core.io.rosbag import grid_topics
+
+        self.bag_topics, self._pending_bag = [], None
+        try:
+            topics = grid_topics(path)
+        except (ValueError, OSError) as exc:
+            raise MapFormatError(str(exc).replace(str(path.parent) + "/", "")) from None
+        if len(topics) > 1:
+            self.bag_topics, self._pending_bag = topics, path
+            return None, f"{label} has {len(topics)} map topics ({', '.join(topics)}); pick one and press Open topic"
+        return self._load(path, lambda p: load_map(p, map_topic=topics[0] if topics else "/map")), ""
+
+    def open_bag_topic(self, topic: str) -> GridMap:
+        """The map on ``topic`` of the bag awaiting a pick; ValueError for a topic not offered."""
+        from core.io import MapFormatError, load_map
+
+        if self._pending_bag is None or topic not in self.bag_topics:
+            raise MapFormatError(f"{topic!r} is not a map topic of the uploaded bag; upload the bag again")
+        path = self._pending_bag
+        return self._load(path, lambda p: load_map(p, map_topic=topic))
+
     def _load(self, path: Path, load_map) -> GridMap:
         from core.io import MapFormatError
 
@@ -138,7 +175,8 @@ class UploadCollector:
             msg = str(exc).replace(str(path), path.name).replace(str(path.parent) + "/", "")
             raise MapFormatError(msg) from None
         if not grid.name:
-            grid = GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=path.stem, meta=grid.meta)
+            grid = GridMap(grid.occupancy, resolution=grid.resolution, origin=grid.origin, name=path.stem, meta=grid.meta,
+                           unknown=grid.unknown, yaw_rad=grid.yaw_rad)
         return grid
 
     def _add_zip(self, base: str, content: bytes) -> tuple[GridMap | None, str]:
@@ -161,8 +199,10 @@ class UploadCollector:
                     raise MapFormatError(f"{base}: unpacks to more than {MAX_UPLOAD_BYTES // 2**20} MiB")
                 (out / n).write_bytes(zf.read(info))
                 names.append(n)
+        if "metadata.yaml" in names and any(Path(n).suffix.lower() in (".mcap", ".db3") for n in names):
+            return self._add_bag(out, base)  # a rosbag2 folder (its files are named in metadata.yaml)
         for pref in ((".yaml", ".yml"), (".map",), (".npz",), (".pgm", ".png")):
             for n in sorted(names):
                 if Path(n).suffix.lower() in pref:
                     return self._load(out / n, load_map), ""
-        raise MapFormatError(f"{base}: the zip holds no map file (.yaml+.pgm, .map, .npz, .png)")
+        raise MapFormatError(f"{base}: the zip holds no map file (.yaml+.pgm, .map, .npz, .png, or a rosbag2 folder)")

@@ -269,13 +269,15 @@ def test_writer_is_atomic_and_never_overwrites(tmp_path):
 # ------------------------------------------------------------------ every message we write is Humble's
 def _messages(bag: Path) -> dict:
     """``{topic: [(t_ns, msg), ...]}`` deserialised with a fresh Humble typestore; also checks each
-    connection's type hash is Humble's own."""
+    connection's message definition (and, for a bag folder, its type hash) is Humble's own."""
     ts = get_typestore(Stores.ROS2_HUMBLE)
     out: dict = {}
     with Reader(bag) as r:
         for c in r.connections:
             assert c.msgtype in ts.fielddefs
-            assert c.digest == ts.hash_rihs01(c.msgtype), c.msgtype
+            assert c.msgdef.data == ts.generate_msgdef(c.msgtype, ros_version=2)[0], c.msgtype
+            if bag.is_dir():  # the type hash lives in metadata.yaml
+                assert c.digest == ts.hash_rihs01(c.msgtype), c.msgtype
         for c, t_ns, raw in r.messages():
             out.setdefault(c.topic, []).append((t_ns, ts.deserialize_cdr(raw, c.msgtype)))
     return out
@@ -480,3 +482,105 @@ def test_clear_line_without_rosbags(monkeypatch, tmp_path, capsys, two_topic_bag
         assert "pip install 'spraypath[bags]'" in err
     finally:
         rb.typestore.cache_clear()
+
+
+# ------------------------------------------------------------------ studio: open a bag, export bags
+def _zip_dir(d: Path) -> bytes:
+    import io
+    import zipfile
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        for f in sorted(d.iterdir()):
+            z.write(f, arcname=f"{d.name}/{f.name}")
+    return buf.getvalue()
+
+
+def test_studio_upload_accepts_bags_with_a_topic_pick(tmp_path, two_topic_bag):
+    from studio.mapfiles import UploadCollector
+
+    one = write_raw_bag(tmp_path / "one", [("/map", "nav_msgs/msg/OccupancyGrid", raw_grid_msg([100, 0, -1, 0], 2, 2), 10**9)])
+    two = write_raw_bag(tmp_path / "two", [("/map", "nav_msgs/msg/OccupancyGrid", raw_grid_msg([100, 0], 2, 1), 10**9),
+                                           ("/costmap", "nav_msgs/msg/OccupancyGrid", raw_grid_msg([0, 100], 2, 1), 10**9)],
+                        storage=StoragePlugin.SQLITE3)
+    c = UploadCollector()
+    try:
+        g, msg = c.add("one.mcap", (one / "one.mcap").read_bytes())
+        assert g.occupancy.tolist() == [[True, False], [False, False]] and g.unknown[1, 0] and msg == ""
+        g, _ = c.add("one.zip", _zip_dir(one))
+        assert g.occupancy[0, 0] and c.bag_topics == []
+        # several grids: nothing loaded until a topic is picked, and only the bag's own topics
+        g, msg = c.add("two.zip", _zip_dir(two))
+        assert g is None and c.bag_topics == ["/costmap", "/map"] and "pick one" in msg
+        with pytest.raises(MapFormatError, match="not a map topic"):
+            c.open_bag_topic("/etc/passwd")
+        assert c.open_bag_topic("/costmap").occupancy[0].tolist() == [False, True]
+        assert c.open_bag_topic("/map").occupancy[0].tolist() == [True, False]
+        # a bag whose only grid is not /map is opened from that grid
+        g, _ = c.add("src.mcap", (two_topic_bag / "src.mcap").read_bytes())
+        assert g.shape == (20, 20)
+        # a bag with no grid at all: the clear line, naming the topics and not our temp folder
+        nogrid = write_raw_bag(tmp_path / "ng", [("/scan", "std_msgs/msg/String", T["std_msgs/msg/String"](data="x"), 10**9)])
+        with pytest.raises(MapFormatError, match=r"ng.mcap: no topic '/map'; topics in the bag: /scan") as ei:
+            c.add("ng.mcap", (nogrid / "ng.mcap").read_bytes())
+        assert "spraypath-upload" not in str(ei.value)
+        with pytest.raises(MapFormatError, match="truncated or damaged"):
+            c.add("cut.mcap", (one / "one.mcap").read_bytes()[:200])
+        assert c.bag_topics == []
+    finally:
+        c.close()
+
+
+def _unzip_bag(tmp_path: Path, name: str, data: bytes) -> Path:
+    import io
+    import zipfile
+
+    with zipfile.ZipFile(io.BytesIO(data)) as z:
+        z.extractall(tmp_path / "x")
+    (d,) = list((tmp_path / "x").iterdir())
+    assert d.name == name[: -len(".zip")]
+    return d
+
+
+def test_studio_exports_the_plan_as_a_bag(tmp_path):
+    from studio.panels.export import export_file
+    from studio.planning import PlanRequest, run_plan
+    from studio.session import MapState, Session, default_endpoints
+
+    occ = np.zeros((16, 24), bool)
+    occ[0:12, 10] = True
+    g = GridMap(occ, resolution=0.5, origin=(1.0, 2.0), name="bag-map", yaw_rad=0.3)
+    st, gl = default_endpoints(g)
+    s = Session(MapState(g, st, gl), session_id="bagsession1")
+    with pytest.raises(ValueError, match="Plan"):
+        export_file(s, "bag")
+    s.plan = run_plan(PlanRequest("adaptive", s.grid, s.start, s.goal, None))
+    name, data = export_file(s, "bag")
+    assert name.endswith(".zip")
+    msgs = _messages(_unzip_bag(tmp_path, name, data))
+    assert set(msgs) == {"/map", "/plan", "/plan_cells"}
+    (_, plan), = msgs["/plan"]
+    pts = np.array([[p.pose.position.x, p.pose.position.y] for p in plan.poses])
+    np.testing.assert_allclose(pts, g.to_map_frame(s.plan.final_path_m), atol=1e-9)
+    back = rb.occupancy_grid_to_grid(msgs["/map"][0][1])
+    assert np.array_equal(back.occupancy, occ) and math.isclose(back.yaw_rad, 0.3)
+    name, data = export_file(s, "mcap")
+    assert name.endswith(".mcap")
+    (tmp_path / name).write_bytes(data)
+    assert set(_messages(tmp_path / name)) == {"/map", "/plan", "/plan_cells"}
+
+
+@pytest.mark.slow
+def test_studio_exports_a_dwa_run_as_a_bag(tmp_path):
+    from studio.bagfiles import run_bag_file
+    from studio.runs import compute
+
+    g = load_map("tunnel:7")
+    run = compute("astar", g, g.meta["start"], g.meta["goal"])
+    with pytest.raises(ValueError, match="no DWA tracking"):
+        run_bag_file(run)
+    run = compute("dwa", g, g.meta["start"], g.meta["goal"], seed=1)
+    name, data = run_bag_file(run)
+    msgs = _messages(_unzip_bag(tmp_path, name, data))
+    assert {"/map", "/plan", "/odom", "/cmd_vel", "/obstacles"} <= set(msgs)
+    assert len(msgs["/odom"]) == len(run.tracking.result.trajectory)

@@ -328,3 +328,34 @@ def test_server_restart_restores_the_tab_and_explicit_map_wins(tmp_path):
         c.close()
     finally:
         d.stop()
+
+
+def test_open_a_bag_with_a_topic_pick_and_export_bags(app, tmp_path):
+    pytest.importorskip("rosbags")
+    from core.grid import GridMap
+    from core.io import rosbag as rb
+
+    a = GridMap(np.zeros((14, 22), bool), resolution=0.5, origin=(0.0, 0.0))
+    b = a.with_obstacles([(5, y) for y in range(0, 10)])
+    with rb.BagWriter(tmp_path / "two") as bag:
+        bag.write("/map", rb.grid_to_occupancy_grid(a), 10**9, latched=True)
+        bag.write("/costmap", rb.grid_to_occupancy_grid(b), 10**9, latched=True)
+    c, s = connect(app)
+    try:
+        mp = s.extras["panels"]["map"]
+        assert not mp["bag_topic"].visible
+        c.upload(mp["upload"]._impl.uuid, "two.mcap", (tmp_path / "two" / "two.mcap").read_bytes())
+        wait_for(lambda: mp["bag_topic"].visible)
+        assert tuple(mp["bag_topic"].options) == ("/costmap", "/map") and mp["bag_topic"].value == "/map"
+        mp["bag_topic"].value = "/costmap"
+        mp["bag_open"].value = True
+        wait_for(lambda: s.grid.shape == (14, 22) and s.grid.occupancy[:10, 5].all())
+        s.worker.wait_idle(30)
+        wait_for(lambda: s.plan is not None and s.plan.grid is s.grid)
+        panel = s.extras["panels"]["export"]
+        for key in ("bag", "mcap"):
+            mark = c.mark()
+            panel[key].value = True
+            wait_for(lambda: "FileTransferStartDownload" in c.types_since(mark), timeout=60)
+    finally:
+        c.close()

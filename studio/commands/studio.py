@@ -6,6 +6,8 @@ import argparse
 import sys
 import time
 
+from ._bagopts import add_map_source_options, map_source_kwargs
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -16,14 +18,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "map", nargs="?", default=None, metavar="MAP",
-        help="map to open: a file (.map, .yaml, .pgm, .png, .npz), random:SIZE:DENSITY:SEED, tunnel:SEED or "
-        "preset:NAME (default: the bundled coal-mine roadway map)",
+        help="map to open: a file (.map, .yaml, .pgm, .png, .npz), a ROS 2 bag (directory, .mcap, .db3), "
+        "random:SIZE:DENSITY:SEED, tunnel:SEED or preset:NAME (default: the bundled coal-mine roadway map)",
     )
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1; 0.0.0.0 opens it to the network)")
     p.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if taken)")
     p.add_argument("--workspace", default=None, metavar="DIR",
                    help="autosave folder (default ~/.spraypath/workspace or $SPRAYPATH_WORKSPACE)")
     p.add_argument("--no-autosave", action="store_true", help="do not save or restore workspaces")
+    add_map_source_options(p)
     p.set_defaults(func=run)
 
 
@@ -51,7 +54,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--port must be in [0, 65535], got {args.port}")
     from studio.app import StudioApp
 
-    app = StudioApp(args.map, host=args.host, port=args.port, workspace=args.workspace, autosave=not args.no_autosave)
+    app = StudioApp(args.map, host=args.host, port=args.port, workspace=args.workspace, autosave=not args.no_autosave,
+                    map_options=map_source_kwargs(args))
     g = app.initial_grid
     print(f"spraypath studio: {app.url}", flush=True)
     print(

@@ -135,6 +135,9 @@ class AnimatePanel:
             gui.add_markdown("<small>The map, paths and the animation in time, for viewing without the server.</small>")
             h["rec_html"] = gui.add_button("Run as standalone HTML (plays offline)", icon="download")
             h["rec_viser"] = gui.add_button("Run as .viser recording", icon="download")
+            h["rec_bag"] = gui.add_button("Run as ROS 2 bag (.zip folder)", icon="download",
+                                          hint="DWA runs: /map, /plan, /odom, /cmd_vel, /obstacles (ros2 bag play, Foxglove)")
+            h["rec_mcap"] = gui.add_button("Run as ROS 2 bag (.mcap file)", icon="download")
 
         @row.on_click
         def _(e: Any) -> None:
@@ -178,6 +181,8 @@ class AnimatePanel:
             h[key].on_update(lambda _e: self._options_changed())
         h["rec_html"].on_click(lambda _e: self.export(html=True))
         h["rec_viser"].on_click(lambda _e: self.export(html=False))
+        h["rec_bag"].on_click(lambda _e: self.export_bag(packing="zip"))
+        h["rec_mcap"].on_click(lambda _e: self.export_bag(packing="mcap"))
 
     def _options(self) -> dict[str, Any]:
         r = None
@@ -554,6 +559,29 @@ class AnimatePanel:
 
         self.h["status"].content = "… Recording the run"
         BackgroundTask(job, name=f"rec-{s.id}", on_done=done, on_error=self._on_error)
+
+    def export_bag(self, *, packing: str) -> None:
+        """Send the run's DWA tracking as a ROS 2 bag (:func:`studio.bagfiles.run_bag_file`)."""
+        s = self.session
+        run = self.run
+        if run is None or getattr(run, "tracking", None) is None or run.tracking.result is None:
+            s.notify("Nothing exported", "Compute a DWA or whole-method animation first: only those have a run to bag.",
+                     "warning")
+            return
+
+        def job(task: BackgroundTask) -> tuple[str, bytes]:
+            from ..bagfiles import run_bag_file
+
+            return run_bag_file(run, packing=packing)
+
+        def done(out: tuple[str, bytes]) -> None:
+            name, data = out
+            if s.client is not None:
+                s.client.send_file_download(name, data, save_immediately=True)
+            self.h["status"].content = f"✔ Exported {_md(name)} ({len(data) / 1e6:.1f} MB)"
+
+        self.h["status"].content = "… Writing the run's bag"
+        BackgroundTask(job, name=f"bag-{s.id}", on_done=done, on_error=self._on_error)
 
     # ------------------------------------------------------------------ lifecycle
     def close(self) -> None:

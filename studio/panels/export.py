@@ -1,5 +1,6 @@
-"""Export tab: the path (CSV, JSON, ROS nav_msgs/Path YAML; metres, map frame), the metrics
-(JSON) and the scene (standalone HTML, .viser recording), as browser downloads."""
+"""Export tab: the path (CSV, JSON, ROS nav_msgs/Path YAML; metres, map frame), the plan as a
+ROS 2 bag (/map, /plan, /plan_cells; :mod:`studio.bagfiles`), the metrics (JSON) and the scene
+(standalone HTML, .viser recording), as browser downloads."""
 
 from __future__ import annotations
 
@@ -32,7 +33,8 @@ def path_for_export(outcome: Any, which: str) -> np.ndarray | None:
 
 def export_file(session: Any, kind: str, which: str = WHICH[0]) -> tuple[str, bytes]:
     """``(file name, bytes)`` of one export; ValueError (shown to the user) if there is nothing
-    to export. ``kind``: ``csv``, ``json``, ``ros``, ``metrics``, ``html``, ``viser``."""
+    to export. ``kind``: ``csv``, ``json``, ``ros``, ``bag`` (zip), ``mcap``, ``metrics``, ``html``,
+    ``viser``."""
     from core.export import metrics_to_json, path_to_csv, path_to_json, path_to_ros_yaml
 
     out = session.plan
@@ -43,6 +45,10 @@ def export_file(session: Any, kind: str, which: str = WHICH[0]) -> tuple[str, by
         if kind == "html":
             return f"{stem}-scene.html", scene_html(session).encode("utf-8")
         return f"{stem}-scene.viser", scene_recording(session)
+    if kind in ("bag", "mcap"):
+        from ..bagfiles import plan_bag_file
+
+        return plan_bag_file(out, packing="zip" if kind == "bag" else "mcap")
     if out is None:
         raise ValueError("nothing planned yet: press Plan first")
     if kind == "metrics":
@@ -80,6 +86,14 @@ def build(session: Any) -> dict[str, Any]:
 
     with gui.add_folder("Path", expand_by_default=True):
         for kind, label in (("csv", "Path as CSV"), ("json", "Path as JSON"), ("ros", "Path as ROS nav_msgs/Path YAML")):
+            b = gui.add_button(label, icon="download")
+            b.on_click(lambda _e, k=kind: _send(k))
+            h[kind] = b
+    with gui.add_folder("ROS 2 bag", expand_by_default=False):
+        gui.add_markdown("<small>The map, the smoothed curve (<code>/plan</code>) and the cell path "
+                         "(<code>/plan_cells</code>), ROS 2 Humble messages. The .zip is the rosbag2 folder "
+                         "(<code>ros2 bag play</code>); the .mcap opens in Foxglove.</small>")
+        for kind, label in (("bag", "Plan as ROS 2 bag (.zip folder)"), ("mcap", "Plan as ROS 2 bag (.mcap file)")):
             b = gui.add_button(label, icon="download")
             b.on_click(lambda _e, k=kind: _send(k))
             h[kind] = b

@@ -145,9 +145,19 @@ def build(session: Any) -> dict[str, Any]:
     session.extras.setdefault("cleanup", []).append(collector.close)
     with gui.add_folder("Open / save", expand_by_default=False):
         up = gui.add_upload_button("Upload map", icon="upload",
-                                   hint="MovingAI .map; ROS .yaml then its .pgm (or both in a .zip); .png/.pgm image; .npz")
+                                   hint="MovingAI .map; ROS .yaml then its .pgm (or both in a .zip); .png/.pgm image; .npz; "
+                                        "ROS 2 bag (.mcap, .db3, or its folder in a .zip)")
         h["upload"] = up
-        gui.add_markdown("A ROS map is two files: upload the `.yaml`, then its image (or a `.zip` of both).")
+        gui.add_markdown("A ROS map is two files: upload the `.yaml`, then its image (or a `.zip` of both). "
+                         "A ROS 2 bag is read from its `nav_msgs/OccupancyGrid` topic (latest message).")
+        bag_topic = gui.add_dropdown("Bag map topic", ("(none)",), visible=False,
+                                     hint="The uploaded bag has several OccupancyGrid topics: pick one.")
+        bag_open = gui.add_button("Open topic", icon="folder-open", visible=False)
+        h["bag_topic"], h["bag_open"] = bag_topic, bag_open
+
+        def _loaded(grid, label: str) -> None:
+            session.load(grid, label)
+            session.notify("Map uploaded", f"{label}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell", "info")
 
         @up.on_upload
         def _(_e) -> None:
@@ -155,13 +165,28 @@ def build(session: Any) -> dict[str, Any]:
             try:
                 grid, msg = collector.add(f.name, f.content)
             except (ValueError, OSError) as exc:
+                bag_topic.visible = bag_open.visible = False
                 session.notify("Upload rejected; map unchanged", str(exc), "error")
                 return
+            bag_topic.visible = bag_open.visible = bool(collector.bag_topics)
             if grid is None:
-                session.notify("Upload: one more file", msg, "info")
+                if collector.bag_topics:
+                    bag_topic.options = tuple(collector.bag_topics)
+                    bag_topic.value = "/map" if "/map" in collector.bag_topics else collector.bag_topics[0]
+                    session.notify("Upload: pick a map topic", msg, "info")
+                else:
+                    session.notify("Upload: one more file", msg, "info")
                 return
-            session.load(grid, f"upload {f.name}")
-            session.notify("Map uploaded", f"{f.name}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell", "info")
+            _loaded(grid, f.name)
+
+        @bag_open.on_click
+        def _(_e) -> None:
+            try:
+                grid = collector.open_bag_topic(str(bag_topic.value))  # checked against the bag's own topics
+            except (ValueError, OSError) as exc:
+                session.notify("Map not loaded", str(exc), "error")
+                return
+            _loaded(grid, f"bag topic {bag_topic.value}")
 
         dz = gui.add_button("Download YAML + PGM (.zip)", icon="download")
         dn = gui.add_button("Download native (.npz)", icon="download")
