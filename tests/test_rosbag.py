@@ -450,6 +450,19 @@ def test_truncated_bags(capsys, tmp_path, storage, keep):
         assert "/map (nav_msgs/msg/OccupancyGrid)" in err
 
 
+def test_our_truncated_mcap_file_still_names_its_topics(capsys, tmp_path):
+    g = GridMap(np.random.default_rng(0).random((50, 70)) < 0.3)
+    with rb.BagWriter(tmp_path / "b") as b:  # zstd-compressed chunks
+        b.write("/map", rb.grid_to_occupancy_grid(g), 10**18, latched=True)
+        for i in range(200):
+            b.write("/cmd_vel", rb.twist_msg(0.5, 0.1), 10**18 + i)
+    data = (tmp_path / "b" / "b.mcap").read_bytes()
+    (tmp_path / "cut.mcap").write_bytes(data[: len(data) // 2])
+    err = _one_line_exit_2(capsys, "plan", tmp_path / "cut.mcap", "--start", "1,1", "--goal", "5,5")
+    assert "truncated or damaged" in err
+    assert "/map (nav_msgs/msg/OccupancyGrid)" in err and "/cmd_vel (geometry_msgs/msg/Twist)" in err
+
+
 def test_not_a_bag_and_missing_bags(capsys, tmp_path):
     (tmp_path / "d").mkdir()
     err = _one_line_exit_2(capsys, "plan", tmp_path / "d", "--start", "1,1", "--goal", "5,5")

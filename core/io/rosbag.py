@@ -32,7 +32,7 @@ Every problem is one :class:`MapFormatError` line naming the bag and the topics 
 such topic, a topic of another type, a truncated or unreadable bag, an empty or malformed grid.
 
 **Writing** (:class:`BagWriter`): a rosbag2 directory (format version 8, which Humble's rosbag2
-reads), MCAP by default or sqlite3 on request, written in a temporary folder beside the target and
+reads), MCAP (zstd-compressed chunks) by default or sqlite3 on request, written in a temporary folder beside the target and
 moved into place when complete, so a failed export leaves nothing half-written. It never replaces
 an existing path. :func:`grid_to_occupancy_grid` is the inverse of the reading rules (100 occupied,
 0 free, -1 for :attr:`GridMap.unknown`); the message builders (``path_msg``, ``odometry_msg``, ``twist_msg``,
@@ -168,7 +168,7 @@ def _mcap_channels(buf: bytes) -> dict[str, tuple[str, int]]:
         while pos + 9 <= len(b):
             op, n = b[pos], struct.unpack_from("<Q", b, pos + 1)[0]
             body = b[pos + 9: pos + 9 + n]
-            partial = len(body) < n  # the truncation point: only an uncompressed chunk is read on
+            partial = len(body) < n  # the truncation point: only a chunk is read on, as far as it goes
             if partial and op != 0x06:
                 return
             pos += 9 + n
@@ -185,18 +185,16 @@ def _mcap_channels(buf: bytes) -> dict[str, tuple[str, int]]:
                 ln = struct.unpack_from("<I", body, 28)[0]
                 comp = body[32: 32 + ln].decode()
                 data = body[32 + ln + 8:]
-                if partial and comp:
-                    return
-                if comp == "zstd":
+                if comp == "zstd":  # a streaming decompressor also yields a cut frame's first part
                     try:
                         from compression import zstd  # Python 3.14
                     except ImportError:
                         from backports import zstd
-                    data = zstd.decompress(data)
+                    data = zstd.ZstdDecompressor().decompress(data)
                 elif comp == "lz4":
                     import lz4.frame
 
-                    data = lz4.frame.decompress(data)
+                    data = lz4.frame.LZ4FrameDecompressor().decompress(data)
                 elif comp:
                     continue
                 walk(data[:size], 0, schemas, out)
@@ -647,6 +645,11 @@ class BagWriter:
         self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=parent))
         plugin = StoragePlugin.MCAP if self.storage == "mcap" else StoragePlugin.SQLITE3
         self._writer = Writer(self._tmp / self.path.name, version=_BAG_VERSION, storage_plugin=plugin)
+        if self.storage == "mcap":
+            # zstd-compressed MCAP chunks: every MCAP reader (rosbag2's plugin, Foxglove) decompresses them
+            from rosbags.rosbag2 import CompressionFormat, CompressionMode
+
+            self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self._writer.open()
         return self
 
