@@ -330,6 +330,47 @@ def test_plan_bag_on_a_yawed_map_is_in_the_map_frame(tmp_path):
     assert t == 7 * 10**9 and math.isclose(2 * math.atan2(m.info.origin.orientation.z, m.info.origin.orientation.w), 0.6)
 
 
+def test_track_bag_on_a_yawed_map_is_in_the_map_frame(tmp_path):
+    """A hand-made run (grid-frame metres, as the simulator gives them) on a map whose origin is
+    yawed: every position, heading and marker comes out in the map frame by ROS's definition."""
+    from types import SimpleNamespace
+
+    from core.export_bag import write_track_bag
+
+    yaw, origin, res = 0.9, (3.0, -2.0), 0.5
+    g = GridMap(np.zeros((20, 30), bool), resolution=res, origin=origin, yaw_rad=yaw)
+    cells = np.array([[2, 3], [3, 3], [4, 4], [5, 5]])
+    path = g.cell_to_world(cells)
+    traj = np.array([[0.0, *path[0], 0.0, 0.0, 0.0], [0.1, *path[1], 0.5, 0.4, 0.2], [0.2, *path[2], 0.6, 0.8, -0.1]])
+    movers = np.array([[[g.cell_to_world((10, 10))]], [[g.cell_to_world((10, 11))]], [[g.cell_to_world((10, 12))]]]).reshape(3, 1, 2)
+    static = np.array([[7, 7], [7, 8]])
+    run = SimpleNamespace(
+        plan=SimpleNamespace(success=True, path_m=path),
+        scenario=SimpleNamespace(static_cells=static),
+        result=SimpleNamespace(trajectory=traj, plans=((0.0, path),), sensed_cells=static[:1], sensed_times_s=np.array([0.1]),
+                               mover_radii=np.array([0.3]), mover_positions=movers),
+    )
+    write_track_bag(tmp_path / "b", g, run, stamp_ns=10**9)
+    msgs = _messages(tmp_path / "b")
+    (_, pc), = msgs["/plan_cells"]  # the tracked path is a cell path
+    np.testing.assert_allclose([[p.pose.position.x, p.pose.position.y] for p in pc.poses],
+                               [ros_cell_centre(origin, yaw, res, x, y) for x, y in cells], atol=1e-9)
+    for i, (t, o) in enumerate(msgs["/odom"]):
+        assert t == 10**9 + round(traj[i, 0] * 1e9)
+        np.testing.assert_allclose([o.pose.pose.position.x, o.pose.pose.position.y],
+                                   ros_cell_centre(origin, yaw, res, *cells[i]), atol=1e-9)
+        q = o.pose.pose.orientation
+        assert math.isclose(math.cos(2 * math.atan2(q.z, q.w) - (traj[i, 3] + yaw)), 1.0, abs_tol=1e-12)
+        assert o.twist.twist.linear.x == traj[i, 4]  # body frame: unchanged
+        markers = {m.ns: m for m in msgs["/obstacles"][i][1].markers}
+        np.testing.assert_allclose([markers["movers"].pose.position.x, markers["movers"].pose.position.y],
+                                   ros_cell_centre(origin, yaw, res, 10, 10 + i), atol=1e-9)
+        np.testing.assert_allclose([[p.x, p.y] for p in markers["unknown_obstacle"].points],
+                                   [ros_cell_centre(origin, yaw, res, x, y) for x, y in static], atol=1e-9)
+        assert ("sensed" in markers) == (traj[i, 0] >= 0.1)
+    assert [(c.linear.x, c.angular.z) for _, c in msgs["/cmd_vel"]] == [(0.4, 0.2), (0.8, -0.1), (0.0, 0.0)]
+
+
 @pytest.mark.slow
 def test_track_out_bag_messages(tmp_path, capsys):
     rc, out, err = run(capsys, "track", "tunnel:7", "--seed", "0", "--out", tmp_path / "t.json",
