@@ -4,8 +4,9 @@
   (``random:SIZE:DENSITY:SEED``, ``tunnel:SEED``, ``preset:NAME``); see :mod:`core.io.dispatch`.
 * Formats, one module each: :mod:`~core.io.movingai` (``.map``/``.scen``, read),
   :mod:`~core.io.ros` (map_server YAML + PGM), :mod:`~core.io.image` (PNG/PGM with a threshold),
-  :mod:`~core.io.native` (``.npz`` with metadata). Every reader rejects a bad file with a
-  :class:`MapFormatError` naming the file and what is wrong.
+  :mod:`~core.io.native` (``.npz`` with metadata), :mod:`~core.io.rosbag` (ROS 2 bags: the
+  ``nav_msgs/OccupancyGrid`` of a rosbag2 folder or ``.mcap``/``.db3`` file; optional ``rosbags``).
+  Every reader rejects a bad file with a :class:`MapFormatError` naming the file and what is wrong.
 """
 
 from .dispatch import ACCEPTED_FORMS as ACCEPTED_FORMS
@@ -23,3 +24,4 @@ from .native import load_native_map as load_native_map
 from .native import save_native_map as save_native_map
 from .ros import load_ros_map as load_ros_map
 from .ros import save_ros_map as save_ros_map
+from .rosbag import load_bag_map as load_bag_map
