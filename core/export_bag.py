@@ -68,17 +68,21 @@ def _map_m(grid: GridMap, points_m: Any) -> np.ndarray:
 
 
 def write_plan_bag(path: str | Path, grid: GridMap, *, curve_m: Any, cells: Any = None, stamp_ns: int | None = None,
-                   storage: str = "mcap") -> dict[str, int]:
-    """Write ``/map``, ``/plan`` (``curve_m``, ``(N, 2)`` grid-frame metres, as planners return
-    them) and ``/plan_cells`` (``cells``, ``(M, 2)`` cells, if given) to a new bag directory
-    ``path``; returns messages per topic."""
+                   storage: str = "mcap", curve_frame: str = "grid") -> dict[str, int]:
+    """Write ``/map``, ``/plan`` (``curve_m``, ``(N, 2)`` metres in the grid frame, as planners
+    return them, or with ``curve_frame="map"`` already in the map frame, as their JSON holds them)
+    and ``/plan_cells`` (``cells``, ``(M, 2)`` cells, if given) to a new bag directory ``path``;
+    returns messages per topic."""
+    if curve_frame not in ("grid", "map"):
+        raise ValueError(f"curve_frame must be 'grid' or 'map', got {curve_frame!r}")
     from .io import rosbag as rb
 
     t0 = _now_ns() if stamp_ns is None else int(stamp_ns)
     frame = rb._frame(grid)
     with rb.BagWriter(path, storage=storage) as bag:
         bag.write("/map", rb.grid_to_occupancy_grid(grid, stamp_ns=t0, frame_id=frame), t0, latched=True)
-        bag.write("/plan", rb.path_msg(_map_m(grid, curve_m), stamp_ns=t0, frame_id=frame), t0, latched=True)
+        curve = _map_m(grid, curve_m) if curve_frame == "grid" else np.asarray(curve_m, dtype=np.float64).reshape(-1, 2)
+        bag.write("/plan", rb.path_msg(curve, stamp_ns=t0, frame_id=frame), t0, latched=True)
         if cells is not None:
             bag.write("/plan_cells", rb.path_msg(_cells_m(grid, cells), stamp_ns=t0, frame_id=frame), t0, latched=True)
         counts = bag.counts

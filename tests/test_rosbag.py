@@ -638,3 +638,12 @@ def test_studio_exports_a_dwa_run_as_a_bag(tmp_path):
     msgs = _messages(_unzip_bag(tmp_path, name, data))
     assert {"/map", "/plan", "/odom", "/cmd_vel", "/obstacles"} <= set(msgs)
     assert len(msgs["/odom"]) == len(run.tracking.result.trajectory)
+
+
+def test_metadata_yaml_bomb_is_refused(capsys, tmp_path):
+    bag = write_raw_bag(tmp_path / "b", [("/map", "nav_msgs/msg/OccupancyGrid", raw_grid_msg([0, 0], 2, 1), 10**9)])
+    bomb = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
+        f"{chr(98 + i)}: &{chr(98 + i)} [*{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}]\n" for i in range(9))
+    (bag / "metadata.yaml").write_text(bomb)
+    err = _one_line_exit_2(capsys, "plan", bag, "--start", "0,0", "--goal", "1,0")
+    assert "aliases" in err

@@ -112,6 +112,13 @@ def _open_reader(path: Path):
         raise MapFormatError(f"{path}: bag not found")
     if path.is_dir() and not (path / "metadata.yaml").is_file():
         raise MapFormatError(f"{path}: not a rosbag2 directory (no metadata.yaml in it)")
+    if path.is_dir():  # rosbags parses it with aliases allowed: refuse a YAML bomb first
+        from .yamlsafe import load_yaml
+
+        try:
+            load_yaml((path / "metadata.yaml").read_bytes(), source=f"{path}: metadata.yaml")
+        except ValueError as exc:
+            raise MapFormatError(str(exc)) from None
     try:
         reader = Reader(path)
         reader.open()
@@ -129,9 +136,9 @@ def _salvage_topics(path: Path) -> dict[str, tuple[str, int]]:
     start, else the topics table of a damaged sqlite3 file (counts -1 where unknown). Never raises."""
     try:
         if path.is_dir():
-            import yaml
+            from .yamlsafe import load_yaml
 
-            doc = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
+            doc = load_yaml((path / "metadata.yaml").read_bytes(), source="metadata.yaml")
             info = doc["rosbag2_bagfile_information"]
             out = {}
             for t in info.get("topics_with_message_count") or []:
@@ -256,13 +263,19 @@ def load_bag_map(
     occupied_thresh: float = _OCC_DEFAULTS["occupied_thresh"],
     free_thresh: float = _OCC_DEFAULTS["free_thresh"],
     unknown_is_obstacle: bool = True,
+    max_cells: int | None = None,
 ) -> GridMap:
     """The OccupancyGrid on ``topic`` of the bag at ``path`` as a :class:`GridMap` (module doc).
 
     ``time_s`` [s after the bag's first message]: take the latest message recorded at or before
     it instead of the bag's latest. ``occupied_thresh`` / ``free_thresh`` in [0, 1]: map_server's
-    trinary thresholds on ``p = value / 100``.
+    trinary thresholds on ``p = value / 100``. A grid of more than ``max_cells`` cells (None: the
+    cap in force, :mod:`core.io.limits`) raises :class:`MapTooLarge`, judged from the message's
+    size before it is decoded.
     """
+    from .limits import check_cells, resolve_limit
+
+    cap = resolve_limit(max_cells)
     path = Path(path)
     _check_thresh(occupied_thresh, free_thresh)
     if time_s is not None and not (isinstance(time_s, (int, float)) and math.isfinite(time_s) and time_s >= 0):
@@ -305,12 +318,18 @@ def load_bag_map(
             f"{(first_ns - start_ns) / 1e9:.3f} s after the bag's start"
         )
     t_ns, raw = chosen
+    if len(raw) > cap + 4096:  # one byte per cell plus a header: too big to be within the cap
+        from .errors import MapTooLarge
+
+        raise MapTooLarge(f"{path}: the {topic!r} message holds {len(raw):,} bytes, more than a grid of the cap of "
+                          f"{cap:,} cells", cells=len(raw), limit=cap)
     try:
         msg = typestore().deserialize_cdr(raw, OCCUPANCY_GRID)
     except Exception as exc:
         raise MapFormatError(f"{path}: the {topic!r} message at {(t_ns - start_ns) / 1e9:.3f} s is not a valid "
                              f"{OCCUPANCY_GRID} ({_why(exc)})") from None
     src = f"{path} {topic}"
+    check_cells(msg.info.width, msg.info.height, what=src, limit=cap)
     grid = occupancy_grid_to_grid(msg, occupied_thresh=occupied_thresh, free_thresh=free_thresh,
                                   unknown_is_obstacle=unknown_is_obstacle, source=src,
                                   name=f"{path.name}{topic}")

@@ -241,6 +241,8 @@ def footprint_check(model: SafetyModel, points_m: np.ndarray, *, max_curvature_1
     if len(p) == 0:
         return math.inf, True
     g = model.map_grid
+    if not g.occupancy.any():
+        return math.inf, True
     if len(p) == 1:
         c = float(g.clearance_at(p[0]))
         return c, c >= model.robot.radius_m
@@ -294,7 +296,8 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
     safety_info = model.describe()
 
     t0 = time.perf_counter()
-    pr = plan(model.search_grid, s_cell, g_cell, planner=planner,
+    search = model.search_grid_for(s_cell, g_cell)
+    pr = plan(search, s_cell, g_cell, planner=planner,
               params=params.adaptive if planner == "adaptive" else params.traditional)
     pr = reprofile(pr, model)
     t_plan = time.perf_counter() - t0
@@ -323,7 +326,7 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
     rep = None
     if do_repair:
         t0 = time.perf_counter()
-        rep = repair_path(model.search_grid, cells, params=profile_qlearning_params(params.qlearning, model),
+        rep = repair_path(search, cells, params=profile_qlearning_params(params.qlearning, model),
                           seg_threshold_cells=model.segment_threshold_cells, clearance=model.clearance_cells,
                           strict=model.strict)
         t_rep = time.perf_counter() - t0

@@ -17,7 +17,7 @@ import json
 import sys
 from pathlib import Path
 
-from ._bagopts import add_bag_out_options, add_map_source_options, check_bag_out, map_source_kwargs
+from ._bagopts import add_bag_out_options, add_map_source_options, check_bag_out
 
 
 def _cell(text: str | None, name: str):
@@ -47,6 +47,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="FILE.json", help="write trajectory, events, metrics and obstacles as JSON")
     p.add_argument("--fan", action="store_true", help="include the DWA candidate fans in --out (large)")
     p.add_argument("--no-pipeline", action="store_true", help="plan with adaptive A* only (no Q-learning or B-spline)")
+    from ._params import add_param_options
+
+    add_param_options(p, "track")
+
     add_bag_out_options(p, "the run (/map, /plan, /odom at the control rate, /cmd_vel, /obstacles markers)")
     add_map_source_options(p)
     p.set_defaults(func=run)
@@ -54,16 +58,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from core.control import run_tracking
-    from core.io import load_map
 
-    start = _cell(args.start, "--start")
-    goal = _cell(args.goal, "--goal")
+    from ._params import endpoints_for_cli, list_params, load_map_for_cli, params_from_args
+
+    if args.list_params:
+        print(list_params("track"))
+        return 0
+    sec = params_from_args(args, "track")
+    if sec["safety"].profile != "robot":
+        raise ValueError("track always plans for the robot's footprint (--safety robot); --safety paper is for plan and experiment")
     out_bag = check_bag_out(args)  # a bad --out-bag fails before any work
-    grid = load_map(args.map, **map_source_kwargs(args))
-    start = start if start is not None else grid.meta.get("start")
-    goal = goal if goal is not None else grid.meta.get("goal")
-    if start is None or goal is None:
-        raise ValueError(f"{args.map}: the map has no start/goal of its own; give --start X,Y and --goal X,Y")
+    grid = load_map_for_cli(args, "track")
+    start, goal, note = endpoints_for_cli(grid, args.start, args.goal, robot=sec["robot"],
+                                          parse_cell=lambda t, n: _cell(t, f"--{n}"))
+    if note:
+        print(note, file=sys.stderr)
     out = Path(args.out) if args.out else None
     if out is not None and out.suffix.lower() != ".json":
         raise ValueError(f"--out must name a .json file, got {args.out!r}")
@@ -73,7 +82,11 @@ def run(args: argparse.Namespace) -> int:
     t_warm = warmup("tracking")  # compile or cache-load the kernels before anything is timed
     if t_warm > 3.0:
         print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
-    trun = run_tracking(grid, start, goal, seed=args.seed, use_pipeline=not args.no_pipeline)
+    from studio.commands._common import nonnegative_int
+
+    nonnegative_int(args.seed, "--seed")
+    trun = run_tracking(grid, start, goal, seed=args.seed, use_pipeline=not args.no_pipeline, robot=sec["robot"],
+                        dwa=sec["dwa"], sim=sec["sim"], scenario=sec["scenario"], unknown=sec["safety"].unknown)
     print(f"map {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell; "
           f"start {tuple(start)} goal {tuple(goal)}; seed {args.seed}")
     print(f"plan: {trun.plan.source or 'failed'}" + (f" ({trun.plan.reason})" if trun.plan.reason else "")
@@ -93,8 +106,10 @@ def run(args: argparse.Namespace) -> int:
             f"stuck {m.stuck_events} / recovered {m.recovered_events}; DWA step {m.dwa_step_ms_median:.2f} ms median"
         )
     if out is not None:
+        from core.io.atomic import atomic_write_text
+
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(trun.to_dict(fan=args.fan)))
+        atomic_write_text(out, json.dumps(trun.to_dict(fan=args.fan, grid=grid)))  # a full disk keeps the previous file
         print(f"wrote {out}")
     if out_bag is not None:
         from core.export_bag import write_track_bag
