@@ -27,6 +27,12 @@ Topics of :func:`write_plan_bag`:
 * ``/obstacles`` ``visualization_msgs/msg/MarkerArray``: each moving obstacle as a cylinder of
   its radius (namespace ``movers``), the unknown static obstacle's cells as a cube list
   (``unknown_obstacle``), and the cells the robot has sensed so far (``sensed``).
+
+:func:`write_spray_bag` (``spraypath spray --out-bag``) holds ``/map``, ``/plan`` (the path the
+robot sprays from) and two latched ``MarkerArray`` topics: ``/spray/stations`` (an arrow per
+station, facing the robot's heading, namespace ``stations``; a line from each station's nozzle
+pivot to its aim point, ``aim``) and ``/spray/coverage`` (every rib and roof element's target point
+at its height, coloured by quality, :data:`QUALITY_RGBA`, namespace ``coverage``).
 """
 
 from __future__ import annotations
@@ -39,13 +45,20 @@ import numpy as np
 
 from .grid import GridMap
 
-__all__ = ["write_plan_bag", "write_track_bag", "PLAN_TOPICS", "TRACK_TOPICS"]
+__all__ = ["write_plan_bag", "write_track_bag", "write_spray_bag", "PLAN_TOPICS", "TRACK_TOPICS", "SPRAY_TOPICS",
+           "QUALITY_RGBA"]
 
 PLAN_TOPICS = {"/map": "nav_msgs/msg/OccupancyGrid", "/plan": "nav_msgs/msg/Path", "/plan_cells": "nav_msgs/msg/Path"}
 """Topics a plan bag holds, with their types."""
 TRACK_TOPICS = {**PLAN_TOPICS, "/odom": "nav_msgs/msg/Odometry", "/cmd_vel": "geometry_msgs/msg/Twist",
                 "/obstacles": "visualization_msgs/msg/MarkerArray"}
 """Topics a run bag can hold (``/plan_cells`` only when the tracked path is a cell path)."""
+SPRAY_TOPICS = {"/map": "nav_msgs/msg/OccupancyGrid", "/plan": "nav_msgs/msg/Path",
+                "/spray/stations": "visualization_msgs/msg/MarkerArray", "/spray/coverage": "visualization_msgs/msg/MarkerArray"}
+"""Topics a spray bag holds."""
+QUALITY_RGBA = {0: (0.9, 0.1, 0.1, 0.9), 1: (1.0, 0.8, 0.0, 0.9), 2: (0.1, 0.8, 0.2, 0.9)}
+"""Colour of a sprayed element by :data:`core.spray.coverage.QUALITY` code: uncovered red, fair
+yellow, good green."""
 
 _MOVER_RGBA = (1.0, 0.55, 0.0, 0.9)
 _UNKNOWN_RGBA = (0.6, 0.2, 0.8, 0.6)
@@ -153,5 +166,46 @@ def write_track_bag(path: str | Path, grid: GridMap, run: Any, *, stamp_ns: int 
                                              z_m=0.2, scale=cube, rgba=_SENSED_RGBA, points_m=seen))
                 if markers:
                     bag.write("/obstacles", rb.marker_array(markers), ns)
+        counts = bag.counts
+    return dict(counts)
+
+
+def write_spray_bag(path: str | Path, grid: GridMap, cov: Any, plan: Any, *, stamp_ns: int | None = None,
+                    storage: str = "mcap") -> dict[str, int]:
+    """Write a spray coverage (:class:`core.spray.CoverageResult`) and its station plan
+    (:class:`core.spray.SprayPlan`) on ``grid`` to a new bag directory ``path`` (topics in the
+    module doc); returns messages per topic."""
+    from .io import rosbag as rb
+
+    t0 = _now_ns() if stamp_ns is None else int(stamp_ns)
+    frame = rb._frame(grid)
+    poses = np.asarray(cov.poses, dtype=np.float64).reshape(-1, 3)
+    stations = []
+    for i, st in enumerate(plan.stations):
+        xy = _map_m(grid, [st.x_m, st.y_m])[0]
+        stations.append(rb.marker("arrow", ns="stations", id=i, stamp_ns=t0, frame_id=frame, xy_m=xy, z_m=0.1,
+                                  yaw_rad=float(grid.yaw_to_map_frame(st.yaw_rad)), scale=(0.8, 0.15, 0.15),
+                                  rgba=(0.1, 0.4, 1.0, 1.0)))
+    if plan.stations:
+        segs = []
+        for st in plan.stations:
+            nz = _map_m(grid, np.asarray(cov.nozzle_m, dtype=np.float64)[st.pose_index])[0]
+            aim = np.asarray(st.aim_m, dtype=np.float64)
+            a_xy = _map_m(grid, aim[:2])[0]
+            segs += [(nz[0], nz[1], float(cov.params.boom_height_m)), (a_xy[0], a_xy[1], float(aim[2]))]
+        stations.append(rb.marker("line_list", ns="aim", id=0, stamp_ns=t0, frame_id=frame, scale=(0.03, 0.0, 0.0),
+                                  rgba=(0.1, 0.4, 1.0, 0.8), points_m=segs))
+    tgt = np.asarray(cov.target_m, dtype=np.float64).reshape(-1, 3)
+    quality = np.asarray(cov.quality).reshape(-1)
+    ok = np.isfinite(tgt).all(axis=1)
+    pts = np.column_stack([_map_m(grid, tgt[ok, :2]), tgt[ok, 2]]) if ok.any() else np.zeros((0, 3))
+    cols = [QUALITY_RGBA[int(q)] for q in quality[ok]]
+    coverage = [rb.marker("sphere_list", ns="coverage", id=0, stamp_ns=t0, frame_id=frame, scale=(0.15, 0.15, 0.15),
+                          points_m=pts, colors=cols)] if len(pts) else []
+    with rb.BagWriter(path, storage=storage) as bag:
+        bag.write("/map", rb.grid_to_occupancy_grid(grid, stamp_ns=t0, frame_id=frame), t0, latched=True)
+        bag.write("/plan", rb.path_msg(_map_m(grid, poses[:, :2]), stamp_ns=t0, frame_id=frame), t0, latched=True)
+        bag.write("/spray/stations", rb.marker_array(stations), t0, latched=True)
+        bag.write("/spray/coverage", rb.marker_array(coverage), t0, latched=True)
         counts = bag.counts
     return dict(counts)

@@ -647,3 +647,54 @@ def test_metadata_yaml_bomb_is_refused(capsys, tmp_path):
     (bag / "metadata.yaml").write_text(bomb)
     err = _one_line_exit_2(capsys, "plan", bag, "--start", "0,0", "--goal", "1,0")
     assert "aliases" in err
+
+
+@pytest.mark.slow
+def test_spray_out_bag_stations_and_coverage(tmp_path, capsys):
+    import json
+
+    rc, out, err = run(capsys, "spray", "tunnel:7", "--out", tmp_path / "s.json", "--out-bag", tmp_path / "sb")
+    assert rc == 0, err
+    rep = json.loads((tmp_path / "s.json").read_text())
+    msgs = _messages(tmp_path / "sb")
+    assert set(msgs) == {"/map", "/plan", "/spray/stations", "/spray/coverage"}
+    (_, st), = msgs["/spray/stations"]
+    arrows = [m for m in st.markers if m.ns == "stations"]
+    assert len(arrows) == len(rep["stations"]) > 0
+    for m, s in zip(arrows, rep["stations"]):  # the report's stations, map frame
+        assert m.type == 0
+        np.testing.assert_allclose([m.pose.position.x, m.pose.position.y], [s["x_m"], s["y_m"]], atol=1e-9)
+        assert math.isclose(math.cos(2 * math.atan2(m.pose.orientation.z, m.pose.orientation.w) - s["yaw_rad"]), 1.0,
+                            abs_tol=1e-9)
+    (aim,) = [m for m in st.markers if m.ns == "aim"]
+    assert len(aim.points) == 2 * len(rep["stations"])
+    for k, s in enumerate(rep["stations"]):
+        np.testing.assert_allclose([aim.points[2 * k + 1].x, aim.points[2 * k + 1].y, aim.points[2 * k + 1].z], s["aim_m"],
+                                   atol=1e-9)
+    (_, cv), = msgs["/spray/coverage"]
+    (m,) = cv.markers
+    assert len(m.points) == len(m.colors) > 0
+    from core.export_bag import QUALITY_RGBA
+
+    from core.export_bag import write_spray_bag
+    from core.spray import spray_coverage, spray_plan
+
+    # one point per element at its target, coloured by its quality: a coverage computed here on a
+    # path through the roadway, written on a yawed copy of the map
+    g0 = load_map("tunnel:7")
+    (_, plan), = msgs["/plan"]
+    path = np.array([[p.pose.position.x, p.pose.position.y] for p in plan.poses])  # no yaw: grid = map frame
+    g = GridMap(g0.occupancy, resolution=g0.resolution, origin=g0.origin, yaw_rad=0.5)
+    cov = spray_coverage(g, path)
+    write_spray_bag(tmp_path / "own", g, cov, spray_plan(cov), stamp_ns=10**9)
+    (_, cv), = _messages(tmp_path / "own")["/spray/coverage"]
+    (m,) = cv.markers
+    tgt = np.asarray(cov.target_m).reshape(-1, 3).copy()
+    ok = np.isfinite(tgt).all(axis=1)
+    q = np.asarray(cov.quality).reshape(-1)[ok]
+    tgt[:, :2] = g.to_map_frame(tgt[:, :2])
+    np.testing.assert_allclose([[p.x, p.y, p.z] for p in m.points], tgt[ok], atol=1e-9)
+    got = [min(QUALITY_RGBA, key=lambda k: sum((a - b) ** 2 for a, b in zip(QUALITY_RGBA[k], (c.r, c.g, c.b, c.a))))
+           for c in m.colors]
+    assert got == q.tolist()
+    assert {0, 2} <= set(got)  # some good, some uncovered on this roadway

@@ -557,30 +557,34 @@ def twist_msg(v_mps: float, omega_radps: float):
                    angular=new_msg("geometry_msgs/msg/Vector3", z=float(omega_radps)))
 
 
-MARKER_TYPES = {"cube": 1, "sphere": 2, "cylinder": 3, "line_strip": 4, "cube_list": 6, "sphere_list": 7, "text": 9}
+MARKER_TYPES = {"arrow": 0, "cube": 1, "sphere": 2, "cylinder": 3, "line_strip": 4, "line_list": 5, "cube_list": 6,
+                "sphere_list": 7, "text": 9}
 """``visualization_msgs/msg/Marker`` type constants we use."""
 
 
 def marker(kind: str, *, ns: str, id: int, stamp_ns: int, frame_id: str = "map", xy_m=(0.0, 0.0), z_m: float = 0.0,
            scale=(1.0, 1.0, 1.0), rgba=(1.0, 1.0, 1.0, 1.0), points_m: Iterable[Sequence[float]] = (),
-           text: str = "", lifetime_s: float = 0.0, delete: bool = False):
-    """A ``visualization_msgs/msg/Marker`` of ``kind`` (:data:`MARKER_TYPES`), in metres;
-    ``points_m`` are ``(x, y)`` or ``(x, y, z)`` for list and strip kinds; ``delete`` makes a
-    DELETE action for ``(ns, id)``."""
+           text: str = "", lifetime_s: float = 0.0, delete: bool = False, yaw_rad: float = 0.0,
+           colors: Iterable[Sequence[float]] = ()):
+    """A ``visualization_msgs/msg/Marker`` of ``kind`` (:data:`MARKER_TYPES`), in metres, its pose
+    at ``xy_m``, ``z_m`` facing ``yaw_rad``; ``points_m`` are ``(x, y)`` or ``(x, y, z)`` for list
+    and strip kinds, ``colors`` optional per-point RGBA; ``delete`` makes a DELETE action for
+    ``(ns, id)``."""
     if kind not in MARKER_TYPES:
         raise ValueError(f"marker kind must be one of {', '.join(MARKER_TYPES)}, got {kind!r}")
     pts = [new_msg("geometry_msgs/msg/Point", x=float(p[0]), y=float(p[1]), z=float(p[2]) if len(p) > 2 else z_m)
            for p in points_m]
     life_ns = int(round(max(0.0, lifetime_s) * 1e9))
     r, g, b, a = (float(c) for c in rgba)
+    cols = [new_msg("std_msgs/msg/ColorRGBA", r=float(c[0]), g=float(c[1]), b=float(c[2]), a=float(c[3])) for c in colors]
     return new_msg(
         "visualization_msgs/msg/Marker",
         header=_header(stamp_ns, frame_id), ns=ns, id=int(id), type=MARKER_TYPES[kind], action=2 if delete else 0,
-        pose=pose(xy_m[0], xy_m[1], 0.0, z_m),
+        pose=pose(xy_m[0], xy_m[1], yaw_rad, z_m),
         scale=new_msg("geometry_msgs/msg/Vector3", x=float(scale[0]), y=float(scale[1]), z=float(scale[2])),
         color=new_msg("std_msgs/msg/ColorRGBA", r=r, g=g, b=b, a=a),
         lifetime=new_msg("builtin_interfaces/msg/Duration", sec=life_ns // 1_000_000_000, nanosec=life_ns % 1_000_000_000),
-        points=pts, text=text,
+        points=pts, colors=cols, text=text,
     )
 
 

@@ -46,6 +46,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="transit: spray from the planned path; standoff: a there-and-back pass at the best stand-off")
     p.add_argument("--out", metavar="SPRAY.json", help="write the spray report as JSON")
     p.add_argument("--csv", metavar="STATIONS.csv", help="write the spray stations as CSV")
+    from ._bagopts import add_bag_out_options, add_map_source_options
+
+    add_bag_out_options(p, "/map, /plan, the stations (/spray/stations) and the coverage by quality (/spray/coverage) as markers")
+    add_map_source_options(p)
     from ._params import add_param_options
 
     add_param_options(p, "spray")
@@ -154,6 +158,9 @@ def run(args: argparse.Namespace) -> int:
     standoff = _pair(args.standoff_m, "standoff-m")
     _check_out(args.out, ".json", "out")
     _check_out(args.csv, ".csv", "csv")
+    from ._bagopts import check_bag_out
+
+    out_bag = check_bag_out(args)  # a bad --out-bag fails before any work
     kw = {}
     if reach is not None:
         kw["reach_m"] = reach
@@ -221,4 +228,9 @@ def run(args: argparse.Namespace) -> int:
     if args.csv:
         write_atomic(args.csv, stations_csv(cov, plan))
         print(f"wrote     {args.csv}")
+    if out_bag is not None:
+        from core.export_bag import write_spray_bag
+
+        counts = write_spray_bag(out_bag, grid, cov, plan, storage=args.bag_format)
+        print(f"wrote     {out_bag} ({args.bag_format} bag: {', '.join(counts)})")
     return 0
