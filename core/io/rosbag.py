@@ -112,6 +112,7 @@ def _open_reader(path: Path):
         raise MapFormatError(f"{path}: bag not found")
     if path.is_dir() and not (path / "metadata.yaml").is_file():
         raise MapFormatError(f"{path}: not a rosbag2 directory (no metadata.yaml in it)")
+    _check_mcap_sizes(path)
     if path.is_dir():  # rosbags parses it with aliases allowed: refuse a YAML bomb first
         from .yamlsafe import load_yaml
 
@@ -128,6 +129,43 @@ def _open_reader(path: Path):
         why = _why(exc).replace(str(path) + os.sep, "").replace(f"'{path}'", "it").replace(str(path), "it")
         raise MapFormatError(f"{path}: cannot read the bag, it is truncated or damaged ({why}); {where}") from None
     return reader
+
+
+MAX_UNPACKED_BYTES = 1 << 30
+"""Largest total a bag's compressed MCAP chunks may declare they unpack to [bytes] (1 GiB: a
+25-million-cell map is 25 MB; this refuses a decompression bomb before anything is unpacked)."""
+
+
+def _check_mcap_sizes(path: Path) -> None:
+    """Refuse MCAP files whose chunks declare more than :data:`MAX_UNPACKED_BYTES` unpacked, read
+    from the chunk headers alone (the top-level records are walked, chunk bodies skipped)."""
+    import struct
+
+    files = sorted(path.glob("*.mcap")) if path.is_dir() else ([path] if path.suffix.lower() == ".mcap" else [])
+    for f in files:
+        total = 0
+        try:
+            with open(f, "rb") as fh:
+                if fh.read(8)[:5] != b"\x89MCAP":
+                    continue
+                while True:
+                    head = fh.read(9)
+                    if len(head) < 9:
+                        break
+                    op, n = head[0], struct.unpack_from("<Q", head, 1)[0]
+                    if op == 0x06 and n >= 24:
+                        start_end_size = fh.read(24)
+                        if len(start_end_size) < 24:
+                            break
+                        total += struct.unpack_from("<Q", start_end_size, 16)[0]
+                        fh.seek(n - 24, os.SEEK_CUR)
+                    else:
+                        fh.seek(n, os.SEEK_CUR)
+                    if total > MAX_UNPACKED_BYTES:
+                        raise MapFormatError(f"{path}: its MCAP chunks unpack to more than {MAX_UNPACKED_BYTES >> 20} MiB; "
+                                             "refused before unpacking")
+        except OSError:
+            continue  # unreadable: the reader says so
 
 
 def _salvage_topics(path: Path) -> dict[str, tuple[str, int]]:
