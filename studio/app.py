@@ -232,7 +232,7 @@ class StudioApp:
         if h in ("0.0.0.0", "", "::"):
             import socket
 
-            h = socket.getfqdn() or socket.gethostname() or "localhost"
+            h = socket.gethostname() or "localhost"
         return h
 
     @property
@@ -410,6 +410,17 @@ class StudioApp:
         req = self._request_of(client)
         page = self.gate.parse_path(req.path) if req is not None else None
         claim = self._claim_session(client)
+        try:
+            self._setup_claimed(client, claim, page, req, holder, upload_gate)
+        except BaseException:
+            with self._lock:  # a tab that failed to set up must not keep its session locked
+                self._live_ids.discard(claim["sid"])
+                if self.sessions.get(client.client_id) is holder.get("s"):
+                    self.sessions.pop(client.client_id, None)
+            raise
+
+    def _setup_claimed(self, client: Any, claim: dict[str, Any], page: dict[str, str] | None, req: Any,
+                       holder: dict[str, Session], upload_gate: UploadGate) -> None:
         sid = claim["sid"]
         shared_note = None
         saved = claim["saved"]

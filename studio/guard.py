@@ -100,7 +100,7 @@ class ConnectionGate:
         else:
             try:
                 hn = socket.gethostname()
-                names |= {hn.lower(), socket.getfqdn().lower()}
+                names.add(hn.lower())
                 for info in socket.getaddrinfo(hn, None):
                     names.add(str(info[4][0]).lower())
             except OSError:
