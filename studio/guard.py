@@ -87,7 +87,7 @@ class ConnectionGate:
 
     ``bind_host`` is the address the server listens on. Allowed names in ``Host`` and ``Origin``
     are the loopback names, ``bind_host`` itself (unless it is a wildcard) and ``extra_hosts``;
-    for a wildcard bind (``0.0.0.0``) also this machine's host name, FQDN and addresses.
+    for a wildcard bind (``0.0.0.0``) also this machine's host name and addresses, and any IP literal as Host.
     ``token``: required in the path (``/t/<token>/...``) of every request when not None.
     """
 
