@@ -204,7 +204,12 @@ class StudioApp:
                     break
         if self.gate.bind_failed.is_set() and "server" not in box:
             exc = self.gate.bind_error
-            why = (getattr(exc, "strerror", None) or str(exc) or type(exc).__name__) if exc is not None else "unknown error"
+            if exc is None:
+                why = "unknown error"
+            elif isinstance(exc.errno, int) and exc.errno > 0:
+                why = os.strerror(exc.errno)
+            else:
+                why = exc.strerror or str(exc) or type(exc).__name__
             raise OSError(f"cannot listen on {host}:{port}: {why}")
         if "error" in box:
             raise box["error"]
