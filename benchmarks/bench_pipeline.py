@@ -7,7 +7,10 @@ is the median of its repeats, and the table gives the median over the maps. The 
 traditional A* alone (the paper's baseline), run in the same process: the ratio says what the
 safety stages cost on top of a plain search.
 
-Run: ``/work/venv/bin/python benchmarks/bench_pipeline.py [--repeats 3] [--seeds 10]``
+These are the paper's 1 m grids, so the ``paper`` safety profile runs (benchmarks/bench_safety_profile.py
+compares it with the ``robot`` profile).
+
+Run: ``python benchmarks/bench_pipeline.py [--repeats 3] [--seeds 10]``
 """
 
 from __future__ import annotations
@@ -21,7 +24,13 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from core import random_map  # noqa: E402
-from core.safety import MODES, PipelineParams, run_pipeline  # noqa: E402
+from core.safety import MODES, run_pipeline  # noqa: E402
+from core.safety import PipelineParams as _PipelineParams  # noqa: E402
+from core.safety.profile import SafetyParams  # noqa: E402
+
+
+def PipelineParams(**kw):  # noqa: N802 - the paper's maps, measured with the paper's cell definitions
+    return _PipelineParams(safety=SafetyParams(profile="paper"), **kw)
 
 
 def main() -> None:

@@ -55,10 +55,12 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--big-seeds", type=int, default=1)
+    ap.add_argument("--sizes", default="200,2000", help="comma-separated map sides in cells (multiples of 10)")
     args = ap.parse_args()
+    sizes = [int(v) for v in args.sizes.split(",")]
     warmup("pipeline")
     print(f"{'map':>10}  {'profile':>7}  {'cold ms':>9}  {'warm ms':>9}  ok")
-    for n_paper, seeds in ((20, args.seeds), (200, args.big_seeds)):
+    for n_paper, seeds in [(n // 10, args.seeds if n < 1000 else args.big_seeds) for n in sizes]:
         rows: dict[str, list[tuple[float, float]]] = {"paper": [], "robot": []}
         for seed in range(1, seeds + 1):
             g = resampled(n_paper, seed)
@@ -78,6 +80,7 @@ def main() -> None:
             w = statistics.median(v[1] for v in rows[prof]) * 1e3
             med[prof] = (c, w)
             print(f"{name:>10}  {prof:>7}  {c:9.1f}  {w:9.1f}")
+        sys.stdout.flush()
         print(f"{name:>10}  robot/paper ratio: cold {med['robot'][0] / med['paper'][0]:.2f}x, "
               f"warm {med['robot'][1] / med['paper'][1]:.2f}x")
 
