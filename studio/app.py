@@ -132,6 +132,7 @@ class StudioApp:
         max_upload_bytes: int = MAX_UPLOAD_BYTES,
         upload_timeout_s: float = 120.0,
         save_timeout_s: float = 60.0,
+        map_options: dict | None = None,
     ) -> None:
         from core.io import load_map
 
@@ -143,7 +144,8 @@ class StudioApp:
 
             map_spec = str(asset_path(DEFAULT_MAP))
         self.map_spec = str(map_spec)
-        self.initial_grid: GridMap = load_map(self.map_spec)  # a bad map fails here, before the server starts
+        # a bad map fails here, before the server starts; map_options: load_map's map_topic/map_time_s (bags)
+        self.initial_grid: GridMap = load_map(self.map_spec, **(map_options or {}))
         for k in ("format", "source"):
             self.initial_grid.meta.pop(k, None)
         self.workspace: Workspace | None = (
@@ -206,7 +208,12 @@ class StudioApp:
                     break
         if self.gate.bind_failed.is_set() and "server" not in box:
             exc = self.gate.bind_error
-            why = (getattr(exc, "strerror", None) or str(exc) or type(exc).__name__) if exc is not None else "unknown error"
+            if exc is None:
+                why = "unknown error"
+            elif isinstance(exc.errno, int) and exc.errno > 0:
+                why = os.strerror(exc.errno)
+            else:
+                why = exc.strerror or str(exc) or type(exc).__name__
             raise OSError(f"cannot listen on {host}:{port}: {why}")
         if "error" in box:
             raise box["error"]
@@ -234,7 +241,7 @@ class StudioApp:
         if h in ("0.0.0.0", "", "::"):
             import socket
 
-            h = socket.getfqdn() or socket.gethostname() or "localhost"
+            h = socket.gethostname() or "localhost"
         return h
 
     @property
@@ -412,6 +419,17 @@ class StudioApp:
         req = self._request_of(client)
         page = self.gate.parse_path(req.path) if req is not None else None
         claim = self._claim_session(client)
+        try:
+            self._setup_claimed(client, claim, page, req, holder, upload_gate)
+        except BaseException:
+            with self._lock:  # a tab that failed to set up must not keep its session locked
+                self._live_ids.discard(claim["sid"])
+                if self.sessions.get(client.client_id) is holder.get("s"):
+                    self.sessions.pop(client.client_id, None)
+            raise
+
+    def _setup_claimed(self, client: Any, claim: dict[str, Any], page: dict[str, str] | None, req: Any,
+                       holder: dict[str, Session], upload_gate: UploadGate) -> None:
         sid = claim["sid"]
         shared_note = None
         saved = claim["saved"]

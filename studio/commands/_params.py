@@ -225,7 +225,8 @@ def load_map_for_cli(args: argparse.Namespace, command: str):
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        grid = load_map(args.map, unknown_value=unknown_value(args))
+        grid = load_map(args.map, unknown_value=unknown_value(args), map_topic=getattr(args, "map_topic", "/map"),
+                        map_time_s=getattr(args, "map_time", None))  # a bag's topic and time (--map-topic/--map-time)
     seen = set()
     for w in caught:
         msg = str(w.message)

@@ -1,5 +1,8 @@
 """``spraypath plan MAP --start X,Y --goal X,Y``: plan one path, print its metrics, write JSON.
 
+MAP may be a ROS 2 bag (``--map-topic``, ``--map-time``); ``--out-bag DIR`` writes the map, the
+smoothed curve and the cell path as a ROS 2 bag (:func:`core.export_bag.write_plan_bag`).
+
 Exit status: 0 on a path, 1 when the planner finds none (the reason is printed), 2 for a bad map,
 a blocked or off-map start/goal, or a bad option (one line on stderr, via ``studio.cli``).
 """
@@ -9,6 +12,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+
+from ._bagopts import add_bag_out_options, add_map_source_options, check_bag_out
 
 PLANNER_CHOICES = ("traditional", "adaptive", "fixed5", "fixed8", "fixed13", "fixed16", "pipeline")
 
@@ -24,7 +29,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "definitions. Outputs in metres are in the map frame (the origin's yaw applied).",
     )
     p.add_argument("map", metavar="MAP",
-                   help="a map file (.map, .yaml, .png, .pgm, .npz), random:SIZE:DENSITY:SEED, or tunnel:SEED")
+                   help="a map file (.map, .yaml, .png, .pgm, .npz), a ROS 2 bag (directory, .mcap, .db3), "
+                        "random:SIZE:DENSITY:SEED, or tunnel:SEED")
     p.add_argument("--start", metavar="X,Y", help="start cell (default: the map's own start, if it has one)")
     p.add_argument("--goal", metavar="X,Y", help="goal cell (default: the map's own goal, if it has one)")
     p.add_argument("--planner", choices=PLANNER_CHOICES, default="adaptive",
@@ -35,6 +41,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from ._params import add_param_options
 
     add_param_options(p, "plan")
+
+    add_bag_out_options(p, "/map, /plan (the smoothed curve) and /plan_cells (the cell path)")
+    add_map_source_options(p)
     p.set_defaults(func=run)
 
 
@@ -116,6 +125,7 @@ def run(args: argparse.Namespace) -> int:
         print(list_params("plan"))
         return 0
     sec = params_from_args(args, "plan")
+    out_bag = check_bag_out(args)  # a bad --out-bag fails before any work
     grid = load_map_for_cli(args, "plan")
     start, goal, note = endpoints_for_cli(grid, args.start, args.goal, robot=sec["robot"], parse_cell=parse_cell)
     if note:
@@ -141,6 +151,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"no path: {data['reason']}", file=sys.stderr)
         if args.out:
             print(f"wrote    {args.out}")
+        if out_bag is not None:
+            print(f"no bag written to {out_bag}: there is no path", file=sys.stderr)
         return 1
     print(metrics_table(data["metrics"]))
     if data.get("smoothed_min_clearance_m") is not None:
@@ -148,4 +160,17 @@ def run(args: argparse.Namespace) -> int:
     print(f"  footprint_clear      {data.get('footprint_clear')}")
     if args.out:
         print(f"wrote    {args.out}")
+    if out_bag is not None:
+        from core.export_bag import write_plan_bag
+
+        counts = write_plan_bag(out_bag, grid, curve_m=plan_curve_m(data), cells=data["cells"], curve_frame="map",
+                                storage=args.bag_format)
+        print(f"wrote    {out_bag} ({args.bag_format} bag: {', '.join(counts)})")
     return 0
+
+
+def plan_curve_m(data: dict):
+    """The path a robot follows, map-frame metres from the result's JSON dict: the pipeline's
+    smoothed curve when there is one, else the centres of the cell path."""
+    sm = data.get("smoothed_m")
+    return sm if sm is not None and len(sm) >= 2 else data["points_m"]

@@ -6,6 +6,8 @@ import argparse
 import sys
 import time
 
+from ._bagopts import add_map_source_options, map_source_kwargs
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -16,8 +18,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "map", nargs="?", default=None, metavar="MAP",
-        help="map to open: a file (.map, .yaml, .pgm, .png, .npz), random:SIZE:DENSITY:SEED, tunnel:SEED or "
-        "preset:NAME (default: the bundled coal-mine roadway map)",
+        help="map to open: a file (.map, .yaml, .pgm, .png, .npz), a ROS 2 bag (directory, .mcap, .db3), "
+        "random:SIZE:DENSITY:SEED, tunnel:SEED or preset:NAME (default: the bundled coal-mine roadway map)",
     )
     p.add_argument("--host", default="127.0.0.1",
                    help="address to bind (default 127.0.0.1; anything else opens it to the network, needs a token: "
@@ -31,6 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--workspace", default=None, metavar="DIR",
                    help="autosave folder (default ~/.spraypath/workspace or $SPRAYPATH_WORKSPACE)")
     p.add_argument("--no-autosave", action="store_true", help="do not save or restore workspaces")
+    add_map_source_options(p)
     p.set_defaults(func=run)
 
 
@@ -62,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from studio.guard import is_loopback_host
 
     app = StudioApp(args.map, host=args.host, port=args.port, workspace=args.workspace, autosave=not args.no_autosave,
-                    token=args.token, allowed_hosts=tuple(args.allow_host))
+                    token=args.token, allowed_hosts=tuple(args.allow_host), map_options=map_source_kwargs(args))
 
     def _term(_signum, _frame) -> None:  # SIGTERM flushes the autosave like Ctrl+C
         raise KeyboardInterrupt
