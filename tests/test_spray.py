@@ -372,3 +372,35 @@ def test_unknown_space_is_neither_rib_nor_clear_air():
     # analytic: the cell [20, 21] x [10, 11] seen from (20.5, 7.5) shades x in [19, 22] on y = 15
     # (the rib cells aimed at 19.5, 20.5, 21.5); cells 0, 1 and 39 are beyond the 2 m reach
     assert set(xs.tolist()) == {0, 1, 19, 20, 21, 39}
+
+
+def test_station_lower_bound_never_exceeds_the_true_optimum():
+    """On small instances, brute force over the poses: bound <= optimum <= greedy."""
+    import itertools
+
+    rng = np.random.default_rng(11)
+    checked = 0
+    for trial in range(6):
+        occ = np.zeros((30, 40), bool)
+        occ[:4] = occ[26:] = True
+        for _ in range(6):  # pillars and bumps
+            x, y = rng.integers(2, 38), rng.integers(6, 24)
+            occ[y:y + 2, x:x + 2] = True
+        g = GridMap(occ, resolution=0.1)
+        poses = np.column_stack([rng.uniform(0.3, 3.7, 9), rng.uniform(0.7, 2.3, 9), np.zeros(9)])
+        poses = poses[~g.occupancy[g.world_to_cell(poses[:, :2])[:, 1], g.world_to_cell(poses[:, :2])[:, 0]]]
+        p = SprayParams(reach_m=(0.0, 1.2), rib_bands=1, scope_m=3.0, **FLAT)
+        cov = coverage_from_poses(g, poses, params=p, scope_points_m=poses[:, :2])
+        plan = spray_plan(cov)
+        if plan.reachable_elements == 0:
+            continue
+        sets = [set(cov.pair_elem[cov.pair_pose == i].tolist()) for i in range(len(poses))]
+        universe = set().union(*sets)
+        best = None
+        for k in range(1, len(poses) + 1):
+            if any(set().union(*c) == universe for c in itertools.combinations(sets, k)):
+                best = k
+                break
+        assert plan.lower_bound <= best <= len(plan.stations)
+        checked += 1
+    assert checked >= 4
