@@ -11,7 +11,7 @@
   (driving + set-up + spraying), material; the report as JSON, the stations as CSV.
 
 Edits re-run it: when the studio re-plans after an edit, the coverage is recomputed from the new
-plan. Every value the tab sends goes through :class:`core.spray.SprayParams` on the server. Nodes
+plan, and so it is when a spray parameter or the route changes. Every value the tab sends goes through :class:`core.spray.SprayParams` on the server. Nodes
 live under ``/sp/ext/spray``; state in ``session.extras["spray"]`` (the :class:`SprayPanel`).
 """
 
@@ -240,6 +240,13 @@ class SprayPanel:
             if e.client is None:
                 return
             self.player.seek(int(h["frame"].value))
+
+        def rerun(_e: Any) -> None:
+            if self.active and self.run is not None and h["auto"].value:
+                self.start(quiet=True)
+
+        for key in ("route", "reach", "standoff", "incidence", "wall", "rate"):
+            h[key].on_update(rerun)
 
         @h["roof"].on_update
         def _(_e: Any) -> None:
