@@ -139,14 +139,14 @@ def _parse_value(sec: str, spec, text: Any) -> Any:
 
 
 def _read_params_file(path: str) -> dict[str, dict[str, Any]]:
-    from core.io.yaml_safe import load_yaml_text
+    from core.io.yamlsafe import load_yaml as _load_yaml
 
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ValueError(f"--params {path}: cannot read it ({exc.strerror or exc})") from None
-    doc = load_yaml_text(text, source=f"--params {path}")
+    doc = _load_yaml(text, source=f"--params {path}")
     if doc is None:
         return {}
     if not isinstance(doc, dict) or not all(isinstance(v, dict) for v in doc.values()):

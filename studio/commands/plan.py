@@ -134,8 +134,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"safety   {sec['safety'].profile} profile: robot radius {rb.radius_m:.2f} m + margin {rb.margin_m:.2f} m"
           if sec["safety"].profile == "robot" else "safety   paper profile (grid-cell definitions)")
     if args.out:
-        with open(args.out, "w", encoding="utf-8") as fh:
-            fh.write(to_json(data))
+        from core.io.atomic import atomic_write_text
+
+        atomic_write_text(args.out, to_json(data))  # a full disk keeps the previous file
     if not data["success"]:
         print(f"no path: {data['reason']}", file=sys.stderr)
         if args.out:
