@@ -11,8 +11,8 @@
   (driving + set-up + spraying), material; the report as JSON, the stations as CSV.
 
 Edits re-run it: when the studio re-plans after an edit, the coverage is recomputed from the new
-plan, and so it is when a spray parameter or the route changes. Every value the tab sends goes through :class:`core.spray.SprayParams` on the server. Nodes
-live under ``/sp/ext/spray``; state in ``session.extras["spray"]`` (the :class:`SprayPanel`).
+plan, and so it is when a spray parameter or the route changes. Every value the tab sends goes
+through :class:`core.spray.SprayParams` on the server. Nodes live under ``/sp/ext/spray``; state in ``session.extras["spray"]`` (the :class:`SprayPanel`).
 """
 
 from __future__ import annotations
