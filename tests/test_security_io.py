@@ -314,7 +314,7 @@ def test_max_cells_option_is_on_every_command_that_loads_a_map():
     from studio.cli import build_parser
 
     parser = build_parser()
-    for cmd, extra in (("plan", ["m"]), ("track", ["m"]), ("convert", ["a", "b"]), ("generate", ["s", "--out", "o"]),
+    for cmd, extra in (("plan", ["m"]), ("track", ["m"]), ("spray", ["m"]), ("convert", ["a", "b"]), ("generate", ["s", "--out", "o"]),
                        ("experiment", ["table4"]), ("studio", [])):
         args = parser.parse_args([cmd, *extra, "--max-cells", "5", "--debug"])
         assert args.max_cells == "5" and args.debug is True
@@ -626,6 +626,29 @@ def test_experiment_out_under_a_file_fails_before_the_sweep_runs(capsys, tmp_pat
     blocker.write_text("x")
     rc, _, err = run(capsys, "experiment", "table4", "--sizes", "30", "--seeds", "1", "--out", blocker / "sub")
     assert rc == 2 and "--out" in one_line(err) and "cannot write there" in err
+
+
+def test_robustness_experiment_out_under_a_file_fails_before_the_sweep_runs(capsys, tmp_path, monkeypatch):
+    import core.experiments.sweep
+
+    def no_sweep(*a, **k):
+        raise AssertionError("the sweep ran")
+
+    monkeypatch.setattr(core.experiments.sweep, "run_sweep", no_sweep)
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    rc, _, err = run(capsys, "experiment", "robustness", "--seeds", "1", "--out", blocker / "sub")
+    assert rc == 2 and "cannot write there" in err.strip().splitlines()[-1]
+
+
+@needs_proc
+def test_spray_out_on_a_full_disk_keeps_the_previous_json(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "spray.json"
+    out.write_text('{"previous": true}\n')
+    full_disk(monkeypatch)
+    rc, _, err = run(capsys, "spray", "tunnel:7", "--out", out)
+    assert rc == 2 and "No space left" in err.strip().splitlines()[-1]
+    assert json.loads(out.read_text()) == {"previous": True} and no_temp_files(tmp_path)
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")

@@ -12,14 +12,13 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
+from ..io.atomic import atomic_open, atomic_write_text
 from .sweep import Record
 
 __all__ = ["RobustRunInfo", "summarise_robustness", "write_robustness_report", "PAPER_OSCILLATION_RATE"]
@@ -39,23 +38,6 @@ class RobustRunInfo:
     seeds: tuple[int, ...] = ()
     maps: tuple[str, ...] = ()
     notes: list[str] = field(default_factory=list)
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
 
 
 def _csv_text(rows: Sequence[Record], first: Sequence[str] = ()) -> str:
@@ -172,10 +154,9 @@ def _plots(out: Path, summary: Sequence[Record], records: Sequence[Record]) -> t
     files = []
 
     def save(fig, name):
-        tmp = out / f".{name}.tmp.png"
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        with atomic_open(out / name, "wb") as fh:  # a failed write keeps the previous plot
+            fig.savefig(fh, format="png", dpi=110, bbox_inches="tight")
         plt.close(fig)
-        os.replace(tmp, out / name)
         files.append(name)
 
     fig, ax = plt.subplots(figsize=(1.2 + 1.1 * len(conds), 3.6))
@@ -222,8 +203,8 @@ def write_robustness_report(out: Path, records: Sequence[Record], info: RobustRu
     summary = summarise_robustness(records)
     first = ("condition", "seed", "map", "map_spec", "dwa", "success", "collisions", "min_clearance_m", "oscillation")
     paths = {"records": out / "records.csv", "summary": out / "summary.csv", "report": out / "report.md"}
-    _atomic_write(paths["records"], _csv_text(records, first))
-    _atomic_write(paths["summary"], _csv_text(summary))
+    atomic_write_text(paths["records"], _csv_text(records, first), newline="")
+    atomic_write_text(paths["summary"], _csv_text(summary), newline="")
     plot_files, plot_note = _plots(out, summary, records) if plots else ([], "plots skipped (--no-plots)")
     for f in plot_files:
         paths[f] = out / f
@@ -291,7 +272,7 @@ def write_robustness_report(out: Path, records: Sequence[Record], info: RobustRu
     if plot_note:
         L.append(f"- {plot_note}")
     L.append("")
-    _atomic_write(paths["report"], "\n".join(L))
+    atomic_write_text(paths["report"], "\n".join(L), newline="")
     console = []
     for r in summary:
         console.append(f"{r['condition']:<12} {r['dwa']:<9} success {_pct(r['success_rate']):>5} "
