@@ -20,7 +20,6 @@ import tempfile
 import zipfile
 from pathlib import Path, PurePosixPath
 
-import yaml
 
 from core.grid import GridMap
 
@@ -75,12 +74,13 @@ def map_npz_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = No
 def _yaml_image_ref(path: Path) -> str | None:
     """The raw ``image:`` value of a ROS map YAML (None if it has none or is not YAML)."""
     from core.io import MapFormatError
+    from core.io.yamlsafe import YAMLAliasRefused, YAMLRefused, load_yaml
 
-    try:
-        doc = yaml.load(path.read_text(errors="replace"), Loader=_NoAliasLoader)  # noqa: S506 (a SafeLoader)
-    except _AliasRefused:
+    try:  # the one YAML reader: no aliases, bounded size and depth (core.io.yamlsafe)
+        doc = load_yaml(path.read_text(errors="replace"), source=path.name)
+    except YAMLAliasRefused:
         raise MapFormatError(f"{path.name}: YAML aliases (*name) are not accepted in an uploaded map") from None
-    except (yaml.YAMLError, RecursionError, ValueError):
+    except YAMLRefused:
         return None
     img = doc.get("image") if isinstance(doc, dict) else None
     return str(img) if img not in (None, "") else None
@@ -89,19 +89,6 @@ def _yaml_image_ref(path: Path) -> str | None:
 def _yaml_image_name(path: Path) -> str | None:
     img = _yaml_image_ref(path)
     return PurePosixPath(img.replace("\\", "/")).name if img else None
-
-
-class _AliasRefused(ValueError):
-    pass
-
-
-class _NoAliasLoader(yaml.SafeLoader):
-    """A SafeLoader that refuses YAML aliases (``*name``) instead of expanding them."""
-
-    def compose_node(self, parent, index):  # type: ignore[override]
-        if self.check_event(yaml.events.AliasEvent):
-            raise _AliasRefused("YAML aliases are not accepted in an uploaded map")
-        return super().compose_node(parent, index)
 
 
 IMAGE_REF_REFUSED = "the YAML's image: must name a file inside the upload (a relative name, no absolute path, no '..')"

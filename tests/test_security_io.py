@@ -342,7 +342,9 @@ def test_alias_in_a_required_map_key_is_refused_before_it_reaches_an_error_messa
 
 
 def test_merge_key_alias_is_refused():
-    with pytest.raises(YAMLRefused, match="aliases"):
+    from core.io.yamlsafe import YAMLAliasRefused
+
+    with pytest.raises(YAMLAliasRefused, match="aliases"):
         load_yaml("base: &b {a: 1}\nother:\n  <<: *b\n")
 
 

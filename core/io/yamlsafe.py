@@ -23,7 +23,7 @@ from typing import Any
 
 import yaml
 
-__all__ = ["load_yaml", "YAMLRefused", "SafeNoAliasLoader", "MAX_YAML_BYTES", "MAX_DEPTH"]
+__all__ = ["load_yaml", "YAMLRefused", "YAMLAliasRefused", "SafeNoAliasLoader", "MAX_YAML_BYTES", "MAX_DEPTH"]
 
 MAX_YAML_BYTES = 16 * 1024 * 1024
 """Largest YAML text read [bytes] (a map YAML is a few hundred bytes; metadata a few KB)."""
@@ -33,6 +33,14 @@ MAX_DEPTH = 100
 
 class YAMLRefused(ValueError):
     """A YAML document that is not valid or not acceptable (aliases, too large, too deep)."""
+
+
+class YAMLAliasRefused(YAMLRefused):
+    """A YAML document holding an alias (``*name``), refused unexpanded."""
+
+
+class _AliasFound(yaml.composer.ComposerError):
+    pass
 
 
 class SafeNoAliasLoader(yaml.SafeLoader):
@@ -45,9 +53,7 @@ class SafeNoAliasLoader(yaml.SafeLoader):
     def compose_node(self, parent, index):  # noqa: D102 - PyYAML's Composer hook
         if self.check_event(yaml.AliasEvent):
             event = self.peek_event()
-            raise yaml.composer.ComposerError(
-                None, None, f"YAML aliases (*{event.anchor}) are not accepted", event.start_mark
-            )
+            raise _AliasFound(None, None, f"YAML aliases (*{event.anchor}) are not accepted", event.start_mark)
         self._depth += 1
         try:
             if self._depth > MAX_DEPTH:
@@ -78,11 +84,12 @@ def load_yaml(text: str | bytes, *, source: object = "YAML") -> Any:
         finally:
             loader.dispose()
     except yaml.YAMLError as exc:
+        kind = YAMLAliasRefused if isinstance(exc, _AliasFound) else YAMLRefused
         where = ""
         mark = getattr(exc, "problem_mark", None)
         if mark is not None:
             where = f" at line {mark.line + 1}, column {mark.column + 1}"
         problem = getattr(exc, "problem", None) or exc.__class__.__name__
-        raise YAMLRefused(f"{source}: not valid YAML{where}: {problem}") from None
+        raise kind(f"{source}: not valid YAML{where}: {problem}") from None
     except RecursionError:  # pragma: no cover - MAX_DEPTH stops nesting long before the stack
         raise YAMLRefused(f"{source}: YAML nested too deeply") from None
