@@ -5,7 +5,9 @@ cells, so that obstacles are 1 m blocks and a 0.8 m robot fits between many of t
 and 200 -> 2000x2000 cells. Start and goal: the robot profile's default endpoints (a long geodesic
 through the largest region the footprint fits), the same cells for both profiles.
 
-Each profile runs the full pipeline (adaptive A* + Q-learning + B-spline). "cold" is the first plan
+Each profile runs the full pipeline (adaptive A* + Q-learning + B-spline; ``--mode adaptive``: the
+search and metrics only, which isolates what the profile itself costs, since Q-learning then
+repairs different segments in each profile). "cold" is the first plan
 on a fresh grid (it computes the fields: the paper profile's centre EDT, the robot profile's exact
 centre-to-square field and configuration space); "warm" a second plan on the same grid (the fields
 are cached on the immutable grid). Medians over ``--repeats`` fresh grids per seed and over seeds.
@@ -38,9 +40,12 @@ def resampled(n_paper: int, seed: int, k: int = 10) -> GridMap:
     return GridMap(occ, resolution=1.0 / k, name=f"random:{n_paper}:0.1:{seed} x{k}")
 
 
+MODE = "full"
+
+
 def time_profile(occ_grid: GridMap, s, t, profile: str) -> tuple[float, float, bool]:
     fresh = GridMap(occ_grid.occupancy, resolution=occ_grid.resolution)
-    p = PipelineParams(safety=SafetyParams(profile=profile))
+    p = PipelineParams(mode=MODE, safety=SafetyParams(profile=profile))
     t0 = time.perf_counter()
     r = run_pipeline(fresh, s, t, params=p)
     cold = time.perf_counter() - t0
@@ -55,9 +60,12 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--big-seeds", type=int, default=1)
+    ap.add_argument("--mode", default="full", help="pipeline mode: full (default) or adaptive (A* only)")
     ap.add_argument("--sizes", default="200,2000", help="comma-separated map sides in cells (multiples of 10)")
     args = ap.parse_args()
     sizes = [int(v) for v in args.sizes.split(",")]
+    global MODE
+    MODE = args.mode
     warmup("pipeline")
     print(f"{'map':>10}  {'profile':>7}  {'cold ms':>9}  {'warm ms':>9}  ok")
     for n_paper, seeds in [(n // 10, args.seeds if n < 1000 else args.big_seeds) for n in sizes]:
