@@ -372,7 +372,7 @@ def simulate(
             if sim.exact_collisions:
                 a_pose = poses[j - 1] if j else np.array([state.x_m, state.y_m, state.yaw_rad])
                 u_hit, c_lo_s, c_lo_m = _between(true_grid, a_pose, v, w, h, prev_cs, cs, prev_movers, ws.positions,
-                                                 radii, robot.radius_m)
+                                                 radii, robot.radius_m, b_xy=p)
                 prev_cs = cs
                 if u_hit is not None:
                     min_static, min_moving = min(min_static, c_lo_s), min(min_moving, c_lo_m)
@@ -462,11 +462,23 @@ def state_row(t: float, s: RobotState) -> list[float]:
     return [t, s.x_m, s.y_m, s.yaw_rad, s.v_mps, s.omega_radps]
 
 
+def _arc_point(x: float, y: float, th: float, v: float, w: float, t: float) -> tuple[float, float]:
+    """Position after ``t`` seconds of constant ``(v, w)`` from ``(x, y, th)`` (the closed-form arc)."""
+    phi = w * t
+    s = v * t
+    if abs(phi) < 1e-6:
+        f, g = 1.0 - phi * phi / 6.0, phi / 2.0 - phi ** 3 / 24.0
+    else:
+        f, g = math.sin(phi) / phi, (1.0 - math.cos(phi)) / phi
+    c0, s0 = math.cos(th), math.sin(th)
+    return x + s * (c0 * f - s0 * g), y + s * (s0 * f + c0 * g)
+
+
 def _between(true_grid: GridMap, a_pose: np.ndarray, v: float, w: float, h: float, c_a: float, c_b: float,
              movers_a: np.ndarray, movers_b: np.ndarray, radii: np.ndarray, radius: float,
-             tol_m: float = 1e-3) -> tuple[float | None, float, float]:
+             tol_m: float = 1e-3, b_xy: np.ndarray | None = None) -> tuple[float | None, float, float]:
     """Cover the stretch between two collision checks: the robot on its arc from ``a_pose`` for
-    ``h`` seconds, the movers linearly from ``movers_a`` to ``movers_b``.
+    ``h`` seconds (to ``b_xy``), the movers linearly from ``movers_a`` to ``movers_b``.
 
     Static clearance is 1-Lipschitz in position and the robot moves ``|v| dt`` metres in ``dt``, so
     over a piece of arc length ``L`` with end clearances ``c0, c1`` it stays above
@@ -478,36 +490,41 @@ def _between(true_grid: GridMap, a_pose: np.ndarray, v: float, w: float, h: floa
     """
     speed = abs(v)
     k = len(radii)
-    mv = (np.hypot(*(movers_b - movers_a).T) / h) if k else np.zeros(0)
-
-    def sample(u: float) -> tuple[float, np.ndarray]:
-        p = arc_rollout(a_pose[0], a_pose[1], a_pose[2], np.array([v]), np.array([w]), np.array([u * h]))[0, 0, :2]
-        m = movers_a + u * (movers_b - movers_a)
-        return float(true_grid.clearance_at(p)), (np.hypot(*(m - p).T) - radii if k else np.zeros(0))
-
-    def mover_dist(u: float) -> np.ndarray:
-        p = arc_rollout(a_pose[0], a_pose[1], a_pose[2], np.array([v]), np.array([w]), np.array([u * h]))[0, 0, :2]
-        m = movers_a + u * (movers_b - movers_a)
-        return np.hypot(*(m - p).T) - radii if k else np.zeros(0)
-
+    x0, y0, th0 = float(a_pose[0]), float(a_pose[1]), float(a_pose[2])
     r = radius - 1e-9
-    stack = [(0.0, 1.0, c_a, c_b, mover_dist(0.0), mover_dist(1.0))]  # earliest piece on top
+    if not k and 0.5 * (c_a + c_b - speed * h) >= r:
+        return None, math.inf, math.inf  # the usual case: nothing near
+
+    def robot_at(u: float) -> np.ndarray:
+        return np.array(_arc_point(x0, y0, th0, v, w, u * h))
+
+    def mover_dist(u: float, p: np.ndarray) -> np.ndarray:
+        m = movers_a + u * (movers_b - movers_a)
+        return np.hypot(m[:, 0] - p[0], m[:, 1] - p[1]) - radii
+
+    pb = robot_at(1.0) if b_xy is None else np.asarray(b_xy, dtype=np.float64)
+    m0 = mover_dist(0.0, np.array([x0, y0])) if k else None
+    m1 = mover_dist(1.0, pb) if k else None
+    mv = np.hypot(*(movers_b - movers_a).T) / h if k else None
+    stack = [(0.0, 1.0, c_a, c_b, m0, m1)]  # earliest piece on top
     while stack:
-        u0, u1, s0, s1, m0, m1 = stack.pop()
+        u0, u1, s0, s1, ma, mb = stack.pop()
         dur = (u1 - u0) * h
         ok_s = 0.5 * (s0 + s1 - speed * dur) >= r
-        ok_m = (not k) or bool((0.5 * (m0 + m1 - (speed + mv) * dur) >= r).all())
+        ok_m = (not k) or bool((0.5 * (ma + mb - (speed + mv) * dur) >= r).all())
         if ok_s and ok_m:
             continue
         reach = (speed + (float(mv.max()) if k else 0.0)) * dur
         if reach <= tol_m:
             continue  # both ends are free samples and nothing moves more than tol_m in between
         um = 0.5 * (u0 + u1)
-        sm, mm = sample(um)
+        pm = robot_at(um)
+        sm = float(true_grid.clearance_at(pm))
+        mm = mover_dist(um, pm) if k else None
         if sm < r or (k and float(mm.min()) < r):
             return um, sm, (float(mm.min()) if k else math.inf)
-        stack.append((um, u1, sm, s1, mm, m1))
-        stack.append((u0, um, s0, sm, m0, mm))
+        stack.append((um, u1, sm, s1, mm, mb))
+        stack.append((u0, um, s0, sm, ma, mm))
     return None, math.inf, math.inf
 
 

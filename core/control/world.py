@@ -240,15 +240,25 @@ class WorldState:
         # the true map's field for bounces: the known map's, updated locally (no rebuild)
         self._true_field = (clearance_field(world.known).with_obstacles(world.unknown_cells)
                             if any(m.mode != "waypoints" for m in world.movers) else None)
+        self._hint = np.full(k, -math.inf)  # exact clearance at _hint_at (bounce and wander movers)
+        self._hint_at = self.positions.copy()
 
     @property
     def radii(self) -> np.ndarray:
         """``(K,)`` mover radii [m]."""
         return np.array([m.radius_m for m in self.world.movers], dtype=np.float64)
 
-    def _blocked(self, p: np.ndarray, r: float) -> bool:
+    def _blocked(self, p: np.ndarray, r: float, i: int = -1) -> bool:
         if (p - r < self._lo).any() or (p + r > self._hi).any():
             return True
+        if i >= 0:
+            # clearance is 1-Lipschitz: the last exact value less the distance moved since bounds it
+            moved = float(math.hypot(p[0] - self._hint_at[i, 0], p[1] - self._hint_at[i, 1]))
+            if self._hint[i] - moved >= r:
+                return False
+            c = float(self._true_field.at(p))
+            self._hint[i], self._hint_at[i] = c, p
+            return c < r
         return self._true_field.at(p, far_m=r) < r
 
     def _hits_robot(self, p: np.ndarray, old: np.ndarray, r: float, robot) -> bool:
@@ -306,11 +316,11 @@ class WorldState:
             h = min(dt_s, t1 - m.start_time_s)
             p = self.positions[i]
             cand = p + v * h
-            if self._blocked(cand, m.radius_m):
+            if self._blocked(cand, m.radius_m, i):
                 # reflect the component(s) that run into the obstacle, in a fixed order
                 for flip in (np.array([-1.0, 1.0]), np.array([1.0, -1.0]), np.array([-1.0, -1.0])):
                     c2 = p + v * flip * h
-                    if not self._blocked(c2, m.radius_m):
+                    if not self._blocked(c2, m.radius_m, i):
                         v = v * flip
                         cand = c2
                         break
