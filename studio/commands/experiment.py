@@ -45,6 +45,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="DIR", help="output folder (default ./spraypath-results/<experiment>)")
     p.add_argument("--no-corner-cutting", action="store_true",
                    help="run traditional A* without corner cutting (default: corner cutting, as the paper's Fig 7a)")
+    p.add_argument("--eq7", metavar="{strict,inclusive}",
+                   help="Eq 7's threshold test for adaptive A* (and the pipeline): strict discards a child closer "
+                   "than 1 cell to an inner-ring obstacle, inclusive also at exactly 1 cell with start and goal "
+                   "exempt (default: AdaptiveAStarParams' own, see docs/paper-notes.md)")
     p.add_argument("--param", action="append", default=[], metavar="NAME=V[,V...]",
                    help="override a parameter: traditional.FIELD, adaptive.FIELD (table4/5), pipeline.FIELD[.SUB] "
                    "or tracking.{robot,dwa,recovery,sim,scenario}.FIELD (pipeline), e.g. "
@@ -172,6 +176,11 @@ def run(args: argparse.Namespace) -> int:
     densities = parse_densities(args.densities)
     workers = parse_workers(args.workers)
     grid = parse_params(args.param)
+    from core.planners.adaptive_astar import EQ7_MODES, AdaptiveAStarParams
+
+    eq7 = args.eq7 if args.eq7 is not None else AdaptiveAStarParams().eq7
+    if eq7 not in EQ7_MODES:
+        raise ValueError(f"--eq7 {args.eq7!r}: choose one of {', '.join(EQ7_MODES)}")
 
     from core.experiments import EXPERIMENTS, RunInfo, build_tasks, run_sweep, write_report
     from core.experiments.experiments import validate_task
@@ -179,7 +188,7 @@ def run(args: argparse.Namespace) -> int:
     d = EXPERIMENTS[args.experiment]
     tasks = []
     for point in grid:
-        opts = {"corner_cutting": not args.no_corner_cutting, **point}
+        opts = {"corner_cutting": not args.no_corner_cutting, "eq7": eq7, **point}
         if point:
             opts["params_label"] = " ".join(f"{k}={v}" for k, v in point.items())
         ts = build_tasks(args.experiment, sizes=sizes, densities=densities, seeds=seeds, options=opts)
@@ -187,7 +196,13 @@ def run(args: argparse.Namespace) -> int:
         tasks += ts
     out = args.out or os.path.join("spraypath-results", args.experiment)
     executor = f"on Dask ({args.scheduler})" if args.scheduler else (f"on {workers} processes" if workers > 1 else "serially")
-    out = Path(out)
+    from core.io.limits import check_cells
+
+    from studio.commands._common import check_out_dir
+
+    for t in tasks:  # every map the sweep would generate, against the cell cap, before it runs
+        check_cells(t.size, t.size, what=f"--sizes {t.size}", limit=None)
+    out = check_out_dir(out)  # fail now, not after the sweep
     t0 = time.perf_counter()
     records = run_sweep(tasks, workers=workers, scheduler=args.scheduler, progress=not args.no_progress,
                         desc=args.experiment)
@@ -200,7 +215,7 @@ def run(args: argparse.Namespace) -> int:
         executor=executor,
         n_tasks=len(tasks),
         seeds=tuple(sorted({t.seed for t in tasks})),
-        options={"corner_cutting": not args.no_corner_cutting},
+        options={"corner_cutting": not args.no_corner_cutting, "eq7": eq7},
     )
     paths, console = write_report(out, records, info, title=d.title, source=d.source, plots=not args.no_plots)
     print(console)
