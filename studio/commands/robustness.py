@@ -14,7 +14,6 @@ import argparse
 import shlex
 import sys
 import time
-from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -67,7 +66,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--maps {','.join(maps)}: none of these maps is available here")
     tasks = build_robust_tasks(seeds=seeds, conditions=conditions, maps=usable, variants=variants,
                                use_pipeline=not args.no_pipeline)
-    out = Path(args.out or "spraypath-results/robustness")
+    from studio.commands._common import check_out_dir
+
+    out = check_out_dir(args.out or "spraypath-results/robustness")  # fail now, not after the sweep
     executor = f"on Dask ({args.scheduler})" if args.scheduler else (f"on {workers} processes" if workers > 1 else "serially")
     t0 = time.perf_counter()
     records = run_sweep(tasks, workers=workers, scheduler=args.scheduler, progress=not args.no_progress,
