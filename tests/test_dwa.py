@@ -60,10 +60,25 @@ def test_field_off_map_is_blocked_and_empty_map_is_clear():
 
 def test_field_is_cached_per_grid_instance_and_never_stale():
     g = random_grid(4)
-    assert clearance_field(g) is clearance_field(g)
+    assert clearance_field(g).dist is clearance_field(g).dist  # built once, the lattices shared
     g2 = g.with_obstacles([(5, 5)])
-    assert clearance_field(g2) is not clearance_field(g)
+    assert clearance_field(g2).dist is not clearance_field(g).dist
     assert clearance_field(g2).at(g2.cell_to_world((5, 5))) == 0.0
+
+
+def test_cached_fields_die_with_their_grids():
+    import gc
+    import weakref
+
+    from core.control.dwa import _FIELDS
+
+    g = random_grid(5)
+    f = clearance_field(g).with_obstacles([(3, 3)])
+    ref = weakref.ref(f.grid)
+    n = len(_FIELDS)
+    del f
+    gc.collect()
+    assert ref() is None and len(_FIELDS) < n  # the cache held no reference to its key
 
 
 @settings(max_examples=25, deadline=None)
@@ -77,7 +92,7 @@ def test_local_update_is_exact_within_cap(seed, n):
     f2 = f.with_obstacles(cells, cap_m=cap)
     g2 = f2.grid
     assert (g2.occupancy[cells[:, 1], cells[:, 0]]).all()
-    assert clearance_field(g2) is f2
+    assert clearance_field(g2).dist is f2.dist
     pts = np.asarray(g.origin) + rng.random((1500, 2)) * np.asarray(g.size_m)
     exact = g2.clearance_at(pts)
     got = f2.at(pts)

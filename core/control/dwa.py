@@ -226,7 +226,10 @@ def _lattice_edt(mask: np.ndarray, sub: int) -> tuple[np.ndarray, np.ndarray]:
     return d.astype(np.float32), feat
 
 
-_FIELDS: "weakref.WeakKeyDictionary[GridMap, ClearanceField]" = weakref.WeakKeyDictionary()
+_FIELDS: "weakref.WeakKeyDictionary[GridMap, tuple[np.ndarray, np.ndarray]]" = weakref.WeakKeyDictionary()
+"""Cached ``(dist, feat)`` lattices per grid. The values must not refer to their grid (a field does):
+a weak-key entry whose value holds its key is never freed, and a simulation that senses cells
+makes a new grid and field every time (issue 15 found 9 GB in one sweep worker)."""
 
 
 class ClearanceField:
@@ -300,7 +303,7 @@ class ClearanceField:
             return self
         if not np.isfinite(self.dist).any():  # the old map had no obstacle at all: rebuild
             out = ClearanceField.build(new_grid)
-            _FIELDS[new_grid] = out
+            _FIELDS[new_grid] = (out.dist, out.feat)
             return out
         lh, lw = self.dist.shape
         k = self.sub
@@ -329,7 +332,7 @@ class ClearanceField:
         ftile = feat[ii0:ii1 + 1, ij0:ij1 + 1]
         ftile[better] = (gi * lw + gj)[better].astype(np.int32)
         out = ClearanceField(new_grid, dist, feat)
-        _FIELDS[new_grid] = out
+        _FIELDS[new_grid] = (out.dist, out.feat)
         return out
 
 
@@ -345,10 +348,11 @@ def clearance_field(grid: GridMap) -> ClearanceField:
     """The :class:`ClearanceField` of ``grid``, built on first use and kept as long as the grid lives."""
     if not isinstance(grid, GridMap):
         raise ValueError(f"grid must be a GridMap, got {type(grid).__name__}")
-    f = _FIELDS.get(grid)
+    cached = _FIELDS.get(grid)
+    f = None if cached is None else ClearanceField(grid, *cached)
     if f is None:
         f = ClearanceField.build(grid)
-        _FIELDS[grid] = f
+        _FIELDS[grid] = (f.dist, f.feat)
     return f
 
 
