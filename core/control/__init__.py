@@ -3,9 +3,15 @@ Window Approach with stuck recovery, a world with moving and unknown static obst
 simulation loop, and the paper's Section 4.4 scenario.
 
 One concern per module: :mod:`.robot`, :mod:`.dwa`, :mod:`.world`, :mod:`.simulate`,
-:mod:`.scenario`.
+:mod:`.scenario`, :mod:`.disturbances` (pose noise, delay, slip, sensing noise, pedestrians) and
+:mod:`.tracking_metrics` (path-following error, oscillation).
 """
 
+from .disturbances import Actuation as Actuation
+from .disturbances import Disturbances as Disturbances
+from .disturbances import Pedestrians as Pedestrians
+from .disturbances import PoseNoise as PoseNoise
+from .disturbances import RangeSensing as RangeSensing
 from .dwa import ClearanceField as ClearanceField
 from .dwa import DwaParams as DwaParams
 from .dwa import DwaStep as DwaStep
@@ -40,4 +46,5 @@ __all__ = [
     "dwa_step", "dynamic_window", "RobotParams", "RobotState", "arc_rollout", "arc_step", "euler_step",
     "Scenario", "ScenarioParams", "TrackingRun", "paper_scenario", "plan_for_tracking", "run_tracking",
     "Event", "SimParams", "TrackMetrics", "TrackResult", "simulate", "MovingObstacle", "World", "WorldState",
+    "Actuation", "Disturbances", "Pedestrians", "PoseNoise", "RangeSensing",
 ]
