@@ -1,11 +1,12 @@
 """``spraypath track``: plan, add the paper's Section 4.4 obstacles, and track the path with DWA.
 
-    spraypath track MAP [--start X,Y] [--goal X,Y] [--seed N] [--out FILE.json]
+    spraypath track MAP [--start X,Y] [--goal X,Y] [--seed N] [--out FILE.json] [--out-bag DIR]
 
 MAP is anything ``core.io.load_map`` reads (a file, ``random:SIZE:DENSITY:SEED``, ``tunnel:SEED``,
-``preset:NAME``). Start and goal are cells ``x,y`` (column, row); they default to the map's own
+``preset:NAME``, a ROS 2 bag with ``--map-topic``/``--map-time``). Start and goal are cells ``x,y`` (column, row); they default to the map's own
 (``meta["start"]``, ``meta["goal"]``). Prints the metrics and events; ``--out`` writes the
-trajectory, events, metrics, obstacles and plans as JSON. Exit status 0 when the robot reached the
+trajectory, events, metrics, obstacles and plans as JSON; ``--out-bag`` the run as a ROS 2 bag
+(:func:`core.export_bag.write_track_bag`: /map, /plan, /odom, /cmd_vel, /obstacles). Exit status 0 when the robot reached the
 goal, 1 when the run failed (no plan, collision, stuck, timeout), 2 on bad input.
 """
 
@@ -15,6 +16,8 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+from ._bagopts import add_bag_out_options, add_map_source_options, check_bag_out
 
 
 def _cell(text: str | None, name: str):
@@ -47,6 +50,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from ._params import add_param_options
 
     add_param_options(p, "track")
+
+    add_bag_out_options(p, "the run (/map, /plan, /odom at the control rate, /cmd_vel, /obstacles markers)")
+    add_map_source_options(p)
     p.set_defaults(func=run)
 
 
@@ -61,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
     sec = params_from_args(args, "track")
     if sec["safety"].profile != "robot":
         raise ValueError("track always plans for the robot's footprint (--safety robot); --safety paper is for plan and experiment")
+    out_bag = check_bag_out(args)  # a bad --out-bag fails before any work
     grid = load_map_for_cli(args, "track")
     start, goal, note = endpoints_for_cli(grid, args.start, args.goal, robot=sec["robot"],
                                           parse_cell=lambda t, n: _cell(t, f"--{n}"))
@@ -104,6 +111,11 @@ def run(args: argparse.Namespace) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out, json.dumps(trun.to_dict(fan=args.fan, grid=grid)))  # a full disk keeps the previous file
         print(f"wrote {out}")
+    if out_bag is not None:
+        from core.export_bag import write_track_bag
+
+        counts = write_track_bag(out_bag, grid, trun, storage=args.bag_format)
+        print(f"wrote {out_bag} ({args.bag_format} bag: " + ", ".join(f"{t} {n}" for t, n in counts.items()) + ")")
     if not trun.success:
         print("spraypath track: the robot did not reach the goal", file=sys.stderr)
         return 1
