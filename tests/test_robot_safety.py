@@ -139,7 +139,10 @@ def test_pipeline_curve_keeps_the_radius_and_footprint_clear_agrees(case):
     # footprint_clear is sound (never True when the disc touches) and, away from the limit, complete
     if res.safety["footprint_clear"]:
         assert independent >= radius - 1e-6
-    if independent >= radius + 0.01 * g.resolution:
+    # it is conservative by at most the chords' sagitta kappa_max L^2 / 8 (the curve between samples)
+    chord = np.hypot(*np.diff(curve, axis=0).T).max()
+    sag = res.smooth.max_curvature_1pm * chord**2 / 8.0 if math.isfinite(res.smooth.max_curvature_1pm) else math.inf
+    if independent >= radius + sag + 1e-6:
         assert res.safety["footprint_clear"]
     assert res.safety["smoothed_min_clearance_m"] == pytest.approx(independent, abs=0.06 * g.resolution)
     assert res.metrics.unsafe_nodes == int((nodes < robot.bound_m - 1e-9).sum())
