@@ -44,6 +44,8 @@ from typing import Any
 
 from .session import MapState, PlacedObstacle, Session, secret_digest
 
+from core.io.atomic import _fsync_dir  # the one durable-rename helper
+
 __all__ = ["Workspace", "default_workspace_root", "SavedSession", "BadWorkspace"]
 
 _SID = re.compile(r"^[A-Za-z0-9_-]{4,64}$")
@@ -73,19 +75,6 @@ class SavedSession:
         self.share_digests = list(share_digests or [])
         self.opened_share: str | None = None
         """Digest of the share link this session was copied from (a reload keeps the copy)."""
-
-
-def _fsync_dir(d: Path) -> None:
-    try:
-        fd = os.open(d, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def _fsync_file(p: Path) -> None:
