@@ -537,7 +537,10 @@ def test_bad_workspace_files_are_set_aside_and_the_tab_says_so(app, what, state,
             wait_for(lambda: sid not in app._live_ids)
         # the reload is a normal restore now, and the other tab never noticed
         c, s = connect(app, storage)
-        c.close()
+        try:
+            wait_for(lambda: "restored_from" in s.extras)  # the restore finishes after the connect returns
+        finally:
+            c.close()
         assert s.id == sid and "restored_from" in s.extras
         assert so.extras.get("closed") is None and so.grid is not None
         kept = [p for p in app.workspace.root.iterdir() if p.name.startswith(sid + ".broken-")]
