@@ -200,3 +200,53 @@ def footprint_radius_cells(radius_m: float, resolution_m: float) -> float:
                 if _segment_square(0.0, 0.0, float(mx), float(my), ox, oy) < r - 1e-12:
                     worst = max(worst, min(_point_square(float(cx), float(cy), ox, oy) for cx, cy in cells))
     return r if worst < r - 1e-12 else worst + 1e-9
+
+
+@njit(cache=True)
+def _node_clearance(occ, xs, ys, budget):
+    h, w = occ.shape
+    n = xs.shape[0]
+    out = np.empty(n, np.float64)
+    visited = 0
+    for i in range(n):
+        x, y = xs[i], ys[i]
+        if occ[y, x]:
+            out[i] = 0.0
+            continue
+        best = np.inf
+        k = 1
+        kmax = max(h, w)
+        while k <= kmax and best > k * k:
+            for dx in range(-k, k + 1):
+                for dy in (-k, k):
+                    xx, yy = x + dx, y + dy
+                    if 0 <= xx < w and 0 <= yy < h and occ[yy, xx]:
+                        d = dx * dx + dy * dy
+                        if d < best:
+                            best = d
+            for dy in range(-k + 1, k):
+                for dx in (-k, k):
+                    xx, yy = x + dx, y + dy
+                    if 0 <= xx < w and 0 <= yy < h and occ[yy, xx]:
+                        d = dx * dx + dy * dy
+                        if d < best:
+                            best = d
+            visited += 8 * k
+            if visited > budget:
+                return out, False
+            k += 1
+        out[i] = math.sqrt(best)
+    return out, True
+
+
+def node_clearance_cells(occupancy: np.ndarray, cells: np.ndarray, *, budget: int = 20_000_000) -> np.ndarray | None:
+    """Centre-to-centre distance [cells] from each ``(N, 2)`` cell to the nearest obstacle cell: the
+    values ``distance_transform_edt`` gives at those cells (``inf`` without obstacles), by searching
+    square rings around each cell until no nearer obstacle can exist. For a path's nodes this avoids
+    a whole-map EDT; None when more than ``budget`` ring cells would be visited (then use the EDT)."""
+    c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    occ = np.ascontiguousarray(np.asarray(occupancy, dtype=np.bool_))
+    if len(c) == 0:
+        return np.zeros(0)
+    out, ok = _node_clearance(occ, np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(c[:, 1]), int(budget))
+    return out if ok else None

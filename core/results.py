@@ -107,6 +107,18 @@ class PlanMetrics:
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
 
 
+def _node_clearance(grid: GridMap, p: np.ndarray) -> np.ndarray:
+    """The EDT's values at the path nodes: from the cached field if the grid has it, else by a local
+    search around each node (:func:`core.clearance.node_clearance_cells`), so that measuring a path
+    never costs a whole-map EDT (the robot profile's grids need none otherwise)."""
+    if "clearance_cells" in grid.__dict__:
+        return grid.clearance_cells[p[:, 1], p[:, 0]]
+    from .clearance import node_clearance_cells
+
+    c = node_clearance_cells(grid.occupancy, p)
+    return grid.clearance_cells[p[:, 1], p[:, 0]] if c is None else c
+
+
 def path_metrics(
     grid: GridMap,
     path_cells: np.ndarray,
@@ -124,7 +136,7 @@ def path_metrics(
     p = np.asarray(path_cells, dtype=np.int64).reshape(-1, 2)
     if len(p) == 0:
         return PlanMetrics(expanded=int(expanded), time_s=float(time_s))
-    clear = grid.clearance_cells[p[:, 1], p[:, 0]]
+    clear = _node_clearance(grid, p)
     turns = turning_angles_deg(p)
     length = path_length_cells(p)
     mc = float(clear.min())

@@ -140,7 +140,7 @@ def test_pipeline_curve_keeps_the_radius_and_footprint_clear_agrees(case):
     if res.safety["footprint_clear"]:
         assert independent >= radius - 1e-6
     # it is conservative by at most the chords' sagitta kappa_max L^2 / 8 (the curve between samples)
-    chord = np.hypot(*np.diff(curve, axis=0).T).max()
+    chord = np.hypot(*np.diff(curve, axis=0).T).max() if len(curve) > 1 else 0.0
     sag = res.smooth.max_curvature_1pm * chord**2 / 8.0 if math.isfinite(res.smooth.max_curvature_1pm) else math.inf
     if independent >= radius + sag + 1e-6:
         assert res.safety["footprint_clear"]
@@ -311,3 +311,17 @@ def test_cli_list_params_names_every_section(capsys):
     for sec in ("robot", "safety", "qlearning", "bspline", "dwa", "sim", "scenario"):
         assert f"[{sec}]" in out
     assert "robot.radius_m = 0.4  [m]" in out
+
+
+@settings(max_examples=60, deadline=None)
+@given(h=st.integers(1, 40), w=st.integers(1, 40), p=st.floats(0, 0.3), seed=st.integers(0, 10_000))
+def test_node_clearance_equals_the_edt_at_the_nodes(h, w, p, seed):
+    from scipy import ndimage
+
+    from core.clearance import node_clearance_cells
+
+    rng = np.random.default_rng(seed)
+    occ = rng.random((h, w)) < p
+    cells = np.stack([rng.integers(0, w, 15), rng.integers(0, h, 15)], axis=1)
+    edt = np.full((h, w), np.inf) if not occ.any() else ndimage.distance_transform_edt(~occ)
+    assert np.array_equal(node_clearance_cells(occ, cells), edt[cells[:, 1], cells[:, 0]])

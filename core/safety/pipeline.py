@@ -233,7 +233,7 @@ def footprint_check(model: SafetyModel, points_m: np.ndarray, *, max_curvature_1
 
     The clearance is exact for the polyline through the samples (distance from each chord to the
     nearest obstacle square, :func:`~core.safety.bspline.polyline_clearance_m`, scanned up to
-    ``max(5 m, 4 (radius + margin))``; a curve that stays farther from every obstacle reports its
+    ``radius + margin + 0.5 m``; a curve that stays farther from every obstacle reports its
     samples' exact point clearance); the curve strays
     from a chord of length ``L`` by at most ``kappa L^2 / 8`` (its sagitta), which is taken off
     before comparing with the robot's radius. ``footprint_clear``: the disc swept along the curve
@@ -248,9 +248,10 @@ def footprint_check(model: SafetyModel, points_m: np.ndarray, *, max_curvature_1
     if len(p) == 1:
         c = float(g.clearance_at(p[0]))
         return c, c >= model.robot.radius_m
-    # The exact chord distance is only needed up to a few metres (the answer is "clear" well before);
-    # an uncapped scan would visit the whole map for every chord (30 s on a 1.7 M-cell SLAM map).
-    cap = max(5.0, 4.0 * model.robot.bound_m)
+    # The exact chord distance is only needed a little beyond the bound: the minimum over the chords
+    # is exact as soon as one chord comes within the cap, and "clear" is decided well below it. An
+    # uncapped scan would visit the whole map for every chord (30 s on a 1.7 M-cell SLAM map).
+    cap = model.robot.bound_m + max(0.5, 2.0 * model.map_grid.resolution)
     edge = polyline_clearance_m(g, p, cap_m=cap)
     if edge.min() >= cap - 1e-9:  # never within the cap of an obstacle: exact point clearance instead
         return float(g.clearance_at(p).min()), True
