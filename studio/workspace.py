@@ -82,6 +82,10 @@ def _fsync_file(p: Path) -> None:
         os.fsync(f.fileno())
 
 
+class _SaveRaced(Exception):
+    """A save committed while :meth:`Workspace.load` read; read again."""
+
+
 def _is_cell(v: Any) -> bool:
     return (isinstance(v, (list, tuple)) and len(v) == 2
             and all(isinstance(x, int) and not isinstance(x, bool) for x in v))
@@ -327,7 +331,19 @@ class Workspace:
     # ------------------------------------------------------------------ reading
     def load(self, session_id: str) -> SavedSession | None:
         """The saved session ``session_id``; None if there is none. Raises :class:`BadWorkspace`
-        (naming what is wrong) if its files exist but cannot be restored."""
+        (naming what is wrong) if its files exist but cannot be restored.
+
+        A save may commit while this reads: the ``state.json`` read first can name a map file that
+        the save then deletes. So a missing or unreadable map file is only an error when
+        ``state.json`` still names it on a second look; otherwise the read starts again."""
+        for _ in range(4):
+            try:
+                return self._load_once(session_id)
+            except _SaveRaced:
+                continue
+        return self._load_once(session_id, final=True)
+
+    def _load_once(self, session_id: str, *, final: bool = False) -> SavedSession | None:
         from core.io import load_map
 
         try:
@@ -357,11 +373,22 @@ class Workspace:
         ):
             if key in doc and not ok(doc[key]):
                 raise BadWorkspace(f"state.json field {key!r} has the wrong type ({type(doc[key]).__name__})")
+        def raced() -> bool:  # did a save commit a new map file meanwhile?
+            try:
+                again = json.loads((d / "state.json").read_text())
+            except (OSError, ValueError, RecursionError):
+                return False
+            return not final and isinstance(again, dict) and again.get("map_file", "map.npz") != map_file
+
         if not (d / map_file).is_file():
+            if raced():
+                raise _SaveRaced
             raise BadWorkspace(f"the map file {map_file} is missing")
         try:
             grid = load_map(d / map_file)
         except Exception as exc:  # a garbage file: any error of any reader
+            if raced():
+                raise _SaveRaced from None
             msg = str(exc).replace(str(d) + os.sep, "")
             raise BadWorkspace(f"the map file {map_file} is not readable: {msg[:200]}") from None
         for k in ("format", "source", "native"):

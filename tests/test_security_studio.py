@@ -673,3 +673,35 @@ def test_real_browser_needs_the_token_and_a_share_link_opens_a_copy(tmp_path):
                 browser.close()
     finally:
         a.stop()
+
+
+def test_a_restore_racing_a_save_never_sets_the_workspace_aside(tmp_path, monkeypatch):
+    """A load that read state.json just before a save committed a new map file (and deleted the
+    old one) must read again, not call the workspace broken and set it aside."""
+    import studio.workspace as wsmod
+    from core.io import save_map
+
+    ws = wsmod.Workspace(tmp_path)
+    sid = session_id_from_secret(new_secret())
+    d = tmp_path / sid
+    d.mkdir()
+    save_map(load_map("random:10:0.1:1"), d / "map-2abc.npz")  # the save's new map; map-1 is gone
+    (d / "state.json").write_text(json.dumps({"map_file": "map-2abc.npz", "saved_at": 1e12}))
+    real_loads = wsmod.json.loads
+    seen = []
+
+    def stale_first(text, *a, **k):  # the first read of state.json still saw the old manifest
+        doc = real_loads(text, *a, **k)
+        if not seen and isinstance(doc, dict) and "map_file" in doc:
+            seen.append(1)
+            return dict(doc, map_file="map-1abc.npz")
+        return doc
+
+    monkeypatch.setattr(wsmod.json, "loads", stale_first)
+    saved = ws.load(sid)
+    assert seen and saved is not None and saved.state.grid.shape == (10, 10)
+    assert not [p for p in tmp_path.iterdir() if ".broken-" in p.name]
+    # a map file that is really missing is still reported
+    (d / "map-2abc.npz").unlink()
+    with pytest.raises(wsmod.BadWorkspace, match="missing"):
+        ws.load(sid)
