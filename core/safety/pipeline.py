@@ -266,9 +266,28 @@ def _params_dict(p: Any) -> Any:
     return None
 
 
-def _stage(name: str, model: SafetyModel, cells: np.ndarray, t_s: float, expanded: int = 0, **extra) -> StageMetrics:
-    return StageMetrics(name=name, time_s=t_s, metrics=profile_metrics(model, cells, expanded=expanded, time_s=t_s),
-                        extra=extra)
+class _Measure:
+    """Profile metrics of the cell paths of one run, computed once per path: the A* path is measured
+    for its result, the astar and segments stages, and (without repair) the final metrics; the
+    repaired path for the qlearning and bspline stages and the final metrics."""
+
+    def __init__(self, model: SafetyModel) -> None:
+        self.model = model
+        self._done: dict[int, tuple[np.ndarray, PlanMetrics]] = {}
+
+    def seed(self, cells: np.ndarray, metrics: PlanMetrics) -> None:
+        self._done[id(cells)] = (cells, metrics)
+
+    def __call__(self, cells: np.ndarray, *, expanded: int = 0, time_s: float = 0.0) -> PlanMetrics:
+        hit = self._done.get(id(cells))
+        if hit is None or hit[0] is not cells:
+            hit = (cells, profile_metrics(self.model, cells))
+            self._done[id(cells)] = hit
+        return dataclasses.replace(hit[1], expanded=int(expanded), time_s=float(time_s))
+
+
+def _stage(name: str, measure: _Measure, cells: np.ndarray, t_s: float, expanded: int = 0, **extra) -> StageMetrics:
+    return StageMetrics(name=name, time_s=t_s, metrics=measure(cells, expanded=expanded, time_s=t_s), extra=extra)
 
 
 def profile_qlearning_params(q: QLearningParams, model: SafetyModel) -> QLearningParams:
@@ -309,7 +328,9 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
               params=params.adaptive if planner == "adaptive" else params.traditional)
     pr = reprofile(pr, model)
     t_plan = time.perf_counter() - t0
-    stages = [_stage("astar", model, pr.path_cells, t_plan, pr.metrics.expanded, planner=planner,
+    measure = _Measure(model)
+    measure.seed(pr.path_cells, pr.metrics)  # reprofile measured the A* path already
+    stages = [_stage("astar", measure, pr.path_cells, t_plan, pr.metrics.expanded, planner=planner,
                      search_time_s=pr.metrics.time_s)]
     if not pr.success:
         return PipelineResult(
@@ -325,7 +346,7 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
     t0 = time.perf_counter()
     segs = find_unsafe_segments(model.map_grid, pr.path_cells, **seg_kw)
     t_seg = time.perf_counter() - t0
-    stages.append(_stage("segments", model, pr.path_cells, t_seg, n_segments=len(segs),
+    stages.append(_stage("segments", measure, pr.path_cells, t_seg, n_segments=len(segs),
                          segment_unsafe_nodes=int(sum(s.n_unsafe for s in segs)),
                          threshold_cells=float(model.segment_threshold_cells),
                          threshold_m=float(model.segment_threshold_cells * grid.resolution)))
@@ -340,7 +361,7 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
         t_rep = time.perf_counter() - t0
         cells = rep.path_cells
         after = find_unsafe_segments(model.map_grid, cells, **seg_kw)
-        stages.append(_stage("qlearning", model, cells, t_rep, n_segments=len(rep.segments), n_accepted=rep.n_accepted,
+        stages.append(_stage("qlearning", measure, cells, t_rep, n_segments=len(rep.segments), n_accepted=rep.n_accepted,
                              loops_removed=rep.loops_removed, rounds=rep.rounds, segments_after=len(after),
                              segment_unsafe_nodes_after=int(sum(s.n_unsafe for s in after))))
 
@@ -350,7 +371,7 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
         bs = dataclasses.replace(params.bspline, robot_radius_m=params.robot.radius_m, margin_m=params.robot.margin_m)
         sm = smooth_bspline(cells, model.map_grid, params=bs)
         t_sm = time.perf_counter() - t0
-        stages.append(_stage("bspline", model, cells, t_sm, length_m_curve=sm.length_m, min_clearance_m_curve=sm.min_clearance_m,
+        stages.append(_stage("bspline", measure, cells, t_sm, length_m_curve=sm.length_m, min_clearance_m_curve=sm.min_clearance_m,
                              polyline_min_clearance_m=sm.polyline_min_clearance_m, bound_m=sm.bound_m,
                              meets_bound=sm.meets_bound, max_curvature_1pm=sm.max_curvature_1pm,
                              max_heading_change_deg=sm.max_heading_change_deg, fallback_nodes=int(len(sm.fallback_nodes)),
@@ -365,6 +386,6 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
     return PipelineResult(
         mode=params.mode, success=True, reason="", start=pr.start, goal=pr.goal, plan=pr, segments=segs,
         repair=rep, smooth=sm, final_path_cells=cells, final_path_m=grid.cell_to_world(cells),
-        metrics=profile_metrics(model, cells, expanded=pr.metrics.expanded, time_s=total),
+        metrics=measure(cells, expanded=pr.metrics.expanded, time_s=total),
         stages=tuple(stages), params=params, safety=safety_info, grid=grid,
     )
