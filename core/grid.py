@@ -346,30 +346,14 @@ class GridMap:
         which is what a circular robot of radius r must keep above r. 0 inside an obstacle cell,
         ``inf`` if the map has no obstacle. Points off the map are measured the same way (the
         border is not an obstacle). ``(N, 2)`` in gives ``(N,)`` out; one ``(2,)`` point gives a
-        scalar.
+        scalar. Computed by :func:`core.clearance.squares.points_clearance_cells` (ring scans; the
+        KD-tree of obstacle cells only for points far from every obstacle).
         """
+        from .clearance.squares import points_clearance_cells
+
         p = np.atleast_2d(np.asarray(xy_m, dtype=np.float64))
-        tree = self._obstacle_tree
-        if tree is None:
-            out = np.full(len(p), np.inf)
-        else:
-            g = self.world_to_grid(p)  # continuous cell coords
-            k = min(16, tree.n)
-            d, idx = tree.query(g, k=k)
-            d = np.asarray(d).reshape(len(g), k)
-            idx = np.asarray(idx).reshape(len(g), k)
-            centres = tree.data[idx]  # (N, k, 2)
-            delta = np.maximum(np.abs(g[:, None, :] - centres) - 0.5, 0.0)
-            sq = np.sqrt((delta**2).sum(axis=2)).min(axis=1)
-            # The nearest square lies among centres within d0 + (sqrt(2) - 1) / 2 of the point; the
-            # k = 16 nearest nearly always cover that. Where they may not, ask the tree for all.
-            need = np.nonzero(d[:, -1] < d[:, 0] + 0.2072)[0] if k == 16 else []
-            for i in need:
-                near = tree.query_ball_point(g[i], d[i, 0] + 0.2072)
-                c = tree.data[near]
-                dd = np.maximum(np.abs(g[i] - c) - 0.5, 0.0)
-                sq[i] = np.sqrt((dd**2).sum(axis=1)).min()
-            out = sq * self.resolution
+        out = points_clearance_cells(self.occupancy, self.world_to_grid(p), tree=lambda: self._obstacle_tree)
+        out = out * self.resolution
         return out if np.ndim(xy_m) > 1 else out[0]
 
     @cached_property

@@ -11,17 +11,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from core.clearance import ClearanceField, clearance_field
 from core.control.dwa import (
-    ClearanceField,
     DwaParams,
     RecoveryParams,
-    TrackPath,
-    clearance_field,
     dwa_step,
     dynamic_window,
     safety_bar,
     visible_target,
 )
+from core.control.path import TrackPath
 from core.control.robot import RobotParams, RobotState, arc_rollout
 from core.grid import GridMap
 
@@ -70,7 +69,7 @@ def test_cached_fields_die_with_their_grids():
     import gc
     import weakref
 
-    from core.control.dwa import _FIELDS
+    from core.clearance.field import _FIELDS
 
     g = random_grid(5)
     f = clearance_field(g).with_obstacles([(3, 3)])

@@ -23,7 +23,9 @@ from core.control import (
     run_tracking,
     simulate,
 )
-from core.control.dwa import RecoveryParams, TrackPath, clearance_field
+from core.clearance import clearance_field
+from core.control.dwa import RecoveryParams
+from core.control.path import TrackPath
 from core.control.scenario import cspace_grid, make_replanner
 from core.control.simulate import EVENT_KINDS
 from core.grid import GridMap

@@ -2,7 +2,8 @@
 Window Approach with stuck recovery, a world with moving and unknown static obstacles, the
 simulation loop, and the paper's Section 4.4 scenario.
 
-One concern per module: :mod:`.robot`, :mod:`.dwa`, :mod:`.world`, :mod:`.simulate`,
+One concern per module: :mod:`.robot`, :mod:`.path` (the tracked polyline), :mod:`.dwa` (window,
+rollouts, one step), :mod:`.tracker` (following a path with stuck recovery), :mod:`.world`, :mod:`.simulate`,
 :mod:`.scenario`, :mod:`.disturbances` (pose noise, delay, slip, sensing noise, pedestrians) and
 :mod:`.tracking_metrics` (path-following error, oscillation).
 """
@@ -12,15 +13,14 @@ from .disturbances import Disturbances as Disturbances
 from .disturbances import Pedestrians as Pedestrians
 from .disturbances import PoseNoise as PoseNoise
 from .disturbances import RangeSensing as RangeSensing
-from .dwa import ClearanceField as ClearanceField
+from ..clearance.field import ClearanceField as ClearanceField
+from ..clearance.field import clearance_field as clearance_field
 from .dwa import DwaParams as DwaParams
 from .dwa import DwaStep as DwaStep
-from .dwa import DwaTracker as DwaTracker
 from .dwa import RecoveryParams as RecoveryParams
-from .dwa import TrackPath as TrackPath
-from .dwa import clearance_field as clearance_field
 from .dwa import dwa_step as dwa_step
 from .dwa import dynamic_window as dynamic_window
+from .path import TrackPath as TrackPath
 from .robot import RobotParams as RobotParams
 from .robot import RobotState as RobotState
 from .robot import arc_rollout as arc_rollout
@@ -37,12 +37,14 @@ from .simulate import SimParams as SimParams
 from .simulate import TrackMetrics as TrackMetrics
 from .simulate import TrackResult as TrackResult
 from .simulate import simulate as simulate
+from .tracker import DwaTracker as DwaTracker
+from .tracker import TrackerOutput as TrackerOutput
 from .world import MovingObstacle as MovingObstacle
 from .world import World as World
 from .world import WorldState as WorldState
 
 __all__ = [
-    "ClearanceField", "DwaParams", "DwaStep", "DwaTracker", "RecoveryParams", "TrackPath", "clearance_field",
+    "ClearanceField", "DwaParams", "DwaStep", "DwaTracker", "TrackerOutput", "RecoveryParams", "TrackPath", "clearance_field",
     "dwa_step", "dynamic_window", "RobotParams", "RobotState", "arc_rollout", "arc_step", "euler_step",
     "Scenario", "ScenarioParams", "TrackingRun", "paper_scenario", "plan_for_tracking", "run_tracking",
     "Event", "SimParams", "TrackMetrics", "TrackResult", "simulate", "MovingObstacle", "World", "WorldState",

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..grid import GridMap
-from .dwa import TrackPath
+from .path import TrackPath
 from .robot import RobotParams, RobotState, _check
 from .world import MovingObstacle, World, WorldState
 
@@ -354,7 +354,7 @@ def place_pedestrians(true_grid: GridMap, path_m, params: Pedestrians, *, seed: 
     and clear of the others; its wander seed comes from ``seed``. Fewer are returned when the map
     has no room (each gets 200 tries).
     """
-    from .dwa import clearance_field
+    from ..clearance.field import clearance_field
 
     if not params.active:
         return ()

@@ -1,4 +1,4 @@
-"""Dynamic Window Approach (paper Sec 2.4) tracking a global path, with stuck detection and recovery.
+"""Dynamic Window Approach (paper Sec 2.4): the window, the rollouts and one control step.
 
 In the order of a control step (:func:`dwa_step`):
 
@@ -10,7 +10,7 @@ In the order of a control step (:func:`dwa_step`):
    ``check_step_m`` of arc length and at least every control period; then a *braking tail* follows
    the same curvature at full deceleration until the robot stops. A pair is admissible only if the
    whole rollout, tail included, keeps the safety bar (:func:`safety_bar`) from the known static map
-   (the exact distance to the nearest obstacle *square*, :class:`ClearanceField`) and from the
+   (the exact distance to the nearest obstacle *square*, :class:`core.clearance.ClearanceField`) and from the
    known moving obstacles, at their constant-velocity predictions (grown for uncertainty) and where
    they are now. The tail is the classical DWA admissibility condition: the robot can still stop
    before any obstacle it knows of.
@@ -19,8 +19,9 @@ In the order of a control step (:func:`dwa_step`):
    can reach in a straight line, :func:`visible_target`), clearance over the horizon, speed below
    the desired speed (which falls near the goal so the robot stops there), and the distance from
    the rollout's end to the path. The cheapest admissible pair wins.
-4. **No silent sticking** (:class:`DwaTracker`). Progress is the arc length of the robot's
-   projection on the path; less than ``stuck_progress_m`` over ``stuck_window_s`` is "stuck".
+4. **No silent sticking** (:class:`core.control.tracker.DwaTracker`; its :class:`RecoveryParams`
+   are here). Progress is the arc length of the robot's projection on the path; less than
+   ``stuck_progress_m`` over ``stuck_window_s`` is "stuck".
    Recovery is tried in stages (:data:`RECOVERY_STAGES`): escape along a free straight line toward
    the look-ahead point, push the look-ahead further along the path, ask the caller to re-plan; a
    later resumption of progress is "recovered". This is the failure PythonRobotics' DWA leaves to
@@ -34,21 +35,18 @@ All samples are evaluated in one numba kernel (:func:`_evaluate`); a 21 x 31 ste
 from __future__ import annotations
 
 import math
-import weakref
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 from numba import njit
-from scipy import ndimage
 
+from ..clearance.field import ClearanceField, border_distance, clearance_field, static_clearance, static_clearance_pair
 from ..grid import GridMap
+from .path import TrackPath
 from .robot import RobotParams, RobotState, _check, arc_step, wrap_angle
 
 __all__ = [
-    "ClearanceField",
-    "clearance_field",
-    "TrackPath",
     "DwaParams",
     "DwaStep",
     "dwa_step",
@@ -56,391 +54,13 @@ __all__ = [
     "visible_target",
     "safety_bar",
     "RecoveryParams",
-    "DwaTracker",
-    "TrackerOutput",
+    "RECOVERY_STAGES",
     "OBSTACLE_COLUMNS",
 ]
 
 OBSTACLE_COLUMNS = ("x_m", "y_m", "vx_mps", "vy_mps", "radius_m")
 """Columns of the ``(K, 5)`` known-moving-obstacles array that :func:`dwa_step` takes."""
 
-
-# ====================================================================== static clearance field
-@njit(cache=True)
-def _squares_near(gx, gy, i0, j0, lo, hi, feat, occ, lw, lh, w, h, sub):
-    """Smallest squared distance [cells^2] from (gx, gy) to the obstacle squares touching the
-    features of lattice points (i0 + lo .. i0 + hi - 1, j0 + lo .. j0 + hi - 1)."""
-    best = math.inf
-    last1 = -1  # the two features measured last (neighbours mostly share features)
-    last2 = -1
-    for di in range(lo, hi):
-        ii = i0 + di
-        if ii < 0 or ii >= lh:
-            continue
-        for dj in range(lo, hi):
-            jj = j0 + dj
-            if jj < 0 or jj >= lw:
-                continue
-            q = feat[ii * lw + jj]
-            if q < 0 or q == last1 or q == last2:
-                continue
-            last2 = last1
-            last1 = q
-            qi = q // lw
-            qj = q - qi * lw
-            for cx in range((qj - 1) // sub, qj // sub + 1):
-                if cx < 0 or cx >= w:
-                    continue
-                for cy in range((qi - 1) // sub, qi // sub + 1):
-                    if cy < 0 or cy >= h or not occ[cy, cx]:
-                        continue
-                    ddx = abs(gx - cx) - 0.5
-                    ddy = abs(gy - cy) - 0.5
-                    if ddx < 0.0:
-                        ddx = 0.0
-                    if ddy < 0.0:
-                        ddy = 0.0
-                    d2 = ddx * ddx + ddy * ddy
-                    if d2 < best:
-                        best = d2
-    return best
-
-
-@njit(cache=True)
-def _static_clearance_pair(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m):
-    """``(estimate, lower)`` distance [m] from (px, py) to the nearest obstacle square; 0 off the map.
-
-    ``feat`` holds, for every point of the lattice, the flat index of its nearest obstacle
-    lattice point; the candidates are the obstacle squares touching the features of the 4 x 4
-    lattice points around (px, py), and the result is exact (estimate = lower). When the lattice
-    distance already proves the clearance exceeds ``far_m``, the lattice is interpolated instead:
-    ``estimate`` is the bilinear value (smooth, for cost terms), ``lower`` a guaranteed lower bound
-    (the best of the 4 surrounding lattice values less the distance to each; for skipping ahead).
-    """
-    gx = (px - ox) / res - 0.5
-    gy = (py - oy) / res - 0.5
-    if gx < -0.5 or gx > w - 0.5 or gy < -0.5 or gy > h - 0.5:
-        return 0.0, 0.0
-    sub = (lw - 1) // w  # lattice points per cell side
-    lj = sub * (gx + 0.5)
-    li = sub * (gy + 0.5)
-    j0 = int(lj)
-    i0 = int(li)
-    if j0 > lw - 2:
-        j0 = lw - 2
-    if i0 > lh - 2:
-        i0 = lh - 2
-    # a lower bound from the 4 lattice points around p: exact there and 1-Lipschitz in between, so
-    # max_i(d_i - |p - c_i|) (within 0.1 cell of the truth where the field is locally linear)
-    fj = lj - j0
-    fi = li - i0
-    if fj > 1.0:
-        fj = 1.0
-    if fi > 1.0:
-        fi = 1.0
-    b = i0 * lw + j0
-    d00 = dist[b]
-    d01 = dist[b + 1]
-    d10 = dist[b + lw]
-    d11 = dist[b + lw + 1]
-    sp = 1.0 / sub  # lattice spacing [cells]
-    lo = d00 - sp * math.sqrt(fi * fi + fj * fj)
-    t = d01 - sp * math.sqrt(fi * fi + (1.0 - fj) ** 2)
-    if t > lo:
-        lo = t
-    t = d10 - sp * math.sqrt((1.0 - fi) ** 2 + fj * fj)
-    if t > lo:
-        lo = t
-    t = d11 - sp * math.sqrt((1.0 - fi) ** 2 + (1.0 - fj) ** 2)
-    if t > lo:
-        lo = t
-    if lo == math.inf:  # no obstacle on the map at all
-        return math.inf, math.inf
-    lower = (lo - 1e-6 * (1.0 + lo)) * res  # the float32 lattice, rounded down
-    if lower > far_m:
-        est = ((1 - fi) * ((1 - fj) * d00 + fj * d01) + fi * ((1 - fj) * d10 + fj * d11)) * res
-        if est < lower:
-            est = lower
-        return est, lower
-    # the 2 x 2 lattice points around p find the nearest square whenever it is within half a cell
-    # (checked on 10^6 random points, tests/test_dwa.py); farther out, the 4 x 4 block does
-    best = _squares_near(gx, gy, i0, j0, 0, 2, feat, occ, lw, lh, w, h, sub)
-    if best >= 0.25:
-        best = min(best, _squares_near(gx, gy, i0, j0, -1, 3, feat, occ, lw, lh, w, h, sub))
-    if best == math.inf:
-        return math.inf, math.inf
-    d = math.sqrt(best) * res
-    return d, d
-
-
-@njit(cache=True)
-def _border_distance(px, py, w, h, res, ox, oy):
-    """Distance [m] from (px, py) to the map's edge (negative off the map)."""
-    return min(px - ox, ox + w * res - px, py - oy, oy + h * res - py)
-
-
-@njit(cache=True)
-def _static_clearance(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m):
-    """Distance [m] from (px, py) to the nearest obstacle square (0 off the map); exact up to
-    ``far_m``, an interpolated value above (see :func:`_static_clearance_pair`)."""
-    return _static_clearance_pair(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m)[0]
-
-
-@njit(cache=True)
-def _static_clearance_many(pts, feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m):
-    out = np.empty(pts.shape[0])
-    for i in range(pts.shape[0]):
-        out[i] = _static_clearance(pts[i, 0], pts[i, 1], feat, dist, occ, lw, lh, w, h, res, ox, oy, far_m)
-    return out
-
-
-def lattice_subdivision(resolution_m: float, shape: tuple[int, int] = (1, 1), *, max_points: int = 4_000_000) -> int:
-    """Lattice points per cell side: even, so cell centres, edges and corners are lattice points;
-    fine enough for a spacing of at most 5 cm (2 at 0.1 m/cell and finer, 20 at 1 m/cell) unless
-    the lattice would exceed ``max_points`` (then coarser, never below 2). A finer lattice gives a
-    tighter cheap lower bound, so the DWA needs fewer exact queries."""
-    sub = 2 * max(1, int(math.ceil(resolution_m / 0.1 - 1e-9)))
-    h, w = shape
-    while sub > 2 and (sub * h + 1) * (sub * w + 1) > max_points:
-        sub -= 2
-    return sub
-
-
-def _lattice_mask(occ: np.ndarray, sub: int) -> np.ndarray:
-    """Lattice ``(sub*H+1, sub*W+1)``: True where the point lies in a closed obstacle square."""
-    h, w = occ.shape
-    mask = np.zeros((sub * h + 1, sub * w + 1), dtype=bool)
-    for di in range(sub + 1):
-        for dj in range(sub + 1):
-            mask[di:di + sub * h:sub, dj:dj + sub * w:sub] |= occ
-    return mask
-
-
-def _lattice_edt(mask: np.ndarray, sub: int) -> tuple[np.ndarray, np.ndarray]:
-    """Distances [cells] (float32) and flat nearest-obstacle indices (int32, -1 if none) on a lattice."""
-    lh, lw = mask.shape
-    if not mask.any():
-        return np.full(mask.shape, np.inf, np.float32), np.full(mask.shape, -1, np.int32)
-    d, idx = ndimage.distance_transform_edt(~mask, sampling=1.0 / sub, return_indices=True)
-    feat = (idx[0].astype(np.int64) * lw + idx[1]).astype(np.int32)
-    return d.astype(np.float32), feat
-
-
-_FIELDS: "weakref.WeakKeyDictionary[GridMap, tuple[np.ndarray, np.ndarray]]" = weakref.WeakKeyDictionary()
-"""Cached ``(dist, feat)`` lattices per grid. The values must not refer to their grid (a field does):
-a weak-key entry whose value holds its key is never freed, and a simulation that senses cells
-makes a new grid and field every time (issue 15 found 9 GB in one sweep worker)."""
-
-
-class ClearanceField:
-    """Exact distance to the nearest obstacle square for a disc robot, precomputed for one GridMap.
-
-    Built once per (immutable) grid: an EDT with feature transform on a lattice of ``sub`` points
-    per cell side (``(sub*H+1, sub*W+1)``, ``sub`` even, :func:`lattice_subdivision`), which holds
-    the cell centres, edge midpoints and corners. Every coordinate of a lattice point is a multiple
-    of the spacing and so is every side of every obstacle square, so the nearest point of the
-    union of squares to a lattice point is itself a lattice point: the lattice EDT is exact there.
-    A query at any point measures the obstacle squares touching the features of the 2 x 2 (within
-    half a cell) or 4 x 4 surrounding lattice points (equal to ``GridMap.clearance_at`` on 10^6
-    random points; tests/test_dwa.py); the DWA asks for exactness only near its safety bar and
-    otherwise interpolates. Off the map counts as an obstacle (clearance 0): the robot must stay
-    on its map.
-
-    Use :func:`clearance_field` (cached per grid instance, never stale because grids never change)
-    and :meth:`with_obstacles` for a local, exact update when sensed obstacles are added.
-    """
-
-    __slots__ = ("grid", "dist", "feat", "__weakref__")
-
-    def __init__(self, grid: GridMap, dist: np.ndarray, feat: np.ndarray) -> None:
-        self.grid = grid
-        self.dist = dist
-        self.feat = feat
-        for a in (self.dist, self.feat):
-            a.setflags(write=False)
-
-    @classmethod
-    def build(cls, grid: GridMap) -> "ClearanceField":
-        """Full lattice EDT of ``grid`` (prefer :func:`clearance_field`, which caches)."""
-        sub = lattice_subdivision(grid.resolution, grid.shape)
-        d, f = _lattice_edt(_lattice_mask(grid.occupancy, sub), sub)
-        return cls(grid, d, f)
-
-    @property
-    def sub(self) -> int:
-        """Lattice points per cell side (:func:`lattice_subdivision`)."""
-        return (self.dist.shape[1] - 1) // self.grid.width
-
-    def _args(self):
-        g = self.grid
-        return (self.feat.reshape(-1), self.dist.reshape(-1), g.occupancy, self.dist.shape[1], self.dist.shape[0],
-                g.width, g.height, g.resolution, g.origin[0], g.origin[1])
-
-    def at(self, points_m: np.ndarray, *, far_m: float = math.inf) -> np.ndarray:
-        """Clearance [m] at ``(N, 2)`` map-frame points (``(N,)``; a scalar for one ``(2,)`` point).
-
-        Values above ``far_m`` may be returned as a lower bound that is still above ``far_m``.
-        """
-        p = np.ascontiguousarray(np.atleast_2d(np.asarray(points_m, dtype=np.float64)))
-        out = _static_clearance_many(p, *self._args(), float(far_m))
-        return out if np.ndim(points_m) > 1 else float(out[0])
-
-    @property
-    def centre_clearance_m(self) -> np.ndarray:
-        """``[H, W]`` exact distance [m] from each cell centre to the nearest obstacle square."""
-        k = self.sub
-        return self.dist[k // 2::k, k // 2::k].astype(np.float64) * self.grid.resolution
-
-    def with_obstacles(self, cells: np.ndarray, *, cap_m: float = 3.0) -> "ClearanceField":
-        """The field of ``grid.with_obstacles(cells)``, updated in a window around the new cells.
-
-        Exact wherever the new clearance is <= ``cap_m``; elsewhere it stays a valid upper bound
-        above ``cap_m`` (the old obstacles are still there). The new field is cached for the new grid.
-        """
-        c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-        new_grid = self.grid.with_obstacles(c)
-        if len(c) == 0:
-            return self
-        if not np.isfinite(self.dist).any():  # the old map had no obstacle at all: rebuild
-            out = ClearanceField.build(new_grid)
-            _FIELDS[new_grid] = (out.dist, out.feat)
-            return out
-        lh, lw = self.dist.shape
-        k = self.sub
-        e = int(math.ceil(k * (cap_m / new_grid.resolution + 1.0)))  # window margin [lattice points]
-        i_lo, i_hi = k * int(c[:, 1].min()), k * int(c[:, 1].max()) + k
-        j_lo, j_hi = k * int(c[:, 0].min()), k * int(c[:, 0].max()) + k
-        # inner window: where the new cells can lower a clearance below cap; outer: its sources
-        ii0, ii1, ij0, ij1 = max(0, i_lo - e), min(lh - 1, i_hi + e), max(0, j_lo - e), min(lw - 1, j_hi + e)
-        oi0, oi1, oj0, oj1 = max(0, ii0 - e), min(lh - 1, ii1 + e), max(0, ij0 - e), min(lw - 1, ij1 + e)
-        # lattice rows oi0..oi1 touch cells (oi0 - k)//k .. oi1//k
-        cy0, cy1 = max(0, (oi0 - k) // k), min(new_grid.height - 1, oi1 // k)
-        cx0, cx1 = max(0, (oj0 - k) // k), min(new_grid.width - 1, oj1 // k)
-        sub_mask = _lattice_mask(new_grid.occupancy[cy0:cy1 + 1, cx0:cx1 + 1], k)
-        sub_d, sub_idx = _sub_edt(sub_mask, k)
-        # sub lattice point (a, b) is global lattice point (k*cy0 + a, k*cx0 + b)
-        a0, a1 = ii0 - k * cy0, ii1 - k * cy0 + 1
-        b0, b1 = ij0 - k * cx0, ij1 - k * cx0 + 1
-        d_new = sub_d[a0:a1, b0:b1]
-        gi = sub_idx[0][a0:a1, b0:b1].astype(np.int64) + k * cy0
-        gj = sub_idx[1][a0:a1, b0:b1].astype(np.int64) + k * cx0
-        dist = np.array(self.dist, copy=True)
-        feat = np.array(self.feat, copy=True)
-        old = dist[ii0:ii1 + 1, ij0:ij1 + 1]
-        better = d_new < old
-        old[better] = d_new[better]
-        ftile = feat[ii0:ii1 + 1, ij0:ij1 + 1]
-        ftile[better] = (gi * lw + gj)[better].astype(np.int32)
-        out = ClearanceField(new_grid, dist, feat)
-        _FIELDS[new_grid] = (out.dist, out.feat)
-        return out
-
-
-def _sub_edt(mask: np.ndarray, sub: int):
-    if not mask.any():
-        z = np.zeros(mask.shape, np.int32)
-        return np.full(mask.shape, np.inf, np.float32), (z, z)
-    d, idx = ndimage.distance_transform_edt(~mask, sampling=1.0 / sub, return_indices=True)
-    return d.astype(np.float32), (idx[0], idx[1])
-
-
-def clearance_field(grid: GridMap) -> ClearanceField:
-    """The :class:`ClearanceField` of ``grid``, built on first use and kept as long as the grid lives."""
-    if not isinstance(grid, GridMap):
-        raise ValueError(f"grid must be a GridMap, got {type(grid).__name__}")
-    cached = _FIELDS.get(grid)
-    f = None if cached is None else ClearanceField(grid, *cached)
-    if f is None:
-        f = ClearanceField.build(grid)
-        _FIELDS[grid] = (f.dist, f.feat)
-    return f
-
-
-# ====================================================================== the global path
-@dataclass(frozen=True)
-class TrackPath:
-    """A global path as a polyline in metres with its cumulative arc length."""
-
-    points_m: np.ndarray
-    """``(N, 2)`` map-frame points [m], N >= 1, consecutive duplicates removed."""
-    s_m: np.ndarray
-    """``(N,)`` arc length [m] at each point, ``s_m[0] = 0``."""
-
-    @classmethod
-    def from_points(cls, path_m: np.ndarray | "TrackPath") -> "TrackPath":
-        """Validate an ``(N, 2)`` path [m] (finite, N >= 1) and drop repeated points."""
-        if isinstance(path_m, TrackPath):
-            return path_m
-        p = np.asarray(path_m, dtype=np.float64)
-        if p.ndim != 2 or p.shape[1] != 2 or len(p) < 1:
-            raise ValueError(f"path_m must be an (N, 2) array of metres with N >= 1, got shape {p.shape}")
-        if not np.isfinite(p).all():
-            raise ValueError("path_m must be finite (no NaN or inf)")
-        keep = np.ones(len(p), dtype=bool)
-        keep[1:] = np.hypot(*np.diff(p, axis=0).T) > 1e-9
-        p = np.ascontiguousarray(p[keep])
-        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
-        p.setflags(write=False)
-        s.setflags(write=False)
-        return cls(p, s)
-
-    @property
-    def length_m(self) -> float:
-        """Total length [m]."""
-        return float(self.s_m[-1])
-
-    @property
-    def goal_m(self) -> np.ndarray:
-        """Last point [m]."""
-        return self.points_m[-1]
-
-    def point_at(self, s: float) -> np.ndarray:
-        """Point [m] at arc length ``s`` (clamped to the path)."""
-        p, sm = self.points_m, self.s_m
-        if len(p) == 1 or s <= 0.0:
-            return p[0].copy()
-        if s >= sm[-1]:
-            return p[-1].copy()
-        i = int(np.searchsorted(sm, s, side="right")) - 1
-        u = (s - sm[i]) / (sm[i + 1] - sm[i])
-        return p[i] + u * (p[i + 1] - p[i])
-
-    def points_at(self, s: np.ndarray) -> np.ndarray:
-        """``(K, 2)`` points [m] at arc lengths ``s`` (clamped to the path)."""
-        s = np.asarray(s, dtype=np.float64)
-        if len(self.points_m) == 1:
-            return np.repeat(self.points_m[:1], len(s), axis=0)
-        return np.stack([np.interp(s, self.s_m, self.points_m[:, 0]), np.interp(s, self.s_m, self.points_m[:, 1])], axis=1)
-
-    def project(self, xy_m: np.ndarray, *, s_from: float = 0.0, s_to: float = math.inf) -> tuple[float, float]:
-        """``(s, distance)``: the nearest point of the part of the path in [s_from, s_to] to ``xy_m``."""
-        p, sm = self.points_m, self.s_m
-        q = np.asarray(xy_m, dtype=np.float64)
-        if len(p) == 1:
-            return 0.0, float(np.hypot(*(q - p[0])))
-        i0 = max(0, int(np.searchsorted(sm, s_from, side="right")) - 1)
-        i1 = min(len(p) - 1, int(np.searchsorted(sm, s_to, side="left")))
-        if i1 <= i0:
-            i1 = min(len(p) - 1, i0 + 1)
-            i0 = i1 - 1
-        a = p[i0:i1]
-        d = p[i0 + 1:i1 + 1] - a
-        L2 = (d**2).sum(axis=1)
-        u = np.clip(((q - a) * d).sum(axis=1) / L2, 0.0, 1.0)
-        near = a + u[:, None] * d
-        dist = np.hypot(*(near - q).T)
-        k = int(np.argmin(dist))
-        return float(sm[i0 + k] + u[k] * (sm[i0 + k + 1] - sm[i0 + k])), float(dist[k])
-
-    def window(self, s_from: float, s_to: float) -> np.ndarray:
-        """The points covering arc lengths [s_from, s_to] (at least two unless the path is a point)."""
-        sm = self.s_m
-        i0 = max(0, int(np.searchsorted(sm, s_from, side="right")) - 1)
-        i1 = min(len(sm) - 1, int(np.searchsorted(sm, s_to, side="left")))
-        if i1 <= i0:
-            i1 = min(len(sm) - 1, i0 + 1)
-            i0 = max(0, i1 - 1)
-        return self.points_m[i0:i1 + 1]
 
 
 # ====================================================================== DWA
@@ -627,7 +247,7 @@ def _clear_moving(px, py, t, movers, growth):
 
 @njit(cache=True)
 def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
-              feat, dist, occ, lw, lh, w, h, res, ox, oy,
+              fa,
               movers, growth, path_pts, tx, ty, bar, radius, influence, v_des, v_max,
               w_head, w_clear, w_speed, w_path, path_scale,
               out_cost, out_adm, out_end, out_minc):
@@ -675,8 +295,8 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
             if sk <= s_cost:
                 c = bar + influence
             else:
-                c, c_lo = _static_clearance_pair(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far)
-                bd = _border_distance(px, py, w, h, res, ox, oy)  # the centre must stay on the map
+                c, c_lo = static_clearance_pair(px, py, fa, far)
+                bd = border_distance(px, py, fa)  # the centre must stay on the map
                 s_cost = sk + min(c_lo - bar - influence, bd)
                 s_adm = sk + min(c_lo - bar, bd)
             cm = _clear_moving(px, py, t, movers, growth)
@@ -719,8 +339,8 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
                 if sk <= s_adm:
                     c = bar
                 else:
-                    c, c_lo = _static_clearance_pair(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, far)
-                    s_adm = sk + min(c_lo - bar, _border_distance(px, py, w, h, res, ox, oy))
+                    c, c_lo = static_clearance_pair(px, py, fa, far)
+                    s_adm = sk + min(c_lo - bar, border_distance(px, py, fa))
                 cm = _clear_moving(px, py, horizon + tj, movers, growth)
                 if cm < c:
                     c = cm
@@ -775,7 +395,7 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
 
 
 @njit(cache=True)
-def _first_visible(x0, y0, cand, feat, dist, occ, lw, lh, w, h, res, ox, oy, bar, step):
+def _first_visible(x0, y0, cand, fa, bar, step):
     """Index of the first candidate point reachable in a straight line keeping ``bar`` clearance
     (static map only); -1 if none."""
     for k in range(cand.shape[0]):
@@ -786,7 +406,7 @@ def _first_visible(x0, y0, cand, feat, dist, occ, lw, lh, w, h, res, ox, oy, bar
         ok = True
         for j in range(1, n + 1):
             u = j / n
-            c = _static_clearance(x0 + u * dx, y0 + u * dy, feat, dist, occ, lw, lh, w, h, res, ox, oy, bar)
+            c = static_clearance(x0 + u * dx, y0 + u * dy, fa, bar)
             if c < bar:
                 ok = False
                 break
@@ -796,7 +416,7 @@ def _first_visible(x0, y0, cand, feat, dist, occ, lw, lh, w, h, res, ox, oy, bar
 
 
 @njit(cache=True)
-def _free_lengths(x0, y0, headings, l_max, step, feat, dist, occ, lw, lh, w, h, res, ox, oy, movers, bar):
+def _free_lengths(x0, y0, headings, l_max, step, fa, movers, bar):
     """For each heading, how far [m] (up to l_max) a straight drive keeps ``bar`` from the static
     map and from the movers where they are now."""
     out = np.empty(headings.shape[0])
@@ -809,7 +429,7 @@ def _free_lengths(x0, y0, headings, l_max, step, feat, dist, occ, lw, lh, w, h, 
             d = l_max * j / n
             px = x0 + d * c
             py = y0 + d * sn
-            cl = _static_clearance(px, py, feat, dist, occ, lw, lh, w, h, res, ox, oy, bar)
+            cl = static_clearance(px, py, fa, bar)
             for m in range(movers.shape[0]):
                 cm = math.sqrt((px - movers[m, 0]) ** 2 + (py - movers[m, 1]) ** 2) - movers[m, 4]
                 if cm < cl:
@@ -896,7 +516,7 @@ def visible_target(path: TrackPath, xy_m: np.ndarray, progress_s: float, lookahe
     k = int(min(40, max(2, math.ceil(lookahead_m / step))))
     s_c = progress_s + lookahead_m * (1.0 - np.arange(k) / k)  # far to near
     cand = np.ascontiguousarray(path.points_at(s_c))
-    i = _first_visible(float(xy_m[0]), float(xy_m[1]), cand, *clearance._args(), float(bar), step)
+    i = _first_visible(float(xy_m[0]), float(xy_m[1]), cand, clearance.kernel_args(), float(bar), step)
     if i < 0:
         return cand[0], float(s_c[0])
     return cand[i], float(s_c[i])
@@ -932,10 +552,10 @@ def dwa_step(
     xy = np.array([state.x_m, state.y_m])
     if progress_s is None:
         progress_s, _ = path.project(xy)
-    fargs = clearance._args()
+    fa = clearance.kernel_args()
 
     # the safety bar: radius + margin, lowered toward the current clearance when already inside it
-    c_static = _static_clearance(state.x_m, state.y_m, *fargs, math.inf)
+    c_static = static_clearance(state.x_m, state.y_m, fa, math.inf)
     c_now = min(c_static, _clear_moving(state.x_m, state.y_m, 0.0, movers, 0.0))
     bar = safety_bar(c_now, params=params, robot=robot)
 
@@ -962,7 +582,7 @@ def dwa_step(
     end = np.empty((n_s, 3))
     minc = np.empty(n_s)
     _evaluate(state.x_m, state.y_m, state.yaw_rad, vs, ws, params.horizon_s, params.dt_s, params.check_step_m,
-              params.braking_tail, robot.accel_mps2, *fargs, movers, params.mover_growth_mps, window, float(target[0]), float(target[1]),
+              params.braking_tail, robot.accel_mps2, fa, movers, params.mover_growth_mps, window, float(target[0]), float(target[1]),
               bar, robot.radius_m, params.clearance_influence_m, v_des, robot.v_max_mps,
               params.w_heading, params.w_clearance, params.w_speed, params.w_path, params.path_distance_scale_m,
               cost, adm, end, minc)
@@ -1039,180 +659,3 @@ RECOVERY_STAGES = ("escape", "lookahead", "replan")
 straight line (static map and movers where they are now) whose end is nearest the look-ahead
 point and drives along it; "lookahead" pushes the look-ahead further along the path; "replan"
 asks the caller for a new global path from here."""
-
-
-@dataclass(frozen=True)
-class TrackerOutput:
-    """What one tracker step decided."""
-
-    v_mps: float
-    omega_radps: float
-    mode: str
-    """One of "dwa"; in recovery "rotate" (turning in place), "escape" (DWA toward the escape
-    point), "lookahead" (DWA with a pushed look-ahead); "stopped" after giving up."""
-    dwa: DwaStep | None
-    """The DWA decision (None while rotating in place)."""
-    events: tuple[tuple[str, str], ...]
-    """``(kind, detail)`` pairs: "stuck", "recovered", "give_up"."""
-    replan: bool
-    """True when the tracker asks its caller to re-plan the global path from here."""
-    progress_s: float
-    """Arc length [m] of the robot's projection on the path."""
-
-
-class DwaTracker:
-    """Follows one global path with :func:`dwa_step`, watches progress, and recovers when stuck.
-
-    Stateful (progress history, recovery stage); the simulator owns one per run. Call
-    :meth:`set_path` after a re-plan.
-    """
-
-    def __init__(self, path_m, *, params: DwaParams = DwaParams(), robot: RobotParams = RobotParams(),
-                 recovery: RecoveryParams = RecoveryParams()) -> None:
-        self.params, self.robot, self.recovery = params, robot, recovery
-        self.n_stuck = 0
-        self.n_recovered = 0
-        self.gave_up = False
-        self._stage_i = 0
-        self._incident = 0  # stuck events since the last recovery
-        self._stuck_at: float | None = None
-        self._stuck_s = 0.0
-        self._escape_yaw = 0.0
-        self._escape_to: np.ndarray | None = None
-        self._pending: list[tuple[float, float]] = [(0.0, 0.0)] * params.latency_steps  # issued, not applied yet
-        self.set_path(path_m, t_s=0.0)
-
-    def set_path(self, path_m, *, t_s: float, state: RobotState | None = None) -> None:
-        """Track a new global path from time ``t_s`` (resets the progress history)."""
-        self.path = TrackPath.from_points(path_m)
-        self.progress_s = 0.0
-        if state is not None:
-            self.progress_s, _ = self.path.project(state.xy)
-        self._hist: list[tuple[float, float]] = [(t_s, self.progress_s)]
-        self._mode = "dwa"
-        self._mode_until = math.inf
-        self._stuck_s = self.progress_s  # "recovered" is measured on the new path
-
-    def _update_progress(self, xy: np.ndarray) -> None:
-        # monotone-ish projection: search a window around the last progress so loops do not jump
-        reach = self.params.lookahead_m * self.recovery.lookahead_gain + 2.0
-        s, _ = self.path.project(xy, s_from=self.progress_s - 1.0, s_to=self.progress_s + reach)
-        self.progress_s = max(s, self.progress_s - 1.0)
-
-    def step(self, t_s: float, state: RobotState, obstacles, clearance: ClearanceField) -> TrackerOutput:
-        """Decide the command at time ``t_s`` (with ``params.latency_steps``: for the pose predicted
-        when it will be applied)."""
-        if not self._pending:
-            return self._step(t_s, state, obstacles, clearance)
-        pred = state
-        for v, w in self._pending:  # the commands still on their way to the wheels
-            pred = arc_step(pred, v, w, self.params.dt_s)
-        movers = _as_obstacles(obstacles)
-        if len(movers):  # the movers, as far ahead at constant velocity
-            movers = movers.copy()
-            movers[:, :2] += movers[:, 2:4] * (len(self._pending) * self.params.dt_s)
-        out = self._step(t_s, pred, movers, clearance)
-        self._pending = self._pending[1:] + [(out.v_mps, out.omega_radps)]
-        return out
-
-    def _step(self, t_s: float, state: RobotState, obstacles, clearance: ClearanceField) -> TrackerOutput:
-        rp, events, replan = self.recovery, [], False
-        self._update_progress(state.xy)
-        self._hist.append((t_s, self.progress_s))
-        while len(self._hist) > 2 and self._hist[1][0] <= t_s - rp.stuck_window_s:
-            self._hist.pop(0)
-        remaining = self.path.length_m - self.progress_s
-
-        # recovered: progress resumed after a stuck event
-        if self._stuck_at is not None and self.progress_s - self._stuck_s >= rp.stuck_progress_m:
-            events.append(("recovered", f"progress {self.progress_s - self._stuck_s:.2f} m after stuck at "
-                                        f"t={self._stuck_at:.1f} s"))
-            self.n_recovered += 1
-            self._stuck_at = None
-            self._stage_i = 0
-            self._incident = 0
-        # stuck: too little progress over a full window
-        t0, s0 = self._hist[0]
-        if (not self.gave_up and t_s - t0 >= rp.stuck_window_s - 1e-9 and self.progress_s - s0 < rp.stuck_progress_m
-                and remaining > rp.stuck_progress_m and self._mode == "dwa"):
-            self.n_stuck += 1
-            self._incident += 1
-            if self._incident > rp.max_recoveries:
-                self.gave_up = True
-                events.append(("give_up", f"no progress after {rp.max_recoveries} recoveries"))
-            else:
-                stage = RECOVERY_STAGES[self._stage_i % len(RECOVERY_STAGES)]
-                self._stage_i += 1
-                events.append(("stuck", f"progress {self.progress_s - s0:.2f} m in {t_s - t0:.1f} s; trying {stage}"))
-                if self._stuck_at is None:
-                    self._stuck_at, self._stuck_s = t_s, self.progress_s
-                if stage == "escape":
-                    self._plan_escape(state, obstacles, clearance)
-                    self._mode, self._mode_until = "rotate", t_s + rp.rotate_timeout_s
-                elif stage == "lookahead":
-                    self._mode, self._mode_until = "lookahead", t_s + rp.lookahead_boost_s
-                else:
-                    replan = True
-            self._hist = [(t_s, self.progress_s)]
-
-        if self.gave_up:
-            v_lo, _, w_lo, w_hi = dynamic_window(state, self.robot, self.params.dt_s)
-            return TrackerOutput(v_lo, min(max(0.0, w_lo), w_hi), "stopped", None, tuple(events), replan,
-                                 self.progress_s)
-        if self._mode != "dwa" and t_s >= self._mode_until:
-            self._mode = "dwa"
-            self._hist = [(t_s, self.progress_s)]
-
-        if self._mode == "rotate":
-            err = float(wrap_angle(self._escape_yaw - state.yaw_rad))
-            v_lo, _, w_lo, w_hi = dynamic_window(state, self.robot, self.params.dt_s)
-            if abs(err) < rp.rotate_tolerance_rad and state.v_mps <= 1e-9:
-                if self._escape_to is not None:
-                    self._mode, self._mode_until = "escape", t_s + rp.escape_timeout_s
-                else:
-                    self._mode = "dwa"
-                    self._hist = [(t_s, self.progress_s)]
-            else:
-                # turn toward the escape heading, slowing so as to stop at err = 0
-                w_want = math.copysign(min(self.robot.omega_max_radps,
-                                           math.sqrt(2.0 * self.robot.alpha_radps2 * abs(err))), err)
-                if abs(err) < rp.rotate_tolerance_rad:
-                    w_want = 0.0
-                return TrackerOutput(v_lo, min(max(w_want, w_lo), w_hi), "rotate", None, tuple(events), replan,
-                                     self.progress_s)
-        if self._mode == "escape":
-            assert self._escape_to is not None
-            if float(np.hypot(*(self._escape_to - state.xy))) < 0.1:
-                self._mode = "dwa"
-                self._hist = [(t_s, self.progress_s)]
-            else:
-                seg = np.vstack([state.xy, self._escape_to])
-                d = dwa_step(state, seg, obstacles, params=self.params, robot=self.robot, clearance=clearance,
-                             progress_s=0.0, lookahead_m=float(np.hypot(*(seg[1] - seg[0]))))
-                return TrackerOutput(d.v_mps, d.omega_radps, "escape", d, tuple(events), replan, self.progress_s)
-        la = self.params.lookahead_m * (rp.lookahead_gain if self._mode == "lookahead" else 1.0)
-        d = dwa_step(state, self.path, obstacles, params=self.params, robot=self.robot, clearance=clearance,
-                     progress_s=self.progress_s, lookahead_m=la)
-        return TrackerOutput(d.v_mps, d.omega_radps, self._mode, d, tuple(events), replan, self.progress_s)
-
-    def _plan_escape(self, state: RobotState, obstacles, clearance: ClearanceField) -> None:
-        """Pick the escape: the free straight line whose end is nearest the look-ahead point."""
-        rp = self.recovery
-        movers = _as_obstacles(obstacles)
-        target = self.path.point_at(self.progress_s + self.params.lookahead_m)
-        fargs = clearance._args()
-        c_now = min(_static_clearance(state.x_m, state.y_m, *fargs, math.inf),
-                    _clear_moving(state.x_m, state.y_m, 0.0, movers, 0.0))
-        bar = safety_bar(c_now, params=self.params, robot=self.robot)
-        headings = state.yaw_rad + np.linspace(-math.pi, math.pi, 36, endpoint=False)
-        free = _free_lengths(state.x_m, state.y_m, headings, rp.escape_m, self.params.check_step_m, *fargs,
-                             movers, bar)
-        ends = state.xy + free[:, None] * np.stack([np.cos(headings), np.sin(headings)], axis=1)
-        score = np.hypot(*(ends - target).T) + 0.1 * np.abs(wrap_angle(headings - state.yaw_rad))
-        score[free < rp.escape_min_m] = np.inf
-        if np.isfinite(score).any():
-            k = int(np.argmin(score))
-            self._escape_yaw, self._escape_to = float(headings[k]), ends[k]
-        else:  # boxed in: just face the look-ahead point
-            self._escape_yaw = math.atan2(target[1] - state.y_m, target[0] - state.x_m)
-            self._escape_to = None

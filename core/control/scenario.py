@@ -25,8 +25,10 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
+from ..clearance import clearance_field, polyline_clearance_m
 from ..grid import GridMap, as_cell
-from .dwa import DwaParams, RecoveryParams, TrackPath, clearance_field
+from .dwa import DwaParams, RecoveryParams
+from .path import TrackPath
 from .robot import RobotParams, RobotState, _check
 from .simulate import SimParams, TrackResult, simulate
 from .world import MovingObstacle, World
@@ -158,18 +160,12 @@ class PlannedPath:
 
 
 def _segment_clearance_ok(points_m: np.ndarray, grid: GridMap, min_m: float) -> np.ndarray:
-    """``(N-1,)`` bool: does each segment of the polyline keep ``min_m`` from every obstacle square?"""
-    p = np.asarray(points_m, dtype=np.float64)
+    """``(N-1,)`` bool: does each segment of the polyline keep ``min_m`` from every obstacle square?
+    (Exact: :func:`core.clearance.polyline_clearance_m`.)"""
+    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
     if len(p) < 2:
         return np.ones(0, dtype=bool)
-    step = 0.5 * grid.resolution
-    seg = np.diff(p, axis=0)
-    n = np.maximum(1, np.ceil(np.hypot(*seg.T) / step).astype(np.int64))
-    ids = np.repeat(np.arange(len(seg)), n + 1)
-    u = np.concatenate([np.linspace(0.0, 1.0, k + 1) for k in n])
-    pts = p[ids] + u[:, None] * seg[ids]
-    ok = clearance_field(grid).at(pts) >= min_m
-    return np.bincount(ids, weights=~ok, minlength=len(seg)) == 0
+    return polyline_clearance_m(grid, p, cap_m=min_m + grid.resolution) >= min_m
 
 
 def _repair(cells: np.ndarray, cs: GridMap, grid: GridMap, min_m: float) -> np.ndarray:

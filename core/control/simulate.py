@@ -5,7 +5,7 @@ Each control period ``dt_s`` (DwaParams):
 1. **Sense.** Unknown static cells within sensor range enter the known map (a new GridMap and a
    locally updated clearance field); if that pulls any remaining path point below the safety bar
    (robot radius + DWA margin) the global path is re-planned from the robot's position.
-2. **Decide.** :class:`~core.control.dwa.DwaTracker` runs :func:`~core.control.dwa.dwa_step` with
+2. **Decide.** :class:`~core.control.tracker.DwaTracker` runs :func:`~core.control.dwa.dwa_step` with
    the known static map and the movers in sensor range (constant-velocity prediction), or a
    recovery stage; a "replan" recovery calls the planner.
 3. **Move.** The robot follows the commanded (v, omega) exactly (closed-form arc) while the movers
@@ -34,9 +34,12 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..clearance.field import ClearanceField, clearance_field
 from ..grid import GridMap
-from .dwa import ClearanceField, DwaParams, DwaTracker, RecoveryParams, TrackPath, clearance_field
+from .dwa import DwaParams, RecoveryParams
+from .path import TrackPath
 from .robot import RobotParams, RobotState, _check, arc_rollout
+from .tracker import DwaTracker
 from .world import World
 
 __all__ = ["SimParams", "Event", "TrackMetrics", "TrackResult", "simulate", "EVENT_KINDS", "Planner"]

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .dwa import TrackPath
+from .path import TrackPath
 from .robot import _check
 from .simulate import TrackResult
 

@@ -1,6 +1,6 @@
 """The world the robot tracks its path in: the map it knows, and what it does not know yet.
 
-* **Known map**: the planning GridMap. The DWA reads its :class:`~core.control.dwa.ClearanceField`.
+* **Known map**: the planning GridMap. The DWA reads its :class:`~core.clearance.ClearanceField`.
 * **Unknown static obstacles**: cells that are obstacles in the true world but free on the known
   map. A cell is *sensed* once any point of its square lies within ``sensor_range_m`` of the robot's
   centre (an omnidirectional range sensor; no occlusion, docs/paper-notes.md "Sec 4.4 scenario").
@@ -27,7 +27,7 @@ from functools import cached_property
 import numpy as np
 
 from ..grid import GridMap
-from .dwa import clearance_field
+from ..clearance.field import clearance_field
 from .robot import _check
 
 __all__ = ["MovingObstacle", "World", "WorldState"]

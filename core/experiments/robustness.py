@@ -194,7 +194,7 @@ def nav2_start_goal(grid, seed: int, *, clearance_m: float = 0.55, min_m: float 
     """
     from scipy import ndimage
 
-    from ..control.dwa import clearance_field
+    from ..clearance.field import clearance_field
 
     ok = clearance_field(grid).centre_clearance_m >= clearance_m
     lab, n = ndimage.label(ok, structure=np.ones((3, 3)))

@@ -30,9 +30,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
 from scipy.interpolate import BSpline
 
+from ..clearance import clearance_capped_m as _clearance_capped_m
+from ..clearance import polyline_clearance_m as polyline_clearance_m
 from ..grid import GridMap
 from .segments import check_path_cells
 
@@ -165,142 +166,6 @@ class SmoothResult:
             "kept_corners": self.kept_corners,
             "iterations": self.iterations,
         }
-
-
-# ---------------------------------------------------------------------------------------------
-# exact polyline clearance (numba)
-# ---------------------------------------------------------------------------------------------
-
-
-@njit(cache=True)
-def _point_box(px, py, x0, y0, x1, y1):
-    dx = max(x0 - px, 0.0, px - x1)
-    dy = max(y0 - py, 0.0, py - y1)
-    return math.sqrt(dx * dx + dy * dy)
-
-
-@njit(cache=True)
-def _point_segment(px, py, ax, ay, bx, by):
-    vx, vy = bx - ax, by - ay
-    ll = vx * vx + vy * vy
-    t = 0.0
-    if ll > 0.0:
-        t = ((px - ax) * vx + (py - ay) * vy) / ll
-        t = min(1.0, max(0.0, t))
-    qx, qy = ax + t * vx - px, ay + t * vy - py
-    return math.sqrt(qx * qx + qy * qy)
-
-
-@njit(cache=True)
-def _segment_hits_box(ax, ay, bx, by, x0, y0, x1, y1):
-    """Liang-Barsky: does segment AB meet the closed box?"""
-    t0, t1 = 0.0, 1.0
-    dx, dy = bx - ax, by - ay
-    for k in range(4):
-        if k == 0:
-            p, q = -dx, ax - x0
-        elif k == 1:
-            p, q = dx, x1 - ax
-        elif k == 2:
-            p, q = -dy, ay - y0
-        else:
-            p, q = dy, y1 - ay
-        if p == 0.0:
-            if q < 0.0:
-                return False
-        else:
-            r = q / p
-            if p < 0.0:
-                if r > t1:
-                    return False
-                if r > t0:
-                    t0 = r
-            else:
-                if r < t0:
-                    return False
-                if r < t1:
-                    t1 = r
-    return True
-
-
-@njit(cache=True)
-def _edge_clearance(occ, pts, cap):
-    """Exact distance [cells] from each polyline edge ``pts[i] -> pts[i+1]`` (continuous cell
-    coordinates, centres at integers) to the nearest obstacle square, capped at ``cap``."""
-    h, w = occ.shape
-    n = pts.shape[0]
-    out = np.full(max(n - 1, 0), cap)
-    reach = int(math.ceil(cap)) + 1
-    for i in range(n - 1):
-        ax, ay, bx, by = pts[i, 0], pts[i, 1], pts[i + 1, 0], pts[i + 1, 1]
-        lo_x = max(0, int(math.floor(min(ax, bx))) - reach)
-        hi_x = min(w - 1, int(math.ceil(max(ax, bx))) + reach)
-        lo_y = max(0, int(math.floor(min(ay, by))) - reach)
-        hi_y = min(h - 1, int(math.ceil(max(ay, by))) + reach)
-        best = cap
-        for y in range(lo_y, hi_y + 1):
-            for x in range(lo_x, hi_x + 1):
-                if not occ[y, x]:
-                    continue
-                x0, y0, x1, y1 = x - 0.5, y - 0.5, x + 0.5, y + 0.5
-                if _point_box(ax, ay, x0, y0, x1, y1) - 1.5 >= best:
-                    if _point_box(bx, by, x0, y0, x1, y1) - 1.5 >= best and _point_box(
-                        0.5 * (ax + bx), 0.5 * (ay + by), x0, y0, x1, y1
-                    ) - 1.5 >= best:
-                        continue
-                if _segment_hits_box(ax, ay, bx, by, x0, y0, x1, y1):
-                    best = 0.0
-                    break
-                d = min(_point_box(ax, ay, x0, y0, x1, y1), _point_box(bx, by, x0, y0, x1, y1))
-                d = min(d, _point_segment(x0, y0, ax, ay, bx, by), _point_segment(x1, y0, ax, ay, bx, by))
-                d = min(d, _point_segment(x0, y1, ax, ay, bx, by), _point_segment(x1, y1, ax, ay, bx, by))
-                if d < best:
-                    best = d
-            if best == 0.0:
-                break
-        out[i] = best
-    return out
-
-
-@njit(cache=True)
-def _point_clearance(occ, pts, cap):
-    """Exact distance [cells] from each point (continuous cell coordinates) to the nearest
-    obstacle square, capped at ``cap``. Cells beyond the map are not obstacles."""
-    h, w = occ.shape
-    n = pts.shape[0]
-    out = np.full(n, cap)
-    reach = int(math.ceil(cap)) + 1
-    for i in range(n):
-        px, py = pts[i, 0], pts[i, 1]
-        cx, cy = int(math.floor(px + 0.5)), int(math.floor(py + 0.5))
-        best = cap
-        for y in range(max(0, cy - reach), min(h - 1, cy + reach) + 1):
-            for x in range(max(0, cx - reach), min(w - 1, cx + reach) + 1):
-                if occ[y, x]:
-                    d = _point_box(px, py, x - 0.5, y - 0.5, x + 0.5, y + 0.5)
-                    if d < best:
-                        best = d
-        out[i] = best
-    return out
-
-
-def _clearance_capped_m(grid: GridMap, xy_m: np.ndarray, cap_m: float) -> np.ndarray:
-    """Exact clearance [m] of points, capped at ``cap_m`` (equal to :meth:`GridMap.clearance_at`
-    wherever that is below the cap)."""
-    g = np.ascontiguousarray(grid.world_to_grid(xy_m))
-    return _point_clearance(grid.occupancy, g, float(cap_m / grid.resolution)) * grid.resolution
-
-
-def polyline_clearance_m(grid: GridMap, points_m: np.ndarray, *, cap_m: float = math.inf) -> np.ndarray:
-    """Exact distance [m] from each edge of a map-frame polyline to the nearest obstacle square.
-
-    Capped at ``cap_m`` (the scan only looks that far; ``inf`` is replaced by the map diagonal).
-    ``(N, 2)`` in, ``(N - 1,)`` out.
-    """
-    p = np.ascontiguousarray(grid.world_to_grid(np.asarray(points_m, np.float64).reshape(-1, 2)))
-    diag = math.hypot(grid.width, grid.height) + 2.0
-    cap = min(diag, cap_m / grid.resolution) if math.isfinite(cap_m) else diag
-    return _edge_clearance(grid.occupancy, p, float(cap)) * grid.resolution
 
 
 # ---------------------------------------------------------------------------------------------

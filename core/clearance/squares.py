@@ -1,0 +1,448 @@
+"""Exact clearance of cell centres to obstacle *squares*: the field the ``robot`` safety profile uses.
+
+A circular robot of radius ``r`` whose centre stands at a cell centre touches an obstacle exactly
+when the distance from that centre to the nearest obstacle cell's square (not its centre) is below
+``r``. For a cell offset ``(dx, dy)`` (integers, in cells) that distance is
+``sqrt(f(dx)^2 + f(dy)^2)`` with ``f(0) = 0`` and ``f(k) = |k| - 1/2``: an obstacle square's
+nearest point to a lattice point is a corner, an edge midpoint or the point itself.
+
+:func:`square_clearance_cells` computes it for every cell in ``O(H W)`` by Felzenszwalb and
+Huttenlocher's separable lower-envelope transform (Theory of Computing 8, 2012), adapted to ``f``:
+
+1. Along each column, the nearest obstacle row ``g`` gives ``G = f(g)^2`` exactly (``f`` is
+   monotone in ``|dy|``).
+2. Along each row, ``D(x) = min(G(x), min_{x' != x} (|x - x'| - 1/2)^2 + G(x'))``. For ``x' < x``
+   the term is the parabola ``(x - (x' + 1/2))^2 + G(x')``, for ``x' > x`` the parabola
+   ``(x - (x' - 1/2))^2 + G(x')``. Taking *every* parabola over *every* ``x`` only adds terms that
+   are larger than the true ones (a parabola on the wrong side of its ``x'`` overestimates), so the
+   minimum is exact. The parabolas sit at the half-integers ``k - 1/2`` (``k = 0..W``) with height
+   ``min(G(k - 1), G(k))``, and one lower envelope of ``W + 1`` parabolas per row gives ``D``.
+
+The map border is not an obstacle (as :meth:`GridMap.clearance_at`); a map without obstacles has
+``inf`` everywhere. The tests compare it with the brute-force distance to every obstacle square.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+from numba import njit
+
+__all__ = ["square_clearance_cells", "footprint_radius_cells", "node_clearance_cells", "point_box_distance",
+           "point_segment_distance", "segment_hits_box", "segment_box_distance", "edge_clearance_cells",
+           "point_clearance_cells", "points_clearance_cells", "clearance_capped_m", "polyline_clearance_m"]
+
+
+@njit(cache=True)
+def _columns(occ):
+    h, w = occ.shape
+    inf = np.inf
+    g = np.empty((h, w), np.float64)
+    for x in range(w):
+        last = -1
+        for y in range(h):
+            if occ[y, x]:
+                last = y
+            g[y, x] = inf if last < 0 else float(y - last)
+        last = -1
+        for y in range(h - 1, -1, -1):
+            if occ[y, x]:
+                last = y
+            if last >= 0 and float(last - y) < g[y, x]:
+                g[y, x] = float(last - y)
+        for y in range(h):
+            d = g[y, x]
+            if d == inf:
+                continue
+            f = 0.0 if d == 0.0 else d - 0.5
+            g[y, x] = f * f
+    return g
+
+
+@njit(cache=True)
+def _rows(G):
+    h, w = G.shape
+    inf = np.inf
+    out = np.empty((h, w), np.float64)
+    q = np.empty(w + 1, np.float64)   # vertex positions of the parabolas in the envelope
+    fq = np.empty(w + 1, np.float64)  # their heights
+    z = np.empty(w + 2, np.float64)   # envelope breakpoints
+    for y in range(h):
+        k = -1
+        for j in range(w + 1):
+            a = G[y, j - 1] if j >= 1 else inf
+            b = G[y, j] if j < w else inf
+            hj = a if a < b else b
+            if hj == inf:
+                continue
+            pos = j - 0.5
+            if k < 0:
+                k = 0
+                q[0] = pos
+                fq[0] = hj
+                z[0] = -inf
+                z[1] = inf
+                continue
+            s = ((hj + pos * pos) - (fq[k] + q[k] * q[k])) / (2.0 * pos - 2.0 * q[k])
+            while s <= z[k]:
+                k -= 1
+                if k < 0:
+                    break
+                s = ((hj + pos * pos) - (fq[k] + q[k] * q[k])) / (2.0 * pos - 2.0 * q[k])
+            k += 1
+            q[k] = pos
+            fq[k] = hj
+            z[k] = s if k > 0 else -inf
+            z[k + 1] = inf
+        if k < 0:
+            for x in range(w):
+                out[y, x] = inf
+            continue
+        m = 0
+        for x in range(w):
+            while z[m + 1] < x:
+                m += 1
+            d = x - q[m]
+            v = d * d + fq[m]
+            g0 = G[y, x]
+            out[y, x] = math.sqrt(g0 if g0 < v else v)
+    return out
+
+
+def square_clearance_cells(occupancy: np.ndarray) -> np.ndarray:
+    """``[H, W]`` exact distance [cells] from each cell centre to the nearest obstacle square.
+
+    0 on obstacle cells, 0.5 beside one orthogonally, ``sqrt(0.5)`` diagonally; ``inf`` everywhere
+    when there is no obstacle.
+    """
+    occ = np.ascontiguousarray(np.asarray(occupancy, dtype=np.bool_))
+    if occ.ndim != 2:
+        raise ValueError(f"occupancy must be 2-D, got shape {occ.shape}")
+    if not occ.any():
+        return np.full(occ.shape, np.inf)
+    return _rows(_columns(occ))
+
+
+@njit(cache=True)
+def point_box_distance(px, py, x0, y0, x1, y1):
+    """Distance from point (px, py) to the closed box [x0, x1] x [y0, y1] (0 inside)."""
+    dx = max(x0 - px, 0.0, px - x1)
+    dy = max(y0 - py, 0.0, py - y1)
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@njit(cache=True)
+def point_segment_distance(px, py, ax, ay, bx, by):
+    """Distance from point (px, py) to the segment AB."""
+    vx, vy = bx - ax, by - ay
+    ll = vx * vx + vy * vy
+    t = 0.0
+    if ll > 0.0:
+        t = ((px - ax) * vx + (py - ay) * vy) / ll
+        t = min(1.0, max(0.0, t))
+    qx, qy = ax + t * vx - px, ay + t * vy - py
+    return math.sqrt(qx * qx + qy * qy)
+
+
+@njit(cache=True)
+def segment_hits_box(ax, ay, bx, by, x0, y0, x1, y1):
+    """Liang-Barsky: does segment AB meet the closed box [x0, x1] x [y0, y1]?"""
+    t0, t1 = 0.0, 1.0
+    dx, dy = bx - ax, by - ay
+    for k in range(4):
+        if k == 0:
+            p, q = -dx, ax - x0
+        elif k == 1:
+            p, q = dx, x1 - ax
+        elif k == 2:
+            p, q = -dy, ay - y0
+        else:
+            p, q = dy, y1 - ay
+        if p == 0.0:
+            if q < 0.0:
+                return False
+        else:
+            r = q / p
+            if p < 0.0:
+                if r > t1:
+                    return False
+                if r > t0:
+                    t0 = r
+            else:
+                if r < t0:
+                    return False
+                if r < t1:
+                    t1 = r
+    return True
+
+
+@njit(cache=True)
+def segment_box_distance(ax, ay, bx, by, x0, y0, x1, y1):
+    """Exact distance from segment AB to the closed box [x0, x1] x [y0, y1] (0 if they meet): the
+    nearest pair is an end of the segment and the box, or a corner of the box and the segment."""
+    if segment_hits_box(ax, ay, bx, by, x0, y0, x1, y1):
+        return 0.0
+    d = min(point_box_distance(ax, ay, x0, y0, x1, y1), point_box_distance(bx, by, x0, y0, x1, y1))
+    d = min(d, point_segment_distance(x0, y0, ax, ay, bx, by), point_segment_distance(x1, y0, ax, ay, bx, by))
+    return min(d, point_segment_distance(x0, y1, ax, ay, bx, by), point_segment_distance(x1, y1, ax, ay, bx, by))
+
+
+def _point_square(px: float, py: float, cx: int, cy: int) -> float:
+    return point_box_distance(px, py, cx - 0.5, cy - 0.5, cx + 0.5, cy + 0.5)
+
+
+def _segment_square(ax: float, ay: float, bx: float, by: float, cx: int, cy: int) -> float:
+    """Exact distance from segment AB to the unit square centred on integer ``(cx, cy)``."""
+    return segment_box_distance(ax, ay, bx, by, cx - 0.5, cy - 0.5, cx + 0.5, cy + 0.5)
+
+
+# The legal moves (up to symmetry) and the cells each needs free: orthogonal; diagonal with both
+# cells beside it (no corner cutting); knight with the two cells its segment crosses
+# (core.planners.neighbourhoods.through_cells).
+_MOVES = (
+    ((1, 0), ((0, 0), (1, 0))),
+    ((1, 1), ((0, 0), (1, 1), (1, 0), (0, 1))),
+    ((2, 1), ((0, 0), (2, 1), (1, 0), (1, 1))),
+)
+
+
+@lru_cache(maxsize=256)
+def footprint_radius_cells(radius_m: float, resolution_m: float) -> float:
+    """Clearance [cells] a cell centre must keep to be in the configuration space of a disc of
+    ``radius_m``: the smallest threshold ``T >= r`` (``r`` in cells) such that a disc moving along
+    *any* legal grid move between cells whose centre-to-square clearance is ``>= T`` (orthogonal,
+    diagonal without corner cutting, knight with its crossed cells free) keeps ``r`` from every
+    obstacle square, so the whole cell polyline keeps the radius, not only its nodes.
+
+    Computed exactly: for each move type, every obstacle square that comes closer than ``r`` to the
+    move's segment must be closer than ``T`` to one of the cells the move needs; ``T`` is ``r`` or
+    just above the largest such "allowed but violating" clearance. Obstacle squares sit on the
+    lattice, so for most radii ``T = r`` exactly (e.g. 0.4 m at 5 cm or 20 cm per cell); a radius
+    below half a cell needs ``T`` just above 0.5 cells, where a knight move could pass an obstacle
+    corner.
+    """
+    r = float(radius_m) / float(resolution_m)
+    if not math.isfinite(r) or r < 0.0:
+        raise ValueError(f"radius must be finite and >= 0, got {radius_m!r} m at {resolution_m!r} m/cell")
+    if r == 0.0:
+        return 0.0
+    worst = -1.0
+    k = int(math.ceil(r)) + 3
+    for (mx, my), cells in _MOVES:
+        for ox in range(-k, k + mx + 1):
+            for oy in range(-k, k + my + 1):
+                if (ox, oy) in cells:
+                    continue
+                if _segment_square(0.0, 0.0, float(mx), float(my), ox, oy) < r - 1e-12:
+                    worst = max(worst, min(_point_square(float(cx), float(cy), ox, oy) for cx, cy in cells))
+    return r if worst < r - 1e-12 else worst + 1e-9
+
+
+@njit(cache=True)
+def _node_clearance(occ, xs, ys, budget):
+    h, w = occ.shape
+    n = xs.shape[0]
+    out = np.empty(n, np.float64)
+    visited = 0
+    for i in range(n):
+        x, y = xs[i], ys[i]
+        if occ[y, x]:
+            out[i] = 0.0
+            continue
+        best = np.inf
+        k = 1
+        kmax = max(h, w)
+        while k <= kmax and best > k * k:
+            for dx in range(-k, k + 1):
+                for dy in (-k, k):
+                    xx, yy = x + dx, y + dy
+                    if 0 <= xx < w and 0 <= yy < h and occ[yy, xx]:
+                        d = dx * dx + dy * dy
+                        if d < best:
+                            best = d
+            for dy in range(-k + 1, k):
+                for dx in (-k, k):
+                    xx, yy = x + dx, y + dy
+                    if 0 <= xx < w and 0 <= yy < h and occ[yy, xx]:
+                        d = dx * dx + dy * dy
+                        if d < best:
+                            best = d
+            visited += 8 * k
+            if visited > budget:
+                return out, False
+            k += 1
+        out[i] = math.sqrt(best)
+    return out, True
+
+
+def node_clearance_cells(occupancy: np.ndarray, cells: np.ndarray, *, budget: int = 20_000_000) -> np.ndarray | None:
+    """Centre-to-centre distance [cells] from each ``(N, 2)`` cell to the nearest obstacle cell: the
+    values ``distance_transform_edt`` gives at those cells (``inf`` without obstacles), by searching
+    square rings around each cell until no nearer obstacle can exist. For a path's nodes this avoids
+    a whole-map EDT; None when more than ``budget`` ring cells would be visited (then use the EDT)."""
+    c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    occ = np.ascontiguousarray(np.asarray(occupancy, dtype=np.bool_))
+    if len(c) == 0:
+        return np.zeros(0)
+    out, ok = _node_clearance(occ, np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(c[:, 1]), int(budget))
+    return out if ok else None
+
+
+# ---------------------------------------------------------------------------------------------
+# exact clearance of points and polyline edges (numba), capped scans
+# ---------------------------------------------------------------------------------------------
+@njit(cache=True)
+def edge_clearance_cells(occ, pts, cap):
+    """Exact distance [cells] from each polyline edge ``pts[i] -> pts[i+1]`` (continuous cell
+    coordinates, centres at integers) to the nearest obstacle square, capped at ``cap``."""
+    h, w = occ.shape
+    n = pts.shape[0]
+    out = np.full(max(n - 1, 0), cap)
+    reach = int(math.ceil(cap)) + 1
+    for i in range(n - 1):
+        ax, ay, bx, by = pts[i, 0], pts[i, 1], pts[i + 1, 0], pts[i + 1, 1]
+        lo_x = max(0, int(math.floor(min(ax, bx))) - reach)
+        hi_x = min(w - 1, int(math.ceil(max(ax, bx))) + reach)
+        lo_y = max(0, int(math.floor(min(ay, by))) - reach)
+        hi_y = min(h - 1, int(math.ceil(max(ay, by))) + reach)
+        best = cap
+        for y in range(lo_y, hi_y + 1):
+            for x in range(lo_x, hi_x + 1):
+                if not occ[y, x]:
+                    continue
+                x0, y0, x1, y1 = x - 0.5, y - 0.5, x + 0.5, y + 0.5
+                if point_box_distance(ax, ay, x0, y0, x1, y1) - 1.5 >= best:
+                    if point_box_distance(bx, by, x0, y0, x1, y1) - 1.5 >= best and point_box_distance(
+                        0.5 * (ax + bx), 0.5 * (ay + by), x0, y0, x1, y1
+                    ) - 1.5 >= best:
+                        continue
+                d = segment_box_distance(ax, ay, bx, by, x0, y0, x1, y1)
+                if d < best:
+                    best = d
+                if best == 0.0:
+                    break
+            if best == 0.0:
+                break
+        out[i] = best
+    return out
+
+
+@njit(cache=True)
+def point_clearance_cells(occ, pts, cap):
+    """Exact distance [cells] from each point (continuous cell coordinates) to the nearest
+    obstacle square, capped at ``cap``. Cells beyond the map are not obstacles."""
+    h, w = occ.shape
+    n = pts.shape[0]
+    out = np.full(n, cap)
+    reach = int(math.ceil(cap)) + 1
+    for i in range(n):
+        px, py = pts[i, 0], pts[i, 1]
+        cx, cy = int(math.floor(px + 0.5)), int(math.floor(py + 0.5))
+        best = cap
+        for y in range(max(0, cy - reach), min(h - 1, cy + reach) + 1):
+            for x in range(max(0, cx - reach), min(w - 1, cx + reach) + 1):
+                if occ[y, x]:
+                    d = point_box_distance(px, py, x - 0.5, y - 0.5, x + 0.5, y + 0.5)
+                    if d < best:
+                        best = d
+        out[i] = best
+    return out
+
+
+def clearance_capped_m(grid, xy_m: np.ndarray, cap_m: float) -> np.ndarray:
+    """Exact clearance [m] of grid-frame points to the obstacle squares of ``grid``, capped at
+    ``cap_m`` (equal to :meth:`GridMap.clearance_at` wherever that is below the cap)."""
+    g = np.ascontiguousarray(grid.world_to_grid(xy_m))
+    return point_clearance_cells(grid.occupancy, g, float(cap_m / grid.resolution)) * grid.resolution
+
+
+def polyline_clearance_m(grid, points_m: np.ndarray, *, cap_m: float = math.inf) -> np.ndarray:
+    """Exact distance [m] from each edge of a grid-frame polyline to the nearest obstacle square.
+
+    Capped at ``cap_m`` (the scan only looks that far; ``inf`` is replaced by the map diagonal).
+    ``(N, 2)`` in, ``(N - 1,)`` out.
+    """
+    p = np.ascontiguousarray(grid.world_to_grid(np.asarray(points_m, np.float64).reshape(-1, 2)))
+    diag = math.hypot(grid.width, grid.height) + 2.0
+    cap = min(diag, cap_m / grid.resolution) if math.isfinite(cap_m) else diag
+    return edge_clearance_cells(grid.occupancy, p, float(cap)) * grid.resolution
+
+
+@njit(cache=True)
+def _ring_clearance(occ, pts, budget):
+    """Exact distance [cells] from each point (continuous cell coordinates) to the nearest obstacle
+    square, by scanning square rings of cells around it: a cell on ring ``k`` (Chebyshev distance
+    ``k`` from the point's nearest cell centre) is at least ``k - 1`` away, so the scan stops once
+    the best distance found is ``<= k - 1``. ``ok[i]`` is False when point ``i`` would need more
+    than ``budget`` cells (a sparse map: then ask a KD-tree)."""
+    h, w = occ.shape
+    n = pts.shape[0]
+    out = np.full(n, np.inf)
+    ok = np.ones(n, np.bool_)
+    for i in range(n):
+        px, py = pts[i, 0], pts[i, 1]
+        cx, cy = int(math.floor(px + 0.5)), int(math.floor(py + 0.5))
+        k = max(0, -cx, cx - (w - 1), -cy, cy - (h - 1))  # the first ring that meets the map
+        best = np.inf
+        visited = 0
+        while best > k - 1:
+            xa, xb = max(0, cx - k), min(w - 1, cx + k)
+            ya, yb = max(0, cy - k + 1), min(h - 1, cy + k - 1)
+            for y in (cy - k, cy + k):
+                if 0 <= y < h:
+                    for x in range(xa, xb + 1):
+                        if occ[y, x]:
+                            d = point_box_distance(px, py, x - 0.5, y - 0.5, x + 0.5, y + 0.5)
+                            if d < best:
+                                best = d
+                if k == 0:
+                    break
+            for x in (cx - k, cx + k):
+                if 0 <= x < w:
+                    for y in range(ya, yb + 1):
+                        if occ[y, x]:
+                            d = point_box_distance(px, py, x - 0.5, y - 0.5, x + 0.5, y + 0.5)
+                            if d < best:
+                                best = d
+                if k == 0:
+                    break
+            visited += 8 * k + 1
+            if cx - k <= 0 and cx + k >= w - 1 and cy - k <= 0 and cy + k >= h - 1:
+                break  # every cell of the map seen
+            if visited > budget:
+                ok[i] = False
+                break
+            k += 1
+        out[i] = best
+    return out, ok
+
+
+def points_clearance_cells(occupancy: np.ndarray, pts_cells: np.ndarray, *, tree=None, budget: int = 250_000) -> np.ndarray:
+    """Exact distance [cells] from ``(N, 2)`` points (continuous cell coordinates, centres at
+    integers) to the nearest obstacle square; ``inf`` without obstacles. The border is not an
+    obstacle. Ring scans around each point (:func:`_ring_clearance`); a point farther than about
+    ``sqrt(budget) / 2`` cells from every obstacle asks ``tree()`` (a ``cKDTree`` of the obstacle
+    cell centres, built only then) for the squares within reach."""
+    occ = np.ascontiguousarray(np.asarray(occupancy, dtype=np.bool_))
+    g = np.ascontiguousarray(np.asarray(pts_cells, dtype=np.float64).reshape(-1, 2))
+    if not occ.any():
+        return np.full(len(g), np.inf)
+    out, ok = _ring_clearance(occ, g, int(budget))
+    far = np.nonzero(~ok)[0]
+    if len(far):
+        if tree is None:
+            from scipy.spatial import cKDTree
+
+            ys, xs = np.nonzero(occ)
+            t = cKDTree(np.stack([xs, ys], axis=1).astype(np.float64))
+        else:
+            t = tree()
+        d0, _ = t.query(g[far], k=1)
+        for j, i in enumerate(far):
+            # the nearest square lies among centres within d0 + (sqrt(2) - 1) / 2 of the point
+            c = t.data[t.query_ball_point(g[i], float(d0[j]) + 0.2072)]
+            dd = np.maximum(np.abs(g[i] - c) - 0.5, 0.0)
+            out[i] = float(np.sqrt((dd**2).sum(axis=1)).min())
+    return out
