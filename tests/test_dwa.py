@@ -59,9 +59,9 @@ def test_field_off_map_is_blocked_and_empty_map_is_clear():
 
 def test_field_is_cached_per_grid_instance_and_never_stale():
     g = random_grid(4)
-    assert clearance_field(g).dist is clearance_field(g).dist  # built once, the lattices shared
+    assert clearance_field(g).tiles is clearance_field(g).tiles  # built once, the lattices shared
     g2 = g.with_obstacles([(5, 5)])
-    assert clearance_field(g2).dist is not clearance_field(g).dist
+    assert clearance_field(g2).tiles is not clearance_field(g).tiles
     assert clearance_field(g2).at(g2.cell_to_world((5, 5))) == 0.0
 
 
@@ -91,7 +91,7 @@ def test_local_update_is_exact_within_cap(seed, n):
     f2 = f.with_obstacles(cells, cap_m=cap)
     g2 = f2.grid
     assert (g2.occupancy[cells[:, 1], cells[:, 0]]).all()
-    assert clearance_field(g2).dist is f2.dist
+    assert clearance_field(g2).tiles is f2.tiles
     pts = np.asarray(g.origin) + rng.random((1500, 2)) * np.asarray(g.size_m)
     exact = g2.clearance_at(pts)
     got = f2.at(pts)

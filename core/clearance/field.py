@@ -1,10 +1,22 @@
 """The DWA's clearance field: exact distance from any point to the nearest obstacle square, fast.
 
 A lattice of ``sub`` points per cell side (:func:`lattice_subdivision`) holds the cell centres,
-edge midpoints and corners; its EDT with feature transform is exact at lattice points, and a query
-anywhere measures the few obstacle squares touching the features around it (:class:`ClearanceField`).
-The numba kernels take :meth:`ClearanceField.kernel_args` so callers (the DWA's rollouts) stay
-independent of the storage.
+edge midpoints and corners. Every coordinate of a lattice point is a multiple of the spacing and
+so is every side of every obstacle square, so the nearest point of the union of squares to a
+lattice point is itself a lattice point: the lattice EDT (with its feature transform) is exact
+there. A query anywhere measures the obstacle squares touching the features of the 2 x 2 (within
+half a cell) or 4 x 4 lattice points around it (:func:`static_clearance_pair`).
+
+**Tiles, built lazily.** The lattice is stored in square tiles of ``TILE_CELLS`` cells a side,
+built when a query first needs them (:meth:`ClearanceField.ensure_box`, called by the DWA for
+the box its rollouts can reach, and by :meth:`ClearanceField.at` for its points), so a robot
+tracking a path on a 2000 x 2000 map builds the corridor it drives through, not the whole map
+(issue: 3.65 GB peak on a 1984 x 1984 map). A tile is the EDT of a window reaching ``exact_m``
+(plus two cells) beyond it: a lattice value up to that reach is exact (an obstacle outside the
+window is farther); a larger one is stored as the reach itself with no feature, a valid lower
+bound. Where the window covers the whole map (small maps) every value is exact and the tiles are
+those of the full EDT (:meth:`ClearanceField.build`); tests compare the two. The numba kernels
+take :meth:`ClearanceField.kernel_args`, so callers (the DWA's rollouts) never see the storage.
 """
 
 from __future__ import annotations
@@ -17,16 +29,36 @@ from numba import njit
 from scipy import ndimage
 
 from ..grid import GridMap
+from .squares import points_clearance_cells
 
 __all__ = ["ClearanceField", "clearance_field", "lattice_subdivision", "static_clearance_pair", "static_clearance",
-           "border_distance"]
+           "border_distance", "TILE_CELLS", "EXACT_M"]
+
+TILE_CELLS = 32
+"""Cells per side of one lattice tile."""
+EXACT_M = 3.0
+"""Default distance [m] up to which a lazily built field is exact (beyond: a lower bound at least
+this large). The DWA needs radius + safety margin + clearance influence (1.45 m by default)."""
+
+
+# ====================================================================== kernels
+@njit(cache=True)
+def _dist_at(table, pdist, tl, ii, jj):
+    """Lattice distance [cells] at (ii, jj); -1 when its tile is not built."""
+    t = table[ii // tl, jj // tl]
+    if t < 0:
+        return -1.0
+    return pdist[t, ii % tl, jj % tl]
 
 
 @njit(cache=True)
-def _squares_near(gx, gy, i0, j0, lo, hi, feat, occ, lw, lh, w, h, sub):
-    """Smallest squared distance [cells^2] from (gx, gy) to the obstacle squares touching the
-    features of lattice points (i0 + lo .. i0 + hi - 1, j0 + lo .. j0 + hi - 1)."""
+def _squares_near(gx, gy, i0, j0, lo, hi, fa):
+    """``(best, exact)``: smallest squared distance [cells^2] from (gx, gy) to the obstacle squares
+    touching the features of lattice points (i0 + lo .. i0 + hi - 1, j0 + lo .. j0 + hi - 1);
+    ``exact`` is False when one of them has no feature (beyond a tile's exact reach, or unbuilt)."""
+    table, pdist, pfeat, tl, occ, lw, lh, w, h, res, ox, oy, sub = fa
     best = math.inf
+    exact = True
     last1 = -1  # the two features measured last (neighbours mostly share features)
     last2 = -1
     for di in range(lo, hi):
@@ -37,8 +69,16 @@ def _squares_near(gx, gy, i0, j0, lo, hi, feat, occ, lw, lh, w, h, sub):
             jj = j0 + dj
             if jj < 0 or jj >= lw:
                 continue
-            q = feat[ii * lw + jj]
-            if q < 0 or q == last1 or q == last2:
+            t = table[ii // tl, jj // tl]
+            if t < 0:
+                exact = False
+                continue
+            q = pfeat[t, ii % tl, jj % tl]
+            if q < 0:
+                if pdist[t, ii % tl, jj % tl] != math.inf:
+                    exact = False  # beyond the tile's exact reach (inf: no obstacle on the map)
+                continue
+            if q == last1 or q == last2:
                 continue
             last2 = last1
             last1 = q
@@ -59,26 +99,19 @@ def _squares_near(gx, gy, i0, j0, lo, hi, feat, occ, lw, lh, w, h, sub):
                     d2 = ddx * ddx + ddy * ddy
                     if d2 < best:
                         best = d2
-    return best
+    return best, exact
 
 
 @njit(cache=True)
-def static_clearance_pair(px, py, fa, far_m):
-    """``(estimate, lower)`` distance [m] from (px, py) to the nearest obstacle square; 0 off the map.
-
-    ``fa`` is :meth:`ClearanceField.kernel_args`. ``feat`` holds, for every point of the lattice, the flat index of its nearest obstacle
-    lattice point; the candidates are the obstacle squares touching the features of the 4 x 4
-    lattice points around (px, py), and the result is exact (estimate = lower). When the lattice
-    distance already proves the clearance exceeds ``far_m``, the lattice is interpolated instead:
-    ``estimate`` is the bilinear value (smooth, for cost terms), ``lower`` a guaranteed lower bound
-    (the best of the 4 surrounding lattice values less the distance to each; for skipping ahead).
-    """
-    feat, dist, occ, lw, lh, w, h, res, ox, oy = fa
+def _clearance3(px, py, fa, far_m):
+    """``(estimate, lower, exact)`` distance [m] from (px, py) to the nearest obstacle square
+    (see :func:`static_clearance_pair`); ``exact`` is False where the value is only a lower bound
+    (beyond the tiles' exact reach, or a tile not built: then 0, which blocks)."""
+    table, pdist, pfeat, tl, occ, lw, lh, w, h, res, ox, oy, sub = fa
     gx = (px - ox) / res - 0.5
     gy = (py - oy) / res - 0.5
     if gx < -0.5 or gx > w - 0.5 or gy < -0.5 or gy > h - 0.5:
-        return 0.0, 0.0
-    sub = (lw - 1) // w  # lattice points per cell side
+        return 0.0, 0.0, True
     lj = sub * (gx + 0.5)
     li = sub * (gy + 0.5)
     j0 = int(lj)
@@ -95,11 +128,12 @@ def static_clearance_pair(px, py, fa, far_m):
         fj = 1.0
     if fi > 1.0:
         fi = 1.0
-    b = i0 * lw + j0
-    d00 = dist[b]
-    d01 = dist[b + 1]
-    d10 = dist[b + lw]
-    d11 = dist[b + lw + 1]
+    d00 = _dist_at(table, pdist, tl, i0, j0)
+    d01 = _dist_at(table, pdist, tl, i0, j0 + 1)
+    d10 = _dist_at(table, pdist, tl, i0 + 1, j0)
+    d11 = _dist_at(table, pdist, tl, i0 + 1, j0 + 1)
+    if d00 < 0.0 or d01 < 0.0 or d10 < 0.0 or d11 < 0.0:
+        return 0.0, 0.0, False  # a tile the caller did not ensure: blocked, never optimistic
     sp = 1.0 / sub  # lattice spacing [cells]
     lo = d00 - sp * math.sqrt(fi * fi + fj * fj)
     t = d01 - sp * math.sqrt(fi * fi + (1.0 - fj) ** 2)
@@ -112,46 +146,71 @@ def static_clearance_pair(px, py, fa, far_m):
     if t > lo:
         lo = t
     if lo == math.inf:  # no obstacle on the map at all
-        return math.inf, math.inf
+        return math.inf, math.inf, True
     lower = (lo - 1e-6 * (1.0 + lo)) * res  # the float32 lattice, rounded down
     if lower > far_m:
         est = ((1 - fi) * ((1 - fj) * d00 + fj * d01) + fi * ((1 - fj) * d10 + fj * d11)) * res
         if est < lower:
             est = lower
-        return est, lower
+        return est, lower, True
     # the 2 x 2 lattice points around p find the nearest square whenever it is within half a cell
     # (checked on 10^6 random points, tests/test_dwa.py); farther out, the 4 x 4 block does
-    best = _squares_near(gx, gy, i0, j0, 0, 2, feat, occ, lw, lh, w, h, sub)
-    if best >= 0.25:
-        best = min(best, _squares_near(gx, gy, i0, j0, -1, 3, feat, occ, lw, lh, w, h, sub))
+    best, exact = _squares_near(gx, gy, i0, j0, 0, 2, fa)
+    if best >= 0.25 or not exact:
+        b2, e2 = _squares_near(gx, gy, i0, j0, -1, 3, fa)
+        best = min(best, b2)
+        exact = exact and e2
+    if not exact:
+        return lower, lower, False
     if best == math.inf:
-        return math.inf, math.inf
+        return math.inf, math.inf, True
     d = math.sqrt(best) * res
-    return d, d
+    return d, d, True
+
+
+@njit(cache=True)
+def static_clearance_pair(px, py, fa, far_m):
+    """``(estimate, lower)`` distance [m] from (px, py) to the nearest obstacle square; 0 off the map.
+
+    ``fa`` is :meth:`ClearanceField.kernel_args`; the tiles around (px, py) must have been built
+    (:meth:`ClearanceField.ensure_box`; an unbuilt tile reads as 0, which blocks). The candidates
+    are the obstacle squares touching the features of the 4 x 4 lattice points around (px, py),
+    and the result is exact (estimate = lower) up to the field's :attr:`~ClearanceField.exact_m`.
+    When the lattice distance already proves the clearance exceeds ``far_m``, the lattice is
+    interpolated instead: ``estimate`` is the bilinear value (smooth, for cost terms), ``lower`` a
+    guaranteed lower bound (the best of the 4 surrounding lattice values less the distance to
+    each; for skipping ahead). Beyond ``exact_m`` both are that lower bound.
+    """
+    e, lo, _ok = _clearance3(px, py, fa, far_m)
+    return e, lo
 
 
 @njit(cache=True)
 def border_distance(px, py, fa):
     """Distance [m] from (px, py) to the map's edge (negative off the map)."""
-    w, h, res, ox, oy = fa[5], fa[6], fa[7], fa[8], fa[9]
+    w, h, res, ox, oy = fa[7], fa[8], fa[9], fa[10], fa[11]
     return min(px - ox, ox + w * res - px, py - oy, oy + h * res - py)
 
 
 @njit(cache=True)
 def static_clearance(px, py, fa, far_m):
     """Distance [m] from (px, py) to the nearest obstacle square (0 off the map); exact up to
-    ``far_m``, an interpolated value above (see :func:`static_clearance_pair`)."""
-    return static_clearance_pair(px, py, fa, far_m)[0]
+    ``far_m`` (and ``exact_m``), an interpolated value above (see :func:`static_clearance_pair`)."""
+    return _clearance3(px, py, fa, far_m)[0]
 
 
 @njit(cache=True)
 def _static_clearance_many(pts, fa, far_m):
     out = np.empty(pts.shape[0])
+    ok = np.empty(pts.shape[0], np.bool_)
     for i in range(pts.shape[0]):
-        out[i] = static_clearance(pts[i, 0], pts[i, 1], fa, far_m)
-    return out
+        e, _lo, x = _clearance3(pts[i, 0], pts[i, 1], fa, far_m)
+        out[i] = e
+        ok[i] = x
+    return out, ok
 
 
+# ====================================================================== the lattice and its tiles
 def lattice_subdivision(resolution_m: float, shape: tuple[int, int] = (1, 1), *, max_points: int = 4_000_000) -> int:
     """Lattice points per cell side: even, so cell centres, edges and corners are lattice points;
     fine enough for a spacing of at most 5 cm (2 at 0.1 m/cell and finer, 20 at 1 m/cell) unless
@@ -174,143 +233,287 @@ def _lattice_mask(occ: np.ndarray, sub: int) -> np.ndarray:
     return mask
 
 
-def _lattice_edt(mask: np.ndarray, sub: int) -> tuple[np.ndarray, np.ndarray]:
-    """Distances [cells] (float32) and flat nearest-obstacle indices (int32, -1 if none) on a lattice."""
-    lh, lw = mask.shape
+def _window_edt(occ: np.ndarray, sub: int, cy0: int, cy1: int, cx0: int, cx1: int):
+    """EDT [cells] (float64) and global lattice row/column of the features (int64) over the lattice
+    of cells ``cy0..cy1 x cx0..cx1`` (its point (a, b) is global lattice point (sub*cy0 + a,
+    sub*cx0 + b)); None when the window holds no obstacle."""
+    mask = _lattice_mask(occ[cy0:cy1 + 1, cx0:cx1 + 1], sub)
     if not mask.any():
-        return np.full(mask.shape, np.inf, np.float32), np.full(mask.shape, -1, np.int32)
+        return None
     d, idx = ndimage.distance_transform_edt(~mask, sampling=1.0 / sub, return_indices=True)
-    feat = (idx[0].astype(np.int64) * lw + idx[1]).astype(np.int32)
-    return d.astype(np.float32), feat
+    return d, idx[0].astype(np.int64) + sub * cy0, idx[1].astype(np.int64) + sub * cx0
 
 
-_FIELDS: "weakref.WeakKeyDictionary[GridMap, tuple[np.ndarray, np.ndarray]]" = weakref.WeakKeyDictionary()
-"""Cached ``(dist, feat)`` lattices per grid. The values must not refer to their grid (a field does):
-a weak-key entry whose value holds its key is never freed, and a simulation that senses cells
-makes a new grid and field every time (issue 15 found 9 GB in one sweep worker)."""
+class _Tiles:
+    """The built tiles of one grid's lattice. Holds no reference to its grid (the weak-key cache's
+    values must not hold their keys: a simulation that senses cells makes a new grid every time).
+
+    ``table[ty, tx]`` is the pool slot of tile (ty, tx) or -1; slot ``k`` holds ``dist[k]``
+    (float32 [cells]) and ``feat[k]`` (flat global lattice index of the nearest obstacle lattice
+    point, -1 where the value is only the lower bound ``reach``).
+    """
+
+    __slots__ = ("occ", "sub", "tl", "lh", "lw", "reach", "exact_m", "table", "dist", "feat", "n", "__weakref__")
+
+    def __init__(self, occ: np.ndarray, sub: int, reach: int, exact_m: float) -> None:
+        h, w = occ.shape
+        self.occ = occ
+        self.sub = sub
+        self.tl = sub * TILE_CELLS
+        self.lh, self.lw = sub * h + 1, sub * w + 1
+        self.reach = reach  # [cells] a window reaches beyond its tiles
+        self.exact_m = exact_m
+        self.table = np.full((-(-self.lh // self.tl), -(-self.lw // self.tl)), -1, np.int32)
+        fdt = np.int32 if self.lh * self.lw < 2**31 else np.int64
+        self.dist = np.empty((0, self.tl, self.tl), np.float32)
+        self.feat = np.empty((0, self.tl, self.tl), fdt)
+        self.n = 0
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.dist[: self.n].nbytes + self.feat[: self.n].nbytes + self.table.nbytes)
+
+    def _slots(self, k: int) -> np.ndarray:
+        """``k`` new pool slots (the pool grows by doubling)."""
+        need = self.n + k
+        if need > len(self.dist):
+            cap = max(need, 2 * len(self.dist), 8)
+            for name in ("dist", "feat"):
+                old = getattr(self, name)
+                new = np.empty((cap,) + old.shape[1:], old.dtype)
+                new[: self.n] = old[: self.n]
+                setattr(self, name, new)
+        out = np.arange(self.n, need)
+        self.n = need
+        return out
+
+    def build(self, ty0: int, ty1: int, tx0: int, tx1: int) -> None:
+        """Build the missing tiles of rows ty0..ty1 x columns tx0..tx1 from one window EDT."""
+        missing = np.argwhere(self.table[ty0:ty1 + 1, tx0:tx1 + 1] < 0) + (ty0, tx0)
+        if not len(missing):
+            return
+        ty0, tx0 = int(missing[:, 0].min()), int(missing[:, 1].min())
+        ty1, tx1 = int(missing[:, 0].max()), int(missing[:, 1].max())
+        tl, sub = self.tl, self.sub
+        h, w = self.occ.shape
+        i0, i1 = ty0 * tl, min(self.lh, (ty1 + 1) * tl)  # lattice rows [i0, i1)
+        j0, j1 = tx0 * tl, min(self.lw, (tx1 + 1) * tl)
+        # cells whose squares hold those lattice points, then the window around them
+        m = self.reach
+        cy0, cy1 = max(0, i0 // sub - 1 - m), min(h - 1, (i1 - 1) // sub + 1 + m)
+        cx0, cx1 = max(0, j0 // sub - 1 - m), min(w - 1, (j1 - 1) // sub + 1 + m)
+        whole = cy0 == 0 and cx0 == 0 and cy1 == h - 1 and cx1 == w - 1  # nothing beyond: exact everywhere
+        edt = _window_edt(self.occ, sub, cy0, cy1, cx0, cx1)
+        cap = math.inf if whole else float(m)
+        for ty, tx in missing:
+            if self.table[ty, tx] >= 0:
+                continue
+            a0, a1 = ty * tl, min(self.lh, (ty + 1) * tl)
+            b0, b1 = tx * tl, min(self.lw, (tx + 1) * tl)
+            (k,) = self._slots(1)
+            d = self.dist[k]
+            f = self.feat[k]
+            d[:] = 0.0  # the part of an edge tile beyond the lattice is never read; keep it defined
+            f[:] = -1
+            if edt is None:
+                d[:] = cap
+                f[:] = -1
+            else:
+                dd, fi, fj = (x[a0 - sub * cy0:a1 - sub * cy0, b0 - sub * cx0:b1 - sub * cx0] for x in edt)
+                far = dd > cap
+                d[: a1 - a0, : b1 - b0] = np.where(far, cap, dd)
+                f[: a1 - a0, : b1 - b0] = np.where(far, -1, fi * self.lw + fj)
+            self.table[ty, tx] = k
+
+    def build_many(self, todo) -> None:
+        """Build the tiles ``[(ty, tx), ...]``, one window per aligned block of 4 x 4 tiles."""
+        blocks: dict[tuple[int, int], list[tuple[int, int]]] = {}
+        for ty, tx in todo:
+            blocks.setdefault((ty // 4, tx // 4), []).append((ty, tx))
+        for group in blocks.values():
+            a = np.array(group)
+            self.build(int(a[:, 0].min()), int(a[:, 0].max()), int(a[:, 1].min()), int(a[:, 1].max()))
+
+    def build_all_from_full(self) -> None:
+        """Every tile, from one EDT of the whole lattice (exact everywhere)."""
+        self.build(0, self.table.shape[0] - 1, 0, self.table.shape[1] - 1)
+
+    def derived(self, occ: np.ndarray, cells: np.ndarray) -> "_Tiles":
+        """The tiles of ``occ`` (these tiles' occupancy with ``cells`` added): the built tiles the
+        new cells cannot change are shared by value, the others dropped (built again on demand)."""
+        out = _Tiles(occ, self.sub, self.reach, self.exact_m)
+        built = np.argwhere(self.table >= 0)
+        if not len(built):
+            return out
+        tl, sub = self.tl, self.sub
+        # each built tile's box in continuous cell coordinates, and its largest stored value
+        slots = self.table[built[:, 0], built[:, 1]]
+        y0 = built[:, 0] * tl / sub - 0.5
+        x0 = built[:, 1] * tl / sub - 0.5
+        y1, x1 = y0 + tl / sub, x0 + tl / sub
+        dmax = self.dist[slots].reshape(len(slots), -1).max(axis=1).astype(np.float64)
+        c = np.asarray(cells, dtype=np.float64).reshape(-1, 2)
+        near = np.zeros(len(slots), bool)
+        for k in range(0, len(c), 256):  # box-to-square distance of every (tile, new cell) pair
+            cx, cy = c[k:k + 256, 0][None, :], c[k:k + 256, 1][None, :]
+            dx = np.maximum(np.maximum(x0[:, None] - (cx + 0.5), (cx - 0.5) - x1[:, None]), 0.0)
+            dy = np.maximum(np.maximum(y0[:, None] - (cy + 0.5), (cy - 0.5) - y1[:, None]), 0.0)
+            near |= (np.hypot(dx, dy) <= dmax[:, None] + 1e-6).any(axis=1)
+        keep = ~near
+        if keep.any():
+            new = out._slots(int(keep.sum()))
+            out.dist[new] = self.dist[slots[keep]]
+            out.feat[new] = self.feat[slots[keep]]
+            out.table[built[keep, 0], built[keep, 1]] = new
+        return out
+
+
+_FIELDS: "weakref.WeakKeyDictionary[GridMap, _Tiles]" = weakref.WeakKeyDictionary()
+"""The lazily built tiles per grid. The values must not refer to their grid (a field does): a
+weak-key entry whose value holds its key is never freed, and a simulation that senses cells
+makes a new grid and field every time (one sweep worker once held 9 GB)."""
+
+
+def _reach_cells(grid: GridMap, exact_m: float) -> int:
+    return int(math.ceil(exact_m / grid.resolution)) + 2
 
 
 class ClearanceField:
-    """Exact distance to the nearest obstacle square for a disc robot, precomputed for one GridMap.
+    """Exact distance to the nearest obstacle square for a disc robot, for one GridMap.
 
-    Built once per (immutable) grid: an EDT with feature transform on a lattice of ``sub`` points
-    per cell side (``(sub*H+1, sub*W+1)``, ``sub`` even, :func:`lattice_subdivision`), which holds
-    the cell centres, edge midpoints and corners. Every coordinate of a lattice point is a multiple
-    of the spacing and so is every side of every obstacle square, so the nearest point of the
-    union of squares to a lattice point is itself a lattice point: the lattice EDT is exact there.
-    A query at any point measures the obstacle squares touching the features of the 2 x 2 (within
-    half a cell) or 4 x 4 surrounding lattice points (equal to ``GridMap.clearance_at`` on 10^6
-    random points; tests/test_dwa.py); the DWA asks for exactness only near its safety bar and
-    otherwise interpolates. Off the map counts as an obstacle (clearance 0): the robot must stay
-    on its map.
+    Built on demand per (immutable) grid, in tiles (module docstring): an EDT with feature
+    transform on a lattice of ``sub`` points per cell side (``(sub*H+1, sub*W+1)``, ``sub`` even,
+    :func:`lattice_subdivision`), which holds the cell centres, edge midpoints and corners. A query
+    at any point measures the obstacle squares touching the features of the 2 x 2 (within half a
+    cell) or 4 x 4 surrounding lattice points (equal to ``GridMap.clearance_at`` on 10^6 random
+    points; tests/test_dwa.py); the DWA asks for exactness only near its safety bar and otherwise
+    interpolates. Off the map counts as an obstacle (clearance 0): the robot must stay on its map.
 
     Use :func:`clearance_field` (cached per grid instance, never stale because grids never change)
-    and :meth:`with_obstacles` for a local, exact update when sensed obstacles are added.
+    and :meth:`with_obstacles` when sensed obstacles are added (the tiles they cannot change are kept).
     """
 
-    __slots__ = ("grid", "dist", "feat", "__weakref__")
+    __slots__ = ("grid", "tiles", "__weakref__")
 
-    def __init__(self, grid: GridMap, dist: np.ndarray, feat: np.ndarray) -> None:
+    def __init__(self, grid: GridMap, tiles: _Tiles) -> None:
         self.grid = grid
-        self.dist = dist
-        self.feat = feat
-        for a in (self.dist, self.feat):
-            a.setflags(write=False)
+        self.tiles = tiles
 
     @classmethod
     def build(cls, grid: GridMap) -> "ClearanceField":
-        """Full lattice EDT of ``grid`` (prefer :func:`clearance_field`, which caches)."""
-        sub = lattice_subdivision(grid.resolution, grid.shape)
-        d, f = _lattice_edt(_lattice_mask(grid.occupancy, sub), sub)
-        return cls(grid, d, f)
+        """Every tile at once, from one EDT of the whole lattice (exact everywhere; not cached).
+        Prefer :func:`clearance_field`, which builds what is asked for and caches."""
+        if not isinstance(grid, GridMap):
+            raise ValueError(f"grid must be a GridMap, got {type(grid).__name__}")
+        t = _Tiles(grid.occupancy, lattice_subdivision(grid.resolution, grid.shape), max(grid.shape) + 2, math.inf)
+        t.build_all_from_full()
+        return cls(grid, t)
 
     @property
     def sub(self) -> int:
         """Lattice points per cell side (:func:`lattice_subdivision`)."""
-        return (self.dist.shape[1] - 1) // self.grid.width
+        return self.tiles.sub
+
+    @property
+    def exact_m(self) -> float:
+        """Distance [m] up to which every value is exact (beyond: a lower bound at least this large)."""
+        return self.tiles.exact_m
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the built tiles."""
+        return self.tiles.nbytes
 
     def kernel_args(self):
         """The tuple the numba kernels (:func:`static_clearance_pair`, :func:`static_clearance`,
-        :func:`border_distance`) take for this field."""
-        g = self.grid
-        return (self.feat.reshape(-1), self.dist.reshape(-1), g.occupancy, self.dist.shape[1], self.dist.shape[0],
-                g.width, g.height, g.resolution, g.origin[0], g.origin[1])
+        :func:`border_distance`) take for this field. Build the tiles they will read first
+        (:meth:`ensure_box`)."""
+        g, t = self.grid, self.tiles
+        return (t.table, t.dist, t.feat, t.tl, g.occupancy, t.lw, t.lh, g.width, g.height, g.resolution,
+                g.origin[0], g.origin[1], t.sub)
+
+    def ensure_box(self, lo_m, hi_m) -> None:
+        """Build the tiles a query anywhere in the grid-frame box ``lo_m``..``hi_m`` [m] reads."""
+        g, t = self.grid, self.tiles
+        res = g.resolution
+        j = t.sub * ((np.array([lo_m[0], hi_m[0]], dtype=np.float64) - g.origin[0]) / res)
+        i = t.sub * ((np.array([lo_m[1], hi_m[1]], dtype=np.float64) - g.origin[1]) / res)
+        ny, nx = t.table.shape
+        ty0, ty1 = (int(min(max(math.floor(v), 0), t.lh - 1)) // t.tl for v in (i[0] - 2, i[1] + 3))
+        tx0, tx1 = (int(min(max(math.floor(v), 0), t.lw - 1)) // t.tl for v in (j[0] - 2, j[1] + 3))
+        if (t.table[ty0:ty1 + 1, tx0:tx1 + 1] < 0).any():
+            t.build(ty0, min(ty1, ny - 1), tx0, min(tx1, nx - 1))
+
+    def ensure_disc(self, xy_m, radius_m: float) -> None:
+        """:meth:`ensure_box` for the disc of ``radius_m`` [m] around ``xy_m``."""
+        x, y = float(xy_m[0]), float(xy_m[1])
+        r = float(radius_m) + self.grid.resolution
+        self.ensure_box((x - r, y - r), (x + r, y + r))
+
+    def _ensure_points(self, p: np.ndarray) -> None:
+        g, t = self.grid, self.tiles
+        if not len(p):
+            return
+        li = t.sub * ((p[:, 1] - g.origin[1]) / g.resolution)
+        lj = t.sub * ((p[:, 0] - g.origin[0]) / g.resolution)
+        ok = np.isfinite(li) & np.isfinite(lj)
+        li, lj = li[ok], lj[ok]
+        tiles = set()
+        for di in (-2, 3):
+            ti = np.clip(np.floor(li + di), 0, t.lh - 1).astype(np.int64) // t.tl
+            for dj in (-2, 3):
+                tj = np.clip(np.floor(lj + dj), 0, t.lw - 1).astype(np.int64) // t.tl
+                tiles.update(np.unique(ti * t.table.shape[1] + tj).tolist())
+        todo = [divmod(k, t.table.shape[1]) for k in tiles]
+        t.build_many([(a, b) for a, b in todo if t.table[a, b] < 0])
 
     def at(self, points_m: np.ndarray, *, far_m: float = math.inf) -> np.ndarray:
         """Clearance [m] at ``(N, 2)`` map-frame points (``(N,)``; a scalar for one ``(2,)`` point).
 
         Values above ``far_m`` may be returned as a lower bound that is still above ``far_m``.
+        Below it every value is exact: beyond the tiles' exact reach by an exact scan of the map
+        (:func:`core.clearance.squares.points_clearance_cells`).
         """
         p = np.ascontiguousarray(np.atleast_2d(np.asarray(points_m, dtype=np.float64)))
-        out = _static_clearance_many(p, self.kernel_args(), float(far_m))
+        self._ensure_points(p)
+        out, ok = _static_clearance_many(p, self.kernel_args(), float(far_m))
+        fix = np.nonzero(~ok & (out <= far_m))[0]
+        if len(fix):
+            g = self.grid
+            out[fix] = points_clearance_cells(g.occupancy, g.world_to_grid(p[fix]),
+                                              tree=lambda: g._obstacle_tree) * g.resolution
         return out if np.ndim(points_m) > 1 else float(out[0])
 
     @property
     def centre_clearance_m(self) -> np.ndarray:
-        """``[H, W]`` exact distance [m] from each cell centre to the nearest obstacle square."""
-        k = self.sub
-        return self.dist[k // 2::k, k // 2::k].astype(np.float64) * self.grid.resolution
+        """``[H, W]`` exact distance [m] from each cell centre to the nearest obstacle square: the
+        lattice's values there (float32), from :attr:`GridMap.square_clearance_cells` without
+        building any tile."""
+        return self.grid.square_clearance_cells.astype(np.float32).astype(np.float64) * self.grid.resolution
 
-    def with_obstacles(self, cells: np.ndarray, *, cap_m: float = 3.0) -> "ClearanceField":
-        """The field of ``grid.with_obstacles(cells)``, updated in a window around the new cells.
-
-        Exact wherever the new clearance is <= ``cap_m``; elsewhere it stays a valid upper bound
-        above ``cap_m`` (the old obstacles are still there). The new field is cached for the new grid.
-        """
+    def with_obstacles(self, cells: np.ndarray, *, cap_m: float | None = None) -> "ClearanceField":
+        """The field of ``grid.with_obstacles(cells)``: the built tiles the new cells cannot change
+        are kept, the others are built again when next asked for. Exact as any field (``cap_m`` is
+        accepted for compatibility and ignored). The new field is cached for the new grid."""
         c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
         new_grid = self.grid.with_obstacles(c)
         if len(c) == 0:
             return self
-        if not np.isfinite(self.dist).any():  # the old map had no obstacle at all: rebuild
-            out = ClearanceField.build(new_grid)
-            _FIELDS[new_grid] = (out.dist, out.feat)
-            return out
-        lh, lw = self.dist.shape
-        k = self.sub
-        e = int(math.ceil(k * (cap_m / new_grid.resolution + 1.0)))  # window margin [lattice points]
-        i_lo, i_hi = k * int(c[:, 1].min()), k * int(c[:, 1].max()) + k
-        j_lo, j_hi = k * int(c[:, 0].min()), k * int(c[:, 0].max()) + k
-        # inner window: where the new cells can lower a clearance below cap; outer: its sources
-        ii0, ii1, ij0, ij1 = max(0, i_lo - e), min(lh - 1, i_hi + e), max(0, j_lo - e), min(lw - 1, j_hi + e)
-        oi0, oi1, oj0, oj1 = max(0, ii0 - e), min(lh - 1, ii1 + e), max(0, ij0 - e), min(lw - 1, ij1 + e)
-        # lattice rows oi0..oi1 touch cells (oi0 - k)//k .. oi1//k
-        cy0, cy1 = max(0, (oi0 - k) // k), min(new_grid.height - 1, oi1 // k)
-        cx0, cx1 = max(0, (oj0 - k) // k), min(new_grid.width - 1, oj1 // k)
-        sub_mask = _lattice_mask(new_grid.occupancy[cy0:cy1 + 1, cx0:cx1 + 1], k)
-        sub_d, sub_idx = _sub_edt(sub_mask, k)
-        # sub lattice point (a, b) is global lattice point (k*cy0 + a, k*cx0 + b)
-        a0, a1 = ii0 - k * cy0, ii1 - k * cy0 + 1
-        b0, b1 = ij0 - k * cx0, ij1 - k * cx0 + 1
-        d_new = sub_d[a0:a1, b0:b1]
-        gi = sub_idx[0][a0:a1, b0:b1].astype(np.int64) + k * cy0
-        gj = sub_idx[1][a0:a1, b0:b1].astype(np.int64) + k * cx0
-        dist = np.array(self.dist, copy=True)
-        feat = np.array(self.feat, copy=True)
-        old = dist[ii0:ii1 + 1, ij0:ij1 + 1]
-        better = d_new < old
-        old[better] = d_new[better]
-        ftile = feat[ii0:ii1 + 1, ij0:ij1 + 1]
-        ftile[better] = (gi * lw + gj)[better].astype(np.int32)
-        out = ClearanceField(new_grid, dist, feat)
-        _FIELDS[new_grid] = (out.dist, out.feat)
+        out = ClearanceField(new_grid, self.tiles.derived(new_grid.occupancy, c))
+        _FIELDS[new_grid] = out.tiles
         return out
 
 
-def _sub_edt(mask: np.ndarray, sub: int):
-    if not mask.any():
-        z = np.zeros(mask.shape, np.int32)
-        return np.full(mask.shape, np.inf, np.float32), (z, z)
-    d, idx = ndimage.distance_transform_edt(~mask, sampling=1.0 / sub, return_indices=True)
-    return d.astype(np.float32), (idx[0], idx[1])
-
-
-def clearance_field(grid: GridMap) -> ClearanceField:
-    """The :class:`ClearanceField` of ``grid``, built on first use and kept as long as the grid lives."""
+def clearance_field(grid: GridMap, *, exact_m: float = EXACT_M) -> ClearanceField:
+    """The :class:`ClearanceField` of ``grid``, its tiles built on demand and kept as long as the
+    grid lives; exact up to at least ``exact_m`` [m]."""
     if not isinstance(grid, GridMap):
         raise ValueError(f"grid must be a GridMap, got {type(grid).__name__}")
-    cached = _FIELDS.get(grid)
-    f = None if cached is None else ClearanceField(grid, *cached)
-    if f is None:
-        f = ClearanceField.build(grid)
-        _FIELDS[grid] = (f.dist, f.feat)
-    return f
+    if not (isinstance(exact_m, (int, float)) and exact_m > 0):
+        raise ValueError(f"exact_m must be a number > 0 [m], got {exact_m!r}")
+    t = _FIELDS.get(grid)
+    if t is None or t.exact_m < exact_m:
+        t = _Tiles(grid.occupancy, lattice_subdivision(grid.resolution, grid.shape), _reach_cells(grid, exact_m),
+                   float(exact_m))
+        _FIELDS[grid] = t
+    return ClearanceField(grid, t)

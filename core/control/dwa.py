@@ -41,7 +41,14 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
-from ..clearance.field import ClearanceField, border_distance, clearance_field, static_clearance, static_clearance_pair
+from ..clearance.field import (
+    EXACT_M,
+    ClearanceField,
+    border_distance,
+    clearance_field,
+    static_clearance,
+    static_clearance_pair,
+)
 from ..grid import GridMap
 from .path import TrackPath
 from .robot import RobotParams, RobotState, _check, arc_step, wrap_angle
@@ -53,6 +60,8 @@ __all__ = [
     "dynamic_window",
     "visible_target",
     "safety_bar",
+    "rollout_reach_m",
+    "exact_clearance_needed_m",
     "RecoveryParams",
     "RECOVERY_STAGES",
     "OBSTACLE_COLUMNS",
@@ -491,6 +500,19 @@ def desired_speed(remaining_m: float, *, params: DwaParams, robot: RobotParams) 
     return min(robot.v_max_mps, math.sqrt(max(0.0, 2.0 * params.goal_slowdown * robot.accel_mps2 * remaining_m)))
 
 
+def rollout_reach_m(*, params: DwaParams, robot: RobotParams) -> float:
+    """Farthest [m] a rollout gets from the robot: the horizon at top speed, then the braking tail."""
+    v = robot.v_max_mps
+    return v * params.horizon_s + (v * v / (2.0 * robot.accel_mps2) if params.braking_tail else 0.0) + params.check_step_m
+
+
+def exact_clearance_needed_m(*, params: DwaParams, robot: RobotParams) -> float:
+    """Static clearance [m] up to which the DWA's decisions read exact values: the safety bar
+    follows the current clearance up to radius + 1.5 safety margins (:func:`safety_bar`) and the
+    clearance cost reaches 0 at bar + ``clearance_influence_m``."""
+    return robot.radius_m + 1.5 * params.safety_margin_m + params.clearance_influence_m
+
+
 def safety_bar(c_now: float, *, params: DwaParams, robot: RobotParams) -> float:
     """Clearance [m] every point of an admissible rollout keeps, given the current clearance.
 
@@ -516,6 +538,8 @@ def visible_target(path: TrackPath, xy_m: np.ndarray, progress_s: float, lookahe
     k = int(min(40, max(2, math.ceil(lookahead_m / step))))
     s_c = progress_s + lookahead_m * (1.0 - np.arange(k) / k)  # far to near
     cand = np.ascontiguousarray(path.points_at(s_c))
+    box = np.vstack([cand, np.asarray(xy_m, dtype=np.float64).reshape(1, 2)])
+    clearance.ensure_box(box.min(axis=0), box.max(axis=0))
     i = _first_visible(float(xy_m[0]), float(xy_m[1]), cand, clearance.kernel_args(), float(bar), step)
     if i < 0:
         return cand[0], float(s_c[0])
@@ -542,16 +566,23 @@ def dwa_step(
     """
     if not isinstance(state, RobotState):
         raise ValueError(f"state must be a RobotState, got {type(state).__name__}")
+    need = exact_clearance_needed_m(params=params, robot=robot)
     if isinstance(clearance, GridMap):
-        clearance = clearance_field(clearance)
+        clearance = clearance_field(clearance, exact_m=max(EXACT_M, need))
     if not isinstance(clearance, ClearanceField):
         raise ValueError(f"clearance must be a ClearanceField or GridMap, got {type(clearance).__name__}")
+    if clearance.exact_m < need:
+        raise ValueError(f"the clearance field is exact up to {clearance.exact_m:g} m but this DWA reads clearances up "
+                         f"to {need:g} m (radius + 1.5 safety margins + clearance influence): build it with "
+                         f"clearance_field(grid, exact_m={need:g})")
     path = TrackPath.from_points(path_m)
     movers = _as_obstacles(obstacles)
     la = params.lookahead_m if lookahead_m is None else _check("lookahead_m", lookahead_m, lo=0.0, lo_open=True)
     xy = np.array([state.x_m, state.y_m])
     if progress_s is None:
         progress_s, _ = path.project(xy)
+    # the tiles every query below reads: the rollouts (horizon and braking tail) around the robot
+    clearance.ensure_disc(xy, rollout_reach_m(params=params, robot=robot))
     fa = clearance.kernel_args()
 
     # the safety bar: radius + margin, lowered toward the current clearance when already inside it
@@ -560,6 +591,7 @@ def dwa_step(
     bar = safety_bar(c_now, params=params, robot=robot)
 
     target, s_target = visible_target(path, xy, progress_s, la, clearance, bar=min(bar, c_static))
+    fa = clearance.kernel_args()  # visible_target may have built tiles (the pool can move)
     # the path near where the rollouts end (within v_max * horizon of the robot), for the distance term
     reach = robot.v_max_mps * params.horizon_s + 1.0
     window = path.window(progress_s - 1.0, progress_s + reach)

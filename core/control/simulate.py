@@ -34,9 +34,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..clearance.field import ClearanceField, clearance_field
+from ..clearance.field import EXACT_M, ClearanceField, clearance_field
 from ..grid import GridMap
-from .dwa import DwaParams, RecoveryParams
+from .dwa import DwaParams, RecoveryParams, exact_clearance_needed_m
 from .path import TrackPath
 from .robot import RobotParams, RobotState, _check, arc_rollout
 from .tracker import DwaTracker
@@ -198,8 +198,8 @@ def _blocked_by_new(path: TrackPath, s_from: float, old: ClearanceField, new: Cl
     step = 0.5 * new.grid.resolution
     s = np.arange(max(0.0, s_from), path.length_m + step, step)
     pts = np.array([path.point_at(v) for v in s]) if len(s) < 5000 else path.points_m
-    c_new = new.at(pts)
-    c_old = old.at(pts)
+    c_new = new.at(pts, far_m=bar)  # above the bar a lower bound is as good
+    c_old = old.at(pts, far_m=bar)
     return bool(((c_new < bar) & (c_new < c_old - 1e-12)).any())
 
 
@@ -252,7 +252,7 @@ def simulate(
     estimates: list[tuple[float, float, float]] = []
     ws = world.initial_state()
     known = grid_known
-    field_ = clearance_field(known)
+    field_ = clearance_field(known, exact_m=max(EXACT_M, exact_clearance_needed_m(params=dwa, robot=robot)))
     true_grid = world.true_grid
     tracker = DwaTracker(path, params=dwa, robot=robot, recovery=recovery)
     bar = robot.radius_m + dwa.safety_margin_m

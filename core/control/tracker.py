@@ -194,6 +194,7 @@ class DwaTracker:
         rp = self.recovery
         movers = _as_obstacles(obstacles)
         target = self.path.point_at(self.progress_s + self.params.lookahead_m)
+        clearance.ensure_disc(state.xy, rp.escape_m + self.params.check_step_m)
         fa = clearance.kernel_args()
         c_now = min(static_clearance(state.x_m, state.y_m, fa, math.inf),
                     _clear_moving(state.x_m, state.y_m, 0.0, movers, 0.0))

@@ -1,0 +1,124 @@
+"""The lazily built, tiled clearance field against the full one (one EDT of the whole lattice) and
+against the exact point-to-square distance (``GridMap.clearance_at``); tracking with either field
+gives the same run."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from core.clearance import ClearanceField, clearance_field
+from core.clearance.field import _FIELDS, _clearance3
+from core.control import RobotParams, RobotState, World, simulate
+from core.grid import GridMap
+
+
+def blobs(seed: int, shape=(90, 130), res=0.05, n=25) -> GridMap:
+    """Sparse rectangles on a map wider than a tile window, so tiles hold capped values."""
+    rng = np.random.default_rng(seed)
+    occ = np.zeros(shape, bool)
+    for _ in range(n):
+        y, x = rng.integers(0, shape[0]), rng.integers(0, shape[1])
+        occ[y:y + rng.integers(1, 6), x:x + rng.integers(1, 6)] = True
+    return GridMap(occ, resolution=res, origin=(-1.0, 0.5))
+
+
+def full_dist(f: ClearanceField) -> np.ndarray:
+    """The whole lattice ``[lh, lw]`` of a fully built field."""
+    t = f.tiles
+    out = np.empty((t.lh, t.lw), np.float32)
+    for ty in range(t.table.shape[0]):
+        for tx in range(t.table.shape[1]):
+            a0, a1 = ty * t.tl, min(t.lh, (ty + 1) * t.tl)
+            b0, b1 = tx * t.tl, min(t.lw, (tx + 1) * t.tl)
+            out[a0:a1, b0:b1] = t.dist[t.table[ty, tx], : a1 - a0, : b1 - b0]
+    return out
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), exact=st.sampled_from([0.2, 0.4, 1.0]))
+def test_lazy_field_equals_the_full_one_where_both_exist(seed, exact):
+    g = blobs(seed % 50)
+    full = ClearanceField.build(g)
+    lazy = clearance_field(GridMap(g.occupancy, resolution=g.resolution, origin=g.origin), exact_m=exact)
+    rng = np.random.default_rng(seed)
+    pts = np.asarray(g.origin) + rng.random((600, 2)) * np.asarray(g.size_m)
+    got = lazy.at(pts)
+    assert np.allclose(got, full.at(pts), atol=1e-9)
+    assert np.allclose(got, g.clearance_at(pts), atol=1e-9)
+    # tile by tile: equal where the lazy tile holds a feature, a lower bound >= its reach elsewhere
+    F = full_dist(full)
+    t = lazy.tiles
+    built = np.argwhere(t.table >= 0)
+    if exact <= 0.4:  # the windows did not cover the map: some values are only lower bounds
+        assert any((t.feat[t.table[ty, tx]] < 0).any() for ty, tx in built)
+    for ty, tx in built:
+        a0, a1 = ty * t.tl, min(t.lh, (ty + 1) * t.tl)
+        b0, b1 = tx * t.tl, min(t.lw, (tx + 1) * t.tl)
+        d = t.dist[t.table[ty, tx], : a1 - a0, : b1 - b0]
+        f = t.feat[t.table[ty, tx], : a1 - a0, : b1 - b0]
+        ref = F[a0:a1, b0:b1]
+        assert np.array_equal(d[f >= 0], ref[f >= 0])
+        assert (ref[f < 0] >= t.reach - 1e-6).all() and (d[f < 0] <= ref[f < 0]).all()
+    # the kernel the DWA calls: exact up to exact_m, never above the truth
+    fa = lazy.kernel_args()
+    for p, want in zip(pts[:200], g.clearance_at(pts[:200])):
+        e, lo, ok = _clearance3(p[0], p[1], fa, math.inf)
+        assert lo <= want + 1e-9
+        if want <= exact:
+            assert ok and abs(e - want) < 1e-9
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 30))
+def test_lazy_field_after_sensing_equals_a_fresh_full_field(seed, n):
+    g = blobs(seed % 50)
+    lazy = clearance_field(g, exact_m=0.5)
+    rng = np.random.default_rng(seed)
+    pts = np.asarray(g.origin) + rng.random((500, 2)) * np.asarray(g.size_m)
+    lazy.at(pts[:250])  # some tiles built before the update, some after
+    cells = np.stack([rng.integers(0, g.width, n), rng.integers(0, g.height, n)], axis=1)
+    f2 = lazy.with_obstacles(cells)
+    assert _FIELDS[f2.grid] is f2.tiles
+    ref = ClearanceField.build(f2.grid)
+    assert np.allclose(f2.at(pts), ref.at(pts), atol=1e-9)
+    assert np.allclose(lazy.at(pts), g.clearance_at(pts), atol=1e-9)  # the old field is untouched
+
+
+def test_lazy_field_builds_only_what_is_asked_for():
+    occ = np.zeros((2000, 2000), bool)
+    occ[::97, :] = True  # walls every ~5 m
+    g = GridMap(occ, resolution=0.05)
+    f = clearance_field(g)
+    f.ensure_disc((50.0, 50.0), 2.5)
+    assert 0 < f.nbytes < 10e6  # the whole lattice would be 4001 x 4001 x 8 bytes = 128 MB
+    assert f.at(np.array([50.0, 50.0])) == g.clearance_at(np.array([50.0, 50.0]))
+
+
+def test_empty_map_lazy_field_is_inf():
+    g = GridMap(np.zeros((300, 300), bool), resolution=0.05)
+    assert clearance_field(g).at(np.array([7.0, 7.0])) == math.inf
+
+
+def test_tracking_is_the_same_with_the_lazy_and_the_full_field():
+    """A corridor with a pillar, wider than a tile window: the simulation with the lazy tiles and
+    with the full field (put in the cache) drive the same trajectory."""
+    occ = np.zeros((60, 240), bool)
+    occ[0, :] = occ[-1, :] = True
+    occ[22:34, 110:122] = True  # a pillar to pass
+    occ[40:, 60:64] = True
+    runs = []
+    for full in (False, True):
+        g = GridMap(occ.copy(), resolution=0.05)
+        if full:
+            _FIELDS[g] = ClearanceField.build(g).tiles
+        path = np.array([[0.5, 1.5], [6.0, 1.2], [11.5, 1.4]])
+        world = World(known=g, unknown_cells=np.array([[150, 28], [150, 29]]), movers=(), sensor_range_m=2.0)
+        res = simulate(g, world, path, RobotState(0.5, 1.5, 0.0), robot=RobotParams())
+        runs.append(res)
+    a, b = runs
+    assert a.metrics.reason == b.metrics.reason
+    assert np.array_equal(a.trajectory, b.trajectory)
