@@ -364,14 +364,7 @@ class GridMap:
         obstacle), H = -p log2 p - (1 - p) log2 (1 - p). H > 0 exactly when the inner ring holds an
         obstacle, the test adaptive A* uses to switch connectivity (Fig 5-6). Read-only.
         """
-        occ = np.pad(self.occupancy.astype(np.float64), 1, constant_values=1.0)
-        kernel = np.ones((3, 3))
-        kernel[1, 1] = 0.0
-        counts = ndimage.convolve(occ, kernel, mode="constant", cval=1.0)[1:-1, 1:-1]
-        p = counts / 8.0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            h = -(p * np.log2(p) + (1 - p) * np.log2(1 - p))
-        h = np.nan_to_num(h, nan=0.0)
+        h = _ENTROPY_OF_COUNT[_inner_ring_counts(self.occupancy)]  # 9 possible values: a table
         h.setflags(write=False)
         return h
 
@@ -409,6 +402,10 @@ class GridMap:
             # Adding obstacles only lowers distances: new EDT = min(old EDT, distance to the new
             # cells), which is exact and cheap when few cells are added.
             new.__dict__["clearance_cells"] = _clearance_after_adding(self.clearance_cells, c)
+        if value and "square_clearance_cells" in self.__dict__:
+            sq = _square_clearance_after_adding(self.square_clearance_cells, c)  # exact, local
+            sq.setflags(write=False)
+            new.__dict__["square_clearance_cells"] = sq
         return new
 
     def with_obstacles(self, cells: Iterable[Sequence[int]] | np.ndarray) -> "GridMap":
@@ -434,6 +431,49 @@ class GridMap:
             + (f"unknown={self.unknown_fraction:.1%}, " if self.has_unknown else "")
             + f"name={self.name!r})"
         )
+
+
+def _ring_entropy(k: int) -> float:
+    p = k / 8.0
+    return 0.0 if k in (0, 8) else -(p * math.log2(p) + (1 - p) * math.log2(1 - p))
+
+
+_ENTROPY_OF_COUNT = np.array([_ring_entropy(k) for k in range(9)])
+"""Inner-ring entropy [bits] of a cell with k obstacle cells among its 8 neighbours."""
+
+
+def _inner_ring_counts(occ: np.ndarray) -> np.ndarray:
+    """``[H, W]`` uint8: obstacle cells among each cell's 8 neighbours (off-map counts as obstacle)."""
+    pad = np.pad(np.asarray(occ, dtype=np.uint8), 1, constant_values=1)
+    h, w = occ.shape
+    out = np.zeros((h, w), np.uint8)
+    for dy in (0, 1, 2):
+        for dx in (0, 1, 2):
+            if dy != 1 or dx != 1:
+                out += pad[dy:dy + h, dx:dx + w]
+    return out
+
+
+def _square_clearance_after_adding(old: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Exact :attr:`GridMap.square_clearance_cells` after adding obstacle ``cells`` to a grid whose
+    field was ``old`` [cells]: ``min(old, distance to the new squares)``, the latter computed only
+    in the window where it can be smaller than every old value."""
+    from .clearance import square_clearance_cells
+
+    h, w = old.shape
+    finite = old[np.isfinite(old)]
+    if not finite.size:  # no obstacle before: the new cells are all there is
+        mask = np.zeros((h, w), bool)
+        mask[cells[:, 1], cells[:, 0]] = True
+        return square_clearance_cells(mask)
+    r = int(math.ceil(float(finite.max()))) + 1
+    x0, x1 = max(0, int(cells[:, 0].min()) - r), min(w, int(cells[:, 0].max()) + r + 1)
+    y0, y1 = max(0, int(cells[:, 1].min()) - r), min(h, int(cells[:, 1].max()) + r + 1)
+    mask = np.zeros((y1 - y0, x1 - x0), bool)
+    mask[cells[:, 1] - y0, cells[:, 0] - x0] = True
+    out = np.array(old, dtype=np.float64, copy=True)
+    np.minimum(out[y0:y1, x0:x1], square_clearance_cells(mask), out=out[y0:y1, x0:x1])
+    return out
 
 
 def _clearance_after_adding(old: np.ndarray, cells: np.ndarray) -> np.ndarray:

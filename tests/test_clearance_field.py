@@ -122,3 +122,33 @@ def test_tracking_is_the_same_with_the_lazy_and_the_full_field():
     a, b = runs
     assert a.metrics.reason == b.metrics.reason
     assert np.array_equal(a.trajectory, b.trajectory)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 40), density=st.sampled_from([0.0, 0.02, 0.2]))
+def test_square_clearance_after_adding_obstacles_equals_a_fresh_transform(seed, n, density):
+    rng = np.random.default_rng(seed)
+    g = GridMap(rng.random((37, 53)) < density)
+    _ = g.square_clearance_cells  # cached: the edit carries it over locally
+    cells = np.stack([rng.integers(0, g.width, n), rng.integers(0, g.height, n)], axis=1)
+    g2 = g.with_obstacles(cells)
+    assert "square_clearance_cells" in g2.__dict__
+    fresh = GridMap(g2.occupancy).square_clearance_cells
+    assert np.array_equal(g2.square_clearance_cells, fresh)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), density=st.sampled_from([0.0, 0.1, 0.5, 1.0]))
+def test_inner_ring_entropy_table_equals_the_formula(seed, density):
+    from scipy import ndimage
+
+    rng = np.random.default_rng(seed)
+    g = GridMap(rng.random((23, 31)) < density)
+    occ = np.pad(g.occupancy.astype(np.float64), 1, constant_values=1.0)
+    kernel = np.ones((3, 3))
+    kernel[1, 1] = 0.0
+    p = ndimage.convolve(occ, kernel, mode="constant", cval=1.0)[1:-1, 1:-1] / 8.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        want = np.nan_to_num(-(p * np.log2(p) + (1 - p) * np.log2(1 - p)), nan=0.0)
+    assert np.allclose(g.inner_ring_entropy, want, rtol=0, atol=1e-15)
+    assert ((g.inner_ring_entropy > 0) == (want > 0)).all()

@@ -27,6 +27,7 @@ Everything is deterministic: the same inputs (and disturbance seed) give the sam
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from dataclasses import dataclass
@@ -297,6 +298,10 @@ def simulate(
             ev("replan", f"{why}; re-planning failed, keeping the path")
             return
         tracker.set_path(new_path, t_s=t, state=belief)
+        # planning caches its safety model on the known grid, which refers back to the grid: a
+        # cycle only the cyclic collector frees. Each re-plan plans on a new known grid with
+        # whole-map fields (tens of MB on a 2000 x 2000 map), so free the old ones now.
+        gc.collect()
         plans.append((t, tracker.path.points_m.copy()))
         replans += 1
         ev("replan", f"{why}; new path {tracker.path.length_m:.2f} m")
