@@ -461,12 +461,12 @@ def _square_clearance_after_adding(old: np.ndarray, cells: np.ndarray) -> np.nda
     from .clearance import square_clearance_cells
 
     h, w = old.shape
-    finite = old[np.isfinite(old)]
-    if not finite.size:  # no obstacle before: the new cells are all there is
+    top = float(old.max())  # every value is finite once there is one obstacle
+    if not math.isfinite(top):  # no obstacle before: the new cells are all there is
         mask = np.zeros((h, w), bool)
         mask[cells[:, 1], cells[:, 0]] = True
         return square_clearance_cells(mask)
-    r = int(math.ceil(float(finite.max()))) + 1
+    r = int(math.ceil(top)) + 1
     x0, x1 = max(0, int(cells[:, 0].min()) - r), min(w, int(cells[:, 0].max()) + r + 1)
     y0, y1 = max(0, int(cells[:, 1].min()) - r), min(h, int(cells[:, 1].max()) + r + 1)
     mask = np.zeros((y1 - y0, x1 - x0), bool)

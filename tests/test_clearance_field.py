@@ -5,15 +5,22 @@ gives the same run."""
 from __future__ import annotations
 
 import math
+from unittest import mock
 
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from core.clearance import ClearanceField, clearance_field
+from core.clearance import field as field_module
 from core.clearance.field import _FIELDS, _clearance3
 from core.control import RobotParams, RobotState, World, simulate
 from core.grid import GridMap
+
+
+def tiled():
+    """Small maps are built whole at the first query; these tests want them tile by tile."""
+    return mock.patch.object(field_module, "FULL_BUILD_POINTS", 0)
 
 
 def blobs(seed: int, shape=(90, 130), res=0.05, n=25) -> GridMap:
@@ -38,9 +45,32 @@ def full_dist(f: ClearanceField) -> np.ndarray:
     return out
 
 
+def check_tiles(lazy: ClearanceField, full: ClearanceField) -> bool:
+    """Tile by tile: the lazy values equal the full ones where the lazy tile holds a feature, and
+    are a lower bound at least the tile's reach elsewhere. True when some value was such a bound."""
+    F = full_dist(full)
+    t = lazy.tiles
+    capped = False
+    for ty, tx in np.argwhere(t.table >= 0):
+        a0, a1 = ty * t.tl, min(t.lh, (ty + 1) * t.tl)
+        b0, b1 = tx * t.tl, min(t.lw, (tx + 1) * t.tl)
+        d = t.dist[t.table[ty, tx], : a1 - a0, : b1 - b0]
+        f = t.feat[t.table[ty, tx], : a1 - a0, : b1 - b0]
+        ref = F[a0:a1, b0:b1]
+        assert np.array_equal(d[f >= 0], ref[f >= 0])
+        assert (ref[f < 0] >= t.reach - 1e-6).all() and (d[f < 0] <= ref[f < 0]).all()
+        capped |= bool((f < 0).any())
+    return capped
+
+
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 10_000), exact=st.sampled_from([0.2, 0.4, 1.0]))
 def test_lazy_field_equals_the_full_one_where_both_exist(seed, exact):
+    with tiled():
+        lazy_equals_full(seed, exact)
+
+
+def lazy_equals_full(seed, exact):
     g = blobs(seed % 50)
     full = ClearanceField.build(g)
     lazy = clearance_field(GridMap(g.occupancy, resolution=g.resolution, origin=g.origin), exact_m=exact)
@@ -49,20 +79,9 @@ def test_lazy_field_equals_the_full_one_where_both_exist(seed, exact):
     got = lazy.at(pts)
     assert np.allclose(got, full.at(pts), atol=1e-9)
     assert np.allclose(got, g.clearance_at(pts), atol=1e-9)
-    # tile by tile: equal where the lazy tile holds a feature, a lower bound >= its reach elsewhere
-    F = full_dist(full)
-    t = lazy.tiles
-    built = np.argwhere(t.table >= 0)
+    capped = check_tiles(lazy, full)
     if exact <= 0.4:  # the windows did not cover the map: some values are only lower bounds
-        assert any((t.feat[t.table[ty, tx]] < 0).any() for ty, tx in built)
-    for ty, tx in built:
-        a0, a1 = ty * t.tl, min(t.lh, (ty + 1) * t.tl)
-        b0, b1 = tx * t.tl, min(t.lw, (tx + 1) * t.tl)
-        d = t.dist[t.table[ty, tx], : a1 - a0, : b1 - b0]
-        f = t.feat[t.table[ty, tx], : a1 - a0, : b1 - b0]
-        ref = F[a0:a1, b0:b1]
-        assert np.array_equal(d[f >= 0], ref[f >= 0])
-        assert (ref[f < 0] >= t.reach - 1e-6).all() and (d[f < 0] <= ref[f < 0]).all()
+        assert capped
     # the kernel the DWA calls: exact up to exact_m, never above the truth
     fa = lazy.kernel_args()
     for p, want in zip(pts[:200], g.clearance_at(pts[:200])):
@@ -73,9 +92,14 @@ def test_lazy_field_equals_the_full_one_where_both_exist(seed, exact):
 
 
 @settings(max_examples=15, deadline=None)
-@given(seed=st.integers(0, 10_000), n=st.integers(1, 30))
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 150))
 def test_lazy_field_after_sensing_equals_a_fresh_full_field(seed, n):
-    g = blobs(seed % 50)
+    with tiled():
+        after_sensing(seed, n)
+
+
+def after_sensing(seed, n):
+    g = blobs(seed % 50, n=0 if seed % 9 == 0 else 25)  # sometimes no obstacle before the update
     lazy = clearance_field(g, exact_m=0.5)
     rng = np.random.default_rng(seed)
     pts = np.asarray(g.origin) + rng.random((500, 2)) * np.asarray(g.size_m)
@@ -84,7 +108,9 @@ def test_lazy_field_after_sensing_equals_a_fresh_full_field(seed, n):
     f2 = lazy.with_obstacles(cells)
     assert _FIELDS[f2.grid] is f2.tiles
     ref = ClearanceField.build(f2.grid)
+    check_tiles(f2, ref)  # the tiles kept and lowered, before any new one is built
     assert np.allclose(f2.at(pts), ref.at(pts), atol=1e-9)
+    check_tiles(f2, ref)
     assert np.allclose(lazy.at(pts), g.clearance_at(pts), atol=1e-9)  # the old field is untouched
 
 
@@ -117,7 +143,10 @@ def test_tracking_is_the_same_with_the_lazy_and_the_full_field():
             _FIELDS[g] = ClearanceField.build(g).tiles
         path = np.array([[0.5, 1.5], [6.0, 1.2], [11.5, 1.4]])
         world = World(known=g, unknown_cells=np.array([[150, 28], [150, 29]]), movers=(), sensor_range_m=2.0)
-        res = simulate(g, world, path, RobotState(0.5, 1.5, 0.0), robot=RobotParams())
+        with tiled():
+            res = simulate(g, world, path, RobotState(0.5, 1.5, 0.0), robot=RobotParams())
+        if not full:
+            assert _FIELDS[g].n < _FIELDS[g].table.size  # the lazy run built only a part of the map
         runs.append(res)
     a, b = runs
     assert a.metrics.reason == b.metrics.reason
@@ -152,3 +181,20 @@ def test_inner_ring_entropy_table_equals_the_formula(seed, density):
         want = np.nan_to_num(-(p * np.log2(p) + (1 - p) * np.log2(1 - p)), nan=0.0)
     assert np.allclose(g.inner_ring_entropy, want, rtol=0, atol=1e-15)
     assert ((g.inner_ring_entropy > 0) == (want > 0)).all()
+
+
+def test_points_at_exact_is_point_at():
+    from core.control import TrackPath
+
+    rng = np.random.default_rng(3)
+    tp = TrackPath.from_points(np.cumsum(rng.normal(size=(40, 2)), axis=0))
+    s = np.concatenate([[-1.0, 0.0, tp.length_m, tp.length_m + 2.0], rng.uniform(0, tp.length_m, 300)])
+    assert np.array_equal(tp.points_at_exact(s), np.array([tp.point_at(v) for v in s]))
+
+
+def test_small_lattices_are_built_whole_at_the_first_query():
+    g = blobs(1)
+    f = clearance_field(g)
+    f.ensure_disc((0.0, 1.0), 0.2)
+    assert (f.tiles.table >= 0).all()
+    assert np.array_equal(full_dist(f), full_dist(ClearanceField.build(g)))

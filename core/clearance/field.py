@@ -7,15 +7,16 @@ lattice point is itself a lattice point: the lattice EDT (with its feature trans
 there. A query anywhere measures the obstacle squares touching the features of the 2 x 2 (within
 half a cell) or 4 x 4 lattice points around it (:func:`static_clearance_pair`).
 
-**Tiles, built lazily.** The lattice is stored in square tiles of ``TILE_CELLS`` cells a side,
+**Tiles, built lazily.** The lattice is stored in square tiles of at least ``TILE_CELLS`` cells a side,
 built when a query first needs them (:meth:`ClearanceField.ensure_box`, called by the DWA for
 the box its rollouts can reach, and by :meth:`ClearanceField.at` for its points), so a robot
 tracking a path on a 2000 x 2000 map builds the corridor it drives through, not the whole map
 (issue: 3.65 GB peak on a 1984 x 1984 map). A tile is the EDT of a window reaching ``exact_m``
 (plus two cells) beyond it: a lattice value up to that reach is exact (an obstacle outside the
 window is farther); a larger one is stored as the reach itself with no feature, a valid lower
-bound. Where the window covers the whole map (small maps) every value is exact and the tiles are
-those of the full EDT (:meth:`ClearanceField.build`); tests compare the two. The numba kernels
+bound. Where the window covers the whole map every value is exact and the tiles are those of the
+full EDT (:meth:`ClearanceField.build`); tests compare the two. A lattice of up to
+:data:`FULL_BUILD_POINTS` points is built whole at its first query (cheaper than windows). The numba kernels
 take :meth:`ClearanceField.kernel_args`, so callers (the DWA's rollouts) never see the storage.
 """
 
@@ -32,23 +33,29 @@ from ..grid import GridMap
 from .squares import points_clearance_cells
 
 __all__ = ["ClearanceField", "clearance_field", "lattice_subdivision", "static_clearance_pair", "static_clearance",
-           "border_distance", "TILE_CELLS", "EXACT_M"]
+           "border_distance", "TILE_CELLS", "EXACT_M", "FULL_BUILD_POINTS"]
 
 TILE_CELLS = 32
-"""Cells per side of one lattice tile."""
-EXACT_M = 3.0
+"""Cells per side of one lattice tile, at least (a tile side is a power of two of lattice points)."""
+EXACT_M = 2.0
 """Default distance [m] up to which a lazily built field is exact (beyond: a lower bound at least
-this large). The DWA needs radius + safety margin + clearance influence (1.45 m by default)."""
+this large). The DWA needs radius + 1.5 safety margins + clearance influence (1.475 m by default)."""
+FULL_BUILD_POINTS = 8_000_000
+"""Lattices up to this many points are built whole at the first query (one EDT of the map is then
+cheaper than windows with their margins: a 1674 x 1006 SLAM map at 3 cm has 6.7 M points, about
+0.8 s and 50 MB); larger ones tile by tile."""
 
 
 # ====================================================================== kernels
 @njit(cache=True)
-def _dist_at(table, pdist, tl, ii, jj):
-    """Lattice distance [cells] at (ii, jj); -1 when its tile is not built."""
-    t = table[ii // tl, jj // tl]
+def _dist_at(table, pdist, shift, ii, jj):
+    """Lattice distance [cells] at (ii, jj) >= 0; -1 when its tile is not built. Tiles are
+    ``2**shift`` lattice points a side (shifts and masks, not divisions, in the inner loops)."""
+    t = table[ii >> shift, jj >> shift]
     if t < 0:
         return -1.0
-    return pdist[t, ii % tl, jj % tl]
+    m = (1 << shift) - 1
+    return pdist[t, ii & m, jj & m]
 
 
 @njit(cache=True)
@@ -56,7 +63,8 @@ def _squares_near(gx, gy, i0, j0, lo, hi, fa):
     """``(best, exact)``: smallest squared distance [cells^2] from (gx, gy) to the obstacle squares
     touching the features of lattice points (i0 + lo .. i0 + hi - 1, j0 + lo .. j0 + hi - 1);
     ``exact`` is False when one of them has no feature (beyond a tile's exact reach, or unbuilt)."""
-    table, pdist, pfeat, tl, occ, lw, lh, w, h, res, ox, oy, sub = fa
+    table, pdist, pfeat, shift, occ, lw, lh, w, h, res, ox, oy, sub = fa
+    m = (1 << shift) - 1
     best = math.inf
     exact = True
     last1 = -1  # the two features measured last (neighbours mostly share features)
@@ -69,13 +77,13 @@ def _squares_near(gx, gy, i0, j0, lo, hi, fa):
             jj = j0 + dj
             if jj < 0 or jj >= lw:
                 continue
-            t = table[ii // tl, jj // tl]
+            t = table[ii >> shift, jj >> shift]
             if t < 0:
                 exact = False
                 continue
-            q = pfeat[t, ii % tl, jj % tl]
+            q = pfeat[t, ii & m, jj & m]
             if q < 0:
-                if pdist[t, ii % tl, jj % tl] != math.inf:
+                if pdist[t, ii & m, jj & m] != math.inf:
                     exact = False  # beyond the tile's exact reach (inf: no obstacle on the map)
                 continue
             if q == last1 or q == last2:
@@ -107,7 +115,7 @@ def _clearance3(px, py, fa, far_m):
     """``(estimate, lower, exact)`` distance [m] from (px, py) to the nearest obstacle square
     (see :func:`static_clearance_pair`); ``exact`` is False where the value is only a lower bound
     (beyond the tiles' exact reach, or a tile not built: then 0, which blocks)."""
-    table, pdist, pfeat, tl, occ, lw, lh, w, h, res, ox, oy, sub = fa
+    table, pdist, pfeat, shift, occ, lw, lh, w, h, res, ox, oy, sub = fa
     gx = (px - ox) / res - 0.5
     gy = (py - oy) / res - 0.5
     if gx < -0.5 or gx > w - 0.5 or gy < -0.5 or gy > h - 0.5:
@@ -128,10 +136,10 @@ def _clearance3(px, py, fa, far_m):
         fj = 1.0
     if fi > 1.0:
         fi = 1.0
-    d00 = _dist_at(table, pdist, tl, i0, j0)
-    d01 = _dist_at(table, pdist, tl, i0, j0 + 1)
-    d10 = _dist_at(table, pdist, tl, i0 + 1, j0)
-    d11 = _dist_at(table, pdist, tl, i0 + 1, j0 + 1)
+    d00 = _dist_at(table, pdist, shift, i0, j0)
+    d01 = _dist_at(table, pdist, shift, i0, j0 + 1)
+    d10 = _dist_at(table, pdist, shift, i0 + 1, j0)
+    d11 = _dist_at(table, pdist, shift, i0 + 1, j0 + 1)
     if d00 < 0.0 or d01 < 0.0 or d10 < 0.0 or d11 < 0.0:
         return 0.0, 0.0, False  # a tile the caller did not ensure: blocked, never optimistic
     sp = 1.0 / sub  # lattice spacing [cells]
@@ -210,6 +218,32 @@ def _static_clearance_many(pts, fa, far_m):
     return out, ok
 
 
+@njit(cache=True)
+def _lower_by_cells(dist, feat, i0, j0, ni, nj, cells, sub, lw):
+    """Lower tile values (lattice rows i0.., columns j0..) to the distance to new obstacle
+    ``cells`` ``(n, 2)`` ``[x, y]`` where that is smaller, with the new feature: the nearest
+    lattice point of the cell's square, the distance computed as the lattice EDT computes it."""
+    sp = 1.0 / sub
+    for a in range(ni):
+        i = i0 + a
+        for b in range(nj):
+            j = j0 + b
+            best = float(dist[a, b])
+            bq = -2
+            for k in range(cells.shape[0]):
+                cx = cells[k, 0]
+                cy = cells[k, 1]
+                ii = min(max(i, sub * cy), sub * (cy + 1))
+                jj = min(max(j, sub * cx), sub * (cx + 1))
+                d = math.sqrt(((i - ii) * sp) ** 2 + ((j - jj) * sp) ** 2)
+                if d < best:
+                    best = d
+                    bq = ii * lw + jj
+            if bq != -2:
+                dist[a, b] = best
+                feat[a, b] = bq
+
+
 # ====================================================================== the lattice and its tiles
 def lattice_subdivision(resolution_m: float, shape: tuple[int, int] = (1, 1), *, max_points: int = 4_000_000) -> int:
     """Lattice points per cell side: even, so cell centres, edges and corners are lattice points;
@@ -253,13 +287,15 @@ class _Tiles:
     point, -1 where the value is only the lower bound ``reach``).
     """
 
-    __slots__ = ("occ", "sub", "tl", "lh", "lw", "reach", "exact_m", "table", "dist", "feat", "n", "__weakref__")
+    __slots__ = ("occ", "sub", "shift", "tl", "lh", "lw", "reach", "exact_m", "table", "dist", "feat", "n",
+                 "__weakref__")
 
     def __init__(self, occ: np.ndarray, sub: int, reach: int, exact_m: float) -> None:
         h, w = occ.shape
         self.occ = occ
         self.sub = sub
-        self.tl = sub * TILE_CELLS
+        self.shift = int(math.ceil(math.log2(sub * TILE_CELLS)))
+        self.tl = 1 << self.shift  # lattice points a tile side: a power of two, >= TILE_CELLS cells
         self.lh, self.lw = sub * h + 1, sub * w + 1
         self.reach = reach  # [cells] a window reaches beyond its tiles
         self.exact_m = exact_m
@@ -325,8 +361,16 @@ class _Tiles:
                 f[: a1 - a0, : b1 - b0] = np.where(far, -1, fi * self.lw + fj)
             self.table[ty, tx] = k
 
+    @property
+    def eager(self) -> bool:
+        """Small lattice: build every tile at the first query (:data:`FULL_BUILD_POINTS`)."""
+        return self.lh * self.lw <= FULL_BUILD_POINTS
+
     def build_many(self, todo) -> None:
         """Build the tiles ``[(ty, tx), ...]``, one window per aligned block of 4 x 4 tiles."""
+        if todo and self.eager:
+            self.build_all_from_full()
+            return
         blocks: dict[tuple[int, int], list[tuple[int, int]]] = {}
         for ty, tx in todo:
             blocks.setdefault((ty // 4, tx // 4), []).append((ty, tx))
@@ -339,33 +383,75 @@ class _Tiles:
         self.build(0, self.table.shape[0] - 1, 0, self.table.shape[1] - 1)
 
     def derived(self, occ: np.ndarray, cells: np.ndarray) -> "_Tiles":
-        """The tiles of ``occ`` (these tiles' occupancy with ``cells`` added): the built tiles the
-        new cells cannot change are shared by value, the others dropped (built again on demand)."""
+        """The tiles of ``occ`` (these tiles' occupancy with ``cells`` added): every built tile is
+        kept, and where a new cell can come closer than a tile's largest value, the tile's values
+        are lowered to the distance to the new squares (exact: adding obstacles only lowers
+        distances, and a value held as the lower bound ``reach`` becomes exact once a new square is
+        nearer)."""
         out = _Tiles(occ, self.sub, self.reach, self.exact_m)
         built = np.argwhere(self.table >= 0)
         if not len(built):
             return out
         tl, sub = self.tl, self.sub
-        # each built tile's box in continuous cell coordinates, and its largest stored value
         slots = self.table[built[:, 0], built[:, 1]]
+        new = out._slots(len(slots))
+        out.dist[new] = self.dist[slots]
+        out.feat[new] = self.feat[slots]
+        out.table[built[:, 0], built[:, 1]] = new
+        # each built tile's box in continuous cell coordinates, and its largest stored value
         y0 = built[:, 0] * tl / sub - 0.5
         x0 = built[:, 1] * tl / sub - 0.5
         y1, x1 = y0 + tl / sub, x0 + tl / sub
-        dmax = self.dist[slots].reshape(len(slots), -1).max(axis=1).astype(np.float64)
-        c = np.asarray(cells, dtype=np.float64).reshape(-1, 2)
-        near = np.zeros(len(slots), bool)
-        for k in range(0, len(c), 256):  # box-to-square distance of every (tile, new cell) pair
-            cx, cy = c[k:k + 256, 0][None, :], c[k:k + 256, 1][None, :]
-            dx = np.maximum(np.maximum(x0[:, None] - (cx + 0.5), (cx - 0.5) - x1[:, None]), 0.0)
-            dy = np.maximum(np.maximum(y0[:, None] - (cy + 0.5), (cy - 0.5) - y1[:, None]), 0.0)
-            near |= (np.hypot(dx, dy) <= dmax[:, None] + 1e-6).any(axis=1)
-        keep = ~near
-        if keep.any():
-            new = out._slots(int(keep.sum()))
-            out.dist[new] = self.dist[slots[keep]]
-            out.feat[new] = self.feat[slots[keep]]
-            out.table[built[keep, 0], built[keep, 1]] = new
+        dmax = out.dist[new].reshape(len(new), -1).max(axis=1).astype(np.float64)
+        c = np.ascontiguousarray(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
+        cf = c.astype(np.float64)
+        # a first cut by the new cells' bounding box, then tile by cell
+        bx0, by0 = cf.min(axis=0) - 0.5
+        bx1, by1 = cf.max(axis=0) + 0.5
+        gap = np.hypot(np.maximum(np.maximum(x0 - bx1, bx0 - x1), 0.0), np.maximum(np.maximum(y0 - by1, by0 - y1), 0.0))
+        cand = np.nonzero(gap < dmax + 1e-6)[0]
+        if len(c) > 64 and len(cand):  # many new cells: one EDT of them over the window they reach
+            self._lower_by_window(out, built[cand], new[cand], c, float(dmax[cand].max()))
+            return out
+        for k in cand:
+            dx = np.maximum(np.maximum(x0[k] - (cf[:, 0] + 0.5), (cf[:, 0] - 0.5) - x1[k]), 0.0)
+            dy = np.maximum(np.maximum(y0[k] - (cf[:, 1] + 0.5), (cf[:, 1] - 0.5) - y1[k]), 0.0)
+            near = np.hypot(dx, dy) < dmax[k] + 1e-6
+            if near.any():
+                ty, tx = built[k]
+                ni, nj = min(tl, self.lh - ty * tl), min(tl, self.lw - tx * tl)
+                _lower_by_cells(out.dist[new[k]], out.feat[new[k]], ty * tl, tx * tl, ni, nj,
+                                np.ascontiguousarray(c[near]), sub, self.lw)
         return out
+
+
+    def _lower_by_window(self, out: "_Tiles", tiles: np.ndarray, slots: np.ndarray, cells: np.ndarray,
+                         reach: float) -> None:
+        """:meth:`derived` for many new cells: the EDT of the new cells alone over their bounding
+        box grown by ``reach`` [cells] (farther, no tile value can drop), min-combined into
+        ``tiles`` (their pool ``slots`` in ``out``)."""
+        h, w = self.occ.shape
+        sub, tl = self.sub, self.tl
+        r = int(math.ceil(min(reach, float(max(h, w))))) + 2
+        cx0, cy0 = (max(0, int(v) - r) for v in cells.min(axis=0))
+        cx1, cy1 = (min(hi - 1, int(v) + r) for v, hi in zip(cells.max(axis=0), (w, h)))
+        mask_cells = np.zeros((cy1 - cy0 + 1, cx1 - cx0 + 1), bool)
+        mask_cells[cells[:, 1] - cy0, cells[:, 0] - cx0] = True
+        d, gi, gj = _window_edt(mask_cells, sub, 0, cy1 - cy0, 0, cx1 - cx0)
+        gi += sub * cy0
+        gj += sub * cx0
+        wi0, wj0 = sub * cy0, sub * cx0  # global lattice index of window point (0, 0)
+        for (ty, tx), k in zip(tiles, slots):
+            a0, a1 = max(ty * tl, wi0), min((ty + 1) * tl, self.lh, wi0 + d.shape[0])
+            b0, b1 = max(tx * tl, wj0), min((tx + 1) * tl, self.lw, wj0 + d.shape[1])
+            if a0 >= a1 or b0 >= b1:
+                continue
+            dn = d[a0 - wi0:a1 - wi0, b0 - wj0:b1 - wj0]
+            td = out.dist[k][a0 - ty * tl:a1 - ty * tl, b0 - tx * tl:b1 - tx * tl]
+            tf = out.feat[k][a0 - ty * tl:a1 - ty * tl, b0 - tx * tl:b1 - tx * tl]
+            lower = dn < td
+            td[lower] = dn[lower]
+            tf[lower] = (gi[a0 - wi0:a1 - wi0, b0 - wj0:b1 - wj0] * self.lw + gj[a0 - wi0:a1 - wi0, b0 - wj0:b1 - wj0])[lower]
 
 
 _FIELDS: "weakref.WeakKeyDictionary[GridMap, _Tiles]" = weakref.WeakKeyDictionary()
@@ -390,7 +476,7 @@ class ClearanceField:
     interpolates. Off the map counts as an obstacle (clearance 0): the robot must stay on its map.
 
     Use :func:`clearance_field` (cached per grid instance, never stale because grids never change)
-    and :meth:`with_obstacles` when sensed obstacles are added (the tiles they cannot change are kept).
+    and :meth:`with_obstacles` when sensed obstacles are added (the built tiles are updated locally).
     """
 
     __slots__ = ("grid", "tiles", "__weakref__")
@@ -429,7 +515,7 @@ class ClearanceField:
         :func:`border_distance`) take for this field. Build the tiles they will read first
         (:meth:`ensure_box`)."""
         g, t = self.grid, self.tiles
-        return (t.table, t.dist, t.feat, t.tl, g.occupancy, t.lw, t.lh, g.width, g.height, g.resolution,
+        return (t.table, t.dist, t.feat, t.shift, g.occupancy, t.lw, t.lh, g.width, g.height, g.resolution,
                 g.origin[0], g.origin[1], t.sub)
 
     def ensure_box(self, lo_m, hi_m) -> None:
@@ -442,7 +528,10 @@ class ClearanceField:
         ty0, ty1 = (int(min(max(math.floor(v), 0), t.lh - 1)) // t.tl for v in (i[0] - 2, i[1] + 3))
         tx0, tx1 = (int(min(max(math.floor(v), 0), t.lw - 1)) // t.tl for v in (j[0] - 2, j[1] + 3))
         if (t.table[ty0:ty1 + 1, tx0:tx1 + 1] < 0).any():
-            t.build(ty0, min(ty1, ny - 1), tx0, min(tx1, nx - 1))
+            if t.eager:
+                t.build_all_from_full()
+            else:
+                t.build(ty0, min(ty1, ny - 1), tx0, min(tx1, nx - 1))
 
     def ensure_disc(self, xy_m, radius_m: float) -> None:
         """:meth:`ensure_box` for the disc of ``radius_m`` [m] around ``xy_m``."""
@@ -492,9 +581,10 @@ class ClearanceField:
         return self.grid.square_clearance_cells.astype(np.float32).astype(np.float64) * self.grid.resolution
 
     def with_obstacles(self, cells: np.ndarray, *, cap_m: float | None = None) -> "ClearanceField":
-        """The field of ``grid.with_obstacles(cells)``: the built tiles the new cells cannot change
-        are kept, the others are built again when next asked for. Exact as any field (``cap_m`` is
-        accepted for compatibility and ignored). The new field is cached for the new grid."""
+        """The field of ``grid.with_obstacles(cells)``: the built tiles are kept, lowered where the
+        new cells come closer (:meth:`_Tiles.derived`); the rest is built from the new grid when
+        asked for. Exact as any field (``cap_m`` is accepted for compatibility and ignored). The
+        new field is cached for the new grid."""
         c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
         new_grid = self.grid.with_obstacles(c)
         if len(c) == 0:

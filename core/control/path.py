@@ -65,6 +65,21 @@ class TrackPath:
             return np.repeat(self.points_m[:1], len(s), axis=0)
         return np.stack([np.interp(s, self.s_m, self.points_m[:, 0]), np.interp(s, self.s_m, self.points_m[:, 1])], axis=1)
 
+    def points_at_exact(self, s: np.ndarray) -> np.ndarray:
+        """``(K, 2)`` points [m] at arc lengths ``s``, each exactly :meth:`point_at` (its arithmetic,
+        vectorised; :meth:`points_at` interpolates with ``np.interp``)."""
+        s = np.asarray(s, dtype=np.float64).reshape(-1)
+        p, sm = self.points_m, self.s_m
+        out = np.repeat(p[:1], len(s), axis=0)
+        if len(p) == 1:
+            return out
+        out[s >= sm[-1]] = p[-1]
+        mid = np.nonzero((s > 0.0) & (s < sm[-1]))[0]
+        i = np.searchsorted(sm, s[mid], side="right") - 1
+        u = (s[mid] - sm[i]) / (sm[i + 1] - sm[i])
+        out[mid] = p[i] + u[:, None] * (p[i + 1] - p[i])
+        return out
+
     def project(self, xy_m: np.ndarray, *, s_from: float = 0.0, s_to: float = math.inf) -> tuple[float, float]:
         """``(s, distance)``: the nearest point of the part of the path in [s_from, s_to] to ``xy_m``."""
         p, sm = self.points_m, self.s_m

@@ -27,7 +27,6 @@ Everything is deterministic: the same inputs (and disturbance seed) give the sam
 
 from __future__ import annotations
 
-import gc
 import math
 import time
 from dataclasses import dataclass
@@ -194,11 +193,23 @@ class TrackResult:
         return out
 
 
-def _blocked_by_new(path: TrackPath, s_from: float, old: ClearanceField, new: ClearanceField, bar: float) -> bool:
-    """True when the new cells pull a remaining path point below ``bar``."""
+def _blocked_by_new(path: TrackPath, s_from: float, old: ClearanceField, new: ClearanceField, bar: float,
+                    cells: np.ndarray) -> bool:
+    """True when the new ``cells`` pull a remaining path point below ``bar``. Only the points within
+    ``bar`` of a new cell's square can be (elsewhere the new clearance is the old one)."""
     step = 0.5 * new.grid.resolution
     s = np.arange(max(0.0, s_from), path.length_m + step, step)
-    pts = np.array([path.point_at(v) for v in s]) if len(s) < 5000 else path.points_m
+    pts = path.points_at_exact(s) if len(s) < 5000 else path.points_m
+    g = new.grid
+    c = g.cell_to_world(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
+    half = 0.5 * g.resolution
+    lo, hi = c.min(axis=0) - half - bar, c.max(axis=0) + half + bar
+    pts = pts[((pts >= lo) & (pts <= hi)).all(axis=1)]
+    if len(pts):
+        d = np.maximum(np.abs(pts[:, None, :] - c[None, :, :]) - half, 0.0)
+        pts = pts[np.hypot(d[..., 0], d[..., 1]).min(axis=1) < bar + 1e-9]
+    if not len(pts):
+        return False
     c_new = new.at(pts, far_m=bar)  # above the bar a lower bound is as good
     c_old = old.at(pts, far_m=bar)
     return bool(((c_new < bar) & (c_new < c_old - 1e-12)).any())
@@ -298,10 +309,11 @@ def simulate(
             ev("replan", f"{why}; re-planning failed, keeping the path")
             return
         tracker.set_path(new_path, t_s=t, state=belief)
-        # planning caches its safety model on the known grid, which refers back to the grid: a
-        # cycle only the cyclic collector frees. Each re-plan plans on a new known grid with
-        # whole-map fields (tens of MB on a 2000 x 2000 map), so free the old ones now.
-        gc.collect()
+        # planning caches its safety model on the known grid, and the model refers back to the
+        # grid: a cycle only the cyclic collector frees, late. Each re-plan plans on a new known
+        # grid with whole-map fields (tens of MB on a 2000 x 2000 map): drop the cache, so the
+        # grid is freed as soon as sensing replaces it.
+        known.__dict__.pop("_safety_models", None)
         plans.append((t, tracker.path.points_m.copy()))
         replans += 1
         ev("replan", f"{why}; new path {tracker.path.length_m:.2f} m")
@@ -328,7 +340,7 @@ def simulate(
             sensed_t.append(np.full(len(new_cells), t))
             centre = known.cell_to_world(new_cells).mean(axis=0)
             ev("sensed", f"{len(new_cells)} unknown cell(s) around ({centre[0]:.2f}, {centre[1]:.2f}) m")
-            if _blocked_by_new(tracker.path, tracker.progress_s, old_field, field_, bar):
+            if _blocked_by_new(tracker.path, tracker.progress_s, old_field, field_, bar, new_cells):
                 replan("sensed obstacle blocks the path", est)
         # 2. decide
         visible = ws.visible_movers(state.xy)
