@@ -146,7 +146,7 @@ def test_tracking_is_the_same_with_the_lazy_and_the_full_field():
         with tiled():
             res = simulate(g, world, path, RobotState(0.5, 1.5, 0.0), robot=RobotParams())
         if not full:
-            assert _FIELDS[g].n < _FIELDS[g].table.size  # the lazy run built only a part of the map
+            assert _FIELDS[g].n_built < _FIELDS[g].table.size  # the lazy run built only a part of the map
         runs.append(res)
     a, b = runs
     assert a.metrics.reason == b.metrics.reason

@@ -278,6 +278,34 @@ def _window_edt(occ: np.ndarray, sub: int, cy0: int, cy1: int, cx0: int, cx1: in
     return d, idx[0].astype(np.int64) + sub * cy0, idx[1].astype(np.int64) + sub * cx0
 
 
+class _Pool:
+    """Append-only storage of tiles, shared by a field and the fields derived from it by sensing:
+    a tile is never changed once written (a changed tile is a new slot), so every field's table
+    keeps reading what it read."""
+
+    __slots__ = ("dist", "feat", "dmax", "n")
+
+    def __init__(self, tl: int, fdt) -> None:
+        self.dist = np.empty((0, tl, tl), np.float32)
+        self.feat = np.empty((0, tl, tl), fdt)
+        self.dmax = np.empty(0)  # largest value of each tile [cells]
+        self.n = 0
+
+    def alloc(self, k: int) -> np.ndarray:
+        """``k`` new slots (the arrays grow by doubling; kernels take them anew every call)."""
+        need = self.n + k
+        if need > len(self.dist):
+            cap = max(need, 2 * len(self.dist), 8)
+            for name in ("dist", "feat", "dmax"):
+                old = getattr(self, name)
+                new = np.empty((cap,) + old.shape[1:], old.dtype)
+                new[: self.n] = old[: self.n]
+                setattr(self, name, new)
+        out = np.arange(self.n, need)
+        self.n = need
+        return out
+
+
 class _Tiles:
     """The built tiles of one grid's lattice. Holds no reference to its grid (the weak-key cache's
     values must not hold their keys: a simulation that senses cells makes a new grid every time).
@@ -287,10 +315,9 @@ class _Tiles:
     point, -1 where the value is only the lower bound ``reach``).
     """
 
-    __slots__ = ("occ", "sub", "shift", "tl", "lh", "lw", "reach", "exact_m", "table", "dist", "feat", "n",
-                 "__weakref__")
+    __slots__ = ("occ", "sub", "shift", "tl", "lh", "lw", "reach", "exact_m", "table", "pool", "__weakref__")
 
-    def __init__(self, occ: np.ndarray, sub: int, reach: int, exact_m: float) -> None:
+    def __init__(self, occ: np.ndarray, sub: int, reach: int, exact_m: float, pool: _Pool | None = None) -> None:
         h, w = occ.shape
         self.occ = occ
         self.sub = sub
@@ -300,28 +327,29 @@ class _Tiles:
         self.reach = reach  # [cells] a window reaches beyond its tiles
         self.exact_m = exact_m
         self.table = np.full((-(-self.lh // self.tl), -(-self.lw // self.tl)), -1, np.int32)
-        fdt = np.int32 if self.lh * self.lw < 2**31 else np.int64
-        self.dist = np.empty((0, self.tl, self.tl), np.float32)
-        self.feat = np.empty((0, self.tl, self.tl), fdt)
-        self.n = 0
+        self.pool = pool if pool is not None else _Pool(self.tl, np.int32 if self.lh * self.lw < 2**31 else np.int64)
+
+    @property
+    def dist(self) -> np.ndarray:
+        return self.pool.dist
+
+    @property
+    def feat(self) -> np.ndarray:
+        return self.pool.feat
+
+    @property
+    def n_built(self) -> int:
+        """Tiles this field has built (or kept)."""
+        return int((self.table >= 0).sum())
 
     @property
     def nbytes(self) -> int:
-        return int(self.dist[: self.n].nbytes + self.feat[: self.n].nbytes + self.table.nbytes)
+        """Bytes of the pool (shared with the fields derived from this one) and the table."""
+        p = self.pool
+        return int(p.dist[: p.n].nbytes + p.feat[: p.n].nbytes + self.table.nbytes)
 
     def _slots(self, k: int) -> np.ndarray:
-        """``k`` new pool slots (the pool grows by doubling)."""
-        need = self.n + k
-        if need > len(self.dist):
-            cap = max(need, 2 * len(self.dist), 8)
-            for name in ("dist", "feat"):
-                old = getattr(self, name)
-                new = np.empty((cap,) + old.shape[1:], old.dtype)
-                new[: self.n] = old[: self.n]
-                setattr(self, name, new)
-        out = np.arange(self.n, need)
-        self.n = need
-        return out
+        return self.pool.alloc(k)
 
     def build(self, ty0: int, ty1: int, tx0: int, tx1: int) -> None:
         """Build the missing tiles of rows ty0..ty1 x columns tx0..tx1 from one window EDT."""
@@ -359,6 +387,7 @@ class _Tiles:
                 far = dd > cap
                 d[: a1 - a0, : b1 - b0] = np.where(far, cap, dd)
                 f[: a1 - a0, : b1 - b0] = np.where(far, -1, fi * self.lw + fj)
+            self.pool.dmax[k] = float(d.max())
             self.table[ty, tx] = k
 
     @property
@@ -388,21 +417,18 @@ class _Tiles:
         are lowered to the distance to the new squares (exact: adding obstacles only lowers
         distances, and a value held as the lower bound ``reach`` becomes exact once a new square is
         nearer)."""
-        out = _Tiles(occ, self.sub, self.reach, self.exact_m)
+        out = _Tiles(occ, self.sub, self.reach, self.exact_m, pool=self.pool)
+        out.table[:] = self.table
         built = np.argwhere(self.table >= 0)
         if not len(built):
             return out
         tl, sub = self.tl, self.sub
         slots = self.table[built[:, 0], built[:, 1]]
-        new = out._slots(len(slots))
-        out.dist[new] = self.dist[slots]
-        out.feat[new] = self.feat[slots]
-        out.table[built[:, 0], built[:, 1]] = new
         # each built tile's box in continuous cell coordinates, and its largest stored value
         y0 = built[:, 0] * tl / sub - 0.5
         x0 = built[:, 1] * tl / sub - 0.5
         y1, x1 = y0 + tl / sub, x0 + tl / sub
-        dmax = out.dist[new].reshape(len(new), -1).max(axis=1).astype(np.float64)
+        dmax = self.pool.dmax[slots]
         c = np.ascontiguousarray(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
         cf = c.astype(np.float64)
         # a first cut by the new cells' bounding box, then tile by cell
@@ -410,9 +436,26 @@ class _Tiles:
         bx1, by1 = cf.max(axis=0) + 0.5
         gap = np.hypot(np.maximum(np.maximum(x0 - bx1, bx0 - x1), 0.0), np.maximum(np.maximum(y0 - by1, by0 - y1), 0.0))
         cand = np.nonzero(gap < dmax + 1e-6)[0]
-        if len(c) > 64 and len(cand):  # many new cells: one EDT of them over the window they reach
-            self._lower_by_window(out, built[cand], new[cand], c, float(dmax[cand].max()))
+        if not len(cand):
             return out
+        # the tiles to lower get new slots (copies); the others stay shared
+        new = np.full(len(slots), -1, np.int64)
+        new[cand] = out._slots(len(cand))
+        p = self.pool
+        p.dist[new[cand]] = p.dist[slots[cand]]
+        p.feat[new[cand]] = p.feat[slots[cand]]
+        out.table[built[cand, 0], built[cand, 1]] = new[cand]
+        if len(c) > 64:  # many new cells: one EDT of them over the window they reach
+            self._lower_by_window(out, built[cand], new[cand], c, float(dmax[cand].max()))
+        else:
+            self._lower_each(out, built, new, cand, c, x0, y0, x1, y1, dmax)
+        p.dmax[new[cand]] = p.dist[new[cand]].reshape(len(cand), -1).max(axis=1)
+        return out
+
+    def _lower_each(self, out, built, new, cand, c, x0, y0, x1, y1, dmax) -> None:
+        """:meth:`derived` for a few new cells: each tile against the cells that can reach it."""
+        tl, sub = self.tl, self.sub
+        cf = c.astype(np.float64)
         for k in cand:
             dx = np.maximum(np.maximum(x0[k] - (cf[:, 0] + 0.5), (cf[:, 0] - 0.5) - x1[k]), 0.0)
             dy = np.maximum(np.maximum(y0[k] - (cf[:, 1] + 0.5), (cf[:, 1] - 0.5) - y1[k]), 0.0)
@@ -422,8 +465,6 @@ class _Tiles:
                 ni, nj = min(tl, self.lh - ty * tl), min(tl, self.lw - tx * tl)
                 _lower_by_cells(out.dist[new[k]], out.feat[new[k]], ty * tl, tx * tl, ni, nj,
                                 np.ascontiguousarray(c[near]), sub, self.lw)
-        return out
-
 
     def _lower_by_window(self, out: "_Tiles", tiles: np.ndarray, slots: np.ndarray, cells: np.ndarray,
                          reach: float) -> None:
