@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from ..clearance import clearance_field, polyline_clearance_m
+from ..clearance import clearance_field, polyline_clearance_m, square_clearance_cells
 from ..grid import GridMap, as_cell
 from .dwa import DwaParams, RecoveryParams
 from .path import TrackPath
@@ -294,12 +294,9 @@ def _reachable(grid: GridMap, cells: np.ndarray, start: tuple[int, int], goal: t
         r = int(math.ceil(clearance_m / grid.resolution)) + 1
         x0, x1 = max(0, int(c[:, 0].min()) - r), min(grid.width, int(c[:, 0].max()) + r + 1)
         y0, y1 = max(0, int(c[:, 1].min()) - r), min(grid.height, int(c[:, 1].max()) + r + 1)
-        yy, xx = np.mgrid[y0:y1, x0:x1]
-        near = np.full(xx.shape, np.inf)
-        for cx, cy in c:  # centre-to-square distance [cells] to each new cell
-            dx = np.maximum(np.abs(xx - cx) - 0.5, 0.0)
-            dy = np.maximum(np.abs(yy - cy) - 0.5, 0.0)
-            np.minimum(near, np.hypot(dx, dy), out=near)
+        mask = np.zeros((y1 - y0, x1 - x0), bool)
+        mask[c[:, 1] - y0, c[:, 0] - x0] = True
+        near = square_clearance_cells(mask)  # centre-to-square distance [cells] to the new cells
         free[y0:y1, x0:x1] &= near * grid.resolution >= clearance_m
     free[start[1], start[0]] = free[goal[1], goal[0]] = True
     lab, _ = ndimage.label(free)

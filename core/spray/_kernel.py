@@ -20,6 +20,8 @@ import math
 import numpy as np
 from numba import njit
 
+from ..clearance.squares import point_box_distance
+
 _EPS = 1e-12
 
 
@@ -143,9 +145,7 @@ def visibility_pairs(occ, rib_index, rib_face, rib_normal, roof_normal, band_z, 
                 aimx = fx - 1e-7 * nx
                 aimy = fy - 1e-7 * ny
                 # horizontal distance to the nearest point of the cell: a cheap reach reject
-                qx = max(abs(ax - ccx) - 0.5, 0.0)
-                qy = max(abs(ay - ccy) - 0.5, 0.0)
-                if math.sqrt(qx * qx + qy * qy) * res > reach_hi:
+                if point_box_distance(ax, ay, ccx - 0.5, ccy - 0.5, ccx + 0.5, ccy + 0.5) * res > reach_hi:
                     continue
                 t_rib = -2.0  # not walked yet
                 for b in range(n_b):
