@@ -55,7 +55,7 @@ def naive_obstacle_bytes(grid) -> int:
     """The peer: every obstacle cell one box instance of one batched mesh (what a toggle re-sends too)."""
     from viser import _messages
 
-    from studio.meshing import unit_box
+    from studio.scene.meshing import unit_box
 
     ys, xs = np.nonzero(grid.occupancy)
     n = len(xs)

@@ -1,6 +1,6 @@
-"""Preloaded by the planning forkserver (:func:`studio.planning._context`): imports the planners
+"""Preloaded by the planning forkserver (:func:`studio.plan_service._context`): imports the planners
 and compiles their kernels once, so every forked planning child starts ready. Imported only there."""
 
-from studio.planning import _warm_up
+from studio.plan_service import _warm_up
 
 _warm_up()

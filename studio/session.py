@@ -11,7 +11,7 @@ Events (``session.on(name, callback)``; callbacks get keyword arguments):
     The map, start, goal or placed obstacles changed: ``old``, ``new`` (:class:`MapState`),
     ``label`` (what happened, e.g. ``"toggle (3, 4)"``, ``"undo"``).
 ``plan``
-    A plan finished or was cleared: ``outcome`` (:class:`studio.planning.PlanOutcome` or None).
+    A plan finished or was cleared: ``outcome`` (:class:`studio.plan_service.PlanOutcome` or None).
 ``plan_status``
     Planning started, progressed, finished, failed or was cancelled: ``status`` (``"running"``,
     ``"done"``, ``"failed"``, ``"cancelled"``), ``message``, ``progress`` (0..1 or None).
@@ -266,12 +266,12 @@ class Session:
         self.mode = "toggle"
         self.view = ViewSettings()
         self.planner = "adaptive"
-        """Key of :data:`studio.planning.PLANNER_CHOICES`."""
+        """Key of :data:`studio.plan_service.PLANNER_CHOICES`."""
         self.params: dict[str, Any] = {}
         """Parameter objects by planner key (filled by the Plan panel; missing = defaults)."""
         self.auto_replan = True
         self.plan: Any = None
-        """The last :class:`studio.planning.PlanOutcome` (None before the first plan)."""
+        """The last :class:`studio.plan_service.PlanOutcome` (None before the first plan)."""
         self.plan_count = 0
         """How many plans have finished in this session."""
         self.brush_radius_cells = 0.0
@@ -298,9 +298,9 @@ class Session:
         self.gui: Any = None
         """``client.gui``: panels add their inputs here."""
         self.layer: Any = None
-        """The :class:`studio.scene.SceneLayer` drawing this session."""
+        """The :class:`studio.scene.layers.SceneLayer` drawing this session."""
         self.worker: Any = None
-        """The :class:`studio.planning.PlanWorker` planning for this session."""
+        """The :class:`studio.plan_service.PlanWorker` planning for this session."""
         self.workspace: Any = None
         """The :class:`studio.workspace.Workspace` autosaving this session (or None)."""
 
@@ -603,7 +603,7 @@ class Session:
     def request_plan(self) -> bool:
         """Queue a plan of the current state on :attr:`worker`; False if there is nothing to
         plan (no worker, or no start/goal)."""
-        from .planning import PlanRequest, planner_choices
+        from .plan_service import PlanRequest, planner_choices
 
         if self.worker is None:
             return False

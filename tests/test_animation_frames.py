@@ -1,5 +1,5 @@
 """Each animation's frames come from the core traces: step n shows what the trace holds at n
-(studio.frames), and the drawers (studio.anim_draw) put exactly that into a real viser scene by
+(studio.anim.frames), and the drawers (studio.anim.draw) put exactly that into a real viser scene by
 updating a fixed set of nodes."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from core.planners import plan
-from studio.frames import AStarFrames, BSplineFrames, DwaFrames, QLearningFrames, SequenceFrames, strided_steps
+from studio.anim.frames import AStarFrames, BSplineFrames, DwaFrames, QLearningFrames, SequenceFrames, strided_steps
 from studio.session import default_endpoints
 from tests._anim_maps import small_tunnel
 
@@ -232,7 +232,7 @@ def _names(server):
 
 
 def test_dwa_drawer_moves_the_robot_and_shows_sensed_cells_without_new_nodes(world, server):
-    from studio.anim_draw import DwaDrawer
+    from studio.anim.draw import DwaDrawer
 
     res = world["tracking"].result
     fr = DwaFrames(res, scenario=world["tracking"].scenario)
@@ -258,8 +258,8 @@ def test_dwa_drawer_moves_the_robot_and_shows_sensed_cells_without_new_nodes(wor
 
 
 def test_astar_drawer_texture_holds_the_expanded_prefix(world, server):
-    from studio.anim_draw import AStarDrawer
-    from studio.overlays import CONNECTIVITY_COLOURS
+    from studio.anim.draw import AStarDrawer
+    from studio.scene.overlays import CONNECTIVITY_COLOURS
 
     g, s, t = world["grid"], world["start"], world["goal"]
     r = plan(g, s, t, planner="adaptive")
@@ -282,7 +282,7 @@ def test_astar_drawer_texture_holds_the_expanded_prefix(world, server):
 
 
 def test_qlearning_drawer_trajectory_and_result(world, server):
-    from studio.anim_draw import QLearningDrawer
+    from studio.anim.draw import QLearningDrawer
 
     g = world["grid"]
     rep = world["pipeline"].repair
@@ -314,7 +314,7 @@ def test_qlearning_drawer_trajectory_and_result(world, server):
 def test_tracking_through_placed_obstacles_uses_them(world):
     """Obstacles placed in the studio (Map tab) replace the Sec 4.4 ones: the world holds exactly
     them, and the animation's frames come from that run."""
-    from studio.runs import placed_world, tracking_run
+    from studio.anim.runs import placed_world, tracking_run
     from studio.session import PlacedObstacle
 
     g, s, t = world["grid"], world["start"], world["goal"]

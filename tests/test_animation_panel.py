@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from core.io import save_map
-from studio.frames import DwaFrames, QLearningFrames, SequenceFrames
+from studio.anim.frames import DwaFrames, QLearningFrames, SequenceFrames
 from tests._anim_maps import small_tunnel
 
 
@@ -157,7 +157,7 @@ def test_compare_panel_draws_two_paths_and_the_table(studio):
 
 
 def test_recording_holds_the_animation_in_time(studio):
-    from studio.recording import decode_recording, frame_schedule, recording_bytes
+    from studio.anim.recording import decode_recording, frame_schedule, recording_bytes
 
     _app, _client, s = studio
     p = s.extras["animate"]

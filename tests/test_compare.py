@@ -1,4 +1,4 @@
-"""The comparison view's logic (studio.compare): every entry runs through core on the same map,
+"""The comparison view's logic (studio.anim.compare_runs): every entry runs through core on the same map,
 and the side-by-side table holds the core's own metrics, the best per row and the differences
 relative to the first column."""
 
@@ -11,7 +11,7 @@ import pytest
 
 from core.planners import plan
 from core.safety import PipelineParams, run_pipeline
-from studio.compare import CHOICES, comparison_table, run_comparison, run_entry, table_html
+from studio.anim.compare_runs import CHOICES, comparison_table, run_comparison, run_entry, table_html
 from studio.session import default_endpoints
 from tests._anim_maps import small_tunnel
 

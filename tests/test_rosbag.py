@@ -598,7 +598,7 @@ def _unzip_bag(tmp_path: Path, name: str, data: bytes) -> Path:
 
 def test_studio_exports_the_plan_as_a_bag(tmp_path):
     from studio.panels.export import export_file
-    from studio.planning import PlanRequest, run_plan
+    from studio.plan_service import PlanRequest, run_plan
     from studio.session import MapState, Session, default_endpoints
 
     occ = np.zeros((16, 24), bool)
@@ -627,7 +627,7 @@ def test_studio_exports_the_plan_as_a_bag(tmp_path):
 @pytest.mark.slow
 def test_studio_exports_a_dwa_run_as_a_bag(tmp_path):
     from studio.bagfiles import run_bag_file
-    from studio.runs import compute
+    from studio.anim.runs import compute
 
     g = load_map("tunnel:7")
     run = compute("astar", g, g.meta["start"], g.meta["goal"])

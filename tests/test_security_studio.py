@@ -563,7 +563,7 @@ def _fds(pid):
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_planner_child_holds_no_listening_socket_and_dies_with_the_studio(app, tmp_path):
-    from studio.planning import PlanRequest, start_child
+    from studio.plan_service import PlanRequest, start_child
     from studio.testing import sleeping_plan
 
     g = load_map("random:10:0.0:1")
@@ -582,7 +582,7 @@ def test_planner_child_holds_no_listening_socket_and_dies_with_the_studio(app, t
     script.write_text(
         "import socket, sys, time\n"
         "from core.io import load_map\n"
-        "from studio.planning import PlanRequest, start_child\n"
+        "from studio.plan_service import PlanRequest, start_child\n"
         "from studio.testing import sleeping_plan\n"
         "s = socket.socket(); s.bind(('127.0.0.1', 0)); s.listen()\n"
         "p, c = start_child(PlanRequest('adaptive', load_map('random:10:0.0:1'), (0, 0), (9, 9), 120.0), target=sleeping_plan)\n"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 import core
-from studio.planning import PlanRequest, run_plan
+from studio.plan_service import PlanRequest, run_plan
 
 
 def test_drawn_repairs_are_all_on_the_final_path():

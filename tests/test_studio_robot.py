@@ -19,8 +19,8 @@ from core.export import read_path_csv, read_path_json, read_path_ros_yaml
 from core.grid import GridMap
 from core.robot import RobotParams
 from core.safety.profile import SafetyParams, safety_model
-from studio.planning import PlanRequest, metrics_rows, run_plan
-from studio.scene import SceneLayer, camera_pose_for, footprint_rgba, known_box_m
+from studio.plan_service import PlanRequest, metrics_rows, run_plan
+from studio.scene.layers import SceneLayer, camera_pose_for, footprint_rgba, known_box_m
 from studio.session import MapState, Session, default_endpoints
 from studio.testing import RecordingScene
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from core.io import save_map
-from studio.frames import DwaFrames
-from studio.runs import CONDITION_LABELS, condition_key, condition_pair, tracking_run
+from studio.anim.frames import DwaFrames
+from studio.anim.runs import CONDITION_LABELS, condition_key, condition_pair, tracking_run
 from tests._anim_maps import small_tunnel
 
 

@@ -126,7 +126,7 @@ def test_two_tabs_are_isolated_and_reload_restores(app, tmp_path):
 def test_rect_select_and_modifier_click_paint(app):
     c, s = connect(app)
     try:
-        from studio.geometry import CameraModel
+        from studio.scene.geometry import CameraModel
 
         cam = CameraModel.from_viser(s.client.camera)
         g = s.grid

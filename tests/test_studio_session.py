@@ -19,7 +19,7 @@ from core.grid import GridMap
 from core.io import MapFormatError, load_map, save_map
 from studio.mapfiles import UploadCollector, map_npz_bytes, map_zip_bytes, safe_stem
 from studio.params_gui import ParamsForm, field_docs, param_fields, unit_of
-from studio.planning import PlanRequest, PlanWorker, metrics_rows, planner_choices, run_plan
+from studio.plan_service import PlanRequest, PlanWorker, metrics_rows, planner_choices, run_plan
 from studio.session import MapState, PlacedObstacle, Session, default_endpoints
 from studio.workspace import Workspace
 
@@ -192,7 +192,7 @@ def test_worker_cancel_drops_the_result():
     s.on("plan_status", lambda status, **kw: statuses.append(status))
     plans = []
     s.on("plan", lambda outcome: plans.append(outcome))
-    import studio.planning as planning
+    import studio.plan_service as planning
 
     real = planning.run_plan
 

@@ -8,7 +8,7 @@ are neither rib nor air a jet is known to cross). Each rib cell carries
 * a rib length: ``resolution * hypot(n_x, n_y)`` with ``n_x``, ``n_y`` its free faces across x
   and y, which is exact for straight walls along the axes and for 45-degree staircases,
 * the wall above it: a vertical rib from the floor to ``wall_height_m``, then (when the roof arch is
-  known) a half-arch, semi-elliptic like the studio's roof (:func:`studio.meshing.arch_mesh`), that
+  known) a half-arch, semi-elliptic like the studio's roof (:func:`studio.scene.meshing.arch_mesh`), that
   rises ``rise`` over half the ``span``, leaning inward along the normal.
 
 The section is split into **bands** (:class:`Band`): ``rib_bands`` equal bands of the rib and

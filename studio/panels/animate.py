@@ -1,13 +1,13 @@
 """Animate tab: watch the fused method work step by step: the A* search, the Q-learning repair of
 each unsafe segment, the B-spline, and the DWA tracking past a moving and an unknown obstacle.
 
-Compute runs the core off the event loop (a :class:`studio.animation.BackgroundTask`, with a
-progress bar and Cancel); the frames come from the core's traces (:mod:`studio.frames`) and are
-drawn by updating a fixed set of nodes (:mod:`studio.anim_draw`). Play, pause, step, speed and a
-frame slider drive a :class:`studio.animation.Player` ticked by a :class:`studio.animation.Ticker`
+Compute runs the core off the event loop (a :class:`studio.anim.player.BackgroundTask`, with a
+progress bar and Cancel); the frames come from the core's traces (:mod:`studio.anim.frames`) and are
+drawn by updating a fixed set of nodes (:mod:`studio.anim.draw`). Play, pause, step, speed and a
+frame slider drive a :class:`studio.anim.player.Player` ticked by a :class:`studio.anim.player.Ticker`
 thread. Plots (viser uPlot): the Q-learning learning curve and the DWA's v and omega over time,
 the part already played drawn bold up to the current frame. The whole run exports as a
-standalone HTML page or a ``.viser`` recording (:mod:`studio.recording`).
+standalone HTML page or a ``.viser`` recording (:mod:`studio.anim.recording`).
 
 Session state lives in ``session.extras["animate"]`` (the :class:`AnimatePanel`).
 """
@@ -22,13 +22,13 @@ from typing import Any
 
 import numpy as np
 
-from ..animation import SPEEDS, BackgroundTask, Player, Ticker
-from ..animation import md_escape as _md
-from ..anim_draw import ANIM_ROOT, SceneHider, make_drawer
-from ..frames import AStarFrames, BSplineFrames, DwaFrames, QLearningFrames, SequenceFrames
+from ..anim.player import SPEEDS, BackgroundTask, Player, Ticker
+from ..anim.player import md_escape as _md
+from ..anim.draw import ANIM_ROOT, SceneHider, make_drawer
+from ..anim.frames import AStarFrames, BSplineFrames, DwaFrames, QLearningFrames, SequenceFrames
 from ..mapfiles import safe_stem
-from ..anim_draw import layer_z
-from ..runs import CONDITION_LABELS, KINDS, AnimationRun, compute, condition_key
+from ..anim.draw import layer_z
+from ..anim.runs import CONDITION_LABELS, KINDS, AnimationRun, compute, condition_key
 
 TAB = "Animate"
 ORDER = 10
@@ -224,7 +224,7 @@ class AnimatePanel:
                 return None
             grid, start, goal = st.grid, st.start, st.goal
             placed = tuple(st.obstacles) if self.h["placed"].value else ()
-            from ..planning import planner_choices
+            from ..plan_service import planner_choices
 
             choice = planner_choices().get(s.planner)
             planner_params = s.params_for(choice.params_cls if choice else None)
@@ -259,7 +259,7 @@ class AnimatePanel:
         def job(task: BackgroundTask) -> AnimationRun:
             task.progress(0.0, f"Computing: {KINDS[kind]}")
             if big:
-                from ..runs import call_in_process
+                from ..anim.runs import call_in_process
 
                 return call_in_process(compute, kind, grid, start, goal, task=task, **kw)
             return compute(kind, grid, start, goal, task=task, **kw)
@@ -482,7 +482,7 @@ class AnimatePanel:
                 look = np.array([x + 0.3 * d * h[0], y + 0.3 * d * h[1], 0.0])  # ahead: where obstacles come from
                 pos = np.array([x - 0.55 * d * h[0], y - 0.55 * d * h[1], 0.62 * d])
             else:
-                from ..scene import frame_camera
+                from ..scene.layers import frame_camera
 
                 frame_camera(cam, g, "oblique")
                 return
@@ -602,7 +602,7 @@ class AnimatePanel:
         opts = self._options()
 
         def job(task: BackgroundTask) -> tuple[str, bytes]:
-            from ..recording import recording_bytes, recording_html
+            from ..anim.recording import recording_bytes, recording_html
 
             stem = f"{safe_stem(run.grid.name, 'spraypath')}-{run.kind}"
             if html:

@@ -1,14 +1,14 @@
 """Compare tab: two or more planners or pipeline ablations on the same map, their paths drawn
 together in distinct colours (the table header is the legend) and their metrics side by side, the
-best per row in bold green and each column's difference to the first (:mod:`studio.compare`).
+best per row in bold green and each column's difference to the first (:mod:`studio.anim.compare_runs`).
 
-The runs go through core off the event loop (:class:`studio.animation.BackgroundTask`, progress
+The runs go through core off the event loop (:class:`studio.anim.player.BackgroundTask`, progress
 bar, Cancel). Paths are drawn under ``/sp/ext/compare``; state lives in
 ``session.extras["compare"]`` (the :class:`ComparePanel`).
 
 "Same seed, two disturbances" tracks one plan in one seeded Sec 4.4 world under two robustness
 conditions (``core.experiments.robustness``, issue 15) and draws both driven trajectories, the
-pedestrians' tracks and a table of the run measures (:func:`studio.runs.condition_pair`).
+pedestrians' tracks and a table of the run measures (:func:`studio.anim.runs.condition_pair`).
 """
 
 from __future__ import annotations
@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from ..animation import BackgroundTask
-from ..animation import md_escape as _md
-from ..anim_draw import SceneHider, layer_z, polyline_segments
-from ..compare import CHOICES, DEFAULT_KEYS, DESCRIPTIONS, PALETTE, Comparison, comparison_table, run_comparison, table_html
-from ..runs import CONDITION_LABELS, condition_key, condition_pair
+from ..anim.player import BackgroundTask
+from ..anim.player import md_escape as _md
+from ..anim.draw import SceneHider, layer_z, polyline_segments
+from ..anim.compare_runs import CHOICES, DEFAULT_KEYS, DESCRIPTIONS, PALETTE, Comparison, comparison_table, run_comparison, table_html
+from ..anim.runs import CONDITION_LABELS, condition_key, condition_pair
 
 TAB = "Compare"
 ORDER = 10

@@ -41,7 +41,7 @@ def export_file(session: Any, kind: str, which: str = WHICH[0]) -> tuple[str, by
     out = session.plan
     stem = safe_stem(session.grid.name, "spraypath")
     if kind in ("html", "viser"):
-        from ..export_scene import scene_html, scene_recording
+        from ..scene.export import scene_html, scene_recording
 
         if kind == "html":
             return f"{stem}-scene.html", scene_html(session).encode("utf-8")

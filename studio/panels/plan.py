@@ -8,7 +8,7 @@ import html
 from typing import Any
 
 from ..params_gui import ParamsForm, field_docs
-from ..planning import metrics_rows, planner_choices
+from ..plan_service import metrics_rows, planner_choices
 
 ROBOT_FIELDS = ("radius_m", "margin_m")
 """The :class:`core.robot.RobotParams` fields the Robot section edits (the rest keep defaults)."""
@@ -22,7 +22,7 @@ ORDER = 10
 
 
 def metrics_html(outcome: Any) -> str:
-    """The metrics table of a :class:`studio.planning.PlanOutcome` as HTML."""
+    """The metrics table of a :class:`studio.plan_service.PlanOutcome` as HTML."""
     if outcome is None:
         return '<div style="font-size:0.85em;opacity:0.7">No plan yet: press <b>Plan</b>.</div>'
     rows = metrics_rows(outcome)

@@ -26,9 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from ..animation import BackgroundTask, Player, Ticker
-from ..animation import md_escape as _md
-from ..anim_draw import layer_z, polyline_segments, yaw_quat
+from ..anim.player import BackgroundTask, Player, Ticker
+from ..anim.player import md_escape as _md
+from ..anim.draw import layer_z, polyline_segments, yaw_quat
 from ..mapfiles import safe_stem
 
 TAB = "Spray"
@@ -347,7 +347,7 @@ class SprayPanel:
         with self.lock:
             self._drop_nodes()
             cov, g, sc = run.coverage, run.grid, self.scene
-            from ..meshing import robot_parts, unit_box
+            from ..scene.meshing import robot_parts, unit_box
 
             bv, bf = unit_box()
             pos, wxyz, scl = element_boxes(cov, g.resolution)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..overlays import legend_html
-from ..scene import auto_wall_height_m, frame_camera
+from ..scene.overlays import legend_html
+from ..scene.layers import auto_wall_height_m, frame_camera
 
 TAB = "View"
 ORDER = 10

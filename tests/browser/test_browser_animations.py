@@ -113,7 +113,7 @@ def _choose(page, current_prefix: str, option: str) -> None:
 
 
 def _compute_in_page(page, panel, option: str) -> None:
-    from studio.runs import KINDS
+    from studio.anim.runs import KINDS
 
     _choose(page, panel.h["kind"].value[:12], option)
     assert _wait(lambda: panel.h["kind"].value == option, 10)
@@ -123,7 +123,7 @@ def _compute_in_page(page, panel, option: str) -> None:
 
 
 def test_qlearning_animation_plays_in_the_page(page, session):
-    from studio.frames import QLearningFrames
+    from studio.anim.frames import QLearningFrames
 
     page.get_by_role("tab", name="Animate").click()
     panel = session.extras["animate"]
@@ -147,7 +147,7 @@ def test_qlearning_animation_plays_in_the_page(page, session):
 
 
 def test_dwa_animation_drives_the_robot_in_the_page(page, session, tmp_path):
-    from studio.frames import DwaFrames
+    from studio.anim.frames import DwaFrames
 
     panel = session.extras["animate"]
     page.get_by_role("tab", name="Animate").click()

@@ -123,7 +123,7 @@ def _toggle(page, ws: Path, label: str, key: str, value: bool) -> None:
 def test_unknown_layer_and_footprint_ribbon_render(studio):
     from playwright.sync_api import sync_playwright
 
-    from studio.scene import UNKNOWN_RGBA
+    from studio.scene.layers import UNKNOWN_RGBA
 
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)

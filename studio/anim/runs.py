@@ -6,7 +6,7 @@ All computing is core's: ``core.planners.plan``, ``core.safety.run_pipeline``,
 obstacles from a seed, simulate) or, when the user placed obstacles in the studio,
 ``core.control.scenario.plan_for_tracking`` + ``core.control.simulate.simulate`` in a
 ``core.control.world.World`` made of those obstacles. The functions take a ``task``
-(:class:`studio.animation.BackgroundTask` or None) to report progress between stages and to stop
+(:class:`studio.anim.player.BackgroundTask` or None) to report progress between stages and to stop
 there when cancelled; a whole run can also go to a child process (:func:`call_in_process`), which
 Cancel terminates.
 """

@@ -36,7 +36,7 @@ from core.grid import GridMap
 
 from . import overlays as ov
 from .meshing import arch_mesh, chunk_size_for, cone_mesh, greedy_boxes, robot_parts, unit_box
-from .session import MapState, Session
+from ..session import MapState, Session
 
 __all__ = ["setup_lighting", "SceneLayer", "auto_wall_height_m", "marker_size_m", "frame_camera", "camera_pose_for",
            "known_box_m", "footprint_rgba", "unknown_rgba", "ROOT"]
@@ -593,7 +593,7 @@ class SceneLayer:
 
     # ------------------------------------------------------------------ plan
     def draw_plan(self, outcome: Any) -> None:
-        """Draw a :class:`studio.planning.PlanOutcome` (None clears the plan layers)."""
+        """Draw a :class:`studio.plan_service.PlanOutcome` (None clears the plan layers)."""
         with self.lock:
             self.outcome = outcome
             for k in list(self._plan_nodes):

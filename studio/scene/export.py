@@ -16,7 +16,7 @@ import io
 import threading
 from typing import Any
 
-from .scene import SceneLayer, camera_pose_for, setup_lighting
+from .layers import SceneLayer, camera_pose_for, setup_lighting
 
 __all__ = ["scene_html", "scene_recording"]
 

@@ -1,14 +1,14 @@
 """Drawing the animations into a viser scene (a tab's ``client.scene`` or, for a recording, a
 scratch server's ``server.scene``).
 
-One drawer per frame builder of :mod:`studio.frames`. A drawer creates its nodes once, under
-``/sp/ext/anim/<kind>`` (scene.py's extension namespace), and then, frame by frame, only updates
+One drawer per frame builder of :mod:`studio.anim.frames`. A drawer creates its nodes once, under
+``/sp/ext/anim/<kind>`` (studio/scene/layers.py's extension namespace), and then, frame by frame, only updates
 them: positions and orientations of the robot, movers and agent; the points of line sets whose
 size is fixed for the whole animation (padded with zero-length segments), so colours are sent once;
 the floor texture of the A* search; visibility. No node is created per frame.
 
-Colours: A* expansions by the neighbourhood chosen (studio.overlays.CONNECTIVITY_COLOURS, the same
-legend as the overlay), paths as studio.overlays.PATH_COLOURS.
+Colours: A* expansions by the neighbourhood chosen (studio.scene.overlays.CONNECTIVITY_COLOURS, the same
+legend as the overlay), paths as studio.scene.overlays.PATH_COLOURS.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 
 from core.grid import GridMap
 
-from . import overlays as ov
+from ..scene import overlays as ov
 from .frames import AStarFrames, BSplineFrames, DwaFrames, QLearningFrames, SequenceFrames
 
 __all__ = ["ANIM_ROOT", "make_drawer", "AStarDrawer", "QLearningDrawer", "BSplineDrawer", "DwaDrawer",
@@ -82,7 +82,7 @@ def polyline_segments(points_xy: np.ndarray, z: float) -> np.ndarray:
 
 def _boxes_mesh(grid: GridMap, cells: np.ndarray, height: float, shrink: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """One mesh of the cells' blocks (merged rectangles), z from 0 to ``height``."""
-    from .meshing import greedy_boxes, unit_box
+    from ..scene.meshing import greedy_boxes, unit_box
 
     c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     bv, bf = unit_box()
@@ -112,7 +112,7 @@ def _ring(radius: float, z: float, n: int = 64) -> np.ndarray:
 
 def floor_texture(rgba: np.ndarray, *, max_px: int = 1024) -> np.ndarray:
     """A grid-indexed ``[H, W, 4]`` image (row 0 = y = 0) as the texture of a floor ``add_image``:
-    :func:`studio.overlays.to_texture` (grid order is already right for viser's plane; cells
+    :func:`studio.scene.overlays.to_texture` (grid order is already right for viser's plane; cells
     repeated up to about ``max_px`` pixels so they stay crisp), with the animations' default size."""
     return ov.to_texture(rgba, max_px=max_px)
 
@@ -501,7 +501,7 @@ class DwaDrawer(_Drawer):
 
     def __init__(self, scene: Any, grid: GridMap, frames: DwaFrames, root: str, *, robot_radius_m: float | None = None) -> None:
         super().__init__(scene, grid, frames, root)
-        from .meshing import robot_parts
+        from ..scene.meshing import robot_parts
 
         g = grid
         tr = frames.track
@@ -688,7 +688,7 @@ class SequenceDrawer:
 
 
 def make_drawer(scene: Any, grid: GridMap, frames: Any, root: str = ANIM_ROOT, **options: Any) -> Any:
-    """The drawer of a frame builder of :mod:`studio.frames`."""
+    """The drawer of a frame builder of :mod:`studio.anim.frames`."""
     if isinstance(frames, SequenceFrames):
         return SequenceDrawer(scene, grid, frames, root, **options)
     if isinstance(frames, AStarFrames):

@@ -513,7 +513,7 @@ def _context() -> Any:
     killed studio's orphan kept the port and the restarted studio moved to port+1, a new origin
     that lost every tab's session) and the read end of its own result pipe (so it blocked for
     ever writing a result nobody would read). The forkserver is a clean process started with
-    only its own pipes; it preloads :mod:`studio.planning` and compiles the kernels once
+    only its own pipes; it preloads :mod:`studio.plan_service` and compiles the kernels once
     (``_warm_up``), then forks each planning child from that state."""
     if "forkserver" in mp.get_all_start_methods():
         ctx = mp.get_context("forkserver")

@@ -4,9 +4,9 @@ a standalone HTML page that plays back without the server.
 viser 1.1.1 records only the server-wide scene: ``ViserServer.get_scene_serializer()`` snapshots
 ``server.scene`` and then records every scene message sent after it, with
 ``StateSerializer.insert_sleep(dt)`` advancing the recording clock. A studio tab draws into its own
-client scene, so, as studio.export_scene does for the static scene, a private throw-away
+client scene, so, as studio.scene.export does for the static scene, a private throw-away
 ``ViserServer`` on 127.0.0.1 (ephemeral port, no client) gets the session's scene drawn by the same
-:class:`studio.scene.SceneLayer`, then the same animation drawer the tab uses plays every frame
+:class:`studio.scene.layers.SceneLayer`, then the same animation drawer the tab uses plays every frame
 into it with a sleep of one frame period between frames.
 
 * ``.viser``: ``serializer.serialize()``; plays back in viser's client (``?playbackPath=`` or
@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
-from .export_scene import _LOCK, _scratch_server
+from ..scene.export import _LOCK, _scratch_server
 from .frames import SequenceFrames, strided_steps
 
 __all__ = ["record", "recording_bytes", "recording_html", "frame_schedule", "decode_recording"]
@@ -52,8 +52,8 @@ def record(session: Any, frames: Any, *, grid: Any = None, options: dict | None 
            progress: Callable[[float, str], None] | None = None, html: bool = False, dark_mode: bool = False) -> bytes | str:
     """Draw ``session``'s scene and play ``frames`` into a scratch server's recording; returns the
     ``.viser`` bytes, or the standalone HTML page with ``html=True``."""
-    from .anim_draw import SceneHider, make_drawer
-    from .scene import SceneLayer, camera_pose_for
+    from .draw import SceneHider, make_drawer
+    from ..scene.layers import SceneLayer, camera_pose_for
 
     g = grid if grid is not None else session.grid
     sched = frame_schedule(frames, max_frames=max_frames)
