@@ -38,7 +38,9 @@ SHARP_TURN_DEG = 45.0 + 1e-6
 path turns by exactly 45 deg; knight/diagonal switches turn by 18.4-36.9 deg)."""
 
 
-def _readonly(a: np.ndarray) -> np.ndarray:
+def readonly(a: np.ndarray) -> np.ndarray:
+    """``a`` as a C-contiguous array that cannot be written (a copy only when ``a`` is not
+    contiguous); what every frozen result type stores."""
     a = np.ascontiguousarray(a)
     a.setflags(write=False)
     return a
@@ -179,7 +181,7 @@ class SearchTrace:
 
     def __post_init__(self) -> None:
         for name in ("expanded_cells", "connectivity", "entropy", "open_cells"):
-            object.__setattr__(self, name, _readonly(np.asarray(getattr(self, name))))
+            object.__setattr__(self, name, readonly(np.asarray(getattr(self, name))))
         for name in ("released_pattern", "released_safety"):
             object.__setattr__(self, name, int(getattr(self, name)))
 
@@ -206,8 +208,8 @@ class PlanResult:
     """The frozen parameter object the planner ran with."""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "path_cells", _readonly(np.asarray(self.path_cells, dtype=np.int64).reshape(-1, 2)))
-        object.__setattr__(self, "path_m", _readonly(np.asarray(self.path_m, dtype=np.float64).reshape(-1, 2)))
+        object.__setattr__(self, "path_cells", readonly(np.asarray(self.path_cells, dtype=np.int64).reshape(-1, 2)))
+        object.__setattr__(self, "path_m", readonly(np.asarray(self.path_m, dtype=np.float64).reshape(-1, 2)))
 
     @classmethod
     def from_path(

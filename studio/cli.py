@@ -52,12 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"studio.commands.{name}")
-        except ModuleNotFoundError as exc:  # a command not written yet must not break the others
-            if exc.name == f"studio.commands.{name}":
-                continue
-            raise
+        module = importlib.import_module(f"studio.commands.{name}")
         module.register(sub)
         if name in sub.choices:
             _common_options(sub.choices[name])

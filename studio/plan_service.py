@@ -82,19 +82,11 @@ def _params_class(fn: Callable[..., Any]) -> type | None:
 def planner_choices() -> dict[str, PlannerChoice]:
     """Planner key -> :class:`PlannerChoice`, in the order the dropdown shows them."""
     out: dict[str, PlannerChoice] = {}
-    try:
-        from core.planners import PLANNERS
-    except ImportError:  # pragma: no cover - core.planners is part of the package
-        PLANNERS = {}
-    try:
-        from core.safety import pipeline as _pl  # type: ignore[attr-defined]
+    from core.planners import PLANNERS
+    from core.safety.pipeline import run_pipeline
 
-        run_pipeline = getattr(_pl, "run_pipeline", None)
-    except ImportError:
-        run_pipeline = None
     found: dict[str, PlannerChoice] = {}
-    if run_pipeline is not None:
-        found["pipeline"] = PlannerChoice("pipeline", _LABELS["pipeline"], _params_class(run_pipeline), run_pipeline, True)
+    found["pipeline"] = PlannerChoice("pipeline", _LABELS["pipeline"], _params_class(run_pipeline), run_pipeline, True)
     for key, fn in PLANNERS.items():
         found[key] = PlannerChoice(key, _LABELS.get(key, key), _params_class(fn), fn)
     for key in _ORDER + sorted(found):

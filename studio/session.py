@@ -169,19 +169,9 @@ def _nearest_free(grid: GridMap, target: tuple[float, float], robot: RobotParams
     return (int(xs[i]), int(ys[i]))
 
 
-def _core_default_endpoints():
-    """``core.safety.profile.default_endpoints`` when the core has it (None otherwise)."""
-    try:
-        from core.safety.profile import default_endpoints as fn  # type: ignore[attr-defined]
-    except ImportError:
-        return None
-    return fn
-
-
 def default_endpoints(grid: GridMap, *, robot: RobotParams | None = None) -> tuple[Cell | None, Cell | None]:
     """Start and goal for a freshly loaded map: ``meta["start"/"goal"]`` when they are known free
-    cells; else the core's defaults (:func:`core.safety.profile.default_endpoints`, when it
-    exists); else the known free cells nearest the left and right ends of the map's middle row
+    cells; else the core's defaults (:func:`core.safety.profile.default_endpoints`); else the known free cells nearest the left and right ends of the map's middle row
     where the robot's footprint fits (never in unknown space when a known free cell exists)."""
     robot = robot if robot is not None else RobotParams()
     out: list[Cell | None] = []
@@ -208,11 +198,10 @@ def default_endpoints(grid: GridMap, *, robot: RobotParams | None = None) -> tup
 
 
 def _from_core(grid: GridMap, robot: RobotParams) -> tuple[Cell, Cell] | None:
-    fn = _core_default_endpoints()
-    if fn is None:
-        return None
+    from core.safety.profile import default_endpoints as core_default_endpoints
+
     try:
-        s, g = fn(grid, robot=robot)
+        s, g = core_default_endpoints(grid, robot=robot)
         return (int(s[0]), int(s[1])), (int(g[0]), int(g[1]))
     except (ValueError, TypeError, IndexError):
         return None

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import subprocess
@@ -82,15 +81,12 @@ def test_map_without_start_gets_default_endpoints(tmp_path, capsys):
     assert all(0 < v < 11 for v in (sx, gx)) and all(0 < v < 5 for v in (sy, gy))
 
 
-def test_pipeline_planner(tmp_path, capsys):
+def test_pipeline_planner(tmp_path):
     out = tmp_path / "p.json"
     rc = main(["plan", "random:30:0.1:1", "--planner", "pipeline", "--out", str(out), "--safety", "paper"])
-    if importlib.util.find_spec("core.safety.pipeline") is None:
-        assert rc == 2 and "pipeline not available" in capsys.readouterr().err
-    else:
-        assert rc in (0, 1)
-        data = json.loads(out.read_text())
-        assert KEYS <= data.keys() and {"stages", "smoothed_m"} <= data.keys()
+    assert rc in (0, 1)
+    data = json.loads(out.read_text())
+    assert KEYS <= data.keys() and {"stages", "smoothed_m"} <= data.keys()
 
 
 def _spraypath(*args, cwd):

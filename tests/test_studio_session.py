@@ -136,7 +136,6 @@ def test_run_plan_every_planner_and_metrics_rows():
 
 
 def test_pipeline_outcome_has_every_stage_layer():
-    pytest.importorskip("core.safety.pipeline")
     from core.robot import RobotParams
 
     g = load_map("tunnel:7")
@@ -300,7 +299,8 @@ def test_params_forms_follow_the_dataclasses():
 
 
 def test_pipeline_params_form_has_every_stage():
-    pl = pytest.importorskip("core.safety.pipeline")
+    import core.safety.pipeline as pl
+
     gui = FakeGui()
     form = ParamsForm(gui, pl.PipelineParams, choices={"mode": pl.MODES})
     assert form.value() == pl.PipelineParams()

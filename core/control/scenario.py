@@ -220,31 +220,28 @@ def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotP
     cells = None
     source = ""
     if use_pipeline:
-        try:
-            from ..safety.bspline import BSplineParams  # type: ignore[import-not-found]
-            from ..safety.pipeline import PipelineParams, run_pipeline  # type: ignore[import-not-found]
-        except ImportError as exc:
-            details["pipeline"] = f"unavailable ({exc})"
+        from ..safety.bspline import BSplineParams
+        from ..safety.pipeline import PipelineParams, run_pipeline
+
+        if (cs.occupancy == grid.occupancy).all():
+            # coarse map: inflation changes nothing, so this is the paper's pipeline on the map
+            # itself, the curve keeping the radius (+ half our margin) from every obstacle square
+            bs = BSplineParams(robot_radius_m=robot.radius_m, margin_m=0.5 * margin_m)
         else:
-            if (cs.occupancy == grid.occupancy).all():
-                # coarse map: inflation changes nothing, so this is the paper's pipeline on the map
-                # itself, the curve keeping the radius (+ half our margin) from every obstacle square
-                bs = BSplineParams(robot_radius_m=robot.radius_m, margin_m=0.5 * margin_m)
-            else:
-                # fine map: on the inflated map the robot is a point; keep the curve a cell off it
-                bs = BSplineParams(robot_radius_m=0.0, margin_m=grid.resolution)
-            # cs is already the robot's configuration space (inflated by radius + margin), so the
-            # pipeline runs on it with the paper's cell definitions (no second inflation)
-            res = run_pipeline(cs, s, g, params=PipelineParams(bspline=bs, safety=SafetyParams(profile="paper")))
-            details["pipeline"] = "ok" if res.success else f"failed: {res.reason}"
-            if res.success:
-                sm = getattr(res, "smoothed_m", None)
-                if sm is not None and len(sm) >= 2 and _segment_clearance_ok(np.asarray(sm), grid, keep_m).all():
-                    return PlannedPath(True, np.asarray(sm, dtype=np.float64), "pipeline-smoothed", "", details)
-                if sm is not None and len(sm) >= 2:
-                    details["smoothed"] = "rejected: passes closer than radius + margin/2 to an obstacle"
-                cells = np.asarray(res.final_path_cells)
-                source = "pipeline-cells"
+            # fine map: on the inflated map the robot is a point; keep the curve a cell off it
+            bs = BSplineParams(robot_radius_m=0.0, margin_m=grid.resolution)
+        # cs is already the robot's configuration space (inflated by radius + margin), so the
+        # pipeline runs on it with the paper's cell definitions (no second inflation)
+        res = run_pipeline(cs, s, g, params=PipelineParams(bspline=bs, safety=SafetyParams(profile="paper")))
+        details["pipeline"] = "ok" if res.success else f"failed: {res.reason}"
+        if res.success:
+            sm = getattr(res, "smoothed_m", None)
+            if sm is not None and len(sm) >= 2 and _segment_clearance_ok(np.asarray(sm), grid, keep_m).all():
+                return PlannedPath(True, np.asarray(sm, dtype=np.float64), "pipeline-smoothed", "", details)
+            if sm is not None and len(sm) >= 2:
+                details["smoothed"] = "rejected: passes closer than radius + margin/2 to an obstacle"
+            cells = np.asarray(res.final_path_cells)
+            source = "pipeline-cells"
     if cells is None or not len(cells):
         from ..planners import plan
 

@@ -35,6 +35,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..grid import GridMap
+from ..results import readonly
 from .dwa import ClearanceField, DwaParams, DwaTracker, RecoveryParams, TrackPath, clearance_field
 from .robot import RobotParams, RobotState, _check, arc_rollout
 from .world import World
@@ -438,21 +439,21 @@ def simulate(
         dwa_step_ms_median=float(np.median(dwa_ms)) if dwa_ms else math.nan,
     )
     return TrackResult(
-        trajectory=_ro(np.array(rows)),
-        mover_positions=_ro(np.array(movers_hist).reshape(n, k, 2)),
-        mover_radii=_ro(radii),
-        fan=_ro(np.array(fans, dtype=np.float32).reshape(n, fan_k, n_pts, 2)),
-        chosen=_ro(np.array(chosen, dtype=np.float32)),
-        targets=_ro(np.array(targets)),
+        trajectory=readonly(np.array(rows)),
+        mover_positions=readonly(np.array(movers_hist).reshape(n, k, 2)),
+        mover_radii=readonly(radii),
+        fan=readonly(np.array(fans, dtype=np.float32).reshape(n, fan_k, n_pts, 2)),
+        chosen=readonly(np.array(chosen, dtype=np.float32)),
+        targets=readonly(np.array(targets)),
         modes=np.array(modes, dtype=str),
         events=tuple(events),
-        sensed_cells=_ro(np.concatenate(sensed_c) if sensed_c else np.zeros((0, 2), np.int64)),
-        sensed_times_s=_ro(np.concatenate(sensed_t) if sensed_t else np.zeros(0)),
+        sensed_cells=readonly(np.concatenate(sensed_c) if sensed_c else np.zeros((0, 2), np.int64)),
+        sensed_times_s=readonly(np.concatenate(sensed_t) if sensed_t else np.zeros(0)),
         plans=tuple(plans),
         known_grid=known,
-        goal_m=_ro(goal),
+        goal_m=readonly(goal),
         metrics=metrics,
-        estimates=_ro(np.array(estimates, dtype=np.float64).reshape(n, 3)) if dist_state is not None else None,
+        estimates=readonly(np.array(estimates, dtype=np.float64).reshape(n, 3)) if dist_state is not None else None,
         misplaced_cells=0 if dist_state is None else dist_state.misplaced_cells,
     )
 
@@ -539,8 +540,3 @@ def _on_map(g: GridMap, p: np.ndarray) -> bool:
     hi = lo + np.asarray(g.size_m)
     return bool((p >= lo).all() and (p <= hi).all())
 
-
-def _ro(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a)
-    a.setflags(write=False)
-    return a

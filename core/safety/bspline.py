@@ -34,6 +34,7 @@ from numba import njit
 from scipy.interpolate import BSpline
 
 from ..grid import GridMap
+from ..results import readonly
 from .segments import check_path_cells
 
 __all__ = ["BSplineParams", "SmoothResult", "smooth_bspline", "polyline_clearance_m"]
@@ -83,12 +84,6 @@ class BSplineParams:
         return float(self.robot_radius_m) + float(self.margin_m)
 
 
-def _ro(a) -> np.ndarray:
-    a = np.ascontiguousarray(a)
-    a.setflags(write=False)
-    return a
-
-
 @dataclass(frozen=True)
 class SmoothResult:
     """A smoothed path: samples, their headings and curvature, clearance, and where it fell back."""
@@ -129,7 +124,7 @@ class SmoothResult:
 
     def __post_init__(self) -> None:
         for name in ("points_m", "heading_rad", "curvature_1pm", "multiplicity", "control_points_m"):
-            object.__setattr__(self, name, _ro(np.asarray(getattr(self, name))))
+            object.__setattr__(self, name, readonly(np.asarray(getattr(self, name))))
 
     @property
     def max_curvature(self) -> float:

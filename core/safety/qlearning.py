@@ -48,6 +48,7 @@ import numpy as np
 from numba import njit
 
 from ..grid import GridMap
+from ..results import readonly
 from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS, UnsafeSegment, check_path_cells, find_unsafe_segments
 
 __all__ = [
@@ -597,12 +598,6 @@ def _solve(blocked, clear, sx, sy, gx, gy, fp, ip):
 # ---------------------------------------------------------------------------------------------
 
 
-def _ro(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a)
-    a.setflags(write=False)
-    return a
-
-
 @dataclass(frozen=True)
 class QLearningTrace:
     """What the studio animates for one segment's learning; bounded in size by the params.
@@ -641,7 +636,7 @@ class QLearningTrace:
     def __post_init__(self) -> None:
         for name in ("returns", "episode_lengths", "episodes", "points", "lengths", "policy", "max_q",
                      "greedy_episodes", "greedy_points", "greedy_lengths"):
-            object.__setattr__(self, name, _ro(np.asarray(getattr(self, name))))
+            object.__setattr__(self, name, readonly(np.asarray(getattr(self, name))))
 
     def trajectory(self, i: int) -> np.ndarray:
         """The ``i``-th kept trajectory as an ``(n, 2)`` array of cells."""
@@ -689,8 +684,8 @@ class SegmentRepair:
         return self.new_cells if self.accepted else self.old_cells
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "old_cells", _ro(np.asarray(self.old_cells, np.int64).reshape(-1, 2)))
-        object.__setattr__(self, "new_cells", _ro(np.asarray(self.new_cells, np.int64).reshape(-1, 2)))
+        object.__setattr__(self, "old_cells", readonly(np.asarray(self.old_cells, np.int64).reshape(-1, 2)))
+        object.__setattr__(self, "new_cells", readonly(np.asarray(self.new_cells, np.int64).reshape(-1, 2)))
 
     def to_dict(self) -> dict:
         """Plain-JSON summary (without the trace arrays)."""
@@ -733,8 +728,8 @@ class RepairResult:
     """Repair rounds that ran (``<= params.repair_rounds``)."""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "original_cells", _ro(np.asarray(self.original_cells, np.int64).reshape(-1, 2)))
-        object.__setattr__(self, "path_cells", _ro(np.asarray(self.path_cells, np.int64).reshape(-1, 2)))
+        object.__setattr__(self, "original_cells", readonly(np.asarray(self.original_cells, np.int64).reshape(-1, 2)))
+        object.__setattr__(self, "path_cells", readonly(np.asarray(self.path_cells, np.int64).reshape(-1, 2)))
 
     @property
     def n_accepted(self) -> int:

@@ -20,12 +20,14 @@ from typing import Any, Sequence
 import numpy as np
 
 from core.grid import GridMap
+from core.robot import RobotParams
 
 from ..scene import overlays as ov
+from ..scene.meshing import cylinder_mesh, polyline_segments, visible_robot_radius_m, yaw_quat
 from .frames import AStarFrames, BSplineFrames, DwaFrames, QLearningFrames, SequenceFrames
 
 __all__ = ["ANIM_ROOT", "make_drawer", "AStarDrawer", "QLearningDrawer", "BSplineDrawer", "DwaDrawer",
-           "SequenceDrawer", "SceneHider", "floor_texture", "polyline_segments", "layer_z", "fixed_polyline", "yaw_quat", "COLOURS"]
+           "SequenceDrawer", "SceneHider", "floor_texture", "layer_z", "fixed_polyline", "COLOURS"]
 
 ANIM_ROOT = "/sp/ext/anim"
 
@@ -48,10 +50,6 @@ COLOURS = {
 }
 
 
-def yaw_quat(yaw: float) -> tuple[float, float, float, float]:
-    return (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-
-
 def fixed_polyline(points_xy: np.ndarray, n_segments: int, z: float) -> np.ndarray:
     """``(n_segments, 2, 3)`` float32 segments of the polyline ``points_xy``; unused segments are
     zero-length at its last point (or all at the origin, hidden below the floor, if it is empty),
@@ -70,14 +68,6 @@ def fixed_polyline(points_xy: np.ndarray, n_segments: int, z: float) -> np.ndarr
         out[:m, 1] = p3[1 : m + 1]
     out[m:] = p3[m]
     return out
-
-
-def polyline_segments(points_xy: np.ndarray, z: float) -> np.ndarray:
-    p = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
-    if len(p) < 2:
-        return np.zeros((1, 2, 3), np.float32) + np.array([0, 0, -10], np.float32)
-    p3 = np.column_stack([p, np.full(len(p), z)])
-    return np.stack([p3[:-1], p3[1:]], axis=1).astype(np.float32)
 
 
 def _boxes_mesh(grid: GridMap, cells: np.ndarray, height: float, shrink: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -485,14 +475,6 @@ class BSplineDrawer(_Drawer):
 
 
 # ---------------------------------------------------------------------------------------------- DWA
-def _cylinder(radius: float, height: float, sections: int = 24) -> tuple[np.ndarray, np.ndarray]:
-    import trimesh
-
-    m = trimesh.creation.cylinder(radius=radius, height=height, sections=sections)
-    m.apply_translation((0, 0, height / 2))
-    return np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32)
-
-
 class DwaDrawer(_Drawer):
     """The shotcrete robot driving, the movers moving, the unknown obstacle appearing when sensed,
     the fan of predicted rollouts and the chosen one, the trail and the global path in force."""
@@ -533,7 +515,7 @@ class DwaDrawer(_Drawer):
             f"{root}/target", radius=s, color=COLOURS["target"], subdivisions=1, position=(0, 0, -10),
             cast_shadow=False, receive_shadow=False))
         # the robot: H5's shotcrete model, on a frame that moves
-        r = float(robot_radius_m) if robot_radius_m else _robot_radius(g)
+        r = float(robot_radius_m) if robot_radius_m else round(visible_robot_radius_m(RobotParams().radius_m, g.resolution), 4)
         self.robot = self._add("robot", scene.add_frame(f"{root}/robot", show_axes=False, position=tuple(frames.traj[0, 1:3]) + (0.0,),
                                                         wxyz=yaw_quat(float(frames.traj[0, 3]))))
         for name, v, f, col in robot_parts(r):
@@ -547,7 +529,7 @@ class DwaDrawer(_Drawer):
         radii = np.asarray(tr.mover_radii, dtype=np.float64).reshape(-1)
         height = float(min(1.8, max(0.6, 4 * g.resolution)))
         for i, rr in enumerate(radii):
-            v, f = _cylinder(float(rr), height)
+            v, f = cylinder_mesh(float(rr), height)
             p0 = np.asarray(tr.mover_positions[0, i])
             self._add(f"mover{i}", scene.add_mesh_simple(
                 f"{root}/mover{i}", v, f, color=COLOURS["mover"], flat_shading=True,
@@ -616,16 +598,6 @@ class DwaDrawer(_Drawer):
                 "/sp/plan/unsafe_nodes", "/sp/plan/unsafe_segments"] + [f"/sp/placed/{i}" for i in range(64)] + \
                [f"/sp/placed/{i}_arrow" for i in range(64)] + [f"/sp/placed/{i}_tip" for i in range(64)] + \
                [f"/sp/placed/{i}_label" for i in range(64)]
-
-
-def _robot_radius(grid: GridMap) -> float:
-    try:
-        from core.control.robot import RobotParams
-
-        r = RobotParams().radius_m
-    except ImportError:
-        r = 0.4
-    return round(float(max(r, 0.45 * grid.resolution)), 4)
 
 
 # ---------------------------------------------------------------------------------------------- sequence

@@ -35,22 +35,17 @@ SECTION_HELP = {
 
 
 def _classes() -> dict[str, type]:
+    from core.control import DwaParams, ScenarioParams, SimParams
     from core.planners import AdaptiveAStarParams, AStarParams
     from core.robot import RobotParams
     from core.safety import BSplineParams, PipelineParams, QLearningParams
     from core.safety.profile import SafetyParams
 
-    out: dict[str, type] = {
+    return {
         "robot": RobotParams, "safety": SafetyParams, "astar": AStarParams, "adaptive": AdaptiveAStarParams,
         "pipeline": PipelineParams, "qlearning": QLearningParams, "bspline": BSplineParams,
+        "dwa": DwaParams, "sim": SimParams, "scenario": ScenarioParams,
     }
-    try:
-        from core.control import DwaParams, ScenarioParams, SimParams
-
-        out.update({"dwa": DwaParams, "sim": SimParams, "scenario": ScenarioParams})
-    except ImportError:  # pragma: no cover - core.control always ships
-        pass
-    return out
 
 
 def sections_for(command: str) -> tuple[str, ...]:

@@ -194,7 +194,7 @@ class AnimatePanel:
 
     def _options(self) -> dict[str, Any]:
         r = None
-        if self.session.layer is not None and hasattr(self.session.layer, "robot_radius_m") and self.run is not None:
+        if self.session.layer is not None and self.run is not None:
             try:
                 r = float(self.session.layer.robot_radius_m(self.run.grid))
             except Exception:
@@ -228,15 +228,12 @@ class AnimatePanel:
 
             choice = planner_choices().get(s.planner)
             planner_params = s.params_for(choice.params_cls if choice else None)
-            try:
-                from core.safety import PipelineParams
+            from dataclasses import replace as _replace
 
-                from dataclasses import replace as _replace
+            from core.safety import PipelineParams
 
-                # the Plan tab's Robot section owns the footprint and the safety profile
-                pipe = _replace(s.params_for(PipelineParams), robot=s.robot, safety=s.safety)
-            except ImportError:
-                pipe = None
+            # the Plan tab's Robot section owns the footprint and the safety profile
+            pipe = _replace(s.params_for(PipelineParams), robot=s.robot, safety=s.safety)
             plan_result = None
             out = s.plan
             if kind == "astar" and out is not None and out.result is not None and out.grid is grid and \

@@ -23,9 +23,10 @@ import numpy as np
 
 from ..anim.player import BackgroundTask
 from ..anim.player import md_escape as _md
-from ..anim.draw import SceneHider, layer_z, polyline_segments
+from ..anim.draw import SceneHider, layer_z
 from ..anim.compare_runs import CHOICES, DEFAULT_KEYS, DESCRIPTIONS, PALETTE, Comparison, comparison_table, run_comparison, table_html
 from ..anim.runs import CONDITION_LABELS, condition_key, condition_pair
+from ..scene.meshing import polyline_segments
 
 TAB = "Compare"
 ORDER = 10

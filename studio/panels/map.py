@@ -180,12 +180,9 @@ def build(session: Any) -> dict[str, Any]:
             _load_spec(session, spec, spec)
 
         gui.add_divider()
-        try:
-            from core.io import list_presets
+        from core.io import list_presets
 
-            presets = list_presets()
-        except ImportError:
-            presets = []
+        presets = list_presets()
         if presets:
             pre = gui.add_dropdown("Preset", presets, initial_value=presets[0])
             load = gui.add_button("Load preset")

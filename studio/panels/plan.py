@@ -41,12 +41,9 @@ def metrics_html(outcome: Any) -> str:
 
 def _mode_choices() -> dict[str, tuple]:
     """The pipeline's ``mode`` is a string naming one of its ablations: offer them as a dropdown."""
-    try:
-        from core.safety.pipeline import MODES
+    from core.safety.pipeline import MODES
 
-        return {"mode": tuple(MODES)}
-    except ImportError:
-        return {}
+    return {"mode": tuple(MODES)}
 
 
 def _robot_section(session: Any, err: Any) -> dict[str, Any]:

@@ -26,10 +26,13 @@ from typing import Any
 
 import numpy as np
 
+from core.robot import RobotParams
+
 from ..anim.player import BackgroundTask, Player, Ticker
 from ..anim.player import md_escape as _md
-from ..anim.draw import layer_z, polyline_segments, yaw_quat
+from ..anim.draw import layer_z
 from ..mapfiles import safe_stem
+from ..scene.meshing import polyline_segments, yaw_quat
 
 TAB = "Spray"
 ORDER = 10
@@ -60,8 +63,8 @@ class SprayRun:
     transit_plan: Any = None
 
 
-def compute_spray(grid: Any, path_m: np.ndarray, params: Any, route: str, *, robot_radius_m: float = 0.4,
-                  margin_m: float = 0.1) -> SprayRun:
+def compute_spray(grid: Any, path_m: np.ndarray, params: Any, route: str, *, robot_radius_m: float = RobotParams().radius_m,
+                  margin_m: float = RobotParams().margin_m) -> SprayRun:
     """The core's spray analysis of ``path_m`` on ``grid`` (off the event loop)."""
     from core.spray import spray_coverage, spray_plan, spray_report, spray_timeline, standoff_pass, stations_csv
 

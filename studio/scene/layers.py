@@ -35,7 +35,8 @@ import numpy as np
 from core.grid import GridMap
 
 from . import overlays as ov
-from .meshing import arch_mesh, chunk_size_for, cone_mesh, greedy_boxes, robot_parts, unit_box
+from .meshing import (arch_mesh, chunk_size_for, cone_mesh, cylinder_mesh, greedy_boxes, polyline_segments, robot_parts,
+                      unit_box, visible_robot_radius_m, yaw_quat)
 from ..session import MapState, Session
 
 __all__ = ["setup_lighting", "SceneLayer", "auto_wall_height_m", "marker_size_m", "frame_camera", "camera_pose_for",
@@ -133,10 +134,6 @@ def footprint_rgba(points_m: np.ndarray, clearance_m: np.ndarray, radius_m: floa
     img[inside & ~tight] = (*FOOTPRINT_RGB, 92)
     img[inside & tight] = (*FOOTPRINT_UNSAFE_RGB, 150)
     return img, (float(lo[0]), float(lo[1]), float(lo[0] + w * px), float(lo[1] + h * px))
-
-
-def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
-    return (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
 
 
 def _look_rotation(pos: np.ndarray, look: np.ndarray) -> np.ndarray:
@@ -237,14 +234,6 @@ def setup_lighting(scene: Any) -> None:
     scene.add_light_hemisphere(f"{ROOT}_lights/hemi", sky_color=(226, 230, 238), ground_color=(70, 62, 54), intensity=1.1)
     scene.add_light_directional(f"{ROOT}_lights/key", color=(255, 244, 228), intensity=1.9, position=(-40.0, -70.0, 100.0))
     scene.add_light_directional(f"{ROOT}_lights/fill", color=(200, 214, 255), intensity=0.5, position=(60.0, 50.0, 40.0))
-
-
-def _polyline_segments(points_xy: np.ndarray, z: float) -> np.ndarray:
-    p = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
-    if len(p) < 2:
-        return np.zeros((0, 2, 3), np.float32)
-    p3 = np.column_stack([p, np.full(len(p), z)])
-    return np.stack([p3[:-1], p3[1:]], axis=1).astype(np.float32)
 
 
 class SceneLayer:
@@ -533,9 +522,7 @@ class SceneLayer:
     def robot_radius_m(self, grid: GridMap) -> float:
         """Radius [m] of the robot model: the session's robot (the Plan tab's Robot section),
         at least 0.45 cell so it stays visible on a coarse map."""
-        r = getattr(self.session, "robot", None)
-        r = float(r.radius_m) if r is not None else 0.4
-        return float(max(r, 0.45 * grid.resolution))
+        return visible_robot_radius_m(self.session.robot.radius_m, grid.resolution)
 
     def _draw_robot(self, st: MapState) -> None:
         if st.start is None:
@@ -547,7 +534,7 @@ class SceneLayer:
         frame = self._nodes.get("robot")
         if frame is None or self._robot_r != r:
             self._drop(self._nodes, "robot")
-            frame = self.scene.add_frame(f"{ROOT}/robot", show_axes=False, position=(x, y, 0.0), wxyz=_yaw_quat(yaw),
+            frame = self.scene.add_frame(f"{ROOT}/robot", show_axes=False, position=(x, y, 0.0), wxyz=yaw_quat(yaw),
                                          visible=self.session.view.robot)
             parts = self._robot_parts.get(r)
             if parts is None:
@@ -559,7 +546,7 @@ class SceneLayer:
             self._put("robot", frame)
         else:
             frame.position = (x, y, 0.0)
-            frame.wxyz = _yaw_quat(yaw)
+            frame.wxyz = yaw_quat(yaw)
 
     def _draw_placed(self, st: MapState) -> None:
         for k in [k for k in self._nodes if k.startswith("placed/")]:
@@ -568,7 +555,7 @@ class SceneLayer:
         for i, o in enumerate(st.obstacles):
             col = ov.PATH_COLOURS[o.kind]
             height = min(1.8, 3.0 * s) if o.kind == "moving" else min(1.2, 2.0 * s)
-            v, f = _cylinder_mesh(o.radius_m, height, sections=24 if o.kind == "moving" else 6)
+            v, f = cylinder_mesh(o.radius_m, height, sections=24 if o.kind == "moving" else 6)
             self._put(f"placed/{i}", self.scene.add_mesh_simple(
                 f"{ROOT}/placed/{i}", v, f, color=col, opacity=0.92 if o.kind == "moving" else 0.75,
                 flat_shading=True, position=(o.x_m, o.y_m, 0.0), cast_shadow=False, receive_shadow=False))
@@ -583,7 +570,7 @@ class SceneLayer:
                     thickness=4.0, thickness_units="screen"))
                 cv, cf = cone_mesh(0.35 * o.radius_m + 0.05, 0.8 * o.radius_m + 0.1)
                 # cone along +z -> along heading: rotate +z to +x (about y by +90 deg) then yaw
-                rot = _quat_mul(_yaw_quat(o.heading_rad), (math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0))
+                rot = _quat_mul(yaw_quat(o.heading_rad), (math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0))
                 self._put(f"placed/{i}/tip", self.scene.add_mesh_simple(
                     f"{ROOT}/placed/{i}_tip", cv, cf, color=col, position=(*b, z), wxyz=rot, flat_shading=True,
                     cast_shadow=False, receive_shadow=False))
@@ -610,22 +597,22 @@ class SceneLayer:
             raw = outcome.raw_path_m
             if raw is not None and len(raw) >= 2:
                 self._plan_nodes["raw"] = sc.add_line_segments(
-                    f"{ROOT}/plan/raw", _polyline_segments(raw, z0), ov.PATH_COLOURS["raw"], thickness=4.0,
+                    f"{ROOT}/plan/raw", polyline_segments(raw, z0, placeholder=False), ov.PATH_COLOURS["raw"], thickness=4.0,
                     thickness_units="screen", visible=view.path_raw)
             reps = [r for r in outcome.repaired_segments_m if len(r) >= 2]
             if reps:
-                segs = np.concatenate([_polyline_segments(r, z0 * 1.6) for r in reps])
+                segs = np.concatenate([polyline_segments(r, z0 * 1.6, placeholder=False) for r in reps])
                 self._plan_nodes["repaired"] = sc.add_line_segments(
                     f"{ROOT}/plan/repaired", segs, ov.PATH_COLOURS["repaired"], thickness=5.0, thickness_units="screen",
                     visible=view.path_repaired)
             sm = outcome.smoothed_m
             if sm is not None and len(sm) >= 2:
                 self._plan_nodes["smoothed"] = sc.add_line_segments(
-                    f"{ROOT}/plan/smoothed", _polyline_segments(sm, z0 * 2.0), ov.PATH_COLOURS["smoothed"], thickness=5.0,
+                    f"{ROOT}/plan/smoothed", polyline_segments(sm, z0 * 2.0, placeholder=False), ov.PATH_COLOURS["smoothed"], thickness=5.0,
                     thickness_units="screen", visible=view.path_smoothed)
             useg = [u for u in outcome.unsafe_segments_m if len(u) >= 2]
             if useg:
-                segs = np.concatenate([_polyline_segments(u, z0 * 0.8) for u in useg])
+                segs = np.concatenate([polyline_segments(u, z0 * 0.8, placeholder=False) for u in useg])
                 self._plan_nodes["unsafe_segments"] = sc.add_line_segments(
                     f"{ROOT}/plan/unsafe_segments", segs, ov.PATH_COLOURS["unsafe"], thickness=9.0, thickness_units="screen",
                     visible=view.unsafe)
@@ -639,7 +626,7 @@ class SceneLayer:
             self._refresh_overlays()
             st = self.session.state
             if st.start is not None and "robot" in self._nodes:
-                self._nodes["robot"].wxyz = _yaw_quat(self._robot_yaw(st))
+                self._nodes["robot"].wxyz = yaw_quat(self._robot_yaw(st))
 
     def _draw_footprint(self, outcome: Any, z: float) -> None:
         """The robot's disc swept along the smoothed curve (or the cell path): a translucent
@@ -800,14 +787,6 @@ def _quat_mul(a, b):
         w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
         w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
     )
-
-
-def _cylinder_mesh(radius: float, height: float, *, sections: int = 24) -> tuple[np.ndarray, np.ndarray]:
-    import trimesh
-
-    m = trimesh.creation.cylinder(radius=radius, height=height, sections=sections)
-    m.apply_translation((0, 0, height / 2))
-    return np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32)
 
 
 def _marker_mesh(s: float, *, flag: bool) -> tuple[np.ndarray, np.ndarray]:

@@ -195,3 +195,37 @@ def robot_parts(radius_m: float) -> list[tuple[str, np.ndarray, np.ndarray, tupl
     hopper.apply_translation((-0.36 * length, 0.0, deck + 0.11 * r))
     parts.append(("hopper", hopper, (150, 150, 146)))
     return [(n, np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32), c) for n, m, c in parts]
+
+
+def cylinder_mesh(radius: float, height: float, *, sections: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """``(vertices float32, faces uint32)`` of an upright cylinder of ``radius`` [m], base at z = 0,
+    top at ``height`` [m] (placed obstacles, the DWA's movers)."""
+    import trimesh
+
+    m = trimesh.creation.cylinder(radius=radius, height=height, sections=sections)
+    m.apply_translation((0, 0, height / 2))
+    return np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32)
+
+
+def yaw_quat(yaw: float) -> tuple[float, float, float, float]:
+    """viser's ``wxyz`` of a rotation by ``yaw`` [rad] about +z."""
+    return (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
+
+
+def polyline_segments(points_xy: np.ndarray, z: float, *, placeholder: bool = True) -> np.ndarray:
+    """``(n - 1, 2, 3)`` float32 segments of the polyline ``points_xy`` (n x 2, metres) at height
+    ``z``. Fewer than two points: with ``placeholder`` one zero-length segment hidden below the
+    floor (z = -10), so a line-segments node keeps a valid shape; without, ``(0, 2, 3)``."""
+    p = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    if len(p) < 2:
+        if placeholder:
+            return np.zeros((1, 2, 3), np.float32) + np.array([0, 0, -10], np.float32)
+        return np.zeros((0, 2, 3), np.float32)
+    p3 = np.column_stack([p, np.full(len(p), z)])
+    return np.stack([p3[:-1], p3[1:]], axis=1).astype(np.float32)
+
+
+def visible_robot_radius_m(radius_m: float, resolution_m: float) -> float:
+    """Radius [m] the robot model is drawn with: the robot's ``radius_m``, at least 0.45 cell so
+    it stays visible on a coarse map."""
+    return float(max(float(radius_m), 0.45 * resolution_m))
