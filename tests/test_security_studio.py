@@ -89,7 +89,7 @@ def test_upload_yaml_image_pointing_at_server_files_is_refused_without_revealing
     c, s = connect(app)
     try:
         notes = notes_of(s)
-        up = s.extras["panels"]["map"]["upload"]
+        up = s.extras["panels"]["map"].upload
         before = s.grid
         messages = []
         for image in (str(secret_png), str(missing), "../" * 12 + str(secret_png).lstrip("/"),
@@ -126,20 +126,20 @@ def test_preset_traversal_and_out_of_range_gui_values_are_refused_on_the_server(
         mp = s.extras["panels"]["map"]
         grid_before = s.grid
         cases = []
-        if "preset" in mp:
-            cases.append((mp["preset"], {"value": "../../../../tmp/x.map"}))
-            cases.append((mp["preset"], {"options": ["../../../../tmp/x.map"], "value": "../../../../tmp/x.map"}))
+        if mp.preset is not None:
+            cases.append((mp.preset, {"value": "../../../../tmp/x.map"}))
+            cases.append((mp.preset, {"options": ["../../../../tmp/x.map"], "value": "../../../../tmp/x.map"}))
         cases += [
-            (mp["width"], {"value": 5000}),           # GUI max 4000
-            (mp["height"], {"value": -3}),
-            (mp["width"], {"value": 12.5}),           # whole cells only
-            (mp["width"], {"max": 100000}),           # a property, not a value
-            (mp["density"], {"value": float("nan")}),
-            (mp["resolution"], {"value": "1e-300"}),
-            (mp["mode"], {"value": "Delete server"}),
-            (s.extras["panels"]["plan"]["planner"], {"value": "os.system"}),
-            (s.extras["panels"]["view"]["walls"], {"value": "yes"}),
-            (mp["new_random"], {"value": False}),
+            (mp.width, {"value": 5000}),           # GUI max 4000
+            (mp.height, {"value": -3}),
+            (mp.width, {"value": 12.5}),           # whole cells only
+            (mp.width, {"max": 100000}),           # a property, not a value
+            (mp.density, {"value": float("nan")}),
+            (mp.resolution, {"value": "1e-300"}),
+            (mp.mode, {"value": "Delete server"}),
+            (s.extras["panels"]["plan"].planner, {"value": "os.system"}),
+            (s.extras["panels"]["view"].toggles["walls"], {"value": "yes"}),
+            (mp.new_random, {"value": False}),
         ]
         for handle, updates in cases:
             before = handle._impl.value
@@ -151,12 +151,12 @@ def test_preset_traversal_and_out_of_range_gui_values_are_refused_on_the_server(
             assert handle._impl.value == before and getattr(handle._impl.props, "max", None) == props_max
         assert s.grid is grid_before
         # values the GUI offers still pass
-        c.send_gui(mp["width"]._impl.uuid, {"value": 25})
-        c.send_gui(mp["height"]._impl.uuid, {"value": 4000})
-        wait_for(lambda: mp["width"].value == 25 and mp["height"].value == 4000)
-        if "preset" in mp:
-            c.send_gui(mp["load_preset"]._impl.uuid, {"value": True})
-            wait_for(lambda: s.history_labels and s.history_labels[-1] == mp["preset"].value, timeout=60)
+        c.send_gui(mp.width._impl.uuid, {"value": 25})
+        c.send_gui(mp.height._impl.uuid, {"value": 4000})
+        wait_for(lambda: mp.width.value == 25 and mp.height.value == 4000)
+        if mp.preset is not None:
+            c.send_gui(mp.load_preset._impl.uuid, {"value": True})
+            wait_for(lambda: s.history_labels and s.history_labels[-1] == mp.preset.value, timeout=60)
     finally:
         c.close()
 
@@ -300,13 +300,13 @@ def test_setting_the_stored_id_to_another_tabs_session_does_not_take_it_over(app
             try:
                 assert sb.id != sa.id and not sb.grid.occupancy[cell[1], cell[0]]
                 mp = sb.extras["panels"]["map"]
-                assert not any(sa.id in o for o in mp["saved"].options)  # not listed to other browsers
+                assert not any(sa.id in o for o in mp.saved.options)  # not listed to other browsers
                 notes = notes_of(sb)
                 n = len(notes)
-                b.send_gui(mp["saved"]._impl.uuid, {"value": f"{sa.id}  2026-01-01 00:00"})
+                b.send_gui(mp.saved._impl.uuid, {"value": f"{sa.id}  2026-01-01 00:00"})
                 wait_for(lambda: len(notes) > n)
                 assert notes[-1][0] == "Value refused"
-                b.send_gui(mp["open_saved"]._impl.uuid, {"value": True})
+                b.send_gui(mp.open_saved._impl.uuid, {"value": True})
                 time.sleep(0.3)
                 assert not sb.grid.occupancy[cell[1], cell[0]]
             finally:
@@ -315,7 +315,7 @@ def test_setting_the_stored_id_to_another_tabs_session_does_not_take_it_over(app
         # A comes back with its secret: its own work, listed under its own browser
         a, sa2 = connect(app, storage_a)
         assert sa2.id == sa.id and sa2.grid.occupancy[cell[1], cell[0]]
-        assert any(o.split()[0] == sa.id for o in sa2.extras["panels"]["map"]["saved"].options)
+        assert any(o.split()[0] == sa.id for o in sa2.extras["panels"]["map"].saved.options)
         # an explicit share: a secret link opens a copy in another browser; a forged one does not
         link = app.share_link(sa2)
         app.workspace.flush(10)
@@ -360,7 +360,7 @@ def test_oversized_stalled_and_bomb_uploads_are_refused_with_a_notice(app):
     c, s = connect(app)
     try:
         notes = notes_of(s)
-        up = s.extras["panels"]["map"]["upload"]
+        up = s.extras["panels"]["map"].upload
         uid = up._impl.uuid
         states = s.client.gui._current_file_upload_states
         before = s.grid

@@ -172,7 +172,7 @@ def test_click_modes_place_start_goal_and_obstacles(app):
 def test_bad_upload_notifies_and_keeps_the_map(app):
     c, s = connect(app)
     try:
-        up = s.extras["panels"]["map"]["upload"]
+        up = s.extras["panels"]["map"].upload
         before = s.grid
         mark = c.mark()
         c.upload(up._impl.uuid, "broken.map", b"type octile\nheight 3\nwidth x\n")
@@ -201,7 +201,7 @@ def test_export_buttons_send_downloads(app):
         panel = s.extras["panels"]["export"]
         for key in ("csv", "json", "ros", "metrics", "html"):
             mark = c.mark()
-            panel[key].value = True
+            panel.button(key).value = True
             wait_for(lambda: "FileTransferStartDownload" in c.types_since(mark), timeout=60)
     finally:
         c.close()
@@ -233,78 +233,78 @@ def test_every_map_plan_and_view_control_works(app):
     try:
         mp = s.extras["panels"]["map"]
         # new random map from the GUI fields
-        mp["width"].value, mp["height"].value, mp["density"].value, mp["seed"].value = 25, 18, 0.1, 4
-        mp["resolution"].value = 0.5
-        mp["new_random"].value = True
+        mp.width.value, mp.height.value, mp.density.value, mp.seed.value = 25, 18, 0.1, 4
+        mp.resolution.value = 0.5
+        mp.new_random.value = True
         wait_for(lambda: s.grid.shape == (18, 25) and s.grid.resolution == 0.5)
         # new tunnel map, then a preset
-        mp["tunnel_seed"].value = 3
-        mp["new_tunnel"].value = True
+        mp.tunnel_seed.value = 3
+        mp.new_tunnel.value = True
         wait_for(lambda: s.grid.name == "tunnel:3", timeout=60)
-        if "load_preset" in mp:
-            mp["load_preset"].value = True
-            wait_for(lambda: s.history_labels[-1] == mp["preset"].value, timeout=60)
+        if mp.load_preset is not None:
+            mp.load_preset.value = True
+            wait_for(lambda: s.history_labels[-1] == mp.preset.value, timeout=60)
         n_walls = int(s.grid.occupancy.sum())
-        mp["clear"].value = True
+        mp.clear.value = True
         wait_for(lambda: not s.grid.occupancy.any())
         s.undo()
         assert int(s.grid.occupancy.sum()) == n_walls
         s.place_obstacle("unknown", tuple(s.grid.cell_to_world(s.start) + 0.5))
-        mp["remove_placed"].value = True
+        mp.remove_placed.value = True
         wait_for(lambda: s.obstacles == ())
         # downloads arrive
-        for key in ("download_zip", "download_npz"):
+        for button in (mp.download_zip, mp.download_npz):
             mark = c.mark()
-            mp[key].value = True
+            button.value = True
             wait_for(lambda: "FileTransferStartDownload" in c.types_since(mark))
         # saved workspaces: refresh and open this tab's own save
         app.workspace.flush(10)
-        mp["refresh_saved"].value = True
-        opts = [o for o in mp["saved"].options if o.split()[0] == s.id]
+        mp.refresh_saved.value = True
+        opts = [o for o in mp.saved.options if o.split()[0] == s.id]
         assert opts
-        mp["saved"].value = opts[0]
-        mp["open_saved"].value = True
+        mp.saved.value = opts[0]
+        mp.open_saved.value = True
         # plan panel: planner choice re-plans with that planner; a bad parameter is refused
         pp = s.extras["panels"]["plan"]
         plans = []
         s.on("plan", lambda outcome: plans.append(outcome))
-        label = next(o for o in pp["planner"].options if o.startswith("Traditional"))
-        pp["planner"].value = label
+        label = next(o for o in pp.planner.options if o.startswith("Traditional"))
+        pp.planner.value = label
         wait_for(lambda: plans and plans[-1].planner == "traditional")
-        form = pp["forms"]["AStarParams"][1]
+        form = pp.forms["AStarParams"][1]
         from core.planners import AStarParams
 
         assert form.value() == AStarParams()
-        adaptive_label = next(o for o in pp["planner"].options if o.startswith("Adaptive"))
-        pp["planner"].value = adaptive_label
+        adaptive_label = next(o for o in pp.planner.options if o.startswith("Adaptive"))
+        pp.planner.value = adaptive_label
         wait_for(lambda: plans[-1].planner == "adaptive")
-        aform = pp["forms"]["AdaptiveAStarParams"][1]
+        aform = pp.forms["AdaptiveAStarParams"][1]
         field = next(h for n, (spec, h) in aform._inputs.items() if n == "safety_threshold_cells")
         field.value = 9.0  # out of range: rejected, shown, not stored
-        assert pp["error"].visible and "safety_threshold_cells" in pp["error"].content
+        assert pp.error.visible and "safety_threshold_cells" in pp.error.content
         field.value = 0.5
-        wait_for(lambda: not pp["error"].visible)
+        wait_for(lambda: not pp.error.visible)
         assert s.params["AdaptiveAStarParams"].safety_threshold_cells == 0.5
-        pp["reset:AdaptiveAStarParams"].value = True
+        pp.resets["AdaptiveAStarParams"].value = True
         wait_for(lambda: s.params["AdaptiveAStarParams"].safety_threshold_cells == 1.0)
-        pp["auto"].value = False
+        pp.auto.value = False
         assert not s.auto_replan
-        pp["auto"].value = True
+        pp.auto.value = True
         # view panel: every toggle reaches the scene layer
         vp = s.extras["panels"]["view"]
         s.worker.wait_idle(30)
         for key in ("overlay_connectivity", "overlay_entropy", "overlay_clearance", "overlay_open_closed"):
-            vp[key].value = True
+            vp.toggles[key].value = True
             wait_for(lambda: key.replace("overlay_", "") in s.layer.overlay_layers)
-            vp[key].value = False
+            vp.toggles[key].value = False
             wait_for(lambda: key.replace("overlay_", "") not in s.layer.overlay_layers)
         for key in ("walls", "robot", "grid_lines", "path_raw", "unsafe"):
-            vp[key].value = False
+            vp.toggles[key].value = False
             assert getattr(s.view, key) is False
-            vp[key].value = True
-        vp["wall_height"].value = 0.5
+            vp.toggles[key].value = True
+        vp.wall_height.value = 0.5
         assert s.layer.wall_height_m == 0.5
-        vp["camera"].value = "Top"
+        vp.camera.value = "Top"
     finally:
         c.close()
 
@@ -352,19 +352,19 @@ def test_open_a_bag_with_a_topic_pick_and_export_bags(app, tmp_path):
     c, s = connect(app)
     try:
         mp = s.extras["panels"]["map"]
-        assert not mp["bag_topic"].visible
-        c.upload(mp["upload"]._impl.uuid, "two.mcap", (tmp_path / "two" / "two.mcap").read_bytes())
-        wait_for(lambda: mp["bag_topic"].visible)
-        assert tuple(mp["bag_topic"].options) == ("/costmap", "/map") and mp["bag_topic"].value == "/map"
-        mp["bag_topic"].value = "/costmap"
-        mp["bag_open"].value = True
+        assert not mp.bag_topic.visible
+        c.upload(mp.upload._impl.uuid, "two.mcap", (tmp_path / "two" / "two.mcap").read_bytes())
+        wait_for(lambda: mp.bag_topic.visible)
+        assert tuple(mp.bag_topic.options) == ("/costmap", "/map") and mp.bag_topic.value == "/map"
+        mp.bag_topic.value = "/costmap"
+        mp.bag_open.value = True
         wait_for(lambda: s.grid.shape == (14, 22) and s.grid.occupancy[:10, 5].all())
         s.worker.wait_idle(30)
         wait_for(lambda: s.plan is not None and s.plan.grid is s.grid)
         panel = s.extras["panels"]["export"]
         for key in ("bag", "mcap"):
             mark = c.mark()
-            panel[key].value = True
+            panel.button(key).value = True
             wait_for(lambda: "FileTransferStartDownload" in c.types_since(mark), timeout=60)
     finally:
         c.close()

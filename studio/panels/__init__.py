@@ -6,8 +6,10 @@ A panel module exposes::
     ORDER = 10          # position among the panels of that tab
     def build(session) -> object   # add inputs with session.gui (already inside the tab)
 
-``build`` runs once per browser tab, inside the tab's container, and returns a handle object
-(anything; the app keeps it alive in ``session.extras["panels"][module name]``). Panels reach
+``build`` runs once per browser tab, inside the tab's container, and returns its handle object:
+a frozen dataclass of typed viser handles (``MapHandles``, ``PlanHandles``, ``ViewHandles``,
+``ExportHandles``) or the panel's own class (``AnimatePanel``, ``ComparePanel``, ``SprayPanel``);
+the app keeps it alive in ``session.extras["panels"][module name]``. Panels reach
 everything through the session: ``session.gui`` (viser GuiApi), ``session.layer`` (the scene
 layer), ``session.worker`` (planning), ``session.client`` (viser client: notifications,
 downloads), ``session.app``. They change state only through session methods and react to

@@ -4,11 +4,15 @@ ROS 2 bag (/map, /plan, /plan_cells; :mod:`studio.bagfiles`), the metrics (JSON)
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..mapfiles import safe_stem
+
+if TYPE_CHECKING:
+    from viser import GuiButtonHandle, GuiDropdownHandle
 
 TAB = "Export"
 ORDER = 10
@@ -70,7 +74,37 @@ def export_file(session: Any, kind: str, which: str = WHICH[0]) -> tuple[str, by
     raise ValueError(f"unknown export {kind!r}")
 
 
-def build(session: Any) -> dict[str, Any]:
+@dataclass(frozen=True)
+class ExportHandles:
+    """The Export tab's inputs: the path choice and one download button per file."""
+
+    which: GuiDropdownHandle
+    """Which path to export (final, raw A*, smoothed)."""
+    csv: GuiButtonHandle
+    json: GuiButtonHandle
+    ros: GuiButtonHandle
+    """The path as ROS nav_msgs/Path YAML."""
+    bag: GuiButtonHandle
+    """The plan as a ROS 2 bag folder in a .zip."""
+    mcap: GuiButtonHandle
+    metrics: GuiButtonHandle
+    html: GuiButtonHandle
+    """The scene as a standalone HTML page."""
+    viser: GuiButtonHandle
+    """The scene as a ``.viser`` recording."""
+
+    def button(self, kind: str) -> GuiButtonHandle:
+        """The download button of ``kind`` (one of :data:`EXPORT_KINDS`)."""
+        if kind not in EXPORT_KINDS:
+            raise KeyError(kind)
+        return getattr(self, kind)
+
+
+EXPORT_KINDS = ("csv", "json", "ros", "bag", "mcap", "metrics", "html", "viser")
+"""The download buttons of :class:`ExportHandles`."""
+
+
+def build(session: Any) -> ExportHandles:
     gui = session.gui
     h: dict[str, Any] = {}
     gui.add_markdown("Paths are written in **metres in the map frame** (the map's origin and resolution applied).")
@@ -110,4 +144,4 @@ def build(session: Any) -> dict[str, Any]:
         b = gui.add_button("Scene as .viser recording", icon="download")
         b.on_click(lambda _e: _send("viser"))
         h["viser"] = b
-    return h
+    return ExportHandles(**h)

@@ -4,10 +4,15 @@ upload and download, saved workspaces."""
 from __future__ import annotations
 
 import time
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 from ..mapfiles import UploadCollector, map_npz_bytes, map_zip_bytes, safe_stem
 from ..session import MODES, map_warnings
+
+if TYPE_CHECKING:
+    from viser import (GuiButtonHandle, GuiDropdownHandle, GuiMarkdownHandle, GuiNumberHandle, GuiSliderHandle,
+                       GuiUploadButtonHandle)
 
 TAB = "Map"
 ORDER = 10
@@ -67,7 +72,47 @@ def _unexpected_upload_error(name: str, exc: Exception) -> str:
     return f"{name}: the file could not be read ({kind})"
 
 
-def build(session: Any) -> dict[str, Any]:
+@dataclass(frozen=True)
+class MapHandles:
+    """The Map tab's inputs. ``preset``/``load_preset`` are None when no preset is bundled; the
+    saved-workspace inputs are None without a workspace (``--no-autosave``)."""
+
+    warnings: GuiMarkdownHandle
+    """The map's load warnings (hidden when there are none)."""
+    mode: GuiDropdownHandle
+    """What a click on the map does (labels of :data:`studio.session.MODES`)."""
+    remove_placed: GuiButtonHandle
+    clear: GuiButtonHandle
+    width: GuiNumberHandle
+    """New random map: width [cells]."""
+    height: GuiNumberHandle
+    """New random map: height [cells]."""
+    density: GuiSliderHandle
+    """New random map: obstacle density (fraction of cells)."""
+    seed: GuiNumberHandle
+    """New random map: seed."""
+    resolution: GuiNumberHandle
+    """New random map: resolution [m/cell]."""
+    new_random: GuiButtonHandle
+    tunnel_seed: GuiNumberHandle
+    new_tunnel: GuiButtonHandle
+    upload: GuiUploadButtonHandle
+    bag_topic: GuiDropdownHandle
+    """The uploaded bag's OccupancyGrid topics (visible when there are several)."""
+    bag_open: GuiButtonHandle
+    download_zip: GuiButtonHandle
+    download_npz: GuiButtonHandle
+    preset: GuiDropdownHandle | None = None
+    load_preset: GuiButtonHandle | None = None
+    saved: GuiDropdownHandle | None = None
+    """This browser's saved workspaces."""
+    refresh_saved: GuiButtonHandle | None = None
+    open_saved: GuiButtonHandle | None = None
+    share: GuiButtonHandle | None = None
+    share_link: GuiMarkdownHandle | None = None
+
+
+def build(session: Any) -> MapHandles:
     gui = session.gui
     h: dict[str, Any] = {}
     md = warnings_markdown(session.grid)
@@ -315,4 +360,4 @@ def build(session: Any) -> dict[str, Any]:
                 link = session.app.share_link(session)
                 share_md.content = f"Share link (anyone with it gets a copy of this workspace):\n\n`{link}`"
                 share_md.visible = True
-    return h
+    return MapHandles(**h)

@@ -5,10 +5,14 @@ defaults and units), re-plan on edit, and the metrics table (how safe first, in 
 from __future__ import annotations
 
 import html
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Callable, Mapping
 
 from ..params_gui import ParamsForm, field_docs
 from ..plan_service import metrics_rows, planner_choices
+
+if TYPE_CHECKING:
+    from viser import GuiButtonHandle, GuiCheckboxHandle, GuiDropdownHandle, GuiFolderHandle, GuiHtmlHandle, GuiMarkdownHandle, GuiNumberHandle
 
 ROBOT_FIELDS = ("radius_m", "margin_m")
 """The :class:`core.robot.RobotParams` fields the Robot section edits (the rest keep defaults)."""
@@ -44,6 +48,34 @@ def _mode_choices() -> dict[str, tuple]:
     from core.safety.pipeline import MODES
 
     return {"mode": tuple(MODES)}
+
+
+@dataclass(frozen=True)
+class PlanHandles:
+    """The Plan tab's inputs."""
+
+    planner: GuiDropdownHandle
+    """Planner dropdown (labels of :func:`studio.plan_service.planner_choices`)."""
+    auto: GuiCheckboxHandle
+    """Re-plan after every edit."""
+    metrics: GuiHtmlHandle
+    """The last plan's metrics table."""
+    error: GuiMarkdownHandle
+    """The invalid-parameter / invalid-robot message (hidden when all is well)."""
+    radius_m: GuiNumberHandle
+    """The robot's footprint radius [m]."""
+    margin_m: GuiNumberHandle
+    """The safety margin on top of the radius [m]."""
+    profile: GuiDropdownHandle
+    """Safety profile (``robot`` | ``paper``)."""
+    unknown: GuiDropdownHandle
+    """How unknown space is read."""
+    robot_changed: Callable[..., None]
+    """Re-read the Robot section (what an edit of any of its inputs calls)."""
+    forms: Mapping[str, tuple[GuiFolderHandle, ParamsForm, type]]
+    """Params class name -> (its folder, its form, the class)."""
+    resets: Mapping[str, GuiButtonHandle]
+    """Params class name -> its *Reset to paper defaults* button."""
 
 
 def _robot_section(session: Any, err: Any) -> dict[str, Any]:
@@ -93,7 +125,7 @@ def _robot_section(session: Any, err: Any) -> dict[str, Any]:
     return h
 
 
-def build(session: Any) -> dict[str, Any]:
+def build(session: Any) -> PlanHandles:
     gui = session.gui
     choices = planner_choices()
     if session.planner not in choices and choices:
@@ -120,6 +152,7 @@ def build(session: Any) -> dict[str, Any]:
     session.on("plan", _on_plan)
 
     forms: dict[str, tuple[Any, ParamsForm, Any]] = {}
+    resets: dict[str, Any] = {}
     err = gui.add_markdown("", visible=False)
     h["error"] = err
     h.update(_robot_section(session, err))
@@ -153,7 +186,7 @@ def build(session: Any) -> dict[str, Any]:
             reset = gui.add_button("Reset to paper defaults")
             reset.on_click(lambda _e, f=form, n=name: (f.reset(), _store(n)))
         forms[cls.__name__] = (folder, form, cls)
-        h[f"reset:{cls.__name__}"] = reset
+        resets[cls.__name__] = reset
     h["forms"] = forms
 
     def _show_forms() -> None:
@@ -170,4 +203,4 @@ def build(session: Any) -> dict[str, Any]:
         if session.auto_replan:
             session.request_plan()
 
-    return h
+    return PlanHandles(resets=resets, **h)

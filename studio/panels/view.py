@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Mapping
 
 from ..scene.overlays import legend_html
 from ..scene.layers import auto_wall_height_m, frame_camera
+
+if TYPE_CHECKING:
+    from viser import GuiButtonGroupHandle, GuiCheckboxHandle, GuiHtmlHandle, GuiSliderHandle
 
 TAB = "View"
 ORDER = 10
@@ -32,9 +36,25 @@ _OVERLAYS = [
 ]
 
 
-def build(session: Any) -> dict[str, Any]:
+@dataclass(frozen=True)
+class ViewHandles:
+    """The View tab's inputs."""
+
+    camera: GuiButtonGroupHandle
+    """Oblique / Top camera presets."""
+    toggles: Mapping[str, GuiCheckboxHandle]
+    """One checkbox per scene layer, path layer and overlay, keyed by its
+    :class:`studio.session.ViewSettings` field (``walls``, ``raw``, ``overlay_clearance`` ...)."""
+    wall_height: GuiSliderHandle
+    """Height of the obstacle blocks [m] (display only)."""
+    legend: GuiHtmlHandle
+    """The colour legend."""
+
+
+def build(session: Any) -> ViewHandles:
     gui = session.gui
     h: dict[str, Any] = {}
+    toggles: dict[str, Any] = {}
     with gui.add_folder("Camera", expand_by_default=True):
         grp = gui.add_button_group("View", ("Oblique", "Top"))
         h["camera"] = grp
@@ -49,7 +69,7 @@ def build(session: Any) -> dict[str, Any]:
         if val is None and key == "roof" and session.layer is not None:
             val = session.layer.roof_visible
         cb = gui.add_checkbox(label, bool(val))
-        h[key] = cb
+        toggles[key] = cb
         cb.on_update(lambda _e, k=key, c=cb: session.set_view(k, bool(c.value)))
 
     with gui.add_folder("Scene", expand_by_default=True):
@@ -87,4 +107,4 @@ def build(session: Any) -> dict[str, Any]:
                     guard["on"] = False
 
     session.on("state", _on_state)
-    return h
+    return ViewHandles(toggles=toggles, **h)
