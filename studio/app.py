@@ -40,7 +40,8 @@ from core.grid import GridMap
 from . import panels as panel_registry
 from .scene.geometry import CameraModel, brush_cells, line_cells, ray_floor_point, ray_to_cell, rect_select_cells
 from .plan_service import PlanWorker, planner_choices
-from .scene.layers import SceneLayer, frame_camera, setup_lighting
+from .scene.camera import frame_camera
+from .scene.layers import SceneLayer, setup_lighting
 from .guard import ConnectionGate, UploadGate, gate_gui_updates, guarded_serve, is_loopback_host, new_token
 from .mapfiles import MAX_UPLOAD_BYTES
 from .session import (

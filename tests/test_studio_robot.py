@@ -20,7 +20,8 @@ from core.grid import GridMap
 from core.robot import RobotParams
 from core.safety.profile import SafetyParams, safety_model
 from studio.plan_service import PlanRequest, metrics_rows, run_plan
-from studio.scene.layers import SceneLayer, camera_pose_for, footprint_rgba, known_box_m
+from studio.scene.camera import camera_pose_for, known_box_m
+from studio.scene.layers import SceneLayer, footprint_rgba
 from studio.session import MapState, Session, default_endpoints
 from studio.testing import RecordingScene
 
@@ -176,29 +177,29 @@ def test_session_requests_carry_its_robot_and_the_robot_section_replans():
     sess.worker = CaptureWorker()
     h = plan_panel.build(sess)
     # the pipeline's own form has no robot/safety inputs: the Robot section owns them
-    form = h["forms"]["PipelineParams"][1]
+    form = h.forms["PipelineParams"][1]
     assert "robot" not in form._nested and "safety" not in form._nested
     assert sess.request_plan()
     req = sess.worker.requests[-1]
     assert req.robot == R and req.safety == SafetyParams()
-    h["radius_m"].set(0.25)
+    h.radius_m.set(0.25)
     req = sess.worker.requests[-1]
     assert req.robot.radius_m == 0.25 and sess.robot.radius_m == 0.25
-    h["profile"].set("paper")
+    h.profile.set("paper")
     assert sess.worker.requests[-1].safety.profile == "paper"
-    h["unknown"].set("free")
+    h.unknown.set("free")
     assert sess.worker.requests[-1].safety == SafetyParams(profile="paper", unknown="free")
     n = len(sess.worker.requests)
-    h["margin_m"].set(-1.0)  # refused with a message naming the field, nothing re-planned
-    assert h["error"].visible and "margin_m" in h["error"].content
-    h["margin_m"].set(0.1)
-    assert not h["error"].visible
-    h["radius_m"].set(float("nan"))  # the core's own check
-    assert h["error"].visible and "radius_m" in h["error"].content
-    h["radius_m"].set(0.25)
+    h.margin_m.set(-1.0)  # refused with a message naming the field, nothing re-planned
+    assert h.error.visible and "margin_m" in h.error.content
+    h.margin_m.set(0.1)
+    assert not h.error.visible
+    h.radius_m.set(float("nan"))  # the core's own check
+    assert h.error.visible and "radius_m" in h.error.content
+    h.radius_m.set(0.25)
     n = len(sess.worker.requests)
-    h["radius_m"].set(500.0)  # beyond the input's own range: the browser may send anything
-    assert h["error"].visible and "radius_m" in h["error"].content
+    h.radius_m.set(500.0)  # beyond the input's own range: the browser may send anything
+    assert h.error.visible and "radius_m" in h.error.content
     assert len(sess.worker.requests) == n and sess.robot.radius_m == 0.25
     assert len(sess.worker.requests) == n and sess.robot.margin_m == R.margin_m
     # the pipeline run replaces the form's robot and profile with the Robot section's
@@ -425,14 +426,14 @@ def test_map_warnings_are_shown_on_load(tmp_path):
     sess = session_for(room(), (10, 20), (50, 20))
     sess.gui = FakeGui()
     h = map_panel.build(sess)
-    assert not h["warnings"].visible
+    assert not h.warnings.visible
     notes = []
     sess.on("notify", lambda **kw: notes.append(kw))
     assert sess.load(g, "slam")
     assert [n["body"] for n in notes if n["title"] == "Map warning"] == list(warns)
-    assert h["warnings"].visible and "205" in h["warnings"].content
+    assert h.warnings.visible and "205" in h.warnings.content
     sess.load(room(), "room")
-    assert not h["warnings"].visible
+    assert not h.warnings.visible
 
 
 # ------------------------------------------------------------------ (h) the map frame

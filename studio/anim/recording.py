@@ -53,7 +53,8 @@ def record(session: Any, frames: Any, *, grid: Any = None, options: dict | None 
     """Draw ``session``'s scene and play ``frames`` into a scratch server's recording; returns the
     ``.viser`` bytes, or the standalone HTML page with ``html=True``."""
     from .draw import SceneHider, make_drawer
-    from ..scene.layers import SceneLayer, camera_pose_for
+    from ..scene.camera import camera_pose_for
+    from ..scene.layers import SceneLayer
 
     g = grid if grid is not None else session.grid
     sched = frame_schedule(frames, max_frames=max_frames)

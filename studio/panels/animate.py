@@ -479,7 +479,7 @@ class AnimatePanel:
                 look = np.array([x + 0.3 * d * h[0], y + 0.3 * d * h[1], 0.0])  # ahead: where obstacles come from
                 pos = np.array([x - 0.55 * d * h[0], y - 0.55 * d * h[1], 0.62 * d])
             else:
-                from ..scene.layers import frame_camera
+                from ..scene.camera import frame_camera
 
                 frame_camera(cam, g, "oblique")
                 return

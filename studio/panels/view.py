@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Mapping
 
 from ..scene.overlays import legend_html
-from ..scene.layers import auto_wall_height_m, frame_camera
+from ..scene.camera import auto_wall_height_m, frame_camera
 
 if TYPE_CHECKING:
     from viser import GuiButtonGroupHandle, GuiCheckboxHandle, GuiHtmlHandle, GuiSliderHandle

@@ -16,7 +16,8 @@ import io
 import threading
 from typing import Any
 
-from .layers import SceneLayer, camera_pose_for, setup_lighting
+from .camera import camera_pose_for
+from .layers import SceneLayer, setup_lighting
 
 __all__ = ["scene_html", "scene_recording"]
 

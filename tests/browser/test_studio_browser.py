@@ -157,7 +157,7 @@ def test_plan_draws_a_path(page, studio):
 def test_click_on_a_cell_toggles_it_on_the_server(page, studio):
     from core.io import load_map
     from studio.scene.geometry import CameraModel, matrix_to_quat, ray_to_cell
-    from studio.scene.layers import _look_rotation, auto_wall_height_m, camera_pose_for
+    from studio.scene.camera import _look_rotation, auto_wall_height_m, camera_pose_for
 
     grid = load_map(MAP)
     before = _state(studio["ws"])
