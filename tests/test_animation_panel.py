@@ -69,10 +69,10 @@ def test_dwa_animation_drives_the_robot_node_along_the_trajectory(studio):
     positions = []
     for n in (0, p.player.n_frames // 3, 2 * p.player.n_frames // 3, p.player.n_frames - 1):
         p.player.seek(n)
-        assert p.player.index == n and p.h["frame"].value == n
+        assert p.player.index == n and p.h.frame.value == n
         assert np.allclose(robot.position[:2], res.trajectory[n, 1:3])
         positions.append(tuple(robot.position[:2]))
-        assert f"frame {n + 1} / {p.player.n_frames}" in p.h["caption"].content
+        assert f"frame {n + 1} / {p.player.n_frames}" in p.h.caption.content
     assert len(set(positions)) == 4  # it moved
     # the velocity plot holds the whole run with the cursor at the current step
     data = p.plots["dwa"].data
@@ -119,7 +119,7 @@ def test_whole_method_is_one_sequence_of_all_stages(studio):
     assert [pt.frames.kind for pt in p.frames.parts] == ["astar", "qlearning", "bspline", "dwa"]
     last = p.frames.n_frames - 1
     p.player.seek(last)
-    assert "4. DWA tracking" in p.h["caption"].content
+    assert "4. DWA tracking" in p.h.caption.content
     # earlier stages show their result while the robot drives: the repaired route and the B-spline
     d = p.drawer
     assert d.part == 3 and d.drawers[1].frame_root.visible and d.drawers[2].frame_root.visible
@@ -136,7 +136,7 @@ def test_cancel_drops_the_run(studio):
     assert p.cancel()
     assert task.wait(90)
     assert task.status == "cancelled" and p.frames is None and p.drawer is None
-    assert "Cancelled" in p.h["status"].content
+    assert "Cancelled" in p.h.status.content
 
 
 def test_compare_panel_draws_two_paths_and_the_table(studio):
@@ -151,9 +151,9 @@ def test_compare_panel_draws_two_paths_and_the_table(studio):
         assert np.allclose(h.points[:, 0, :2], e.path_m[:-1], atol=1e-5)
     colours = {tuple(np.asarray(h.colors).reshape(-1, 3)[0]) for h in paths}
     assert len(colours) == 2  # distinct colours
-    assert "Traditional A*" in c.h["table"].content and "Adaptive A*" in c.h["table"].content
+    assert "Traditional A*" in c.h.table.content and "Adaptive A*" in c.h.table.content
     c.clear()
-    assert c.path_nodes == [] and c.h["table"].content == ""
+    assert c.path_nodes == [] and c.h.table.content == ""
 
 
 def test_recording_holds_the_animation_in_time(studio):
@@ -189,5 +189,5 @@ def test_export_sends_a_standalone_html_download(studio):
     mark = client.mark()
     p.export(html=True)
     assert _wait(lambda: "FileTransferStartDownload" in client.types_since(mark), 60)
-    assert "Exported" in p.h["status"].content and "-run.html" in p.h["status"].content
+    assert "Exported" in p.h.status.content and "-run.html" in p.h.status.content
     p.clear()

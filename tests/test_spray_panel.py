@@ -78,7 +78,7 @@ def test_coverage_is_drawn_on_the_walls_in_quality_colours(studio):
     booms = np.asarray(p.nodes["booms"].points)
     assert len(booms) == len(run.plan.stations)
     np.testing.assert_allclose(booms[:, 1], [st.aim_m for st in run.plan.stations], atol=1e-4)
-    assert "Coverage (rib length)" in p.h["metrics"].content and f"{run.report['coverage']:.1%}" in p.h["metrics"].content
+    assert "Coverage (rib length)" in p.h.metrics.content and f"{run.report['coverage']:.1%}" in p.h.metrics.content
 
 
 def test_animation_fills_the_covered_surface_over_time(studio):
@@ -123,13 +123,13 @@ def test_bad_values_from_the_tab_are_refused_on_the_server(studio):
     _app, _client, s = studio
     p = s.extras["spray"]
     before = p.run
-    p.h["reach"].value = (3.0, 1.0)
+    p.h.reach.value = (3.0, 1.0)
     try:
         assert p.start() is None
-        assert "reach\\_m must have min" in p.h["status"].content
+        assert "reach\\_m must have min" in p.h.status.content
         assert p.run is before
     finally:
-        p.h["reach"].value = (0.5, 3.5)
+        p.h.reach.value = (0.5, 3.5)
 
 
 def test_an_edit_re_runs_the_coverage(studio):

@@ -61,7 +61,7 @@ def test_core_runs_under_a_condition_carry_its_disturbances():
 def test_animation_under_pose_noise_draws_the_belief_cloud(studio):
     _app, _client, s = studio
     p = s.extras["animate"]
-    p.h["condition"].value = CONDITION_LABELS["pose"]
+    p.h.condition.value = CONDITION_LABELS["pose"]
     try:
         task = p.start_compute("dwa")
         assert task is not None and task.wait(90) and task.status == "done", (task.status, task.error)
@@ -80,17 +80,17 @@ def test_animation_under_pose_noise_draws_the_belief_cloud(studio):
         p.clear()
         assert p._belief is None
     finally:
-        p.h["condition"].value = CONDITION_LABELS["nominal"]
+        p.h.condition.value = CONDITION_LABELS["nominal"]
 
 
 def test_animation_rejects_an_unknown_condition(studio):
     _app, _client, s = studio
     p = s.extras["animate"]
-    p.h["condition"]._impl.value = "evil"  # what a tampered tab could send
+    p.h.condition._impl.value = "evil"  # what a tampered tab could send
     try:
         assert p.start_compute("dwa") is None
     finally:
-        p.h["condition"].value = CONDITION_LABELS["nominal"]
+        p.h.condition.value = CONDITION_LABELS["nominal"]
 
 
 def test_compare_same_seed_under_two_conditions(studio):
@@ -105,7 +105,7 @@ def test_compare_same_seed_under_two_conditions(studio):
     drawn = [n for n in c.cond_nodes if n.name.endswith(("cond0", "cond1"))]
     assert len(drawn) == 2
     assert np.allclose(drawn[0].points[:, 0, :2], ra.result.trajectory[:-1, 1:3], atol=1e-4)
-    table = c.h["cond_table"].content
+    table = c.h.cond_table.content
     assert "nominal" in table and "pedestrians" in table and "Collisions" in table
     c.clear()
     assert c.cond_nodes == [] and c.conditions is None

@@ -18,7 +18,7 @@ import html
 import threading
 import time
 import traceback
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -29,6 +29,11 @@ from ..anim.frames import AStarFrames, BSplineFrames, DwaFrames, QLearningFrames
 from ..mapfiles import safe_stem
 from ..anim.draw import layer_z
 from ..anim.runs import CONDITION_LABELS, KINDS, AnimationRun, compute, condition_key
+
+if TYPE_CHECKING:
+    from viser import (GuiButtonGroupHandle, GuiButtonHandle, GuiCheckboxHandle, GuiDropdownHandle, GuiHtmlHandle,
+                       GuiMarkdownHandle, GuiNumberHandle, GuiSliderHandle)
+    from viser._gui_handles import GuiProgressBarHandle
 
 TAB = "Animate"
 ORDER = 10
@@ -71,6 +76,33 @@ def _part(frames: Any, n: int) -> tuple[Any, Any, str]:
     return frames, frames.frame(n), frames.label
 
 
+class AnimateHandles:
+    """The Animate tab's inputs (typed viser handles). Set once, by :meth:`AnimatePanel._build`."""
+
+    kind: GuiDropdownHandle
+    seed: GuiNumberHandle
+    condition: GuiDropdownHandle
+    latency: GuiCheckboxHandle
+    placed: GuiCheckboxHandle
+    policy: GuiCheckboxHandle
+    maxq: GuiCheckboxHandle
+    hide_plan: GuiCheckboxHandle
+    follow: GuiCheckboxHandle
+    progress: GuiProgressBarHandle
+    status: GuiMarkdownHandle
+    play: GuiButtonHandle
+    steps: GuiButtonGroupHandle
+    speed: GuiDropdownHandle
+    frame: GuiSliderHandle
+    caption: GuiHtmlHandle
+    events: GuiHtmlHandle
+    rec_html: GuiButtonHandle
+    rec_viser: GuiButtonHandle
+    rec_bag: GuiButtonHandle
+    rec_mcap: GuiButtonHandle
+    actions: GuiButtonGroupHandle
+
+
 class AnimatePanel:
     """The Animate tab of one browser tab (one session)."""
 
@@ -102,50 +134,50 @@ class AnimatePanel:
     # ------------------------------------------------------------------ GUI
     def _build(self) -> None:
         gui = self.gui
-        h: dict[str, Any] = {}
+        h = AnimateHandles()
         self.h = h
         gui.add_markdown(
             "Watch the method work **step by step** on the current map: choose what to animate, press "
             "**Compute**, then play, pause, step or drag the frame slider.")
-        h["kind"] = gui.add_dropdown("Animation", tuple(KINDS.values()), initial_value=KINDS["method"],
+        h.kind = gui.add_dropdown("Animation", tuple(KINDS.values()), initial_value=KINDS["method"],
                                      hint="What to animate. 'Whole fused method' plays A*, Q-learning, B-spline and DWA one after another.")
         with gui.add_folder("Options", expand_by_default=False):
-            h["seed"] = gui.add_number("Scenario seed", 0, min=0, max=2**31 - 1, step=1,
+            h.seed = gui.add_number("Scenario seed", 0, min=0, max=2**31 - 1, step=1,
                                        hint="Seed that places the Sec 4.4 moving and unknown obstacles on the path (DWA).")
-            h["condition"] = gui.add_dropdown(
+            h.condition = gui.add_dropdown(
                 "Disturbance", tuple(CONDITION_LABELS.values()), initial_value=CONDITION_LABELS["nominal"],
                 hint="DWA tracking under one of the robustness conditions (issue 15): noisy pose (the cloud of "
                      "believed positions is drawn), actuation delay, wheel slip, sensing noise, wandering pedestrians.")
-            h["latency"] = gui.add_checkbox("DWA compensates the actuation delay", False,
+            h.latency = gui.add_checkbox("DWA compensates the actuation delay", False,
                                             hint="The improved DWA: decides from the pose predicted after the commands "
                                                  "still on their way to the wheels (DwaParams.latency_steps).")
-            h["placed"] = gui.add_checkbox("Use my placed obstacles", True,
+            h.placed = gui.add_checkbox("Use my placed obstacles", True,
                                            hint="If you placed moving / unknown obstacles (Map tab), the DWA meets those instead of the Sec 4.4 ones.")
-            h["policy"] = gui.add_checkbox("Policy arrows (coloured by max-Q)", True,
+            h.policy = gui.add_checkbox("Policy arrows (coloured by max-Q)", True,
                                            hint="Q-learning result frames: the greedy action in every window cell.")
-            h["maxq"] = gui.add_checkbox("Max-Q heatmap", False, hint="Q-learning result frames: max over actions of Q per window cell.")
-            h["hide_plan"] = gui.add_checkbox("Hide the planned paths while animating", True)
-            h["follow"] = gui.add_checkbox("Camera follows the action", True,
+            h.maxq = gui.add_checkbox("Max-Q heatmap", False, hint="Q-learning result frames: max over actions of Q per window cell.")
+            h.hide_plan = gui.add_checkbox("Hide the planned paths while animating", True)
+            h.follow = gui.add_checkbox("Camera follows the action", True,
                                            hint="Zoom onto each Q-learning window and follow the robot while it drives; "
                                                 "the whole map for the A* search and the B-spline.")
         row = gui.add_button_group("", ("Compute", "Cancel", "Clear"))
-        h["actions"] = row
-        h["progress"] = gui.add_progress_bar(0.0, animated=True, visible=False, color="orange")
-        h["status"] = gui.add_markdown("_Nothing computed yet._")
-        h["play"] = gui.add_button("Play", icon="player-play", disabled=True, color="orange")
-        h["steps"] = gui.add_button_group("", ("|<", "<", ">", ">|"))
-        h["speed"] = gui.add_dropdown("Speed", tuple(f"{s:g}x" for s in SPEEDS), initial_value="1x")
-        h["frame"] = gui.add_slider("Frame", min=0, max=1, step=1, initial_value=0, disabled=True)
-        h["caption"] = gui.add_html("")
+        h.actions = row
+        h.progress = gui.add_progress_bar(0.0, animated=True, visible=False, color="orange")
+        h.status = gui.add_markdown("_Nothing computed yet._")
+        h.play = gui.add_button("Play", icon="player-play", disabled=True, color="orange")
+        h.steps = gui.add_button_group("", ("|<", "<", ">", ">|"))
+        h.speed = gui.add_dropdown("Speed", tuple(f"{s:g}x" for s in SPEEDS), initial_value="1x")
+        h.frame = gui.add_slider("Frame", min=0, max=1, step=1, initial_value=0, disabled=True)
+        h.caption = gui.add_html("")
         self._make_plots()
-        h["events"] = gui.add_html("")
+        h.events = gui.add_html("")
         with gui.add_folder("Export this run", expand_by_default=False):
             gui.add_markdown("<small>The map, paths and the animation in time, for viewing without the server.</small>")
-            h["rec_html"] = gui.add_button("Run as standalone HTML (plays offline)", icon="download")
-            h["rec_viser"] = gui.add_button("Run as .viser recording", icon="download")
-            h["rec_bag"] = gui.add_button("Run as ROS 2 bag (.zip folder)", icon="download",
+            h.rec_html = gui.add_button("Run as standalone HTML (plays offline)", icon="download")
+            h.rec_viser = gui.add_button("Run as .viser recording", icon="download")
+            h.rec_bag = gui.add_button("Run as ROS 2 bag (.zip folder)", icon="download",
                                           hint="DWA runs: /map, /plan, /odom, /cmd_vel, /obstacles (ros2 bag play, Foxglove)")
-            h["rec_mcap"] = gui.add_button("Run as ROS 2 bag (.mcap file)", icon="download")
+            h.rec_mcap = gui.add_button("Run as ROS 2 bag (.mcap file)", icon="download")
 
         @row.on_click
         def _(e: Any) -> None:
@@ -157,11 +189,11 @@ class AnimatePanel:
             elif v == "Clear":
                 self.clear()
 
-        @h["play"].on_click
+        @h.play.on_click
         def _(_e: Any) -> None:
             self.toggle_play()
 
-        @h["steps"].on_click
+        @h.steps.on_click
         def _(e: Any) -> None:
             v = e.target.value
             if v == "|<":
@@ -175,22 +207,22 @@ class AnimatePanel:
                 self.player.pause()
                 self.player.seek(self.player.n_frames - 1)
 
-        @h["speed"].on_update
+        @h.speed.on_update
         def _(_e: Any) -> None:
-            self.player.set_speed(float(h["speed"].value.rstrip("x")))
+            self.player.set_speed(float(h.speed.value.rstrip("x")))
 
-        @h["frame"].on_update
+        @h.frame.on_update
         def _(e: Any) -> None:
             if e.client is None:  # our own update from _on_frame
                 return
-            self.player.seek(int(h["frame"].value))
+            self.player.seek(int(h.frame.value))
 
         for key in ("policy", "maxq"):
-            h[key].on_update(lambda _e: self._options_changed())
-        h["rec_html"].on_click(lambda _e: self.export(html=True))
-        h["rec_viser"].on_click(lambda _e: self.export(html=False))
-        h["rec_bag"].on_click(lambda _e: self.export_bag(packing="zip"))
-        h["rec_mcap"].on_click(lambda _e: self.export_bag(packing="mcap"))
+            getattr(h, key).on_update(lambda _e: self._options_changed())
+        h.rec_html.on_click(lambda _e: self.export(html=True))
+        h.rec_viser.on_click(lambda _e: self.export(html=False))
+        h.rec_bag.on_click(lambda _e: self.export_bag(packing="zip"))
+        h.rec_mcap.on_click(lambda _e: self.export_bag(packing="mcap"))
 
     def _options(self) -> dict[str, Any]:
         r = None
@@ -199,15 +231,15 @@ class AnimatePanel:
                 r = float(self.session.layer.robot_radius_m(self.run.grid))
             except Exception:
                 r = None
-        return {"policy": bool(self.h["policy"].value), "max_q": bool(self.h["maxq"].value), "robot_radius_m": r}
+        return {"policy": bool(self.h.policy.value), "max_q": bool(self.h.maxq.value), "robot_radius_m": r}
 
     def _options_changed(self) -> None:
         d = self.drawer
         if d is not None and hasattr(d, "set_options"):
-            d.set_options(policy=bool(self.h["policy"].value), max_q=bool(self.h["maxq"].value))
+            d.set_options(policy=bool(self.h.policy.value), max_q=bool(self.h.maxq.value))
 
     def _kind(self) -> str:
-        label = self.h["kind"].value
+        label = self.h.kind.value
         return next(k for k, v in KINDS.items() if v == label)
 
     # ------------------------------------------------------------------ compute
@@ -215,7 +247,7 @@ class AnimatePanel:
         """Run the core for ``kind`` (default: the dropdown's) off the event loop."""
         s = self.session
         if kind is not None and kind in KINDS and self._kind() != kind:
-            self.h["kind"].value = KINDS[kind]  # show what is being computed
+            self.h.kind.value = KINDS[kind]  # show what is being computed
         kind = kind or self._kind()
         with s.lock:
             st = s.state
@@ -223,7 +255,7 @@ class AnimatePanel:
                 s.notify("Nothing to animate", "Place a start and a goal first.", "warning")
                 return None
             grid, start, goal = st.grid, st.start, st.goal
-            placed = tuple(st.obstacles) if self.h["placed"].value else ()
+            placed = tuple(st.obstacles) if self.h.placed.value else ()
             from ..plan_service import planner_choices
 
             choice = planner_choices().get(s.planner)
@@ -239,13 +271,13 @@ class AnimatePanel:
             if kind == "astar" and out is not None and out.result is not None and out.grid is grid and \
                     tuple(out.start) == tuple(start) and tuple(out.goal) == tuple(goal):
                 plan_result = out.result
-        seed = int(self.h["seed"].value)
+        seed = int(self.h.seed.value)
         try:  # the dropdown's value comes from the tab: check it here
-            condition = condition_key(self.h["condition"].value)
+            condition = condition_key(self.h.condition.value)
         except ValueError as exc:
             s.notify("Unknown disturbance", str(exc), "warning")
             return None
-        variant = "improved" if bool(self.h["latency"].value) else "baseline"
+        variant = "improved" if bool(self.h.latency.value) else "baseline"
         self.cancel(quiet=True)
         self.clear()
         big = grid.width * grid.height >= _PROCESS_CELLS
@@ -262,9 +294,9 @@ class AnimatePanel:
             return compute(kind, grid, start, goal, task=task, **kw)
 
         h = self.h
-        h["progress"].value = 0.0
-        h["progress"].visible = True
-        h["status"].content = f"… Computing **{_md(KINDS[kind])}**"
+        h.progress.value = 0.0
+        h.progress.visible = True
+        h.status.content = f"… Computing **{_md(KINDS[kind])}**"
         task = BackgroundTask(job, name=f"anim-{s.id}", on_progress=self._on_progress, on_done=self._on_done,
                               on_error=self._on_error, start=False)
         self.task = task
@@ -279,17 +311,17 @@ class AnimatePanel:
                 with self.lock:  # load() writes its status under the same lock, after the task is done
                     if task.status == "running" and self.task is task:
                         msg = task.last.message or "Computing"
-                        self.h["status"].content = f"… {_md(msg)} ({task.elapsed_s:.1f} s)"
+                        self.h.status.content = f"… {_md(msg)} ({task.elapsed_s:.1f} s)"
         threading.Thread(target=loop, daemon=True, name="anim-elapsed").start()
 
     def _on_progress(self, fraction: float | None, message: str) -> None:
-        p = self.h["progress"]
+        p = self.h.progress
         p.value = 100.0 * (fraction if fraction is not None else 0.5)
-        self.h["status"].content = f"… {_md(message)}"
+        self.h.status.content = f"… {_md(message)}"
 
     def _on_error(self, exc: BaseException) -> None:
-        self.h["progress"].visible = False
-        self.h["status"].content = f"✖ {_md(str(exc))}"
+        self.h.progress.visible = False
+        self.h.status.content = f"✖ {_md(str(exc))}"
         self.session.notify("Animation failed", str(exc), "error" if not isinstance(exc, ValueError) else "warning")
 
     def cancel(self, *, quiet: bool = False) -> bool:
@@ -298,12 +330,12 @@ class AnimatePanel:
             if not quiet:
                 self.session.notify("Nothing to cancel", "No animation is being computed.", "info")
             return False
-        self.h["progress"].visible = False
-        self.h["status"].content = "■ Cancelled"
+        self.h.progress.visible = False
+        self.h.status.content = "■ Cancelled"
         return True
 
     def _on_done(self, run: AnimationRun) -> None:
-        self.h["progress"].visible = False
+        self.h.progress.visible = False
         try:
             self.load(run)
         except Exception as exc:
@@ -316,7 +348,7 @@ class AnimatePanel:
         frames = frames_for(run)
         if frames is None or frames.n_frames == 0:
             why = "; ".join(run.notes) or "nothing to animate (no unsafe segment to repair, or no path)"
-            self.h["status"].content = f"✖ {_md(why)}"
+            self.h.status.content = f"✖ {_md(why)}"
             self.session.notify("Nothing to animate", why, "warning")
             return None
         with self.lock:
@@ -324,17 +356,17 @@ class AnimatePanel:
             self.run = run
             self.frames = frames
             self.drawer = make_drawer(self.scene, run.grid, frames, ANIM_ROOT, **self._options())
-            if self.h["hide_plan"].value:
+            if self.h.hide_plan.value:
                 self.hider.hide(self.drawer.hides())
             self._build_plots(frames)
         n = frames.n_frames
-        fr = self.h["frame"]
+        fr = self.h.frame
         fr.max = max(1, n - 1)
         fr.disabled = n <= 1
-        self.h["play"].disabled = n <= 1
+        self.h.play.disabled = n <= 1
         self.player.set_fps(float(getattr(frames, "suggested_fps", 20.0)))
         with self.lock:
-            self.h["status"].content = (f"✔ **{_md(frames.label)}**: {n} frames, computed in {run.elapsed_s:.2f} s"
+            self.h.status.content = (f"✔ **{_md(frames.label)}**: {n} frames, computed in {run.elapsed_s:.2f} s"
                                         + (f" · {_md('; '.join(run.notes))}" if run.notes else ""))
         self.player.load(n)
         if play and n > 1:
@@ -398,10 +430,10 @@ class AnimatePanel:
             self.run = None
             self.frames = None
             self.hider.restore()
-        self.h["frame"].disabled = True
-        self.h["play"].disabled = True
-        self.h["caption"].content = ""
-        self.h["events"].content = ""
+        self.h.frame.disabled = True
+        self.h.play.disabled = True
+        self.h.caption.content = ""
+        self.h.events.content = ""
 
     def _on_frame(self, n: int) -> None:
         with self.lock:
@@ -415,7 +447,7 @@ class AnimatePanel:
         fps = float(getattr(builder, "suggested_fps", 20.0))
         if abs(fps - self.player.fps) > 1e-9:  # each stage of the whole method plays at its own rate
             self.player.set_fps(fps)
-        if self.h["follow"].value:
+        if self.h.follow.value:
             self._follow(builder, fr)
         # The scene changes every frame; the panel's texts and plots follow at a few Hz while playing
         # (each GUI update re-renders part of the page: at 30 Hz that would starve the browser).
@@ -429,17 +461,17 @@ class AnimatePanel:
             self._update_plots(builder, fr)
 
     def _refresh_texts(self, frames: Any, n: int, builder: Any, fr: Any, stage: str) -> None:
-        self.h["frame"].value = n
+        self.h.frame.value = n
         stale = self.run is not None and self.run.grid is not self.session.grid
-        self.h["caption"].content = (
+        self.h.caption.content = (
             f'<div style="font-size:0.85em"><b>{html.escape(stage)}</b> &nbsp;<span style="opacity:0.6">frame {n + 1} / '
             f'{frames.n_frames}</span>{" &nbsp;<i>(map edited since)</i>" if stale else ""}<br>{html.escape(fr.caption)}</div>')
         if isinstance(builder, DwaFrames):
             ev = _events_html(fr.events)
-            if self.h["events"].content != ev:
-                self.h["events"].content = ev
-        elif self.h["events"].content:
-            self.h["events"].content = ""
+            if self.h.events.content != ev:
+                self.h.events.content = ev
+        elif self.h.events.content:
+            self.h.events.content = ""
 
     def _follow(self, builder: Any, fr: Any) -> None:
         """Point this tab's camera at what the current frame is about (once per stage / segment,
@@ -490,7 +522,7 @@ class AnimatePanel:
             traceback.print_exc()
 
     def _on_play_state(self, playing: bool) -> None:
-        b = self.h["play"]
+        b = self.h.play
         b.label = "Pause" if playing else "Play"
         b.icon = "player-pause" if playing else "player-play"
         frames = self.frames
@@ -581,11 +613,11 @@ class AnimatePanel:
     # ------------------------------------------------------------------ session events
     def _on_plan(self, outcome: Any) -> None:
         # the studio redrew its paths: keep them hidden while an animation is shown
-        if self.drawer is not None and self.h["hide_plan"].value:
+        if self.drawer is not None and self.h.hide_plan.value:
             self.hider.hide(self.drawer.hides())
 
     def _on_state(self, old: Any, new: Any, label: str) -> None:
-        if self.drawer is not None and self.h["hide_plan"].value:
+        if self.drawer is not None and self.h.hide_plan.value:
             self.hider.hide(self.drawer.hides())
 
     # ------------------------------------------------------------------ export
@@ -610,9 +642,9 @@ class AnimatePanel:
             name, data = out
             if s.client is not None:
                 s.client.send_file_download(name, data, save_immediately=True)
-            self.h["status"].content = f"✔ Exported {_md(name)} ({len(data) / 1e6:.1f} MB)"
+            self.h.status.content = f"✔ Exported {_md(name)} ({len(data) / 1e6:.1f} MB)"
 
-        self.h["status"].content = "… Recording the run"
+        self.h.status.content = "… Recording the run"
         BackgroundTask(job, name=f"rec-{s.id}", on_done=done, on_error=self._on_error)
 
     def export_bag(self, *, packing: str) -> None:
@@ -633,9 +665,9 @@ class AnimatePanel:
             name, data = out
             if s.client is not None:
                 s.client.send_file_download(name, data, save_immediately=True)
-            self.h["status"].content = f"✔ Exported {_md(name)} ({len(data) / 1e6:.1f} MB)"
+            self.h.status.content = f"✔ Exported {_md(name)} ({len(data) / 1e6:.1f} MB)"
 
-        self.h["status"].content = "… Writing the run's bag"
+        self.h.status.content = "… Writing the run's bag"
         BackgroundTask(job, name=f"bag-{s.id}", on_done=done, on_error=self._on_error)
 
     # ------------------------------------------------------------------ lifecycle

@@ -17,7 +17,7 @@ import html
 import threading
 import time
 import traceback
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,12 +28,35 @@ from ..anim.compare_runs import CHOICES, DEFAULT_KEYS, DESCRIPTIONS, PALETTE, Co
 from ..anim.runs import CONDITION_LABELS, condition_key, condition_pair
 from ..scene.meshing import polyline_segments
 
+if TYPE_CHECKING:
+    from viser import (GuiButtonGroupHandle, GuiButtonHandle, GuiCheckboxHandle, GuiDropdownHandle, GuiHtmlHandle,
+                       GuiMarkdownHandle, GuiNumberHandle)
+    from viser._gui_handles import GuiProgressBarHandle
+
 TAB = "Compare"
 ORDER = 10
 
 ROOT = "/sp/ext/compare"
 _HIDE = ["/sp/plan/raw", "/sp/plan/raw_nodes", "/sp/plan/repaired", "/sp/plan/smoothed", "/sp/plan/unsafe_nodes",
          "/sp/plan/unsafe_segments"]
+
+
+class CompareHandles:
+    """The Compare tab's inputs (typed viser handles). Set once, by :meth:`ComparePanel._build`."""
+
+    actions: GuiButtonGroupHandle
+    progress: GuiProgressBarHandle
+    status: GuiMarkdownHandle
+    table: GuiHtmlHandle
+    track: GuiCheckboxHandle
+    seed: GuiNumberHandle
+    hide_plan: GuiCheckboxHandle
+    cond_a: GuiDropdownHandle
+    cond_b: GuiDropdownHandle
+    cond_latency: GuiCheckboxHandle
+    cond_run: GuiButtonHandle
+    cond_table: GuiHtmlHandle
+    keys: dict[str, GuiCheckboxHandle]
 
 
 class ComparePanel:
@@ -59,35 +82,35 @@ class ComparePanel:
 
     def _build(self) -> None:
         gui = self.gui
-        h: dict[str, Any] = {}
+        h = CompareHandles()
         self.h = h
         gui.add_markdown("Run several planners or pipeline ablations **on the same map** and see their paths together "
                          "and their metrics side by side.")
-        h["actions"] = gui.add_button_group("", ("Compare", "Cancel", "Clear"))
-        h["progress"] = gui.add_progress_bar(0.0, animated=True, visible=False, color="orange")
-        h["status"] = gui.add_markdown("_Tick two or more entries below and press **Compare**._")
-        h["table"] = gui.add_html("")
+        h.actions = gui.add_button_group("", ("Compare", "Cancel", "Clear"))
+        h.progress = gui.add_progress_bar(0.0, animated=True, visible=False, color="orange")
+        h.status = gui.add_markdown("_Tick two or more entries below and press **Compare**._")
+        h.table = gui.add_html("")
         with gui.add_folder("Planners and ablations", expand_by_default=True):
-            h["keys"] = {k: gui.add_checkbox(label, k in DEFAULT_KEYS, hint=DESCRIPTIONS.get(k)) for k, label in CHOICES.items()}
+            h.keys = {k: gui.add_checkbox(label, k in DEFAULT_KEYS, hint=DESCRIPTIONS.get(k)) for k, label in CHOICES.items()}
         with gui.add_folder("Options", expand_by_default=False):
-            h["track"] = gui.add_checkbox("Track each path with the DWA", False,
+            h.track = gui.add_checkbox("Track each path with the DWA", False,
                                           hint="Drive every path through one Sec 4.4 world (a moving and an unknown obstacle); slower.")
-            h["seed"] = gui.add_number("Scenario seed", 0, min=0, max=2**31 - 1, step=1,
+            h.seed = gui.add_number("Scenario seed", 0, min=0, max=2**31 - 1, step=1,
                                        hint="Places the Sec 4.4 obstacles relative to the first column's path.")
-            h["hide_plan"] = gui.add_checkbox("Hide the current plan while comparing", True)
+            h.hide_plan = gui.add_checkbox("Hide the current plan while comparing", True)
         with gui.add_folder("Same seed, two disturbances", expand_by_default=False):
             gui.add_markdown("<small>One plan and one seeded Sec 4.4 world (the seed above), tracked by the DWA under "
                              "two robustness conditions: see what pose noise, delay, slip, sensing noise or "
                              "pedestrians change.</small>")
             labels = tuple(CONDITION_LABELS.values())
-            h["cond_a"] = gui.add_dropdown("Condition A", labels, initial_value=CONDITION_LABELS["nominal"])
-            h["cond_b"] = gui.add_dropdown("Condition B", labels, initial_value=CONDITION_LABELS["combined"])
-            h["cond_latency"] = gui.add_checkbox("DWA compensates the actuation delay", False)
-            h["cond_run"] = gui.add_button("Track under both", icon="player-play")
-            h["cond_table"] = gui.add_html("")
-        h["cond_run"].on_click(lambda _e: self.start_conditions())
+            h.cond_a = gui.add_dropdown("Condition A", labels, initial_value=CONDITION_LABELS["nominal"])
+            h.cond_b = gui.add_dropdown("Condition B", labels, initial_value=CONDITION_LABELS["combined"])
+            h.cond_latency = gui.add_checkbox("DWA compensates the actuation delay", False)
+            h.cond_run = gui.add_button("Track under both", icon="player-play")
+            h.cond_table = gui.add_html("")
+        h.cond_run.on_click(lambda _e: self.start_conditions())
 
-        @h["actions"].on_click
+        @h.actions.on_click
         def _(e: Any) -> None:
             v = e.target.value
             if v == "Compare":
@@ -98,7 +121,7 @@ class ComparePanel:
                 self.clear()
 
     def selected(self) -> list[str]:
-        return [k for k, cb in self.h["keys"].items() if cb.value]
+        return [k for k, cb in self.h.keys.items() if cb.value]
 
     # ------------------------------------------------------------------ run
     def start(self, keys: list[str] | None = None, *, track: bool | None = None) -> BackgroundTask | None:
@@ -114,8 +137,8 @@ class ComparePanel:
                 return None
             grid, start, goal = st.grid, st.start, st.goal
             params = dict(s.params)
-        do_track = bool(self.h["track"].value) if track is None else bool(track)
-        seed = int(self.h["seed"].value)
+        do_track = bool(self.h.track.value) if track is None else bool(track)
+        seed = int(self.h.seed.value)
         if self.task is not None:
             self.task.cancel()
 
@@ -124,9 +147,9 @@ class ComparePanel:
                                   progress=task.progress, check=task.check)
 
         h = self.h
-        h["progress"].value = 0.0
-        h["progress"].visible = True
-        h["status"].content = f"… Comparing {len(keys)} entries"
+        h.progress.value = 0.0
+        h.progress.visible = True
+        h.status.content = f"… Comparing {len(keys)} entries"
         task = BackgroundTask(job, name=f"compare-{s.id}", on_progress=self._on_progress, on_done=self._on_done,
                               on_error=self._on_error, start=False)
         self.task = task
@@ -139,20 +162,20 @@ class ComparePanel:
             while task.running and not self._closed:
                 time.sleep(0.5)
                 if task.running and self.task is task:
-                    self.h["status"].content = f"… {_md(task.last.message or 'Comparing')} ({task.elapsed_s:.1f} s)"
+                    self.h.status.content = f"… {_md(task.last.message or 'Comparing')} ({task.elapsed_s:.1f} s)"
         threading.Thread(target=loop, daemon=True, name="compare-elapsed").start()
 
     def _on_progress(self, fraction: float | None, message: str) -> None:
-        self.h["progress"].value = 100.0 * (fraction if fraction is not None else 0.5)
-        self.h["status"].content = f"… {_md(message)}"
+        self.h.progress.value = 100.0 * (fraction if fraction is not None else 0.5)
+        self.h.status.content = f"… {_md(message)}"
 
     def _on_error(self, exc: BaseException) -> None:
-        self.h["progress"].visible = False
-        self.h["status"].content = f"✖ {_md(str(exc))}"
+        self.h.progress.visible = False
+        self.h.status.content = f"✖ {_md(str(exc))}"
         self.session.notify("Comparison failed", str(exc), "warning" if isinstance(exc, ValueError) else "error")
 
     def _on_done(self, cmp: Comparison) -> None:
-        self.h["progress"].visible = False
+        self.h.progress.visible = False
         try:
             self.show(cmp)
         except Exception as exc:
@@ -166,8 +189,8 @@ class ComparePanel:
         if (t is None or not t.cancel()) and not stopped_cond:
             self.session.notify("Nothing to cancel", "No comparison is running.", "info")
             return False
-        self.h["progress"].visible = False
-        self.h["status"].content = "■ Cancelled"
+        self.h.progress.visible = False
+        self.h.status.content = "■ Cancelled"
         return True
 
     # ------------------------------------------------------------------ two conditions
@@ -175,8 +198,8 @@ class ComparePanel:
         """Track the same seed under conditions ``a`` and ``b`` (default: the dropdowns') off the event loop."""
         s = self.session
         try:  # the dropdown values come from the tab: check them here
-            ka = condition_key(a if a is not None else self.h["cond_a"].value)
-            kb = condition_key(b if b is not None else self.h["cond_b"].value)
+            ka = condition_key(a if a is not None else self.h.cond_a.value)
+            kb = condition_key(b if b is not None else self.h.cond_b.value)
         except ValueError as exc:
             s.notify("Unknown disturbance", str(exc), "warning")
             return None
@@ -186,8 +209,8 @@ class ComparePanel:
                 s.notify("Nothing to track", "Place a start and a goal first.", "warning")
                 return None
             grid, start, goal = st.grid, st.start, st.goal
-        seed = int(self.h["seed"].value)
-        variant = "improved" if bool(self.h["cond_latency"].value) else "baseline"
+        seed = int(self.h.seed.value)
+        variant = "improved" if bool(self.h.cond_latency.value) else "baseline"
         if self.cond_task is not None:
             self.cond_task.cancel()
 
@@ -196,9 +219,9 @@ class ComparePanel:
             runs = condition_pair(grid, start, goal, seed=seed, conditions=(ka, kb), variant=variant, check=task.check)
             return grid, tuple(zip((ka, kb), runs))
 
-        self.h["progress"].value = 0.0
-        self.h["progress"].visible = True
-        self.h["status"].content = f"… Tracking seed {seed} under {_md(ka)} and {_md(kb)}"
+        self.h.progress.value = 0.0
+        self.h.progress.visible = True
+        self.h.status.content = f"… Tracking seed {seed} under {_md(ka)} and {_md(kb)}"
         task = BackgroundTask(job, name=f"compare-cond-{s.id}", on_progress=self._on_progress,
                               on_done=self._on_conditions_done, on_error=self._on_error, start=False)
         self.cond_task = task
@@ -207,7 +230,7 @@ class ComparePanel:
         return task
 
     def _on_conditions_done(self, out: tuple[Any, tuple[tuple[str, Any], ...]]) -> None:
-        self.h["progress"].visible = False
+        self.h.progress.visible = False
         try:
             self.show_conditions(*out)
         except Exception as exc:
@@ -259,8 +282,8 @@ class ComparePanel:
                 f'<th style="color:rgb{PALETTE[i % len(PALETTE)]}">{html.escape(c)}</th>' for i, (c, _t) in enumerate(runs))
             body = "".join(f"<tr><td>{html.escape(k)}</td>" + "".join(f"<td>{html.escape(v)}</td>" for v in vals) + "</tr>"
                            for k, vals in rows)
-            self.h["cond_table"].content = (f'<table style="font-size:0.8em"><tr><th></th>{head}</tr>{body}</table>')
-            self.h["status"].content = f"✔ Tracked the same seed under {_md(runs[0][0])} and {_md(runs[-1][0])}"
+            self.h.cond_table.content = (f'<table style="font-size:0.8em"><tr><th></th>{head}</tr>{body}</table>')
+            self.h.status.content = f"✔ Tracked the same seed under {_md(runs[0][0])} and {_md(runs[-1][0])}"
 
     # ------------------------------------------------------------------ drawing
     def show(self, cmp: Comparison) -> None:
@@ -283,13 +306,13 @@ class ComparePanel:
                     self.nodes.append(sc.add_line_segments(
                         f"{ROOT}/driven{i}", polyline_segments(tr, layer_z(g, 3.0 + 0.25 * i)), tuple(int(0.55 * c) for c in col),
                         thickness=1.5, thickness_units="screen"))
-            if self.h["hide_plan"].value:
+            if self.h.hide_plan.value:
                 self.hider.hide(_HIDE)
             self.comparison = cmp  # published once its paths are drawn (readers poll it)
             rows = comparison_table(cmp)
-            self.h["table"].content = table_html(cmp, rows)
+            self.h.table.content = table_html(cmp, rows)
             ok = sum(e.success for e in cmp.entries)
-            self.h["status"].content = (f"✔ {len(cmp.entries)} entries on {_md(g.name or 'the map')} in "
+            self.h.status.content = (f"✔ {len(cmp.entries)} entries on {_md(g.name or 'the map')} in "
                                         f"{cmp.elapsed_s:.2f} s ({ok} found a path)")
 
     def _drop_nodes(self) -> None:
@@ -310,14 +333,14 @@ class ComparePanel:
                     pass
             self.cond_nodes.clear()
             self.conditions = None
-            self.h["cond_table"].content = ""
+            self.h.cond_table.content = ""
             self.comparison = None
             self.hider.restore()
-        self.h["table"].content = ""
-        self.h["status"].content = "_Cleared._"
+        self.h.table.content = ""
+        self.h.status.content = "_Cleared._"
 
     def _on_plan(self, outcome: Any) -> None:
-        if self.comparison is not None and self.h["hide_plan"].value:
+        if self.comparison is not None and self.h.hide_plan.value:
             self.hider.hide(_HIDE)
 
     @property

@@ -22,7 +22,7 @@ import threading
 import time
 import traceback
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,6 +33,11 @@ from ..anim.player import md_escape as _md
 from ..anim.draw import layer_z
 from ..mapfiles import safe_stem
 from ..scene.meshing import polyline_segments, yaw_quat
+
+if TYPE_CHECKING:
+    from viser import (GuiButtonGroupHandle, GuiButtonHandle, GuiCheckboxHandle, GuiDropdownHandle, GuiHtmlHandle,
+                       GuiMarkdownHandle, GuiNumberHandle, GuiSliderHandle, GuiVector2Handle)
+    from viser._gui_handles import GuiProgressBarHandle
 
 TAB = "Spray"
 ORDER = 10
@@ -165,6 +170,29 @@ def metrics_html(run: SprayRun) -> str:
             f"<div style='margin-top:4px'>{legend}</div></div>")
 
 
+class SprayHandles:
+    """The Spray tab's inputs (typed viser handles). Set once, by :meth:`SprayPanel._build`."""
+
+    route: GuiDropdownHandle
+    actions: GuiButtonGroupHandle
+    progress: GuiProgressBarHandle
+    status: GuiMarkdownHandle
+    metrics: GuiHtmlHandle
+    play: GuiButtonHandle
+    frame: GuiSliderHandle
+    caption: GuiHtmlHandle
+    reach: GuiVector2Handle
+    standoff: GuiVector2Handle
+    incidence: GuiSliderHandle
+    wall: GuiNumberHandle
+    rate: GuiNumberHandle
+    raise_walls: GuiCheckboxHandle
+    auto: GuiCheckboxHandle
+    roof: GuiCheckboxHandle
+    json: GuiButtonHandle
+    csv: GuiButtonHandle
+
+
 class SprayPanel:
     """The Spray tab of one browser tab (one session)."""
 
@@ -195,70 +223,70 @@ class SprayPanel:
 
         d = SprayParams()
         gui = self.gui
-        h: dict[str, Any] = {}
+        h = SprayHandles()
         self.h = h
         gui.add_markdown("What the planned path lets the robot **spray**: rib and roof coverage on the walls, the "
                          "spray stations, and what is missed. Press **Compute**; edits re-run it.")
-        h["route"] = gui.add_dropdown("Route", tuple(ROUTES.values()), initial_value=ROUTES["transit"],
+        h.route = gui.add_dropdown("Route", tuple(ROUTES.values()), initial_value=ROUTES["transit"],
                                       hint="Spray from the planned path, or from a there-and-back pass that keeps the best "
                                            "stand-off from each rib (compared with the transit path).")
-        h["actions"] = gui.add_button_group("", ("Compute", "Clear"))
-        h["progress"] = gui.add_progress_bar(0.0, animated=True, visible=False, color="orange")
-        h["status"] = gui.add_markdown("_Nothing computed yet._")
-        h["metrics"] = gui.add_html("")
-        h["play"] = gui.add_button("Play", icon="player-play", disabled=True, color="orange")
-        h["frame"] = gui.add_slider("Frame", min=0, max=1, step=1, initial_value=0, disabled=True)
-        h["caption"] = gui.add_html("")
+        h.actions = gui.add_button_group("", ("Compute", "Clear"))
+        h.progress = gui.add_progress_bar(0.0, animated=True, visible=False, color="orange")
+        h.status = gui.add_markdown("_Nothing computed yet._")
+        h.metrics = gui.add_html("")
+        h.play = gui.add_button("Play", icon="player-play", disabled=True, color="orange")
+        h.frame = gui.add_slider("Frame", min=0, max=1, step=1, initial_value=0, disabled=True)
+        h.caption = gui.add_html("")
         with gui.add_folder("Spray parameters", expand_by_default=False):
-            h["reach"] = gui.add_vector2("Reach [m]", d.reach_m, min=(0.0, 0.05), max=(20.0, 20.0), step=0.05,
+            h.reach = gui.add_vector2("Reach [m]", d.reach_m, min=(0.0, 0.05), max=(20.0, 20.0), step=0.05,
                                          hint="Nozzle-to-surface distances the jet sprays (min, max).")
-            h["standoff"] = gui.add_vector2("Best stand-off [m]", d.standoff_m, min=(0.0, 0.0), max=(20.0, 20.0), step=0.05,
+            h.standoff = gui.add_vector2("Best stand-off [m]", d.standoff_m, min=(0.0, 0.0), max=(20.0, 20.0), step=0.05,
                                             hint="Practice: ideally 1.0-1.5 m from the surface.")
-            h["incidence"] = gui.add_slider("Max incidence [deg]", min=5.0, max=90.0, step=1.0, initial_value=d.max_incidence_deg,
+            h.incidence = gui.add_slider("Max incidence [deg]", min=5.0, max=90.0, step=1.0, initial_value=d.max_incidence_deg,
                                             hint="Largest angle between the jet and the surface normal that still counts.")
-            h["wall"] = gui.add_number("Rib height [m]", d.wall_height_m, min=0.1, max=20.0, step=0.1,
+            h.wall = gui.add_number("Rib height [m]", d.wall_height_m, min=0.1, max=20.0, step=0.1,
                                        hint="Floor to the roof's spring line; the arch of a generated roadway sits on top.")
-            h["rate"] = gui.add_number("Spray rate [m²/min]", d.spray_rate_m2pmin, min=0.01, max=100.0, step=0.1)
-            h["raise"] = gui.add_checkbox("Draw the walls at the rib height", True,
+            h.rate = gui.add_number("Spray rate [m²/min]", d.spray_rate_m2pmin, min=0.01, max=100.0, step=0.1)
+            h.raise_walls = gui.add_checkbox("Draw the walls at the rib height", True,
                                           hint="Sets the 3D walls' height to the rib height so the coverage sits on them.")
-            h["auto"] = gui.add_checkbox("Re-run when the plan changes", True)
-            h["roof"] = gui.add_checkbox("Show the roof bands", True, hint="Shoulder and crown panels on the arch (see-through).")
+            h.auto = gui.add_checkbox("Re-run when the plan changes", True)
+            h.roof = gui.add_checkbox("Show the roof bands", True, hint="Shoulder and crown panels on the arch (see-through).")
         with gui.add_folder("Export", expand_by_default=False):
-            h["json"] = gui.add_button("Spray report (JSON)", icon="download")
-            h["csv"] = gui.add_button("Spray stations (CSV)", icon="download")
+            h.json = gui.add_button("Spray report (JSON)", icon="download")
+            h.csv = gui.add_button("Spray stations (CSV)", icon="download")
 
-        @h["actions"].on_click
+        @h.actions.on_click
         def _(e: Any) -> None:
             if e.target.value == "Compute":
                 self.start()
             else:
                 self.clear()
 
-        @h["play"].on_click
+        @h.play.on_click
         def _(_e: Any) -> None:
             self.toggle_play()
 
-        @h["frame"].on_update
+        @h.frame.on_update
         def _(e: Any) -> None:
             if e.client is None:
                 return
-            self.player.seek(int(h["frame"].value))
+            self.player.seek(int(h.frame.value))
 
         def rerun(_e: Any) -> None:
-            if self.active and self.run is not None and h["auto"].value:
+            if self.active and self.run is not None and h.auto.value:
                 self.start(quiet=True)
 
         for key in ("route", "reach", "standoff", "incidence", "wall", "rate"):
-            h[key].on_update(rerun)
+            getattr(h, key).on_update(rerun)
 
-        @h["roof"].on_update
+        @h.roof.on_update
         def _(_e: Any) -> None:
             with self.lock:
                 if "roof" in self.nodes:
-                    self.nodes["roof"].visible = bool(self.h["roof"].value)
+                    self.nodes["roof"].visible = bool(self.h.roof.value)
 
-        h["json"].on_click(lambda _e: self.export("json"))
-        h["csv"].on_click(lambda _e: self.export("csv"))
+        h.json.on_click(lambda _e: self.export("json"))
+        h.csv.on_click(lambda _e: self.export("csv"))
 
     def params(self) -> Any:
         """The SprayParams the tab's inputs ask for; ValueError (shown to the user) if invalid."""
@@ -273,13 +301,13 @@ class SprayPanel:
                 raise ValueError(f"{name} must be two numbers") from None
             return (a, b)
 
-        return SprayParams(reach_m=pair(h["reach"].value, "Reach"), standoff_m=pair(h["standoff"].value, "Best stand-off"),
-                           max_incidence_deg=float(h["incidence"].value),
-                           good_incidence_deg=min(15.0, float(h["incidence"].value)),
-                           wall_height_m=float(h["wall"].value), spray_rate_m2pmin=float(h["rate"].value))
+        return SprayParams(reach_m=pair(h.reach.value, "Reach"), standoff_m=pair(h.standoff.value, "Best stand-off"),
+                           max_incidence_deg=float(h.incidence.value),
+                           good_incidence_deg=min(15.0, float(h.incidence.value)),
+                           wall_height_m=float(h.wall.value), spray_rate_m2pmin=float(h.rate.value))
 
     def _route(self) -> str:
-        v = self.h["route"].value
+        v = self.h.route.value
         return next((k for k, lab in ROUTES.items() if lab == v), "transit")
 
     # ------------------------------------------------------------------ compute
@@ -298,19 +326,19 @@ class SprayPanel:
             params = self.params()
         except ValueError as exc:
             s.notify("Spray parameters", str(exc), "warning")
-            self.h["status"].content = f"✖ {_md(str(exc))}"
+            self.h.status.content = f"✖ {_md(str(exc))}"
             return None
         got = self._path()
         if got is None:
             if not quiet:
                 s.notify("Nothing to spray", "Plan a path first (Plan tab), then press Compute.", "warning")
-            self.h["status"].content = "_Plan a path first; the coverage follows the plan._"
+            self.h.status.content = "_Plan a path first; the coverage follows the plan._"
             self.active = True
             return None
         grid, path = got
         route = self._route()
         self.active = True
-        if self.h["raise"].value and abs(float(s.view.wall_height_m) - params.wall_height_m) > 1e-9:
+        if self.h.raise_walls.value and abs(float(s.view.wall_height_m) - params.wall_height_m) > 1e-9:
             s.set_view("wall_height_m", params.wall_height_m)
         if self.task is not None:
             self.task.cancel()
@@ -323,20 +351,20 @@ class SprayPanel:
             task.progress(None, "Computing the spray coverage")
             return compute_spray(grid, path, params, route, robot_radius_m=radius, margin_m=margin)
 
-        self.h["progress"].visible = True
-        self.h["status"].content = "… Computing the spray coverage"
+        self.h.progress.visible = True
+        self.h.status.content = "… Computing the spray coverage"
         task = BackgroundTask(job, name=f"spray-{s.id}", on_done=self._on_done, on_error=self._on_error, start=False)
         self.task = task
         task.start()
         return task
 
     def _on_error(self, exc: BaseException) -> None:
-        self.h["progress"].visible = False
-        self.h["status"].content = f"✖ {_md(str(exc))}"
+        self.h.progress.visible = False
+        self.h.status.content = f"✖ {_md(str(exc))}"
         self.session.notify("Spray analysis failed", str(exc), "warning" if isinstance(exc, ValueError) else "error")
 
     def _on_done(self, run: SprayRun) -> None:
-        self.h["progress"].visible = False
+        self.h.progress.visible = False
         try:
             self.show(run)
         except Exception as exc:
@@ -363,7 +391,7 @@ class SprayPanel:
                     f"{ROOT}/{'coverage' if key == 'walls' else 'roof'}", bv, bf, batched_wxyzs=wxyz[m].astype(np.float32),
                     batched_positions=pos[m].astype(np.float32), batched_scales=scl[m].astype(np.float32),
                     batched_colors=col[m], opacity=opacity, lod="off", flat_shading=True, cast_shadow=False,
-                    receive_shadow=False, visible=key == "walls" or bool(self.h["roof"].value))
+                    receive_shadow=False, visible=key == "walls" or bool(self.h.roof.value))
             z = layer_z(g, 2.2)
             self.nodes["route"] = sc.add_line_segments(
                 f"{ROOT}/route", polyline_segments(cov.poses[:, :2], z), PATH_RGB, thickness=3.0, thickness_units="screen")
@@ -401,15 +429,15 @@ class SprayPanel:
                                                      (255, 240, 200), thickness=3.0, thickness_units="screen", visible=False)
             self.run = run
         n = run.timeline.n_frames
-        fr = self.h["frame"]
+        fr = self.h.frame
         fr.max = max(1, n - 1)
         fr.value = n - 1 if n else 0
         fr.disabled = n <= 1
-        self.h["play"].disabled = n <= 1
-        self.h["metrics"].content = metrics_html(run)
-        self.h["status"].content = (f"✔ Spray coverage of the {_md(ROUTES[run.route].split(' (')[0].lower())} on "
+        self.h.play.disabled = n <= 1
+        self.h.metrics.content = metrics_html(run)
+        self.h.status.content = (f"✔ Spray coverage of the {_md(ROUTES[run.route].split(' (')[0].lower())} on "
                                     f"{_md(run.grid.name or 'the map')} in {run.elapsed_s:.2f} s")
-        self.h["caption"].content = ""
+        self.h.caption.content = ""
         self.player.load(n, index=max(0, n - 1))
 
     @staticmethod
@@ -468,14 +496,14 @@ class SprayPanel:
         now = time.monotonic()
         if not self.player.playing or now - self._gui_t >= 0.25:
             self._gui_t = now
-            self.h["frame"].value = n
-            self.h["caption"].content = (
+            self.h.frame.value = n
+            self.h.caption.content = (
                 f"<div style='font-size:0.85em'><b>{html.escape(fr.caption)}</b><br>"
                 f"<span style='opacity:.7'>t = {fr.time_s / 60:.1f} min · sprayed {fr.done} of {len(run.timeline.order)} "
                 f"elements · frame {n + 1}/{run.timeline.n_frames}</span></div>")
 
     def _on_play_state(self, playing: bool) -> None:
-        b = self.h["play"]
+        b = self.h.play
         b.label = "Pause" if playing else "Play"
         b.icon = "player-pause" if playing else "player-play"
 
@@ -508,20 +536,20 @@ class SprayPanel:
             self._drop_nodes()
             self.run = None
             self.active = False
-        self.h["metrics"].content = ""
-        self.h["caption"].content = ""
-        self.h["play"].disabled = True
-        self.h["frame"].disabled = True
-        self.h["status"].content = "_Cleared._"
+        self.h.metrics.content = ""
+        self.h.caption.content = ""
+        self.h.play.disabled = True
+        self.h.frame.disabled = True
+        self.h.status.content = "_Cleared._"
 
     # ------------------------------------------------------------------ session events
     def _on_plan(self, outcome: Any) -> None:
-        if self.active and self.h["auto"].value and outcome is not None and getattr(outcome, "success", False):
+        if self.active and self.h.auto.value and outcome is not None and getattr(outcome, "success", False):
             self.start(quiet=True)
 
     def _on_state(self, old: Any, new: Any, label: str) -> None:
         if self.run is not None and self.run.grid is not new.grid and not self.session.auto_replan:
-            self.h["status"].content = "_Map edited: the coverage shown is stale; plan again to re-run it._"
+            self.h.status.content = "_Map edited: the coverage shown is stale; plan again to re-run it._"
 
     # ------------------------------------------------------------------ export
     def export_file(self, kind: str) -> tuple[str, bytes]:

@@ -115,11 +115,11 @@ def _choose(page, current_prefix: str, option: str) -> None:
 def _compute_in_page(page, panel, option: str) -> None:
     from studio.anim.runs import KINDS
 
-    _choose(page, panel.h["kind"].value[:12], option)
-    assert _wait(lambda: panel.h["kind"].value == option, 10)
+    _choose(page, panel.h.kind.value[:12], option)
+    assert _wait(lambda: panel.h.kind.value == option, 10)
     assert option in KINDS.values()
     page.get_by_role("button", name="Compute", exact=True).click()
-    assert _wait(lambda: panel.frames is not None and panel.player.playing, 60), panel.h["status"].content
+    assert _wait(lambda: panel.frames is not None and panel.player.playing, 60), panel.h.status.content
 
 
 def test_qlearning_animation_plays_in_the_page(page, session):
@@ -203,13 +203,13 @@ def test_comparison_view_shows_two_paths(page, session):
     page.get_by_role("tab", name="Compare").click()
     before = _shot(page)
     # untick the third default entry through the page so exactly two run
-    cb = comp.h["keys"]["full"]
+    cb = comp.h.keys["full"]
     assert cb.value is True
     page.get_by_text("Fused (full)", exact=True).click()
     assert _wait(lambda: cb.value is False, 10)
     assert comp.selected() == ["traditional", "adaptive"]
     page.get_by_role("button", name="Compare", exact=True).click()
-    assert _wait(lambda: comp.comparison is not None and len(comp.path_nodes) == 2, 60), comp.h["status"].content
+    assert _wait(lambda: comp.comparison is not None and len(comp.path_nodes) == 2, 60), comp.h.status.content
     assert _wait(lambda: page.get_by_text("Expanded nodes").count() >= 1, 15)  # the table is on the page
     time.sleep(1.5)
     after = _shot(page)

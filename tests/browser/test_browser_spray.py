@@ -60,7 +60,7 @@ def test_spray_tab_draws_coverage_and_plays(page, studio):
     page.get_by_role("tab", name="Spray").click()
     before = _shot(page)
     page.get_by_role("button", name="Compute", exact=True).click()
-    assert _wait(lambda: panel.run is not None, 90), panel.h["status"].content
+    assert _wait(lambda: panel.run is not None, 90), panel.h.status.content
     assert _wait(lambda: page.get_by_text("Coverage (rib length)").count() >= 1, 20)
     time.sleep(2.0)
     after = _shot(page)
