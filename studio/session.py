@@ -171,8 +171,9 @@ def _nearest_free(grid: GridMap, target: tuple[float, float], robot: RobotParams
 
 def default_endpoints(grid: GridMap, *, robot: RobotParams | None = None) -> tuple[Cell | None, Cell | None]:
     """Start and goal for a freshly loaded map: ``meta["start"/"goal"]`` when they are known free
-    cells; else the core's defaults (:func:`core.safety.profile.default_endpoints`); else the known free cells nearest the left and right ends of the map's middle row
-    where the robot's footprint fits (never in unknown space when a known free cell exists)."""
+    cells; else the core's defaults (:func:`core.safety.profile.default_endpoints`); else the
+    known free cells nearest the left and right ends of the map's middle row where the robot's
+    footprint fits (never in unknown space when a known free cell exists)."""
     robot = robot if robot is not None else RobotParams()
     out: list[Cell | None] = []
     fallback = None
