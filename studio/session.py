@@ -11,7 +11,7 @@ Events (``session.on(name, callback)``; callbacks get keyword arguments):
     The map, start, goal or placed obstacles changed: ``old``, ``new`` (:class:`MapState`),
     ``label`` (what happened, e.g. ``"toggle (3, 4)"``, ``"undo"``).
 ``plan``
-    A plan finished or was cleared: ``outcome`` (:class:`studio.planning.PlanOutcome` or None).
+    A plan finished or was cleared: ``outcome`` (:class:`studio.plan_service.PlanOutcome` or None).
 ``plan_status``
     Planning started, progressed, finished, failed or was cancelled: ``status`` (``"running"``,
     ``"done"``, ``"failed"``, ``"cancelled"``), ``message``, ``progress`` (0..1 or None).
@@ -169,20 +169,11 @@ def _nearest_free(grid: GridMap, target: tuple[float, float], robot: RobotParams
     return (int(xs[i]), int(ys[i]))
 
 
-def _core_default_endpoints():
-    """``core.safety.profile.default_endpoints`` when the core has it (None otherwise)."""
-    try:
-        from core.safety.profile import default_endpoints as fn  # type: ignore[attr-defined]
-    except ImportError:
-        return None
-    return fn
-
-
 def default_endpoints(grid: GridMap, *, robot: RobotParams | None = None) -> tuple[Cell | None, Cell | None]:
     """Start and goal for a freshly loaded map: ``meta["start"/"goal"]`` when they are known free
-    cells; else the core's defaults (:func:`core.safety.profile.default_endpoints`, when it
-    exists); else the known free cells nearest the left and right ends of the map's middle row
-    where the robot's footprint fits (never in unknown space when a known free cell exists)."""
+    cells; else the core's defaults (:func:`core.safety.profile.default_endpoints`); else the
+    known free cells nearest the left and right ends of the map's middle row where the robot's
+    footprint fits (never in unknown space when a known free cell exists)."""
     robot = robot if robot is not None else RobotParams()
     out: list[Cell | None] = []
     fallback = None
@@ -208,11 +199,10 @@ def default_endpoints(grid: GridMap, *, robot: RobotParams | None = None) -> tup
 
 
 def _from_core(grid: GridMap, robot: RobotParams) -> tuple[Cell, Cell] | None:
-    fn = _core_default_endpoints()
-    if fn is None:
-        return None
+    from core.safety.profile import default_endpoints as core_default_endpoints
+
     try:
-        s, g = fn(grid, robot=robot)
+        s, g = core_default_endpoints(grid, robot=robot)
         return (int(s[0]), int(s[1])), (int(g[0]), int(g[1]))
     except (ValueError, TypeError, IndexError):
         return None
@@ -266,12 +256,12 @@ class Session:
         self.mode = "toggle"
         self.view = ViewSettings()
         self.planner = "adaptive"
-        """Key of :data:`studio.planning.PLANNER_CHOICES`."""
+        """Key of :data:`studio.plan_service.PLANNER_CHOICES`."""
         self.params: dict[str, Any] = {}
         """Parameter objects by planner key (filled by the Plan panel; missing = defaults)."""
         self.auto_replan = True
         self.plan: Any = None
-        """The last :class:`studio.planning.PlanOutcome` (None before the first plan)."""
+        """The last :class:`studio.plan_service.PlanOutcome` (None before the first plan)."""
         self.plan_count = 0
         """How many plans have finished in this session."""
         self.brush_radius_cells = 0.0
@@ -298,9 +288,9 @@ class Session:
         self.gui: Any = None
         """``client.gui``: panels add their inputs here."""
         self.layer: Any = None
-        """The :class:`studio.scene.SceneLayer` drawing this session."""
+        """The :class:`studio.scene.layers.SceneLayer` drawing this session."""
         self.worker: Any = None
-        """The :class:`studio.planning.PlanWorker` planning for this session."""
+        """The :class:`studio.plan_service.PlanWorker` planning for this session."""
         self.workspace: Any = None
         """The :class:`studio.workspace.Workspace` autosaving this session (or None)."""
 
@@ -603,7 +593,7 @@ class Session:
     def request_plan(self) -> bool:
         """Queue a plan of the current state on :attr:`worker`; False if there is nothing to
         plan (no worker, or no start/goal)."""
-        from .planning import PlanRequest, planner_choices
+        from .plan_service import PlanRequest, planner_choices
 
         if self.worker is None:
             return False

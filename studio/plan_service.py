@@ -82,19 +82,11 @@ def _params_class(fn: Callable[..., Any]) -> type | None:
 def planner_choices() -> dict[str, PlannerChoice]:
     """Planner key -> :class:`PlannerChoice`, in the order the dropdown shows them."""
     out: dict[str, PlannerChoice] = {}
-    try:
-        from core.planners import PLANNERS
-    except ImportError:  # pragma: no cover - core.planners is part of the package
-        PLANNERS = {}
-    try:
-        from core.safety import pipeline as _pl  # type: ignore[attr-defined]
+    from core.planners import PLANNERS
+    from core.safety.pipeline import run_pipeline
 
-        run_pipeline = getattr(_pl, "run_pipeline", None)
-    except ImportError:
-        run_pipeline = None
     found: dict[str, PlannerChoice] = {}
-    if run_pipeline is not None:
-        found["pipeline"] = PlannerChoice("pipeline", _LABELS["pipeline"], _params_class(run_pipeline), run_pipeline, True)
+    found["pipeline"] = PlannerChoice("pipeline", _LABELS["pipeline"], _params_class(run_pipeline), run_pipeline, True)
     for key, fn in PLANNERS.items():
         found[key] = PlannerChoice(key, _LABELS.get(key, key), _params_class(fn), fn)
     for key in _ORDER + sorted(found):
@@ -513,7 +505,7 @@ def _context() -> Any:
     killed studio's orphan kept the port and the restarted studio moved to port+1, a new origin
     that lost every tab's session) and the read end of its own result pipe (so it blocked for
     ever writing a result nobody would read). The forkserver is a clean process started with
-    only its own pipes; it preloads :mod:`studio.planning` and compiles the kernels once
+    only its own pipes; it preloads :mod:`studio.plan_service` and compiles the kernels once
     (``_warm_up``), then forks each planning child from that state."""
     if "forkserver" in mp.get_all_start_methods():
         ctx = mp.get_context("forkserver")
