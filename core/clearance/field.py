@@ -69,6 +69,27 @@ def _squares_near(gx, gy, i0, j0, lo, hi, fa):
     exact = True
     last1 = -1  # the two features measured last (neighbours mostly share features)
     last2 = -1
+    ia, ib, ja, jb = i0 + lo, i0 + hi - 1, j0 + lo, j0 + hi - 1
+    if ia >= 0 and ja >= 0 and ib < lh and jb < lw and ia >> shift == ib >> shift and ja >> shift == jb >> shift:
+        t = table[ia >> shift, ja >> shift]  # the whole block in one tile (nearly always): read it directly
+        if t >= 0:
+            pf = pfeat[t]
+            pd = pdist[t]
+            for ii in range(ia & m, (ib & m) + 1):
+                for jj in range(ja & m, (jb & m) + 1):
+                    q = pf[ii, jj]
+                    if q < 0:
+                        if pd[ii, jj] != math.inf:
+                            exact = False
+                        continue
+                    if q == last1 or q == last2:
+                        continue
+                    last2 = last1
+                    last1 = q
+                    b = _squares_of_feature(gx, gy, q, occ, lw, w, h, sub)
+                    if b < best:
+                        best = b
+            return best, exact
     for di in range(lo, hi):
         ii = i0 + di
         if ii < 0 or ii >= lh:
@@ -90,24 +111,35 @@ def _squares_near(gx, gy, i0, j0, lo, hi, fa):
                 continue
             last2 = last1
             last1 = q
-            qi = q // lw
-            qj = q - qi * lw
-            for cx in range((qj - 1) // sub, qj // sub + 1):
-                if cx < 0 or cx >= w:
-                    continue
-                for cy in range((qi - 1) // sub, qi // sub + 1):
-                    if cy < 0 or cy >= h or not occ[cy, cx]:
-                        continue
-                    ddx = abs(gx - cx) - 0.5
-                    ddy = abs(gy - cy) - 0.5
-                    if ddx < 0.0:
-                        ddx = 0.0
-                    if ddy < 0.0:
-                        ddy = 0.0
-                    d2 = ddx * ddx + ddy * ddy
-                    if d2 < best:
-                        best = d2
+            b = _squares_of_feature(gx, gy, q, occ, lw, w, h, sub)
+            if b < best:
+                best = b
     return best, exact
+
+
+@njit(cache=True)
+def _squares_of_feature(gx, gy, q, occ, lw, w, h, sub):
+    """Smallest squared distance [cells^2] from (gx, gy) to the obstacle squares touching the
+    lattice point with flat index ``q``."""
+    best = math.inf
+    qi = q // lw
+    qj = q - qi * lw
+    for cx in range((qj - 1) // sub, qj // sub + 1):
+        if cx < 0 or cx >= w:
+            continue
+        for cy in range((qi - 1) // sub, qi // sub + 1):
+            if cy < 0 or cy >= h or not occ[cy, cx]:
+                continue
+            ddx = abs(gx - cx) - 0.5
+            ddy = abs(gy - cy) - 0.5
+            if ddx < 0.0:
+                ddx = 0.0
+            if ddy < 0.0:
+                ddy = 0.0
+            d2 = ddx * ddx + ddy * ddy
+            if d2 < best:
+                best = d2
+    return best
 
 
 @njit(cache=True)
@@ -136,10 +168,20 @@ def _clearance3(px, py, fa, far_m):
         fj = 1.0
     if fi > 1.0:
         fi = 1.0
-    d00 = _dist_at(table, pdist, shift, i0, j0)
-    d01 = _dist_at(table, pdist, shift, i0, j0 + 1)
-    d10 = _dist_at(table, pdist, shift, i0 + 1, j0)
-    d11 = _dist_at(table, pdist, shift, i0 + 1, j0 + 1)
+    m = (1 << shift) - 1
+    t = table[i0 >> shift, j0 >> shift]
+    if t >= 0 and (i0 & m) < m and (j0 & m) < m:  # the 2 x 2 block in one tile (nearly always)
+        a = i0 & m
+        b = j0 & m
+        d00 = pdist[t, a, b]
+        d01 = pdist[t, a, b + 1]
+        d10 = pdist[t, a + 1, b]
+        d11 = pdist[t, a + 1, b + 1]
+    else:
+        d00 = _dist_at(table, pdist, shift, i0, j0)
+        d01 = _dist_at(table, pdist, shift, i0, j0 + 1)
+        d10 = _dist_at(table, pdist, shift, i0 + 1, j0)
+        d11 = _dist_at(table, pdist, shift, i0 + 1, j0 + 1)
     if d00 < 0.0 or d01 < 0.0 or d10 < 0.0 or d11 < 0.0:
         return 0.0, 0.0, False  # a tile the caller did not ensure: blocked, never optimistic
     sp = 1.0 / sub  # lattice spacing [cells]
