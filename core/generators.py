@@ -105,6 +105,8 @@ def random_map(
     if not (0.0 <= d <= 1.0):
         raise ValueError(f"density must be in [0, 1] (fraction of cells that are obstacles), got {density!r}")
     rng, int_seed = _rng(seed)
+    start: tuple[int, int] | None
+    goal: tuple[int, int] | None
     if keep_free is None:
         start, goal = paper_start_goal((w, h))
         kept = [start, goal]
@@ -465,6 +467,7 @@ def tunnel_map(seed, *, params: TunnelParams | None = None, name: str | None = N
         for road in roadways:
             band |= np.abs(Y - road.centre[None, :]) <= half
         for cut, i in cuts:
+            assert ret is not None  # a cross-cut joins the main and the return roadway
             band |= (np.abs(X - cut.centre[:, None]) <= half) & (Y >= main.centre[i]) & (Y <= ret.centre[i])
         occ = occ & ~(band & ~rock)
         carved = True

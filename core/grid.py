@@ -42,7 +42,7 @@ _SQRT2 = math.sqrt(2.0)
 def as_cell(value: Sequence[int] | np.ndarray, *, name: str = "cell") -> Cell:
     """Return ``value`` as an ``(x, y)`` tuple of Python ints, or raise ValueError naming it."""
     try:
-        x, y = value  # type: ignore[misc]
+        x, y = value
         xi, yi = int(x), int(y)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} must be two integers (x, y), got {value!r}") from exc
@@ -147,12 +147,19 @@ class GridMap:
     @property
     def unknown_fraction(self) -> float:
         """Fraction of cells that are unknown."""
-        return float(self.unknown.mean())
+        return float(self._unknown.mean())
 
     @property
     def has_unknown(self) -> bool:
         """True if any cell is unknown."""
-        return bool(self.unknown.any())
+        return bool(self._unknown.any())
+
+    @property
+    def _unknown(self) -> np.ndarray:
+        """:attr:`unknown`, which ``__post_init__`` always stores as an array (None becomes all False)."""
+        unk = self.unknown
+        assert unk is not None
+        return unk
 
     @property
     def known_free(self) -> np.ndarray:
@@ -201,7 +208,7 @@ class GridMap:
         if self.occupancy[c[1], c[0]]:
             wx, wy = self.to_map_frame(self.cell_to_world(c))
             raise blocked_error(name)(f"{name} {c} (at {wx:.3f}, {wy:.3f} m) is an obstacle cell")
-        if self.unknown[c[1], c[0]]:
+        if self._unknown[c[1], c[0]]:
             wx, wy = self.to_map_frame(self.cell_to_world(c))
             raise blocked_error(name)(f"{name} {c} (at {wx:.3f}, {wy:.3f} m) is in unknown (unmapped) space")
         return c
@@ -363,7 +370,7 @@ class GridMap:
             sq = np.sqrt((delta**2).sum(axis=2)).min(axis=1)
             # The nearest square lies among centres within d0 + (sqrt(2) - 1) / 2 of the point; the
             # k = 16 nearest nearly always cover that. Where they may not, ask the tree for all.
-            need = np.nonzero(d[:, -1] < d[:, 0] + 0.2072)[0] if k == 16 else []
+            need = np.nonzero(d[:, -1] < d[:, 0] + 0.2072)[0] if k == 16 else np.zeros(0, np.int64)
             for i in need:
                 near = tree.query_ball_point(g[i], d[i, 0] + 0.2072)
                 c = tree.data[near]
@@ -418,7 +425,7 @@ class GridMap:
         occ[c[:, 1], c[:, 0]] = value
         new = self.with_occupancy(occ)
         if not value and new.has_unknown:  # painting free space marks it as known
-            unk = new.unknown.copy()
+            unk = new._unknown.copy()
             unk[c[:, 1], c[:, 0]] = False
             new = new.with_unknown(unk)
         if value and "clearance_cells" in self.__dict__:

@@ -271,12 +271,14 @@ class ClearanceField:
         """Lattice points per cell side (:func:`lattice_subdivision`)."""
         return (self.dist.shape[1] - 1) // self.grid.width
 
-    def _args(self):
+    def _args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int, int, int, float, float, float]:
+        """The field as the kernels' positional arguments (feature, distance, occupancy, lattice and
+        grid sizes, resolution, origin)."""
         g = self.grid
         return (self.feat.reshape(-1), self.dist.reshape(-1), g.occupancy, self.dist.shape[1], self.dist.shape[0],
                 g.width, g.height, g.resolution, g.origin[0], g.origin[1])
 
-    def at(self, points_m: np.ndarray, *, far_m: float = math.inf) -> np.ndarray:
+    def at(self, points_m: np.ndarray, *, far_m: float = math.inf) -> np.ndarray | float:
         """Clearance [m] at ``(N, 2)`` map-frame points (``(N,)``; a scalar for one ``(2,)`` point).
 
         Values above ``far_m`` may be returned as a lower bound that is still above ``far_m``.

@@ -221,8 +221,8 @@ def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotP
     source = ""
     if use_pipeline:
         try:
-            from ..safety.bspline import BSplineParams  # type: ignore[import-not-found]
-            from ..safety.pipeline import PipelineParams, run_pipeline  # type: ignore[import-not-found]
+            from ..safety.bspline import BSplineParams
+            from ..safety.pipeline import PipelineParams, run_pipeline
         except ImportError as exc:
             details["pipeline"] = f"unavailable ({exc})"
         else:
@@ -407,7 +407,7 @@ def paper_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, params: Scen
         for sign in (-1.0, 1.0):
             k = np.arange(1, int(params.mover_span_m / step) + 1) * step
             pts = c + sign * k[:, None] * n_vec
-            ok = tfield.at(pts) >= rm + 0.05
+            ok = np.asarray(tfield.at(pts)) >= rm + 0.05
             first_bad = int(np.argmin(ok)) if not ok.all() else len(ok)
             ext.append(float(k[first_bad - 1]) if first_bad > 0 else 0.0)
         if tfield.at(c) < rm + 0.05:
@@ -424,9 +424,9 @@ def paper_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, params: Scen
         t_meet, timed_by = sc / params.arrival_speed_mps, f"a robot at {params.arrival_speed_mps:g} m/s"
         if arrival is not None:
             dist = np.hypot(*(arrival[:, 1:3] - c).T)
-            k = int(np.argmin(dist))
-            if dist[k] <= params.arrival_match_m:
-                t_meet, timed_by = float(arrival[k, 0]), "the dry run"
+            near = int(np.argmin(dist))
+            if dist[near] <= params.arrival_match_m:
+                t_meet, timed_by = float(arrival[near, 0]), "the dry run"
         if u <= 0.0:
             phase = 0.0
         else:

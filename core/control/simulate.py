@@ -195,8 +195,8 @@ def _blocked_by_new(path: TrackPath, s_from: float, old: ClearanceField, new: Cl
     step = 0.5 * new.grid.resolution
     s = np.arange(max(0.0, s_from), path.length_m + step, step)
     pts = np.array([path.point_at(v) for v in s]) if len(s) < 5000 else path.points_m
-    c_new = new.at(pts)
-    c_old = old.at(pts)
+    c_new = np.asarray(new.at(pts))
+    c_old = np.asarray(old.at(pts))
     return bool(((c_new < bar) & (c_new < c_old - 1e-12)).any())
 
 
@@ -371,6 +371,7 @@ def simulate(
             cm = _moving_clearance(p, ws.positions, radii)
             if sim.exact_collisions:
                 a_pose = poses[j - 1] if j else np.array([state.x_m, state.y_m, state.yaw_rad])
+                assert prev_movers is not None  # copied above when exact_collisions
                 u_hit, c_lo_s, c_lo_m = _between(true_grid, a_pose, v, w, h, prev_cs, cs, prev_movers, ws.positions,
                                                  radii, robot.radius_m, b_xy=p)
                 prev_cs = cs
@@ -503,9 +504,10 @@ def _between(true_grid: GridMap, a_pose: np.ndarray, v: float, w: float, h: floa
         return np.hypot(m[:, 0] - p[0], m[:, 1] - p[1]) - radii
 
     pb = robot_at(1.0) if b_xy is None else np.asarray(b_xy, dtype=np.float64)
-    m0 = mover_dist(0.0, np.array([x0, y0])) if k else None
-    m1 = mover_dist(1.0, pb) if k else None
-    mv = np.hypot(*(movers_b - movers_a).T) / h if k else None
+    none = np.zeros(0)  # no movers: never read (every use below is behind ``k``)
+    m0 = mover_dist(0.0, np.array([x0, y0])) if k else none
+    m1 = mover_dist(1.0, pb) if k else none
+    mv = np.hypot(*(movers_b - movers_a).T) / h if k else none
     stack = [(0.0, 1.0, c_a, c_b, m0, m1)]  # earliest piece on top
     while stack:
         u0, u1, s0, s1, ma, mb = stack.pop()
@@ -520,7 +522,7 @@ def _between(true_grid: GridMap, a_pose: np.ndarray, v: float, w: float, h: floa
         um = 0.5 * (u0 + u1)
         pm = robot_at(um)
         sm = float(true_grid.clearance_at(pm))
-        mm = mover_dist(um, pm) if k else None
+        mm = mover_dist(um, pm) if k else none
         if sm < r or (k and float(mm.min()) < r):
             return um, sm, (float(mm.min()) if k else math.inf)
         stack.append((um, u1, sm, s1, mm, mb))

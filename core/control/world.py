@@ -251,6 +251,7 @@ class WorldState:
     def _blocked(self, p: np.ndarray, r: float, i: int = -1) -> bool:
         if (p - r < self._lo).any() or (p + r > self._hi).any():
             return True
+        assert self._true_field is not None  # built whenever a mover bounces or wanders
         if i >= 0:
             # clearance is 1-Lipschitz: the last exact value less the distance moved since bounds it
             moved = float(math.hypot(p[0] - self._hint_at[i, 0], p[1] - self._hint_at[i, 1]))
@@ -259,7 +260,7 @@ class WorldState:
             c = float(self._true_field.at(p))
             self._hint[i], self._hint_at[i] = c, p
             return c < r
-        return self._true_field.at(p, far_m=r) < r
+        return bool(self._true_field.at(p, far_m=r) < r)
 
     def _hits_robot(self, p: np.ndarray, old: np.ndarray, r: float, robot) -> bool:
         """Would stepping from ``old`` to ``p`` enter the robot's disc or its stopping corridor?"""

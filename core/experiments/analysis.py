@@ -118,7 +118,7 @@ def paired_seeds(records: Iterable[Record], *, variants: Sequence[str] | None = 
     return out
 
 
-def _mean_std(values: list[float]) -> tuple[float | None, float | None]:
+def _mean_std(values: Sequence[float | None]) -> tuple[float | None, float | None]:
     v = [float(x) for x in values if x is not None and not (isinstance(x, float) and math.isnan(x))]
     if not v:
         return None, None
@@ -163,6 +163,8 @@ def _find(summary: Sequence[Record], size: int, density: float, variant: str) ->
 
 def paper_ratio(experiment: str, size: int, density: float, metric: str) -> float | None:
     """Adaptive/traditional ratio of the paper's means for one configuration (None if not printed)."""
+    a: pt.Table4Row | pt.Table5Row | None
+    t: pt.Table4Row | pt.Table5Row | None
     if experiment == "table5" and size == 50:
         a, t = pt.table5_row(density, "adaptive"), pt.table5_row(density, "traditional")
     elif experiment == "table4" and abs(density - 0.10) < 1e-9:

@@ -277,7 +277,7 @@ def _finite(v: Any) -> Any:
 
 def _metric_fields(m: Any, prefix: str = "") -> Record:
     """Flatten a PlanMetrics-like dataclass (or dict) into ``prefix + name`` scalar fields."""
-    d = dataclasses.asdict(m) if dataclasses.is_dataclass(m) else dict(m)
+    d = dataclasses.asdict(m) if dataclasses.is_dataclass(m) and not isinstance(m, type) else dict(m)
     return {prefix + k: _finite(v) for k, v in d.items() if isinstance(v, (int, float, bool, np.number, type(None)))}
 
 
@@ -336,7 +336,9 @@ def _adaptive_base(task: Task):
     from .. import planners as P
 
     mode = task.option("eq7", None)
-    return P.AdaptiveAStarParams() if mode is None else P.AdaptiveAStarParams(eq7=str(mode))
+    if mode is None:
+        return P.AdaptiveAStarParams()
+    return P.AdaptiveAStarParams(eq7=str(mode))  # type: ignore[arg-type]  # the params class checks the value
 
 
 def knight_steps(path_cells: np.ndarray) -> int:

@@ -325,18 +325,18 @@ def paper_consistency() -> list[PaperCheck]:
             )
         )
     # Table 4 50x50 and Table 5 10% are the same configuration.
-    a, b = t4[(50, "traditional")], t5[(0.1, "traditional")]
-    c, d = t4[(50, "adaptive")], t5[(0.1, "adaptive")]
+    tr4, tr5 = t4[(50, "traditional")], t5[(0.1, "traditional")]
+    ad4, ad5 = t4[(50, "adaptive")], t5[(0.1, "adaptive")]
     same_means = (
-        abs(a.length_cells.mean - b.length_cells.mean) < 0.01
-        and abs(c.length_cells.mean - d.length_cells.mean) < 0.01
-        and a.path_nodes.mean == b.path_nodes.mean
-        and c.path_nodes.mean == d.path_nodes.mean
+        abs(tr4.length_cells.mean - tr5.length_cells.mean) < 0.01
+        and abs(ad4.length_cells.mean - ad5.length_cells.mean) < 0.01
+        and tr4.path_nodes.mean == tr5.path_nodes.mean
+        and ad4.path_nodes.mean == ad5.path_nodes.mean
     )
-    same_stds = (a.length_cells.std, c.length_cells.std, a.path_nodes.std) == (
-        b.length_cells.std,
-        d.length_cells.std,
-        b.path_nodes.std,
+    same_stds = (tr4.length_cells.std, ad4.length_cells.std, tr4.path_nodes.std) == (
+        tr5.length_cells.std,
+        ad5.length_cells.std,
+        tr5.path_nodes.std,
     )
     checks.append(
         PaperCheck(
@@ -344,13 +344,13 @@ def paper_consistency() -> list[PaperCheck]:
             "Table 4 (50x50) vs Table 5 (10%)",
             "the same configuration reported twice",
             f"means {'equal' if same_means else 'differ'}; stds "
-            f"{'equal' if same_stds else f'differ (length {a.length_cells.std:g}/{b.length_cells.std:g}, {c.length_cells.std:g}/{d.length_cells.std:g}; nodes {a.path_nodes.std:g}/{b.path_nodes.std:g})'}",
+            f"{'equal' if same_stds else f'differ (length {tr4.length_cells.std:g}/{tr5.length_cells.std:g}, {ad4.length_cells.std:g}/{ad5.length_cells.std:g}; nodes {tr4.path_nodes.std:g}/{tr5.path_nodes.std:g})'}",
             same_means and same_stds,
         )
     )
     # If "path nodes" are the waypoints of a grid path, length / (nodes - 1) is the mean step, at most
     # sqrt(2) for 8-connected traditional A* and sqrt(5) (a knight move) for the 16-connected adaptive A*.
-    rows = [(f"Table 4 {r.size}x{r.size} {r.planner}", r) for r in TABLE4]
+    rows: list[tuple[str, Table4Row | Table5Row]] = [(f"Table 4 {r.size}x{r.size} {r.planner}", r) for r in TABLE4]
     rows += [(f"Table 5 {r.density:.0%} {r.planner}", r) for r in TABLE5]
     for label, r in rows:
         limit = math.sqrt(2.0) if r.planner == "traditional" else math.sqrt(5.0)

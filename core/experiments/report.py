@@ -249,9 +249,14 @@ def _table5_md(summary: Sequence[Record], ratio_rows: Sequence[Record]) -> list[
 
 # ------------------------------------------------------------------------------ claims and why
 def _mean_of(summary: Sequence[Record], variant: str, metric: str) -> float | None:
-    vals = [r.get(f"{metric}_mean") for r in summary if r["variant"] == variant]
-    vals = [v for v in vals if v is not None]
+    vals = [v for r in summary if r["variant"] == variant and (v := r.get(f"{metric}_mean")) is not None]
     return float(np.mean(vals)) if vals else None
+
+
+def _both_means(summary: Sequence[Record], metric: str) -> tuple[float, float] | None:
+    """:func:`_mean_of` for traditional and adaptive A*, or None unless both are known."""
+    tr, ad = (_mean_of(summary, v, metric) for v in ("traditional", "adaptive"))
+    return None if tr is None or ad is None else (tr, ad)
 
 
 ABLATION_LABEL = {
@@ -350,10 +355,10 @@ def _why(res: an.ClaimResult, summary: Sequence[Record], ratio_rows: Sequence[Re
     sub = [r for r in summary if (r["size"], float(r["density"])) in cfgs]
     if m in ("path_nodes", "turn_nodes"):
         if m == "turn_nodes":
-            tn = [_mean_of(sub, v, "turn_nodes") for v in ("traditional", "adaptive")]
-            pn = [_mean_of(sub, v, "path_nodes") for v in ("traditional", "adaptive")]
+            tn = _both_means(sub, "turn_nodes")
+            pn = _both_means(sub, "path_nodes")
             sh = [_mean_of(sub, v, "turns_over_45") for v in ("traditional", "adaptive")]
-            if None in tn or None in pn:
+            if tn is None or pn is None:
                 return ""
             s = f"Turn nodes: traditional {tn[0]:.1f} of {pn[0]:.1f} waypoints, adaptive {tn[1]:.1f} of {pn[1]:.1f}. "
             if None not in sh:
@@ -504,11 +509,11 @@ def _smooth_md(summary: Sequence[Record]) -> list[str]:
                          "-" if ks is None else f"{ks:.0%}"])
     if not rows:
         return []
-    t45 = [_mean_of(summary, v, "turns_over_45") for v in ("traditional", "adaptive")]
-    tn = [_mean_of(summary, v, "turn_nodes") for v in ("traditional", "adaptive")]
-    mt = [_mean_of(summary, v, "max_turn_deg") for v in ("traditional", "adaptive")]
+    t45 = _both_means(summary, "turns_over_45")
+    tn = _both_means(summary, "turn_nodes")
+    mt = _both_means(summary, "max_turn_deg")
     text = ""
-    if None not in t45 and None not in tn and None not in mt:
+    if t45 is not None and tn is not None and mt is not None:
         text = (f"Over this sweep, traditional A* has {tn[0]:.1f} turn nodes and {t45[0]:.1f} turns above 45 deg per "
                 f"path, adaptive A* {tn[1]:.1f} and {t45[1]:.1f}; the largest heading change averages {mt[0]:.0f} deg "
                 f"and {mt[1]:.0f} deg. By turns above 45 deg adaptive A* is "

@@ -104,8 +104,9 @@ class Task:
         return default
 
 
-RUNNERS: dict[str, Callable[[Task], list[Record]]] = {}
-"""Built-in runners by experiment name (filled by :mod:`core.experiments.experiments`)."""
+RUNNERS: dict[str, Callable[[Any], list[Record]]] = {}
+"""Built-in runners by experiment name (filled by :mod:`core.experiments.experiments`). A runner
+takes its experiment's task: a :class:`Task`, or a picklable task type of its own."""
 
 WARMERS: dict[str, Callable[[], None]] = {}
 """Per-experiment warm-up (JIT compile) run once per process before the first timed task."""
@@ -113,14 +114,14 @@ WARMERS: dict[str, Callable[[], None]] = {}
 _warmed: set[str] = set()
 
 
-def register_runner(name: str, runner: Callable[[Task], list[Record]], *, warm: Callable[[], None] | None = None) -> None:
+def register_runner(name: str, runner: Callable[[Any], list[Record]], *, warm: Callable[[], None] | None = None) -> None:
     """Add ``runner`` (and its optional warm-up) under ``name``."""
     RUNNERS[name] = runner
     if warm is not None:
         WARMERS[name] = warm
 
 
-def _resolve(name: str) -> Callable[[Task], list[Record]]:
+def _resolve(name: str) -> Callable[[Any], list[Record]]:
     if not RUNNERS:
         importlib.import_module("core.experiments.experiments")  # registers the built-ins
     if name in RUNNERS:

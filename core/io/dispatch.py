@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 from ..grid import GridMap
 from .errors import MapFormatError
@@ -212,7 +213,7 @@ def load_map(
     anything is decoded or generated.
     """
     max_cells = resolve_limit(max_cells)
-    opts = {"unknown_is_obstacle": unknown_is_obstacle, "image_threshold": image_threshold, "max_cells": max_cells,
+    opts: dict[str, Any] = {"unknown_is_obstacle": unknown_is_obstacle, "image_threshold": image_threshold, "max_cells": max_cells,
             "unknown_value": unknown_value}
     if isinstance(spec, Path):
         text = str(spec)

@@ -134,7 +134,7 @@ def read_image_channels(path: Path, *, max_cells: int | None = None) -> tuple[np
         size = f"{declared[0]} x {declared[1]} " if declared else ""
         raise MapTooLarge(
             f"{path}: a {size}image is more than Pillow's decompression-bomb limit of "
-            f"{2 * Image.MAX_IMAGE_PIXELS:,} pixels, whatever the cell cap",
+            f"{2 * (Image.MAX_IMAGE_PIXELS or 0):,} pixels, whatever the cell cap",  # set, or no bomb error
             cells=declared[0] * declared[1] if declared else 0, limit=cap,
         ) from None
     except UnidentifiedImageError:

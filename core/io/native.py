@@ -40,6 +40,7 @@ def save_native_map(grid: GridMap, path: str | Path) -> Path:
     path = Path(path)
     if path.suffix.lower() != NATIVE_SUFFIX:
         raise MapFormatError(f"{path}: a native spraypath map is written to a .npz file")
+    assert grid.unknown is not None  # GridMap stores an all-False mask for "no unknown cells"
     with atomic_open(path, "wb") as fh:  # a file object stops numpy from appending another .npz
         np.savez_compressed(
             fh,
@@ -72,7 +73,8 @@ def _read_npy_header(fp) -> tuple[tuple[int, ...], np.dtype]:
     elif version == (2, 0):
         shape, _order, dtype = fmt.read_array_header_2_0(fp)
     else:
-        shape, _order, dtype = fmt._read_array_header(fp, version)  # (3, 0): utf8 field names
+        # (3, 0): utf8 field names; numpy has no public reader for it
+        shape, _order, dtype = fmt._read_array_header(fp, version)  # type: ignore[attr-defined]
     return tuple(int(s) for s in shape), dtype
 
 

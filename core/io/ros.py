@@ -70,7 +70,7 @@ ROS_SUFFIXES = (".yaml", ".yml")
 MODES = ("trinary", "scale", "raw")
 """map_server's map modes."""
 
-_DEFAULTS = {"negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.25, "mode": "trinary"}
+_DEFAULTS: dict[str, Any] = {"negate": 0, "occupied_thresh": 0.65, "free_thresh": 0.25, "mode": "trinary"}
 _WRITE_FREE_THRESH = 0.1  # below 205's p = 0.196, so the unknown grey we write reads back as unknown
 _OCCUPIED_PIXEL = 0
 _FREE_PIXEL = 254
@@ -317,6 +317,7 @@ def save_ros_map(grid: GridMap, path: str | Path) -> tuple[Path, Path]:
         raise MapFormatError(f"{path}: a ROS map is written to a .yaml file")
     pgm = path.with_suffix(".pgm")
     pixels = np.where(grid.occupancy[::-1], _OCCUPIED_PIXEL, _FREE_PIXEL).astype(np.uint8)
+    assert grid.unknown is not None  # GridMap stores an all-False mask for "no unknown cells"
     pixels[grid.unknown[::-1]] = SLAM_UNKNOWN_VALUE  # p = 0.196: unknown between free_thresh 0.1 and 0.65
     pgm_data = pgm_bytes(pixels, comment=_stored_json(grid))
 

@@ -47,12 +47,15 @@ import shutil
 import tempfile
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Literal, Sequence
 
 import numpy as np
 
 from ..grid import GridMap
 from .errors import MapFormatError
+
+if TYPE_CHECKING:  # rosbags is an optional extra
+    from rosbags.rosbag2 import Writer
 
 __all__ = [
     "BAG_SUFFIXES", "STORAGES", "ROS_DISTRO", "OCCUPANCY_GRID", "INSTALL_HINT",
@@ -71,7 +74,7 @@ ROS_DISTRO = "humble"
 OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
 INSTALL_HINT = "ROS 2 bags need the optional 'rosbags' package: pip install 'spraypath[bags]' (or pip install rosbags)"
 
-_BAG_VERSION = 8  # rosbag2 metadata version: 9 changed the QoS encoding to names Humble cannot parse
+_BAG_VERSION: Literal[8] = 8  # rosbag2 metadata version: 9 changed the QoS encoding to names Humble cannot parse
 _OCC_DEFAULTS = {"occupied_thresh": 0.65, "free_thresh": 0.25}
 
 
@@ -693,7 +696,7 @@ class BagWriter:
         self.path = check_bag_target(path, storage=storage)
         self.storage = "sqlite3" if storage == "db3" else storage
         self._tmp: Path | None = None
-        self._writer = None
+        self._writer: Writer | None = None
         self._conns: dict[str, Any] = {}
         self.counts: dict[str, int] = {}
         self.custom_data: dict[str, str] = {"spraypath.ros_distro": ROS_DISTRO}
@@ -705,13 +708,13 @@ class BagWriter:
         parent.mkdir(parents=True, exist_ok=True)
         self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=parent))
         plugin = StoragePlugin.MCAP if self.storage == "mcap" else StoragePlugin.SQLITE3
-        self._writer = Writer(self._tmp / self.path.name, version=_BAG_VERSION, storage_plugin=plugin)
+        self._writer = writer = Writer(self._tmp / self.path.name, version=_BAG_VERSION, storage_plugin=plugin)
         if self.storage == "mcap":
             # zstd-compressed MCAP chunks: every MCAP reader (rosbag2's plugin, Foxglove) decompresses them
             from rosbags.rosbag2 import CompressionFormat, CompressionMode
 
-            self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-        self._writer.open()
+            writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        writer.open()
         return self
 
     def write(self, topic: str, msg: Any, t_ns: int, *, latched: bool = False) -> None:
@@ -734,7 +737,7 @@ class BagWriter:
         writer, self._writer = self._writer, None
         tmp, self._tmp = self._tmp, None
         try:
-            if exc_type is None and writer is not None:
+            if exc_type is None and writer is not None and tmp is not None:
                 for k, v in self.custom_data.items():
                     writer.set_custom_data(k, v)
                 writer.close()

@@ -545,7 +545,7 @@ def search_plain(occ, wp, start, goal, gx, gy, n_moves, move_off, move_dx, move_
                 f[v] = fv
                 b = np.int64((fv - base) * inv_width)
                 if b < cur:
-                    b = cur
+                    b = cur  # type: ignore[assignment]  # numba types both int64
                 sl = b & mask  # link v at the head of bucket sl
                 slot_of[v] = sl
                 first = head[sl]
@@ -562,7 +562,7 @@ def search_plain(occ, wp, start, goal, gx, gy, n_moves, move_off, move_dx, move_
                 f[v] = fv
                 b = np.int64((fv - base) * inv_width)
                 if b < cur:
-                    b = cur
+                    b = cur  # type: ignore[assignment]  # numba types both int64
                 sl = b & mask
                 old = slot_of[v]
                 if sl != old:  # move v from bucket old to bucket sl

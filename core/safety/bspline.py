@@ -332,8 +332,9 @@ def _clamped_uniform_knots(m: int) -> np.ndarray:
     return np.concatenate([np.zeros(4), inner, np.ones(4)])
 
 
-def _samples_per_span(ctrl: np.ndarray, step: float) -> np.ndarray:
-    """Parameter samples: each knot span gets enough for ``step`` spacing (by its control polygon)."""
+def _samples_per_span(ctrl: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Parameter samples ``u`` and the knot span of each: each span gets enough samples for ``step``
+    spacing (by its control polygon)."""
     seg = np.hypot(*np.diff(ctrl, axis=0).T)
     n_spans = len(ctrl) - 3
     poly = seg[:-2] + seg[1:-1] + seg[2:]  # control-polygon length over C_i..C_{i+3}
@@ -455,7 +456,7 @@ def smooth_bspline(
     chord = np.diff(pout, axis=0)
     chord_h = np.arctan2(chord[:, 1], chord[:, 0]) if len(chord) else np.zeros(0)
     for i in np.nonzero(~regular)[0]:  # zero speed: use the chord after (or before) the sample
-        heading[i] = chord_h[min(i, len(chord_h) - 1)] if len(chord_h) else 0.0
+        heading[i] = chord_h[min(int(i), len(chord_h) - 1)] if len(chord_h) else 0.0
     dh = np.abs((np.diff(heading) + np.pi) % (2 * np.pi) - np.pi)
     finite = curv[np.isfinite(curv)]
 

@@ -261,7 +261,7 @@ def footprint_check(model: SafetyModel, points_m: np.ndarray, *, max_curvature_1
 
 
 def _params_dict(p: Any) -> Any:
-    if is_dataclass(p):
+    if is_dataclass(p) and not isinstance(p, type):
         return asdict(p)
     return None
 
@@ -342,7 +342,7 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
                                                              smoothed_min_clearance_m=None), grid=grid,
         )
 
-    seg_kw = dict(threshold_cells=model.segment_threshold_cells, clearance=model.clearance_cells, strict=model.strict)
+    seg_kw: dict[str, Any] = dict(threshold_cells=model.segment_threshold_cells, clearance=model.clearance_cells, strict=model.strict)
     t0 = time.perf_counter()
     segs = find_unsafe_segments(model.map_grid, pr.path_cells, **seg_kw)
     t_seg = time.perf_counter() - t0

@@ -153,7 +153,7 @@ class CoverageResult:
     def length_covered_cells(self) -> np.ndarray:
         """``(R,)`` bool: every rib band of the cell covered."""
         rib = np.array([b.kind == "rib" for b in self.surfaces.bands])
-        return self.covered[:, rib].all(axis=1)
+        return np.asarray(self.covered[:, rib].all(axis=1))
 
     def summary(self) -> dict:
         return {
@@ -250,7 +250,7 @@ def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams
         op, oe, od, oc = op.copy(), oe.copy(), od.copy(), oc.copy()
     n_el = R * B
     bp = np.full(n_el, -1, np.int64)
-    bd = np.full(n_el, np.nan)
+    bd: np.ndarray = np.full(n_el, np.nan)  # flat, then (R, B)
     bc = np.full(n_el, -np.inf)
     _kernel.best_per_element(n_el, op, oe, od, oc, params.standoff_m[0], params.standoff_m[1], bp, bd, bc)
     covered = (bp >= 0).reshape(R, B)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import Any
 
 __all__ = ["SprayParams"]
 
@@ -107,7 +108,7 @@ class SprayParams:
         object.__setattr__(self, "standoff_m", _pair("standoff_m", self.standoff_m, lo=0.0, unit=" [m]"))
         if self.reach_m[1] <= 0:
             raise ValueError(f"SprayParams.reach_m max must be > 0 [m], got {self.reach_m!r}")
-        spec = {
+        spec: dict[str, dict[str, Any]] = {
             "max_incidence_deg": dict(lo=0.0, hi=90.0, lo_open=True, unit=" [deg]"),
             "good_incidence_deg": dict(lo=0.0, hi=90.0, unit=" [deg]"),
             "boom_height_m": dict(lo=0.0, unit=" [m]"),

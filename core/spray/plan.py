@@ -179,7 +179,8 @@ def spray_plan(cov: CoverageResult) -> SprayPlan:
             continue
         a = float(area[el].sum())
         t = cov.target_m.reshape(-1, 3)[el]
-        aim = tuple(float(v) for v in ((t * area[el, None]).sum(0) / a if a > 0 else t.mean(0)))
+        ax, ay, az = (float(v) for v in ((t * area[el, None]).sum(0) / a if a > 0 else t.mean(0)))
+        aim = (ax, ay, az)
         el.setflags(write=False)
         x, y, yaw = cov.poses[i]
         stations.append(Station(int(i), float(x), float(y), float(yaw), float(cov.pose_s_m[i]), el, a, a / rate,
@@ -237,7 +238,7 @@ def _side_offsets(grid: GridMap, pts: np.ndarray, normal: np.ndarray, target: fl
     probe = pts[:, None, :] + steps[None, :, None] * normal[:, None, :]
     c = grid.world_to_cell(probe.reshape(-1, 2))
     inside = (c[:, 0] >= 0) & (c[:, 0] < grid.width) & (c[:, 1] >= 0) & (c[:, 1] < grid.height)
-    blocked = np.ones(len(c), bool)
+    blocked: np.ndarray = np.ones(len(c), bool)  # flat, then (points, steps)
     blocked[inside] = grid.occupancy[c[inside, 1], c[inside, 0]]
     blocked[~inside] = False
     blocked = blocked.reshape(len(pts), len(steps))
@@ -284,11 +285,11 @@ def standoff_pass(grid: GridMap, path_m: np.ndarray, *, params: SprayParams = Sp
     route = np.vstack([legs[0], legs[1][::-1]])
     # the cross-over at the far end and the return to the start are straight moves: check them
     route = _safe_polyline(grid, route, safe, p)
-    cl = float(np.min(grid.clearance_at(route))) if len(route) else math.inf
+    min_cl = float(np.min(grid.clearance_at(route))) if len(route) else math.inf
     transit = spray_coverage(grid, p, params=params)
     spray = spray_coverage(grid, route, params=params, scope_path_m=p)  # the same walls as the transit
     route.setflags(write=False)
-    return PassResult(path_m=route, offset_m=target, min_clearance_m=cl, transit=transit, spray=spray)
+    return PassResult(path_m=route, offset_m=target, min_clearance_m=min_cl, transit=transit, spray=spray)
 
 
 def _safe_polyline(grid: GridMap, route: np.ndarray, safe: float, transit: np.ndarray) -> np.ndarray:

@@ -74,7 +74,8 @@ def roof_section(grid: GridMap, params: SprayParams) -> RoofSection:
     """The roof the spray model assumes: the tunnel generator's arch where the map was generated
     (the same ``min(0.35 span, 2 m)`` rise and ``roadway_width_max + 2 meander`` span the studio
     draws), the params' values where given, else no arch."""
-    gen = grid.meta.get("generator") if isinstance(grid.meta.get("generator"), dict) else {}
+    g = grid.meta.get("generator")
+    gen: dict = g if isinstance(g, dict) else {}
     gp = gen.get("params", {}) if isinstance(gen.get("params"), dict) else {}
     is_tunnel = gen.get("kind") == "tunnel" or isinstance(grid.meta.get("tunnel"), dict)
     span = params.roof_span_m
@@ -129,10 +130,7 @@ def make_bands(section: RoofSection, params: SprayParams) -> tuple[Band, ...]:
 def free_mask(grid: GridMap) -> np.ndarray:
     """``[H, W]`` known free cells: not obstacles and not unknown (unmapped space is neither a wall
     to spray nor air a jet is known to cross)."""
-    free = ~grid.occupancy
-    if grid.has_unknown:
-        free = free & ~grid.unknown
-    return free
+    return grid.known_free
 
 
 def rib_cells(grid: GridMap) -> np.ndarray:

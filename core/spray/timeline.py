@@ -65,7 +65,8 @@ def spray_timeline(cov: CoverageResult, plan: SprayPlan, *, max_drive_frames: in
         at_station = i in by_pose
         if not at_station and i % stride and i != len(poses) - 1:
             continue
-        pose = tuple(float(x) for x in poses[i])
+        px, py, pyaw = (float(x) for x in poses[i])
+        pose = (px, py, pyaw)
         t_drive = s[i] / v
         frames.append(SprayFrame(pose, t_drive + t_stop, done, -1, None, f"driving: {s[i]:.1f} m of {s[-1]:.1f} m"))
         if not at_station:
@@ -92,7 +93,8 @@ def spray_timeline(cov: CoverageResult, plan: SprayPlan, *, max_drive_frames: in
                 t_stop += a / rate
                 t = cov.target_m.reshape(-1, 3)[ch]
                 w = area[ch] if a > 0 else np.ones(len(ch))
-                aim = tuple(float(x) for x in (t * w[:, None]).sum(0) / w.sum())
+                ax, ay, az = (float(x) for x in (t * w[:, None]).sum(0) / w.sum())
+                aim = (ax, ay, az)
                 frames.append(SprayFrame(pose, t_drive + t_stop, done, k, aim,
                                          f"station {k + 1}/{len(plan.stations)}: spraying the {cov.surfaces.bands[b].name}"))
     order_a = np.asarray(order, dtype=np.int64)
