@@ -301,6 +301,11 @@ def test_bad_step_arguments():
 
 
 def test_dwa_params_are_json_friendly():
-    from dataclasses import asdict
+    """What a run's JSON stores: plain JSON scalars (no numpy types, no NaN/inf), read back to the same params."""
+    from dataclasses import asdict, replace
 
-    json.dumps(asdict(DwaParams()))
+    for p in (DwaParams(), replace(DwaParams(), horizon_s=0.8, n_v=11, braking_tail=False, latency_steps=2)):
+        d = asdict(p)
+        assert d and all(type(v) in (bool, int, float, str) for v in d.values()), d
+        text = json.dumps(d, allow_nan=False)  # strict JSON: raises on NaN or inf
+        assert DwaParams(**json.loads(text)) == p

@@ -155,6 +155,11 @@ def test_click_modes_place_start_goal_and_obstacles(app):
         s.set_mode("start")
         c.click_cell(s.grid, cell)
         wait_for(lambda: s.start == cell)
+        g_cell = free_cell_far_from(s, 30)
+        s.set_mode("goal")
+        c.click_cell(s.grid, g_cell)
+        wait_for(lambda: s.goal == g_cell)
+        assert s.start == cell  # placing the goal left the start where it was
         s.set_mode("moving")
         c.click_cell(s.grid, free_cell_far_from(s, 40))
         wait_for(lambda: len(s.obstacles) == 1)
