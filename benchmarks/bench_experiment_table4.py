@@ -4,7 +4,7 @@ Peer: the paper's own MATLAB runs, whose Table 4 search times add up to about 40
 (sum over sizes of (traditional + adaptive) mean time x 10 maps). Prints the median of REPEATS
 runs of the whole command (Python start-up, imports, sweep, report and plots) and of the sweep alone.
 
-    /work/venv/bin/python benchmarks/bench_experiment_table4.py [REPEATS]
+    .venv/bin/python benchmarks/bench_experiment_table4.py [REPEATS]
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ this times
   pure-Python tabular Q-learning (lists, ``random.Random``) of the same MDP (same transitions,
   rewards, initial Q-table, epsilon-greedy, episodes and step cap), which must reach the sub-goal too.
 
-Run: ``/work/venv/bin/python benchmarks/bench_qlearning.py [--episodes 500] [--repeats 5]``
+Run: ``.venv/bin/python benchmarks/bench_qlearning.py [--episodes 500] [--repeats 5]``
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Benchmark: the robustness sweep (issue 15), serial against a 2-process pool, in one run.
+"""Benchmark: the robustness sweep, serial against a 2-process pool, in one run.
 
 The sweep: maps ``tunnel`` (tunnel:SEED) and ``depot`` (Nav2, when present), seeds 1..15, all 7
 conditions, the baseline DWA only (so every run is its own simulation): 210 runs. Each is a full
@@ -9,7 +9,7 @@ on ``--workers`` (2) processes; the records must be identical (wall-clock fields
 Printed: wall time [s] and runs/s of each, their CPU seconds (what the runs would take on idle
 cores: the machine is shared, and its load average is printed too), and pool / serial (> 1 = the
 pool is faster). The
-target (issue 15): 200 runs on 2 workers in under 5 minutes. One repetition: the machine is shared,
+target: 200 runs on 2 workers in under 5 minutes. One repetition: the machine is shared,
 so this is measured once, not in a loop.
 
 Run: ``python benchmarks/bench_robustness.py [--seeds 15] [--workers 2]`` (about 5 minutes).

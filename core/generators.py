@@ -161,7 +161,7 @@ class TunnelParams:
     height_m: float = 20.0
     """Map extent across the roadway (y) [m]. Must hold both roadways with rock around them."""
     roadway_width_min_m: float = 4.0
-    """Narrowest main-roadway width, wall to wall [m]. > 0. Issue #2: 4-6 m."""
+    """Narrowest main-roadway width, wall to wall [m]. > 0. Ours: 4-6 m, a typical coal-mine roadway."""
     roadway_width_max_m: float = 6.0
     """Widest main-roadway width, wall to wall [m]. >= roadway_width_min_m."""
     roadway_centre_y_m: float = 6.5

@@ -1,6 +1,6 @@
 """Spray coverage: what a planned path lets the shotcrete robot spray, a plan of spray stations,
-and a spray-pass route that keeps the best stand-off (issue 12; docs/paper-notes.md, "Spray
-coverage"). Headless: numpy, scipy, numba."""
+and a spray-pass route that keeps the best stand-off (docs/paper-notes.md, "Spray coverage").
+Headless: numpy, scipy, numba."""
 
 from .coverage import QUALITY as QUALITY
 from .coverage import CoverageResult as CoverageResult
