@@ -118,7 +118,7 @@ def floor_texture(rgba: np.ndarray, *, max_px: int = 1024) -> np.ndarray:
 
 
 def layer_z(grid: GridMap, level: float) -> float:
-    """Height [m] of a flat layer: a few mm above the floor and H5's overlays, scaled with the map."""
+    """Height [m] of a flat layer: a few mm above the floor and the planning overlays, scaled with the map."""
     return float(level * max(0.02, 0.08 * grid.resolution))
 
 
@@ -300,7 +300,7 @@ class QLearningDrawer(_Drawer):
         g_max = max([int(r.trace.greedy_points.shape[1]) for r in frames.repairs
                      if getattr(r.trace, "greedy_points", np.zeros((0,))).ndim == 3] + [2])
         self.n_greedy_now = g_max - 1
-        # the current greedy route while learning (issue 6), under the agent's trajectory
+        # the current greedy route while learning, under the agent's trajectory
         self._add("greedy_now", scene.add_line_segments(
             f"{root}/greedy_now", fixed_polyline(np.zeros((0, 2)), self.n_greedy_now, self.z), COLOURS["greedy"],
             thickness=3.0, thickness_units="screen", visible=False))
@@ -532,7 +532,7 @@ class DwaDrawer(_Drawer):
         self._add("target", scene.add_icosphere(
             f"{root}/target", radius=s, color=COLOURS["target"], subdivisions=1, position=(0, 0, -10),
             cast_shadow=False, receive_shadow=False))
-        # the robot: H5's shotcrete model, on a frame that moves
+        # the robot: the studio's shotcrete model (meshing.robot_parts), on a frame that moves
         r = float(robot_radius_m) if robot_radius_m else _robot_radius(g)
         self.robot = self._add("robot", scene.add_frame(f"{root}/robot", show_axes=False, position=tuple(frames.traj[0, 1:3]) + (0.0,),
                                                         wxyz=yaw_quat(float(frames.traj[0, 3]))))

@@ -168,7 +168,7 @@ class QFrame:
     greedy_cells: np.ndarray
     """``repair.new_cells`` on the result frame, else empty."""
     greedy_now_cells: np.ndarray
-    """``(n, 2)`` the current greedy route while learning (issue 6): the trace's latest kept greedy
+    """``(n, 2)`` the current greedy route while learning: the trace's latest kept greedy
     route rolled out at or before ``episode`` (``trace.greedy_route(trace.greedy_index_at(episode))``);
     empty before the first check and on the result frame."""
     greedy_now_episode: int

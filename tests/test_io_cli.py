@@ -36,6 +36,13 @@ def test_convert_ros_to_every_format(capsys, tmp_path, ros_maps_dir):
     assert (tmp_path / "a.pgm").is_file()  # the ROS writer puts the image beside the YAML
 
 
+def test_convert_prints_a_loader_warning_as_one_line(capsys, tmp_path, ros_maps_dir):
+    rc, out, err = run(capsys, "convert", str(ros_maps_dir / "depot.yaml"), str(tmp_path / "d.npz"))
+    assert rc == 0 and out.startswith("wrote ")
+    (line,) = err.splitlines()  # not Python's warning format (file, line number, source line)
+    assert line.startswith("spraypath convert: warning: depot.yaml: ") and "--unknown-value 205" in line
+
+
 def test_convert_unknown_free_and_movingai_and_spec(capsys, tmp_path, ros_maps_dir, movingai_dir):
     rc, _, _ = run(capsys, "convert", str(ros_maps_dir / "tb3_sandbox.yaml"), str(tmp_path / "f.npz"), "--unknown-free")
     assert rc == 0

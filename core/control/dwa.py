@@ -229,7 +229,7 @@ def _lattice_edt(mask: np.ndarray, sub: int) -> tuple[np.ndarray, np.ndarray]:
 _FIELDS: "weakref.WeakKeyDictionary[GridMap, tuple[np.ndarray, np.ndarray]]" = weakref.WeakKeyDictionary()
 """Cached ``(dist, feat)`` lattices per grid. The values must not refer to their grid (a field does):
 a weak-key entry whose value holds its key is never freed, and a simulation that senses cells
-makes a new grid and field every time (issue 15 found 9 GB in one sweep worker)."""
+makes a new grid and field every time (a robustness sweep worker once grew to 9 GB that way)."""
 
 
 class ClearanceField:
@@ -498,7 +498,7 @@ class DwaParams:
     fan_size: int = 15
     """Candidate trajectories kept per step for drawing (the chosen one among them). Must be >= 0."""
     latency_steps: int = 0
-    """Known actuation delay [control periods] the tracker compensates (issue 15): it decides from
+    """Known actuation delay [control periods] the tracker compensates: it decides from
     the pose predicted after the commands still in the pipeline, with the dynamic window around
     the last of them, so the command fits the moment it reaches the wheels. 0 = none (the paper's
     DWA). Must be in [0, 50]."""

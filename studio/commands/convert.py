@@ -26,10 +26,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
+    import warnings
+
     from core.io import describe_map, load_map, save_map
 
-    grid = load_map(args.input, unknown_is_obstacle=not args.unknown_free, image_threshold=args.threshold,
-                    **map_source_kwargs(args))
+    with warnings.catch_warnings(record=True) as caught:  # a loader warning is one line, as in plan/track
+        warnings.simplefilter("always")
+        grid = load_map(args.input, unknown_is_obstacle=not args.unknown_free, image_threshold=args.threshold,
+                        **map_source_kwargs(args))
+    for msg in dict.fromkeys(str(w.message) for w in caught):
+        print(f"spraypath convert: warning: {msg}", file=sys.stderr)
     written = save_map(grid, args.output)
     print(f"wrote {', '.join(str(p) for p in written)}: {describe_map(grid)}")
     return 0

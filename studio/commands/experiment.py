@@ -31,7 +31,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "+ Q-learning, + B-spline, + DWA tracking.",
     )
     p.add_argument("experiment", metavar="{table4,table5,pipeline,robustness}",
-                   help="which experiment to run (robustness: DWA tracking under disturbances, issue 15)")
+                   help="which experiment to run (robustness: DWA tracking under disturbances)")
     p.add_argument("--seeds", metavar="SEEDS",
                    help="a count N (seeds 1..N), a range A-B, or a list 1,4,7 (default: 10, as the paper)")
     p.add_argument("--sizes", metavar="N,N,...", help="map sizes [cells], e.g. 30,50 (default: the paper's)")

@@ -114,7 +114,7 @@ class AnimatePanel:
                                        hint="Seed that places the Sec 4.4 moving and unknown obstacles on the path (DWA).")
             h["condition"] = gui.add_dropdown(
                 "Disturbance", tuple(CONDITION_LABELS.values()), initial_value=CONDITION_LABELS["nominal"],
-                hint="DWA tracking under one of the robustness conditions (issue 15): noisy pose (the cloud of "
+                hint="DWA tracking under one of the robustness conditions: noisy pose (the cloud of "
                      "believed positions is drawn), actuation delay, wheel slip, sensing noise, wandering pedestrians.")
             h["latency"] = gui.add_checkbox("DWA compensates the actuation delay", False,
                                             hint="The improved DWA: decides from the pose predicted after the commands "

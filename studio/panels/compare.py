@@ -7,7 +7,7 @@ bar, Cancel). Paths are drawn under ``/sp/ext/compare``; state lives in
 ``session.extras["compare"]`` (the :class:`ComparePanel`).
 
 "Same seed, two disturbances" tracks one plan in one seeded Sec 4.4 world under two robustness
-conditions (``core.experiments.robustness``, issue 15) and draws both driven trajectories, the
+conditions (``core.experiments.robustness``) and draws both driven trajectories, the
 pedestrians' tracks and a table of the run measures (:func:`studio.runs.condition_pair`).
 """
 
