@@ -2,5 +2,5 @@
 
 Installed as the package ``spraypath_assets``; use :func:`core.assets.asset_path` to find a file.
 The robot the studio draws is not a file here: it is built from trimesh primitives, scaled to the
-robot's radius, by ``studio.meshing.robot_parts``.
+robot's radius, by ``studio.scene.meshing.robot_parts``.
 """
