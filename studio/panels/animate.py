@@ -21,6 +21,7 @@ import traceback
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from viser import Icon
 
 from ..anim.player import SPEEDS, BackgroundTask, Player, Ticker
 from ..anim.player import md_escape as _md
@@ -247,7 +248,8 @@ class AnimatePanel:
         """Run the core for ``kind`` (default: the dropdown's) off the event loop."""
         s = self.session
         if kind is not None and kind in KINDS and self._kind() != kind:
-            self.h.kind.value = KINDS[kind]  # show what is being computed
+            # show what is being computed
+            self.h.kind.value = KINDS[kind]  # type: ignore[misc]  # viser's value setter is apart from its getter: mypy reads it read-only
         kind = kind or self._kind()
         with s.lock:
             st = s.state
@@ -294,7 +296,7 @@ class AnimatePanel:
             return compute(kind, grid, start, goal, task=task, **kw)
 
         h = self.h
-        h.progress.value = 0.0
+        h.progress.value = 0.0  # type: ignore[misc]  # viser's value setter is apart from its getter: mypy reads it read-only
         h.progress.visible = True
         h.status.content = f"… Computing **{_md(KINDS[kind])}**"
         task = BackgroundTask(job, name=f"anim-{s.id}", on_progress=self._on_progress, on_done=self._on_done,
@@ -316,7 +318,7 @@ class AnimatePanel:
 
     def _on_progress(self, fraction: float | None, message: str) -> None:
         p = self.h.progress
-        p.value = 100.0 * (fraction if fraction is not None else 0.5)
+        p.value = 100.0 * (fraction if fraction is not None else 0.5)  # type: ignore[misc]  # viser's value setter is apart from its getter: mypy reads it read-only
         self.h.status.content = f"… {_md(message)}"
 
     def _on_error(self, exc: BaseException) -> None:
@@ -461,7 +463,7 @@ class AnimatePanel:
             self._update_plots(builder, fr)
 
     def _refresh_texts(self, frames: Any, n: int, builder: Any, fr: Any, stage: str) -> None:
-        self.h.frame.value = n
+        self.h.frame.value = n  # type: ignore[misc]  # viser's value setter is apart from its getter: mypy reads it read-only
         stale = self.run is not None and self.run.grid is not self.session.grid
         self.h.caption.content = (
             f'<div style="font-size:0.85em"><b>{html.escape(stage)}</b> &nbsp;<span style="opacity:0.6">frame {n + 1} / '
@@ -524,7 +526,7 @@ class AnimatePanel:
     def _on_play_state(self, playing: bool) -> None:
         b = self.h.play
         b.label = "Pause" if playing else "Play"
-        b.icon = "player-pause" if playing else "player-play"
+        b.icon = Icon.PLAYER_PAUSE if playing else Icon.PLAYER_PLAY
         frames = self.frames
         if not playing and frames is not None and self.player.n_frames:
             n = self.player.index

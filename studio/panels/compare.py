@@ -108,7 +108,9 @@ class ComparePanel:
             h.cond_latency = gui.add_checkbox("DWA compensates the actuation delay", False)
             h.cond_run = gui.add_button("Track under both", icon="player-play")
             h.cond_table = gui.add_html("")
-        h.cond_run.on_click(lambda _e: self.start_conditions())
+        @h.cond_run.on_click
+        def _(_e) -> None:
+            self.start_conditions()
 
         @h.actions.on_click
         def _(e: Any) -> None:
@@ -147,7 +149,7 @@ class ComparePanel:
                                   progress=task.progress, check=task.check)
 
         h = self.h
-        h.progress.value = 0.0
+        h.progress.value = 0.0  # type: ignore[misc]  # viser's value setter is apart from its getter: mypy reads it read-only
         h.progress.visible = True
         h.status.content = f"… Comparing {len(keys)} entries"
         task = BackgroundTask(job, name=f"compare-{s.id}", on_progress=self._on_progress, on_done=self._on_done,
@@ -166,7 +168,7 @@ class ComparePanel:
         threading.Thread(target=loop, daemon=True, name="compare-elapsed").start()
 
     def _on_progress(self, fraction: float | None, message: str) -> None:
-        self.h.progress.value = 100.0 * (fraction if fraction is not None else 0.5)
+        self.h.progress.value = 100.0 * (fraction if fraction is not None else 0.5)  # type: ignore[misc]  # viser's value setter is apart from its getter: mypy reads it read-only
         self.h.status.content = f"… {_md(message)}"
 
     def _on_error(self, exc: BaseException) -> None:
@@ -219,7 +221,7 @@ class ComparePanel:
             runs = condition_pair(grid, start, goal, seed=seed, conditions=(ka, kb), variant=variant, check=task.check)
             return grid, tuple(zip((ka, kb), runs))
 
-        self.h.progress.value = 0.0
+        self.h.progress.value = 0.0  # type: ignore[misc]  # viser's value setter is apart from its getter: mypy reads it read-only
         self.h.progress.visible = True
         self.h.status.content = f"… Tracking seed {seed} under {_md(ka)} and {_md(kb)}"
         task = BackgroundTask(job, name=f"compare-cond-{s.id}", on_progress=self._on_progress,

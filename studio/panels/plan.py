@@ -4,6 +4,7 @@ defaults and units), re-plan on edit, and the metrics table (how safe first, in 
 
 from __future__ import annotations
 
+import functools
 import html
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable, Mapping
@@ -166,7 +167,8 @@ def build(session: Any) -> PlanHandles:
             err.visible = True
             return
         err.visible = False
-        if session.auto_replan and choices.get(session.planner) and choices[session.planner].params_cls.__name__ == cls_name:
+        chosen = choices.get(session.planner)
+        if session.auto_replan and chosen and chosen.params_cls is not None and chosen.params_cls.__name__ == cls_name:
             session.request_plan()
 
     seen: set[str] = set()
@@ -181,10 +183,15 @@ def build(session: Any) -> PlanHandles:
             gui.add_markdown(f"<small>Used by: {html.escape(users)}. Hover a field for its unit, range and source.</small>")
             name = cls.__name__
             skip = PIPELINE_SKIP if any(cc.is_pipeline and cc.params_cls is cls for cc in choices.values()) else ()
-            form = ParamsForm(gui, cls, initial=session.params_for(cls), on_change=lambda n=name: _store(n),
+            form = ParamsForm(gui, cls, initial=session.params_for(cls), on_change=functools.partial(_store, name),
                               choices=_mode_choices(), skip=skip)
             reset = gui.add_button("Reset to paper defaults")
-            reset.on_click(lambda _e, f=form, n=name: (f.reset(), _store(n)))
+
+            def _reset(_e, f: ParamsForm = form, n: str = name) -> None:
+                f.reset()
+                _store(n)
+
+            reset.on_click(_reset)
         forms[cls.__name__] = (folder, form, cls)
         resets[cls.__name__] = reset
     h["forms"] = forms

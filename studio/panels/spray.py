@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from viser import Icon
 
 from core.robot import RobotParams
 
@@ -422,8 +423,8 @@ class SprayPanel:
             from core.robot import RobotParams
 
             rr = float(self.session.params_for(RobotParams).radius_m)
-            for name, v, f, col in robot_parts(rr):
-                sc.add_mesh_simple(f"{ROOT}/robot/{name}", v, f, color=col, flat_shading=True, cast_shadow=False,
+            for name, v, f, rgb in robot_parts(rr):
+                sc.add_mesh_simple(f"{ROOT}/robot/{name}", v, f, color=rgb, flat_shading=True, cast_shadow=False,
                                    receive_shadow=False)
             self.nodes["jet"] = sc.add_line_segments(f"{ROOT}/jet", np.zeros((2, 2, 3), np.float32) - np.array([0, 0, 10], np.float32),
                                                      (255, 240, 200), thickness=3.0, thickness_units="screen", visible=False)
@@ -431,7 +432,7 @@ class SprayPanel:
         n = run.timeline.n_frames
         fr = self.h.frame
         fr.max = max(1, n - 1)
-        fr.value = n - 1 if n else 0
+        fr.value = n - 1 if n else 0  # type: ignore[misc]  # viser's value setter is apart from its getter: mypy reads it read-only
         fr.disabled = n <= 1
         self.h.play.disabled = n <= 1
         self.h.metrics.content = metrics_html(run)
@@ -448,6 +449,7 @@ class SprayPanel:
 
     def colours(self) -> np.ndarray:
         """``(E,)`` the colours drawn now, rib and roof nodes together (tests)."""
+        assert self.run is not None, "no spray run drawn"
         cov = self.run.coverage
         roof = self._roof_mask(cov)
         out = np.zeros((roof.size, 3), np.uint8)
@@ -496,7 +498,7 @@ class SprayPanel:
         now = time.monotonic()
         if not self.player.playing or now - self._gui_t >= 0.25:
             self._gui_t = now
-            self.h.frame.value = n
+            self.h.frame.value = n  # type: ignore[misc]  # viser's value setter is apart from its getter: mypy reads it read-only
             self.h.caption.content = (
                 f"<div style='font-size:0.85em'><b>{html.escape(fr.caption)}</b><br>"
                 f"<span style='opacity:.7'>t = {fr.time_s / 60:.1f} min · sprayed {fr.done} of {len(run.timeline.order)} "
@@ -505,7 +507,7 @@ class SprayPanel:
     def _on_play_state(self, playing: bool) -> None:
         b = self.h.play
         b.label = "Pause" if playing else "Play"
-        b.icon = "player-pause" if playing else "player-play"
+        b.icon = Icon.PLAYER_PAUSE if playing else Icon.PLAYER_PLAY
 
     def play(self) -> None:
         if self.run is None:
