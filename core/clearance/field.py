@@ -593,7 +593,7 @@ class ClearanceField:
         """Bytes held by the built tiles."""
         return self.tiles.nbytes
 
-    def kernel_args(self):
+    def kernel_args(self) -> tuple:
         """The tuple the numba kernels (:func:`static_clearance_pair`, :func:`static_clearance`,
         :func:`border_distance`) take for this field. Build the tiles they will read first
         (:meth:`ensure_box`)."""
@@ -639,7 +639,7 @@ class ClearanceField:
         todo = [divmod(k, t.table.shape[1]) for k in tiles]
         t.build_many([(a, b) for a, b in todo if t.table[a, b] < 0])
 
-    def at(self, points_m: np.ndarray, *, far_m: float = math.inf) -> np.ndarray:
+    def at(self, points_m: np.ndarray, *, far_m: float = math.inf) -> np.ndarray | float:
         """Clearance [m] at ``(N, 2)`` map-frame points (``(N,)``; a scalar for one ``(2,)`` point).
 
         Values above ``far_m`` may be returned as a lower bound that is still above ``far_m``.

@@ -125,7 +125,7 @@ class DwaParams:
     fan_size: int = 15
     """Candidate trajectories kept per step for drawing (the chosen one among them). Must be >= 0."""
     latency_steps: int = 0
-    """Known actuation delay [control periods] the tracker compensates (issue 15): it decides from
+    """Known actuation delay [control periods] the tracker compensates: it decides from
     the pose predicted after the commands still in the pipeline, with the dynamic window around
     the last of them, so the command fits the moment it reaches the wheels. 0 = none (the paper's
     DWA). Must be in [0, 50]."""
