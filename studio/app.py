@@ -37,6 +37,7 @@ import numpy as np
 
 from core.grid import GridMap
 
+from . import live
 from . import panels as panel_registry
 from .geometry import CameraModel, brush_cells, line_cells, ray_floor_point, ray_to_cell, rect_select_cells
 from .planning import PlanWorker, planner_choices
@@ -466,6 +467,7 @@ class StudioApp:
             self.sessions[client.client_id] = session
 
         self._build_gui(session)
+        live.attach(self, session)
         layer.draw_all()
         frame_camera(client.camera, session.grid)
         self._wire(session)
@@ -688,6 +690,9 @@ class StudioApp:
             self._run(session, self.handle_rect, session, CameraModel.from_viser(e.client.camera), e.screen_min, e.screen_max, False)
 
     def _attach_drag(self, session: Session, handle: Any, kind: str) -> None:
+        if kind in ("start", "goal"):
+            live.attach_marker_drag(session, handle, kind)
+            return
         for mod, obstacle in (("shift", True), ("cmd/ctrl", False)):
 
             async def on_drag(e, obstacle=obstacle) -> None:

@@ -5,6 +5,7 @@ The scene is the map frame, metres, +z up (``docs/conventions.md``). Node names:
     /sp/floor                 the floor (a quad at z = 0; takes the paint/erase drags)
     /sp/gridlines             cell grid lines
     /sp/walls/c{cx}_{cy}      obstacle chunk: batched unit boxes, one per merged rectangle
+    /sp/walls_flat/c{cx}_{cy} the same chunk drawn flat (a floor texture; big maps, far away)
     /sp/roof                  semi-transparent roadway vault(s)
     /sp/start, /sp/goal       markers;  /sp/robot   the shotcrete robot (a frame with its parts)
     /sp/placed/{i}            placed moving / unknown static obstacles
@@ -35,6 +36,7 @@ import numpy as np
 from core.grid import GridMap
 
 from . import overlays as ov
+from .lod import BLOCKS, FLAT, CameraView, LodParams, choose_blocks, chunk_costs, chunk_rgba
 from .meshing import arch_mesh, chunk_size_for, cone_mesh, greedy_boxes, robot_parts, unit_box
 from .session import MapState, Session
 
@@ -262,6 +264,12 @@ class SceneLayer:
         self._grid: GridMap | None = None
         self._chunk = 32
         self._chunks: dict[tuple[int, int], Any] = {}
+        self._flat: dict[tuple[int, int], Any] = {}
+        """Chunks drawn flat (:mod:`studio.lod`), by key; a key is in one of the two dicts."""
+        self.lod_params = LodParams()
+        self._costs: np.ndarray | None = None
+        self._edited: list[tuple[int, int]] = []
+        self._view: CameraView | None = None
         self._nodes: dict[str, Any] = {}
         self._plan_nodes: dict[str, Any] = {}
         self._overlay_nodes: dict[str, Any] = {}
@@ -332,6 +340,10 @@ class SceneLayer:
             self._drop(self._nodes, key)
         for k in list(self._chunks):
             self._drop(self._chunks, k)
+        for k in list(self._flat):
+            self._drop(self._flat, k)
+        self._costs = chunk_costs(grid.occupancy, self._chunk)
+        self._edited = []
         wm, hm = grid.size_m
         ox, oy = grid.origin
         v = np.array([[ox, oy, 0], [ox + wm, oy, 0], [ox + wm, oy + hm, 0], [ox, oy + hm, 0]], np.float32)
@@ -430,12 +442,62 @@ class SceneLayer:
 
     # ------------------------------------------------------------------ walls
     def _draw_all_chunks(self, grid: GridMap) -> None:
-        cs = self._chunk
-        occ = grid.occupancy
-        ys, xs = np.nonzero(occ)
-        keys = set(zip((xs // cs).tolist(), (ys // cs).tolist()))
-        for cx, cy in sorted(keys):
+        blocks = self._choose_blocks(grid)
+        ys, xs = np.nonzero(self._costs)
+        for cx, cy in sorted(zip(xs.tolist(), ys.tolist())):
+            self._draw_chunk_as(grid, cx, cy, BLOCKS if (cx, cy) in blocks else FLAT)
+
+    def _choose_blocks(self, grid: GridMap) -> frozenset[tuple[int, int]]:
+        if self._costs is None:
+            self._costs = chunk_costs(grid.occupancy, self._chunk)
+        return choose_blocks(self._costs, self._chunk, resolution_m=grid.resolution, origin_m=grid.origin,
+                             view=self._view, edited=self._edited, params=self.lod_params)
+
+    def _draw_chunk_as(self, grid: GridMap, cx: int, cy: int, rep: str) -> None:
+        if rep == BLOCKS:
+            self._drop(self._flat, (cx, cy))
             self._draw_chunk(grid, cx, cy)
+        else:
+            self._drop(self._chunks, (cx, cy))
+            self._draw_flat_chunk(grid, cx, cy)
+
+    def _draw_flat_chunk(self, grid: GridMap, cx: int, cy: int) -> None:
+        """The chunk as one floor texture (:func:`studio.lod.chunk_rgba`), just above the floor."""
+        cs = self._chunk
+        y0, x0 = cy * cs, cx * cs
+        sub = grid.occupancy[y0 : y0 + cs, x0 : x0 + cs]
+        if not sub.any():
+            self._drop(self._flat, (cx, cy))
+            return
+        res = grid.resolution
+        h, w = sub.shape
+        z = 0.003 * max(1.0, res * 10)
+        self._flat[(cx, cy)] = self.scene.add_image(
+            f"{ROOT}/walls_flat/c{cx}_{cy}", chunk_rgba(sub, WALL_RGB), render_width=w * res, render_height=h * res,
+            format="png", position=(grid.origin[0] + (x0 + w / 2) * res, grid.origin[1] + (y0 + h / 2) * res, z),
+            cast_shadow=False, receive_shadow=False, visible=self.session.view.walls)
+
+    def chunk_representation(self, key: tuple[int, int]) -> str | None:
+        """``"blocks"``, ``"flat"`` or None (no obstacle in chunk ``key``)."""
+        return BLOCKS if key in self._chunks else FLAT if key in self._flat else None
+
+    def set_camera(self, view: CameraView | None) -> int:
+        """The camera moved: chunks it came close to become blocks, those it left become flat
+        (:func:`studio.lod.choose_blocks`). Returns the number of chunks re-sent."""
+        with self.lock:
+            self._view = view
+            grid = self._grid
+            if grid is None or self._costs is None:
+                return 0
+            want = self._choose_blocks(grid)
+            n = 0
+            for key in [k for k in self._flat if k in want]:
+                self._draw_chunk_as(grid, key[0], key[1], BLOCKS)
+                n += 1
+            for key in [k for k in self._chunks if k not in want]:
+                self._draw_chunk_as(grid, key[0], key[1], FLAT)
+                n += 1
+            return n
 
     def _draw_chunk(self, grid: GridMap, cx: int, cy: int) -> None:
         cs = self._chunk
@@ -483,8 +545,18 @@ class SceneLayer:
             ys, xs = np.nonzero(diff)
             cs = self._chunk
             keys = sorted(set(zip((xs // cs).tolist(), (ys // cs).tolist())))
+            # only the edited chunks are re-sent: they become blocks (the newest first, see
+            # studio.lod), every other chunk keeps what it is until the camera moves
+            self._costs = chunk_costs(new.occupancy, cs) if self._costs is None else self._costs
             for cx, cy in keys:
-                self._draw_chunk(new, cx, cy)
+                self._costs[cy, cx] = int(new.occupancy[cy * cs : (cy + 1) * cs, cx * cs : (cx + 1) * cs].sum())
+                if (cx, cy) in self._edited:
+                    self._edited.remove((cx, cy))
+                self._edited.insert(0, (cx, cy))
+            del self._edited[4 * max(1, self.lod_params.keep_edited):]
+            want = self._choose_blocks(new)
+            for cx, cy in keys:
+                self._draw_chunk_as(new, cx, cy, BLOCKS if (cx, cy) in want else FLAT)
             if keys:
                 for k in ("entropy", "clearance"):
                     if self._overlay_key.get(k) is not None:
@@ -505,13 +577,35 @@ class SceneLayer:
                 x, y = g.cell_to_world(cell)
                 col = ov.PATH_COLOURS[key]
                 v, f = _marker_mesh(s, flag=(key == "goal"))
-                self._put(key, self.scene.add_mesh_simple(f"{ROOT}/{key}", v, f, color=col, flat_shading=True,
-                                                          position=(x, y, 0.0), cast_shadow=False, receive_shadow=False))
+                h = self._put(key, self.scene.add_mesh_simple(f"{ROOT}/{key}", v, f, color=col, flat_shading=True,
+                                                              position=(x, y, 0.0), cast_shadow=False, receive_shadow=False))
+                if self.on_node is not None:
+                    self.on_node(h, key)  # draggable: studio.live
                 self._put(key + "_label", self.scene.add_label(
                     f"{ROOT}/{key}_label", "Start" if key == "start" else "Goal", position=(x, y, 3.4 * s),
                     anchor="bottom-center", font_screen_scale=0.9))
             self._draw_robot(st)
             self._draw_placed(st)
+
+    def move_marker(self, key: str, cell: tuple[int, int]) -> None:
+        """Move the ``"start"``/``"goal"`` marker (its label, and the robot for the start) to
+        ``cell`` without re-creating it (a live drag: the node being dragged must survive)."""
+        with self.lock:
+            g = self.session.grid
+            x, y = (float(v) for v in g.cell_to_world(cell))
+            h = self._nodes.get(key)
+            if h is not None:
+                h.position = (x, y, 0.0)
+            lab = self._nodes.get(key + "_label")
+            if lab is not None:
+                lab.position = (x, y, 3.4 * marker_size_m(g))
+            if key == "start" and "robot" in self._nodes:
+                self._nodes["robot"].position = (x, y, 0.0)
+
+    def marker_position(self, key: str) -> tuple[float, float] | None:
+        """Where the ``"start"``/``"goal"`` marker is drawn [m] (None without it)."""
+        h = self._nodes.get(key)
+        return None if h is None or h.position is None else (float(h.position[0]), float(h.position[1]))
 
     def _robot_yaw(self, st: MapState) -> float:
         out = self.outcome
@@ -553,8 +647,10 @@ class SceneLayer:
             if parts is None:
                 parts = self._robot_parts[r] = robot_parts(r)
             for name, v, f, col in parts:
-                self.scene.add_mesh_simple(f"{ROOT}/robot/{name}", v, f, color=col, flat_shading=True,
-                                           cast_shadow=False, receive_shadow=False)
+                h = self.scene.add_mesh_simple(f"{ROOT}/robot/{name}", v, f, color=col, flat_shading=True,
+                                               cast_shadow=False, receive_shadow=False)
+                if self.on_node is not None:
+                    self.on_node(h, "start")  # the robot stands on the start: dragging it drags the start
             self._robot_r = r
             self._put("robot", frame)
         else:
@@ -726,7 +822,7 @@ class SceneLayer:
     def _on_view(self, key: str, value: Any) -> None:
         with self.lock:
             if key == "walls":
-                for h in self._chunks.values():
+                for h in [*self._chunks.values(), *self._flat.values()]:
                     h.visible = bool(value)
             elif key == "wall_height_m":
                 hh = self.wall_height_m
@@ -761,7 +857,13 @@ class SceneLayer:
 
     @property
     def chunk_keys(self) -> list[tuple[int, int]]:
+        """Chunks drawn as 3D blocks."""
         return sorted(self._chunks)
+
+    @property
+    def flat_chunk_keys(self) -> list[tuple[int, int]]:
+        """Chunks drawn flat (:mod:`studio.lod`)."""
+        return sorted(self._flat)
 
     @property
     def plan_layers(self) -> list[str]:

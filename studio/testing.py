@@ -123,6 +123,17 @@ class FakeClient:
         x, y = grid.cell_to_world(cell)
         self.click((x, y, height_m), (0.0, 0.0, -1.0), modifier=modifier)
 
+    def drag(self, name: str, phase: str, point, *, grab=None, owner: str = "", modifier: str | None = None,
+             instance_index: int | None = None) -> None:
+        """One scene-node drag message on node ``name`` (``phase`` ``"start"``/``"update"``/``"end"``)
+        with the pointer at world ``point`` on the drag plane, as the browser sends it. ``owner``
+        is the scene's owner id (``str(client_id)`` for a node made on ``client.scene``)."""
+        g = tuple(float(v) for v in (grab if grab is not None else point))
+        self._send(self._m.SceneNodeDragMessage(
+            phase=phase, name=name, instance_index=instance_index, start_position=g, start_screen_pos=(0.5, 0.5),
+            end_position=tuple(float(v) for v in point), end_screen_pos=(0.5, 0.5), button="left", modifier=modifier,
+            owner=owner))
+
     def rect_select(self, screen_min, screen_max, *, modifier: str | None = None) -> None:
         self._send(self._m.ScenePointerMessage(
             event_type="rect-select", ray_origin=None, ray_direction=None,
