@@ -50,6 +50,8 @@ class FakeClient:
         self.frames: list[tuple[float, int, list[str]]] = []
         """``(time, bytes, message types)`` of every frame received."""
         self.bytes_by_type: Counter = Counter()
+        self.named: list[tuple[float, str, str]] = []
+        """``(time, message type, node name)`` of every received message that names a scene node."""
         self.lock = threading.Lock()
         self.ws = connect(f"ws://127.0.0.1:{port}{path}", subprotocols=[f"viser-v{viser.__version__}"], max_size=2**28,
                           open_timeout=10, additional_headers=headers)
@@ -89,6 +91,8 @@ class FakeClient:
                 self.frames.append((time.monotonic(), len(frame), types))
                 for t in types:
                     self.bytes_by_type[t] += len(frame) / max(1, len(types))
+                now = self.frames[-1][0]
+                self.named.extend((now, m.get("type", "?"), m["name"]) for m in msgs if isinstance(m.get("name"), str))
             for m in msgs:
                 self._react(m)
 
