@@ -213,7 +213,7 @@ class LiveDrag:
         self.stats.planned += 1
         if self._current(gen) is None or layer is None or s.grid is not st.grid:
             return
-        layer.draw_plan(out)
+        layer.draw_plan(out, footprint=False)  # the ribbon comes with the plan on release
         self.stats.drawn += 1
 
     def _commit(self, kind: str, cell: Cell | None, origin: Cell | None) -> None:

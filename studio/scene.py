@@ -128,12 +128,21 @@ def footprint_rgba(points_m: np.ndarray, clearance_m: np.ndarray, radius_m: floa
     seed_c = np.full((h, w), np.inf)
     np.minimum.at(seed_c, (ij[:, 1], ij[:, 0]), qc)
     seeds = np.isfinite(seed_c)
-    dist, (iy, ix) = ndimage.distance_transform_edt(~seeds, return_indices=True)
-    inside = dist * px <= r
-    tight = seed_c[iy, ix] < bound_m - 1e-9
+    # nearest seed of each pixel within the radius: only the band round the path is searched
+    # (a square dilation of k pixels covers every pixel within k pixels), not the whole texture
+    from scipy.spatial import cKDTree
+
+    k = int(math.ceil(r / px)) + 1
+    band = ndimage.maximum_filter(seeds, size=2 * k + 1)
+    by, bx = np.nonzero(band)
+    sy, sx = np.nonzero(seeds)
+    dist, idx = cKDTree(np.column_stack([sx, sy])).query(np.column_stack([bx, by]), distance_upper_bound=r / px + 1e-9)
+    inside_b = np.isfinite(dist) & (dist * px <= r)
+    bx, by, idx = bx[inside_b], by[inside_b], idx[inside_b]
+    tight = seed_c[sy[idx], sx[idx]] < bound_m - 1e-9
     img = np.zeros((h, w, 4), np.uint8)
-    img[inside & ~tight] = (*FOOTPRINT_RGB, 92)
-    img[inside & tight] = (*FOOTPRINT_UNSAFE_RGB, 150)
+    img[by[~tight], bx[~tight]] = (*FOOTPRINT_RGB, 92)
+    img[by[tight], bx[tight]] = (*FOOTPRINT_UNSAFE_RGB, 150)
     return img, (float(lo[0]), float(lo[1]), float(lo[0] + w * px), float(lo[1] + h * px))
 
 
@@ -688,8 +697,10 @@ class SceneLayer:
                     f"{ROOT}/placed/{i}_label", "?", position=(o.x_m, o.y_m, height * 1.1), anchor="bottom-center"))
 
     # ------------------------------------------------------------------ plan
-    def draw_plan(self, outcome: Any) -> None:
-        """Draw a :class:`studio.planning.PlanOutcome` (None clears the plan layers)."""
+    def draw_plan(self, outcome: Any, *, footprint: bool = True) -> None:
+        """Draw a :class:`studio.planning.PlanOutcome` (None clears the plan layers); without
+        ``footprint`` the swept-footprint texture is left out (a live drag: its PNG costs more
+        than the plan)."""
         with self.lock:
             self.outcome = outcome
             for k in list(self._plan_nodes):
@@ -725,7 +736,8 @@ class SceneLayer:
                 self._plan_nodes["unsafe_segments"] = sc.add_line_segments(
                     f"{ROOT}/plan/unsafe_segments", segs, ov.PATH_COLOURS["unsafe"], thickness=9.0, thickness_units="screen",
                     visible=view.unsafe)
-            self._draw_footprint(outcome, z0 * 0.6)
+            if footprint:
+                self._draw_footprint(outcome, z0 * 0.6)
             un = outcome.unsafe_nodes_m
             if un is not None and len(un):
                 pts = np.column_stack([un, np.full(len(un), z0 * 2.4)]).astype(np.float32)
