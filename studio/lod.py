@@ -28,10 +28,13 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-__all__ = ["LodParams", "CameraView", "chunk_costs", "choose_blocks", "chunk_rgba", "cell_pixels", "FLAT", "BLOCKS"]
+__all__ = ["FLAT_WALL_RGB", "LodParams", "CameraView", "chunk_costs", "choose_blocks", "chunk_rgba", "cell_pixels", "FLAT", "BLOCKS"]
 
 FLAT = "flat"
 BLOCKS = "blocks"
+FLAT_WALL_RGB = (176, 166, 154)
+"""Colour of a wall on a flat chunk: the lit top of a block as the scene's lights show it (the
+texture is not lit), so flat and 3D chunks side by side read as the same walls."""
 
 
 @dataclass(frozen=True)
@@ -142,7 +145,7 @@ def choose_blocks(
     return frozenset(out)
 
 
-def chunk_rgba(occupancy: np.ndarray, rgb: Sequence[int], *, rim: float = 0.62) -> np.ndarray:
+def chunk_rgba(occupancy: np.ndarray, rgb: Sequence[int] = FLAT_WALL_RGB, *, rim: float = 0.68) -> np.ndarray:
     """The flat representation of one chunk: ``[h, w, 4]`` uint8 in grid order (row 0 = y0),
     ``rgb`` on obstacle cells, darkened by ``rim`` on those with a free 4-neighbour inside the
     chunk (the outline of each wall, so a block of walls reads as relief from afar), transparent
@@ -159,6 +162,6 @@ def chunk_rgba(occupancy: np.ndarray, rgb: Sequence[int], *, rim: float = 0.62) 
     inner[:, :-1] &= occ[:, 1:]
     base = np.asarray(rgb, dtype=np.float64)[:3]
     img[occ, :3] = np.clip(base * rim, 0, 255).astype(np.uint8)
-    img[inner, :3] = np.clip(base * 1.08, 0, 255).astype(np.uint8)
+    img[inner, :3] = np.clip(base, 0, 255).astype(np.uint8)
     img[occ, 3] = 255
     return img

@@ -482,7 +482,7 @@ class SceneLayer:
         h, w = sub.shape
         z = 0.003 * max(1.0, res * 10)
         self._flat[(cx, cy)] = self.scene.add_image(
-            f"{ROOT}/walls_flat/c{cx}_{cy}", chunk_rgba(sub, WALL_RGB), render_width=w * res, render_height=h * res,
+            f"{ROOT}/walls_flat/c{cx}_{cy}", chunk_rgba(sub), render_width=w * res, render_height=h * res,
             format="png", position=(grid.origin[0] + (x0 + w / 2) * res, grid.origin[1] + (y0 + h / 2) * res, z),
             cast_shadow=False, receive_shadow=False, visible=self.session.view.walls)
 
