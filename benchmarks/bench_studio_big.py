@@ -4,10 +4,11 @@ One run, four parts (a real ``StudioApp`` on 127.0.0.1 in this process):
 
 1. **First frame in Chromium** (Debian's ``/usr/bin/chromium``, headless, SwiftShader WebGL, via
    Playwright) of random maps at 10% obstacles, seed 1: 200 x 200 (the peer), 2000 x 2000 and
-   4000 x 4000. WebGL is instrumented in the page (draw calls and texture uploads counted per
+   4000 x 4000 (after one unreported warm-up tab on a small map). WebGL is instrumented in the page (draw calls and texture uploads counted per
    animation frame); the first frame is the first one that draws at least as many objects as the
    server sent obstacle chunks, after at least as many texture uploads as it sent flat chunks,
-   timed from navigation start (``performance.now()``). ``--blocks-peer`` adds the 2000 x 2000
+   timed from navigation start (``performance.now()``) after ``gl.finish()`` (the frame is drawn,
+   not only issued), and the time until a screenshot taken right after it returns. ``--blocks-peer`` adds the 2000 x 2000
    map drawn the old way (every chunk 3D blocks, LOD off), which took 30 s to 3 min.
 2. **4000 x 4000 in the browser**: the first plan (the fused pipeline, in a child process) from
    the tab opening until the session holds it; frames per second the page renders afterwards;
@@ -54,7 +55,7 @@ INSTRUMENT = """
   const wrap = (proto, name, key) => {
     const f = proto[name];
     if (!f) return;
-    proto[name] = function (...a) { S[key]++; return f.apply(this, a); };
+    proto[name] = function (...a) { S[key]++; S.gl = this; return f.apply(this, a); };
   };
   for (const C of [window.WebGLRenderingContext, window.WebGL2RenderingContext]) {
     if (!C) continue;
@@ -64,6 +65,7 @@ INSTRUMENT = """
   let last = 0;
   const tick = () => {
     const d = S.draws - last;
+    if (d > 0 && S.gl) S.gl.finish();  // wait until the GPU process (SwiftShader) has drawn it
     last = S.draws;
     if (d > 0) S.frames.push([performance.now(), d, S.tex, Date.now()]);
     if (S.frames.length > 4000) S.frames.splice(0, 2000);
@@ -128,7 +130,11 @@ def browser_first_frame(pw, spec: str, ws: Path, *, blocks: bool = False, then=N
                 time.sleep(0.25)
         out["first_frame_s"] = hit[0] / 1e3 if hit else float("nan")
         out["first_frame_draws"] = hit[1] if hit else 0
-        page.screenshot(path=str(ws / "first-frame.png"))
+        try:
+            page.screenshot(path=str(ws / "first-frame.png"), timeout=300_000)
+            out["screenshot_s"] = time.time() - t_nav
+        except Exception:
+            out["screenshot_s"] = float("nan")
         if then is not None and hit is not None:
             then(page, app, s, out)
     finally:
@@ -304,20 +310,21 @@ def main() -> None:
     from playwright.sync_api import sync_playwright
 
     print("## 1. first frame in headless Chromium (SwiftShader), random maps at 10%, seed 1")
-    print("| map | server load [s] | tab ready [s] | chunks: blocks / flat (side) | first frame [s] | draw calls in it |")
-    print("|---|---|---|---|---|---|")
+    print("| map | server load [s] | tab ready [s] | chunks: blocks / flat (side) | first frame [s] | draw calls in it | screenshot back [s] |")
+    print("|---|---|---|---|---|---|---|")
     rows = [("random:200:0.1:1", False, None), ("random:2000:0.1:1", False, None)]
-    if args.blocks_peer:
-        rows.append(("random:2000:0.1:1", True, None))
     if not args.quick:
         rows.append(("random:4000:0.1:1", False, big_map_session))
+    if args.blocks_peer:
+        rows.append(("random:2000:0.1:1", True, None))
     big = None
     with sync_playwright() as pw:
+        browser_first_frame(pw, "random:30x24:0.1:1", tmp / "warm-up")  # imports, compiled kernels, browser cache: not reported
         for spec, blocks, then in rows:
             r = browser_first_frame(pw, spec, tmp / f"{spec.replace(':', '_')}{'-blocks' if blocks else ''}", blocks=blocks, then=then,
                                     timeout_s=300.0 if blocks else 240.0)
             print(f"| {spec}{' (all blocks, LOD off)' if blocks else ''} | {r['load_s']:.2f} | {r['tab_ready_s']:.2f} | "
-                  f"{r['blocks_n']} / {r['flat_n']} ({r['chunk']}) | {r['first_frame_s']:.2f} | {r['first_frame_draws']} |", flush=True)
+                  f"{r['blocks_n']} / {r['flat_n']} ({r['chunk']}) | {r['first_frame_s']:.2f} | {r['first_frame_draws']} | {r['screenshot_s']:.1f} |", flush=True)
             if then is not None:
                 big = r
     if big is not None:

@@ -690,7 +690,7 @@ class StudioApp:
             self._run(session, self.handle_rect, session, CameraModel.from_viser(e.client.camera), e.screen_min, e.screen_max, False)
 
     def _attach_drag(self, session: Session, handle: Any, kind: str) -> None:
-        if kind in ("start", "goal"):
+        if kind in ("start", "goal") or kind.startswith("placed/"):
             live.attach_marker_drag(session, handle, kind)
             return
         for mod, obstacle in (("shift", True), ("cmd/ctrl", False)):

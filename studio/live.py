@@ -8,7 +8,9 @@ marker moves there, and a plan with adaptive A* (:data:`LIVE_PLANNER`) is drawn 
 go to a single slot, newest wins: one planning thread takes the latest, a request that is
 overtaken before it starts is dropped (counted in :attr:`LiveStats.dropped`), never queued. On
 release the cell becomes the session's start/goal (one undoable edit) and the session's own
-planner (the fused pipeline by default) re-plans it as for any edit.
+planner (the fused pipeline by default) re-plans it as for any edit. A placed (DWA) obstacle
+follows the pointer on the floor (clamped to the map) and moves on release, one undo step; it is
+not in the grid, so the global plan does not change while it moves.
 
 :class:`CameraLod` feeds the camera of a tab to :meth:`studio.scene.SceneLayer.set_camera` (the
 level of detail of :mod:`studio.lod`), at most every :attr:`CameraLod.interval_s`, newest wins.
@@ -85,6 +87,8 @@ class LiveDrag:
         """The drag in progress: ``kind``, ``cell`` (last accepted), ``gen``, ``refused`` (messages shown)."""
         self._stop = False
         self._busy = False
+        self._placed: dict[str, Any] | None = None
+        """The placed obstacle being dragged: ``i``, ``xy`` (where it is drawn)."""
         self._thread = threading.Thread(target=self._loop, name=f"live-{getattr(session, 'id', '?')}", daemon=True)
         self._thread.start()
 
@@ -110,7 +114,11 @@ class LiveDrag:
 
     # ------------------------------------------------------------------ events (viser's event loop)
     def on_drag(self, kind: str, phase: str, camera_position, pointer_position) -> None:
-        """One drag event on the ``kind`` (``"start"``/``"goal"``) marker; cheap (no planning)."""
+        """One drag event on the ``kind`` (``"start"``/``"goal"``) marker, or on placed obstacle
+        ``"placed/<i>"``; cheap (no planning)."""
+        if kind.startswith("placed/"):
+            self._drag_placed(kind, phase, camera_position, pointer_position)
+            return
         if kind not in ("start", "goal"):
             return
         cell = drag_cell(self.session.grid, camera_position, pointer_position)
@@ -131,6 +139,38 @@ class LiveDrag:
             self._slot = (self._drag["gen"], kind, cell)
             self.stats.submitted += 1
             self._cv.notify_all()
+
+    def _drag_placed(self, kind: str, phase: str, camera_position, pointer_position) -> None:
+        """A placed (DWA) obstacle follows the pointer on the floor, clamped to the map; release
+        moves it (one undo step). It is not in the grid, so the global plan does not change."""
+        try:
+            i = int(kind.split("/", 1)[1])
+        except ValueError:
+            return
+        s = self.session
+        g = s.grid
+        o = np.asarray(camera_position, dtype=np.float64)
+        d = np.asarray(pointer_position, dtype=np.float64) - o
+        n = float(np.linalg.norm(d))
+        p = ray_floor_point(o, d / n) if np.isfinite(n) and n > 1e-12 else None
+        st = self._placed if phase != "start" else None
+        if st is None or st["i"] != i:
+            st = self._placed = {"i": i, "xy": None}
+        if p is not None and 0 <= i < len(s.obstacles):
+            (x0, y0), (wm, hm) = g.origin, g.size_m
+            xy = (float(np.clip(p[0], x0, x0 + wm)), float(np.clip(p[1], y0, y0 + hm)))
+            st["xy"] = xy
+            if s.layer is not None:
+                s.layer.move_placed(i, xy)
+        if phase == "end":
+            self._placed = None
+            xy = st.get("xy")
+
+            def commit() -> None:
+                if xy is not None and 0 <= i < len(s.obstacles):
+                    s.update_obstacle(i, x_m=xy[0], y_m=xy[1])
+
+            self.run_edit(commit)
 
     def _end(self, cell: Cell | None) -> None:
         d = self._drag

@@ -41,7 +41,7 @@ texture is not lit), so flat and 3D chunks side by side read as the same walls."
 class LodParams:
     """When the studio draws obstacle chunks as 3D blocks rather than flat textures."""
 
-    block_budget: int = 30_000
+    block_budget: int = 50_000
     """Obstacle cells [count] drawn as blocks at most (over all block chunks; a chunk's cells
     bound its merged boxes). A map with fewer obstacle cells is drawn in blocks throughout."""
     near_px: float = 3.0

@@ -611,6 +611,14 @@ class SceneLayer:
             if key == "start" and "robot" in self._nodes:
                 self._nodes["robot"].position = (x, y, 0.0)
 
+    def move_placed(self, i: int, xy: tuple[float, float]) -> None:
+        """Move placed obstacle ``i``'s body to ``xy`` [m] during a drag (its arrow and label
+        follow when the move is committed and the obstacles are redrawn)."""
+        with self.lock:
+            h = self._nodes.get(f"placed/{i}")
+            if h is not None:
+                h.position = (float(xy[0]), float(xy[1]), 0.0)
+
     def marker_position(self, key: str) -> tuple[float, float] | None:
         """Where the ``"start"``/``"goal"`` marker is drawn [m] (None without it)."""
         h = self._nodes.get(key)
@@ -674,9 +682,11 @@ class SceneLayer:
             col = ov.PATH_COLOURS[o.kind]
             height = min(1.8, 3.0 * s) if o.kind == "moving" else min(1.2, 2.0 * s)
             v, f = _cylinder_mesh(o.radius_m, height, sections=24 if o.kind == "moving" else 6)
-            self._put(f"placed/{i}", self.scene.add_mesh_simple(
+            h = self._put(f"placed/{i}", self.scene.add_mesh_simple(
                 f"{ROOT}/placed/{i}", v, f, color=col, opacity=0.92 if o.kind == "moving" else 0.75,
                 flat_shading=True, position=(o.x_m, o.y_m, 0.0), cast_shadow=False, receive_shadow=False))
+            if self.on_node is not None:
+                self.on_node(h, f"placed/{i}")  # draggable: studio.live
             if o.kind == "moving":
                 L = max(o.radius_m * 1.5, o.speed_mps * 2.0)  # arrow: 2 s of travel
                 d = np.array([math.cos(o.heading_rad), math.sin(o.heading_rad)])

@@ -148,6 +148,27 @@ def test_dragging_the_robot_moves_the_start(live_app):
     wait_for(lambda: s.start == target)
 
 
+def test_dragging_a_placed_obstacle_moves_it_on_release(live_app):
+    app, c, s = live_app
+    g = s.grid
+    owner = str(s.client.client_id)
+    c.send_camera(position=_above(g))
+    time.sleep(0.3)
+    x0, y0 = (float(v) for v in g.cell_to_world((10, 10)))
+    assert s.place_obstacle("unknown", (x0, y0)) == 0
+    wait_for(lambda: "placed/0" in s.layer._nodes)
+    n = len(s.history_labels)
+    c.drag("/sp/placed/0", "start", (x0, y0, 0.0), owner=owner)
+    c.drag("/sp/placed/0", "update", (x0 + 7.0, y0 + 3.0, 0.0), owner=owner)
+    wait_for(lambda: np.allclose(s.layer._nodes["placed/0"].position[:2], (x0 + 7.0, y0 + 3.0)))
+    assert (s.obstacles[0].x_m, s.obstacles[0].y_m) == (x0, y0)  # not moved before the release
+    c.drag("/sp/placed/0", "update", (-500.0, y0, 0.0), owner=owner)  # off the map: kept on its edge
+    c.drag("/sp/placed/0", "end", (-500.0, y0, 0.0), owner=owner)
+    wait_for(lambda: s.obstacles[0].x_m != x0)
+    assert s.obstacles[0].x_m == g.origin[0] and np.isclose(s.obstacles[0].y_m, y0)
+    assert len(s.history_labels) == n + 1 and s.history_labels[-1] == "edit obstacle 0"
+
+
 def test_drag_cell_is_the_floor_under_the_pointer():
     g = load_map(MAP)
     cam = (10.0, -30.0, 50.0)

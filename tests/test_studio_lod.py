@@ -13,8 +13,8 @@ from studio.scene import SceneLayer
 from studio.session import MapState, Session
 from studio.testing import RecordingScene
 
-BIG = "random:700:0.1:5"
-"""49 000 obstacle cells in 64-cell chunks: over the default block budget (30 000)."""
+BIG = "random:800:0.1:5"
+"""64 000 obstacle cells in 64-cell chunks: over the default block budget (50 000)."""
 
 
 def _layer(spec: str, params: LodParams | None = None):
@@ -86,14 +86,14 @@ def test_the_camera_brings_near_chunks_in_3d_within_the_budget():
     g = sess.grid
     cs = layer.chunk_size
     costs = chunk_costs(g.occupancy, cs)
-    near = _view_above(g, (350, 350), 8.0)  # 8 m above a 1 m cell: ~60 px per cell below it
+    near = _view_above(g, (400, 400), 8.0)  # 8 m above a 1 m cell: ~60 px per cell below it
     n = layer.set_camera(near)
     blocks = set(layer.chunk_keys)
-    assert (350 // cs, 350 // cs) in blocks and n == len(blocks)
+    assert (400 // cs, 400 // cs) in blocks and n == len(blocks)
     assert sum(int(costs[cy, cx]) for cx, cy in blocks) <= LodParams().block_budget
     assert len(layer.flat_chunk_keys) > 0  # not everything fits the budget
     # the chosen chunks are the nearest ones: none left flat is nearer than a chosen one
-    centre = g.cell_to_world((350, 350))
+    centre = g.cell_to_world((400, 400))
 
     def dist(key):
         x0, y0 = key[0] * cs + g.origin[0], key[1] * cs + g.origin[1]
@@ -108,7 +108,7 @@ def test_the_camera_brings_near_chunks_in_3d_within_the_budget():
     assert all(used + costs[k[1], k[0]] > LodParams().block_budget for k in skipped)
     assert np.array_equal(_drawn_cells(scene, g), g.occupancy.astype(np.int32))
     # far away again: everything flat
-    far = _view_above(g, (350, 350), 3000.0)
+    far = _view_above(g, (400, 400), 3000.0)
     assert float(cell_pixels(far, g.resolution, 3000.0)) < LodParams().near_px
     layer.set_camera(far)
     assert layer.chunk_keys == []
