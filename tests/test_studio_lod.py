@@ -177,3 +177,33 @@ def test_lod_params_are_checked():
     for bad in (dict(block_budget=-1), dict(near_px=0.0), dict(near_px=float("nan")), dict(keep_edited=-2)):
         with pytest.raises(ValueError):
             LodParams(**bad)
+
+
+def test_a_tab_whose_camera_comes_close_gets_blocks_there(tmp_path):
+    """The wiring: a tab's camera messages reach the LOD choice (studio.live.CameraLod)."""
+    import time
+
+    from studio.app import StudioApp
+    from studio.testing import FakeClient
+
+    app = StudioApp(BIG, port=0, workspace=tmp_path, verbose=False, session_lookup_timeout_s=1.0, plan_on_connect=False)
+    c = FakeClient(app.port)
+    try:
+        end = time.monotonic() + 60
+        while time.monotonic() < end and not (app.sessions and "ready" in next(iter(app.sessions.values())).extras):
+            time.sleep(0.05)
+        s = next(iter(app.sessions.values()))
+        lay = s.layer
+        key = (400 // lay.chunk_size, 400 // lay.chunk_size)
+        assert lay.chunk_representation(key) == "flat"
+        k = len(c.named)
+        x, y = s.grid.cell_to_world((400, 400))
+        c.send_camera(position=(float(x), float(y), 8.0))
+        while time.monotonic() < end and lay.chunk_representation(key) != "blocks":
+            time.sleep(0.05)
+        assert lay.chunk_representation(key) == "blocks"
+        c.wait_quiet(0.5, since=k)
+        assert f"/sp/walls/c{key[0]}_{key[1]}" in {nm for _, _, nm in c.named[k:]}
+    finally:
+        c.close()
+        app.stop()
