@@ -182,7 +182,9 @@ def big_map_session(page, app, s, out) -> None:
     t0 = time.perf_counter()
     s.client.camera.position = (float(x) + 10.0, float(y) - 25.0, 20.0)
     s.client.camera.look_at = (float(x) + 20.0, float(y) + 10.0, 0.0)
-    got = wait_for(lambda: len(s.layer.chunk_keys) > out["edited_blocks"], 30)
+    cs = s.layer.chunk_size
+    key = (s.start[0] // cs, s.start[1] // cs)
+    got = wait_for(lambda: s.layer.chunk_representation(key) == "blocks", 60)
     out["zoom_blocks_s"] = time.perf_counter() - t0 if got else float("nan")
     out["zoom_blocks_n"] = len(s.layer.chunk_keys)
     out["fps_close"] = fps(page, 4.0)
@@ -336,7 +338,8 @@ def main() -> None:
         cm = big.get("click_ms", [])
         print(f"click on the canvas -> the server applied the toggle: {len(cm)} of 5, median {statistics.median(cm) if cm else float('nan'):.0f} ms, "
               f"max {max(cm) if cm else float('nan'):.0f} ms; blocks chunks after the edits {big.get('edited_blocks')}")
-        print(f"camera close to the start -> {big.get('zoom_blocks_n')} chunks as blocks in {big.get('zoom_blocks_s', float('nan')):.2f} s")
+        print(f"camera close to the start -> its chunk is blocks after {big.get('zoom_blocks_s', float('nan')):.2f} s "
+              f"({big.get('zoom_blocks_n')} chunks as blocks then)")
 
     print("\n## 3. one toggle on a big map (headless tab), median of 8")
     print("| map | chunk side | median [KiB] | max [KiB] | scene nodes named |")

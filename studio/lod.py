@@ -13,11 +13,12 @@ about 350 000 boxes), so a chunk has one of two representations:
     triangles and a PNG of a few kilobytes, whatever the chunk holds.
 
 :func:`choose_blocks` decides, from numbers only (no viser): everything is blocks while the
-whole map's obstacle cells fit :attr:`LodParams.block_budget`; otherwise a chunk is blocks when
-the user edited it recently (:attr:`LodParams.keep_edited` chunks, newest first) or when the
-camera is close enough that one of its cells spans at least :attr:`LodParams.near_px` screen
-pixels, nearest chunks first, while the budget lasts. Everything else is flat. The cost of a
-chunk is its number of obstacle cells (an upper bound of its boxes, known without meshing).
+whole map's obstacle cells fit :attr:`LodParams.block_budget`; otherwise, in this order while
+the budget lasts: the chunk edited last (always, even over the budget), the chunks the camera
+is close to (one of their cells spans at least :attr:`LodParams.near_px` screen pixels), nearest
+first, then the other recently edited chunks (:attr:`LodParams.keep_edited`, newest first).
+Everything else is flat. The cost of a chunk is its number of obstacle cells (an upper bound of
+its boxes, known without meshing).
 """
 
 from __future__ import annotations
@@ -48,8 +49,9 @@ class LodParams:
     """A chunk becomes blocks when one cell at its nearest point spans at least this many screen
     pixels [px] (closer camera, larger cells)."""
     keep_edited: int = 8
-    """The chunks edited most recently [count] stay blocks whatever the camera (edits are seen in
-    3D where they happen). They count against the budget, and are kept even beyond it."""
+    """The chunks edited most recently [count] are blocks whatever the camera (edits are seen in
+    3D where they happen) while the budget left by the chunks near the camera lasts; the last one
+    edited is blocks even beyond the budget."""
 
     def __post_init__(self) -> None:
         if not (isinstance(self.block_budget, int) and self.block_budget >= 0):
@@ -116,12 +118,21 @@ def choose_blocks(
         return frozenset(zip(xs.tolist(), ys.tolist()))
     out: set[tuple[int, int]] = set()
     used = 0
-    for key in list(edited)[: p.keep_edited]:
-        cx, cy = int(key[0]), int(key[1])
-        if 0 <= cx < nx and 0 <= cy < ny and nz[cy, cx] and (cx, cy) not in out:
-            out.add((cx, cy))
-            used += int(c[cy, cx])
+    recent = [(int(k[0]), int(k[1])) for k in list(edited)[: p.keep_edited]]
+    recent = [k for k in recent if 0 <= k[0] < nx and 0 <= k[1] < ny and nz[k[1], k[0]]]
+
+    def take(key: tuple[int, int], *, always: bool = False) -> None:
+        nonlocal used
+        cost = int(c[key[1], key[0]])
+        if key not in out and (always or used + cost <= p.block_budget):
+            out.add(key)
+            used += cost
+
+    if recent:
+        take(recent[0], always=True)
     if view is None:
+        for key in recent[1:]:
+            take(key)
         return frozenset(out)
     ys, xs = np.nonzero(nz)
     res = float(resolution_m)
@@ -134,14 +145,9 @@ def choose_blocks(
     dist = np.sqrt(dx * dx + dy * dy + pz * pz)
     near = cell_pixels(view, res, dist) >= p.near_px
     for i in np.nonzero(near)[0][np.argsort(dist[near], kind="stable")]:
-        key = (int(xs[i]), int(ys[i]))
-        if key in out:
-            continue
-        cost = int(c[key[1], key[0]])
-        if used + cost > p.block_budget:
-            continue
-        out.add(key)
-        used += cost
+        take((int(xs[i]), int(ys[i])))
+    for key in recent[1:]:
+        take(key)
     return frozenset(out)
 
 

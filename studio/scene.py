@@ -562,7 +562,7 @@ class SceneLayer:
                 if (cx, cy) in self._edited:
                     self._edited.remove((cx, cy))
                 self._edited.insert(0, (cx, cy))
-            del self._edited[4 * max(1, self.lod_params.keep_edited):]
+            del self._edited[self.lod_params.keep_edited :]
             want = self._choose_blocks(new)
             for cx, cy in keys:
                 self._draw_chunk_as(new, cx, cy, BLOCKS if (cx, cy) in want else FLAT)

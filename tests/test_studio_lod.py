@@ -143,7 +143,13 @@ def test_edited_chunks_kept_in_3d_are_the_newest_ones():
     p = LodParams(keep_edited=2)
     costs = np.full((4, 4), 100, np.int64)
     out = choose_blocks(costs, 10, resolution_m=1.0, edited=[(3, 3), (0, 1), (2, 2)], params=LodParams(block_budget=50, keep_edited=2))
-    assert out == {(3, 3), (0, 1)}  # kept even beyond the budget
+    assert out == {(3, 3)}  # the last edit is kept even beyond the budget, the others only within it
+    out = choose_blocks(costs, 10, resolution_m=1.0, edited=[(3, 3), (0, 1), (2, 2)], params=LodParams(block_budget=250, keep_edited=2))
+    assert out == {(3, 3), (0, 1)}  # the two newest within the budget; the third is past keep_edited
+    # near the camera first, then the older edits with what is left of the budget
+    cam = CameraView((5.0, 5.0, 2.0))  # 2 m above chunk (0, 0) of 10 m chunks: near; the far corner is not
+    out = choose_blocks(costs, 10, resolution_m=1.0, view=cam, edited=[(3, 3), (2, 2)], params=LodParams(block_budget=300))
+    assert {(3, 3), (0, 0)} <= out and (2, 2) not in out and len(out) == 3
     out = choose_blocks(costs, 10, resolution_m=1.0, edited=[(3, 3)], params=p)
     assert out == frozenset(zip(*np.nonzero(costs.T)))  # 1600 cells fit the default budget: all blocks
     empty = np.zeros((4, 4), np.int64)
