@@ -162,19 +162,29 @@ def big_map_session(page, app, s, out) -> None:
     out["fps_idle"] = fps(page, 5.0)
     # clicks on the canvas: the server's toggle of the cell under the pointer
     s.auto_replan = False
-    lat = []
+    lat, arrive = [], []
     rng = np.random.default_rng(3)
-    sent = []
+    seen: list[float] = []
+    orig = app.handle_click
+
+    def handle_click(*a, **k):  # when the click reaches the server's edit thread
+        seen.append(time.perf_counter())
+        return orig(*a, **k)
+
+    app.handle_click = handle_click
     for _ in range(5):
         u, v = rng.uniform(0.3, 0.6), rng.uniform(0.35, 0.65)
-        n0 = len(s.history_labels)
+        n0, k0 = len(s.history_labels), len(seen)
         t0 = time.perf_counter()
         page.mouse.click(u * W, v * H)
         if wait_for(lambda: len(s.history_labels) > n0, 20):
             lat.append(time.perf_counter() - t0)
-            sent.append(s.history_labels[-1])
+            if len(seen) > k0:
+                arrive.append(seen[k0] - t0)
         time.sleep(0.3)
+    app.handle_click = orig
     out["click_ms"] = [1e3 * x for x in lat]
+    out["click_arrive_ms"] = [1e3 * x for x in arrive]
     out["fps_after_edits"] = fps(page, 4.0)
     out["edited_blocks"] = len(s.layer.chunk_keys)
     # the camera close to the start: the chunks near it become 3D blocks
@@ -337,7 +347,9 @@ def main() -> None:
               f"{big.get('fps_close', 0):.1f} with the camera close to the start")
         cm = big.get("click_ms", [])
         print(f"click on the canvas -> the server applied the toggle: {len(cm)} of 5, median {statistics.median(cm) if cm else float('nan'):.0f} ms, "
-              f"max {max(cm) if cm else float('nan'):.0f} ms; blocks chunks after the edits {big.get('edited_blocks')}")
+              f"max {max(cm) if cm else float('nan'):.0f} ms, of which browser -> server edit thread median "
+              f"{statistics.median(big['click_arrive_ms']) if big.get('click_arrive_ms') else float('nan'):.0f} ms; "
+              f"blocks chunks after the edits {big.get('edited_blocks')}")
         print(f"camera close to the start -> its chunk is blocks after {big.get('zoom_blocks_s', float('nan')):.2f} s "
               f"({big.get('zoom_blocks_n')} chunks as blocks then)")
 
