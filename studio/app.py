@@ -707,7 +707,12 @@ class StudioApp:
 
     # ------------------------------------------------------------------ gesture handlers (edit thread)
     def _cell_of_ray(self, session: Session, origin, direction) -> tuple[int, int] | None:
-        return ray_to_cell(session.grid, origin, direction, wall_height_m=session.layer.wall_height_m if session.layer else 0.0)
+        layer = session.layer
+        cell = ray_to_cell(session.grid, origin, direction, wall_height_m=layer.wall_height_m if layer else 0.0)
+        if cell is not None and layer is not None and session.grid.occupancy[cell[1], cell[0]] and \
+                layer.chunk_representation((cell[0] // layer.chunk_size, cell[1] // layer.chunk_size)) == "flat":
+            cell = ray_to_cell(session.grid, origin, direction)  # a flat chunk's walls have no height: the floor cell
+        return cell
 
     def handle_click(self, session: Session, origin, direction) -> None:
         """A plain click: the current mode's action at the clicked cell / floor point."""

@@ -213,3 +213,27 @@ def test_a_tab_whose_camera_comes_close_gets_blocks_there(tmp_path):
     finally:
         c.close()
         app.stop()
+
+
+def test_a_click_over_a_flat_chunk_picks_the_floor_cell_under_it():
+    """A flat chunk's walls lie on the floor: a slanted ray over one picks the cell it meets on
+    the floor, not the first wall it would cross at full block height."""
+    from types import SimpleNamespace
+
+    from studio.app import StudioApp
+
+    sess, scene, layer = _layer(BIG)
+    g = sess.grid
+    sess.layer = layer
+    app = SimpleNamespace(_cell_of_ray=StudioApp._cell_of_ray)
+    rng = np.random.default_rng(2)
+    checked = 0
+    for _ in range(200):
+        target = np.array([*g.cell_to_world((int(rng.integers(100, 700)), int(rng.integers(100, 700)))), 0.0])
+        o = target + np.array([0.0, -40.0, 30.0])  # 37 degrees above the horizon
+        d = (target - o) / np.linalg.norm(target - o)
+        cell = app._cell_of_ray(app, sess, o, d)
+        floor = tuple(int(v) for v in g.world_to_cell(target[:2]))
+        assert cell == floor
+        checked += 1
+    assert checked == 200 and layer.chunk_keys == []
