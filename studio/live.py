@@ -12,8 +12,8 @@ planner (the fused pipeline by default) re-plans it as for any edit. A placed (D
 follows the pointer on the floor (clamped to the map) and moves on release, one undo step; it is
 not in the grid, so the global plan does not change while it moves.
 
-:class:`CameraLod` feeds the camera of a tab to :meth:`studio.scene.SceneLayer.set_camera` (the
-level of detail of :mod:`studio.lod`), at most every :attr:`CameraLod.interval_s`, newest wins.
+:class:`CameraLod` feeds the camera of a tab to :meth:`studio.scene.layers.SceneLayer.set_camera` (the
+level of detail of :mod:`studio.scene.lod`), at most every :attr:`CameraLod.interval_s`, newest wins.
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ import numpy as np
 from core.errors import PlanningError
 from core.grid import Cell
 
-from .geometry import ray_floor_point
-from .lod import CameraView
+from .scene.geometry import ray_floor_point
+from .scene.lod import CameraView
 
 __all__ = ["LIVE_PLANNER", "LiveStats", "LiveDrag", "CameraLod", "drag_cell", "attach"]
 
@@ -235,7 +235,7 @@ class LiveDrag:
         return True
 
     def _live(self, gen: int, kind: str, cell: Cell) -> None:
-        from .planning import PlanRequest, run_plan
+        from .plan_service import PlanRequest, run_plan
 
         d = self._current(gen)
         if d is None or not self._accept(d, cell, notify=True):

@@ -12,7 +12,7 @@ import pytest
 from core.io import load_map
 from studio.app import StudioApp
 from studio.live import LiveDrag, drag_cell
-from studio.scene import SceneLayer
+from studio.scene.layers import SceneLayer
 from studio.session import MapState, Session
 from studio.testing import FakeClient, RecordingScene
 
@@ -183,7 +183,7 @@ def test_drag_cell_is_the_floor_under_the_pointer():
 
 def test_stale_requests_are_dropped_not_queued(monkeypatch):
     """A planner slower than the pointer: only the newest cell waits; the others are dropped."""
-    import studio.planning as planning
+    import studio.plan_service as planning
 
     g = load_map(MAP)
     free = [(int(x), int(y)) for y, x in np.argwhere(~g.occupancy)]

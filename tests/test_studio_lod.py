@@ -1,4 +1,4 @@
-"""Level of detail of the obstacle chunks (studio.lod) through the server-side scene API: which
+"""Level of detail of the obstacle chunks (studio.scene.lod) through the server-side scene API: which
 chunks are 3D blocks and which are flat textures, that together they draw every obstacle cell
 exactly once, and that an edit re-sends only its chunk (headless: a RecordingScene, no browser)."""
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from core.io import load_map
-from studio.lod import CameraView, LodParams, cell_pixels, choose_blocks, chunk_costs, chunk_rgba
-from studio.scene import SceneLayer
+from studio.scene.lod import CameraView, LodParams, cell_pixels, choose_blocks, chunk_costs, chunk_rgba
+from studio.scene.layers import SceneLayer
 from studio.session import MapState, Session
 from studio.testing import RecordingScene
 

@@ -66,7 +66,7 @@ def test_dragging_the_goal_moves_it_and_the_path_follows_during_the_drag(tmp_pat
     from playwright.sync_api import sync_playwright
 
     from studio.app import StudioApp
-    from studio.geometry import CameraModel
+    from studio.scene.geometry import CameraModel
 
     app = StudioApp(MAP, port=0, workspace=tmp_path, verbose=False, session_lookup_timeout_s=3.0)
     try:
@@ -105,7 +105,7 @@ def test_dragging_the_goal_moves_it_and_the_path_follows_during_the_drag(tmp_pat
                 (uv,), _ = cam.project(np.array([xyz], dtype=float))
                 return float(uv[0] * W), float(uv[1] * H)
 
-            from studio.scene import marker_size_m
+            from studio.scene.camera import marker_size_m
 
             m = marker_size_m(g)
             gx, gy = g.cell_to_world(goal0)

@@ -1,7 +1,7 @@
 """Level of detail for the obstacle chunks of a big map: which chunks are 3D blocks, which are flat.
 
-The scene draws obstacles in square chunks (:func:`studio.meshing.chunk_size_for`). On a small
-map every chunk is a batched mesh of merged boxes (:func:`studio.meshing.greedy_boxes`). On a big
+The scene draws obstacles in square chunks (:func:`studio.scene.meshing.chunk_size_for`). On a small
+map every chunk is a batched mesh of merged boxes (:func:`studio.scene.meshing.greedy_boxes`). On a big
 one, a software renderer cannot draw one box per obstacle run (a 2000 x 2000 random map at 10% is
 about 350 000 boxes), so a chunk has one of two representations:
 
