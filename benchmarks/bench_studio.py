@@ -244,7 +244,7 @@ def main() -> None:
             print(f"load map + start server {app_start_s:.2f} s" if (app_start_s := 0) else "", end="")
             print(f"tab ready (GUI + scene built) {ready:.2f} s; first plan ({s.planner}) {p.elapsed_s:.2f} s, "
                   f"{'found' if p.success else 'failed: ' + p.reason}; sent {scene / 2**20:.1f} MiB scene + {gui / 1024:.0f} KiB GUI "
-                  f"in {len(s.layer.chunk_keys)} chunks of {s.layer.chunk_size} cells; naive obstacles {naive_obstacle_bytes(s.grid) / 2**20:.1f} MiB; "
+                  f"in {len(s.layer.chunk_keys)} block and {len(s.layer.flat_chunk_keys)} flat chunks of {s.layer.chunk_size} cells; naive obstacles {naive_obstacle_bytes(s.grid) / 2**20:.1f} MiB; "
                   f"total {time.perf_counter() - t0:.1f} s")
             s.auto_replan = False
             tb = toggle_bytes(c, s, free_cells(s, 5))
