@@ -20,7 +20,9 @@ ORDER = 10
 GESTURES = """\
 **Click** a cell: the mode's action. **Shift + drag**: paint walls; **Ctrl + drag**: erase
 (brush radius below). **Ctrl + Shift + drag**: fill a rectangle; **Alt + drag**: clear a
-rectangle. Plain drag orbits, right drag pans, wheel zooms. **Ctrl+Z / Ctrl+Shift+Z**: undo/redo.
+rectangle. **Drag the start, the goal** (or the robot) and the plan follows; drag a placed
+obstacle to move it. Plain drag elsewhere orbits, right drag pans, wheel zooms.
+**Ctrl+Z / Ctrl+Shift+Z**: undo/redo.
 """
 
 
