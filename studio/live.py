@@ -126,7 +126,8 @@ class LiveDrag:
             with self._cv:
                 self._gen += 1
                 cur = getattr(self.session, kind)
-                self._drag = {"kind": kind, "cell": cur, "gen": self._gen, "refused": set(), "origin": cur}
+                self._drag = {"kind": kind, "cell": cur, "gen": self._gen, "refused": set(), "origin": cur,
+                              "last_seen": cur}  # the pointer still on the marker's own cell: nothing to plan
         if phase == "end":
             self._end(cell)
             return

@@ -204,15 +204,18 @@ def test_stale_requests_are_dropped_not_queued(monkeypatch):
     try:
         cam = (0.0, 0.0, 80.0)
         cells = [c for c in free[len(free) // 2 :] if _fits(sess, c)][:12]
-        live.on_drag("goal", "start", cam, _floor(g, sess.goal))
+        live.on_drag("goal", "start", cam, _floor(g, sess.goal))  # still on the goal's own cell
+        live.on_drag("goal", "update", cam, _floor(g, sess.goal))
+        assert live.stats.submitted == 0
+        live.on_drag("goal", "update", cam, _floor(g, cells[0]))
         wait_for(lambda: started)  # the first request is running (blocked)
-        for cell in cells:
+        for cell in cells[1:]:
             live.on_drag("goal", "update", cam, _floor(g, cell))
         gate.set()
         live.wait_idle()
         # the running one, then the newest; everything in between was dropped unplanned
-        assert started == [sess.goal, cells[-1]] or started == [cells[0], cells[-1]]
-        assert live.stats.dropped == live.stats.submitted - len(started)
+        assert started == [cells[0], cells[-1]]
+        assert live.stats.submitted == len(cells) and live.stats.dropped == len(cells) - 2
         assert live.stats.planned == len(started)
         assert sess.layer.outcome.goal == cells[-1]
     finally:
