@@ -105,6 +105,8 @@ def random_map(
     if not (0.0 <= d <= 1.0):
         raise ValueError(f"density must be in [0, 1] (fraction of cells that are obstacles), got {density!r}")
     rng, int_seed = _rng(seed)
+    start: tuple[int, int] | None
+    goal: tuple[int, int] | None
     if keep_free is None:
         start, goal = paper_start_goal((w, h))
         kept = [start, goal]
@@ -159,7 +161,7 @@ class TunnelParams:
     height_m: float = 20.0
     """Map extent across the roadway (y) [m]. Must hold both roadways with rock around them."""
     roadway_width_min_m: float = 4.0
-    """Narrowest main-roadway width, wall to wall [m]. > 0. Issue #2: 4-6 m."""
+    """Narrowest main-roadway width, wall to wall [m]. > 0. Ours: 4-6 m, a typical coal-mine roadway."""
     roadway_width_max_m: float = 6.0
     """Widest main-roadway width, wall to wall [m]. >= roadway_width_min_m."""
     roadway_centre_y_m: float = 6.5
@@ -465,6 +467,7 @@ def tunnel_map(seed, *, params: TunnelParams | None = None, name: str | None = N
         for road in roadways:
             band |= np.abs(Y - road.centre[None, :]) <= half
         for cut, i in cuts:
+            assert ret is not None  # a cross-cut joins the main and the return roadway
             band |= (np.abs(X - cut.centre[:, None]) <= half) & (Y >= main.centre[i]) & (Y <= ret.centre[i])
         occ = occ & ~(band & ~rock)
         carved = True
