@@ -291,6 +291,12 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
         # proves the next (c - level) metres stay above level; skip static queries there
         s_cost = -1.0  # up to this arc length the static clearance is >= bar + influence
         s_adm = -1.0  # ... and >= bar
+        # the centre stays on the map between check points too: the arc strays from the chord
+        # between two checks by at most its sagitta kappa l^2 / 8, and the distance to the map's
+        # edge is concave along a chord, so each check (and the start) keeps that much inside
+        slack = abs(om) * v * (horizon / n) ** 2 / 8.0 if v > 1e-12 else 0.0
+        if border_distance(x0, y0, fa) < slack:
+            adm = False
         for k in range(1, n + 1):
             t = horizon * k / n
             sk = v * t
@@ -305,7 +311,9 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
                 c = bar + influence
             else:
                 c, c_lo = static_clearance_pair(px, py, fa, far)
-                bd = border_distance(px, py, fa)  # the centre must stay on the map
+                bd = border_distance(px, py, fa) - slack  # the centre must stay on the map
+                if bd < 0.0:
+                    c = 0.0
                 s_cost = sk + min(c_lo - bar - influence, bd)
                 s_adm = sk + min(c_lo - bar, bd)
             cm = _clear_moving(px, py, t, movers, growth)
@@ -329,6 +337,9 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
             L = v * v / (2.0 * a_brake)
             nt = max(1, int(math.ceil(L / check_ds - 1e-9)))  # >= 1 even for a creeping v (L ~ 0)
             kappa = om / v
+            slack_t = abs(kappa) * (L / nt) ** 2 / 8.0
+            if border_distance(ex, ey, fa) < slack_t:
+                adm = False
             ce = math.cos(eth)
             se = math.sin(eth)
             dphi = kappa * L / nt
@@ -349,7 +360,10 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
                     c = bar
                 else:
                     c, c_lo = static_clearance_pair(px, py, fa, far)
-                    s_adm = sk + min(c_lo - bar, border_distance(px, py, fa))
+                    bd = border_distance(px, py, fa) - max(slack, slack_t)
+                    if bd < 0.0:
+                        c = 0.0
+                    s_adm = sk + min(c_lo - bar, bd)
                 cm = _clear_moving(px, py, horizon + tj, movers, growth)
                 if cm < c:
                     c = cm
