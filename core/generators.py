@@ -23,6 +23,7 @@ import numpy as np
 from scipy import ndimage
 
 from .grid import GridMap, as_cell
+from .params import param, validate_params
 
 __all__ = [
     "random_map",
@@ -152,77 +153,103 @@ class TunnelParams:
     always stays within its ``*_width_min_m``..``*_width_max_m`` range.
     """
 
-    resolution: float = 0.2
-    """Cell size [m/cell]. In (0, 1]. 0.2 m gives 200 x 100 cells for the default 40 m x 20 m."""
-    length_m: float = 40.0
-    """Map extent along the roadway (x) [m]. >= 10. The roadways run off both ends."""
-    height_m: float = 20.0
-    """Map extent across the roadway (y) [m]. Must hold both roadways with rock around them."""
-    roadway_width_min_m: float = 4.0
-    """Narrowest main-roadway width, wall to wall [m]. > 0. Issue #2: 4-6 m."""
-    roadway_width_max_m: float = 6.0
-    """Widest main-roadway width, wall to wall [m]. >= roadway_width_min_m."""
-    roadway_centre_y_m: float = 6.5
-    """Mean y of the main roadway's centreline [m]."""
-    meander_m: float = 1.0
-    """Amplitude of the roadways' centreline wander [m]. >= 0."""
-    meander_wavelength_m: float = 24.0
-    """Wavelength of the centreline wander [m]. > 0."""
-    wall_wavelength_m: float = 8.0
-    """Wavelength of each wall's slow width variation [m]. > 0."""
-    wall_roughness_m: float = 0.2
-    """Amplitude of each wall's short-scale roughness [m]. >= 0 and <= (max - min) / 4 of every
-    passage's width range (the rest of that quarter is the slow wave)."""
-    roughness_wavelength_m: float = 1.2
-    """Wavelength of the wall roughness [m]. > 0."""
-    return_roadway: bool = True
-    """Whether to cut the parallel return roadway (and the cross-cuts to it)."""
-    return_centre_y_m: float = 15.5
-    """Mean y of the return roadway's centreline [m]."""
-    return_width_min_m: float = 4.0
-    """Narrowest return-roadway width [m]. > 0."""
-    return_width_max_m: float = 5.0
-    """Widest return-roadway width [m]. >= return_width_min_m."""
-    crosscut_spacing_m: float = 14.0
-    """Distance between neighbouring cross-cuts [m]. > 0. floor(length / spacing) cross-cuts, centred."""
-    crosscut_jitter_m: float = 1.5
-    """Random shift of each cross-cut along x, uniform in +-jitter [m]. >= 0."""
-    crosscut_width_min_m: float = 4.0
-    """Narrowest cross-cut (and branch) width [m]. > 0."""
-    crosscut_width_max_m: float = 5.0
-    """Widest cross-cut (and branch) width [m]. >= crosscut_width_min_m."""
-    crosscut_meander_m: float = 0.3
-    """Amplitude of a cross-cut's centreline wander [m]. >= 0."""
-    branch_count: int = 1
-    """Branches leaving the main roadway away from the return roadway, between cross-cuts. >= 0."""
-    equipment_count: int = 3
-    """Parked machines (rectangles against a roadway wall). >= 0. Fewer if they do not fit."""
-    equipment_length_min_m: float = 2.0
-    """Shortest machine along the roadway [m]. > 0."""
-    equipment_length_max_m: float = 4.0
-    """Longest machine along the roadway [m]. >= equipment_length_min_m."""
-    equipment_depth_min_m: float = 1.0
-    """Narrowest machine across the roadway [m]. > 0."""
-    equipment_depth_max_m: float = 1.5
-    """Widest machine across the roadway [m]. >= min, and < roadway_width_min_m - min_passage_m."""
-    rubble_count: int = 10
-    """Rubble heaps (blobs of 2-4 overlapping discs). >= 0."""
-    rubble_radius_min_m: float = 0.15
-    """Smallest disc radius of a rubble heap [m]. > 0."""
-    rubble_radius_max_m: float = 0.4
-    """Largest disc radius of a rubble heap [m]. >= rubble_radius_min_m."""
-    rubble_wall_offset_m: float = 2.0
-    """Rubble heaps lie within this distance of a wall [m] (2 m reaches the middle of a 4 m roadway). >= 0."""
-    end_margin_m: float = 1.5
-    """Start and goal lie this far from the map's left and right ends, on a roadway centreline [m]."""
-    goal_in_return_roadway: bool = True
-    """Put the goal in the return roadway (the path must then turn through a cross-cut, past pillar
-    corners) rather than at the far end of the main roadway. Ignored without a return roadway."""
-    keepout_m: float = 2.5
-    """No equipment or rubble within this distance of the start or the goal [m]. >= 0.5."""
-    min_passage_m: float = 1.2
-    """If equipment and rubble cut the start from the goal, a band this wide is cleared along the
-    main centreline [m]. > 0."""
+    resolution: float = param(
+        0.2, unit="m/cell", lo=0.0, hi=1.0, lo_open=True,
+        doc="""Cell size [m/cell]. In (0, 1]. 0.2 m gives 200 x 100 cells for the default 40 m x 20 m.""")
+    length_m: float = param(
+        40.0, unit="m", lo=10.0,
+        doc="""Map extent along the roadway (x) [m]. >= 10. The roadways run off both ends.""")
+    height_m: float = param(
+        20.0, unit="m", lo=0.0, lo_open=True,
+        doc="""Map extent across the roadway (y) [m]. Must hold both roadways with rock around them.""")
+    roadway_width_min_m: float = param(
+        4.0, unit="m", lo=0.0, lo_open=True,
+        doc="""Narrowest main-roadway width, wall to wall [m]. > 0. Issue #2: 4-6 m.""")
+    roadway_width_max_m: float = param(
+        6.0, unit="m", lo="roadway_width_min_m",
+        doc="""Widest main-roadway width, wall to wall [m]. >= roadway_width_min_m.""")
+    roadway_centre_y_m: float = param(6.5, unit="m", doc="""Mean y of the main roadway's centreline [m].""")
+    meander_m: float = param(1.0, unit="m", lo=0.0, doc="""Amplitude of the roadways' centreline wander [m]. >= 0.""")
+    meander_wavelength_m: float = param(
+        24.0, unit="m", lo=0.0, lo_open=True,
+        doc="""Wavelength of the centreline wander [m]. > 0.""")
+    wall_wavelength_m: float = param(
+        8.0, unit="m", lo=0.0, lo_open=True,
+        doc="""Wavelength of each wall's slow width variation [m]. > 0.""")
+    wall_roughness_m: float = param(
+        0.2, unit="m", lo=0.0,
+        doc="""Amplitude of each wall's short-scale roughness [m]. >= 0 and <= (max - min) / 4 of every
+        passage's width range (the rest of that quarter is the slow wave).""")
+    roughness_wavelength_m: float = param(
+        1.2, unit="m", lo=0.0, lo_open=True,
+        doc="""Wavelength of the wall roughness [m]. > 0.""")
+    return_roadway: bool = param(
+        True,
+        doc="""Whether to cut the parallel return roadway (and the cross-cuts to it).""")
+    return_centre_y_m: float = param(15.5, unit="m", doc="""Mean y of the return roadway's centreline [m].""")
+    return_width_min_m: float = param(
+        4.0, unit="m", lo=0.0, lo_open=True,
+        doc="""Narrowest return-roadway width [m]. > 0.""")
+    return_width_max_m: float = param(
+        5.0, unit="m", lo="return_width_min_m",
+        doc="""Widest return-roadway width [m]. >= return_width_min_m.""")
+    crosscut_spacing_m: float = param(
+        14.0, unit="m", lo=0.0, lo_open=True,
+        doc="""Distance between neighbouring cross-cuts [m]. > 0. floor(length / spacing) cross-cuts, centred.""")
+    crosscut_jitter_m: float = param(
+        1.5, unit="m", lo=0.0,
+        doc="""Random shift of each cross-cut along x, uniform in +-jitter [m]. >= 0.""")
+    crosscut_width_min_m: float = param(
+        4.0, unit="m", lo=0.0, lo_open=True,
+        doc="""Narrowest cross-cut (and branch) width [m]. > 0.""")
+    crosscut_width_max_m: float = param(
+        5.0, unit="m", lo="crosscut_width_min_m",
+        doc="""Widest cross-cut (and branch) width [m]. >= crosscut_width_min_m.""")
+    crosscut_meander_m: float = param(
+        0.3, unit="m", lo=0.0,
+        doc="""Amplitude of a cross-cut's centreline wander [m]. >= 0.""")
+    branch_count: int = param(
+        1, lo=0,
+        doc="""Branches leaving the main roadway away from the return roadway, between cross-cuts. >= 0.""")
+    equipment_count: int = param(
+        3, lo=0,
+        doc="""Parked machines (rectangles against a roadway wall). >= 0. Fewer if they do not fit.""")
+    equipment_length_min_m: float = param(
+        2.0, unit="m", lo=0.0, lo_open=True,
+        doc="""Shortest machine along the roadway [m]. > 0.""")
+    equipment_length_max_m: float = param(
+        4.0, unit="m", lo="equipment_length_min_m",
+        doc="""Longest machine along the roadway [m]. >= equipment_length_min_m.""")
+    equipment_depth_min_m: float = param(
+        1.0, unit="m", lo=0.0, lo_open=True,
+        doc="""Narrowest machine across the roadway [m]. > 0.""")
+    equipment_depth_max_m: float = param(
+        1.5, unit="m", lo="equipment_depth_min_m",
+        doc="""Widest machine across the roadway [m]. >= min, and < roadway_width_min_m - min_passage_m.""")
+    rubble_count: int = param(10, lo=0, doc="""Rubble heaps (blobs of 2-4 overlapping discs). >= 0.""")
+    rubble_radius_min_m: float = param(
+        0.15, unit="m", lo=0.0, lo_open=True,
+        doc="""Smallest disc radius of a rubble heap [m]. > 0.""")
+    rubble_radius_max_m: float = param(
+        0.4, unit="m", lo="rubble_radius_min_m",
+        doc="""Largest disc radius of a rubble heap [m]. >= rubble_radius_min_m.""")
+    rubble_wall_offset_m: float = param(
+        2.0, unit="m", lo=0.0,
+        doc="""Rubble heaps lie within this distance of a wall [m] (2 m reaches the middle of a 4 m roadway). >= 0.""")
+    end_margin_m: float = param(
+        1.5, unit="m", lo=0.0,
+        doc="""Start and goal lie this far from the map's left and right ends, on a roadway centreline [m].""")
+    goal_in_return_roadway: bool = param(
+        True,
+        doc="""Put the goal in the return roadway (the path must then turn through a cross-cut, past pillar
+        corners) rather than at the far end of the main roadway. Ignored without a return roadway.""")
+    keepout_m: float = param(
+        2.5, unit="m", lo=0.5,
+        doc="""No equipment or rubble within this distance of the start or the goal [m]. >= 0.5.""")
+    min_passage_m: float = param(
+        1.2, unit="m", lo=0.0, lo_open=True,
+        doc="""If equipment and rubble cut the start from the goal, a band this wide is cleared along the
+        main centreline [m]. > 0.""")
 
     def grid_size(self) -> tuple[int, int]:
         """``(width, height)`` [cells] of the map these parameters give (length and height over
@@ -234,32 +261,7 @@ class TunnelParams:
             if not ok:
                 raise ValueError(f"TunnelParams.{name} = {getattr(self, name)!r}: must be {rule}")
 
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if f.type in ("float", float):
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                    raise ValueError(f"TunnelParams.{f.name} = {v!r}: must be a finite number")
-            elif f.type in ("int", int):
-                if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-                    raise ValueError(f"TunnelParams.{f.name} = {v!r}: must be an integer >= 0")
-        check("resolution", 0 < self.resolution <= 1.0, "in (0, 1] m/cell")
-        check("length_m", self.length_m >= 10.0, ">= 10 m")
-        check("height_m", self.height_m > 0, "> 0 m")
-        for lo, hi in (
-            ("roadway_width_min_m", "roadway_width_max_m"),
-            ("return_width_min_m", "return_width_max_m"),
-            ("crosscut_width_min_m", "crosscut_width_max_m"),
-            ("equipment_length_min_m", "equipment_length_max_m"),
-            ("equipment_depth_min_m", "equipment_depth_max_m"),
-            ("rubble_radius_min_m", "rubble_radius_max_m"),
-        ):
-            check(lo, getattr(self, lo) > 0, "> 0 m")
-            check(hi, getattr(self, hi) >= getattr(self, lo), f">= {lo} ({getattr(self, lo)} m)")
-        for name in ("meander_wavelength_m", "wall_wavelength_m", "roughness_wavelength_m", "crosscut_spacing_m", "min_passage_m"):
-            check(name, getattr(self, name) > 0, "> 0 m")
-        for name in ("meander_m", "wall_roughness_m", "crosscut_jitter_m", "crosscut_meander_m", "rubble_wall_offset_m", "end_margin_m"):
-            check(name, getattr(self, name) >= 0, ">= 0 m")
-        check("keepout_m", self.keepout_m >= 0.5, ">= 0.5 m (the start/goal clearance)")
+        validate_params(self)
         quarter = min(
             (self.roadway_width_max_m - self.roadway_width_min_m) / 4,
             (self.crosscut_width_max_m - self.crosscut_width_min_m) / 4,
@@ -322,7 +324,7 @@ class _Passage:
         self.hi = self.centre + half_hi
 
 
-def tunnel_map(seed, *, params: TunnelParams | None = None, name: str | None = None, **overrides) -> GridMap:
+def tunnel_map(seed, *, params: TunnelParams = TunnelParams(), name: str | None = None, **overrides) -> GridMap:
     """A coal-mine roadway map (see :class:`TunnelParams`), deterministic under ``seed``.
 
     Keyword ``overrides`` replace fields of ``params`` (``tunnel_map(7, resolution=0.1)``).
@@ -333,7 +335,7 @@ def tunnel_map(seed, *, params: TunnelParams | None = None, name: str | None = N
     ``min_passage_m`` band is cleared along every centreline and ``meta["tunnel"]["carved"]`` is True).
     ``meta["tunnel"]`` also records the features: cross-cut, branch and equipment positions [m].
     """
-    p = params if params is not None else TunnelParams()
+    p = params
     if overrides:
         bad = sorted(set(overrides) - {f.name for f in dataclasses.fields(TunnelParams)})
         if bad:

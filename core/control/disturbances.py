@@ -33,13 +33,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..grid import GridMap
 from .dwa import TrackPath
-from .robot import RobotParams, RobotState, _check
+from ..params import param, validate_params
+from .robot import RobotParams, RobotState
 from .world import MovingObstacle, World, WorldState
 
 __all__ = ["PoseNoise", "Actuation", "RangeSensing", "Pedestrians", "Disturbances", "DisturbanceState",
@@ -49,26 +50,24 @@ STREAMS = {"pose": 1, "actuation": 2, "sensing": 3, "movers": 4, "pedestrians": 
 """Stream number of each model: model ``k`` draws from ``default_rng([seed, k])``."""
 
 
-def _nonneg(obj, *names: str, unit: str = "") -> None:
-    for n in names:
-        _check(n, getattr(obj, n), lo=0.0, unit=unit)
-        object.__setattr__(obj, n, float(getattr(obj, n)))
-
 
 @dataclass(frozen=True)
 class PoseNoise:
     """Localisation error of the pose the robot plans from (ours; the paper names "sensor inaccuracies")."""
 
-    sigma_xy_m: float = 0.0
-    """Stationary standard deviation [m] of the x and y errors (each). Must be >= 0."""
-    sigma_yaw_rad: float = 0.0
-    """Stationary standard deviation [rad] of the heading error. Must be >= 0."""
-    correlation_s: float = 1.0
-    """Time constant [s] of the Gauss-Markov error (a scan-matching localiser drifts and snaps back
-    over about a second); 0 = white noise, independent every control period. Must be >= 0."""
+    sigma_xy_m: float = param(
+        0.0, unit="m", lo=0.0,
+        doc="""Stationary standard deviation [m] of the x and y errors (each).""")
+    sigma_yaw_rad: float = param(
+        0.0, unit="rad", lo=0.0,
+        doc="""Stationary standard deviation [rad] of the heading error.""")
+    correlation_s: float = param(
+        1.0, unit="s", lo=0.0,
+        doc="""Time constant [s] of the Gauss-Markov error (a scan-matching localiser drifts and snaps back
+        over about a second); 0 = white noise, independent every control period.""")
 
     def __post_init__(self) -> None:
-        _nonneg(self, "sigma_xy_m", "sigma_yaw_rad", "correlation_s")
+        validate_params(self)
 
     @property
     def active(self) -> bool:
@@ -79,30 +78,26 @@ class PoseNoise:
 class Actuation:
     """Actuator delay and wheel slip (ours; the paper names actuator delays and 3-5 cm turning deviations)."""
 
-    delay_steps: int = 0
-    """Commands are applied this many control periods late (0.1 s each by default). Must be in [0, 50]."""
-    v_slip_sigma: float = 0.0
-    """Standard deviation of the per-period factor noise on the executed linear speed [fraction of
-    the command]. Must be >= 0."""
-    omega_slip_sigma: float = 0.0
-    """Standard deviation of the per-period factor noise on the executed angular speed [fraction].
-    Must be >= 0."""
-    v_bias: float = 0.0
-    """Largest per-run bias [fraction] of the executed linear speed (drawn once, uniform in
-    [-v_bias, v_bias]). Must be in [0, 0.9]."""
-    omega_bias: float = 0.0
-    """Largest per-run bias [fraction] of the executed angular speed (a turning-radius deviation).
-    Must be in [0, 0.9]."""
+    delay_steps: int = param(
+        0, unit="control periods", lo=0, hi=50,
+        doc="""Commands are applied this many control periods late (0.1 s each by default).""")
+    v_slip_sigma: float = param(
+        0.0, lo=0.0,
+        doc="""Standard deviation of the per-period factor noise on the executed linear speed [fraction of
+        the command].""")
+    omega_slip_sigma: float = param(
+        0.0, lo=0.0,
+        doc="""Standard deviation of the per-period factor noise on the executed angular speed [fraction].""")
+    v_bias: float = param(
+        0.0, lo=0.0, hi=0.9,
+        doc="""Largest per-run bias [fraction] of the executed linear speed (drawn once, uniform in
+        [-v_bias, v_bias]).""")
+    omega_bias: float = param(
+        0.0, lo=0.0, hi=0.9,
+        doc="""Largest per-run bias [fraction] of the executed angular speed (a turning-radius deviation).""")
 
     def __post_init__(self) -> None:
-        k = self.delay_steps
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k <= 50:
-            raise ValueError(f"delay_steps must be an integer in [0, 50] [control periods], got {k!r}")
-        object.__setattr__(self, "delay_steps", int(k))
-        _nonneg(self, "v_slip_sigma", "omega_slip_sigma")
-        for n in ("v_bias", "omega_bias"):
-            _check(n, getattr(self, n), lo=0.0, hi=0.9)
-            object.__setattr__(self, n, float(getattr(self, n)))
+        validate_params(self)
 
     @property
     def active(self) -> bool:
@@ -113,21 +108,23 @@ class Actuation:
 class RangeSensing:
     """Noise and dropouts of the range sensor (ours)."""
 
-    dropout: float = 0.0
-    """Probability [0, 1) that a scan misses an unknown cell in range (it may be seen on a later
-    scan). Must be in [0, 0.99]."""
-    range_sigma_m: float = 0.0
-    """Standard deviation [m] of the measured range to a detected unknown cell; the cell enters the
-    known map where it was measured. Must be >= 0."""
-    mover_sigma_m: float = 0.0
-    """Standard deviation [m] of each observed mover position coordinate. Must be >= 0."""
-    mover_velocity_sigma_mps: float = 0.0
-    """Standard deviation [m/s] of each observed mover velocity component. Must be >= 0."""
+    dropout: float = param(
+        0.0, lo=0.0, hi=0.99,
+        doc="""Probability [0, 1) that a scan misses an unknown cell in range (it may be seen on a later
+        scan).""")
+    range_sigma_m: float = param(
+        0.0, unit="m", lo=0.0,
+        doc="""Standard deviation [m] of the measured range to a detected unknown cell; the cell enters the
+        known map where it was measured.""")
+    mover_sigma_m: float = param(
+        0.0, unit="m", lo=0.0,
+        doc="""Standard deviation [m] of each observed mover position coordinate.""")
+    mover_velocity_sigma_mps: float = param(
+        0.0, unit="m/s", lo=0.0,
+        doc="""Standard deviation [m/s] of each observed mover velocity component.""")
 
     def __post_init__(self) -> None:
-        _check("dropout", self.dropout, lo=0.0, hi=0.99)
-        object.__setattr__(self, "dropout", float(self.dropout))
-        _nonneg(self, "range_sigma_m", "mover_sigma_m", "mover_velocity_sigma_mps")
+        validate_params(self)
 
     @property
     def active(self) -> bool:
@@ -138,39 +135,29 @@ class RangeSensing:
 class Pedestrians:
     """Wandering pedestrians near the path (paper Sec 4.6.2: random speed 0.5-1.5 m/s and direction)."""
 
-    count: int = 0
-    """How many. Must be in [0, 20]."""
-    radius_m: float = 0.3
-    """Disc radius [m] of each. Must be > 0."""
-    speed_mps: tuple[float, float] = (0.5, 1.5)
-    """Range [m/s] each new speed is drawn from. Paper Sec 4.6.2."""
-    turn_s: tuple[float, float] = (1.0, 4.0)
-    """Range [s] of the time between changes of speed and direction."""
-    turn_rad: float = math.pi
-    """Largest heading change [rad] at a change. In [0, pi]."""
-    path_fraction: tuple[float, float] = (0.15, 0.85)
-    """Range of path-length fractions near which they start. Within [0, 1]."""
-    lateral_m: float = 2.0
-    """Largest start offset [m] from the path, either side. Must be >= 0."""
-    start_clearance_m: float = 2.0
-    """Each starts at least this far [m] (centre to robot centre) from the robot's start and goal. >= 0."""
+    count: int = param(0, lo=0, hi=20, doc="""How many.""")
+    radius_m: float = param(0.3, unit="m", lo=0.0, lo_open=True, doc="""Disc radius [m] of each.""")
+    speed_mps: tuple[float, float] = param(
+        (0.5, 1.5), unit="m/s", lo=0.0, source="Sec 4.6.2",
+        doc="""Range [m/s] each new speed is drawn from. Paper Sec 4.6.2.""")
+    turn_s: tuple[float, float] = param(
+        (1.0, 4.0), unit="s", lo=1e-9,
+        doc="""Range [s] of the time between changes of speed and direction.""")
+    turn_rad: float = param(
+        math.pi, unit="rad", lo=0.0, hi=math.pi,
+        doc="""Largest heading change [rad] at a change. In [0, pi].""")
+    path_fraction: tuple[float, float] = param(
+        (0.15, 0.85), lo=0.0, hi=1.0,
+        doc="""Range of path-length fractions near which they start. Within [0, 1].""")
+    lateral_m: float = param(
+        2.0, unit="m", lo=0.0,
+        doc="""Largest start offset [m] from the path, either side.""")
+    start_clearance_m: float = param(
+        2.0, unit="m", lo=0.0,
+        doc="""Each starts at least this far [m] (centre to robot centre) from the robot's start and goal. >= 0.""")
 
     def __post_init__(self) -> None:
-        c = self.count
-        if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or not 0 <= c <= 20:
-            raise ValueError(f"count must be an integer in [0, 20], got {c!r}")
-        object.__setattr__(self, "count", int(c))
-        _check("radius_m", self.radius_m, lo=0.0, lo_open=True, unit=" [m]")
-        _nonneg(self, "lateral_m", "start_clearance_m", unit=" [m]")
-        _check("turn_rad", self.turn_rad, lo=0.0, hi=math.pi, unit=" [rad]")
-        for n, lo, hi in (("speed_mps", 0.0, math.inf), ("turn_s", 1e-9, math.inf), ("path_fraction", 0.0, 1.0)):
-            try:
-                a, b = (float(v) for v in getattr(self, n))
-            except (TypeError, ValueError):
-                raise ValueError(f"{n} must be a pair (low, high), got {getattr(self, n)!r}") from None
-            if not (math.isfinite(a) and math.isfinite(b)) or a < lo or b > hi or a > b:
-                raise ValueError(f"{n} must satisfy {lo:g} <= low <= high <= {hi:g}, got {getattr(self, n)!r}")
-            object.__setattr__(self, n, (a, b))
+        validate_params(self)
 
     @property
     def active(self) -> bool:
@@ -181,22 +168,16 @@ class Pedestrians:
 class Disturbances:
     """All disturbances of one run and the seed they draw from (all defaults: none)."""
 
-    pose: PoseNoise = field(default_factory=PoseNoise)
-    actuation: Actuation = field(default_factory=Actuation)
-    sensing: RangeSensing = field(default_factory=RangeSensing)
-    pedestrians: Pedestrians = field(default_factory=Pedestrians)
-    seed: int = 0
-    """Seed of every random draw (each model on its own stream, :data:`STREAMS`). Must be >= 0."""
+    pose: PoseNoise = param(default_factory=PoseNoise)
+    actuation: Actuation = param(default_factory=Actuation)
+    sensing: RangeSensing = param(default_factory=RangeSensing)
+    pedestrians: Pedestrians = param(default_factory=Pedestrians)
+    seed: int = param(
+        0, lo=0,
+        doc="""Seed of every random draw (each model on its own stream, :data:`STREAMS`).""")
 
     def __post_init__(self) -> None:
-        for n, t in (("pose", PoseNoise), ("actuation", Actuation), ("sensing", RangeSensing),
-                     ("pedestrians", Pedestrians)):
-            if not isinstance(getattr(self, n), t):
-                raise ValueError(f"{n} must be a {t.__name__}, got {type(getattr(self, n)).__name__}")
-        s = self.seed
-        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0:
-            raise ValueError(f"seed must be an integer >= 0, got {s!r}")
-        object.__setattr__(self, "seed", int(s))
+        validate_params(self)
 
     @property
     def active(self) -> bool:

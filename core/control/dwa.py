@@ -43,7 +43,8 @@ from numba import njit
 from scipy import ndimage
 
 from ..grid import GridMap
-from .robot import RobotParams, RobotState, _check, arc_step, wrap_angle
+from ..params import check_number, param, validate_params
+from .robot import RobotParams, RobotState, arc_step, wrap_angle
 
 __all__ = [
     "ClearanceField",
@@ -448,81 +449,77 @@ class TrackPath:
 class DwaParams:
     """DWA sampling, rollout and cost weights. Horizon from the paper (Sec 3.1); the rest ours."""
 
-    horizon_s: float = 0.5
-    """Prediction horizon [s]: how long each sampled (v, omega) is held. Paper Sec 3.1 ("prediction
-    time window 0.5"). Must be > 0."""
-    dt_s: float = 0.1
-    """Control period [s]: a new (v, omega) every dt_s; the dynamic window is what the acceleration
-    limits reach in dt_s; rollouts are checked at least this often. Must be > 0 and <= horizon_s."""
-    n_v: int = 21
-    """Linear-speed samples across the window (endpoints included). Must be >= 1."""
-    n_omega: int = 31
-    """Angular-speed samples across the window (odd keeps the current omega). Must be >= 1."""
-    check_step_m: float = 0.1
-    """Max arc length [m] between collision checks along a rollout. Must be > 0."""
-    braking_tail: bool = True
-    """Also check the full-braking stop after the horizon (the robot can still stop in time)."""
-    safety_margin_m: float = 0.05
-    """Clearance [m] beyond the robot radius a rollout keeps while it can. Within 1.5 margins of an
-    obstacle already, the bar is the current clearance less half a margin (never below
-    ``hard_margin_m``), so a robot that arrived at the bar can still edge into a passage exactly
-    as wide as the plan said (:func:`safety_bar`). Must be >= hard_margin_m."""
-    hard_margin_m: float = 0.01
-    """Clearance [m] beyond the robot radius no rollout may go below: covers the sampling between
-    collision checks (< 3 mm at check_step_m = 0.1 m). Must be >= 0."""
-    mover_growth_mps: float = 0.3
-    """Growth rate [m/s] of a moving obstacle's predicted disc along the rollout: at rollout time t
-    its radius is r + mover_growth_mps * t, for the turns and speed changes a constant-velocity
-    prediction misses (Sec 4.6.2: pedestrians change speed and direction). The mover's current
-    disc is checked as well (it may stop). Must be >= 0."""
-    lookahead_m: float = 1.5
-    """Look-ahead distance [m] along the path from the robot's projection to the heading target.
-    Must be > 0."""
-    clearance_influence_m: float = 1.0
-    """Clearance [m] beyond radius + margin at which the clearance cost reaches 0. Must be > 0."""
-    path_distance_scale_m: float = 0.5
-    """Distance [m] of the rollout's end from the path that costs 1. Must be > 0."""
-    w_heading: float = 1.0
-    """Weight of |heading error to the look-ahead point| / pi. Must be >= 0."""
-    w_clearance: float = 0.6
-    """Weight of the clearance cost (1 at the safety bar, 0 beyond the influence). Must be >= 0."""
-    w_speed: float = 0.8
-    """Weight of |desired speed - v| / v_max. Must be >= 0."""
-    w_path: float = 0.6
-    """Weight of the rollout end's distance to the path / path_distance_scale_m. Must be >= 0."""
-    goal_slowdown: float = 0.6
-    """Desired speed near the goal is sqrt(2 * goal_slowdown * accel * remaining), so the robot
-    arrives with room to stop. Must be in (0, 1]."""
-    fan_size: int = 15
-    """Candidate trajectories kept per step for drawing (the chosen one among them). Must be >= 0."""
-    latency_steps: int = 0
-    """Known actuation delay [control periods] the tracker compensates (issue 15): it decides from
-    the pose predicted after the commands still in the pipeline, with the dynamic window around
-    the last of them, so the command fits the moment it reaches the wheels. 0 = none (the paper's
-    DWA). Must be in [0, 50]."""
+    horizon_s: float = param(
+        0.5, unit="s", lo=0.0, lo_open=True, source="Sec 3.1",
+        doc="""Prediction horizon [s]: how long each sampled (v, omega) is held. Paper Sec 3.1 ("prediction
+        time window 0.5").""")
+    dt_s: float = param(
+        0.1, unit="s", lo=0.0, lo_open=True, hi="horizon_s",
+        doc="""Control period [s]: a new (v, omega) every dt_s; the dynamic window is what the acceleration
+        limits reach in dt_s; rollouts are checked at least this often.""")
+    n_v: int = param(
+        21, lo=1, hi=1000,
+        doc="""Linear-speed samples across the window (endpoints included).""")
+    n_omega: int = param(
+        31, lo=1, hi=1000,
+        doc="""Angular-speed samples across the window (odd keeps the current omega).""")
+    check_step_m: float = param(
+        0.1, unit="m", lo=0.0, lo_open=True,
+        doc="""Max arc length [m] between collision checks along a rollout.""")
+    braking_tail: bool = param(
+        True,
+        doc="""Also check the full-braking stop after the horizon (the robot can still stop in time).""")
+    safety_margin_m: float = param(
+        0.05, unit="m", lo="hard_margin_m",
+        doc="""Clearance [m] beyond the robot radius a rollout keeps while it can. Within 1.5 margins of an
+        obstacle already, the bar is the current clearance less half a margin (never below
+        ``hard_margin_m``), so a robot that arrived at the bar can still edge into a passage exactly
+        as wide as the plan said (:func:`safety_bar`).""")
+    hard_margin_m: float = param(
+        0.01, unit="m", lo=0.0,
+        doc="""Clearance [m] beyond the robot radius no rollout may go below: covers the sampling between
+        collision checks (< 3 mm at check_step_m = 0.1 m).""")
+    mover_growth_mps: float = param(
+        0.3, unit="m/s", lo=0.0,
+        doc="""Growth rate [m/s] of a moving obstacle's predicted disc along the rollout: at rollout time t
+        its radius is r + mover_growth_mps * t, for the turns and speed changes a constant-velocity
+        prediction misses (Sec 4.6.2: pedestrians change speed and direction). The mover's current
+        disc is checked as well (it may stop).""")
+    lookahead_m: float = param(
+        1.5, unit="m", lo=0.0, lo_open=True,
+        doc="""Look-ahead distance [m] along the path from the robot's projection to the heading target.""")
+    clearance_influence_m: float = param(
+        1.0, unit="m", lo=0.0, lo_open=True,
+        doc="""Clearance [m] beyond radius + margin at which the clearance cost reaches 0.""")
+    path_distance_scale_m: float = param(
+        0.5, unit="m", lo=0.0, lo_open=True,
+        doc="""Distance [m] of the rollout's end from the path that costs 1.""")
+    w_heading: float = param(
+        1.0, lo=0.0,
+        doc="""Weight of |heading error to the look-ahead point| / pi.""")
+    w_clearance: float = param(
+        0.6, lo=0.0,
+        doc="""Weight of the clearance cost (1 at the safety bar, 0 beyond the influence).""")
+    w_speed: float = param(0.8, lo=0.0, doc="""Weight of |desired speed - v| / v_max.""")
+    w_path: float = param(
+        0.6, lo=0.0,
+        doc="""Weight of the rollout end's distance to the path / path_distance_scale_m.""")
+    goal_slowdown: float = param(
+        0.6, lo=0.0, hi=1.0, lo_open=True,
+        doc="""Desired speed near the goal is sqrt(2 * goal_slowdown * accel * remaining), so the robot
+        arrives with room to stop.""")
+    fan_size: int = param(
+        15, lo=0,
+        doc="""Candidate trajectories kept per step for drawing (the chosen one among them).""")
+    latency_steps: int = param(
+        0, unit="control periods", lo=0, hi=50,
+        doc="""Known actuation delay [control periods] the tracker compensates (issue 15): it decides from
+        the pose predicted after the commands still in the pipeline, with the dynamic window around
+        the last of them, so the command fits the moment it reaches the wheels. 0 = none (the paper's
+        DWA).""")
 
     def __post_init__(self) -> None:
-        _check("horizon_s", self.horizon_s, lo=0.0, lo_open=True, unit=" [s]")
-        _check("dt_s", self.dt_s, lo=0.0, hi=float(self.horizon_s), lo_open=True, unit=" [s]")
-        for name in ("n_v", "n_omega"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1 or v > 1000:
-                raise ValueError(f"{name} must be an integer in [1, 1000], got {v!r}")
-        if isinstance(self.fan_size, bool) or not isinstance(self.fan_size, (int, np.integer)) or self.fan_size < 0:
-            raise ValueError(f"fan_size must be an integer >= 0, got {self.fan_size!r}")
-        k = self.latency_steps
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k <= 50:
-            raise ValueError(f"latency_steps must be an integer in [0, 50] [control periods], got {k!r}")
-        _check("check_step_m", self.check_step_m, lo=0.0, lo_open=True, unit=" [m]")
-        _check("hard_margin_m", self.hard_margin_m, lo=0.0, unit=" [m]")
-        _check("safety_margin_m", self.safety_margin_m, lo=float(self.hard_margin_m), unit=" [m]")
-        _check("mover_growth_mps", self.mover_growth_mps, lo=0.0, unit=" [m/s]")
-        _check("lookahead_m", self.lookahead_m, lo=0.0, lo_open=True, unit=" [m]")
-        _check("clearance_influence_m", self.clearance_influence_m, lo=0.0, lo_open=True, unit=" [m]")
-        _check("path_distance_scale_m", self.path_distance_scale_m, lo=0.0, lo_open=True, unit=" [m]")
-        for name in ("w_heading", "w_clearance", "w_speed", "w_path"):
-            _check(name, getattr(self, name), lo=0.0)
-        _check("goal_slowdown", self.goal_slowdown, lo=0.0, hi=1.0, lo_open=True)
+        validate_params(self)
 
 
 @dataclass(frozen=True)
@@ -928,7 +925,7 @@ def dwa_step(
         raise ValueError(f"clearance must be a ClearanceField or GridMap, got {type(clearance).__name__}")
     path = TrackPath.from_points(path_m)
     movers = _as_obstacles(obstacles)
-    la = params.lookahead_m if lookahead_m is None else _check("lookahead_m", lookahead_m, lo=0.0, lo_open=True)
+    la = params.lookahead_m if lookahead_m is None else check_number("lookahead_m", lookahead_m, lo=0.0, lo_open=True, unit="m")
     xy = np.array([state.x_m, state.y_m])
     if progress_s is None:
         progress_s, _ = path.project(xy)
@@ -1001,37 +998,41 @@ def dwa_step(
 class RecoveryParams:
     """Stuck detection and recovery (ours; the paper's DWA has none)."""
 
-    stuck_window_s: float = 5.0
-    """Window [s] over which progress along the path is measured. Must be > 0."""
-    stuck_progress_m: float = 0.2
-    """Progress [m] below which the robot is stuck over the window. Must be > 0."""
-    rotate_timeout_s: float = 3.0
-    """Max time [s] of turning in place toward the escape heading. Must be > 0."""
-    escape_m: float = 0.6
-    """Longest straight escape [m] the escape stage drives. Must be > 0."""
-    escape_min_m: float = 0.15
-    """Shortest free straight line [m] worth escaping along; with none, the stage only turns toward
-    the look-ahead point. Must be > 0."""
-    escape_timeout_s: float = 4.0
-    """Max time [s] of driving the escape. Must be > 0."""
-    rotate_tolerance_rad: float = 0.15
-    """Heading error [rad] at which rotating in place ends. Must be > 0."""
-    lookahead_gain: float = 3.0
-    """Look-ahead multiplier during the push-forward stage. Must be >= 1."""
-    lookahead_boost_s: float = 5.0
-    """Duration [s] of the push-forward stage. Must be > 0."""
-    max_recoveries: int = 6
-    """Stuck events allowed in one incident (between recoveries) before the run is declared stuck;
-    each goes one stage further: escape, push look-ahead, re-plan, escape, ... Must be >= 1."""
+    stuck_window_s: float = param(
+        5.0, unit="s", lo=0.0, lo_open=True,
+        doc="""Window [s] over which progress along the path is measured.""")
+    stuck_progress_m: float = param(
+        0.2, unit="m", lo=0.0, lo_open=True,
+        doc="""Progress [m] below which the robot is stuck over the window.""")
+    rotate_timeout_s: float = param(
+        3.0, unit="s", lo=0.0, lo_open=True,
+        doc="""Max time [s] of turning in place toward the escape heading.""")
+    escape_m: float = param(
+        0.6, unit="m", lo=0.0, lo_open=True,
+        doc="""Longest straight escape [m] the escape stage drives.""")
+    escape_min_m: float = param(
+        0.15, unit="m", lo=0.0, lo_open=True,
+        doc="""Shortest free straight line [m] worth escaping along; with none, the stage only turns toward
+        the look-ahead point.""")
+    escape_timeout_s: float = param(
+        4.0, unit="s", lo=0.0, lo_open=True,
+        doc="""Max time [s] of driving the escape.""")
+    rotate_tolerance_rad: float = param(
+        0.15, unit="rad", lo=0.0, lo_open=True,
+        doc="""Heading error [rad] at which rotating in place ends.""")
+    lookahead_gain: float = param(
+        3.0, lo=1.0,
+        doc="""Look-ahead multiplier during the push-forward stage.""")
+    lookahead_boost_s: float = param(
+        5.0, unit="s", lo=0.0, lo_open=True,
+        doc="""Duration [s] of the push-forward stage.""")
+    max_recoveries: int = param(
+        6, lo=1,
+        doc="""Stuck events allowed in one incident (between recoveries) before the run is declared stuck;
+        each goes one stage further: escape, push look-ahead, re-plan, escape, ...""")
 
     def __post_init__(self) -> None:
-        for name in ("stuck_window_s", "stuck_progress_m", "rotate_timeout_s", "rotate_tolerance_rad",
-                     "lookahead_boost_s", "escape_m", "escape_min_m", "escape_timeout_s"):
-            _check(name, getattr(self, name), lo=0.0, lo_open=True)
-        _check("lookahead_gain", self.lookahead_gain, lo=1.0)
-        m = self.max_recoveries
-        if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 1:
-            raise ValueError(f"max_recoveries must be an integer >= 1, got {m!r}")
+        validate_params(self)
 
 
 RECOVERY_STAGES = ("escape", "lookahead", "replan")

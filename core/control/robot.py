@@ -21,7 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..robot import RobotParams, _check  # noqa: F401  (re-exported: RobotParams lives in core.robot)
+from ..params import check_number
+from ..robot import RobotParams  # noqa: F401  (re-exported: RobotParams lives in core.robot)
 
 __all__ = ["RobotParams", "RobotState", "euler_step", "arc_step", "arc_rollout", "euler_rollout", "wrap_angle"]
 
@@ -48,8 +49,7 @@ class RobotState:
 
     def __post_init__(self) -> None:
         for name in ("x_m", "y_m", "yaw_rad", "v_mps", "omega_radps"):
-            _check(name, getattr(self, name))
-            object.__setattr__(self, name, float(getattr(self, name)))
+            object.__setattr__(self, name, check_number(f"RobotState.{name}", getattr(self, name)))
 
     @property
     def xy(self) -> np.ndarray:
@@ -66,7 +66,7 @@ def euler_step(state: RobotState, v_mps: float, omega_radps: float, dt_s: float)
 
     The commanded ``(v, omega)`` becomes the new state's velocity.
     """
-    dt = _check("dt_s", dt_s, lo=0.0, lo_open=True, unit=" [s]")
+    dt = check_number("dt_s", dt_s, lo=0.0, lo_open=True, unit="s")
     th = state.yaw_rad
     return RobotState(
         state.x_m + v_mps * dt * math.cos(th),
@@ -83,7 +83,7 @@ def arc_step(state: RobotState, v_mps: float, omega_radps: float, dt_s: float) -
     x' = x + v/omega (sin(theta + omega dt) - sin theta), y' = y - v/omega (cos(theta + omega dt) -
     cos theta); a straight line when omega = 0. The limit of Eq 17 as its step goes to 0.
     """
-    dt = _check("dt_s", dt_s, lo=0.0, lo_open=True, unit=" [s]")
+    dt = check_number("dt_s", dt_s, lo=0.0, lo_open=True, unit="s")
     xy = arc_rollout(state.x_m, state.y_m, state.yaw_rad, np.array([v_mps]), np.array([omega_radps]),
                      np.array([dt]))[0, -1]
     return RobotState(float(xy[0]), float(xy[1]), float(wrap_angle(xy[2])), v_mps, omega_radps)
@@ -118,7 +118,7 @@ def arc_rollout(x_m: float, y_m: float, yaw_rad: float, v_mps: np.ndarray, omega
 
 def euler_rollout(state: RobotState, v_mps: float, omega_radps: float, dt_s: float, n_steps: int) -> np.ndarray:
     """Poses ``(n_steps + 1, 3)`` from repeated Eq 17 steps with a constant command (start included)."""
-    dt = _check("dt_s", dt_s, lo=0.0, lo_open=True, unit=" [s]")
+    dt = check_number("dt_s", dt_s, lo=0.0, lo_open=True, unit="s")
     n = int(n_steps)
     if n < 0:
         raise ValueError(f"n_steps must be >= 0, got {n_steps!r}")

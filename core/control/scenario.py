@@ -27,7 +27,8 @@ from scipy import ndimage
 
 from ..grid import GridMap, as_cell
 from .dwa import DwaParams, RecoveryParams, TrackPath, clearance_field
-from .robot import RobotParams, RobotState, _check
+from ..params import param, validate_params
+from .robot import RobotParams, RobotState
 from .simulate import SimParams, TrackResult, simulate
 from .world import MovingObstacle, World
 
@@ -35,74 +36,59 @@ __all__ = ["ScenarioParams", "Scenario", "paper_scenario", "PlannedPath", "plan_
            "cspace_grid", "TrackingRun", "run_tracking", "timed_scenario"]
 
 
-def _range(name: str, value, *, lo: float, hi: float = math.inf) -> tuple[float, float]:
-    try:
-        a, b = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a pair (low, high), got {value!r}") from None
-    if not (math.isfinite(a) and math.isfinite(b)) or a < lo or b > hi or a > b:
-        raise ValueError(f"{name} must satisfy {lo} <= low <= high <= {hi}, got {value!r}")
-    return (a, b)
-
 
 @dataclass(frozen=True)
 class ScenarioParams:
     """Where and how big the Section 4.4 obstacles are (ours; the paper shows one figure)."""
 
-    static_fraction: tuple[float, float] = (0.4, 0.7)
-    """Range of path-length fractions for the unknown static obstacle's centre. Within [0, 1]."""
-    static_radius_m: float = 0.5
-    """Radius [m] of the unknown obstacle's disc of cells (at least the one cell under its centre).
-    Must be > 0."""
-    mover_fraction: tuple[float, float] = (0.2, 0.4)
-    """Range of path-length fractions where the mover crosses the path. Within [0, 1]."""
-    mover_radius_m: float = 0.3
-    """Mover disc radius [m] (a person). Must be > 0."""
-    mover_speed_mps: tuple[float, float] = (0.4, 0.8)
-    """Range of mover speeds [m/s] (Sec 4.6.2 has pedestrians at 0.5-1.5 m/s). Low >= 0."""
-    mover_span_m: float = 4.0
-    """Max distance [m] the mover goes on each side of the path (less where walls are closer).
-    Must be > 0."""
-    mover_end_gap_m: float = 0.3
-    """At each end of its route the mover keeps at least this gap [m] from a robot on the path
-    (so the robot can pass while the mover is at either end). Must be >= 0."""
-    mover_repeat: str = "pingpong"
-    """The mover's route: "pingpong" (back and forth across the path) or "once" (cross and stop)."""
-    mover_timing: str = "dry-run"
-    """How :func:`run_tracking` times the mover's crossing: "dry-run" (simulate the robot once
-    without the mover and put the mover on the path when that robot passes nearest the crossing)
-    or "speed" (``arrival_speed_mps``). :func:`paper_scenario` alone uses the speed unless given
-    ``arrival``."""
-    arrival_speed_mps: float = 0.8
-    """Mean robot speed [m/s] assumed to time the mover's crossing without a dry run (and when the
-    dry run never came within ``arrival_match_m`` of the crossing). Must be > 0."""
-    arrival_match_m: float = 1.0
-    """A dry run's nearest approach to the crossing must be within this [m] to time the mover.
-    Must be > 0."""
-    sensor_range_m: float = 5.0
-    """The robot's sensor range [m] (World.sensor_range_m). Must be > 0."""
-    endpoint_clearance_m: float = 1.0
-    """Both obstacles stay at least this far [m] (surface to robot surface) from start and goal.
-    Must be >= 0."""
-    attempts: int = 24
-    """Placements tried per obstacle before giving up on it. Must be >= 1."""
+    static_fraction: tuple[float, float] = param(
+        (0.4, 0.7), lo=0.0, hi=1.0,
+        doc="""Range of path-length fractions for the unknown static obstacle's centre. Within [0, 1].""")
+    static_radius_m: float = param(
+        0.5, unit="m", lo=0.0, lo_open=True,
+        doc="""Radius [m] of the unknown obstacle's disc of cells (at least the one cell under its centre).""")
+    mover_fraction: tuple[float, float] = param(
+        (0.2, 0.4), lo=0.0, hi=1.0,
+        doc="""Range of path-length fractions where the mover crosses the path. Within [0, 1].""")
+    mover_radius_m: float = param(
+        0.3, unit="m", lo=0.0, lo_open=True,
+        doc="""Mover disc radius [m] (a person).""")
+    mover_speed_mps: tuple[float, float] = param(
+        (0.4, 0.8), unit="m/s", lo=0.0, source="Sec 4.6.2",
+        doc="""Range of mover speeds [m/s] (Sec 4.6.2 has pedestrians at 0.5-1.5 m/s). Low >= 0.""")
+    mover_span_m: float = param(
+        4.0, unit="m", lo=0.0, lo_open=True,
+        doc="""Max distance [m] the mover goes on each side of the path (less where walls are closer).""")
+    mover_end_gap_m: float = param(
+        0.3, unit="m", lo=0.0,
+        doc="""At each end of its route the mover keeps at least this gap [m] from a robot on the path
+        (so the robot can pass while the mover is at either end).""")
+    mover_repeat: str = param(
+        "pingpong", choices=("pingpong", "once"),
+        doc="""The mover's route: "pingpong" (back and forth across the path) or "once" (cross and stop).""")
+    mover_timing: str = param(
+        "dry-run", choices=("dry-run", "speed"),
+        doc="""How :func:`run_tracking` times the mover's crossing: "dry-run" (simulate the robot once
+        without the mover and put the mover on the path when that robot passes nearest the crossing)
+        or "speed" (``arrival_speed_mps``). :func:`paper_scenario` alone uses the speed unless given
+        ``arrival``.""")
+    arrival_speed_mps: float = param(
+        0.8, unit="m/s", lo=0.0, lo_open=True,
+        doc="""Mean robot speed [m/s] assumed to time the mover's crossing without a dry run (and when the
+        dry run never came within ``arrival_match_m`` of the crossing).""")
+    arrival_match_m: float = param(
+        1.0, unit="m", lo=0.0, lo_open=True,
+        doc="""A dry run's nearest approach to the crossing must be within this [m] to time the mover.""")
+    sensor_range_m: float = param(
+        5.0, unit="m", lo=0.0, lo_open=True,
+        doc="""The robot's sensor range [m] (World.sensor_range_m).""")
+    endpoint_clearance_m: float = param(
+        1.0, unit="m", lo=0.0,
+        doc="""Both obstacles stay at least this far [m] (surface to robot surface) from start and goal.""")
+    attempts: int = param(24, lo=1, doc="""Placements tried per obstacle before giving up on it.""")
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "static_fraction", _range("static_fraction", self.static_fraction, lo=0.0, hi=1.0))
-        object.__setattr__(self, "mover_fraction", _range("mover_fraction", self.mover_fraction, lo=0.0, hi=1.0))
-        object.__setattr__(self, "mover_speed_mps", _range("mover_speed_mps", self.mover_speed_mps, lo=0.0))
-        for name in ("static_radius_m", "mover_radius_m", "mover_span_m", "arrival_speed_mps", "arrival_match_m",
-                     "sensor_range_m"):
-            _check(name, getattr(self, name), lo=0.0, lo_open=True)
-        _check("endpoint_clearance_m", self.endpoint_clearance_m, lo=0.0)
-        _check("mover_end_gap_m", self.mover_end_gap_m, lo=0.0)
-        if self.mover_timing not in ("dry-run", "speed"):
-            raise ValueError(f"mover_timing must be 'dry-run' or 'speed', got {self.mover_timing!r}")
-        if self.mover_repeat not in ("pingpong", "once"):
-            raise ValueError(f"mover_repeat must be 'pingpong' or 'once', got {self.mover_repeat!r}")
-        a = self.attempts
-        if isinstance(a, bool) or not isinstance(a, (int, np.integer)) or a < 1:
-            raise ValueError(f"attempts must be an integer >= 1, got {a!r}")
+        validate_params(self)
 
 
 @dataclass(frozen=True)

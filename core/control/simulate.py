@@ -36,7 +36,8 @@ import numpy as np
 
 from ..grid import GridMap
 from .dwa import ClearanceField, DwaParams, DwaTracker, RecoveryParams, TrackPath, clearance_field
-from .robot import RobotParams, RobotState, _check, arc_rollout
+from ..params import param, validate_params
+from .robot import RobotParams, RobotState, arc_rollout
 from .world import World
 
 __all__ = ["SimParams", "Event", "TrackMetrics", "TrackResult", "simulate", "EVENT_KINDS", "Planner"]
@@ -53,25 +54,23 @@ Planner = Callable[[GridMap, np.ndarray, np.ndarray], "np.ndarray | None"]
 class SimParams:
     """Simulation settings (ours)."""
 
-    goal_tolerance_m: float = 0.3
-    """The goal is reached when the robot's centre is this close [m]. Must be > 0."""
-    timeout_s: float | None = None
-    """Simulated time limit [s]; None = 30 s + 4 x path length / v_max. Must be > 0."""
-    substeps: int = 4
-    """Collision checks per control period of the true motion. Must be >= 1."""
-    record_fan: bool = True
-    """Keep up to DwaParams.fan_size candidate rollouts per step for drawing."""
-    exact_collisions: bool = False
-    """Also prove every stretch between two collision checks free (Lipschitz bisection down to
-    1 mm); False checks the ``substeps`` samples only (the behaviour before disturbances)."""
+    goal_tolerance_m: float = param(
+        0.3, unit="m", lo=0.0, lo_open=True,
+        doc="""The goal is reached when the robot's centre is this close [m].""")
+    timeout_s: float | None = param(
+        None, kind="float", unit="s", lo=0.0, lo_open=True,
+        doc="""Simulated time limit [s]; None = 30 s + 4 x path length / v_max.""")
+    substeps: int = param(
+        4, lo=1, hi=100,
+        doc="""Collision checks per control period of the true motion.""")
+    record_fan: bool = param(True, doc="""Keep up to DwaParams.fan_size candidate rollouts per step for drawing.""")
+    exact_collisions: bool = param(
+        False,
+        doc="""Also prove every stretch between two collision checks free (Lipschitz bisection down to
+        1 mm); False checks the ``substeps`` samples only (the behaviour before disturbances).""")
 
     def __post_init__(self) -> None:
-        _check("goal_tolerance_m", self.goal_tolerance_m, lo=0.0, lo_open=True, unit=" [m]")
-        if self.timeout_s is not None:
-            _check("timeout_s", self.timeout_s, lo=0.0, lo_open=True, unit=" [s]")
-        s = self.substeps
-        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 1 or s > 100:
-            raise ValueError(f"substeps must be an integer in [1, 100], got {s!r}")
+        validate_params(self)
 
 
 @dataclass(frozen=True)

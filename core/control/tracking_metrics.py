@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .dwa import TrackPath
-from .robot import _check
+from ..params import param, validate_params
 from .simulate import TrackResult
 
 __all__ = ["OscillationParams", "RunMeasures", "omega_reversals", "path_errors", "measure_run", "wilson_interval"]
@@ -32,19 +32,18 @@ __all__ = ["OscillationParams", "RunMeasures", "omega_reversals", "path_errors",
 class OscillationParams:
     """How oscillation is detected (ours; the paper gives no definition)."""
 
-    omega_threshold_radps: float = 0.3
-    """|omega| [rad/s] from which a turn counts (below: driving straight or noise). Must be > 0."""
-    episode_reversals: int = 3
-    """Reversals within ``episode_window_s`` that make an oscillation episode. Must be >= 1."""
-    episode_window_s: float = 3.0
-    """Window [s] for an episode. Must be > 0."""
+    omega_threshold_radps: float = param(
+        0.3, unit="rad/s", lo=0.0, lo_open=True,
+        doc="""|omega| [rad/s] from which a turn counts (below: driving straight or noise).""")
+    episode_reversals: int = param(
+        3, lo=1,
+        doc="""Reversals within ``episode_window_s`` that make an oscillation episode.""")
+    episode_window_s: float = param(
+        3.0, unit="s", lo=0.0, lo_open=True,
+        doc="""Window [s] for an episode.""")
 
     def __post_init__(self) -> None:
-        _check("omega_threshold_radps", self.omega_threshold_radps, lo=0.0, lo_open=True, unit=" [rad/s]")
-        _check("episode_window_s", self.episode_window_s, lo=0.0, lo_open=True, unit=" [s]")
-        k = self.episode_reversals
-        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
-            raise ValueError(f"episode_reversals must be an integer >= 1, got {k!r}")
+        validate_params(self)
 
 
 def omega_reversals(t_s: np.ndarray, omega_radps: np.ndarray, threshold_radps: float) -> np.ndarray:

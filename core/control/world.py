@@ -28,7 +28,7 @@ import numpy as np
 
 from ..grid import GridMap
 from .dwa import clearance_field
-from .robot import _check
+from ..params import check_number
 
 __all__ = ["MovingObstacle", "World", "WorldState"]
 
@@ -76,10 +76,10 @@ class MovingObstacle:
     def __post_init__(self) -> None:
         object.__setattr__(self, "position_m", tuple(float(v) for v in _xy(self.position_m, "position_m")))
         object.__setattr__(self, "velocity_mps", tuple(float(v) for v in _xy(self.velocity_mps, "velocity_mps")))
-        _check("radius_m", self.radius_m, lo=0.0, lo_open=True, unit=" [m]")
-        _check("speed_mps", self.speed_mps, lo=0.0, unit=" [m/s]")
-        _check("phase_s", self.phase_s, lo=0.0, unit=" [s]")
-        _check("start_time_s", self.start_time_s, lo=0.0, unit=" [s]")
+        check_number("radius_m", self.radius_m, lo=0.0, lo_open=True, unit="m")
+        check_number("speed_mps", self.speed_mps, lo=0.0, unit="m/s")
+        check_number("phase_s", self.phase_s, lo=0.0, unit="s")
+        check_number("start_time_s", self.start_time_s, lo=0.0, unit="s")
         wp = tuple(tuple(float(v) for v in _xy(p, "waypoints_m[i]")) for p in self.waypoints_m)
         if self.repeat not in ("pingpong", "cycle", "once"):
             raise ValueError(f"repeat must be 'pingpong', 'cycle' or 'once', got {self.repeat!r}")
@@ -103,7 +103,7 @@ class MovingObstacle:
                 raise ValueError(f"{name} must satisfy {'0 <' if name == 'wander_turn_s' else '0 <='} low <= high, "
                                  f"got {getattr(self, name)!r}")
             object.__setattr__(self, name, (a, b))
-        _check("wander_turn_rad", self.wander_turn_rad, lo=0.0, hi=math.pi, unit=" [rad]")
+        check_number("wander_turn_rad", self.wander_turn_rad, lo=0.0, hi=math.pi, unit="rad")
 
     @property
     def mode(self) -> str:
@@ -184,8 +184,8 @@ class World:
             if not isinstance(m, MovingObstacle):
                 raise ValueError(f"movers must be MovingObstacle, got {type(m).__name__}")
         object.__setattr__(self, "movers", movers)
-        _check("sensor_range_m", self.sensor_range_m, lo=0.0, lo_open=True, unit=" [m]")
-        _check("yield_patience_s", self.yield_patience_s, lo=0.0, lo_open=True, unit=" [s]")
+        check_number("sensor_range_m", self.sensor_range_m, lo=0.0, lo_open=True, unit="m")
+        check_number("yield_patience_s", self.yield_patience_s, lo=0.0, lo_open=True, unit="s")
 
     @cached_property
     def true_grid(self) -> GridMap:

@@ -42,13 +42,13 @@ the search goes on and finds one. So adaptive A* succeeds iff an 8-connected pat
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from typing import Literal, Sequence
 
 import numpy as np
 
 from ..grid import GridMap
+from ..params import param, validate_params
 from ..results import PlanResult
 from . import _kernel
 from ._common import build_result, expansions, no_path_reason, timed_search, validate
@@ -75,61 +75,53 @@ EQ7_MODES = ("strict", "inclusive")
 class AdaptiveAStarParams:
     """Parameters of adaptive A*; each paper term can be switched off to measure its effect."""
 
-    stage_weight: bool = True
-    """Use the stage weight (1 + r/R) on h (Eq 3-5). False: weight 1 (plain A* cost). Paper: on."""
-    heading_penalty: bool = True
-    """Add the heading penalty C(n) of Eq 6 to f. Paper: on."""
-    heading_weight: float = 1.0
-    """Multiplier of C(n) [cells of cost per unit of C], finite and >= 0. The paper adds C(n)
-    unscaled (1.0). Ignored when ``heading_penalty`` is False."""
-    adaptive_connectivity: bool = True
-    """Switch among 5/8/13/16 neighbourhoods per node (Fig 5-6). False: the fixed
-    ``fixed_connectivity`` neighbourhood. Paper: on."""
-    fixed_connectivity: int = 8
-    """Neighbourhood used at every node when ``adaptive_connectivity`` is False: 8 (inner ring) or
-    16 (plus knight moves). Ignored otherwise. Default 8."""
-    safety_filter: bool = True
-    """Discard child nodes too close to inner-ring obstacles (Eq 7). Paper: on."""
-    safety_threshold_cells: float = 1.0
-    """Eq 7 threshold [cells], in [0, 1.5]: a child is discarded when an inner-ring obstacle centre
-    lies strictly closer than this to the segment parent -> child. The paper gives no value; 1.0
-    forbids grazing an obstacle vertex diagonally (0.707) and knight moves squeezing past (0.894)
-    while straight moves alongside a wall (1.0) stay allowed. Above sqrt(2) every move out of a
-    cell beside an obstacle would be discarded."""
-    corner_cutting: bool = False
-    """Allow a diagonal move beside one blocked orthogonal cell (never between two). With the
-    safety filter on at threshold >= 0.71 such moves are discarded anyway. Default False."""
-    eq7: Literal["strict", "inclusive"] = "strict"
-    """Eq 7's comparison: ``"strict"`` discards a child when an inner-ring obstacle lies closer
-    than ``safety_threshold_cells`` to the step (d < 1: a straight move alongside a wall stays
-    allowed); ``"inclusive"`` discards d <= threshold (the paper's "distance greater than one grid
-    unit", Sec 1.3) and exempts moves out of the start and into the goal. The default is argued in
-    docs/paper-notes.md ("Eq 7: strict or inclusive")."""
-    complete: bool = True
-    """Defer (never drop) the moves the 5/13 patterns and Eq 7 leave out, releasing them only when
-    the open list runs empty, so a path is found whenever one exists (identical to the paper's
-    search wherever that succeeds). False: the paper's pruned search, which can miss a path."""
+    stage_weight: bool = param(
+        True, source="Eq 3-5",
+        doc="""Use the stage weight (1 + r/R) on h (Eq 3-5). False: weight 1 (plain A* cost). Paper: on.""")
+    heading_penalty: bool = param(
+        True, source="Eq 6",
+        doc="""Add the heading penalty C(n) of Eq 6 to f. Paper: on.""")
+    heading_weight: float = param(
+        1.0, unit="cells", lo=0.0, source="Eq 6",
+        doc="""Multiplier of C(n) [cells of cost per unit of C], finite and >= 0. The paper adds C(n)
+        unscaled (1.0). Ignored when ``heading_penalty`` is False.""")
+    adaptive_connectivity: bool = param(
+        True, source="Fig 5-6",
+        doc="""Switch among 5/8/13/16 neighbourhoods per node (Fig 5-6). False: the fixed
+        ``fixed_connectivity`` neighbourhood. Paper: on.""")
+    fixed_connectivity: int = param(
+        8, choices=(8, 16),
+        doc="""Neighbourhood used at every node when ``adaptive_connectivity`` is False: 8 (inner ring) or
+        16 (plus knight moves). Ignored otherwise. Default 8.""")
+    safety_filter: bool = param(
+        True, source="Eq 7",
+        doc="""Discard child nodes too close to inner-ring obstacles (Eq 7). Paper: on.""")
+    safety_threshold_cells: float = param(
+        1.0, unit="cells", lo=0.0, hi=_MAX_THRESHOLD, source="Eq 7 (value ours)",
+        doc="""Eq 7 threshold [cells], in [0, 1.5]: a child is discarded when an inner-ring obstacle centre
+        lies strictly closer than this to the segment parent -> child. The paper gives no value; 1.0
+        forbids grazing an obstacle vertex diagonally (0.707) and knight moves squeezing past (0.894)
+        while straight moves alongside a wall (1.0) stay allowed. Above sqrt(2) every move out of a
+        cell beside an obstacle would be discarded.""")
+    corner_cutting: bool = param(
+        False,
+        doc="""Allow a diagonal move beside one blocked orthogonal cell (never between two). With the
+        safety filter on at threshold >= 0.71 such moves are discarded anyway. Default False.""")
+    eq7: Literal["strict", "inclusive"] = param(
+        "strict", choices=EQ7_MODES, source="Eq 7, Sec 1.3",
+        doc="""Eq 7's comparison: ``"strict"`` discards a child when an inner-ring obstacle lies closer
+        than ``safety_threshold_cells`` to the step (d < 1: a straight move alongside a wall stays
+        allowed); ``"inclusive"`` discards d <= threshold (the paper's "distance greater than one grid
+        unit", Sec 1.3) and exempts moves out of the start and into the goal. The default is argued in
+        docs/paper-notes.md ("Eq 7: strict or inclusive").""")
+    complete: bool = param(
+        True,
+        doc="""Defer (never drop) the moves the 5/13 patterns and Eq 7 leave out, releasing them only when
+        the open list runs empty, so a path is found whenever one exists (identical to the paper's
+        search wherever that succeeds). False: the paper's pruned search, which can miss a path.""")
 
     def __post_init__(self) -> None:
-        if self.eq7 not in EQ7_MODES:
-            raise ValueError(f"AdaptiveAStarParams.eq7 must be one of {', '.join(EQ7_MODES)}, got {self.eq7!r}")
-        for name in ("stage_weight", "heading_penalty", "adaptive_connectivity", "safety_filter", "corner_cutting",
-                     "complete"):
-            v = getattr(self, name)
-            if not isinstance(v, bool):
-                raise ValueError(f"AdaptiveAStarParams.{name} must be True or False, got {v!r}")
-        if self.fixed_connectivity not in (8, 16) or isinstance(self.fixed_connectivity, bool):
-            raise ValueError(f"AdaptiveAStarParams.fixed_connectivity must be 8 or 16, got {self.fixed_connectivity!r}")
-        w = self.heading_weight
-        if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w < 0:
-            raise ValueError(f"AdaptiveAStarParams.heading_weight must be a finite number >= 0, got {w!r}")
-        t = self.safety_threshold_cells
-        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or not 0 <= t <= _MAX_THRESHOLD:
-            raise ValueError(
-                f"AdaptiveAStarParams.safety_threshold_cells must be a number in [0, {_MAX_THRESHOLD}] cells, got {t!r}"
-            )
-        object.__setattr__(self, "heading_weight", float(w))
-        object.__setattr__(self, "safety_threshold_cells", float(t))
+        validate_params(self)
 
 
 # ----------------------------------------------------------------------------- Eq 3-5
@@ -247,7 +239,7 @@ def _failure_reason(grid: GridMap, s, g, out: dict, params: AdaptiveAStarParams)
     return f"{head}, but {safety} and {pattern}; only switching off both finds a path"
 
 
-def plan_adaptive_astar(grid: GridMap, start, goal, *, params: AdaptiveAStarParams | None = None) -> PlanResult:
+def plan_adaptive_astar(grid: GridMap, start, goal, *, params: AdaptiveAStarParams = AdaptiveAStarParams()) -> PlanResult:
     """Adaptive A* (Eq 3-7, Fig 5-6) from cell ``start`` to cell ``goal`` (both ``(x, y)``).
 
     The trace records, per expanded node, the neighbourhood size chosen (``trace.connectivity``;
@@ -258,7 +250,6 @@ def plan_adaptive_astar(grid: GridMap, start, goal, *, params: AdaptiveAStarPara
     blocked or not integer; no path is a failed result whose reason says why (with
     ``complete=True`` only "no 8-connected path"; otherwise which restriction closed the way).
     """
-    params = AdaptiveAStarParams() if params is None else params
     if not isinstance(params, AdaptiveAStarParams):
         raise ValueError(f"adaptive A* takes AdaptiveAStarParams, got {type(params).__name__}")
     grid = grid.resolve_unknown("obstacle") if isinstance(grid, GridMap) else grid  # unknown is never free here

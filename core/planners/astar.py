@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from ..grid import GridMap
+from ..params import param, validate_params
 from ..results import PlanResult
 from ._common import build_result, expansions, no_path_reason, timed_search, validate
 
@@ -26,23 +27,22 @@ __all__ = ["AStarParams", "plan_traditional_astar"]
 class AStarParams:
     """Parameters of traditional A* and the fixed-neighbourhood planners."""
 
-    corner_cutting: bool = False
-    """Allow a diagonal move beside ONE blocked orthogonal cell (never between two). bool. The
-    paper's baseline does (Fig 7a); MovingAI optima assume it does not. Default False. Knight moves
-    always need both cells they cross free."""
+    corner_cutting: bool = param(
+        False, source="Fig 7a",
+        doc="""Allow a diagonal move beside ONE blocked orthogonal cell (never between two). bool. The
+        paper's baseline does (Fig 7a); MovingAI optima assume it does not. Default False. Knight moves
+        always need both cells they cross free.""")
 
     def __post_init__(self) -> None:
-        if not isinstance(self.corner_cutting, bool):
-            raise ValueError(f"AStarParams.corner_cutting must be True or False, got {self.corner_cutting!r}")
+        validate_params(self)
 
 
-def plan_traditional_astar(grid: GridMap, start, goal, *, params: AStarParams | None = None) -> PlanResult:
+def plan_traditional_astar(grid: GridMap, start, goal, *, params: AStarParams = AStarParams()) -> PlanResult:
     """Traditional A* (Eq 1-2) from cell ``start`` to cell ``goal`` (both ``(x, y)``).
 
     Raises ValueError if start or goal is off the map, blocked or not integer. No path is a
     failed result whose reason says why (e.g. start and goal in separate free regions).
     """
-    params = AStarParams() if params is None else params
     if not isinstance(params, AStarParams):
         raise ValueError(f"traditional A* takes AStarParams, got {type(params).__name__}")
     grid = grid.resolve_unknown("obstacle") if isinstance(grid, GridMap) else grid  # unknown is never free here

@@ -26,11 +26,10 @@ from .neighbourhoods import CONNECTIVITIES
 __all__ = ["plan_fixed", "plan_fixed5", "plan_fixed8", "plan_fixed13", "plan_fixed16"]
 
 
-def plan_fixed(grid: GridMap, start, goal, *, connectivity: int, params: AStarParams | None = None) -> PlanResult:
+def plan_fixed(grid: GridMap, start, goal, *, connectivity: int, params: AStarParams = AStarParams()) -> PlanResult:
     """A* over a fixed ``connectivity`` (5, 8, 13 or 16) neighbourhood; result named ``fixed<N>``."""
     if connectivity not in CONNECTIVITIES or isinstance(connectivity, bool):
         raise ValueError(f"connectivity must be one of {CONNECTIVITIES}, got {connectivity!r}")
-    params = AStarParams() if params is None else params
     if not isinstance(params, AStarParams):
         raise ValueError(f"fixed-neighbourhood A* takes AStarParams, got {type(params).__name__}")
     grid = grid.resolve_unknown("obstacle") if isinstance(grid, GridMap) else grid  # unknown is never free here
@@ -47,21 +46,21 @@ def plan_fixed(grid: GridMap, start, goal, *, connectivity: int, params: AStarPa
     return build_result(f"fixed{connectivity}", grid, s, g, out, dt, params, reason=reason)
 
 
-def plan_fixed5(grid: GridMap, start, goal, *, params: AStarParams | None = None) -> PlanResult:
+def plan_fixed5(grid: GridMap, start, goal, *, params: AStarParams = AStarParams()) -> PlanResult:
     """A* over the forward 5-neighbourhood (see :func:`plan_fixed`)."""
     return plan_fixed(grid, start, goal, connectivity=5, params=params)
 
 
-def plan_fixed8(grid: GridMap, start, goal, *, params: AStarParams | None = None) -> PlanResult:
+def plan_fixed8(grid: GridMap, start, goal, *, params: AStarParams = AStarParams()) -> PlanResult:
     """A* over the 8-neighbourhood (see :func:`plan_fixed`)."""
     return plan_fixed(grid, start, goal, connectivity=8, params=params)
 
 
-def plan_fixed13(grid: GridMap, start, goal, *, params: AStarParams | None = None) -> PlanResult:
+def plan_fixed13(grid: GridMap, start, goal, *, params: AStarParams = AStarParams()) -> PlanResult:
     """A* over the forward 13-neighbourhood (see :func:`plan_fixed`)."""
     return plan_fixed(grid, start, goal, connectivity=13, params=params)
 
 
-def plan_fixed16(grid: GridMap, start, goal, *, params: AStarParams | None = None) -> PlanResult:
+def plan_fixed16(grid: GridMap, start, goal, *, params: AStarParams = AStarParams()) -> PlanResult:
     """A* over the 16-neighbourhood (see :func:`plan_fixed`)."""
     return plan_fixed(grid, start, goal, connectivity=16, params=params)

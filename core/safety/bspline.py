@@ -34,6 +34,7 @@ from numba import njit
 from scipy.interpolate import BSpline
 
 from ..grid import GridMap
+from ..params import param, validate_params
 from .segments import check_path_cells
 
 __all__ = ["BSplineParams", "SmoothResult", "smooth_bspline", "polyline_clearance_m"]
@@ -43,39 +44,25 @@ __all__ = ["BSplineParams", "SmoothResult", "smooth_bspline", "polyline_clearanc
 class BSplineParams:
     """Cubic B-spline smoothing (Eq 8-10) with a clearance guarantee."""
 
-    spacing_m: float | None = None
-    """Spacing [m] of the returned samples along the curve; None = half a grid cell. Must be > 0."""
-    robot_radius_m: float = 0.4
-    """Robot radius [m] the curve must keep from every obstacle square. Must be >= 0."""
-    margin_m: float = 0.1
-    """Extra clearance [m] on top of the radius. Must be >= 0."""
-    degree: int = 3
-    """B-spline degree. The paper's curve is cubic; fixed at 3."""
-    check_step_cells: float = 0.1
-    """Spacing [cells] of the clearance check samples along the curve. Must be in (0, 1]."""
-    max_iterations: int = 10
-    """Rounds of local fixing (raising control point multiplicity). Must be in [1, 100]."""
+    spacing_m: float | None = param(
+        None, kind="float", unit="m", lo=0.0, lo_open=True,
+        doc="""Spacing [m] of the returned samples along the curve; None = half a grid cell.""")
+    robot_radius_m: float = param(
+        0.4, unit="m", lo=0.0,
+        doc="""Robot radius [m] the curve must keep from every obstacle square.""")
+    margin_m: float = param(0.1, unit="m", lo=0.0, doc="""Extra clearance [m] on top of the radius.""")
+    degree: int = param(
+        3, choices=(3,), source="Eq 8-10",
+        doc="""B-spline degree. The paper's curve is cubic; fixed at 3.""")
+    check_step_cells: float = param(
+        0.1, unit="cells", lo=0.0, hi=1.0, lo_open=True,
+        doc="""Spacing [cells] of the clearance check samples along the curve.""")
+    max_iterations: int = param(
+        10, lo=1, hi=100,
+        doc="""Rounds of local fixing (raising control point multiplicity).""")
 
     def __post_init__(self) -> None:
-        def num(name: str, v) -> float:
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(float(v)):
-                raise ValueError(f"{name} must be a finite number, got {v!r}")
-            return float(v)
-
-        if self.spacing_m is not None and num("spacing_m", self.spacing_m) <= 0.0:
-            raise ValueError(f"spacing_m must be > 0 [m] (or None), got {self.spacing_m!r}")
-        if num("robot_radius_m", self.robot_radius_m) < 0.0:
-            raise ValueError(f"robot_radius_m must be >= 0 [m], got {self.robot_radius_m!r}")
-        if num("margin_m", self.margin_m) < 0.0:
-            raise ValueError(f"margin_m must be >= 0 [m], got {self.margin_m!r}")
-        if self.degree != 3 or isinstance(self.degree, bool):
-            raise ValueError(f"degree must be 3 (the paper's cubic B-spline), got {self.degree!r}")
-        c = num("check_step_cells", self.check_step_cells)
-        if not 0.0 < c <= 1.0:
-            raise ValueError(f"check_step_cells must be in (0, 1] [cells], got {self.check_step_cells!r}")
-        it = self.max_iterations
-        if isinstance(it, bool) or not isinstance(it, (int, np.integer)) or not 1 <= it <= 100:
-            raise ValueError(f"max_iterations must be an integer in [1, 100], got {it!r}")
+        validate_params(self)
 
     @property
     def bound_m(self) -> float:

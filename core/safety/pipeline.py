@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from ..grid import GridMap
+from ..params import param, validate_params
 from ..planners import AdaptiveAStarParams, AStarParams, plan
 from ..results import PlanMetrics, PlanResult
 from ..robot import RobotParams
@@ -67,36 +68,36 @@ def parse_mode(mode: str) -> tuple[str, bool, bool]:
 class PipelineParams:
     """Every stage's parameters, and which stages run."""
 
-    mode: str = "full"
-    """Which stages run, see :data:`MODES`. Default ``"full"`` (adaptive A* + Q-learning + B-spline)."""
-    adaptive: AdaptiveAStarParams = field(default_factory=AdaptiveAStarParams)
-    """Adaptive A* (Eq 3-7), used by the ``adaptive*``/``full`` modes."""
-    traditional: AStarParams = field(default_factory=AStarParams)
-    """Traditional A* (Eq 1-2), used by the ``traditional*`` modes."""
-    segment_threshold_cells: float = DEFAULT_SEGMENT_THRESHOLD_CELLS
-    """Unsafe-segment threshold [cells]: a node is unsafe at clearance <= this (Sec 2.3.2: 2).
-    Must be finite and >= 0."""
-    qlearning: QLearningParams = field(default_factory=QLearningParams)
-    """Q-learning repair (Eq 11-15)."""
-    bspline: BSplineParams = field(default_factory=BSplineParams)
-    """B-spline smoothing (Eq 8-10). Its ``robot_radius_m``/``margin_m`` are set from
-    :attr:`robot` when the pipeline runs (one robot model for every stage)."""
-    robot: RobotParams = field(default_factory=RobotParams)
-    """The robot: footprint (``radius_m``, ``margin_m``) for the robot profile and the B-spline."""
-    safety: SafetyParams = field(default_factory=SafetyParams)
-    """Safety profile (``robot``: metres and the footprint, default; ``paper``: the paper's cell
-    definitions) and how unknown cells are read. See :mod:`core.safety.profile`."""
+    mode: str = param(
+        "full", kind="text",
+        doc="""Which stages run, see :data:`MODES`. Default ``"full"`` (adaptive A* + Q-learning + B-spline).""")
+    adaptive: AdaptiveAStarParams = param(
+        default_factory=AdaptiveAStarParams, source="Eq 3-7",
+        doc="""Adaptive A* (Eq 3-7), used by the ``adaptive*``/``full`` modes.""")
+    traditional: AStarParams = param(
+        default_factory=AStarParams, source="Eq 1-2",
+        doc="""Traditional A* (Eq 1-2), used by the ``traditional*`` modes.""")
+    segment_threshold_cells: float = param(
+        DEFAULT_SEGMENT_THRESHOLD_CELLS, unit="cells", lo=0.0, source="Sec 2.3.2",
+        doc="""Unsafe-segment threshold [cells]: a node is unsafe at clearance <= this (Sec 2.3.2: 2).""")
+    qlearning: QLearningParams = param(
+        default_factory=QLearningParams, source="Eq 11-15",
+        doc="""Q-learning repair (Eq 11-15).""")
+    bspline: BSplineParams = param(
+        default_factory=BSplineParams, source="Eq 8-10",
+        doc="""B-spline smoothing (Eq 8-10). Its ``robot_radius_m``/``margin_m`` are set from
+        :attr:`robot` when the pipeline runs (one robot model for every stage).""")
+    robot: RobotParams = param(
+        default_factory=RobotParams,
+        doc="""The robot: footprint (``radius_m``, ``margin_m``) for the robot profile and the B-spline.""")
+    safety: SafetyParams = param(
+        default_factory=SafetyParams,
+        doc="""Safety profile (``robot``: metres and the footprint, default; ``paper``: the paper's cell
+        definitions) and how unknown cells are read. See :mod:`core.safety.profile`.""")
 
     def __post_init__(self) -> None:
         parse_mode(self.mode)
-        for name, cls in (("adaptive", AdaptiveAStarParams), ("traditional", AStarParams),
-                          ("qlearning", QLearningParams), ("bspline", BSplineParams),
-                          ("robot", RobotParams), ("safety", SafetyParams)):
-            if not isinstance(getattr(self, name), cls):
-                raise ValueError(f"PipelineParams.{name} must be a {cls.__name__}, got {type(getattr(self, name)).__name__}")
-        t = self.segment_threshold_cells
-        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t < 0:
-            raise ValueError(f"PipelineParams.segment_threshold_cells must be a finite number >= 0 [cells], got {t!r}")
+        validate_params(self)
 
     @property
     def planner(self) -> str:

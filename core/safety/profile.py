@@ -43,6 +43,7 @@ from scipy import ndimage
 from ..clearance import footprint_radius_cells
 from ..errors import blocked_error
 from ..grid import Cell, GridMap
+from ..params import param, validate_params
 from ..results import UNSAFE_CLEARANCE_CELLS, PlanResult, path_metrics
 from ..robot import RobotParams
 from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS
@@ -69,17 +70,16 @@ UNKNOWN_POLICIES = ("obstacle", "free")
 class SafetyParams:
     """Which safety profile the stages measure with, and how unknown space is read."""
 
-    profile: str = "robot"
-    """``"robot"`` (metres, the robot's footprint; default) or ``"paper"`` (the paper's grid-cell
-    definitions, for reproducing Tables 4-5). See :mod:`core.safety.profile`."""
-    unknown: str = "obstacle"
-    """How unknown (unmapped) cells are planned: ``"obstacle"`` (default, safe) or ``"free"``."""
+    profile: str = param(
+        "robot", choices=SAFETY_PROFILES,
+        doc="""``"robot"`` (metres, the robot's footprint; default) or ``"paper"`` (the paper's grid-cell
+        definitions, for reproducing Tables 4-5). See :mod:`core.safety.profile`.""")
+    unknown: str = param(
+        "obstacle", choices=UNKNOWN_POLICIES,
+        doc="""How unknown (unmapped) cells are planned: ``"obstacle"`` (default, safe) or ``"free"``.""")
 
     def __post_init__(self) -> None:
-        if self.profile not in SAFETY_PROFILES:
-            raise ValueError(f"safety profile must be one of {', '.join(SAFETY_PROFILES)}, got {self.profile!r}")
-        if self.unknown not in UNKNOWN_POLICIES:
-            raise ValueError(f"unknown must be one of {', '.join(UNKNOWN_POLICIES)}, got {self.unknown!r}")
+        validate_params(self)
 
 
 @dataclass(frozen=True, eq=False)

@@ -48,6 +48,7 @@ import numpy as np
 from numba import njit
 
 from ..grid import GridMap
+from ..params import param, validate_params
 from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS, UnsafeSegment, check_path_cells, find_unsafe_segments
 
 __all__ = [
@@ -74,137 +75,121 @@ _DXc = (0, 0, -1, 1, -1, 1, -1, 1)  # the same, as constants for the compiled dr
 _DYc = (1, -1, 0, 0, 1, 1, -1, -1)
 
 
-def _check(name: str, value, lo: float, hi: float, *, lo_open: bool = False, hi_open: bool = False, integer: bool = False):
-    """Raise ValueError naming field, value and range unless ``value`` is a finite number in range."""
-    rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number in {rng}, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) and not (v == hi == math.inf):
-        raise ValueError(f"{name} must be a finite number in {rng}, got {value!r}")
-    if integer and v != int(v):
-        raise ValueError(f"{name} must be an integer in {rng}, got {value!r}")
-    if v < lo or v > hi or (lo_open and v == lo) or (hi_open and v == hi):
-        raise ValueError(f"{name} must be in {rng}, got {value!r}")
-
 
 @dataclass(frozen=True)
 class QLearningParams:
     """Tabular Q-learning for one unsafe segment. Defaults: Sec 3.1 and Eq 14, plus our choices."""
 
-    alpha: float = 0.1
-    """Learning rate of Eq 15 [-]. Paper Sec 3.1. Must be in (0, 1]."""
-    gamma: float = 0.9
-    """Discount factor of Eq 15 [-]. Paper Sec 3.1. Must be in [0, 1)."""
-    epsilon: float = 0.2
-    """Exploration rate of the epsilon-greedy policy at the first episode [-]. Paper Sec 3.1. In [0, 1]."""
-    epsilon_decay: float = 1.0
-    """Per-episode factor on epsilon (the abstract's "adaptive exploration") [-]. 1 = constant (the
-    paper's 0.2 throughout). Must be in (0, 1]."""
-    epsilon_min: float = 0.0
-    """Floor for the decayed epsilon [-]. Must be in [0, epsilon]."""
-    reward_goal: float = 100.0
-    """Reward on entering the sub-goal [-]. Eq 14. Must be > 0."""
-    reward_collision: float = -50.0
-    """Reward of a collision (obstacle, off the window, cut corner) [-]. Eq 14. Must be < 0."""
-    step_cost: float = 1.0
-    """Constant cost of every other step (the ``-1`` of Eq 14) [-]. Must be >= 0."""
-    distance_weight: float = 0.2
-    """lambda of Eq 14: cost per cell of Euclidean distance to the sub-goal [1/cell]. Must be >= 0."""
-    clearance_weight: float = 1.0
-    """Cost per cell of clearance missing below ``clearance_target_cells`` [1/cell]. Ours, not in
-    the paper (see module doc); 0 gives Eq 14 exactly. Must be >= 0."""
-    clearance_target_cells: float = 3.0
-    """Clearance above which a cell costs nothing extra [cells]. Must be > 0."""
-    q_init: str = "heuristic"
-    """Initial Q-table: ``"heuristic"`` (optimistic values of the straight obstacle-free run to
-    the sub-goal, see ``_init_q``; ours, learns far faster) or ``"zero"`` (all 0, the textbook
-    start; the paper does not say). Either converges to the same Q*."""
-    episodes: int = 2000
-    """Cap on learning episodes per segment, each from the sub-start (see ``check_every``).
-    Must be in [1, 1_000_000]."""
-    check_every: int = 50
-    """Every this many episodes the greedy route is rolled out; 0 = never (run all episodes).
-    Must be in [0, 1_000_000]."""
-    patience: int = 3
-    """Stop learning once the greedy route has reached the sub-goal, unchanged, at this many
-    checks in a row. Must be in [1, 1_000]."""
-    max_steps_per_episode: int | None = None
-    """Step cap per episode; None = 4 x (window width + height). Must be in [1, 10_000_000]."""
-    window_margin_cells: int = 3
-    """Cells added on each side of the segment's bounding box to make the learning window in the
-    first repair round; round ``k`` (0-based) uses ``window_margin_cells * (k + 1)`` (see
-    ``repair_rounds``). Must be in [0, 10_000]."""
-    repair_rounds: int = 3
-    """Rounds of :func:`repair_path` (ours; the paper re-plans each segment once, = 1). After a
-    round the unsafe segments of the repaired path are found again and those still unsafe are
-    re-planned with a wider window and a stronger clearance term (``round_clearance_growth``),
-    if the window holds a route whose nodes all keep more clearance than the segment's worst node;
-    a later round's route replaces the current one only if it passes the acceptance rule *and*
-    improves the route (higher min clearance, or fewer nodes at or below the threshold at the same
-    min). Stops early when a round changes nothing. Default 3: on ``tunnel:7`` round 0 leaves 3
-    nodes beside a wall, rounds 1-2 remove them; on the paper maps 72 -> 56 unsafe nodes
-    (docs/paper-notes.md, "Eq 11-15"). Must be in [1, 20]."""
-    round_clearance_growth: float = 3.0
-    """Factor on ``clearance_weight`` per repair round (round ``k`` uses ``clearance_weight *
-    round_clearance_growth**k``: 1, 3, 9; ours) [-]. A wider window alone does not help: with
-    gamma = 0.9 each extra step of a detour costs about ``(1 - gamma) * reward_goal`` = 10 of
-    discounted goal reward, far more than weight 1 saves per wall-side node, so the learned route
-    stays by the wall. Weight 9 outweighs it; using it from round 0 on every segment makes learning
-    slower and worse (more greedy rollouts that fail), so it is kept for the segments that need it.
-    ``clearance_weight = 0`` stays 0 (Eq 14 exactly) in every round. Must be in [1, 100]."""
-    clearance_target_extra_m: float = 0.1
-    """Robot safety profile only: the clearance term's target is the robot's ``radius + margin``
-    plus this [m] (the paper profile uses ``clearance_target_cells``). Ours. Must be >= 0."""
-    window_margin_m: float = 0.6
-    """Robot safety profile only: the first round's window margin [m] (at least
-    ``window_margin_cells`` cells), grown per round as ``window_margin_cells`` is; wide enough for a
-    route that keeps ``radius + margin`` beside the old one. Ours. Must be >= 0."""
-    max_window_cells: int = 250_000
-    """Largest learning window [cells]; a segment whose window is larger is kept with a reason
-    (its Q-table would take 64 bytes per cell). Must be in [4, 100_000_000]."""
-    seed: int = 0
-    """Seed of the kernel's generator (mixed with the segment's index). Must be an int >= 0."""
-    trace_max_episodes: int = 200
-    """At most this many episodes' trajectories are kept in the trace (evenly spaced, first and
-    last included). Must be in [0, 100_000]; 1 keeps only the last."""
-    trace_max_points: int = 200
-    """Each kept trajectory (and greedy route) is subsampled to at most this many points (ends
-    kept). In [2, 100_000]."""
-    trace_max_greedy: int = 40
-    """At most this many of the greedy routes rolled out every ``check_every`` episodes are kept in
-    the trace (evenly spaced, the last check included), for the studio's "greedy path while
-    learning". Must be in [0, 10_000]; 0 keeps none."""
+    alpha: float = param(
+        0.1, lo=0.0, hi=1.0, lo_open=True, source="Eq 15, Sec 3.1",
+        doc="""Learning rate of Eq 15 [-]. Paper Sec 3.1.""")
+    gamma: float = param(
+        0.9, lo=0.0, hi=1.0, hi_open=True, source="Eq 15, Sec 3.1",
+        doc="""Discount factor of Eq 15 [-]. Paper Sec 3.1.""")
+    epsilon: float = param(
+        0.2, lo=0.0, hi=1.0, source="Sec 3.1",
+        doc="""Exploration rate of the epsilon-greedy policy at the first episode [-]. Paper Sec 3.1. In [0, 1].""")
+    epsilon_decay: float = param(
+        1.0, lo=0.0, hi=1.0, lo_open=True,
+        doc="""Per-episode factor on epsilon (the abstract's "adaptive exploration") [-]. 1 = constant (the
+        paper's 0.2 throughout).""")
+    epsilon_min: float = param(
+        0.0, lo=0.0, hi="epsilon",
+        doc="""Floor for the decayed epsilon [-].""")
+    reward_goal: float = param(
+        100.0, lo=0.0, hi=1e12, lo_open=True, source="Eq 14",
+        doc="""Reward on entering the sub-goal [-]. Eq 14.""")
+    reward_collision: float = param(
+        -50.0, lo=-1e12, hi=0.0, hi_open=True, source="Eq 14",
+        doc="""Reward of a collision (obstacle, off the window, cut corner) [-]. Eq 14.""")
+    step_cost: float = param(
+        1.0, lo=0.0, hi=1e12, source="Eq 14",
+        doc="""Constant cost of every other step (the ``-1`` of Eq 14) [-].""")
+    distance_weight: float = param(
+        0.2, unit="1/cell", lo=0.0, hi=1e12, source="Eq 14",
+        doc="""lambda of Eq 14: cost per cell of Euclidean distance to the sub-goal [1/cell].""")
+    clearance_weight: float = param(
+        1.0, unit="1/cell", lo=0.0, hi=1e12,
+        doc="""Cost per cell of clearance missing below ``clearance_target_cells`` [1/cell]. Ours, not in
+        the paper (see module doc); 0 gives Eq 14 exactly.""")
+    clearance_target_cells: float = param(
+        3.0, unit="cells", lo=0.0, hi=1e12, lo_open=True,
+        doc="""Clearance above which a cell costs nothing extra [cells].""")
+    q_init: str = param(
+        "heuristic", choices=("heuristic", "zero"),
+        doc="""Initial Q-table: ``"heuristic"`` (optimistic values of the straight obstacle-free run to
+        the sub-goal, see ``_init_q``; ours, learns far faster) or ``"zero"`` (all 0, the textbook
+        start; the paper does not say). Either converges to the same Q*.""")
+    episodes: int = param(
+        2000, lo=1, hi=1_000_000,
+        doc="""Cap on learning episodes per segment, each from the sub-start (see ``check_every``).""")
+    check_every: int = param(
+        50, lo=0, hi=1_000_000,
+        doc="""Every this many episodes the greedy route is rolled out; 0 = never (run all episodes).""")
+    patience: int = param(
+        3, lo=1, hi=1_000,
+        doc="""Stop learning once the greedy route has reached the sub-goal, unchanged, at this many
+        checks in a row.""")
+    max_steps_per_episode: int | None = param(
+        None, kind="int", lo=1, hi=10_000_000,
+        doc="""Step cap per episode; None = 4 x (window width + height).""")
+    window_margin_cells: int = param(
+        3, unit="cells", lo=0, hi=10_000,
+        doc="""Cells added on each side of the segment's bounding box to make the learning window in the
+        first repair round; round ``k`` (0-based) uses ``window_margin_cells * (k + 1)`` (see
+        ``repair_rounds``).""")
+    repair_rounds: int = param(
+        3, lo=1, hi=20,
+        doc="""Rounds of :func:`repair_path` (ours; the paper re-plans each segment once, = 1). After a
+        round the unsafe segments of the repaired path are found again and those still unsafe are
+        re-planned with a wider window and a stronger clearance term (``round_clearance_growth``),
+        if the window holds a route whose nodes all keep more clearance than the segment's worst node;
+        a later round's route replaces the current one only if it passes the acceptance rule *and*
+        improves the route (higher min clearance, or fewer nodes at or below the threshold at the same
+        min). Stops early when a round changes nothing. Default 3: on ``tunnel:7`` round 0 leaves 3
+        nodes beside a wall, rounds 1-2 remove them; on the paper maps 72 -> 56 unsafe nodes
+        (docs/paper-notes.md, "Eq 11-15").""")
+    round_clearance_growth: float = param(
+        3.0, lo=1.0, hi=100.0,
+        doc="""Factor on ``clearance_weight`` per repair round (round ``k`` uses ``clearance_weight *
+        round_clearance_growth**k``: 1, 3, 9; ours) [-]. A wider window alone does not help: with
+        gamma = 0.9 each extra step of a detour costs about ``(1 - gamma) * reward_goal`` = 10 of
+        discounted goal reward, far more than weight 1 saves per wall-side node, so the learned route
+        stays by the wall. Weight 9 outweighs it; using it from round 0 on every segment makes learning
+        slower and worse (more greedy rollouts that fail), so it is kept for the segments that need it.
+        ``clearance_weight = 0`` stays 0 (Eq 14 exactly) in every round.""")
+    clearance_target_extra_m: float = param(
+        0.1, unit="m", lo=0.0, hi=1e6,
+        doc="""Robot safety profile only: the clearance term's target is the robot's ``radius + margin``
+        plus this [m] (the paper profile uses ``clearance_target_cells``). Ours.""")
+    window_margin_m: float = param(
+        0.6, unit="m", lo=0.0, hi=1e6,
+        doc="""Robot safety profile only: the first round's window margin [m] (at least
+        ``window_margin_cells`` cells), grown per round as ``window_margin_cells`` is; wide enough for a
+        route that keeps ``radius + margin`` beside the old one. Ours.""")
+    max_window_cells: int = param(
+        250_000, unit="cells", lo=4, hi=100_000_000,
+        doc="""Largest learning window [cells]; a segment whose window is larger is kept with a reason
+        (its Q-table would take 64 bytes per cell).""")
+    seed: int = param(
+        0, lo=0, hi=2**63 - 1,
+        doc="""Seed of the kernel's generator (mixed with the segment's index).""")
+    trace_max_episodes: int = param(
+        200, lo=0, hi=100_000,
+        doc="""At most this many episodes' trajectories are kept in the trace (evenly spaced, first and
+        last included).""")
+    trace_max_points: int = param(
+        200, lo=2, hi=100_000,
+        doc="""Each kept trajectory (and greedy route) is subsampled to at most this many points (ends
+        kept). In [2, 100_000].""")
+    trace_max_greedy: int = param(
+        40, lo=0, hi=10_000,
+        doc="""At most this many of the greedy routes rolled out every ``check_every`` episodes are kept in
+        the trace (evenly spaced, the last check included), for the studio's "greedy path while
+        learning".""")
 
     def __post_init__(self) -> None:
-        _check("alpha", self.alpha, 0.0, 1.0, lo_open=True)
-        _check("gamma", self.gamma, 0.0, 1.0, hi_open=True)
-        _check("epsilon", self.epsilon, 0.0, 1.0)
-        _check("epsilon_decay", self.epsilon_decay, 0.0, 1.0, lo_open=True)
-        _check("epsilon_min", self.epsilon_min, 0.0, float(self.epsilon))
-        _check("reward_goal", self.reward_goal, 0.0, 1e12, lo_open=True)
-        _check("reward_collision", self.reward_collision, -1e12, 0.0, hi_open=True)
-        _check("step_cost", self.step_cost, 0.0, 1e12)
-        _check("distance_weight", self.distance_weight, 0.0, 1e12)
-        _check("clearance_weight", self.clearance_weight, 0.0, 1e12)
-        _check("clearance_target_cells", self.clearance_target_cells, 0.0, 1e12, lo_open=True)
-        if self.q_init not in ("heuristic", "zero"):
-            raise ValueError(f"q_init must be 'heuristic' or 'zero', got {self.q_init!r}")
-        _check("episodes", self.episodes, 1, 1_000_000, integer=True)
-        _check("check_every", self.check_every, 0, 1_000_000, integer=True)
-        _check("patience", self.patience, 1, 1_000, integer=True)
-        if self.max_steps_per_episode is not None:
-            _check("max_steps_per_episode", self.max_steps_per_episode, 1, 10_000_000, integer=True)
-        _check("window_margin_cells", self.window_margin_cells, 0, 10_000, integer=True)
-        _check("repair_rounds", self.repair_rounds, 1, 20, integer=True)
-        _check("round_clearance_growth", self.round_clearance_growth, 1.0, 100.0)
-        _check("clearance_target_extra_m", self.clearance_target_extra_m, 0.0, 1e6)
-        _check("window_margin_m", self.window_margin_m, 0.0, 1e6)
-        _check("max_window_cells", self.max_window_cells, 4, 100_000_000, integer=True)
-        _check("seed", self.seed, 0, 2**63 - 1, integer=True)
-        _check("trace_max_episodes", self.trace_max_episodes, 0, 100_000, integer=True)
-        _check("trace_max_points", self.trace_max_points, 2, 100_000, integer=True)
-        _check("trace_max_greedy", self.trace_max_greedy, 0, 10_000, integer=True)
+        validate_params(self)
 
 
 # ---------------------------------------------------------------------------------------------

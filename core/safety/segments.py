@@ -22,12 +22,12 @@ Edge cases, as decided here (docs/paper-notes.md, "Sec 2.3.2 unsafe segments"):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..grid import GridMap
+from ..params import check_number
 
 __all__ = ["UnsafeSegment", "find_unsafe_segments", "DEFAULT_SEGMENT_THRESHOLD_CELLS"]
 
@@ -85,22 +85,10 @@ class UnsafeSegment:
         }
 
 
-def _number(name: str, v) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number, got {v!r}")
-    return float(v)
-
-
 def _threshold_cells(grid: GridMap, threshold_cells: float, threshold_m: float | None) -> float:
     if threshold_m is not None:
-        t = _number("threshold_m", threshold_m)
-        if not math.isfinite(t) or t < 0.0:
-            raise ValueError(f"threshold_m must be a finite number >= 0 [m], got {threshold_m!r}")
-        return t / grid.resolution
-    t = _number("threshold_cells", threshold_cells)
-    if not math.isfinite(t) or t < 0.0:
-        raise ValueError(f"threshold_cells must be a finite number >= 0 [cells], got {threshold_cells!r}")
-    return t
+        return check_number("threshold_m", threshold_m, lo=0.0, unit="m") / grid.resolution
+    return check_number("threshold_cells", threshold_cells, lo=0.0, unit="cells")
 
 
 def check_path_cells(grid: GridMap, path_cells, *, name: str = "path_cells") -> np.ndarray:

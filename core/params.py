@@ -1,0 +1,212 @@
+"""One parameter helper for every params dataclass: each field's unit, range and source in
+``dataclasses.field(metadata=...)``, and one validator.
+
+A params class declares each field with :func:`param`::
+
+    @dataclass(frozen=True)
+    class DwaParams:
+        horizon_s: float = param(0.5, unit="s", lo=0.0, lo_open=True, source="Sec 3.1",
+                                 doc="Prediction horizon: how long each sampled (v, omega) is held.")
+
+        def __post_init__(self) -> None:
+            validate_params(self)
+
+:func:`validate_params` checks every field against its :class:`ParamSpec` (type, finiteness, range, choice)
+and raises one ``ValueError`` naming the class, the field, the value and the range
+(``"DwaParams.dt_s = 0.0: must be in (0, 0.5] [s]"``), as Nav2's
+parameter callback does. A bound may name another field (``hi="v_max_mps"``). Float fields are
+stored as ``float``, int fields as ``int``, pairs as ``(float, float)`` tuples.
+
+The studio's forms and the CLI's ``--set``/``--list-params`` read the same metadata
+(:func:`param_specs`): label units, number input min/max/step, the hover text, the default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import MISSING, dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["ParamSpec", "param", "param_specs", "validate_params", "check_number", "check_pair", "KINDS"]
+
+KINDS = ("float", "int", "bool", "choice", "pair", "text", "nested")
+"""What a field holds: a number (``float``/``int``), ``bool``, one of ``choices``, a ``(low, high)``
+pair of floats, free text, or a nested params dataclass."""
+
+Bound = "float | int | str | None"
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """Unit, range, source and meaning of one params field (kept in the field's metadata)."""
+
+    kind: str
+    """One of :data:`KINDS`."""
+    unit: str = ""
+    """Unit, e.g. ``"m/s"``; ``""`` for a dimensionless value."""
+    lo: float | int | str | None = None
+    """Lower bound (None: none); a string names another field of the same class."""
+    hi: float | int | str | None = None
+    """Upper bound (None: none); a string names another field of the same class."""
+    lo_open: bool = False
+    """True: ``value > lo`` (else ``>=``)."""
+    hi_open: bool = False
+    """True: ``value < hi`` (else ``<=``)."""
+    choices: tuple[Any, ...] = ()
+    """The allowed values of a ``choice`` field."""
+    optional: bool = False
+    """None is allowed (and means what ``doc`` says)."""
+    source: str = "ours"
+    """Where the default comes from: a paper equation or section (``"Eq 14"``, ``"Sec 3.1"``),
+    ``"practice"``, or ``"ours"``."""
+    doc: str = ""
+    """What the field means (the text the studio shows on hover)."""
+
+    @property
+    def range_text(self) -> str:
+        """``"(0, 1]"``-style range, or ``""`` when the field has no numeric bound."""
+        if self.kind not in ("float", "int", "pair") or (self.lo is None and self.hi is None):
+            return ""
+        lo = "-inf" if self.lo is None else _fmt(self.lo)
+        hi = "inf" if self.hi is None else _fmt(self.hi)
+        return f"{'(' if self.lo_open else '['}{lo}, {hi}{')' if self.hi_open else ']'}"
+
+    def describe(self) -> str:
+        """One line: unit, range, choices, source (for ``--list-params`` and hover hints)."""
+        parts = []
+        if self.unit:
+            parts.append(f"[{self.unit}]")
+        if self.range_text:
+            parts.append(f"in {self.range_text}")
+        if self.choices:
+            parts.append("one of " + "|".join(map(str, self.choices)))
+        if self.optional:
+            parts.append("or none")
+        parts.append(f"source: {self.source}")
+        return " ".join(parts)
+
+
+def _fmt(v: Any) -> str:
+    return v if isinstance(v, str) else f"{v:g}"
+
+
+def param(default: Any = MISSING, *, default_factory: Any = MISSING, kind: str | None = None, unit: str = "",
+          lo: Any = None, hi: Any = None, lo_open: bool = False, hi_open: bool = False,
+          choices: tuple[Any, ...] = (), optional: bool | None = None, source: str = "ours",
+          doc: str = "") -> Any:
+    """A dataclass field whose metadata holds its :class:`ParamSpec` (key ``"param"``).
+
+    ``kind`` is inferred from the default when not given (bool, int, float, a tuple = pair, a str with
+    ``choices`` = choice, a ``default_factory`` = nested); ``optional`` defaults to ``default is None``.
+    """
+    if kind is None:
+        d = default
+        if default_factory is not MISSING:
+            kind = "nested"
+        elif choices:
+            kind = "choice"
+        elif isinstance(d, bool):
+            kind = "bool"
+        elif isinstance(d, int):
+            kind = "int"
+        elif isinstance(d, float):
+            kind = "float"
+        elif isinstance(d, tuple):
+            kind = "pair"
+        elif isinstance(d, str):
+            kind = "text"
+        else:
+            raise TypeError(f"param(): give kind= for default {d!r}")
+    if kind not in KINDS:
+        raise TypeError(f"param(): kind must be one of {KINDS}, got {kind!r}")
+    spec = ParamSpec(kind=kind, unit=unit, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, choices=tuple(choices),
+                     optional=(default is None) if optional is None else optional, source=source,
+                     doc=" ".join(doc.split()))
+    if default_factory is not MISSING:
+        return dataclasses.field(default_factory=default_factory, metadata={"param": spec})
+    return dataclasses.field(default=default, metadata={"param": spec})
+
+
+def param_specs(cls_or_obj: Any) -> dict[str, ParamSpec]:
+    """``{field name: ParamSpec}`` of a params dataclass, in field order (fields without one are left out)."""
+    return {f.name: f.metadata["param"] for f in dataclasses.fields(cls_or_obj) if "param" in f.metadata}
+
+
+def check_number(name: str, value: Any, *, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
+                 hi_open: bool = False, integer: bool = False, unit: str = "") -> float:
+    """``value`` as a float (an int when ``integer``), or ValueError naming ``name``, the value and the range.
+
+    Bools are refused; infinity passes only where it is the upper bound itself (``hi=math.inf``).
+    """
+    u = f" [{unit}]" if unit else ""
+    rng = (f"{'(' if lo_open else '['}{'-inf' if lo is None else _fmt(lo)}, "
+           f"{'inf' if hi is None else _fmt(hi)}{')' if hi_open else ']'}")
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value.item()
+    what = "an integer" if integer else "a number"
+    types = (int, np.integer) if integer else (int, float, np.integer, np.floating)
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, types):
+        raise ValueError(f"{name} = {value!r}: must be {what} in {rng}{u}")
+    f = int(value) if integer else float(value)
+    if math.isnan(f) or (math.isinf(f) and not (hi is not None and f == hi)):
+        raise ValueError(f"{name} = {value!r}: must be a finite number in {rng}{u}")
+    if (lo is not None and (f < lo or (lo_open and f <= lo))) or (hi is not None and (f > hi or (hi_open and f >= hi))):
+        raise ValueError(f"{name} = {value!r}: must be in {rng}{u}")
+    return f
+
+
+def check_pair(name: str, value: Any, *, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
+               unit: str = "") -> tuple[float, float]:
+    """``value`` as a ``(low, high)`` float pair with ``lo <= low <= high <= hi``, or ValueError naming it."""
+    try:
+        a, b = value
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {value!r}: must be a pair (low, high){' [' + unit + ']' if unit else ''}") from None
+    a = check_number(name, a, lo=lo, hi=hi, lo_open=lo_open, unit=unit)
+    b = check_number(name, b, lo=lo, hi=hi, lo_open=lo_open, unit=unit)
+    if a > b:
+        raise ValueError(f"{name} = {value!r}: must have low <= high")
+    return (a, b)
+
+
+def validate_params(obj: Any) -> None:
+    """Check every :func:`param` field of frozen dataclass ``obj`` against its spec and store the
+    normalised value (float, int, float pair). Raises ValueError naming ``Class.field``, the value
+    and the range. Fields whose bound names another field are checked after the others."""
+    cls = type(obj).__name__
+    specs = param_specs(obj)
+    nested = {f.name: f.default_factory for f in dataclasses.fields(obj) if "param" in f.metadata
+              and f.metadata["param"].kind == "nested"}
+    later = [n for n, s in specs.items() if isinstance(s.lo, str) or isinstance(s.hi, str)]
+    for name in [n for n in specs if n not in later] + later:
+        s = specs[name]
+        v = getattr(obj, name)
+        label = f"{cls}.{name}"
+        if v is None and s.optional:
+            continue
+        if s.kind in ("float", "int", "pair"):
+            lo = getattr(obj, s.lo) if isinstance(s.lo, str) else s.lo
+            hi = getattr(obj, s.hi) if isinstance(s.hi, str) else s.hi
+            if s.kind == "pair":
+                out: Any = check_pair(label, v, lo=lo, hi=hi, lo_open=s.lo_open, unit=s.unit)
+            else:
+                out = check_number(label, v, lo=lo, hi=hi, lo_open=s.lo_open, hi_open=s.hi_open,
+                                   integer=s.kind == "int", unit=s.unit)
+            object.__setattr__(obj, name, out)
+        elif s.kind == "bool":
+            if not isinstance(v, (bool, np.bool_)):
+                raise ValueError(f"{label} = {v!r}: must be True or False")
+            object.__setattr__(obj, name, bool(v))
+        elif s.kind == "choice":
+            if isinstance(v, bool) or v not in s.choices:
+                raise ValueError(f"{label} = {v!r}: must be one of {', '.join(map(str, s.choices))}")
+        elif s.kind == "text":
+            if not isinstance(v, str):
+                raise ValueError(f"{label} = {v!r}: must be a string")
+        elif s.kind == "nested":
+            want = nested[name]
+            if not isinstance(v, want):
+                raise ValueError(f"{label} must be a {want.__name__}, got a {type(v).__name__}")
