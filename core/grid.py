@@ -31,6 +31,8 @@ from typing import Iterable, Sequence
 import numpy as np
 from scipy import ndimage
 
+from .errors import OffMap, blocked_error
+
 __all__ = ["GridMap", "Cell", "as_cell"]
 
 Cell = tuple[int, int]
@@ -187,8 +189,6 @@ class GridMap:
         """Validate ``cell`` for planning: on the map and free, else :class:`~core.errors.OffMap`,
         :class:`~core.errors.StartBlocked` or :class:`~core.errors.GoalBlocked` (all ValueError)
         naming the cell and its map-frame metres."""
-        from .errors import OffMap, blocked_error
-
         try:
             c = as_cell(cell, name=name)
         except ValueError as exc:
@@ -413,7 +413,7 @@ class GridMap:
         c = c.reshape(-1, 2)
         bad = (c[:, 0] < 0) | (c[:, 0] >= self.width) | (c[:, 1] < 0) | (c[:, 1] >= self.height)
         if bad.any():
-            raise ValueError(f"cell {tuple(int(v) for v in c[bad][0])} is off the map ({self.width} x {self.height})")
+            raise OffMap(f"cell {tuple(int(v) for v in c[bad][0])} is off the map ({self.width} x {self.height})")
         occ = self.occupancy.copy()
         occ[c[:, 1], c[:, 0]] = value
         new = self.with_occupancy(occ)
@@ -439,7 +439,7 @@ class GridMap:
         """A new grid with one cell's state flipped."""
         c = as_cell(cell)
         if not self.in_bounds(c):
-            raise ValueError(f"cell {c} is off the map ({self.width} x {self.height})")
+            raise OffMap(f"cell {c} is off the map ({self.width} x {self.height})")
         return self._edit([c], not bool(self.occupancy[c[1], c[0]]))
 
     def __repr__(self) -> str:

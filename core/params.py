@@ -13,7 +13,7 @@ A params class declares each field with :func:`param`::
 
 :func:`validate_params` checks every field against its :class:`ParamSpec` (type, finiteness, range, choice)
 and raises one ``ValueError`` naming the class, the field, the value and the range
-(``"DwaParams.dt_s = 0.0: must be in (0, 0.5] [s]"``), as Nav2's
+(``"DwaParams.dt_s must be in (0, 0.5] [s], got 0.0"``), as Nav2's
 parameter callback does. A bound may name another field (``hi="v_max_mps"``). Float fields are
 stored as ``float``, int fields as ``int``, pairs as ``(float, float)`` tuples.
 
@@ -149,12 +149,12 @@ def check_number(name: str, value: Any, *, lo: float | None = None, hi: float | 
     what = "an integer" if integer else "a number"
     types = (int, np.integer) if integer else (int, float, np.integer, np.floating)
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, types):
-        raise ValueError(f"{name} = {value!r}: must be {what} in {rng}{u}")
+        raise ValueError(f"{name} must be {what} in {rng}{u}, got {value!r}")
     f = int(value) if integer else float(value)
     if math.isnan(f) or (math.isinf(f) and not (hi is not None and f == hi)):
-        raise ValueError(f"{name} = {value!r}: must be a finite number in {rng}{u}")
+        raise ValueError(f"{name} must be finite and in {rng}{u}, got {value!r}")
     if (lo is not None and (f < lo or (lo_open and f <= lo))) or (hi is not None and (f > hi or (hi_open and f >= hi))):
-        raise ValueError(f"{name} = {value!r}: must be in {rng}{u}")
+        raise ValueError(f"{name} must be in {rng}{u}, got {value!r}")
     return f
 
 
@@ -164,11 +164,11 @@ def check_pair(name: str, value: Any, *, lo: float | None = None, hi: float | No
     try:
         a, b = value
     except (TypeError, ValueError):
-        raise ValueError(f"{name} = {value!r}: must be a pair (low, high){' [' + unit + ']' if unit else ''}") from None
+        raise ValueError(f"{name} must be a pair (low, high){' [' + unit + ']' if unit else ''}, got {value!r}") from None
     a = check_number(name, a, lo=lo, hi=hi, lo_open=lo_open, unit=unit)
     b = check_number(name, b, lo=lo, hi=hi, lo_open=lo_open, unit=unit)
     if a > b:
-        raise ValueError(f"{name} = {value!r}: must have low <= high")
+        raise ValueError(f"{name} must have low <= high, got {value!r}")
     return (a, b)
 
 
@@ -198,14 +198,14 @@ def validate_params(obj: Any) -> None:
             object.__setattr__(obj, name, out)
         elif s.kind == "bool":
             if not isinstance(v, (bool, np.bool_)):
-                raise ValueError(f"{label} = {v!r}: must be True or False")
+                raise ValueError(f"{label} must be True or False, got {v!r}")
             object.__setattr__(obj, name, bool(v))
         elif s.kind == "choice":
             if isinstance(v, bool) or v not in s.choices:
-                raise ValueError(f"{label} = {v!r}: must be one of {', '.join(map(str, s.choices))}")
+                raise ValueError(f"{label} must be one of {', '.join(map(str, s.choices))}, got {v!r}")
         elif s.kind == "text":
             if not isinstance(v, str):
-                raise ValueError(f"{label} = {v!r}: must be a string")
+                raise ValueError(f"{label} must be a string, got {v!r}")
         elif s.kind == "nested":
             want = nested[name]
             if not isinstance(v, want):

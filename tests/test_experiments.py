@@ -29,7 +29,7 @@ from core.experiments import (
     write_report,
 )
 from core.experiments.analysis import CLAIMS, Claim
-from core.experiments.experiments import ABLATIONS, ASTAR_VARIANTS, REDRAW_STRIDE, apply_overrides
+from core.experiments.runners import ABLATIONS, ASTAR_VARIANTS, REDRAW_STRIDE, apply_overrides
 from core.experiments.paper_tables import PAPER_START_GOAL, table4_row, table5_row
 
 PAPER_DIR = Path(__file__).resolve().parent.parent.parent / "shared" / "paper"
@@ -179,7 +179,7 @@ def test_sweep_record_shape(serial_records):
 def test_ablation_variants_change_only_their_term(serial_records):
     """Each ablation row is adaptive A* with one switch flipped: on the same map, the planner with the
     same params reproduces the recorded path length, and the Eq 7 variants match adaptive in its mode."""
-    from core.experiments.experiments import _planner_params
+    from core.experiments.runners import _planner_params
 
     t = _small_tasks()[0]
     recs = {r["variant"]: r for r in serial_records[: len(ASTAR_VARIANTS)]}
@@ -458,7 +458,7 @@ def test_cli_bad_options_exit_2_with_one_line(argv, capsys):
 # ------------------------------------------------------------------------------ pipeline ablations
 @pytest.fixture(scope="module")
 def pipeline_records():
-    from core.experiments.experiments import PIPELINE_VARIANTS
+    from core.experiments.runners import PIPELINE_VARIANTS
 
     return run_sweep(build_tasks("pipeline", sizes=(30,), seeds=(1,), variants=PIPELINE_VARIANTS))
 
@@ -514,7 +514,7 @@ def test_pipeline_report(tmp_path, pipeline_records):
 
 
 def test_paper_q_params():
-    from core.experiments.experiments import PAPER_Q, _pipeline_params
+    from core.experiments.runners import PAPER_Q, _pipeline_params
 
     t = build_tasks("pipeline", sizes=(30,), seeds=(4,), variants=("full:paper",),
                     options={"pipeline.qlearning.clearance_weight": 5.0})[0]
@@ -534,3 +534,57 @@ def test_pipeline_claims_follow_the_numbers():
             for s, v, u in ((30, "adaptive", 10.0), (30, "adaptive+q", 6.0), (50, "adaptive", 10.0), (50, "adaptive+q", 12.0))]
     (res,) = evaluate_pipeline_claims(rows, claims=(c,))
     assert res.holds == (True, False) and res.verdict == "partly"
+
+
+# ------------------------------------------------------------------ structure: no cycle, no side effects
+def _relative_imports(path):
+    """Modules of core.experiments that ``path`` imports (relative imports, local ones included)."""
+    import ast
+
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and node.level == 1:
+            if node.module:
+                out.add(node.module.split(".")[0])
+            else:
+                out.update(a.name for a in node.names)
+    return out
+
+
+def test_experiments_package_has_no_import_cycle_and_the_engine_knows_no_experiment():
+    from pathlib import Path
+
+    pkg = Path(__file__).resolve().parent.parent / "core" / "experiments"
+    mods = {p.stem: p for p in pkg.glob("*.py") if p.stem != "__init__"}
+    graph = {m: _relative_imports(p) & set(mods) for m, p in mods.items()}
+    assert graph["sweep"] == set(), graph["sweep"]
+    src = (pkg / "sweep.py").read_text(encoding="utf-8")
+    assert "import_module(\"core." not in src and "register" not in src
+    state: dict[str, int] = {}
+
+    def visit(m, stack):
+        state[m] = 1
+        for n in graph[m]:
+            assert state.get(n) != 1, f"import cycle: {' -> '.join([*stack, m, n])}"
+            if n not in state:
+                visit(n, [*stack, m])
+        state[m] = 2
+
+    for m in graph:
+        if m not in state:
+            visit(m, [])
+
+
+def test_every_task_names_its_runner_and_warm_up():
+    from core.experiments.robustness import RobustTask, run_robust_task
+    from core.experiments.runners import run_astar_map, run_pipeline_map
+
+    t4 = build_tasks("table4", sizes=[30], seeds=[1])[0]
+    assert t4.runner is run_astar_map and t4.warm == ("planners",)
+    tp = build_tasks("pipeline", sizes=[30], seeds=[1])[0]
+    assert tp.runner is run_pipeline_map and "pipeline" in tp.warm
+    rt = RobustTask("tunnel", 1, "nominal")
+    assert rt.runner is run_robust_task and rt.warm == ("tracking",)
+    import pickle
+
+    assert pickle.loads(pickle.dumps(t4)) == t4  # the runner travels by reference to pool and dask workers

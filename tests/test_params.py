@@ -82,7 +82,7 @@ def test_values_outside_the_declared_range_are_refused_naming_the_field(cls):
         if s.kind not in ("float", "int"):
             continue
         for bad in _outside(s, base):
-            with pytest.raises(ValueError, match=rf"{cls.__name__}\.{name} = "):
+            with pytest.raises(ValueError, match=rf"{cls.__name__}\.{name} must be "):
                 cls(**{name: bad})
             checked += 1
         # the bounds themselves pass unless open
@@ -100,13 +100,13 @@ def test_values_outside_the_declared_range_are_refused_naming_the_field(cls):
 
 
 def test_choices_pairs_bools_and_nested_are_checked():
-    with pytest.raises(ValueError, match=r"SafetyParams\.profile = 'car': must be one of robot, paper"):
+    with pytest.raises(ValueError, match=r"SafetyParams\.profile must be one of robot, paper, got 'car'"):
         SafetyParams(profile="car")
     with pytest.raises(ValueError, match=r"ScenarioParams\.static_fraction .*low <= high"):
         ScenarioParams(static_fraction=(0.7, 0.4))
     with pytest.raises(ValueError, match=r"ScenarioParams\.static_fraction .*\[0, 1\]"):
         ScenarioParams(static_fraction=(0.4, 1.2))
-    with pytest.raises(ValueError, match=r"AStarParams\.corner_cutting = 1: must be True or False"):
+    with pytest.raises(ValueError, match=r"AStarParams\.corner_cutting must be True or False, got 1"):
         AStarParams(corner_cutting=1)
     with pytest.raises(ValueError, match=r"PipelineParams\.qlearning must be a QLearningParams"):
         PipelineParams(qlearning=BSplineParams())
@@ -114,7 +114,7 @@ def test_choices_pairs_bools_and_nested_are_checked():
 
 def test_a_bound_naming_another_field_follows_that_field():
     assert RobotParams(v_max_mps=0.5, v_min_mps=0.5).v_min_mps == 0.5
-    with pytest.raises(ValueError, match=r"RobotParams\.v_min_mps = 0.6: must be in \[0, 0.5\] \[m/s\]"):
+    with pytest.raises(ValueError, match=r"RobotParams\.v_min_mps must be in \[0, 0.5\] \[m/s\], got 0.6"):
         RobotParams(v_max_mps=0.5, v_min_mps=0.6)
     with pytest.raises(ValueError, match=r"DwaParams\.dt_s"):
         DwaParams(horizon_s=0.2, dt_s=0.3)
@@ -130,7 +130,7 @@ def test_values_are_normalised():
 
 def test_check_number_refuses_bools_strings_and_nan_and_allows_inf_only_as_the_bound():
     for bad in (True, "1", None, math.nan, math.inf):
-        with pytest.raises(ValueError, match="x = "):
+        with pytest.raises(ValueError, match="x must be "):
             check_number("x", bad, lo=0.0)
     assert check_number("x", math.inf, lo=0.0, hi=math.inf) == math.inf
 
@@ -146,7 +146,7 @@ def test_validate_params_works_on_any_param_dataclass():
             validate_params(self)
 
     assert Demo().k == 2
-    with pytest.raises(ValueError, match=r"Demo\.k = 4: must be in \[1, 3\]"):
+    with pytest.raises(ValueError, match=r"Demo\.k must be in \[1, 3\], got 4"):
         Demo(k=4)
 
 

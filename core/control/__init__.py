@@ -37,6 +37,8 @@ from .simulate import SimParams as SimParams
 from .simulate import TrackMetrics as TrackMetrics
 from .simulate import TrackResult as TrackResult
 from .simulate import simulate as simulate
+from .tracking_run import placed_world as placed_world
+from .tracking_run import tracking_run as tracking_run
 from .world import MovingObstacle as MovingObstacle
 from .world import World as World
 from .world import WorldState as WorldState
@@ -46,5 +48,5 @@ __all__ = [
     "dwa_step", "dynamic_window", "RobotParams", "RobotState", "arc_rollout", "arc_step", "euler_step",
     "Scenario", "ScenarioParams", "TrackingRun", "paper_scenario", "plan_for_tracking", "run_tracking",
     "Event", "SimParams", "TrackMetrics", "TrackResult", "simulate", "MovingObstacle", "World", "WorldState",
-    "Actuation", "Disturbances", "Pedestrians", "PoseNoise", "RangeSensing",
+    "Actuation", "Disturbances", "Pedestrians", "PoseNoise", "RangeSensing", "tracking_run", "placed_world",
 ]

@@ -169,6 +169,12 @@ class TrackResult:
     def success(self) -> bool:
         return self.metrics.success
 
+    @property
+    def path_m(self) -> np.ndarray:
+        """The driven path ``(N, 2)`` ``[x, y]`` [m] (columns 1-2 of :attr:`trajectory`; the name
+        every result type uses for its output path)."""
+        return self.trajectory[:, 1:3]
+
     def to_dict(self, *, fan: bool = False) -> dict[str, Any]:
         """Plain-JSON dict (the candidate fan only when ``fan=True``: it is large)."""
         def r(a):

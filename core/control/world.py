@@ -26,6 +26,7 @@ from functools import cached_property
 
 import numpy as np
 
+from ..errors import OffMap
 from ..grid import GridMap
 from .dwa import clearance_field
 from ..params import check_number
@@ -174,7 +175,7 @@ class World:
         if len(c):
             bad = (c[:, 0] < 0) | (c[:, 0] >= self.known.width) | (c[:, 1] < 0) | (c[:, 1] >= self.known.height)
             if bad.any():
-                raise ValueError(f"unknown cell {tuple(c[bad][0])} is off the map")
+                raise OffMap(f"unknown cell {tuple(c[bad][0])} is off the map")
             c = np.unique(c, axis=0)
             c = c[~self.known.occupancy[c[:, 1], c[:, 0]]]  # already known: nothing to discover
         c.setflags(write=False)

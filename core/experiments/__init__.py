@@ -2,7 +2,8 @@
 
 * :mod:`.paper_tables`: the paper's Tables 4 and 5 as data, and its own consistency checks.
 * :mod:`.sweep`: tasks -> flat records, serial, on a process pool or on a dask.distributed cluster.
-* :mod:`.experiments`: the experiments (``table4``, ``table5``, ``pipeline``) and their runners.
+* :mod:`.runners`: the experiments (``table4``, ``table5``, ``pipeline``): their tasks and runners.
+* :mod:`.robustness`: DWA tracking under disturbances, its tasks and runner.
 * :mod:`.analysis`: means/stds over paired maps, ratios, verdicts on the paper's claims.
 * :mod:`.report`: the output folder (report.md, CSVs, PNG plots).
 """
@@ -11,9 +12,9 @@ from .analysis import CLAIMS as CLAIMS
 from .analysis import evaluate_claims as evaluate_claims
 from .analysis import ratios as ratios
 from .analysis import summarise as summarise
-from .experiments import EXPERIMENTS as EXPERIMENTS
-from .experiments import build_tasks as build_tasks
-from .experiments import draw_map as draw_map
+from .runners import EXPERIMENTS as EXPERIMENTS
+from .runners import build_tasks as build_tasks
+from .runners import draw_map as draw_map
 from .paper_tables import TABLE4 as TABLE4
 from .paper_tables import TABLE5 as TABLE5
 from .paper_tables import paper_consistency as paper_consistency

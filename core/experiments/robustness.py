@@ -18,8 +18,8 @@ and variants are compared on the same worlds:
   pedestrians are placed from it.
 
 Each task (map, seed, condition) yields one flat record per variant; a record depends only on the
-task, so serial, pool and Dask sweeps give the same records (``*time_s`` fields aside). Runner
-``robustness`` in :data:`core.experiments.sweep.RUNNERS`.
+task, so serial, pool and Dask sweeps give the same records (``*time_s`` fields aside). A
+:class:`RobustTask` names its runner, :func:`run_robust_task` (:attr:`RobustTask.runner`).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .sweep import Record, register_runner
+from .sweep import Record
 
 __all__ = ["Condition", "CONDITIONS", "DWA_VARIANTS", "MAPS", "RobustTask", "build_robust_tasks", "run_robust_task",
            "nav2_start_goal", "resolve_map", "condition_disturbances", "available_maps", "ROS_MAPS_DIR",
@@ -124,7 +124,14 @@ class RobustTask:
     use_pipeline: bool = True
     """Plan with the full pipeline (else adaptive A* only, faster)."""
     experiment: str = "robustness"
-    """The sweep runner's name."""
+    """The experiment's name (the records' ``experiment`` field)."""
+    warm: tuple[str, ...] = ("tracking",)
+    """The :func:`core.warmup.warmup` parts a run needs compiled (:attr:`Task.warm`)."""
+
+    @property
+    def runner(self):
+        """The task's runner: :func:`run_robust_task`."""
+        return run_robust_task
 
     def __post_init__(self) -> None:
         if self.map not in MAPS:
@@ -352,15 +359,3 @@ def run_robust_task(task: RobustTask) -> list[Record]:
         done[params] = rec
         out.append(rec)
     return out
-
-
-def _warm() -> None:
-    from ..control.scenario import run_tracking
-    from ..control.simulate import SimParams
-    from ..generators import random_map
-
-    g = random_map(14, 0.1, seed=0, keep_free=((2, 2), (11, 11)))
-    run_tracking(g, (2, 2), (11, 11), seed=0, sim=SimParams(record_fan=False, timeout_s=2.0))
-
-
-register_runner("robustness", run_robust_task, warm=_warm)

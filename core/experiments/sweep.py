@@ -12,9 +12,11 @@ dask.distributed cluster (``scheduler=ADDRESS`` or a ``distributed.Client``), in
 maps per job to amortise the per-job overhead, with a tqdm progress bar on stderr. Records come back
 in task order whichever way they ran.
 
-The runner for each experiment is looked up by name in :data:`RUNNERS` (filled by
-:mod:`core.experiments.experiments`), or imported from ``"package.module:function"``, so a worker
-on another machine needs only ``spraypath`` installed, not the caller's objects.
+A task names its own runner (:attr:`Task.runner`, a module-level function, pickled by reference)
+and the kernels to compile before its first run in a process (:attr:`Task.warm`, parts of
+:func:`core.warmup.warmup`), so a worker on another machine needs only ``spraypath`` installed, not
+the caller's objects; a task without a runner may name one as ``"package.module:function"``. The
+engine knows no experiment: :mod:`.runners` and :mod:`.robustness` build their tasks.
 """
 
 from __future__ import annotations
@@ -32,9 +34,6 @@ __all__ = [
     "Task",
     "Record",
     "SweepError",
-    "RUNNERS",
-    "WARMERS",
-    "register_runner",
     "run_task",
     "run_chunk",
     "run_sweep",
@@ -62,7 +61,8 @@ class Task:
     """One map and the variants to run on it. Frozen and picklable; the result depends only on it."""
 
     experiment: str
-    """Runner name in :data:`RUNNERS` (``table4``, ``table5``, ``pipeline``) or ``"pkg.mod:func"``."""
+    """Experiment name (``table4``, ``table5``, ``pipeline``; the records' ``experiment`` field), or
+    ``"pkg.mod:func"`` naming the runner when :attr:`runner` is None."""
     size: int
     """Map side [cells]; maps are ``size x size``. Must be >= 5."""
     density: float
@@ -77,6 +77,11 @@ class Task:
     """Goal cell ``(x, y)``; ``None`` = the paper's goal for this size."""
     options: tuple[tuple[str, Any], ...] = ()
     """Hashable ``(name, value)`` options for the runner (e.g. ``("corner_cutting", True)``)."""
+    runner: Callable[["Task"], list[Record]] | None = None
+    """``runner(task) -> records``: a module-level function (picklable by reference)."""
+    warm: tuple[str, ...] = ()
+    """Parts of :func:`core.warmup.warmup` to prepare before the first run in a process, so no JIT
+    time lands in a timed search (``()``: none)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.experiment, str) or not self.experiment:
@@ -104,49 +109,29 @@ class Task:
         return default
 
 
-RUNNERS: dict[str, Callable[[Task], list[Record]]] = {}
-"""Built-in runners by experiment name (filled by :mod:`core.experiments.experiments`)."""
-
-WARMERS: dict[str, Callable[[], None]] = {}
-"""Per-experiment warm-up (JIT compile) run once per process before the first timed task."""
-
-_warmed: set[str] = set()
-
-
-def register_runner(name: str, runner: Callable[[Task], list[Record]], *, warm: Callable[[], None] | None = None) -> None:
-    """Add ``runner`` (and its optional warm-up) under ``name``."""
-    RUNNERS[name] = runner
-    if warm is not None:
-        WARMERS[name] = warm
-
-
-def _resolve(name: str) -> Callable[[Task], list[Record]]:
-    if not RUNNERS:
-        importlib.import_module("core.experiments.experiments")  # registers the built-ins
-    if name in RUNNERS:
-        return RUNNERS[name]
+def _runner(task: Any) -> Callable[[Any], list[Record]]:
+    """The task's runner: :attr:`Task.runner`, else the ``"module:function"`` its experiment names."""
+    fn = getattr(task, "runner", None)
+    if fn is not None:
+        return fn
+    name = str(getattr(task, "experiment", ""))
     if ":" in name:
         mod, _, attr = name.partition(":")
         try:
             return getattr(importlib.import_module(mod), attr)
         except (ImportError, AttributeError) as exc:
             raise SweepError(f"cannot import runner {name!r}: {exc}") from exc
-    raise SweepError(f"unknown experiment {name!r}; choose from {', '.join(sorted(RUNNERS))} or give 'module:function'")
-
-
-def _warm(name: str) -> None:
-    if name in _warmed:
-        return
-    _warmed.add(name)
-    fn = WARMERS.get(name)
-    if fn is not None:
-        fn()
+    raise SweepError(f"unknown experiment {name!r}: the task names no runner (build tasks with "
+                     "core.experiments.build_tasks, or give 'module:function')")
 
 
 def run_task(task: Task) -> list[Record]:
     """Run one task: a list of flat records, one per variant (pure function of ``task``)."""
-    runner = _resolve(task.experiment)
-    _warm(task.experiment)
+    runner = _runner(task)
+    if task.warm:
+        from ..warmup import warmup
+
+        warmup(*task.warm)
     return runner(task)
 
 
@@ -278,7 +263,7 @@ def run_sweep(
     if int(workers) != workers or workers < 1:
         raise SweepError(f"workers must be an integer >= 1, got {workers!r}")
     for t in tasks:
-        _resolve(t.experiment)  # fail early, in the caller, on an unknown experiment
+        _runner(t)  # fail early, in the caller, on a task without a runner
     col = _Collector(len(tasks))
     bar = _progress(len(tasks), progress, desc)
     try:

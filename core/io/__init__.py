@@ -23,7 +23,7 @@ from .limits import DEFAULT_MAX_CELLS as DEFAULT_MAX_CELLS
 from .limits import cell_limit as cell_limit
 from .image import load_image_map as load_image_map
 from .image import save_image_map as save_image_map
-from .movingai import Scenario as Scenario
+from .movingai import ScenEntry as ScenEntry
 from .movingai import load_movingai_map as load_movingai_map
 from .movingai import load_movingai_scen as load_movingai_scen
 from .native import load_native_map as load_native_map

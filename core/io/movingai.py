@@ -25,7 +25,7 @@ from ..grid import GridMap
 from .errors import MapFormatError
 from .limits import check_cells, resolve_limit
 
-__all__ = ["Scenario", "load_movingai_map", "load_movingai_scen", "PASSABLE", "BLOCKED"]
+__all__ = ["ScenEntry", "load_movingai_map", "load_movingai_scen", "PASSABLE", "BLOCKED"]
 
 PASSABLE = frozenset(".G")
 """Characters of a passable cell."""
@@ -34,7 +34,7 @@ BLOCKED = frozenset("@OTSW")
 
 
 @dataclass(frozen=True)
-class Scenario:
+class ScenEntry:
     """One line of a MovingAI ``.scen`` file."""
 
     bucket: int
@@ -137,8 +137,8 @@ def load_movingai_map(path: str | Path, *, max_cells: int | None = None) -> Grid
     return GridMap(occ, resolution=1.0, origin=(0.0, 0.0), name=path.name, meta={"format": "movingai", "source": str(path)})
 
 
-def load_movingai_scen(path: str | Path) -> list[Scenario]:
-    """Read a MovingAI ``.scen`` file (``version 1``) into a list of :class:`Scenario`.
+def load_movingai_scen(path: str | Path) -> list[ScenEntry]:
+    """Read a MovingAI ``.scen`` file (``version 1``) into a list of :class:`ScenEntry`.
 
     Raises :class:`MapFormatError` naming the file, the line and the bad field.
     """
@@ -147,7 +147,7 @@ def load_movingai_scen(path: str | Path) -> list[Scenario]:
     if not lines or lines[0].split() not in (["version", "1"], ["version", "1.0"]):
         got = lines[0] if lines else "an empty file"
         raise MapFormatError(f"{path}: line 1: expected 'version 1', got {got!r}")
-    out: list[Scenario] = []
+    out: list[ScenEntry] = []
     for i, line in enumerate(lines[1:], start=2):
         if not line.strip():
             continue
@@ -170,5 +170,5 @@ def load_movingai_scen(path: str | Path) -> list[Scenario]:
         for name, (x, y) in (("start", (sx, sy)), ("goal", (gx, gy))):
             if not (0 <= x < w and 0 <= y < h):
                 raise MapFormatError(f"{path}: line {i}: {name} ({x}, {y}) lies outside the {w} x {h} map")
-        out.append(Scenario(b, parts[1], w, h, (sx, sy), (gx, gy), length))
+        out.append(ScenEntry(b, parts[1], w, h, (sx, sy), (gx, gy), length))
     return out

@@ -1,7 +1,9 @@
 """Grid planners: traditional A* (Eq 1-2), fixed 5/8/13/16 neighbourhoods, adaptive A* (Eq 3-7).
 
-Every planner is ``plan_*(grid, start, goal, *, params) -> PlanResult``; :data:`PLANNERS` maps the
-names the CLI and the studio use to them, and :func:`plan` dispatches by name.
+Every planner is ``plan_*(grid, start, goal, *, params) -> PlanResult``. The registry
+(:mod:`core.planners.registry`: name, label, function, params class, the pipeline included) is the
+one list the CLI, the studio and the experiments read; :data:`PLANNERS` maps the grid planners'
+names to their functions, and :func:`plan` dispatches by name.
 """
 
 from __future__ import annotations
@@ -20,29 +22,29 @@ from .fixed import plan_fixed8 as plan_fixed8
 from .fixed import plan_fixed13 as plan_fixed13
 from .fixed import plan_fixed16 as plan_fixed16
 
-PLANNERS: dict[str, Callable[..., PlanResult]] = {
-    "traditional": plan_traditional_astar,
-    "adaptive": plan_adaptive_astar,
-    "fixed5": plan_fixed5,
-    "fixed8": plan_fixed8,
-    "fixed13": plan_fixed13,
-    "fixed16": plan_fixed16,
-}
-"""Planner name -> ``plan_*(grid, start, goal, *, params)``. "adaptive" takes
-:class:`AdaptiveAStarParams`, the others :class:`AStarParams`."""
+from .registry import GRID_PLANNERS, PlannerEntry, planner_entry, planner_names, planner_registry
+
+PLANNERS: dict[str, Callable[..., PlanResult]] = {e.name: e.run for e in GRID_PLANNERS}
+"""Grid planner name -> ``plan_*(grid, start, goal, *, params)``, from :data:`GRID_PLANNERS` (the
+registry, :mod:`core.planners.registry`; :func:`planner_registry` adds the pipeline)."""
 
 
 def plan(grid: GridMap, start, goal, *, planner: str = "adaptive", params=None) -> PlanResult:
-    """Plan with the planner named ``planner`` (a key of :data:`PLANNERS`); ``params=None`` = its defaults."""
-    try:
-        fn = PLANNERS[planner]
-    except (KeyError, TypeError):
-        raise ValueError(f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}") from None
-    return fn(grid, start, goal, params=params)
+    """Plan with the grid planner named ``planner`` (a key of :data:`PLANNERS`); ``params=None``
+    runs it with its params class's defaults."""
+    entry = next((e for e in GRID_PLANNERS if e.name == planner), None) if isinstance(planner, str) else None
+    if entry is None:
+        raise ValueError(f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}")
+    return entry.run(grid, start, goal, params=entry.params_cls() if params is None else params)
 
 
 __all__ = [
     "PLANNERS",
+    "GRID_PLANNERS",
+    "PlannerEntry",
+    "planner_entry",
+    "planner_names",
+    "planner_registry",
     "plan",
     "AStarParams",
     "AdaptiveAStarParams",

@@ -119,6 +119,11 @@ class SmoothResult:
             object.__setattr__(self, name, _ro(np.asarray(getattr(self, name))))
 
     @property
+    def path_m(self) -> np.ndarray:
+        """The output path ``(M, 2)`` [m]: :attr:`points_m` (the name every result type uses)."""
+        return self.points_m
+
+    @property
     def max_curvature(self) -> float:
         """Alias of :attr:`max_curvature_1pm` [1/m]."""
         return self.max_curvature_1pm

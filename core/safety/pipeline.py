@@ -178,6 +178,20 @@ class PipelineResult:
             object.__setattr__(self, name, a)
 
     @property
+    def path_m(self) -> np.ndarray:
+        """The output path ``(M, 2)`` [m]: the smoothed curve when the B-spline ran (2 points or
+        more), else :attr:`final_path_m`. Every result type names its output path ``path_m``
+        (:attr:`PlanResult.path_m`, :attr:`SmoothResult.path_m`, ``PassResult.path_m``,
+        ``TrackResult.path_m``)."""
+        sm = self.smoothed_m
+        return sm if sm is not None and len(sm) >= 2 else self.final_path_m
+
+    @property
+    def path_cells(self) -> np.ndarray:
+        """``(N, 2)`` the final cell path: :attr:`final_path_cells` (the name :class:`PlanResult` uses)."""
+        return self.final_path_cells
+
+    @property
     def smoothed_m(self) -> np.ndarray | None:
         """``(M, 2)`` the smoothed curve [m], or None without the B-spline stage."""
         return None if self.smooth is None else self.smooth.points_m

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import OffMap
 from ..grid import GridMap
 from ..params import check_number
 
@@ -109,7 +110,7 @@ def check_path_cells(grid: GridMap, path_cells, *, name: str = "path_cells") -> 
     off = (p[:, 0] < 0) | (p[:, 0] >= grid.width) | (p[:, 1] < 0) | (p[:, 1] >= grid.height)
     if off.any():
         i = int(np.nonzero(off)[0][0])
-        raise ValueError(f"{name}[{i}] = {tuple(p[i])} is off the map ({grid.width} x {grid.height})")
+        raise OffMap(f"{name}[{i}] = {tuple(p[i])} is off the map ({grid.width} x {grid.height})")
     return p
 
 

@@ -183,7 +183,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--eq7 {args.eq7!r}: choose one of {', '.join(EQ7_MODES)}")
 
     from core.experiments import EXPERIMENTS, RunInfo, build_tasks, run_sweep, write_report
-    from core.experiments.experiments import validate_task
+    from core.experiments.runners import validate_task
 
     d = EXPERIMENTS[args.experiment]
     tasks = []

@@ -37,7 +37,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .sweep import Record, Task, register_runner
+from .sweep import Record, Task
 
 __all__ = [
     "ABLATIONS",
@@ -188,6 +188,8 @@ def build_tasks(
                         seed=int(seed),
                         variants=tuple(variants or d.variants),
                         options=tuple(sorted(opts.items())),
+                        runner=RUNNERS[name],
+                        warm=WARM[name],
                     )
                 )
     return tasks
@@ -403,17 +405,6 @@ def turn_nodes(path_cells: np.ndarray) -> int:
     return int(2 + np.count_nonzero(np.any(d[1:] != d[:-1], axis=1)))
 
 
-def _warm_astar() -> None:
-    """Compile the planners once per process so no JIT time lands in a timed search."""
-    from ..generators import random_map
-    from ..planners import AStarParams, plan
-
-    g = random_map(12, 0.1, seed=0, keep_free=((1, 1), (10, 10)))
-    for cc in (True, False):
-        plan(g, (1, 1), (10, 10), planner="traditional", params=AStarParams(corner_cutting=cc))
-    plan(g, (1, 1), (10, 10), planner="adaptive")
-
-
 # ---------------------------------------------------------------------------- pipeline runner
 TRACKING_VARIANTS = {"adaptive+dwa": False, "full+dwa": True}
 """Tracking variants -> whether the global path comes from the full pipeline (else adaptive A*)."""
@@ -561,23 +552,8 @@ def _tracking_fields(task: Task, grid, start, goal, *, use_pipeline: bool) -> Re
     return rec
 
 
-def _warm_pipeline() -> None:
-    """Compile every stage (A*, Q-learning, B-spline, DWA) once per process."""
-    from ..control.scenario import run_tracking
-    from ..generators import random_map
-    from ..safety.pipeline import PipelineParams, run_pipeline
+RUNNERS = {"table4": run_astar_map, "table5": run_astar_map, "pipeline": run_pipeline_map}
+"""Experiment name -> the runner its tasks name (:attr:`Task.runner`)."""
 
-    _warm_astar()
-    g = random_map(14, 0.1, seed=0, keep_free=((2, 2), (11, 11)))
-    for mode in ("traditional", "traditional+bspline", "adaptive+q", "full"):
-        run_pipeline(g, (2, 2), (11, 11), params=PipelineParams(mode=mode))
-    from ..control.simulate import SimParams
-
-    run_tracking(g, (2, 2), (11, 11), seed=0, sim=SimParams(record_fan=False, timeout_s=2.0))
-
-
-register_runner("table4", run_astar_map, warm=_warm_astar)
-register_runner("table5", run_astar_map, warm=_warm_astar)
-register_runner("pipeline", run_pipeline_map, warm=_warm_pipeline)
-
-from . import robustness as _robustness  # noqa: E402,F401 - registers the "robustness" runner (issue 15)
+WARM = {"table4": ("planners",), "table5": ("planners",), "pipeline": ("pipeline", "tracking")}
+"""Experiment name -> the :func:`core.warmup.warmup` parts its tasks prepare (:attr:`Task.warm`)."""

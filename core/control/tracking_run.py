@@ -1,0 +1,118 @@
+"""One tracking run as a front end asks for it: the paper's Sec 4.4 scenario from a seed, or a
+world of obstacles the user placed, optionally under disturbances.
+
+:func:`tracking_run` plans the path the disc robot can follow (:func:`~core.control.scenario.plan_for_tracking`),
+builds the scenario (:func:`~core.control.scenario.timed_scenario`, or :func:`placed_world` for
+placed obstacles) and simulates it. With ``disturbances`` (a :class:`~core.control.disturbances.Disturbances`,
+e.g. a robustness condition's from :func:`core.experiments.robustness.condition_disturbances`)
+the pedestrians join the world and every stretch between collision checks is proved free, as the
+robustness sweep runs it (:func:`disturbed_run`).
+
+A placed obstacle is any object with ``kind`` (``"moving"`` or ``"unknown"``), ``x_m``, ``y_m``,
+``radius_m``, ``heading_rad`` and ``speed_mps`` (the studio's ``PlacedObstacle``): a moving one is a
+disc at constant velocity that bounces off walls, an unknown one the disc of cells under it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..grid import GridMap
+from .disturbances import Disturbances
+from .dwa import DwaParams
+from .robot import RobotParams, RobotState
+from .scenario import (PlannedPath, Scenario, ScenarioParams, TrackingRun, make_replanner, plan_for_tracking,
+                       run_tracking, timed_scenario)
+from .simulate import SimParams, simulate
+from .world import MovingObstacle, World
+
+__all__ = ["tracking_run", "tracking_scenario", "disturbed_run", "placed_world"]
+
+
+def _disc_cells(grid: GridMap, x_m: float, y_m: float, radius_m: float) -> np.ndarray:
+    """Free cells whose centres lie within ``radius_m`` of ``(x_m, y_m)`` (at least the cell under it)."""
+    r = int(math.ceil(radius_m / grid.resolution)) + 1
+    c0 = grid.world_to_cell(np.array([x_m, y_m]))
+    xs, ys = np.meshgrid(np.arange(c0[0] - r, c0[0] + r + 1), np.arange(c0[1] - r, c0[1] + r + 1))
+    cells = np.stack([xs.ravel(), ys.ravel()], axis=1)
+    on = (cells[:, 0] >= 0) & (cells[:, 0] < grid.width) & (cells[:, 1] >= 0) & (cells[:, 1] < grid.height)
+    cells = cells[on]
+    d = np.hypot(*(grid.cell_to_world(cells) - np.array([x_m, y_m])).T)
+    cells = cells[(d <= radius_m) | (cells == c0).all(axis=1)]
+    return cells[~grid.occupancy[cells[:, 1], cells[:, 0]]].astype(np.int64)
+
+
+def placed_world(grid: GridMap, placed: Sequence[Any], *, sensor_range_m: float | None = None) -> World:
+    """A :class:`World` of placed obstacles (see the module doc) on ``grid``."""
+    movers, cells = [], []
+    for o in placed:
+        if o.kind == "moving":
+            v = (o.speed_mps * math.cos(o.heading_rad), o.speed_mps * math.sin(o.heading_rad))
+            movers.append(MovingObstacle(position_m=(o.x_m, o.y_m), velocity_mps=v, radius_m=o.radius_m))
+        else:
+            cells.append(_disc_cells(grid, o.x_m, o.y_m, o.radius_m))
+    unknown = np.concatenate(cells) if cells else np.zeros((0, 2), np.int64)
+    rng = ScenarioParams().sensor_range_m if sensor_range_m is None else float(sensor_range_m)
+    return World(known=grid, unknown_cells=unknown, movers=tuple(movers), sensor_range_m=rng)
+
+
+def _placed_scenario(grid: GridMap, path: np.ndarray, placed: Sequence[Any], seed: int) -> Scenario:
+    world = placed_world(grid, placed)
+    d = path[min(1, len(path) - 1)] - path[0]
+    yaw = float(math.atan2(d[1], d[0])) if np.hypot(*d) > 0 else 0.0
+    st = RobotState(float(path[0, 0]), float(path[0, 1]), yaw)
+    return Scenario(world=world, path_m=path, start_state=st, goal_m=path[-1].copy(), static_cells=world.unknown_cells,
+                    static_centre_m=None, crossing_m=None, seed=int(seed),
+                    notes=(f"{len(world.movers)} moving and {len(world.unknown_cells)} unknown cell(s), placed in the studio",))
+
+
+def tracking_scenario(grid: GridMap, start, goal, *, seed: int, placed: Sequence[Any] = ()) -> tuple[PlannedPath, Scenario | None]:
+    """``(plan, scenario)``: the plan and the Sec 4.4 scenario from ``seed`` (timed by a dry run),
+    or the placed obstacles' world; the scenario is None without a plan."""
+    pp = plan_for_tracking(grid, start, goal)
+    if not pp.success:
+        return pp, None
+    path = np.asarray(pp.path_m, dtype=np.float64)
+    if not placed:
+        return pp, timed_scenario(grid, path, seed=int(seed), robot=RobotParams(), planner=make_replanner())
+    return pp, _placed_scenario(grid, path, placed, seed)
+
+
+def disturbed_run(grid: GridMap, planned: PlannedPath, scenario: Scenario, *, disturbances: Disturbances,
+                  dwa: DwaParams = DwaParams(), note: str = "") -> TrackingRun:
+    """Track ``scenario`` under ``disturbances`` (their pedestrians join the world; exact
+    collision checks, the candidate fan recorded) with ``dwa``; ``note`` joins the scenario's notes."""
+    world = disturbances.with_pedestrians(scenario.world, scenario.path_m)
+    res = simulate(grid, world, scenario.path_m, scenario.start_state, scenario.goal_m, dwa=dwa,
+                   sim=SimParams(record_fan=True, exact_collisions=True), planner=make_replanner(),
+                   disturbances=disturbances)
+    notes = scenario.notes + ((note,) if note else ())
+    return TrackingRun(planned, replace(scenario, world=world, notes=notes), res)
+
+
+def tracking_run(grid: GridMap, start, goal, *, seed: int = 0, placed: Sequence[Any] = (),
+                 disturbances: Disturbances | None = None, dwa: DwaParams = DwaParams(), note: str = "") -> TrackingRun:
+    """A :class:`TrackingRun`: with no placed obstacles the paper's Sec 4.4 scenario from ``seed``
+    (:func:`~core.control.scenario.run_tracking`); otherwise the same plan tracked through the
+    placed obstacles. ``disturbances`` (None: none) runs it as :func:`disturbed_run` does."""
+    placed = tuple(placed)
+    if disturbances is not None:
+        pp, sc = tracking_scenario(grid, start, goal, seed=int(seed), placed=placed)
+        if sc is None:
+            return TrackingRun(pp, None, None)
+        return disturbed_run(grid, pp, sc, disturbances=disturbances, dwa=dwa, note=note)
+    if not placed:
+        return run_tracking(grid, start, goal, seed=int(seed), dwa=dwa)
+    robot = RobotParams()
+    pp = plan_for_tracking(grid, start, goal, robot=robot, margin_m=dwa.safety_margin_m)
+    if not pp.success:
+        return TrackingRun(pp, None, None)
+    path = np.asarray(pp.path_m, dtype=np.float64)
+    sc = _placed_scenario(grid, path, placed, seed)
+    res = simulate(grid, sc.world, path, sc.start_state, path[-1], robot=robot, dwa=dwa,
+                   planner=make_replanner(robot=robot, margin_m=dwa.safety_margin_m))
+    return TrackingRun(pp, sc, res)
