@@ -70,9 +70,7 @@ class ParamSpec:
         """``"(0, 1]"``-style range, or ``""`` when the field has no numeric bound."""
         if self.kind not in ("float", "int", "pair") or (self.lo is None and self.hi is None):
             return ""
-        lo = "-inf" if self.lo is None else _fmt(self.lo)
-        hi = "inf" if self.hi is None else _fmt(self.hi)
-        return f"{'(' if self.lo_open else '['}{lo}, {hi}{')' if self.hi_open else ']'}"
+        return _range_text(self.lo, self.hi, self.lo_open, self.hi_open)
 
     def describe(self) -> str:
         """One line: unit, range, choices, source (for ``--list-params`` and hover hints)."""
@@ -91,6 +89,13 @@ class ParamSpec:
 
 def _fmt(v: Any) -> str:
     return v if isinstance(v, str) else f"{v:g}"
+
+
+def _range_text(lo: Any, hi: Any, lo_open: bool, hi_open: bool) -> str:
+    """``"(0, 1]"``; a missing bound is an open infinity (``"[0, inf)"``)."""
+    left = "(-inf" if lo is None else f"{'(' if lo_open else '['}{_fmt(lo)}"
+    right = "inf)" if hi is None else f"{_fmt(hi)}{')' if hi_open else ']'}"
+    return f"{left}, {right}"
 
 
 def param(default: Any = MISSING, *, default_factory: Any = MISSING, kind: str | None = None, unit: str = "",
@@ -142,8 +147,7 @@ def check_number(name: str, value: Any, *, lo: float | None = None, hi: float | 
     Bools are refused; infinity passes only where it is the upper bound itself (``hi=math.inf``).
     """
     u = f" [{unit}]" if unit else ""
-    rng = (f"{'(' if lo_open else '['}{'-inf' if lo is None else _fmt(lo)}, "
-           f"{'inf' if hi is None else _fmt(hi)}{')' if hi_open else ']'}")
+    rng = _range_text(lo, hi, lo_open, hi_open)
     if isinstance(value, np.ndarray) and value.ndim == 0:
         value = value.item()
     what = "an integer" if integer else "a number"

@@ -2,65 +2,38 @@
 
 Every field of a params class (``AStarParams``, ``AdaptiveAStarParams``, ``PipelineParams`` and
 the stage classes nested in it) becomes one GUI input: a checkbox for ``bool``, a number for
-``int``/``float``, a dropdown for a ``Literal``, a text box for an optional value (empty = None)
-and a folder for a nested dataclass. The label carries the unit (parsed from ``[...]`` in the
-field's docstring), the hover hint is the docstring itself, and the initial value is the paper's
-default. So the GUI follows the core automatically: a field added there appears here.
-
-Field docstrings are attribute docstrings (a string literal under the field), which Python does
-not keep at run time; :func:`field_docs` reads them from the class source with :mod:`ast`.
+``int``/``float`` (its min/max from the field's range, its step from the default), a dropdown for
+a choice, a text box for an optional value (empty = None) or a ``(low, high)`` pair, and a folder
+for a nested dataclass. Label, unit, range, source, hover text and default all come from the
+field's metadata (:func:`core.params.param_specs`), the same the core validates with and the CLI's
+``--set``/``--list-params`` read. So the GUI follows the core automatically: a field added there
+appears here.
 """
 
 from __future__ import annotations
 
-import ast
 import dataclasses
-import inspect
 import math
 import re
-import textwrap
-import types
-import typing
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import Any, Callable
+
+from core.params import ParamSpec, param_specs
 
 __all__ = ["FieldSpec", "field_docs", "param_fields", "ParamsForm", "unit_of"]
 
 
-@lru_cache(maxsize=None)
 def field_docs(cls: type) -> dict[str, str]:
-    """``{field name: docstring}`` of a dataclass's attribute docstrings (inherited ones too)."""
-    out: dict[str, str] = {}
-    for klass in reversed(cls.__mro__):
-        if klass is object or not dataclasses.is_dataclass(klass):
-            continue
-        try:
-            src = textwrap.dedent(inspect.getsource(klass))
-        except (OSError, TypeError):
-            continue
-        try:
-            tree = ast.parse(src)
-        except SyntaxError:
-            continue
-        body = next((n.body for n in tree.body if isinstance(n, ast.ClassDef)), [])
-        for a, b in zip(body, body[1:]):
-            if (
-                isinstance(a, ast.AnnAssign)
-                and isinstance(a.target, ast.Name)
-                and isinstance(b, ast.Expr)
-                and isinstance(b.value, ast.Constant)
-                and isinstance(b.value.value, str)
-            ):
-                out[a.target.id] = " ".join(b.value.value.split())
-    return out
+    """``{field name: doc}`` of a params dataclass, from its fields' metadata."""
+    return {name: s.doc for name, s in param_specs(cls).items()}
 
 
 _UNIT = re.compile(r"\[([^\]]{1,24})\]")
 
 
 def unit_of(doc: str) -> str:
-    """The first bracketed unit of a docstring (``"Max speed [m/s]. ..."`` -> ``"m/s"``), else ""."""
+    """The first bracketed unit of a text (``"Max speed [m/s]. ..."`` -> ``"m/s"``), else "" (for
+    free text; a params field's unit is :attr:`FieldSpec.unit`, from its metadata)."""
     for m in _UNIT.finditer(doc or ""):
         u = m.group(1).strip()
         if "," in u or re.fullmatch(r"[-+0-9._eE ]*(inf)?", u) and u != "-":
@@ -71,11 +44,11 @@ def unit_of(doc: str) -> str:
 
 @dataclass(frozen=True)
 class FieldSpec:
-    """What the GUI needs to know about one parameter field."""
+    """What the GUI and the CLI need to know about one parameter field (from its :class:`ParamSpec`)."""
 
     name: str
     kind: str
-    """``"bool"``, ``"int"``, ``"float"``, ``"choice"``, ``"optional"``, ``"text"`` or ``"nested"``."""
+    """``"bool"``, ``"int"``, ``"float"``, ``"choice"``, ``"optional"``, ``"pair"``, ``"text"`` or ``"nested"``."""
     default: Any
     doc: str
     unit: str
@@ -83,55 +56,64 @@ class FieldSpec:
     inner: str = ""
     """For ``"optional"``: the kind of the non-None value (``"int"``, ``"float"``)."""
     nested: type | None = None
+    spec: ParamSpec | None = None
+    """The field's metadata: unit, range, source."""
 
     @property
     def label(self) -> str:
         return f"{self.name} [{self.unit}]" if self.unit else self.name
 
+    @property
+    def hint(self) -> str:
+        """Hover text: the doc, then unit, range and source."""
+        tail = self.spec.describe() if self.spec is not None else ""
+        return " ".join(p for p in (self.doc, f"({tail})" if tail else "") if p)
 
-def _kind_of(tp: Any) -> tuple[str, tuple[Any, ...], str, type | None]:
-    origin = typing.get_origin(tp)
-    if tp is bool:
-        return "bool", (), "", None
-    if tp is int:
-        return "int", (), "", None
-    if tp is float:
-        return "float", (), "", None
-    if tp is str:
-        return "text", (), "", None
-    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
-        return "nested", (), "", tp
-    if origin is typing.Literal:
-        return "choice", tuple(typing.get_args(tp)), "", None
-    if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
-        if len(args) == 1 and len(typing.get_args(tp)) == 2:
-            k, _, _, _ = _kind_of(args[0])
-            if k in ("int", "float", "text"):
-                return "optional", (), k, None
-        if all(a in (int, float) for a in args):
-            return "float", (), "", None
-    return "text", (), "", None
+    def bounds(self, obj: Any = None) -> tuple[float | None, float | None]:
+        """``(min, max)`` for a number input: the field's range (a bound naming another field read
+        from ``obj``, else left open); infinite bounds are None."""
+        if self.spec is None:
+            return None, None
+        out = []
+        for b in (self.spec.lo, self.spec.hi):
+            if isinstance(b, str):
+                b = getattr(obj, b, None) if obj is not None else None
+            ok = b is not None and math.isfinite(float(b)) and abs(float(b)) <= 2.0**53  # what a browser number holds
+            out.append(float(b) if ok else None)
+        return out[0], out[1]
 
 
 def param_fields(cls: type) -> list[FieldSpec]:
     """The :class:`FieldSpec` of every init field of params dataclass ``cls``, in order."""
     if not (dataclasses.is_dataclass(cls) and isinstance(cls, type)):
         raise TypeError(f"{cls!r} is not a dataclass type")
-    hints = typing.get_type_hints(cls)
-    docs = field_docs(cls)
+    specs = param_specs(cls)
     defaults = cls()
+    nested = {f.name: f.default_factory for f in dataclasses.fields(cls)}
     out = []
     for f in dataclasses.fields(cls):
         if not f.init or f.name.startswith("_"):
             continue
-        kind, choices, inner, nested = _kind_of(hints.get(f.name, Any))
-        default = getattr(defaults, f.name)
-        if kind == "float" and isinstance(default, bool):
-            kind = "bool"
-        doc = docs.get(f.name, "")
-        out.append(FieldSpec(f.name, kind, default, doc, unit_of(doc), choices, inner, nested))
+        s = specs.get(f.name)
+        if s is None:
+            raise TypeError(f"{cls.__name__}.{f.name} has no param() metadata (core.params)")
+        kind, inner = s.kind, ""
+        if s.optional and kind in ("int", "float"):
+            kind, inner = "optional", s.kind
+        out.append(FieldSpec(f.name, kind, getattr(defaults, f.name), s.doc, s.unit, s.choices, inner,
+                             nested[f.name] if kind == "nested" else None, s))
     return out
+
+
+def parse_pair(text: Any, name: str) -> Any:
+    """``"0.4, 0.7"`` (brackets allowed) -> ``(0.4, 0.7)``; anything else is left for the dataclass to refuse."""
+    if not isinstance(text, str):
+        return text
+    parts = [p for p in re.split(r"[,\s]+", text.strip().strip("()[]")) if p]
+    try:
+        return tuple(float(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"{name} must be two numbers 'low, high', got {text!r}") from None
 
 
 def _parse_optional(text: str, inner: str, name: str) -> Any:
@@ -182,7 +164,7 @@ class ParamsForm:
             if spec.name in self._skip:
                 self._fixed[spec.name] = val
                 continue
-            hint = spec.doc or None
+            hint = spec.hint or None
             if spec.kind == "nested":
                 title = f"{spec.name} ({spec.nested.__name__})"
                 with self.gui.add_folder(title, expand_by_default=False):
@@ -194,14 +176,18 @@ class ParamsForm:
             if spec.kind == "bool":
                 h = self.gui.add_checkbox(spec.label, bool(val), hint=hint)
             elif spec.kind == "int":
-                h = self.gui.add_number(spec.label, int(val), step=1, hint=hint)
+                lo, hi = spec.bounds(initial)
+                h = self.gui.add_number(spec.label, int(val), min=None if lo is None else math.ceil(lo),
+                                        max=None if hi is None else math.floor(hi), step=1, hint=hint)
             elif spec.kind == "float":
                 f = float(val)
-                step = _step_for(f)
-                h = self.gui.add_number(spec.label, f, step=step, hint=hint)
+                lo, hi = spec.bounds(initial)
+                h = self.gui.add_number(spec.label, f, min=lo, max=hi, step=_step_for(f), hint=hint)
             elif spec.kind == "choice":
                 opts = tuple(str(c) for c in spec.choices)
                 h = self.gui.add_dropdown(spec.label, opts, initial_value=str(val), hint=hint)
+            elif spec.kind == "pair":
+                h = self.gui.add_text(spec.label, ", ".join(f"{v:g}" for v in val), hint=hint)
             else:
                 h = self.gui.add_text(spec.label, "" if val is None else str(val), hint=hint)
             if self._on_change is not None:
@@ -223,6 +209,8 @@ class ParamsForm:
                 v = next((c for c in spec.choices if str(c) == v), v)
             elif spec.kind == "optional":
                 v = _parse_optional(v, spec.inner, f"{self.cls.__name__}.{name}")
+            elif spec.kind == "pair":
+                v = parse_pair(v, f"{self.cls.__name__}.{name}")
             kwargs[name] = v
         for name, form in self._nested.items():
             kwargs[name] = form.value()
@@ -234,6 +222,8 @@ class ParamsForm:
             v = getattr(obj, name)
             if spec.kind in ("optional", "text"):
                 h.value = "" if v is None else str(v)
+            elif spec.kind == "pair":
+                h.value = ", ".join(f"{x:g}" for x in v)
             elif spec.kind == "choice":
                 h.value = str(v)
             else:

@@ -2,9 +2,10 @@
 section.field=VALUE`` (repeatable) and ``--params FILE.yaml``, for every field of every params
 dataclass a command uses.
 
-Values are parsed by the field's type (the same :func:`studio.params_gui.param_fields` the studio's
-forms are built from) and validated by the dataclass itself (its ``__post_init__``), exactly as
-the studio's forms are. A bad section, field or value raises ``ValueError`` with one line naming
+Values are parsed by the field's kind (the same :func:`studio.params_gui.param_fields` the studio's
+forms are built from, i.e. the fields' metadata, :mod:`core.params`) and validated by the dataclass
+itself (its ``__post_init__``, :func:`core.params.validate_params`), exactly as the studio's forms are.
+``--list-params`` prints each field's default, unit, range and source from the same metadata. A bad section, field or value raises ``ValueError`` with one line naming
 it, which the CLI prints with exit status 2.
 
 A ``--params`` file is a YAML mapping ``section: {field: value}``; ``--set`` wins over the file, and
@@ -86,7 +87,8 @@ def add_param_options(p: argparse.ArgumentParser, command: str) -> None:
 
 
 def list_params(command: str) -> str:
-    """Every section and field with default, unit and the docstring's first sentence."""
+    """Every section and field with its default, unit, range and source (the field's metadata) and
+    the first sentence of its doc."""
     from studio.params_gui import param_fields
 
     classes = _classes()
@@ -97,7 +99,8 @@ def list_params(command: str) -> str:
             if f.kind == "nested":
                 continue
             doc = f.doc.split(". ")[0].rstrip(".") if f.doc else ""
-            lines.append(f"  {sec}.{f.name} = {f.default!r}  {('[' + f.unit + ']') if f.unit else ''}  {doc}".rstrip())
+            meta = f.spec.describe() if f.spec is not None else ""
+            lines.append(f"  {sec}.{f.name} = {f.default!r}  {meta}  {doc}".rstrip())
     return "\n".join(lines)
 
 
@@ -130,6 +133,10 @@ def _parse_value(sec: str, spec, text: Any) -> Any:
             return int(t) if spec.inner == "int" else float(t) if spec.inner == "float" else t
         except ValueError:
             raise ValueError(f"--set {name} must be a number or none, got {text!r}") from None
+    if spec.kind == "pair":
+        from studio.params_gui import parse_pair
+
+        return parse_pair(t, f"--set {name}")
     if spec.kind == "choice":
         for c in spec.choices:
             if str(c) == t:
