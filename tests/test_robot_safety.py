@@ -313,6 +313,27 @@ def test_cli_list_params_names_every_section(capsys):
     assert "robot.radius_m = 0.4  [m]" in out
 
 
+def test_cli_list_params_and_set_read_the_field_metadata(capsys):
+    """--list-params prints each field's unit, range and source from core.params metadata; --set
+    parses by the field's kind (a pair as 'low,high') and the dataclass's validator judges it."""
+    from core.params import param_specs
+    from studio.cli import main
+    from studio.commands._params import _classes
+
+    assert main(["track", "tunnel:7", "--list-params"]) == 0
+    out = capsys.readouterr().out
+    for sec, cls in _classes().items():
+        for name, spec in param_specs(cls).items():
+            if spec.kind == "nested":
+                continue
+            line = next(l for l in out.splitlines() if l.strip().startswith(f"{sec}.{name} = "))
+            assert f"source: {spec.source}" in line and (spec.range_text in line)
+    assert "robot.radius_m = 0.4  [m] in (0, inf) source: ours" in out
+    rc = main(["track", "tunnel:7", "--set", "scenario.static_fraction=0.7,0.4"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "ScenarioParams.static_fraction must have low <= high" in err[0]
+
+
 @settings(max_examples=60, deadline=None)
 @given(h=st.integers(1, 40), w=st.integers(1, 40), p=st.floats(0, 0.3), seed=st.integers(0, 10_000))
 def test_node_clearance_equals_the_edt_at_the_nodes(h, w, p, seed):

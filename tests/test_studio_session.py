@@ -391,3 +391,32 @@ def test_workspace_round_trip_and_restore(tmp_path):
         ws.save(s)
     ws.flush(10)
     assert np.array_equal(ws.load(s.id).state.grid.occupancy, s.grid.occupancy)
+
+
+def test_params_forms_take_range_and_hint_from_the_field_metadata():
+    """Number inputs get min/max from each field's range; the hover text carries unit, range and
+    source; a pair field edits as 'low, high' (core.params metadata, no source parsing)."""
+    from core.control import ScenarioParams
+    from core.params import param_specs
+    from core.safety import QLearningParams
+
+    gui = FakeGui()
+    form = ParamsForm(gui, QLearningParams)
+    alpha = gui.inputs["alpha"]
+    assert alpha.kw["min"] == 0.0 and alpha.kw["max"] == 1.0
+    assert "Eq 15" in alpha.kw["hint"] and "(0, 1]" in alpha.kw["hint"]
+    eps_min = gui.inputs["epsilon_min"]
+    assert eps_min.kw["max"] == QLearningParams().epsilon  # a bound naming another field
+    assert gui.inputs["episodes"].kw["min"] == 1 and gui.inputs["episodes"].kw["max"] == 1_000_000
+    assert gui.inputs["seed"].kw["max"] is None  # beyond what a browser number holds
+    assert gui.inputs["q_init"].kw["options"] == param_specs(QLearningParams)["q_init"].choices
+    assert form.value() == QLearningParams()
+    gui = FakeGui()
+    form = ParamsForm(gui, ScenarioParams)
+    h = gui.inputs["static_fraction"]
+    assert h.value == "0.4, 0.7"
+    h.value = "0.5, 0.6"
+    assert form.value().static_fraction == (0.5, 0.6)
+    h.value = "0.6, 0.5"
+    with pytest.raises(ValueError, match="static_fraction"):
+        form.value()
