@@ -172,7 +172,7 @@ def check_pair(name: str, value: Any, *, lo: float | None = None, hi: float | No
     a = check_number(name, a, lo=lo, hi=hi, lo_open=lo_open, unit=unit)
     b = check_number(name, b, lo=lo, hi=hi, lo_open=lo_open, unit=unit)
     if a > b:
-        raise ValueError(f"{name} must have low <= high, got {value!r}")
+        raise ValueError(f"{name} must have min <= max, got {value!r}")
     return (a, b)
 
 

@@ -102,7 +102,7 @@ def test_values_outside_the_declared_range_are_refused_naming_the_field(cls):
 def test_choices_pairs_bools_and_nested_are_checked():
     with pytest.raises(ValueError, match=r"SafetyParams\.profile must be one of robot, paper, got 'car'"):
         SafetyParams(profile="car")
-    with pytest.raises(ValueError, match=r"ScenarioParams\.static_fraction .*low <= high"):
+    with pytest.raises(ValueError, match=r"ScenarioParams\.static_fraction must have min <= max"):
         ScenarioParams(static_fraction=(0.7, 0.4))
     with pytest.raises(ValueError, match=r"ScenarioParams\.static_fraction .*\[0, 1\]"):
         ScenarioParams(static_fraction=(0.4, 1.2))

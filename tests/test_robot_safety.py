@@ -331,7 +331,7 @@ def test_cli_list_params_and_set_read_the_field_metadata(capsys):
     assert "robot.radius_m = 0.4  [m] in (0, inf) source: ours" in out
     rc = main(["track", "tunnel:7", "--set", "scenario.static_fraction=0.7,0.4"])
     err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and "ScenarioParams.static_fraction must have low <= high" in err[0]
+    assert rc == 2 and len(err) == 1 and "ScenarioParams.static_fraction must have min <= max" in err[0]
 
 
 @settings(max_examples=60, deadline=None)
