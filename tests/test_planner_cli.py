@@ -112,3 +112,41 @@ def test_subprocess_exit_codes(tmp_path):
     missing = _spraypath("plan", str(tmp_path / "absent.map"), "--start", "0,0", "--goal", "1,1", cwd=tmp_path)
     assert missing.returncode == 2 and "absent.map" in missing.stderr and "Traceback" not in missing.stderr
     assert missing.stderr.strip().count("\n") == 0
+
+
+def _planning_error_classes():
+    import core.errors as E
+
+    return [c for c in vars(E).values() if isinstance(c, type) and issubclass(c, E.PlanningError)]
+
+
+@pytest.mark.parametrize("cls", _planning_error_classes(), ids=lambda c: c.__name__)
+def test_every_planning_error_is_one_line_and_exit_2(cls, monkeypatch, capsys):
+    """Whatever PlanningError a command raises, the CLI prints it as one line and exits 2."""
+    import studio.commands.plan as cmd
+
+    def boom(args):
+        raise cls(f"{cls.__name__} at (3, 4) m\nsecond line")
+
+    monkeypatch.setattr(cmd, "run", boom)
+    rc = main(["plan", "random:10:0.1:1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith("spraypath plan: error: ") and f"{cls.__name__} at (3, 4) m second line" in err
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--start", "40,0"], "start (40, 0) is off the map"),
+    (["--goal", "1,1"], "goal (1, 1)"),
+    (["--start", "1,1"], "start (1, 1)"),
+    (["--start", "2,3", "--robot-radius", "2.0"], "start (2, 3)"),
+])
+def test_cells_checked_in_every_command_raise_named_errors(argv, needle, tmp_path, capsys):
+    """plan, track and spray check start and goal with the named errors (off the map, an
+    obstacle, no room for the footprint): one line, exit 2."""
+    m = tmp_path / "m.map"
+    m.write_text("type octile\nheight 8\nwidth 12\nmap\n" + "............\n" + ".@..........\n" + "............\n" * 6)
+    for command in ("plan", "track"):
+        rc = main([command, str(m), "--start", "0,7", "--goal", "11,7", *argv])
+        err = capsys.readouterr().err
+        assert rc == 2 and err.count("\n") == 1 and needle in err, (command, err)

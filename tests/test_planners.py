@@ -487,3 +487,28 @@ def test_path_metrics_unsafe_counts_and_turns_by_hand():
     assert m.mean_turn_deg == pytest.approx((90 + 90 + 0 + turn) / 4)
     straight8 = path_metrics(g, np.array([(0, 4), (1, 4), (2, 3)]))  # one 45-deg turn: not "over 45"
     assert straight8.turns_over_45 == 0 and straight8.max_turn_deg == pytest.approx(45.0)
+
+
+def test_cells_are_checked_with_named_errors_everywhere():
+    """Off the map is OffMap wherever a cell is checked (planners, edits, unsafe-segment paths,
+    a world's unknown cells); a blocked start/goal is StartBlocked/GoalBlocked."""
+    from core.control.world import World
+    from core.errors import GoalBlocked, OffMap, StartBlocked
+    from core.safety.segments import find_unsafe_segments
+
+    g = GridMap(np.zeros((5, 6), bool)).with_obstacles([(2, 2)])
+    for name in PLANNERS:
+        with pytest.raises(OffMap, match=r"start \(6, 0\) is off the map"):
+            plan(g, (6, 0), (0, 0), planner=name)
+        with pytest.raises(StartBlocked):
+            plan(g, (2, 2), (0, 0), planner=name)
+        with pytest.raises(GoalBlocked):
+            plan(g, (0, 0), (2, 2), planner=name)
+    with pytest.raises(OffMap):
+        g.with_obstacles([(9, 9)])
+    with pytest.raises(OffMap):
+        g.toggled((-1, 0))
+    with pytest.raises(OffMap):
+        find_unsafe_segments(g, np.array([[0, 0], [7, 0]]))
+    with pytest.raises(OffMap):
+        World(known=g, unknown_cells=np.array([[8, 8]]))
