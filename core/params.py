@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import MISSING, dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -137,7 +138,23 @@ def param(default: Any = MISSING, *, default_factory: Any = MISSING, kind: str |
 
 def param_specs(cls_or_obj: Any) -> dict[str, ParamSpec]:
     """``{field name: ParamSpec}`` of a params dataclass, in field order (fields without one are left out)."""
-    return {f.name: f.metadata["param"] for f in dataclasses.fields(cls_or_obj) if "param" in f.metadata}
+    return dict(_plan(cls_or_obj if isinstance(cls_or_obj, type) else type(cls_or_obj))[0])
+
+
+@lru_cache(maxsize=None)
+def _plan(cls: type) -> tuple[tuple[tuple[str, ParamSpec], ...], tuple[str, ...], dict[str, Any]]:
+    """Per class, once: the specs in field order, the order to check them in (fields whose bound
+    names another field last) and the nested fields' classes."""
+    fs = [f for f in dataclasses.fields(cls) if "param" in f.metadata]
+    specs = tuple((f.name, f.metadata["param"]) for f in fs)
+    later = [n for n, s in specs if isinstance(s.lo, str) or isinstance(s.hi, str)]
+    order = tuple([n for n, _ in specs if n not in later] + later)
+    nested = {f.name: f.default_factory for f in fs if f.metadata["param"].kind == "nested"}
+    return specs, order, nested
+
+
+_INT_TYPES = (int, np.integer)
+_NUM_TYPES = (int, float, np.integer, np.floating)
 
 
 def check_number(name: str, value: Any, *, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
@@ -146,19 +163,20 @@ def check_number(name: str, value: Any, *, lo: float | None = None, hi: float | 
 
     Bools are refused; infinity passes only where it is the upper bound itself (``hi=math.inf``).
     """
-    u = f" [{unit}]" if unit else ""
-    rng = _range_text(lo, hi, lo_open, hi_open)
     if isinstance(value, np.ndarray) and value.ndim == 0:
         value = value.item()
-    what = "an integer" if integer else "a number"
-    types = (int, np.integer) if integer else (int, float, np.integer, np.floating)
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, types):
-        raise ValueError(f"{name} must be {what} in {rng}{u}, got {value!r}")
+
+    def fail(problem: str) -> ValueError:
+        u = f" [{unit}]" if unit else ""
+        return ValueError(f"{name} must {problem} {_range_text(lo, hi, lo_open, hi_open)}{u}, got {value!r}")
+
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, _INT_TYPES if integer else _NUM_TYPES):
+        raise fail("be an integer in" if integer else "be a number in")
     f = int(value) if integer else float(value)
-    if math.isnan(f) or (math.isinf(f) and not (hi is not None and f == hi)):
-        raise ValueError(f"{name} must be finite and in {rng}{u}, got {value!r}")
+    if f != f or (f in (math.inf, -math.inf) and not (hi is not None and f == hi)):
+        raise fail("be finite and in")
     if (lo is not None and (f < lo or (lo_open and f <= lo))) or (hi is not None and (f > hi or (hi_open and f >= hi))):
-        raise ValueError(f"{name} must be in {rng}{u}, got {value!r}")
+        raise fail("be in")
     return f
 
 
@@ -181,11 +199,9 @@ def validate_params(obj: Any) -> None:
     normalised value (float, int, float pair). Raises ValueError naming ``Class.field``, the value
     and the range. Fields whose bound names another field are checked after the others."""
     cls = type(obj).__name__
-    specs = param_specs(obj)
-    nested = {f.name: f.default_factory for f in dataclasses.fields(obj) if "param" in f.metadata
-              and f.metadata["param"].kind == "nested"}
-    later = [n for n, s in specs.items() if isinstance(s.lo, str) or isinstance(s.hi, str)]
-    for name in [n for n in specs if n not in later] + later:
+    pairs, order, nested = _plan(type(obj))
+    specs = dict(pairs)
+    for name in order:
         s = specs[name]
         v = getattr(obj, name)
         label = f"{cls}.{name}"
