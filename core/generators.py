@@ -183,9 +183,7 @@ class TunnelParams:
     roughness_wavelength_m: float = param(
         1.2, unit="m", lo=0.0, lo_open=True,
         doc="""Wavelength of the wall roughness [m]. > 0.""")
-    return_roadway: bool = param(
-        True,
-        doc="""Whether to cut the parallel return roadway (and the cross-cuts to it).""")
+    return_roadway: bool = param(True, doc="""Whether to cut the parallel return roadway (and the cross-cuts to it).""")
     return_centre_y_m: float = param(15.5, unit="m", doc="""Mean y of the return roadway's centreline [m].""")
     return_width_min_m: float = param(
         4.0, unit="m", lo=0.0, lo_open=True,

@@ -149,9 +149,7 @@ class Pedestrians:
     path_fraction: tuple[float, float] = param(
         (0.15, 0.85), lo=0.0, hi=1.0,
         doc="""Range of path-length fractions near which they start. Within [0, 1].""")
-    lateral_m: float = param(
-        2.0, unit="m", lo=0.0,
-        doc="""Largest start offset [m] from the path, either side.""")
+    lateral_m: float = param(2.0, unit="m", lo=0.0, doc="""Largest start offset [m] from the path, either side.""")
     start_clearance_m: float = param(
         2.0, unit="m", lo=0.0,
         doc="""Each starts at least this far [m] (centre to robot centre) from the robot's start and goal. >= 0.""")
@@ -172,9 +170,7 @@ class Disturbances:
     actuation: Actuation = param(default_factory=Actuation)
     sensing: RangeSensing = param(default_factory=RangeSensing)
     pedestrians: Pedestrians = param(default_factory=Pedestrians)
-    seed: int = param(
-        0, lo=0,
-        doc="""Seed of every random draw (each model on its own stream, :data:`STREAMS`).""")
+    seed: int = param(0, lo=0, doc="""Seed of every random draw (each model on its own stream, :data:`STREAMS`).""")
 
     def __post_init__(self) -> None:
         validate_params(self)

@@ -457,9 +457,7 @@ class DwaParams:
         0.1, unit="s", lo=0.0, lo_open=True, hi="horizon_s",
         doc="""Control period [s]: a new (v, omega) every dt_s; the dynamic window is what the acceleration
         limits reach in dt_s; rollouts are checked at least this often.""")
-    n_v: int = param(
-        21, lo=1, hi=1000,
-        doc="""Linear-speed samples across the window (endpoints included).""")
+    n_v: int = param(21, lo=1, hi=1000, doc="""Linear-speed samples across the window (endpoints included).""")
     n_omega: int = param(
         31, lo=1, hi=1000,
         doc="""Angular-speed samples across the window (odd keeps the current omega).""")
@@ -494,9 +492,7 @@ class DwaParams:
     path_distance_scale_m: float = param(
         0.5, unit="m", lo=0.0, lo_open=True,
         doc="""Distance [m] of the rollout's end from the path that costs 1.""")
-    w_heading: float = param(
-        1.0, lo=0.0,
-        doc="""Weight of |heading error to the look-ahead point| / pi.""")
+    w_heading: float = param(1.0, lo=0.0, doc="""Weight of |heading error to the look-ahead point| / pi.""")
     w_clearance: float = param(
         0.6, lo=0.0,
         doc="""Weight of the clearance cost (1 at the safety bar, 0 beyond the influence).""")
@@ -1014,15 +1010,11 @@ class RecoveryParams:
         0.15, unit="m", lo=0.0, lo_open=True,
         doc="""Shortest free straight line [m] worth escaping along; with none, the stage only turns toward
         the look-ahead point.""")
-    escape_timeout_s: float = param(
-        4.0, unit="s", lo=0.0, lo_open=True,
-        doc="""Max time [s] of driving the escape.""")
+    escape_timeout_s: float = param(4.0, unit="s", lo=0.0, lo_open=True, doc="""Max time [s] of driving the escape.""")
     rotate_tolerance_rad: float = param(
         0.15, unit="rad", lo=0.0, lo_open=True,
         doc="""Heading error [rad] at which rotating in place ends.""")
-    lookahead_gain: float = param(
-        3.0, lo=1.0,
-        doc="""Look-ahead multiplier during the push-forward stage.""")
+    lookahead_gain: float = param(3.0, lo=1.0, doc="""Look-ahead multiplier during the push-forward stage.""")
     lookahead_boost_s: float = param(
         5.0, unit="s", lo=0.0, lo_open=True,
         doc="""Duration [s] of the push-forward stage.""")

@@ -50,9 +50,7 @@ class ScenarioParams:
     mover_fraction: tuple[float, float] = param(
         (0.2, 0.4), lo=0.0, hi=1.0,
         doc="""Range of path-length fractions where the mover crosses the path. Within [0, 1].""")
-    mover_radius_m: float = param(
-        0.3, unit="m", lo=0.0, lo_open=True,
-        doc="""Mover disc radius [m] (a person).""")
+    mover_radius_m: float = param(0.3, unit="m", lo=0.0, lo_open=True, doc="""Mover disc radius [m] (a person).""")
     mover_speed_mps: tuple[float, float] = param(
         (0.4, 0.8), unit="m/s", lo=0.0, source="Sec 4.6.2",
         doc="""Range of mover speeds [m/s] (Sec 4.6.2 has pedestrians at 0.5-1.5 m/s). Low >= 0.""")

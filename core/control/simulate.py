@@ -60,9 +60,7 @@ class SimParams:
     timeout_s: float | None = param(
         None, kind="float", unit="s", lo=0.0, lo_open=True,
         doc="""Simulated time limit [s]; None = 30 s + 4 x path length / v_max.""")
-    substeps: int = param(
-        4, lo=1, hi=100,
-        doc="""Collision checks per control period of the true motion.""")
+    substeps: int = param(4, lo=1, hi=100, doc="""Collision checks per control period of the true motion.""")
     record_fan: bool = param(True, doc="""Keep up to DwaParams.fan_size candidate rollouts per step for drawing.""")
     exact_collisions: bool = param(
         False,

@@ -38,9 +38,7 @@ class OscillationParams:
     episode_reversals: int = param(
         3, lo=1,
         doc="""Reversals within ``episode_window_s`` that make an oscillation episode.""")
-    episode_window_s: float = param(
-        3.0, unit="s", lo=0.0, lo_open=True,
-        doc="""Window [s] for an episode.""")
+    episode_window_s: float = param(3.0, unit="s", lo=0.0, lo_open=True, doc="""Window [s] for an episode.""")
 
     def __post_init__(self) -> None:
         validate_params(self)

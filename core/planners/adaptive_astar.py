@@ -78,9 +78,7 @@ class AdaptiveAStarParams:
     stage_weight: bool = param(
         True, source="Eq 3-5",
         doc="""Use the stage weight (1 + r/R) on h (Eq 3-5). False: weight 1 (plain A* cost). Paper: on.""")
-    heading_penalty: bool = param(
-        True, source="Eq 6",
-        doc="""Add the heading penalty C(n) of Eq 6 to f. Paper: on.""")
+    heading_penalty: bool = param(True, source="Eq 6", doc="""Add the heading penalty C(n) of Eq 6 to f. Paper: on.""")
     heading_weight: float = param(
         1.0, unit="cells", lo=0.0, source="Eq 6",
         doc="""Multiplier of C(n) [cells of cost per unit of C], finite and >= 0. The paper adds C(n)

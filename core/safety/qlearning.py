@@ -93,9 +93,7 @@ class QLearningParams:
         1.0, lo=0.0, hi=1.0, lo_open=True,
         doc="""Per-episode factor on epsilon (the abstract's "adaptive exploration") [-]. 1 = constant (the
         paper's 0.2 throughout).""")
-    epsilon_min: float = param(
-        0.0, lo=0.0, hi="epsilon",
-        doc="""Floor for the decayed epsilon [-].""")
+    epsilon_min: float = param(0.0, lo=0.0, hi="epsilon", doc="""Floor for the decayed epsilon [-].""")
     reward_goal: float = param(
         100.0, lo=0.0, hi=1e12, lo_open=True, source="Eq 14",
         doc="""Reward on entering the sub-goal [-]. Eq 14.""")
@@ -171,9 +169,7 @@ class QLearningParams:
         250_000, unit="cells", lo=4, hi=100_000_000,
         doc="""Largest learning window [cells]; a segment whose window is larger is kept with a reason
         (its Q-table would take 64 bytes per cell).""")
-    seed: int = param(
-        0, lo=0, hi=2**63 - 1,
-        doc="""Seed of the kernel's generator (mixed with the segment's index).""")
+    seed: int = param(0, lo=0, hi=2**63 - 1, doc="""Seed of the kernel's generator (mixed with the segment's index).""")
     trace_max_episodes: int = param(
         200, lo=0, hi=100_000,
         doc="""At most this many episodes' trajectories are kept in the trace (evenly spaced, first and
