@@ -27,10 +27,10 @@ from .dwa import DwaParams
 from .robot import RobotParams, RobotState
 from .scenario import (PlannedPath, Scenario, ScenarioParams, TrackingRun, make_replanner, plan_for_tracking,
                        run_tracking, timed_scenario)
-from .simulate import SimParams, simulate
+from .simulate import SimParams, TrackResult, simulate
 from .world import MovingObstacle, World
 
-__all__ = ["tracking_run", "tracking_scenario", "disturbed_run", "placed_world"]
+__all__ = ["tracking_run", "tracking_scenario", "disturbed_run", "simulate_disturbed", "placed_world"]
 
 
 def _disc_cells(grid: GridMap, x_m: float, y_m: float, radius_m: float) -> np.ndarray:
@@ -82,14 +82,22 @@ def tracking_scenario(grid: GridMap, start, goal, *, seed: int, placed: Sequence
     return pp, _placed_scenario(grid, path, placed, seed)
 
 
-def disturbed_run(grid: GridMap, planned: PlannedPath, scenario: Scenario, *, disturbances: Disturbances,
-                  dwa: DwaParams = DwaParams(), note: str = "") -> TrackingRun:
-    """Track ``scenario`` under ``disturbances`` (their pedestrians join the world; exact
-    collision checks, the candidate fan recorded) with ``dwa``; ``note`` joins the scenario's notes."""
+def simulate_disturbed(grid: GridMap, scenario: Scenario, *, disturbances: Disturbances, dwa: DwaParams = DwaParams(),
+                       record_fan: bool = True) -> tuple[TrackResult, World]:
+    """Track ``scenario`` under ``disturbances``: their pedestrians join the world, every stretch
+    between collision checks is proved free. ``(result, world with the pedestrians)``."""
     world = disturbances.with_pedestrians(scenario.world, scenario.path_m)
     res = simulate(grid, world, scenario.path_m, scenario.start_state, scenario.goal_m, dwa=dwa,
-                   sim=SimParams(record_fan=True, exact_collisions=True), planner=make_replanner(),
+                   sim=SimParams(record_fan=record_fan, exact_collisions=True), planner=make_replanner(),
                    disturbances=disturbances)
+    return res, world
+
+
+def disturbed_run(grid: GridMap, planned: PlannedPath, scenario: Scenario, *, disturbances: Disturbances,
+                  dwa: DwaParams = DwaParams(), note: str = "") -> TrackingRun:
+    """:func:`simulate_disturbed` with the candidate fan recorded, as a :class:`TrackingRun`;
+    ``note`` joins the scenario's notes."""
+    res, world = simulate_disturbed(grid, scenario, disturbances=disturbances, dwa=dwa)
     notes = scenario.notes + ((note,) if note else ())
     return TrackingRun(planned, replace(scenario, world=world, notes=notes), res)
 

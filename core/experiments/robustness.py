@@ -298,15 +298,10 @@ def run_condition(grid, scenario, *, condition: str, seed: int, variant: str = "
                   dwa_overrides: dict | None = None):
     """Track ``scenario`` under ``condition`` (run ``seed``) with DWA ``variant``:
     ``(TrackResult, world)`` (the world with the condition's pedestrians)."""
-    from ..control.scenario import make_replanner
-    from ..control.simulate import SimParams, simulate
+    from ..control.tracking_run import simulate_disturbed
 
-    d = condition_disturbances(condition, seed)
-    world = d.with_pedestrians(scenario.world, scenario.path_m)
-    res = simulate(grid, world, scenario.path_m, scenario.start_state, scenario.goal_m, dwa=dwa_params(variant, condition, dwa_overrides),
-                   sim=SimParams(record_fan=record_fan, exact_collisions=True), planner=make_replanner(),
-                   disturbances=d)
-    return res, world
+    return simulate_disturbed(grid, scenario, disturbances=condition_disturbances(condition, seed),
+                              dwa=dwa_params(variant, condition, dwa_overrides), record_fan=record_fan)
 
 
 def _f(v: Any) -> Any:
