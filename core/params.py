@@ -198,8 +198,9 @@ def validate_params(obj: Any) -> None:
     """Check every :func:`param` field of frozen dataclass ``obj`` against its spec and store the
     normalised value (float, int, float pair). Raises ValueError naming ``Class.field``, the value
     and the range. Fields whose bound names another field are checked after the others."""
-    cls = type(obj).__name__
-    pairs, order, nested = _plan(type(obj))
+    klass: type = obj.__class__
+    cls = klass.__name__
+    pairs, order, nested = _plan(klass)
     specs = dict(pairs)
     for name in order:
         s = specs[name]
