@@ -35,6 +35,7 @@ from scipy.interpolate import BSpline
 
 from ..grid import GridMap
 from ..params import param, validate_params
+from ..results import readonly
 from .segments import check_path_cells
 
 __all__ = ["BSplineParams", "SmoothResult", "smooth_bspline", "polyline_clearance_m"]
@@ -68,12 +69,6 @@ class BSplineParams:
     def bound_m(self) -> float:
         """Required clearance ``robot_radius_m + margin_m`` [m]."""
         return float(self.robot_radius_m) + float(self.margin_m)
-
-
-def _ro(a) -> np.ndarray:
-    a = np.ascontiguousarray(a)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -116,7 +111,7 @@ class SmoothResult:
 
     def __post_init__(self) -> None:
         for name in ("points_m", "heading_rad", "curvature_1pm", "multiplicity", "control_points_m"):
-            object.__setattr__(self, name, _ro(np.asarray(getattr(self, name))))
+            object.__setattr__(self, name, readonly(np.asarray(getattr(self, name))))
 
     @property
     def path_m(self) -> np.ndarray:
