@@ -50,7 +50,7 @@ def plan_bag_file(outcome: Any, *, packing: str = "zip", stem: str | None = None
         raise ValueError("nothing planned yet: press Plan first")
     if not outcome.success:
         raise ValueError(f"the last plan failed ({outcome.reason}); there is no path to put in a bag")
-    curve = outcome.smoothed_m if outcome.smoothed_m is not None and len(outcome.smoothed_m) >= 2 else outcome.final_path_m
+    curve = outcome.path_m
     pr = outcome.pipeline
     cells = pr.final_path_cells if pr is not None else (outcome.result.path_cells if outcome.result is not None else None)
     stem = stem or f"{safe_stem(outcome.grid.name, 'spraypath')}-{safe_stem(outcome.planner, 'plan')}-bag"

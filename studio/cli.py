@@ -86,7 +86,8 @@ def main(argv: list[str] | None = None) -> int:
         print("spraypath: interrupted", file=sys.stderr)
         return 130
     except (ValueError, OSError, LookupError) as exc:
-        # ValueError covers core's validation errors and MapFormatError; OSError a missing file.
+        # ValueError covers core's validation errors, every core.errors.PlanningError (off the map,
+        # a blocked start/goal, no room for the footprint) and MapFormatError; OSError a missing file.
         from core.io.errors import MapTooLarge
 
         if debug:

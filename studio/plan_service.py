@@ -1,8 +1,8 @@
 """Planning for the studio: which planners exist, one run as data, and a worker off the event loop.
 
-* :func:`planner_choices` lists what the core offers (``core.planners.PLANNERS`` plus the fused
-  pipeline of ``core.safety.pipeline`` once it exists), each with its params dataclass, read from
-  the planner function's type hints so a new planner shows up without a studio change.
+* :func:`planner_choices` lists what the core offers: its planner registry
+  (:func:`core.planners.planner_registry`, the fused pipeline included), each with its label and
+  params dataclass, so a new planner shows up without a studio change.
 * :func:`run_plan` runs one :class:`PlanRequest` and returns a :class:`PlanOutcome`: the core's
   result plus the arrays the scene draws (raw path, repaired segments, smoothed curve, unsafe
   nodes and segments), already in metres.
@@ -20,7 +20,6 @@ import multiprocessing as mp
 import threading
 import time
 import traceback
-import typing
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -42,18 +41,6 @@ __all__ = [
     "footprint_samples",
 ]
 
-_LABELS = {
-    "traditional": "Traditional A* (8-connected)",
-    "fixed5": "Fixed 5-neighbourhood",
-    "fixed8": "Fixed 8-neighbourhood",
-    "fixed13": "Fixed 13-neighbourhood",
-    "fixed16": "Fixed 16-neighbourhood",
-    "adaptive": "Adaptive A* (5/8/13/16)",
-    "pipeline": "Fused: adaptive A* + Q-learning + B-spline",
-}
-_ORDER = ["pipeline", "adaptive", "traditional", "fixed5", "fixed8", "fixed13", "fixed16"]
-
-
 @dataclass(frozen=True)
 class PlannerChoice:
     """One entry of the planner dropdown."""
@@ -66,33 +53,12 @@ class PlannerChoice:
     is_pipeline: bool = False
 
 
-def _params_class(fn: Callable[..., Any]) -> type | None:
-    """The dataclass of ``fn``'s ``params`` argument, from its type hints (``X | None``)."""
-    try:
-        hint = typing.get_type_hints(fn).get("params")
-    except Exception:
-        return None
-    cands = [hint] + list(typing.get_args(hint))
-    for c in cands:
-        if isinstance(c, type) and dataclasses.is_dataclass(c):
-            return c
-    return None
-
-
 def planner_choices() -> dict[str, PlannerChoice]:
-    """Planner key -> :class:`PlannerChoice`, in the order the dropdown shows them."""
-    out: dict[str, PlannerChoice] = {}
-    from core.planners import PLANNERS
-    from core.safety.pipeline import run_pipeline
+    """Planner key -> :class:`PlannerChoice`, in the order the dropdown shows them: the core's
+    planner registry (:func:`core.planners.planner_registry`: name, label, function, params class)."""
+    from core.planners import planner_registry
 
-    found: dict[str, PlannerChoice] = {}
-    found["pipeline"] = PlannerChoice("pipeline", _LABELS["pipeline"], _params_class(run_pipeline), run_pipeline, True)
-    for key, fn in PLANNERS.items():
-        found[key] = PlannerChoice(key, _LABELS.get(key, key), _params_class(fn), fn)
-    for key in _ORDER + sorted(found):
-        if key in found and key not in out:
-            out[key] = found[key]
-    return out
+    return {e.name: PlannerChoice(e.name, e.label, e.params_cls, e.run, e.is_pipeline) for e in planner_registry()}
 
 
 @dataclass(frozen=True)
@@ -150,6 +116,11 @@ class PlanOutcome:
     smoothed curve, else the cell path), about half a cell apart."""
     footprint_clearance_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """``(N,)`` exact clearance [m] (:meth:`GridMap.clearance_at`) of :attr:`footprint_path_m`."""
+
+    @property
+    def path_m(self) -> np.ndarray:
+        """The output path [m]: :attr:`final_path_m` (the name every result type uses)."""
+        return self.final_path_m
 
     @property
     def success(self) -> bool:
@@ -322,7 +293,7 @@ def _pipeline_outcome(base: dict, pr: Any, t0: float, model: SafetyModel) -> Pla
     smoothed = getattr(pr, "smoothed_m", None)
     if smoothed is not None:
         smoothed = np.asarray(smoothed, dtype=np.float64).reshape(-1, 2)
-    final = smoothed if smoothed is not None and len(smoothed) else np.asarray(pr.final_path_m, dtype=np.float64).reshape(-1, 2)
+    final = np.asarray(pr.path_m, dtype=np.float64).reshape(-1, 2)
     nodes, _ = _unsafe_of(model, raw_cells)
     segs: list[np.ndarray] = []
     for sg in getattr(pr, "segments", ()) or ():
@@ -431,23 +402,12 @@ def metrics_rows(outcome: PlanOutcome) -> list[tuple[str, str]]:
 
 
 # ------------------------------------------------------------------------------------ worker
-_WARM = threading.Lock()
-_warmed = False
-
-
 def _warm_up() -> None:
-    """Run every planner once on a tiny map so its compiled code exists before a fork."""
-    global _warmed
-    with _WARM:
-        if _warmed:
-            return
-        g = GridMap(np.zeros((6, 6), bool))
-        for key in planner_choices():
-            try:
-                run_plan(PlanRequest(key, g, (0, 0), (5, 5)))
-            except Exception:
-                pass
-        _warmed = True
+    """Compile every planner's and the pipeline's kernels (:func:`core.warmup.warmup`, the one
+    warm-up path) so they exist before a fork."""
+    from core.warmup import warmup
+
+    warmup("planners", "pipeline")
 
 
 def _die_with_parent() -> None:  # pragma: no cover - runs in a child process

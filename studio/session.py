@@ -256,7 +256,7 @@ class Session:
         self.mode = "toggle"
         self.view = ViewSettings()
         self.planner = "adaptive"
-        """Key of :data:`studio.plan_service.PLANNER_CHOICES`."""
+        """Key of :func:`studio.plan_service.planner_choices` (the core's planner registry)."""
         self.params: dict[str, Any] = {}
         """Parameter objects by planner key (filled by the Plan panel; missing = defaults)."""
         self.auto_replan = True

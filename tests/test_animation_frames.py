@@ -314,7 +314,8 @@ def test_qlearning_drawer_trajectory_and_result(world, server):
 def test_tracking_through_placed_obstacles_uses_them(world):
     """Obstacles placed in the studio (Map tab) replace the Sec 4.4 ones: the world holds exactly
     them, and the animation's frames come from that run."""
-    from studio.anim.runs import placed_world, tracking_run
+    from core.control.tracking_run import placed_world
+    from studio.anim.runs import tracking_run
     from studio.session import PlacedObstacle
 
     g, s, t = world["grid"], world["start"], world["goal"]

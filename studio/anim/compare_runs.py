@@ -118,7 +118,7 @@ def run_entry(grid: GridMap, start, goal, key: str, *, planner_params: dict[str,
     ``pipeline_params``: a PipelineParams whose stages' parameters the modes use."""
     from dataclasses import replace
 
-    from core.planners import PLANNERS, plan
+    from core.planners import PLANNERS, planner_entry
 
     if key not in CHOICES:
         raise ValueError(f"unknown comparison entry {key!r}; one of {', '.join(CHOICES)}")
@@ -130,9 +130,7 @@ def run_entry(grid: GridMap, start, goal, key: str, *, planner_params: dict[str,
     robot = pp.get("RobotParams") if isinstance(pp.get("RobotParams"), RobotParams) else RobotParams()
     safety = pp.get("SafetyParams") if isinstance(pp.get("SafetyParams"), SafetyParams) else SafetyParams()
     if key in PLANNERS:
-        from core.planners import AdaptiveAStarParams, AStarParams
-
-        cls = AdaptiveAStarParams if key == "adaptive" else AStarParams
+        cls = planner_entry(key).params_cls
         p = pp.get(cls.__name__)
         r = plan_with_profile(grid, start, goal, planner=key, params=p if isinstance(p, cls) else None,
                               safety=safety, robot=robot)
@@ -143,7 +141,7 @@ def run_entry(grid: GridMap, start, goal, key: str, *, planner_params: dict[str,
     base = base if isinstance(base, PipelineParams) else PipelineParams()
     r = run_pipeline(grid, start, goal, params=replace(base, mode=key, robot=robot, safety=safety))
     sm = r.smoothed_m
-    path = np.asarray(sm) if sm is not None and len(sm) >= 2 else np.asarray(r.final_path_m)
+    path = np.asarray(r.path_m)
     return CompareEntry(key, CHOICES[key], r, path, None if sm is None else np.asarray(sm))
 
 

@@ -1,11 +1,10 @@
 """The core runs behind the animations, as plain functions (no viser): what to compute for "A*
 search", "Q-learning repair", "B-spline", "DWA tracking" and "the whole fused method" on one map.
 
-All computing is core's: ``core.planners.plan``, ``core.safety.run_pipeline``,
-``core.control.scenario.run_tracking`` (plan on the map inflated by the robot, place the Sec 4.4
-obstacles from a seed, simulate) or, when the user placed obstacles in the studio,
-``core.control.scenario.plan_for_tracking`` + ``core.control.simulate.simulate`` in a
-``core.control.world.World`` made of those obstacles. The functions take a ``task``
+All computing is core's: ``core.planners.plan``, ``core.safety.run_pipeline`` and
+``core.control.tracking_run.tracking_run`` (plan on the map inflated by the robot, place the
+Sec 4.4 obstacles from a seed or take the user's placed obstacles, simulate, optionally under a
+robustness condition's disturbances). The functions take a ``task``
 (:class:`studio.anim.player.BackgroundTask` or None) to report progress between stages and to stop
 there when cancelled; a whole run can also go to a child process (:func:`call_in_process`), which
 Cancel terminates.
@@ -13,17 +12,14 @@ Cancel terminates.
 
 from __future__ import annotations
 
-import math
 import multiprocessing as mp
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
-import numpy as np
-
 from core.grid import GridMap
 
-__all__ = ["AnimationRun", "KINDS", "compute", "pipeline_params", "tracking_run", "placed_world", "call_in_process",
+__all__ = ["AnimationRun", "KINDS", "compute", "pipeline_params", "tracking_run", "call_in_process",
            "CONDITION_LABELS", "condition_key", "condition_pair"]
 
 
@@ -86,70 +82,13 @@ def pipeline_params(params: Any = None, *, mode: str = "full") -> Any:
     return p if p.mode == mode else replace(p, mode=mode)
 
 
-def _disc_cells(grid: GridMap, x_m: float, y_m: float, radius_m: float) -> np.ndarray:
-    """Free cells whose centres lie within ``radius_m`` of ``(x_m, y_m)`` (at least the cell under it):
-    the user's placed disc as the grid cells the World takes."""
-    r = int(math.ceil(radius_m / grid.resolution)) + 1
-    c0 = grid.world_to_cell(np.array([x_m, y_m]))
-    xs, ys = np.meshgrid(np.arange(c0[0] - r, c0[0] + r + 1), np.arange(c0[1] - r, c0[1] + r + 1))
-    cells = np.stack([xs.ravel(), ys.ravel()], axis=1)
-    on = (cells[:, 0] >= 0) & (cells[:, 0] < grid.width) & (cells[:, 1] >= 0) & (cells[:, 1] < grid.height)
-    cells = cells[on]
-    d = np.hypot(*(grid.cell_to_world(cells) - np.array([x_m, y_m])).T)
-    cells = cells[(d <= radius_m) | (cells == c0).all(axis=1)]
-    return cells[~grid.occupancy[cells[:, 1], cells[:, 0]]].astype(np.int64)
+def _disturbances(condition: str, variant: str, seed: int) -> dict[str, Any]:
+    """Keyword arguments of :func:`core.control.tracking_run.tracking_run` for a condition and a
+    DWA variant (``core.experiments.robustness``): its disturbances, DWA and note."""
+    from core.experiments.robustness import condition_disturbances, dwa_params
 
-
-def placed_world(grid: GridMap, placed: Sequence[Any], *, sensor_range_m: float | None = None) -> Any:
-    """A ``core.control.world.World`` of the studio's placed obstacles (``studio.session.PlacedObstacle``):
-    each moving one a disc at constant velocity that bounces off walls, each unknown one the disc
-    of cells under it."""
-    from core.control.scenario import ScenarioParams
-    from core.control.world import MovingObstacle, World
-
-    movers, cells = [], []
-    for o in placed:
-        if o.kind == "moving":
-            v = (o.speed_mps * math.cos(o.heading_rad), o.speed_mps * math.sin(o.heading_rad))
-            movers.append(MovingObstacle(position_m=(o.x_m, o.y_m), velocity_mps=v, radius_m=o.radius_m))
-        else:
-            cells.append(_disc_cells(grid, o.x_m, o.y_m, o.radius_m))
-    unknown = np.concatenate(cells) if cells else np.zeros((0, 2), np.int64)
-    rng = ScenarioParams().sensor_range_m if sensor_range_m is None else float(sensor_range_m)
-    return World(known=grid, unknown_cells=unknown, movers=tuple(movers), sensor_range_m=rng)
-
-
-def _scenario(grid: GridMap, start, goal, *, seed: int, placed: Sequence[Any]):
-    """``(plan, scenario)``: the plan and the Sec 4.4 scenario from ``seed`` (timed by a dry run), or
-    the placed obstacles' world; scenario None without a plan."""
-    from core.control.robot import RobotParams, RobotState
-    from core.control.scenario import Scenario, make_replanner, plan_for_tracking, timed_scenario
-
-    pp = plan_for_tracking(grid, start, goal)
-    if not pp.success:
-        return pp, None
-    path = np.asarray(pp.path_m, dtype=np.float64)
-    if not placed:
-        return pp, timed_scenario(grid, path, seed=int(seed), robot=RobotParams(), planner=make_replanner())
-    world = placed_world(grid, placed)
-    d = path[min(1, len(path) - 1)] - path[0]
-    yaw = float(math.atan2(d[1], d[0])) if np.hypot(*d) > 0 else 0.0
-    st = RobotState(float(path[0, 0]), float(path[0, 1]), yaw)
-    return pp, Scenario(world=world, path_m=path, start_state=st, goal_m=path[-1].copy(),
-                        static_cells=world.unknown_cells, static_centre_m=None, crossing_m=None, seed=int(seed),
-                        notes=(f"{len(world.movers)} moving and {len(world.unknown_cells)} unknown cell(s), placed in the studio",))
-
-
-def _disturbed(grid: GridMap, pp: Any, sc: Any, *, seed: int, condition: str, variant: str) -> Any:
-    """The ``TrackingRun`` of scenario ``sc`` under ``condition`` (its pedestrians join the world)."""
-    from dataclasses import replace
-
-    from core.control.scenario import TrackingRun
-    from core.experiments.robustness import run_condition
-
-    res, world = run_condition(grid, sc, condition=condition, seed=int(seed), variant=variant, record_fan=True)
-    notes = sc.notes + ((f"disturbance: {CONDITION_LABELS[condition]}",) if condition != "nominal" else ())
-    return TrackingRun(pp, replace(sc, world=world, notes=notes), res)
+    return dict(disturbances=condition_disturbances(condition, int(seed)), dwa=dwa_params(variant, condition),
+                note=f"disturbance: {CONDITION_LABELS[condition]}" if condition != "nominal" else "")
 
 
 def condition_pair(grid: GridMap, start, goal, *, seed: int = 0, conditions: Sequence[str] = ("nominal", "combined"),
@@ -157,57 +96,31 @@ def condition_pair(grid: GridMap, start, goal, *, seed: int = 0, conditions: Seq
     """The same plan and seeded world tracked under each of ``conditions`` (for the comparison
     view): a tuple of ``TrackingRun`` (without a plan: one failed run per condition)."""
     from core.control.scenario import TrackingRun
+    from core.control.tracking_run import disturbed_run, tracking_scenario
 
     keys = [condition_key(c) for c in conditions]
     s = grid.check_free_cell(start, name="start")
     g = grid.check_free_cell(goal, name="goal")
-    pp, sc = _scenario(grid, s, g, seed=int(seed), placed=tuple(placed))
+    pp, sc = tracking_scenario(grid, s, g, seed=int(seed), placed=tuple(placed))
     out = []
     for k in keys:
         if check is not None:
             check()
-        out.append(TrackingRun(pp, None, None) if sc is None else _disturbed(grid, pp, sc, seed=seed, condition=k,
-                                                                             variant=variant))
+        out.append(TrackingRun(pp, None, None) if sc is None else disturbed_run(grid, pp, sc, **_disturbances(k, variant, seed)))
     return tuple(out)
 
 
 def tracking_run(grid: GridMap, start: tuple[int, int], goal: tuple[int, int], *, seed: int = 0,
                  placed: Sequence[Any] = (), condition: str = "nominal", variant: str = "baseline") -> Any:
-    """A ``TrackingRun``: with no placed obstacles the paper's Sec 4.4 scenario from ``seed``
-    (``run_tracking``); otherwise the same plan, tracked through the placed obstacles. A
-    ``condition`` other than "nominal" (or a DWA ``variant`` other than "baseline") adds that
-    condition's disturbances (``core.experiments.robustness``): noisy pose, delay, slip, sensing
-    noise, wandering pedestrians."""
-    from core.control.scenario import Scenario, TrackingRun, make_replanner, plan_for_tracking, run_tracking
+    """:func:`core.control.tracking_run.tracking_run` with a disturbance ``condition`` and DWA
+    ``variant`` named as the studio's dropdowns name them: "nominal" with "baseline" is the paper's
+    Sec 4.4 scenario from ``seed`` (or the placed obstacles), anything else adds that condition's
+    disturbances (``core.experiments.robustness``)."""
+    from core.control.tracking_run import tracking_run as core_tracking_run
 
-    placed = tuple(placed)
     condition = condition_key(condition)
-    if condition != "nominal" or variant != "baseline":
-        pp, sc = _scenario(grid, start, goal, seed=int(seed), placed=placed)
-        if sc is None:
-            return TrackingRun(pp, None, None)
-        return _disturbed(grid, pp, sc, seed=int(seed), condition=condition, variant=variant)
-    if not placed:
-        return run_tracking(grid, start, goal, seed=int(seed))
-    from core.control.dwa import DwaParams
-    from core.control.robot import RobotParams, RobotState
-    from core.control.simulate import simulate
-
-    robot, dwa = RobotParams(), DwaParams()
-    pp = plan_for_tracking(grid, start, goal, robot=robot, margin_m=dwa.safety_margin_m)
-    if not pp.success:
-        return TrackingRun(pp, None, None)
-    world = placed_world(grid, placed)
-    path = np.asarray(pp.path_m, dtype=np.float64)
-    d = path[min(1, len(path) - 1)] - path[0]
-    yaw = float(math.atan2(d[1], d[0])) if np.hypot(*d) > 0 else 0.0
-    st = RobotState(float(path[0, 0]), float(path[0, 1]), yaw)
-    sc = Scenario(world=world, path_m=path, start_state=st, goal_m=path[-1].copy(), static_cells=world.unknown_cells,
-                  static_centre_m=None, crossing_m=None, seed=int(seed),
-                  notes=(f"{len(world.movers)} moving and {len(world.unknown_cells)} unknown cell(s), placed in the studio",))
-    res = simulate(grid, world, path, st, path[-1], robot=robot, dwa=dwa,
-                   planner=make_replanner(robot=robot, margin_m=dwa.safety_margin_m))
-    return TrackingRun(pp, sc, res)
+    extra = _disturbances(condition, variant, seed) if condition != "nominal" or variant != "baseline" else {}
+    return core_tracking_run(grid, start, goal, seed=int(seed), placed=tuple(placed), **extra)
 
 
 def compute(kind: str, grid: GridMap, start: tuple[int, int], goal: tuple[int, int], *, planner: str = "adaptive",

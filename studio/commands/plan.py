@@ -15,7 +15,21 @@ import sys
 
 from ._bagopts import add_bag_out_options, add_map_source_options, check_bag_out
 
-PLANNER_CHOICES = ("traditional", "adaptive", "fixed5", "fixed8", "fixed13", "fixed16", "pipeline")
+class _PlannerNames:
+    """The ``--planner`` choices: the names of the core's planner registry
+    (:func:`core.planners.planner_names`), read when argparse first needs them, so building the
+    parser (``spraypath --help``, every other command) does not import the planners."""
+
+    def __iter__(self):
+        from core.planners import planner_names
+
+        return iter(planner_names())
+
+    def __contains__(self, name: object) -> bool:
+        return name in tuple(self)
+
+
+PLANNER_CHOICES = _PlannerNames()
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,8 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "random:SIZE:DENSITY:SEED, or tunnel:SEED")
     p.add_argument("--start", metavar="X,Y", help="start cell (default: the map's own start, if it has one)")
     p.add_argument("--goal", metavar="X,Y", help="goal cell (default: the map's own goal, if it has one)")
-    p.add_argument("--planner", choices=PLANNER_CHOICES, default="adaptive",
-                   help="planner (default adaptive); pipeline = adaptive A* + Q-learning + B-spline")
+    p.add_argument("--planner", choices=PLANNER_CHOICES, default="adaptive", metavar="NAME",
+                   help="planner, one of %(choices)s (default %(default)s); pipeline = adaptive A* + Q-learning "
+                        "+ B-spline")
     p.add_argument("--corner-cut", action="store_true",
                    help="let diagonal moves pass one blocked orthogonal cell (the paper's traditional A* does)")
     p.add_argument("--out", metavar="FILE.json", help="write the result as JSON")

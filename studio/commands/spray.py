@@ -181,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
         if not pr.success:
             print(f"no path: {pr.reason}", file=sys.stderr)
             return 1
-        path = pr.smoothed_m if pr.smoothed_m is not None and len(pr.smoothed_m) > 1 else pr.final_path_m
+        path = pr.path_m
         source = f"pipeline {list(start)} -> {list(goal)}"
     if args.route == "standoff":
         res = standoff_pass(grid, path, params=params, robot_radius_m=robot.radius_m, margin_m=robot.margin_m)

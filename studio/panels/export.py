@@ -30,7 +30,7 @@ def path_for_export(outcome: Any, which: str) -> np.ndarray | None:
     elif which == WHICH[2]:
         p = outcome.smoothed_m
     else:
-        p = outcome.final_path_m
+        p = outcome.path_m
     if p is None or len(p) == 0:
         return None
     return np.asarray(outcome.grid.to_map_frame(np.asarray(p, dtype=np.float64)), dtype=np.float64)

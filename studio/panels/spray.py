@@ -316,8 +316,7 @@ class SprayPanel:
         out = s.plan
         if out is None or not out.success or out.grid is not s.grid:
             return None
-        p = out.smoothed_m if out.smoothed_m is not None and len(out.smoothed_m) > 1 else out.final_path_m
-        return out.grid, np.asarray(p, dtype=np.float64)
+        return out.grid, np.asarray(out.path_m, dtype=np.float64)
 
     def start(self, *, quiet: bool = False) -> BackgroundTask | None:
         """Compute the spray analysis of the current plan off the event loop."""
