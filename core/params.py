@@ -11,11 +11,12 @@ A params class declares each field with :func:`param`::
         def __post_init__(self) -> None:
             validate_params(self)
 
-:func:`validate_params` checks every field against its :class:`ParamSpec` (type, finiteness, range, choice)
-and raises one ``ValueError`` naming the class, the field, the value and the range
-(``"DwaParams.dt_s must be in (0, 0.5] [s], got 0.0"``), as Nav2's
-parameter callback does. A bound may name another field (``hi="v_max_mps"``). Float fields are
-stored as ``float``, int fields as ``int``, pairs as ``(float, float)`` tuples.
+:func:`validate_params` checks every field against its :class:`ParamSpec` (type, finiteness,
+range, choice) and raises one ``ValueError`` naming the class, the field, the range and the value
+(``"DwaParams.dt_s must be in (0, 0.5] [s], got 0.0"``), as Nav2's parameter callback does. A
+bound may name another field (``hi="v_max_mps"``). Float fields are stored as ``float``, int
+fields as ``int``, pairs as ``(float, float)`` tuples. Rules across fields that a range cannot say
+(``TunnelParams``' geometry) follow the call in the class's ``__post_init__``.
 
 The studio's forms and the CLI's ``--set``/``--list-params`` read the same metadata
 (:func:`param_specs`): label units, number input min/max/step, the hover text, the default.
@@ -36,9 +37,6 @@ __all__ = ["ParamSpec", "param", "param_specs", "validate_params", "check_number
 KINDS = ("float", "int", "bool", "choice", "pair", "text", "nested")
 """What a field holds: a number (``float``/``int``), ``bool``, one of ``choices``, a ``(low, high)``
 pair of floats, free text, or a nested params dataclass."""
-
-Bound = "float | int | str | None"
-
 
 @dataclass(frozen=True)
 class ParamSpec:
