@@ -161,21 +161,25 @@ def check_number(name: str, value: Any, *, lo: float | None = None, hi: float | 
 
     Bools are refused; infinity passes only where it is the upper bound itself (``hi=math.inf``).
     """
-    if isinstance(value, np.ndarray) and value.ndim == 0:
-        value = value.item()
-
-    def fail(problem: str) -> ValueError:
-        u = f" [{unit}]" if unit else ""
-        return ValueError(f"{name} must {problem} {_range_text(lo, hi, lo_open, hi_open)}{u}, got {value!r}")
-
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, _INT_TYPES if integer else _NUM_TYPES):
-        raise fail("be an integer in" if integer else "be a number in")
-    f = int(value) if integer else float(value)
-    if f != f or (f in (math.inf, -math.inf) and not (hi is not None and f == hi)):
-        raise fail("be finite and in")
+    t = type(value)
+    if t is float and not integer or t is int:  # the common case, without the numpy checks below
+        f = float(value) if not integer else value
+    else:
+        if isinstance(value, np.ndarray) and value.ndim == 0:
+            value = value.item()
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, _INT_TYPES if integer else _NUM_TYPES):
+            raise _fail(name, "be an integer in" if integer else "be a number in", value, lo, hi, lo_open, hi_open, unit)
+        f = int(value) if integer else float(value)
+    if f != f or ((f == math.inf or f == -math.inf) and not (hi is not None and f == hi)):
+        raise _fail(name, "be finite and in", value, lo, hi, lo_open, hi_open, unit)
     if (lo is not None and (f < lo or (lo_open and f <= lo))) or (hi is not None and (f > hi or (hi_open and f >= hi))):
-        raise fail("be in")
+        raise _fail(name, "be in", value, lo, hi, lo_open, hi_open, unit)
     return f
+
+
+def _fail(name: str, problem: str, value: Any, lo: Any, hi: Any, lo_open: bool, hi_open: bool, unit: str) -> ValueError:
+    u = f" [{unit}]" if unit else ""
+    return ValueError(f"{name} must {problem} {_range_text(lo, hi, lo_open, hi_open)}{u}, got {value!r}")
 
 
 def check_pair(name: str, value: Any, *, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
