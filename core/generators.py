@@ -164,7 +164,7 @@ class TunnelParams:
         doc="""Map extent across the roadway (y) [m]. Must hold both roadways with rock around them.""")
     roadway_width_min_m: float = param(
         4.0, unit="m", lo=0.0, lo_open=True,
-        doc="""Narrowest main-roadway width, wall to wall [m]. > 0. Issue #2: 4-6 m.""")
+        doc="""Narrowest main-roadway width, wall to wall [m]. > 0. Ours: 4-6 m, a typical coal-mine roadway.""")
     roadway_width_max_m: float = param(
         6.0, unit="m", lo="roadway_width_min_m",
         doc="""Widest main-roadway width, wall to wall [m]. >= roadway_width_min_m.""")

@@ -509,7 +509,7 @@ class DwaParams:
         doc="""Candidate trajectories kept per step for drawing (the chosen one among them).""")
     latency_steps: int = param(
         0, unit="control periods", lo=0, hi=50,
-        doc="""Known actuation delay [control periods] the tracker compensates (issue 15): it decides from
+        doc="""Known actuation delay [control periods] the tracker compensates: it decides from
         the pose predicted after the commands still in the pipeline, with the dynamic window around
         the last of them, so the command fits the moment it reaches the wheels. 0 = none (the paper's
         DWA).""")
