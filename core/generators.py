@@ -155,85 +155,85 @@ class TunnelParams:
 
     resolution: float = param(
         0.2, unit="m/cell", lo=0.0, hi=1.0, lo_open=True,
-        doc="""Cell size [m/cell]. In (0, 1]. 0.2 m gives 200 x 100 cells for the default 40 m x 20 m.""")
+        doc="""Cell size [m/cell]. 0.2 m gives 200 x 100 cells for the default 40 m x 20 m.""")
     length_m: float = param(
         40.0, unit="m", lo=10.0,
-        doc="""Map extent along the roadway (x) [m]. >= 10. The roadways run off both ends.""")
+        doc="""Map extent along the roadway (x) [m]. The roadways run off both ends.""")
     height_m: float = param(
         20.0, unit="m", lo=0.0, lo_open=True,
         doc="""Map extent across the roadway (y) [m]. Must hold both roadways with rock around them.""")
     roadway_width_min_m: float = param(
         4.0, unit="m", lo=0.0, lo_open=True,
-        doc="""Narrowest main-roadway width, wall to wall [m]. > 0. Ours: 4-6 m, a typical coal-mine roadway.""")
+        doc="""Narrowest main-roadway width, wall to wall [m]. Ours: 4-6 m, a typical coal-mine roadway.""")
     roadway_width_max_m: float = param(
         6.0, unit="m", lo="roadway_width_min_m",
-        doc="""Widest main-roadway width, wall to wall [m]. >= roadway_width_min_m.""")
+        doc="""Widest main-roadway width, wall to wall [m].""")
     roadway_centre_y_m: float = param(6.5, unit="m", doc="""Mean y of the main roadway's centreline [m].""")
-    meander_m: float = param(1.0, unit="m", lo=0.0, doc="""Amplitude of the roadways' centreline wander [m]. >= 0.""")
+    meander_m: float = param(1.0, unit="m", lo=0.0, doc="""Amplitude of the roadways' centreline wander [m].""")
     meander_wavelength_m: float = param(
         24.0, unit="m", lo=0.0, lo_open=True,
-        doc="""Wavelength of the centreline wander [m]. > 0.""")
+        doc="""Wavelength of the centreline wander [m].""")
     wall_wavelength_m: float = param(
         8.0, unit="m", lo=0.0, lo_open=True,
-        doc="""Wavelength of each wall's slow width variation [m]. > 0.""")
+        doc="""Wavelength of each wall's slow width variation [m].""")
     wall_roughness_m: float = param(
         0.2, unit="m", lo=0.0,
         doc="""Amplitude of each wall's short-scale roughness [m]. >= 0 and <= (max - min) / 4 of every
         passage's width range (the rest of that quarter is the slow wave).""")
     roughness_wavelength_m: float = param(
         1.2, unit="m", lo=0.0, lo_open=True,
-        doc="""Wavelength of the wall roughness [m]. > 0.""")
+        doc="""Wavelength of the wall roughness [m].""")
     return_roadway: bool = param(True, doc="""Whether to cut the parallel return roadway (and the cross-cuts to it).""")
     return_centre_y_m: float = param(15.5, unit="m", doc="""Mean y of the return roadway's centreline [m].""")
     return_width_min_m: float = param(
         4.0, unit="m", lo=0.0, lo_open=True,
-        doc="""Narrowest return-roadway width [m]. > 0.""")
+        doc="""Narrowest return-roadway width [m].""")
     return_width_max_m: float = param(
         5.0, unit="m", lo="return_width_min_m",
-        doc="""Widest return-roadway width [m]. >= return_width_min_m.""")
+        doc="""Widest return-roadway width [m].""")
     crosscut_spacing_m: float = param(
         14.0, unit="m", lo=0.0, lo_open=True,
-        doc="""Distance between neighbouring cross-cuts [m]. > 0. floor(length / spacing) cross-cuts, centred.""")
+        doc="""Distance between neighbouring cross-cuts [m]. floor(length / spacing) cross-cuts, centred.""")
     crosscut_jitter_m: float = param(
         1.5, unit="m", lo=0.0,
-        doc="""Random shift of each cross-cut along x, uniform in +-jitter [m]. >= 0.""")
+        doc="""Random shift of each cross-cut along x, uniform in +-jitter [m].""")
     crosscut_width_min_m: float = param(
         4.0, unit="m", lo=0.0, lo_open=True,
-        doc="""Narrowest cross-cut (and branch) width [m]. > 0.""")
+        doc="""Narrowest cross-cut (and branch) width [m].""")
     crosscut_width_max_m: float = param(
         5.0, unit="m", lo="crosscut_width_min_m",
-        doc="""Widest cross-cut (and branch) width [m]. >= crosscut_width_min_m.""")
+        doc="""Widest cross-cut (and branch) width [m].""")
     crosscut_meander_m: float = param(
         0.3, unit="m", lo=0.0,
-        doc="""Amplitude of a cross-cut's centreline wander [m]. >= 0.""")
+        doc="""Amplitude of a cross-cut's centreline wander [m].""")
     branch_count: int = param(
         1, lo=0,
         doc="""Branches leaving the main roadway away from the return roadway, between cross-cuts. >= 0.""")
     equipment_count: int = param(
         3, lo=0,
-        doc="""Parked machines (rectangles against a roadway wall). >= 0. Fewer if they do not fit.""")
+        doc="""Parked machines (rectangles against a roadway wall). Fewer if they do not fit.""")
     equipment_length_min_m: float = param(
         2.0, unit="m", lo=0.0, lo_open=True,
-        doc="""Shortest machine along the roadway [m]. > 0.""")
+        doc="""Shortest machine along the roadway [m].""")
     equipment_length_max_m: float = param(
         4.0, unit="m", lo="equipment_length_min_m",
-        doc="""Longest machine along the roadway [m]. >= equipment_length_min_m.""")
+        doc="""Longest machine along the roadway [m].""")
     equipment_depth_min_m: float = param(
         1.0, unit="m", lo=0.0, lo_open=True,
-        doc="""Narrowest machine across the roadway [m]. > 0.""")
+        doc="""Narrowest machine across the roadway [m].""")
     equipment_depth_max_m: float = param(
         1.5, unit="m", lo="equipment_depth_min_m",
         doc="""Widest machine across the roadway [m]. >= min, and < roadway_width_min_m - min_passage_m.""")
-    rubble_count: int = param(10, lo=0, doc="""Rubble heaps (blobs of 2-4 overlapping discs). >= 0.""")
+    rubble_count: int = param(10, lo=0, doc="""Rubble heaps (blobs of 2-4 overlapping discs).""")
     rubble_radius_min_m: float = param(
         0.15, unit="m", lo=0.0, lo_open=True,
-        doc="""Smallest disc radius of a rubble heap [m]. > 0.""")
+        doc="""Smallest disc radius of a rubble heap [m].""")
     rubble_radius_max_m: float = param(
         0.4, unit="m", lo="rubble_radius_min_m",
-        doc="""Largest disc radius of a rubble heap [m]. >= rubble_radius_min_m.""")
+        doc="""Largest disc radius of a rubble heap [m].""")
     rubble_wall_offset_m: float = param(
         2.0, unit="m", lo=0.0,
-        doc="""Rubble heaps lie within this distance of a wall [m] (2 m reaches the middle of a 4 m roadway). >= 0.""")
+        doc="""Rubble heaps lie within this distance of a wall [m] (2 m reaches the middle of a 4 m roadway).""")
     end_margin_m: float = param(
         1.5, unit="m", lo=0.0,
         doc="""Start and goal lie this far from the map's left and right ends, on a roadway centreline [m].""")
@@ -243,11 +243,11 @@ class TunnelParams:
         corners) rather than at the far end of the main roadway. Ignored without a return roadway.""")
     keepout_m: float = param(
         2.5, unit="m", lo=0.5,
-        doc="""No equipment or rubble within this distance of the start or the goal [m]. >= 0.5.""")
+        doc="""No equipment or rubble within this distance of the start or the goal [m].""")
     min_passage_m: float = param(
         1.2, unit="m", lo=0.0, lo_open=True,
         doc="""If equipment and rubble cut the start from the goal, a band this wide is cleared along the
-        main centreline [m]. > 0.""")
+        main centreline [m].""")
 
     def grid_size(self) -> tuple[int, int]:
         """``(width, height)`` [cells] of the map these parameters give (length and height over
