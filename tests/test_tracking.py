@@ -408,3 +408,25 @@ def test_cli_track(tmp_path, capsys):
         assert main(["track", str(split), "--start", "2,5", "--goal", "17,5", *bad]) == 2
         err = capsys.readouterr().err
         assert "error" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_core_tracking_run_is_the_paper_run_or_the_disturbed_one():
+    """core.control.tracking_run: nominal = run_tracking (same plan, same trajectory); with a
+    condition's disturbances the same plan and scenario, the pedestrians in the world, the note kept,
+    and the run = robustness.run_condition's (one disturbed simulation, not a copy)."""
+    from core.control.scenario import run_tracking
+    from core.control.tracking_run import tracking_run, tracking_scenario
+    from core.experiments.robustness import condition_disturbances, dwa_params, run_condition
+    from tests._anim_maps import small_tunnel
+
+    g = small_tunnel()
+    s, t = g.meta["start"], g.meta["goal"]
+    a, b = tracking_run(g, s, t, seed=0), run_tracking(g, s, t, seed=0)
+    assert np.array_equal(a.result.trajectory, b.result.trajectory)
+    d = condition_disturbances("combined", 2)
+    run = tracking_run(g, s, t, seed=2, disturbances=d, dwa=dwa_params("baseline", "combined"), note="combined")
+    assert run.scenario.notes[-1] == "combined" and run.result.estimates is not None
+    assert sum(m.mode == "wander" for m in run.scenario.world.movers) == d.pedestrians.count
+    _, sc = tracking_scenario(g, s, t, seed=2)
+    res, world = run_condition(g, sc, condition="combined", seed=2, record_fan=True)
+    assert np.array_equal(res.trajectory, run.result.trajectory)
