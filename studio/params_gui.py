@@ -20,12 +20,17 @@ from typing import Any, Callable
 
 from core.params import ParamSpec, param_specs
 
-__all__ = ["FieldSpec", "field_docs", "param_fields", "ParamsForm", "unit_of"]
+__all__ = ["FieldSpec", "field_docs", "field_hints", "param_fields", "ParamsForm", "unit_of"]
 
 
 def field_docs(cls: type) -> dict[str, str]:
     """``{field name: doc}`` of a params dataclass, from its fields' metadata."""
     return {name: s.doc for name, s in param_specs(cls).items()}
+
+
+def field_hints(cls: type) -> dict[str, str]:
+    """``{field name: hover text}`` (doc, unit, range, source) of a params dataclass, as its form shows."""
+    return {f.name: f.hint for f in param_fields(cls)}
 
 
 _UNIT = re.compile(r"\[([^\]]{1,24})\]")

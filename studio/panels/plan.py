@@ -8,7 +8,7 @@ import html
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable, Mapping
 
-from ..params_gui import ParamsForm, field_docs
+from ..params_gui import ParamsForm, field_hints
 from ..plan_service import metrics_rows, planner_choices
 
 if TYPE_CHECKING:
@@ -88,7 +88,7 @@ def _robot_section(session: Any, err: Any) -> dict[str, Any]:
 
     gui = session.gui
     h: dict[str, Any] = {}
-    rdoc, sdoc = field_docs(RobotParams), field_docs(SafetyParams)
+    rdoc, sdoc = field_hints(RobotParams), field_hints(SafetyParams)
     robot, safety = session.robot, session.safety
     with gui.add_folder("Robot", expand_by_default=True):
         gui.add_markdown("<small>Every planner plans for this robot: in the <b>robot</b> profile it searches the "
