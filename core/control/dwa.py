@@ -230,7 +230,7 @@ def _lattice_edt(mask: np.ndarray, sub: int) -> tuple[np.ndarray, np.ndarray]:
 _FIELDS: "weakref.WeakKeyDictionary[GridMap, tuple[np.ndarray, np.ndarray]]" = weakref.WeakKeyDictionary()
 """Cached ``(dist, feat)`` lattices per grid. The values must not refer to their grid (a field does):
 a weak-key entry whose value holds its key is never freed, and a simulation that senses cells
-makes a new grid and field every time (issue 15 found 9 GB in one sweep worker)."""
+makes a new grid and field every time (a robustness sweep worker once grew to 9 GB that way)."""
 
 
 class ClearanceField:
@@ -272,12 +272,14 @@ class ClearanceField:
         """Lattice points per cell side (:func:`lattice_subdivision`)."""
         return (self.dist.shape[1] - 1) // self.grid.width
 
-    def _args(self):
+    def _args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int, int, int, float, float, float]:
+        """The field as the kernels' positional arguments (feature, distance, occupancy, lattice and
+        grid sizes, resolution, origin)."""
         g = self.grid
         return (self.feat.reshape(-1), self.dist.reshape(-1), g.occupancy, self.dist.shape[1], self.dist.shape[0],
                 g.width, g.height, g.resolution, g.origin[0], g.origin[1])
 
-    def at(self, points_m: np.ndarray, *, far_m: float = math.inf) -> np.ndarray:
+    def at(self, points_m: np.ndarray, *, far_m: float = math.inf) -> np.ndarray | float:
         """Clearance [m] at ``(N, 2)`` map-frame points (``(N,)``; a scalar for one ``(2,)`` point).
 
         Values above ``far_m`` may be returned as a lower bound that is still above ``far_m``.
