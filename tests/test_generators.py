@@ -45,7 +45,7 @@ def test_paper_sizes_at_ten_percent(size):
 def test_density_is_exact_and_kept_cells_stay_free(w, h, density, seed):
     start, goal = paper_start_goal((w, h))
     kept = {start, goal}
-    n = math.floor(density * w * h + 0.5)
+    n = math.floor(density * (w * h) + 0.5)  # as random_map rounds: density times the cell count
     if n > w * h - len(kept):
         with pytest.raises(ValueError, match="obstacles but only"):
             random_map((w, h), density, seed=seed)
