@@ -45,7 +45,7 @@ def test_paper_sizes_at_ten_percent(size):
 def test_density_is_exact_and_kept_cells_stay_free(w, h, density, seed):
     start, goal = paper_start_goal((w, h))
     kept = {start, goal}
-    n = math.floor(density * w * h + 0.5)
+    n = math.floor(density * (w * h) + 0.5)  # as random_map rounds: density times the cell count
     if n > w * h - len(kept):
         with pytest.raises(ValueError, match="obstacles but only"):
             random_map((w, h), density, seed=seed)
@@ -257,7 +257,7 @@ def test_loading_the_spec_matches_the_function_and_the_bundled_map():
     "changes,match",
     [
         (dict(resolution=0.0), "resolution"),
-        (dict(resolution=float("nan")), "resolution = nan: must be a finite number"),
+        (dict(resolution=float("nan")), r"resolution must be finite and in \(0, 1\] \[m/cell\], got nan"),
         (dict(length_m=5.0), "length_m"),
         (dict(roadway_width_min_m=7.0), "roadway_width_max_m"),
         (dict(roadway_width_min_m=-1.0), "roadway_width_min_m"),

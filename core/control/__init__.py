@@ -39,6 +39,8 @@ from .simulate import TrackResult as TrackResult
 from .simulate import simulate as simulate
 from .tracker import DwaTracker as DwaTracker
 from .tracker import TrackerOutput as TrackerOutput
+from .tracking_run import placed_world as placed_world
+from .tracking_run import tracking_run as tracking_run
 from .world import MovingObstacle as MovingObstacle
 from .world import World as World
 from .world import WorldState as WorldState
@@ -48,5 +50,5 @@ __all__ = [
     "dwa_step", "dynamic_window", "RobotParams", "RobotState", "arc_rollout", "arc_step", "euler_step",
     "Scenario", "ScenarioParams", "TrackingRun", "paper_scenario", "plan_for_tracking", "run_tracking",
     "Event", "SimParams", "TrackMetrics", "TrackResult", "simulate", "MovingObstacle", "World", "WorldState",
-    "Actuation", "Disturbances", "Pedestrians", "PoseNoise", "RangeSensing",
+    "Actuation", "Disturbances", "Pedestrians", "PoseNoise", "RangeSensing", "tracking_run", "placed_world",
 ]
