@@ -346,3 +346,17 @@ def test_node_clearance_equals_the_edt_at_the_nodes(h, w, p, seed):
     cells = np.stack([rng.integers(0, w, 15), rng.integers(0, h, 15)], axis=1)
     edt = np.full((h, w), np.inf) if not occ.any() else ndimage.distance_transform_edt(~occ)
     assert np.array_equal(node_clearance_cells(occ, cells), edt[cells[:, 1], cells[:, 0]])
+
+
+@pytest.mark.parametrize("name", ["tb3_sandbox.yaml", "depot.yaml"])
+def test_track_default_endpoints_are_joined_for_the_tracker(ros_maps_dir, tmp_path, name):
+    """A SLAM map without start/goal: ``track`` picks them where its own planner (the map inflated
+    by radius + the DWA's safety margin) joins them, and the robot gets there. (It used to pick
+    them with the plan command's footprint, which on tb3_sandbox the tracker could not join.)"""
+    from studio.cli import main
+
+    out = tmp_path / "t.json"
+    assert main(["track", str(ros_maps_dir / name), "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["metrics"]["success"] and d["metrics"]["reason"] == "goal"
+    assert d["metrics"]["collisions"] == 0

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from ._bagopts import add_bag_out_options, add_map_source_options, check_bag_out
@@ -69,7 +70,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("track always plans for the robot's footprint (--safety robot); --safety paper is for plan and experiment")
     out_bag = check_bag_out(args)  # a bad --out-bag fails before any work
     grid = load_map_for_cli(args, "track")
-    start, goal, note = endpoints_for_cli(grid, args.start, args.goal, robot=sec["robot"],
+    # default endpoints where the tracker's planner can join them: it plans on the map inflated by
+    # radius + the DWA's safety margin, a little more than the plan command's footprint
+    room = replace(sec["robot"], radius_m=sec["robot"].radius_m + sec["dwa"].safety_margin_m)
+    start, goal, note = endpoints_for_cli(grid, args.start, args.goal, robot=room,
                                           parse_cell=lambda t, n: _cell(t, f"--{n}"))
     if note:
         print(note, file=sys.stderr)
