@@ -11,7 +11,8 @@ import pytest
 from scipy import ndimage
 
 from core import GridMap, MapFormatError, load_map, plan, random_map
-from core.safety import MODES, QLearningParams, legal_steps
+from core.planners.neighbourhoods import is_legal_move
+from core.safety import MODES, QLearningParams
 from core.safety import PipelineParams as _PipelineParams
 from core.safety import run_pipeline as _run_pipeline
 from core.safety.profile import SafetyParams
@@ -47,6 +48,13 @@ def far_apart_free_cells(grid: GridMap) -> tuple[tuple[int, int], tuple[int, int
 
 def _clear(g: GridMap, cells: np.ndarray) -> np.ndarray:
     return g.clearance_cells[cells[:, 1], cells[:, 0]]
+
+
+def legal_steps(g: GridMap, cells) -> np.ndarray:
+    """Per step of a cell path: one king move that the planners' rule allows (no corner cutting)."""
+    p = np.asarray(cells, np.int64).reshape(-1, 2)
+    return np.array([max(abs(b[0] - a[0]), abs(b[1] - a[1])) == 1 and is_legal_move(g, a, b)
+                     for a, b in zip(p[:-1].tolist(), p[1:].tolist())], bool)
 
 
 def check_result(g: GridMap, r) -> None:

@@ -17,11 +17,18 @@ from core.safety import (
     ACTIONS,
     QLearningParams,
     find_unsafe_segments,
-    legal_steps,
     repair_path,
     replan_segment,
 )
-from core.safety.qlearning import _DX, _DY, _transitions, is_legal_step, remove_loops
+from core.planners.neighbourhoods import is_legal_move
+from core.safety.qlearning import _transitions, remove_loops
+
+
+def legal_steps(g: GridMap, cells) -> np.ndarray:
+    """Per step of a cell path: one king move that the planners' rule allows (no corner cutting)."""
+    p = np.asarray(cells, np.int64).reshape(-1, 2)
+    return np.array([max(abs(b[0] - a[0]), abs(b[1] - a[1])) == 1 and is_legal_move(g, a, b)
+                     for a, b in zip(p[:-1].tolist(), p[1:].tolist())], bool)
 
 
 def _grid(w: int, h: int, obstacles) -> GridMap:
@@ -192,7 +199,7 @@ def test_eq14_exactly_without_the_clearance_term():
     blocked = np.ascontiguousarray(g.occupancy)
     clear = np.ascontiguousarray(g.clearance_cells)
     gx, gy = 20, 3
-    nxt, rew = _transitions(blocked, clear, gx, gy, _DX, _DY, 1.0, 0.2, 0.0, 3.0)
+    nxt, rew = _transitions(blocked, clear, gx, gy, 1.0, 0.2, 0.0, 3.0)
     w = g.width
     for s, a in [(3 * w + 3, 0), (9 * w + 12, 3), (5 * w + 6, 7)]:
         t = nxt[s, a]
@@ -201,7 +208,7 @@ def test_eq14_exactly_without_the_clearance_term():
         assert rew[s, a] == pytest.approx(-1.0 - 0.2 * d)  # -1 - lambda * d_goal (sign: see paper-notes)
     assert nxt[9 * w + 10, 0] == -1  # Up from (10, 9) hits the wall at (10, 10)
     assert nxt[9 * w + 4, 5] == -1  # Up-Right from (4, 9) cuts the wall's corner (5, 10)
-    _, rew_c = _transitions(blocked, clear, gx, gy, _DX, _DY, 1.0, 0.2, 2.0, 3.0)
+    _, rew_c = _transitions(blocked, clear, gx, gy, 1.0, 0.2, 2.0, 3.0)
     s, a = 9 * w + 12, 3  # into (13, 9): clearance 1, 2 short of the target 3
     assert rew_c[s, a] == pytest.approx(rew[s, a] - 2.0 * 2.0)
 
@@ -396,14 +403,29 @@ def test_repair_property_on_random_maps(seed, density, size):
 # ------------------------------------------------------------------ helpers
 
 
-def test_legal_steps_matches_the_definition():
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_transitions_allow_exactly_the_planners_legal_moves(seed):
+    # The agent's moves (Eq 13) come from the planners' one rule: every (cell, action) of a random
+    # window is a move iff neighbourhoods.is_legal_move allows it, the window's edge as the map's.
+    occ = np.random.default_rng(seed).random((9, 11)) < 0.3
+    g = GridMap(occ)
+    nxt, _ = _transitions(np.ascontiguousarray(occ), np.ones(occ.shape), 0, 0, 1.0, 0.2, 0.0, 3.0)
+    h, w = occ.shape
+    n_moves = 0
+    for y in range(h):
+        for x in range(w):
+            for a, (dx, dy) in enumerate(ACTIONS.tolist()):
+                legal = not occ[y, x] and is_legal_move(g, (x, y), (x + dx, y + dy))
+                assert (nxt[y * w + x, a] >= 0) == legal, ((x, y), (dx, dy))
+                if legal:
+                    n_moves += 1
+                    assert nxt[y * w + x, a] == (y + dy) * w + x + dx
+    assert n_moves > 0
+    # the step helper of these tests: (2,1)->(3,2) cuts between (3,1) and (2,2); (4,2)->(4,4) jumps;
+    # (3,3)->(2,2) enters an obstacle.
     g = _grid(5, 5, [(2, 2), (3, 1)])
     path = np.array([[0, 0], [1, 1], [2, 1], [3, 2], [4, 2], [4, 4], [3, 3], [2, 2]])
-    ok = legal_steps(g, path)
-    # (2,1)->(3,2) cuts between (3,1) and (2,2); (4,2)->(4,4) jumps; (3,3)->(2,2) enters an obstacle.
-    assert ok.tolist() == [True, True, False, True, False, True, False]
-    assert [is_legal_step(g, a, b) for a, b in zip(path[:-1], path[1:])] == ok.tolist()
-    assert legal_steps(g, np.zeros((1, 2), int)).shape == (0,)
+    assert legal_steps(g, path).tolist() == [True, True, False, True, False, True, False]
 
 
 def test_remove_loops_cuts_revisits():

@@ -15,7 +15,6 @@ from .qlearning import QLearningParams as QLearningParams
 from .qlearning import QLearningTrace as QLearningTrace
 from .qlearning import RepairResult as RepairResult
 from .qlearning import SegmentRepair as SegmentRepair
-from .qlearning import legal_steps as legal_steps
 from .qlearning import repair_path as repair_path
 from .qlearning import replan_segment as replan_segment
 from .segments import UnsafeSegment as UnsafeSegment
@@ -24,5 +23,5 @@ from .segments import find_unsafe_segments as find_unsafe_segments
 __all__ = [
     "ACTIONS", "BSplineParams", "MODES", "PipelineParams", "PipelineResult", "QLearningParams", "QLearningTrace",
     "RepairResult", "SegmentRepair", "SmoothResult", "StageMetrics", "UnsafeSegment", "find_unsafe_segments",
-    "legal_steps", "polyline_clearance_m", "repair_path", "replan_segment", "run_pipeline", "smooth_bspline",
+    "polyline_clearance_m", "repair_path", "replan_segment", "run_pipeline", "smooth_bspline",
 ]

@@ -303,8 +303,13 @@ def profile_qlearning_params(q: QLearningParams, model: SafetyModel) -> QLearnin
     return dataclasses.replace(q, clearance_target_cells=target, window_margin_cells=margin)
 
 
-def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = PipelineParams()) -> PipelineResult:
+def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = PipelineParams(),
+                 workers: int | None = None) -> PipelineResult:
     """Plan from ``start`` to ``goal`` (cells ``(x, y)``) with the stages ``params.mode`` names.
+
+    ``workers``: threads for the Q-learning repair, which re-plans a round's unsafe segments side
+    by side (:func:`~core.safety.qlearning.repair_path`); None (default) = every core, 1 = one after
+    another. It changes the wall time only: the result is the same for every value.
 
     Raises ValueError for a bad start/goal (off the map, blocked) or bad params; no path is a
     failed result (``success=False`` and the planner's reason).
@@ -357,7 +362,7 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
         t0 = time.perf_counter()
         rep = repair_path(search, cells, params=profile_qlearning_params(params.qlearning, model),
                           seg_threshold_cells=model.segment_threshold_cells, clearance=model.clearance_cells,
-                          strict=model.strict)
+                          strict=model.strict, workers=workers)
         t_rep = time.perf_counter() - t0
         cells = rep.path_cells
         after = find_unsafe_segments(model.map_grid, cells, **seg_kw)

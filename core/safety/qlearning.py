@@ -2,15 +2,18 @@
 
 Each unsafe segment (:mod:`core.safety.segments`) becomes a small Markov decision process over the
 cells of a local window: the bounding box of the path from its sub-start to its sub-goal, grown by
-``window_margin_cells`` and clipped to the map.
+``window_margin_cells`` and clipped to the map. The window is ours: the paper (Sec 2.3.2) re-plans
+"between the sub-start and sub-goal points" and says nothing of the region the agent may use.
 
 * **State (Eq 11)** ``s_t = (x_t, y_t, O_t)``. On a static map the 8-neighbour obstacle vector
   ``O_t`` is a function of the cell, so the cell alone indexes the Q-table: one row per window cell.
 * **Actions (Eq 12)** the 8 moves Up, Down, Left, Right, Up-Left, Up-Right, Down-Left, Down-Right
   (``ACTIONS``, map frame: Up is +y).
 * **Transitions (Eq 13)** deterministic. A *collision* is a move into an obstacle cell, off the
-  window, or diagonally past a blocked orthogonal cell (no corner cutting, as the planners). On a
-  collision the agent stays where it is and the episode goes on (it pays ``reward_collision``).
+  window, or diagonally past a blocked orthogonal cell: the planners' one legality rule
+  (:func:`core.planners.neighbourhoods.legality_masks` without corner cutting, the window's edge as
+  the map's). On a collision the agent stays where it is and the episode goes on (it pays
+  ``reward_collision``).
 * **Reward (Eq 14)** ``reward_goal`` on entering the sub-goal (the episode ends); ``reward_collision``
   on a collision; otherwise ``-step_cost - distance_weight * d_goal(s') - clearance_weight *
   max(0, clearance_target_cells - clearance(s'))``, charged on the cell ``s'`` the move enters.
@@ -20,17 +23,26 @@ cells of a local window: the bounding box of the path from its sub-start to its 
   alone does not reward); ``clearance_weight = 0`` gives Eq 14 exactly.
 * **Update (Eq 15)** ``Q(s,a) += alpha * (r + gamma * max_a' Q(s',a') - Q(s,a))``; no bootstrap
   from the terminal sub-goal. Epsilon-greedy with ties broken at random; epsilon may decay per
-  episode (the abstract's "adaptive exploration strategy"); Q starts at 0, which, with every step
-  reward negative, makes untried actions look best and so explores systematically.
+  episode (the abstract's "adaptive exploration strategy"). The paper does not say how Q starts.
+  By default (``q_init="heuristic"``, ours) Q starts at the value of the straight obstacle-free run
+  to the sub-goal (``_init_q``), an optimistic table: every real route pays at least as much, so the
+  greedy agent heads for the sub-goal and learns where walls and clearance cost more.
+  ``q_init="zero"`` starts at 0 (the textbook start), which, with every step reward negative, also
+  makes untried actions look best. Either way the table converges to the same Q* (tests/
+  test_qlearning.py checks the learned values against value iteration on small grids).
 
 The learning loop, the greedy rollout and a reachability check are numba kernels with a private
-xorshift64* generator seeded from ``params.seed`` and the segment's index, so the same seed gives
-the same trace and path, and no global random state is touched.
+xorshift64* generator seeded from ``params.seed``, the segment's first path index and the repair
+round, so the same seed gives the same trace and path, and no global random state is touched. The
+kernels release the GIL, and :func:`repair_path` re-plans the segments of a round on several
+threads (``workers``); as no segment's stream depends on when or where it runs, the result is the
+same for any number of workers.
 
 After learning, the greedy policy is rolled out from the sub-start. The new segment replaces the
-old one only if it reaches the sub-goal, is legal (8-connected steps on free cells, no corner
-cutting: true by construction, and checked again), and its minimum clearance is no lower than the
-old segment's. Otherwise the old one stays and :attr:`SegmentRepair.reason` says why.
+old one only if it reaches the sub-goal and its minimum clearance is no lower than the old
+segment's. It is legal (8-connected steps on free cells, no corner cutting) by construction: the
+agent can only make the moves the planners' rule allows (the tests check every learned route
+with :func:`~core.planners.neighbourhoods.path_violations`). Otherwise the old one stays and :attr:`SegmentRepair.reason` says why.
 
 :func:`repair_path` repeats this (ours, ``repair_rounds``): segments still unsafe on the repaired
 path are re-planned with a wider window and a stronger clearance term, and such a route is taken
@@ -41,13 +53,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
 
 from ..grid import GridMap
+from ..planners.neighbourhoods import INNER_RING, legality_masks
 from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS, UnsafeSegment, check_path_cells, find_unsafe_segments
 
 __all__ = [
@@ -59,8 +75,7 @@ __all__ = [
     "RepairResult",
     "replan_segment",
     "repair_path",
-    "is_legal_step",
-    "legal_steps",
+    "resolve_workers",
     "remove_loops",
 ]
 
@@ -70,8 +85,19 @@ ACTION_NAMES = ("Up", "Down", "Left", "Right", "Up-Left", "Up-Right", "Down-Left
 
 _DX = ACTIONS[:, 0].copy()
 _DY = ACTIONS[:, 1].copy()
-_DXc = (0, 0, -1, 1, -1, 1, -1, 1)  # the same, as constants for the compiled driver
-_DYc = (1, -1, 0, 0, 1, 1, -1, -1)
+_RING_DX = np.array([d[0] for d in INNER_RING], np.int64)
+_RING_DY = np.array([d[1] for d in INNER_RING], np.int64)
+
+
+def _action_masks() -> np.ndarray:
+    """Per action of :data:`ACTIONS`: the bits of the inner-ring cells (``INNER_RING`` order) that must
+    be free for the move to be legal, from the planners' one rule (:func:`legality_masks` without
+    corner cutting): the target, and for a diagonal both orthogonal cells beside it."""
+    required, _ = legality_masks(corner_cutting=False)
+    return np.array([required[INNER_RING.index((dx, dy))] for dx, dy in ACTIONS.tolist()], np.int64)
+
+
+_REQUIRED = _action_masks()
 
 
 def _check(name: str, value, lo: float, hi: float, *, lo_open: bool = False, hi_open: bool = False, integer: bool = False):
@@ -212,7 +238,7 @@ class QLearningParams:
 # ---------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _splitmix64(x):
     x = x + np.uint64(0x9E3779B97F4A7C15)
     z = x
@@ -221,36 +247,50 @@ def _splitmix64(x):
     return z ^ (z >> np.uint64(31))
 
 
-@njit(cache=True)
-def _rand(state):
-    """xorshift64*: a float in [0, 1) from the 1-element uint64 ``state`` (advanced in place)."""
-    x = state[0]
+@njit(cache=True, nogil=True)
+def _rand(x):
+    """xorshift64*: the next state after the uint64 ``x`` and a float in [0, 1) drawn from it."""
     x ^= x >> np.uint64(12)
     x ^= x << np.uint64(25)
     x ^= x >> np.uint64(27)
-    state[0] = x
-    return float((x * np.uint64(0x2545F4914F6CDD1D)) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+    return x, float((x * np.uint64(0x2545F4914F6CDD1D)) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True)
-def _transitions(blocked, clear, gx, gy, dx, dy, step_cost, lam, w_clear, c_target):
-    """Eq 13 and Eq 14 tabulated: next state (-1 = collision) and reward of each (cell, action)."""
+@njit(cache=True, nogil=True)
+def _ring_mask(blocked, x, y):
+    """Bit ``j`` set when inner-ring cell ``INNER_RING[j]`` of ``(x, y)`` is blocked or off the window."""
+    h, w = blocked.shape
+    r = 0
+    for j in range(8):
+        nx = x + _RING_DX[j]
+        ny = y + _RING_DY[j]
+        if nx < 0 or ny < 0 or nx >= w or ny >= h or blocked[ny, nx]:
+            r |= 1 << j
+    return r
+
+
+@njit(cache=True, nogil=True)
+def _transitions(blocked, clear, gx, gy, step_cost, distance_weight, clearance_weight, clearance_target):
+    """Eq 13 and Eq 14 tabulated: next state (-1 = collision) and reward of each (cell, action).
+
+    A move is legal by the planners' rule (:data:`_REQUIRED`, from :func:`legality_masks`), with the
+    window's edge as the map's edge."""
     h, w = blocked.shape
     n = h * w
     nxt = np.full((n, 8), -1, np.int32)
     rew = np.zeros((n, 8), np.float64)
+    lam, w_clear, c_target = distance_weight, clearance_weight, clearance_target
     for y in range(h):
         for x in range(w):
             if blocked[y, x]:
                 continue
             s = y * w + x
+            ring = _ring_mask(blocked, x, y)
             for a in range(8):
-                nx = x + dx[a]
-                ny = y + dy[a]
-                if nx < 0 or ny < 0 or nx >= w or ny >= h or blocked[ny, nx]:
-                    continue
-                if dx[a] != 0 and dy[a] != 0 and (blocked[y, nx] or blocked[ny, x]):
-                    continue  # diagonal past a blocked corner
+                if ring & _REQUIRED[a]:
+                    continue  # into an obstacle or off the window, or a diagonal past a blocked corner
+                nx = x + _DX[a]
+                ny = y + _DY[a]
                 nxt[s, a] = ny * w + nx
                 d = math.sqrt(float((nx - gx) * (nx - gx) + (ny - gy) * (ny - gy)))
                 short = c_target - clear[ny, nx]
@@ -261,7 +301,7 @@ def _transitions(blocked, clear, gx, gy, dx, dy, step_cost, lam, w_clear, c_targ
     return nxt, rew
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _init_q(nxt, rew, goal, width, gamma, step_cost, lam, r_goal, r_col):
     """Optimistic Q-table from the obstacle-free, clearance-free straight run to the goal.
 
@@ -300,7 +340,7 @@ def _init_q(nxt, rew, goal, width, gamma, step_cost, lam, r_goal, r_col):
     return q
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _reachable(nxt, start, goal):
     """Breadth-first search over the tabulated moves: True if ``goal`` is reachable from ``start``."""
     n = nxt.shape[0]
@@ -323,7 +363,7 @@ def _reachable(nxt, start, goal):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _safe_route_exists(blocked, clear, thr, sx, sy, gx, gy):
     """Breadth-first search over legal king moves (no corner cutting past ``blocked``) that enter
     only cells with ``clear > thr`` (the goal excepted): True if one joins start to goal."""
@@ -339,11 +379,12 @@ def _safe_route_exists(blocked, clear, thr, sx, sy, gx, gy):
         head += 1
         if x == gx and y == gy:
             return True
+        ring = _ring_mask(blocked, x, y)
         for a in range(8):
-            nx, ny = x + _DXc[a], y + _DYc[a]
-            if nx < 0 or ny < 0 or nx >= w or ny >= h or blocked[ny, nx] or seen[ny, nx]:
+            if ring & _REQUIRED[a]:
                 continue
-            if _DXc[a] != 0 and _DYc[a] != 0 and (blocked[y, nx] or blocked[ny, x]):
+            nx, ny = x + _DX[a], y + _DY[a]
+            if seen[ny, nx]:
                 continue
             if clear[ny, nx] <= thr and not (nx == gx and ny == gy):
                 continue
@@ -353,7 +394,7 @@ def _safe_route_exists(blocked, clear, thr, sx, sy, gx, gy):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _greedy(q, nxt, start, goal):
     """Greedy rollout: returns (states, status). 0 reached the goal, 1 collision, 2 revisited a cell."""
     n = nxt.shape[0]
@@ -382,7 +423,7 @@ def _greedy(q, nxt, start, goal):
     return out[:m], 0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _thin(pts, lens, eps, n):
     """Keep every other stored route (in place); returns how many remain."""
     half = 0
@@ -394,7 +435,7 @@ def _thin(pts, lens, eps, n):
     return half
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _store(tr_pts, tr_len, tr_ep, k, e, traj, m, max_pts, width, x0, y0):
     """Write trajectory ``traj[:m]`` of episode ``e`` into slot ``k``, subsampled to ``max_pts``."""
     n = m if m <= max_pts else max_pts
@@ -409,7 +450,7 @@ def _store(tr_pts, tr_len, tr_ep, k, e, traj, m, max_pts, width, x0, y0):
     tr_ep[k] = e
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _learn(
     nxt, rew, start, goal, episodes, max_steps, alpha, gamma, eps0, eps_decay, eps_min,
     r_goal, r_col, seed, n_keep, max_pts, width, x0, y0, check_every, patience, q0, n_gkeep,
@@ -427,6 +468,13 @@ def _learn(
     are returned after ``ran``.
     """
     q = q0
+    vmax = np.empty(q.shape[0], np.float64)  # max_a Q(s, a), kept up to date with q
+    for s in range(q.shape[0]):
+        mq = q[s, 0]
+        for b in range(1, 8):
+            if q[s, b] > mq:
+                mq = q[s, b]
+        vmax[s] = mq
     returns = np.zeros(episodes, np.float64)
     lengths = np.zeros(episodes, np.int32)
     n_keep = min(n_keep, episodes)
@@ -437,10 +485,9 @@ def _learn(
     n_tr = 0
     stride = 1
     traj = np.empty(max_steps + 1, np.int32)
-    state = np.empty(1, np.uint64)
-    state[0] = _splitmix64(np.uint64(seed))
-    if state[0] == np.uint64(0):
-        state[0] = np.uint64(0x9E3779B97F4A7C15)
+    state = _splitmix64(np.uint64(seed))
+    if state == np.uint64(0):
+        state = np.uint64(0x9E3779B97F4A7C15)
     n_checks = episodes // check_every if check_every > 0 else 0
     n_gkeep = min(n_gkeep, n_checks)
     g_pts = np.empty((n_gkeep, max_pts, 2), np.int32)
@@ -462,8 +509,10 @@ def _learn(
         m = 1
         for _t in range(max_steps):
             # epsilon-greedy action, ties broken uniformly at random
-            if _rand(state) < eps:
-                a = int(_rand(state) * 8.0)
+            state, u = _rand(state)
+            if u < eps:
+                state, u = _rand(state)
+                a = int(u * 8.0)
                 if a > 7:
                     a = 7
             else:
@@ -478,7 +527,8 @@ def _learn(
                         ties = 1
                     elif v == best:
                         ties += 1
-                        if _rand(state) * ties < 1.0:
+                        state, u = _rand(state)
+                        if u * ties < 1.0:
                             a = b
             t = nxt[s, a]
             done = False
@@ -493,12 +543,18 @@ def _learn(
             if done:
                 target = r
             else:
-                mq = q[t, 0]
+                target = r + gamma * vmax[t]
+            old = q[s, a]
+            new = old + alpha * (target - old)  # Eq 15
+            q[s, a] = new
+            if new >= vmax[s]:
+                vmax[s] = new
+            elif old == vmax[s]:  # the best action of s got worse: find the best again
+                mq = q[s, 0]
                 for b in range(1, 8):
-                    if q[t, b] > mq:
-                        mq = q[t, b]
-                target = r + gamma * mq
-            q[s, a] += alpha * (target - q[s, a])  # Eq 15
+                    if q[s, b] > mq:
+                        mq = q[s, b]
+                vmax[s] = mq
             g += r
             s = t
             traj[m] = s
@@ -551,29 +607,35 @@ def _learn(
             g_pts[:n_g], g_len[:n_g], g_ep[:n_g])
 
 
-@njit(cache=True)
-def _solve(blocked, clear, sx, sy, gx, gy, fp, ip):
+@njit(cache=True, nogil=True)
+def _solve(blocked, clear, sx, sy, gx, gy, x0, y0, step_cost, distance_weight, clearance_weight,
+           clearance_target, gamma, reward_goal, reward_collision, alpha, epsilon, epsilon_decay,
+           epsilon_min, episodes, max_steps, seed, check_every, patience, heuristic_init,
+           trace_max_episodes, trace_max_points, trace_max_greedy):
     """One segment, start to finish, in one compiled call (Eq 13-15, the greedy rollout, the trace).
 
-    ``fp`` = [step_cost, lambda, clearance_weight, clearance_target, gamma, r_goal, r_col, alpha,
-    epsilon, epsilon_decay, epsilon_min]; ``ip`` = [episodes, max_steps, seed, n_keep, max_pts, x0,
-    y0, check_every, patience, heuristic_init, n_greedy_keep]. ``reachable`` False means nothing else
-    was computed.
+    ``blocked``/``clear`` are the window, ``(sx, sy)``/``(gx, gy)`` the sub-start and sub-goal in
+    window cells, ``(x0, y0)`` the window's lower-left cell on the map; the rest are the fields of
+    :class:`QLearningParams` of the same names (``clearance_weight`` already scaled for the round,
+    ``heuristic_init`` = ``q_init == "heuristic"``, ``max_steps`` resolved, ``seed`` mixed with the
+    segment). Called with keywords. Releases the GIL, so threads can run segments side by side.
+    A first element False (sub-goal unreachable in the window) means nothing else was computed.
     """
     h, w = blocked.shape
     s0, s1 = sy * w + sx, gy * w + gx
-    nxt, rew = _transitions(blocked, clear, gx, gy, _DXc, _DYc, fp[0], fp[1], fp[2], fp[3])
+    nxt, rew = _transitions(blocked, clear, gx, gy, step_cost, distance_weight, clearance_weight, clearance_target)
     if not _reachable(nxt, s0, s1):
         e32 = np.zeros(0, np.int32)
         return (False, np.zeros((0, 0), np.int8), np.zeros((0, 0), np.float32), np.zeros(0, np.float64),
                 e32, np.zeros((0, 0, 2), np.int32), e32, e32, e32, 0, np.zeros((0, 0, 2), np.int32), e32, e32)
-    if ip[9] == 1:
-        q = _init_q(nxt, rew, s1, w, fp[4], fp[0], fp[1], fp[5], fp[6])
+    if heuristic_init:
+        q = _init_q(nxt, rew, s1, w, gamma, step_cost, distance_weight, reward_goal, reward_collision)
     else:
         q = np.zeros((h * w, 8), np.float64)
     q, returns, lengths, tr_pts, tr_len, tr_ep, _n, _ran, g_pts, g_len, g_ep = _learn(
-        nxt, rew, s0, s1, ip[0], ip[1], fp[7], fp[4], fp[8], fp[9], fp[10], fp[5], fp[6], ip[2],
-        ip[3], ip[4], w, ip[5], ip[6], ip[7], ip[8], q, ip[10],
+        nxt, rew, s0, s1, episodes, max_steps, alpha, gamma, epsilon, epsilon_decay, epsilon_min,
+        reward_goal, reward_collision, seed, trace_max_episodes, trace_max_points, w, x0, y0,
+        check_every, patience, q, trace_max_greedy,
     )
     route, status = _greedy(q, nxt, s0, s1)
     policy = np.full((h, w), -1, np.int8)
@@ -681,7 +743,8 @@ class SegmentRepair:
     trace: QLearningTrace = field(default_factory=QLearningTrace)
     round: int = 0
     """Repair round (0 = the first pass on the given path; ``k`` = a segment still unsafe after
-    round ``k - 1``, found on the path that round produced, window margin ``2**k`` times larger)."""
+    round ``k - 1``, found on the path that round produced, window margin ``k + 1`` times the first
+    round's)."""
 
     @property
     def cells(self) -> np.ndarray:
@@ -745,38 +808,6 @@ class RepairResult:
 # ---------------------------------------------------------------------------------------------
 # helpers
 # ---------------------------------------------------------------------------------------------
-
-
-@njit(cache=True)
-def _legal_kernel(occ, p):
-    h, w = occ.shape
-    n = p.shape[0]
-    ok = np.zeros(max(n - 1, 0), np.bool_)
-    for i in range(n - 1):
-        ax, ay, bx, by = p[i, 0], p[i, 1], p[i + 1, 0], p[i + 1, 1]
-        dx, dy = bx - ax, by - ay
-        if max(abs(dx), abs(dy)) != 1:
-            continue
-        if not (0 <= ax < w and 0 <= ay < h and 0 <= bx < w and 0 <= by < h):
-            continue
-        if occ[ay, ax] or occ[by, bx]:
-            continue
-        if dx != 0 and dy != 0 and (occ[ay, bx] or occ[by, ax]):
-            continue
-        ok[i] = True
-    return ok
-
-
-def legal_steps(grid: GridMap, path_cells) -> np.ndarray:
-    """Per step of an ``(N, 2)`` path: True if it is one 8-connected move between free cells that
-    does not cut a corner (both orthogonal cells beside a diagonal move free). ``(N - 1,)`` bool."""
-    p = np.ascontiguousarray(np.asarray(path_cells, np.int64).reshape(-1, 2))
-    return _legal_kernel(grid.occupancy, p)
-
-
-def is_legal_step(grid: GridMap, a, b) -> bool:
-    """True if ``a -> b`` is one 8-connected move between free cells without cutting a corner."""
-    return bool(legal_steps(grid, np.array([a, b], np.int64))[0])
 
 
 def remove_loops(path_cells: np.ndarray) -> np.ndarray:
@@ -855,7 +886,8 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
             round_index: int = 0, safe_threshold_cells: float | None = None, *,
             clearance: np.ndarray) -> SegmentRepair:
     """:func:`replan_segment` after validation; ``round_index`` scales the window margin by
-    ``2**round_index`` and the clearance weight by ``round_clearance_growth**round_index`` and is
+    ``round_index + 1`` (linear growth, as ``QLearningParams.window_margin_cells`` says; ours, the
+    paper has no window) and the clearance weight by ``round_clearance_growth**round_index`` and is
     mixed into the seed (round 0 is :func:`replan_segment` itself). With ``safe_threshold_cells``
     the segment is kept, without learning, unless the window holds a route whose every node
     between the end points has a clearance above it (later rounds: nothing left to gain)."""
@@ -896,18 +928,18 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
                     trace=QLearningTrace(window=win))
     max_steps = int(params.max_steps_per_episode) if params.max_steps_per_episode is not None else 4 * (w + h)
     seed = (int(params.seed) * 0x9E3779B1 + 0x632BE5AB * (segment.first_index + 1) + 0x2545F491 * round_index) % (2**63)
-    fp = np.array([
-        params.step_cost, params.distance_weight, params.clearance_weight * params.round_clearance_growth**round_index,
-        params.clearance_target_cells,
-        params.gamma, params.reward_goal, params.reward_collision, params.alpha, params.epsilon,
-        params.epsilon_decay, params.epsilon_min,
-    ], np.float64)
-    ip = np.array([
-        params.episodes, max_steps, seed, params.trace_max_episodes, params.trace_max_points, x0, y0,
-        params.check_every, params.patience, 1 if params.q_init == "heuristic" else 0, params.trace_max_greedy,
-    ], np.int64)
-    (ok, policy, max_q, returns, lengths, tr_pts, tr_len, tr_ep, states, status,
-     g_pts, g_len, g_ep) = _solve(blocked, clear, sx, sy, gx, gy, fp, ip)
+    (ok, policy, max_q, returns, lengths, tr_pts, tr_len, tr_ep, states, status, g_pts, g_len, g_ep) = _solve(
+        blocked, clear, sx, sy, gx, gy, x0=x0, y0=y0,
+        step_cost=float(params.step_cost), distance_weight=float(params.distance_weight),
+        clearance_weight=float(params.clearance_weight * params.round_clearance_growth**round_index),
+        clearance_target=float(params.clearance_target_cells), gamma=float(params.gamma),
+        reward_goal=float(params.reward_goal), reward_collision=float(params.reward_collision),
+        alpha=float(params.alpha), epsilon=float(params.epsilon), epsilon_decay=float(params.epsilon_decay),
+        epsilon_min=float(params.epsilon_min), episodes=int(params.episodes), max_steps=max_steps, seed=seed,
+        check_every=int(params.check_every), patience=int(params.patience),
+        heuristic_init=params.q_init == "heuristic", trace_max_episodes=int(params.trace_max_episodes),
+        trace_max_points=int(params.trace_max_points), trace_max_greedy=int(params.trace_max_greedy),
+    )
     if not ok:
         return keep("no collision-free route in the window", trace=QLearningTrace(window=win))
     trace = QLearningTrace(
@@ -920,8 +952,6 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
     if status != 0:
         why = "it hit an obstacle or the window edge" if status == 1 else "it ran into a loop"
         return keep(f"greedy rollout did not reach the sub-goal ({why})", new, new_min, trace)
-    if not legal_steps(grid, new).all():  # pragma: no cover - the kernel only makes legal moves
-        return keep("learned route is not legal (8-connected, free, no corner cutting)", new, new_min, trace)
     if new_min < old_min - 1e-9:
         return keep(f"new segment's min clearance {new_min:.2f} < old {old_min:.2f}", new, new_min, trace)
     return SegmentRepair(
@@ -929,6 +959,80 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
         old_min_clearance_cells=old_min, new_min_clearance_cells=new_min,
         time_s=time.perf_counter() - t0, trace=trace, round=round_index,
     )
+
+
+def resolve_workers(workers: int | None) -> int:
+    """Threads for :func:`repair_path`: ``workers`` itself (an int >= 1), or for None every core this
+    process may use (``os.sched_getaffinity``, else ``os.cpu_count()``)."""
+    if workers is None:
+        try:
+            return max(1, len(os.sched_getaffinity(0)))
+        except AttributeError:  # pragma: no cover - not Linux
+            return max(1, os.cpu_count() or 1)
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ValueError(f"workers must be an int >= 1 or None (every core), got {workers!r}")
+    return int(workers)
+
+
+def _replan_all(grid: GridMap, cur: np.ndarray, segs: list[UnsafeSegment], params: QLearningParams,
+                round_index: int, clear: np.ndarray, workers: int) -> list[SegmentRepair]:
+    """One round: :func:`_replan` of every segment of ``cur`` (they are disjoint and each learns
+    alone), on up to ``workers`` threads; the repairs come back in ``segs`` order whatever order they
+    ran in. The largest windows start first, so a long one is not left for last."""
+
+    def one(s: UnsafeSegment) -> SegmentRepair:
+        thr = None if round_index == 0 else s.min_clearance_cells
+        return _replan(grid, cur, s, params, round_index, thr, clearance=clear)
+
+    n = min(workers, len(segs))
+    if n <= 1:
+        return [one(s) for s in segs]
+    size = []
+    for s in segs:
+        c = cur[s.sub_start_index : s.sub_goal_index + 1]
+        size.append(int(np.ptp(c[:, 0]) + 1) * int(np.ptp(c[:, 1]) + 1))
+    todo = iter(sorted(range(len(segs)), key=lambda i: -size[i]))
+    lock = threading.Lock()
+    out: list[SegmentRepair | None] = [None] * len(segs)
+
+    def drain() -> None:  # each thread takes the next segment until none is left
+        while True:
+            with lock:
+                i = next(todo, None)
+            if i is None:
+                return
+            out[i] = one(segs[i])
+
+    helpers = [_pool(n - 1).submit(drain) for _ in range(n - 1)]
+    try:
+        drain()  # the calling thread works too
+    finally:
+        for f in helpers:
+            f.result()
+    return out  # type: ignore[return-value]
+
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+_POOLS_LOCK = threading.Lock()
+
+
+def _pool(n: int) -> ThreadPoolExecutor:
+    """A kept pool of ``n`` threads (starting threads per call costs milliseconds on a busy machine)."""
+    with _POOLS_LOCK:
+        pool = _POOLS.get(n)
+        if pool is None:
+            pool = _POOLS[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix="qlearning-repair")
+        return pool
+
+
+def _forget_pools() -> None:
+    """After a fork the child has none of the parent's threads: start new pools when asked."""
+    global _POOLS_LOCK
+    _POOLS.clear()
+    _POOLS_LOCK = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_forget_pools)
 
 
 def repair_path(
@@ -939,6 +1043,7 @@ def repair_path(
     seg_threshold_cells: float = DEFAULT_SEGMENT_THRESHOLD_CELLS,
     clearance: np.ndarray | None = None,
     strict: bool = False,
+    workers: int | None = None,
 ) -> RepairResult:
     """Find every unsafe segment of ``path_cells`` and re-plan each by Q-learning (Sec 2.3.2).
 
@@ -957,11 +1062,18 @@ def repair_path(
     ``clearance`` and ``strict`` are as in :func:`~core.safety.segments.find_unsafe_segments` (the
     ``robot`` profile: the agent moves on the configuration-space ``grid`` and clearance is the
     real map's exact field, unsafe below the threshold).
+
+    ``workers``: threads that re-plan the segments of a round side by side (the compiled learner
+    releases the GIL); None (default) = every core this process may use, 1 = one after another.
+    The result is the same for any value: each segment learns with its own generator, seeded from
+    ``params.seed``, the segment's first path index and the round (never from the order it runs in),
+    and the repairs are kept in path order.
     """
     t0 = time.perf_counter()
     p = check_path_cells(grid, path_cells)
     if not isinstance(params, QLearningParams):
         raise ValueError(f"params must be a QLearningParams, got {type(params).__name__}")
+    n_workers = resolve_workers(workers)
     all_segs: list[UnsafeSegment] = []
     all_reps: list[SegmentRepair] = []
     cur = p
@@ -980,8 +1092,7 @@ def repair_path(
             break
         rounds += 1
         reps = []
-        for s in segs:
-            r = _replan(grid, cur, s, params, k, None if k == 0 else s.min_clearance_cells, clearance=clear)
+        for s, r in zip(segs, _replan_all(grid, cur, segs, params, k, clear, n_workers)):
             if k > 0 and r.accepted:
                 old_in, new_in = r.old_cells[1:-1], r.new_cells[1:-1]
                 n_old = n_unsafe(old_in)
