@@ -10,6 +10,11 @@ safety stages cost on top of a plain search.
 These are the paper's 1 m grids, so the ``paper`` safety profile runs (benchmarks/bench_safety_profile.py
 compares it with the ``robot`` profile).
 
+The mode table runs with the default ``workers`` (every core). A second table runs ``full`` with
+the Q-learning repair serial (``workers=1``, the named peer) and parallel (``workers=N``, default
+every core) side by side, interleaved run by run on each map so that both see the same load, and
+checks that both give the same path.
+
 Run: ``python benchmarks/bench_pipeline.py [--repeats 3] [--seeds 10]``
 """
 
@@ -21,12 +26,15 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from core import random_map  # noqa: E402
 from core.safety import MODES, run_pipeline  # noqa: E402
 from core.safety import PipelineParams as _PipelineParams  # noqa: E402
 from core.safety.profile import SafetyParams  # noqa: E402
+from core.safety.qlearning import resolve_workers  # noqa: E402
 
 
 def PipelineParams(**kw):  # noqa: N802 - the paper's maps, measured with the paper's cell definitions
@@ -37,6 +45,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--workers", type=int, default=None, help="threads of the parallel run (default: every core)")
     args = ap.parse_args()
     maps = [random_map(200, 0.1, seed=s) for s in range(1, args.seeds + 1)]
     start, goal = (3, 3), (195, 195)
@@ -87,6 +96,38 @@ def main() -> None:
           f"{sum(s.meets_bound for s in sm)}/{len(sm)}), fallback nodes median {med(len(s.fallback_nodes) for s in sm):.0f}")
     t_full = med(t for t, _ in results["full"])
     print(f"full pipeline median {t_full * 1e3:.1f} ms (target < 100 ms)")
+    serial_vs_parallel(maps, start, goal, args.repeats, args.workers)
+
+
+def serial_vs_parallel(maps, start, goal, repeats: int, workers: int | None) -> None:
+    """``full`` with the repair on one thread and on ``workers``, interleaved on every map."""
+    n = resolve_workers(workers)
+    p = PipelineParams(mode="full")
+    rows = []  # per map: (serial total, parallel total, serial q, parallel q, same path)
+    for g in maps:
+        tot = {1: [], n: []}
+        q = {1: [], n: []}
+        last = {}
+        for _ in range(repeats):
+            for w in (1, n):
+                t = time.perf_counter()
+                r = run_pipeline(g, start, goal, params=p, workers=w)
+                tot[w].append(time.perf_counter() - t)
+                q[w].append(r.stage("qlearning").time_s)
+                last[w] = r
+        same = bool(np.array_equal(last[1].final_path_cells, last[n].final_path_cells)
+                    and np.array_equal(last[1].smoothed_m, last[n].smoothed_m))
+        rows.append((statistics.median(tot[1]), statistics.median(tot[n]), statistics.median(q[1]),
+                     statistics.median(q[n]), same))
+    med = statistics.median
+    print(f"\nfull, Q-learning repair serial (workers=1, peer) vs parallel (workers={n}); "
+          f"median over maps of the median of {repeats} interleaved runs")
+    print(f"{'':<16} {'total ms':>8} {'q ms':>6}")
+    print(f"{'serial':<16} {med(r[0] for r in rows) * 1e3:>8.1f} {med(r[2] for r in rows) * 1e3:>6.1f}")
+    print(f"{f'parallel ({n})':<16} {med(r[1] for r in rows) * 1e3:>8.1f} {med(r[3] for r in rows) * 1e3:>6.1f}")
+    print(f"speed-up (median of per-map serial/parallel): total {med(r[0] / r[1] for r in rows):.2f}x, "
+          f"q {med(r[2] / r[3] for r in rows):.2f}x; same path on {sum(r[4] for r in rows)}/{len(rows)} maps; "
+          f"target: parallel full < 30 ms")
 
 
 if __name__ == "__main__":

@@ -482,3 +482,67 @@ def test_default_params_are_the_papers():
     assert (p.alpha, p.gamma, p.epsilon) == (0.1, 0.9, 0.2)  # Sec 3.1
     assert (p.reward_goal, p.reward_collision, p.step_cost, p.distance_weight) == (100.0, -50.0, 1.0, 0.2)  # Eq 14
     assert p.epsilon_decay == 1.0
+
+
+# ------------------------------------------------------------------ parallel repair: same result for any number of workers
+
+
+_TRACE_FIELDS = ("returns", "episode_lengths", "episodes", "points", "lengths", "policy", "max_q",
+                 "greedy_episodes", "greedy_points", "greedy_lengths")
+
+
+def _same_repair(a, b) -> None:
+    """Bit for bit, every field but the wall time."""
+    assert (a.segment.to_dict(), a.accepted, a.reason, a.round, a.trace.window) == (
+        b.segment.to_dict(), b.accepted, b.reason, b.round, b.trace.window)
+    assert np.array_equal(a.old_cells, b.old_cells) and np.array_equal(a.new_cells, b.new_cells)
+    assert np.array_equal([a.old_min_clearance_cells, a.new_min_clearance_cells],
+                          [b.old_min_clearance_cells, b.new_min_clearance_cells], equal_nan=True)
+    for name in _TRACE_FIELDS:
+        x, y = getattr(a.trace, name), getattr(b.trace, name)
+        assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), name
+
+
+@pytest.mark.parametrize("map_seed, q_seed", [(1, 0), (2, 7), (3, 123), (4, 99)])
+def test_parallel_repair_equals_serial_bit_for_bit(map_seed, q_seed):
+    from core import random_map
+
+    g = random_map(80, 0.12, seed=map_seed, keep_free=[(2, 2), (77, 77)])
+    res = plan(g, (2, 2), (77, 77), planner="adaptive")
+    assert res.success
+    params = QLearningParams(seed=q_seed)
+    serial = repair_path(g, res.path_cells, params=params, workers=1)
+    assert len(serial.repairs) >= 4 and serial.rounds >= 2  # enough segments for the threads to share
+    for workers in (2, 3, 8):
+        par = repair_path(g, res.path_cells, params=params, workers=workers)
+        assert np.array_equal(par.path_cells, serial.path_cells)
+        assert (par.rounds, par.loops_removed) == (serial.rounds, serial.loops_removed)
+        assert [x.to_dict() for x in par.segments] == [x.to_dict() for x in serial.segments]
+        assert len(par.repairs) == len(serial.repairs)
+        for a, b in zip(par.repairs, serial.repairs):
+            _same_repair(a, b)
+    # Each segment's stream depends on the seed, its index and the round only, not on what ran
+    # before it: round 0 re-planned alone, last segment first, gives the same repairs.
+    first = [r for r in serial.repairs if r.round == 0]
+    for r in reversed(first):
+        _same_repair(replan_segment(g, res.path_cells, r.segment, params=params), r)
+
+
+def test_parallel_pipeline_equals_serial(tunnel7):
+    from core import load_map
+    from core.safety import run_pipeline
+
+    g = load_map("tunnel:7")
+    a = run_pipeline(g, g.meta["start"], g.meta["goal"], workers=1)
+    b = run_pipeline(g, g.meta["start"], g.meta["goal"], workers=2)
+    assert np.array_equal(a.final_path_cells, b.final_path_cells)
+    assert np.array_equal(a.smoothed_m, b.smoothed_m)
+    for x, y in zip(a.repair.repairs, b.repair.repairs, strict=True):
+        _same_repair(x, y)
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])
+def test_workers_must_be_a_positive_int(bad):
+    g, path = _wall_case()
+    with pytest.raises(ValueError, match="workers"):
+        repair_path(g, path, workers=bad)
