@@ -546,3 +546,20 @@ def test_workers_must_be_a_positive_int(bad):
     g, path = _wall_case()
     with pytest.raises(ValueError, match="workers"):
         repair_path(g, path, workers=bad)
+
+
+def _repair_in_child(args):
+    g, path = args
+    return repair_path(g, path, params=QLearningParams(seed=3), workers=2).path_cells
+
+
+def test_parallel_repair_works_in_a_forked_child(tunnel7):
+    # The kept thread pool does not survive a fork (the experiment runner forks worker processes):
+    # a child starts its own instead of waiting on threads that are not there.
+    import multiprocessing
+
+    g, path = tunnel7
+    here = repair_path(g, path, params=QLearningParams(seed=3), workers=2).path_cells  # the pool now exists
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        there = pool.apply_async(_repair_in_child, ((g, path),)).get(timeout=120)
+    assert np.array_equal(here, there)
