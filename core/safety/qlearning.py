@@ -993,7 +993,7 @@ def _replan_all(grid: GridMap, cur: np.ndarray, segs: list[UnsafeSegment], param
         size.append(int(np.ptp(c[:, 0]) + 1) * int(np.ptp(c[:, 1]) + 1))
     todo = iter(sorted(range(len(segs)), key=lambda i: -size[i]))
     lock = threading.Lock()
-    out: list[SegmentRepair | None] = [None] * len(segs)
+    out: dict[int, SegmentRepair] = {}
 
     def drain() -> None:  # each thread takes the next segment until none is left
         while True:
@@ -1009,7 +1009,7 @@ def _replan_all(grid: GridMap, cur: np.ndarray, segs: list[UnsafeSegment], param
     finally:
         for f in helpers:
             f.result()
-    return out  # type: ignore[return-value]
+    return [out[i] for i in range(len(segs))]
 
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}
