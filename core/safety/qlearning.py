@@ -28,8 +28,9 @@ cells of a local window: the bounding box of the path from its sub-start to its 
   to the sub-goal (``_init_q``), an optimistic table: every real route pays at least as much, so the
   greedy agent heads for the sub-goal and learns where walls and clearance cost more.
   ``q_init="zero"`` starts at 0 (the textbook start), which, with every step reward negative, also
-  makes untried actions look best. Either way the table converges to the same Q* (tests/
-  test_qlearning.py checks the learned values against value iteration on small grids).
+  makes untried actions look best. Either way the table converges to the same Q*
+  (tests/test_qlearning_oracle.py checks the learned values against value iteration on small
+  grids).
 
 The learning loop, the greedy rollout and a reachability check are numba kernels with a private
 xorshift64* generator seeded from ``params.seed``, the segment's first path index and the repair
@@ -42,7 +43,8 @@ After learning, the greedy policy is rolled out from the sub-start. The new segm
 old one only if it reaches the sub-goal and its minimum clearance is no lower than the old
 segment's. It is legal (8-connected steps on free cells, no corner cutting) by construction: the
 agent can only make the moves the planners' rule allows (the tests check every learned route
-with :func:`~core.planners.neighbourhoods.path_violations`). Otherwise the old one stays and :attr:`SegmentRepair.reason` says why.
+against :func:`~core.planners.neighbourhoods.is_legal_move`). Otherwise the old one stays and
+:attr:`SegmentRepair.reason` says why.
 
 :func:`repair_path` repeats this (ours, ``repair_rounds``): segments still unsafe on the repaired
 path are re-planned with a wider window and a stronger clearance term, and such a route is taken
