@@ -37,6 +37,21 @@ Cell = tuple[int, int]
 """A grid cell as ``(x, y)``: column, row."""
 
 _SQRT2 = math.sqrt(2.0)
+_RING = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
+"""The 8 inner-ring offsets ``(dx, dy)``."""
+
+
+def _ring_entropy_table() -> np.ndarray:
+    """H(p) [bits] for p = k / 8, k = 0..8 obstacles among the inner ring (0 at p = 0 and 1)."""
+    p = np.arange(9) / 8.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = -(p * np.log2(p) + (1 - p) * np.log2(1 - p))
+    h = np.nan_to_num(h, nan=0.0)
+    h.setflags(write=False)
+    return h
+
+
+_RING_ENTROPY = _ring_entropy_table()
 
 
 def as_cell(value: Sequence[int] | np.ndarray, *, name: str = "cell") -> Cell:
@@ -380,16 +395,27 @@ class GridMap:
         obstacle), H = -p log2 p - (1 - p) log2 (1 - p). H > 0 exactly when the inner ring holds an
         obstacle, the test adaptive A* uses to switch connectivity (Fig 5-6). Read-only.
         """
-        occ = np.pad(self.occupancy.astype(np.float64), 1, constant_values=1.0)
-        kernel = np.ones((3, 3))
-        kernel[1, 1] = 0.0
-        counts = ndimage.convolve(occ, kernel, mode="constant", cval=1.0)[1:-1, 1:-1]
-        p = counts / 8.0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            h = -(p * np.log2(p) + (1 - p) * np.log2(1 - p))
-        h = np.nan_to_num(h, nan=0.0)
-        h.setflags(write=False)
-        return h
+        pad = np.pad(self.occupancy.view(np.uint8), 1, constant_values=1)
+        h, w = self.shape
+        counts = np.zeros((h, w), np.uint8)  # obstacles among the 8: small integers, no float map
+        for dx, dy in _RING:
+            counts += pad[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w]
+        out = _RING_ENTROPY[counts]
+        out.setflags(write=False)
+        return out
+
+    def inner_ring_entropy_at(self, cells) -> np.ndarray:
+        """:attr:`inner_ring_entropy` at ``(N, 2)`` cells ``[x, y]`` on the map, without building the
+        ``[H, W]`` field (the planners' trace of a 4000 x 4000 map needs it at the expanded cells only)."""
+        c = np.asarray(cells, np.int64).reshape(-1, 2)
+        counts = np.zeros(len(c), np.int64)
+        for dx, dy in _RING:
+            x, y = c[:, 0] + dx, c[:, 1] + dy
+            inside = (x >= 0) & (y >= 0) & (x < self.width) & (y < self.height)
+            blocked = ~inside
+            blocked[inside] = self.occupancy[y[inside], x[inside]]
+            counts += blocked
+        return _RING_ENTROPY[counts]
 
     # ------------------------------------------------------------------ edits (return new grids)
     def with_occupancy(self, occupancy: np.ndarray) -> "GridMap":

@@ -269,6 +269,23 @@ def test_metrics_and_points_m():
 
 
 # ----------------------------------------------------------------------------- traces
+@pytest.mark.parametrize("seed, density", [(0, 0.1), (1, 0.3), (2, 0.6)])
+def test_inner_ring_entropy_matches_a_convolution_and_the_per_cell_form(seed, density):
+    from scipy import ndimage
+
+    g = random_map((41, 29), density, seed=seed)
+    occ = np.pad(g.occupancy.astype(np.float64), 1, constant_values=1.0)  # off the map = obstacle
+    ring = np.ones((3, 3))
+    ring[1, 1] = 0.0
+    p = ndimage.convolve(occ, ring, mode="constant", cval=1.0)[1:-1, 1:-1] / 8.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ref = np.nan_to_num(-(p * np.log2(p) + (1 - p) * np.log2(1 - p)), nan=0.0)
+    np.testing.assert_array_equal(g.inner_ring_entropy, ref)
+    cells = np.argwhere(np.ones(g.shape, bool))[:, ::-1]
+    np.testing.assert_array_equal(g.inner_ring_entropy_at(cells), ref[cells[:, 1], cells[:, 0]])
+    assert (ref > 0).any() and (ref == 0).any()
+
+
 def test_adaptive_trace_records_connectivity_and_entropy():
     g = random_map(60, 0.15, seed=2)
     s, t = g.meta["start"], g.meta["goal"]

@@ -74,7 +74,7 @@ def build_result(
     order = out["order"]
     if record_connectivity:
         conn = out["conn"].astype(np.int8)
-        ent = grid.inner_ring_entropy[order[:, 1], order[:, 0]].astype(np.float32) if len(order) else np.zeros(0, np.float32)
+        ent = grid.inner_ring_entropy_at(order).astype(np.float32)
     else:
         conn = np.zeros(0, np.int8)
         ent = np.zeros(0, np.float32)
