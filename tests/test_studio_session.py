@@ -19,7 +19,7 @@ from core.grid import GridMap
 from core.io import MapFormatError, load_map, save_map
 from studio.mapfiles import UploadCollector, map_npz_bytes, map_zip_bytes, safe_stem
 from studio.params_gui import ParamsForm, field_docs, param_fields, unit_of
-from studio.planning import PlanRequest, PlanWorker, metrics_rows, planner_choices, run_plan
+from studio.plan_service import PlanRequest, PlanWorker, metrics_rows, planner_choices, run_plan
 from studio.session import MapState, PlacedObstacle, Session, default_endpoints
 from studio.workspace import Workspace
 
@@ -136,7 +136,6 @@ def test_run_plan_every_planner_and_metrics_rows():
 
 
 def test_pipeline_outcome_has_every_stage_layer():
-    pytest.importorskip("core.safety.pipeline")
     from core.robot import RobotParams
 
     g = load_map("tunnel:7")
@@ -192,7 +191,7 @@ def test_worker_cancel_drops_the_result():
     s.on("plan_status", lambda status, **kw: statuses.append(status))
     plans = []
     s.on("plan", lambda outcome: plans.append(outcome))
-    import studio.planning as planning
+    import studio.plan_service as planning
 
     real = planning.run_plan
 
@@ -300,7 +299,8 @@ def test_params_forms_follow_the_dataclasses():
 
 
 def test_pipeline_params_form_has_every_stage():
-    pl = pytest.importorskip("core.safety.pipeline")
+    import core.safety.pipeline as pl
+
     gui = FakeGui()
     form = ParamsForm(gui, pl.PipelineParams, choices={"mode": pl.MODES})
     assert form.value() == pl.PipelineParams()

@@ -35,11 +35,12 @@ import numpy as np
 from core.grid import GridMap
 
 from . import overlays as ov
-from .meshing import arch_mesh, chunk_size_for, cone_mesh, greedy_boxes, robot_parts, unit_box
-from .session import MapState, Session
+from .camera import auto_wall_height_m, marker_size_m
+from .meshing import (arch_mesh, chunk_size_for, cone_mesh, cylinder_mesh, greedy_boxes, polyline_segments, robot_parts,
+                      unit_box, visible_robot_radius_m, yaw_quat)
+from ..session import MapState, Session
 
-__all__ = ["setup_lighting", "SceneLayer", "auto_wall_height_m", "marker_size_m", "frame_camera", "camera_pose_for",
-           "known_box_m", "footprint_rgba", "unknown_rgba", "ROOT"]
+__all__ = ["setup_lighting", "SceneLayer", "footprint_rgba", "unknown_rgba", "ROOT"]
 
 ROOT = "/sp"
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
@@ -49,44 +50,6 @@ ROOF_RGB = (196, 192, 182)
 UNKNOWN_RGBA = ov.UNKNOWN_RGBA
 FOOTPRINT_RGB = ov.FOOTPRINT_RGB
 FOOTPRINT_UNSAFE_RGB = ov.FOOTPRINT_UNSAFE_RGB
-
-
-def known_box_m(grid: GridMap) -> tuple[float, float, float, float]:
-    """``(x0, y0, x1, y1)`` [m, grid frame] of the mapped (known: free or obstacle) region, padded
-    by 5% of its size (at least 2 cells) and clipped to the map; the whole map when nothing is
-    unknown (or nothing is known)."""
-    ox, oy = grid.origin
-    wm, hm = grid.size_m
-    whole = (ox, oy, ox + wm, oy + hm)
-    if not grid.has_unknown:
-        return whole
-    known = ~grid.unknown
-    cols, rows = np.nonzero(known.any(axis=0))[0], np.nonzero(known.any(axis=1))[0]
-    if len(cols) == 0:
-        return whole
-    r = grid.resolution
-    x0, x1 = ox + cols[0] * r, ox + (cols[-1] + 1) * r
-    y0, y1 = oy + rows[0] * r, oy + (rows[-1] + 1) * r
-    pad = max(2 * r, 0.05 * max(x1 - x0, y1 - y0))
-    return (max(ox, x0 - pad), max(oy, y0 - pad), min(ox + wm, x1 + pad), min(oy + hm, y1 + pad))
-
-
-def _view_size_m(grid: GridMap) -> tuple[float, float]:
-    x0, y0, x1, y1 = known_box_m(grid)
-    return (x1 - x0, y1 - y0)
-
-
-def auto_wall_height_m(grid: GridMap) -> float:
-    """Default block height [m]: a cut-away view, 7% of the short side of the mapped region, between
-    2 cells and 3 m (a roadway is about 3 m high), low enough to see into the roadways from above."""
-    wm, hm = _view_size_m(grid)
-    return float(np.clip(0.07 * min(wm, hm), 2.0 * grid.resolution, 3.0))
-
-
-def marker_size_m(grid: GridMap) -> float:
-    """Scale of the start/goal markers [m]: readable from a view of the mapped region, at least
-    0.6 cell."""
-    return float(max(0.6 * grid.resolution, 0.012 * max(_view_size_m(grid))))
 
 
 def unknown_rgba(grid: GridMap) -> np.ndarray:
@@ -135,97 +98,6 @@ def footprint_rgba(points_m: np.ndarray, clearance_m: np.ndarray, radius_m: floa
     return img, (float(lo[0]), float(lo[1]), float(lo[0] + w * px), float(lo[1] + h * px))
 
 
-def _yaw_quat(yaw: float) -> tuple[float, float, float, float]:
-    return (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
-
-
-def _look_rotation(pos: np.ndarray, look: np.ndarray) -> np.ndarray:
-    """OpenCV camera-to-world rotation (x right, y down, z forward) looking from pos at look, +z up."""
-    fwd = look - pos
-    fwd = fwd / np.linalg.norm(fwd)
-    right = np.cross(fwd, [0.0, 0.0, 1.0])
-    if np.linalg.norm(right) < 1e-9:
-        right = np.array([1.0, 0.0, 0.0])
-    right = right / np.linalg.norm(right)
-    down = np.cross(fwd, right)
-    return np.column_stack([right, down, fwd])
-
-
-def _project(pos: np.ndarray, rot: np.ndarray, pts: np.ndarray, tan_v: float, aspect: float) -> np.ndarray:
-    pc = (pts - pos) @ rot
-    z = np.maximum(pc[:, 2], 1e-9)
-    return np.column_stack([(pc[:, 0] / z / (tan_v * aspect) + 1) / 2, (pc[:, 1] / z / tan_v + 1) / 2])
-
-
-def camera_pose_for(
-    grid: GridMap, view: str = "oblique", *, fov_rad: float = 1.309, aspect: float = 1.6, panel_fraction: float = 0.27,
-    height_m: float | None = None, azimuth_deg: float = 25.0, elevation_deg: float = 50.0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(position, look_at)`` framing the mapped region (:func:`known_box_m`: the whole map unless
-    it has unknown space; floor corners and wall tops) in the part of the window the control panel
-    (``panel_fraction`` of the width, on the right) leaves free: ``"oblique"`` from the south (-y;
-    ``azimuth_deg`` turns the camera towards the west/-x), ``elevation_deg`` up, or ``"top"``."""
-    bx0, by0, bx1, by1 = known_box_m(grid)
-    wm, hm = bx1 - bx0, by1 - by0
-    ox, oy = bx0, by0
-    h = auto_wall_height_m(grid) if height_m is None else float(height_m)
-    xs, ys = [ox, ox + wm], [oy, oy + hm]
-    pts = np.array([[x, y, z] for x in xs for y in ys for z in (0.0, h)])
-    u0, u1 = 0.03, max(0.3, 1.0 - panel_fraction - 0.02)
-    v0, v1 = 0.07, 0.95
-    tan_v = math.tan(fov_rad / 2)
-    if view == "top":
-        direction = np.array([0.0, -1e-3, 1.0])
-    else:
-        elev, az = math.radians(elevation_deg), math.radians(azimuth_deg)
-        direction = np.array([-math.cos(elev) * math.sin(az), -math.cos(elev) * math.cos(az), math.sin(elev)])
-    direction = direction / np.linalg.norm(direction)
-    look = np.array([ox + wm / 2, oy + hm / 2, 0.0])
-    extent = max(wm, hm, 1e-3)
-    d = extent
-    for _ in range(6):
-        lo, hi = 1e-3 * extent, 1e3 * extent
-        for _ in range(40):  # smallest distance at which the projected box fits the free region
-            mid = math.sqrt(lo * hi)
-            pos = look + mid * direction
-            uv = _project(pos, _look_rotation(pos, look), pts, tan_v, aspect)
-            fits = (uv[:, 0].max() - uv[:, 0].min() <= u1 - u0) and (uv[:, 1].max() - uv[:, 1].min() <= v1 - v0)
-            lo, hi = (lo, mid) if fits else (mid, hi)
-        d = hi
-        pos = look + d * direction
-        rot = _look_rotation(pos, look)
-        uv = _project(pos, rot, pts, tan_v, aspect)
-        du = (u0 + u1) / 2 - (uv[:, 0].min() + uv[:, 0].max()) / 2
-        dv = (v0 + v1) / 2 - (uv[:, 1].min() + uv[:, 1].max()) / 2
-        dist = float(np.linalg.norm(pos - look))
-        # move the look-at point so the box centre lands on the region centre (right: -du, down: -dv)
-        shift = -(du * 2 * tan_v * aspect) * dist * rot[:, 0] - (dv * 2 * tan_v) * dist * rot[:, 1]
-        shift[2] = 0.0
-        look = look + shift
-    pos = look + d * direction
-    return pos, look
-
-
-def frame_camera(camera: Any, grid: GridMap, view: str = "oblique", *, height_m: float | None = None, **pose: Any) -> None:
-    """Point a ``viser.CameraHandle`` (or ``server.initial_camera``) at the whole map."""
-    try:
-        aspect = float(getattr(camera, "aspect", 1.6) or 1.6)
-    except (TypeError, ValueError, ZeroDivisionError):
-        aspect = 1.6
-    pos, look = camera_pose_for(grid, view, aspect=aspect, height_m=height_m, **pose)
-    if hasattr(type(camera), "up_direction"):
-        camera.up_direction = (0.0, 0.0, 1.0)
-    elif hasattr(type(camera), "up"):
-        camera.up = (0.0, 0.0, 1.0)
-    camera.position = tuple(pos)
-    camera.look_at = tuple(look)
-    try:
-        camera.far = float(max(1000.0, 10 * max(grid.size_m)))
-        camera.near = float(max(0.01, 0.002 * min(_view_size_m(grid))))
-    except (AttributeError, TypeError, ValueError):
-        pass
-
-
 def setup_lighting(scene: Any) -> None:
     """Lights for a mine: no environment map, a warm hemisphere, a key light from the south-west
     and a weak fill from the north-east, no shadows (cheap and readable)."""
@@ -237,14 +109,6 @@ def setup_lighting(scene: Any) -> None:
     scene.add_light_hemisphere(f"{ROOT}_lights/hemi", sky_color=(226, 230, 238), ground_color=(70, 62, 54), intensity=1.1)
     scene.add_light_directional(f"{ROOT}_lights/key", color=(255, 244, 228), intensity=1.9, position=(-40.0, -70.0, 100.0))
     scene.add_light_directional(f"{ROOT}_lights/fill", color=(200, 214, 255), intensity=0.5, position=(60.0, 50.0, 40.0))
-
-
-def _polyline_segments(points_xy: np.ndarray, z: float) -> np.ndarray:
-    p = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
-    if len(p) < 2:
-        return np.zeros((0, 2, 3), np.float32)
-    p3 = np.column_stack([p, np.full(len(p), z)])
-    return np.stack([p3[:-1], p3[1:]], axis=1).astype(np.float32)
 
 
 class SceneLayer:
@@ -533,9 +397,7 @@ class SceneLayer:
     def robot_radius_m(self, grid: GridMap) -> float:
         """Radius [m] of the robot model: the session's robot (the Plan tab's Robot section),
         at least 0.45 cell so it stays visible on a coarse map."""
-        r = getattr(self.session, "robot", None)
-        r = float(r.radius_m) if r is not None else 0.4
-        return float(max(r, 0.45 * grid.resolution))
+        return visible_robot_radius_m(self.session.robot.radius_m, grid.resolution)
 
     def _draw_robot(self, st: MapState) -> None:
         if st.start is None:
@@ -547,7 +409,7 @@ class SceneLayer:
         frame = self._nodes.get("robot")
         if frame is None or self._robot_r != r:
             self._drop(self._nodes, "robot")
-            frame = self.scene.add_frame(f"{ROOT}/robot", show_axes=False, position=(x, y, 0.0), wxyz=_yaw_quat(yaw),
+            frame = self.scene.add_frame(f"{ROOT}/robot", show_axes=False, position=(x, y, 0.0), wxyz=yaw_quat(yaw),
                                          visible=self.session.view.robot)
             parts = self._robot_parts.get(r)
             if parts is None:
@@ -559,7 +421,7 @@ class SceneLayer:
             self._put("robot", frame)
         else:
             frame.position = (x, y, 0.0)
-            frame.wxyz = _yaw_quat(yaw)
+            frame.wxyz = yaw_quat(yaw)
 
     def _draw_placed(self, st: MapState) -> None:
         for k in [k for k in self._nodes if k.startswith("placed/")]:
@@ -568,7 +430,7 @@ class SceneLayer:
         for i, o in enumerate(st.obstacles):
             col = ov.PATH_COLOURS[o.kind]
             height = min(1.8, 3.0 * s) if o.kind == "moving" else min(1.2, 2.0 * s)
-            v, f = _cylinder_mesh(o.radius_m, height, sections=24 if o.kind == "moving" else 6)
+            v, f = cylinder_mesh(o.radius_m, height, sections=24 if o.kind == "moving" else 6)
             self._put(f"placed/{i}", self.scene.add_mesh_simple(
                 f"{ROOT}/placed/{i}", v, f, color=col, opacity=0.92 if o.kind == "moving" else 0.75,
                 flat_shading=True, position=(o.x_m, o.y_m, 0.0), cast_shadow=False, receive_shadow=False))
@@ -583,7 +445,7 @@ class SceneLayer:
                     thickness=4.0, thickness_units="screen"))
                 cv, cf = cone_mesh(0.35 * o.radius_m + 0.05, 0.8 * o.radius_m + 0.1)
                 # cone along +z -> along heading: rotate +z to +x (about y by +90 deg) then yaw
-                rot = _quat_mul(_yaw_quat(o.heading_rad), (math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0))
+                rot = _quat_mul(yaw_quat(o.heading_rad), (math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0))
                 self._put(f"placed/{i}/tip", self.scene.add_mesh_simple(
                     f"{ROOT}/placed/{i}_tip", cv, cf, color=col, position=(*b, z), wxyz=rot, flat_shading=True,
                     cast_shadow=False, receive_shadow=False))
@@ -593,7 +455,7 @@ class SceneLayer:
 
     # ------------------------------------------------------------------ plan
     def draw_plan(self, outcome: Any) -> None:
-        """Draw a :class:`studio.planning.PlanOutcome` (None clears the plan layers)."""
+        """Draw a :class:`studio.plan_service.PlanOutcome` (None clears the plan layers)."""
         with self.lock:
             self.outcome = outcome
             for k in list(self._plan_nodes):
@@ -610,22 +472,22 @@ class SceneLayer:
             raw = outcome.raw_path_m
             if raw is not None and len(raw) >= 2:
                 self._plan_nodes["raw"] = sc.add_line_segments(
-                    f"{ROOT}/plan/raw", _polyline_segments(raw, z0), ov.PATH_COLOURS["raw"], thickness=4.0,
+                    f"{ROOT}/plan/raw", polyline_segments(raw, z0, placeholder=False), ov.PATH_COLOURS["raw"], thickness=4.0,
                     thickness_units="screen", visible=view.path_raw)
             reps = [r for r in outcome.repaired_segments_m if len(r) >= 2]
             if reps:
-                segs = np.concatenate([_polyline_segments(r, z0 * 1.6) for r in reps])
+                segs = np.concatenate([polyline_segments(r, z0 * 1.6, placeholder=False) for r in reps])
                 self._plan_nodes["repaired"] = sc.add_line_segments(
                     f"{ROOT}/plan/repaired", segs, ov.PATH_COLOURS["repaired"], thickness=5.0, thickness_units="screen",
                     visible=view.path_repaired)
             sm = outcome.smoothed_m
             if sm is not None and len(sm) >= 2:
                 self._plan_nodes["smoothed"] = sc.add_line_segments(
-                    f"{ROOT}/plan/smoothed", _polyline_segments(sm, z0 * 2.0), ov.PATH_COLOURS["smoothed"], thickness=5.0,
+                    f"{ROOT}/plan/smoothed", polyline_segments(sm, z0 * 2.0, placeholder=False), ov.PATH_COLOURS["smoothed"], thickness=5.0,
                     thickness_units="screen", visible=view.path_smoothed)
             useg = [u for u in outcome.unsafe_segments_m if len(u) >= 2]
             if useg:
-                segs = np.concatenate([_polyline_segments(u, z0 * 0.8) for u in useg])
+                segs = np.concatenate([polyline_segments(u, z0 * 0.8, placeholder=False) for u in useg])
                 self._plan_nodes["unsafe_segments"] = sc.add_line_segments(
                     f"{ROOT}/plan/unsafe_segments", segs, ov.PATH_COLOURS["unsafe"], thickness=9.0, thickness_units="screen",
                     visible=view.unsafe)
@@ -639,7 +501,7 @@ class SceneLayer:
             self._refresh_overlays()
             st = self.session.state
             if st.start is not None and "robot" in self._nodes:
-                self._nodes["robot"].wxyz = _yaw_quat(self._robot_yaw(st))
+                self._nodes["robot"].wxyz = yaw_quat(self._robot_yaw(st))
 
     def _draw_footprint(self, outcome: Any, z: float) -> None:
         """The robot's disc swept along the smoothed curve (or the cell path): a translucent
@@ -800,14 +662,6 @@ def _quat_mul(a, b):
         w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
         w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
     )
-
-
-def _cylinder_mesh(radius: float, height: float, *, sections: int = 24) -> tuple[np.ndarray, np.ndarray]:
-    import trimesh
-
-    m = trimesh.creation.cylinder(radius=radius, height=height, sections=sections)
-    m.apply_translation((0, 0, height / 2))
-    return np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32)
 
 
 def _marker_mesh(s: float, *, flag: bool) -> tuple[np.ndarray, np.ndarray]:
