@@ -5,8 +5,9 @@ its peak resident set size is the child's own ``ru_maxrss`` from ``os.wait4`` (n
 over all children), its wall time is measured around it. The maps are ``random:N:0.1:1`` (the
 paper's 10% density, 1 m cells, the generator's start and goal near opposite corners), given as
 specs (generated inside each command, as a user would) or, for ``convert``, read from the file
-``generate`` wrote. The named peer is the baseline of the same interpreter: ``plan`` on the bundled
-``tunnel:7`` map (imports, numba kernels loaded from the cache), so a row's excess over it is what the map costs.
+``generate`` wrote. The named peer is the baseline of the same interpreter: ``plan`` on the
+bundled ``tunnel:7`` map (imports, numba kernels loaded from the cache), so a row's excess over
+it is what the map costs.
 
 A watchdog kills a child whose RSS passes ``--cap-gb`` (default 8 GB; the machine is shared) or
 that runs longer than ``--timeout`` seconds, and the row says so.
