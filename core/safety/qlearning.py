@@ -282,7 +282,15 @@ def _transitions(blocked, clear, gx, gy, step_cost, distance_weight, clearance_w
     n = h * w
     nxt = np.full((n, 8), -1, np.int32)
     rew = np.zeros((n, 8), np.float64)
-    lam, w_clear, c_target = distance_weight, clearance_weight, clearance_target
+    enter = np.empty(n, np.float64)  # Eq 14's "otherwise" reward, charged on the cell entered
+    for y in range(h):
+        for x in range(w):
+            d = math.sqrt(float((x - gx) * (x - gx) + (y - gy) * (y - gy)))
+            short = clearance_target - clear[y, x]
+            r = -step_cost - distance_weight * d
+            if short > 0.0:
+                r -= clearance_weight * short
+            enter[y * w + x] = r
     for y in range(h):
         for x in range(w):
             if blocked[y, x]:
@@ -292,15 +300,9 @@ def _transitions(blocked, clear, gx, gy, step_cost, distance_weight, clearance_w
             for a in range(8):
                 if ring & _REQUIRED[a]:
                     continue  # into an obstacle or off the window, or a diagonal past a blocked corner
-                nx = x + _DX[a]
-                ny = y + _DY[a]
-                nxt[s, a] = ny * w + nx
-                d = math.sqrt(float((nx - gx) * (nx - gx) + (ny - gy) * (ny - gy)))
-                short = c_target - clear[ny, nx]
-                r = -step_cost - lam * d
-                if short > 0.0:
-                    r -= w_clear * short
-                rew[s, a] = r
+                t = (y + _DY[a]) * w + x + _DX[a]
+                nxt[s, a] = t
+                rew[s, a] = enter[t]
     return nxt, rew
 
 
