@@ -563,3 +563,12 @@ def test_parallel_repair_works_in_a_forked_child(tunnel7):
     with multiprocessing.get_context("fork").Pool(1) as pool:
         there = pool.apply_async(_repair_in_child, ((g, path),)).get(timeout=120)
     assert np.array_equal(here, there)
+
+
+def test_pipeline_checks_workers_in_every_mode():
+    from core import load_map
+    from core.safety import PipelineParams, run_pipeline
+
+    g = load_map("tunnel:7")
+    with pytest.raises(ValueError, match="workers"):
+        run_pipeline(g, g.meta["start"], g.meta["goal"], params=PipelineParams(mode="adaptive"), workers=0)

@@ -39,7 +39,7 @@ from ..results import PlanMetrics, PlanResult
 from ..robot import RobotParams
 from .bspline import BSplineParams, SmoothResult, polyline_clearance_m, smooth_bspline
 from .profile import SafetyModel, SafetyParams, profile_metrics, reprofile, safety_model
-from .qlearning import QLearningParams, RepairResult, repair_path
+from .qlearning import QLearningParams, RepairResult, repair_path, resolve_workers
 from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS, UnsafeSegment, find_unsafe_segments
 
 __all__ = ["MODES", "PipelineParams", "StageMetrics", "PipelineResult", "run_pipeline", "parse_mode"]
@@ -319,6 +319,7 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
     if not isinstance(grid, GridMap):
         raise ValueError(f"grid must be a GridMap, got {type(grid).__name__}")
     planner, do_repair, do_smooth = parse_mode(params.mode)
+    workers = resolve_workers(workers)
     t_all = time.perf_counter()
     model = safety_model(grid, safety=params.safety, robot=params.robot,
                          segment_threshold_cells=params.segment_threshold_cells)
