@@ -37,6 +37,7 @@ import numpy as np
 
 from core.grid import GridMap
 
+from . import live
 from . import panels as panel_registry
 from .scene.geometry import CameraModel, brush_cells, line_cells, ray_floor_point, ray_to_cell, rect_select_cells
 from .plan_service import PlanWorker, planner_choices
@@ -467,6 +468,7 @@ class StudioApp:
             self.sessions[client.client_id] = session
 
         self._build_gui(session)
+        live.attach(self, session)
         layer.draw_all()
         frame_camera(client.camera, session.grid)
         self._wire(session)
@@ -689,6 +691,9 @@ class StudioApp:
             self._run(session, self.handle_rect, session, CameraModel.from_viser(e.client.camera), e.screen_min, e.screen_max, False)
 
     def _attach_drag(self, session: Session, handle: Any, kind: str) -> None:
+        if kind in ("start", "goal") or kind.startswith("placed/"):
+            live.attach_marker_drag(session, handle, kind)
+            return
         for mod, obstacle in (("shift", True), ("cmd/ctrl", False)):
 
             async def on_drag(e, obstacle=obstacle) -> None:
@@ -703,7 +708,12 @@ class StudioApp:
 
     # ------------------------------------------------------------------ gesture handlers (edit thread)
     def _cell_of_ray(self, session: Session, origin, direction) -> tuple[int, int] | None:
-        return ray_to_cell(session.grid, origin, direction, wall_height_m=session.layer.wall_height_m if session.layer else 0.0)
+        layer = session.layer
+        cell = ray_to_cell(session.grid, origin, direction, wall_height_m=layer.wall_height_m if layer else 0.0)
+        if cell is not None and layer is not None and session.grid.occupancy[cell[1], cell[0]] and \
+                layer.chunk_representation((cell[0] // layer.chunk_size, cell[1] // layer.chunk_size)) == "flat":
+            cell = ray_to_cell(session.grid, origin, direction)  # a flat chunk's walls have no height: the floor cell
+        return cell
 
     def handle_click(self, session: Session, origin, direction) -> None:
         """A plain click: the current mode's action at the clicked cell / floor point."""

@@ -50,6 +50,8 @@ class FakeClient:
         self.frames: list[tuple[float, int, list[str]]] = []
         """``(time, bytes, message types)`` of every frame received."""
         self.bytes_by_type: Counter = Counter()
+        self.named: list[tuple[float, str, str]] = []
+        """``(time, message type, node name)`` of every received message that names a scene node."""
         self.lock = threading.Lock()
         self.ws = connect(f"ws://127.0.0.1:{port}{path}", subprotocols=[f"viser-v{viser.__version__}"], max_size=2**28,
                           open_timeout=10, additional_headers=headers)
@@ -89,6 +91,8 @@ class FakeClient:
                 self.frames.append((time.monotonic(), len(frame), types))
                 for t in types:
                     self.bytes_by_type[t] += len(frame) / max(1, len(types))
+                now = self.frames[-1][0]
+                self.named.extend((now, m.get("type", "?"), m["name"]) for m in msgs if isinstance(m.get("name"), str))
             for m in msgs:
                 self._react(m)
 
@@ -122,6 +126,17 @@ class FakeClient:
         """Click straight down onto the floor centre of ``cell``."""
         x, y = grid.cell_to_world(cell)
         self.click((x, y, height_m), (0.0, 0.0, -1.0), modifier=modifier)
+
+    def drag(self, name: str, phase: str, point, *, grab=None, owner: str = "", modifier: str | None = None,
+             instance_index: int | None = None) -> None:
+        """One scene-node drag message on node ``name`` (``phase`` ``"start"``/``"update"``/``"end"``)
+        with the pointer at world ``point`` on the drag plane, as the browser sends it. ``owner``
+        is the scene's owner id (``str(client_id)`` for a node made on ``client.scene``)."""
+        g = tuple(float(v) for v in (grab if grab is not None else point))
+        self._send(self._m.SceneNodeDragMessage(
+            phase=phase, name=name, instance_index=instance_index, start_position=g, start_screen_pos=(0.5, 0.5),
+            end_position=tuple(float(v) for v in point), end_screen_pos=(0.5, 0.5), button="left", modifier=modifier,
+            owner=owner))
 
     def rect_select(self, screen_min, screen_max, *, modifier: str | None = None) -> None:
         self._send(self._m.ScenePointerMessage(

@@ -229,7 +229,7 @@ def _lattice_edt(mask: np.ndarray, sub: int) -> tuple[np.ndarray, np.ndarray]:
 _FIELDS: "weakref.WeakKeyDictionary[GridMap, tuple[np.ndarray, np.ndarray]]" = weakref.WeakKeyDictionary()
 """Cached ``(dist, feat)`` lattices per grid. The values must not refer to their grid (a field does):
 a weak-key entry whose value holds its key is never freed, and a simulation that senses cells
-makes a new grid and field every time (issue 15 found 9 GB in one sweep worker)."""
+makes a new grid and field every time (a robustness sweep worker once grew to 9 GB that way)."""
 
 
 class ClearanceField:
@@ -271,12 +271,14 @@ class ClearanceField:
         """Lattice points per cell side (:func:`lattice_subdivision`)."""
         return (self.dist.shape[1] - 1) // self.grid.width
 
-    def _args(self):
+    def _args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int, int, int, float, float, float]:
+        """The field as the kernels' positional arguments (feature, distance, occupancy, lattice and
+        grid sizes, resolution, origin)."""
         g = self.grid
         return (self.feat.reshape(-1), self.dist.reshape(-1), g.occupancy, self.dist.shape[1], self.dist.shape[0],
                 g.width, g.height, g.resolution, g.origin[0], g.origin[1])
 
-    def at(self, points_m: np.ndarray, *, far_m: float = math.inf) -> np.ndarray:
+    def at(self, points_m: np.ndarray, *, far_m: float = math.inf) -> np.ndarray | float:
         """Clearance [m] at ``(N, 2)`` map-frame points (``(N,)``; a scalar for one ``(2,)`` point).
 
         Values above ``far_m`` may be returned as a lower bound that is still above ``far_m``.
@@ -496,7 +498,7 @@ class DwaParams:
     fan_size: int = 15
     """Candidate trajectories kept per step for drawing (the chosen one among them). Must be >= 0."""
     latency_steps: int = 0
-    """Known actuation delay [control periods] the tracker compensates (issue 15): it decides from
+    """Known actuation delay [control periods] the tracker compensates: it decides from
     the pose predicted after the commands still in the pipeline, with the dynamic window around
     the last of them, so the command fits the moment it reaches the wheels. 0 = none (the paper's
     DWA). Must be in [0, 50]."""
