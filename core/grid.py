@@ -41,19 +41,6 @@ _RING = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
 """The 8 inner-ring offsets ``(dx, dy)``."""
 
 
-def _ring_entropy_table() -> np.ndarray:
-    """H(p) [bits] for p = k / 8, k = 0..8 obstacles among the inner ring (0 at p = 0 and 1)."""
-    p = np.arange(9) / 8.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        h = -(p * np.log2(p) + (1 - p) * np.log2(1 - p))
-    h = np.nan_to_num(h, nan=0.0)
-    h.setflags(write=False)
-    return h
-
-
-_RING_ENTROPY = _ring_entropy_table()
-
-
 def as_cell(value: Sequence[int] | np.ndarray, *, name: str = "cell") -> Cell:
     """Return ``value`` as an ``(x, y)`` tuple of Python ints, or raise ValueError naming it."""
     try:
@@ -368,30 +355,14 @@ class GridMap:
         which is what a circular robot of radius r must keep above r. 0 inside an obstacle cell,
         ``inf`` if the map has no obstacle. Points off the map are measured the same way (the
         border is not an obstacle). ``(N, 2)`` in gives ``(N,)`` out; one ``(2,)`` point gives a
-        scalar.
+        scalar. Computed by :func:`core.clearance.squares.points_clearance_cells` (ring scans; the
+        KD-tree of obstacle cells only for points far from every obstacle).
         """
+        from .clearance.squares import points_clearance_cells
+
         p = np.atleast_2d(np.asarray(xy_m, dtype=np.float64))
-        tree = self._obstacle_tree
-        if tree is None:
-            out = np.full(len(p), np.inf)
-        else:
-            g = self.world_to_grid(p)  # continuous cell coords
-            k = min(16, tree.n)
-            d, idx = tree.query(g, k=k)
-            d = np.asarray(d).reshape(len(g), k)
-            idx = np.asarray(idx).reshape(len(g), k)
-            centres = tree.data[idx]  # (N, k, 2)
-            delta = np.maximum(np.abs(g[:, None, :] - centres) - 0.5, 0.0)
-            sq = np.sqrt((delta**2).sum(axis=2)).min(axis=1)
-            # The nearest square lies among centres within d0 + (sqrt(2) - 1) / 2 of the point; the
-            # k = 16 nearest nearly always cover that. Where they may not, ask the tree for all.
-            need = np.nonzero(d[:, -1] < d[:, 0] + 0.2072)[0] if k == 16 else np.zeros(0, np.int64)
-            for i in need:
-                near = tree.query_ball_point(g[i], d[i, 0] + 0.2072)
-                c = tree.data[near]
-                dd = np.maximum(np.abs(g[i] - c) - 0.5, 0.0)
-                sq[i] = np.sqrt((dd**2).sum(axis=1)).min()
-            out = sq * self.resolution
+        out = points_clearance_cells(self.occupancy, self.world_to_grid(p), tree=lambda: self._obstacle_tree)
+        out = out * self.resolution
         return out if np.ndim(xy_m) > 1 else out[0]
 
     @cached_property
@@ -402,14 +373,9 @@ class GridMap:
         obstacle), H = -p log2 p - (1 - p) log2 (1 - p). H > 0 exactly when the inner ring holds an
         obstacle, the test adaptive A* uses to switch connectivity (Fig 5-6). Read-only.
         """
-        pad = np.pad(self.occupancy.view(np.uint8), 1, constant_values=1)
-        h, w = self.shape
-        counts = np.zeros((h, w), np.uint8)  # obstacles among the 8: small integers, no float map
-        for dx, dy in _RING:
-            counts += pad[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w]
-        out = _RING_ENTROPY[counts]
-        out.setflags(write=False)
-        return out
+        h = _ENTROPY_OF_COUNT[_inner_ring_counts(self.occupancy)]  # 9 possible values: a table
+        h.setflags(write=False)
+        return h
 
     def inner_ring_entropy_at(self, cells) -> np.ndarray:
         """:attr:`inner_ring_entropy` at ``(N, 2)`` cells ``[x, y]`` on the map, without building the
@@ -422,7 +388,7 @@ class GridMap:
             blocked = ~inside
             blocked[inside] = self.occupancy[y[inside], x[inside]]
             counts += blocked
-        return _RING_ENTROPY[counts]
+        return _ENTROPY_OF_COUNT[counts]
 
     # ------------------------------------------------------------------ edits (return new grids)
     def with_occupancy(self, occupancy: np.ndarray) -> "GridMap":
@@ -458,6 +424,10 @@ class GridMap:
             # Adding obstacles only lowers distances: new EDT = min(old EDT, distance to the new
             # cells), which is exact and cheap when few cells are added.
             new.__dict__["clearance_cells"] = _clearance_after_adding(self.clearance_cells, c)
+        if value and "square_clearance_cells" in self.__dict__:
+            sq = _square_clearance_after_adding(self.square_clearance_cells, c)  # exact, local
+            sq.setflags(write=False)
+            new.__dict__["square_clearance_cells"] = sq
         return new
 
     def with_obstacles(self, cells: Iterable[Sequence[int]] | np.ndarray) -> "GridMap":
@@ -483,6 +453,49 @@ class GridMap:
             + (f"unknown={self.unknown_fraction:.1%}, " if self.has_unknown else "")
             + f"name={self.name!r})"
         )
+
+
+def _ring_entropy(k: int) -> float:
+    p = k / 8.0
+    return 0.0 if k in (0, 8) else -(p * math.log2(p) + (1 - p) * math.log2(1 - p))
+
+
+_ENTROPY_OF_COUNT = np.array([_ring_entropy(k) for k in range(9)])
+"""Inner-ring entropy [bits] of a cell with k obstacle cells among its 8 neighbours."""
+
+
+def _inner_ring_counts(occ: np.ndarray) -> np.ndarray:
+    """``[H, W]`` uint8: obstacle cells among each cell's 8 neighbours (off-map counts as obstacle)."""
+    pad = np.pad(np.asarray(occ, dtype=np.uint8), 1, constant_values=1)
+    h, w = occ.shape
+    out = np.zeros((h, w), np.uint8)
+    for dy in (0, 1, 2):
+        for dx in (0, 1, 2):
+            if dy != 1 or dx != 1:
+                out += pad[dy:dy + h, dx:dx + w]
+    return out
+
+
+def _square_clearance_after_adding(old: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Exact :attr:`GridMap.square_clearance_cells` after adding obstacle ``cells`` to a grid whose
+    field was ``old`` [cells]: ``min(old, distance to the new squares)``, the latter computed only
+    in the window where it can be smaller than every old value."""
+    from .clearance import square_clearance_cells
+
+    h, w = old.shape
+    top = float(old.max())  # every value is finite once there is one obstacle
+    if not math.isfinite(top):  # no obstacle before: the new cells are all there is
+        mask = np.zeros((h, w), bool)
+        mask[cells[:, 1], cells[:, 0]] = True
+        return square_clearance_cells(mask)
+    r = int(math.ceil(top)) + 1
+    x0, x1 = max(0, int(cells[:, 0].min()) - r), min(w, int(cells[:, 0].max()) + r + 1)
+    y0, y1 = max(0, int(cells[:, 1].min()) - r), min(h, int(cells[:, 1].max()) + r + 1)
+    mask = np.zeros((y1 - y0, x1 - x0), bool)
+    mask[cells[:, 1] - y0, cells[:, 0] - x0] = True
+    out = np.array(old, dtype=np.float64, copy=True)
+    np.minimum(out[y0:y1, x0:x1], square_clearance_cells(mask), out=out[y0:y1, x0:x1])
+    return out
 
 
 def _clearance_after_adding(old: np.ndarray, cells: np.ndarray) -> np.ndarray:

@@ -280,9 +280,9 @@ def test_inner_ring_entropy_matches_a_convolution_and_the_per_cell_form(seed, de
     p = ndimage.convolve(occ, ring, mode="constant", cval=1.0)[1:-1, 1:-1] / 8.0
     with np.errstate(divide="ignore", invalid="ignore"):
         ref = np.nan_to_num(-(p * np.log2(p) + (1 - p) * np.log2(1 - p)), nan=0.0)
-    np.testing.assert_array_equal(g.inner_ring_entropy, ref)
+    np.testing.assert_allclose(g.inner_ring_entropy, ref, rtol=1e-12, atol=0)
     cells = np.argwhere(np.ones(g.shape, bool))[:, ::-1]
-    np.testing.assert_array_equal(g.inner_ring_entropy_at(cells), ref[cells[:, 1], cells[:, 0]])
+    np.testing.assert_array_equal(g.inner_ring_entropy_at(cells), g.inner_ring_entropy[cells[:, 1], cells[:, 0]])
     assert (ref > 0).any() and (ref == 0).any()
 
 

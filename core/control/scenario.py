@@ -25,8 +25,10 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
+from ..clearance import clearance_field, polyline_clearance_m, square_clearance_cells
 from ..grid import GridMap, as_cell
-from .dwa import DwaParams, RecoveryParams, TrackPath, clearance_field
+from .dwa import DwaParams, RecoveryParams
+from .path import TrackPath
 from .robot import RobotParams, RobotState, _check
 from .simulate import SimParams, TrackResult, simulate
 from .world import MovingObstacle, World
@@ -158,18 +160,12 @@ class PlannedPath:
 
 
 def _segment_clearance_ok(points_m: np.ndarray, grid: GridMap, min_m: float) -> np.ndarray:
-    """``(N-1,)`` bool: does each segment of the polyline keep ``min_m`` from every obstacle square?"""
-    p = np.asarray(points_m, dtype=np.float64)
+    """``(N-1,)`` bool: does each segment of the polyline keep ``min_m`` from every obstacle square?
+    (Exact: :func:`core.clearance.polyline_clearance_m`.)"""
+    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
     if len(p) < 2:
         return np.ones(0, dtype=bool)
-    step = 0.5 * grid.resolution
-    seg = np.diff(p, axis=0)
-    n = np.maximum(1, np.ceil(np.hypot(*seg.T) / step).astype(np.int64))
-    ids = np.repeat(np.arange(len(seg)), n + 1)
-    u = np.concatenate([np.linspace(0.0, 1.0, k + 1) for k in n])
-    pts = p[ids] + u[:, None] * seg[ids]
-    ok = clearance_field(grid).at(pts) >= min_m
-    return np.bincount(ids, weights=~ok, minlength=len(seg)) == 0
+    return polyline_clearance_m(grid, p, cap_m=min_m + grid.resolution) >= min_m
 
 
 def _repair(cells: np.ndarray, cs: GridMap, grid: GridMap, min_m: float) -> np.ndarray:
@@ -295,12 +291,9 @@ def _reachable(grid: GridMap, cells: np.ndarray, start: tuple[int, int], goal: t
         r = int(math.ceil(clearance_m / grid.resolution)) + 1
         x0, x1 = max(0, int(c[:, 0].min()) - r), min(grid.width, int(c[:, 0].max()) + r + 1)
         y0, y1 = max(0, int(c[:, 1].min()) - r), min(grid.height, int(c[:, 1].max()) + r + 1)
-        yy, xx = np.mgrid[y0:y1, x0:x1]
-        near = np.full(xx.shape, np.inf)
-        for cx, cy in c:  # centre-to-square distance [cells] to each new cell
-            dx = np.maximum(np.abs(xx - cx) - 0.5, 0.0)
-            dy = np.maximum(np.abs(yy - cy) - 0.5, 0.0)
-            np.minimum(near, np.hypot(dx, dy), out=near)
+        mask = np.zeros((y1 - y0, x1 - x0), bool)
+        mask[c[:, 1] - y0, c[:, 0] - x0] = True
+        near = square_clearance_cells(mask)  # centre-to-square distance [cells] to the new cells
         free[y0:y1, x0:x1] &= near * grid.resolution >= clearance_m
     free[start[1], start[0]] = free[goal[1], goal[0]] = True
     lab, _ = ndimage.label(free)

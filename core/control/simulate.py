@@ -5,7 +5,7 @@ Each control period ``dt_s`` (DwaParams):
 1. **Sense.** Unknown static cells within sensor range enter the known map (a new GridMap and a
    locally updated clearance field); if that pulls any remaining path point below the safety bar
    (robot radius + DWA margin) the global path is re-planned from the robot's position.
-2. **Decide.** :class:`~core.control.dwa.DwaTracker` runs :func:`~core.control.dwa.dwa_step` with
+2. **Decide.** :class:`~core.control.tracker.DwaTracker` runs :func:`~core.control.dwa.dwa_step` with
    the known static map and the movers in sensor range (constant-velocity prediction), or a
    recovery stage; a "replan" recovery calls the planner.
 3. **Move.** The robot follows the commanded (v, omega) exactly (closed-form arc) while the movers
@@ -34,10 +34,13 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..clearance.field import EXACT_M, ClearanceField, clearance_field
 from ..grid import GridMap
 from ..results import readonly
-from .dwa import ClearanceField, DwaParams, DwaTracker, RecoveryParams, TrackPath, clearance_field
+from .dwa import DwaParams, RecoveryParams, exact_clearance_needed_m
+from .path import TrackPath
 from .robot import RobotParams, RobotState, _check, arc_rollout
+from .tracker import DwaTracker
 from .world import World
 
 __all__ = ["SimParams", "Event", "TrackMetrics", "TrackResult", "simulate", "EVENT_KINDS", "Planner"]
@@ -191,13 +194,25 @@ class TrackResult:
         return out
 
 
-def _blocked_by_new(path: TrackPath, s_from: float, old: ClearanceField, new: ClearanceField, bar: float) -> bool:
-    """True when the new cells pull a remaining path point below ``bar``."""
+def _blocked_by_new(path: TrackPath, s_from: float, old: ClearanceField, new: ClearanceField, bar: float,
+                    cells: np.ndarray) -> bool:
+    """True when the new ``cells`` pull a remaining path point below ``bar``. Only the points within
+    ``bar`` of a new cell's square can be (elsewhere the new clearance is the old one)."""
     step = 0.5 * new.grid.resolution
     s = np.arange(max(0.0, s_from), path.length_m + step, step)
-    pts = np.array([path.point_at(v) for v in s]) if len(s) < 5000 else path.points_m
-    c_new = np.asarray(new.at(pts))
-    c_old = np.asarray(old.at(pts))
+    pts = path.points_at_exact(s) if len(s) < 5000 else path.points_m
+    g = new.grid
+    c = g.cell_to_world(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
+    half = 0.5 * g.resolution
+    lo, hi = c.min(axis=0) - half - bar, c.max(axis=0) + half + bar
+    pts = pts[((pts >= lo) & (pts <= hi)).all(axis=1)]
+    if len(pts):
+        d = np.maximum(np.abs(pts[:, None, :] - c[None, :, :]) - half, 0.0)
+        pts = pts[np.hypot(d[..., 0], d[..., 1]).min(axis=1) < bar + 1e-9]
+    if not len(pts):
+        return False
+    c_new = np.asarray(new.at(pts, far_m=bar))  # above the bar a lower bound is as good
+    c_old = np.asarray(old.at(pts, far_m=bar))
     return bool(((c_new < bar) & (c_new < c_old - 1e-12)).any())
 
 
@@ -250,7 +265,7 @@ def simulate(
     estimates: list[tuple[float, float, float]] = []
     ws = world.initial_state()
     known = grid_known
-    field_ = clearance_field(known)
+    field_ = clearance_field(known, exact_m=max(EXACT_M, exact_clearance_needed_m(params=dwa, robot=robot)))
     true_grid = world.true_grid
     tracker = DwaTracker(path, params=dwa, robot=robot, recovery=recovery)
     bar = robot.radius_m + dwa.safety_margin_m
@@ -295,6 +310,11 @@ def simulate(
             ev("replan", f"{why}; re-planning failed, keeping the path")
             return
         tracker.set_path(new_path, t_s=t, state=belief)
+        # planning caches its safety model on the known grid, and the model refers back to the
+        # grid: a cycle only the cyclic collector frees, late. Each re-plan plans on a new known
+        # grid with whole-map fields (tens of MB on a 2000 x 2000 map): drop the cache, so the
+        # grid is freed as soon as sensing replaces it.
+        known.__dict__.pop("_safety_models", None)
         plans.append((t, tracker.path.points_m.copy()))
         replans += 1
         ev("replan", f"{why}; new path {tracker.path.length_m:.2f} m")
@@ -321,7 +341,7 @@ def simulate(
             sensed_t.append(np.full(len(new_cells), t))
             centre = known.cell_to_world(new_cells).mean(axis=0)
             ev("sensed", f"{len(new_cells)} unknown cell(s) around ({centre[0]:.2f}, {centre[1]:.2f}) m")
-            if _blocked_by_new(tracker.path, tracker.progress_s, old_field, field_, bar):
+            if _blocked_by_new(tracker.path, tracker.progress_s, old_field, field_, bar, new_cells):
                 replan("sensed obstacle blocks the path", est)
         # 2. decide
         visible = ws.visible_movers(state.xy)
