@@ -39,6 +39,8 @@ Cell = tuple[int, int]
 """A grid cell as ``(x, y)``: column, row."""
 
 _SQRT2 = math.sqrt(2.0)
+_RING = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
+"""The 8 inner-ring offsets ``(dx, dy)``."""
 
 
 def as_cell(value: Sequence[int] | np.ndarray, *, name: str = "cell") -> Cell:
@@ -374,6 +376,19 @@ class GridMap:
         h = _ENTROPY_OF_COUNT[_inner_ring_counts(self.occupancy)]  # 9 possible values: a table
         h.setflags(write=False)
         return h
+
+    def inner_ring_entropy_at(self, cells) -> np.ndarray:
+        """:attr:`inner_ring_entropy` at ``(N, 2)`` cells ``[x, y]`` on the map, without building the
+        ``[H, W]`` field (the planners' trace of a 4000 x 4000 map needs it at the expanded cells only)."""
+        c = np.asarray(cells, np.int64).reshape(-1, 2)
+        counts = np.zeros(len(c), np.int64)
+        for dx, dy in _RING:
+            x, y = c[:, 0] + dx, c[:, 1] + dy
+            inside = (x >= 0) & (y >= 0) & (x < self.width) & (y < self.height)
+            blocked = ~inside
+            blocked[inside] = self.occupancy[y[inside], x[inside]]
+            counts += blocked
+        return _ENTROPY_OF_COUNT[counts]
 
     # ------------------------------------------------------------------ edits (return new grids)
     def with_occupancy(self, occupancy: np.ndarray) -> "GridMap":

@@ -17,11 +17,18 @@ from core.safety import (
     ACTIONS,
     QLearningParams,
     find_unsafe_segments,
-    legal_steps,
     repair_path,
     replan_segment,
 )
-from core.safety.qlearning import _DX, _DY, _transitions, is_legal_step, remove_loops
+from core.planners.neighbourhoods import is_legal_move
+from core.safety.qlearning import _transitions, remove_loops
+
+
+def legal_steps(g: GridMap, cells) -> np.ndarray:
+    """Per step of a cell path: one king move that the planners' rule allows (no corner cutting)."""
+    p = np.asarray(cells, np.int64).reshape(-1, 2)
+    return np.array([max(abs(b[0] - a[0]), abs(b[1] - a[1])) == 1 and is_legal_move(g, a, b)
+                     for a, b in zip(p[:-1].tolist(), p[1:].tolist())], bool)
 
 
 def _grid(w: int, h: int, obstacles) -> GridMap:
@@ -192,7 +199,7 @@ def test_eq14_exactly_without_the_clearance_term():
     blocked = np.ascontiguousarray(g.occupancy)
     clear = np.ascontiguousarray(g.clearance_cells)
     gx, gy = 20, 3
-    nxt, rew = _transitions(blocked, clear, gx, gy, _DX, _DY, 1.0, 0.2, 0.0, 3.0)
+    nxt, rew = _transitions(blocked, clear, gx, gy, 1.0, 0.2, 0.0, 3.0)
     w = g.width
     for s, a in [(3 * w + 3, 0), (9 * w + 12, 3), (5 * w + 6, 7)]:
         t = nxt[s, a]
@@ -201,7 +208,7 @@ def test_eq14_exactly_without_the_clearance_term():
         assert rew[s, a] == pytest.approx(-1.0 - 0.2 * d)  # -1 - lambda * d_goal (sign: see paper-notes)
     assert nxt[9 * w + 10, 0] == -1  # Up from (10, 9) hits the wall at (10, 10)
     assert nxt[9 * w + 4, 5] == -1  # Up-Right from (4, 9) cuts the wall's corner (5, 10)
-    _, rew_c = _transitions(blocked, clear, gx, gy, _DX, _DY, 1.0, 0.2, 2.0, 3.0)
+    _, rew_c = _transitions(blocked, clear, gx, gy, 1.0, 0.2, 2.0, 3.0)
     s, a = 9 * w + 12, 3  # into (13, 9): clearance 1, 2 short of the target 3
     assert rew_c[s, a] == pytest.approx(rew[s, a] - 2.0 * 2.0)
 
@@ -396,14 +403,29 @@ def test_repair_property_on_random_maps(seed, density, size):
 # ------------------------------------------------------------------ helpers
 
 
-def test_legal_steps_matches_the_definition():
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_transitions_allow_exactly_the_planners_legal_moves(seed):
+    # The agent's moves (Eq 13) come from the planners' one rule: every (cell, action) of a random
+    # window is a move iff neighbourhoods.is_legal_move allows it, the window's edge as the map's.
+    occ = np.random.default_rng(seed).random((9, 11)) < 0.3
+    g = GridMap(occ)
+    nxt, _ = _transitions(np.ascontiguousarray(occ), np.ones(occ.shape), 0, 0, 1.0, 0.2, 0.0, 3.0)
+    h, w = occ.shape
+    n_moves = 0
+    for y in range(h):
+        for x in range(w):
+            for a, (dx, dy) in enumerate(ACTIONS.tolist()):
+                legal = not occ[y, x] and is_legal_move(g, (x, y), (x + dx, y + dy))
+                assert (nxt[y * w + x, a] >= 0) == legal, ((x, y), (dx, dy))
+                if legal:
+                    n_moves += 1
+                    assert nxt[y * w + x, a] == (y + dy) * w + x + dx
+    assert n_moves > 0
+    # the step helper of these tests: (2,1)->(3,2) cuts between (3,1) and (2,2); (4,2)->(4,4) jumps;
+    # (3,3)->(2,2) enters an obstacle.
     g = _grid(5, 5, [(2, 2), (3, 1)])
     path = np.array([[0, 0], [1, 1], [2, 1], [3, 2], [4, 2], [4, 4], [3, 3], [2, 2]])
-    ok = legal_steps(g, path)
-    # (2,1)->(3,2) cuts between (3,1) and (2,2); (4,2)->(4,4) jumps; (3,3)->(2,2) enters an obstacle.
-    assert ok.tolist() == [True, True, False, True, False, True, False]
-    assert [is_legal_step(g, a, b) for a, b in zip(path[:-1], path[1:])] == ok.tolist()
-    assert legal_steps(g, np.zeros((1, 2), int)).shape == (0,)
+    assert legal_steps(g, path).tolist() == [True, True, False, True, False, True, False]
 
 
 def test_remove_loops_cuts_revisits():
@@ -460,3 +482,93 @@ def test_default_params_are_the_papers():
     assert (p.alpha, p.gamma, p.epsilon) == (0.1, 0.9, 0.2)  # Sec 3.1
     assert (p.reward_goal, p.reward_collision, p.step_cost, p.distance_weight) == (100.0, -50.0, 1.0, 0.2)  # Eq 14
     assert p.epsilon_decay == 1.0
+
+
+# ------------------------------------------------------------------ parallel repair: same result for any number of workers
+
+
+_TRACE_FIELDS = ("returns", "episode_lengths", "episodes", "points", "lengths", "policy", "max_q",
+                 "greedy_episodes", "greedy_points", "greedy_lengths")
+
+
+def _same_repair(a, b) -> None:
+    """Bit for bit, every field but the wall time."""
+    assert (a.segment.to_dict(), a.accepted, a.reason, a.round, a.trace.window) == (
+        b.segment.to_dict(), b.accepted, b.reason, b.round, b.trace.window)
+    assert np.array_equal(a.old_cells, b.old_cells) and np.array_equal(a.new_cells, b.new_cells)
+    assert np.array_equal([a.old_min_clearance_cells, a.new_min_clearance_cells],
+                          [b.old_min_clearance_cells, b.new_min_clearance_cells], equal_nan=True)
+    for name in _TRACE_FIELDS:
+        x, y = getattr(a.trace, name), getattr(b.trace, name)
+        assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), name
+
+
+@pytest.mark.parametrize("map_seed, q_seed", [(1, 0), (2, 7), (3, 123), (4, 99)])
+def test_parallel_repair_equals_serial_bit_for_bit(map_seed, q_seed):
+    from core import random_map
+
+    g = random_map(80, 0.12, seed=map_seed, keep_free=[(2, 2), (77, 77)])
+    res = plan(g, (2, 2), (77, 77), planner="adaptive")
+    assert res.success
+    params = QLearningParams(seed=q_seed)
+    serial = repair_path(g, res.path_cells, params=params, workers=1)
+    assert len(serial.repairs) >= 4 and serial.rounds >= 2  # enough segments for the threads to share
+    for workers in (2, 3, 8):
+        par = repair_path(g, res.path_cells, params=params, workers=workers)
+        assert np.array_equal(par.path_cells, serial.path_cells)
+        assert (par.rounds, par.loops_removed) == (serial.rounds, serial.loops_removed)
+        assert [x.to_dict() for x in par.segments] == [x.to_dict() for x in serial.segments]
+        assert len(par.repairs) == len(serial.repairs)
+        for a, b in zip(par.repairs, serial.repairs):
+            _same_repair(a, b)
+    # Each segment's stream depends on the seed, its index and the round only, not on what ran
+    # before it: round 0 re-planned alone, last segment first, gives the same repairs.
+    first = [r for r in serial.repairs if r.round == 0]
+    for r in reversed(first):
+        _same_repair(replan_segment(g, res.path_cells, r.segment, params=params), r)
+
+
+def test_parallel_pipeline_equals_serial(tunnel7):
+    from core import load_map
+    from core.safety import run_pipeline
+
+    g = load_map("tunnel:7")
+    a = run_pipeline(g, g.meta["start"], g.meta["goal"], workers=1)
+    b = run_pipeline(g, g.meta["start"], g.meta["goal"], workers=2)
+    assert np.array_equal(a.final_path_cells, b.final_path_cells)
+    assert np.array_equal(a.smoothed_m, b.smoothed_m)
+    for x, y in zip(a.repair.repairs, b.repair.repairs, strict=True):
+        _same_repair(x, y)
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])
+def test_workers_must_be_a_positive_int(bad):
+    g, path = _wall_case()
+    with pytest.raises(ValueError, match="workers"):
+        repair_path(g, path, workers=bad)
+
+
+def _repair_in_child(args):
+    g, path = args
+    return repair_path(g, path, params=QLearningParams(seed=3), workers=2).path_cells
+
+
+def test_parallel_repair_works_in_a_forked_child(tunnel7):
+    # The kept thread pool does not survive a fork (the experiment runner forks worker processes):
+    # a child starts its own instead of waiting on threads that are not there.
+    import multiprocessing
+
+    g, path = tunnel7
+    here = repair_path(g, path, params=QLearningParams(seed=3), workers=2).path_cells  # the pool now exists
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        there = pool.apply_async(_repair_in_child, ((g, path),)).get(timeout=120)
+    assert np.array_equal(here, there)
+
+
+def test_pipeline_checks_workers_in_every_mode():
+    from core import load_map
+    from core.safety import PipelineParams, run_pipeline
+
+    g = load_map("tunnel:7")
+    with pytest.raises(ValueError, match="workers"):
+        run_pipeline(g, g.meta["start"], g.meta["goal"], params=PipelineParams(mode="adaptive"), workers=0)

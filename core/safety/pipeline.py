@@ -40,7 +40,7 @@ from ..results import PlanMetrics, PlanResult
 from ..robot import RobotParams
 from .bspline import BSplineParams, SmoothResult, polyline_clearance_m, smooth_bspline
 from .profile import SafetyModel, SafetyParams, profile_metrics, reprofile, safety_model
-from .qlearning import QLearningParams, RepairResult, repair_path
+from .qlearning import QLearningParams, RepairResult, repair_path, resolve_workers
 from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS, UnsafeSegment, find_unsafe_segments
 
 __all__ = ["MODES", "PipelineParams", "StageMetrics", "PipelineResult", "run_pipeline", "parse_mode"]
@@ -318,8 +318,13 @@ def profile_qlearning_params(q: QLearningParams, model: SafetyModel) -> QLearnin
     return dataclasses.replace(q, clearance_target_cells=target, window_margin_cells=margin)
 
 
-def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = PipelineParams()) -> PipelineResult:
+def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = PipelineParams(),
+                 workers: int | None = None) -> PipelineResult:
     """Plan from ``start`` to ``goal`` (cells ``(x, y)``) with the stages ``params.mode`` names.
+
+    ``workers``: threads for the Q-learning repair, which re-plans a round's unsafe segments side
+    by side (:func:`~core.safety.qlearning.repair_path`); None (default) = every core, 1 = one after
+    another. It changes the wall time only: the result is the same for every value.
 
     Raises ValueError for a bad start/goal (off the map, blocked) or bad params; no path is a
     failed result (``success=False`` and the planner's reason).
@@ -329,6 +334,7 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
     if not isinstance(grid, GridMap):
         raise ValueError(f"grid must be a GridMap, got {type(grid).__name__}")
     planner, do_repair, do_smooth = parse_mode(params.mode)
+    workers = resolve_workers(workers)
     t_all = time.perf_counter()
     model = safety_model(grid, safety=params.safety, robot=params.robot,
                          segment_threshold_cells=params.segment_threshold_cells)
@@ -372,7 +378,7 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
         t0 = time.perf_counter()
         rep = repair_path(search, cells, params=profile_qlearning_params(params.qlearning, model),
                           seg_threshold_cells=model.segment_threshold_cells, clearance=model.clearance_cells,
-                          strict=model.strict)
+                          strict=model.strict, workers=workers)
         t_rep = time.perf_counter() - t0
         cells = rep.path_cells
         after = find_unsafe_segments(model.map_grid, cells, **seg_kw)
