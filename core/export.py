@@ -28,6 +28,8 @@ __all__ = [
     "path_to_json",
     "path_to_ros_yaml",
     "metrics_to_json",
+    "document_to_json",
+    "followed_path_m",
     "read_path_csv",
     "read_path_json",
     "read_path_ros_yaml",
@@ -224,3 +226,17 @@ def metrics_to_json(metrics: Any, *, extra: Mapping[str, Any] | None = None) -> 
     if extra:
         doc = {"metrics": doc, **_plain(dict(extra))}
     return json.dumps(doc, indent=2)
+
+
+def document_to_json(data: Mapping[str, Any]) -> str:
+    """A result document (``plan --out``, ``spray --out``) as JSON text: one top-level key per
+    line, each value compact, so that long paths stay readable and diffable."""
+    lines = [f" {json.dumps(k)}: {json.dumps(v, separators=(', ', ': '))}" for k, v in data.items()]
+    return "{\n" + ",\n".join(lines) + "\n}\n"
+
+
+def followed_path_m(data: Mapping[str, Any]) -> Any:
+    """The path a robot follows, map-frame metres, from a plan document (``plan --out``): the
+    pipeline's smoothed curve when there is one, else the centres of the cell path."""
+    sm = data.get("smoothed_m")
+    return sm if sm is not None and len(sm) >= 2 else data["points_m"]

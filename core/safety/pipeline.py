@@ -43,7 +43,8 @@ from .profile import SafetyModel, SafetyParams, profile_metrics, reprofile, safe
 from .qlearning import QLearningParams, RepairResult, repair_path, resolve_workers
 from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS, UnsafeSegment, find_unsafe_segments
 
-__all__ = ["MODES", "PipelineParams", "StageMetrics", "PipelineResult", "run_pipeline", "parse_mode"]
+__all__ = ["MODES", "PipelineParams", "StageMetrics", "PipelineResult", "run_pipeline", "parse_mode",
+           "planner_result_dict"]
 
 MODES = ("traditional", "adaptive", "adaptive+q", "full", "traditional+bspline")
 """The ablations the paper compares (others of the form ``planner[+q][+bspline]`` work too)."""
@@ -273,6 +274,24 @@ def footprint_check(model: SafetyModel, points_m: np.ndarray, *, max_curvature_1
     chord = np.hypot(*np.diff(p, axis=0).T)
     sag = max(float(max_curvature_1pm), 0.0) * chord**2 / 8.0 if math.isfinite(max_curvature_1pm) else np.full_like(chord, np.inf)
     return float(edge.min()), bool((edge - sag >= model.robot.radius_m - 1e-9).all())
+
+
+def planner_result_dict(grid: GridMap, result: Any, *, safety: SafetyParams, robot: RobotParams) -> dict:
+    """The plain-JSON document of a single planner's result (``result`` from
+    :func:`core.safety.profile.plan_with_profile` on ``grid``), with the same safety keys as
+    :meth:`PipelineResult.to_dict`: ``frame``, ``safety`` (profile name), ``robot`` (radius_m,
+    margin_m), ``points_m`` in the map frame, ``smoothed_min_clearance_m`` (None: a cell path has no
+    curve), ``footprint_clear`` (:func:`footprint_check` of the cell path) and ``safety_model``."""
+    model = safety_model(grid, safety=safety, robot=robot)
+    data = result.to_dict()
+    data["frame"] = _frame_dict(grid)
+    data["safety"] = safety.profile
+    data["robot"] = {"radius_m": robot.radius_m, "margin_m": robot.margin_m}
+    data["points_m"] = grid.to_map_frame(result.path_m).tolist()
+    data["smoothed_min_clearance_m"] = None
+    data["footprint_clear"] = footprint_check(model, result.path_m)[1] if result.success else False
+    data["safety_model"] = model.describe()
+    return data
 
 
 def _params_dict(p: Any) -> Any:

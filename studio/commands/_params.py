@@ -252,3 +252,15 @@ def endpoints_for_cli(grid, start_text: str | None, goal_text: str | None, *, ro
         s = s if s is not None else ds
         g = g if g is not None else dg
     return (int(s[0]), int(s[1])), (int(g[0]), int(g[1])), note
+
+
+def check_endpoints_for_cli(grid, start, goal, *, safety, robot) -> None:
+    """Check start and goal as the planners will (on the map, free, known, room for the footprint)
+    before any kernel is compiled or any work is done, so a bad cell fails at once with the named
+    :class:`~core.errors.PlanningError`."""
+    from core.safety.profile import safety_model
+
+    model = safety_model(grid, safety=safety, robot=robot)
+    on = grid if safety.unknown == "obstacle" else model.map_grid
+    model.check_endpoint(start, name="start", grid=on)
+    model.check_endpoint(goal, name="goal", grid=on)

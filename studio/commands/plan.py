@@ -10,7 +10,6 @@ a blocked or off-map start/goal, or a bad option (one line on stderr, via ``stud
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 from ._bagopts import add_bag_out_options, add_map_source_options, check_bag_out
@@ -91,22 +90,13 @@ def _run_planner(grid, start, goal, args, sec: dict):
                                      bspline=sec["bspline"], robot=sec["robot"], safety=sec["safety"])
         assert isinstance(params, PipelineParams)
         return run_pipeline(grid, start, goal, params=params).to_dict()
-    from core.safety.pipeline import _frame_dict, footprint_check
-    from core.safety.profile import plan_with_profile, safety_model
+    from core.safety.pipeline import planner_result_dict
+    from core.safety.profile import plan_with_profile
 
     params = sec["adaptive"] if args.planner == "adaptive" else sec["astar"]
     res = plan_with_profile(grid, start, goal, planner=args.planner, params=params, safety=sec["safety"],
                             robot=sec["robot"])
-    model = safety_model(grid, safety=sec["safety"], robot=sec["robot"])
-    data = res.to_dict()
-    data["frame"] = _frame_dict(grid)
-    data["safety"] = sec["safety"].profile
-    data["robot"] = {"radius_m": sec["robot"].radius_m, "margin_m": sec["robot"].margin_m}
-    data["points_m"] = grid.to_map_frame(res.path_m).tolist()
-    data["smoothed_min_clearance_m"] = None
-    data["footprint_clear"] = footprint_check(model, res.path_m)[1] if res.success else False
-    data["safety_model"] = model.describe()
-    return data
+    return planner_result_dict(grid, res, safety=sec["safety"], robot=sec["robot"])
 
 
 def _fmt(v) -> str:
@@ -127,14 +117,8 @@ def metrics_table(metrics: dict) -> str:
     return "\n".join(f"  {k:<{width}}  {_fmt(v)} {units.get(k, '')}".rstrip() for k, v in metrics.items())
 
 
-def to_json(data: dict) -> str:
-    """JSON with one top-level key per line and each value compact (paths stay readable)."""
-    lines = [f" {json.dumps(k)}: {json.dumps(v, separators=(', ', ': '))}" for k, v in data.items()]
-    return "{\n" + ",\n".join(lines) + "\n}\n"
-
-
 def run(args: argparse.Namespace) -> int:
-    from ._params import endpoints_for_cli, list_params, load_map_for_cli, params_from_args
+    from ._params import check_endpoints_for_cli, endpoints_for_cli, list_params, load_map_for_cli, params_from_args
 
     if args.list_params:
         print(list_params("plan"))
@@ -145,6 +129,7 @@ def run(args: argparse.Namespace) -> int:
     start, goal, note = endpoints_for_cli(grid, args.start, args.goal, robot=sec["robot"], parse_cell=parse_cell)
     if note:
         print(note, file=sys.stderr)
+    check_endpoints_for_cli(grid, start, goal, safety=sec["safety"], robot=sec["robot"])  # before any work
     from core.warmup import warmup
 
     # Compile (fresh install) or cache-load the kernels first, so time_s is the search's own.
@@ -159,9 +144,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"safety   {sec['safety'].profile} profile: robot radius {rb.radius_m:.2f} m + margin {rb.margin_m:.2f} m"
           if sec["safety"].profile == "robot" else "safety   paper profile (grid-cell definitions)")
     if args.out:
+        from core.export import document_to_json
         from core.io.atomic import atomic_write_text
 
-        atomic_write_text(args.out, to_json(data))  # a full disk keeps the previous file
+        atomic_write_text(args.out, document_to_json(data))  # a full disk keeps the previous file
     if not data["success"]:
         print(f"no path: {data['reason']}", file=sys.stderr)
         if args.out:
@@ -176,16 +162,10 @@ def run(args: argparse.Namespace) -> int:
     if args.out:
         print(f"wrote    {args.out}")
     if out_bag is not None:
+        from core.export import followed_path_m
         from core.export_bag import write_plan_bag
 
-        counts = write_plan_bag(out_bag, grid, curve_m=plan_curve_m(data), cells=data["cells"], curve_frame="map",
+        counts = write_plan_bag(out_bag, grid, curve_m=followed_path_m(data), cells=data["cells"], curve_frame="map",
                                 storage=args.bag_format)
         print(f"wrote    {out_bag} ({args.bag_format} bag: {', '.join(counts)})")
     return 0
-
-
-def plan_curve_m(data: dict):
-    """The path a robot follows, map-frame metres from the result's JSON dict: the pipeline's
-    smoothed curve when there is one, else the centres of the cell path."""
-    sm = data.get("smoothed_m")
-    return sm if sm is not None and len(sm) >= 2 else data["points_m"]

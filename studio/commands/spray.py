@@ -16,7 +16,6 @@ success, 1 when no path is found, 2 for bad input (one line on stderr).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -69,50 +68,6 @@ def _pair(text: str | None, name: str) -> tuple[float, float] | None:
     return (a, b)
 
 
-def _load_plan_path(path: str, grid):
-    import numpy as np
-
-    try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ValueError(f"--plan {path}: no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"--plan {path}: not a readable JSON plan ({exc.__class__.__name__})") from None
-    if not isinstance(doc, dict):
-        raise ValueError(f"--plan {path}: expected a JSON object from `spraypath plan --out`")
-    if doc.get("success") is False:
-        raise ValueError(f"--plan {path}: the plan found no path ({doc.get('reason') or 'no reason given'})")
-    frame = doc.get("frame")
-    if isinstance(frame, dict) and isinstance(frame.get("origin"), list) and len(frame["origin"]) == 3:
-        try:
-            o = [float(v) for v in frame["origin"]]
-            res = float(frame.get("resolution_m", grid.resolution))
-        except (TypeError, ValueError):
-            raise ValueError(f"--plan {path}: its 'frame' is not an origin [x, y, yaw] and a resolution") from None
-        mine = [grid.origin[0], grid.origin[1], grid.yaw_rad]
-        if any(abs(a - b) > 1e-6 for a, b in zip(o, mine)) or abs(res - grid.resolution) > 1e-9:
-            raise ValueError(f"--plan {path}: the plan's map frame (origin {o}, {res:g} m/cell) is not this map's "
-                             f"(origin {mine}, {grid.resolution:g} m/cell)")
-    pts = doc.get("smoothed_m") or doc.get("points_m")
-    if not pts:
-        raise ValueError(f"--plan {path}: no 'smoothed_m' or 'points_m' path in it")
-    try:
-        arr = np.asarray(pts, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"--plan {path}: the path must be a list of [x_m, y_m] points") from None
-    if arr.ndim != 2 or arr.shape[1] != 2 or len(arr) < 1 or not np.isfinite(arr).all():
-        raise ValueError(f"--plan {path}: the path must be a list of finite [x_m, y_m] points")
-    arr = grid.from_map_frame(arr)  # the plan's metres are in the map frame; ours in the grid frame
-    cells = grid.world_to_cell(arr)
-    off = (cells[:, 0] < 0) | (cells[:, 0] >= grid.width) | (cells[:, 1] < 0) | (cells[:, 1] >= grid.height)
-    if off.any():
-        i = int(np.argmax(off))
-        q = grid.to_map_frame(arr[i])
-        raise ValueError(f"--plan {path}: point {i} ({q[0]:.3f}, {q[1]:.3f} m) is off the map "
-                         f"{grid.name or ''} (is the plan for another map?)")
-    return arr
-
-
 def write_atomic(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically (:func:`core.io.atomic.atomic_write_text`)."""
     from core.io.atomic import atomic_write_text
@@ -136,7 +91,10 @@ def run(args: argparse.Namespace) -> int:
     from core.spray import SprayParams, spray_coverage, spray_plan, spray_report, standoff_pass, stations_csv
 
     from ._params import endpoints_for_cli, list_params, load_map_for_cli, params_from_args
-    from .plan import parse_cell, to_json
+    from core.export import document_to_json as to_json
+    from core.io.plan_file import read_plan_path
+
+    from .plan import parse_cell
 
     if args.list_params:
         print(list_params("spray"))
@@ -167,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
     robot = sec["robot"]
     if args.plan:
-        path = _load_plan_path(args.plan, grid)
+        path = read_plan_path(args.plan, grid, what=f"--plan {args.plan}")
         source = f"plan {args.plan}"
     else:
         from core.safety import run_pipeline

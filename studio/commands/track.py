@@ -60,7 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from core.control import run_tracking
 
-    from ._params import endpoints_for_cli, list_params, load_map_for_cli, params_from_args
+    from ._params import check_endpoints_for_cli, endpoints_for_cli, list_params, load_map_for_cli, params_from_args
 
     if args.list_params:
         print(list_params("track"))
@@ -77,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
                                           parse_cell=lambda t, n: _cell(t, f"--{n}"))
     if note:
         print(note, file=sys.stderr)
+    check_endpoints_for_cli(grid, start, goal, safety=sec["safety"], robot=sec["robot"])  # before any work
     out = Path(args.out) if args.out else None
     if out is not None and out.suffix.lower() != ".json":
         raise ValueError(f"--out must name a .json file, got {args.out!r}")

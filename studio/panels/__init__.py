@@ -39,15 +39,22 @@ PLACEHOLDERS = {
 }
 
 
+BUILTIN = frozenset({"map", "plan", "view", "export", "animate", "compare", "spray"})
+"""spraypath's own panel modules: an import error in one of them is a bug and propagates."""
+
+
 def discover() -> list[tuple[str, int, str, ModuleType]]:
-    """``(tab, order, module name, module)`` of every panel module, sorted for display."""
+    """``(tab, order, module name, module)`` of every panel module, sorted for display. An added
+    module that fails to import is reported and skipped; one of :data:`BUILTIN` raises."""
     out = []
     for info in pkgutil.iter_modules(__path__):
         if info.name.startswith("_"):
             continue
         try:
             mod = importlib.import_module(f"{__name__}.{info.name}")
-        except Exception:  # a broken extension must not take the studio down
+        except Exception:  # a broken extension must not take the studio down; our own must not hide
+            if info.name in BUILTIN:
+                raise
             traceback.print_exc()
             continue
         if not hasattr(mod, "build"):

@@ -560,7 +560,7 @@ class SprayPanel:
             raise ValueError("nothing computed yet: press Compute first")
         stem = f"{safe_stem(run.grid.name, 'spraypath')}-spray-{run.route}"
         if kind == "json":
-            from studio.commands.plan import to_json
+            from core.export import document_to_json as to_json
 
             return f"{stem}.json", to_json(run.report).encode("utf-8")
         if kind == "csv":
