@@ -32,7 +32,7 @@ from numba import njit
 
 __all__ = ["square_clearance_cells", "footprint_radius_cells", "node_clearance_cells", "point_box_distance",
            "point_segment_distance", "segment_hits_box", "segment_box_distance", "edge_clearance_cells",
-           "point_clearance_cells", "points_clearance_cells", "clearance_capped_m", "polyline_clearance_m"]
+           "point_clearance_cells", "point_clearance_cells_field", "edge_clearance_cells_field", "points_clearance_cells", "clearance_capped_m", "polyline_clearance_m"]
 
 
 @njit(cache=True)
@@ -308,15 +308,18 @@ def edge_clearance_cells(occ, pts, cap):
         lo_y = max(0, int(math.floor(min(ay, by))) - reach)
         hi_y = min(h - 1, int(math.ceil(max(ay, by))) + reach)
         best = cap
+        # every point of the edge lies within a quarter of its length of A, its midpoint or B, so
+        # a square that far beyond the best distance from all three cannot improve it
+        q = 0.25 * math.sqrt((bx - ax) ** 2 + (by - ay) ** 2)
         for y in range(lo_y, hi_y + 1):
             for x in range(lo_x, hi_x + 1):
                 if not occ[y, x]:
                     continue
                 x0, y0, x1, y1 = x - 0.5, y - 0.5, x + 0.5, y + 0.5
-                if point_box_distance(ax, ay, x0, y0, x1, y1) - 1.5 >= best:
-                    if point_box_distance(bx, by, x0, y0, x1, y1) - 1.5 >= best and point_box_distance(
+                if point_box_distance(ax, ay, x0, y0, x1, y1) - q >= best:
+                    if point_box_distance(bx, by, x0, y0, x1, y1) - q >= best and point_box_distance(
                         0.5 * (ax + bx), 0.5 * (ay + by), x0, y0, x1, y1
-                    ) - 1.5 >= best:
+                    ) - q >= best:
                         continue
                 d = segment_box_distance(ax, ay, bx, by, x0, y0, x1, y1)
                 if d < best:
@@ -351,10 +354,75 @@ def point_clearance_cells(occ, pts, cap):
     return out
 
 
+@njit(cache=True)
+def _near_cell(px, py, h, w):
+    cx = min(max(int(math.floor(px + 0.5)), 0), w - 1)
+    cy = min(max(int(math.floor(py + 0.5)), 0), h - 1)
+    return cx, cy, math.sqrt((px - cx) ** 2 + (py - cy) ** 2)
+
+
+@njit(cache=True)
+def point_clearance_cells_field(occ, field, pts, cap):
+    """:func:`point_clearance_cells` with the centre-to-square field ``field`` of the same map
+    (:func:`square_clearance_cells`) as a guide: clearance is 1-Lipschitz, so a point at distance
+    ``o`` from its nearest cell centre ``c`` has clearance in ``[field[c] - o, field[c] + o]``. A
+    point whose lower bound reaches ``cap`` is not scanned, and the others scan only as far as
+    their upper bound. Same values."""
+    h, w = occ.shape
+    n = pts.shape[0]
+    out = np.full(n, cap)
+    for i in range(n):
+        px, py = pts[i, 0], pts[i, 1]
+        cx, cy, off = _near_cell(px, py, h, w)
+        f = field[cy, cx]
+        if f - off >= cap:
+            continue
+        reach = int(math.ceil(min(cap, f + off))) + 1
+        best = cap
+        for y in range(max(0, cy - reach), min(h - 1, cy + reach) + 1):
+            for x in range(max(0, cx - reach), min(w - 1, cx + reach) + 1):
+                if occ[y, x]:
+                    d = point_box_distance(px, py, x - 0.5, y - 0.5, x + 0.5, y + 0.5)
+                    if d < best:
+                        best = d
+        out[i] = best
+    return out
+
+
+@njit(cache=True)
+def edge_clearance_cells_field(occ, field, pts, cap):
+    """:func:`edge_clearance_cells` with ``field`` as a guide: every point of an edge of length
+    ``L`` lies within ``L / 2`` of its midpoint ``m``, so the edge's clearance is at least
+    ``field[c] - |m - c| - L / 2`` (``c`` the cell centre nearest ``m``); an edge whose bound
+    reaches ``cap`` is not scanned, and at most ``field[c] + |m - c|`` (the midpoint's), so the
+    others scan only that far. Same values (an uncapped scan no longer visits the whole map)."""
+    h, w = occ.shape
+    n = pts.shape[0]
+    out = np.full(max(n - 1, 0), cap)
+    for i in range(n - 1):
+        ax, ay, bx, by = pts[i, 0], pts[i, 1], pts[i + 1, 0], pts[i + 1, 1]
+        cx, cy, off = _near_cell(0.5 * (ax + bx), 0.5 * (ay + by), h, w)
+        f = field[cy, cx]
+        if f - off - 0.5 * math.sqrt((bx - ax) ** 2 + (by - ay) ** 2) >= cap:
+            continue
+        # the midpoint's clearance bounds the edge's from above: scan no farther than that
+        out[i] = edge_clearance_cells(occ, pts[i : i + 2], min(cap, f + off + 1e-6))[0]
+    return out
+
+
+def _cached_field(grid):
+    """The grid's centre-to-square field when something already computed it (the robot profile
+    always has), else None: the plain scans are then used rather than computing it here."""
+    return grid.__dict__.get("square_clearance_cells")
+
+
 def clearance_capped_m(grid, xy_m: np.ndarray, cap_m: float) -> np.ndarray:
     """Exact clearance [m] of grid-frame points to the obstacle squares of ``grid``, capped at
     ``cap_m`` (equal to :meth:`GridMap.clearance_at` wherever that is below the cap)."""
     g = np.ascontiguousarray(grid.world_to_grid(xy_m))
+    field = _cached_field(grid)
+    if field is not None:
+        return point_clearance_cells_field(grid.occupancy, field, g, float(cap_m / grid.resolution)) * grid.resolution
     return point_clearance_cells(grid.occupancy, g, float(cap_m / grid.resolution)) * grid.resolution
 
 
@@ -367,6 +435,9 @@ def polyline_clearance_m(grid, points_m: np.ndarray, *, cap_m: float = math.inf)
     p = np.ascontiguousarray(grid.world_to_grid(np.asarray(points_m, np.float64).reshape(-1, 2)))
     diag = math.hypot(grid.width, grid.height) + 2.0
     cap = min(diag, cap_m / grid.resolution) if math.isfinite(cap_m) else diag
+    field = _cached_field(grid)
+    if field is not None:
+        return edge_clearance_cells_field(grid.occupancy, field, p, float(cap)) * grid.resolution
     return edge_clearance_cells(grid.occupancy, p, float(cap)) * grid.resolution
 
 
