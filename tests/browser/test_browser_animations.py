@@ -133,11 +133,21 @@ def test_qlearning_animation_plays_in_the_page(page, session):
     seen = set()
     frames = set()
     img0 = _shot(page)
+
+    def record(i: int) -> None:  # every frame the player emits (the drawer moved the agent before us)
+        frames.add(i)
+        seen.add(tuple(np.round(agent.position, 4)))
+
+    off = panel.player.on_frame(record)
+    # a slow screenshot on a loaded machine can let the player reach its last frame first: replay
+    if panel.player.at_end or not panel.player.playing:
+        panel.player.seek(0)
+        panel.player.play()
     end = time.monotonic() + 30  # a deadline, not a timing: exits as soon as seen
     while time.monotonic() < end and (len(frames) < 5 or len(seen) < 2):
-        frames.add(panel.player.index)
-        seen.add(tuple(np.round(agent.position, 4)))
         time.sleep(0.15)
+        seen.add(tuple(np.round(agent.position, 4)))
+    off()
     assert len(frames) >= 5, "the player did not advance"
     assert len(seen) >= 2, "the agent node never moved"
     panel.player.pause()
