@@ -18,7 +18,19 @@ import msgspec
 import numpy as np
 import zstandard
 
-__all__ = ["FakeClient", "frame_messages", "sleeping_plan"]
+__all__ = ["FakeClient", "frame_messages", "sleeping_plan", "wait_for"]
+
+
+def wait_for(pred, timeout: float = 60.0, step: float = 0.02):
+    """Poll ``pred()`` every ``step`` seconds until it returns something truthy, and return that;
+    raise ``AssertionError`` after ``timeout`` seconds (a deadline for tests, not a timing)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        v = pred()
+        if v:
+            return v
+        time.sleep(step)
+    raise AssertionError("condition not met in time")
 
 
 def sleeping_plan(req: Any) -> None:

@@ -25,20 +25,11 @@ from core.io import load_map
 from studio.app import STORAGE_KEY, StudioApp
 from studio.mapfiles import IMAGE_REF_REFUSED, UploadCollector, map_npz_bytes
 from studio.session import MapState, Session, new_secret, session_id_from_secret
-from studio.testing import FakeClient
+from studio.testing import FakeClient, wait_for
 from studio.workspace import Workspace
 
 REPO = Path(__file__).resolve().parents[1]
 
-
-def wait_for(pred, timeout=30.0, step=0.05):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        v = pred()
-        if v:
-            return v
-        time.sleep(step)
-    raise AssertionError("condition not met in time")
 
 
 @pytest.fixture(scope="module")

@@ -14,20 +14,11 @@ from studio.app import StudioApp
 from studio.live import LiveDrag, drag_cell
 from studio.scene.layers import SceneLayer
 from studio.session import MapState, Session
-from studio.testing import FakeClient, RecordingScene
+from studio.testing import FakeClient, RecordingScene, wait_for
 
 MAP = "random:40x30:0.12:7:2"
 """2 m cells: the default robot (0.4 m) fits through every free cell, a wall cell is refused."""
 
-
-def wait_for(pred, timeout=30.0, step=0.02):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        v = pred()
-        if v:
-            return v
-        time.sleep(step)
-    raise AssertionError("condition not met in time")
 
 
 @pytest.fixture()

@@ -13,17 +13,8 @@ import pytest
 from core.io import load_map
 from studio.app import STORAGE_KEY, StudioApp
 from studio.session import session_id_from_secret
-from studio.testing import FakeClient
+from studio.testing import FakeClient, wait_for
 
-
-def wait_for(pred, timeout=20.0, step=0.05):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        v = pred()
-        if v:
-            return v
-        time.sleep(step)
-    raise AssertionError("condition not met in time")
 
 
 @pytest.fixture(scope="module")

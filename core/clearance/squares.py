@@ -336,22 +336,28 @@ def edge_clearance_cells(occ, pts, cap):
 def point_clearance_cells(occ, pts, cap):
     """Exact distance [cells] from each point (continuous cell coordinates) to the nearest
     obstacle square, capped at ``cap``. Cells beyond the map are not obstacles."""
-    h, w = occ.shape
     n = pts.shape[0]
     out = np.full(n, cap)
     reach = int(math.ceil(cap)) + 1
     for i in range(n):
         px, py = pts[i, 0], pts[i, 1]
-        cx, cy = int(math.floor(px + 0.5)), int(math.floor(py + 0.5))
-        best = cap
-        for y in range(max(0, cy - reach), min(h - 1, cy + reach) + 1):
-            for x in range(max(0, cx - reach), min(w - 1, cx + reach) + 1):
-                if occ[y, x]:
-                    d = point_box_distance(px, py, x - 0.5, y - 0.5, x + 0.5, y + 0.5)
-                    if d < best:
-                        best = d
-        out[i] = best
+        out[i] = _scan_point(occ, px, py, int(math.floor(px + 0.5)), int(math.floor(py + 0.5)), reach, cap)
     return out
+
+
+@njit(cache=True)
+def _scan_point(occ, px, py, cx, cy, reach, cap):
+    """Distance from (px, py) to the nearest obstacle square within ``reach`` cells of cell
+    (cx, cy), capped at ``cap``."""
+    h, w = occ.shape
+    best = cap
+    for y in range(max(0, cy - reach), min(h - 1, cy + reach) + 1):
+        for x in range(max(0, cx - reach), min(w - 1, cx + reach) + 1):
+            if occ[y, x]:
+                d = point_box_distance(px, py, x - 0.5, y - 0.5, x + 0.5, y + 0.5)
+                if d < best:
+                    best = d
+    return best
 
 
 @njit(cache=True)
@@ -377,15 +383,7 @@ def point_clearance_cells_field(occ, field, pts, cap):
         f = field[cy, cx]
         if f - off >= cap:
             continue
-        reach = int(math.ceil(min(cap, f + off))) + 1
-        best = cap
-        for y in range(max(0, cy - reach), min(h - 1, cy + reach) + 1):
-            for x in range(max(0, cx - reach), min(w - 1, cx + reach) + 1):
-                if occ[y, x]:
-                    d = point_box_distance(px, py, x - 0.5, y - 0.5, x + 0.5, y + 0.5)
-                    if d < best:
-                        best = d
-        out[i] = best
+        out[i] = _scan_point(occ, px, py, cx, cy, int(math.ceil(min(cap, f + off))) + 1, cap)
     return out
 
 

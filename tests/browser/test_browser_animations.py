@@ -13,7 +13,6 @@ comparison view and see two paths. Skipped when
 
 from __future__ import annotations
 
-import os
 import time
 from io import BytesIO
 from pathlib import Path
@@ -21,28 +20,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.browser.kit import ARGS, CHROMIUM
+from tests.browser.kit import require_browser as _require_browser
+
 pytestmark = pytest.mark.browser
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = [
-    "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--disable-gpu", "--no-sandbox",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run",
-]
 W, H = 1280, 800
 
 
-def _require_browser() -> None:
-    ci = os.environ.get("CI", "").lower() == "true"
-    if not Path(CHROMIUM).exists():
-        if ci:
-            pytest.fail(f"{CHROMIUM} is missing and CI=true: install Debian's chromium (apt-get install chromium)")
-        pytest.skip(f"{CHROMIUM} not found: the browser tests need Debian's chromium package")
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        if ci:
-            pytest.fail("the playwright package is missing and CI=true")
-        pytest.skip("the playwright Python package is not installed")
 
 
 def _wait(cond, timeout_s: float = 60.0, step_s: float = 0.1) -> bool:

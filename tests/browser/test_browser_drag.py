@@ -5,45 +5,22 @@ test reads the session directly. Skipped without Chromium (fails with CI=true)."
 
 from __future__ import annotations
 
-import os
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.browser.kit import ARGS, CHROMIUM
+from tests.browser.kit import require_browser as _require_browser
+from studio.testing import wait_for
+
 pytestmark = pytest.mark.browser
-CHROMIUM = "/usr/bin/chromium"
-ARGS = [
-    "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--disable-gpu", "--no-sandbox",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run",
-]
 MAP = "random:30x24:0.1:11:2"
 """2 m cells: the default robot (0.4 m) fits through every free cell."""
 W, H = 1280, 800
 
 
-def _require_browser():
-    if not Path(CHROMIUM).exists():
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(f"{CHROMIUM} is missing and CI=true: install Debian's chromium (apt-get install chromium)")
-        pytest.skip(f"{CHROMIUM} not found: the browser tests need Debian's chromium package")
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail("the playwright package is missing and CI=true")
-        pytest.skip("the playwright Python package is not installed")
 
-
-def wait_for(pred, timeout=60.0, step=0.1):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        v = pred()
-        if v:
-            return v
-        time.sleep(step)
-    raise AssertionError("condition not met in time")
 
 
 def _shot(page) -> np.ndarray:

@@ -11,7 +11,9 @@ from io import BytesIO
 import numpy as np
 import pytest
 
-from tests.browser.test_browser_animations import ARGS, CHROMIUM, H, W, _require_browser, _wait
+from tests.browser.kit import ARGS, CHROMIUM
+from tests.browser.kit import require_browser as _require_browser
+from tests.browser.test_browser_animations import H, W, _wait
 
 pytestmark = pytest.mark.browser
 

@@ -21,30 +21,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.browser.kit import ARGS, CHROMIUM
+from tests.browser.kit import require_browser as _require_browser
+
 pytestmark = pytest.mark.browser
 
 REPO = Path(__file__).resolve().parents[2]
-CHROMIUM = "/usr/bin/chromium"
-ARGS = [
-    "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--disable-gpu", "--no-sandbox",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run",
-]
 MAP = "random:30x24:0.12:11:2"
 """2 m cells: the 0.4 m robot (the studio's default robot profile) fits through every free cell."""
 W, H = 1280, 800
 
 
-def _require_browser():
-    if not Path(CHROMIUM).exists():
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail(f"{CHROMIUM} is missing and CI=true: install Debian's chromium (apt-get install chromium)")
-        pytest.skip(f"{CHROMIUM} not found: the browser tests need Debian's chromium package")
-    try:
-        import playwright.sync_api  # noqa: F401
-    except ImportError:
-        if os.environ.get("CI", "").lower() == "true":
-            pytest.fail("the playwright package is missing and CI=true")
-        pytest.skip("the playwright Python package is not installed")
 
 
 @pytest.fixture(scope="module")
