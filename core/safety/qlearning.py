@@ -411,11 +411,12 @@ def _greedy(q, nxt, start, goal):
 
 
 @njit(cache=True, nogil=True)
-def _thin(pts, lens, eps, n):
-    """Keep every other stored route (in place); returns how many remain."""
+def _thin(ids, lens, eps, n):
+    """Keep every other stored route (in place, valid points only); returns how many remain."""
     half = 0
     for i in range(0, n, 2):
-        pts[half] = pts[i]
+        for j in range(lens[i]):
+            ids[half, j] = ids[i, j]
         lens[half] = lens[i]
         eps[half] = eps[i]
         half += 1
@@ -423,18 +424,50 @@ def _thin(pts, lens, eps, n):
 
 
 @njit(cache=True, nogil=True)
-def _store(tr_pts, tr_len, tr_ep, k, e, traj, m, max_pts, width, x0, y0):
-    """Write trajectory ``traj[:m]`` of episode ``e`` into slot ``k``, subsampled to ``max_pts``."""
+def _store(ids, lens, eps, k, e, traj, m):
+    """Write trajectory ``traj[:m]`` (window state ids) of episode ``e`` into slot ``k``, subsampled
+    to the buffer's width (ends kept). Only the valid points are written: :func:`_cells` pads."""
+    max_pts = ids.shape[1]
     n = m if m <= max_pts else max_pts
-    for i in range(n):
-        j = i if m <= max_pts else int(round(i * (m - 1) / (max_pts - 1)))
-        tr_pts[k, i, 0] = traj[j] % width + x0
-        tr_pts[k, i, 1] = traj[j] // width + y0
-    for i in range(n, tr_pts.shape[1]):
-        tr_pts[k, i, 0] = 0
-        tr_pts[k, i, 1] = 0
-    tr_len[k] = n
-    tr_ep[k] = e
+    if m <= max_pts:
+        for i in range(n):
+            ids[k, i] = traj[i]
+    else:
+        for i in range(n):
+            ids[k, i] = traj[int(round(i * (m - 1) / (max_pts - 1)))]
+    lens[k] = n
+    eps[k] = e
+
+
+@njit(cache=True, nogil=True)
+def _cells(ids, lens, n, width, x0, y0):
+    """The first ``n`` stored routes as grid cells ``[x, y]`` (window offset added), zero-padded past
+    each one's length: ``(n, P, 2)``."""
+    out = np.zeros((n, ids.shape[1], 2), np.int32)
+    for k in range(n):
+        for i in range(lens[k]):
+            out[k, i, 0] = ids[k, i] % width + x0
+            out[k, i, 1] = ids[k, i] // width + y0
+    return out
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _scan(q, s, vmax, amax, tie):
+    """Row ``s`` of ``q``: its maximum, the first action holding it (the greedy choice when no value
+    ties), and whether any value equals the running maximum of the values before it (a tie, where
+    :func:`_learn`'s greedy choice draws from the generator). Branch-free selects."""
+    best = q[s, 0]
+    a = 0
+    t = False
+    for b in range(1, 8):
+        v = q[s, b]
+        t |= v == best
+        gt = v > best
+        a = b if gt else a
+        best = v if gt else best
+    vmax[s] = best
+    amax[s] = a
+    tie[s] = t
 
 
 @njit(cache=True, nogil=True)
@@ -455,18 +488,20 @@ def _learn(
     are returned after ``ran``.
     """
     q = q0
-    vmax = np.empty(q.shape[0], np.float64)  # max_a Q(s, a), kept up to date with q
+    # Per state, kept up to date with q (only row s changes at a step, and it is rescanned then):
+    # vmax = max_a Q(s, a); amax = the first action with that value; tie = some Q(s, b) equals the
+    # maximum of Q(s, 0..b-1), so the greedy choice must draw (see _scan). The greedy step then
+    # reads one cached action instead of scanning the row on the path from one state to the next.
+    vmax = np.empty(q.shape[0], np.float64)
+    amax = np.empty(q.shape[0], np.int64)
+    tie = np.empty(q.shape[0], np.bool_)
     for s in range(q.shape[0]):
-        mq = q[s, 0]
-        for b in range(1, 8):
-            if q[s, b] > mq:
-                mq = q[s, b]
-        vmax[s] = mq
+        _scan(q, s, vmax, amax, tie)
     returns = np.zeros(episodes, np.float64)
     lengths = np.zeros(episodes, np.int32)
     n_keep = min(n_keep, episodes)
     max_pts = min(max_pts, max_steps + 1)
-    tr_pts = np.empty((n_keep, max_pts, 2), np.int32)
+    tr_ids = np.empty((n_keep, max_pts), np.int32)  # state ids; cells at the end (_cells)
     tr_len = np.zeros(n_keep, np.int32)
     tr_ep = np.zeros(n_keep, np.int32)
     n_tr = 0
@@ -477,7 +512,7 @@ def _learn(
         state = np.uint64(0x9E3779B97F4A7C15)
     n_checks = episodes // check_every if check_every > 0 else 0
     n_gkeep = min(n_gkeep, n_checks)
-    g_pts = np.empty((n_gkeep, max_pts, 2), np.int32)
+    g_ids = np.empty((n_gkeep, max_pts), np.int32)
     g_len = np.zeros(n_gkeep, np.int32)
     g_ep = np.zeros(n_gkeep, np.int32)
     n_g = 0
@@ -502,7 +537,9 @@ def _learn(
                 a = int(u * 8.0)
                 if a > 7:
                     a = 7
-            else:
+            elif not tie[s]:
+                a = amax[s]
+            else:  # the rare row with equal values: scan it again, drawing as the tie-break says
                 best = q[s, 0]
                 a = 0
                 ties = 1
@@ -534,14 +571,7 @@ def _learn(
             old = q[s, a]
             new = old + alpha * (target - old)  # Eq 15
             q[s, a] = new
-            if new >= vmax[s]:
-                vmax[s] = new
-            elif old == vmax[s]:  # the best action of s got worse: find the best again
-                mq = q[s, 0]
-                for b in range(1, 8):
-                    if q[s, b] > mq:
-                        mq = q[s, b]
-                vmax[s] = mq
+            _scan(q, s, vmax, amax, tie)
             g += r
             s = t
             traj[m] = s
@@ -552,10 +582,10 @@ def _learn(
         lengths[e] = m - 1
         if n_keep > 0 and e % stride == 0:
             if n_tr == n_keep:  # thin: keep every other, double the stride
-                n_tr = _thin(tr_pts, tr_len, tr_ep, n_tr)
+                n_tr = _thin(tr_ids, tr_len, tr_ep, n_tr)
                 stride *= 2
             if e % stride == 0 and n_tr < n_keep:
-                _store(tr_pts, tr_len, tr_ep, n_tr, e, traj, m, max_pts, width, x0, y0)
+                _store(tr_ids, tr_len, tr_ep, n_tr, e, traj, m)
                 n_tr += 1
         eps = eps * eps_decay
         if eps < eps_min:
@@ -568,10 +598,10 @@ def _learn(
                 last_check = e
                 if c % g_stride == 0:
                     if n_g == n_gkeep:  # thin: keep every other, double the stride
-                        n_g = _thin(g_pts, g_len, g_ep, n_g)
+                        n_g = _thin(g_ids, g_len, g_ep, n_g)
                         g_stride *= 2
                     if c % g_stride == 0 and n_g < n_gkeep:
-                        _store(g_pts, g_len, g_ep, n_g, e, route, route.shape[0], max_pts, width, x0, y0)
+                        _store(g_ids, g_len, g_ep, n_g, e, route, route.shape[0])
                         n_g += 1
             if status == 0 and route.shape[0] == prev.shape[0] and np.all(route == prev):
                 stable += 1
@@ -584,14 +614,14 @@ def _learn(
     last = ran - 1
     if n_keep > 0 and (n_tr == 0 or tr_ep[n_tr - 1] != last):
         k = n_tr if n_tr < n_keep else n_keep - 1
-        _store(tr_pts, tr_len, tr_ep, k, last, traj, m, max_pts, width, x0, y0)
+        _store(tr_ids, tr_len, tr_ep, k, last, traj, m)
         n_tr = k + 1
     if n_gkeep > 0 and last_check >= 0 and (n_g == 0 or g_ep[n_g - 1] != last_check):
         k = n_g if n_g < n_gkeep else n_gkeep - 1
-        _store(g_pts, g_len, g_ep, k, last_check, last_route, last_route.shape[0], max_pts, width, x0, y0)
+        _store(g_ids, g_len, g_ep, k, last_check, last_route, last_route.shape[0])
         n_g = k + 1
-    return (q, returns[:ran], lengths[:ran], tr_pts[:n_tr], tr_len[:n_tr], tr_ep[:n_tr], n_tr, ran,
-            g_pts[:n_g], g_len[:n_g], g_ep[:n_g])
+    return (q, returns[:ran], lengths[:ran], _cells(tr_ids, tr_len, n_tr, width, x0, y0), tr_len[:n_tr],
+            tr_ep[:n_tr], n_tr, ran, _cells(g_ids, g_len, n_g, width, x0, y0), g_len[:n_g], g_ep[:n_g])
 
 
 @njit(cache=True, nogil=True)
@@ -614,7 +644,8 @@ def _solve(blocked, clear, sx, sy, gx, gy, x0, y0, step_cost, distance_weight, c
     if not _reachable(nxt, s0, s1):
         e32 = np.zeros(0, np.int32)
         return (False, np.zeros((0, 0), np.int8), np.zeros((0, 0), np.float32), np.zeros(0, np.float64),
-                e32, np.zeros((0, 0, 2), np.int32), e32, e32, e32, 0, np.zeros((0, 0, 2), np.int32), e32, e32)
+                e32, np.zeros((0, 0, 2), np.int32), e32, e32, np.zeros((0, 2), np.int64), 0,
+                np.zeros((0, 0, 2), np.int32), e32, e32)
     if heuristic_init:
         q = _init_q(nxt, rew, s1, w, gamma, step_cost, distance_weight, reward_goal, reward_collision)
     else:
@@ -624,7 +655,11 @@ def _solve(blocked, clear, sx, sy, gx, gy, x0, y0, step_cost, distance_weight, c
         reward_goal, reward_collision, seed, trace_max_episodes, trace_max_points, w, x0, y0,
         check_every, patience, q, trace_max_greedy,
     )
-    route, status = _greedy(q, nxt, s0, s1)
+    states, status = _greedy(q, nxt, s0, s1)
+    route = np.empty((states.shape[0], 2), np.int64)  # grid cells [x, y]
+    for i in range(states.shape[0]):
+        route[i, 0] = states[i] % w + x0
+        route[i, 1] = states[i] // w + y0
     policy = np.full((h, w), -1, np.int8)
     max_q = np.full((h, w), np.nan, np.float32)
     for y in range(h):
@@ -813,6 +848,10 @@ def remove_loops(path_cells: np.ndarray) -> np.ndarray:
     return np.asarray(out, np.int64).reshape(-1, 2)
 
 
+_NO_CELLS = readonly(np.zeros((0, 2), np.int64))
+_NO_TRACE = QLearningTrace()
+
+
 def _min_clear(field: np.ndarray, cells: np.ndarray) -> float:
     if len(cells) == 0:
         return math.inf
@@ -863,54 +902,78 @@ def _field(grid: GridMap, clearance: np.ndarray | None) -> np.ndarray:
     return c
 
 
-def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearningParams,
-            round_index: int = 0, safe_threshold_cells: float | None = None, *,
-            clearance: np.ndarray) -> SegmentRepair:
-    """:func:`replan_segment` after validation; ``round_index`` scales the window margin by
-    ``round_index + 1`` (linear growth, as ``QLearningParams.window_margin_cells`` says; ours, the
-    paper has no window) and the clearance weight by ``round_clearance_growth**round_index`` and is
-    mixed into the seed (round 0 is :func:`replan_segment` itself). With ``safe_threshold_cells``
-    the segment is kept, without learning, unless the window holds a route whose every node
-    between the end points has a clearance above it (later rounds: nothing left to gain)."""
+@dataclass
+class _Job:
+    """One segment's learning, prepared in Python (:func:`_prepare`) so that :func:`_run` is only
+    compiled code (no GIL) and :func:`_finish` turns its output into a :class:`SegmentRepair`."""
+
+    segment: UnsafeSegment
+    round_index: int
+    old: np.ndarray
+    old_min: float
+    window: tuple[int, int, int, int]
+    blocked: np.ndarray
+    clear: np.ndarray
+    start: tuple[int, int]
+    goal: tuple[int, int]
+    safe_threshold: float | None
+    kwargs: dict
+    time_s: float = 0.0  # wall time spent on this segment so far [s]
+    out: tuple | None = None  # _solve's output; None when the safe-route check said no
+
+
+def _keep(job: _Job, reason: str, new=None, new_min: float = math.nan, trace: QLearningTrace | None = None,
+          t0: float = 0.0) -> SegmentRepair:
+    return SegmentRepair(
+        segment=job.segment, accepted=False, reason=reason, old_cells=job.old,
+        new_cells=_NO_CELLS if new is None else new, old_min_clearance_cells=job.old_min,
+        new_min_clearance_cells=new_min, time_s=job.time_s + time.perf_counter() - t0,
+        trace=_NO_TRACE if trace is None else trace, round=job.round_index,
+    )
+
+
+def _prepare(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearningParams,
+             round_index: int = 0, safe_threshold_cells: float | None = None, *,
+             clearance: np.ndarray) -> SegmentRepair | _Job:
+    """The Python half of one segment's re-plan before learning: the window and the kernel's
+    arguments (a :class:`_Job`), or the final :class:`SegmentRepair` when there is nothing to learn.
+
+    ``round_index`` scales the window margin by ``round_index + 1`` (linear growth, as
+    ``QLearningParams.window_margin_cells`` says; ours, the paper has no window) and the clearance
+    weight by ``round_clearance_growth**round_index`` and is mixed into the seed (round 0 is
+    :func:`replan_segment` itself). With ``safe_threshold_cells`` the segment is kept, without
+    learning, unless the window holds a route whose every node between the end points has a
+    clearance above it (later rounds: nothing left to gain)."""
     t0 = time.perf_counter()
     ss, sg = segment.sub_start_index, segment.sub_goal_index
     old = p[ss : sg + 1]
     old_min = _min_clear(clearance, old[1:-1])
-
-    def keep(reason: str, new=np.zeros((0, 2), np.int64), new_min=math.nan, trace=QLearningTrace()) -> SegmentRepair:
-        return SegmentRepair(
-            segment=segment, accepted=False, reason=reason, old_cells=old, new_cells=new,
-            old_min_clearance_cells=old_min, new_min_clearance_cells=new_min,
-            time_s=time.perf_counter() - t0, trace=trace, round=round_index,
-        )
-
-    if sg - ss < 2:
-        return keep("nothing to re-plan: the unsafe run is only the fixed start or goal node")
-
-    # Window: bounding box of the old route + margin, clipped to the map.
     m = int(params.window_margin_cells) * (round_index + 1)
     x0 = max(0, int(old[:, 0].min()) - m)
     y0 = max(0, int(old[:, 1].min()) - m)
     x1 = min(grid.width - 1, int(old[:, 0].max()) + m)
     y1 = min(grid.height - 1, int(old[:, 1].max()) + m)
     win = (x0, y0, x1, y1)
+    job = _Job(segment=segment, round_index=round_index, old=old, old_min=old_min, window=win,
+               blocked=_NO_BLOCKED, clear=_NO_CLEAR, start=(0, 0), goal=(0, 0), safe_threshold=None, kwargs={})
+    if sg - ss < 2:
+        return _keep(job, "nothing to re-plan: the unsafe run is only the fixed start or goal node", t0=t0)
     n_win = (x1 - x0 + 1) * (y1 - y0 + 1)
     if n_win > params.max_window_cells:
-        return keep(f"window of {n_win} cells exceeds max_window_cells={params.max_window_cells}", trace=QLearningTrace(window=win))
+        return _keep(job, f"window of {n_win} cells exceeds max_window_cells={params.max_window_cells}",
+                     trace=QLearningTrace(window=win), t0=t0)
     blocked = np.ascontiguousarray(grid.occupancy[y0 : y1 + 1, x0 : x1 + 1])
     clear = np.ascontiguousarray(clearance[y0 : y1 + 1, x0 : x1 + 1])
     clear = np.where(np.isfinite(clear), clear, 1e9)
     h, w = blocked.shape
-    sx, sy = segment.sub_start[0] - x0, segment.sub_start[1] - y0
-    gx, gy = segment.sub_goal[0] - x0, segment.sub_goal[1] - y0
-    if safe_threshold_cells is not None and not _safe_route_exists(
-            blocked, clear, float(safe_threshold_cells) + 1e-9, sx, sy, gx, gy):
-        return keep(f"no route in the round {round_index} window keeps a clearance above {safe_threshold_cells:.2f} cells",
-                    trace=QLearningTrace(window=win))
     max_steps = int(params.max_steps_per_episode) if params.max_steps_per_episode is not None else 4 * (w + h)
     seed = (int(params.seed) * 0x9E3779B1 + 0x632BE5AB * (segment.first_index + 1) + 0x2545F491 * round_index) % (2**63)
-    (ok, policy, max_q, returns, lengths, tr_pts, tr_len, tr_ep, states, status, g_pts, g_len, g_ep) = _solve(
-        blocked, clear, sx, sy, gx, gy, x0=x0, y0=y0,
+    job.blocked, job.clear = blocked, clear
+    job.start = (segment.sub_start[0] - x0, segment.sub_start[1] - y0)
+    job.goal = (segment.sub_goal[0] - x0, segment.sub_goal[1] - y0)
+    job.safe_threshold = None if safe_threshold_cells is None else float(safe_threshold_cells)
+    job.kwargs = dict(
+        x0=x0, y0=y0,
         step_cost=float(params.step_cost), distance_weight=float(params.distance_weight),
         clearance_weight=float(params.clearance_weight * params.round_clearance_growth**round_index),
         clearance_target=float(params.clearance_target_cells), gamma=float(params.gamma),
@@ -921,25 +984,67 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
         heuristic_init=params.q_init == "heuristic", trace_max_episodes=int(params.trace_max_episodes),
         trace_max_points=int(params.trace_max_points), trace_max_greedy=int(params.trace_max_greedy),
     )
+    job.time_s = time.perf_counter() - t0
+    return job
+
+
+_NO_BLOCKED = readonly(np.zeros((0, 0), bool))
+_NO_CLEAR = readonly(np.zeros((0, 0)))
+
+
+def _run(job: _Job) -> None:
+    """The compiled half (releases the GIL; safe on any thread): the safe-route check of later
+    rounds, then :func:`_solve`. Writes ``job.out`` and adds its wall time to ``job.time_s``."""
+    t0 = time.perf_counter()
+    (sx, sy), (gx, gy) = job.start, job.goal
+    if job.safe_threshold is not None and not _safe_route_exists(
+            job.blocked, job.clear, job.safe_threshold + 1e-9, sx, sy, gx, gy):
+        job.out = None
+    else:
+        job.out = _solve(job.blocked, job.clear, sx, sy, gx, gy, **job.kwargs)
+    job.time_s += time.perf_counter() - t0
+
+
+def _finish(job: _Job, clearance: np.ndarray) -> SegmentRepair:
+    """The Python half after learning: the greedy route, its clearance and the acceptance rule."""
+    t0 = time.perf_counter()
+    win = job.window
+    if job.out is None:
+        assert job.safe_threshold is not None
+        return _keep(job, f"no route in the round {job.round_index} window keeps a clearance above "
+                          f"{job.safe_threshold:.2f} cells", trace=QLearningTrace(window=win), t0=t0)
+    (ok, policy, max_q, returns, lengths, tr_pts, tr_len, tr_ep, new, status, g_pts, g_len, g_ep) = job.out
     if not ok:
-        return keep("no collision-free route in the window", trace=QLearningTrace(window=win))
+        return _keep(job, "no collision-free route in the window", trace=QLearningTrace(window=win), t0=t0)
     trace = QLearningTrace(
         window=win, returns=returns.astype(np.float32), episode_lengths=lengths, episodes=tr_ep,
         points=tr_pts, lengths=tr_len, policy=policy, max_q=max_q,
         greedy_episodes=g_ep, greedy_points=g_pts, greedy_lengths=g_len,
     )
-    new = np.stack([states % w + x0, states // w + y0], axis=1).astype(np.int64)
     new_min = _min_clear(clearance, new[1:-1]) if status == 0 else math.nan
     if status != 0:
         why = "it hit an obstacle or the window edge" if status == 1 else "it ran into a loop"
-        return keep(f"greedy rollout did not reach the sub-goal ({why})", new, new_min, trace)
-    if new_min < old_min - 1e-9:
-        return keep(f"new segment's min clearance {new_min:.2f} < old {old_min:.2f}", new, new_min, trace)
+        return _keep(job, f"greedy rollout did not reach the sub-goal ({why})", new, new_min, trace, t0=t0)
+    if new_min < job.old_min - 1e-9:
+        return _keep(job, f"new segment's min clearance {new_min:.2f} < old {job.old_min:.2f}", new, new_min, trace,
+                     t0=t0)
     return SegmentRepair(
-        segment=segment, accepted=True, reason="", old_cells=old, new_cells=new,
-        old_min_clearance_cells=old_min, new_min_clearance_cells=new_min,
-        time_s=time.perf_counter() - t0, trace=trace, round=round_index,
+        segment=job.segment, accepted=True, reason="", old_cells=job.old, new_cells=new,
+        old_min_clearance_cells=job.old_min, new_min_clearance_cells=new_min,
+        time_s=job.time_s + time.perf_counter() - t0, trace=trace, round=job.round_index,
     )
+
+
+def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearningParams,
+            round_index: int = 0, safe_threshold_cells: float | None = None, *,
+            clearance: np.ndarray) -> SegmentRepair:
+    """:func:`replan_segment` after validation, on this thread: :func:`_prepare`, :func:`_run`,
+    :func:`_finish`."""
+    job = _prepare(grid, p, segment, params, round_index, safe_threshold_cells, clearance=clearance)
+    if isinstance(job, SegmentRepair):
+        return job
+    _run(job)
+    return _finish(job, clearance)
 
 
 def resolve_workers(workers: int | None) -> int:
@@ -957,40 +1062,38 @@ def resolve_workers(workers: int | None) -> int:
 
 def _replan_all(grid: GridMap, cur: np.ndarray, segs: Sequence[UnsafeSegment], params: QLearningParams,
                 round_index: int, clear: np.ndarray, workers: int) -> list[SegmentRepair]:
-    """One round: :func:`_replan` of every segment of ``cur`` (they are disjoint and each learns
-    alone), on up to ``workers`` threads; the repairs come back in ``segs`` order whatever order they
-    ran in. The largest windows start first, so a long one is not left for last."""
-
-    def one(s: UnsafeSegment) -> SegmentRepair:
-        thr = None if round_index == 0 else s.min_clearance_cells
-        return _replan(grid, cur, s, params, round_index, thr, clearance=clear)
-
-    n = min(workers, len(segs))
+    """One round: a re-plan of every segment of ``cur`` (they are disjoint and each learns alone).
+    The windows are cut here (:func:`_prepare`), the compiled learning of up to ``workers`` segments
+    runs side by side on threads (:func:`_run` holds no GIL, so the threads never wait on Python
+    work), and the results are built here (:func:`_finish`), in ``segs`` order whatever order the
+    segments ran in. The largest windows start first, so a long one is not left for last."""
+    prepared = [_prepare(grid, cur, s, params, round_index, None if round_index == 0 else s.min_clearance_cells,
+                         clearance=clear) for s in segs]
+    jobs = [j for j in prepared if isinstance(j, _Job)]
+    n = min(workers, len(jobs))
     if n <= 1:
-        return [one(s) for s in segs]
-    size = []
-    for s in segs:
-        c = cur[s.sub_start_index : s.sub_goal_index + 1]
-        size.append(int(np.ptp(c[:, 0]) + 1) * int(np.ptp(c[:, 1]) + 1))
-    todo = iter(sorted(range(len(segs)), key=lambda i: -size[i]))
-    lock = threading.Lock()
-    out: dict[int, SegmentRepair] = {}
+        for j in jobs:
+            _run(j)
+    else:
+        jobs.sort(key=lambda j: -j.blocked.size)
+        todo = iter(jobs)
+        lock = threading.Lock()
 
-    def drain() -> None:  # each thread takes the next segment until none is left
-        while True:
-            with lock:
-                i = next(todo, None)
-            if i is None:
-                return
-            out[i] = one(segs[i])
+        def drain() -> None:  # each thread takes the next job until none is left
+            while True:
+                with lock:
+                    j = next(todo, None)
+                if j is None:
+                    return
+                _run(j)
 
-    helpers = [_pool(n - 1).submit(drain) for _ in range(n - 1)]
-    try:
-        drain()  # the calling thread works too
-    finally:
-        for f in helpers:
-            f.result()
-    return [out[i] for i in range(len(segs))]
+        helpers = [_pool(n - 1).submit(drain) for _ in range(n - 1)]
+        try:
+            drain()  # the calling thread works too
+        finally:
+            for f in helpers:
+                f.result()
+    return [j if isinstance(j, SegmentRepair) else _finish(j, clear) for j in prepared]
 
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}
