@@ -117,7 +117,7 @@ def _node_clearance(grid: GridMap, p: np.ndarray) -> np.ndarray:
         return grid.clearance_cells[p[:, 1], p[:, 0]]
     from .clearance import node_clearance_cells
 
-    c = node_clearance_cells(grid.occupancy, p)
+    c = node_clearance_cells(grid.occupancy, p, square_field=grid.__dict__.get("square_clearance_cells"))
     return grid.clearance_cells[p[:, 1], p[:, 0]] if c is None else c
 
 
@@ -225,8 +225,10 @@ class PlanResult:
         reason: str = "",
         trace: SearchTrace | None = None,
         params: Any = None,
+        measure_on: GridMap | None = None,
     ) -> "PlanResult":
-        """Build a result (success iff ``path_cells`` is non-empty), computing metrics and metres."""
+        """Build a result (success iff ``path_cells`` is non-empty), computing metrics (on
+        ``measure_on`` if given, else on ``grid``) and metres."""
         p = np.zeros((0, 2), np.int64) if path_cells is None else np.asarray(path_cells, np.int64).reshape(-1, 2)
         ok = len(p) > 0
         return cls(
@@ -237,7 +239,7 @@ class PlanResult:
             goal=tuple(int(v) for v in goal),  # type: ignore[arg-type]
             path_cells=p,
             path_m=grid.cell_to_world(p) if ok else np.zeros((0, 2)),
-            metrics=path_metrics(grid, p, expanded=expanded, time_s=time_s),
+            metrics=path_metrics(grid if measure_on is None else measure_on, p, expanded=expanded, time_s=time_s),
             trace=trace if trace is not None else SearchTrace(),
             params=params,
         )

@@ -337,15 +337,35 @@ def test_cli_list_params_and_set_read_the_field_metadata(capsys):
 @settings(max_examples=60, deadline=None)
 @given(h=st.integers(1, 40), w=st.integers(1, 40), p=st.floats(0, 0.3), seed=st.integers(0, 10_000))
 def test_node_clearance_equals_the_edt_at_the_nodes(h, w, p, seed):
+    """Both searches (square rings; the annulus the exact square field allows) give scipy's EDT."""
     from scipy import ndimage
 
-    from core.clearance import node_clearance_cells
+    from core.clearance import node_clearance_cells, square_clearance_cells
 
     rng = np.random.default_rng(seed)
     occ = rng.random((h, w)) < p
     cells = np.stack([rng.integers(0, w, 15), rng.integers(0, h, 15)], axis=1)
     edt = np.full((h, w), np.inf) if not occ.any() else ndimage.distance_transform_edt(~occ)
-    assert np.array_equal(node_clearance_cells(occ, cells), edt[cells[:, 1], cells[:, 0]])
+    want = edt[cells[:, 1], cells[:, 0]]
+    assert np.array_equal(node_clearance_cells(occ, cells), want)
+    assert np.array_equal(node_clearance_cells(occ, cells, square_field=square_clearance_cells(occ)), want)
+
+
+@pytest.mark.parametrize("name", ["tb3_sandbox.yaml", "warehouse.yaml"])
+def test_node_clearance_annulus_equals_the_edt_on_slam_maps(ros_maps_dir, name):
+    """Every free cell of a real SLAM map (5 cm / 3 cm cells, long clearances): the annulus search
+    equals scipy's EDT."""
+    from scipy import ndimage
+
+    from core.clearance import node_clearance_cells
+
+    g = load_map(ros_maps_dir / name).resolve_unknown()
+    occ = g.occupancy
+    free = np.argwhere(~occ)[:, ::-1]
+    cells = free[np.random.default_rng(0).choice(len(free), 4000, replace=False)]
+    edt = ndimage.distance_transform_edt(~occ)
+    got = node_clearance_cells(occ, cells, square_field=g.square_clearance_cells)
+    assert np.array_equal(got, edt[cells[:, 1], cells[:, 0]])
 
 
 @pytest.mark.parametrize("name", ["tb3_sandbox.yaml", "depot.yaml"])

@@ -277,16 +277,66 @@ def _node_clearance(occ, xs, ys, budget):
     return out, True
 
 
-def node_clearance_cells(occupancy: np.ndarray, cells: np.ndarray, *, budget: int = 20_000_000) -> np.ndarray | None:
+@njit(cache=True)
+def _node_clearance_annulus(occ, sq, xs, ys):
+    """:func:`_node_clearance` given ``sq``, the exact centre-to-square field: the nearest obstacle
+    centre of a cell lies between ``sq`` and ``sq + sqrt(1/2)`` cells away (the nearest square's
+    centre is at most half a diagonal beyond the square), so only that annulus is searched."""
+    h, w = occ.shape
+    n = xs.shape[0]
+    out = np.empty(n, np.float64)
+    for i in range(n):
+        x, y = xs[i], ys[i]
+        lo = sq[y, x]
+        if occ[y, x] or lo == 0.0:
+            out[i] = 0.0
+            continue
+        if lo == np.inf:
+            out[i] = np.inf
+            continue
+        hi = lo + math.sqrt(0.5) + 1e-9
+        lo2 = (lo - 1e-9) * (lo - 1e-9)
+        hi2 = hi * hi
+        r = int(math.floor(hi))
+        best = np.inf
+        for dx in range(-r, r + 1):
+            xx = x + dx
+            if xx < 0 or xx >= w:
+                continue
+            top = hi2 - dx * dx
+            if top < 0.0:
+                continue
+            bot = lo2 - dx * dx
+            dy0 = int(math.ceil(math.sqrt(bot))) if bot > 0.0 else 0
+            dy1 = int(math.floor(math.sqrt(top)))
+            for dy in range(dy0, dy1 + 1):
+                for yy in (y + dy, y - dy):
+                    if 0 <= yy < h and occ[yy, xx]:
+                        d = float(dx * dx + dy * dy)
+                        if d < best:
+                            best = d
+        out[i] = math.sqrt(best)
+    return out
+
+
+def node_clearance_cells(occupancy: np.ndarray, cells: np.ndarray, *, budget: int = 20_000_000,
+                         square_field: np.ndarray | None = None) -> np.ndarray | None:
     """Centre-to-centre distance [cells] from each ``(N, 2)`` cell to the nearest obstacle cell: the
     values ``distance_transform_edt`` gives at those cells (``inf`` without obstacles), by searching
     square rings around each cell until no nearer obstacle can exist. For a path's nodes this avoids
-    a whole-map EDT; None when more than ``budget`` ring cells would be visited (then use the EDT)."""
+    a whole-map EDT; None when more than ``budget`` ring cells would be visited (then use the EDT).
+    With ``square_field`` (:func:`square_clearance_cells` of the same occupancy) only the thin
+    annulus where the nearest centre can be is searched (O(d) cells per node instead of O(d^2))."""
     c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     occ = np.ascontiguousarray(np.asarray(occupancy, dtype=np.bool_))
     if len(c) == 0:
         return np.zeros(0)
-    out, ok = _node_clearance(occ, np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(c[:, 1]), int(budget))
+    xs, ys = np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(c[:, 1])
+    if square_field is not None:
+        if square_field.shape != occ.shape:
+            raise ValueError(f"square_field shape {square_field.shape} does not match the occupancy's {occ.shape}")
+        return _node_clearance_annulus(occ, np.ascontiguousarray(square_field, dtype=np.float64), xs, ys)
+    out, ok = _node_clearance(occ, xs, ys, int(budget))
     return out if ok else None
 
 

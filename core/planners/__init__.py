@@ -29,13 +29,18 @@ PLANNERS: dict[str, Callable[..., PlanResult]] = {e.name: e.run for e in GRID_PL
 registry, :mod:`core.planners.registry`; :func:`planner_registry` adds the pipeline)."""
 
 
-def plan(grid: GridMap, start, goal, *, planner: str = "adaptive", params=None) -> PlanResult:
+def plan(grid: GridMap, start, goal, *, planner: str = "adaptive", params=None,
+         measure_on: GridMap | None = None) -> PlanResult:
     """Plan with the grid planner named ``planner`` (a key of :data:`PLANNERS`); ``params=None``
-    runs it with its params class's defaults."""
+    runs it with its params class's defaults. ``measure_on``: the grid the result's metrics are
+    measured on (default ``grid``), as the planners' keyword."""
     entry = next((e for e in GRID_PLANNERS if e.name == planner), None) if isinstance(planner, str) else None
     if entry is None:
         raise ValueError(f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}")
-    return entry.run(grid, start, goal, params=entry.params_cls() if params is None else params)
+    p = entry.params_cls() if params is None else params
+    if measure_on is None:
+        return entry.run(grid, start, goal, params=p)
+    return entry.run(grid, start, goal, params=p, measure_on=measure_on)
 
 
 __all__ = [

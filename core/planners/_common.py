@@ -69,8 +69,15 @@ def build_result(
     *,
     reason: str = "",
     record_connectivity: bool = False,
+    measure_on: GridMap | None = None,
 ) -> PlanResult:
-    """Turn the kernel output into a :class:`PlanResult` with metrics and the search trace."""
+    """Turn the kernel output into a :class:`PlanResult` with metrics and the search trace.
+
+    ``measure_on``: the grid the metrics are measured on (default ``grid``, the one searched); the
+    planners' keyword of the same name, checked here."""
+    if measure_on is not None and (not isinstance(measure_on, GridMap) or measure_on.shape != grid.shape):
+        raise ValueError("measure_on must be a GridMap of the searched grid's shape "
+                         f"{grid.shape}, got {getattr(measure_on, 'shape', type(measure_on).__name__)}")
     order = out["order"]
     if record_connectivity:
         conn = out["conn"].astype(np.int8)
@@ -92,4 +99,5 @@ def build_result(
         reason=reason,
         trace=trace,
         params=params,
+        measure_on=measure_on,
     )

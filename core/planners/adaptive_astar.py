@@ -237,7 +237,8 @@ def _failure_reason(grid: GridMap, s, g, out: dict, params: AdaptiveAStarParams)
     return f"{head}, but {safety} and {pattern}; only switching off both finds a path"
 
 
-def plan_adaptive_astar(grid: GridMap, start, goal, *, params: AdaptiveAStarParams = AdaptiveAStarParams()) -> PlanResult:
+def plan_adaptive_astar(grid: GridMap, start, goal, *, params: AdaptiveAStarParams = AdaptiveAStarParams(),
+                        measure_on: GridMap | None = None) -> PlanResult:
     """Adaptive A* (Eq 3-7, Fig 5-6) from cell ``start`` to cell ``goal`` (both ``(x, y)``).
 
     The trace records, per expanded node, the neighbourhood size chosen (``trace.connectivity``;
@@ -247,6 +248,8 @@ def plan_adaptive_astar(grid: GridMap, start, goal, *, params: AdaptiveAStarPara
     pruned search would have found no path). Raises ValueError for a start/goal off the map,
     blocked or not integer; no path is a failed result whose reason says why (with
     ``complete=True`` only "no 8-connected path"; otherwise which restriction closed the way).
+    ``measure_on``: the grid the result's metrics are measured on (default ``grid``; same shape), e.g.
+    the real map when ``grid`` is its configuration space (the ``robot`` safety profile).
     """
     if not isinstance(params, AdaptiveAStarParams):
         raise ValueError(f"adaptive A* takes AdaptiveAStarParams, got {type(params).__name__}")
@@ -254,4 +257,5 @@ def plan_adaptive_astar(grid: GridMap, start, goal, *, params: AdaptiveAStarPara
     s, g = validate(grid, start, goal)
     out, dt = _run(grid, s, g, params)
     reason = "" if out["found"] else _failure_reason(grid, s, g, out, params)
-    return build_result("adaptive", grid, s, g, out, dt, params, reason=reason, record_connectivity=True)
+    return build_result("adaptive", grid, s, g, out, dt, params, reason=reason, record_connectivity=True,
+                        measure_on=measure_on)

@@ -37,11 +37,14 @@ class AStarParams:
         validate_params(self)
 
 
-def plan_traditional_astar(grid: GridMap, start, goal, *, params: AStarParams = AStarParams()) -> PlanResult:
+def plan_traditional_astar(grid: GridMap, start, goal, *, params: AStarParams = AStarParams(),
+                           measure_on: GridMap | None = None) -> PlanResult:
     """Traditional A* (Eq 1-2) from cell ``start`` to cell ``goal`` (both ``(x, y)``).
 
     Raises ValueError if start or goal is off the map, blocked or not integer. No path is a
     failed result whose reason says why (e.g. start and goal in separate free regions).
+    ``measure_on``: the grid the result's metrics are measured on (default ``grid``; same shape), e.g.
+    the real map when ``grid`` is its configuration space (the ``robot`` safety profile).
     """
     if not isinstance(params, AStarParams):
         raise ValueError(f"traditional A* takes AStarParams, got {type(params).__name__}")
@@ -53,4 +56,4 @@ def plan_traditional_astar(grid: GridMap, start, goal, *, params: AStarParams = 
         reason = no_path_reason(grid, s, g, len(out["order"]), corner_cutting=params.corner_cutting) or (
             f"goal unreachable: open list exhausted after {expansions(len(out['order']))}"
         )
-    return build_result("traditional", grid, s, g, out, dt, params, reason=reason)
+    return build_result("traditional", grid, s, g, out, dt, params, reason=reason, measure_on=measure_on)

@@ -26,8 +26,12 @@ from .neighbourhoods import CONNECTIVITIES
 __all__ = ["plan_fixed", "plan_fixed5", "plan_fixed8", "plan_fixed13", "plan_fixed16"]
 
 
-def plan_fixed(grid: GridMap, start, goal, *, connectivity: int, params: AStarParams = AStarParams()) -> PlanResult:
-    """A* over a fixed ``connectivity`` (5, 8, 13 or 16) neighbourhood; result named ``fixed<N>``."""
+def plan_fixed(grid: GridMap, start, goal, *, connectivity: int, params: AStarParams = AStarParams(),
+               measure_on: GridMap | None = None) -> PlanResult:
+    """A* over a fixed ``connectivity`` (5, 8, 13 or 16) neighbourhood; result named ``fixed<N>``.
+    ``measure_on``: the grid the result's metrics are measured on (default ``grid``; same shape), e.g.
+    the real map when ``grid`` is its configuration space (the ``robot`` safety profile).
+    """
     if connectivity not in CONNECTIVITIES or isinstance(connectivity, bool):
         raise ValueError(f"connectivity must be one of {CONNECTIVITIES}, got {connectivity!r}")
     if not isinstance(params, AStarParams):
@@ -43,24 +47,28 @@ def plan_fixed(grid: GridMap, start, goal, *, connectivity: int, params: AStarPa
             f"8-connectivity, but the fixed {connectivity}-neighbourhood never steps backward: it left "
             f"out {out['n_pattern']} legal backward move(s)"
         )
-    return build_result(f"fixed{connectivity}", grid, s, g, out, dt, params, reason=reason)
+    return build_result(f"fixed{connectivity}", grid, s, g, out, dt, params, reason=reason, measure_on=measure_on)
 
 
-def plan_fixed5(grid: GridMap, start, goal, *, params: AStarParams = AStarParams()) -> PlanResult:
+def plan_fixed5(grid: GridMap, start, goal, *, params: AStarParams = AStarParams(),
+                measure_on: GridMap | None = None) -> PlanResult:
     """A* over the forward 5-neighbourhood (see :func:`plan_fixed`)."""
-    return plan_fixed(grid, start, goal, connectivity=5, params=params)
+    return plan_fixed(grid, start, goal, connectivity=5, params=params, measure_on=measure_on)
 
 
-def plan_fixed8(grid: GridMap, start, goal, *, params: AStarParams = AStarParams()) -> PlanResult:
+def plan_fixed8(grid: GridMap, start, goal, *, params: AStarParams = AStarParams(),
+                measure_on: GridMap | None = None) -> PlanResult:
     """A* over the 8-neighbourhood (see :func:`plan_fixed`)."""
-    return plan_fixed(grid, start, goal, connectivity=8, params=params)
+    return plan_fixed(grid, start, goal, connectivity=8, params=params, measure_on=measure_on)
 
 
-def plan_fixed13(grid: GridMap, start, goal, *, params: AStarParams = AStarParams()) -> PlanResult:
+def plan_fixed13(grid: GridMap, start, goal, *, params: AStarParams = AStarParams(),
+                measure_on: GridMap | None = None) -> PlanResult:
     """A* over the forward 13-neighbourhood (see :func:`plan_fixed`)."""
-    return plan_fixed(grid, start, goal, connectivity=13, params=params)
+    return plan_fixed(grid, start, goal, connectivity=13, params=params, measure_on=measure_on)
 
 
-def plan_fixed16(grid: GridMap, start, goal, *, params: AStarParams = AStarParams()) -> PlanResult:
+def plan_fixed16(grid: GridMap, start, goal, *, params: AStarParams = AStarParams(),
+                measure_on: GridMap | None = None) -> PlanResult:
     """A* over the 16-neighbourhood (see :func:`plan_fixed`)."""
-    return plan_fixed(grid, start, goal, connectivity=16, params=params)
+    return plan_fixed(grid, start, goal, connectivity=16, params=params, measure_on=measure_on)

@@ -39,7 +39,7 @@ from ..planners import AdaptiveAStarParams, AStarParams, plan
 from ..results import PlanMetrics, PlanResult
 from ..robot import RobotParams
 from .bspline import BSplineParams, SmoothResult, polyline_clearance_m, smooth_bspline
-from .profile import SafetyModel, SafetyParams, profile_metrics, reprofile, safety_model
+from .profile import SafetyModel, SafetyParams, measure_grid, profile_metrics, reprofile, safety_model
 from .qlearning import QLearningParams, RepairResult, repair_path, resolve_workers
 from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS, UnsafeSegment, find_unsafe_segments
 
@@ -365,8 +365,8 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
     t0 = time.perf_counter()
     search = model.search_grid_for(s_cell, g_cell)
     pr = plan(search, s_cell, g_cell, planner=planner,
-              params=params.adaptive if planner == "adaptive" else params.traditional)
-    pr = reprofile(pr, model)
+              params=params.adaptive if planner == "adaptive" else params.traditional, measure_on=measure_grid(model, search))
+    pr = reprofile(pr, model, measured=True)
     t_plan = time.perf_counter() - t0
     measure = _Measure(model)
     measure.seed(pr.path_cells, pr.metrics)  # reprofile measured the A* path already

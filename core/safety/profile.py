@@ -44,7 +44,7 @@ from ..clearance import footprint_radius_cells
 from ..errors import blocked_error
 from ..grid import Cell, GridMap
 from ..params import param, validate_params
-from ..results import UNSAFE_CLEARANCE_CELLS, PlanResult, path_metrics
+from ..results import UNSAFE_CLEARANCE_CELLS, PlanMetrics, PlanResult, path_metrics
 from ..robot import RobotParams
 from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS
 
@@ -336,24 +336,37 @@ def plan_with_profile(
     model = safety_model(grid, safety=safety, robot=robot)
     s = model.check_endpoint(start, name="start", grid=grid if safety.unknown == "obstacle" else model.map_grid)
     g = model.check_endpoint(goal, name="goal", grid=grid if safety.unknown == "obstacle" else model.map_grid)
-    pr = plan(model.search_grid_for(s, g), s, g, planner=planner, params=params)
-    return reprofile(pr, model)
+    search = model.search_grid_for(s, g)
+    pr = plan(search, s, g, planner=planner, params=params, measure_on=measure_grid(model, search))
+    return reprofile(pr, model, measured=True)
 
 
-def reprofile(pr: PlanResult, model: SafetyModel) -> PlanResult:
+def measure_grid(model: SafetyModel, search: GridMap) -> GridMap | None:
+    """What to pass the planners as ``measure_on`` when they search ``search`` (from
+    :meth:`SafetyModel.search_grid_for`): the real map when that is another grid (robot: the
+    configuration space), else None (it is the map)."""
+    return None if search is model.map_grid else model.map_grid
+
+
+def reprofile(pr: PlanResult, model: SafetyModel, *, measured: bool = False) -> PlanResult:
     """``pr`` (planned on ``model.search_grid``) with metrics on the real map and, in the robot
-    profile, a failure reason that gives the footprint's numbers."""
-    metrics = profile_metrics(model, pr.path_cells, expanded=pr.metrics.expanded, time_s=pr.metrics.time_s)
+    profile, a failure reason that gives the footprint's numbers. ``measured``: ``pr.metrics``
+    were already measured on ``model.map_grid`` (the planner ran with ``measure_on=``
+    :func:`measure_grid`), so only the profile's own rules are applied to them."""
+    metrics = profile_metrics(model, pr.path_cells, expanded=pr.metrics.expanded, time_s=pr.metrics.time_s,
+                              base=pr.metrics if measured else None)
     reason = pr.reason
     if not pr.success and model.profile == "robot":
         reason = no_footprint_path_reason(model, pr.start, pr.goal) or pr.reason
     return replace(pr, metrics=metrics, reason=reason)
 
 
-def profile_metrics(model: SafetyModel, cells: np.ndarray, *, expanded: int = 0, time_s: float = 0.0):
+def profile_metrics(model: SafetyModel, cells: np.ndarray, *, expanded: int = 0, time_s: float = 0.0,
+                    base: PlanMetrics | None = None):
     """:func:`core.results.path_metrics` on the real map, with ``unsafe_nodes`` by the profile's
-    rule and ``min_clearance_m`` the exact centre-to-square clearance."""
-    m = path_metrics(model.map_grid, cells, expanded=expanded, time_s=time_s)
+    rule and ``min_clearance_m`` the exact centre-to-square clearance. ``base``: those metrics of
+    ``cells`` already measured on ``model.map_grid`` (not measured again)."""
+    m = path_metrics(model.map_grid, cells, expanded=expanded, time_s=time_s) if base is None else base
     p = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     if len(p) == 0:
         return m
