@@ -9,6 +9,8 @@ import math
 import numpy as np
 import pytest
 from scipy import ndimage
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.interpolate import BSpline
 
 from core import GridMap, load_map, plan, random_map
@@ -237,3 +239,27 @@ def test_guarantee_on_ros_maps(ros_maps_dir, name):
     params = BSplineParams(robot_radius_m=0.2, margin_m=0.05)
     sr = smooth_bspline(res.path_cells, g, params=params)
     check_guarantee(g, sr, params)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(4, 40))
+def test_reused_spans_equal_a_fresh_evaluation(seed, n):
+    """The check loop reuses the samples and clearance of interior spans whose four control vertices
+    did not change; after raising multiplicities they equal a fresh evaluation of the new curve."""
+    from core.safety.bspline import _checked_samples, _clamped_uniform_knots, _clearance_capped_m, _samples_per_span
+
+    rng = np.random.default_rng(seed)
+    g = random_map(30, 0.1, seed=seed % 7)
+    nodes = rng.uniform(0.5, 28.5, size=(n, 2)) * g.resolution
+    mult = np.ones(n, np.int64)
+    prev = None
+    for _ in range(3):
+        vidx = np.repeat(np.arange(n), mult)
+        ctrl = nodes[vidx]
+        spline = BSpline(_clamped_uniform_knots(len(ctrl)), ctrl, 3, extrapolate=False)
+        u, span = _samples_per_span(ctrl, 0.1 * g.resolution)
+        xy, clear, prev = _checked_samples(spline, u, span, vidx, prev, g, 2.0)
+        assert np.allclose(xy, spline(u), rtol=0, atol=1e-9)
+        assert np.allclose(clear, _clearance_capped_m(g, spline(u), 2.0), rtol=0, atol=1e-9)
+        raise_at = rng.choice(n, size=min(n, 3), replace=False)
+        mult[raise_at] = np.minimum(mult[raise_at] + 1, 3)

@@ -198,6 +198,49 @@ def _samples_per_span(ctrl: np.ndarray, step: float) -> tuple[np.ndarray, np.nda
     return u, np.append(span, n_spans - 1)
 
 
+def _span_keys(vidx: np.ndarray) -> np.ndarray:
+    """One int per knot span naming its four control vertices ``vidx[i..i+3]``: consecutive entries
+    of ``vidx`` differ by 0 or 1, so the first vertex and the three steps identify them."""
+    w = np.lib.stride_tricks.sliding_window_view(vidx, 4)
+    return w[:, 0] * 8 + (w[:, 1] - w[:, 0]) * 4 + (w[:, 2] - w[:, 1]) * 2 + (w[:, 3] - w[:, 2])
+
+
+def _checked_samples(spline: BSpline, u: np.ndarray, span: np.ndarray, vidx: np.ndarray,
+                     prev: tuple | None, grid: GridMap, cap: float) -> tuple[np.ndarray, np.ndarray, tuple]:
+    """The curve at ``u`` and its clearance capped at ``cap`` [m], reusing from ``prev`` (the last
+    iteration's spans) the samples and clearance of every interior span whose four control
+    vertices are unchanged; the clamped end spans (the first and last three) are always evaluated.
+    Returns ``(xy, clear, state)``; ``state`` is the next call's ``prev``."""
+    n_spans = len(vidx) - 3
+    keys = _span_keys(vidx)
+    interior = np.zeros(n_spans, bool)
+    interior[3 : max(3, n_spans - 3)] = True
+    starts = np.searchsorted(span, np.arange(n_spans + 1))
+    starts[-1] = len(u)
+    src = np.full(n_spans, -1)  # the previous span with the same vertices, if reusable
+    if prev is not None:
+        p_keys, p_interior, p_starts, p_xy, p_clear = prev
+        order = np.argsort(p_keys)
+        j = np.minimum(np.searchsorted(p_keys[order], keys), len(order) - 1)
+        cand = order[j]
+        ok = interior & (p_keys[cand] == keys) & p_interior[cand]
+        src[ok] = cand[ok]
+    hit = src >= 0
+    xy = np.empty((len(u), 2))
+    clear = np.empty(len(u))
+    fresh = ~hit[span]
+    if fresh.any():
+        xy[fresh] = spline(u[fresh])
+        clear[fresh] = _clearance_capped_m(grid, xy[fresh], cap)
+    if prev is not None and hit.any():
+        idx = np.nonzero(~fresh)[0]
+        s = span[idx]
+        from_idx = p_starts[src[s]] + (idx - starts[s])
+        xy[idx] = p_xy[from_idx]
+        clear[idx] = p_clear[from_idx]
+    return xy, clear, (keys, interior, starts, xy, clear)
+
+
 def smooth_bspline(
     path,
     grid: GridMap,
@@ -258,6 +301,11 @@ def smooth_bspline(
     mult[0] = mult[-1] = 1  # the clamped knots already pin the ends
     step = float(params.check_step_cells) * res
     iterations = 0
+    # An interior span of a uniform cubic B-spline is fixed by its four control points alone (the
+    # knots' scale does not matter), so a span whose four control vertices are unchanged since an
+    # earlier iteration keeps its samples and their clearance: only the spans around a raised
+    # multiplicity are evaluated and checked again.
+    prev = None
     while True:
         iterations += 1
         vidx = np.repeat(np.arange(nv), mult)  # control point -> vertex
@@ -265,8 +313,7 @@ def smooth_bspline(
         t = _clamped_uniform_knots(len(ctrl))
         spline = BSpline(t, ctrl, 3, extrapolate=False)
         u, span = _samples_per_span(ctrl, step)
-        xy = spline(u)
-        clear = _clearance_capped_m(grid, xy, cap)
+        xy, clear, prev = _checked_samples(spline, u, span, vidx, prev, grid, cap)
         # Requirement of span i: min(bound, polyline clearance between vertices vidx[i]..vidx[i+3]).
         # (A span's four control points always cover 1 to 3 polyline edges: multiplicity <= 3.)
         lo, hi = vidx[:-3], vidx[3:]

@@ -58,6 +58,7 @@ import math
 import os
 import threading
 import time
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -963,8 +964,7 @@ def _prepare(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLear
         return _keep(job, f"window of {n_win} cells exceeds max_window_cells={params.max_window_cells}",
                      trace=QLearningTrace(window=win), t0=t0)
     blocked = np.ascontiguousarray(grid.occupancy[y0 : y1 + 1, x0 : x1 + 1])
-    clear = np.ascontiguousarray(clearance[y0 : y1 + 1, x0 : x1 + 1])
-    clear = np.where(np.isfinite(clear), clear, 1e9)
+    clear = np.ascontiguousarray(clearance[y0 : y1 + 1, x0 : x1 + 1])  # inf (no obstacle) is fine: never short
     h, w = blocked.shape
     max_steps = int(params.max_steps_per_episode) if params.max_steps_per_episode is not None else 4 * (w + h)
     seed = (int(params.seed) * 0x9E3779B1 + 0x632BE5AB * (segment.first_index + 1) + 0x2545F491 * round_index) % (2**63)
@@ -1078,21 +1078,38 @@ def _replan_all(grid: GridMap, cur: np.ndarray, segs: Sequence[UnsafeSegment], p
         jobs.sort(key=lambda j: -j.blocked.size)
         todo = iter(jobs)
         lock = threading.Lock()
+        ran: deque[_Job] = deque()  # learned on a helper thread, not yet finished
+        finished: dict[int, SegmentRepair] = {}
 
-        def drain() -> None:  # each thread takes the next job until none is left
+        def drain() -> None:  # a helper takes the next job until none is left
             while True:
                 with lock:
                     j = next(todo, None)
                 if j is None:
                     return
                 _run(j)
+                ran.append(j)
+
+        def finish_ran() -> None:
+            while ran:
+                j = ran.popleft()
+                finished[id(j)] = _finish(j, clear)
 
         helpers = [_pool(n - 1).submit(drain) for _ in range(n - 1)]
         try:
-            drain()  # the calling thread works too
+            while True:  # the calling thread learns too, and builds the results (Python) while the
+                finish_ran()  # helpers learn (compiled, no GIL)
+                with lock:
+                    mine = next(todo, None)
+                if mine is None:
+                    break
+                _run(mine)
+                finished[id(mine)] = _finish(mine, clear)
         finally:
             for f in helpers:
                 f.result()
+        finish_ran()
+        return [j if isinstance(j, SegmentRepair) else finished[id(j)] for j in prepared]
     return [j if isinstance(j, SegmentRepair) else _finish(j, clear) for j in prepared]
 
 
