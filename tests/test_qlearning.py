@@ -3,6 +3,7 @@ old segment stays, bounded traces, and parameter validation."""
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import replace
 
@@ -572,3 +573,52 @@ def test_pipeline_checks_workers_in_every_mode():
     g = load_map("tunnel:7")
     with pytest.raises(ValueError, match="workers"):
         run_pipeline(g, g.meta["start"], g.meta["goal"], params=PipelineParams(mode="adaptive"), workers=0)
+
+
+@functools.lru_cache(maxsize=None)
+def _row_kernels():
+    """(plain, vector): Eq 15 and the greedy summary element by element (the loop that
+    core.safety._qrow.update_row replaces), and update_row itself; compiled once."""
+    from numba import njit
+
+    from core.safety._qrow import update_row
+
+    @njit(cache=False)
+    def plain(q, s, a, alpha, target):
+        old = q[s, a]
+        q[s, a] = old + alpha * (target - old)
+        best = q[s, 0]
+        arg = 0
+        tie = False
+        for b in range(1, 8):
+            v = q[s, b]
+            if v == best:
+                tie = True
+            if v > best:
+                best = v
+                arg = b
+        return best, arg, tie
+
+    @njit(cache=False)
+    def vec(q, s, a, alpha, target):
+        return update_row(q, s, a, alpha, target)
+
+    return plain, vec
+
+
+@settings(max_examples=300, deadline=None)
+@given(vals=st.lists(st.integers(-3, 3), min_size=8, max_size=8), a=st.integers(0, 7),
+       target=st.integers(-4, 4), scale=st.sampled_from([1.0, 0.37, 1e3]))
+def test_vector_row_update_equals_the_plain_loop(vals, a, target, scale):
+    """core.safety._qrow.update_row (one vector load before the store) gives the plain loop's new
+    value, maximum, tie flag and, without a tie, its greedy action; small integer rows make ties."""
+    plain, vec = _row_kernels()
+    q = np.zeros((3, 8))
+    q[1] = np.asarray(vals, float) * scale
+    q1, q2 = q.copy(), q.copy()
+    want = plain(q1, 1, a, 0.5, target * scale)
+    got = vec(q2, 1, a, 0.5, target * scale)
+    assert np.array_equal(q1, q2)
+    assert got[0] == want[0] and got[2] == want[2]
+    if not want[2]:
+        assert got[1] == want[1]

@@ -70,6 +70,7 @@ from ..grid import GridMap
 from ..params import param, validate_params
 from ..planners.neighbourhoods import INNER_RING, legality_masks
 from ..results import readonly
+from ._qrow import update_row
 from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS, UnsafeSegment, check_path_cells, find_unsafe_segments
 
 __all__ = [
@@ -569,10 +570,11 @@ def _learn(
                 target = r
             else:
                 target = r + gamma * vmax[t]
-            old = q[s, a]
-            new = old + alpha * (target - old)  # Eq 15
-            q[s, a] = new
-            _scan(q, s, vmax, amax, tie)
+            # Eq 15, q[s, a] += alpha * (target - q[s, a]), and the row's summary (_qrow)
+            mq, best_a, has_tie = update_row(q, s, a, alpha, target)
+            vmax[s] = mq
+            amax[s] = best_a
+            tie[s] = has_tie
             g += r
             s = t
             traj[m] = s
