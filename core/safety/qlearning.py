@@ -413,6 +413,33 @@ def _greedy(q, nxt, start, goal):
 
 
 @njit(cache=True, nogil=True)
+def _greedy_cached(amax, nxt, start, goal, seen, out):
+    """:func:`_greedy` while learning, from the cached first-best action per state (``amax``, the
+    same choice as scanning the row) into the caller's buffers: ``out[:m]`` is the route; returns
+    ``(m, status)``. ``seen`` must be all False and is left so."""
+    s = start
+    out[0] = s
+    m = 1
+    seen[s] = True
+    status = 0
+    while s != goal:
+        t = nxt[s, amax[s]]
+        if t < 0:
+            status = 1
+            break
+        if seen[t]:
+            status = 2
+            break
+        seen[t] = True
+        out[m] = t
+        m += 1
+        s = t
+    for i in range(m):
+        seen[out[i]] = False
+    return m, status
+
+
+@njit(cache=True, nogil=True)
 def _thin(ids, lens, eps, n):
     """Keep every other stored route (in place, valid points only); returns how many remain."""
     half = 0
@@ -519,10 +546,12 @@ def _learn(
     g_ep = np.zeros(n_gkeep, np.int32)
     n_g = 0
     g_stride = 1
-    last_route = np.empty(0, np.int32)
+    g_cur = np.empty(q.shape[0] + 1, np.int32)  # greedy route of this check (buffers swap per check)
+    g_prev = np.empty(q.shape[0] + 1, np.int32)  # and of the previous one
+    g_seen = np.zeros(q.shape[0], np.bool_)
+    prev_len = 0
     last_check = -1
     eps = eps0
-    prev = np.empty(0, np.int32)
     stable = 0
     ran = episodes
     m = 1
@@ -594,10 +623,10 @@ def _learn(
         if eps < eps_min:
             eps = eps_min
         if check_every > 0 and (e + 1) % check_every == 0:
-            route, status = _greedy(q, nxt, start, goal)
+            m_r, status = _greedy_cached(amax, nxt, start, goal, g_seen, g_cur)
+            route = g_cur[:m_r]
             c = (e + 1) // check_every - 1
             if n_gkeep > 0:
-                last_route = route
                 last_check = e
                 if c % g_stride == 0:
                     if n_g == n_gkeep:  # thin: keep every other, double the stride
@@ -606,11 +635,17 @@ def _learn(
                     if c % g_stride == 0 and n_g < n_gkeep:
                         _store(g_ids, g_len, g_ep, n_g, e, route, route.shape[0])
                         n_g += 1
-            if status == 0 and route.shape[0] == prev.shape[0] and np.all(route == prev):
+            same = status == 0 and m_r == prev_len
+            if same:
+                for i in range(m_r):
+                    if g_cur[i] != g_prev[i]:
+                        same = False
+                        break
+            if same:
                 stable += 1
             else:
                 stable = 1 if status == 0 else 0
-            prev = route.copy()
+            g_cur, g_prev, prev_len = g_prev, g_cur, m_r  # this route is the next check's previous one
             if stable >= patience:
                 ran = e + 1
                 break
@@ -621,7 +656,7 @@ def _learn(
         n_tr = k + 1
     if n_gkeep > 0 and last_check >= 0 and (n_g == 0 or g_ep[n_g - 1] != last_check):
         k = n_g if n_g < n_gkeep else n_gkeep - 1
-        _store(g_ids, g_len, g_ep, k, last_check, last_route, last_route.shape[0])
+        _store(g_ids, g_len, g_ep, k, last_check, g_prev, prev_len)  # the last check's route
         n_g = k + 1
     return (q, returns[:ran], lengths[:ran], _cells(tr_ids, tr_len, n_tr, width, x0, y0), tr_len[:n_tr],
             tr_ep[:n_tr], n_tr, ran, _cells(g_ids, g_len, n_g, width, x0, y0), g_len[:n_g], g_ep[:n_g])
