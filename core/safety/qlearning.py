@@ -53,6 +53,7 @@ only if it also improves the one it replaces (round 0 alone is the paper's singl
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import os
@@ -987,10 +988,9 @@ def _prepare(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLear
     old = p[ss : sg + 1]
     old_min = _min_clear(clearance, old[1:-1])
     m = int(params.window_margin_cells) * (round_index + 1)
-    x0 = max(0, int(old[:, 0].min()) - m)
-    y0 = max(0, int(old[:, 1].min()) - m)
-    x1 = min(grid.width - 1, int(old[:, 0].max()) + m)
-    y1 = min(grid.height - 1, int(old[:, 1].max()) + m)
+    lo, hi = old.min(axis=0).tolist(), old.max(axis=0).tolist()
+    x0, y0 = max(0, lo[0] - m), max(0, lo[1] - m)
+    x1, y1 = min(grid.width - 1, hi[0] + m), min(grid.height - 1, hi[1] + m)
     win = (x0, y0, x1, y1)
     job = _Job(segment=segment, round_index=round_index, old=old, old_min=old_min, window=win,
                blocked=_NO_BLOCKED, clear=_NO_CLEAR, start=(0, 0), goal=(0, 0), safe_threshold=None, kwargs={})
@@ -999,7 +999,7 @@ def _prepare(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLear
     n_win = (x1 - x0 + 1) * (y1 - y0 + 1)
     if n_win > params.max_window_cells:
         return _keep(job, f"window of {n_win} cells exceeds max_window_cells={params.max_window_cells}",
-                     trace=QLearningTrace(window=win), t0=t0)
+                     trace=_window_only(win), t0=t0)
     blocked = np.ascontiguousarray(grid.occupancy[y0 : y1 + 1, x0 : x1 + 1])
     clear = np.ascontiguousarray(clearance[y0 : y1 + 1, x0 : x1 + 1])  # inf (no obstacle) is fine: never short
     h, w = blocked.shape
@@ -1009,20 +1009,41 @@ def _prepare(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLear
     job.start = (segment.sub_start[0] - x0, segment.sub_start[1] - y0)
     job.goal = (segment.sub_goal[0] - x0, segment.sub_goal[1] - y0)
     job.safe_threshold = None if safe_threshold_cells is None else float(safe_threshold_cells)
-    job.kwargs = dict(
-        x0=x0, y0=y0,
-        step_cost=float(params.step_cost), distance_weight=float(params.distance_weight),
-        clearance_weight=float(params.clearance_weight * params.round_clearance_growth**round_index),
-        clearance_target=float(params.clearance_target_cells), gamma=float(params.gamma),
-        reward_goal=float(params.reward_goal), reward_collision=float(params.reward_collision),
-        alpha=float(params.alpha), epsilon=float(params.epsilon), epsilon_decay=float(params.epsilon_decay),
-        epsilon_min=float(params.epsilon_min), episodes=int(params.episodes), max_steps=max_steps, seed=seed,
-        check_every=int(params.check_every), patience=int(params.patience),
-        heuristic_init=params.q_init == "heuristic", trace_max_episodes=int(params.trace_max_episodes),
-        trace_max_points=int(params.trace_max_points), trace_max_greedy=int(params.trace_max_greedy),
-    )
+    job.kwargs = dict(_kernel_kwargs(params, round_index), x0=x0, y0=y0, max_steps=max_steps, seed=seed)
     job.time_s = time.perf_counter() - t0
     return job
+
+
+def _kernel_kwargs(params: QLearningParams, round_index: int) -> dict:
+    """:func:`_solve`'s keywords that depend on the params and the round only (cached)."""
+    key = (params, round_index)
+    got = _KWARGS.get(key)
+    if got is None:
+        got = dict(
+            step_cost=float(params.step_cost), distance_weight=float(params.distance_weight),
+            clearance_weight=float(params.clearance_weight * params.round_clearance_growth**round_index),
+            clearance_target=float(params.clearance_target_cells), gamma=float(params.gamma),
+            reward_goal=float(params.reward_goal), reward_collision=float(params.reward_collision),
+            alpha=float(params.alpha), epsilon=float(params.epsilon), epsilon_decay=float(params.epsilon_decay),
+            epsilon_min=float(params.epsilon_min), episodes=int(params.episodes),
+            check_every=int(params.check_every), patience=int(params.patience),
+            heuristic_init=params.q_init == "heuristic", trace_max_episodes=int(params.trace_max_episodes),
+            trace_max_points=int(params.trace_max_points), trace_max_greedy=int(params.trace_max_greedy),
+        )
+        if len(_KWARGS) > 64:
+            _KWARGS.clear()
+        _KWARGS[key] = got
+    return got
+
+
+_KWARGS: dict[tuple[QLearningParams, int], dict] = {}
+
+
+def _window_only(win: tuple[int, int, int, int]) -> QLearningTrace:
+    """An empty trace that names its window (no learning ran); shares the empty read-only arrays."""
+    t = copy.copy(_NO_TRACE)
+    object.__setattr__(t, "window", win)
+    return t
 
 
 _NO_BLOCKED = readonly(np.zeros((0, 0), bool))
@@ -1049,10 +1070,10 @@ def _finish(job: _Job, clearance: np.ndarray) -> SegmentRepair:
     if job.out is None:
         assert job.safe_threshold is not None
         return _keep(job, f"no route in the round {job.round_index} window keeps a clearance above "
-                          f"{job.safe_threshold:.2f} cells", trace=QLearningTrace(window=win), t0=t0)
+                          f"{job.safe_threshold:.2f} cells", trace=_window_only(win), t0=t0)
     (ok, policy, max_q, returns, lengths, tr_pts, tr_len, tr_ep, new, status, g_pts, g_len, g_ep) = job.out
     if not ok:
-        return _keep(job, "no collision-free route in the window", trace=QLearningTrace(window=win), t0=t0)
+        return _keep(job, "no collision-free route in the window", trace=_window_only(win), t0=t0)
     trace = QLearningTrace(
         window=win, returns=returns.astype(np.float32), episode_lengths=lengths, episodes=tr_ep,
         points=tr_pts, lengths=tr_len, policy=policy, max_q=max_q,
