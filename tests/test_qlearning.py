@@ -622,3 +622,19 @@ def test_vector_row_update_equals_the_plain_loop(vals, a, target, scale):
     assert got[0] == want[0] and got[2] == want[2]
     if not want[2]:
         assert got[1] == want[1]
+
+
+def test_repair_threads_cap_limits_the_default_only():
+    from core.safety.qlearning import repair_threads_cap, resolve_workers
+
+    every = resolve_workers(None)
+    with repair_threads_cap(1):
+        assert resolve_workers(None) == 1
+        assert resolve_workers(3) == 3  # an explicit count is the caller's choice
+        with repair_threads_cap(2):
+            assert resolve_workers(None) == min(2, every)
+        assert resolve_workers(None) == 1
+    assert resolve_workers(None) == every
+    with pytest.raises(ValueError, match="n must be an int >= 1"):
+        with repair_threads_cap(0):
+            pass

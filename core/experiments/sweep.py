@@ -136,8 +136,13 @@ def run_task(task: Task) -> list[Record]:
 
 
 def run_chunk(tasks: Sequence[Task]) -> list[list[Record]]:
-    """Run several tasks in one job (what a pool or dask worker receives)."""
-    return [run_task(t) for t in tasks]
+    """Run several tasks in one job (what a pool or dask worker receives). Each worker process is
+    one of several on the machine's cores, so its Q-learning repairs run on one thread
+    (:func:`~core.safety.qlearning.repair_threads_cap`; the records are the same for any count)."""
+    from ..safety.qlearning import repair_threads_cap
+
+    with repair_threads_cap(1):
+        return [run_task(t) for t in tasks]
 
 
 def chunked(items: Sequence[Any], size: int) -> list[list[Any]]:

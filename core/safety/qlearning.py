@@ -61,6 +61,7 @@ import threading
 import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -84,6 +85,7 @@ __all__ = [
     "replan_segment",
     "repair_path",
     "resolve_workers",
+    "repair_threads_cap",
     "remove_loops",
 ]
 
@@ -1105,17 +1107,41 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
     return _finish(job, clearance)
 
 
+_THREAD_CAP: int | None = None  # set by repair_threads_cap(): this process is one of several workers
+
+
+@contextmanager
+def repair_threads_cap(n: int):
+    """Within the block, ``workers=None`` means at most ``n`` repair threads in this process (the
+    experiment sweep runs each process-pool or Dask job under ``repair_threads_cap(1)``, so that N
+    worker processes on N cores do not each start N threads). An explicit ``workers`` is kept."""
+    global _THREAD_CAP
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n must be an int >= 1, got {n!r}")
+    before, _THREAD_CAP = _THREAD_CAP, int(n)
+    try:
+        yield
+    finally:
+        _THREAD_CAP = before
+
+
 def resolve_workers(workers: int | None) -> int:
     """Threads for :func:`repair_path`: ``workers`` itself (an int >= 1), or for None every core this
-    process may use (``os.sched_getaffinity``, else ``os.cpu_count()``)."""
+    process may use (``os.sched_getaffinity``, else ``os.cpu_count()``), at most the cap of an
+    enclosing :func:`repair_threads_cap`."""
     if workers is None:
-        try:
-            return max(1, len(os.sched_getaffinity(0)))
-        except AttributeError:  # pragma: no cover - not Linux
-            return max(1, os.cpu_count() or 1)
+        return _cores() if _THREAD_CAP is None else min(_THREAD_CAP, _cores())
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise ValueError(f"workers must be an int >= 1 or None (every core), got {workers!r}")
     return int(workers)
+
+
+def _cores() -> int:
+    """Cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
 
 
 def _replan_all(grid: GridMap, cur: np.ndarray, segs: Sequence[UnsafeSegment], params: QLearningParams,
