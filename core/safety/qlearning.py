@@ -563,6 +563,9 @@ def _learn(
         g = 0.0
         traj[0] = s
         m = 1
+        # the trajectory is kept only if this episode is stored, or may be the last one (learning
+        # stops only after a check, or at the cap)
+        rec = n_keep > 0 and (e % stride == 0 or e == episodes - 1 or (check_every > 0 and (e + 1) % check_every == 0))
         for _t in range(max_steps):
             # epsilon-greedy action, ties broken uniformly at random
             state, u = _rand(state)
@@ -609,7 +612,8 @@ def _learn(
             tie[s] = has_tie
             g += r
             s = t
-            traj[m] = s
+            if rec:
+                traj[m] = s
             m += 1
             if done:
                 break
