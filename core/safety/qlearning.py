@@ -62,6 +62,7 @@ import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -1111,7 +1112,8 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
     return _finish(job, clearance)
 
 
-_THREAD_CAP: int | None = None  # set by repair_threads_cap(): this process is one of several workers
+_THREAD_CAP: ContextVar[int | None] = ContextVar("repair_threads_cap", default=None)
+"""Set by :func:`repair_threads_cap` (per thread / context): this code runs as one of several workers."""
 
 
 @contextmanager
@@ -1119,14 +1121,13 @@ def repair_threads_cap(n: int):
     """Within the block, ``workers=None`` means at most ``n`` repair threads in this process (the
     experiment sweep runs each process-pool or Dask job under ``repair_threads_cap(1)``, so that N
     worker processes on N cores do not each start N threads). An explicit ``workers`` is kept."""
-    global _THREAD_CAP
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"n must be an int >= 1, got {n!r}")
-    before, _THREAD_CAP = _THREAD_CAP, int(n)
+    token = _THREAD_CAP.set(int(n))
     try:
         yield
     finally:
-        _THREAD_CAP = before
+        _THREAD_CAP.reset(token)
 
 
 def resolve_workers(workers: int | None) -> int:
@@ -1134,7 +1135,8 @@ def resolve_workers(workers: int | None) -> int:
     process may use (``os.sched_getaffinity``, else ``os.cpu_count()``), at most the cap of an
     enclosing :func:`repair_threads_cap`."""
     if workers is None:
-        return _cores() if _THREAD_CAP is None else min(_THREAD_CAP, _cores())
+        cap = _THREAD_CAP.get()
+        return _cores() if cap is None else min(cap, _cores())
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise ValueError(f"workers must be an int >= 1 or None (every core), got {workers!r}")
     return int(workers)
