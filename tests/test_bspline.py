@@ -263,3 +263,15 @@ def test_reused_spans_equal_a_fresh_evaluation(seed, n):
         assert np.allclose(clear, _clearance_capped_m(g, spline(u), 2.0), rtol=0, atol=1e-9)
         raise_at = rng.choice(n, size=min(n, 3), replace=False)
         mult[raise_at] = np.minimum(mult[raise_at] + 1, 3)
+
+
+def test_workers_do_not_change_the_curve():
+    """The clearance checks split over two threads (enough samples) give the one-thread result."""
+    g = random_map(60, 0.1, seed=3)
+    pr = plan(g, (2, 2), (57, 57), planner="traditional")
+    one = smooth_bspline(pr.path_cells, g, params=BSplineParams(check_step_cells=0.01), workers=1)
+    two = smooth_bspline(pr.path_cells, g, params=BSplineParams(check_step_cells=0.01), workers=2)
+    assert np.array_equal(one.points_m, two.points_m) and one.min_clearance_m == two.min_clearance_m
+    assert np.array_equal(one.multiplicity, two.multiplicity) and one.iterations == two.iterations
+    with pytest.raises(ValueError, match="workers must be an int >= 1"):
+        smooth_bspline(pr.path_cells, g, workers=0)

@@ -600,4 +600,4 @@ def test_pool_jobs_repair_on_one_thread(monkeypatch):
     monkeypatch.setattr(sweep, "run_task", lambda t: seen.append(qlearning.resolve_workers(None)) or [])
     sweep.run_chunk([object(), object()])
     assert seen == [1, 1]
-    assert qlearning.resolve_workers(None) >= 1 and qlearning._THREAD_CAP.get() is None
+    assert qlearning.resolve_workers(None) >= 1 and qlearning.resolve_workers(None) == qlearning._threads.cores()

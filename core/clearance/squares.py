@@ -382,7 +382,7 @@ def edge_clearance_cells(occ, pts, cap):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def point_clearance_cells(occ, pts, cap):
     """Exact distance [cells] from each point (continuous cell coordinates) to the nearest
     obstacle square, capped at ``cap``. Cells beyond the map are not obstacles."""
@@ -417,7 +417,7 @@ def _near_cell(px, py, h, w):
     return cx, cy, math.sqrt((px - cx) ** 2 + (py - cy) ** 2)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def point_clearance_cells_field(occ, field, pts, cap):
     """:func:`point_clearance_cells` with the centre-to-square field ``field`` of the same map
     (:func:`square_clearance_cells`) as a guide: clearance is 1-Lipschitz, so a point at distance

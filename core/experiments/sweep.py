@@ -137,11 +137,11 @@ def run_task(task: Task) -> list[Record]:
 
 def run_chunk(tasks: Sequence[Task]) -> list[list[Record]]:
     """Run several tasks in one job (what a pool or dask worker receives). Each worker process is
-    one of several on the machine's cores, so its Q-learning repairs run on one thread
-    (:func:`~core.safety.qlearning.repair_threads_cap`; the records are the same for any count)."""
-    from ..safety.qlearning import repair_threads_cap
+    one of several on the machine's cores, so its kernels (Q-learning repairs, B-spline checks) run
+    on one thread (:func:`core.threads.threads_cap`; the records are the same for any count)."""
+    from ..threads import threads_cap
 
-    with repair_threads_cap(1):
+    with threads_cap(1):
         return [run_task(t) for t in tasks]
 
 

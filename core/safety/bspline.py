@@ -37,6 +37,7 @@ from ..clearance import polyline_clearance_m as polyline_clearance_m
 from ..grid import GridMap
 from ..params import param, validate_params
 from ..results import readonly
+from ..threads import kept_pool, resolve_workers
 from .segments import check_path_cells
 
 __all__ = ["BSplineParams", "SmoothResult", "smooth_bspline", "polyline_clearance_m"]
@@ -205,8 +206,32 @@ def _span_keys(vidx: np.ndarray) -> np.ndarray:
     return w[:, 0] * 8 + (w[:, 1] - w[:, 0]) * 4 + (w[:, 2] - w[:, 1]) * 2 + (w[:, 3] - w[:, 2])
 
 
+_SPLIT_MIN = 4096  # fewer samples than this are checked on one thread
+
+
+def _evaluate_checked(spline: BSpline, u: np.ndarray, grid: GridMap, cap: float,
+                      workers: int) -> tuple[np.ndarray, np.ndarray]:
+    """The curve at ``u`` and its clearance capped at ``cap`` [m]; with ``workers > 1`` and enough
+    samples the second half is evaluated on a kept pool thread while this one does the first (the
+    clearance kernel releases the GIL). Each sample is computed alone: the same values either way."""
+    if workers <= 1 or len(u) < _SPLIT_MIN:
+        xy = spline(u)
+        return xy, _clearance_capped_m(grid, xy, cap)
+
+    def part(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        p = spline(v)
+        return p, _clearance_capped_m(grid, p, cap)
+
+    half = len(u) // 2
+    fut = kept_pool(1).submit(part, u[half:])
+    a = part(u[:half])
+    b = fut.result()
+    return np.concatenate([a[0], b[0]]), np.concatenate([a[1], b[1]])
+
+
 def _checked_samples(spline: BSpline, u: np.ndarray, span: np.ndarray, vidx: np.ndarray,
-                     prev: tuple | None, grid: GridMap, cap: float) -> tuple[np.ndarray, np.ndarray, tuple]:
+                     prev: tuple | None, grid: GridMap, cap: float,
+                     workers: int = 1) -> tuple[np.ndarray, np.ndarray, tuple]:
     """The curve at ``u`` and its clearance capped at ``cap`` [m], reusing from ``prev`` (the last
     iteration's spans) the samples and clearance of every interior span whose four control
     vertices are unchanged; the clamped end spans (the first and last three) are always evaluated.
@@ -230,8 +255,7 @@ def _checked_samples(spline: BSpline, u: np.ndarray, span: np.ndarray, vidx: np.
     clear = np.empty(len(u))
     fresh = ~hit[span]
     if fresh.any():
-        xy[fresh] = spline(u[fresh])
-        clear[fresh] = _clearance_capped_m(grid, xy[fresh], cap)
+        xy[fresh], clear[fresh] = _evaluate_checked(spline, u[fresh], grid, cap, workers)
     if prev is not None and hit.any():
         idx = np.nonzero(~fresh)[0]
         s = span[idx]
@@ -247,12 +271,16 @@ def smooth_bspline(
     *,
     params: BSplineParams = BSplineParams(),
     units: str = "auto",
+    workers: int | None = None,
 ) -> SmoothResult:
     """Smooth a path with a clearance-keeping cubic B-spline (Eq 8-10), sampled every ``spacing_m``.
 
     ``path`` is an ``(N, 2)`` array of cells ``[x, y]`` (integer dtype, or ``units="cells"``) or of
     map-frame metres (float dtype, or ``units="m"``). See the module docstring for the guarantee.
+    ``workers``: threads for the curve's clearance checks (None = every core, :mod:`core.threads`);
+    the result is the same for every value.
     """
+    n_workers = resolve_workers(workers)
     if not isinstance(params, BSplineParams):
         raise ValueError(f"params must be a BSplineParams, got {type(params).__name__}")
     if not isinstance(grid, GridMap):
@@ -313,7 +341,7 @@ def smooth_bspline(
         t = _clamped_uniform_knots(len(ctrl))
         spline = BSpline(t, ctrl, 3, extrapolate=False)
         u, span = _samples_per_span(ctrl, step)
-        xy, clear, prev = _checked_samples(spline, u, span, vidx, prev, grid, cap)
+        xy, clear, prev = _checked_samples(spline, u, span, vidx, prev, grid, cap, n_workers)
         # Requirement of span i: min(bound, polyline clearance between vertices vidx[i]..vidx[i+3]).
         # (A span's four control points always cover 1 to 3 polyline edges: multiplicity <= 3.)
         lo, hi = vidx[:-3], vidx[3:]

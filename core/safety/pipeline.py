@@ -409,7 +409,7 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
     if do_smooth:
         t0 = time.perf_counter()
         bs = dataclasses.replace(params.bspline, robot_radius_m=params.robot.radius_m, margin_m=params.robot.margin_m)
-        sm = smooth_bspline(cells, model.map_grid, params=bs)
+        sm = smooth_bspline(cells, model.map_grid, params=bs, workers=workers)
         t_sm = time.perf_counter() - t0
         stages.append(_stage("bspline", measure, cells, t_sm, length_m_curve=sm.length_m, min_clearance_m_curve=sm.min_clearance_m,
                              polyline_min_clearance_m=sm.polyline_min_clearance_m, bound_m=sm.bound_m,

@@ -56,19 +56,16 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import os
 import threading
 import time
 from collections import deque
-from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
-from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
 from numba import njit
 
+from .. import threads as _threads
 from ..grid import GridMap
 from ..params import param, validate_params
 from ..planners.neighbourhoods import INNER_RING, legality_masks
@@ -1112,42 +1109,17 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
     return _finish(job, clearance)
 
 
-_THREAD_CAP: ContextVar[int | None] = ContextVar("repair_threads_cap", default=None)
-"""Set by :func:`repair_threads_cap` (per thread / context): this code runs as one of several workers."""
-
-
-@contextmanager
-def repair_threads_cap(n: int):
-    """Within the block, ``workers=None`` means at most ``n`` repair threads in this process (the
-    experiment sweep runs each process-pool or Dask job under ``repair_threads_cap(1)``, so that N
-    worker processes on N cores do not each start N threads). An explicit ``workers`` is kept."""
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"n must be an int >= 1, got {n!r}")
-    token = _THREAD_CAP.set(int(n))
-    try:
-        yield
-    finally:
-        _THREAD_CAP.reset(token)
-
-
 def resolve_workers(workers: int | None) -> int:
     """Threads for :func:`repair_path`: ``workers`` itself (an int >= 1), or for None every core this
-    process may use (``os.sched_getaffinity``, else ``os.cpu_count()``), at most the cap of an
-    enclosing :func:`repair_threads_cap`."""
-    if workers is None:
-        cap = _THREAD_CAP.get()
-        return _cores() if cap is None else min(cap, _cores())
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
-        raise ValueError(f"workers must be an int >= 1 or None (every core), got {workers!r}")
-    return int(workers)
+    process may use, at most the cap of an enclosing :func:`repair_threads_cap`
+    (:func:`core.threads.resolve_workers`)."""
+    return _threads.resolve_workers(workers)
 
 
-def _cores() -> int:
-    """Cores this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
+repair_threads_cap = _threads.threads_cap
+"""Within the block, ``workers=None`` means at most ``n`` repair threads in this thread / context
+(:func:`core.threads.threads_cap`; the experiment sweep runs each pool or Dask job under
+``repair_threads_cap(1)``)."""
 
 
 def _replan_all(grid: GridMap, cur: np.ndarray, segs: Sequence[UnsafeSegment], params: QLearningParams,
@@ -1185,7 +1157,7 @@ def _replan_all(grid: GridMap, cur: np.ndarray, segs: Sequence[UnsafeSegment], p
                 j = ran.popleft()
                 finished[id(j)] = _finish(j, clear)
 
-        helpers = [_pool(n - 1).submit(drain) for _ in range(n - 1)]
+        helpers = [_threads.kept_pool(n - 1).submit(drain) for _ in range(n - 1)]
         try:
             while True:  # the calling thread learns too, and builds the results (Python) while the
                 finish_ran()  # helpers learn (compiled, no GIL)
@@ -1201,29 +1173,6 @@ def _replan_all(grid: GridMap, cur: np.ndarray, segs: Sequence[UnsafeSegment], p
         finish_ran()
         return [j if isinstance(j, SegmentRepair) else finished[id(j)] for j in prepared]
     return [j if isinstance(j, SegmentRepair) else _finish(j, clear) for j in prepared]
-
-
-_POOLS: dict[int, ThreadPoolExecutor] = {}
-_POOLS_LOCK = threading.Lock()
-
-
-def _pool(n: int) -> ThreadPoolExecutor:
-    """A kept pool of ``n`` threads (starting threads per call costs milliseconds on a busy machine)."""
-    with _POOLS_LOCK:
-        pool = _POOLS.get(n)
-        if pool is None:
-            pool = _POOLS[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix="qlearning-repair")
-        return pool
-
-
-def _forget_pools() -> None:
-    """After a fork the child has none of the parent's threads: start new pools when asked."""
-    global _POOLS_LOCK
-    _POOLS.clear()
-    _POOLS_LOCK = threading.Lock()
-
-
-os.register_at_fork(after_in_child=_forget_pools)
 
 
 def repair_path(
