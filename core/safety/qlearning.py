@@ -876,6 +876,12 @@ def remove_loops(path_cells: np.ndarray) -> np.ndarray:
     no node's clearance can fall.
     """
     p = np.asarray(path_cells, np.int64).reshape(-1, 2)
+    if len(p) < 2:
+        return p.copy()
+    lo = p.min(axis=0)
+    key = (p[:, 1] - lo[1]) * (int(p[:, 0].max() - lo[0]) + 1) + (p[:, 0] - lo[0])
+    if len(np.unique(key)) == len(key):  # no cell visited twice: no loop
+        return p.copy()
     out: list[tuple[int, int]] = []
     where: dict[tuple[int, int], int] = {}
     for x, y in p.tolist():

@@ -148,11 +148,15 @@ def find_unsafe_segments(
     d = np.diff(np.concatenate([[0], unsafe.astype(np.int8), [0]]))
     firsts = np.nonzero(d == 1)[0]
     lasts = np.nonzero(d == -1)[0] - 1
+    # each run's minimum: reduceat over [first, last + 1) (every other slice is a safe gap)
+    bounds = np.stack([firsts, lasts + 1], axis=1).ravel()
+    mins = np.minimum.reduceat(clear, bounds[bounds < n] if bounds[-1] >= n else bounds)[0::2].tolist()
+    xy = p.tolist()
     out = []
-    for f, l in zip(firsts.tolist(), lasts.tolist()):
+    for f, l, mc in zip(firsts.tolist(), lasts.tolist(), mins):
         ss = f - 1 if f > 0 else 0
         sg = l + 1 if l < n - 1 else n - 1
-        cells = np.ascontiguousarray(p[f : l + 1])
+        cells = p[f : l + 1].copy()
         cells.setflags(write=False)
         out.append(
             UnsafeSegment(
@@ -160,10 +164,10 @@ def find_unsafe_segments(
                 last_index=l,
                 sub_start_index=ss,
                 sub_goal_index=sg,
-                sub_start=(int(p[ss, 0]), int(p[ss, 1])),
-                sub_goal=(int(p[sg, 0]), int(p[sg, 1])),
+                sub_start=(xy[ss][0], xy[ss][1]),
+                sub_goal=(xy[sg][0], xy[sg][1]),
                 cells=cells,
-                min_clearance_cells=float(clear[f : l + 1].min()),
+                min_clearance_cells=float(mc),
                 touches_start=f == 0,
                 touches_goal=l == n - 1,
             )
