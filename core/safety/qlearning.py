@@ -56,7 +56,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-import queue
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -1131,66 +1131,54 @@ repair_threads_cap = _threads.threads_cap
 def _replan_all(grid: GridMap, cur: np.ndarray, segs: Sequence[UnsafeSegment], params: QLearningParams,
                 round_index: int, clear: np.ndarray, workers: int) -> list[SegmentRepair]:
     """One round: a re-plan of every segment of ``cur`` (they are disjoint and each learns alone).
-
-    This thread cuts the windows (:func:`_prepare`) and builds the results (:func:`_finish`, in
-    ``segs`` order whatever order the segments ran in); the compiled learning (:func:`_run`, no
-    GIL) of up to ``workers`` segments runs side by side. The helper threads start on the first
-    window while this one cuts the others, the largest windows go first (so a long one is not left
-    for last), and this thread learns too, building finished results between its own segments."""
-
-    def prepare(s: UnsafeSegment) -> SegmentRepair | _Job:
-        return _prepare(grid, cur, s, params, round_index, None if round_index == 0 else s.min_clearance_cells,
-                        clearance=clear)
-
-    if workers <= 1 or len(segs) <= 1:
-        prepared = [prepare(s) for s in segs]
-        for j in prepared:
-            if isinstance(j, _Job):
-                _run(j)
-        return [j if isinstance(j, SegmentRepair) else _finish(j, clear) for j in prepared]
-
-    def size(s: UnsafeSegment) -> int:  # the window's area before clipping: the order only
-        c = cur[s.sub_start_index : s.sub_goal_index + 1]
-        return int(np.ptp(c[:, 0]) + 1) * int(np.ptp(c[:, 1]) + 1)
-
-    order = sorted(range(len(segs)), key=lambda i: -size(segs[i]))
-    todo: queue.SimpleQueue[_Job | None] = queue.SimpleQueue()
-    ran: deque[_Job] = deque()  # learned on a helper thread, not yet finished
-    n_helpers = min(workers, len(segs)) - 1
-
-    def drain() -> None:  # a helper learns the next job until told to stop
-        while (j := todo.get()) is not None:
+    The windows are cut here (:func:`_prepare`), the compiled learning of up to ``workers`` segments
+    runs side by side on threads (:func:`_run` holds no GIL, so the threads never wait on Python
+    work), and the results are built here (:func:`_finish`), in ``segs`` order whatever order the
+    segments ran in. The largest windows start first, so a long one is not left for last."""
+    prepared = [_prepare(grid, cur, s, params, round_index, None if round_index == 0 else s.min_clearance_cells,
+                         clearance=clear) for s in segs]
+    jobs = [j for j in prepared if isinstance(j, _Job)]
+    n = min(workers, len(jobs))
+    if n <= 1:
+        for j in jobs:
             _run(j)
-            ran.append(j)
+    else:
+        jobs.sort(key=lambda j: -j.blocked.size)
+        todo = iter(jobs)
+        lock = threading.Lock()
+        ran: deque[_Job] = deque()  # learned on a helper thread, not yet finished
+        finished: dict[int, SegmentRepair] = {}
 
-    out: dict[int, SegmentRepair] = {}
+        def drain() -> None:  # a helper takes the next job until none is left
+            while True:
+                with lock:
+                    j = next(todo, None)
+                if j is None:
+                    return
+                _run(j)
+                ran.append(j)
 
-    def finish_ran() -> None:
-        while ran:
-            j = ran.popleft()
-            out[id(j.segment)] = _finish(j, clear)
+        def finish_ran() -> None:
+            while ran:
+                j = ran.popleft()
+                finished[id(j)] = _finish(j, clear)
 
-    helpers = [_threads.kept_pool(n_helpers).submit(drain) for _ in range(n_helpers)]
-    try:
-        for i in order:
-            j = prepare(segs[i])
-            if isinstance(j, SegmentRepair):
-                out[id(segs[i])] = j
-            else:
-                todo.put(j)
-        for _ in range(n_helpers + 1):
-            todo.put(None)
-        while (mine := todo.get()) is not None:  # this thread learns too, and builds results while
-            finish_ran()  # the helpers learn
-            _run(mine)
-            out[id(mine.segment)] = _finish(mine, clear)
-    finally:
-        for _ in range(n_helpers):
-            todo.put(None)  # in case of an error above: never leave a helper waiting
-        for f in helpers:
-            f.result()
-    finish_ran()
-    return [out[id(s)] for s in segs]
+        helpers = [_threads.kept_pool(n - 1).submit(drain) for _ in range(n - 1)]
+        try:
+            while True:  # the calling thread learns too, and builds the results (Python) while the
+                finish_ran()  # helpers learn (compiled, no GIL)
+                with lock:
+                    mine = next(todo, None)
+                if mine is None:
+                    break
+                _run(mine)
+                finished[id(mine)] = _finish(mine, clear)
+        finally:
+            for f in helpers:
+                f.result()
+        finish_ran()
+        return [j if isinstance(j, SegmentRepair) else finished[id(j)] for j in prepared]
+    return [j if isinstance(j, SegmentRepair) else _finish(j, clear) for j in prepared]
 
 
 def repair_path(
