@@ -483,9 +483,10 @@ def _cells(ids, lens, n, width, x0, y0):
 
 @njit(cache=True, nogil=True, inline="always")
 def _scan(q, s, vmax, amax, tie):
-    """Row ``s`` of ``q``: its maximum, the first action holding it (the greedy choice when no value
-    ties), and whether any value equals the running maximum of the values before it (a tie, where
-    :func:`_learn`'s greedy choice draws from the generator). Branch-free selects."""
+    """Row ``s`` of ``q``: its maximum, the first action holding it (the greedy rollout's choice, and
+    the learning step's when no value ties), and whether any value equals the running maximum of the
+    values before it (a tie, where :func:`_learn`'s greedy choice draws from the generator). The
+    initial summary; each update then comes from :func:`core.safety._qrow.update_row`."""
     best = q[s, 0]
     a = 0
     t = False
