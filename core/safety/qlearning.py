@@ -385,39 +385,10 @@ def _safe_route_exists(blocked, clear, thr, sx, sy, gx, gy):
 
 
 @njit(cache=True, nogil=True)
-def _greedy(q, nxt, start, goal):
-    """Greedy rollout: returns (states, status). 0 reached the goal, 1 collision, 2 revisited a cell."""
-    n = nxt.shape[0]
-    seen = np.zeros(n, np.bool_)
-    out = np.empty(n + 1, np.int32)
-    s = start
-    out[0] = s
-    m = 1
-    seen[s] = True
-    while s != goal:
-        a = 0
-        best = q[s, 0]
-        for b in range(1, 8):
-            if q[s, b] > best:
-                best = q[s, b]
-                a = b
-        t = nxt[s, a]
-        if t < 0:
-            return out[:m], 1
-        if seen[t]:
-            return out[:m], 2
-        seen[t] = True
-        out[m] = t
-        m += 1
-        s = t
-    return out[:m], 0
-
-
-@njit(cache=True, nogil=True)
-def _greedy_cached(amax, nxt, start, goal, seen, out):
-    """:func:`_greedy` while learning, from the cached first-best action per state (``amax``, the
-    same choice as scanning the row) into the caller's buffers: ``out[:m]`` is the route; returns
-    ``(m, status)``. ``seen`` must be all False and is left so."""
+def _greedy(amax, nxt, start, goal, seen, out):
+    """Greedy rollout from ``start`` along the first best action of each state (``amax``, kept by
+    :func:`_learn`), into the caller's buffers: ``out[:m]`` is the route. Returns ``(m, status)``:
+    0 reached the goal, 1 collision, 2 revisited a cell. ``seen`` must be all False and is left so."""
     s = start
     out[0] = s
     m = 1
@@ -508,7 +479,8 @@ def _learn(
 ):
     """Eq 15 over at most ``episodes`` episodes from ``start``.
 
-    ``q0`` is the initial Q-table (updated in place). Returns ``(q, returns, lengths, tr_pts, tr_len, tr_ep, n_tr, ran)``. Every ``check_every``
+    ``q0`` is the initial Q-table (updated in place). Returns ``(q, returns, lengths, tr_pts, tr_len,
+    tr_ep, n_tr, ran, g_pts, g_len, g_ep, vmax, amax)``. Every ``check_every``
     episodes (0 = never) the greedy route is rolled out; learning stops once it has reached the
     goal along the same route at ``patience`` checks in a row (``ran`` episodes were run). The
     trace keeps at most ``n_keep`` evenly spaced episodes: every ``stride``-th one, and when the
@@ -516,7 +488,8 @@ def _learn(
     always kept. Trajectories are written as grid cells (window offset ``x0, y0`` added). The
     greedy routes of the checks are kept the same way (at most ``n_gkeep``, the last check always
     kept), each with the index of the episode after which it was rolled out: ``(g_pts, g_len, g_ep)``
-    are returned after ``ran``.
+    are returned after ``ran``. ``vmax``/``amax`` are the final table's maximum and first best
+    action per state (what the greedy rollout and the policy read).
     """
     q = q0
     # Per state, kept up to date with q (only row s changes at a step, and it is rescanned then):
@@ -629,7 +602,7 @@ def _learn(
         if eps < eps_min:
             eps = eps_min
         if check_every > 0 and (e + 1) % check_every == 0:
-            m_r, status = _greedy_cached(amax, nxt, start, goal, g_seen, g_cur)
+            m_r, status = _greedy(amax, nxt, start, goal, g_seen, g_cur)
             route = g_cur[:m_r]
             c = (e + 1) // check_every - 1
             if n_gkeep > 0:
@@ -665,7 +638,8 @@ def _learn(
         _store(g_ids, g_len, g_ep, k, last_check, g_prev, prev_len)  # the last check's route
         n_g = k + 1
     return (q, returns[:ran], lengths[:ran], _cells(tr_ids, tr_len, n_tr, width, x0, y0), tr_len[:n_tr],
-            tr_ep[:n_tr], n_tr, ran, _cells(g_ids, g_len, n_g, width, x0, y0), g_len[:n_g], g_ep[:n_g])
+            tr_ep[:n_tr], n_tr, ran, _cells(g_ids, g_len, n_g, width, x0, y0), g_len[:n_g], g_ep[:n_g],
+            vmax, amax)
 
 
 @njit(cache=True, nogil=True)
@@ -694,14 +668,16 @@ def _solve(blocked, clear, sx, sy, gx, gy, x0, y0, step_cost, distance_weight, c
         q = _init_q(nxt, rew, s1, w, gamma, step_cost, distance_weight, reward_goal, reward_collision)
     else:
         q = np.zeros((h * w, 8), np.float64)
-    q, returns, lengths, tr_pts, tr_len, tr_ep, _n, _ran, g_pts, g_len, g_ep = _learn(
+    q, returns, lengths, tr_pts, tr_len, tr_ep, _n, _ran, g_pts, g_len, g_ep, vmax, amax = _learn(
         nxt, rew, s0, s1, episodes, max_steps, alpha, gamma, epsilon, epsilon_decay, epsilon_min,
         reward_goal, reward_collision, seed, trace_max_episodes, trace_max_points, w, x0, y0,
         check_every, patience, q, trace_max_greedy,
     )
-    states, status = _greedy(q, nxt, s0, s1)
-    route = np.empty((states.shape[0], 2), np.int64)  # grid cells [x, y]
-    for i in range(states.shape[0]):
+    # the greedy route and policy from the learner's per-state summary (first best action, maximum)
+    states = np.empty(h * w + 1, np.int32)
+    m, status = _greedy(amax, nxt, s0, s1, np.zeros(h * w, np.bool_), states)
+    route = np.empty((m, 2), np.int64)  # grid cells [x, y]
+    for i in range(m):
         route[i, 0] = states[i] % w + x0
         route[i, 1] = states[i] // w + y0
     policy = np.full((h, w), -1, np.int8)
@@ -711,12 +687,8 @@ def _solve(blocked, clear, sx, sy, gx, gy, x0, y0, step_cost, distance_weight, c
             if blocked[y, x]:
                 continue
             s = y * w + x
-            best = 0
-            for b in range(1, 8):
-                if q[s, b] > q[s, best]:
-                    best = b
-            policy[y, x] = best
-            max_q[y, x] = q[s, best]
+            policy[y, x] = amax[s]
+            max_q[y, x] = vmax[s]
     return (True, policy, max_q, returns, lengths, tr_pts, tr_len, tr_ep, route, status, g_pts, g_len, g_ep)
 
 
