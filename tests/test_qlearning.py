@@ -624,8 +624,9 @@ def test_vector_row_update_equals_the_plain_loop(vals, a, target, scale):
         assert got[1] == want[1]
 
 
-def test_repair_threads_cap_limits_the_default_only():
-    from core.safety.qlearning import repair_threads_cap, resolve_workers
+def test_threads_cap_limits_the_default_only():
+    from core.safety.qlearning import resolve_workers
+    from core.threads import threads_cap as repair_threads_cap
 
     every = resolve_workers(None)
     with repair_threads_cap(1):

@@ -83,7 +83,6 @@ __all__ = [
     "replan_segment",
     "repair_path",
     "resolve_workers",
-    "repair_threads_cap",
     "remove_loops",
 ]
 
@@ -1090,15 +1089,9 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
 
 def resolve_workers(workers: int | None) -> int:
     """Threads for :func:`repair_path`: ``workers`` itself (an int >= 1), or for None every core this
-    process may use, at most the cap of an enclosing :func:`repair_threads_cap`
+    process may use, at most the cap of an enclosing :func:`core.threads.threads_cap`
     (:func:`core.threads.resolve_workers`)."""
     return _threads.resolve_workers(workers)
-
-
-repair_threads_cap = _threads.threads_cap
-"""Within the block, ``workers=None`` means at most ``n`` repair threads in this thread / context
-(:func:`core.threads.threads_cap`; the experiment sweep runs each pool or Dask job under
-``repair_threads_cap(1)``)."""
 
 
 def _replan_all(grid: GridMap, cur: np.ndarray, segs: Sequence[UnsafeSegment], params: QLearningParams,
