@@ -256,8 +256,9 @@ def test_reused_spans_equal_a_fresh_evaluation(seed, n):
     for _ in range(3):
         vidx = np.repeat(np.arange(n), mult)
         ctrl = nodes[vidx]
-        spline = BSpline(_clamped_uniform_knots(len(ctrl)), ctrl, 3, extrapolate=False)
-        u, span = _samples_per_span(ctrl, 0.1 * g.resolution)
+        t = _clamped_uniform_knots(len(ctrl))
+        spline = BSpline(t, ctrl, 3, extrapolate=False)
+        u, span = _samples_per_span(ctrl, t, 0.1 * g.resolution)
         xy, clear, prev = _checked_samples(spline, u, span, vidx, prev, g, 2.0)
         assert np.allclose(xy, spline(u), rtol=0, atol=1e-9)
         assert np.allclose(clear, _clearance_capped_m(g, spline(u), 2.0), rtol=0, atol=1e-9)
@@ -275,3 +276,30 @@ def test_workers_do_not_change_the_curve():
     assert np.array_equal(one.multiplicity, two.multiplicity) and one.iterations == two.iterations
     with pytest.raises(ValueError, match="workers must be an int >= 1"):
         smooth_bspline(pr.path_cells, g, workers=0)
+
+
+@settings(deadline=None, max_examples=60)
+@given(seed=st.integers(0, 10_000), n=st.integers(4, 14), triple=st.booleans())
+def test_check_samples_are_at_most_one_step_apart_along_the_curve(seed, n, triple):
+    """The guarantee's Lipschitz slack needs consecutive check samples no farther than
+    ``check_step_cells`` apart in arc length, on every span: the clamped end spans too, where the
+    curve moves up to three times faster than on an interior span of the same control polygon."""
+    from core.safety.bspline import _clamped_uniform_knots, _samples_per_span
+
+    rng = np.random.default_rng(seed)
+    scale = rng.choice([0.05, 1.0, 3.0], size=(n, 1))
+    nodes = np.cumsum(rng.normal(size=(n, 2)) * scale, axis=0)
+    mult = np.ones(n, np.int64)
+    if triple:  # kept corners: repeated control points (zero-length control polygon edges)
+        mult[rng.choice(n, size=n // 3, replace=False)] = 3
+    ctrl = nodes[np.repeat(np.arange(n), mult)]
+    t = _clamped_uniform_knots(len(ctrl))
+    spline = BSpline(t, ctrl, 3)
+    step = 0.1
+    u, span = _samples_per_span(ctrl, t, step)
+    assert u[0] == 0.0 and u[-1] == 1.0 and np.all(np.diff(u) > 0)
+    fine = np.linspace(0.0, 1.0, 41)  # arc length between consecutive samples, by fine chords
+    uu = u[:-1, None] + (u[1:] - u[:-1])[:, None] * fine[None, :]
+    xy = spline(uu.ravel()).reshape(len(u) - 1, len(fine), 2)
+    arc = np.hypot(*np.diff(xy, axis=1).transpose(2, 0, 1)).sum(axis=1)
+    assert arc.max() <= step * (1 + 1e-9)

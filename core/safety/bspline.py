@@ -185,13 +185,23 @@ def _clamped_uniform_knots(m: int) -> np.ndarray:
     return np.concatenate([np.zeros(4), inner, np.ones(4)])
 
 
-def _samples_per_span(ctrl: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
-    """Parameter samples ``u`` and the knot span of each: each span gets enough samples for ``step``
-    spacing (by its control polygon)."""
-    seg = np.hypot(*np.diff(ctrl, axis=0).T)
+def _samples_per_span(ctrl: np.ndarray, t: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """Parameter samples ``u`` and the knot span of each, so that consecutive samples are at most
+    ``step`` apart along the curve.
+
+    The derivative of the cubic with knots ``t`` is a quadratic B-spline with control points
+    ``Q_i = 3 (C_{i+1} - C_i) / (t_{i+4} - t_{i+1})``; on span ``j`` it is a convex combination of
+    ``Q_j..Q_{j+2}`` (partition of unity), so the speed there is at most ``max |Q_j..Q_{j+2}|`` and
+    ``c`` samples evenly spaced in ``u`` over the span (width ``h``) are at most ``max|Q| h / c``
+    apart in arc length. On an interior span ``max|Q| h`` is the longest of its three control
+    polygon edges; on the clamped end spans the knots are closer and the speed up to three times
+    that, which this bound covers too."""
+    d = np.diff(ctrl, axis=0)
+    q = 3.0 * np.hypot(d[:, 0], d[:, 1]) / (t[4 : len(ctrl) + 3] - t[1 : len(ctrl)])
     n_spans = len(ctrl) - 3
-    poly = seg[:-2] + seg[1:-1] + seg[2:]  # control-polygon length over C_i..C_{i+3}
-    counts = np.maximum(2, np.ceil(poly / step).astype(np.int64) + 1)
+    h = 1.0 / n_spans  # clamped uniform knots: every span has the same width
+    vmax = np.maximum(np.maximum(q[:-2], q[1:-1]), q[2:])  # speed bound per span
+    counts = np.maximum(2, np.ceil(vmax * h / step).astype(np.int64))
     span = np.repeat(np.arange(n_spans), counts)
     first = np.repeat(np.cumsum(counts) - counts, counts)
     frac = (np.arange(counts.sum()) - first) / counts[span]
@@ -340,7 +350,7 @@ def smooth_bspline(
         ctrl = ctrl_nodes[vidx]
         t = _clamped_uniform_knots(len(ctrl))
         spline = BSpline(t, ctrl, 3, extrapolate=False)
-        u, span = _samples_per_span(ctrl, step)
+        u, span = _samples_per_span(ctrl, t, step)
         xy, clear, prev = _checked_samples(spline, u, span, vidx, prev, grid, cap, n_workers)
         # Requirement of span i: min(bound, polyline clearance between vertices vidx[i]..vidx[i+3]).
         # (A span's four control points always cover 1 to 3 polyline edges: multiplicity <= 3.)
