@@ -212,8 +212,8 @@ def _samples_per_span(ctrl: np.ndarray, t: np.ndarray, step: float) -> tuple[np.
 def _span_keys(vidx: np.ndarray) -> np.ndarray:
     """One int per knot span naming its four control vertices ``vidx[i..i+3]``: consecutive entries
     of ``vidx`` differ by 0 or 1, so the first vertex and the three steps identify them."""
-    w = np.lib.stride_tricks.sliding_window_view(vidx, 4)
-    return w[:, 0] * 8 + (w[:, 1] - w[:, 0]) * 4 + (w[:, 2] - w[:, 1]) * 2 + (w[:, 3] - w[:, 2])
+    a, b, c, d = vidx[:-3], vidx[1:-2], vidx[2:-1], vidx[3:]
+    return a * 8 + (b - a) * 4 + (c - b) * 2 + (d - c)
 
 
 _SPLIT_MIN = 4096  # fewer samples than this are checked on one thread
@@ -383,8 +383,8 @@ def smooth_bspline(
     u_out = np.interp(s_out, s, u)
     u_out[0], u_out[-1] = 0.0, 1.0
     pout = spline(u_out)
-    d1 = spline.derivative(1)(u_out)
-    d2 = spline.derivative(2)(u_out)
+    d1 = spline(u_out, nu=1)
+    d2 = spline(u_out, nu=2)
     speed = np.hypot(d1[:, 0], d1[:, 1])
     regular = speed > 1e-9 * max(1.0, float(np.median(speed)) if len(speed) else 1.0)
     curv = np.full(len(u_out), np.nan)
