@@ -435,6 +435,33 @@ def test_remove_loops_cuts_revisits():
     assert remove_loops(np.array([[0, 0], [1, 1]])).tolist() == [[0, 0], [1, 1]]
 
 
+def _remove_loops_plain(p: np.ndarray) -> list[list[int]]:
+    """remove_loops' rule in plain Python: a revisited cell cuts the route back to its first visit."""
+    out: list[tuple[int, int]] = []
+    where: dict[tuple[int, int], int] = {}
+    for x, y in p.tolist():
+        j = where.get((x, y))
+        if j is not None:
+            for dropped in out[j + 1 :]:
+                del where[dropped]
+            del out[j + 1 :]
+            continue
+        where[(x, y)] = len(out)
+        out.append((x, y))
+    return [list(c) for c in out]
+
+
+@settings(deadline=None, max_examples=200)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(0, 80))
+def test_remove_loops_equals_the_plain_rule(seed, n):
+    """The compiled walk (remove_loops) on random king-move walks, which cross themselves often."""
+    rng = np.random.default_rng(seed)
+    p = np.cumsum(rng.integers(-1, 2, size=(n, 2)), axis=0) + rng.integers(0, 3, size=2)
+    got = remove_loops(p)
+    assert got.dtype == np.int64 and got.shape == (len(got), 2)
+    assert got.tolist() == _remove_loops_plain(p)
+
+
 def test_replan_rejects_a_foreign_segment_and_bad_params():
     g, path = _wall_case()
     (seg,) = find_unsafe_segments(g, path)

@@ -54,7 +54,6 @@ only if it also improves the one it replaces (round 0 alone is the paper's singl
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 import threading
 import time
@@ -63,15 +62,16 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.typed import Dict
 
 from .. import threads as _threads
 from ..grid import GridMap
-from ..params import param, validate_params
+from ..params import check_number, param, validate_params
 from ..planners.neighbourhoods import INNER_RING, legality_masks
 from ..results import readonly
 from ._qrow import update_row
-from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS, UnsafeSegment, check_path_cells, find_unsafe_segments
+from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS, UnsafeSegment, check_path_cells, unsafe_segments_of
 
 __all__ = [
     "ACTIONS",
@@ -660,9 +660,9 @@ def _solve(blocked, clear, sx, sy, gx, gy, x0, y0, step_cost, distance_weight, c
     nxt, rew = _transitions(blocked, clear, gx, gy, step_cost, distance_weight, clearance_weight, clearance_target)
     if not _reachable(nxt, s0, s1):
         e32 = np.zeros(0, np.int32)
-        return (False, np.zeros((0, 0), np.int8), np.zeros((0, 0), np.float32), np.zeros(0, np.float64),
+        return (False, np.zeros((0, 0), np.int8), np.zeros((0, 0), np.float32), np.zeros(0, np.float32),
                 e32, np.zeros((0, 0, 2), np.int32), e32, e32, np.zeros((0, 2), np.int64), 0,
-                np.zeros((0, 0, 2), np.int32), e32, e32)
+                np.zeros((0, 0, 2), np.int32), e32, e32, np.inf)
     if heuristic_init:
         q = _init_q(nxt, rew, s1, w, gamma, step_cost, distance_weight, reward_goal, reward_collision)
     else:
@@ -679,6 +679,11 @@ def _solve(blocked, clear, sx, sy, gx, gy, x0, y0, step_cost, distance_weight, c
     for i in range(m):
         route[i, 0] = states[i] % w + x0
         route[i, 1] = states[i] // w + y0
+    new_min = np.inf  # the route's min clearance strictly between its end points (the acceptance rule)
+    for i in range(1, m - 1):
+        c = clear[states[i] // w, states[i] % w]
+        if c < new_min:
+            new_min = c
     policy = np.full((h, w), -1, np.int8)
     max_q = np.full((h, w), np.nan, np.float32)
     for y in range(h):
@@ -688,7 +693,8 @@ def _solve(blocked, clear, sx, sy, gx, gy, x0, y0, step_cost, distance_weight, c
             s = y * w + x
             policy[y, x] = amax[s]
             max_q[y, x] = vmax[s]
-    return (True, policy, max_q, returns, lengths, tr_pts, tr_len, tr_ep, route, status, g_pts, g_len, g_ep)
+    return (True, policy, max_q, returns.astype(np.float32), lengths, tr_pts, tr_len, tr_ep, route, status, g_pts,
+            g_len, g_ep, new_min)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -735,6 +741,17 @@ class QLearningTrace:
         for name in ("returns", "episode_lengths", "episodes", "points", "lengths", "policy", "max_q",
                      "greedy_episodes", "greedy_points", "greedy_lengths"):
             object.__setattr__(self, name, readonly(np.asarray(getattr(self, name))))
+
+    @classmethod
+    def _own(cls, **fields) -> "QLearningTrace":
+        """A trace of arrays nothing else holds (the learner's fresh C-contiguous output): made
+        read-only in place, without the checks of ``__init__``. Every field must be given."""
+        t = object.__new__(cls)
+        for name, v in fields.items():
+            if name != "window":
+                v.flags.writeable = False
+        t.__dict__.update(fields)
+        return t
 
     def trajectory(self, i: int) -> np.ndarray:
         """The ``i``-th kept trajectory as an ``(n, 2)`` array of cells."""
@@ -852,31 +869,32 @@ def remove_loops(path_cells: np.ndarray) -> np.ndarray:
         return p.copy()
     lo = p.min(axis=0)
     key = (p[:, 1] - lo[1]) * (int(p[:, 0].max() - lo[0]) + 1) + (p[:, 0] - lo[0])
-    if len(np.unique(key)) == len(key):  # no cell visited twice: no loop
-        return p.copy()
-    out: list[tuple[int, int]] = []
-    where: dict[tuple[int, int], int] = {}
-    for x, y in p.tolist():
-        c = (x, y)
-        j = where.get(c)
-        if j is not None:
-            for dropped in out[j + 1 :]:
-                where.pop(dropped, None)
-            del out[j + 1 :]
+    return p[_kept_nodes(key)]
+
+
+@njit(cache=True)
+def _kept_nodes(key):
+    """Indices of the nodes :func:`remove_loops` keeps, for one int key per cell: walk the path,
+    and at a cell already on the kept route cut the route back to its first visit."""
+    pos = Dict.empty(types.int64, types.int64)  # key -> its index in the kept route
+    out = np.empty(len(key), np.int64)
+    m = 0
+    for i in range(len(key)):
+        k = key[i]
+        j = pos.get(k, -1)
+        if j >= 0:
+            for d in range(j + 1, m):
+                pos.pop(key[out[d]])
+            m = j + 1
             continue
-        where[c] = len(out)
-        out.append(c)
-    return np.asarray(out, np.int64).reshape(-1, 2)
+        pos[k] = m
+        out[m] = i
+        m += 1
+    return out[:m]
 
 
 _NO_CELLS = readonly(np.zeros((0, 2), np.int64))
 _NO_TRACE = QLearningTrace()
-
-
-def _min_clear(field: np.ndarray, cells: np.ndarray) -> float:
-    if len(cells) == 0:
-        return math.inf
-    return float(field[cells[:, 1], cells[:, 0]].min())
 
 
 # ---------------------------------------------------------------------------------------------
@@ -923,7 +941,7 @@ def _field(grid: GridMap, clearance: np.ndarray | None) -> np.ndarray:
     return c
 
 
-@dataclass
+@dataclass(slots=True)
 class _Job:
     """One segment's learning, prepared in Python (:func:`_prepare`) so that :func:`_run` is only
     compiled code (no GIL) and :func:`_finish` turns its output into a :class:`SegmentRepair`."""
@@ -933,12 +951,17 @@ class _Job:
     old: np.ndarray
     old_min: float
     window: tuple[int, int, int, int]
-    blocked: np.ndarray
-    clear: np.ndarray
-    start: tuple[int, int]
-    goal: tuple[int, int]
-    safe_threshold: float | None
-    kwargs: dict
+    blocked: np.ndarray = None  # type: ignore[assignment]
+    clear: np.ndarray = None  # type: ignore[assignment]
+    start: tuple[int, int] = (0, 0)
+    goal: tuple[int, int] = (0, 0)
+    safe_threshold: float | None = None
+    improve: tuple[float, bool] | None = None  # later rounds: (threshold [cells], strict) of the "improves" rule
+    x0: int = 0
+    y0: int = 0
+    max_steps: int = 0
+    seed: int = 0
+    kwargs: dict = None  # type: ignore[assignment]  # the params' and round's keywords (_kernel_kwargs)
     time_s: float = 0.0  # wall time spent on this segment so far [s]
     out: tuple | None = None  # _solve's output; None when the safe-route check said no
 
@@ -953,47 +976,74 @@ def _keep(job: _Job, reason: str, new=None, new_min: float = math.nan, trace: QL
     )
 
 
-def _prepare(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearningParams,
-             round_index: int = 0, safe_threshold_cells: float | None = None, *,
-             clearance: np.ndarray) -> SegmentRepair | _Job:
-    """The Python half of one segment's re-plan before learning: the window and the kernel's
-    arguments (a :class:`_Job`), or the final :class:`SegmentRepair` when there is nothing to learn.
+def _prepare(grid: GridMap, p: np.ndarray, segs: Sequence[UnsafeSegment], params: QLearningParams,
+             round_index: int, thresholds: Sequence[float | None], *,
+             clearance: np.ndarray, improve: tuple[float, bool] | None = None) -> list[SegmentRepair | _Job]:
+    """The Python half of the re-plan of each segment of ``segs`` (segments of the path ``p``)
+    before learning: the window and the kernel's arguments (a :class:`_Job`), or the final
+    :class:`SegmentRepair` when there is nothing to learn. Every segment's old route bounds and min
+    clearance come from one pass over the path (``reduceat``).
 
     ``round_index`` scales the window margin by ``round_index + 1`` (linear growth, as
     ``QLearningParams.window_margin_cells`` says; ours, the paper has no window) and the clearance
     weight by ``round_clearance_growth**round_index`` and is mixed into the seed (round 0 is
-    :func:`replan_segment` itself). With ``safe_threshold_cells`` the segment is kept, without
-    learning, unless the window holds a route whose every node between the end points has a
-    clearance above it (later rounds: nothing left to gain)."""
+    :func:`replan_segment` itself). With a threshold (``thresholds[i]`` not None) segment ``i`` is
+    kept, without learning, unless the window holds a route whose every node between the end points
+    has a clearance above it (later rounds: nothing left to gain). ``improve`` (later rounds of
+    :func:`repair_path`: its segment threshold and ``strict``) makes :func:`_finish` keep an
+    accepted route that does not improve on the current one."""
     t0 = time.perf_counter()
-    ss, sg = segment.sub_start_index, segment.sub_goal_index
-    old = p[ss : sg + 1]
-    old_min = _min_clear(clearance, old[1:-1])
+    n_seg = len(segs)
+    if n_seg == 0:
+        return []
+    ss = np.fromiter((s.sub_start_index for s in segs), np.int64, n_seg)
+    sg = np.fromiter((s.sub_goal_index for s in segs), np.int64, n_seg)
+    # reduceat over [ss, sg] (old route, inclusive) and [ss + 1, sg) (its replaceable nodes); one
+    # extra row so that the index len(p) is valid. A pair with i >= j gives row i: only for the
+    # routes with nothing to re-plan (sg - ss < 2), whose minimum is then set to inf.
+    ext = np.concatenate([p, p[-1:]])
+    bounds = np.stack([ss, sg + 1], axis=1).ravel()
+    lo = np.minimum.reduceat(ext, bounds, axis=0)[0::2].tolist()
+    hi = np.maximum.reduceat(ext, bounds, axis=0)[0::2].tolist()
+    cv = np.append(clearance[p[:, 1], p[:, 0]], math.inf)
+    mins = np.minimum.reduceat(cv, np.stack([ss + 1, sg], axis=1).ravel())[0::2]
+    mins[sg - ss < 2] = math.inf
+    old_mins = mins.tolist()
     m = int(params.window_margin_cells) * (round_index + 1)
-    lo, hi = old.min(axis=0).tolist(), old.max(axis=0).tolist()
-    x0, y0 = max(0, lo[0] - m), max(0, lo[1] - m)
-    x1, y1 = min(grid.width - 1, hi[0] + m), min(grid.height - 1, hi[1] + m)
-    win = (x0, y0, x1, y1)
-    job = _Job(segment=segment, round_index=round_index, old=old, old_min=old_min, window=win,
-               blocked=_NO_BLOCKED, clear=_NO_CLEAR, start=(0, 0), goal=(0, 0), safe_threshold=None, kwargs={})
-    if sg - ss < 2:
-        return _keep(job, "nothing to re-plan: the unsafe run is only the fixed start or goal node", t0=t0)
-    n_win = (x1 - x0 + 1) * (y1 - y0 + 1)
-    if n_win > params.max_window_cells:
-        return _keep(job, f"window of {n_win} cells exceeds max_window_cells={params.max_window_cells}",
-                     trace=_window_only(win), t0=t0)
-    blocked = np.ascontiguousarray(grid.occupancy[y0 : y1 + 1, x0 : x1 + 1])
-    clear = np.ascontiguousarray(clearance[y0 : y1 + 1, x0 : x1 + 1])  # inf (no obstacle) is fine: never short
-    h, w = blocked.shape
-    max_steps = int(params.max_steps_per_episode) if params.max_steps_per_episode is not None else 4 * (w + h)
-    seed = (int(params.seed) * 0x9E3779B1 + 0x632BE5AB * (segment.first_index + 1) + 0x2545F491 * round_index) % (2**63)
-    job.blocked, job.clear = blocked, clear
-    job.start = (segment.sub_start[0] - x0, segment.sub_start[1] - y0)
-    job.goal = (segment.sub_goal[0] - x0, segment.sub_goal[1] - y0)
-    job.safe_threshold = None if safe_threshold_cells is None else float(safe_threshold_cells)
-    job.kwargs = dict(_kernel_kwargs(params, round_index), x0=x0, y0=y0, max_steps=max_steps, seed=seed)
-    job.time_s = time.perf_counter() - t0
-    return job
+    kw = _kernel_kwargs(params, round_index)
+    w_max, h_max = grid.width - 1, grid.height - 1
+    occ = grid.occupancy
+    shared = (time.perf_counter() - t0) / n_seg  # the one pass, shared out
+    out: list[SegmentRepair | _Job] = []
+    for k, segment in enumerate(segs):
+        t1 = time.perf_counter()
+        a, b = int(ss[k]), int(sg[k])
+        (lx, ly), (hx, hy) = lo[k], hi[k]
+        x0, y0 = max(0, lx - m), max(0, ly - m)
+        x1, y1 = min(w_max, hx + m), min(h_max, hy + m)
+        win = (x0, y0, x1, y1)
+        job = _Job(segment, round_index, p[a : b + 1], old_mins[k], win, time_s=shared)
+        if b - a < 2:
+            out.append(_keep(job, "nothing to re-plan: the unsafe run is only the fixed start or goal node", t0=t1))
+            continue
+        n_win = (x1 - x0 + 1) * (y1 - y0 + 1)
+        if n_win > params.max_window_cells:
+            out.append(_keep(job, f"window of {n_win} cells exceeds max_window_cells={params.max_window_cells}",
+                             trace=_window_only(win), t0=t1))
+            continue
+        job.blocked = np.ascontiguousarray(occ[y0 : y1 + 1, x0 : x1 + 1])
+        job.clear = np.ascontiguousarray(clearance[y0 : y1 + 1, x0 : x1 + 1])  # inf (no obstacle) is fine: never short
+        h, w = y1 - y0 + 1, x1 - x0 + 1
+        job.max_steps = int(params.max_steps_per_episode) if params.max_steps_per_episode is not None else 4 * (w + h)
+        job.seed = (int(params.seed) * 0x9E3779B1 + 0x632BE5AB * (segment.first_index + 1) + 0x2545F491 * round_index) % (2**63)
+        job.start = (segment.sub_start[0] - x0, segment.sub_start[1] - y0)
+        job.goal = (segment.sub_goal[0] - x0, segment.sub_goal[1] - y0)
+        thr = thresholds[k]
+        job.safe_threshold = None if thr is None else float(thr)
+        job.x0, job.y0, job.kwargs, job.improve = x0, y0, kw, improve
+        job.time_s += time.perf_counter() - t1
+        out.append(job)
+    return out
 
 
 def _kernel_kwargs(params: QLearningParams, round_index: int) -> dict:
@@ -1041,7 +1091,8 @@ def _run(job: _Job) -> None:
             job.blocked, job.clear, job.safe_threshold + 1e-9, sx, sy, gx, gy):
         job.out = None
     else:
-        job.out = _solve(job.blocked, job.clear, sx, sy, gx, gy, **job.kwargs)
+        job.out = _solve(job.blocked, job.clear, sx, sy, gx, gy, x0=job.x0, y0=job.y0, max_steps=job.max_steps,
+                         seed=job.seed, **job.kwargs)
     job.time_s += time.perf_counter() - t0
 
 
@@ -1053,21 +1104,28 @@ def _finish(job: _Job, clearance: np.ndarray) -> SegmentRepair:
         assert job.safe_threshold is not None
         return _keep(job, f"no route in the round {job.round_index} window keeps a clearance above "
                           f"{job.safe_threshold:.2f} cells", trace=_window_only(win), t0=t0)
-    (ok, policy, max_q, returns, lengths, tr_pts, tr_len, tr_ep, new, status, g_pts, g_len, g_ep) = job.out
+    (ok, policy, max_q, returns, lengths, tr_pts, tr_len, tr_ep, new, status, g_pts, g_len, g_ep, route_min) = job.out
     if not ok:
         return _keep(job, "no collision-free route in the window", trace=_window_only(win), t0=t0)
-    trace = QLearningTrace(
-        window=win, returns=returns.astype(np.float32), episode_lengths=lengths, episodes=tr_ep,
+    trace = QLearningTrace._own(
+        window=win, returns=returns, episode_lengths=lengths, episodes=tr_ep,
         points=tr_pts, lengths=tr_len, policy=policy, max_q=max_q,
         greedy_episodes=g_ep, greedy_points=g_pts, greedy_lengths=g_len,
     )
-    new_min = _min_clear(clearance, new[1:-1]) if status == 0 else math.nan
+    new_min = float(route_min) if status == 0 else math.nan  # the window's clearance is the field's
     if status != 0:
         why = "it hit an obstacle or the window edge" if status == 1 else "it ran into a loop"
         return _keep(job, f"greedy rollout did not reach the sub-goal ({why})", new, new_min, trace, t0=t0)
     if new_min < job.old_min - 1e-9:
         return _keep(job, f"new segment's min clearance {new_min:.2f} < old {job.old_min:.2f}", new, new_min, trace,
                      t0=t0)
+    if job.improve is not None:  # a later round: the route must also improve on the current one
+        thr, strict = job.improve
+        n_old, n_new = _n_unsafe(clearance, job.old[1:-1], thr, strict), _n_unsafe(clearance, new[1:-1], thr, strict)
+        if not (new_min > job.old_min + 1e-9 or (new_min >= job.old_min - 1e-9 and n_new < n_old)):
+            return _keep(job, f"round {job.round_index} route does not improve on the current one (min clearance "
+                              f"{new_min:.2f} vs {job.old_min:.2f}, {n_new} vs {n_old} nodes <= threshold)",
+                         new, new_min, trace, t0=t0)
     return SegmentRepair(
         segment=job.segment, accepted=True, reason="", old_cells=job.old, new_cells=new,
         old_min_clearance_cells=job.old_min, new_min_clearance_cells=new_min,
@@ -1075,12 +1133,21 @@ def _finish(job: _Job, clearance: np.ndarray) -> SegmentRepair:
     )
 
 
+def _n_unsafe(clearance: np.ndarray, cells: np.ndarray, thr: float, strict: bool) -> int:
+    """Nodes of ``cells`` at or below the segment threshold (below it when ``strict``), as
+    :func:`~core.safety.segments.find_unsafe_segments` counts them."""
+    if len(cells) == 0:
+        return 0
+    c = clearance[cells[:, 1], cells[:, 0]]
+    return int(np.count_nonzero(c < thr - 1e-9 if strict else c <= thr + 1e-9))
+
+
 def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearningParams,
             round_index: int = 0, safe_threshold_cells: float | None = None, *,
             clearance: np.ndarray) -> SegmentRepair:
     """:func:`replan_segment` after validation, on this thread: :func:`_prepare`, :func:`_run`,
     :func:`_finish`."""
-    job = _prepare(grid, p, segment, params, round_index, safe_threshold_cells, clearance=clearance)
+    job = _prepare(grid, p, [segment], params, round_index, [safe_threshold_cells], clearance=clearance)[0]
     if isinstance(job, SegmentRepair):
         return job
     _run(job)
@@ -1095,14 +1162,16 @@ def resolve_workers(workers: int | None) -> int:
 
 
 def _replan_all(grid: GridMap, cur: np.ndarray, segs: Sequence[UnsafeSegment], params: QLearningParams,
-                round_index: int, clear: np.ndarray, workers: int) -> list[SegmentRepair]:
+                round_index: int, clear: np.ndarray, workers: int,
+                improve: tuple[float, bool] | None = None) -> list[SegmentRepair]:
     """One round: a re-plan of every segment of ``cur`` (they are disjoint and each learns alone).
     The windows are cut here (:func:`_prepare`), the compiled learning of up to ``workers`` segments
     runs side by side on threads (:func:`_run` holds no GIL, so the threads never wait on Python
     work), and the results are built here (:func:`_finish`), in ``segs`` order whatever order the
     segments ran in. The largest windows start first, so a long one is not left for last."""
-    prepared = [_prepare(grid, cur, s, params, round_index, None if round_index == 0 else s.min_clearance_cells,
-                         clearance=clear) for s in segs]
+    prepared = _prepare(grid, cur, segs, params, round_index,
+                        [None if round_index == 0 else s.min_clearance_cells for s in segs], clearance=clear,
+                        improve=improve)
     jobs = [j for j in prepared if isinstance(j, _Job)]
     n = min(workers, len(jobs))
     if n <= 1:
@@ -1192,31 +1261,14 @@ def repair_path(
     loops = 0
     rounds = 0
     clear = _field(grid, clearance)
-    thr = float(seg_threshold_cells)
-
-    def n_unsafe(cells: np.ndarray) -> int:  # as find_unsafe_segments
-        c = clear[cells[:, 1], cells[:, 0]]
-        return int(np.count_nonzero(c < thr - 1e-9 if strict else c <= thr + 1e-9))
+    thr = check_number("seg_threshold_cells", seg_threshold_cells, lo=0.0, unit="cells")
 
     for k in range(int(params.repair_rounds)):
-        segs = find_unsafe_segments(grid, cur, threshold_cells=seg_threshold_cells, clearance=clear, strict=strict)
+        segs = unsafe_segments_of(cur, clear, thr, strict)  # as find_unsafe_segments; cur is checked
         if not segs:
             break
         rounds += 1
-        reps = []
-        for s, r in zip(segs, _replan_all(grid, cur, segs, params, k, clear, n_workers)):
-            if k > 0 and r.accepted:
-                old_in, new_in = r.old_cells[1:-1], r.new_cells[1:-1]
-                n_old = n_unsafe(old_in)
-                n_new = n_unsafe(new_in) if len(new_in) else 0
-                better = r.new_min_clearance_cells > r.old_min_clearance_cells + 1e-9 or (
-                    r.new_min_clearance_cells >= r.old_min_clearance_cells - 1e-9 and n_new < n_old)
-                if not better:
-                    r = dataclasses.replace(r, accepted=False, reason=(
-                        f"round {k} route does not improve on the current one (min clearance "
-                        f"{r.new_min_clearance_cells:.2f} vs {r.old_min_clearance_cells:.2f}, "
-                        f"{n_new} vs {n_old} nodes <= threshold)"))
-            reps.append(r)
+        reps = _replan_all(grid, cur, segs, params, k, clear, n_workers, None if k == 0 else (thr, strict))
         all_segs.extend(segs)
         all_reps.extend(reps)
         if not any(r.accepted for r in reps):

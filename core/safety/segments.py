@@ -134,42 +134,44 @@ def find_unsafe_segments(
     """
     t = _threshold_cells(grid, threshold_cells, threshold_m)
     p = check_path_cells(grid, path_cells)
-    n = len(p)
-    if n == 0:
-        return ()
     field = grid.clearance_cells if clearance is None else clearance
     if field.shape != grid.shape:
         raise ValueError(f"clearance field shape {field.shape} does not match the map's {grid.shape}")
+    return unsafe_segments_of(p, field, t, strict)
+
+
+def unsafe_segments_of(p: np.ndarray, field: np.ndarray, threshold_cells: float,
+                       strict: bool = False) -> tuple[UnsafeSegment, ...]:
+    """:func:`find_unsafe_segments` on arguments already checked: ``p`` an int64 ``(N, 2)`` path on
+    the map of ``field`` ``[H, W]`` [cells], ``threshold_cells`` a number (for the repair loop,
+    which calls it on paths it built itself)."""
+    n = len(p)
+    if n == 0:
+        return ()
+    t = threshold_cells
     clear = field[p[:, 1], p[:, 0]]
     unsafe = clear < t - 1e-9 if strict else clear <= t + 1e-9
     if not unsafe.any():
         return ()
     # Run boundaries: where the unsafe flag switches on (+1) and off (-1).
-    d = np.diff(np.concatenate([[0], unsafe.astype(np.int8), [0]]))
-    firsts = np.nonzero(d == 1)[0]
-    lasts = np.nonzero(d == -1)[0] - 1
+    d = np.diff(unsafe, prepend=False, append=False).nonzero()[0]
+    firsts, lasts = d[0::2], d[1::2] - 1
     # each run's minimum: reduceat over [first, last + 1) (every other slice is a safe gap)
-    bounds = np.stack([firsts, lasts + 1], axis=1).ravel()
-    mins = np.minimum.reduceat(clear, bounds[bounds < n] if bounds[-1] >= n else bounds)[0::2].tolist()
+    bounds = d if d[-1] < n else d[:-1]
+    mins = np.minimum.reduceat(clear, bounds)[0::2].tolist()
+    ro = p.copy()  # the runs' cells are read-only views of one copy
+    ro.setflags(write=False)
     xy = p.tolist()
     out = []
+    new = object.__new__
     for f, l, mc in zip(firsts.tolist(), lasts.tolist(), mins):
         ss = f - 1 if f > 0 else 0
         sg = l + 1 if l < n - 1 else n - 1
-        cells = p[f : l + 1].copy()
-        cells.setflags(write=False)
-        out.append(
-            UnsafeSegment(
-                first_index=f,
-                last_index=l,
-                sub_start_index=ss,
-                sub_goal_index=sg,
-                sub_start=(xy[ss][0], xy[ss][1]),
-                sub_goal=(xy[sg][0], xy[sg][1]),
-                cells=cells,
-                min_clearance_cells=float(mc),
-                touches_start=f == 0,
-                touches_goal=l == n - 1,
-            )
+        seg = new(UnsafeSegment)  # a frozen dataclass: its fields set directly, as __init__ would
+        seg.__dict__.update(
+            first_index=f, last_index=l, sub_start_index=ss, sub_goal_index=sg,
+            sub_start=(xy[ss][0], xy[ss][1]), sub_goal=(xy[sg][0], xy[sg][1]), cells=ro[f : l + 1],
+            min_clearance_cells=float(mc), touches_start=f == 0, touches_goal=l == n - 1,
         )
+        out.append(seg)
     return tuple(out)
