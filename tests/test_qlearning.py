@@ -167,8 +167,10 @@ def test_trace_is_bounded_and_consistent():
     assert 2 <= len(tr.episodes) <= 10
     assert tr.episodes[0] == 0 and tr.episodes[-1] == 136
     assert np.all(np.diff(tr.episodes) > 0)
-    assert tr.points.shape == (len(tr.episodes), 5, 2)
     assert np.all(tr.lengths <= 5) and np.all(tr.lengths >= 2)
+    assert tr.points.shape == (len(tr.episodes), tr.lengths.max(), 2)  # padded to the longest kept
+    for pts, n in [(tr.points, tr.lengths), (tr.greedy_points, tr.greedy_lengths)]:
+        assert not any(pts[i, k:].any() for i, k in enumerate(n.tolist()))  # zeros past each length
     x0, y0, x1, y1 = tr.window
     h, w = y1 - y0 + 1, x1 - x0 + 1
     assert tr.policy.shape == (h, w) and tr.max_q.shape == (h, w)

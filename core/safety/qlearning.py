@@ -442,12 +442,17 @@ def _store(ids, lens, eps, k, e, traj, m):
 @njit(cache=True, nogil=True)
 def _cells(ids, lens, n, width, x0, y0):
     """The first ``n`` stored routes as grid cells ``[x, y]`` (window offset added), zero-padded past
-    each one's length: ``(n, P, 2)``."""
-    out = np.zeros((n, ids.shape[1], 2), np.int32)
+    each one's length to the longest: ``(n, P, 2)``, ``P = max(lens[:n])``."""
+    p = 0
+    for k in range(n):
+        p = max(p, lens[k])
+    out = np.zeros((n, p, 2), np.int32)
     for k in range(n):
         for i in range(lens[k]):
-            out[k, i, 0] = ids[k, i] % width + x0
-            out[k, i, 1] = ids[k, i] // width + y0
+            v = ids[k, i]
+            y = v // width
+            out[k, i, 0] = v - y * width + x0
+            out[k, i, 1] = y + y0
     return out
 
 
@@ -721,7 +726,8 @@ class QLearningTrace:
     episodes: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
     """Indices of the episodes whose trajectories are kept, ``(K,)``."""
     points: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 2), np.int32))
-    """``(K, P, 2)`` kept trajectories (padded with zeros past ``lengths``)."""
+    """``(K, P, 2)`` kept trajectories, padded with zeros past ``lengths``; ``P = max(lengths)``
+    (at most ``trace_max_points``)."""
     lengths: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
     """``(K,)`` number of valid points of each kept trajectory."""
     policy: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), np.int8))
@@ -733,7 +739,8 @@ class QLearningTrace:
     ``check_every`` episodes; at most ``trace_max_greedy`` kept, the last check included)."""
     greedy_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 2), np.int32))
     """``(G, P, 2)`` the greedy routes from the sub-start (reaching the sub-goal or not: it ends
-    where the greedy policy hit a wall or looped), subsampled to ``trace_max_points``."""
+    where the greedy policy hit a wall or looped), subsampled to ``trace_max_points``; padded with
+    zeros past ``greedy_lengths``, ``P = max(greedy_lengths)``."""
     greedy_lengths: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
     """``(G,)`` number of valid points of each kept greedy route."""
 
