@@ -132,6 +132,38 @@ def test_mover_meets_the_robot_and_is_avoided():
     assert sum(gap < 0.8 for gap in gaps) >= 3, gaps
 
 
+@pytest.mark.parametrize("seed", [0, 3])
+def test_dry_run_stops_past_the_latest_crossing_and_times_the_mover_as_a_full_one(seed):
+    """The dry run only times the mover, so it ends (``until_m``) once the robot is past the
+    latest possible crossing: the drive up to there is the full dry run's, and the mover is the one
+    a dry run to the goal would have timed."""
+    from dataclasses import replace
+
+    from core.control.scenario import timed_scenario
+
+    g = load_map("tunnel:7")
+    pp = plan_for_tracking(g, g.meta["start"], g.meta["goal"])
+    p, d = ScenarioParams(), DwaParams()
+    planner = make_replanner(robot=R, margin_m=d.safety_margin_m)
+    sc0 = paper_scenario(g, pp.path_m, seed=seed, params=p, robot=R)
+    w0 = replace(sc0.world, movers=())
+    until = p.mover_fraction[1] * TrackPath.from_points(sc0.path_m).length_m + p.arrival_match_m + 1.0
+    run = dict(robot=R, dwa=d, sim=SimParams(record_fan=False), planner=planner)
+    full = simulate(g, w0, sc0.path_m, sc0.start_state, sc0.goal_m, **run)
+    short = simulate(g, w0, sc0.path_m, sc0.start_state, sc0.goal_m, until_m=until, **run)
+    assert full.metrics.reason == "goal" and short.metrics.reason == "passed"
+    assert short.events[-1].kind == "passed" and "passed" in EVENT_KINDS
+    n = len(short.trajectory)
+    assert n < 0.8 * len(full.trajectory)
+    assert np.array_equal(short.trajectory, full.trajectory[:n])
+    assert TrackPath.from_points(sc0.path_m).project(short.trajectory[-1, 1:3])[0] >= until
+    timed = timed_scenario(g, pp.path_m, seed=seed, robot=R, dwa=d, scenario=p, planner=planner)
+    ref = paper_scenario(g, pp.path_m, seed=seed, params=p, robot=R, arrival=full.trajectory[:, :3])
+    assert timed.world.movers == ref.world.movers and timed.notes == ref.notes
+    with pytest.raises(ValueError, match="until_m"):
+        simulate(g, w0, sc0.path_m, sc0.start_state, sc0.goal_m, until_m=-1.0, **run)
+
+
 def test_mover_is_on_the_path_when_the_dry_run_robot_passes():
     """``arrival`` times the mover: at the dry run's time of nearest approach it is on the crossing
     (closed-form route, no robot to yield to), for back-and-forth and one-way movers alike."""

@@ -525,17 +525,20 @@ def timed_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, robot: Robot
                    planner=None) -> Scenario:
     """:func:`paper_scenario` on ``path_m``, with the mover timed as ``scenario.mover_timing`` says.
 
-    With ``"dry-run"`` the robot first drives the scenario without the mover (up to the mover's
-    latest possible crossing), and the mover is timed to meet it there; the placement is the same.
+    With ``"dry-run"`` the robot first drives the scenario without the mover, until it is past the
+    mover's latest possible crossing (``mover_fraction[1]`` of the path, plus
+    ``arrival_match_m``), and the mover is timed to meet it where it first came to the crossing;
+    the placement is the same.
     """
     sc = paper_scenario(grid, path_m, seed=seed, params=scenario, robot=robot)
     if scenario.mover_timing == "dry-run" and len(sc.world.movers):
-        # the same world without the mover; long enough to pass the latest possible crossing
+        # the same world without the mover, driven until past the latest possible crossing (the
+        # rest of the drive cannot time the mover); the timeout as before, should it never get there
         w0 = replace(sc.world, movers=())
         reach_m = scenario.mover_fraction[1] * TrackPath.from_points(sc.path_m).length_m
         dry_sim = replace(sim, record_fan=False, timeout_s=15.0 + 3.0 * reach_m / robot.v_max_mps)
         dry = simulate(grid, w0, sc.path_m, sc.start_state, sc.goal_m, robot=robot, dwa=dwa, recovery=recovery,
-                       sim=dry_sim, planner=planner)
+                       sim=dry_sim, planner=planner, until_m=reach_m + scenario.arrival_match_m + 1.0)
         sc = paper_scenario(grid, path_m, seed=seed, params=scenario, robot=robot, arrival=dry.trajectory[:, :3])
     return sc
 

@@ -37,7 +37,7 @@ import numpy as np
 from ..clearance.field import EXACT_M, ClearanceField, clearance_field
 from ..grid import GridMap
 from ..results import readonly
-from ..params import param, validate_params
+from ..params import check_number, param, validate_params
 from .dwa import DwaParams, RecoveryParams, exact_clearance_needed_m
 from .path import TrackPath
 from .robot import RobotParams, RobotState, arc_rollout
@@ -46,7 +46,7 @@ from .world import World
 
 __all__ = ["SimParams", "Event", "TrackMetrics", "TrackResult", "simulate", "EVENT_KINDS", "Planner"]
 
-EVENT_KINDS = ("sensed", "replan", "stuck", "recovered", "collision", "goal", "timeout")
+EVENT_KINDS = ("sensed", "replan", "stuck", "recovered", "collision", "goal", "timeout", "passed")
 """Kinds of :class:`Event` (a run that gives up after repeated stuck recoveries ends with a
 "stuck" event whose detail says so)."""
 
@@ -100,7 +100,7 @@ class TrackMetrics:
     success: bool
     """Goal reached without collision."""
     reason: str
-    """"goal", "collision", "stuck" or "timeout"."""
+    """"goal", "collision", "stuck", "timeout", or "passed" (a run with ``until_m`` that got there)."""
     time_to_goal_s: float
     """Simulated time [s] at the goal (``nan`` when not reached)."""
     duration_s: float
@@ -232,6 +232,7 @@ def simulate(
     sim: SimParams = SimParams(),
     planner: Planner | None = None,
     disturbances=None,
+    until_m: float | None = None,
 ) -> TrackResult:
     """Track ``path_m`` from ``start_state`` in ``world`` until goal, collision, stuck or timeout.
 
@@ -240,7 +241,9 @@ def simulate(
     it or a stuck recovery asks for it (no re-planning when None). ``disturbances`` (a
     :class:`~core.control.disturbances.Disturbances`) adds pose noise, actuation delay and slip,
     sensing noise and dropouts; its pedestrians must already be in ``world``
-    (:meth:`~core.control.disturbances.Disturbances.with_pedestrians`).
+    (:meth:`~core.control.disturbances.Disturbances.with_pedestrians`). ``until_m`` [m] ends the
+    run (``reason`` "passed") once the robot's projection onto ``path_m`` is that far along it, for
+    a run that only needs the first part of the drive (the scenario's dry run).
     """
     if not isinstance(grid_known, GridMap):
         raise ValueError(f"grid_known must be a GridMap, got {type(grid_known).__name__}")
@@ -255,6 +258,8 @@ def simulate(
     if not np.isfinite(goal).all():
         raise ValueError(f"goal_m must be finite, got {goal_m!r}")
     timeout = sim.timeout_s if sim.timeout_s is not None else 30.0 + 4.0 * path.length_m / robot.v_max_mps
+    if until_m is not None:
+        until_m = check_number("until_m", until_m, lo=0.0, unit="m")
     dt = dwa.dt_s
     n_max = int(math.ceil(timeout / dt - 1e-9))
 
@@ -431,6 +436,10 @@ def simulate(
         if np.hypot(*(state.xy - goal)) <= sim.goal_tolerance_m:
             ev("goal", f"reached in {t:.1f} s")
             reason, t_goal = "goal", t
+            break
+        if until_m is not None and path.project(state.xy)[0] >= until_m:
+            ev("passed", f"{until_m:.2f} m along the path")
+            reason = "passed"
             break
     else:
         if n_max > 0:
