@@ -198,3 +198,36 @@ def test_small_lattices_are_built_whole_at_the_first_query():
     f.ensure_disc((0.0, 1.0), 0.2)
     assert (f.tiles.table >= 0).all()
     assert np.array_equal(full_dist(f), full_dist(ClearanceField.build(g)))
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000), tiles_only=st.booleans())
+def test_tiles_hold_scipys_edt_of_the_lattice_bit_for_bit(seed, tiles_only):
+    """The tiles are filled from the feature transform alone (compiled); their distances equal
+    scipy's distance_transform_edt of the whole lattice, as float32, bit for bit, wherever a tile
+    holds a feature, and each feature is a lattice point at that distance inside an obstacle."""
+    from scipy import ndimage
+
+    g = blobs(seed % 50, shape=(60, 70))
+    f = clearance_field(GridMap(g.occupancy, resolution=g.resolution, origin=g.origin), exact_m=0.3)
+    t = f.tiles
+    if tiles_only:
+        with tiled():
+            t.build_many([tuple(v) for v in np.argwhere(t.table < 0)])
+    else:
+        t.build_all_from_full()
+    mask = field_module._lattice_mask(g.occupancy, t.sub)
+    ref = ndimage.distance_transform_edt(~mask, sampling=1.0 / t.sub).astype(np.float32)
+    got = full_dist(f)
+    feat = np.empty((t.lh, t.lw), np.int64)
+    for ty, tx in np.argwhere(t.table >= 0):
+        a0, a1 = ty * t.tl, min(t.lh, (ty + 1) * t.tl)
+        b0, b1 = tx * t.tl, min(t.lw, (tx + 1) * t.tl)
+        feat[a0:a1, b0:b1] = t.feat[t.table[ty, tx], : a1 - a0, : b1 - b0]
+    has = feat >= 0
+    assert has.any() and np.array_equal(got[has], ref[has])
+    assert (got[~has] <= ref[~has]).all() and (ref[~has] >= t.reach - 1e-6).all()
+    fi, fj = np.divmod(feat[has], t.lw)
+    assert mask[fi, fj].all()
+    ii, jj = np.nonzero(has)
+    assert np.array_equal(np.sqrt(((fi - ii) / t.sub) ** 2 + ((fj - jj) / t.sub) ** 2).astype(np.float32), got[has])

@@ -320,6 +320,42 @@ def _window_edt(occ: np.ndarray, sub: int, cy0: int, cy1: int, cx0: int, cx1: in
     return d, idx[0].astype(np.int64) + sub * cy0, idx[1].astype(np.int64) + sub * cx0
 
 
+def _window_ft(occ: np.ndarray, sub: int, cy0: int, cy1: int, cx0: int, cx1: int) -> np.ndarray | None:
+    """The feature transform (``(2, h, w)`` int32, window-local lattice row/column of the nearest
+    obstacle lattice point) over the lattice of cells ``cy0..cy1 x cx0..cx1``, as
+    :func:`_window_edt` computes it; None when the window holds no obstacle."""
+    mask = _lattice_mask(occ[cy0:cy1 + 1, cx0:cx1 + 1], sub)
+    if not mask.any():
+        return None
+    return ndimage.distance_transform_edt(~mask, sampling=1.0 / sub, return_distances=False, return_indices=True)
+
+
+@njit(cache=True)
+def _fill_tile(d, f, ft, a0, a1, b0, b1, wi0, wj0, s, cap, lw):
+    """A tile's slot (``d`` float32 [cells], ``f`` flat global feature index) for the global lattice
+    rows ``a0..a1-1`` and columns ``b0..b1-1`` from a window's feature transform ``ft`` (window point
+    (0, 0) is global (wi0, wj0)): the distance computed as ``scipy.ndimage.distance_transform_edt``
+    computes it from its feature transform (the same float64 operations, ``s`` = the sampling),
+    values above ``cap`` as ``cap`` with no feature. The rest of the slot (an edge tile's part
+    beyond the lattice, never read) is 0 / -1."""
+    d[:, :] = 0.0
+    f[:, :] = -1
+    for a in range(a1 - a0):
+        ia = a0 + a - wi0
+        for b in range(b1 - b0):
+            jb = b0 + b - wj0
+            fi = ft[0, ia, jb]
+            fj = ft[1, ia, jb]
+            di = float(fi - ia) * s
+            dj = float(fj - jb) * s
+            dd = math.sqrt(di * di + dj * dj)
+            if dd > cap:
+                d[a, b] = cap
+            else:
+                d[a, b] = dd
+                f[a, b] = (fi + wi0) * lw + (fj + wj0)
+
+
 class _Pool:
     """Append-only storage of tiles, shared by a field and the fields derived from it by sensing:
     a tile is never changed once written (a changed tile is a new slot), so every field's table
@@ -409,9 +445,9 @@ class _Tiles:
         cy0, cy1 = max(0, i0 // sub - 1 - m), min(h - 1, (i1 - 1) // sub + 1 + m)
         cx0, cx1 = max(0, j0 // sub - 1 - m), min(w - 1, (j1 - 1) // sub + 1 + m)
         whole = cy0 == 0 and cx0 == 0 and cy1 == h - 1 and cx1 == w - 1  # nothing beyond: exact everywhere
-        edt = _window_edt(self.occ, sub, cy0, cy1, cx0, cx1)
+        ft = _window_ft(self.occ, sub, cy0, cy1, cx0, cx1)
         cap = math.inf if whole else float(m)
-        for ty, tx in missing:
+        for ty, tx in missing.tolist():
             if self.table[ty, tx] >= 0:
                 continue
             a0, a1 = ty * tl, min(self.lh, (ty + 1) * tl)
@@ -419,16 +455,11 @@ class _Tiles:
             (k,) = self._slots(1)
             d = self.dist[k]
             f = self.feat[k]
-            d[:] = 0.0  # the part of an edge tile beyond the lattice is never read; keep it defined
-            f[:] = -1
-            if edt is None:
+            if ft is None:
                 d[:] = cap
                 f[:] = -1
             else:
-                dd, fi, fj = (x[a0 - sub * cy0:a1 - sub * cy0, b0 - sub * cx0:b1 - sub * cx0] for x in edt)
-                far = dd > cap
-                d[: a1 - a0, : b1 - b0] = np.where(far, cap, dd)
-                f[: a1 - a0, : b1 - b0] = np.where(far, -1, fi * self.lw + fj)
+                _fill_tile(d, f, ft, a0, a1, b0, b1, sub * cy0, sub * cx0, 1.0 / sub, cap, self.lw)
             self.pool.dmax[k] = float(d.max())
             self.table[ty, tx] = k
 
@@ -666,12 +697,17 @@ class ClearanceField:
     def with_obstacles(self, cells: np.ndarray, *, cap_m: float | None = None) -> "ClearanceField":
         """The field of ``grid.with_obstacles(cells)``: the built tiles are kept, lowered where the
         new cells come closer (:meth:`_Tiles.derived`); the rest is built from the new grid when
-        asked for. Exact as any field (``cap_m`` is accepted for compatibility and ignored). The
+        asked for. A lattice small enough to be built whole (:attr:`_Tiles.eager`) is built here
+        first, so that this field and the new one share it. Exact as any field (``cap_m`` is accepted for compatibility and ignored). The
         new field is cached for the new grid."""
         c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
         new_grid = self.grid.with_obstacles(c)
         if len(c) == 0:
             return self
+        if self.tiles.eager and self.tiles.n_built == 0:
+            # a small lattice is built whole at its first query either way: build it here, once,
+            # for both fields (the new one lowers the tiles near the new cells) rather than twice
+            self.tiles.build_all_from_full()
         out = ClearanceField(new_grid, self.tiles.derived(new_grid.occupancy, c))
         _FIELDS[new_grid] = out.tiles
         return out
