@@ -21,6 +21,8 @@ Topics of :func:`write_plan_bag`:
 * ``/plan`` again at each global re-plan's time (the first at t = 0);
 * ``/odom`` ``nav_msgs/msg/Odometry``: the robot's pose and velocity (forward, turn rate) in its
   ``base_link`` frame;
+* ``/tf`` ``tf2_msgs/msg/TFMessage``: the same pose as the transform map frame -> ``base_link``
+  (so RViz's TF, robot model and ``base_link``-framed displays follow the robot);
 * ``/cmd_vel`` ``geometry_msgs/msg/Twist``: the command chosen at that step (the velocity the robot
   then drove for one period), and a zero command at the end of the run, so a robot driven by
   ``ros2 bag play`` stops;
@@ -50,7 +52,8 @@ __all__ = ["write_plan_bag", "write_track_bag", "write_spray_bag", "PLAN_TOPICS"
 
 PLAN_TOPICS = {"/map": "nav_msgs/msg/OccupancyGrid", "/plan": "nav_msgs/msg/Path", "/plan_cells": "nav_msgs/msg/Path"}
 """Topics a plan bag holds, with their types."""
-TRACK_TOPICS = {**PLAN_TOPICS, "/odom": "nav_msgs/msg/Odometry", "/cmd_vel": "geometry_msgs/msg/Twist",
+TRACK_TOPICS = {**PLAN_TOPICS, "/odom": "nav_msgs/msg/Odometry", "/tf": "tf2_msgs/msg/TFMessage",
+                "/cmd_vel": "geometry_msgs/msg/Twist",
                 "/obstacles": "visualization_msgs/msg/MarkerArray"}
 """Topics a run bag can hold (``/plan_cells`` only when the tracked path is a cell path)."""
 SPRAY_TOPICS = {"/map": "nav_msgs/msg/OccupancyGrid", "/plan": "nav_msgs/msg/Path",
@@ -148,6 +151,7 @@ def write_track_bag(path: str | Path, grid: GridMap, run: Any, *, stamp_ns: int 
             for i, (t_s, x, y, yaw, v, w) in enumerate(traj):
                 ns = at(t_s)
                 bag.write("/odom", rb.odometry_msg(x, y, yaw, v, w, stamp_ns=ns, frame_id=frame), ns)
+                bag.write("/tf", rb.tf_msg(x, y, yaw, stamp_ns=ns, frame_id=frame), ns)
                 if i + 1 < len(traj):
                     bag.write("/cmd_vel", rb.twist_msg(traj[i + 1, 4], traj[i + 1, 5]), ns)
                 else:

@@ -362,6 +362,14 @@ def test_track_bag_on_a_yawed_map_is_in_the_map_frame(tmp_path):
         q = o.pose.pose.orientation
         assert math.isclose(math.cos(2 * math.atan2(q.z, q.w) - (traj[i, 3] + yaw)), 1.0, abs_tol=1e-12)
         assert o.twist.twist.linear.x == traj[i, 4]  # body frame: unchanged
+        t_tf, tf = msgs["/tf"][i]  # the same pose as map -> base_link, at the same time
+        (tr,) = tf.transforms
+        assert t_tf == t and tr.header.frame_id == o.header.frame_id and tr.child_frame_id == "base_link"
+        assert (tr.header.stamp.sec, tr.header.stamp.nanosec) == (o.header.stamp.sec, o.header.stamp.nanosec)
+        assert [tr.transform.translation.x, tr.transform.translation.y, tr.transform.translation.z] == [
+            o.pose.pose.position.x, o.pose.pose.position.y, 0.0]
+        r = tr.transform.rotation
+        assert [r.x, r.y, r.z, r.w] == [q.x, q.y, q.z, q.w]
         markers = {m.ns: m for m in msgs["/obstacles"][i][1].markers}
         np.testing.assert_allclose([markers["movers"].pose.position.x, markers["movers"].pose.position.y],
                                    ros_cell_centre(origin, yaw, res, 10, 10 + i), atol=1e-9)
@@ -381,10 +389,10 @@ def test_track_out_bag_messages(tmp_path, capsys):
     res = json.loads((tmp_path / "t.json").read_text())
     assert (tmp_path / "tb" / "tb.db3").is_file()
     msgs = _messages(tmp_path / "tb")
-    assert {"/map", "/plan", "/odom", "/cmd_vel", "/obstacles"} <= set(msgs)
+    assert {"/map", "/plan", "/odom", "/tf", "/cmd_vel", "/obstacles"} <= set(msgs)
     traj = np.asarray(res["trajectory"]["rows"])
     odom = msgs["/odom"]
-    assert len(odom) == len(traj)
+    assert len(odom) == len(traj) == len(msgs["/tf"])
     t0 = odom[0][0]
     got = np.array([[(t - t0) / 1e9, o.pose.pose.position.x, o.pose.pose.position.y,
                      2 * math.atan2(o.pose.pose.orientation.z, o.pose.pose.orientation.w),

@@ -591,6 +591,23 @@ def odometry_msg(x_m: float, y_m: float, yaw_rad: float, v_mps: float, omega_rad
     )
 
 
+def tf_msg(x_m: float, y_m: float, yaw_rad: float, *, stamp_ns: int, frame_id: str = "map",
+           child_frame_id: str = "base_link"):
+    """``tf2_msgs/msg/TFMessage`` holding one ``geometry_msgs/msg/TransformStamped``: the pose of
+    ``child_frame_id`` in ``frame_id`` (``(x, y)`` [m], ``yaw_rad`` about +z), as a localiser
+    broadcasts it on ``/tf``, so that RViz can place the robot's frame and what is drawn in it."""
+    qx, qy, qz, qw = yaw_to_quaternion(float(yaw_rad))
+    tr = new_msg(
+        "geometry_msgs/msg/TransformStamped",
+        header=_header(stamp_ns, frame_id),
+        child_frame_id=child_frame_id,
+        transform=new_msg("geometry_msgs/msg/Transform",
+                          translation=new_msg("geometry_msgs/msg/Vector3", x=float(x_m), y=float(y_m), z=0.0),
+                          rotation=new_msg("geometry_msgs/msg/Quaternion", x=qx, y=qy, z=qz, w=qw)),
+    )
+    return new_msg("tf2_msgs/msg/TFMessage", transforms=[tr])
+
+
 def twist_msg(v_mps: float, omega_radps: float):
     """``geometry_msgs/msg/Twist``: ``linear.x`` [m/s], ``angular.z`` [rad/s] (a ``/cmd_vel``)."""
     return new_msg("geometry_msgs/msg/Twist",

@@ -6,7 +6,7 @@ MAP is anything ``core.io.load_map`` reads (a file, ``random:SIZE:DENSITY:SEED``
 ``preset:NAME``, a ROS 2 bag with ``--map-topic``/``--map-time``). Start and goal are cells ``x,y`` (column, row); they default to the map's own
 (``meta["start"]``, ``meta["goal"]``). Prints the metrics and events; ``--out`` writes the
 trajectory, events, metrics, obstacles and plans as JSON; ``--out-bag`` the run as a ROS 2 bag
-(:func:`core.export_bag.write_track_bag`: /map, /plan, /odom, /cmd_vel, /obstacles). Exit status 0 when the robot reached the
+(:func:`core.export_bag.write_track_bag`: /map, /plan, /odom, /tf, /cmd_vel, /obstacles). Exit status 0 when the robot reached the
 goal, 1 when the run failed (no plan, collision, stuck, timeout), 2 on bad input.
 """
 
@@ -52,7 +52,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     add_param_options(p, "track")
 
-    add_bag_out_options(p, "the run (/map, /plan, /odom at the control rate, /cmd_vel, /obstacles markers)")
+    add_bag_out_options(p, "the run (/map, /plan, /odom and /tf at the control rate, /cmd_vel, /obstacles markers)")
     add_map_source_options(p)
     p.set_defaults(func=run)
 

@@ -177,7 +177,7 @@ class AnimatePanel:
             h.rec_html = gui.add_button("Run as standalone HTML (plays offline)", icon="download")
             h.rec_viser = gui.add_button("Run as .viser recording", icon="download")
             h.rec_bag = gui.add_button("Run as ROS 2 bag (.zip folder)", icon="download",
-                                          hint="DWA runs: /map, /plan, /odom, /cmd_vel, /obstacles (ros2 bag play, Foxglove)")
+                                          hint="DWA runs: /map, /plan, /odom, /tf, /cmd_vel, /obstacles (ros2 bag play, Foxglove)")
             h.rec_mcap = gui.add_button("Run as ROS 2 bag (.mcap file)", icon="download")
 
         @row.on_click
