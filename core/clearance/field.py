@@ -698,8 +698,8 @@ class ClearanceField:
         """The field of ``grid.with_obstacles(cells)``: the built tiles are kept, lowered where the
         new cells come closer (:meth:`_Tiles.derived`); the rest is built from the new grid when
         asked for. A lattice small enough to be built whole (:attr:`_Tiles.eager`) is built here
-        first, so that this field and the new one share it. Exact as any field (``cap_m`` is accepted for compatibility and ignored). The
-        new field is cached for the new grid."""
+        first, so that this field and the new one share it. Exact as any field (``cap_m`` is
+        accepted for compatibility and ignored). The new field is cached for the new grid."""
         c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
         new_grid = self.grid.with_obstacles(c)
         if len(c) == 0:

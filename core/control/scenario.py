@@ -526,9 +526,9 @@ def timed_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, robot: Robot
     """:func:`paper_scenario` on ``path_m``, with the mover timed as ``scenario.mover_timing`` says.
 
     With ``"dry-run"`` the robot first drives the scenario without the mover, until it is past the
-    mover's latest possible crossing (``mover_fraction[1]`` of the path, plus
-    ``arrival_match_m``), and the mover is timed to meet it where it first came to the crossing;
-    the placement is the same.
+    mover's latest possible crossing (``mover_fraction[1]`` of the path + ``arrival_match_m`` +
+    1 m), and the mover is timed to meet it where it came nearest the crossing; the placement is
+    the same.
     """
     sc = paper_scenario(grid, path_m, seed=seed, params=scenario, robot=robot)
     if scenario.mover_timing == "dry-run" and len(sc.world.movers):

@@ -1085,10 +1085,6 @@ def _window_only(win: tuple[int, int, int, int]) -> QLearningTrace:
     return t
 
 
-_NO_BLOCKED = readonly(np.zeros((0, 0), bool))
-_NO_CLEAR = readonly(np.zeros((0, 0)))
-
-
 def _run(job: _Job) -> None:
     """The compiled half (releases the GIL; safe on any thread): the safe-route check of later
     rounds, then :func:`_solve`. Writes ``job.out`` and adds its wall time to ``job.time_s``."""
