@@ -231,3 +231,19 @@ def test_tiles_hold_scipys_edt_of_the_lattice_bit_for_bit(seed, tiles_only):
     assert mask[fi, fj].all()
     ii, jj = np.nonzero(has)
     assert np.array_equal(np.sqrt(((fi - ii) / t.sub) ** 2 + ((fj - jj) / t.sub) ** 2).astype(np.float32), got[has])
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 10_000), c=st.floats(0.0, 1.5))
+def test_centre_closer_than_is_the_centre_clearance_compared(seed, c):
+    """The configuration-space test in one compiled pass: the same cells as comparing the
+    ``centre_clearance_m`` array (with the float32 lattice rounding of its values)."""
+    g = blobs(seed % 50, shape=(40, 55), res=[0.05, 0.1, 1.0][seed % 3])
+    f = clearance_field(g)
+    got = f.centre_closer_than(c)
+    assert got.dtype == bool and got.shape == g.shape
+    assert np.array_equal(got, f.centre_clearance_m < c)
+    # at a value the field holds exactly, the cells at it are not closer
+    v = float(np.unique(f.centre_clearance_m)[seed % 5])
+    assert np.array_equal(f.centre_closer_than(v), f.centre_clearance_m < v)
+    assert not f.centre_closer_than(v)[f.centre_clearance_m == v].any()

@@ -356,6 +356,18 @@ def _fill_tile(d, f, ft, a0, a1, b0, b1, wi0, wj0, s, cap, lw):
                 f[a, b] = (fi + wi0) * lw + (fj + wj0)
 
 
+@njit(cache=True)
+def _centre_closer_than(sq, res, clearance_m):
+    """``float64(float32(sq)) * res < clearance_m`` per cell (:attr:`ClearanceField.centre_clearance_m`'s
+    operations)."""
+    h, w = sq.shape
+    out = np.empty((h, w), np.bool_)
+    for y in range(h):
+        for x in range(w):
+            out[y, x] = np.float64(np.float32(sq[y, x])) * res < clearance_m
+    return out
+
+
 class _Pool:
     """Append-only storage of tiles, shared by a field and the fields derived from it by sensing:
     a tile is never changed once written (a changed tile is a new slot), so every field's table
@@ -693,6 +705,13 @@ class ClearanceField:
         lattice's values there (float32), from :attr:`GridMap.square_clearance_cells` without
         building any tile."""
         return self.grid.square_clearance_cells.astype(np.float32).astype(np.float64) * self.grid.resolution
+
+    def centre_closer_than(self, clearance_m: float) -> np.ndarray:
+        """``[H, W]`` bool: cells whose centre is closer than ``clearance_m`` [m] to an obstacle
+        square, i.e. ``centre_clearance_m < clearance_m`` in one compiled pass (no ``[H, W]``
+        float temporaries)."""
+        g = self.grid
+        return _centre_closer_than(g.square_clearance_cells, float(g.resolution), float(clearance_m))
 
     def with_obstacles(self, cells: np.ndarray, *, cap_m: float | None = None) -> "ClearanceField":
         """The field of ``grid.with_obstacles(cells)``: the built tiles are kept, lowered where the

@@ -118,14 +118,16 @@ def cspace_grid(grid: GridMap, clearance_m: float, *, keep_free: tuple = ()) -> 
     ``keep_free`` holds ``(cell, min_m)`` pairs: that cell and its 8 neighbours stay free where their
     centres keep at least ``min_m`` (so a robot standing just inside the margin can still leave).
     """
-    cc = clearance_field(grid).centre_clearance_m
-    occ = grid.occupancy | (cc < clearance_m)
+    f = clearance_field(grid)
+    occ = grid.occupancy | f.centre_closer_than(clearance_m)
+    sq, res = grid.square_clearance_cells, grid.resolution
     for cell, min_m in keep_free:
         x, y = cell
         for dy in (-1, 0, 1):
             for dx in (-1, 0, 1):
                 cx, cy = x + dx, y + dy
-                if 0 <= cx < grid.width and 0 <= cy < grid.height and cc[cy, cx] >= min_m:
+                # the centre's clearance as centre_clearance_m holds it (float32 lattice value)
+                if 0 <= cx < grid.width and 0 <= cy < grid.height and float(np.float32(sq[cy, cx])) * res >= min_m:
                     occ[cy, cx] = False
     return grid.with_occupancy(occ)
 
@@ -269,7 +271,7 @@ def _reachable(grid: GridMap, cells: np.ndarray, start: tuple[int, int], goal: t
     """With ``cells`` added as obstacles, is ``goal`` 4-connected to ``start`` through cells whose
     centres keep ``clearance_m`` from every obstacle square? (Uses the map's cached field plus the
     exact distance to the few new squares, so no new field is built per try.)"""
-    free = clearance_field(grid).centre_clearance_m >= clearance_m
+    free = ~clearance_field(grid).centre_closer_than(clearance_m)
     c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     if len(c):
         r = int(math.ceil(clearance_m / grid.resolution)) + 1

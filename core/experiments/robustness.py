@@ -203,7 +203,7 @@ def nav2_start_goal(grid, seed: int, *, clearance_m: float = 0.55, min_m: float 
 
     from ..clearance.field import clearance_field
 
-    ok = clearance_field(grid).centre_clearance_m >= clearance_m
+    ok = ~clearance_field(grid).centre_closer_than(clearance_m)
     lab, n = ndimage.label(ok, structure=np.ones((3, 3)))
     if n == 0:
         raise ValueError(f"{grid.name}: no cell has {clearance_m} m clearance for a start")
