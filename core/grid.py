@@ -285,7 +285,9 @@ class GridMap:
         if not self.occupancy.any():
             out = np.full(self.shape, np.inf)
         else:
-            out = ndimage.distance_transform_edt(~self.occupancy)
+            from .clearance.squares import centre_edt_cells
+
+            out = centre_edt_cells(self.occupancy)  # distance_transform_edt's values, faster
         out = np.asarray(out, dtype=np.float64)
         out.setflags(write=False)
         return out
@@ -505,7 +507,9 @@ def _clearance_after_adding(old: np.ndarray, cells: np.ndarray) -> np.ndarray:
     if len(cells) > 64:  # many cells: a full recompute is simpler and as fast
         mask = out == 0
         mask[cells[:, 1], cells[:, 0]] = True
-        out = ndimage.distance_transform_edt(~mask).astype(np.float64)
+        from .clearance.squares import centre_edt_cells
+
+        out = centre_edt_cells(mask)  # distance_transform_edt's values, faster
         out.setflags(write=False)
         return out
     finite = old[np.isfinite(old)]

@@ -247,3 +247,30 @@ def test_centre_closer_than_is_the_centre_clearance_compared(seed, c):
     v = float(np.unique(f.centre_clearance_m)[seed % 5])
     assert np.array_equal(f.centre_closer_than(v), f.centre_clearance_m < v)
     assert not f.centre_closer_than(v)[f.centre_clearance_m == v].any()
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), density=st.sampled_from([0.0005, 0.02, 0.3, 0.97]),
+       shape=st.tuples(st.integers(1, 70), st.integers(1, 70)))
+def test_centre_edt_is_scipys_bit_for_bit(seed, density, shape):
+    """GridMap.clearance_cells (the paper's centre-to-centre EDT) comes from scipy's feature
+    transform and one compiled pass: the values of distance_transform_edt itself, bit for bit."""
+    from scipy import ndimage
+
+    from core.clearance.squares import centre_edt_cells
+
+    occ = np.random.default_rng(seed).random(shape) < density
+    occ.flat[seed % occ.size] = True  # at least one obstacle
+    got = centre_edt_cells(occ)
+    want = ndimage.distance_transform_edt(~occ)
+    assert got.dtype == np.float64 and np.array_equal(got, want)
+    assert np.array_equal(GridMap(occ).clearance_cells, want)
+
+
+def test_centre_edt_on_a_slam_map(ros_maps_dir):
+    from scipy import ndimage
+
+    from core.io import load_map
+
+    g = load_map(ros_maps_dir / "tb3_sandbox.yaml")
+    assert np.array_equal(g.clearance_cells, ndimage.distance_transform_edt(~g.occupancy))
