@@ -607,10 +607,10 @@ def test_pipeline_checks_workers_in_every_mode():
 @functools.lru_cache(maxsize=None)
 def _row_kernels():
     """(plain, vector): Eq 15 and the greedy summary element by element (the loop that
-    core.safety._qrow.update_row replaces), and update_row itself; compiled once."""
+    core.safety.qlearning.update_row replaces), and update_row itself; compiled once."""
     from numba import njit
 
-    from core.safety._qrow import update_row
+    from core.safety.qlearning import update_row
 
     @njit(cache=False)
     def plain(q, s, a, alpha, target):
@@ -639,7 +639,7 @@ def _row_kernels():
 @given(vals=st.lists(st.integers(-3, 3), min_size=8, max_size=8), a=st.integers(0, 7),
        target=st.integers(-4, 4), scale=st.sampled_from([1.0, 0.37, 1e3]))
 def test_vector_row_update_equals_the_plain_loop(vals, a, target, scale):
-    """core.safety._qrow.update_row (one vector load before the store) gives the plain loop's new
+    """core.safety.qlearning.update_row (one vector load before the store) gives the plain loop's new
     value, maximum, tie flag and, without a tie, its greedy action; small integer rows make ties."""
     plain, vec = _row_kernels()
     q = np.zeros((3, 8))
