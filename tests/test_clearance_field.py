@@ -247,6 +247,13 @@ def test_centre_closer_than_is_the_centre_clearance_compared(seed, c):
     v = float(np.unique(f.centre_clearance_m)[seed % 5])
     assert np.array_equal(f.centre_closer_than(v), f.centre_clearance_m < v)
     assert not f.centre_closer_than(v)[f.centre_clearance_m == v].any()
+    for bad in (math.nan, -0.1, "0.5"):
+        try:
+            f.centre_closer_than(bad)  # type: ignore[arg-type]
+        except ValueError as exc:
+            assert "clearance_m" in str(exc)
+        else:
+            raise AssertionError(f"centre_closer_than({bad!r}) did not raise")
 
 
 @settings(max_examples=30, deadline=None)
@@ -265,6 +272,7 @@ def test_centre_edt_is_scipys_bit_for_bit(seed, density, shape):
     want = ndimage.distance_transform_edt(~occ)
     assert got.dtype == np.float64 and np.array_equal(got, want)
     assert np.array_equal(GridMap(occ).clearance_cells, want)
+    assert np.isinf(centre_edt_cells(np.zeros(shape, bool))).all()  # no obstacle: as GridMap says
 
 
 def test_centre_edt_on_a_slam_map(ros_maps_dir):

@@ -30,6 +30,7 @@ from numba import njit
 from scipy import ndimage
 
 from ..grid import GridMap
+from ..params import check_number
 from .squares import points_clearance_cells
 
 __all__ = ["ClearanceField", "clearance_field", "lattice_subdivision", "static_clearance_pair", "static_clearance",
@@ -710,8 +711,9 @@ class ClearanceField:
         """``[H, W]`` bool: cells whose centre is closer than ``clearance_m`` [m] to an obstacle
         square, i.e. ``centre_clearance_m < clearance_m`` in one compiled pass (no ``[H, W]``
         float temporaries)."""
+        c = check_number("clearance_m", clearance_m, lo=0.0, unit="m")
         g = self.grid
-        return _centre_closer_than(g.square_clearance_cells, float(g.resolution), float(clearance_m))
+        return _centre_closer_than(g.square_clearance_cells, float(g.resolution), c)
 
     def with_obstacles(self, cells: np.ndarray, *, cap_m: float | None = None) -> "ClearanceField":
         """The field of ``grid.with_obstacles(cells)``: the built tiles are kept, lowered where the

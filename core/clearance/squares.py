@@ -585,8 +585,12 @@ def centre_edt_cells(occupancy: np.ndarray) -> np.ndarray:
     """Distance [cells] from each cell centre to the nearest obstacle cell centre, ``[H, W]``
     float64: ``scipy.ndimage.distance_transform_edt(~occupancy)`` bit for bit (its feature
     transform, then the distances in one compiled pass instead of through ``(2, H, W)`` float64
-    temporaries: a third of the time and memory on a 2000 x 2000 map). At least one obstacle."""
+    temporaries: a third of the time and memory on a 2000 x 2000 map); ``inf`` everywhere when
+    there is no obstacle, as :attr:`GridMap.clearance_cells`."""
     from scipy import ndimage
 
-    ft = ndimage.distance_transform_edt(~np.asarray(occupancy, dtype=bool), return_distances=False, return_indices=True)
+    occ = np.asarray(occupancy, dtype=bool)
+    if not occ.any():
+        return np.full(occ.shape, np.inf)
+    ft = ndimage.distance_transform_edt(~occ, return_distances=False, return_indices=True)
     return _edt_from_ft(ft)
