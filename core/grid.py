@@ -29,7 +29,6 @@ from functools import cached_property
 from typing import Iterable, Sequence
 
 import numpy as np
-from scipy import ndimage
 
 from .errors import OffMap, blocked_error
 

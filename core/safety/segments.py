@@ -153,7 +153,7 @@ def unsafe_segments_of(p: np.ndarray, field: np.ndarray, threshold_cells: float,
     unsafe = clear < t - 1e-9 if strict else clear <= t + 1e-9
     if not unsafe.any():
         return ()
-    # Run boundaries: where the unsafe flag switches on (+1) and off (-1).
+    # Run boundaries: where the unsafe flag switches (on at a run's first node, off after its last).
     d = np.diff(unsafe, prepend=False, append=False).nonzero()[0]
     firsts, lasts = d[0::2], d[1::2] - 1
     # each run's minimum: reduceat over [first, last + 1) (every other slice is a safe gap)
