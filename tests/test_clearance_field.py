@@ -243,6 +243,8 @@ def test_centre_closer_than_is_the_centre_clearance_compared(seed, c):
     got = f.centre_closer_than(c)
     assert got.dtype == bool and got.shape == g.shape
     assert np.array_equal(got, f.centre_clearance_m < c)
+    cells = np.argwhere(np.ones(g.shape, bool))[:: 7][:, ::-1]  # [x, y]
+    assert np.array_equal(f.centre_clearance_m_at(cells), f.centre_clearance_m[cells[:, 1], cells[:, 0]])
     # at a value the field holds exactly, the cells at it are not closer
     v = float(np.unique(f.centre_clearance_m)[seed % 5])
     assert np.array_equal(f.centre_closer_than(v), f.centre_clearance_m < v)

@@ -359,8 +359,8 @@ def _fill_tile(d, f, ft, a0, a1, b0, b1, wi0, wj0, s, cap, lw):
 
 @njit(cache=True)
 def _centre_closer_than(sq, res, clearance_m):
-    """``float64(float32(sq)) * res < clearance_m`` per cell (:attr:`ClearanceField.centre_clearance_m`'s
-    operations)."""
+    """``float64(float32(sq)) * res < clearance_m`` per cell: the operations of
+    :meth:`ClearanceField.centre_clearance_m_at`, compiled (tested equal)."""
     h, w = sq.shape
     out = np.empty((h, w), np.bool_)
     for y in range(h):
@@ -705,7 +705,15 @@ class ClearanceField:
         """``[H, W]`` exact distance [m] from each cell centre to the nearest obstacle square: the
         lattice's values there (float32), from :attr:`GridMap.square_clearance_cells` without
         building any tile."""
-        return self.grid.square_clearance_cells.astype(np.float32).astype(np.float64) * self.grid.resolution
+        return self.centre_clearance_m_at(None)
+
+    def centre_clearance_m_at(self, cells: np.ndarray | None) -> np.ndarray:
+        """:attr:`centre_clearance_m` at the ``(n, 2)`` cells ``[x, y]`` only (``(n,)``; the whole
+        ``[H, W]`` array for None): the one place that rounds the centre values as the lattice
+        holds them (float32), for the callers that need a few cells of a big map."""
+        g = self.grid
+        sq = g.square_clearance_cells if cells is None else g.square_clearance_cells[cells[:, 1], cells[:, 0]]
+        return sq.astype(np.float32).astype(np.float64) * g.resolution
 
     def centre_closer_than(self, clearance_m: float) -> np.ndarray:
         """``[H, W]`` bool: cells whose centre is closer than ``clearance_m`` [m] to an obstacle

@@ -120,15 +120,12 @@ def cspace_grid(grid: GridMap, clearance_m: float, *, keep_free: tuple = ()) -> 
     """
     f = clearance_field(grid)
     occ = grid.occupancy | f.centre_closer_than(clearance_m)
-    sq, res = grid.square_clearance_cells, grid.resolution
     for cell, min_m in keep_free:
         x, y = cell
-        for dy in (-1, 0, 1):
-            for dx in (-1, 0, 1):
-                cx, cy = x + dx, y + dy
-                # the centre's clearance as centre_clearance_m holds it (float32 lattice value)
-                if 0 <= cx < grid.width and 0 <= cy < grid.height and float(np.float32(sq[cy, cx])) * res >= min_m:
-                    occ[cy, cx] = False
+        ring = np.array([(x + dx, y + dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)], dtype=np.int64)
+        ring = ring[(ring[:, 0] >= 0) & (ring[:, 0] < grid.width) & (ring[:, 1] >= 0) & (ring[:, 1] < grid.height)]
+        ok = ring[f.centre_clearance_m_at(ring) >= min_m]
+        occ[ok[:, 1], ok[:, 0]] = False
     return grid.with_occupancy(occ)
 
 
