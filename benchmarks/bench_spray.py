@@ -196,7 +196,7 @@ def main() -> None:
     print("| case | cells | m/cell | path [m] | poses | rib [m] | pairs | ours [ms] | numpy peer [ms] | peer / ours | "
           "LOS agreement | peer-only / ours-only |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for name, grid, cov, t_o, t_p, rays, used, agree, po, ko in rows:
+    for name, grid, cov, t_o, t_p, _rays, used, agree, po, ko in rows:
         note = "" if used == len(cov.poses) else f" (x{len(cov.poses) / used:.0f} from {used} poses)"
         print(f"| {name} | {grid.width} x {grid.height} | {grid.resolution:g} | {cov.path_length_m:.0f} | {len(cov.poses)} | "
               f"{cov.wall_length_m:.0f} | {len(cov.pair_pose)} | **{t_o * 1e3:.1f}** | {t_p * 1e3:.0f}{note} | "

@@ -140,7 +140,6 @@ def toggle_bytes(c, s, cells):
     out = []
     for cell in cells:
         m = c.mark()
-        before = s.plan_count
         c.click_cell(s.grid, cell)
         t0 = time.perf_counter()
         while s.grid.occupancy[cell[1], cell[0]] == False and time.perf_counter() - t0 < 5:  # noqa: E712

@@ -105,8 +105,8 @@ def main() -> None:
               f"track {statistics.median(tw):.2f} s / {max(tr):.0f} MB ({result[:60]}...)")
 
     print()
-    print(f"| map | plan --planner pipeline: wall median, peak RSS | track: wall median, peak RSS | "
-          f"track / plan wall | targets (RSS < 1 GB, wall < 3x) |")
+    print("| map | plan --planner pipeline: wall median, peak RSS | track: wall median, peak RSS | "
+          "track / plan wall | targets (RSS < 1 GB, wall < 3x) |")
     print("|---|---|---|---|---|")
     for label, pw, pr, tw, tr, _res in rows:
         ok = ("met" if tr < 1024 and tw < 3 * pw else

@@ -3,6 +3,9 @@
 Public names are re-exported here; the code lives in one module per concern.
 """
 
+# First: numba's cache folder keyed by a hash of the sources, before any kernel is decorated.
+from . import _numba_cache as _numba_cache
+
 from .grid import GridMap as GridMap
 from .grid import as_cell as as_cell
 from .results import PlanMetrics as PlanMetrics

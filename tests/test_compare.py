@@ -9,7 +9,6 @@ import math
 import numpy as np
 import pytest
 
-from core.planners import plan
 from core.safety import PipelineParams, run_pipeline
 from studio.anim.compare_runs import CHOICES, comparison_table, run_comparison, run_entry, table_html
 from studio.session import default_endpoints

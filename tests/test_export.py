@@ -56,7 +56,7 @@ def test_csv_has_header_and_arc_length():
     text = path_to_csv(p)
     lines = text.strip().splitlines()
     assert tuple(lines[0].split(",")) == PATH_CSV_COLUMNS
-    assert [float(l.split(",")[4]) for l in lines[1:]] == [0.0, 5.0, 6.0]
+    assert [float(ln.split(",")[4]) for ln in lines[1:]] == [0.0, 5.0, 6.0]
 
 
 def test_json_carries_plan_result_metrics_in_metres():

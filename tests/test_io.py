@@ -7,7 +7,6 @@ and map_server's pixel rule written out in numpy here; properties: save then loa
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -187,7 +186,7 @@ def test_image_path_relative_to_yaml_folder_and_absolute(tmp_path, monkeypatch):
     sub = tmp_path / "maps"
     sub.mkdir()
     _pgm(sub / "m.pgm", np.array([[0, 254]], np.uint8))
-    rel = _yaml(sub / "rel.yaml", image="m.pgm")
+    _yaml(sub / "rel.yaml", image="m.pgm")
     ab = _yaml(tmp_path / "abs.yaml", image=str(sub / "m.pgm"))
     monkeypatch.chdir(tmp_path)
     assert load_map("maps/rel.yaml").occupancy.tolist() == [[True, False]]

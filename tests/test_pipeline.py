@@ -12,6 +12,7 @@ from scipy import ndimage
 
 from core import GridMap, MapFormatError, load_map, plan, random_map
 from core.planners.neighbourhoods import is_legal_move
+from core.safety.pipeline import parse_mode
 from core.safety import MODES, QLearningParams
 from core.safety import PipelineParams as _PipelineParams
 from core.safety import run_pipeline as _run_pipeline
@@ -30,7 +31,8 @@ def PipelineParams(**kw):  # noqa: N802 - the paper-profile PipelineParams of th
 
 def run_pipeline(g, s, t, *, params=None):
     return _run_pipeline(g, s, t, params=params if params is not None else PipelineParams())
-from core.safety.pipeline import parse_mode
+
+
 
 SHARED = Path(__file__).resolve().parent.parent.parent / "shared" / "benchmarks"
 BENCH_MAPS = sorted(SHARED.glob("movingai/*.map")) + sorted(SHARED.glob("ros_maps/*.yaml"))

@@ -326,7 +326,7 @@ def test_cli_list_params_and_set_read_the_field_metadata(capsys):
         for name, spec in param_specs(cls).items():
             if spec.kind == "nested":
                 continue
-            line = next(l for l in out.splitlines() if l.strip().startswith(f"{sec}.{name} = "))
+            line = next(ln for ln in out.splitlines() if ln.strip().startswith(f"{sec}.{name} = "))
             assert f"source: {spec.source}" in line and (spec.range_text in line)
     assert "robot.radius_m = 0.4  [m] in (0, inf) source: ours" in out
     rc = main(["track", "tunnel:7", "--set", "scenario.static_fraction=0.7,0.4"])

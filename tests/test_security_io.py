@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.io import MapFormatError, MapTooLarge, cell_limit, load_map, save_map
+from core.io import MapFormatError, MapTooLarge, cell_limit, load_map
 from core.io import atomic as atomic_mod
 from core.io.limits import DEFAULT_MAX_CELLS
 from core.io.yamlsafe import YAMLRefused, load_yaml
@@ -509,7 +509,7 @@ def test_exception_while_producing_content_leaves_the_previous_file_intact(tmp_p
     with pytest.raises(ZeroDivisionError):
         with atomic_mod.atomic_open(f, "w") as fh:
             fh.write("half")
-            1 / 0
+            raise ZeroDivisionError
     assert f.read_text() == "previous" and no_temp_files(tmp_path)
 
 

@@ -179,7 +179,7 @@ def _raw_status(port, host, *, websocket=False):
 
     import viser
 
-    lines = [f"GET / HTTP/1.1", f"Host: {host}"]
+    lines = ["GET / HTTP/1.1", f"Host: {host}"]
     if websocket:
         lines += ["Upgrade: websocket", "Connection: Upgrade", "Sec-WebSocket-Version: 13",
                   f"Sec-WebSocket-Key: {base64.b64encode(os.urandom(16)).decode()}",

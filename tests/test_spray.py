@@ -380,7 +380,7 @@ def test_station_lower_bound_never_exceeds_the_true_optimum():
 
     rng = np.random.default_rng(11)
     checked = 0
-    for trial in range(6):
+    for _trial in range(6):
         occ = np.zeros((30, 40), bool)
         occ[:4] = occ[26:] = True
         for _ in range(6):  # pillars and bumps

@@ -4,12 +4,9 @@ planning worker, parameter forms, uploads/downloads, exports and the autosave wo
 from __future__ import annotations
 
 import contextlib
-import io
 import json
 import threading
 import time
-import zipfile
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -124,7 +121,7 @@ def test_run_plan_every_planner_and_metrics_rows():
     s, t = default_endpoints(g)
     choices = planner_choices()
     assert {"traditional", "adaptive", "fixed5", "fixed8", "fixed13", "fixed16"} <= set(choices)
-    for key, c in choices.items():
+    for key in choices:
         out = run_plan(PlanRequest(key, g, s, t, None))
         assert out.success, (key, out.reason)
         assert np.allclose(out.raw_path_m[0], g.cell_to_world(s)) and np.allclose(out.raw_path_m[-1], g.cell_to_world(t))
@@ -285,7 +282,7 @@ def test_params_forms_follow_the_dataclasses():
 
     gui = FakeGui()
     form = ParamsForm(gui, AdaptiveAStarParams)
-    label = next(l for l in gui.inputs if l.startswith("safety_threshold_cells"))
+    label = next(k for k in gui.inputs if k.startswith("safety_threshold_cells"))
     assert "[cells]" in label
     gui.inputs[label].value = 0.5
     assert form.value().safety_threshold_cells == 0.5

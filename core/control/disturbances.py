@@ -342,7 +342,7 @@ def place_pedestrians(true_grid: GridMap, path_m, params: Pedestrians, *, seed: 
     L = path.length_m
     out: list[MovingObstacle] = []
     placed: list[np.ndarray] = []
-    for k in range(params.count):
+    for _k in range(params.count):
         for _ in range(200):
             s = rng.uniform(*params.path_fraction) * L
             c = path.point_at(s)

@@ -52,7 +52,7 @@ from ..clearance.field import (
 from ..grid import GridMap
 from ..params import check_number, param, validate_params
 from .path import TrackPath
-from .robot import RobotParams, RobotState, arc_step, wrap_angle
+from .robot import RobotParams, RobotState
 
 __all__ = [
     "DwaParams",

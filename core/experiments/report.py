@@ -798,8 +798,8 @@ def _pipeline_claims_md(results: Sequence[an.PipelineClaimResult]) -> list[str]:
     rows = []
     for r in results:
         per = ", ".join(
-            f"{c[0]}: {'n/a' if l is None else f'{l:.3g}'} vs {'n/a' if v is None else f'{v:.3g}'}"
-            for c, l, v in zip(r.configs, r.lhs, r.rhs)
+            f"{c[0]}: {'n/a' if lh is None else f'{lh:.3g}'} vs {'n/a' if v is None else f'{v:.3g}'}"
+            for c, lh, v in zip(r.configs, r.lhs, r.rhs)
         )
         rows.append([r.claim.text, r.claim.source, f"`{r.claim.describe()}`", per, f"**{r.verdict}**"])
     return [

@@ -379,19 +379,51 @@ def run_astar_map(task: Task) -> list[Record]:
             if not res.success:  # a failed search has no path: keep only what the search did
                 fields = {k: (v if k in ("expanded", "time_s") else None) for k, v in fields.items()}
             rec.update(fields)
-            rec["turn_nodes"] = turn_nodes(res.path_cells) if res.success else None
-            n = rec.get("path_nodes") or 0
-            rec["unsafe_fraction"] = (rec["unsafe_nodes"] / n) if n else None
-            k = knight_steps(res.path_cells) if res.success else None
-            rec["knight_steps"] = k
-            rec["knight_share"] = (k / (n - 1)) if k is not None and n > 1 else None
-            # > 0: the paper's pruned search (complete=False) finds no path on this map
-            rec["released_pattern"] = int(res.trace.released_pattern)
-            rec["released_safety"] = int(res.trace.released_safety)
-            rec["pruned_failed"] = bool(res.trace.released_pattern or res.trace.released_safety)
-            rec["eq7_relaxed"] = bool(res.trace.released_safety)  # no path keeps to Eq 7 on this map
+            rec.update(dataclasses.asdict(PathShape.of(res)))
         out.append(rec)
     return out
+
+
+@dataclass(frozen=True)
+class PathShape:
+    """The Table 4/5 columns that one A* result gives beyond its :class:`PlanMetrics`.
+
+    Computed from the typed result (never read back from a record by key), so each field has one
+    type: ``None`` where the search found no path.
+    """
+
+    turn_nodes: int | None
+    """Start, goal and every waypoint where the move changes (:func:`turn_nodes`)."""
+    unsafe_fraction: float | None
+    """Unsafe nodes / path nodes."""
+    knight_steps: int | None
+    """Moves of the 13/16-neighbourhoods' knight pattern (:func:`knight_steps`)."""
+    knight_share: float | None
+    """Knight steps / moves."""
+    released_pattern: int
+    """Expansions where the pruned search released its pattern (> 0: ``complete=False`` finds no path)."""
+    released_safety: int
+    """Expansions where the Eq 7 filter was released."""
+    pruned_failed: bool
+    """The paper's pruned search alone finds no path on this map."""
+    eq7_relaxed: bool
+    """No path keeps to Eq 7 on this map."""
+
+    @classmethod
+    def of(cls, res: Any) -> PathShape:
+        ok = bool(res.success)
+        n = int(res.metrics.path_nodes) if ok else 0
+        k = knight_steps(res.path_cells) if ok else None
+        return cls(
+            turn_nodes=turn_nodes(res.path_cells) if ok else None,
+            unsafe_fraction=(int(res.metrics.unsafe_nodes) / n) if n else None,
+            knight_steps=k,
+            knight_share=(k / (n - 1)) if k is not None and n > 1 else None,
+            released_pattern=int(res.trace.released_pattern),
+            released_safety=int(res.trace.released_safety),
+            pruned_failed=bool(res.trace.released_pattern or res.trace.released_safety),
+            eq7_relaxed=bool(res.trace.released_safety),
+        )
 
 
 def turn_nodes(path_cells: np.ndarray) -> int:

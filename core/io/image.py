@@ -223,7 +223,8 @@ def load_image_map(
     meta.update({"format": "image", "source": str(path), "image": {"threshold": t, "negate": bool(negate)}})
     try:
         yaw = stored.get("yaw_rad", meta.pop("origin_yaw_rad", 0.0))
-        return GridMap(occ[::-1], resolution=res, origin=tuple(org), name=stored.get("name", path.name), meta=meta,
+        ox, oy = (float(v) for v in org)
+        return GridMap(occ[::-1], resolution=res, origin=(ox, oy), name=stored.get("name", path.name), meta=meta,
                        yaw_rad=yaw)
     except (TypeError, ValueError) as exc:
         raise MapFormatError(f"{path}: bad stored spraypath metadata: {exc}") from None

@@ -310,7 +310,6 @@ def save_ros_map(grid: GridMap, path: str | Path) -> tuple[Path, Path]:
     cells, top row first. ``meta["start"]``/``["goal"]`` become ``spraypath_start``/``spraypath_goal``,
     the yaw is :attr:`GridMap.yaw_rad` and the rest of the metadata goes to ``spraypath_meta``.
     """
-    import yaml
 
     path = Path(path)
     if path.suffix.lower() not in ROS_SUFFIXES:

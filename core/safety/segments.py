@@ -164,14 +164,14 @@ def unsafe_segments_of(p: np.ndarray, field: np.ndarray, threshold_cells: float,
     xy = p.tolist()
     out = []
     new = object.__new__
-    for f, l, mc in zip(firsts.tolist(), lasts.tolist(), mins):
+    for f, la, mc in zip(firsts.tolist(), lasts.tolist(), mins):
         ss = f - 1 if f > 0 else 0
-        sg = l + 1 if l < n - 1 else n - 1
+        sg = la + 1 if la < n - 1 else n - 1
         seg = new(UnsafeSegment)  # a frozen dataclass: its fields set directly, as __init__ would
         seg.__dict__.update(
-            first_index=f, last_index=l, sub_start_index=ss, sub_goal_index=sg,
-            sub_start=(xy[ss][0], xy[ss][1]), sub_goal=(xy[sg][0], xy[sg][1]), cells=ro[f : l + 1],
-            min_clearance_cells=float(mc), touches_start=f == 0, touches_goal=l == n - 1,
+            first_index=f, last_index=la, sub_start_index=ss, sub_goal_index=sg,
+            sub_start=(xy[ss][0], xy[ss][1]), sub_goal=(xy[sg][0], xy[sg][1]), cells=ro[f : la + 1],
+            min_clearance_cells=float(mc), touches_start=f == 0, touches_goal=la == n - 1,
         )
         out.append(seg)
     return tuple(out)

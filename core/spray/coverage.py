@@ -83,8 +83,8 @@ def poses_along(path_m: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarr
 def nozzle_points(poses: np.ndarray, params: SprayParams) -> np.ndarray:
     """``(P, 2)`` nozzle-pivot positions [m] of robot poses ``[x, y, yaw]`` (same frame)."""
     c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    f, l = params.boom_forward_m, params.boom_lateral_m
-    return np.column_stack([poses[:, 0] + f * c - l * s, poses[:, 1] + f * s + l * c])
+    f, lat = params.boom_forward_m, params.boom_lateral_m
+    return np.column_stack([poses[:, 0] + f * c - lat * s, poses[:, 1] + f * s + lat * c])
 
 
 @dataclass(frozen=True)

@@ -171,7 +171,6 @@ def spray_plan(cov: CoverageResult) -> SprayPlan:
     owner[pe[o][first]] = pp[o][first]
     err[pe[o][first]] = e_err[o][first]
     stations = []
-    B = cov.surfaces.n_bands
     rate = p.spray_rate_m2pmin / 60.0
     for i in sorted(chosen, key=lambda j: (cov.pose_s_m[j], j)):
         el = np.nonzero(owner == i)[0]

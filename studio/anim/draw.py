@@ -562,7 +562,6 @@ class DwaDrawer(_Drawer):
         self._plan_shown = 0
 
     def _draw(self, fr: Any) -> None:
-        g = self.grid
         x, y, yaw = fr.pose
         self.robot.position = (x, y, 0.0)
         self.robot.wxyz = yaw_quat(yaw)

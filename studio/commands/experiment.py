@@ -15,7 +15,6 @@ import os
 import shlex
 import sys
 import time
-from pathlib import Path
 
 EXPERIMENT_NAMES = ("table4", "table5", "pipeline", "robustness")
 

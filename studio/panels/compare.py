@@ -254,7 +254,7 @@ class ComparePanel:
                                                                    "Time to goal [s]", "Mean path error [m]",
                                                                    "Turn reversals / m", "Oscillates", "Re-plans",
                                                                    "Stuck events", "Pedestrians")]
-            for i, (cond, tr) in enumerate(runs):
+            for i, (_cond, tr) in enumerate(runs):
                 col = PALETTE[i % len(PALETTE)]
                 res = tr.result
                 if res is None:

@@ -172,7 +172,7 @@ def build(session: Any) -> PlanHandles:
             session.request_plan()
 
     seen: set[str] = set()
-    for key, c in choices.items():
+    for c in choices.values():
         cls = c.params_cls
         if cls is None or cls.__name__ in seen:
             continue
@@ -198,7 +198,7 @@ def build(session: Any) -> PlanHandles:
 
     def _show_forms() -> None:
         cur = choices.get(session.planner)
-        for name, (folder, _form, cls) in forms.items():
+        for folder, _form, cls in forms.values():
             folder.visible = cur is not None and cur.params_cls is cls
 
     _show_forms()

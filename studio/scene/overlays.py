@@ -193,6 +193,6 @@ def legend_html(resolution_m: float) -> str:
         "<b>Connectivity chosen</b><br>" + "".join(_swatch(col, f"{n}") for n, col in c.items()),
         "<b>Search sets</b><br>" + _swatch(P["closed"], "closed (expanded)") + _swatch(P["open"], "open"),
         "<b>Entropy</b> (bits)" + _gradient("inferno", "0", "1"),
-        f"<b>Clearance</b> (m)" + _gradient("turbo", "0", f"&ge;{10 * resolution_m:g}", reverse=True),
+        "<b>Clearance</b> (m)" + _gradient("turbo", "0", f"&ge;{10 * resolution_m:g}", reverse=True),
     ]
     return '<div style="font-size:0.82em;line-height:1.45">' + "<br>".join(rows) + "</div>"

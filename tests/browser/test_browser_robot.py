@@ -137,7 +137,9 @@ def test_unknown_layer_and_footprint_ribbon_render(studio):
             left = int(np.count_nonzero(np.abs(no_unk - unk).max(axis=2) <= 6))
             assert left < 0.1 * n_unknown, (n_unknown, left)
             # the ribbon: red in the 0.9 m door, and it covers a band along the path
-            reddish = lambda im: int(np.count_nonzero((im[..., 0] > im[..., 1] + 70) & (im[..., 0] > im[..., 2] + 70)))
+            def reddish(im: np.ndarray) -> int:
+                return int(np.count_nonzero((im[..., 0] > im[..., 1] + 70) & (im[..., 0] > im[..., 2] + 70)))
+
             red_on = reddish(no_unk)
             _toggle(page, studio["ws"], "Robot footprint (red: < radius + margin)", "footprint", False)
             no_fp = _shot(page)
