@@ -1,7 +1,7 @@
 """numba's on-disk cache in a folder keyed by a hash of spraypath's own sources.
 
-numba keys a cached kernel on the kernel's own file only (its path and modification time, numba
-issue #1833). A kernel that reads a module-level table built in another file (``_REQUIRED`` in
+numba keys a cached kernel on the kernel's own file only (its path and modification time; see
+numba#1833 on GitHub). A kernel that reads a module-level table built in another file (``_REQUIRED`` in
 :mod:`core.safety.qlearning` comes from :func:`core.planners.neighbourhoods.legality_masks`) freezes
 that table into its cached machine code, and after an edit of the other file the cache still
 returns the old moves. So every kernel of spraypath is cached in a folder named after a SHA-256 of

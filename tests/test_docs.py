@@ -65,3 +65,12 @@ def test_readme_quick_start_uses_bundled_or_generated_maps():
     for start, body in blocks:
         if "../shared" in body:
             assert start > marked and text.find("```bash", marked) == start, body  # the block right after it
+
+
+def test_ci_runs_the_readmes_test_command_verbatim_through_the_lock():
+    readme = (REPO / "README.md").read_text()
+    blocks = re.findall(r"```bash\n(.*?)\n```", readme, flags=re.S)
+    test_cmd = next(b for b in blocks if "pytest" in b and "venv" in b)
+    assert "-r requirements/test.txt" in test_cmd and "--require-hashes" in test_cmd
+    assert "ruff check" in test_cmd and "mypy" in test_cmd
+    assert test_cmd in (REPO / ".ci" / "run").read_text()

@@ -1,6 +1,6 @@
 """numba's cache follows every edit of the sources a kernel reads, not only of the kernel's own file.
 
-numba keys a cached kernel on its own file (numba issue #1833), so a module-level table built in
+numba keys a cached kernel on its own file (numba#1833 on GitHub), so a module-level table built in
 another file is frozen into the cached code. ``core/_numba_cache.py`` keys the whole cache folder
 on a hash of the package's sources. These tests run the package from a copy in a temporary folder,
 in subprocesses that share one cache folder, as a user's repeated runs would.
