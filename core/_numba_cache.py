@@ -88,7 +88,9 @@ def configure() -> Path | None:
     try:
         import numba
 
-        numba.config.CACHE_DIR = str(folder)
+        # numba's config module sets its attributes from the environment at import (through
+        # globals()), so type checkers see no CACHE_DIR: set it by name
+        setattr(numba.config, "CACHE_DIR", str(folder))  # noqa: B010
     except ImportError:  # pragma: no cover - numba is a dependency
         return None
     _prune(folder.parent, folder)
