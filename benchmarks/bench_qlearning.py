@@ -26,7 +26,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from core import plan, random_map  # noqa: E402
+from core import random_map  # noqa: E402
+from core.planners import plan  # noqa: E402
 from core.safety import QLearningParams, find_unsafe_segments, replan_segment  # noqa: E402
 
 MOVES = [(0, 1), (0, -1), (-1, 0), (1, 0), (-1, 1), (1, 1), (-1, -1), (1, -1)]

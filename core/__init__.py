@@ -22,11 +22,19 @@ from .io import MapFormatError as MapFormatError
 from .io import load_map as load_map
 from .io import save_map as save_map
 
-# --- planners (core.planners) ---
+# --- the front door (core.api): one Problem; plan / track / spray, robot-safe by default ---
+from .api import PlanReport as PlanReport
+from .api import Problem as Problem
+from .api import SprayReport as SprayReport
+from .api import TrackReport as TrackReport
+from .api import plan as plan
+from .api import spray as spray
+from .api import track as track
+
+# --- planners (core.planners): the grid searches themselves; core.planners.plan is the raw search ---
 from .planners import PLANNERS as PLANNERS
 from .planners import AdaptiveAStarParams as AdaptiveAStarParams
 from .planners import AStarParams as AStarParams
-from .planners import plan as plan
 from .planners import plan_adaptive_astar as plan_adaptive_astar
 from .planners import plan_fixed as plan_fixed
 from .planners import plan_traditional_astar as plan_traditional_astar
@@ -34,6 +42,7 @@ from .planners import plan_traditional_astar as plan_traditional_astar
 # --- safety: unsafe segments, Q-learning, B-spline, pipeline (core.safety) ---
 from .safety import BSplineParams as BSplineParams
 from .safety import PipelineParams as PipelineParams
+from .safety.profile import SafetyParams as SafetyParams
 from .safety import PipelineResult as PipelineResult
 from .safety import QLearningParams as QLearningParams
 from .safety import RepairResult as RepairResult

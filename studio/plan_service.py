@@ -14,7 +14,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import multiprocessing as mp
 import threading
@@ -28,7 +27,10 @@ import numpy as np
 from core.grid import Cell, GridMap
 from core.results import PlanMetrics, PlanResult
 from core.robot import RobotParams
-from core.safety.profile import SafetyModel, SafetyParams, plan_with_profile, safety_model
+from core.api import Problem
+from core.api import plan as core_plan
+from core.safety.pipeline import PipelineParams
+from core.safety.profile import SafetyModel, SafetyParams, safety_model
 
 __all__ = [
     "PlannerChoice",
@@ -234,6 +236,22 @@ def _safety_outcome(model: SafetyModel, cells: np.ndarray, line_m: np.ndarray | 
                 footprint_path_m=fp, footprint_clearance_m=fc)
 
 
+def problem_for(grid: GridMap, start: Cell, goal: Cell, *, planner: str, params: Any, robot: RobotParams,
+                safety: SafetyParams) -> Problem:
+    """The front door's :class:`core.api.Problem` for one studio request: ``params`` is the chosen
+    planner's params dataclass (the pipeline's ``PipelineParams``, adaptive A*'s
+    ``AdaptiveAStarParams``, the other grid planners' ``AStarParams``)."""
+    if isinstance(params, PipelineParams):
+        stages = params
+    elif planner == "adaptive" and params is not None:
+        stages = PipelineParams(adaptive=params)
+    elif params is not None:
+        stages = PipelineParams(traditional=params)
+    else:
+        stages = PipelineParams()
+    return Problem(grid, start, goal, planner=planner, robot=robot, safety=safety, params=stages)
+
+
 def run_plan(req: PlanRequest) -> PlanOutcome:
     """Run one request and package it for drawing. Never raises for a planning failure: a bad
     start/goal or an exception becomes ``PlanOutcome.error``."""
@@ -249,12 +267,9 @@ def run_plan(req: PlanRequest) -> PlanOutcome:
     robot = req.robot if isinstance(req.robot, RobotParams) else RobotParams()
     safety = req.safety if isinstance(req.safety, SafetyParams) else SafetyParams()
     try:
-        if choice.is_pipeline:
-            params = dataclasses.replace(params, robot=robot, safety=safety)
-            out = choice.run(req.grid, req.start, req.goal, params=params)
-        else:
-            out = plan_with_profile(req.grid, req.start, req.goal, planner=req.planner, params=params,
-                                    safety=safety, robot=robot)
+        report = core_plan(problem_for(req.grid, req.start, req.goal, planner=req.planner, params=params,
+                                       robot=robot, safety=safety))
+        out = report.pipeline if report.pipeline is not None else report.search
         seg_kw = {"segment_threshold_cells": params.segment_threshold_cells} if choice.is_pipeline else {}
         model = safety_model(req.grid, safety=safety, robot=robot, **seg_kw)
     except ValueError as exc:

@@ -13,7 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import BSpline
 
-from core import GridMap, load_map, plan, random_map
+from core import GridMap, load_map, random_map
+from core.planners import plan
 from core.safety import BSplineParams, smooth_bspline
 
 

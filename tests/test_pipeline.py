@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from core import GridMap, MapFormatError, load_map, plan, random_map
+from core import GridMap, MapFormatError, load_map, random_map
+from core.planners import plan
 from core.planners.neighbourhoods import is_legal_move
 from core.safety.pipeline import parse_mode
 from core.safety import MODES, QLearningParams

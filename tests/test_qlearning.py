@@ -13,7 +13,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from core import GridMap, plan
+from core import GridMap
+from core.planners import plan
 from core.safety import (
     ACTIONS,
     QLearningParams,

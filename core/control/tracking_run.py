@@ -70,57 +70,73 @@ def _placed_scenario(grid: GridMap, path: np.ndarray, placed: Sequence[Any], see
                     notes=(f"{len(world.movers)} moving and {len(world.unknown_cells)} unknown cell(s), placed in the studio",))
 
 
-def tracking_scenario(grid: GridMap, start, goal, *, seed: int, placed: Sequence[Any] = ()) -> tuple[PlannedPath, Scenario | None]:
-    """``(plan, scenario)``: the plan and the Sec 4.4 scenario from ``seed`` (timed by a dry run),
-    or the placed obstacles' world; the scenario is None without a plan."""
-    pp = plan_for_tracking(grid, start, goal)
+def tracking_scenario(grid: GridMap, start, goal, *, seed: int, placed: Sequence[Any] = (),
+                      robot: RobotParams = RobotParams(), unknown: str = "obstacle",
+                      use_pipeline: bool = True) -> tuple[PlannedPath, Scenario | None]:
+    """``(plan, scenario)``: the plan for ``robot`` and the Sec 4.4 scenario from ``seed`` (timed
+    by a dry run), or the placed obstacles' world; the scenario is None without a plan."""
+    pp = plan_for_tracking(grid, start, goal, robot=robot, unknown=unknown, use_pipeline=use_pipeline)
     if not pp.success:
         return pp, None
     path = np.asarray(pp.path_m, dtype=np.float64)
+    known = grid.resolve_unknown(unknown)
     if not placed:
-        return pp, timed_scenario(grid, path, seed=int(seed), robot=RobotParams(), planner=make_replanner())
-    return pp, _placed_scenario(grid, path, placed, seed)
+        return pp, timed_scenario(known, path, seed=int(seed), robot=robot, planner=make_replanner(robot=robot))
+    return pp, _placed_scenario(known, path, placed, seed)
 
 
 def simulate_disturbed(grid: GridMap, scenario: Scenario, *, disturbances: Disturbances, dwa: DwaParams = DwaParams(),
-                       record_fan: bool = True) -> tuple[TrackResult, World]:
+                       record_fan: bool = True, robot: RobotParams = RobotParams()) -> tuple[TrackResult, World]:
     """Track ``scenario`` under ``disturbances``: their pedestrians join the world, every stretch
     between collision checks is proved free. ``(result, world with the pedestrians)``."""
     world = disturbances.with_pedestrians(scenario.world, scenario.path_m)
-    res = simulate(grid, world, scenario.path_m, scenario.start_state, scenario.goal_m, dwa=dwa,
-                   sim=SimParams(record_fan=record_fan, exact_collisions=True), planner=make_replanner(),
+    res = simulate(grid, world, scenario.path_m, scenario.start_state, scenario.goal_m, robot=robot, dwa=dwa,
+                   sim=SimParams(record_fan=record_fan, exact_collisions=True), planner=make_replanner(robot=robot),
                    disturbances=disturbances)
     return res, world
 
 
 def disturbed_run(grid: GridMap, planned: PlannedPath, scenario: Scenario, *, disturbances: Disturbances,
-                  dwa: DwaParams = DwaParams(), note: str = "") -> TrackingRun:
+                  dwa: DwaParams = DwaParams(), note: str = "", robot: RobotParams = RobotParams()) -> TrackingRun:
     """:func:`simulate_disturbed` with the candidate fan recorded, as a :class:`TrackingRun`;
     ``note`` joins the scenario's notes."""
-    res, world = simulate_disturbed(grid, scenario, disturbances=disturbances, dwa=dwa)
+    res, world = simulate_disturbed(grid, scenario, disturbances=disturbances, dwa=dwa, robot=robot)
     notes = scenario.notes + ((note,) if note else ())
     return TrackingRun(planned, replace(scenario, world=world, notes=notes), res)
 
 
 def tracking_run(grid: GridMap, start, goal, *, seed: int = 0, placed: Sequence[Any] = (),
-                 disturbances: Disturbances | None = None, dwa: DwaParams = DwaParams(), note: str = "") -> TrackingRun:
-    """A :class:`TrackingRun`: with no placed obstacles the paper's Sec 4.4 scenario from ``seed``
-    (:func:`~core.control.scenario.run_tracking`); otherwise the same plan tracked through the
-    placed obstacles. ``disturbances`` (None: none) runs it as :func:`disturbed_run` does."""
+                 disturbances: Disturbances | None = None, dwa: DwaParams = DwaParams(), note: str = "",
+                 robot: RobotParams = RobotParams(), unknown: str = "obstacle", use_pipeline: bool = True,
+                 replan: bool = True, sim: SimParams | None = None, scenario: Any = None,
+                 recovery: Any = None) -> TrackingRun:
+    """A :class:`TrackingRun` for ``robot`` (its footprint in the plan, its limits in the DWA, its
+    disc in the simulator's collisions): with no placed obstacles the paper's Sec 4.4 scenario from
+    ``seed`` (:func:`~core.control.scenario.run_tracking`); otherwise the same plan tracked through
+    the placed obstacles. ``disturbances`` (None: none) runs it as :func:`disturbed_run` does."""
     placed = tuple(placed)
     if disturbances is not None:
-        pp, sc = tracking_scenario(grid, start, goal, seed=int(seed), placed=placed)
+        pp, sc = tracking_scenario(grid, start, goal, seed=int(seed), placed=placed, robot=robot, unknown=unknown,
+                                   use_pipeline=use_pipeline)
         if sc is None:
             return TrackingRun(pp, None, None)
-        return disturbed_run(grid, pp, sc, disturbances=disturbances, dwa=dwa, note=note)
+        return disturbed_run(grid.resolve_unknown(unknown), pp, sc, disturbances=disturbances, dwa=dwa, note=note,
+                             robot=robot)
     if not placed:
-        return run_tracking(grid, start, goal, seed=int(seed), dwa=dwa)
-    robot = RobotParams()
-    pp = plan_for_tracking(grid, start, goal, robot=robot, margin_m=dwa.safety_margin_m)
+        kw: dict[str, Any] = {}
+        for name, v in (("sim", sim), ("scenario", scenario), ("recovery", recovery)):
+            if v is not None:
+                kw[name] = v
+        return run_tracking(grid, start, goal, seed=int(seed), dwa=dwa, robot=robot, unknown=unknown,
+                            use_pipeline=use_pipeline, replan=replan, **kw)
+    pp = plan_for_tracking(grid, start, goal, robot=robot, margin_m=dwa.safety_margin_m, unknown=unknown,
+                           use_pipeline=use_pipeline)
     if not pp.success:
         return TrackingRun(pp, None, None)
+    known = grid.resolve_unknown(unknown)
     path = np.asarray(pp.path_m, dtype=np.float64)
-    sc = _placed_scenario(grid, path, placed, seed)
-    res = simulate(grid, sc.world, path, sc.start_state, path[-1], robot=robot, dwa=dwa,
-                   planner=make_replanner(robot=robot, margin_m=dwa.safety_margin_m))
+    sc = _placed_scenario(known, path, placed, seed)
+    res = simulate(known, sc.world, path, sc.start_state, path[-1], robot=robot, dwa=dwa,
+                   sim=sim if sim is not None else SimParams(),
+                   planner=make_replanner(robot=robot, margin_m=dwa.safety_margin_m) if replan else None)
     return TrackingRun(pp, sc, res)

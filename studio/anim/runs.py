@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 from core.grid import GridMap
+from core.robot import RobotParams
+from core.safety.profile import SafetyParams
 
 __all__ = ["AnimationRun", "KINDS", "compute", "pipeline_params", "tracking_run", "call_in_process",
            "CONDITION_LABELS", "condition_key", "condition_pair"]
@@ -92,46 +94,56 @@ def _disturbances(condition: str, variant: str, seed: int) -> dict[str, Any]:
 
 
 def condition_pair(grid: GridMap, start, goal, *, seed: int = 0, conditions: Sequence[str] = ("nominal", "combined"),
-                   variant: str = "baseline", placed: Sequence[Any] = (), check: Callable[[], None] | None = None) -> tuple:
+                   variant: str = "baseline", placed: Sequence[Any] = (), check: Callable[[], None] | None = None,
+                   robot: RobotParams | None = None, safety: SafetyParams | None = None) -> tuple:
     """The same plan and seeded world tracked under each of ``conditions`` (for the comparison
-    view): a tuple of ``TrackingRun`` (without a plan: one failed run per condition)."""
+    view), for the tab's ``robot``: a tuple of ``TrackingRun`` (without a plan: one failed run per
+    condition)."""
     from core.control.scenario import TrackingRun
     from core.control.tracking_run import disturbed_run, tracking_scenario
 
     keys = [condition_key(c) for c in conditions]
     s = grid.check_free_cell(start, name="start")
     g = grid.check_free_cell(goal, name="goal")
-    pp, sc = tracking_scenario(grid, s, g, seed=int(seed), placed=tuple(placed))
+    rb = robot if robot is not None else RobotParams()
+    unknown = safety.unknown if safety is not None else "obstacle"
+    pp, sc = tracking_scenario(grid, s, g, seed=int(seed), placed=tuple(placed), robot=rb, unknown=unknown)
+    known = grid.resolve_unknown(unknown)
     out = []
     for k in keys:
         if check is not None:
             check()
-        out.append(TrackingRun(pp, None, None) if sc is None else disturbed_run(grid, pp, sc, **_disturbances(k, variant, seed)))
+        out.append(TrackingRun(pp, None, None) if sc is None else
+                   disturbed_run(known, pp, sc, robot=rb, **_disturbances(k, variant, seed)))
     return tuple(out)
 
 
 def tracking_run(grid: GridMap, start: tuple[int, int], goal: tuple[int, int], *, seed: int = 0,
-                 placed: Sequence[Any] = (), condition: str = "nominal", variant: str = "baseline") -> Any:
+                 placed: Sequence[Any] = (), condition: str = "nominal", variant: str = "baseline",
+                 robot: RobotParams | None = None, safety: SafetyParams | None = None) -> Any:
     """:func:`core.control.tracking_run.tracking_run` with a disturbance ``condition`` and DWA
     ``variant`` named as the studio's dropdowns name them: "nominal" with "baseline" is the paper's
     Sec 4.4 scenario from ``seed`` (or the placed obstacles), anything else adds that condition's
     disturbances (``core.experiments.robustness``)."""
-    from core.control.tracking_run import tracking_run as core_tracking_run
+    from core.api import track
 
     condition = condition_key(condition)
     extra = _disturbances(condition, variant, seed) if condition != "nominal" or variant != "baseline" else {}
-    return core_tracking_run(grid, start, goal, seed=int(seed), placed=tuple(placed), **extra)
+    return track(grid, start, goal, seed=int(seed), placed=tuple(placed), robot=robot, safety=safety, **extra).run
 
 
 def compute(kind: str, grid: GridMap, start: tuple[int, int], goal: tuple[int, int], *, planner: str = "adaptive",
             planner_params: Any = None, pipeline: Any = None, seed: int = 0, placed: Sequence[Any] = (),
-            plan_result: Any = None, task: Any = None, condition: str = "nominal", variant: str = "baseline") -> AnimationRun:
+            plan_result: Any = None, task: Any = None, condition: str = "nominal", variant: str = "baseline",
+            robot: RobotParams | None = None, safety: SafetyParams | None = None) -> AnimationRun:
     """Run the core for animation ``kind`` (a key of :data:`KINDS`).
 
     ``plan_result`` (a PlanResult already computed for this map) is reused by "astar"; ``pipeline``
     (PipelineParams) parameterises the Q-learning / B-spline stages; ``seed`` places the Sec 4.4
     obstacles; ``placed`` are the studio's placed obstacles (they replace the scenario's);
     ``condition`` and ``variant`` pick the DWA run's disturbances and DWA (:func:`tracking_run`).
+    Every kind plans and drives for ``robot`` in the ``safety`` profile (None: the defaults, the
+    0.4 m robot), through the front door (:func:`core.api.plan`, :func:`core.api.track`).
     """
     if kind not in KINDS:
         raise ValueError(f"unknown animation {kind!r}; one of {', '.join(KINDS)}")
@@ -149,21 +161,31 @@ def compute(kind: str, grid: GridMap, start: tuple[int, int], goal: tuple[int, i
         if plan_result is not None:
             out["plan"] = plan_result
         else:
-            from core.planners import PLANNERS, plan
+            from core.api import Problem, plan
+            from core.planners import PLANNERS
+            from core.safety import PipelineParams
 
             say(0.1, f"Searching ({planner} A*)")
-            out["plan"] = plan(grid, s, g, planner=planner if planner in PLANNERS else "adaptive", params=planner_params)
+            name = planner if planner in PLANNERS else "adaptive"
+            stages = PipelineParams() if planner_params is None else (
+                PipelineParams(adaptive=planner_params) if name == "adaptive" else PipelineParams(traditional=planner_params))
+            out["plan"] = plan(Problem(grid, s, g, planner=name, robot=robot or RobotParams(),
+                                       safety=safety or SafetyParams(), params=stages)).search
     if kind in ("qlearning", "bspline", "method"):
-        from core.safety import run_pipeline
+        from core.api import Problem, plan
 
         say(0.05, "Planning: adaptive A*, unsafe segments, Q-learning, B-spline")
-        pr = run_pipeline(grid, s, g, params=pipeline_params(pipeline, mode="full"))
+        pp = pipeline_params(pipeline, mode="full")
+        pr = plan(Problem(grid, s, g, planner="pipeline", robot=robot or pp.robot, safety=safety or pp.safety,
+                          params=pp)).pipeline
+        assert pr is not None
         out["pipeline"] = pr
         if not pr.success:
             notes.append(f"no path: {pr.reason}")
     if kind in ("dwa", "method") and not notes:
         say(0.45 if kind == "method" else 0.1, "Tracking with DWA" + (" through the placed obstacles" if placed else f" (Sec 4.4 scenario, seed {seed})"))
-        out["tracking"] = tracking_run(grid, s, g, seed=seed, placed=placed, condition=condition, variant=variant)
+        out["tracking"] = tracking_run(grid, s, g, seed=seed, placed=placed, condition=condition, variant=variant,
+                                       robot=robot, safety=safety)
         tr = out["tracking"]
         if not tr.plan.success:
             notes.append(f"tracking: no path ({tr.plan.reason})")

@@ -72,31 +72,32 @@ def parse_cell(text: str, name: str) -> tuple[int, int]:
         raise ValueError(f"--{name} must be two integers X,Y (grid cells), got {text!r}") from None
 
 
-def _run_planner(grid, start, goal, args, sec: dict):
-    """Plan in the chosen safety profile; returns the result's JSON dict (metres in the map frame)."""
+def problem_from_sections(grid, start, goal, sec: dict, *, planner: str, corner_cut: bool = False):
+    """The front door's :class:`core.api.Problem` from the CLI's parameter sections (``--set``,
+    ``--params``, ``--robot-radius``, ...): the same problem the Python API and the studio build."""
     import dataclasses
 
-    if args.corner_cut:
+    from core.api import Problem
+
+    adaptive, astar = sec["adaptive"], sec["astar"]
+    if corner_cut:
         if sec["safety"].profile == "robot":
             raise ValueError("--corner-cut needs --safety paper: in the robot profile a diagonal move keeps the "
                              "footprint clear only with both cells beside it free")
-        sec["adaptive"] = dataclasses.replace(sec["adaptive"], corner_cutting=True)
-        sec["astar"] = dataclasses.replace(sec["astar"], corner_cutting=True)
-    if args.planner == "pipeline":
-        from core.safety import PipelineParams, run_pipeline
+        adaptive = dataclasses.replace(adaptive, corner_cutting=True)
+        astar = dataclasses.replace(astar, corner_cutting=True)
+    params = dataclasses.replace(sec["pipeline"], adaptive=adaptive, traditional=astar, qlearning=sec["qlearning"],
+                                 bspline=sec["bspline"])
+    return Problem(grid, start, goal, planner=planner, robot=sec["robot"], safety=sec["safety"], params=params)
 
-        base = sec["pipeline"]
-        params = dataclasses.replace(base, adaptive=sec["adaptive"], traditional=sec["astar"], qlearning=sec["qlearning"],
-                                     bspline=sec["bspline"], robot=sec["robot"], safety=sec["safety"])
-        assert isinstance(params, PipelineParams)
-        return run_pipeline(grid, start, goal, params=params).to_dict()
-    from core.safety.pipeline import planner_result_dict
-    from core.safety.profile import plan_with_profile
 
-    params = sec["adaptive"] if args.planner == "adaptive" else sec["astar"]
-    res = plan_with_profile(grid, start, goal, planner=args.planner, params=params, safety=sec["safety"],
-                            robot=sec["robot"])
-    return planner_result_dict(grid, res, safety=sec["safety"], robot=sec["robot"])
+def _run_planner(grid, start, goal, args, sec: dict):
+    """Plan through the front door (:func:`core.api.plan`); returns the result's JSON dict (metres in
+    the map frame)."""
+    from core.api import plan
+
+    return plan(problem_from_sections(grid, start, goal, sec, planner=args.planner,
+                                      corner_cut=args.corner_cut)).to_dict()
 
 
 def _fmt(v) -> str:

@@ -267,11 +267,12 @@ class AnimatePanel:
             from core.safety import PipelineParams
 
             # the Plan tab's Robot section owns the footprint and the safety profile
-            pipe = _replace(s.params_for(PipelineParams), robot=s.robot, safety=s.safety)
+            robot, safety = s.robot, s.safety
+            pipe = _replace(s.params_for(PipelineParams), robot=robot, safety=safety)
             plan_result = None
             out = s.plan
             if kind == "astar" and out is not None and out.result is not None and out.grid is grid and \
-                    tuple(out.start) == tuple(start) and tuple(out.goal) == tuple(goal):
+                    tuple(out.start) == tuple(start) and tuple(out.goal) == tuple(goal) and out.robot == robot:
                 plan_result = out.result
         seed = int(self.h.seed.value)
         try:  # the dropdown's value comes from the tab: check it here
@@ -285,7 +286,8 @@ class AnimatePanel:
         big = grid.width * grid.height >= _PROCESS_CELLS
         kw = dict(planner=s.planner if s.planner != "pipeline" else "adaptive",
                   planner_params=planner_params if s.planner != "pipeline" else None, pipeline=pipe, seed=seed,
-                  placed=placed, plan_result=plan_result, condition=condition, variant=variant)
+                  placed=placed, plan_result=plan_result, condition=condition, variant=variant,
+                  robot=robot, safety=safety)
 
         def job(task: BackgroundTask) -> AnimationRun:
             task.progress(0.0, f"Computing: {KINDS[kind]}")

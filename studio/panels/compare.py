@@ -211,6 +211,7 @@ class ComparePanel:
                 s.notify("Nothing to track", "Place a start and a goal first.", "warning")
                 return None
             grid, start, goal = st.grid, st.start, st.goal
+            robot, safety = s.robot, s.safety
         seed = int(self.h.seed.value)
         variant = "improved" if bool(self.h.cond_latency.value) else "baseline"
         if self.cond_task is not None:
@@ -218,7 +219,8 @@ class ComparePanel:
 
         def job(task: BackgroundTask) -> tuple[Any, tuple[tuple[str, Any], ...]]:
             task.progress(0.1, f"Tracking under {ka} and {kb} (seed {seed})")
-            runs = condition_pair(grid, start, goal, seed=seed, conditions=(ka, kb), variant=variant, check=task.check)
+            runs = condition_pair(grid, start, goal, seed=seed, conditions=(ka, kb), variant=variant, check=task.check,
+                                  robot=robot, safety=safety)
             return grid, tuple(zip((ka, kb), runs))
 
         self.h.progress.value = 0.0  # type: ignore[misc]  # viser's value setter is apart from its getter: mypy reads it read-only

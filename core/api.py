@@ -1,0 +1,365 @@
+"""The front door: one problem, and :func:`plan`, :func:`track` and :func:`spray` on it.
+
+Every consumer (the Python API, the CLI's ``plan``/``track``/``spray``, the studio's panels and
+animations) builds a :class:`Problem` and calls these, so the robot, the safety profile and every
+stage's parameters travel together, and the answer is the same from every entry point:
+
+>>> import spraypath
+>>> grid = spraypath.load_map("tunnel:7")
+>>> report = spraypath.plan(grid)                # the map's own start and goal, the default robot
+>>> report.footprint_clear, report.min_clearance_m > report.problem.robot.radius_m
+(True, True)
+
+**Safe for the robot by default.** A :class:`Problem` carries :class:`~core.robot.RobotParams`
+(a 0.4 m disc with a 0.1 m margin) and the ``robot`` safety profile
+(:class:`~core.safety.profile.SafetyParams`): planners search the robot's configuration space,
+unsafe nodes are those closer than radius + margin [m], and the report measures the footprint
+swept along the path exactly. The paper's grid-cell definitions (Sec 2.3.2, 3.2.1) apply only with
+``safety=SafetyParams(profile="paper")``, as the Table 4/5 reproduction asks for.
+
+**Planners.** ``planner="pipeline"`` runs all stages of Fig 1 (adaptive A*, Eq 3-7; unsafe
+segments, Sec 2.3.2; Q-learning re-planning, Eq 11-15; cubic B-spline, Eq 8-10); any other name of
+:func:`core.planners.planner_names` runs that one grid search in the problem's safety profile.
+The reports hold the core's own result objects too (:attr:`PlanReport.search` with the A* trace
+the studio animates, :attr:`PlanReport.pipeline`), so nothing is re-derived downstream.
+
+Units: metres, grid frame (the map's lower-left corner, x along columns) in the arrays;
+:meth:`PlanReport.to_dict` writes the map frame (the origin's yaw applied), as every export does.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from .grid import Cell, GridMap
+from .results import PlanMetrics, PlanResult
+from .robot import RobotParams
+from .safety.pipeline import PipelineParams, PipelineResult
+from .safety.profile import SafetyParams
+
+__all__ = ["Problem", "Path", "StageRecord", "PlanReport", "TrackReport", "SprayReport", "plan", "track", "spray"]
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """Everything a plan, a tracking run or a spray plan needs: the map, the endpoints, the robot,
+    the safety profile and every stage's parameters. Immutable; derive variants with
+    :meth:`with_`.
+
+    ``start``/``goal`` None take the map's own (``grid.meta``), else two far-apart cells of the
+    largest region the footprint fits (:func:`core.safety.profile.default_endpoints`)."""
+
+    grid: GridMap
+    start: Cell | None = None
+    """Start cell ``(x, y)`` (column, row)."""
+    goal: Cell | None = None
+    """Goal cell ``(x, y)``."""
+    planner: str = "adaptive"
+    """A name of :func:`core.planners.planner_names`: ``"pipeline"`` or one grid planner."""
+    robot: RobotParams = field(default_factory=RobotParams)
+    """The robot: footprint radius and margin [m], speed limits. It replaces ``params.robot``."""
+    safety: SafetyParams = field(default_factory=SafetyParams)
+    """Safety profile (``robot``, the default, or ``paper``) and how unknown cells are read.
+    It replaces ``params.safety``."""
+    params: PipelineParams = field(default_factory=PipelineParams)
+    """Every planning stage's parameters (adaptive A*, traditional A*, Q-learning, B-spline, the
+    pipeline's mode); the grid planners read ``params.adaptive`` (adaptive) or
+    ``params.traditional`` (traditional, fixed*)."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.grid, GridMap):
+            raise TypeError(f"Problem.grid must be a GridMap, got {type(self.grid).__name__}")
+        for name, cls in (("robot", RobotParams), ("safety", SafetyParams), ("params", PipelineParams)):
+            if not isinstance(getattr(self, name), cls):
+                raise TypeError(f"Problem.{name} must be a {cls.__name__}, got {type(getattr(self, name)).__name__}")
+        from .planners import planner_names
+
+        if self.planner not in planner_names():
+            raise ValueError(f"unknown planner {self.planner!r}; choose one of {', '.join(planner_names())}")
+        if self.start is None or self.goal is None:
+            s, g = _default_endpoints(self.grid, self.robot, self.safety)
+            object.__setattr__(self, "start", self.start if self.start is not None else s)
+            object.__setattr__(self, "goal", self.goal if self.goal is not None else g)
+        for name in ("start", "goal"):
+            c = getattr(self, name)
+            object.__setattr__(self, name, (int(c[0]), int(c[1])))
+
+    @property
+    def stage_params(self) -> PipelineParams:
+        """:attr:`params` with :attr:`robot` and :attr:`safety` in it (what the pipeline runs with)."""
+        return dataclasses.replace(self.params, robot=self.robot, safety=self.safety)
+
+    @property
+    def planner_params(self) -> Any:
+        """The parameters of the single grid planner :attr:`planner` names."""
+        return self.params.adaptive if self.planner == "adaptive" else self.params.traditional
+
+    def with_(self, **changes: Any) -> Problem:
+        """A copy with ``changes`` (any field; endpoints kept unless given)."""
+        return dataclasses.replace(self, **changes)
+
+
+def _default_endpoints(grid: GridMap, robot: RobotParams, safety: SafetyParams) -> tuple[Cell, Cell]:
+    meta_s, meta_g = grid.meta.get("start"), grid.meta.get("goal")
+    if meta_s is not None and meta_g is not None:
+        return (int(meta_s[0]), int(meta_s[1])), (int(meta_g[0]), int(meta_g[1]))
+    from .safety.profile import default_endpoints
+
+    return default_endpoints(grid, robot=robot, safety=safety)
+
+
+@dataclass(frozen=True, eq=False)
+class Path:
+    """A path on one map: its cells and their centres in metres, **grid frame**.
+
+    :meth:`points_map_m` is the one place the map origin's yaw is applied."""
+
+    grid: GridMap = field(repr=False)
+    cells: np.ndarray
+    """``(N, 2)`` int64 cells ``(x, y)``."""
+    points_m: np.ndarray
+    """``(N, 2)`` cell centres [m], grid frame."""
+
+    def __post_init__(self) -> None:
+        c = np.ascontiguousarray(np.asarray(self.cells, np.int64).reshape(-1, 2))
+        p = np.ascontiguousarray(np.asarray(self.points_m, np.float64).reshape(-1, 2))
+        c.setflags(write=False)
+        p.setflags(write=False)
+        object.__setattr__(self, "cells", c)
+        object.__setattr__(self, "points_m", p)
+
+    def __len__(self) -> int:
+        return len(self.cells)
+
+    def points_map_m(self) -> np.ndarray:
+        """``(N, 2)`` the centres [m] in the **map frame** (origin and yaw applied)."""
+        return self.grid.to_map_frame(self.points_m)
+
+
+@dataclass(frozen=True)
+class StageRecord:
+    """One stage of a plan: its name (``astar``, ``segments``, ``qlearning``, ``bspline``), its wall
+    time [s] and the metrics of the cell path it left."""
+
+    name: str
+    time_s: float
+    metrics: PlanMetrics
+
+
+@dataclass(frozen=True, eq=False)
+class PlanReport:
+    """What :func:`plan` gives: the path, how safe it is in metres, and the core's own results.
+
+    The path to follow is :attr:`curve_m` when the B-spline ran, else :attr:`path`'s centres
+    (:attr:`followed_m`)."""
+
+    problem: Problem
+    success: bool
+    reason: str
+    """Why there is no path ("" on success)."""
+    path: Path
+    """The final cell path: the Q-learning-repaired one for the pipeline, else the search's."""
+    curve_m: np.ndarray | None
+    """``(M, 2)`` the smoothed curve [m], grid frame; None without the B-spline stage."""
+    metrics: PlanMetrics
+    """Metrics of :attr:`path` on the real map (``time_s``: the whole plan)."""
+    min_clearance_m: float
+    """Exact smallest distance [m] from the cell path's centres to an obstacle square."""
+    smoothed_min_clearance_m: float | None
+    """Exact clearance [m] of the smoothed curve's chords; None without a curve."""
+    footprint_clear: bool
+    """The robot's disc swept along :attr:`followed_m` touches no obstacle square."""
+    stages: tuple[StageRecord, ...]
+    """Per stage, in order (one ``astar`` stage for a single planner)."""
+    search: PlanResult
+    """The A* search's own result, with the trace the studio animates."""
+    pipeline: PipelineResult | None = None
+    """The pipeline's own result (segments, repairs, B-spline) when :attr:`Problem.planner` is it."""
+    document: dict = field(default_factory=dict, repr=False)
+    """The JSON document :meth:`to_dict` returns (built once, by the core's own serializers)."""
+
+    @property
+    def planner(self) -> str:
+        return self.problem.planner
+
+    @property
+    def followed_m(self) -> np.ndarray:
+        """``(M, 2)`` [m], grid frame: the curve the robot follows (smoothed, else the cell path)."""
+        c = self.curve_m
+        return c if c is not None and len(c) >= 2 else self.path.points_m
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON ``spraypath plan --out`` writes (metres in the map frame; keys in the README)."""
+        return dict(self.document)
+
+
+def plan(problem: Problem | GridMap, start: Cell | None = None, goal: Cell | None = None, *,
+         planner: str | None = None, robot: RobotParams | None = None, safety: SafetyParams | None = None,
+         params: PipelineParams | None = None) -> PlanReport:
+    """Plan ``problem`` (or a :class:`Problem` built from a grid and the keywords): the one entry
+    point every consumer calls. Robot-safe by default (see the module doc).
+
+    Raises :class:`~core.errors.FootprintBlocked` / :class:`~core.errors.PlanningError` (both
+    ValueError) for a start or goal the robot cannot stand on; a search that finds no path is a
+    report with ``success`` False and its ``reason``.
+    """
+    pb = _problem(problem, start, goal, planner=planner, robot=robot, safety=safety, params=params)
+    from .planners import planner_entry
+
+    if planner_entry(pb.planner).is_pipeline:
+        return _pipeline_report(pb)
+    return _single_report(pb)
+
+
+def _problem(problem: Problem | GridMap, start: Cell | None, goal: Cell | None, **kw: Any) -> Problem:
+    given = {k: v for k, v in kw.items() if v is not None}
+    if isinstance(problem, Problem):
+        if start is not None:
+            given["start"] = start
+        if goal is not None:
+            given["goal"] = goal
+        return problem.with_(**given) if given else problem
+    return Problem(problem, start, goal, **given)
+
+
+def _single_report(pb: Problem) -> PlanReport:
+    from .safety.pipeline import footprint_check, planner_result_dict
+    from .safety.profile import plan_with_profile, safety_model
+
+    res = plan_with_profile(pb.grid, pb.start, pb.goal, planner=pb.planner, params=pb.planner_params,
+                            safety=pb.safety, robot=pb.robot)
+    doc = planner_result_dict(pb.grid, res, safety=pb.safety, robot=pb.robot)
+    model = safety_model(pb.grid, safety=pb.safety, robot=pb.robot)
+    clear = footprint_check(model, res.path_m)[1] if res.success else False
+    return PlanReport(
+        problem=pb, success=bool(res.success), reason=str(res.reason),
+        path=Path(pb.grid, res.path_cells, res.path_m), curve_m=None, metrics=res.metrics,
+        min_clearance_m=float(res.metrics.min_clearance_m) if res.success else math.inf,
+        smoothed_min_clearance_m=None, footprint_clear=bool(clear),
+        stages=(StageRecord("astar", float(res.metrics.time_s), res.metrics),), search=res, document=doc)
+
+
+def _pipeline_report(pb: Problem) -> PlanReport:
+    from .safety.pipeline import run_pipeline
+
+    pr = run_pipeline(pb.grid, pb.start, pb.goal, params=pb.stage_params)
+    curve = None if pr.smooth is None else np.asarray(pr.smooth.points_m, np.float64).reshape(-1, 2)
+    sm = pr.safety.get("smoothed_min_clearance_m")
+    return PlanReport(
+        problem=pb, success=bool(pr.success), reason=str(pr.reason),
+        path=Path(pb.grid, pr.final_path_cells, pr.final_path_m), curve_m=curve, metrics=pr.metrics,
+        min_clearance_m=float(pr.metrics.min_clearance_m) if pr.success else math.inf,
+        smoothed_min_clearance_m=None if sm is None else float(sm),
+        footprint_clear=bool(pr.safety.get("footprint_clear", False)) if pr.success else False,
+        stages=tuple(StageRecord(s.name, float(s.time_s), s.metrics) for s in pr.stages),
+        search=pr.plan, pipeline=pr, document=pr.to_dict())
+
+
+# ------------------------------------------------------------------------------------------- tracking
+@dataclass(frozen=True, eq=False)
+class TrackReport:
+    """What :func:`track` gives: the plan that was tracked and the DWA run (Eq 16-17) through the
+    scenario's moving and unknown obstacles."""
+
+    problem: Problem
+    run: Any
+    """The :class:`core.control.scenario.TrackingRun` (plan, scenario, simulation result)."""
+
+    @property
+    def success(self) -> bool:
+        return bool(self.run.success)
+
+    @property
+    def result(self) -> Any:
+        """The simulation's :class:`core.control.simulate.TrackResult` (None without a plan)."""
+        return self.run.result
+
+    def to_dict(self, *, fan: bool = False) -> dict[str, Any]:
+        """The JSON ``spraypath track --out`` writes (map frame)."""
+        return self.run.to_dict(fan=fan, grid=self.problem.grid)
+
+
+def track(problem: Problem | GridMap, start: Cell | None = None, goal: Cell | None = None, *, seed: int = 0,
+          placed: Sequence[Any] = (), disturbances: Any = None, robot: RobotParams | None = None,
+          safety: SafetyParams | None = None, dwa: Any = None, sim: Any = None, scenario: Any = None,
+          recovery: Any = None, use_pipeline: bool = True, replan: bool = True, note: str = "") -> TrackReport:
+    """Plan ``problem`` for tracking and drive it with the DWA: the paper's Sec 4.4 scenario from
+    ``seed`` (one moving and one unknown obstacle), or the ``placed`` obstacles instead, optionally
+    under ``disturbances`` (:class:`core.control.disturbances.Disturbances`). The robot is the
+    problem's everywhere: the plan's footprint, the DWA's limits and the simulator's collisions."""
+    pb = _problem(problem, start, goal, planner=None, robot=robot, safety=safety, params=None)
+    from .control.tracking_run import tracking_run
+
+    kw: dict[str, Any] = {}
+    for name, v in (("dwa", dwa), ("sim", sim), ("scenario", scenario), ("recovery", recovery)):
+        if v is not None:
+            kw[name] = v
+    run = tracking_run(pb.grid, pb.start, pb.goal, seed=int(seed), placed=tuple(placed), disturbances=disturbances,
+                       robot=pb.robot, unknown=pb.safety.unknown, use_pipeline=use_pipeline, replan=replan,
+                       note=note, **kw)
+    return TrackReport(problem=pb, run=run)
+
+
+# ------------------------------------------------------------------------------------------- spraying
+@dataclass(frozen=True, eq=False)
+class SprayReport:
+    """What :func:`spray` gives: the plan sprayed from, the coverage of the rib and roof and the
+    spray stations (:mod:`core.spray`)."""
+
+    problem: Problem
+    plan: PlanReport | None
+    """The plan the path came from (None when a path was given)."""
+    coverage: Any
+    """:class:`core.spray.coverage.CoverageResult` of the route sprayed from."""
+    stations: Any
+    """:class:`core.spray.plan.SprayPlan`: where the robot stops and what it sprays there."""
+    route: str = "transit"
+    """``"transit"`` (spray from the planned path) or ``"standoff"`` (the there-and-back pass)."""
+    passed: Any = None
+    """:class:`core.spray.plan.PassResult` of the stand-off pass (``route="standoff"``)."""
+    transit_stations: Any = None
+    """The stations of the transit route, beside the stand-off pass's (``route="standoff"``)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON ``spraypath spray --out`` writes (map frame)."""
+        from .spray.report import spray_report
+
+        if self.route == "standoff":
+            return spray_report(self.coverage, self.stations, route="standoff", pass_result=self.passed,
+                                transit_plan=self.transit_stations)
+        return spray_report(self.coverage, self.stations, route="transit")
+
+
+def spray(problem: Problem | GridMap, start: Cell | None = None, goal: Cell | None = None, *,
+          path_m: np.ndarray | None = None, params: Any = None, route: str = "transit",
+          robot: RobotParams | None = None, safety: SafetyParams | None = None) -> SprayReport:
+    """What a path lets the robot spray: the rib and roof coverage and the spray stations.
+
+    Without ``path_m`` (grid frame [m]) the problem is planned with the fused pipeline (the
+    smoothed curve is what the robot drives), whatever :attr:`Problem.planner` says.
+    ``route="standoff"`` drives the there-and-back stand-off pass, offset from the rib by the
+    robot's radius + margin at least."""
+    if route not in ("transit", "standoff"):
+        raise ValueError(f"route must be 'transit' or 'standoff', got {route!r}")
+    pb = _problem(problem, start, goal, planner=None, robot=robot, safety=safety, params=None)
+    from .spray import SprayParams, spray_coverage, spray_plan, standoff_pass
+
+    sp = params if params is not None else SprayParams()
+    report = None
+    if path_m is None:
+        report = plan(pb.with_(planner="pipeline"))
+        if not report.success:
+            raise ValueError(f"nothing to spray: no path ({report.reason})")
+        path_m = report.followed_m
+    path = np.asarray(path_m, np.float64).reshape(-1, 2)
+    if route == "standoff":
+        res = standoff_pass(pb.grid, path, params=sp, robot_radius_m=pb.robot.radius_m, margin_m=pb.robot.margin_m)
+        return SprayReport(problem=pb, plan=report, coverage=res.spray, stations=spray_plan(res.spray),
+                           route="standoff", passed=res, transit_stations=spray_plan(res.transit))
+    cov = spray_coverage(pb.grid, path, params=sp)
+    return SprayReport(problem=pb, plan=report, coverage=cov, stations=spray_plan(cov))
