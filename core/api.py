@@ -36,6 +36,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .errors import NoPath
 from .grid import Cell, GridMap
 from .results import PlanMetrics, PlanResult
 from .robot import RobotParams
@@ -180,8 +181,6 @@ class PlanReport:
     """The A* search's own result, with the trace the studio animates."""
     pipeline: PipelineResult | None = None
     """The pipeline's own result (segments, repairs, B-spline) when :attr:`Problem.planner` is it."""
-    document: dict = field(default_factory=dict, repr=False)
-    """The JSON document :meth:`to_dict` returns (built once, by the core's own serializers)."""
 
     @property
     def planner(self) -> str:
@@ -194,8 +193,14 @@ class PlanReport:
         return c if c is not None and len(c) >= 2 else self.path.points_m
 
     def to_dict(self) -> dict[str, Any]:
-        """The JSON ``spraypath plan --out`` writes (metres in the map frame; keys in the README)."""
-        return dict(self.document)
+        """The JSON ``spraypath plan --out`` writes (metres in the map frame; keys in the README),
+        built on demand by the core's own serializers."""
+        if self.pipeline is not None:
+            return self.pipeline.to_dict()
+        from .safety.pipeline import planner_result_dict
+
+        pb = self.problem
+        return planner_result_dict(pb.grid, self.search, safety=pb.safety, robot=pb.robot)
 
 
 def plan(problem: Problem | GridMap, start: Cell | None = None, goal: Cell | None = None, *,
@@ -228,12 +233,11 @@ def _problem(problem: Problem | GridMap, start: Cell | None, goal: Cell | None, 
 
 
 def _single_report(pb: Problem) -> PlanReport:
-    from .safety.pipeline import footprint_check, planner_result_dict
+    from .safety.pipeline import footprint_check
     from .safety.profile import plan_with_profile, safety_model
 
     res = plan_with_profile(pb.grid, pb.start, pb.goal, planner=pb.planner, params=pb.planner_params,
                             safety=pb.safety, robot=pb.robot)
-    doc = planner_result_dict(pb.grid, res, safety=pb.safety, robot=pb.robot)
     model = safety_model(pb.grid, safety=pb.safety, robot=pb.robot)
     clear = footprint_check(model, res.path_m)[1] if res.success else False
     return PlanReport(
@@ -241,7 +245,7 @@ def _single_report(pb: Problem) -> PlanReport:
         path=Path(pb.grid, res.path_cells, res.path_m), curve_m=None, metrics=res.metrics,
         min_clearance_m=float(res.metrics.min_clearance_m) if res.success else math.inf,
         smoothed_min_clearance_m=None, footprint_clear=bool(clear),
-        stages=(StageRecord("astar", float(res.metrics.time_s), res.metrics),), search=res, document=doc)
+        stages=(StageRecord("astar", float(res.metrics.time_s), res.metrics),), search=res)
 
 
 def _pipeline_report(pb: Problem) -> PlanReport:
@@ -257,7 +261,7 @@ def _pipeline_report(pb: Problem) -> PlanReport:
         smoothed_min_clearance_m=None if sm is None else float(sm),
         footprint_clear=bool(pr.safety.get("footprint_clear", False)) if pr.success else False,
         stages=tuple(StageRecord(s.name, float(s.time_s), s.metrics) for s in pr.stages),
-        search=pr.plan, pipeline=pr, document=pr.to_dict())
+        search=pr.plan, pipeline=pr)
 
 
 # ------------------------------------------------------------------------------------------- tracking
@@ -354,7 +358,7 @@ def spray(problem: Problem | GridMap, start: Cell | None = None, goal: Cell | No
     if path_m is None:
         report = plan(pb.with_(planner="pipeline"))
         if not report.success:
-            raise ValueError(f"nothing to spray: no path ({report.reason})")
+            raise NoPath(f"nothing to spray: no path ({report.reason})", reason=report.reason)
         path_m = report.followed_m
     path = np.asarray(path_m, np.float64).reshape(-1, 2)
     if route == "standoff":

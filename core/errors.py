@@ -50,7 +50,12 @@ class GoalFootprintBlocked(FootprintBlocked, GoalBlocked):
 
 
 class NoPath(PlanningError):
-    """No path exists for the robot (raised only where a caller asks for one, e.g. tracking)."""
+    """No path exists for the robot (raised only where a caller asks for one, e.g. tracking or
+    spraying); ``reason`` is the planner's own reason."""
+
+    def __init__(self, message: str = "", *, reason: str = "") -> None:
+        super().__init__(message)
+        self.reason = reason or message
 
 
 def blocked_error(name: str, *, footprint: bool = False) -> type[PlanningError]:

@@ -270,7 +270,7 @@ def run_plan(req: PlanRequest) -> PlanOutcome:
         report = core_plan(problem_for(req.grid, req.start, req.goal, planner=req.planner, params=params,
                                        robot=robot, safety=safety))
         out = report.pipeline if report.pipeline is not None else report.search
-        seg_kw = {"segment_threshold_cells": params.segment_threshold_cells} if choice.is_pipeline else {}
+        seg_kw = {"segment_threshold_cells": params.segment_threshold_cells} if report.pipeline is not None else {}
         model = safety_model(req.grid, safety=safety, robot=robot, **seg_kw)
     except ValueError as exc:
         return PlanOutcome(**base, elapsed_s=time.perf_counter() - t0, error=str(exc))

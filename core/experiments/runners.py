@@ -353,8 +353,20 @@ def knight_steps(path_cells: np.ndarray) -> int:
 
 
 def run_astar_map(task: Task) -> list[Record]:
-    """Table 4 / Table 5 runner: each planner of ``task.variants`` on the task's seeded map."""
-    from ..planners import plan
+    """Table 4 / Table 5 runner: each planner of ``task.variants`` on the task's seeded map, through
+    the front door (:func:`core.api.plan`) in the paper's safety profile (its grid cells)."""
+    from ..api import Problem, plan
+    from ..safety.pipeline import PipelineParams
+    from ..safety.profile import SafetyParams
+
+    paper = SafetyParams(profile="paper")
+
+    def search(grid, name: str, params):
+        if params is None:
+            stages = PipelineParams()
+        else:
+            stages = PipelineParams(adaptive=params) if name == "adaptive" else PipelineParams(traditional=params)
+        return plan(Problem(grid, start, goal, planner=name, safety=paper, params=stages)).search
 
     start, goal = _task_start_goal(task)
     grid, map_seed, redraws = draw_map(task.size, task.density, task.seed, start, goal)
@@ -367,12 +379,12 @@ def run_astar_map(task: Task) -> list[Record]:
         else:
             params = _planner_params(task, v)
             name = "adaptive" if (v in ABLATIONS or v in EQ7_VARIANTS) else v
-            res = plan(grid, start, goal, planner=name, params=params)
+            res = search(grid, name, params)
             # The search is deterministic; repeat it and keep the fastest time, which filters out
             # interruptions on a shared machine (everything but the time is the same each repeat).
             best = res.metrics.time_s
             for _ in range(max(0, int(task.option("time_repeats", 1)) - 1)):
-                best = min(best, plan(grid, start, goal, planner=name, params=params).metrics.time_s)
+                best = min(best, search(grid, name, params).metrics.time_s)
             rec.update(success=bool(res.success), reason=res.reason)
             fields = _metric_fields(res.metrics)
             fields["time_s"] = float(best)
@@ -496,7 +508,7 @@ def run_pipeline_map(task: Task) -> list[Record]:
     ``success`` is whether a global path was found (so the paired means keep every map on which
     all planners succeeded); whether the robot then reached the goal is ``track_success``.
     """
-    from ..safety.pipeline import run_pipeline
+    from ..api import Problem, plan
 
     start, goal = _task_start_goal(task)
     grid, map_seed, redraws = draw_map(task.size, task.density, task.seed, start, goal)
@@ -509,7 +521,9 @@ def run_pipeline_map(task: Task) -> list[Record]:
         elif v in TRACKING_VARIANTS:
             rec.update(_tracking_fields(task, grid, start, goal, use_pipeline=TRACKING_VARIANTS[v]))
         else:
-            rec.update(_pipeline_fields(run_pipeline(grid, start, goal, params=_pipeline_params(task, v))))
+            pp = _pipeline_params(task, v)
+            pr = plan(Problem(grid, start, goal, planner="pipeline", robot=pp.robot, safety=pp.safety, params=pp)).pipeline
+            rec.update(_pipeline_fields(pr))
         out.append(rec)
     return out
 
@@ -566,10 +580,10 @@ def _tracking_fields(task: Task, grid, start, goal, *, use_pipeline: bool) -> Re
     """Plan (the full pipeline or adaptive A*), add the Sec 4.4 obstacles from the map seed, track."""
     import time
 
-    from ..control.scenario import run_tracking
+    from ..api import track
 
     t0 = time.perf_counter()
-    run = run_tracking(grid, start, goal, seed=task.seed, use_pipeline=use_pipeline, **_tracking_kwargs(task))
+    run = track(grid, start, goal, seed=task.seed, use_pipeline=use_pipeline, **_tracking_kwargs(task)).run
     rec: Record = {"success": bool(run.plan.success), "reason": str(run.plan.reason), "plan_source": run.plan.source}
     res = run.result
     if res is not None:

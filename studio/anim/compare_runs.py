@@ -122,8 +122,9 @@ def run_entry(grid: GridMap, start, goal, key: str, *, planner_params: dict[str,
 
     if key not in CHOICES:
         raise ValueError(f"unknown comparison entry {key!r}; one of {', '.join(CHOICES)}")
+    from core.api import Problem, plan
     from core.robot import RobotParams
-    from core.safety.profile import SafetyParams, plan_with_profile
+    from core.safety.profile import SafetyParams
 
     pp = planner_params or {}
     # the Plan tab's robot and safety profile (the robot profile by default) hold for every entry
@@ -132,14 +133,20 @@ def run_entry(grid: GridMap, start, goal, key: str, *, planner_params: dict[str,
     if key in PLANNERS:
         cls = planner_entry(key).params_cls
         p = pp.get(cls.__name__)
-        r = plan_with_profile(grid, start, goal, planner=key, params=p if isinstance(p, cls) else None,
-                              safety=safety, robot=robot)
+        from core.safety import PipelineParams
+
+        p = p if isinstance(p, cls) else cls()
+        stages = PipelineParams(adaptive=p) if key == "adaptive" else PipelineParams(traditional=p)
+        r = plan(Problem(grid, start, goal, planner=key, robot=robot, safety=safety, params=stages)).search
         return CompareEntry(key, CHOICES[key], r, np.asarray(r.path_m), None)
-    from core.safety import PipelineParams, run_pipeline
+    from core.safety import PipelineParams
 
     base = pipeline_params if isinstance(pipeline_params, PipelineParams) else pp.get("PipelineParams")
     base = base if isinstance(base, PipelineParams) else PipelineParams()
-    r = run_pipeline(grid, start, goal, params=replace(base, mode=key, robot=robot, safety=safety))
+    report = plan(Problem(grid, start, goal, planner="pipeline", robot=robot, safety=safety,
+                          params=replace(base, mode=key)))
+    r = report.pipeline
+    assert r is not None
     sm = r.smoothed_m
     path = np.asarray(r.path_m)
     return CompareEntry(key, CHOICES[key], r, path, None if sm is None else np.asarray(sm))

@@ -86,9 +86,8 @@ def _check_out(path: str | None, suffix: str, name: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import dataclasses
 
-    from core.spray import SprayParams, spray_coverage, spray_plan, spray_report, standoff_pass, stations_csv
+    from core.spray import SprayParams, stations_csv
 
     from ._params import endpoints_for_cli, list_params, load_map_for_cli, params_from_args
     from core.export import document_to_json as to_json
@@ -124,33 +123,29 @@ def run(args: argparse.Namespace) -> int:
     if t_warm > 3.0:
         print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
     robot = sec["robot"]
+    from core.api import spray
+    from core.errors import NoPath
+    from .plan import problem_from_sections
+
     if args.plan:
         path = read_plan_path(args.plan, grid, what=f"--plan {args.plan}")
         source = f"plan {args.plan}"
+        ends = [tuple(int(v) for v in grid.world_to_cell(path[i])) for i in (0, -1)]
+        problem = problem_from_sections(grid, ends[0], ends[1], sec, planner="pipeline")
+        sprayed = spray(problem, path_m=path, params=params, route=args.route)
     else:
-        from core.safety import run_pipeline
-
         start, goal, note = endpoints_for_cli(grid, args.start, args.goal, robot=robot, parse_cell=parse_cell)
         if note:
             print(note, file=sys.stderr)
-        pp = dataclasses.replace(sec["pipeline"], adaptive=sec["adaptive"], traditional=sec["astar"],
-                                 qlearning=sec["qlearning"], bspline=sec["bspline"], robot=robot, safety=sec["safety"])
-        pr = run_pipeline(grid, start, goal, params=pp)
-        if not pr.success:
-            print(f"no path: {pr.reason}", file=sys.stderr)
+        problem = problem_from_sections(grid, start, goal, sec, planner="pipeline")
+        try:
+            sprayed = spray(problem, params=params, route=args.route)
+        except NoPath as exc:  # a planning failure is exit 1 with its reason, as plan's
+            print(f"no path: {exc.reason}", file=sys.stderr)
             return 1
-        path = pr.path_m
         source = f"pipeline {list(start)} -> {list(goal)}"
-    if args.route == "standoff":
-        res = standoff_pass(grid, path, params=params, robot_radius_m=robot.radius_m, margin_m=robot.margin_m)
-        cov = res.spray
-        plan = spray_plan(cov)
-        transit_plan = spray_plan(res.transit)
-        data = spray_report(cov, plan, route="standoff", pass_result=res, transit_plan=transit_plan)
-    else:
-        cov = spray_coverage(grid, path, params=params)
-        plan = spray_plan(cov)
-        data = spray_report(cov, plan, route="transit")
+    cov, plan = sprayed.coverage, sprayed.stations
+    data = sprayed.to_dict()
     print(f"map       {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell")
     print(f"path      {source}; route {args.route}, {cov.path_length_m:.1f} m, {len(cov.poses)} poses")
     sec = cov.surfaces.section

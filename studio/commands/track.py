@@ -58,8 +58,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.control import run_tracking
-
     from ._params import check_endpoints_for_cli, endpoints_for_cli, list_params, load_map_for_cli, params_from_args
 
     if args.list_params:
@@ -90,8 +88,11 @@ def run(args: argparse.Namespace) -> int:
     from studio.commands._common import nonnegative_int
 
     nonnegative_int(args.seed, "--seed")
-    trun = run_tracking(grid, start, goal, seed=args.seed, use_pipeline=not args.no_pipeline, robot=sec["robot"],
-                        dwa=sec["dwa"], sim=sec["sim"], scenario=sec["scenario"], unknown=sec["safety"].unknown)
+    from core.api import Problem, track
+
+    problem = Problem(grid, start, goal, robot=sec["robot"], safety=sec["safety"])
+    trun = track(problem, seed=args.seed, use_pipeline=not args.no_pipeline, dwa=sec["dwa"], sim=sec["sim"],
+                 scenario=sec["scenario"]).run
     print(f"map {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell; "
           f"start {tuple(start)} goal {tuple(goal)}; seed {args.seed}")
     print(f"plan: {trun.plan.source or 'failed'}" + (f" ({trun.plan.reason})" if trun.plan.reason else "")
