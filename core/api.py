@@ -41,7 +41,8 @@ from .grid import Cell, GridMap
 from .results import PlanMetrics, PlanResult
 from .robot import RobotParams
 from .safety.pipeline import PipelineParams, PipelineResult
-from .safety.profile import SafetyParams
+from .safety.profile import SafetyModel, SafetyParams
+from .safety.segments import UnsafeSegment
 
 __all__ = ["Problem", "Path", "StageRecord", "PlanReport", "TrackReport", "SprayReport", "plan", "track", "spray"]
 
@@ -179,6 +180,12 @@ class PlanReport:
     """Per stage, in order (one ``astar`` stage for a single planner)."""
     search: PlanResult
     """The A* search's own result, with the trace the studio animates."""
+    model: SafetyModel = field(repr=False)
+    """What every figure here was measured with (the profile's thresholds, the real map)."""
+    unsafe_cells: np.ndarray = field(repr=False)
+    """``(K, 2)`` the unsafe nodes of the search's path, by the profile's rule."""
+    unsafe_segments: tuple[UnsafeSegment, ...] = ()
+    """The unsafe segments (Sec 2.3.2) of the search's path: what Q-learning re-plans."""
     pipeline: PipelineResult | None = None
     """The pipeline's own result (segments, repairs, B-spline) when :attr:`Problem.planner` is it."""
 
@@ -240,7 +247,8 @@ def _single_report(pb: Problem) -> PlanReport:
                             safety=pb.safety, robot=pb.robot)
     model = safety_model(pb.grid, safety=pb.safety, robot=pb.robot)
     clear = footprint_check(model, res.path_m)[1] if res.success else False
-    return PlanReport(
+    cells, segments = _unsafe(model, res.path_cells)
+    return PlanReport(model=model, unsafe_cells=cells, unsafe_segments=segments,
         problem=pb, success=bool(res.success), reason=str(res.reason),
         path=Path(pb.grid, res.path_cells, res.path_m), curve_m=None, metrics=res.metrics,
         min_clearance_m=float(res.metrics.min_clearance_m) if res.success else math.inf,
@@ -251,10 +259,18 @@ def _single_report(pb: Problem) -> PlanReport:
 def _pipeline_report(pb: Problem) -> PlanReport:
     from .safety.pipeline import run_pipeline
 
-    pr = run_pipeline(pb.grid, pb.start, pb.goal, params=pb.stage_params)
+    from .safety.profile import safety_model
+
+    stages = pb.stage_params
+    pr = run_pipeline(pb.grid, pb.start, pb.goal, params=stages)
+    model = safety_model(pb.grid, safety=pb.safety, robot=pb.robot,
+                         segment_threshold_cells=stages.segment_threshold_cells)
+    a_cells = np.asarray(pr.plan.path_cells, np.int64).reshape(-1, 2)
     curve = None if pr.smooth is None else np.asarray(pr.smooth.points_m, np.float64).reshape(-1, 2)
     sm = pr.safety.get("smoothed_min_clearance_m")
     return PlanReport(
+        model=model, unsafe_cells=a_cells[model.unsafe_mask(a_cells)] if len(a_cells) else a_cells,
+        unsafe_segments=tuple(pr.segments),
         problem=pb, success=bool(pr.success), reason=str(pr.reason),
         path=Path(pb.grid, pr.final_path_cells, pr.final_path_m), curve_m=curve, metrics=pr.metrics,
         min_clearance_m=float(pr.metrics.min_clearance_m) if pr.success else math.inf,
@@ -262,6 +278,19 @@ def _pipeline_report(pb: Problem) -> PlanReport:
         footprint_clear=bool(pr.safety.get("footprint_clear", False)) if pr.success else False,
         stages=tuple(StageRecord(s.name, float(s.time_s), s.metrics) for s in pr.stages),
         search=pr.plan, pipeline=pr)
+
+
+def _unsafe(model: SafetyModel, cells: np.ndarray) -> tuple[np.ndarray, tuple[UnsafeSegment, ...]]:
+    """The unsafe nodes and segments of a cell path by the profile's rules (robot: exact clearance
+    below radius + margin; paper: the paper's cell definitions)."""
+    from .safety.segments import find_unsafe_segments
+
+    p = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    if len(p) == 0:
+        return p, ()
+    segs = find_unsafe_segments(model.map_grid, p, threshold_cells=model.segment_threshold_cells,
+                                clearance=model.clearance_cells, strict=model.strict)
+    return p[model.unsafe_mask(p)], tuple(segs)
 
 
 # ------------------------------------------------------------------------------------------- tracking

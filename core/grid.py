@@ -338,7 +338,7 @@ class GridMap:
 
     @cached_property
     def obstacle_centres_m(self) -> np.ndarray:
-        """``(K, 2)`` map-frame centres [m] of all obstacle cells."""
+        """``(K, 2)`` grid-frame centres [m] of all obstacle cells."""
         ys, xs = np.nonzero(self.occupancy)
         return self.cell_to_world(np.stack([xs, ys], axis=1))
 

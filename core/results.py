@@ -201,7 +201,7 @@ class PlanResult:
     path_cells: np.ndarray
     """``(N, 2)`` int ``[x, y]`` cells, start first; empty on failure."""
     path_m: np.ndarray
-    """``(N, 2)`` map-frame cell centres [m]."""
+    """``(N, 2)`` cell centres [m], **grid frame** (the map frame only when the yaw is 0; :meth:`GridMap.to_map_frame`)."""
     metrics: PlanMetrics
     trace: SearchTrace = field(default_factory=SearchTrace)
     params: Any = None

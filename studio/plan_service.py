@@ -28,12 +28,12 @@ from core.grid import Cell, GridMap
 from core.results import PlanMetrics, PlanResult
 from core.robot import RobotParams
 from core.api import Problem
+from core.planners.registry import PlannerEntry, planner_registry
 from core.api import plan as core_plan
 from core.safety.pipeline import PipelineParams
-from core.safety.profile import SafetyModel, SafetyParams, safety_model
+from core.safety.profile import SafetyModel, SafetyParams
 
 __all__ = [
-    "PlannerChoice",
     "planner_choices",
     "PlanRequest",
     "PlanOutcome",
@@ -43,24 +43,10 @@ __all__ = [
     "footprint_samples",
 ]
 
-@dataclass(frozen=True)
-class PlannerChoice:
-    """One entry of the planner dropdown."""
-
-    key: str
-    label: str
-    params_cls: type | None
-    run: Callable[..., Any]
-    """``run(grid, start, goal, *, params) -> PlanResult | PipelineResult``."""
-    is_pipeline: bool = False
-
-
-def planner_choices() -> dict[str, PlannerChoice]:
-    """Planner key -> :class:`PlannerChoice`, in the order the dropdown shows them: the core's
-    planner registry (:func:`core.planners.planner_registry`: name, label, function, params class)."""
-    from core.planners import planner_registry
-
-    return {e.name: PlannerChoice(e.name, e.label, e.params_cls, e.run, e.is_pipeline) for e in planner_registry()}
+def planner_choices() -> dict[str, PlannerEntry]:
+    """Planner name -> the core's :class:`~core.planners.registry.PlannerEntry` (name, label,
+    function, params class), in the order the dropdown shows them."""
+    return {e.name: e for e in planner_registry()}
 
 
 @dataclass(frozen=True)
@@ -82,7 +68,7 @@ class PlanRequest:
 
 @dataclass(frozen=True)
 class PlanOutcome:
-    """One finished run, ready to draw: metres in the map frame throughout."""
+    """One finished run, ready to draw: metres in the **grid frame** throughout (the map frame when the yaw is 0; exports apply the yaw)."""
 
     planner: str
     label: str
@@ -174,22 +160,11 @@ def _finite(v: Any) -> Any:
     return None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
 
 
-def _unsafe_of(model: SafetyModel, path_cells: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
-    """Unsafe nodes and unsafe runs (Sec 2.3.2) of a cell path, by the profile's rules
-    (robot: exact clearance < radius + margin; paper: the paper's cell definitions)."""
-    from core.safety.segments import find_unsafe_segments
-
-    g = model.map_grid
-    p = np.asarray(path_cells, dtype=np.int64).reshape(-1, 2)
-    if len(p) == 0:
-        return np.zeros((0, 2)), ()
-    nodes = g.cell_to_world(p[model.unsafe_mask(p)])
-    segs: list[np.ndarray] = []
-    for s in find_unsafe_segments(g, p, threshold_cells=model.segment_threshold_cells, clearance=model.clearance_cells,
-                                  strict=model.strict):
-        i0, i1 = int(s.sub_start_index), int(s.sub_goal_index)
-        segs.append(g.cell_to_world(p[i0 : i1 + 1]))
-    return nodes, tuple(segs)
+def _drawn_unsafe(grid: GridMap, cells: np.ndarray, segments: Any) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    """The core's unsafe nodes (``cells``) and unsafe segments (Sec 2.3.2) of a path, in metres to draw."""
+    p = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    nodes = grid.cell_to_world(p) if len(p) else np.zeros((0, 2))
+    return nodes, tuple(grid.cell_to_world(np.asarray(s.cells, np.int64).reshape(-1, 2)) for s in segments)
 
 
 def footprint_samples(grid: GridMap, points_m: np.ndarray, *, max_points: int = 20000) -> tuple[np.ndarray, np.ndarray]:
@@ -211,25 +186,12 @@ def footprint_samples(grid: GridMap, points_m: np.ndarray, *, max_points: int = 
     return q, np.asarray(grid.clearance_at(q), dtype=np.float64).reshape(-1)
 
 
-def _safety_outcome(model: SafetyModel, cells: np.ndarray, line_m: np.ndarray | None, info: dict | None) -> dict[str, Any]:
-    """The ``safety`` dict, the final cell path's metrics and the footprint samples of one plan."""
-    from core.safety.bspline import polyline_clearance_m
+def _safety_outcome(model: SafetyModel, cells: np.ndarray, line_m: np.ndarray | None, info: dict) -> dict[str, Any]:
+    """The ``safety`` dict (the core's: ``info``), the final cell path's metrics and the footprint
+    samples of one plan."""
     from core.safety.profile import profile_metrics
 
     p = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-    if info is None:  # a single planner: the footprint is swept along the cell path
-        g = model.map_grid
-        r = model.robot.radius_m
-        if len(p) >= 2:
-            # exact distance of each chord to the obstacle squares, scanned only as far as the
-            # radius matters (uncapped, the scan covers the whole map for every chord)
-            edge = polyline_clearance_m(g, g.cell_to_world(p), cap_m=r + 2.0 * g.resolution)
-            clear = bool((edge >= r - 1e-9).all())
-        elif len(p) == 1:
-            clear = bool(g.clearance_at(g.cell_to_world(p[0])) >= r - 1e-9)
-        else:
-            clear = False
-        info = dict(model.describe(), smoothed_min_clearance_m=None, footprint_clear=clear)
     line = model.map_grid.cell_to_world(p) if line_m is None or len(line_m) < 2 else np.asarray(line_m, np.float64)
     fp, fc = footprint_samples(model.map_grid, line) if len(line) else (np.zeros((0, 2)), np.zeros(0))
     return dict(safety=dict(info), robot=model.robot, final_metrics=profile_metrics(model, p) if len(p) else None,
@@ -270,24 +232,24 @@ def run_plan(req: PlanRequest) -> PlanOutcome:
         report = core_plan(problem_for(req.grid, req.start, req.goal, planner=req.planner, params=params,
                                        robot=robot, safety=safety))
         out = report.pipeline if report.pipeline is not None else report.search
-        seg_kw = {"segment_threshold_cells": params.segment_threshold_cells} if report.pipeline is not None else {}
-        model = safety_model(req.grid, safety=safety, robot=robot, **seg_kw)
+        model = report.model
     except ValueError as exc:
         return PlanOutcome(**base, elapsed_s=time.perf_counter() - t0, error=str(exc))
     except Exception as exc:  # a core bug: show it, keep the studio alive
         traceback.print_exc()
         return PlanOutcome(**base, elapsed_s=time.perf_counter() - t0, error=f"{type(exc).__name__}: {exc}")
     if isinstance(out, PlanResult):
-        nodes, segs = _unsafe_of(model, out.path_cells)
-        extra = _safety_outcome(model, out.path_cells, None, None) if out.success else dict(robot=robot)
+        nodes, segs = _drawn_unsafe(req.grid, report.unsafe_cells, report.unsafe_segments)
+        info = dict(model.describe(), smoothed_min_clearance_m=None, footprint_clear=report.footprint_clear)
+        extra = _safety_outcome(model, out.path_cells, None, info) if out.success else dict(robot=robot)
         return PlanOutcome(
             **base, elapsed_s=time.perf_counter() - t0, result=out, raw_path_m=np.asarray(out.path_m),
             final_path_m=np.asarray(out.path_m), unsafe_nodes_m=nodes, unsafe_segments_m=segs, **extra,
         )
-    return _pipeline_outcome(base, out, t0, model)
+    return _pipeline_outcome(base, out, t0, model, report.unsafe_cells)
 
 
-def _pipeline_outcome(base: dict, pr: Any, t0: float, model: SafetyModel) -> PlanOutcome:
+def _pipeline_outcome(base: dict, pr: Any, t0: float, model: SafetyModel, unsafe_cells: np.ndarray) -> PlanOutcome:
     """Package a ``core.safety.pipeline.PipelineResult``: A* stage, unsafe segments (on the A*
     path), accepted Q-learning repairs, B-spline curve and per-stage figures."""
     g: GridMap = base["grid"]
@@ -309,7 +271,7 @@ def _pipeline_outcome(base: dict, pr: Any, t0: float, model: SafetyModel) -> Pla
     if smoothed is not None:
         smoothed = np.asarray(smoothed, dtype=np.float64).reshape(-1, 2)
     final = np.asarray(pr.path_m, dtype=np.float64).reshape(-1, 2)
-    nodes, _ = _unsafe_of(model, raw_cells)
+    nodes, _ = _drawn_unsafe(g, unsafe_cells, ())
     segs: list[np.ndarray] = []
     for sg in getattr(pr, "segments", ()) or ():
         i0, i1 = int(sg.sub_start_index), int(sg.sub_goal_index)
@@ -350,7 +312,7 @@ def _pipeline_outcome(base: dict, pr: Any, t0: float, model: SafetyModel) -> Pla
         err = str(pr.reason or "pipeline failed")
     extra: dict[str, Any] = dict(robot=model.robot, safety=dict(getattr(pr, "safety", {}) or {}))
     if pr.success:
-        extra = _safety_outcome(model, pr.final_path_cells, smoothed, extra["safety"] or None)
+        extra = _safety_outcome(model, pr.final_path_cells, smoothed, extra["safety"])
     return PlanOutcome(
         **base, elapsed_s=time.perf_counter() - t0, result=astar, pipeline=pr, error=err,
         raw_path_m=raw, repaired_segments_m=tuple(reps), smoothed_m=smoothed, final_path_m=final,

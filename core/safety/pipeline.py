@@ -158,7 +158,7 @@ class PipelineResult:
     final_path_cells: np.ndarray
     """``(N, 2)`` the final cell path: repaired if repaired, else the A* path."""
     final_path_m: np.ndarray
-    """``(N, 2)`` map-frame centres [m] of :attr:`final_path_cells`."""
+    """``(N, 2)`` centres [m] of :attr:`final_path_cells`, **grid frame** (:meth:`GridMap.to_map_frame` for the map frame)."""
     metrics: PlanMetrics
     """Metrics of :attr:`final_path_cells`; ``time_s`` is the whole pipeline, ``expanded`` A*'s."""
     stages: tuple[StageMetrics, ...]
