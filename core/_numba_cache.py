@@ -1,12 +1,13 @@
 """numba's on-disk cache in a folder keyed by a hash of spraypath's own sources.
 
 numba keys a cached kernel on the kernel's own file only (its path and modification time; see
-numba#1833 on GitHub). A kernel that reads a module-level table built in another file (``_REQUIRED`` in
-:mod:`core.safety.qlearning` comes from :func:`core.planners.neighbourhoods.legality_masks`) freezes
-that table into its cached machine code, and after an edit of the other file the cache still
-returns the old moves. So every kernel of spraypath is cached in a folder named after a SHA-256 of
-every ``.py`` file of the package (``core/`` and ``studio/``): any edit of any source gives a new
-folder, and numba compiles afresh there. Old folders are pruned, the newest few kept.
+numba#1833 on GitHub). A kernel that reads a module-level table built in another file freezes that
+table into its cached machine code, and after an edit of the other file the cache still returns
+the old values (the Q-learning kernels, :mod:`core.safety._qkernels`, take their move tables from
+:func:`core.planners.neighbourhoods.legality_masks` as arguments for that reason). So every kernel
+of spraypath is cached in a folder named after a SHA-256 of every ``.py`` file of the package
+(``core/`` and ``studio/``): any edit of any source gives a new folder, and numba compiles afresh
+there. Old folders are pruned, the newest few kept.
 
 Where: ``$NUMBA_CACHE_DIR/spraypath-<hash>`` when the user set ``NUMBA_CACHE_DIR``, else
 ``$XDG_CACHE_HOME/spraypath/numba/spraypath-<hash>`` (``~/.cache/...``). The folder is written to
@@ -88,7 +89,7 @@ def configure() -> Path | None:
     try:
         import numba
 
-        numba.config.CACHE_DIR = str(folder)
+        numba.config.CACHE_DIR = str(folder)  # type: ignore[attr-defined]  # numba sets its config names at run time
     except ImportError:  # pragma: no cover - numba is a dependency
         return None
     _prune(folder.parent, folder)

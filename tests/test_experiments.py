@@ -593,6 +593,7 @@ def test_every_task_names_its_runner_and_warm_up():
 def test_pool_jobs_repair_on_one_thread(monkeypatch):
     """A process-pool or Dask job (run_chunk) runs its repairs on one thread: N worker processes on
     N cores must not each start N repair threads."""
+    from core import threads
     from core.experiments import sweep
     from core.safety import qlearning
 
@@ -600,4 +601,4 @@ def test_pool_jobs_repair_on_one_thread(monkeypatch):
     monkeypatch.setattr(sweep, "run_task", lambda t: seen.append(qlearning.resolve_workers(None)) or [])
     sweep.run_chunk([object(), object()])
     assert seen == [1, 1]
-    assert qlearning.resolve_workers(None) >= 1 and qlearning.resolve_workers(None) == qlearning._threads.cores()
+    assert qlearning.resolve_workers(None) >= 1 and qlearning.resolve_workers(None) == threads.cores()

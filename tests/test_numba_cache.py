@@ -23,18 +23,20 @@ from core import _numba_cache
 
 PKG = Path(core.__file__).resolve().parent  # the core package as imported (installed or in the tree)
 
-# Q-learning's moves (_transitions) read _REQUIRED, built by planners/neighbourhoods.legality_masks.
+# Q-learning's moves (the kernel transitions) follow MOVES.required, built by
+# planners/neighbourhoods.legality_masks in another file (passed to the kernel as an argument).
 PROBE = textwrap.dedent(
     """
     import json, numpy as np
-    from core.safety import qlearning as q
+    from core.safety import _qkernels as k
+    from core.safety.qlearning import MOVES
     blocked = np.zeros((5, 5), np.bool_)
     blocked[2, 3] = True          # the cell east of the window's centre
     clear = np.ones((5, 5))
-    nxt, _ = q._transitions(blocked, clear, 4, 4, 1.0, 0.0, 0.0, 0.0)
+    nxt, _ = k.transitions(blocked, clear, 4, 4, 1.0, 0.0, 0.0, 0.0, *MOVES)
     print(json.dumps({"east_of_centre": int(nxt[2 * 5 + 2, 3]),
-                      "hits": int(sum(q._transitions.stats.cache_hits.values())),
-                      "cache_dir": str(q._transitions._cache._cache_path)}))
+                      "hits": int(sum(k.transitions.stats.cache_hits.values())),
+                      "cache_dir": str(k.transitions._cache._cache_path)}))
     """
 )
 

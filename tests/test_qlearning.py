@@ -606,27 +606,13 @@ def test_pipeline_checks_workers_in_every_mode():
 
 @functools.lru_cache(maxsize=None)
 def _row_kernels():
-    """(plain, vector): Eq 15 and the greedy summary element by element (the loop that
-    core.safety.qlearning.update_row replaces), and update_row itself; compiled once."""
+    """(plain, vector): update_row_reference (Eq 15 and the greedy summary element by element, the
+    loop that core.safety.qlearning.update_row replaces) compiled as it is, and update_row itself."""
     from numba import njit
 
-    from core.safety.qlearning import update_row
+    from core.safety.qlearning import update_row, update_row_reference
 
-    @njit(cache=False)
-    def plain(q, s, a, alpha, target):
-        old = q[s, a]
-        q[s, a] = old + alpha * (target - old)
-        best = q[s, 0]
-        arg = 0
-        tie = False
-        for b in range(1, 8):
-            v = q[s, b]
-            if v == best:
-                tie = True
-            if v > best:
-                best = v
-                arg = b
-        return best, arg, tie
+    plain = njit(cache=False)(update_row_reference)
 
     @njit(cache=False)
     def vec(q, s, a, alpha, target):
@@ -651,6 +637,30 @@ def test_vector_row_update_equals_the_plain_loop(vals, a, target, scale):
     assert got[0] == want[0] and got[2] == want[2]
     if not want[2]:
         assert got[1] == want[1]
+
+
+def test_update_row_equals_the_eq15_reference_in_python_on_random_rows():
+    """update_row against update_row_reference run as plain Python (not compiled) on seeded random
+    tables: the same Q-table after the update bit for bit, the same maximum, first best action and
+    tie flag; rows drawn from a few values (many ties) and from a continuum, random alpha/target."""
+    from core.safety.qlearning import update_row_reference
+
+    _, vec = _row_kernels()
+    rng = np.random.default_rng(15)
+    ties = 0
+    for i in range(2000):
+        n = int(rng.integers(1, 6))
+        q = rng.integers(-2, 3, size=(n, 8)).astype(float) if i % 2 else rng.normal(0.0, 50.0, size=(n, 8))
+        s, a = int(rng.integers(0, n)), int(rng.integers(0, 8))
+        alpha = float(rng.uniform(0.01, 1.0)) if i % 3 else 1.0
+        target = float(rng.normal(0.0, 60.0)) if i % 4 else float(q[s, int(rng.integers(0, 8))])
+        want_q, got_q = q.copy(), q.copy()
+        want = update_row_reference(want_q, s, a, alpha, target)
+        got = vec(got_q, s, a, alpha, target)
+        assert np.array_equal(got_q.view(np.int64), want_q.view(np.int64)), (i, q[s], a, alpha, target)
+        assert (float(got[0]), int(got[1]), bool(got[2])) == (float(want[0]), int(want[1]), bool(want[2])), i
+        ties += bool(want[2])
+    assert 200 < ties < 1800  # both kinds of row were drawn
 
 
 def test_threads_cap_limits_the_default_only():
