@@ -22,6 +22,9 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from .headings import as_path_points as _as_points
+from .headings import path_yaws_rad as path_yaws_rad
+
 __all__ = [
     "path_yaws_rad",
     "path_to_csv",
@@ -39,40 +42,6 @@ __all__ = [
 PATH_CSV_COLUMNS = ("index", "x_m", "y_m", "yaw_rad", "s_m")
 """Columns of :func:`path_to_csv`: waypoint index, map-frame position [m], heading [rad], arc
 length from the first point [m]."""
-
-
-def _as_points(points_m: Any) -> np.ndarray:
-    p = np.asarray(points_m, dtype=np.float64)
-    if p.size == 0:
-        return np.zeros((0, 2))
-    if p.ndim != 2 or p.shape[1] != 2:
-        raise ValueError(f"path points must be an (N, 2) array of map-frame metres, got shape {p.shape}")
-    if not np.all(np.isfinite(p)):
-        raise ValueError("path points must be finite (found NaN or inf)")
-    return p
-
-
-def path_yaws_rad(points_m: Any) -> np.ndarray:
-    """Heading [rad] at each point of an ``(N, 2)`` polyline: the direction of the segment that
-    leaves it; the last point repeats the previous heading. Repeated points inherit the heading
-    of the previous point (0 for a path that never moves)."""
-    p = _as_points(points_m)
-    n = len(p)
-    yaw = np.zeros(n)
-    if n < 2:
-        return yaw
-    d = np.diff(p, axis=0)
-    moving = np.hypot(d[:, 0], d[:, 1]) > 0
-    seg = np.arctan2(d[:, 1], d[:, 0])
-    last = 0.0
-    if moving.any():
-        last = float(seg[np.argmax(moving)])  # a path that starts with a repeat takes the first real heading
-    for i in range(n - 1):
-        if moving[i]:
-            last = float(seg[i])
-        yaw[i] = last
-    yaw[-1] = last
-    return yaw
 
 
 def _arc_length(p: np.ndarray) -> np.ndarray:

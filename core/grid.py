@@ -30,6 +30,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from .clearance.squares import centre_edt_cells, footprint_radius_cells, points_clearance_cells, square_clearance_cells
 from .errors import OffMap, blocked_error
 
 __all__ = ["GridMap", "Cell", "as_cell"]
@@ -284,8 +285,6 @@ class GridMap:
         if not self.occupancy.any():
             out = np.full(self.shape, np.inf)
         else:
-            from .clearance.squares import centre_edt_cells
-
             out = centre_edt_cells(self.occupancy)  # distance_transform_edt's values, faster
         out = np.asarray(out, dtype=np.float64)
         out.setflags(write=False)
@@ -303,8 +302,6 @@ class GridMap:
         """Exact distance [cells] from each cell centre to the nearest obstacle cell's *square*,
         ``[H, W]`` (:func:`core.clearance.square_clearance_cells`): 0 on obstacles, 0.5 beside
         one orthogonally. What a disc robot centred on the cell keeps. Read-only."""
-        from .clearance import square_clearance_cells
-
         out = np.asarray(square_clearance_cells(self.occupancy), dtype=np.float64)
         out.setflags(write=False)
         return out
@@ -320,8 +317,6 @@ class GridMap:
         """``[H, W]`` bool: cells a disc robot of ``radius_m`` may stand on and move between (the
         configuration space), i.e. ``square_clearance_cells >= footprint_radius_cells(radius_m)``
         (see :func:`core.clearance.footprint_radius_cells`). Cached per radius. Read-only."""
-        from .clearance import footprint_radius_cells
-
         r = float(radius_m)
         if not math.isfinite(r) or r < 0.0:
             raise ValueError(f"radius_m must be a finite number >= 0 [m], got {radius_m!r}")
@@ -359,8 +354,6 @@ class GridMap:
         scalar. Computed by :func:`core.clearance.squares.points_clearance_cells` (ring scans; the
         KD-tree of obstacle cells only for points far from every obstacle).
         """
-        from .clearance.squares import points_clearance_cells
-
         p = np.atleast_2d(np.asarray(xy_m, dtype=np.float64))
         out = points_clearance_cells(self.occupancy, self.world_to_grid(p), tree=lambda: self._obstacle_tree)
         out = out * self.resolution
@@ -481,8 +474,6 @@ def _square_clearance_after_adding(old: np.ndarray, cells: np.ndarray) -> np.nda
     """Exact :attr:`GridMap.square_clearance_cells` after adding obstacle ``cells`` to a grid whose
     field was ``old`` [cells]: ``min(old, distance to the new squares)``, the latter computed only
     in the window where it can be smaller than every old value."""
-    from .clearance import square_clearance_cells
-
     h, w = old.shape
     top = float(old.max())  # every value is finite once there is one obstacle
     if not math.isfinite(top):  # no obstacle before: the new cells are all there is
@@ -506,8 +497,6 @@ def _clearance_after_adding(old: np.ndarray, cells: np.ndarray) -> np.ndarray:
     if len(cells) > 64:  # many cells: a full recompute is simpler and as fast
         mask = out == 0
         mask[cells[:, 1], cells[:, 0]] = True
-        from .clearance.squares import centre_edt_cells
-
         out = centre_edt_cells(mask)  # distance_transform_edt's values, faster
         out.setflags(write=False)
         return out

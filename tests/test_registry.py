@@ -60,3 +60,34 @@ def test_pipeline_path_m_is_the_smoothed_curve_or_the_final_cells():
     bare = run_pipeline(g, S, G, params=PipelineParams(mode="adaptive"))
     assert bare.smoothed_m is None and np.array_equal(bare.path_m, bare.final_path_m)
     assert np.array_equal(bare.path_cells, bare.final_path_cells)
+
+
+def test_the_pipeline_registers_itself_and_a_planner_of_a_higher_layer_can_be_added(monkeypatch):
+    """core.planners does not import core.safety: the pipeline module registers its entry."""
+    from core.planners import registry
+    from core.safety import pipeline
+
+    assert planner_registry()[0].run is pipeline.run_pipeline
+    monkeypatch.setattr(registry, "_REGISTERED", list(registry._REGISTERED))
+    extra = registry.PlannerEntry("demo", "Demo planner", run_pipeline, PipelineParams, is_pipeline=True)
+    registry.register_planner(extra)
+    assert planner_names()[:2] == ("pipeline", "demo") and planner_entry("demo") is extra
+    again = registry.PlannerEntry("demo", "Demo planner, again", run_pipeline, PipelineParams, is_pipeline=True)
+    registry.register_planner(again)  # the same name replaces the entry in its place
+    assert planner_names()[:2] == ("pipeline", "demo") and planner_entry("demo") is again
+    with pytest.raises(ValueError, match="'adaptive' is taken by a grid planner"):
+        registry.register_planner(registry.PlannerEntry("adaptive", "x", run_pipeline, PipelineParams))
+    with pytest.raises(ValueError, match="entry must be a PlannerEntry"):
+        registry.register_planner("pipeline")  # type: ignore[arg-type]
+
+
+def test_importing_only_the_registry_offers_the_pipeline_first():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    code = "from core.planners.registry import planner_names; print(','.join(planner_names()))"
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().split(",") == list(planner_names())

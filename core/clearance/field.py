@@ -24,14 +24,17 @@ from __future__ import annotations
 
 import math
 import weakref
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
 from scipy import ndimage
 
-from ..grid import GridMap
 from ..params import check_number
 from .squares import points_clearance_cells
+
+if TYPE_CHECKING:  # core.grid imports this package (a GridMap's clearance fields are computed here)
+    from ..grid import GridMap
 
 __all__ = ["ClearanceField", "clearance_field", "lattice_subdivision", "static_clearance_pair", "static_clearance",
            "border_distance", "TILE_CELLS", "EXACT_M", "FULL_BUILD_POINTS"]
@@ -587,6 +590,15 @@ weak-key entry whose value holds its key is never freed, and a simulation that s
 makes a new grid and field every time (one sweep worker once held 9 GB)."""
 
 
+def _check_grid(grid) -> None:
+    """ValueError unless ``grid`` is a :class:`~core.grid.GridMap`, known by what this module reads
+    of it (its occupancy array and its derived clearance fields): core.grid imports this package,
+    so this module does not import core.grid back."""
+    if not (isinstance(getattr(grid, "occupancy", None), np.ndarray) and hasattr(type(grid), "square_clearance_cells")
+            and hasattr(type(grid), "with_obstacles")):
+        raise ValueError(f"grid must be a GridMap, got {type(grid).__name__}")
+
+
 def _reach_cells(grid: GridMap, exact_m: float) -> int:
     return int(math.ceil(exact_m / grid.resolution)) + 2
 
@@ -616,8 +628,7 @@ class ClearanceField:
     def build(cls, grid: GridMap) -> "ClearanceField":
         """Every tile at once, from one EDT of the whole lattice (exact everywhere; not cached).
         Prefer :func:`clearance_field`, which builds what is asked for and caches."""
-        if not isinstance(grid, GridMap):
-            raise ValueError(f"grid must be a GridMap, got {type(grid).__name__}")
+        _check_grid(grid)
         t = _Tiles(grid.occupancy, lattice_subdivision(grid.resolution, grid.shape), max(grid.shape) + 2, math.inf)
         t.build_all_from_full()
         return cls(grid, t)
@@ -745,8 +756,7 @@ class ClearanceField:
 def clearance_field(grid: GridMap, *, exact_m: float = EXACT_M) -> ClearanceField:
     """The :class:`ClearanceField` of ``grid``, its tiles built on demand and kept as long as the
     grid lives; exact up to at least ``exact_m`` [m]."""
-    if not isinstance(grid, GridMap):
-        raise ValueError(f"grid must be a GridMap, got {type(grid).__name__}")
+    _check_grid(grid)
     if not (isinstance(exact_m, (int, float)) and exact_m > 0):
         raise ValueError(f"exact_m must be a number > 0 [m], got {exact_m!r}")
     t = _FIELDS.get(grid)

@@ -566,7 +566,7 @@ def pose(x_m: float, y_m: float, yaw_rad: float = 0.0, z_m: float = 0.0):
 def path_msg(points_m: np.ndarray, *, stamp_ns: int, frame_id: str = "map"):
     """``nav_msgs/msg/Path`` through ``(N, 2)`` map-frame points [m], each pose facing the
     direction of travel (:func:`core.export.path_yaws_rad`)."""
-    from ..export import path_yaws_rad
+    from ..headings import path_yaws_rad
 
     p = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
     yaws = path_yaws_rad(p)

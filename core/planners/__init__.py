@@ -22,11 +22,12 @@ from .fixed import plan_fixed8 as plan_fixed8
 from .fixed import plan_fixed13 as plan_fixed13
 from .fixed import plan_fixed16 as plan_fixed16
 
-from .registry import GRID_PLANNERS, PlannerEntry, planner_entry, planner_names, planner_registry
+from .registry import GRID_PLANNERS, PlannerEntry, planner_entry, planner_names, planner_registry, register_planner
 
 PLANNERS: dict[str, Callable[..., PlanResult]] = {e.name: e.run for e in GRID_PLANNERS}
 """Grid planner name -> ``plan_*(grid, start, goal, *, params)``, from :data:`GRID_PLANNERS` (the
-registry, :mod:`core.planners.registry`; :func:`planner_registry` adds the pipeline)."""
+registry, :mod:`core.planners.registry`; :func:`planner_registry` adds the pipeline, which
+``core.safety.pipeline`` registers)."""
 
 
 def plan(grid: GridMap, start, goal, *, planner: str = "adaptive", params=None,
@@ -50,6 +51,7 @@ __all__ = [
     "planner_entry",
     "planner_names",
     "planner_registry",
+    "register_planner",
     "plan",
     "AStarParams",
     "AdaptiveAStarParams",

@@ -3,24 +3,25 @@
 Each :class:`PlannerEntry` names a planner (the key ``spraypath plan --planner`` takes), gives its
 label (the studio's dropdown), its function ``run(grid, start, goal, *, params)`` and its params
 dataclass. The grid planners (:data:`GRID_PLANNERS`) are the ``plan_*`` functions of this
-package; :func:`planner_registry` adds the fused pipeline (adaptive A* + Q-learning + B-spline,
-:func:`core.safety.pipeline.run_pipeline`) in front of them. A new planner is one entry here.
+package; :func:`planner_registry` offers the planners of higher layers in front of them, the fused
+pipeline (adaptive A* + Q-learning + B-spline, :func:`core.safety.pipeline.run_pipeline`). A new
+grid planner is one entry here.
 
-``core.safety`` builds on ``core.planners``, so the pipeline's entry is made when first asked for
-(an ordinary import inside :func:`planner_registry`), not when this package is imported.
+``core.safety`` builds on ``core.planners``, so this module does not import it: the pipeline module
+registers its entry (:func:`register_planner`) when it is imported. Importing any part of ``core``
+imports ``core.safety`` (``core/__init__.py``), so the pipeline is registered before anyone can ask.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import Any, Callable
 
 from .adaptive_astar import AdaptiveAStarParams, plan_adaptive_astar
 from .astar import AStarParams, plan_traditional_astar
 from .fixed import plan_fixed5, plan_fixed8, plan_fixed13, plan_fixed16
 
-__all__ = ["PlannerEntry", "GRID_PLANNERS", "planner_registry", "planner_entry", "planner_names"]
+__all__ = ["PlannerEntry", "GRID_PLANNERS", "planner_registry", "planner_entry", "planner_names", "register_planner"]
 
 
 @dataclass(frozen=True)
@@ -50,14 +51,29 @@ GRID_PLANNERS: tuple[PlannerEntry, ...] = (
 """The grid planners (Eq 1-7), in the order they are offered."""
 
 
-@lru_cache(maxsize=1)
+_REGISTERED: list[PlannerEntry] = []
+"""Planners of higher layers (:func:`register_planner`), in the order they were registered."""
+
+
+def register_planner(entry: PlannerEntry) -> None:
+    """Offer ``entry`` in :func:`planner_registry`, before the grid planners: how a layer above this
+    package (``core.safety.pipeline``) adds its planner without this package importing it. An entry
+    of the same name replaces the earlier one in its place (a module imported again registers
+    again); a grid planner's name is refused."""
+    if not isinstance(entry, PlannerEntry):
+        raise ValueError(f"entry must be a PlannerEntry, got {type(entry).__name__}")
+    if any(e.name == entry.name for e in GRID_PLANNERS):
+        raise ValueError(f"planner name {entry.name!r} is taken by a grid planner")
+    for i, e in enumerate(_REGISTERED):
+        if e.name == entry.name:
+            _REGISTERED[i] = entry
+            return
+    _REGISTERED.append(entry)
+
+
 def planner_registry() -> tuple[PlannerEntry, ...]:
     """Every planner, the pipeline first (the order of the studio's dropdown and the CLI's help)."""
-    from ..safety.pipeline import PipelineParams, run_pipeline
-
-    pipeline = PlannerEntry("pipeline", "Fused: adaptive A* + Q-learning + B-spline", run_pipeline, PipelineParams,
-                            is_pipeline=True)
-    return (pipeline, *GRID_PLANNERS)
+    return (*_REGISTERED, *GRID_PLANNERS)
 
 
 def planner_names() -> tuple[str, ...]:

@@ -24,7 +24,7 @@ from ..grid import GridMap
 from ..results import readonly
 from ..threads import kept_pool
 from ..threads import resolve_workers as _resolve_workers
-from . import _qkernels as _qk
+from ._qkernels import kept_nodes, safe_route_exists, solve, transitions
 from ._qparams import MOVES, QLearningParams
 from ._qresults import QLearningTrace, SegmentRepair
 from .segments import UnsafeSegment
@@ -43,20 +43,19 @@ def remove_loops(path_cells: np.ndarray) -> np.ndarray:
         return p.copy()
     lo = p.min(axis=0)
     key = (p[:, 1] - lo[1]) * (int(p[:, 0].max() - lo[0]) + 1) + (p[:, 0] - lo[0])
-    return p[_qk.kept_nodes(key)]
+    return p[kept_nodes(key)]
 
 
 def _transitions(blocked, clear, gx, gy, step_cost, distance_weight, clearance_weight, clearance_target):
     """Eq 13-14 tabulated on a window (:func:`core.safety._qkernels.transitions`) with the move
     tables :data:`~core.safety._qparams.MOVES`: ``(next state, reward)`` per (cell, action)."""
-    return _qk.transitions(blocked, clear, gx, gy, step_cost, distance_weight, clearance_weight, clearance_target,
-                           *MOVES)
+    return transitions(blocked, clear, gx, gy, step_cost, distance_weight, clearance_weight, clearance_target, *MOVES)
 
 
 def _solve(*args, **kwargs):
     """One segment in one compiled call (:func:`core.safety._qkernels.solve`, same arguments) with
     the move tables :data:`~core.safety._qparams.MOVES`."""
-    return _qk.solve(*args, **{**kwargs, **_MOVES_KW})
+    return solve(*args, **{**kwargs, **_MOVES_KW})
 
 
 _MOVES_KW = MOVES._asdict()
@@ -215,7 +214,7 @@ def _run(job: _Job) -> None:
     rounds, then :func:`_solve`. Writes ``job.out`` and adds its wall time to ``job.time_s``."""
     t0 = time.perf_counter()
     (sx, sy), (gx, gy) = job.start, job.goal
-    if job.safe_threshold is not None and not _qk.safe_route_exists(
+    if job.safe_threshold is not None and not safe_route_exists(
             job.blocked, job.clear, job.safe_threshold + 1e-9, sx, sy, gx, gy, *MOVES):
         job.out = None
     else:

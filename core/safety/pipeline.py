@@ -36,6 +36,7 @@ import numpy as np
 from ..grid import GridMap
 from ..params import param, validate_params
 from ..planners import AdaptiveAStarParams, AStarParams, plan
+from ..planners.registry import PlannerEntry, register_planner
 from ..results import PlanMetrics, PlanResult
 from ..robot import RobotParams
 from .bspline import BSplineParams, SmoothResult, polyline_clearance_m, smooth_bspline
@@ -429,3 +430,9 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
         metrics=measure(cells, expanded=pr.metrics.expanded, time_s=total),
         stages=tuple(stages), params=params, safety=safety_info, grid=grid,
     )
+
+
+# The pipeline in the one planner registry (core.planners.planner_registry), offered first; the
+# registry sits below this package and does not import it.
+register_planner(PlannerEntry("pipeline", "Fused: adaptive A* + Q-learning + B-spline", run_pipeline, PipelineParams,
+                              is_pipeline=True))
