@@ -16,6 +16,7 @@ from . import paper_tables as pt
 from ._report_tables import _configs, _find, _variant_key
 from .sweep import Record
 
+
 def _savefig(fig, path: Path) -> None:
     """``fig`` as a PNG at ``path``, written atomically."""
     with atomic_open(path, "wb") as fh:

@@ -30,6 +30,7 @@ from .sweep import Record
 
 __all__ = ["RunInfo"]
 
+
 @dataclass
 class RunInfo:
     """How the sweep was run, for the report header."""

@@ -17,9 +17,10 @@ from .sweep import Record
 __all__ = ["markdown_table", "PLANNER_LABEL", "ABLATION_LABEL", "ABLATION_COLUMNS", "PIPELINE_METRICS"]
 
 PLANNER_LABEL = {"traditional": "Traditional A*", "adaptive": "Adaptive A*"}
-
+"""The planners' names in the Tables 4-5 rows."""
 
 PIPELINE_METRICS = an.PIPELINE_METRICS
+"""The metrics a pipeline report summarises (:data:`core.experiments.analysis.PIPELINE_METRICS`)."""
 
 
 # ------------------------------------------------------------------------------ summary lookups

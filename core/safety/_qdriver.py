@@ -118,11 +118,12 @@ def _prepare(grid: GridMap, p: np.ndarray, segs: Sequence[UnsafeSegment], params
     ``round_index`` scales the window margin by ``round_index + 1`` (linear growth, as
     ``QLearningParams.window_margin_cells`` says; ours, the paper has no window) and the clearance
     weight by ``round_clearance_growth**round_index`` and is mixed into the seed (round 0 is
-    :func:`~core.safety.qlearning.replan_segment` itself). With a threshold (``thresholds[i]`` not None) segment ``i`` is
-    kept, without learning, unless the window holds a route whose every node between the end points
-    has a clearance above it (later rounds: nothing left to gain). ``improve`` (later rounds of
-    :func:`~core.safety.qlearning.repair_path`: its segment threshold and ``strict``) makes :func:`_finish` keep an
-    accepted route that does not improve on the current one."""
+    :func:`~core.safety.qlearning.replan_segment` itself). With a threshold (``thresholds[i]`` not
+    None) segment ``i`` is kept, without learning, unless the window holds a route whose every node
+    between the end points has a clearance above it (later rounds: nothing left to gain).
+    ``improve`` (later rounds of :func:`~core.safety.qlearning.repair_path`: its segment threshold
+    and ``strict``) makes :func:`_finish` keep an accepted route that does not improve on the
+    current one."""
     t0 = time.perf_counter()
     n_seg = len(segs)
     if n_seg == 0:
@@ -282,9 +283,9 @@ def _replan(grid: GridMap, p: np.ndarray, segment: UnsafeSegment, params: QLearn
 
 
 def resolve_workers(workers: int | None) -> int:
-    """Threads for :func:`~core.safety.qlearning.repair_path`: ``workers`` itself (an int >= 1), or for None every core this
-    process may use, at most the cap of an enclosing :func:`core.threads.threads_cap`
-    (:func:`core.threads.resolve_workers`)."""
+    """Threads for :func:`~core.safety.qlearning.repair_path`: ``workers`` itself (an int >= 1), or
+    for None every core this process may use, at most the cap of an enclosing
+    :func:`core.threads.threads_cap` (:func:`core.threads.resolve_workers`)."""
     return _resolve_workers(workers)
 
 

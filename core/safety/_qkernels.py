@@ -576,7 +576,8 @@ def solve(blocked, clear, sx, sy, gx, gy, x0, y0, step_cost, distance_weight, cl
     window cells, ``(x0, y0)`` the window's lower-left cell on the map; the rest are the fields of
     :class:`~core.safety.qlearning.QLearningParams` of the same names (``clearance_weight`` already
     scaled for the round, ``heuristic_init`` = ``q_init == "heuristic"``, ``max_steps`` resolved,
-    ``seed`` mixed with the segment), then the move tables (:func:`transitions`). Called with keywords. Releases the GIL, so threads can run segments side by side.
+    ``seed`` mixed with the segment), then the move tables (:func:`transitions`). Called with
+    keywords. Releases the GIL, so threads can run segments side by side.
     A first element False (sub-goal unreachable in the window) means nothing else was computed.
     """
     h, w = blocked.shape
@@ -622,11 +623,11 @@ def solve(blocked, clear, sx, sy, gx, gy, x0, y0, step_cost, distance_weight, cl
             g_len, g_ep, new_min)
 
 
-
 @njit(cache=True)
 def kept_nodes(key):
-    """Indices of the nodes :func:`~core.safety.qlearning.remove_loops` keeps, for one int key per cell: walk the path,
-    and at a cell already on the kept route cut the route back to its first visit."""
+    """Indices of the nodes :func:`~core.safety.qlearning.remove_loops` keeps, for one int key per
+    cell: walk the path, and at a cell already on the kept route cut the route back to its first
+    visit."""
     pos = Dict.empty(types.int64, types.int64)  # key -> its index in the kept route
     out = np.empty(len(key), np.int64)
     m = 0

@@ -97,7 +97,6 @@ __all__ = [
 ]
 
 
-
 def replan_segment(
     grid: GridMap,
     path_cells,
