@@ -40,14 +40,22 @@ import threading
 import time
 import traceback
 from dataclasses import dataclass, replace
-from typing import Any, Callable, Iterable
+from typing import TYPE_CHECKING, Any, Callable, Iterable
 
 import numpy as np
 
 from core.errors import PlanningError
 from core.grid import Cell, GridMap
 from core.robot import RobotParams
-from core.safety.profile import SafetyParams, safety_model
+from core.safety.profile import SafetyModel, SafetyParams, safety_model
+
+if TYPE_CHECKING:  # the runtime handles studio.app sets; this module never imports viser or the app
+    from viser import ClientHandle, GuiApi
+
+    from .app import StudioApp
+    from .plan_service import PlanOutcome, PlanWorker
+    from .scene.layers import SceneLayer
+    from .workspace import Workspace
 
 __all__ = [
     "PlacedObstacle", "MapState", "Session", "MODES", "default_endpoints", "map_warnings", "new_session_id",
@@ -260,7 +268,7 @@ class Session:
         self.params: dict[str, Any] = {}
         """Parameter objects by planner key (filled by the Plan panel; missing = defaults)."""
         self.auto_replan = True
-        self.plan: Any = None
+        self.plan: PlanOutcome | None = None
         """The last :class:`studio.plan_service.PlanOutcome` (None before the first plan)."""
         self.plan_count = 0
         """How many plans have finished in this session."""
@@ -269,9 +277,9 @@ class Session:
         self.obstacle_speed_mps = 0.5
         self.pending_heading: int | None = None
         """Index of a moving obstacle whose heading the next click sets."""
-        self.selection: Any = None
+        self.selection: Any = None  # Any: whatever a panel stores (a cell, an obstacle index)
         """Whatever the user selected last (a cell, an obstacle index); free for panels."""
-        self.extras: dict[str, Any] = {}
+        self.extras: dict[str, Any] = {}  # Any: each extension keeps its own kind of state
         """Extension state (animation, comparison): key by panel name."""
         self.created_s = time.time()
         self.modified_s = self.created_s
@@ -281,17 +289,17 @@ class Session:
         self.share_digests: list[str] = []
         """Digests of the share tokens handed out for this session (a share link opens a copy)."""
         # Runtime handles, set by studio.app for a live browser tab (None when headless):
-        self.app: Any = None
+        self.app: StudioApp | None = None
         """The :class:`studio.app.StudioApp`."""
-        self.client: Any = None
+        self.client: ClientHandle | None = None
         """The ``viser.ClientHandle`` of this tab."""
-        self.gui: Any = None
+        self.gui: GuiApi | None = None
         """``client.gui``: panels add their inputs here."""
-        self.layer: Any = None
+        self.layer: SceneLayer | None = None
         """The :class:`studio.scene.layers.SceneLayer` drawing this session."""
-        self.worker: Any = None
+        self.worker: PlanWorker | None = None
         """The :class:`studio.plan_service.PlanWorker` planning for this session."""
-        self.workspace: Any = None
+        self.workspace: Workspace | None = None
         """The :class:`studio.workspace.Workspace` autosaving this session (or None)."""
 
     # ------------------------------------------------------------------ events
@@ -556,7 +564,7 @@ class Session:
         self.emit("robot", robot=r, safety=sp)
         return True
 
-    def safety_model(self, grid: GridMap | None = None):
+    def safety_model(self, grid: GridMap | None = None) -> SafetyModel:
         """The core's :class:`~core.safety.profile.SafetyModel` of ``grid`` (default: the current
         map) for this tab's robot and profile (cached on the immutable grid)."""
         return safety_model(self.grid if grid is None else grid, safety=self.safety, robot=self.robot)
@@ -608,7 +616,7 @@ class Session:
         self.worker.submit(req)
         return True
 
-    def set_plan(self, outcome: Any) -> None:
+    def set_plan(self, outcome: PlanOutcome | None) -> None:
         self.plan = outcome
         self.plan_count += 1
         self.emit("plan", outcome=outcome)

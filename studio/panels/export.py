@@ -5,14 +5,18 @@ ROS 2 bag (/map, /plan, /plan_cells; :mod:`studio.bagfiles`), the metrics (JSON)
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+from viser import Icon
 
 from ..mapfiles import safe_stem
 
 if TYPE_CHECKING:
     from viser import GuiButtonHandle, GuiDropdownHandle
+
+    from ..plan_service import PlanOutcome
+    from ..session import Session
 
 TAB = "Export"
 ORDER = 10
@@ -20,11 +24,12 @@ ORDER = 10
 WHICH = ("Final path (smoothed if any)", "Raw A* path", "Smoothed curve")
 
 
-def path_for_export(outcome: Any, which: str) -> np.ndarray | None:
+def path_for_export(outcome: PlanOutcome | None, which: str) -> np.ndarray | None:
     """The ``(N, 2)`` path [m, map frame: the map origin's yaw applied] the dropdown names, or None
     if the plan has no such path."""
     if outcome is None or not outcome.success:
         return None
+    p: np.ndarray | None
     if which == WHICH[1]:
         p = outcome.raw_path_m
     elif which == WHICH[2]:
@@ -36,7 +41,7 @@ def path_for_export(outcome: Any, which: str) -> np.ndarray | None:
     return np.asarray(outcome.grid.to_map_frame(np.asarray(p, dtype=np.float64)), dtype=np.float64)
 
 
-def export_file(session: Any, kind: str, which: str = WHICH[0]) -> tuple[str, bytes]:
+def export_file(session: Session, kind: str, which: str = WHICH[0]) -> tuple[str, bytes]:
     """``(file name, bytes)`` of one export; ValueError (shown to the user) if there is nothing
     to export. ``kind``: ``csv``, ``json``, ``ros``, ``bag`` (zip), ``mcap``, ``metrics``, ``html``,
     ``viser``."""
@@ -104,12 +109,12 @@ EXPORT_KINDS = ("csv", "json", "ros", "bag", "mcap", "metrics", "html", "viser")
 """The download buttons of :class:`ExportHandles`."""
 
 
-def build(session: Any) -> ExportHandles:
+def build(session: Session) -> ExportHandles:
     gui = session.gui
-    h: dict[str, Any] = {}
+    assert gui is not None, "panels are built for a live tab (session.gui set)"
+    buttons: dict[str, GuiButtonHandle] = {}
     gui.add_markdown("Paths are written in **metres in the map frame** (the map's origin and resolution applied).")
     which = gui.add_dropdown("Path", WHICH, initial_value=WHICH[0])
-    h["which"] = which
 
     def _send(kind: str) -> None:
         try:
@@ -120,28 +125,24 @@ def build(session: Any) -> ExportHandles:
         if session.client is not None:
             session.client.send_file_download(name, data, save_immediately=True)
 
+    def _button(kind: str, label: str) -> None:
+        b = gui.add_button(label, icon=Icon.DOWNLOAD)
+        b.on_click(lambda _e: _send(kind))
+        buttons[kind] = b
+
     with gui.add_folder("Path", expand_by_default=True):
         for kind, label in (("csv", "Path as CSV"), ("json", "Path as JSON"), ("ros", "Path as ROS nav_msgs/Path YAML")):
-            b = gui.add_button(label, icon="download")
-            b.on_click(lambda _e, k=kind: _send(k))
-            h[kind] = b
+            _button(kind, label)
     with gui.add_folder("ROS 2 bag", expand_by_default=False):
         gui.add_markdown("<small>The map, the smoothed curve (<code>/plan</code>) and the cell path "
                          "(<code>/plan_cells</code>), ROS 2 Humble messages. The .zip is the rosbag2 folder "
                          "(<code>ros2 bag play</code>); the .mcap opens in Foxglove.</small>")
         for kind, label in (("bag", "Plan as ROS 2 bag (.zip folder)"), ("mcap", "Plan as ROS 2 bag (.mcap file)")):
-            b = gui.add_button(label, icon="download")
-            b.on_click(lambda _e, k=kind: _send(k))
-            h[kind] = b
+            _button(kind, label)
     with gui.add_folder("Metrics", expand_by_default=True):
-        b = gui.add_button("Metrics as JSON", icon="download")
-        b.on_click(lambda _e: _send("metrics"))
-        h["metrics"] = b
+        _button("metrics", "Metrics as JSON")
     with gui.add_folder("Scene", expand_by_default=True):
-        b = gui.add_button("Scene as standalone HTML", icon="download")
-        b.on_click(lambda _e: _send("html"))
-        h["html"] = b
-        b = gui.add_button("Scene as .viser recording", icon="download")
-        b.on_click(lambda _e: _send("viser"))
-        h["viser"] = b
-    return ExportHandles(**h)
+        _button("html", "Scene as standalone HTML")
+        _button("viser", "Scene as .viser recording")
+    return ExportHandles(which=which, csv=buttons["csv"], json=buttons["json"], ros=buttons["ros"], bag=buttons["bag"],
+                         mcap=buttons["mcap"], metrics=buttons["metrics"], html=buttons["html"], viser=buttons["viser"])

@@ -5,14 +5,20 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Iterable
+
+from viser import Icon
 
 from ..mapfiles import UploadCollector, map_npz_bytes, map_zip_bytes, safe_stem
 from ..session import MODES, map_warnings
 
 if TYPE_CHECKING:
-    from viser import (GuiButtonHandle, GuiDropdownHandle, GuiMarkdownHandle, GuiNumberHandle, GuiSliderHandle,
+    from viser import (GuiButtonHandle, GuiDropdownHandle, GuiEvent, GuiMarkdownHandle, GuiNumberHandle, GuiSliderHandle,
                        GuiUploadButtonHandle)
+
+    from core.grid import GridMap
+
+    from ..session import MapState, Session
 
 TAB = "Map"
 ORDER = 10
@@ -26,7 +32,7 @@ obstacle to move it. Plain drag elsewhere orbits, right drag pans, wheel zooms.
 """
 
 
-def _load_spec(session: Any, spec: str, label: str) -> None:
+def _load_spec(session: Session, spec: str, label: str) -> None:
     from core.io import load_map
 
     client = session.client
@@ -44,7 +50,7 @@ def _load_spec(session: Any, spec: str, label: str) -> None:
         session.notify("Map not loaded", str(exc), "error")
 
 
-def warnings_markdown(grid: Any) -> str:
+def warnings_markdown(grid: GridMap) -> str:
     """The map's loader warnings (``meta["warnings"]``) as a notice for the Map tab ("" if none)."""
     ws = map_warnings(grid)
     if not ws:
@@ -52,7 +58,7 @@ def warnings_markdown(grid: Any) -> str:
     return "**⚠ Map warning:** " + "  \n**⚠ Map warning:** ".join(w.replace("|", "/") for w in ws)
 
 
-def _out_of_range(handles: Any) -> str:
+def _out_of_range(handles: Iterable[GuiNumberHandle | GuiSliderHandle]) -> str:
     """"" if every number handle's value is within its own min/max (and whole if it started
     whole), else what is wrong: the server's check, whatever the browser sent."""
     import math
@@ -114,39 +120,38 @@ class MapHandles:
     share_link: GuiMarkdownHandle | None = None
 
 
-def build(session: Any) -> MapHandles:
+def build(session: Session) -> MapHandles:
     gui = session.gui
-    h: dict[str, Any] = {}
+    assert gui is not None, "panels are built for a live tab (session.gui set)"
     md = warnings_markdown(session.grid)
-    h["warnings"] = gui.add_markdown(md, visible=bool(md))
+    warnings = gui.add_markdown(md, visible=bool(md))
     if md and session.client is not None:  # the map this tab opens with: say it once, as a notice
-        for w in map_warnings(session.grid):
+        for text in map_warnings(session.grid):
             try:
-                session.client.add_notification("Map warning", w, color="yellow", auto_close_seconds=12.0)
+                session.client.add_notification("Map warning", text, color="yellow", auto_close_seconds=12.0)
             except Exception:
                 pass
 
-    def _warnings_changed(old: Any, new: Any, label: str) -> None:
+    def _warnings_changed(old: MapState, new: MapState, label: str) -> None:
         if old.grid.meta.get("warnings") != new.grid.meta.get("warnings"):
             text = warnings_markdown(new.grid)
-            h["warnings"].content = text
-            h["warnings"].visible = bool(text)
+            warnings.content = text
+            warnings.visible = bool(text)
 
     session.on("state", _warnings_changed)
     labels = list(MODES.values())
     key_of = {v: k for k, v in MODES.items()}
 
     with gui.add_folder("Edit", expand_by_default=True):
-        mode = gui.add_dropdown("Click does", labels, initial_value=MODES[session.mode], hint="What a click on the map does.")
-        h["mode"] = mode
+        mode_dd = gui.add_dropdown("Click does", labels, initial_value=MODES[session.mode], hint="What a click on the map does.")
 
-        @mode.on_update
-        def _(_e) -> None:
-            session.set_mode(key_of[mode.value])
+        @mode_dd.on_update
+        def _(_e: GuiEvent[GuiDropdownHandle[str]]) -> None:
+            session.set_mode(key_of[mode_dd.value])
 
         def _mode_changed(mode: str) -> None:
-            if MODES[mode] != h["mode"].value:
-                h["mode"].value = MODES[mode]
+            if MODES[mode] != mode_dd.value:
+                mode_dd.value = MODES[mode]  # type: ignore[misc]  # viser's value setter is apart from its getter: mypy reads it read-only
 
         session.on("mode", _mode_changed)
         gui.add_markdown(GESTURES)
@@ -173,8 +178,7 @@ def build(session: Any) -> MapHandles:
                 if spd.value >= 0:
                     session.obstacle_speed_mps = float(spd.value)
 
-            rm = gui.add_button("Remove all placed obstacles", icon="trash")
-            h["remove_placed"] = rm
+            rm = gui.add_button("Remove all placed obstacles", icon=Icon.TRASH)
 
             @rm.on_click
             def _(_e) -> None:
@@ -183,8 +187,7 @@ def build(session: Any) -> MapHandles:
                 if session.obstacles:
                     session.apply(replace(session.state, obstacles=()), "remove placed obstacles")
 
-        clear = gui.add_button("Clear all walls", icon="trash", color="red", hint="Remove every obstacle cell (undoable).")
-        h["clear"] = clear
+        clear = gui.add_button("Clear all walls", icon=Icon.TRASH, color="red", hint="Remove every obstacle cell (undoable).")
 
         @clear.on_click
         def _(_e) -> None:
@@ -197,9 +200,7 @@ def build(session: Any) -> MapHandles:
                               hint="Fraction of obstacle cells (the paper uses 0.10 to 0.25).")
         seed = gui.add_number("Seed", 1, min=0, max=2**31 - 1, step=1)
         res = gui.add_number("Resolution [m/cell]", 1.0, min=0.01, max=10.0, step=0.01)
-        h.update(width=w, height=hh, density=dens, seed=seed, resolution=res)
-        rnd = gui.add_button("New random map", icon="dice")
-        h["new_random"] = rnd
+        rnd = gui.add_button("New random map", icon=Icon.DICE)
 
         @rnd.on_click
         def _(_e) -> None:
@@ -213,9 +214,7 @@ def build(session: Any) -> MapHandles:
         gui.add_divider()
         tseed = gui.add_number("Tunnel seed", 7, min=0, max=2**31 - 1, step=1,
                                hint="Seed of the coal-mine roadway generator (tunnel:7 is the bundled map).")
-        h["tunnel_seed"] = tseed
-        tun = gui.add_button("New tunnel map", icon="wall")
-        h["new_tunnel"] = tun
+        tun = gui.add_button("New tunnel map", icon=Icon.WALL)
 
         @tun.on_click
         def _(_e) -> None:
@@ -230,10 +229,11 @@ def build(session: Any) -> MapHandles:
         from core.io import list_presets
 
         presets = list_presets()
+        pre: GuiDropdownHandle[str] | None = None
+        load: GuiButtonHandle | None = None
         if presets:
             pre = gui.add_dropdown("Preset", presets, initial_value=presets[0])
             load = gui.add_button("Load preset")
-            h["preset"], h["load_preset"] = pre, load
 
             @load.on_click
             def _(_e) -> None:
@@ -246,16 +246,14 @@ def build(session: Any) -> MapHandles:
     collector = UploadCollector()
     session.extras.setdefault("cleanup", []).append(collector.close)
     with gui.add_folder("Open / save", expand_by_default=False):
-        up = gui.add_upload_button("Upload map", icon="upload",
+        up = gui.add_upload_button("Upload map", icon=Icon.UPLOAD,
                                    hint="MovingAI .map; ROS .yaml then its .pgm (or both in a .zip); .png/.pgm image; .npz; "
                                         "ROS 2 bag (.mcap, .db3, or its folder in a .zip)")
-        h["upload"] = up
         gui.add_markdown("A ROS map is two files: upload the `.yaml`, then its image (or a `.zip` of both). "
                          "A ROS 2 bag is read from its `nav_msgs/OccupancyGrid` topic (latest message).")
         bag_topic = gui.add_dropdown("Bag map topic", ("(none)",), visible=False,
                                      hint="The uploaded bag has several OccupancyGrid topics: pick one.")
-        bag_open = gui.add_button("Open topic", icon="folder-open", visible=False)
-        h["bag_topic"], h["bag_open"] = bag_topic, bag_open
+        bag_open = gui.add_button("Open topic", icon=Icon.FOLDER_OPEN, visible=False)
 
         def _loaded(grid, label: str) -> None:
             session.load(grid, label)
@@ -281,7 +279,7 @@ def build(session: Any) -> MapHandles:
             if grid is None:
                 if collector.bag_topics:
                     bag_topic.options = tuple(collector.bag_topics)
-                    bag_topic.value = "/map" if "/map" in collector.bag_topics else collector.bag_topics[0]
+                    bag_topic.value = "/map" if "/map" in collector.bag_topics else collector.bag_topics[0]  # type: ignore[misc]  # viser's value setter is apart from its getter: mypy reads it read-only
                     session.notify("Upload: pick a map topic", msg, "info")
                 else:
                     session.notify("Upload: one more file", msg, "info")
@@ -297,8 +295,8 @@ def build(session: Any) -> MapHandles:
                 return
             _loaded(grid, f"bag topic {bag_topic.value}")
 
-        dz = gui.add_button("Download YAML + PGM (.zip)", icon="download")
-        dn = gui.add_button("Download native (.npz)", icon="download")
+        dz = gui.add_button("Download YAML + PGM (.zip)", icon=Icon.DOWNLOAD)
+        dn = gui.add_button("Download native (.npz)", icon=Icon.DOWNLOAD)
 
         def _send(fn) -> None:
             st = session.state
@@ -308,16 +306,21 @@ def build(session: Any) -> MapHandles:
 
         dz.on_click(lambda _e: _send(map_zip_bytes))
         dn.on_click(lambda _e: _send(map_npz_bytes))
-        h["download_zip"], h["download_npz"] = dz, dn
 
-    if session.workspace is not None:
+    pick: GuiDropdownHandle[str] | None = None
+    refresh: GuiButtonHandle | None = None
+    open_b: GuiButtonHandle | None = None
+    share_b: GuiButtonHandle | None = None
+    share_md: GuiMarkdownHandle | None = None
+    workspace = session.workspace
+    if workspace is not None:
         with gui.add_folder("Saved workspaces", expand_by_default=False):
             gui.add_markdown(f"Autosaved on the server (this tab: `{session.id}`). Only this browser's "
                              "workspaces are listed; share one with a link.")
 
             def _owned() -> dict[str, str]:
                 out = {}
-                for sid, ts in session.workspace.sessions(session.owner)[:30]:
+                for sid, ts in workspace.sessions(session.owner)[:30]:
                     out[f"{sid}  {time.strftime('%Y-%m-%d %H:%M', time.localtime(ts))}"] = sid
                 return out
 
@@ -325,11 +328,9 @@ def build(session: Any) -> MapHandles:
             pick = gui.add_dropdown("Saved", list(owned["map"]) or ["(none)"])
             refresh = gui.add_button("Refresh list")
             open_b = gui.add_button("Open in this tab")
-            share_b = gui.add_button("Share this workspace", icon="share",
+            share_b = gui.add_button("Share this workspace", icon=Icon.SHARE,
                                      hint="Make a secret link that opens a copy of this workspace in another browser.")
             share_md = gui.add_markdown("", visible=False)
-            h["saved"], h["refresh_saved"], h["open_saved"] = pick, refresh, open_b
-            h["share"], h["share_link"] = share_b, share_md
 
             @refresh.on_click
             def _(_e) -> None:
@@ -340,13 +341,13 @@ def build(session: Any) -> MapHandles:
             def _(_e) -> None:
                 sid = owned["map"].get(pick.value, "")
                 # checked again on the server: listed for this browser, and still owned by it
-                if not sid or sid not in dict(session.workspace.sessions(session.owner)):
+                if not sid or sid not in dict(workspace.sessions(session.owner)):
                     session.notify("Nothing opened", "pick one of this browser's saved workspaces", "warning")
                     return
                 from ..workspace import BadWorkspace
 
                 try:
-                    saved = session.workspace.load(sid)
+                    saved = workspace.load(sid)
                 except BadWorkspace as exc:
                     session.notify("Nothing opened", f"that workspace cannot be read: {exc}", "warning")
                     return
@@ -357,9 +358,15 @@ def build(session: Any) -> MapHandles:
 
             @share_b.on_click
             def _(_e) -> None:
-                if session.app is None:
+                app = session.app
+                if app is None:
                     return
-                link = session.app.share_link(session)
+                link = app.share_link(session)
                 share_md.content = f"Share link (anyone with it gets a copy of this workspace):\n\n`{link}`"
                 share_md.visible = True
-    return MapHandles(**h)
+    return MapHandles(
+        warnings=warnings, mode=mode_dd, remove_placed=rm, clear=clear, width=w, height=hh, density=dens, seed=seed,
+        resolution=res, new_random=rnd, tunnel_seed=tseed, new_tunnel=tun, upload=up, bag_topic=bag_topic,
+        bag_open=bag_open, download_zip=dz, download_npz=dn, preset=pre, load_preset=load, saved=pick,
+        refresh_saved=refresh, open_saved=open_b, share=share_b, share_link=share_md,
+    )

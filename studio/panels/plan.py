@@ -7,13 +7,17 @@ from __future__ import annotations
 import functools
 import html
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, Mapping
+from typing import TYPE_CHECKING, Callable, Mapping
 
 from ..params_gui import ParamsForm, field_hints
 from ..plan_service import metrics_rows, planner_choices
 
 if TYPE_CHECKING:
-    from viser import GuiButtonHandle, GuiCheckboxHandle, GuiDropdownHandle, GuiFolderHandle, GuiHtmlHandle, GuiMarkdownHandle, GuiNumberHandle
+    from viser import (GuiButtonHandle, GuiCheckboxHandle, GuiDropdownHandle, GuiEvent, GuiFolderHandle, GuiHtmlHandle,
+                       GuiMarkdownHandle, GuiNumberHandle)
+
+    from ..plan_service import PlanOutcome
+    from ..session import Session
 
 ROBOT_FIELDS = ("radius_m", "margin_m")
 """The :class:`core.robot.RobotParams` fields the Robot section edits (the rest keep defaults)."""
@@ -26,7 +30,7 @@ TAB = "Plan"
 ORDER = 10
 
 
-def metrics_html(outcome: Any) -> str:
+def metrics_html(outcome: PlanOutcome | None) -> str:
     """The metrics table of a :class:`studio.plan_service.PlanOutcome` as HTML."""
     if outcome is None:
         return '<div style="font-size:0.85em;opacity:0.7">No plan yet: press <b>Plan</b>.</div>'
@@ -79,7 +83,18 @@ class PlanHandles:
     """Params class name -> its *Reset to paper defaults* button."""
 
 
-def _robot_section(session: Any, err: Any) -> dict[str, Any]:
+@dataclass(frozen=True)
+class _RobotSection:
+    """The Robot folder's inputs and the function an edit of any of them calls."""
+
+    radius_m: GuiNumberHandle[float]
+    margin_m: GuiNumberHandle[float]
+    profile: GuiDropdownHandle[str]
+    unknown: GuiDropdownHandle[str]
+    changed: Callable[..., None]
+
+
+def _robot_section(session: Session, err: GuiMarkdownHandle) -> _RobotSection:
     """The Robot folder: the footprint every plan of this tab is made for, and the safety profile.
     An edit re-plans (with re-plan on edit on); a bad value shows the core's message."""
     from dataclasses import replace
@@ -88,26 +103,27 @@ def _robot_section(session: Any, err: Any) -> dict[str, Any]:
     from core.safety.profile import SAFETY_PROFILES, UNKNOWN_POLICIES, SafetyParams
 
     gui = session.gui
-    h: dict[str, Any] = {}
+    assert gui is not None, "panels are built for a live tab (session.gui set)"
     rdoc, sdoc = field_hints(RobotParams), field_hints(SafetyParams)
     robot, safety = session.robot, session.safety
     with gui.add_folder("Robot", expand_by_default=True):
         gui.add_markdown("<small>Every planner plans for this robot: in the <b>robot</b> profile it searches the "
                          "cells the footprint fits and calls a node unsafe below radius + margin [m]; "
                          "<b>paper</b> uses the paper's grid-cell definitions.</small>")
-        h["radius_m"] = gui.add_number("radius_m [m]", robot.radius_m, min=0.01, max=50.0, step=0.05, hint=rdoc.get("radius_m"))
-        h["margin_m"] = gui.add_number("margin_m [m]", robot.margin_m, min=0.0, max=50.0, step=0.05, hint=rdoc.get("margin_m"))
-        h["profile"] = gui.add_dropdown("profile", tuple(SAFETY_PROFILES), initial_value=safety.profile, hint=sdoc.get("profile"))
-        h["unknown"] = gui.add_dropdown("unknown", tuple(UNKNOWN_POLICIES), initial_value=safety.unknown, hint=sdoc.get("unknown"))
+        radius_m = gui.add_number("radius_m [m]", robot.radius_m, min=0.01, max=50.0, step=0.05, hint=rdoc.get("radius_m"))
+        margin_m = gui.add_number("margin_m [m]", robot.margin_m, min=0.0, max=50.0, step=0.05, hint=rdoc.get("margin_m"))
+        profile = gui.add_dropdown("profile", tuple(SAFETY_PROFILES), initial_value=safety.profile, hint=sdoc.get("profile"))
+        unknown = gui.add_dropdown("unknown", tuple(UNKNOWN_POLICIES), initial_value=safety.unknown, hint=sdoc.get("unknown"))
+    numbers = {"radius_m": radius_m, "margin_m": margin_m}
 
-    def _changed(_e=None) -> None:
+    def _changed(_e: GuiEvent[GuiNumberHandle[float]] | GuiEvent[GuiDropdownHandle[str]] | None = None) -> None:
         try:
             for k in ROBOT_FIELDS:  # the server's check of what the browser sent
-                v, lo, hi = float(h[k].value), getattr(h[k], "min", None), getattr(h[k], "max", None)
+                v, lo, hi = float(numbers[k].value), getattr(numbers[k], "min", None), getattr(numbers[k], "max", None)
                 if (lo is not None and v < lo) or (hi is not None and v > hi):
                     raise ValueError(f"{k} must be in [{lo:g}, {hi:g}] [m], got {v:g}")
-            r = replace(session.robot, radius_m=float(h["radius_m"].value), margin_m=float(h["margin_m"].value))
-            sp = SafetyParams(profile=str(h["profile"].value), unknown=str(h["unknown"].value))
+            r = replace(session.robot, radius_m=float(radius_m.value), margin_m=float(margin_m.value))
+            sp = SafetyParams(profile=str(profile.value), unknown=str(unknown.value))
         except (ValueError, TypeError) as exc:
             err.content = f"**Invalid robot setting:** {exc}"
             err.visible = True
@@ -120,43 +136,41 @@ def _robot_section(session: Any, err: Any) -> dict[str, Any]:
         if session.auto_replan:
             session.request_plan()
 
-    for k in ROBOT_FIELDS + SAFETY_FIELDS:
-        h[k].on_update(_changed)
-    h["robot_changed"] = _changed
-    return h
+    for number in (radius_m, margin_m):
+        number.on_update(_changed)
+    for dropdown in (profile, unknown):
+        dropdown.on_update(_changed)
+    return _RobotSection(radius_m, margin_m, profile, unknown, _changed)
 
 
-def build(session: Any) -> PlanHandles:
+def build(session: Session) -> PlanHandles:
     gui = session.gui
+    assert gui is not None, "panels are built for a live tab (session.gui set)"
     choices = planner_choices()
     if session.planner not in choices and choices:
         session.planner = next(iter(choices))
     label_to_key = {c.label: k for k, c in choices.items()}
-    h: dict[str, Any] = {}
     planner = gui.add_dropdown("Planner", [c.label for c in choices.values()],
                                initial_value=choices[session.planner].label if choices else None,
                                hint="Traditional A*, fixed 5/8/13/16 neighbourhoods, adaptive A*, or the fused pipeline.")
-    h["planner"] = planner
     auto = gui.add_checkbox("Re-plan after every edit", session.auto_replan,
                             hint="Plan again whenever the map, start, goal or a parameter changes.")
-    h["auto"] = auto
 
     @auto.on_update
     def _(_e) -> None:
         session.auto_replan = bool(auto.value)
 
-    h["metrics"] = gui.add_html(metrics_html(session.plan))
+    metrics = gui.add_html(metrics_html(session.plan))
 
-    def _on_plan(outcome: Any) -> None:
-        h["metrics"].content = metrics_html(outcome)
+    def _on_plan(outcome: PlanOutcome | None) -> None:
+        metrics.content = metrics_html(outcome)
 
     session.on("plan", _on_plan)
 
-    forms: dict[str, tuple[Any, ParamsForm, Any]] = {}
-    resets: dict[str, Any] = {}
+    forms: dict[str, tuple[GuiFolderHandle, ParamsForm, type]] = {}
+    resets: dict[str, GuiButtonHandle] = {}
     err = gui.add_markdown("", visible=False)
-    h["error"] = err
-    h.update(_robot_section(session, err))
+    robot = _robot_section(session, err)
 
     def _store(cls_name: str) -> None:
         folder, form, _ = forms[cls_name]
@@ -194,7 +208,6 @@ def build(session: Any) -> PlanHandles:
             reset.on_click(_reset)
         forms[cls.__name__] = (folder, form, cls)
         resets[cls.__name__] = reset
-    h["forms"] = forms
 
     def _show_forms() -> None:
         cur = choices.get(session.planner)
@@ -210,4 +223,6 @@ def build(session: Any) -> PlanHandles:
         if session.auto_replan:
             session.request_plan()
 
-    return PlanHandles(resets=resets, **h)
+    return PlanHandles(planner=planner, auto=auto, metrics=metrics, error=err, radius_m=robot.radius_m,
+                       margin_m=robot.margin_m, profile=robot.profile, unknown=robot.unknown, robot_changed=robot.changed,
+                       forms=forms, resets=resets)

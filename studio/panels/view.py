@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import TYPE_CHECKING, Mapping
 
 from ..scene.overlays import legend_html
 from ..scene.camera import auto_wall_height_m, frame_camera
 
 if TYPE_CHECKING:
-    from viser import GuiButtonGroupHandle, GuiCheckboxHandle, GuiHtmlHandle, GuiSliderHandle
+    from viser import GuiButtonGroupHandle, GuiCheckboxHandle, GuiEvent, GuiHtmlHandle, GuiSliderHandle
+
+    from ..session import MapState, Session
 
 TAB = "View"
 ORDER = 10
@@ -51,16 +53,15 @@ class ViewHandles:
     """The colour legend."""
 
 
-def build(session: Any) -> ViewHandles:
+def build(session: Session) -> ViewHandles:
     gui = session.gui
-    h: dict[str, Any] = {}
-    toggles: dict[str, Any] = {}
+    assert gui is not None, "panels are built for a live tab (session.gui set)"
+    toggles: dict[str, GuiCheckboxHandle] = {}
     with gui.add_folder("Camera", expand_by_default=True):
         grp = gui.add_button_group("View", ("Oblique", "Top"))
-        h["camera"] = grp
 
         @grp.on_click
-        def _(e) -> None:
+        def _(e: GuiEvent[GuiButtonGroupHandle]) -> None:
             if session.client is not None:
                 frame_camera(session.client.camera, session.grid, "top" if e.target.value == "Top" else "oblique")
 
@@ -70,7 +71,10 @@ def build(session: Any) -> ViewHandles:
             val = session.layer.roof_visible
         cb = gui.add_checkbox(label, bool(val))
         toggles[key] = cb
-        cb.on_update(lambda _e, k=key, c=cb: session.set_view(k, bool(c.value)))
+
+        @cb.on_update
+        def _(_e: GuiEvent[GuiCheckboxHandle]) -> None:
+            session.set_view(key, bool(cb.value))
 
     with gui.add_folder("Scene", expand_by_default=True):
         for key, label in _LAYERS:
@@ -78,7 +82,6 @@ def build(session: Any) -> ViewHandles:
         wh = gui.add_slider("Wall height [m]", min=0.05, max=6.0, step=0.05,
                             initial_value=round(float(session.view.wall_height_m or auto_wall_height_m(session.grid)), 2),
                             hint="Height of the obstacle blocks [m] (display only; planning is 2-D).")
-        h["wall_height"] = wh
         guard = {"on": False}
 
         @wh.on_update
@@ -93,18 +96,18 @@ def build(session: Any) -> ViewHandles:
         for key, label in _OVERLAYS:
             _checkbox(key, label)
     with gui.add_folder("Legend", expand_by_default=True):
-        h["legend"] = gui.add_html(legend_html(session.grid.resolution))
+        legend = gui.add_html(legend_html(session.grid.resolution))
 
-    def _on_state(old, new, label) -> None:
+    def _on_state(old: MapState, new: MapState, label: str) -> None:
         if old.grid.resolution != new.grid.resolution:
-            h["legend"].content = legend_html(new.grid.resolution)
+            legend.content = legend_html(new.grid.resolution)
         if old.grid.shape != new.grid.shape or old.grid.resolution != new.grid.resolution:
             if not session.view.wall_height_m:
                 guard["on"] = True
                 try:
-                    h["wall_height"].value = round(auto_wall_height_m(new.grid), 2)
+                    wh.value = round(auto_wall_height_m(new.grid), 2)  # type: ignore[misc]  # viser's value setter is apart from its getter: mypy reads it read-only
                 finally:
                     guard["on"] = False
 
     session.on("state", _on_state)
-    return ViewHandles(toggles=toggles, **h)
+    return ViewHandles(camera=grp, toggles=toggles, wall_height=wh, legend=legend)
