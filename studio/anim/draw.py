@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import threading
-from typing import Any, Sequence
+from typing import Any, Sequence, TypeAlias, Union, overload
 
 import numpy as np
 
@@ -24,9 +24,9 @@ from core.robot import RobotParams
 
 from ..scene import overlays as ov
 from ..scene.meshing import cylinder_mesh, polyline_segments, visible_robot_radius_m, yaw_quat
-from .frames import AStarFrames, BSplineFrames, DwaFrames, QLearningFrames, SequenceFrames
+from .frames import AStarFrames, BSplineFrames, DwaFrames, Frames, QLearningFrames, SequenceFrames, StageFrames
 
-__all__ = ["ANIM_ROOT", "make_drawer", "AStarDrawer", "QLearningDrawer", "BSplineDrawer", "DwaDrawer",
+__all__ = ["ANIM_ROOT", "make_drawer", "Drawer", "StageDrawer", "AStarDrawer", "QLearningDrawer", "BSplineDrawer", "DwaDrawer",
            "SequenceDrawer", "SceneHider", "floor_texture", "layer_z", "fixed_polyline", "COLOURS"]
 
 ANIM_ROOT = "/sp/ext/anim"
@@ -612,7 +612,7 @@ class SequenceDrawer:
         self.frames = frames
         self.root = root
         self.lock = threading.RLock()
-        self.drawers = [make_drawer(scene, grid, p.frames, f"{root}/{i}_{p.frames.kind}", **options) for i, p in enumerate(frames.parts)]
+        self.drawers: list[StageDrawer] = [make_drawer(scene, grid, p.frames, f"{root}/{i}_{p.frames.kind}", **options) for i, p in enumerate(frames.parts)]
         self.part = -1
         self.shown: int | None = None
         for d in self.drawers:
@@ -658,7 +658,17 @@ class SequenceDrawer:
             d.remove()
 
 
-def make_drawer(scene: Any, grid: GridMap, frames: Any, root: str = ANIM_ROOT, **options: Any) -> Any:
+StageDrawer: TypeAlias = Union[AStarDrawer, QLearningDrawer, BSplineDrawer, DwaDrawer]
+"""The drawer of one stage's frames."""
+Drawer: TypeAlias = Union[StageDrawer, SequenceDrawer]
+"""What :func:`make_drawer` returns."""
+
+
+@overload
+def make_drawer(scene: Any, grid: GridMap, frames: SequenceFrames, root: str = ANIM_ROOT, **options: Any) -> SequenceDrawer: ...
+@overload
+def make_drawer(scene: Any, grid: GridMap, frames: StageFrames, root: str = ANIM_ROOT, **options: Any) -> StageDrawer: ...
+def make_drawer(scene: Any, grid: GridMap, frames: Frames, root: str = ANIM_ROOT, **options: Any) -> Drawer:
     """The drawer of a frame builder of :mod:`studio.anim.frames`."""
     if isinstance(frames, SequenceFrames):
         return SequenceDrawer(scene, grid, frames, root, **options)

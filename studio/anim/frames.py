@@ -24,7 +24,7 @@ Frame counts are bounded (``max_frames``): long traces are strided, the first an
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Sequence, TypeAlias, Union
 
 import numpy as np
 
@@ -38,6 +38,9 @@ __all__ = [
     "DwaFrame",
     "DwaFrames",
     "SequenceFrames",
+    "StageFrames",
+    "StageFrame",
+    "Frames",
     "strided_steps",
 ]
 
@@ -108,7 +111,7 @@ class AStarFrames:
         n = _check_index(n, self.n_frames)
         k = int(self.counts[n])
         final = n == self.n_frames - 1
-        cur = tuple(int(v) for v in self.expanded[k - 1]) if k > 0 else None
+        cur = _cell(self.expanded[k - 1]) if k > 0 else None
         cc = int(self.connectivity[k - 1]) if (k > 0 and self.adaptive) else None
         ce = float(self.entropy[k - 1]) if (k > 0 and len(self.entropy)) else None
         r = self.result
@@ -219,7 +222,7 @@ class QLearningFrames:
         if j is None:
             ep = n_ep - 1
             traj = _EMPTY2
-            agent = tuple(int(v) for v in rep.new_cells[-1]) if len(rep.new_cells) else None
+            agent = _cell(rep.new_cells[-1]) if len(rep.new_cells) else None
             verdict = "accepted" if rep.accepted else f"kept the old route: {rep.reason}"
             if n_ep:
                 cap = (f"Segment {si + 1}/{len(self.repairs)}: learned in {n_ep} episodes; greedy route "
@@ -231,7 +234,7 @@ class QLearningFrames:
             ep = int(tr.episodes[j])
             full = np.asarray(tr.trajectory(j))
             traj = full if m is None else full[:m]
-            agent = tuple(int(v) for v in traj[-1]) if len(traj) else None
+            agent = _cell(traj[-1]) if len(traj) else None
             reached = tuple(full[-1]) == tuple(rep.segment.sub_goal) if len(full) else False
             cap = (f"Segment {si + 1}/{len(self.repairs)}, episode {ep + 1}/{n_ep}: return "
                    f"{float(tr.returns[ep]):.1f}, {int(tr.episode_lengths[ep])} steps, "
@@ -244,8 +247,9 @@ class QLearningFrames:
             gi = tr.greedy_index_at(ep)
         g_now = np.asarray(tr.greedy_route(gi)) if gi >= 0 else _EMPTY2
         g_ep = int(tr.greedy_episodes[gi]) if gi >= 0 else -1
+        x0, y0, x1, y1 = (int(v) for v in tr.window)
         return QFrame(
-            index=n, segment=si, n_segments=len(self.repairs), repair=rep, window=tuple(int(v) for v in tr.window),
+            index=n, segment=si, n_segments=len(self.repairs), repair=rep, window=(x0, y0, x1, y1),
             kept=j, episode=ep, n_episodes=n_ep, trajectory=traj, agent=agent,
             returns=np.asarray(tr.returns[: ep + 1]) if n_ep else np.zeros(0, np.float32),
             final=j is None, greedy_cells=np.asarray(rep.new_cells) if j is None else _EMPTY2,
@@ -393,10 +397,16 @@ class DwaFrames:
 
 
 # ---------------------------------------------------------------------------------------------- sequence
+StageFrames: TypeAlias = Union[AStarFrames, QLearningFrames, BSplineFrames, DwaFrames]
+"""The builder of one stage of the method."""
+StageFrame: TypeAlias = Union[AStarFrame, QFrame, BSplineFrame, DwaFrame]
+"""What a stage builder's ``frame(n)`` returns."""
+
+
 @dataclass(frozen=True)
 class _Part:
     label: str
-    frames: Any
+    frames: StageFrames
     first: int
 
 
@@ -406,7 +416,7 @@ class SequenceFrames:
     kind = "sequence"
     label = "Whole fused method"
 
-    def __init__(self, parts: Sequence[tuple[str, Any]]) -> None:
+    def __init__(self, parts: Sequence[tuple[str, StageFrames | None]]) -> None:
         ps: list[_Part] = []
         first = 0
         for label, fr in parts:
@@ -425,9 +435,14 @@ class SequenceFrames:
         i = int(np.searchsorted(self.starts, n, side="right")) - 1
         return i, n - int(self.starts[i])
 
-    def frame(self, n: int) -> tuple[int, Any]:
+    def frame(self, n: int) -> tuple[int, StageFrame]:
         i, k = self.locate(n)
         return i, self.parts[i].frames.frame(k)
+
+
+def _cell(xy: Any) -> tuple[int, int]:
+    """A cell ``(x, y)`` of ints from a row of a ``(N, 2)`` cell array."""
+    return int(xy[0]), int(xy[1])
 
 
 def _check_index(n: Any, total: int) -> int:
@@ -436,3 +451,7 @@ def _check_index(n: Any, total: int) -> int:
     if not 0 <= int(n) < total:
         raise IndexError(f"frame {n} out of range [0, {total})")
     return int(n)
+
+
+Frames: TypeAlias = Union[StageFrames, SequenceFrames]
+"""Any frame builder: one stage, or the whole method's stages one after another."""

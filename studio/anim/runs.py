@@ -15,9 +15,12 @@ from __future__ import annotations
 import multiprocessing as mp
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 from core.grid import GridMap
+
+if TYPE_CHECKING:
+    from core.control.scenario import TrackingRun
 
 __all__ = ["AnimationRun", "KINDS", "compute", "pipeline_params", "tracking_run", "call_in_process",
            "CONDITION_LABELS", "condition_key", "condition_pair"]
@@ -92,7 +95,7 @@ def _disturbances(condition: str, variant: str, seed: int) -> dict[str, Any]:
 
 
 def condition_pair(grid: GridMap, start, goal, *, seed: int = 0, conditions: Sequence[str] = ("nominal", "combined"),
-                   variant: str = "baseline", placed: Sequence[Any] = (), check: Callable[[], None] | None = None) -> tuple:
+                   variant: str = "baseline", placed: Sequence[Any] = (), check: Callable[[], None] | None = None) -> tuple[TrackingRun, ...]:
     """The same plan and seeded world tracked under each of ``conditions`` (for the comparison
     view): a tuple of ``TrackingRun`` (without a plan: one failed run per condition)."""
     from core.control.scenario import TrackingRun

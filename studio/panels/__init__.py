@@ -26,11 +26,20 @@ import importlib
 import pkgutil
 import traceback
 from types import ModuleType
+from typing import TYPE_CHECKING
+
+from viser import Icon
+
+if TYPE_CHECKING:
+    from viser import IconName, SceneApi
+
+    from ..session import Session
 
 TAB_ORDER = ("Map", "Plan", "View", "Export", "Animate", "Compare", "Spray")
 """Tabs in display order (others a panel names are appended)."""
 
-TAB_ICONS = {"Map": "map", "Plan": "route", "View": "eye", "Export": "download", "Animate": "player-play", "Compare": "chart-bar", "Spray": "spray"}
+TAB_ICONS: dict[str, IconName] = {"Map": Icon.MAP, "Plan": Icon.ROUTE, "View": Icon.EYE, "Export": Icon.DOWNLOAD,
+                                  "Animate": Icon.PLAYER_PLAY, "Compare": Icon.CHART_BAR, "Spray": Icon.SPRAY}
 
 PLACEHOLDERS = {
     "Animate": "Animations of the search (A* expansion, Q-learning episodes, DWA driving) appear here.",
@@ -41,6 +50,14 @@ PLACEHOLDERS = {
 
 BUILTIN = frozenset({"map", "plan", "view", "export", "animate", "compare", "spray"})
 """spraypath's own panel modules: an import error in one of them is a bug and propagates."""
+
+
+def scene_of(session: Session) -> SceneApi:
+    """Where a panel draws: its scene layer's scene, else the tab's own (``session.client.scene``)."""
+    if session.layer is not None:
+        return session.layer.scene
+    assert session.client is not None, "panels are built for a live tab (session.client set)"
+    return session.client.scene
 
 
 def discover() -> list[tuple[str, int, str, ModuleType]]:

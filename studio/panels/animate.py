@@ -18,7 +18,7 @@ import html
 import threading
 import time
 import traceback
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from viser import Icon
@@ -26,15 +26,23 @@ from viser import Icon
 from ..anim.player import SPEEDS, BackgroundTask, Player, Ticker
 from ..anim.player import md_escape as _md
 from ..anim.draw import ANIM_ROOT, SceneHider, make_drawer
-from ..anim.frames import AStarFrames, BSplineFrames, DwaFrames, QLearningFrames, SequenceFrames
+from ..anim.frames import AStarFrames, BSplineFrames, DwaFrame, DwaFrames, QFrame, QLearningFrames, SequenceFrames
 from ..mapfiles import safe_stem
+from . import scene_of
 from ..anim.draw import layer_z
 from ..anim.runs import CONDITION_LABELS, KINDS, AnimationRun, compute, condition_key
 
 if TYPE_CHECKING:
-    from viser import (GuiButtonGroupHandle, GuiButtonHandle, GuiCheckboxHandle, GuiDropdownHandle, GuiHtmlHandle,
-                       GuiMarkdownHandle, GuiNumberHandle, GuiSliderHandle)
+    from viser import (GuiButtonGroupHandle, GuiButtonHandle, GuiCheckboxHandle, GuiDropdownHandle, GuiEvent, GuiHtmlHandle,
+                       GuiMarkdownHandle, GuiNumberHandle, GuiSliderHandle, GuiUplotHandle, PointCloudHandle)
     from viser._gui_handles import GuiProgressBarHandle
+
+    from core.control.simulate import Event
+
+    from ..anim.draw import Drawer
+    from ..anim.frames import Frames, StageFrame, StageFrames
+    from ..plan_service import PlanOutcome
+    from ..session import MapState, Session
 
 TAB = "Animate"
 ORDER = 10
@@ -43,11 +51,11 @@ _PROCESS_CELLS = 1_000_000
 """Maps at least this big compute in a child process, so Cancel really stops the work."""
 
 
-def frames_for(run: AnimationRun) -> Any:
+def frames_for(run: AnimationRun) -> Frames | None:
     """The frame builder of a computed run (None if there is nothing to animate)."""
     pr = run.pipeline
     tr = run.tracking
-    parts: list[tuple[str, Any]] = []
+    parts: list[tuple[str, StageFrames | None]] = []
     if run.kind in ("astar",) and run.plan is not None:
         return AStarFrames(run.plan)
     if run.kind == "qlearning" and pr is not None and pr.repair is not None:
@@ -68,7 +76,7 @@ def frames_for(run: AnimationRun) -> Any:
     return None
 
 
-def _part(frames: Any, n: int) -> tuple[Any, Any, str]:
+def _part(frames: Frames, n: int) -> tuple[StageFrames, StageFrame, str]:
     """``(builder, local frame record, stage label)`` of global frame ``n``."""
     if isinstance(frames, SequenceFrames):
         i, k = frames.locate(n)
@@ -107,19 +115,22 @@ class AnimateHandles:
 class AnimatePanel:
     """The Animate tab of one browser tab (one session)."""
 
-    def __init__(self, session: Any) -> None:
+    def __init__(self, session: Session) -> None:
         self.session = session
-        self.gui = session.gui
-        self.scene = session.layer.scene if session.layer is not None else session.client.scene
+        gui = session.gui
+        assert gui is not None, "panels are built for a live tab (session.gui set)"
+        self.gui = gui
+        self.scene = scene_of(session)
         self.lock = threading.RLock()
         self.player = Player(fps=20.0)
         self.ticker: Ticker | None = None
         self.task: BackgroundTask | None = None
         self.run: AnimationRun | None = None
-        self.frames: Any = None
-        self.drawer: Any = None
+        self.frames: Frames | None = None
+        self.drawer: Drawer | None = None
         self.hider = SceneHider(self.scene)
-        self.plots: dict[str, Any] = {}
+        self.plots: dict[str, GuiUplotHandle] = {}
+        self._belief: PointCloudHandle | None = None
         self._plot_t = 0.0
         self._plot_period_s = 0.5
         self._gui_t = 0.0
@@ -165,7 +176,7 @@ class AnimatePanel:
         h.actions = row
         h.progress = gui.add_progress_bar(0.0, animated=True, visible=False, color="orange")
         h.status = gui.add_markdown("_Nothing computed yet._")
-        h.play = gui.add_button("Play", icon="player-play", disabled=True, color="orange")
+        h.play = gui.add_button("Play", icon=Icon.PLAYER_PLAY, disabled=True, color="orange")
         h.steps = gui.add_button_group("", ("|<", "<", ">", ">|"))
         h.speed = gui.add_dropdown("Speed", tuple(f"{s:g}x" for s in SPEEDS), initial_value="1x")
         h.frame = gui.add_slider("Frame", min=0, max=1, step=1, initial_value=0, disabled=True)
@@ -174,14 +185,14 @@ class AnimatePanel:
         h.events = gui.add_html("")
         with gui.add_folder("Export this run", expand_by_default=False):
             gui.add_markdown("<small>The map, paths and the animation in time, for viewing without the server.</small>")
-            h.rec_html = gui.add_button("Run as standalone HTML (plays offline)", icon="download")
-            h.rec_viser = gui.add_button("Run as .viser recording", icon="download")
-            h.rec_bag = gui.add_button("Run as ROS 2 bag (.zip folder)", icon="download",
+            h.rec_html = gui.add_button("Run as standalone HTML (plays offline)", icon=Icon.DOWNLOAD)
+            h.rec_viser = gui.add_button("Run as .viser recording", icon=Icon.DOWNLOAD)
+            h.rec_bag = gui.add_button("Run as ROS 2 bag (.zip folder)", icon=Icon.DOWNLOAD,
                                           hint="DWA runs: /map, /plan, /odom, /tf, /cmd_vel, /obstacles (ros2 bag play, Foxglove)")
-            h.rec_mcap = gui.add_button("Run as ROS 2 bag (.mcap file)", icon="download")
+            h.rec_mcap = gui.add_button("Run as ROS 2 bag (.mcap file)", icon=Icon.DOWNLOAD)
 
         @row.on_click
-        def _(e: Any) -> None:
+        def _(e: GuiEvent[GuiButtonGroupHandle]) -> None:
             v = e.target.value
             if v == "Compute":
                 self.start_compute()
@@ -191,11 +202,11 @@ class AnimatePanel:
                 self.clear()
 
         @h.play.on_click
-        def _(_e: Any) -> None:
+        def _(_e: GuiEvent[GuiButtonHandle]) -> None:
             self.toggle_play()
 
         @h.steps.on_click
-        def _(e: Any) -> None:
+        def _(e: GuiEvent[GuiButtonGroupHandle]) -> None:
             v = e.target.value
             if v == "|<":
                 self.player.pause()
@@ -209,11 +220,11 @@ class AnimatePanel:
                 self.player.seek(self.player.n_frames - 1)
 
         @h.speed.on_update
-        def _(_e: Any) -> None:
+        def _(_e: GuiEvent[GuiDropdownHandle[str]]) -> None:
             self.player.set_speed(float(h.speed.value.rstrip("x")))
 
         @h.frame.on_update
-        def _(e: Any) -> None:
+        def _(e: GuiEvent[GuiSliderHandle[int]]) -> None:
             if e.client is None:  # our own update from _on_frame
                 return
             self.player.seek(int(h.frame.value))
@@ -225,7 +236,7 @@ class AnimatePanel:
         h.rec_bag.on_click(lambda _e: self.export_bag(packing="zip"))
         h.rec_mcap.on_click(lambda _e: self.export_bag(packing="mcap"))
 
-    def _options(self) -> dict[str, Any]:
+    def _options(self) -> dict[str, bool | float | None]:
         r = None
         if self.session.layer is not None and self.run is not None:
             try:
@@ -345,7 +356,7 @@ class AnimatePanel:
             self._on_error(exc)
 
     # ------------------------------------------------------------------ loading and drawing
-    def load(self, run: AnimationRun, *, play: bool = True) -> Any:
+    def load(self, run: AnimationRun, *, play: bool = True) -> Frames | None:
         """Show a computed run: build its frames and drawer, reset the player (and play)."""
         frames = frames_for(run)
         if frames is None or frames.n_frames == 0:
@@ -384,11 +395,11 @@ class AnimatePanel:
                 pass
         self._belief = None
 
-    def _draw_belief(self, builder: Any, fr: Any) -> None:
+    def _draw_belief(self, builder: StageFrames, fr: StageFrame) -> None:
         """The noisy pose estimates around the current step, a cloud of where the robot believed it
         was (the last 2 s), drawn over the true pose (only under pose noise)."""
         est = getattr(getattr(builder, "track", None), "estimates", None)
-        if est is None or not isinstance(builder, DwaFrames) or self.run is None:
+        if est is None or not isinstance(builder, DwaFrames) or not isinstance(fr, DwaFrame) or self.run is None:
             return
         k = int(fr.step)
         pts = np.asarray(est[max(0, k - 20): k + 1, :2], dtype=np.float32)
@@ -462,29 +473,29 @@ class AnimatePanel:
             self._plot_t = now
             self._update_plots(builder, fr)
 
-    def _refresh_texts(self, frames: Any, n: int, builder: Any, fr: Any, stage: str) -> None:
+    def _refresh_texts(self, frames: Frames, n: int, builder: StageFrames, fr: StageFrame, stage: str) -> None:
         self.h.frame.value = n  # type: ignore[misc]  # viser's value setter is apart from its getter: mypy reads it read-only
         stale = self.run is not None and self.run.grid is not self.session.grid
         self.h.caption.content = (
             f'<div style="font-size:0.85em"><b>{html.escape(stage)}</b> &nbsp;<span style="opacity:0.6">frame {n + 1} / '
             f'{frames.n_frames}</span>{" &nbsp;<i>(map edited since)</i>" if stale else ""}<br>{html.escape(fr.caption)}</div>')
-        if isinstance(builder, DwaFrames):
+        if isinstance(fr, DwaFrame):  # the frames of a DwaFrames builder
             ev = _events_html(fr.events)
             if self.h.events.content != ev:
                 self.h.events.content = ev
         elif self.h.events.content:
             self.h.events.content = ""
 
-    def _follow(self, builder: Any, fr: Any) -> None:
+    def _follow(self, builder: StageFrames, fr: StageFrame) -> None:
         """Point this tab's camera at what the current frame is about (once per stage / segment,
         every ~0.1 s for the robot)."""
         cam = getattr(self.session.client, "camera", None)
         if cam is None or self.run is None:
             return
         g = self.run.grid
-        if isinstance(builder, QLearningFrames):
-            key: Any = ("q", id(builder), fr.segment)
-        elif isinstance(builder, DwaFrames):
+        if isinstance(fr, QFrame):  # a frame of a QLearningFrames builder, as DwaFrame is of DwaFrames
+            key: tuple[str | int, ...] = ("q", id(builder), fr.segment)
+        elif isinstance(fr, DwaFrame):
             key = ("dwa", id(builder), int(time.monotonic() / 0.1))
         else:
             key = ("map", id(builder))
@@ -492,7 +503,7 @@ class AnimatePanel:
             return
         self._cam_key = key
         try:
-            if isinstance(builder, QLearningFrames):
+            if isinstance(fr, QFrame):
                 x0, y0, x1, y1 = fr.window
                 lo = np.array([x0, y0]) * g.resolution + np.asarray(g.origin)
                 hi = np.array([x1 + 1, y1 + 1]) * g.resolution + np.asarray(g.origin)
@@ -500,7 +511,7 @@ class AnimatePanel:
                 d = float(max(1.3 * np.max(hi - lo), 20 * g.resolution))
                 look = np.array([c[0], c[1], 0.0])
                 pos = look + d * np.array([0.0, -0.42, 0.91])  # steep (65 deg): the walls hide less of the window
-            elif isinstance(builder, DwaFrames):
+            elif isinstance(fr, DwaFrame):
                 x, y, yaw = fr.pose
                 # a chase camera behind the robot; its heading follows the robot's smoothly while playing
                 prev = getattr(self, "_cam_yaw", None)
@@ -556,19 +567,19 @@ class AnimatePanel:
         from viser import uplot
 
         gui = self.gui
-        axis = {"stroke": "#888", "grid": {"stroke": "#8883", "width": 1}, "ticks": {"stroke": "#8885"}}
+        axis: uplot.Axis = {"stroke": "#888", "grid": {"stroke": "#8883", "width": 1}, "ticks": {"stroke": "#8885"}}
         x = np.arange(3, dtype=np.float64)
         z = np.zeros(3)
         cursor = uplot.Series(label="now", stroke="rgba(120,120,120,0.9)", width=1.5, scale="cur", points={"show": False})
-        cur_scale = {"cur": {"auto": False, "range": (0.0, 1.0)}}
-        no_axis = {"show": False, "scale": "cur"}
+        cur_scale: dict[str, uplot.Scale] = {"cur": {"auto": False, "range": (0.0, 1.0)}}
+        no_axis: uplot.Axis = {"show": False, "scale": "cur"}
         self.plots["q"] = gui.add_uplot(
             (x, z, z),
             (uplot.Series(label="episode"),
              uplot.Series(label="return", stroke="rgb(230,110,0)", width=1.5, points={"show": False}),
              cursor),
             title="Learning curve: return per episode", scales={"x": {"time": False}, **cur_scale},
-            axes=(dict(axis, label="episode"), dict(axis, label="return"), no_axis),
+            axes=({**axis, "label": "episode"}, {**axis, "label": "return"}, no_axis),
             legend={"live": False}, aspect=1.5, visible=False)
         self.plots["dwa"] = gui.add_uplot(
             (x, z, z, z),
@@ -577,11 +588,11 @@ class AnimatePanel:
              uplot.Series(label="ω [rad/s]", stroke="rgb(230,60,150)", width=2, scale="w", points={"show": False}),
              cursor),
             title="Velocities over time", scales={"x": {"time": False}, "v": {"auto": True}, "w": {"auto": True}, **cur_scale},
-            axes=(dict(axis, label="t [s]"), dict(axis, label="v [m/s]", scale="v"),
-                  dict(axis, label="ω [rad/s]", scale="w", side=1), no_axis),
+            axes=({**axis, "label": "t [s]"}, {**axis, "label": "v [m/s]", "scale": "v"},
+                  {**axis, "label": "ω [rad/s]", "scale": "w", "side": 1}, no_axis),
             legend={"live": False}, aspect=1.5, visible=False)
 
-    def _build_plots(self, frames: Any) -> None:
+    def _build_plots(self, frames: Frames) -> None:
         for p in self.plots.values():
             p.visible = False
 
@@ -592,14 +603,14 @@ class AnimatePanel:
             c[i] = 1.0
         return c
 
-    def _update_plots(self, builder: Any, fr: Any) -> None:
+    def _update_plots(self, builder: StageFrames, fr: StageFrame) -> None:
         qp = self.plots.get("q")
         dp = self.plots.get("dwa")
         if qp is not None:
             qp.visible = isinstance(builder, QLearningFrames)
         if dp is not None:
             dp.visible = isinstance(builder, DwaFrames)
-        if qp is not None and isinstance(builder, QLearningFrames):
+        if qp is not None and isinstance(fr, QFrame):
             ret = np.asarray(fr.repair.trace.returns, dtype=np.float64)
             if len(ret) < 2:
                 ret = np.concatenate([ret, ret, [0.0, 0.0]])[:2]
@@ -608,17 +619,17 @@ class AnimatePanel:
             title = f"Learning curve, segment {fr.segment + 1}/{fr.n_segments} (return per episode)"
             if qp.title != title:
                 qp.title = title
-        if dp is not None and isinstance(builder, DwaFrames):
+        if dp is not None and isinstance(builder, DwaFrames) and isinstance(fr, DwaFrame):
             t, v, w = builder.velocity_series()
             dp.data = (t, v, w, self._cursor(len(t), fr.step))
 
     # ------------------------------------------------------------------ session events
-    def _on_plan(self, outcome: Any) -> None:
+    def _on_plan(self, outcome: PlanOutcome | None) -> None:
         # the studio redrew its paths: keep them hidden while an animation is shown
         if self.drawer is not None and self.h.hide_plan.value:
             self.hider.hide(self.drawer.hides())
 
-    def _on_state(self, old: Any, new: Any, label: str) -> None:
+    def _on_state(self, old: MapState, new: MapState, label: str) -> None:
         if self.drawer is not None and self.h.hide_plan.value:
             self.hider.hide(self.drawer.hides())
 
@@ -684,7 +695,7 @@ class AnimatePanel:
 
 
 
-def _events_html(events: tuple[Any, ...]) -> str:
+def _events_html(events: tuple[Event, ...]) -> str:
     if not events:
         return ""
     icon = {"sensed": "👁", "replan": "↻", "stuck": "⚠", "recovered": "✔", "collision": "✖", "goal": "⚑", "timeout": "⌛"}
@@ -697,7 +708,7 @@ def _events_html(events: tuple[Any, ...]) -> str:
     return f'<div style="font-size:0.8em"><b>Events</b>{more}<table>{rows}</table></div>'
 
 
-def build(session: Any) -> AnimatePanel:
+def build(session: Session) -> AnimatePanel:
     panel = AnimatePanel(session)
     session.extras["animate"] = panel
     return panel

@@ -17,9 +17,10 @@ import html
 import threading
 import time
 import traceback
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
+from viser import Icon
 
 from ..anim.player import BackgroundTask
 from ..anim.player import md_escape as _md
@@ -27,11 +28,18 @@ from ..anim.draw import SceneHider, layer_z
 from ..anim.compare_runs import CHOICES, DEFAULT_KEYS, DESCRIPTIONS, PALETTE, Comparison, comparison_table, run_comparison, table_html
 from ..anim.runs import CONDITION_LABELS, condition_key, condition_pair
 from ..scene.meshing import polyline_segments
+from . import scene_of
 
 if TYPE_CHECKING:
-    from viser import (GuiButtonGroupHandle, GuiButtonHandle, GuiCheckboxHandle, GuiDropdownHandle, GuiHtmlHandle,
-                       GuiMarkdownHandle, GuiNumberHandle)
+    from viser import (GuiButtonGroupHandle, GuiButtonHandle, GuiCheckboxHandle, GuiDropdownHandle, GuiEvent, GuiHtmlHandle,
+                       GuiMarkdownHandle, GuiNumberHandle, LineSegmentsHandle)
     from viser._gui_handles import GuiProgressBarHandle
+
+    from core.control.scenario import TrackingRun
+    from core.grid import GridMap
+
+    from ..plan_service import PlanOutcome
+    from ..session import Session
 
 TAB = "Compare"
 ORDER = 10
@@ -62,18 +70,20 @@ class CompareHandles:
 class ComparePanel:
     """The Compare tab of one browser tab (one session)."""
 
-    def __init__(self, session: Any) -> None:
+    def __init__(self, session: Session) -> None:
         self.session = session
-        self.gui = session.gui
-        self.scene = session.layer.scene if session.layer is not None else session.client.scene
+        gui = session.gui
+        assert gui is not None, "panels are built for a live tab (session.gui set)"
+        self.gui = gui
+        self.scene = scene_of(session)
         self.lock = threading.RLock()
         self.task: BackgroundTask | None = None
         self.comparison: Comparison | None = None
-        self.conditions: tuple[tuple[str, Any], ...] | None = None
+        self.conditions: tuple[tuple[str, TrackingRun], ...] | None = None
         """The last two-condition comparison: ``((condition, TrackingRun), ...)`` (tests read it)."""
         self.cond_task: BackgroundTask | None = None
-        self.cond_nodes: list[Any] = []
-        self.nodes: list[Any] = []
+        self.cond_nodes: list[LineSegmentsHandle] = []
+        self.nodes: list[LineSegmentsHandle] = []
         self.hider = SceneHider(self.scene)
         self._closed = False
         self._build()
@@ -106,14 +116,14 @@ class ComparePanel:
             h.cond_a = gui.add_dropdown("Condition A", labels, initial_value=CONDITION_LABELS["nominal"])
             h.cond_b = gui.add_dropdown("Condition B", labels, initial_value=CONDITION_LABELS["combined"])
             h.cond_latency = gui.add_checkbox("DWA compensates the actuation delay", False)
-            h.cond_run = gui.add_button("Track under both", icon="player-play")
+            h.cond_run = gui.add_button("Track under both", icon=Icon.PLAYER_PLAY)
             h.cond_table = gui.add_html("")
         @h.cond_run.on_click
         def _(_e) -> None:
             self.start_conditions()
 
         @h.actions.on_click
-        def _(e: Any) -> None:
+        def _(e: GuiEvent[GuiButtonGroupHandle]) -> None:
             v = e.target.value
             if v == "Compare":
                 self.start()
@@ -216,7 +226,7 @@ class ComparePanel:
         if self.cond_task is not None:
             self.cond_task.cancel()
 
-        def job(task: BackgroundTask) -> tuple[Any, tuple[tuple[str, Any], ...]]:
+        def job(task: BackgroundTask) -> tuple[GridMap, tuple[tuple[str, TrackingRun], ...]]:
             task.progress(0.1, f"Tracking under {ka} and {kb} (seed {seed})")
             runs = condition_pair(grid, start, goal, seed=seed, conditions=(ka, kb), variant=variant, check=task.check)
             return grid, tuple(zip((ka, kb), runs))
@@ -231,7 +241,7 @@ class ComparePanel:
         self._elapsed(task)
         return task
 
-    def _on_conditions_done(self, out: tuple[Any, tuple[tuple[str, Any], ...]]) -> None:
+    def _on_conditions_done(self, out: tuple[GridMap, tuple[tuple[str, TrackingRun], ...]]) -> None:
         self.h.progress.visible = False
         try:
             self.show_conditions(*out)
@@ -239,7 +249,7 @@ class ComparePanel:
             traceback.print_exc()
             self._on_error(exc)
 
-    def show_conditions(self, grid: Any, runs: tuple[tuple[str, Any], ...]) -> None:
+    def show_conditions(self, grid: GridMap, runs: tuple[tuple[str, TrackingRun], ...]) -> None:
         """Draw both driven trajectories (and the pedestrians' tracks) and fill the measures table."""
         from core.control.tracking_metrics import measure_run
 
@@ -268,7 +278,7 @@ class ComparePanel:
                 for j in range(mp.shape[1] if mp.ndim == 3 else 0):
                     self.cond_nodes.append(self.scene.add_line_segments(
                         f"{ROOT}/cond{i}_mover{j}", polyline_segments(mp[:, j], layer_z(grid, 3.2)),
-                        tuple(int(0.5 * c + 100) for c in col), thickness=1.0, thickness_units="screen"))
+                        _shade(col, 0.5, 100), thickness=1.0, thickness_units="screen"))
                 m = res.metrics
                 ms = measure_run(res)
                 peds = sum(getattr(mv, "mode", "") == "wander" for mv in tr.scenario.world.movers) if tr.scenario else 0
@@ -306,7 +316,7 @@ class ComparePanel:
                 if e.tracking is not None:
                     tr = np.asarray(e.tracking.trajectory)[:, 1:3]
                     self.nodes.append(sc.add_line_segments(
-                        f"{ROOT}/driven{i}", polyline_segments(tr, layer_z(g, 3.0 + 0.25 * i)), tuple(int(0.55 * c) for c in col),
+                        f"{ROOT}/driven{i}", polyline_segments(tr, layer_z(g, 3.0 + 0.25 * i)), _shade(col, 0.55),
                         thickness=1.5, thickness_units="screen"))
             if self.h.hide_plan.value:
                 self.hider.hide(_HIDE)
@@ -341,7 +351,7 @@ class ComparePanel:
         self.h.table.content = ""
         self.h.status.content = "_Cleared._"
 
-    def _on_plan(self, outcome: Any) -> None:
+    def _on_plan(self, outcome: PlanOutcome | None) -> None:
         if self.comparison is not None and self.h.hide_plan.value:
             self.hider.hide(_HIDE)
 
@@ -358,7 +368,13 @@ class ComparePanel:
             self.cond_task.cancel()
 
 
-def build(session: Any) -> ComparePanel:
+def _shade(col: tuple[int, int, int], k: float, add: float = 0.0) -> tuple[int, int, int]:
+    """``col`` with every channel ``int(k * c + add)`` (a darker or paler variant of a path colour)."""
+    r, g, b = (int(k * c + add) for c in col)
+    return r, g, b
+
+
+def build(session: Session) -> ComparePanel:
     panel = ComparePanel(session)
     session.extras["compare"] = panel
     return panel

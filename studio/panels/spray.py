@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from viser import Icon
+from viser import BatchedMeshHandle, Icon, LineSegmentsHandle
 
 from core.robot import RobotParams
 
@@ -34,11 +34,18 @@ from ..anim.player import md_escape as _md
 from ..anim.draw import layer_z
 from ..mapfiles import safe_stem
 from ..scene.meshing import polyline_segments, yaw_quat
+from . import scene_of
 
 if TYPE_CHECKING:
-    from viser import (GuiButtonGroupHandle, GuiButtonHandle, GuiCheckboxHandle, GuiDropdownHandle, GuiHtmlHandle,
-                       GuiMarkdownHandle, GuiNumberHandle, GuiSliderHandle, GuiVector2Handle)
+    from viser import (GuiButtonGroupHandle, GuiButtonHandle, GuiCheckboxHandle, GuiDropdownHandle, GuiEvent, GuiHtmlHandle,
+                       GuiMarkdownHandle, GuiNumberHandle, GuiSliderHandle, GuiVector2Handle, SceneNodeHandle)
     from viser._gui_handles import GuiProgressBarHandle
+
+    from core.grid import GridMap
+    from core.spray import CoverageResult, PassResult, SprayParams, SprayPlan, SprayTimeline
+
+    from ..plan_service import PlanOutcome
+    from ..session import MapState, Session
 
 TAB = "Spray"
 ORDER = 10
@@ -57,19 +64,20 @@ STATION_RGB = (255, 140, 30)
 class SprayRun:
     """One computed spray analysis (everything the panel draws and exports)."""
 
-    grid: Any
+    grid: GridMap
     route: str
-    coverage: Any
-    plan: Any
-    timeline: Any
-    report: dict
+    coverage: CoverageResult
+    plan: SprayPlan
+    timeline: SprayTimeline
+    report: dict[str, Any]
+    """The JSON report (:func:`core.spray.spray_report`): a JSON document, its values of any JSON type."""
     csv: str
     elapsed_s: float
-    pass_result: Any = None
-    transit_plan: Any = None
+    pass_result: PassResult | None = None
+    transit_plan: SprayPlan | None = None
 
 
-def compute_spray(grid: Any, path_m: np.ndarray, params: Any, route: str, *, robot_radius_m: float = RobotParams().radius_m,
+def compute_spray(grid: GridMap, path_m: np.ndarray, params: SprayParams, route: str, *, robot_radius_m: float = RobotParams().radius_m,
                   margin_m: float = RobotParams().margin_m) -> SprayRun:
     """The core's spray analysis of ``path_m`` on ``grid`` (off the event loop)."""
     from core.spray import spray_coverage, spray_plan, spray_report, spray_timeline, standoff_pass, stations_csv
@@ -92,7 +100,7 @@ def compute_spray(grid: Any, path_m: np.ndarray, params: Any, route: str, *, rob
     return SprayRun(grid, route, cov, plan, tl, rep, stations_csv(cov, plan), time.perf_counter() - t0, res, tp)
 
 
-def element_boxes(cov: Any, res: float, *, thickness_m: float = 0.03, lift_m: float = 0.012) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def element_boxes(cov: CoverageResult, res: float, *, thickness_m: float = 0.03, lift_m: float = 0.012) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Instances of a unit box (x, y in [-0.5, 0.5], z in [0, 1]) that tile the wall faces: one per
     element ``r * B + b``. Returns ``(positions (E, 3), wxyzs (E, 4), scales (E, 3))``: local x along
     the rib, z along the band's profile chord, y out of the wall; ``lift_m`` off the face."""
@@ -126,7 +134,7 @@ def element_boxes(cov: Any, res: float, *, thickness_m: float = 0.03, lift_m: fl
     return pos.reshape(-1, 3), wxyz, scl.reshape(-1, 3)
 
 
-def element_colours(cov: Any, done: np.ndarray | None = None) -> np.ndarray:
+def element_colours(cov: CoverageResult, done: np.ndarray | None = None) -> np.ndarray:
     """``(E, 3)`` uint8: quality colours of the sprayed elements (all covered ones when ``done``
     is None), the wall's grey for covered-but-not-yet-sprayed, red for uncovered."""
     q = cov.quality.ravel()
@@ -197,16 +205,20 @@ class SprayHandles:
 class SprayPanel:
     """The Spray tab of one browser tab (one session)."""
 
-    def __init__(self, session: Any) -> None:
+    def __init__(self, session: Session) -> None:
         self.session = session
-        self.gui = session.gui
-        self.scene = session.layer.scene if session.layer is not None else session.client.scene
+        gui = session.gui
+        assert gui is not None, "panels are built for a live tab (session.gui set)"
+        self.gui = gui
+        self.scene = scene_of(session)
         self.lock = threading.RLock()
         self.player = Player(fps=12.0)
         self.ticker: Ticker | None = None
         self.task: BackgroundTask | None = None
         self.run: SprayRun | None = None
-        self.nodes: dict[str, Any] = {}
+        self.nodes: dict[str, SceneNodeHandle] = {}
+        """The drawn nodes by role: ``walls``/``roof`` (batched meshes), ``route``, ``uncovered``, ``booms``,
+        ``jet`` (line segments), ``stations``, ``aims`` (point clouds), ``robot`` (a frame)."""
         self.active = False
         """True once the user computed: later plans (after edits) re-run the analysis."""
         self._closed = False
@@ -235,7 +247,7 @@ class SprayPanel:
         h.progress = gui.add_progress_bar(0.0, animated=True, visible=False, color="orange")
         h.status = gui.add_markdown("_Nothing computed yet._")
         h.metrics = gui.add_html("")
-        h.play = gui.add_button("Play", icon="player-play", disabled=True, color="orange")
+        h.play = gui.add_button("Play", icon=Icon.PLAYER_PLAY, disabled=True, color="orange")
         h.frame = gui.add_slider("Frame", min=0, max=1, step=1, initial_value=0, disabled=True)
         h.caption = gui.add_html("")
         with gui.add_folder("Spray parameters", expand_by_default=False):
@@ -253,27 +265,27 @@ class SprayPanel:
             h.auto = gui.add_checkbox("Re-run when the plan changes", True)
             h.roof = gui.add_checkbox("Show the roof bands", True, hint="Shoulder and crown panels on the arch (see-through).")
         with gui.add_folder("Export", expand_by_default=False):
-            h.json = gui.add_button("Spray report (JSON)", icon="download")
-            h.csv = gui.add_button("Spray stations (CSV)", icon="download")
+            h.json = gui.add_button("Spray report (JSON)", icon=Icon.DOWNLOAD)
+            h.csv = gui.add_button("Spray stations (CSV)", icon=Icon.DOWNLOAD)
 
         @h.actions.on_click
-        def _(e: Any) -> None:
+        def _(e: GuiEvent[GuiButtonGroupHandle]) -> None:
             if e.target.value == "Compute":
                 self.start()
             else:
                 self.clear()
 
         @h.play.on_click
-        def _(_e: Any) -> None:
+        def _(_e: GuiEvent[GuiButtonHandle]) -> None:
             self.toggle_play()
 
         @h.frame.on_update
-        def _(e: Any) -> None:
+        def _(e: GuiEvent[GuiSliderHandle[int]]) -> None:
             if e.client is None:
                 return
             self.player.seek(int(h.frame.value))
 
-        def rerun(_e: Any) -> None:
+        def rerun(_e: object) -> None:  # the event of any of the inputs below: not read
             if self.active and self.run is not None and h.auto.value:
                 self.start(quiet=True)
 
@@ -281,7 +293,7 @@ class SprayPanel:
             getattr(h, key).on_update(rerun)
 
         @h.roof.on_update
-        def _(_e: Any) -> None:
+        def _(_e: GuiEvent[GuiCheckboxHandle]) -> None:
             with self.lock:
                 if "roof" in self.nodes:
                     self.nodes["roof"].visible = bool(self.h.roof.value)
@@ -289,13 +301,13 @@ class SprayPanel:
         h.json.on_click(lambda _e: self.export("json"))
         h.csv.on_click(lambda _e: self.export("csv"))
 
-    def params(self) -> Any:
+    def params(self) -> SprayParams:
         """The SprayParams the tab's inputs ask for; ValueError (shown to the user) if invalid."""
         from core.spray import SprayParams
 
         h = self.h
 
-        def pair(v: Any, name: str) -> tuple[float, float]:
+        def pair(v: tuple[float, float], name: str) -> tuple[float, float]:
             try:
                 a, b = (float(x) for x in v)
             except (TypeError, ValueError):
@@ -312,7 +324,7 @@ class SprayPanel:
         return next((k for k, lab in ROUTES.items() if lab == v), "transit")
 
     # ------------------------------------------------------------------ compute
-    def _path(self) -> tuple[Any, np.ndarray] | None:
+    def _path(self) -> tuple[GridMap, np.ndarray] | None:
         s = self.session
         out = s.plan
         if out is None or not out.success or out.grid is not s.grid:
@@ -441,7 +453,7 @@ class SprayPanel:
         self.player.load(n, index=max(0, n - 1))
 
     @staticmethod
-    def _roof_mask(cov: Any) -> np.ndarray:
+    def _roof_mask(cov: CoverageResult) -> np.ndarray:
         """``(E,)`` True for the roof bands' elements (drawn see-through on their own node)."""
         roof = np.array([b.kind == "roof" for b in cov.surfaces.bands])
         return np.tile(roof, len(cov.surfaces.cells))
@@ -452,14 +464,20 @@ class SprayPanel:
         cov = self.run.coverage
         roof = self._roof_mask(cov)
         out = np.zeros((roof.size, 3), np.uint8)
-        if "walls" in self.nodes:
-            out[~roof] = np.asarray(self.nodes["walls"].batched_colors)
-        if "roof" in self.nodes:
-            out[roof] = np.asarray(self.nodes["roof"].batched_colors)
+        walls, roof_node = self._mesh("walls"), self._mesh("roof")
+        if walls is not None:
+            out[~roof] = np.asarray(walls.batched_colors)
+        if roof_node is not None:
+            out[roof] = np.asarray(roof_node.batched_colors)
         return out
 
+    def _mesh(self, key: str) -> BatchedMeshHandle | None:
+        """The batched-mesh node ``key`` (``walls`` or ``roof``); None if it is not drawn."""
+        node = self.nodes.get(key)
+        return node if isinstance(node, BatchedMeshHandle) else None
+
     @staticmethod
-    def _pivots(poses: np.ndarray, p: Any) -> np.ndarray:
+    def _pivots(poses: np.ndarray, p: SprayParams) -> np.ndarray:
         from core.spray import nozzle_points
 
         xy = nozzle_points(poses, p)
@@ -476,10 +494,11 @@ class SprayPanel:
             done[run.timeline.order[: fr.done]] = True
             col = element_colours(cov, done)
             roof = self._roof_mask(cov)
-            if "walls" in self.nodes:
-                self.nodes["walls"].batched_colors = col[~roof]
-            if "roof" in self.nodes:
-                self.nodes["roof"].batched_colors = col[roof]
+            walls, roof_node = self._mesh("walls"), self._mesh("roof")
+            if walls is not None:
+                walls.batched_colors = col[~roof]
+            if roof_node is not None:
+                roof_node.batched_colors = col[roof]
             robot = self.nodes.get("robot")
             if robot is not None:
                 x, y, yaw = fr.pose
@@ -487,7 +506,7 @@ class SprayPanel:
                 robot.wxyz = yaw_quat(yaw)
                 robot.visible = n < run.timeline.n_frames - 1 or self.player.playing
             jet = self.nodes.get("jet")
-            if jet is not None:
+            if isinstance(jet, LineSegmentsHandle):
                 if fr.aim_m is not None:
                     piv = self._pivots(np.array([fr.pose]), cov.params)[0]
                     jet.points = np.array([[piv, fr.aim_m], [fr.aim_m, fr.aim_m]], np.float32)
@@ -544,11 +563,11 @@ class SprayPanel:
         self.h.status.content = "_Cleared._"
 
     # ------------------------------------------------------------------ session events
-    def _on_plan(self, outcome: Any) -> None:
+    def _on_plan(self, outcome: PlanOutcome | None) -> None:
         if self.active and self.h.auto.value and outcome is not None and getattr(outcome, "success", False):
             self.start(quiet=True)
 
-    def _on_state(self, old: Any, new: Any, label: str) -> None:
+    def _on_state(self, old: MapState, new: MapState, label: str) -> None:
         if self.run is not None and self.run.grid is not new.grid and not self.session.auto_replan:
             self.h.status.content = "_Map edited: the coverage shown is stale; plan again to re-run it._"
 
@@ -584,7 +603,7 @@ class SprayPanel:
             self.ticker.cancel()
 
 
-def build(session: Any) -> SprayPanel:
+def build(session: Session) -> SprayPanel:
     panel = SprayPanel(session)
     session.extras["spray"] = panel
     return panel
