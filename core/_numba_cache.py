@@ -88,7 +88,7 @@ def configure() -> Path | None:
     try:
         import numba
 
-        numba.config.CACHE_DIR = str(folder)
+        numba.config.CACHE_DIR = str(folder)  # type: ignore[attr-defined]  # numba.config makes its settings through globals(): mypy cannot see them
     except ImportError:  # pragma: no cover - numba is a dependency
         return None
     _prune(folder.parent, folder)

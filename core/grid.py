@@ -165,6 +165,12 @@ class GridMap:
         return unk
 
     @property
+    def unknown_mask(self) -> np.ndarray:
+        """``[H, W]`` bool, True = unknown: :attr:`unknown` typed as the array it always is once the
+        grid is built (the field's ``None`` is only a constructor argument)."""
+        return self._unknown
+
+    @property
     def known_free(self) -> np.ndarray:
         """``[H, W]`` bool: observed and free."""
         return ~(self.occupancy | self.unknown)
@@ -184,7 +190,7 @@ class GridMap:
                                     meta=self.meta, yaw_rad=self.yaw_rad)
         return cache[policy]
 
-    def in_bounds(self, cell: Sequence[int]) -> bool:
+    def in_bounds(self, cell: Sequence[int] | np.ndarray) -> bool:
         """True if cell ``(x, y)`` lies on the map."""
         x, y = int(cell[0]), int(cell[1])
         return 0 <= x < self.width and 0 <= y < self.height

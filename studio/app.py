@@ -31,7 +31,7 @@ import uuid
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import fields, is_dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, cast
 
 import numpy as np
 
@@ -50,6 +50,20 @@ from .session import (
 )
 from .workspace import BadWorkspace, SavedSession, Workspace, default_workspace_root
 
+if TYPE_CHECKING:
+    from typing import NotRequired, TypedDict
+
+    from viser import ClientHandle, CommandEvent, GuiApi
+    from viser._messages import HotkeyKey, KeyModifier, LiteralColor
+
+    class _Claim(TypedDict):
+        """Which session a newly connected tab gets (:meth:`StudioApp._claim_session`)."""
+
+        sid: NotRequired[str]
+        saved: SavedSession | None
+        owner: str
+        notice: tuple[str, str] | None
+
 __all__ = ["StudioApp", "STORAGE_KEY", "BROWSER_KEY"]
 
 STORAGE_KEY = "spraypath-session"
@@ -59,7 +73,7 @@ BROWSER_KEY = "spraypath-browser"
 
 _TOKEN = re.compile(r"^[A-Za-z0-9_-]{16,128}$")
 
-_LEVEL_COLOUR = {"info": "blue", "warning": "yellow", "error": "red"}
+_LEVEL_COLOUR: dict[str, LiteralColor] = {"info": "blue", "warning": "yellow", "error": "red"}
 
 
 def _restore_params(settings: dict) -> dict[str, Any]:
@@ -286,7 +300,7 @@ class StudioApp:
         except Exception:
             return None
 
-    def _claim_session(self, client: Any) -> dict[str, Any]:
+    def _claim_session(self, client: Any) -> _Claim:
         """Which session a newly connected tab gets.
 
         The browser keeps a session *secret* (``STORAGE_KEY``) and a browser secret
@@ -302,7 +316,7 @@ class StudioApp:
             browser = new_secret()
             with contextlib.suppress(Exception):
                 client.local_storage.set_item(BROWSER_KEY, browser)
-        out: dict[str, Any] = {"saved": None, "owner": secret_digest(browser), "notice": None}
+        out: _Claim = {"saved": None, "owner": secret_digest(browser), "notice": None}
         with self._lock:
             if is_secret(secret):
                 sid = session_id_from_secret(secret)
@@ -430,7 +444,7 @@ class StudioApp:
                     self.sessions.pop(client.client_id, None)
             raise
 
-    def _setup_claimed(self, client: Any, claim: dict[str, Any], page: dict[str, str] | None, req: Any,
+    def _setup_claimed(self, client: Any, claim: _Claim, page: dict[str, str] | None, req: Any,
                        holder: dict[str, Session], upload_gate: UploadGate) -> None:
         sid = claim["sid"]
         shared_note = None
@@ -524,7 +538,7 @@ class StudioApp:
 
     # ------------------------------------------------------------------ GUI
     def _build_gui(self, session: Session) -> None:
-        gui = session.gui
+        gui = cast("GuiApi", session.gui)  # set by _setup_claimed, which builds the GUI
         tb: dict[str, Any] = {}
         session.extras["toolbar"] = tb
         tb["status"] = gui.add_markdown(self._status_text(session))
@@ -545,6 +559,9 @@ class StudioApp:
             elif v == "Redo":
                 self._run(session, session.redo)
 
+        key: HotkeyKey
+        mod: KeyModifier
+        fn: Callable[[], bool]
         for label, key, mod, fn in (
             ("Undo", "Z", "cmd/ctrl", session.undo),
             ("Redo", "Z", "cmd/ctrl+shift", session.redo),
@@ -553,12 +570,21 @@ class StudioApp:
         ):
             try:
                 cmd = gui.add_command(label.strip(), hotkey=key, modifier=mod)
-                cmd.on_trigger(lambda _e, f=fn: self._run(session, f))
+
+                def on_trigger(_e: CommandEvent, f: Callable[[], bool] = fn) -> None:
+                    self._run(session, f)
+
+                cmd.on_trigger(on_trigger)
             except Exception:
                 pass
         try:
             esc = gui.add_command("Cancel planning", hotkey="escape")
-            esc.on_trigger(lambda _e: session.worker.cancel() if session.worker else None)
+
+            def on_escape(_e: CommandEvent) -> None:
+                if session.worker:
+                    session.worker.cancel()
+
+            esc.on_trigger(on_escape)
         except Exception:
             pass
 
@@ -575,9 +601,9 @@ class StudioApp:
             with tab:
                 if not mods:
                     gui.add_markdown(panel_registry.PLACEHOLDERS.get(tab_name, ""))
-                for _o, name, mod in mods:
+                for _o, name, module in mods:
                     try:
-                        built[name] = mod.build(session)
+                        built[name] = module.build(session)
                     except Exception as exc:
                         traceback.print_exc()
                         gui.add_markdown(f"**Panel `{name}` failed to load:** {exc}")
@@ -614,7 +640,7 @@ class StudioApp:
                 pass
 
     def _wire(self, session: Session) -> None:
-        client = session.client
+        client = cast("ClientHandle", session.client)  # set by _setup_claimed, which wires the tab
         tb = session.extras["toolbar"]
 
         def on_notify(title: str, body: str = "", level: str = "info") -> None:
@@ -735,6 +761,7 @@ class StudioApp:
         if p is None:
             return
         g = session.grid
+        i: int | None  # a placed obstacle's index
         if mode == "moving" and session.pending_heading is not None and session.pending_heading < len(session.obstacles):
             i = session.pending_heading
             o = session.obstacles[i]

@@ -241,7 +241,7 @@ def guarded_serve(gate: ConnectionGate):
     """
     import viser.infra._infra as infra_mod
 
-    srv_mod = infra_mod.websockets.asyncio.server
+    srv_mod: Any = infra_mod.websockets.asyncio.server  # Any: patched below (its serve class swapped for a function)
     with _INSTALL:
         real = srv_mod.serve
 

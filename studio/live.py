@@ -165,11 +165,11 @@ class LiveDrag:
                 s.layer.move_placed(i, xy)
         if phase == "end":
             self._placed = None
-            xy = st.get("xy")
+            last = st.get("xy")
 
             def commit() -> None:
-                if xy is not None and 0 <= i < len(s.obstacles):
-                    s.update_obstacle(i, x_m=xy[0], y_m=xy[1])
+                if last is not None and 0 <= i < len(s.obstacles):
+                    s.update_obstacle(i, x_m=last[0], y_m=last[1])
 
             self.run_edit(commit)
 
@@ -200,7 +200,9 @@ class LiveDrag:
                     self._cv.wait()
                 if self._stop:
                     return
-                gen, kind, cell = self._slot
+                slot = self._slot
+                assert slot is not None  # the wait above ends on a slot or on stop
+                gen, kind, cell = slot
                 self._slot = None
                 self._busy = True
             try:
@@ -320,7 +322,8 @@ def attach(app: Any, session: Any) -> LiveDrag:
 
     def on_camera(cam: Any) -> None:
         try:
-            lod.update(CameraView(tuple(float(v) for v in cam.position), float(cam.fov), float(cam.image_height or 800)))
+            x, y, z = (float(v) for v in cam.position)
+            lod.update(CameraView((x, y, z), float(cam.fov), float(cam.image_height or 800)))
         except (TypeError, ValueError, AttributeError):
             pass
 

@@ -155,6 +155,7 @@ class UploadCollector:
             raise MapFormatError(f"{base}: {len(content) / 2**20:.0f} MiB is too large (limit {MAX_UPLOAD_BYTES // 2**20} MiB)")
         if suffix == ".zip":
             return self._add_zip(base, content)
+        p: Path | PurePosixPath  # the stored bag here, the YAML's image reference below
         if suffix in (".mcap", ".db3"):
             d = Path(tempfile.mkdtemp(dir=self._dir))
             p = d / base

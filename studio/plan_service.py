@@ -240,7 +240,7 @@ def run_plan(req: PlanRequest) -> PlanOutcome:
     choices = planner_choices()
     t0 = time.perf_counter()
     choice = choices.get(req.planner)
-    base = dict(planner=req.planner, label=choice.label if choice else req.planner, grid=req.grid, start=req.start, goal=req.goal)
+    base: dict[str, Any] = dict(planner=req.planner, label=choice.label if choice else req.planner, grid=req.grid, start=req.start, goal=req.goal)
     if choice is None:
         return PlanOutcome(**base, elapsed_s=0.0, error=f"unknown planner {req.planner!r}")
     params = req.params
@@ -264,7 +264,7 @@ def run_plan(req: PlanRequest) -> PlanOutcome:
         return PlanOutcome(**base, elapsed_s=time.perf_counter() - t0, error=f"{type(exc).__name__}: {exc}")
     if isinstance(out, PlanResult):
         nodes, segs = _unsafe_of(model, out.path_cells)
-        extra = _safety_outcome(model, out.path_cells, None, None) if out.success else dict(robot=robot)
+        extra: dict[str, Any] = _safety_outcome(model, out.path_cells, None, None) if out.success else dict(robot=robot)
         return PlanOutcome(
             **base, elapsed_s=time.perf_counter() - t0, result=out, raw_path_m=np.asarray(out.path_m),
             final_path_m=np.asarray(out.path_m), unsafe_nodes_m=nodes, unsafe_segments_m=segs, **extra,

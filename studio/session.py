@@ -190,7 +190,7 @@ def default_endpoints(grid: GridMap, *, robot: RobotParams | None = None) -> tup
         try:
             if c is not None:
                 cell = (int(c[0]), int(c[1]))
-                if grid.is_free(cell) and not grid.unknown[cell[1], cell[0]]:
+                if grid.is_free(cell) and not grid.unknown_mask[cell[1], cell[0]]:
                     out.append(cell)
                     continue
         except (TypeError, ValueError, IndexError):
@@ -453,7 +453,7 @@ class Session:
             if obstacle:
                 changed = c[~g.occupancy[c[:, 1], c[:, 0]]]
             else:  # erasing also marks unknown cells as observed free
-                changed = c[g.occupancy[c[:, 1], c[:, 0]] | g.unknown[c[:, 1], c[:, 0]]]
+                changed = c[g.occupancy[c[:, 1], c[:, 0]] | g.unknown_mask[c[:, 1], c[:, 0]]]
             if len(changed) == 0:
                 return 0
             new = g.with_obstacles(changed) if obstacle else g.with_free(changed)
@@ -481,7 +481,8 @@ class Session:
             if other == c:
                 self.notify(f"{which.capitalize()} not moved", f"{c} is already the {'goal' if which == 'start' else 'start'}.", "warning")
                 return False
-            return self.apply(replace(self.state, **{which: c}), f"{which} -> {c}")
+            new = replace(self.state, start=c) if which == "start" else replace(self.state, goal=c)
+            return self.apply(new, f"{which} -> {c}")
 
     def place_obstacle(self, kind: str, xy_m: tuple[float, float], *, heading_rad: float = 0.0) -> int | None:
         """Add a placed obstacle at ``xy_m``; returns its index."""
@@ -648,7 +649,7 @@ def _same_state(a: MapState, b: MapState) -> bool:
         and ga.origin == gb.origin
         and ga.yaw_rad == gb.yaw_rad
         and bool(np.array_equal(ga.occupancy, gb.occupancy))
-        and bool(np.array_equal(ga.unknown, gb.unknown))
+        and bool(np.array_equal(ga.unknown_mask, gb.unknown_mask))
     )
 
 

@@ -133,7 +133,7 @@ class Workspace:
         return d / (name if isinstance(name, str) and _MAP_FILE.match(name) else "map.npz")
 
     def _clean_tmp(self) -> list[Path]:
-        out = []
+        out: list[Path] = []
         try:
             dirs = [d for d in self.root.iterdir() if d.is_dir() and _SID.match(d.name)]
         except OSError:

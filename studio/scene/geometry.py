@@ -111,7 +111,7 @@ class CameraModel:
         return np.stack([u, v], axis=1), front
 
 
-def ray_floor_point(origin: Sequence[float], direction: Sequence[float], *, z_m: float = 0.0) -> np.ndarray | None:
+def ray_floor_point(origin: Sequence[float] | np.ndarray, direction: Sequence[float] | np.ndarray, *, z_m: float = 0.0) -> np.ndarray | None:
     """Map-frame ``(x, y)`` [m] where the ray meets the plane ``z = z_m``, or None if it never does."""
     o = np.asarray(origin, dtype=np.float64)
     d = np.asarray(direction, dtype=np.float64)
