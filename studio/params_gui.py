@@ -84,7 +84,7 @@ class FieldSpec:
             if isinstance(b, str):
                 b = getattr(obj, b, None) if obj is not None else None
             ok = b is not None and math.isfinite(float(b)) and abs(float(b)) <= 2.0**53  # what a browser number holds
-            out.append(float(b) if ok else None)
+            out.append(float(b) if ok and b is not None else None)
         return out[0], out[1]
 
 
@@ -94,7 +94,6 @@ def param_fields(cls: type) -> list[FieldSpec]:
         raise TypeError(f"{cls!r} is not a dataclass type")
     specs = param_specs(cls)
     defaults = cls()
-    nested = {f.name: f.default_factory for f in dataclasses.fields(cls)}
     out = []
     for f in dataclasses.fields(cls):
         if not f.init or f.name.startswith("_"):
@@ -106,7 +105,7 @@ def param_fields(cls: type) -> list[FieldSpec]:
         if s.optional and kind in ("int", "float"):
             kind, inner = "optional", s.kind
         out.append(FieldSpec(f.name, kind, getattr(defaults, f.name), s.doc, s.unit, s.choices, inner,
-                             nested[f.name] if kind == "nested" else None, s))
+                             type(getattr(defaults, f.name)) if kind == "nested" else None, s))  # the nested params class
     return out
 
 
@@ -171,6 +170,7 @@ class ParamsForm:
                 continue
             hint = spec.hint or None
             if spec.kind == "nested":
+                assert spec.nested is not None  # param_fields gives every nested field its class
                 title = f"{spec.name} ({spec.nested.__name__})"
                 with self.gui.add_folder(title, expand_by_default=False):
                     if spec.doc:

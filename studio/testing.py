@@ -11,12 +11,15 @@ from __future__ import annotations
 
 import threading
 import time
-from collections import Counter
-from typing import Any
+from collections import defaultdict
+from typing import TYPE_CHECKING, Any, Literal, Sequence
 
 import msgspec
 import numpy as np
 import zstandard
+
+if TYPE_CHECKING:
+    from viser._messages import KeyModifier
 
 __all__ = ["FakeClient", "frame_messages", "sleeping_plan", "wait_for"]
 
@@ -47,6 +50,16 @@ def frame_messages(frame: bytes) -> list[dict]:
     return list(doc.get("messages", []))
 
 
+def _vec3(v: Sequence[float] | np.ndarray) -> tuple[float, float, float]:
+    x, y, z = (float(c) for c in v)
+    return x, y, z
+
+
+def _vec2(v: Sequence[float] | np.ndarray) -> tuple[float, float]:
+    x, y = (float(c) for c in v)
+    return x, y
+
+
 class FakeClient:
     """One fake browser tab connected to a viser server on ``127.0.0.1:port``."""
 
@@ -55,22 +68,23 @@ class FakeClient:
         import viser
         from viser import _messages
         from websockets.sync.client import connect
+        from websockets.typing import Subprotocol
 
         self._m = _messages
         self.storage = storage if storage is not None else {}
         """This tab's localStorage (share the dict between two clients to model one browser)."""
         self.frames: list[tuple[float, int, list[str]]] = []
         """``(time, bytes, message types)`` of every frame received."""
-        self.bytes_by_type: Counter = Counter()
+        self.bytes_by_type: defaultdict[str, float] = defaultdict(float)
         self.named: list[tuple[float, str, str]] = []
         """``(time, message type, node name)`` of every received message that names a scene node."""
         self.lock = threading.Lock()
-        self.ws = connect(f"ws://127.0.0.1:{port}{path}", subprotocols=[f"viser-v{viser.__version__}"], max_size=2**28,
+        self.ws = connect(f"ws://127.0.0.1:{port}{path}", subprotocols=[Subprotocol(f"viser-v{viser.__version__}")], max_size=2**28,
                           open_timeout=10, additional_headers=headers)
         self._closed = False
         self._thread = threading.Thread(target=self._recv_loop, daemon=True)
         self._thread.start()
-        self.camera = dict(
+        self.camera: dict[str, Any] = dict(  # Any: the fields of viser's ViewerCameraMessage, of several types
             wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.0, 0.0, 10.0), fov=1.309, near=0.01, far=1000.0,
             image_height=int(width / aspect), image_width=width, look_at=(0.0, 0.0, 0.0), up_direction=(0.0, 0.0, 1.0),
         )
@@ -127,33 +141,34 @@ class FakeClient:
         self._thread.join(2.0)
 
     # ------------------------------------------------------------------ gestures
-    def click(self, origin, direction, *, modifier: str | None = None, screen_pos=(0.5, 0.5)) -> None:
+    def click(self, origin, direction, *, modifier: KeyModifier | None = None, screen_pos=(0.5, 0.5)) -> None:
         d = np.asarray(direction, dtype=np.float64)
         d = d / np.linalg.norm(d)
         self._send(self._m.ScenePointerMessage(
-            event_type="click", ray_origin=tuple(float(v) for v in origin), ray_direction=tuple(float(v) for v in d),
-            screen_pos=(tuple(float(v) for v in screen_pos),), modifier=modifier))
+            event_type="click", ray_origin=_vec3(origin), ray_direction=_vec3(d),
+            screen_pos=(_vec2(screen_pos),), modifier=modifier))
 
-    def click_cell(self, grid, cell, *, height_m: float = 10.0, modifier: str | None = None) -> None:
+    def click_cell(self, grid, cell, *, height_m: float = 10.0, modifier: KeyModifier | None = None) -> None:
         """Click straight down onto the floor centre of ``cell``."""
         x, y = grid.cell_to_world(cell)
         self.click((x, y, height_m), (0.0, 0.0, -1.0), modifier=modifier)
 
-    def drag(self, name: str, phase: str, point, *, grab=None, owner: str = "", modifier: str | None = None,
+    def drag(self, name: str, phase: Literal["start", "update", "end"], point, *, grab=None, owner: str = "",
+             modifier: KeyModifier | None = None,
              instance_index: int | None = None) -> None:
         """One scene-node drag message on node ``name`` (``phase`` ``"start"``/``"update"``/``"end"``)
         with the pointer at world ``point`` on the drag plane, as the browser sends it. ``owner``
         is the scene's owner id (``str(client_id)`` for a node made on ``client.scene``)."""
-        g = tuple(float(v) for v in (grab if grab is not None else point))
+        g = _vec3(grab if grab is not None else point)
         self._send(self._m.SceneNodeDragMessage(
             phase=phase, name=name, instance_index=instance_index, start_position=g, start_screen_pos=(0.5, 0.5),
-            end_position=tuple(float(v) for v in point), end_screen_pos=(0.5, 0.5), button="left", modifier=modifier,
+            end_position=_vec3(point), end_screen_pos=(0.5, 0.5), button="left", modifier=modifier,
             owner=owner))
 
-    def rect_select(self, screen_min, screen_max, *, modifier: str | None = None) -> None:
+    def rect_select(self, screen_min, screen_max, *, modifier: KeyModifier | None = None) -> None:
         self._send(self._m.ScenePointerMessage(
             event_type="rect-select", ray_origin=None, ray_direction=None,
-            screen_pos=(tuple(map(float, screen_min)), tuple(map(float, screen_max))), modifier=modifier))
+            screen_pos=(_vec2(screen_min), _vec2(screen_max)), modifier=modifier))
 
     def send_gui(self, component_uuid: str, updates: dict[str, Any]) -> None:
         """Send a GUI update as a (possibly hostile) browser would: ``{"value": v}`` or anything."""

@@ -28,10 +28,11 @@ import multiprocessing as mp
 import os
 import sys
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Protocol, Sequence
 
 __all__ = [
     "Task",
+    "SweepTask",
     "Record",
     "SweepError",
     "run_task",
@@ -47,6 +48,17 @@ Record = dict[str, Any]
 
 TIMING_SUFFIX = "time_s"
 """Fields whose name ends with this are wall-clock times: the only values that vary between runs."""
+
+
+class SweepTask(Protocol):
+    """What :func:`run_sweep` runs: :class:`Task`, or another frozen, picklable task (such as
+    :class:`core.experiments.robustness.RobustTask`) with a ``runner`` or an ``experiment`` naming one."""
+
+    @property
+    def experiment(self) -> str: ...
+
+    @property
+    def warm(self) -> tuple[str, ...]: ...
 
 
 class SweepError(ValueError):
@@ -125,7 +137,7 @@ def _runner(task: Any) -> Callable[[Any], list[Record]]:
                      "core.experiments.build_tasks, or give 'module:function')")
 
 
-def run_task(task: Task) -> list[Record]:
+def run_task(task: SweepTask) -> list[Record]:
     """Run one task: a list of flat records, one per variant (pure function of ``task``)."""
     runner = _runner(task)
     if task.warm:
@@ -135,7 +147,7 @@ def run_task(task: Task) -> list[Record]:
     return runner(task)
 
 
-def run_chunk(tasks: Sequence[Task]) -> list[list[Record]]:
+def run_chunk(tasks: Sequence[SweepTask]) -> list[list[Record]]:
     """Run several tasks in one job (what a pool or dask worker receives). Each worker process is
     one of several on the machine's cores, so its kernels (Q-learning repairs, B-spline checks) run
     on one thread (:func:`core.threads.threads_cap`; the records are the same for any count)."""
@@ -248,7 +260,7 @@ def _connect(scheduler: Any, timeout_s: float):
 
 
 def run_sweep(
-    tasks: Sequence[Task],
+    tasks: Sequence[SweepTask],
     *,
     workers: int = 1,
     scheduler: Any = None,
@@ -285,7 +297,7 @@ def run_sweep(
     return col.records()
 
 
-def _run_pool(tasks: list[Task], workers: int, col: _Collector, bar, chunk_size: int | None) -> None:
+def _run_pool(tasks: list[SweepTask], workers: int, col: _Collector, bar, chunk_size: int | None) -> None:
     size = chunk_size or _default_chunk(len(tasks), workers)
     chunks = chunked(range(len(tasks)), size)
     with cf.ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=_pool_context()) as ex:
@@ -296,7 +308,7 @@ def _run_pool(tasks: list[Task], workers: int, col: _Collector, bar, chunk_size:
             bar.update(len(idx))
 
 
-def _run_dask(tasks: list[Task], scheduler: Any, col: _Collector, bar, chunk_size: int | None, timeout_s: float) -> None:
+def _run_dask(tasks: list[SweepTask], scheduler: Any, col: _Collector, bar, chunk_size: int | None, timeout_s: float) -> None:
     client, owned = _connect(scheduler, timeout_s)
     import distributed
 

@@ -127,8 +127,9 @@ def run_entry(grid: GridMap, start, goal, key: str, *, planner_params: dict[str,
 
     pp = planner_params or {}
     # the Plan tab's robot and safety profile (the robot profile by default) hold for every entry
-    robot = pp.get("RobotParams") if isinstance(pp.get("RobotParams"), RobotParams) else RobotParams()
-    safety = pp.get("SafetyParams") if isinstance(pp.get("SafetyParams"), SafetyParams) else SafetyParams()
+    given_robot, given_safety = pp.get("RobotParams"), pp.get("SafetyParams")
+    robot = given_robot if isinstance(given_robot, RobotParams) else RobotParams()
+    safety = given_safety if isinstance(given_safety, SafetyParams) else SafetyParams()
     if key in PLANNERS:
         cls = planner_entry(key).params_cls
         p = pp.get(cls.__name__)
@@ -139,10 +140,10 @@ def run_entry(grid: GridMap, start, goal, key: str, *, planner_params: dict[str,
 
     base = pipeline_params if isinstance(pipeline_params, PipelineParams) else pp.get("PipelineParams")
     base = base if isinstance(base, PipelineParams) else PipelineParams()
-    r = run_pipeline(grid, start, goal, params=replace(base, mode=key, robot=robot, safety=safety))
-    sm = r.smoothed_m
-    path = np.asarray(r.path_m)
-    return CompareEntry(key, CHOICES[key], r, path, None if sm is None else np.asarray(sm))
+    pr = run_pipeline(grid, start, goal, params=replace(base, mode=key, robot=robot, safety=safety))
+    sm = pr.smoothed_m
+    path = np.asarray(pr.path_m)
+    return CompareEntry(key, CHOICES[key], pr, path, None if sm is None else np.asarray(sm))
 
 
 def _track_all(grid: GridMap, entries: list[CompareEntry], seed: int, check: Callable[[], None] | None,

@@ -173,7 +173,7 @@ def params_from_args(args: argparse.Namespace, command: str) -> dict[str, Any]:
         key, value = item.split("=", 1)
         sec, fld = key.strip().split(".", 1)
         raw.setdefault(sec, {})[fld] = value
-    short = {"robot": {}, "safety": {}}
+    short: dict[str, dict[str, Any]] = {"robot": {}, "safety": {}}  # Any: a value as the CLI gave it
     if args.robot_radius is not None:
         short["robot"]["radius_m"] = args.robot_radius
     if args.margin is not None:

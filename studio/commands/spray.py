@@ -19,6 +19,7 @@ import argparse
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -106,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     from ._bagopts import check_bag_out
 
     out_bag = check_bag_out(args)  # a bad --out-bag fails before any work
-    kw = {}
+    kw: dict[str, Any] = {}  # SprayParams' keyword arguments, of several types
     if reach is not None:
         kw["reach_m"] = reach
     if standoff is not None:
@@ -153,9 +154,10 @@ def run(args: argparse.Namespace) -> int:
         data = spray_report(cov, plan, route="transit")
     print(f"map       {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell")
     print(f"path      {source}; route {args.route}, {cov.path_length_m:.1f} m, {len(cov.poses)} poses")
-    sec = cov.surfaces.section
-    roof = f"arch span {sec.span_m:.1f} m rise {sec.rise_m:.1f} m ({sec.source})" if sec.rise_m > 0 else "no roof arch"
-    print(f"surfaces  rib {cov.wall_length_m:.1f} m, wall {sec.wall_height_m:g} m, {roof}; "
+    section = cov.surfaces.section
+    roof = (f"arch span {section.span_m:.1f} m rise {section.rise_m:.1f} m ({section.source})" if section.rise_m > 0
+            else "no roof arch")
+    print(f"surfaces  rib {cov.wall_length_m:.1f} m, wall {section.wall_height_m:g} m, {roof}; "
           f"bands {', '.join(b.name for b in cov.surfaces.bands)}")
     print(f"coverage  {cov.coverage:.1%} of the rib length ({cov.covered_length_m:.1f} m), {cov.area_coverage:.1%} of "
           f"the area ({cov.covered_area_m2:.1f} of {cov.area_m2:.1f} m^2); good quality {cov.good_area_fraction:.1%}")

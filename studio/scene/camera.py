@@ -24,7 +24,7 @@ def known_box_m(grid: GridMap) -> tuple[float, float, float, float]:
     whole = (ox, oy, ox + wm, oy + hm)
     if not grid.has_unknown:
         return whole
-    known = ~grid.unknown
+    known = ~grid.unknown_mask
     cols, rows = np.nonzero(known.any(axis=0))[0], np.nonzero(known.any(axis=1))[0]
     if len(cols) == 0:
         return whole

@@ -186,7 +186,7 @@ class SceneLayer:
         self._nodes[key] = handle
         return handle
 
-    def _drop(self, store: dict, key: str) -> None:
+    def _drop(self, store: dict, key: str | tuple[int, int]) -> None:
         h = store.pop(key, None)
         if h is not None:
             try:
@@ -250,7 +250,7 @@ class SceneLayer:
         h = self.wall_height_m
         wm, hm = grid.size_m
         ox, oy = grid.origin
-        vaults = []
+        vaults: list[tuple[float | None, float]] = []  # (centre y [m], span [m]) of each roadway's vault
         tun = grid.meta.get("tunnel") if isinstance(grid.meta.get("tunnel"), dict) else None
         gen = (grid.meta.get("generator") or {}).get("params", {}) if isinstance(grid.meta.get("generator"), dict) else {}
         if tun and "main_centre_y_m" in tun:
@@ -258,8 +258,8 @@ class SceneLayer:
             vaults.append((float(tun["main_centre_y_m"]), float(gen.get("roadway_width_max_m", 5.0)) + 2 * meander))
             if gen.get("return_roadway") and "return_centre_y_m" in gen:
                 vaults.append((float(gen["return_centre_y_m"]), float(gen.get("return_width_max_m", 5.0)) + 2 * meander))
-        if not vaults:  # one vault over the whole map along its long side
-            vaults.append((None, None))
+        if not vaults:  # one vault over the whole map along its long side (its span from the map's size)
+            vaults.append((None, 0.0))
         verts, faces = [], []
         ribs = []
         n = 0
@@ -316,6 +316,7 @@ class SceneLayer:
     # ------------------------------------------------------------------ walls
     def _draw_all_chunks(self, grid: GridMap) -> None:
         blocks = self._choose_blocks(grid)
+        assert self._costs is not None  # _choose_blocks computed them
         ys, xs = np.nonzero(self._costs)
         for cx, cy in sorted(zip(xs.tolist(), ys.tolist())):
             self._draw_chunk_as(grid, cx, cy, BLOCKS if (cx, cy) in blocks else FLAT)
@@ -410,7 +411,7 @@ class SceneLayer:
                 self._overlay_key.clear()
                 return -1
             self._grid = new
-            if old.unknown is not new.unknown and not np.array_equal(old.unknown, new.unknown):
+            if old.unknown is not new.unknown and not np.array_equal(old.unknown_mask, new.unknown_mask):
                 self._draw_unknown(new)
             if old.occupancy is new.occupancy:
                 return 0
@@ -628,7 +629,7 @@ class SceneLayer:
         robot = getattr(outcome, "robot", None)
         pts = getattr(outcome, "footprint_path_m", None)
         clr = getattr(outcome, "footprint_clearance_m", None)
-        if robot is None or pts is None or len(pts) < 2 or not outcome.success:
+        if robot is None or pts is None or clr is None or len(pts) < 2 or not outcome.success:
             return
         g = outcome.grid
         img, (x0, y0, x1, y1) = footprint_rgba(pts, clr, robot.radius_m, robot.bound_m,
@@ -813,4 +814,4 @@ def _marker_mesh(s: float, *, flag: bool) -> tuple[np.ndarray, np.ndarray]:
         ball.apply_translation((0, 0, 2.75 * s))
         parts += [pin, ball]
     m = trimesh.util.concatenate(parts)
-    return np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32)
+    return np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32)  # type: ignore[attr-defined]  # trimesh annotates concatenate as returning any Geometry; of meshes it returns a Trimesh

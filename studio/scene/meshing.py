@@ -118,7 +118,6 @@ def arch_mesh(length_m: float, span_m: float, rise_m: float, wall_m: float, *, s
         a = math.pi * (1 - i / segments)
         prof.append((span_m / 2 * math.cos(a), wall_m + rise_m * math.sin(a)))
     prof.append((span_m / 2, 0.0))
-    prof = np.array(prof)
     n = len(prof)
     xs = np.array([-length_m / 2, length_m / 2])
     verts = np.array([[x, y, z] for x in xs for (y, z) in prof], dtype=np.float32)
