@@ -31,7 +31,10 @@ def run(extra: list[str]) -> tuple[float, float]:
         t0 = time.perf_counter()
         out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, check=True).stdout
         total = time.perf_counter() - t0
-    sweep = float(re.search(r" in ([0-9.]+) s; wrote", out).group(1))
+    m = re.search(r" in ([0-9.]+) s; wrote", out)
+    if m is None:
+        raise RuntimeError(f"no sweep time in the output of {' '.join(cmd)}: {out[-200:]!r}")
+    sweep = float(m.group(1))
     return total, sweep
 
 

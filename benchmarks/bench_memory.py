@@ -87,7 +87,8 @@ def run(argv: list[str], *, cap_kb: int, timeout_s: float) -> tuple[int, float, 
     w.join()
     p.returncode = os.waitstatus_to_exitcode(status)
     err = p.stderr.read().decode(errors="replace").strip().splitlines() if p.stderr else []
-    p.stderr.close()
+    if p.stderr is not None:
+        p.stderr.close()
     note = why[0] if why else ("" if p.returncode == 0 else (err[-1] if err else f"exit {p.returncode}"))
     if len(note) > 70:
         note = note[:67] + "..."

@@ -99,14 +99,19 @@ def main() -> None:
     serial_vs_parallel(maps, start, goal, args.repeats, args.workers)
 
 
+def _same_or_none(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    """Both None, or equal arrays (what ``np.array_equal`` says of them)."""
+    return (a is None and b is None) or (a is not None and b is not None and bool(np.array_equal(a, b)))
+
+
 def serial_vs_parallel(maps, start, goal, repeats: int, workers: int | None) -> None:
     """``full`` with the repair on one thread and on ``workers``, interleaved on every map."""
     n = resolve_workers(workers)
     p = PipelineParams(mode="full")
     rows = []  # per map: (serial total, parallel total, serial q, parallel q, same path)
     for g in maps:
-        tot = {1: [], n: []}
-        q = {1: [], n: []}
+        tot: dict[int, list[float]] = {1: [], n: []}
+        q: dict[int, list[float]] = {1: [], n: []}
         last = {}
         for _ in range(repeats):
             for w in (1, n):
@@ -116,7 +121,7 @@ def serial_vs_parallel(maps, start, goal, repeats: int, workers: int | None) -> 
                 q[w].append(r.stage("qlearning").time_s)
                 last[w] = r
         same = bool(np.array_equal(last[1].final_path_cells, last[n].final_path_cells)
-                    and np.array_equal(last[1].smoothed_m, last[n].smoothed_m))
+                    and _same_or_none(last[1].smoothed_m, last[n].smoothed_m))
         rows.append((statistics.median(tot[1]), statistics.median(tot[n]), statistics.median(q[1]),
                      statistics.median(q[n]), same))
     med = statistics.median

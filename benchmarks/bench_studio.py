@@ -26,6 +26,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -85,7 +86,7 @@ class MessageSizes:
 
         self.sizes: Counter = Counter()
         self.on = False
-        cls = _infra.WebsockClientConnection
+        cls: Any = _infra.WebsockClientConnection  # Any: its queue_message is wrapped below
         orig = cls.queue_message
         me = self
 
@@ -113,13 +114,14 @@ def start(spec: str, ws: Path, **kw):
     while "ready" not in s.extras:
         time.sleep(0.01)
     ready = time.perf_counter() - t0
+    assert s.worker is not None  # a connected tab has its planning worker
     s.worker.wait_idle(300)
     c.wait_quiet(1.0)
     return app, c, s, ready
 
 
 def split_bytes(c: FakeClient, mark: int = 0) -> tuple[int, int]:
-    scene = gui = 0
+    scene, gui = 0.0, 0.0
     with c.lock:
         frames = list(c.frames[mark:])
     for _, b, types in frames:
@@ -176,7 +178,7 @@ def replan_times(spec: str, ws: Path, planner: str, n: int = 20) -> list[float]:
         s.request_plan()
         s.worker.wait_idle(60)
         out = []
-        got = {}
+        got: dict[str, float] = {}
         s.on("plan", lambda outcome: got.__setitem__("t", time.perf_counter()) if outcome.grid is s.grid else None)
         for cell in free_cells(s, n + 5, seed=7)[:n]:
             got.clear()

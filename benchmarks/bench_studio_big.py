@@ -33,6 +33,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 
@@ -98,9 +99,10 @@ def browser_first_frame(pw, spec: str, ws: Path, *, blocks: bool = False, then=N
     from studio.scene.lod import LodParams
 
     t0 = time.perf_counter()
+    patched: Any = scene_mod  # Any: its LodParams class is swapped for a factory during this run
     orig = scene_mod.LodParams
     if blocks:
-        scene_mod.LodParams = lambda: LodParams(block_budget=10**12)  # type: ignore[assignment]
+        patched.LodParams = lambda: LodParams(block_budget=10**12)
     app = StudioApp(spec, port=0, workspace=ws, verbose=False, session_lookup_timeout_s=2.0)
     load_s = time.perf_counter() - t0
     out: dict = {"spec": spec, "load_s": load_s, "blocks": blocks, "ws": ws}
@@ -140,7 +142,7 @@ def browser_first_frame(pw, spec: str, ws: Path, *, blocks: bool = False, then=N
     finally:
         browser.close()
         app.stop()
-        scene_mod.LodParams = orig
+        patched.LodParams = orig
     return out
 
 
@@ -255,7 +257,7 @@ def live_drag(spec: str, ws: Path, rates=(20.0, 60.0), seconds: float = 4.0) -> 
         c.send_camera(position=cam)
         live = s.extras["live"]
         # the goal's way: cells where the robot may stand, on a loop round the map's upper right
-        cells = []
+        cells: list[tuple[int, int]] = []
         for t in np.linspace(0, 2 * np.pi, 400, endpoint=False):
             cell = (int(g.width * (0.7 + 0.2 * np.cos(t))), int(g.height * (0.7 + 0.2 * np.sin(t))))
             try:
@@ -324,7 +326,8 @@ def main() -> None:
     print("## 1. first frame in headless Chromium (SwiftShader), random maps at 10%, seed 1")
     print("| map | server load [s] | tab ready [s] | chunks: blocks / flat (side) | first frame [s] | draw calls in it | screenshot back [s] |")
     print("|---|---|---|---|---|---|---|")
-    rows = [("random:200:0.1:1", False, None), ("random:2000:0.1:1", False, None)]
+    rows: list[tuple[str, bool, Callable[..., None] | None]] = [("random:200:0.1:1", False, None),
+                                                                ("random:2000:0.1:1", False, None)]
     if not args.quick:
         rows.append(("random:4000:0.1:1", False, big_map_session))
     if args.blocks_peer:

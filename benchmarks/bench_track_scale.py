@@ -54,10 +54,10 @@ def biggest_ros_map(d: Path) -> Path | None:
         with open(img, "rb") as f:
             tokens: list[bytes] = []
             while len(tokens) < 3:
-                line = f.readline()
-                if not line:
+                raw = f.readline()
+                if not raw:
                     break
-                tokens += line.split(b"#")[0].split()
+                tokens += raw.split(b"#")[0].split()
         if len(tokens) >= 3 and tokens[0] in (b"P5", b"P2"):
             n = int(tokens[1]) * int(tokens[2])
             if n > best_n:
@@ -108,10 +108,11 @@ def main() -> None:
     print("| map | plan --planner pipeline: wall median, peak RSS | track: wall median, peak RSS | "
           "track / plan wall | targets (RSS < 1 GB, wall < 3x) |")
     print("|---|---|---|---|---|")
-    for label, pw, pr, tw, tr, _res in rows:
-        ok = ("met" if tr < 1024 and tw < 3 * pw else
-              "RSS " + ("ok" if tr < 1024 else "missed") + ", wall " + ("ok" if tw < 3 * pw else "missed"))
-        print(f"| {label} | {pw:.2f} s, {pr:.0f} MB | {tw:.2f} s, {tr:.0f} MB | {tw / pw:.2f}x | {ok} |")
+    for label, plan_wall, plan_rss, track_wall, track_rss, _res in rows:
+        ok = ("met" if track_rss < 1024 and track_wall < 3 * plan_wall else
+              "RSS " + ("ok" if track_rss < 1024 else "missed") + ", wall " + ("ok" if track_wall < 3 * plan_wall else "missed"))
+        print(f"| {label} | {plan_wall:.2f} s, {plan_rss:.0f} MB | {track_wall:.2f} s, {track_rss:.0f} MB | "
+              f"{track_wall / plan_wall:.2f}x | {ok} |")
     print(f"\n{args.repeats} timed runs of each command per map; load average {os.getloadavg()[0]:.1f} at the end")
 
 
