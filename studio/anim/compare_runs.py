@@ -128,15 +128,19 @@ def run_entry(grid: GridMap, start, goal, key: str, *, planner_params: dict[str,
 
     pp = planner_params or {}
     # the Plan tab's robot and safety profile (the robot profile by default) hold for every entry
-    robot = pp.get("RobotParams") if isinstance(pp.get("RobotParams"), RobotParams) else RobotParams()
-    safety = pp.get("SafetyParams") if isinstance(pp.get("SafetyParams"), SafetyParams) else SafetyParams()
+    given_robot, given_safety = pp.get("RobotParams"), pp.get("SafetyParams")
+    robot = given_robot if isinstance(given_robot, RobotParams) else RobotParams()
+    safety = given_safety if isinstance(given_safety, SafetyParams) else SafetyParams()
     if key in PLANNERS:
         cls = planner_entry(key).params_cls
         p = pp.get(cls.__name__)
+        from core.planners import AdaptiveAStarParams, AStarParams
         from core.safety import PipelineParams
 
-        p = p if isinstance(p, cls) else cls()
-        stages = PipelineParams(adaptive=p) if key == "adaptive" else PipelineParams(traditional=p)
+        if key == "adaptive":
+            stages = PipelineParams(adaptive=p if isinstance(p, AdaptiveAStarParams) else AdaptiveAStarParams())
+        else:
+            stages = PipelineParams(traditional=p if isinstance(p, AStarParams) else AStarParams())
         r = plan(Problem(grid, start, goal, planner=key, robot=robot, safety=safety, params=stages)).search
         return CompareEntry(key, CHOICES[key], r, np.asarray(r.path_m), None)
     from core.safety import PipelineParams
@@ -145,11 +149,11 @@ def run_entry(grid: GridMap, start, goal, key: str, *, planner_params: dict[str,
     base = base if isinstance(base, PipelineParams) else PipelineParams()
     report = plan(Problem(grid, start, goal, planner="pipeline", robot=robot, safety=safety,
                           params=replace(base, mode=key)))
-    r = report.pipeline
-    assert r is not None
-    sm = r.smoothed_m
-    path = np.asarray(r.path_m)
-    return CompareEntry(key, CHOICES[key], r, path, None if sm is None else np.asarray(sm))
+    pr = report.pipeline
+    assert pr is not None
+    sm = pr.smoothed_m
+    path = np.asarray(pr.path_m)
+    return CompareEntry(key, CHOICES[key], pr, path, None if sm is None else np.asarray(sm))
 
 
 def _track_all(grid: GridMap, entries: list[CompareEntry], seed: int, check: Callable[[], None] | None,

@@ -15,11 +15,14 @@ from __future__ import annotations
 import multiprocessing as mp
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 from core.grid import GridMap
 from core.robot import RobotParams
 from core.safety.profile import SafetyParams
+
+if TYPE_CHECKING:
+    from core.control.scenario import TrackingRun
 
 __all__ = ["AnimationRun", "KINDS", "compute", "pipeline_params", "tracking_run", "call_in_process",
            "CONDITION_LABELS", "condition_key", "condition_pair"]
@@ -95,7 +98,7 @@ def _disturbances(condition: str, variant: str, seed: int) -> dict[str, Any]:
 
 def condition_pair(grid: GridMap, start, goal, *, seed: int = 0, conditions: Sequence[str] = ("nominal", "combined"),
                    variant: str = "baseline", placed: Sequence[Any] = (), check: Callable[[], None] | None = None,
-                   robot: RobotParams | None = None, safety: SafetyParams | None = None) -> tuple:
+                   robot: RobotParams | None = None, safety: SafetyParams | None = None) -> tuple[TrackingRun, ...]:
     """The same plan and seeded world tracked under each of ``conditions`` (for the comparison
     view), for the tab's ``robot``: a tuple of ``TrackingRun`` (without a plan: one failed run per
     condition)."""
