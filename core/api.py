@@ -40,11 +40,12 @@ from .errors import NoPath
 from .grid import Cell, GridMap
 from .results import PlanMetrics, PlanResult
 from .robot import RobotParams
-from .safety.pipeline import PipelineParams, PipelineResult
+from .safety.pipeline import PipelineParams, PipelineResult, StageMetrics
 from .safety.profile import SafetyModel, SafetyParams
 from .safety.segments import UnsafeSegment
+from .safety.stages import AStarFigures
 
-__all__ = ["Problem", "Path", "StageRecord", "PlanReport", "TrackReport", "SprayReport", "plan", "track", "spray"]
+__all__ = ["Problem", "Path", "StageMetrics", "PlanReport", "TrackReport", "SprayReport", "plan", "track", "spray"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -143,16 +144,6 @@ class Path:
         return self.grid.to_map_frame(self.points_m)
 
 
-@dataclass(frozen=True)
-class StageRecord:
-    """One stage of a plan: its name (``astar``, ``segments``, ``qlearning``, ``bspline``), its wall
-    time [s] and the metrics of the cell path it left."""
-
-    name: str
-    time_s: float
-    metrics: PlanMetrics
-
-
 @dataclass(frozen=True, eq=False)
 class PlanReport:
     """What :func:`plan` gives: the path, how safe it is in metres, and the core's own results.
@@ -176,8 +167,9 @@ class PlanReport:
     """Exact clearance [m] of the smoothed curve's chords; None without a curve."""
     footprint_clear: bool
     """The robot's disc swept along :attr:`followed_m` touches no obstacle square."""
-    stages: tuple[StageRecord, ...]
-    """Per stage, in order (one ``astar`` stage for a single planner)."""
+    stages: tuple[StageMetrics, ...]
+    """Per stage, in order (one ``astar`` stage for a single planner): the time, the cell path's
+    metrics and the stage's typed figures (:mod:`core.safety.stages`)."""
     search: PlanResult
     """The A* search's own result, with the trace the studio animates."""
     model: SafetyModel = field(repr=False)
@@ -253,7 +245,9 @@ def _single_report(pb: Problem) -> PlanReport:
         path=Path(pb.grid, res.path_cells, res.path_m), curve_m=None, metrics=res.metrics,
         min_clearance_m=float(res.metrics.min_clearance_m) if res.success else math.inf,
         smoothed_min_clearance_m=None, footprint_clear=bool(clear),
-        stages=(StageRecord("astar", float(res.metrics.time_s), res.metrics),), search=res)
+        stages=(StageMetrics("astar", float(res.metrics.time_s), res.metrics,
+                             AStarFigures(planner=pb.planner, search_time_s=float(res.metrics.time_s))),),
+        search=res)
 
 
 def _pipeline_report(pb: Problem) -> PlanReport:
@@ -276,7 +270,7 @@ def _pipeline_report(pb: Problem) -> PlanReport:
         min_clearance_m=float(pr.metrics.min_clearance_m) if pr.success else math.inf,
         smoothed_min_clearance_m=None if sm is None else float(sm),
         footprint_clear=bool(pr.safety.get("footprint_clear", False)) if pr.success else False,
-        stages=tuple(StageRecord(s.name, float(s.time_s), s.metrics) for s in pr.stages),
+        stages=tuple(pr.stages),
         search=pr.plan, pipeline=pr)
 
 

@@ -32,6 +32,7 @@ from core.planners.registry import PlannerEntry, planner_registry
 from core.api import plan as core_plan
 from core.safety.pipeline import PipelineParams
 from core.safety.profile import SafetyModel, SafetyParams
+from core.safety.stages import AStarFigures, BSplineFigures, QLearningFigures, SegmentFigures
 
 __all__ = [
     "planner_choices",
@@ -278,22 +279,21 @@ def _pipeline_outcome(base: dict, pr: Any, t0: float, model: SafetyModel, unsafe
         segs.append(g.cell_to_world(raw_cells[i0 : i1 + 1].astype(np.float64)))
     rows: list[tuple[str, str]] = [("Pipeline mode", str(getattr(pr, "mode", "")))]
     for st in getattr(pr, "stages", ()) or ():
-        ex = st.extra or {}
-        if st.name == "astar":
-            rows.append(("A* stage", f"{ex.get('planner', '')}, {st.time_s * 1e3:.1f} ms"))
-        elif st.name == "segments":
+        fg = st.figures
+        if isinstance(fg, AStarFigures):
+            rows.append(("A* stage", f"{fg.planner}, {st.time_s * 1e3:.1f} ms"))
+        elif isinstance(fg, SegmentFigures):
             rel = "<" if model.strict else "<="
-            thr_m = ex.get("threshold_m", ex.get("threshold_cells", 2) * g.resolution)
-            rows.append(("Unsafe segments", f"{ex.get('n_segments', len(segs))} ({ex.get('segment_unsafe_nodes', 0)} nodes at {rel} {thr_m:.2f} m)"))
-        elif st.name == "qlearning":
-            rows.append(("Q-learning repair", f"{ex.get('n_accepted', len(reps))}/{ex.get('n_segments', 0)} accepted, {ex.get('segments_after', 0)} left, {st.time_s * 1e3:.1f} ms"))
-        elif st.name == "bspline":
-            mc = ex.get("min_clearance_m_curve")
-            rows.append(("B-spline", f"{ex.get('length_m_curve', 0.0):.2f} m, {st.time_s * 1e3:.1f} ms"))
+            rows.append(("Unsafe segments", f"{fg.n_segments} ({fg.segment_unsafe_nodes} nodes at {rel} {fg.threshold_m:.2f} m)"))
+        elif isinstance(fg, QLearningFigures):
+            rows.append(("Q-learning repair", f"{fg.n_accepted}/{fg.n_segments} accepted, {fg.segments_after} left, "
+                                              f"{st.time_s * 1e3:.1f} ms"))
+        elif isinstance(fg, BSplineFigures):
+            mc = fg.min_clearance_m_curve
+            rows.append(("B-spline", f"{fg.length_m_curve:.2f} m, {st.time_s * 1e3:.1f} ms"))
             if mc is not None and math.isfinite(mc):
-                bound = ex.get("bound_m", 0.0)
-                poly = ex.get("polyline_min_clearance_m")
-                if ex.get("meets_bound", True):
+                bound, poly = fg.bound_m, fg.polyline_min_clearance_m
+                if fg.meets_bound:
                     note = f"bound {bound:.2f} m met"
                 elif poly is not None and mc >= poly - 1e-6:
                     # The grid path itself is closer than radius + margin: the curve keeps its clearance.
@@ -301,7 +301,7 @@ def _pipeline_outcome(base: dict, pr: Any, t0: float, model: SafetyModel, unsafe
                 else:
                     note = f"bound {bound:.2f} m NOT met"
                 rows.append(("Curve min clearance", f"{mc:.2f} m ({note})"))
-            k = ex.get("max_curvature_1pm")
+            k = fg.max_curvature_1pm
             if k is not None and math.isfinite(k):
                 rows.append(("Curve max curvature", f"{k:.2f} 1/m"))
     fm = getattr(pr, "metrics", None)

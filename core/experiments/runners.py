@@ -530,6 +530,7 @@ def run_pipeline_map(task: Task) -> list[Record]:
 
 def _pipeline_fields(res: Any) -> Record:
     """A PipelineResult as flat fields: before (the A* path) and after (the final path), per stage."""
+    from ..safety.stages import BSplineFigures, QLearningFigures, SegmentFigures
     rec: Record = {"success": bool(res.success), "reason": str(res.reason)}
     before = res.plan.metrics
     rec["time_s"] = float(res.metrics.time_s)
@@ -555,23 +556,24 @@ def _pipeline_fields(res: Any) -> Record:
         max_turn_deg=float(after.max_turn_deg),
         segments_before=len(res.segments),
     )
-    extra = {st.name: st.extra for st in res.stages}
-    seg = extra.get("segments", {})
-    rec["seg_unsafe_before"] = seg.get("segment_unsafe_nodes")
-    q = extra.get("qlearning")
-    if q is not None:
-        rec.update(segments_after=q.get("segments_after"), segments_replanned=q.get("n_accepted"),
-                   seg_unsafe_after=q.get("segment_unsafe_nodes_after"))
+    figs = {st.name: st.figures for st in res.stages}
+    seg = figs.get("segments")
+    assert isinstance(seg, SegmentFigures)
+    rec["seg_unsafe_before"] = seg.segment_unsafe_nodes
+    q = figs.get("qlearning")
+    if isinstance(q, QLearningFigures):
+        rec.update(segments_after=q.segments_after, segments_replanned=q.n_accepted,
+                   seg_unsafe_after=q.segment_unsafe_nodes_after)
     else:
-        rec.update(segments_after=len(res.segments), seg_unsafe_after=seg.get("segment_unsafe_nodes"))
-    b = extra.get("bspline")
-    if b is not None:
+        rec.update(segments_after=len(res.segments), seg_unsafe_after=seg.segment_unsafe_nodes)
+    b = figs.get("bspline")
+    if isinstance(b, BSplineFigures):
         rec.update(
-            curve_length_m=_finite(b.get("length_m_curve")),
-            curve_min_clearance_m=_finite(b.get("min_clearance_m_curve")),
-            curve_max_curvature_1pm=_finite(b.get("max_curvature_1pm")),
-            curve_max_turn_deg=_finite(b.get("max_heading_change_deg")),
-            curve_meets_bound=b.get("meets_bound"),
+            curve_length_m=_finite(b.length_m_curve),
+            curve_min_clearance_m=_finite(b.min_clearance_m_curve),
+            curve_max_curvature_1pm=_finite(b.max_curvature_1pm),
+            curve_max_turn_deg=_finite(b.max_heading_change_deg),
+            curve_meets_bound=b.meets_bound,
         )
     return rec
 

@@ -40,6 +40,7 @@ from ..planners.registry import PlannerEntry, register_planner
 from ..results import PlanMetrics, PlanResult
 from ..robot import RobotParams
 from .bspline import BSplineParams, SmoothResult, polyline_clearance_m, smooth_bspline
+from .stages import AStarFigures, BSplineFigures, QLearningFigures, SegmentFigures, StageFigures, figures_dict
 from .profile import SafetyModel, SafetyParams, measure_grid, profile_metrics, reprofile, safety_model
 from .qlearning import QLearningParams, RepairResult, repair_path, resolve_workers
 from .segments import DEFAULT_SEGMENT_THRESHOLD_CELLS, UnsafeSegment, find_unsafe_segments
@@ -127,8 +128,13 @@ class StageMetrics:
     """Wall time of the stage [s]."""
     metrics: PlanMetrics
     """Metrics of the cell path after this stage (for ``bspline``: of the cell path it smoothed)."""
-    extra: dict = field(default_factory=dict)
-    """Stage-specific figures (segment counts, curvature, exact clearance of the curve, ...)."""
+    figures: StageFigures | None = None
+    """The stage's own figures, typed (:mod:`core.safety.stages`)."""
+
+    @property
+    def extra(self) -> dict:
+        """:attr:`figures` as a plain dict (the JSON keys of ``stages[i]``)."""
+        return figures_dict(self.figures)
 
     def to_dict(self) -> dict:
         d = {"name": self.name, "time_s": self.time_s, "metrics": self.metrics.to_dict()}
@@ -321,8 +327,9 @@ class _Measure:
         return dataclasses.replace(hit[1], expanded=int(expanded), time_s=float(time_s))
 
 
-def _stage(name: str, measure: _Measure, cells: np.ndarray, t_s: float, expanded: int = 0, **extra) -> StageMetrics:
-    return StageMetrics(name=name, time_s=t_s, metrics=measure(cells, expanded=expanded, time_s=t_s), extra=extra)
+def _stage(name: str, measure: _Measure, cells: np.ndarray, t_s: float, figures: StageFigures,
+           expanded: int = 0) -> StageMetrics:
+    return StageMetrics(name=name, time_s=t_s, metrics=measure(cells, expanded=expanded, time_s=t_s), figures=figures)
 
 
 def profile_qlearning_params(q: QLearningParams, model: SafetyModel) -> QLearningParams:
@@ -371,8 +378,8 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
     t_plan = time.perf_counter() - t0
     measure = _Measure(model)
     measure.seed(pr.path_cells, pr.metrics)  # reprofile measured the A* path already
-    stages = [_stage("astar", measure, pr.path_cells, t_plan, pr.metrics.expanded, planner=planner,
-                     search_time_s=pr.metrics.time_s)]
+    stages = [_stage("astar", measure, pr.path_cells, t_plan, AStarFigures(planner=planner,
+                     search_time_s=pr.metrics.time_s), pr.metrics.expanded)]
     if not pr.success:
         return PipelineResult(
             mode=params.mode, success=False, reason=pr.reason, start=pr.start, goal=pr.goal, plan=pr, segments=(),
@@ -387,10 +394,10 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
     t0 = time.perf_counter()
     segs = find_unsafe_segments(model.map_grid, pr.path_cells, **seg_kw)
     t_seg = time.perf_counter() - t0
-    stages.append(_stage("segments", measure, pr.path_cells, t_seg, n_segments=len(segs),
-                         segment_unsafe_nodes=int(sum(s.n_unsafe for s in segs)),
-                         threshold_cells=float(model.segment_threshold_cells),
-                         threshold_m=float(model.segment_threshold_cells * grid.resolution)))
+    stages.append(_stage("segments", measure, pr.path_cells, t_seg, SegmentFigures(
+        n_segments=len(segs), segment_unsafe_nodes=int(sum(s.n_unsafe for s in segs)),
+        threshold_cells=float(model.segment_threshold_cells),
+        threshold_m=float(model.segment_threshold_cells * grid.resolution))))
 
     cells = pr.path_cells
     rep = None
@@ -402,9 +409,10 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
         t_rep = time.perf_counter() - t0
         cells = rep.path_cells
         after = find_unsafe_segments(model.map_grid, cells, **seg_kw)
-        stages.append(_stage("qlearning", measure, cells, t_rep, n_segments=len(rep.segments), n_accepted=rep.n_accepted,
-                             loops_removed=rep.loops_removed, rounds=rep.rounds, segments_after=len(after),
-                             segment_unsafe_nodes_after=int(sum(s.n_unsafe for s in after))))
+        stages.append(_stage("qlearning", measure, cells, t_rep, QLearningFigures(
+            n_segments=len(rep.segments), n_accepted=rep.n_accepted, loops_removed=rep.loops_removed,
+            rounds=rep.rounds, segments_after=len(after),
+            segment_unsafe_nodes_after=int(sum(s.n_unsafe for s in after)))))
 
     sm = None
     if do_smooth:
@@ -412,11 +420,11 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
         bs = dataclasses.replace(params.bspline, robot_radius_m=params.robot.radius_m, margin_m=params.robot.margin_m)
         sm = smooth_bspline(cells, model.map_grid, params=bs, workers=workers)
         t_sm = time.perf_counter() - t0
-        stages.append(_stage("bspline", measure, cells, t_sm, length_m_curve=sm.length_m, min_clearance_m_curve=sm.min_clearance_m,
-                             polyline_min_clearance_m=sm.polyline_min_clearance_m, bound_m=sm.bound_m,
-                             meets_bound=sm.meets_bound, max_curvature_1pm=sm.max_curvature_1pm,
-                             max_heading_change_deg=sm.max_heading_change_deg, fallback_nodes=int(len(sm.fallback_nodes)),
-                             kept_corners=sm.kept_corners, samples=int(len(sm.points_m))))
+        stages.append(_stage("bspline", measure, cells, t_sm, BSplineFigures(
+            length_m_curve=sm.length_m, min_clearance_m_curve=sm.min_clearance_m,
+            polyline_min_clearance_m=sm.polyline_min_clearance_m, bound_m=sm.bound_m, meets_bound=sm.meets_bound,
+            max_curvature_1pm=sm.max_curvature_1pm, max_heading_change_deg=sm.max_heading_change_deg,
+            fallback_nodes=int(len(sm.fallback_nodes)), kept_corners=sm.kept_corners, samples=int(len(sm.points_m)))))
         curve_min, clear_ok = footprint_check(model, sm.points_m, max_curvature_1pm=sm.max_curvature_1pm)
     else:
         curve_min, clear_ok = footprint_check(model, model.map_grid.cell_to_world(cells))

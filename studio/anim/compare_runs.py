@@ -95,7 +95,7 @@ class CompareEntry:
         if not self.is_pipeline:
             return None
         try:
-            return self.result.stage(stage).extra.get(key)
+            return getattr(self.result.stage(stage).figures, key, None)
         except KeyError:
             return None
 
