@@ -36,6 +36,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .compat import PlanResultAliases
 from .errors import NoPath
 from .grid import Cell, GridMap
 from .results import PlanMetrics, PlanResult
@@ -145,7 +146,7 @@ class Path:
 
 
 @dataclass(frozen=True, eq=False)
-class PlanReport:
+class PlanReport(PlanResultAliases):
     """What :func:`plan` gives: the path, how safe it is in metres, and the core's own results.
 
     The path to follow is :attr:`curve_m` when the B-spline ran, else :attr:`path`'s centres

@@ -87,7 +87,7 @@ class PlanOutcome:
     raw_path_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     repaired_segments_m: tuple[np.ndarray, ...] = ()
     smoothed_m: np.ndarray | None = None
-    final_path_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    export_path_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     """What an export writes by default: the smoothed curve if any, else the repaired path, else raw."""
     unsafe_nodes_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     unsafe_segments_m: tuple[np.ndarray, ...] = ()
@@ -108,8 +108,8 @@ class PlanOutcome:
 
     @property
     def path_m(self) -> np.ndarray:
-        """The output path [m]: :attr:`final_path_m` (the name every result type uses)."""
-        return self.final_path_m
+        """The output path [m]: :attr:`export_path_m` (the name every result type uses)."""
+        return self.export_path_m
 
     @property
     def success(self) -> bool:
@@ -245,7 +245,7 @@ def run_plan(req: PlanRequest) -> PlanOutcome:
         extra: dict[str, Any] = _safety_outcome(model, out.path_cells, None, info) if out.success else dict(robot=robot)
         return PlanOutcome(
             **base, elapsed_s=time.perf_counter() - t0, result=out, raw_path_m=np.asarray(out.path_m),
-            final_path_m=np.asarray(out.path_m), unsafe_nodes_m=nodes, unsafe_segments_m=segs, **extra,
+            export_path_m=np.asarray(out.path_m), unsafe_nodes_m=nodes, unsafe_segments_m=segs, **extra,
         )
     return _pipeline_outcome(base, out, t0, model, report.unsafe_cells)
 
@@ -315,7 +315,7 @@ def _pipeline_outcome(base: dict, pr: Any, t0: float, model: SafetyModel, unsafe
         extra = _safety_outcome(model, pr.final_path_cells, smoothed, extra["safety"])
     return PlanOutcome(
         **base, elapsed_s=time.perf_counter() - t0, result=astar, pipeline=pr, error=err,
-        raw_path_m=raw, repaired_segments_m=tuple(reps), smoothed_m=smoothed, final_path_m=final,
+        raw_path_m=raw, repaired_segments_m=tuple(reps), smoothed_m=smoothed, export_path_m=final,
         unsafe_nodes_m=nodes, unsafe_segments_m=tuple(segs), extra_rows=tuple(rows), **extra,
     )
 

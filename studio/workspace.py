@@ -423,7 +423,7 @@ def _plan_summary(session: Session) -> dict[str, Any] | None:
     out = session.plan
     if out is None:
         return None
-    p = getattr(out, "final_path_m", None)
+    p = getattr(out, "export_path_m", None)
     return {
         "count": session.plan_count,
         "planner": out.planner,

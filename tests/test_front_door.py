@@ -98,7 +98,7 @@ def test_python_cli_and_studio_give_the_same_robot_safe_plan(tunnel, planner, tm
     assert doc["footprint_clear"] is True and studio.safety["footprint_clear"] is True and py.footprint_clear
     assert doc["robot"] == {"radius_m": 0.4, "margin_m": 0.1}
     assert doc["metrics"]["unsafe_nodes"] == py.metrics.unsafe_nodes == 0
-    studio_path = studio.final_path_m if planner != "pipeline" else np.asarray(studio.pipeline.final_path_m)
+    studio_path = studio.export_path_m if planner != "pipeline" else np.asarray(studio.pipeline.final_path_m)
     np.testing.assert_allclose(studio_path, py.path.points_m)
 
 
@@ -150,3 +150,14 @@ def test_the_dwa_animation_and_the_comparison_drive_the_tabs_robot():
     assert not np.array_equal(np.asarray(a.plan.path_m), np.asarray(b.plan.path_m))
     pair = condition_pair(g, s, t, seed=3, conditions=("nominal", "combined"), robot=RobotParams(radius_m=0.4))
     assert all(np.array_equal(np.asarray(r.plan.path_m), np.asarray(b.plan.path_m)) for r in pair)
+
+
+def test_old_planresult_names_on_the_report_warn_and_still_answer(tunnel):
+    report = plan(tunnel)
+    with pytest.warns(DeprecationWarning, match="report.path.cells"):
+        cells = report.path_cells
+    np.testing.assert_array_equal(cells, report.path.cells)
+    with pytest.warns(DeprecationWarning, match="report.search.trace"):
+        assert report.trace is report.search.trace
+    with pytest.warns(DeprecationWarning, match="followed_m"):
+        np.testing.assert_array_equal(report.path_m, report.path.points_m)

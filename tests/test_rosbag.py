@@ -623,7 +623,7 @@ def test_studio_exports_the_plan_as_a_bag(tmp_path):
     assert set(msgs) == {"/map", "/plan", "/plan_cells"}
     (_, plan), = msgs["/plan"]
     pts = np.array([[p.pose.position.x, p.pose.position.y] for p in plan.poses])
-    np.testing.assert_allclose(pts, g.to_map_frame(s.plan.final_path_m), atol=1e-9)
+    np.testing.assert_allclose(pts, g.to_map_frame(s.plan.export_path_m), atol=1e-9)
     back = rb.occupancy_grid_to_grid(msgs["/map"][0][1])
     assert np.array_equal(back.occupancy, occ) and math.isclose(back.yaw_rad, 0.3)
     name, data = export_file(s, "mcap")

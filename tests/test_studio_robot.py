@@ -445,7 +445,7 @@ def test_exports_and_metrics_are_in_the_map_frame_with_yaw():
     sess = session_for(g, (10, 20), (50, 20))
     sess.plan = run_plan(PlanRequest("pipeline", g, (10, 20), (50, 20)))
     assert sess.plan.success
-    grid_frame = sess.plan.final_path_m
+    grid_frame = sess.plan.export_path_m
     c, s = math.cos(yaw), math.sin(yaw)
     d = grid_frame - np.array([2.0, 3.0])
     want = np.column_stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]]) + np.array([2.0, 3.0])  # by hand

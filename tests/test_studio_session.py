@@ -125,7 +125,7 @@ def test_run_plan_every_planner_and_metrics_rows():
         out = run_plan(PlanRequest(key, g, s, t, None))
         assert out.success, (key, out.reason)
         assert np.allclose(out.raw_path_m[0], g.cell_to_world(s)) and np.allclose(out.raw_path_m[-1], g.cell_to_world(t))
-        assert len(out.final_path_m) >= 2
+        assert len(out.export_path_m) >= 2
         labels = [k for k, _ in metrics_rows(out)]
         assert "Total time" in labels
     bad = run_plan(PlanRequest("adaptive", g, (10, 0), t, None))  # start on a wall
@@ -142,7 +142,7 @@ def test_pipeline_outcome_has_every_stage_layer():
     assert out.smoothed_m is not None and len(out.smoothed_m) > len(out.raw_path_m)
     assert len(out.unsafe_segments_m) >= 1 and len(out.unsafe_nodes_m) >= 1
     assert len(out.repaired_segments_m) >= 1
-    np.testing.assert_allclose(out.final_path_m, out.smoothed_m)
+    np.testing.assert_allclose(out.export_path_m, out.smoothed_m)
     d = out.metrics_dict()
     assert d["pipeline"]["stages"][0]["name"] == "astar"
 
@@ -347,7 +347,7 @@ def test_exports_parse_back_in_map_frame_metres():
         export_file(s, "csv")
     s.planner = "adaptive"
     s.plan = run_plan(PlanRequest("adaptive", s.grid, s.start, s.goal, None))
-    want = s.plan.final_path_m
+    want = s.plan.export_path_m
     for kind, reader in (("csv", read_path_csv), ("json", read_path_json), ("ros", read_path_ros_yaml)):
         name, data = export_file(s, kind)
         back = reader(data.decode())
