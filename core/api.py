@@ -103,6 +103,16 @@ class Problem:
         """The parameters of the single grid planner :attr:`planner` names."""
         return self.params.adaptive if self.planner == "adaptive" else self.params.traditional
 
+    @classmethod
+    def for_path(cls, grid: GridMap, path_m: np.ndarray, **fields: Any) -> Problem:
+        """The problem a given path solves (its first and last points' cells as start and goal;
+        ``path_m`` grid frame [m]): for spraying or tracking a path planned elsewhere."""
+        p = np.asarray(path_m, dtype=np.float64).reshape(-1, 2)
+        if len(p) == 0:
+            raise ValueError("the path has no points")
+        a, b = grid.world_to_cell(p[0]), grid.world_to_cell(p[-1])
+        return cls(grid, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), **fields)
+
     def with_(self, **changes: Any) -> Problem:
         """A copy with ``changes`` (any field; endpoints kept unless given)."""
         return dataclasses.replace(self, **changes)

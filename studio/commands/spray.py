@@ -124,15 +124,15 @@ def run(args: argparse.Namespace) -> int:
     if t_warm > 3.0:
         print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
     robot = sec["robot"]
-    from core.api import spray
+    from core.api import Problem, spray
     from core.errors import NoPath
     from .plan import problem_from_sections
 
     if args.plan:
         path = read_plan_path(args.plan, grid, what=f"--plan {args.plan}")
         source = f"plan {args.plan}"
-        ends = [tuple(int(v) for v in grid.world_to_cell(path[i])) for i in (0, -1)]
-        problem = problem_from_sections(grid, ends[0], ends[1], sec, planner="pipeline")
+        ends = Problem.for_path(grid, path)
+        problem = problem_from_sections(grid, ends.start, ends.goal, sec, planner="pipeline")
         sprayed = spray(problem, path_m=path, params=params, route=args.route)
     else:
         start, goal, note = endpoints_for_cli(grid, args.start, args.goal, robot=robot, parse_cell=parse_cell)

@@ -77,27 +77,23 @@ class SprayRun:
     transit_plan: SprayPlan | None = None
 
 
-def compute_spray(grid: GridMap, path_m: np.ndarray, params: SprayParams, route: str, *, robot_radius_m: float = RobotParams().radius_m,
-                  margin_m: float = RobotParams().margin_m) -> SprayRun:
-    """The core's spray analysis of ``path_m`` on ``grid`` (off the event loop)."""
-    from core.spray import spray_coverage, spray_plan, spray_report, spray_timeline, standoff_pass, stations_csv
+def compute_spray(grid: GridMap, path_m: np.ndarray, params: SprayParams, route: str, *,
+                  robot: RobotParams | None = None) -> SprayRun:
+    """The core's spray analysis of ``path_m`` on ``grid`` for the tab's ``robot`` (off the event
+    loop), through the front door (:func:`core.api.spray`)."""
+    from core.api import Problem, spray
+    from core.spray import spray_timeline, stations_csv
 
     t0 = time.perf_counter()
     if route not in ROUTES:
         raise ValueError(f"route must be one of {', '.join(ROUTES)}, got {route!r}")
-    res = tp = None
-    if route == "standoff":
-        res = standoff_pass(grid, path_m, params=params, robot_radius_m=robot_radius_m, margin_m=margin_m)
-        cov = res.spray
-        plan = spray_plan(cov)
-        tp = spray_plan(res.transit)
-        rep = spray_report(cov, plan, route=route, pass_result=res, transit_plan=tp)
-    else:
-        cov = spray_coverage(grid, path_m, params=params)
-        plan = spray_plan(cov)
-        rep = spray_report(cov, plan, route=route)
+    p = np.asarray(path_m, dtype=np.float64).reshape(-1, 2)
+    problem = Problem.for_path(grid, p, robot=robot if robot is not None else RobotParams())
+    sprayed = spray(problem, path_m=p, params=params, route=route)
+    cov, plan = sprayed.coverage, sprayed.stations
     tl = spray_timeline(cov, plan)
-    return SprayRun(grid, route, cov, plan, tl, rep, stations_csv(cov, plan), time.perf_counter() - t0, res, tp)
+    return SprayRun(grid, route, cov, plan, tl, sprayed.to_dict(), stations_csv(cov, plan), time.perf_counter() - t0,
+                    sprayed.passed, sprayed.transit_stations)
 
 
 def element_boxes(cov: CoverageResult, res: float, *, thickness_m: float = 0.03, lift_m: float = 0.012) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -354,14 +350,12 @@ class SprayPanel:
             s.set_view("wall_height_m", params.wall_height_m)
         if self.task is not None:
             self.task.cancel()
-        from core.robot import RobotParams
 
-        rp = s.params_for(RobotParams)  # the robot the user set in the Plan tab (its defaults if none)
-        radius, margin = float(rp.radius_m), float(rp.margin_m)
+        rp = s.robot  # the robot the user set in the Plan tab (its defaults if none)
 
         def job(task: BackgroundTask) -> SprayRun:
             task.progress(None, "Computing the spray coverage")
-            return compute_spray(grid, path, params, route, robot_radius_m=radius, margin_m=margin)
+            return compute_spray(grid, path, params, route, robot=rp)
 
         self.h.progress.visible = True
         self.h.status.content = "… Computing the spray coverage"
