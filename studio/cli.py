@@ -88,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError, LookupError) as exc:
         # ValueError covers core's validation errors, every core.errors.PlanningError (off the map,
         # a blocked start/goal, no room for the footprint) and MapFormatError; OSError a missing file.
+        from core.io.bagcheck import UnpackRefused
         from core.io.errors import MapTooLarge
 
         if debug:
@@ -97,6 +98,8 @@ def main(argv: list[str] | None = None) -> int:
         msg = str(exc).replace("\n", " ") or exc.__class__.__name__
         if isinstance(exc, MapTooLarge) and exc.cells > exc.limit:
             msg += " (pass --max-cells N to raise the cap)"
+        elif isinstance(exc, UnpackRefused) and exc.over_budget:
+            msg += " (pass --max-cells N to raise the cap, and the budget with it)"
         print(f"{prefix}: error: {msg}", file=sys.stderr)
         return 2
     except Exception as exc:  # last resort: a bug or an exhausted resource, never a bare traceback

@@ -118,6 +118,15 @@ def _image_inside(yaml_path: Path, root: Path, base: str) -> None:
         raise MapFormatError(f"{base}: its image {p.name} is not in the upload; upload it too (or both in a .zip)")
 
 
+def _zip_member_suffix(name: str) -> str:
+    """A zip member's map suffix: ``.mcap`` for ``x.mcap`` and for a rosbag2 file-compressed
+    ``x.mcap.zstd`` (likewise ``.db3``), else the last suffix."""
+    p = Path(name.lower())
+    if p.suffix == ".zstd" and Path(p.stem).suffix in (".mcap", ".db3"):
+        return Path(p.stem).suffix
+    return p.suffix
+
+
 class UploadCollector:
     """Turns uploaded files into a map. ``add(name, content)`` returns ``(grid, message)``:
     a :class:`GridMap` once a map is complete, or ``(None, what is still needed)`` after the
@@ -127,6 +136,7 @@ class UploadCollector:
         self._dir = Path(tempfile.mkdtemp(prefix="spraypath-upload-"))
         self._pending_yaml: Path | None = None
         self._pending_bag: Path | None = None
+        self._pending_label = ""
         self.bag_topics: list[str] = []
         """OccupancyGrid topics of the last uploaded bag, when it has several (else empty)."""
 
@@ -189,11 +199,12 @@ class UploadCollector:
         try:
             topics = grid_topics(path)
         except (ValueError, OSError) as exc:
-            raise MapFormatError(str(exc).replace(str(path.parent) + "/", "")) from None
+            raise MapFormatError(self._named(str(exc), path, label)) from None
         if len(topics) > 1:
             self.bag_topics, self._pending_bag = topics, path
+            self._pending_label = label
             return None, f"{label} has {len(topics)} map topics ({', '.join(topics)}); pick one and press Open topic"
-        return self._load(path, lambda p: load_map(p, map_topic=topics[0] if topics else "/map")), ""
+        return self._load(path, lambda p: load_map(p, map_topic=topics[0] if topics else "/map"), label=label), ""
 
     def open_bag_topic(self, topic: str) -> GridMap:
         """The map on ``topic`` of the bag awaiting a pick; ValueError for a topic not offered."""
@@ -202,9 +213,16 @@ class UploadCollector:
         if self._pending_bag is None or topic not in self.bag_topics:
             raise MapFormatError(f"{topic!r} is not a map topic of the uploaded bag; upload the bag again")
         path = self._pending_bag
-        return self._load(path, lambda p: load_map(p, map_topic=topic))
+        return self._load(path, lambda p: load_map(p, map_topic=topic), label=self._pending_label)
 
-    def _load(self, path: Path, load_map) -> GridMap:
+    def _named(self, msg: str, path: Path, label: str) -> str:
+        """``msg`` naming the uploaded file ``label``, never our temporary copy or folder."""
+        import tempfile
+
+        msg = msg.replace(str(path), label).replace(str(path.parent) + "/", "").replace(str(self._dir) + "/", "")
+        return msg.replace(tempfile.gettempdir() + "/", "")
+
+    def _load(self, path: Path, load_map, *, label: str | None = None) -> GridMap:
         from core.io import MapFormatError
 
         if path.suffix.lower() in (".yaml", ".yml"):
@@ -212,8 +230,7 @@ class UploadCollector:
         try:
             grid = load_map(path)
         except (ValueError, OSError) as exc:  # name the uploaded file, not our temporary copy
-            msg = str(exc).replace(str(path), path.name).replace(str(path.parent) + "/", "").replace(str(self._dir) + "/", "")
-            raise MapFormatError(msg) from None
+            raise MapFormatError(self._named(str(exc), path, label or path.name)) from None
         if not grid.name:
             grid = dataclasses.replace(grid, name=path.stem)
         return grid
@@ -231,14 +248,14 @@ class UploadCollector:
         with zf:
             for info in zf.infolist():
                 n = Path(info.filename).name
-                if info.is_dir() or not n or Path(n).suffix.lower() not in UPLOAD_SUFFIXES[:-1]:
+                if info.is_dir() or not n or _zip_member_suffix(n) not in UPLOAD_SUFFIXES[:-1]:
                     continue
                 total += info.file_size
                 if total > MAX_UPLOAD_BYTES:
                     raise MapFormatError(f"{base}: unpacks to more than {MAX_UPLOAD_BYTES // 2**20} MiB")
                 (out / n).write_bytes(zf.read(info))
                 names.append(n)
-        if "metadata.yaml" in names and any(Path(n).suffix.lower() in (".mcap", ".db3") for n in names):
+        if "metadata.yaml" in names and any(_zip_member_suffix(n) in (".mcap", ".db3") for n in names):
             return self._add_bag(out, base)  # a rosbag2 folder (its files are named in metadata.yaml)
         for pref in ((".yaml", ".yml"), (".map",), (".npz",), (".pgm", ".png")):
             for n in sorted(names):

@@ -41,13 +41,14 @@ an existing path. :func:`grid_to_occupancy_grid` is the inverse of the reading r
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import shutil
 import tempfile
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable, Literal, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Iterator, Literal, Sequence
 
 import numpy as np
 
@@ -107,7 +108,14 @@ def is_bag_path(path: str | Path) -> bool:
 
 
 # ---------------------------------------------------------------------------------------- reading
-def _open_reader(path: Path):
+@contextlib.contextmanager
+def _open_reader(path: Path, cap: int | None = None) -> Iterator[Any]:
+    """An open ``rosbags`` Reader of the bag at ``path``, closed on leaving the block. The bag first
+    passes :func:`core.io.bagcheck.prepare_bag` (unpacking budget under the cell cap ``cap``, None:
+    the cap in force; its files inside its folder; YAML without aliases)."""
+    from .bagcheck import prepare_bag
+    from .limits import resolve_limit
+
     typestore()  # the install hint first
     from rosbags.rosbag2 import Reader
 
@@ -115,85 +123,57 @@ def _open_reader(path: Path):
         raise MapFormatError(f"{path}: bag not found")
     if path.is_dir() and not (path / "metadata.yaml").is_file():
         raise MapFormatError(f"{path}: not a rosbag2 directory (no metadata.yaml in it)")
-    _check_mcap_sizes(path)
-    if path.is_dir():  # rosbags parses it with aliases allowed: refuse a YAML bomb first
-        from .yamlsafe import load_yaml
-
+    cap = resolve_limit(cap)
+    with contextlib.ExitStack() as stack:
+        target = prepare_bag(path, cap=cap, stack=stack)
         try:
-            load_yaml((path / "metadata.yaml").read_bytes(), source=f"{path}: metadata.yaml")
-        except ValueError as exc:
-            raise MapFormatError(str(exc)) from None
-    try:
-        reader = Reader(path)
-        reader.open()
-    except Exception as exc:  # rosbags raises its own errors, sqlite/apsw ones, struct/zstd ones
-        salvaged = _salvage_topics(path)
-        where = (_describe_topics(salvaged) if salvaged else "no topic list could be read from it")
-        why = _why(exc).replace(str(path) + os.sep, "").replace(f"'{path}'", "it").replace(str(path), "it")
-        raise MapFormatError(f"{path}: cannot read the bag, it is truncated or damaged ({why}); {where}") from None
-    return reader
-
-
-MAX_UNPACKED_BYTES = 1 << 30
-"""Largest total a bag's compressed MCAP chunks may declare they unpack to [bytes] (1 GiB: a
-25-million-cell map is 25 MB; this refuses a decompression bomb before anything is unpacked)."""
-
-
-def _check_mcap_sizes(path: Path) -> None:
-    """Refuse MCAP files whose chunks declare more than :data:`MAX_UNPACKED_BYTES` unpacked, read
-    from the chunk headers alone (the top-level records are walked, chunk bodies skipped)."""
-    import struct
-
-    files = sorted(path.glob("*.mcap")) if path.is_dir() else ([path] if path.suffix.lower() == ".mcap" else [])
-    for f in files:
-        total = 0
+            reader = Reader(target)
+            reader.open()
+        except Exception as exc:  # rosbags raises its own errors, sqlite/apsw ones, struct/zstd ones
+            salvaged = _salvage_topics(path, cap)
+            where = (_describe_topics(salvaged) if salvaged else "no topic list could be read from it")
+            why = _why(exc)
+            for p in dict.fromkeys((str(target), str(path))):
+                why = why.replace(p + os.sep, "").replace(f"'{p}'", "it").replace(p, "it")
+            raise MapFormatError(f"{path}: cannot read the bag, it is truncated or damaged ({why}); {where}") from None
         try:
-            with open(f, "rb") as fh:
-                if fh.read(8)[:5] != b"\x89MCAP":
-                    continue
-                while True:
-                    head = fh.read(9)
-                    if len(head) < 9:
-                        break
-                    op, n = head[0], struct.unpack_from("<Q", head, 1)[0]
-                    if op == 0x06 and n >= 24:
-                        start_end_size = fh.read(24)
-                        if len(start_end_size) < 24:
-                            break
-                        total += struct.unpack_from("<Q", start_end_size, 16)[0]
-                        fh.seek(n - 24, os.SEEK_CUR)
-                    else:
-                        fh.seek(n, os.SEEK_CUR)
-                    if total > MAX_UNPACKED_BYTES:
-                        raise MapFormatError(f"{path}: its MCAP chunks unpack to more than {MAX_UNPACKED_BYTES >> 20} MiB; "
-                                             "refused before unpacking")
-        except OSError:
-            continue  # unreadable: the reader says so
+            yield reader
+        finally:
+            reader.close()
 
 
-def _salvage_topics(path: Path) -> dict[str, tuple[str, int]]:
+SALVAGE_BYTES = 64 * 1024 * 1024
+"""Most bytes of a damaged storage file read to find its topics [bytes]."""
+
+
+def _salvage_topics(path: Path, cap: int) -> dict[str, tuple[str, int]]:
     """Best-effort ``{topic: (type, count)}`` of a bag rosbags cannot open: from a directory's
-    ``metadata.yaml``, else the schema and channel records readable from a truncated MCAP file's
-    start, else the topics table of a damaged sqlite3 file (counts -1 where unknown). Never raises."""
+    ``metadata.yaml``, else the schema and channel records readable from the first
+    :data:`SALVAGE_BYTES` of a truncated MCAP file (unpacking at most the bag's budget), else the
+    topics table of a damaged sqlite3 file (counts -1 where unknown). Only files inside the bag
+    folder are read (:func:`core.io.bagcheck.bag_files`). Never raises."""
+    from .bagcheck import Budget, bag_files, read_metadata
+
     try:
         if path.is_dir():
-            from .yamlsafe import load_yaml
-
-            doc = load_yaml((path / "metadata.yaml").read_bytes(), source="metadata.yaml")
-            info = doc["rosbag2_bagfile_information"]
+            info = read_metadata(path)
             out = {}
             for t in info.get("topics_with_message_count") or []:
                 md = t["topic_metadata"]
                 out[str(md["name"])] = (str(md["type"]), int(t.get("message_count", -1)))
             if out:
                 return dict(sorted(out.items()))
-            files = [path / f for f in info.get("relative_file_paths") or []]
+            files = bag_files(path, info)
         else:
             files = [path]
         out = {}
+        budget = Budget(cap)
         for f in files:
+            if not f.is_file():
+                continue
             if f.suffix.lower() == ".mcap":
-                out.update(_mcap_channels(f.read_bytes()))
+                with open(f, "rb") as fh:
+                    out.update(_mcap_channels(fh.read(SALVAGE_BYTES), budget))
             elif f.suffix.lower() == ".db3":
                 import sqlite3
 
@@ -208,9 +188,13 @@ def _salvage_topics(path: Path) -> dict[str, tuple[str, int]]:
         return {}
 
 
-def _mcap_channels(buf: bytes) -> dict[str, tuple[str, int]]:
-    """Topics (count -1) of the complete schema/channel records at an MCAP file's start."""
+def _mcap_channels(buf: bytes, budget: Any) -> dict[str, tuple[str, int]]:
+    """Topics (count -1) of the complete schema/channel records at an MCAP file's start. A chunk
+    is unpacked only as far as it declares and what is left of ``budget`` allows
+    (:func:`core.io.bagcheck.unpack_bounded`), so a damaged chunk cannot unpack more."""
     import struct
+
+    from .bagcheck import unpack_bounded
 
     def walk(b: bytes, pos: int, schemas: dict, out: dict) -> None:
         while pos + 9 <= len(b):
@@ -233,16 +217,10 @@ def _mcap_channels(buf: bytes) -> dict[str, tuple[str, int]]:
                 ln = struct.unpack_from("<I", body, 28)[0]
                 comp = body[32: 32 + ln].decode()
                 data = body[32 + ln + 8:]
-                if comp == "zstd":  # a streaming decompressor also yields a cut frame's first part
-                    try:
-                        from compression import zstd  # Python 3.14
-                    except ImportError:
-                        from backports import zstd
-                    data = zstd.ZstdDecompressor().decompress(data)
-                elif comp == "lz4":
-                    import lz4.frame
-
-                    data = lz4.frame.LZ4FrameDecompressor().decompress(data)
+                if comp in ("zstd", "lz4"):  # a cut frame's first part is unpacked too
+                    limit = min(size, budget.left)
+                    data, _more = unpack_bounded(data, comp, limit)
+                    budget.used += len(data)
                 elif comp:
                     continue
                 walk(data[:size], 0, schemas, out)
@@ -274,18 +252,16 @@ def _describe_topics(topics: dict[str, tuple[str, int]]) -> str:
     return "topics in the bag: " + ", ".join(f"{t} ({ty}{count(n)})" for t, (ty, n) in topics.items())
 
 
-def bag_topics(path: str | Path) -> dict[str, tuple[str, int]]:
-    """``{topic: (message type, message count)}`` of a bag, sorted by topic."""
-    reader = _open_reader(Path(path))
-    try:
+def bag_topics(path: str | Path, *, max_cells: int | None = None) -> dict[str, tuple[str, int]]:
+    """``{topic: (message type, message count)}`` of a bag, sorted by topic; ``max_cells`` (None:
+    the cap in force) sets the unpacking budget (:func:`core.io.limits.unpack_budget`)."""
+    with _open_reader(Path(path), max_cells) as reader:
         return _topics_of(reader)
-    finally:
-        reader.close()
 
 
-def grid_topics(path: str | Path) -> list[str]:
+def grid_topics(path: str | Path, *, max_cells: int | None = None) -> list[str]:
     """The bag's ``nav_msgs/msg/OccupancyGrid`` topics that hold at least one message."""
-    return [t for t, (ty, n) in bag_topics(path).items() if ty == OCCUPANCY_GRID and n > 0]
+    return [t for t, (ty, n) in bag_topics(path, max_cells=max_cells).items() if ty == OCCUPANCY_GRID and n > 0]
 
 
 def _check_thresh(occupied_thresh: float, free_thresh: float) -> None:
@@ -294,6 +270,39 @@ def _check_thresh(occupied_thresh: float, free_thresh: float) -> None:
             raise MapFormatError(f"{name} must be in [0, 1], got {v!r}")
     if not free_thresh < occupied_thresh:
         raise MapFormatError(f"free_thresh ({free_thresh}) must be smaller than occupied_thresh ({occupied_thresh})")
+
+
+def _messages(reader: Any, conns: list, *, path: Path, topic: str, cap: int) -> Iterator[tuple[Any, int, bytes]]:
+    """``reader.messages(conns)``, except that a message-compressed bag's messages are unpacked
+    here, each to at most one grid of the cap (``cap + 4096`` bytes) and all of them within the
+    bag's unpacking budget (:func:`core.io.limits.unpack_budget`), not by ``rosbags`` unbounded."""
+    if reader.compression_mode != "message":
+        yield from reader.messages(connections=conns)
+        return
+    from .bagcheck import Budget, UnpackRefused, unpack_bounded
+
+    storages = getattr(reader.storage, "storages", None)
+    if storages is None or reader.compression_format != "zstd":
+        raise MapFormatError(f"{path}: message-compressed bags ({reader.compression_format}) cannot be read here")
+    budget = Budget(cap)
+    one = cap + 4096  # one byte per cell plus a header
+    for storage in storages:
+        mine = [c for c in storage.connections if c.topic == topic and c.msgtype == OCCUPANCY_GRID]
+        if not mine:
+            continue
+        for conn, t_ns, data in storage.messages(mine):
+            limit = min(one, budget.left)
+            raw, more = unpack_bounded(data, "zstd", limit, strict=True)
+            if more:
+                if limit == one:
+                    msg = (f"{path}: a compressed {topic!r} message unpacks to more than {one:,} bytes, more than a grid "
+                           f"of the cap of {cap:,} cells holds; refused after unpacking {one:,} bytes of it")
+                else:
+                    msg = (f"{path}: the compressed {topic!r} messages unpack to more than {budget.describe()}; "
+                           f"refused after unpacking {budget.used + limit:,} bytes")
+                raise UnpackRefused(msg, unpacked=budget.used + limit + 1, budget=budget.limit, over_budget=True)
+            budget.used += len(raw)
+            yield conn, t_ns, raw
 
 
 def load_bag_map(
@@ -321,8 +330,7 @@ def load_bag_map(
     _check_thresh(occupied_thresh, free_thresh)
     if time_s is not None and not (isinstance(time_s, (int, float)) and math.isfinite(time_s) and time_s >= 0):
         raise MapFormatError(f"map time must be a number of seconds >= 0 after the bag's start, got {time_s!r}")
-    reader = _open_reader(path)
-    try:
+    with _open_reader(path, cap) as reader:
         topics = _topics_of(reader)
         if topic not in topics:
             grids = [t for t, (ty, _n) in topics.items() if ty == OCCUPANCY_GRID]
@@ -339,7 +347,7 @@ def load_bag_map(
         chosen: tuple[int, bytes] | None = None
         first_ns: int | None = None
         try:
-            for _conn, t_ns, raw in reader.messages(connections=conns):
+            for _conn, t_ns, raw in _messages(reader, conns, path=path, topic=topic, cap=cap):
                 first_ns = t_ns if first_ns is None else min(first_ns, t_ns)
                 if cutoff is not None and t_ns > cutoff:
                     continue
@@ -349,8 +357,6 @@ def load_bag_map(
             raise
         except Exception as exc:
             raise MapFormatError(f"{path}: the bag is truncated or damaged ({_why(exc)}); {_describe_topics(topics)}") from None
-    finally:
-        reader.close()
     if chosen is None:
         if first_ns is None:
             raise MapFormatError(f"{path}: topic {topic!r} has no messages; {_describe_topics(topics)}")
