@@ -708,13 +708,15 @@ def test_spray_out_bag_stations_and_coverage(tmp_path, capsys):
     assert {0, 2} <= set(got)  # some good, some uncovered on this roadway
 
 
-def test_mcap_chunks_declaring_a_huge_unpacked_size_are_refused(capsys, tmp_path, monkeypatch):
+def test_mcap_chunks_declaring_more_than_the_unpacking_budget_are_refused(capsys, tmp_path, monkeypatch):
+    from core.io import limits
+
     g = GridMap(np.zeros((40, 40), bool))
     with rb.BagWriter(tmp_path / "b") as b:
         b.write("/map", rb.grid_to_occupancy_grid(g), 10**9, latched=True)
     assert load_map(tmp_path / "b").shape == (40, 40)
-    monkeypatch.setattr(rb, "MAX_UNPACKED_BYTES", 1000)  # the 1.6 kB grid's chunk declares more than that
-    err = _one_line_exit_2(capsys, "plan", tmp_path / "b", "--start", "1,1", "--goal", "5,5")
-    assert "unpack to more than" in err
-    err = _one_line_exit_2(capsys, "plan", tmp_path / "b" / "b.mcap", "--start", "1,1", "--goal", "5,5")
-    assert "unpack to more than" in err
+    monkeypatch.setattr(limits, "MIN_UNPACK_BUDGET", 1000)  # with --max-cells 10: a 1,000-byte budget
+    for bag in (tmp_path / "b", tmp_path / "b" / "b.mcap"):  # the 1.6 kB grid's chunk declares more than that
+        err = _one_line_exit_2(capsys, "plan", bag, "--start", "1,1", "--goal", "5,5", "--max-cells", "10")
+        assert "b.mcap: the MCAP chunk at byte" in err and "budget of 1,000 bytes" in err
+        assert "refused before unpacking" in err and "--max-cells" in err

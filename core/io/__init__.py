@@ -8,7 +8,8 @@
   ``nav_msgs/OccupancyGrid`` of a rosbag2 folder or ``.mcap``/``.db3`` file; optional ``rosbags``).
   Every reader rejects a bad file with a :class:`MapFormatError` naming the file and what is wrong.
 * Hardening shared by every reader and writer: one cell cap checked from headers before anything
-  is decoded (:mod:`~core.io.limits`, :class:`MapTooLarge`), YAML without aliases
+  is decoded (:mod:`~core.io.limits`, :class:`MapTooLarge`), a bag's unpacking budget derived from
+  it and checked before anything is unpacked (:mod:`~core.io.bagcheck`), YAML without aliases
   (:mod:`~core.io.yamlsafe`), atomic writes (:mod:`~core.io.atomic`).
 """
 

@@ -98,11 +98,11 @@ class _Over(Exception):
 def _decompressor(compression: str) -> Any:
     if compression == "zstd":
         try:
-            from compression import zstd  # type: ignore[import-not-found]  # Python 3.14
+            from compression import zstd  # Python 3.14
         except ImportError:
             from backports import zstd
         return zstd.ZstdDecompressor()
-    import lz4.frame  # type: ignore[import-untyped]
+    import lz4.frame
 
     return lz4.frame.LZ4FrameDecompressor()
 
