@@ -146,6 +146,7 @@ class StudioApp:
 
             map_spec = str(asset_path(DEFAULT_MAP))
         self.map_spec = str(map_spec)
+        self.map_options: dict = dict(map_options or {})  # the Map tab re-reads the map file with them
         # a bad map fails here, before the server starts; map_options: load_map's map_topic/map_time_s (bags)
         self.initial_grid: GridMap = load_map(self.map_spec, **(map_options or {}))
         for k in ("format", "source"):

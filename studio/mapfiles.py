@@ -22,6 +22,7 @@ import shutil
 import tempfile
 import zipfile
 from pathlib import Path, PurePosixPath
+from typing import Callable
 
 
 from core.grid import GridMap
@@ -137,6 +138,8 @@ class UploadCollector:
         self._pending_yaml: Path | None = None
         self._pending_bag: Path | None = None
         self._pending_label = ""
+        self.last_reread: Callable[[int | None], GridMap] | None = None
+        """Reads the last ROS map loaded again with an ``unknown_value`` (None for other maps)."""
         self.bag_topics: list[str] = []
         """OccupancyGrid topics of the last uploaded bag, when it has several (else empty)."""
 
@@ -233,6 +236,14 @@ class UploadCollector:
             raise MapFormatError(self._named(str(exc), path, label or path.name)) from None
         if not grid.name:
             grid = dataclasses.replace(grid, name=path.stem)
+        self.last_reread = None
+        if path.suffix.lower() in (".yaml", ".yml"):
+            def reread(unknown_value: int | None, path: Path = path, label: str | None = label) -> GridMap:
+                from core.io import load_map as load
+
+                return self._load(path, lambda p: load(p, unknown_value=unknown_value), label=label)
+
+            self.last_reread = reread
         return grid
 
     def _add_zip(self, base: str, content: bytes) -> tuple[GridMap | None, str]:

@@ -50,7 +50,7 @@ from core.robot import RobotParams
 from core.safety.profile import SafetyParams, safety_model
 
 __all__ = [
-    "PlacedObstacle", "MapState", "Session", "MODES", "default_endpoints", "map_warnings", "new_session_id",
+    "PlacedObstacle", "MapState", "Session", "MODES", "default_endpoints", "map_warnings", "SLAM_GREY_SWITCH", "new_session_id",
     "new_secret", "session_id_from_secret", "secret_digest", "is_secret",
 ]
 
@@ -514,9 +514,15 @@ class Session:
             g = self.grid
             return self.apply(MapState(g.with_occupancy(np.zeros(g.shape, bool)), self.start, self.goal, ()), "clear")
 
-    def load(self, grid: GridMap, label: str, *, keep_endpoints: bool = False) -> bool:
+    def load(self, grid: GridMap, label: str, *, keep_endpoints: bool = False,
+             reread: Callable[[int | None], GridMap] | None = None) -> bool:
         """Replace the map (undoable); start and goal from the map's meta unless kept and valid.
-        The map's ``meta["warnings"]`` (e.g. SLAM grey read as free) become notices."""
+        The map's ``meta["warnings"]`` (e.g. SLAM grey read as free) become notices.
+
+        ``reread(unknown_value)`` reads the same map file again with ``unknown_value`` (None: the
+        thresholds decide), for the Map tab's *Read SLAM grey as unknown* switch; it is kept in
+        ``extras["map_reread"]`` until the next load (None: the map is not from a file)."""
+        self.extras["map_reread"] = reread
         with self.lock:
             s, g = default_endpoints(grid, robot=self.robot)
             if keep_endpoints and self.start is not None and grid.is_free(self.start):
@@ -644,11 +650,30 @@ def _same_state(a: MapState, b: MapState) -> bool:
     )
 
 
+SLAM_GREY_SWITCH = "Read SLAM grey as unknown"
+"""The Map tab's switch that re-reads a ROS map with ``unknown_value=205``."""
+_STUDIO_FIXES = {"unknown_value": f"switch on '{SLAM_GREY_SWITCH}' in the Map tab"}
+"""How the studio offers each load option a loader warning's fix names (its switch, not a flag)."""
+
+
 def map_warnings(grid: GridMap) -> list[str]:
-    """The loader's warnings about ``grid`` (``meta["warnings"]``) as strings."""
+    """The loader's warnings about ``grid`` (``meta["warnings"]``) as strings, each fix
+    (``meta["warning_fixes"]``, :class:`core.io.MapLoadWarning`) worded as the studio's control."""
     w = grid.meta.get("warnings")
     if isinstance(w, str):
-        return [w]
-    if isinstance(w, (list, tuple)):
-        return [str(x) for x in w if str(x).strip()]
-    return []
+        w = [w]
+    if not isinstance(w, (list, tuple)):
+        return []
+    fixes = grid.meta.get("warning_fixes")
+    fixes = list(fixes) if isinstance(fixes, (list, tuple)) else []
+    out = []
+    for i, x in enumerate(w):
+        text = str(x)
+        if not text.strip():
+            continue
+        fix = fixes[i] if i < len(fixes) else None
+        how = _STUDIO_FIXES.get(fix.get("keyword")) if isinstance(fix, dict) else None
+        if how:
+            text += f"; {how} {fix.get('effect', '')}".rstrip()
+        out.append(text)
+    return out

@@ -430,10 +430,84 @@ def test_map_warnings_are_shown_on_load(tmp_path):
     notes = []
     sess.on("notify", lambda **kw: notes.append(kw))
     assert sess.load(g, "slam")
-    assert [n["body"] for n in notes if n["title"] == "Map warning"] == list(warns)
-    assert h.warnings.visible and "205" in h.warnings.content
+    (body,) = [n["body"] for n in notes if n["title"] == "Map warning"]
+    # the loader's fact, with the fix worded as the studio's own switch (not a CLI flag or a keyword)
+    assert body.startswith(warns[0]) and "switch on 'Read SLAM grey as unknown' in the Map tab" in body
+    assert "--unknown-value" not in body and "unknown_value=" not in body
+    assert h.warnings.visible and "205" in h.warnings.content and "Read SLAM grey as unknown" in h.warnings.content
     sess.load(room(), "room")
     assert not h.warnings.visible
+
+
+def _slam_files(folder):
+    from PIL import Image
+
+    px = np.full((40, 60), 205, np.uint8)
+    px[10:30, 10:50] = 254
+    px[10, 10:50] = px[29, 10:50] = 0
+    Image.fromarray(px).save(folder / "slam.pgm")
+    (folder / "slam.yaml").write_text("image: slam.pgm\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 0\n"
+                                      "occupied_thresh: 0.65\nfree_thresh: 0.25\n")
+    return folder / "slam.yaml"
+
+
+def test_slam_grey_switch_rereads_the_map_file_and_follows_the_map(tmp_path):
+    from core.io import load_map
+    from studio.panels import map as map_panel
+
+    yaml_path = _slam_files(tmp_path)
+    grey = load_map(yaml_path, unknown_value=205)
+    sess = session_for(room(), (10, 20), (50, 20))
+    sess.gui = FakeGui()
+    h = map_panel.build(sess)
+    notes = []
+    sess.on("notify", lambda **kw: notes.append(kw))
+    # a generated map is not a ROS file: the switch says so and stays off
+    h.slam_grey.set(True)
+    assert not h.slam_grey.value and "only a map read from a ROS map file" in notes[-1]["body"]
+    assert sess.grid.name == "room"
+    # a ROS map loaded by spec (a preset or a path): read by its thresholds, then re-read with 205 unknown
+    map_panel._load_spec(sess, str(yaml_path), "slam.yaml")
+    assert not h.slam_grey.value and not sess.grid.has_unknown
+    h.slam_grey.set(True)
+    assert np.array_equal(sess.grid.unknown, grey.unknown) and sess.grid.meta["ros"]["unknown_value"] == 205
+    assert not map_panel.warnings_markdown(sess.grid) and not h.warnings.visible
+    assert notes[-1]["title"] == "Map re-read"
+    h.slam_grey.set(False)  # back to the thresholds' reading, the warning with it
+    assert not sess.grid.has_unknown and h.warnings.visible
+    sess.undo()  # each re-read is one undoable load; the switch follows the map shown
+    assert sess.grid.has_unknown and h.slam_grey.value
+    sess.load(room(), "room")
+    assert not h.slam_grey.value
+
+
+def test_slam_grey_switch_on_an_upload_and_on_the_map_the_studio_opened_with(tmp_path):
+    from types import SimpleNamespace
+
+    from core.io import load_map
+    from studio.panels import map as map_panel
+
+    yaml_path = _slam_files(tmp_path)
+    grey = load_map(yaml_path, unknown_value=205)
+    # the studio's own map (spraypath studio slam.yaml): re-read with the command's options
+    app = SimpleNamespace(initial_grid=load_map(yaml_path), map_spec=str(yaml_path), map_options={"map_topic": "/map"})
+    sess = Session(MapState(app.initial_grid, (12, 15), (45, 15)), session_id="robottest02")
+    sess.app = app
+    sess.gui = FakeGui()
+    h = map_panel.build(sess)
+    h.slam_grey.set(True)
+    assert np.array_equal(sess.grid.unknown, grey.unknown)
+    # an upload of the YAML and its image: re-read from the uploaded copy
+    sess2 = session_for(room(), (10, 20), (50, 20))
+    sess2.gui = FakeGui()
+    h2 = map_panel.build(sess2)
+    for name in ("slam.yaml", "slam.pgm"):  # what the browser does: a value, then the upload callbacks
+        h2.upload.value = SimpleNamespace(name=name, content=(tmp_path / name).read_bytes())
+        for cb in h2.upload._click:
+            cb(None)
+    assert sess2.grid.shape == (40, 60) and not sess2.grid.has_unknown
+    h2.slam_grey.set(True)
+    assert np.array_equal(sess2.grid.unknown, grey.unknown) and sess2.grid.meta["ros"]["unknown_value"] == 205
 
 
 # ------------------------------------------------------------------ (h) the map frame

@@ -19,6 +19,7 @@ from .dispatch import list_presets as list_presets
 from .dispatch import load_map as load_map
 from .dispatch import save_map as save_map
 from .errors import MapFormatError as MapFormatError
+from .errors import MapLoadWarning as MapLoadWarning
 from .errors import MapTooLarge as MapTooLarge
 from .limits import DEFAULT_MAX_CELLS as DEFAULT_MAX_CELLS
 from .limits import cell_limit as cell_limit

@@ -21,8 +21,9 @@ Semantics follow Nav2's ``nav2_map_server/src/map_io.cpp`` (``loadMapYaml``, ``l
 * SLAM tools (gmapping, slam_toolbox, cartographer's saver) write unknown space as grey 205, whose
   ``p = 0.196`` reads as *free* under a ``free_thresh`` above 0.196 (e.g. Nav2's depot map's 0.25).
   When such pixels cover more than :data:`UNKNOWN_GREY_WARN_FRACTION` of the image, the loader warns
-  once (:class:`UnknownGreyWarning`, also kept in ``meta["warnings"]``), and
-  ``unknown_value=205`` reads that exact value as unknown whatever the thresholds say.
+  once (:class:`UnknownGreyWarning`, also kept in ``meta["warnings"]``, its fix in
+  ``meta["warning_fixes"]``), and ``unknown_value=205`` reads that exact value as unknown whatever
+  the thresholds say.
 * Image rows run top-down; ``y = 0`` is the image's *bottom* row, so the centre of cell ``(x, y)``
   is ``origin + (x + 0.5, y + 0.5) * resolution``.
 
@@ -46,7 +47,7 @@ import numpy as np
 
 from ..grid import GridMap
 from .atomic import atomic_write_many
-from .errors import MapFormatError, MapTooLarge
+from .errors import MapFormatError, MapLoadWarning, MapTooLarge
 from .image import _stored_json, brightness, pgm_bytes, read_image_channels
 from .meta import check_meta_cells, meta_cell, meta_from_json, meta_to_json
 from .yamlsafe import MAX_YAML_BYTES, YAMLRefused, load_yaml
@@ -61,8 +62,9 @@ UNKNOWN_GREY_WARN_FRACTION = 0.02
 """Warn when pixels of value 205 that read as free cover more than this share of the image."""
 
 
-class UnknownGreyWarning(UserWarning):
-    """A map's thresholds read SLAM's unknown grey (205) as free space."""
+class UnknownGreyWarning(MapLoadWarning):
+    """A map's thresholds read SLAM's unknown grey (205) as free space; its ``fix`` is
+    ``unknown_value=205`` (:class:`~core.io.errors.MapLoadWarning`)."""
 
 ROS_SUFFIXES = (".yaml", ".yml")
 """File name endings read and written as ROS map_server YAML."""
@@ -230,6 +232,7 @@ def load_ros_map(
         occupied_thresh=p["occupied_thresh"], free_thresh=p["free_thresh"],
     )
     warnings_list: list[str] = []
+    fixes: list[dict | None] = []
     grey = None
     if colour.shape[2] == 1 and maxval == 255 and p["mode"] != "raw":
         grey = colour[:, :, 0] == SLAM_UNKNOWN_VALUE
@@ -243,13 +246,14 @@ def load_ros_map(
     elif grey is not None:
         share = float((grey & ~unknown & ~occupied).mean())
         if share > UNKNOWN_GREY_WARN_FRACTION:
-            msg = (f"{path.name}: {share:.0%} of the pixels have value {SLAM_UNKNOWN_VALUE}, the grey SLAM tools write "
-                   f"for unknown space, and this map's free_thresh {p['free_thresh']:g} reads them as FREE; "
-                   f"pass --unknown-value {SLAM_UNKNOWN_VALUE} to read them as unknown")
-            warnings_list.append(msg)
+            fact = (f"{path.name}: {share:.0%} of the pixels have value {SLAM_UNKNOWN_VALUE}, the grey SLAM tools write "
+                    f"for unknown space, and this map's free_thresh {p['free_thresh']:g} reads them as FREE")
+            fix = {"keyword": "unknown_value", "value": SLAM_UNKNOWN_VALUE, "effect": "to read them as unknown"}
+            warnings_list.append(fact)
+            fixes.append(fix)
             import warnings as _w
 
-            _w.warn(msg, UnknownGreyWarning, stacklevel=2)
+            _w.warn(UnknownGreyWarning(fact, fix=fix), stacklevel=2)
     n_unknown = int(unknown.sum())
     if not unknown_is_obstacle:
         unknown = np.zeros_like(unknown)
@@ -269,6 +273,7 @@ def load_ros_map(
     meta.pop("origin_yaw_rad", None)
     if warnings_list:
         meta["warnings"] = warnings_list
+        meta["warning_fixes"] = fixes
     meta["format"] = "ros"
     meta["source"] = str(path)
     meta["ros"] = {
@@ -322,6 +327,7 @@ def save_ros_map(grid: GridMap, path: str | Path) -> tuple[Path, Path]:
 
     meta = meta_to_json(grid.meta)
     meta.pop("warnings", None)
+    meta.pop("warning_fixes", None)
     yaw = float(meta.pop("origin_yaw_rad", 0.0) or 0.0) or grid.yaw_rad
     start, goal = meta.pop("start", None), meta.pop("goal", None)
     doc: dict[str, Any] = {

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-__all__ = ["check_out_dir", "nonnegative_int"]
+__all__ = ["check_out_dir", "nonnegative_int", "cli_warning_text", "print_load_warnings"]
 
 
 def nonnegative_int(value: int, option: str) -> int:
@@ -31,3 +31,24 @@ def check_out_dir(path: str | os.PathLike, option: str = "--out") -> Path:
         reason = exc.strerror or exc.__class__.__name__
         raise ValueError(f"{option} {str(folder)!r}: cannot write there ({reason})") from None
     return folder
+
+
+def cli_warning_text(warning: object) -> str:
+    """A loader warning worded for the command line: a :class:`core.io.MapLoadWarning`'s fact with
+    its fix as the command's flag (``pass --unknown-value 205 to read them as unknown``), any other
+    warning as its text."""
+    fact, fix = getattr(warning, "fact", None), getattr(warning, "fix", None)
+    if fact is None:
+        return str(warning)
+    if not fix:
+        return str(fact)
+    flag = "--" + str(fix["keyword"]).replace("_", "-")
+    return f"{fact}; pass {flag} {fix['value']} {fix['effect']}"
+
+
+def print_load_warnings(caught: list, command: str) -> None:
+    """Print each warning caught while loading a map once, as ``spraypath COMMAND: warning: ...``."""
+    import sys
+
+    for text in dict.fromkeys(cli_warning_text(w.message) for w in caught):
+        print(f"spraypath {command}: warning: {text}", file=sys.stderr)

@@ -15,11 +15,10 @@ A ``--params`` file is a YAML mapping ``section: {field: value}``; ``--set`` win
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["add_param_options", "sections_for", "params_from_args", "SECTION_HELP"]
+__all__ = ["add_param_options", "add_unknown_value_option", "sections_for", "params_from_args", "SECTION_HELP"]
 
 SECTION_HELP = {
     "robot": "core.robot.RobotParams: footprint (radius_m, margin_m) and speed limits",
@@ -68,9 +67,7 @@ def add_param_options(p: argparse.ArgumentParser, command: str) -> None:
                    help="safety margin on top of the radius [m] (default 0.1)")
     g.add_argument("--unknown", choices=("obstacle", "free"), default=None,
                    help="plan unknown (unmapped) cells as obstacles (default) or as free space")
-    g.add_argument("--unknown-value", metavar="V", type=str, default=None,
-                   help="read ROS map pixels of exactly this value as unknown whatever the YAML's thresholds "
-                        "say (205 is SLAM's unknown grey)")
+    add_unknown_value_option(g)
     secs = sections_for(command)
     g.add_argument("--set", metavar="SECTION.FIELD=VALUE", action="append", default=[], dest="set_params",
                    help="set any parameter field, repeatable; sections: " + ", ".join(secs)
@@ -79,6 +76,13 @@ def add_param_options(p: argparse.ArgumentParser, command: str) -> None:
                    help="a YAML file of {section: {field: value}}; --set wins over it")
     g.add_argument("--list-params", action="store_true",
                    help="list every section and field with its default and unit, then exit")
+
+
+def add_unknown_value_option(p: Any) -> None:
+    """``--unknown-value V`` (``plan``, ``track``, ``spray``, ``convert``, ``studio``: one meaning)."""
+    p.add_argument("--unknown-value", metavar="V", type=str, default=None,
+                   help="read ROS map pixels of exactly this value as unknown whatever the YAML's thresholds "
+                        "say (205 is SLAM's unknown grey)")
 
 
 def list_params(command: str) -> str:
@@ -229,12 +233,9 @@ def load_map_for_cli(args: argparse.Namespace, command: str):
         warnings.simplefilter("always")
         grid = load_map(args.map, unknown_value=unknown_value(args), map_topic=getattr(args, "map_topic", "/map"),
                         map_time_s=getattr(args, "map_time", None))  # a bag's topic and time (--map-topic/--map-time)
-    seen = set()
-    for w in caught:
-        msg = str(w.message)
-        if msg not in seen:
-            seen.add(msg)
-            print(f"spraypath {command}: warning: {msg}", file=sys.stderr)
+    from ._common import print_load_warnings
+
+    print_load_warnings(caught, command)
     return grid
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ._bagopts import add_map_source_options, map_source_kwargs
+from ._params import add_unknown_value_option
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -21,22 +22,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="treat unknown cells of a ROS map or bag as free (default: obstacles)")
     p.add_argument("--threshold", type=float, default=0.5, metavar="T",
                    help="for image input: brightness in [0, 1] below which a pixel is an obstacle (default 0.5)")
+    add_unknown_value_option(p)
     add_map_source_options(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    import sys
     import warnings
 
     from core.io import describe_map, load_map, save_map
 
+    from ._common import print_load_warnings
+    from ._params import unknown_value
+
     with warnings.catch_warnings(record=True) as caught:  # a loader warning is one line, as in plan/track
         warnings.simplefilter("always")
         grid = load_map(args.input, unknown_is_obstacle=not args.unknown_free, image_threshold=args.threshold,
-                        **map_source_kwargs(args))
-    for msg in dict.fromkeys(str(w.message) for w in caught):
-        print(f"spraypath convert: warning: {msg}", file=sys.stderr)
+                        unknown_value=unknown_value(args), **map_source_kwargs(args))
+    print_load_warnings(caught, "convert")
     written = save_map(grid, args.output)
     print(f"wrote {', '.join(str(p) for p in written)}: {describe_map(grid)}")
     return 0

@@ -7,6 +7,7 @@ import sys
 import time
 
 from ._bagopts import add_map_source_options, map_source_kwargs
+from ._params import add_unknown_value_option, unknown_value
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,6 +34,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--workspace", default=None, metavar="DIR",
                    help="autosave folder (default ~/.spraypath/workspace or $SPRAYPATH_WORKSPACE)")
     p.add_argument("--no-autosave", action="store_true", help="do not save or restore workspaces")
+    add_unknown_value_option(p)
     add_map_source_options(p)
     p.set_defaults(func=run)
 
@@ -64,8 +66,25 @@ def run(args: argparse.Namespace) -> int:
     from studio.app import StudioApp
     from studio.guard import is_loopback_host
 
-    app = StudioApp(args.map, host=args.host, port=args.port, workspace=args.workspace, autosave=not args.no_autosave,
-                    token=args.token, allowed_hosts=tuple(args.allow_host), map_options=map_source_kwargs(args))
+    import warnings
+
+    from ._common import print_load_warnings
+
+    from core.io import MapLoadWarning
+
+    options = {**map_source_kwargs(args), "unknown_value": unknown_value(args)}
+    caught: list = []
+    try:
+        with warnings.catch_warnings(record=True) as caught:  # the map's warnings: one line each, CLI wording
+            warnings.simplefilter("always")
+            app = StudioApp(args.map, host=args.host, port=args.port, workspace=args.workspace,
+                            autosave=not args.no_autosave, token=args.token, allowed_hosts=tuple(args.allow_host),
+                            map_options=options)
+    finally:  # also when the studio cannot start: the map's warning may be why
+        print_load_warnings([w for w in caught if isinstance(w.message, MapLoadWarning)], "studio")
+        for w in caught:  # anything else as Python shows it
+            if not isinstance(w.message, MapLoadWarning):
+                warnings.showwarning(w.message, w.category, w.filename, w.lineno)
 
     def _term(_signum, _frame) -> None:  # SIGTERM flushes the autosave like Ctrl+C
         raise KeyboardInterrupt

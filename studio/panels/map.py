@@ -8,10 +8,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from ..mapfiles import UploadCollector, map_npz_bytes, map_zip_bytes, safe_stem
-from ..session import MODES, map_warnings
+from ..session import MODES, SLAM_GREY_SWITCH, map_warnings
 
 if TYPE_CHECKING:
-    from viser import (GuiButtonHandle, GuiDropdownHandle, GuiMarkdownHandle, GuiNumberHandle, GuiSliderHandle,
+    from viser import (GuiButtonHandle, GuiCheckboxHandle, GuiDropdownHandle, GuiMarkdownHandle, GuiNumberHandle, GuiSliderHandle,
                        GuiUploadButtonHandle)
 
 TAB = "Map"
@@ -26,6 +26,16 @@ obstacle to move it. Plain drag elsewhere orbits, right drag pans, wheel zooms.
 """
 
 
+def _spec_reread(spec: str, options: dict | None = None):
+    """``reread(unknown_value)``: ``load_map(spec, **options)`` with that unknown value."""
+    def reread(unknown_value: int | None) -> Any:
+        from core.io import load_map
+
+        return load_map(spec, **{**(options or {}), "unknown_value": unknown_value})
+
+    return reread
+
+
 def _load_spec(session: Any, spec: str, label: str) -> None:
     from core.io import load_map
 
@@ -34,7 +44,7 @@ def _load_spec(session: Any, spec: str, label: str) -> None:
     try:
         t0 = time.perf_counter()
         grid = load_map(spec)
-        session.load(grid, label)
+        session.load(grid, label, reread=_spec_reread(spec))
         if note is not None:
             note.title, note.body, note.loading, note.with_close_button = "Map loaded", f"{label} ({time.perf_counter() - t0:.1f} s)", False, True
             note.auto_close_seconds = 3.0
@@ -104,6 +114,8 @@ class MapHandles:
     bag_open: GuiButtonHandle
     download_zip: GuiButtonHandle
     download_npz: GuiButtonHandle
+    slam_grey: GuiCheckboxHandle
+    """*Read SLAM grey as unknown*: re-reads the current ROS map file with ``unknown_value=205``."""
     preset: GuiDropdownHandle | None = None
     load_preset: GuiButtonHandle | None = None
     saved: GuiDropdownHandle | None = None
@@ -114,11 +126,67 @@ class MapHandles:
     share_link: GuiMarkdownHandle | None = None
 
 
+def reads_slam_grey_as_unknown(grid: Any) -> bool:
+    """True when ``grid`` is a ROS map read with ``unknown_value=205`` (SLAM's unknown grey)."""
+    from core.io.ros import SLAM_UNKNOWN_VALUE
+
+    ros = grid.meta.get("ros")
+    return isinstance(ros, dict) and ros.get("unknown_value") == SLAM_UNKNOWN_VALUE
+
+
+def _slam_grey_switch(session: Any, gui: Any) -> Any:
+    """The *Read SLAM grey as unknown* switch: re-reads the current map's ROS file (the map the
+    tab opened with, a preset or an upload) with ``unknown_value=205`` or without, as one
+    undoable load; it follows the map shown, and says so when the map is not from a ROS file."""
+    from core.io.ros import SLAM_UNKNOWN_VALUE
+
+    app = getattr(session, "app", None)
+    if "map_reread" not in session.extras and app is not None and session.grid is getattr(app, "initial_grid", None):
+        session.extras["map_reread"] = _spec_reread(app.map_spec, getattr(app, "map_options", None))
+    box = gui.add_checkbox(SLAM_GREY_SWITCH, reads_slam_grey_as_unknown(session.grid),
+                           hint=f"Re-read this ROS map file with pixels of value {SLAM_UNKNOWN_VALUE} (the grey SLAM "
+                                "tools write for unknown space) as unknown, whatever its free_thresh says "
+                                "(the CLI's --unknown-value 205). Undoable.")
+
+    @box.on_update
+    def _(_e) -> None:
+        want = bool(box.value)
+        if want == reads_slam_grey_as_unknown(session.grid):
+            return  # already read so (or the switch following a new map)
+        reread = session.extras.get("map_reread")
+        if reread is None or "ros" not in session.grid.meta:
+            session.notify("SLAM grey", "only a map read from a ROS map file (.yaml + image) can be re-read; "
+                           "this one is not (generated, a bag, another format, or restored from the workspace)",
+                           "warning")
+            box.value = reads_slam_grey_as_unknown(session.grid)
+            return
+        try:
+            grid = reread(SLAM_UNKNOWN_VALUE if want else None)
+        except (ValueError, OSError) as exc:
+            session.notify("Map not re-read", str(exc), "error")
+            box.value = reads_slam_grey_as_unknown(session.grid)
+            return
+        label = f"{grid.name or 'map'}, grey {SLAM_UNKNOWN_VALUE} {'unknown' if want else 'by thresholds'}"
+        if session.load(grid, label, keep_endpoints=True, reread=reread) and want:
+            n = int(grid.meta["ros"].get("unknown_cells", 0))
+            session.notify("Map re-read", f"{grid.name or 'the map'}: pixels of value {SLAM_UNKNOWN_VALUE} read as "
+                           f"unknown ({n:,} unknown cells); undo to go back", "info")
+
+    def _follow(old: Any, new: Any, label: str) -> None:
+        value = reads_slam_grey_as_unknown(new.grid)
+        if box.value != value:
+            box.value = value
+
+    session.on("state", _follow)
+    return box
+
+
 def build(session: Any) -> MapHandles:
     gui = session.gui
     h: dict[str, Any] = {}
     md = warnings_markdown(session.grid)
     h["warnings"] = gui.add_markdown(md, visible=bool(md))
+    h["slam_grey"] = _slam_grey_switch(session, gui)
     if md and session.client is not None:  # the map this tab opens with: say it once, as a notice
         for w in map_warnings(session.grid):
             try:
@@ -258,7 +326,7 @@ def build(session: Any) -> MapHandles:
         h["bag_topic"], h["bag_open"] = bag_topic, bag_open
 
         def _loaded(grid, label: str) -> None:
-            session.load(grid, label)
+            session.load(grid, label, reread=collector.last_reread)
             session.notify("Map uploaded", f"{label}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell", "info")
 
         @up.on_upload
