@@ -71,3 +71,102 @@ def test_studio_takes_unknown_value_and_words_its_warning_for_the_cli(tmp_path, 
     assert "warning:" not in err and "unrecognized arguments" not in err and "workspace" in err
     assert main(argv + ["--unknown-value", "300"]) == 2
     assert "--unknown-value must be a pixel value 0..255, got '300'" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ the no-path message says where and what
+def _plan(occ, start, goal, **kw):
+    from core.grid import GridMap
+    from core.safety.profile import plan_with_profile
+
+    return plan_with_profile(GridMap(occ, resolution=1.0, **kw), start, goal)
+
+
+def test_a_start_the_robot_cannot_leave_is_named_with_numbers_that_do_not_contradict():
+    # the paper's 1 m grid, radius 0.40 m: a move needs more than half a cell of clearance; the
+    # start (3, 3) sits between obstacle columns x = 2 and x = 4, 0.50 m from each
+    occ = np.zeros((20, 20), bool)
+    occ[2:5, 4] = occ[2:5, 2] = True
+    r = _plan(occ, (3, 3), (15, 15))
+    assert not r.success
+    assert r.reason.startswith("no path for a robot of radius 0.40 m: the start (3.50, 3.50) m is 0.50 m from an "
+                               "obstacle; the robot needs more than 0.50 m")
+    assert "0.50 m, the robot needs 0.50 m" not in r.reason and "4.00 m" not in r.reason
+    # the way out of the pocket is a 1-cell gap: 1.00 m across, obstacle edge to obstacle edge
+    assert "narrows to a 1.00 m gap at (3.50, " in r.reason
+
+
+def test_a_gap_is_measured_across_and_a_single_obstacle_is_not_a_gap():
+    occ = np.zeros((20, 20), bool)
+    occ[:, 10] = True
+    occ[9, 10] = False  # a 1-cell door in a wall: 1.00 m wide
+    r = _plan(occ, (3, 3), (15, 15))
+    assert "narrows to a 1.00 m gap at (10.50, 9.50) m (clearance 0.50 m, the robot needs more than 0.50 m)" in r.reason
+    occ[8:11, 10] = False  # a 3-cell door: 3.00 m, wide enough
+    assert _plan(occ, (3, 3), (15, 15)).success
+
+
+def test_the_gap_width_is_exact_on_a_fine_grid():
+    from core.grid import GridMap
+    from core.safety.profile import plan_with_profile
+
+    occ = np.zeros((60, 60), bool)
+    occ[:, 30] = True
+    occ[27:33, 30] = False  # 6 cells of 5 cm
+    r = plan_with_profile(GridMap(occ, resolution=0.05), (10, 30), (50, 30))
+    assert "a 0.30 m gap at (1.5" in r.reason and "(clearance 0.12 m, the robot needs 0.40 m)" in r.reason
+
+
+# ------------------------------------------------------------------ maps without a scale
+def movingai(folder, rows):
+    f = folder / "bench.map"
+    f.write_text(f"type octile\nheight {len(rows)}\nwidth {len(rows[0])}\nmap\n" + "\n".join(rows) + "\n")
+    return f
+
+
+def test_a_map_without_a_scale_says_1_m_per_cell_was_assumed_and_resolution_sets_it(tmp_path, capsys):
+    rows = ["." * 20] * 20
+    rows = [row[:10] + ("@" if y != 9 else ".") + row[11:] for y, row in enumerate(rows)]  # a wall with a 1-cell door
+    f = movingai(tmp_path, rows)
+    g = load_map(f)
+    assert g.resolution == 1.0 and g.meta["resolution_assumed"] is True
+    assert main(["plan", str(f), "--start", "3,3", "--goal", "15,15"]) == 1
+    cap = capsys.readouterr()
+    assert "1 m/cell (assumed: the map stores no scale)" in cap.out
+    (line,) = [x for x in cap.err.splitlines() if x.startswith("no path: ")]
+    assert "(the map stores no scale: 1 m/cell was assumed)" in line
+    assert "--resolution M" in line and "--safety paper" in line
+    # the paper's grid-cell safety does not need the scale
+    assert main(["plan", str(f), "--start", "3,3", "--goal", "15,15", "--safety", "paper"]) == 0
+    capsys.readouterr()
+    # its real scale: 5 m per cell makes the door 5 m wide
+    assert main(["plan", str(f), "--start", "3,3", "--goal", "15,15", "--resolution", "5"]) == 0
+    cap = capsys.readouterr()
+    assert "5 m/cell" in cap.out and "assumed" not in cap.out + cap.err
+    g5 = load_map(f, resolution=5.0)
+    assert g5.resolution == 5.0 and "resolution_assumed" not in g5.meta
+
+
+@pytest.mark.parametrize("bad", ["0", "-1", "nan", "inf", "abc"])
+def test_resolution_is_validated(tmp_path, capsys, bad):
+    f = movingai(tmp_path, ["...", "..."])
+    assert main(["plan", str(f), "--start", "0,0", "--goal", "2,1", "--resolution", bad]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--resolution must be a number of metres per cell > 0" in err
+
+
+def test_resolution_is_refused_for_maps_that_store_their_own(tmp_path, capsys):
+    from core.io import MapFormatError
+
+    yaml_path = slam_yaml(tmp_path)
+    with pytest.raises(MapFormatError, match="stores its own scale"):
+        load_map(yaml_path, resolution=0.1)
+    with pytest.raises(MapFormatError, match="RESOLUTION field"):
+        load_map("random:10:0.1:1", resolution=0.1)
+    with pytest.raises(MapFormatError, match="finite number > 0"):
+        load_map(movingai(tmp_path, ["..."]), resolution=float("nan"))
+    # a plain image has no scale: the option gives it one
+    from PIL import Image
+
+    Image.fromarray(np.full((4, 6), 255, np.uint8)).save(tmp_path / "plain.png")
+    assert load_map(tmp_path / "plain.png").meta["resolution_assumed"] is True
+    assert load_map(tmp_path / "plain.png", resolution=0.2).resolution == 0.2

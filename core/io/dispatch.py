@@ -175,46 +175,70 @@ def _find_preset(name: str) -> Path | None:
     return None
 
 
+SCALED_ONLY = "a resolution is given only to maps that store no scale (a MovingAI .map, a plain .png/.pgm image)"
+
+
 def _load_file(
     path: Path, *, unknown_is_obstacle: bool, image_threshold: float, max_cells: int, unknown_value: int | None = None,
-    map_topic: str = "/map", map_time_s: float | None = None,
+    map_topic: str = "/map", map_time_s: float | None = None, resolution: float | None = None,
 ) -> GridMap:
     suffix = path.suffix.lower()
+    if resolution is not None and suffix not in (".map",) + IMAGE_SUFFIXES:
+        raise MapFormatError(f"{path}: it stores its own scale; {SCALED_ONLY}")
     if suffix in BAG_SUFFIXES or path.is_dir():
         return load_bag_map(path, topic=map_topic, time_s=map_time_s, unknown_is_obstacle=unknown_is_obstacle,
                             max_cells=max_cells)
     if suffix == ".map":
         from .movingai import load_movingai_map
 
-        return load_movingai_map(path, max_cells=max_cells)
+        return load_movingai_map(path, max_cells=max_cells, resolution=resolution)
     if suffix in ROS_SUFFIXES:
         return load_ros_map(path, unknown_is_obstacle=unknown_is_obstacle, unknown_value=unknown_value, max_cells=max_cells)
     if suffix in IMAGE_SUFFIXES:
-        return load_image_map(path, threshold=image_threshold, max_cells=max_cells)
+        grid = load_image_map(path, threshold=image_threshold, max_cells=max_cells)
+        if resolution is not None:
+            if not grid.meta.get("resolution_assumed"):
+                raise MapFormatError(f"{path}: it stores its own scale ({grid.resolution:g} m/cell); {SCALED_ONLY}")
+            grid = load_image_map(path, threshold=image_threshold, max_cells=max_cells, resolution=resolution)
+        return grid
     if suffix == NATIVE_SUFFIX:
         return load_native_map(path, max_cells=max_cells)
     raise MapFormatError(f"{path}: unknown map file type {path.suffix or '(no extension)'!r}. Accepted: {ACCEPTED_FORMS}")
 
 
+def _check_resolution(resolution: object) -> float | None:
+    if resolution is None:
+        return None
+    if isinstance(resolution, (int, float)) and not isinstance(resolution, bool):
+        v = float(resolution)
+        if math.isfinite(v) and v > 0:
+            return v
+    raise MapFormatError(f"resolution must be a finite number > 0 [m/cell], got {resolution!r}")
+
+
 def load_map(
     spec: str | Path, *, unknown_is_obstacle: bool = True, image_threshold: float = 0.5,
     unknown_value: int | None = None, max_cells: int | None = None, map_topic: str = "/map",
-    map_time_s: float | None = None,
+    map_time_s: float | None = None, resolution: float | None = None,
 ) -> GridMap:
     """Load a map from any accepted form (see the module docstring).
 
     ``unknown_is_obstacle`` applies to ROS maps' and bags' unknown cells (False: they are free);
     ``image_threshold`` is the brightness below which an image pixel is an obstacle;
     ``map_topic`` / ``map_time_s`` pick a bag's OccupancyGrid topic and message (seconds after the
-    bag's start; None = the latest), and are ignored for other forms.
+    bag's start; None = the latest), and are ignored for other forms. ``resolution`` [m/cell, finite
+    > 0] gives a map that stores no scale (MovingAI ``.map``, a plain image) its metres per cell;
+    without it such a map is read at 1 m/cell with ``meta["resolution_assumed"]`` True, and any
+    other map refuses it (it has its own scale; a generator spec takes its RESOLUTION field).
     A spec that fits no form raises :class:`MapFormatError` naming it and listing the forms; a map
     with more than ``max_cells`` cells (None: the cap in force, :mod:`core.io.limits`) raises
     :class:`MapTooLarge`, checked from the file's header or the generator's parameters before
     anything is decoded or generated.
     """
     max_cells = resolve_limit(max_cells)
+    resolution = _check_resolution(resolution)
     opts: dict[str, Any] = {"unknown_is_obstacle": unknown_is_obstacle, "image_threshold": image_threshold, "max_cells": max_cells,
-            "unknown_value": unknown_value}
+            "unknown_value": unknown_value, "resolution": resolution}
     if isinstance(spec, Path):
         text = str(spec)
     elif isinstance(spec, str):
@@ -224,6 +248,8 @@ def load_map(
     if not text:
         raise _bad(text, "empty")
     head = text.split(":", 1)[0].lower() if ":" in text else ""
+    if resolution is not None and head in ("random", "tunnel"):
+        raise _bad(text, f"a generator takes its resolution as its RESOLUTION field; {SCALED_ONLY}")
     if head == "random":
         return _load_random(text, max_cells=max_cells)
     if head == "tunnel":

@@ -204,7 +204,7 @@ def load_image_map(
     ``threshold`` in [0, 1] is on the normalised brightness (mean of the colour channels; alpha is
     ignored). ``negate=True`` makes bright pixels obstacles instead. ``resolution`` [m/cell] and
     ``origin`` [m] override what the file stores (a file written by :func:`save_image_map`), else
-    1 m/cell at (0, 0). Rows are flipped: the image's bottom row is ``y = 0``. An image larger
+    1 m/cell at (0, 0) (then ``meta["resolution_assumed"]`` is True). Rows are flipped: the image's bottom row is ``y = 0``. An image larger
     than ``max_cells`` (None: the cap in force, :mod:`core.io.limits`) raises :class:`MapTooLarge`
     before it is decoded.
     """
@@ -221,6 +221,10 @@ def load_image_map(
     meta = meta_from_json(stored.get("meta", {}), source=path)
     check_meta_cells(meta, occ.shape[1], occ.shape[0], source=f"{path}: stored spraypath metadata")
     meta.update({"format": "image", "source": str(path), "image": {"threshold": t, "negate": bool(negate)}})
+    if resolution is None and "resolution" not in stored:
+        meta["resolution_assumed"] = True  # a plain image has no scale: 1 m/cell, and messages say so
+    elif resolution is not None:
+        meta.pop("resolution_assumed", None)
     try:
         yaw = stored.get("yaw_rad", meta.pop("origin_yaw_rad", 0.0))
         ox, oy = (float(v) for v in org)

@@ -81,8 +81,11 @@ def _header_int(path: Path, lines: list[str], i: int, key: str) -> int:
     return value
 
 
-def load_movingai_map(path: str | Path, *, max_cells: int | None = None) -> GridMap:
-    """Read a MovingAI ``.map`` file into a :class:`GridMap` (y = the file's row, 1 m/cell).
+def load_movingai_map(path: str | Path, *, max_cells: int | None = None, resolution: float | None = None) -> GridMap:
+    """Read a MovingAI ``.map`` file into a :class:`GridMap` (y = the file's row).
+
+    The format stores no scale: ``resolution`` [m/cell] gives it one; without it 1 m/cell is
+    assumed and ``meta["resolution_assumed"]`` is True, so messages in metres can say so.
 
     Raises :class:`MapFormatError` naming the file and the problem (bad header, wrong row count
     or width, an unknown character with its line and column); :class:`MapTooLarge` if the header
@@ -134,7 +137,11 @@ def load_movingai_map(path: str | Path, *, max_cells: int | None = None) -> Grid
             )
         chars = np.frombuffer(row.encode("ascii"), dtype=np.uint8)
         occ[y] = (chars != ord(".")) & (chars != ord("G"))
-    return GridMap(occ, resolution=1.0, origin=(0.0, 0.0), name=path.name, meta={"format": "movingai", "source": str(path)})
+    meta: dict = {"format": "movingai", "source": str(path)}
+    if resolution is None:
+        meta["resolution_assumed"] = True
+    return GridMap(occ, resolution=1.0 if resolution is None else float(resolution), origin=(0.0, 0.0), name=path.name,
+                   meta=meta)
 
 
 def load_movingai_scen(path: str | Path) -> list[ScenEntry]:

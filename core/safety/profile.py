@@ -255,62 +255,99 @@ def _bottleneck_clearance_cells(field: np.ndarray, start: Cell, goal: Cell) -> f
     return best
 
 
-def _gap_width_cells(occ: np.ndarray, cell, t: float) -> float:
-    """Width [cells] of the gap at ``cell`` (clearance ``t`` to the nearest obstacle square): ``t``
-    plus the free run from the cell centre straight away from that nearest square (0.05-cell steps)."""
+def _gap_width_cells(occ: np.ndarray, cell, t: float) -> float | None:
+    """Width [cells] of the gap at ``cell``, whose clearance to the nearest obstacle square is
+    ``t``: ``t`` plus the exact centre-to-square distance to the nearest obstacle square on the
+    other side (in the half-plane facing away from the nearest one), looked for within
+    ``2 t + 2`` cells. None when there is none there: the cell passes one obstacle, not a gap."""
     h, w = occ.shape
     x, y = int(cell[0]), int(cell[1])
-    k = int(math.ceil(t)) + 1
-    ys, xs = np.nonzero(occ[max(0, y - k): y + k + 1, max(0, x - k): x + k + 1])
+    k = int(math.ceil(2.0 * t + 2.0))
+    y0, x0 = max(0, y - k), max(0, x - k)
+    ys, xs = np.nonzero(occ[y0: y + k + 1, x0: x + k + 1])
     if len(xs) == 0:
-        return 2.0 * t
-    xs, ys = xs + max(0, x - k), ys + max(0, y - k)
-    qx = np.clip(x, xs - 0.5, xs + 0.5)
+        return None
+    xs, ys = xs + x0, ys + y0
+    qx = np.clip(x, xs - 0.5, xs + 0.5)  # nearest point of each square to the centre
     qy = np.clip(y, ys - 0.5, ys + 0.5)
     d = np.hypot(x - qx, y - qy)
     j = int(np.argmin(d))
     if d[j] <= 0:
         return 0.0
-    ux, uy = (x - qx[j]) / d[j], (y - qy[j]) / d[j]
-    step, run = 0.05, 0.0
-    while run < 4.0 * t + 4.0:
-        px, py = x + ux * (run + step), y + uy * (run + step)
-        cx, cy = int(math.floor(px + 0.5)), int(math.floor(py + 0.5))
-        if not (0 <= cx < w and 0 <= cy < h) or occ[cy, cx]:
-            break
-        run += step
-    return float(d[j] + run)
+    ux, uy = (qx[j] - x) / d[j], (qy[j] - y) / d[j]  # towards the nearest square
+    other = (qx - x) * ux + (qy - y) * uy < -1e-9
+    if not other.any():
+        return None
+    return float(d[j] + d[other].min())
+
+
+def _have_need(have_m: float, need_m: float) -> tuple[str, str]:
+    """``have`` and ``need`` [m] as text that never reads as equal: "0.50 m" and "more than
+    0.50 m" when the need is the clearance itself plus a hair (a radius under half a cell), else
+    with as many decimals (2 to 4) as tell them apart."""
+    if 0.0 <= need_m - have_m <= 1e-6 * max(1.0, need_m):
+        return f"{have_m:.2f} m", f"more than {have_m:.2f} m"
+    for d in (2, 3, 4):
+        a, b = f"{have_m:.{d}f}", f"{need_m:.{d}f}"
+        if a != b:
+            return f"{a} m", f"{b} m"
+    return f"{have_m:.4f} m", f"{need_m:.4f} m"
 
 
 def no_footprint_path_reason(model: SafetyModel, start: Cell, goal: Cell) -> str | None:
     """Why the robot profile found no path: the numbers a user needs (robot radius, the widest
     route's narrowest gap and where it is), or that not even a point robot gets through. None when
-    the footprint does fit through (then the planner itself is to blame)."""
+    the footprint does fit through (then the planner itself is to blame).
+
+    A start or goal the disc fits on but cannot move off (its clearance is under what every move
+    needs, :func:`core.clearance.footprint_radius_cells`) is named as such: "the start (x, y) m is
+    0.50 m from an obstacle; the robot needs more than 0.50 m". A gap is measured across, from the
+    obstacle nearest its narrowest cell to the nearest one on the other side. On a map that stores
+    no scale (``meta["resolution_assumed"]``) the message says 1 m/cell (or what was used) was assumed."""
     g = model.map_grid
     field = g.square_clearance_cells
     r = model.robot.radius_m
+    res = g.resolution
+    need_cells = model.footprint_cells
     t = _bottleneck_clearance_cells(field, start, goal)
-    if t >= model.footprint_cells - 1e-12:
+    if t >= need_cells - 1e-12:
         return None
+    scale = (f" (the map stores no scale: {res:g} m/cell was assumed)" if g.meta.get("resolution_assumed") else "")
     if t <= 0.0:
         return (f"no path for a robot of radius {r:.2f} m, and none for a point robot either: start and goal "
-                "lie in separate free regions")
+                f"lie in separate free regions{scale}")
     # Where is the bottleneck? Plan through the cells that keep t and take its narrowest node.
     from ..planners import AStarParams, plan
 
     wide = GridMap(field < t, resolution=g.resolution, origin=g.origin, yaw_rad=g.yaw_rad)
     pr = plan(wide, start, goal, planner="traditional", params=AStarParams(corner_cutting=False))
-    gap_txt = ""
-    gap_m = 2.0 * t * g.resolution
+    ends = [(name, c) for name, c in (("start", start), ("goal", goal))
+            if field[c[1], c[0]] < need_cells - 1e-12]
+    parts = []
+    for name, c in ends:  # an endpoint the disc fits on but cannot leave: say so, there
+        have, need = _have_need(float(field[c[1], c[0]]) * res, need_cells * res)
+        wx, wy = g.to_map_frame(g.cell_to_world(c))
+        parts.append(f"the {name} ({wx:.2f}, {wy:.2f}) m is {have} from an obstacle; the robot needs {need}")
+    gap = ""
     if pr.success and len(pr.path_cells):
-        c = field[pr.path_cells[:, 1], pr.path_cells[:, 0]]
-        k = int(np.argmin(c))
-        wx, wy = g.to_map_frame(g.cell_to_world(pr.path_cells[k]))
-        gap_txt = f" at ({wx:.2f}, {wy:.2f}) m"
-        gap_m = _gap_width_cells(g.occupancy, pr.path_cells[k], t) * g.resolution
-    return (f"no path for a robot of radius {r:.2f} m; a point robot would pass, but the widest route narrows "
-            f"to a {gap_m:.2f} m gap{gap_txt} (clearance {t * g.resolution:.2f} m, the robot needs "
-            f"{model.footprint_cells * g.resolution:.2f} m; --robot-radius)")
+        inner = pr.path_cells[1:-1] if len(pr.path_cells) > 2 else pr.path_cells[:0]
+        along = field[inner[:, 1], inner[:, 0]] if len(inner) else np.zeros(0)
+        if len(along) and (not ends or float(along.min()) < need_cells - 1e-12):
+            k = int(np.argmin(along))
+            tk = float(along[k])
+            wx, wy = g.to_map_frame(g.cell_to_world(inner[k]))
+            have, need = _have_need(tk * res, need_cells * res)
+            width = _gap_width_cells(g.occupancy, inner[k], tk)
+            where = (f"narrows to a {width * res:.2f} m gap at ({wx:.2f}, {wy:.2f}) m" if width is not None
+                     else f"passes {have} from an obstacle at ({wx:.2f}, {wy:.2f}) m")
+            gap = f"the widest route {'from it ' if ends else ''}{where} (clearance {have}, the robot needs {need})"
+    elif not ends:
+        have, need = _have_need(t * res, need_cells * res)
+        gap = f"the widest route keeps only {have} of clearance (the robot needs {need})"
+    if ends:
+        body = "; ".join(parts) + (f", and {gap}" if gap else "")
+        return f"no path for a robot of radius {r:.2f} m: {body}{scale}; --robot-radius"
+    return f"no path for a robot of radius {r:.2f} m; a point robot would pass, but {gap}{scale}; --robot-radius"
 
 
 def plan_with_profile(

@@ -18,7 +18,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-__all__ = ["add_param_options", "add_unknown_value_option", "sections_for", "params_from_args", "SECTION_HELP"]
+__all__ = ["add_param_options", "add_unknown_value_option", "add_resolution_option", "sections_for", "params_from_args", "SECTION_HELP"]
 
 SECTION_HELP = {
     "robot": "core.robot.RobotParams: footprint (radius_m, margin_m) and speed limits",
@@ -68,6 +68,7 @@ def add_param_options(p: argparse.ArgumentParser, command: str) -> None:
     g.add_argument("--unknown", choices=("obstacle", "free"), default=None,
                    help="plan unknown (unmapped) cells as obstacles (default) or as free space")
     add_unknown_value_option(g)
+    add_resolution_option(g)
     secs = sections_for(command)
     g.add_argument("--set", metavar="SECTION.FIELD=VALUE", action="append", default=[], dest="set_params",
                    help="set any parameter field, repeatable; sections: " + ", ".join(secs)
@@ -83,6 +84,43 @@ def add_unknown_value_option(p: Any) -> None:
     p.add_argument("--unknown-value", metavar="V", type=str, default=None,
                    help="read ROS map pixels of exactly this value as unknown whatever the YAML's thresholds "
                         "say (205 is SLAM's unknown grey)")
+
+
+def add_resolution_option(p: Any) -> None:
+    """``--resolution M``: the metres per cell of a map that stores no scale."""
+    p.add_argument("--resolution", metavar="M", type=str, default=None,
+                   help="metres per cell of a map that stores no scale (a MovingAI .map, a plain .png/.pgm; "
+                        "default: 1 m/cell is assumed, and said)")
+
+
+def map_resolution(args: argparse.Namespace) -> float | None:
+    """``--resolution`` as a finite number > 0 [m/cell], or None."""
+    import math
+
+    v = getattr(args, "resolution", None)
+    if v is None:
+        return None
+    try:
+        r = float(str(v).strip())
+    except ValueError:
+        r = math.nan
+    if not (math.isfinite(r) and r > 0):
+        raise ValueError(f"--resolution must be a number of metres per cell > 0 (e.g. 0.05), got {v!r}")
+    return r
+
+
+def scale_text(grid: Any) -> str:
+    """``"1 m/cell"``, with ``(assumed: the map stores no scale)`` for a map read without one."""
+    text = f"{grid.resolution:g} m/cell"
+    return text + (" (assumed: the map stores no scale)" if grid.meta.get("resolution_assumed") else "")
+
+
+def scale_hint(grid: Any) -> str:
+    """For a map read without a scale: what the CLI offers (``--resolution``, ``--safety paper``), else ""."""
+    if not grid.meta.get("resolution_assumed"):
+        return ""
+    return (f" ({grid.resolution:g} m/cell was assumed: pass --resolution M for the map's real metres per cell, "
+            "or --safety paper to judge safety in grid cells as the paper does)")
 
 
 def list_params(command: str) -> str:
@@ -232,7 +270,8 @@ def load_map_for_cli(args: argparse.Namespace, command: str):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         grid = load_map(args.map, unknown_value=unknown_value(args), map_topic=getattr(args, "map_topic", "/map"),
-                        map_time_s=getattr(args, "map_time", None))  # a bag's topic and time (--map-topic/--map-time)
+                        map_time_s=getattr(args, "map_time", None),  # a bag's topic and time (--map-topic/--map-time)
+                        resolution=map_resolution(args))
     from ._common import print_load_warnings
 
     print_load_warnings(caught, command)

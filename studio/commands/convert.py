@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ._bagopts import add_map_source_options, map_source_kwargs
-from ._params import add_unknown_value_option
+from ._params import add_resolution_option, add_unknown_value_option
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -23,6 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--threshold", type=float, default=0.5, metavar="T",
                    help="for image input: brightness in [0, 1] below which a pixel is an obstacle (default 0.5)")
     add_unknown_value_option(p)
+    add_resolution_option(p)
     add_map_source_options(p)
     p.set_defaults(func=run)
 
@@ -33,12 +34,12 @@ def run(args: argparse.Namespace) -> int:
     from core.io import describe_map, load_map, save_map
 
     from ._common import print_load_warnings
-    from ._params import unknown_value
+    from ._params import map_resolution, unknown_value
 
     with warnings.catch_warnings(record=True) as caught:  # a loader warning is one line, as in plan/track
         warnings.simplefilter("always")
         grid = load_map(args.input, unknown_is_obstacle=not args.unknown_free, image_threshold=args.threshold,
-                        unknown_value=unknown_value(args), **map_source_kwargs(args))
+                        unknown_value=unknown_value(args), resolution=map_resolution(args), **map_source_kwargs(args))
     print_load_warnings(caught, "convert")
     written = save_map(grid, args.output)
     print(f"wrote {', '.join(str(p) for p in written)}: {describe_map(grid)}")

@@ -118,7 +118,8 @@ def metrics_table(metrics: dict) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ._params import check_endpoints_for_cli, endpoints_for_cli, list_params, load_map_for_cli, params_from_args
+    from ._params import (check_endpoints_for_cli, endpoints_for_cli, list_params, load_map_for_cli, params_from_args,
+                          scale_hint, scale_text)
 
     if args.list_params:
         print(list_params("plan"))
@@ -138,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
     data = _run_planner(grid, start, goal, args, sec)
     rb = sec["robot"]
-    print(f"map      {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell"
+    print(f"map      {grid.name or args.map}: {grid.width} x {grid.height} cells, {scale_text(grid)}"
           + (f", {grid.unknown_fraction:.0%} unknown" if grid.has_unknown else ""))
     print(f"planner  {data.get('planner', args.planner)}   start {list(start)} -> goal {list(goal)}")
     print(f"safety   {sec['safety'].profile} profile: robot radius {rb.radius_m:.2f} m + margin {rb.margin_m:.2f} m"
@@ -149,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
 
         atomic_write_text(args.out, document_to_json(data))  # a full disk keeps the previous file
     if not data["success"]:
-        print(f"no path: {data['reason']}", file=sys.stderr)
+        print(f"no path: {data['reason']}{scale_hint(grid)}", file=sys.stderr)
         if args.out:
             print(f"wrote    {args.out}")
         if out_bag is not None:

@@ -137,7 +137,9 @@ def run(args: argparse.Namespace) -> int:
                                  qlearning=sec["qlearning"], bspline=sec["bspline"], robot=robot, safety=sec["safety"])
         pr = run_pipeline(grid, start, goal, params=pp)
         if not pr.success:
-            print(f"no path: {pr.reason}", file=sys.stderr)
+            from ._params import scale_hint
+
+            print(f"no path: {pr.reason}{scale_hint(grid)}", file=sys.stderr)
             return 1
         path = pr.path_m
         source = f"pipeline {list(start)} -> {list(goal)}"
@@ -151,7 +153,9 @@ def run(args: argparse.Namespace) -> int:
         cov = spray_coverage(grid, path, params=params)
         plan = spray_plan(cov)
         data = spray_report(cov, plan, route="transit")
-    print(f"map       {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell")
+    from ._params import scale_text
+
+    print(f"map       {grid.name or args.map}: {grid.width} x {grid.height} cells, {scale_text(grid)}")
     print(f"path      {source}; route {args.route}, {cov.path_length_m:.1f} m, {len(cov.poses)} poses")
     sec = cov.surfaces.section
     roof = f"arch span {sec.span_m:.1f} m rise {sec.rise_m:.1f} m ({sec.source})" if sec.rise_m > 0 else "no roof arch"

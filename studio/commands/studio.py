@@ -7,7 +7,7 @@ import sys
 import time
 
 from ._bagopts import add_map_source_options, map_source_kwargs
-from ._params import add_unknown_value_option, unknown_value
+from ._params import add_resolution_option, add_unknown_value_option, map_resolution, unknown_value
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -35,6 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="autosave folder (default ~/.spraypath/workspace or $SPRAYPATH_WORKSPACE)")
     p.add_argument("--no-autosave", action="store_true", help="do not save or restore workspaces")
     add_unknown_value_option(p)
+    add_resolution_option(p)
     add_map_source_options(p)
     p.set_defaults(func=run)
 
@@ -72,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
 
     from core.io import MapLoadWarning
 
-    options = {**map_source_kwargs(args), "unknown_value": unknown_value(args)}
+    options = {**map_source_kwargs(args), "unknown_value": unknown_value(args), "resolution": map_resolution(args)}
     caught: list = []
     try:
         with warnings.catch_warnings(record=True) as caught:  # the map's warnings: one line each, CLI wording

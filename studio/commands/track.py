@@ -92,9 +92,11 @@ def run(args: argparse.Namespace) -> int:
     nonnegative_int(args.seed, "--seed")
     trun = run_tracking(grid, start, goal, seed=args.seed, use_pipeline=not args.no_pipeline, robot=sec["robot"],
                         dwa=sec["dwa"], sim=sec["sim"], scenario=sec["scenario"], unknown=sec["safety"].unknown)
-    print(f"map {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell; "
+    from ._params import scale_hint, scale_text
+
+    print(f"map {grid.name or args.map}: {grid.width} x {grid.height} cells, {scale_text(grid)}; "
           f"start {tuple(start)} goal {tuple(goal)}; seed {args.seed}")
-    print(f"plan: {trun.plan.source or 'failed'}" + (f" ({trun.plan.reason})" if trun.plan.reason else "")
+    print(f"plan: {trun.plan.source or 'failed'}" + (f" ({trun.plan.reason}{scale_hint(grid)})" if trun.plan.reason else "")
           + (f", {len(trun.plan.path_m)} points" if trun.plan.success else ""))
     if trun.scenario is not None:
         for note in trun.scenario.notes:
