@@ -107,11 +107,13 @@ def main(argv: list[str] | None = None) -> int:
             import traceback
 
             traceback.print_exc()
+        from studio.commands._common import InternalError
+
         what = str(exc).replace("\n", " ")
         what = what if len(what) <= 200 else what[:197] + "..."
         hint = "" if debug else "; rerun with --debug for the traceback"
-        print(f"{prefix}: internal error: {exc.__class__.__name__}{': ' + what if what else ''}{hint}",
-              file=sys.stderr)
+        kind = "" if isinstance(exc, InternalError) else exc.__class__.__name__ + (": " if what else "")
+        print(f"{prefix}: internal error: {kind}{what}{hint}", file=sys.stderr)
         return 1
 
 

@@ -170,3 +170,83 @@ def test_resolution_is_refused_for_maps_that_store_their_own(tmp_path, capsys):
     Image.fromarray(np.full((4, 6), 255, np.uint8)).save(tmp_path / "plain.png")
     assert load_map(tmp_path / "plain.png").meta["resolution_assumed"] is True
     assert load_map(tmp_path / "plain.png", resolution=0.2).resolution == 0.2
+
+
+# ------------------------------------------------------------------ experiments: internal errors are exit 1
+def _fake_records(n=10, success=True):
+    rec = {"condition": "nominal", "seed": 1, "map": "tunnel", "map_spec": "tunnel:1", "dwa": "baseline",
+           "success": success, "collisions": 0, "min_clearance_m": 0.44, "oscillation": 0.15, "experiment": "robustness",
+           "planned": True, "plan_source": "adaptive", "path_length_m": 45.4, "reason": "goal",
+           "min_clearance_static_m": 0.44, "min_clearance_moving_m": 0.69, "time_to_goal_s": 31.7,
+           "sim_duration_s": 31.7, "distance_m": 41.2, "path_error_mean_m": 0.05, "path_error_p95_m": 0.22,
+           "path_error_max_m": 0.4, "reversals": 6, "oscillating": False, "replans": 1, "stuck_events": 0,
+           "recovered_events": 0, "sensed_cells": 19, "misplaced_cells": 0, "pedestrians": 0, "steps": 317,
+           "run_time_s": 2.4}
+    return [dict(rec, seed=i + 1) for i in range(n)]
+
+
+ROBUST = ["experiment", "robustness", "--seeds", "10", "--conditions", "nominal", "--maps", "tunnel", "--dwa",
+          "baseline", "--no-pipeline", "--no-progress"]
+
+
+def test_a_failing_plot_is_an_internal_error_not_bad_input(tmp_path, capsys, monkeypatch):
+    import core.experiments.robustness_report as report
+    import core.experiments.sweep as sweep
+
+    monkeypatch.setattr(sweep, "run_sweep", lambda tasks, **kw: _fake_records())
+
+    def broken_plots(*a, **k):
+        raise ValueError("'yerr' must not contain negative values")
+
+    monkeypatch.setattr(report, "_plots", broken_plots)
+    rc = main(ROBUST + ["--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err
+    assert rc == 1 and err.count("\n") == 1
+    assert err.startswith("spraypath experiment: internal error: writing the robustness report failed: ValueError: "
+                          "'yerr' must not contain negative values; rerun with --debug")
+    # bad input still exits 2, before any work
+    assert main(["experiment", "robustness", "--conditions", "sunny", "--out", str(tmp_path / "r")]) == 2
+    assert "spraypath experiment: error: --conditions 'sunny'" in capsys.readouterr().err
+
+
+def test_every_run_succeeding_plots_its_interval(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("matplotlib")
+    import core.experiments.sweep as sweep
+
+    monkeypatch.setattr(sweep, "run_sweep", lambda tasks, **kw: _fake_records(10, success=True))
+    assert main(ROBUST + ["--out", str(tmp_path / "r")]) == 0, capsys.readouterr().err
+    assert list((tmp_path / "r").glob("*.png"))
+
+
+def test_wilson_interval_brackets_p_exactly_within_0_1_for_every_count():
+    from core.control.tracking_metrics import wilson_interval
+
+    for n in range(1, 201):
+        for k in range(n + 1):
+            lo, hi = wilson_interval(k, n)
+            p = k / n
+            assert 0.0 <= lo <= p <= hi <= 1.0, (k, n, lo, hi)
+            assert p - lo >= 0.0 and hi - p >= 0.0  # what an error bar is built from
+    assert wilson_interval(10, 10)[1] == 1.0 and wilson_interval(0, 10)[0] == 0.0
+    with pytest.raises(ValueError):
+        wilson_interval(11, 10)
+
+
+# ------------------------------------------------------------------ where the Nav2 maps come from
+def test_shared_maps_are_looked_for_beside_a_clone_only(tmp_path, monkeypatch):
+    import core.experiments.robustness as rob
+
+    site = tmp_path / "lib" / "python3.11" / "site-packages"  # an installed package: nothing of ours beside it
+    (site / "core").mkdir(parents=True)
+    assert rob._shared_ros_maps(site) is None
+    clone = tmp_path / "spraypath"
+    (clone / "core").mkdir(parents=True)
+    (clone / "pyproject.toml").write_text("[project]\n")
+    assert rob._shared_ros_maps(clone) == tmp_path / "shared" / "benchmarks" / "ros_maps"
+    monkeypatch.setattr(rob, "ROS_MAPS_DIR", None)
+    usable, notes = rob.available_maps(("tunnel", "depot"))
+    assert usable == ("tunnel", "depot") and notes == []  # the bundled copy, without a bogus path
+    monkeypatch.setattr(rob, "ROS_MAPS_DIR", tmp_path / "shared" / "benchmarks" / "ros_maps")
+    usable, notes = rob.available_maps(("depot",))
+    assert usable == ("depot",) and notes == [f"depot: {tmp_path}/shared/benchmarks/ros_maps/depot.yaml not found; "
+                                              "using the bundled copy"]

@@ -110,11 +110,18 @@ def measure_run(result: TrackResult, *, params: OscillationParams = OscillationP
 
 
 def wilson_interval(successes: int, n: int, *, z: float = 1.959963984540054) -> tuple[float, float]:
-    """Wilson score interval for a binomial proportion (95 % by default); ``(nan, nan)`` for n = 0."""
+    """Wilson score interval for a binomial proportion (95 % by default); ``(nan, nan)`` for n = 0.
+
+    The bounds are clamped to [0, 1] and hold ``lower <= successes / n <= upper`` exactly: in
+    floating point the upper bound for ``successes == n`` would otherwise come out a hair under 1
+    (and error bars built as ``p - lower``, ``upper - p`` a hair negative). ValueError unless
+    ``0 <= successes <= n``."""
     if n <= 0:
         return (math.nan, math.nan)
+    if not 0 <= successes <= n:
+        raise ValueError(f"successes must be in [0, n = {n}], got {successes!r}")
     p = successes / n
     d = 1.0 + z * z / n
     c = (p + z * z / (2 * n)) / d
     h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (max(0.0, c - h), min(1.0, c + h))
+    return (min(max(0.0, c - h), p), max(min(1.0, c + h), p))

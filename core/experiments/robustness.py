@@ -40,8 +40,18 @@ __all__ = ["Condition", "CONDITIONS", "DWA_VARIANTS", "MAPS", "RobustTask", "bui
            "nav2_start_goal", "resolve_map", "condition_disturbances", "available_maps", "ROS_MAPS_DIR",
            "DEFAULT_MAPS", "world_for", "run_condition", "dwa_params"]
 
-ROS_MAPS_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "benchmarks" / "ros_maps"
-"""Where the Nav2 maps are looked for (``../shared/benchmarks/ros_maps`` beside the checkout)."""
+def _shared_ros_maps(package_root: Path) -> Path | None:
+    """``../shared/benchmarks/ros_maps`` beside a checkout whose root is ``package_root``; None
+    when ``package_root`` is not a checkout (an installed package sits in ``site-packages``,
+    beside which there is nothing of ours)."""
+    if (package_root / "pyproject.toml").is_file() and (package_root / "core").is_dir():
+        return package_root.parent / "shared" / "benchmarks" / "ros_maps"
+    return None
+
+
+ROS_MAPS_DIR: Path | None = _shared_ros_maps(Path(__file__).resolve().parents[2])
+"""Where the Nav2 maps are looked for when running from a clone (``../shared/benchmarks/ros_maps``
+beside the checkout); None for an installed package, which reads its bundled copies."""
 
 MAPS = ("tunnel", "tb3_sandbox", "depot", "warehouse")
 """Map names a sweep accepts."""
@@ -157,16 +167,18 @@ def available_maps(names: Sequence[str] = DEFAULT_MAPS) -> tuple[tuple[str, ...]
         if n == "tunnel":
             usable.append(n)
             continue
-        if (ROS_MAPS_DIR / f"{n}.yaml").is_file():
+        if ROS_MAPS_DIR is not None and (ROS_MAPS_DIR / f"{n}.yaml").is_file():
             usable.append(n)
             continue
         try:
             asset_path(f"presets/{n}.yaml")
         except (FileNotFoundError, ValueError, LookupError):
-            notes.append(f"{n}: not found in {ROS_MAPS_DIR} nor bundled; skipped")
+            where = f"in {ROS_MAPS_DIR} nor bundled" if ROS_MAPS_DIR is not None else "among the bundled maps"
+            notes.append(f"{n}: not found {where}; skipped")
         else:
             usable.append(n)
-            notes.append(f"{n}: {ROS_MAPS_DIR} not found; using the bundled copy")
+            if ROS_MAPS_DIR is not None:  # a clone without the shared benchmarks beside it: say which copy
+                notes.append(f"{n}: {ROS_MAPS_DIR / f'{n}.yaml'} not found; using the bundled copy")
     return tuple(usable), notes
 
 
@@ -187,8 +199,8 @@ def _nav2_grid(name: str):
         from ..assets import asset_path
         from ..io import load_map
 
-        p = ROS_MAPS_DIR / f"{name}.yaml"
-        _GRIDS[name] = load_map(p if p.is_file() else asset_path(f"presets/{name}.yaml"))
+        p = ROS_MAPS_DIR / f"{name}.yaml" if ROS_MAPS_DIR is not None else None
+        _GRIDS[name] = load_map(p if p is not None and p.is_file() else asset_path(f"presets/{name}.yaml"))
     return _GRIDS[name]
 
 

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
+from typing import Iterator
 
-__all__ = ["check_out_dir", "nonnegative_int", "cli_warning_text", "print_load_warnings"]
+__all__ = ["check_out_dir", "nonnegative_int", "cli_warning_text", "print_load_warnings", "InternalError",
+           "internal_errors"]
 
 
 def nonnegative_int(value: int, option: str) -> int:
@@ -52,3 +55,19 @@ def print_load_warnings(caught: list, command: str) -> None:
 
     for text in dict.fromkeys(cli_warning_text(w.message) for w in caught):
         print(f"spraypath {command}: warning: {text}", file=sys.stderr)
+
+
+class InternalError(RuntimeError):
+    """A failure in work that runs after every input was checked: a bug or an exhausted resource,
+    not bad input. ``studio.cli`` reports it as an internal error (exit status 1)."""
+
+
+@contextlib.contextmanager
+def internal_errors(what: str) -> Iterator[None]:
+    """Inside the block a ValueError or LookupError is not the user's input (that was checked
+    before it) but a failure of ``what``: re-raised as :class:`InternalError`, so the CLI exits 1
+    with an internal-error line instead of 2 with a bad-input one."""
+    try:
+        yield
+    except (ValueError, LookupError) as exc:
+        raise InternalError(f"{what} failed: {exc.__class__.__name__}: {' '.join(str(exc).split())}") from exc

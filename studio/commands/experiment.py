@@ -202,9 +202,12 @@ def run(args: argparse.Namespace) -> int:
     for t in tasks:  # every map the sweep would generate, against the cell cap, before it runs
         check_cells(t.size, t.size, what=f"--sizes {t.size}", limit=None)
     out = check_out_dir(out)  # fail now, not after the sweep
+    from studio.commands._common import internal_errors
+
     t0 = time.perf_counter()
-    records = run_sweep(tasks, workers=workers, scheduler=args.scheduler, progress=not args.no_progress,
-                        desc=args.experiment)
+    with internal_errors(f"the {args.experiment} sweep"):  # every input is checked by now: a ValueError here is ours
+        records = run_sweep(tasks, workers=workers, scheduler=args.scheduler, progress=not args.no_progress,
+                            desc=args.experiment)
     wall = time.perf_counter() - t0
     info = RunInfo(
         experiment=args.experiment,
@@ -216,7 +219,8 @@ def run(args: argparse.Namespace) -> int:
         seeds=tuple(sorted({t.seed for t in tasks})),
         options={"corner_cutting": not args.no_corner_cutting, "eq7": eq7},
     )
-    paths, console = write_report(out, records, info, title=d.title, source=d.source, plots=not args.no_plots)
+    with internal_errors(f"writing the {args.experiment} report"):
+        paths, console = write_report(out, records, info, title=d.title, source=d.source, plots=not args.no_plots)
     print(console)
     others = ", ".join(str(p.relative_to(out)) for k, p in paths.items() if k != "report")
     print(f"{len(tasks)} maps x {len(d.variants)} variants, run {executor} in {wall:.2f} s; "

@@ -70,16 +70,20 @@ def run(args: argparse.Namespace) -> int:
 
     out = check_out_dir(args.out or "spraypath-results/robustness")  # fail now, not after the sweep
     executor = f"on Dask ({args.scheduler})" if args.scheduler else (f"on {workers} processes" if workers > 1 else "serially")
+    from studio.commands._common import internal_errors
+
     t0 = time.perf_counter()
-    records = run_sweep(tasks, workers=workers, scheduler=args.scheduler, progress=not args.no_progress,
-                        desc="robustness")
+    with internal_errors("the robustness sweep"):  # every input is checked by now: a ValueError here is ours
+        records = run_sweep(tasks, workers=workers, scheduler=args.scheduler, progress=not args.no_progress,
+                            desc="robustness")
     wall = time.perf_counter() - t0
     info = RobustRunInfo(
         command="spraypath " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["experiment"]
         else "spraypath experiment robustness",
         wall_s=wall, executor=executor, n_tasks=len(tasks), seeds=tuple(seeds), maps=usable, notes=notes,
     )
-    paths, console = write_robustness_report(out, records, info, plots=not args.no_plots)
+    with internal_errors("writing the robustness report"):
+        paths, console = write_robustness_report(out, records, info, plots=not args.no_plots)
     print(console)
     print(f"{len(records)} runs ({len(tasks)} tasks x {len(variants)} DWA variants) {executor} in {wall:.1f} s "
           f"({len(records) / wall:.2f} runs/s); wrote {paths['report']}")
