@@ -137,11 +137,13 @@ def unpacked(monkeypatch):
 
 
 # ------------------------------------------------------------------ MCAP chunks
-@pytest.mark.parametrize("kind", ["zstd one frame, no size", "zstd frames declaring 1 MiB each", "lz4 one frame"])
+@pytest.mark.parametrize("kind", ["zstd one frame, no size", "zstd frames declaring 1 MiB each", "lz4 one frame",
+                                  "zstd: 500 empty frames, then the bomb"])
 def test_mcap_chunk_that_declares_4_kib_and_holds_a_bomb_is_refused_after_4_kib(tmp_path, unpacked, kind):
     payload = {"zstd one frame, no size": lambda: zstd_zeros(1500),
                "zstd frames declaring 1 MiB each": lambda: zstd_zeros(1500, declare=True),
-               "lz4 one frame": lambda: lz4_zeros(600)}[kind]()
+               "lz4 one frame": lambda: lz4_zeros(600),
+               "zstd: 500 empty frames, then the bomb": lambda: zstd.compress(b"") * 500 + zstd_zeros(1500)}[kind]()
     comp = "lz4" if kind.startswith("lz4") else "zstd"
     f = tmp_path / "bomb.mcap"
     f.write_bytes(mcap_file(4096, comp, payload))

@@ -145,6 +145,7 @@ class _Counter:
     def feed(self, data: bytes) -> None:
         if self.broken or not data:
             return
+        idle = 0  # calls that gave nothing without wanting input: a stuck stream, not a long one
         if self._check_header:
             self._check_header = False
             declared = _declared_size(bytes(data[:64]), self.compression)
@@ -165,6 +166,11 @@ class _Counter:
             self.total += len(out)
             if self.total > self.limit:
                 raise _Over(self.total)
+            stuck = not out and not self._d.eof and not self._d.needs_input  # (an empty frame is not stuck)
+            idle = idle + 1 if stuck else 0
+            if idle > 64:
+                self.broken = True
+                return
             if out and self.sink is not None:
                 self.sink(out)  # its errors (a full disk) are the caller's
             if self._d.needs_input and not self._d.eof:
@@ -258,7 +264,7 @@ def check_mcap(f: Path, budget: Budget, *, label: str | None = None) -> None:
                                         unpacked=over.reached, budget=budget.limit, over_budget=False) from None
                 budget.used += usize
             elif op == 0x08 and n >= 48:
-                body = fh.read(min(n, 1 << 16))
+                body = fh.read(min(n, 16 << 20))  # its message index offsets grow with the channels: 10 bytes each
                 try:
                     off, = struct.unpack_from("<Q", body, 16)
                     mlen, = struct.unpack_from("<I", body, 32)
