@@ -88,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError, LookupError) as exc:
         # ValueError covers core's validation errors, every core.errors.PlanningError (off the map,
         # a blocked start/goal, no room for the footprint) and MapFormatError; OSError a missing file.
+        from core.io.bagcheck import UnpackRefused
         from core.io.errors import MapTooLarge
 
         if debug:
@@ -97,6 +98,8 @@ def main(argv: list[str] | None = None) -> int:
         msg = str(exc).replace("\n", " ") or exc.__class__.__name__
         if isinstance(exc, MapTooLarge) and exc.cells > exc.limit:
             msg += " (pass --max-cells N to raise the cap)"
+        elif isinstance(exc, UnpackRefused) and exc.over_budget:
+            msg += " (pass --max-cells N to raise the cap, and the budget with it)"
         print(f"{prefix}: error: {msg}", file=sys.stderr)
         return 2
     except Exception as exc:  # last resort: a bug or an exhausted resource, never a bare traceback
@@ -104,11 +107,13 @@ def main(argv: list[str] | None = None) -> int:
             import traceback
 
             traceback.print_exc()
+        from studio.commands._common import InternalError
+
         what = str(exc).replace("\n", " ")
         what = what if len(what) <= 200 else what[:197] + "..."
         hint = "" if debug else "; rerun with --debug for the traceback"
-        print(f"{prefix}: internal error: {exc.__class__.__name__}{': ' + what if what else ''}{hint}",
-              file=sys.stderr)
+        kind = "" if isinstance(exc, InternalError) else exc.__class__.__name__ + (": " if what else "")
+        print(f"{prefix}: internal error: {kind}{what}{hint}", file=sys.stderr)
         return 1
 
 

@@ -8,7 +8,8 @@
   ``nav_msgs/OccupancyGrid`` of a rosbag2 folder or ``.mcap``/``.db3`` file; optional ``rosbags``).
   Every reader rejects a bad file with a :class:`MapFormatError` naming the file and what is wrong.
 * Hardening shared by every reader and writer: one cell cap checked from headers before anything
-  is decoded (:mod:`~core.io.limits`, :class:`MapTooLarge`), YAML without aliases
+  is decoded (:mod:`~core.io.limits`, :class:`MapTooLarge`), a bag's unpacking budget derived from
+  it and checked before anything is unpacked (:mod:`~core.io.bagcheck`), YAML without aliases
   (:mod:`~core.io.yamlsafe`), atomic writes (:mod:`~core.io.atomic`).
 """
 
@@ -18,6 +19,7 @@ from .dispatch import list_presets as list_presets
 from .dispatch import load_map as load_map
 from .dispatch import save_map as save_map
 from .errors import MapFormatError as MapFormatError
+from .errors import MapLoadWarning as MapLoadWarning
 from .errors import MapTooLarge as MapTooLarge
 from .limits import DEFAULT_MAX_CELLS as DEFAULT_MAX_CELLS
 from .limits import cell_limit as cell_limit

@@ -142,12 +142,16 @@ def run(args: argparse.Namespace) -> int:
         try:
             sprayed = spray(problem, params=params, route=args.route)
         except NoPath as exc:  # a planning failure is exit 1 with its reason, as plan's
-            print(f"no path: {exc.reason}", file=sys.stderr)
+            from ._params import scale_hint
+
+            print(f"no path: {exc.reason}{scale_hint(grid)}", file=sys.stderr)
             return 1
         source = f"pipeline {list(start)} -> {list(goal)}"
     cov, plan = sprayed.coverage, sprayed.stations
     data = sprayed.to_dict()
-    print(f"map       {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell")
+    from ._params import scale_text
+
+    print(f"map       {grid.name or args.map}: {grid.width} x {grid.height} cells, {scale_text(grid)}")
     print(f"path      {source}; route {args.route}, {cov.path_length_m:.1f} m, {len(cov.poses)} poses")
     section = cov.surfaces.section
     roof = (f"arch span {section.span_m:.1f} m rise {section.rise_m:.1f} m ({section.source})" if section.rise_m > 0

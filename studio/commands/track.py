@@ -93,9 +93,11 @@ def run(args: argparse.Namespace) -> int:
     problem = Problem(grid, start, goal, robot=sec["robot"], safety=sec["safety"])
     trun = track(problem, seed=args.seed, use_pipeline=not args.no_pipeline, dwa=sec["dwa"], sim=sec["sim"],
                  scenario=sec["scenario"]).run
-    print(f"map {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell; "
+    from ._params import scale_hint, scale_text
+
+    print(f"map {grid.name or args.map}: {grid.width} x {grid.height} cells, {scale_text(grid)}; "
           f"start {tuple(start)} goal {tuple(goal)}; seed {args.seed}")
-    print(f"plan: {trun.plan.source or 'failed'}" + (f" ({trun.plan.reason})" if trun.plan.reason else "")
+    print(f"plan: {trun.plan.source or 'failed'}" + (f" ({trun.plan.reason}{scale_hint(grid)})" if trun.plan.reason else "")
           + (f", {len(trun.plan.path_m)} points" if trun.plan.success else ""))
     if trun.scenario is not None:
         for note in trun.scenario.notes:
