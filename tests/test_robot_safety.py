@@ -186,7 +186,7 @@ def test_footprint_blocked_goal_names_cell_metres_and_radius():
     with pytest.raises(GoalFootprintBlocked) as info:
         plan_with_profile(g, (5, 10), (29, 10))
     msg = str(info.value)
-    assert msg == "goal (29, 10) at (2.48, 2.52) m is 0.03 m from a wall; the robot needs 0.40 m (--robot-radius 0.40)"
+    assert msg == "goal (29, 10) at (2.48, 2.52) m is 0.03 m from a wall; the robot needs 0.40 m (robot.radius_m = 0.40; --robot-radius on the command line)"
     assert isinstance(info.value, FootprintBlocked) and isinstance(info.value, ValueError)
 
 

@@ -147,7 +147,7 @@ class SafetyModel:
             wx, wy = self.map_grid.to_map_frame(self.map_grid.cell_to_world(c))
             raise blocked_error(name, footprint=True)(
                 f"{name} {c} at ({wx:.2f}, {wy:.2f}) m is {have:.2f} m from a wall; the robot needs "
-                f"{need:.2f} m (--robot-radius {self.robot.radius_m:.2f})"
+                f"{need:.2f} m (robot.radius_m = {self.robot.radius_m:.2f}; --robot-radius on the command line)"
             )
         return c
 
@@ -346,8 +346,8 @@ def no_footprint_path_reason(model: SafetyModel, start: Cell, goal: Cell) -> str
         gap = f"the widest route keeps only {have} of clearance (the robot needs {need})"
     if ends:
         body = "; ".join(parts) + (f", and {gap}" if gap else "")
-        return f"no path for a robot of radius {r:.2f} m: {body}{scale}; --robot-radius"
-    return f"no path for a robot of radius {r:.2f} m; a point robot would pass, but {gap}{scale}; --robot-radius"
+        return f"no path for a robot of radius {r:.2f} m: {body}{scale}; a smaller robot.radius_m (--robot-radius) may pass"
+    return f"no path for a robot of radius {r:.2f} m; a point robot would pass, but {gap}{scale}; a smaller robot.radius_m (--robot-radius) may pass"
 
 
 def plan_with_profile(
@@ -458,7 +458,7 @@ def default_endpoints(grid: GridMap, *, robot: RobotParams = RobotParams(),
     lab, n = ndimage.label(free)
     if n == 0:
         raise PlanningError(f"no cell of the map has room for a robot of radius {robot.radius_m:.2f} m "
-                            "(--robot-radius); give --start and --goal")
+                            "(robot.radius_m, --robot-radius); give a start and a goal")
     sizes = np.bincount(lab.ravel())[1:]
     region = lab == (int(np.argmax(sizes)) + 1)
     ys, xs = np.nonzero(region)
