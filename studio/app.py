@@ -43,7 +43,10 @@ from .scene.geometry import CameraModel, brush_cells, line_cells, ray_floor_poin
 from .plan_service import PlanWorker, planner_choices
 from .scene.camera import frame_camera
 from .scene.layers import SceneLayer, setup_lighting
-from .guard import ConnectionGate, UploadGate, gate_gui_updates, guarded_serve, is_loopback_host, new_token
+from .guard import (
+    ConnectionGate, MessageGuard, OneAtATime, RateLimited, UploadBudget, UploadGate, UploadLimits, disable_share_tunnel,
+    gate_form_dirty, gate_gui_updates, guarded_serve, is_loopback_host, new_token,
+)
 from .mapfiles import MAX_UPLOAD_BYTES
 from .session import (
     MODES, MapState, Session, default_endpoints, is_secret, new_secret, secret_digest, session_id_from_secret,
@@ -113,8 +116,13 @@ class StudioApp:
 
     Security (SECURITY.md): every HTTP request and websocket handshake passes a
     :class:`studio.guard.ConnectionGate` (Host, Origin, and the access ``token`` when not on
-    loopback); every GUI value a tab sends is checked against its control; uploads are capped by
-    declared size and time; a tab reclaims only the session whose secret its browser holds.
+    loopback); every websocket message passes a :class:`studio.guard.MessageGuard` (size, type,
+    fields, no expanding structures) before viser decodes it; every GUI value a tab sends is
+    checked against its control, and refusals are logged and told at a bounded rate; uploads are
+    capped by declared size, time and a memory and disk budget across tabs (``upload_limits``,
+    derived from ``max_upload_bytes`` unless given); one Plan press runs at a time per tab; the
+    share tunnel is off; a tab reclaims only the session whose secret its browser holds; the
+    workspace folder is locked against a second studio.
     """
 
     def __init__(
@@ -135,6 +143,7 @@ class StudioApp:
         upload_timeout_s: float = 120.0,
         save_timeout_s: float = 60.0,
         map_options: dict | None = None,
+        upload_limits: UploadLimits | None = None,
     ) -> None:
         from core.io import load_map
 
@@ -150,8 +159,9 @@ class StudioApp:
         self.initial_grid: GridMap = load_map(self.map_spec, **(map_options or {}))
         for k in ("format", "source"):
             self.initial_grid.meta.pop(k, None)
-        self.workspace: Workspace | None = (
-            Workspace(workspace or default_workspace_root(), save_timeout_s=save_timeout_s) if autosave else None
+        self.workspace: Workspace | None = (  # locked: a second studio on this folder fails here (WorkspaceInUse)
+            Workspace(workspace or default_workspace_root(), save_timeout_s=save_timeout_s, exclusive=True)
+            if autosave else None
         )
         if plan_on_connect is None:  # test hook: SPRAYPATH_STUDIO_INITIAL_PLAN=0 opens tabs unplanned
             plan_on_connect = os.environ.get("SPRAYPATH_STUDIO_INITIAL_PLAN", "1") != "0"
@@ -160,12 +170,18 @@ class StudioApp:
         self.session_lookup_timeout_s = float(session_lookup_timeout_s)
         self.max_upload_bytes = int(max_upload_bytes)
         self.upload_timeout_s = float(upload_timeout_s)
+        self.upload_budget = UploadBudget(upload_limits or UploadLimits.for_upload_cap(self.max_upload_bytes))
+        """Bytes all tabs' uploads hold in memory and on disk (SECURITY.md)."""
+        self.message_guard = MessageGuard()
+        """Checks every websocket message before viser decodes it."""
         self.started_s = time.time()
         self.sessions: dict[int, Session] = {}
         """Live sessions by viser client id."""
         self._live_ids: set[str] = set()
         self._lock = threading.Lock()
         self._stopping = threading.Event()
+        self.final_save_errors: list[str] = []
+        """Why the saves :meth:`stop` made failed (empty: all on disk)."""
         self.connect_hooks: list[Callable[[Session], None]] = []
         """Extensions: called with each new session after its GUI and scene are built."""
 
@@ -174,7 +190,13 @@ class StudioApp:
         self.token: str | None = token if token is not None else (None if is_loopback_host(host) else new_token())
         """Access token required in every URL (``/t/<token>/``); None on loopback without ``--token``."""
         self.gate = ConnectionGate(host, token=self.token, extra_hosts=tuple(allowed_hosts))
-        self.server = self._start_server(host, int(port))
+        try:
+            self.server = self._start_server(host, int(port))
+        except BaseException:
+            if self.workspace is not None:
+                self.workspace.close()  # the folder's lock goes with the failed start
+            raise
+        self._harden_server()
         self.server.gui.configure_theme(
             control_width="large", show_share_button=False, brand_color=(214, 140, 30), dark_mode=True,
         )
@@ -185,6 +207,20 @@ class StudioApp:
         self.server.on_client_disconnect(self._on_disconnect)
         self._reaper = threading.Thread(target=self._reap_loop, name="studio-upload-reaper", daemon=True)
         self._reaper.start()
+
+    def _harden_server(self) -> None:
+        """Take out the viser relays a tab could abuse and bind the message guard to each tab."""
+        ws = self.server._websock_server
+        disable_share_tunnel(self.server)
+        gate_form_dirty(self.server.gui, ws._incoming_handlers)
+        self.message_guard.server_handlers = ws._incoming_handlers
+
+        def bind(conn: Any) -> None:  # runs before viser reads the tab's first message
+            live = ws._live_connections.get(conn.client_id)
+            if live is not None:
+                self.message_guard.bind(live, conn._incoming_handlers)
+
+        ws.on_client_connect(bind)
 
     def _start_server(self, host: str, port: int) -> Any:
         """A viser server behind :attr:`gate`. An address that cannot be bound raises OSError at
@@ -203,7 +239,7 @@ class StudioApp:
                 done.set()
 
         out = io.StringIO()
-        with guarded_serve(self.gate), contextlib.redirect_stdout(out):  # we print our own one-line URL
+        with guarded_serve(self.gate, message_guard=self.message_guard), contextlib.redirect_stdout(out):  # we print our own one-line URL
             threading.Thread(target=make, name="studio-viser-start", daemon=True).start()
             while not done.wait(0.05):
                 if self.gate.bind_failed.is_set():
@@ -254,30 +290,74 @@ class StudioApp:
         base = f"http://{host}:{self.port}"
         return base + (f"/t/{self.token}/" if self.token else "")
 
-    def stop(self) -> None:
+    def stop(self) -> bool:
+        """Save every session, stop the server and release the workspace. Returns False if a
+        final save failed or did not finish in time; :attr:`final_save_errors` says which."""
         self._stopping.set()
         with self._lock:
             sessions = list(self.sessions.values())
+        n_errors = len(self.workspace.errors) if self.workspace is not None else 0
         for s in sessions:
             if s.worker is not None:
                 s.worker.stop()
             if self.workspace is not None:
                 self.workspace.save(s)
         if self.workspace is not None:
-            self.workspace.flush(60.0)
+            flushed = self.workspace.flush(60.0)
+            self.final_save_errors = list(self.workspace.errors[n_errors:])
+            if not flushed:
+                self.final_save_errors.append("a save did not finish within 60 s")
         with contextlib.redirect_stdout(io.StringIO()):
             self.server.stop()
+        if self.workspace is not None:
+            self.workspace.close()
+        return not self.final_save_errors
 
     def _reap_loop(self) -> None:
         while not self._stopping.wait(1.0):
             with self._lock:
                 gates = [s.extras.get("upload_gate") for s in self.sessions.values()]
+                limits = [r for s in self.sessions.values() for r in s.extras.get("rate_limits", ())]
             for g in gates:
                 if g is not None:
                     try:
                         g.reap()
                     except Exception:
                         traceback.print_exc()
+            for r in limits + [self.message_guard.log]:  # report the counts of held-back log lines
+                r.flush()
+
+    def _refusal_reporter(self, holder: dict[str, Session]) -> tuple[Callable[[Any, str], None], list[RateLimited]]:
+        """``refused(handle, why)`` for :func:`gate_gui_updates`: one log line and one notice per
+        refusal, at most one line a second and a burst of 20 notices then one a second, each with
+        the count of those held back (a tab sending 10 000 bad values writes a handful of lines)."""
+
+        def log(ev: tuple[str, str], more: int) -> None:
+            print(f"spraypath studio: refused a GUI value for {ev[0]!r}: {ev[1]}"
+                  + (f" (and {more} more refused from this tab since the last report)" if more else ""),
+                  file=sys.stderr, flush=True)
+
+        def tell(ev: tuple[str, str], more: int) -> None:
+            if "s" in holder:
+                holder["s"].notify("Value refused", f"{ev[0]}: {ev[1]}" + (f" (and {more} more refused)" if more else ""),
+                                   "warning")
+
+        logs, notes = RateLimited(log, per_s=1.0, burst=1), RateLimited(tell, per_s=1.0, burst=20)
+
+        def refused(handle: Any, why: str) -> None:
+            label = getattr(handle._impl.props, "label", "") or "a control"
+            logs((label, why))
+            notes((label, why))
+
+        return refused, [logs, notes]
+
+    def _press_plan(self, session: Session) -> None:
+        """The Plan button / Ctrl+Enter: one plan in flight per tab, presses meanwhile coalesce."""
+        gate = session.extras.get("plan_gate")
+        if gate is None:
+            session.request_plan()
+        else:
+            gate.press()
 
     # ------------------------------------------------------------------ sessions
     def _storage(self, client: Any, key: str) -> Any:
@@ -406,28 +486,28 @@ class StudioApp:
     def _setup_client(self, client: Any) -> None:
         conn = client.gui._websock_interface
         holder: dict[str, Session] = {}
-
-        def refused(handle: Any, why: str) -> None:
-            label = getattr(handle._impl.props, "label", "") or "a control"
-            print(f"spraypath studio: refused a GUI value for {label!r}: {why}", file=sys.stderr, flush=True)
-            if "s" in holder:
-                holder["s"].notify("Value refused", f"{label}: {why}", "warning")
-
+        refused, rate_limits = self._refusal_reporter(holder)
         gate_gui_updates(client.gui, conn, refused)
+        gate_form_dirty(client.gui, conn._incoming_handlers)
+        account = self.upload_budget.account(str(client.client_id))
         upload_gate = UploadGate(
             client.gui, conn, max_bytes=self.max_upload_bytes, timeout_s=self.upload_timeout_s,
             notify=lambda title, body: holder["s"].notify(title, body, "error") if "s" in holder else None,
+            account=account,
         )
         req = self._request_of(client)
         page = self.gate.parse_path(req.path) if req is not None else None
         claim = self._claim_session(client)
         try:
             self._setup_claimed(client, claim, page, req, holder, upload_gate)
+            holder["s"].extras["rate_limits"] = rate_limits
         except BaseException:
             with self._lock:  # a tab that failed to set up must not keep its session locked
                 self._live_ids.discard(claim["sid"])
                 if self.sessions.get(client.client_id) is holder.get("s"):
                     self.sessions.pop(client.client_id, None)
+            upload_gate.close()
+            account.close()
             raise
 
     def _setup_claimed(self, client: Any, claim: dict[str, Any], page: dict[str, str] | None, req: Any,
@@ -454,6 +534,9 @@ class StudioApp:
             session.extras.pop("restored_from", None)
         holder["s"] = session
         session.extras["upload_gate"] = upload_gate
+        session.extras["upload_account"] = upload_gate.account  # the Map panel's files count against it too
+        session.extras.setdefault("cleanup", []).extend(
+            [upload_gate.close] + ([upload_gate.account.close] if upload_gate.account is not None else []))
         host = req.headers.get("Host") if req is not None else None
         session.extras["base_url"] = (f"http://{host}" if host else self.url.rstrip("/").split("/t/")[0]) + (
             f"/t/{self.token}/" if self.token else "/")
@@ -462,6 +545,10 @@ class StudioApp:
         executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"edit-{sid}")
         session.extras["executor"] = executor
         session.worker = PlanWorker(session, process_threshold_cells=self.process_threshold_cells)
+        worker = session.worker
+        plan_gate = OneAtATime(session.request_plan, lambda t: worker.wait_idle(t), name=f"plan-press-{sid}")
+        session.extras["plan_gate"] = plan_gate
+        session.extras.setdefault("cleanup", []).append(plan_gate.close)
         layer = SceneLayer(client.scene, session, on_node=lambda h, kind: self._attach_drag(session, h, kind))
         session.layer = layer
         with self._lock:
@@ -536,7 +623,7 @@ class StudioApp:
         def _(e) -> None:
             v = e.target.value
             if v == "Plan":
-                session.request_plan()
+                self._press_plan(session)
             elif v == "Cancel":
                 if session.worker is not None and not session.worker.cancel():
                     session.notify("Nothing to cancel", "No plan is running.", "info")
@@ -549,7 +636,7 @@ class StudioApp:
             ("Undo", "Z", "cmd/ctrl", session.undo),
             ("Redo", "Z", "cmd/ctrl+shift", session.redo),
             ("Redo ", "Y", "cmd/ctrl", session.redo),
-            ("Plan", "enter", "cmd/ctrl", session.request_plan),
+            ("Plan", "enter", "cmd/ctrl", lambda: self._press_plan(session)),
         ):
             try:
                 cmd = gui.add_command(label.strip(), hotkey=key, modifier=mod)

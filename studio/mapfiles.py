@@ -22,6 +22,7 @@ import shutil
 import tempfile
 import zipfile
 from pathlib import Path, PurePosixPath
+from typing import Any
 
 
 from core.grid import GridMap
@@ -121,24 +122,106 @@ def _image_inside(yaml_path: Path, root: Path, base: str) -> None:
 class UploadCollector:
     """Turns uploaded files into a map. ``add(name, content)`` returns ``(grid, message)``:
     a :class:`GridMap` once a map is complete, or ``(None, what is still needed)`` after the
-    first half of a ROS pair. Raises ``ValueError`` (``MapFormatError``) for a bad file."""
+    first half of a ROS pair. Raises ``ValueError`` (``MapFormatError``) for a bad file.
 
-    def __init__(self) -> None:
+    Files are kept in a temporary folder only while a later upload may need them: the YAML of a
+    ROS pair waiting for its image, a bag waiting for a topic pick, and images (a later YAML may
+    name one). Everything else, and every file of a rejected upload, is deleted as soon as
+    :meth:`add` returns. With ``account`` (a :class:`studio.guard.UploadAccount`) every byte
+    written is taken from its ``"disk"`` budget first; when that is full, files no pending upload
+    needs are dropped to make room, and if it is still full the upload is refused.
+    """
+
+    def __init__(self, *, account: Any = None) -> None:
         self._dir = Path(tempfile.mkdtemp(prefix="spraypath-upload-"))
         self._pending_yaml: Path | None = None
         self._pending_bag: Path | None = None
+        self._account = account
+        self._kept: dict[Path, int] = {}
+        """Files written and still on disk -> their size, oldest first."""
         self.bag_topics: list[str] = []
         """OccupancyGrid topics of the last uploaded bag, when it has several (else empty)."""
 
     def close(self) -> None:
         shutil.rmtree(self._dir, ignore_errors=True)
+        if self._account is not None:
+            self._account.give("disk", sum(self._kept.values()))
+        self._kept.clear()
 
-    def _store(self, name: str, content: bytes) -> Path:
-        p = self._dir / Path(name).name
-        p.write_bytes(content)
+    @property
+    def kept_bytes(self) -> int:
+        """Bytes of uploaded files on disk now."""
+        return sum(self._kept.values())
+
+    def _needed(self) -> set[Path]:
+        """Files a later upload or a topic pick still reads."""
+        out = {self._pending_yaml} if self._pending_yaml is not None else set()
+        bag = self._pending_bag
+        if bag is not None:
+            out |= {p for p in self._kept if p == bag or bag in p.parents}
+        return out
+
+    def _forget(self, p: Path) -> None:
+        n = self._kept.pop(p, None)
+        try:
+            p.unlink()
+        except OSError:
+            pass
+        if n is not None and self._account is not None:
+            self._account.give("disk", n)
+
+    def _write(self, p: Path, content: bytes, base: str) -> Path:
+        from core.io import MapFormatError
+
+        if p in self._kept:
+            self._forget(p)
+        if self._account is not None:
+            why = self._account.take("disk", len(content))
+            if why is not None:
+                for old in [q for q in self._kept if q not in self._needed()]:  # make room, oldest first
+                    self._forget(old)
+                why = self._account.take("disk", len(content))
+            if why is not None:
+                raise MapFormatError(f"{base}: not stored: {why}")
+        try:
+            p.write_bytes(content)
+        except BaseException:
+            if self._account is not None:
+                self._account.give("disk", len(content))
+            raise
+        self._kept[p] = len(content)
         return p
 
+    def _tidy(self, written: set[Path], *, failed: bool) -> None:
+        """Delete what no later upload needs: every file of a failed upload, and all but the
+        pending ones and the images (top level) of a successful one."""
+        keep = self._needed()
+        for p in list(self._kept):
+            if p in keep:
+                continue
+            image = p.parent == self._dir and p.suffix.lower() in (".png", ".pgm")
+            if image and not (failed and p in written):
+                continue
+            self._forget(p)
+        subdirs = [d for d in self._dir.iterdir() if d.is_dir()] if self._dir.is_dir() else []
+        for d in subdirs:  # an unpacked zip or a bag's folder that holds no kept file any more
+            if not any(d in q.parents for q in self._kept):
+                shutil.rmtree(d, ignore_errors=True)
+
+    def _store(self, name: str, content: bytes) -> Path:
+        return self._write(self._dir / Path(name).name, content, Path(name).name)
+
     def add(self, name: str, content: bytes) -> tuple[GridMap | None, str]:
+        before = set(self._kept)
+        try:
+            out = self._add(name, content)
+        except BaseException:
+            self._tidy(set(self._kept) - before, failed=True)
+            raise
+        self._tidy(set(self._kept) - before, failed=False)
+        return out
+
+    def _add(self, name: str, content: bytes) -> tuple[GridMap | None, str]:
         from core.io import MapFormatError, load_map
 
         base = Path(name or "").name
@@ -157,8 +240,7 @@ class UploadCollector:
             return self._add_zip(base, content)
         if suffix in (".mcap", ".db3"):
             d = Path(tempfile.mkdtemp(dir=self._dir))
-            p = d / base
-            p.write_bytes(content)
+            p = self._write(d / base, content, base)
             return self._add_bag(p, p.name)
         path = self._store(base, content)
         if suffix in (".yaml", ".yml"):
@@ -236,7 +318,7 @@ class UploadCollector:
                 total += info.file_size
                 if total > MAX_UPLOAD_BYTES:
                     raise MapFormatError(f"{base}: unpacks to more than {MAX_UPLOAD_BYTES // 2**20} MiB")
-                (out / n).write_bytes(zf.read(info))
+                self._write(out / n, zf.read(info), base)
                 names.append(n)
         if "metadata.yaml" in names and any(Path(n).suffix.lower() in (".mcap", ".db3") for n in names):
             return self._add_bag(out, base)  # a rosbag2 folder (its files are named in metadata.yaml)

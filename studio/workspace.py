@@ -20,6 +20,10 @@ Writes run on one dispatcher thread, newest request per session wins (a burst of
 limit: a session whose save hangs (a pathological map) is reported and skipped, and every other
 session keeps saving. ``flush()`` waits for the queue.
 
+One studio at a time: a server opens its workspace with ``exclusive=True``, which holds an
+exclusive ``flock`` on ``<root>/.studio.lock`` for as long as it runs; a second server on the same
+folder fails at start (:class:`WorkspaceInUse`) instead of the two overwriting each other's saves.
+
 A folder whose files cannot be read back (``state.json`` not an object, fields of the wrong type,
 a garbage map) makes :meth:`Workspace.load` raise :class:`BadWorkspace`; the app then moves it
 aside with :meth:`Workspace.set_aside` (kept, renamed ``<id>.broken-<time>``) and says so.
@@ -46,7 +50,10 @@ from .session import MapState, PlacedObstacle, Session, secret_digest
 
 from core.io.atomic import _fsync_dir  # the one durable-rename helper
 
-__all__ = ["Workspace", "default_workspace_root", "SavedSession", "BadWorkspace"]
+__all__ = ["Workspace", "default_workspace_root", "SavedSession", "BadWorkspace", "WorkspaceInUse", "LOCK_NAME"]
+
+LOCK_NAME = ".studio.lock"
+"""The lock file a running studio holds in its workspace root (not a session id: never listed)."""
 
 _SID = re.compile(r"^[A-Za-z0-9_-]{4,64}$")
 _MAP_FILE = re.compile(r"^map(-[A-Za-z0-9]{1,40})?\.npz$")
@@ -60,6 +67,30 @@ def default_workspace_root() -> Path:
 
 class BadWorkspace(ValueError):
     """A saved session's files exist but cannot be restored; the message says why."""
+
+
+class WorkspaceInUse(OSError):
+    """Another running studio holds the workspace folder's lock."""
+
+
+def describe_save_error(exc: BaseException, root: Path) -> str:
+    """What went wrong in a save, for the tab: the error without the server's paths (a path
+    under the workspace root is shown relative to it, any other path by its file name)."""
+    if isinstance(exc, OSError) and exc.strerror:
+        what = exc.strerror
+        name = exc.filename if isinstance(exc.filename, str) else None
+        if name:
+            p = Path(name)
+            try:
+                rel = str(p.relative_to(root))
+                what += f" ({rel} in the workspace folder)" if rel != "." else " (the workspace folder)"
+            except ValueError:
+                what += f" ({p.name})" if p.name else ""
+        return what
+    text = str(exc) or type(exc).__name__
+    for prefix in sorted({str(root), str(root.resolve()) if root.exists() else str(root)}, key=len, reverse=True):
+        text = text.replace(prefix + os.sep, "").replace(prefix, "the workspace folder")
+    return re.sub(r"(?<![\w.])/(?:[^\s'\"/]+/)+([^\s'\"/]+)", r"\1", text)[:300]
 
 
 class SavedSession:
@@ -94,7 +125,7 @@ def _is_cell(v: Any) -> bool:
 class Workspace:
     """The autosave folder. ``save(session)`` schedules a write; ``load(sid)`` reads one back."""
 
-    def __init__(self, root: str | Path, *, save_timeout_s: float = 60.0) -> None:
+    def __init__(self, root: str | Path, *, save_timeout_s: float = 60.0, exclusive: bool = False) -> None:
         self.root = Path(root).expanduser()
         try:
             self.root.mkdir(parents=True, exist_ok=True)
@@ -102,6 +133,7 @@ class Workspace:
             raise OSError(f"cannot create the workspace folder {self.root}: {exc.strerror or exc}") from None
         if not os.access(self.root, os.W_OK):
             raise OSError(f"the workspace folder {self.root} is not writable")
+        self._lock_fd: int | None = self._take_lock() if exclusive else None
         self.save_timeout_s = float(save_timeout_s)
         """Time limit of one session's save [s]; a slower save is reported and the others go on."""
         self._cv = threading.Condition()
@@ -115,6 +147,43 @@ class Workspace:
         """Stray temporary files removed when the workspace opened (left by a crash)."""
         self._thread = threading.Thread(target=self._loop, name="workspace-autosave", daemon=True)
         self._thread.start()
+
+    # ------------------------------------------------------------------ lock
+    def _take_lock(self) -> int | None:
+        """Hold an exclusive flock on ``<root>/.studio.lock`` (raises :class:`WorkspaceInUse`)."""
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX: no lock, as before
+            return None
+        path = self.root / LOCK_NAME
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o600)
+        except OSError as exc:
+            raise OSError(f"cannot open the workspace lock {path}: {exc.strerror or exc}") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            try:
+                holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+            except OSError:
+                holder = ""
+            os.close(fd)
+            who = f" (pid {holder})" if holder.isdigit() else ""
+            raise WorkspaceInUse(
+                f"the workspace folder {self.root} is in use by another spraypath studio{who}; stop it or pass "
+                "another --workspace") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        return fd
+
+    def close(self) -> None:
+        """Release the folder's lock (a no-op without ``exclusive``); saving still works."""
+        fd, self._lock_fd = self._lock_fd, None
+        if fd is not None:
+            try:
+                os.close(fd)  # closing the descriptor drops the flock
+            except OSError:
+                pass
 
     # ------------------------------------------------------------------ paths
     def session_dir(self, session_id: str) -> Path:
@@ -246,9 +315,9 @@ class Workspace:
             def job(sid: str = sid, session: Session = session, rev: int = rev, done: threading.Event = done) -> None:
                 try:
                     self.write_now(session, revision=rev)
-                except Exception as exc:  # keep autosaving the others; report
+                except Exception as exc:  # keep autosaving the others; report (the tab sees no server path)
                     self.errors.append(f"autosave of session {sid} failed: {exc}")
-                    session.notify("Autosave failed", str(exc) or type(exc).__name__, "error")
+                    session.notify("Autosave failed", describe_save_error(exc, self.root), "error")
                 finally:
                     with self._cv:
                         self._busy.discard(sid)

@@ -94,5 +94,11 @@ def run(args: argparse.Namespace) -> int:
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not cut the final save short
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        app.stop()
+        saved = app.stop() is not False
+    if not saved:
+        errors = list(getattr(app, "final_save_errors", None) or ["unknown error"])
+        more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+        print(f"spraypath studio: error: the final save failed: {errors[0]}{more}; recent edits may be lost",
+              file=sys.stderr, flush=True)
+        return 1
     return 0

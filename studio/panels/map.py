@@ -243,7 +243,7 @@ def build(session: Any) -> MapHandles:
                     return
                 _load_spec(session, f"preset:{name}", name)
 
-    collector = UploadCollector()
+    collector = UploadCollector(account=session.extras.get("upload_account"))  # its files count against the tab's disk budget
     session.extras.setdefault("cleanup", []).append(collector.close)
     with gui.add_folder("Open / save", expand_by_default=False):
         up = gui.add_upload_button("Upload map", icon="upload",
