@@ -619,14 +619,23 @@ class StudioApp:
         tb["progress"] = gui.add_progress_bar(0.0, animated=True, visible=False, color="orange")
         tb["plan_status"] = gui.add_markdown("", visible=False)
 
+        def cancel() -> None:
+            if session.worker is not None and not session.worker.cancel():
+                session.notify("Nothing to cancel", "No plan is running.", "info")
+
+        cancels = OneAtATime(cancel, lambda _t: True, name=f"cancel-press-{session.id}")
+        session.extras.setdefault("cleanup", []).append(cancels.close)
+
         @tb["actions"].on_click
-        def _(e) -> None:
+        async def _(e) -> None:
+            # On viser's event loop, and it never blocks: a flood of presses from one tab queues
+            # nothing in viser's thread pool, which every tab's callbacks share. Plan and Cancel
+            # presses coalesce (one in flight per tab), Undo and Redo go to the tab's edit queue.
             v = e.target.value
             if v == "Plan":
                 self._press_plan(session)
             elif v == "Cancel":
-                if session.worker is not None and not session.worker.cancel():
-                    session.notify("Nothing to cancel", "No plan is running.", "info")
+                cancels.press()
             elif v == "Undo":
                 self._run(session, session.undo)
             elif v == "Redo":
@@ -638,14 +647,25 @@ class StudioApp:
             ("Redo ", "Y", "cmd/ctrl", session.redo),
             ("Plan", "enter", "cmd/ctrl", lambda: self._press_plan(session)),
         ):
+            async def trigger(_e: Any, f: Callable[[], Any] = fn) -> None:  # on the event loop, like the toolbar
+                self._run(session, f)
+
             try:
                 cmd = gui.add_command(label.strip(), hotkey=key, modifier=mod)
-                cmd.on_trigger(lambda _e, f=fn: self._run(session, f))
+                cmd.on_trigger(trigger)
             except Exception:
                 pass
+
+        quiet_cancels = OneAtATime(lambda: session.worker.cancel() if session.worker is not None else None,
+                                   lambda _t: True, name=f"escape-press-{session.id}")
+        session.extras["cleanup"].append(quiet_cancels.close)
+
+        async def escape(_e: Any) -> None:  # Escape cancels without a "nothing to cancel" notice
+            quiet_cancels.press()
+
         try:
             esc = gui.add_command("Cancel planning", hotkey="escape")
-            esc.on_trigger(lambda _e: session.worker.cancel() if session.worker else None)
+            esc.on_trigger(escape)
         except Exception:
             pass
 

@@ -937,6 +937,12 @@ class RateLimited:
         self.emitted = 0
         """Calls of ``emit``."""
 
+    @property
+    def pending(self) -> int:
+        """Events held back and not yet reported."""
+        with self._lock:
+            return self._held
+
     def _refill(self) -> None:
         now = self.clock()
         self._tokens = min(float(self.burst), self._tokens + (now - self._t) * self.per_s)
