@@ -471,7 +471,7 @@ class UploadGate:
         if tid not in self.gui_api._current_file_upload_states:  # refused by viser, or empty and finished
             with self._lock:
                 self.started.pop(tid, None)
-            self._finished(tid, m.source_component_uuid)
+            self._give_back(tid)  # nothing buffered (an empty file holds no bytes)
 
     def _part(self, orig: Callable, client_id: Any, m: Any) -> None:
         state = self.gui_api._current_file_upload_states.get(m.transfer_uuid)
@@ -484,33 +484,57 @@ class UploadGate:
             self._give_back(m.transfer_uuid)
             self._say("Upload dropped", f"{state['filename']}: more data than the declared {state['total_bytes']} bytes")
             return
+        parts, count = state["parts"], state["part_count"]
+        last = m.part_index not in parts and 0 <= m.part_index < count and len(parts) == count - 1
+        impl = getattr(self.gui_api._gui_input_handle_from_uuid.get(m.source_component_uuid), "_impl", None)
+        before = getattr(impl, "value", None)
+        if last:  # viser finishes the upload in this call and hands the file to the callbacks
+            self._expect(m.source_component_uuid, m.transfer_uuid)
         orig(client_id, m)
         if m.transfer_uuid not in self.gui_api._current_file_upload_states:
             with self._lock:
                 self.started.pop(m.transfer_uuid, None)
-            self._finished(m.transfer_uuid, m.source_component_uuid)
+            self._finished(m.transfer_uuid, m.source_component_uuid, before)
 
     # -------------------------------------------------------------- finished files
-    def _finished(self, tid: str, button_uuid: Any) -> None:
-        """A transfer left viser's table: keep its bytes taken until the button's callbacks have
-        read the file (viser set it as the button's value), else give them back now."""
+    def _expect(self, button_uuid: Any, tid: str) -> None:
+        """Before the last part: keep the transfer's bytes taken until the button's callbacks
+        (which viser starts in the same call, on other threads) have read the file."""
         handle = self.gui_api._gui_input_handle_from_uuid.get(button_uuid)
-        impl = getattr(handle, "_impl", None)
-        ncb = len(getattr(impl, "update_cb", ()) or ())
-        value = getattr(impl, "value", None)
-        if impl is None or ncb == 0 or not getattr(value, "content", b""):
-            self._give_back(tid)
+        if handle is None:
+            return
+        self._wrap_callbacks(handle)  # callbacks added since the upload started, too
+        ncb = len(handle._impl.update_cb)
+        if ncb == 0:
             return
         with self._lock:
             old = self._held.get(button_uuid)
-            self._held[button_uuid] = (tid, value, ncb)
+            self._held[button_uuid] = (tid, None, ncb)
         if old is not None:  # an earlier file of this button, replaced before it was read
             self._give_back(old[0])
 
-    def _consumed(self, button_uuid: str, value: Any) -> None:
+    def _finished(self, tid: str, button_uuid: Any, before: Any = None) -> None:
+        """A transfer left viser's table: if it became the button's value, its bytes stay taken
+        until the callbacks have read it (:meth:`_consumed`); otherwise they come back now."""
+        impl = getattr(self.gui_api._gui_input_handle_from_uuid.get(button_uuid), "_impl", None)
+        value = getattr(impl, "value", None)
         with self._lock:
             held = self._held.get(button_uuid)
-            if held is None or held[1] is not value:
+            mine = held is not None and held[0] == tid
+            if mine and held is not None and held[1] is None:
+                if value is before or not getattr(value, "content", b""):  # no file was handed over
+                    del self._held[button_uuid]
+                    mine = False
+                else:
+                    self._held[button_uuid] = (tid, value, held[2])
+        if not mine:
+            self._give_back(tid)
+
+    def _consumed(self, button_uuid: str, value: Any) -> None:
+        """One upload callback of the button returned, having read ``value``."""
+        with self._lock:
+            held = self._held.get(button_uuid)
+            if held is None or (held[1] is not None and held[1] is not value):
                 return
             tid, _, left = held
             if left > 1:
