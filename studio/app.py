@@ -239,7 +239,8 @@ class StudioApp:
                 done.set()
 
         out = io.StringIO()
-        with guarded_serve(self.gate, message_guard=self.message_guard), contextlib.redirect_stdout(out):  # we print our own one-line URL
+        with guarded_serve(self.gate, message_guard=self.message_guard), \
+                contextlib.redirect_stdout(out):  # we print our own one-line URL
             threading.Thread(target=make, name="studio-viser-start", daemon=True).start()
             while not done.wait(0.05):
                 if self.gate.bind_failed.is_set():
@@ -619,8 +620,10 @@ class StudioApp:
         tb["progress"] = gui.add_progress_bar(0.0, animated=True, visible=False, color="orange")
         tb["plan_status"] = gui.add_markdown("", visible=False)
 
-        def cancel() -> None:
-            if session.worker is not None and not session.worker.cancel():
+        def cancel(quiet: bool = False) -> None:
+            gate = session.extras.get("plan_gate")
+            queued = gate.drop_queued() if gate is not None else False  # a queued Plan press goes too
+            if session.worker is not None and not session.worker.cancel() and not queued and not quiet:
                 session.notify("Nothing to cancel", "No plan is running.", "info")
 
         cancels = OneAtATime(cancel, lambda _t: True, name=f"cancel-press-{session.id}")
@@ -656,8 +659,7 @@ class StudioApp:
             except Exception:
                 pass
 
-        quiet_cancels = OneAtATime(lambda: session.worker.cancel() if session.worker is not None else None,
-                                   lambda _t: True, name=f"escape-press-{session.id}")
+        quiet_cancels = OneAtATime(lambda: cancel(quiet=True), lambda _t: True, name=f"escape-press-{session.id}")
         session.extras["cleanup"].append(quiet_cancels.close)
 
         async def escape(_e: Any) -> None:  # Escape cancels without a "nothing to cancel" notice

@@ -1042,6 +1042,12 @@ class OneAtATime:
                 self._thread.start()
             self._cv.notify_all()
 
+    def drop_queued(self) -> bool:
+        """Forget a queued run (Cancel: nothing starts after the running job); True if there was one."""
+        with self._cv:
+            had, self._queued = self._queued, False
+            return had
+
     def close(self) -> None:
         with self._cv:
             self._closed = True

@@ -417,6 +417,37 @@ def test_a_flood_of_plan_presses_runs_at_most_two_plans_and_the_last_plans_the_n
         c.close()
 
 
+def test_cancel_also_drops_a_queued_plan_press(app, monkeypatch):
+    import studio.plan_service as ps
+
+    release = threading.Event()
+    planned = []
+    real = ps.run_plan
+
+    def slow(req):
+        planned.append(req.goal)
+        release.wait(60)
+        return real(req)
+
+    monkeypatch.setattr(ps, "run_plan", slow)
+    c, s = connect(app)
+    try:
+        s.auto_replan = False
+        gate = s.extras["plan_gate"]
+        button = s.extras["toolbar"]["actions"]._impl.uuid
+        for _ in range(3):
+            c.send_gui(button, {"value": "Plan"})
+        wait_for(lambda: gate.presses == 3 and planned)
+        c.send_gui(button, {"value": "Cancel"})
+        wait_for(lambda: not s.worker.busy, timeout=30)
+        release.set()
+        time.sleep(0.5)  # a queued run would have started by now
+        assert len(planned) == 1 and gate.runs == 1 and not s.worker.busy
+    finally:
+        release.set()
+        c.close()
+
+
 def _more(line: str) -> int:
     m = re.search(r"\(and (\d+) more", line)
     return int(m.group(1)) if m else 0
