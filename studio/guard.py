@@ -785,7 +785,8 @@ class MessageGuard:
         """The viser server's handler table (``WebsockServer._incoming_handlers``), set by the app."""
         self._client_handlers: dict[int, dict[Any, Any]] = {}
         self.dropped: collections.Counter[str] = collections.Counter()
-        """Dropped messages by reason (the type name, or what was wrong)."""
+        """Dropped messages by kind of fault (``"unexpected ShareUrlRequest"`` names a viser
+        message type; whatever else a tab sends never becomes a key, so the counter stays small)."""
         self.passed = 0
         self._top = msgspec.msgpack.Decoder(dict[str, msgspec.Raw])
         self._msgspec = msgspec
@@ -816,7 +817,7 @@ class MessageGuard:
                     why = self.check(raw, self._client_handlers.get(id(connection)))
                     if why is None:
                         return raw
-                    self._drop(why)
+                    self._drop(*why)
 
             connection.recv = recv
             try:
@@ -829,9 +830,9 @@ class MessageGuard:
         return guarded
 
     # -------------------------------------------------------------- checks
-    def _drop(self, why: str) -> None:
+    def _drop(self, kind: str, why: str) -> None:
         with self._count_lock:
-            self.dropped[why.split(":")[0]] += 1
+            self.dropped[kind] += 1
         self.log(why)
 
     def _message_types(self) -> dict[str, Any]:
@@ -853,35 +854,38 @@ class MessageGuard:
             out = self._fields[cls] = (allowed, required)
         return out
 
-    def check(self, raw: Any, client_handlers: dict[Any, Any] | None = None) -> str | None:
-        """Why the message ``raw`` is dropped, or None if viser may decode it."""
+    def check(self, raw: Any, client_handlers: dict[Any, Any] | None = None) -> tuple[str, str] | None:
+        """``(kind, why)`` the message ``raw`` is dropped, or None if viser may decode it."""
         if not isinstance(raw, (bytes, bytearray, memoryview)):
-            return "a text frame (viser speaks binary msgpack)"
+            return "text frame", "a text frame (viser speaks binary msgpack)"
         if len(raw) > self.max_message_bytes:
-            return f"a message of {len(raw):,} bytes (limit {self.max_message_bytes:,})"
+            return "too large", f"a message of {len(raw):,} bytes (limit {self.max_message_bytes:,})"
         n = _msgpack_map_len(bytes(raw[:5]))
         if n is None:
-            return "not a msgpack map"
+            return "not a map", "not a msgpack map"
         if n > self.max_fields:
-            return f"a message of {n:,} fields (limit {self.max_fields})"
+            return "too many fields", f"a message of {n:,} fields (limit {self.max_fields})"
         ms = self._msgspec
         try:
             doc = self._top.decode(raw)
             t = doc.get("type")
             name = ms.msgpack.decode(t, type=str) if t is not None and len(memoryview(t)) <= 200 else None
-        except (ms.DecodeError, ms.ValidationError):
-            return "not a valid msgpack message"
+        except (ms.DecodeError, ms.ValidationError, RecursionError):
+            return "not msgpack", "not a valid msgpack message"
         cls = self._message_types().get(name) if name is not None else None
-        if cls is None or not (self.server_handlers.get(cls) or (client_handlers or {}).get(cls)):
-            return f"unexpected message type {_fmt(name)}"
+        if cls is None:
+            return "unknown type", f"unknown message type {_fmt(name)}"
+        if not (self.server_handlers.get(cls) or (client_handlers or {}).get(cls)):
+            return f"unexpected {name}", f"a {name}, which the studio does not take from a tab"
         allowed, required = self._field_names(cls)
         keys = set(doc) - {"type"}
         if not keys <= allowed or not required <= keys:
-            return f"{name}: fields {sorted(keys)!r:.120} are not its fields"
+            return "wrong fields", f"{name}: fields {sorted(keys)!r:.120} are not its fields"
         for k, v in doc.items():
             mv = memoryview(v)
             if len(mv) > self.max_structured_bytes and mv[0] not in _BIN_OR_STR:
-                return f"{name}: field {k!r} is a {len(mv):,}-byte structure (limit {self.max_structured_bytes:,})"
+                return "large structure", (f"{name}: field {k!r} is a {len(mv):,}-byte structure "
+                                           f"(limit {self.max_structured_bytes:,})")
         with self._count_lock:
             self.passed += 1
         return None

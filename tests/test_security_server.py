@@ -139,7 +139,7 @@ def test_share_url_request_from_a_tab_starts_no_tunnel_process_or_thread(app, mo
         wait_for(lambda: not any(t.name.startswith("autosave-") for t in threading.enumerate()), timeout=30)
         threads = {t.ident for t in threading.enumerate()}
         children = _children(os.getpid())
-        key = "unexpected message type 'ShareUrlRequest'"
+        key = "unexpected ShareUrlRequest"
         before = app.message_guard.dropped[key]
         for _ in range(5):
             c._send(_messages.ShareUrlRequest())
@@ -355,11 +355,13 @@ def test_huge_and_expanding_messages_are_refused_before_viser_decodes_them(app, 
             msgspec.msgpack.encode({f"k{i}": 0 for i in range(100_000)} | {"type": "GuiUpdateMessage"}),
             msgspec.msgpack.encode([[]] * 1000),
             b"\xc1 not msgpack",
+            _gui_update_with_empty_arrays(width._impl.uuid, 0)[:-5] + b"\x91" * 60_000 + b"\x90",  # nested deeper than any decoder recurses
             "a text frame",
         ):
             send_raw(hostile, payload)
         refused_sentinel(hostile, s_h, notes)
-        assert sum(app.message_guard.dropped.values()) - dropped == 9
+        assert sum(app.message_guard.dropped.values()) - dropped == 10
+        assert len(app.message_guard.dropped) < 20  # kinds of fault, not whatever the tab sent
         assert not [d for d in decoded if d[0] >= MiB or b"NotAMessage" in d[1] or b"evil" in d[1]
                     or b"GuiMarkdownMessage" in d[1]]
         assert width.value == width_before  # nothing reached the control
