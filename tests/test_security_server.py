@@ -519,6 +519,7 @@ def test_a_failed_autosave_tells_the_tab_no_server_path(tmp_path):
     assert str(tmp_path) in ws.errors[-1]  # the server's own log keeps the full path
 
 
+@pytest.mark.slow
 def test_sigterm_exits_non_zero_with_one_line_when_the_final_save_fails(tmp_path):
     env = dict(os.environ, SPRAYPATH_STUDIO_INITIAL_PLAN="0", PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
