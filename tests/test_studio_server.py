@@ -350,7 +350,9 @@ def test_open_a_bag_with_a_topic_pick_and_export_bags(app, tmp_path):
         mp = s.extras["panels"]["map"]
         assert not mp.bag_topic.visible
         c.upload(mp.upload._impl.uuid, "two.mcap", (tmp_path / "two" / "two.mcap").read_bytes())
-        wait_for(lambda: mp.bag_topic.visible)
+        # the panel shows the dropdown, then fills its options: wait for both
+        wait_for(lambda: mp.bag_topic.visible and tuple(mp.bag_topic.options) == ("/costmap", "/map")
+                 and mp.bag_topic.value == "/map")
         assert tuple(mp.bag_topic.options) == ("/costmap", "/map") and mp.bag_topic.value == "/map"
         mp.bag_topic.value = "/costmap"
         mp.bag_open.value = True
