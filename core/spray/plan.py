@@ -11,7 +11,8 @@ a lower bound on the optimum, the larger of
   for each), grown greedily from the elements with the fewest poses.
 
 After the greedy choice each element is sprayed from the chosen station with its best quality, and
-the stations are ordered along the path. A station's spraying time is its area over
+the stations are ordered along the path (:func:`plan_stations`, which plans the faces of a 3-D
+scan too). A station's spraying time is its area over
 ``spray_rate_m2pmin``; its material the area times the layer over (1 - rebound). Total time =
 driving (path length / ``drive_speed_mps``) + per station (``station_setup_s`` + spraying).
 
@@ -34,7 +35,7 @@ from ..grid import GridMap
 from .coverage import CoverageResult, spray_coverage
 from .params import SprayParams
 
-__all__ = ["Station", "SprayPlan", "spray_plan", "standoff_pass", "PassResult"]
+__all__ = ["Station", "SprayPlan", "spray_plan", "plan_stations", "standoff_pass", "PassResult"]
 
 
 @dataclass(frozen=True)
@@ -102,30 +103,51 @@ class SprayPlan:
         return len(self.stations) - self.lower_bound
 
 
-def _pose_sets(cov: CoverageResult) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """CSR by pose of the pairs: ``(indptr, elems, order)``."""
-    P = len(cov.poses)
-    order = np.argsort(cov.pair_pose, kind="stable")
-    counts = np.bincount(cov.pair_pose, minlength=P)
-    indptr = np.concatenate([[0], np.cumsum(counts)])
-    return indptr, cov.pair_elem[order], order
-
-
 def spray_plan(cov: CoverageResult) -> SprayPlan:
     """Greedy stations covering every element ``cov`` reaches (see the module docstring)."""
-    p = cov.params
-    area = cov.surfaces.area_m2.ravel()
+    from .coverage import band_nozzle_heights
+
+    nz_band = band_nozzle_heights(cov.surfaces.bands, cov.params)
+    target = cov.target_m.reshape(-1, 3)
+
+    def standoff(pp: np.ndarray, pe: np.ndarray) -> np.ndarray:
+        # stand-off of chosen pairs: recomputed from the pose and the target (cheap, exact)
+        tgt = target[pe]
+        noz = cov.nozzle_m[pp]
+        nz = nz_band[pe % cov.surfaces.n_bands]
+        return np.sqrt(((tgt[:, :2] - noz) ** 2).sum(1) + (tgt[:, 2] - nz) ** 2)
+
+    return plan_stations(params=cov.params, area_m2=cov.surfaces.area_m2.ravel(), pair_pose=cov.pair_pose,
+                         pair_elem=cov.pair_elem, pair_standoff=standoff, poses=cov.poses, pose_s_m=cov.pose_s_m,
+                         target_m=target, path_length_m=cov.path_length_m)
+
+
+def plan_stations(*, params: SprayParams, area_m2: np.ndarray, pair_pose: np.ndarray, pair_elem: np.ndarray,
+                  pair_standoff, poses: np.ndarray, pose_s_m: np.ndarray, target_m: np.ndarray,
+                  path_length_m: float, volume_m3: np.ndarray | None = None) -> SprayPlan:
+    """The station plan of any surface elements (the rib bands of :func:`spray_plan`, the faces of
+    a 3-D scan): greedy set cover of the elements over the poses that can spray them (``pair_pose``,
+    ``pair_elem``), the lower bound, each element sprayed from the chosen station with the least
+    stand-off error (``pair_standoff(poses, elems)`` gives the stand-off [m] of pairs). A station's
+    spraying time is its shotcrete volume over the spray rate's volume (``spray_rate_m2pmin`` at
+    ``layer_thickness_m``), its material that volume over (1 - rebound); ``volume_m3`` per element
+    (None: the area times the layer, so the time is the area over the spray rate)."""
+    p = params
+    area = np.asarray(area_m2, np.float64)
+    vol = area * p.layer_thickness_m if volume_m3 is None else np.asarray(volume_m3, np.float64)
     n_el = len(area)
-    P = len(cov.poses)
-    drive = cov.path_length_m / p.drive_speed_mps
-    if len(cov.pair_pose) == 0:
+    P = len(poses)
+    drive = path_length_m / p.drive_speed_mps
+    if len(pair_pose) == 0:
         return SprayPlan((), 0, 0, drive, 0.0, 0.0, 0.0)
-    indptr, elems, _ = _pose_sets(cov)
+    order = np.argsort(pair_pose, kind="stable")
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(pair_pose, minlength=P))])
+    elems = pair_elem[order]
     reach = np.zeros(n_el, bool)
     reach[elems] = True
     w = np.where(area > 0, area, 1e-9)  # zero-length diagonal rib cells still need a stop
     left = reach.copy()
-    gain = np.bincount(cov.pair_pose, weights=w[cov.pair_elem], minlength=P)
+    gain = np.bincount(pair_pose, weights=w[pair_elem], minlength=P)
     max_set = float(gain.max())
     chosen: list[int] = []
     # lazy greedy: a pose's gain only falls as elements are taken
@@ -146,54 +168,41 @@ def spray_plan(cov: CoverageResult) -> SprayPlan:
         left[e] = False
     # lower bounds
     lb_area = int(math.ceil(float(w[reach].sum()) / max_set - 1e-9)) if max_set > 0 else 0
-    poses_of = _elem_poses(cov, n_el)
+    eorder = np.argsort(pair_elem, kind="stable")
+    poses_of = (np.concatenate([[0], np.cumsum(np.bincount(pair_elem, minlength=n_el))]), pair_pose[eorder])
     lb_pack = _packing_bound(poses_of, indptr, elems, reach)
     lb = max(lb_area, lb_pack, 1 if reach.any() else 0)
     # assign each element to the chosen station with the best stand-off
     chosen_set = np.zeros(P, bool)
     chosen_set[chosen] = True
     s_lo, s_hi = p.standoff_m
-    err = np.full(n_el, np.inf)
     owner = np.full(n_el, -1)
-    k = chosen_set[cov.pair_pose]
-    pp, pe = cov.pair_pose[k], cov.pair_elem[k]
-    # stand-off of every chosen pair: recompute from the pose and the target (cheap, exact)
-    tgt = cov.target_m.reshape(-1, 3)[pe]
-    noz = cov.nozzle_m[pp]
-    from .coverage import band_nozzle_heights
-
-    nz = band_nozzle_heights(cov.surfaces.bands, p)[pe % cov.surfaces.n_bands]
-    d = np.sqrt(((tgt[:, :2] - noz) ** 2).sum(1) + (tgt[:, 2] - nz) ** 2)
+    k = chosen_set[pair_pose]
+    pp, pe = pair_pose[k], pair_elem[k]
+    d = pair_standoff(pp, pe)
     e_err = np.maximum(s_lo - d, 0) + np.maximum(d - s_hi, 0)
     o = np.lexsort((pp, e_err, pe))
     first = np.ones(len(o), bool)
     first[1:] = pe[o][1:] != pe[o][:-1]
     owner[pe[o][first]] = pp[o][first]
-    err[pe[o][first]] = e_err[o][first]
     stations = []
-    rate = p.spray_rate_m2pmin / 60.0
-    for i in sorted(chosen, key=lambda j: (cov.pose_s_m[j], j)):
+    rate = p.spray_rate_m2pmin * p.layer_thickness_m / 60.0  # m^3/s
+    for i in sorted(chosen, key=lambda j: (pose_s_m[j], j)):
         el = np.nonzero(owner == i)[0]
         if len(el) == 0:
             continue
         a = float(area[el].sum())
-        t = cov.target_m.reshape(-1, 3)[el]
-        ax, ay, az = (float(v) for v in ((t * area[el, None]).sum(0) / a if a > 0 else t.mean(0)))
-        aim = (ax, ay, az)
+        v = float(vol[el].sum())
+        t = target_m[el]
+        ax, ay, az = (float(c) for c in ((t * area[el, None]).sum(0) / a if a > 0 else t.mean(0)))
         el.setflags(write=False)
-        x, y, yaw = cov.poses[i]
-        stations.append(Station(int(i), float(x), float(y), float(yaw), float(cov.pose_s_m[i]), el, a, a / rate,
-                                a * p.layer_thickness_m / (1.0 - p.rebound_fraction), aim))
+        x, y, yaw = poses[i]
+        stations.append(Station(int(i), float(x), float(y), float(yaw), float(pose_s_m[i]), el, a, v / rate,
+                                v / (1.0 - p.rebound_fraction), (ax, ay, az)))
     spray = float(sum(s.spray_s for s in stations))
     mat = float(sum(s.material_m3 for s in stations))
     return SprayPlan(tuple(stations), int(lb), int(reach.sum()), drive, spray,
                      len(stations) * p.station_setup_s, mat)
-
-
-def _elem_poses(cov: CoverageResult, n_el: int) -> tuple[np.ndarray, np.ndarray]:
-    order = np.argsort(cov.pair_elem, kind="stable")
-    counts = np.bincount(cov.pair_elem, minlength=n_el)
-    return np.concatenate([[0], np.cumsum(counts)]), cov.pair_pose[order]
 
 
 def _packing_bound(poses_of, indptr, elems, reach) -> int:
