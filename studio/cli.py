@@ -23,7 +23,7 @@ import importlib
 import re
 import sys
 
-COMMANDS = ("plan", "track", "spray", "convert", "generate", "experiment", "studio")
+COMMANDS = ("plan", "track", "spray", "scan", "convert", "generate", "experiment", "studio")
 
 _NEGATIVE_VALUE = re.compile(r"^-\.?\d")
 """An argument starting like a negative number (``-1,3``, ``-5``, ``-.5``, ``-1e-3``) is a value:

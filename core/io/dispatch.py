@@ -11,7 +11,10 @@ Accepted forms of ``spec`` (:func:`load_map`):
   (``random:200:0.1:1``), with the paper's start/goal in ``meta``;
 * ``tunnel:SEED[:RESOLUTION]``: the coal-mine roadway generator (``tunnel:7`` is the bundled map);
 * ``preset:NAME``: a bundled map in ``assets/`` or ``assets/presets/`` (extension optional); a
-  bare name that is not a file in the working directory is looked up the same way.
+  bare name that is not a file in the working directory is looked up the same way;
+* a 3-D scan (``.ply``, ``.obj``, ``.stl``, ``.glb`` mesh or point cloud, ``.xyz`` points; metres,
+  z up): sliced into a grid at 0.1 m over the robot's height band (:func:`core.scan.scan_grid`;
+  ``spraypath scan`` chooses the resolution, unit and up axis).
 
 :func:`save_map` writes by extension: ``.yaml``/``.yml`` (ROS YAML + PGM beside it), ``.npz``,
 ``.png``/``.pgm``.
@@ -24,16 +27,19 @@ from pathlib import Path
 from typing import Any
 
 from ..grid import GridMap
-from .errors import MapFormatError
+from .errors import MapFormatError, MapTooLarge
 from .limits import check_cells, resolve_limit
 from .image import IMAGE_SUFFIXES, load_image_map, save_image_map
 from .native import NATIVE_SUFFIX, load_native_map, save_native_map
 from .ros import ROS_SUFFIXES, load_ros_map, save_ros_map
 from .rosbag import BAG_SUFFIXES, is_bag_path, load_bag_map
 
-__all__ = ["load_map", "save_map", "load_tunnel_spec", "describe_map", "list_presets", "ACCEPTED_FORMS", "WRITABLE_SUFFIXES", "MAP_SUFFIXES"]
+__all__ = ["load_map", "save_map", "load_tunnel_spec", "describe_map", "list_presets", "ACCEPTED_FORMS", "WRITABLE_SUFFIXES", "MAP_SUFFIXES",
+           "SCAN_MAP_SUFFIXES"]
 
-MAP_SUFFIXES = (".map",) + ROS_SUFFIXES + IMAGE_SUFFIXES + (NATIVE_SUFFIX,) + BAG_SUFFIXES
+SCAN_MAP_SUFFIXES = (".ply", ".obj", ".stl", ".glb", ".xyz")
+"""3-D scan endings :func:`load_map` slices into a grid (:data:`core.scan.SCAN_SUFFIXES`)."""
+MAP_SUFFIXES = (".map",) + ROS_SUFFIXES + IMAGE_SUFFIXES + (NATIVE_SUFFIX,) + BAG_SUFFIXES + SCAN_MAP_SUFFIXES
 """File name endings :func:`load_map` reads (a rosbag2 directory is read as well)."""
 WRITABLE_SUFFIXES = ROS_SUFFIXES + (NATIVE_SUFFIX,) + IMAGE_SUFFIXES
 """File name endings :func:`save_map` writes."""
@@ -41,6 +47,7 @@ WRITABLE_SUFFIXES = ROS_SUFFIXES + (NATIVE_SUFFIX,) + IMAGE_SUFFIXES
 ACCEPTED_FORMS = (
     "a map file (.map MovingAI, .yaml/.yml ROS map_server, .png/.pgm image, .npz spraypath), "
     "a ROS 2 bag (rosbag2 directory, .mcap or .db3, with a nav_msgs/OccupancyGrid topic), "
+    "a 3-D scan (.ply, .obj, .stl, .glb mesh or point cloud, .xyz points), "
     "random:SIZE:DENSITY:SEED[:RESOLUTION] (SIZE = N or WxH, e.g. random:200:0.1:1), "
     "tunnel:SEED[:RESOLUTION] (e.g. tunnel:7), or preset:NAME (a bundled map)"
 )
@@ -193,7 +200,23 @@ def _load_file(
         return load_image_map(path, threshold=image_threshold, max_cells=max_cells)
     if suffix == NATIVE_SUFFIX:
         return load_native_map(path, max_cells=max_cells)
+    if suffix in SCAN_MAP_SUFFIXES:
+        return _load_scan_map(path, max_cells=max_cells)
     raise MapFormatError(f"{path}: unknown map file type {path.suffix or '(no extension)'!r}. Accepted: {ACCEPTED_FORMS}")
+
+
+def _load_scan_map(path: Path, *, max_cells: int) -> GridMap:
+    from ..scan import ScanFormatError, ScanTooLarge, scan_grid
+
+    try:
+        grid = scan_grid(path, max_cells=max_cells)
+    except ScanTooLarge as exc:
+        if exc.what == "cells":
+            raise MapTooLarge(str(exc), cells=exc.value, limit=exc.limit) from None
+        raise MapFormatError(str(exc)) from None
+    except ScanFormatError as exc:
+        raise MapFormatError(str(exc)) from None
+    return _tag(grid, "scan", str(path))
 
 
 def load_map(

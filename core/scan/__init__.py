@@ -5,7 +5,9 @@ One concern per module: :mod:`~core.scan.headers` (size caps from headers), :mod
 (the loaders), :mod:`~core.scan.frame` (floor plane and roadway axis), :mod:`~core.scan.occupancy`
 (the grid), :mod:`~core.scan.surface` (the faces in the roadway frame), :mod:`~core.scan.profile`
 (design profiles), :mod:`~core.scan.thickness` (fill, layer, under-break), :mod:`~core.scan.raycast`
-(3-D line of sight), :mod:`~core.scan.synthetic` (a test roadway with known answers).
+(3-D line of sight), :mod:`~core.scan.coverage` (spraying the real surface),
+:mod:`~core.scan.pipeline` (scan to grid to spray plan), :mod:`~core.scan.synthetic` (a test
+roadway with known answers).
 Headless: numpy, scipy, numba, trimesh.
 """
 
@@ -24,6 +26,11 @@ from .profile import DesignProfile as DesignProfile
 from .profile import arch_profile as arch_profile
 from .profile import load_profile as load_profile
 from .profile import median_profile as median_profile
+from .pipeline import PreparedScan as PreparedScan
+from .pipeline import ScanSpray as ScanSpray
+from .pipeline import prepare_scan as prepare_scan
+from .pipeline import scan_grid as scan_grid
+from .pipeline import spray_scan as spray_scan
 from .raycast import RayCaster as RayCaster
 from .surface import Surface as Surface
 from .thickness import Thickness as Thickness
@@ -31,7 +38,8 @@ from .thickness import ThicknessParams as ThicknessParams
 from .thickness import thickness as thickness
 
 __all__ = [
-    "DesignProfile", "GridParams", "RayCaster", "RoadwayFrame", "SCAN_SUFFIXES", "Scan", "ScanFormatError",
+    "DesignProfile", "GridParams", "PreparedScan", "RayCaster", "ScanSpray", "RoadwayFrame", "SCAN_SUFFIXES", "Scan", "ScanFormatError",
     "ScanLimits", "ScanTooLarge", "Surface", "Thickness", "ThicknessParams", "arch_profile", "find_floor",
-    "load_profile", "load_scan", "median_profile", "points_to_grid", "roadway_frame", "thickness",
+    "load_profile", "load_scan", "median_profile", "points_to_grid", "prepare_scan", "roadway_frame", "scan_grid",
+    "spray_scan", "thickness",
 ]

@@ -5,7 +5,7 @@ A scanner file is untrusted in the studio and big anyway: a 40 m roadway at surv
 10^6-10^7 points. :func:`probe` reads only what it must to learn how big the scan *says* it is:
 
 * PLY: the ASCII header up to ``end_header`` (``element vertex N``, ``element face M``); a binary
-  body shorter than its fixed-size vertex block is refused as truncated;
+  body shorter than its fixed-size vertex block is refused as truncated (after the caps);
 * STL: binary, the face count at byte 80 (the file size must be ``84 + 50 n``); ASCII, the
   ``facet`` keywords counted while streaming;
 * OBJ: ``v`` and ``f`` lines counted while streaming (a polygon of k corners is k - 2 triangles,
@@ -73,6 +73,8 @@ class Declared:
     """Faces (0: a point cloud)."""
     bytes: int
     """File size."""
+    problem: str = ""
+    """What is wrong with the body that the header shows (a truncated PLY), reported after the caps."""
 
 
 def _stream_count(path: Path, patterns: tuple[bytes, ...], *, starts: tuple[bytes, ...] = ()) -> list[int]:
@@ -139,12 +141,12 @@ def _ply(path: Path, size: int) -> Declared:
         raise ScanFormatError(f"{path}: PLY header declares no 'element vertex'")
     nv, nf = counts["vertex"], counts.get("face", 0)
     vs = stride.get("vertex")
-    if fmt != "ascii" and vs:
-        # elements before the vertices of fixed size are rare; the vertex block alone must fit
-        if size - body_at < nv * vs:
-            raise ScanFormatError(f"{path}: PLY is truncated: {nv:,} vertices of {vs} bytes need "
-                                  f"{nv * vs:,} bytes, the body has {size - body_at:,}")
-    return Declared("ply", nv, nf, size)
+    problem = ""
+    if fmt != "ascii" and vs and size - body_at < nv * vs:
+        # the vertex block alone must fit in the body
+        problem = (f"{path}: PLY is truncated: {nv:,} vertices of {vs} bytes need {nv * vs:,} bytes, "
+                   f"the body has {size - body_at:,}")
+    return Declared("ply", nv, nf, size, problem)
 
 
 def _stl(path: Path, size: int) -> Declared:
@@ -253,4 +255,6 @@ def check_declared(path: str | Path, limits: ScanLimits = ScanLimits()) -> Decla
     if d.faces > limits.max_faces:
         raise ScanTooLarge(f"{p}: declares {d.faces:,} faces, more than the cap of {limits.max_faces:,}",
                            what="faces", value=d.faces, limit=limits.max_faces)
+    if d.problem:
+        raise ScanFormatError(d.problem)
     return d

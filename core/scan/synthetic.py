@@ -181,3 +181,21 @@ def ply_bytes(points: np.ndarray, faces: np.ndarray | None = None, *, comment: s
     return ("\n".join(head) + "\n").encode("ascii") + b"".join(body)
 
 
+
+
+BUNDLED = {"length_m": 20.0, "station_m": 0.2, "profile_step_m": 0.2, "noise_m": 0.005, "seed": 7}
+"""The parameters of the bundled example scan ``assets/roadway_scan.ply``."""
+BUNDLED_POSE = {"tilt_deg": 2.0, "yaw_deg": 25.0, "offset_m": (105.0, 42.0, -3.0)}
+"""Its pose in the scanner's (survey) frame: metres, z up."""
+
+
+def bundled_scan() -> SyntheticScan:
+    """The synthetic roadway of the bundled example scan (roadway frame)."""
+    return synthetic_roadway(**BUNDLED)  # type: ignore[arg-type]
+
+
+def bundled_scan_bytes() -> bytes:
+    """The bytes of ``assets/roadway_scan.ply``: :func:`bundled_scan` in :data:`BUNDLED_POSE`, binary PLY."""
+    s = bundled_scan()
+    return ply_bytes(transform(s.vertices, **BUNDLED_POSE), s.faces,  # type: ignore[arg-type]
+                     comment="spraypath synthetic roadway: core.scan.synthetic.bundled_scan_bytes()")

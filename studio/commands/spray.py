@@ -11,6 +11,12 @@ each rib instead, and compares it with the transit path. ``--out`` writes the re
 (``coverage``, ``area_coverage``, ``wall_length_m``, ``covered_length_m``, ``uncovered``,
 ``stations``, ``time_s``, ``params``, ...); ``--csv`` one row per spray station. Exit status 0 on
 success, 1 when no path is found, 2 for bad input (one line on stderr).
+
+MAP may be a 3-D scan (``.ply``, ``.obj``, ``.stl``, ``.glb``, ``.xyz``; ``--unit``, ``--up``,
+``--resolution``): the path is planned on its grid and the scan's own faces are sprayed (3-D line of
+sight, real stand-off and incidence), and the report adds ``thickness`` (``fill_m3``, ``layer_m3``,
+``underbreak_m2``, the patches to scale) to the design profile of ``--design-profile FILE`` (else
+the roadway's median cross-section, as the report says); the CSV adds each station's fill and layer.
 """
 
 from __future__ import annotations
@@ -44,6 +50,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="transit: spray from the planned path; standoff: a there-and-back pass at the best stand-off")
     p.add_argument("--out", metavar="SPRAY.json", help="write the spray report as JSON")
     p.add_argument("--csv", metavar="STATIONS.csv", help="write the spray stations as CSV")
+    g = p.add_argument_group("3-D scans (MAP a .ply, .obj, .stl, .glb or .xyz scan)")
+    g.add_argument("--design-profile", metavar="FILE",
+                   help="the design cross-section: v,z lines [m] (CSV/text) or JSON {points: [[v, z], ...]} or "
+                        "{arch: {span_m, wall_height_m, rise_m}} (default: the roadway's median cross-section)")
+    g.add_argument("--unit", choices=("m", "mm"), default="m", help="the scan's unit (default m)")
+    g.add_argument("--up", choices=("z", "y"), default="z", help="the scan's up axis (default z)")
+    g.add_argument("--resolution", metavar="M", type=float, default=0.1, help="the scan's grid cell [m] (default 0.1)")
+    g.add_argument("--layer-m", metavar="T", type=float, default=None,
+                   help="shotcrete layer thickness inside the design profile [m] (default 0.1)")
+    g.add_argument("--tolerance-m", metavar="M", type=float, default=None,
+                   help="deviation from the design profile counted as on it [m] (default 0.03)")
     from ._bagopts import add_bag_out_options, add_map_source_options
 
     add_bag_out_options(p, "/map, /plan, the stations (/spray/stations) and the coverage by quality (/spray/coverage) as markers")
@@ -113,8 +130,21 @@ def run(args: argparse.Namespace) -> int:
         kw["standoff_m"] = standoff
     if args.wall_height_m is not None:
         kw["wall_height_m"] = args.wall_height_m
+    scan_file = _is_scan(args.map)
+    if args.layer_m is not None:
+        kw["layer_thickness_m"] = args.layer_m
+    if scan_file and args.wall_height_m is not None:
+        raise ValueError("--wall-height-m is for 2-D maps: a scan has its real ribs and roof")
     params = SprayParams(**kw)
     sec = params_from_args(args, "spray")
+    if scan_file:
+        if args.route != "transit":
+            raise ValueError("--pass standoff is for 2-D maps; a scan is sprayed from the planned path (--pass transit)")
+        if out_bag is not None:
+            raise ValueError("--out-bag is for 2-D maps; write a scan's report with --out and --csv")
+        return _run_scan(args, params, sec)
+    if args.design_profile or args.tolerance_m is not None:
+        raise ValueError("--design-profile and --tolerance-m need a 3-D scan as MAP")
     if args.plan and (args.start or args.goal):
         raise ValueError("give either --plan or --start/--goal, not both")
     grid = load_map_for_cli(args, "spray")
@@ -175,4 +205,79 @@ def run(args: argparse.Namespace) -> int:
 
         counts = write_spray_bag(out_bag, grid, cov, plan, storage=args.bag_format)
         print(f"wrote     {out_bag} ({args.bag_format} bag: {', '.join(counts)})")
+    return 0
+
+
+def _is_scan(spec: str) -> bool:
+    from core.scan.headers import MESH_SUFFIXES, POINT_SUFFIXES
+
+    p = Path(spec)
+    return p.suffix.lower() in MESH_SUFFIXES + POINT_SUFFIXES and p.is_file()
+
+
+def _run_scan(args: argparse.Namespace, params, sec: dict) -> int:
+    """``spray`` on a 3-D scan (see the module docstring)."""
+    from core.errors import NoPath
+    from core.export import document_to_json as to_json
+    from core.io.limits import max_cells
+    from core.io.plan_file import read_plan_path
+    from core.scan import GridParams, ThicknessParams, load_profile, load_scan, prepare_scan, spray_scan
+    from core.warmup import warmup
+
+    from ._params import endpoints_for_cli
+    from .plan import parse_cell, problem_from_sections
+    from .scan import check_resolution
+
+    res = check_resolution(args.resolution)
+    design = load_profile(args.design_profile) if args.design_profile else None
+    tkw: dict[str, Any] = {"layer_thickness_m": params.layer_thickness_m}
+    if args.tolerance_m is not None:
+        tkw["tolerance_m"] = args.tolerance_m
+    tparams = ThicknessParams(**tkw)
+    if args.plan and (args.start or args.goal):
+        raise ValueError("give either --plan or --start/--goal, not both")
+    scan = load_scan(args.map, unit=args.unit, up=args.up)
+    prepared = prepare_scan(scan, grid=GridParams(resolution_m=res), max_cells=max_cells())
+    grid = prepared.grid
+    t_warm = warmup("pipeline")
+    if t_warm > 3.0:
+        print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
+    if args.plan:
+        path = read_plan_path(args.plan, grid, what=f"--plan {args.plan}")
+        result = spray_scan(prepared, design=design, params=params, thickness_params=tparams, path_m=path)
+        source = f"plan {args.plan}"
+    else:
+        start, goal, note = endpoints_for_cli(grid, args.start, args.goal, robot=sec["robot"], parse_cell=parse_cell)
+        if note:
+            print(note, file=sys.stderr)
+        problem = problem_from_sections(grid, start, goal, sec, planner="pipeline")
+        try:
+            result = spray_scan(prepared, design=design, params=params, thickness_params=tparams, problem=problem)
+        except NoPath as exc:
+            print(f"no path: {exc.reason}", file=sys.stderr)
+            return 1
+        source = f"pipeline {list(start)} -> {list(goal)}"
+    data = result.to_dict()
+    th = data["thickness"]
+    cov = result.coverage
+    print(f"scan      {args.map}: {scan.describe()}")
+    print(f"grid      {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell, {grid.unknown_fraction:.1%} unknown")
+    print(f"path      {source}; {cov.path_length_m:.1f} m, {len(cov.poses)} poses; {cov.rays:,} rays ({cov.engine})")
+    print(f"coverage  {cov.area_coverage:.1%} of {cov.area_m2:.1f} m^2 of rib and roof ({len(cov.targets):,} faces); "
+          f"good quality {cov.good_area_fraction:.1%}")
+    print(f"design    {result.design_note}")
+    print(f"thickness fill {th['fill_m3']:.2f} m^3 + layer {th['layer_m3']:.2f} m^3 ({th['layer_thickness_m']:g} m) = "
+          f"{th['total_m3']:.2f} m^3; over-break {th['overbreak_m2']:.1f} m^2 (max {th['max_overbreak_m']:.2f} m)")
+    print(f"scale     under-break {th['underbreak_m2']:.2f} m^2 in {len(th['scale'])} patches "
+          f"(max {th['max_underbreak_depth_m']:.2f} m deep, {th['underbreak_m3']:.3f} m^3): scale before spraying")
+    st = result.stations
+    print(f"stations  {len(st.stations)} (lower bound {st.lower_bound}); time {st.time_s / 60:.1f} min = drive "
+          f"{st.drive_s / 60:.1f} + set-up {st.setup_s / 60:.1f} + spray {st.spray_s / 60:.1f}; material "
+          f"{st.material_m3:.2f} m^3")
+    if args.out:
+        write_atomic(args.out, to_json(data))
+        print(f"wrote     {args.out}")
+    if args.csv:
+        write_atomic(args.csv, result.stations_csv())
+        print(f"wrote     {args.csv}")
     return 0
