@@ -60,13 +60,13 @@ class GridParams:
 
 def sample_surface(vertices: np.ndarray, faces: np.ndarray, *, count: int, seed: int = 0) -> np.ndarray:
     """``count`` points on the triangles (area-weighted, uniform inside each; ``seed``), then every
-    vertex and face centre: ``(count + V + F, 3)``."""
+    vertex a face uses and every face centre (a vertex no face uses is not surface)."""
     v = np.asarray(vertices, np.float64)
     f = np.asarray(faces, np.int64)
     a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
     area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
     total = float(area.sum())
-    out = [v, (a + b + c) / 3.0]
+    out = [v[np.unique(f)], (a + b + c) / 3.0]
     if count > 0 and total > 0:
         rng = np.random.default_rng(seed)
         k = rng.choice(len(f), size=count, p=area / total)

@@ -105,13 +105,19 @@ def _segments(poly: np.ndarray, c: np.ndarray, theta: np.ndarray):
     with np.errstate(divide="ignore", invalid="ignore"):
         t = (a[None, :, 0] * e[None, :, 1] - a[None, :, 1] * e[None, :, 0]) / den
         s = (a[None, :, 0] * d[:, None, 1] - a[None, :, 1] * d[:, None, 0]) / den
-    ok = (np.abs(den) > 1e-15) & (s >= 0.0) & (s < 1.0) & (t > 0)
+    ok = (np.abs(den) > 1e-15) & (s >= -1e-9) & (s <= 1.0 + 1e-9) & (t > 0)
     return t, ok, e, d
 
 
 def _hits(poly: np.ndarray, c: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    _, ok, _, _ = _segments(poly, c, theta)
-    return ok.sum(axis=1)
+    """Distinct crossings of each ray (a ray through a vertex meets both its edges once)."""
+    t, ok, _, _ = _segments(poly, c, theta)
+    t = np.sort(np.where(ok, t, np.inf), axis=1)
+    with np.errstate(invalid="ignore"):
+        step = np.diff(np.concatenate([np.full((len(t), 1), -np.inf), t], axis=1), axis=1)
+    new = np.isfinite(t) & (step > 1e-9 * (1 + np.abs(t)))
+    return new.sum(axis=1)
+
 
 
 def _ray_polygon(poly: np.ndarray, c: np.ndarray, theta: np.ndarray, chunk: int = 4096) -> tuple[np.ndarray, np.ndarray]:
