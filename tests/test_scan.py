@@ -406,7 +406,6 @@ def test_cli_bad_scans_and_options_exit_2_in_one_line(tmp_path, capsys):
         assert err.count("\n") == 1 and "Traceback" not in err, err
 
 
-@pytest.mark.slow
 def test_cli_spray_on_a_scan_writes_the_thickness_figures(tmp_path, capsys):
     scan = REPO / "assets" / "roadway_scan.ply"
     design = tmp_path / "design.json"

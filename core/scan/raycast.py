@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+from typing import Any
 
 import numpy as np
 
@@ -58,7 +59,7 @@ class RayCaster:
         self.engine = pick_engine(engine)
         self.vertices = np.ascontiguousarray(np.asarray(vertices, np.float64).reshape(-1, 3))
         self.faces = np.ascontiguousarray(np.asarray(faces, np.int64).reshape(-1, 3))
-        self._mesh = None
+        self._mesh: Any = None
         if self.engine == "grid":
             self._build_grid()
         else:
