@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True)
@@ -78,13 +78,13 @@ def _mt(ox, oy, oz, dx, dy, dz, v0, v1, v2, i):
     return (e2x * qx + e2y * qy + e2z * qz) * inv
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def first_hits(origins, dirs, tmax, v0, v1, v2, lo, cell, dims, start, items, skip, out_face, out_t):
     """For each ray (unit ``dirs``), the nearest triangle hit with ``0 < t <= tmax`` (other than
     ``skip[r]`` when >= 0; -1 where none) and its ``t``. With ``skip`` the caller's target face, a
     hit before the target is an occluder."""
     nx, ny, nz = dims[0], dims[1], dims[2]
-    for r in range(origins.shape[0]):
+    for r in prange(origins.shape[0]):  # rays are independent: spread over the cores
         ox, oy, oz = origins[r, 0], origins[r, 1], origins[r, 2]
         dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
         best_t = tmax[r]

@@ -277,3 +277,26 @@ def geodesic_within(free, seeds_x, seeds_y, limit):
             if dist[y, x] != big:
                 out[y, x] = dist[y, x] / 5.0
     return out
+
+
+@njit(cache=True)
+def packing_bound(order, reach, eptr, eposes, n_poses):
+    """Greedy count of elements pairwise without a common pose, taken in ``order`` while
+    ``reach`` (each needs its own station: a lower bound on any plan's stations)."""
+    used = np.zeros(n_poses, np.bool_)
+    n = 0
+    for j in range(order.shape[0]):
+        e = order[j]
+        if not reach[e]:
+            break
+        hit = False
+        for k in range(eptr[e], eptr[e + 1]):
+            if used[eposes[k]]:
+                hit = True
+                break
+        if hit:
+            continue
+        n += 1
+        for k in range(eptr[e], eptr[e + 1]):
+            used[eposes[k]] = True
+    return n

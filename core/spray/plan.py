@@ -140,7 +140,8 @@ def plan_stations(*, params: SprayParams, area_m2: np.ndarray, pair_pose: np.nda
     drive = path_length_m / p.drive_speed_mps
     if len(pair_pose) == 0:
         return SprayPlan((), 0, 0, drive, 0.0, 0.0, 0.0)
-    order = np.argsort(pair_pose, kind="stable")
+    by_pose = bool((np.diff(pair_pose) >= 0).all())  # pairs made pose by pose need no sort
+    order = np.arange(len(pair_pose)) if by_pose else np.argsort(pair_pose, kind="stable")
     indptr = np.concatenate([[0], np.cumsum(np.bincount(pair_pose, minlength=P))])
     elems = pair_elem[order]
     reach = np.zeros(n_el, bool)
@@ -206,22 +207,15 @@ def plan_stations(*, params: SprayParams, area_m2: np.ndarray, pair_pose: np.nda
 
 
 def _packing_bound(poses_of, indptr, elems, reach) -> int:
-    """Greedy set of elements pairwise without a common pose (each needs its own station)."""
+    """Greedy set of elements pairwise without a common pose (each needs its own station), from
+    the elements with the fewest poses (:func:`core.spray._kernel.packing_bound`)."""
+    from . import _kernel
+
     eptr, eposes = poses_of
-    P = len(indptr) - 1
-    used = np.zeros(P, bool)
     cnt = np.diff(eptr)
-    n = 0
-    for e in np.argsort(np.where(reach, cnt, np.iinfo(np.int64).max), kind="stable"):
-        if not reach[e]:
-            break
-        ps = eposes[eptr[e]:eptr[e + 1]]
-        if used[ps].any():
-            continue
-        n += 1
-        # every pose that can spray e is now "used": an element sharing any of them is not disjoint
-        used[ps] = True
-    return n
+    order = np.argsort(np.where(reach, cnt, np.iinfo(np.int64).max), kind="stable")
+    return int(_kernel.packing_bound(order, np.ascontiguousarray(reach), np.ascontiguousarray(eptr, dtype=np.int64),
+                                     np.ascontiguousarray(eposes, dtype=np.int64), len(indptr) - 1))
 
 
 @dataclass(frozen=True)
