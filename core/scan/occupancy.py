@@ -59,8 +59,10 @@ class GridParams:
 
 
 def sample_surface(vertices: np.ndarray, faces: np.ndarray, *, count: int, seed: int = 0) -> np.ndarray:
-    """``count`` points on the triangles (area-weighted, uniform inside each; ``seed``), then every
-    vertex a face uses and every face centre (a vertex no face uses is not surface)."""
+    """About ``count`` points on the triangles, then every vertex a face uses and every face centre
+    (a vertex no face uses is not surface). Each face gets ``floor(k)`` points and one more with
+    probability ``frac(k)``, ``k`` its share of ``count`` by area (stratified: no face is left
+    without its share by chance), uniform inside it (``seed``)."""
     v = np.asarray(vertices, np.float64)
     f = np.asarray(faces, np.int64)
     a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
@@ -69,7 +71,10 @@ def sample_surface(vertices: np.ndarray, faces: np.ndarray, *, count: int, seed:
     out = [v[np.unique(f)], (a + b + c) / 3.0]
     if count > 0 and total > 0:
         rng = np.random.default_rng(seed)
-        k = rng.choice(len(f), size=count, p=area / total)
+        share = area * (count / total)
+        n_f = np.floor(share).astype(np.int64) + (rng.random(len(f)) < share - np.floor(share))
+        k = np.repeat(np.arange(len(f)), n_f)
+        count = len(k)
         r1, r2 = rng.random(count), rng.random(count)
         flip = r1 + r2 > 1.0
         r1[flip], r2[flip] = 1.0 - r1[flip], 1.0 - r2[flip]
