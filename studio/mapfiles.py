@@ -3,7 +3,8 @@
 Uploads accepted: a MovingAI ``.map``, a ROS map as its ``.yaml`` and image (``.pgm``/``.png``)
 uploaded one after the other in either order, or both in one ``.zip``, a ``.png``/``.pgm`` image
 on its own (dark = obstacle), a spraypath ``.npz``, or a ROS 2 bag: its ``.mcap``/``.db3`` file or
-a ``.zip`` of the rosbag2 folder. A bag with several ``nav_msgs/OccupancyGrid`` topics is not
+a ``.zip`` of the rosbag2 folder, or a 3-D scan (``.ply``, ``.obj``, ``.stl``, ``.glb``, ``.xyz``:
+sliced into a grid at 0.1 m, :func:`core.scan.scan_grid`, its header caps checked first). A bag with several ``nav_msgs/OccupancyGrid`` topics is not
 loaded at once: :attr:`UploadCollector.bag_topics` lists them and :meth:`UploadCollector.open_bag_topic`
 opens the one picked (checked against that list). Reading is ``core.io.load_map``'s: a bad
 file raises :class:`core.io.MapFormatError` (a ValueError) with a message naming the problem, and
@@ -28,7 +29,8 @@ from core.grid import GridMap
 
 __all__ = ["UploadCollector", "map_zip_bytes", "map_npz_bytes", "safe_stem", "UPLOAD_SUFFIXES", "MAX_UPLOAD_BYTES"]
 
-UPLOAD_SUFFIXES = (".map", ".yaml", ".yml", ".pgm", ".png", ".npz", ".mcap", ".db3", ".zip")
+UPLOAD_SUFFIXES = (".map", ".yaml", ".yml", ".pgm", ".png", ".npz", ".mcap", ".db3", ".ply", ".obj", ".stl", ".glb", ".xyz", ".zip")
+"""Endings an upload may have (``.zip`` last: a zip's members may have the others)."""
 MAX_UPLOAD_BYTES = 256 * 1024 * 1024
 
 
@@ -146,8 +148,8 @@ class UploadCollector:
         if not base or suffix not in UPLOAD_SUFFIXES:
             raise MapFormatError(
                 f"{base or '(no name)'}: not a map file; upload a MovingAI .map, a ROS .yaml and its .pgm/.png "
-                f"(or both in a .zip), a .png/.pgm image, a spraypath .npz, or a ROS 2 bag (.mcap, .db3, "
-                f"or its folder in a .zip)"
+                f"(or both in a .zip), a .png/.pgm image, a spraypath .npz, a ROS 2 bag (.mcap, .db3, "
+                f"or its folder in a .zip), or a 3-D scan (.ply, .obj, .stl, .glb, .xyz)"
             )
         if len(content) == 0:
             raise MapFormatError(f"{base}: the file is empty")

@@ -431,3 +431,23 @@ def test_cli_spray_on_a_scan_writes_the_thickness_figures(tmp_path, capsys):
     assert "median cross-section" in out
 
 
+
+
+def test_a_scan_uploaded_to_the_studio_becomes_its_grid_with_the_same_checks(tmp_path):
+    from core.io import MapFormatError
+    from studio.mapfiles import UploadCollector
+
+    up = UploadCollector()
+    try:
+        data = (REPO / "assets" / "roadway_scan.ply").read_bytes()
+        grid, msg = up.add("site/roadway.ply", data)
+        assert grid is not None and msg == "" and grid.resolution == 0.1 and grid.unknown.any()
+        huge = (b"ply\nformat binary_little_endian 1.0\nelement vertex 900000000\nproperty float x\n"
+                b"property float y\nproperty float z\nend_header\n")
+        with pytest.raises(MapFormatError, match=r"^huge\.ply: declares 900,000,000 points") as e:
+            up.add("huge.ply", huge)
+        assert "spraypath-upload" not in str(e.value)  # the uploaded name, never the server's path
+        with pytest.raises(MapFormatError, match="not a map file"):
+            up.add("scan.las", b"LASF")
+    finally:
+        up.close()

@@ -248,7 +248,7 @@ def build(session: Session) -> MapHandles:
     with gui.add_folder("Open / save", expand_by_default=False):
         up = gui.add_upload_button("Upload map", icon=Icon.UPLOAD,
                                    hint="MovingAI .map; ROS .yaml then its .pgm (or both in a .zip); .png/.pgm image; .npz; "
-                                        "ROS 2 bag (.mcap, .db3, or its folder in a .zip)")
+                                        "ROS 2 bag (.mcap, .db3, or its folder in a .zip); 3-D scan (.ply, .obj, .stl, .glb, .xyz)")
         gui.add_markdown("A ROS map is two files: upload the `.yaml`, then its image (or a `.zip` of both). "
                          "A ROS 2 bag is read from its `nav_msgs/OccupancyGrid` topic (latest message).")
         bag_topic = gui.add_dropdown("Bag map topic", ("(none)",), visible=False,
