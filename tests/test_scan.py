@@ -201,9 +201,17 @@ def test_a_point_cloud_is_meshed_as_a_tube_and_measured_close_to_the_exact_fill(
     cloud = syn.sample_cloud(roadway, count=300_000, seed=4)
     tube = tube_mesh(cloud, station_m=0.1, angle_step_m=0.1)
     assert tube.source == "tube" and (tube.face_index == -1).all()
-    summ = thickness(tube, roadway.profile).summary(tube.areas)
+    th = thickness(tube, roadway.profile)
+    summ = th.summary(tube.areas)
     assert summ["fill_m3"] == pytest.approx(roadway.fill_m3, rel=0.03)
     assert summ["underbreak_m3"] == pytest.approx(roadway.underbreak_m3, rel=0.1)
+    # the tube rounds the rib-to-floor corner into cm^2 slivers: below min_patch_m2 they are not scaled
+    assert len(th.patches) == 1 and 5.0 < th.patches[0].centre_m[0] < 7.0
+    from core.scan import ThicknessParams
+
+    raw = thickness(tube, roadway.profile, ThicknessParams(min_patch_m2=0.0))
+    assert len(raw.patches) > 1 and all(p.area_m2 < 0.1 for p in raw.patches[1:])
+    assert raw.underbreak.sum() > th.underbreak.sum()
 
 
 def test_design_profile_files(tmp_path):

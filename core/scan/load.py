@@ -48,11 +48,11 @@ class Scan:
     """The up axis of the file (the arrays are always z up)."""
 
     def __post_init__(self) -> None:
-        p = np.ascontiguousarray(np.asarray(self.points, dtype=np.float64).reshape(-1, 3))
+        p = np.array(self.points, dtype=np.float64, copy=True).reshape(-1, 3)  # ours: read-only below
         p.setflags(write=False)
         object.__setattr__(self, "points", p)
         if self.faces is not None:
-            f = np.ascontiguousarray(np.asarray(self.faces, dtype=np.int64).reshape(-1, 3))
+            f = np.array(self.faces, dtype=np.int64, copy=True).reshape(-1, 3)
             if len(f) and (f.min() < 0 or f.max() >= len(p)):
                 raise ScanFormatError(f"{self.name or 'scan'}: a face refers to a vertex that does not exist")
             f.setflags(write=False)

@@ -71,7 +71,7 @@ def axis_height(vertices: np.ndarray) -> float:
 def surface_from_mesh(vertices: np.ndarray, faces: np.ndarray, *, centre_z_m: float | None = None, source: str = "mesh",
                       face_index: np.ndarray | None = None) -> Surface:
     """The :class:`Surface` of roadway-frame ``vertices`` and ``faces`` (see the module docstring)."""
-    v = np.ascontiguousarray(np.asarray(vertices, np.float64).reshape(-1, 3))
+    v = np.array(vertices, dtype=np.float64, copy=True).reshape(-1, 3)  # ours: read-only below
     f = np.asarray(faces, np.int64).reshape(-1, 3)
     idx = np.arange(len(f)) if face_index is None else np.asarray(face_index, np.int64)
     a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]

@@ -9,7 +9,7 @@ shotcrete a face needs is
 Where rock lies **inside** the design profile (under-break) the face must be scaled (rock removed)
 before spraying; such faces are grouped into connected patches with their area and depth.
 Deviations within ``tolerance_m`` (normal to the profile) count as on the profile, so sensor noise
-is neither filled nor scaled.
+is neither filled nor scaled; so do under-break patches smaller than ``min_patch_m2``.
 
 **The volumes, face by face.** Rays are cast in the cross-section from the profile's centre ``c``.
 The flux of the field ``F = (0, v - c_v, z - c_z) / 2`` (divergence 1 in the cross-section, no
@@ -26,7 +26,7 @@ ray and the face's and the profile's normals). Floor faces (:mod:`core.scan.surf
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -49,6 +49,11 @@ class ThicknessParams:
         0.03, unit="m", lo=0.0, hi=1.0,
         doc="""Deviations from the design profile (normal to it) within this are on the profile [m], in
         [0, 1]. Ours: above a survey scanner's range noise (a few mm to 1-2 cm), below what a crew scales.""")
+    min_patch_m2: float = param(
+        0.1, unit="m^2", lo=0.0,
+        doc="""Under-break patches smaller than this are on the profile (not scaled, not counted) [m^2], >= 0.
+        Ours: a crew does not scale a hand's width; a point cloud's tube mesh rounds the rib-to-floor corner
+        into slivers of a few cm^2 that would otherwise read as under-break.""")
 
     def __post_init__(self) -> None:
         validate_params(self)
@@ -68,6 +73,8 @@ class UnderbreakPatch:
     """Rock to remove [m^3]."""
     centre_m: tuple[float, float, float]
     """Area-weighted centre [m] (roadway frame)."""
+    face_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64), repr=False, compare=False)
+    """The surface's faces in the patch."""
 
     def to_dict(self) -> dict:
         return {"faces": self.faces, "area_m2": self.area_m2, "max_depth_m": self.max_depth_m,
@@ -141,7 +148,7 @@ def _patches(surface: Surface, mask: np.ndarray, depth: np.ndarray, vol: np.ndar
         out.append(UnderbreakPatch(faces=int(m.sum()), area_m2=ar, max_depth_m=float(depth[idx[m]].max()),
                                    mean_depth_m=float((depth[idx[m]] * area[m]).sum() / ar),
                                    volume_m3=float(vol[idx[m]].sum()),
-                                   centre_m=(float(ctr[0]), float(ctr[1]), float(ctr[2]))))
+                                   centre_m=(float(ctr[0]), float(ctr[1]), float(ctr[2])), face_ids=idx[m]))
     out.sort(key=lambda p: -p.area_m2)
     return tuple(out)
 
@@ -170,6 +177,14 @@ def thickness(surface: Surface, profile: DesignProfile, params: ThicknessParams 
     layer = np.where(sprayed, params.layer_thickness_m * surface.areas * k * cos_g / np.maximum(cos_b, 1e-6), 0.0)
     dev = np.where(sprayed, dev, 0.0)
     patches = _patches(surface, under, -dev, ub_vol)
+    if params.min_patch_m2 > 0 and any(p.area_m2 < params.min_patch_m2 for p in patches):
+        keep = np.zeros(len(dev), bool)
+        for p in patches:
+            if p.area_m2 >= params.min_patch_m2:
+                keep[p.face_ids] = True
+        under = under & keep
+        ub_vol = np.where(under, ub_vol, 0.0)
+        patches = tuple(p for p in patches if p.area_m2 >= params.min_patch_m2)
     for arr in (dev, fill, layer, ub_vol, over, under, sprayed):
         arr.setflags(write=False)
     if not math.isfinite(float(fill.sum() + layer.sum())):
