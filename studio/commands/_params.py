@@ -90,7 +90,8 @@ def add_resolution_option(p: Any) -> None:
     """``--resolution M``: the metres per cell of a map that stores no scale."""
     p.add_argument("--resolution", metavar="M", type=str, default=None,
                    help="metres per cell of a map that stores no scale (a MovingAI .map, a plain .png/.pgm; "
-                        "default: 1 m/cell is assumed, and said)")
+                        "default: 1 m/cell is assumed, and said); for a 3-D scan (spray), its grid's cell "
+                        "(default 0.1 m)")
 
 
 def map_resolution(args: argparse.Namespace) -> float | None:
