@@ -156,98 +156,105 @@ class TunnelParams:
     """
 
     resolution: float = param(
-        0.2, unit="m/cell", lo=0.0, hi=1.0, lo_open=True,
+        0.2, unit="m/cell", lo=1e-4, hi=1.0,
         doc="""Cell size [m/cell]. 0.2 m gives 200 x 100 cells for the default 40 m x 20 m.""")
     length_m: float = param(
-        40.0, unit="m", lo=10.0,
-        doc="""Map extent along the roadway (x) [m]. The roadways run off both ends.""")
+        40.0, unit="m", lo=10.0, hi=100_000.0,
+        doc="""Map extent along the roadway (x) [m]. The roadways run off both ends. At most 100 km (the
+        map is also held to the cell cap of :mod:`core.io.limits`).""")
     height_m: float = param(
-        20.0, unit="m", lo=0.0, lo_open=True,
-        doc="""Map extent across the roadway (y) [m]. Must hold both roadways with rock around them.""")
+        20.0, unit="m", lo=0.0, lo_open=True, hi=10_000.0,
+        doc="""Map extent across the roadway (y) [m]. At most 10 km. Must hold both roadways with rock around them.""")
     roadway_width_min_m: float = param(
-        4.0, unit="m", lo=0.0, lo_open=True,
+        4.0, unit="m", lo=0.0, lo_open=True, hi=1000.0,
         doc="""Narrowest main-roadway width, wall to wall [m]. Ours: 4-6 m, a typical coal-mine roadway.""")
     roadway_width_max_m: float = param(
-        6.0, unit="m", lo="roadway_width_min_m",
+        6.0, unit="m", lo="roadway_width_min_m", hi=1000.0,
         doc="""Widest main-roadway width, wall to wall [m].""")
-    roadway_centre_y_m: float = param(6.5, unit="m", doc="""Mean y of the main roadway's centreline [m].""")
-    meander_m: float = param(1.0, unit="m", lo=0.0, doc="""Amplitude of the roadways' centreline wander [m].""")
+    roadway_centre_y_m: float = param(6.5, unit="m", lo=0.0, hi=10_000.0, doc="""Mean y of the main roadway's centreline [m].""")
+    meander_m: float = param(1.0, unit="m", lo=0.0, hi=1000.0, doc="""Amplitude of the roadways' centreline wander [m].""")
     meander_wavelength_m: float = param(
-        24.0, unit="m", lo=0.0, lo_open=True,
+        24.0, unit="m", lo=0.1, hi=1e6,
         doc="""Wavelength of the centreline wander [m].""")
     wall_wavelength_m: float = param(
-        8.0, unit="m", lo=0.0, lo_open=True,
+        8.0, unit="m", lo=0.1, hi=1e6,
         doc="""Wavelength of each wall's slow width variation [m].""")
     wall_roughness_m: float = param(
-        0.2, unit="m", lo=0.0,
+        0.2, unit="m", lo=0.0, hi=250.0,
         doc="""Amplitude of each wall's short-scale roughness [m]. >= 0 and <= (max - min) / 4 of every
         passage's width range (the rest of that quarter is the slow wave).""")
     roughness_wavelength_m: float = param(
-        1.2, unit="m", lo=0.0, lo_open=True,
+        1.2, unit="m", lo=0.1, hi=1e6,
         doc="""Wavelength of the wall roughness [m].""")
     return_roadway: bool = param(True, doc="""Whether to cut the parallel return roadway (and the cross-cuts to it).""")
-    return_centre_y_m: float = param(15.5, unit="m", doc="""Mean y of the return roadway's centreline [m].""")
+    return_centre_y_m: float = param(15.5, unit="m", lo=0.0, hi=10_000.0, doc="""Mean y of the return roadway's centreline [m].""")
     return_width_min_m: float = param(
-        4.0, unit="m", lo=0.0, lo_open=True,
+        4.0, unit="m", lo=0.0, lo_open=True, hi=1000.0,
         doc="""Narrowest return-roadway width [m].""")
     return_width_max_m: float = param(
-        5.0, unit="m", lo="return_width_min_m",
+        5.0, unit="m", lo="return_width_min_m", hi=1000.0,
         doc="""Widest return-roadway width [m].""")
     crosscut_spacing_m: float = param(
-        14.0, unit="m", lo=0.0, lo_open=True,
-        doc="""Distance between neighbouring cross-cuts [m]. floor(length / spacing) cross-cuts, centred.""")
+        14.0, unit="m", lo=1.0, hi=1e6,
+        doc="""Distance between neighbouring cross-cuts [m]. floor(length / spacing) cross-cuts, centred. At
+        least 1 m (cross-cuts are metres wide), and at most 10 000 cross-cuts in all.""")
     crosscut_jitter_m: float = param(
-        1.5, unit="m", lo=0.0,
+        1.5, unit="m", lo=0.0, hi=1000.0,
         doc="""Random shift of each cross-cut along x, uniform in +-jitter [m].""")
     crosscut_width_min_m: float = param(
-        4.0, unit="m", lo=0.0, lo_open=True,
+        4.0, unit="m", lo=0.0, lo_open=True, hi=1000.0,
         doc="""Narrowest cross-cut (and branch) width [m].""")
     crosscut_width_max_m: float = param(
-        5.0, unit="m", lo="crosscut_width_min_m",
+        5.0, unit="m", lo="crosscut_width_min_m", hi=1000.0,
         doc="""Widest cross-cut (and branch) width [m].""")
     crosscut_meander_m: float = param(
-        0.3, unit="m", lo=0.0,
+        0.3, unit="m", lo=0.0, hi=1000.0,
         doc="""Amplitude of a cross-cut's centreline wander [m].""")
     branch_count: int = param(
-        1, lo=0,
-        doc="""Branches leaving the main roadway away from the return roadway, between cross-cuts. >= 0.""")
+        1, lo=0, hi=10_000,
+        doc="""Branches leaving the main roadway away from the return roadway, between cross-cuts. In [0,
+        10 000] (there is at most one between two cross-cuts).""")
     equipment_count: int = param(
-        3, lo=0,
-        doc="""Parked machines (rectangles against a roadway wall). Fewer if they do not fit.""")
+        3, lo=0, hi=1_000,
+        doc="""Parked machines (rectangles against a roadway wall). Fewer if they do not fit. In [0, 1000]:
+        each is up to 50 placement attempts against every machine placed before.""")
     equipment_length_min_m: float = param(
-        2.0, unit="m", lo=0.0, lo_open=True,
+        2.0, unit="m", lo=0.0, lo_open=True, hi=1000.0,
         doc="""Shortest machine along the roadway [m].""")
     equipment_length_max_m: float = param(
-        4.0, unit="m", lo="equipment_length_min_m",
+        4.0, unit="m", lo="equipment_length_min_m", hi=1000.0,
         doc="""Longest machine along the roadway [m].""")
     equipment_depth_min_m: float = param(
-        1.0, unit="m", lo=0.0, lo_open=True,
+        1.0, unit="m", lo=0.0, lo_open=True, hi=1000.0,
         doc="""Narrowest machine across the roadway [m].""")
     equipment_depth_max_m: float = param(
-        1.5, unit="m", lo="equipment_depth_min_m",
+        1.5, unit="m", lo="equipment_depth_min_m", hi=1000.0,
         doc="""Widest machine across the roadway [m]. >= min, and < roadway_width_min_m - min_passage_m.""")
-    rubble_count: int = param(10, lo=0, doc="""Rubble heaps (blobs of 2-4 overlapping discs).""")
+    rubble_count: int = param(
+        10, lo=0, hi=10_000,
+        doc="""Rubble heaps (blobs of 2-4 overlapping discs). In [0, 10 000]: each is up to 50 placement
+        attempts (10 000 heaps take seconds).""")
     rubble_radius_min_m: float = param(
-        0.15, unit="m", lo=0.0, lo_open=True,
+        0.15, unit="m", lo=0.0, lo_open=True, hi=100.0,
         doc="""Smallest disc radius of a rubble heap [m].""")
     rubble_radius_max_m: float = param(
-        0.4, unit="m", lo="rubble_radius_min_m",
+        0.4, unit="m", lo="rubble_radius_min_m", hi=100.0,
         doc="""Largest disc radius of a rubble heap [m].""")
     rubble_wall_offset_m: float = param(
-        2.0, unit="m", lo=0.0,
+        2.0, unit="m", lo=0.0, hi=1000.0,
         doc="""Rubble heaps lie within this distance of a wall [m] (2 m reaches the middle of a 4 m roadway).""")
     end_margin_m: float = param(
-        1.5, unit="m", lo=0.0,
+        1.5, unit="m", lo=0.0, hi=50_000.0,
         doc="""Start and goal lie this far from the map's left and right ends, on a roadway centreline [m].""")
     goal_in_return_roadway: bool = param(
         True,
         doc="""Put the goal in the return roadway (the path must then turn through a cross-cut, past pillar
         corners) rather than at the far end of the main roadway. Ignored without a return roadway.""")
     keepout_m: float = param(
-        2.5, unit="m", lo=0.5,
+        2.5, unit="m", lo=0.5, hi=1000.0,
         doc="""No equipment or rubble within this distance of the start or the goal [m].""")
     min_passage_m: float = param(
-        1.2, unit="m", lo=0.0, lo_open=True,
+        1.2, unit="m", lo=0.0, lo_open=True, hi=1000.0,
         doc="""If equipment and rubble cut the start from the goal, a band this wide is cleared along the
         main centreline [m].""")
 
@@ -286,6 +293,25 @@ class TunnelParams:
         else:
             check("roadway_centre_y_m", main_hi <= top, "low enough to leave 0.5 m of rock below the map's top edge")
         check("end_margin_m", 2 * self.end_margin_m < self.length_m - 1.0, "less than half the map length")
+        n_cc = self.length_m // self.crosscut_spacing_m
+        check("crosscut_spacing_m", n_cc <= MAX_CROSSCUTS,
+              f"at least length_m / {MAX_CROSSCUTS} = {self.length_m / MAX_CROSSCUTS:g} m (at most {MAX_CROSSCUTS} "
+              f"cross-cuts; this gives {n_cc:.0f})")
+
+
+MAX_CROSSCUTS = 10_000
+"""Most cross-cuts of one tunnel map (``length_m // crosscut_spacing_m``); each is a passage of its
+own noise and a block of cells."""
+
+
+def _cols(xs: np.ndarray, lo: float, hi: float, res: float) -> slice:
+    """The columns whose centres ``xs`` may lie in ``[lo, hi]`` [m], with a cell of slack on each
+    side: every cell outside the slice is farther than half a cell from the interval, so an
+    elementwise test on the slice gives the same cells as on the whole map."""
+    n = len(xs)
+    a = int(np.clip(math.floor(lo / res - 0.5) - 1, 0, n))
+    b = int(np.clip(math.ceil(hi / res - 0.5) + 2, 0, n))
+    return slice(a, max(a, b))
 
 
 def _noise(rng: np.random.Generator, t: np.ndarray, wavelength: float) -> np.ndarray:
@@ -346,6 +372,9 @@ def tunnel_map(seed, *, params: TunnelParams = TunnelParams(), name: str | None 
 
     res = p.resolution
     w, h = p.grid_size()
+    from .io.limits import check_cells
+
+    check_cells(w, h, what=f"tunnel map ({p.length_m:g} m x {p.height_m:g} m at {res:g} m/cell)")
     xs = (np.arange(w) + 0.5) * res
     ys = (np.arange(h) + 0.5) * res
     X, Y = np.meshgrid(xs, ys)  # [H, W]
@@ -375,15 +404,17 @@ def tunnel_map(seed, *, params: TunnelParams = TunnelParams(), name: str | None 
         for xk in xs_k:
             cut = _Passage(r_cc, ys, xk, p.crosscut_meander_m, p.crosscut_width_min_m, p.crosscut_width_max_m, p)
             i = int(np.clip(round(xk / res - 0.5), 0, w - 1))
+            c = _cols(xs, float(cut.lo.min()), float(cut.hi.max()), res)  # the only columns it can open
+            Yc, Xc = Y[:, c], X[:, c]
             if kind == "crosscut":
                 assert ret is not None
-                span = (Y >= main.centre[i]) & (Y <= ret.centre[i])
+                span = (Yc >= main.centre[i]) & (Yc <= ret.centre[i])
                 crosscuts.append(round(xk, 3))
                 cuts.append((cut, i))
             else:
-                span = Y <= main.centre[i]
+                span = Yc <= main.centre[i]
                 branches.append(round(xk, 3))
-            free |= span & (X >= cut.lo[:, None]) & (X <= cut.hi[:, None])
+            free[:, c] |= span & (Xc >= cut.lo[:, None]) & (Xc <= cut.hi[:, None])
             junctions.append([round(float(cut.lo.min()), 3), round(float(cut.hi.max()), 3)])
     rock = ~free
 
@@ -430,7 +461,8 @@ def tunnel_map(seed, *, params: TunnelParams = TunnelParams(), name: str | None 
                 y0 = y1 - depth
             if near_ends(x0, y0, x1, y1, p.keepout_m):
                 continue
-            clutter |= (X >= x0) & (X <= x1) & (Y >= y0) & (Y <= y1)
+            bc, br = _cols(xs, x0, x1, res), _cols(ys, y0, y1, res)
+            clutter[br, bc] |= (X[br, bc] >= x0) & (X[br, bc] <= x1) & (Y[br, bc] >= y0) & (Y[br, bc] <= y1)
             spans.append((k, x0, x1))
             equipment.append([round(x0, 3), round(y0, 3), round(x1, 3), round(y1, 3)])
             break
@@ -451,7 +483,9 @@ def tunnel_map(seed, *, params: TunnelParams = TunnelParams(), name: str | None 
             if near_ends(xc, yc, xc, yc, p.keepout_m + reach):
                 continue
             for (ox, oy), r in zip(offsets, radii):
-                clutter |= (X - xc - ox) ** 2 + (Y - yc - oy) ** 2 <= r * r
+                bc, br = _cols(xs, xc + ox - r, xc + ox + r, res), _cols(ys, yc + oy - r, yc + oy + r, res)
+                Xb, Yb = X[br, bc], Y[br, bc]
+                clutter[br, bc] |= (Xb - xc - ox) ** 2 + (Yb - yc - oy) ** 2 <= r * r
             rubble += 1
             break
 

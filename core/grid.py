@@ -32,7 +32,7 @@ import numpy as np
 
 from .errors import OffMap, blocked_error
 
-__all__ = ["GridMap", "Cell", "as_cell"]
+__all__ = ["GridMap", "Cell", "as_cell", "MIN_RESOLUTION_M", "MAX_RESOLUTION_M", "resolution_problem"]
 
 Cell = tuple[int, int]
 """A grid cell as ``(x, y)``: column, row."""
@@ -40,6 +40,29 @@ Cell = tuple[int, int]
 _SQRT2 = math.sqrt(2.0)
 _RING = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
 """The 8 inner-ring offsets ``(dx, dy)``."""
+
+
+MIN_RESOLUTION_M = 1e-4
+"""Finest map resolution accepted [m/cell]: 0.1 mm, 500 times finer than a ROS map's 5 cm. Finer
+cells make every length in cells (the robot's radius, a path, a clearance scan) explode: at
+``1e-45`` m/cell a 0.4 m robot would be ``4e44`` cells wide and the planning never ends."""
+
+MAX_RESOLUTION_M = 1000.0
+"""Coarsest map resolution accepted [m/cell]: a kilometre per cell, far beyond any robot map;
+beyond it metres stop fitting the cell arithmetic (``1e300`` m/cell overflows to infinity)."""
+
+
+def resolution_problem(resolution: object) -> str | None:
+    """Why ``resolution`` [m/cell] is not a usable map resolution (a phrase such as ``"must be
+    ..."``), or None. The one rule every map reader and :class:`GridMap` apply."""
+    try:
+        res = float(resolution)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return "must be a number [m/cell]"
+    if not math.isfinite(res) or not MIN_RESOLUTION_M <= res <= MAX_RESOLUTION_M:
+        return (f"must be a finite number in [{MIN_RESOLUTION_M:g}, {MAX_RESOLUTION_M:g}] m/cell "
+                f"(beyond it lengths in cells, such as the robot's radius, explode or overflow)")
+    return None
 
 
 def as_cell(value: Sequence[int] | np.ndarray, *, name: str = "cell") -> Cell:
@@ -65,7 +88,7 @@ class GridMap:
     occupancy: np.ndarray
     """Bool array ``[H, W]``, ``True`` = obstacle. Stored as a read-only copy."""
     resolution: float = 1.0
-    """Cell size [m/cell]. Must be finite and > 0."""
+    """Cell size [m/cell]: finite, in [:data:`MIN_RESOLUTION_M`, :data:`MAX_RESOLUTION_M`]."""
     origin: tuple[float, float] = (0.0, 0.0)
     """Map-frame position [m] of the outer corner of cell (0, 0)."""
     name: str = ""
@@ -92,10 +115,10 @@ class GridMap:
         occ = np.array(occ, dtype=np.bool_, copy=True, order="C")
         occ.setflags(write=False)
         object.__setattr__(self, "occupancy", occ)
-        res = float(self.resolution)
-        if not math.isfinite(res) or res <= 0.0:
-            raise ValueError(f"resolution must be a finite number > 0 [m/cell], got {self.resolution!r}")
-        object.__setattr__(self, "resolution", res)
+        why = resolution_problem(self.resolution)
+        if why is not None:
+            raise ValueError(f"resolution {why}, got {self.resolution!r}")
+        object.__setattr__(self, "resolution", float(self.resolution))
         try:
             ox, oy = (float(v) for v in self.origin)
         except (TypeError, ValueError) as exc:

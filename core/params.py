@@ -13,7 +13,9 @@ A params class declares each field with :func:`param`::
 
 :func:`validate_params` checks every field against its :class:`ParamSpec` (type, finiteness,
 range, choice) and raises one ``ValueError`` naming the class, the field, the range and the value
-(``"DwaParams.dt_s must be in (0, 0.5] [s], got 0.0"``), as Nav2's parameter callback does. A
+(``"DwaParams.dt_s must be in (0, 0.5] [s], got 0.0"``), as Nav2's parameter callback does. Every
+number has a finite range: a sign alone does not stop ``1e-9`` m steps or ``1e8`` obstacles from
+taking hours or gigabytes, so each bound says (``why``) what a value beyond it would cost. A
 bound may name another field (``hi="v_max_mps"``). Float fields are stored as ``float``, int
 fields as ``int``, pairs as ``(float, float)`` tuples. Rules across fields that a range cannot say
 (``TunnelParams``' geometry) follow the call in the class's ``__post_init__``.
@@ -63,6 +65,9 @@ class ParamSpec:
     ``"practice"``, or ``"ours"``."""
     doc: str = ""
     """What the field means (the text the studio shows on hover)."""
+    why: str = ""
+    """Why the range is what it is, when that is not plain from ``doc`` (e.g. the cost a larger
+    value would have); shown with the range."""
 
     @property
     def range_text(self) -> str:
@@ -82,6 +87,8 @@ class ParamSpec:
             parts.append("one of " + "|".join(map(str, self.choices)))
         if self.optional:
             parts.append("or none")
+        if self.why:
+            parts.append(f"(bounds: {self.why})")
         parts.append(f"source: {self.source}")
         return " ".join(parts)
 
@@ -100,7 +107,7 @@ def _range_text(lo: Any, hi: Any, lo_open: bool, hi_open: bool) -> str:
 def param(default: Any = MISSING, *, default_factory: Any = MISSING, kind: str | None = None, unit: str = "",
           lo: Any = None, hi: Any = None, lo_open: bool = False, hi_open: bool = False,
           choices: tuple[Any, ...] = (), optional: bool | None = None, source: str = "ours",
-          doc: str = "") -> Any:
+          doc: str = "", why: str = "") -> Any:
     """A dataclass field whose metadata holds its :class:`ParamSpec` (key ``"param"``).
 
     ``kind`` is inferred from the default when not given (bool, int, float, a tuple = pair, a str with
@@ -128,7 +135,7 @@ def param(default: Any = MISSING, *, default_factory: Any = MISSING, kind: str |
         raise TypeError(f"param(): kind must be one of {KINDS}, got {kind!r}")
     spec = ParamSpec(kind=kind, unit=unit, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, choices=tuple(choices),
                      optional=(default is None) if optional is None else optional, source=source,
-                     doc=" ".join(doc.split()))
+                     doc=" ".join(doc.split()), why=" ".join(why.split()))
     if default_factory is not MISSING:
         return dataclasses.field(default_factory=default_factory, metadata={"param": spec})
     return dataclasses.field(default=default, metadata={"param": spec})

@@ -257,7 +257,7 @@ def test_loading_the_spec_matches_the_function_and_the_bundled_map():
     "changes,match",
     [
         (dict(resolution=0.0), "resolution"),
-        (dict(resolution=float("nan")), r"resolution must be finite and in \(0, 1\] \[m/cell\], got nan"),
+        (dict(resolution=float("nan")), r"resolution must be finite and in \[0.0001, 1\] \[m/cell\], got nan"),
         (dict(length_m=5.0), "length_m"),
         (dict(roadway_width_min_m=7.0), "roadway_width_max_m"),
         (dict(roadway_width_min_m=-1.0), "roadway_width_min_m"),

@@ -600,7 +600,7 @@ def test_negative_track_seed_names_the_option(capsys):
     assert rc == 2 and one_line(err) == "spraypath track: error: --seed must be an integer >= 0, got -5"
 
 
-@pytest.mark.parametrize("text,value", [("1e-3", 0.001), ("1e-300", 1e-300), ('"0.05"', 0.05), ("5E-2", 0.05)])
+@pytest.mark.parametrize("text,value", [("1e-3", 0.001), ("2e-4", 2e-4), ('"0.05"', 0.05), ("5E-2", 0.05)])
 def test_yaml_resolution_without_a_dot_is_a_number_as_map_server_reads_it(text, value, tmp_path):
     y = tiny_ros_pair(tmp_path, f"image: m.pgm\nresolution: {text}\norigin: [-1e-3, 2e1, 0]\n")
     g = load_map(y)

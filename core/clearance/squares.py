@@ -30,7 +30,7 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
-__all__ = ["square_clearance_cells", "footprint_radius_cells", "node_clearance_cells", "point_box_distance",
+__all__ = ["square_clearance_cells", "footprint_radius_cells", "check_radius_cells", "MAX_FOOTPRINT_RADIUS_CELLS", "node_clearance_cells", "point_box_distance",
            "point_segment_distance", "segment_hits_box", "segment_box_distance", "edge_clearance_cells",
            "point_clearance_cells", "point_clearance_cells_field", "edge_clearance_cells_field", "points_clearance_cells", "clearance_capped_m", "polyline_clearance_m"]
 
@@ -206,6 +206,88 @@ _MOVES = (
     ((1, 1), ((0, 0), (1, 1), (1, 0), (0, 1))),
     ((2, 1), ((0, 0), (2, 1), (1, 0), (1, 1))),
 )
+_MOVE_XY = np.array([m for m, _ in _MOVES], dtype=np.int64)
+_MOVE_CELLS = np.array([list(c) + [c[0]] * (4 - len(c)) for _, c in _MOVES], dtype=np.int64)  # padded with (0, 0)
+_MOVE_NCELLS = np.array([len(c) for _, c in _MOVES], dtype=np.int64)
+
+MAX_FOOTPRINT_RADIUS_CELLS = 500.0
+"""Largest robot radius, and radius + margin, in cells (metres / resolution) that is planned for.
+The exact clearance checks of a path (the footprint swept along the cell path, the smoothed curve)
+scan the box of cells within radius + margin of each sample near a wall, ``(2 r + 3)^2`` cells: at
+500 cells a million cells per sample, tens of seconds for a path of a few thousand samples; a
+2000-cell radius (20 m at 1 cm/cell) would take hours. 500 cells is the default 0.4 m robot with its
+0.1 m margin on a 1 mm/cell map (ROS maps are 5 cm/cell: 10 cells). A larger value is refused with
+the numbers (:func:`check_radius_cells`)."""
+
+
+def check_radius_cells(length_m: float, resolution_m: float, *, name: str = "a robot radius") -> float:
+    """``length_m / resolution_m`` [cells], or ValueError naming ``name``, both numbers and the cap
+    when it is not finite or exceeds :data:`MAX_FOOTPRINT_RADIUS_CELLS` (see there)."""
+    r = float(length_m) / float(resolution_m)
+    if not math.isfinite(r) or r < 0.0:
+        raise ValueError(f"{name} must be finite and >= 0, got {length_m!r} m at {resolution_m!r} m/cell")
+    if r > MAX_FOOTPRINT_RADIUS_CELLS:
+        raise ValueError(
+            f"{name} of {float(length_m):g} m is {r:.6g} cells at {float(resolution_m):g} m/cell, more than the "
+            f"{MAX_FOOTPRINT_RADIUS_CELLS:g} cells the exact clearance checks can scan in time; use a map of at "
+            f"least {float(length_m) / MAX_FOOTPRINT_RADIUS_CELLS:.3g} m/cell or a smaller value")
+    return r
+
+
+@njit(cache=True)
+def _footprint_worst(r, moves, cells, ncells):
+    """The largest clearance ``min_c |c - square|`` over the cells ``c`` a move needs, among obstacle
+    squares that come closer than ``r`` to the move's segment (``-1`` if none): the quantity
+    :func:`footprint_radius_cells` needs, computed over the squares that can matter only.
+
+    Only a square whose distance ``d0`` from cell (0, 0) (one of every move's cells) is at least
+    ``r - 1e-12`` can raise the result above ``r``, and a square with ``d0 > r + sqrt(5)`` is farther
+    than ``r`` from a segment of length ``<= sqrt(5)`` that starts at (0, 0). So each column ``ox``
+    scans only the rows of the annulus ``r - 1 <= d0 <= r + 3`` (with a row of slack on each side),
+    ``O(r)`` squares per move instead of ``O(r^2)``, with the same floating-point operations on each
+    square as a scan of the whole ``(2 k + 1)^2`` box (``k = ceil(r) + 3``), so the same result."""
+    k = int(math.ceil(r)) + 3
+    worst = -1.0
+    lo_r = r - 1.0
+    hi_r = r + 3.0
+    for m in range(moves.shape[0]):
+        mx = moves[m, 0]
+        my = moves[m, 1]
+        nc = ncells[m]
+        for ox in range(-k, k + mx + 1):
+            fx = abs(ox) - 0.5 if ox != 0 else 0.0
+            if fx > hi_r:
+                continue
+            top = math.sqrt(hi_r * hi_r - fx * fx)
+            oy_out = int(math.floor(top + 0.5)) + 1  # |oy| beyond this: d0 > r + 3
+            inner2 = lo_r * lo_r - fx * fx if lo_r > 0.0 else -1.0
+            oy_in = int(math.floor(math.sqrt(inner2) + 0.5)) - 1 if inner2 > 0.0 else 0  # |oy| below: d0 < r - 1
+            if oy_in < 0:
+                oy_in = 0
+            for side in range(2):
+                if side == 0:
+                    a = max(-k, -oy_out)
+                    b = min(k + my, -oy_in)
+                else:
+                    a = max(-k, oy_in, 1)
+                    b = min(k + my, oy_out)
+                for oy in range(a, b + 1):
+                    skip = False
+                    for j in range(nc):
+                        if cells[m, j, 0] == ox and cells[m, j, 1] == oy:
+                            skip = True
+                    if skip:
+                        continue
+                    x0, y0, x1, y1 = ox - 0.5, oy - 0.5, ox + 0.5, oy + 0.5
+                    if segment_box_distance(0.0, 0.0, float(mx), float(my), x0, y0, x1, y1) < r - 1e-12:
+                        best = np.inf
+                        for j in range(nc):
+                            d = point_box_distance(float(cells[m, j, 0]), float(cells[m, j, 1]), x0, y0, x1, y1)
+                            if d < best:
+                                best = d
+                        if best > worst:
+                            worst = best
+    return worst
 
 
 @lru_cache(maxsize=256)
@@ -221,22 +303,17 @@ def footprint_radius_cells(radius_m: float, resolution_m: float) -> float:
     just above the largest such "allowed but violating" clearance. Obstacle squares sit on the
     lattice, so for most radii ``T = r`` exactly (e.g. 0.4 m at 5 cm or 20 cm per cell); a radius
     below half a cell needs ``T`` just above 0.5 cells, where a knight move could pass an obstacle
-    corner.
+    corner. The squares are scanned in a compiled kernel over the thin annulus where they can
+    matter (:func:`_footprint_worst`): ``O(r)`` work, the same value as the plain scan of every
+    square within ``r + 3`` cells.
+
+    A radius of more than :data:`MAX_FOOTPRINT_RADIUS_CELLS` cells is refused (ValueError naming the
+    radius, the resolution and the cap): the path checks would not finish.
     """
-    r = float(radius_m) / float(resolution_m)
-    if not math.isfinite(r) or r < 0.0:
-        raise ValueError(f"radius must be finite and >= 0, got {radius_m!r} m at {resolution_m!r} m/cell")
+    r = check_radius_cells(radius_m, resolution_m)
     if r == 0.0:
         return 0.0
-    worst = -1.0
-    k = int(math.ceil(r)) + 3
-    for (mx, my), cells in _MOVES:
-        for ox in range(-k, k + mx + 1):
-            for oy in range(-k, k + my + 1):
-                if (ox, oy) in cells:
-                    continue
-                if _segment_square(0.0, 0.0, float(mx), float(my), ox, oy) < r - 1e-12:
-                    worst = max(worst, min(_point_square(float(cx), float(cy), ox, oy) for cx, cy in cells))
+    worst = float(_footprint_worst(r, _MOVE_XY, _MOVE_CELLS, _MOVE_NCELLS))
     return r if worst < r - 1e-12 else worst + 1e-9
 
 

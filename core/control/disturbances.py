@@ -56,15 +56,18 @@ class PoseNoise:
     """Localisation error of the pose the robot plans from (ours; the paper names "sensor inaccuracies")."""
 
     sigma_xy_m: float = param(
-        0.0, unit="m", lo=0.0,
-        doc="""Stationary standard deviation [m] of the x and y errors (each).""")
+        0.0, unit="m", lo=0.0, hi=100.0,
+        doc="""Stationary standard deviation [m] of the x and y errors (each).""",
+        why="""noise beyond any map scale""")
     sigma_yaw_rad: float = param(
-        0.0, unit="rad", lo=0.0,
-        doc="""Stationary standard deviation [rad] of the heading error.""")
+        0.0, unit="rad", lo=0.0, hi=100.0,
+        doc="""Stationary standard deviation [rad] of the heading error.""",
+        why="""noise far beyond a full turn""")
     correlation_s: float = param(
-        1.0, unit="s", lo=0.0,
+        1.0, unit="s", lo=0.0, hi=3600.0,
         doc="""Time constant [s] of the Gauss-Markov error (a scan-matching localiser drifts and snaps back
-        over about a second); 0 = white noise, independent every control period.""")
+        over about a second); 0 = white noise, independent every control period.""",
+        why="""an hour of simulated time""")
 
     def __post_init__(self) -> None:
         validate_params(self)
@@ -82,12 +85,14 @@ class Actuation:
         0, unit="control periods", lo=0, hi=50,
         doc="""Commands are applied this many control periods late (0.1 s each by default).""")
     v_slip_sigma: float = param(
-        0.0, lo=0.0,
+        0.0, lo=0.0, hi=10.0,
         doc="""Standard deviation of the per-period factor noise on the executed linear speed [fraction of
-        the command].""")
+        the command].""",
+        why="""ten times the commanded speed""")
     omega_slip_sigma: float = param(
-        0.0, lo=0.0,
-        doc="""Standard deviation of the per-period factor noise on the executed angular speed [fraction].""")
+        0.0, lo=0.0, hi=10.0,
+        doc="""Standard deviation of the per-period factor noise on the executed angular speed [fraction].""",
+        why="""as v_slip_sigma""")
     v_bias: float = param(
         0.0, lo=0.0, hi=0.9,
         doc="""Largest per-run bias [fraction] of the executed linear speed (drawn once, uniform in
@@ -113,15 +118,18 @@ class RangeSensing:
         doc="""Probability [0, 1) that a scan misses an unknown cell in range (it may be seen on a later
         scan).""")
     range_sigma_m: float = param(
-        0.0, unit="m", lo=0.0,
+        0.0, unit="m", lo=0.0, hi=100.0,
         doc="""Standard deviation [m] of the measured range to a detected unknown cell; the cell enters the
-        known map where it was measured.""")
+        known map where it was measured.""",
+        why="""noise beyond any sensor range""")
     mover_sigma_m: float = param(
-        0.0, unit="m", lo=0.0,
-        doc="""Standard deviation [m] of each observed mover position coordinate.""")
+        0.0, unit="m", lo=0.0, hi=100.0,
+        doc="""Standard deviation [m] of each observed mover position coordinate.""",
+        why="""as range_sigma_m""")
     mover_velocity_sigma_mps: float = param(
-        0.0, unit="m/s", lo=0.0,
-        doc="""Standard deviation [m/s] of each observed mover velocity component.""")
+        0.0, unit="m/s", lo=0.0, hi=100.0,
+        doc="""Standard deviation [m/s] of each observed mover velocity component.""",
+        why="""faster than any mover""")
 
     def __post_init__(self) -> None:
         validate_params(self)
@@ -138,21 +146,25 @@ class Pedestrians:
     count: int = param(0, lo=0, hi=20, doc="""How many.""")
     radius_m: float = param(0.3, unit="m", lo=0.0, lo_open=True, doc="""Disc radius [m] of each.""")
     speed_mps: tuple[float, float] = param(
-        (0.5, 1.5), unit="m/s", lo=0.0, source="Sec 4.6.2",
-        doc="""Range [m/s] each new speed is drawn from. Paper Sec 4.6.2.""")
+        (0.5, 1.5), unit="m/s", lo=0.0, hi=100.0, source="Sec 4.6.2",
+        doc="""Range [m/s] each new speed is drawn from. Paper Sec 4.6.2.""",
+        why="""faster than any pedestrian""")
     turn_s: tuple[float, float] = param(
-        (1.0, 4.0), unit="s", lo=1e-9,
-        doc="""Range [s] of the time between changes of speed and direction.""")
+        (1.0, 4.0), unit="s", lo=1e-9, hi=3600.0,
+        doc="""Range [s] of the time between changes of speed and direction.""",
+        why="""an hour of simulated time""")
     turn_rad: float = param(
         math.pi, unit="rad", lo=0.0, hi=math.pi,
         doc="""Largest heading change [rad] at a change. In [0, pi].""")
     path_fraction: tuple[float, float] = param(
         (0.15, 0.85), lo=0.0, hi=1.0,
         doc="""Range of path-length fractions near which they start. Within [0, 1].""")
-    lateral_m: float = param(2.0, unit="m", lo=0.0, doc="""Largest start offset [m] from the path, either side.""")
+    lateral_m: float = param(2.0, unit="m", lo=0.0, hi=1000.0, doc="""Largest start offset [m] from the path, either side.""",
+        why="""beyond any map""")
     start_clearance_m: float = param(
-        2.0, unit="m", lo=0.0,
-        doc="""Each starts at least this far [m] (centre to robot centre) from the robot's start and goal. >= 0.""")
+        2.0, unit="m", lo=0.0, hi=1000.0,
+        doc="""Each starts at least this far [m] (centre to robot centre) from the robot's start and goal. >= 0.""",
+        why="""beyond any map""")
 
     def __post_init__(self) -> None:
         validate_params(self)
@@ -170,7 +182,8 @@ class Disturbances:
     actuation: Actuation = param(default_factory=Actuation)
     sensing: RangeSensing = param(default_factory=RangeSensing)
     pedestrians: Pedestrians = param(default_factory=Pedestrians)
-    seed: int = param(0, lo=0, doc="""Seed of every random draw (each model on its own stream, :data:`STREAMS`).""")
+    seed: int = param(0, lo=0, hi=2**63 - 1, doc="""Seed of every random draw (each model on its own stream, :data:`STREAMS`).""",
+        why="""a 64-bit seed""")
 
     def __post_init__(self) -> None:
         validate_params(self)

@@ -79,63 +79,78 @@ class DwaParams:
     """DWA sampling, rollout and cost weights. Horizon from the paper (Sec 3.1); the rest ours."""
 
     horizon_s: float = param(
-        0.5, unit="s", lo=0.0, lo_open=True, source="Sec 3.1",
+        0.5, unit="s", lo=0.0, lo_open=True, hi=10.0, source="Sec 3.1",
         doc="""Prediction horizon [s]: how long each sampled (v, omega) is held. Paper Sec 3.1 ("prediction
-        time window 0.5").""")
+        time window 0.5").""",
+        why="""each rollout is checked every dt_s and every check_step_m for the whole horizon: 10 s is 20
+        paper horizons; the rollout points of one decision are also capped (MAX_ROLLOUT_POINTS)""")
     dt_s: float = param(
-        0.1, unit="s", lo=0.0, lo_open=True, hi="horizon_s",
+        0.1, unit="s", lo=0.001, hi="horizon_s",
         doc="""Control period [s]: a new (v, omega) every dt_s; the dynamic window is what the acceleration
-        limits reach in dt_s; rollouts are checked at least this often.""")
+        limits reach in dt_s; rollouts are checked at least this often.""",
+        why="""a 1 kHz controller; horizon / dt_s rollout steps""")
     n_v: int = param(21, lo=1, hi=1000, doc="""Linear-speed samples across the window (endpoints included).""")
     n_omega: int = param(
         31, lo=1, hi=1000,
         doc="""Angular-speed samples across the window (odd keeps the current omega).""")
     check_step_m: float = param(
-        0.1, unit="m", lo=0.0, lo_open=True,
-        doc="""Max arc length [m] between collision checks along a rollout.""")
+        0.1, unit="m", lo=0.001, hi=10.0,
+        doc="""Max arc length [m] between collision checks along a rollout.""",
+        why="""1 mm between checks; finer steps multiply the rollout points without changing a decision""")
     braking_tail: bool = param(
         True,
         doc="""Also check the full-braking stop after the horizon (the robot can still stop in time).""")
     safety_margin_m: float = param(
-        0.05, unit="m", lo="hard_margin_m",
+        0.05, unit="m", lo="hard_margin_m", hi=10.0,
         doc="""Clearance [m] beyond the robot radius a rollout keeps while it can. Within 1.5 margins of an
         obstacle already, the bar is the current clearance less half a margin (never below
         ``hard_margin_m``), so a robot that arrived at the bar can still edge into a passage exactly
-        as wide as the plan said (:func:`safety_bar`).""")
+        as wide as the plan said (:func:`safety_bar`).""",
+        why="""metres beyond any robot's margin""")
     hard_margin_m: float = param(
-        0.01, unit="m", lo=0.0,
+        0.01, unit="m", lo=0.0, hi=10.0,
         doc="""Clearance [m] beyond the robot radius no rollout may go below: covers the sampling between
-        collision checks (< 3 mm at check_step_m = 0.1 m).""")
+        collision checks (< 3 mm at check_step_m = 0.1 m).""",
+        why="""as safety_margin_m""")
     mover_growth_mps: float = param(
-        0.3, unit="m/s", lo=0.0,
+        0.3, unit="m/s", lo=0.0, hi=100.0,
         doc="""Growth rate [m/s] of a moving obstacle's predicted disc along the rollout: at rollout time t
         its radius is r + mover_growth_mps * t, for the turns and speed changes a constant-velocity
         prediction misses (Sec 4.6.2: pedestrians change speed and direction). The mover's current
-        disc is checked as well (it may stop).""")
+        disc is checked as well (it may stop).""",
+        why="""a prediction disc growing faster than any mover""")
     lookahead_m: float = param(
-        1.5, unit="m", lo=0.0, lo_open=True,
-        doc="""Look-ahead distance [m] along the path from the robot's projection to the heading target.""")
+        1.5, unit="m", lo=0.0, lo_open=True, hi=1000.0,
+        doc="""Look-ahead distance [m] along the path from the robot's projection to the heading target.""",
+        why="""beyond any path section the DWA follows""")
     clearance_influence_m: float = param(
-        1.0, unit="m", lo=0.0, lo_open=True,
-        doc="""Clearance [m] beyond radius + margin at which the clearance cost reaches 0.""")
+        1.0, unit="m", lo=0.0, lo_open=True, hi=10.0,
+        doc="""Clearance [m] beyond radius + margin at which the clearance cost reaches 0.""",
+        why="""the clearance field is built exact up to radius + margins + this, around every rollout""")
     path_distance_scale_m: float = param(
-        0.5, unit="m", lo=0.0, lo_open=True,
-        doc="""Distance [m] of the rollout's end from the path that costs 1.""")
-    w_heading: float = param(1.0, lo=0.0, doc="""Weight of |heading error to the look-ahead point| / pi.""")
+        0.5, unit="m", lo=0.0, lo_open=True, hi=1000.0,
+        doc="""Distance [m] of the rollout's end from the path that costs 1.""",
+        why="""beyond any map""")
+    w_heading: float = param(1.0, lo=0.0, hi=1e6, doc="""Weight of |heading error to the look-ahead point| / pi.""",
+        why="""weights are relative; 1e6 is any useful ratio""")
     w_clearance: float = param(
-        0.6, lo=0.0,
-        doc="""Weight of the clearance cost (1 at the safety bar, 0 beyond the influence).""")
-    w_speed: float = param(0.8, lo=0.0, doc="""Weight of |desired speed - v| / v_max.""")
+        0.6, lo=0.0, hi=1e6,
+        doc="""Weight of the clearance cost (1 at the safety bar, 0 beyond the influence).""",
+        why="""weights are relative; 1e6 is any useful ratio""")
+    w_speed: float = param(0.8, lo=0.0, hi=1e6, doc="""Weight of |desired speed - v| / v_max.""",
+        why="""weights are relative; 1e6 is any useful ratio""")
     w_path: float = param(
-        0.6, lo=0.0,
-        doc="""Weight of the rollout end's distance to the path / path_distance_scale_m.""")
+        0.6, lo=0.0, hi=1e6,
+        doc="""Weight of the rollout end's distance to the path / path_distance_scale_m.""",
+        why="""weights are relative; 1e6 is any useful ratio""")
     goal_slowdown: float = param(
         0.6, lo=0.0, hi=1.0, lo_open=True,
         doc="""Desired speed near the goal is sqrt(2 * goal_slowdown * accel * remaining), so the robot
         arrives with room to stop.""")
     fan_size: int = param(
-        15, lo=0,
-        doc="""Candidate trajectories kept per step for drawing (the chosen one among them).""")
+        15, lo=0, hi=100,
+        doc="""Candidate trajectories kept per step for drawing (the chosen one among them).""",
+        why="""rollouts kept per step for drawing, per recorded step""")
     latency_steps: int = param(
         0, unit="control periods", lo=0, hi=50,
         doc="""Known actuation delay [control periods] the tracker compensates: it decides from
@@ -513,6 +528,34 @@ def rollout_reach_m(*, params: DwaParams, robot: RobotParams) -> float:
     return v * params.horizon_s + (v * v / (2.0 * robot.accel_mps2) if params.braking_tail else 0.0) + params.check_step_m
 
 
+MAX_ROLLOUT_POINTS = 5_000_000
+"""Most rollout check points of one DWA decision (``n_v * n_omega`` rollouts, each checked every
+``dt_s`` and every ``check_step_m`` over the horizon and the braking tail): the defaults need about
+13 000; 5 million is a second or two per decision, and a run makes thousands of decisions."""
+
+
+def rollout_points(*, params: DwaParams, robot: RobotParams) -> int:
+    """Upper bound on the check points of one decision (see :data:`MAX_ROLLOUT_POINTS`)."""
+    steps = max(math.ceil(params.horizon_s / params.dt_s - 1e-9),
+                math.ceil(robot.v_max_mps * params.horizon_s / params.check_step_m - 1e-9))
+    if params.braking_tail:
+        steps += max(1, math.ceil(robot.v_max_mps**2 / (2.0 * robot.accel_mps2) / params.check_step_m - 1e-9))
+    return int(params.n_v * params.n_omega * steps)
+
+
+def check_rollout_budget(*, params: DwaParams, robot: RobotParams) -> None:
+    """ValueError naming the DWA fields when one decision would check more than
+    :data:`MAX_ROLLOUT_POINTS` points (before a run starts rather than hours into it)."""
+    n = rollout_points(params=params, robot=robot)
+    if n > MAX_ROLLOUT_POINTS:
+        raise ValueError(
+            f"DwaParams: n_v * n_omega = {params.n_v * params.n_omega} rollouts of horizon_s = {params.horizon_s:g} s "
+            f"checked every dt_s = {params.dt_s:g} s and every check_step_m = {params.check_step_m:g} m (v_max "
+            f"{robot.v_max_mps:g} m/s{', with the braking tail' if params.braking_tail else ''}) are {n:,} check points "
+            f"per decision, more than the cap of {MAX_ROLLOUT_POINTS:,}; use a shorter horizon_s or a larger "
+            f"check_step_m, dt_s, or fewer samples")
+
+
 def exact_clearance_needed_m(*, params: DwaParams, robot: RobotParams) -> float:
     """Static clearance [m] up to which the DWA's decisions read exact values: the safety bar
     follows the current clearance up to radius + 1.5 safety margins (:func:`safety_bar`) and the
@@ -573,6 +616,7 @@ def dwa_step(
     """
     if not isinstance(state, RobotState):
         raise ValueError(f"state must be a RobotState, got {type(state).__name__}")
+    check_rollout_budget(params=params, robot=robot)
     need = exact_clearance_needed_m(params=params, robot=robot)
     if isinstance(clearance, GridMap):
         clearance = clearance_field(clearance, exact_m=max(EXACT_M, need))
@@ -661,33 +705,43 @@ class RecoveryParams:
     """Stuck detection and recovery (ours; the paper's DWA has none)."""
 
     stuck_window_s: float = param(
-        5.0, unit="s", lo=0.0, lo_open=True,
-        doc="""Window [s] over which progress along the path is measured.""")
+        5.0, unit="s", lo=0.0, lo_open=True, hi=3600.0,
+        doc="""Window [s] over which progress along the path is measured.""",
+        why="""an hour of simulated time""")
     stuck_progress_m: float = param(
-        0.2, unit="m", lo=0.0, lo_open=True,
-        doc="""Progress [m] below which the robot is stuck over the window.""")
+        0.2, unit="m", lo=0.0, lo_open=True, hi=1000.0,
+        doc="""Progress [m] below which the robot is stuck over the window.""",
+        why="""beyond any map""")
     rotate_timeout_s: float = param(
-        3.0, unit="s", lo=0.0, lo_open=True,
-        doc="""Max time [s] of turning in place toward the escape heading.""")
+        3.0, unit="s", lo=0.0, lo_open=True, hi=3600.0,
+        doc="""Max time [s] of turning in place toward the escape heading.""",
+        why="""an hour of simulated time""")
     escape_m: float = param(
-        0.6, unit="m", lo=0.0, lo_open=True,
-        doc="""Longest straight escape [m] the escape stage drives.""")
+        0.6, unit="m", lo=0.0, lo_open=True, hi=100.0,
+        doc="""Longest straight escape [m] the escape stage drives.""",
+        why="""a recovery drives metres, not kilometres""")
     escape_min_m: float = param(
-        0.15, unit="m", lo=0.0, lo_open=True,
+        0.15, unit="m", lo=0.0, lo_open=True, hi=100.0,
         doc="""Shortest free straight line [m] worth escaping along; with none, the stage only turns toward
-        the look-ahead point.""")
-    escape_timeout_s: float = param(4.0, unit="s", lo=0.0, lo_open=True, doc="""Max time [s] of driving the escape.""")
+        the look-ahead point.""",
+        why="""as escape_m""")
+    escape_timeout_s: float = param(4.0, unit="s", lo=0.0, lo_open=True, hi=3600.0, doc="""Max time [s] of driving the escape.""",
+        why="""an hour of simulated time""")
     rotate_tolerance_rad: float = param(
-        0.15, unit="rad", lo=0.0, lo_open=True,
-        doc="""Heading error [rad] at which rotating in place ends.""")
-    lookahead_gain: float = param(3.0, lo=1.0, doc="""Look-ahead multiplier during the push-forward stage.""")
+        0.15, unit="rad", lo=0.0, lo_open=True, hi=6.3,
+        doc="""Heading error [rad] at which rotating in place ends.""",
+        why="""a full turn""")
+    lookahead_gain: float = param(3.0, lo=1.0, hi=100.0, doc="""Look-ahead multiplier during the push-forward stage.""",
+        why="""any useful push-forward""")
     lookahead_boost_s: float = param(
-        5.0, unit="s", lo=0.0, lo_open=True,
-        doc="""Duration [s] of the push-forward stage.""")
+        5.0, unit="s", lo=0.0, lo_open=True, hi=3600.0,
+        doc="""Duration [s] of the push-forward stage.""",
+        why="""an hour of simulated time""")
     max_recoveries: int = param(
-        6, lo=1,
+        6, lo=1, hi=1000,
         doc="""Stuck events allowed in one incident (between recoveries) before the run is declared stuck;
-        each goes one stage further: escape, push look-ahead, re-plan, escape, ...""")
+        each goes one stage further: escape, push look-ahead, re-plan, escape, ...""",
+        why="""each recovery is simulated seconds""")
 
     def __post_init__(self) -> None:
         validate_params(self)

@@ -47,22 +47,27 @@ class ScenarioParams:
         (0.4, 0.7), lo=0.0, hi=1.0,
         doc="""Range of path-length fractions for the unknown static obstacle's centre. Within [0, 1].""")
     static_radius_m: float = param(
-        0.5, unit="m", lo=0.0, lo_open=True,
-        doc="""Radius [m] of the unknown obstacle's disc of cells (at least the one cell under its centre).""")
+        0.5, unit="m", lo=0.0, lo_open=True, hi=100.0,
+        doc="""Radius [m] of the unknown obstacle's disc of cells (at least the one cell under its centre).""",
+        why="""an obstacle larger than any roadway""")
     mover_fraction: tuple[float, float] = param(
         (0.2, 0.4), lo=0.0, hi=1.0,
         doc="""Range of path-length fractions where the mover crosses the path. Within [0, 1].""")
-    mover_radius_m: float = param(0.3, unit="m", lo=0.0, lo_open=True, doc="""Mover disc radius [m] (a person).""")
+    mover_radius_m: float = param(0.3, unit="m", lo=0.0, lo_open=True, hi=100.0, doc="""Mover disc radius [m] (a person).""",
+        why="""as static_radius_m""")
     mover_speed_mps: tuple[float, float] = param(
-        (0.4, 0.8), unit="m/s", lo=0.0, source="Sec 4.6.2",
-        doc="""Range of mover speeds [m/s] (Sec 4.6.2 has pedestrians at 0.5-1.5 m/s). Low >= 0.""")
+        (0.4, 0.8), unit="m/s", lo=0.0, hi=100.0, source="Sec 4.6.2",
+        doc="""Range of mover speeds [m/s] (Sec 4.6.2 has pedestrians at 0.5-1.5 m/s). Low >= 0.""",
+        why="""faster than any mover""")
     mover_span_m: float = param(
-        4.0, unit="m", lo=0.0, lo_open=True,
-        doc="""Max distance [m] the mover goes on each side of the path (less where walls are closer).""")
+        4.0, unit="m", lo=0.0, lo_open=True, hi=10000.0,
+        doc="""Max distance [m] the mover goes on each side of the path (less where walls are closer).""",
+        why="""beyond any map""")
     mover_end_gap_m: float = param(
-        0.3, unit="m", lo=0.0,
+        0.3, unit="m", lo=0.0, hi=1000.0,
         doc="""At each end of its route the mover keeps at least this gap [m] from a robot on the path
-        (so the robot can pass while the mover is at either end).""")
+        (so the robot can pass while the mover is at either end).""",
+        why="""beyond any map""")
     mover_repeat: str = param(
         "pingpong", choices=("pingpong", "once"),
         doc="""The mover's route: "pingpong" (back and forth across the path) or "once" (cross and stop).""")
@@ -73,19 +78,24 @@ class ScenarioParams:
         or "speed" (``arrival_speed_mps``). :func:`paper_scenario` alone uses the speed unless given
         ``arrival``.""")
     arrival_speed_mps: float = param(
-        0.8, unit="m/s", lo=0.0, lo_open=True,
+        0.8, unit="m/s", lo=0.0, lo_open=True, hi=100.0,
         doc="""Mean robot speed [m/s] assumed to time the mover's crossing without a dry run (and when the
-        dry run never came within ``arrival_match_m`` of the crossing).""")
+        dry run never came within ``arrival_match_m`` of the crossing).""",
+        why="""faster than any robot""")
     arrival_match_m: float = param(
-        1.0, unit="m", lo=0.0, lo_open=True,
-        doc="""A dry run's nearest approach to the crossing must be within this [m] to time the mover.""")
+        1.0, unit="m", lo=0.0, lo_open=True, hi=1000.0,
+        doc="""A dry run's nearest approach to the crossing must be within this [m] to time the mover.""",
+        why="""beyond any map""")
     sensor_range_m: float = param(
-        5.0, unit="m", lo=0.0, lo_open=True,
-        doc="""The robot's sensor range [m] (World.sensor_range_m).""")
+        5.0, unit="m", lo=0.0, lo_open=True, hi=1000.0,
+        doc="""The robot's sensor range [m] (World.sensor_range_m).""",
+        why="""beyond any robot sensor""")
     endpoint_clearance_m: float = param(
-        1.0, unit="m", lo=0.0,
-        doc="""Both obstacles stay at least this far [m] (surface to robot surface) from start and goal.""")
-    attempts: int = param(24, lo=1, doc="""Placements tried per obstacle before giving up on it.""")
+        1.0, unit="m", lo=0.0, hi=1000.0,
+        doc="""Both obstacles stay at least this far [m] (surface to robot surface) from start and goal.""",
+        why="""beyond any map""")
+    attempts: int = param(24, lo=1, hi=10000, doc="""Placements tried per obstacle before giving up on it.""",
+        why="""each attempt is a placement and a dry run""")
 
     def __post_init__(self) -> None:
         validate_params(self)

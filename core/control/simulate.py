@@ -54,16 +54,23 @@ Planner = Callable[[GridMap, np.ndarray, np.ndarray], "np.ndarray | None"]
 """``planner(known_grid, from_xy_m, goal_xy_m) -> (N, 2) path [m] or None`` (re-planning)."""
 
 
+MAX_SIM_STEPS = 1_000_000
+"""Most control steps of one simulated run (``timeout_s / dt_s``): a day of simulated time at the
+paper's 0.1 s period is 864 000; each step is one DWA decision and, recorded, a frame."""
+
+
 @dataclass(frozen=True)
 class SimParams:
     """Simulation settings (ours)."""
 
     goal_tolerance_m: float = param(
-        0.3, unit="m", lo=0.0, lo_open=True,
-        doc="""The goal is reached when the robot's centre is this close [m].""")
+        0.3, unit="m", lo=0.0, lo_open=True, hi=100.0,
+        doc="""The goal is reached when the robot's centre is this close [m].""",
+        why="""beyond any goal region""")
     timeout_s: float | None = param(
-        None, kind="float", unit="s", lo=0.0, lo_open=True,
-        doc="""Simulated time limit [s]; None = 30 s + 4 x path length / v_max.""")
+        None, kind="float", unit="s", lo=0.0, lo_open=True, hi=86400.0,
+        doc="""Simulated time limit [s]; None = 30 s + 4 x path length / v_max.""",
+        why="""a day of simulated time; timeout / dt_s control steps are also capped (MAX_SIM_STEPS)""")
     substeps: int = param(4, lo=1, hi=100, doc="""Collision checks per control period of the true motion.""")
     record_fan: bool = param(True, doc="""Keep up to DwaParams.fan_size candidate rollouts per step for drawing.""")
     exact_collisions: bool = param(
@@ -262,6 +269,10 @@ def simulate(
         until_m = check_number("until_m", until_m, lo=0.0, unit="m")
     dt = dwa.dt_s
     n_max = int(math.ceil(timeout / dt - 1e-9))
+    if n_max > MAX_SIM_STEPS:
+        raise ValueError(
+            f"SimParams.timeout_s: {timeout:g} s of simulated time at DwaParams.dt_s = {dt:g} s is {n_max:,} control "
+            f"steps, more than the cap of {MAX_SIM_STEPS:,}; use a shorter timeout_s or a larger dt_s")
 
     dist_state = None
     if disturbances is not None:

@@ -25,6 +25,7 @@ from .dwa import (
     _as_obstacles,
     _clear_moving,
     _free_lengths,
+    check_rollout_budget,
     dwa_step,
     dynamic_window,
     safety_bar,
@@ -63,6 +64,7 @@ class DwaTracker:
 
     def __init__(self, path_m, *, params: DwaParams = DwaParams(), robot: RobotParams = RobotParams(),
                  recovery: RecoveryParams = RecoveryParams()) -> None:
+        check_rollout_budget(params=params, robot=robot)  # refuse a decision that would never end, up front
         self.params, self.robot, self.recovery = params, robot, recovery
         self.n_stuck = 0
         self.n_recovered = 0

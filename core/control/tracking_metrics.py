@@ -33,12 +33,15 @@ class OscillationParams:
     """How oscillation is detected (ours; the paper gives no definition)."""
 
     omega_threshold_radps: float = param(
-        0.3, unit="rad/s", lo=0.0, lo_open=True,
-        doc="""|omega| [rad/s] from which a turn counts (below: driving straight or noise).""")
+        0.3, unit="rad/s", lo=0.0, lo_open=True, hi=100.0,
+        doc="""|omega| [rad/s] from which a turn counts (below: driving straight or noise).""",
+        why="""far beyond any turn rate""")
     episode_reversals: int = param(
-        3, lo=1,
-        doc="""Reversals within ``episode_window_s`` that make an oscillation episode.""")
-    episode_window_s: float = param(3.0, unit="s", lo=0.0, lo_open=True, doc="""Window [s] for an episode.""")
+        3, lo=1, hi=10000,
+        doc="""Reversals within ``episode_window_s`` that make an oscillation episode.""",
+        why="""any useful count""")
+    episode_window_s: float = param(3.0, unit="s", lo=0.0, lo_open=True, hi=3600.0, doc="""Window [s] for an episode.""",
+        why="""an hour of simulated time""")
 
     def __post_init__(self) -> None:
         validate_params(self)

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..grid import GridMap
+from ..grid import GridMap, resolution_problem
 from .atomic import atomic_open
 from .errors import MapFormatError, MapTooLarge
 from .limits import check_cells, resolve_limit
@@ -172,8 +172,8 @@ def load_native_map(path: str | Path, *, max_cells: int | None = None) -> GridMa
                     raise MapFormatError(f"{path}: 'occupancy_bits' has {bits.size} bytes, a {w} x {h} map needs {need}")
                 occ = np.unpackbits(bits, count=h * w).astype(bool).reshape(h, w)
             res = z["resolution"]
-            if res.shape != () or res.dtype.kind not in "fiu" or not math.isfinite(float(res)) or float(res) <= 0:
-                raise MapFormatError(f"{path}: 'resolution' must be a finite number > 0 [m/cell], got {res!r}")
+            if res.shape != () or res.dtype.kind not in "fiu" or resolution_problem(float(res)) is not None:
+                raise MapFormatError(f"{path}: 'resolution' {resolution_problem(res) or 'must be a number'}, got {res!r}")
             origin = z["origin"]
             if origin.shape != (2,) or origin.dtype.kind not in "fiu" or not np.isfinite(origin).all():
                 raise MapFormatError(f"{path}: 'origin' must be two finite numbers [x, y] in metres, got {origin!r}")

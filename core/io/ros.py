@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from ..grid import GridMap
+from ..grid import GridMap, resolution_problem
 from .atomic import atomic_write_many
 from .errors import MapFormatError, MapTooLarge
 from .image import _stored_json, brightness, pgm_bytes, read_image_channels
@@ -137,8 +137,9 @@ def _parse(doc: dict, path: Path) -> dict[str, Any]:
         raise MapFormatError(f"{path}: 'image' must be a non-empty file name, got {_short(image)}")
     out["image"] = image
     res = _number(doc, "resolution", path)
-    if res <= 0:
-        raise MapFormatError(f"{path}: 'resolution' must be > 0 [m/pixel], got {_short(doc['resolution'])}")
+    why = resolution_problem(res)
+    if why is not None:
+        raise MapFormatError(f"{path}: 'resolution' {why}, got {_short(doc['resolution'])}")
     out["resolution"] = res
     origin = doc["origin"]
     if not isinstance(origin, list) or len(origin) != 3:

@@ -51,7 +51,7 @@ from typing import TYPE_CHECKING, Any, Iterable, Literal, Sequence
 
 import numpy as np
 
-from ..grid import GridMap
+from ..grid import GridMap, resolution_problem
 from .errors import MapFormatError
 
 if TYPE_CHECKING:  # rosbags is an optional extra
@@ -424,8 +424,8 @@ def occupancy_grid_to_grid(
     res = float(np.format_float_positional(np.float32(info.resolution), unique=True, trim="-"))
     if w < 1 or h < 1:
         raise MapFormatError(f"{source}: the grid is empty ({w} x {h} cells)")
-    if not (math.isfinite(res) and res > 0):
-        raise MapFormatError(f"{source}: resolution must be > 0 [m/cell], got {res!r}")
+    if resolution_problem(res) is not None:
+        raise MapFormatError(f"{source}: resolution {resolution_problem(res)}, got {res!r}")
     data = np.asarray(msg.data)
     if data.size != w * h:
         raise MapFormatError(f"{source}: data holds {data.size} values but width x height = {w} x {h} = {w * h}")

@@ -80,9 +80,10 @@ class AdaptiveAStarParams:
         doc="""Use the stage weight (1 + r/R) on h (Eq 3-5). False: weight 1 (plain A* cost). Paper: on.""")
     heading_penalty: bool = param(True, source="Eq 6", doc="""Add the heading penalty C(n) of Eq 6 to f. Paper: on.""")
     heading_weight: float = param(
-        1.0, unit="cells", lo=0.0, source="Eq 6",
+        1.0, unit="cells", lo=0.0, hi=1e6, source="Eq 6",
         doc="""Multiplier of C(n) [cells of cost per unit of C], finite and >= 0. The paper adds C(n)
-        unscaled (1.0). Ignored when ``heading_penalty`` is False.""")
+        unscaled (1.0). Ignored when ``heading_penalty`` is False.""",
+        why="""weights are relative; 1e6 is any useful ratio""")
     adaptive_connectivity: bool = param(
         True, source="Fig 5-6",
         doc="""Switch among 5/8/13/16 neighbourhoods per node (Fig 5-6). False: the fixed

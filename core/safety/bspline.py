@@ -34,6 +34,7 @@ from scipy.interpolate import BSpline
 
 from ..clearance import clearance_capped_m as _clearance_capped_m
 from ..clearance import polyline_clearance_m as polyline_clearance_m
+from ..clearance.squares import check_radius_cells
 from ..grid import GridMap
 from ..params import param, validate_params
 from ..results import readonly
@@ -48,18 +49,27 @@ class BSplineParams:
     """Cubic B-spline smoothing (Eq 8-10) with a clearance guarantee."""
 
     spacing_m: float | None = param(
-        None, kind="float", unit="m", lo=0.0, lo_open=True,
-        doc="""Spacing [m] of the returned samples along the curve; None = half a grid cell.""")
+        None, kind="float", unit="m", lo=1e-4, hi=1000.0,
+        doc="""Spacing [m] of the returned samples along the curve; None = half a grid cell. In [1e-4, 1000]
+        m, the finest and coarsest map resolutions; the curve's length / spacing is also capped at
+        ``MAX_CURVE_SAMPLES`` (2 million samples, about 200 MB), an error naming this field beyond.""")
     robot_radius_m: float = param(
-        0.4, unit="m", lo=0.0,
-        doc="""Robot radius [m] the curve must keep from every obstacle square.""")
-    margin_m: float = param(0.1, unit="m", lo=0.0, doc="""Extra clearance [m] on top of the radius.""")
+        0.4, unit="m", lo=0.0, hi=50.0,
+        doc="""Robot radius [m] the curve must keep from every obstacle square. At most 50 m (the
+        studio's largest robot); radius + margin must also be at most 500 cells of the map (the
+        clearance checks scan that far around each sample).""")
+    margin_m: float = param(
+        0.1, unit="m", lo=0.0, hi=50.0,
+        doc="""Extra clearance [m] on top of the radius. At most 50 m, as the radius.""")
     degree: int = param(
         3, choices=(3,), source="Eq 8-10",
         doc="""B-spline degree. The paper's curve is cubic; fixed at 3.""")
     check_step_cells: float = param(
-        0.1, unit="cells", lo=0.0, hi=1.0, lo_open=True,
-        doc="""Spacing [cells] of the clearance check samples along the curve.""")
+        0.1, unit="cells", lo=1e-3, hi=1.0,
+        doc="""Spacing [cells] of the clearance check samples along the curve. At least 1e-3 cells (the
+        check is then exact to half a thousandth of a cell); the number of check samples is also capped
+        at ``MAX_CHECK_SAMPLES`` (10 million), an error naming this field beyond, so the check is never
+        coarsened silently.""")
     max_iterations: int = param(
         10, lo=1, hi=100,
         doc="""Rounds of local fixing (raising control point multiplicity).""")
@@ -201,7 +211,13 @@ def _samples_per_span(ctrl: np.ndarray, t: np.ndarray, step: float) -> tuple[np.
     n_spans = len(ctrl) - 3
     h = 1.0 / n_spans  # clamped uniform knots: every span has the same width
     vmax = np.maximum(np.maximum(q[:-2], q[1:-1]), q[2:])  # speed bound per span
-    counts = np.maximum(2, np.ceil(vmax * h / step).astype(np.int64))
+    want = np.ceil(vmax * h / step)  # float: a cast of a huge count to int would wrap round
+    total = float(np.maximum(2.0, want).sum()) if len(want) else 0.0
+    if not math.isfinite(total) or total > MAX_CHECK_SAMPLES:
+        raise ValueError(
+            f"BSplineParams.check_step_cells: checking this curve every {step:g} m needs {total:.3g} samples, "
+            f"more than the cap of {MAX_CHECK_SAMPLES:,}; use a larger check_step_cells")
+    counts = np.maximum(2, want.astype(np.int64))
     span = np.repeat(np.arange(n_spans), counts)
     first = np.repeat(np.cumsum(counts) - counts, counts)
     frac = (np.arange(counts.sum()) - first) / counts[span]
@@ -215,6 +231,13 @@ def _span_keys(vidx: np.ndarray) -> np.ndarray:
     a, b, c, d = vidx[:-3], vidx[1:-2], vidx[2:-1], vidx[3:]
     return a * 8 + (b - a) * 4 + (c - b) * 2 + (d - c)
 
+
+MAX_CURVE_SAMPLES = 2_000_000
+"""Most output samples of one curve (length / ``spacing_m``): about 100 bytes each while computed."""
+
+MAX_CHECK_SAMPLES = 10_000_000
+"""Most clearance check samples of one curve (length / ``check_step_cells``, bounded above by its
+control polygon): about 80 bytes each while checked."""
 
 _SPLIT_MIN = 4096  # fewer samples than this are checked on one thread
 
@@ -298,6 +321,7 @@ def smooth_bspline(
     pts = _as_points_m(path, grid, units)
     res = grid.resolution
     bound = params.bound_m
+    check_radius_cells(bound, res, name="BSplineParams.robot_radius_m + margin_m")
     spacing = float(params.spacing_m) if params.spacing_m is not None else 0.5 * res
     if len(pts):
         keep = np.ones(len(pts), bool)
@@ -378,7 +402,12 @@ def smooth_bspline(
     d = np.hypot(*np.diff(xy, axis=0).T)
     s = np.concatenate([[0.0], np.cumsum(d)])
     length = float(s[-1])
-    n_out = max(2, int(math.ceil(length / spacing)) + 1)
+    want = math.ceil(length / spacing) + 1 if math.isfinite(length / spacing) else math.inf
+    if want > MAX_CURVE_SAMPLES:
+        raise ValueError(
+            f"BSplineParams.spacing_m = {spacing:g} m gives {float(want):.3g} samples along the {length:.4g} m curve, "
+            f"more than the cap of {MAX_CURVE_SAMPLES:,}; use a larger spacing_m")
+    n_out = max(2, int(want))
     s_out = np.linspace(0.0, length, n_out) if length > 0 else np.zeros(2)
     u_out = np.interp(s_out, s, u)
     u_out[0], u_out[-1] = 0.0, 1.0

@@ -79,8 +79,9 @@ class PipelineParams:
         default_factory=AStarParams, source="Eq 1-2",
         doc="""Traditional A* (Eq 1-2), used by the ``traditional*`` modes.""")
     segment_threshold_cells: float = param(
-        DEFAULT_SEGMENT_THRESHOLD_CELLS, unit="cells", lo=0.0, source="Sec 2.3.2",
-        doc="""Unsafe-segment threshold [cells]: a node is unsafe at clearance <= this (Sec 2.3.2: 2).""")
+        DEFAULT_SEGMENT_THRESHOLD_CELLS, unit="cells", lo=0.0, hi=1e6, source="Sec 2.3.2",
+        doc="""Unsafe-segment threshold [cells]: a node is unsafe at clearance <= this (Sec 2.3.2: 2).""",
+        why="""beyond any map""")
     qlearning: QLearningParams = param(
         default_factory=QLearningParams, source="Eq 11-15",
         doc="""Q-learning repair (Eq 11-15).""")

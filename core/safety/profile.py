@@ -41,6 +41,7 @@ from numba import njit
 from scipy import ndimage
 
 from ..clearance import footprint_radius_cells
+from ..clearance.squares import check_radius_cells
 from ..errors import blocked_error
 from ..grid import Cell, GridMap
 from ..params import param, validate_params
@@ -215,6 +216,8 @@ def safety_model(
             strict=False, footprint_cells=0.0, unknown=safety.unknown,
         )
     else:
+        # radius + margin in cells bounds every clearance scan of the plan: refuse it up front
+        check_radius_cells(robot.bound_m, base.resolution, name="the robot's radius + margin")
         free = base.footprint_free(robot.radius_m)
         cspace = GridMap(~free, resolution=base.resolution, origin=base.origin, name=base.name, meta=base.meta,
                          yaw_rad=base.yaw_rad)

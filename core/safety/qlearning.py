@@ -199,9 +199,11 @@ class QLearningParams:
         ``window_margin_cells`` cells), grown per round as ``window_margin_cells`` is; wide enough for a
         route that keeps ``radius + margin`` beside the old one. Ours.""")
     max_window_cells: int = param(
-        250_000, unit="cells", lo=4, hi=100_000_000,
+        250_000, unit="cells", lo=4, hi=4_000_000,
         doc="""Largest learning window [cells]; a segment whose window is larger is kept with a reason
-        (its Q-table would take 64 bytes per cell).""")
+        (its Q-table would take 64 bytes per cell).""",
+        why="""its Q-table takes 64 bytes per cell: 4 million cells is 256 MB per segment, learned on several
+        threads at once""")
     seed: int = param(0, lo=0, hi=2**63 - 1, doc="""Seed of the kernel's generator (mixed with the segment's index).""")
     trace_max_episodes: int = param(
         200, lo=0, hi=100_000,
@@ -219,6 +221,16 @@ class QLearningParams:
 
     def __post_init__(self) -> None:
         validate_params(self)
+        if self.max_steps_per_episode is not None and self.episodes * self.max_steps_per_episode > MAX_LEARNING_STEPS:
+            raise ValueError(
+                f"QLearningParams.episodes = {self.episodes} x max_steps_per_episode = {self.max_steps_per_episode} "
+                f"is {self.episodes * self.max_steps_per_episode:,} steps per segment, more than the cap of "
+                f"{MAX_LEARNING_STEPS:,}; lower one of them")
+
+
+MAX_LEARNING_STEPS = 2_000_000_000
+"""Most learning steps per segment and round (``episodes * max_steps_per_episode`` when the step cap
+is given): tens of seconds of the learning kernel; beyond, one repair takes hours."""
 
 
 # ---------------------------------------------------------------------------------------------
