@@ -404,8 +404,8 @@ def tunnel_map(seed, *, params: TunnelParams = TunnelParams(), name: str | None 
         for xk in xs_k:
             cut = _Passage(r_cc, ys, xk, p.crosscut_meander_m, p.crosscut_width_min_m, p.crosscut_width_max_m, p)
             i = int(np.clip(round(xk / res - 0.5), 0, w - 1))
-            c = _cols(xs, float(cut.lo.min()), float(cut.hi.max()), res)  # the only columns it can open
-            Yc, Xc = Y[:, c], X[:, c]
+            cc = _cols(xs, float(cut.lo.min()), float(cut.hi.max()), res)  # the only columns it can open
+            Yc, Xc = Y[:, cc], X[:, cc]
             if kind == "crosscut":
                 assert ret is not None
                 span = (Yc >= main.centre[i]) & (Yc <= ret.centre[i])
@@ -414,7 +414,7 @@ def tunnel_map(seed, *, params: TunnelParams = TunnelParams(), name: str | None 
             else:
                 span = Yc <= main.centre[i]
                 branches.append(round(xk, 3))
-            free[:, c] |= span & (Xc >= cut.lo[:, None]) & (Xc <= cut.hi[:, None])
+            free[:, cc] |= span & (Xc >= cut.lo[:, None]) & (Xc <= cut.hi[:, None])
             junctions.append([round(float(cut.lo.min()), 3), round(float(cut.hi.max()), 3)])
     rock = ~free
 

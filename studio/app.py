@@ -28,7 +28,6 @@ import threading
 import time
 import traceback
 import uuid
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import fields, is_dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -40,6 +39,7 @@ from core.grid import GridMap
 from . import live
 from . import panels as panel_registry
 from .scene.geometry import CameraModel, brush_cells, line_cells, ray_floor_point, ray_to_cell, rect_select_cells
+from .edit_queue import EditQueue
 from .plan_service import PlanWorker, planner_choices
 from .scene.camera import frame_camera
 from .scene.layers import SceneLayer, setup_lighting
@@ -127,7 +127,7 @@ class StudioApp:
         autosave: bool = True,
         verbose: bool = True,
         plan_on_connect: bool | None = None,
-        process_threshold_cells: int = 1_000_000,
+        process_threshold_cells: int = 0,
         session_lookup_timeout_s: float = 3.0,
         token: str | None = None,
         allowed_hosts: tuple[str, ...] = (),
@@ -459,7 +459,7 @@ class StudioApp:
             f"/t/{self.token}/" if self.token else "/")
         session.client = client
         session.gui = client.gui
-        executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"edit-{sid}")
+        executor = EditQueue(name=f"edit-{sid}")  # a daemon: a stuck edit cannot hold the studio open
         session.extras["executor"] = executor
         session.worker = PlanWorker(session, process_threshold_cells=self.process_threshold_cells)
         layer = SceneLayer(client.scene, session, on_node=lambda h, kind: self._attach_drag(session, h, kind))

@@ -265,9 +265,15 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(float(v))
 
 
-def _slack(lo: Any, hi: Any) -> float:
-    m = max(abs(float(x)) for x in (lo, hi, 1.0) if x is not None)
-    return 1e-9 * m
+def _slack(bound: Any, step: Any, whole: bool) -> float:
+    """How far past ``bound`` a value may lie and still be the bound: a slider computes ``min + k *
+    step`` in floating point, off by rounding relative to the bound and the step, never by a step.
+    A whole-number control has no slack (-1 is not 0), and the slack never grows with the *other*
+    bound (a seed's max of 2^31 - 1 once let -1 through a min of 0)."""
+    if whole:
+        return 0.0
+    st = abs(float(step)) if _is_number(step) else 0.0
+    return 1e-9 * max(abs(float(bound)), min(st, 1.0), 1e-300)
 
 
 def _fmt(v: Any) -> str:
@@ -303,9 +309,11 @@ def check_gui_value(handle: Any, updates: Any) -> str | None:
         if not _is_number(v):
             return f"{_fmt(v)} is not a finite number"
         lo, hi = getattr(props, "min", None), getattr(props, "max", None)
-        if lo is not None and v < lo - _slack(lo, hi):  # slack: a slider's min + k * step in floating point
+        whole = isinstance(cur, int) and not isinstance(cur, bool)
+        step = getattr(props, "step", None)
+        if lo is not None and v < lo - _slack(lo, step, whole):  # slack: a slider's min + k * step in floating point
             return f"{_fmt(v)} is below its minimum {lo:g}"
-        if hi is not None and v > hi + _slack(lo, hi):
+        if hi is not None and v > hi + _slack(hi, step, whole):
             return f"{_fmt(v)} is above its maximum {hi:g}"
         if isinstance(cur, int) and not isinstance(cur, bool) and float(v) != int(v):
             return f"{_fmt(v)} is not a whole number"

@@ -7,9 +7,11 @@
   result plus the arrays the scene draws (raw path, repaired segments, smoothed curve, unsafe
   nodes and segments), already in metres.
 * :class:`PlanWorker` runs requests on a background thread, one at a time, newest wins. A request
-  on a big map (or any, with ``process_threshold_cells=0``) runs in a child process, so Cancel
-  really stops it; otherwise Cancel discards the result when it arrives. Progress is reported
-  through the session's ``plan_status`` event.
+  on a map of at least ``process_threshold_cells`` cells (the studio: every request,
+  ``process_threshold_cells=0``) runs in a child process, so Cancel (and SIGTERM, and closing the
+  tab) kills the computation itself, whatever kernel it is in; below the threshold it runs on a
+  thread and Cancel only discards the result (for tests and embedding). Progress (the pipeline's
+  stage and the elapsed time) is reported through the session's ``plan_status`` event.
 """
 
 from __future__ import annotations
@@ -234,9 +236,10 @@ def _safety_outcome(model: SafetyModel, cells: np.ndarray, line_m: np.ndarray | 
                 footprint_path_m=fp, footprint_clearance_m=fc)
 
 
-def run_plan(req: PlanRequest) -> PlanOutcome:
+def run_plan(req: PlanRequest, progress: Callable[[float, str], None] | None = None) -> PlanOutcome:
     """Run one request and package it for drawing. Never raises for a planning failure: a bad
-    start/goal or an exception becomes ``PlanOutcome.error``."""
+    start/goal or an exception becomes ``PlanOutcome.error``. ``progress(fraction, stage)`` is told
+    as each stage of the pipeline starts (:func:`core.safety.pipeline.run_pipeline`)."""
     choices = planner_choices()
     t0 = time.perf_counter()
     choice = choices.get(req.planner)
@@ -251,7 +254,7 @@ def run_plan(req: PlanRequest) -> PlanOutcome:
     try:
         if choice.is_pipeline:
             params = dataclasses.replace(params, robot=robot, safety=safety)
-            out = choice.run(req.grid, req.start, req.goal, params=params)
+            out = choice.run(req.grid, req.start, req.goal, params=params, **({"progress": progress} if progress else {}))
         else:
             out = plan_with_profile(req.grid, req.start, req.goal, planner=req.planner, params=params,
                                     safety=safety, robot=robot)
@@ -445,10 +448,14 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in a child process
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
-def _child_main(conn, req: PlanRequest, target: Callable[[PlanRequest], Any] | None = None) -> None:  # pragma: no cover
+def _child_main(conn, req: PlanRequest, target: Callable[..., Any] | None = None) -> None:  # pragma: no cover
     _die_with_parent()
+
+    def progress(fraction: float, stage: str) -> None:  # to the parent, which shows it
+        conn.send(("progress", (float(fraction), str(stage))))
+
     try:
-        conn.send(("ok", (target or run_plan)(req)))
+        conn.send(("ok", target(req) if target is not None else run_plan(req, progress)))
     except BaseException as exc:
         try:
             conn.send(("err", f"{type(exc).__name__}: {exc}"))
@@ -472,6 +479,16 @@ def _context() -> Any:
         ctx.set_forkserver_preload(["studio._plan_child"])
         return ctx
     return mp.get_context("spawn")
+
+
+def prestart_children() -> None:
+    """Start the planning forkserver now (it imports the planners and loads their kernels, a second
+    or two), so the first Plan does not wait for it. Nothing to do without a forkserver."""
+    ctx = _context()
+    if ctx.get_start_method() == "forkserver":
+        from multiprocessing import forkserver
+
+        forkserver.ensure_running()
 
 
 def start_child(req: PlanRequest, target: Callable[[PlanRequest], Any] | None = None) -> tuple[Any, Any]:
@@ -559,6 +576,8 @@ class PlanWorker:
             self._cv.notify_all()
 
     def _kill_child(self) -> None:
+        """SIGTERM the running child (its default action: it dies at once, inside a compiled
+        kernel too); :meth:`_execute` follows up with SIGKILL if it is still there."""
         p = self._proc
         if p is not None and p.is_alive():
             p.terminate()
@@ -621,8 +640,11 @@ class PlanWorker:
             self._proc = proc
             if self._is_cancelled_locked(job):
                 self._kill_child()
+        stage: tuple[float, str] | None = None
         try:
             while True:
+                if self._is_cancelled(job):
+                    return None
                 if parent.poll(self.tick_s):
                     try:
                         kind, payload = parent.recv()
@@ -630,24 +652,37 @@ class PlanWorker:
                         return None if self._is_cancelled(job) else PlanOutcome(
                             req.planner, req.planner, req.grid, req.start, req.goal, time.perf_counter() - t0,
                             error="the planning process ended without a result")
+                    if kind == "progress":
+                        stage = payload
+                        self._tick(req, t0, stage)
+                        continue
+                    if self._is_cancelled(job):
+                        return None
                     if kind == "ok":
-                        return payload
+                        # the child's copy of the map is this map: give the outcome the session's own
+                        # object, as a plan made on a thread has (panels compare them by identity)
+                        return dataclasses.replace(payload, grid=req.grid) if isinstance(payload, PlanOutcome) else payload
                     return PlanOutcome(req.planner, req.planner, req.grid, req.start, req.goal, time.perf_counter() - t0, error=payload)
-                if self._is_cancelled(job):
-                    return None
                 if not proc.is_alive() and not parent.poll(0):
                     return None if self._is_cancelled(job) else PlanOutcome(
                         req.planner, req.planner, req.grid, req.start, req.goal, time.perf_counter() - t0,
                         error=f"the planning process died (exit code {proc.exitcode})")
-                self._tick(req, t0)
+                self._tick(req, t0, stage)
         finally:
             with self._cv:
                 self._proc = None
             if proc.is_alive():
                 proc.terminate()
             proc.join(1.0)
+            if proc.is_alive():  # it ignored SIGTERM: it must not go on computing
+                proc.kill()
+                proc.join(1.0)
             parent.close()
 
-    def _tick(self, req: PlanRequest, t0: float) -> None:
+    def _tick(self, req: PlanRequest, t0: float, stage: tuple[float, str] | None = None) -> None:
         dt = time.perf_counter() - t0
-        self.session.emit("plan_status", status="running", message=f"Planning ({req.planner})... {dt:.1f} s", progress=None)
+        if stage is None:
+            self.session.emit("plan_status", status="running", message=f"Planning ({req.planner})... {dt:.1f} s", progress=None)
+        else:
+            self.session.emit("plan_status", status="running", message=f"Planning ({req.planner}): {stage[1]}... {dt:.1f} s",
+                              progress=stage[0])

@@ -18,7 +18,7 @@ import msgspec
 import numpy as np
 import zstandard
 
-__all__ = ["FakeClient", "frame_messages", "sleeping_plan", "wait_for"]
+__all__ = ["FakeClient", "frame_messages", "sleeping_plan", "spinning_plan", "wait_for"]
 
 
 def wait_for(pred, timeout: float = 60.0, step: float = 0.02):
@@ -36,6 +36,25 @@ def wait_for(pred, timeout: float = 60.0, step: float = 0.02):
 def sleeping_plan(req: Any) -> None:
     """A planning-child target for tests: sleeps ``req.params`` seconds (a planner that runs long)."""
     time.sleep(float(req.params or 60.0))
+
+
+def spinning_plan(req: Any, progress: Any = None) -> None:
+    """A planner for tests that does not end by itself and keeps a core busy. With
+    ``$SPRAYPATH_TEST_PID_DIR`` set it first writes an empty file named by its process id there, so
+    a test can tell the computation runs and see when its process is gone; it returns once a file
+    ``stop`` appears there (so a run on a thread, which nothing can kill, ends with the test)."""
+    import os
+    from pathlib import Path
+
+    d = os.environ.get("SPRAYPATH_TEST_PID_DIR")
+    if d:
+        (Path(d) / str(os.getpid())).write_text("")
+    x, n = 0, 0
+    while True:
+        x = (x * 1103515245 + 12345) % 2147483648
+        n += 1
+        if n % 100_000 == 0 and d and (Path(d) / "stop").exists():
+            return
 
 
 def frame_messages(frame: bytes) -> list[dict]:

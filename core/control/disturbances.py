@@ -144,7 +144,8 @@ class Pedestrians:
     """Wandering pedestrians near the path (paper Sec 4.6.2: random speed 0.5-1.5 m/s and direction)."""
 
     count: int = param(0, lo=0, hi=20, doc="""How many.""")
-    radius_m: float = param(0.3, unit="m", lo=0.0, lo_open=True, doc="""Disc radius [m] of each.""")
+    radius_m: float = param(0.3, unit="m", lo=0.0, lo_open=True, hi=100.0, doc="""Disc radius [m] of each.""",
+        why="""a pedestrian larger than any roadway""")
     speed_mps: tuple[float, float] = param(
         (0.5, 1.5), unit="m/s", lo=0.0, hi=100.0, source="Sec 4.6.2",
         doc="""Range [m/s] each new speed is drawn from. Paper Sec 4.6.2.""",

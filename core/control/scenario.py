@@ -562,6 +562,10 @@ def run_tracking(grid: GridMap, start, goal, *, seed: int, robot: RobotParams = 
     ``scenario.mover_timing == "dry-run"`` the robot first drives the scenario without the mover
     (up to the mover's latest possible crossing), and the mover is timed to meet it there.
     """
+    if sim.timeout_s is not None:  # refuse a run that could not finish before planning it
+        from .simulate import check_run_budget
+
+        check_run_budget(sim.timeout_s, dwa=dwa, robot=robot)
     pp = plan_for_tracking(grid, start, goal, robot=robot, margin_m=dwa.safety_margin_m, use_pipeline=use_pipeline,
                            unknown=unknown)
     if not pp.success:

@@ -38,7 +38,7 @@ from ..clearance.field import EXACT_M, ClearanceField, clearance_field
 from ..grid import GridMap
 from ..results import readonly
 from ..params import check_number, param, validate_params
-from .dwa import DwaParams, RecoveryParams, exact_clearance_needed_m
+from .dwa import DwaParams, RecoveryParams, exact_clearance_needed_m, rollout_points
 from .path import TrackPath
 from .robot import RobotParams, RobotState, arc_rollout
 from .tracker import DwaTracker
@@ -57,6 +57,31 @@ Planner = Callable[[GridMap, np.ndarray, np.ndarray], "np.ndarray | None"]
 MAX_SIM_STEPS = 1_000_000
 """Most control steps of one simulated run (``timeout_s / dt_s``): a day of simulated time at the
 paper's 0.1 s period is 864 000; each step is one DWA decision and, recorded, a frame."""
+
+MAX_RUN_ROLLOUT_POINTS = 5e9
+"""Most rollout check points of one simulated run (control steps x
+:func:`~core.control.dwa.rollout_points` per decision), minutes of DWA at worst: the defaults on a
+40 m roadway need about 2e7, a 5 km path 2e9; a 1 ms control period (500 time steps per rollout)
+on the same roadway would need 5e10."""
+
+
+def check_run_budget(timeout_s: float, *, dwa: DwaParams, robot: RobotParams) -> int:
+    """The control steps of a run of ``timeout_s`` simulated seconds, or ValueError naming the
+    fields when they exceed :data:`MAX_SIM_STEPS` or the run's rollout points exceed
+    :data:`MAX_RUN_ROLLOUT_POINTS` (checked before the run, so it is refused at once)."""
+    dt = dwa.dt_s
+    n_max = int(math.ceil(timeout_s / dt - 1e-9))
+    if n_max > MAX_SIM_STEPS:
+        raise ValueError(
+            f"SimParams.timeout_s: {timeout_s:g} s of simulated time at DwaParams.dt_s = {dt:g} s is {n_max:,} control "
+            f"steps, more than the cap of {MAX_SIM_STEPS:,}; use a shorter timeout_s or a larger dt_s")
+    per = rollout_points(params=dwa, robot=robot)
+    if n_max * per > MAX_RUN_ROLLOUT_POINTS:
+        raise ValueError(
+            f"DwaParams.dt_s = {dt:g} s: up to {n_max:,} control steps ({timeout_s:g} s of simulated time) of {per:,} "
+            f"rollout check points each is {n_max * per:.3g} points, more than the cap of {MAX_RUN_ROLLOUT_POINTS:.0e} "
+            f"for one run; use a larger dt_s or check_step_m, fewer samples, or a shorter SimParams.timeout_s")
+    return n_max
 
 
 @dataclass(frozen=True)
@@ -268,11 +293,7 @@ def simulate(
     if until_m is not None:
         until_m = check_number("until_m", until_m, lo=0.0, unit="m")
     dt = dwa.dt_s
-    n_max = int(math.ceil(timeout / dt - 1e-9))
-    if n_max > MAX_SIM_STEPS:
-        raise ValueError(
-            f"SimParams.timeout_s: {timeout:g} s of simulated time at DwaParams.dt_s = {dt:g} s is {n_max:,} control "
-            f"steps, more than the cap of {MAX_SIM_STEPS:,}; use a shorter timeout_s or a larger dt_s")
+    n_max = check_run_budget(timeout, dwa=dwa, robot=robot)
 
     dist_state = None
     if disturbances is not None:

@@ -29,7 +29,7 @@ import math
 import time
 import dataclasses
 from dataclasses import asdict, dataclass, field, is_dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -339,12 +339,15 @@ def profile_qlearning_params(q: QLearningParams, model: SafetyModel) -> QLearnin
 
 
 def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = PipelineParams(),
-                 workers: int | None = None) -> PipelineResult:
+                 workers: int | None = None, progress: Callable[[float, str], None] | None = None) -> PipelineResult:
     """Plan from ``start`` to ``goal`` (cells ``(x, y)``) with the stages ``params.mode`` names.
 
     ``workers``: threads for the Q-learning repair, which re-plans a round's unsafe segments side
     by side (:func:`~core.safety.qlearning.repair_path`); None (default) = every core, 1 = one after
     another. It changes the wall time only: the result is the same for every value.
+
+    ``progress(fraction, stage)``, when given, is called as each stage starts (a rough fraction of
+    the work in [0, 1] and the stage's name), for a progress bar; it may raise to abandon the run.
 
     Raises ValueError for a bad start/goal (off the map, blocked) or bad params; no path is a
     failed result (``success=False`` and the planner's reason).
@@ -355,6 +358,12 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
         raise ValueError(f"grid must be a GridMap, got {type(grid).__name__}")
     planner, do_repair, do_smooth = parse_mode(params.mode)
     workers = resolve_workers(workers)
+
+    def say(fraction: float, stage: str) -> None:
+        if progress is not None:
+            progress(fraction, stage)
+
+    say(0.0, "clearance and configuration space")
     t_all = time.perf_counter()
     model = safety_model(grid, safety=params.safety, robot=params.robot,
                          segment_threshold_cells=params.segment_threshold_cells)
@@ -363,6 +372,7 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
     g_cell = model.check_endpoint(goal, name="goal", grid=endpoint_grid)
     safety_info = model.describe()
 
+    say(0.1, f"{planner} A* search")
     t0 = time.perf_counter()
     search = model.search_grid_for(s_cell, g_cell)
     pr = plan(search, s_cell, g_cell, planner=planner,
@@ -384,6 +394,7 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
         )
 
     seg_kw: dict[str, Any] = dict(threshold_cells=model.segment_threshold_cells, clearance=model.clearance_cells, strict=model.strict)
+    say(0.3, "unsafe segments")
     t0 = time.perf_counter()
     segs = find_unsafe_segments(model.map_grid, pr.path_cells, **seg_kw)
     t_seg = time.perf_counter() - t0
@@ -395,6 +406,7 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
     cells = pr.path_cells
     rep = None
     if do_repair:
+        say(0.35, f"Q-learning repair of {len(segs)} unsafe segment{'s' if len(segs) != 1 else ''}")
         t0 = time.perf_counter()
         rep = repair_path(search, cells, params=profile_qlearning_params(params.qlearning, model),
                           seg_threshold_cells=model.segment_threshold_cells, clearance=model.clearance_cells,
@@ -408,6 +420,7 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
 
     sm = None
     if do_smooth:
+        say(0.8, "B-spline smoothing")
         t0 = time.perf_counter()
         bs = dataclasses.replace(params.bspline, robot_radius_m=params.robot.radius_m, margin_m=params.robot.margin_m)
         sm = smooth_bspline(cells, model.map_grid, params=bs, workers=workers)

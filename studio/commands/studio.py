@@ -47,6 +47,9 @@ def _warm_in_background() -> None:
 
         try:
             took = warmup()
+            from studio.plan_service import prestart_children
+
+            prestart_children()  # plans run in children of the forkserver: start it before the first Plan
         except Exception as exc:  # a failed warm-up only costs speed; planning reports real errors
             print(f"  (kernel warm-up failed: {exc}; the first plan will compile instead)", file=sys.stderr, flush=True)
             return
@@ -94,5 +97,20 @@ def run(args: argparse.Namespace) -> int:
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not cut the final save short
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-        app.stop()
+        alarm = getattr(signal, "SIGALRM", None)
+        if alarm is not None:  # the stop itself is bounded (a minute of final saves): past that, the kernel ends it
+            signal.signal(alarm, signal.SIG_DFL)
+            signal.alarm(STOP_DEADLINE_S)
+        try:
+            app.stop()
+        finally:
+            if alarm is not None:
+                signal.alarm(0)
     return 0
+
+
+STOP_DEADLINE_S = 90
+"""Longest a stop (SIGTERM, Ctrl+C) may take [s]: the final saves wait up to 60 s for a slow disk;
+if the stop has not returned after this, SIGALRM's default action ends the process. Planning
+children are killed at the stop's start and edits run on daemon threads, so nothing else holds
+the studio open."""

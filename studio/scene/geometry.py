@@ -111,16 +111,48 @@ class CameraModel:
         return np.stack([u, v], axis=1), front
 
 
+def _ray(origin: Sequence[float], direction: Sequence[float]) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(origin, unit direction)`` as float arrays of 3, or None for a ray that is not one: not three
+    finite numbers each, or a direction of zero (or overflowing) length. A browser sends these."""
+    try:
+        o = np.asarray(origin, dtype=np.float64).reshape(3)
+        d = np.asarray(direction, dtype=np.float64).reshape(3)
+    except (TypeError, ValueError):
+        return None
+    if not (np.isfinite(o).all() and np.isfinite(d).all()):
+        return None
+    with np.errstate(over="ignore"):
+        n = float(np.linalg.norm(d))
+    if not (math.isfinite(n) and n > 0.0):
+        return None
+    return o, d / n
+
+
 def ray_floor_point(origin: Sequence[float], direction: Sequence[float], *, z_m: float = 0.0) -> np.ndarray | None:
-    """Map-frame ``(x, y)`` [m] where the ray meets the plane ``z = z_m``, or None if it never does."""
-    o = np.asarray(origin, dtype=np.float64)
-    d = np.asarray(direction, dtype=np.float64)
+    """Map-frame ``(x, y)`` [m] where the ray meets the plane ``z = z_m``, or None if it never does
+    (or the ray is not finite, or meets the plane so far away that the point is not finite)."""
+    r = _ray(origin, direction)
+    if r is None:
+        return None
+    o, d = r
     if abs(d[2]) < 1e-12:
         return None
     t = (z_m - o[2]) / d[2]
     if t < 0:
         return None
-    return (o + t * d)[:2]
+    p = (o + t * d)[:2]
+    return p if np.isfinite(p).all() else None
+
+
+def _floor_cell(grid: GridMap, p: np.ndarray | None) -> tuple[int, int] | None:
+    """The cell under grid-frame point ``p`` [m], or None off the map (tested in floating point
+    before any cast, so a point 1e300 m away is off the map, not an overflowed integer)."""
+    if p is None:
+        return None
+    g = (np.asarray(p, dtype=np.float64) - np.asarray(grid.origin)) / grid.resolution  # as GridMap.world_to_cell
+    if not (np.isfinite(g).all() and 0.0 <= g[0] < grid.width and 0.0 <= g[1] < grid.height):
+        return None
+    return (min(int(math.floor(g[0])), grid.width - 1), min(int(math.floor(g[1])), grid.height - 1))
 
 
 def ray_to_cell(
@@ -133,19 +165,21 @@ def ray_to_cell(
     """The cell a camera ray picks: the first obstacle block it enters, else the floor cell it hits.
 
     Blocks are the obstacle cells extruded from z = 0 to ``wall_height_m``. Returns None when the
-    ray misses the map (points at the sky, or meets the floor off the map).
+    ray misses the map (points at the sky, or meets the floor off the map) or is not a ray (not
+    finite, zero direction). The walk through the blocks is clipped to the map's extent, so it
+    visits at most ``width + height + 4`` cells however far away the ray meets the floor (a
+    grazing ray, nearly parallel to the floor, meets it kilometres off).
     """
-    o = np.asarray(origin, dtype=np.float64)
-    d = np.asarray(direction, dtype=np.float64)
-    h = max(float(wall_height_m), 0.0)
+    r = _ray(origin, direction)
+    if r is None:
+        return None
+    o, d = r
+    hw = float(wall_height_m)
+    h = hw if math.isfinite(hw) and hw > 0.0 else 0.0
     if abs(d[2]) < 1e-12:
         return None
     if d[2] > 0:  # looking up: only a camera below the floor can see it
-        p = ray_floor_point(o, d)
-        if p is None:
-            return None
-        c = grid.world_to_cell(p)
-        return (int(c[0]), int(c[1])) if grid.in_bounds(c) else None
+        return _floor_cell(grid, ray_floor_point(o, d))
     t_floor = -o[2] / d[2]
     if t_floor < 0:
         return None
@@ -153,15 +187,43 @@ def ray_to_cell(
     if h > 0 and t_enter < t_floor:
         a = grid.world_to_grid((o + t_enter * d)[:2]) + 0.5  # cell units, cell (i, j) spans [i, i+1)
         b = grid.world_to_grid((o + t_floor * d)[:2]) + 0.5
-        for cx, cy in _traverse(a, b):
-            if 0 <= cx < grid.width and 0 <= cy < grid.height and grid.occupancy[cy, cx]:
-                return (cx, cy)
-    c = grid.world_to_cell((o + t_floor * d)[:2])
-    return (int(c[0]), int(c[1])) if grid.in_bounds(c) else None
+        seg = _clip_to_box(a, b, -1.0, -1.0, grid.width + 1.0, grid.height + 1.0)
+        if seg is not None:
+            for cx, cy in _traverse(seg[0], seg[1], max_steps=grid.width + grid.height + 4):
+                if 0 <= cx < grid.width and 0 <= cy < grid.height and grid.occupancy[cy, cx]:
+                    return (cx, cy)
+    return _floor_cell(grid, (o + t_floor * d)[:2])
 
 
-def _traverse(a: np.ndarray, b: np.ndarray):
-    """Cells (integer squares) crossed by the segment a -> b, in order (Amanatides-Woo)."""
+def _clip_to_box(a: np.ndarray, b: np.ndarray, x0: float, y0: float, x1: float, y1: float
+                 ) -> tuple[np.ndarray, np.ndarray] | None:
+    """The part of segment a -> b inside the box ``[x0, x1] x [y0, y1]`` (Liang-Barsky), None if
+    it misses the box or is not finite."""
+    if not (np.isfinite(a).all() and np.isfinite(b).all()):
+        return None
+    t0, t1 = 0.0, 1.0
+    dx, dy = float(b[0] - a[0]), float(b[1] - a[1])
+    for p, q in ((-dx, a[0] - x0), (dx, x1 - a[0]), (-dy, a[1] - y0), (dy, y1 - a[1])):
+        if p == 0.0:
+            if q < 0.0:
+                return None
+            continue
+        t = q / p
+        if p < 0.0:
+            if t > t1:
+                return None
+            t0 = max(t0, t)
+        else:
+            if t < t0:
+                return None
+            t1 = min(t1, t)
+    d = np.array([dx, dy])
+    return a + t0 * d, a + t1 * d
+
+
+def _traverse(a: np.ndarray, b: np.ndarray, *, max_steps: int):
+    """Cells (integer squares) crossed by the segment a -> b, in order (Amanatides-Woo), at most
+    ``max_steps + 1`` of them (the caller clips the segment to the map, so that is never short)."""
     x, y = int(math.floor(a[0])), int(math.floor(a[1]))
     x1, y1 = int(math.floor(b[0])), int(math.floor(b[1]))
     dx, dy = b[0] - a[0], b[1] - a[1]
@@ -171,7 +233,7 @@ def _traverse(a: np.ndarray, b: np.ndarray):
     tdy = abs(1.0 / dy) if dy != 0 else math.inf
     tmx = ((x + (sx > 0)) - a[0]) / dx if dx != 0 else math.inf
     tmy = ((y + (sy > 0)) - a[1]) / dy if dy != 0 else math.inf
-    n = abs(x1 - x) + abs(y1 - y)
+    n = min(abs(x1 - x) + abs(y1 - y), int(max_steps))
     yield x, y
     for _ in range(n):
         if tmx < tmy:
