@@ -328,7 +328,7 @@ def test_cli_list_params_and_set_read_the_field_metadata(capsys):
                 continue
             line = next(ln for ln in out.splitlines() if ln.strip().startswith(f"{sec}.{name} = "))
             assert f"source: {spec.source}" in line and (spec.range_text in line)
-    assert "robot.radius_m = 0.4  [m] in (0, inf) source: ours" in out
+    assert "robot.radius_m = 0.4  [m] in (0, 50] (bounds: the studio's largest robot;" in out
     rc = main(["track", "tunnel:7", "--set", "scenario.static_fraction=0.7,0.4"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "ScenarioParams.static_fraction must have min <= max" in err[0]
