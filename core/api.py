@@ -32,7 +32,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -215,19 +215,21 @@ class PlanReport(PlanResultAliases):
 
 def plan(problem: Problem | GridMap, start: Cell | None = None, goal: Cell | None = None, *,
          planner: str | None = None, robot: RobotParams | None = None, safety: SafetyParams | None = None,
-         params: PipelineParams | None = None) -> PlanReport:
+         params: PipelineParams | None = None,
+         progress: Callable[[float, str], None] | None = None) -> PlanReport:
     """Plan ``problem`` (or a :class:`Problem` built from a grid and the keywords): the one entry
     point every consumer calls. Robot-safe by default (see the module doc).
 
     Raises :class:`~core.errors.FootprintBlocked` / :class:`~core.errors.PlanningError` (both
     ValueError) for a start or goal the robot cannot stand on; a search that finds no path is a
-    report with ``success`` False and its ``reason``.
+    report with ``success`` False and its ``reason``. ``progress(fraction, stage)`` is called as
+    each pipeline stage starts (it may raise to abandon the run).
     """
     pb = _problem(problem, start, goal, planner=planner, robot=robot, safety=safety, params=params)
     from .planners import planner_entry
 
     if planner_entry(pb.planner).is_pipeline:
-        return _pipeline_report(pb)
+        return _pipeline_report(pb, progress)
     return _single_report(pb)
 
 
@@ -261,13 +263,13 @@ def _single_report(pb: Problem) -> PlanReport:
         search=res)
 
 
-def _pipeline_report(pb: Problem) -> PlanReport:
+def _pipeline_report(pb: Problem, progress: Callable[[float, str], None] | None = None) -> PlanReport:
     from .safety.pipeline import run_pipeline
 
     from .safety.profile import safety_model
 
     stages = pb.stage_params
-    pr = run_pipeline(pb.grid, pb.start, pb.goal, params=stages)
+    pr = run_pipeline(pb.grid, pb.start, pb.goal, params=stages, progress=progress)
     model = safety_model(pb.grid, safety=pb.safety, robot=pb.robot,
                          segment_threshold_cells=stages.segment_threshold_cells)
     a_cells = np.asarray(pr.plan.path_cells, np.int64).reshape(-1, 2)

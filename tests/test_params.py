@@ -20,11 +20,13 @@ from core.planners import AdaptiveAStarParams, AStarParams
 from core.robot import RobotParams
 from core.safety import BSplineParams, PipelineParams, QLearningParams
 from core.safety.profile import SafetyParams
+from core.scan.occupancy import GridParams
+from core.scan.thickness import ThicknessParams
 from core.spray.params import SprayParams
 
 CORE = Path(__file__).resolve().parent.parent / "core"
 
-CLASSES = [RobotParams, QLearningParams, SafetyParams, PipelineParams, BSplineParams, SprayParams, OscillationParams,
+CLASSES = [GridParams, ThicknessParams, RobotParams, QLearningParams, SafetyParams, PipelineParams, BSplineParams, SprayParams, OscillationParams,
            SimParams, ScenarioParams, DwaParams, RecoveryParams, TunnelParams, AStarParams, AdaptiveAStarParams,
            PoseNoise, Actuation, RangeSensing, Pedestrians, Disturbances]
 

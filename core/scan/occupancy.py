@@ -38,16 +38,17 @@ class GridParams:
         0.1, unit="m", lo=0.005, hi=5.0,
         doc="""Cell size [m], in [0.005, 5]. Ours: 0.1 m resolves a 0.4 m robot's clearance in a 4-6 m roadway.""")
     band_m: tuple[float, float] = param(
-        (0.05, 2.0), unit="m", lo=0.0,
-        doc="""Heights above the floor that block the robot [m], (min, max), min >= 0. Ours: above floor
+        (0.05, 2.0), unit="m", lo=0.0, hi=50.0,
+        doc="""Heights above the floor that block the robot [m], (min, max), in [0, 50]. Ours: above floor
         roughness and noise (5 cm), up to a spraying robot's folded boom (2 m).""")
     samples_per_cell: float = param(
         16.0, lo=1.0, hi=1000.0,
         doc="""Mean surface samples of a mesh per cell area, in [1, 1000]. Ours: at 16 a continuous floor
         leaves a cell unsampled with probability e^-16.""")
     max_samples: int = param(
-        20_000_000, lo=1000,
-        doc="""Cap on a mesh's surface samples [-], >= 1000. Ours (~0.5 GB).""")
+        20_000_000, lo=1000, hi=100_000_000,
+        doc="""Cap on a mesh's surface samples [-], in [1000, 1e8]. Ours (~0.5 GB at 2e7).""",
+        why="""each sample is 24 bytes plus its sort keys: 1e8 samples take about 5 GB""")
     margin_cells: int = param(
         2, lo=0, hi=100,
         doc="""Unknown cells around the scan's extent, 0..100. Ours.""")

@@ -50,8 +50,8 @@ class ThicknessParams:
         doc="""Deviations from the design profile (normal to it) within this are on the profile [m], in
         [0, 1]. Ours: above a survey scanner's range noise (a few mm to 1-2 cm), below what a crew scales.""")
     min_patch_m2: float = param(
-        0.1, unit="m^2", lo=0.0,
-        doc="""Under-break patches smaller than this are on the profile (not scaled, not counted) [m^2], >= 0.
+        0.1, unit="m^2", lo=0.0, hi=1e6,
+        doc="""Under-break patches smaller than this are on the profile (not scaled, not counted) [m^2], in [0, 1e6].
         Ours: a crew does not scale a hand's width; a point cloud's tube mesh rounds the rib-to-floor corner
         into slivers of a few cm^2 that would otherwise read as under-break.""")
 
