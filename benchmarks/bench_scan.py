@@ -36,11 +36,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from core.scan import load_scan, prepare_scan, thickness  # noqa: E402
-from core.scan import synthetic as syn  # noqa: E402
-from core.scan.coverage import face_nozzle_heights, scan_coverage, scan_stations  # noqa: E402
-from core.scan.raycast import RayCaster  # noqa: E402
-from core.spray import SprayParams, nozzle_points, poses_along  # noqa: E402
+from spraypath.core.scan import load_scan, prepare_scan, thickness  # noqa: E402
+from spraypath.core.scan import synthetic as syn  # noqa: E402
+from spraypath.core.scan.coverage import face_nozzle_heights, scan_coverage, scan_stations  # noqa: E402
+from spraypath.core.scan.raycast import RayCaster  # noqa: E402
+from spraypath.core.spray import SprayParams, nozzle_points, poses_along  # noqa: E402
 
 
 def peer_first_hit(o: np.ndarray, d: np.ndarray, v0: np.ndarray, v1: np.ndarray, v2: np.ndarray,

@@ -17,7 +17,7 @@ def assets_dir() -> Path:
         return here
     import importlib.resources
 
-    return Path(str(importlib.resources.files("spraypath_assets")))
+    return Path(str(importlib.resources.files("spraypath.assets")))
 
 
 def asset_path(name: str) -> Path:

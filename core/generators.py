@@ -372,7 +372,7 @@ def tunnel_map(seed, *, params: TunnelParams = TunnelParams(), name: str | None 
 
     res = p.resolution
     w, h = p.grid_size()
-    from .io.limits import check_cells
+    from .limits import check_cells
 
     check_cells(w, h, what=f"tunnel map ({p.length_m:g} m x {p.height_m:g} m at {res:g} m/cell)")
     xs = (np.arange(w) + 0.5) * res

@@ -37,7 +37,7 @@ def main() -> None:
     from playwright.sync_api import sync_playwright
 
     with tempfile.TemporaryDirectory() as ws:
-        cmd = [sys.executable, "-m", "studio", "studio", "--port", "0", "--workspace", ws]
+        cmd = [sys.executable, "-m", "spraypath.studio", "studio", "--port", "0", "--workspace", ws]
         if args.map:
             cmd.insert(4, args.map)
         proc = subprocess.Popen(cmd, cwd=REPO, env=dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED="1"),

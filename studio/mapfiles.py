@@ -26,7 +26,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any, Callable
 
 
-from core.grid import GridMap
+from spraypath.core.grid import GridMap
 
 __all__ = ["UploadCollector", "map_zip_bytes", "map_npz_bytes", "safe_stem", "UPLOAD_SUFFIXES", "MAX_UPLOAD_BYTES"]
 
@@ -53,7 +53,7 @@ def _with_endpoints(grid: GridMap, start, goal) -> GridMap:
 
 def map_zip_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = None) -> tuple[str, bytes]:
     """``(file name, bytes)`` of a zip holding ``<stem>.yaml`` and ``<stem>.pgm`` (ROS map_server)."""
-    from core.io import save_map
+    from spraypath.core.io import save_map
 
     stem = stem or safe_stem(grid.name)
     g = _with_endpoints(grid, start, goal)
@@ -68,7 +68,7 @@ def map_zip_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = No
 
 def map_npz_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = None) -> tuple[str, bytes]:
     """``(file name, bytes)`` of the native ``.npz``."""
-    from core.io import save_map
+    from spraypath.core.io import save_map
 
     stem = stem or safe_stem(grid.name)
     g = _with_endpoints(grid, start, goal)
@@ -79,8 +79,8 @@ def map_npz_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = No
 
 def _yaml_image_ref(path: Path) -> str | None:
     """The raw ``image:`` value of a ROS map YAML (None if it has none or is not YAML)."""
-    from core.io import MapFormatError
-    from core.io.yamlsafe import YAMLAliasRefused, YAMLRefused, load_yaml
+    from spraypath.core.io import MapFormatError
+    from spraypath.core.io.yamlsafe import YAMLAliasRefused, YAMLRefused, load_yaml
 
     try:  # the one YAML reader: no aliases, bounded size and depth (core.io.yamlsafe)
         doc = load_yaml(path.read_text(errors="replace"), source=path.name)
@@ -104,7 +104,7 @@ whether such a file exists on the server."""
 
 def _image_inside(yaml_path: Path, root: Path, base: str) -> None:
     """Raise MapFormatError unless the YAML's ``image:`` names a file inside ``root``."""
-    from core.io import MapFormatError
+    from spraypath.core.io import MapFormatError
 
     img = _yaml_image_ref(yaml_path)
     if img is None:
@@ -190,7 +190,7 @@ class UploadCollector:
             self._account.give("disk", n)
 
     def _write(self, p: Path, content: bytes, base: str) -> Path:
-        from core.io import MapFormatError
+        from spraypath.core.io import MapFormatError
 
         if p in self._kept:
             self._forget(p)
@@ -241,7 +241,7 @@ class UploadCollector:
         return out
 
     def _add(self, name: str, content: bytes) -> tuple[GridMap | None, str]:
-        from core.io import MapFormatError, load_map
+        from spraypath.core.io import MapFormatError, load_map
 
         base = Path(name or "").name
         suffix = Path(base).suffix.lower()
@@ -284,8 +284,8 @@ class UploadCollector:
 
     def _add_bag(self, path: Path, label: str) -> tuple[GridMap | None, str]:
         """A bag: its one OccupancyGrid topic, ``/map``'s error if it has none, or a pick."""
-        from core.io import MapFormatError, load_map
-        from core.io.rosbag import grid_topics
+        from spraypath.core.io import MapFormatError, load_map
+        from spraypath.core.io.rosbag import grid_topics
 
         self.bag_topics, self._pending_bag = [], None
         try:
@@ -300,7 +300,7 @@ class UploadCollector:
 
     def open_bag_topic(self, topic: str) -> GridMap:
         """The map on ``topic`` of the bag awaiting a pick; ValueError for a topic not offered."""
-        from core.io import MapFormatError, load_map
+        from spraypath.core.io import MapFormatError, load_map
 
         if self._pending_bag is None or topic not in self.bag_topics:
             raise MapFormatError(f"{topic!r} is not a map topic of the uploaded bag; upload the bag again")
@@ -315,7 +315,7 @@ class UploadCollector:
         return msg.replace(tempfile.gettempdir() + "/", "")
 
     def _load(self, path: Path, load_map, *, label: str | None = None) -> GridMap:
-        from core.io import MapFormatError
+        from spraypath.core.io import MapFormatError
 
         if path.suffix.lower() in (".yaml", ".yml"):
             _image_inside(path, self._dir, path.name)
@@ -330,7 +330,7 @@ class UploadCollector:
         if path.suffix.lower() in (".yaml", ".yml"):
             self._reread_yaml = path
             def reread(unknown_value: int | None, path: Path = path, label: str | None = label) -> GridMap:
-                from core.io import load_map as load
+                from spraypath.core.io import load_map as load
 
                 return self._load(path, lambda p: load(p, unknown_value=unknown_value), label=label)
 
@@ -338,7 +338,7 @@ class UploadCollector:
         return grid
 
     def _add_zip(self, base: str, content: bytes) -> tuple[GridMap | None, str]:
-        from core.io import MapFormatError, load_map
+        from spraypath.core.io import MapFormatError, load_map
 
         try:
             zf = zipfile.ZipFile(io.BytesIO(content))

@@ -30,6 +30,6 @@ def pytest_sessionstart(session) -> None:
     """Compile (or load from the cache) every numba kernel once, before any test starts a studio or
     CLI subprocess: those load the kernels from the cache, and their time limits (a browser test
     waits at most a minute for the first plan) are for the studio's work, not for the JIT."""
-    from core.warmup import warmup
+    from spraypath.core.warmup import warmup
 
     warmup()

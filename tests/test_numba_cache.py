@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-import core
-from core import _numba_cache
+from spraypath import core
+from spraypath.core import _numba_cache
 
 PKG = Path(core.__file__).resolve().parent  # the core package as imported (installed or in the tree)
 
@@ -28,8 +28,8 @@ PKG = Path(core.__file__).resolve().parent  # the core package as imported (inst
 PROBE = textwrap.dedent(
     """
     import json, numpy as np
-    from core.safety import _qkernels as k
-    from core.safety.qlearning import MOVES
+    from spraypath.core.safety import _qkernels as k
+    from spraypath.core.safety.qlearning import MOVES
     blocked = np.zeros((5, 5), np.bool_)
     blocked[2, 3] = True          # the cell east of the window's centre
     clear = np.ones((5, 5))
@@ -44,8 +44,13 @@ TABLE_LINE = "required[m] |= 1 << m  # the target is itself an inner-ring cell"
 
 
 def _copy_package(dst: Path) -> Path:
+    """A copy of the ``spraypath`` package (its front door, core and studio) below ``dst/pkg``."""
     root = dst / "pkg"
-    shutil.copytree(PKG, root / "core", ignore=shutil.ignore_patterns("__pycache__"))
+    top = PKG.parent  # the spraypath package: installed, or the tree of an editable install
+    (root / "spraypath").mkdir(parents=True)
+    shutil.copy(top / "__init__.py", root / "spraypath" / "__init__.py")
+    for sub in ("core", "studio"):
+        shutil.copytree(top / sub, root / "spraypath" / sub, ignore=shutil.ignore_patterns("__pycache__"))
     return root
 
 
@@ -69,7 +74,7 @@ def test_kernel_follows_an_edit_of_a_table_in_another_file(tmp_path):
     assert again["east_of_centre"] == -1
 
     # edit the table's source (not the kernel's file): the target cell no longer has to be free
-    nb = root / "core" / "planners" / "neighbourhoods.py"
+    nb = root / "spraypath" / "core" / "planners" / "neighbourhoods.py"
     src = nb.read_text()
     assert TABLE_LINE in src, "the probed line of legality_masks moved: update this test"
     nb.write_text(src.replace(TABLE_LINE, "pass  # edited by the cache test"))

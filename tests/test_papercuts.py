@@ -8,8 +8,8 @@ import warnings
 import numpy as np
 import pytest
 
-from core.io import MapLoadWarning, load_map
-from studio.cli import main
+from spraypath.core.io import MapLoadWarning, load_map
+from spraypath.studio.cli import main
 
 
 def slam_yaml(folder):
@@ -75,8 +75,8 @@ def test_studio_takes_unknown_value_and_words_its_warning_for_the_cli(tmp_path, 
 
 # ------------------------------------------------------------------ the no-path message says where and what
 def _plan(occ, start, goal, **kw):
-    from core.grid import GridMap
-    from core.safety.profile import plan_with_profile
+    from spraypath.core.grid import GridMap
+    from spraypath.core.safety.profile import plan_with_profile
 
     return plan_with_profile(GridMap(occ, resolution=1.0, **kw), start, goal)
 
@@ -106,8 +106,8 @@ def test_a_gap_is_measured_across_and_a_single_obstacle_is_not_a_gap():
 
 
 def test_the_gap_width_is_exact_on_a_fine_grid():
-    from core.grid import GridMap
-    from core.safety.profile import plan_with_profile
+    from spraypath.core.grid import GridMap
+    from spraypath.core.safety.profile import plan_with_profile
 
     occ = np.zeros((60, 60), bool)
     occ[:, 30] = True
@@ -155,7 +155,7 @@ def test_resolution_is_validated(tmp_path, capsys, bad):
 
 
 def test_resolution_is_refused_for_maps_that_store_their_own(tmp_path, capsys):
-    from core.io import MapFormatError
+    from spraypath.core.io import MapFormatError
 
     yaml_path = slam_yaml(tmp_path)
     with pytest.raises(MapFormatError, match="stores its own scale"):
@@ -190,8 +190,8 @@ ROBUST = ["experiment", "robustness", "--seeds", "10", "--conditions", "nominal"
 
 
 def test_a_failing_plot_is_an_internal_error_not_bad_input(tmp_path, capsys, monkeypatch):
-    import core.experiments.robustness_report as report
-    import core.experiments.sweep as sweep
+    import spraypath.core.experiments.robustness_report as report
+    import spraypath.core.experiments.sweep as sweep
 
     monkeypatch.setattr(sweep, "run_sweep", lambda tasks, **kw: _fake_records())
 
@@ -211,7 +211,7 @@ def test_a_failing_plot_is_an_internal_error_not_bad_input(tmp_path, capsys, mon
 
 def test_every_run_succeeding_plots_its_interval(tmp_path, capsys, monkeypatch):
     pytest.importorskip("matplotlib")
-    import core.experiments.sweep as sweep
+    import spraypath.core.experiments.sweep as sweep
 
     monkeypatch.setattr(sweep, "run_sweep", lambda tasks, **kw: _fake_records(10, success=True))
     assert main(ROBUST + ["--out", str(tmp_path / "r")]) == 0, capsys.readouterr().err
@@ -219,7 +219,7 @@ def test_every_run_succeeding_plots_its_interval(tmp_path, capsys, monkeypatch):
 
 
 def test_wilson_interval_brackets_p_exactly_within_0_1_for_every_count():
-    from core.control.tracking_metrics import wilson_interval
+    from spraypath.core.control.tracking_metrics import wilson_interval
 
     for n in range(1, 201):
         for k in range(n + 1):
@@ -234,7 +234,7 @@ def test_wilson_interval_brackets_p_exactly_within_0_1_for_every_count():
 
 # ------------------------------------------------------------------ where the Nav2 maps come from
 def test_shared_maps_are_looked_for_beside_a_clone_only(tmp_path, monkeypatch):
-    import core.experiments.robustness as rob
+    import spraypath.core.experiments.robustness as rob
 
     site = tmp_path / "lib" / "python3.11" / "site-packages"  # an installed package: nothing of ours beside it
     (site / "core").mkdir(parents=True)

@@ -12,13 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.scan import (ScanFormatError, ScanLimits, ScanTooLarge, arch_profile, load_profile, load_scan, prepare_scan,
+from spraypath.core.scan import (ScanFormatError, ScanLimits, ScanTooLarge, arch_profile, load_profile, load_scan, prepare_scan,
                        roadway_frame, thickness)
-from core.scan import synthetic as syn
-from core.scan.coverage import scan_coverage, scan_stations
-from core.scan.raycast import RayCaster
-from core.scan.surface import surface_from_mesh, tube_mesh
-from core.spray import SprayParams
+from spraypath.core.scan import synthetic as syn
+from spraypath.core.scan.coverage import scan_coverage, scan_stations
+from spraypath.core.scan.raycast import RayCaster
+from spraypath.core.scan.surface import surface_from_mesh, tube_mesh
+from spraypath.core.spray import SprayParams
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -136,7 +136,7 @@ def test_the_grid_is_free_on_the_floor_occupied_at_the_ribs_and_unknown_where_un
     s = small
     cen = s.vertices[s.faces].mean(axis=1)
     hole = (np.abs(cen[:, 2]) < 0.05) & (np.abs(cen[:, 0] - 10.0) < 0.5) & (np.abs(cen[:, 1] - 1.0) < 0.5)
-    from core.scan.load import Scan
+    from spraypath.core.scan.load import Scan
 
     scan = Scan(points=s.vertices, faces=s.faces[~hole], name="holed")
     pr = prepare_scan(scan)
@@ -153,7 +153,7 @@ def test_the_grid_is_free_on_the_floor_occupied_at_the_ribs_and_unknown_where_un
     assert g.unknown[cell(3.0, 2.75)] and g.unknown[cell(10.0, 1.0)]  # behind the rib; the hole
     assert not g.unknown[cell(10.0, -1.0)]
     # it goes through the planning pipeline like any map
-    from core.api import plan
+    from spraypath.core.api import plan
 
     report = plan(g, planner="traditional")
     assert report.success and report.footprint_clear
@@ -186,7 +186,7 @@ def test_fill_layer_and_underbreak_match_the_exact_values_within_1_percent(roadw
 
 def test_without_a_design_the_median_cross_section_is_the_design(roadway):
     s = roadway
-    from core.scan.profile import median_profile
+    from spraypath.core.scan.profile import median_profile
 
     surf = surface_from_mesh(s.vertices, s.faces)
     med = median_profile(surf.centres, centre_z_m=surf.centre_z_m)
@@ -207,7 +207,7 @@ def test_a_point_cloud_is_meshed_as_a_tube_and_measured_close_to_the_exact_fill(
     assert summ["underbreak_m3"] == pytest.approx(roadway.underbreak_m3, rel=0.1)
     # the tube rounds the rib-to-floor corner into cm^2 slivers: below min_patch_m2 they are not scaled
     assert len(th.patches) == 1 and 5.0 < th.patches[0].centre_m[0] < 7.0
-    from core.scan import ThicknessParams
+    from spraypath.core.scan import ThicknessParams
 
     raw = thickness(tube, roadway.profile, ThicknessParams(min_patch_m2=0.0))
     assert len(raw.patches) > 1 and all(p.area_m2 < 0.1 for p in raw.patches[1:])
@@ -369,7 +369,7 @@ def test_the_bundled_scan_is_small_and_is_what_its_generator_writes():
 
 
 def _cli(argv, capsys):
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     rc = main(argv)
     out = capsys.readouterr()
@@ -379,7 +379,7 @@ def _cli(argv, capsys):
 def test_cli_scan_writes_a_ros_map_with_unknown_as_205(tmp_path, capsys):
     from PIL import Image
 
-    from core.io import load_map
+    from spraypath.core.io import load_map
 
     scan = REPO / "assets" / "roadway_scan.ply"
     rc, out, err = _cli(["scan", str(scan), "--resolution", "0.2", "--out", str(tmp_path / "g.yaml")], capsys)
@@ -442,8 +442,8 @@ def test_cli_spray_on_a_scan_writes_the_thickness_figures(tmp_path, capsys):
 
 
 def test_a_scan_uploaded_to_the_studio_becomes_its_grid_with_the_same_checks(tmp_path):
-    from core.io import MapFormatError
-    from studio.mapfiles import UploadCollector
+    from spraypath.core.io import MapFormatError
+    from spraypath.studio.mapfiles import UploadCollector
 
     up = UploadCollector()
     try:

@@ -29,11 +29,11 @@ pytest.importorskip("rosbags")
 
 import yaml  # noqa: E402
 
-from core.grid import GridMap  # noqa: E402
-from core.io import MapFormatError, load_map  # noqa: E402
-from core.io import bagcheck  # noqa: E402
-from core.io import limits  # noqa: E402
-from core.io import rosbag as rb  # noqa: E402
+from spraypath.core.grid import GridMap  # noqa: E402
+from spraypath.core.io import MapFormatError, load_map  # noqa: E402
+from spraypath.core.io import bagcheck  # noqa: E402
+from spraypath.core.io import limits  # noqa: E402
+from spraypath.core.io import rosbag as rb  # noqa: E402
 
 try:
     from compression import zstd  # type: ignore[import-not-found]
@@ -172,14 +172,14 @@ def test_mcap_chunk_declaring_more_than_the_budget_is_refused_unread_and_the_bud
         load_map(f, max_cells=6_000_000)
     assert "declares 80,000,001 bytes unpacked" not in str(e2.value)
     # the CLI names the flag that raises it
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     rc = main(["convert", str(f), str(tmp_path / "o.npz"), "--max-cells", str(cap)])
     assert rc == 2
 
 
 def test_cli_refusal_is_one_line_with_the_max_cells_hint(tmp_path, capsys):
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     f = tmp_path / "big.mcap"
     f.write_bytes(mcap_file(limits.unpack_budget() + 1, "zstd", zstd.compress(b"\0" * 1000)))
@@ -288,9 +288,9 @@ def test_message_compressed_bag_reads_and_its_bomb_is_refused_at_one_grid(tmp_pa
 # ------------------------------------------------------------------ bounded in a child process
 CHILD = textwrap.dedent("""
     import json, resource, signal, sys
-    from core.io import load_map
-    from core.io.limits import unpack_budget
-    import core.io.rosbag as rb
+    from spraypath.core.io import load_map
+    from spraypath.core.io.limits import unpack_budget
+    import spraypath.core.io.rosbag as rb
     CAP = 1_000_000
     # no file may grow past the budget (and a bit): a write beyond fails with EFBIG instead of killing us
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
@@ -337,7 +337,7 @@ def _zip(files: dict[str, bytes], folder: str = "b") -> bytes:
 
 
 def test_studio_upload_of_bag_bombs_is_refused_naming_the_upload(tmp_path, unpacked):
-    from studio.mapfiles import UploadCollector
+    from spraypath.studio.mapfiles import UploadCollector
 
     bag = file_compressed(map_bag(tmp_path / "b"), payload=zstd_zeros(1000))
     col = UploadCollector()
@@ -376,7 +376,7 @@ def _metadata_listing(bag: Path, paths: list[str]) -> str:
 
 
 def test_zipped_bag_metadata_pointing_outside_the_upload_reads_nothing_and_says_one_thing(tmp_path, monkeypatch):
-    from studio.mapfiles import UploadCollector
+    from spraypath.studio.mapfiles import UploadCollector
 
     secret = tmp_path / "elsewhere" / "secret_bag"  # a real bag on the server, outside any upload
     secret.parent.mkdir()

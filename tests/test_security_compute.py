@@ -17,21 +17,21 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from core.clearance import squares
-from core.clearance.squares import MAX_FOOTPRINT_RADIUS_CELLS, footprint_radius_cells
-from core.control import DwaParams
-from core.control.dwa import MAX_ROLLOUT_POINTS, check_rollout_budget, rollout_points
-from core.generators import TunnelParams, tunnel_map
-from core.grid import MAX_RESOLUTION_M, MIN_RESOLUTION_M, GridMap
-from core.io import MapFormatError, load_map
-from core.params import param_specs
-from core.robot import RobotParams
-from core.safety import BSplineParams, QLearningParams
-from core.safety.bspline import _samples_per_span, smooth_bspline
-from studio.cli import main
-from studio.scene import geometry
-from studio.scene.geometry import ray_to_cell
-from studio.testing import FakeClient, wait_for
+from spraypath.core.clearance import squares
+from spraypath.core.clearance.squares import MAX_FOOTPRINT_RADIUS_CELLS, footprint_radius_cells
+from spraypath.core.control import DwaParams
+from spraypath.core.control.dwa import MAX_ROLLOUT_POINTS, check_rollout_budget, rollout_points
+from spraypath.core.generators import TunnelParams, tunnel_map
+from spraypath.core.grid import MAX_RESOLUTION_M, MIN_RESOLUTION_M, GridMap
+from spraypath.core.io import MapFormatError, load_map
+from spraypath.core.params import param_specs
+from spraypath.core.robot import RobotParams
+from spraypath.core.safety import BSplineParams, QLearningParams
+from spraypath.core.safety.bspline import _samples_per_span, smooth_bspline
+from spraypath.studio.cli import main
+from spraypath.studio.scene import geometry
+from spraypath.studio.scene.geometry import ray_to_cell
+from spraypath.studio.testing import FakeClient, wait_for
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -146,7 +146,7 @@ def test_a_yaml_map_with_an_extreme_resolution_is_one_line_and_exit_2(res, tmp_p
 
 
 def test_a_bag_map_at_1e_45_m_per_cell_is_refused_at_load():
-    from core.io import rosbag
+    from spraypath.core.io import rosbag
 
     if not rosbag.rosbags_available():
         pytest.skip("rosbags not installed")
@@ -164,7 +164,7 @@ def test_a_random_map_spec_at_1e_45_m_per_cell_is_one_line_and_exit_2(capsys):
 def test_the_studios_offered_robot_and_map_ranges_finish():
     """The GUI offers a radius up to 50 m and new maps down to 0.01 m/cell: that corner is refused
     at once with the numbers (a planned outcome with an error), not hours of scanning."""
-    from studio.plan_service import PlanRequest, run_plan
+    from spraypath.studio.plan_service import PlanRequest, run_plan
 
     spec = param_specs(RobotParams)["radius_m"]
     assert spec.hi == 50.0  # the panel's maximum (studio/panels/plan.py) is the field's
@@ -196,9 +196,9 @@ def test_cancel_in_the_studio_kills_the_planning_computation_and_drops_its_resul
     """The studio's Cancel button, with the studio's own planning set-up: the computation's process
     is gone afterwards (a plan on a thread would go on: its pid would be this one's) and no result
     is shown."""
-    import studio.plan_service as planning
-    from studio.app import StudioApp
-    from studio.testing import spinning_plan
+    import spraypath.studio.plan_service as planning
+    from spraypath.studio.app import StudioApp
+    from spraypath.studio.testing import spinning_plan
 
     real = planning.start_child
     monkeypatch.setattr(planning, "start_child", lambda req, target=None: real(req, target=spinning_plan))
@@ -231,7 +231,7 @@ def _launch_studio(tmp_path: Path, patch: str, *, initial_plan: bool) -> subproc
     script = tmp_path / "launch.py"
     script.write_text(textwrap.dedent(patch) + textwrap.dedent(f"""
         import sys
-        from studio.cli import main
+        from spraypath.studio.cli import main
         if __name__ == "__main__":  # planning children re-import this module: only the studio runs it
             sys.exit(main(["studio", "random:40:0.1:1", "--port", "0", "--workspace", {str(tmp_path / 'ws')!r}]))
         """))
@@ -251,8 +251,8 @@ def _port(proc: subprocess.Popen) -> int:
 @pytest.mark.slow
 def test_sigterm_stops_the_studio_within_a_bound_while_a_long_plan_runs(tmp_path, pid_dir):
     proc = _launch_studio(tmp_path, """
-        import studio.plan_service as planning
-        from studio.testing import spinning_plan
+        import spraypath.studio.plan_service as planning
+        from spraypath.studio.testing import spinning_plan
         _real = planning.start_child
         planning.start_child = lambda req, target=None: _real(req, target=spinning_plan)
         """, initial_plan=True)
@@ -277,7 +277,8 @@ def test_sigterm_stops_the_studio_while_an_edit_never_returns(tmp_path):
     marker = tmp_path / "stuck"
     proc = _launch_studio(tmp_path, f"""
         from pathlib import Path
-        import studio.session
+        import spraypath.studio.session  # noqa: F401 - loads the submodule read below
+        from spraypath import studio
         def _stuck_toggle(self, cell):
             Path({str(marker)!r}).write_text("")
             while True:
@@ -302,8 +303,8 @@ def test_sigterm_stops_the_studio_while_an_edit_never_returns(tmp_path):
 
 @pytest.mark.slow
 def test_a_pipeline_plan_in_a_child_reports_its_stages_as_progress():
-    from studio.plan_service import PlanWorker
-    from studio.session import MapState, Session
+    from spraypath.studio.plan_service import PlanWorker
+    from spraypath.studio.session import MapState, Session
 
     g = load_map("tunnel:7")
     s = Session(MapState(g, tuple(g.meta["start"]), tuple(g.meta["goal"])), session_id="progresssession")
@@ -515,7 +516,7 @@ def test_the_dwa_refuses_a_decision_with_too_many_rollout_points():
     big = DwaParams(horizon_s=10.0, dt_s=0.001, n_v=100, n_omega=100)
     with pytest.raises(ValueError, match=r"DwaParams: .* check points per decision, more than the cap"):
         check_rollout_budget(params=big, robot=RobotParams())
-    from core.control.tracker import DwaTracker
+    from spraypath.core.control.tracker import DwaTracker
 
     with pytest.raises(ValueError, match="check points per decision"):
         DwaTracker(np.array([[0.0, 0.0], [1.0, 0.0]]), params=big)
@@ -541,7 +542,7 @@ def test_tunnel_features_cost_their_own_cells_not_the_whole_map():
 def test_the_gui_tolerance_lets_no_negative_seed_through():
     import viser
 
-    from studio.guard import check_gui_value
+    from spraypath.studio.guard import check_gui_value
 
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:

@@ -24,13 +24,13 @@ from types import SimpleNamespace
 import msgspec
 import pytest
 
-from core.io import load_map
-from studio.app import StudioApp
-from studio.guard import MAX_MESSAGE_BYTES, RateLimited, UploadBudget, UploadLimits
-from studio.mapfiles import UploadCollector
-from studio.session import MapState, Session, default_endpoints
-from studio.testing import FakeClient, wait_for
-from studio.workspace import Workspace, WorkspaceInUse
+from spraypath.core.io import load_map
+from spraypath.studio.app import StudioApp
+from spraypath.studio.guard import MAX_MESSAGE_BYTES, RateLimited, UploadBudget, UploadLimits
+from spraypath.studio.mapfiles import UploadCollector
+from spraypath.studio.session import MapState, Session, default_endpoints
+from spraypath.studio.testing import FakeClient, wait_for
+from spraypath.studio.workspace import Workspace, WorkspaceInUse
 
 REPO = Path(__file__).resolve().parents[1]
 MiB = 2**20
@@ -267,7 +267,7 @@ def _files(d: Path) -> dict[str, int]:
 
 
 def test_rejected_uploads_leave_no_file_and_kept_files_fit_a_disk_budget(app):
-    from core.io import MapFormatError
+    from spraypath.core.io import MapFormatError
 
     # in a studio: rejected uploads' files are gone at once, and nothing stays counted
     c, s = connect(app)
@@ -385,7 +385,7 @@ def test_huge_and_expanding_messages_are_refused_before_viser_decodes_them(app, 
 
 # ---------------------------------------------------------------------------------------------- 5
 def test_a_flood_of_plan_presses_runs_at_most_two_plans_and_the_last_plans_the_newest_state(app, monkeypatch):
-    import studio.plan_service as ps
+    import spraypath.studio.plan_service as ps
 
     release = threading.Event()
     planned = []
@@ -400,6 +400,7 @@ def test_a_flood_of_plan_presses_runs_at_most_two_plans_and_the_last_plans_the_n
     c, s = connect(app)
     try:
         s.auto_replan = False
+        s.worker.process_threshold_cells = 10**9  # plan on the worker's thread: the patched run_plan is what runs
         gate = s.extras["plan_gate"]
         button = s.extras["toolbar"]["actions"]._impl.uuid
         for _ in range(1000):
@@ -422,7 +423,7 @@ def test_a_flood_of_plan_presses_runs_at_most_two_plans_and_the_last_plans_the_n
 
 
 def test_cancel_also_drops_a_queued_plan_press(app, monkeypatch):
-    import studio.plan_service as ps
+    import spraypath.studio.plan_service as ps
 
     release = threading.Event()
     planned = []
@@ -437,6 +438,7 @@ def test_cancel_also_drops_a_queued_plan_press(app, monkeypatch):
     c, s = connect(app)
     try:
         s.auto_replan = False
+        s.worker.process_threshold_cells = 10**9  # plan on the worker's thread: the patched run_plan is what runs
         gate = s.extras["plan_gate"]
         button = s.extras["toolbar"]["actions"]._impl.uuid
         for _ in range(3):
@@ -525,7 +527,7 @@ def test_a_failed_autosave_tells_the_tab_no_server_path(tmp_path):
 def test_sigterm_exits_non_zero_with_one_line_when_the_final_save_fails(tmp_path):
     env = dict(os.environ, SPRAYPATH_STUDIO_INITIAL_PLAN="0", PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "studio", "studio", "random:20:0.1:1", "--port", "0", "--workspace", str(tmp_path)],
+        [sys.executable, "-m", "spraypath.studio", "studio", "random:20:0.1:1", "--port", "0", "--workspace", str(tmp_path)],
         cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = proc.stdout.readline()
@@ -577,8 +579,8 @@ def test_a_bare_tcp_connect_logs_one_debug_line_not_a_traceback(app, caplog):
 
 
 def test_a_second_studio_on_the_same_workspace_fails_at_start_in_one_line(tmp_path, capsys, monkeypatch):
-    from studio.cli import main
-    from studio.commands import studio as cmd
+    from spraypath.studio.cli import main
+    from spraypath.studio.commands import studio as cmd
 
     # were the second server to start, it would stop at once (as on Ctrl+C) instead of serving for ever
     monkeypatch.setattr(cmd, "_warm_in_background", lambda: None)

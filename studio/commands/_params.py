@@ -21,25 +21,25 @@ from typing import Any
 __all__ = ["add_param_options", "add_unknown_value_option", "add_resolution_option", "sections_for", "params_from_args", "SECTION_HELP"]
 
 SECTION_HELP = {
-    "robot": "core.robot.RobotParams: footprint (radius_m, margin_m) and speed limits",
-    "safety": "core.safety.SafetyParams: profile (robot|paper), unknown (obstacle|free)",
-    "astar": "core.planners.AStarParams: traditional and fixed-neighbourhood A*",
-    "adaptive": "core.planners.AdaptiveAStarParams: adaptive A* (Eq 3-7)",
-    "pipeline": "core.safety.PipelineParams: mode, segment_threshold_cells (paper profile)",
-    "qlearning": "core.safety.QLearningParams: the Q-learning repair (Eq 11-15)",
-    "bspline": "core.safety.BSplineParams: the B-spline (Eq 8-10)",
-    "dwa": "core.control.DwaParams: the DWA (track only)",
-    "sim": "core.control.SimParams: the simulation loop (track only)",
-    "scenario": "core.control.ScenarioParams: the Sec 4.4 obstacles (track only)",
+    "robot": "spraypath.core.robot.RobotParams: footprint (radius_m, margin_m) and speed limits",
+    "safety": "spraypath.core.safety.SafetyParams: profile (robot|paper), unknown (obstacle|free)",
+    "astar": "spraypath.core.planners.AStarParams: traditional and fixed-neighbourhood A*",
+    "adaptive": "spraypath.core.planners.AdaptiveAStarParams: adaptive A* (Eq 3-7)",
+    "pipeline": "spraypath.core.safety.PipelineParams: mode, segment_threshold_cells (paper profile)",
+    "qlearning": "spraypath.core.safety.QLearningParams: the Q-learning repair (Eq 11-15)",
+    "bspline": "spraypath.core.safety.BSplineParams: the B-spline (Eq 8-10)",
+    "dwa": "spraypath.core.control.DwaParams: the DWA (track only)",
+    "sim": "spraypath.core.control.SimParams: the simulation loop (track only)",
+    "scenario": "spraypath.core.control.ScenarioParams: the Sec 4.4 obstacles (track only)",
 }
 
 
 def _classes() -> dict[str, type]:
-    from core.control import DwaParams, ScenarioParams, SimParams
-    from core.planners import AdaptiveAStarParams, AStarParams
-    from core.robot import RobotParams
-    from core.safety import BSplineParams, PipelineParams, QLearningParams
-    from core.safety.profile import SafetyParams
+    from spraypath.core.control import DwaParams, ScenarioParams, SimParams
+    from spraypath.core.planners import AdaptiveAStarParams, AStarParams
+    from spraypath.core.robot import RobotParams
+    from spraypath.core.safety import BSplineParams, PipelineParams, QLearningParams
+    from spraypath.core.safety.profile import SafetyParams
 
     return {
         "robot": RobotParams, "safety": SafetyParams, "astar": AStarParams, "adaptive": AdaptiveAStarParams,
@@ -127,7 +127,7 @@ def scale_hint(grid: Any) -> str:
 def list_params(command: str) -> str:
     """Every section and field with its default, unit, range and source (the field's metadata) and
     the first sentence of its doc."""
-    from studio.params_gui import param_fields
+    from spraypath.studio.params_gui import param_fields
 
     classes = _classes()
     lines = []
@@ -172,7 +172,7 @@ def _parse_value(sec: str, spec, text: Any) -> Any:
         except ValueError:
             raise ValueError(f"--set {name} must be a number or none, got {text!r}") from None
     if spec.kind == "pair":
-        from studio.params_gui import parse_pair
+        from spraypath.studio.params_gui import parse_pair
 
         return parse_pair(t, f"--set {name}")
     if spec.kind == "choice":
@@ -184,7 +184,7 @@ def _parse_value(sec: str, spec, text: Any) -> Any:
 
 
 def _read_params_file(path: str) -> dict[str, dict[str, Any]]:
-    from core.io.yamlsafe import load_yaml as _load_yaml
+    from spraypath.core.io.yamlsafe import load_yaml as _load_yaml
 
     p = Path(path)
     try:
@@ -202,7 +202,7 @@ def _read_params_file(path: str) -> dict[str, dict[str, Any]]:
 def params_from_args(args: argparse.Namespace, command: str) -> dict[str, Any]:
     """The params objects a command runs with, one per section, from ``--params``, ``--set`` and
     the short options; ValueError (one line) for a bad section, field or value."""
-    from studio.params_gui import param_fields
+    from spraypath.studio.params_gui import param_fields
 
     classes = _classes()
     allowed = sections_for(command)
@@ -266,7 +266,7 @@ def load_map_for_cli(args: argparse.Namespace, command: str):
     """Load ``args.map`` with ``--unknown-value``; print each loader warning once as one line."""
     import warnings
 
-    from core.io import load_map
+    from spraypath.core.io import load_map
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -282,7 +282,7 @@ def load_map_for_cli(args: argparse.Namespace, command: str):
 def endpoints_for_cli(grid, start_text: str | None, goal_text: str | None, *, robot, parse_cell) -> tuple[tuple[int, int], tuple[int, int], str]:
     """Start and goal cells: the options, else the map's own, else :func:`default_endpoints`
     (a long geodesic through the largest free region the footprint fits); and a note saying which."""
-    from core.safety.profile import default_endpoints
+    from spraypath.core.safety.profile import default_endpoints
 
     s = parse_cell(start_text, "start") if start_text is not None else grid.meta.get("start")
     g = parse_cell(goal_text, "goal") if goal_text is not None else grid.meta.get("goal")
@@ -299,7 +299,7 @@ def check_endpoints_for_cli(grid, start, goal, *, safety, robot) -> None:
     """Check start and goal as the planners will (on the map, free, known, room for the footprint)
     before any kernel is compiled or any work is done, so a bad cell fails at once with the named
     :class:`~core.errors.PlanningError`."""
-    from core.safety.profile import safety_model
+    from spraypath.core.safety.profile import safety_model
 
     model = safety_model(grid, safety=safety, robot=robot)
     on = grid if safety.unknown == "obstacle" else model.map_grid

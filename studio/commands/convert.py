@@ -31,7 +31,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import warnings
 
-    from core.io import describe_map, load_map, save_map
+    from spraypath.core.io import describe_map, load_map, save_map
 
     from ._common import print_load_warnings
     from ._params import map_resolution, unknown_value

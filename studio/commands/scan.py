@@ -57,10 +57,10 @@ def check_resolution(value: float) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.io import describe_map, save_map
-    from core.io.dispatch import WRITABLE_SUFFIXES
-    from core.io.limits import max_cells
-    from core.scan import GridParams, load_scan, prepare_scan
+    from spraypath.core.io import describe_map, save_map
+    from spraypath.core.io.dispatch import WRITABLE_SUFFIXES
+    from spraypath.core.io.limits import max_cells
+    from spraypath.core.scan import GridParams, load_scan, prepare_scan
 
     from ._common import nonnegative_int
 

@@ -46,11 +46,11 @@ def _warm_in_background() -> None:
     import threading
 
     def job() -> None:
-        from core.warmup import warmup
+        from spraypath.core.warmup import warmup
 
         try:
             took = warmup()
-            from studio.plan_service import prestart_children
+            from spraypath.studio.plan_service import prestart_children
 
             prestart_children()  # plans run in children of the forkserver: start it before the first Plan
         except Exception as exc:  # a failed warm-up only costs speed; planning reports real errors
@@ -67,14 +67,14 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--port must be in [0, 65535], got {args.port}")
     import signal
 
-    from studio.app import StudioApp
-    from studio.guard import is_loopback_host
+    from spraypath.studio.app import StudioApp
+    from spraypath.studio.guard import is_loopback_host
 
     import warnings
 
     from ._common import print_load_warnings
 
-    from core.io import MapLoadWarning
+    from spraypath.core.io import MapLoadWarning
 
     options = {**map_source_kwargs(args), "unknown_value": unknown_value(args), "resolution": map_resolution(args)}
     caught: list = []

@@ -16,7 +16,7 @@ if TYPE_CHECKING:
     from viser import (GuiApi, GuiButtonHandle, GuiCheckboxHandle, GuiDropdownHandle, GuiEvent, GuiMarkdownHandle,
                        GuiNumberHandle, GuiSliderHandle, GuiUploadButtonHandle)
 
-    from core.grid import GridMap
+    from spraypath.core.grid import GridMap
 
     from ..session import MapState, Session
 
@@ -35,7 +35,7 @@ obstacle to move it. Plain drag elsewhere orbits, right drag pans, wheel zooms.
 def _spec_reread(spec: str, options: dict | None = None):
     """``reread(unknown_value)``: ``load_map(spec, **options)`` with that unknown value."""
     def reread(unknown_value: int | None) -> Any:
-        from core.io import load_map
+        from spraypath.core.io import load_map
 
         return load_map(spec, **{**(options or {}), "unknown_value": unknown_value})
 
@@ -43,7 +43,7 @@ def _spec_reread(spec: str, options: dict | None = None):
 
 
 def _load_spec(session: Session, spec: str, label: str) -> None:
-    from core.io import load_map
+    from spraypath.core.io import load_map
 
     client = session.client
     note = client.add_notification("Loading map", spec, loading=True, with_close_button=False) if client else None
@@ -134,7 +134,7 @@ class MapHandles:
 
 def reads_slam_grey_as_unknown(grid: Any) -> bool:
     """True when ``grid`` is a ROS map read with ``unknown_value=205`` (SLAM's unknown grey)."""
-    from core.io.ros import SLAM_UNKNOWN_VALUE
+    from spraypath.core.io.ros import SLAM_UNKNOWN_VALUE
 
     ros = grid.meta.get("ros")
     return isinstance(ros, dict) and ros.get("unknown_value") == SLAM_UNKNOWN_VALUE
@@ -144,7 +144,7 @@ def _slam_grey_switch(session: Session, gui: GuiApi) -> GuiCheckboxHandle:
     """The *Read SLAM grey as unknown* switch: re-reads the current map's ROS file (the map the
     tab opened with, a preset or an upload) with ``unknown_value=205`` or without, as one
     undoable load; it follows the map shown, and says so when the map is not from a ROS file."""
-    from core.io.ros import SLAM_UNKNOWN_VALUE
+    from spraypath.core.io.ros import SLAM_UNKNOWN_VALUE
 
     app = getattr(session, "app", None)
     if "map_reread" not in session.extras and app is not None and session.grid is getattr(app, "initial_grid", None):
@@ -294,7 +294,7 @@ def build(session: Session) -> MapHandles:
             _load_spec(session, spec, spec)
 
         gui.add_divider()
-        from core.io import list_presets
+        from spraypath.core.io import list_presets
 
         presets = list_presets()
         pre: GuiDropdownHandle[str] | None = None

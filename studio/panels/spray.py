@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from viser import BatchedMeshHandle, Icon, LineSegmentsHandle
 
-from core.robot import RobotParams
+from spraypath.core.robot import RobotParams
 
 from ..anim.player import BackgroundTask, Player, Ticker
 from ..anim.player import md_escape as _md
@@ -41,8 +41,8 @@ if TYPE_CHECKING:
                        GuiMarkdownHandle, GuiNumberHandle, GuiSliderHandle, GuiVector2Handle, SceneNodeHandle)
     from viser._gui_handles import GuiProgressBarHandle
 
-    from core.grid import GridMap
-    from core.spray import CoverageResult, PassResult, SprayParams, SprayPlan, SprayTimeline
+    from spraypath.core.grid import GridMap
+    from spraypath.core.spray import CoverageResult, PassResult, SprayParams, SprayPlan, SprayTimeline
 
     from ..plan_service import PlanOutcome
     from ..session import MapState, Session
@@ -81,8 +81,8 @@ def compute_spray(grid: GridMap, path_m: np.ndarray, params: SprayParams, route:
                   robot: RobotParams | None = None) -> SprayRun:
     """The core's spray analysis of ``path_m`` on ``grid`` for the tab's ``robot`` (off the event
     loop), through the front door (:func:`core.api.spray`)."""
-    from core.api import Problem, spray
-    from core.spray import spray_timeline, stations_csv
+    from spraypath.core.api import Problem, spray
+    from spraypath.core.spray import spray_timeline, stations_csv
 
     t0 = time.perf_counter()
     if route not in ROUTES:
@@ -228,7 +228,7 @@ class SprayPanel:
 
     # ------------------------------------------------------------------ GUI
     def _build(self) -> None:
-        from core.spray import SprayParams
+        from spraypath.core.spray import SprayParams
 
         d = SprayParams()
         gui = self.gui
@@ -299,7 +299,7 @@ class SprayPanel:
 
     def params(self) -> SprayParams:
         """The SprayParams the tab's inputs ask for; ValueError (shown to the user) if invalid."""
-        from core.spray import SprayParams
+        from spraypath.core.spray import SprayParams
 
         h = self.h
 
@@ -425,7 +425,7 @@ class SprayPanel:
             x, y, yaw = cov.poses[0]
             self.nodes["robot"] = sc.add_frame(f"{ROOT}/robot", show_axes=False, position=(float(x), float(y), 0.0),
                                                wxyz=yaw_quat(float(yaw)), visible=False)
-            from core.robot import RobotParams
+            from spraypath.core.robot import RobotParams
 
             rr = float(self.session.params_for(RobotParams).radius_m)
             for name, v, f, rgb in robot_parts(rr):
@@ -472,7 +472,7 @@ class SprayPanel:
 
     @staticmethod
     def _pivots(poses: np.ndarray, p: SprayParams) -> np.ndarray:
-        from core.spray import nozzle_points
+        from spraypath.core.spray import nozzle_points
 
         xy = nozzle_points(poses, p)
         return np.column_stack([xy, np.full(len(xy), p.boom_height_m)])
@@ -573,7 +573,7 @@ class SprayPanel:
             raise ValueError("nothing computed yet: press Compute first")
         stem = f"{safe_stem(run.grid.name, 'spraypath')}-spray-{run.route}"
         if kind == "json":
-            from core.export import document_to_json as to_json
+            from spraypath.core.export import document_to_json as to_json
 
             return f"{stem}.json", to_json(run.report).encode("utf-8")
         if kind == "csv":
