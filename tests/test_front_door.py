@@ -163,3 +163,26 @@ def test_old_planresult_names_on_the_report_warn_and_still_answer(tunnel):
         assert report.trace is report.search.trace
     with pytest.warns(DeprecationWarning, match="followed_m"):
         np.testing.assert_array_equal(report.path_m, report.path.points_m)
+
+
+def test_the_compare_and_spray_tabs_use_the_tabs_robot(tunnel):
+    from spraypath.studio.anim.compare_runs import run_entry
+    from spraypath.studio.panels.spray import compute_spray
+    from spraypath.core.spray import SprayParams
+
+    s, g = tuple(tunnel.meta["start"]), tuple(tunnel.meta["goal"])
+    paths = {}
+    for r in (0.3, 0.45):
+        e = run_entry(tunnel, s, g, "adaptive", planner_params={"RobotParams": RobotParams(radius_m=r)})
+        assert e.success
+        assert exact_clearance_m(tunnel, np.asarray(e.path_m)).min() >= r - 1e-9
+        paths[r] = np.asarray(e.path_m)
+    assert not np.array_equal(paths[0.3], paths[0.45])
+    # the spray tab's stand-off pass keeps the tab's robot off the rib: a wider robot, a farther route
+    path = plan(tunnel, planner="pipeline").followed_m
+    near = compute_spray(tunnel, path, SprayParams(), "standoff", robot=RobotParams(radius_m=0.3))
+    far = compute_spray(tunnel, path, SprayParams(), "standoff", robot=RobotParams(radius_m=0.45))
+    for run, r in ((near, 0.3), (far, 0.45)):
+        route = np.asarray(run.pass_result.path_m)
+        assert exact_clearance_m(tunnel, route[:: max(1, len(route) // 300)]).min() >= r - 1e-6
+    assert not np.array_equal(np.asarray(near.pass_result.path_m), np.asarray(far.pass_result.path_m))
