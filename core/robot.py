@@ -3,12 +3,20 @@
 One :class:`RobotParams` is the single source of truth for the footprint (``radius_m``,
 ``margin_m``) that the ``robot`` safety profile plans with (:mod:`core.safety.profile`), the
 B-spline keeps and the DWA collides at, and for the speed limits of Eq 16-17 (:mod:`core.control`).
+
+**Disc or rectangle.** By default the robot is a disc of ``radius_m``. Giving ``length_m`` and
+``width_m`` (and optionally ``offset_m``) makes it a rectangle with a heading
+(:attr:`RobotParams.footprint`, a :class:`core.footprint.Footprint`): planning then searches
+``(x, y, heading)`` with the oriented polygon (:mod:`core.planners.lattice`), and ``radius_m`` is
+not used by the planner (stages that still model a disc say so where they run).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
+from .footprint import Footprint
 from .params import param, validate_params
 
 __all__ = ["RobotParams"]
@@ -48,9 +56,69 @@ class RobotParams:
         doc="""Safety margin [m] on top of the radius: a path node or curve point with clearance below
         ``radius_m + margin_m`` is *unsafe* (``robot`` profile), the bound Q-learning and the B-spline
         work to keep. Ours.""")
+    length_m: float | None = param(
+        None, kind="float", unit="m", lo=0.0, lo_open=True,
+        doc="""Body length [m] along the heading of a rectangular footprint; None (default) = the disc of
+        ``radius_m``. Needs ``width_m`` too. Ours (a shotcrete carrier is about 2 m long).""")
+    width_m: float | None = param(
+        None, kind="float", unit="m", lo=0.0, lo_open=True,
+        doc="""Body width [m] across the heading of a rectangular footprint; None (default) = the disc.
+        Needs ``length_m`` too. Ours (about 1 m).""")
+    offset_m: float = param(
+        0.0, unit="m",
+        doc="""Where the rotation centre (the axle midpoint the robot turns about) sits along the heading,
+        measured from the body centre [m]: positive ahead of it, negative behind it (a carrier whose boom
+        reaches out ahead of its axle has a negative offset). |offset_m| < length_m / 2. Only with
+        ``length_m`` and ``width_m``. Default 0 (turns about the body centre).""")
 
     def __post_init__(self) -> None:
         validate_params(self)
+        if (self.length_m is None) != (self.width_m is None):
+            given = "length_m" if self.width_m is None else "width_m"
+            missing = "width_m" if self.width_m is None else "length_m"
+            raise ValueError(f"RobotParams.{given} needs RobotParams.{missing} too (a rectangular footprint "
+                             "has both; neither = the disc of radius_m)")
+        if self.length_m is None:
+            if self.offset_m != 0.0:
+                raise ValueError(f"RobotParams.offset_m {self.offset_m:g} m needs a rectangular footprint "
+                                 "(length_m and width_m); the disc turns about its centre")
+        elif abs(self.offset_m) >= 0.5 * self.length_m:
+            raise ValueError(f"RobotParams.offset_m {self.offset_m:g} m puts the rotation centre outside the "
+                             f"body (|offset_m| must be < length_m / 2 = {0.5 * self.length_m:g} m)")
+
+    @cached_property
+    def footprint(self) -> Footprint | None:
+        """The rectangular footprint polygon (body frame, rotation centre at the origin), or None for
+        the disc of ``radius_m``."""
+        if self.length_m is None or self.width_m is None:
+            return None
+        return Footprint.rectangle(self.length_m, self.width_m, self.offset_m)
+
+    @property
+    def is_disc(self) -> bool:
+        """True for the disc of ``radius_m`` (no ``length_m``/``width_m``)."""
+        return self.length_m is None
+
+    @property
+    def circumscribed_radius_m(self) -> float:
+        """Radius [m] of the disc about the rotation centre that holds the footprint at every heading
+        (what turning in place sweeps): ``radius_m`` for the disc."""
+        fp = self.footprint
+        return self.radius_m if fp is None else fp.circumscribed_radius_m
+
+    @property
+    def inscribed_radius_m(self) -> float:
+        """Radius [m] of the largest disc about the rotation centre inside the footprint: ``radius_m``
+        for the disc, ``min(width_m / 2, length_m / 2 - |offset_m|)`` for the rectangle."""
+        fp = self.footprint
+        return self.radius_m if fp is None else fp.inscribed_radius_m
+
+    def describe_footprint(self) -> str:
+        """One phrase for messages: ``"radius 0.40 m"`` or ``"1.00 m x 2.00 m rectangle"`` (with its offset)."""
+        if self.length_m is None or self.width_m is None:
+            return f"radius {self.radius_m:.2f} m"
+        off = f", rotation centre {self.offset_m:+.2f} m from the body centre" if self.offset_m else ""
+        return f"{self.width_m:.2f} m x {self.length_m:.2f} m rectangle{off}"
 
     @property
     def bound_m(self) -> float:
