@@ -17,6 +17,7 @@ from core.control.tracking_metrics import OscillationParams
 from core.generators import TunnelParams
 from core.params import ParamSpec, check_number, param_specs, validate_params
 from core.planners import AdaptiveAStarParams, AStarParams
+from core.planners.lattice import LatticeParams
 from core.robot import RobotParams
 from core.safety import BSplineParams, PipelineParams, QLearningParams
 from core.safety.profile import SafetyParams
@@ -26,7 +27,7 @@ CORE = Path(__file__).resolve().parent.parent / "core"
 
 CLASSES = [RobotParams, QLearningParams, SafetyParams, PipelineParams, BSplineParams, SprayParams, OscillationParams,
            SimParams, ScenarioParams, DwaParams, RecoveryParams, TunnelParams, AStarParams, AdaptiveAStarParams,
-           PoseNoise, Actuation, RangeSensing, Pedestrians, Disturbances]
+           PoseNoise, Actuation, RangeSensing, Pedestrians, Disturbances, LatticeParams]
 
 
 def _params_classes_in_core() -> set[str]:

@@ -1,0 +1,305 @@
+"""The rectangular robot: its footprint, the exact oriented-polygon clearance, the swept masks and
+the heading-aware lattice, each checked against an independent implementation written here.
+
+The oracle (:func:`oracle_distance`) knows nothing of the core's code: whether a closed polygon and
+a closed square meet is decided in exact rational arithmetic (:class:`fractions.Fraction` of the
+very floats the core sees: a vertex inside the other shape, or two edges that cross or touch, by
+orientation signs), and the distance of two disjoint ones is the smallest distance between their
+edges, segment by segment. The core's answer (separating axes, then vertex-to-shape distances)
+must agree on random poses, on poses that touch a square exactly, and on poses a hair apart.
+"""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from core.clearance.polygon import (motion_samples, padded_row_sums, polygon_box_distance, polygon_clearance_cells,
+                                    spans_hit, sweep_spans)
+from core.clearance.squares import square_clearance_cells
+from core.footprint import Footprint, check_convex_polygon
+from core.robot import RobotParams
+
+# ------------------------------------------------------------------------------------------ oracle
+
+
+def _orient(a, b, c) -> int:
+    v = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    return (v > 0) - (v < 0)
+
+
+def _on_segment(a, b, p) -> bool:
+    return min(a[0], b[0]) <= p[0] <= max(a[0], b[0]) and min(a[1], b[1]) <= p[1] <= max(a[1], b[1])
+
+
+def _segments_meet(a, b, c, d) -> bool:
+    """Closed segments AB and CD share a point (exact: Fractions in, signs out)."""
+    o1, o2, o3, o4 = _orient(a, b, c), _orient(a, b, d), _orient(c, d, a), _orient(c, d, b)
+    if o1 != o2 and o3 != o4 and o1 * o2 <= 0 and o3 * o4 <= 0 and (o1 != 0 or o2 != 0 or o3 != 0 or o4 != 0):
+        return True
+    return ((o1 == 0 and _on_segment(a, b, c)) or (o2 == 0 and _on_segment(a, b, d))
+            or (o3 == 0 and _on_segment(c, d, a)) or (o4 == 0 and _on_segment(c, d, b)))
+
+
+def _inside_closed(poly, p) -> bool:
+    """``p`` in the closed convex polygon ``poly`` (counter-clockwise or clockwise)."""
+    signs = {_orient(poly[i], poly[(i + 1) % len(poly)], p) for i in range(len(poly))}
+    return not (1 in signs and -1 in signs)
+
+
+def _seg_point(p, a, b) -> float:
+    ax, ay, bx, by, px, py = map(float, (a[0], a[1], b[0], b[1], p[0], p[1]))
+    vx, vy = bx - ax, by - ay
+    ll = vx * vx + vy * vy
+    t = 0.0 if ll == 0 else max(0.0, min(1.0, ((px - ax) * vx + (py - ay) * vy) / ll))
+    return math.hypot(ax + t * vx - px, ay + t * vy - py)
+
+
+def _edge_distance(P, S) -> float:
+    """Smallest distance between an edge of ``P`` and an edge of ``S`` (floats): 0 for two edges
+    that cross, else the nearest endpoint-to-edge distance."""
+    best = math.inf
+    for i in range(len(P)):
+        a, b = P[i], P[(i + 1) % len(P)]
+        for j in range(len(S)):
+            c, d = S[j], S[(j + 1) % len(S)]
+            if _orient(a, b, c) * _orient(a, b, d) < 0 and _orient(c, d, a) * _orient(c, d, b) < 0:
+                return 0.0
+            best = min(best, _seg_point(a, c, d), _seg_point(b, c, d), _seg_point(c, a, b), _seg_point(d, a, b))
+    return best
+
+
+def oracle_distance(poly_xy: np.ndarray, cx: int, cy: int) -> float:
+    """Distance from the closed convex polygon (vertex floats) to the closed unit square centred on
+    integer (cx, cy): 0 when they meet, else the smallest edge-to-edge distance. Boundaries more
+    than 1e-7 apart meet only if one shape holds the other (decided in floats); closer ones are
+    decided exactly."""
+    Pf = [(float(x), float(y)) for x, y in poly_xy]
+    Sf = [(cx - 0.5, cy - 0.5), (cx + 0.5, cy - 0.5), (cx + 0.5, cy + 0.5), (cx - 0.5, cy + 0.5)]
+    d = _edge_distance(Pf, Sf)
+    if d > 1e-7:
+        return 0.0 if _inside_closed(Pf, (float(cx), float(cy))) or _inside_closed(Sf, Pf[0]) else d
+    P = [(Fraction(x), Fraction(y)) for x, y in Pf]
+    h = Fraction(1, 2)
+    S = [(cx - h, cy - h), (cx + h, cy - h), (cx + h, cy + h), (cx - h, cy + h)]
+    meet = any(_inside_closed(S, p) for p in P) or any(_inside_closed(P, q) for q in S) or any(
+        _segments_meet(P[i], P[(i + 1) % len(P)], S[j], S[(j + 1) % 4]) for i in range(len(P)) for j in range(4))
+    return 0.0 if meet else d
+
+
+def posed(vb: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.stack([x + c * vb[:, 0] - s * vb[:, 1], y + s * vb[:, 0] + c * vb[:, 1]], axis=1)
+
+
+def core_distance(poly_xy: np.ndarray, cx: int, cy: int) -> float:
+    return float(polygon_box_distance(np.ascontiguousarray(poly_xy, np.float64), cx - 0.5, cy - 0.5, cx + 0.5,
+                                      cy + 0.5))
+
+
+def test_the_oracle_itself_on_hand_cases():
+    sq = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    assert oracle_distance(sq + [3.0, 0.0], 0, 0) == pytest.approx(1.5)  # edge 1.5 from the square
+    assert oracle_distance(sq + [1.5, 0.0], 0, 0) == 0.0  # touching edge to edge
+    assert oracle_distance(sq + [1.5, 1.5], 0, 0) == 0.0  # touching corner to corner
+    assert oracle_distance(sq + [1.5, 1.5 + 1e-9], 0, 0) == pytest.approx(1e-9, rel=1e-6)
+    assert oracle_distance(sq * 5, 0, 0) == 0.0  # the square inside the polygon
+    assert oracle_distance(sq * 0.1, 0, 0) == 0.0  # the polygon inside the square
+    assert oracle_distance(sq + [3.0, 3.0], 0, 0) == pytest.approx(math.hypot(1.5, 1.5))
+    plus = np.array([[-3.0, -0.1], [3.0, -0.1], [3.0, 0.1], [-3.0, 0.1]])  # crosses without a vertex inside
+    assert oracle_distance(plus, 0, 0) == 0.0
+
+
+# ------------------------------------------------------------------------------------------ robot model
+def test_the_disc_stays_the_default():
+    r = RobotParams()
+    assert r.footprint is None and r.is_disc
+    assert r.circumscribed_radius_m == r.inscribed_radius_m == r.radius_m == 0.4
+
+
+@pytest.mark.parametrize("length,width,offset", [(2.0, 1.0, 0.0), (2.0, 1.0, -0.4), (3.0, 0.8, 0.9), (1.0, 1.0, 0.0)])
+def test_rectangle_geometry_and_the_offset_sign(length, width, offset):
+    r = RobotParams(length_m=length, width_m=width, offset_m=offset)
+    v = r.footprint.vertices_m
+    # the rotation centre sits `offset` ahead of the body centre: the body centre is at x = -offset
+    assert v[:, 0].min() == pytest.approx(-offset - length / 2) and v[:, 0].max() == pytest.approx(-offset + length / 2)
+    assert v[:, 1].min() == pytest.approx(-width / 2) and v[:, 1].max() == pytest.approx(width / 2)
+    assert r.circumscribed_radius_m == pytest.approx(math.hypot(length / 2 + abs(offset), width / 2))
+    assert r.inscribed_radius_m == pytest.approx(min(width / 2, length / 2 - abs(offset)))
+    assert r.footprint.area_m2 == pytest.approx(length * width)
+    # heading pi/2: the front of the body points up
+    p = r.footprint.posed(1.0, 2.0, math.pi / 2)
+    assert p[:, 1].max() == pytest.approx(2.0 - offset + length / 2)
+
+
+@pytest.mark.parametrize("kw,msg", [
+    (dict(length_m=2.0), r"RobotParams\.length_m needs RobotParams\.width_m"),
+    (dict(width_m=1.0), r"RobotParams\.width_m needs RobotParams\.length_m"),
+    (dict(length_m=0.0, width_m=1.0), r"RobotParams\.length_m must be in \(0, inf\) \[m\], got 0\.0"),
+    (dict(length_m=2.0, width_m=-1.0), r"RobotParams\.width_m must be in \(0, inf\)"),
+    (dict(length_m=math.nan, width_m=1.0), r"RobotParams\.length_m must be finite"),
+    (dict(length_m=2.0, width_m=math.inf), r"RobotParams\.width_m must be finite"),
+    (dict(length_m=2.0, width_m=1.0, offset_m=1.0), r"puts the rotation centre outside the body"),
+    (dict(length_m=2.0, width_m=1.0, offset_m=-1.5), r"\|offset_m\| must be < length_m / 2 = 1 m"),
+    (dict(offset_m=0.2), r"offset_m 0\.2 m needs a rectangular footprint"),
+])
+def test_bad_footprints_are_one_line_errors(kw, msg):
+    with pytest.raises(ValueError, match=msg) as exc:
+        RobotParams(**kw)
+    assert "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize("verts,msg", [
+    ([[0, 0], [1, 0]], "3 or more"),
+    ([[0, 0], [1, 0], [math.nan, 1]], "finite"),
+    ([[-1, 0], [0, 0], [1, 0]], "zero area"),
+    ([[-1, -1], [1, -1], [1, -1], [-1, 1]], "repeats a vertex"),
+    ([[-1, -1], [1, -1], [-1, 1], [1, 1]], "convex and not self-intersecting"),  # a bow tie
+    ([[-1, -1], [1, -1], [0.0, -0.5], [1, 1], [-1, 1]], "convex and not self-intersecting"),  # a notch
+    ([[1, 1], [2, 1], [2, 2], [1, 2]], "rotation centre"),
+    ([[0, -1], [1, -1], [1, 1], [0, 1]], "rotation centre"),  # on the boundary is not inside
+])
+def test_bad_polygons_are_refused(verts, msg):
+    with pytest.raises(ValueError, match=msg):
+        check_convex_polygon(verts)
+
+
+def test_a_pentagram_winds_twice_and_is_refused():
+    a = np.arange(5) * 4 * np.pi / 5
+    with pytest.raises(ValueError, match="self-intersecting"):
+        Footprint(np.c_[np.cos(a), np.sin(a)])
+
+
+def test_a_clockwise_polygon_is_turned_counter_clockwise():
+    v = check_convex_polygon([[1, 1], [1, -1], [-1, -1], [-1, 1]])
+    e = np.roll(v, -1, axis=0) - v
+    assert np.all(e[:, 0] * np.roll(e[:, 1], -1) - e[:, 1] * np.roll(e[:, 0], -1) > 0)
+
+
+# ------------------------------------------------------------------------------------------ exact distance
+RECT = RobotParams(length_m=2.0, width_m=1.0, offset_m=-0.3).footprint.vertices_m * 2.2  # cells
+HEX = np.array([[math.cos(t), math.sin(t)] for t in np.arange(6) * np.pi / 3]) * 1.7 + [0.4, 0.0]
+
+
+@pytest.mark.parametrize("vb", [RECT, HEX], ids=["rectangle", "hexagon"])
+def test_polygon_square_distance_matches_the_oracle_on_random_poses(vb):
+    rng = np.random.default_rng(7)
+    meets = 0
+    for _ in range(400):
+        x, y, yaw = rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-math.pi, math.pi)
+        P = posed(vb, x, y, yaw)
+        ours, ref = core_distance(P, 0, 0), oracle_distance(P, 0, 0)
+        assert (ours == 0.0) == (ref == 0.0), (x, y, yaw, ours, ref)
+        assert ours == pytest.approx(ref, abs=1e-9)
+        meets += ref == 0.0
+    assert 40 < meets < 360  # both outcomes well represented
+
+
+def test_touching_and_a_hair_apart():
+    vb = np.array([[-1.0, -0.5], [1.0, -0.5], [1.0, 0.5], [-1.0, 0.5]])
+    cases = [
+        (1.5, 0.0, 0.0),    # the polygon's right edge on the square's left edge... shifted: x0 = 0.5
+        (-1.5, 0.0, 0.0),   # left edge touches
+        (0.0, 1.0, 0.0),    # bottom edge on the square's top edge
+        (1.5, 1.0, 0.0),    # corner to corner
+        (0.0, -1.0, 0.0),
+    ]
+    for x, y, yaw in cases:
+        P = posed(vb, x, y, yaw)
+        assert oracle_distance(P, 0, 0) == 0.0
+        assert core_distance(P, 0, 0) == 0.0
+        for eps in (1e-9, 1e-6):
+            Q = P + [math.copysign(eps, x) if x else 0.0, math.copysign(eps, y) if y else 0.0]
+            ref = oracle_distance(Q, 0, 0)
+            assert ref > 0.0
+            assert core_distance(Q, 0, 0) == pytest.approx(ref, rel=1e-6, abs=1e-15)
+    # a rotated corner exactly on the square's edge: the vertex (0.5, 0.2) of a diamond
+    diamond = np.array([[0.5, 0.2], [1.5, -0.8], [2.5, 0.2], [1.5, 1.2]])
+    assert oracle_distance(diamond, 0, 0) == 0.0 and core_distance(diamond, 0, 0) == 0.0
+
+
+def _random_map(seed: int, size: int = 40, density: float = 0.06) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rng.random((size, size)) < density
+
+
+def test_pose_clearance_is_the_oracles_minimum_over_every_square():
+    occ = _random_map(3)
+    field = square_clearance_cells(occ)
+    ys, xs = np.nonzero(occ)
+    rng = np.random.default_rng(11)
+    poses = np.c_[rng.uniform(0, 39, 150), rng.uniform(0, 39, 150), rng.uniform(-4, 4, 150)]
+    ours = polygon_clearance_cells(occ, field, np.ascontiguousarray(RECT), poses, np.inf)
+    capped = polygon_clearance_cells(occ, field, np.ascontiguousarray(RECT), poses, 1.0)
+    for i, (x, y, yaw) in enumerate(poses):
+        P = posed(RECT, x, y, yaw)
+        near = [(cx, cy) for cx, cy in zip(xs, ys) if math.hypot(cx - x, cy - y) < 12.0]
+        ref = min(oracle_distance(P, int(cx), int(cy)) for cx, cy in near)
+        if ref < 12.0 - 3.0:  # beyond: a square outside `near` might be nearer
+            assert ours[i] == pytest.approx(ref, abs=1e-9)
+            assert capped[i] == pytest.approx(min(ref, 1.0), abs=1e-9)
+    assert (ours == 0).any() and (ours > 0).any()
+
+
+def test_a_map_without_obstacles_has_infinite_clearance():
+    occ = np.zeros((10, 10), bool)
+    out = polygon_clearance_cells(occ, square_clearance_cells(occ), np.ascontiguousarray(RECT),
+                                  np.array([[5.0, 5.0, 0.3]]), np.inf)
+    assert out[0] == np.inf
+
+
+# ------------------------------------------------------------------------------------------ masks
+def _in_spans(spans: np.ndarray) -> set[tuple[int, int]]:
+    return {(int(x), int(dy)) for dy, x0, x1 in spans for x in range(x0, x1 + 1)}
+
+
+@pytest.mark.parametrize("delta,strict", [(0.0, False), (0.3, False), (0.3, True), (1.0, True)])
+def test_a_mask_holds_exactly_the_cells_within_delta(delta, strict):
+    rng = np.random.default_rng(int(delta * 10) + strict)
+    for _ in range(3):
+        yaw = rng.uniform(-math.pi, math.pi)
+        poses = np.array([[rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), yaw]])
+        cells = _in_spans(sweep_spans(RECT, poses, delta, strict=strict))
+        P = posed(RECT, *poses[0])
+        for cx in range(-7, 8):
+            for cy in range(-7, 8):
+                d = oracle_distance(P, cx, cy)
+                want = d < delta if strict else d <= delta
+                if abs(d - delta) > 1e-6:  # leave the rounding allowance alone
+                    assert ((cx, cy) in cells) == want, (cx, cy, d)
+
+
+def test_a_swept_mask_holds_every_cell_the_moving_polygon_meets():
+    r = float(np.max(np.hypot(RECT[:, 0], RECT[:, 1])))
+    step = 0.25
+    samples = motion_samples(0.0, 0.0, 0.2, 2.0, 1.0, 0.2 + math.pi / 8, r_circ=r, step=step)
+    # consecutive samples move no body point farther than `step`
+    for a, b in zip(samples[:-1], samples[1:]):
+        assert np.hypot(*(posed(RECT, *b) - posed(RECT, *a)).T).max() <= step + 1e-12
+    cells = _in_spans(sweep_spans(RECT, samples, 0.5 * step))
+    fine = motion_samples(0.0, 0.0, 0.2, 2.0, 1.0, 0.2 + math.pi / 8, r_circ=r, step=0.01)
+    met = set()
+    for p in fine[::4]:
+        P = posed(RECT, *p)
+        (x0, y0), (x1, y1) = P.min(axis=0), P.max(axis=0)
+        for cx in range(math.ceil(x0 - 0.5), math.floor(x1 + 0.5) + 1):  # squares the bounding box meets
+            for cy in range(math.ceil(y0 - 0.5), math.floor(y1 + 0.5) + 1):
+                if (cx, cy) not in met and oracle_distance(P, cx, cy) == 0.0:
+                    met.add((cx, cy))
+    assert met and met <= cells
+    assert len(cells) < 1.4 * len(met)  # conservative by half a step, not by much
+
+
+def test_spans_hit_counts_obstacles_and_the_map_edge():
+    occ = _random_map(5, 30, 0.03)
+    pad = 12
+    sums = padded_row_sums(occ, pad)
+    spans = sweep_spans(RECT, np.array([[0.0, 0.0, 0.7]]), 0.0)
+    cells = _in_spans(spans)
+    for cx in range(0, 30, 3):
+        for cy in range(0, 30, 3):
+            want = any(not (0 <= cx + dx < 30 and 0 <= cy + dy < 30) or occ[cy + dy, cx + dx] for dx, dy in cells)
+            assert spans_hit(sums, pad, spans, 0, len(spans), cx, cy) == want
