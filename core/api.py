@@ -17,6 +17,13 @@ unsafe nodes are those closer than radius + margin [m], and the report measures 
 swept along the path exactly. The paper's grid-cell definitions (Sec 2.3.2, 3.2.1) apply only with
 ``safety=SafetyParams(profile="paper")``, as the Table 4/5 reproduction asks for.
 
+**A rectangular robot.** A :class:`~core.robot.RobotParams` with ``length_m`` and ``width_m`` is an
+oriented polygon: :func:`plan` then searches ``(x, y, heading)`` with the heading-aware lattice
+(:mod:`core.planners.lattice`, whatever :attr:`Problem.planner` names; for ``"pipeline"`` the
+Q-learning and B-spline stages, which model a disc, are left out and the report's :attr:`PlanReport.notes`
+says so) and measures every pose with the exact polygon clearance (:mod:`core.safety.oriented`).
+:func:`track` refuses such a robot until the DWA and the simulator check the polygon.
+
 **Planners.** ``planner="pipeline"`` runs all stages of Fig 1 (adaptive A*, Eq 3-7; unsafe
 segments, Sec 2.3.2; Q-learning re-planning, Eq 11-15; cubic B-spline, Eq 8-10); any other name of
 :func:`core.planners.planner_names` runs that one grid search in the problem's safety profile.
@@ -110,6 +117,10 @@ def _default_endpoints(grid: GridMap, robot: RobotParams, safety: SafetyParams) 
     meta_s, meta_g = grid.meta.get("start"), grid.meta.get("goal")
     if meta_s is not None and meta_g is not None:
         return (int(meta_s[0]), int(meta_s[1])), (int(meta_g[0]), int(meta_g[1]))
+    if robot.footprint is not None:
+        from .safety.oriented import footprint_endpoints
+
+        return footprint_endpoints(grid, robot=robot, safety=safety)
     from .safety.profile import default_endpoints
 
     return default_endpoints(grid, robot=robot, safety=safety)
@@ -188,10 +199,36 @@ class PlanReport:
     """The unsafe segments (Sec 2.3.2) of the search's path: what Q-learning re-plans."""
     pipeline: PipelineResult | None = None
     """The pipeline's own result (segments, repairs, B-spline) when :attr:`Problem.planner` is it."""
+    oriented: Any = None
+    """For a rectangular footprint: the :class:`core.safety.oriented.OrientedPlan` (the lattice's
+    poses, the polygon's clearance at each); None for the disc."""
+    notes: tuple[str, ...] = ()
+    """What the plan wants its reader to know (e.g. which stages a rectangular footprint skipped)."""
 
     @property
     def planner(self) -> str:
         return self.problem.planner
+
+    @property
+    def poses_m(self) -> np.ndarray:
+        """``(M, 3)`` ``[x_m, y_m, yaw_rad]`` along :attr:`followed_m`, grid frame: the lattice's
+        poses for a rectangular footprint (the robot's own heading, in-place turns included), else
+        the followed path's points with the heading of the segment leaving each."""
+        if self.oriented is not None:
+            return np.asarray(self.oriented.poses_m, np.float64).reshape(-1, 3)
+        from .headings import path_yaws_rad
+
+        p = np.asarray(self.followed_m, np.float64).reshape(-1, 2) if self.success else np.zeros((0, 2))
+        return np.concatenate([p, path_yaws_rad(p)[:, None]], axis=1) if len(p) else np.zeros((0, 3))
+
+    def poses_map_m(self) -> np.ndarray:
+        """:attr:`poses_m` in the **map frame** (positions and headings turned by the origin's yaw)."""
+        q = self.poses_m
+        if len(q) == 0:
+            return q
+        g = self.problem.grid
+        return np.concatenate([g.to_map_frame(q[:, :2]), np.asarray(g.yaw_to_map_frame(q[:, 2])).reshape(-1, 1)],
+                              axis=1)
 
     @property
     def followed_m(self) -> np.ndarray:
@@ -201,13 +238,20 @@ class PlanReport:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON ``spraypath plan --out`` writes (metres in the map frame; keys in the README),
-        built on demand by the core's own serializers."""
-        if self.pipeline is not None:
-            return self.pipeline.to_dict()
-        from .safety.pipeline import planner_result_dict
+        built on demand by the core's own serializers, with ``poses_m`` (``[x, y, yaw]`` per pose
+        of the followed path, map frame) and ``notes``."""
+        if self.oriented is not None:
+            d = _oriented_dict(self)
+        elif self.pipeline is not None:
+            d = self.pipeline.to_dict()
+        else:
+            from .safety.pipeline import planner_result_dict
 
-        pb = self.problem
-        return planner_result_dict(pb.grid, self.search, safety=pb.safety, robot=pb.robot)
+            pb = self.problem
+            d = planner_result_dict(pb.grid, self.search, safety=pb.safety, robot=pb.robot)
+        d["poses_m"] = self.poses_map_m().tolist()
+        d["notes"] = list(self.notes)
+        return d
 
 
 def plan(problem: Problem | GridMap, start: Cell | None = None, goal: Cell | None = None, *,
@@ -223,6 +267,8 @@ def plan(problem: Problem | GridMap, start: Cell | None = None, goal: Cell | Non
     pb = _problem(problem, start, goal, planner=planner, robot=robot, safety=safety, params=params)
     from .planners import planner_entry
 
+    if pb.robot.footprint is not None:
+        return _footprint_report(pb)
     if planner_entry(pb.planner).is_pipeline:
         return _pipeline_report(pb)
     return _single_report(pb)
@@ -280,6 +326,75 @@ def _pipeline_report(pb: Problem) -> PlanReport:
         search=pr.plan, pipeline=pr)
 
 
+def _footprint_report(pb: Problem) -> PlanReport:
+    """A rectangular footprint: the heading-aware lattice, measured with the exact polygon clearance."""
+    import time
+
+    from .planners import planner_entry
+    from .safety.oriented import PIPELINE_NOTE, plan_oriented
+
+    t0 = time.perf_counter()
+    notes = (PIPELINE_NOTE,) if planner_entry(pb.planner).is_pipeline else ()
+    op = plan_oriented(pb.grid, pb.start, pb.goal, robot=pb.robot, safety=pb.safety, params=pb.params.lattice,
+                       notes=notes)
+    res = op.result
+    metrics = dataclasses.replace(res.metrics, time_s=time.perf_counter() - t0)
+    cells = np.asarray(op.lattice.cells, np.int64).reshape(-1, 2)
+    unsafe_cells = np.unique(cells[op.unsafe], axis=0) if op.success and op.unsafe.any() else np.zeros((0, 2), np.int64)
+    return PlanReport(model=op.model, unsafe_cells=unsafe_cells, unsafe_segments=(), problem=pb,
+                      success=bool(op.success), reason=str(res.reason),
+                      path=Path(pb.grid, res.path_cells, res.path_m), curve_m=None, metrics=metrics,
+                      min_clearance_m=float(op.min_clearance_m), smoothed_min_clearance_m=None,
+                      footprint_clear=bool(op.footprint_clear),
+                      stages=(StageRecord("lattice", float(op.lattice.time_s), res.metrics),), search=res,
+                      oriented=op, notes=notes)
+
+
+def _oriented_dict(report: PlanReport) -> dict[str, Any]:
+    """The ``plan --out`` document of a rectangular footprint's plan: the keys of a disc plan's
+    (``robot`` with the footprint), plus ``lattice`` (its figures)."""
+    from .safety.pipeline import _frame_dict
+
+    pb, op = report.problem, report.oriented
+    g = pb.grid
+    rb = pb.robot
+    fp = rb.footprint
+    assert fp is not None
+    fin = (lambda v: None if v is None or not math.isfinite(v) else float(v))  # noqa: E731
+    lat = op.lattice
+    return {
+        "planner": "lattice",
+        "requested_planner": pb.planner,
+        "success": report.success,
+        "reason": report.reason,
+        "start": list(report.search.start),
+        "goal": list(report.search.goal),
+        "frame": _frame_dict(g),
+        "safety": pb.safety.profile,
+        "robot": {"radius_m": rb.radius_m, "margin_m": rb.margin_m, "length_m": rb.length_m, "width_m": rb.width_m,
+                  "offset_m": rb.offset_m, "circumscribed_radius_m": rb.circumscribed_radius_m,
+                  "inscribed_radius_m": rb.inscribed_radius_m},
+        "cells": report.path.cells.tolist(),
+        "points_m": report.path.points_map_m().tolist(),
+        "metrics": report.metrics.to_dict(),
+        "smoothed_min_clearance_m": None,
+        "footprint_clear": report.footprint_clear,
+        "min_clearance_m": fin(report.min_clearance_m),
+        "safety_model": {"profile": "robot", "unknown": pb.safety.unknown, "footprint": "oriented polygon",
+                         "unsafe_rule": "footprint clearance < margin_m", "clearance": "polygon to obstacle square (exact)",
+                         "unsafe_threshold_m": rb.margin_m, "vertices_m": fp.vertices_m.tolist()},
+        "lattice": {"heading_bins": lat.heading_bins, "expanded": lat.expanded, "backward_closed": lat.backward_closed,
+                    "poses": int(len(lat.cells)), "in_place_turns": int(np.count_nonzero(lat.in_place)),
+                    "unsafe_poses": int(np.count_nonzero(op.unsafe)), "time_s": lat.time_s,
+                    "motion_samples": op.motion_samples},
+        "stages": [{"name": "lattice", "time_s": lat.time_s, "metrics": report.metrics.to_dict()}],
+        "smoothed_m": None,
+        "segments": [],
+        "repairs": None,
+        "params": dataclasses.asdict(pb.params.lattice),
+    }
+
+
 def _unsafe(model: SafetyModel, cells: np.ndarray) -> tuple[np.ndarray, tuple[UnsafeSegment, ...]]:
     """The unsafe nodes and segments of a cell path by the profile's rules (robot: exact clearance
     below radius + margin; paper: the paper's cell definitions)."""
@@ -326,6 +441,10 @@ def track(problem: Problem | GridMap, start: Cell | None = None, goal: Cell | No
     under ``disturbances`` (:class:`core.control.disturbances.Disturbances`). The robot is the
     problem's everywhere: the plan's footprint, the DWA's limits and the simulator's collisions."""
     pb = _problem(problem, start, goal, planner=None, robot=robot, safety=safety, params=None)
+    if pb.robot.footprint is not None:
+        raise ValueError(f"tracking models the robot as a disc (the DWA's rollouts and the simulator's collisions); "
+                         f"it does not take the {pb.robot.describe_footprint()} yet: plan it with plan(), or track "
+                         "with radius_m")
     from .control.tracking_run import tracking_run
 
     kw: dict[str, Any] = {}
@@ -380,6 +499,9 @@ def spray(problem: Problem | GridMap, start: Cell | None = None, goal: Cell | No
     if route not in ("transit", "standoff"):
         raise ValueError(f"route must be 'transit' or 'standoff', got {route!r}")
     pb = _problem(problem, start, goal, planner=None, robot=robot, safety=safety, params=None)
+    if route == "standoff" and pb.robot.footprint is not None:
+        raise ValueError(f"the stand-off pass is offset for a disc robot; with the {pb.robot.describe_footprint()} "
+                         "spray from the planned path (route 'transit')")
     from .spray import SprayParams, spray_coverage, spray_plan, standoff_pass
 
     sp = params if params is not None else SprayParams()

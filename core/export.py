@@ -2,9 +2,11 @@
 
 Every exporter writes **metres in the map frame** (``docs/conventions.md``): the path's points are
 map-frame positions such as :attr:`core.results.PlanResult.path_m` or a smoothed curve, never cells.
-Each pose also carries a heading ``yaw_rad`` (the direction of travel: the heading of the segment
-leaving the point, the last point repeating the previous heading), because ``nav_msgs/Path``
-poses need an orientation and a controller following a CSV usually wants one.
+Each pose also carries a heading ``yaw_rad``, because ``nav_msgs/Path`` poses need an orientation
+and a controller following a CSV usually wants one: the robot's own heading when the caller gives
+it (``yaw_rad=``, e.g. the poses of a rectangular robot's heading-aware plan, map frame), else the
+direction of travel (the heading of the segment leaving the point, the last point repeating the
+previous heading).
 
 Each writer has a reader (``read_path_csv``, ``read_path_json``, ``read_path_ros_yaml``) that
 parses the text back into an ``(N, 2)`` array, so an export can be checked by a round trip. The
@@ -50,10 +52,24 @@ def _arc_length(p: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
 
 
-def path_to_csv(points_m: Any) -> str:
-    """The path as CSV with a header row (:data:`PATH_CSV_COLUMNS`), metres and radians."""
+def _yaws(p: np.ndarray, yaw_rad: Any) -> np.ndarray:
+    """The heading of each point: ``yaw_rad`` (``(N,)`` finite radians) when given, else the
+    direction of travel (:func:`path_yaws_rad`)."""
+    if yaw_rad is None:
+        return path_yaws_rad(p)
+    y = np.asarray(yaw_rad, dtype=np.float64).reshape(-1)
+    if len(y) != len(p):
+        raise ValueError(f"yaw_rad must hold one heading per point ({len(p)}), got {len(y)}")
+    if not np.all(np.isfinite(y)):
+        raise ValueError("yaw_rad must be finite (found NaN or inf)")
+    return y
+
+
+def path_to_csv(points_m: Any, *, yaw_rad: Any = None) -> str:
+    """The path as CSV with a header row (:data:`PATH_CSV_COLUMNS`), metres and radians; ``yaw_rad``:
+    the robot's heading at each point (default: the direction of travel)."""
     p = _as_points(points_m)
-    yaw = path_yaws_rad(p)
+    yaw = _yaws(p, yaw_rad)
     s = _arc_length(p)
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
@@ -101,18 +117,20 @@ def path_to_json(
     planner: str | None = None,
     metrics: Any = None,
     extra: Mapping[str, Any] | None = None,
+    yaw_rad: Any = None,
 ) -> str:
     """The path as a JSON document: ``{"frame_id", "units": "m", "points_m": [[x, y], ...],
     "yaw_rad": [...], "length_m", "cells"?, "planner"?, "metrics"?, ...extra}``.
 
-    ``metrics`` may be a :class:`core.results.PlanMetrics`, any dataclass or a dict.
+    ``metrics`` may be a :class:`core.results.PlanMetrics`, any dataclass or a dict; ``yaw_rad``
+    the robot's heading at each point (default: the direction of travel).
     """
     p = _as_points(points_m)
     doc: dict[str, Any] = {
         "frame_id": frame_id,
         "units": "m",
         "points_m": [[round(float(x), 6), round(float(y), 6)] for x, y in p],
-        "yaw_rad": [round(float(v), 6) for v in path_yaws_rad(p)],
+        "yaw_rad": [round(float(v), 6) for v in _yaws(p, yaw_rad)],
         "length_m": float(_arc_length(p)[-1]) if len(p) else 0.0,
     }
     if cells is not None:
@@ -135,11 +153,13 @@ def read_path_json(text: str) -> np.ndarray:
     return np.asarray(doc["points_m"], dtype=np.float64).reshape(-1, 2)
 
 
-def path_to_ros_yaml(points_m: Any, *, frame_id: str = "map", stamp_s: float = 0.0, z_m: float = 0.0) -> str:
+def path_to_ros_yaml(points_m: Any, *, frame_id: str = "map", stamp_s: float = 0.0, z_m: float = 0.0,
+                     yaw_rad: Any = None) -> str:
     """The path as a ROS 2 ``nav_msgs/msg/Path`` in YAML (the ``ros2 topic echo`` layout).
 
     ``header: {stamp: {sec, nanosec}, frame_id}`` and one ``geometry_msgs/PoseStamped`` per point,
-    position in metres in ``frame_id`` and orientation the yaw as a unit quaternion about +z.
+    position in metres in ``frame_id`` and orientation the yaw (``yaw_rad``, the robot's heading,
+    default the direction of travel) as a unit quaternion about +z.
     ``ros2 topic pub /plan nav_msgs/msg/Path "$(cat path.yaml)"`` publishes it.
     """
     p = _as_points(points_m)
@@ -153,7 +173,7 @@ def path_to_ros_yaml(points_m: Any, *, frame_id: str = "map", stamp_s: float = 0
     lines = ["header:", "  stamp:", f"    sec: {sec}", f"    nanosec: {nanosec}", f"  frame_id: {fid}", "poses:"]
     if len(p) == 0:
         lines[-1] = "poses: []"
-    for (x, y), yaw in zip(p, path_yaws_rad(p)):
+    for (x, y), yaw in zip(p, _yaws(p, yaw_rad)):
         lines += [
             "- header:",
             "    stamp:",

@@ -57,6 +57,10 @@ def warmup(*parts: str) -> float:
                 grid = grid or _tiny_grid()
                 for fn in PLANNERS.values():
                     fn(grid, start, goal)
+                from .api import plan
+                from .robot import RobotParams
+
+                plan(grid, start, goal, robot=RobotParams(length_m=1.5, width_m=0.6))  # the heading-aware lattice
                 _done.add("planners")
         if ("pipeline" in want or "tracking" in want) and "pipeline" not in _done:
             from .safety import PipelineParams, run_pipeline

@@ -303,3 +303,246 @@ def test_spans_hit_counts_obstacles_and_the_map_edge():
         for cy in range(0, 30, 3):
             want = any(not (0 <= cx + dx < 30 and 0 <= cy + dy < 30) or occ[cy + dy, cx + dx] for dx, dy in cells)
             assert spans_hit(sums, pad, spans, 0, len(spans), cx, cy) == want
+
+
+# ------------------------------------------------------------------------------------------ the lattice
+CARRIER = RobotParams(length_m=2.0, width_m=1.0)  # a 1 m x 2 m shotcrete carrier, turning about its centre
+
+
+def _seg_dist(px, py, a, b):
+    vx, vy = b[0] - a[0], b[1] - a[1]
+    t = np.clip(((px - a[0]) * vx + (py - a[1]) * vy) / (vx * vx + vy * vy), 0.0, 1.0)
+    return np.hypot(a[0] + t * vx - px, a[1] + t * vy - py)
+
+
+def bend_roadway(width_m: float = 1.7, res: float = 0.1, turn_deg: float = 60.0, leg_m: float = 6.0,
+                 room_m: float = 3.2):
+    """Two 3.2 m rooms joined by a roadway ``width_m`` wide (wall to wall) that bends by
+    ``turn_deg`` halfway: ``(grid, start, goal)``, start and goal at the rooms' centres."""
+    from core.grid import GridMap
+
+    ys, xs = np.mgrid[0:140, 0:200]
+    px, py = (xs + 0.5) * res, (ys + 0.5) * res
+    a = (2.5, 2.5)
+    b = (a[0] + leg_m, a[1])
+    t = math.radians(turn_deg)
+    c = (b[0] + leg_m * math.cos(t), b[1] + leg_m * math.sin(t))
+    free = np.minimum(_seg_dist(px, py, a, b), _seg_dist(px, py, b, c)) <= width_m / 2
+    for cx, cy in (a, c):
+        free |= (np.abs(px - cx) <= room_m / 2) & (np.abs(py - cy) <= room_m / 2)
+    return GridMap(~free, resolution=res, name="bend"), (int(a[0] / res), int(a[1] / res)), (int(c[0] / res),
+                                                                                             int(c[1] / res))
+
+
+def _obstacle_squares_meeting(grid, P: np.ndarray, pad: float = 0.0):
+    """Obstacle squares (cells) whose square overlaps the bounding box of ``P`` (cell coordinates)
+    grown by ``pad``: the only ones that can lie within ``pad`` of the polygon."""
+    (x0, y0), (x1, y1) = P.min(axis=0) - pad, P.max(axis=0) + pad
+    xs = range(max(0, math.ceil(x0 - 0.5)), min(grid.width - 1, math.floor(x1 + 0.5)) + 1)
+    ys = range(max(0, math.ceil(y0 - 0.5)), min(grid.height - 1, math.floor(y1 + 0.5)) + 1)
+    return [(x, y) for y in ys for x in xs if grid.occupancy[y, x]]
+
+
+def oracle_pose_clearance(grid, robot: RobotParams, pose_m, *, pad: float = 0.0) -> float:
+    """The oracle's clearance [cells] of the footprint at a grid-frame pose, up to ``pad`` (inf
+    beyond); off-map cells count as obstacles (the planner's rule)."""
+    vb = robot.footprint.vertices_m / grid.resolution
+    gx, gy = grid.world_to_grid(np.asarray(pose_m[:2]))
+    P = posed(vb, gx, gy, pose_m[2])
+    lo, hi = P.min(axis=0), P.max(axis=0)
+    if lo[0] < -0.5 or lo[1] < -0.5 or hi[0] > grid.width - 0.5 or hi[1] > grid.height - 0.5:
+        return 0.0  # leaves the map
+    d = [oracle_distance(P, x, y) for x, y in _obstacle_squares_meeting(grid, P, pad)]
+    return min(d, default=math.inf)
+
+
+def assert_path_clear(report, *, motions: bool = True):
+    """Every pose of the plan is clear by the oracle; with ``motions``, every motion too: samples at
+    most half a cell apart in body-point displacement keep more than a quarter cell (so nothing in
+    between can touch), or, where the lattice's own sweep step is tighter, the same test at it."""
+    g, rb = report.oriented.model.map_grid, report.problem.robot
+    q = report.poses_m
+    assert len(q) >= 1
+    for pose in q:
+        assert oracle_pose_clearance(g, rb, pose) > 0.0, pose
+    if not motions:
+        return
+    step = report.problem.params.lattice.sweep_step_cells * g.resolution
+    r = rb.circumscribed_radius_m
+    for a, b in zip(q[:-1], q[1:]):
+        for p in motion_samples(*a, *b, r_circ=r, step=step):
+            assert oracle_pose_clearance(g, rb, p, pad=0.5 * step / g.resolution + 1e-9) * g.resolution > 0.5 * step
+
+
+def test_the_bend_needs_the_polygon():
+    """A roadway 1.7 m wide with a 60 degree bend, between the carrier's width (1 m) and its
+    circumscribed diameter (2.24 m): the covering disc has no path, the polygon planner has one,
+    and every pose and every motion of it is clear by the oracle."""
+    import core
+
+    grid, s, g = bend_roadway()
+    covering = core.plan(grid, s, g, robot=RobotParams(radius_m=CARRIER.circumscribed_radius_m))
+    assert not covering.success and "no path for a robot of radius 1.12 m" in covering.reason
+    rep = core.plan(grid, s, g, robot=CARRIER)
+    assert rep.success and rep.oriented is not None and rep.footprint_clear
+    assert rep.min_clearance_m > 0.0
+    assert_path_clear(rep)
+    # the heading turns through the bend: it ends 60 degrees from where the roadway started
+    yaw = rep.poses_m[:, 2]
+    assert np.ptp(np.unwrap(yaw)) >= math.radians(60.0) - math.pi / 16 - 1e-9
+
+
+def test_the_inscribed_disc_lets_the_corners_hit_the_rib():
+    """The inscribed disc (0.5 m) finds a path through the same bend, but the carrier following it
+    (heading along the path) meets the rib: why the polygon is planned, not the disc."""
+    import core
+    from core.headings import path_yaws_rad
+
+    grid, s, g = bend_roadway()
+    disc = core.plan(grid, s, g, robot=RobotParams(radius_m=CARRIER.inscribed_radius_m), planner="pipeline")
+    assert disc.success
+    p = disc.followed_m
+    poses = np.c_[p, path_yaws_rad(p)]
+    hits = [pose for pose in poses[::3] if oracle_pose_clearance(grid, CARRIER, pose) == 0.0]
+    assert hits
+
+
+def _check_lattice_moves(lat, grid, robot):
+    """Each move turns by one bin at most; a driving move keeps the heading within half a bin of
+    its direction of travel; a turn in place happens only where the circumscribed disc is clear."""
+    half = math.pi / lat.heading_bins
+    field = grid.square_clearance_cells
+    r = robot.circumscribed_radius_m / grid.resolution
+    for i in range(len(lat.cells) - 1):
+        (x0, y0), (x1, y1) = lat.cells[i], lat.cells[i + 1]
+        a0, a1 = lat.yaw_rad[i], lat.yaw_rad[i + 1]
+        turn = (a1 - a0 + math.pi) % (2 * math.pi) - math.pi
+        assert abs(turn) <= 2 * half + 1e-9
+        if lat.in_place[i]:
+            assert field[y0, x0] > r
+        else:
+            travel = math.atan2(y1 - y0, x1 - x0)
+            assert abs((travel - (a0 + turn / 2) + math.pi) % (2 * math.pi) - math.pi) <= half + 1e-9
+
+
+def test_moves_keep_the_heading_within_half_a_bin_of_travel():
+    import core
+
+    grid, s, g = bend_roadway()
+    rep = core.plan(grid, s, g, robot=CARRIER)
+    assert rep.success and len(rep.oriented.lattice.cells) > 50
+    _check_lattice_moves(rep.oriented.lattice, grid, CARRIER)
+
+
+def test_turning_in_place_only_where_the_circumscribed_disc_is_clear():
+    """Facing away from the goal: in an open room the carrier turns round in place (free here),
+    in a dead-end drift 1.4 m wide it cannot turn round at all (no in-place turn: the 2.24 m disc
+    does not fit; no reversing), so there is no path."""
+    from core.grid import GridMap
+    from core.planners.lattice import LatticeParams, plan_lattice
+
+    free_turns = LatticeParams(turn_cost_m_per_rad=0.0, turn_in_place_cost_m_per_rad=0.0)
+    occ = np.ones((60, 60), bool)
+    occ[3:57, 3:57] = False  # a 5.4 m room
+    room = GridMap(occ, resolution=0.1)
+    west = np.array([8])  # heading bin 8 of 16: pi, away from the goal
+    lat = plan_lattice(room, (30, 30), (45, 30), footprint=CARRIER.footprint, margin_m=0.1, params=free_turns,
+                       start_bins=west)
+    assert lat.success and lat.in_place.any() and lat.yaw_rad[0] == pytest.approx(-math.pi)
+    _check_lattice_moves(lat, room, CARRIER)
+    occ = np.ones((40, 120), bool)
+    occ[13:27, 3:117] = False  # a drift 1.4 m wide, closed at both ends
+    drift = GridMap(occ, resolution=0.1)
+    assert plan_lattice(drift, (40, 20), (80, 20), footprint=CARRIER.footprint, params=free_turns).success
+    stuck = plan_lattice(drift, (40, 20), (80, 20), footprint=CARRIER.footprint, params=free_turns,
+                         start_bins=west)
+    assert not stuck.success and "no path" in stuck.reason
+
+
+def test_paths_on_other_maps_are_clear_pose_by_pose():
+    import core
+
+    small = RobotParams(length_m=1.2, width_m=0.6, offset_m=-0.2, margin_m=0.05)
+    for spec, robot in (("tunnel:3", small), ("tunnel:11", CARRIER), ("preset:arena", RobotParams(
+            length_m=2.5, width_m=1.2, margin_m=0.2))):
+        grid = core.load_map(spec)
+        pb = core.Problem(grid, robot=robot)
+        rep = core.plan(pb)
+        assert rep.success, (spec, rep.reason)
+        assert rep.footprint_clear
+        assert_path_clear(rep, motions=False)
+
+
+def test_a_start_without_room_and_the_paper_profile_are_refused():
+    import core
+    from core.errors import StartFootprintBlocked
+
+    grid, s, g = bend_roadway()
+    with pytest.raises(StartFootprintBlocked, match=r"fits there at no heading"):
+        core.plan(grid, (s[0], s[1] + 14), g, robot=CARRIER)  # 0.1 m from the room's wall
+    with pytest.raises(ValueError, match="robot safety profile"):
+        core.plan(grid, s, g, robot=CARRIER, safety=core.SafetyParams(profile="paper"))
+    with pytest.raises(ValueError, match="tracking models the robot as a disc"):
+        core.track(grid, s, g, robot=CARRIER)
+
+
+def test_plan_out_poses_are_in_the_map_frame_with_the_robots_heading():
+    import core
+    from core.grid import GridMap
+
+    grid, s, g = bend_roadway()
+    yaw0 = 0.7
+    turned = GridMap(grid.occupancy, resolution=grid.resolution, origin=(3.0, -2.0), yaw_rad=yaw0)
+    rep = core.plan(turned, s, g, robot=CARRIER, planner="pipeline")
+    d = rep.to_dict()
+    assert d["planner"] == "lattice" and d["requested_planner"] == "pipeline" and d["notes"]
+    poses = np.asarray(d["poses_m"])
+    lat = rep.oriented.lattice
+    assert len(poses) == len(lat.cells)
+    assert np.allclose(poses[:, :2], turned.to_map_frame(turned.cell_to_world(lat.cells)))
+    want = (lat.yaw_rad + yaw0 + math.pi) % (2 * math.pi) - math.pi
+    assert np.allclose(np.cos(poses[:, 2] - want), 1.0)
+    # the disc's plan writes poses too: the heading of the segment leaving each point
+    disc = core.plan(grid, s, g, robot=RobotParams(radius_m=0.5)).to_dict()
+    pts = np.asarray(disc["poses_m"])
+    seg = np.diff(pts[:, :2], axis=0)
+    assert np.allclose(pts[:-1, 2], np.arctan2(seg[:, 1], seg[:, 0]))
+
+
+def test_exports_write_the_given_heading():
+    from core.export import path_to_csv, path_to_json, path_to_ros_yaml
+
+    pts = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0]])
+    yaw = np.array([0.1, 0.2, 1.2])  # the last one turns in place
+    csv = path_to_csv(pts, yaw_rad=yaw)
+    assert [float(r.split(",")[3]) for r in csv.splitlines()[1:]] == pytest.approx(yaw.tolist())
+    import json
+
+    assert json.loads(path_to_json(pts, yaw_rad=yaw))["yaw_rad"] == pytest.approx(yaw.tolist())
+    ros = path_to_ros_yaml(pts, yaw_rad=yaw)
+    zs = [float(line.split(":")[1]) for line in ros.splitlines() if line.strip().startswith("z:") and "." in line
+          and "position" not in line]
+    assert zs[1::2] == pytest.approx([math.sin(v / 2) for v in yaw], abs=1e-9)
+    with pytest.raises(ValueError, match="one heading per point"):
+        path_to_csv(pts, yaw_rad=yaw[:2])
+
+
+def test_cli_takes_the_rectangle_and_refuses_bad_ones(tmp_path, capsys):
+    from studio.cli import main
+
+    out = tmp_path / "plan.json"
+    assert main(["plan", "tunnel:11", "--robot-length", "2.0", "--robot-width", "1.0", "--out", str(out)]) == 0
+    import json
+
+    d = json.loads(out.read_text())
+    assert d["planner"] == "lattice" and d["robot"]["length_m"] == 2.0 and len(d["poses_m"]) >= 2
+    capsys.readouterr()
+    for argv, msg in ((["--robot-length", "2.0"], "needs RobotParams.width_m"),
+                      (["--robot-length", "0", "--robot-width", "1"], "length_m must be in (0, inf)"),
+                      (["--set", "robot.length_m=2", "--set", "robot.width_m=1", "--robot-offset", "1.2"],
+                       "rotation centre outside the body")):
+        assert main(["plan", "tunnel:11", *argv]) == 2
+        err = capsys.readouterr().err.strip()
+        assert msg in err and len(err.splitlines()) == 1
+    assert main(["track", "tunnel:11", "--robot-length", "2", "--robot-width", "1"]) == 2
+    assert "does not take the 1.00 m x 2.00 m rectangle" in capsys.readouterr().err

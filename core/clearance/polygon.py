@@ -291,24 +291,48 @@ def poses_clearance_m(grid, footprint, poses_m: np.ndarray, *, cap_m: float = ma
     return out * grid.resolution
 
 
+@njit(cache=True)
+def _motion_lows(occ, field, vb, poses, r_circ, step, cap):
+    """Per motion between consecutive ``poses`` (cells, radians): the smallest exact clearance
+    (capped at ``cap``) of samples at most ``step`` apart in body-point displacement, less half the
+    step; and the number of samples. The same samples as :func:`motion_samples`."""
+    m = poses.shape[0]
+    lows = np.full(max(m - 1, 0), np.inf)
+    total = 0
+    for i in range(m - 1):
+        x0, y0, a0 = poses[i, 0], poses[i, 1], poses[i, 2]
+        x1, y1, a1 = poses[i + 1, 0], poses[i + 1, 1], poses[i + 1, 2]
+        da = (a1 - a0 + math.pi) % (2.0 * math.pi) - math.pi
+        disp = math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2) + r_circ * abs(da)
+        n = max(1, int(math.ceil(disp / step - 1e-12)))
+        best = np.inf
+        for j in range(n + 1):
+            t = j / n
+            c = _pose_clearance(occ, field, vb, r_circ, x0 + t * (x1 - x0), y0 + t * (y1 - y0), a0 + t * da, cap)
+            if c < best:
+                best = c
+        lows[i] = best - 0.5 * step
+        total += n + 1
+    return lows, total
+
+
 def motion_clearance_m(grid, footprint, poses_m: np.ndarray, *, step_m: float | None = None,
-                       cap_m: float = math.inf) -> tuple[np.ndarray, float]:
+                       cap_m: float = math.inf) -> tuple[np.ndarray, int]:
     """``(per_motion_lower_m, samples)``: for each motion between consecutive grid-frame poses
-    ``(M, 3)`` (position and heading interpolated linearly), a lower bound [m] on the footprint's
-    clearance anywhere along it: the smallest exact clearance of samples at most ``step_m`` apart in
-    body-point displacement (default a tenth of a cell), less ``step_m / 2``. ``> 0`` proves the
-    motion touches no obstacle square. Also returns how many poses were measured."""
+    ``(M, 3)`` (position and heading interpolated linearly, the heading the short way round), a
+    lower bound [m] on the footprint's clearance anywhere along it: the smallest exact clearance
+    (capped at ``cap_m``) of samples at most ``step_m`` apart in body-point displacement (default a
+    tenth of a cell; :func:`motion_samples`), less ``step_m / 2``. ``> 0`` proves the motion touches
+    no obstacle square. Also returns how many poses were measured."""
     p = np.asarray(poses_m, np.float64).reshape(-1, 3)
     step = float(step_m) if step_m is not None else 0.1 * grid.resolution
-    r = footprint.circumscribed_radius_m
-    lows = np.full(max(len(p) - 1, 0), np.inf)
-    parts = [motion_samples(*p[i], *p[i + 1], r_circ=r, step=step) for i in range(len(p) - 1)]
-    if not parts:
-        return lows, 0
-    allp = np.concatenate(parts)
-    c = poses_clearance_m(grid, footprint, allp, cap_m=cap_m)
-    k = 0
-    for i, part in enumerate(parts):
-        lows[i] = float(c[k:k + len(part)].min()) - 0.5 * step
-        k += len(part)
-    return lows, len(allp)
+    if len(p) < 2:
+        return np.zeros(0), 0
+    g = np.empty_like(p)
+    g[:, :2] = grid.world_to_grid(p[:, :2])
+    g[:, 2] = p[:, 2]
+    res = grid.resolution
+    cap = cap_m / res if math.isfinite(cap_m) else math.inf
+    lows, n = _motion_lows(grid.occupancy, grid.square_clearance_cells, footprint.scaled(1.0 / res),
+                           np.ascontiguousarray(g), footprint.circumscribed_radius_m / res, step / res, float(cap))
+    return lows * res, int(n)

@@ -36,6 +36,7 @@ import numpy as np
 from ..grid import GridMap
 from ..params import param, validate_params
 from ..planners import AdaptiveAStarParams, AStarParams, plan
+from ..planners.lattice import LatticeParams
 from ..planners.registry import PlannerEntry, register_planner
 from ..results import PlanMetrics, PlanResult
 from ..robot import RobotParams
@@ -96,6 +97,10 @@ class PipelineParams:
         default_factory=SafetyParams,
         doc="""Safety profile (``robot``: metres and the footprint, default; ``paper``: the paper's cell
         definitions) and how unknown cells are read. See :mod:`core.safety.profile`.""")
+    lattice: LatticeParams = param(
+        default_factory=LatticeParams,
+        doc="""The heading-aware lattice that plans for a robot with a rectangular footprint (``robot.length_m``
+        and ``width_m``) instead of the disc planners. See :mod:`core.planners.lattice`.""")
 
     def __post_init__(self) -> None:
         parse_mode(self.mode)

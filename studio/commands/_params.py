@@ -9,7 +9,10 @@ itself (its ``__post_init__``, :func:`core.params.validate_params`), exactly as 
 it, which the CLI prints with exit status 2.
 
 A ``--params`` file is a YAML mapping ``section: {field: value}``; ``--set`` wins over the file, and
-``--robot-radius``/``--margin``/``--safety``/``--unknown`` win over both.
+``--robot-radius``/``--robot-length``/``--robot-width``/``--robot-offset``/``--margin``/``--safety``/
+``--unknown`` win over both. ``--robot-length`` with ``--robot-width`` make the robot a rectangle
+with a heading (``robot.length_m``, ``robot.width_m``, ``robot.offset_m``), planned by the
+heading-aware lattice (section ``lattice``).
 """
 
 from __future__ import annotations
@@ -22,13 +25,14 @@ from typing import Any
 __all__ = ["add_param_options", "sections_for", "params_from_args", "SECTION_HELP"]
 
 SECTION_HELP = {
-    "robot": "core.robot.RobotParams: footprint (radius_m, margin_m) and speed limits",
+    "robot": "core.robot.RobotParams: footprint (radius_m, or length_m/width_m/offset_m; margin_m) and speed limits",
     "safety": "core.safety.SafetyParams: profile (robot|paper), unknown (obstacle|free)",
     "astar": "core.planners.AStarParams: traditional and fixed-neighbourhood A*",
     "adaptive": "core.planners.AdaptiveAStarParams: adaptive A* (Eq 3-7)",
     "pipeline": "core.safety.PipelineParams: mode, segment_threshold_cells (paper profile)",
     "qlearning": "core.safety.QLearningParams: the Q-learning repair (Eq 11-15)",
     "bspline": "core.safety.BSplineParams: the B-spline (Eq 8-10)",
+    "lattice": "core.planners.lattice.LatticeParams: the heading-aware lattice (rectangular robots)",
     "dwa": "core.control.DwaParams: the DWA (track only)",
     "sim": "core.control.SimParams: the simulation loop (track only)",
     "scenario": "core.control.ScenarioParams: the Sec 4.4 obstacles (track only)",
@@ -38,6 +42,7 @@ SECTION_HELP = {
 def _classes() -> dict[str, type]:
     from core.control import DwaParams, ScenarioParams, SimParams
     from core.planners import AdaptiveAStarParams, AStarParams
+    from core.planners.lattice import LatticeParams
     from core.robot import RobotParams
     from core.safety import BSplineParams, PipelineParams, QLearningParams
     from core.safety.profile import SafetyParams
@@ -45,13 +50,13 @@ def _classes() -> dict[str, type]:
     return {
         "robot": RobotParams, "safety": SafetyParams, "astar": AStarParams, "adaptive": AdaptiveAStarParams,
         "pipeline": PipelineParams, "qlearning": QLearningParams, "bspline": BSplineParams,
-        "dwa": DwaParams, "sim": SimParams, "scenario": ScenarioParams,
+        "lattice": LatticeParams, "dwa": DwaParams, "sim": SimParams, "scenario": ScenarioParams,
     }
 
 
 def sections_for(command: str) -> tuple[str, ...]:
     """The ``--set`` sections a command accepts."""
-    base = ("robot", "safety", "astar", "adaptive", "pipeline", "qlearning", "bspline")
+    base = ("robot", "safety", "astar", "adaptive", "pipeline", "qlearning", "bspline", "lattice")
     return base + (("dwa", "sim", "scenario") if command == "track" else ())
 
 
@@ -64,6 +69,14 @@ def add_param_options(p: argparse.ArgumentParser, command: str) -> None:
                         "definitions, as the Table 4/5 reproduction uses)")
     g.add_argument("--robot-radius", metavar="M", type=str, default=None,
                    help="robot footprint radius [m] (default 0.4)")
+    g.add_argument("--robot-length", metavar="M", type=str, default=None,
+                   help="body length [m] along the heading: with --robot-width the robot is a rectangle with a "
+                        "heading, planned in (x, y, heading) instead of as the disc of --robot-radius")
+    g.add_argument("--robot-width", metavar="M", type=str, default=None,
+                   help="body width [m] across the heading (with --robot-length)")
+    g.add_argument("--robot-offset", metavar="M", type=str, default=None,
+                   help="where the rotation centre sits along the heading from the body centre [m]: + ahead, "
+                        "- behind (default 0; with --robot-length/--robot-width)")
     g.add_argument("--margin", metavar="M", type=str, default=None,
                    help="safety margin on top of the radius [m] (default 0.1)")
     g.add_argument("--unknown", choices=("obstacle", "free"), default=None,
@@ -174,8 +187,10 @@ def params_from_args(args: argparse.Namespace, command: str) -> dict[str, Any]:
         sec, fld = key.strip().split(".", 1)
         raw.setdefault(sec, {})[fld] = value
     short: dict[str, dict[str, Any]] = {"robot": {}, "safety": {}}  # Any: a value as the CLI gave it
-    if args.robot_radius is not None:
-        short["robot"]["radius_m"] = args.robot_radius
+    for opt, fld in (("robot_radius", "radius_m"), ("robot_length", "length_m"), ("robot_width", "width_m"),
+                     ("robot_offset", "offset_m")):
+        if getattr(args, opt, None) is not None:
+            short["robot"][fld] = getattr(args, opt)
     if args.margin is not None:
         short["robot"]["margin_m"] = args.margin
     if args.safety is not None:
@@ -247,19 +262,33 @@ def endpoints_for_cli(grid, start_text: str | None, goal_text: str | None, *, ro
     g = parse_cell(goal_text, "goal") if goal_text is not None else grid.meta.get("goal")
     note = ""
     if s is None or g is None:
-        ds, dg = default_endpoints(grid, robot=robot)
+        if robot.footprint is not None:
+            from core.safety.oriented import footprint_endpoints
+
+            ds, dg = footprint_endpoints(grid, robot=robot)
+        else:
+            ds, dg = default_endpoints(grid, robot=robot)
         note = "(the map has no start/goal of its own: chose the ends of a long route through its largest free region)"
         s = s if s is not None else ds
         g = g if g is not None else dg
     return (int(s[0]), int(s[1])), (int(g[0]), int(g[1])), note
 
 
-def check_endpoints_for_cli(grid, start, goal, *, safety, robot) -> None:
+def check_endpoints_for_cli(grid, start, goal, *, safety, robot, lattice=None) -> None:
     """Check start and goal as the planners will (on the map, free, known, room for the footprint)
     before any kernel is compiled or any work is done, so a bad cell fails at once with the named
     :class:`~core.errors.PlanningError`."""
     from core.safety.profile import safety_model
 
+    if robot.footprint is not None:  # a rectangle: room for the polygon at some heading
+        from core.safety.oriented import check_footprint_endpoint, disc_model
+
+        model = disc_model(grid, robot=robot, safety=safety)
+        on = grid if safety.unknown == "obstacle" else model.map_grid
+        kw = {} if lattice is None else {"params": lattice}
+        check_footprint_endpoint(model, robot, start, name="start", grid=on, **kw)
+        check_footprint_endpoint(model, robot, goal, name="goal", grid=on, **kw)
+        return
     model = safety_model(grid, safety=safety, robot=robot)
     on = grid if safety.unknown == "obstacle" else model.map_grid
     model.check_endpoint(start, name="start", grid=on)

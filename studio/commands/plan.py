@@ -37,9 +37,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="plan a path on a map and print its metrics",
         description="Plan a path from START to GOAL (grid cells x,y) on MAP and print the metrics the "
         "paper's Tables 4-5 report. With --out, write the result as JSON (planner, success, reason, "
-        "cells, points_m, metrics, safety, robot, footprint_clear). Safety is measured for the robot's "
+        "cells, points_m, poses_m, metrics, safety, robot, footprint_clear). Safety is measured for the robot's "
         "footprint in metres by default (--safety robot); --safety paper uses the paper's grid-cell "
-        "definitions. Outputs in metres are in the map frame (the origin's yaw applied).",
+        "definitions. --robot-length/--robot-width make the robot a rectangle with a heading, planned in "
+        "(x, y, heading). Outputs in metres are in the map frame (the origin's yaw applied).",
     )
     p.add_argument("map", metavar="MAP",
                    help="a map file (.map, .yaml, .png, .pgm, .npz), a ROS 2 bag (directory, .mcap, .db3), "
@@ -87,7 +88,7 @@ def problem_from_sections(grid, start, goal, sec: dict, *, planner: str, corner_
         adaptive = dataclasses.replace(adaptive, corner_cutting=True)
         astar = dataclasses.replace(astar, corner_cutting=True)
     params = dataclasses.replace(sec["pipeline"], adaptive=adaptive, traditional=astar, qlearning=sec["qlearning"],
-                                 bspline=sec["bspline"])
+                                 bspline=sec["bspline"], lattice=sec["lattice"])
     return Problem(grid, start, goal, planner=planner, robot=sec["robot"], safety=sec["safety"], params=params)
 
 
@@ -130,7 +131,8 @@ def run(args: argparse.Namespace) -> int:
     start, goal, note = endpoints_for_cli(grid, args.start, args.goal, robot=sec["robot"], parse_cell=parse_cell)
     if note:
         print(note, file=sys.stderr)
-    check_endpoints_for_cli(grid, start, goal, safety=sec["safety"], robot=sec["robot"])  # before any work
+    check_endpoints_for_cli(grid, start, goal, safety=sec["safety"], robot=sec["robot"],
+                            lattice=sec["lattice"])  # before any work
     from core.warmup import warmup
 
     # Compile (fresh install) or cache-load the kernels first, so time_s is the search's own.
@@ -142,8 +144,10 @@ def run(args: argparse.Namespace) -> int:
     print(f"map      {grid.name or args.map}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell"
           + (f", {grid.unknown_fraction:.0%} unknown" if grid.has_unknown else ""))
     print(f"planner  {data.get('planner', args.planner)}   start {list(start)} -> goal {list(goal)}")
-    print(f"safety   {sec['safety'].profile} profile: robot radius {rb.radius_m:.2f} m + margin {rb.margin_m:.2f} m"
+    print(f"safety   {sec['safety'].profile} profile: robot {rb.describe_footprint()} + margin {rb.margin_m:.2f} m"
           if sec["safety"].profile == "robot" else "safety   paper profile (grid-cell definitions)")
+    for n in data.get("notes") or ():
+        print(f"note     {n}")
     if args.out:
         from core.export import document_to_json
         from core.io.atomic import atomic_write_text

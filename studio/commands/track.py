@@ -64,6 +64,9 @@ def run(args: argparse.Namespace) -> int:
         print(list_params("track"))
         return 0
     sec = params_from_args(args, "track")
+    if sec["robot"].footprint is not None:
+        raise ValueError(f"track models the robot as a disc (the DWA and the simulator); it does not take the "
+                         f"{sec['robot'].describe_footprint()} yet: plan it with `spraypath plan`, track with --robot-radius")
     if sec["safety"].profile != "robot":
         raise ValueError("track always plans for the robot's footprint (--safety robot); --safety paper is for plan and experiment")
     out_bag = check_bag_out(args)  # a bad --out-bag fails before any work

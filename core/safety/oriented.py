@@ -1,0 +1,217 @@
+"""Planning and measuring a robot with a rectangular footprint, in the ``robot`` safety profile.
+
+A :class:`~core.robot.RobotParams` with ``length_m`` and ``width_m`` is an oriented polygon
+(:attr:`RobotParams.footprint`), so its safety is a property of poses ``(x, y, heading)``, not of
+cells: :func:`plan_oriented` plans with the heading-aware lattice (:mod:`core.planners.lattice`)
+on the map with unknown cells resolved, then measures what it found independently of the
+lattice's masks, with the exact polygon clearance (:mod:`core.clearance.polygon`):
+
+* ``clearance_m``: the exact distance from the footprint at each pose of the path to the nearest
+  obstacle square (``min_clearance_m`` its minimum, exact);
+* ``unsafe``: the poses whose footprint keeps less than the robot's ``margin_m`` (the robot
+  profile's rule, with the polygon's clearance instead of the disc's ``radius_m + margin_m``);
+* ``footprint_clear``: every motion between two poses (position and heading interpolated linearly)
+  is proven clear: at samples at most the lattice's sweep step apart in body-point displacement the
+  exact clearance exceeds half that step, so nothing in between can touch an obstacle.
+
+What "unsafe" and the thresholds mean for the disc (``radius_m``, the cell-centre clearance) does
+not apply here; the :class:`~core.safety.profile.SafetyModel` kept beside the plan is the one of the
+footprint's inscribed disc (the resolved map, its clearance fields).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..clearance.polygon import motion_clearance_m, poses_clearance_m
+from ..errors import PlanningError, blocked_error
+from ..grid import Cell, GridMap
+from ..planners.lattice import LatticeParams, LatticeResult, _row_sums, border_field, headings_clear, lattice_tables
+from ..planners.lattice import plan_lattice
+from ..results import PlanResult, SearchTrace
+from ..robot import RobotParams
+from .profile import SafetyModel, SafetyParams, default_endpoints, safety_model
+
+__all__ = ["OrientedPlan", "plan_oriented", "disc_model", "check_footprint_endpoint", "footprint_endpoints",
+           "footprint_headings", "PIPELINE_NOTE"]
+
+PIPELINE_NOTE = ("the Q-learning repair and the B-spline model a disc robot, so with a rectangular footprint the "
+                 "pipeline returns the heading-aware lattice path unsmoothed (every pose checked for the polygon)")
+"""What a pipeline plan for a rectangular footprint says about its stages."""
+
+
+def _inscribed_disc(robot: RobotParams) -> RobotParams:
+    fp = robot.footprint
+    if fp is None:
+        return robot
+    return dataclasses.replace(robot, length_m=None, width_m=None, offset_m=0.0, radius_m=fp.inscribed_radius_m)
+
+
+def disc_model(grid: GridMap, *, robot: RobotParams, safety: SafetyParams) -> SafetyModel:
+    """The :class:`SafetyModel` of the footprint's inscribed disc (the map with unknown cells
+    resolved and its clearance fields). ValueError for the ``paper`` profile, which measures grid
+    cells and has no footprint."""
+    if robot.footprint is None:
+        raise ValueError("disc_model is for a robot with a rectangular footprint (length_m and width_m)")
+    if safety.profile != "robot":
+        raise ValueError(f"a rectangular footprint ({robot.describe_footprint()}) is planned in the robot safety "
+                         "profile; the paper profile measures grid cells (use --safety robot)")
+    return safety_model(grid, safety=safety, robot=_inscribed_disc(robot))
+
+
+def footprint_headings(grid: GridMap, robot: RobotParams, cell: Cell, *, params: LatticeParams = LatticeParams()
+                       ) -> np.ndarray:
+    """``(bins,)`` bool: at which heading bins the footprint centred on ``cell`` (its rotation
+    centre on the cell centre) meets no obstacle square of ``grid`` (off-map cells count)."""
+    fp = robot.footprint
+    if fp is None:
+        raise ValueError("footprint_headings needs a rectangular footprint")
+    tab = lattice_tables(fp, grid.resolution, bins=params.heading_bins, margin_m=robot.margin_m,
+                         step_cells=params.sweep_step_cells)
+    sums = _row_sums(grid, tab.pad)
+    return headings_clear(sums, tab.pad, tab.state_spans, tab.state_off, tab.bins, int(cell[0]), int(cell[1]))
+
+
+def check_footprint_endpoint(model: SafetyModel, robot: RobotParams, cell, *, name: str, grid: GridMap | None = None,
+                             params: LatticeParams = LatticeParams()) -> Cell:
+    """Validate a start/goal for a rectangular footprint: on the map, free, known (unless unknown
+    is read as free) and room for the polygon at some heading bin. Raises the named
+    :class:`~core.errors.PlanningError` with the cell, its map-frame metres and the numbers."""
+    g = model.map_grid if grid is None else grid
+    c = g.check_free_cell(cell, name=name)
+    if not footprint_headings(model.map_grid, robot, c, params=params).any():
+        wall = float(border_field(model.map_grid)[c[1], c[0]]) * model.map_grid.resolution
+        wx, wy = model.map_grid.to_map_frame(model.map_grid.cell_to_world(c))
+        raise blocked_error(name, footprint=True)(
+            f"{name} {c} at ({wx:.2f}, {wy:.2f}) m: the {robot.describe_footprint()} fits there at no heading "
+            f"(the nearest wall is {wall:.2f} m from its rotation centre; it needs {robot.inscribed_radius_m:.2f} m "
+            f"across and {robot.circumscribed_radius_m:.2f} m to turn in place; --robot-length/--robot-width)")
+    return c
+
+
+def footprint_endpoints(grid: GridMap, *, robot: RobotParams, safety: SafetyParams = SafetyParams(),
+                        params: LatticeParams = LatticeParams()) -> tuple[Cell, Cell]:
+    """:func:`core.safety.profile.default_endpoints` for a rectangular footprint: the ends of a long
+    route through the largest region its inscribed disc fits, each moved to the nearest cell (within
+    four circumscribed radii) where the polygon fits at some heading; PlanningError (one line)
+    when there is none."""
+    s, g = default_endpoints(grid, robot=_inscribed_disc(robot), safety=safety)
+    base = grid.resolve_unknown("obstacle")
+    reach = max(2, int(math.ceil(4.0 * robot.circumscribed_radius_m / base.resolution)))
+    field = border_field(base)
+    r_in = robot.inscribed_radius_m / base.resolution
+    h, w = base.shape
+    out = []
+    for name, (cx, cy) in (("start", s), ("goal", g)):
+        ys, xs = np.mgrid[max(0, cy - reach):min(h, cy + reach + 1), max(0, cx - reach):min(w, cx + reach + 1)]
+        ok = field[ys, xs] >= r_in - 1e-9
+        xs, ys = xs[ok], ys[ok]
+        order = np.lexsort((-field[ys, xs], (xs - cx) ** 2 + (ys - cy) ** 2))
+        found = None
+        for i in order[:4000]:
+            c = (int(xs[i]), int(ys[i]))
+            if footprint_headings(base, robot, c, params=params).any():
+                found = c
+                break
+        if found is None:
+            raise PlanningError(f"the {robot.describe_footprint()} fits at no heading near the {name} chosen for this "
+                                "map (an end of its longest route); give --start and --goal")
+        out.append(found)
+    return out[0], out[1]
+
+
+@dataclass(frozen=True, eq=False)
+class OrientedPlan:
+    """A heading-aware plan and its figures, measured with the exact polygon clearance."""
+
+    lattice: LatticeResult
+    """The lattice search's own result (poses as cells and heading bins, the trace)."""
+    result: PlanResult
+    """The cell path (in-place turns' repeats removed) as a :class:`PlanResult`: metrics on the real
+    map, ``min_clearance_m`` the polygon's and ``unsafe_nodes`` the unsafe poses."""
+    model: SafetyModel
+    """The inscribed disc's model (the resolved map the figures are measured on)."""
+    robot: RobotParams
+    poses_m: np.ndarray
+    """``(M, 3)`` ``[x_m, y_m, yaw_rad]`` of every pose, grid frame (in-place turns included)."""
+    clearance_m: np.ndarray
+    """``(M,)`` exact clearance [m] of the footprint at each pose, capped at ``margin_m`` + 2 cells."""
+    min_clearance_m: float
+    """The smallest clearance [m] of the footprint over the poses, exact (inf without a path)."""
+    unsafe: np.ndarray
+    """``(M,)`` bool: the footprint keeps less than ``margin_m`` there."""
+    footprint_clear: bool
+    """Every motion between consecutive poses is proven to touch no obstacle square."""
+    motion_samples: int
+    """How many poses the motion check measured."""
+    notes: tuple[str, ...] = ()
+
+    @property
+    def success(self) -> bool:
+        return self.lattice.success
+
+
+def _exact_min(grid: GridMap, robot: RobotParams, poses: np.ndarray, capped: np.ndarray, cap: float) -> float:
+    """The exact smallest clearance over ``poses`` given their clearance capped at ``cap``: the
+    capped minimum when below the cap, else branch and bound on the poses ordered by the lower
+    bound ``field - R`` of their clearance."""
+    if len(poses) == 0:
+        return math.inf
+    m = float(capped.min())
+    if m < cap - 1e-12:
+        return m
+    fp = robot.footprint
+    assert fp is not None
+    r = fp.circumscribed_radius_m
+    cells = grid.world_to_cell(poses[:, :2])
+    h, w = grid.shape
+    cx, cy = np.clip(cells[:, 0], 0, w - 1), np.clip(cells[:, 1], 0, h - 1)
+    lower = grid.square_clearance_m[cy, cx] - r - grid.resolution
+    best = math.inf
+    for i in np.argsort(lower):
+        if lower[i] >= best:
+            break
+        best = min(best, float(poses_clearance_m(grid, fp, poses[i:i + 1])[0]))
+    return best
+
+
+def plan_oriented(grid: GridMap, start, goal, *, robot: RobotParams, safety: SafetyParams = SafetyParams(),
+                  params: LatticeParams = LatticeParams(), notes: tuple[str, ...] = ()) -> OrientedPlan:
+    """Plan ``start`` -> ``goal`` (cells) for the rectangular footprint of ``robot`` and measure it
+    (see the module doc). Raises the named :class:`~core.errors.PlanningError` for a start or goal
+    where the footprint fits at no heading; no path is a failed plan with its reason."""
+    fp = robot.footprint
+    if fp is None:
+        raise ValueError("plan_oriented needs a robot with a rectangular footprint (length_m and width_m)")
+    model = disc_model(grid, robot=robot, safety=safety)
+    on = grid if safety.unknown == "obstacle" else model.map_grid
+    s = check_footprint_endpoint(model, robot, start, name="start", grid=on, params=params)
+    g = check_footprint_endpoint(model, robot, goal, name="goal", grid=on, params=params)
+    mg = model.map_grid
+    lat = plan_lattice(mg, s, g, footprint=fp, margin_m=robot.margin_m, params=params)
+    cells = lat.path_cells()
+    trace = SearchTrace(expanded_cells=lat.order)
+    pr = PlanResult.from_path("lattice", mg, s, g, cells if lat.success else None, expanded=lat.expanded,
+                              time_s=lat.time_s, reason=lat.reason, trace=trace, params=params)
+    if not lat.success:
+        return OrientedPlan(lattice=lat, result=pr, model=model, robot=robot, poses_m=np.zeros((0, 3)),
+                            clearance_m=np.zeros(0), min_clearance_m=math.inf, unsafe=np.zeros(0, bool),
+                            footprint_clear=False, motion_samples=0, notes=notes)
+    poses = np.concatenate([mg.cell_to_world(lat.cells), lat.yaw_rad[:, None]], axis=1)
+    cap = robot.margin_m + 2.0 * mg.resolution  # enough to tell unsafe poses; the minimum is made exact below
+    clear = poses_clearance_m(mg, fp, poses, cap_m=cap)
+    exact_min = _exact_min(mg, robot, poses, clear, cap)
+    unsafe = clear < robot.margin_m - 1e-9
+    step = params.sweep_step_cells * mg.resolution
+    lows, n = motion_clearance_m(mg, fp, poses, step_m=step, cap_m=step)
+    ok = bool(len(lows) == 0 or float(lows.min()) > 0.0) and bool(np.all(clear > 0.0))
+    metrics = dataclasses.replace(pr.metrics, min_clearance_m=exact_min, min_clearance_cells=exact_min / mg.resolution,
+                                  unsafe_nodes=int(np.count_nonzero(unsafe)))
+    pr = dataclasses.replace(pr, metrics=metrics)
+    return OrientedPlan(lattice=lat, result=pr, model=model, robot=robot, poses_m=poses, clearance_m=clear,
+                        min_clearance_m=exact_min, unsafe=unsafe, footprint_clear=ok, motion_samples=int(n),
+                        notes=notes)
