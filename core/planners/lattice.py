@@ -33,11 +33,11 @@ A move that ends in a state whose polygon keeps less than ``margin`` from an obs
 **Heuristic.** The cost-to-go of the inscribed disc about the rotation centre (a clear state's
 centre always has room for it): a backward A* from the goal towards the start over the cells where
 that disc fits, by the 8 inner-ring moves with their lengths divided by 1.0797 (the most an
-8-connected detour lengthens a knight move), so it never exceeds the 16-move lattice's cost and is
-consistent. It runs until it reaches the start, and on for each cell the lattice search asks about
-(reverse resumable A*, Silver 2005) up to 1.5 times that work; a cell it has not closed then gets a
-lower bound from its open list. The lattice search is weighted A* (``heuristic_weight``; 1 = the
-cheapest lattice path).
+8-connected detour lengthens a knight move), so it never exceeds the 16-move lattice's cost, with
+the obstacle-free distance as its (consistent) heuristic. It runs until it reaches the start, and on
+for the cells the lattice search asks about (reverse resumable A*, Silver 2005) for up to 5000 more
+cells; a cell it has not closed then gets a lower bound from its open list. The lattice search is
+weighted A* (``heuristic_weight``; 1 = the cheapest lattice path, an admissible heuristic).
 
 The goal is the goal cell at any heading; the start is the start cell at every clear heading (or at
 the given ones). The paper's adaptive A* (Eq 3-7) stays the disc robot's planner.
@@ -198,10 +198,11 @@ def _build_tables(key: tuple[float, ...], bins: int, margin: float, step: float)
                          unsafe_off=us_off, pad=reach + 3)
 
 
-BUDGET_FACTOR = 1.5
-"""The backward search may close this many times the cells it needed to reach the start (plus
-:data:`BUDGET_MIN`) for the cells the lattice search asks about; beyond, a lower bound stands in."""
-BUDGET_MIN = 20000
+BUDGET_FACTOR = 1.0
+BUDGET_MIN = 5000
+"""After reaching the start, the backward search may close ``BUDGET_FACTOR`` times the cells that
+took plus ``BUDGET_MIN`` more for the cells the lattice search asks about; beyond, a lower bound
+stands in (measured on the benchmark maps: more resumes cost more than the better guidance saves)."""
 MAX_FOOTPRINT_CELLS = 400.0
 """Largest circumscribed radius [cells] the lattice takes (the masks grow with its square)."""
 
@@ -292,14 +293,23 @@ def _pop(keys, vals, n):
 
 
 @njit(cache=True)
-def _resume(target, bg, bseen, bkeys, bvals, bn, free, sx, sy, mdx, mdy, mcost):
-    """Resume the backward A* (from the goal towards the start ``(sx, sy)``, Euclidean heuristic,
-    over ``free`` cells by the moves ``(mdx, mdy)``) until ``target`` is closed or nothing is left
-    open; also returns how many cells it closed. A closed cell's ``bg`` is its exact cost-to-go
-    (the heuristic is consistent)."""
+def _octile(dx, dy, unit):
+    """The 8-connected distance of ``(dx, dy)`` without obstacles, a straight move costing ``unit``:
+    the backward search's consistent heuristic."""
+    ax, ay = abs(dx), abs(dy)
+    return unit * (max(ax, ay) + (math.sqrt(2.0) - 1.0) * min(ax, ay))
+
+
+@njit(cache=True)
+def _resume(target, bg, bseen, bkeys, bvals, bn, free, sx, sy, mdx, mdy, mcost, limit):
+    """Resume the backward A* (from the goal towards the start ``(sx, sy)``, over ``free`` cells by
+    the 8 moves ``(mdx, mdy)`` costing ``mcost``, with the obstacle-free 8-connected distance as
+    its consistent heuristic) until ``target`` is closed, nothing is left open or it has closed
+    ``limit`` cells; also returns how many it closed. A closed cell's ``bg`` is its exact cost-to-go."""
     h, w = free.shape
     closed = 0
-    while bn > 0 and bseen[target] != 2:
+    unit = mcost[0]  # the cost of a straight move
+    while bn > 0 and bseen[target] != 2 and closed < limit:
         _, u, bn = _pop(bkeys, bvals, bn)
         if bseen[u] == 2:
             continue
@@ -318,8 +328,7 @@ def _resume(target, bg, bseen, bkeys, bvals, bn, free, sx, sy, mdx, mdy, mcost):
             if bseen[v] == 0 or nd < bg[v]:
                 bseen[v] = 1
                 bg[v] = nd
-                e = math.sqrt(float((vx - sx) ** 2 + (vy - sy) ** 2))
-                bkeys, bvals, bn = _push(bkeys, bvals, bn, nd + e, v)
+                bkeys, bvals, bn = _push(bkeys, bvals, bn, nd + _octile(vx - sx, vy - sy, unit), v)
     return bkeys, bvals, bn, closed
 
 
@@ -337,10 +346,11 @@ def _search(field, sums, pad, free, mdx, mdy, mcost, gx, gy, sx, sy, start_state
             prim_first, prim_dx, prim_dy, prim_k1, prim_len, prim_turn, sw_spans, sw_off, us_spans, us_off,
             r_in, r_circ, margin, delta, unsafe_w, hw, turn_c, place_c, budget_factor, budget_min, seen, g, parent):
     """A* over the lattice. Heuristic: the backward search's exact cost-to-go (:func:`_resume`),
-    resumed for each cell asked about until it has closed ``budget_factor`` times the cells it
-    needed to reach the start (at least ``budget_min``); after that a cell it has not closed gets
-    the lower bound ``max(|c - goal|, F - |c - start|)``, ``F`` its smallest open key (every
-    unclosed cell's cost-to-go plus its distance to the start is at least ``F``).
+    resumed for each cell asked about while it has closed at most ``budget_factor`` times the cells
+    it needed to reach the start plus ``budget_min``; a cell it has not closed then gets the lower
+    bound ``max(oct(c - goal), F - oct(c - start))``, ``oct`` the obstacle-free distance and ``F``
+    its smallest open key (every unclosed cell's cost-to-go plus ``oct`` to the start is at least
+    ``F``: the heuristic is consistent).
     ``(goal_state, expanded, order, backward_closed)``; goal_state -1: no path, -2: the start
     cannot reach the goal even as the inscribed disc."""
     h, w = field.shape
@@ -351,12 +361,12 @@ def _search(field, sums, pad, free, mdx, mdy, mcost, gx, gy, sx, sy, start_state
     g0 = gy * w + gx
     bg[g0] = 0.0
     bseen[g0] = 1
-    bkeys, bvals, bn = _push(bkeys, bvals, 0, math.sqrt(float((gx - sx) ** 2 + (gy - sy) ** 2)), g0)
+    bkeys, bvals, bn = _push(bkeys, bvals, 0, _octile(gx - sx, gy - sy, mcost[0]), g0)
     s0 = sy * w + sx
-    bkeys, bvals, bn, n_back = _resume(s0, bg, bseen, bkeys, bvals, bn, free, sx, sy, mdx, mdy, mcost)
+    bkeys, bvals, bn, n_back = _resume(s0, bg, bseen, bkeys, bvals, bn, free, sx, sy, mdx, mdy, mcost, h * w + 1)
     if bseen[s0] != 2:
         return -2, 0, np.zeros(0, np.int64), n_back
-    budget = max(budget_factor * n_back, budget_min)
+    budget = budget_factor * n_back + budget_min
     keys = np.empty(4096, np.float64)
     vals = np.empty(4096, np.int64)
     n = 0
@@ -418,16 +428,15 @@ def _search(field, sums, pad, free, mdx, mdy, mcost, gx, gy, sx, sy, start_state
             nc = ny * w + nx
             if not hknown[nc]:
                 if bseen[nc] != 2 and n_back < budget:
-                    bkeys, bvals, bn, more = _resume(nc, bg, bseen, bkeys, bvals, bn, free, sx, sy, mdx, mdy, mcost)
+                    bkeys, bvals, bn, more = _resume(nc, bg, bseen, bkeys, bvals, bn, free, sx, sy, mdx, mdy, mcost,
+                                                      budget - n_back)
                     n_back += more
                 if bseen[nc] == 2:
                     hcell[nc] = bg[nc]
                 elif bn == 0:
                     hcell[nc] = np.inf  # the backward search is exhausted: the goal is out of reach
                 else:
-                    e_s = math.sqrt(float((nx - sx) ** 2 + (ny - sy) ** 2))
-                    e_g = math.sqrt(float((nx - gx) ** 2 + (ny - gy) ** 2))
-                    hcell[nc] = max(e_g, bkeys[0] - e_s)
+                    hcell[nc] = max(_octile(nx - gx, ny - gy, mcost[0]), bkeys[0] - _octile(nx - sx, ny - sy, mcost[0]))
                 hknown[nc] = 1
             hv = hcell[nc]
             if hv == np.inf:

@@ -97,20 +97,24 @@ def footprint_endpoints(grid: GridMap, *, robot: RobotParams, safety: SafetyPara
                         params: LatticeParams = LatticeParams()) -> tuple[Cell, Cell]:
     """:func:`core.safety.profile.default_endpoints` for a rectangular footprint: the ends of a long
     route through the largest region its inscribed disc fits, each moved to the nearest cell (within
-    four circumscribed radii) where the polygon fits at some heading; PlanningError (one line)
-    when there is none."""
+    four circumscribed radii) where it can turn in place, else the nearest where the polygon fits
+    at some heading; PlanningError (one line) when there is none, or both ends are one cell."""
     s, g = default_endpoints(grid, robot=_inscribed_disc(robot), safety=safety)
     base = grid.resolve_unknown("obstacle")
     reach = max(2, int(math.ceil(4.0 * robot.circumscribed_radius_m / base.resolution)))
     field = border_field(base)
     r_in = robot.inscribed_radius_m / base.resolution
+    r_circ = robot.circumscribed_radius_m / base.resolution
     h, w = base.shape
     out = []
     for name, (cx, cy) in (("start", s), ("goal", g)):
         ys, xs = np.mgrid[max(0, cy - reach):min(h, cy + reach + 1), max(0, cx - reach):min(w, cx + reach + 1)]
         ok = field[ys, xs] >= r_in - 1e-9
         xs, ys = xs[ok], ys[ok]
-        order = np.lexsort((-field[ys, xs], (xs - cx) ** 2 + (ys - cy) ** 2))
+        # nearest first among the cells where it can turn in place (the circumscribed disc clear of
+        # walls and of the map edge), then among the others
+        f = field[ys, xs]
+        order = np.lexsort((-f, (xs - cx) ** 2 + (ys - cy) ** 2, f <= r_circ))
         found = None
         for i in order[:4000]:
             c = (int(xs[i]), int(ys[i]))
@@ -121,6 +125,9 @@ def footprint_endpoints(grid: GridMap, *, robot: RobotParams, safety: SafetyPara
             raise PlanningError(f"the {robot.describe_footprint()} fits at no heading near the {name} chosen for this "
                                 "map (an end of its longest route); give --start and --goal")
         out.append(found)
+    if out[0] == out[1]:
+        raise PlanningError(f"the {robot.describe_footprint()} fits only around one place of this map's largest "
+                            "free region; give --start and --goal")
     return out[0], out[1]
 
 
