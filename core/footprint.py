@@ -130,7 +130,11 @@ class Footprint:
 
     def key(self, resolution_m: float) -> tuple[float, ...]:
         """A hashable key of the polygon in cells at ``resolution_m`` (for caching per map scale)."""
-        return tuple(float(round(c, 12)) for c in (self.vertices_m / float(resolution_m)).ravel())
+        keys = self.__dict__.setdefault("_keys", {})
+        k = keys.get(resolution_m)
+        if k is None:
+            k = keys[resolution_m] = tuple(float(round(c, 12)) for c in (self.vertices_m / float(resolution_m)).ravel())
+        return k
 
     def describe(self) -> dict[str, Any]:
         """Plain-JSON summary: vertices [m], circumscribed and inscribed radius [m]."""

@@ -293,26 +293,44 @@ def poses_clearance_m(grid, footprint, poses_m: np.ndarray, *, cap_m: float = ma
 
 @njit(cache=True)
 def _motion_lows(occ, field, vb, poses, r_circ, step, cap):
-    """Per motion between consecutive ``poses`` (cells, radians): the smallest exact clearance
-    (capped at ``cap``) of samples at most ``step`` apart in body-point displacement, less half the
-    step; and the number of samples. The same samples as :func:`motion_samples`."""
+    """Per motion between consecutive ``poses`` (cells, radians): a lower bound of the footprint's
+    clearance along it, and the number of poses measured. First from its two ends: a pose at
+    parameter t has moved no body point farther than ``t D`` from the first end and ``(1 - t) D``
+    from the second (``D``: the displacement bound of :func:`motion_samples`), so the clearance is
+    at least ``min(c0, c1) - D / 2``. Where that is not positive, the smallest exact clearance of
+    samples at most ``step`` apart (those of :func:`motion_samples`), less half the step. Clearances
+    are capped at ``cap`` (at least ``D / 2`` is asked of the ends)."""
     m = poses.shape[0]
     lows = np.full(max(m - 1, 0), np.inf)
     total = 0
+    c_prev = -1.0
+    cap_prev = -1.0
     for i in range(m - 1):
         x0, y0, a0 = poses[i, 0], poses[i, 1], poses[i, 2]
         x1, y1, a1 = poses[i + 1, 0], poses[i + 1, 1], poses[i + 1, 2]
         da = (a1 - a0 + math.pi) % (2.0 * math.pi) - math.pi
         disp = math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2) + r_circ * abs(da)
+        want = max(cap, 0.5 * disp + step)
+        if c_prev >= 0.0 and cap_prev >= want:
+            c0 = c_prev
+        else:
+            c0 = _pose_clearance(occ, field, vb, r_circ, x0, y0, a0, want)
+            total += 1
+        c1 = _pose_clearance(occ, field, vb, r_circ, x1, y1, a1, want)
+        total += 1
+        c_prev, cap_prev = c1, want
+        if min(c0, c1) - 0.5 * disp > 0.0:
+            lows[i] = min(min(c0, c1) - 0.5 * disp, cap)
+            continue
         n = max(1, int(math.ceil(disp / step - 1e-12)))
-        best = np.inf
-        for j in range(n + 1):
+        best = min(c0, c1, cap)
+        for j in range(1, n):
             t = j / n
             c = _pose_clearance(occ, field, vb, r_circ, x0 + t * (x1 - x0), y0 + t * (y1 - y0), a0 + t * da, cap)
             if c < best:
                 best = c
         lows[i] = best - 0.5 * step
-        total += n + 1
+        total += n - 1
     return lows, total
 
 
@@ -320,10 +338,11 @@ def motion_clearance_m(grid, footprint, poses_m: np.ndarray, *, step_m: float | 
                        cap_m: float = math.inf) -> tuple[np.ndarray, int]:
     """``(per_motion_lower_m, samples)``: for each motion between consecutive grid-frame poses
     ``(M, 3)`` (position and heading interpolated linearly, the heading the short way round), a
-    lower bound [m] on the footprint's clearance anywhere along it: the smallest exact clearance
-    (capped at ``cap_m``) of samples at most ``step_m`` apart in body-point displacement (default a
-    tenth of a cell; :func:`motion_samples`), less ``step_m / 2``. ``> 0`` proves the motion touches
-    no obstacle square. Also returns how many poses were measured."""
+    lower bound [m] on the footprint's clearance anywhere along it (:func:`_motion_lows`: from the
+    two ends where they are clear enough, else the smallest exact clearance, capped at ``cap_m``, of
+    samples at most ``step_m`` apart in body-point displacement (default a tenth of a cell;
+    :func:`motion_samples`), less ``step_m / 2``). ``> 0`` proves the motion touches no obstacle
+    square. Also returns how many poses were measured."""
     p = np.asarray(poses_m, np.float64).reshape(-1, 3)
     step = float(step_m) if step_m is not None else 0.1 * grid.resolution
     if len(p) < 2:

@@ -238,6 +238,20 @@ def border_field(grid: GridMap) -> np.ndarray:
     return f
 
 
+def _padded_free(grid: GridMap, r_in: float) -> np.ndarray:
+    """The cells where the inscribed disc of radius ``r_in`` [cells] fits (map edge included), padded
+    by one blocked cell on every side and flattened: the backward search's graph. Cached per grid."""
+    cache = grid.__dict__.setdefault("_lattice_free", {})
+    if r_in not in cache:
+        if len(cache) > 2:
+            cache.clear()
+        h, w = grid.shape
+        f = np.zeros((h + 2, w + 2), np.bool_)
+        f[1:-1, 1:-1] = border_field(grid) >= r_in - 1e-9
+        cache[r_in] = f.ravel()
+    return cache[r_in]
+
+
 def _row_sums(grid: GridMap, pad: int) -> np.ndarray:
     cache = grid.__dict__.setdefault("_lattice_row_sums", {})
     if pad not in cache:
@@ -301,35 +315,81 @@ def _octile(dx, dy, unit):
 
 
 @njit(cache=True)
-def _resume(target, bg, bseen, bkeys, bvals, bn, free, sx, sy, mdx, mdy, mcost, limit):
-    """Resume the backward A* (from the goal towards the start ``(sx, sy)``, over ``free`` cells by
-    the 8 moves ``(mdx, mdy)`` costing ``mcost``, with the obstacle-free 8-connected distance as
-    its consistent heuristic) until ``target`` is closed, nothing is left open or it has closed
-    ``limit`` cells; also returns how many it closed. A closed cell's ``bg`` is its exact cost-to-go."""
-    h, w = free.shape
+def _up(hk, hv, pos, i, key, v):
+    """Place cell ``v`` with ``key`` at heap slot ``i`` or above (the backward search's heap keeps
+    each cell once, ``pos[v]`` its slot: an improved cell moves up in place)."""
+    while i > 0:
+        p = (i - 1) >> 1
+        if hk[p] <= key:
+            break
+        hk[i] = hk[p]
+        q = hv[p]
+        hv[i] = q
+        pos[q] = i
+        i = p
+    hk[i] = key
+    hv[i] = v
+    pos[v] = i
+
+
+@njit(cache=True)
+def _down(hk, hv, pos, n):
+    """Remove the root of the backward heap of ``n`` entries; ``(cell, n - 1)``."""
+    v = hv[0]
+    n -= 1
+    if n > 0:
+        key, last = hk[n], hv[n]
+        i = 0
+        while True:
+            c = 2 * i + 1
+            if c >= n:
+                break
+            if c + 1 < n and hk[c + 1] < hk[c]:
+                c += 1
+            if hk[c] >= key:
+                break
+            hk[i] = hk[c]
+            q = hv[c]
+            hv[i] = q
+            pos[q] = i
+            i = c
+        hk[i] = key
+        hv[i] = last
+        pos[last] = i
+    return v, n
+
+
+@njit(cache=True)
+def _resume(target, bg, bseen, hk, hv, pos, n, freep, wp, sx, sy, off, mdx, mdy, mcost, limit):
+    """Resume the backward A* (from the goal towards the start ``(sx, sy)``, padded cell
+    coordinates) over the ``freep`` cells (the padded grid, flattened, ``wp`` wide: no bounds
+    checks) by the 8 moves (offsets ``off``, steps ``(mdx, mdy)``, costs ``mcost``), with the
+    obstacle-free 8-connected distance as its consistent heuristic, until ``target`` is closed,
+    nothing is left open or it has closed ``limit`` cells; ``(n, closed)``. A closed cell's ``bg``
+    is its exact cost-to-go."""
     closed = 0
     unit = mcost[0]  # the cost of a straight move
-    while bn > 0 and bseen[target] != 2 and closed < limit:
-        _, u, bn = _pop(bkeys, bvals, bn)
-        if bseen[u] == 2:
-            continue
+    while n > 0 and bseen[target] != 2 and closed < limit:
+        u, n = _down(hk, hv, pos, n)
         bseen[u] = 2
         closed += 1
-        ux, uy = u % w, u // w
+        uy = u // wp
+        ux = u - uy * wp
         gu = bg[u]
-        for m in range(mdx.shape[0]):
-            vx, vy = ux + mdx[m], uy + mdy[m]
-            if vx < 0 or vy < 0 or vx >= w or vy >= h or not free[vy, vx]:
-                continue
-            v = vy * w + vx
-            if bseen[v] == 2:
+        for m in range(8):
+            v = u + off[m]
+            if not freep[v] or bseen[v] == 2:
                 continue
             nd = gu + mcost[m]
-            if bseen[v] == 0 or nd < bg[v]:
+            if bseen[v] == 0:
                 bseen[v] = 1
                 bg[v] = nd
-                bkeys, bvals, bn = _push(bkeys, bvals, bn, nd + _octile(vx - sx, vy - sy, unit), v)
-    return bkeys, bvals, bn, closed
+                _up(hk, hv, pos, n, nd + _octile(ux + mdx[m] - sx, uy + mdy[m] - sy, unit), v)
+                n += 1
+            elif nd < bg[v]:
+                bg[v] = nd
+                _up(hk, hv, pos, pos[v], nd + _octile(ux + mdx[m] - sx, uy + mdy[m] - sy, unit), v)
+    return n, closed
 
 
 @njit(cache=True)
@@ -342,7 +402,7 @@ def headings_clear(sums, pad, spans, off, bins, x, y):
 
 
 @njit(cache=True)
-def _search(field, sums, pad, free, mdx, mdy, mcost, gx, gy, sx, sy, start_states, bins,
+def _search(field, sums, pad, freep, off, mdx, mdy, mcost, gx, gy, sx, sy, start_states, bins,
             prim_first, prim_dx, prim_dy, prim_k1, prim_len, prim_turn, sw_spans, sw_off, us_spans, us_off,
             r_in, r_circ, margin, delta, unsafe_w, hw, turn_c, place_c, budget_factor, budget_min, seen, g, parent):
     """A* over the lattice. Heuristic: the backward search's exact cost-to-go (:func:`_resume`),
@@ -354,16 +414,20 @@ def _search(field, sums, pad, free, mdx, mdy, mcost, gx, gy, sx, sy, start_state
     ``(goal_state, expanded, order, backward_closed)``; goal_state -1: no path, -2: the start
     cannot reach the goal even as the inscribed disc."""
     h, w = field.shape
-    bg = np.empty(h * w, np.float64)
-    bseen = np.zeros(h * w, np.uint8)
-    bkeys = np.empty(4096, np.float64)
-    bvals = np.empty(4096, np.int64)
-    g0 = gy * w + gx
+    wp = w + 2
+    npad = (h + 2) * wp
+    bg = np.empty(npad, np.float64)
+    bseen = np.zeros(npad, np.uint8)
+    hk = np.empty(npad, np.float64)
+    hc = np.empty(npad, np.int64)
+    pos = np.empty(npad, np.int64)
+    psx, psy = sx + 1, sy + 1
+    g0 = (gy + 1) * wp + gx + 1
     bg[g0] = 0.0
     bseen[g0] = 1
-    bkeys, bvals, bn = _push(bkeys, bvals, 0, _octile(gx - sx, gy - sy, mcost[0]), g0)
-    s0 = sy * w + sx
-    bkeys, bvals, bn, n_back = _resume(s0, bg, bseen, bkeys, bvals, bn, free, sx, sy, mdx, mdy, mcost, h * w + 1)
+    _up(hk, hc, pos, 0, _octile(gx - sx, gy - sy, mcost[0]), g0)
+    s0 = psy * wp + psx
+    bn, n_back = _resume(s0, bg, bseen, hk, hc, pos, 1, freep, wp, psx, psy, off, mdx, mdy, mcost, npad + 1)
     if bseen[s0] != 2:
         return -2, 0, np.zeros(0, np.int64), n_back
     budget = budget_factor * n_back + budget_min
@@ -378,10 +442,10 @@ def _search(field, sums, pad, free, mdx, mdy, mcost, gx, gy, sx, sy, start_state
         g[s] = 0.0
         parent[s] = -1
         keys, vals, n = _push(keys, vals, n, hw * bg[s0], s)
-    hcell = np.empty(h * w, np.float64)  # the heuristic of a cell, once asked (-1: not yet)
-    hcell[s0] = bg[s0]
+    hcell = np.empty(h * w, np.float64)  # the heuristic of a cell, once asked (hknown)
+    hcell[sy * w + sx] = bg[s0]
     hknown = np.zeros(h * w, np.uint8)
-    hknown[s0] = 1
+    hknown[sy * w + sx] = 1
     dturn = 2.0 * math.pi / bins
     far = r_circ + delta + 1e-9
     while n > 0:
@@ -427,16 +491,17 @@ def _search(field, sums, pad, free, mdx, mdy, mcost, gx, gy, sx, sy, start_state
                 continue
             nc = ny * w + nx
             if not hknown[nc]:
-                if bseen[nc] != 2 and n_back < budget:
-                    bkeys, bvals, bn, more = _resume(nc, bg, bseen, bkeys, bvals, bn, free, sx, sy, mdx, mdy, mcost,
-                                                      budget - n_back)
+                pc = (ny + 1) * wp + nx + 1
+                if bseen[pc] != 2 and n_back < budget:
+                    bn, more = _resume(pc, bg, bseen, hk, hc, pos, bn, freep, wp, psx, psy, off, mdx, mdy, mcost,
+                                       budget - n_back)
                     n_back += more
-                if bseen[nc] == 2:
-                    hcell[nc] = bg[nc]
+                if bseen[pc] == 2:
+                    hcell[nc] = bg[pc]
                 elif bn == 0:
                     hcell[nc] = np.inf  # the backward search is exhausted: the goal is out of reach
                 else:
-                    hcell[nc] = max(_octile(nx - gx, ny - gy, mcost[0]), bkeys[0] - _octile(nx - sx, ny - sy, mcost[0]))
+                    hcell[nc] = max(_octile(nx - gx, ny - gy, mcost[0]), hk[0] - _octile(nx - sx, ny - sy, mcost[0]))
                 hknown[nc] = 1
             hv = hcell[nc]
             if hv == np.inf:
@@ -514,6 +579,7 @@ KNIGHT_RATIO = (1.0 + math.sqrt(2.0)) / math.sqrt(5.0)
 heuristic's 8-connected distances divided by it never exceed the 16-move distance."""
 
 
+@lru_cache(maxsize=1)
 def _heuristic_moves() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The backward search's moves: the 8 inner-ring moves, each costing its length divided by
     :data:`KNIGHT_RATIO` (so its distances are a consistent lower bound of the 16-move lattice's,
@@ -566,15 +632,16 @@ def plan_lattice(grid: GridMap, start: Cell, goal: Cell, *, footprint: Footprint
     clear_g = headings_clear(sums, tab.pad, tab.state_spans, tab.state_off, tab.bins, gx, gy)
     if not clear_s.any() or not clear_g.any():
         return result(f"the footprint fits at no heading at the {'start' if not clear_s.any() else 'goal'}")
-    free = field >= tab.r_in - 1e-9
+    freep = _padded_free(grid, tab.r_in)
     mdx, mdy, mc = _heuristic_moves()
+    off = np.ascontiguousarray(mdy * (w + 2) + mdx)
     starts = (np.int64(sy * w + sx) * tab.bins + np.nonzero(clear_s)[0]).astype(np.int64)
     seen = np.zeros(nstates, np.uint8)
     g = np.empty(nstates, np.float64)
     parent = np.empty(nstates, np.int32)
     res = grid.resolution
     goal_s, n_exp, order, n_back = _search(
-        field, sums, tab.pad, free, mdx, mdy, mc, gx, gy, sx, sy, starts, tab.bins, tab.prim_first, tab.prim_dx,
+        field, sums, tab.pad, freep, off, mdx, mdy, mc, gx, gy, sx, sy, starts, tab.bins, tab.prim_first, tab.prim_dx,
         tab.prim_dy, tab.prim_k1, tab.prim_len, tab.prim_turn, tab.sweep_spans, tab.sweep_off, tab.unsafe_spans,
         tab.unsafe_off, float(tab.r_in), float(tab.r_circ), float(tab.margin), float(tab.delta),
         float(params.unsafe_weight), float(params.heuristic_weight), float(params.turn_cost_m_per_rad) / res,
