@@ -15,7 +15,9 @@ machine is shared: CPU time is the steadier figure), and the ratio rectangle / d
 printed: whether the covering disc (radius 1.12 m) finds a path at all, the rectangle's expansions
 and the backward heuristic search's closed cells, path lengths, and the check that no pose of the
 rectangle's path meets an obstacle (exact polygon clearance of every pose, uncapped, and the
-motion check between poses: ``footprint_clear``).
+motion check between poses: ``footprint_clear``). A map where the carrier fits at no two far-apart
+places (the TurtleBot sandbox) is run with a TurtleBot-sized rectangle, 0.3 m x 0.45 m, instead
+(marked ``*``).
 
 Run: ``python benchmarks/bench_footprint.py [--repeats 5] [--maps-dir DIR]``
 """
@@ -43,6 +45,8 @@ from core.safety.oriented import footprint_endpoints, footprint_headings  # noqa
 
 BUNDLED = ("preset:arena", "preset:maze-128-128-2", "preset:depot", "preset:tb3_sandbox", "tunnel:7")
 ROS = ("depot.yaml", "tb3_sandbox.yaml", "warehouse.yaml")
+SMALL = RobotParams(length_m=0.45, width_m=0.3, margin_m=0.05)
+"""The rectangle for maps too small for the carrier (a TurtleBot 3 is about 0.3 m across)."""
 
 
 def _endpoints(grid, robot):
@@ -129,6 +133,8 @@ def main() -> None:
             warnings.simplefilter("ignore")  # the SLAM maps' grey-as-free notice
             grid = core.load_map(spec)
         r = bench_map(name, grid, robot, args.repeats)
+        if r is None:
+            r = bench_map(name + "*", grid, SMALL, args.repeats)
         if r is not None:
             rows.append(r)
     hdr = (f"{'map':<24} {'cells':>10} {'res':>5} {'disc ms':>8} {'rect ms':>8} {'ratio':>6} {'disc cpu':>9} "
