@@ -103,7 +103,14 @@ class PlanOutcome:
     """``(N, 2)`` grid-frame samples [m] of the line the robot's footprint is swept along (the
     smoothed curve, else the cell path), about half a cell apart."""
     footprint_clearance_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    """``(N,)`` exact clearance [m] (:meth:`GridMap.clearance_at`) of :attr:`footprint_path_m`."""
+    """``(N,)`` exact clearance [m] (:meth:`GridMap.clearance_at`) of :attr:`footprint_path_m`;
+    for a rectangular robot the polygon's exact clearance at each of :attr:`footprint_poses_m`."""
+    footprint_poses_m: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    """``(M, 3)`` ``[x, y, yaw]`` grid frame: a rectangular robot's poses along the path (the
+    lattice's, in-place turns included); empty for the disc."""
+    final_yaw_rad: np.ndarray | None = None
+    """``(len(final_path_m),)`` the robot's heading [rad, grid frame] at each point of
+    :attr:`final_path_m` when the planner knows it (a rectangular robot); None: the direction of travel."""
 
     @property
     def path_m(self) -> np.ndarray:
@@ -136,7 +143,7 @@ class PlanOutcome:
                     "origin_m": list(g.origin), "yaw_rad": g.yaw_rad},
             "frame": {"frame_id": "map", "origin": [g.origin[0], g.origin[1], g.yaw_rad], "resolution_m": g.resolution},
             "safety": self.safety.get("profile"),
-            "robot": None if self.robot is None else {"radius_m": self.robot.radius_m, "margin_m": self.robot.margin_m},
+            "robot": None if self.robot is None else _robot_dict(self.robot),
             "smoothed_min_clearance_m": _finite(self.safety.get("smoothed_min_clearance_m")),
             "footprint_clear": self.safety.get("footprint_clear"),
             "safety_model": {k: v for k, v in self.safety.items() if k not in ("smoothed_min_clearance_m", "footprint_clear")},
@@ -158,6 +165,13 @@ class PlanOutcome:
 
 def _finite(v: Any) -> Any:
     return None if v is None or (isinstance(v, float) and not math.isfinite(v)) else v
+
+
+def _robot_dict(r: RobotParams) -> dict[str, Any]:
+    d: dict[str, Any] = {"radius_m": r.radius_m, "margin_m": r.margin_m}
+    if r.footprint is not None:
+        d.update(length_m=r.length_m, width_m=r.width_m, offset_m=r.offset_m)
+    return d
 
 
 def _drawn_unsafe(grid: GridMap, cells: np.ndarray, segments: Any) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
@@ -238,6 +252,8 @@ def run_plan(req: PlanRequest) -> PlanOutcome:
     except Exception as exc:  # a core bug: show it, keep the studio alive
         traceback.print_exc()
         return PlanOutcome(**base, elapsed_s=time.perf_counter() - t0, error=f"{type(exc).__name__}: {exc}")
+    if report.oriented is not None:
+        return _oriented_outcome(base, report, t0)
     if isinstance(out, PlanResult):
         nodes, segs = _drawn_unsafe(req.grid, report.unsafe_cells, report.unsafe_segments)
         info = dict(model.describe(), smoothed_min_clearance_m=None, footprint_clear=report.footprint_clear)
@@ -247,6 +263,33 @@ def run_plan(req: PlanRequest) -> PlanOutcome:
             final_path_m=np.asarray(out.path_m), unsafe_nodes_m=nodes, unsafe_segments_m=segs, **extra,
         )
     return _pipeline_outcome(base, out, t0, model, report.unsafe_cells)
+
+
+def _oriented_outcome(base: dict, report: Any, t0: float) -> PlanOutcome:
+    """Package a rectangular robot's plan (:class:`core.safety.oriented.OrientedPlan`): the
+    lattice's poses (drawn as the swept footprint, exported with their headings) and the polygon's
+    clearance at each."""
+    op, out = report.oriented, report.search
+    robot = report.problem.robot
+    info = {"profile": "robot", "unknown": report.problem.safety.unknown, "unsafe_rule": "clearance < threshold",
+            "unsafe_threshold_m": robot.margin_m, "footprint": robot.describe_footprint(),
+            "smoothed_min_clearance_m": None, "footprint_clear": report.footprint_clear}
+    rows: list[tuple[str, str]] = [("Footprint", f"{robot.describe_footprint()}, heading-aware lattice")]
+    rows += [("Note", n) for n in report.notes]
+    if not op.success:
+        return PlanOutcome(**base, elapsed_s=time.perf_counter() - t0, result=out, robot=robot, safety=info,
+                           extra_rows=tuple(rows))
+    lat = op.lattice
+    rows += [("Heading bins", f"{lat.heading_bins} ({int(np.count_nonzero(lat.in_place))} turns in place)"),
+             ("Poses", f"{len(op.poses_m)} ({int(np.count_nonzero(op.unsafe))} closer than the margin)")]
+    poses = np.asarray(op.poses_m, np.float64)
+    nodes = poses[op.unsafe, :2] if op.unsafe.any() else np.zeros((0, 2))
+    return PlanOutcome(
+        **base, elapsed_s=time.perf_counter() - t0, result=out, raw_path_m=np.asarray(out.path_m),
+        final_path_m=poses[:, :2].copy(), final_yaw_rad=poses[:, 2].copy(), unsafe_nodes_m=nodes,
+        extra_rows=tuple(rows), robot=robot, safety=info, final_metrics=report.metrics,
+        footprint_path_m=poses[:, :2].copy(), footprint_clearance_m=np.asarray(op.clearance_m, np.float64),
+        footprint_poses_m=poses)
 
 
 def _pipeline_outcome(base: dict, pr: Any, t0: float, model: SafetyModel, unsafe_cells: np.ndarray) -> PlanOutcome:
@@ -324,7 +367,9 @@ def _profile_text(outcome: PlanOutcome) -> str:
     sf, r = outcome.safety, outcome.robot
     prof = sf.get("profile", "robot")
     unk = sf.get("unknown", "obstacle")
-    if prof == "robot" and r is not None:
+    if prof == "robot" and r is not None and r.footprint is not None:
+        txt = f"robot ({r.describe_footprint()}, unsafe below {r.margin_m:.2f} m)"
+    elif prof == "robot" and r is not None:
         txt = f"robot (radius {r.radius_m:.2f} m + margin {r.margin_m:.2f} m)"
     else:
         txt = "paper (the paper's grid-cell definitions)"
@@ -344,13 +389,14 @@ def metrics_rows(outcome: PlanOutcome) -> list[tuple[str, str]]:
     fm = outcome.final_metrics
     if outcome.success and fm is not None:
         mc = fm.min_clearance_m
-        rows.append(("Min clearance, cell path", "none near" if not math.isfinite(mc) else f"{mc:.2f} m (exact)"))
+        what = "footprint" if len(outcome.footprint_poses_m) else "cell path"
+        rows.append((f"Min clearance, {what}", "none near" if not math.isfinite(mc) else f"{mc:.2f} m (exact)"))
         sm = sf.get("smoothed_min_clearance_m")
         if sm is not None:
             rows.append(("Min clearance, smoothed", "none near" if not math.isfinite(sm) else f"{sm:.2f} m (exact)"))
         fc = sf.get("footprint_clear")
         if fc is not None:
-            along = "smoothed curve" if sm is not None else "cell path"
+            along = "smoothed curve" if sm is not None else ("poses" if len(outcome.footprint_poses_m) else "cell path")
             rows.append(("Footprint clear", f"yes (swept along the {along})" if fc else f"NO: the robot touches a wall along the {along}"))
         thr = sf.get("unsafe_threshold_m")
         rel = "<" if "<=" not in str(sf.get("unsafe_rule", "<")) else "<="

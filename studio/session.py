@@ -165,7 +165,8 @@ def _nearest_free(grid: GridMap, target: tuple[float, float], robot: RobotParams
     footprint; the nearest known free cell if none is; None on a map without free cells."""
     free = grid.known_free
     if robot is not None:
-        roomy = free & grid.resolve_unknown("obstacle").footprint_free(robot.radius_m)  # unknown space is no room
+        # unknown space is no room; a rectangle needs room for its inscribed disc at least
+        roomy = free & grid.resolve_unknown("obstacle").footprint_free(robot.inscribed_radius_m)
         if roomy.any():
             free = roomy
     if not free.any():
@@ -207,10 +208,12 @@ def default_endpoints(grid: GridMap, *, robot: RobotParams | None = None) -> tup
 
 
 def _from_core(grid: GridMap, robot: RobotParams) -> tuple[Cell, Cell] | None:
+    from core.safety.oriented import footprint_endpoints
     from core.safety.profile import default_endpoints as core_default_endpoints
 
     try:
-        s, g = core_default_endpoints(grid, robot=robot)
+        s, g = footprint_endpoints(grid, robot=robot) if robot.footprint is not None else core_default_endpoints(
+            grid, robot=robot)
         return (int(s[0]), int(s[1])), (int(g[0]), int(g[1]))
     except (ValueError, TypeError, IndexError):
         return None
@@ -567,14 +570,26 @@ class Session:
 
     def safety_model(self, grid: GridMap | None = None) -> SafetyModel:
         """The core's :class:`~core.safety.profile.SafetyModel` of ``grid`` (default: the current
-        map) for this tab's robot and profile (cached on the immutable grid)."""
-        return safety_model(self.grid if grid is None else grid, safety=self.safety, robot=self.robot)
+        map) for this tab's robot and profile (cached on the immutable grid); for a rectangular
+        robot, its inscribed disc's (:func:`core.safety.oriented.disc_model`)."""
+        g = self.grid if grid is None else grid
+        if self.robot.footprint is not None and self.safety.profile == "robot":
+            from core.safety.oriented import disc_model
+
+            return disc_model(g, robot=self.robot, safety=self.safety)
+        return safety_model(g, safety=self.safety, robot=self.robot)
 
     def check_endpoint(self, cell: Cell, which: str) -> Cell:
         """``cell`` if the robot may start/end there, else the core's
-        :class:`~core.errors.PlanningError` (off the map, a wall, unknown, no room for the footprint)."""
+        :class:`~core.errors.PlanningError` (off the map, a wall, unknown, no room for the footprint:
+        for a rectangle, at no heading)."""
         m = self.safety_model()
-        return m.check_endpoint(cell, name=which, grid=self.grid if self.safety.unknown == "obstacle" else m.map_grid)
+        on = self.grid if self.safety.unknown == "obstacle" else m.map_grid
+        if self.robot.footprint is not None and self.safety.profile == "robot":
+            from core.safety.oriented import check_footprint_endpoint
+
+            return check_footprint_endpoint(m, self.robot, cell, name=which, grid=on)
+        return m.check_endpoint(cell, name=which, grid=on)
 
     # ------------------------------------------------------------------ view / mode
     def set_view(self, key: str, value: Any) -> None:

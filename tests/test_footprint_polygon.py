@@ -546,3 +546,67 @@ def test_cli_takes_the_rectangle_and_refuses_bad_ones(tmp_path, capsys):
         assert msg in err and len(err.splitlines()) == 1
     assert main(["track", "tunnel:11", "--robot-length", "2", "--robot-width", "1"]) == 2
     assert "does not take the 1.00 m x 2.00 m rectangle" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------------------ the studio
+def test_studio_plans_a_rectangle_and_draws_its_oriented_footprint():
+    from studio.plan_service import PlanRequest, metrics_rows, run_plan
+    from studio.scene.layers import footprint_poses_rgba
+
+    grid, s, g = bend_roadway()
+    out = run_plan(PlanRequest("pipeline", grid, s, g, robot=CARRIER))
+    assert out.success and out.safety["footprint_clear"]
+    poses = out.footprint_poses_m
+    assert len(poses) >= 2 and out.final_yaw_rad is not None and len(out.final_yaw_rad) == len(out.final_path_m)
+    rows = dict(metrics_rows(out))
+    assert "1.00 m x 2.00 m rectangle" in rows["Footprint"] and "Note" in rows
+    img, (x0, y0, x1, y1) = footprint_poses_rgba(poses, out.footprint_clearance_m, CARRIER.footprint, CARRIER.margin_m,
+                                                 pixel_m=0.05)
+    h, w = img.shape[:2]
+    px = (x1 - x0) / w
+    fp = CARRIER.footprint.vertices_m
+    rng = np.random.default_rng(3)
+    covered = np.argwhere(img[..., 3] > 0)
+    empty = np.argwhere(img[..., 3] == 0)
+    for r, c in np.concatenate([covered[rng.choice(len(covered), 150)], empty[rng.choice(len(empty), 150)]]):
+        p = (float(x0 + (c + 0.5) * px), float(y0 + (r + 0.5) * px))
+        inside = [_inside_closed([(float(a), float(b)) for a, b in posed(fp, *q)], p) for q in poses]
+        assert any(inside) == (img[r, c, 3] > 0)
+        unsafe = [i for i, yes in enumerate(inside) if yes and out.footprint_clearance_m[i] < CARRIER.margin_m]
+        assert bool(unsafe) == (img[r, c, 3] == 150)  # red where a pose closer than the margin covers it
+    assert (img[..., 3] == 150).any() == bool((out.footprint_clearance_m < CARRIER.margin_m).any())
+
+
+def test_studio_robot_section_switches_to_a_rectangle_and_exports_its_heading():
+    from test_studio_robot import CaptureWorker, FakeGui, session_for
+
+    from studio.panels import export as export_panel
+    from studio.panels import plan as plan_panel
+    from studio.plan_service import run_plan
+
+    grid, s, g = bend_roadway()
+    sess = session_for(grid, s, g)
+    sess.gui = FakeGui()
+    sess.worker = CaptureWorker()
+    h = plan_panel.build(sess)
+    assert not h.length_m.visible
+    h.shape.set("rectangle")
+    assert h.length_m.visible and not h.radius_m.visible
+    h.length_m.set(2.0)
+    h.width_m.set(1.0)
+    req = sess.worker.requests[-1]
+    assert req.robot.footprint is not None and (req.robot.length_m, req.robot.width_m) == (2.0, 1.0)
+    n = len(sess.worker.requests)
+    h.offset_m.set(1.5)  # outside the body: the core's one-line message, nothing re-planned
+    assert h.error.visible and "outside the body" in h.error.content and len(sess.worker.requests) == n
+    h.offset_m.set(-0.3)
+    assert not h.error.visible and sess.robot.offset_m == -0.3
+    with pytest.raises(ValueError, match="fits there at no heading"):
+        sess.check_endpoint((s[0], s[1] + 14), "start")
+    sess.set_plan(run_plan(sess.worker.requests[-1]))
+    name, data = export_panel.export_file(sess, "csv")
+    rows = [r.split(",") for r in data.decode().splitlines()[1:]]
+    yaw = np.array([float(r[3]) for r in rows])
+    assert np.allclose(yaw, sess.plan.final_yaw_rad)  # the robot's own heading (the map has no yaw)
+    h.shape.set("disc")
+    assert sess.robot.footprint is None and h.radius_m.visible

@@ -41,7 +41,7 @@ from numba import njit
 from .squares import point_box_distance, point_segment_distance
 
 __all__ = ["pose_vertices", "polygon_box_distance", "polygon_clearance_cells", "motion_samples", "sweep_spans",
-           "padded_row_sums", "spans_hit", "poses_clearance_m", "motion_clearance_m"]
+           "padded_row_sums", "spans_hit", "poses_clearance_m", "motion_clearance_m", "polygons_raster"]
 
 
 @njit(cache=True)
@@ -355,3 +355,41 @@ def motion_clearance_m(grid, footprint, poses_m: np.ndarray, *, step_m: float | 
     lows, n = _motion_lows(grid.occupancy, grid.square_clearance_cells, footprint.scaled(1.0 / res),
                            np.ascontiguousarray(g), footprint.circumscribed_radius_m / res, step / res, float(cap))
     return lows * res, int(n)
+
+
+@njit(cache=True)
+def polygons_raster(vb, poses, x0, y0, px, w, h, flags):
+    """``[h, w]`` uint8 raster (row 0 at ``y0``, pixels ``px`` wide from ``x0``) of the union of the
+    polygon ``vb`` (body frame) at ``poses`` ``(M, 3)``: 0 outside, 1 inside some pose, 2 inside a
+    pose whose ``flags[i]`` is set (a pixel counts when its centre is inside, edges included). What
+    the studio draws as a rectangular robot's swept footprint."""
+    out = np.zeros((h, w), np.uint8)
+    n = vb.shape[0]
+    for i in range(poses.shape[0]):
+        pv = pose_vertices(vb, poses[i, 0], poses[i, 1], poses[i, 2])
+        xmin, xmax, ymin, ymax = pv[0, 0], pv[0, 0], pv[0, 1], pv[0, 1]
+        for k in range(1, n):
+            xmin = min(xmin, pv[k, 0])
+            xmax = max(xmax, pv[k, 0])
+            ymin = min(ymin, pv[k, 1])
+            ymax = max(ymax, pv[k, 1])
+        c0 = max(0, int(math.floor((xmin - x0) / px)))
+        c1 = min(w - 1, int(math.ceil((xmax - x0) / px)))
+        r0 = max(0, int(math.floor((ymin - y0) / px)))
+        r1 = min(h - 1, int(math.ceil((ymax - y0) / px)))
+        v = np.uint8(2 if flags[i] else 1)
+        for r in range(r0, r1 + 1):
+            cy = y0 + (r + 0.5) * px
+            for c in range(c0, c1 + 1):
+                if out[r, c] >= v:
+                    continue
+                cx = x0 + (c + 0.5) * px
+                inside = True
+                for k in range(n):
+                    j = k + 1 if k + 1 < n else 0
+                    if (pv[j, 0] - pv[k, 0]) * (cy - pv[k, 1]) - (pv[j, 1] - pv[k, 1]) * (cx - pv[k, 0]) < 0.0:
+                        inside = False
+                        break
+                if inside:
+                    out[r, c] = v
+    return out

@@ -67,15 +67,20 @@ def export_file(session: Session, kind: str, which: str = WHICH[0]) -> tuple[str
     if p is None:
         raise ValueError(f"the last plan has no {which.lower()}" + ("" if out.success else f" ({out.reason})"))
     tag = f"{stem}-{out.planner}"
+    yaw = None  # the robot's own heading where the plan has one (a rectangle's poses), map frame
+    fy = getattr(out, "final_yaw_rad", None)
+    if which == WHICH[0] and fy is not None and len(fy) == len(p):
+        yaw = np.asarray(out.grid.yaw_to_map_frame(np.asarray(fy, np.float64)), np.float64).reshape(-1)
     if kind == "csv":
-        return f"{tag}-path.csv", path_to_csv(p).encode()
+        return f"{tag}-path.csv", path_to_csv(p, yaw_rad=yaw).encode()
     if kind == "json":
         md = out.metrics_dict()
         cells = out.result.path_cells if which == WHICH[1] and out.result is not None else None
         return f"{tag}-path.json", path_to_json(p, cells=cells, planner=out.planner, metrics=out.result.metrics if out.result else None,
-                                                extra={k: md[k] for k in ("map", "frame", "safety", "robot")} | {"path": which}).encode()
+                                                extra={k: md[k] for k in ("map", "frame", "safety", "robot")} | {"path": which},
+                                                yaw_rad=yaw).encode()
     if kind == "ros":
-        return f"{tag}-path.yaml", path_to_ros_yaml(p, frame_id="map").encode()
+        return f"{tag}-path.yaml", path_to_ros_yaml(p, frame_id="map", yaw_rad=yaw).encode()
     raise ValueError(f"unknown export {kind!r}")
 
 

@@ -1,4 +1,5 @@
-"""Plan tab: planner choice, the robot (footprint radius, margin, safety profile, unknown space),
+"""Plan tab: planner choice, the robot (a disc of some radius or a rectangle with a heading, margin,
+safety profile, unknown space),
 every parameter of every stage (generated from core's params dataclasses, with the paper's
 defaults and units), re-plan on edit, and the metrics table (how safe first, in metres)."""
 
@@ -19,8 +20,11 @@ if TYPE_CHECKING:
     from ..plan_service import PlanOutcome
     from ..session import Session
 
-ROBOT_FIELDS = ("radius_m", "margin_m")
+ROBOT_FIELDS = ("radius_m", "margin_m", "length_m", "width_m", "offset_m")
 """The :class:`core.robot.RobotParams` fields the Robot section edits (the rest keep defaults)."""
+SHAPES = ("disc", "rectangle")
+"""The Robot section's footprint choices: the disc of ``radius_m`` or the ``length_m`` x ``width_m``
+rectangle (planned in (x, y, heading))."""
 SAFETY_FIELDS = ("profile", "unknown")
 """The :class:`core.safety.profile.SafetyParams` fields the Robot section edits."""
 PIPELINE_SKIP = ("robot", "safety")
@@ -71,6 +75,14 @@ class PlanHandles:
     """The robot's footprint radius [m]."""
     margin_m: GuiNumberHandle
     """The safety margin on top of the radius [m]."""
+    shape: GuiDropdownHandle
+    """The footprint: ``disc`` or ``rectangle`` (:data:`SHAPES`)."""
+    length_m: GuiNumberHandle
+    """The rectangle's length along the heading [m]."""
+    width_m: GuiNumberHandle
+    """The rectangle's width [m]."""
+    offset_m: GuiNumberHandle
+    """Where the rectangle's rotation centre sits ahead (+) of its body centre [m]."""
     profile: GuiDropdownHandle
     """Safety profile (``robot`` | ``paper``)."""
     unknown: GuiDropdownHandle
@@ -89,6 +101,10 @@ class _RobotSection:
 
     radius_m: GuiNumberHandle[float]
     margin_m: GuiNumberHandle[float]
+    shape: GuiDropdownHandle[str]
+    length_m: GuiNumberHandle[float]
+    width_m: GuiNumberHandle[float]
+    offset_m: GuiNumberHandle[float]
     profile: GuiDropdownHandle[str]
     unknown: GuiDropdownHandle[str]
     changed: Callable[..., None]
@@ -110,19 +126,37 @@ def _robot_section(session: Session, err: GuiMarkdownHandle) -> _RobotSection:
         gui.add_markdown("<small>Every planner plans for this robot: in the <b>robot</b> profile it searches the "
                          "cells the footprint fits and calls a node unsafe below radius + margin [m]; "
                          "<b>paper</b> uses the paper's grid-cell definitions.</small>")
+        shape = gui.add_dropdown("footprint", SHAPES, initial_value="disc" if robot.footprint is None else "rectangle",
+                                 hint="A disc of radius_m, or a length_m x width_m rectangle whose heading is planned "
+                                      "too (the heading-aware lattice).")
         radius_m = gui.add_number("radius_m [m]", robot.radius_m, min=0.01, max=50.0, step=0.05, hint=rdoc.get("radius_m"))
+        length_m = gui.add_number("length_m [m]", robot.length_m or 2.0, min=0.05, max=50.0, step=0.05,
+                                  hint=rdoc.get("length_m"), visible=robot.footprint is not None)
+        width_m = gui.add_number("width_m [m]", robot.width_m or 1.0, min=0.05, max=50.0, step=0.05,
+                                 hint=rdoc.get("width_m"), visible=robot.footprint is not None)
+        offset_m = gui.add_number("offset_m [m]", robot.offset_m, min=-25.0, max=25.0, step=0.05,
+                                  hint=rdoc.get("offset_m"), visible=robot.footprint is not None)
         margin_m = gui.add_number("margin_m [m]", robot.margin_m, min=0.0, max=50.0, step=0.05, hint=rdoc.get("margin_m"))
         profile = gui.add_dropdown("profile", tuple(SAFETY_PROFILES), initial_value=safety.profile, hint=sdoc.get("profile"))
         unknown = gui.add_dropdown("unknown", tuple(UNKNOWN_POLICIES), initial_value=safety.unknown, hint=sdoc.get("unknown"))
-    numbers = {"radius_m": radius_m, "margin_m": margin_m}
+    numbers = {"radius_m": radius_m, "margin_m": margin_m, "length_m": length_m, "width_m": width_m,
+               "offset_m": offset_m}
 
     def _changed(_e: GuiEvent[GuiNumberHandle[float]] | GuiEvent[GuiDropdownHandle[str]] | None = None) -> None:
+        rect = str(shape.value) == "rectangle"
+        radius_m.visible = not rect
+        for h in (length_m, width_m, offset_m):
+            h.visible = rect
         try:
+            if str(shape.value) not in SHAPES:
+                raise ValueError(f"footprint must be one of {', '.join(SHAPES)}, got {shape.value!r}")
             for k in ROBOT_FIELDS:  # the server's check of what the browser sent
                 v, lo, hi = float(numbers[k].value), getattr(numbers[k], "min", None), getattr(numbers[k], "max", None)
                 if (lo is not None and v < lo) or (hi is not None and v > hi):
                     raise ValueError(f"{k} must be in [{lo:g}, {hi:g}] [m], got {v:g}")
-            r = replace(session.robot, radius_m=float(radius_m.value), margin_m=float(margin_m.value))
+            r = replace(session.robot, radius_m=float(radius_m.value), margin_m=float(margin_m.value),
+                        length_m=float(length_m.value) if rect else None, width_m=float(width_m.value) if rect else None,
+                        offset_m=float(offset_m.value) if rect else 0.0)
             sp = SafetyParams(profile=str(profile.value), unknown=str(unknown.value))
         except (ValueError, TypeError) as exc:
             err.content = f"**Invalid robot setting:** {exc}"
@@ -136,11 +170,12 @@ def _robot_section(session: Session, err: GuiMarkdownHandle) -> _RobotSection:
         if session.auto_replan:
             session.request_plan()
 
-    for number in (radius_m, margin_m):
+    for number in (radius_m, margin_m, length_m, width_m, offset_m):
         number.on_update(_changed)
-    for dropdown in (profile, unknown):
+    for dropdown in (shape, profile, unknown):
         dropdown.on_update(_changed)
-    return _RobotSection(radius_m, margin_m, profile, unknown, _changed)
+    radius_m.visible = robot.footprint is None
+    return _RobotSection(radius_m, margin_m, shape, length_m, width_m, offset_m, profile, unknown, _changed)
 
 
 def build(session: Session) -> PlanHandles:
@@ -224,5 +259,6 @@ def build(session: Session) -> PlanHandles:
             session.request_plan()
 
     return PlanHandles(planner=planner, auto=auto, metrics=metrics, error=err, radius_m=robot.radius_m,
-                       margin_m=robot.margin_m, profile=robot.profile, unknown=robot.unknown, robot_changed=robot.changed,
-                       forms=forms, resets=resets)
+                       margin_m=robot.margin_m, shape=robot.shape, length_m=robot.length_m, width_m=robot.width_m,
+                       offset_m=robot.offset_m, profile=robot.profile, unknown=robot.unknown,
+                       robot_changed=robot.changed, forms=forms, resets=resets)

@@ -61,6 +61,29 @@ def unknown_rgba(grid: GridMap) -> np.ndarray:
     return img
 
 
+def footprint_poses_rgba(poses_m: np.ndarray, clearance_m: np.ndarray, footprint: Any, margin_m: float, *,
+                         pixel_m: float, max_px: int = 2048) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+    """A rectangular robot's footprint swept along its poses ``(M, 3)`` (grid frame [m, rad]) as a
+    floor texture, as :func:`footprint_rgba`: the union of the oriented polygon at every pose
+    (:func:`core.clearance.polygon.polygons_raster`), red (:data:`FOOTPRINT_UNSAFE_RGB`) where a pose
+    whose polygon keeps less than ``margin_m`` (``clearance_m[i]``) covers the pixel."""
+    from core.clearance.polygon import polygons_raster
+
+    q = np.ascontiguousarray(np.asarray(poses_m, dtype=np.float64).reshape(-1, 3))
+    c = np.asarray(clearance_m, dtype=np.float64).reshape(-1)
+    r = float(footprint.circumscribed_radius_m)
+    lo, hi = q[:, :2].min(axis=0) - r - 2 * pixel_m, q[:, :2].max(axis=0) + r + 2 * pixel_m
+    px = float(max(pixel_m, (hi - lo).max() / max_px))
+    w, h = (int(math.ceil(v)) for v in (hi - lo) / px)
+    tight = np.ascontiguousarray(c < float(margin_m) - 1e-9) if len(c) == len(q) else np.zeros(len(q), bool)
+    cover = polygons_raster(np.ascontiguousarray(footprint.vertices_m, np.float64), q, float(lo[0]), float(lo[1]),
+                            px, w, h, tight)
+    img = np.zeros((h, w, 4), np.uint8)
+    img[cover == 1] = (*FOOTPRINT_RGB, 92)
+    img[cover == 2] = (*FOOTPRINT_UNSAFE_RGB, 150)
+    return img, (float(lo[0]), float(lo[1]), float(lo[0] + w * px), float(lo[1] + h * px))
+
+
 def footprint_rgba(points_m: np.ndarray, clearance_m: np.ndarray, radius_m: float, bound_m: float, *,
                    pixel_m: float, max_px: int = 2048) -> tuple[np.ndarray, tuple[float, float, float, float]]:
     """The robot's disc swept along the polyline ``points_m`` (grid frame [m]) as a floor texture:
@@ -625,15 +648,24 @@ class SceneLayer:
     def _draw_footprint(self, outcome: Any, z: float) -> None:
         """The robot's disc swept along the smoothed curve (or the cell path): a translucent
         ribbon of the robot's width on the floor, red where the exact clearance is below radius +
-        margin (:func:`footprint_rgba`; a texture, so tight turns draw the true swept area)."""
+        margin (:func:`footprint_rgba`; a texture, so tight turns draw the true swept area). A
+        rectangular robot: the union of its oriented rectangles at the plan's poses, red where the
+        polygon keeps less than the margin (:func:`footprint_poses_rgba`)."""
         robot = getattr(outcome, "robot", None)
         pts = getattr(outcome, "footprint_path_m", None)
         clr = getattr(outcome, "footprint_clearance_m", None)
-        if robot is None or pts is None or clr is None or len(pts) < 2 or not outcome.success:
+        poses = getattr(outcome, "footprint_poses_m", None)
+        if robot is None or pts is None or clr is None or len(pts) < 1 or not outcome.success:
             return
         g = outcome.grid
-        img, (x0, y0, x1, y1) = footprint_rgba(pts, clr, robot.radius_m, robot.bound_m,
-                                               pixel_m=min(0.5 * g.resolution, robot.radius_m / 6))
+        if robot.footprint is not None and poses is not None and len(poses):
+            img, (x0, y0, x1, y1) = footprint_poses_rgba(poses, clr, robot.footprint, robot.margin_m,
+                                                         pixel_m=min(0.5 * g.resolution, robot.inscribed_radius_m / 6))
+        elif len(pts) < 2:
+            return
+        else:
+            img, (x0, y0, x1, y1) = footprint_rgba(pts, clr, robot.radius_m, robot.bound_m,
+                                                   pixel_m=min(0.5 * g.resolution, robot.radius_m / 6))
         self._plan_nodes["footprint"] = self.scene.add_image(
             f"{ROOT}/plan/footprint", img, render_width=x1 - x0, render_height=y1 - y0, format="png",
             position=((x0 + x1) / 2, (y0 + y1) / 2, z), cast_shadow=False, receive_shadow=False,
