@@ -610,3 +610,13 @@ def test_studio_robot_section_switches_to_a_rectangle_and_exports_its_heading():
     assert np.allclose(yaw, sess.plan.final_yaw_rad)  # the robot's own heading (the map has no yaw)
     h.shape.set("disc")
     assert sess.robot.footprint is None and h.radius_m.visible
+
+
+def test_the_lattice_search_stops_at_its_expansion_limit():
+    from core.planners.lattice import LatticeParams, plan_lattice
+
+    grid, s, g = bend_roadway()
+    full = plan_lattice(grid, s, g, footprint=CARRIER.footprint, margin_m=0.1)
+    assert full.success and full.expanded > 20
+    cut = plan_lattice(grid, s, g, footprint=CARRIER.footprint, margin_m=0.1, params=LatticeParams(max_expansions=20))
+    assert not cut.success and cut.expanded == 20 and "lattice.max_expansions" in cut.reason

@@ -89,6 +89,10 @@ class LatticeParams:
         doc="""Weight on the cost-to-go heuristic: 1 finds the cheapest lattice path (tens of times more
         expansions on a 5 cm map); above 1 searches less and may return a path up to that factor dearer.
         Default 1.5 (paths a few percent longer; adaptive A*'s stage weight starts at 2).""")
+    max_expansions: int = param(
+        10_000_000, lo=1,
+        doc="""Lattice states the search may expand before it gives up: bounds the time and memory (13 bytes
+        per state it touches) of a search on a big map that cannot succeed. Default 10 M.""")
     sweep_step_cells: float = param(
         0.25, unit="cells", lo=0.01, hi=1.0,
         doc="""Sampling step [cells] of the swept masks of the moves, in body-point displacement; the masks
@@ -404,7 +408,8 @@ def headings_clear(sums, pad, spans, off, bins, x, y):
 @njit(cache=True)
 def _search(field, sums, pad, freep, off, mdx, mdy, mcost, gx, gy, sx, sy, start_states, bins,
             prim_first, prim_dx, prim_dy, prim_k1, prim_len, prim_turn, sw_spans, sw_off, us_spans, us_off,
-            r_in, r_circ, margin, delta, unsafe_w, hw, turn_c, place_c, budget_factor, budget_min, seen, g, parent):
+            r_in, r_circ, margin, delta, unsafe_w, hw, turn_c, place_c, budget_factor, budget_min, max_exp, seen, g,
+            parent):
     """A* over the lattice. Heuristic: the backward search's exact cost-to-go (:func:`_resume`),
     resumed for each cell asked about while it has closed at most ``budget_factor`` times the cells
     it needed to reach the start plus ``budget_min``; a cell it has not closed then gets the lower
@@ -412,7 +417,7 @@ def _search(field, sums, pad, freep, off, mdx, mdy, mcost, gx, gy, sx, sy, start
     its smallest open key (every unclosed cell's cost-to-go plus ``oct`` to the start is at least
     ``F``: the heuristic is consistent).
     ``(goal_state, expanded, order, backward_closed)``; goal_state -1: no path, -2: the start
-    cannot reach the goal even as the inscribed disc."""
+    cannot reach the goal even as the inscribed disc, -3: ``max_exp`` states expanded."""
     h, w = field.shape
     wp = w + 2
     npad = (h + 2) * wp
@@ -464,6 +469,8 @@ def _search(field, sums, pad, freep, off, mdx, mdy, mcost, gx, gy, sx, sy, start
         n_exp += 1
         if x == gx and y == gy:
             return s, n_exp, order[:n_exp], n_back
+        if n_exp >= max_exp:
+            return -3, n_exp, order[:n_exp], n_back
         gs = g[s]
         fc = field[y, x]
         for p in range(prim_first[k], prim_first[k + 1]):
@@ -645,10 +652,14 @@ def plan_lattice(grid: GridMap, start: Cell, goal: Cell, *, footprint: Footprint
         tab.prim_dy, tab.prim_k1, tab.prim_len, tab.prim_turn, tab.sweep_spans, tab.sweep_off, tab.unsafe_spans,
         tab.unsafe_off, float(tab.r_in), float(tab.r_circ), float(tab.margin), float(tab.delta),
         float(params.unsafe_weight), float(params.heuristic_weight), float(params.turn_cost_m_per_rad) / res,
-        float(params.turn_in_place_cost_m_per_rad) / res, float(BUDGET_FACTOR), int(BUDGET_MIN), seen, g, parent)
+        float(params.turn_in_place_cost_m_per_rad) / res, float(BUDGET_FACTOR), int(BUDGET_MIN),
+        int(params.max_expansions), seen, g, parent)
     if goal_s == -2:
         return result("no path: not even the footprint's inscribed disc gets from the start to the goal",
                       n_back=n_back)
+    if goal_s == -3:
+        return result(f"no path found for the footprint within {n_exp} expansions (lattice.max_expansions)",
+                      expanded=n_exp, n_back=n_back, order=order)
     if goal_s < 0:
         return result(f"no path for the footprint at any heading: the lattice search ran out after {n_exp} "
                       "expansions", expanded=n_exp, n_back=n_back, order=order)
