@@ -20,8 +20,9 @@ swept along the path exactly. The paper's grid-cell definitions (Sec 2.3.2, 3.2.
 **A rectangular robot.** A :class:`~core.robot.RobotParams` with ``length_m`` and ``width_m`` is an
 oriented polygon: :func:`plan` then searches ``(x, y, heading)`` with the heading-aware lattice
 (:mod:`core.planners.lattice`, whatever :attr:`Problem.planner` names; for ``"pipeline"`` the
-Q-learning and B-spline stages, which model a disc, are left out and the report's :attr:`PlanReport.notes`
-says so) and measures every pose with the exact polygon clearance (:mod:`core.safety.oriented`).
+Q-learning repair, which models a disc, is left out and the B-spline curve kept only where the
+polygon along it checks out, as the report's :attr:`PlanReport.notes` say) and measures every pose
+with the exact polygon clearance (:mod:`core.safety.oriented`).
 :func:`track` refuses such a robot until the DWA and the simulator check the polygon.
 
 **Planners.** ``planner="pipeline"`` runs all stages of Fig 1 (adaptive A*, Eq 3-7; unsafe
@@ -327,27 +328,36 @@ def _pipeline_report(pb: Problem) -> PlanReport:
 
 
 def _footprint_report(pb: Problem) -> PlanReport:
-    """A rectangular footprint: the heading-aware lattice, measured with the exact polygon clearance."""
+    """A rectangular footprint: the heading-aware lattice, measured with the exact polygon clearance;
+    the pipeline smooths it when the polygon along the curve checks out (:mod:`core.safety.oriented`)."""
     import time
 
     from .planners import planner_entry
     from .safety.oriented import PIPELINE_NOTE, plan_oriented
+    from .safety.pipeline import parse_mode
 
     t0 = time.perf_counter()
-    notes = (PIPELINE_NOTE,) if planner_entry(pb.planner).is_pipeline else ()
+    pipe = planner_entry(pb.planner).is_pipeline
+    smooth = pb.params.bspline if pipe and parse_mode(pb.params.mode)[2] else None
     op = plan_oriented(pb.grid, pb.start, pb.goal, robot=pb.robot, safety=pb.safety, params=pb.params.lattice,
-                       notes=notes)
+                       notes=(PIPELINE_NOTE,) if pipe else (), smooth=smooth)
     res = op.result
     metrics = dataclasses.replace(res.metrics, time_s=time.perf_counter() - t0)
     cells = np.asarray(op.lattice.cells, np.int64).reshape(-1, 2)
-    unsafe_cells = np.unique(cells[op.unsafe], axis=0) if op.success and op.unsafe.any() else np.zeros((0, 2), np.int64)
+    lu = np.asarray(op.lattice_unsafe, bool)
+    unsafe_cells = np.unique(cells[lu], axis=0) if op.success and lu.any() else np.zeros((0, 2), np.int64)
+    stages = [StageRecord("lattice", float(op.lattice.time_s), res.metrics)]
+    curve = None
+    if op.smooth is not None:
+        curve = np.asarray(op.smooth.points_m, np.float64).reshape(-1, 2)
+        stages.append(StageRecord("bspline", float(op.smooth_time_s), res.metrics))
     return PlanReport(model=op.model, unsafe_cells=unsafe_cells, unsafe_segments=(), problem=pb,
                       success=bool(op.success), reason=str(res.reason),
-                      path=Path(pb.grid, res.path_cells, res.path_m), curve_m=None, metrics=metrics,
-                      min_clearance_m=float(op.min_clearance_m), smoothed_min_clearance_m=None,
-                      footprint_clear=bool(op.footprint_clear),
-                      stages=(StageRecord("lattice", float(op.lattice.time_s), res.metrics),), search=res,
-                      oriented=op, notes=notes)
+                      path=Path(pb.grid, res.path_cells, res.path_m), curve_m=curve, metrics=metrics,
+                      min_clearance_m=float(op.lattice_min_clearance_m),
+                      smoothed_min_clearance_m=None if curve is None else float(op.min_clearance_m),
+                      footprint_clear=bool(op.footprint_clear), stages=tuple(stages), search=res,
+                      oriented=op, notes=tuple(op.notes))
 
 
 def _oriented_dict(report: PlanReport) -> dict[str, Any]:
@@ -377,7 +387,8 @@ def _oriented_dict(report: PlanReport) -> dict[str, Any]:
         "cells": report.path.cells.tolist(),
         "points_m": report.path.points_map_m().tolist(),
         "metrics": report.metrics.to_dict(),
-        "smoothed_min_clearance_m": None,
+        "smoothed_min_clearance_m": None if report.smoothed_min_clearance_m is None
+        else fin(report.smoothed_min_clearance_m),
         "footprint_clear": report.footprint_clear,
         "min_clearance_m": fin(report.min_clearance_m),
         "safety_model": {"profile": "robot", "unknown": pb.safety.unknown, "footprint": "oriented polygon",
@@ -385,10 +396,11 @@ def _oriented_dict(report: PlanReport) -> dict[str, Any]:
                          "unsafe_threshold_m": rb.margin_m, "vertices_m": fp.vertices_m.tolist()},
         "lattice": {"heading_bins": lat.heading_bins, "expanded": lat.expanded, "backward_closed": lat.backward_closed,
                     "poses": int(len(lat.cells)), "in_place_turns": int(np.count_nonzero(lat.in_place)),
-                    "unsafe_poses": int(np.count_nonzero(op.unsafe)), "time_s": lat.time_s,
+                    "unsafe_poses": int(np.count_nonzero(op.lattice_unsafe)), "time_s": lat.time_s,
+                    "smoothed": op.smooth is not None, "followed_unsafe_poses": int(np.count_nonzero(op.unsafe)),
                     "motion_samples": op.motion_samples},
-        "stages": [{"name": "lattice", "time_s": lat.time_s, "metrics": report.metrics.to_dict()}],
-        "smoothed_m": None,
+        "stages": [{"name": s.name, "time_s": s.time_s, "metrics": s.metrics.to_dict()} for s in report.stages],
+        "smoothed_m": None if report.curve_m is None else g.to_map_frame(report.curve_m).tolist(),
         "segments": [],
         "repairs": None,
         "params": dataclasses.asdict(pb.params.lattice),

@@ -273,7 +273,7 @@ def _oriented_outcome(base: dict, report: Any, t0: float) -> PlanOutcome:
     robot = report.problem.robot
     info = {"profile": "robot", "unknown": report.problem.safety.unknown, "unsafe_rule": "clearance < threshold",
             "unsafe_threshold_m": robot.margin_m, "footprint": robot.describe_footprint(),
-            "smoothed_min_clearance_m": None, "footprint_clear": report.footprint_clear}
+            "smoothed_min_clearance_m": report.smoothed_min_clearance_m, "footprint_clear": report.footprint_clear}
     rows: list[tuple[str, str]] = [("Footprint", f"{robot.describe_footprint()}, heading-aware lattice")]
     rows += [("Note", n) for n in report.notes]
     if not op.success:
@@ -286,6 +286,7 @@ def _oriented_outcome(base: dict, report: Any, t0: float) -> PlanOutcome:
     nodes = poses[op.unsafe, :2] if op.unsafe.any() else np.zeros((0, 2))
     return PlanOutcome(
         **base, elapsed_s=time.perf_counter() - t0, result=out, raw_path_m=np.asarray(out.path_m),
+        smoothed_m=None if report.curve_m is None else np.asarray(report.curve_m, np.float64),
         final_path_m=poses[:, :2].copy(), final_yaw_rad=poses[:, 2].copy(), unsafe_nodes_m=nodes,
         extra_rows=tuple(rows), robot=robot, safety=info, final_metrics=report.metrics,
         footprint_path_m=poses[:, :2].copy(), footprint_clearance_m=np.asarray(op.clearance_m, np.float64),

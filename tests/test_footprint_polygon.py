@@ -357,9 +357,10 @@ def oracle_pose_clearance(grid, robot: RobotParams, pose_m, *, pad: float = 0.0)
 
 
 def assert_path_clear(report, *, motions: bool = True):
-    """Every pose of the plan is clear by the oracle; with ``motions``, every motion too: samples at
-    most half a cell apart in body-point displacement keep more than a quarter cell (so nothing in
-    between can touch), or, where the lattice's own sweep step is tighter, the same test at it."""
+    """Every pose of the plan is clear by the oracle; with ``motions``, every motion too (position
+    and heading linear between poses, no body point moving more than ``D``): either both ends keep
+    more than ``D / 2`` (nothing between can come closer than their minimum less ``D / 2``), or
+    samples at most the lattice's sweep step apart keep more than half the step."""
     g, rb = report.oriented.model.map_grid, report.problem.robot
     q = report.poses_m
     assert len(q) >= 1
@@ -370,6 +371,11 @@ def assert_path_clear(report, *, motions: bool = True):
     step = report.problem.params.lattice.sweep_step_cells * g.resolution
     r = rb.circumscribed_radius_m
     for a, b in zip(q[:-1], q[1:]):
+        turn = abs((b[2] - a[2] + math.pi) % (2 * math.pi) - math.pi)
+        half = 0.5 * (math.hypot(b[0] - a[0], b[1] - a[1]) + r * turn)
+        pad = half / g.resolution + 1e-6
+        if min(oracle_pose_clearance(g, rb, a, pad=pad), oracle_pose_clearance(g, rb, b, pad=pad)) * g.resolution > half:
+            continue
         for p in motion_samples(*a, *b, r_circ=r, step=step):
             assert oracle_pose_clearance(g, rb, p, pad=0.5 * step / g.resolution + 1e-9) * g.resolution > 0.5 * step
 
@@ -620,3 +626,33 @@ def test_the_lattice_search_stops_at_its_expansion_limit():
     assert full.success and full.expanded > 20
     cut = plan_lattice(grid, s, g, footprint=CARRIER.footprint, margin_m=0.1, params=LatticeParams(max_expansions=20))
     assert not cut.success and cut.expanded == 20 and "lattice.max_expansions" in cut.reason
+
+
+def test_the_pipeline_keeps_the_b_spline_only_where_the_rectangle_along_it_checks_out():
+    import core
+    from core.safety.oriented import footprint_endpoints
+
+    grid = core.load_map("tunnel:5")
+    s, g = footprint_endpoints(grid, robot=CARRIER)
+    rep = core.plan(grid, s, g, robot=CARRIER, planner="pipeline")
+    assert rep.success and rep.curve_m is not None and any("curve is kept" in n for n in rep.notes)
+    assert [st.name for st in rep.stages] == ["lattice", "bspline"]
+    q = rep.poses_m
+    assert np.allclose(q[:, :2], rep.curve_m)
+    # the heading is the curve's tangent: the direction to the next sample, up to the sampling
+    d = np.diff(q[:, :2], axis=0)
+    travel = np.arctan2(d[:, 1], d[:, 0])
+    assert np.median(np.abs(np.angle(np.exp(1j * (travel - q[:-1, 2]))))) < 0.05
+    assert rep.footprint_clear and rep.smoothed_min_clearance_m >= min(CARRIER.margin_m, rep.min_clearance_m) - 1e-9
+    assert_path_clear(rep)
+    d = rep.to_dict()
+    assert d["smoothed_m"] is not None and len(d["poses_m"]) == len(rep.curve_m) and d["lattice"]["smoothed"]
+    # the bend's curve would cut closer than the lattice path: the lattice path stays, with the reason
+    grid, s, g = bend_roadway()
+    rep = core.plan(grid, s, g, robot=CARRIER, planner="pipeline")
+    assert rep.success and rep.curve_m is None and any("curve is not kept" in n for n in rep.notes)
+    assert len(rep.poses_m) == len(rep.oriented.lattice.cells)
+    # no smoothing without the mode's B-spline
+    rep = core.plan(core.Problem(grid, s, g, robot=CARRIER, planner="pipeline",
+                                 params=core.PipelineParams(mode="adaptive+q")))
+    assert rep.curve_m is None and not any("B-spline" in n for n in rep.notes)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,14 +35,18 @@ from ..planners.lattice import LatticeParams, LatticeResult, _row_sums, border_f
 from ..planners.lattice import plan_lattice
 from ..results import PlanResult, SearchTrace
 from ..robot import RobotParams
+from .bspline import BSplineParams, SmoothResult, smooth_bspline
 from .profile import SafetyModel, SafetyParams, default_endpoints, safety_model
 
 __all__ = ["OrientedPlan", "plan_oriented", "disc_model", "check_footprint_endpoint", "footprint_endpoints",
-           "footprint_headings", "PIPELINE_NOTE"]
+           "footprint_headings", "PIPELINE_NOTE", "SMOOTH_KEPT", "SMOOTH_DROPPED"]
 
-PIPELINE_NOTE = ("the Q-learning repair and the B-spline model a disc robot, so with a rectangular footprint the "
-                 "pipeline returns the heading-aware lattice path unsmoothed (every pose checked for the polygon)")
+PIPELINE_NOTE = ("the Q-learning repair models a disc robot, so with a rectangular footprint the pipeline starts "
+                 "from the heading-aware lattice path and skips it")
 """What a pipeline plan for a rectangular footprint says about its stages."""
+SMOOTH_KEPT = ("the B-spline curve is kept: the rectangle heading along its tangent touches no obstacle (exact "
+               "check) and comes no closer to one than the lattice path does (or keeps the margin)")
+SMOOTH_DROPPED = "the B-spline curve is not kept ({why}): the robot follows the lattice path"
 
 
 def _inscribed_disc(robot: RobotParams) -> RobotParams:
@@ -144,7 +149,9 @@ class OrientedPlan:
     """The inscribed disc's model (the resolved map the figures are measured on)."""
     robot: RobotParams
     poses_m: np.ndarray
-    """``(M, 3)`` ``[x_m, y_m, yaw_rad]`` of every pose, grid frame (in-place turns included)."""
+    """``(M, 3)`` ``[x_m, y_m, yaw_rad]`` of every pose the robot follows, grid frame: the kept
+    B-spline curve's samples with the tangent heading, else the lattice's poses (in-place turns
+    included)."""
     clearance_m: np.ndarray
     """``(M,)`` exact clearance [m] of the footprint at each pose, capped at ``margin_m`` + 2 cells."""
     min_clearance_m: float
@@ -156,6 +163,14 @@ class OrientedPlan:
     motion_samples: int
     """How many poses the motion check measured."""
     notes: tuple[str, ...] = ()
+    smooth: SmoothResult | None = None
+    """The B-spline curve the robot follows (the pipeline, when the polygon along it checks out)."""
+    lattice_min_clearance_m: float = math.inf
+    """The smallest exact clearance [m] of the footprint over the lattice's own poses."""
+    lattice_unsafe: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, bool))
+    """``(len(lattice.cells),)`` bool: the lattice's poses closer than the margin."""
+    smooth_time_s: float = 0.0
+    """Wall time [s] of the B-spline and its check (0 without one)."""
 
     @property
     def success(self) -> bool:
@@ -186,11 +201,37 @@ def _exact_min(grid: GridMap, robot: RobotParams, poses: np.ndarray, capped: np.
     return best
 
 
+@dataclass(frozen=True)
+class _Measured:
+    clearance: np.ndarray
+    minimum: float
+    unsafe: np.ndarray
+    clear: bool
+    samples: int
+
+
+def _measure(grid: GridMap, robot: RobotParams, poses: np.ndarray, step: float) -> _Measured:
+    """The exact figures of the footprint along ``poses`` (grid frame): clearance at each (capped
+    a little above the margin), its exact minimum, the unsafe poses and the motion check."""
+    fp = robot.footprint
+    assert fp is not None
+    cap = robot.margin_m + 2.0 * grid.resolution  # enough to tell unsafe poses; the minimum is made exact below
+    clear = poses_clearance_m(grid, fp, poses, cap_m=cap)
+    lows, n = motion_clearance_m(grid, fp, poses, step_m=step, cap_m=step)
+    ok = bool(len(lows) == 0 or float(lows.min()) > 0.0) and bool(np.all(clear > 0.0))
+    return _Measured(clear, _exact_min(grid, robot, poses, clear, cap), clear < robot.margin_m - 1e-9, ok, int(n))
+
+
 def plan_oriented(grid: GridMap, start, goal, *, robot: RobotParams, safety: SafetyParams = SafetyParams(),
-                  params: LatticeParams = LatticeParams(), notes: tuple[str, ...] = ()) -> OrientedPlan:
+                  params: LatticeParams = LatticeParams(), notes: tuple[str, ...] = (),
+                  smooth: BSplineParams | None = None) -> OrientedPlan:
     """Plan ``start`` -> ``goal`` (cells) for the rectangular footprint of ``robot`` and measure it
-    (see the module doc). Raises the named :class:`~core.errors.PlanningError` for a start or goal
-    where the footprint fits at no heading; no path is a failed plan with its reason."""
+    (see the module doc). With ``smooth`` (the pipeline's B-spline), the lattice path is smoothed
+    (:func:`core.safety.bspline.smooth_bspline`, keeping the inscribed disc's radius + margin) and
+    the curve kept only when the rectangle heading along its tangent is proven clear along all of
+    it and keeps at least ``min(margin, the lattice path's clearance)``; a path with turns in place
+    stays the lattice path. Raises the named :class:`~core.errors.PlanningError` for a start or
+    goal where the footprint fits at no heading; no path is a failed plan with its reason."""
     fp = robot.footprint
     if fp is None:
         raise ValueError("plan_oriented needs a robot with a rectangular footprint (length_m and width_m)")
@@ -209,16 +250,33 @@ def plan_oriented(grid: GridMap, start, goal, *, robot: RobotParams, safety: Saf
                             clearance_m=np.zeros(0), min_clearance_m=math.inf, unsafe=np.zeros(0, bool),
                             footprint_clear=False, motion_samples=0, notes=notes)
     poses = np.concatenate([mg.cell_to_world(lat.cells), lat.yaw_rad[:, None]], axis=1)
-    cap = robot.margin_m + 2.0 * mg.resolution  # enough to tell unsafe poses; the minimum is made exact below
-    clear = poses_clearance_m(mg, fp, poses, cap_m=cap)
-    exact_min = _exact_min(mg, robot, poses, clear, cap)
-    unsafe = clear < robot.margin_m - 1e-9
     step = params.sweep_step_cells * mg.resolution
-    lows, n = motion_clearance_m(mg, fp, poses, step_m=step, cap_m=step)
-    ok = bool(len(lows) == 0 or float(lows.min()) > 0.0) and bool(np.all(clear > 0.0))
-    metrics = dataclasses.replace(pr.metrics, min_clearance_m=exact_min, min_clearance_cells=exact_min / mg.resolution,
-                                  unsafe_nodes=int(np.count_nonzero(unsafe)))
+    m = _measure(mg, robot, poses, step)
+    metrics = dataclasses.replace(pr.metrics, min_clearance_m=m.minimum, min_clearance_cells=m.minimum / mg.resolution,
+                                  unsafe_nodes=int(np.count_nonzero(m.unsafe)))
     pr = dataclasses.replace(pr, metrics=metrics)
-    return OrientedPlan(lattice=lat, result=pr, model=model, robot=robot, poses_m=poses, clearance_m=clear,
-                        min_clearance_m=exact_min, unsafe=unsafe, footprint_clear=ok, motion_samples=int(n),
-                        notes=notes)
+    follow, sm = m, None
+    t_sm = time.perf_counter()
+    if smooth is not None:
+        why = ""
+        if lat.in_place.any():
+            why = "the lattice path turns in place, which a curve's tangent cannot"
+        elif len(cells) < 3:
+            why = "the path is too short to smooth"
+        else:
+            bs = dataclasses.replace(smooth, robot_radius_m=fp.inscribed_radius_m, margin_m=robot.margin_m)
+            cand = smooth_bspline(cells, mg, params=bs, workers=1)
+            cposes = np.concatenate([np.asarray(cand.points_m, np.float64),
+                                     np.asarray(cand.heading_rad, np.float64)[:, None]], axis=1)
+            mc = _measure(mg, robot, cposes, step)
+            if not mc.clear:
+                why = "the rectangle along it would touch an obstacle"
+            elif mc.minimum < min(robot.margin_m, m.minimum) - 1e-9:
+                why = f"it comes closer to an obstacle ({mc.minimum:.3f} m) than the lattice path does"
+            else:
+                follow, sm, poses = mc, cand, cposes
+        notes = notes + ((SMOOTH_KEPT,) if sm is not None else (SMOOTH_DROPPED.format(why=why),))
+    return OrientedPlan(lattice=lat, result=pr, model=model, robot=robot, poses_m=poses, clearance_m=follow.clearance,
+                        min_clearance_m=follow.minimum, unsafe=follow.unsafe, footprint_clear=follow.clear,
+                        motion_samples=follow.samples, notes=notes, smooth=sm, lattice_min_clearance_m=m.minimum,
+                        lattice_unsafe=m.unsafe, smooth_time_s=time.perf_counter() - t_sm if smooth is not None else 0.0)
