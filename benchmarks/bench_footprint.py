@@ -38,10 +38,10 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 import core  # noqa: E402
-from core.clearance.polygon import poses_clearance_m  # noqa: E402
-from core.errors import PlanningError  # noqa: E402
-from core.robot import RobotParams  # noqa: E402
-from core.safety.oriented import footprint_endpoints, footprint_headings  # noqa: E402
+from spraypath.core.clearance.polygon import poses_clearance_m  # noqa: E402
+from spraypath.core.errors import PlanningError  # noqa: E402
+from spraypath.core.robot import RobotParams  # noqa: E402
+from spraypath.core.safety.oriented import footprint_endpoints, footprint_headings  # noqa: E402
 
 BUNDLED = ("preset:arena", "preset:maze-128-128-2", "preset:depot", "preset:tb3_sandbox", "tunnel:7")
 ROS = ("depot.yaml", "tb3_sandbox.yaml", "warehouse.yaml")

@@ -24,14 +24,14 @@ from typing import Any, Callable
 
 import numpy as np
 
-from core.grid import Cell, GridMap
-from core.results import PlanMetrics, PlanResult
-from core.robot import RobotParams
-from core.api import Problem
-from core.planners.registry import PlannerEntry, planner_registry
-from core.api import plan as core_plan
-from core.safety.pipeline import PipelineParams
-from core.safety.profile import SafetyModel, SafetyParams
+from spraypath.core.grid import Cell, GridMap
+from spraypath.core.results import PlanMetrics, PlanResult
+from spraypath.core.robot import RobotParams
+from spraypath.core.api import Problem
+from spraypath.core.planners.registry import PlannerEntry, planner_registry
+from spraypath.core.api import plan as core_plan
+from spraypath.core.safety.pipeline import PipelineParams
+from spraypath.core.safety.profile import SafetyModel, SafetyParams
 
 __all__ = [
     "planner_choices",
@@ -203,7 +203,7 @@ def footprint_samples(grid: GridMap, points_m: np.ndarray, *, max_points: int = 
 def _safety_outcome(model: SafetyModel, cells: np.ndarray, line_m: np.ndarray | None, info: dict) -> dict[str, Any]:
     """The ``safety`` dict (the core's: ``info``), the final cell path's metrics and the footprint
     samples of one plan."""
-    from core.safety.profile import profile_metrics
+    from spraypath.core.safety.profile import profile_metrics
 
     p = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     line = model.map_grid.cell_to_world(p) if line_m is None or len(line_m) < 2 else np.asarray(line_m, np.float64)
@@ -429,7 +429,7 @@ def metrics_rows(outcome: PlanOutcome) -> list[tuple[str, str]]:
 def _warm_up() -> None:
     """Compile every planner's and the pipeline's kernels (:func:`core.warmup.warmup`, the one
     warm-up path) so they exist before a fork."""
-    from core.warmup import warmup
+    from spraypath.core.warmup import warmup
 
     warmup("planners", "pipeline")
 
@@ -493,7 +493,7 @@ def _context() -> Any:
     (``_warm_up``), then forks each planning child from that state."""
     if "forkserver" in mp.get_all_start_methods():
         ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["studio._plan_child"])
+        ctx.set_forkserver_preload(["spraypath.studio._plan_child"])
         return ctx
     return mp.get_context("spawn")
 

@@ -44,10 +44,10 @@ from typing import TYPE_CHECKING, Any, Callable, Iterable
 
 import numpy as np
 
-from core.errors import PlanningError
-from core.grid import Cell, GridMap
-from core.robot import RobotParams
-from core.safety.profile import SafetyModel, SafetyParams, safety_model
+from spraypath.core.errors import PlanningError
+from spraypath.core.grid import Cell, GridMap
+from spraypath.core.robot import RobotParams
+from spraypath.core.safety.profile import SafetyModel, SafetyParams, safety_model
 
 if TYPE_CHECKING:  # the runtime handles studio.app sets; this module never imports viser or the app
     from viser import ClientHandle, GuiApi
@@ -208,8 +208,8 @@ def default_endpoints(grid: GridMap, *, robot: RobotParams | None = None) -> tup
 
 
 def _from_core(grid: GridMap, robot: RobotParams) -> tuple[Cell, Cell] | None:
-    from core.safety.oriented import footprint_endpoints
-    from core.safety.profile import default_endpoints as core_default_endpoints
+    from spraypath.core.safety.oriented import footprint_endpoints
+    from spraypath.core.safety.profile import default_endpoints as core_default_endpoints
 
     try:
         s, g = footprint_endpoints(grid, robot=robot) if robot.footprint is not None else core_default_endpoints(
@@ -574,7 +574,7 @@ class Session:
         robot, its inscribed disc's (:func:`core.safety.oriented.disc_model`)."""
         g = self.grid if grid is None else grid
         if self.robot.footprint is not None and self.safety.profile == "robot":
-            from core.safety.oriented import disc_model
+            from spraypath.core.safety.oriented import disc_model
 
             return disc_model(g, robot=self.robot, safety=self.safety)
         return safety_model(g, safety=self.safety, robot=self.robot)
@@ -586,7 +586,7 @@ class Session:
         m = self.safety_model()
         on = self.grid if self.safety.unknown == "obstacle" else m.map_grid
         if self.robot.footprint is not None and self.safety.profile == "robot":
-            from core.safety.oriented import check_footprint_endpoint
+            from spraypath.core.safety.oriented import check_footprint_endpoint
 
             return check_footprint_endpoint(m, self.robot, cell, name=which, grid=on)
         return m.check_endpoint(cell, name=which, grid=on)

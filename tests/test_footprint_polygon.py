@@ -17,11 +17,11 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from core.clearance.polygon import (motion_samples, padded_row_sums, polygon_box_distance, polygon_clearance_cells,
+from spraypath.core.clearance.polygon import (motion_samples, padded_row_sums, polygon_box_distance, polygon_clearance_cells,
                                     spans_hit, sweep_spans)
-from core.clearance.squares import square_clearance_cells
-from core.footprint import Footprint, check_convex_polygon
-from core.robot import RobotParams
+from spraypath.core.clearance.squares import square_clearance_cells
+from spraypath.core.footprint import Footprint, check_convex_polygon
+from spraypath.core.robot import RobotParams
 
 # ------------------------------------------------------------------------------------------ oracle
 
@@ -319,7 +319,7 @@ def bend_roadway(width_m: float = 1.7, res: float = 0.1, turn_deg: float = 60.0,
                  room_m: float = 3.2):
     """Two 3.2 m rooms joined by a roadway ``width_m`` wide (wall to wall) that bends by
     ``turn_deg`` halfway: ``(grid, start, goal)``, start and goal at the rooms' centres."""
-    from core.grid import GridMap
+    from spraypath.core.grid import GridMap
 
     ys, xs = np.mgrid[0:140, 0:200]
     px, py = (xs + 0.5) * res, (ys + 0.5) * res
@@ -384,7 +384,7 @@ def test_the_bend_needs_the_polygon():
     """A roadway 1.7 m wide with a 60 degree bend, between the carrier's width (1 m) and its
     circumscribed diameter (2.24 m): the covering disc has no path, the polygon planner has one,
     and every pose and every motion of it is clear by the oracle."""
-    import core
+    from spraypath import core
 
     grid, s, g = bend_roadway()
     covering = core.plan(grid, s, g, robot=RobotParams(radius_m=CARRIER.circumscribed_radius_m))
@@ -401,8 +401,8 @@ def test_the_bend_needs_the_polygon():
 def test_the_inscribed_disc_lets_the_corners_hit_the_rib():
     """The inscribed disc (0.5 m) finds a path through the same bend, but the carrier following it
     (heading along the path) meets the rib: why the polygon is planned, not the disc."""
-    import core
-    from core.headings import path_yaws_rad
+    from spraypath import core
+    from spraypath.core.headings import path_yaws_rad
 
     grid, s, g = bend_roadway()
     disc = core.plan(grid, s, g, robot=RobotParams(radius_m=CARRIER.inscribed_radius_m), planner="pipeline")
@@ -432,7 +432,7 @@ def _check_lattice_moves(lat, grid, robot):
 
 
 def test_moves_keep_the_heading_within_half_a_bin_of_travel():
-    import core
+    from spraypath import core
 
     grid, s, g = bend_roadway()
     rep = core.plan(grid, s, g, robot=CARRIER)
@@ -444,8 +444,8 @@ def test_turning_in_place_only_where_the_circumscribed_disc_is_clear():
     """Facing away from the goal: in an open room the carrier turns round in place (free here),
     in a dead-end drift 1.4 m wide it cannot turn round at all (no in-place turn: the 2.24 m disc
     does not fit; no reversing), so there is no path."""
-    from core.grid import GridMap
-    from core.planners.lattice import LatticeParams, plan_lattice
+    from spraypath.core.grid import GridMap
+    from spraypath.core.planners.lattice import LatticeParams, plan_lattice
 
     free_turns = LatticeParams(turn_cost_m_per_rad=0.0, turn_in_place_cost_m_per_rad=0.0)
     occ = np.ones((60, 60), bool)
@@ -466,7 +466,7 @@ def test_turning_in_place_only_where_the_circumscribed_disc_is_clear():
 
 
 def test_paths_on_other_maps_are_clear_pose_by_pose():
-    import core
+    from spraypath import core
 
     small = RobotParams(length_m=1.2, width_m=0.6, offset_m=-0.2, margin_m=0.05)
     for spec, robot in (("tunnel:3", small), ("tunnel:11", CARRIER), ("preset:arena", RobotParams(
@@ -480,8 +480,8 @@ def test_paths_on_other_maps_are_clear_pose_by_pose():
 
 
 def test_a_start_without_room_and_the_paper_profile_are_refused():
-    import core
-    from core.errors import StartFootprintBlocked
+    from spraypath import core
+    from spraypath.core.errors import StartFootprintBlocked
 
     grid, s, g = bend_roadway()
     with pytest.raises(StartFootprintBlocked, match=r"fits there at no heading"):
@@ -493,8 +493,8 @@ def test_a_start_without_room_and_the_paper_profile_are_refused():
 
 
 def test_plan_out_poses_are_in_the_map_frame_with_the_robots_heading():
-    import core
-    from core.grid import GridMap
+    from spraypath import core
+    from spraypath.core.grid import GridMap
 
     grid, s, g = bend_roadway()
     yaw0 = 0.7
@@ -516,7 +516,7 @@ def test_plan_out_poses_are_in_the_map_frame_with_the_robots_heading():
 
 
 def test_exports_write_the_given_heading():
-    from core.export import path_to_csv, path_to_json, path_to_ros_yaml
+    from spraypath.core.export import path_to_csv, path_to_json, path_to_ros_yaml
 
     pts = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0]])
     yaw = np.array([0.1, 0.2, 1.2])  # the last one turns in place
@@ -534,7 +534,7 @@ def test_exports_write_the_given_heading():
 
 
 def test_cli_takes_the_rectangle_and_refuses_bad_ones(tmp_path, capsys):
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     out = tmp_path / "plan.json"
     assert main(["plan", "tunnel:11", "--robot-length", "2.0", "--robot-width", "1.0", "--out", str(out)]) == 0
@@ -556,8 +556,8 @@ def test_cli_takes_the_rectangle_and_refuses_bad_ones(tmp_path, capsys):
 
 # ------------------------------------------------------------------------------------------ the studio
 def test_studio_plans_a_rectangle_and_draws_its_oriented_footprint():
-    from studio.plan_service import PlanRequest, metrics_rows, run_plan
-    from studio.scene.layers import footprint_poses_rgba
+    from spraypath.studio.plan_service import PlanRequest, metrics_rows, run_plan
+    from spraypath.studio.scene.layers import footprint_poses_rgba
 
     grid, s, g = bend_roadway()
     out = run_plan(PlanRequest("pipeline", grid, s, g, robot=CARRIER))
@@ -586,9 +586,9 @@ def test_studio_plans_a_rectangle_and_draws_its_oriented_footprint():
 def test_studio_robot_section_switches_to_a_rectangle_and_exports_its_heading():
     from test_studio_robot import CaptureWorker, FakeGui, session_for
 
-    from studio.panels import export as export_panel
-    from studio.panels import plan as plan_panel
-    from studio.plan_service import run_plan
+    from spraypath.studio.panels import export as export_panel
+    from spraypath.studio.panels import plan as plan_panel
+    from spraypath.studio.plan_service import run_plan
 
     grid, s, g = bend_roadway()
     sess = session_for(grid, s, g)
@@ -619,7 +619,7 @@ def test_studio_robot_section_switches_to_a_rectangle_and_exports_its_heading():
 
 
 def test_the_lattice_search_stops_at_its_expansion_limit():
-    from core.planners.lattice import LatticeParams, plan_lattice
+    from spraypath.core.planners.lattice import LatticeParams, plan_lattice
 
     grid, s, g = bend_roadway()
     full = plan_lattice(grid, s, g, footprint=CARRIER.footprint, margin_m=0.1)
@@ -629,8 +629,8 @@ def test_the_lattice_search_stops_at_its_expansion_limit():
 
 
 def test_the_pipeline_keeps_the_b_spline_only_where_the_rectangle_along_it_checks_out():
-    import core
-    from core.safety.oriented import footprint_endpoints
+    from spraypath import core
+    from spraypath.core.safety.oriented import footprint_endpoints
 
     grid = core.load_map("tunnel:5")
     s, g = footprint_endpoints(grid, robot=CARRIER)

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-import core
-from core import _numba_cache
+from spraypath import core
+from spraypath.core import _numba_cache
 
 PKG = Path(core.__file__).resolve().parent  # the core package as imported (installed or in the tree)
 
@@ -28,8 +28,8 @@ PKG = Path(core.__file__).resolve().parent  # the core package as imported (inst
 PROBE = textwrap.dedent(
     """
     import json, numpy as np
-    from core.safety import _qkernels as k
-    from core.safety.qlearning import MOVES
+    from spraypath.core.safety import _qkernels as k
+    from spraypath.core.safety.qlearning import MOVES
     blocked = np.zeros((5, 5), np.bool_)
     blocked[2, 3] = True          # the cell east of the window's centre
     clear = np.ones((5, 5))

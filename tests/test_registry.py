@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.grid import GridMap
-from core.planners import PLANNERS, plan, planner_entry, planner_names, planner_registry
-from core.safety import PipelineParams, run_pipeline
+from spraypath.core.grid import GridMap
+from spraypath.core.planners import PLANNERS, plan, planner_entry, planner_names, planner_registry
+from spraypath.core.safety import PipelineParams, run_pipeline
 
 
 S, G = (8, 15), (32, 15)
@@ -64,8 +64,8 @@ def test_pipeline_path_m_is_the_smoothed_curve_or_the_final_cells():
 
 def test_the_pipeline_registers_itself_and_a_planner_of_a_higher_layer_can_be_added(monkeypatch):
     """core.planners does not import core.safety: the pipeline module registers its entry."""
-    from core.planners import registry
-    from core.safety import pipeline
+    from spraypath.core.planners import registry
+    from spraypath.core.safety import pipeline
 
     assert planner_registry()[0].run is pipeline.run_pipeline
     monkeypatch.setattr(registry, "_REGISTERED", list(registry._REGISTERED))

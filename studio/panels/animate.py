@@ -37,7 +37,7 @@ if TYPE_CHECKING:
                        GuiMarkdownHandle, GuiNumberHandle, GuiSliderHandle, GuiUplotHandle, PointCloudHandle)
     from viser._gui_handles import GuiProgressBarHandle
 
-    from core.control.simulate import Event
+    from spraypath.core.control.simulate import Event
 
     from ..anim.draw import Drawer
     from ..anim.frames import Frames, StageFrame, StageFrames
@@ -275,7 +275,7 @@ class AnimatePanel:
             planner_params = s.params_for(choice.params_cls if choice else None)
             from dataclasses import replace as _replace
 
-            from core.safety import PipelineParams
+            from spraypath.core.safety import PipelineParams
 
             # the Plan tab's Robot section owns the footprint and the safety profile
             robot, safety = s.robot, s.safety

@@ -35,8 +35,8 @@ if TYPE_CHECKING:
                        GuiMarkdownHandle, GuiNumberHandle, LineSegmentsHandle)
     from viser._gui_handles import GuiProgressBarHandle
 
-    from core.control.scenario import TrackingRun
-    from core.grid import GridMap
+    from spraypath.core.control.scenario import TrackingRun
+    from spraypath.core.grid import GridMap
 
     from ..plan_service import PlanOutcome
     from ..session import Session
@@ -253,7 +253,7 @@ class ComparePanel:
 
     def show_conditions(self, grid: GridMap, runs: tuple[tuple[str, TrackingRun], ...]) -> None:
         """Draw both driven trajectories (and the pedestrians' tracks) and fill the measures table."""
-        from core.control.tracking_metrics import measure_run
+        from spraypath.core.control.tracking_metrics import measure_run
 
         with self.lock:
             for n in self.cond_nodes:

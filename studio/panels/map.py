@@ -16,7 +16,7 @@ if TYPE_CHECKING:
     from viser import (GuiButtonHandle, GuiDropdownHandle, GuiEvent, GuiMarkdownHandle, GuiNumberHandle, GuiSliderHandle,
                        GuiUploadButtonHandle)
 
-    from core.grid import GridMap
+    from spraypath.core.grid import GridMap
 
     from ..session import MapState, Session
 
@@ -33,7 +33,7 @@ obstacle to move it. Plain drag elsewhere orbits, right drag pans, wheel zooms.
 
 
 def _load_spec(session: Session, spec: str, label: str) -> None:
-    from core.io import load_map
+    from spraypath.core.io import load_map
 
     client = session.client
     note = client.add_notification("Loading map", spec, loading=True, with_close_button=False) if client else None
@@ -226,7 +226,7 @@ def build(session: Session) -> MapHandles:
             _load_spec(session, spec, spec)
 
         gui.add_divider()
-        from core.io import list_presets
+        from spraypath.core.io import list_presets
 
         presets = list_presets()
         pre: GuiDropdownHandle[str] | None = None

@@ -54,7 +54,7 @@ def metrics_html(outcome: PlanOutcome | None) -> str:
 
 def _mode_choices() -> dict[str, tuple]:
     """The pipeline's ``mode`` is a string naming one of its ablations: offer them as a dropdown."""
-    from core.safety.pipeline import MODES
+    from spraypath.core.safety.pipeline import MODES
 
     return {"mode": tuple(MODES)}
 
@@ -115,8 +115,8 @@ def _robot_section(session: Session, err: GuiMarkdownHandle) -> _RobotSection:
     An edit re-plans (with re-plan on edit on); a bad value shows the core's message."""
     from dataclasses import replace
 
-    from core.robot import RobotParams
-    from core.safety.profile import SAFETY_PROFILES, UNKNOWN_POLICIES, SafetyParams
+    from spraypath.core.robot import RobotParams
+    from spraypath.core.safety.profile import SAFETY_PROFILES, UNKNOWN_POLICIES, SafetyParams
 
     gui = session.gui
     assert gui is not None, "panels are built for a live tab (session.gui set)"

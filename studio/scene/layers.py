@@ -33,7 +33,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from core.grid import GridMap
+from spraypath.core.grid import GridMap
 
 from . import overlays as ov
 from .camera import auto_wall_height_m, marker_size_m
@@ -67,7 +67,7 @@ def footprint_poses_rgba(poses_m: np.ndarray, clearance_m: np.ndarray, footprint
     floor texture, as :func:`footprint_rgba`: the union of the oriented polygon at every pose
     (:func:`core.clearance.polygon.polygons_raster`), red (:data:`FOOTPRINT_UNSAFE_RGB`) where a pose
     whose polygon keeps less than ``margin_m`` (``clearance_m[i]``) covers the pixel."""
-    from core.clearance.polygon import polygons_raster
+    from spraypath.core.clearance.polygon import polygons_raster
 
     q = np.ascontiguousarray(np.asarray(poses_m, dtype=np.float64).reshape(-1, 3))
     c = np.asarray(clearance_m, dtype=np.float64).reshape(-1)
