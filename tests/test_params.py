@@ -17,6 +17,7 @@ from spraypath.core.control.tracking_metrics import OscillationParams
 from spraypath.core.generators import TunnelParams
 from spraypath.core.params import ParamSpec, check_number, param_specs, validate_params
 from spraypath.core.planners import AdaptiveAStarParams, AStarParams
+from spraypath.core.planners.lattice import LatticeParams
 from spraypath.core.robot import RobotParams
 from spraypath.core.safety import BSplineParams, PipelineParams, QLearningParams
 from spraypath.core.safety.profile import SafetyParams
@@ -28,7 +29,7 @@ CORE = Path(__file__).resolve().parent.parent / "core"
 
 CLASSES = [GridParams, ThicknessParams, RobotParams, QLearningParams, SafetyParams, PipelineParams, BSplineParams, SprayParams, OscillationParams,
            SimParams, ScenarioParams, DwaParams, RecoveryParams, TunnelParams, AStarParams, AdaptiveAStarParams,
-           PoseNoise, Actuation, RangeSensing, Pedestrians, Disturbances]
+           PoseNoise, Actuation, RangeSensing, Pedestrians, Disturbances, LatticeParams]
 
 
 def _params_classes_in_core() -> set[str]:
