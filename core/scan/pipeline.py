@@ -22,6 +22,7 @@ import numpy as np
 from ..grid import GridMap
 from ..spray.params import SprayParams
 from ..spray.plan import SprayPlan
+from ..spray.report import json_clean
 from .coverage import ScanCoverage, scan_coverage, scan_stations
 from .errors import ScanFormatError
 from .frame import RoadwayFrame, roadway_frame
@@ -149,7 +150,7 @@ class ScanSpray:
                      "unknown_fraction": self.prepared.grid.unknown_fraction},
             "params": cov.params.to_dict(),
         }
-        return _clean(out)
+        return json_clean(out)
 
     def stations_csv(self) -> str:
         """One row per station: position, heading, faces, area, fill, layer, volume, time, material."""
@@ -165,16 +166,6 @@ class ScanSpray:
                         f"{s['area_m2']:.4f}", f"{s['fill_m3']:.5f}", f"{s['layer_m3']:.5f}", f"{s['volume_m3']:.5f}",
                         f"{s['spray_s']:.2f}", f"{s['material_m3']:.5f}", *(f"{v:.4f}" for v in s["aim_m"])])
         return buf.getvalue()
-
-
-def _clean(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
-    return v
 
 
 def spray_scan(prepared: PreparedScan, *, design: DesignProfile | None = None, params: SprayParams = SprayParams(),

@@ -12,17 +12,20 @@ import numpy as np
 from .coverage import CoverageResult
 from .plan import PassResult, SprayPlan
 
-__all__ = ["spray_report", "stations_csv", "route_figures"]
+__all__ = ["spray_report", "stations_csv", "route_figures", "json_clean"]
 
 
-def _clean(v: Any) -> Any:
+def json_clean(v: Any) -> Any:
+    """``v`` with every non-finite float (NaN, inf) as None, through dicts, lists and tuples: JSON
+    has no NaN."""
     if isinstance(v, float) and not math.isfinite(v):
         return None
     if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
+        return {k: json_clean(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
+        return [json_clean(x) for x in v]
     return v
+
 
 
 def route_figures(cov: CoverageResult, plan: SprayPlan) -> dict:
@@ -79,7 +82,7 @@ def spray_report(cov: CoverageResult, plan: SprayPlan, *, route: str = "transit"
         }
     if extra:
         out.update(extra)
-    return _clean(out)
+    return json_clean(out)
 
 
 def _path_of(cov: CoverageResult) -> np.ndarray:
