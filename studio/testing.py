@@ -41,15 +41,17 @@ def sleeping_plan(req: Any) -> None:
     time.sleep(float(req.params or 60.0))
 
 
-def spinning_plan(req: Any, progress: Any = None) -> None:
-    """A planner for tests that does not end by itself and keeps a core busy. With
-    ``$SPRAYPATH_TEST_PID_DIR`` set it first writes an empty file named by its process id there, so
+def spinning_plan(req: Any, progress: Any = None, *, pid_dir: str | None = None) -> None:
+    """A planner for tests that does not end by itself and keeps a core busy. With ``pid_dir`` (or
+    ``$SPRAYPATH_TEST_PID_DIR``) it first writes an empty file named by its process id there, so
     a test can tell the computation runs and see when its process is gone; it returns once a file
-    ``stop`` appears there (so a run on a thread, which nothing can kill, ends with the test)."""
+    ``stop`` appears there (so a run on a thread, which nothing can kill, ends with the test).
+    Pass ``pid_dir`` (``functools.partial``) to a child from a forkserver: the forkserver's
+    environment is the one it started with, not the test's."""
     import os
     from pathlib import Path
 
-    d = os.environ.get("SPRAYPATH_TEST_PID_DIR")
+    d = pid_dir or os.environ.get("SPRAYPATH_TEST_PID_DIR")
     if d:
         (Path(d) / str(os.getpid())).write_text("")
     x, n = 0, 0

@@ -4,6 +4,7 @@ stoppable (Cancel, SIGTERM), and the edit thread's ray walk ends within the map 
 from __future__ import annotations
 
 import math
+import functools
 import os
 import random
 import signal
@@ -201,8 +202,11 @@ def test_cancel_in_the_studio_kills_the_planning_computation_and_drops_its_resul
     from spraypath.studio.testing import spinning_plan
 
     real = planning.start_child
-    monkeypatch.setattr(planning, "start_child", lambda req, target=None: real(req, target=spinning_plan))
-    monkeypatch.setattr(planning, "run_plan", spinning_plan)  # should a plan run on a thread after all
+    # the pid folder travels with the target: a forkserver child has the environment the
+    # forkserver started with (an earlier test may have started it), not this test's
+    spin = functools.partial(spinning_plan, pid_dir=str(pid_dir))
+    monkeypatch.setattr(planning, "start_child", lambda req, target=None: real(req, target=spin))
+    monkeypatch.setattr(planning, "run_plan", spin)  # should a plan run on a thread after all
     app = StudioApp("random:30:0.1:1", port=0, workspace=tmp_path / "ws", verbose=False, plan_on_connect=False)
     c = None
     try:
