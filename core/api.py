@@ -20,9 +20,10 @@ swept along the path exactly. The paper's grid-cell definitions (Sec 2.3.2, 3.2.
 **A rectangular robot.** A :class:`~core.robot.RobotParams` with ``length_m`` and ``width_m`` is an
 oriented polygon: :func:`plan` then searches ``(x, y, heading)`` with the heading-aware lattice
 (:mod:`core.planners.lattice`, whatever :attr:`Problem.planner` names; for ``"pipeline"`` the
-Q-learning repair, which models a disc, is left out and the B-spline curve kept only where the
-polygon along it checks out, as the report's :attr:`PlanReport.notes` say) and measures every pose
-with the exact polygon clearance (:mod:`core.safety.oriented`).
+lattice path takes adaptive A*'s place, the Q-learning repair re-plans its unsafe poses over (cell,
+heading) states (:mod:`core.safety.qlearning_oriented`) and the B-spline curve is kept only where
+the polygon along it checks out, as the report's :attr:`PlanReport.notes` say) and measures every
+pose with the exact polygon clearance (:mod:`core.safety.oriented`).
 :func:`track` refuses such a robot until the DWA and the simulator check the polygon.
 
 **Planners.** ``planner="pipeline"`` runs all stages of Fig 1 (adaptive A*, Eq 3-7; unsafe
@@ -343,17 +344,27 @@ def _footprint_report(pb: Problem) -> PlanReport:
     from .safety.oriented import PIPELINE_NOTE, plan_oriented
     from .safety.pipeline import parse_mode
 
+    from .safety.stages import QLearningFigures
+
     t0 = time.perf_counter()
     pipe = planner_entry(pb.planner).is_pipeline
-    smooth = pb.params.bspline if pipe and parse_mode(pb.params.mode)[2] else None
+    _, do_repair, do_smooth = parse_mode(pb.params.mode)
+    smooth = pb.params.bspline if pipe and do_smooth else None
+    repair = pb.params.qlearning if pipe and do_repair else None
     op = plan_oriented(pb.grid, pb.start, pb.goal, robot=pb.robot, safety=pb.safety, params=pb.params.lattice,
-                       notes=(PIPELINE_NOTE,) if pipe else (), smooth=smooth)
+                       notes=(PIPELINE_NOTE,) if pipe else (), smooth=smooth, repair=repair)
     res = op.result
     metrics = dataclasses.replace(res.metrics, time_s=time.perf_counter() - t0)
     cells = np.asarray(op.lattice.cells, np.int64).reshape(-1, 2)
     lu = np.asarray(op.lattice_unsafe, bool)
     unsafe_cells = np.unique(cells[lu], axis=0) if op.success and lu.any() else np.zeros((0, 2), np.int64)
     stages = [StageMetrics("lattice", float(op.lattice.time_s), res.metrics)]
+    if op.repair is not None:
+        rp = op.repair
+        left = rp.segments_after
+        stages.append(StageMetrics("qlearning", float(rp.time_s), res.metrics, QLearningFigures(
+            n_segments=len(rp.segments), n_accepted=rp.n_accepted, loops_removed=rp.loops_removed, rounds=rp.rounds,
+            segments_after=len(left), segment_unsafe_nodes_after=int(sum(sg.n_unsafe for sg in left)))))
     curve = None
     if op.smooth is not None:
         curve = np.asarray(op.smooth.points_m, np.float64).reshape(-1, 2)
@@ -361,7 +372,7 @@ def _footprint_report(pb: Problem) -> PlanReport:
     return PlanReport(model=op.model, unsafe_cells=unsafe_cells, unsafe_segments=(), problem=pb,
                       success=bool(op.success), reason=str(res.reason),
                       path=Path(pb.grid, res.path_cells, res.path_m), curve_m=curve, metrics=metrics,
-                      min_clearance_m=float(op.lattice_min_clearance_m),
+                      min_clearance_m=float(op.path_min_clearance_m),
                       smoothed_min_clearance_m=None if curve is None else float(op.min_clearance_m),
                       footprint_clear=bool(op.footprint_clear), stages=tuple(stages), search=res,
                       oriented=op, notes=tuple(op.notes))
@@ -405,11 +416,12 @@ def _oriented_dict(report: PlanReport) -> dict[str, Any]:
                     "poses": int(len(lat.cells)), "in_place_turns": int(np.count_nonzero(lat.in_place)),
                     "unsafe_poses": int(np.count_nonzero(op.lattice_unsafe)), "time_s": lat.time_s,
                     "smoothed": op.smooth is not None, "followed_unsafe_poses": int(np.count_nonzero(op.unsafe)),
-                    "motion_samples": op.motion_samples},
-        "stages": [{"name": s.name, "time_s": s.time_s, "metrics": s.metrics.to_dict()} for s in report.stages],
+                    "motion_samples": op.motion_samples,
+                    "repaired_unsafe_poses": None if op.repair is None else int(np.count_nonzero(op.path_unsafe))},
+        "stages": [s.to_dict() for s in report.stages],
         "smoothed_m": None if report.curve_m is None else g.to_map_frame(report.curve_m).tolist(),
-        "segments": [],
-        "repairs": None,
+        "segments": [] if op.repair is None else [sg.to_dict() for sg in op.repair.segments],
+        "repairs": None if op.repair is None else [r.to_dict() for r in op.repair.repairs],
         "params": dataclasses.asdict(pb.params.lattice),
     }
 

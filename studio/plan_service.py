@@ -285,8 +285,14 @@ def _oriented_outcome(base: dict, report: Any, t0: float) -> PlanOutcome:
         return PlanOutcome(**base, elapsed_s=time.perf_counter() - t0, result=out, robot=robot, safety=info,
                            extra_rows=tuple(rows))
     lat = op.lattice
-    rows += [("Heading bins", f"{lat.heading_bins} ({int(np.count_nonzero(lat.in_place))} turns in place)"),
+    pc = np.asarray(op.path_cells, np.int64).reshape(-1, 2)
+    turns = int(np.count_nonzero(np.all(np.diff(pc, axis=0) == 0, axis=1))) if len(pc) > 1 else 0
+    rows += [("Heading bins", f"{lat.heading_bins} ({turns} turns in place)"),
              ("Poses", f"{len(op.poses_m)} ({int(np.count_nonzero(op.unsafe))} closer than the margin)")]
+    if op.repair is not None:
+        rp = op.repair
+        rows.append(("Q-learning repair", f"{rp.n_accepted}/{len(rp.segments)} accepted, {len(rp.segments_after)} "
+                                          f"left, {rp.time_s * 1e3:.1f} ms"))
     poses = np.asarray(op.poses_m, np.float64)
     nodes = poses[op.unsafe, :2] if op.unsafe.any() else np.zeros((0, 2))
     return PlanOutcome(

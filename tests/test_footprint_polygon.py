@@ -503,10 +503,10 @@ def test_plan_out_poses_are_in_the_map_frame_with_the_robots_heading():
     d = rep.to_dict()
     assert d["planner"] == "lattice" and d["requested_planner"] == "pipeline" and d["notes"]
     poses = np.asarray(d["poses_m"])
-    lat = rep.oriented.lattice
-    assert len(poses) == len(lat.cells)
-    assert np.allclose(poses[:, :2], turned.to_map_frame(turned.cell_to_world(lat.cells)))
-    want = (lat.yaw_rad + yaw0 + math.pi) % (2 * math.pi) - math.pi
+    rp = rep.oriented.repair  # the pipeline's poses: the lattice path after the Q-learning repair
+    assert len(poses) == len(rp.cells)
+    assert np.allclose(poses[:, :2], turned.to_map_frame(turned.cell_to_world(rp.cells)))
+    want = (rp.yaw_rad + yaw0 + math.pi) % (2 * math.pi) - math.pi
     assert np.allclose(np.cos(poses[:, 2] - want), 1.0)
     # the disc's plan writes poses too: the heading of the segment leaving each point
     disc = core.plan(grid, s, g, robot=RobotParams(radius_m=0.5)).to_dict()
@@ -636,7 +636,7 @@ def test_the_pipeline_keeps_the_b_spline_only_where_the_rectangle_along_it_check
     s, g = footprint_endpoints(grid, robot=CARRIER)
     rep = core.plan(grid, s, g, robot=CARRIER, planner="pipeline")
     assert rep.success and rep.curve_m is not None and any("curve is kept" in n for n in rep.notes)
-    assert [st.name for st in rep.stages] == ["lattice", "bspline"]
+    assert [st.name for st in rep.stages] == ["lattice", "qlearning", "bspline"]
     q = rep.poses_m
     assert np.allclose(q[:, :2], rep.curve_m)
     # the heading is the curve's tangent: the direction to the next sample, up to the sampling
@@ -651,7 +651,7 @@ def test_the_pipeline_keeps_the_b_spline_only_where_the_rectangle_along_it_check
     grid, s, g = bend_roadway()
     rep = core.plan(grid, s, g, robot=CARRIER, planner="pipeline")
     assert rep.success and rep.curve_m is None and any("curve is not kept" in n for n in rep.notes)
-    assert len(rep.poses_m) == len(rep.oriented.lattice.cells)
+    assert len(rep.poses_m) == len(rep.oriented.path_cells)
     # no smoothing without the mode's B-spline
     rep = core.plan(core.Problem(grid, s, g, robot=CARRIER, planner="pipeline",
                                  params=core.PipelineParams(mode="adaptive+q")))

@@ -36,14 +36,20 @@ from ..planners.lattice import plan_lattice
 from ..results import PlanResult, SearchTrace
 from ..robot import RobotParams
 from .bspline import BSplineParams, SmoothResult, smooth_bspline
+from ._qparams import QLearningParams
+from .qlearning_oriented import OrientedRepair, repair_oriented
 from .profile import SafetyModel, SafetyParams, default_endpoints, safety_model
 
 __all__ = ["OrientedPlan", "plan_oriented", "disc_model", "check_footprint_endpoint", "footprint_endpoints",
-           "footprint_headings", "PIPELINE_NOTE", "SMOOTH_KEPT", "SMOOTH_DROPPED"]
+           "footprint_headings", "PIPELINE_NOTE", "REPAIR_NOTE", "SMOOTH_KEPT", "SMOOTH_DROPPED"]
 
-PIPELINE_NOTE = ("the Q-learning repair models a disc robot, so with a rectangular footprint the pipeline starts "
-                 "from the heading-aware lattice path and skips it")
+PIPELINE_NOTE = ("with a rectangular footprint the pipeline starts from the heading-aware lattice path (instead of "
+                 "adaptive A*)")
 """What a pipeline plan for a rectangular footprint says about its stages."""
+REPAIR_NOTE = ("the Q-learning repair re-plans the poses where the rectangle keeps less than the margin, over "
+               "(cell, heading) states with the lattice's moves and turns in place: {n} segment(s), {a} route(s) "
+               "accepted, {left} unsafe pose(s) left")
+"""What a pipeline plan for a rectangular footprint says about its Q-learning repair."""
 SMOOTH_KEPT = ("the B-spline curve is kept: the rectangle heading along its tangent touches no obstacle (exact "
                "check) and comes no closer to one than the lattice path does (or keeps the margin)")
 SMOOTH_DROPPED = "the B-spline curve is not kept ({why}): the robot follows the lattice path"
@@ -171,6 +177,17 @@ class OrientedPlan:
     """``(len(lattice.cells),)`` bool: the lattice's poses closer than the margin."""
     smooth_time_s: float = 0.0
     """Wall time [s] of the B-spline and its check (0 without one)."""
+    repair: OrientedRepair | None = None
+    """The Q-learning repair of the lattice path's unsafe poses (the pipeline with ``+q``)."""
+    path_min_clearance_m: float = math.inf
+    """The smallest exact clearance [m] of the footprint over the poses of the (repaired) lattice
+    path, the cell path of :attr:`result` with its headings (the lattice's own without a repair)."""
+    path_unsafe: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, bool))
+    """``(len(path_cells),)`` bool: the (repaired) lattice path's poses closer than the margin."""
+    path_cells: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    """``(M, 2)`` the (repaired) lattice path's rotation-centre cells, repeated where it turns in place."""
+    path_bins: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int64))
+    """``(M,)`` its heading bins."""
 
     @property
     def success(self) -> bool:
@@ -224,14 +241,17 @@ def _measure(grid: GridMap, robot: RobotParams, poses: np.ndarray, step: float) 
 
 def plan_oriented(grid: GridMap, start, goal, *, robot: RobotParams, safety: SafetyParams = SafetyParams(),
                   params: LatticeParams = LatticeParams(), notes: tuple[str, ...] = (),
-                  smooth: BSplineParams | None = None) -> OrientedPlan:
+                  smooth: BSplineParams | None = None, repair: QLearningParams | None = None) -> OrientedPlan:
     """Plan ``start`` -> ``goal`` (cells) for the rectangular footprint of ``robot`` and measure it
-    (see the module doc). With ``smooth`` (the pipeline's B-spline), the lattice path is smoothed
+    (see the module doc). With ``repair`` (the pipeline's Q-learning, Eq 11-15), the lattice path's
+    unsafe poses are re-planned over (cell, heading) states (:mod:`core.safety.qlearning_oriented`).
+    With ``smooth`` (the pipeline's B-spline), the (repaired) path is smoothed
     (:func:`core.safety.bspline.smooth_bspline`, keeping the inscribed disc's radius + margin) and
     the curve kept only when the rectangle heading along its tangent is proven clear along all of
-    it and keeps at least ``min(margin, the lattice path's clearance)``; a path with turns in place
-    stays the lattice path. Raises the named :class:`~core.errors.PlanningError` for a start or
-    goal where the footprint fits at no heading; no path is a failed plan with its reason."""
+    it and keeps at least ``min(margin, the path's clearance)``; a path with turns in place stays
+    the lattice path (its turns in place stay such). Raises the named
+    :class:`~core.errors.PlanningError` for a start or goal where the footprint fits at no heading;
+    no path is a failed plan with its reason."""
     fp = robot.footprint
     if fp is None:
         raise ValueError("plan_oriented needs a robot with a rectangular footprint (length_m and width_m)")
@@ -241,17 +261,34 @@ def plan_oriented(grid: GridMap, start, goal, *, robot: RobotParams, safety: Saf
     g = check_footprint_endpoint(model, robot, goal, name="goal", grid=on, params=params)
     mg = model.map_grid
     lat = plan_lattice(mg, s, g, footprint=fp, margin_m=robot.margin_m, params=params)
-    cells = lat.path_cells()
     trace = SearchTrace(expanded_cells=lat.order)
-    pr = PlanResult.from_path("lattice", mg, s, g, cells if lat.success else None, expanded=lat.expanded,
-                              time_s=lat.time_s, reason=lat.reason, trace=trace, params=params)
     if not lat.success:
+        pr = PlanResult.from_path("lattice", mg, s, g, None, expanded=lat.expanded, time_s=lat.time_s,
+                                  reason=lat.reason, trace=trace, params=params)
         return OrientedPlan(lattice=lat, result=pr, model=model, robot=robot, poses_m=np.zeros((0, 3)),
                             clearance_m=np.zeros(0), min_clearance_m=math.inf, unsafe=np.zeros(0, bool),
                             footprint_clear=False, motion_samples=0, notes=notes)
-    poses = np.concatenate([mg.cell_to_world(lat.cells), lat.yaw_rad[:, None]], axis=1)
     step = params.sweep_step_cells * mg.resolution
-    m = _measure(mg, robot, poses, step)
+
+    def poses_of(cells: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        return np.concatenate([mg.cell_to_world(cells), np.asarray(yaw, np.float64)[:, None]], axis=1)
+
+    m_lat = _measure(mg, robot, poses_of(lat.cells, lat.yaw_rad), step)
+    rep = None
+    cells, bins, yaw, in_place = lat.cells, lat.bins, lat.yaw_rad, lat.in_place
+    m = m_lat
+    if repair is not None:
+        rep = repair_oriented(mg, lat.cells, lat.bins, tables=lat.tables, margin_m=robot.margin_m, params=repair)
+        cells, bins, yaw, in_place = rep.cells, rep.bins, rep.yaw_rad, rep.in_place
+        m = _measure(mg, robot, poses_of(cells, yaw), step)
+        notes = notes + (REPAIR_NOTE.format(n=len(rep.segments), a=rep.n_accepted,
+                                            left=int(np.count_nonzero(m.unsafe))),)
+    keep = np.ones(len(cells), bool)
+    keep[1:] = ~in_place
+    path = cells[keep]
+    pr = PlanResult.from_path("lattice", mg, s, g, path, expanded=lat.expanded, time_s=lat.time_s,
+                              reason=lat.reason, trace=trace, params=params)
+    poses = poses_of(cells, yaw)
     metrics = dataclasses.replace(pr.metrics, min_clearance_m=m.minimum, min_clearance_cells=m.minimum / mg.resolution,
                                   unsafe_nodes=int(np.count_nonzero(m.unsafe)))
     pr = dataclasses.replace(pr, metrics=metrics)
@@ -259,24 +296,26 @@ def plan_oriented(grid: GridMap, start, goal, *, robot: RobotParams, safety: Saf
     t_sm = time.perf_counter()
     if smooth is not None:
         why = ""
-        if lat.in_place.any():
-            why = "the lattice path turns in place, which a curve's tangent cannot"
-        elif len(cells) < 3:
+        if in_place.any():
+            why = "the path turns in place, which a curve's tangent cannot"
+        elif len(path) < 3:
             why = "the path is too short to smooth"
         else:
             bs = dataclasses.replace(smooth, robot_radius_m=fp.inscribed_radius_m, margin_m=robot.margin_m)
-            cand = smooth_bspline(cells, mg, params=bs, workers=1)
+            cand = smooth_bspline(path, mg, params=bs, workers=1)
             cposes = np.concatenate([np.asarray(cand.points_m, np.float64),
                                      np.asarray(cand.heading_rad, np.float64)[:, None]], axis=1)
             mc = _measure(mg, robot, cposes, step)
             if not mc.clear:
                 why = "the rectangle along it would touch an obstacle"
             elif mc.minimum < min(robot.margin_m, m.minimum) - 1e-9:
-                why = f"it comes closer to an obstacle ({mc.minimum:.3f} m) than the lattice path does"
+                why = f"it comes closer to an obstacle ({mc.minimum:.3f} m) than the path it smooths does"
             else:
                 follow, sm, poses = mc, cand, cposes
         notes = notes + ((SMOOTH_KEPT,) if sm is not None else (SMOOTH_DROPPED.format(why=why),))
     return OrientedPlan(lattice=lat, result=pr, model=model, robot=robot, poses_m=poses, clearance_m=follow.clearance,
                         min_clearance_m=follow.minimum, unsafe=follow.unsafe, footprint_clear=follow.clear,
-                        motion_samples=follow.samples, notes=notes, smooth=sm, lattice_min_clearance_m=m.minimum,
-                        lattice_unsafe=m.unsafe, smooth_time_s=time.perf_counter() - t_sm if smooth is not None else 0.0)
+                        motion_samples=follow.samples, notes=notes, smooth=sm, lattice_min_clearance_m=m_lat.minimum,
+                        lattice_unsafe=m_lat.unsafe, smooth_time_s=time.perf_counter() - t_sm if smooth is not None else 0.0,
+                        repair=rep, path_min_clearance_m=m.minimum, path_unsafe=m.unsafe,
+                        path_cells=np.asarray(cells, np.int64), path_bins=np.asarray(bins, np.int64))
