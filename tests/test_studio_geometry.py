@@ -143,6 +143,67 @@ def test_chunking_and_models():
         robot_parts(0.0)
 
 
+def _extents(parts):
+    allv = np.concatenate([p[1] for p in parts]).astype(np.float64)
+    return allv.min(axis=0), allv.max(axis=0)
+
+
+@pytest.mark.parametrize("length,width,offset", [(2.0, 1.0, 0.0), (3.2, 1.4, -0.6), (0.45, 0.3, 0.1)])
+def test_the_robot_model_spans_the_rectangle_about_its_rotation_centre(length, width, offset):
+    """A rectangular robot's model spans exactly length x width in plan view, its centre ``offset``
+    behind the rotation centre (the frame's origin, where the heading turns it); other sizes give
+    other extents, and a bad rectangle is refused."""
+    parts = robot_parts(0.4, length_m=length, width_m=width, offset_m=offset)
+    assert {"chassis", "boom1", "nozzle"} <= {p[0] for p in parts}
+    lo, hi = _extents(parts)
+    assert hi[0] - lo[0] == pytest.approx(length, abs=1e-5) and hi[1] - lo[1] == pytest.approx(width, abs=1e-5)
+    assert 0.5 * (lo[0] + hi[0]) == pytest.approx(-offset, abs=1e-5) and 0.5 * (lo[1] + hi[1]) == pytest.approx(0.0, abs=1e-5)
+    assert lo[2] >= -1e-6 and hi[2] > 0.1 * width
+    lo2, hi2 = _extents(robot_parts(0.4, length_m=length * 1.5, width_m=width * 0.8, offset_m=offset))
+    assert hi2[0] - lo2[0] == pytest.approx(1.5 * length, abs=1e-5) and hi2[1] - lo2[1] == pytest.approx(0.8 * width, abs=1e-5)
+    for bad in (dict(length_m=length, width_m=0.0), dict(length_m=length, width_m=width, offset_m=length),
+                dict(length_m=length)):
+        with pytest.raises(ValueError):
+            robot_parts(0.4, **bad)
+
+
+def test_the_studio_draws_the_session_robot_scaled_and_turned_to_its_heading():
+    """The scene's robot model follows the Robot section: a rectangle's mesh spans its length and
+    width (a new size re-draws it), and after a plan the frame faces the plan's heading at the start."""
+    from spraypath.core.robot import RobotParams
+    from spraypath.studio.plan_service import PlanRequest, run_plan
+    from spraypath.studio.scene.layers import SceneLayer
+    from spraypath.studio.session import MapState, Session
+    from spraypath.studio.testing import RecordingScene
+
+    occ = np.ones((60, 80), bool)
+    occ[3:57, 3:77] = False
+    g = GridMap(occ, resolution=0.1)
+    sess = Session(MapState(g, (20, 15), (45, 45)))
+    scene = RecordingScene()
+    layer = SceneLayer(scene, sess)
+    layer.draw_all()
+
+    def robot_extent():
+        parts = [n for k, n in scene.nodes.items() if k.startswith("/sp/robot/") and not n.removed]
+        assert parts
+        allv = np.concatenate([np.asarray(n.args[0], np.float64) for n in parts])
+        return allv.max(axis=0) - allv.min(axis=0)
+
+    disc = robot_extent()
+    assert disc[0] < 2 * 0.4 + 1e-6
+    for length, width in ((2.0, 1.0), (2.6, 1.2)):
+        sess.set_robot(RobotParams(length_m=length, width_m=width, offset_m=-0.2))
+        ext = robot_extent()
+        assert ext[0] == pytest.approx(length, abs=1e-5) and ext[1] == pytest.approx(width, abs=1e-5)
+    out = run_plan(PlanRequest("adaptive", g, (20, 15), (45, 45), robot=sess.robot))
+    assert abs(out.footprint_poses_m[0][2]) > 0.3  # not the default heading
+    assert out.success and out.footprint_poses_m is not None
+    layer.draw_plan(out)
+    w, x, y, z = scene.nodes["/sp/robot"].wxyz
+    assert math.cos(2 * math.atan2(z, w) - out.footprint_poses_m[0][2]) == pytest.approx(1.0)
+
+
 @pytest.mark.parametrize("shape,res", [((100, 200), 0.2), ((30, 30), 1.0), ((2000, 2000), 0.05), ((10, 400), 0.1)])
 def test_camera_framing_sees_the_whole_map(shape, res):
     g = GridMap(np.zeros(shape, bool), resolution=res, origin=(1.0, -2.0))

@@ -427,8 +427,9 @@ class SprayPanel:
                                                wxyz=yaw_quat(float(yaw)), visible=False)
             from spraypath.core.robot import RobotParams
 
-            rr = float(self.session.params_for(RobotParams).radius_m)
-            for name, v, f, rgb in robot_parts(rr):
+            rb = self.session.params_for(RobotParams)
+            for name, v, f, rgb in robot_parts(float(rb.radius_m), length_m=rb.length_m, width_m=rb.width_m,
+                                               offset_m=rb.offset_m if rb.length_m is not None else 0.0):
                 sc.add_mesh_simple(f"{ROOT}/robot/{name}", v, f, color=rgb, flat_shading=True, cast_shadow=False,
                                    receive_shadow=False)
             self.nodes["jet"] = sc.add_line_segments(f"{ROOT}/jet", np.zeros((2, 2, 3), np.float32) - np.array([0, 0, 10], np.float32),

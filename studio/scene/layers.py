@@ -171,8 +171,8 @@ class SceneLayer:
         self._overlay_nodes: dict[str, Any] = {}
         self._overlay_key: dict[str, Any] = {}
         self._box_v, self._box_f = unit_box()
-        self._robot_parts: dict[float, list] = {}
-        self._robot_r: float | None = None
+        self._robot_parts: dict[tuple, list] = {}
+        self._robot_key: tuple | None = None
         self.outcome: Any = None
         self.closed = False
         self._unsubs: list[Callable[[], None]] = []
@@ -518,6 +518,9 @@ class SceneLayer:
         if st.start is None:
             return 0.0
         p0 = g.cell_to_world(st.start)
+        poses = getattr(out, "footprint_poses_m", None) if out is not None else None
+        if poses is not None and len(poses) and getattr(out, "start", None) == st.start:
+            return float(poses[0][2])  # a rectangle's plan: its own heading at the start
         if out is not None and getattr(out, "start", None) == st.start:
             path = out.smoothed_m if getattr(out, "smoothed_m", None) is not None and len(out.smoothed_m) > 1 else out.raw_path_m
             if path is not None and len(path) > 1:
@@ -534,27 +537,38 @@ class SceneLayer:
         at least 0.45 cell so it stays visible on a coarse map."""
         return visible_robot_radius_m(self.session.robot.radius_m, grid.resolution)
 
+    def robot_model_key(self, grid: GridMap) -> tuple[float, float | None, float | None, float]:
+        """``(radius_m, length_m, width_m, offset_m)`` of the robot model drawn: the session's robot
+        (a rectangle as it is; a disc at least 0.45 cell, :meth:`robot_radius_m`)."""
+        rb = self.session.robot
+        if rb.length_m is not None and rb.width_m is not None:
+            return (round(float(rb.radius_m), 4), float(rb.length_m), float(rb.width_m), float(rb.offset_m))
+        return (round(self.robot_radius_m(grid), 4), None, None, 0.0)
+
     def _draw_robot(self, st: MapState) -> None:
         if st.start is None:
             self._drop(self._nodes, "robot")
             return
         x, y = st.grid.cell_to_world(st.start)
         yaw = self._robot_yaw(st)
-        r = round(self.robot_radius_m(st.grid), 4)
+        key = self.robot_model_key(st.grid)
         frame = self._nodes.get("robot")
-        if frame is None or self._robot_r != r:
+        if frame is None or self._robot_key != key:
             self._drop(self._nodes, "robot")
             frame = self.scene.add_frame(f"{ROOT}/robot", show_axes=False, position=(x, y, 0.0), wxyz=yaw_quat(yaw),
                                          visible=self.session.view.robot)
-            parts = self._robot_parts.get(r)
+            parts = self._robot_parts.get(key)
             if parts is None:
-                parts = self._robot_parts[r] = robot_parts(r)
+                if len(self._robot_parts) > 8:
+                    self._robot_parts.clear()
+                r, length, width, offset = key
+                parts = self._robot_parts[key] = robot_parts(r, length_m=length, width_m=width, offset_m=offset)
             for name, v, f, col in parts:
                 h = self.scene.add_mesh_simple(f"{ROOT}/robot/{name}", v, f, color=col, flat_shading=True,
                                                cast_shadow=False, receive_shadow=False)
                 if self.on_node is not None:
                     self.on_node(h, "start")  # the robot stands on the start: dragging it drags the start
-            self._robot_r = r
+            self._robot_key = key
             self._put("robot", frame)
         else:
             frame.position = (x, y, 0.0)

@@ -137,14 +137,44 @@ def cone_mesh(radius: float, height: float, *, sections: int = 20) -> tuple[np.n
     return np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32)
 
 
-def robot_parts(radius_m: float) -> list[tuple[str, np.ndarray, np.ndarray, tuple[int, int, int]]]:
+def robot_parts(radius_m: float, *, length_m: float | None = None, width_m: float | None = None,
+                offset_m: float = 0.0) -> list[tuple[str, np.ndarray, np.ndarray, tuple[int, int, int]]]:
     """The shotcrete robot as coloured parts ``(name, vertices, faces, rgb)`` in its body frame
-    (x forward, z up, origin at the footprint centre on the floor), scaled so the footprint fits
-    the circle of ``radius_m`` the planner and DWA assume.
+    (x forward, z up, origin at the rotation centre on the floor).
+
+    A disc robot (``length_m`` None): scaled so the footprint fits the circle of ``radius_m`` the
+    planner and DWA assume, centred on the origin. A rectangle (``length_m`` and ``width_m`` [m],
+    the rotation centre ``offset_m`` ahead of the body centre, as :class:`core.robot.RobotParams`):
+    the model stretched so its plan view spans exactly ``length_m`` along x and ``width_m`` along
+    y, its centre at ``x = -offset_m`` (``radius_m`` is not used), heights those of the model whose
+    footprint is the rectangle's shorter side.
 
     Tracked chassis, cab, concrete hopper, a slewing turret with a two-section boom folded for
     travel and the spray nozzle at its tip, all from trimesh primitives.
     """
+    if length_m is not None or width_m is not None:
+        dims = (length_m, width_m, offset_m)
+        if (length_m is None or width_m is None or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in dims)
+                or length_m <= 0 or width_m <= 0 or abs(offset_m) >= 0.5 * length_m):
+            raise ValueError(f"robot rectangle must have finite length_m, width_m > 0 and |offset_m| < length_m / 2 "
+                             f"[m], got {length_m!r} x {width_m!r}, offset {offset_m!r}")
+        base = _disc_parts(min(length_m / 1.7, width_m / 1.05))
+        allv = np.concatenate([v for _, v, _, _ in base])
+        lo, hi = allv[:, :2].min(axis=0), allv[:, :2].max(axis=0)
+        sx, sy = length_m / (hi[0] - lo[0]), width_m / (hi[1] - lo[1])
+        cx, cy = 0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1])
+        out = []
+        for name, v, f, col in base:
+            w = v.astype(np.float64)
+            w[:, 0] = (w[:, 0] - cx) * sx - offset_m
+            w[:, 1] = (w[:, 1] - cy) * sy
+            out.append((name, w.astype(np.float32), f, col))
+        return out
+    return _disc_parts(radius_m)
+
+
+def _disc_parts(radius_m: float) -> list[tuple[str, np.ndarray, np.ndarray, tuple[int, int, int]]]:
+    """:func:`robot_parts` of the disc robot of ``radius_m``."""
     import trimesh
     from trimesh.transformations import rotation_matrix, translation_matrix
 
