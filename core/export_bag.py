@@ -84,11 +84,13 @@ def _map_m(grid: GridMap, points_m: Any) -> np.ndarray:
 
 
 def write_plan_bag(path: str | Path, grid: GridMap, *, curve_m: Any, cells: Any = None, stamp_ns: int | None = None,
-                   storage: str = "mcap", curve_frame: str = "grid") -> dict[str, int]:
+                   storage: str = "mcap", curve_frame: str = "grid", yaw_rad: Any = None) -> dict[str, int]:
     """Write ``/map``, ``/plan`` (``curve_m``, ``(N, 2)`` metres in the grid frame, as planners
     return them, or with ``curve_frame="map"`` already in the map frame, as their JSON holds them)
     and ``/plan_cells`` (``cells``, ``(M, 2)`` cells, if given) to a new bag directory ``path``;
-    returns messages per topic."""
+    returns messages per topic. ``yaw_rad`` ``(N,)``: the robot's heading [rad] at each point of
+    ``curve_m``, in the same frame (the grid frame's get the origin's yaw added), for each pose's
+    orientation; None: the direction of travel."""
     if curve_frame not in ("grid", "map"):
         raise ValueError(f"curve_frame must be 'grid' or 'map', got {curve_frame!r}")
     from .io import rosbag as rb
@@ -98,7 +100,11 @@ def write_plan_bag(path: str | Path, grid: GridMap, *, curve_m: Any, cells: Any 
     with rb.BagWriter(path, storage=storage) as bag:
         bag.write("/map", rb.grid_to_occupancy_grid(grid, stamp_ns=t0, frame_id=frame), t0, latched=True)
         curve = _map_m(grid, curve_m) if curve_frame == "grid" else np.asarray(curve_m, dtype=np.float64).reshape(-1, 2)
-        bag.write("/plan", rb.path_msg(curve, stamp_ns=t0, frame_id=frame), t0, latched=True)
+        yaws = None
+        if yaw_rad is not None:
+            yaws = np.asarray(yaw_rad, dtype=np.float64).reshape(-1)
+            yaws = np.asarray(grid.yaw_to_map_frame(yaws), np.float64).reshape(-1) if curve_frame == "grid" else yaws
+        bag.write("/plan", rb.path_msg(curve, stamp_ns=t0, frame_id=frame, yaws_rad=yaws), t0, latched=True)
         if cells is not None:
             bag.write("/plan_cells", rb.path_msg(_cells_m(grid, cells), stamp_ns=t0, frame_id=frame), t0, latched=True)
         counts = bag.counts

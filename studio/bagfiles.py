@@ -56,7 +56,9 @@ def plan_bag_file(outcome: Any, *, packing: str = "zip", stem: str | None = None
     stem = stem or f"{safe_stem(outcome.grid.name, 'spraypath')}-{safe_stem(outcome.planner, 'plan')}-bag"
     with tempfile.TemporaryDirectory(prefix="spraypath-bag-") as tmp:
         bag = Path(tmp) / stem
-        write_plan_bag(bag, outcome.grid, curve_m=np.asarray(curve), cells=cells)
+        yaw = getattr(outcome, "final_yaw_rad", None)  # a rectangle's own heading (grid frame), else None
+        write_plan_bag(bag, outcome.grid, curve_m=np.asarray(curve), cells=cells,
+                       yaw_rad=None if yaw is None or len(yaw) != len(curve) else np.asarray(yaw))
         return _pack(bag, packing)
 
 

@@ -569,13 +569,19 @@ def pose(x_m: float, y_m: float, yaw_rad: float = 0.0, z_m: float = 0.0):
     )
 
 
-def path_msg(points_m: np.ndarray, *, stamp_ns: int, frame_id: str = "map"):
-    """``nav_msgs/msg/Path`` through ``(N, 2)`` map-frame points [m], each pose facing the
-    direction of travel (:func:`core.export.path_yaws_rad`)."""
+def path_msg(points_m: np.ndarray, *, stamp_ns: int, frame_id: str = "map", yaws_rad: np.ndarray | None = None):
+    """``nav_msgs/msg/Path`` through ``(N, 2)`` map-frame points [m], each pose facing
+    ``yaws_rad`` (``(N,)`` map-frame headings [rad]: the robot's own, e.g. a rectangle turning in
+    place) or, without them, the direction of travel (:func:`core.export.path_yaws_rad`)."""
     from ..headings import path_yaws_rad
 
     p = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
-    yaws = path_yaws_rad(p)
+    if yaws_rad is None:
+        yaws = path_yaws_rad(p)
+    else:
+        yaws = np.asarray(yaws_rad, dtype=np.float64).reshape(-1)
+        if len(yaws) != len(p) or not np.all(np.isfinite(yaws)):
+            raise ValueError(f"path_msg needs one finite heading per point: {len(yaws)} for {len(p)} points")
     hdr = _header(stamp_ns, frame_id)
     poses = [new_msg("geometry_msgs/msg/PoseStamped", header=hdr, pose=pose(x, y, th)) for (x, y), th in zip(p, yaws)]
     return new_msg("nav_msgs/msg/Path", header=hdr, poses=poses)

@@ -171,7 +171,15 @@ def run(args: argparse.Namespace) -> int:
         from spraypath.core.export import followed_path_m
         from spraypath.core.export_bag import write_plan_bag
 
-        counts = write_plan_bag(out_bag, grid, curve_m=followed_path_m(data), cells=data["cells"], curve_frame="map",
-                                storage=args.bag_format)
+        poses = data.get("poses_m") or []  # [x, y, yaw] of the followed path, map frame: the robot's heading
+        if len(poses) >= 2:
+            import numpy as np
+
+            q = np.asarray(poses, np.float64).reshape(-1, 3)
+            counts = write_plan_bag(out_bag, grid, curve_m=q[:, :2], yaw_rad=q[:, 2], cells=data["cells"],
+                                    curve_frame="map", storage=args.bag_format)
+        else:
+            counts = write_plan_bag(out_bag, grid, curve_m=followed_path_m(data), cells=data["cells"],
+                                    curve_frame="map", storage=args.bag_format)
         print(f"wrote    {out_bag} ({args.bag_format} bag: {', '.join(counts)})")
     return 0
