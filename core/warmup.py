@@ -68,6 +68,13 @@ def warmup(*parts: str) -> float:
             grid = grid or _tiny_grid()
             for mode in ("full", "traditional+bspline"):
                 run_pipeline(grid, start, goal, params=PipelineParams(mode=mode))
+            from .footprint import Footprint
+            from .planners.lattice import plan_lattice
+            from .safety.qlearning_oriented import repair_oriented
+
+            lat = plan_lattice(grid, start, goal, footprint=Footprint.rectangle(1.5, 0.6))
+            if lat.success:  # a margin no pose keeps: the rectangle's repair learns every kernel
+                repair_oriented(grid, lat.cells, lat.bins, tables=lat.tables, margin_m=10.0)
             _done.add("pipeline")
         if "tracking" in want and "tracking" not in _done:
             from .control import run_tracking

@@ -32,6 +32,7 @@ def test_pose_segments_bracket_each_run_with_safe_poses():
     assert pose_segments(np.array([0.2, 0.3]), 0.1) == ()
 
 
+@pytest.mark.slow
 def test_the_repair_on_the_bend_keeps_the_polygon_clear_and_never_closer():
     """On the bending roadway, a wall-hugging lattice path has unsafe poses; the repair accepts
     routes for some of them, leaves fewer unsafe poses and no lower minimum, every move of the
@@ -117,3 +118,34 @@ def test_every_pose_on_a_5cm_slam_map_is_clear_after_repair_and_smoothing(ros_ma
     if hug:
         assert op.repair.n_accepted >= 1 and int(op.path_unsafe.sum()) < int(op.lattice_unsafe.sum())
         _check_lattice_moves(op.repair, mg, CARRIER)
+
+
+def test_the_caches_follow_the_footprint_and_the_map():
+    """The lattice's tables, the repair's masks and the map's fields are cached (the studio's
+    first plan after a footprint change builds only the new footprint's): planning A, then B, then
+    A again gives A's poses; an edited map gives the poses a cold process gets on it."""
+    from spraypath.core.grid import GridMap
+    from spraypath.core.planners import lattice
+    from spraypath.core.robot import RobotParams
+    from spraypath.core.safety import qlearning_oriented
+
+    grid, s, g = bend_roadway()
+    other = RobotParams(length_m=1.8, width_m=0.9, offset_m=-0.2)
+
+    def poses(grid_, robot):
+        pb = core.Problem(grid_, s, g, robot=robot, planner="pipeline", params=core.PipelineParams(lattice=HUG))
+        return core.plan(pb).poses_m
+
+    a = poses(grid, CARRIER)
+    b = poses(grid, other)
+    assert len(a) != len(b) or not np.allclose(a, b)
+    assert np.array_equal(poses(grid, CARRIER), a)
+    occ = grid.occupancy.copy()
+    y, x = np.argwhere(~occ)[len(np.argwhere(~occ)) // 2]
+    occ[y - 1:y + 2, x - 1:x + 2] = True  # an edit: a new map object, as the studio's edits make
+    edited = GridMap(occ, resolution=grid.resolution)
+    warm = poses(edited, CARRIER)
+    lattice._build_tables.cache_clear()
+    qlearning_oriented._target_masks_cached.cache_clear()
+    cold = poses(GridMap(occ.copy(), resolution=grid.resolution), CARRIER)
+    assert np.array_equal(warm, cold)

@@ -222,16 +222,31 @@ def sweep_spans(vb: np.ndarray, poses: np.ndarray, delta: float, *, strict: bool
     tol = float(delta) - 1e-9 if strict else float(delta) + 1e-9
     g, ix0, iy0 = _sweep_grid(np.ascontiguousarray(vb, np.float64), np.ascontiguousarray(poses, np.float64),
                               float(delta), tol)
-    out = []
-    for r in range(g.shape[0]):
-        row = g[r]
-        if not row.any():
-            continue
-        d = np.diff(np.concatenate([[0], row.astype(np.int8), [0]]))
-        starts, ends = np.nonzero(d == 1)[0], np.nonzero(d == -1)[0] - 1
-        for a, b in zip(starts, ends):
-            out.append((r + iy0, a + ix0, b + ix0))
-    return np.asarray(out, dtype=np.int32).reshape(-1, 3)
+    return _grid_spans(g, ix0, iy0)
+
+
+@njit(cache=True)
+def _grid_spans(g, ix0, iy0):
+    """``(S, 3)`` int32 the runs of True of each row of ``g`` as ``(row + iy0, first + ix0, last + ix0)``."""
+    h, w = g.shape
+    n = 0
+    for r in range(h):
+        for c in range(w):
+            if g[r, c] and (c == 0 or not g[r, c - 1]):
+                n += 1
+    out = np.empty((n, 3), np.int32)
+    k = 0
+    for r in range(h):
+        c = 0
+        while c < w:
+            if g[r, c]:
+                a = c
+                while c + 1 < w and g[r, c + 1]:
+                    c += 1
+                out[k, 0], out[k, 1], out[k, 2] = r + iy0, a + ix0, c + ix0
+                k += 1
+            c += 1
+    return out
 
 
 def motion_samples(x0: float, y0: float, yaw0: float, x1: float, y1: float, yaw1: float, *, r_circ: float,

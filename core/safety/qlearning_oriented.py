@@ -41,13 +41,15 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
+from numba import njit
 
-from ..clearance.polygon import polygon_clearance_cells
+from ..clearance.polygon import polygon_clearance_cells, sweep_spans
 from ..grid import GridMap
-from ..planners.lattice import LatticeTables, _row_sums, bin_yaw, border_field
+from ..planners.lattice import LatticeTables, _row_sums, bin_yaw, border_field, headings_clear
 from ._qkernels import kept_nodes
 from ._qkernels_oriented import oriented_solve, oriented_transitions
 from ._qparams import QLearningParams
@@ -218,9 +220,17 @@ def _replan(grid: GridMap, tab: LatticeTables, field: np.ndarray, sums: np.ndarr
     fits = field[cells[:, 1], cells[:, 0]] >= tab.r_in - 1e-9
     st_clear = np.zeros((w * h, bins), np.float64)
     if fits.any():
-        kk = np.tile(np.arange(bins), int(fits.sum()))
-        cc = np.repeat(cells[fits], bins, axis=0)
-        st_clear[fits] = poses_clearance_cells(grid, tab, cc, kk, target).reshape(-1, bins)
+        # the exact clearance of the states whose polygon is clear (the others are never entered: 0)
+        # and only those near an obstacle (a mask of the cells within the target of the polygon
+        # meets one) need the exact scan: the others keep at least the target, all the reward asks
+        ok = _clear_states(sums, tab.pad, tab.state_spans, tab.state_off, bins, cells[fits])
+        spans, off = _target_masks(tab, target)
+        far = _clear_states(sums, tab.pad, spans, off, bins, cells[fits])
+        idx = np.nonzero(fits)[0]
+        st_clear[idx] = np.where(far, target, 0.0)
+        ci, ki = np.nonzero(ok & ~far)
+        if len(ci):
+            st_clear[idx[ci], ki] = poses_clearance_cells(grid, tab, cells[idx[ci]], ki, target)
     n_act = int(np.max(np.diff(tab.prim_first))) + 2
     gx, gy = int(old[-1, 0]) - x0, int(old[-1, 1]) - y0
     cw = float(params.clearance_weight * params.round_clearance_growth ** round_index)
@@ -262,6 +272,32 @@ def _replan(grid: GridMap, tab: LatticeTables, field: np.ndarray, sums: np.ndarr
     return PoseRepair(segment=seg, accepted=True, reason="", round=round_index, old_min_clearance_m=old_min * res,
                       new_min_clearance_m=new_min * res, window=win, episodes=ran, old_states=old, new_states=new,
                       time_s=time.perf_counter() - t0)
+
+
+@lru_cache(maxsize=8)
+def _target_masks_cached(key: tuple[float, ...], bins: int, target: float) -> tuple[np.ndarray, np.ndarray]:
+    vb = np.asarray(key, np.float64).reshape(-1, 2)
+    masks = [sweep_spans(vb, np.array([[0.0, 0.0, 2.0 * math.pi * k / bins]]), target, strict=True)
+             for k in range(bins)]
+    off = np.zeros(bins + 1, np.int64)
+    off[1:] = np.cumsum([len(m) for m in masks])
+    return np.ascontiguousarray(np.concatenate(masks), np.int32), off
+
+
+def _target_masks(tab: LatticeTables, target: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per heading bin, the cells closer than ``target`` [cells] to the footprint (row spans, as
+    :func:`core.clearance.polygon.sweep_spans`): no obstacle there means a clearance of at least
+    ``target``. Cached per footprint (in cells), bins and target."""
+    return _target_masks_cached(tuple(float(v) for v in tab.vb.ravel()), int(tab.bins), round(float(target), 12))
+
+
+@njit(cache=True)
+def _clear_states(sums, pad, spans, off, bins, cells):
+    """``(len(cells), bins)`` bool: the footprint at each cell and heading bin meets no obstacle."""
+    out = np.zeros((cells.shape[0], bins), np.bool_)
+    for i in range(cells.shape[0]):
+        out[i] = headings_clear(sums, pad, spans, off, bins, cells[i, 0], cells[i, 1])
+    return out
 
 
 def _remove_loops(states: np.ndarray, width: int, bins: int) -> np.ndarray:
