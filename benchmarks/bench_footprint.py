@@ -19,7 +19,11 @@ motion check between poses: ``footprint_clear``). A map where the carrier fits a
 places (the TurtleBot sandbox) is run with a TurtleBot-sized rectangle, 0.3 m x 0.45 m, instead
 (marked ``*``).
 
-Run: ``python benchmarks/bench_footprint.py [--repeats 5] [--maps-dir DIR]``
+``--planner pipeline`` compares the fused pipelines instead: for the rectangle the lattice, the
+Q-learning repair over (cell, heading) states and the B-spline; for the disc adaptive A*, its
+Q-learning repair and the B-spline.
+
+Run: ``python benchmarks/bench_footprint.py [--repeats 5] [--maps-dir DIR] [--planner pipeline]``
 """
 
 from __future__ import annotations
@@ -66,7 +70,7 @@ def _timed(problem):
     return rep, time.perf_counter() - w0, time.process_time() - c0
 
 
-def bench_map(name: str, grid, robot: RobotParams, repeats: int) -> dict | None:
+def bench_map(name: str, grid, robot: RobotParams, repeats: int, planner: str = "adaptive") -> dict | None:
     try:
         s, g, how = _endpoints(grid, robot)
     except PlanningError as exc:
@@ -74,8 +78,8 @@ def bench_map(name: str, grid, robot: RobotParams, repeats: int) -> dict | None:
         return None
     disc = RobotParams(radius_m=robot.inscribed_radius_m, margin_m=robot.margin_m)
     covering = RobotParams(radius_m=robot.circumscribed_radius_m, margin_m=robot.margin_m)
-    p_disc = core.Problem(grid, s, g, robot=disc)
-    p_rect = core.Problem(grid, s, g, robot=robot)
+    p_disc = core.Problem(grid, s, g, robot=disc, planner=planner)
+    p_rect = core.Problem(grid, s, g, robot=robot, planner=planner)
     try:
         cov_ok = core.plan(core.Problem(grid, s, g, robot=covering)).success
     except PlanningError:
@@ -116,6 +120,8 @@ def main() -> None:
     ap.add_argument("--length", type=float, default=2.0, help="robot length [m] (default 2.0)")
     ap.add_argument("--width", type=float, default=1.0, help="robot width [m] (default 1.0)")
     ap.add_argument("--maps-dir", default=str(REPO.parent / "shared" / "benchmarks" / "ros_maps"))
+    ap.add_argument("--planner", default="adaptive", choices=("adaptive", "pipeline"),
+                    help="the front door's planner for both robots (default adaptive: the lattice for the rectangle)")
     args = ap.parse_args()
     robot = RobotParams(length_m=args.length, width_m=args.width)
     specs = [(s, s) for s in BUNDLED]
@@ -124,7 +130,10 @@ def main() -> None:
         specs += [(f"ros:{n}", str(d / n)) for n in ROS if (d / n).exists()]
     else:
         print(f"(no shared ROS maps at {d}: bundled maps only)")
-    print(f"robot {robot.describe_footprint()}, margin {robot.margin_m} m; peer: adaptive A* for the inscribed disc "
+    import os
+
+    print(f"planner {args.planner}; load average {os.getloadavg()[0]:.2f} at start")
+    print(f"robot {robot.describe_footprint()}, margin {robot.margin_m} m; peer: the same planner for the inscribed disc "
           f"(radius {robot.inscribed_radius_m:.2f} m); covering disc radius {robot.circumscribed_radius_m:.2f} m; "
           f"{args.repeats} repeats")
     rows = []
@@ -132,9 +141,9 @@ def main() -> None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the SLAM maps' grey-as-free notice
             grid = core.load_map(spec)
-        r = bench_map(name, grid, robot, args.repeats)
+        r = bench_map(name, grid, robot, args.repeats, args.planner)
         if r is None:
-            r = bench_map(name + "*", grid, SMALL, args.repeats)
+            r = bench_map(name + "*", grid, SMALL, args.repeats, args.planner)
         if r is not None:
             rows.append(r)
     hdr = (f"{'map':<24} {'cells':>10} {'res':>5} {'disc ms':>8} {'rect ms':>8} {'ratio':>6} {'disc cpu':>9} "
@@ -153,6 +162,7 @@ def main() -> None:
         print(f"5 cm SLAM maps: rectangle / disc median wall {statistics.median(r['rect_ms'] / r['disc_ms'] for r in slam):.1f}x, "
               f"CPU {statistics.median(r['rect_cpu'] / max(r['disc_cpu'], 1e-9) for r in slam):.1f}x (target <= 5x)")
     print(f"poses meeting an obstacle, all maps: {sum(r['hits'] for r in rows)} of {sum(r['poses'] for r in rows)}")
+    print(f"load average {os.getloadavg()[0]:.2f} at the end")
 
 
 if __name__ == "__main__":
