@@ -9,8 +9,10 @@ dynamic window (21 v x 31 omega = 651 pairs, the defaults), hold each pair for t
 speed and distance to the path.
 
 * ``ours``: ``dwa_step`` end to end (dynamic window, visible look-ahead, numba kernel with exact
-  clearance to obstacle squares, braking tails, moving obstacles, the fan of candidates, the
-  frozen ``DwaStep``); the map's clearance field is built once per map beforehand (``field``).
+  clearance to obstacle squares, braking tails, moving obstacles, the safety filter on (the
+  default, :mod:`core.control.safety_filter`), the fan of candidates, the frozen ``DwaStep``);
+  the map's clearance field is built once per map beforehand (``field``). ``no filter`` is the
+  same step with ``DwaParams(safety_filter=False)``.
 * ``peer``: the structure of PythonRobotics' ``dynamic_window_approach.py`` (``calc_dynamic_window``,
   two nested ``for`` loops over the samples, ``predict_trajectory`` stepping the Eq 17 motion with
   ``np.vstack``, ``calc_obstacle_cost`` as a distance matrix from the trajectory to the obstacle
@@ -44,7 +46,7 @@ from core.control.dwa import dynamic_window, safety_bar, visible_target  # noqa:
 from core.control.scenario import plan_for_tracking  # noqa: E402
 from core.io import load_map  # noqa: E402
 
-ROS = REPO.parent / "shared" / "benchmarks" / "ros_maps"
+_ROS = [REPO.parent / "shared" / "benchmarks" / "ros_maps"]
 
 
 # ------------------------------------------------------------------ the peer (PythonRobotics style)
@@ -107,7 +109,7 @@ def peer_dwa(state: RobotState, target, ob, movers, window, p: DwaParams, r: Rob
 # ------------------------------------------------------------------ scenes
 def scene(name: str):
     if name == "depot":
-        g = load_map(ROS / "depot.yaml")
+        g = load_map(_ROS[0] / "depot.yaml")
         s, t = (60, 150), (540, 150)
     elif name == "tunnel":
         g = load_map("tunnel:7")
@@ -133,12 +135,15 @@ def scene(name: str):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=400, help="repetitions of ours (peer: repeats / 20, at least 5)")
+    ap.add_argument("--ros-maps", default=None, help="folder holding depot.yaml (default: ../shared/benchmarks/ros_maps)")
     args = ap.parse_args()
+    if args.ros_maps:
+        _ROS[0] = Path(args.ros_maps)
     p, r = DwaParams(), RobotParams()
     print(f"DWA step: {p.n_v} x {p.n_omega} = {p.n_v * p.n_omega} samples, horizon {p.horizon_s} s, "
           f"control period {p.dt_s} s; ours x{args.repeats}, peer x{max(5, args.repeats // 20)}; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    print(f"{'scene':<8} {'res':>5} {'field [ms]':>10} {'ob pts':>6} {'ours [ms]':>9} {'peer [ms]':>9} "
+    print(f"{'scene':<8} {'res':>5} {'field [ms]':>10} {'ob pts':>6} {'ours [ms]':>9} {'no filter':>9} {'peer [ms]':>9} "
           f"{'peer/ours':>9}  ours (v, w)      peer (v, w)")
     rows = []
     for name in ("depot", "tunnel", "random"):
@@ -148,11 +153,16 @@ def main() -> None:
         field_ms = (time.perf_counter() - t0) * 1e3
         f = clearance_field(g)
         d = dwa_step(state, path, movers, clearance=f, progress_s=at)  # warm-up (JIT cache load)
-        ours = []
+        ours, plain = [], []
+        p_off = DwaParams(safety_filter=False)
+        dwa_step(state, path, movers, clearance=f, progress_s=at, params=p_off)
         for _ in range(args.repeats):
             t0 = time.perf_counter()
             d = dwa_step(state, path, movers, clearance=f, progress_s=at)
             ours.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            dwa_step(state, path, movers, clearance=f, progress_s=at, params=p_off)
+            plain.append(time.perf_counter() - t0)
         # the peer gets the same target, bar, desired speed and path window, and obstacle points
         c_static = float(f.at(state.xy))
         c_now = min(c_static, float((np.hypot(*(movers[:, :2] - state.xy).T) - movers[:, 4]).min()))
@@ -169,7 +179,8 @@ def main() -> None:
             peer.append(time.perf_counter() - t0)
         mo, mp = statistics.median(ours) * 1e3, statistics.median(peer) * 1e3
         rows.append((name, mo, mp))
-        print(f"{name:<8} {g.resolution:>5g} {field_ms:>10.1f} {len(ob):>6d} {mo:>9.3f} {mp:>9.1f} {mp / mo:>8.0f}x"
+        mpl = statistics.median(plain) * 1e3
+        print(f"{name:<8} {g.resolution:>5g} {field_ms:>10.1f} {len(ob):>6d} {mo:>9.3f} {mpl:>9.3f} {mp:>9.1f} {mp / mo:>8.0f}x"
               f"  ({d.v_mps:.2f}, {d.omega_radps:+.2f})    ({u[0]:.2f}, {u[1]:+.2f})   clearance {c_static:.2f} m, "
               f"{int(d.admissible.sum())} admissible")
     worst = max(mo for _, mo, _ in rows)

@@ -13,7 +13,8 @@ frozen params dataclass here (units in the field docs, all zero = no disturbance
 * :class:`Actuation`: commands applied ``delay_steps`` control periods late, and *slip*: the
   executed ``v`` and ``omega`` are the applied ones times ``1 + bias + noise`` (a per-run bias
   drawn once, uniform in ``[-bias, bias]``, and a per-period Gaussian noise). A 5 % omega bias at
-  0.5 m/s and 1 rad/s is a 2.5 cm error of a 0.5 m turning radius: the paper's 3-5 cm.
+  0.5 m/s and 1 rad/s is a 2.5 cm error of a 0.5 m turning radius; ``omega_bias_min`` keeps the
+  bias's magnitude in a band (6-11 %: the paper's 3-5 cm at a 0.5 m radius).
 * :class:`RangeSensing`: the detection of unknown static cells misses each cell in range with
   probability ``dropout`` per control period (so it is seen later), and places a detected cell at
   a noisy range (``range_sigma_m``); a misplaced cell enters the known map where it was *measured*
@@ -21,7 +22,10 @@ frozen params dataclass here (units in the field docs, all zero = no disturbance
   and velocity noise.
 * :class:`Pedestrians`: several movers that wander (``MovingObstacle.wander_seed``): speed uniform
   in 0.5-1.5 m/s, a new speed and heading after a random 1-4 s, bouncing off walls; placed near
-  the path from the seed. They come beside the Section 4.4 constant-velocity mover.
+  the path from the seed. They come beside the Section 4.4 constant-velocity mover and, by
+  default, do not yield: they walk into a robot that stands in their way.
+* :class:`SmallObstacles`: static discs of 4-10 cm diameter near the path that no map holds
+  (Sec 4.6.2), detected only within ``detect_m`` (1 m); a contact is measured disc to disc.
 
 :class:`Disturbances` bundles them with one ``seed``; :meth:`Disturbances.start` gives the mutable
 per-run :class:`DisturbanceState` the simulator calls (:func:`core.control.simulate.simulate`).
@@ -43,10 +47,10 @@ from .path import TrackPath
 from .robot import RobotParams, RobotState
 from .world import MovingObstacle, World, WorldState
 
-__all__ = ["PoseNoise", "Actuation", "RangeSensing", "Pedestrians", "Disturbances", "DisturbanceState",
-           "place_pedestrians", "STREAMS"]
+__all__ = ["PoseNoise", "Actuation", "RangeSensing", "Pedestrians", "SmallObstacles", "Disturbances",
+           "DisturbanceState", "place_pedestrians", "place_small_obstacles", "STREAMS"]
 
-STREAMS = {"pose": 1, "actuation": 2, "sensing": 3, "movers": 4, "pedestrians": 5}
+STREAMS = {"pose": 1, "actuation": 2, "sensing": 3, "movers": 4, "pedestrians": 5, "small": 6}
 """Stream number of each model: model ``k`` draws from ``default_rng([seed, k])``."""
 
 
@@ -95,6 +99,11 @@ class Actuation:
     omega_bias: float = param(
         0.0, lo=0.0, hi=0.9,
         doc="""Largest per-run bias [fraction] of the executed angular speed (a turning-radius deviation).""")
+    omega_bias_min: float = param(
+        0.0, lo=0.0, hi="omega_bias",
+        doc="""Smallest |per-run omega bias| [fraction]: the bias is drawn with a random sign and a magnitude
+        uniform in [omega_bias_min, omega_bias] (0: uniform in [-omega_bias, omega_bias]). A turn of
+        radius R is then off by about R * bias / (1 + bias): 6-11 % at R = 0.5 m is the paper's 3-5 cm.""")
 
     def __post_init__(self) -> None:
         validate_params(self)
@@ -153,6 +162,42 @@ class Pedestrians:
     start_clearance_m: float = param(
         2.0, unit="m", lo=0.0,
         doc="""Each starts at least this far [m] (centre to robot centre) from the robot's start and goal. >= 0.""")
+    yields: bool = param(
+        False,
+        doc="""Does a pedestrian wait rather than walk into the robot? False (the default): they do not look,
+        so a pedestrian can walk into a robot that stands still (a contact of class "struck",
+        :data:`core.control.simulate.CONTACT_CLASSES`).""")
+
+    def __post_init__(self) -> None:
+        validate_params(self)
+
+    @property
+    def active(self) -> bool:
+        return self.count > 0
+
+
+@dataclass(frozen=True)
+class SmallObstacles:
+    """Small static obstacles missing from the map (paper Sec 4.6.2: obstacles under 10 cm that grid
+    maps miss), seen only at short range."""
+
+    count: int = param(0, lo=0, hi=50, doc="""How many.""")
+    radius_m: tuple[float, float] = param(
+        (0.02, 0.05), unit="m", lo=0.001, hi=0.05, source="Sec 4.6.2",
+        doc="""Range [m] each disc's radius is drawn from: diameters of 4-10 cm (the paper's "< 10 cm").""")
+    detect_m: float = param(
+        1.0, unit="m", lo=0.0, lo_open=True,
+        doc="""Range [m], robot centre to the disc's edge, within which one is detected (a low object the
+        scan plane passes over until the robot is close). Then the cells its disc overlaps enter the
+        known map.""")
+    path_fraction: tuple[float, float] = param(
+        (0.1, 0.9), lo=0.0, hi=1.0, doc="""Range of path-length fractions near which they lie. Within [0, 1].""")
+    lateral_m: float = param(
+        0.3, unit="m", lo=0.0,
+        doc="""Largest offset [m] from the path, either side (so the robot's disc would hit most of them).""")
+    start_clearance_m: float = param(
+        1.5, unit="m", lo=0.0,
+        doc="""Each lies at least this far [m] (disc edge to robot centre) from the robot's start and goal.""")
 
     def __post_init__(self) -> None:
         validate_params(self)
@@ -170,6 +215,7 @@ class Disturbances:
     actuation: Actuation = param(default_factory=Actuation)
     sensing: RangeSensing = param(default_factory=RangeSensing)
     pedestrians: Pedestrians = param(default_factory=Pedestrians)
+    small: SmallObstacles = param(default_factory=SmallObstacles)
     seed: int = param(0, lo=0, doc="""Seed of every random draw (each model on its own stream, :data:`STREAMS`).""")
 
     def __post_init__(self) -> None:
@@ -178,7 +224,8 @@ class Disturbances:
     @property
     def active(self) -> bool:
         """True when anything is disturbed."""
-        return self.pose.active or self.actuation.active or self.sensing.active or self.pedestrians.active
+        return (self.pose.active or self.actuation.active or self.sensing.active or self.pedestrians.active
+                or self.small.active)
 
     def rng(self, stream: str) -> np.random.Generator:
         """The generator of one model (:data:`STREAMS`)."""
@@ -189,13 +236,18 @@ class Disturbances:
         return DisturbanceState(self, dt_s)
 
     def with_pedestrians(self, world: World, path_m, *, robot: RobotParams = RobotParams()) -> World:
-        """``world`` with :attr:`pedestrians` placed near ``path_m`` (:func:`place_pedestrians`)."""
-        if not self.pedestrians.active:
-            return world
-        peds = place_pedestrians(world.true_grid, path_m, self.pedestrians, seed=self.seed, robot=robot)
+        """``world`` with :attr:`pedestrians` placed near ``path_m`` (:func:`place_pedestrians`) and the
+        :attr:`small` obstacles on it (:func:`place_small_obstacles`)."""
         from dataclasses import replace
 
-        return replace(world, movers=tuple(world.movers) + peds)
+        if self.pedestrians.active:
+            peds = place_pedestrians(world.true_grid, path_m, self.pedestrians, seed=self.seed, robot=robot)
+            world = replace(world, movers=tuple(world.movers) + peds)
+        if self.small.active:
+            so = place_small_obstacles(world.true_grid, path_m, self.small, seed=self.seed, robot=robot)
+            world = replace(world, small_obstacles=np.vstack([world.small_obstacles, so]),
+                            small_detect_m=self.small.detect_m)
+        return world
 
 
 class DisturbanceState:
@@ -215,7 +267,13 @@ class DisturbanceState:
         a = d.actuation
         self._queue: deque[tuple[float, float]] = deque([(0.0, 0.0)] * a.delay_steps)
         self.v_factor = 1.0 + self._rng_act.uniform(-a.v_bias, a.v_bias) if a.v_bias else 1.0
-        self.omega_factor = 1.0 + self._rng_act.uniform(-a.omega_bias, a.omega_bias) if a.omega_bias else 1.0
+        if a.omega_bias and a.omega_bias_min:
+            mag = self._rng_act.uniform(a.omega_bias_min, a.omega_bias)
+            self.omega_factor = 1.0 + (mag if self._rng_act.random() < 0.5 else -mag)
+        else:
+            self.omega_factor = 1.0 + self._rng_act.uniform(-a.omega_bias, a.omega_bias) if a.omega_bias else 1.0
+        self.last_applied = (0.0, 0.0)
+        """The command ``(v, omega)`` at the wheels in the last period (after the delay, before slip)."""
         self.misplaced_cells = 0
         """Detected unknown cells that entered the known map somewhere else than their true cell."""
 
@@ -285,14 +343,7 @@ class DisturbanceState:
         cells = ws.world.unknown_cells[idx]
         if est is true and not sg.range_sigma_m:
             return cells
-        centres = known.cell_to_world(cells)
-        if sg.range_sigma_m:
-            rel = centres - true.xy
-            r = np.hypot(*rel.T)
-            scale = np.where(r > 1e-9, np.maximum(r + sg.range_sigma_m * self._rng_sense.standard_normal(len(r)), 0.0)
-                             / np.maximum(r, 1e-9), 1.0)
-            centres = true.xy + rel * scale[:, None]
-        pts = self._to_belief(centres, true, est)
+        pts = self.measure_points(known.cell_to_world(cells), true, est)
         lo = np.asarray(known.origin, dtype=np.float64)
         hi = lo + np.asarray(known.size_m)
         on = ((pts >= lo) & (pts < hi)).all(axis=1)
@@ -303,15 +354,31 @@ class DisturbanceState:
             meas = meas[~known.occupancy[meas[:, 1], meas[:, 0]]]
         return meas
 
+    def measure_points(self, points: np.ndarray, true: RobotState, est: RobotState) -> np.ndarray:
+        """Where the robot places map-frame ``points`` it detects: at the measured range (the true
+        range plus Gaussian noise of ``range_sigma_m``, along the true bearing), through its pose
+        estimate."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        sg = self.d.sensing
+        if sg.range_sigma_m and len(pts):
+            rel = pts - true.xy
+            r = np.hypot(*rel.T)
+            scale = np.where(r > 1e-9, np.maximum(r + sg.range_sigma_m * self._rng_sense.standard_normal(len(r)), 0.0)
+                             / np.maximum(r, 1e-9), 1.0)
+            pts = true.xy + rel * scale[:, None]
+        return self._to_belief(pts, true, est)
+
     # ------------------------------------------------------------------ actuation
     def actuate(self, v_mps: float, omega_radps: float, robot: RobotParams) -> tuple[float, float]:
         """What the wheels execute this period for the command ``(v, omega)`` issued now."""
         a = self.d.actuation
         if not a.active:
+            self.last_applied = (v_mps, omega_radps)
             return v_mps, omega_radps
         if a.delay_steps:
             self._queue.append((v_mps, omega_radps))
             v_mps, omega_radps = self._queue.popleft()
+        self.last_applied = (v_mps, omega_radps)
         fv, fw = self.v_factor, self.omega_factor
         if a.v_slip_sigma:
             fv += a.v_slip_sigma * float(self._rng_act.standard_normal())
@@ -362,7 +429,48 @@ def place_pedestrians(true_grid: GridMap, path_m, params: Pedestrians, *, seed: 
             out.append(MovingObstacle(position_m=(float(p[0]), float(p[1])),
                                       velocity_mps=(math.cos(heading), math.sin(heading)),
                                       radius_m=params.radius_m, wander_seed=wseed, wander_speed_mps=params.speed_mps,
-                                      wander_turn_s=params.turn_s, wander_turn_rad=params.turn_rad))
+                                      wander_turn_s=params.turn_s, wander_turn_rad=params.turn_rad,
+                                      yields=bool(params.yields)))
             placed.append(p)
             break
     return tuple(out)
+
+
+def place_small_obstacles(true_grid: GridMap, path_m, params: SmallObstacles, *, seed: int,
+                          robot: RobotParams = RobotParams()) -> np.ndarray:
+    """``(M, 3)`` ``[x, y, radius]`` small obstacles near ``path_m``, placed from ``seed`` (deterministic).
+
+    Each lies at a random path fraction, offset sideways by up to ``lateral_m``, on free ground
+    (the disc clear of every obstacle square of ``true_grid``), ``start_clearance_m`` from the
+    robot at the path's ends and not on another. Fewer are returned when there is no room (200
+    tries each).
+    """
+    from ..clearance.field import clearance_field
+
+    if not params.active:
+        return np.zeros((0, 3))
+    path = TrackPath.from_points(path_m)
+    rng = np.random.default_rng([int(seed), STREAMS["small"]])
+    field_ = clearance_field(true_grid)
+    start, goal = path.points_m[0], path.goal_m
+    L = path.length_m
+    out: list[tuple[float, float, float]] = []
+    for _k in range(params.count):
+        for _ in range(200):
+            s = rng.uniform(*params.path_fraction) * L
+            c = path.point_at(s)
+            h = 0.25
+            d = path.point_at(min(s + h, L)) - path.point_at(max(s - h, 0.0))
+            n = np.array([-d[1], d[0]]) / max(float(np.hypot(*d)), 1e-9)
+            p = c + rng.uniform(-params.lateral_m, params.lateral_m) * n
+            r = float(rng.uniform(*params.radius_m))
+            if float(field_.at(p)) < r + 0.01:
+                continue
+            need = params.start_clearance_m + r + robot.radius_m
+            if min(np.hypot(*(p - start)), np.hypot(*(p - goal))) < need:
+                continue
+            if any(np.hypot(p[0] - q[0], p[1] - q[1]) < r + q[2] + 0.05 for q in out):
+                continue
+            out.append((float(p[0]), float(p[1]), r))
+            break
+    return np.array(out, dtype=np.float64).reshape(-1, 3)

@@ -35,7 +35,7 @@ All samples are evaluated in one numba kernel (:func:`_evaluate`); a 21 x 31 ste
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import lru_cache
 
 import numpy as np
@@ -53,6 +53,7 @@ from ..grid import GridMap
 from ..params import check_number, param, validate_params
 from .path import TrackPath
 from .robot import RobotParams, RobotState
+from .safety_filter import FilterContext, SafetyFilterParams, pick_safe
 
 __all__ = [
     "DwaParams",
@@ -136,6 +137,65 @@ class DwaParams:
     fan_size: int = param(
         15, lo=0,
         doc="""Candidate trajectories kept per step for drawing (the chosen one among them).""")
+    safety_filter: bool = param(
+        True,
+        doc="""Check the chosen command with the safety filter (:mod:`core.control.safety_filter`): its
+        backup manoeuvre (the command for one period, then braking at the limit) grown by the
+        worst-case tube of ``filter``'s bounds keeps radius + margin from every sensed obstacle,
+        movers grown by their worst-case motion; the cheapest command that passes wins, and with
+        none the robot brakes at its limit. On by default (ours; beyond the paper). False: the paper's DWA.""")
+    filter_margin_m: float = param(
+        0.005, unit="m", lo=0.0,
+        doc="""Safety filter: Clearance [m] beyond the robot radius the worst-case disc keeps from static obstacle squares
+        (half the DWA's ``hard_margin_m``, so the DWA never leaves the robot inside it without noise).""")
+    filter_mover_margin_m: float = param(
+        0.02, unit="m", lo=0.0,
+        doc="""Safety filter: Clearance [m] beyond both radii the worst-case disc keeps from a mover's worst-case disc.""")
+    filter_mover_speed_mps: float = param(
+        1.5, unit="m/s", lo=0.0, source="Sec 4.6.2",
+        doc="""Safety filter: Worst-case speed [m/s] of a sensed mover, in any direction, from where it was seen: the fastest
+        pedestrian of Sec 4.6.2 (0.5-1.5 m/s). 0 trusts the mover to stand still.""")
+    filter_mover_error_m: float = param(
+        0.0, unit="m", lo=0.0,
+        doc="""Safety filter: Bound [m] on the error of a sensed mover's position.""")
+    filter_pose_error_m: float = param(
+        0.0, unit="m", lo=0.0,
+        doc="""Safety filter: Bound [m] on the distance between the true and the estimated position (against the known map).""")
+    filter_yaw_error_rad: float = param(
+        0.0, unit="rad", lo=0.0,
+        doc="""Safety filter: Bound [rad] on the heading error of the estimated pose.""")
+    filter_v_slip: float = param(
+        0.0, lo=0.0, hi=0.9,
+        doc="""Safety filter: Bound on the per-run bias of the executed linear speed [fraction of the command].""")
+    filter_omega_slip: float = param(
+        0.0, lo=0.0, hi=0.9,
+        doc="""Safety filter: Bound on the per-run bias of the executed angular speed [fraction].""")
+    filter_v_slip_sigma: float = param(
+        0.0, lo=0.0,
+        doc="""Safety filter: Standard deviation of the per-period noise on the executed linear speed [fraction].""")
+    filter_omega_slip_sigma: float = param(
+        0.0, lo=0.0,
+        doc="""Safety filter: Standard deviation of the per-period noise on the executed angular speed [fraction].""")
+    filter_sigmas: float = param(
+        3.0, lo=0.0,
+        doc="""Safety filter: How many standard deviations of the summed per-period noise the tube holds (3: 99.7 %).""")
+    filter_range_error_m: float = param(
+        0.0, unit="m", lo=0.0,
+        doc="""Safety filter: Bound [m] on where a sensed obstacle square may lie off its true place (range noise, cell
+        rounding); added to the static margin.""")
+    filter_blind_range_m: float = param(
+        0.0, unit="m", lo=0.0,
+        doc="""Safety filter: Range [m] (robot centre to an obstacle's edge) within which the smallest obstacles are seen;
+        the manoeuvre's travel must fit in it less radius and margin. 0: no such limit.""")
+    filter_max_checks: int = param(
+        200, lo=2, hi=100000,
+        doc="""Safety filter: Most checks along one manoeuvre (sphere tracing takes long steps where the clearance is large
+        and short ones near the margin); a manoeuvre that grazes the margin for longer is refused.""")
+    w_speed_change: float = param(
+        0.0, lo=0.0,
+        doc="""Weight of the speed-change penalty (Sec 4.6.2's robust-RL idea, ours as a DWA cost term):
+        (|v - v_now| / (accel dt) + |omega - omega_now| / (alpha dt)) / 2, in [0, 1], so abrupt changes
+        of speed and turn rate cost more. 0 = the paper's DWA.""")
     latency_steps: int = param(
         0, unit="control periods", lo=0, hi=50,
         doc="""Known actuation delay [control periods] the tracker compensates: it decides from
@@ -145,6 +205,25 @@ class DwaParams:
 
     def __post_init__(self) -> None:
         validate_params(self)
+
+    @property
+    def filter(self) -> SafetyFilterParams:
+        """The safety filter's bounds (the ``filter_*`` fields) as a :class:`SafetyFilterParams`."""
+        return _filter_params(tuple(getattr(self, "filter_" + n) for n in _FILTER_FIELDS))
+
+    def with_filter(self, bounds: SafetyFilterParams) -> "DwaParams":
+        """These params with the safety filter's ``filter_*`` fields set from ``bounds``."""
+        from dataclasses import replace
+
+        return replace(self, **{"filter_" + n: getattr(bounds, n) for n in _FILTER_FIELDS})
+
+
+_FILTER_FIELDS = tuple(f.name for f in fields(SafetyFilterParams))
+
+
+@lru_cache(maxsize=256)
+def _filter_params(values: tuple) -> SafetyFilterParams:
+    return SafetyFilterParams(**dict(zip(_FILTER_FIELDS, values)))
 
 
 @dataclass(frozen=True)
@@ -177,6 +256,12 @@ class DwaStep:
     """``(F, P, 2)`` rollouts of up to ``fan_size`` samples spread over the window (chosen first)."""
     fan_admissible: np.ndarray
     """``(F,)`` bool."""
+    filter_stop: bool = False
+    """True when the safety filter rejected every admissible sample and the command is a brake at
+    the limit (``ok`` is then False)."""
+    filter_flags: np.ndarray | None = None
+    """``(S,)`` int8 of the safety filter: 1 passed, 0 rejected, -1 not checked (it checks in cost
+    order and stops at the first pass); None with the filter off."""
 
 
 def dynamic_window(state: RobotState, robot: RobotParams, dt_s: float) -> tuple[float, float, float, float]:
@@ -563,6 +648,7 @@ def dwa_step(
     clearance: ClearanceField | GridMap,
     progress_s: float | None = None,
     lookahead_m: float | None = None,
+    filter_context: FilterContext | None = None,
 ) -> DwaStep:
     """One DWA control step (Sec 2.4): sample the dynamic window, roll out, score, pick the cheapest.
 
@@ -570,6 +656,8 @@ def dwa_step(
     at constant velocity). ``clearance`` is the known static map (a :class:`ClearanceField`, or a
     GridMap whose cached field is used). ``progress_s`` is the robot's arc length along the path
     (projected here when None); ``lookahead_m`` overrides ``params.lookahead_m`` (recovery).
+    ``filter_context`` tells the safety filter (``params.safety_filter``) about the commands still on
+    their way to the wheels when ``state`` is a prediction (:func:`~core.control.safety_filter.pending_context`).
     """
     if not isinstance(state, RobotState):
         raise ValueError(f"state must be a RobotState, got {type(state).__name__}")
@@ -625,9 +713,23 @@ def dwa_step(
               bar, robot.radius_m, params.clearance_influence_m, v_des, robot.v_max_mps,
               params.w_heading, params.w_clearance, params.w_speed, params.w_path, params.path_distance_scale_m,
               cost, adm, end, minc)
+    if params.w_speed_change > 0.0:
+        dv = np.abs(vs - state.v_mps) / max(robot.accel_mps2 * params.dt_s, 1e-12)
+        dw = np.abs(ws - state.omega_radps) / max(robot.alpha_radps2 * params.dt_s, 1e-12)
+        cost = cost + params.w_speed_change * 0.5 * (np.minimum(dv, 1.0) + np.minimum(dw, 1.0))
 
-    if adm.any():
+    flags = None
+    filter_stop = False
+    best = -1
+    if adm.any() and params.safety_filter:
+        cand = np.flatnonzero(adm)
+        order = cand[np.argsort(cost[cand], kind="stable")]
+        best, flags = pick_safe(order, vs, ws, x0=state.x_m, y0=state.y_m, th0=state.yaw_rad, dt=params.dt_s,
+                                robot=robot, fa=fa, movers=movers, params=params.filter, ctx=filter_context)
+        filter_stop = best < 0
+    elif adm.any():
         best = int(np.argmin(cost))
+    if best >= 0:
         v_cmd, w_cmd, ok, best_cost = float(vs[best]), float(ws[best]), True, float(cost[best])
     else:  # emergency brake along the current curvature
         best = -1
@@ -651,7 +753,8 @@ def dwa_step(
     return DwaStep(
         v_mps=v_cmd, omega_radps=w_cmd, cost=best_cost, ok=ok, target_m=target,
         samples=np.stack([vs, ws], axis=1), costs=cost, admissible=adm, endpoints_m=end[:, :2],
-        min_clearance_m=minc, trajectory=traj, fan=fan, fan_admissible=fan_adm,
+        min_clearance_m=minc, trajectory=traj, fan=fan, fan_admissible=fan_adm, filter_stop=filter_stop,
+        filter_flags=flags,
     )
 
 

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -44,11 +45,44 @@ from .robot import RobotParams, RobotState, arc_rollout
 from .tracker import DwaTracker
 from .world import World
 
-__all__ = ["SimParams", "Event", "TrackMetrics", "TrackResult", "simulate", "EVENT_KINDS", "Planner"]
+__all__ = ["SimParams", "Event", "Contact", "TrackMetrics", "TrackResult", "simulate", "EVENT_KINDS", "Planner",
+           "CONTACT_CLASSES", "classify_contact"]
 
-EVENT_KINDS = ("sensed", "replan", "stuck", "recovered", "collision", "goal", "timeout", "passed")
+EVENT_KINDS = ("sensed", "replan", "stuck", "recovered", "collision", "struck", "goal", "timeout", "passed")
 """Kinds of :class:`Event` (a run that gives up after repeated stuck recoveries ends with a
-"stuck" event whose detail says so)."""
+"stuck" event whose detail says so; "struck" is a mover walking into the robot while it stood or
+braked at its limit, which does not end the run)."""
+
+CONTACT_CLASSES = ("static", "mover", "struck")
+"""Who caused a contact (:func:`classify_contact`):
+
+* ``"static"``: the robot drove into a static obstacle (a wall, an unknown cell, a small obstacle,
+  or off its map). At fault; ends the run.
+* ``"mover"``: the robot drove into a moving obstacle: it was moving and not braking at its limit,
+  or the mover was not closing in. At fault; ends the run.
+* ``"struck"``: a mover struck the robot while the robot stood still (its disc not translating) or
+  braked at its limit (the command at the wheels was the lowest speed its dynamic window allowed)
+  and the mover was closing in. Not the robot's fault; recorded, and the run goes on (the mover
+  walks through, as a blind pedestrian would).
+
+"At-fault collisions" are ``static`` + ``mover``."""
+
+
+def classify_contact(*, static: bool, robot_v_mps: float, at_brake_limit: bool, mover_closing_mps: float = 0.0,
+                     stopped_tol_mps: float = 1e-6) -> str:
+    """The class (:data:`CONTACT_CLASSES`) of a contact at its first instant.
+
+    ``static``: the obstacle is static. ``robot_v_mps``: the robot's executed linear speed [m/s];
+    ``at_brake_limit``: the command at the wheels was its dynamic window's lowest speed;
+    ``mover_closing_mps``: the mover's own velocity component [m/s] toward the robot's centre.
+    """
+    if static:
+        return "static"
+    if abs(robot_v_mps) <= stopped_tol_mps:
+        return "struck"  # a disc that does not translate cannot run into anything
+    if at_brake_limit and mover_closing_mps > 1e-9:
+        return "struck"
+    return "mover"
 
 Planner = Callable[[GridMap, np.ndarray, np.ndarray], "np.ndarray | None"]
 """``planner(known_grid, from_xy_m, goal_xy_m) -> (N, 2) path [m] or None`` (re-planning)."""
@@ -94,11 +128,47 @@ class Event:
 
 
 @dataclass(frozen=True)
+class Contact:
+    """One contact between the robot's disc and an obstacle, at its first instant (exact geometry:
+    disc to obstacle squares or to small-obstacle discs, disc to mover disc)."""
+
+    t_s: float
+    """Simulated time [s]."""
+    kind: str
+    """One of :data:`CONTACT_CLASSES`."""
+    xy_m: tuple[float, float]
+    """Robot centre [m]."""
+    clearance_m: float
+    """Robot centre to the obstacle's surface [m] (below the robot's radius)."""
+    mover: int
+    """Index of the mover in the world (-1 for a static obstacle)."""
+    robot_v_mps: float
+    """Executed linear speed [m/s]."""
+    command_v_mps: float
+    """Linear speed [m/s] the wheels were commanded (after any actuation delay, before slip)."""
+    at_brake_limit: bool
+    """The command at the wheels was the dynamic window's lowest speed."""
+    mover_speed_mps: float = 0.0
+    """The mover's speed [m/s]."""
+    mover_closing_mps: float = 0.0
+    """The mover's velocity component [m/s] toward the robot's centre (> 0: closing in)."""
+    detail: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"t_s": round(self.t_s, 6), "kind": self.kind, "xy_m": [round(v, 6) for v in self.xy_m],
+                "clearance_m": round(self.clearance_m, 6), "mover": self.mover,
+                "robot_v_mps": round(self.robot_v_mps, 6), "command_v_mps": round(self.command_v_mps, 6),
+                "at_brake_limit": self.at_brake_limit, "mover_speed_mps": round(self.mover_speed_mps, 6),
+                "mover_closing_mps": round(self.mover_closing_mps, 6), "detail": self.detail}
+
+
+@dataclass(frozen=True)
 class TrackMetrics:
     """How the run went."""
 
     success: bool
-    """Goal reached without collision."""
+    """Goal reached without an at-fault collision (a mover striking the robot while it stood or
+    braked at its limit does not end the run; :attr:`struck` counts those)."""
     reason: str
     """"goal", "collision", "stuck", "timeout", or "passed" (a run with ``until_m`` that got there)."""
     time_to_goal_s: float
@@ -112,7 +182,7 @@ class TrackMetrics:
     min_clearance_moving_m: float
     """Smallest centre distance minus mover radius [m] (collision when < robot radius; ``inf`` with no movers)."""
     collisions: int
-    """Number of collisions (0 or 1: a collision ends the run)."""
+    """At-fault collisions (0 or 1: one ends the run): ``contacts_static + contacts_mover``."""
     replans: int
     """Successful global re-plans."""
     stuck_events: int
@@ -123,6 +193,12 @@ class TrackMetrics:
     """Control steps."""
     dwa_step_ms_median: float
     """Median wall time [ms] of a DWA step (informative only)."""
+    contacts_static: int = 0
+    """Contacts of class "static" (:data:`CONTACT_CLASSES`): the robot drove into a static obstacle."""
+    contacts_mover: int = 0
+    """Contacts of class "mover": the robot drove into a moving obstacle."""
+    struck: int = 0
+    """Contacts of class "struck": a mover struck the robot while it stood or braked at its limit."""
 
     def to_dict(self) -> dict[str, Any]:
         out = {}
@@ -166,6 +242,11 @@ class TrackResult:
     misplaced_cells: int = 0
     """Detected unknown cells that entered the known map elsewhere than their true cell (range noise
     and pose error)."""
+    contacts: tuple[Contact, ...] = ()
+    """Every contact, classified (:data:`CONTACT_CLASSES`), in order."""
+    filter_stops: int = 0
+    """Control steps at which the safety filter admitted no command and the robot braked at its
+    limit (0 with the filter off)."""
 
     @property
     def success(self) -> bool:
@@ -191,6 +272,7 @@ class TrackResult:
             "plans": [{"t_s": float(t), "path_m": r(p)} for t, p in self.plans],
             "goal_m": r(self.goal_m),
             "modes": self.modes.tolist(),
+            "contacts": [c.to_dict() for c in self.contacts],
         }
         if fan:
             out["fan"] = [[[q for q in c if np.isfinite(q).all()] for c in step] for step in np.round(self.fan, 4).tolist()]
@@ -270,6 +352,8 @@ def simulate(
         if not isinstance(disturbances, Disturbances):
             raise ValueError(f"disturbances must be a Disturbances, got {type(disturbances).__name__}")
         dist_state = disturbances.start(dt) if disturbances.active else None
+        if dist_state is not None:
+            dist_state.last_applied = (start_state.v_mps, start_state.omega_radps)
     estimates: list[tuple[float, float, float]] = []
     ws = world.initial_state()
     known = grid_known
@@ -294,7 +378,8 @@ def simulate(
     sensed_t: list[np.ndarray] = []
     plans: list[tuple[float, np.ndarray]] = [(0.0, path.points_m.copy())]
     dwa_ms: list[float] = []
-    min_static = float(true_grid.clearance_at(state.xy))
+    static_at = world.true_static_clearance
+    min_static = float(static_at(state.xy))
     min_moving = _moving_clearance(state.xy, ws.positions, radii)
     distance = 0.0
     reason = "timeout"
@@ -303,6 +388,32 @@ def simulate(
 
     def ev(kind: str, detail: str = "") -> None:
         events.append(Event(t, kind, detail, (state.x_m, state.y_m)))
+
+    contacts: list[Contact] = []
+    in_contact: set[int] = set()  # movers touching the robot now (a contact is counted at its onset)
+    brake_q: deque[bool] = deque([True] * (0 if dist_state is None else dist_state.d.actuation.delay_steps))
+    filter_stops = 0
+
+    def contact(kind: str, pose, clearance: float, mover: int, v_exec: float, v_applied: float, at_lim: bool,
+                t_c: float, mover_speed: float = 0.0, closing: float = 0.0, detail: str = "") -> None:
+        contacts.append(Contact(float(t_c), kind, (float(pose[0]), float(pose[1])), float(clearance), int(mover),
+                                float(v_exec), float(v_applied), bool(at_lim), float(mover_speed), float(closing),
+                                detail))
+
+    def contact_mover(i_m: int, pose, clearance: float, v_exec: float, v_applied: float, at_lim: bool, t_c: float,
+                      mover_vel: np.ndarray) -> str:
+        """Classify and record the onset of a contact with mover ``i_m``; the class."""
+        d = np.asarray(pose[:2], dtype=np.float64) - ws.positions[i_m]
+        n = float(np.hypot(*d))
+        closing = float(mover_vel @ d) / n if n > 1e-12 else float(np.hypot(*mover_vel))
+        kind = classify_contact(static=False, robot_v_mps=v_exec, at_brake_limit=at_lim, mover_closing_mps=closing)
+        contact(kind, pose, clearance, i_m, v_exec, v_applied, at_lim, t_c, float(np.hypot(*mover_vel)), closing)
+        in_contact.add(i_m)
+        if kind == "struck":
+            t_now = t_c
+            events.append(Event(t_now, "struck", f"mover {i_m} struck the robot ({'standing' if abs(v_exec) <= 1e-6 else 'braking at its limit'}, "
+                                                  f"mover closing at {closing:.2f} m/s)", (float(pose[0]), float(pose[1]))))
+        return kind
 
     def replan(why: str, belief: RobotState) -> None:
         nonlocal replans
@@ -329,6 +440,8 @@ def simulate(
 
     if min_static < robot.radius_m or min_moving < robot.radius_m:
         ev("collision", "the start pose already overlaps an obstacle")
+        contact("static" if min_static < robot.radius_m else "mover", state.xy, min(min_static, min_moving), -1,
+                0.0, 0.0, True, 0.0, detail="the start pose already overlaps an obstacle")
         reason = "collision"
         n_max = 0
     elif np.hypot(*(state.xy - goal)) <= sim.goal_tolerance_m:
@@ -338,9 +451,19 @@ def simulate(
     for _k in range(n_max):
         # what the robot believes: its pose (noisy localisation) and, through it, what it senses
         est = state if dist_state is None else dist_state.estimate(state)
+        if dist_state is not None and dist_state.d.actuation.active:
+            # the robot's velocity is what its wheel odometry says: the command at the wheels, not
+            # the slipping ground speed (the dynamic window limits the wheels' command)
+            est = RobotState(est.x_m, est.y_m, est.yaw_rad, *dist_state.last_applied)
         estimates.append((est.x_m, est.y_m, est.yaw_rad))
         # 1. sense unknown static cells
         new_cells = ws.sense(state.xy) if dist_state is None else dist_state.sense(ws, state, est, known)
+        small = ws.small_in_range(state.xy)
+        if len(small):
+            sc_cells = _small_cells(known, world.small_obstacles[small], state, est, dist_state)
+            new_cells = np.unique(np.vstack([np.asarray(new_cells, np.int64).reshape(-1, 2), sc_cells]), axis=0)
+            if len(new_cells):
+                new_cells = new_cells[~known.occupancy[new_cells[:, 1], new_cells[:, 0]]]
         if len(new_cells):
             old_field = field_
             field_ = field_.with_obstacles(new_cells)
@@ -359,6 +482,7 @@ def simulate(
         out = tracker.step(t, est, visible, field_)
         if out.dwa is not None:
             dwa_ms.append((time.perf_counter() - t0) * 1e3)
+            filter_stops += int(getattr(out.dwa, "filter_stop", False))
         for kind, detail in out.events:
             if kind == "give_up":
                 ev("stuck", f"giving up: {detail}")
@@ -383,46 +507,90 @@ def simulate(
             reason = "stuck"
             break
         # 3. move robot and movers together, checking the true world
-        v, w = out.v_mps, out.omega_radps
+        v_cmd, w_cmd = out.v_mps, out.omega_radps
+        v, w = v_cmd, w_cmd
+        brake_q.append(bool(out.at_brake_limit))
+        at_limit = brake_q.popleft()  # the flag of the command that reaches the wheels now
         if dist_state is not None:
-            v, w = dist_state.actuate(v, w, robot)  # late and slipping
+            v, w = dist_state.actuate(v_cmd, w_cmd, robot)  # late and slipping
+            v_cmd = dist_state.last_applied[0]
         h = dt / sim.substeps
         sub_t = np.arange(1, sim.substeps + 1) * h
         poses = arc_rollout(state.x_m, state.y_m, state.yaw_rad, np.array([v]), np.array([w]), sub_t)[0]
         hit = ""
-        cs_all = true_grid.clearance_at(poses[:, :2])
-        prev_cs = float(true_grid.clearance_at(state.xy)) if sim.exact_collisions else 0.0
+        cs_all = static_at(poses[:, :2])
+        prev_cs = float(static_at(state.xy)) if sim.exact_collisions else 0.0
+        n_kept = sim.substeps
         for j in range(sim.substeps):
             p = poses[j, :2]
-            prev_movers = ws.positions.copy() if sim.exact_collisions else None
+            prev_movers = ws.positions.copy()
             ws.step(h, p, robot.radius_m, robot_yaw_rad=float(poses[j, 2]), robot_stop_m=robot.braking_distance_m(v))
             cs = float(cs_all[j])
-            cm = _moving_clearance(p, ws.positions, radii)
+            cm_vec = _mover_clearances(p, ws.positions, radii)
+            a_pose = poses[j - 1] if j else np.array([state.x_m, state.y_m, state.yaw_rad])
             if sim.exact_collisions:
-                a_pose = poses[j - 1] if j else np.array([state.x_m, state.y_m, state.yaw_rad])
-                assert prev_movers is not None  # copied above when exact_collisions
-                u_hit, c_lo_s, c_lo_m = _between(true_grid, a_pose, v, w, h, prev_cs, cs, prev_movers, ws.positions,
-                                                 radii, robot.radius_m, b_xy=p)
-                prev_cs = cs
-                if u_hit is not None:
-                    min_static, min_moving = min(min_static, c_lo_s), min(min_moving, c_lo_m)
-                    q = arc_rollout(a_pose[0], a_pose[1], a_pose[2], np.array([v]), np.array([w]),
-                                    np.array([u_hit * h]))[0, 0]
-                    poses = np.vstack([poses[:j], q[None, :]])
-                    hit = (f"static obstacle (clearance {c_lo_s:.3f} m < radius {robot.radius_m} m)"
-                           if c_lo_s < robot.radius_m - 1e-9 else
-                           f"moving obstacle (clearance {c_lo_m:.3f} m < radius {robot.radius_m} m)")
+                # cover the stretch a_pose -> p; a mover that strikes the robot there is recorded
+                # and left out of the rest of the cover (it is in contact), an at-fault hit ends it
+                u0, c0 = 0.0, prev_cs
+                while True:
+                    act = np.array([i not in in_contact for i in range(len(radii))], dtype=bool)
+                    q0 = _pose_after(a_pose, v, w, u0 * h)
+                    m0 = prev_movers + u0 * (ws.positions - prev_movers)
+                    u_hit, c_lo_s, _c_lo_m = _between(static_at, q0, v, w, (1.0 - u0) * h, c0, cs, m0[act],
+                                                      ws.positions[act], radii[act], robot.radius_m, b_xy=p)
+                    if u_hit is None:
+                        break
+                    u_abs = u0 + u_hit * (1.0 - u0)
+                    q = _pose_after(a_pose, v, w, u_abs * h)
+                    mq = prev_movers + u_abs * (ws.positions - prev_movers)
+                    min_static = min(min_static, c_lo_s)
+                    if c_lo_s < robot.radius_m - 1e-9:
+                        contact("static", q, c_lo_s, -1, v, v_cmd, at_limit, t + (j + u_abs) * h)
+                        hit = f"static obstacle (clearance {c_lo_s:.3f} m < radius {robot.radius_m} m)"
+                    else:
+                        dm = np.hypot(mq[:, 0] - q[0], mq[:, 1] - q[1]) - radii
+                        dm[~act] = np.inf
+                        i_m = int(np.argmin(dm))
+                        min_moving = min(min_moving, float(dm[i_m]))
+                        kind = contact_mover(i_m, q, float(dm[i_m]), v, v_cmd, at_limit, t + (j + u_abs) * h,
+                                             (ws.positions[i_m] - prev_movers[i_m]) / h)
+                        if kind != "struck":
+                            hit = (f"moving obstacle {i_m} (clearance {dm[i_m]:.3f} m < radius {robot.radius_m} m)")
+                    if hit:
+                        poses = np.vstack([poses[:j], q[None, :]])
+                        n_kept = j + 1
+                        break
+                    u0, c0 = u_abs, float(static_at(q[:2]))
+                if hit:
                     break
-            min_static, min_moving = min(min_static, cs), min(min_moving, cm)
+                prev_cs = cs
+            min_static = min(min_static, cs)
+            if len(radii):
+                min_moving = min(min_moving, float(cm_vec.min()))
             if not _on_map(true_grid, p):
                 hit = "the robot left the map"
+                contact("static", poses[j], cs, -1, v, v_cmd, at_limit, t + (j + 1) * h)
             elif cs < robot.radius_m - 1e-9:
                 hit = f"static obstacle (clearance {cs:.3f} m < radius {robot.radius_m} m)"
-            elif cm < robot.radius_m - 1e-9:
-                hit = f"moving obstacle (clearance {cm:.3f} m < radius {robot.radius_m} m)"
+                contact("static", poses[j], cs, -1, v, v_cmd, at_limit, t + (j + 1) * h)
+            else:
+                for i_m in np.flatnonzero(cm_vec < robot.radius_m - 1e-9):
+                    i_m = int(i_m)
+                    if i_m in in_contact:
+                        continue
+                    kind = contact_mover(i_m, poses[j], float(cm_vec[i_m]), v, v_cmd, at_limit, t + (j + 1) * h,
+                                         (ws.positions[i_m] - prev_movers[i_m]) / h)
+                    if kind != "struck":
+                        hit = f"moving obstacle {i_m} (clearance {cm_vec[i_m]:.3f} m < radius {robot.radius_m} m)"
+                        break
+            # a contact ends once the discs are apart again
+            for i_m in [i for i in in_contact if cm_vec[i] >= robot.radius_m - 1e-9]:
+                in_contact.discard(i_m)
             if hit:
                 poses = poses[: j + 1]
+                n_kept = j + 1
                 break
+        del n_kept
         end = poses[-1]
         distance += float(np.hypot(*np.diff(np.vstack([state.xy, poses[:, :2]]), axis=0).T).sum())
         t = round(t + (len(poses) * h), 9)
@@ -464,6 +632,9 @@ def simulate(
         min_clearance_static_m=min_static,
         min_clearance_moving_m=min_moving,
         collisions=int(reason == "collision"),
+        contacts_static=sum(c.kind == "static" for c in contacts),
+        contacts_mover=sum(c.kind == "mover" for c in contacts),
+        struck=sum(c.kind == "struck" for c in contacts),
         replans=replans,
         stuck_events=sum(e.kind == "stuck" for e in events),
         recovered_events=sum(e.kind == "recovered" for e in events),
@@ -488,6 +659,8 @@ def simulate(
         metrics=metrics,
         estimates=readonly(np.array(estimates, dtype=np.float64).reshape(n, 3)) if dist_state is not None else None,
         misplaced_cells=0 if dist_state is None else dist_state.misplaced_cells,
+        contacts=tuple(contacts),
+        filter_stops=filter_stops,
     )
 
 
@@ -508,11 +681,13 @@ def _arc_point(x: float, y: float, th: float, v: float, w: float, t: float) -> t
     return x + s * (c0 * f - s0 * g), y + s * (s0 * f + c0 * g)
 
 
-def _between(true_grid: GridMap, a_pose: np.ndarray, v: float, w: float, h: float, c_a: float, c_b: float,
+def _between(static_at, a_pose: np.ndarray, v: float, w: float, h: float, c_a: float, c_b: float,
              movers_a: np.ndarray, movers_b: np.ndarray, radii: np.ndarray, radius: float,
              tol_m: float = 1e-3, b_xy: np.ndarray | None = None) -> tuple[float | None, float, float]:
     """Cover the stretch between two collision checks: the robot on its arc from ``a_pose`` for
     ``h`` seconds (to ``b_xy``), the movers linearly from ``movers_a`` to ``movers_b``.
+    ``static_at(point)`` is the exact static clearance [m] (a GridMap's ``clearance_at``, or
+    :meth:`World.true_static_clearance`).
 
     Static clearance is 1-Lipschitz in position and the robot moves ``|v| dt`` metres in ``dt``, so
     over a piece of arc length ``L`` with end clearances ``c0, c1`` it stays above
@@ -522,6 +697,8 @@ def _between(true_grid: GridMap, a_pose: np.ndarray, v: float, w: float, h: floa
     ``u`` in (0, 1) the fraction of the stretch at the first colliding sample and the static and
     moving clearances there, or ``(None, inf, inf)`` when the stretch is free.
     """
+    if isinstance(static_at, GridMap):
+        static_at = static_at.clearance_at
     speed = abs(v)
     k = len(radii)
     x0, y0, th0 = float(a_pose[0]), float(a_pose[1]), float(a_pose[2])
@@ -554,7 +731,7 @@ def _between(true_grid: GridMap, a_pose: np.ndarray, v: float, w: float, h: floa
             continue  # both ends are free samples and nothing moves more than tol_m in between
         um = 0.5 * (u0 + u1)
         pm = robot_at(um)
-        sm = float(true_grid.clearance_at(pm))
+        sm = float(static_at(pm))
         mm = mover_dist(um, pm) if k else none
         if sm < r or (k and float(mm.min()) < r):
             return um, sm, (float(mm.min()) if k else math.inf)
@@ -563,10 +740,49 @@ def _between(true_grid: GridMap, a_pose: np.ndarray, v: float, w: float, h: floa
     return None, math.inf, math.inf
 
 
+def _pose_after(a_pose: np.ndarray, v: float, w: float, t: float) -> np.ndarray:
+    """``[x, y, yaw]`` after ``t`` seconds of constant ``(v, w)`` from ``a_pose``."""
+    if t <= 0.0:
+        return np.asarray(a_pose, dtype=np.float64)[:3].copy()
+    return arc_rollout(float(a_pose[0]), float(a_pose[1]), float(a_pose[2]), np.array([v]), np.array([w]),
+                       np.array([t]))[0, 0]
+
+
+def _mover_clearances(p: np.ndarray, positions: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """``(K,)`` centre distance from ``p`` to each mover less its radius [m]."""
+    if not len(radii):
+        return np.zeros(0)
+    return np.hypot(positions[:, 0] - p[0], positions[:, 1] - p[1]) - radii
+
+
 def _moving_clearance(p: np.ndarray, positions: np.ndarray, radii: np.ndarray) -> float:
     if not len(radii):
         return math.inf
     return float((np.hypot(*(positions - p).T) - radii).min())
+
+
+def _small_cells(known: GridMap, discs: np.ndarray, true: RobotState, est: RobotState, dist_state) -> np.ndarray:
+    """The ``(n, 2)`` known-map cells a detected small obstacle enters as: every cell its disc
+    overlaps, the disc placed where the robot measures it (range noise and the pose estimate, as
+    for unknown cells). A disc smaller than a cell becomes that whole cell (a grid cannot hold less)."""
+    centres = np.asarray(discs[:, :2], dtype=np.float64)
+    if dist_state is not None:
+        centres = dist_state.measure_points(centres, true, est)
+    out = []
+    res = known.resolution
+    for (x, y), r in zip(centres, discs[:, 2]):
+        lo = known.world_to_cell(np.array([x - r, y - r]))
+        hi = known.world_to_cell(np.array([x + r, y + r]))
+        xs, ys = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1))
+        cells = np.stack([xs.ravel(), ys.ravel()], axis=1).astype(np.int64)
+        on = (cells[:, 0] >= 0) & (cells[:, 0] < known.width) & (cells[:, 1] >= 0) & (cells[:, 1] < known.height)
+        cells = cells[on]
+        if not len(cells):
+            continue
+        c = known.cell_to_world(cells)
+        d = np.hypot(np.maximum(np.abs(c[:, 0] - x) - 0.5 * res, 0.0), np.maximum(np.abs(c[:, 1] - y) - 0.5 * res, 0.0))
+        out.append(cells[d < r])
+    return np.concatenate(out) if out else np.zeros((0, 2), np.int64)
 
 
 def _on_map(g: GridMap, p: np.ndarray) -> bool:

@@ -31,6 +31,7 @@ from .dwa import (
 )
 from .path import TrackPath
 from .robot import RobotParams, RobotState, arc_step, wrap_angle
+from .safety_filter import FilterContext, pending_context
 
 __all__ = ["TrackerOutput", "DwaTracker"]
 
@@ -52,6 +53,10 @@ class TrackerOutput:
     """True when the tracker asks its caller to re-plan the global path from here."""
     progress_s: float
     """Arc length [m] of the robot's projection on the path."""
+    at_brake_limit: bool = False
+    """True when the command's linear speed is the lowest the dynamic window allows (braking as
+    hard as the robot can, or standing still): a mover that strikes the robot then is not the
+    robot's fault (:data:`core.control.simulate.CONTACT_CLASSES`)."""
 
 
 class DwaTracker:
@@ -74,6 +79,10 @@ class DwaTracker:
         self._escape_yaw = 0.0
         self._escape_to: np.ndarray | None = None
         self._pending: list[tuple[float, float]] = [(0.0, 0.0)] * params.latency_steps  # issued, not applied yet
+        self._ctx: FilterContext | None = None
+        self.pose_error_m: float | None = None
+        """Pose error bound [m] for the safety filter at the next step (a state estimator sets it from
+        its covariance); None: the filter's ``pose_error_m``."""
         self.set_path(path_m, t_s=0.0)
 
     def set_path(self, path_m, *, t_s: float, state: RobotState | None = None) -> None:
@@ -96,8 +105,14 @@ class DwaTracker:
     def step(self, t_s: float, state: RobotState, obstacles, clearance: ClearanceField) -> TrackerOutput:
         """Decide the command at time ``t_s`` (with ``params.latency_steps``: for the pose predicted
         when it will be applied)."""
+        self._ctx = None
         if not self._pending:
-            return self._step(t_s, state, obstacles, clearance)
+            if self.pose_error_m is not None:
+                self._ctx = FilterContext(pose_error_m=self.pose_error_m)
+            return self._flag(self._step(t_s, state, obstacles, clearance), state)
+        if self.params.safety_filter:
+            self._ctx = pending_context(self._pending, dt=self.params.dt_s, params=self.params.filter,
+                                        movers_now=_as_obstacles(obstacles), pose_error_m=self.pose_error_m)
         pred = state
         for v, w in self._pending:  # the commands still on their way to the wheels
             pred = arc_step(pred, v, w, self.params.dt_s)
@@ -105,8 +120,17 @@ class DwaTracker:
         if len(movers):  # the movers, as far ahead at constant velocity
             movers = movers.copy()
             movers[:, :2] += movers[:, 2:4] * (len(self._pending) * self.params.dt_s)
-        out = self._step(t_s, pred, movers, clearance)
+        out = self._flag(self._step(t_s, pred, movers, clearance), pred)
         self._pending = self._pending[1:] + [(out.v_mps, out.omega_radps)]
+        return out
+
+    def _flag(self, out: TrackerOutput, window_state: RobotState) -> TrackerOutput:
+        """``out`` with :attr:`TrackerOutput.at_brake_limit` set (the window around ``window_state``)."""
+        v_lo = dynamic_window(window_state, self.robot, self.params.dt_s)[0]
+        if out.v_mps <= v_lo + 1e-9:
+            from dataclasses import replace
+
+            return replace(out, at_brake_limit=True)
         return out
 
     def _step(self, t_s: float, state: RobotState, obstacles, clearance: ClearanceField) -> TrackerOutput:
@@ -182,11 +206,12 @@ class DwaTracker:
             else:
                 seg = np.vstack([state.xy, self._escape_to])
                 d = dwa_step(state, seg, obstacles, params=self.params, robot=self.robot, clearance=clearance,
-                             progress_s=0.0, lookahead_m=float(np.hypot(*(seg[1] - seg[0]))))
+                             progress_s=0.0, lookahead_m=float(np.hypot(*(seg[1] - seg[0]))),
+                             filter_context=self._ctx)
                 return TrackerOutput(d.v_mps, d.omega_radps, "escape", d, tuple(events), replan, self.progress_s)
         la = self.params.lookahead_m * (rp.lookahead_gain if self._mode == "lookahead" else 1.0)
         d = dwa_step(state, self.path, obstacles, params=self.params, robot=self.robot, clearance=clearance,
-                     progress_s=self.progress_s, lookahead_m=la)
+                     progress_s=self.progress_s, lookahead_m=la, filter_context=self._ctx)
         return TrackerOutput(d.v_mps, d.omega_radps, self._mode, d, tuple(events), replan, self.progress_s)
 
     def _plan_escape(self, state: RobotState, obstacles, clearance: ClearanceField) -> None:

@@ -73,6 +73,10 @@ class MovingObstacle:
     """Wander: range [s] of the time between two changes of speed and direction (uniform). > 0."""
     wander_turn_rad: float = math.pi
     """Wander: largest |heading change| [rad] at a change (uniform in [-this, this]). In [0, pi]."""
+    yields: bool | None = None
+    """Does this mover wait rather than step into the robot's disc or stopping corridor? None:
+    as the world says (:attr:`World.movers_yield`); False: it walks on regardless (a pedestrian who
+    does not look, Sec 4.6.2)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "position_m", tuple(float(v) for v in _xy(self.position_m, "position_m")))
@@ -105,6 +109,8 @@ class MovingObstacle:
                                  f"got {getattr(self, name)!r}")
             object.__setattr__(self, name, (a, b))
         check_number("wander_turn_rad", self.wander_turn_rad, lo=0.0, hi=math.pi, unit="rad")
+        if self.yields is not None and not isinstance(self.yields, (bool, np.bool_)):
+            raise ValueError(f"yields must be True, False or None, got {self.yields!r}")
 
     @property
     def mode(self) -> str:
@@ -167,6 +173,13 @@ class World:
     yield_patience_s: float = 2.0
     """After waiting this long [s] for the robot a mover turns round (back-and-forth routes and
     bouncing movers), which ends a stand-off in a narrow roadway. Must be > 0."""
+    small_obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    """``(M, 3)`` ``[x_m, y_m, radius_m]``: small static discs (stones, bolts, hoses; Sec 4.6.2's
+    obstacles under 10 cm) that no grid map holds. They are true static obstacles (a contact is
+    a static collision, measured disc to disc) and are seen only within ``small_detect_m``."""
+    small_detect_m: float = 1.0
+    """Range [m] (robot centre to the disc's edge) within which a small obstacle is detected; once
+    detected, the cells its disc overlaps enter the known map. Must be > 0."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.known, GridMap):
@@ -187,11 +200,35 @@ class World:
         object.__setattr__(self, "movers", movers)
         check_number("sensor_range_m", self.sensor_range_m, lo=0.0, lo_open=True, unit="m")
         check_number("yield_patience_s", self.yield_patience_s, lo=0.0, lo_open=True, unit="s")
+        check_number("small_detect_m", self.small_detect_m, lo=0.0, lo_open=True, unit="m")
+        so = np.asarray(self.small_obstacles, dtype=np.float64).reshape(-1, 3)
+        if not np.isfinite(so).all() or (so[:, 2] <= 0).any():
+            raise ValueError("small_obstacles must be finite (M, 3) rows [x_m, y_m, radius_m] with radius_m > 0")
+        so = so.copy()
+        so.setflags(write=False)
+        object.__setattr__(self, "small_obstacles", so)
 
     @cached_property
     def true_grid(self) -> GridMap:
-        """The known map with the unknown static cells added (used for collisions and bounces)."""
+        """The known map with the unknown static cells added (used for collisions and bounces; the
+        small obstacles are not cells: :meth:`true_static_clearance` adds them)."""
         return self.known.with_obstacles(self.unknown_cells)
+
+    def true_static_clearance(self, points_m: np.ndarray) -> np.ndarray | float:
+        """Exact distance [m] from points to the true static world: the obstacle squares of
+        :attr:`true_grid` (``GridMap.clearance_at``) and the small obstacles' discs."""
+        c = self.true_grid.clearance_at(points_m)
+        so = self.small_obstacles
+        if not len(so):
+            return c
+        p = np.asarray(points_m, dtype=np.float64)
+        d = (np.hypot(p[..., None, 0] - so[:, 0], p[..., None, 1] - so[:, 1]) - so[:, 2]).min(axis=-1)
+        return np.minimum(c, d) if np.ndim(c) else float(min(float(c), float(d)))
+
+    def mover_yields(self, i: int) -> bool:
+        """Does mover ``i`` yield to the robot (its own :attr:`MovingObstacle.yields`, else the world's)?"""
+        y = self.movers[i].yields
+        return self.movers_yield if y is None else bool(y)
 
     def initial_state(self) -> "WorldState":
         """A fresh :class:`WorldState` at t = 0."""
@@ -231,7 +268,9 @@ class WorldState:
                 self.velocities[i] = self._bounce_v[i]
             self._next_turn[i] = m.start_time_s + rng.uniform(*m.wander_turn_s)
             self._rngs[i] = rng
+        self._yields = [world.mover_yields(i) for i in range(k)]
         self.sensed = np.zeros(len(world.unknown_cells), dtype=bool)
+        self.small_sensed = np.zeros(len(world.small_obstacles), dtype=bool)
         c = world.unknown_cells
         self._cell_lo = world.known.cell_to_world(c) - 0.5 * world.known.resolution if len(c) else np.zeros((0, 2))
         self._cell_hi = self._cell_lo + world.known.resolution
@@ -263,9 +302,10 @@ class WorldState:
             return c < r
         return bool(self._true_field.at(p, far_m=r) < r)
 
-    def _hits_robot(self, p: np.ndarray, old: np.ndarray, r: float, robot) -> bool:
-        """Would stepping from ``old`` to ``p`` enter the robot's disc or its stopping corridor?"""
-        if robot is None or not self.world.movers_yield:
+    def _hits_robot(self, p: np.ndarray, old: np.ndarray, r: float, robot, i: int = -1) -> bool:
+        """Would stepping from ``old`` to ``p`` enter the robot's disc or its stopping corridor?
+        (Always False for a mover that does not yield.)"""
+        if robot is None or not (self._yields[i] if i >= 0 else self.world.movers_yield):
             return False
         a, b, rr = robot
         reach = r + rr + 0.02
@@ -289,7 +329,7 @@ class WorldState:
         for i, m in enumerate(self.world.movers):
             if m.mode == "waypoints":
                 p, v = m.route_state(self._clock[i] + dt_s)
-                if self._hits_robot(p, self.positions[i], m.radius_m, robot):
+                if self._hits_robot(p, self.positions[i], m.radius_m, robot, i):
                     self.velocities[i] = 0.0  # waits; its route clock stops
                     self._waited[i] += dt_s
                     if self._waited[i] >= self.world.yield_patience_s and m.repeat == "pingpong" and m.speed_mps > 0:
@@ -329,7 +369,7 @@ class WorldState:
                 else:
                     v, cand = -v, p  # boxed in: turn round and wait a step
             self._bounce_v[i] = v
-            if self._hits_robot(cand, p, m.radius_m, robot):
+            if self._hits_robot(cand, p, m.radius_m, robot, i):
                 self.velocities[i] = 0.0
                 self._waited[i] += dt_s
                 if self._waited[i] >= self.world.yield_patience_s:
@@ -367,6 +407,18 @@ class WorldState:
         q = np.asarray(xy_m, dtype=np.float64)
         delta = np.maximum(np.maximum(self._cell_lo - q, q - self._cell_hi), 0.0)
         return np.flatnonzero((np.hypot(*delta.T) <= self.world.sensor_range_m) & ~self.sensed)
+
+    def small_in_range(self, xy_m: np.ndarray) -> np.ndarray:
+        """Indices of the small obstacles within ``small_detect_m`` of ``xy_m`` (centre to the disc's
+        edge) not detected yet; they are marked detected."""
+        so = self.world.small_obstacles
+        if not len(so):
+            return np.zeros(0, np.int64)
+        q = np.asarray(xy_m, dtype=np.float64)
+        d = np.hypot(so[:, 0] - q[0], so[:, 1] - q[1]) - so[:, 2]
+        new = np.flatnonzero((d <= self.world.small_detect_m) & ~self.small_sensed)
+        self.small_sensed[new] = True
+        return new
 
     def mark_sensed(self, indices: np.ndarray) -> None:
         """Mark unknown cells (indices into ``world.unknown_cells``) as sensed."""

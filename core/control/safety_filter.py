@@ -1,0 +1,459 @@
+"""A safety filter on the DWA's command: the robot never moves into a sensed obstacle's margin,
+under worst-case bounds of its own delay, slip and pose error, and stops when nothing is safe.
+
+The paper meets internal uncertainty with an uncertainty-aware planner, UA-MPC-CBF ([26] in the
+paper, Sec 4.6.1: MPC with control barrier functions over a probabilistic boundary of the noise).
+This filter takes the idea to the DWA: a check in the spirit of a control barrier function (Ames,
+Coogan, Egerstedt, Notomista, Sreenath, Tabuada, "Control Barrier Functions: Theory and
+Applications", ECC 2019), with the barrier ``h = clearance - (radius + margin + tube)`` kept
+non-negative along a *backup* manoeuvre. A candidate ``(v, omega)`` of the dynamic window is
+admissible only if
+
+    the robot drives the commands still on their way to the wheels (the known delay), then the
+    candidate for one control period, then brakes at its limit along the same curvature until it
+    stands, and every point of that manoeuvre, grown by a tube that bounds how far slip and pose
+    error can move the true robot from the predicted one, keeps ``radius + margin`` from every
+    static obstacle square of the known map, and ``radius + margin`` from every sensed mover
+    grown by the mover's worst-case motion (``mover_speed_mps`` in any direction, from where it
+    was seen) until the robot stands.
+
+If the check passed at the last step, the braking command of this step is the last step's backup,
+so some command stays admissible as long as nothing new is sensed (the invariance a CBF gives);
+when none is, the DWA brakes at its limit. Against movers the guarantee is *passive* safety: the
+robot may still be struck, but only while standing or braking at its limit
+(:data:`core.control.simulate.CONTACT_CLASSES`, "struck").
+
+**The tube** (an upper bound on the distance between the true and the predicted centre, for a
+unicycle whose executed speeds are ``v (1 + e_v)``, ``omega (1 + e_w)``): ``|p' - p| <= E +
+int |dv| + int v |dtheta|`` with ``|dtheta| <= yaw_error + int |domega|``. The per-run bias parts
+(``v_slip``, ``omega_slip``) are worst-case (linear in distance); the per-period noise parts
+(``*_slip_sigma``) add ``sigmas`` standard deviations of their sum (``sqrt`` of the summed squares:
+a per-period Gaussian has no worst case, so this is the probabilistic boundary of [26]). ``E`` is
+``pose_error_m`` (from the known map; sensed movers are seen through the same pose, so the pose
+error does not separate the robot from them) plus the prediction error over the delayed commands.
+The manoeuvre is one circular arc (braking keeps the curvature), walked by sphere tracing: a
+point whose clearance exceeds the bar by ``e`` proves the next ``e / (1 + G)`` of arc (clearance
+is 1-Lipschitz, ``G`` bounds the tube's growth; ``1 + mover_speed / v`` per metre for a mover), so
+the continuous manoeuvre is covered, not only its samples (tests/test_motion_safety.py checks it
+against exact geometry), in a few checks where the clearance is large.
+
+**Blind range.** A small obstacle seen only within ``blind_range_m`` (Sec 4.6.2's obstacles under
+10 cm) is safe to meet only if the robot can stop within that range: with ``blind_range_m`` > 0 the
+manoeuvre's whole travel must fit in it.
+
+The check runs in one numba kernel over the candidates in cost order and stops at the first safe
+one (:func:`pick_safe`), so a DWA step stays under 1 ms (benchmarks/bench_dwa.py).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from ..clearance.field import static_clearance_pair
+from ..params import param, validate_params
+
+__all__ = ["SafetyFilterParams", "FilterContext", "pick_safe", "command_slack", "pending_context", "bounds_for",
+           "backup_plan", "tube_radii"]
+
+
+@dataclass(frozen=True)
+class SafetyFilterParams:
+    """Worst-case bounds the safety filter assumes (ours; all zero but the mover speed and margins:
+    an undisturbed robot). :func:`bounds_for` derives them from a robot's disturbances."""
+
+    margin_m: float = param(
+        0.005, unit="m", lo=0.0,
+        doc="""Clearance [m] beyond the robot radius the worst-case disc keeps from static obstacle squares
+        (half the DWA's ``hard_margin_m``, so the DWA never leaves the robot inside it without noise).""")
+    mover_margin_m: float = param(
+        0.02, unit="m", lo=0.0,
+        doc="""Clearance [m] beyond both radii the worst-case disc keeps from a mover's worst-case disc.""")
+    mover_speed_mps: float = param(
+        1.5, unit="m/s", lo=0.0, source="Sec 4.6.2",
+        doc="""Worst-case speed [m/s] of a sensed mover, in any direction, from where it was seen: the fastest
+        pedestrian of Sec 4.6.2 (0.5-1.5 m/s). 0 trusts the mover to stand still.""")
+    mover_error_m: float = param(
+        0.0, unit="m", lo=0.0,
+        doc="""Bound [m] on the error of a sensed mover's position.""")
+    pose_error_m: float = param(
+        0.0, unit="m", lo=0.0,
+        doc="""Bound [m] on the distance between the true and the estimated position (against the known map).""")
+    yaw_error_rad: float = param(
+        0.0, unit="rad", lo=0.0,
+        doc="""Bound [rad] on the heading error of the estimated pose.""")
+    v_slip: float = param(
+        0.0, lo=0.0, hi=0.9,
+        doc="""Bound on the per-run bias of the executed linear speed [fraction of the command].""")
+    omega_slip: float = param(
+        0.0, lo=0.0, hi=0.9,
+        doc="""Bound on the per-run bias of the executed angular speed [fraction].""")
+    v_slip_sigma: float = param(
+        0.0, lo=0.0,
+        doc="""Standard deviation of the per-period noise on the executed linear speed [fraction].""")
+    omega_slip_sigma: float = param(
+        0.0, lo=0.0,
+        doc="""Standard deviation of the per-period noise on the executed angular speed [fraction].""")
+    sigmas: float = param(
+        3.0, lo=0.0,
+        doc="""How many standard deviations of the summed per-period noise the tube holds (3: 99.7 %).""")
+    range_error_m: float = param(
+        0.0, unit="m", lo=0.0,
+        doc="""Bound [m] on where a sensed obstacle square may lie off its true place (range noise, cell
+        rounding); added to the static margin.""")
+    blind_range_m: float = param(
+        0.0, unit="m", lo=0.0,
+        doc="""Range [m] (robot centre to an obstacle's edge) within which the smallest obstacles are seen;
+        the manoeuvre's travel must fit in it less radius and margin. 0: no such limit.""")
+    max_checks: int = param(
+        200, lo=2, hi=100000,
+        doc="""Most checks along one manoeuvre (sphere tracing takes long steps where the clearance is large
+        and short ones near the margin); a manoeuvre that grazes the margin for longer is refused.""")
+
+    def __post_init__(self) -> None:
+        validate_params(self)
+
+
+@dataclass(frozen=True)
+class FilterContext:
+    """What the filter needs beyond the decision pose, when that pose is a prediction
+    (:func:`pending_context`): the delayed commands' time, travel and error."""
+
+    t0_s: float = 0.0
+    """Time [s] from now until the decided command reaches the wheels (the commands in the pipeline)."""
+    tube_m: float = 0.0
+    """Bound [m] on the predicted pose's position error from the commands in the pipeline (slip)."""
+    yaw_rad: float = 0.0
+    """Bound [rad] on its heading error from them."""
+    travel_m: float = 0.0
+    """Distance [m] the commands in the pipeline drive (counts against the blind range)."""
+    movers: np.ndarray | None = None
+    """``(K, 5)`` movers as sensed now (None: the movers the DWA was given)."""
+    pose_error_m: float | None = None
+    """Pose error bound [m] for this step (e.g. from a state estimator's covariance); None: the params'."""
+
+
+# ------------------------------------------------------------------------------ the kernel
+@njit(cache=True)
+def _mover_gap(x, y, tau, movers, s_mover, t0):
+    """Smallest distance [m] from (x, y) to where a mover may be at manoeuvre time ``tau``."""
+    best = math.inf
+    for m in range(movers.shape[0]):
+        g = (math.sqrt((x - movers[m, 0]) ** 2 + (y - movers[m, 1]) ** 2) - movers[m, 4]
+             - s_mover * (t0 + tau))
+        if g < best:
+            best = g
+    return best
+
+
+@njit(cache=True)
+def _excess_at(sig, L, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, fa, movers, t0, e_pred, yaw_pred,
+               pose_e, yaw_pose, bv, bw, k_sv, k_sw, bar_s, bar_m, s_mover):
+    """The excess [m] (clearance less bar and tube, static and movers) at arc length ``sig``."""
+    j = 0
+    while j < n_used - 1 and sig >= sp[j + 1]:
+        j += 1
+    u = sig - sp[j]
+    tau = j * dt + u / sv[j]
+    phi = kappa * sig
+    if abs(phi) < 1e-4:
+        f = 1.0 - phi * phi / 6.0
+        gg = phi / 2.0 - phi * phi * phi / 24.0
+    else:
+        f = math.sin(phi) / phi
+        gg = (1.0 - math.cos(phi)) / phi
+    x = x0 + sig * (c0 * f - s0 * gg)
+    y = y0 + sig * (s0 * f + c0 * gg)
+    along = bv * sig + k_sv * math.sqrt(s2v[j] + u * u)
+    nw = k_sw * math.sqrt(s2w[j] + (kappa * u) ** 2)
+    tube_m = e_pred + along + sig * (yaw_pred + nw) + 0.5 * bw * abs(kappa) * sig * sig
+    tube_s = tube_m + pose_e + sig * yaw_pose
+    c, c_lo = static_clearance_pair(x, y, fa, bar_s + tube_s + 0.5)
+    e = c_lo - (bar_s + tube_s)
+    if movers.shape[0] > 0:
+        em = _mover_gap(x, y, tau, movers, s_mover, t0) - (bar_m + tube_m)
+        if em < e:
+            e = em
+    return e
+
+
+@njit(cache=True)
+def command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e, yaw_pose,
+                  bv, bw, k_sv, k_sw, radius, margin_s, range_e, margin_m, s_mover, mover_e, max_checks,
+                  blind, travel0):
+    """Smallest slack [m] of the backup manoeuvre of command ``(v, om)`` from ``(x0, y0, th0)``:
+    the candidate for ``dt``, then braking at ``a_brake`` per period along the same curvature (one
+    circular arc). >= 0 means safe (see the module doc); a negative value is the first violation
+    found. ``k_sv``, ``k_sw`` are sigmas x the noise deviations.
+
+    The arc is walked by sphere tracing: at a point with static excess ``e`` (clearance less the
+    bar and the tube) every point within ``e / (1 + G)`` of arc keeps the bar, ``G`` bounding the
+    tube's growth per metre; for movers the step also covers their worst-case approach (``1 +
+    s_mover / v`` per metre at speed ``v``). A walk that needs more than ``max_checks`` steps
+    (grazing the margin) is refused."""
+    k_m = movers.shape[0]
+    bar_s = radius + margin_s + range_e
+    bar_m = radius + margin_m + mover_e
+    if v <= 1e-12:
+        if travel0 <= 1e-12:
+            return math.inf  # a robot that does not translate drives into nothing
+        # the pipeline still moves the robot, the candidate does not: only where it ends up is left
+        c, c_lo = static_clearance_pair(x0, y0, fa, bar_s + pose_e + e_pred + 1.0)
+        worst = c_lo - (bar_s + pose_e + e_pred)
+        if k_m > 0:
+            g = _mover_gap(x0, y0, 0.0, movers, s_mover, t0) - bar_m - e_pred
+            if g < worst:
+                worst = g
+        return worst
+    kappa = om / v
+    # the pieces: period j at speed v_j from arc length S_j
+    n_p = 1 + int(math.ceil(v / (a_brake * dt) + 1e-9))
+    sp = np.empty(n_p)
+    sv = np.empty(n_p)
+    s2v = np.empty(n_p)  # sum of (v_i dt)^2 over the earlier pieces
+    s2w = np.empty(n_p)
+    L = 0.0
+    acc_v = 0.0
+    acc_w = 0.0
+    n_used = 0
+    for j in range(n_p):
+        vj = v - j * a_brake * dt if j > 0 else v
+        if vj <= 1e-12:
+            break
+        sp[j] = L
+        sv[j] = vj
+        s2v[j] = acc_v
+        s2w[j] = acc_w
+        L += vj * dt
+        acc_v += (vj * dt) ** 2
+        acc_w += (kappa * vj * dt) ** 2
+        n_used = j + 1
+    ak = abs(kappa)
+    nw_end = k_sw * math.sqrt(acc_w)
+    g_lat_m = yaw_pred + nw_end + L * ak * (k_sw + bw)
+    g_m = bv + k_sv + g_lat_m
+    g_s = g_m + yaw_pose
+    c0 = math.cos(th0)
+    s0 = math.sin(th0)
+    worst = math.inf
+    # cheap refusals first: a manoeuvre that fails usually fails where the tube and the movers'
+    # discs are largest, at its end, or half-way
+    for probe in (L, 0.5 * L):
+        e = _excess_at(probe, L, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, fa, movers, t0, e_pred,
+                       yaw_pred, pose_e, yaw_pose, bv, bw, k_sv, k_sw, bar_s, bar_m, s_mover)
+        if e < 0.0:
+            return e
+    sig = 0.0
+    j = 0
+    checks = 0
+    while True:
+        # where and when
+        while j < n_used - 1 and sig >= sp[j + 1]:
+            j += 1
+        u = sig - sp[j]
+        tau = j * dt + u / sv[j]
+        phi = kappa * sig
+        if abs(phi) < 1e-4:
+            f = 1.0 - phi * phi / 6.0
+            gg = phi / 2.0 - phi * phi * phi / 24.0
+        else:
+            f = math.sin(phi) / phi
+            gg = (1.0 - math.cos(phi)) / phi
+        x = x0 + sig * (c0 * f - s0 * gg)
+        y = y0 + sig * (s0 * f + c0 * gg)
+        # the tube at sig
+        along = bv * sig + k_sv * math.sqrt(s2v[j] + u * u)
+        nw = k_sw * math.sqrt(s2w[j] + (kappa * u) ** 2)
+        lat_m = sig * (yaw_pred + nw) + 0.5 * bw * ak * sig * sig
+        tube_m = e_pred + along + lat_m
+        tube_s = tube_m + pose_e + sig * yaw_pose
+        c, c_lo = static_clearance_pair(x, y, fa, bar_s + tube_s + 0.5)
+        e = c_lo - (bar_s + tube_s)
+        step = e / (1.0 + g_s)
+        if k_m > 0:
+            em = _mover_gap(x, y, tau, movers, s_mover, t0) - (bar_m + tube_m)
+            if em < e:
+                e = em
+            st = em / (1.0 + s_mover / sv[j] + g_m)
+            if st < step:
+                step = st
+        if e < worst:
+            worst = e
+        if e < 0.0:
+            return e
+        if sig >= L:
+            break
+        checks += 1
+        if checks >= max_checks:
+            return -1e-3  # grazing the margin for too long to prove: refused
+        nxt = sig + step
+        if j < n_used - 1 and nxt > sp[j + 1]:
+            nxt = sp[j + 1]  # re-evaluate at the piece boundary (the speed drops there)
+        if nxt > L:
+            nxt = L
+        if nxt <= sig:
+            return -1e-3
+        sig = nxt
+    if blind > 0.0:
+        tube_end = (e_pred + bv * L + k_sv * math.sqrt(acc_v) + L * (yaw_pred + nw_end + yaw_pose)
+                    + 0.5 * bw * ak * L * L + pose_e)
+        sl_b = blind - radius - margin_s - v * dt - (travel0 + L + tube_end)
+        if sl_b < worst:
+            worst = sl_b
+    return worst
+
+
+@njit(cache=True)
+def _pick(order, vs, ws, flags, x0, y0, th0, dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e, yaw_pose,
+          bv, bw, k_sv, k_sw, radius, margin_s, range_e, margin_m, s_mover, mover_e, max_checks, blind, travel0):
+    for q in range(order.shape[0]):
+        i = order[q]
+        sl = command_slack(x0, y0, th0, vs[i], ws[i], dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e,
+                           yaw_pose, bv, bw, k_sv, k_sw, radius, margin_s, range_e, margin_m, s_mover, mover_e,
+                           max_checks, blind, travel0)
+        if sl >= 0.0:
+            flags[i] = 1
+            return i
+        flags[i] = 0
+    return -1
+
+
+def _args(params: SafetyFilterParams, ctx: FilterContext, robot) -> tuple:
+    pose_e = params.pose_error_m if ctx.pose_error_m is None else float(ctx.pose_error_m)
+    return (float(ctx.t0_s), float(ctx.tube_m), float(ctx.yaw_rad), pose_e, params.yaw_error_rad,
+            params.v_slip, params.omega_slip, params.sigmas * params.v_slip_sigma,
+            params.sigmas * params.omega_slip_sigma, robot.radius_m, params.margin_m, params.range_error_m,
+            params.mover_margin_m, params.mover_speed_mps, params.mover_error_m, params.max_checks,
+            params.blind_range_m, float(ctx.travel_m))
+
+
+def pick_safe(order: np.ndarray, vs: np.ndarray, ws: np.ndarray, *, x0: float, y0: float, th0: float, dt: float,
+              robot, fa: tuple, movers: np.ndarray, params: SafetyFilterParams,
+              ctx: FilterContext | None = None) -> tuple[int, np.ndarray]:
+    """The first command of ``order`` (indices into ``vs``/``ws``) whose backup manoeuvre is safe,
+    or -1; and ``(S,)`` int8 flags: 1 safe, 0 not, -1 not checked. The static field's tiles around
+    the robot must be built (the DWA's rollouts reach further than the manoeuvre)."""
+    ctx = ctx if ctx is not None else FilterContext()
+    flags = np.full(len(vs), -1, np.int8)
+    mv = movers if ctx.movers is None else ctx.movers
+    mv = np.ascontiguousarray(np.asarray(mv, dtype=np.float64).reshape(-1, 5))
+    i = _pick(np.ascontiguousarray(order, dtype=np.int64), vs, ws, flags, x0, y0, th0, dt, robot.accel_mps2, fa, mv,
+              *_args(params, ctx, robot))
+    return int(i), flags
+
+
+def slack_of(v: float, omega: float, *, x0: float, y0: float, th0: float, dt: float, robot, fa: tuple,
+             movers: np.ndarray, params: SafetyFilterParams, ctx: FilterContext | None = None) -> float:
+    """:func:`command_slack` of one command [m] (>= 0: safe)."""
+    ctx = ctx if ctx is not None else FilterContext()
+    mv = movers if ctx.movers is None else ctx.movers
+    mv = np.ascontiguousarray(np.asarray(mv, dtype=np.float64).reshape(-1, 5))
+    return float(command_slack(x0, y0, th0, float(v), float(omega), dt, robot.accel_mps2, fa, mv,
+                               *_args(params, ctx, robot)))
+
+
+# ------------------------------------------------------------------------------ the manoeuvre, for checks
+def backup_plan(v: float, omega: float, *, dt: float, accel_mps2: float) -> list[tuple[float, float]]:
+    """The backup manoeuvre as per-period commands ``[(v, omega), ...]``: the candidate, then
+    braking at ``accel_mps2`` along its curvature until it stands."""
+    out = [(float(v), float(omega))]
+    vj, wj, j = float(v), float(omega), 0
+    while vj > 1e-12:
+        j += 1
+        vn = max(0.0, v - j * accel_mps2 * dt)
+        wj = wj * (vn / vj)
+        vj = vn
+        if vj > 1e-12:
+            out.append((vj, wj))
+    return out
+
+
+def tube_radii(plan: list[tuple[float, float]], *, dt: float, params: SafetyFilterParams, times_s: np.ndarray,
+               e0_m: float = 0.0, yaw0_rad: float = 0.0, with_pose: bool = True, n_sub: int = 200) -> np.ndarray:
+    """The tube [m] at ``times_s`` along a per-period plan, written plainly (tighter than the
+    kernel's bound, for tests and drawing): ``E + bias_v s + k sigma_v sqrt(sum (v dt)^2) +
+    int v (yaw + bias_w int|w| + k sigma_w sqrt(sum (w dt)^2)) dt``, the integral on ``n_sub`` steps
+    per period, each at its end value (the heading bound only grows, so this bounds it from above)."""
+    k = params.sigmas
+    yaw = yaw0_rad + (params.yaw_error_rad if with_pose else 0.0)
+    e0 = e0_m + (params.pose_error_m if with_pose else 0.0)
+    h = dt / n_sub
+    tube = [e0]
+    s = s2v = sw = s2w = lat = 0.0
+    for vj, wj in plan:
+        for q in range(1, n_sub + 1):
+            u = q * h
+            dth = yaw + params.omega_slip * (sw + abs(wj) * u) + k * params.omega_slip_sigma * math.sqrt(s2w + (wj * u) ** 2)
+            lat += vj * h * dth
+            along = params.v_slip * (s + vj * u) + k * params.v_slip_sigma * math.sqrt(s2v + (vj * u) ** 2)
+            tube.append(e0 + along + lat)
+        s += vj * dt
+        sw += abs(wj) * dt
+        s2v += (vj * dt) ** 2
+        s2w += (wj * dt) ** 2
+    tg = np.arange(len(tube)) * h
+    tb = np.asarray(tube)
+    idx = np.clip(np.searchsorted(tg, np.asarray(times_s, dtype=np.float64) - 1e-12, side="left"), 0, len(tb) - 1)
+    return tb[idx]  # the value at the first grid time at or after each asked time (the tube only grows)
+
+
+def pending_context(pending, *, dt: float, params: SafetyFilterParams, movers_now: np.ndarray | None = None,
+                    pose_error_m: float | None = None) -> FilterContext:
+    """The :class:`FilterContext` of a decision taken from the pose predicted after ``pending``
+    (the ``(v, omega)`` commands still on their way to the wheels, one control period each)."""
+    k = params.sigmas
+    s = s2v = sw = s2w = lat = 0.0
+    for v, w in pending:
+        v, w = float(v), float(w)
+        s += abs(v) * dt
+        sw += abs(w) * dt
+        s2v += (v * dt) ** 2
+        s2w += (w * dt) ** 2
+        dth = params.omega_slip * sw + k * params.omega_slip_sigma * math.sqrt(s2w)
+        lat += abs(v) * dt * dth
+    tube = params.v_slip * s + k * params.v_slip_sigma * math.sqrt(s2v) + lat
+    yaw = params.omega_slip * sw + k * params.omega_slip_sigma * math.sqrt(s2w)
+    return FilterContext(t0_s=len(pending) * dt, tube_m=tube, yaw_rad=yaw, travel_m=s, movers=movers_now,
+                         pose_error_m=pose_error_m)
+
+
+def bounds_for(disturbances, *, resolution_m: float, sigmas: float = 3.0,
+               base: SafetyFilterParams = SafetyFilterParams()) -> SafetyFilterParams:
+    """The filter's bounds for a robot with ``disturbances`` (a
+    :class:`~core.control.disturbances.Disturbances`: what the robot's own datasheet says of its
+    localiser, drive and sensors), ``sigmas`` standard deviations for each Gaussian:
+
+    * pose: the radial error of the two per-axis deviations at the same tail as ``sigmas`` one-
+      dimensional deviations (3: 0.27 %; the Rayleigh quantile ``sigma sqrt(2 ln(1 / 0.0027))``,
+      3.44 sigma), the heading at ``sigmas`` deviations;
+    * slip: the bias bounds as they are, the per-period noise deviations as they are;
+    * range noise: the cell a sensed square may land in off its true one (one cell, diagonal,
+      once ``sigmas`` deviations exceed half a cell), and the movers' position noise;
+    * small obstacles: their detection range as the blind range.
+    """
+    from math import erf, log, sqrt
+
+    d = disturbances
+    tail = 1.0 - erf(sigmas / sqrt(2.0))
+    radial = sqrt(2.0 * log(1.0 / tail)) if tail > 0 else sigmas
+    p, a, sg = d.pose, d.actuation, d.sensing
+    shift = max(0, math.ceil((sigmas * sg.range_sigma_m - 0.5 * resolution_m) / resolution_m - 1e-12)) \
+        if sg.range_sigma_m else 0
+    from dataclasses import replace
+
+    return replace(
+        base,
+        pose_error_m=radial * p.sigma_xy_m,
+        yaw_error_rad=sigmas * p.sigma_yaw_rad,
+        v_slip=a.v_bias,
+        omega_slip=a.omega_bias,
+        v_slip_sigma=a.v_slip_sigma,
+        omega_slip_sigma=a.omega_slip_sigma,
+        sigmas=sigmas,
+        range_error_m=math.sqrt(2.0) * resolution_m * shift,
+        mover_error_m=radial * sg.mover_sigma_m,
+        blind_range_m=d.small.detect_m if d.small.active else 0.0,
+    )

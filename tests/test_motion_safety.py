@@ -1,0 +1,230 @@
+"""Safe in motion: who caused each contact, the disturbances of paper Sec 4.6, the DWA's safety
+filter (worst-case swept disc against exact geometry) and the robustness sweep's summary."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.control import DwaParams, MovingObstacle, RobotParams, RobotState, SimParams, World, simulate
+from core.control.simulate import CONTACT_CLASSES, classify_contact
+from core.grid import GridMap
+
+R = RobotParams()
+
+
+def _corridor(w=100, h=30, res=0.1) -> GridMap:
+    occ = np.zeros((h, w), bool)
+    occ[0, :] = occ[-1, :] = True
+    occ[:, 0] = occ[:, -1] = True
+    return GridMap(occ, resolution=res)
+
+
+# ---------------------------------------------------------------- collision accounting
+def test_classify_contact_rules():
+    assert CONTACT_CLASSES == ("static", "mover", "struck")
+    assert classify_contact(static=True, robot_v_mps=0.0, at_brake_limit=True) == "static"
+    assert classify_contact(static=False, robot_v_mps=0.0, at_brake_limit=False) == "struck"
+    assert classify_contact(static=False, robot_v_mps=0.8, at_brake_limit=False, mover_closing_mps=1.0) == "mover"
+    assert classify_contact(static=False, robot_v_mps=0.8, at_brake_limit=True, mover_closing_mps=1.0) == "struck"
+    # braking hard into a mover that is not coming at it is still the robot's doing
+    assert classify_contact(static=False, robot_v_mps=0.8, at_brake_limit=True, mover_closing_mps=-0.2) == "mover"
+
+
+def test_robot_driving_into_an_unseen_wall_is_a_static_contact():
+    g = _corridor()
+    wall = np.array([(40, y) for y in range(1, 29)])
+    world = World(known=g, unknown_cells=wall, sensor_range_m=0.01)  # seen only once touched
+    path = np.array([[1.0, 1.5], [8.0, 1.5]])
+    res = simulate(g, world, path, RobotState(1.0, 1.5, 0.0), dwa=DwaParams(safety_filter=False),
+                   sim=SimParams(record_fan=False, timeout_s=20.0, exact_collisions=True))
+    assert res.metrics.reason == "collision" and res.metrics.collisions == 1
+    assert [c.kind for c in res.contacts] == ["static"]
+    c = res.contacts[0]
+    assert c.mover == -1 and c.robot_v_mps > 0.1 and c.clearance_m < R.radius_m
+    # exact geometry: the wall's face is at x = 4.0 m
+    assert abs((4.0 - c.xy_m[0]) - c.clearance_m) < 1e-6
+    assert res.metrics.contacts_static == 1 and res.metrics.struck == 0
+
+
+def test_a_blind_mover_walking_into_a_standing_robot_is_struck_and_the_run_goes_on():
+    g = _corridor()
+    occ = g.occupancy.copy()
+    occ[1:29, 14] = True  # a wall 0.415 m in front of the robot: it cannot move forward
+    g = g.with_occupancy(occ)
+    mover = MovingObstacle((0.985, 2.7), velocity_mps=(0.0, -1.0), radius_m=0.2, yields=False)
+    world = World(known=g, movers=(mover,), sensor_range_m=0.01)
+    path = np.array([[0.985, 1.5], [8.0, 1.5]])  # a stale plan through the wall
+    res = simulate(g, world, path, RobotState(0.985, 1.5, 0.0), dwa=DwaParams(safety_filter=False),
+                   sim=SimParams(record_fan=False, timeout_s=3.0, exact_collisions=True))
+    kinds = [c.kind for c in res.contacts]
+    assert kinds and kinds[0] == "struck", res.contacts
+    c = res.contacts[0]
+    assert c.mover == 0 and abs(c.robot_v_mps) <= 1e-6 and c.mover_closing_mps > 0.5
+    # disc to disc at the contact instant
+    assert res.metrics.collisions == 0 and res.metrics.reason != "collision"
+    assert res.metrics.struck == len([k for k in kinds if k == "struck"]) >= 1
+    assert "struck" in [e.kind for e in res.events]
+
+
+def test_robot_driving_into_a_standing_unseen_mover_is_its_fault():
+    g = _corridor()
+    mover = MovingObstacle((4.0, 1.5), velocity_mps=(0.0, 0.0), radius_m=0.3, yields=False)
+    world = World(known=g, movers=(mover,), sensor_range_m=0.01)
+    path = np.array([[1.0, 1.5], [8.0, 1.5]])
+    res = simulate(g, world, path, RobotState(1.0, 1.5, 0.0), dwa=DwaParams(safety_filter=False),
+                   sim=SimParams(record_fan=False, timeout_s=20.0, exact_collisions=True))
+    assert [c.kind for c in res.contacts] == ["mover"]
+    c = res.contacts[0]
+    assert c.robot_v_mps > 0.1 and res.metrics.collisions == 1 and res.metrics.contacts_mover == 1
+    assert abs(np.hypot(c.xy_m[0] - 4.0, c.xy_m[1] - 1.5) - 0.3 - c.clearance_m) < 1e-6
+
+
+# ---------------------------------------------------------------- the safety filter
+from core.clearance import clearance_field  # noqa: E402
+from core.control.dwa import dwa_step  # noqa: E402
+from core.control.safety_filter import (FilterContext, SafetyFilterParams, backup_plan, bounds_for,  # noqa: E402
+                                        slack_of, tube_radii)
+
+
+def _scene(rng):
+    occ = np.zeros((40, 40), bool)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    for _ in range(int(rng.integers(3, 9))):
+        x, y = rng.integers(2, 36, 2)
+        occ[y:y + int(rng.integers(1, 5)), x:x + int(rng.integers(1, 5))] = True
+    g = GridMap(occ, resolution=0.1)
+    cc = clearance_field(g).centre_clearance_m
+    ys, xs = np.nonzero(cc >= 0.5)
+    if not len(xs):
+        return None
+    k = int(rng.integers(len(xs)))
+    xy = g.cell_to_world((int(xs[k]), int(ys[k]))) + rng.uniform(-0.05, 0.05, 2)
+    movers = []
+    for _ in range(int(rng.integers(0, 4))):
+        ang, d = rng.uniform(-np.pi, np.pi), rng.uniform(0.9, 3.5)
+        movers.append([xy[0] + d * np.cos(ang), xy[1] + d * np.sin(ang), *rng.uniform(-1, 1, 2), 0.3])
+    params = SafetyFilterParams(
+        pose_error_m=float(rng.choice([0.0, rng.uniform(0, 0.1)])), yaw_error_rad=float(rng.uniform(0, 0.05)),
+        v_slip=float(rng.uniform(0, 0.1)), omega_slip=float(rng.uniform(0, 0.15)),
+        v_slip_sigma=float(rng.uniform(0, 0.1)), omega_slip_sigma=float(rng.uniform(0, 0.1)),
+        mover_speed_mps=float(rng.uniform(0, 1.5)), mover_error_m=float(rng.uniform(0, 0.05)),
+        range_error_m=float(rng.uniform(0, 0.05)), blind_range_m=float(rng.choice([0.0, 1.0, 2.0])))
+    ctx = FilterContext(t0_s=float(rng.choice([0.0, 0.1, 0.2])), tube_m=float(rng.uniform(0, 0.03)),
+                        yaw_rad=float(rng.uniform(0, 0.02)), travel_m=float(rng.uniform(0, 0.2)))
+    return g, xy, float(rng.uniform(-np.pi, np.pi)), np.array(movers).reshape(-1, 5), params, ctx
+
+
+def _oracle_slack(g, xy, yaw, v, w, movers, p: SafetyFilterParams, ctx: FilterContext, dt=0.1) -> float:
+    """The backup manoeuvre sampled every 2 ms, exact clearance to the squares (GridMap.clearance_at),
+    movers' worst-case discs, the tube written plainly: the smallest slack [m]."""
+    plan = backup_plan(v, w, dt=dt, accel_mps2=R.accel_mps2)
+    n = 50  # samples per period: every 2 ms
+    ts = np.arange(len(plan) * n + 1) * (dt / n)
+    pts = np.empty((len(ts), 2))
+    x, y, th = xy[0], xy[1], yaw
+    pts[0] = x, y
+    for j, (vj, wj) in enumerate(plan):  # piecewise constant commands, each an arc (closed form)
+        u = np.arange(1, n + 1) * (dt / n)
+        if abs(wj) < 1e-12:
+            px, py, pth = x + vj * u * np.cos(th), y + vj * u * np.sin(th), th + 0 * u
+        else:
+            px = x + vj / wj * (np.sin(th + wj * u) - np.sin(th))
+            py = y - vj / wj * (np.cos(th + wj * u) - np.cos(th))
+            pth = th + wj * u
+        pts[1 + j * n: 1 + (j + 1) * n] = np.stack([px, py], axis=1)
+        x, y, th = px[-1], py[-1], pth[-1]
+    tube_m = tube_radii(plan, dt=dt, params=p, times_s=ts, e0_m=ctx.tube_m, yaw0_rad=ctx.yaw_rad, with_pose=False)
+    tube_s = tube_radii(plan, dt=dt, params=p, times_s=ts, e0_m=ctx.tube_m, yaw0_rad=ctx.yaw_rad, with_pose=True)
+    slack = float((g.clearance_at(pts) - (R.radius_m + p.margin_m + p.range_error_m + tube_s)).min())
+    for m in movers:
+        gap = np.hypot(pts[:, 0] - m[0], pts[:, 1] - m[1]) - m[4] - p.mover_speed_mps * (ctx.t0_s + ts)
+        slack = min(slack, float((gap - (R.radius_m + p.mover_margin_m + p.mover_error_m + tube_m)).min()))
+    if p.blind_range_m > 0:
+        travel = sum(vj for vj, _ in plan) * dt
+        slack = min(slack, p.blind_range_m - R.radius_m - p.margin_m - v * dt - (ctx.travel_m + travel + tube_s[-1]))
+    return slack
+
+
+def test_filter_never_admits_a_command_whose_worst_case_disc_enters_a_margin():
+    """Random scenes, random bounds, random commands: whatever the filter admits keeps every margin
+    on the exact geometry (the oracle samples the manoeuvre every 2 ms, far finer than the filter)."""
+    rng = np.random.default_rng(7)
+    admitted = refused = 0
+    for _ in range(40):
+        sc = _scene(rng)
+        if sc is None:
+            continue
+        g, xy, yaw, movers, p, ctx = sc
+        f = clearance_field(g, exact_m=3.0)
+        f.ensure_disc(xy, 3.0)
+        for _k in range(12):
+            v, w = float(rng.uniform(0, 1.5)), float(rng.uniform(-1.5, 1.5))
+            s = slack_of(v, w, x0=xy[0], y0=xy[1], th0=yaw, dt=0.1, robot=R, fa=f.kernel_args(), movers=movers,
+                         params=p, ctx=ctx)
+            if s >= 0:
+                admitted += 1
+                assert _oracle_slack(g, xy, yaw, v, w, movers, p, ctx) >= -1e-6, (v, w, s, p, ctx)
+            else:
+                refused += 1
+    assert admitted >= 30 and refused >= 30  # both sides were exercised
+
+
+def test_tube_bounds_the_slipping_robot():
+    """Monte Carlo: executed v and omega off by any bias within the bounds (changing every period),
+    heading off by the yaw bound: the true centre stays within the tube of the nominal one."""
+    rng = np.random.default_rng(3)
+    p = SafetyFilterParams(v_slip=0.08, omega_slip=0.12, yaw_error_rad=0.03)
+    dt = 0.1
+    for _ in range(40):
+        v, w = float(rng.uniform(0.1, 1.5)), float(rng.uniform(-1.5, 1.5))
+        plan = backup_plan(v, w, dt=dt, accel_mps2=R.accel_mps2)
+        n = 50
+        h = dt / n
+        ts = np.arange(1, len(plan) * n + 1) * h
+        tube = tube_radii(plan, dt=dt, params=p, times_s=ts)
+        nom = np.zeros(3)
+        tru = np.array([0.0, 0.0, rng.uniform(-1, 1) * p.yaw_error_rad])
+        for j, (vj, wj) in enumerate(plan):
+            ev, ew = rng.uniform(-1, 1) * p.v_slip, rng.uniform(-1, 1) * p.omega_slip
+            for q in range(n):
+                nom += h * np.array([vj * np.cos(nom[2]), vj * np.sin(nom[2]), wj])
+                tru += h * np.array([vj * (1 + ev) * np.cos(tru[2]), vj * (1 + ev) * np.sin(tru[2]), wj * (1 + ew)])
+                assert np.hypot(*(tru[:2] - nom[:2])) <= tube[j * n + q] + 1e-9
+
+
+def test_dwa_step_with_the_filter_only_picks_admitted_commands():
+    rng = np.random.default_rng(11)
+    picked = stopped = 0
+    for _ in range(25):
+        sc = _scene(rng)
+        if sc is None:
+            continue
+        g, xy, yaw, movers, p, ctx = sc
+        st = RobotState(xy[0], xy[1], yaw, float(rng.uniform(0, 1.5)), float(rng.uniform(-1.5, 1.5)))
+        path = np.array([xy, xy + 3.0 * np.array([np.cos(yaw), np.sin(yaw)])])
+        d = dwa_step(st, path, movers, params=DwaParams(safety_filter=True).with_filter(p), clearance=g, filter_context=ctx)
+        if d.ok:
+            picked += 1
+            assert _oracle_slack(g, xy, yaw, d.v_mps, d.omega_radps, movers if ctx.movers is None else ctx.movers,
+                                 p, ctx) >= -1e-6
+            assert d.filter_flags[np.flatnonzero(d.filter_flags == 1)].size == 1
+        else:
+            stopped += d.filter_stop
+            lo = max(0.0, st.v_mps - R.accel_mps2 * 0.1)
+            assert abs(d.v_mps - lo) < 1e-12  # brakes at its limit
+    assert picked >= 5
+
+
+def test_bounds_for_a_condition():
+    from core.control.disturbances import Actuation, Disturbances, PoseNoise, RangeSensing, SmallObstacles
+
+    d = Disturbances(pose=PoseNoise(sigma_xy_m=0.05, sigma_yaw_rad=0.02), actuation=Actuation(v_bias=0.05, omega_bias=0.1,
+                     v_slip_sigma=0.1), sensing=RangeSensing(range_sigma_m=0.02), small=SmallObstacles(count=2))
+    b = bounds_for(d, resolution_m=0.05)
+    assert 3.4 * 0.05 < b.pose_error_m < 3.5 * 0.05 and b.yaw_error_rad == pytest.approx(0.06)
+    assert b.v_slip == 0.05 and b.omega_slip == 0.1 and b.v_slip_sigma == 0.1
+    assert b.range_error_m == pytest.approx(np.sqrt(2) * 0.05)  # 6 cm of noise can move a 5 cm cell by one
+    assert bounds_for(d, resolution_m=0.2).range_error_m == 0.0  # but not a 20 cm one
+    assert b.blind_range_m == 1.0
+    assert bounds_for(Disturbances(), resolution_m=0.1) == SafetyFilterParams()
