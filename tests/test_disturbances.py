@@ -189,7 +189,7 @@ def test_delay_makes_the_baseline_collide_and_latency_compensation_fixes_it():
 
     spec, grid, pp, sc = world_for("tunnel", 2)
     base, _ = run_condition(grid, sc, condition="delay", seed=2, variant="baseline")
-    imp, _ = run_condition(grid, sc, condition="delay", seed=2, variant="improved")
+    imp, _ = run_condition(grid, sc, condition="delay", seed=2, variant="latency")
     assert base.metrics.collisions == 1
     assert imp.metrics.success and imp.metrics.collisions == 0
     assert DwaParams().latency_steps == 0  # the default stays the paper's DWA

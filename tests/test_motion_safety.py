@@ -228,3 +228,60 @@ def test_bounds_for_a_condition():
     assert bounds_for(d, resolution_m=0.2).range_error_m == 0.0  # but not a 20 cm one
     assert b.blind_range_m == 1.0
     assert bounds_for(Disturbances(), resolution_m=0.1) == SafetyFilterParams()
+
+
+# ---------------------------------------------------------------- the disturbances of Sec 4.6
+def test_pedestrians_do_not_yield_and_small_obstacles_are_small_and_near_the_path():
+    from core.control.disturbances import Disturbances, Pedestrians, SmallObstacles
+    from core.control.path import TrackPath
+
+    g = _corridor(w=200, h=40)
+    path = np.array([[1.0, 2.0], [19.0, 2.0]])
+    d = Disturbances(pedestrians=Pedestrians(count=3), small=SmallObstacles(count=4), seed=5)
+    w = d.with_pedestrians(World(known=g), path)
+    peds = [m for m in w.movers if m.mode == "wander"]
+    assert len(peds) == 3 and all(not w.mover_yields(i) for i in range(len(w.movers)))
+    so = w.small_obstacles
+    assert len(so) == 4 and (so[:, 2] * 2 < 0.1).all() and (so[:, 2] >= 0.02).all()
+    tp = TrackPath.from_points(path)
+    assert all(tp.project(p)[1] <= 0.3 + 1e-9 for p in so[:, :2])
+    # a small obstacle is a true static obstacle: measured disc to disc
+    p = so[0, :2] + np.array([so[0, 2] + 0.1, 0.0])
+    assert w.true_static_clearance(p) == pytest.approx(0.1)
+    # seen only within its detection range
+    ws = w.initial_state()
+    far = so[0, :2] + np.array([0.0, 1.5])
+    assert 0 not in ws.small_in_range(far).tolist()
+    assert 0 in ws.small_in_range(so[0, :2] + np.array([0.0, 0.9])).tolist()
+
+
+def test_turning_bias_magnitude_stays_in_its_band():
+    from core.control.disturbances import Actuation, Disturbances
+
+    for seed in range(30):
+        st = Disturbances(actuation=Actuation(omega_bias=0.11, omega_bias_min=0.06), seed=seed).start(0.1)
+        assert 0.06 <= abs(st.omega_factor - 1.0) <= 0.11
+
+
+@pytest.mark.slow
+def test_a_small_sweep_writes_the_summary_with_its_columns(tmp_path):
+    import csv
+
+    from studio.cli import main
+
+    out = tmp_path / "rob"
+    rc = main(["experiment", "robustness", "--seeds", "2", "--conditions", "delay", "--maps", "tunnel",
+               "--variants", "baseline,filter", "--no-pipeline", "--no-plots", "--no-progress", "--out", str(out)])
+    assert rc == 0
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    assert [(r["condition"], r["variant"]) for r in rows] == [("delay", "baseline"), ("delay", "filter")]
+    need = ["condition", "variant", "runs", "successes", "at_fault_collisions", "contacts_static", "contacts_mover",
+            "struck_while_stopped", "oscillating_rate_0.3", "oscillating_rate_0.5", "oscillating_rate_0.7"]
+    assert all(c in rows[0] for c in need), list(rows[0])
+    for r in rows:
+        assert int(r["runs"]) == 2
+        assert int(r["at_fault_collisions"]) == int(r["contacts_static"]) + int(r["contacts_mover"])
+    recs = list(csv.DictReader(open(out / "records.csv")))
+    assert len(recs) == 4
+    report = (out / "report.md").read_text()
+    assert "## Targets" in report and "struck" in report

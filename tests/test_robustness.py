@@ -1,4 +1,4 @@
-"""The robustness sweep (issue 15): records, nominal safety, serial = pool = Dask, report, CLI."""
+"""The robustness sweep: records, nominal safety, serial = pool = Dask, report, CLI."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from studio.cli import main
 
 def _tasks():
     return build_robust_tasks(seeds=[1, 2], conditions=["nominal", "delay", "pedestrians"], maps=["tunnel"],
-                              use_pipeline=False)
+                              variants=("baseline", "latency"), use_pipeline=False)
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +26,8 @@ def serial_records():
 def test_records_have_the_columns_and_one_row_per_variant(serial_records):
     assert len(serial_records) == 2 * 3 * 2
     for col in ("condition", "seed", "success", "collisions", "min_clearance_m", "oscillation", "time_to_goal_s",
-                "path_error_mean_m", "replans", "stuck_events", "recovered_events", "dwa"):
+                "path_error_mean_m", "replans", "stuck_events", "recovered_events", "variant", "at_fault",
+                "contacts_static", "contacts_mover", "struck_while_stopped", "oscillating_0.5", "oscillating_0.7"):
         assert all(col in r for r in serial_records), col
     peds = [r for r in serial_records if r["condition"] == "pedestrians"]
     assert all(r["pedestrians"] >= 1 for r in peds)
@@ -41,6 +42,7 @@ def test_nominal_condition_never_collides():
     planned = [r for r in recs if r["planned"]]
     assert len(planned) >= 6
     assert sum(r["collisions"] for r in planned) == 0
+    assert sum(r["contacts_static"] + r["contacts_mover"] + r["struck_while_stopped"] for r in planned) == 0
     assert all(r["min_clearance_m"] >= 0.4 for r in planned)
 
 
@@ -65,10 +67,10 @@ def test_a_task_is_pure_and_seeds_matter():
 def test_variants_without_delay_are_the_same_dwa(serial_records):
     by = {}
     for r in serial_records:
-        by.setdefault((r["condition"], r["seed"]), {})[r["dwa"]] = r
+        by.setdefault((r["condition"], r["seed"]), {})[r["variant"]] = r
     for (cond, _s), d in by.items():
         if cond != "delay":
-            assert comparable([dict(d["baseline"], dwa="")]) == comparable([dict(d["improved"], dwa="")])
+            assert comparable([dict(d["baseline"], variant="")]) == comparable([dict(d["latency"], variant="")])
 
 
 def test_nav2_start_goal_is_seeded_and_clear(ros_maps_dir):
@@ -87,6 +89,8 @@ def test_bad_task_values_raise():
         RobustTask("tunnel", 1, "earthquake")
     with pytest.raises(ValueError, match="unknown map"):
         RobustTask("mars", 1, "nominal")
+    with pytest.raises(ValueError, match="not a map file"):
+        RobustTask("/nonexistent/dir/mars.yaml", 1, "nominal")
     with pytest.raises(ValueError, match="DWA variant"):
         RobustTask("tunnel", 1, "nominal", ("fancy",))
 
@@ -95,15 +99,19 @@ def test_report_files(serial_records, tmp_path):
     info = RobustRunInfo(command="test", wall_s=10.0, n_tasks=6, seeds=(1, 2), maps=("tunnel",))
     paths, console = write_robustness_report(tmp_path, serial_records, info)
     text = paths["report"].read_text()
-    assert "Wilson" in text and "20%" in text and "Baseline vs improved" in text and "runs/s" in text
+    assert "Wilson" in text and "20%" in text and "against the baseline" in text and "runs/s" in text
+    assert "turns too late at a corner" not in text  # no causal claim without its number
     rows = list(csv.DictReader(open(paths["records"])))
     assert len(rows) == len(serial_records)
-    assert list(rows[0])[:9] == ["condition", "seed", "map", "map_spec", "dwa", "success", "collisions",
-                                 "min_clearance_m", "oscillation"]
+    assert list(rows[0])[:12] == ["condition", "seed", "map", "map_spec", "variant", "success", "at_fault",
+                                  "contacts_static", "contacts_mover", "struck_while_stopped", "min_clearance_m",
+                                  "oscillation"]
     summ = summarise_robustness(serial_records)
     nom = [r for r in summ if r["condition"] == "nominal"]
-    assert nom and all(r["collisions"] == 0 and r["success_ci_low"] <= r["success_rate"] <= r["success_ci_high"]
+    assert nom and all(r["at_fault_collisions"] == 0 and r["success_ci_low"] <= r["success_rate"] <= r["success_ci_high"]
                        for r in nom)
+    # all successes: the upper bound is exactly 1 (clamped at the call site)
+    assert all(r["success_ci_high"] == 1.0 for r in summ if r["successes"] == r["runs"])
     pytest.importorskip("matplotlib")
     assert (tmp_path / "success_rate.png").stat().st_size > 1000
     assert "nominal" in console
@@ -125,6 +133,6 @@ def test_cli_runs_and_rejects_bad_input(tmp_path, capsys):
 
 
 def test_every_condition_is_described():
-    assert {"nominal", "pose", "delay", "slip", "sensing", "pedestrians", "combined"} <= set(CONDITIONS)
+    assert {"nominal", "pose", "delay", "slip", "sensing", "turning", "pedestrians", "small", "combined"} <= set(CONDITIONS)
     assert not CONDITIONS["nominal"].disturbances.active
     assert all(c.disturbances.active for n, c in CONDITIONS.items() if n != "nominal")

@@ -193,9 +193,12 @@ class DwaParams:
         and short ones near the margin); a manoeuvre that grazes the margin for longer is refused.""")
     w_speed_change: float = param(
         0.0, lo=0.0,
-        doc="""Weight of the speed-change penalty (Sec 4.6.2's robust-RL idea, ours as a DWA cost term):
-        (|v - v_now| / (accel dt) + |omega - omega_now| / (alpha dt)) / 2, in [0, 1], so abrupt changes
-        of speed and turn rate cost more. 0 = the paper's DWA.""")
+        doc="""Weight of the speed-change penalty (Sec 4.6.2's robust-RL idea, penalising abrupt speed
+        fluctuations; ours as a DWA cost term): while the robot turns (|omega_now| >= 0.05 rad/s), a
+        sample turning the other way costs max(0, -sign(omega_now) omega) / omega_max, in [0, 1]: a
+        turn-direction reversal, the left-right weaving of an oscillation, must pay for itself. (A
+        penalty on |omega - omega_now| made the weaving worse in our runs: it delays corrections;
+        one on |v - v_now| keeps a robot at rest from starting.) 0 = the paper's DWA.""")
     latency_steps: int = param(
         0, unit="control periods", lo=0, hi=50,
         doc="""Known actuation delay [control periods] the tracker compensates: it decides from
@@ -713,10 +716,10 @@ def dwa_step(
               bar, robot.radius_m, params.clearance_influence_m, v_des, robot.v_max_mps,
               params.w_heading, params.w_clearance, params.w_speed, params.w_path, params.path_distance_scale_m,
               cost, adm, end, minc)
-    if params.w_speed_change > 0.0:
-        dv = np.abs(vs - state.v_mps) / max(robot.accel_mps2 * params.dt_s, 1e-12)
-        dw = np.abs(ws - state.omega_radps) / max(robot.alpha_radps2 * params.dt_s, 1e-12)
-        cost = cost + params.w_speed_change * 0.5 * (np.minimum(dv, 1.0) + np.minimum(dw, 1.0))
+    if params.w_speed_change > 0.0 and abs(state.omega_radps) >= 0.05:
+        # a turn the other way than the robot turns now costs in proportion to how hard it turns
+        pen = np.maximum(-math.copysign(1.0, state.omega_radps) * ws, 0.0) / robot.omega_max_radps
+        cost = cost + params.w_speed_change * pen
 
     flags = None
     filter_stop = False

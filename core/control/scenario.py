@@ -174,7 +174,7 @@ def _repair(cells: np.ndarray, cs: GridMap, grid: GridMap, min_m: float) -> np.n
 
 def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotParams(),
                       margin_m: float = DwaParams().safety_margin_m, use_pipeline: bool = True,
-                      planner: str = "adaptive", unknown: str = "obstacle") -> PlannedPath:
+                      planner: str = "adaptive", unknown: str = "obstacle", planner_params: Any = None) -> PlannedPath:
     """Plan a path the disc robot can follow: on the map inflated by radius + margin.
 
     Uses ``core.safety.pipeline.run_pipeline`` (adaptive A* + Q-learning + B-spline) when present
@@ -186,6 +186,7 @@ def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotP
     ``unknown="free"``. Cell paths are then *repaired*:
     every segment passing closer than radius + margin/2 to an obstacle (a 16-neighbourhood knight
     move past a corner is the usual one) is replaced by the 8-connected A* path between its ends.
+    ``planner_params`` parameterises ``planner`` (None: its defaults).
     """
     from ..safety.profile import SafetyParams, no_footprint_path_reason, safety_model
 
@@ -224,7 +225,7 @@ def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotP
     if cells is None or not len(cells):
         from ..planners import plan
 
-        pr = plan(cs, s, g, planner=planner)
+        pr = plan(cs, s, g, planner=planner, params=planner_params)
         if not pr.success and planner != "traditional":
             # adaptive A* can miss a path that exists (its 5/13 patterns and Eq 7 filter): say so, use A*
             details[planner] = f"failed: {pr.reason}"
@@ -247,19 +248,29 @@ def make_replanner(*, robot: RobotParams = RobotParams(), margin_m: float = DwaP
     """A :data:`~core.control.simulate.Planner` for re-planning from the robot's position.
 
     Re-plans use adaptive A* on the inflated known map by default (fast); the path starts at the
-    robot's position.
+    robot's position. The simulator may advise it (``takes_advice``): ``heading_beta`` multiplies
+    the heading cost of Eq 6 (C'(n) = beta C(n), Sec 4.6.1) and ``stage_gain`` sets the stage
+    weight 1 + gain r/R (Sec 4.6.1: 1.2 at the start when the sensors' confidence is low).
     """
-    def replan(known: GridMap, xy_m: np.ndarray, goal_m: np.ndarray):
+    def replan(known: GridMap, xy_m: np.ndarray, goal_m: np.ndarray, *, heading_beta: float = 1.0,
+               stage_gain: float = 1.0):
         s = tuple(int(v) for v in known.world_to_cell(xy_m))
         g = tuple(int(v) for v in known.world_to_cell(goal_m))
         if not (known.is_free(s) and known.is_free(g)):
             return None
+        pparams = None
+        if planner == "adaptive" and (heading_beta != 1.0 or stage_gain != 1.0):
+            from ..planners.adaptive_astar import AdaptiveAStarParams
+
+            base = AdaptiveAStarParams()
+            pparams = replace(base, heading_weight=base.heading_weight * float(heading_beta), stage_gain=float(stage_gain))
         pp = plan_for_tracking(known, s, g, robot=robot, margin_m=margin_m, use_pipeline=use_pipeline,
-                               planner=planner)
+                               planner=planner, planner_params=pparams)
         if not pp.success:
             return None
         # from the robot itself to its cell centre, then on (dropping that centre could cut a corner)
         return np.vstack([np.asarray(xy_m, dtype=np.float64).reshape(1, 2), pp.path_m])
+    replan.takes_advice = True  # type: ignore[attr-defined]
     return replan
 
 

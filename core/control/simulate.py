@@ -247,6 +247,15 @@ class TrackResult:
     filter_stops: int = 0
     """Control steps at which the safety filter admitted no command and the robot braked at its
     limit (0 with the filter off)."""
+    beta: float = 1.0
+    """The dynamic error coefficient the last re-plan used (with ``ReplanAdvice.beta``; else the
+    value the history gave at the end, or 1)."""
+    turn_deviation_m: float = 0.0
+    """Mean deviation [m] of the estimated pose from the tracked path while turning (with
+    ``ReplanAdvice.beta``; 0 otherwise)."""
+    low_confidence: bool = False
+    """The re-plans used the lowered heuristic weight (``ReplanAdvice.low_confidence`` and a pose +
+    range error bound at or above its threshold)."""
 
     @property
     def success(self) -> bool:
@@ -315,6 +324,7 @@ def simulate(
     planner: Planner | None = None,
     disturbances=None,
     until_m: float | None = None,
+    advice=None,
 ) -> TrackResult:
     """Track ``path_m`` from ``start_state`` in ``world`` until goal, collision, stuck or timeout.
 
@@ -325,7 +335,9 @@ def simulate(
     sensing noise and dropouts; its pedestrians must already be in ``world``
     (:meth:`~core.control.disturbances.Disturbances.with_pedestrians`). ``until_m`` [m] ends the
     run (``reason`` "passed") once the robot's projection onto ``path_m`` is that far along it, for
-    a run that only needs the first part of the drive (the scenario's dry run).
+    a run that only needs the first part of the drive (the scenario's dry run). ``advice`` (a
+    :class:`~core.control.strategies.ReplanAdvice`) makes the re-plans use the Sec 4.6.1
+    strategies (the measured beta on the heading cost, a lower heuristic weight at low confidence).
     """
     if not isinstance(grid_known, GridMap):
         raise ValueError(f"grid_known must be a GridMap, got {type(grid_known).__name__}")
@@ -415,13 +427,28 @@ def simulate(
                                                   f"mover closing at {closing:.2f} m/s)", (float(pose[0]), float(pose[1]))))
         return kind
 
+    from .strategies import ReplanAdvice, TurnDeviation
+
+    adv = advice if advice is not None else ReplanAdvice()
+    turns = TurnDeviation()
+    fb = dwa.filter
+    low_conf = adv.low_confidence and (fb.pose_error_m + fb.range_error_m) >= adv.confidence_threshold_m
+    betas: list[float] = []
+
     def replan(why: str, belief: RobotState) -> None:
         nonlocal replans
         if planner is None:
             ev("replan", f"{why}; no planner, keeping the path")
             return
+        kw = {}
+        if adv.active and getattr(planner, "takes_advice", False):
+            if adv.beta:
+                kw["heading_beta"] = turns.beta(adv)
+                betas.append(kw["heading_beta"])
+            if low_conf:
+                kw["stage_gain"] = adv.low_confidence_gain
         try:
-            new_path = planner(known, belief.xy, goal)
+            new_path = planner(known, belief.xy, goal, **kw)
         except ValueError as exc:  # e.g. a noisy pose estimate inside an obstacle cell
             ev("replan", f"{why}; re-planning failed ({exc}), keeping the path")
             return
@@ -491,6 +518,9 @@ def simulate(
         if out.replan:
             replan("stuck recovery", est)
         modes.append(out.mode)
+        if adv.beta:
+            turns.add(tracker.path.project(est.xy, s_from=tracker.progress_s - 1.0, s_to=tracker.progress_s + 1.0)[1],
+                      out.omega_radps, adv)
         if out.dwa is not None:
             d = out.dwa
             targets.append(d.target_m)
@@ -518,7 +548,7 @@ def simulate(
         sub_t = np.arange(1, sim.substeps + 1) * h
         poses = arc_rollout(state.x_m, state.y_m, state.yaw_rad, np.array([v]), np.array([w]), sub_t)[0]
         hit = ""
-        cs_all = static_at(poses[:, :2])
+        cs_all = np.atleast_1d(np.asarray(static_at(poses[:, :2]), dtype=np.float64))
         prev_cs = float(static_at(state.xy)) if sim.exact_collisions else 0.0
         n_kept = sim.substeps
         for j in range(sim.substeps):
@@ -574,8 +604,8 @@ def simulate(
                 hit = f"static obstacle (clearance {cs:.3f} m < radius {robot.radius_m} m)"
                 contact("static", poses[j], cs, -1, v, v_cmd, at_limit, t + (j + 1) * h)
             else:
-                for i_m in np.flatnonzero(cm_vec < robot.radius_m - 1e-9):
-                    i_m = int(i_m)
+                for i_np in np.flatnonzero(cm_vec < robot.radius_m - 1e-9):
+                    i_m = int(i_np)
                     if i_m in in_contact:
                         continue
                     kind = contact_mover(i_m, poses[j], float(cm_vec[i_m]), v, v_cmd, at_limit, t + (j + 1) * h,
@@ -661,6 +691,9 @@ def simulate(
         misplaced_cells=0 if dist_state is None else dist_state.misplaced_cells,
         contacts=tuple(contacts),
         filter_stops=filter_stops,
+        beta=(betas[-1] if betas else (turns.beta(adv) if adv.beta else 1.0)),
+        turn_deviation_m=turns.mean_m,
+        low_confidence=bool(low_conf),
     )
 
 

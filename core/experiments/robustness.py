@@ -1,21 +1,26 @@
-"""Robustness sweep: DWA tracking under the disturbances of paper Sec 4.6.2, over conditions x seeds x maps.
+"""Robustness sweep: DWA tracking under the disturbances of paper Sec 4.6, over conditions x seeds x maps.
 
 A run is one map, one seed and one **condition** (a :class:`~core.control.disturbances.Disturbances`
-without its seed, :data:`CONDITIONS`), tracked by one or more **DWA variants** (:data:`DWA_VARIANTS`:
-``baseline`` is today's :class:`~core.control.dwa.DwaParams`, ``improved`` the change the sweep
-motivated). Per map and seed, everything but the condition and variant is shared, so conditions
-and variants are compared on the same worlds:
+without its seed, :data:`CONDITIONS`), tracked by one or more **variants** (:data:`VARIANTS`):
+``baseline`` is the paper's DWA (no safety filter, no strategy), each strategy of Sec 4.6 (and
+ours) alone on top of it, and ``all`` with every strategy on. Per map and seed, everything but the
+condition and variant is shared, so conditions and variants are compared on the same worlds:
 
 * the **map**: ``tunnel`` is the roadway generator ``tunnel:SEED`` (a map whose start and goal
-  cannot be joined for the robot's footprint is redrawn as ``tunnel:SEED+1000k``); ``depot``,
-  ``warehouse`` and ``tb3_sandbox`` are the Nav2 SLAM maps in ``shared/benchmarks/ros_maps`` (5 cm
-  and 3 cm cells; tb3_sandbox is also bundled, so it runs without the shared folder; a missing map
-  is skipped with a note), with a start and goal drawn from the seed (:func:`nav2_start_goal`);
+  cannot be joined for the robot's footprint is redrawn as ``tunnel:SEED+1000k``); ``depot``
+  (a 5 cm SLAM map), ``warehouse`` and ``tb3_sandbox`` are the Nav2 maps in
+  ``shared/benchmarks/ros_maps`` (tb3_sandbox is also bundled, so it runs without the shared
+  folder; a missing map is skipped with a note); any map **file** the loaders read is a map too,
+  with its own start and goal or one drawn from the seed (:func:`nav2_start_goal`);
 * the **plan** (the full pipeline: adaptive A* + Q-learning + B-spline, on the map inflated by
   radius + margin) and the **Sec 4.4 scenario** (one unknown static obstacle on the path, one
-  constant-velocity mover across it, timed by a nominal dry run with the baseline DWA);
+  constant-velocity mover across it, timed by a nominal dry run with the paper's DWA);
 * the condition's random draws come from the run seed (each model on its own stream), its
-  pedestrians are placed from it.
+  pedestrians and small obstacles are placed from it.
+
+A variant's safety filter and strategies are told the bounds of the condition it runs in (a
+robot's datasheet: its latency, slip, localisation and range errors, the range at which it sees
+small obstacles; :func:`core.control.safety_filter.bounds_for`).
 
 Each task (map, seed, condition) yields one flat record per variant; a record depends only on the
 task, so serial, pool and Dask sweeps give the same records (``*time_s`` fields aside). A
@@ -36,17 +41,18 @@ import numpy as np
 
 from .sweep import Record
 
-__all__ = ["Condition", "CONDITIONS", "DWA_VARIANTS", "MAPS", "RobustTask", "build_robust_tasks", "run_robust_task",
-           "nav2_start_goal", "resolve_map", "condition_disturbances", "available_maps", "ROS_MAPS_DIR",
-           "DEFAULT_MAPS", "world_for", "run_condition", "dwa_params"]
+__all__ = ["Condition", "CONDITIONS", "Variant", "VARIANTS", "DWA_VARIANTS", "DEFAULT_VARIANTS", "MAPS", "RobustTask",
+           "build_robust_tasks", "run_robust_task", "nav2_start_goal", "resolve_map", "condition_disturbances",
+           "available_maps", "ROS_MAPS_DIR", "DEFAULT_MAPS", "world_for", "run_condition", "dwa_params",
+           "variant_advice", "OSC_THRESHOLDS", "map_label", "DEFAULT_SEEDS"]
 
 ROS_MAPS_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "benchmarks" / "ros_maps"
 """Where the Nav2 maps are looked for (``../shared/benchmarks/ros_maps`` beside the checkout)."""
 
 MAPS = ("tunnel", "tb3_sandbox", "depot", "warehouse")
-"""Map names a sweep accepts."""
+"""Map names a sweep accepts (besides map files)."""
 DEFAULT_MAPS = ("tunnel", "depot")
-"""The default maps. tb3_sandbox (a TurtleBot world) has no room for the 0.4 m robot: its largest
+"""The default maps: the generated roadway and a 5 cm SLAM map. tb3_sandbox (a TurtleBot world) has no room for the 0.4 m robot: its largest
 region with 0.55 m clearance spans 1.4 m, so its runs are 1 m long (ask for it to see); warehouse
 (1674 x 1006 cells at 3 cm) is slow to plan on: ask for it."""
 TUNNEL_REDRAWS = 5
@@ -64,27 +70,36 @@ class Condition:
 
 
 def _conditions() -> dict[str, Condition]:
-    from ..control.disturbances import Actuation, Disturbances, Pedestrians, PoseNoise, RangeSensing
+    from ..control.disturbances import (Actuation, Disturbances, Pedestrians, PoseNoise, RangeSensing,
+                                        SmallObstacles)
 
     pose = PoseNoise(sigma_xy_m=0.05, sigma_yaw_rad=0.02, correlation_s=1.0)
     act_delay = Actuation(delay_steps=2)
     act_slip = Actuation(v_slip_sigma=0.1, omega_slip_sigma=0.1, v_bias=0.05, omega_bias=0.1)
-    sensing = RangeSensing(dropout=0.5, range_sigma_m=0.05, mover_sigma_m=0.05, mover_velocity_sigma_mps=0.1)
+    act_turn = Actuation(omega_bias=0.11, omega_bias_min=0.06)
+    sensing = RangeSensing(dropout=0.5, range_sigma_m=0.02, mover_sigma_m=0.05, mover_velocity_sigma_mps=0.1)
     peds = Pedestrians(count=4)
+    small = SmallObstacles(count=3)
     c = [
         Condition("nominal", "no disturbance (the paper's Sec 4.4 set-up)", Disturbances()),
         Condition("pose", "localisation error: 5 cm and 0.02 rad (1.1 deg) standard deviation, 1 s correlation",
                   Disturbances(pose=pose)),
+        Condition("sensing", "LiDAR range noise 2 cm (Sec 4.6.1's +-2 cm as one standard deviation), unknown cells "
+                             "missed with probability 0.5 per scan; movers seen with 5 cm / 0.1 m/s noise",
+                  Disturbances(sensing=sensing)),
+        Condition("turning", "turning deviation: omega off by a per-run bias of 6-11 % (3-5 cm at a 0.5 m turn "
+                             "radius, Sec 4.6.1)", Disturbances(actuation=act_turn)),
         Condition("delay", "commands applied 2 control periods (0.2 s) late", Disturbances(actuation=act_delay)),
         Condition("slip", "executed v and omega off by a per-run bias (up to 5 % and 10 %) and 10 % noise per period",
                   Disturbances(actuation=act_slip)),
-        Condition("sensing", "unknown cells missed with probability 0.5 per scan, 5 cm range noise; movers seen "
-                             "with 5 cm / 0.1 m/s noise", Disturbances(sensing=sensing)),
-        Condition("pedestrians", "4 pedestrians near the path: 0.5-1.5 m/s, new speed and heading every 1-4 s",
-                  Disturbances(pedestrians=peds)),
-        Condition("combined", "all of the above at once",
-                  Disturbances(pose=pose, actuation=dataclasses.replace(act_slip, delay_steps=2), sensing=sensing,
-                               pedestrians=peds)),
+        Condition("pedestrians", "4 pedestrians near the path that do not yield: 0.5-1.5 m/s, new speed and heading "
+                                 "every 1-4 s (Sec 4.6.2)", Disturbances(pedestrians=peds)),
+        Condition("small", "3 obstacles of 4-10 cm missing from the map near the path, seen only within 1 m "
+                           "(Sec 4.6.2)", Disturbances(small=small)),
+        Condition("combined", "all of the above at once (slip with the turning band, delay 0.2 s)",
+                  Disturbances(pose=pose, actuation=dataclasses.replace(act_slip, delay_steps=2, omega_bias=0.11,
+                                                                        omega_bias_min=0.06),
+                               sensing=sensing, pedestrians=peds, small=small)),
     ]
     return {x.name: x for x in c}
 
@@ -92,13 +107,60 @@ def _conditions() -> dict[str, Condition]:
 CONDITIONS: dict[str, Condition] = _conditions()
 """The built-in conditions by name."""
 
-DWA_VARIANTS: dict[str, dict[str, Any]] = {
-    "baseline": {},
-    "improved": {"latency_steps": "known"},
-}
-"""DWA variants -> DwaParams field overrides (``baseline``: today's defaults). ``"known"`` for
-``latency_steps`` means the robot's own actuation delay (the condition's ``delay_steps``: a robot
-knows its latency)."""
+@dataclass(frozen=True)
+class Variant:
+    """A DWA variant: DwaParams overrides and re-plan advice (``"known"``: from the condition)."""
+
+    name: str
+    description: str
+    dwa: dict
+    """DwaParams field overrides; ``latency_steps: "known"`` is the condition's actuation delay."""
+    advice: dict = dataclasses.field(default_factory=dict)
+    """:class:`~core.control.strategies.ReplanAdvice` field overrides."""
+
+
+def _variants() -> dict[str, Variant]:
+    off = {"safety_filter": False}
+    every = {"safety_filter": True, "latency_steps": "known", "w_speed_change": SPEED_CHANGE_WEIGHT}
+    v = [
+        Variant("baseline", "the paper's DWA: no safety filter, no strategy", dict(off)),
+        Variant("latency", "compensates the known actuation delay (DwaParams.latency_steps: decides from the pose "
+                           "predicted after the commands still on their way)", dict(off, latency_steps="known")),
+        Variant("filter", "the safety filter (worst-case backup manoeuvre, core.control.safety_filter), with the "
+                          "delay compensation it needs to know where the robot will be",
+                {"safety_filter": True, "latency_steps": "known"}),
+        Variant("speed_penalty", f"a speed-change penalty in the DWA cost: turn-direction reversals cost (Sec 4.6.2's "
+                                 f"robust-RL idea; DwaParams.w_speed_change = {SPEED_CHANGE_WEIGHT:g})",
+                dict(off, w_speed_change=SPEED_CHANGE_WEIGHT)),
+        Variant("beta", "re-plans weigh the heading cost by beta, the measured turning deviation (Sec 4.6.1)",
+                dict(off), {"beta": True}),
+        Variant("heuristic", "re-plans lower the stage weight to 1 + 0.2 r/R at low sensor confidence (Sec 4.6.1)",
+                dict(off), {"low_confidence": True}),
+        Variant("all", "every strategy above at once", dict(every), {"beta": True, "low_confidence": True}),
+    ]
+    out = {x.name: x for x in v}
+    out["improved"] = dataclasses.replace(out["all"], name="improved",
+                                          description="the name the studio used before: the same as all")
+    return out
+
+
+SPEED_CHANGE_WEIGHT = 0.3
+"""Weight of the speed-change penalty in the speed_penalty and all variants (ours; the paper gives none)."""
+
+VARIANTS: dict[str, Variant] = _variants()
+"""The variants by name (``improved`` is an alias of ``all``)."""
+
+DWA_VARIANTS = VARIANTS
+"""The same dict under its earlier name."""
+
+DEFAULT_VARIANTS = ("baseline", "all")
+"""The variants a sweep runs unless told (``--variants`` picks any of :data:`VARIANTS`)."""
+
+OSC_THRESHOLDS = (0.3, 0.5, 0.7)
+"""The oscillation detector's turn-rate thresholds [rad/s] the sweep measures at (its default is the first)."""
+
+DEFAULT_SEEDS = 50
+"""Seeds 1..50 unless told (``--seeds``)."""
 
 
 def condition_disturbances(name: str, seed: int):
@@ -114,13 +176,13 @@ class RobustTask:
     depend only on it."""
 
     map: str
-    """A name of :data:`MAPS`."""
+    """A name of :data:`MAPS` or the path of a map file (:func:`core.io.load_map` reads it)."""
     seed: int
     """Run seed (tunnel map seed, Nav2 start/goal, scenario and disturbances). >= 0."""
     condition: str
     """A name of :data:`CONDITIONS`."""
-    variants: tuple[str, ...] = ("baseline", "improved")
-    """DWA variants (:data:`DWA_VARIANTS`)."""
+    variants: tuple[str, ...] = DEFAULT_VARIANTS
+    """Variants (:data:`VARIANTS`)."""
     use_pipeline: bool = True
     """Plan with the full pipeline (else adaptive A* only, faster)."""
     experiment: str = "robustness"
@@ -134,17 +196,17 @@ class RobustTask:
         return run_robust_task
 
     def __post_init__(self) -> None:
-        if self.map not in MAPS:
-            raise ValueError(f"unknown map {self.map!r}; choose from {', '.join(MAPS)}")
+        if self.map not in MAPS and not Path(self.map).is_file():
+            raise ValueError(f"unknown map {self.map!r}: not one of {', '.join(MAPS)} and not a map file")
         if isinstance(self.seed, bool) or int(self.seed) != self.seed or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
         object.__setattr__(self, "seed", int(self.seed))
         if self.condition not in CONDITIONS:
             raise ValueError(f"unknown condition {self.condition!r}; choose from {', '.join(CONDITIONS)}")
         v = tuple(str(x) for x in self.variants)
-        bad = [x for x in v if x not in DWA_VARIANTS]
+        bad = [x for x in v if x not in VARIANTS]
         if bad or not v:
-            raise ValueError(f"unknown DWA variant(s) {', '.join(bad) or '(none)'}; choose from {', '.join(DWA_VARIANTS)}")
+            raise ValueError(f"unknown DWA variant(s) {', '.join(bad) or '(none)'}; choose from {', '.join(VARIANTS)}")
         object.__setattr__(self, "variants", v)
 
 
@@ -154,8 +216,11 @@ def available_maps(names: Sequence[str] = DEFAULT_MAPS) -> tuple[tuple[str, ...]
 
     usable, notes = [], []
     for n in names:
-        if n == "tunnel":
+        if n == "tunnel" or (n not in MAPS and Path(n).is_file()):
             usable.append(n)
+            continue
+        if n not in MAPS:
+            notes.append(f"{n}: not a map name ({', '.join(MAPS)}) nor a map file; skipped")
             continue
         if (ROS_MAPS_DIR / f"{n}.yaml").is_file():
             usable.append(n)
@@ -171,7 +236,7 @@ def available_maps(names: Sequence[str] = DEFAULT_MAPS) -> tuple[tuple[str, ...]
 
 
 def build_robust_tasks(*, seeds: Sequence[int], conditions: Sequence[str] | None = None,
-                       maps: Sequence[str] = DEFAULT_MAPS, variants: Sequence[str] = ("baseline", "improved"),
+                       maps: Sequence[str] = DEFAULT_MAPS, variants: Sequence[str] = DEFAULT_VARIANTS,
                        use_pipeline: bool = True) -> list[RobustTask]:
     """Tasks in map -> seed -> condition order (so a chunk of consecutive tasks shares plans)."""
     conds = tuple(conditions) if conditions else tuple(CONDITIONS)
@@ -184,12 +249,21 @@ _GRIDS: dict[str, Any] = {}
 
 def _nav2_grid(name: str):
     if name not in _GRIDS:
+        import warnings
+
         from ..assets import asset_path
         from ..io import load_map
 
-        p = ROS_MAPS_DIR / f"{name}.yaml"
-        _GRIDS[name] = load_map(p if p.is_file() else asset_path(f"presets/{name}.yaml"))
+        p = ROS_MAPS_DIR / f"{name}.yaml" if name in MAPS else Path(name)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # SLAM grey read as free: said once by the loader, not per process
+            _GRIDS[name] = load_map(p if p.is_file() else asset_path(f"presets/{name}.yaml"))
     return _GRIDS[name]
+
+
+def map_label(name: str) -> str:
+    """How a map is named in reports: its name, or a map file's stem."""
+    return name if name in MAPS else Path(name).stem
 
 
 def nav2_start_goal(grid, seed: int, *, clearance_m: float = 0.55, min_m: float = 6.0, max_m: float = 15.0):
@@ -248,7 +322,11 @@ def resolve_map(name: str, seed: int, *, use_pipeline: bool = True):
     else:
         grid = _nav2_grid(name)
         spec = name
-        start, goal = nav2_start_goal(grid, seed)
+        meta = getattr(grid, "meta", {}) or {}
+        if name not in MAPS and meta.get("start") is not None and meta.get("goal") is not None:
+            start, goal = tuple(meta["start"]), tuple(meta["goal"])
+        else:
+            start, goal = nav2_start_goal(grid, seed)
         pp = plan_for_tracking(grid, start, goal, use_pipeline=use_pipeline)
     out = (spec, grid, start, goal, pp)
     _PLANS[key] = out
@@ -262,7 +340,8 @@ _SCENARIOS: "OrderedDict[tuple, Any]" = OrderedDict()
 
 def world_for(name: str, seed: int, *, use_pipeline: bool = True):
     """``(spec, grid, plan, scenario)``: the Sec 4.4 scenario of this map and seed, timed by a
-    nominal dry run with the baseline DWA (cached per process); scenario None without a plan."""
+    nominal dry run with the paper's DWA (cached per process); scenario None without a plan."""
+    from ..control.dwa import DwaParams
     from ..control.scenario import make_replanner, timed_scenario
     from ..control.simulate import SimParams
 
@@ -274,7 +353,7 @@ def world_for(name: str, seed: int, *, use_pipeline: bool = True):
     sc = None
     if pp.success:
         sc = timed_scenario(grid, pp.path_m, seed=int(seed), sim=SimParams(record_fan=False),
-                            planner=make_replanner())
+                            dwa=DwaParams(safety_filter=False), planner=make_replanner())
     out = (spec, grid, pp, sc)
     _SCENARIOS[key] = out
     while len(_SCENARIOS) > 6:
@@ -282,26 +361,44 @@ def world_for(name: str, seed: int, *, use_pipeline: bool = True):
     return out
 
 
-def dwa_params(variant: str, condition: str = "nominal", overrides: dict | None = None):
-    """The :class:`DwaParams` of a DWA variant on a robot with ``condition``'s actuation."""
+def dwa_params(variant: str, condition: str = "nominal", overrides: dict | None = None, *,
+               resolution_m: float | None = None):
+    """The :class:`DwaParams` of a variant on a robot with ``condition``'s disturbances: its
+    overrides, the latency ``"known"`` from the condition's actuation, and the safety filter's
+    bounds from the condition (:func:`~core.control.safety_filter.bounds_for`; ``resolution_m``
+    is the map's cell size, None: 5 cm, the finest map of the sweep, which is the widest bound)."""
     from ..control.dwa import DwaParams
+    from ..control.safety_filter import bounds_for
 
-    if variant not in DWA_VARIANTS:
-        raise ValueError(f"unknown DWA variant {variant!r}; choose from {', '.join(DWA_VARIANTS)}")
-    over = dict(DWA_VARIANTS[variant], **(overrides or {}))
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown DWA variant {variant!r}; choose from {', '.join(VARIANTS)}")
+    over = dict(VARIANTS[variant].dwa, **(overrides or {}))
+    dist = CONDITIONS[condition].disturbances
     if over.get("latency_steps") == "known":
-        over["latency_steps"] = CONDITIONS[condition].disturbances.actuation.delay_steps
-    return dataclasses.replace(DwaParams(), **over)
+        over["latency_steps"] = dist.actuation.delay_steps
+    p = dataclasses.replace(DwaParams(), **over)
+    return p.with_filter(bounds_for(dist, resolution_m=0.05 if resolution_m is None else float(resolution_m),
+                                    base=p.filter))
+
+
+def variant_advice(variant: str):
+    """The :class:`~core.control.strategies.ReplanAdvice` of a variant."""
+    from ..control.strategies import ReplanAdvice
+
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown DWA variant {variant!r}; choose from {', '.join(VARIANTS)}")
+    return ReplanAdvice(**VARIANTS[variant].advice)
 
 
 def run_condition(grid, scenario, *, condition: str, seed: int, variant: str = "baseline", record_fan: bool = False,
                   dwa_overrides: dict | None = None):
-    """Track ``scenario`` under ``condition`` (run ``seed``) with DWA ``variant``:
-    ``(TrackResult, world)`` (the world with the condition's pedestrians)."""
+    """Track ``scenario`` under ``condition`` (run ``seed``) with ``variant``:
+    ``(TrackResult, world)`` (the world with the condition's pedestrians and small obstacles)."""
     from ..control.tracking_run import simulate_disturbed
 
     return simulate_disturbed(grid, scenario, disturbances=condition_disturbances(condition, seed),
-                              dwa=dwa_params(variant, condition, dwa_overrides), record_fan=record_fan)
+                              dwa=dwa_params(variant, condition, dwa_overrides, resolution_m=grid.resolution),
+                              record_fan=record_fan, advice=variant_advice(variant))
 
 
 def _f(v: Any) -> Any:
@@ -313,33 +410,41 @@ def _f(v: Any) -> Any:
 
 
 def run_robust_task(task: RobustTask) -> list[Record]:
-    """The records of one task: one per DWA variant."""
-    from ..control.tracking_metrics import measure_run
+    """The records of one task: one per variant."""
+    from ..control.tracking_metrics import OscillationParams, measure_run, omega_reversals
 
     t0 = time.perf_counter()
     spec, grid, pp, sc = world_for(task.map, task.seed, use_pipeline=task.use_pipeline)
     setup = time.perf_counter() - t0
-    base: Record = {"experiment": "robustness", "map": task.map, "map_spec": spec, "seed": task.seed,
+    base: Record = {"experiment": "robustness", "map": map_label(task.map), "map_spec": spec, "seed": task.seed,
                     "condition": task.condition, "planned": bool(pp.success), "plan_source": pp.source,
                     "path_length_m": _f(float(np.hypot(*np.diff(pp.path_m, axis=0).T).sum())) if pp.success else None}
     out = []
-    done: dict[Any, Record] = {}  # DwaParams -> record: variants that are the same DWA here run once
+    done: dict[Any, Record] = {}  # (DwaParams, advice) -> record: variants that are the same here run once
     for v in task.variants:
-        rec = dict(base, dwa=v)
-        params = dwa_params(v, task.condition)
-        if sc is not None and params in done:
-            out.append(dict(done[params], dwa=v))
+        rec = dict(base, variant=v)
+        params = dwa_params(v, task.condition, resolution_m=grid.resolution)
+        key = (params, variant_advice(v))
+        if sc is not None and key in done:
+            out.append(dict(done[key], variant=v))
             continue
         if sc is None:
-            rec.update(success=False, reason=f"no plan: {pp.reason}", collisions=0)
+            rec.update(success=False, reason=f"no plan: {pp.reason}", collisions=0, at_fault=0)
             out.append(rec)
             continue
         t1 = time.perf_counter()
         res, world = run_condition(grid, sc, condition=task.condition, seed=task.seed, variant=v)
         m = res.metrics
         meas = measure_run(res)
+        traj = res.trajectory
+        dist = float(m.distance_m)
         rec.update(
-            success=bool(m.success), reason=m.reason, collisions=int(m.collisions),
+            success=bool(m.success), reason=m.reason, collisions=int(m.collisions), at_fault=int(m.collisions),
+            contacts_static=int(m.contacts_static), contacts_mover=int(m.contacts_mover),
+            struck_while_stopped=int(m.struck),
+            struck_standing=sum(c.kind == "struck" and abs(c.robot_v_mps) <= 1e-6 for c in res.contacts),
+            struck_braking=sum(c.kind == "struck" and abs(c.robot_v_mps) > 1e-6 for c in res.contacts),
+            filter_stops=int(res.filter_stops),
             min_clearance_m=_f(min(m.min_clearance_static_m, m.min_clearance_moving_m)),
             min_clearance_static_m=_f(m.min_clearance_static_m), min_clearance_moving_m=_f(m.min_clearance_moving_m),
             time_to_goal_s=_f(m.time_to_goal_s), sim_duration_s=_f(m.duration_s), distance_m=_f(m.distance_m),
@@ -348,9 +453,21 @@ def run_robust_task(task: RobustTask) -> list[Record]:
             reversals=meas.reversals, oscillating=meas.oscillating, replans=int(m.replans),
             stuck_events=int(m.stuck_events), recovered_events=int(m.recovered_events),
             sensed_cells=int(m.sensed_cells), misplaced_cells=int(res.misplaced_cells),
-            pedestrians=sum(mv.mode == "wander" for mv in world.movers), steps=int(m.steps),
+            pedestrians=sum(mv.mode == "wander" for mv in world.movers),
+            small_obstacles=int(len(world.small_obstacles)), steps=int(m.steps),
+            beta=_f(float(res.beta)), turn_deviation_m=_f(float(res.turn_deviation_m)),
+            low_confidence=bool(res.low_confidence),
+            dwa_step_median_time_s=_f(m.dwa_step_ms_median / 1e3),
             run_time_s=time.perf_counter() - t1 + setup / len(task.variants),
         )
-        done[params] = rec
+        op = OscillationParams()
+        for th in OSC_THRESHOLDS:
+            rev = omega_reversals(traj[:, 0], traj[:, 5], th)
+            k = op.episode_reversals
+            episode = bool(len(rev) >= k and ((rev[k - 1:] - rev[: len(rev) - k + 1]) <= op.episode_window_s + 1e-9).any())
+            rec[f"reversals_{th:g}"] = int(len(rev))
+            rec[f"oscillation_{th:g}"] = _f(len(rev) / dist) if dist > 1e-9 else 0.0
+            rec[f"oscillating_{th:g}"] = episode
+        done[key] = rec
         out.append(rec)
     return out

@@ -154,8 +154,8 @@ def _relax(state, g, parent, hf, hh, hn, pos, size, u, v, ux, uy, dx, dy, ng, gx
     vy = uy + dy
     hv = math.sqrt(float((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy)))
     w = 1.0
-    if stage_weight and big_r > 0.0:
-        w = 1.0 + hv / big_r
+    if stage_weight > 0.0 and big_r > 0.0:
+        w = 1.0 + stage_weight * hv / big_r
     nf = ng + w * hv
     if heading_weight > 0.0 and has_heading:
         nf += heading_weight * heading_penalty(mx, my, dx, dy)
@@ -202,7 +202,8 @@ def search(
     ``start``/``goal`` are padded flat indices; ``(sx, sy)``, ``(gx, gy)`` their cells. ``mode``
     is 5, 8, 13 or 16 (fixed neighbourhood) or :data:`MODE_ADAPTIVE`. ``required``/``any_free``
     are the legality masks and ``forbidden`` the Eq 7 masks (all zero = no safety filter) from
-    :mod:`core.planners.neighbourhoods`. ``stage_weight`` turns on the (1 + r/R) weight of Eq 3,
+    :mod:`core.planners.neighbourhoods`. ``stage_weight`` > 0 is the gain ``k`` of the (1 + k r/R)
+    weight of Eq 3 (1 = the paper's, from 2 at the start to 1 at the goal; 0 = off),
     ``heading_weight`` > 0 adds ``heading_weight * C(n)`` (Eq 6) to f.
 
     f = g + w h + c C(n), with h the Euclidean distance to the goal (Eq 2).
@@ -253,7 +254,7 @@ def search(
     h0 = big_r
     g[start] = 0.0
     parent[start] = -1
-    hf[0] = (2.0 if (stage_weight and big_r > 0.0) else 1.0) * h0
+    hf[0] = ((1.0 + stage_weight) if (stage_weight > 0.0 and big_r > 0.0) else 1.0) * h0
     hh[0] = h0
     hn[0] = start
     pos[start] = 0
@@ -670,7 +671,7 @@ def run_search(
     *,
     mode: int,
     corner_cutting: bool,
-    stage_weight: bool = False,
+    stage_weight: float = 0.0,
     heading_weight: float = 0.0,
     safety_threshold_cells: float | None = None,
     eq7_inclusive: bool = False,
@@ -694,7 +695,7 @@ def run_search(
     required, any_free, forbidden = _masks(bool(corner_cutting), safety_threshold_cells, bool(eq7_inclusive))
     s = (start[1] + PAD) * wp + start[0] + PAD
     t = (goal[1] + PAD) * wp + goal[0] + PAD
-    plain = mode in (8, 16) and not stage_weight and heading_weight == 0.0 and safety_threshold_cells is None
+    plain = mode in (8, 16) and float(stage_weight) == 0.0 and heading_weight == 0.0 and safety_threshold_cells is None
     if plain:
         found, path, order, conn, open_nodes, n_safety, n_pattern = search_plain(
             flat, np.int64(wp), np.int64(s), np.int64(t), np.int64(goal[0]), np.int64(goal[1]),
@@ -705,7 +706,7 @@ def run_search(
         found, path, order, conn, open_nodes, n_safety, n_pattern, rounds_pattern, rounds_safety = search(
             flat, np.int64(wp), np.int64(s), np.int64(t), np.int64(start[0]), np.int64(start[1]),
             np.int64(goal[0]), np.int64(goal[1]), np.int64(mode), off, dx, dy, cost, ring,
-            required, any_free, forbidden, bool(stage_weight), float(heading_weight), bool(complete),
+            required, any_free, forbidden, float(stage_weight), float(heading_weight), bool(complete),
             bool(eq7_inclusive and safety_threshold_cells is not None),
         )
     return {

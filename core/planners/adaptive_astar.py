@@ -78,6 +78,11 @@ class AdaptiveAStarParams:
     stage_weight: bool = param(
         True, source="Eq 3-5",
         doc="""Use the stage weight (1 + r/R) on h (Eq 3-5). False: weight 1 (plain A* cost). Paper: on.""")
+    stage_gain: float = param(
+        1.0, lo=0.0, lo_open=True, source="Eq 3-5, Sec 4.6.1",
+        doc="""Gain k of the stage weight 1 + k r/R: 1 is Eq 3's weight, 2 at the start falling to 1 at the
+        goal; Sec 4.6.1 lowers the start weight to 1.2 (k = 0.2) when the sensors' confidence is low.
+        Ignored when ``stage_weight`` is False.""")
     heading_penalty: bool = param(True, source="Eq 6", doc="""Add the heading penalty C(n) of Eq 6 to f. Paper: on.""")
     heading_weight: float = param(
         1.0, unit="cells", lo=0.0, source="Eq 6",
@@ -123,9 +128,10 @@ class AdaptiveAStarParams:
 
 
 # ----------------------------------------------------------------------------- Eq 3-5
-def stage_weight(r: float, big_r: float) -> float:
-    """Stage-adjusted heuristic weight of Eq 3: 1 + r/R (2 at the start, 1 at the goal; 1 if R = 0)."""
-    return 1.0 + float(r) / float(big_r) if big_r > 0 else 1.0
+def stage_weight(r: float, big_r: float, gain: float = 1.0) -> float:
+    """Stage-adjusted heuristic weight of Eq 3: 1 + gain r/R (with the paper's gain 1: 2 at the
+    start, 1 at the goal; 1 if R = 0)."""
+    return 1.0 + float(gain) * float(r) / float(big_r) if big_r > 0 else 1.0
 
 
 # ----------------------------------------------------------------------------- Eq 6
@@ -194,7 +200,7 @@ def _run(grid: GridMap, s, g, params: AdaptiveAStarParams):
         g,
         mode=_kernel.MODE_ADAPTIVE if params.adaptive_connectivity else params.fixed_connectivity,
         corner_cutting=params.corner_cutting,
-        stage_weight=params.stage_weight,
+        stage_weight=params.stage_gain if params.stage_weight else 0.0,
         heading_weight=params.heading_weight if params.heading_penalty else 0.0,
         safety_threshold_cells=params.safety_threshold_cells if params.safety_filter else None,
         eq7_inclusive=params.eq7 == "inclusive",

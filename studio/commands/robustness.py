@@ -1,6 +1,6 @@
 """``spraypath experiment robustness``: DWA tracking under disturbances over conditions x seeds x maps.
 
-    spraypath experiment robustness [--seeds N] [--conditions LIST] [--maps LIST] [--dwa LIST]
+    spraypath experiment robustness [--seeds N] [--conditions LIST] [--maps LIST] [--variants LIST]
                                     [--workers K | --scheduler ADDR] [--out DIR]
 
 Writes ``DIR`` (default ``./spraypath-results/robustness``): report.md, records.csv (one row per
@@ -21,21 +21,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     are shared with the other experiments)."""
     g = p.add_argument_group("robustness")
     g.add_argument("--conditions", metavar="LIST",
-                   help="robustness: comma-separated conditions (default all: nominal,pose,delay,slip,sensing,"
-                   "pedestrians,combined)")
+                   help="robustness: comma-separated conditions (default all: nominal,pose,sensing,turning,delay,slip,"
+                   "pedestrians,small,combined)")
     g.add_argument("--maps", metavar="LIST",
-                   help="robustness: comma-separated maps from tunnel,tb3_sandbox,depot,warehouse "
+                   help="robustness: comma-separated maps: tunnel,tb3_sandbox,depot,warehouse or map files "
                    "(default tunnel,depot; tunnel = tunnel:SEED; the Nav2 maps come from shared/benchmarks/ros_maps)")
-    g.add_argument("--dwa", metavar="LIST", help="robustness: DWA variants, baseline,improved (default both)")
+    g.add_argument("--variants", "--dwa", dest="dwa", metavar="LIST",
+                   help="robustness: variants, any of baseline,latency,filter,speed_penalty,beta,heuristic,all "
+                   "(default baseline,all)")
     g.add_argument("--no-pipeline", action="store_true",
                    help="robustness: plan with adaptive A* only (faster) instead of the full pipeline")
 
 
-def _names(text: str | None, allowed, what: str, default):
+def _names(text: str | None, allowed, what: str, default, *, files: bool = False):
     if text is None:
         return tuple(default)
+    from pathlib import Path
+
     items = tuple(s.strip() for s in text.split(",") if s.strip())
-    bad = [s for s in items if s not in allowed]
+    bad = [s for s in items if s not in allowed and not (files and Path(s).is_file())]
     if bad or not items:
         raise ValueError(f"--{what} {text!r}: unknown {', '.join(bad) or '(empty)'}; choose from {', '.join(allowed)}")
     return tuple(dict.fromkeys(items))
@@ -44,8 +48,10 @@ def _names(text: str | None, allowed, what: str, default):
 def run(args: argparse.Namespace) -> int:
     from studio.commands.experiment import parse_seeds, parse_workers
 
-    from core.experiments.robustness import (CONDITIONS, DEFAULT_MAPS, DWA_VARIANTS, MAPS, available_maps,
-                                             build_robust_tasks)
+    import os
+
+    from core.experiments.robustness import (CONDITIONS, DEFAULT_MAPS, DEFAULT_SEEDS, DEFAULT_VARIANTS, MAPS,
+                                             VARIANTS, available_maps, build_robust_tasks)
     from core.experiments.robustness_report import RobustRunInfo, write_robustness_report
     from core.experiments.sweep import run_sweep
 
@@ -54,11 +60,11 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--{opt} does not apply to robustness (maps come from --maps)")
     if getattr(args, "param", None):
         raise ValueError("--param does not apply to robustness")
-    seeds = parse_seeds(args.seeds) or tuple(range(1, 11))
+    seeds = parse_seeds(args.seeds) or tuple(range(1, DEFAULT_SEEDS + 1))
     workers = parse_workers(args.workers)
     conditions = _names(args.conditions, tuple(CONDITIONS), "conditions", CONDITIONS)
-    maps = _names(args.maps, MAPS, "maps", DEFAULT_MAPS)
-    variants = _names(args.dwa, tuple(DWA_VARIANTS), "dwa", DWA_VARIANTS)
+    maps = _names(args.maps, MAPS, "maps", DEFAULT_MAPS, files=True)
+    variants = _names(args.dwa, tuple(VARIANTS), "variants", DEFAULT_VARIANTS)
     usable, notes = available_maps(maps)
     for n in notes:
         print(f"spraypath experiment robustness: {n}", file=sys.stderr)
@@ -70,14 +76,17 @@ def run(args: argparse.Namespace) -> int:
 
     out = check_out_dir(args.out or "spraypath-results/robustness")  # fail now, not after the sweep
     executor = f"on Dask ({args.scheduler})" if args.scheduler else (f"on {workers} processes" if workers > 1 else "serially")
+    load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     t0 = time.perf_counter()
     records = run_sweep(tasks, workers=workers, scheduler=args.scheduler, progress=not args.no_progress,
                         desc="robustness")
     wall = time.perf_counter() - t0
+    load1 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     info = RobustRunInfo(
         command="spraypath " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["experiment"]
         else "spraypath experiment robustness",
         wall_s=wall, executor=executor, n_tasks=len(tasks), seeds=tuple(seeds), maps=usable, notes=notes,
+        load=f"1-minute load average {load0:.2f} at the start, {load1:.2f} at the end, on {os.cpu_count()} cores",
     )
     paths, console = write_robustness_report(out, records, info, plots=not args.no_plots)
     print(console)

@@ -148,10 +148,12 @@ class AnimatePanel:
             h.condition = gui.add_dropdown(
                 "Disturbance", tuple(CONDITION_LABELS.values()), initial_value=CONDITION_LABELS["nominal"],
                 hint="DWA tracking under one of the robustness conditions: noisy pose (the cloud of "
-                     "believed positions is drawn), actuation delay, wheel slip, sensing noise, wandering pedestrians.")
-            h.latency = gui.add_checkbox("DWA compensates the actuation delay", False,
-                                            hint="The improved DWA: decides from the pose predicted after the commands "
-                                                 "still on their way to the wheels (DwaParams.latency_steps).")
+                     "believed positions is drawn), range noise, turning deviation, actuation delay, wheel slip, "
+                     "pedestrians who do not yield, small obstacles missing from the map.")
+            h.latency = gui.add_checkbox("DWA with every coping strategy", False,
+                                            hint="The robustness sweep's 'all' variant: the safety filter, the actuation "
+                                                 "delay compensated (DwaParams.latency_steps), the speed-change penalty, "
+                                                 "and re-plans with beta and the lowered heuristic weight.")
             h.placed = gui.add_checkbox("Use my placed obstacles", True,
                                            hint="If you placed moving / unknown obstacles (Map tab), the DWA meets those instead of the Sec 4.4 ones.")
             h.policy = gui.add_checkbox("Policy arrows (coloured by max-Q)", True,
@@ -280,7 +282,7 @@ class AnimatePanel:
         except ValueError as exc:
             s.notify("Unknown disturbance", str(exc), "warning")
             return None
-        variant = "improved" if bool(self.h.latency.value) else "baseline"
+        variant = "all" if bool(self.h.latency.value) else "baseline"
         self.cancel(quiet=True)
         self.clear()
         big = grid.width * grid.height >= _PROCESS_CELLS

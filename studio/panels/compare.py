@@ -105,7 +105,7 @@ class ComparePanel:
             labels = tuple(CONDITION_LABELS.values())
             h.cond_a = gui.add_dropdown("Condition A", labels, initial_value=CONDITION_LABELS["nominal"])
             h.cond_b = gui.add_dropdown("Condition B", labels, initial_value=CONDITION_LABELS["combined"])
-            h.cond_latency = gui.add_checkbox("DWA compensates the actuation delay", False)
+            h.cond_latency = gui.add_checkbox("DWA with every coping strategy", False)
             h.cond_run = gui.add_button("Track under both", icon="player-play")
             h.cond_table = gui.add_html("")
         @h.cond_run.on_click
@@ -213,7 +213,7 @@ class ComparePanel:
             grid, start, goal = st.grid, st.start, st.goal
             robot, safety = s.robot, s.safety
         seed = int(self.h.seed.value)
-        variant = "improved" if bool(self.h.cond_latency.value) else "baseline"
+        variant = "all" if bool(self.h.cond_latency.value) else "baseline"
         if self.cond_task is not None:
             self.cond_task.cancel()
 
