@@ -134,6 +134,8 @@ class FilterContext:
     """``(K, 5)`` movers as sensed now (None: the movers the DWA was given)."""
     pose_error_m: float | None = None
     """Pose error bound [m] for this step (e.g. from a state estimator's covariance); None: the params'."""
+    yaw_error_rad: float | None = None
+    """Heading error bound [rad] for this step (from a state estimator); None: the params'."""
 
 
 # ------------------------------------------------------------------------------ the kernel
@@ -323,7 +325,8 @@ def _pick(order, vs, ws, flags, x0, y0, th0, dt, a_brake, fa, movers, t0, e_pred
 
 def _args(params: SafetyFilterParams, ctx: FilterContext, robot) -> tuple:
     pose_e = params.pose_error_m if ctx.pose_error_m is None else float(ctx.pose_error_m)
-    return (float(ctx.t0_s), float(ctx.tube_m), float(ctx.yaw_rad), pose_e, params.yaw_error_rad,
+    yaw_e = params.yaw_error_rad if ctx.yaw_error_rad is None else float(ctx.yaw_error_rad)
+    return (float(ctx.t0_s), float(ctx.tube_m), float(ctx.yaw_rad), pose_e, yaw_e,
             params.v_slip, params.omega_slip, params.sigmas * params.v_slip_sigma,
             params.sigmas * params.omega_slip_sigma, robot.radius_m, params.margin_m, params.range_error_m,
             params.mover_margin_m, params.mover_speed_mps, params.mover_error_m, params.max_checks,
@@ -401,7 +404,7 @@ def tube_radii(plan: list[tuple[float, float]], *, dt: float, params: SafetyFilt
 
 
 def pending_context(pending, *, dt: float, params: SafetyFilterParams, movers_now: np.ndarray | None = None,
-                    pose_error_m: float | None = None) -> FilterContext:
+                    pose_error_m: float | None = None, yaw_error_rad: float | None = None) -> FilterContext:
     """The :class:`FilterContext` of a decision taken from the pose predicted after ``pending``
     (the ``(v, omega)`` commands still on their way to the wheels, one control period each)."""
     k = params.sigmas
@@ -417,7 +420,7 @@ def pending_context(pending, *, dt: float, params: SafetyFilterParams, movers_no
     tube = params.v_slip * s + k * params.v_slip_sigma * math.sqrt(s2v) + lat
     yaw = params.omega_slip * sw + k * params.omega_slip_sigma * math.sqrt(s2w)
     return FilterContext(t0_s=len(pending) * dt, tube_m=tube, yaw_rad=yaw, travel_m=s, movers=movers_now,
-                         pose_error_m=pose_error_m)
+                         pose_error_m=pose_error_m, yaw_error_rad=yaw_error_rad)
 
 
 def bounds_for(disturbances, *, resolution_m: float, sigmas: float = 3.0,

@@ -253,9 +253,15 @@ class TrackResult:
     turn_deviation_m: float = 0.0
     """Mean deviation [m] of the estimated pose from the tracked path while turning (with
     ``ReplanAdvice.beta``; 0 otherwise)."""
+    estimate_error_mean_m: float = math.nan
+    """With an estimator: mean distance [m] between the estimated and the true position."""
+    estimate_error_max_m: float = math.nan
+    """With an estimator: the largest such distance [m]."""
+    bound_exceeded_steps: int = 0
+    """With an estimator: control steps at which that distance exceeded the estimator's bound."""
     low_confidence: bool = False
-    """The re-plans used the lowered heuristic weight (``ReplanAdvice.low_confidence`` and a pose +
-    range error bound at or above its threshold)."""
+    """A re-plan used the lowered heuristic weight (``ReplanAdvice.low_confidence`` and a pose +
+    range error bound at or above its threshold then)."""
 
     @property
     def success(self) -> bool:
@@ -325,6 +331,7 @@ def simulate(
     disturbances=None,
     until_m: float | None = None,
     advice=None,
+    estimator=None,
 ) -> TrackResult:
     """Track ``path_m`` from ``start_state`` in ``world`` until goal, collision, stuck or timeout.
 
@@ -338,6 +345,9 @@ def simulate(
     a run that only needs the first part of the drive (the scenario's dry run). ``advice`` (a
     :class:`~core.control.strategies.ReplanAdvice`) makes the re-plans use the Sec 4.6.1
     strategies (the measured beta on the heading cost, a lower heuristic weight at low confidence).
+    ``estimator`` (a :class:`~core.control.estimation.EkfParams`) replaces the localiser's pose by
+    an EKF's (wheel odometry, LiDAR scans against the known map, the localiser as a second sensor)
+    and hands its covariance bound to the safety filter (Sec 4.6.1, strategy (a)).
     """
     if not isinstance(grid_known, GridMap):
         raise ValueError(f"grid_known must be a GridMap, got {type(grid_known).__name__}")
@@ -432,7 +442,7 @@ def simulate(
     adv = advice if advice is not None else ReplanAdvice()
     turns = TurnDeviation()
     fb = dwa.filter
-    low_conf = adv.low_confidence and (fb.pose_error_m + fb.range_error_m) >= adv.confidence_threshold_m
+    low_used = [False]
     betas: list[float] = []
 
     def replan(why: str, belief: RobotState) -> None:
@@ -445,8 +455,10 @@ def simulate(
             if adv.beta:
                 kw["heading_beta"] = turns.beta(adv)
                 betas.append(kw["heading_beta"])
-            if low_conf:
+            pose_b = ekf.pose_error_bound_m() if ekf is not None else fb.pose_error_m
+            if adv.low_confidence and pose_b + fb.range_error_m >= adv.confidence_threshold_m:
                 kw["stage_gain"] = adv.low_confidence_gain
+                low_used[0] = True
         try:
             new_path = planner(known, belief.xy, goal, **kw)
         except ValueError as exc:  # e.g. a noisy pose estimate inside an obstacle cell
@@ -475,9 +487,39 @@ def simulate(
         ev("goal", "start is within the goal tolerance")
         reason, t_goal, n_max = "goal", 0.0, 0
 
+    ekf = None
+    ekf_stats = [0, 0, 0.0, 0.0]  # steps, steps whose error exceeded the bound, max error, sum of errors
+    wheel = (start_state.v_mps, start_state.omega_radps)
+    if estimator is not None:
+        from .estimation import Ekf, EkfParams
+
+        if not isinstance(estimator, EkfParams):
+            raise ValueError(f"estimator must be an EkfParams, got {type(estimator).__name__}")
+        ekf = Ekf(estimator, np.array([start_state.x_m, start_state.y_m, start_state.yaw_rad]),
+                  seed=disturbances.seed if disturbances is not None else 0)
+        if dist_state is None:
+            est = start_state
+
     for _k in range(n_max):
         # what the robot believes: its pose (noisy localisation) and, through it, what it senses
         est = state if dist_state is None else dist_state.estimate(state)
+        if ekf is not None:
+            if _k:
+                ekf.predict(wheel[0], wheel[1], dt)
+            ekf.update_scan(np.array([state.x_m, state.y_m, state.yaw_rad]), true_grid, known)
+            pn = disturbances.pose if disturbances is not None else None
+            ekf.update_pose(np.array([est.x_m, est.y_m, est.yaw_rad]), pn.sigma_xy_m if pn is not None else 0.0,
+                            pn.sigma_yaw_rad if pn is not None else 0.0)
+            est = RobotState(float(ekf.x[0]), float(ekf.x[1]), float((ekf.x[2] + math.pi) % (2 * math.pi) - math.pi),
+                             state.v_mps, state.omega_radps)
+            bound = ekf.pose_error_bound_m()
+            tracker.pose_error_m = bound
+            tracker.yaw_error_rad = ekf.yaw_error_bound_rad()
+            err = float(math.hypot(est.x_m - state.x_m, est.y_m - state.y_m))
+            ekf_stats[0] += 1
+            ekf_stats[1] += err > bound
+            ekf_stats[2] = max(ekf_stats[2], err)
+            ekf_stats[3] += err
         if dist_state is not None and dist_state.d.actuation.active:
             # the robot's velocity is what its wheel odometry says: the command at the wheels, not
             # the slipping ground speed (the dynamic window limits the wheels' command)
@@ -544,6 +586,9 @@ def simulate(
         if dist_state is not None:
             v, w = dist_state.actuate(v_cmd, w_cmd, robot)  # late and slipping
             v_cmd = dist_state.last_applied[0]
+            wheel = dist_state.last_applied
+        else:
+            wheel = (v, w)
         h = dt / sim.substeps
         sub_t = np.arange(1, sim.substeps + 1) * h
         poses = arc_rollout(state.x_m, state.y_m, state.yaw_rad, np.array([v]), np.array([w]), sub_t)[0]
@@ -692,8 +737,11 @@ def simulate(
         contacts=tuple(contacts),
         filter_stops=filter_stops,
         beta=(betas[-1] if betas else (turns.beta(adv) if adv.beta else 1.0)),
+        estimate_error_mean_m=ekf_stats[3] / ekf_stats[0] if ekf_stats[0] else math.nan,
+        estimate_error_max_m=ekf_stats[2] if ekf_stats[0] else math.nan,
+        bound_exceeded_steps=int(ekf_stats[1]),
         turn_deviation_m=turns.mean_m,
-        low_confidence=bool(low_conf),
+        low_confidence=bool(low_used[0]),
     )
 
 

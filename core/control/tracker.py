@@ -83,6 +83,8 @@ class DwaTracker:
         self.pose_error_m: float | None = None
         """Pose error bound [m] for the safety filter at the next step (a state estimator sets it from
         its covariance); None: the filter's ``pose_error_m``."""
+        self.yaw_error_rad: float | None = None
+        """Heading error bound [rad] likewise; None: the filter's ``yaw_error_rad``."""
         self.set_path(path_m, t_s=0.0)
 
     def set_path(self, path_m, *, t_s: float, state: RobotState | None = None) -> None:
@@ -107,12 +109,13 @@ class DwaTracker:
         when it will be applied)."""
         self._ctx = None
         if not self._pending:
-            if self.pose_error_m is not None:
-                self._ctx = FilterContext(pose_error_m=self.pose_error_m)
+            if self.pose_error_m is not None or self.yaw_error_rad is not None:
+                self._ctx = FilterContext(pose_error_m=self.pose_error_m, yaw_error_rad=self.yaw_error_rad)
             return self._flag(self._step(t_s, state, obstacles, clearance), state)
         if self.params.safety_filter:
             self._ctx = pending_context(self._pending, dt=self.params.dt_s, params=self.params.filter,
-                                        movers_now=_as_obstacles(obstacles), pose_error_m=self.pose_error_m)
+                                        movers_now=_as_obstacles(obstacles), pose_error_m=self.pose_error_m,
+                                        yaw_error_rad=self.yaw_error_rad)
         pred = state
         for v, w in self._pending:  # the commands still on their way to the wheels
             pred = arc_step(pred, v, w, self.params.dt_s)

@@ -117,6 +117,8 @@ class Variant:
     """DwaParams field overrides; ``latency_steps: "known"`` is the condition's actuation delay."""
     advice: dict = dataclasses.field(default_factory=dict)
     """:class:`~core.control.strategies.ReplanAdvice` field overrides."""
+    ekf: bool = False
+    """Replace the localiser by the EKF (:mod:`core.control.estimation`)."""
 
 
 def _variants() -> dict[str, Variant]:
@@ -136,7 +138,10 @@ def _variants() -> dict[str, Variant]:
                 dict(off), {"beta": True}),
         Variant("heuristic", "re-plans lower the stage weight to 1 + 0.2 r/R at low sensor confidence (Sec 4.6.1)",
                 dict(off), {"low_confidence": True}),
-        Variant("all", "every strategy above at once", dict(every), {"beta": True, "low_confidence": True}),
+        Variant("ekf", "an EKF fuses wheel odometry, LiDAR scans against the known map and the localiser (a "
+                       "noisier second sensor, Sec 4.6.1's vision) into the pose", dict(off), ekf=True),
+        Variant("all", "every strategy above at once; the safety filter's pose bound comes from the EKF's covariance",
+                dict(every), {"beta": True, "low_confidence": True}, ekf=True),
     ]
     out = {x.name: x for x in v}
     out["improved"] = dataclasses.replace(out["all"], name="improved",
@@ -396,9 +401,12 @@ def run_condition(grid, scenario, *, condition: str, seed: int, variant: str = "
     ``(TrackResult, world)`` (the world with the condition's pedestrians and small obstacles)."""
     from ..control.tracking_run import simulate_disturbed
 
+    from ..control.estimation import EkfParams
+
     return simulate_disturbed(grid, scenario, disturbances=condition_disturbances(condition, seed),
                               dwa=dwa_params(variant, condition, dwa_overrides, resolution_m=grid.resolution),
-                              record_fan=record_fan, advice=variant_advice(variant))
+                              record_fan=record_fan, advice=variant_advice(variant),
+                              estimator=EkfParams() if VARIANTS[variant].ekf else None)
 
 
 def _f(v: Any) -> Any:
@@ -424,7 +432,7 @@ def run_robust_task(task: RobustTask) -> list[Record]:
     for v in task.variants:
         rec = dict(base, variant=v)
         params = dwa_params(v, task.condition, resolution_m=grid.resolution)
-        key = (params, variant_advice(v))
+        key = (params, variant_advice(v), VARIANTS[v].ekf)
         if sc is not None and key in done:
             out.append(dict(done[key], variant=v))
             continue
@@ -457,6 +465,8 @@ def run_robust_task(task: RobustTask) -> list[Record]:
             small_obstacles=int(len(world.small_obstacles)), steps=int(m.steps),
             beta=_f(float(res.beta)), turn_deviation_m=_f(float(res.turn_deviation_m)),
             low_confidence=bool(res.low_confidence),
+            estimate_error_mean_m=_f(res.estimate_error_mean_m), estimate_error_max_m=_f(res.estimate_error_max_m),
+            bound_exceeded_steps=int(res.bound_exceeded_steps),
             dwa_step_median_time_s=_f(m.dwa_step_ms_median / 1e3),
             run_time_s=time.perf_counter() - t1 + setup / len(task.variants),
         )

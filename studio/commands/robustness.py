@@ -27,7 +27,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="robustness: comma-separated maps: tunnel,tb3_sandbox,depot,warehouse or map files "
                    "(default tunnel,depot; tunnel = tunnel:SEED; the Nav2 maps come from shared/benchmarks/ros_maps)")
     g.add_argument("--variants", "--dwa", dest="dwa", metavar="LIST",
-                   help="robustness: variants, any of baseline,latency,filter,speed_penalty,beta,heuristic,all "
+                   help="robustness: variants, any of baseline,latency,filter,speed_penalty,beta,heuristic,ekf,all "
                    "(default baseline,all)")
     g.add_argument("--no-pipeline", action="store_true",
                    help="robustness: plan with adaptive A* only (faster) instead of the full pipeline")
