@@ -136,7 +136,10 @@ def _oracle_slack(g, xy, yaw, v, w, movers, p: SafetyFilterParams, ctx: FilterCo
         x, y, th = px[-1], py[-1], pth[-1]
     tube_m = tube_radii(plan, dt=dt, params=p, times_s=ts, e0_m=ctx.tube_m, yaw0_rad=ctx.yaw_rad, with_pose=False)
     tube_s = tube_radii(plan, dt=dt, params=p, times_s=ts, e0_m=ctx.tube_m, yaw0_rad=ctx.yaw_rad, with_pose=True)
-    slack = float((g.clearance_at(pts) - (R.radius_m + p.margin_m + p.range_error_m + tube_s)).min())
+    es = g.clearance_at(pts) - (R.radius_m + p.margin_m + p.range_error_m + tube_s)
+    # a robot that starts inside the static barrier may dip 2 mm below where it starts (and must end
+    # up better off); one outside must keep it
+    slack = float((es - min(0.0, float(es[0]) - 0.002)).min())
     for m in movers:
         gap = np.hypot(pts[:, 0] - m[0], pts[:, 1] - m[1]) - m[4] - p.mover_speed_mps * (ctx.t0_s + ts)
         slack = min(slack, float((gap - (R.radius_m + p.mover_margin_m + p.mover_error_m + tube_m)).min()))
@@ -285,3 +288,41 @@ def test_a_small_sweep_writes_the_summary_with_its_columns(tmp_path):
     assert len(recs) == 4
     report = (out / "report.md").read_text()
     assert "## Targets" in report and "struck" in report
+
+
+# ---------------------------------------------------------------- state estimation
+def test_rays_are_cast_exactly_through_the_grid():
+    from core.control.estimation import cast_rays
+
+    occ = np.zeros((20, 30), bool)
+    occ[:, 25] = True  # a wall whose face is at x = 2.5 m
+    occ[15, :] = True  # and one at y = 1.5 m
+    g = GridMap(occ, resolution=0.1)
+    angles = np.array([0.0, np.pi / 2, np.pi / 4, np.pi])
+    r = cast_rays(g.occupancy, 0.1, 0.0, 0.0, 1.03, 0.52, 0.0, angles, 5.0)
+    assert r[0] == pytest.approx(2.5 - 1.03)
+    assert r[1] == pytest.approx(1.5 - 0.52)
+    assert r[2] == pytest.approx((1.5 - 0.52) * np.sqrt(2))  # hits the y wall first, diagonally
+    assert r[3] == pytest.approx(1.03)  # leaving the map is a return at its edge
+    assert cast_rays(g.occupancy, 0.1, 0.0, 0.0, 1.03, 0.52, 0.0, angles, 0.5)[0] == 0.5  # max range
+
+
+def test_ekf_beats_the_noisy_localiser_and_its_bound_holds():
+    from core.control.disturbances import Disturbances, PoseNoise
+    from core.control.estimation import EkfParams
+
+    occ = np.zeros((40, 120), bool)
+    occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+    occ[25:, 40:44] = True  # features along the corridor, so the scan fixes x as well as y
+    occ[:12, 80:84] = True
+    g = GridMap(occ, resolution=0.1)
+    path = np.array([[1.0, 1.8], [11.0, 1.8]])
+    d = Disturbances(pose=PoseNoise(sigma_xy_m=0.05, sigma_yaw_rad=0.02), seed=4)
+    res = simulate(g, World(known=g), path, RobotState(1.0, 1.8, 0.0), disturbances=d, estimator=EkfParams(),
+                   dwa=DwaParams(safety_filter=False), sim=SimParams(record_fan=False, timeout_s=30.0))
+    assert res.success
+    raw = simulate(g, World(known=g), path, RobotState(1.0, 1.8, 0.0), disturbances=d,
+                   dwa=DwaParams(safety_filter=False), sim=SimParams(record_fan=False, timeout_s=30.0))
+    e_raw = np.hypot(*(raw.estimates[:-1, :2] - raw.trajectory[:-1, 1:3]).T).mean()
+    assert res.estimate_error_mean_m < 0.5 * e_raw
+    assert res.bound_exceeded_steps <= 0.05 * res.metrics.steps

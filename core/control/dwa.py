@@ -69,6 +69,10 @@ __all__ = [
     "OBSTACLE_COLUMNS",
 ]
 
+FILTER_BUFFER_M = 0.01
+"""With the safety filter on, the DWA's safety bar is at least the filter's static barrier plus
+this [m] (while the robot is not already closer; then the DWA's own half-a-margin rule)."""
+
 OBSTACLE_COLUMNS = ("x_m", "y_m", "vx_mps", "vy_mps", "radius_m")
 """Columns of the ``(K, 5)`` known-moving-obstacles array that :func:`dwa_step` takes."""
 
@@ -187,6 +191,10 @@ class DwaParams:
         0.0, unit="m", lo=0.0,
         doc="""Safety filter: Range [m] (robot centre to an obstacle's edge) within which the smallest obstacles are seen;
         the manoeuvre's travel must fit in it less radius and margin. 0: no such limit.""")
+    filter_rest_margin_m: float = param(
+        0.005, unit="m", lo=0.0,
+        doc="""Safety filter: Extra clearance [m] the manoeuvre keeps where it ends (the robot stands there): a robot parked
+        right on the barrier could prove no move away from it.""")
     filter_max_checks: int = param(
         200, lo=2, hi=100000,
         doc="""Safety filter: Most checks along one manoeuvre (sphere tracing takes long steps where the clearance is large
@@ -687,6 +695,14 @@ def dwa_step(
     c_static = static_clearance(state.x_m, state.y_m, fa, math.inf)
     c_now = min(c_static, _clear_moving(state.x_m, state.y_m, 0.0, movers, 0.0))
     bar = safety_bar(c_now, params=params, robot=robot)
+    if params.safety_filter:
+        # keep the DWA's rollouts a little above the filter's static barrier: a robot the DWA parks
+        # right on that barrier could not prove any move (the filter's checks need a margin to step)
+        fp = params.filter
+        pe = fp.pose_error_m if filter_context is None or filter_context.pose_error_m is None \
+            else float(filter_context.pose_error_m)
+        need_f = robot.radius_m + fp.margin_m + fp.range_error_m + pe + FILTER_BUFFER_M
+        bar = max(bar, min(need_f, c_now - 0.5 * params.safety_margin_m))
 
     target, s_target = visible_target(path, xy, progress_s, la, clearance, bar=min(bar, c_static))
     fa = clearance.kernel_args()  # visible_target may have built tiles (the pool can move)

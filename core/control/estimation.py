@@ -68,7 +68,7 @@ class EkfParams:
     bound_sigmas: float = param(
         3.44, lo=0.0, doc="""Radial standard deviations of :meth:`Ekf.pose_error_bound_m` (3.44: 99.7 % in 2-D).""")
     bound_floor_m: float = param(
-        0.02, unit="m", lo=0.0,
+        0.01, unit="m", lo=0.0,
         doc="""Smallest position bound [m] :meth:`Ekf.pose_error_bound_m` gives (the odometry's per-run slip
         bias is not white noise, so the covariance alone can be too confident).""")
 

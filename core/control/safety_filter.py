@@ -108,6 +108,10 @@ class SafetyFilterParams:
         0.0, unit="m", lo=0.0,
         doc="""Range [m] (robot centre to an obstacle's edge) within which the smallest obstacles are seen;
         the manoeuvre's travel must fit in it less radius and margin. 0: no such limit.""")
+    rest_margin_m: float = param(
+        0.005, unit="m", lo=0.0,
+        doc="""Extra clearance [m] the manoeuvre keeps where it ends (the robot stands there): a robot parked
+        right on the barrier could prove no move away from it.""")
     max_checks: int = param(
         200, lo=2, hi=100000,
         doc="""Most checks along one manoeuvre (sphere tracing takes long steps where the clearance is large
@@ -154,7 +158,7 @@ def _mover_gap(x, y, tau, movers, s_mover, t0):
 @njit(cache=True)
 def _excess_at(sig, L, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, fa, movers, t0, e_pred, yaw_pred,
                pose_e, yaw_pose, bv, bw, k_sv, k_sw, bar_s, bar_m, s_mover):
-    """The excess [m] (clearance less bar and tube, static and movers) at arc length ``sig``."""
+    """The excesses [m] (clearance less bar and tube) at arc length ``sig``: (static, movers)."""
     j = 0
     while j < n_used - 1 and sig >= sp[j + 1]:
         j += 1
@@ -174,18 +178,17 @@ def _excess_at(sig, L, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, fa, 
     tube_m = e_pred + along + sig * (yaw_pred + nw) + 0.5 * bw * abs(kappa) * sig * sig
     tube_s = tube_m + pose_e + sig * yaw_pose
     c, c_lo = static_clearance_pair(x, y, fa, bar_s + tube_s + 0.5)
-    e = c_lo - (bar_s + tube_s)
+    es = c_lo - (bar_s + tube_s)
+    em = math.inf
     if movers.shape[0] > 0:
         em = _mover_gap(x, y, tau, movers, s_mover, t0) - (bar_m + tube_m)
-        if em < e:
-            e = em
-    return e
+    return es, em
 
 
 @njit(cache=True)
 def command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e, yaw_pose,
                   bv, bw, k_sv, k_sw, radius, margin_s, range_e, margin_m, s_mover, mover_e, max_checks,
-                  blind, travel0):
+                  blind, travel0, rest):
     """Smallest slack [m] of the backup manoeuvre of command ``(v, om)`` from ``(x0, y0, th0)``:
     the candidate for ``dt``, then braking at ``a_brake`` per period along the same curvature (one
     circular arc). >= 0 means safe (see the module doc); a negative value is the first violation
@@ -195,7 +198,8 @@ def command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_p
     bar and the tube) every point within ``e / (1 + G)`` of arc keeps the bar, ``G`` bounding the
     tube's growth per metre; for movers the step also covers their worst-case approach (``1 +
     s_mover / v`` per metre at speed ``v``). A walk that needs more than ``max_checks`` steps
-    (grazing the margin) is refused."""
+    (grazing the margin) is refused. Where the manoeuvre ends (the robot stands) it must keep
+    ``rest`` more: a robot parked right on the barrier could prove no move away from it."""
     k_m = movers.shape[0]
     bar_s = radius + margin_s + range_e
     bar_m = radius + margin_m + mover_e
@@ -204,7 +208,7 @@ def command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_p
             return math.inf  # a robot that does not translate drives into nothing
         # the pipeline still moves the robot, the candidate does not: only where it ends up is left
         c, c_lo = static_clearance_pair(x0, y0, fa, bar_s + pose_e + e_pred + 1.0)
-        worst = c_lo - (bar_s + pose_e + e_pred)
+        worst = c_lo - (bar_s + pose_e + e_pred + rest)
         if k_m > 0:
             g = _mover_gap(x0, y0, 0.0, movers, s_mover, t0) - bar_m - e_pred
             if g < worst:
@@ -241,11 +245,24 @@ def command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_p
     c0 = math.cos(th0)
     s0 = math.sin(th0)
     worst = math.inf
+    # the static barrier a manoeuvre keeps: 0 along it and ``rest`` where it ends; a robot already
+    # inside (new obstacles sensed, the pose bound grown) may move only to end up better off than
+    # now, dipping at most ``eps`` on the way (h >= 0 is restored, never given up further)
+    es0, _em0 = _excess_at(0.0, L, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, fa, movers, t0, e_pred,
+                           yaw_pred, pose_e, yaw_pose, bv, bw, k_sv, k_sw, bar_s, bar_m, s_mover)
+    eps = 0.002
+    f_int = 0.0
+    f_end = rest
+    if es0 - eps < 0.0:
+        f_int = es0 - eps
+    if es0 + eps < rest:
+        f_end = es0 + eps
     # cheap refusals first: a manoeuvre that fails usually fails where the tube and the movers'
     # discs are largest, at its end, or half-way
     for probe in (L, 0.5 * L):
-        e = _excess_at(probe, L, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, fa, movers, t0, e_pred,
-                       yaw_pred, pose_e, yaw_pose, bv, bw, k_sv, k_sw, bar_s, bar_m, s_mover)
+        es, em = _excess_at(probe, L, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, fa, movers, t0, e_pred,
+                            yaw_pred, pose_e, yaw_pose, bv, bw, k_sv, k_sw, bar_s, bar_m, s_mover)
+        e = min(es - (f_end if probe == L else f_int), em)
         if e < 0.0:
             return e
     sig = 0.0
@@ -273,7 +290,7 @@ def command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_p
         tube_m = e_pred + along + lat_m
         tube_s = tube_m + pose_e + sig * yaw_pose
         c, c_lo = static_clearance_pair(x, y, fa, bar_s + tube_s + 0.5)
-        e = c_lo - (bar_s + tube_s)
+        e = c_lo - (bar_s + tube_s) - (f_end if sig >= L else f_int)
         step = e / (1.0 + g_s)
         if k_m > 0:
             em = _mover_gap(x, y, tau, movers, s_mover, t0) - (bar_m + tube_m)
@@ -310,12 +327,13 @@ def command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_p
 
 @njit(cache=True)
 def _pick(order, vs, ws, flags, x0, y0, th0, dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e, yaw_pose,
-          bv, bw, k_sv, k_sw, radius, margin_s, range_e, margin_m, s_mover, mover_e, max_checks, blind, travel0):
+          bv, bw, k_sv, k_sw, radius, margin_s, range_e, margin_m, s_mover, mover_e, max_checks, blind, travel0,
+          rest):
     for q in range(order.shape[0]):
         i = order[q]
         sl = command_slack(x0, y0, th0, vs[i], ws[i], dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e,
                            yaw_pose, bv, bw, k_sv, k_sw, radius, margin_s, range_e, margin_m, s_mover, mover_e,
-                           max_checks, blind, travel0)
+                           max_checks, blind, travel0, rest)
         if sl >= 0.0:
             flags[i] = 1
             return i
@@ -330,7 +348,7 @@ def _args(params: SafetyFilterParams, ctx: FilterContext, robot) -> tuple:
             params.v_slip, params.omega_slip, params.sigmas * params.v_slip_sigma,
             params.sigmas * params.omega_slip_sigma, robot.radius_m, params.margin_m, params.range_error_m,
             params.mover_margin_m, params.mover_speed_mps, params.mover_error_m, params.max_checks,
-            params.blind_range_m, float(ctx.travel_m))
+            params.blind_range_m, float(ctx.travel_m), params.rest_margin_m)
 
 
 def pick_safe(order: np.ndarray, vs: np.ndarray, ws: np.ndarray, *, x0: float, y0: float, th0: float, dt: float,

@@ -86,6 +86,10 @@ class ScenarioParams:
         1.0, unit="m", lo=0.0,
         doc="""Both obstacles stay at least this far [m] (surface to robot surface) from start and goal.""")
     attempts: int = param(24, lo=1, doc="""Placements tried per obstacle before giving up on it.""")
+    detour_clearance_m: float | None = param(
+        None, kind="float", unit="m", lo=0.0, lo_open=True,
+        doc="""Clearance [m] the detour round the unknown obstacle must keep for the obstacle to be placed
+        there; None = robot radius + the DWA's safety margin.""")
 
     def __post_init__(self) -> None:
         validate_params(self)
@@ -343,7 +347,7 @@ def paper_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, params: Scen
     start_xy, goal_xy = path.points_m[0], path.goal_m
     start_c = as_cell(tuple(int(v) for v in grid.world_to_cell(start_xy)))
     goal_c = as_cell(tuple(int(v) for v in grid.world_to_cell(goal_xy)))
-    bar = robot.radius_m + DwaParams().safety_margin_m
+    bar = robot.radius_m + DwaParams().safety_margin_m if params.detour_clearance_m is None else params.detour_clearance_m
     notes: list[str] = []
 
     # --- the unknown static obstacle, on the path

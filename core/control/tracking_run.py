@@ -87,15 +87,19 @@ def tracking_scenario(grid: GridMap, start, goal, *, seed: int, placed: Sequence
 
 def simulate_disturbed(grid: GridMap, scenario: Scenario, *, disturbances: Disturbances, dwa: DwaParams = DwaParams(),
                        record_fan: bool = True, robot: RobotParams = RobotParams(),
-                       advice: Any = None, estimator: Any = None) -> tuple[TrackResult, World]:
+                       advice: Any = None, estimator: Any = None,
+                       replan_margin_m: float | None = None) -> tuple[TrackResult, World]:
     """Track ``scenario`` under ``disturbances``: their pedestrians and small obstacles join the
     world, every stretch between collision checks is proved free. ``advice`` (a
     :class:`~core.control.strategies.ReplanAdvice`) is handed to the simulator's re-plans,
-    ``estimator`` (a :class:`~core.control.estimation.EkfParams`) replaces the localiser by an EKF.
+    ``estimator`` (a :class:`~core.control.estimation.EkfParams`) replaces the localiser by an EKF,
+    ``replan_margin_m`` is the margin re-plans inflate by beyond the radius (None: the DWA's default).
     ``(result, world with the pedestrians)``."""
     world = disturbances.with_pedestrians(scenario.world, scenario.path_m)
     res = simulate(grid, world, scenario.path_m, scenario.start_state, scenario.goal_m, robot=robot, dwa=dwa,
-                   sim=SimParams(record_fan=record_fan, exact_collisions=True), planner=make_replanner(robot=robot),
+                   sim=SimParams(record_fan=record_fan, exact_collisions=True),
+                   planner=make_replanner(robot=robot) if replan_margin_m is None else
+                   make_replanner(robot=robot, margin_m=float(replan_margin_m)),
                    disturbances=disturbances, advice=advice, estimator=estimator)
     return res, world
 

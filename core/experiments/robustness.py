@@ -13,7 +13,7 @@ condition and variant is shared, so conditions and variants are compared on the 
   folder; a missing map is skipped with a note); any map **file** the loaders read is a map too,
   with its own start and goal or one drawn from the seed (:func:`nav2_start_goal`);
 * the **plan** (the full pipeline: adaptive A* + Q-learning + B-spline, on the map inflated by
-  radius + margin) and the **Sec 4.4 scenario** (one unknown static obstacle on the path, one
+  radius + the robot's margin, :data:`PLAN_MARGIN_M`; re-plans likewise) and the **Sec 4.4 scenario** (one unknown static obstacle on the path, one
   constant-velocity mover across it, timed by a nominal dry run with the paper's DWA);
 * the condition's random draws come from the run seed (each model on its own stream), its
   pedestrians and small obstacles are placed from it.
@@ -55,6 +55,10 @@ DEFAULT_MAPS = ("tunnel", "depot")
 """The default maps: the generated roadway and a 5 cm SLAM map. tb3_sandbox (a TurtleBot world) has no room for the 0.4 m robot: its largest
 region with 0.55 m clearance spans 1.4 m, so its runs are 1 m long (ask for it to see); warehouse
 (1674 x 1006 cells at 3 cm) is slow to plan on: ask for it."""
+PLAN_MARGIN_M = 0.1
+"""Margin [m] beyond the robot radius the sweep's plans and re-plans inflate by (the robot's own
+``RobotParams.margin_m``; a tighter plan leaves a robot that must keep a margin for its own pose
+error no room), and the clearance the Sec 4.4 obstacle's detour keeps beyond the radius."""
 TUNNEL_REDRAWS = 5
 """A tunnel map without a footprint path is redrawn this many times (seed + 1000 k)."""
 
@@ -321,7 +325,7 @@ def resolve_map(name: str, seed: int, *, use_pipeline: bool = True):
             spec = f"tunnel:{int(seed) + 1000 * k}"
             grid = load_map(spec)
             start, goal = tuple(grid.meta["start"]), tuple(grid.meta["goal"])
-            pp = plan_for_tracking(grid, start, goal, use_pipeline=use_pipeline)
+            pp = plan_for_tracking(grid, start, goal, use_pipeline=use_pipeline, margin_m=PLAN_MARGIN_M)
             if pp.success:
                 break
     else:
@@ -332,7 +336,7 @@ def resolve_map(name: str, seed: int, *, use_pipeline: bool = True):
             start, goal = tuple(meta["start"]), tuple(meta["goal"])
         else:
             start, goal = nav2_start_goal(grid, seed)
-        pp = plan_for_tracking(grid, start, goal, use_pipeline=use_pipeline)
+        pp = plan_for_tracking(grid, start, goal, use_pipeline=use_pipeline, margin_m=PLAN_MARGIN_M)
     out = (spec, grid, start, goal, pp)
     _PLANS[key] = out
     while len(_PLANS) > 6:
@@ -347,7 +351,8 @@ def world_for(name: str, seed: int, *, use_pipeline: bool = True):
     """``(spec, grid, plan, scenario)``: the Sec 4.4 scenario of this map and seed, timed by a
     nominal dry run with the paper's DWA (cached per process); scenario None without a plan."""
     from ..control.dwa import DwaParams
-    from ..control.scenario import make_replanner, timed_scenario
+    from ..control.robot import RobotParams
+    from ..control.scenario import ScenarioParams, make_replanner, timed_scenario
     from ..control.simulate import SimParams
 
     key = (name, int(seed), bool(use_pipeline))
@@ -358,7 +363,8 @@ def world_for(name: str, seed: int, *, use_pipeline: bool = True):
     sc = None
     if pp.success:
         sc = timed_scenario(grid, pp.path_m, seed=int(seed), sim=SimParams(record_fan=False),
-                            dwa=DwaParams(safety_filter=False), planner=make_replanner())
+                            dwa=DwaParams(safety_filter=False), planner=make_replanner(margin_m=PLAN_MARGIN_M),
+                            scenario=ScenarioParams(detour_clearance_m=RobotParams().radius_m + PLAN_MARGIN_M))
     out = (spec, grid, pp, sc)
     _SCENARIOS[key] = out
     while len(_SCENARIOS) > 6:
@@ -406,7 +412,7 @@ def run_condition(grid, scenario, *, condition: str, seed: int, variant: str = "
     return simulate_disturbed(grid, scenario, disturbances=condition_disturbances(condition, seed),
                               dwa=dwa_params(variant, condition, dwa_overrides, resolution_m=grid.resolution),
                               record_fan=record_fan, advice=variant_advice(variant),
-                              estimator=EkfParams() if VARIANTS[variant].ekf else None)
+                              estimator=EkfParams() if VARIANTS[variant].ekf else None, replan_margin_m=PLAN_MARGIN_M)
 
 
 def _f(v: Any) -> Any:
