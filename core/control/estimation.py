@@ -56,9 +56,11 @@ class EkfParams:
         the finite-difference Jacobian are coarser than the noise: with 1 the true error exceeded the
         3.44-sigma bound at 4-7 % of the steps in our runs, with 4 at 0-1 % under pose noise).""")
     odom_v_sigma: float = param(
-        0.1, lo=0.0, doc="""Odometry's linear-speed standard deviation [fraction of the speed].""")
+        0.15, lo=0.0,
+        doc="""Odometry's linear-speed standard deviation [fraction of the speed] (it must cover the slip's
+        per-run bias, which is not white: 0.1 let the true error exceed the bound far more often).""")
     odom_omega_sigma: float = param(
-        0.12, lo=0.0, doc="""Odometry's angular-speed standard deviation [fraction of the turn rate].""")
+        0.2, lo=0.0, doc="""Odometry's angular-speed standard deviation [fraction of the turn rate] (likewise).""")
     vision_inflation: float = param(
         2.0, lo=1.0, doc="""The second sensor's deviation as used = this x the localiser's.""")
     vision_floor_m: float = param(

@@ -345,9 +345,10 @@ def simulate(
     a run that only needs the first part of the drive (the scenario's dry run). ``advice`` (a
     :class:`~core.control.strategies.ReplanAdvice`) makes the re-plans use the Sec 4.6.1
     strategies (the measured beta on the heading cost, a lower heuristic weight at low confidence).
-    ``estimator`` (a :class:`~core.control.estimation.EkfParams`) replaces the localiser's pose by
-    an EKF's (wheel odometry, LiDAR scans against the known map, the localiser as a second sensor)
-    and hands its covariance bound to the safety filter (Sec 4.6.1, strategy (a)).
+    ``estimator`` (a :class:`~core.control.estimation.EkfParams`) replaces a noisy localiser's pose
+    (``disturbances.pose`` active; an exact one is kept) by an EKF's (wheel odometry, LiDAR scans
+    against the known map, the localiser as a second sensor) and hands its covariance bound to the
+    safety filter (Sec 4.6.1, strategy (a)).
     """
     if not isinstance(grid_known, GridMap):
         raise ValueError(f"grid_known must be a GridMap, got {type(grid_known).__name__}")
@@ -495,6 +496,9 @@ def simulate(
 
         if not isinstance(estimator, EkfParams):
             raise ValueError(f"estimator must be an EkfParams, got {type(estimator).__name__}")
+    if estimator is not None and disturbances is not None and disturbances.pose.active:
+        # the EKF replaces a noisy localiser; a robot whose localiser is exact keeps it (no fusion
+        # of odometry and scans can beat an exact pose, and in our runs it made the pose worse)
         ekf = Ekf(estimator, np.array([start_state.x_m, start_state.y_m, start_state.yaw_rad]),
                   seed=disturbances.seed if disturbances is not None else 0)
         if dist_state is None:
