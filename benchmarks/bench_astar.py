@@ -44,9 +44,9 @@ sys.path.insert(0, str(REPO))
 
 from scipy.sparse.csgraph import dijkstra  # noqa: E402
 
-from core.generators import random_map  # noqa: E402
-from core.planners import AdaptiveAStarParams, AStarParams, plan_adaptive_astar, plan_traditional_astar  # noqa: E402
-from core.planners.graph import grid_graph, node_index  # noqa: E402
+from spraypath.core.generators import random_map  # noqa: E402
+from spraypath.core.planners import AdaptiveAStarParams, AStarParams, plan_adaptive_astar, plan_traditional_astar  # noqa: E402
+from spraypath.core.planners.graph import grid_graph, node_index  # noqa: E402
 
 SIZES = (30, 50, 100, 200, 500, 1000, 2000)
 DENSITIES = (0.1, 0.2)

@@ -40,11 +40,11 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from core.control import DwaParams, RobotParams, RobotState, TrackPath, clearance_field, dwa_step  # noqa: E402
-from core.clearance import ClearanceField  # noqa: E402
-from core.control.dwa import dynamic_window, safety_bar, visible_target  # noqa: E402
-from core.control.scenario import plan_for_tracking  # noqa: E402
-from core.io import load_map  # noqa: E402
+from spraypath.core.control import DwaParams, RobotParams, RobotState, TrackPath, clearance_field, dwa_step  # noqa: E402
+from spraypath.core.clearance import ClearanceField  # noqa: E402
+from spraypath.core.control.dwa import dynamic_window, safety_bar, visible_target  # noqa: E402
+from spraypath.core.control.scenario import plan_for_tracking  # noqa: E402
+from spraypath.core.io import load_map  # noqa: E402
 
 _ROS = [REPO.parent / "shared" / "benchmarks" / "ros_maps"]
 

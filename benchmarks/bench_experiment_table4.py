@@ -20,14 +20,14 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from core.experiments.paper_tables import TABLE4  # noqa: E402
+from spraypath.core.experiments.paper_tables import TABLE4  # noqa: E402
 
 PAPER_TOTAL_S = sum(r.time_s.mean for r in TABLE4) * 10
 
 
 def run(extra: list[str]) -> tuple[float, float]:
     with tempfile.TemporaryDirectory() as d:
-        cmd = [sys.executable, "-m", "studio", "experiment", "table4", "--out", d, "--no-progress", *extra]
+        cmd = [sys.executable, "-m", "spraypath.studio", "experiment", "table4", "--out", d, "--no-progress", *extra]
         t0 = time.perf_counter()
         out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, check=True).stdout
         total = time.perf_counter() - t0

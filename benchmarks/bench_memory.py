@@ -1,6 +1,6 @@
 """Memory budget: peak RSS and wall time of every CLI command on 2000x2000 and 4000x4000 maps.
 
-Each command runs as its own subprocess (``python -m studio.cli ...``, as ``spraypath`` runs it);
+Each command runs as its own subprocess (``python -m spraypath.studio.cli ...``, as ``spraypath`` runs it);
 its peak resident set size is the child's own ``ru_maxrss`` from ``os.wait4`` (not the maximum
 over all children), its wall time is measured around it. The maps are ``random:N:0.1:1`` (the
 paper's 10% density, 1 m cells, the generator's start and goal near opposite corners), given as
@@ -61,9 +61,9 @@ def _rss_kb(pid: int) -> int:
 
 
 def run(argv: list[str], *, cap_kb: int, timeout_s: float) -> tuple[int, float, float, str]:
-    """Run ``python -m studio.cli argv``: ``(exit code, peak RSS [MB], wall [s], note)``."""
+    """Run ``python -m spraypath.studio.cli argv``: ``(exit code, peak RSS [MB], wall [s], note)``."""
     t0 = time.perf_counter()
-    p = subprocess.Popen([sys.executable, "-m", "studio.cli", *argv], cwd=ROOT, stdout=subprocess.DEVNULL,
+    p = subprocess.Popen([sys.executable, "-m", "spraypath.studio.cli", *argv], cwd=ROOT, stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, start_new_session=True)
     why: list[str] = []
     done = threading.Event()

@@ -30,11 +30,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from core import random_map  # noqa: E402
-from core.safety import MODES, run_pipeline  # noqa: E402
-from core.safety import PipelineParams as _PipelineParams  # noqa: E402
-from core.safety.profile import SafetyParams  # noqa: E402
-from core.safety.qlearning import resolve_workers  # noqa: E402
+from spraypath.core import random_map  # noqa: E402
+from spraypath.core.safety import MODES, run_pipeline  # noqa: E402
+from spraypath.core.safety import PipelineParams as _PipelineParams  # noqa: E402
+from spraypath.core.safety.profile import SafetyParams  # noqa: E402
+from spraypath.core.safety.qlearning import resolve_workers  # noqa: E402
 
 
 def PipelineParams(**kw):  # noqa: N802 - the paper's maps, measured with the paper's cell definitions

@@ -26,9 +26,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from core import random_map  # noqa: E402
-from core.planners import plan  # noqa: E402
-from core.safety import QLearningParams, find_unsafe_segments, replan_segment  # noqa: E402
+from spraypath.core import random_map  # noqa: E402
+from spraypath.core.planners import plan  # noqa: E402
+from spraypath.core.safety import QLearningParams, find_unsafe_segments, replan_segment  # noqa: E402
 
 MOVES = [(0, 1), (0, -1), (-1, 0), (1, 0), (-1, 1), (1, 1), (-1, -1), (1, -1)]
 

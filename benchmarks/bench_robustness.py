@@ -39,9 +39,9 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=15)
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
-    from core.experiments.robustness import CONDITIONS, available_maps, build_robust_tasks
-    from core.experiments.sweep import comparable, run_sweep
-    from core.warmup import warmup
+    from spraypath.core.experiments.robustness import CONDITIONS, available_maps, build_robust_tasks
+    from spraypath.core.experiments.sweep import comparable, run_sweep
+    from spraypath.core.warmup import warmup
 
     warmup("tracking")
     maps, notes = available_maps(("tunnel", "depot"))

@@ -28,10 +28,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from core import GridMap, random_map  # noqa: E402
-from core.safety import PipelineParams, run_pipeline  # noqa: E402
-from core.safety.profile import SafetyParams, default_endpoints  # noqa: E402
-from core.warmup import warmup  # noqa: E402
+from spraypath.core import GridMap, random_map  # noqa: E402
+from spraypath.core.safety import PipelineParams, run_pipeline  # noqa: E402
+from spraypath.core.safety.profile import SafetyParams, default_endpoints  # noqa: E402
+from spraypath.core.warmup import warmup  # noqa: E402
 
 
 def resampled(n_paper: int, seed: int, k: int = 10) -> GridMap:

@@ -33,12 +33,12 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from core import load_map, run_pipeline  # noqa: E402
-from core.grid import GridMap  # noqa: E402
-from core.planners import plan  # noqa: E402
-from core.spray import SprayParams, nozzle_points, poses_along, spray_coverage  # noqa: E402
-from core.spray import _kernel  # noqa: E402
-from core.spray.surfaces import build_surfaces  # noqa: E402
+from spraypath.core import load_map, run_pipeline  # noqa: E402
+from spraypath.core.grid import GridMap  # noqa: E402
+from spraypath.core.planners import plan  # noqa: E402
+from spraypath.core.spray import SprayParams, nozzle_points, poses_along, spray_coverage  # noqa: E402
+from spraypath.core.spray import _kernel  # noqa: E402
+from spraypath.core.spray.surfaces import build_surfaces  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 ROS = REPO.parent / "shared" / "benchmarks" / "ros_maps"

@@ -32,8 +32,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from studio.app import StudioApp  # noqa: E402
-from studio.testing import FakeClient  # noqa: E402
+from spraypath.studio.app import StudioApp  # noqa: E402
+from spraypath.studio.testing import FakeClient  # noqa: E402
 
 
 def wire_bytes(messages) -> int:
@@ -55,7 +55,7 @@ def naive_obstacle_bytes(grid) -> int:
     """The peer: every obstacle cell one box instance of one batched mesh (what a toggle re-sends too)."""
     from viser import _messages
 
-    from studio.scene.meshing import unit_box
+    from spraypath.studio.scene.meshing import unit_box
 
     ys, xs = np.nonzero(grid.occupancy)
     n = len(xs)
@@ -152,8 +152,8 @@ def toggle_bytes(c, s, cells):
 
 
 def checkerboard_chunk_bytes(ws: Path) -> int:
-    from core.grid import GridMap
-    from core.io import save_map
+    from spraypath.core.grid import GridMap
+    from spraypath.core.io import save_map
 
     occ = np.zeros((200, 200), bool)
     occ[:32, :32] = (np.add.outer(np.arange(32), np.arange(32)) % 2) == 0

@@ -39,8 +39,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from studio.app import StudioApp  # noqa: E402
-from studio.testing import FakeClient  # noqa: E402
+from spraypath.studio.app import StudioApp  # noqa: E402
+from spraypath.studio.testing import FakeClient  # noqa: E402
 
 CHROMIUM = "/usr/bin/chromium"
 ARGS = [
@@ -94,8 +94,8 @@ def first_session(app):
 def browser_first_frame(pw, spec: str, ws: Path, *, blocks: bool = False, then=None, timeout_s: float = 240.0) -> dict:
     """Open ``spec`` in a new Chromium and time its first full frame; ``then(page, app, s, out)``
     runs more measurements on the open page."""
-    import studio.scene.layers as scene_mod
-    from studio.scene.lod import LodParams
+    import spraypath.studio.scene.layers as scene_mod
+    from spraypath.studio.scene.lod import LodParams
 
     t0 = time.perf_counter()
     orig = scene_mod.LodParams

@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-CLI = [sys.executable, "-m", "studio.cli"]
+CLI = [sys.executable, "-m", "spraypath.studio.cli"]
 
 
 def run_measured(cmd: list[str]) -> tuple[float, float, int, list[str]]:

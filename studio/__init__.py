@@ -6,4 +6,4 @@ Importing this package does not import viser; :mod:`studio.app` does.
 
 # numba's cache folder is keyed by the sources (core/_numba_cache.py) before any studio kernel
 # (studio/scene/meshing.py) is decorated.
-from core import _numba_cache as _numba_cache
+from spraypath.core import _numba_cache as _numba_cache

@@ -35,7 +35,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from core.grid import GridMap
+from spraypath.core.grid import GridMap
 
 from . import live
 from . import panels as panel_registry
@@ -65,8 +65,8 @@ _LEVEL_COLOUR = {"info": "blue", "warning": "yellow", "error": "red"}
 def _restore_params(settings: dict) -> dict[str, Any]:
     """Params objects from their saved dicts, for the planners the core offers now."""
     out: dict[str, Any] = {}
-    from core.robot import RobotParams
-    from core.safety.profile import SafetyParams
+    from spraypath.core.robot import RobotParams
+    from spraypath.core.safety.profile import SafetyParams
 
     saved = settings.get("params") if isinstance(settings, dict) else None
     if not isinstance(saved, dict):
@@ -136,13 +136,13 @@ class StudioApp:
         save_timeout_s: float = 60.0,
         map_options: dict | None = None,
     ) -> None:
-        from core.io import load_map
+        from spraypath.core.io import load_map
 
         if token is not None and not _TOKEN.match(token):
             raise ValueError("--token must be 16 to 128 characters from A-Z, a-z, 0-9, '-' and '_'")
         self.explicit_map = map_spec is not None
         if map_spec is None:
-            from core.assets import DEFAULT_MAP, asset_path
+            from spraypath.core.assets import DEFAULT_MAP, asset_path
 
             map_spec = str(asset_path(DEFAULT_MAP))
         self.map_spec = str(map_spec)

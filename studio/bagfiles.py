@@ -43,7 +43,7 @@ def _check(packing: str) -> None:
 def plan_bag_file(outcome: Any, *, packing: str = "zip", stem: str | None = None) -> tuple[str, bytes]:
     """``(file name, bytes)`` of a plan bag (``/map``, ``/plan``, ``/plan_cells``) of a studio
     :class:`~studio.plan_service.PlanOutcome`; ValueError if there is no successful plan."""
-    from core.export_bag import write_plan_bag
+    from spraypath.core.export_bag import write_plan_bag
 
     _check(packing)
     if outcome is None:
@@ -63,7 +63,7 @@ def plan_bag_file(outcome: Any, *, packing: str = "zip", stem: str | None = None
 def run_bag_file(run: Any, *, packing: str = "zip", stem: str | None = None) -> tuple[str, bytes]:
     """``(file name, bytes)`` of the bag of a computed animation run that has DWA tracking
     (:class:`~studio.anim.runs.AnimationRun` with ``tracking``); ValueError otherwise."""
-    from core.export_bag import write_track_bag
+    from spraypath.core.export_bag import write_track_bag
 
     _check(packing)
     tr = getattr(run, "tracking", None)

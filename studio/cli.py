@@ -52,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
-        module = importlib.import_module(f"studio.commands.{name}")
+        module = importlib.import_module(f"spraypath.studio.commands.{name}")
         module.register(sub)
         if name in sub.choices:
             _common_options(sub.choices[name])
@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     debug = bool(getattr(args, "debug", False))
     prefix = f"spraypath {args.command}"
     try:
-        from core.io.limits import cell_limit
+        from spraypath.core.io.limits import cell_limit
 
         with cell_limit(parse_max_cells(getattr(args, "max_cells", None))):
             return int(args.func(args) or 0)
@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError, LookupError) as exc:
         # ValueError covers core's validation errors, every core.errors.PlanningError (off the map,
         # a blocked start/goal, no room for the footprint) and MapFormatError; OSError a missing file.
-        from core.io.errors import MapTooLarge
+        from spraypath.core.io.errors import MapTooLarge
 
         if debug:
             import traceback

@@ -26,8 +26,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from core.errors import PlanningError
-from core.grid import Cell
+from spraypath.core.errors import PlanningError
+from spraypath.core.grid import Cell
 
 from .scene.geometry import ray_floor_point
 from .scene.lod import CameraView

@@ -24,7 +24,7 @@ import zipfile
 from pathlib import Path, PurePosixPath
 
 
-from core.grid import GridMap
+from spraypath.core.grid import GridMap
 
 __all__ = ["UploadCollector", "map_zip_bytes", "map_npz_bytes", "safe_stem", "UPLOAD_SUFFIXES", "MAX_UPLOAD_BYTES"]
 
@@ -50,7 +50,7 @@ def _with_endpoints(grid: GridMap, start, goal) -> GridMap:
 
 def map_zip_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = None) -> tuple[str, bytes]:
     """``(file name, bytes)`` of a zip holding ``<stem>.yaml`` and ``<stem>.pgm`` (ROS map_server)."""
-    from core.io import save_map
+    from spraypath.core.io import save_map
 
     stem = stem or safe_stem(grid.name)
     g = _with_endpoints(grid, start, goal)
@@ -65,7 +65,7 @@ def map_zip_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = No
 
 def map_npz_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = None) -> tuple[str, bytes]:
     """``(file name, bytes)`` of the native ``.npz``."""
-    from core.io import save_map
+    from spraypath.core.io import save_map
 
     stem = stem or safe_stem(grid.name)
     g = _with_endpoints(grid, start, goal)
@@ -76,8 +76,8 @@ def map_npz_bytes(grid: GridMap, *, start=None, goal=None, stem: str | None = No
 
 def _yaml_image_ref(path: Path) -> str | None:
     """The raw ``image:`` value of a ROS map YAML (None if it has none or is not YAML)."""
-    from core.io import MapFormatError
-    from core.io.yamlsafe import YAMLAliasRefused, YAMLRefused, load_yaml
+    from spraypath.core.io import MapFormatError
+    from spraypath.core.io.yamlsafe import YAMLAliasRefused, YAMLRefused, load_yaml
 
     try:  # the one YAML reader: no aliases, bounded size and depth (core.io.yamlsafe)
         doc = load_yaml(path.read_text(errors="replace"), source=path.name)
@@ -101,7 +101,7 @@ whether such a file exists on the server."""
 
 def _image_inside(yaml_path: Path, root: Path, base: str) -> None:
     """Raise MapFormatError unless the YAML's ``image:`` names a file inside ``root``."""
-    from core.io import MapFormatError
+    from spraypath.core.io import MapFormatError
 
     img = _yaml_image_ref(yaml_path)
     if img is None:
@@ -139,7 +139,7 @@ class UploadCollector:
         return p
 
     def add(self, name: str, content: bytes) -> tuple[GridMap | None, str]:
-        from core.io import MapFormatError, load_map
+        from spraypath.core.io import MapFormatError, load_map
 
         base = Path(name or "").name
         suffix = Path(base).suffix.lower()
@@ -182,8 +182,8 @@ class UploadCollector:
 
     def _add_bag(self, path: Path, label: str) -> tuple[GridMap | None, str]:
         """A bag: its one OccupancyGrid topic, ``/map``'s error if it has none, or a pick."""
-        from core.io import MapFormatError, load_map
-        from core.io.rosbag import grid_topics
+        from spraypath.core.io import MapFormatError, load_map
+        from spraypath.core.io.rosbag import grid_topics
 
         self.bag_topics, self._pending_bag = [], None
         try:
@@ -197,7 +197,7 @@ class UploadCollector:
 
     def open_bag_topic(self, topic: str) -> GridMap:
         """The map on ``topic`` of the bag awaiting a pick; ValueError for a topic not offered."""
-        from core.io import MapFormatError, load_map
+        from spraypath.core.io import MapFormatError, load_map
 
         if self._pending_bag is None or topic not in self.bag_topics:
             raise MapFormatError(f"{topic!r} is not a map topic of the uploaded bag; upload the bag again")
@@ -205,7 +205,7 @@ class UploadCollector:
         return self._load(path, lambda p: load_map(p, map_topic=topic))
 
     def _load(self, path: Path, load_map) -> GridMap:
-        from core.io import MapFormatError
+        from spraypath.core.io import MapFormatError
 
         if path.suffix.lower() in (".yaml", ".yml"):
             _image_inside(path, self._dir, path.name)
@@ -219,7 +219,7 @@ class UploadCollector:
         return grid
 
     def _add_zip(self, base: str, content: bytes) -> tuple[GridMap | None, str]:
-        from core.io import MapFormatError, load_map
+        from spraypath.core.io import MapFormatError, load_map
 
         try:
             zf = zipfile.ZipFile(io.BytesIO(content))

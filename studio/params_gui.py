@@ -18,7 +18,7 @@ import re
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from core.params import ParamSpec, param_specs
+from spraypath.core.params import ParamSpec, param_specs
 
 __all__ = ["FieldSpec", "field_docs", "field_hints", "param_fields", "ParamsForm", "unit_of"]
 

@@ -24,13 +24,13 @@ from typing import Any, Callable
 
 import numpy as np
 
-from core.grid import Cell, GridMap
-from core.results import PlanMetrics, PlanResult
-from core.robot import RobotParams
-from core.api import Problem
-from core.api import plan as core_plan
-from core.safety.pipeline import PipelineParams
-from core.safety.profile import SafetyModel, SafetyParams, safety_model
+from spraypath.core.grid import Cell, GridMap
+from spraypath.core.results import PlanMetrics, PlanResult
+from spraypath.core.robot import RobotParams
+from spraypath.core.api import Problem
+from spraypath.core.api import plan as core_plan
+from spraypath.core.safety.pipeline import PipelineParams
+from spraypath.core.safety.profile import SafetyModel, SafetyParams, safety_model
 
 __all__ = [
     "PlannerChoice",
@@ -58,7 +58,7 @@ class PlannerChoice:
 def planner_choices() -> dict[str, PlannerChoice]:
     """Planner key -> :class:`PlannerChoice`, in the order the dropdown shows them: the core's
     planner registry (:func:`core.planners.planner_registry`: name, label, function, params class)."""
-    from core.planners import planner_registry
+    from spraypath.core.planners import planner_registry
 
     return {e.name: PlannerChoice(e.name, e.label, e.params_cls, e.run, e.is_pipeline) for e in planner_registry()}
 
@@ -177,7 +177,7 @@ def _finite(v: Any) -> Any:
 def _unsafe_of(model: SafetyModel, path_cells: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
     """Unsafe nodes and unsafe runs (Sec 2.3.2) of a cell path, by the profile's rules
     (robot: exact clearance < radius + margin; paper: the paper's cell definitions)."""
-    from core.safety.segments import find_unsafe_segments
+    from spraypath.core.safety.segments import find_unsafe_segments
 
     g = model.map_grid
     p = np.asarray(path_cells, dtype=np.int64).reshape(-1, 2)
@@ -213,8 +213,8 @@ def footprint_samples(grid: GridMap, points_m: np.ndarray, *, max_points: int = 
 
 def _safety_outcome(model: SafetyModel, cells: np.ndarray, line_m: np.ndarray | None, info: dict | None) -> dict[str, Any]:
     """The ``safety`` dict, the final cell path's metrics and the footprint samples of one plan."""
-    from core.safety.bspline import polyline_clearance_m
-    from core.safety.profile import profile_metrics
+    from spraypath.core.safety.bspline import polyline_clearance_m
+    from spraypath.core.safety.profile import profile_metrics
 
     p = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     if info is None:  # a single planner: the footprint is swept along the cell path
@@ -420,7 +420,7 @@ def metrics_rows(outcome: PlanOutcome) -> list[tuple[str, str]]:
 def _warm_up() -> None:
     """Compile every planner's and the pipeline's kernels (:func:`core.warmup.warmup`, the one
     warm-up path) so they exist before a fork."""
-    from core.warmup import warmup
+    from spraypath.core.warmup import warmup
 
     warmup("planners", "pipeline")
 
@@ -484,7 +484,7 @@ def _context() -> Any:
     (``_warm_up``), then forks each planning child from that state."""
     if "forkserver" in mp.get_all_start_methods():
         ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["studio._plan_child"])
+        ctx.set_forkserver_preload(["spraypath.studio._plan_child"])
         return ctx
     return mp.get_context("spawn")
 

@@ -44,10 +44,10 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from core.errors import PlanningError
-from core.grid import Cell, GridMap
-from core.robot import RobotParams
-from core.safety.profile import SafetyParams, safety_model
+from spraypath.core.errors import PlanningError
+from spraypath.core.grid import Cell, GridMap
+from spraypath.core.robot import RobotParams
+from spraypath.core.safety.profile import SafetyParams, safety_model
 
 __all__ = [
     "PlacedObstacle", "MapState", "Session", "MODES", "default_endpoints", "map_warnings", "new_session_id",
@@ -199,7 +199,7 @@ def default_endpoints(grid: GridMap, *, robot: RobotParams | None = None) -> tup
 
 
 def _from_core(grid: GridMap, robot: RobotParams) -> tuple[Cell, Cell] | None:
-    from core.safety.profile import default_endpoints as core_default_endpoints
+    from spraypath.core.safety.profile import default_endpoints as core_default_endpoints
 
     try:
         s, g = core_default_endpoints(grid, robot=robot)

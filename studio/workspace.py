@@ -44,7 +44,7 @@ from typing import Any
 
 from .session import MapState, PlacedObstacle, Session, secret_digest
 
-from core.io.atomic import _fsync_dir  # the one durable-rename helper
+from spraypath.core.io.atomic import _fsync_dir  # the one durable-rename helper
 
 __all__ = ["Workspace", "default_workspace_root", "SavedSession", "BadWorkspace"]
 
@@ -267,7 +267,7 @@ class Workspace:
 
     def write_now(self, session: Session, *, revision: int = 0) -> Path:
         """Write ``session`` synchronously (map file, then the ``state.json`` manifest); returns its folder."""
-        from core.io import save_map
+        from spraypath.core.io import save_map
 
         with session.lock:
             st = session.state
@@ -344,7 +344,7 @@ class Workspace:
         return self._load_once(session_id, final=True)
 
     def _load_once(self, session_id: str, *, final: bool = False) -> SavedSession | None:
-        from core.io import load_map
+        from spraypath.core.io import load_map
 
         try:
             d = self.session_dir(session_id)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from core.generators import tunnel_map
+from spraypath.core.generators import tunnel_map
 
 
 def small_tunnel():

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from studio.anim.player import BackgroundTask, Player, TaskCancelled, Ticker
+from spraypath.studio.anim.player import BackgroundTask, Player, TaskCancelled, Ticker
 
 
 class Log:
@@ -227,7 +227,7 @@ def test_call_in_process_returns_and_cancel_terminates_the_child():
     import math
     import time as _time
 
-    from studio.anim.runs import call_in_process
+    from spraypath.studio.anim.runs import call_in_process
 
     t = BackgroundTask(lambda task: call_in_process(math.sqrt, 16.0, task=task))
     assert t.wait(60) and t.result == 4.0
@@ -242,6 +242,6 @@ def test_call_in_process_returns_and_cancel_terminates_the_child():
 
 
 def test_md_escape_keeps_asterisks_literal():
-    from studio.anim.player import md_escape
+    from spraypath.studio.anim.player import md_escape
 
     assert md_escape("A* search_1 <b>") == "A\\* search\\_1 &lt;b&gt;"

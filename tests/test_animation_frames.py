@@ -10,17 +10,17 @@ import io
 import numpy as np
 import pytest
 
-from core.planners import plan
-from studio.anim.frames import AStarFrames, BSplineFrames, DwaFrames, QLearningFrames, SequenceFrames, strided_steps
-from studio.session import default_endpoints
+from spraypath.core.planners import plan
+from spraypath.studio.anim.frames import AStarFrames, BSplineFrames, DwaFrames, QLearningFrames, SequenceFrames, strided_steps
+from spraypath.studio.session import default_endpoints
 from tests._anim_maps import small_tunnel
 
 
 @pytest.fixture(scope="module")
 def world():
-    from core.control.scenario import run_tracking
-    from core.safety import PipelineParams, run_pipeline
-    from core.safety.profile import SafetyParams
+    from spraypath.core.control.scenario import run_tracking
+    from spraypath.core.safety import PipelineParams, run_pipeline
+    from spraypath.core.safety.profile import SafetyParams
 
     g = small_tunnel()
     s, t = default_endpoints(g)
@@ -232,7 +232,7 @@ def _names(server):
 
 
 def test_dwa_drawer_moves_the_robot_and_shows_sensed_cells_without_new_nodes(world, server):
-    from studio.anim.draw import DwaDrawer
+    from spraypath.studio.anim.draw import DwaDrawer
 
     res = world["tracking"].result
     fr = DwaFrames(res, scenario=world["tracking"].scenario)
@@ -258,8 +258,8 @@ def test_dwa_drawer_moves_the_robot_and_shows_sensed_cells_without_new_nodes(wor
 
 
 def test_astar_drawer_texture_holds_the_expanded_prefix(world, server):
-    from studio.anim.draw import AStarDrawer
-    from studio.scene.overlays import CONNECTIVITY_COLOURS
+    from spraypath.studio.anim.draw import AStarDrawer
+    from spraypath.studio.scene.overlays import CONNECTIVITY_COLOURS
 
     g, s, t = world["grid"], world["start"], world["goal"]
     r = plan(g, s, t, planner="adaptive")
@@ -282,7 +282,7 @@ def test_astar_drawer_texture_holds_the_expanded_prefix(world, server):
 
 
 def test_qlearning_drawer_trajectory_and_result(world, server):
-    from studio.anim.draw import QLearningDrawer
+    from spraypath.studio.anim.draw import QLearningDrawer
 
     g = world["grid"]
     rep = world["pipeline"].repair
@@ -314,9 +314,9 @@ def test_qlearning_drawer_trajectory_and_result(world, server):
 def test_tracking_through_placed_obstacles_uses_them(world):
     """Obstacles placed in the studio (Map tab) replace the Sec 4.4 ones: the world holds exactly
     them, and the animation's frames come from that run."""
-    from core.control.tracking_run import placed_world
-    from studio.anim.runs import tracking_run
-    from studio.session import PlacedObstacle
+    from spraypath.core.control.tracking_run import placed_world
+    from spraypath.studio.anim.runs import tracking_run
+    from spraypath.studio.session import PlacedObstacle
 
     g, s, t = world["grid"], world["start"], world["goal"]
     path = world["tracking"].plan.path_m

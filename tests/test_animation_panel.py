@@ -9,8 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from core.io import save_map
-from studio.anim.frames import DwaFrames, QLearningFrames, SequenceFrames
+from spraypath.core.io import save_map
+from spraypath.studio.anim.frames import DwaFrames, QLearningFrames, SequenceFrames
 from tests._anim_maps import small_tunnel
 
 
@@ -25,8 +25,8 @@ def _wait(cond, timeout_s=60.0):
 
 @pytest.fixture(scope="module")
 def studio(tmp_path_factory):
-    from studio.app import StudioApp
-    from studio.testing import FakeClient
+    from spraypath.studio.app import StudioApp
+    from spraypath.studio.testing import FakeClient
 
     path = tmp_path_factory.mktemp("anim") / "small.npz"
     save_map(small_tunnel(), str(path))
@@ -34,7 +34,7 @@ def studio(tmp_path_factory):
     client = FakeClient(app.port)
     assert _wait(lambda: app.sessions and "compare" in next(iter(app.sessions.values())).extras, 30)
     session = next(iter(app.sessions.values()))
-    from core.safety.profile import SafetyParams
+    from spraypath.core.safety.profile import SafetyParams
 
     # the paper profile (the Plan tab's Robot section): its cell thresholds give small_tunnel the
     # one unsafe segment the Q-learning animations need (the robot profile's path keeps 0.5 m)
@@ -157,7 +157,7 @@ def test_compare_panel_draws_two_paths_and_the_table(studio):
 
 
 def test_recording_holds_the_animation_in_time(studio):
-    from studio.anim.recording import decode_recording, frame_schedule, recording_bytes
+    from spraypath.studio.anim.recording import decode_recording, frame_schedule, recording_bytes
 
     _app, _client, s = studio
     p = s.extras["animate"]

@@ -13,9 +13,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import BSpline
 
-from core import GridMap, load_map, random_map
-from core.planners import plan
-from core.safety import BSplineParams, smooth_bspline
+from spraypath.core import GridMap, load_map, random_map
+from spraypath.core.planners import plan
+from spraypath.core.safety import BSplineParams, smooth_bspline
 
 
 def _grid(w: int, h: int, obstacles, resolution: float = 1.0) -> GridMap:
@@ -247,7 +247,7 @@ def test_guarantee_on_ros_maps(ros_maps_dir, name):
 def test_reused_spans_equal_a_fresh_evaluation(seed, n):
     """The check loop reuses the samples and clearance of interior spans whose four control vertices
     did not change; after raising multiplicities they equal a fresh evaluation of the new curve."""
-    from core.safety.bspline import _checked_samples, _clamped_uniform_knots, _clearance_capped_m, _samples_per_span
+    from spraypath.core.safety.bspline import _checked_samples, _clamped_uniform_knots, _clearance_capped_m, _samples_per_span
 
     rng = np.random.default_rng(seed)
     g = random_map(30, 0.1, seed=seed % 7)
@@ -285,7 +285,7 @@ def test_check_samples_are_at_most_one_step_apart_along_the_curve(seed, n, tripl
     """The guarantee's Lipschitz slack needs consecutive check samples no farther than
     ``check_step_cells`` apart in arc length, on every span: the clamped end spans too, where the
     curve moves up to three times faster than on an interior span of the same control polygon."""
-    from core.safety.bspline import _clamped_uniform_knots, _samples_per_span
+    from spraypath.core.safety.bspline import _clamped_uniform_knots, _samples_per_span
 
     rng = np.random.default_rng(seed)
     scale = rng.choice([0.05, 1.0, 3.0], size=(n, 1))

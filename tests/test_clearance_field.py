@@ -11,11 +11,11 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.clearance import ClearanceField, clearance_field
-from core.clearance import field as field_module
-from core.clearance.field import _FIELDS, _clearance3
-from core.control import RobotParams, RobotState, World, simulate
-from core.grid import GridMap
+from spraypath.core.clearance import ClearanceField, clearance_field
+from spraypath.core.clearance import field as field_module
+from spraypath.core.clearance.field import _FIELDS, _clearance3
+from spraypath.core.control import RobotParams, RobotState, World, simulate
+from spraypath.core.grid import GridMap
 
 
 def tiled():
@@ -184,7 +184,7 @@ def test_inner_ring_entropy_table_equals_the_formula(seed, density):
 
 
 def test_points_at_exact_is_point_at():
-    from core.control import TrackPath
+    from spraypath.core.control import TrackPath
 
     rng = np.random.default_rng(3)
     tp = TrackPath.from_points(np.cumsum(rng.normal(size=(40, 2)), axis=0))
@@ -266,7 +266,7 @@ def test_centre_edt_is_scipys_bit_for_bit(seed, density, shape):
     transform and one compiled pass: the values of distance_transform_edt itself, bit for bit."""
     from scipy import ndimage
 
-    from core.clearance.squares import centre_edt_cells
+    from spraypath.core.clearance.squares import centre_edt_cells
 
     occ = np.random.default_rng(seed).random(shape) < density
     occ.flat[seed % occ.size] = True  # at least one obstacle
@@ -280,7 +280,7 @@ def test_centre_edt_is_scipys_bit_for_bit(seed, density, shape):
 def test_centre_edt_on_a_slam_map(ros_maps_dir):
     from scipy import ndimage
 
-    from core.io import load_map
+    from spraypath.core.io import load_map
 
     g = load_map(ros_maps_dir / "tb3_sandbox.yaml")
     assert np.array_equal(g.clearance_cells, ndimage.distance_transform_edt(~g.occupancy))

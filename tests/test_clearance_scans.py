@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.clearance import square_clearance_cells
-from core.clearance.squares import (
+from spraypath.core.clearance import square_clearance_cells
+from spraypath.core.clearance.squares import (
     edge_clearance_cells,
     edge_clearance_cells_field,
     point_box_distance,

@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from core.safety import PipelineParams, run_pipeline
-from studio.anim.compare_runs import CHOICES, comparison_table, run_comparison, run_entry, table_html
-from studio.session import default_endpoints
+from spraypath.core.safety import PipelineParams, run_pipeline
+from spraypath.studio.anim.compare_runs import CHOICES, comparison_table, run_comparison, run_entry, table_html
+from spraypath.studio.session import default_endpoints
 from tests._anim_maps import small_tunnel
 
 
@@ -37,7 +37,7 @@ def test_every_entry_is_the_core_result_on_the_same_map(setup, cmp):
     assert [e.key for e in cmp.entries] == ["traditional", "adaptive", "fixed16", "full"]
     for e in cmp.entries:
         if e.key in ("traditional", "adaptive", "fixed16"):
-            from core.safety.profile import plan_with_profile
+            from spraypath.core.safety.profile import plan_with_profile
 
             ref = plan_with_profile(g, s, t, planner=e.key)  # the studio plans in the robot profile
             assert np.array_equal(e.result.path_cells, ref.path_cells)
@@ -156,8 +156,8 @@ def test_bad_requests_raise_value_error(setup):
 
 
 def test_choices_cover_planners_and_pipeline_modes():
-    from core.planners import PLANNERS
-    from core.safety.pipeline import parse_mode
+    from spraypath.core.planners import PLANNERS
+    from spraypath.core.safety.pipeline import parse_mode
 
     for k in CHOICES:
         assert k in PLANNERS or parse_mode(k)

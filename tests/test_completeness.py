@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.io.movingai import load_movingai_map, load_movingai_scen
-from core.planners import AdaptiveAStarParams, plan_adaptive_astar
-from core.planners.neighbourhoods import path_violations
-from core.safety.pipeline import PipelineParams, run_pipeline
-from core.safety.profile import SafetyParams
+from spraypath.core.io.movingai import load_movingai_map, load_movingai_scen
+from spraypath.core.planners import AdaptiveAStarParams, plan_adaptive_astar
+from spraypath.core.planners.neighbourhoods import path_violations
+from spraypath.core.safety.pipeline import PipelineParams, run_pipeline
+from spraypath.core.safety.profile import SafetyParams
 
 MOVINGAI = Path(__file__).resolve().parent.parent.parent / "shared" / "benchmarks" / "movingai"  # as conftest.py
 SCENS = sorted(p.name for p in MOVINGAI.glob("*.scen")) if MOVINGAI.is_dir() else []

@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from core.control import MovingObstacle, RobotParams, RobotState, SimParams, World, simulate
-from core.control.disturbances import (Actuation, Disturbances, Pedestrians, PoseNoise, RangeSensing,
+from spraypath.core.control import MovingObstacle, RobotParams, RobotState, SimParams, World, simulate
+from spraypath.core.control.disturbances import (Actuation, Disturbances, Pedestrians, PoseNoise, RangeSensing,
                                        place_pedestrians)
-from core.control.simulate import _between
-from core.control.tracking_metrics import (OscillationParams, measure_run, omega_reversals, path_errors,
+from spraypath.core.control.simulate import _between
+from spraypath.core.control.tracking_metrics import (OscillationParams, measure_run, omega_reversals, path_errors,
                                            wilson_interval)
-from core.grid import GridMap
+from spraypath.core.grid import GridMap
 
 
 def _corridor(w=60, h=14, res=0.1) -> GridMap:
@@ -184,8 +184,8 @@ def test_exact_cover_finds_a_graze_between_two_samples():
 
 
 def test_delay_makes_the_baseline_collide_and_latency_compensation_fixes_it():
-    from core.control.dwa import DwaParams
-    from core.experiments.robustness import run_condition, world_for
+    from spraypath.core.control.dwa import DwaParams
+    from spraypath.core.experiments.robustness import run_condition, world_for
 
     spec, grid, pp, sc = world_for("tunnel", 2)
     base, _ = run_condition(grid, sc, condition="delay", seed=2, variant="baseline")

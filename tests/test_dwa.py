@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.clearance import ClearanceField, clearance_field
-from core.control.dwa import (
+from spraypath.core.clearance import ClearanceField, clearance_field
+from spraypath.core.control.dwa import (
     DwaParams,
     RecoveryParams,
     dwa_step,
@@ -20,9 +20,9 @@ from core.control.dwa import (
     safety_bar,
     visible_target,
 )
-from core.control.path import TrackPath
-from core.control.robot import RobotParams, RobotState, arc_rollout
-from core.grid import GridMap
+from spraypath.core.control.path import TrackPath
+from spraypath.core.control.robot import RobotParams, RobotState, arc_rollout
+from spraypath.core.grid import GridMap
 
 
 def random_grid(seed: int, *, shape=(30, 40), density=0.15, res=0.25, origin=(1.5, -2.0)) -> GridMap:
@@ -69,7 +69,7 @@ def test_cached_fields_die_with_their_grids():
     import gc
     import weakref
 
-    from core.clearance.field import _FIELDS
+    from spraypath.core.clearance.field import _FIELDS
 
     g = random_grid(5)
     f = clearance_field(g).with_obstacles([(3, 3)])

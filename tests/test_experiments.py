@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.experiments import (
+from spraypath.core.experiments import (
     TABLE4,
     TABLE5,
     RunInfo,
@@ -28,9 +28,9 @@ from core.experiments import (
     summarise,
     write_report,
 )
-from core.experiments.analysis import CLAIMS, Claim
-from core.experiments.runners import ABLATIONS, ASTAR_VARIANTS, REDRAW_STRIDE, apply_overrides
-from core.experiments.paper_tables import PAPER_START_GOAL, table4_row, table5_row
+from spraypath.core.experiments.analysis import CLAIMS, Claim
+from spraypath.core.experiments.runners import ABLATIONS, ASTAR_VARIANTS, REDRAW_STRIDE, apply_overrides
+from spraypath.core.experiments.paper_tables import PAPER_START_GOAL, table4_row, table5_row
 
 PAPER_DIR = Path(__file__).resolve().parent.parent.parent / "shared" / "paper"
 
@@ -179,7 +179,7 @@ def test_sweep_record_shape(serial_records):
 def test_ablation_variants_change_only_their_term(serial_records):
     """Each ablation row is adaptive A* with one switch flipped: on the same map, the planner with the
     same params reproduces the recorded path length, and the Eq 7 variants match adaptive in its mode."""
-    from core.experiments.runners import _planner_params
+    from spraypath.core.experiments.runners import _planner_params
 
     t = _small_tasks()[0]
     recs = {r["variant"]: r for r in serial_records[: len(ASTAR_VARIANTS)]}
@@ -243,8 +243,8 @@ def test_comparable_drops_only_wall_clock_fields():
 
 # ------------------------------------------------------------------------------ maps and redraws
 def test_redraws_give_connected_maps_with_derived_seeds():
-    from core.generators import random_map
-    from core.planners import AStarParams, plan
+    from spraypath.core.generators import random_map
+    from spraypath.core.planners import AStarParams, plan
 
     start, goal = (1, 1), (10, 10)
     redrawn = 0
@@ -360,7 +360,7 @@ def test_report_files_parse(tmp_path, serial_records):
     for section in ("## Ablations", "## Eq 7 sensitivity", "## Smoothness"):
         assert section in md
     # the explanations quote this run's numbers: the pooled ablation ratio of the length appears
-    from core.experiments.report import _pooled
+    from spraypath.core.experiments.report import _pooled
 
     rows = [r for r in summary]
     for v in ("adaptive", "adaptive:no-stage", "adaptive:no-heading"):
@@ -389,7 +389,7 @@ def test_plots_written_or_skipped(tmp_path, serial_records, monkeypatch):
 
 # ------------------------------------------------------------------------------ CLI
 def test_cli_tiny_run(tmp_path, capsys):
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     out = tmp_path / "o"
     rc = main(["experiment", "table5", "--seeds", "2", "--densities", "0%,10%", "--out", str(out),
@@ -400,7 +400,7 @@ def test_cli_tiny_run(tmp_path, capsys):
 
 
 def test_cli_eq7_option(tmp_path, capsys):
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     out = tmp_path / "e"
     rc = main(["experiment", "table4", "--sizes", "30", "--seeds", "2", "--eq7", "inclusive", "--out", str(out),
@@ -417,7 +417,7 @@ def test_cli_eq7_option(tmp_path, capsys):
 
 
 def test_cli_param_grid(tmp_path):
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     out = tmp_path / "g"
     rc = main(["experiment", "table4", "--sizes", "30", "--seeds", "1", "--out", str(out), "--no-plots",
@@ -448,7 +448,7 @@ def test_cli_param_grid(tmp_path):
     ],
 )
 def test_cli_bad_options_exit_2_with_one_line(argv, capsys):
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -458,7 +458,7 @@ def test_cli_bad_options_exit_2_with_one_line(argv, capsys):
 # ------------------------------------------------------------------------------ pipeline ablations
 @pytest.fixture(scope="module")
 def pipeline_records():
-    from core.experiments.runners import PIPELINE_VARIANTS
+    from spraypath.core.experiments.runners import PIPELINE_VARIANTS
 
     return run_sweep(build_tasks("pipeline", sizes=(30,), seeds=(1,), variants=PIPELINE_VARIANTS))
 
@@ -514,7 +514,7 @@ def test_pipeline_report(tmp_path, pipeline_records):
 
 
 def test_paper_q_params():
-    from core.experiments.runners import PAPER_Q, _pipeline_params
+    from spraypath.core.experiments.runners import PAPER_Q, _pipeline_params
 
     t = build_tasks("pipeline", sizes=(30,), seeds=(4,), variants=("full:paper",),
                     options={"pipeline.qlearning.clearance_weight": 5.0})[0]
@@ -527,7 +527,7 @@ def test_paper_q_params():
 
 
 def test_pipeline_claims_follow_the_numbers():
-    from core.experiments.analysis import PipelineClaim, evaluate_pipeline_claims
+    from spraypath.core.experiments.analysis import PipelineClaim, evaluate_pipeline_claims
 
     c = PipelineClaim("k", "t", "s", ("adaptive+q", "unsafe_after"), "<", ("adaptive", "unsafe_after"))
     rows = [dict(size=s, density=0.1, variant=v, unsafe_after_mean=u)
@@ -576,8 +576,8 @@ def test_experiments_package_has_no_import_cycle_and_the_engine_knows_no_experim
 
 
 def test_every_task_names_its_runner_and_warm_up():
-    from core.experiments.robustness import RobustTask, run_robust_task
-    from core.experiments.runners import run_astar_map, run_pipeline_map
+    from spraypath.core.experiments.robustness import RobustTask, run_robust_task
+    from spraypath.core.experiments.runners import run_astar_map, run_pipeline_map
 
     t4 = build_tasks("table4", sizes=[30], seeds=[1])[0]
     assert t4.runner is run_astar_map and t4.warm == ("planners",)
@@ -593,8 +593,8 @@ def test_every_task_names_its_runner_and_warm_up():
 def test_pool_jobs_repair_on_one_thread(monkeypatch):
     """A process-pool or Dask job (run_chunk) runs its repairs on one thread: N worker processes on
     N cores must not each start N repair threads."""
-    from core.experiments import sweep
-    from core.safety import qlearning
+    from spraypath.core.experiments import sweep
+    from spraypath.core.safety import qlearning
 
     seen = []
     monkeypatch.setattr(sweep, "run_task", lambda t: seen.append(qlearning.resolve_workers(None)) or [])

@@ -11,7 +11,7 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.export import (
+from spraypath.core.export import (
     PATH_CSV_COLUMNS,
     metrics_to_json,
     path_to_csv,
@@ -22,8 +22,8 @@ from core.export import (
     read_path_json,
     read_path_ros_yaml,
 )
-from core.grid import GridMap
-from core.results import PlanResult
+from spraypath.core.grid import GridMap
+from spraypath.core.results import PlanResult
 
 coords = st.floats(min_value=-1e4, max_value=1e4, allow_nan=False, allow_infinity=False)
 paths = st.lists(st.tuples(coords, coords), min_size=0, max_size=40).map(lambda v: np.array(v, dtype=float).reshape(-1, 2))

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-import core
-from core.api import Problem, plan, spray, track
-from core.robot import RobotParams
-from core.safety.profile import SafetyParams
+from spraypath import core
+from spraypath.core.api import Problem, plan, spray, track
+from spraypath.core.robot import RobotParams
+from spraypath.core.safety.profile import SafetyParams
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -81,12 +81,12 @@ def test_a_problem_without_endpoints_takes_the_maps_own(tunnel):
 
 @pytest.mark.parametrize("planner", ["adaptive", "pipeline"])
 def test_python_cli_and_studio_give_the_same_robot_safe_plan(tunnel, planner, tmp_path):
-    from studio.plan_service import PlanRequest, run_plan
+    from spraypath.studio.plan_service import PlanRequest, run_plan
 
     s, g = tuple(tunnel.meta["start"]), tuple(tunnel.meta["goal"])
     py = plan(tunnel, s, g, planner=planner)
     out = tmp_path / "plan.json"
-    cli = subprocess.run([sys.executable, "-m", "studio.cli", "plan", "tunnel:7", "--planner", planner, "--out", str(out)],
+    cli = subprocess.run([sys.executable, "-m", "spraypath.studio.cli", "plan", "tunnel:7", "--planner", planner, "--out", str(out)],
                          cwd=REPO, capture_output=True, text=True, timeout=300)
     assert cli.returncode == 0, cli.stderr
     doc = json.loads(out.read_text())
@@ -123,7 +123,7 @@ def test_spray_plans_for_the_problems_robot(tunnel):
 
 
 def test_the_animate_tabs_runs_use_the_tabs_robot():
-    from studio.anim.runs import compute
+    from spraypath.studio.anim.runs import compute
 
     g = core.load_map("tunnel:7")
     s, t = tuple(g.meta["start"]), tuple(g.meta["goal"])
@@ -140,7 +140,7 @@ def test_the_animate_tabs_runs_use_the_tabs_robot():
 
 @pytest.mark.slow
 def test_the_dwa_animation_and_the_comparison_drive_the_tabs_robot():
-    from studio.anim.runs import compute, condition_pair
+    from spraypath.studio.anim.runs import compute, condition_pair
 
     g = core.load_map("tunnel:7")
     s, t = tuple(g.meta["start"]), tuple(g.meta["goal"])

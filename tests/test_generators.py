@@ -15,8 +15,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from core.generators import PAPER_START_GOAL, TunnelParams, paper_start_goal, random_map, tunnel_map
-from core.io import load_map
+from spraypath.core.generators import PAPER_START_GOAL, TunnelParams, paper_start_goal, random_map, tunnel_map
+from spraypath.core.io import load_map
 
 
 # --------------------------------------------------------------------------- random maps (paper Sec 3)

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from core.grid import GridMap
+from spraypath.core.grid import GridMap
 
 
 def _fresh_edt(occ: np.ndarray) -> np.ndarray:

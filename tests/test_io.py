@@ -16,8 +16,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from core.grid import GridMap
-from core.io import (
+from spraypath.core.grid import GridMap
+from spraypath.core.io import (
     MapFormatError,
     describe_map,
     list_presets,
@@ -27,8 +27,8 @@ from core.io import (
     load_ros_map,
     save_map,
 )
-from core.io.native import save_native_map
-from core.io.ros import save_ros_map
+from spraypath.core.io.native import save_native_map
+from spraypath.core.io.ros import save_ros_map
 
 REAL_ROS = {  # name: (width, height) in pixels, from ../shared/benchmarks/README.md
     "depot": (604, 307),

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import yaml
 
-from core.generators import tunnel_map
-from core.io import load_map
-from studio.cli import main
+from spraypath.core.generators import tunnel_map
+from spraypath.core.io import load_map
+from spraypath.studio.cli import main
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -106,7 +106,7 @@ def test_generate_with_overrides_and_other_formats(capsys, tmp_path):
 
 def test_console_script_prints_no_traceback(tmp_path):
     proc = subprocess.run(
-        [sys.executable, "-m", "studio.cli", "convert", str(tmp_path / "junk.yaml"), str(tmp_path / "o.npz")],
+        [sys.executable, "-m", "spraypath.studio.cli", "convert", str(tmp_path / "junk.yaml"), str(tmp_path / "o.npz")],
         cwd=REPO, capture_output=True, text=True, timeout=60,
     )
     assert proc.returncode == 2 and "Traceback" not in proc.stderr

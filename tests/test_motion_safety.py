@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.control import DwaParams, MovingObstacle, RobotParams, RobotState, SimParams, World, simulate
-from core.control.simulate import CONTACT_CLASSES, classify_contact
-from core.grid import GridMap
+from spraypath.core.control import DwaParams, MovingObstacle, RobotParams, RobotState, SimParams, World, simulate
+from spraypath.core.control.simulate import CONTACT_CLASSES, classify_contact
+from spraypath.core.grid import GridMap
 
 R = RobotParams()
 
@@ -81,9 +81,9 @@ def test_robot_driving_into_a_standing_unseen_mover_is_its_fault():
 
 
 # ---------------------------------------------------------------- the safety filter
-from core.clearance import clearance_field  # noqa: E402
-from core.control.dwa import dwa_step  # noqa: E402
-from core.control.safety_filter import (FilterContext, SafetyFilterParams, backup_plan, bounds_for,  # noqa: E402
+from spraypath.core.clearance import clearance_field  # noqa: E402
+from spraypath.core.control.dwa import dwa_step  # noqa: E402
+from spraypath.core.control.safety_filter import (FilterContext, SafetyFilterParams, backup_plan, bounds_for,  # noqa: E402
                                         slack_of, tube_radii)
 
 
@@ -220,7 +220,7 @@ def test_dwa_step_with_the_filter_only_picks_admitted_commands():
 
 
 def test_bounds_for_a_condition():
-    from core.control.disturbances import Actuation, Disturbances, PoseNoise, RangeSensing, SmallObstacles
+    from spraypath.core.control.disturbances import Actuation, Disturbances, PoseNoise, RangeSensing, SmallObstacles
 
     d = Disturbances(pose=PoseNoise(sigma_xy_m=0.05, sigma_yaw_rad=0.02), actuation=Actuation(v_bias=0.05, omega_bias=0.1,
                      v_slip_sigma=0.1), sensing=RangeSensing(range_sigma_m=0.02), small=SmallObstacles(count=2))
@@ -235,8 +235,8 @@ def test_bounds_for_a_condition():
 
 # ---------------------------------------------------------------- the disturbances of Sec 4.6
 def test_pedestrians_do_not_yield_and_small_obstacles_are_small_and_near_the_path():
-    from core.control.disturbances import Disturbances, Pedestrians, SmallObstacles
-    from core.control.path import TrackPath
+    from spraypath.core.control.disturbances import Disturbances, Pedestrians, SmallObstacles
+    from spraypath.core.control.path import TrackPath
 
     g = _corridor(w=200, h=40)
     path = np.array([[1.0, 2.0], [19.0, 2.0]])
@@ -259,7 +259,7 @@ def test_pedestrians_do_not_yield_and_small_obstacles_are_small_and_near_the_pat
 
 
 def test_turning_bias_magnitude_stays_in_its_band():
-    from core.control.disturbances import Actuation, Disturbances
+    from spraypath.core.control.disturbances import Actuation, Disturbances
 
     for seed in range(30):
         st = Disturbances(actuation=Actuation(omega_bias=0.11, omega_bias_min=0.06), seed=seed).start(0.1)
@@ -270,7 +270,7 @@ def test_turning_bias_magnitude_stays_in_its_band():
 def test_a_small_sweep_writes_the_summary_with_its_columns(tmp_path):
     import csv
 
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     out = tmp_path / "rob"
     rc = main(["experiment", "robustness", "--seeds", "2", "--conditions", "delay", "--maps", "tunnel",
@@ -292,7 +292,7 @@ def test_a_small_sweep_writes_the_summary_with_its_columns(tmp_path):
 
 # ---------------------------------------------------------------- state estimation
 def test_rays_are_cast_exactly_through_the_grid():
-    from core.control.estimation import cast_rays
+    from spraypath.core.control.estimation import cast_rays
 
     occ = np.zeros((20, 30), bool)
     occ[:, 25] = True  # a wall whose face is at x = 2.5 m
@@ -308,8 +308,8 @@ def test_rays_are_cast_exactly_through_the_grid():
 
 
 def test_ekf_beats_the_noisy_localiser_and_its_bound_holds():
-    from core.control.disturbances import Disturbances, PoseNoise
-    from core.control.estimation import EkfParams
+    from spraypath.core.control.disturbances import Disturbances, PoseNoise
+    from spraypath.core.control.estimation import EkfParams
 
     occ = np.zeros((40, 120), bool)
     occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from core.io.errors import MapFormatError
-from core.io.movingai import load_movingai_map, load_movingai_scen
-from core.planners import AStarParams, plan_traditional_astar
+from spraypath.core.io.errors import MapFormatError
+from spraypath.core.io.movingai import load_movingai_map, load_movingai_scen
+from spraypath.core.planners import AStarParams, plan_traditional_astar
 
 
 def _write(tmp_path, name, text, newline="\n"):

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import pytest
 
-import core
-from core import _numba_cache
+from spraypath import core
+from spraypath.core import _numba_cache
 
 PKG = Path(core.__file__).resolve().parent  # the core package as imported (installed or in the tree)
 
@@ -27,7 +27,7 @@ PKG = Path(core.__file__).resolve().parent  # the core package as imported (inst
 PROBE = textwrap.dedent(
     """
     import json, numpy as np
-    from core.safety import qlearning as q
+    from spraypath.core.safety import qlearning as q
     blocked = np.zeros((5, 5), np.bool_)
     blocked[2, 3] = True          # the cell east of the window's centre
     clear = np.ones((5, 5))

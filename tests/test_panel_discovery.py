@@ -6,7 +6,7 @@ import importlib
 
 import pytest
 
-import studio.panels as panels
+import spraypath.studio.panels as panels
 
 
 def test_every_builtin_panel_is_discovered():
@@ -18,12 +18,12 @@ def test_a_broken_builtin_panel_raises_and_a_broken_extension_is_skipped(monkeyp
     real = importlib.import_module
 
     def broken(name, *a, **k):
-        if name in ("studio.panels.view", "studio.panels.ext_fake"):
+        if name in ("spraypath.studio.panels.view", "spraypath.studio.panels.ext_fake"):
             raise ImportError(f"cannot import {name}")
         return real(name, *a, **k)
 
     monkeypatch.setattr(panels.importlib, "import_module", broken)
-    with pytest.raises(ImportError, match="studio.panels.view"):
+    with pytest.raises(ImportError, match="spraypath.studio.panels.view"):
         panels.discover()
 
     class Info:

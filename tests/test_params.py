@@ -11,16 +11,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.control import DwaParams, RecoveryParams, ScenarioParams, SimParams
-from core.control.disturbances import Actuation, Disturbances, Pedestrians, PoseNoise, RangeSensing
-from core.control.tracking_metrics import OscillationParams
-from core.generators import TunnelParams
-from core.params import ParamSpec, check_number, param_specs, validate_params
-from core.planners import AdaptiveAStarParams, AStarParams
-from core.robot import RobotParams
-from core.safety import BSplineParams, PipelineParams, QLearningParams
-from core.safety.profile import SafetyParams
-from core.spray.params import SprayParams
+from spraypath.core.control import DwaParams, RecoveryParams, ScenarioParams, SimParams
+from spraypath.core.control.disturbances import Actuation, Disturbances, Pedestrians, PoseNoise, RangeSensing
+from spraypath.core.control.tracking_metrics import OscillationParams
+from spraypath.core.generators import TunnelParams
+from spraypath.core.params import ParamSpec, check_number, param_specs, validate_params
+from spraypath.core.planners import AdaptiveAStarParams, AStarParams
+from spraypath.core.robot import RobotParams
+from spraypath.core.safety import BSplineParams, PipelineParams, QLearningParams
+from spraypath.core.safety.profile import SafetyParams
+from spraypath.core.spray.params import SprayParams
 
 CORE = Path(__file__).resolve().parent.parent / "core"
 
@@ -136,7 +136,7 @@ def test_check_number_refuses_bools_strings_and_nan_and_allows_inf_only_as_the_b
 
 
 def test_validate_params_works_on_any_param_dataclass():
-    from core.params import param
+    from spraypath.core.params import param
 
     @dataclasses.dataclass(frozen=True)
     class Demo:

@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from core import GridMap, MapFormatError, load_map, random_map
-from core.planners import plan
-from core.planners.neighbourhoods import is_legal_move
-from core.safety.pipeline import parse_mode
-from core.safety import MODES, QLearningParams
-from core.safety import PipelineParams as _PipelineParams
-from core.safety import run_pipeline as _run_pipeline
-from core.safety.profile import SafetyParams
+from spraypath.core import GridMap, MapFormatError, load_map, random_map
+from spraypath.core.planners import plan
+from spraypath.core.planners.neighbourhoods import is_legal_move
+from spraypath.core.safety.pipeline import parse_mode
+from spraypath.core.safety import MODES, QLearningParams
+from spraypath.core.safety import PipelineParams as _PipelineParams
+from spraypath.core.safety import run_pipeline as _run_pipeline
+from spraypath.core.safety.profile import SafetyParams
 
 # These tests check the paper's pipeline (Sec 2.3.2, Eq 8-15) as the paper defines it, on the
 # paper's grids and the MovingAI maps (1 m cells): the ``paper`` safety profile. The ``robot``
@@ -206,7 +206,7 @@ def test_mode_grammar():
 
 
 def test_cli_plan_with_pipeline_writes_stages_and_curve(tmp_path):
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     out = tmp_path / "p.json"
     rc = main(["plan", "random:60:0.1:2", "--start", "3,3", "--goal", "55,55", "--planner", "pipeline", "--out", str(out),

@@ -8,11 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from core import GridMap, load_map
-from core.export import document_to_json, followed_path_m
-from core.io.plan_file import read_plan_path
-from core.safety import run_pipeline
-from core.safety.profile import default_endpoints
+from spraypath.core import GridMap, load_map
+from spraypath.core.export import document_to_json, followed_path_m
+from spraypath.core.io.plan_file import read_plan_path
+from spraypath.core.safety import run_pipeline
+from spraypath.core.safety.profile import default_endpoints
 
 
 def _rotated_tunnel() -> GridMap:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from studio.cli import main
+from spraypath.studio.cli import main
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -91,7 +91,7 @@ def test_pipeline_planner(tmp_path):
 
 def _spraypath(*args, cwd):
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.run([sys.executable, "-m", "studio", *args], capture_output=True, text=True, cwd=cwd, env=env, timeout=120)
+    return subprocess.run([sys.executable, "-m", "spraypath.studio", *args], capture_output=True, text=True, cwd=cwd, env=env, timeout=120)
 
 
 def test_subprocess_exit_codes(tmp_path):
@@ -111,7 +111,7 @@ def test_subprocess_exit_codes(tmp_path):
 
 
 def _planning_error_classes():
-    import core.errors as E
+    import spraypath.core.errors as E
 
     return [c for c in vars(E).values() if isinstance(c, type) and issubclass(c, E.PlanningError)]
 
@@ -119,7 +119,7 @@ def _planning_error_classes():
 @pytest.mark.parametrize("cls", _planning_error_classes(), ids=lambda c: c.__name__)
 def test_every_planning_error_is_one_line_and_exit_2(cls, monkeypatch, capsys):
     """Whatever PlanningError a command raises, the CLI prints it as one line and exits 2."""
-    import studio.commands.plan as cmd
+    import spraypath.studio.commands.plan as cmd
 
     def boom(args):
         raise cls(f"{cls.__name__} at (3, 4) m\nsecond line")

@@ -14,10 +14,10 @@ from hypothesis import strategies as st
 from scipy import sparse
 from scipy.sparse.csgraph import dijkstra
 
-from core.grid import GridMap
-from core.planners import PLANNERS, AdaptiveAStarParams, AStarParams, plan
-from core.planners.adaptive_astar import safety_violations
-from core.planners.graph import grid_graph
+from spraypath.core.grid import GridMap
+from spraypath.core.planners import PLANNERS, AdaptiveAStarParams, AStarParams, plan
+from spraypath.core.planners.adaptive_astar import safety_violations
+from spraypath.core.planners.graph import grid_graph
 
 RING = [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)]
 KNIGHTS = [(2, 1), (1, 2), (-1, 2), (-2, 1), (-2, -1), (-1, -2), (1, -2), (2, -1)]

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from scipy.sparse.csgraph import dijkstra
 
-from core.generators import random_map
-from core.grid import GridMap
-from core.results import path_metrics
-from core.planners import (
+from spraypath.core.generators import random_map
+from spraypath.core.grid import GridMap
+from spraypath.core.results import path_metrics
+from spraypath.core.planners import (
     PLANNERS,
     AdaptiveAStarParams,
     AStarParams,
@@ -20,7 +20,7 @@ from core.planners import (
     plan_fixed,
     plan_traditional_astar,
 )
-from core.planners.adaptive_astar import (
+from spraypath.core.planners.adaptive_astar import (
     heading_penalty,
     quadrants_match,
     safety_distance,
@@ -28,8 +28,8 @@ from core.planners.adaptive_astar import (
     select_connectivity,
     stage_weight,
 )
-from core.planners.graph import grid_graph, node_index
-from core.planners.neighbourhoods import (
+from spraypath.core.planners.graph import grid_graph, node_index
+from spraypath.core.planners.neighbourhoods import (
     INNER_RING,
     KNIGHT,
     forward_five,
@@ -58,7 +58,7 @@ def test_snap_heading_8_directions_and_knights():
 
 
 def test_kernel_snap_heading_agrees_with_python():
-    from core.planners import _kernel
+    from spraypath.core.planners import _kernel
 
     rng = np.random.default_rng(5)
     for dx, dy in rng.integers(-50, 51, size=(500, 2)).tolist() + [(0, 0), (-1, 0), (0, -1), (-3, 0)]:
@@ -469,7 +469,7 @@ def test_disconnected_regions_reason():
 # ----------------------------------------------------------------------------- larger maps vs scipy
 @pytest.mark.parametrize("connectivity, corner_cutting", [(8, False), (8, True), (16, False)])
 def test_plain_kernel_matches_scipy_on_large_maps(movingai_dir, connectivity, corner_cutting):
-    from core.io.movingai import load_movingai_map
+    from spraypath.core.io.movingai import load_movingai_map
 
     rng = np.random.default_rng(11)
     grids = [random_map(300, 0.25, seed=3), load_movingai_map(movingai_dir / "den520d.map")]
@@ -509,9 +509,9 @@ def test_path_metrics_unsafe_counts_and_turns_by_hand():
 def test_cells_are_checked_with_named_errors_everywhere():
     """Off the map is OffMap wherever a cell is checked (planners, edits, unsafe-segment paths,
     a world's unknown cells); a blocked start/goal is StartBlocked/GoalBlocked."""
-    from core.control.world import World
-    from core.errors import GoalBlocked, OffMap, StartBlocked
-    from core.safety.segments import find_unsafe_segments
+    from spraypath.core.control.world import World
+    from spraypath.core.errors import GoalBlocked, OffMap, StartBlocked
+    from spraypath.core.safety.segments import find_unsafe_segments
 
     g = GridMap(np.zeros((5, 6), bool)).with_obstacles([(2, 2)])
     for name in PLANNERS:

@@ -13,17 +13,17 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from core import GridMap
-from core.planners import plan
-from core.safety import (
+from spraypath.core import GridMap
+from spraypath.core.planners import plan
+from spraypath.core.safety import (
     ACTIONS,
     QLearningParams,
     find_unsafe_segments,
     repair_path,
     replan_segment,
 )
-from core.planners.neighbourhoods import is_legal_move
-from core.safety.qlearning import _transitions, remove_loops
+from spraypath.core.planners.neighbourhoods import is_legal_move
+from spraypath.core.safety.qlearning import _transitions, remove_loops
 
 
 def legal_steps(g: GridMap, cells) -> np.ndarray:
@@ -256,7 +256,7 @@ def test_repair_of_adaptive_astar_path_is_legal(paper_map):
 
 @pytest.fixture(scope="module")
 def paper_map():
-    from core import random_map
+    from spraypath.core import random_map
 
     g = random_map(50, 0.1, seed=3)
     return g, (3, 3), (48, 45)
@@ -313,7 +313,7 @@ def _safe_route_exists(g: GridMap, start, goal, thr: float = 2.0) -> bool:
 
 @pytest.fixture(scope="module")
 def tunnel7():
-    from core import load_map
+    from spraypath.core import load_map
 
     g = load_map("tunnel:7")
     res = plan(g, g.meta["start"], g.meta["goal"], planner="adaptive")
@@ -536,7 +536,7 @@ def _same_repair(a, b) -> None:
 
 @pytest.mark.parametrize("map_seed, q_seed", [(1, 0), (2, 7), (3, 123), (4, 99)])
 def test_parallel_repair_equals_serial_bit_for_bit(map_seed, q_seed):
-    from core import random_map
+    from spraypath.core import random_map
 
     g = random_map(80, 0.12, seed=map_seed, keep_free=[(2, 2), (77, 77)])
     res = plan(g, (2, 2), (77, 77), planner="adaptive")
@@ -560,8 +560,8 @@ def test_parallel_repair_equals_serial_bit_for_bit(map_seed, q_seed):
 
 
 def test_parallel_pipeline_equals_serial(tunnel7):
-    from core import load_map
-    from core.safety import run_pipeline
+    from spraypath.core import load_map
+    from spraypath.core.safety import run_pipeline
 
     g = load_map("tunnel:7")
     a = run_pipeline(g, g.meta["start"], g.meta["goal"], workers=1)
@@ -597,8 +597,8 @@ def test_parallel_repair_works_in_a_forked_child(tunnel7):
 
 
 def test_pipeline_checks_workers_in_every_mode():
-    from core import load_map
-    from core.safety import PipelineParams, run_pipeline
+    from spraypath.core import load_map
+    from spraypath.core.safety import PipelineParams, run_pipeline
 
     g = load_map("tunnel:7")
     with pytest.raises(ValueError, match="workers"):
@@ -611,7 +611,7 @@ def _row_kernels():
     core.safety.qlearning.update_row replaces), and update_row itself; compiled once."""
     from numba import njit
 
-    from core.safety.qlearning import update_row
+    from spraypath.core.safety.qlearning import update_row
 
     @njit(cache=False)
     def plain(q, s, a, alpha, target):
@@ -655,8 +655,8 @@ def test_vector_row_update_equals_the_plain_loop(vals, a, target, scale):
 
 
 def test_threads_cap_limits_the_default_only():
-    from core.safety.qlearning import resolve_workers
-    from core.threads import threads_cap as repair_threads_cap
+    from spraypath.core.safety.qlearning import resolve_workers
+    from spraypath.core.threads import threads_cap as repair_threads_cap
 
     every = resolve_workers(None)
     with repair_threads_cap(1):

@@ -16,10 +16,10 @@ import math
 import numpy as np
 import pytest
 
-from core import GridMap
-from core.planners.neighbourhoods import is_legal_move
-from core.safety import ACTIONS
-from core.safety.qlearning import _solve
+from spraypath.core import GridMap
+from spraypath.core.planners.neighbourhoods import is_legal_move
+from spraypath.core.safety import ACTIONS
+from spraypath.core.safety.qlearning import _solve
 
 STEP, LAM, W_CLEAR, C_TARGET = 1.0, 0.2, 1.0, 3.0
 GAMMA, R_GOAL, R_COL = 0.9, 100.0, -50.0

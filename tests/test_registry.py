@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.grid import GridMap
-from core.planners import PLANNERS, plan, planner_entry, planner_names, planner_registry
-from core.safety import PipelineParams, run_pipeline
+from spraypath.core.grid import GridMap
+from spraypath.core.planners import PLANNERS, plan, planner_entry, planner_names, planner_registry
+from spraypath.core.safety import PipelineParams, run_pipeline
 
 
 S, G = (8, 15), (32, 15)

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.control.robot import RobotParams, RobotState, arc_rollout, arc_step, euler_rollout, euler_step, wrap_angle
+from spraypath.core.control.robot import RobotParams, RobotState, arc_rollout, arc_step, euler_rollout, euler_step, wrap_angle
 
 speeds = st.floats(0.0, 1.5)
 turns = st.floats(-1.5, 1.5)

@@ -15,14 +15,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from core import GridMap, load_map
-from core.clearance import footprint_radius_cells, square_clearance_cells
-from core.control import clearance_field
-from core.errors import FootprintBlocked, GoalFootprintBlocked, StartBlocked
-from core.robot import RobotParams
-from core.safety import PipelineParams, run_pipeline
-from core.safety.bspline import polyline_clearance_m
-from core.safety.profile import SafetyParams, default_endpoints, plan_with_profile, safety_model
+from spraypath.core import GridMap, load_map
+from spraypath.core.clearance import footprint_radius_cells, square_clearance_cells
+from spraypath.core.control import clearance_field
+from spraypath.core.errors import FootprintBlocked, GoalFootprintBlocked, StartBlocked
+from spraypath.core.robot import RobotParams
+from spraypath.core.safety import PipelineParams, run_pipeline
+from spraypath.core.safety.bspline import polyline_clearance_m
+from spraypath.core.safety.profile import SafetyParams, default_endpoints, plan_with_profile, safety_model
 
 
 def brute_square_clearance(occ: np.ndarray) -> np.ndarray:
@@ -228,8 +228,8 @@ def test_rotated_frame_against_hand_computed_poses():
 
 
 def test_plan_and_track_json_are_in_the_rotated_map_frame(tmp_path):
-    from core.io import save_map
-    from studio.cli import main
+    from spraypath.core.io import save_map
+    from spraypath.studio.cli import main
 
     yaw = 0.7
     base = load_map("tunnel:7")
@@ -250,7 +250,7 @@ def test_plan_and_track_json_are_in_the_rotated_map_frame(tmp_path):
 
 # --------------------------------------------------------------------------- CLI parameters
 def test_cli_set_and_params_file_reach_the_stages(tmp_path, capsys):
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     pf = tmp_path / "p.yaml"
     pf.write_text("robot:\n  margin_m: 0.2\nqlearning:\n  episodes: 300\n")
@@ -274,7 +274,7 @@ def test_cli_set_and_params_file_reach_the_stages(tmp_path, capsys):
     (["--corner-cut"], "--corner-cut needs --safety paper"),
 ])
 def test_cli_bad_parameters_are_one_line_and_exit_2(capsys, argv, needle):
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     rc = main(["plan", "tunnel:7", *argv])
     err = capsys.readouterr().err
@@ -282,7 +282,7 @@ def test_cli_bad_parameters_are_one_line_and_exit_2(capsys, argv, needle):
 
 
 def test_cli_alias_bomb_params_file_is_refused(tmp_path, capsys):
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     pf = tmp_path / "bomb.yaml"
     pf.write_text('a: &a ["x","x"]\nb: &b [*a,*a]\nc: [*b,*b]\n')
@@ -291,7 +291,7 @@ def test_cli_alias_bomb_params_file_is_refused(tmp_path, capsys):
 
 
 def test_cli_warns_when_slam_grey_reads_as_free_and_flag_reads_it_unknown(ros_maps_dir, capsys, tmp_path):
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     depot = str(ros_maps_dir / "depot.yaml")
     assert main(["plan", depot, "--out", str(tmp_path / "a.json")]) == 0
@@ -304,7 +304,7 @@ def test_cli_warns_when_slam_grey_reads_as_free_and_flag_reads_it_unknown(ros_ma
 
 
 def test_cli_list_params_names_every_section(capsys):
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     assert main(["track", "tunnel:7", "--list-params"]) == 0
     out = capsys.readouterr().out
@@ -316,9 +316,9 @@ def test_cli_list_params_names_every_section(capsys):
 def test_cli_list_params_and_set_read_the_field_metadata(capsys):
     """--list-params prints each field's unit, range and source from core.params metadata; --set
     parses by the field's kind (a pair as 'low,high') and the dataclass's validator judges it."""
-    from core.params import param_specs
-    from studio.cli import main
-    from studio.commands._params import _classes
+    from spraypath.core.params import param_specs
+    from spraypath.studio.cli import main
+    from spraypath.studio.commands._params import _classes
 
     assert main(["track", "tunnel:7", "--list-params"]) == 0
     out = capsys.readouterr().out
@@ -340,7 +340,7 @@ def test_node_clearance_equals_the_edt_at_the_nodes(h, w, p, seed):
     """Both searches (square rings; the annulus the exact square field allows) give scipy's EDT."""
     from scipy import ndimage
 
-    from core.clearance import node_clearance_cells, square_clearance_cells
+    from spraypath.core.clearance import node_clearance_cells, square_clearance_cells
 
     rng = np.random.default_rng(seed)
     occ = rng.random((h, w)) < p
@@ -357,7 +357,7 @@ def test_node_clearance_annulus_equals_the_edt_on_slam_maps(ros_maps_dir, name):
     equals scipy's EDT."""
     from scipy import ndimage
 
-    from core.clearance import node_clearance_cells
+    from spraypath.core.clearance import node_clearance_cells
 
     g = load_map(ros_maps_dir / name).resolve_unknown()
     occ = g.occupancy
@@ -373,7 +373,7 @@ def test_track_default_endpoints_are_joined_for_the_tracker(ros_maps_dir, tmp_pa
     """A SLAM map without start/goal: ``track`` picks them where its own planner (the map inflated
     by radius + the DWA's safety margin) joins them, and the robot gets there. (It used to pick
     them with the plan command's footprint, which on tb3_sandbox the tracker could not join.)"""
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     out = tmp_path / "t.json"
     assert main(["track", str(ros_maps_dir / name), "--out", str(out)]) == 0

@@ -6,11 +6,11 @@ import csv
 
 import pytest
 
-from core.experiments.robustness import (CONDITIONS, RobustTask, available_maps, build_robust_tasks, nav2_start_goal,
+from spraypath.core.experiments.robustness import (CONDITIONS, RobustTask, available_maps, build_robust_tasks, nav2_start_goal,
                                          resolve_map, run_robust_task)
-from core.experiments.robustness_report import RobustRunInfo, summarise_robustness, write_robustness_report
-from core.experiments.sweep import comparable, run_sweep
-from studio.cli import main
+from spraypath.core.experiments.robustness_report import RobustRunInfo, summarise_robustness, write_robustness_report
+from spraypath.core.experiments.sweep import comparable, run_sweep
+from spraypath.studio.cli import main
 
 
 def _tasks():

@@ -21,10 +21,10 @@ pytest.importorskip("rosbags")
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
-from core.grid import GridMap  # noqa: E402
-from core.io import MapFormatError, load_map, load_ros_map  # noqa: E402
-from core.io import rosbag as rb  # noqa: E402
-from studio.cli import main  # noqa: E402
+from spraypath.core.grid import GridMap  # noqa: E402
+from spraypath.core.io import MapFormatError, load_map, load_ros_map  # noqa: E402
+from spraypath.core.io import rosbag as rb  # noqa: E402
+from spraypath.studio.cli import main  # noqa: E402
 
 HUMBLE = get_typestore(Stores.ROS2_HUMBLE)
 T = HUMBLE.types
@@ -312,8 +312,8 @@ def test_plan_out_bag_messages(tmp_path, capsys):
 
 
 def test_plan_bag_on_a_yawed_map_is_in_the_map_frame(tmp_path):
-    from core.export_bag import write_plan_bag
-    from core.planners import plan
+    from spraypath.core.export_bag import write_plan_bag
+    from spraypath.core.planners import plan
 
     g0 = load_map("random:30:0.1:4:0.5")
     g = GridMap(g0.occupancy, resolution=0.5, origin=(4.0, -1.0), yaw_rad=0.6)
@@ -335,7 +335,7 @@ def test_track_bag_on_a_yawed_map_is_in_the_map_frame(tmp_path):
     yawed: every position, heading and marker comes out in the map frame by ROS's definition."""
     from types import SimpleNamespace
 
-    from core.export_bag import write_track_bag
+    from spraypath.core.export_bag import write_track_bag
 
     yaw, origin, res = 0.9, (3.0, -2.0), 0.5
     g = GridMap(np.zeros((20, 30), bool), resolution=res, origin=origin, yaw_rad=yaw)
@@ -559,7 +559,7 @@ def _zip_dir(d: Path) -> bytes:
 
 
 def test_studio_upload_accepts_bags_with_a_topic_pick(tmp_path, two_topic_bag):
-    from studio.mapfiles import UploadCollector
+    from spraypath.studio.mapfiles import UploadCollector
 
     one = write_raw_bag(tmp_path / "one", [("/map", "nav_msgs/msg/OccupancyGrid", raw_grid_msg([100, 0, -1, 0], 2, 2), 10**9)])
     two = write_raw_bag(tmp_path / "two", [("/map", "nav_msgs/msg/OccupancyGrid", raw_grid_msg([100, 0], 2, 1), 10**9),
@@ -605,9 +605,9 @@ def _unzip_bag(tmp_path: Path, name: str, data: bytes) -> Path:
 
 
 def test_studio_exports_the_plan_as_a_bag(tmp_path):
-    from studio.panels.export import export_file
-    from studio.plan_service import PlanRequest, run_plan
-    from studio.session import MapState, Session, default_endpoints
+    from spraypath.studio.panels.export import export_file
+    from spraypath.studio.plan_service import PlanRequest, run_plan
+    from spraypath.studio.session import MapState, Session, default_endpoints
 
     occ = np.zeros((16, 24), bool)
     occ[0:12, 10] = True
@@ -634,8 +634,8 @@ def test_studio_exports_the_plan_as_a_bag(tmp_path):
 
 @pytest.mark.slow
 def test_studio_exports_a_dwa_run_as_a_bag(tmp_path):
-    from studio.bagfiles import run_bag_file
-    from studio.anim.runs import compute
+    from spraypath.studio.bagfiles import run_bag_file
+    from spraypath.studio.anim.runs import compute
 
     g = load_map("tunnel:7")
     run = compute("astar", g, g.meta["start"], g.meta["goal"])
@@ -682,10 +682,10 @@ def test_spray_out_bag_stations_and_coverage(tmp_path, capsys):
     (_, cv), = msgs["/spray/coverage"]
     (m,) = cv.markers
     assert len(m.points) == len(m.colors) > 0
-    from core.export_bag import QUALITY_RGBA
+    from spraypath.core.export_bag import QUALITY_RGBA
 
-    from core.export_bag import write_spray_bag
-    from core.spray import spray_coverage, spray_plan
+    from spraypath.core.export_bag import write_spray_bag
+    from spraypath.core.spray import spray_coverage, spray_plan
 
     # one point per element at its target, coloured by its quality: a coverage computed here on a
     # path through the roadway, written on a yawed copy of the map

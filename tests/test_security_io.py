@@ -23,11 +23,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.io import MapFormatError, MapTooLarge, cell_limit, load_map
-from core.io import atomic as atomic_mod
-from core.io.limits import DEFAULT_MAX_CELLS
-from core.io.yamlsafe import YAMLRefused, load_yaml
-from studio.cli import main
+from spraypath.core.io import MapFormatError, MapTooLarge, cell_limit, load_map
+from spraypath.core.io import atomic as atomic_mod
+from spraypath.core.io.limits import DEFAULT_MAX_CELLS
+from spraypath.core.io.yamlsafe import YAMLRefused, load_yaml
+from spraypath.studio.cli import main
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -122,7 +122,7 @@ def no_temp_files(folder: Path) -> bool:
 # ========================================================================= 5. one cell cap
 def test_default_cap_admits_a_5000_square_map_and_not_one_cell_more():
     assert DEFAULT_MAX_CELLS == 25_000_000
-    from core.io.limits import check_cells
+    from spraypath.core.io.limits import check_cells
 
     check_cells(5000, 5000, what="x")
     with pytest.raises(MapTooLarge, match="5001 x 5000 = 25,005,000 cells is more than the cap of 25,000,000"):
@@ -270,7 +270,7 @@ def test_random_spec_of_100000_cells_a_side_is_refused_before_allocating(capsys)
 
 
 def test_experiment_with_size_100000_is_refused_before_the_sweep(capsys, tmp_path, monkeypatch):
-    import core.experiments
+    import spraypath.core.experiments
 
     def no_sweep(*a, **k):
         raise AssertionError("the sweep ran")
@@ -295,7 +295,7 @@ def test_max_cells_option_lowers_and_raises_the_cap_on_the_command_line(capsys, 
     rc, _, err = run(capsys, "convert", f, tmp_path / "a.npz", "--max-cells", "lots")
     assert rc == 2 and "--max-cells" in one_line(err)
     # the cap applies for the command only
-    from core.io.limits import max_cells
+    from spraypath.core.io.limits import max_cells
 
     assert max_cells() == DEFAULT_MAX_CELLS
 
@@ -311,7 +311,7 @@ def test_max_cells_option_raises_the_cap_above_the_default_for_a_generator(capsy
 
 
 def test_max_cells_option_is_on_every_command_that_loads_a_map():
-    from studio.cli import build_parser
+    from spraypath.studio.cli import build_parser
 
     parser = build_parser()
     for cmd, extra in (("plan", ["m"]), ("track", ["m"]), ("spray", ["m"]), ("convert", ["a", "b"]), ("generate", ["s", "--out", "o"]),
@@ -327,7 +327,7 @@ def test_alias_bomb_yaml_map_is_refused_by_convert_without_hanging_or_a_zero_byt
     old = tmp_path / "out.npz"
     old.write_bytes(b"previous output")
     # A subprocess with a timeout, so a regression fails instead of hanging the suite.
-    proc = subprocess.run([sys.executable, "-m", "studio.cli", "convert", str(y), str(old)], cwd=REPO,
+    proc = subprocess.run([sys.executable, "-m", "spraypath.studio.cli", "convert", str(y), str(old)], cwd=REPO,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2, proc.stderr
     line = one_line(proc.stderr)
@@ -342,7 +342,7 @@ def test_alias_in_a_required_map_key_is_refused_before_it_reaches_an_error_messa
 
 
 def test_merge_key_alias_is_refused():
-    from core.io.yamlsafe import YAMLAliasRefused
+    from spraypath.core.io.yamlsafe import YAMLAliasRefused
 
     with pytest.raises(YAMLAliasRefused, match="aliases"):
         load_yaml("base: &b {a: 1}\nother:\n  <<: *b\n")
@@ -368,14 +368,14 @@ def test_oversized_yaml_map_file_is_refused_before_it_is_read(tmp_path):
 
 
 def test_alias_bomb_in_a_nav_msgs_path_yaml_is_refused():
-    from core.export import read_path_ros_yaml
+    from spraypath.core.export import read_path_ros_yaml
 
     with pytest.raises(YAMLRefused, match="aliases"):
         read_path_ros_yaml("p: &p [{pose: {position: {x: 1, y: 2}}}]\nposes: *p\n")
 
 
 def test_alias_bomb_yaml_uploaded_to_the_studio_is_refused_by_name(tmp_path):
-    from studio.mapfiles import UploadCollector
+    from spraypath.studio.mapfiles import UploadCollector
 
     up = UploadCollector()
     try:
@@ -389,7 +389,7 @@ def test_alias_bomb_yaml_uploaded_to_the_studio_is_refused_by_name(tmp_path):
 
 # ================================================================= 8. last-resort handler
 def test_unexpected_exception_is_one_line_with_a_debug_hint_and_exit_1(capsys, monkeypatch):
-    import core.io
+    import spraypath.core.io
 
     def broken(*a, **k):
         raise RuntimeError("an internal bug\nwith a second line")
@@ -403,7 +403,7 @@ def test_unexpected_exception_is_one_line_with_a_debug_hint_and_exit_1(capsys, m
 
 
 def test_debug_option_prints_the_traceback_of_an_unexpected_exception(capsys, monkeypatch):
-    import core.io
+    import spraypath.core.io
 
     def broken(*a, **k):
         raise RuntimeError("an internal bug")
@@ -414,7 +414,7 @@ def test_debug_option_prints_the_traceback_of_an_unexpected_exception(capsys, mo
 
 
 def test_out_of_memory_during_a_command_is_one_line_not_a_traceback(capsys, monkeypatch):
-    import core.io
+    import spraypath.core.io
 
     def oom(*a, **k):
         raise MemoryError()
@@ -618,7 +618,7 @@ def test_yaml_integers_stay_integers_with_the_float_resolver():
 
 
 def test_experiment_out_under_a_file_fails_before_the_sweep_runs(capsys, tmp_path, monkeypatch):
-    import core.experiments
+    import spraypath.core.experiments
 
     def no_sweep(*a, **k):
         raise AssertionError("the sweep ran")
@@ -631,7 +631,7 @@ def test_experiment_out_under_a_file_fails_before_the_sweep_runs(capsys, tmp_pat
 
 
 def test_robustness_experiment_out_under_a_file_fails_before_the_sweep_runs(capsys, tmp_path, monkeypatch):
-    import core.experiments.sweep
+    import spraypath.core.experiments.sweep
 
     def no_sweep(*a, **k):
         raise AssertionError("the sweep ran")
@@ -655,7 +655,7 @@ def test_spray_out_on_a_full_disk_keeps_the_previous_json(tmp_path, monkeypatch,
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
 def test_experiment_out_in_a_read_only_folder_fails_before_the_sweep_runs(capsys, tmp_path, monkeypatch):
-    import core.experiments
+    import spraypath.core.experiments
 
     monkeypatch.setattr(core.experiments, "run_sweep", lambda *a, **k: (_ for _ in ()).throw(AssertionError("ran")))
     ro = tmp_path / "ro"

@@ -21,12 +21,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from core.io import load_map
-from studio.app import STORAGE_KEY, StudioApp
-from studio.mapfiles import IMAGE_REF_REFUSED, UploadCollector, map_npz_bytes
-from studio.session import MapState, Session, new_secret, session_id_from_secret
-from studio.testing import FakeClient, wait_for
-from studio.workspace import Workspace
+from spraypath.core.io import load_map
+from spraypath.studio.app import STORAGE_KEY, StudioApp
+from spraypath.studio.mapfiles import IMAGE_REF_REFUSED, UploadCollector, map_npz_bytes
+from spraypath.studio.session import MapState, Session, new_secret, session_id_from_secret
+from spraypath.studio.testing import FakeClient, wait_for
+from spraypath.studio.workspace import Workspace
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -210,7 +210,7 @@ def test_cross_site_websocket_and_dns_rebinding_are_refused(app):
 def test_wildcard_bind_accepts_its_own_addresses_but_not_other_origins_or_rebound_names():
     from websockets.datastructures import Headers
 
-    from studio.guard import ConnectionGate
+    from spraypath.studio.guard import ConnectionGate
 
     g = ConnectionGate("0.0.0.0", token="x" * 20, extra_hosts=("studio.example.org",))
     g.port = 8080
@@ -241,14 +241,14 @@ def test_access_token_is_required_when_given_and_generated_off_loopback(tmp_path
     with pytest.raises(ValueError, match="--token"):
         StudioApp("random:12:0.1:1", port=0, workspace=tmp_path, token="short")
     # off loopback: a token is generated, the URL carries it, and the CLI warns loudly
-    from studio.commands import studio as cmd
+    from spraypath.studio.commands import studio as cmd
 
     seen = {}
 
     class FakeApp:
         def __init__(self, map_spec, **kw):
             seen.update(kw)
-            from studio.guard import is_loopback_host, new_token
+            from spraypath.studio.guard import is_loopback_host, new_token
 
             self.token = kw["token"] or (None if is_loopback_host(kw["host"]) else new_token())
             self.initial_grid, self.workspace, self.port_note = load_map("random:5:0.0:1"), None, ""
@@ -257,10 +257,10 @@ def test_access_token_is_required_when_given_and_generated_off_loopback(tmp_path
         def stop(self):
             seen["stopped"] = True
 
-    monkeypatch.setattr("studio.app.StudioApp", FakeApp)
+    monkeypatch.setattr("spraypath.studio.app.StudioApp", FakeApp)
     monkeypatch.setattr(cmd, "_warm_in_background", lambda: None)
     monkeypatch.setattr(cmd.time, "sleep", lambda s: (_ for _ in ()).throw(KeyboardInterrupt()))
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     assert main(["studio", "--host", "10.1.2.3"]) == 0
     out, err = capsys.readouterr()
@@ -394,7 +394,7 @@ def test_oversized_stalled_and_bomb_uploads_are_refused_with_a_notice(app):
 
 # ---------------------------------------------------------------------------------------------- 10
 def _session(grid_spec="random:20:0.1:3", sid=None):
-    from studio.session import default_endpoints
+    from spraypath.studio.session import default_endpoints
 
     g = load_map(grid_spec)
     st, gl = default_endpoints(g)
@@ -410,7 +410,7 @@ def test_crash_between_map_and_manifest_never_pairs_new_map_with_old_state(tmp_p
     free = [(x, y) for y in range(20) for x in range(20) if not s.grid.occupancy[y, x] and (x, y) not in (s.start, s.goal)]
     s.toggle(free[0])
     s.set_start(free[1])
-    import studio.workspace as wsmod
+    import spraypath.studio.workspace as wsmod
 
     real = os.replace
 
@@ -460,7 +460,7 @@ def test_a_hanging_session_save_does_not_stop_the_other_sessions(tmp_path, monke
 def test_sigterm_right_after_an_edit_flushes_it_like_ctrl_c(tmp_path):
     env = dict(os.environ, SPRAYPATH_STUDIO_INITIAL_PLAN="0", PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "studio", "studio", "random:300:0.0:1", "--port", "0", "--workspace", str(tmp_path)],
+        [sys.executable, "-m", "spraypath.studio", "studio", "random:300:0.0:1", "--port", "0", "--workspace", str(tmp_path)],
         cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = proc.stdout.readline()
@@ -554,8 +554,8 @@ def _fds(pid):
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_planner_child_holds_no_listening_socket_and_dies_with_the_studio(app, tmp_path):
-    from studio.plan_service import PlanRequest, start_child
-    from studio.testing import sleeping_plan
+    from spraypath.studio.plan_service import PlanRequest, start_child
+    from spraypath.studio.testing import sleeping_plan
 
     g = load_map("random:10:0.0:1")
     proc, conn = start_child(PlanRequest("adaptive", g, (0, 0), (9, 9), 30.0), target=sleeping_plan)
@@ -603,7 +603,7 @@ def test_planner_child_holds_no_listening_socket_and_dies_with_the_studio(app, t
 
 # ---------------------------------------------------------------------------------------------- 13
 def test_unbindable_address_fails_fast_in_one_line_and_only_a_taken_port_moves_on(tmp_path, capsys):
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     # 192.0.2.1 (TEST-NET-1) is no address of this machine: bind fails at once, nothing is sent
     assert main(["studio", "random:10:0.1:1", "--host", "192.0.2.1", "--port", "0", "--workspace", str(tmp_path)]) == 2
@@ -669,8 +669,8 @@ def test_real_browser_needs_the_token_and_a_share_link_opens_a_copy(tmp_path):
 def test_a_restore_racing_a_save_never_sets_the_workspace_aside(tmp_path, monkeypatch):
     """A load that read state.json just before a save committed a new map file (and deleted the
     old one) must read again, not call the workspace broken and set it aside."""
-    import studio.workspace as wsmod
-    from core.io import save_map
+    import spraypath.studio.workspace as wsmod
+    from spraypath.core.io import save_map
 
     ws = wsmod.Workspace(tmp_path)
     sid = session_id_from_secret(new_secret())

@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core import GridMap
-from core.safety import UnsafeSegment, find_unsafe_segments
+from spraypath.core import GridMap
+from spraypath.core.safety import UnsafeSegment, find_unsafe_segments
 
 
 def _grid(w: int, h: int, obstacles, resolution: float = 1.0) -> GridMap:

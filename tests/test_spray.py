@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from core.grid import GridMap
-from core.spray import (SprayParams, coverage_from_poses, poses_along, rib_cells, spray_coverage, spray_plan,
+from spraypath.core.grid import GridMap
+from spraypath.core.spray import (SprayParams, coverage_from_poses, poses_along, rib_cells, spray_coverage, spray_plan,
                         standoff_pass)
-from core.spray import _kernel
+from spraypath.core.spray import _kernel
 
 
 # ----------------------------------------------------------------------------- independent oracles
@@ -169,7 +169,7 @@ def test_coverage_never_falls_when_reach_grows(tunnel7_path):
 
 @pytest.fixture(scope="module")
 def tunnel7_path():
-    from core import load_map, run_pipeline
+    from spraypath.core import load_map, run_pipeline
 
     g = load_map("tunnel:7")
     pr = run_pipeline(g, g.meta["start"], g.meta["goal"])
@@ -288,8 +288,8 @@ def test_poses_follow_the_path():
 
 
 def test_ros_map_coverage_runs_at_5cm(ros_maps_dir):
-    from core import load_map
-    from core.planners import plan
+    from spraypath.core import load_map
+    from spraypath.core.planners import plan
 
     yamls = sorted(ros_maps_dir.rglob("*.yaml"))
     if not yamls:
@@ -310,7 +310,7 @@ def test_ros_map_coverage_runs_at_5cm(ros_maps_dir):
 
 
 def test_timeline_sprays_every_station_target_once_and_ends_at_the_plan_time(tunnel7_path):
-    from core.spray import spray_timeline
+    from spraypath.core.spray import spray_timeline
 
     g, path = tunnel7_path
     cov = spray_coverage(g, path)
@@ -331,7 +331,7 @@ def test_timeline_sprays_every_station_target_once_and_ends_at_the_plan_time(tun
 
 
 def test_origin_yaw_changes_only_the_output_frame():
-    from core.spray import spray_report
+    from spraypath.core.spray import spray_report
 
     occ = corridor(width_cells=10).occupancy
     g0 = GridMap(occ, resolution=0.1, origin=(2.0, -1.0))

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from studio.cli import main
+from spraypath.studio.cli import main
 
 KEYS = {"coverage", "area_coverage", "wall_length_m", "covered_length_m", "uncovered", "stations", "time_s", "params"}
 STATION_KEYS = {"x_m", "y_m", "yaw_rad", "targets", "spray_s"}

@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from core.io import save_map
+from spraypath.core.io import save_map
 from tests._anim_maps import small_tunnel
 
 
@@ -27,8 +27,8 @@ def _wait(cond, timeout_s=60.0):
 
 @pytest.fixture(scope="module")
 def studio(tmp_path_factory):
-    from studio.app import StudioApp
-    from studio.testing import FakeClient
+    from spraypath.studio.app import StudioApp
+    from spraypath.studio.testing import FakeClient
 
     path = tmp_path_factory.mktemp("spray") / "small.npz"
     save_map(small_tunnel(), str(path))
@@ -52,7 +52,7 @@ def _compute(panel):
 
 
 def test_coverage_is_drawn_on_the_walls_in_quality_colours(studio):
-    from studio.panels.spray import FAIR_RGB, GOOD_RGB, MISS_RGB
+    from spraypath.studio.panels.spray import FAIR_RGB, GOOD_RGB, MISS_RGB
 
     _app, _client, s = studio
     p = s.extras["spray"]
@@ -82,7 +82,7 @@ def test_coverage_is_drawn_on_the_walls_in_quality_colours(studio):
 
 
 def test_animation_fills_the_covered_surface_over_time(studio):
-    from studio.panels.spray import GOOD_RGB, PENDING_RGB
+    from spraypath.studio.panels.spray import GOOD_RGB, PENDING_RGB
 
     _app, _client, s = studio
     p = s.extras["spray"]

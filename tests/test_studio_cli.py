@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from studio.cli import main
+from spraypath.studio.cli import main
 
 
 @pytest.mark.parametrize(
@@ -30,7 +30,7 @@ def test_unwritable_workspace_is_a_user_error(capsys, tmp_path):
 
 
 def test_defaults_bind_localhost_and_open_the_bundled_map():
-    from studio.cli import build_parser
+    from spraypath.studio.cli import build_parser
 
     args = build_parser().parse_args(["studio"])
     assert args.host == "127.0.0.1" and args.port == 8080 and args.map is None

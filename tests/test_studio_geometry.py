@@ -9,10 +9,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.grid import GridMap
-from studio.scene.geometry import CameraModel, matrix_to_quat, quat_to_matrix, brush_cells, line_cells, ray_floor_point, ray_to_cell, rect_select_cells
-from studio.scene.meshing import chunk_size_for, greedy_boxes, robot_parts, unit_box
-from studio.scene.camera import _look_rotation, camera_pose_for
+from spraypath.core.grid import GridMap
+from spraypath.studio.scene.geometry import CameraModel, matrix_to_quat, quat_to_matrix, brush_cells, line_cells, ray_floor_point, ray_to_cell, rect_select_cells
+from spraypath.studio.scene.meshing import chunk_size_for, greedy_boxes, robot_parts, unit_box
+from spraypath.studio.scene.camera import _look_rotation, camera_pose_for
 
 
 def _grid(w=20, h=10, res=0.5, origin=(-3.0, 2.0), walls=()):

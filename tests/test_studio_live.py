@@ -9,12 +9,12 @@ import time
 import numpy as np
 import pytest
 
-from core.io import load_map
-from studio.app import StudioApp
-from studio.live import LiveDrag, drag_cell
-from studio.scene.layers import SceneLayer
-from studio.session import MapState, Session
-from studio.testing import FakeClient, RecordingScene, wait_for
+from spraypath.core.io import load_map
+from spraypath.studio.app import StudioApp
+from spraypath.studio.live import LiveDrag, drag_cell
+from spraypath.studio.scene.layers import SceneLayer
+from spraypath.studio.session import MapState, Session
+from spraypath.studio.testing import FakeClient, RecordingScene, wait_for
 
 MAP = "random:40x30:0.12:7:2"
 """2 m cells: the default robot (0.4 m) fits through every free cell, a wall cell is refused."""
@@ -174,7 +174,7 @@ def test_drag_cell_is_the_floor_under_the_pointer():
 
 def test_stale_requests_are_dropped_not_queued(monkeypatch):
     """A planner slower than the pointer: only the newest cell waits; the others are dropped."""
-    import studio.plan_service as planning
+    import spraypath.studio.plan_service as planning
 
     g = load_map(MAP)
     free = [(int(x), int(y)) for y, x in np.argwhere(~g.occupancy)]

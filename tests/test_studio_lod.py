@@ -7,11 +7,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from core.io import load_map
-from studio.scene.lod import CameraView, LodParams, cell_pixels, choose_blocks, chunk_costs, chunk_rgba
-from studio.scene.layers import SceneLayer
-from studio.session import MapState, Session
-from studio.testing import RecordingScene
+from spraypath.core.io import load_map
+from spraypath.studio.scene.lod import CameraView, LodParams, cell_pixels, choose_blocks, chunk_costs, chunk_rgba
+from spraypath.studio.scene.layers import SceneLayer
+from spraypath.studio.session import MapState, Session
+from spraypath.studio.testing import RecordingScene
 
 BIG = "random:800:0.1:5"
 """64 000 obstacle cells in 64-cell chunks: over the default block budget (50 000)."""
@@ -189,8 +189,8 @@ def test_a_tab_whose_camera_comes_close_gets_blocks_there(tmp_path):
     """The wiring: a tab's camera messages reach the LOD choice (studio.live.CameraLod)."""
     import time
 
-    from studio.app import StudioApp
-    from studio.testing import FakeClient
+    from spraypath.studio.app import StudioApp
+    from spraypath.studio.testing import FakeClient
 
     app = StudioApp(BIG, port=0, workspace=tmp_path, verbose=False, session_lookup_timeout_s=1.0, plan_on_connect=False)
     c = FakeClient(app.port)
@@ -220,7 +220,7 @@ def test_a_click_over_a_flat_chunk_picks_the_floor_cell_under_it():
     the floor, not the first wall it would cross at full block height."""
     from types import SimpleNamespace
 
-    from studio.app import StudioApp
+    from spraypath.studio.app import StudioApp
 
     sess, scene, layer = _layer(BIG)
     g = sess.grid

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-import core
-from studio.plan_service import PlanRequest, run_plan
+from spraypath import core
+from spraypath.studio.plan_service import PlanRequest, run_plan
 
 
 def test_drawn_repairs_are_all_on_the_final_path():
     # tunnel:7 needs several repair rounds; a route replaced by a later round must not be drawn.
     g = core.load_map("tunnel:7")
-    from core.safety.profile import SafetyParams
+    from spraypath.core.safety.profile import SafetyParams
 
     # the paper profile: its cell thresholds leave stretches that later rounds re-plan
     out = run_plan(PlanRequest("pipeline", g, tuple(g.meta["start"]), tuple(g.meta["goal"]),

@@ -14,16 +14,16 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from core.errors import FootprintBlocked
-from core.export import read_path_csv, read_path_json, read_path_ros_yaml
-from core.grid import GridMap
-from core.robot import RobotParams
-from core.safety.profile import SafetyParams, safety_model
-from studio.plan_service import PlanRequest, metrics_rows, run_plan
-from studio.scene.camera import camera_pose_for, known_box_m
-from studio.scene.layers import SceneLayer, footprint_rgba
-from studio.session import MapState, Session, default_endpoints
-from studio.testing import RecordingScene
+from spraypath.core.errors import FootprintBlocked
+from spraypath.core.export import read_path_csv, read_path_json, read_path_ros_yaml
+from spraypath.core.grid import GridMap
+from spraypath.core.robot import RobotParams
+from spraypath.core.safety.profile import SafetyParams, safety_model
+from spraypath.studio.plan_service import PlanRequest, metrics_rows, run_plan
+from spraypath.studio.scene.camera import camera_pose_for, known_box_m
+from spraypath.studio.scene.layers import SceneLayer, footprint_rgba
+from spraypath.studio.session import MapState, Session, default_endpoints
+from spraypath.studio.testing import RecordingScene
 
 R = RobotParams()  # radius 0.4 m, margin 0.1 m
 
@@ -169,7 +169,7 @@ def test_every_studio_plan_uses_the_robot_profile_by_default():
 
 
 def test_session_requests_carry_its_robot_and_the_robot_section_replans():
-    from studio.panels import plan as plan_panel
+    from spraypath.studio.panels import plan as plan_panel
 
     g = room()
     sess = session_for(g, (10, 20), (50, 20))
@@ -210,8 +210,8 @@ def test_session_requests_carry_its_robot_and_the_robot_section_replans():
 
 
 def test_robot_settings_survive_a_workspace_round_trip(tmp_path):
-    from studio.app import _restore_params
-    from studio.workspace import Workspace
+    from spraypath.studio.app import _restore_params
+    from spraypath.studio.workspace import Workspace
 
     g = room(unknown_block=((40, 55), (5, 35)), yaw=0.4)
     sess = session_for(g, (10, 20), (35, 20))
@@ -410,8 +410,8 @@ def test_metrics_table_puts_the_safety_figures_in_metres_first():
 def test_map_warnings_are_shown_on_load(tmp_path):
     from PIL import Image
 
-    from core.io import load_map
-    from studio.panels import map as map_panel
+    from spraypath.core.io import load_map
+    from spraypath.studio.panels import map as map_panel
 
     # a SLAM map whose free_thresh reads the unknown grey 205 as free
     px = np.full((40, 60), 205, np.uint8)
@@ -438,7 +438,7 @@ def test_map_warnings_are_shown_on_load(tmp_path):
 
 # ------------------------------------------------------------------ (h) the map frame
 def test_exports_and_metrics_are_in_the_map_frame_with_yaw():
-    from studio.panels.export import WHICH, export_file
+    from spraypath.studio.panels.export import WHICH, export_file
 
     yaw = 0.5
     g = room(door=(16, 25), yaw=yaw, origin=(2.0, 3.0))
@@ -467,7 +467,7 @@ def test_exports_and_metrics_are_in_the_map_frame_with_yaw():
 
 # ------------------------------------------------------------------ defaults for maps without start/goal
 def test_default_endpoints_stay_in_known_space_where_the_robot_fits(ros_maps_dir):
-    from core.io import load_map
+    from spraypath.core.io import load_map
 
     g = load_map(ros_maps_dir / "tb3_sandbox.yaml")
     assert g.unknown_fraction > 0.5

@@ -9,9 +9,9 @@ import time
 import numpy as np
 import pytest
 
-from core.io import save_map
-from studio.anim.frames import DwaFrames
-from studio.anim.runs import CONDITION_LABELS, condition_key, condition_pair, tracking_run
+from spraypath.core.io import save_map
+from spraypath.studio.anim.frames import DwaFrames
+from spraypath.studio.anim.runs import CONDITION_LABELS, condition_key, condition_pair, tracking_run
 from tests._anim_maps import small_tunnel
 
 
@@ -26,8 +26,8 @@ def _wait(cond, timeout_s=60.0):
 
 @pytest.fixture(scope="module")
 def studio(tmp_path_factory):
-    from studio.app import StudioApp
-    from studio.testing import FakeClient
+    from spraypath.studio.app import StudioApp
+    from spraypath.studio.testing import FakeClient
 
     path = tmp_path_factory.mktemp("rob") / "small.npz"
     save_map(small_tunnel(), str(path))

@@ -10,10 +10,10 @@ import time
 import numpy as np
 import pytest
 
-from core.io import load_map
-from studio.app import STORAGE_KEY, StudioApp
-from studio.session import session_id_from_secret
-from studio.testing import FakeClient, wait_for
+from spraypath.core.io import load_map
+from spraypath.studio.app import STORAGE_KEY, StudioApp
+from spraypath.studio.session import session_id_from_secret
+from spraypath.studio.testing import FakeClient, wait_for
 
 
 
@@ -117,7 +117,7 @@ def test_two_tabs_are_isolated_and_reload_restores(app, tmp_path):
 def test_rect_select_and_modifier_click_paint(app):
     c, s = connect(app)
     try:
-        from studio.scene.geometry import CameraModel
+        from spraypath.studio.scene.geometry import CameraModel
 
         cam = CameraModel.from_viser(s.client.camera)
         g = s.grid
@@ -175,7 +175,7 @@ def test_bad_upload_notifies_and_keeps_the_map(app):
         wait_for(lambda: "NotificationShowMessage" in c.types_since(mark))
         assert s.grid is before
         good = load_map("random:12:0.1:2")
-        from studio.mapfiles import map_npz_bytes
+        from spraypath.studio.mapfiles import map_npz_bytes
 
         name, data = map_npz_bytes(good)
         c.upload(up._impl.uuid, name, data)
@@ -185,7 +185,7 @@ def test_bad_upload_notifies_and_keeps_the_map(app):
 
 
 def test_export_buttons_send_downloads(app):
-    from core.robot import RobotParams
+    from spraypath.core.robot import RobotParams
 
     c, s = connect(app)
     try:
@@ -268,7 +268,7 @@ def test_every_map_plan_and_view_control_works(app):
         pp.planner.value = label
         wait_for(lambda: plans and plans[-1].planner == "traditional")
         form = pp.forms["AStarParams"][1]
-        from core.planners import AStarParams
+        from spraypath.core.planners import AStarParams
 
         assert form.value() == AStarParams()
         adaptive_label = next(o for o in pp.planner.options if o.startswith("Adaptive"))
@@ -337,8 +337,8 @@ def test_server_restart_restores_the_tab_and_explicit_map_wins(tmp_path):
 
 def test_open_a_bag_with_a_topic_pick_and_export_bags(app, tmp_path):
     pytest.importorskip("rosbags")
-    from core.grid import GridMap
-    from core.io import rosbag as rb
+    from spraypath.core.grid import GridMap
+    from spraypath.core.io import rosbag as rb
 
     a = GridMap(np.zeros((14, 22), bool), resolution=0.5, origin=(0.0, 0.0))
     b = a.with_obstacles([(5, y) for y in range(0, 10)])

@@ -11,14 +11,14 @@ import time
 import numpy as np
 import pytest
 
-from core.export import read_path_csv, read_path_json, read_path_ros_yaml
-from core.grid import GridMap
-from core.io import MapFormatError, load_map, save_map
-from studio.mapfiles import UploadCollector, map_npz_bytes, map_zip_bytes, safe_stem
-from studio.params_gui import ParamsForm, field_docs, param_fields, unit_of
-from studio.plan_service import PlanRequest, PlanWorker, metrics_rows, planner_choices, run_plan
-from studio.session import MapState, PlacedObstacle, Session, default_endpoints
-from studio.workspace import Workspace
+from spraypath.core.export import read_path_csv, read_path_json, read_path_ros_yaml
+from spraypath.core.grid import GridMap
+from spraypath.core.io import MapFormatError, load_map, save_map
+from spraypath.studio.mapfiles import UploadCollector, map_npz_bytes, map_zip_bytes, safe_stem
+from spraypath.studio.params_gui import ParamsForm, field_docs, param_fields, unit_of
+from spraypath.studio.plan_service import PlanRequest, PlanWorker, metrics_rows, planner_choices, run_plan
+from spraypath.studio.session import MapState, PlacedObstacle, Session, default_endpoints
+from spraypath.studio.workspace import Workspace
 
 
 def small_grid(w=24, h=16, walls=tuple((10, y) for y in range(0, 12))):
@@ -133,7 +133,7 @@ def test_run_plan_every_planner_and_metrics_rows():
 
 
 def test_pipeline_outcome_has_every_stage_layer():
-    from core.robot import RobotParams
+    from spraypath.core.robot import RobotParams
 
     g = load_map("tunnel:7")
     # robot profile (the default): a 0.3 m margin makes the A* path's tight stretches unsafe
@@ -152,7 +152,7 @@ class FakeSession(Session):
 
 
 def test_worker_replans_on_edit_and_newest_wins():
-    from core.robot import RobotParams
+    from spraypath.core.robot import RobotParams
 
     s = make_session()
     s.set_robot(RobotParams(radius_m=0.1))  # small enough for the one-cell (0.5 m) gap below
@@ -188,7 +188,7 @@ def test_worker_cancel_drops_the_result():
     s.on("plan_status", lambda status, **kw: statuses.append(status))
     plans = []
     s.on("plan", lambda outcome: plans.append(outcome))
-    import studio.plan_service as planning
+    import spraypath.studio.plan_service as planning
 
     real = planning.run_plan
 
@@ -278,7 +278,7 @@ def test_params_forms_follow_the_dataclasses():
         gui = FakeGui()
         form = ParamsForm(gui, cls)
         assert form.value() == cls()  # the GUI starts at the paper's defaults
-    from core.planners import AdaptiveAStarParams
+    from spraypath.core.planners import AdaptiveAStarParams
 
     gui = FakeGui()
     form = ParamsForm(gui, AdaptiveAStarParams)
@@ -296,7 +296,7 @@ def test_params_forms_follow_the_dataclasses():
 
 
 def test_pipeline_params_form_has_every_stage():
-    import core.safety.pipeline as pl
+    import spraypath.core.safety.pipeline as pl
 
     gui = FakeGui()
     form = ParamsForm(gui, pl.PipelineParams, choices={"mode": pl.MODES})
@@ -340,7 +340,7 @@ def test_upload_every_format_and_reject_bad_files(tmp_path, movingai_dir):
 
 
 def test_exports_parse_back_in_map_frame_metres():
-    from studio.panels.export import export_file
+    from spraypath.studio.panels.export import export_file
 
     s = make_session()
     with pytest.raises(ValueError, match="Plan"):
@@ -393,9 +393,9 @@ def test_workspace_round_trip_and_restore(tmp_path):
 def test_params_forms_take_range_and_hint_from_the_field_metadata():
     """Number inputs get min/max from each field's range; the hover text carries unit, range and
     source; a pair field edits as 'low, high' (core.params metadata, no source parsing)."""
-    from core.control import ScenarioParams
-    from core.params import param_specs
-    from core.safety import QLearningParams
+    from spraypath.core.control import ScenarioParams
+    from spraypath.core.params import param_specs
+    from spraypath.core.safety import QLearningParams
 
     gui = FakeGui()
     form = ParamsForm(gui, QLearningParams)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from core.control import (
+from spraypath.core.control import (
     DwaParams,
     MovingObstacle,
     RobotParams,
@@ -23,13 +23,13 @@ from core.control import (
     run_tracking,
     simulate,
 )
-from core.clearance import clearance_field
-from core.control.dwa import RecoveryParams
-from core.control.path import TrackPath
-from core.control.scenario import cspace_grid, make_replanner
-from core.control.simulate import EVENT_KINDS
-from core.grid import GridMap
-from core.io import load_map, load_movingai_scen
+from spraypath.core.clearance import clearance_field
+from spraypath.core.control.dwa import RecoveryParams
+from spraypath.core.control.path import TrackPath
+from spraypath.core.control.scenario import cspace_grid, make_replanner
+from spraypath.core.control.simulate import EVENT_KINDS
+from spraypath.core.grid import GridMap
+from spraypath.core.io import load_map, load_movingai_scen
 
 R = RobotParams()
 
@@ -139,7 +139,7 @@ def test_dry_run_stops_past_the_latest_crossing_and_times_the_mover_as_a_full_on
     a dry run to the goal would have timed."""
     from dataclasses import replace
 
-    from core.control.scenario import timed_scenario
+    from spraypath.core.control.scenario import timed_scenario
 
     g = load_map("tunnel:7")
     pp = plan_for_tracking(g, g.meta["start"], g.meta["goal"])
@@ -214,7 +214,7 @@ def test_scenario_is_deterministic_and_placed_relative_to_the_path():
             assert np.hypot(*(centres - end).T).min() > R.radius_m + p.endpoint_clearance_m
         # never makes the goal unreachable for the robot's footprint
         true_cs = cspace_grid(sc.world.true_grid, R.radius_m + DwaParams().safety_margin_m)
-        from core.planners import plan
+        from spraypath.core.planners import plan
 
         start = tuple(int(v) for v in g.world_to_cell(pp.path_m[0]))
         goal = tuple(int(v) for v in g.world_to_cell(pp.path_m[-1]))
@@ -421,7 +421,7 @@ def test_simulate_bad_arguments():
 
 
 def test_cli_track(tmp_path, capsys):
-    from studio.cli import main
+    from spraypath.studio.cli import main
 
     out = tmp_path / "run.json"
     code = main(["track", "random:30:0.1:1", "--seed", "1", "--out", str(out)])
@@ -430,7 +430,7 @@ def test_cli_track(tmp_path, capsys):
     d = json.loads(out.read_text())
     assert d["metrics"]["success"] and d["trajectory"]["rows"] and d["events"][-1]["kind"] == "goal"
     # a failed run: the goal is walled off
-    from core.io import save_map
+    from spraypath.core.io import save_map
 
     occ = np.zeros((10, 20), bool)
     occ[:, 10] = True
@@ -448,9 +448,9 @@ def test_core_tracking_run_is_the_paper_run_or_the_disturbed_one():
     """core.control.tracking_run: nominal = run_tracking (same plan, same trajectory); with a
     condition's disturbances the same plan and scenario, the pedestrians in the world, the note kept,
     and the run = robustness.run_condition's (one disturbed simulation, not a copy)."""
-    from core.control.scenario import run_tracking
-    from core.control.tracking_run import tracking_run, tracking_scenario
-    from core.experiments.robustness import condition_disturbances, dwa_params, run_condition
+    from spraypath.core.control.scenario import run_tracking
+    from spraypath.core.control.tracking_run import tracking_run, tracking_scenario
+    from spraypath.core.experiments.robustness import condition_disturbances, dwa_params, run_condition
     from tests._anim_maps import small_tunnel
 
     g = small_tunnel()

@@ -14,8 +14,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-import core
-from core.planners import AdaptiveAStarParams, AStarParams
+from spraypath import core
+from spraypath.core.planners import AdaptiveAStarParams, AStarParams
 
 
 def row(name: str, r: core.PlanResult) -> str:

@@ -22,7 +22,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from core.grid import GridMap
+from spraypath.core.grid import GridMap
 
 __all__ = ["CHOICES", "DESCRIPTIONS", "DEFAULT_KEYS", "CompareEntry", "Comparison", "TableRow", "run_entry", "run_comparison",
            "comparison_table", "table_html", "PALETTE"]
@@ -118,13 +118,13 @@ def run_entry(grid: GridMap, start, goal, key: str, *, planner_params: dict[str,
     ``pipeline_params``: a PipelineParams whose stages' parameters the modes use."""
     from dataclasses import replace
 
-    from core.planners import PLANNERS, planner_entry
+    from spraypath.core.planners import PLANNERS, planner_entry
 
     if key not in CHOICES:
         raise ValueError(f"unknown comparison entry {key!r}; one of {', '.join(CHOICES)}")
-    from core.api import Problem, plan
-    from core.robot import RobotParams
-    from core.safety.profile import SafetyParams
+    from spraypath.core.api import Problem, plan
+    from spraypath.core.robot import RobotParams
+    from spraypath.core.safety.profile import SafetyParams
 
     pp = planner_params or {}
     # the Plan tab's robot and safety profile (the robot profile by default) hold for every entry
@@ -133,13 +133,13 @@ def run_entry(grid: GridMap, start, goal, key: str, *, planner_params: dict[str,
     if key in PLANNERS:
         cls = planner_entry(key).params_cls
         p = pp.get(cls.__name__)
-        from core.safety import PipelineParams
+        from spraypath.core.safety import PipelineParams
 
         p = p if isinstance(p, cls) else cls()
         stages = PipelineParams(adaptive=p) if key == "adaptive" else PipelineParams(traditional=p)
         r = plan(Problem(grid, start, goal, planner=key, robot=robot, safety=safety, params=stages)).search
         return CompareEntry(key, CHOICES[key], r, np.asarray(r.path_m), None)
-    from core.safety import PipelineParams
+    from spraypath.core.safety import PipelineParams
 
     base = pipeline_params if isinstance(pipeline_params, PipelineParams) else pp.get("PipelineParams")
     base = base if isinstance(base, PipelineParams) else PipelineParams()
@@ -157,9 +157,9 @@ def _track_all(grid: GridMap, entries: list[CompareEntry], seed: int, check: Cal
     """Track every successful entry's path through one Sec 4.4 world placed on the first path."""
     from dataclasses import replace
 
-    from core.control.robot import RobotState
-    from core.control.scenario import make_replanner, timed_scenario
-    from core.control.simulate import simulate
+    from spraypath.core.control.robot import RobotState
+    from spraypath.core.control.scenario import make_replanner, timed_scenario
+    from spraypath.core.control.simulate import simulate
 
     ok = [e for e in entries if e.success and len(e.path_m) >= 2]
     if not ok:

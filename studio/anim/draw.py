@@ -19,8 +19,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from core.grid import GridMap
-from core.robot import RobotParams
+from spraypath.core.grid import GridMap
+from spraypath.core.robot import RobotParams
 
 from ..scene import overlays as ov
 from ..scene.meshing import cylinder_mesh, polyline_segments, visible_robot_radius_m, yaw_quat
@@ -263,7 +263,7 @@ _ARROW_DIRS = None
 def _action_dirs() -> np.ndarray:
     global _ARROW_DIRS
     if _ARROW_DIRS is None:
-        from core.safety.qlearning import ACTIONS
+        from spraypath.core.safety.qlearning import ACTIONS
 
         d = np.asarray(ACTIONS, dtype=np.float64)
         _ARROW_DIRS = d / np.hypot(d[:, 0], d[:, 1])[:, None]

@@ -17,16 +17,16 @@ import time
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
-from core.grid import GridMap
-from core.robot import RobotParams
-from core.safety.profile import SafetyParams
+from spraypath.core.grid import GridMap
+from spraypath.core.robot import RobotParams
+from spraypath.core.safety.profile import SafetyParams
 
 __all__ = ["AnimationRun", "KINDS", "compute", "pipeline_params", "tracking_run", "call_in_process",
            "CONDITION_LABELS", "condition_key", "condition_pair"]
 
 
 def _conditions() -> dict[str, str]:
-    from core.experiments.robustness import CONDITIONS
+    from spraypath.core.experiments.robustness import CONDITIONS
 
     return {k: f"{k}: {c.description}" for k, c in CONDITIONS.items()}
 
@@ -78,7 +78,7 @@ def pipeline_params(params: Any = None, *, mode: str = "full") -> Any:
     """``params`` (a PipelineParams or None) with the given mode (the Q-learning stage must run)."""
     from dataclasses import replace
 
-    from core.safety import PipelineParams
+    from spraypath.core.safety import PipelineParams
 
     p = params if isinstance(params, PipelineParams) else PipelineParams()
     return p if p.mode == mode else replace(p, mode=mode)
@@ -87,7 +87,7 @@ def pipeline_params(params: Any = None, *, mode: str = "full") -> Any:
 def _disturbances(condition: str, variant: str, seed: int) -> dict[str, Any]:
     """Keyword arguments of :func:`core.control.tracking_run.tracking_run` for a condition and a
     DWA variant (``core.experiments.robustness``): its disturbances, DWA and note."""
-    from core.experiments.robustness import condition_disturbances, dwa_params
+    from spraypath.core.experiments.robustness import condition_disturbances, dwa_params
 
     return dict(disturbances=condition_disturbances(condition, int(seed)), dwa=dwa_params(variant, condition),
                 note=f"disturbance: {CONDITION_LABELS[condition]}" if condition != "nominal" else "")
@@ -99,8 +99,8 @@ def condition_pair(grid: GridMap, start, goal, *, seed: int = 0, conditions: Seq
     """The same plan and seeded world tracked under each of ``conditions`` (for the comparison
     view), for the tab's ``robot``: a tuple of ``TrackingRun`` (without a plan: one failed run per
     condition)."""
-    from core.control.scenario import TrackingRun
-    from core.control.tracking_run import disturbed_run, tracking_scenario
+    from spraypath.core.control.scenario import TrackingRun
+    from spraypath.core.control.tracking_run import disturbed_run, tracking_scenario
 
     keys = [condition_key(c) for c in conditions]
     s = grid.check_free_cell(start, name="start")
@@ -125,7 +125,7 @@ def tracking_run(grid: GridMap, start: tuple[int, int], goal: tuple[int, int], *
     ``variant`` named as the studio's dropdowns name them: "nominal" with "baseline" is the paper's
     Sec 4.4 scenario from ``seed`` (or the placed obstacles), anything else adds that condition's
     disturbances (``core.experiments.robustness``)."""
-    from core.api import track
+    from spraypath.core.api import track
 
     condition = condition_key(condition)
     extra = _disturbances(condition, variant, seed) if condition != "nominal" or variant != "baseline" else {}
@@ -161,9 +161,9 @@ def compute(kind: str, grid: GridMap, start: tuple[int, int], goal: tuple[int, i
         if plan_result is not None:
             out["plan"] = plan_result
         else:
-            from core.api import Problem, plan
-            from core.planners import PLANNERS
-            from core.safety import PipelineParams
+            from spraypath.core.api import Problem, plan
+            from spraypath.core.planners import PLANNERS
+            from spraypath.core.safety import PipelineParams
 
             say(0.1, f"Searching ({planner} A*)")
             name = planner if planner in PLANNERS else "adaptive"
@@ -172,7 +172,7 @@ def compute(kind: str, grid: GridMap, start: tuple[int, int], goal: tuple[int, i
             out["plan"] = plan(Problem(grid, s, g, planner=name, robot=robot or RobotParams(),
                                        safety=safety or SafetyParams(), params=stages)).search
     if kind in ("qlearning", "bspline", "method"):
-        from core.api import Problem, plan
+        from spraypath.core.api import Problem, plan
 
         say(0.05, "Planning: adaptive A*, unsafe segments, Q-learning, B-spline")
         pp = pipeline_params(pipeline, mode="full")

@@ -34,6 +34,6 @@ def check_bag_out(args: argparse.Namespace):
     """The validated ``--out-bag`` path (before any work is done), or None."""
     if not getattr(args, "out_bag", None):
         return None
-    from core.io.rosbag import check_bag_target
+    from spraypath.core.io.rosbag import check_bag_target
 
     return check_bag_target(args.out_bag, storage=args.bag_format)

@@ -36,11 +36,11 @@ SECTION_HELP = {
 
 
 def _classes() -> dict[str, type]:
-    from core.control import DwaParams, ScenarioParams, SimParams
-    from core.planners import AdaptiveAStarParams, AStarParams
-    from core.robot import RobotParams
-    from core.safety import BSplineParams, PipelineParams, QLearningParams
-    from core.safety.profile import SafetyParams
+    from spraypath.core.control import DwaParams, ScenarioParams, SimParams
+    from spraypath.core.planners import AdaptiveAStarParams, AStarParams
+    from spraypath.core.robot import RobotParams
+    from spraypath.core.safety import BSplineParams, PipelineParams, QLearningParams
+    from spraypath.core.safety.profile import SafetyParams
 
     return {
         "robot": RobotParams, "safety": SafetyParams, "astar": AStarParams, "adaptive": AdaptiveAStarParams,
@@ -84,7 +84,7 @@ def add_param_options(p: argparse.ArgumentParser, command: str) -> None:
 def list_params(command: str) -> str:
     """Every section and field with its default, unit, range and source (the field's metadata) and
     the first sentence of its doc."""
-    from studio.params_gui import param_fields
+    from spraypath.studio.params_gui import param_fields
 
     classes = _classes()
     lines = []
@@ -129,7 +129,7 @@ def _parse_value(sec: str, spec, text: Any) -> Any:
         except ValueError:
             raise ValueError(f"--set {name} must be a number or none, got {text!r}") from None
     if spec.kind == "pair":
-        from studio.params_gui import parse_pair
+        from spraypath.studio.params_gui import parse_pair
 
         return parse_pair(t, f"--set {name}")
     if spec.kind == "choice":
@@ -141,7 +141,7 @@ def _parse_value(sec: str, spec, text: Any) -> Any:
 
 
 def _read_params_file(path: str) -> dict[str, dict[str, Any]]:
-    from core.io.yamlsafe import load_yaml as _load_yaml
+    from spraypath.core.io.yamlsafe import load_yaml as _load_yaml
 
     p = Path(path)
     try:
@@ -159,7 +159,7 @@ def _read_params_file(path: str) -> dict[str, dict[str, Any]]:
 def params_from_args(args: argparse.Namespace, command: str) -> dict[str, Any]:
     """The params objects a command runs with, one per section, from ``--params``, ``--set`` and
     the short options; ValueError (one line) for a bad section, field or value."""
-    from studio.params_gui import param_fields
+    from spraypath.studio.params_gui import param_fields
 
     classes = _classes()
     allowed = sections_for(command)
@@ -223,7 +223,7 @@ def load_map_for_cli(args: argparse.Namespace, command: str):
     """Load ``args.map`` with ``--unknown-value``; print each loader warning once as one line."""
     import warnings
 
-    from core.io import load_map
+    from spraypath.core.io import load_map
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -241,7 +241,7 @@ def load_map_for_cli(args: argparse.Namespace, command: str):
 def endpoints_for_cli(grid, start_text: str | None, goal_text: str | None, *, robot, parse_cell) -> tuple[tuple[int, int], tuple[int, int], str]:
     """Start and goal cells: the options, else the map's own, else :func:`default_endpoints`
     (a long geodesic through the largest free region the footprint fits); and a note saying which."""
-    from core.safety.profile import default_endpoints
+    from spraypath.core.safety.profile import default_endpoints
 
     s = parse_cell(start_text, "start") if start_text is not None else grid.meta.get("start")
     g = parse_cell(goal_text, "goal") if goal_text is not None else grid.meta.get("goal")
@@ -258,7 +258,7 @@ def check_endpoints_for_cli(grid, start, goal, *, safety, robot) -> None:
     """Check start and goal as the planners will (on the map, free, known, room for the footprint)
     before any kernel is compiled or any work is done, so a bad cell fails at once with the named
     :class:`~core.errors.PlanningError`."""
-    from core.safety.profile import safety_model
+    from spraypath.core.safety.profile import safety_model
 
     model = safety_model(grid, safety=safety, robot=robot)
     on = grid if safety.unknown == "obstacle" else model.map_grid

@@ -29,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
     import sys
     import warnings
 
-    from core.io import describe_map, load_map, save_map
+    from spraypath.core.io import describe_map, load_map, save_map
 
     with warnings.catch_warnings(record=True) as caught:  # a loader warning is one line, as in plan/track
         warnings.simplefilter("always")

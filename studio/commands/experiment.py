@@ -175,14 +175,14 @@ def run(args: argparse.Namespace) -> int:
     densities = parse_densities(args.densities)
     workers = parse_workers(args.workers)
     grid = parse_params(args.param)
-    from core.planners.adaptive_astar import EQ7_MODES, AdaptiveAStarParams
+    from spraypath.core.planners.adaptive_astar import EQ7_MODES, AdaptiveAStarParams
 
     eq7 = args.eq7 if args.eq7 is not None else AdaptiveAStarParams().eq7
     if eq7 not in EQ7_MODES:
         raise ValueError(f"--eq7 {args.eq7!r}: choose one of {', '.join(EQ7_MODES)}")
 
-    from core.experiments import EXPERIMENTS, RunInfo, build_tasks, run_sweep, write_report
-    from core.experiments.runners import validate_task
+    from spraypath.core.experiments import EXPERIMENTS, RunInfo, build_tasks, run_sweep, write_report
+    from spraypath.core.experiments.runners import validate_task
 
     d = EXPERIMENTS[args.experiment]
     tasks = []
@@ -195,9 +195,9 @@ def run(args: argparse.Namespace) -> int:
         tasks += ts
     out = args.out or os.path.join("spraypath-results", args.experiment)
     executor = f"on Dask ({args.scheduler})" if args.scheduler else (f"on {workers} processes" if workers > 1 else "serially")
-    from core.io.limits import check_cells
+    from spraypath.core.io.limits import check_cells
 
-    from studio.commands._common import check_out_dir
+    from spraypath.studio.commands._common import check_out_dir
 
     for t in tasks:  # every map the sweep would generate, against the cell cap, before it runs
         check_cells(t.size, t.size, what=f"--sizes {t.size}", limit=None)

@@ -24,7 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _parse_overrides(items: list[str]) -> dict:
     import dataclasses
 
-    from core.generators import TunnelParams
+    from spraypath.core.generators import TunnelParams
 
     fields = {f.name: f for f in dataclasses.fields(TunnelParams)}
     out: dict = {}
@@ -50,7 +50,7 @@ def _parse_overrides(items: list[str]) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from core.io import describe_map, load_map, save_map
+    from spraypath.core.io import describe_map, load_map, save_map
 
     spec = args.spec.strip()
     kind = spec.split(":", 1)[0].lower()
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     if args.overrides:
         if kind != "tunnel":
             raise ValueError("--set applies to tunnel:SEED specs only")
-        from core.io.dispatch import load_tunnel_spec
+        from spraypath.core.io.dispatch import load_tunnel_spec
 
         grid = load_tunnel_spec(spec, **_parse_overrides(args.overrides))
     else:

@@ -20,7 +20,7 @@ class _PlannerNames:
     parser (``spraypath --help``, every other command) does not import the planners."""
 
     def __iter__(self):
-        from core.planners import planner_names
+        from spraypath.core.planners import planner_names
 
         return iter(planner_names())
 
@@ -77,7 +77,7 @@ def problem_from_sections(grid, start, goal, sec: dict, *, planner: str, corner_
     ``--params``, ``--robot-radius``, ...): the same problem the Python API and the studio build."""
     import dataclasses
 
-    from core.api import Problem
+    from spraypath.core.api import Problem
 
     adaptive, astar = sec["adaptive"], sec["astar"]
     if corner_cut:
@@ -94,7 +94,7 @@ def problem_from_sections(grid, start, goal, sec: dict, *, planner: str, corner_
 def _run_planner(grid, start, goal, args, sec: dict):
     """Plan through the front door (:func:`core.api.plan`); returns the result's JSON dict (metres in
     the map frame)."""
-    from core.api import plan
+    from spraypath.core.api import plan
 
     return plan(problem_from_sections(grid, start, goal, sec, planner=args.planner,
                                       corner_cut=args.corner_cut)).to_dict()
@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
     if note:
         print(note, file=sys.stderr)
     check_endpoints_for_cli(grid, start, goal, safety=sec["safety"], robot=sec["robot"])  # before any work
-    from core.warmup import warmup
+    from spraypath.core.warmup import warmup
 
     # Compile (fresh install) or cache-load the kernels first, so time_s is the search's own.
     t_warm = warmup("pipeline" if args.planner == "pipeline" else "planners")
@@ -145,8 +145,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"safety   {sec['safety'].profile} profile: robot radius {rb.radius_m:.2f} m + margin {rb.margin_m:.2f} m"
           if sec["safety"].profile == "robot" else "safety   paper profile (grid-cell definitions)")
     if args.out:
-        from core.export import document_to_json
-        from core.io.atomic import atomic_write_text
+        from spraypath.core.export import document_to_json
+        from spraypath.core.io.atomic import atomic_write_text
 
         atomic_write_text(args.out, document_to_json(data))  # a full disk keeps the previous file
     if not data["success"]:
@@ -163,8 +163,8 @@ def run(args: argparse.Namespace) -> int:
     if args.out:
         print(f"wrote    {args.out}")
     if out_bag is not None:
-        from core.export import followed_path_m
-        from core.export_bag import write_plan_bag
+        from spraypath.core.export import followed_path_m
+        from spraypath.core.export_bag import write_plan_bag
 
         counts = write_plan_bag(out_bag, grid, curve_m=followed_path_m(data), cells=data["cells"], curve_frame="map",
                                 storage=args.bag_format)

@@ -46,14 +46,14 @@ def _names(text: str | None, allowed, what: str, default, *, files: bool = False
 
 
 def run(args: argparse.Namespace) -> int:
-    from studio.commands.experiment import parse_seeds, parse_workers
+    from spraypath.studio.commands.experiment import parse_seeds, parse_workers
 
     import os
 
-    from core.experiments.robustness import (CONDITIONS, DEFAULT_MAPS, DEFAULT_SEEDS, DEFAULT_VARIANTS, MAPS,
+    from spraypath.core.experiments.robustness import (CONDITIONS, DEFAULT_MAPS, DEFAULT_SEEDS, DEFAULT_VARIANTS, MAPS,
                                              VARIANTS, available_maps, build_robust_tasks)
-    from core.experiments.robustness_report import RobustRunInfo, write_robustness_report
-    from core.experiments.sweep import run_sweep
+    from spraypath.core.experiments.robustness_report import RobustRunInfo, write_robustness_report
+    from spraypath.core.experiments.sweep import run_sweep
 
     for opt in ("sizes", "densities"):
         if getattr(args, opt, None):
@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--maps {','.join(maps)}: none of these maps is available here")
     tasks = build_robust_tasks(seeds=seeds, conditions=conditions, maps=usable, variants=variants,
                                use_pipeline=not args.no_pipeline)
-    from studio.commands._common import check_out_dir
+    from spraypath.studio.commands._common import check_out_dir
 
     out = check_out_dir(args.out or "spraypath-results/robustness")  # fail now, not after the sweep
     executor = f"on Dask ({args.scheduler})" if args.scheduler else (f"on {workers} processes" if workers > 1 else "serially")

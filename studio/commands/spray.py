@@ -70,7 +70,7 @@ def _pair(text: str | None, name: str) -> tuple[float, float] | None:
 
 def write_atomic(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically (:func:`core.io.atomic.atomic_write_text`)."""
-    from core.io.atomic import atomic_write_text
+    from spraypath.core.io.atomic import atomic_write_text
 
     atomic_write_text(path, text, newline="")
 
@@ -87,11 +87,11 @@ def _check_out(path: str | None, suffix: str, name: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
 
-    from core.spray import SprayParams, stations_csv
+    from spraypath.core.spray import SprayParams, stations_csv
 
     from ._params import endpoints_for_cli, list_params, load_map_for_cli, params_from_args
-    from core.export import document_to_json as to_json
-    from core.io.plan_file import read_plan_path
+    from spraypath.core.export import document_to_json as to_json
+    from spraypath.core.io.plan_file import read_plan_path
 
     from .plan import parse_cell
 
@@ -117,14 +117,14 @@ def run(args: argparse.Namespace) -> int:
     if args.plan and (args.start or args.goal):
         raise ValueError("give either --plan or --start/--goal, not both")
     grid = load_map_for_cli(args, "spray")
-    from core.warmup import warmup
+    from spraypath.core.warmup import warmup
 
     t_warm = warmup("pipeline")
     if t_warm > 3.0:
         print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
     robot = sec["robot"]
-    from core.api import spray
-    from core.errors import NoPath
+    from spraypath.core.api import spray
+    from spraypath.core.errors import NoPath
     from .plan import problem_from_sections
 
     if args.plan:
@@ -169,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
         write_atomic(args.csv, stations_csv(cov, plan))
         print(f"wrote     {args.csv}")
     if out_bag is not None:
-        from core.export_bag import write_spray_bag
+        from spraypath.core.export_bag import write_spray_bag
 
         counts = write_spray_bag(out_bag, grid, cov, plan, storage=args.bag_format)
         print(f"wrote     {out_bag} ({args.bag_format} bag: {', '.join(counts)})")

@@ -43,7 +43,7 @@ def _warm_in_background() -> None:
     import threading
 
     def job() -> None:
-        from core.warmup import warmup
+        from spraypath.core.warmup import warmup
 
         try:
             took = warmup()
@@ -61,8 +61,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--port must be in [0, 65535], got {args.port}")
     import signal
 
-    from studio.app import StudioApp
-    from studio.guard import is_loopback_host
+    from spraypath.studio.app import StudioApp
+    from spraypath.studio.guard import is_loopback_host
 
     app = StudioApp(args.map, host=args.host, port=args.port, workspace=args.workspace, autosave=not args.no_autosave,
                     token=args.token, allowed_hosts=tuple(args.allow_host), map_options=map_source_kwargs(args))

@@ -80,15 +80,15 @@ def run(args: argparse.Namespace) -> int:
     if out is not None and out.suffix.lower() != ".json":
         raise ValueError(f"--out must name a .json file, got {args.out!r}")
 
-    from core.warmup import warmup
+    from spraypath.core.warmup import warmup
 
     t_warm = warmup("tracking")  # compile or cache-load the kernels before anything is timed
     if t_warm > 3.0:
         print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
-    from studio.commands._common import nonnegative_int
+    from spraypath.studio.commands._common import nonnegative_int
 
     nonnegative_int(args.seed, "--seed")
-    from core.api import Problem, track
+    from spraypath.core.api import Problem, track
 
     problem = Problem(grid, start, goal, robot=sec["robot"], safety=sec["safety"])
     trun = track(problem, seed=args.seed, use_pipeline=not args.no_pipeline, dwa=sec["dwa"], sim=sec["sim"],
@@ -112,13 +112,13 @@ def run(args: argparse.Namespace) -> int:
             f"stuck {m.stuck_events} / recovered {m.recovered_events}; DWA step {m.dwa_step_ms_median:.2f} ms median"
         )
     if out is not None:
-        from core.io.atomic import atomic_write_text
+        from spraypath.core.io.atomic import atomic_write_text
 
         out.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(out, json.dumps(trun.to_dict(fan=args.fan, grid=grid)))  # a full disk keeps the previous file
         print(f"wrote {out}")
     if out_bag is not None:
-        from core.export_bag import write_track_bag
+        from spraypath.core.export_bag import write_track_bag
 
         counts = write_track_bag(out_bag, grid, trun, storage=args.bag_format)
         print(f"wrote {out_bag} ({args.bag_format} bag: " + ", ".join(f"{t} {n}" for t, n in counts.items()) + ")")

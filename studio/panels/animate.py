@@ -266,7 +266,7 @@ class AnimatePanel:
             planner_params = s.params_for(choice.params_cls if choice else None)
             from dataclasses import replace as _replace
 
-            from core.safety import PipelineParams
+            from spraypath.core.safety import PipelineParams
 
             # the Plan tab's Robot section owns the footprint and the safety profile
             robot, safety = s.robot, s.safety

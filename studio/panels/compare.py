@@ -243,7 +243,7 @@ class ComparePanel:
 
     def show_conditions(self, grid: Any, runs: tuple[tuple[str, Any], ...]) -> None:
         """Draw both driven trajectories (and the pedestrians' tracks) and fill the measures table."""
-        from core.control.tracking_metrics import measure_run
+        from spraypath.core.control.tracking_metrics import measure_run
 
         with self.lock:
             for n in self.cond_nodes:

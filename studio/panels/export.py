@@ -40,7 +40,7 @@ def export_file(session: Any, kind: str, which: str = WHICH[0]) -> tuple[str, by
     """``(file name, bytes)`` of one export; ValueError (shown to the user) if there is nothing
     to export. ``kind``: ``csv``, ``json``, ``ros``, ``bag`` (zip), ``mcap``, ``metrics``, ``html``,
     ``viser``."""
-    from core.export import metrics_to_json, path_to_csv, path_to_json, path_to_ros_yaml
+    from spraypath.core.export import metrics_to_json, path_to_csv, path_to_json, path_to_ros_yaml
 
     out = session.plan
     stem = safe_stem(session.grid.name, "spraypath")

@@ -27,7 +27,7 @@ obstacle to move it. Plain drag elsewhere orbits, right drag pans, wheel zooms.
 
 
 def _load_spec(session: Any, spec: str, label: str) -> None:
-    from core.io import load_map
+    from spraypath.core.io import load_map
 
     client = session.client
     note = client.add_notification("Loading map", spec, loading=True, with_close_button=False) if client else None
@@ -227,7 +227,7 @@ def build(session: Any) -> MapHandles:
             _load_spec(session, spec, spec)
 
         gui.add_divider()
-        from core.io import list_presets
+        from spraypath.core.io import list_presets
 
         presets = list_presets()
         if presets:

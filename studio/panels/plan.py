@@ -46,7 +46,7 @@ def metrics_html(outcome: Any) -> str:
 
 def _mode_choices() -> dict[str, tuple]:
     """The pipeline's ``mode`` is a string naming one of its ablations: offer them as a dropdown."""
-    from core.safety.pipeline import MODES
+    from spraypath.core.safety.pipeline import MODES
 
     return {"mode": tuple(MODES)}
 
@@ -84,8 +84,8 @@ def _robot_section(session: Any, err: Any) -> dict[str, Any]:
     An edit re-plans (with re-plan on edit on); a bad value shows the core's message."""
     from dataclasses import replace
 
-    from core.robot import RobotParams
-    from core.safety.profile import SAFETY_PROFILES, UNKNOWN_POLICIES, SafetyParams
+    from spraypath.core.robot import RobotParams
+    from spraypath.core.safety.profile import SAFETY_PROFILES, UNKNOWN_POLICIES, SafetyParams
 
     gui = session.gui
     h: dict[str, Any] = {}

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from viser import Icon
 
-from core.robot import RobotParams
+from spraypath.core.robot import RobotParams
 
 from ..anim.player import BackgroundTask, Player, Ticker
 from ..anim.player import md_escape as _md
@@ -72,7 +72,7 @@ class SprayRun:
 def compute_spray(grid: Any, path_m: np.ndarray, params: Any, route: str, *, robot_radius_m: float = RobotParams().radius_m,
                   margin_m: float = RobotParams().margin_m) -> SprayRun:
     """The core's spray analysis of ``path_m`` on ``grid`` (off the event loop)."""
-    from core.spray import spray_coverage, spray_plan, spray_report, spray_timeline, standoff_pass, stations_csv
+    from spraypath.core.spray import spray_coverage, spray_plan, spray_report, spray_timeline, standoff_pass, stations_csv
 
     t0 = time.perf_counter()
     if route not in ROUTES:
@@ -220,7 +220,7 @@ class SprayPanel:
 
     # ------------------------------------------------------------------ GUI
     def _build(self) -> None:
-        from core.spray import SprayParams
+        from spraypath.core.spray import SprayParams
 
         d = SprayParams()
         gui = self.gui
@@ -291,7 +291,7 @@ class SprayPanel:
 
     def params(self) -> Any:
         """The SprayParams the tab's inputs ask for; ValueError (shown to the user) if invalid."""
-        from core.spray import SprayParams
+        from spraypath.core.spray import SprayParams
 
         h = self.h
 
@@ -342,7 +342,7 @@ class SprayPanel:
             s.set_view("wall_height_m", params.wall_height_m)
         if self.task is not None:
             self.task.cancel()
-        from core.robot import RobotParams
+        from spraypath.core.robot import RobotParams
 
         rp = s.params_for(RobotParams)  # the robot the user set in the Plan tab (its defaults if none)
         radius, margin = float(rp.radius_m), float(rp.margin_m)
@@ -419,7 +419,7 @@ class SprayPanel:
             x, y, yaw = cov.poses[0]
             self.nodes["robot"] = sc.add_frame(f"{ROOT}/robot", show_axes=False, position=(float(x), float(y), 0.0),
                                                wxyz=yaw_quat(float(yaw)), visible=False)
-            from core.robot import RobotParams
+            from spraypath.core.robot import RobotParams
 
             rr = float(self.session.params_for(RobotParams).radius_m)
             for name, v, f, rgb in robot_parts(rr):
@@ -460,7 +460,7 @@ class SprayPanel:
 
     @staticmethod
     def _pivots(poses: np.ndarray, p: Any) -> np.ndarray:
-        from core.spray import nozzle_points
+        from spraypath.core.spray import nozzle_points
 
         xy = nozzle_points(poses, p)
         return np.column_stack([xy, np.full(len(xy), p.boom_height_m)])
@@ -560,7 +560,7 @@ class SprayPanel:
             raise ValueError("nothing computed yet: press Compute first")
         stem = f"{safe_stem(run.grid.name, 'spraypath')}-spray-{run.route}"
         if kind == "json":
-            from core.export import document_to_json as to_json
+            from spraypath.core.export import document_to_json as to_json
 
             return f"{stem}.json", to_json(run.report).encode("utf-8")
         if kind == "csv":

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from core.grid import GridMap
+from spraypath.core.grid import GridMap
 
 __all__ = ["known_box_m", "auto_wall_height_m", "marker_size_m", "camera_pose_for", "frame_camera"]
 

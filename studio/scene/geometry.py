@@ -20,7 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
-from core.grid import GridMap
+from spraypath.core.grid import GridMap
 
 __all__ = [
     "CameraModel",

@@ -33,7 +33,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from core.grid import GridMap
+from spraypath.core.grid import GridMap
 
 from . import overlays as ov
 from .camera import auto_wall_height_m, marker_size_m

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.grid import GridMap
+from spraypath.core.grid import GridMap
 
 __all__ = [
     "CONNECTIVITY_COLOURS",

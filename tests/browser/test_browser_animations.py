@@ -42,8 +42,8 @@ def _wait(cond, timeout_s: float = 60.0, step_s: float = 0.1) -> bool:
 @pytest.fixture(scope="module")
 def studio(tmp_path_factory):
     _require_browser()
-    from core.io import save_map
-    from studio.app import StudioApp
+    from spraypath.core.io import save_map
+    from spraypath.studio.app import StudioApp
     from tests._anim_maps import small_tunnel
 
     path = tmp_path_factory.mktemp("anim_browser") / "roadway.npz"
@@ -71,7 +71,7 @@ def page(studio):
 
 @pytest.fixture(scope="module")
 def session(studio, page):
-    from core.safety.profile import SafetyParams
+    from spraypath.core.safety.profile import SafetyParams
 
     s = next(iter(studio.sessions.values()))
     # the paper profile (the Plan tab's Robot section): its cell thresholds give small_tunnel the
@@ -98,7 +98,7 @@ def _choose(page, current_prefix: str, option: str) -> None:
 
 
 def _compute_in_page(page, panel, option: str) -> None:
-    from studio.anim.runs import KINDS
+    from spraypath.studio.anim.runs import KINDS
 
     _choose(page, panel.h.kind.value[:12], option)
     assert _wait(lambda: panel.h.kind.value == option, 10)
@@ -108,7 +108,7 @@ def _compute_in_page(page, panel, option: str) -> None:
 
 
 def test_qlearning_animation_plays_in_the_page(page, session):
-    from studio.anim.frames import QLearningFrames
+    from spraypath.studio.anim.frames import QLearningFrames
 
     page.get_by_role("tab", name="Animate").click()
     panel = session.extras["animate"]
@@ -142,7 +142,7 @@ def test_qlearning_animation_plays_in_the_page(page, session):
 
 
 def test_dwa_animation_drives_the_robot_in_the_page(page, session, tmp_path):
-    from studio.anim.frames import DwaFrames
+    from spraypath.studio.anim.frames import DwaFrames
 
     panel = session.extras["animate"]
     page.get_by_role("tab", name="Animate").click()

@@ -12,7 +12,7 @@ import pytest
 
 from tests.browser.kit import ARGS, CHROMIUM
 from tests.browser.kit import require_browser as _require_browser
-from studio.testing import wait_for
+from spraypath.studio.testing import wait_for
 
 pytestmark = pytest.mark.browser
 MAP = "random:30x24:0.1:11:2"
@@ -42,8 +42,8 @@ def test_dragging_the_goal_moves_it_and_the_path_follows_during_the_drag(tmp_pat
     _require_browser()
     from playwright.sync_api import sync_playwright
 
-    from studio.app import StudioApp
-    from studio.scene.geometry import CameraModel
+    from spraypath.studio.app import StudioApp
+    from spraypath.studio.scene.geometry import CameraModel
 
     app = StudioApp(MAP, port=0, workspace=tmp_path, verbose=False, session_lookup_timeout_s=3.0)
     try:
@@ -82,7 +82,7 @@ def test_dragging_the_goal_moves_it_and_the_path_follows_during_the_drag(tmp_pat
                 (uv,), _ = cam.project(np.array([xyz], dtype=float))
                 return float(uv[0] * W), float(uv[1] * H)
 
-            from studio.scene.camera import marker_size_m
+            from spraypath.studio.scene.camera import marker_size_m
 
             m = marker_size_m(g)
             gx, gy = g.cell_to_world(goal0)

@@ -50,7 +50,7 @@ def studio(tmp_path_factory):
     env = dict(os.environ, PYTHONPATH=str(REPO), PYTHONUNBUFFERED="1")
     env.pop("SPRAYPATH_STUDIO_INITIAL_PLAN", None)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "studio", "studio", str(mp), "--port", "0", "--workspace", str(ws)],
+        [sys.executable, "-m", "spraypath.studio", "studio", str(mp), "--port", "0", "--workspace", str(ws)],
         cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )
     url, lines = None, []
@@ -110,7 +110,7 @@ def _toggle(page, ws: Path, label: str, key: str, value: bool) -> None:
 def test_unknown_layer_and_footprint_ribbon_render(studio):
     from playwright.sync_api import sync_playwright
 
-    from studio.scene.layers import UNKNOWN_RGBA
+    from spraypath.studio.scene.layers import UNKNOWN_RGBA
 
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS, headless=True)

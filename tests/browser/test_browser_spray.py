@@ -21,8 +21,8 @@ pytestmark = pytest.mark.browser
 @pytest.fixture(scope="module")
 def studio(tmp_path_factory):
     _require_browser()
-    from core.io import save_map
-    from studio.app import StudioApp
+    from spraypath.core.io import save_map
+    from spraypath.studio.app import StudioApp
     from tests._anim_maps import small_tunnel
 
     path = tmp_path_factory.mktemp("spray_browser") / "roadway.npz"

@@ -39,7 +39,7 @@ def studio(tmp_path_factory):
     ws = tmp_path_factory.mktemp("workspace")
     env = dict(os.environ, SPRAYPATH_STUDIO_INITIAL_PLAN="0", PYTHONPATH=str(REPO), PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "studio", "studio", MAP, "--port", "0", "--workspace", str(ws)],
+        [sys.executable, "-m", "spraypath.studio", "studio", MAP, "--port", "0", "--workspace", str(ws)],
         cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )
     url = None
@@ -141,9 +141,9 @@ def test_plan_draws_a_path(page, studio):
 
 
 def test_click_on_a_cell_toggles_it_on_the_server(page, studio):
-    from core.io import load_map
-    from studio.scene.geometry import CameraModel, matrix_to_quat, ray_to_cell
-    from studio.scene.camera import _look_rotation, auto_wall_height_m, camera_pose_for
+    from spraypath.core.io import load_map
+    from spraypath.studio.scene.geometry import CameraModel, matrix_to_quat, ray_to_cell
+    from spraypath.studio.scene.camera import _look_rotation, auto_wall_height_m, camera_pose_for
 
     grid = load_map(MAP)
     before = _state(studio["ws"])
@@ -166,7 +166,7 @@ def test_click_on_a_cell_toggles_it_on_the_server(page, studio):
     after = _state(studio["ws"], pred=lambda s: s["obstacle_cells"] == before["obstacle_cells"] + 1)
     # re-plan on edit: a new plan follows the toggle
     _state(studio["ws"], pred=lambda s: s.get("plan") and s["plan"]["count"] > before["plan"]["count"])
-    from core.io import load_map as _lm
+    from spraypath.core.io import load_map as _lm
 
     sdir = next(studio["ws"].glob("*/state.json")).parent
     saved = _lm(sdir / json.loads((sdir / "state.json").read_text())["map_file"])
@@ -175,7 +175,7 @@ def test_click_on_a_cell_toggles_it_on_the_server(page, studio):
 
 
 def test_export_download_arrives_and_parses(page, studio):
-    from core.export import read_path_csv, read_path_ros_yaml
+    from spraypath.core.export import read_path_csv, read_path_ros_yaml
 
     st = _state(studio["ws"], pred=lambda s: s.get("plan") and s["plan"]["success"])
     page.get_by_role("tab", name="Export").click()
