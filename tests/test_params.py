@@ -12,7 +12,10 @@ import numpy as np
 import pytest
 
 from core.control import DwaParams, RecoveryParams, ScenarioParams, SimParams
-from core.control.disturbances import Actuation, Disturbances, Pedestrians, PoseNoise, RangeSensing
+from core.control.disturbances import Actuation, Disturbances, Pedestrians, PoseNoise, RangeSensing, SmallObstacles
+from core.control.estimation import EkfParams
+from core.control.safety_filter import SafetyFilterParams
+from core.control.strategies import ReplanAdvice
 from core.control.tracking_metrics import OscillationParams
 from core.generators import TunnelParams
 from core.params import ParamSpec, check_number, param_specs, validate_params
@@ -26,7 +29,8 @@ CORE = Path(__file__).resolve().parent.parent / "core"
 
 CLASSES = [RobotParams, QLearningParams, SafetyParams, PipelineParams, BSplineParams, SprayParams, OscillationParams,
            SimParams, ScenarioParams, DwaParams, RecoveryParams, TunnelParams, AStarParams, AdaptiveAStarParams,
-           PoseNoise, Actuation, RangeSensing, Pedestrians, Disturbances]
+           PoseNoise, Actuation, RangeSensing, Pedestrians, Disturbances, SmallObstacles, SafetyFilterParams, EkfParams,
+           ReplanAdvice]
 
 
 def _params_classes_in_core() -> set[str]:

@@ -4,8 +4,10 @@ simulation loop, and the paper's Section 4.4 scenario.
 
 One concern per module: :mod:`.robot`, :mod:`.path` (the tracked polyline), :mod:`.dwa` (window,
 rollouts, one step), :mod:`.tracker` (following a path with stuck recovery), :mod:`.world`, :mod:`.simulate`,
-:mod:`.scenario`, :mod:`.disturbances` (pose noise, delay, slip, sensing noise, pedestrians) and
-:mod:`.tracking_metrics` (path-following error, oscillation).
+:mod:`.scenario`, :mod:`.disturbances` (pose noise, delay, slip, sensing noise, pedestrians, small
+obstacles), :mod:`.safety_filter` (the DWA command's worst-case check), :mod:`.estimation` (an EKF),
+:mod:`.strategies` (beta and the heuristic weight for re-plans) and :mod:`.tracking_metrics`
+(path-following error, oscillation).
 """
 
 from .disturbances import Actuation as Actuation

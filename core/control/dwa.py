@@ -19,7 +19,13 @@ In the order of a control step (:func:`dwa_step`):
    can reach in a straight line, :func:`visible_target`), clearance over the horizon, speed below
    the desired speed (which falls near the goal so the robot stops there), and the distance from
    the rollout's end to the path. The cheapest admissible pair wins.
-4. **No silent sticking** (:class:`core.control.tracker.DwaTracker`; its :class:`RecoveryParams`
+4. **Safety filter** (``safety_filter``, on by default; :mod:`core.control.safety_filter`). The
+   admissible samples are checked in cost order: the first whose backup manoeuvre (one period,
+   then braking at the limit) keeps radius + margin from every sensed obstacle under the
+   worst-case bounds of delay, slip and pose error (``filter_*`` fields), movers grown by their
+   worst-case motion, wins; with none the robot brakes at its limit. ``w_speed_change`` adds a
+   cost on turn-direction reversals (Sec 4.6.2's speed-change penalty).
+5. **No silent sticking** (:class:`core.control.tracker.DwaTracker`; its :class:`RecoveryParams`
    are here). Progress is the arc length of the robot's projection on the path; less than
    ``stuck_progress_m`` over ``stuck_window_s`` is "stuck".
    Recovery is tried in stages (:data:`RECOVERY_STAGES`): escape along a free straight line toward

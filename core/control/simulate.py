@@ -10,9 +10,11 @@ Each control period ``dt_s`` (DwaParams):
    recovery stage; a "replan" recovery calls the planner.
 3. **Move.** The robot follows the commanded (v, omega) exactly (closed-form arc) while the movers
    move; both are checked in ``substeps`` sub-steps against the *true* world: static clearance with
-   the exact ``GridMap.clearance_at`` of the true map, movers disc to disc. A collision ends the
-   run, as do reaching the goal (within ``goal_tolerance_m``), giving up after repeated stuck
-   recoveries, and the timeout.
+   the exact ``GridMap.clearance_at`` of the true map (and the small obstacles' discs), movers disc
+   to disc. Each contact is classified at its first instant (:data:`CONTACT_CLASSES`): the robot
+   drove into a static obstacle or a mover (at fault: it ends the run), or a mover struck it while
+   it stood or braked at its limit (recorded; the run goes on). Reaching the goal (within
+   ``goal_tolerance_m``), giving up after repeated stuck recoveries and the timeout end it too.
 
 **Disturbances** (:mod:`core.control.disturbances`, optional): the DWA then decides from an
 estimated pose, sees the movers and the unknown cells through its noisy sensor, and its commands

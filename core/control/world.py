@@ -12,7 +12,12 @@
   back and forth or in a loop ("waypoints"), or wander like pedestrians: bounce motion whose speed
   and heading are redrawn at random times from the mover's own seed ("wander", Sec 4.6.2). The
   robot knows a mover's position and velocity while
-  the mover's disc is within ``sensor_range_m``; it predicts it at constant velocity.
+  the mover's disc is within ``sensor_range_m``; it predicts it at constant velocity. A mover
+  yields to the robot (waits) as the world says (``movers_yield``) unless its own ``yields`` says
+  otherwise (the robustness sweep's pedestrians do not yield).
+* **Small obstacles**: static discs no grid holds (``small_obstacles``, Sec 4.6.2's < 10 cm),
+  seen only within ``small_detect_m``; true static obstacles for contacts
+  (:meth:`World.true_static_clearance`).
 
 :class:`World` is the frozen description; :class:`WorldState` is the mutable state the simulator
 steps. Everything is deterministic.

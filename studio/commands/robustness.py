@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     import os
 
     from core.experiments.robustness import (CONDITIONS, DEFAULT_MAPS, DEFAULT_SEEDS, DEFAULT_VARIANTS, MAPS,
-                                             VARIANTS, available_maps, build_robust_tasks)
+                                             VARIANTS, available_maps, build_robust_tasks, map_label)
     from core.experiments.robustness_report import RobustRunInfo, write_robustness_report
     from core.experiments.sweep import run_sweep
 
@@ -85,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
     info = RobustRunInfo(
         command="spraypath " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["experiment"]
         else "spraypath experiment robustness",
-        wall_s=wall, executor=executor, n_tasks=len(tasks), seeds=tuple(seeds), maps=usable, notes=notes,
+        wall_s=wall, executor=executor, n_tasks=len(tasks), seeds=tuple(seeds),
+        maps=tuple(map_label(m) for m in usable), notes=notes,
         load=f"1-minute load average {load0:.2f} at the start, {load1:.2f} at the end, on {os.cpu_count()} cores",
     )
     paths, console = write_robustness_report(out, records, info, plots=not args.no_plots)
