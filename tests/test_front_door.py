@@ -219,10 +219,12 @@ def test_track_under_disturbances_defaults_to_every_strategy_with_the_disturbanc
     d = default["dwa"]
     assert d.safety_filter and d.latency_steps == 2 and d.w_speed_change > 0
     assert d.filter.pose_error_m == pytest.approx(need.pose_error_m) and need.pose_error_m > 0.15  # 3.44 x 5 cm
-    assert d.filter.blind_range_m == pytest.approx(1.0) and d.filter.yaw_error_rad == pytest.approx(0.06)
+    assert d.filter.blind_range_m == pytest.approx(need.blind_range_m) and 0.5 < need.blind_range_m < 1.0
+    assert d.filter.yaw_error_rad == pytest.approx(0.06)
     assert default["advice"].beta and default["advice"].low_confidence and default["estimator"] is not None
     g = given["dwa"]
     assert g.n_v == 11 and g.latency_steps == 0 and g.w_speed_change == 0.0  # the caller's DWA as given
     assert g.filter.pose_error_m == 0.5  # wider than needed: kept
-    assert g.filter.yaw_error_rad == pytest.approx(need.yaw_error_rad) and g.filter.blind_range_m == pytest.approx(1.0)
+    assert g.filter.yaw_error_rad == pytest.approx(need.yaw_error_rad)
+    assert g.filter.blind_range_m == pytest.approx(need.blind_range_m)
     assert not given["advice"].active and given["estimator"] is None

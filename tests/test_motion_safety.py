@@ -229,7 +229,9 @@ def test_bounds_for_a_condition():
     assert b.v_slip == 0.05 and b.omega_slip == 0.1 and b.v_slip_sigma == 0.1
     assert b.range_error_m == pytest.approx(np.sqrt(2) * 0.05)  # 6 cm of noise can move a 5 cm cell by one
     assert bounds_for(d, resolution_m=0.2).range_error_m == 0.0  # but not a 20 cm one
-    assert b.blind_range_m == 1.0
+    # seen within 1 m of the disc, but its cells (5 cm) may reach a cell diagonal nearer
+    assert b.blind_range_m == pytest.approx(1.0 - np.sqrt(2) * 0.05)
+    assert bounds_for(d, resolution_m=0.2).blind_range_m == pytest.approx(1.0 - np.sqrt(2) * 0.2)
     assert bounds_for(Disturbances(), resolution_m=0.1) == SafetyFilterParams()
 
 
@@ -326,3 +328,56 @@ def test_ekf_beats_the_noisy_localiser_and_its_bound_holds():
     e_raw = np.hypot(*(raw.estimates[:-1, :2] - raw.trajectory[:-1, 1:3]).T).mean()
     assert res.estimate_error_mean_m < 0.5 * e_raw
     assert res.bound_exceeded_steps <= 0.05 * res.metrics.steps
+
+
+# ---------------------------------------------------------------- getting out of a margin, re-planning tighter
+def test_a_robot_inside_the_known_margin_moves_away_instead_of_standing_for_good():
+    """An obstacle sensed late enters the known map as whole cells, which can leave the robot nearer
+    to them than its radius. The DWA then admits only rollouts that come no closer than now (less
+    a slack) and the filter only manoeuvres that end further out, so the robot can get away; a
+    floor at radius + hard margin failed every rollout at its first point and the robot stood."""
+    from spraypath.core.control.dwa import INSIDE_SLACK_M, safety_bar
+
+    g = _corridor()
+    occ = g.occupancy.copy()
+    occ[14:17, 40] = True  # a block of cells at x 4.0-4.1 m, y 1.4-1.7 m
+    g = g.with_occupancy(occ)
+    xy = np.array([3.7, 1.55])
+    c0 = float(g.clearance_at(xy[None])[0])
+    assert c0 == pytest.approx(0.3) and c0 < R.radius_m
+    p = DwaParams()
+    assert safety_bar(c0, params=p, robot=R) == pytest.approx(c0 - INSIDE_SLACK_M)
+    assert safety_bar(0.42, params=p, robot=R) == pytest.approx(0.41)  # outside: the hard floor as before
+    # a mover walking through the robot (struck) lowers nothing: the static map keeps the floor
+    assert safety_bar(-0.1, params=p, robot=R, c_static=1.0) == pytest.approx(0.41)
+    for yaw, goal in ((np.pi, [1.0, 1.55]), (0.75 * np.pi, [2.9, 2.35])):  # straight away, or away at 45 deg
+        st = RobotState(xy[0], xy[1], yaw, 0.0, 0.0)
+        d = dwa_step(st, np.array([xy, goal]), None, params=p, clearance=g)
+        assert d.ok and d.v_mps > 0.0 and not d.filter_stop
+        assert g.clearance_at(d.trajectory[:, :2]).min() >= c0 - INSIDE_SLACK_M - 1e-9
+    # facing the block, nothing that moves forward is admissible: it turns in place or stands
+    d = dwa_step(RobotState(xy[0], xy[1], 0.0, 0.0, 0.0), np.array([xy, [8.0, 1.55]]), None, params=p, clearance=g)
+    assert d.v_mps == 0.0 or g.clearance_at(d.trajectory[:, :2]).min() >= c0 - INSIDE_SLACK_M - 1e-9
+
+
+def test_a_replan_takes_a_tighter_margin_only_when_its_own_finds_no_path():
+    from spraypath.core.control.scenario import REPLAN_MARGINS_M, make_replanner
+
+    g = _corridor(w=200, h=60, res=0.05)
+    occ = g.occupancy.copy()
+    occ[1:20, 100] = occ[39:59, 100] = True  # a wall across at x = 5 m, a 0.95 m gap at y 1.0-1.95 m
+    g = g.with_occupancy(occ)  # its middle keeps 0.475 m: radius + 0.075, not radius + 0.1
+    replan = make_replanner(margin_m=0.1)
+    start, goal = np.array([2.0, 1.475]), np.array([8.0, 1.475])
+    path = replan(g, start, goal)
+    assert path is not None and np.allclose(path[0], start) and np.allclose(path[-1], goal, atol=0.1)
+    dense = np.vstack([a + t * (b - a) for a, b in zip(path[:-1], path[1:]) for t in np.linspace(0, 1, 20)])
+    c = g.clearance_at(dense)
+    assert c.min() >= R.radius_m + min(REPLAN_MARGINS_M) / 2 - 1e-9  # the repaired path keeps half the tighter margin
+    assert c.min() < R.radius_m + 0.1  # and its own margin did not fit
+    open_ = _corridor(w=200, h=60, res=0.05)
+    wide = make_replanner(margin_m=0.1)(open_, start, goal)
+    assert wide is not None and open_.clearance_at(wide).min() >= R.radius_m + 0.05 - 1e-9  # its own margin
+    occ[29, 100] = True  # a cell in the middle of the gap: two of 0.45 m, too narrow for any margin
+    blocked = g.with_occupancy(occ)
+    assert make_replanner(margin_m=0.1)(blocked, start, goal) is None  # half-width 0.25 m: no margin fits

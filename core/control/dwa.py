@@ -79,9 +79,12 @@ FILTER_BUFFER_M = 0.01
 """With the safety filter on, the DWA's safety bar is at least the filter's static barrier plus
 this [m] (while the robot is not already closer; then the DWA's own half-a-margin rule)."""
 
+INSIDE_SLACK_M = 0.002
+"""A robot already inside radius + ``hard_margin_m`` (an obstacle sensed late, its cells rounded
+outward) may come no closer than its clearance now less this [m]: it can still get away."""
+
 OBSTACLE_COLUMNS = ("x_m", "y_m", "vx_mps", "vy_mps", "radius_m")
 """Columns of the ``(K, 5)`` known-moving-obstacles array that :func:`dwa_step` takes."""
-
 
 
 # ====================================================================== DWA
@@ -185,16 +188,14 @@ class DwaParams:
         why="""faster than any mover""")
     filter_mover_error_m: float = param(
         0.0, unit="m", lo=0.0, hi=1000.0,
-        doc="""Safety filter: Bound [m] on the error of a sensed mover's position.""",
-        why="""beyond any map""")
+        doc="""Safety filter: Bound [m] on the error of a sensed mover's position.""", why="""beyond any map""")
     filter_pose_error_m: float = param(
         0.0, unit="m", lo=0.0, hi=1000.0,
         doc="""Safety filter: Bound [m] on the distance between the true and the estimated position (against the known map).""",
         why="""beyond any map""")
     filter_yaw_error_rad: float = param(
         0.0, unit="rad", lo=0.0, hi=math.pi,
-        doc="""Safety filter: Bound [rad] on the heading error of the estimated pose.""",
-        why="""half a turn: no heading at all""")
+        doc="""Safety filter: Bound [rad] on the heading error of the estimated pose.""", why="""half a turn""")
     filter_v_slip: float = param(
         0.0, lo=0.0, hi=0.9,
         doc="""Safety filter: Bound on the per-run bias of the executed linear speed [fraction of the command].""")
@@ -236,11 +237,10 @@ class DwaParams:
     w_speed_change: float = param(
         0.0, lo=0.0, hi=1e6,
         doc="""Weight of the speed-change penalty (Sec 4.6.2's robust-RL idea, penalising abrupt speed
-        fluctuations; ours as a DWA cost term): while the robot turns (|omega_now| >= 0.05 rad/s), a
-        sample turning the other way costs max(0, -sign(omega_now) omega) / omega_max, in [0, 1]: a
-        turn-direction reversal, the left-right weaving of an oscillation, must pay for itself. (A
-        penalty on |omega - omega_now| made the weaving worse in our runs: it delays corrections;
-        one on |v - v_now| keeps a robot at rest from starting.) 0 = the paper's DWA.""",
+        fluctuations; ours as a DWA cost term): while the robot turns (|omega_now| >= 0.05 rad/s), a sample
+        turning the other way costs max(0, -sign(omega_now) omega) / omega_max, in [0, 1]: a turn reversal,
+        the weaving of an oscillation, must pay for itself (a penalty on |omega - omega_now| made the
+        weaving worse in our runs; one on |v - v_now| keeps a robot at rest from starting). 0 = the paper's.""",
         why="""weights are relative; 1e6 is any useful ratio""")
     latency_steps: int = param(
         0, unit="control periods", lo=0, hi=50,
@@ -679,15 +679,19 @@ def exact_clearance_needed_m(*, params: DwaParams, robot: RobotParams) -> float:
     return robot.radius_m + 1.5 * params.safety_margin_m + params.clearance_influence_m
 
 
-def safety_bar(c_now: float, *, params: DwaParams, robot: RobotParams) -> float:
+def safety_bar(c_now: float, *, params: DwaParams, robot: RobotParams, c_static: float | None = None) -> float:
     """Clearance [m] every point of an admissible rollout keeps, given the current clearance.
 
     ``radius + safety_margin`` normally; ``c_now - safety_margin / 2`` when that is lower, floored
     at ``radius + hard_margin``. So each step may give up half a margin of clearance near an
-    obstacle, never more, and never the hard margin.
+    obstacle, never more, and never the hard margin; a robot already inside that floor from the static
+    map (``c_static``, the static part of ``c_now``; None: all of it) may come no closer than
+    ``c_static - INSIDE_SLACK_M`` (so it can get out).
     """
-    return max(robot.radius_m + params.hard_margin_m,
-               min(robot.radius_m + params.safety_margin_m, c_now - 0.5 * params.safety_margin_m))
+    floor = robot.radius_m + params.hard_margin_m
+    bar = max(floor, min(robot.radius_m + params.safety_margin_m, c_now - 0.5 * params.safety_margin_m))
+    cs = c_now if c_static is None else c_static  # a mover walking through the robot lowers nothing
+    return min(bar, cs - INSIDE_SLACK_M) if cs < floor - 1e-9 else bar
 
 
 def visible_target(path: TrackPath, xy_m: np.ndarray, progress_s: float, lookahead_m: float,
@@ -758,7 +762,7 @@ def dwa_step(
     # the safety bar: radius + margin, lowered toward the current clearance when already inside it
     c_static = static_clearance(state.x_m, state.y_m, fa, math.inf)
     c_now = min(c_static, _clear_moving(state.x_m, state.y_m, 0.0, movers, 0.0))
-    bar = safety_bar(c_now, params=params, robot=robot)
+    bar = safety_bar(c_now, params=params, robot=robot, c_static=c_static)
     if params.safety_filter:
         # keep the DWA's rollouts a little above the filter's static barrier: a robot the DWA parks
         # right on that barrier could not prove any move (the filter's checks need a margin to step)

@@ -488,5 +488,7 @@ def bounds_for(disturbances, *, resolution_m: float, sigmas: float = 3.0,
         sigmas=sigmas,
         range_error_m=math.sqrt(2.0) * resolution_m * shift,
         mover_error_m=radial * sg.mover_sigma_m,
-        blind_range_m=d.small.detect_m if d.small.active else 0.0,
+        # a small obstacle enters the known map as the cells its disc overlaps: their squares may
+        # reach a cell diagonal nearer than the disc itself
+        blind_range_m=max(d.small.detect_m - math.sqrt(2.0) * resolution_m, 1e-3) if d.small.active else 0.0,
     )

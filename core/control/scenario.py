@@ -258,6 +258,16 @@ def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotP
     return PlannedPath(True, grid.cell_to_world(fixed), source, "", details)
 
 
+REPLAN_MARGINS_M = (0.05, 0.02)
+"""Tighter margins [m] beyond the radius a re-plan tries, in turn, when none exists with its own
+(a sensed obstacle narrowed the roadway, or the robot stands inside the margin of one sensed
+late). The DWA and its safety filter keep their own margins along any path."""
+
+
+def _replan_margins(margin_m: float) -> list[float]:
+    return [float(margin_m)] + [m for m in REPLAN_MARGINS_M if m < margin_m]
+
+
 def make_replanner(*, robot: RobotParams = RobotParams(), margin_m: float = DwaParams().safety_margin_m,
                    use_pipeline: bool = False, planner: str = "adaptive"):
     """A :data:`~core.control.simulate.Planner` for re-planning from the robot's position.
@@ -279,9 +289,13 @@ def make_replanner(*, robot: RobotParams = RobotParams(), margin_m: float = DwaP
 
             base = AdaptiveAStarParams()
             pparams = replace(base, heading_weight=base.heading_weight * float(heading_beta), stage_gain=float(stage_gain))
-        pp = plan_for_tracking(known, s, g, robot=robot, margin_m=margin_m, use_pipeline=use_pipeline,
-                               planner=planner, planner_params=pparams)
-        if not pp.success:
+        pp = None
+        for m in _replan_margins(margin_m):  # the widest margin a path exists with
+            pp = plan_for_tracking(known, s, g, robot=robot, margin_m=m, use_pipeline=use_pipeline,
+                                   planner=planner, planner_params=pparams)
+            if pp.success:
+                break
+        if pp is None or not pp.success:
             return None
         # from the robot itself to its cell centre, then on (dropping that centre could cut a corner)
         return np.vstack([np.asarray(xy_m, dtype=np.float64).reshape(1, 2), pp.path_m])

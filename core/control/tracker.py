@@ -226,9 +226,9 @@ class DwaTracker:
         target = self.path.point_at(self.progress_s + self.params.lookahead_m)
         clearance.ensure_disc(state.xy, rp.escape_m + self.params.check_step_m)
         fa = clearance.kernel_args()
-        c_now = min(static_clearance(state.x_m, state.y_m, fa, math.inf),
-                    _clear_moving(state.x_m, state.y_m, 0.0, movers, 0.0))
-        bar = safety_bar(c_now, params=self.params, robot=self.robot)
+        c_s = static_clearance(state.x_m, state.y_m, fa, math.inf)
+        c_now = min(c_s, _clear_moving(state.x_m, state.y_m, 0.0, movers, 0.0))
+        bar = safety_bar(c_now, params=self.params, robot=self.robot, c_static=c_s)
         headings = state.yaw_rad + np.linspace(-math.pi, math.pi, 36, endpoint=False)
         free = _free_lengths(state.x_m, state.y_m, headings, rp.escape_m, self.params.check_step_m, fa,
                              movers, bar)
