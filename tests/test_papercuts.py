@@ -174,14 +174,19 @@ def test_resolution_is_refused_for_maps_that_store_their_own(tmp_path, capsys):
 
 # ------------------------------------------------------------------ experiments: internal errors are exit 1
 def _fake_records(n=10, success=True):
-    rec = {"condition": "nominal", "seed": 1, "map": "tunnel", "map_spec": "tunnel:1", "dwa": "baseline",
+    rec = {"condition": "nominal", "seed": 1, "map": "tunnel", "map_spec": "tunnel:1", "variant": "baseline",
            "success": success, "collisions": 0, "min_clearance_m": 0.44, "oscillation": 0.15, "experiment": "robustness",
            "planned": True, "plan_source": "adaptive", "path_length_m": 45.4, "reason": "goal",
            "min_clearance_static_m": 0.44, "min_clearance_moving_m": 0.69, "time_to_goal_s": 31.7,
            "sim_duration_s": 31.7, "distance_m": 41.2, "path_error_mean_m": 0.05, "path_error_p95_m": 0.22,
            "path_error_max_m": 0.4, "reversals": 6, "oscillating": False, "replans": 1, "stuck_events": 0,
            "recovered_events": 0, "sensed_cells": 19, "misplaced_cells": 0, "pedestrians": 0, "steps": 317,
-           "run_time_s": 2.4}
+           "run_time_s": 2.4, "at_fault": 0, "contacts_static": 0, "contacts_mover": 0, "struck_while_stopped": 0,
+           "struck_standing": 0, "struck_braking": 0, "filter_stops": 0, "small_obstacles": 0, "beta": 1.0,
+           "turn_deviation_m": 0.0, "low_confidence": False, "estimate_error_mean_m": None,
+           "estimate_error_max_m": None, "bound_exceeded_steps": 0, "dwa_step_median_time_s": 0.0008}
+    for th in (0.3, 0.5, 0.7):  # the oscillation sweep's columns (core.experiments.robustness.OSC_THRESHOLDS)
+        rec.update({f"reversals_{th}": 6, f"oscillation_{th}": 0.15, f"oscillating_{th}": False})
     return [dict(rec, seed=i + 1) for i in range(n)]
 
 
