@@ -470,7 +470,13 @@ def track(problem: Problem | GridMap, start: Cell | None = None, goal: Cell | No
     """Plan ``problem`` for tracking and drive it with the DWA: the paper's Sec 4.4 scenario from
     ``seed`` (one moving and one unknown obstacle), or the ``placed`` obstacles instead, optionally
     under ``disturbances`` (:class:`core.control.disturbances.Disturbances`). The robot is the
-    problem's everywhere: the plan's footprint, the DWA's limits and the simulator's collisions."""
+    problem's everywhere: the plan's footprint, the DWA's limits and the simulator's collisions.
+
+    Safe by default: the DWA's safety filter is on (:mod:`core.control.safety_filter`); under
+    ``disturbances`` without ``dwa`` every Sec 4.6 coping strategy is on with the filter's
+    worst-case bounds taken from those disturbances (:func:`core.control.strategies.coping_setup`),
+    and a given ``dwa``'s filter bounds are widened to them. ``dwa=DwaParams(safety_filter=False)``
+    is the paper's DWA."""
     pb = _problem(problem, start, goal, planner=None, robot=robot, safety=safety, params=None)
     if pb.robot.footprint is not None:
         raise ValueError(f"tracking models the robot as a disc (the DWA's rollouts and the simulator's collisions); "

@@ -86,42 +86,62 @@ def tracking_scenario(grid: GridMap, start, goal, *, seed: int, placed: Sequence
 
 
 def simulate_disturbed(grid: GridMap, scenario: Scenario, *, disturbances: Disturbances, dwa: DwaParams = DwaParams(),
-                       record_fan: bool = True, robot: RobotParams = RobotParams()) -> tuple[TrackResult, World]:
-    """Track ``scenario`` under ``disturbances``: their pedestrians join the world, every stretch
-    between collision checks is proved free. ``(result, world with the pedestrians)``."""
+                       record_fan: bool = True, robot: RobotParams = RobotParams(),
+                       advice: Any = None, estimator: Any = None,
+                       replan_margin_m: float | None = None) -> tuple[TrackResult, World]:
+    """Track ``scenario`` under ``disturbances``: their pedestrians and small obstacles join the
+    world, every stretch between collision checks is proved free. ``advice`` (a
+    :class:`~core.control.strategies.ReplanAdvice`) is handed to the simulator's re-plans,
+    ``estimator`` (a :class:`~core.control.estimation.EkfParams`) replaces the localiser by an EKF,
+    ``replan_margin_m`` is the margin re-plans inflate by beyond the radius (None: the DWA's default).
+    ``(result, world with the pedestrians)``."""
     world = disturbances.with_pedestrians(scenario.world, scenario.path_m)
     res = simulate(grid, world, scenario.path_m, scenario.start_state, scenario.goal_m, robot=robot, dwa=dwa,
-                   sim=SimParams(record_fan=record_fan, exact_collisions=True), planner=make_replanner(robot=robot),
-                   disturbances=disturbances)
+                   sim=SimParams(record_fan=record_fan, exact_collisions=True),
+                   planner=make_replanner(robot=robot) if replan_margin_m is None else
+                   make_replanner(robot=robot, margin_m=float(replan_margin_m)),
+                   disturbances=disturbances, advice=advice, estimator=estimator)
     return res, world
 
 
 def disturbed_run(grid: GridMap, planned: PlannedPath, scenario: Scenario, *, disturbances: Disturbances,
-                  dwa: DwaParams = DwaParams(), note: str = "", robot: RobotParams = RobotParams()) -> TrackingRun:
+                  dwa: DwaParams = DwaParams(), note: str = "", robot: RobotParams = RobotParams(),
+                  advice: Any = None, estimator: Any = None, replan_margin_m: float | None = None) -> TrackingRun:
     """:func:`simulate_disturbed` with the candidate fan recorded, as a :class:`TrackingRun`;
     ``note`` joins the scenario's notes."""
-    res, world = simulate_disturbed(grid, scenario, disturbances=disturbances, dwa=dwa, robot=robot)
+    res, world = simulate_disturbed(grid, scenario, disturbances=disturbances, dwa=dwa, robot=robot, advice=advice,
+                                    estimator=estimator, replan_margin_m=replan_margin_m)
     notes = scenario.notes + ((note,) if note else ())
     return TrackingRun(planned, replace(scenario, world=world, notes=notes), res)
 
 
 def tracking_run(grid: GridMap, start, goal, *, seed: int = 0, placed: Sequence[Any] = (),
-                 disturbances: Disturbances | None = None, dwa: DwaParams = DwaParams(), note: str = "",
+                 disturbances: Disturbances | None = None, dwa: DwaParams | None = None, note: str = "",
                  robot: RobotParams = RobotParams(), unknown: str = "obstacle", use_pipeline: bool = True,
                  replan: bool = True, sim: SimParams | None = None, scenario: Any = None,
                  recovery: Any = None) -> TrackingRun:
     """A :class:`TrackingRun` for ``robot`` (its footprint in the plan, its limits in the DWA, its
     disc in the simulator's collisions): with no placed obstacles the paper's Sec 4.4 scenario from
     ``seed`` (:func:`~core.control.scenario.run_tracking`); otherwise the same plan tracked through
-    the placed obstacles. ``disturbances`` (None: none) runs it as :func:`disturbed_run` does."""
+    the placed obstacles. ``disturbances`` (None: none) runs it as :func:`disturbed_run` does, by
+    default with every coping strategy and the safety filter's bounds from the disturbances
+    (:func:`~core.control.strategies.coping_setup`); a given ``dwa``'s filter bounds are widened
+    to the disturbances' (never narrower than what the robot's own disturbances need).
+    ``dwa`` None otherwise: :class:`DwaParams` (the safety filter on)."""
     placed = tuple(placed)
     if disturbances is not None:
+        from .strategies import coping_setup
+
         pp, sc = tracking_scenario(grid, start, goal, seed=int(seed), placed=placed, robot=robot, unknown=unknown,
                                    use_pipeline=use_pipeline)
         if sc is None:
             return TrackingRun(pp, None, None)
-        return disturbed_run(grid.resolve_unknown(unknown), pp, sc, disturbances=disturbances, dwa=dwa, note=note,
-                             robot=robot)
+        known = grid.resolve_unknown(unknown)
+        d, advice, ekf = coping_setup(disturbances, resolution_m=known.resolution, dwa=dwa)
+        return disturbed_run(known, pp, sc, disturbances=disturbances, dwa=d, note=note, robot=robot, advice=advice,
+                             estimator=ekf, replan_margin_m=robot.margin_m if dwa is None else None)
+    if dwa is None:
+        dwa = DwaParams()
     if not placed:
         kw: dict[str, Any] = {}
         for name, v in (("sim", sim), ("scenario", scenario), ("recovery", recovery)):
