@@ -21,15 +21,31 @@ and the ratios scipy/trad and python/trad (> 1 = ours faster), expansions of bot
 whether the lengths agree with scipy. Then the numba compile time in a fresh process with an
 empty cache, and the start-up of a second process that loads the kernel from that cache.
 
+A second table (200, 1000 and 2000 cells) puts traditional A* beside two C references
+(``benchmarks/c/astar_ref.c``, built here with ``gcc -O3``, called through ctypes on the same
+occupancy; skipped without gcc): ``C heap``, the textbook binary-heap A* with lazy deletion, and
+``C bucket``, a bucket queue of the same design as our kernel's. Same graph, same tie rule;
+each call pads its own grid and allocates its own arrays, as ours does. Medians of interleaved
+repetitions (11 at 200, 5 at 1000, 3 at 2000; the order alternates). Columns: ``trad`` (the
+planner's own call, ``plan_traditional_astar``, end to end), ``kernel`` (its compiled part), the
+two C times, ``trad / C heap`` (< 1 = ours faster; the target is <= 0.8), and ``front door``:
+``spraypath.plan(grid, planner="traditional")``, which plans for the default 0.4 m robot with
+footprint safety (the configuration space, the exact clearance metrics, the swept-footprint
+check), with its kernel time and the C heap A* run on the same configuration space.
+``lengths``: ours equal both C references' (to 1e-9 cells; the C bucket queue also gives the
+same cells), and the front door's its C peer's.
+
 Run: ``python benchmarks/bench_astar.py`` (about 1 minute on 2 cores; ``--quick`` for 30-200).
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import heapq
 import math
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -94,6 +110,75 @@ def python_astar(occ: np.ndarray, start, goal) -> tuple[float, int]:
 
 
 PRUNED = AdaptiveAStarParams(complete=False)
+
+
+def build_c_refs(tmp: Path):
+    """Compile benchmarks/c/astar_ref.c with gcc -O3; (heap, bucket) callables or None without gcc."""
+    cc = shutil.which("gcc")
+    if cc is None:
+        return None
+    so = tmp / "astar_ref.so"
+    subprocess.run([cc, "-O3", "-shared", "-fPIC", "-o", str(so), str(REPO / "benchmarks" / "c" / "astar_ref.c"), "-lm"],
+                   check=True)
+    lib = ctypes.CDLL(str(so))
+    p, i = ctypes.c_void_p, ctypes.c_int
+
+    def wrap(fn):
+        fn.restype = ctypes.c_int64
+        fn.argtypes = [p, i, i, i, i, i, i, p, p, p]
+
+        def run(occ: np.ndarray, s, t):
+            o = np.ascontiguousarray(occ, np.uint8)
+            h, w = o.shape
+            length, expanded = ctypes.c_double(), ctypes.c_int64()
+            path = np.empty((h * w, 2), np.int32)
+            k = fn(o.ctypes.data, h, w, s[0], s[1], t[0], t[1], ctypes.byref(length), ctypes.byref(expanded),
+                   path.ctypes.data)
+            return length.value, expanded.value, path[:k]
+        return run
+
+    return wrap(lib.astar_heap), wrap(lib.astar_bucket)
+
+
+def bench_c(n: int, density: float, c_heap, c_bucket) -> dict:
+    """Traditional A* (the planner's call and the front door) against the C references."""
+    import spraypath
+    from spraypath.core.safety.profile import safety_model
+
+    grid = random_map(n, density, seed=1)
+    s, t = grid.meta["start"], grid.meta["goal"]
+    params = AStarParams(corner_cutting=False)
+    fd = spraypath.plan(grid, planner="traditional")  # warm: kernels, the map's fields
+    search = safety_model(grid, safety=fd.problem.safety, robot=fd.problem.robot).search_grid_for(s, t)
+    occ, socc = grid.occupancy, search.occupancy
+    runs = {
+        "trad": lambda: plan_traditional_astar(grid, s, t, params=params),
+        "heap": lambda: c_heap(occ, s, t),
+        "bucket": lambda: c_bucket(occ, s, t),
+        "front": lambda: spraypath.plan(grid, planner="traditional"),
+        "fheap": lambda: c_heap(socc, s, t),
+    }
+    reps = 11 if n <= 200 else (5 if n <= 1000 else 3)
+    times: dict[str, list[float]] = {k: [] for k in runs}
+    kern: dict[str, list[float]] = {"trad": [], "front": []}
+    out: dict = {}
+    for i in range(reps):
+        for k, fn in (list(runs.items())[::-1] if i % 2 else runs.items()):
+            t0 = time.perf_counter()
+            out[k] = fn()
+            times[k].append(time.perf_counter() - t0)
+        kern["trad"].append(out["trad"].metrics.time_s)
+        kern["front"].append(out["front"].search.metrics.time_s)
+    med = {k: statistics.median(v) for k, v in times.items()}
+    trad, front = out["trad"], out["front"]
+    same = (math.isclose(trad.metrics.length_cells, out["heap"][0], abs_tol=1e-9)
+            and math.isclose(trad.metrics.length_cells, out["bucket"][0], abs_tol=1e-9)
+            and np.array_equal(trad.path_cells, out["bucket"][2]))
+    f_len = front.search.metrics.length_cells if front.success else math.inf
+    f_same = (not front.success and not math.isfinite(out["fheap"][0])) or math.isclose(f_len, out["fheap"][0], abs_tol=1e-9)
+    return {"n": n, "density": density, "reps": reps, **med,
+            "kernel": statistics.median(kern["trad"]), "fkernel": statistics.median(kern["front"]),
+            "same": same, "f_same": f_same, "front_ok": front.success, "len": trad.metrics.length_cells, "f_len": f_len}
 
 
 def bench_map(n: int, density: float) -> dict:
@@ -172,15 +257,17 @@ def compile_times() -> tuple[tuple[float, float], tuple[float, float]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="sizes 30-200 only")
+    ap.add_argument("--c-only", action="store_true", help="only the table against the C references")
     args = ap.parse_args()
     sizes = [n for n in SIZES if n <= 200] if args.quick else SIZES
-    cold, warm = compile_times()
+    cold, warm = ((math.nan, math.nan), (math.nan, math.nan)) if args.c_only else compile_times()
     ms = lambda v: "-" if math.isnan(v) else (f"{v * 1e3:.3g}" if v < 1 else f"{v * 1e3:.0f}")  # noqa: E731
     ratio = lambda a, b: "-" if math.isnan(a) else f"{a / b:.2f}"  # noqa: E731
-    print("| map | trad ms | kernel ms | adapt ms | adapt/pruned | scipy ms (build) | python ms | scipy/trad | python/trad "
-          "| expanded trad / adapt | length trad / adapt | agree |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for n in sizes:
+    if not args.c_only:
+        print("| map | trad ms | kernel ms | adapt ms | adapt/pruned | scipy ms (build) | python ms | scipy/trad | python/trad "
+              "| expanded trad / adapt | length trad / adapt | agree |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for n in ([] if args.c_only else sizes):
         for d in DENSITIES:
             r = bench_map(n, d)
             py = ms(r["python"]) + ("" if r["py_reps"] in (0, 5) else f" (x{r['py_reps']})")
@@ -193,6 +280,28 @@ def main() -> None:
                 f"{'yes' if r['agree'] else 'NO'} |",
                 flush=True,
             )
+    tmp = Path(tempfile.mkdtemp(prefix="bench-astar-"))
+    refs = build_c_refs(tmp)
+    if refs is None:
+        print("\n(no gcc: the C references are skipped)")
+    else:
+        print(f"\nTraditional A* against C (gcc -O3), load average {os.getloadavg()[0]:.1f} at the start\n")
+        print("| map | trad ms | kernel ms | C heap ms | C bucket ms | trad / C heap | kernel / C heap | trad / C bucket "
+              "| front door ms (kernel) | C heap on its grid ms | front / C | lengths equal |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+        for n in [n for n in (200, 1000, 2000) if n in sizes]:
+            for d in DENSITIES:
+                r = bench_c(n, d, *refs)
+                fl = f"{r['f_len']:.1f}" if r["front_ok"] else "no path"
+                print(f"| {n}x{n} {d:.0%} | {ms(r['trad'])} | {ms(r['kernel'])} | {ms(r['heap'])} | {ms(r['bucket'])} | "
+                      f"{r['trad'] / r['heap']:.2f} | {r['kernel'] / r['heap']:.2f} | {r['trad'] / r['bucket']:.2f} | "
+                      f"{ms(r['front'])} ({ms(r['fkernel'])}) | {ms(r['fheap'])} | {r['front'] / r['fheap']:.2f} | "
+                      f"{'yes' if r['same'] else 'NO'} ({r['len']:.1f}); front {'yes' if r['f_same'] else 'NO'} ({fl}) |",
+                      flush=True)
+        print(f"load average at the end {os.getloadavg()[0]:.1f}")
+        shutil.rmtree(tmp, ignore_errors=True)
+    if args.c_only:
+        return
     print(f"\nnumba, fresh process with an empty cache: import {cold[0]:.2f} s, first plans (compile both "
           f"kernels) {cold[1]:.2f} s; second process (loads that cache): import {warm[0]:.2f} s, first plans "
           f"{warm[1]:.2f} s")

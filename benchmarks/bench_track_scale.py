@@ -10,7 +10,11 @@ on-disk cache). Wall time is measured around the subprocess; peak RSS is the chi
 ``ru_maxrss`` (``os.wait4``). Targets (issue "big maps"): track peak RSS < 1 GB and track wall
 < 3x the plan's, on the same map, in this one run.
 
-Run: ``python benchmarks/bench_track_scale.py [--repeats 3] [--maps-dir DIR]``
+Under load: ``--neighbours N`` (default 1) starts N busy-loop processes (``while True: pass``,
+one core each) before the timed runs and stops them after, so that both commands run with a
+CPU-bound neighbour on the machine (target: track still < 3x plan). ``--neighbours 0``: none.
+
+Run: ``python benchmarks/bench_track_scale.py [--repeats 3] [--maps-dir DIR] [--neighbours 1]``
 """
 
 from __future__ import annotations
@@ -70,7 +74,11 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3, help="timed runs of each command per map (default 3)")
     ap.add_argument("--maps-dir", default=str(REPO.parent / "shared" / "benchmarks" / "ros_maps"),
                     help="directory of real ROS maps; the biggest is used")
+    ap.add_argument("--neighbours", type=int, default=1,
+                    help="busy-loop processes running beside the timed commands (default 1; 0 = none)")
     args = ap.parse_args()
+    if args.neighbours < 0:
+        ap.error(f"--neighbours must be >= 0, got {args.neighbours}")
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_track_scale_"))
     gen = tmp / "tunnel2000.yaml"
@@ -83,27 +91,15 @@ def main() -> None:
     else:
         print(f"(no ROS map found in {args.maps_dir}; generated map only)")
 
-    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at start")
-    rows = []
-    for label, path in maps:
-        plan_cmd = CLI + ["plan", str(path), "--planner", "pipeline"]
-        track_cmd = CLI + ["track", str(path)]
-        for cmd in (plan_cmd, track_cmd):  # untimed: numba's cache, the OS page cache
-            run_measured(cmd)
-        pw, pr, tw, tr = [], [], [], []
-        result = ""
-        for _ in range(args.repeats):
-            w, r, _code, _lines = run_measured(plan_cmd)
-            pw.append(w)
-            pr.append(r)
-            w, r, code, lines = run_measured(track_cmd)
-            tw.append(w)
-            tr.append(r)
-            result = next((ln for ln in lines if ln.startswith("result:")), f"exit {code}")
-        rows.append((label, statistics.median(pw), max(pr), statistics.median(tw), max(tr), result))
-        print(f"{label}: plan {statistics.median(pw):.2f} s / {max(pr):.0f} MB; "
-              f"track {statistics.median(tw):.2f} s / {max(tr):.0f} MB ({result[:60]}...)")
-
+    print(f"machine: {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f} at start; "
+          f"{args.neighbours} busy-loop neighbour process(es) during the runs")
+    neighbours = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.neighbours)]
+    try:
+        rows = measure(maps, args.repeats)
+    finally:
+        for p in neighbours:
+            p.kill()
+            p.wait()
     print()
     print("| map | plan --planner pipeline: wall median, peak RSS | track: wall median, peak RSS | "
           "track / plan wall | targets (RSS < 1 GB, wall < 3x) |")
@@ -113,7 +109,32 @@ def main() -> None:
               "RSS " + ("ok" if track_rss < 1024 else "missed") + ", wall " + ("ok" if track_wall < 3 * plan_wall else "missed"))
         print(f"| {label} | {plan_wall:.2f} s, {plan_rss:.0f} MB | {track_wall:.2f} s, {track_rss:.0f} MB | "
               f"{track_wall / plan_wall:.2f}x | {ok} |")
-    print(f"\n{args.repeats} timed runs of each command per map; load average {os.getloadavg()[0]:.1f} at the end")
+    print(f"\n{args.repeats} timed runs of each command per map, {args.neighbours} busy-loop neighbour(s); "
+          f"load average {os.getloadavg()[0]:.1f} at the end")
+
+
+def measure(maps: list[tuple[str, Path]], repeats: int) -> list[tuple]:
+    """Per map: (label, plan wall median, plan peak RSS, track wall median, track peak RSS, result line)."""
+    rows = []
+    for label, path in maps:
+        plan_cmd = CLI + ["plan", str(path), "--planner", "pipeline"]
+        track_cmd = CLI + ["track", str(path)]
+        for cmd in (plan_cmd, track_cmd):  # untimed: numba's cache, the OS page cache
+            run_measured(cmd)
+        pw, pr, tw, tr = [], [], [], []
+        result = ""
+        for _ in range(repeats):
+            w, r, _code, _lines = run_measured(plan_cmd)
+            pw.append(w)
+            pr.append(r)
+            w, r, code, lines = run_measured(track_cmd)
+            tw.append(w)
+            tr.append(r)
+            result = next((ln for ln in lines if ln.startswith("result:")), f"exit {code}")
+        rows.append((label, statistics.median(pw), max(pr), statistics.median(tw), max(tr), result))
+        print(f"{label}: plan {statistics.median(pw):.2f} s / {max(pr):.0f} MB; "
+              f"track {statistics.median(tw):.2f} s / {max(tr):.0f} MB ({result[:60]}...)", flush=True)
+    return rows
 
 
 if __name__ == "__main__":

@@ -38,6 +38,7 @@ Units: metres, grid frame (the map's lower-left corner, x along columns) in the 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
@@ -57,6 +58,14 @@ from .safety.stages import AStarFigures
 __all__ = ["Problem", "Path", "StageMetrics", "PlanReport", "TrackReport", "SprayReport", "plan", "track", "spray"]
 
 
+@functools.cache
+def _default(cls: type) -> Any:
+    """One shared default instance of a frozen parameter class: a plan through the front door
+    with the defaults does not build and validate the whole parameter tree again (10 validations,
+    about 0.3 ms a call)."""
+    return cls()
+
+
 @dataclass(frozen=True, eq=False)
 class Problem:
     """Everything a plan, a tracking run or a spray plan needs: the map, the endpoints, the robot,
@@ -73,12 +82,12 @@ class Problem:
     """Goal cell ``(x, y)``."""
     planner: str = "adaptive"
     """A name of :func:`core.planners.planner_names`: ``"pipeline"`` or one grid planner."""
-    robot: RobotParams = field(default_factory=RobotParams)
+    robot: RobotParams = field(default_factory=lambda: _default(RobotParams))
     """The robot: footprint radius and margin [m], speed limits. It replaces ``params.robot``."""
-    safety: SafetyParams = field(default_factory=SafetyParams)
+    safety: SafetyParams = field(default_factory=lambda: _default(SafetyParams))
     """Safety profile (``robot``, the default, or ``paper``) and how unknown cells are read.
     It replaces ``params.safety``."""
-    params: PipelineParams = field(default_factory=PipelineParams)
+    params: PipelineParams = field(default_factory=lambda: _default(PipelineParams))
     """Every planning stage's parameters (adaptive A*, traditional A*, Q-learning, B-spline, the
     pipeline's mode); the grid planners read ``params.adaptive`` (adaptive) or
     ``params.traditional`` (traditional, fixed*)."""

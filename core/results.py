@@ -60,13 +60,16 @@ def turning_angles_deg(points: np.ndarray) -> np.ndarray:
     Repeated points are skipped so a zero-length step does not count as a turn.
     """
     p = np.asarray(points, dtype=np.float64)
-    if len(p) >= 2:
-        keep = np.ones(len(p), dtype=bool)
-        keep[1:] = np.any(np.diff(p, axis=0) != 0, axis=1)
-        p = p[keep]
     if len(p) < 3:
         return np.zeros(0)
     d = np.diff(p, axis=0)
+    if not np.all((d[:, 0] != 0) | (d[:, 1] != 0)):  # repeated points: drop them, difference again
+        keep = np.ones(len(p), dtype=bool)
+        keep[1:] = np.any(d != 0, axis=1)
+        p = p[keep]
+        if len(p) < 3:
+            return np.zeros(0)
+        d = np.diff(p, axis=0)
     h = np.arctan2(d[:, 1], d[:, 0])
     turn = np.abs((np.diff(h) + np.pi) % (2 * np.pi) - np.pi)
     return np.degrees(turn)

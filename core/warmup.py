@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-__all__ = ["warmup", "is_warm"]
+__all__ = ["warmup", "warmup_plan", "is_warm"]
 
 _lock = threading.Lock()
 _done: set[str] = set()
@@ -26,6 +26,32 @@ PARTS = ("planners", "pipeline", "tracking")
 def is_warm(part: str = "pipeline") -> bool:
     """True once :func:`warmup` has prepared ``part`` in this process."""
     return part in _done
+
+
+def warmup_plan(planner: str = "adaptive", *, robot=None, safety=None, params=None) -> float:
+    """Prepare only what one :func:`core.api.plan` with this planner, robot and safety profile
+    needs (one plan on a 24 x 24 map); return seconds spent. What a one-shot ``spraypath plan``
+    calls: on a fresh install it compiles the kernels of that plan and no others (the other
+    planners', the heading-aware lattice's), which :func:`warmup` ``("planners")`` would all compile.
+
+    Idempotent and thread-safe per (planner, robot, safety profile, stage parameters).
+    """
+    from .api import plan
+    from .robot import RobotParams
+    from .safety.profile import SafetyParams
+
+    robot = robot if robot is not None else RobotParams()
+    safety = safety if safety is not None else SafetyParams()
+    key = f"plan:{planner}:{'disc' if robot.is_disc else 'rect'}:{safety.profile}:{safety.unknown}:{params!r}"
+    t0 = time.perf_counter()
+    with _lock:
+        if key not in _done:
+            try:
+                plan(_tiny_grid(), (2, 12), (21, 12), planner=planner, robot=robot, safety=safety, params=params)
+            except ValueError:
+                pass  # e.g. a footprint too big for the tiny map: the real plan compiles what is left
+            _done.add(key)
+    return time.perf_counter() - t0
 
 
 def _tiny_grid():

@@ -431,11 +431,15 @@ def metrics_rows(outcome: PlanOutcome) -> list[tuple[str, str]]:
 
 # ------------------------------------------------------------------------------------ worker
 def _warm_up() -> None:
-    """Compile every planner's and the pipeline's kernels (:func:`core.warmup.warmup`, the one
-    warm-up path) so they exist before a fork."""
+    """Compile or cache-load the kernels of the pipeline (:func:`core.warmup.warmup`, the one
+    warm-up path; adaptive and traditional A*, Q-learning, the B-spline, for the default robot: the
+    studio's first plan) so they exist before a fork. Not every planner's: on a fresh install that
+    would compile the heading-aware lattice and the rest before the first child could fork (most of
+    the first plan's wait). A child that needs another kernel loads it from the cache, which the
+    studio's background warm-up (:func:`studio.commands.studio._warm_in_background`) fills."""
     from spraypath.core.warmup import warmup
 
-    warmup("planners", "pipeline")
+    warmup("pipeline")
 
 
 def _die_with_parent() -> None:  # pragma: no cover - runs in a child process

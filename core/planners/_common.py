@@ -29,7 +29,8 @@ def validate(grid: GridMap, start, goal) -> tuple[Cell, Cell]:
 
 def timed_search(grid: GridMap, start: Cell, goal: Cell, **kwargs) -> tuple[dict, float]:
     """Run the kernel (compiled beforehand, so the time excludes JIT) and return (output, seconds)."""
-    _kernel.warm_up()
+    _kernel.warm_up(_kernel.is_plain(kwargs["mode"], kwargs.get("stage_weight", False), kwargs.get("heading_weight", 0.0),
+                                     kwargs.get("safety_threshold_cells")))
     t0 = time.perf_counter()
     out = _kernel.run_search(grid.occupancy, start, goal, **kwargs)
     return out, time.perf_counter() - t0

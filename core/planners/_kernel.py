@@ -450,7 +450,9 @@ def search_plain(occ, wp, start, goal, gx, gy, n_moves, move_off, move_dx, move_
     binary heap would pop (the bucket of a key is monotone in the key), in O(1) per operation
     instead of O(log n). About 1.6-1.9x faster than the heap on the benchmark maps. A key that
     rounding puts below the current bucket goes into the current bucket, where the exact scan
-    still orders it.
+    still orders it. A node's fields (g, h, parent, the bucket links) sit in one 32-byte record,
+    so that touching a node costs one cache line, not one per field (about 1.3-1.6x faster than
+    separate arrays on 1000^2-2000^2 maps, measured; the same pops, so the same results).
 
     Same arguments and results as :func:`search` (``conn`` holds ``n_moves`` throughout; the two
     counters are 0). The tests check both kernels against the same scipy oracle.
@@ -459,13 +461,12 @@ def search_plain(occ, wp, start, goal, gx, gy, n_moves, move_off, move_dx, move_
     mask = N_BUCKETS - 1
     inv_width = 1.0 / BUCKET_WIDTH
     state = np.zeros(n, np.uint8)
-    g = np.empty(n, np.float64)
-    f = np.empty(n, np.float64)
-    h = np.empty(n, np.float64)
-    parent = np.empty(n, np.int32)
-    nxt = np.empty(n, np.int32)
-    prv = np.empty(n, np.int32)
-    slot_of = np.empty(n, np.int32)
+    # One 32-byte record per node, so a node's fields share a cache line (separate arrays cost one
+    # miss each on big maps): float64 g at [4 v], h at [4 v + 1]; int32 parent, next, previous
+    # and bucket at [8 v + 4 ... 8 v + 7] of the int32 view of the same buffer. f = g + h is
+    # recomputed where it is read: the same sum as when it was stored, so the same bits.
+    rec = np.empty(4 * n, np.float64)
+    ints = rec.view(np.int32)
     head = np.full(N_BUCKETS, -1, np.int32)
     order = np.empty((n, 2), np.int32)
 
@@ -473,15 +474,14 @@ def search_plain(occ, wp, start, goal, gx, gy, n_moves, move_off, move_dx, move_
     sx = start - (sy + PAD) * wp - PAD
     h0 = math.sqrt(float((sx - gx) ** 2 + (sy - gy) ** 2))
     base = h0  # f of the start: the smallest key there will ever be
-    g[start] = 0.0
-    f[start] = h0
-    h[start] = h0
-    parent[start] = -1
+    rec[4 * start] = 0.0
+    rec[4 * start + 1] = h0
+    ints[8 * start + 4] = -1
     state[start] = 1
-    slot_of[start] = 0
+    ints[8 * start + 7] = 0
     head[0] = start
-    nxt[start] = -1
-    prv[start] = -1
+    ints[8 * start + 5] = -1
+    ints[8 * start + 6] = -1
     cur = 0  # absolute index of the current bucket; its slot is cur & mask
     n_open = 1
     n_exp = 0
@@ -491,20 +491,23 @@ def search_plain(occ, wp, start, goal, gx, gy, n_moves, move_off, move_dx, move_
         while head[cur & mask] == -1:
             cur += 1
         slot = cur & mask
-        u = head[slot]
-        v = nxt[u]
+        u = np.int64(head[slot])
+        fu = rec[4 * u] + rec[4 * u + 1]
+        v = np.int64(ints[8 * u + 5])
         while v != -1:  # the exact minimum (f, then h) of this bucket
-            if f[v] < f[u] or (f[v] == f[u] and h[v] < h[u]):
+            fv = rec[4 * v] + rec[4 * v + 1]
+            if fv < fu or (fv == fu and rec[4 * v + 1] < rec[4 * u + 1]):
                 u = v
-            v = nxt[v]
-        before = prv[u]  # unlink u (written out: calling a helper here costs ~25%)
-        after = nxt[u]
+                fu = fv
+            v = np.int64(ints[8 * v + 5])
+        before = ints[8 * u + 6]  # unlink u (written out: calling a helper here costs ~25%)
+        after = ints[8 * u + 5]
         if before == -1:
             head[slot] = after
         else:
-            nxt[before] = after
+            ints[8 * before + 5] = after
         if after != -1:
-            prv[after] = before
+            ints[8 * after + 6] = before
         n_open -= 1
         state[u] = 2
         if u == goal:
@@ -519,7 +522,7 @@ def search_plain(occ, wp, start, goal, gx, gy, n_moves, move_off, move_dx, move_
         for j in range(8):
             if occ[u + ring_off[j]] != 0:
                 ring |= 1 << j
-        gu = g[u]
+        gu = rec[4 * u]
         for m in range(n_moves):
             if (ring & required[m]) != 0:
                 continue
@@ -538,56 +541,47 @@ def search_plain(occ, wp, start, goal, gx, gy, n_moves, move_off, move_dx, move_
                 vy = uy + move_dy[m]
                 hv = math.sqrt(float((vx - gx) * (vx - gx) + (vy - gy) * (vy - gy)))
                 state[v] = 1
-                g[v] = ng
-                parent[v] = u
-                h[v] = hv
-                fv = ng + hv
-                f[v] = fv
-                b = np.int64((fv - base) * inv_width)
+                rec[4 * v] = ng
+                rec[4 * v + 1] = hv
+                ints[8 * v + 4] = u
+                b = np.int64((ng + hv - base) * inv_width)
                 if b < cur:
                     b = cur  # type: ignore[assignment]  # numba types both int64
-                sl = b & mask  # link v at the head of bucket sl
-                slot_of[v] = sl
-                first = head[sl]
-                nxt[v] = first
-                prv[v] = -1
-                if first != -1:
-                    prv[first] = v
-                head[sl] = v
                 n_open += 1
-            elif ng < g[v]:
-                g[v] = ng
-                parent[v] = u
-                fv = ng + h[v]
-                f[v] = fv
-                b = np.int64((fv - base) * inv_width)
+            elif ng < rec[4 * v]:
+                rec[4 * v] = ng
+                ints[8 * v + 4] = u
+                b = np.int64((ng + rec[4 * v + 1] - base) * inv_width)
                 if b < cur:
                     b = cur  # type: ignore[assignment]  # numba types both int64
-                sl = b & mask
-                old = slot_of[v]
-                if sl != old:  # move v from bucket old to bucket sl
-                    before = prv[v]
-                    after = nxt[v]
-                    if before == -1:
-                        head[old] = after
-                    else:
-                        nxt[before] = after
-                    if after != -1:
-                        prv[after] = before
-                    slot_of[v] = sl
-                    first = head[sl]
-                    nxt[v] = first
-                    prv[v] = -1
-                    if first != -1:
-                        prv[first] = v
-                    head[sl] = v
+                old = ints[8 * v + 7]
+                if (b & mask) == old:
+                    continue
+                before = ints[8 * v + 6]  # unlink v from bucket old
+                after = ints[8 * v + 5]
+                if before == -1:
+                    head[old] = after
+                else:
+                    ints[8 * before + 5] = after
+                if after != -1:
+                    ints[8 * after + 6] = before
+            else:
+                continue
+            sl = b & mask  # link v at the head of bucket sl
+            ints[8 * v + 7] = sl
+            first = head[sl]
+            ints[8 * v + 5] = first
+            ints[8 * v + 6] = -1
+            if first != -1:
+                ints[8 * first + 6] = v
+            head[sl] = v
 
     if found:
         k = 0
         v = goal
         while v != -1:
             k += 1
-            v = parent[v]
+            v = ints[8 * v + 4]
         path = np.empty((k, 2), np.int32)
         v = goal
         while v != -1:
@@ -595,7 +589,7 @@ def search_plain(occ, wp, start, goal, gx, gy, n_moves, move_off, move_dx, move_
             vy = v // wp
             path[k, 0] = v - vy * wp - PAD
             path[k, 1] = vy - PAD
-            v = parent[v]
+            v = ints[8 * v + 4]
     else:
         path = np.empty((0, 2), np.int32)
     open_cells = np.empty((n_open, 2), np.int32)
@@ -607,7 +601,7 @@ def search_plain(occ, wp, start, goal, gx, gy, n_moves, move_off, move_dx, move_
             open_cells[i, 0] = v - vy * wp - PAD
             open_cells[i, 1] = vy - PAD
             i += 1
-            v = nxt[v]
+            v = ints[8 * v + 5]
     conn = np.full(n_exp, n_moves, np.int8)
     return found, path, order[:n_exp].copy(), conn, open_cells, 0, 0
 
@@ -694,8 +688,7 @@ def run_search(
     required, any_free, forbidden = _masks(bool(corner_cutting), safety_threshold_cells, bool(eq7_inclusive))
     s = (start[1] + PAD) * wp + start[0] + PAD
     t = (goal[1] + PAD) * wp + goal[0] + PAD
-    plain = mode in (8, 16) and not stage_weight and heading_weight == 0.0 and safety_threshold_cells is None
-    if plain:
+    if is_plain(mode, stage_weight, heading_weight, safety_threshold_cells):
         found, path, order, conn, open_nodes, n_safety, n_pattern = search_plain(
             flat, np.int64(wp), np.int64(s), np.int64(t), np.int64(goal[0]), np.int64(goal[1]),
             np.int64(mode), off, dx, dy, cost, ring, required, any_free,
@@ -721,15 +714,25 @@ def run_search(
     }
 
 
-_warm = False
+_warm: set[bool] = set()
 
 
-def warm_up() -> None:
-    """Compile (or load from the on-disk cache) both kernels once, so timed runs exclude it."""
-    global _warm
-    if not _warm:
-        occ = np.zeros((3, 3), dtype=bool)
+def is_plain(mode: int, stage_weight: bool = False, heading_weight: float = 0.0,
+             safety_threshold_cells: float | None = None) -> bool:
+    """True when :func:`run_search` runs :func:`search_plain` (plain 8/16-connected A*), else :func:`search`."""
+    return mode in (8, 16) and not stage_weight and heading_weight == 0.0 and safety_threshold_cells is None
+
+
+def warm_up(plain: bool | None = None) -> None:
+    """Compile (or load from the on-disk cache) a kernel once, so timed runs exclude it: the one
+    :func:`run_search` runs for a plain search (``plain`` True), the other one (False), or both
+    (None). Each kernel compiles on its own first use: a first plan with traditional A* never
+    compiles the adaptive kernel, nor the other way round."""
+    occ = np.zeros((3, 3), dtype=bool)
+    if plain is not True and False not in _warm:
         run_search(occ, (0, 0), (2, 2), mode=MODE_ADAPTIVE, corner_cutting=False, stage_weight=True,
                    heading_weight=1.0, safety_threshold_cells=1.0, complete=True)
+        _warm.add(False)
+    if plain is not False and True not in _warm:
         run_search(occ, (0, 0), (2, 2), mode=8, corner_cutting=False)
-        _warm = True
+        _warm.add(True)

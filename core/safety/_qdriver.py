@@ -337,8 +337,9 @@ def _replan_all(grid: GridMap, cur: np.ndarray, segs: Sequence[UnsafeSegment], p
                 _run(mine)
                 finished[id(mine)] = _finish(mine, clear)
         finally:
-            for f in helpers:
-                f.result()
+            for f in helpers:  # a helper that never started (cores shared) is not waited for
+                if not f.cancel():
+                    f.result()
         finish_ran()
         return [j if isinstance(j, SegmentRepair) else finished[id(j)] for j in prepared]
     return [j if isinstance(j, SegmentRepair) else _finish(j, clear) for j in prepared]

@@ -27,6 +27,7 @@ that step.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -240,6 +241,7 @@ MAX_CHECK_SAMPLES = 10_000_000
 control polygon): about 80 bytes each while checked."""
 
 _SPLIT_MIN = 4096  # fewer samples than this are checked on one thread
+_MAX_CHUNKS = 8  # the samples split into at most this many chunks for the two threads
 
 
 def _evaluate_checked(spline: BSpline, u: np.ndarray, grid: GridMap, cap: float,
@@ -255,11 +257,29 @@ def _evaluate_checked(spline: BSpline, u: np.ndarray, grid: GridMap, cap: float,
         p = spline(v)
         return p, _clearance_capped_m(grid, p, cap)
 
-    half = len(u) // 2
-    fut = kept_pool(1).submit(part, u[half:])
-    a = part(u[:half])
-    b = fut.result()
-    return np.concatenate([a[0], b[0]]), np.concatenate([a[1], b[1]])
+    # Chunks taken from a shared counter, not two fixed halves: when the cores are shared (another
+    # process busy) and the helper thread is slow to run, this thread takes its chunks, and waits
+    # at most for the one chunk the helper is in (or not at all when it never started).
+    n_chunks = max(2, min(_MAX_CHUNKS, len(u) // (_SPLIT_MIN // 2)))
+    bounds = np.linspace(0, len(u), n_chunks + 1).astype(np.int64)
+    parts: list = [None] * n_chunks
+    lock = threading.Lock()
+    taken = [0]
+
+    def drain() -> None:
+        while True:
+            with lock:
+                i = taken[0]
+                taken[0] += 1
+            if i >= n_chunks:
+                return
+            parts[i] = part(u[bounds[i] : bounds[i + 1]])
+
+    fut = kept_pool(1).submit(drain)
+    drain()
+    if not fut.cancel():
+        fut.result()
+    return np.concatenate([a for a, _ in parts]), np.concatenate([b for _, b in parts])
 
 
 def _checked_samples(spline: BSpline, u: np.ndarray, span: np.ndarray, vidx: np.ndarray,

@@ -134,10 +134,12 @@ def run(args: argparse.Namespace) -> int:
         print(note, file=sys.stderr)
     check_endpoints_for_cli(grid, start, goal, safety=sec["safety"], robot=sec["robot"],
                             lattice=sec["lattice"])  # before any work
-    from spraypath.core.warmup import warmup
+    from spraypath.core.warmup import warmup_plan
 
-    # Compile (fresh install) or cache-load the kernels first, so time_s is the search's own.
-    t_warm = warmup("pipeline" if args.planner == "pipeline" else "planners")
+    # Compile (fresh install) or cache-load the kernels of this plan first (those only), so time_s
+    # is the search's own.
+    pb = problem_from_sections(grid, start, goal, sec, planner=args.planner, corner_cut=args.corner_cut)
+    t_warm = warmup_plan(args.planner, robot=pb.robot, safety=pb.safety, params=pb.params)
     if t_warm > 3.0:
         print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
     data = _run_planner(grid, start, goal, args, sec)
