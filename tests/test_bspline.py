@@ -279,6 +279,34 @@ def test_workers_do_not_change_the_curve():
         smooth_bspline(pr.path_cells, g, workers=0)
 
 
+def test_split_check_does_not_wait_for_a_helper_that_never_runs():
+    """The two-thread clearance check takes chunks from a shared counter: with the pool's thread
+    busy elsewhere (cores shared), this thread checks every chunk and returns without waiting for
+    it, with the values of the one-thread check bit for bit."""
+    import threading
+
+    from spraypath.core.safety.bspline import _SPLIT_MIN, _evaluate_checked
+    from spraypath.core.threads import kept_pool
+
+    g = random_map(60, 0.1, seed=3)
+    ctrl = np.column_stack([np.linspace(1, 58, 40), 30 + 10 * np.sin(np.linspace(0, 6, 40))]) * g.resolution
+    t = np.concatenate([[0, 0, 0], np.linspace(0, 1, len(ctrl) - 2), [1, 1, 1]])
+    spline = BSpline(t, ctrl, 3)
+    u = np.linspace(0, 1, 3 * _SPLIT_MIN + 17)
+    one = _evaluate_checked(spline, u, g, 2.0, workers=1)
+    two = _evaluate_checked(spline, u, g, 2.0, workers=2)
+    release = threading.Event()
+    blocker = kept_pool(1).submit(release.wait, 60.0)  # the helper thread is taken
+    try:
+        busy = _evaluate_checked(spline, u, g, 2.0, workers=2)
+        assert not blocker.done()  # returned while the helper was still blocked
+    finally:
+        release.set()
+        blocker.result()
+    for got in (two, busy):
+        assert np.array_equal(got[0], one[0]) and np.array_equal(got[1], one[1])
+
+
 @settings(deadline=None, max_examples=60)
 @given(seed=st.integers(0, 10_000), n=st.integers(4, 14), triple=st.booleans())
 def test_check_samples_are_at_most_one_step_apart_along_the_curve(seed, n, triple):

@@ -529,3 +529,20 @@ def test_cells_are_checked_with_named_errors_everywhere():
         find_unsafe_segments(g, np.array([[0, 0], [7, 0]]))
     with pytest.raises(OffMap):
         World(known=g, unknown_cells=np.array([[8, 8]]))
+
+
+def test_each_kernel_is_warmed_on_its_own_first_use(monkeypatch):
+    """A plain search (traditional A*) warms the plain kernel only, adaptive A* the other one: a first
+    plan compiles what it runs and nothing else."""
+    from spraypath.core.planners import _kernel
+
+    monkeypatch.setattr(_kernel, "_warm", set())
+    g = random_map(30, 0.1, seed=1)
+    s, t = g.meta["start"], g.meta["goal"]
+    plan_traditional_astar(g, s, t)
+    assert _kernel._warm == {True}
+    plan_adaptive_astar(g, s, t)
+    assert _kernel._warm == {True, False}
+    assert _kernel.is_plain(8) and _kernel.is_plain(16)
+    assert not _kernel.is_plain(_kernel.MODE_ADAPTIVE) and not _kernel.is_plain(8, heading_weight=1.0)
+    assert not _kernel.is_plain(8, safety_threshold_cells=1.0) and not _kernel.is_plain(5)
