@@ -42,24 +42,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _warm_in_background() -> None:
     """Compile (first run on a machine) or cache-load the numba kernels off the event loop, so the
-    first Plan or animation does not wait for the JIT.
-
-    The planning forkserver starts first: it prepares the first plan's kernels (the pipeline's,
-    :func:`studio.plan_service._warm_up`) while the page loads. This thread then compiles the rest
-    (every planner, the lattice, tracking) into the cache at a lower priority (Linux: the thread's
-    own nice value), so that on a fresh install it does not slow the first plan down, on a busy
-    machine least of all."""
+    first Plan or animation does not wait for the JIT. The planning forkserver starts after that
+    (or with the first plan, whichever comes first) and prepares only the pipeline's kernels
+    (:func:`studio.plan_service._warm_up`), not every planner's."""
     import threading
 
     def job() -> None:
         from spraypath.core.warmup import warmup
 
         try:
+            took = warmup()
             from spraypath.studio.plan_service import prestart_children
 
             prestart_children()  # plans run in children of the forkserver: start it before the first Plan
-            _lower_priority()
-            took = warmup()
         except Exception as exc:  # a failed warm-up only costs speed; planning reports real errors
             print(f"  (kernel warm-up failed: {exc}; the first plan will compile instead)", file=sys.stderr, flush=True)
             return
@@ -67,20 +62,6 @@ def _warm_in_background() -> None:
             print(f"  compiled the numba kernels in {took:.0f} s (cached for the next start)", flush=True)
 
     threading.Thread(target=job, name="spraypath-warmup", daemon=True).start()
-
-
-def _lower_priority() -> None:
-    """Raise the calling thread's nice value by 10 (Linux, where a thread has its own; elsewhere
-    nothing: the value would apply to the whole process)."""
-    import os
-    import threading
-
-    if sys.platform.startswith("linux"):
-        try:
-            tid = threading.get_native_id()
-            os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + 10))
-        except OSError:
-            pass
 
 
 def run(args: argparse.Namespace) -> int:
