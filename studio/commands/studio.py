@@ -42,7 +42,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _warm_in_background() -> None:
     """Compile (first run on a machine) or cache-load the numba kernels off the event loop, so the
-    first Plan or animation does not wait for the JIT."""
+    first Plan or animation does not wait for the JIT. The planning forkserver starts after that
+    (or with the first plan, whichever comes first) and prepares only the pipeline's kernels
+    (:func:`studio.plan_service._warm_up`), not every planner's."""
     import threading
 
     def job() -> None:
