@@ -46,6 +46,7 @@ import numpy as np
 
 from .compat import PlanResultAliases
 from .errors import NoPath
+from .frames import MapFrame, MapPath, path_in_map_frame
 from .grid import Cell, GridMap
 from .results import PlanMetrics, PlanResult
 from .robot import RobotParams
@@ -143,7 +144,8 @@ def _default_endpoints(grid: GridMap, robot: RobotParams, safety: SafetyParams) 
 class Path:
     """A path on one map: its cells and their centres in metres, **grid frame**.
 
-    :meth:`points_map_m` is the one place the map origin's yaw is applied."""
+    :meth:`in_map_frame` (:func:`core.frames.path_in_map_frame`) is its serializer: the one place
+    the map origin's yaw is applied, to positions and headings."""
 
     grid: GridMap = field(repr=False)
     cells: np.ndarray
@@ -164,7 +166,12 @@ class Path:
 
     def points_map_m(self) -> np.ndarray:
         """``(N, 2)`` the centres [m] in the **map frame** (origin and yaw applied)."""
-        return self.grid.to_map_frame(self.points_m)
+        return MapFrame.of(self.grid).points(self.points_m)
+
+    def in_map_frame(self, *, yaw_rad: np.ndarray | None = None) -> MapPath:
+        """The path as every exporter writes it: centres and headings in the **map frame**;
+        ``yaw_rad`` grid-frame headings (default the direction of travel)."""
+        return path_in_map_frame(self.grid, self.points_m, yaw_rad=yaw_rad)
 
 
 @dataclass(frozen=True, eq=False)
@@ -227,12 +234,7 @@ class PlanReport(PlanResultAliases):
 
     def poses_map_m(self) -> np.ndarray:
         """:attr:`poses_m` in the **map frame** (positions and headings turned by the origin's yaw)."""
-        q = self.poses_m
-        if len(q) == 0:
-            return q
-        g = self.problem.grid
-        return np.concatenate([g.to_map_frame(q[:, :2]), np.asarray(g.yaw_to_map_frame(q[:, 2])).reshape(-1, 1)],
-                              axis=1)
+        return MapFrame.of(self.problem.grid).poses(self.poses_m)
 
     @property
     def followed_m(self) -> np.ndarray:
@@ -407,7 +409,7 @@ def _oriented_dict(report: PlanReport) -> dict[str, Any]:
                     "smoothed": op.smooth is not None, "followed_unsafe_poses": int(np.count_nonzero(op.unsafe)),
                     "motion_samples": op.motion_samples},
         "stages": [{"name": s.name, "time_s": s.time_s, "metrics": s.metrics.to_dict()} for s in report.stages],
-        "smoothed_m": None if report.curve_m is None else g.to_map_frame(report.curve_m).tolist(),
+        "smoothed_m": None if report.curve_m is None else MapFrame.of(g).points(report.curve_m).tolist(),
         "segments": [],
         "repairs": None,
         "params": dataclasses.asdict(pb.params.lattice),

@@ -1,7 +1,9 @@
 """Headless exporters: a planned path as CSV, JSON or a ROS ``nav_msgs/Path`` YAML, metrics as JSON.
 
-Every exporter writes **metres in the map frame** (``docs/conventions.md``): the path's points are
-map-frame positions such as :attr:`core.results.PlanResult.path_m` or a smoothed curve, never cells.
+Every exporter writes **metres in the map frame** (``docs/conventions.md``): give it a
+:class:`core.frames.MapPath` (:func:`core.frames.path_in_map_frame` of a grid-frame path, as
+planners return them: the one place the origin's yaw is applied to positions and headings), or
+``(N, 2)`` points already in the map frame; never cells.
 Each pose also carries a heading ``yaw_rad``, because ``nav_msgs/Path`` poses need an orientation
 and a controller following a CSV usually wants one: the robot's own heading when the caller gives
 it (``yaw_rad=``, e.g. the poses of a rectangular robot's heading-aware plan, map frame), else the
@@ -24,6 +26,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from .frames import MapPath
 from .headings import as_path_points as _as_points
 from .headings import path_yaws_rad as path_yaws_rad
 
@@ -52,6 +55,16 @@ def _arc_length(p: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
 
 
+def _points_and_yaws(points_m: Any, yaw_rad: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``(points, headings)`` of a :class:`~core.frames.MapPath` (its own headings unless
+    ``yaw_rad`` is given) or of map-frame points."""
+    if isinstance(points_m, MapPath):
+        p = _as_points(points_m.points_m)
+        return p, _yaws(p, points_m.yaw_rad if yaw_rad is None else yaw_rad)
+    p = _as_points(points_m)
+    return p, _yaws(p, yaw_rad)
+
+
 def _yaws(p: np.ndarray, yaw_rad: Any) -> np.ndarray:
     """The heading of each point: ``yaw_rad`` (``(N,)`` finite radians) when given, else the
     direction of travel (:func:`path_yaws_rad`)."""
@@ -68,8 +81,7 @@ def _yaws(p: np.ndarray, yaw_rad: Any) -> np.ndarray:
 def path_to_csv(points_m: Any, *, yaw_rad: Any = None) -> str:
     """The path as CSV with a header row (:data:`PATH_CSV_COLUMNS`), metres and radians; ``yaw_rad``:
     the robot's heading at each point (default: the direction of travel)."""
-    p = _as_points(points_m)
-    yaw = _yaws(p, yaw_rad)
+    p, yaw = _points_and_yaws(points_m, yaw_rad)
     s = _arc_length(p)
     out = io.StringIO()
     w = csv.writer(out, lineterminator="\n")
@@ -125,12 +137,12 @@ def path_to_json(
     ``metrics`` may be a :class:`core.results.PlanMetrics`, any dataclass or a dict; ``yaw_rad``
     the robot's heading at each point (default: the direction of travel).
     """
-    p = _as_points(points_m)
+    p, yaw = _points_and_yaws(points_m, yaw_rad)
     doc: dict[str, Any] = {
         "frame_id": frame_id,
         "units": "m",
         "points_m": [[round(float(x), 6), round(float(y), 6)] for x, y in p],
-        "yaw_rad": [round(float(v), 6) for v in _yaws(p, yaw_rad)],
+        "yaw_rad": [round(float(v), 6) for v in yaw],
         "length_m": float(_arc_length(p)[-1]) if len(p) else 0.0,
     }
     if cells is not None:
@@ -162,7 +174,7 @@ def path_to_ros_yaml(points_m: Any, *, frame_id: str = "map", stamp_s: float = 0
     default the direction of travel) as a unit quaternion about +z.
     ``ros2 topic pub /plan nav_msgs/msg/Path "$(cat path.yaml)"`` publishes it.
     """
-    p = _as_points(points_m)
+    p, yaws = _points_and_yaws(points_m, yaw_rad)
     if not math.isfinite(stamp_s) or stamp_s < 0:
         raise ValueError(f"stamp_s must be a finite time >= 0 [s], got {stamp_s!r}")
     sec = int(math.floor(stamp_s))
@@ -173,7 +185,7 @@ def path_to_ros_yaml(points_m: Any, *, frame_id: str = "map", stamp_s: float = 0
     lines = ["header:", "  stamp:", f"    sec: {sec}", f"    nanosec: {nanosec}", f"  frame_id: {fid}", "poses:"]
     if len(p) == 0:
         lines[-1] = "poses: []"
-    for (x, y), yaw in zip(p, _yaws(p, yaw_rad)):
+    for (x, y), yaw in zip(p, yaws):
         lines += [
             "- header:",
             "    stamp:",

@@ -2,7 +2,7 @@
 
 Everything is in metres in the map's frame (``meta["frame_id"]``, default ``map``): points and
 headings computed in the grid frame are rotated by :attr:`GridMap.yaw_rad` about the origin
-(:meth:`GridMap.to_map_frame`, :meth:`GridMap.yaw_to_map_frame`), so a map with a yawed origin
+(:class:`core.frames.MapFrame`, :func:`core.frames.path_in_map_frame`), so a map with a yawed origin
 lines up with its OccupancyGrid in RViz. Messages are stamped with
 ROS time: the bag starts at ``stamp_ns`` (the current wall-clock time unless given) and a run's
 message at simulated time ``t`` is recorded at ``stamp_ns + t``, its header stamped the same.
@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from .frames import MapFrame, MapPath, path_in_map_frame
 from .grid import GridMap
 
 __all__ = ["write_plan_bag", "write_track_bag", "write_spray_bag", "PLAN_TOPICS", "TRACK_TOPICS", "SPRAY_TOPICS",
@@ -72,15 +73,20 @@ def _now_ns() -> int:
     return time.time_ns()
 
 
+def _path(grid: GridMap, points_m: Any) -> MapPath:
+    """A grid-frame path [m] in the map frame, positions and headings (:func:`core.frames.path_in_map_frame`)."""
+    return path_in_map_frame(grid, np.asarray(points_m, dtype=np.float64).reshape(-1, 2))
+
+
 def _cells_m(grid: GridMap, cells: Any) -> np.ndarray:
     """Map-frame centres [m] of ``(N, 2)`` cells."""
     c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-    return grid.to_map_frame(grid.cell_to_world(c).reshape(-1, 2))
+    return _map_m(grid, grid.cell_to_world(c))
 
 
 def _map_m(grid: GridMap, points_m: Any) -> np.ndarray:
-    """Grid-frame points [m] -> map-frame points [m]."""
-    return grid.to_map_frame(np.asarray(points_m, dtype=np.float64).reshape(-1, 2))
+    """Grid-frame points [m] -> map-frame points [m] (:class:`core.frames.MapFrame`)."""
+    return MapFrame.of(grid).points(np.asarray(points_m, dtype=np.float64).reshape(-1, 2))
 
 
 def write_plan_bag(path: str | Path, grid: GridMap, *, curve_m: Any, cells: Any = None, stamp_ns: int | None = None,
@@ -97,10 +103,13 @@ def write_plan_bag(path: str | Path, grid: GridMap, *, curve_m: Any, cells: Any 
     frame = rb._frame(grid)
     with rb.BagWriter(path, storage=storage) as bag:
         bag.write("/map", rb.grid_to_occupancy_grid(grid, stamp_ns=t0, frame_id=frame), t0, latched=True)
-        curve = _map_m(grid, curve_m) if curve_frame == "grid" else np.asarray(curve_m, dtype=np.float64).reshape(-1, 2)
+        curve = (_path(grid, curve_m) if curve_frame == "grid"
+                 else MapPath.of_map_points(np.asarray(curve_m, dtype=np.float64).reshape(-1, 2)))
         bag.write("/plan", rb.path_msg(curve, stamp_ns=t0, frame_id=frame), t0, latched=True)
         if cells is not None:
-            bag.write("/plan_cells", rb.path_msg(_cells_m(grid, cells), stamp_ns=t0, frame_id=frame), t0, latched=True)
+            c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+            bag.write("/plan_cells", rb.path_msg(_path(grid, grid.cell_to_world(c)), stamp_ns=t0, frame_id=frame), t0,
+                      latched=True)
         counts = bag.counts
     return dict(counts)
 
@@ -133,14 +142,14 @@ def write_track_bag(path: str | Path, grid: GridMap, run: Any, *, stamp_ns: int 
             pm = np.asarray(run.plan.path_m, dtype=np.float64)
             cells = _is_cell_path(grid, pm)
             if cells is not None:
-                bag.write("/plan_cells", rb.path_msg(_cells_m(grid, cells), stamp_ns=t0, frame_id=frame), t0, latched=True)
+                bag.write("/plan_cells", rb.path_msg(_path(grid, grid.cell_to_world(cells)), stamp_ns=t0, frame_id=frame),
+                          t0, latched=True)
             plans = res.plans if res is not None else ((0.0, pm),)
             for t_s, p in plans:
-                bag.write("/plan", rb.path_msg(_map_m(grid, p), stamp_ns=at(t_s), frame_id=frame), at(t_s), latched=True)
+                bag.write("/plan", rb.path_msg(_path(grid, p), stamp_ns=at(t_s), frame_id=frame), at(t_s), latched=True)
         if res is not None:
             traj = np.array(res.trajectory, dtype=np.float64)
-            traj[:, 1:3] = _map_m(grid, traj[:, 1:3])
-            traj[:, 3] = grid.yaw_to_map_frame(traj[:, 3])
+            traj[:, 1:4] = MapFrame.of(grid).poses(traj[:, 1:4])  # [x, y, yaw]: positions and headings
             movers = np.asarray(res.mover_positions, dtype=np.float64)
             sc = run.scenario
             static_pts = _cells_m(grid, sc.static_cells) if sc is not None and len(sc.static_cells) else np.zeros((0, 2))
@@ -188,7 +197,7 @@ def write_spray_bag(path: str | Path, grid: GridMap, cov: Any, plan: Any, *, sta
     for i, st in enumerate(plan.stations):
         xy = _map_m(grid, [st.x_m, st.y_m])[0]
         stations.append(rb.marker("arrow", ns="stations", id=i, stamp_ns=t0, frame_id=frame, xy_m=xy, z_m=0.1,
-                                  yaw_rad=float(grid.yaw_to_map_frame(st.yaw_rad)), scale=(0.8, 0.15, 0.15),
+                                  yaw_rad=float(MapFrame.of(grid).headings(st.yaw_rad)), scale=(0.8, 0.15, 0.15),
                                   rgba=(0.1, 0.4, 1.0, 1.0)))
     if plan.stations:
         segs = []
@@ -208,7 +217,7 @@ def write_spray_bag(path: str | Path, grid: GridMap, cov: Any, plan: Any, *, sta
                           points_m=pts, colors=cols)] if len(pts) else []
     with rb.BagWriter(path, storage=storage) as bag:
         bag.write("/map", rb.grid_to_occupancy_grid(grid, stamp_ns=t0, frame_id=frame), t0, latched=True)
-        bag.write("/plan", rb.path_msg(_map_m(grid, poses[:, :2]), stamp_ns=t0, frame_id=frame), t0, latched=True)
+        bag.write("/plan", rb.path_msg(_path(grid, poses[:, :2]), stamp_ns=t0, frame_id=frame), t0, latched=True)
         bag.write("/spray/stations", rb.marker_array(stations), t0, latched=True)
         bag.write("/spray/coverage", rb.marker_array(coverage), t0, latched=True)
         counts = bag.counts

@@ -32,6 +32,7 @@ import numpy as np
 
 from .clearance.squares import centre_edt_cells, footprint_radius_cells, points_clearance_cells, square_clearance_cells
 from .errors import OffMap, blocked_error
+from .frames import MapFrame
 
 __all__ = ["GridMap", "Cell", "as_cell", "MIN_RESOLUTION_M", "MAX_RESOLUTION_M", "resolution_problem"]
 
@@ -247,36 +248,23 @@ class GridMap:
     # ------------------------------------------------------------------ frames
     def to_map_frame(self, xy_m: Sequence[float] | np.ndarray) -> np.ndarray:
         """Grid-frame metres ``(x, y)`` (or ``(N, 2)``) -> map-frame metres: rotate by
-        :attr:`yaw_rad` about :attr:`origin` (map_server's frame). The identity when yaw is 0."""
-        p = np.asarray(xy_m, dtype=np.float64)
-        if self.yaw_rad == 0.0:
-            return p.copy()
-        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
-        o = np.asarray(self.origin)
-        d = p - o
-        out = np.empty_like(d)
-        out[..., 0] = c * d[..., 0] - s * d[..., 1]
-        out[..., 1] = s * d[..., 0] + c * d[..., 1]
-        return out + o
+        :attr:`yaw_rad` about :attr:`origin` (map_server's frame; :meth:`core.frames.MapFrame.points`).
+        The identity when yaw is 0."""
+        return self.map_frame.points(xy_m)
 
     def from_map_frame(self, xy_m: Sequence[float] | np.ndarray) -> np.ndarray:
         """Map-frame metres -> grid-frame metres (the inverse of :meth:`to_map_frame`)."""
-        p = np.asarray(xy_m, dtype=np.float64)
-        if self.yaw_rad == 0.0:
-            return p.copy()
-        c, s = math.cos(self.yaw_rad), math.sin(self.yaw_rad)
-        o = np.asarray(self.origin)
-        d = p - o
-        out = np.empty_like(d)
-        out[..., 0] = c * d[..., 0] + s * d[..., 1]
-        out[..., 1] = -s * d[..., 0] + c * d[..., 1]
-        return out + o
+        return self.map_frame.points_to_grid(xy_m)
 
     def yaw_to_map_frame(self, yaw_rad):
-        """Grid-frame heading(s) [rad] -> map-frame heading(s), wrapped to [-pi, pi)."""
-        a = np.asarray(yaw_rad, dtype=np.float64) + self.yaw_rad
-        out = (a + math.pi) % (2.0 * math.pi) - math.pi
-        return float(out) if out.ndim == 0 else out
+        """Grid-frame heading(s) [rad] -> map-frame heading(s), wrapped to [-pi, pi)
+        (:meth:`core.frames.MapFrame.headings`)."""
+        return self.map_frame.headings(yaw_rad)
+
+    @cached_property
+    def map_frame(self) -> MapFrame:
+        """The map frame (origin and yaw) every output in metres is written in (:mod:`core.frames`)."""
+        return MapFrame(float(self.origin[0]), float(self.origin[1]), float(self.yaw_rad))
 
     def cell_to_world(self, cell: Sequence[float] | np.ndarray) -> np.ndarray:
         """Cell ``(x, y)`` (or ``(N, 2)`` cells) -> grid-frame metres of the cell centre(s) (the map

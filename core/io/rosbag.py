@@ -569,13 +569,18 @@ def pose(x_m: float, y_m: float, yaw_rad: float = 0.0, z_m: float = 0.0):
     )
 
 
-def path_msg(points_m: np.ndarray, *, stamp_ns: int, frame_id: str = "map"):
-    """``nav_msgs/msg/Path`` through ``(N, 2)`` map-frame points [m], each pose facing the
-    direction of travel (:func:`core.export.path_yaws_rad`)."""
+def path_msg(points_m: Any, *, stamp_ns: int, frame_id: str = "map"):
+    """``nav_msgs/msg/Path`` through a :class:`core.frames.MapPath` (its positions and headings) or
+    ``(N, 2)`` map-frame points [m], each pose then facing the direction of travel
+    (:func:`core.export.path_yaws_rad`)."""
+    from ..frames import MapPath
     from ..headings import path_yaws_rad
 
-    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
-    yaws = path_yaws_rad(p)
+    if isinstance(points_m, MapPath):
+        p, yaws = np.asarray(points_m.points_m, np.float64).reshape(-1, 2), np.asarray(points_m.yaw_rad, np.float64)
+    else:
+        p = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
+        yaws = path_yaws_rad(p)
     hdr = _header(stamp_ns, frame_id)
     poses = [new_msg("geometry_msgs/msg/PoseStamped", header=hdr, pose=pose(x, y, th)) for (x, y), th in zip(p, yaws)]
     return new_msg("nav_msgs/msg/Path", header=hdr, poses=poses)

@@ -33,6 +33,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ..frames import MapFrame
 from ..grid import GridMap
 from ..params import param, validate_params
 from ..planners import AdaptiveAStarParams, AStarParams, plan
@@ -221,7 +222,7 @@ class PipelineResult:
     def to_dict(self) -> dict[str, Any]:
         """The JSON written by ``spraypath plan --planner pipeline``: the keys of
         :meth:`PlanResult.to_dict` plus ``mode``, ``stages`` and ``smoothed_m``."""
-        to_map = self.grid.to_map_frame if self.grid is not None else np.asarray
+        to_map = MapFrame.of(self.grid).points if self.grid is not None else np.asarray
         return {
             "planner": "pipeline",
             "mode": self.mode,
@@ -254,7 +255,7 @@ def _frame_dict(grid: GridMap | None) -> dict | None:
     """The map frame the metres are in: map_server's origin ``[x, y, yaw]`` and the resolution."""
     if grid is None:
         return None
-    return {"frame_id": "map", "origin": [grid.origin[0], grid.origin[1], grid.yaw_rad], "resolution_m": grid.resolution}
+    return MapFrame.of(grid).to_dict(grid.resolution)
 
 
 def footprint_check(model: SafetyModel, points_m: np.ndarray, *, max_curvature_1pm: float = 0.0) -> tuple[float, bool]:
@@ -300,7 +301,7 @@ def planner_result_dict(grid: GridMap, result: Any, *, safety: SafetyParams, rob
     data["frame"] = _frame_dict(grid)
     data["safety"] = safety.profile
     data["robot"] = {"radius_m": robot.radius_m, "margin_m": robot.margin_m}
-    data["points_m"] = grid.to_map_frame(result.path_m).tolist()
+    data["points_m"] = MapFrame.of(grid).points(result.path_m).tolist()
     data["smoothed_min_clearance_m"] = None
     data["footprint_clear"] = footprint_check(model, result.path_m)[1] if result.success else False
     data["safety_model"] = model.describe()

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from ..frames import MapFrame
 from ..grid import GridMap
 from .coverage import CoverageResult, spray_coverage
 from .params import SprayParams
@@ -63,13 +64,14 @@ class Station:
         B = cov.surfaces.n_bands
         r, b = np.divmod(self.elements, B)
         g = cov.grid
-        xy = g.to_map_frame(np.array([self.x_m, self.y_m])) if g is not None else np.array([self.x_m, self.y_m])
-        yaw = g.yaw_to_map_frame(self.yaw_rad) if g is not None else self.yaw_rad
+        f = MapFrame.of(g) if g is not None else MapFrame()  # no grid: the grid frame as it is
+        xy = f.points(np.array([self.x_m, self.y_m]))
+        yaw = f.headings(self.yaw_rad) if g is not None else self.yaw_rad
         aim = np.array(self.aim_m)
         tp = cov.target_m[r, b]
         if g is not None:
-            aim[:2] = g.to_map_frame(aim[:2])
-            tp = np.column_stack([g.to_map_frame(tp[:, :2]), tp[:, 2]]) if len(tp) else tp
+            aim[:2] = f.points(aim[:2])
+            tp = np.column_stack([f.points(tp[:, :2]), tp[:, 2]]) if len(tp) else tp
         return {
             "x_m": float(xy[0]), "y_m": float(xy[1]), "yaw_rad": float(yaw), "s_m": self.s_m,
             "targets": int(len(self.elements)), "area_m2": self.area_m2, "spray_s": self.spray_s,

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from ..frames import MapFrame
 from .coverage import CoverageResult
 from .plan import PassResult, SprayPlan
 
@@ -45,7 +46,7 @@ def spray_report(cov: CoverageResult, plan: SprayPlan, *, route: str = "transit"
     ``spray_s``, ...), ``time_s`` (driving + spraying), ``params``, and the details. Every point
     and heading is in the **map frame** (``frame``: map_server's origin and resolution)."""
     g = cov.grid
-    to_map = g.to_map_frame if g is not None else np.asarray
+    to_map = MapFrame.of(g).points if g is not None else np.asarray
     out = {
         "coverage": cov.coverage,
         "area_coverage": cov.area_coverage,
@@ -63,8 +64,7 @@ def spray_report(cov: CoverageResult, plan: SprayPlan, *, route: str = "transit"
         "route": route,
         "path_length_m": cov.path_length_m,
         "path_m": np.round(to_map(_path_of(cov)), 4).tolist(),
-        "frame": None if g is None else {"frame_id": "map", "origin": [g.origin[0], g.origin[1], g.yaw_rad],
-                                         "resolution_m": g.resolution},
+        "frame": None if g is None else MapFrame.of(g).to_dict(g.resolution),
         "area_m2": cov.area_m2,
         "covered_area_m2": cov.covered_area_m2,
         "good_area_fraction": cov.good_area_fraction,

@@ -15,6 +15,8 @@ from ..mapfiles import safe_stem
 if TYPE_CHECKING:
     from viser import GuiButtonHandle, GuiDropdownHandle
 
+    from spraypath.core.frames import MapPath
+
     from ..plan_service import PlanOutcome
     from ..session import Session
 
@@ -24,9 +26,13 @@ ORDER = 10
 WHICH = ("Final path (smoothed if any)", "Raw A* path", "Smoothed curve")
 
 
-def path_for_export(outcome: PlanOutcome | None, which: str) -> np.ndarray | None:
-    """The ``(N, 2)`` path [m, map frame: the map origin's yaw applied] the dropdown names, or None
-    if the plan has no such path."""
+def path_for_export(outcome: PlanOutcome | None, which: str) -> MapPath | None:
+    """The path the dropdown names in the map frame (positions and headings, the map origin's yaw
+    applied by :func:`core.frames.path_in_map_frame`), or None if the plan has no such path. The
+    headings are the robot's own where the plan has them (a rectangle's poses, final path only),
+    else the direction of travel."""
+    from spraypath.core.frames import path_in_map_frame
+
     if outcome is None or not outcome.success:
         return None
     p: np.ndarray | None
@@ -38,7 +44,12 @@ def path_for_export(outcome: PlanOutcome | None, which: str) -> np.ndarray | Non
         p = outcome.path_m
     if p is None or len(p) == 0:
         return None
-    return np.asarray(outcome.grid.to_map_frame(np.asarray(p, dtype=np.float64)), dtype=np.float64)
+    p = np.asarray(p, dtype=np.float64).reshape(-1, 2)
+    yaw = None
+    fy = getattr(outcome, "final_yaw_rad", None)  # grid frame
+    if which == WHICH[0] and fy is not None and len(fy) == len(p):
+        yaw = np.asarray(fy, np.float64).reshape(-1)
+    return path_in_map_frame(outcome.grid, p, yaw_rad=yaw)
 
 
 def export_file(session: Session, kind: str, which: str = WHICH[0]) -> tuple[str, bytes]:
@@ -67,20 +78,16 @@ def export_file(session: Session, kind: str, which: str = WHICH[0]) -> tuple[str
     if p is None:
         raise ValueError(f"the last plan has no {which.lower()}" + ("" if out.success else f" ({out.reason})"))
     tag = f"{stem}-{out.planner}"
-    yaw = None  # the robot's own heading where the plan has one (a rectangle's poses), map frame
-    fy = getattr(out, "final_yaw_rad", None)
-    if which == WHICH[0] and fy is not None and len(fy) == len(p):
-        yaw = np.asarray(out.grid.yaw_to_map_frame(np.asarray(fy, np.float64)), np.float64).reshape(-1)
     if kind == "csv":
-        return f"{tag}-path.csv", path_to_csv(p, yaw_rad=yaw).encode()
+        return f"{tag}-path.csv", path_to_csv(p).encode()
     if kind == "json":
         md = out.metrics_dict()
         cells = out.result.path_cells if which == WHICH[1] and out.result is not None else None
         return f"{tag}-path.json", path_to_json(p, cells=cells, planner=out.planner, metrics=out.result.metrics if out.result else None,
-                                                extra={k: md[k] for k in ("map", "frame", "safety", "robot")} | {"path": which},
-                                                yaw_rad=yaw).encode()
+                                                extra={k: md[k] for k in ("map", "frame", "safety", "robot")} | {"path": which}
+                                                ).encode()
     if kind == "ros":
-        return f"{tag}-path.yaml", path_to_ros_yaml(p, frame_id="map", yaw_rad=yaw).encode()
+        return f"{tag}-path.yaml", path_to_ros_yaml(p, frame_id="map").encode()
     raise ValueError(f"unknown export {kind!r}")
 
 
