@@ -40,6 +40,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -58,6 +59,11 @@ from .safety.stages import AStarFigures
 __all__ = ["Problem", "Path", "StageMetrics", "PlanReport", "TrackReport", "SprayReport", "plan", "track", "spray"]
 
 
+_ROBOT, _SAFETY, _PARAMS = RobotParams(), SafetyParams(), PipelineParams()
+"""The defaults, built (and validated) once: the parameter types are frozen, so one instance serves
+every :class:`Problem` (building them anew cost about 0.2 ms per problem, most of a small plan)."""
+
+
 @dataclass(frozen=True, eq=False)
 class Problem:
     """Everything a plan, a tracking run or a spray plan needs: the map, the endpoints, the robot,
@@ -74,12 +80,12 @@ class Problem:
     """Goal cell ``(x, y)``."""
     planner: str = "adaptive"
     """A name of :func:`core.planners.planner_names`: ``"pipeline"`` or one grid planner."""
-    robot: RobotParams = field(default_factory=RobotParams)
+    robot: RobotParams = field(default_factory=lambda: _ROBOT)
     """The robot: footprint radius and margin [m], speed limits. It replaces ``params.robot``."""
-    safety: SafetyParams = field(default_factory=SafetyParams)
+    safety: SafetyParams = field(default_factory=lambda: _SAFETY)
     """Safety profile (``robot``, the default, or ``paper``) and how unknown cells are read.
     It replaces ``params.safety``."""
-    params: PipelineParams = field(default_factory=PipelineParams)
+    params: PipelineParams = field(default_factory=lambda: _PARAMS)
     """Every planning stage's parameters (adaptive A*, traditional A*, Q-learning, B-spline, the
     pipeline's mode); the grid planners read ``params.adaptive`` (adaptive) or
     ``params.traditional`` (traditional, fixed*)."""
@@ -102,9 +108,11 @@ class Problem:
             c = getattr(self, name)
             object.__setattr__(self, name, (int(c[0]), int(c[1])))
 
-    @property
+    @cached_property
     def stage_params(self) -> PipelineParams:
         """:attr:`params` with :attr:`robot` and :attr:`safety` in it (what the pipeline runs with)."""
+        if self.params.robot == self.robot and self.params.safety == self.safety:
+            return self.params
         return dataclasses.replace(self.params, robot=self.robot, safety=self.safety)
 
     @property
@@ -419,13 +427,13 @@ def _oriented_dict(report: PlanReport) -> dict[str, Any]:
 def _unsafe(model: SafetyModel, cells: np.ndarray) -> tuple[np.ndarray, tuple[UnsafeSegment, ...]]:
     """The unsafe nodes and segments of a cell path by the profile's rules (robot: exact clearance
     below radius + margin; paper: the paper's cell definitions)."""
-    from .safety.segments import find_unsafe_segments
+    from .safety.segments import unsafe_segments_of
 
     p = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     if len(p) == 0:
         return p, ()
-    segs = find_unsafe_segments(model.map_grid, p, threshold_cells=model.segment_threshold_cells,
-                                clearance=model.clearance_cells, strict=model.strict)
+    # the planner's own path on the model's map: find_unsafe_segments without re-validating it
+    segs = unsafe_segments_of(p, model.clearance_cells, float(model.segment_threshold_cells), model.strict)
     return p[model.unsafe_mask(p)], tuple(segs)
 
 
