@@ -9,11 +9,11 @@ with a warning naming the new spelling. JSON document keys are not Python names:
 from __future__ import annotations
 
 import warnings
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-__all__ = ["PlanResultAliases"]
+__all__ = ["PlanResultAliases", "GridMapAliases"]
 
 
 def _warn(old: str, new: str) -> None:
@@ -41,3 +41,18 @@ class PlanResultAliases:
     def trace(self) -> Any:
         _warn("trace", "report.search.trace")
         return self.search.trace
+
+
+class GridMapAliases:
+    """Old :class:`~core.grid.GridMap` names. ``cell_to_world`` returned **grid-frame** metres
+    although its name said world; it is :meth:`~core.grid.GridMap.cell_to_grid_m` now, and the
+    true map-frame conversion is :meth:`~core.grid.GridMap.cell_to_map_m`."""
+
+    if TYPE_CHECKING:
+        def cell_to_grid_m(self, cell: Any) -> np.ndarray: ...
+
+    def cell_to_world(self, cell: Any) -> np.ndarray:
+        warnings.warn("GridMap.cell_to_world is deprecated: use GridMap.cell_to_grid_m (the cell centres in the grid "
+                      "frame, what it always returned) or GridMap.cell_to_map_m (the map frame, the origin's yaw "
+                      "applied)", DeprecationWarning, stacklevel=2)
+        return self.cell_to_grid_m(cell)

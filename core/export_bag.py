@@ -80,8 +80,7 @@ def _path(grid: GridMap, points_m: Any) -> MapPath:
 
 def _cells_m(grid: GridMap, cells: Any) -> np.ndarray:
     """Map-frame centres [m] of ``(N, 2)`` cells."""
-    c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-    return _map_m(grid, grid.cell_to_world(c))
+    return grid.cell_to_map_m(np.asarray(cells, dtype=np.int64).reshape(-1, 2)).reshape(-1, 2)
 
 
 def _map_m(grid: GridMap, points_m: Any) -> np.ndarray:

@@ -31,6 +31,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from .clearance.squares import centre_edt_cells, footprint_radius_cells, points_clearance_cells, square_clearance_cells
+from .compat import GridMapAliases
 from .errors import OffMap, blocked_error
 from .frames import MapFrame
 
@@ -80,7 +81,7 @@ def as_cell(value: Sequence[int] | np.ndarray, *, name: str = "cell") -> Cell:
 
 
 @dataclass(frozen=True, eq=False)
-class GridMap:
+class GridMap(GridMapAliases):
     """An immutable occupancy grid with metric metadata and lazily cached derived fields.
 
     Build one with ``GridMap(occupancy, resolution=0.1, origin=(0.0, 0.0))``; edit with
@@ -238,10 +239,10 @@ class GridMap:
                 f"x in [0, {self.width - 1}], y in [0, {self.height - 1}])"
             )
         if self.occupancy[c[1], c[0]]:
-            wx, wy = self.to_map_frame(self.cell_to_world(c))
+            wx, wy = self.cell_to_map_m(c)
             raise blocked_error(name)(f"{name} {c} (at {wx:.3f}, {wy:.3f} m) is an obstacle cell")
         if self._unknown[c[1], c[0]]:
-            wx, wy = self.to_map_frame(self.cell_to_world(c))
+            wx, wy = self.cell_to_map_m(c)
             raise blocked_error(name)(f"{name} {c} (at {wx:.3f}, {wy:.3f} m) is in unknown (unmapped) space")
         return c
 
@@ -271,6 +272,11 @@ class GridMap:
         frame when :attr:`yaw_rad` is 0; see :meth:`to_map_frame`)."""
         c = np.asarray(cell, dtype=np.float64)
         return (c + 0.5) * self.resolution + np.asarray(self.origin)
+
+    def cell_to_map_m(self, cell: Sequence[float] | np.ndarray) -> np.ndarray:
+        """Cell ``(x, y)`` (or ``(N, 2)`` cells) -> **map-frame** metres of the cell centre(s): the
+        grid-frame centres turned by the origin's yaw (:meth:`to_map_frame`), what a user is shown."""
+        return self.to_map_frame(self.cell_to_world(cell))
 
     def world_to_cell(self, xy_m: Sequence[float] | np.ndarray) -> np.ndarray:
         """Grid-frame metres ``(x, y)`` (or ``(N, 2)``) -> integer cell(s) containing the point(s).
