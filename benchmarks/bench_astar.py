@@ -10,6 +10,12 @@ repetitions (each repetition runs every method once) of
   metrics; the map's clearance field is cached on the grid by a warm-up call first);
 * ``kernel``: the kernel part of that (``metrics.time_s``);
 * ``adapt``: ``plan_adaptive_astar`` with the paper's settings, end to end (its complete search);
+* ``door trad`` / ``door adapt``: the same two searches through the front door, as users call
+  them: ``spraypath.plan(Problem(grid, s, t, planner=..., safety=SafetyParams(profile="paper")))``
+  (the paper's grid cells; ``Problem`` validation, the same search on the same graph, and the
+  report's metrics: unsafe nodes and segments, the exact footprint check). ``door/trad`` is the
+  front door's overhead on the inner planner (the planners' own figures stay the named ones,
+  against scipy and Python); ``same`` checks both give the same expansions and length;
 * ``pruned``: the same with ``complete=False`` (the paper's pruned search): the peer for the cost
   of completeness, reported as adapt/pruned;
 * ``scipy``: ``scipy.sparse.csgraph.dijkstra(G, indices=start)`` (single source, all targets; the
@@ -27,6 +33,7 @@ Run: ``python benchmarks/bench_astar.py`` (about 1 minute on 2 cores; ``--quick`
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import heapq
 import math
 import os
@@ -47,6 +54,10 @@ from scipy.sparse.csgraph import dijkstra  # noqa: E402
 from spraypath.core.generators import random_map  # noqa: E402
 from spraypath.core.planners import AdaptiveAStarParams, AStarParams, plan_adaptive_astar, plan_traditional_astar  # noqa: E402
 from spraypath.core.planners.graph import grid_graph, node_index  # noqa: E402
+from spraypath.core.safety.profile import SafetyParams  # noqa: E402
+from spraypath.core.api import Problem, plan as front_plan  # noqa: E402
+
+PAPER = SafetyParams(profile="paper")
 
 SIZES = (30, 50, 100, 200, 500, 1000, 2000)
 DENSITIES = (0.1, 0.2)
@@ -101,8 +112,12 @@ def bench_map(n: int, density: float) -> dict:
     s, t = grid.meta["start"], grid.meta["goal"]
     reps = 7 if n <= 200 else (5 if n <= 500 else 3)
     params = AStarParams(corner_cutting=False)
+    door_trad = Problem(grid, s, t, planner="traditional", safety=PAPER)
+    door_trad = door_trad.with_(params=dataclasses.replace(door_trad.params, traditional=params))
     plan_traditional_astar(grid, s, t, params=params)  # warm: kernel loaded, clearance cached
     plan_adaptive_astar(grid, s, t)
+    front_plan(door_trad)
+    front_plan(Problem(grid, s, t, planner="adaptive", safety=PAPER))
     t0 = time.perf_counter()
     graph = grid_graph(grid, connectivity=8, corner_cutting=False)
     build_s = time.perf_counter() - t0
@@ -111,6 +126,9 @@ def bench_map(n: int, density: float) -> dict:
     runs = {
         "trad": lambda: plan_traditional_astar(grid, s, t, params=params),
         "adapt": lambda: plan_adaptive_astar(grid, s, t),
+        "door_trad": lambda: front_plan(Problem(grid, s, t, planner="traditional", safety=PAPER,
+                                                params=door_trad.params)),
+        "door_adapt": lambda: front_plan(Problem(grid, s, t, planner="adaptive", safety=PAPER)),
         "pruned": lambda: plan_adaptive_astar(grid, s, t, params=PRUNED),
         "scipy": lambda: dijkstra(graph, directed=True, indices=src),
         "python": lambda: python_astar(grid.occupancy, s, t),
@@ -131,6 +149,9 @@ def bench_map(n: int, density: float) -> dict:
         kernel.append(out["trad"].metrics.time_s)
     med = {k: (statistics.median(v) if v else math.nan) for k, v in times.items()}
     trad, adapt, dist, py = out["trad"], out["adapt"], out["scipy"], out.get("python")
+    dt, da = out["door_trad"].search.metrics, out["door_adapt"].search.metrics
+    same = (dt.expanded == trad.metrics.expanded and dt.length_cells == trad.metrics.length_cells
+            and da.expanded == adapt.metrics.expanded and da.length_cells == adapt.metrics.length_cells)
     trad_s, adapt_s, scipy_s, py_s = med["trad"], med["adapt"], med["scipy"], med["python"]
     kern_s = statistics.median(kernel)
     best = float(dist[dst])
@@ -142,7 +163,8 @@ def bench_map(n: int, density: float) -> dict:
         "trad": trad_s, "kernel": kern_s, "adapt": adapt_s, "pruned": med["pruned"], "scipy": scipy_s, "build": build_s, "python": py_s,
         "exp_trad": trad.metrics.expanded, "exp_adapt": adapt.metrics.expanded,
         "len_trad": trad.metrics.length_cells, "len_adapt": adapt.metrics.length_cells if adapt.success else math.nan,
-        "adapt_ok": adapt.success, "agree": agree,
+        "adapt_ok": adapt.success, "agree": agree, "door_trad": med["door_trad"], "door_adapt": med["door_adapt"],
+        "same": same,
     }
 
 
@@ -151,13 +173,14 @@ def compile_times() -> tuple[tuple[float, float], tuple[float, float]]:
     second process that finds the cache the first one wrote)."""
     code = (
         "import time; t=time.perf_counter(); import numpy as np; "
-        "from core.planners import plan_adaptive_astar, plan_traditional_astar; from core.grid import GridMap; "
+        "from spraypath.core.planners import plan_adaptive_astar, plan_traditional_astar; "
+        "from spraypath.core.grid import GridMap; "
         "t1=time.perf_counter(); g=GridMap(np.zeros((5, 5), bool)); "
         "plan_adaptive_astar(g, (0, 0), (4, 4)); plan_traditional_astar(g, (0, 0), (4, 4)); "
         "print(t1-t, time.perf_counter()-t1)"
     )
     with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(REPO))
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
 
         def run() -> tuple[float, float]:
             out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True, cwd=REPO)
@@ -178,8 +201,9 @@ def main() -> None:
     ms = lambda v: "-" if math.isnan(v) else (f"{v * 1e3:.3g}" if v < 1 else f"{v * 1e3:.0f}")  # noqa: E731
     ratio = lambda a, b: "-" if math.isnan(a) else f"{a / b:.2f}"  # noqa: E731
     print("| map | trad ms | kernel ms | adapt ms | adapt/pruned | scipy ms (build) | python ms | scipy/trad | python/trad "
-          "| expanded trad / adapt | length trad / adapt | agree |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "| expanded trad / adapt | length trad / adapt | agree | door trad / adapt ms | door/trad, door/adapt "
+          "| scipy/door trad | same |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for n in sizes:
         for d in DENSITIES:
             r = bench_map(n, d)
@@ -190,7 +214,9 @@ def main() -> None:
                 f"{ms(r['scipy'])} ({ms(r['build'])}) | {py} | {ratio(r['scipy'], r['trad'])} | "
                 f"{ratio(r['python'], r['trad'])} | {r['exp_trad']} / {r['exp_adapt']} | "
                 f"{r['len_trad']:.1f} / {r['len_adapt']:.1f}{'' if r['adapt_ok'] else ' (fail)'} | "
-                f"{'yes' if r['agree'] else 'NO'} |",
+                f"{'yes' if r['agree'] else 'NO'} | {ms(r['door_trad'])} / {ms(r['door_adapt'])} | "
+                f"{ratio(r['door_trad'], r['trad'])}, {ratio(r['door_adapt'], r['adapt'])} | "
+                f"{ratio(r['scipy'], r['door_trad'])} | {'yes' if r['same'] else 'NO'} |",
                 flush=True,
             )
     print(f"\nnumba, fresh process with an empty cache: import {cold[0]:.2f} s, first plans (compile both "

@@ -18,7 +18,12 @@ speed and distance to the path.
   movers at their predicted positions. No braking tail (less work than ours).
 
 Printed: median [ms] over the repetitions, and peer / ours (> 1 = ours faster). Target: ours under
-1 ms and at least 20x faster than the peer.
+1 ms and at least 20x faster than the peer. Those are the inner step's figures (the named ones).
+
+Beside them, the end-to-end figure users see, the front door ``spraypath.track(Problem(grid, start,
+goal), seed=1)`` on the same map (plan for the default robot, the Sec 4.4 scenario with its dry run,
+the DWA simulation with sensing and re-plans), once per map: its wall time, its control steps, and
+wall per step (``door ms/step``: everything a tracked step costs, planning included).
 
 Run: ``python benchmarks/bench_dwa.py`` (about 30 s; ``--repeats N`` for ours, peer runs N / 20).
 """
@@ -43,6 +48,7 @@ from spraypath.core.clearance import ClearanceField  # noqa: E402
 from spraypath.core.control.dwa import dynamic_window, safety_bar, visible_target  # noqa: E402
 from spraypath.core.control.scenario import plan_for_tracking  # noqa: E402
 from spraypath.core.io import load_map  # noqa: E402
+from spraypath.core.api import Problem, track  # noqa: E402
 
 ROS = REPO.parent / "shared" / "benchmarks" / "ros_maps"
 
@@ -141,8 +147,10 @@ def main() -> None:
     print(f"{'scene':<8} {'res':>5} {'field [ms]':>10} {'ob pts':>6} {'ours [ms]':>9} {'peer [ms]':>9} "
           f"{'peer/ours':>9}  ours (v, w)      peer (v, w)")
     rows = []
+    scenes = {}
     for name in ("depot", "tunnel", "random"):
         g, path, at, state, movers = scene(name)
+        scenes[name] = g
         t0 = time.perf_counter()
         ClearanceField.build(g)  # what clearance_field(g) costs once per map (cached after)
         field_ms = (time.perf_counter() - t0) * 1e3
@@ -176,6 +184,20 @@ def main() -> None:
     ratio = min(mp / mo for _, mo, mp in rows)
     print(f"worst median ours {worst:.3f} ms (target < 1 ms: {'met' if worst < 1 else 'NOT met'}); "
           f"smallest speed-up {ratio:.0f}x (target >= 20x: {'met' if ratio >= 20 else 'NOT met'})")
+    print(f"\nfront door, end to end: spraypath.track(Problem(grid, start, goal), seed=1), one run per map; "
+          f"load average {os.getloadavg()[0]:.1f}")
+    print(f"{'scene':<8} {'wall [s]':>8} {'steps':>6} {'door ms/step':>12} {'step share':>10}  outcome")
+    for name, mo, _ in rows:
+        g = scenes[name]
+        s, t = ((60, 150), (540, 150)) if name == "depot" else (g.meta["start"], g.meta["goal"])
+        t0 = time.perf_counter()
+        tr = track(Problem(g, s, t), seed=1)
+        wall = time.perf_counter() - t0
+        res = tr.result
+        steps = 0 if res is None else len(res.trajectory)
+        per = wall / steps * 1e3 if steps else math.nan
+        print(f"{name:<8} {wall:>8.2f} {steps:>6d} {per:>12.2f} {mo / per if steps else math.nan:>10.2f}  "
+              f"{'reached' if tr.success else 'not reached'}{'' if res is None else f' ({res.metrics.reason})'}")
 
 
 if __name__ == "__main__":

@@ -9,6 +9,12 @@ this times
   pure-Python tabular Q-learning (lists, ``random.Random``) of the same MDP (same transitions,
   rewards, initial Q-table, epsilon-greedy, episodes and step cap), which must reach the sub-goal too.
 
+Those are the inner kernel's figures (one segment, the named comparison). Beside them, the
+end-to-end figure users see: the front door ``spraypath.plan(Problem(grid, (3, 3), (195, 195),
+planner="pipeline", safety=paper, params=PipelineParams(mode="adaptive+q")))`` on the same map, its
+wall time (``door ms``) and its Q-learning stage (every unsafe segment of the path, every round:
+``door q ms``), median of ``--repeats``.
+
 Run: ``.venv/bin/python benchmarks/bench_qlearning.py [--episodes 500] [--repeats 5]``
 """
 
@@ -29,6 +35,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from spraypath.core import random_map  # noqa: E402
 from spraypath.core.planners import plan  # noqa: E402
 from spraypath.core.safety import QLearningParams, find_unsafe_segments, replan_segment  # noqa: E402
+from spraypath.core.safety import PipelineParams  # noqa: E402
+from spraypath.core.safety.profile import SafetyParams  # noqa: E402
+from spraypath.core.api import Problem, plan as front_plan  # noqa: E402
+
+PAPER = SafetyParams(profile="paper")
 
 MOVES = [(0, 1), (0, -1), (-1, 0), (1, 0), (-1, 1), (1, 1), (-1, -1), (1, -1)]
 
@@ -138,6 +149,8 @@ def main() -> None:
     default = QLearningParams()
     fixed = QLearningParams(check_every=0, episodes=args.episodes)
     replan_segment(cases[0][1], cases[0][2], cases[0][3], params=default)  # compile / load the cache
+    aq = PipelineParams(mode="adaptive+q")
+    front_plan(Problem(cases[0][1], (3, 3), (195, 195), planner="pipeline", safety=PAPER, params=aq))
 
     rows = []
     for seed, g, path, seg, nseg in cases:
@@ -148,21 +161,31 @@ def main() -> None:
         t0 = time.perf_counter()
         route, _ = python_qlearning(g, path, seg, fixed, args.episodes, seed)
         t_py = time.perf_counter() - t0
+        door_t, door_q = [], []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            dr = front_plan(Problem(g, (3, 3), (195, 195), planner="pipeline", safety=PAPER, params=aq))
+            door_t.append(time.perf_counter() - t0)
+            assert dr.pipeline is not None
+            door_q.append(dr.pipeline.stage("qlearning").time_s)
         x0, y0, x1, y1 = rep.trace.window
         rows.append((seed, nseg, seg.sub_goal_index - seg.sub_start_index + 1, (x1 - x0 + 1) * (y1 - y0 + 1),
-                     len(rep.trace.returns), t_default, t_ours, t_py, rep.accepted, ours.accepted, route is not None))
+                     len(rep.trace.returns), t_default, t_ours, t_py, rep.accepted, ours.accepted, route is not None,
+                     statistics.median(door_t), statistics.median(door_q)))
 
     print(f"typical segment per map (median window), 200x200 / 10%, start (3,3) goal (195,195); "
           f"fixed comparison at {args.episodes} episodes, early stop off")
     print(f"{'seed':>4} {'segs':>4} {'nodes':>5} {'window':>6} {'ep(def)':>7} {'default ms':>10} "
-          f"{'numba ms':>9} {'python ms':>9} {'ratio':>6}  accepted(def/fixed/peer reaches)")
-    for s, nseg, nodes, win, ep, td, to, tp, a1, a2, a3 in rows:
+          f"{'numba ms':>9} {'python ms':>9} {'ratio':>6}  accepted(def/fixed/peer reaches) {'door ms':>8} {'door q ms':>9}")
+    for s, nseg, nodes, win, ep, td, to, tp, a1, a2, a3, dt, dq in rows:
         print(f"{s:>4} {nseg:>4} {nodes:>5} {win:>6} {ep:>7} {td * 1e3:>10.2f} {to * 1e3:>9.2f} {tp * 1e3:>9.1f} "
-              f"{tp / to:>6.0f}  {a1}/{a2}/{a3}")
+              f"{tp / to:>6.0f}  {a1}/{a2}/{a3}{'':>18} {dt * 1e3:>8.2f} {dq * 1e3:>9.2f}")
     med = lambda i: statistics.median(r[i] for r in rows)  # noqa: E731
     print(f"median: default repair {med(5) * 1e3:.2f} ms (target < 20 ms); numba {med(6) * 1e3:.2f} ms vs "
           f"pure Python {med(7) * 1e3:.1f} ms at {args.episodes} episodes -> {statistics.median(r[7] / r[6] for r in rows):.0f}x "
           f"(target >= 20x)")
+    print(f"front door (adaptive A* + Q-learning, whole path): median {med(11) * 1e3:.2f} ms per plan, of it "
+          f"Q-learning {med(12) * 1e3:.2f} ms")
 
 
 if __name__ == "__main__":

@@ -13,6 +13,11 @@ centre-to-square field and configuration space); "warm" a second plan on the sam
 are cached on the immutable grid). Medians over ``--repeats`` fresh grids per seed and over seeds.
 The named peer is the ``paper`` profile itself; the ratio is robot / paper.
 
+Every timed plan goes through the front door, as users call it: ``spraypath.plan(Problem(grid, s,
+t, planner="pipeline", safety=SafetyParams(profile=...), params=PipelineParams(mode=...)))``. After
+the warm plan, the inner ``run_pipeline`` runs once more on the same grid (``inner warm``), so the
+front door's own cost shows as ``door/inner`` (about 1 expected).
+
 Run: ``python benchmarks/bench_safety_profile.py [--repeats 3] [--seeds 3] [--big-seeds 1]``
 """
 
@@ -32,6 +37,7 @@ from spraypath.core import GridMap, random_map  # noqa: E402
 from spraypath.core.safety import PipelineParams, run_pipeline  # noqa: E402
 from spraypath.core.safety.profile import SafetyParams, default_endpoints  # noqa: E402
 from spraypath.core.warmup import warmup  # noqa: E402
+from spraypath.core.api import Problem, plan  # noqa: E402
 
 
 def resampled(n_paper: int, seed: int, k: int = 10) -> GridMap:
@@ -43,16 +49,21 @@ def resampled(n_paper: int, seed: int, k: int = 10) -> GridMap:
 MODE = "full"
 
 
-def time_profile(occ_grid: GridMap, s, t, profile: str) -> tuple[float, float, bool]:
+def time_profile(occ_grid: GridMap, s, t, profile: str) -> tuple[float, float, float, bool]:
+    """(cold, warm, inner warm) [s] and success of one profile on a fresh copy of the grid."""
     fresh = GridMap(occ_grid.occupancy, resolution=occ_grid.resolution)
-    p = PipelineParams(mode=MODE, safety=SafetyParams(profile=profile))
+    safety = SafetyParams(profile=profile)
+    p = PipelineParams(mode=MODE)
     t0 = time.perf_counter()
-    r = run_pipeline(fresh, s, t, params=p)
+    r = plan(Problem(fresh, s, t, planner="pipeline", safety=safety, params=p))
     cold = time.perf_counter() - t0
     t0 = time.perf_counter()
-    run_pipeline(fresh, s, t, params=p)
+    plan(Problem(fresh, s, t, planner="pipeline", safety=safety, params=p))
     warm = time.perf_counter() - t0
-    return cold, warm, r.success
+    t0 = time.perf_counter()
+    run_pipeline(fresh, s, t, params=PipelineParams(mode=MODE, safety=safety))
+    inner = time.perf_counter() - t0
+    return cold, warm, inner, r.success
 
 
 def main() -> None:
@@ -67,9 +78,9 @@ def main() -> None:
     global MODE
     MODE = args.mode
     warmup("pipeline")
-    print(f"{'map':>10}  {'profile':>7}  {'cold ms':>9}  {'warm ms':>9}  ok")
+    print(f"{'map':>10}  {'profile':>7}  {'cold ms':>9}  {'warm ms':>9}  {'inner warm':>10}  {'door/inner':>10}")
     for n_paper, seeds in [(n // 10, args.seeds if n < 1000 else args.big_seeds) for n in sizes]:
-        rows: dict[str, list[tuple[float, float]]] = {"paper": [], "robot": []}
+        rows: dict[str, list[tuple[float, float, float]]] = {"paper": [], "robot": []}
         for seed in range(1, seeds + 1):
             g = resampled(n_paper, seed)
             s, t = default_endpoints(g)
@@ -77,8 +88,8 @@ def main() -> None:
                 time_profile(g, s, t, prof)
             for _ in range(args.repeats):
                 for prof in ("paper", "robot"):
-                    cold, warm, ok = time_profile(g, s, t, prof)
-                    rows[prof].append((cold, warm))
+                    cold, warm, inner, ok = time_profile(g, s, t, prof)
+                    rows[prof].append((cold, warm, inner))
                     if not ok:
                         print(f"  (seed {seed} {prof}: no path)")
         name = f"{n_paper * 10}x{n_paper * 10}"
@@ -86,8 +97,9 @@ def main() -> None:
         for prof in ("paper", "robot"):
             c = statistics.median(v[0] for v in rows[prof]) * 1e3
             w = statistics.median(v[1] for v in rows[prof]) * 1e3
+            i = statistics.median(v[2] for v in rows[prof]) * 1e3
             med[prof] = (c, w)
-            print(f"{name:>10}  {prof:>7}  {c:9.1f}  {w:9.1f}")
+            print(f"{name:>10}  {prof:>7}  {c:9.1f}  {w:9.1f}  {i:10.1f}  {w / i:10.3f}")
         sys.stdout.flush()
         print(f"{name:>10}  robot/paper ratio: cold {med['robot'][0] / med['paper'][0]:.2f}x, "
               f"warm {med['robot'][1] / med['paper'][1]:.2f}x")

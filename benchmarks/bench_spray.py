@@ -3,8 +3,9 @@
 Cases
 
 * ``tunnel:7`` (the bundled roadway, 200 x 100 at 0.2 m): coverage of the pipeline's smoothed path
-  (target < 50 ms after warm-up);
-* ROS ``depot`` (5 cm cells): coverage of an adaptive-A* path between two far free cells;
+  (``spraypath.plan``, the default robot; target < 50 ms after warm-up);
+* ROS ``depot`` (5 cm cells): coverage of the front door's adaptive-A* path for the default robot
+  (``spraypath.plan(..., planner="adaptive")``) between two far free cells;
 * a 2000 x 2000 serpentine roadway at 0.25 m (500 m x 500 m, 5 m wide with rough walls) along its
   ~3.3 km centreline (target < 2 s).
 
@@ -16,6 +17,11 @@ obstacle sample lies in the target cell. The peer does the 2-D line of sight onl
 ours), and sampling can step over a cell corner, so the table also gives how often the two agree.
 On the big map the peer runs on the first ``--peer-poses`` poses and its time is scaled up to all
 poses (stated in the table).
+
+``ours`` is the inner coverage (the named figure against the peer). Beside it, ``door``: the front
+door users call, ``spraypath.spray(Problem.for_path(grid, path), path_m=path)`` on the same path
+(coverage plus the spray stations, :func:`core.spray.spray_plan`), median of the same repeats,
+interleaved with ``ours``; ``door / ours`` is what the stations and the front door add.
 
 Run: ``.venv/bin/python benchmarks/bench_spray.py [--repeats 7]``
 """
@@ -33,9 +39,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from spraypath.core import load_map, run_pipeline  # noqa: E402
+from spraypath.core import load_map  # noqa: E402
+from spraypath.core.api import Problem, plan, spray  # noqa: E402
 from spraypath.core.grid import GridMap  # noqa: E402
-from spraypath.core.planners import plan  # noqa: E402
 from spraypath.core.spray import SprayParams, nozzle_points, poses_along, spray_coverage  # noqa: E402
 from spraypath.core.spray import _kernel  # noqa: E402
 from spraypath.core.spray.surfaces import build_surfaces  # noqa: E402
@@ -164,43 +170,58 @@ def main() -> None:
     p = SprayParams()
     cases = []
     g = load_map("tunnel:7")
-    pr = run_pipeline(g, g.meta["start"], g.meta["goal"])
-    cases.append(("`tunnel:7` pipeline curve", g, np.asarray(pr.smoothed_m), None))
+    pr = plan(Problem(g, planner="pipeline"))
+    assert pr.curve_m is not None
+    cases.append(("`tunnel:7` pipeline curve", g, np.asarray(pr.curve_m), None))
     if (ROS / "depot.yaml").exists():
         gd = load_map(str(ROS / "depot.yaml"))
         free = np.argwhere(gd.clearance_m > 0.6)
         a = free[np.argmin(free[:, 1])]
         b = free[np.argmax(free[:, 1])]
-        pd = plan(gd, (int(a[1]), int(a[0])), (int(b[1]), int(b[0])))
+        pd = plan(Problem(gd, (int(a[1]), int(a[0])), (int(b[1]), int(b[0])), planner="adaptive"))
         if pd.success:
-            cases.append(("ROS `depot` A* path", gd, pd.path_m, None))
+            cases.append(("ROS `depot` A* path", gd, pd.followed_m, None))
     gs, ps = serpentine()
     cases.append(("2000 x 2000 serpentine", gs, ps, args.peer_poses))
 
     spray_coverage(g, cases[0][2], params=p)  # warm-up (compile or cache-load)
+    spray(Problem.for_path(g, cases[0][2]), path_m=cases[0][2], params=p)
     rows = []
     for name, grid, path, peer_poses in cases:
         reps = args.repeats if grid.width * grid.height < 1_000_000 else 3
-        t_ours, cov = med(lambda: spray_coverage(grid, path, params=p), reps)
+        t_o, t_d = [], []
+        cov = None
+        for i in range(reps):  # interleaved, alternating which goes first
+            for which in (("ours", "door") if i % 2 == 0 else ("door", "ours")):
+                t0 = time.perf_counter()
+                if which == "ours":
+                    cov = spray_coverage(grid, path, params=p)
+                    t_o.append(time.perf_counter() - t0)
+                else:
+                    sr = spray(Problem.for_path(grid, path), path_m=path, params=p)
+                    t_d.append(time.perf_counter() - t0)
+        assert cov is not None and sr.coverage.coverage == cov.coverage
+        t_ours, t_door = statistics.median(t_o), statistics.median(t_d)
         t_peer, rays, seen_np, used = numpy_los(grid, p, path, max_poses=peer_poses)
         scale = len(cov.poses) / used
         seen_k = kernel_los_pairs(grid, p, path, max_poses=peer_poses)
         union = len(seen_np | seen_k)
         agree = 1.0 - len(seen_np ^ seen_k) / union if union else 1.0
         peer_full = t_peer * scale
-        rows.append((name, grid, cov, t_ours, peer_full, rays, used, agree, len(seen_np - seen_k), len(seen_k - seen_np)))
-        print(f"{name}: ours {t_ours * 1e3:.1f} ms, peer {peer_full * 1e3:.0f} ms"
+        rows.append((name, grid, cov, t_ours, peer_full, rays, used, agree, len(seen_np - seen_k), len(seen_k - seen_np),
+                     t_door, len(sr.stations.stations)))
+        print(f"{name}: ours {t_ours * 1e3:.1f} ms, door {t_door * 1e3:.1f} ms, peer {peer_full * 1e3:.0f} ms"
               f"{'' if scale == 1 else f' (scaled from {used} of {len(cov.poses)} poses)'}, "
               f"coverage {cov.coverage:.3f}, path {cov.path_length_m:.0f} m", flush=True)
     print()
     print("| case | cells | m/cell | path [m] | poses | rib [m] | pairs | ours [ms] | numpy peer [ms] | peer / ours | "
-          "LOS agreement | peer-only / ours-only |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for name, grid, cov, t_o, t_p, _rays, used, agree, po, ko in rows:
+          "LOS agreement | peer-only / ours-only | door [ms] (stations) | door / ours |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for name, grid, cov, t_ou, t_p, _rays, used, agree, po, ko, t_dd, n_st in rows:
         note = "" if used == len(cov.poses) else f" (x{len(cov.poses) / used:.0f} from {used} poses)"
         print(f"| {name} | {grid.width} x {grid.height} | {grid.resolution:g} | {cov.path_length_m:.0f} | {len(cov.poses)} | "
-              f"{cov.wall_length_m:.0f} | {len(cov.pair_pose)} | **{t_o * 1e3:.1f}** | {t_p * 1e3:.0f}{note} | "
-              f"{t_p / t_o:.0f}x | {agree:.4f} | {po} / {ko} |")
+              f"{cov.wall_length_m:.0f} | {len(cov.pair_pose)} | **{t_ou * 1e3:.1f}** | {t_p * 1e3:.0f}{note} | "
+              f"{t_p / t_ou:.0f}x | {agree:.4f} | {po} / {ko} | {t_dd * 1e3:.1f} ({n_st}) | {t_dd / t_ou:.2f} |")
 
 
 if __name__ == "__main__":
