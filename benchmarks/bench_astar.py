@@ -27,7 +27,14 @@ and the ratios scipy/trad and python/trad (> 1 = ours faster), expansions of bot
 whether the lengths agree with scipy. Then the numba compile time in a fresh process with an
 empty cache, and the start-up of a second process that loads the kernel from that cache.
 
-Run: ``python benchmarks/bench_astar.py`` (about 1 minute on 2 cores; ``--quick`` for 30-200).
+Last, the front door's own cost measured steadily: CPU time (``time.process_time``, which load from
+other processes inflates far less than wall time) per call of the inner planner and of the front
+door on the same problem, in interleaved blocks of calls (median of the blocks' means), on 30x30,
+200x200, 500x500 and 1000x1000 at 10%; the table's ``door/trad`` from a few wall-clock repetitions
+is noisy on a loaded machine, this one is not.
+
+Run: ``python benchmarks/bench_astar.py`` (about 1 minute on 2 cores; ``--quick`` for 30-200;
+``--overhead-only`` for the last table alone).
 """
 
 from __future__ import annotations
@@ -192,10 +199,45 @@ def compile_times() -> tuple[tuple[float, float], tuple[float, float]]:
     return cold, warm
 
 
+def front_door_overhead(sizes=(30, 200, 500, 1000), blocks: int = 9) -> None:
+    """CPU time per call [ms] of each inner planner and of the front door on the same problem."""
+    print("\nfront door's own cost: CPU ms per call (median over interleaved blocks), paper profile; "
+          f"load average {os.getloadavg()[0]:.1f}")
+    print("| map | trad | door trad | door - trad | adapt | door adapt | door - adapt | door/adapt |")
+    print("|---|---|---|---|---|---|---|---|")
+    for n in sizes:
+        grid = random_map(n, 0.1, seed=1)
+        s, t = grid.meta["start"], grid.meta["goal"]
+        calls = max(2, int(400 / max(1.0, (n / 30) ** 1.5)))
+        fns = {
+            "trad": lambda: plan_traditional_astar(grid, s, t),
+            "door_trad": lambda: front_plan(Problem(grid, s, t, planner="traditional", safety=PAPER)),
+            "adapt": lambda: plan_adaptive_astar(grid, s, t),
+            "door_adapt": lambda: front_plan(Problem(grid, s, t, planner="adaptive", safety=PAPER)),
+        }
+        per: dict[str, list[float]] = {k: [] for k in fns}
+        for f in fns.values():
+            f()
+        for b in range(blocks):
+            for k, f in (list(fns.items())[::-1] if b % 2 else fns.items()):
+                c0 = time.process_time()
+                for _ in range(calls):
+                    f()
+                per[k].append((time.process_time() - c0) / calls)
+        m = {k: statistics.median(v) * 1e3 for k, v in per.items()}
+        print(f"| {n}x{n} 10% | {m['trad']:.3f} | {m['door_trad']:.3f} | {m['door_trad'] - m['trad']:+.3f} | "
+              f"{m['adapt']:.3f} | {m['door_adapt']:.3f} | {m['door_adapt'] - m['adapt']:+.3f} | "
+              f"{m['door_adapt'] / m['adapt']:.2f} |", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="sizes 30-200 only")
+    ap.add_argument("--overhead-only", action="store_true", help="only the front door's own cost")
     args = ap.parse_args()
+    if args.overhead_only:
+        front_door_overhead()
+        return
     sizes = [n for n in SIZES if n <= 200] if args.quick else SIZES
     cold, warm = compile_times()
     ms = lambda v: "-" if math.isnan(v) else (f"{v * 1e3:.3g}" if v < 1 else f"{v * 1e3:.0f}")  # noqa: E731
@@ -222,6 +264,7 @@ def main() -> None:
     print(f"\nnumba, fresh process with an empty cache: import {cold[0]:.2f} s, first plans (compile both "
           f"kernels) {cold[1]:.2f} s; second process (loads that cache): import {warm[0]:.2f} s, first plans "
           f"{warm[1]:.2f} s")
+    front_door_overhead()
 
 
 if __name__ == "__main__":
