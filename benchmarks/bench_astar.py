@@ -10,6 +10,12 @@ repetitions (each repetition runs every method once) of
   metrics; the map's clearance field is cached on the grid by a warm-up call first);
 * ``kernel``: the kernel part of that (``metrics.time_s``);
 * ``adapt``: ``plan_adaptive_astar`` with the paper's settings, end to end (its complete search);
+* ``door trad`` / ``door adapt``: the same two searches through the front door, as users call
+  them: ``spraypath.plan(Problem(grid, s, t, planner=..., safety=SafetyParams(profile="paper")))``
+  (the paper's grid cells; ``Problem`` validation, the same search on the same graph, and the
+  report's metrics: unsafe nodes and segments, the exact footprint check). ``door/trad`` is the
+  front door's overhead on the inner planner (the planners' own figures stay the named ones,
+  against scipy and Python); ``same`` checks both give the same expansions and length;
 * ``pruned``: the same with ``complete=False`` (the paper's pruned search): the peer for the cost
   of completeness, reported as adapt/pruned;
 * ``scipy``: ``scipy.sparse.csgraph.dijkstra(G, indices=start)`` (single source, all targets; the
@@ -35,13 +41,21 @@ check), with its kernel time and the C heap A* run on the same configuration spa
 ``lengths``: ours equal both C references' (to 1e-9 cells; the C bucket queue also gives the
 same cells), and the front door's its C peer's.
 
-Run: ``python benchmarks/bench_astar.py`` (about 1 minute on 2 cores; ``--quick`` for 30-200).
+Last, the front door's own cost measured steadily: CPU time (``time.process_time``, which load from
+other processes inflates far less than wall time) per call of the inner planner and of the front
+door on the same problem, in interleaved blocks of calls (median of the blocks' means), on 30x30,
+200x200, 500x500 and 1000x1000 at 10%; the table's ``door/trad`` from a few wall-clock repetitions
+is noisy on a loaded machine, this one is not.
+
+Run: ``python benchmarks/bench_astar.py`` (about 1 minute on 2 cores; ``--quick`` for 30-200;
+``--c-only`` for the C table alone, ``--overhead-only`` for the last table alone).
 """
 
 from __future__ import annotations
 
 import argparse
 import ctypes
+import dataclasses
 import heapq
 import math
 import os
@@ -63,6 +77,10 @@ from scipy.sparse.csgraph import dijkstra  # noqa: E402
 from spraypath.core.generators import random_map  # noqa: E402
 from spraypath.core.planners import AdaptiveAStarParams, AStarParams, plan_adaptive_astar, plan_traditional_astar  # noqa: E402
 from spraypath.core.planners.graph import grid_graph, node_index  # noqa: E402
+from spraypath.core.safety.profile import SafetyParams  # noqa: E402
+from spraypath.core.api import Problem, plan as front_plan  # noqa: E402
+
+PAPER = SafetyParams(profile="paper")
 
 SIZES = (30, 50, 100, 200, 500, 1000, 2000)
 DENSITIES = (0.1, 0.2)
@@ -186,8 +204,12 @@ def bench_map(n: int, density: float) -> dict:
     s, t = grid.meta["start"], grid.meta["goal"]
     reps = 7 if n <= 200 else (5 if n <= 500 else 3)
     params = AStarParams(corner_cutting=False)
+    door_trad = Problem(grid, s, t, planner="traditional", safety=PAPER)
+    door_trad = door_trad.with_(params=dataclasses.replace(door_trad.params, traditional=params))
     plan_traditional_astar(grid, s, t, params=params)  # warm: kernel loaded, clearance cached
     plan_adaptive_astar(grid, s, t)
+    front_plan(door_trad)
+    front_plan(Problem(grid, s, t, planner="adaptive", safety=PAPER))
     t0 = time.perf_counter()
     graph = grid_graph(grid, connectivity=8, corner_cutting=False)
     build_s = time.perf_counter() - t0
@@ -196,6 +218,9 @@ def bench_map(n: int, density: float) -> dict:
     runs = {
         "trad": lambda: plan_traditional_astar(grid, s, t, params=params),
         "adapt": lambda: plan_adaptive_astar(grid, s, t),
+        "door_trad": lambda: front_plan(Problem(grid, s, t, planner="traditional", safety=PAPER,
+                                                params=door_trad.params)),
+        "door_adapt": lambda: front_plan(Problem(grid, s, t, planner="adaptive", safety=PAPER)),
         "pruned": lambda: plan_adaptive_astar(grid, s, t, params=PRUNED),
         "scipy": lambda: dijkstra(graph, directed=True, indices=src),
         "python": lambda: python_astar(grid.occupancy, s, t),
@@ -216,6 +241,9 @@ def bench_map(n: int, density: float) -> dict:
         kernel.append(out["trad"].metrics.time_s)
     med = {k: (statistics.median(v) if v else math.nan) for k, v in times.items()}
     trad, adapt, dist, py = out["trad"], out["adapt"], out["scipy"], out.get("python")
+    dt, da = out["door_trad"].search.metrics, out["door_adapt"].search.metrics
+    same = (dt.expanded == trad.metrics.expanded and dt.length_cells == trad.metrics.length_cells
+            and da.expanded == adapt.metrics.expanded and da.length_cells == adapt.metrics.length_cells)
     trad_s, adapt_s, scipy_s, py_s = med["trad"], med["adapt"], med["scipy"], med["python"]
     kern_s = statistics.median(kernel)
     best = float(dist[dst])
@@ -227,7 +255,8 @@ def bench_map(n: int, density: float) -> dict:
         "trad": trad_s, "kernel": kern_s, "adapt": adapt_s, "pruned": med["pruned"], "scipy": scipy_s, "build": build_s, "python": py_s,
         "exp_trad": trad.metrics.expanded, "exp_adapt": adapt.metrics.expanded,
         "len_trad": trad.metrics.length_cells, "len_adapt": adapt.metrics.length_cells if adapt.success else math.nan,
-        "adapt_ok": adapt.success, "agree": agree,
+        "adapt_ok": adapt.success, "agree": agree, "door_trad": med["door_trad"], "door_adapt": med["door_adapt"],
+        "same": same,
     }
 
 
@@ -236,13 +265,14 @@ def compile_times() -> tuple[tuple[float, float], tuple[float, float]]:
     second process that finds the cache the first one wrote)."""
     code = (
         "import time; t=time.perf_counter(); import numpy as np; "
-        "from core.planners import plan_adaptive_astar, plan_traditional_astar; from core.grid import GridMap; "
+        "from spraypath.core.planners import plan_adaptive_astar, plan_traditional_astar; "
+        "from spraypath.core.grid import GridMap; "
         "t1=time.perf_counter(); g=GridMap(np.zeros((5, 5), bool)); "
         "plan_adaptive_astar(g, (0, 0), (4, 4)); plan_traditional_astar(g, (0, 0), (4, 4)); "
         "print(t1-t, time.perf_counter()-t1)"
     )
     with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(REPO))
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
 
         def run() -> tuple[float, float]:
             out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True, cwd=REPO)
@@ -254,19 +284,55 @@ def compile_times() -> tuple[tuple[float, float], tuple[float, float]]:
     return cold, warm
 
 
+def front_door_overhead(sizes=(30, 200, 500, 1000), blocks: int = 9) -> None:
+    """CPU time per call [ms] of each inner planner and of the front door on the same problem."""
+    print("\nfront door's own cost: CPU ms per call (median over interleaved blocks), paper profile; "
+          f"load average {os.getloadavg()[0]:.1f}")
+    print("| map | trad | door trad | door - trad | adapt | door adapt | door - adapt | door/adapt |")
+    print("|---|---|---|---|---|---|---|---|")
+    for n in sizes:
+        grid = random_map(n, 0.1, seed=1)
+        s, t = grid.meta["start"], grid.meta["goal"]
+        calls = max(2, int(400 / max(1.0, (n / 30) ** 1.5)))
+        fns = {
+            "trad": lambda: plan_traditional_astar(grid, s, t),
+            "door_trad": lambda: front_plan(Problem(grid, s, t, planner="traditional", safety=PAPER)),
+            "adapt": lambda: plan_adaptive_astar(grid, s, t),
+            "door_adapt": lambda: front_plan(Problem(grid, s, t, planner="adaptive", safety=PAPER)),
+        }
+        per: dict[str, list[float]] = {k: [] for k in fns}
+        for f in fns.values():
+            f()
+        for b in range(blocks):
+            for k, f in (list(fns.items())[::-1] if b % 2 else fns.items()):
+                c0 = time.process_time()
+                for _ in range(calls):
+                    f()
+                per[k].append((time.process_time() - c0) / calls)
+        m = {k: statistics.median(v) * 1e3 for k, v in per.items()}
+        print(f"| {n}x{n} 10% | {m['trad']:.3f} | {m['door_trad']:.3f} | {m['door_trad'] - m['trad']:+.3f} | "
+              f"{m['adapt']:.3f} | {m['door_adapt']:.3f} | {m['door_adapt'] - m['adapt']:+.3f} | "
+              f"{m['door_adapt'] / m['adapt']:.2f} |", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="sizes 30-200 only")
     ap.add_argument("--c-only", action="store_true", help="only the table against the C references")
+    ap.add_argument("--overhead-only", action="store_true", help="only the front door's own cost")
     args = ap.parse_args()
+    if args.overhead_only:
+        front_door_overhead()
+        return
     sizes = [n for n in SIZES if n <= 200] if args.quick else SIZES
     cold, warm = ((math.nan, math.nan), (math.nan, math.nan)) if args.c_only else compile_times()
     ms = lambda v: "-" if math.isnan(v) else (f"{v * 1e3:.3g}" if v < 1 else f"{v * 1e3:.0f}")  # noqa: E731
     ratio = lambda a, b: "-" if math.isnan(a) else f"{a / b:.2f}"  # noqa: E731
     if not args.c_only:
         print("| map | trad ms | kernel ms | adapt ms | adapt/pruned | scipy ms (build) | python ms | scipy/trad | python/trad "
-              "| expanded trad / adapt | length trad / adapt | agree |")
-        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+              "| expanded trad / adapt | length trad / adapt | agree | door trad / adapt ms | door/trad, door/adapt "
+              "| scipy/door trad | same |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for n in ([] if args.c_only else sizes):
         for d in DENSITIES:
             r = bench_map(n, d)
@@ -277,7 +343,9 @@ def main() -> None:
                 f"{ms(r['scipy'])} ({ms(r['build'])}) | {py} | {ratio(r['scipy'], r['trad'])} | "
                 f"{ratio(r['python'], r['trad'])} | {r['exp_trad']} / {r['exp_adapt']} | "
                 f"{r['len_trad']:.1f} / {r['len_adapt']:.1f}{'' if r['adapt_ok'] else ' (fail)'} | "
-                f"{'yes' if r['agree'] else 'NO'} |",
+                f"{'yes' if r['agree'] else 'NO'} | {ms(r['door_trad'])} / {ms(r['door_adapt'])} | "
+                f"{ratio(r['door_trad'], r['trad'])}, {ratio(r['door_adapt'], r['adapt'])} | "
+                f"{ratio(r['scipy'], r['door_trad'])} | {'yes' if r['same'] else 'NO'} |",
                 flush=True,
             )
     tmp = Path(tempfile.mkdtemp(prefix="bench-astar-"))
@@ -305,6 +373,7 @@ def main() -> None:
     print(f"\nnumba, fresh process with an empty cache: import {cold[0]:.2f} s, first plans (compile both "
           f"kernels) {cold[1]:.2f} s; second process (loads that cache): import {warm[0]:.2f} s, first plans "
           f"{warm[1]:.2f} s")
+    front_door_overhead()
 
 
 if __name__ == "__main__":

@@ -42,12 +42,14 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from .compat import PlanResultAliases
 from .errors import NoPath
+from .frames import MapFrame, MapPath, path_in_map_frame
 from .grid import Cell, GridMap
 from .results import PlanMetrics, PlanResult
 from .robot import RobotParams
@@ -111,9 +113,11 @@ class Problem:
             c = getattr(self, name)
             object.__setattr__(self, name, (int(c[0]), int(c[1])))
 
-    @property
+    @cached_property
     def stage_params(self) -> PipelineParams:
         """:attr:`params` with :attr:`robot` and :attr:`safety` in it (what the pipeline runs with)."""
+        if self.params.robot == self.robot and self.params.safety == self.safety:
+            return self.params
         return dataclasses.replace(self.params, robot=self.robot, safety=self.safety)
 
     @property
@@ -153,7 +157,8 @@ def _default_endpoints(grid: GridMap, robot: RobotParams, safety: SafetyParams) 
 class Path:
     """A path on one map: its cells and their centres in metres, **grid frame**.
 
-    :meth:`points_map_m` is the one place the map origin's yaw is applied."""
+    :meth:`in_map_frame` (:func:`core.frames.path_in_map_frame`) is its serializer: the one place
+    the map origin's yaw is applied, to positions and headings."""
 
     grid: GridMap = field(repr=False)
     cells: np.ndarray
@@ -174,7 +179,12 @@ class Path:
 
     def points_map_m(self) -> np.ndarray:
         """``(N, 2)`` the centres [m] in the **map frame** (origin and yaw applied)."""
-        return self.grid.to_map_frame(self.points_m)
+        return MapFrame.of(self.grid).points(self.points_m)
+
+    def in_map_frame(self, *, yaw_rad: np.ndarray | None = None) -> MapPath:
+        """The path as every exporter writes it: centres and headings in the **map frame**;
+        ``yaw_rad`` grid-frame headings (default the direction of travel)."""
+        return path_in_map_frame(self.grid, self.points_m, yaw_rad=yaw_rad)
 
 
 @dataclass(frozen=True, eq=False)
@@ -237,12 +247,7 @@ class PlanReport(PlanResultAliases):
 
     def poses_map_m(self) -> np.ndarray:
         """:attr:`poses_m` in the **map frame** (positions and headings turned by the origin's yaw)."""
-        q = self.poses_m
-        if len(q) == 0:
-            return q
-        g = self.problem.grid
-        return np.concatenate([g.to_map_frame(q[:, :2]), np.asarray(g.yaw_to_map_frame(q[:, 2])).reshape(-1, 1)],
-                              axis=1)
+        return MapFrame.of(self.problem.grid).poses(self.poses_m)
 
     @property
     def followed_m(self) -> np.ndarray:
@@ -428,7 +433,7 @@ def _oriented_dict(report: PlanReport) -> dict[str, Any]:
                     "motion_samples": op.motion_samples,
                     "repaired_unsafe_poses": None if op.repair is None else int(np.count_nonzero(op.path_unsafe))},
         "stages": [s.to_dict() for s in report.stages],
-        "smoothed_m": None if report.curve_m is None else g.to_map_frame(report.curve_m).tolist(),
+        "smoothed_m": None if report.curve_m is None else MapFrame.of(g).points(report.curve_m).tolist(),
         "segments": [] if op.repair is None else [sg.to_dict() for sg in op.repair.segments],
         "repairs": None if op.repair is None else [r.to_dict() for r in op.repair.repairs],
         "params": dataclasses.asdict(pb.params.lattice),
@@ -438,13 +443,13 @@ def _oriented_dict(report: PlanReport) -> dict[str, Any]:
 def _unsafe(model: SafetyModel, cells: np.ndarray) -> tuple[np.ndarray, tuple[UnsafeSegment, ...]]:
     """The unsafe nodes and segments of a cell path by the profile's rules (robot: exact clearance
     below radius + margin; paper: the paper's cell definitions)."""
-    from .safety.segments import find_unsafe_segments
+    from .safety.segments import unsafe_segments_of
 
     p = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
     if len(p) == 0:
         return p, ()
-    segs = find_unsafe_segments(model.map_grid, p, threshold_cells=model.segment_threshold_cells,
-                                clearance=model.clearance_cells, strict=model.strict)
+    # the planner's own path on the model's map: find_unsafe_segments without re-validating it
+    segs = unsafe_segments_of(p, model.clearance_cells, float(model.segment_threshold_cells), model.strict)
     return p[model.unsafe_mask(p)], tuple(segs)
 
 

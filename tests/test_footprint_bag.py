@@ -51,7 +51,7 @@ def test_plan_bag_poses_face_the_robots_heading_turns_in_place_included(tmp_path
     for p, yaw in zip(plan.poses, lat.yaw_rad):
         assert _same_angle(_yaw(p.pose.orientation), yaw + YAW0)
     assert len({round(_yaw(p.pose.orientation), 6) for p in plan.poses[:4]}) == 4  # turning on the spot
-    with pytest.raises(ValueError, match="one finite heading per point"):
+    with pytest.raises(ValueError, match="one heading per point"):
         write_plan_bag(tmp_path / "c", g, curve_m=pts, yaw_rad=lat.yaw_rad[:-1])
 
 
