@@ -61,7 +61,7 @@ def naive_obstacle_bytes(grid) -> int:
     ys, xs = np.nonzero(grid.occupancy)
     n = len(xs)
     v, f = unit_box()
-    pos = np.column_stack([grid.cell_to_world(np.stack([xs, ys], 1)), np.zeros(n)]).astype(np.float32)
+    pos = np.column_stack([grid.cell_to_grid_m(np.stack([xs, ys], 1)), np.zeros(n)]).astype(np.float32)
     msg = _messages.BatchedMeshesMessage(
         name="/naive",
         props=_messages.BatchedMeshesProps(

@@ -190,7 +190,7 @@ def big_map_session(page, app, s, out) -> None:
     out["fps_after_edits"] = fps(page, 4.0)
     out["edited_blocks"] = len(s.layer.chunk_keys)
     # the camera close to the start: the chunks near it become 3D blocks
-    x, y = s.grid.cell_to_world(s.start)
+    x, y = s.grid.cell_to_grid_m(s.start)
     t0 = time.perf_counter()
     s.client.camera.position = (float(x) + 10.0, float(y) - 25.0, 20.0)
     s.client.camera.look_at = (float(x) + 20.0, float(y) + 10.0, 0.0)
@@ -270,13 +270,13 @@ def live_drag(spec: str, ws: Path, rates=(20.0, 60.0), seconds: float = 4.0) -> 
             st0 = dict(vars(live.stats))
             k = len(c.named)
             goal0 = s.goal
-            c.drag("/sp/goal", "start", (*g.cell_to_world(goal0), 0.0), owner=owner)
+            c.drag("/sp/goal", "start", (*g.cell_to_grid_m(goal0), 0.0), owner=owner)
             t_start = time.monotonic()
             i = 0
             while time.monotonic() - t_start < seconds:
                 cell = cells[i % len(cells)]
                 i += 1
-                c.drag("/sp/goal", "update", (*g.cell_to_world(cell), 0.0), owner=owner)
+                c.drag("/sp/goal", "update", (*g.cell_to_grid_m(cell), 0.0), owner=owner)
                 time.sleep(max(0.0, t_start + i / rate - time.monotonic()))
             t_end = time.monotonic()
             live.wait_idle(10)
@@ -284,7 +284,7 @@ def live_drag(spec: str, ws: Path, rates=(20.0, 60.0), seconds: float = 4.0) -> 
             st = {key: getattr(live.stats, key) - st0[key] for key in st0}
             t_rel = time.monotonic()
             pl0 = s.plan_count
-            c.drag("/sp/goal", "end", (*g.cell_to_world(cells[(i - 1) % len(cells)]), 0.0), owner=owner)
+            c.drag("/sp/goal", "end", (*g.cell_to_grid_m(cells[(i - 1) % len(cells)]), 0.0), owner=owner)
             wait_for(lambda: s.plan_count > pl0 and s.plan.goal == s.goal, 60)
             release_ms = 1e3 * (time.monotonic() - t_rel)
             drawn(s)
@@ -297,16 +297,16 @@ def live_drag(spec: str, ws: Path, rates=(20.0, 60.0), seconds: float = 4.0) -> 
             c.wait_quiet(0.5)
         # pointer move -> its path at the tab, one move at a time (no drops): median latency
         lat = []
-        c.drag("/sp/goal", "start", (*g.cell_to_world(s.goal), 0.0), owner=owner)
+        c.drag("/sp/goal", "start", (*g.cell_to_grid_m(s.goal), 0.0), owner=owner)
         for cell in cells[:: max(1, len(cells) // 20)][:20]:
             k = len(c.named)
             t0 = time.monotonic()
-            c.drag("/sp/goal", "update", (*g.cell_to_world(cell), 0.0), owner=owner)
+            c.drag("/sp/goal", "update", (*g.cell_to_grid_m(cell), 0.0), owner=owner)
             got = wait_for(lambda: [t for t, typ, nm in c.named[k:] if nm == "/sp/plan/raw"], 5, 0.001)
             if got:
                 lat.append(1e3 * (got[0] - t0))
             live.wait_idle(5)
-        c.drag("/sp/goal", "end", (*g.cell_to_world(s.goal), 0.0), owner=owner)
+        c.drag("/sp/goal", "end", (*g.cell_to_grid_m(s.goal), 0.0), owner=owner)
         res.append({"latency_ms": lat})
         s.worker.wait_idle(60)
     finally:

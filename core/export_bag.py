@@ -112,7 +112,7 @@ def write_plan_bag(path: str | Path, grid: GridMap, *, curve_m: Any, cells: Any 
         bag.write("/plan", rb.path_msg(curve, stamp_ns=t0, frame_id=frame), t0, latched=True)
         if cells is not None:
             c = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-            bag.write("/plan_cells", rb.path_msg(_path(grid, grid.cell_to_world(c)), stamp_ns=t0, frame_id=frame), t0,
+            bag.write("/plan_cells", rb.path_msg(_path(grid, grid.cell_to_grid_m(c)), stamp_ns=t0, frame_id=frame), t0,
                       latched=True)
         counts = bag.counts
     return dict(counts)
@@ -123,7 +123,7 @@ def _is_cell_path(grid: GridMap, points_m: np.ndarray) -> np.ndarray | None:
     if len(points_m) == 0:
         return None
     cells = grid.world_to_cell(points_m)
-    return cells if np.allclose(grid.cell_to_world(cells), points_m, atol=1e-9 + 1e-6 * grid.resolution) else None
+    return cells if np.allclose(grid.cell_to_grid_m(cells), points_m, atol=1e-9 + 1e-6 * grid.resolution) else None
 
 
 def write_track_bag(path: str | Path, grid: GridMap, run: Any, *, stamp_ns: int | None = None,
@@ -146,7 +146,7 @@ def write_track_bag(path: str | Path, grid: GridMap, run: Any, *, stamp_ns: int 
             pm = np.asarray(run.plan.path_m, dtype=np.float64)
             cells = _is_cell_path(grid, pm)
             if cells is not None:
-                bag.write("/plan_cells", rb.path_msg(_path(grid, grid.cell_to_world(cells)), stamp_ns=t0, frame_id=frame),
+                bag.write("/plan_cells", rb.path_msg(_path(grid, grid.cell_to_grid_m(cells)), stamp_ns=t0, frame_id=frame),
                           t0, latched=True)
             plans = res.plans if res is not None else ((0.0, pm),)
             for t_s, p in plans:

@@ -267,7 +267,7 @@ class GridMap(GridMapAliases):
         """The map frame (origin and yaw) every output in metres is written in (:mod:`core.frames`)."""
         return MapFrame(float(self.origin[0]), float(self.origin[1]), float(self.yaw_rad))
 
-    def cell_to_world(self, cell: Sequence[float] | np.ndarray) -> np.ndarray:
+    def cell_to_grid_m(self, cell: Sequence[float] | np.ndarray) -> np.ndarray:
         """Cell ``(x, y)`` (or ``(N, 2)`` cells) -> grid-frame metres of the cell centre(s) (the map
         frame when :attr:`yaw_rad` is 0; see :meth:`to_map_frame`)."""
         c = np.asarray(cell, dtype=np.float64)
@@ -276,7 +276,7 @@ class GridMap(GridMapAliases):
     def cell_to_map_m(self, cell: Sequence[float] | np.ndarray) -> np.ndarray:
         """Cell ``(x, y)`` (or ``(N, 2)`` cells) -> **map-frame** metres of the cell centre(s): the
         grid-frame centres turned by the origin's yaw (:meth:`to_map_frame`), what a user is shown."""
-        return self.to_map_frame(self.cell_to_world(cell))
+        return self.to_map_frame(self.cell_to_grid_m(cell))
 
     def world_to_cell(self, xy_m: Sequence[float] | np.ndarray) -> np.ndarray:
         """Grid-frame metres ``(x, y)`` (or ``(N, 2)``) -> integer cell(s) containing the point(s).
@@ -358,7 +358,7 @@ class GridMap(GridMapAliases):
     def obstacle_centres_m(self) -> np.ndarray:
         """``(K, 2)`` grid-frame centres [m] of all obstacle cells."""
         ys, xs = np.nonzero(self.occupancy)
-        return self.cell_to_world(np.stack([xs, ys], axis=1))
+        return self.cell_to_grid_m(np.stack([xs, ys], axis=1))
 
     @cached_property
     def _obstacle_tree(self):

@@ -241,7 +241,7 @@ class PlanResult:
             start=tuple(int(v) for v in start),  # type: ignore[arg-type]
             goal=tuple(int(v) for v in goal),  # type: ignore[arg-type]
             path_cells=p,
-            path_m=grid.cell_to_world(p) if ok else np.zeros((0, 2)),
+            path_m=grid.cell_to_grid_m(p) if ok else np.zeros((0, 2)),
             metrics=path_metrics(grid if measure_on is None else measure_on, p, expanded=expanded, time_s=time_s),
             trace=trace if trace is not None else SearchTrace(),
             params=params,

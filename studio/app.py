@@ -876,7 +876,7 @@ class StudioApp:
         if mode in ("moving", "unknown"):
             heading = 0.0
             if session.goal is not None:
-                d = session.grid.cell_to_world(session.goal) - p
+                d = session.grid.cell_to_grid_m(session.goal) - p
                 heading = float(math.atan2(d[1], d[0]))
             i = session.place_obstacle(mode, (float(p[0]), float(p[1])), heading_rad=heading)
             if mode == "moving" and i is not None:

@@ -181,8 +181,8 @@ def _robot_dict(r: RobotParams) -> dict[str, Any]:
 def _drawn_unsafe(grid: GridMap, cells: np.ndarray, segments: Any) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
     """The core's unsafe nodes (``cells``) and unsafe segments (Sec 2.3.2) of a path, in metres to draw."""
     p = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-    nodes = grid.cell_to_world(p) if len(p) else np.zeros((0, 2))
-    return nodes, tuple(grid.cell_to_world(np.asarray(s.cells, np.int64).reshape(-1, 2)) for s in segments)
+    nodes = grid.cell_to_grid_m(p) if len(p) else np.zeros((0, 2))
+    return nodes, tuple(grid.cell_to_grid_m(np.asarray(s.cells, np.int64).reshape(-1, 2)) for s in segments)
 
 
 def footprint_samples(grid: GridMap, points_m: np.ndarray, *, max_points: int = 20000) -> tuple[np.ndarray, np.ndarray]:
@@ -210,7 +210,7 @@ def _safety_outcome(model: SafetyModel, cells: np.ndarray, line_m: np.ndarray | 
     from spraypath.core.safety.profile import profile_metrics
 
     p = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-    line = model.map_grid.cell_to_world(p) if line_m is None or len(line_m) < 2 else np.asarray(line_m, np.float64)
+    line = model.map_grid.cell_to_grid_m(p) if line_m is None or len(line_m) < 2 else np.asarray(line_m, np.float64)
     fp, fc = footprint_samples(model.map_grid, line) if len(line) else (np.zeros((0, 2)), np.zeros(0))
     return dict(safety=dict(info), robot=model.robot, final_metrics=profile_metrics(model, p) if len(p) else None,
                 footprint_path_m=fp, footprint_clearance_m=fc)
@@ -321,7 +321,7 @@ def _pipeline_outcome(base: dict, pr: Any, t0: float, model: SafetyModel, unsafe
     for r in getattr(rep, "repairs", ()) or ():
         new_cells = np.asarray(r.new_cells)
         if getattr(r, "accepted", False) and len(new_cells) >= 2 and all(tuple(c) in final_cells for c in new_cells.astype(np.int64).tolist()):
-            reps.append(g.cell_to_world(new_cells.astype(np.float64)))
+            reps.append(g.cell_to_grid_m(new_cells.astype(np.float64)))
     smoothed = getattr(pr, "smoothed_m", None)
     if smoothed is not None:
         smoothed = np.asarray(smoothed, dtype=np.float64).reshape(-1, 2)
@@ -330,7 +330,7 @@ def _pipeline_outcome(base: dict, pr: Any, t0: float, model: SafetyModel, unsafe
     segs: list[np.ndarray] = []
     for sg in getattr(pr, "segments", ()) or ():
         i0, i1 = int(sg.sub_start_index), int(sg.sub_goal_index)
-        segs.append(g.cell_to_world(raw_cells[i0 : i1 + 1].astype(np.float64)))
+        segs.append(g.cell_to_grid_m(raw_cells[i0 : i1 + 1].astype(np.float64)))
     rows: list[tuple[str, str]] = [("Pipeline mode", str(getattr(pr, "mode", "")))]
     for st in getattr(pr, "stages", ()) or ():
         fg = st.figures

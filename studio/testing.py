@@ -171,7 +171,7 @@ class FakeClient:
 
     def click_cell(self, grid, cell, *, height_m: float = 10.0, modifier: KeyModifier | None = None) -> None:
         """Click straight down onto the floor centre of ``cell``."""
-        x, y = grid.cell_to_world(cell)
+        x, y = grid.cell_to_grid_m(cell)
         self.click((x, y, height_m), (0.0, 0.0, -1.0), modifier=modifier)
 
     def drag(self, name: str, phase: Literal["start", "update", "end"], point, *, grab=None, owner: str = "",

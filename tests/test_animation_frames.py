@@ -291,14 +291,14 @@ def test_qlearning_drawer_trajectory_and_result(world, server):
     try:
         f = d.show(1)
         pts = d.nodes["traj"].points
-        want = g.cell_to_world(f.trajectory)
+        want = g.cell_to_grid_m(f.trajectory)
         m = len(want) - 1
         assert np.allclose(pts[:m, 0, :2], want[:-1], atol=1e-5) and np.allclose(pts[:m, 1, :2], want[1:], atol=1e-5)
-        assert np.allclose(d.nodes["agent"].position[:2], g.cell_to_world(f.agent))
+        assert np.allclose(d.nodes["agent"].position[:2], g.cell_to_grid_m(f.agent))
         late = next((n for n in range(fr.n_frames) if len(fr.frame(n).greedy_now_cells) >= 2), None)
         if late is not None:  # the current greedy route is drawn while learning
             f = d.show(late)
-            want = g.cell_to_world(f.greedy_now_cells)
+            want = g.cell_to_grid_m(f.greedy_now_cells)
             pts = d.nodes["greedy_now"].points
             m = len(want) - 1
             assert d.nodes["greedy_now"].visible and np.allclose(pts[:m, 0, :2], want[:-1], atol=1e-5)
@@ -326,7 +326,7 @@ def test_tracking_through_placed_obstacles_uses_them(world):
                              radius_m=0.3, heading_rad=-1.57, speed_mps=0.3))
     w = placed_world(g, placed)
     assert len(w.movers) == 1 and w.movers[0].velocity_mps[1] < 0 and len(w.unknown_cells) >= 1
-    centres = g.cell_to_world(w.unknown_cells)
+    centres = g.cell_to_grid_m(w.unknown_cells)
     assert np.all(np.hypot(*(centres - mid).T) <= 0.4 + g.resolution)
     run = tracking_run(g, s, t, placed=placed)
     assert run.scenario is not None and np.array_equal(run.scenario.world.unknown_cells, w.unknown_cells)

@@ -100,7 +100,7 @@ def test_qlearning_animation_and_learning_curve(studio):
     assert int(np.argmax(cursor)) == f.episode
     assert p.plots["q"].visible
     traj = p.drawer.nodes["traj"].points
-    want = p.run.grid.cell_to_world(f.trajectory)
+    want = p.run.grid.cell_to_grid_m(f.trajectory)
     assert np.allclose(traj[: len(want) - 1, 0, :2], want[:-1], atol=1e-5)
     # step / step back / stepping pauses
     p.play()

@@ -115,7 +115,7 @@ def test_spacing_is_respected_and_ends_are_the_path_ends():
     sr = smooth_bspline(path, g, params=BSplineParams(spacing_m=0.1))
     d = np.hypot(*np.diff(sr.points_m, axis=0).T)
     assert d.max() < 0.105 and d.min() > 0.09
-    assert np.allclose(sr.points_m[0], g.cell_to_world([2, 2])) and np.allclose(sr.points_m[-1], g.cell_to_world([8, 8]))
+    assert np.allclose(sr.points_m[0], g.cell_to_grid_m([2, 2])) and np.allclose(sr.points_m[-1], g.cell_to_grid_m([8, 8]))
     assert len(sr.heading_rad) == len(sr.curvature_1pm) == len(sr.points_m)
 
 
@@ -128,7 +128,7 @@ def test_plain_spline_cutting_a_corner_is_fixed_locally():
     g = _grid(12, 12, [(5, 3)])
     path = np.array([[x, 2] for x in range(0, 7)] + [[6, y] for y in range(3, 10)])
     params = BSplineParams()  # 0.4 + 0.1 = 0.5 m
-    c = g.cell_to_world(path)
+    c = g.cell_to_grid_m(path)
     m = len(c)
     t = np.concatenate([np.zeros(4), np.arange(1, m - 3) / (m - 3), np.ones(4)])
     plain = BSpline(t, c, 3)(np.linspace(0, 1, 4000))

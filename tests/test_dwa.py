@@ -45,7 +45,7 @@ def test_field_equals_exact_clearance_to_squares(seed, res):
     lo = np.asarray(g.origin)
     pts = lo + rng.random((4000, 2)) * np.asarray(g.size_m)
     assert np.allclose(f.at(pts), g.clearance_at(pts), atol=1e-9)
-    centres = g.cell_to_world(np.stack(np.meshgrid(np.arange(g.width), np.arange(g.height)), -1).reshape(-1, 2))
+    centres = g.cell_to_grid_m(np.stack(np.meshgrid(np.arange(g.width), np.arange(g.height)), -1).reshape(-1, 2))
     assert np.allclose(f.centre_clearance_m.ravel(), g.clearance_at(centres), atol=1e-6)
 
 
@@ -62,7 +62,7 @@ def test_field_is_cached_per_grid_instance_and_never_stale():
     assert clearance_field(g).tiles is clearance_field(g).tiles  # built once, the lattices shared
     g2 = g.with_obstacles([(5, 5)])
     assert clearance_field(g2).tiles is not clearance_field(g).tiles
-    assert clearance_field(g2).at(g2.cell_to_world((5, 5))) == 0.0
+    assert clearance_field(g2).at(g2.cell_to_grid_m((5, 5))) == 0.0
 
 
 def test_cached_fields_die_with_their_grids():

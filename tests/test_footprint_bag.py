@@ -42,7 +42,7 @@ def test_plan_bag_poses_face_the_robots_heading_turns_in_place_included(tmp_path
     lat = plan_lattice(g, (20, 30), (60, 30), footprint=CARRIER.footprint, margin_m=0.1, start_bins=np.array([8]),
                        params=LatticeParams(turn_cost_m_per_rad=0.0, turn_in_place_cost_m_per_rad=0.0))
     assert lat.success and lat.in_place[:3].all()
-    pts = g.cell_to_world(lat.cells)
+    pts = g.cell_to_grid_m(lat.cells)
     write_plan_bag(tmp_path / "b", g, curve_m=pts, yaw_rad=lat.yaw_rad, cells=lat.path_cells(), stamp_ns=10**9)
     (_, plan), = _messages(tmp_path / "b")["/plan"]
     assert len(plan.poses) == len(lat.cells)

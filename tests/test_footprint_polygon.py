@@ -505,7 +505,7 @@ def test_plan_out_poses_are_in_the_map_frame_with_the_robots_heading():
     poses = np.asarray(d["poses_m"])
     rp = rep.oriented.repair  # the pipeline's poses: the lattice path after the Q-learning repair
     assert len(poses) == len(rp.cells)
-    assert np.allclose(poses[:, :2], turned.to_map_frame(turned.cell_to_world(rp.cells)))
+    assert np.allclose(poses[:, :2], turned.to_map_frame(turned.cell_to_grid_m(rp.cells)))
     want = (rp.yaw_rad + yaw0 + math.pi) % (2 * math.pi) - math.pi
     assert np.allclose(np.cos(poses[:, 2] - want), 1.0)
     # the disc's plan writes poses too: the heading of the segment leaving each point

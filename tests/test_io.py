@@ -88,7 +88,7 @@ def test_real_ros_maps_shape_resolution_origin_and_pixels(ros_maps_dir, name):
     assert np.array_equal(g_free.occupancy, occupied) and not g_free.has_unknown
     # Cell centres: origin + (x + 0.5, y + 0.5) * resolution, and back.
     c = np.array([[0, 0], [w - 1, h - 1], [w // 3, h // 2]])
-    centres = g.cell_to_world(c)
+    centres = g.cell_to_grid_m(c)
     assert np.allclose(centres, np.asarray(g.origin) + (c + 0.5) * g.resolution)
     assert np.array_equal(g.world_to_cell(centres), c)
 
@@ -110,7 +110,7 @@ def test_one_dark_pixel_in_the_top_row_lands_at_y_h_minus_1(tmp_path):
     g = load_ros_map(_yaml(tmp_path / "m.yaml", origin=[1.0, -2.0, 0.0]))
     assert (g.width, g.height) == (7, 5)
     assert np.argwhere(g.occupancy).tolist() == [[4, 2]]  # [y, x]: y = H - 1
-    wx, wy = g.cell_to_world((2, 4))
+    wx, wy = g.cell_to_grid_m((2, 4))
     assert (wx, wy) == pytest.approx((1.0 + 2.5 * 0.1, -2.0 + 4.5 * 0.1))
     # The plain image reader flips the same way.
     assert np.argwhere(load_image_map(tmp_path / "m.pgm").occupancy).tolist() == [[4, 2]]

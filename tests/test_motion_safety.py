@@ -99,7 +99,7 @@ def _scene(rng):
     if not len(xs):
         return None
     k = int(rng.integers(len(xs)))
-    xy = g.cell_to_world((int(xs[k]), int(ys[k]))) + rng.uniform(-0.05, 0.05, 2)
+    xy = g.cell_to_grid_m((int(xs[k]), int(ys[k]))) + rng.uniform(-0.05, 0.05, 2)
     movers = []
     for _ in range(int(rng.integers(0, 4))):
         ang, d = rng.uniform(-np.pi, np.pi), rng.uniform(0.9, 3.5)

@@ -67,7 +67,7 @@ def check_result(g: GridMap, r) -> None:
     final = r.final_path_cells
     assert tuple(final[0]) == r.start and tuple(final[-1]) == r.goal
     assert not g.occupancy[final[:, 1], final[:, 0]].any()
-    assert np.allclose(r.final_path_m, g.cell_to_world(final))
+    assert np.allclose(r.final_path_m, g.cell_to_grid_m(final))
     old_steps = {(tuple(a), tuple(b)) for a, b in zip(a_star[:-1].tolist(), a_star[1:].tolist())}
     ok = legal_steps(g, final)
     assert all(ok[i] or (tuple(a), tuple(b)) in old_steps for i, (a, b) in enumerate(zip(final[:-1].tolist(), final[1:].tolist())))
@@ -76,7 +76,7 @@ def check_result(g: GridMap, r) -> None:
         sm = r.smooth
         slack = 0.5 * r.params.bspline.check_step_cells * g.resolution
         assert sm.min_clearance_m >= min(sm.bound_m, sm.polyline_min_clearance_m) - slack
-        assert np.allclose(sm.points_m[0], g.cell_to_world(r.start)) and np.allclose(sm.points_m[-1], g.cell_to_world(r.goal))
+        assert np.allclose(sm.points_m[0], g.cell_to_grid_m(r.start)) and np.allclose(sm.points_m[-1], g.cell_to_grid_m(r.goal))
     d = json.loads(json.dumps(r.to_dict()))  # plain JSON
     assert d["planner"] == "pipeline" and d["cells"] == final.tolist()
     assert [s["name"] for s in d["stages"]] == [s.name for s in r.stages]

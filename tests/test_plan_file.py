@@ -30,7 +30,7 @@ def test_a_plan_document_reads_back_in_the_grid_frame(tmp_path):
     want = g.from_map_frame(np.asarray(followed_path_m(json.loads(p.read_text()))))
     assert np.allclose(back, want)
     # grid frame: the first point is the start cell's centre, before any rotation
-    assert math.dist(back[0], g.cell_to_world(s)) < 1e-9
+    assert math.dist(back[0], g.cell_to_grid_m(s)) < 1e-9
 
 
 def test_a_plan_for_another_frame_or_off_the_map_is_refused(tmp_path):

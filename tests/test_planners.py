@@ -261,7 +261,7 @@ def test_metrics_and_points_m():
     r = plan_traditional_astar(g, (0, 0), (4, 2))
     assert r.metrics.length_cells == pytest.approx(2 + 2 * math.sqrt(2))
     assert r.metrics.length_m == pytest.approx(0.2 * (2 + 2 * math.sqrt(2)))
-    np.testing.assert_allclose(r.path_m, g.cell_to_world(r.path_cells))
+    np.testing.assert_allclose(r.path_m, g.cell_to_grid_m(r.path_cells))
     d = r.to_dict()
     assert d["planner"] == "traditional" and d["success"] and d["cells"][0] == [0, 0]
     for k in ("length_cells", "path_nodes", "expanded", "time_s", "unsafe_nodes", "min_clearance_cells"):

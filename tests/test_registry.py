@@ -41,7 +41,7 @@ def test_each_entry_runs_with_its_defaults_and_names_its_output_path_m(name):
     p = np.asarray(r.path_m)
     assert p.ndim == 2 and p.shape[1] == 2 and len(p) >= 2
     # the output path joins start and goal cell centres
-    assert np.allclose(p[0], g.cell_to_world(S)) and np.allclose(p[-1], g.cell_to_world(G), atol=1e-6)
+    assert np.allclose(p[0], g.cell_to_grid_m(S)) and np.allclose(p[-1], g.cell_to_grid_m(G), atol=1e-6)
     assert np.array_equal(r.path_cells[0], list(S)) and np.array_equal(r.path_cells[-1], list(G))
 
 

@@ -78,7 +78,7 @@ def test_square_clearance_matches_clearance_at_on_a_real_map(ros_maps_dir):
     g = load_map(ros_maps_dir / "tb3_sandbox.yaml").resolve_unknown()
     rng = np.random.default_rng(0)
     cells = np.stack([rng.integers(0, g.width, 500), rng.integers(0, g.height, 500)], axis=1)
-    assert np.allclose(g.square_clearance_m[cells[:, 1], cells[:, 0]], g.clearance_at(g.cell_to_world(cells)), atol=1e-9)
+    assert np.allclose(g.square_clearance_m[cells[:, 1], cells[:, 0]], g.clearance_at(g.cell_to_grid_m(cells)), atol=1e-9)
 
 
 def test_footprint_threshold_is_the_radius_on_metric_maps_and_safe_below_half_a_cell():
@@ -221,7 +221,7 @@ def test_rotated_frame_against_hand_computed_poses():
     # cell (3, 1): grid-frame centre (2 + 1.75, 3 + 0.75); rotate (1.75, 0.75) by 30 deg about the origin
     c, s = math.cos(yaw), math.sin(yaw)
     want = (2.0 + c * 1.75 - s * 0.75, 3.0 + s * 1.75 + c * 0.75)
-    got = g.to_map_frame(g.cell_to_world((3, 1)))
+    got = g.to_map_frame(g.cell_to_grid_m((3, 1)))
     assert got == pytest.approx(want)
     assert tuple(g.map_to_cell(want)) == (3, 1)
     assert g.yaw_to_map_frame(0.0) == pytest.approx(yaw)

@@ -80,7 +80,7 @@ def test_nav2_start_goal_is_seeded_and_clear(ros_maps_dir):
     cc = grid.clearance_m
     for c in s1:
         assert cc[c[1], c[0]] >= 0.55
-    d = grid.cell_to_world(s1[1]) - grid.cell_to_world(s1[0])
+    d = grid.cell_to_grid_m(s1[1]) - grid.cell_to_grid_m(s1[0])
     assert 6.0 <= float((d ** 2).sum()) ** 0.5 <= 15.0
 
 

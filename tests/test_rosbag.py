@@ -82,7 +82,7 @@ def test_data_is_row_major_from_cell_00_without_a_flip(tmp_path):
     assert g.occupancy.tolist() == [[True, False, False], [False, False, True]]
     assert g.unknown.tolist() == [[False, False, True], [False, False, False]]
     assert g.meta["frame_id"] == "map" and g.meta["bag"]["topic"] == "/map"
-    np.testing.assert_allclose(g.cell_to_world((2, 1)), [2.0 + 2.5 * 0.5, -1.0 + 1.5 * 0.5])
+    np.testing.assert_allclose(g.cell_to_grid_m((2, 1)), [2.0 + 2.5 * 0.5, -1.0 + 1.5 * 0.5])
 
 
 def test_probabilities_are_thresholded_like_map_server_trinary(tmp_path):
@@ -117,7 +117,7 @@ def test_origin_yaw_comes_from_the_quaternion_and_frames_match_ros(tmp_path, yaw
     assert math.isclose(math.sin(g.yaw_rad), math.sin(yaw), abs_tol=1e-12)
     assert g.meta["frame_id"] == "odom"
     for x, y in [(0, 0), (3, 0), (1, 2), (3, 2)]:
-        np.testing.assert_allclose(g.to_map_frame(g.cell_to_world((x, y))), ros_cell_centre((1.0, 2.0), yaw, 0.25, x, y),
+        np.testing.assert_allclose(g.to_map_frame(g.cell_to_grid_m((x, y))), ros_cell_centre((1.0, 2.0), yaw, 0.25, x, y),
                                    atol=1e-12)
 
 
@@ -248,7 +248,7 @@ def test_grid_bag_grid_round_trip(tmp_path, storage):
     assert np.array_equal(single.occupancy, g.occupancy)
     # ROS's frame, by hand
     for x, y in [(0, 0), (52, 0), (10, 30)]:
-        np.testing.assert_allclose(back.to_map_frame(back.cell_to_world((x, y))),
+        np.testing.assert_allclose(back.to_map_frame(back.cell_to_grid_m((x, y))),
                                    ros_cell_centre((-3.25, 7.5), 1.1, 0.05, x, y), atol=1e-9)
 
 
@@ -302,7 +302,7 @@ def test_plan_out_bag_messages(tmp_path, capsys):
     assert plan.header.frame_id == "map" and plan.header.stamp.sec == t_plan // 10**9
     (_, cells), = msgs["/plan_cells"]
     cpts = np.array([[p.pose.position.x, p.pose.position.y] for p in cells.poses])
-    np.testing.assert_allclose(cpts, grid.cell_to_world(np.asarray(res["cells"])), atol=1e-12)
+    np.testing.assert_allclose(cpts, grid.cell_to_grid_m(np.asarray(res["cells"])), atol=1e-12)
     # each pose faces the next point
     q = plan.poses[0].pose.orientation
     d = pts[1] - pts[0]
@@ -340,9 +340,9 @@ def test_track_bag_on_a_yawed_map_is_in_the_map_frame(tmp_path):
     yaw, origin, res = 0.9, (3.0, -2.0), 0.5
     g = GridMap(np.zeros((20, 30), bool), resolution=res, origin=origin, yaw_rad=yaw)
     cells = np.array([[2, 3], [3, 3], [4, 4], [5, 5]])
-    path = g.cell_to_world(cells)
+    path = g.cell_to_grid_m(cells)
     traj = np.array([[0.0, *path[0], 0.0, 0.0, 0.0], [0.1, *path[1], 0.5, 0.4, 0.2], [0.2, *path[2], 0.6, 0.8, -0.1]])
-    movers = np.array([[[g.cell_to_world((10, 10))]], [[g.cell_to_world((10, 11))]], [[g.cell_to_world((10, 12))]]]).reshape(3, 1, 2)
+    movers = np.array([[[g.cell_to_grid_m((10, 10))]], [[g.cell_to_grid_m((10, 11))]], [[g.cell_to_grid_m((10, 12))]]]).reshape(3, 1, 2)
     static = np.array([[7, 7], [7, 8]])
     run = SimpleNamespace(
         plan=SimpleNamespace(success=True, path_m=path),

@@ -25,7 +25,7 @@ def _grid(w=20, h=10, res=0.5, origin=(-3.0, 2.0), walls=()):
 def test_straight_down_click_picks_the_cell_under_it():
     g = _grid()
     for cell in [(0, 0), (19, 9), (7, 3), (12, 8)]:
-        x, y = g.cell_to_world(cell)
+        x, y = g.cell_to_grid_m(cell)
         # anywhere inside the cell, not only its centre
         for dx, dy in [(0, 0), (0.2, -0.2), (-0.24, 0.24)]:
             assert ray_to_cell(g, (x + dx, y + dy, 5.0), (0, 0, -1)) == cell
@@ -33,7 +33,7 @@ def test_straight_down_click_picks_the_cell_under_it():
 
 def test_oblique_click_goes_through_the_floor_plane():
     g = _grid()
-    target = np.array([*g.cell_to_world((5, 4)), 0.0])
+    target = np.array([*g.cell_to_grid_m((5, 4)), 0.0])
     origin = target + np.array([-3.0, -4.0, 6.0])
     assert ray_to_cell(g, origin, target - origin) == (5, 4)
 
@@ -41,7 +41,7 @@ def test_oblique_click_goes_through_the_floor_plane():
 def test_click_on_a_wall_picks_the_wall_not_the_floor_behind_it():
     g = _grid(walls=[(5, 4)])
     h = 1.0
-    top_centre = np.array([*g.cell_to_world((5, 4)), h])
+    top_centre = np.array([*g.cell_to_grid_m((5, 4)), h])
     origin = top_centre + np.array([-6.0, 0.0, 3.0])  # shallow ray: meets the floor far behind the wall
     d = top_centre - origin + np.array([0.0, 0.0, -0.01])
     floor = ray_floor_point(origin, d)
@@ -50,7 +50,7 @@ def test_click_on_a_wall_picks_the_wall_not_the_floor_behind_it():
     # the same ray with flat walls lands on the floor cell
     assert ray_to_cell(g, origin, d, wall_height_m=0.0) == tuple(int(v) for v in g.world_to_cell(floor))
     # hitting the wall's side face
-    side = np.array([g.cell_to_world((5, 4))[0] - 0.25, g.cell_to_world((5, 4))[1], 0.4])
+    side = np.array([g.cell_to_grid_m((5, 4))[0] - 0.25, g.cell_to_grid_m((5, 4))[1], 0.4])
     o2 = side + np.array([-4.0, 0.0, 0.5])
     assert ray_to_cell(g, o2, side - o2, wall_height_m=h) == (5, 4)
 

@@ -38,7 +38,7 @@ def live_app(tmp_path):
 
 
 def _floor(grid, cell):
-    x, y = grid.cell_to_world(cell)
+    x, y = grid.cell_to_grid_m(cell)
     return (float(x), float(y), 0.0)
 
 
@@ -81,10 +81,10 @@ def test_dragging_the_goal_replans_live_and_commits_on_release(live_app):
         wait_for(lambda: s.layer.outcome is not None and s.layer.outcome.goal == cell, timeout=10)
         seen.append(s.layer.outcome)
         # the marker follows; the session's goal (and its history) does not change mid-drag
-        assert np.allclose(s.layer.marker_position("goal"), g.cell_to_world(cell))
+        assert np.allclose(s.layer.marker_position("goal"), g.cell_to_grid_m(cell))
         assert s.goal == old_goal and len(s.history_labels) == revision
     assert all(o.planner == "adaptive" and o.success for o in seen)
-    assert all(np.allclose(o.raw_path_m[-1], g.cell_to_world(o.goal)) for o in seen)
+    assert all(np.allclose(o.raw_path_m[-1], g.cell_to_grid_m(o.goal)) for o in seen)
     assert len({tuple(map(tuple, o.raw_path_m)) for o in seen}) == len(seen)  # a new path for each cell
     live.wait_idle()
     assert live.stats.drawn >= len(path) and s.plan_count == plans_before  # live plans are not the session's
@@ -113,7 +113,7 @@ def test_a_refused_cell_is_told_and_the_goal_stays_on_the_last_valid_one(live_ap
     c.drag("/sp/goal", "update", _floor(g, wall), owner=owner)
     wait_for(lambda: live.stats.refused >= 1)
     live.wait_idle()
-    assert np.allclose(s.layer.marker_position("goal"), g.cell_to_world(ok))  # did not follow onto the wall
+    assert np.allclose(s.layer.marker_position("goal"), g.cell_to_grid_m(ok))  # did not follow onto the wall
     assert any(t == "Goal not moved" and "obstacle" in b.lower() for t, b in notes), notes
     # off the map (the pointer beyond the edge) and a non-finite pointer are ignored
     c.drag("/sp/goal", "update", (-50.0, -50.0, 0.0), owner=owner)
@@ -145,7 +145,7 @@ def test_dragging_a_placed_obstacle_moves_it_on_release(live_app):
     owner = str(s.client.client_id)
     c.send_camera(position=_above(g))
     time.sleep(0.3)
-    x0, y0 = (float(v) for v in g.cell_to_world((10, 10)))
+    x0, y0 = (float(v) for v in g.cell_to_grid_m((10, 10)))
     assert s.place_obstacle("unknown", (x0, y0)) == 0
     wait_for(lambda: "placed/0" in s.layer._nodes)
     n = len(s.history_labels)
@@ -164,7 +164,7 @@ def test_drag_cell_is_the_floor_under_the_pointer():
     g = load_map(MAP)
     cam = (10.0, -30.0, 50.0)
     for cell in [(0, 0), (5, 7), (g.width - 1, g.height - 1)]:
-        target = np.array([*g.cell_to_world(cell), 0.0])
+        target = np.array([*g.cell_to_grid_m(cell), 0.0])
         on_plane = np.asarray(cam) + 0.37 * (target - np.asarray(cam))  # any point of the ray
         assert drag_cell(g, cam, on_plane) == cell
     assert drag_cell(g, cam, (cam[0], cam[1] + 1.0, cam[2] + 1.0)) is None  # above the horizon

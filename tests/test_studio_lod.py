@@ -50,7 +50,7 @@ def _drawn_cells(scene: RecordingScene, grid) -> np.ndarray:
 
 
 def _view_above(grid, cell, height_m) -> CameraView:
-    x, y = grid.cell_to_world(cell)
+    x, y = grid.cell_to_grid_m(cell)
     return CameraView((float(x), float(y), float(height_m)), 1.309, 800.0)
 
 
@@ -93,7 +93,7 @@ def test_the_camera_brings_near_chunks_in_3d_within_the_budget():
     assert sum(int(costs[cy, cx]) for cx, cy in blocks) <= LodParams().block_budget
     assert len(layer.flat_chunk_keys) > 0  # not everything fits the budget
     # the chosen chunks are the nearest ones: none left flat is nearer than a chosen one
-    centre = g.cell_to_world((400, 400))
+    centre = g.cell_to_grid_m((400, 400))
 
     def dist(key):
         x0, y0 = key[0] * cs + g.origin[0], key[1] * cs + g.origin[1]
@@ -203,7 +203,7 @@ def test_a_tab_whose_camera_comes_close_gets_blocks_there(tmp_path):
         key = (400 // lay.chunk_size, 400 // lay.chunk_size)
         assert lay.chunk_representation(key) == "flat"
         k = len(c.named)
-        x, y = s.grid.cell_to_world((400, 400))
+        x, y = s.grid.cell_to_grid_m((400, 400))
         c.send_camera(position=(float(x), float(y), 8.0))
         while time.monotonic() < end and lay.chunk_representation(key) != "blocks":
             time.sleep(0.05)
@@ -229,7 +229,7 @@ def test_a_click_over_a_flat_chunk_picks_the_floor_cell_under_it():
     rng = np.random.default_rng(2)
     checked = 0
     for _ in range(200):
-        target = np.array([*g.cell_to_world((int(rng.integers(100, 700)), int(rng.integers(100, 700)))), 0.0])
+        target = np.array([*g.cell_to_grid_m((int(rng.integers(100, 700)), int(rng.integers(100, 700)))), 0.0])
         o = target + np.array([0.0, -40.0, 30.0])  # 37 degrees above the horizon
         d = (target - o) / np.linalg.norm(target - o)
         cell = app._cell_of_ray(app, sess, o, d)

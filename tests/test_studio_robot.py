@@ -156,7 +156,7 @@ def test_every_studio_plan_uses_the_robot_profile_by_default():
         assert out.success, (key, out.reason)
         assert out.safety["profile"] == "robot" and out.robot == R
         cells = out.pipeline.final_path_cells if out.pipeline is not None else out.result.path_cells
-        c = brute_clearance_m(g, g.cell_to_world(cells))
+        c = brute_clearance_m(g, g.cell_to_grid_m(cells))
         assert c.min() >= R.radius_m - 1e-9, (key, c.min())
         assert out.final_metrics.min_clearance_m == pytest.approx(c.min(), abs=1e-9)
     # the paper profile, asked for, plans on the grid itself and comes closer than the radius
@@ -288,7 +288,7 @@ def test_footprint_is_drawn_along_the_smoothed_curve_red_where_tight():
     assert np.all(on[d <= R.radius_m - 1.5 * px]) and not np.any(on[d > R.radius_m + 1.5 * px])
     red = on & (img[..., 0] > 200) & (img[..., 1] < 100)
     # red only round the doorway (the wall at x = 30), where the clearance is below radius + margin
-    door_x = g.cell_to_world((30, 0))[0]
+    door_x = g.cell_to_grid_m((30, 0))[0]
     assert red.any() and np.all(np.abs(X[red] - door_x) < 1.2)
     tight = fp[fc < R.bound_m - 1e-9]
     ij = np.floor((tight - [x0, y0]) / px).astype(int)  # the pixels holding a tight sample
@@ -394,11 +394,11 @@ def test_metrics_table_puts_the_safety_figures_in_metres_first():
     vals = dict(rows)
     assert vals["Safety profile"] == "robot (radius 0.40 m + margin 0.10 m)"
     cells = out.pipeline.final_path_cells
-    want = brute_clearance_m(g, g.cell_to_world(cells)).min()
+    want = brute_clearance_m(g, g.cell_to_grid_m(cells)).min()
     assert vals["Min clearance, cell path"] == f"{want:.2f} m (exact)"
     assert vals["Min clearance, smoothed"] == f"{out.pipeline.safety['smoothed_min_clearance_m']:.2f} m (exact)"
     assert vals["Footprint clear"].startswith("yes" if out.pipeline.safety["footprint_clear"] else "NO")
-    n_unsafe = int(np.count_nonzero(brute_clearance_m(g, g.cell_to_world(cells)) < R.bound_m - 1e-9))
+    n_unsafe = int(np.count_nonzero(brute_clearance_m(g, g.cell_to_grid_m(cells)) < R.bound_m - 1e-9))
     assert vals["Unsafe nodes"] == f"{n_unsafe} (clearance < 0.50 m)" and n_unsafe > 0
     single = dict(metrics_rows(run_plan(PlanRequest("adaptive", g, (10, 20), (50, 20)))))
     assert "Min clearance, smoothed" not in single and single["Footprint clear"].endswith("cell path)")

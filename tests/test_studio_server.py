@@ -61,7 +61,7 @@ def test_click_toggles_the_cell_under_the_ray_and_replans(app):
         wait_for(lambda: plans and plans[-1].grid is s.grid)  # re-planned on the edited map
         # an oblique click through the top of the new wall picks that wall again
         h = s.layer.wall_height_m
-        x, y = s.grid.cell_to_world(cell)
+        x, y = s.grid.cell_to_grid_m(cell)
         c.click((x - 2.0, y, h + 2.0), (2.0, 0.0, -2.0 - 0.5 * h))
         wait_for(lambda: not s.grid.occupancy[cell[1], cell[0]])
         # undo and redo through the toolbar
@@ -121,7 +121,7 @@ def test_rect_select_and_modifier_click_paint(app):
 
         cam = CameraModel.from_viser(s.client.camera)
         g = s.grid
-        centre = np.array([*g.cell_to_world((g.width // 2, g.height // 2)), 0.0])
+        centre = np.array([*g.cell_to_grid_m((g.width // 2, g.height // 2)), 0.0])
         uv, _ = cam.project(np.array([centre - [1.0, 1.0, 0], centre + [1.0, 1.0, 0]]))
         c.rect_select(uv.min(axis=0), uv.max(axis=0), modifier="cmd/ctrl+shift")
         wait_for(lambda: s.history_labels and s.history_labels[-1] == "fill rectangle")
@@ -245,7 +245,7 @@ def test_every_map_plan_and_view_control_works(app):
         wait_for(lambda: not s.grid.occupancy.any())
         s.undo()
         assert int(s.grid.occupancy.sum()) == n_walls
-        s.place_obstacle("unknown", tuple(s.grid.cell_to_world(s.start) + 0.5))
+        s.place_obstacle("unknown", tuple(s.grid.cell_to_grid_m(s.start) + 0.5))
         mp.remove_placed.value = True
         wait_for(lambda: s.obstacles == ())
         # downloads arrive

@@ -124,7 +124,7 @@ def test_run_plan_every_planner_and_metrics_rows():
     for key in choices:
         out = run_plan(PlanRequest(key, g, s, t, None))
         assert out.success, (key, out.reason)
-        assert np.allclose(out.raw_path_m[0], g.cell_to_world(s)) and np.allclose(out.raw_path_m[-1], g.cell_to_world(t))
+        assert np.allclose(out.raw_path_m[0], g.cell_to_grid_m(s)) and np.allclose(out.raw_path_m[-1], g.cell_to_grid_m(t))
         assert len(out.export_path_m) >= 2
         labels = [k for k, _ in metrics_rows(out)]
         assert "Total time" in labels
@@ -353,7 +353,7 @@ def test_exports_parse_back_in_map_frame_metres():
         back = reader(data.decode())
         np.testing.assert_allclose(back, want, atol=1e-5)
         assert name.startswith("test-map-adaptive")
-    assert np.allclose(want[0], s.grid.cell_to_world(s.start))  # metres, origin applied
+    assert np.allclose(want[0], s.grid.cell_to_grid_m(s.start))  # metres, origin applied
     name, data = export_file(s, "metrics")
     doc = json.loads(data)
     assert doc["success"] and doc["metrics"]["path_nodes"] == len(want)

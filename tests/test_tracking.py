@@ -209,7 +209,7 @@ def test_scenario_is_deterministic_and_placed_relative_to_the_path():
         assert p.static_fraction[0] - 1e-6 <= s_static <= p.static_fraction[1] + 1e-6
         assert p.mover_fraction[0] - 1e-6 <= s_cross <= p.mover_fraction[1] + 1e-6
         assert not g.occupancy[sc.static_cells[:, 1], sc.static_cells[:, 0]].any()  # unknown = free on the known map
-        centres = g.cell_to_world(sc.static_cells)
+        centres = g.cell_to_grid_m(sc.static_cells)
         for end in (pp.path_m[0], pp.path_m[-1]):
             assert np.hypot(*(centres - end).T).min() > R.radius_m + p.endpoint_clearance_m
         # never makes the goal unreachable for the robot's footprint
@@ -363,7 +363,7 @@ def test_sensing_range_and_yielding_movers():
                   movers=(MovingObstacle((0, 0), waypoints_m=((2.0, 5.0), (8.0, 5.0)), speed_mps=1.0),),
                   sensor_range_m=2.0)
     ws = world.initial_state()
-    centre = g.cell_to_world((20, 20))
+    centre = g.cell_to_grid_m((20, 20))
     assert len(ws.sense(centre + [2.5, 0.0])) == 0  # square edge at 2.375 m
     assert ws.sense(centre + [2.1, 0.0]).tolist() == [[20, 20]]
     assert len(ws.sense(centre)) == 0  # already sensed

@@ -360,7 +360,7 @@ class DisturbanceState:
         cells = ws.world.unknown_cells[idx]
         if est is true and not sg.range_sigma_m:
             return cells
-        pts = self.measure_points(known.cell_to_world(cells), true, est)
+        pts = self.measure_points(known.cell_to_grid_m(cells), true, est)
         lo = np.asarray(known.origin, dtype=np.float64)
         hi = lo + np.asarray(known.size_m)
         on = ((pts >= lo) & (pts < hi)).all(axis=1)

@@ -172,7 +172,7 @@ def _repair(cells: np.ndarray, cs: GridMap, grid: GridMap, min_m: float) -> np.n
     from ..planners import plan
 
     cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
-    ok = _segment_clearance_ok(grid.cell_to_world(cells), grid, min_m)
+    ok = _segment_clearance_ok(grid.cell_to_grid_m(cells), grid, min_m)
     if ok.all():
         return cells
     out = [cells[:1]]
@@ -253,9 +253,9 @@ def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotP
         cells, source = np.asarray(pr.path_cells), planner
     fixed = _repair(cells, cs, grid, keep_m)
     if len(fixed) != len(cells) or (fixed != cells).any():
-        details["repaired_segments"] = int((~_segment_clearance_ok(grid.cell_to_world(cells), grid, keep_m)).sum())
+        details["repaired_segments"] = int((~_segment_clearance_ok(grid.cell_to_grid_m(cells), grid, keep_m)).sum())
         source += "+repaired"
-    return PlannedPath(True, grid.cell_to_world(fixed), source, "", details)
+    return PlannedPath(True, grid.cell_to_grid_m(fixed), source, "", details)
 
 
 REPLAN_MARGINS_M = (0.05, 0.02)
@@ -331,7 +331,7 @@ def _disc_cells(grid: GridMap, centre: np.ndarray, radius_m: float) -> np.ndarra
     xx, yy = np.meshgrid(xs, ys)
     cells = np.stack([xx.ravel(), yy.ravel()], axis=1)
     cells = cells[(cells[:, 0] >= 0) & (cells[:, 0] < grid.width) & (cells[:, 1] >= 0) & (cells[:, 1] < grid.height)]
-    d = np.hypot(*(grid.cell_to_world(cells) - centre).T)
+    d = np.hypot(*(grid.cell_to_grid_m(cells) - centre).T)
     keep = (d <= radius_m) | ((cells == c0).all(axis=1))
     cells = cells[keep]
     return cells[~grid.occupancy[cells[:, 1], cells[:, 0]]]

@@ -337,7 +337,7 @@ def _blocked_by_new(path: TrackPath, s_from: float, old: ClearanceField, new: Cl
     s = np.arange(max(0.0, s_from), path.length_m + step, step)
     pts = path.points_at_exact(s) if len(s) < 5000 else path.points_m
     g = new.grid
-    c = g.cell_to_world(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
+    c = g.cell_to_grid_m(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
     half = 0.5 * g.resolution
     lo, hi = c.min(axis=0) - half - bar, c.max(axis=0) + half + bar
     pts = pts[((pts >= lo) & (pts <= hi)).all(axis=1)]
@@ -578,7 +578,7 @@ def simulate(
             known = field_.grid
             sensed_c.append(new_cells)
             sensed_t.append(np.full(len(new_cells), t))
-            centre = known.cell_to_world(new_cells).mean(axis=0)
+            centre = known.cell_to_grid_m(new_cells).mean(axis=0)
             ev("sensed", f"{len(new_cells)} unknown cell(s) around ({centre[0]:.2f}, {centre[1]:.2f}) m")
             if _blocked_by_new(tracker.path, tracker.progress_s, old_field, field_, bar, new_cells):
                 replan("sensed obstacle blocks the path", est)
@@ -828,7 +828,7 @@ def _small_cells(known: GridMap, discs: np.ndarray, true: RobotState, est: Robot
         cells = cells[on]
         if not len(cells):
             continue
-        c = known.cell_to_world(cells)
+        c = known.cell_to_grid_m(cells)
         d = np.hypot(np.maximum(np.abs(c[:, 0] - x) - 0.5 * res, 0.0), np.maximum(np.abs(c[:, 1] - y) - 0.5 * res, 0.0))
         out.append(cells[d < r])
     return np.concatenate(out) if out else np.zeros((0, 2), np.int64)

@@ -41,7 +41,7 @@ def _disc_cells(grid: GridMap, x_m: float, y_m: float, radius_m: float) -> np.nd
     cells = np.stack([xs.ravel(), ys.ravel()], axis=1)
     on = (cells[:, 0] >= 0) & (cells[:, 0] < grid.width) & (cells[:, 1] >= 0) & (cells[:, 1] < grid.height)
     cells = cells[on]
-    d = np.hypot(*(grid.cell_to_world(cells) - np.array([x_m, y_m])).T)
+    d = np.hypot(*(grid.cell_to_grid_m(cells) - np.array([x_m, y_m])).T)
     cells = cells[(d <= radius_m) | (cells == c0).all(axis=1)]
     return cells[~grid.occupancy[cells[:, 1], cells[:, 0]]].astype(np.int64)
 

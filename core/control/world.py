@@ -277,7 +277,7 @@ class WorldState:
         self.sensed = np.zeros(len(world.unknown_cells), dtype=bool)
         self.small_sensed = np.zeros(len(world.small_obstacles), dtype=bool)
         c = world.unknown_cells
-        self._cell_lo = world.known.cell_to_world(c) - 0.5 * world.known.resolution if len(c) else np.zeros((0, 2))
+        self._cell_lo = world.known.cell_to_grid_m(c) - 0.5 * world.known.resolution if len(c) else np.zeros((0, 2))
         self._cell_hi = self._cell_lo + world.known.resolution
         g = world.true_grid
         self._lo = np.asarray(g.origin, dtype=np.float64)

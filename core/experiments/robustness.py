@@ -310,16 +310,16 @@ def nav2_start_goal(grid, seed: int, *, clearance_m: float = 0.55, min_m: float 
     sizes = np.bincount(lab.ravel())[1:]
     cells = np.argwhere(lab == 1 + int(np.argmax(sizes)))[:, ::-1]  # (x, y)
     rng = np.random.default_rng([int(seed), 4242])
-    xy = grid.cell_to_world(cells)
+    xy = grid.cell_to_grid_m(cells)
     for _ in range(50):
         s = cells[rng.integers(len(cells))]
-        d = np.hypot(*(xy - grid.cell_to_world(s)).T)
+        d = np.hypot(*(xy - grid.cell_to_grid_m(s)).T)
         cand = np.flatnonzero((d >= min_m) & (d <= max_m))
         if len(cand):
             g = cells[cand[rng.integers(len(cand))]]
             return (int(s[0]), int(s[1])), (int(g[0]), int(g[1]))
     s = cells[rng.integers(len(cells))]
-    d = np.hypot(*(xy - grid.cell_to_world(s)).T)
+    d = np.hypot(*(xy - grid.cell_to_grid_m(s)).T)
     g = cells[int(np.argmax(d))]
     return (int(s[0]), int(s[1])), (int(g[0]), int(g[1]))
 

@@ -181,7 +181,7 @@ def _as_points_m(path, grid: GridMap, units: str) -> np.ndarray:
     if units not in ("auto", "cells", "m"):
         raise ValueError(f"units must be 'auto', 'cells' or 'm', got {units!r}")
     if units == "cells" or (units == "auto" and np.issubdtype(a.dtype, np.integer)):
-        return grid.cell_to_world(check_path_cells(grid, a, name="path"))
+        return grid.cell_to_grid_m(check_path_cells(grid, a, name="path"))
     if not np.issubdtype(a.dtype, np.number):
         raise ValueError(f"path must be numeric, got dtype {a.dtype}")
     p = a.astype(np.float64)

@@ -96,7 +96,7 @@ def check_footprint_endpoint(model: SafetyModel, robot: RobotParams, cell, *, na
     c = g.check_free_cell(cell, name=name)
     if not footprint_headings(model.map_grid, robot, c, params=params).any():
         wall = float(border_field(model.map_grid)[c[1], c[0]]) * model.map_grid.resolution
-        wx, wy = model.map_grid.to_map_frame(model.map_grid.cell_to_world(c))
+        wx, wy = model.map_grid.to_map_frame(model.map_grid.cell_to_grid_m(c))
         raise blocked_error(name, footprint=True)(
             f"{name} {c} at ({wx:.2f}, {wy:.2f}) m: the {robot.describe_footprint()} fits there at no heading "
             f"(the nearest wall is {wall:.2f} m from its rotation centre; it needs {robot.inscribed_radius_m:.2f} m "
@@ -271,7 +271,7 @@ def plan_oriented(grid: GridMap, start, goal, *, robot: RobotParams, safety: Saf
     step = params.sweep_step_cells * mg.resolution
 
     def poses_of(cells: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-        return np.concatenate([mg.cell_to_world(cells), np.asarray(yaw, np.float64)[:, None]], axis=1)
+        return np.concatenate([mg.cell_to_grid_m(cells), np.asarray(yaw, np.float64)[:, None]], axis=1)
 
     m_lat = _measure(mg, robot, poses_of(lat.cells, lat.yaw_rad), step)
     rep = None

@@ -447,14 +447,14 @@ def run_pipeline(grid: GridMap, start, goal, *, params: PipelineParams = Pipelin
             fallback_nodes=int(len(sm.fallback_nodes)), kept_corners=sm.kept_corners, samples=int(len(sm.points_m)))))
         curve_min, clear_ok = footprint_check(model, sm.points_m, max_curvature_1pm=sm.max_curvature_1pm)
     else:
-        curve_min, clear_ok = footprint_check(model, model.map_grid.cell_to_world(cells))
+        curve_min, clear_ok = footprint_check(model, model.map_grid.cell_to_grid_m(cells))
         curve_min = None
     safety_info = dict(safety_info, smoothed_min_clearance_m=curve_min, footprint_clear=clear_ok)
 
     total = time.perf_counter() - t_all
     return PipelineResult(
         mode=params.mode, success=True, reason="", start=pr.start, goal=pr.goal, plan=pr, segments=segs,
-        repair=rep, smooth=sm, final_path_cells=cells, final_path_m=grid.cell_to_world(cells),
+        repair=rep, smooth=sm, final_path_cells=cells, final_path_m=grid.cell_to_grid_m(cells),
         metrics=measure(cells, expanded=pr.metrics.expanded, time_s=total),
         stages=tuple(stages), params=params, safety=safety_info, grid=grid,
     )

@@ -145,7 +145,7 @@ class SafetyModel:
         if self.profile == "robot" and self.map_grid.square_clearance_m[c[1], c[0]] < self.robot.radius_m - 1e-9:
             have = float(self.map_grid.square_clearance_m[c[1], c[0]])
             need = self.robot.radius_m
-            wx, wy = self.map_grid.to_map_frame(self.map_grid.cell_to_world(c))
+            wx, wy = self.map_grid.to_map_frame(self.map_grid.cell_to_grid_m(c))
             raise blocked_error(name, footprint=True)(
                 f"{name} {c} at ({wx:.2f}, {wy:.2f}) m is {have:.2f} m from a wall; the robot needs "
                 f"{need:.2f} m (robot.radius_m = {self.robot.radius_m:.2f}; --robot-radius on the command line)"
@@ -329,7 +329,7 @@ def no_footprint_path_reason(model: SafetyModel, start: Cell, goal: Cell) -> str
     parts = []
     for name, c in ends:  # an endpoint the disc fits on but cannot leave: say so, there
         have, need = _have_need(float(field[c[1], c[0]]) * res, need_cells * res)
-        wx, wy = g.to_map_frame(g.cell_to_world(c))
+        wx, wy = g.to_map_frame(g.cell_to_grid_m(c))
         parts.append(f"the {name} ({wx:.2f}, {wy:.2f}) m is {have} from an obstacle; the robot needs {need}")
     gap = ""
     if pr.success and len(pr.path_cells):
@@ -338,7 +338,7 @@ def no_footprint_path_reason(model: SafetyModel, start: Cell, goal: Cell) -> str
         if len(along) and (not ends or float(along.min()) < need_cells - 1e-12):
             k = int(np.argmin(along))
             tk = float(along[k])
-            wx, wy = g.to_map_frame(g.cell_to_world(inner[k]))
+            wx, wy = g.to_map_frame(g.cell_to_grid_m(inner[k]))
             have, need = _have_need(tk * res, need_cells * res)
             width = _gap_width_cells(g.occupancy, inner[k], tk)
             where = (f"narrows to a {width * res:.2f} m gap at ({wx:.2f}, {wy:.2f}) m" if width is not None

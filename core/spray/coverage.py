@@ -263,7 +263,7 @@ def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams
     # target points (grid-frame metres, like every point inside spraypath) for drawing and the boom
     n_w = np.array(surf.normal_grid, dtype=np.float64)
     roof_w = np.array(surf.roof_normal_grid, dtype=np.float64)
-    face = grid.cell_to_world(surf.face_grid) if R else np.zeros((0, 2))
+    face = grid.cell_to_grid_m(surf.face_grid) if R else np.zeros((0, 2))
     tgt = np.zeros((R, B, 3))
     for b, band in enumerate(surf.bands):
         tgt[:, b, :2] = face + band.inward_m * (roof_w if band.kind == "roof" else n_w)
@@ -328,5 +328,5 @@ def uncovered_polylines(grid: GridMap, cells: np.ndarray) -> list[np.ndarray]:
             cur = cand[0]
             seen[cur] = True
             chain.append(cur)
-        out.append(grid.cell_to_world(cells[chain]))
+        out.append(grid.cell_to_grid_m(cells[chain]))
     return out

@@ -235,7 +235,7 @@ class AStarDrawer(_Drawer):
             self._last_k = fr.n_expanded
         cur = self.nodes["current"]
         if fr.current is not None and not fr.final:
-            x, y = g.cell_to_world(fr.current)
+            x, y = g.cell_to_grid_m(fr.current)
             cur.position = (float(x), float(y), layer_z(g, 2.0))
             cur.color = ov.CONNECTIVITY_COLOURS.get(fr.current_connectivity or 0, (255, 255, 255))
             cur.visible = True
@@ -313,7 +313,7 @@ class QLearningDrawer(_Drawer):
         for i, rep in enumerate(frames.repairs):
             cells = rep.cells
             self._add(f"route{i}", scene.add_line_segments(
-                f"{root}/route{i}", polyline_segments(g.cell_to_world(cells) if len(cells) else np.zeros((0, 2)), self.z * 1.05),
+                f"{root}/route{i}", polyline_segments(g.cell_to_grid_m(cells) if len(cells) else np.zeros((0, 2)), self.z * 1.05),
                 ov.PATH_COLOURS["repaired"] if rep.accepted else ov.PATH_COLOURS["raw"], thickness=5.0,
                 thickness_units="screen", visible=False))
         self._per_seg: list[str] = []
@@ -338,9 +338,9 @@ class QLearningDrawer(_Drawer):
             self.nodes["window"].visible = True
         else:
             self.nodes["window"].visible = False
-        old = g.cell_to_world(rep.old_cells) if len(rep.old_cells) else np.zeros((0, 2))
+        old = g.cell_to_grid_m(rep.old_cells) if len(rep.old_cells) else np.zeros((0, 2))
         self.nodes["old"].points = polyline_segments(old, self.z * 0.9)
-        ends = g.cell_to_world(np.array([rep.segment.sub_start, rep.segment.sub_goal]))
+        ends = g.cell_to_grid_m(np.array([rep.segment.sub_start, rep.segment.sub_goal]))
         self.nodes["ends"].points = np.column_stack([ends, np.full(2, self.z * 1.3)]).astype(np.float32)
         pol = np.asarray(tr.policy)
         mq = np.asarray(tr.max_q, dtype=np.float64)
@@ -352,7 +352,7 @@ class QLearningDrawer(_Drawer):
             lo_q, hi_q = (float(np.min(q[finite])), float(np.max(q[finite]))) if finite.any() else (0.0, 1.0)
             v = (q - lo_q) / (hi_q - lo_q) if hi_q > lo_q else np.ones_like(q)
             d = _action_dirs()[pol[ys, xs].astype(np.int64)]
-            centres = g.cell_to_world(np.column_stack([xs + x0, ys + y0]))
+            centres = g.cell_to_grid_m(np.column_stack([xs + x0, ys + y0]))
             L = 0.4 * g.resolution
             a = np.column_stack([centres - d * L, np.full(len(xs), self.z * 1.1)])
             b = np.column_stack([centres + d * L, np.full(len(xs), self.z * 1.1)])
@@ -374,7 +374,7 @@ class QLearningDrawer(_Drawer):
                 position=(g.origin[0] + x0 * g.resolution + w_m / 2, g.origin[1] + y0 * g.resolution + h_m / 2, self.z * 0.6),
                 cast_shadow=False, receive_shadow=False, visible=False)
             self._per_seg.append(k)
-        greedy = g.cell_to_world(rep.new_cells) if len(rep.new_cells) else np.zeros((0, 2))
+        greedy = g.cell_to_grid_m(rep.new_cells) if len(rep.new_cells) else np.zeros((0, 2))
         self.nodes["greedy"] = sc.add_line_segments(
             f"{self.root}/greedy", polyline_segments(greedy, self.z * 1.2), COLOURS["greedy"] if rep.accepted else (160, 160, 160),
             thickness=6.0, thickness_units="screen", visible=False)
@@ -389,18 +389,18 @@ class QLearningDrawer(_Drawer):
             h = self.nodes.get(f"route{i}")
             if h is not None:
                 h.visible = i < fr.segment or (i == fr.segment and fr.final)
-        traj = g.cell_to_world(fr.trajectory) if len(fr.trajectory) else np.zeros((0, 2))
+        traj = g.cell_to_grid_m(fr.trajectory) if len(fr.trajectory) else np.zeros((0, 2))
         self.nodes["traj"].points = fixed_polyline(traj, self.n_traj, self.z * 1.15)
         self.nodes["traj"].visible = not fr.final
         g_now = getattr(fr, "greedy_now_cells", np.zeros((0, 2)))
         if len(g_now) >= 2 and not fr.final:
-            self.nodes["greedy_now"].points = fixed_polyline(g.cell_to_world(g_now), self.n_greedy_now, self.z * 1.12)
+            self.nodes["greedy_now"].points = fixed_polyline(g.cell_to_grid_m(g_now), self.n_greedy_now, self.z * 1.12)
             self.nodes["greedy_now"].visible = True
         else:
             self.nodes["greedy_now"].visible = False
         ag = self.nodes["agent"]
         if fr.agent is not None:
-            x, y = g.cell_to_world(fr.agent)
+            x, y = g.cell_to_grid_m(fr.agent)
             ag.position = (float(x), float(y), self.z * 1.3 + 0.3 * g.resolution)
             ag.visible = True
         else:
@@ -543,7 +543,7 @@ class DwaDrawer(_Drawer):
                 f"{root}/ghost", v, f, color=COLOURS["ghost"], opacity=0.35, flat_shading=True, cast_shadow=False,
                 receive_shadow=False))
             self._add("ghost_label", scene.add_label(
-                f"{root}/ghost_label", "unknown obstacle", position=tuple(g.cell_to_world(unknown).mean(axis=0)) + (wall_h * 1.6,),
+                f"{root}/ghost_label", "unknown obstacle", position=tuple(g.cell_to_grid_m(unknown).mean(axis=0)) + (wall_h * 1.6,),
                 anchor="bottom-center", font_screen_scale=0.8))
         st = frames.sensed_times
         cells = np.asarray(tr.sensed_cells, dtype=np.int64).reshape(-1, 2)

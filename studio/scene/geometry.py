@@ -259,7 +259,7 @@ def rect_select_cells(
     u1, v1 = (max(float(screen_min[i]), float(screen_max[i])) for i in range(2))
     ys, xs = np.mgrid[0 : grid.height, 0 : grid.width]
     cells = np.stack([xs.ravel(), ys.ravel()], axis=1)
-    centres = grid.cell_to_world(cells)
+    centres = grid.cell_to_grid_m(cells)
     inside = np.zeros(len(cells), dtype=bool)
     for z in (0.0, float(wall_height_m)) if wall_height_m > 0 else (0.0,):
         pts = np.column_stack([centres, np.full(len(cells), z)])

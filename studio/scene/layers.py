@@ -471,7 +471,7 @@ class SceneLayer:
                 self._drop(self._nodes, key + "_label")
                 if cell is None:
                     continue
-                x, y = g.cell_to_world(cell)
+                x, y = g.cell_to_grid_m(cell)
                 col = ov.PATH_COLOURS[key]
                 v, f = _marker_mesh(s, flag=(key == "goal"))
                 h = self._put(key, self.scene.add_mesh_simple(f"{ROOT}/{key}", v, f, color=col, flat_shading=True,
@@ -489,7 +489,7 @@ class SceneLayer:
         ``cell`` without re-creating it (a live drag: the node being dragged must survive)."""
         with self.lock:
             g = self.session.grid
-            x, y = (float(v) for v in g.cell_to_world(cell))
+            x, y = (float(v) for v in g.cell_to_grid_m(cell))
             h = self._nodes.get(key)
             if h is not None:
                 h.position = (x, y, 0.0)
@@ -517,7 +517,7 @@ class SceneLayer:
         g = st.grid
         if st.start is None:
             return 0.0
-        p0 = g.cell_to_world(st.start)
+        p0 = g.cell_to_grid_m(st.start)
         poses = getattr(out, "footprint_poses_m", None) if out is not None else None
         if poses is not None and len(poses) and getattr(out, "start", None) == st.start:
             return float(poses[0][2])  # a rectangle's plan: its own heading at the start
@@ -528,7 +528,7 @@ class SceneLayer:
                 if np.hypot(*d) > 0:
                     return float(math.atan2(d[1], d[0]))
         if st.goal is not None:
-            d = g.cell_to_world(st.goal) - p0
+            d = g.cell_to_grid_m(st.goal) - p0
             return float(math.atan2(d[1], d[0]))
         return 0.0
 
@@ -549,7 +549,7 @@ class SceneLayer:
         if st.start is None:
             self._drop(self._nodes, "robot")
             return
-        x, y = st.grid.cell_to_world(st.start)
+        x, y = st.grid.cell_to_grid_m(st.start)
         yaw = self._robot_yaw(st)
         key = self.robot_model_key(st.grid)
         frame = self._nodes.get("robot")

@@ -85,9 +85,9 @@ def test_dragging_the_goal_moves_it_and_the_path_follows_during_the_drag(tmp_pat
             from spraypath.studio.scene.camera import marker_size_m
 
             m = marker_size_m(g)
-            gx, gy = g.cell_to_world(goal0)
+            gx, gy = g.cell_to_grid_m(goal0)
             x0, y0 = screen((gx + 0.5 * m, gy, 2.65 * m))  # the middle of the goal's flag (walls may hide its pad)
-            x1, y1 = screen((*g.cell_to_world(target), 0.0))
+            x1, y1 = screen((*g.cell_to_grid_m(target), 0.0))
             page.mouse.move(x0, y0)
             page.mouse.down()
             for t in np.linspace(0.0, 1.0, 16)[1:]:

@@ -157,7 +157,7 @@ def test_click_on_a_cell_toggles_it_on_the_server(page, studio):
         cell = (int(xs[i]), int(ys[i]))
         if cell in (tuple(before["start"]), tuple(before["goal"])):
             continue
-        centre = np.array([*grid.cell_to_world(cell), 0.0])
+        centre = np.array([*grid.cell_to_grid_m(cell), 0.0])
         (u, v), _ = cam.project(centre[None])[0][0], None
         o, d = cam.ray((u, v))
         if ray_to_cell(grid, o, d, wall_height_m=h) == cell:
