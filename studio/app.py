@@ -171,7 +171,14 @@ class StudioApp:
         self.map_spec = str(map_spec)
         self.map_options: dict = dict(map_options or {})  # the Map tab re-reads the map file with them
         # a bad map fails here, before the server starts; map_options: load_map's map_topic/map_time_s (bags)
-        self.initial_grid: GridMap = load_map(self.map_spec, **(map_options or {}))
+        from .scanfiles import open_scan_spec
+
+        self.initial_scan = open_scan_spec(self.map_spec, resolution_m=self.map_options.get("resolution"))
+        """The 3-D scan ``map_spec`` names (the Scan tab draws it), or None."""
+        self.initial_grid: GridMap = (self.initial_scan.grid if self.initial_scan is not None
+                                      else load_map(self.map_spec, **(map_options or {})))
+        if self.initial_scan is not None:
+            self.initial_scan.warm()  # its drawing mesh and thickness, before the first tab asks
         for k in ("format", "source"):
             self.initial_grid.meta.pop(k, None)
         self.workspace: Workspace | None = (  # locked: a second studio on this folder fails here (WorkspaceInUse)

@@ -33,6 +33,8 @@ __all__ = ["UploadCollector", "map_zip_bytes", "map_npz_bytes", "safe_stem", "UP
 UPLOAD_SUFFIXES = (".map", ".yaml", ".yml", ".pgm", ".png", ".npz", ".mcap", ".db3", ".ply", ".obj", ".stl", ".glb", ".xyz", ".zip")
 """Endings an upload may have (``.zip`` last: a zip's members may have the others)."""
 MAX_UPLOAD_BYTES = 256 * 1024 * 1024
+SCAN_SUFFIXES = (".ply", ".obj", ".stl", ".glb", ".xyz")
+"""Upload endings read as a 3-D scan (:mod:`studio.scanfiles`)."""
 
 
 def safe_stem(name: str, default: str = "map") -> str:
@@ -157,6 +159,8 @@ class UploadCollector:
         """Files written and still on disk -> their size, oldest first."""
         self.bag_topics: list[str] = []
         """OccupancyGrid topics of the last uploaded bag, when it has several (else empty)."""
+        self.last_scan: Any = None
+        """The :class:`studio.scanfiles.ScanDoc` of the last map loaded, when it was a 3-D scan (else None)."""
 
     def close(self) -> None:
         shutil.rmtree(self._dir, ignore_errors=True)
@@ -319,8 +323,15 @@ class UploadCollector:
 
         if path.suffix.lower() in (".yaml", ".yml"):
             _image_inside(path, self._dir, path.name)
+        self.last_scan = None
         try:
-            grid = load_map(path)
+            if path.suffix.lower() in SCAN_SUFFIXES:  # a 3-D scan: kept whole for the Scan tab, the upload's caps
+                from .scanfiles import UPLOAD_LIMITS, open_scan
+
+                self.last_scan = open_scan(path, label=label or path.name, limits=UPLOAD_LIMITS)
+                grid = self.last_scan.grid
+            else:
+                grid = load_map(path)
         except (ValueError, OSError) as exc:  # name the uploaded file, not our temporary copy
             raise MapFormatError(self._named(str(exc), path, label or path.name)) from None
         if not grid.name:

@@ -49,8 +49,13 @@ def _load_spec(session: Session, spec: str, label: str) -> None:
     note = client.add_notification("Loading map", spec, loading=True, with_close_button=False) if client else None
     try:
         t0 = time.perf_counter()
-        grid = load_map(spec)
-        session.load(grid, label, reread=_spec_reread(spec))
+        from ..scanfiles import UPLOAD_LIMITS, is_scan_name, open_scan_spec, register
+
+        doc = open_scan_spec(spec, limits=UPLOAD_LIMITS) if spec.startswith("preset:") and is_scan_name(spec) else None
+        if doc is not None:  # a bundled 3-D scan: the Scan tab draws it
+            register(session, doc)
+        grid = doc.grid if doc is not None else load_map(spec)
+        session.load(grid, label, reread=None if doc is not None else _spec_reread(spec))
         if note is not None:
             note.title, note.body, note.loading, note.with_close_button = "Map loaded", f"{label} ({time.perf_counter() - t0:.1f} s)", False, True
             note.auto_close_seconds = 3.0
@@ -324,6 +329,10 @@ def build(session: Session) -> MapHandles:
         bag_open = gui.add_button("Open topic", icon=Icon.FOLDER_OPEN, visible=False)
 
         def _loaded(grid, label: str) -> None:
+            from ..scanfiles import register
+
+            if collector.last_scan is not None and collector.last_scan.grid is grid:  # a 3-D scan: the Scan tab draws it
+                register(session, collector.last_scan)
             session.load(grid, label, reread=collector.last_reread)
             session.notify("Map uploaded", f"{label}: {grid.width} x {grid.height} cells, {grid.resolution:g} m/cell", "info")
 
