@@ -2,7 +2,7 @@
 
 * :func:`face_quality` and :func:`shotcrete_depth_m`: per face of the
   :class:`~core.scan.surface.Surface`, the spray quality (:mod:`core.scan.coverage`) and the
-  shotcrete depth (over-break fill + layer, :mod:`core.scan.thickness`, over the face's area);
+  shotcrete thickness (over-break + layer, normal to the design profile, :mod:`core.scan.thickness`);
 * :func:`decimate`: a drawing mesh of at most ``max_faces`` triangles by **vertex clustering**:
   vertices are snapped to cubes of side ``cell_m`` (the smallest side, grown by 1.25x steps from
   ``sqrt(2 * area / max_faces)``, that leaves at most ``max_faces`` triangles), each cube's vertices
@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .surface import Surface
+from .thickness import Thickness
 
 __all__ = ["DrawMesh", "decimate", "class_per_drawn", "class_areas", "face_quality", "shotcrete_depth_m", "FLOOR"]
 
@@ -138,8 +139,10 @@ def face_quality(surface: Surface, targets: np.ndarray, quality: np.ndarray) -> 
     return out
 
 
-def shotcrete_depth_m(surface: Surface, fill_m3: np.ndarray, layer_m3: np.ndarray) -> np.ndarray:
-    """``(F,)`` the shotcrete depth over each face [m]: its fill + layer (:mod:`core.scan.thickness`)
-    over its area; 0 on faces that get none (the floor)."""
-    a = np.maximum(surface.areas, 1e-12)
-    return (np.asarray(fill_m3, np.float64) + np.asarray(layer_m3, np.float64)) / a
+def shotcrete_depth_m(th: Thickness) -> np.ndarray:
+    """``(F,)`` the shotcrete thickness at each face [m]: from the rock to the lining's inner face,
+    normal to the design profile: the over-break (:attr:`~core.scan.thickness.Thickness.deviation_m`
+    where it is beyond the tolerance) plus the layer; the layer alone elsewhere (under-break is
+    scaled back to the profile first); 0 on faces that get none (the floor)."""
+    t = th.params.layer_thickness_m
+    return np.where(th.sprayed, np.where(th.overbreak, th.deviation_m, 0.0) + t, 0.0)

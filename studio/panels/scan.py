@@ -33,7 +33,7 @@ from ..anim.player import BackgroundTask
 from ..anim.player import md_escape as _md
 from ..mapfiles import safe_stem
 from ..scanfiles import ScanDoc, register, scan_of
-from ..scene.scan import MODES, Classes, ScanLayer, legend_html, quality_classes, thickness_classes
+from ..scene.scan import MODES, PLAIN_RGB, Classes, ScanLayer, legend_html, quality_classes, thickness_classes
 from . import scene_of
 
 if TYPE_CHECKING:
@@ -68,6 +68,8 @@ class ScanPanel:
         self.task: BackgroundTask | None = None
         self.cov_task: BackgroundTask | None = None
         self._saved_view: dict[str, Any] | None = None
+        self.thickness_error = ""
+        """Why the scan has no thickness figures ("" when it has them)."""
         self._closed = False
         self._build()
         app = session.app
@@ -152,19 +154,25 @@ class ScanPanel:
         from spraypath.core.scan.display import class_per_drawn, shotcrete_depth_m
 
         mesh = doc.draw_mesh()
-        design, th = doc.thickness()
         surf = doc.prepared.surface
-        depth = shotcrete_depth_m(surf, th.fill_m3, th.layer_m3)
-        cl = thickness_classes(depth, sprayed=th.sprayed, underbreak=th.underbreak, layer_m=th.params.layer_thickness_m)
+        try:
+            _design, th = doc.thickness()
+        except ValueError as exc:  # no design to measure to (e.g. too coarse a scan): the scan drawn plain
+            self.thickness_error = str(exc)
+            cl = Classes(np.zeros(surf.n_faces, np.int64), ("scan surface (no thickness)",), (PLAIN_RGB,))
+        else:
+            self.thickness_error = ""
+            cl = thickness_classes(shotcrete_depth_m(th), sprayed=th.sprayed, underbreak=th.underbreak,
+                                   layer_m=th.params.layer_thickness_m)
         drawn = class_per_drawn(cl.per_face, surf.areas, mesh.owner, mesh.n_faces, n_classes=len(cl.labels))
         with self.lock:
-            if self.doc is not doc:
+            if self.doc is not doc or self._closed:
                 return
             self.classes["thickness"] = cl
             self.layer.draw("thickness", mesh, drawn, cl)
 
     def _drawn(self, doc: ScanDoc) -> None:
-        if self.doc is not doc:
+        if self.doc is not doc or self._closed:
             return
         self.progress.visible = False
         for h in (self.show_dd, self.mode_dd, self.cover):
@@ -181,6 +189,8 @@ class ScanPanel:
             self.compute_coverage(use_plan=True, quiet=True)
 
     def _error(self, exc: BaseException) -> None:
+        if self._closed:
+            return
         self.progress.visible = False
         self.status.content = f"✖ {_md(str(exc))}"
         if not isinstance(exc, ValueError):
@@ -194,6 +204,8 @@ class ScanPanel:
             raise ValueError(f"show must be one of {', '.join(SHOW)}, got {what!r}")
         s = self.session
         on = what == "scan" and self.doc is not None
+        if self._closed:
+            return
         with self.lock:
             self.layer.set_visible(on)
             if on and self._saved_view is None:
@@ -232,8 +244,11 @@ class ScanPanel:
         from spraypath.core.scan.display import class_areas
 
         areas = class_areas(cl.per_face, doc.prepared.surface.areas, n_classes=len(cl.labels))
-        note = ("depth of shotcrete over each face: fill to the design + the layer; design: the roadway's median cross-section"
+        note = ("shotcrete from the rock to the lining, normal to the design: over-break + the layer; design: the "
+                "roadway's median cross-section"
                 if mode == "thickness" else "best pose per face along the route; the floor is not sprayed")
+        if mode == "thickness" and self.thickness_error:
+            note = f"no thickness figures: {self.thickness_error}"
         self.legend.content = legend_html(MODES[mode], cl, areas, note)
 
     # ------------------------------------------------------------------ coverage
@@ -258,7 +273,7 @@ class ScanPanel:
         def job(_t: BackgroundTask) -> ScanSpray:
             from spraypath.core.scan import spray_scan
 
-            design, _th = doc.thickness()
+            design = doc.thickness()[0] if not self.thickness_error else None
             return spray_scan(doc.prepared, design=design, path_m=path)
 
         self.progress.visible = True
@@ -271,7 +286,7 @@ class ScanPanel:
     def _covered(self, doc: ScanDoc, sp: ScanSpray) -> None:
         from spraypath.core.scan.display import class_per_drawn, face_quality
 
-        if self.doc is not doc:
+        if self.doc is not doc or self._closed:
             return
         mesh = doc.draw_mesh()
         surf = doc.prepared.surface
@@ -295,6 +310,9 @@ class ScanPanel:
         doc = self.doc
         if doc is None:
             self.metrics.content = ""
+            return
+        if self.thickness_error:
+            self.metrics.content = f"<div style='font-size:0.85em'>No thickness: {html.escape(self.thickness_error)}</div>"
             return
         _design, th = doc.thickness()
         summ = th.summary(doc.prepared.surface.areas)

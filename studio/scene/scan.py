@@ -38,6 +38,7 @@ MODES = {"quality": "Coverage quality", "thickness": "Shotcrete thickness"}
 """Colour modes: key -> label."""
 
 FLOOR_RGB = (120, 114, 106)
+PLAIN_RGB = (170, 164, 150)
 GOOD_RGB = (46, 184, 92)
 FAIR_RGB = (236, 176, 36)
 MISS_RGB = (214, 40, 40)
@@ -63,18 +64,18 @@ def quality_classes(face_quality: np.ndarray) -> Classes:
 
 
 def thickness_edges_m(layer_m: float) -> np.ndarray:
-    """Upper edges of the depth bins [m]: the layer (+2 cm of tolerance), then +5, +15, +25 cm of fill."""
-    return layer_m + np.array([0.02, 0.05, 0.15, 0.25])
+    """Upper edges of the thickness bins [m]: the layer alone, then up to +5, +15, +25 cm of over-break."""
+    return layer_m + np.array([0.0, 0.05, 0.15, 0.25])
 
 
 def thickness_classes(depth_m: np.ndarray, *, sprayed: np.ndarray, underbreak: np.ndarray, layer_m: float) -> Classes:
-    """Classes of the shotcrete depth per face (:func:`core.scan.display.shotcrete_depth_m`): the
-    floor, under-break (scale before spraying), then five depth bins (:func:`thickness_edges_m`)."""
+    """Classes of the shotcrete thickness per face (:func:`core.scan.display.shotcrete_depth_m`): the
+    floor, under-break (scale before spraying), then five thickness bins (:func:`thickness_edges_m`)."""
     e = thickness_edges_m(layer_m)
     bins = np.searchsorted(e, np.asarray(depth_m, np.float64), side="left")  # 0 .. 4
     c = np.where(~np.asarray(sprayed, bool), 0, np.where(np.asarray(underbreak, bool), 1, 2 + bins)).astype(np.int64)
     cm = [f"{v * 100:.0f}" for v in e]
-    labels = ("floor (not sprayed)", "under-break: scale first", f"layer only (≤ {cm[0]} cm)", f"{cm[0]}-{cm[1]} cm",
+    labels = ("floor (not sprayed)", "under-break: scale first", f"the layer alone ({cm[0]} cm)", f"{cm[0]}-{cm[1]} cm",
               f"{cm[1]}-{cm[2]} cm", f"{cm[2]}-{cm[3]} cm", f"> {cm[3]} cm")
     return Classes(c, labels, (FLOOR_RGB, SCALE_RGB) + THICK_RGBS)
 
@@ -99,6 +100,8 @@ class ScanLayer:
         self.nodes: dict[str, list[Any]] = {}
         self.drawn: dict[str, np.ndarray] = {}
         """Per mode, ``(D, 3)`` uint8 colour of every drawn triangle (tests)."""
+        self.class_faces: dict[str, list[int]] = {}
+        """Per mode, the triangle count of each class mesh drawn (benchmarks: what the page must draw)."""
         self.mode = "thickness"
         self.visible = True
 
@@ -115,6 +118,7 @@ class ScanLayer:
         fr = self.scene.add_frame(f"{ROOT}/{mode}", show_axes=False, visible=mode == self.mode)
         self.frames[mode] = fr
         handles = []
+        counts = []
         rgb = np.zeros((mesh.n_faces, 3), np.uint8)
         for k, colour in enumerate(classes.colours):
             sel = np.nonzero(drawn_class == k)[0]
@@ -122,12 +126,14 @@ class ScanLayer:
                 continue
             rgb[sel] = colour
             f = mesh.faces[sel]
+            counts.append(len(sel))
             used, inv = np.unique(f, return_inverse=True)
             handles.append(self.scene.add_mesh_simple(
                 f"{ROOT}/{mode}/c{k}", mesh.vertices[used], inv.reshape(-1, 3).astype(np.uint32), color=colour,
                 flat_shading=True, side="front", cast_shadow=False, receive_shadow=False))
         self.nodes[mode] = handles
         self.drawn[mode] = rgb
+        self.class_faces[mode] = counts
 
     def show(self, mode: str) -> None:
         """Show colour mode ``mode`` (the other one hidden)."""
@@ -155,6 +161,7 @@ class ScanLayer:
             except Exception:
                 pass
         self.drawn.pop(mode, None)
+        self.class_faces.pop(mode, None)
 
     def clear(self) -> None:
         for m in list(self.frames):
