@@ -39,7 +39,8 @@ TAB_ORDER = ("Map", "Plan", "View", "Export", "Animate", "Compare", "Spray")
 """Tabs in display order (others a panel names are appended)."""
 
 TAB_ICONS: dict[str, IconName] = {"Map": Icon.MAP, "Plan": Icon.ROUTE, "View": Icon.EYE, "Export": Icon.DOWNLOAD,
-                                  "Animate": Icon.PLAYER_PLAY, "Compare": Icon.CHART_BAR, "Spray": Icon.SPRAY}
+                                  "Animate": Icon.PLAYER_PLAY, "Compare": Icon.CHART_BAR, "Spray": Icon.SPRAY,
+                                  "Scan": Icon.CUBE_3D_SPHERE}
 
 PLACEHOLDERS = {
     "Animate": "Animations of the search (A* expansion, Q-learning episodes, DWA driving) appear here.",
@@ -48,7 +49,7 @@ PLACEHOLDERS = {
 }
 
 
-BUILTIN = frozenset({"map", "plan", "view", "export", "animate", "compare", "spray"})
+BUILTIN = frozenset({"map", "plan", "view", "export", "animate", "compare", "spray", "scan"})
 """spraypath's own panel modules: an import error in one of them is a bug and propagates."""
 
 

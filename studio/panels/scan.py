@@ -129,7 +129,9 @@ class ScanPanel:
             self._reset()
             self.doc = doc
         if doc is None:
-            self.status.content = NO_SCAN
+            gone = "scan" in self.session.grid.meta
+            self.status.content = (("_This map was sliced from a 3-D scan that this tab no longer holds (a scan is not "
+                                    "saved in the workspace, only its grid)._ ") if gone else "") + NO_SCAN
             self.set_show("grid", quiet=True)
             for h in (self.show_dd, self.mode_dd, self.cover):
                 h.disabled = True
