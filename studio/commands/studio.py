@@ -20,6 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "map", nargs="?", default=None, metavar="MAP",
         help="map to open: a file (.map, .yaml, .pgm, .png, .npz), a ROS 2 bag (directory, .mcap, .db3), "
+        "a 3-D scan (.ply, .obj, .stl, .glb, .xyz: drawn in the Scan tab, its grid the map), "
         "random:SIZE:DENSITY:SEED, tunnel:SEED or preset:NAME (default: the bundled coal-mine roadway map)",
     )
     p.add_argument("--host", default="127.0.0.1",
