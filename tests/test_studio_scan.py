@@ -202,3 +202,21 @@ def test_scan_uploads_are_capped_before_parsing_and_read_nothing_outside_the_upl
     finally:
         watch["on"] = False
         c.close()
+
+
+def test_a_scans_grid_without_its_scan_gets_the_grid_layers_back(app):
+    """A workspace saved in the scan view and restored without its scan (scans are not saved): the
+    grid's walls and unknown layer come back, and the tab says why the scan is missing."""
+    from spraypath.studio.scanfiles import open_scan
+
+    c, s = connect(app)
+    try:
+        panel = s.extras["scan"]
+        grid = open_scan(BUNDLED).grid  # its grid, the scan not registered with the tab
+        s.set_view("walls", False)
+        s.set_view("unknown", False)
+        s.load(grid, "restored")
+        assert wait_for(lambda: s.view.walls is True and s.view.unknown is True)
+        assert panel.doc is None and "no longer holds" in panel.status.content
+    finally:
+        c.close()

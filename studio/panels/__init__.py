@@ -40,7 +40,7 @@ TAB_ORDER = ("Map", "Plan", "View", "Export", "Animate", "Compare", "Spray")
 
 TAB_ICONS: dict[str, IconName] = {"Map": Icon.MAP, "Plan": Icon.ROUTE, "View": Icon.EYE, "Export": Icon.DOWNLOAD,
                                   "Animate": Icon.PLAYER_PLAY, "Compare": Icon.CHART_BAR, "Spray": Icon.SPRAY,
-                                  "Scan": Icon.CUBE_3D_SPHERE}
+                                  "Scan": Icon.CUBE}
 
 PLACEHOLDERS = {
     "Animate": "Animations of the search (A* expansion, Q-learning episodes, DWA driving) appear here.",

@@ -48,6 +48,8 @@ ORDER = 10
 SHOW = {"scan": "The scan (3-D surface)", "grid": "The grid (sliced from the scan)"}
 _GRID_LAYERS = ("walls", "roof", "unknown")
 """View settings the scan view turns off (and the grid view restores)."""
+_GRID_DEFAULTS: dict[str, Any] = {"walls": True, "roof": None, "unknown": True}
+"""What the grid view restores when the settings it would restore are the scan view's own."""
 NO_SCAN = ("_No scan open._ Open one: **Map > New map > Preset** `roadway_scan.ply`, **Map > Open / save > "
            "Upload map** with a `.ply`, `.obj`, `.stl`, `.glb` or `.xyz`, or start `spraypath studio SCAN`.")
 
@@ -70,6 +72,8 @@ class ScanPanel:
         self._saved_view: dict[str, Any] | None = None
         self.thickness_error = ""
         """Why the scan has no thickness figures ("" when it has them)."""
+        self._followed: tuple[ScanDoc | None, bool] | None = None
+        """What :meth:`follow` last saw: the scan, and whether the map is a scan's grid without it."""
         self._closed = False
         self._build()
         app = session.app
@@ -123,13 +127,14 @@ class ScanPanel:
     def follow(self) -> None:
         """Open the scan the tab's map came from (or close the one shown if there is none)."""
         doc = scan_of(self.session)
+        gone = doc is None and "scan" in self.session.grid.meta
         with self.lock:
-            if doc is self.doc:
+            if (doc, gone) == self._followed:
                 return
+            self._followed = (doc, gone)
             self._reset()
             self.doc = doc
         if doc is None:
-            gone = "scan" in self.session.grid.meta
             self.status.content = (("_This map was sliced from a 3-D scan that this tab no longer holds (a scan is not "
                                     "saved in the workspace, only its grid)._ ") if gone else "") + NO_SCAN
             self.set_show("grid", quiet=True)
@@ -216,7 +221,12 @@ class ScanPanel:
                     s.set_view(k, False)
             elif not on and self._saved_view is not None:
                 saved, self._saved_view = self._saved_view, None
+                if not saved["walls"] and not saved["unknown"]:  # saved in the scan view (a restored workspace)
+                    saved = dict(_GRID_DEFAULTS)
                 for k, v in saved.items():
+                    s.set_view(k, v)
+            elif not on and "scan" in s.grid.meta and not s.view.walls and not s.view.unknown:
+                for k, v in _GRID_DEFAULTS.items():  # a scan's grid restored in the scan view, its scan not held
                     s.set_view(k, v)
         label = SHOW["scan" if on else "grid"]
         if self.show_dd.value != label:
