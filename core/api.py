@@ -23,7 +23,8 @@ oriented polygon: :func:`plan` then searches ``(x, y, heading)`` with the headin
 Q-learning repair, which models a disc, is left out and the B-spline curve kept only where the
 polygon along it checks out, as the report's :attr:`PlanReport.notes` say) and measures every pose
 with the exact polygon clearance (:mod:`core.safety.oriented`).
-:func:`track` refuses such a robot until the DWA and the simulator check the polygon.
+:func:`track` drives it with the polygon: the DWA's rollouts, its safety filter and the simulator's
+collisions check the oriented footprint (:mod:`core.control.footprint_check`).
 
 **Planners.** ``planner="pipeline"`` runs all stages of Fig 1 (adaptive A*, Eq 3-7; unsafe
 segments, Sec 2.3.2; Q-learning re-planning, Eq 11-15; cubic B-spline, Eq 8-10); any other name of
@@ -447,8 +448,15 @@ class TrackReport:
         return self.run.result
 
     def to_dict(self, *, fan: bool = False) -> dict[str, Any]:
-        """The JSON ``spraypath track --out`` writes (map frame)."""
-        return self.run.to_dict(fan=fan, grid=self.problem.grid)
+        """The JSON ``spraypath track --out`` writes (map frame): the run, ``poses_m`` ``[x, y, yaw]``
+        per control step of the trajectory, and ``robot`` (its footprint)."""
+        out = self.run.to_dict(fan=fan, grid=self.problem.grid)
+        rb = self.problem.robot
+        out["robot"] = {"radius_m": rb.radius_m, "margin_m": rb.margin_m, "length_m": rb.length_m,
+                        "width_m": rb.width_m, "offset_m": rb.offset_m,
+                        "footprint": "disc" if rb.footprint is None else "oriented polygon",
+                        "vertices_m": None if rb.footprint is None else rb.footprint.vertices_m.tolist()}
+        return out
 
 
 def track(problem: Problem | GridMap, start: Cell | None = None, goal: Cell | None = None, *, seed: int = 0,
@@ -466,10 +474,6 @@ def track(problem: Problem | GridMap, start: Cell | None = None, goal: Cell | No
     and a given ``dwa``'s filter bounds are widened to them. ``dwa=DwaParams(safety_filter=False)``
     is the paper's DWA."""
     pb = _problem(problem, start, goal, planner=None, robot=robot, safety=safety, params=None)
-    if pb.robot.footprint is not None:
-        raise ValueError(f"tracking models the robot as a disc (the DWA's rollouts and the simulator's collisions); "
-                         f"it does not take the {pb.robot.describe_footprint()} yet: plan it with plan(), or track "
-                         "with radius_m")
     from .control.tracking_run import tracking_run
 
     kw: dict[str, Any] = {}

@@ -488,8 +488,6 @@ def test_a_start_without_room_and_the_paper_profile_are_refused():
         core.plan(grid, (s[0], s[1] + 14), g, robot=CARRIER)  # 0.1 m from the room's wall
     with pytest.raises(ValueError, match="robot safety profile"):
         core.plan(grid, s, g, robot=CARRIER, safety=core.SafetyParams(profile="paper"))
-    with pytest.raises(ValueError, match="tracking models the robot as a disc"):
-        core.track(grid, s, g, robot=CARRIER)
 
 
 def test_plan_out_poses_are_in_the_map_frame_with_the_robots_heading():
@@ -550,8 +548,6 @@ def test_cli_takes_the_rectangle_and_refuses_bad_ones(tmp_path, capsys):
         assert main(["plan", "tunnel:11", *argv]) == 2
         err = capsys.readouterr().err.strip()
         assert msg in err and len(err.splitlines()) == 1
-    assert main(["track", "tunnel:11", "--robot-length", "2", "--robot-width", "1"]) == 2
-    assert "does not take the 1.00 m x 2.00 m rectangle" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------------------------------ the studio

@@ -670,7 +670,7 @@ def exact_clearance_needed_m(*, params: DwaParams, robot: RobotParams) -> float:
     """Static clearance [m] up to which the DWA's decisions read exact values: the safety bar
     follows the current clearance up to radius + 1.5 safety margins (:func:`safety_bar`) and the
     clearance cost reaches 0 at bar + ``clearance_influence_m``."""
-    return robot.radius_m + 1.5 * params.safety_margin_m + params.clearance_influence_m
+    return robot.inscribed_radius_m + 1.5 * params.safety_margin_m + params.clearance_influence_m
 
 
 def safety_bar(c_now: float, *, params: DwaParams, robot: RobotParams) -> float:
@@ -741,6 +741,11 @@ def dwa_step(
                          f"clearance_field(grid, exact_m={need:g})")
     path = TrackPath.from_points(path_m)
     movers = _as_obstacles(obstacles)
+    body = robot  # a rectangle: the centre checks below run with its inscribed disc, the polygon decides
+    if robot.footprint is not None:
+        from .footprint_check import stand_in
+
+        robot = stand_in(body)
     la = params.lookahead_m if lookahead_m is None else check_number("lookahead_m", lookahead_m, lo=0.0, lo_open=True, unit="m")
     xy = np.array([state.x_m, state.y_m])
     if progress_s is None:
@@ -752,6 +757,10 @@ def dwa_step(
     # the safety bar: radius + margin, lowered toward the current clearance when already inside it
     c_static = static_clearance(state.x_m, state.y_m, fa, math.inf)
     c_now = min(c_static, _clear_moving(state.x_m, state.y_m, 0.0, movers, 0.0))
+    if body is not robot:  # the polygon's own clearance, as the inscribed disc's centre would have it
+        from .footprint_check import polygon_now
+
+        c_now = min(c_now, polygon_now(body, state.x_m, state.y_m, state.yaw_rad, fa, movers) + robot.radius_m)
     bar = safety_bar(c_now, params=params, robot=robot)
     if params.safety_filter:
         # keep the DWA's rollouts a little above the filter's static barrier: a robot the DWA parks
@@ -798,7 +807,18 @@ def dwa_step(
     flags = None
     filter_stop = False
     best = -1
-    if adm.any() and params.safety_filter:
+    if adm.any() and body is not robot:
+        from .footprint_check import pick_polygon
+
+        cand = np.flatnonzero(adm)
+        order = cand[np.argsort(cost[cand], kind="stable")]
+        best, flags, refused = pick_polygon(order, vs, ws, x0=state.x_m, y0=state.y_m, th0=state.yaw_rad, robot=body,
+                                            params=params, fa=fa, movers=movers, bar=bar - robot.radius_m,
+                                            ctx=filter_context, safety_filter=params.safety_filter)
+        adm[refused] = False
+        cost[refused] = math.inf
+        filter_stop = params.safety_filter and best < 0 and bool(adm.any())
+    elif adm.any() and params.safety_filter:
         cand = np.flatnonzero(adm)
         order = cand[np.argsort(cost[cand], kind="stable")]
         best, flags = pick_safe(order, vs, ws, x0=state.x_m, y0=state.y_m, th0=state.yaw_rad, dt=params.dt_s,

@@ -26,6 +26,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..clearance import clearance_field, polyline_clearance_m, square_clearance_cells
+from ..errors import PlanningError
 from ..grid import GridMap, as_cell
 from ..params import param, validate_params
 from .dwa import DwaParams, RecoveryParams
@@ -205,6 +206,8 @@ def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotP
     """
     from ..safety.profile import SafetyParams, no_footprint_path_reason, safety_model
 
+    if robot.footprint is not None:
+        return _plan_rectangle(grid, start, goal, robot=robot, use_pipeline=use_pipeline, unknown=unknown)
     model = safety_model(grid, safety=SafetyParams(profile="robot", unknown=unknown), robot=robot)
     s = model.check_endpoint(start, name="start", grid=grid if unknown == "obstacle" else model.map_grid)
     g = model.check_endpoint(goal, name="goal", grid=grid if unknown == "obstacle" else model.map_grid)
@@ -258,6 +261,30 @@ def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotP
     return PlannedPath(True, grid.cell_to_world(fixed), source, "", details)
 
 
+def _plan_rectangle(grid: GridMap, start, goal, *, robot: RobotParams, use_pipeline: bool,
+                    unknown: str) -> PlannedPath:
+    """A rectangular robot's path for tracking: the heading-aware lattice with the exact polygon
+    clearance (:func:`core.safety.oriented.plan_oriented`, keeping ``robot.margin_m``), smoothed by
+    the B-spline when ``use_pipeline`` and the polygon along the curve checks out. The path is the
+    poses' positions (an in-place turn's repeats dropped); ``details`` has the plan's figures."""
+    from ..safety.bspline import BSplineParams
+    from ..safety.oriented import plan_oriented
+    from ..safety.profile import SafetyParams
+
+    op = plan_oriented(grid, start, goal, robot=robot, safety=SafetyParams(profile="robot", unknown=unknown),
+                       smooth=BSplineParams() if use_pipeline else None)
+    details: dict[str, Any] = {"footprint": robot.describe_footprint(), "notes": list(op.notes)}
+    if not op.success:
+        return PlannedPath(False, np.zeros((0, 2)), "", f"no path for the {robot.describe_footprint()}: "
+                           f"{op.result.reason}", details)
+    poses = np.asarray(op.poses_m, np.float64).reshape(-1, 3)
+    keep = np.ones(len(poses), bool)
+    keep[1:] = np.hypot(*np.diff(poses[:, :2], axis=0).T) > 1e-9
+    details.update(poses=int(len(poses)), footprint_clear=bool(op.footprint_clear), min_clearance_m=float(op.min_clearance_m))
+    return PlannedPath(True, poses[keep, :2].copy(), "lattice+bspline" if op.smooth is not None else "lattice", "",
+                       details)
+
+
 def make_replanner(*, robot: RobotParams = RobotParams(), margin_m: float = DwaParams().safety_margin_m,
                    use_pipeline: bool = False, planner: str = "adaptive"):
     """A :data:`~core.control.simulate.Planner` for re-planning from the robot's position.
@@ -279,8 +306,13 @@ def make_replanner(*, robot: RobotParams = RobotParams(), margin_m: float = DwaP
 
             base = AdaptiveAStarParams()
             pparams = replace(base, heading_weight=base.heading_weight * float(heading_beta), stage_gain=float(stage_gain))
-        pp = plan_for_tracking(known, s, g, robot=robot, margin_m=margin_m, use_pipeline=use_pipeline,
-                               planner=planner, planner_params=pparams)
+        try:
+            pp = plan_for_tracking(known, s, g, robot=robot, margin_m=margin_m, use_pipeline=use_pipeline,
+                                   planner=planner, planner_params=pparams)
+        except PlanningError:
+            if robot.footprint is None:
+                raise
+            return None  # the rectangle fits at no heading where it stands: keep the path
         if not pp.success:
             return None
         # from the robot itself to its cell centre, then on (dropping that centre could cut a corner)
@@ -358,7 +390,7 @@ def paper_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, params: Scen
     start_xy, goal_xy = path.points_m[0], path.goal_m
     start_c = as_cell(tuple(int(v) for v in grid.world_to_cell(start_xy)))
     goal_c = as_cell(tuple(int(v) for v in grid.world_to_cell(goal_xy)))
-    bar = robot.radius_m + DwaParams().safety_margin_m if params.detour_clearance_m is None else params.detour_clearance_m
+    bar = robot.inscribed_radius_m + DwaParams().safety_margin_m if params.detour_clearance_m is None else params.detour_clearance_m
     notes: list[str] = []
 
     # --- the unknown static obstacle, on the path
@@ -370,7 +402,7 @@ def paper_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, params: Scen
             radius *= 0.5  # hard to place: try a smaller one
         f = rng.uniform(*params.static_fraction)
         centre = path.point_at(f * L)
-        need = radius + robot.radius_m + params.endpoint_clearance_m
+        need = radius + robot.inscribed_radius_m + params.endpoint_clearance_m
         if min(np.hypot(*(centre - start_xy)), np.hypot(*(centre - goal_xy))) < need:
             continue
         cells = _disc_cells(grid, centre, radius)
@@ -396,7 +428,7 @@ def paper_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, params: Scen
         forward = bool(rng.integers(2))
         sc = f * L
         c = path.point_at(sc)
-        need = rm + robot.radius_m + params.endpoint_clearance_m
+        need = rm + robot.inscribed_radius_m + params.endpoint_clearance_m
         if min(np.hypot(*(c - start_xy)), np.hypot(*(c - goal_xy))) < need:
             continue
         t_vec = _tangent(path, sc)
@@ -441,7 +473,7 @@ def paper_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, params: Scen
         mover = MovingObstacle(position_m=tuple(a_pt), radius_m=rm, waypoints_m=(tuple(a_pt), tuple(b_pt)),
                                speed_mps=u, repeat=params.mover_repeat, phase_s=phase, start_time_s=wait)
         p0, _ = mover.route_state(0.0)
-        if np.hypot(*(p0 - start_xy)) < rm + robot.radius_m + 0.2:
+        if np.hypot(*(p0 - start_xy)) < rm + robot.inscribed_radius_m + 0.2:
             mover = None
             continue
         crossing = c
@@ -491,6 +523,9 @@ class TrackingRun:
             _rotate_run_dict(out, grid)
         if grid is not None:
             out["frame"] = {"frame_id": "map", "origin": [grid.origin[0], grid.origin[1], grid.yaw_rad]}
+        tr = out.get("trajectory")
+        if tr is not None:  # the robot's pose [x, y, yaw] per control step (the frame of the positions)
+            out["poses_m"] = [row[1:4] for row in tr["rows"]]
         return out
 
     def _to_dict(self, *, fan: bool = False) -> dict[str, Any]:

@@ -416,7 +416,14 @@ def simulate(
     field_ = clearance_field(known, exact_m=max(EXACT_M, exact_clearance_needed_m(params=dwa, robot=robot)))
     true_grid = world.true_grid
     tracker = DwaTracker(path, params=dwa, robot=robot, recovery=recovery)
-    bar = robot.radius_m + dwa.safety_margin_m
+    bar = robot.inscribed_radius_m + dwa.safety_margin_m
+    # a rectangle: its polygon against the true world, exact (clearance of the body; contact below 0)
+    poly = None
+    if robot.footprint is not None:
+        from .footprint_check import PolygonContacts
+
+        poly = PolygonContacts(world, robot)
+    rr = robot.radius_m if poly is None else 2e-9  # the polygon's clearance is 0 where it touches: contact below 1e-9 m
     n_pts = int(math.ceil(dwa.horizon_s / dt - 1e-9)) + 1
     fan_k = dwa.fan_size if sim.record_fan else 0
     radii = ws.radii
@@ -435,8 +442,10 @@ def simulate(
     plans: list[tuple[float, np.ndarray]] = [(0.0, path.points_m.copy())]
     dwa_ms: list[float] = []
     static_at = world.true_static_clearance
-    min_static = float(static_at(state.xy))
-    min_moving = _moving_clearance(state.xy, ws.positions, radii)
+    pose0 = np.array([state.x_m, state.y_m, state.yaw_rad])
+    min_static = float(static_at(state.xy)) if poly is None else float(poly.static(pose0[None, :])[0])
+    min_moving = (_moving_clearance(state.xy, ws.positions, radii) if poly is None else
+                  float(poly.movers(pose0, ws.positions, radii).min()) if len(radii) else math.inf)
     distance = 0.0
     reason = "timeout"
     replans = 0
@@ -511,9 +520,9 @@ def simulate(
         replans += 1
         ev("replan", f"{why}; new path {tracker.path.length_m:.2f} m")
 
-    if min_static < robot.radius_m or min_moving < robot.radius_m:
+    if min_static < rr or min_moving < rr:
         ev("collision", "the start pose already overlaps an obstacle")
-        contact("static" if min_static < robot.radius_m else "mover", state.xy, min(min_static, min_moving), -1,
+        contact("static" if min_static < rr else "mover", state.xy, min(min_static, min_moving), -1,
                 0.0, 0.0, True, 0.0, detail="the start pose already overlaps an obstacle")
         reason = "collision"
         n_max = 0
@@ -630,15 +639,19 @@ def simulate(
         sub_t = np.arange(1, sim.substeps + 1) * h
         poses = arc_rollout(state.x_m, state.y_m, state.yaw_rad, np.array([v]), np.array([w]), sub_t)[0]
         hit = ""
-        cs_all = np.atleast_1d(np.asarray(static_at(poses[:, :2]), dtype=np.float64))
-        prev_cs = float(static_at(state.xy)) if sim.exact_collisions else 0.0
+        if poly is None:
+            cs_all = np.atleast_1d(np.asarray(static_at(poses[:, :2]), dtype=np.float64))
+            prev_cs = float(static_at(state.xy)) if sim.exact_collisions else 0.0
+        else:
+            cs_all = poly.static(poses)
+            prev_cs = float(poly.static(np.array([[state.x_m, state.y_m, state.yaw_rad]]))[0])
         n_kept = sim.substeps
         for j in range(sim.substeps):
             p = poses[j, :2]
             prev_movers = ws.positions.copy()
-            ws.step(h, p, robot.radius_m, robot_yaw_rad=float(poses[j, 2]), robot_stop_m=robot.braking_distance_m(v))
+            ws.step(h, p, robot.circumscribed_radius_m, robot_yaw_rad=float(poses[j, 2]), robot_stop_m=robot.braking_distance_m(v))
             cs = float(cs_all[j])
-            cm_vec = _mover_clearances(p, ws.positions, radii)
+            cm_vec = _mover_clearances(p, ws.positions, radii) if poly is None else poly.movers(poses[j], ws.positions, radii)
             a_pose = poses[j - 1] if j else np.array([state.x_m, state.y_m, state.yaw_rad])
             if sim.exact_collisions:
                 # cover the stretch a_pose -> p; a mover that strikes the robot there is recorded
@@ -648,31 +661,36 @@ def simulate(
                     act = np.array([i not in in_contact for i in range(len(radii))], dtype=bool)
                     q0 = _pose_after(a_pose, v, w, u0 * h)
                     m0 = prev_movers + u0 * (ws.positions - prev_movers)
-                    u_hit, c_lo_s, _c_lo_m = _between(static_at, q0, v, w, (1.0 - u0) * h, c0, cs, m0[act],
-                                                      ws.positions[act], radii[act], robot.radius_m, b_xy=p)
+                    if poly is None:
+                        u_hit, c_lo_s, _c_lo_m = _between(static_at, q0, v, w, (1.0 - u0) * h, c0, cs, m0[act],
+                                                          ws.positions[act], radii[act], robot.radius_m, b_xy=p)
+                    else:
+                        u_hit, c_lo_s, _c_lo_m = poly.between(q0, v, w, (1.0 - u0) * h, c0, cs, m0[act],
+                                                              ws.positions[act], radii[act])
                     if u_hit is None:
                         break
                     u_abs = u0 + u_hit * (1.0 - u0)
                     q = _pose_after(a_pose, v, w, u_abs * h)
                     mq = prev_movers + u_abs * (ws.positions - prev_movers)
                     min_static = min(min_static, c_lo_s)
-                    if c_lo_s < robot.radius_m - 1e-9:
+                    if c_lo_s < rr - 1e-9:
                         contact("static", q, c_lo_s, -1, v, v_cmd, at_limit, t + (j + u_abs) * h)
-                        hit = f"static obstacle (clearance {c_lo_s:.3f} m < radius {robot.radius_m} m)"
+                        hit = f"static obstacle (clearance {c_lo_s:.3f} m < {_what(robot)})"
                     else:
-                        dm = np.hypot(mq[:, 0] - q[0], mq[:, 1] - q[1]) - radii
+                        dm = (np.hypot(mq[:, 0] - q[0], mq[:, 1] - q[1]) - radii if poly is None
+                              else poly.movers(q, mq, radii))
                         dm[~act] = np.inf
                         i_m = int(np.argmin(dm))
                         min_moving = min(min_moving, float(dm[i_m]))
                         kind = contact_mover(i_m, q, float(dm[i_m]), v, v_cmd, at_limit, t + (j + u_abs) * h,
                                              (ws.positions[i_m] - prev_movers[i_m]) / h)
                         if kind != "struck":
-                            hit = (f"moving obstacle {i_m} (clearance {dm[i_m]:.3f} m < radius {robot.radius_m} m)")
+                            hit = (f"moving obstacle {i_m} (clearance {dm[i_m]:.3f} m < {_what(robot)})")
                     if hit:
                         poses = np.vstack([poses[:j], q[None, :]])
                         n_kept = j + 1
                         break
-                    u0, c0 = u_abs, float(static_at(q[:2]))
+                    u0, c0 = u_abs, float(static_at(q[:2]) if poly is None else poly.static(q[None, :])[0])
                 if hit:
                     break
                 prev_cs = cs
@@ -682,21 +700,21 @@ def simulate(
             if not _on_map(true_grid, p):
                 hit = "the robot left the map"
                 contact("static", poses[j], cs, -1, v, v_cmd, at_limit, t + (j + 1) * h)
-            elif cs < robot.radius_m - 1e-9:
-                hit = f"static obstacle (clearance {cs:.3f} m < radius {robot.radius_m} m)"
+            elif cs < rr - 1e-9:
+                hit = f"static obstacle (clearance {cs:.3f} m < {_what(robot)})"
                 contact("static", poses[j], cs, -1, v, v_cmd, at_limit, t + (j + 1) * h)
             else:
-                for i_np in np.flatnonzero(cm_vec < robot.radius_m - 1e-9):
+                for i_np in np.flatnonzero(cm_vec < rr - 1e-9):
                     i_m = int(i_np)
                     if i_m in in_contact:
                         continue
                     kind = contact_mover(i_m, poses[j], float(cm_vec[i_m]), v, v_cmd, at_limit, t + (j + 1) * h,
                                          (ws.positions[i_m] - prev_movers[i_m]) / h)
                     if kind != "struck":
-                        hit = f"moving obstacle {i_m} (clearance {cm_vec[i_m]:.3f} m < radius {robot.radius_m} m)"
+                        hit = f"moving obstacle {i_m} (clearance {cm_vec[i_m]:.3f} m < {_what(robot)})"
                         break
             # a contact ends once the discs are apart again
-            for i_m in [i for i in in_contact if cm_vec[i] >= robot.radius_m - 1e-9]:
+            for i_m in [i for i in in_contact if cm_vec[i] >= rr - 1e-9]:
                 in_contact.discard(i_m)
             if hit:
                 poses = poses[: j + 1]
@@ -780,6 +798,13 @@ def simulate(
         turn_deviation_m=turns.mean_m,
         low_confidence=bool(low_used[0]),
     )
+
+
+def _what(robot: RobotParams) -> str:
+    """What a contact's clearance is compared with, for its message."""
+    if robot.footprint is None:
+        return f"radius {robot.radius_m} m"
+    return f"0 m: the {robot.describe_footprint()} touches it"
 
 
 def state_row(t: float, s: RobotState) -> list[float]:

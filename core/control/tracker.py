@@ -201,6 +201,16 @@ class DwaTracker:
                                            math.sqrt(2.0 * self.robot.alpha_radps2 * abs(err))), err)
                 if abs(err) < rp.rotate_tolerance_rad:
                     w_want = 0.0
+                if w_want != 0.0 and self.robot.footprint is not None:
+                    from .footprint_check import polygon_step_m, rotation_clear
+
+                    # a rectangle sweeps its corners round as it turns: turn only where the polygon stays clear
+                    clearance.ensure_disc(state.xy, self.robot.circumscribed_radius_m + 1.0)
+                    if not rotation_clear(self.robot, state.x_m, state.y_m, state.yaw_rad, min(max(w_want, w_lo), w_hi),
+                                          self.params.dt_s, clearance.kernel_args(), _as_obstacles(obstacles),
+                                          margin_m=self.params.hard_margin_m, step_m=polygon_step_m(self.params)):
+                        w_want = 0.0
+                        self._mode = "dwa"
                 return TrackerOutput(v_lo, min(max(w_want, w_lo), w_hi), "rotate", None, tuple(events), replan,
                                      self.progress_s)
         if self._mode == "escape":

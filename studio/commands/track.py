@@ -64,9 +64,6 @@ def run(args: argparse.Namespace) -> int:
         print(list_params("track"))
         return 0
     sec = params_from_args(args, "track")
-    if sec["robot"].footprint is not None:
-        raise ValueError(f"track models the robot as a disc (the DWA and the simulator); it does not take the "
-                         f"{sec['robot'].describe_footprint()} yet: plan it with `spraypath plan`, track with --robot-radius")
     if sec["safety"].profile != "robot":
         raise ValueError("track always plans for the robot's footprint (--safety robot); --safety paper is for plan and experiment")
     out_bag = check_bag_out(args)  # a bad --out-bag fails before any work
@@ -94,8 +91,9 @@ def run(args: argparse.Namespace) -> int:
     from spraypath.core.api import Problem, track
 
     problem = Problem(grid, start, goal, robot=sec["robot"], safety=sec["safety"])
-    trun = track(problem, seed=args.seed, use_pipeline=not args.no_pipeline, dwa=sec["dwa"], sim=sec["sim"],
-                 scenario=sec["scenario"]).run
+    report = track(problem, seed=args.seed, use_pipeline=not args.no_pipeline, dwa=sec["dwa"], sim=sec["sim"],
+                   scenario=sec["scenario"])
+    trun = report.run
     from ._params import scale_hint, scale_text
 
     print(f"map {grid.name or args.map}: {grid.width} x {grid.height} cells, {scale_text(grid)}; "
@@ -120,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
         from spraypath.core.io.atomic import atomic_write_text
 
         out.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out, json.dumps(trun.to_dict(fan=args.fan, grid=grid)))  # a full disk keeps the previous file
+        atomic_write_text(out, json.dumps(report.to_dict(fan=args.fan)))  # a full disk keeps the previous file
         print(f"wrote {out}")
     if out_bag is not None:
         from spraypath.core.export_bag import write_track_bag
