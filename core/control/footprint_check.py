@@ -167,36 +167,60 @@ def rollout_clear(vb, r_circ, x0, y0, th0, v, om, horizon, tail, a_brake, fa, mo
     """True when the DWA rollout ``(v, om)`` held for ``horizon`` from ``(x0, y0, th0)`` (then, with
     ``tail``, braking at ``a_brake`` along the same curvature) keeps ``bar`` [m] with the polygon:
     poses at most ``step`` apart in body-point displacement, each measured exactly (static and the
-    DWA's mover discs) less ``step / 2``."""
+    DWA's mover discs) less ``step / 2``. Sphere tracing: the polygon's clearance is 1-Lipschitz in
+    body-point displacement, so a pose with static clearance ``c`` proves the next ``c - bar - step / 2``
+    of displacement; the poses there skip the static measurement."""
     disp = (abs(v) + r_circ * abs(om)) * horizon
     n = max(1, int(math.ceil(disp / step - 1e-12)))
     need = bar + 0.5 * step
+    cap = need + 0.25
+    # cheap refusals first: a rollout that fails usually fails where it ends (horizon, braking tail)
+    if abs(v) > 1e-12:
+        ex, ey, eth = _arc_pose(x0, y0, th0, v * horizon, om / v)
+        if poly_static_clearance(vb, r_circ, ex, ey, eth, fa, need) < need:
+            return False
+        if tail:
+            fx, fy, fth = _arc_pose(ex, ey, eth, v * v / (2.0 * a_brake), om / v)
+            if poly_static_clearance(vb, r_circ, fx, fy, fth, fa, need) < need:
+                return False
+    proven = -1.0  # body-point displacement up to which the static clearance is proven >= need
     for k in range(0, n + 1):
         t = horizon * k / n
+        dk = disp * k / n
         if abs(v) > 1e-12:
             x, y, th = _arc_pose(x0, y0, th0, v * t, om / v)
         else:
             x, y, th = x0, y0, th0 + om * t
-        pv = pose_vertices(vb, x, y, th)
-        if movers.shape[0] > 0 and _movers_gap(pv, t, movers, growth, -1.0, 0.0) < need:
-            return False
-        if poly_static_clearance(vb, r_circ, x, y, th, fa, need + 1.0) < need:
-            return False
+        if movers.shape[0] > 0:
+            pv = pose_vertices(vb, x, y, th)
+            if _movers_gap(pv, t, movers, growth, -1.0, 0.0) < need:
+                return False
+        if dk > proven:
+            c = poly_static_clearance(vb, r_circ, x, y, th, fa, cap)
+            if c < need:
+                return False
+            proven = dk + (c - need)
     if tail and abs(v) > 1e-12:
         ex, ey, eth = _arc_pose(x0, y0, th0, v * horizon, om / v)
         L = v * v / (2.0 * a_brake)
         kappa = om / v
-        nt = max(1, int(math.ceil(L * (1.0 + r_circ * abs(kappa)) / step - 1e-12)))
+        rate = 1.0 + r_circ * abs(kappa)
+        nt = max(1, int(math.ceil(L * rate / step - 1e-12)))
         for j in range(1, nt + 1):
             sj = L * j / nt
+            dk = disp + rate * sj
             disc = v * v - 2.0 * a_brake * sj
             tj = (v - math.sqrt(max(disc, 0.0))) / a_brake
             x, y, th = _arc_pose(ex, ey, eth, sj, kappa)
-            pv = pose_vertices(vb, x, y, th)
-            if movers.shape[0] > 0 and _movers_gap(pv, horizon + tj, movers, growth, -1.0, 0.0) < need:
-                return False
-            if poly_static_clearance(vb, r_circ, x, y, th, fa, need + 1.0) < need:
-                return False
+            if movers.shape[0] > 0:
+                pv = pose_vertices(vb, x, y, th)
+                if _movers_gap(pv, horizon + tj, movers, growth, -1.0, 0.0) < need:
+                    return False
+            if dk > proven:
+                c = poly_static_clearance(vb, r_circ, x, y, th, fa, cap)
+                if c < need:
+                    return False
+                proven = dk + (c - need)
     return True
 
 
@@ -281,6 +305,11 @@ def manoeuvre_slack(vb, r_circ, x0, y0, th0, v, om, dt, a_brake, alpha, fa, move
     f_int = 0.0
     f_end = rest
     prev_tau = 0.0
+    # sphere tracing: the static excess falls by at most ``rate`` per metre of arc (body points move
+    # 1 + R |kappa| per metre, the tube grows by at most g_s, as the disc filter's bound)
+    g_s = bv + k_sv + yaw_pred + nw_end + L * ak * (k_sw + bw) + yaw_pose
+    rate = 1.0 + r_circ * ak + g_s
+    proven = -1.0
     for k in range(n + 1):
         sig = L * k / n
         j = 0
@@ -294,13 +323,18 @@ def manoeuvre_slack(vb, r_circ, x0, y0, th0, v, om, dt, a_brake, alpha, fa, move
         tube_m = e_pred + along + sig * (yaw_pred + nw) + 0.5 * bw * ak * sig * sig
         tube_s = tube_m + pose_e + sig * yaw_pose
         x, y, th = _arc_pose(x0, y0, th0, sig, kappa)
-        cap = bar_s + tube_s + rot + rest + half + 1.0
-        raw = poly_static_clearance(vb, r_circ, x, y, th, fa, cap) - (tube_s + rot + half)
-        e = raw - bar_s
-        if k == 0:  # a robot inside the barrier may only end up better off (as the disc filter)
-            f_int = min(0.0, e - 0.002)
-            f_end = min(rest, e + 0.002)
-        e = min(e - (f_end if k == n else f_int), raw)  # never a contact, whatever the barrier
+        if k == 0 or k == n or sig > proven:
+            cap = bar_s + tube_s + rot + rest + half + 0.5
+            raw = poly_static_clearance(vb, r_circ, x, y, th, fa, cap) - (tube_s + rot + half)
+            e = raw - bar_s
+            if k == 0:  # a robot inside the barrier may only end up better off (as the disc filter)
+                f_int = min(0.0, e - 0.002)
+                f_end = min(rest, e + 0.002)
+            e = min(e - (f_end if k == n else f_int), raw)  # never a contact, whatever the barrier
+            if e > 0.0:
+                proven = sig + e / rate
+        else:
+            e = 0.0  # proven >= 0 by the last measured pose (the static part; the movers below)
         if movers.shape[0] > 0:
             pv = pose_vertices(vb, x, y, th)
             em = _movers_gap(pv, tau, movers, 0.0, s_mover, t0) - (bar_m + tube_m + rot) - half \
@@ -339,23 +373,35 @@ def pick_polygon(order: np.ndarray, vs: np.ndarray, ws: np.ndarray, *, x0: float
     mvf = mv if c.movers is None else np.ascontiguousarray(np.asarray(c.movers, np.float64).reshape(-1, 5))
     pose_e = fpar.pose_error_m if c.pose_error_m is None else float(c.pose_error_m)
     yaw_e = fpar.yaw_error_rad if c.yaw_error_rad is None else float(c.yaw_error_rad)
-    for i in np.asarray(order, np.int64):
-        v, w = float(vs[i]), float(ws[i])
-        if not rollout_clear(vb, r_circ, x0, y0, th0, v, w, params.horizon_s, params.braking_tail, robot.accel_mps2,
-                             fa, mv, params.mover_growth_mps, float(bar), step):
+    i = _pick(np.ascontiguousarray(order, np.int64), np.ascontiguousarray(vs, np.float64),
+              np.ascontiguousarray(ws, np.float64), flags, refused, vb, r_circ, float(x0), float(y0), float(th0),
+              params.horizon_s, params.braking_tail, robot.accel_mps2, fa, mv, params.mover_growth_mps, float(bar), step,
+              bool(safety_filter), params.dt_s, robot.alpha_radps2, mvf, float(c.t0_s), float(c.tube_m),
+              float(c.yaw_rad), pose_e, yaw_e, fpar.v_slip, fpar.omega_slip, fpar.sigmas * fpar.v_slip_sigma,
+              fpar.sigmas * fpar.omega_slip_sigma, fpar.margin_m, fpar.range_error_m, fpar.mover_margin_m,
+              fpar.mover_speed_mps, fpar.mover_error_m, fpar.blind_range_m, float(c.travel_m), fpar.rest_margin_m)
+    return int(i), flags, refused
+
+
+@njit(cache=True)
+def _pick(order, vs, ws, flags, refused, vb, r_circ, x0, y0, th0, horizon, tail, a_brake, fa, mv, growth, bar, step,
+          use_filter, dt, alpha, mvf, t0, e_pred, yaw_pred, pose_e, yaw_pose, bv, bw, k_sv, k_sw, margin_s, range_e,
+          margin_m, s_mover, mover_e, blind, travel0, rest):
+    for q in range(order.shape[0]):
+        i = order[q]
+        if not rollout_clear(vb, r_circ, x0, y0, th0, vs[i], ws[i], horizon, tail, a_brake, fa, mv, growth, bar, step):
             refused[i] = True
             continue
-        if not safety_filter:
-            return int(i), flags, refused
-        sl = manoeuvre_slack(vb, r_circ, x0, y0, th0, v, w, params.dt_s, robot.accel_mps2, robot.alpha_radps2, fa,
-                             mvf, float(c.t0_s), float(c.tube_m), float(c.yaw_rad), pose_e, yaw_e, fpar.v_slip,
-                             fpar.omega_slip, fpar.sigmas * fpar.v_slip_sigma, fpar.sigmas * fpar.omega_slip_sigma,
-                             fpar.margin_m, fpar.range_error_m, fpar.mover_margin_m, fpar.mover_speed_mps,
-                             fpar.mover_error_m, fpar.blind_range_m, float(c.travel_m), fpar.rest_margin_m, step)
-        flags[i] = 1 if sl >= 0.0 else 0
+        if not use_filter:
+            return i
+        sl = manoeuvre_slack(vb, r_circ, x0, y0, th0, vs[i], ws[i], dt, a_brake, alpha, fa, mvf, t0, e_pred, yaw_pred,
+                             pose_e, yaw_pose, bv, bw, k_sv, k_sw, margin_s, range_e, margin_m, s_mover, mover_e, blind,
+                             travel0, rest, step)
         if sl >= 0.0:
-            return int(i), flags, refused
-    return -1, flags, refused
+            flags[i] = 1
+            return i
+        flags[i] = 0
+    return -1
 
 
 def polygon_now(robot: RobotParams, x: float, y: float, yaw: float, fa: tuple, movers: np.ndarray) -> float:
