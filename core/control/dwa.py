@@ -743,9 +743,9 @@ def dwa_step(
     movers = _as_obstacles(obstacles)
     body = robot  # a rectangle: the centre checks below run with its inscribed disc, the polygon decides
     if robot.footprint is not None:
-        from .footprint_check import stand_in
+        from . import footprint_check as fpc
 
-        robot = stand_in(body)
+        robot = fpc.stand_in(body)
     la = params.lookahead_m if lookahead_m is None else check_number("lookahead_m", lookahead_m, lo=0.0, lo_open=True, unit="m")
     xy = np.array([state.x_m, state.y_m])
     if progress_s is None:
@@ -758,9 +758,7 @@ def dwa_step(
     c_static = static_clearance(state.x_m, state.y_m, fa, math.inf)
     c_now = min(c_static, _clear_moving(state.x_m, state.y_m, 0.0, movers, 0.0))
     if body is not robot:  # the polygon's own clearance, as the inscribed disc's centre would have it
-        from .footprint_check import polygon_now
-
-        c_now = min(c_now, polygon_now(body, state.x_m, state.y_m, state.yaw_rad, fa, movers) + robot.radius_m)
+        c_now = min(c_now, fpc.polygon_now(body, state.x_m, state.y_m, state.yaw_rad, fa, movers) + robot.radius_m)
     bar = safety_bar(c_now, params=params, robot=robot)
     if params.safety_filter:
         # keep the DWA's rollouts a little above the filter's static barrier: a robot the DWA parks
@@ -807,17 +805,9 @@ def dwa_step(
     flags = None
     filter_stop = False
     best = -1
-    if adm.any() and body is not robot:
-        from .footprint_check import pick_polygon
-
-        cand = np.flatnonzero(adm)
-        order = cand[np.argsort(cost[cand], kind="stable")]
-        best, flags, refused = pick_polygon(order, vs, ws, x0=state.x_m, y0=state.y_m, th0=state.yaw_rad, robot=body,
-                                            params=params, fa=fa, movers=movers, bar=bar - robot.radius_m,
-                                            ctx=filter_context, safety_filter=params.safety_filter)
-        adm[refused] = False
-        cost[refused] = math.inf
-        filter_stop = params.safety_filter and best < 0 and bool(adm.any())
+    if adm.any() and body is not robot:  # the polygon decides, cheapest first (core.control.footprint_check)
+        best, flags, filter_stop = fpc.decide(adm, cost, vs, ws, state=state, robot=body, params=params, fa=fa,
+                                              movers=movers, bar=bar - robot.radius_m, ctx=filter_context)
     elif adm.any() and params.safety_filter:
         cand = np.flatnonzero(adm)
         order = cand[np.argsort(cost[cand], kind="stable")]

@@ -50,7 +50,7 @@ from ..clearance.polygon import polygon_box_distance, pose_vertices, poses_clear
 from ..clearance.squares import point_box_distance, point_segment_distance
 from .robot import RobotParams
 
-__all__ = ["stand_in", "poly_point_distance", "poly_static_clearance", "rollout_clear", "manoeuvre_slack",
+__all__ = ["stand_in", "decide", "poly_point_distance", "poly_static_clearance", "rollout_clear", "manoeuvre_slack",
            "pick_polygon", "PolygonContacts", "polygon_step_m"]
 
 
@@ -402,6 +402,21 @@ def _pick(order, vs, ws, flags, refused, vb, r_circ, x0, y0, th0, horizon, tail,
             return i
         flags[i] = 0
     return -1
+
+
+def decide(adm: np.ndarray, cost: np.ndarray, vs: np.ndarray, ws: np.ndarray, *, state, robot: RobotParams, params,
+           fa: tuple, movers: np.ndarray, bar: float, ctx=None) -> tuple[int, np.ndarray, bool]:
+    """The DWA's decision for a polygon robot: :func:`pick_polygon` over the admissible candidates
+    of the centre checks, cheapest first; the ones the polygon's rollout check refuses are marked
+    inadmissible in ``adm`` and ``cost`` (in place). ``(best or -1, filter flags, filter_stop)``."""
+    cand = np.flatnonzero(adm)
+    order = cand[np.argsort(cost[cand], kind="stable")]
+    best, flags, refused = pick_polygon(order, vs, ws, x0=state.x_m, y0=state.y_m, th0=state.yaw_rad, robot=robot,
+                                        params=params, fa=fa, movers=movers, bar=bar, ctx=ctx,
+                                        safety_filter=params.safety_filter)
+    adm[refused] = False
+    cost[refused] = math.inf
+    return best, flags, bool(params.safety_filter and best < 0 and adm.any())
 
 
 def polygon_now(robot: RobotParams, x: float, y: float, yaw: float, fa: tuple, movers: np.ndarray) -> float:
