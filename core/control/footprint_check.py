@@ -1,5 +1,5 @@
 """Tracking a rectangular robot: the oriented footprint polygon in the DWA, its safety filter and
-the simulator's collision test (issue 26, item 4).
+the simulator's collision test.
 
 The disc code of :mod:`core.control.dwa` and :mod:`core.control.safety_filter` measures the
 clearance of the robot's *centre*. For a convex footprint (:class:`core.footprint.Footprint`, the
