@@ -676,7 +676,7 @@ def exact_clearance_needed_m(*, params: DwaParams, robot: RobotParams) -> float:
     """Static clearance [m] up to which the DWA's decisions read exact values: the safety bar
     follows the current clearance up to radius + 1.5 safety margins (:func:`safety_bar`) and the
     clearance cost reaches 0 at bar + ``clearance_influence_m``."""
-    return robot.radius_m + 1.5 * params.safety_margin_m + params.clearance_influence_m
+    return robot.inscribed_radius_m + 1.5 * params.safety_margin_m + params.clearance_influence_m
 
 
 def safety_bar(c_now: float, *, params: DwaParams, robot: RobotParams, c_static: float | None = None) -> float:
@@ -751,6 +751,11 @@ def dwa_step(
                          f"clearance_field(grid, exact_m={need:g})")
     path = TrackPath.from_points(path_m)
     movers = _as_obstacles(obstacles)
+    body = robot  # a rectangle: the centre checks below run with its inscribed disc, the polygon decides
+    if robot.footprint is not None:
+        from . import footprint_check as fpc
+
+        robot = fpc.stand_in(body)
     la = params.lookahead_m if lookahead_m is None else check_number("lookahead_m", lookahead_m, lo=0.0, lo_open=True, unit="m")
     xy = np.array([state.x_m, state.y_m])
     if progress_s is None:
@@ -762,6 +767,8 @@ def dwa_step(
     # the safety bar: radius + margin, lowered toward the current clearance when already inside it
     c_static = static_clearance(state.x_m, state.y_m, fa, math.inf)
     c_now = min(c_static, _clear_moving(state.x_m, state.y_m, 0.0, movers, 0.0))
+    if body is not robot:  # the polygon's own clearance, as the inscribed disc's centre would have it
+        c_now = min(c_now, fpc.polygon_now(body, state.x_m, state.y_m, state.yaw_rad, fa, movers) + robot.radius_m)
     bar = safety_bar(c_now, params=params, robot=robot, c_static=c_static)
     if params.safety_filter:
         # keep the DWA's rollouts a little above the filter's static barrier: a robot the DWA parks
@@ -808,7 +815,10 @@ def dwa_step(
     flags = None
     filter_stop = False
     best = -1
-    if adm.any() and params.safety_filter:
+    if adm.any() and body is not robot:  # the polygon decides, cheapest first (core.control.footprint_check)
+        best, flags, filter_stop = fpc.decide(adm, cost, vs, ws, state=state, robot=body, params=params, fa=fa,
+                                              movers=movers, bar=bar - robot.radius_m, ctx=filter_context)
+    elif adm.any() and params.safety_filter:
         cand = np.flatnonzero(adm)
         order = cand[np.argsort(cost[cand], kind="stable")]
         best, flags = pick_safe(order, vs, ws, x0=state.x_m, y0=state.y_m, th0=state.yaw_rad, dt=params.dt_s,
