@@ -64,7 +64,7 @@ def test_the_command_line_scan_is_drawn_with_both_colourings_and_the_grid_switch
         names = wait_for(lambda: {n for _, _, n in c.named if n.startswith("/sp/ext/scan/thickness/c")})
         assert len(names) == len(panel.layer.class_faces["thickness"])
         # the scan view: the grid's walls, roof and unknown layer off; the grid view brings them back
-        assert (s.view.walls, s.view.unknown) == (False, False) and panel.layer.root.visible
+        assert wait_for(lambda: (s.view.walls, s.view.unknown) == (False, False)) and panel.layer.root.visible
         panel.set_show("grid")
         assert (s.view.walls, s.view.unknown) == (True, True) and not panel.layer.root.visible
         panel.set_show("scan")

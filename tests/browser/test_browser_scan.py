@@ -72,7 +72,7 @@ def test_the_scan_is_drawn_coloured_and_switches_modes_and_views(page, studio):
     panel = s.extras["scan"]
     assert panel.doc is not None and panel.doc.label == "roadway_scan.ply"
     assert _wait(lambda: "thickness" in panel.layer.drawn, 90), panel.status.content
-    assert s.view.walls is False and panel.layer.root.visible  # the scan view: the grid's walls are off
+    assert _wait(lambda: s.view.walls is False, 30) and panel.layer.root.visible  # the scan view: the grid's walls off
     page.get_by_role("tab", name="Scan").click()
     time.sleep(3.0)  # SwiftShader draws a frame in about a second on a busy machine
     thick = _shot(page)
