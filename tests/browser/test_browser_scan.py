@@ -82,7 +82,7 @@ def test_the_scan_is_drawn_coloured_and_switches_modes_and_views(page, studio):
     assert _wait(lambda: "quality" in panel.layer.drawn, 180), panel.status.content
     _choose(page, "Shotcrete", "Coverage quality")
     assert _wait(lambda: panel.layer.mode == "quality", 20)
-    assert page.get_by_text("uncovered").count() >= 1  # the legend
+    assert _wait(lambda: page.get_by_text("uncovered").count() >= 1, 20)  # the legend, once the page has it
     time.sleep(3.0)
     qual = _shot(page)
     assert _green_amber(qual) > 2000 and _green_amber(qual) > 4 * _green_amber(thick), (_green_amber(qual), _green_amber(thick))
