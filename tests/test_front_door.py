@@ -186,3 +186,45 @@ def test_the_compare_and_spray_tabs_use_the_tabs_robot(tunnel):
         route = np.asarray(run.pass_result.path_m)
         assert exact_clearance_m(tunnel, route[:: max(1, len(route) // 300)]).min() >= r - 1e-6
     assert not np.array_equal(np.asarray(near.pass_result.path_m), np.asarray(far.pass_result.path_m))
+
+
+def test_track_under_disturbances_defaults_to_every_strategy_with_the_disturbances_bounds(tunnel, monkeypatch):
+    """``track(..., disturbances=...)`` hands the simulator the safety filter with the worst-case
+    bounds of those disturbances, the delay compensated, beta, the lower heuristic weight and the EKF;
+    a DWA the caller gives keeps its own settings but never a narrower filter bound."""
+    import importlib
+
+    from spraypath.core.control.disturbances import Actuation, Disturbances, PoseNoise, SmallObstacles
+    from spraypath.core.control.dwa import DwaParams
+    from spraypath.core.control.safety_filter import bounds_for
+
+    tr = importlib.import_module("spraypath.core.control.tracking_run")  # the module, not the function
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def capture(grid, scenario, **kw):
+        seen.append((grid, kw))
+        raise Stop
+
+    monkeypatch.setattr(tr, "simulate_disturbed", capture)
+    dist = Disturbances(pose=PoseNoise(sigma_xy_m=0.05, sigma_yaw_rad=0.02), actuation=Actuation(delay_steps=2),
+                        small=SmallObstacles(count=1), seed=4)
+    for dwa in (None, DwaParams(n_v=11, filter_pose_error_m=0.5)):
+        with pytest.raises(Stop):
+            track(tunnel, seed=3, disturbances=dist, dwa=dwa)
+    (grid, default), (_, given) = seen
+    need = bounds_for(dist, resolution_m=grid.resolution)
+    d = default["dwa"]
+    assert d.safety_filter and d.latency_steps == 2 and d.w_speed_change > 0
+    assert d.filter.pose_error_m == pytest.approx(need.pose_error_m) and need.pose_error_m > 0.15  # 3.44 x 5 cm
+    assert d.filter.blind_range_m == pytest.approx(need.blind_range_m) and 0.5 < need.blind_range_m < 1.0
+    assert d.filter.yaw_error_rad == pytest.approx(0.06)
+    assert default["advice"].beta and default["advice"].low_confidence and default["estimator"] is not None
+    g = given["dwa"]
+    assert g.n_v == 11 and g.latency_steps == 0 and g.w_speed_change == 0.0  # the caller's DWA as given
+    assert g.filter.pose_error_m == 0.5  # wider than needed: kept
+    assert g.filter.yaw_error_rad == pytest.approx(need.yaw_error_rad)
+    assert g.filter.blind_range_m == pytest.approx(need.blind_range_m)
+    assert not given["advice"].active and given["estimator"] is None

@@ -12,7 +12,11 @@ import numpy as np
 import pytest
 
 from spraypath.core.control import DwaParams, RecoveryParams, ScenarioParams, SimParams
-from spraypath.core.control.disturbances import Actuation, Disturbances, Pedestrians, PoseNoise, RangeSensing
+from spraypath.core.control.disturbances import (Actuation, Disturbances, Pedestrians, PoseNoise, RangeSensing,
+                                                 SmallObstacles)
+from spraypath.core.control.estimation import EkfParams
+from spraypath.core.control.safety_filter import SafetyFilterParams
+from spraypath.core.control.strategies import ReplanAdvice
 from spraypath.core.control.tracking_metrics import OscillationParams
 from spraypath.core.generators import TunnelParams
 from spraypath.core.params import ParamSpec, check_number, param_specs, validate_params
@@ -29,7 +33,8 @@ CORE = Path(__file__).resolve().parent.parent / "core"
 
 CLASSES = [GridParams, ThicknessParams, RobotParams, QLearningParams, SafetyParams, PipelineParams, BSplineParams, SprayParams, OscillationParams,
            SimParams, ScenarioParams, DwaParams, RecoveryParams, TunnelParams, AStarParams, AdaptiveAStarParams,
-           PoseNoise, Actuation, RangeSensing, Pedestrians, Disturbances, LatticeParams]
+           PoseNoise, Actuation, RangeSensing, Pedestrians, Disturbances, LatticeParams, SmallObstacles, SafetyFilterParams,
+           EkfParams, ReplanAdvice]
 
 
 def _params_classes_in_core() -> set[str]:
