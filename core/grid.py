@@ -302,6 +302,18 @@ class GridMap:
         p = np.asarray(xy_m, dtype=np.float64)
         return (p - np.asarray(self.origin)) / self.resolution - 0.5
 
+    def __setstate__(self, state: dict) -> None:
+        """Unpickling (a planning child's copy, ``copy.deepcopy``) keeps the grid immutable:
+        numpy's unpickled arrays are writeable, so the occupancy, the unknown mask and every
+        cached field (also those in per-radius caches) are made read-only again. Read-only is also
+        the array type the compiled kernels were warmed for: a writeable copy is a different numba
+        signature, which a planning child would load from the disk cache on every plan."""
+        for v in state.values():
+            for a in (v.values() if isinstance(v, dict) else (v,)):
+                if isinstance(a, np.ndarray):
+                    a.setflags(write=False)
+        self.__dict__.update(state)
+
     # ------------------------------------------------------------------ derived fields (cached)
     @cached_property
     def clearance_cells(self) -> np.ndarray:

@@ -61,6 +61,10 @@ def warmup(*parts: str) -> float:
                 from .robot import RobotParams
 
                 plan(grid, start, goal, robot=RobotParams(length_m=1.5, width_m=0.6))  # the heading-aware lattice
+                # the exact clearance of points along a path (the studio's footprint samples): every
+                # ring scan of core.clearance.squares, near and far from the obstacles, off the map too
+                xy = np.stack(np.meshgrid(np.linspace(-2.0, 14.0, 9), np.linspace(-2.0, 14.0, 9)), -1).reshape(-1, 2)
+                grid.clearance_at(xy)
                 _done.add("planners")
         if ("pipeline" in want or "tracking" in want) and "pipeline" not in _done:
             from .safety import PipelineParams, run_pipeline

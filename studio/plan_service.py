@@ -22,6 +22,7 @@ import multiprocessing as mp
 import threading
 import time
 import traceback
+from multiprocessing.connection import wait
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -479,8 +480,9 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in a child process
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
-def _child_main(conn, req: PlanRequest, target: Callable[..., Any] | None = None) -> None:  # pragma: no cover
-    _die_with_parent()
+def _child_main(conn, req: PlanRequest, target: Callable[..., Any] | None = None, *, guard: bool = True) -> None:  # pragma: no cover
+    if guard:
+        _die_with_parent()
 
     def progress(fraction: float, stage: str) -> None:  # to the parent, which shows it
         conn.send(("progress", (float(fraction), str(stage))))
@@ -494,6 +496,20 @@ def _child_main(conn, req: PlanRequest, target: Callable[..., Any] | None = None
             pass
     finally:
         conn.close()
+
+
+def _spare_main(requests, conn) -> None:  # pragma: no cover - a spare planning child
+    """A planning child forked ahead of time (:func:`refill_spare`): guarded like every child,
+    it waits for its one request on ``requests`` and runs it as :func:`_child_main` would."""
+    _die_with_parent()
+    try:
+        req = requests.recv()
+    except (EOFError, OSError):
+        return
+    finally:
+        requests.close()
+    if isinstance(req, PlanRequest):
+        _child_main(conn, req, guard=False)
 
 
 def _context() -> Any:
@@ -520,11 +536,82 @@ def prestart_children() -> None:
         from multiprocessing import forkserver
 
         forkserver.ensure_running()
+    refill_spare_async()
+
+
+_spare_lock = threading.Lock()
+_spare: tuple[Any, Any, Any] | None = None
+"""One idle planning child, forked ahead of time: (process, request sender, result receiver)."""
+
+
+def _close_spare(sp: tuple[Any, Any, Any]) -> None:
+    proc, requests, results = sp
+    for c in (requests, results):
+        try:
+            c.close()
+        except OSError:
+            pass
+    if proc.is_alive():
+        proc.terminate()
+    proc.join(1.0)
+
+
+def refill_spare() -> None:
+    """Fork the spare planning child if there is none, so the next request only crosses a pipe
+    (the fork, the child's start-up and its guards are paid before the click, not after it). A
+    spare is a planning child like any other: killed with the computation it runs, it exits with
+    the studio, and it has only its own two pipes."""
+    global _spare
+    with _spare_lock:
+        if _spare is not None and _spare[0].is_alive():
+            return
+    ctx = _context()
+    req_r, req_w = ctx.Pipe(duplex=False)
+    res_r, res_w = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_spare_main, args=(req_r, res_w), daemon=True, name="spraypath-plan")
+    proc.start()
+    req_r.close()
+    res_w.close()
+    new = (proc, req_w, res_r)
+    with _spare_lock:
+        old, _spare = _spare, new
+    if old is not None:
+        _close_spare(old)
+
+
+def refill_spare_async() -> None:
+    """:func:`refill_spare` on a short-lived thread (off the planning and event threads)."""
+    threading.Thread(target=refill_spare, name="plan-spare", daemon=True).start()
+
+
+def _take_spare(req: PlanRequest) -> tuple[Any, Any] | None:
+    """Hand ``req`` to the spare child; ``(process, result connection)``, None if there is no
+    live spare."""
+    global _spare
+    with _spare_lock:
+        sp, _spare = _spare, None
+    if sp is None:
+        return None
+    proc, requests, results = sp
+    try:
+        if not proc.is_alive():
+            raise BrokenPipeError
+        requests.send(req)
+        requests.close()
+    except (OSError, ValueError):
+        _close_spare(sp)
+        return None
+    return proc, results
 
 
 def start_child(req: PlanRequest, target: Callable[[PlanRequest], Any] | None = None) -> tuple[Any, Any]:
     """Start a planning child for ``req`` (``target(req)`` instead of :func:`run_plan`, for
-    tests; it must be importable). Returns ``(process, connection to read the result from)``."""
+    tests; it must be importable). Returns ``(process, connection to read the result from)``.
+    A plain request goes to the spare child when there is one (:func:`refill_spare`)."""
+    if target is None:
+        got = _take_spare(req)
+        if got is not None:
+            return got
     ctx = _context()
     parent, child = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_child_main, args=(child, req, target), daemon=True, name="spraypath-plan")
@@ -634,6 +721,7 @@ class PlanWorker:
                 self._running = None
                 self._cv.notify_all()
             if cancelled or outcome is None:
+                self._refill(req)
                 continue
             self.last_outcome = outcome
             self.session.set_plan(outcome)
@@ -642,6 +730,12 @@ class PlanWorker:
                 self.session.emit("plan_status", status="done", message=msg, progress=1.0)
             else:
                 self.session.emit("plan_status", status="failed", message=outcome.reason, progress=None)
+            self._refill(req)
+
+    def _refill(self, req: PlanRequest) -> None:
+        """After a run in a child (delivered, failed or killed): fork the next one's spare."""
+        if req.grid.width * req.grid.height >= self.process_threshold_cells:
+            refill_spare_async()
 
     def _is_cancelled(self, job: int) -> bool:
         with self._cv:
@@ -676,7 +770,8 @@ class PlanWorker:
             while True:
                 if self._is_cancelled(job):
                     return None
-                if parent.poll(self.tick_s):
+                # the result, or the child's death, ends the wait at once (no fixed tick)
+                if wait([parent, proc.sentinel], self.tick_s) and parent.poll(0):
                     try:
                         kind, payload = parent.recv()
                     except EOFError:
