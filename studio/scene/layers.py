@@ -62,7 +62,7 @@ def unknown_rgba(grid: GridMap) -> np.ndarray:
 
 
 def footprint_poses_rgba(poses_m: np.ndarray, clearance_m: np.ndarray, footprint: Any, margin_m: float, *,
-                         pixel_m: float, max_px: int = 2048) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+                         pixel_m: float, max_px: int = 1024) -> tuple[np.ndarray, tuple[float, float, float, float]]:
     """A rectangular robot's footprint swept along its poses ``(M, 3)`` (grid frame [m, rad]) as a
     floor texture, as :func:`footprint_rgba`: the union of the oriented polygon at every pose
     (:func:`core.clearance.polygon.polygons_raster`), red (:data:`FOOTPRINT_UNSAFE_RGB`) where a pose
@@ -85,7 +85,7 @@ def footprint_poses_rgba(poses_m: np.ndarray, clearance_m: np.ndarray, footprint
 
 
 def footprint_rgba(points_m: np.ndarray, clearance_m: np.ndarray, radius_m: float, bound_m: float, *,
-                   pixel_m: float, max_px: int = 2048) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+                   pixel_m: float, max_px: int = 1024) -> tuple[np.ndarray, tuple[float, float, float, float]]:
     """The robot's disc swept along the polyline ``points_m`` (grid frame [m]) as a floor texture:
     ``(rgba [h, w, 4] in grid order (row 0 at -y), (x0, y0, x1, y1) [m] it covers)``. A pixel is
     covered when its centre lies within ``radius_m`` of the polyline (the exact swept disc, up to
