@@ -3,6 +3,8 @@ filter (worst-case swept disc against exact geometry) and the robustness sweep's
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -29,6 +31,15 @@ def test_classify_contact_rules():
     assert classify_contact(static=False, robot_v_mps=0.8, at_brake_limit=True, mover_closing_mps=1.0) == "struck"
     # braking hard into a mover that is not coming at it is still the robot's doing
     assert classify_contact(static=False, robot_v_mps=0.8, at_brake_limit=True, mover_closing_mps=-0.2) == "mover"
+    # moving away from a mover (or square to it) that closes in: struck; any component toward it: at fault
+    assert classify_contact(static=False, robot_v_mps=0.8, at_brake_limit=False, mover_closing_mps=1.0,
+                            robot_toward_mps=-0.5) == "struck"
+    assert classify_contact(static=False, robot_v_mps=0.8, at_brake_limit=False, mover_closing_mps=1.0,
+                            robot_toward_mps=0.0) == "struck"
+    assert classify_contact(static=False, robot_v_mps=0.8, at_brake_limit=False, mover_closing_mps=1.0,
+                            robot_toward_mps=0.01) == "mover"
+    assert classify_contact(static=False, robot_v_mps=0.8, at_brake_limit=False, mover_closing_mps=0.0,
+                            robot_toward_mps=-0.5) == "mover"
 
 
 def test_robot_driving_into_an_unseen_wall_is_a_static_contact():
@@ -196,9 +207,30 @@ def test_tube_bounds_the_slipping_robot():
                 assert np.hypot(*(tru[:2] - nom[:2])) <= tube[j * n + q] + 1e-9
 
 
+def _assert_evasive(g, xy, yaw, v, w, movers, p, ctx, dt=0.1):
+    """An evasive command: its backup manoeuvre keeps the barrier against the movers' current discs
+    (the oracle with movers standing still) and, sampled every 2 ms on the exact arc, never brings the
+    robot's centre nearer any mover's centre (a turn on the spot translates nothing)."""
+    if v <= 1e-9:
+        return
+    assert _oracle_slack(g, xy, yaw, v, w, movers, replace(p, mover_speed_mps=0.0), ctx) >= -1e-6
+    plan = backup_plan(v, w, dt=dt, accel_mps2=R.accel_mps2)
+    x, y, th = xy[0], xy[1], yaw
+    pts = [(x, y)]
+    for vj, wj in plan:
+        for _ in range(50):
+            h = dt / 50
+            x, y, th = x + vj * h * np.cos(th + 0.5 * wj * h), y + vj * h * np.sin(th + 0.5 * wj * h), th + wj * h
+            pts.append((x, y))
+    pts = np.asarray(pts)
+    for m in movers:
+        dist = np.hypot(pts[:, 0] - m[0], pts[:, 1] - m[1])
+        assert np.all(np.diff(dist) >= -1e-9), (v, w, m)
+
+
 def test_dwa_step_with_the_filter_only_picks_admitted_commands():
     rng = np.random.default_rng(11)
-    picked = stopped = 0
+    picked = stopped = evasive = 0
     for _ in range(25):
         sc = _scene(rng)
         if sc is None:
@@ -207,10 +239,13 @@ def test_dwa_step_with_the_filter_only_picks_admitted_commands():
         st = RobotState(xy[0], xy[1], yaw, float(rng.uniform(0, 1.5)), float(rng.uniform(-1.5, 1.5)))
         path = np.array([xy, xy + 3.0 * np.array([np.cos(yaw), np.sin(yaw)])])
         d = dwa_step(st, path, movers, params=DwaParams(safety_filter=True).with_filter(p), clearance=g, filter_context=ctx)
-        if d.ok:
+        mv = movers if ctx.movers is None else ctx.movers
+        if d.ok and d.filter_flags is not None and (d.filter_flags == 2).any():
+            evasive += 1
+            _assert_evasive(g, xy, yaw, d.v_mps, d.omega_radps, mv, p, ctx)
+        elif d.ok:
             picked += 1
-            assert _oracle_slack(g, xy, yaw, d.v_mps, d.omega_radps, movers if ctx.movers is None else ctx.movers,
-                                 p, ctx) >= -1e-6
+            assert _oracle_slack(g, xy, yaw, d.v_mps, d.omega_radps, mv, p, ctx) >= -1e-6
             assert d.filter_flags[np.flatnonzero(d.filter_flags == 1)].size == 1
         else:
             stopped += d.filter_stop
@@ -381,3 +416,20 @@ def test_a_replan_takes_a_tighter_margin_only_when_its_own_finds_no_path():
     occ[29, 100] = True  # a cell in the middle of the gap: two of 0.45 m, too narrow for any margin
     blocked = g.with_occupancy(occ)
     assert make_replanner(margin_m=0.1)(blocked, start, goal) is None  # half-width 0.25 m: no margin fits
+
+
+def test_a_robot_frozen_by_a_mover_gets_out_of_its_way():
+    """The freezing robot of passive safety: a mover stands 3 cm beyond the barrier behind and to the
+    side of a robot at rest. Every moving command's worst-case disc (1.5 m/s from standstill) is
+    refused; the evasive command moves away from it (never closing in, keeping its current disc), and
+    with ``filter_evade_movers=False`` the robot stays frozen."""
+    g = GridMap(np.zeros((60, 60), dtype=bool), resolution=0.1)
+    xy = np.array([2.0, 3.0])
+    st = RobotState(xy[0], xy[1], 0.0, 0.0, 0.0)
+    path = np.array([xy, xy + [3.0, 0.0]])
+    mv = np.array([[xy[0] - 0.45, xy[1] - 0.6, 0.0, 0.0, 0.3]])  # 0.75 m centre to centre
+    on = dwa_step(st, path, mv, params=DwaParams(), clearance=g)
+    off = dwa_step(st, path, mv, params=DwaParams(filter_evade_movers=False), clearance=g)
+    assert off.v_mps == 0.0 and not (off.filter_flags == 2).any()
+    assert on.filter_flags[np.flatnonzero(on.filter_flags == 2)].size == 1 and on.v_mps > 0.0
+    _assert_evasive(g, xy, 0.0, on.v_mps, on.omega_radps, mv, DwaParams().filter, FilterContext())

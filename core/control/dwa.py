@@ -47,19 +47,12 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
-from ..clearance.field import (
-    EXACT_M,
-    ClearanceField,
-    border_distance,
-    clearance_field,
-    static_clearance,
-    static_clearance_pair,
-)
+from ..clearance.field import EXACT_M, ClearanceField, border_distance, clearance_field, static_clearance, static_clearance_pair
 from ..grid import GridMap
 from ..params import check_number, param, validate_params
 from .path import TrackPath
 from .robot import RobotParams, RobotState
-from .safety_filter import FilterContext, SafetyFilterParams, pick_safe
+from .safety_filter import FilterContext, SafetyFilterParams, filter_pick
 
 __all__ = [
     "DwaParams",
@@ -234,6 +227,8 @@ class DwaParams:
         doc="""Safety filter: Most checks along one manoeuvre (sphere tracing takes long steps where the clearance is large
         and short ones near the margin); a manoeuvre that grazes the margin for longer is refused.""",
         why="""each check is one clearance look-up per sampled command""")
+    filter_evade_movers: bool = param(True, doc="""Safety filter: a robot at rest whose moving commands movers block may
+        take an evasive one (:func:`~core.control.safety_filter.evade`, flag 2). False: passive safety only.""")
     w_speed_change: float = param(
         0.0, lo=0.0, hi=1e6,
         doc="""Weight of the speed-change penalty (Sec 4.6.2's robust-RL idea, penalising abrupt speed
@@ -307,7 +302,7 @@ class DwaStep:
     the limit (``ok`` is then False)."""
     filter_flags: np.ndarray | None = None
     """``(S,)`` int8 of the safety filter: 1 passed, 0 rejected, -1 not checked (it checks in cost
-    order and stops at the first pass); None with the filter off."""
+    order and stops at the first pass), 2 the evasive pick; None with the filter off."""
 
 
 def dynamic_window(state: RobotState, robot: RobotParams, dt_s: float) -> tuple[float, float, float, float]:
@@ -808,12 +803,12 @@ def dwa_step(
     flags = None
     filter_stop = False
     best = -1
-    if adm.any() and params.safety_filter:
+    if params.safety_filter:
         cand = np.flatnonzero(adm)
-        order = cand[np.argsort(cost[cand], kind="stable")]
-        best, flags = pick_safe(order, vs, ws, x0=state.x_m, y0=state.y_m, th0=state.yaw_rad, dt=params.dt_s,
-                                robot=robot, fa=fa, movers=movers, params=params.filter, ctx=filter_context)
-        filter_stop = best < 0
+        best, flags = filter_pick(cand[np.argsort(cost[cand], kind="stable")], adm, vs, ws, state=state, dt=params.dt_s,
+                                  robot=robot, fa=fa, movers=movers, params=params.filter, ctx=filter_context,
+                                  target=target, wants_to_move=v_des > 1e-9 and v_lo <= 1e-9)
+        filter_stop = best < 0 and bool(adm.any())
     elif adm.any():
         best = int(np.argmin(cost))
     if best >= 0:

@@ -23,6 +23,15 @@ when none is, the DWA brakes at its limit. Against movers the guarantee is *pass
 robot may still be struck, but only while standing or braking at its limit
 (:data:`core.control.simulate.CONTACT_CLASSES`, "struck").
 
+**The freezing robot.** Passive safety against a mover that may go anywhere at ``mover_speed_mps``
+admits no moving command while a mover stands near, and a mover that waits for the robot then
+freezes both (Trautman and Krause, "Unfreezing the robot", IROS 2010). With ``evade_movers``, a
+robot at rest whose moving commands were refused may take an *evasive* one (:func:`evasive_slack`):
+its manoeuvre keeps the barrier from each mover's current disc and never brings the robot's centre
+nearer a mover's centre, so a mover that strikes it meanwhile ran into a robot moving away or square
+to it ("struck"; the passive-friendly safety of Macek, Vasquez, Fraichard and Siegwart, 2009, and
+Bouraine, Fraichard and Salhi, Autonomous Robots 2012).
+
 **The tube** (an upper bound on the distance between the true and the predicted centre, for a
 unicycle whose executed speeds are ``v (1 + e_v)``, ``omega (1 + e_w)``): ``|p' - p| <= E +
 int |dv| + int v |dtheta|`` with ``|dtheta| <= yaw_error + int |domega|``. The per-run bias parts
@@ -56,7 +65,7 @@ from numba import njit
 from ..clearance.field import static_clearance_pair
 from ..params import param, validate_params
 
-__all__ = ["SafetyFilterParams", "FilterContext", "pick_safe", "command_slack", "pending_context", "bounds_for",
+__all__ = ["SafetyFilterParams", "FilterContext", "pick_safe", "pick_evasive", "evasive_slack", "evade", "filter_pick", "command_slack", "pending_context", "bounds_for",
            "backup_plan", "tube_radii"]
 
 
@@ -128,6 +137,13 @@ class SafetyFilterParams:
         200, lo=2, hi=100000,
         doc="""Most checks along one manoeuvre (sphere tracing takes long steps where the clearance is large
         and short ones near the margin); a manoeuvre that grazes the margin for longer is refused.""")
+    evade_movers: bool = param(
+        True,
+        doc="""When the passive check refuses every cheaper moving command because of movers, admit a moving
+        command whose whole backup manoeuvre keeps ``radius + mover_margin`` (and the tube) from every sensed
+        mover's *current* disc, never closes in on any mover's centre, and passes the static check: the
+        robot moves away or sideways out of a mover's way instead of freezing in it (the freezing-robot
+        problem of passive safety). False: passive safety only.""")
 
     def __post_init__(self) -> None:
         validate_params(self)
@@ -353,6 +369,75 @@ def _pick(order, vs, ws, flags, x0, y0, th0, dt, a_brake, fa, movers, t0, e_pred
     return -1
 
 
+@njit(cache=True)
+def _closes_in(x0, y0, th0, v, om, dt, a_brake, movers):
+    """Does the backup manoeuvre of ``(v, om)`` (one circular arc) ever bring the robot's centre
+    nearer a mover's current centre? The squared distance to a point along a circle is a sinusoid
+    of the turned angle, so over less than half a turn it does not dip between two ends where it
+    does not decrease: the ends decide (a longer turn is refused)."""
+    L = v * dt
+    j = 1
+    while True:
+        vj = v - j * a_brake * dt
+        if vj <= 1e-12:
+            break
+        L += vj * dt
+        j += 1
+    kappa = om / v
+    phi = kappa * L
+    if abs(phi) >= math.pi:
+        return True
+    if abs(phi) < 1e-4:
+        f = 1.0 - phi * phi / 6.0
+        gg = phi / 2.0 - phi * phi * phi / 24.0
+    else:
+        f = math.sin(phi) / phi
+        gg = (1.0 - math.cos(phi)) / phi
+    c0 = math.cos(th0)
+    s0 = math.sin(th0)
+    x1 = x0 + L * (c0 * f - s0 * gg)
+    y1 = y0 + L * (s0 * f + c0 * gg)
+    c1 = math.cos(th0 + phi)
+    s1 = math.sin(th0 + phi)
+    for m in range(movers.shape[0]):
+        if c0 * (x0 - movers[m, 0]) + s0 * (y0 - movers[m, 1]) < 0.0:
+            return True
+        if c1 * (x1 - movers[m, 0]) + s1 * (y1 - movers[m, 1]) < 0.0:
+            return True
+    return False
+
+
+@njit(cache=True)
+def evasive_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e, yaw_pose,
+                  bv, bw, k_sv, k_sw, radius, margin_s, range_e, margin_m, s_mover, mover_e, max_checks,
+                  blind, travel0, rest):
+    """Slack [m] of ``(v, om)`` as an evasive command (``SafetyFilterParams.evade_movers``): the
+    :func:`command_slack` of its backup manoeuvre against the movers' *current* discs (no growth)
+    and the static map, and -1 if the manoeuvre closes in on any mover's centre or does not move.
+    ``s_mover`` is ignored (the same arguments as :func:`command_slack`)."""
+    if v <= 1e-12 or movers.shape[0] == 0:
+        return -1.0
+    if _closes_in(x0, y0, th0, v, om, dt, a_brake, movers):
+        return -1.0
+    return command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e, yaw_pose,
+                         bv, bw, k_sv, k_sw, radius, margin_s, range_e, margin_m, 0.0, mover_e, max_checks,
+                         blind, travel0, rest)
+
+
+@njit(cache=True)
+def _pick_evasive(order, vs, ws, x0, y0, th0, dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e, yaw_pose,
+                  bv, bw, k_sv, k_sw, radius, margin_s, range_e, margin_m, s_mover, mover_e, max_checks, blind,
+                  travel0, rest):
+    for q in range(order.shape[0]):
+        i = order[q]
+        sl = evasive_slack(x0, y0, th0, vs[i], ws[i], dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e,
+                           yaw_pose, bv, bw, k_sv, k_sw, radius, margin_s, range_e, margin_m, s_mover, mover_e,
+                           max_checks, blind, travel0, rest)
+        if sl >= 0.0:
+            return i
+    return -1
+
+
 def _args(params: SafetyFilterParams, ctx: FilterContext, robot) -> tuple:
     pose_e = params.pose_error_m if ctx.pose_error_m is None else float(ctx.pose_error_m)
     yaw_e = params.yaw_error_rad if ctx.yaw_error_rad is None else float(ctx.yaw_error_rad)
@@ -367,7 +452,7 @@ def pick_safe(order: np.ndarray, vs: np.ndarray, ws: np.ndarray, *, x0: float, y
               robot, fa: tuple, movers: np.ndarray, params: SafetyFilterParams,
               ctx: FilterContext | None = None) -> tuple[int, np.ndarray]:
     """The first command of ``order`` (indices into ``vs``/``ws``) whose backup manoeuvre is safe,
-    or -1; and ``(S,)`` int8 flags: 1 safe, 0 not, -1 not checked. The static field's tiles around
+    or -1; and ``(S,)`` int8 flags: 1 safe, 0 not, -1 not checked (2: :func:`filter_pick`'s evasive pick). The static field's tiles around
     the robot must be built (the DWA's rollouts reach further than the manoeuvre)."""
     ctx = ctx if ctx is not None else FilterContext()
     flags = np.full(len(vs), -1, np.int8)
@@ -376,6 +461,82 @@ def pick_safe(order: np.ndarray, vs: np.ndarray, ws: np.ndarray, *, x0: float, y
     i = _pick(np.ascontiguousarray(order, dtype=np.int64), vs, ws, flags, x0, y0, th0, dt, robot.accel_mps2, fa, mv,
               *_args(params, ctx, robot))
     return int(i), flags
+
+
+def pick_evasive(order: np.ndarray, vs: np.ndarray, ws: np.ndarray, *, x0: float, y0: float, th0: float,
+                 dt: float, robot, fa: tuple, movers: np.ndarray, params: SafetyFilterParams,
+                 ctx: FilterContext | None = None) -> int:
+    """The first command of ``order`` that passes as an evasive command (:func:`evasive_slack`), or
+    -1. Called when the passive check (:func:`pick_safe`) refused a cheaper moving command."""
+    ctx = ctx if ctx is not None else FilterContext()
+    mv = movers if ctx.movers is None else ctx.movers
+    mv = np.ascontiguousarray(np.asarray(mv, dtype=np.float64).reshape(-1, 5))
+    if not len(mv) or not len(order):
+        return -1
+    return int(_pick_evasive(np.ascontiguousarray(order, dtype=np.int64), vs, ws, x0, y0, th0, dt, robot.accel_mps2,
+                             fa, mv, *_args(params, ctx, robot)))
+
+
+def evade(best: int, order: np.ndarray, flags: np.ndarray, adm: np.ndarray, vs: np.ndarray, ws: np.ndarray, *,
+          x0: float, y0: float, th0: float, v0: float, target: np.ndarray, dt: float, robot, fa: tuple,
+          movers: np.ndarray, params: SafetyFilterParams, ctx: FilterContext | None = None) -> tuple[int, bool]:
+    """The freezing robot (``evade_movers``): the DWA's pick ``best`` (-1: none) stands still while
+    movers are near and a moving command was refused (by :func:`pick_safe`'s ``flags`` before
+    ``best`` in ``order``, or none was admissible, ``adm``, by the DWA's own mover prediction). Then
+    the first evasive command (:func:`pick_evasive`): the DWA's admissible commands in cost order, then
+    the rest nearest the ``target``'s heading; with none and the robot at rest (``v0``), a turn on the
+    spot toward the heading nearest the target that faces away from the nearest mover
+    (``AWAY_RAD`` inside that half-plane), checked like any command. ``(index, evasive?)``."""
+    mv = movers if ctx is None or ctx.movers is None else ctx.movers
+    mv = np.asarray(mv, dtype=np.float64).reshape(-1, 5)
+    moving = vs > 1e-9
+    if not len(mv):
+        return best, False
+    upto = order if best < 0 else order[: int(np.flatnonzero(order == best)[0])]
+    if not (np.any((flags[upto] == 0) & moving[upto]) or not np.any(moving[order])):
+        return best, False
+    a_tgt = math.atan2(float(target[1]) - y0, float(target[0]) - x0)
+    rest = np.flatnonzero(moving & ~adm)
+    miss = np.abs(np.remainder(th0 + ws[rest] * dt - a_tgt + math.pi, 2.0 * math.pi) - math.pi)
+    rest = rest[np.lexsort((-vs[rest], miss))]
+    pool = np.concatenate([order[moving[order]], rest])
+    i = pick_evasive(pool, vs, ws, x0=x0, y0=y0, th0=th0, dt=dt, robot=robot, fa=fa, movers=movers, params=params,
+                     ctx=ctx)
+    if i >= 0:
+        return i, True
+    still = np.flatnonzero(~moving)
+    if v0 > 1e-9 or not len(still):
+        return best, False
+    k = int(np.argmin(np.hypot(mv[:, 0] - x0, mv[:, 1] - y0) - mv[:, 4]))
+    a_away = math.atan2(y0 - mv[k, 1], x0 - mv[k, 0])
+    off = math.remainder(a_tgt - a_away, 2.0 * math.pi)
+    lim = 0.5 * math.pi - AWAY_RAD
+    want = a_tgt if abs(off) <= lim else a_away + math.copysign(lim, off)
+    miss = np.abs(np.remainder(th0 + ws[still] * dt - want + math.pi, 2.0 * math.pi) - math.pi)
+    i, _f = pick_safe(still[np.argsort(miss, kind="stable")], vs, ws, x0=x0, y0=y0, th0=th0, dt=dt, robot=robot,
+                      fa=fa, movers=movers, params=params, ctx=ctx)
+    return (i, True) if i >= 0 and i != best else (best, False)
+
+
+AWAY_RAD = 0.2
+"""How far [rad] inside the half-plane facing away from a mover a frozen robot turns (:func:`evade`)."""
+
+
+def filter_pick(order: np.ndarray, adm: np.ndarray, vs: np.ndarray, ws: np.ndarray, *, state, dt: float, robot,
+                fa: tuple, movers: np.ndarray, params: SafetyFilterParams, ctx: FilterContext | None,
+                target: np.ndarray, wants_to_move: bool) -> tuple[int, np.ndarray]:
+    """The DWA's pick through the filter: :func:`pick_safe` over ``order`` (the admissible ``adm``
+    commands in cost order), then, with ``evade_movers``, when the robot ``wants_to_move`` (it wants
+    speed and can stop this period) but the pick stands still, :func:`evade` (its pick flagged 2)."""
+    best, flags = pick_safe(order, vs, ws, x0=state.x_m, y0=state.y_m, th0=state.yaw_rad, dt=dt, robot=robot,
+                            fa=fa, movers=movers, params=params, ctx=ctx)
+    if params.evade_movers and wants_to_move and (best < 0 or vs[best] <= 1e-9):
+        b, ev = evade(best, order, flags, adm, vs, ws, x0=state.x_m, y0=state.y_m, th0=state.yaw_rad,
+                      v0=state.v_mps, target=target, dt=dt, robot=robot, fa=fa, movers=movers, params=params, ctx=ctx)
+        if ev:
+            best = b
+            flags[b] = 2
+    return best, flags
 
 
 def slack_of(v: float, omega: float, *, x0: float, y0: float, th0: float, dt: float, robot, fa: tuple,

@@ -61,23 +61,27 @@ CONTACT_CLASSES = ("static", "mover", "struck")
 
 * ``"static"``: the robot drove into a static obstacle (a wall, an unknown cell, a small obstacle,
   or off its map). At fault; ends the run.
-* ``"mover"``: the robot drove into a moving obstacle: it was moving and not braking at its limit,
-  or the mover was not closing in. At fault; ends the run.
-* ``"struck"``: a mover struck the robot while the robot stood still (its disc not translating) or
+* ``"mover"``: the robot drove into a moving obstacle: it was moving toward the mover's centre and
+  not braking at its limit, or the mover was not closing in. At fault; ends the run.
+* ``"struck"``: a mover struck the robot while the robot stood still (its disc not translating),
   braked at its limit (the command at the wheels was the lowest speed its dynamic window allowed)
-  and the mover was closing in. Not the robot's fault; recorded, and the run goes on (the mover
+  and the mover was closing in, or moved with no velocity component toward the mover's centre
+  (away from it or square to it: the safety filter's evasive commands) and the mover was closing in. Not the robot's fault; recorded, and the run goes on (the mover
   walks through, as a blind pedestrian would).
 
 "At-fault collisions" are ``static`` + ``mover``."""
 
 
 def classify_contact(*, static: bool, robot_v_mps: float, at_brake_limit: bool, mover_closing_mps: float = 0.0,
-                     stopped_tol_mps: float = 1e-6) -> str:
+                     stopped_tol_mps: float = 1e-6, robot_toward_mps: float | None = None) -> str:
     """The class (:data:`CONTACT_CLASSES`) of a contact at its first instant.
 
     ``static``: the obstacle is static. ``robot_v_mps``: the robot's executed linear speed [m/s];
     ``at_brake_limit``: the command at the wheels was its dynamic window's lowest speed;
-    ``mover_closing_mps``: the mover's own velocity component [m/s] toward the robot's centre.
+    ``mover_closing_mps``: the mover's own velocity component [m/s] toward the robot's centre;
+    ``robot_toward_mps``: the robot's velocity component [m/s] toward the mover's centre (None: not
+    known). A robot whose velocity has no component toward the mover (it moves away or square to
+    it) does not drive into it: a mover closing in on it struck it.
     """
     if static:
         return "static"
@@ -85,6 +89,8 @@ def classify_contact(*, static: bool, robot_v_mps: float, at_brake_limit: bool, 
         return "struck"  # a disc that does not translate cannot run into anything
     if at_brake_limit and mover_closing_mps > 1e-9:
         return "struck"
+    if robot_toward_mps is not None and robot_toward_mps <= 0.0 and mover_closing_mps > 1e-9:
+        return "struck"  # moving away from the mover or square to it: the mover ran into the robot
     return "mover"
 
 Planner = Callable[[GridMap, np.ndarray, np.ndarray], "np.ndarray | None"]
@@ -464,12 +470,16 @@ def simulate(
         d = np.asarray(pose[:2], dtype=np.float64) - ws.positions[i_m]
         n = float(np.hypot(*d))
         closing = float(mover_vel @ d) / n if n > 1e-12 else float(np.hypot(*mover_vel))
-        kind = classify_contact(static=False, robot_v_mps=v_exec, at_brake_limit=at_lim, mover_closing_mps=closing)
+        toward = None
+        if len(pose) > 2 and n > 1e-12:  # the robot's velocity component toward the mover's centre
+            toward = -v_exec * float(math.cos(pose[2]) * d[0] + math.sin(pose[2]) * d[1]) / n
+        kind = classify_contact(static=False, robot_v_mps=v_exec, at_brake_limit=at_lim, mover_closing_mps=closing,
+                                robot_toward_mps=toward)
         contact(kind, pose, clearance, i_m, v_exec, v_applied, at_lim, t_c, float(np.hypot(*mover_vel)), closing)
         in_contact.add(i_m)
         if kind == "struck":
             t_now = t_c
-            events.append(Event(t_now, "struck", f"mover {i_m} struck the robot ({'standing' if abs(v_exec) <= 1e-6 else 'braking at its limit'}, "
+            events.append(Event(t_now, "struck", f"mover {i_m} struck the robot ({'standing' if abs(v_exec) <= 1e-6 else 'braking at its limit' if at_lim else 'moving away'}, "
                                                   f"mover closing at {closing:.2f} m/s)", (float(pose[0]), float(pose[1]))))
         return kind
 
