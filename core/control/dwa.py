@@ -229,6 +229,8 @@ class DwaParams:
         why="""each check is one clearance look-up per sampled command""")
     filter_evade_movers: bool = param(True, doc="""Safety filter: a robot at rest whose moving commands movers block may
         take an evasive one (:func:`~core.control.safety_filter.evade`, flag 2). False: passive safety only.""")
+    filter_face_away: bool = param(False, doc="""Safety filter: with filter_evade_movers, a robot at rest with no evasive
+        command turns on the spot to face away from the nearest mover (off: it made the robot weave).""")
     w_speed_change: float = param(
         0.0, lo=0.0, hi=1e6,
         doc="""Weight of the speed-change penalty (Sec 4.6.2's robust-RL idea, penalising abrupt speed

@@ -144,6 +144,11 @@ class SafetyFilterParams:
         mover's *current* disc, never closes in on any mover's centre, and passes the static check: the
         robot moves away or sideways out of a mover's way instead of freezing in it (the freezing-robot
         problem of passive safety). False: passive safety only.""")
+    face_away: bool = param(
+        False,
+        doc="""With ``evade_movers``: a robot at rest with no evasive command turns on the spot to face away from
+        the nearest mover (:func:`evade`). Off by default: it unfreezes sooner but made the robot weave among
+        the robustness sweep's wandering pedestrians (docs/robustness.md).""")
 
     def __post_init__(self) -> None:
         validate_params(self)
@@ -484,7 +489,7 @@ def evade(best: int, order: np.ndarray, flags: np.ndarray, adm: np.ndarray, vs: 
     movers are near and a moving command was refused (by :func:`pick_safe`'s ``flags`` before
     ``best`` in ``order``, or none was admissible, ``adm``, by the DWA's own mover prediction). Then
     the first evasive command (:func:`pick_evasive`): the DWA's admissible commands in cost order, then
-    the rest nearest the ``target``'s heading; with none and the robot at rest (``v0``), a turn on the
+    the rest nearest the ``target``'s heading; with none, ``face_away`` and the robot at rest (``v0``), a turn on the
     spot toward the heading nearest the target that faces away from the nearest mover
     (``AWAY_RAD`` inside that half-plane), checked like any command. ``(index, evasive?)``."""
     mv = movers if ctx is None or ctx.movers is None else ctx.movers
@@ -505,7 +510,7 @@ def evade(best: int, order: np.ndarray, flags: np.ndarray, adm: np.ndarray, vs: 
     if i >= 0:
         return i, True
     still = np.flatnonzero(~moving)
-    if v0 > 1e-9 or not len(still):
+    if v0 > 1e-9 or not len(still) or not params.face_away:
         return best, False
     k = int(np.argmin(np.hypot(mv[:, 0] - x0, mv[:, 1] - y0) - mv[:, 4]))
     a_away = math.atan2(y0 - mv[k, 1], x0 - mv[k, 0])
