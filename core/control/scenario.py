@@ -534,7 +534,7 @@ class TrackingRun:
         origin's yaw applied, :meth:`GridMap.to_map_frame`); without it, in the grid frame."""
         out = self._to_dict(fan=fan)
         if grid is not None and grid.yaw_rad != 0.0:
-            _rotate_run_dict(out, grid)
+            _rotate_run_dict(out, grid, trajectory=None if self.result is None else self.result.trajectory)
         if grid is not None:
             out["frame"] = {"frame_id": "map", "origin": [grid.origin[0], grid.origin[1], grid.yaw_rad]}
         tr = out.get("trajectory")
@@ -562,8 +562,10 @@ class TrackingRun:
         return out
 
 
-def _rotate_run_dict(d: dict[str, Any], grid: GridMap) -> None:
-    """Rotate every grid-frame position and heading of a :meth:`TrackingRun.to_dict` into the map frame."""
+def _rotate_run_dict(d: dict[str, Any], grid: GridMap, *, trajectory: np.ndarray | None = None) -> None:
+    """Rotate every grid-frame position and heading of a :meth:`TrackingRun.to_dict` into the map frame.
+    ``trajectory``: the run's exact ``(N, 6)`` rows, turned by :meth:`core.frames.MapFrame.poses` and
+    rounded once (not the document's rounded copy, which would round twice)."""
     def pts(v):
         a = np.asarray(v, dtype=np.float64)
         return v if a.size == 0 else np.round(grid.to_map_frame(a), 5).tolist()
@@ -578,9 +580,8 @@ def _rotate_run_dict(d: dict[str, Any], grid: GridMap) -> None:
             m["waypoints_m"] = pts(m["waypoints_m"])
     tr = d.get("trajectory")
     if tr and tr["rows"]:
-        rows = np.asarray(tr["rows"], dtype=np.float64)
-        rows[:, 1:3] = grid.to_map_frame(rows[:, 1:3])
-        rows[:, 3] = grid.yaw_to_map_frame(rows[:, 3])
+        rows = np.array(trajectory if trajectory is not None else tr["rows"], dtype=np.float64).reshape(-1, 6)
+        rows[:, 1:4] = grid.map_frame.poses(rows[:, 1:4])
         tr["rows"] = np.round(rows, 5).tolist()
     ob = d.get("obstacles")
     if ob and np.asarray(ob["positions_m"]).size:
