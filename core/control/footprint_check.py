@@ -49,6 +49,7 @@ from ..clearance.field import static_clearance_pair
 from ..clearance.polygon import polygon_box_distance, pose_vertices, poses_clearance_m
 from ..clearance.squares import point_box_distance, point_segment_distance
 from .robot import RobotParams
+from .safety_filter import braking_pieces
 
 __all__ = ["stand_in", "decide", "poly_point_distance", "poly_static_clearance", "rollout_clear", "manoeuvre_slack",
            "pick_polygon", "PolygonContacts", "polygon_step_m"]
@@ -276,27 +277,7 @@ def manoeuvre_slack(vb, r_circ, x0, y0, th0, v, om, dt, a_brake, alpha, fa, move
     kappa = om / v
     ak = abs(kappa)
     # the pieces of the manoeuvre: period j at speed v_j from arc length sp[j]
-    n_p = 1 + int(math.ceil(v / (a_brake * dt) + 1e-9))
-    sp = np.zeros(n_p)
-    sv = np.zeros(n_p)
-    s2v = np.zeros(n_p)
-    s2w = np.zeros(n_p)
-    L = 0.0
-    acc_v = 0.0
-    acc_w = 0.0
-    n_used = 0
-    for j in range(n_p):
-        vj = v - j * a_brake * dt if j > 0 else v
-        if vj <= 1e-12:
-            break
-        sp[j] = L
-        sv[j] = vj
-        s2v[j] = acc_v
-        s2w[j] = acc_w
-        L += vj * dt
-        acc_v += (vj * dt) ** 2
-        acc_w += (kappa * vj * dt) ** 2
-        n_used = j + 1
+    sp, sv, s2v, s2w, L, acc_v, acc_w, n_used = braking_pieces(v, kappa, a_brake, dt)
     nw_end = k_sw * math.sqrt(acc_w)
     dth_max = yaw_pred + yaw_pose + nw_end + bw * ak * L  # heading error bound over the manoeuvre
     rot = r_circ * dth_max

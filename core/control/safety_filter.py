@@ -219,6 +219,37 @@ def _excess_at(sig, L, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, fa, 
 
 
 @njit(cache=True)
+def braking_pieces(v, kappa, a_brake, dt):
+    """The worst-case braking manoeuvre from speed ``v`` [m/s] at curvature ``kappa`` [1/m] as its
+    control periods: period ``j`` runs at ``sv[j]`` from arc length ``sp[j]``; ``s2v[j]`` and
+    ``s2w[j]`` sum ``(v_i dt)^2`` and ``(kappa v_i dt)^2`` over the earlier periods (the slip
+    tube's growth). Returns ``(sp, sv, s2v, s2w, L, acc_v, acc_w, n_used)``: ``L`` the length [m],
+    ``acc_*`` the sums over all periods, ``n_used`` how many periods move."""
+    n_p = 1 + int(math.ceil(v / (a_brake * dt) + 1e-9))
+    sp = np.zeros(n_p)
+    sv = np.zeros(n_p)
+    s2v = np.zeros(n_p)
+    s2w = np.zeros(n_p)
+    L = 0.0
+    acc_v = 0.0
+    acc_w = 0.0
+    n_used = 0
+    for j in range(n_p):
+        vj = v - j * a_brake * dt if j > 0 else v
+        if vj <= 1e-12:
+            break
+        sp[j] = L
+        sv[j] = vj
+        s2v[j] = acc_v
+        s2w[j] = acc_w
+        L += vj * dt
+        acc_v += (vj * dt) ** 2
+        acc_w += (kappa * vj * dt) ** 2
+        n_used = j + 1
+    return sp, sv, s2v, s2w, L, acc_v, acc_w, n_used
+
+
+@njit(cache=True)
 def command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e, yaw_pose,
                   bv, bw, k_sv, k_sw, radius, margin_s, range_e, margin_m, s_mover, mover_e, max_checks,
                   blind, travel0, rest):
@@ -249,27 +280,7 @@ def command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_p
         return worst
     kappa = om / v
     # the pieces: period j at speed v_j from arc length S_j
-    n_p = 1 + int(math.ceil(v / (a_brake * dt) + 1e-9))
-    sp = np.empty(n_p)
-    sv = np.empty(n_p)
-    s2v = np.empty(n_p)  # sum of (v_i dt)^2 over the earlier pieces
-    s2w = np.empty(n_p)
-    L = 0.0
-    acc_v = 0.0
-    acc_w = 0.0
-    n_used = 0
-    for j in range(n_p):
-        vj = v - j * a_brake * dt if j > 0 else v
-        if vj <= 1e-12:
-            break
-        sp[j] = L
-        sv[j] = vj
-        s2v[j] = acc_v
-        s2w[j] = acc_w
-        L += vj * dt
-        acc_v += (vj * dt) ** 2
-        acc_w += (kappa * vj * dt) ** 2
-        n_used = j + 1
+    sp, sv, s2v, s2w, L, acc_v, acc_w, n_used = braking_pieces(v, kappa, a_brake, dt)
     ak = abs(kappa)
     nw_end = k_sw * math.sqrt(acc_w)
     g_lat_m = yaw_pred + nw_end + L * ak * (k_sw + bw)
