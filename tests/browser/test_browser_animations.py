@@ -83,7 +83,7 @@ def session(studio, page):
 def _shot(page) -> np.ndarray:
     from PIL import Image
 
-    img = np.asarray(Image.open(BytesIO(page.screenshot())).convert("RGB")).astype(np.int32)
+    img = np.asarray(Image.open(BytesIO(page.screenshot(timeout=120_000))).convert("RGB")).astype(np.int32)
     return img[80 : H - 40, 40 : int(W * 0.68)]  # the 3D view, left of the control panel
 
 
@@ -151,12 +151,19 @@ def test_dwa_animation_drives_the_robot_in_the_page(page, session, tmp_path):
     res = panel.run.tracking.result
     robot = panel.drawer.robot
     positions = []
+
+    def record(i: int) -> None:  # every frame the player emits (the drawer moved the robot before us)
+        positions.append(tuple(np.round(robot.position[:2], 4)))
+
+    unsubscribe = panel.player.on_frame(record)
+    if panel.player.at_end:  # a loaded machine may have played it all before we listened
+        panel.player.play()
     shots = [_shot(page)]
     end = time.monotonic() + 30  # a deadline: a loaded machine takes seconds per screenshot
-    while time.monotonic() < end and len({p for p in positions}) < 4:
+    while time.monotonic() < end and (len(set(positions)) < 4 or len(shots) < 3):
         time.sleep(0.5)
-        positions.append(tuple(np.round(robot.position[:2], 4)))
         shots.append(_shot(page))
+    unsubscribe()
     assert len(set(positions)) >= 3, f"the robot node did not move: {positions}"
     panel.player.pause()
     i = panel.player.index
