@@ -550,16 +550,18 @@ def spray(problem: Problem | GridMap, start: Cell | None = None, goal: Cell | No
     Without ``path_m`` (grid frame [m]) the problem is planned with the fused pipeline (the
     smoothed curve is what the robot drives), whatever :attr:`Problem.planner` says.
     ``route="standoff"`` drives the there-and-back stand-off pass, offset from the rib by the
-    robot's radius + margin at least."""
+    robot's radius + margin at least; a rectangular footprint's pass keeps the polygon's exact
+    clearance above the margin at every pose, turns in place included (:mod:`core.spray.pass_oriented`).
+    The boom pivot follows from the robot (:func:`core.spray.coverage.boom_pivot_m`: a rectangle's
+    sits ``boom_setback_m`` behind its front edge), turned with each pose's heading."""
     if route not in ("transit", "standoff"):
         raise ValueError(f"route must be 'transit' or 'standoff', got {route!r}")
     pb = _problem(problem, start, goal, planner=None, robot=robot, safety=safety, params=None)
-    if route == "standoff" and pb.robot.footprint is not None:
-        raise ValueError(f"the stand-off pass is offset for a disc robot; with the {pb.robot.describe_footprint()} "
-                         "spray from the planned path (route 'transit')")
     from .spray import SprayParams, spray_coverage, spray_plan, standoff_pass
+    from .spray.coverage import boom_pivot_m
 
     sp = params if params is not None else SprayParams()
+    boom_pivot_m(sp, pb.robot)  # a boom pivot off the footprint fails before any planning
     report = None
     if path_m is None:
         report = plan(pb.with_(planner="pipeline"))
@@ -568,8 +570,8 @@ def spray(problem: Problem | GridMap, start: Cell | None = None, goal: Cell | No
         path_m = report.followed_m
     path = np.asarray(path_m, np.float64).reshape(-1, 2)
     if route == "standoff":
-        res = standoff_pass(pb.grid, path, params=sp, robot_radius_m=pb.robot.radius_m, margin_m=pb.robot.margin_m)
+        res = standoff_pass(pb.grid, path, params=sp, robot=pb.robot, unknown=pb.safety.unknown)
         return SprayReport(problem=pb, plan=report, coverage=res.spray, stations=spray_plan(res.spray),
                            route="standoff", passed=res, transit_stations=spray_plan(res.transit))
-    cov = spray_coverage(pb.grid, path, params=sp)
+    cov = spray_coverage(pb.grid, path, params=sp, robot=pb.robot)
     return SprayReport(problem=pb, plan=report, coverage=cov, stations=spray_plan(cov))

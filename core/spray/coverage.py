@@ -2,7 +2,10 @@
 
 The robot drives a path (the smoothed curve of :func:`core.safety.run_pipeline`, or a cell path);
 poses are sampled every ``pose_step_m`` with the heading along the path. The nozzle's pivot sits
-``boom_forward_m`` ahead and ``boom_lateral_m`` left; for each band the boom lifts the nozzle
+``boom_forward_m`` ahead of the rotation centre and ``boom_lateral_m`` left for the disc robot; for a
+rectangular footprint (:attr:`core.robot.RobotParams.footprint`) it sits on the body, ``boom_setback_m``
+behind its front edge and ``boom_lateral_m`` left of its centreline (:func:`boom_pivot_m`), turned
+with each pose's heading (:func:`nozzle_points`); for each band the boom lifts the nozzle
 straight up to the height from which a jet along the band's normal has the mid stand-off (a rib
 band: its own height), within ``nozzle_lift_m`` (:func:`band_nozzle_heights`). An element (rib cell,
 band; :mod:`core.spray.surfaces`) is **covered** when some pose
@@ -37,11 +40,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..grid import GridMap
+from ..robot import RobotParams
 from . import _kernel
 from .params import SprayParams
 from .surfaces import Surfaces, build_surfaces
 
-__all__ = ["CoverageResult", "band_nozzle_heights", "poses_along", "nozzle_points", "spray_coverage", "coverage_from_poses", "QUALITY"]
+__all__ = ["CoverageResult", "band_nozzle_heights", "boom_pivot_m", "poses_along", "nozzle_points", "spray_coverage", "coverage_from_poses", "QUALITY"]
 
 QUALITY = {0: "uncovered", 1: "fair", 2: "good"}
 """Quality codes of :attr:`CoverageResult.quality`."""
@@ -80,10 +84,35 @@ def poses_along(path_m: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarr
     return np.column_stack([x, y, yaw]), q
 
 
-def nozzle_points(poses: np.ndarray, params: SprayParams) -> np.ndarray:
-    """``(P, 2)`` nozzle-pivot positions [m] of robot poses ``[x, y, yaw]`` (same frame)."""
+def boom_pivot_m(params: SprayParams, robot: RobotParams | None = None) -> tuple[float, float]:
+    """The boom pivot in the robot's body frame ``(forward, left)`` [m] from the rotation centre.
+
+    The disc robot (``robot`` None or a :class:`core.robot.RobotParams` without ``length_m``):
+    ``(boom_forward_m, boom_lateral_m)``. A rectangular footprint: on the body,
+    ``boom_setback_m`` behind its front edge (the footprint's largest body-frame x, which already
+    holds the rotation centre's ``offset_m``) and ``boom_lateral_m`` left of its centreline:
+    ``(length_m / 2 - offset_m - boom_setback_m, boom_lateral_m)``. ValueError (one line) when that
+    point is not strictly inside the footprint (a boom on the body)."""
+    fp = robot.footprint if robot is not None else None
+    if robot is None or fp is None:
+        return float(params.boom_forward_m), float(params.boom_lateral_m)
+    v = fp.vertices_m
+    fwd = float(v[:, 0].max()) - float(params.boom_setback_m)
+    lat = float(params.boom_lateral_m)
+    e = np.roll(v, -1, axis=0) - v
+    inside = e[:, 0] * (lat - v[:, 1]) - e[:, 1] * (fwd - v[:, 0])  # left of every (counter-clockwise) edge
+    if not bool(np.all(inside > 1e-12)):
+        raise ValueError(f"the boom pivot ({fwd:+.2f} m ahead, {lat:+.2f} m left of the rotation centre) is off the "
+                         f"{robot.describe_footprint()}: boom_setback_m {params.boom_setback_m:g} m must be less than "
+                         f"its length and |boom_lateral_m| {abs(lat):g} m less than half its width")
+    return fwd, lat
+
+
+def nozzle_points(poses: np.ndarray, params: SprayParams, robot: RobotParams | None = None) -> np.ndarray:
+    """``(P, 2)`` nozzle-pivot positions [m] of robot poses ``[x, y, yaw]`` (same frame): the
+    body-frame pivot of :func:`boom_pivot_m` turned by each heading."""
     c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
-    f, lat = params.boom_forward_m, params.boom_lateral_m
+    f, lat = boom_pivot_m(params, robot)
     return np.column_stack([poses[:, 0] + f * c - lat * s, poses[:, 1] + f * s + lat * c])
 
 
@@ -98,7 +127,7 @@ class CoverageResult:
     pose_s_m: np.ndarray
     """``(P,)`` arc length of each pose along the path [m]."""
     nozzle_m: np.ndarray
-    """``(P, 2)`` nozzle pivot positions [m] (grid frame)."""
+    """``(P, 2)`` nozzle pivot positions [m] (grid frame): :func:`nozzle_points` of the poses."""
     covered: np.ndarray
     """``(R, B)`` bool."""
     best_pose: np.ndarray
@@ -144,6 +173,11 @@ class CoverageResult:
     """Wall time of the computation [s]."""
     grid: GridMap | None = None
     """The map it was computed on (its :meth:`GridMap.to_map_frame` converts the points for output)."""
+    pivot_body_m: tuple[float, float] | None = None
+    """The boom pivot in the body frame ``(forward, left)`` [m] the nozzle points were turned from
+    (:func:`boom_pivot_m`; None: the disc's ``(boom_forward_m, boom_lateral_m)``)."""
+    footprint: str = "disc"
+    """The robot the pivot was placed for (:meth:`core.robot.RobotParams.describe_footprint`, or ``"disc"``)."""
 
     @property
     def uncovered_length_m(self) -> float:
@@ -184,11 +218,12 @@ def _scope_points(grid: GridMap, path_m: np.ndarray) -> np.ndarray:
 
 
 def spray_coverage(grid: GridMap, path_m: np.ndarray, *, params: SprayParams = SprayParams(),
-                   scope_path_m: np.ndarray | None = None) -> CoverageResult:
+                   scope_path_m: np.ndarray | None = None, robot: RobotParams | None = None) -> CoverageResult:
     """Coverage of the polyline ``path_m`` ``(N, 2)`` [m] (see the module docstring).
 
     The surfaces are the rib within ``params.scope_m`` of ``scope_path_m`` (default: of the path
-    itself); pass another route's path to compare two routes on the same walls."""
+    itself); pass another route's path to compare two routes on the same walls. ``robot`` (a
+    :class:`core.robot.RobotParams`) places the boom pivot (:func:`boom_pivot_m`; None: the disc's)."""
     if not isinstance(grid, GridMap):
         raise ValueError(f"grid must be a GridMap, got {type(grid).__name__}")
     if not isinstance(params, SprayParams):
@@ -199,14 +234,15 @@ def spray_coverage(grid: GridMap, path_m: np.ndarray, *, params: SprayParams = S
     length = float(np.hypot(*np.diff(p, axis=0).T).sum()) if len(p) > 1 else 0.0
     sp = p if scope_path_m is None else np.asarray(scope_path_m, dtype=np.float64).reshape(-1, 2)
     return coverage_from_poses(grid, poses, params=params, pose_s_m=s, scope_points_m=_scope_points(grid, sp),
-                               path_length_m=length, t0=t0)
+                               path_length_m=length, t0=t0, robot=robot)
 
 
 def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams = SprayParams(),
                         pose_s_m: np.ndarray | None = None, scope_points_m: np.ndarray | None = None,
-                        path_length_m: float = 0.0, t0: float | None = None) -> CoverageResult:
+                        path_length_m: float = 0.0, t0: float | None = None, robot: RobotParams | None = None) -> CoverageResult:
     """Coverage from explicit robot poses ``(P, 3)`` ``[x_m, y_m, yaw_rad]``. The scope is the rib
-    within ``scope_m`` of ``scope_points_m`` (default: of the poses)."""
+    within ``scope_m`` of ``scope_points_m`` (default: of the poses); ``robot`` places the boom
+    pivot (:func:`boom_pivot_m`)."""
     t0 = time.perf_counter() if t0 is None else t0
     poses = np.ascontiguousarray(np.asarray(poses, dtype=np.float64).reshape(-1, 3))
     if not np.isfinite(poses).all():
@@ -214,7 +250,8 @@ def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams
     pose_s = np.zeros(len(poses)) if pose_s_m is None else np.asarray(pose_s_m, dtype=np.float64)
     surf = build_surfaces(grid, params, scope_points_m=poses[:, :2] if scope_points_m is None else scope_points_m)
     R, B = len(surf.cells), surf.n_bands
-    noz_m = nozzle_points(poses, params)
+    pivot = boom_pivot_m(params, robot)
+    noz_m = nozzle_points(poses, params, robot)
     noz_g = np.ascontiguousarray(grid.world_to_grid(noz_m) + 0.5) if len(poses) else np.zeros((0, 2))
     from .surfaces import free_mask
 
@@ -292,6 +329,7 @@ def coverage_from_poses(grid: GridMap, poses: np.ndarray, *, params: SprayParams
         wall_length_m=wall, covered_length_m=cov_len, area_m2=area, covered_area_m2=cov_area,
         good_area_fraction=good_area / cov_area if cov_area > 0 else 0.0, band_coverage=band_cov,
         uncovered=unc, path_length_m=float(path_length_m), time_s=time.perf_counter() - t0, grid=grid,
+        pivot_body_m=pivot, footprint="disc" if robot is None else robot.describe_footprint(),
     )
 
 

@@ -55,11 +55,21 @@ class SprayParams:
         why="""a boom of metres, not hundreds""")
     boom_forward_m: float = param(
         0.3, unit="m", lo=-100.0, hi=100.0,
-        doc="""Forward offset of the pivot from the robot centre along its heading [m]. Ours.""",
+        doc="""Forward offset of the pivot from the robot centre along its heading [m], for the disc robot. Ours.
+        A rectangular footprint places the pivot from the body instead (``boom_setback_m``).""",
         why="""as the reach""")
     boom_lateral_m: float = param(
         0.0, unit="m", lo=-100.0, hi=100.0,
-        doc="""Leftward offset of the pivot from the robot centre [m]. Ours (on the centreline).""",
+        doc="""Leftward offset of the pivot from the robot centre (a rectangle: from its centreline) [m]. Ours (on
+        the centreline). For a rectangle |boom_lateral_m| < width_m / 2 (the pivot on the body).""",
+        why="""as the reach""")
+    boom_setback_m: float = param(
+        0.3, unit="m", lo=0.0, hi=100.0,
+        doc="""For a rectangular footprint (``RobotParams.length_m``/``width_m``): how far behind the body's front
+        edge the pivot sits, on its centreline [m], >= 0 and < length_m (the pivot on the body). The pivot is then
+        ``length_m / 2 - offset_m - boom_setback_m`` ahead of the rotation centre, turned with the heading of
+        each pose; ``boom_forward_m`` is for the disc only. Ours: a turret at the front of the carrier, 0.3 m
+        behind its front edge (the default disc's pivot sits 0.1 m behind its front).""",
         why="""as the reach""")
     wall_height_m: float = param(
         2.5, unit="m", lo=0.0, lo_open=True, hi=100.0,

@@ -16,7 +16,8 @@ scan too). A station's spraying time is its area over
 ``spray_rate_m2pmin``; its material the area times the layer over (1 - rebound). Total time =
 driving (path length / ``drive_speed_mps``) + per station (``station_setup_s`` + spraying).
 
-**Spray pass** (:func:`standoff_pass`): a route that keeps the nozzle at the best stand-off from
+**Spray pass** (:func:`standoff_pass`; a rectangular footprint: :mod:`core.spray.pass_oriented`,
+every pose ``(x, y, heading)`` keeping the polygon's clearance above the margin): a route that keeps the nozzle at the best stand-off from
 each rib: at every pose of the transit path, the offset point on the left (then the right) whose
 clearance is ``max(mid stand-off, robot radius + margin)`` (the wall offset inside the robot's
 configuration space), driven out along the left rib and back along the right (a there-and-back).
@@ -33,8 +34,10 @@ from scipy import ndimage
 
 from ..frames import MapFrame
 from ..grid import GridMap
+from ..robot import RobotParams
 from .coverage import CoverageResult, spray_coverage
 from .params import SprayParams
+from .pass_common import PassResult, _side_offsets
 
 __all__ = ["Station", "SprayPlan", "spray_plan", "plan_stations", "standoff_pass", "PassResult"]
 
@@ -66,6 +69,7 @@ class Station:
         g = cov.grid
         f = MapFrame.of(g) if g is not None else MapFrame()  # no grid: the grid frame as it is
         xy = f.points(np.array([self.x_m, self.y_m]))
+        piv = f.points(np.asarray(cov.nozzle_m[self.pose_index], np.float64)) if g is not None else cov.nozzle_m[self.pose_index]
         yaw = f.headings(self.yaw_rad) if g is not None else self.yaw_rad
         aim = np.array(self.aim_m)
         tp = cov.target_m[r, b]
@@ -74,6 +78,7 @@ class Station:
             tp = np.column_stack([f.points(tp[:, :2]), tp[:, 2]]) if len(tp) else tp
         return {
             "x_m": float(xy[0]), "y_m": float(xy[1]), "yaw_rad": float(yaw), "s_m": self.s_m,
+            "pivot_m": [float(piv[0]), float(piv[1])],
             "targets": int(len(self.elements)), "area_m2": self.area_m2, "spray_s": self.spray_s,
             "material_m3": self.material_m3, "aim_m": [float(v) for v in aim],
             "target_points_m": np.round(tp, 3).tolist(),
@@ -220,43 +225,24 @@ def _packing_bound(poses_of, indptr, elems, reach) -> int:
                                      np.ascontiguousarray(eposes, dtype=np.int64), len(indptr) - 1))
 
 
-@dataclass(frozen=True)
-class PassResult:
-    """A spray-pass route and how it compares with the transit path."""
-
-    path_m: np.ndarray
-    """``(N, 2)`` the pass route [m] (grid frame; out along the left rib, back along the right)."""
-    offset_m: float
-    """Target clearance from the rib the pass keeps [m]."""
-    min_clearance_m: float
-    """Least exact clearance of the route [m] (>= the robot radius + margin by construction)."""
-    transit: CoverageResult
-    spray: CoverageResult
-
-
-def _side_offsets(grid: GridMap, pts: np.ndarray, normal: np.ndarray, target: float, max_m: float) -> np.ndarray:
-    """Shift along ``normal`` [m] from each point to where the distance to the wall ahead along the
-    normal is ``target`` (0 when the wall is closer than that, capped at ``max_m``)."""
-    res = grid.resolution
-    steps = np.arange(0.0, max_m + target + res, res / 2.0)
-    probe = pts[:, None, :] + steps[None, :, None] * normal[:, None, :]
-    c = grid.world_to_cell(probe.reshape(-1, 2))
-    inside = (c[:, 0] >= 0) & (c[:, 0] < grid.width) & (c[:, 1] >= 0) & (c[:, 1] < grid.height)
-    blocked: np.ndarray = np.ones(len(c), bool)  # flat, then (points, steps)
-    blocked[inside] = grid.occupancy[c[inside, 1], c[inside, 0]]
-    blocked[~inside] = False
-    blocked = blocked.reshape(len(pts), len(steps))
-    hit = np.where(blocked.any(1), blocked.argmax(1), len(steps) - 1)
-    wall = steps[hit]
-    wall = np.where(blocked.any(1), wall, np.inf)  # no wall within range: a junction or opening
-    return np.clip(wall - target, 0.0, max_m)
-
-
 def standoff_pass(grid: GridMap, path_m: np.ndarray, *, params: SprayParams = SprayParams(),
-                  robot_radius_m: float = 0.4, margin_m: float = 0.1) -> PassResult:
+                  robot_radius_m: float = 0.4, margin_m: float = 0.1, robot: RobotParams | None = None,
+                  unknown: str = "obstacle") -> PassResult:
     """The there-and-back spray pass of ``path_m`` (see the module docstring), with the coverage of
-    both routes. Where the roadway is too narrow to offset, the pass stays on the transit path."""
+    both routes. Where the roadway is too narrow to offset, the pass stays on the transit path.
+
+    ``robot`` (a :class:`core.robot.RobotParams`) wins over ``robot_radius_m``/``margin_m``; with a
+    rectangular footprint the pass is :func:`core.spray.pass_oriented.standoff_pass_oriented` (every
+    pose ``(x, y, heading)`` keeps the polygon's clearance above the margin, ``unknown`` cells
+    resolved by that policy)."""
     from .coverage import poses_along
+
+    if robot is not None:
+        if robot.footprint is not None:
+            from .pass_oriented import standoff_pass_oriented
+
+            return standoff_pass_oriented(grid, path_m, params=params, robot=robot, unknown=unknown)
+        robot_radius_m, margin_m = robot.radius_m, robot.margin_m
 
     p = np.asarray(path_m, dtype=np.float64).reshape(-1, 2)
     poses, _ = poses_along(p, min(params.pose_step_m, 2 * grid.resolution))
@@ -290,8 +276,8 @@ def standoff_pass(grid: GridMap, path_m: np.ndarray, *, params: SprayParams = Sp
     # the cross-over at the far end and the return to the start are straight moves: check them
     route = _safe_polyline(grid, route, safe, p)
     min_cl = float(np.min(grid.clearance_at(route))) if len(route) else math.inf
-    transit = spray_coverage(grid, p, params=params)
-    spray = spray_coverage(grid, route, params=params, scope_path_m=p)  # the same walls as the transit
+    transit = spray_coverage(grid, p, params=params, robot=robot)
+    spray = spray_coverage(grid, route, params=params, scope_path_m=p, robot=robot)  # the same walls as the transit
     route.setflags(write=False)
     return PassResult(path_m=route, offset_m=target, min_clearance_m=min_cl, transit=transit, spray=spray)
 

@@ -72,6 +72,8 @@ def spray_report(cov: CoverageResult, plan: SprayPlan, *, route: str = "transit"
         "roof": cov.summary()["roof"],
         "compute_s": cov.time_s,
         "params": cov.params.to_dict(),
+        "footprint": cov.footprint,
+        "boom_pivot_body_m": None if cov.pivot_body_m is None else [float(v) for v in cov.pivot_body_m],
     }
     if pass_result is not None and transit_plan is not None:
         out["compare"] = {
@@ -79,7 +81,15 @@ def spray_report(cov: CoverageResult, plan: SprayPlan, *, route: str = "transit"
             "standoff": route_figures(pass_result.spray, plan),
             "offset_m": pass_result.offset_m,
             "min_clearance_m": pass_result.min_clearance_m,
+            "clearance": pass_result.clearance,
+            "kinks": pass_result.kinks,
         }
+        if pass_result.poses_m is not None:
+            f = MapFrame.of(g) if g is not None else MapFrame()
+            q = pass_result.poses_m
+            xy = f.points(q[:, :2]) if g is not None else q[:, :2]
+            yaw = f.headings(q[:, 2]) if g is not None else q[:, 2]
+            out["compare"]["poses_m"] = np.round(np.column_stack([xy, yaw]), 4).tolist()
     if extra:
         out.update(extra)
     return json_clean(out)

@@ -1,13 +1,16 @@
 """``spraypath spray MAP``: what a path lets the shotcrete robot spray, and where it must stop.
 
     spraypath spray MAP [--plan PLAN.json | --start X,Y --goal X,Y] [--reach-m MIN,MAX]
-                        [--standoff-m MIN,MAX] [--pass transit|standoff] [--out SPRAY.json]
+                        [--standoff-m MIN,MAX] [--pass transit|standoff] [--boom-setback-m M] [--out SPRAY.json]
                         [--csv STATIONS.csv]
 
 The path is the smoothed curve of a ``spraypath plan --planner pipeline --out PLAN.json`` (its
 ``points_m`` otherwise), or, without ``--plan``, the pipeline's curve from START to GOAL (default:
 the map's own). ``--pass standoff`` drives a there-and-back pass that keeps the best stand-off from
-each rib instead, and compares it with the transit path. ``--out`` writes the report as JSON
+each rib instead, and compares it with the transit path; a rectangular robot
+(``--robot-length``/``--robot-width``) drives it with its heading, turning round in place at the far
+end, every pose keeping the footprint polygon's clearance above the margin, and its boom pivot sits
+``--boom-setback-m`` behind its front edge. ``--out`` writes the report as JSON
 (``coverage``, ``area_coverage``, ``wall_length_m``, ``covered_length_m``, ``uncovered``,
 ``stations``, ``time_s``, ``params``, ...); ``--csv`` one row per spray station. Exit status 0 on
 success, 1 when no path is found, 2 for bad input (one line on stderr).
@@ -46,6 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--reach-m", metavar="MIN,MAX", help="nozzle-to-surface distances the jet sprays [m] (default 0.5,3.5)")
     p.add_argument("--standoff-m", metavar="MIN,MAX", help="best stand-off range [m] (default 1.0,1.5)")
     p.add_argument("--wall-height-m", metavar="H", type=float, help="rib height, floor to the roof's spring line [m] (default 2.5)")
+    p.add_argument("--boom-setback-m", metavar="M", type=float, default=None,
+                   help="rectangular robot (--robot-length/--robot-width): the boom pivot sits this far behind the "
+                        "body's front edge, on its centreline [m] (default 0.3); the disc's is 0.3 m ahead of its centre")
     p.add_argument("--pass", dest="route", choices=("transit", "standoff"), default="transit",
                    help="transit: spray from the planned path; standoff: a there-and-back pass at the best stand-off")
     p.add_argument("--out", metavar="SPRAY.json", help="write the spray report as JSON")
@@ -129,6 +135,8 @@ def run(args: argparse.Namespace) -> int:
         kw["standoff_m"] = standoff
     if args.wall_height_m is not None:
         kw["wall_height_m"] = args.wall_height_m
+    if args.boom_setback_m is not None:
+        kw["boom_setback_m"] = args.boom_setback_m
     scan_file = _is_scan(args.map)
     if args.layer_m is not None:
         kw["layer_thickness_m"] = args.layer_m
@@ -162,7 +170,11 @@ def run(args: argparse.Namespace) -> int:
         source = f"plan {args.plan}"
         ends = Problem.for_path(grid, path)
         problem = problem_from_sections(grid, ends.start, ends.goal, sec, planner="pipeline")
-        sprayed = spray(problem, path_m=path, params=params, route=args.route)
+        try:
+            sprayed = spray(problem, path_m=path, params=params, route=args.route)
+        except NoPath as exc:  # e.g. no place along the path to turn a rectangle round: exit 1
+            print(f"no route: {exc}", file=sys.stderr)
+            return 1
     else:
         start, goal, note = endpoints_for_cli(grid, args.start, args.goal, robot=robot, parse_cell=parse_cell)
         if note:

@@ -409,8 +409,7 @@ class SprayPanel:
             # stations: a marker and the boom from the pivot to its targets' centre
             st = run.plan.stations
             if st:
-                p = cov.params
-                piv = self._pivots(np.array([[s_.x_m, s_.y_m, s_.yaw_rad] for s_ in st]), p)
+                piv = self._pivots(np.array([[s_.x_m, s_.y_m, s_.yaw_rad] for s_ in st]), cov)
                 aim = np.array([s_.aim_m for s_ in st])
                 booms = np.stack([piv, aim], axis=1).astype(np.float32)
                 self.nodes["booms"] = sc.add_line_segments(f"{ROOT}/booms", booms, STATION_RGB, thickness=2.0,
@@ -472,10 +471,14 @@ class SprayPanel:
         return node if isinstance(node, BatchedMeshHandle) else None
 
     @staticmethod
-    def _pivots(poses: np.ndarray, p: SprayParams) -> np.ndarray:
-        from spraypath.core.spray import nozzle_points
-
-        xy = nozzle_points(poses, p)
+    def _pivots(poses: np.ndarray, cov: CoverageResult) -> np.ndarray:
+        """``(N, 3)`` the boom pivot [m] at ``poses``: the body-frame pivot the coverage was computed
+        with (a rectangle's from its footprint, :func:`core.spray.coverage.boom_pivot_m`), turned
+        with each heading, at the boom's height."""
+        p = cov.params
+        fwd, lat = cov.pivot_body_m if cov.pivot_body_m is not None else (p.boom_forward_m, p.boom_lateral_m)
+        c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+        xy = np.column_stack([poses[:, 0] + fwd * c - lat * s, poses[:, 1] + fwd * s + lat * c])
         return np.column_stack([xy, np.full(len(xy), p.boom_height_m)])
 
     def _on_frame(self, n: int) -> None:
@@ -503,7 +506,7 @@ class SprayPanel:
             jet = self.nodes.get("jet")
             if isinstance(jet, LineSegmentsHandle):
                 if fr.aim_m is not None:
-                    piv = self._pivots(np.array([fr.pose]), cov.params)[0]
+                    piv = self._pivots(np.array([fr.pose]), cov)[0]
                     jet.points = np.array([[piv, fr.aim_m], [fr.aim_m, fr.aim_m]], np.float32)
                     jet.visible = True
                 else:
