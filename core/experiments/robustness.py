@@ -18,6 +18,12 @@ condition and variant is shared, so conditions and variants are compared on the 
 * the condition's random draws come from the run seed (each model on its own stream), its
   pedestrians and small obstacles are placed from it.
 
+The **robot** is the default disc (radius 0.4 m, margin :data:`PLAN_MARGIN_M`) unless a task
+names one (:attr:`RobustTask.robot`, ``--robot-radius``/``--robot-length``/``--robot-width``/
+``--robot-offset``/``--set robot.*``): its footprint is planned (a rectangle by the heading-aware
+lattice), re-planned and collided with (the oriented polygon), its margin is the plans' margin, and
+every record names it (``footprint``).
+
 A variant's safety filter and strategies are told the bounds of the condition it runs in (a
 robot's datasheet: its latency, slip, localisation and range errors, the range at which it sees
 small obstacles; :func:`core.control.safety_filter.bounds_for`).
@@ -208,6 +214,9 @@ class RobustTask:
     """Plan with the full pipeline (else adaptive A* only, faster)."""
     experiment: str = "robustness"
     """The experiment's name (the records' ``experiment`` field)."""
+    robot: Any = None
+    """The :class:`~core.robot.RobotParams` tracked (None: the default disc, the plans' margin
+    :data:`PLAN_MARGIN_M`); a given robot's own ``margin_m`` is the plans' margin."""
     warm: tuple[str, ...] = ("tracking",)
     """The :func:`core.warmup.warmup` parts a run needs compiled (:attr:`Task.warm`)."""
 
@@ -229,6 +238,10 @@ class RobustTask:
         if bad or not v:
             raise ValueError(f"unknown DWA variant(s) {', '.join(bad) or '(none)'}; choose from {', '.join(VARIANTS)}")
         object.__setattr__(self, "variants", v)
+        from ..robot import RobotParams
+
+        if self.robot is not None and not isinstance(self.robot, RobotParams):
+            raise ValueError(f"robot must be a RobotParams (or None for the default disc), got {type(self.robot).__name__}")
 
 
 def available_maps(names: Sequence[str] = DEFAULT_MAPS) -> tuple[tuple[str, ...], list[str]]:
@@ -260,10 +273,33 @@ def available_maps(names: Sequence[str] = DEFAULT_MAPS) -> tuple[tuple[str, ...]
 
 def build_robust_tasks(*, seeds: Sequence[int], conditions: Sequence[str] | None = None,
                        maps: Sequence[str] = DEFAULT_MAPS, variants: Sequence[str] = DEFAULT_VARIANTS,
-                       use_pipeline: bool = True) -> list[RobustTask]:
-    """Tasks in map -> seed -> condition order (so a chunk of consecutive tasks shares plans)."""
+                       use_pipeline: bool = True, robot: Any = None) -> list[RobustTask]:
+    """Tasks in map -> seed -> condition order (so a chunk of consecutive tasks shares plans);
+    ``robot`` (a :class:`~core.robot.RobotParams`, None: the default disc) for every task."""
     conds = tuple(conditions) if conditions else tuple(CONDITIONS)
-    return [RobustTask(m, int(s), c, tuple(variants), use_pipeline) for m in maps for s in seeds for c in conds]
+    return [RobustTask(m, int(s), c, tuple(variants), use_pipeline, robot=robot) for m in maps for s in seeds
+            for c in conds]
+
+
+def _robot(robot: Any):
+    """``(RobotParams, plan margin [m])`` of a task's robot (None: the default disc and :data:`PLAN_MARGIN_M`)."""
+    from ..robot import RobotParams
+
+    if robot is None:
+        return RobotParams(), PLAN_MARGIN_M
+    return robot, float(robot.margin_m)
+
+
+def _rect_endpoints(grid, robot, seed: int):
+    """Start and goal for a rectangular footprint on a map without its own: drawn from ``seed`` as
+    :func:`nav2_start_goal` draws them, with room to turn in place (the circumscribed radius +
+    margin), else the ends of a long route where it can turn (:func:`core.safety.oriented.footprint_endpoints`)."""
+    try:
+        return nav2_start_goal(grid, seed, clearance_m=robot.circumscribed_radius_m + robot.margin_m + 0.05)
+    except ValueError:
+        from ..safety.oriented import footprint_endpoints
+
+        return footprint_endpoints(grid, robot=robot)
 
 
 # ------------------------------------------------------------------------------ maps and plans
@@ -327,11 +363,14 @@ def nav2_start_goal(grid, seed: int, *, clearance_m: float = 0.55, min_m: float 
 _PLANS: "OrderedDict[tuple, Any]" = OrderedDict()
 
 
-def resolve_map(name: str, seed: int, *, use_pipeline: bool = True):
-    """``(spec, grid, start, goal, plan)`` for a map name and seed (cached per process)."""
+def resolve_map(name: str, seed: int, *, use_pipeline: bool = True, robot: Any = None):
+    """``(spec, grid, start, goal, plan)`` for a map name and seed (cached per process), planned for
+    ``robot`` (None: the default disc). A rectangle on a tunnel whose own ends do not hold it is
+    planned between the ends of a long route where it can turn in place, before the map is redrawn."""
     from ..control.scenario import plan_for_tracking
 
-    key = (name, int(seed), bool(use_pipeline))
+    rb, margin = _robot(robot)
+    key = (name, int(seed), bool(use_pipeline), robot)
     if key in _PLANS:
         _PLANS.move_to_end(key)
         return _PLANS[key]
@@ -342,7 +381,17 @@ def resolve_map(name: str, seed: int, *, use_pipeline: bool = True):
             spec = f"tunnel:{int(seed) + 1000 * k}"
             grid = load_map(spec)
             start, goal = tuple(grid.meta["start"]), tuple(grid.meta["goal"])
-            pp = plan_for_tracking(grid, start, goal, use_pipeline=use_pipeline, margin_m=PLAN_MARGIN_M)
+            pp = _plan_quiet(plan_for_tracking, grid, start, goal, use_pipeline=use_pipeline, margin_m=margin, robot=rb)
+            if not pp.success and rb.footprint is not None:
+                from ..errors import PlanningError
+                from ..safety.oriented import footprint_endpoints
+
+                try:
+                    start, goal = footprint_endpoints(grid, robot=rb)
+                except PlanningError:
+                    continue
+                pp = _plan_quiet(plan_for_tracking, grid, start, goal, use_pipeline=use_pipeline, margin_m=margin,
+                                 robot=rb)
             if pp.success:
                 break
     else:
@@ -351,9 +400,11 @@ def resolve_map(name: str, seed: int, *, use_pipeline: bool = True):
         meta = getattr(grid, "meta", {}) or {}
         if name not in MAPS and meta.get("start") is not None and meta.get("goal") is not None:
             start, goal = tuple(meta["start"]), tuple(meta["goal"])
+        elif rb.footprint is not None:
+            start, goal = _rect_endpoints(grid, rb, seed)
         else:
             start, goal = nav2_start_goal(grid, seed)
-        pp = plan_for_tracking(grid, start, goal, use_pipeline=use_pipeline, margin_m=PLAN_MARGIN_M)
+        pp = _plan_quiet(plan_for_tracking, grid, start, goal, use_pipeline=use_pipeline, margin_m=margin, robot=rb)
     out = (spec, grid, start, goal, pp)
     _PLANS[key] = out
     while len(_PLANS) > 6:
@@ -361,27 +412,42 @@ def resolve_map(name: str, seed: int, *, use_pipeline: bool = True):
     return out
 
 
+def _plan_quiet(plan_for_tracking, grid, start, goal, **kw):
+    """``plan_for_tracking``, a start or goal the footprint does not fit a failed plan (its reason)
+    rather than an error: the sweep records it as a run without a plan."""
+    from ..control.scenario import PlannedPath
+    from ..errors import PlanningError
+
+    try:
+        return plan_for_tracking(grid, start, goal, **kw)
+    except PlanningError as exc:
+        if kw.get("robot") is None or kw["robot"].footprint is None:
+            raise
+        return PlannedPath(False, np.zeros((0, 2)), "", str(exc), {})
+
+
 _SCENARIOS: "OrderedDict[tuple, Any]" = OrderedDict()
 
 
-def world_for(name: str, seed: int, *, use_pipeline: bool = True):
-    """``(spec, grid, plan, scenario)``: the Sec 4.4 scenario of this map and seed, timed by a
-    nominal dry run with the paper's DWA (cached per process); scenario None without a plan."""
+def world_for(name: str, seed: int, *, use_pipeline: bool = True, robot: Any = None):
+    """``(spec, grid, plan, scenario)``: the Sec 4.4 scenario of this map and seed for ``robot``
+    (None: the default disc), timed by a nominal dry run with the paper's DWA (cached per process);
+    scenario None without a plan."""
     from ..control.dwa import DwaParams
-    from ..control.robot import RobotParams
     from ..control.scenario import ScenarioParams, make_replanner, timed_scenario
     from ..control.simulate import SimParams
 
-    key = (name, int(seed), bool(use_pipeline))
+    rb, margin = _robot(robot)
+    key = (name, int(seed), bool(use_pipeline), robot)
     if key in _SCENARIOS:
         _SCENARIOS.move_to_end(key)
         return _SCENARIOS[key]
-    spec, grid, start, goal, pp = resolve_map(name, seed, use_pipeline=use_pipeline)
+    spec, grid, start, goal, pp = resolve_map(name, seed, use_pipeline=use_pipeline, robot=robot)
     sc = None
     if pp.success:
         sc = timed_scenario(grid, pp.path_m, seed=int(seed), sim=SimParams(record_fan=False),
-                            dwa=DwaParams(safety_filter=False), planner=make_replanner(margin_m=PLAN_MARGIN_M),
-                            scenario=ScenarioParams(detour_clearance_m=RobotParams().radius_m + PLAN_MARGIN_M))
+                            dwa=DwaParams(safety_filter=False), robot=rb, planner=make_replanner(robot=rb, margin_m=margin),
+                            scenario=ScenarioParams(detour_clearance_m=rb.inscribed_radius_m + margin))
     out = (spec, grid, pp, sc)
     _SCENARIOS[key] = out
     while len(_SCENARIOS) > 6:
@@ -419,17 +485,19 @@ def variant_advice(variant: str):
 
 
 def run_condition(grid, scenario, *, condition: str, seed: int, variant: str = "baseline", record_fan: bool = False,
-                  dwa_overrides: dict | None = None):
-    """Track ``scenario`` under ``condition`` (run ``seed``) with ``variant``:
-    ``(TrackResult, world)`` (the world with the condition's pedestrians and small obstacles)."""
+                  dwa_overrides: dict | None = None, robot: Any = None):
+    """Track ``scenario`` under ``condition`` (run ``seed``) with ``variant`` and ``robot`` (None:
+    the default disc): ``(TrackResult, world)`` (the world with the condition's pedestrians and
+    small obstacles)."""
     from ..control.tracking_run import simulate_disturbed
 
     from ..control.estimation import EkfParams
 
+    rb, margin = _robot(robot)
     return simulate_disturbed(grid, scenario, disturbances=condition_disturbances(condition, seed),
                               dwa=dwa_params(variant, condition, dwa_overrides, resolution_m=grid.resolution),
-                              record_fan=record_fan, advice=variant_advice(variant),
-                              estimator=EkfParams() if VARIANTS[variant].ekf else None, replan_margin_m=PLAN_MARGIN_M)
+                              record_fan=record_fan, advice=variant_advice(variant), robot=rb,
+                              estimator=EkfParams() if VARIANTS[variant].ekf else None, replan_margin_m=margin)
 
 
 def _f(v: Any) -> Any:
@@ -445,10 +513,11 @@ def run_robust_task(task: RobustTask) -> list[Record]:
     from ..control.tracking_metrics import OscillationParams, measure_run, omega_reversals
 
     t0 = time.perf_counter()
-    spec, grid, pp, sc = world_for(task.map, task.seed, use_pipeline=task.use_pipeline)
+    spec, grid, pp, sc = world_for(task.map, task.seed, use_pipeline=task.use_pipeline, robot=task.robot)
     setup = time.perf_counter() - t0
+    rb, margin = _robot(task.robot)
     base: Record = {"experiment": "robustness", "map": map_label(task.map), "map_spec": spec, "seed": task.seed,
-                    "condition": task.condition, "planned": bool(pp.success), "plan_source": pp.source,
+                    "condition": task.condition, "footprint": rb.describe_footprint(), "robot_margin_m": margin, "planned": bool(pp.success), "plan_source": pp.source,
                     "path_length_m": _f(float(np.hypot(*np.diff(pp.path_m, axis=0).T).sum())) if pp.success else None}
     out = []
     done: dict[Any, Record] = {}  # (DwaParams, advice) -> record: variants that are the same here run once
@@ -464,7 +533,7 @@ def run_robust_task(task: RobustTask) -> list[Record]:
             out.append(rec)
             continue
         t1 = time.perf_counter()
-        res, world = run_condition(grid, sc, condition=task.condition, seed=task.seed, variant=v)
+        res, world = run_condition(grid, sc, condition=task.condition, seed=task.seed, variant=v, robot=task.robot)
         m = res.metrics
         meas = measure_run(res)
         traj = res.trajectory

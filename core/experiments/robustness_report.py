@@ -46,7 +46,7 @@ def _osc_cols() -> list[str]:
     return out
 
 
-SUMMARY_COLUMNS = ("condition", "variant", "runs", "successes", "success_rate", "success_ci_low", "success_ci_high",
+SUMMARY_COLUMNS = ("condition", "variant", "footprint", "runs", "successes", "success_rate", "success_ci_low", "success_ci_high",
                    "at_fault_collisions", "at_fault_rate", "at_fault_ci_low", "at_fault_ci_high", "contacts_static",
                    "contacts_mover", "struck_while_stopped", "struck_standing", "struck_braking", "runs_struck",
                    "stuck", "timeouts")
@@ -66,6 +66,8 @@ class RobustRunInfo:
     notes: list[str] = field(default_factory=list)
     load: str = ""
     """The machine's load while the sweep ran (e.g. the load average before and after)."""
+    robot: str = ""
+    """The robot tracked (:meth:`core.robot.RobotParams.describe_footprint` and its margin); "" = not said."""
 
 
 def _csv_text(rows: Sequence[Record], first: Sequence[str] = ()) -> str:
@@ -123,7 +125,8 @@ def summarise_robustness(records: Sequence[Record]) -> list[Record]:
         for r in rs:
             reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
         row: Record = {
-            "condition": cond, "variant": var, "runs": n, "successes": k, "success_rate": k / n,
+            "condition": cond, "variant": var,
+            "footprint": "; ".join(dict.fromkeys(str(r.get("footprint", "")) for r in rs)), "runs": n, "successes": k, "success_rate": k / n,
             "success_ci_low": lo, "success_ci_high": hi, "at_fault_collisions": af, "at_fault_rate": af / n,
             "at_fault_ci_low": alo, "at_fault_ci_high": ahi,
             "contacts_static": sum(int(r.get("contacts_static") or 0) for r in rs),
@@ -343,6 +346,8 @@ def write_robustness_report(out: Path, records: Sequence[Record], info: RobustRu
     L += ["", f"- runs: {n_runs} ({info.n_tasks} tasks of map x seed x condition, one run per variant); "
               f"{planned} with a plan", f"- maps: {', '.join(info.maps)}; seeds: {_seeds(info.seeds)}",
           f"- ran {info.executor} in {info.wall_s:.1f} s: **{n_runs / info.wall_s:.2f} runs/s**" if info.wall_s > 0 else ""]
+    if info.robot:
+        L.append(f"- robot: {info.robot}")
     if info.load:
         L.append(f"- machine load: {info.load}")
     L += [f"- note: {n}" for n in info.notes]

@@ -55,6 +55,8 @@ def _classes() -> dict[str, type]:
 
 def sections_for(command: str) -> tuple[str, ...]:
     """The ``--set`` sections a command accepts."""
+    if command == "robustness":  # experiment robustness: the robot only (its sweep fixes the rest)
+        return ("robot",)
     base = ("robot", "safety", "astar", "adaptive", "pipeline", "qlearning", "bspline", "lattice")
     return base + (("dwa", "sim", "scenario") if command == "track" else ())
 
@@ -241,7 +243,8 @@ def params_from_args(args: argparse.Namespace, command: str) -> dict[str, Any]:
     if args.unknown is not None:
         short["safety"]["unknown"] = args.unknown
     for sec, d in short.items():
-        raw.setdefault(sec, {}).update(d)
+        if d:
+            raw.setdefault(sec, {}).update(d)
     out: dict[str, Any] = {}
     for sec in raw:
         if sec not in allowed:

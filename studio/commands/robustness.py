@@ -1,7 +1,14 @@
 """``spraypath experiment robustness``: DWA tracking under disturbances over conditions x seeds x maps.
 
     spraypath experiment robustness [--seeds N] [--conditions LIST] [--maps LIST] [--variants LIST]
+                                    [--robot-radius M | --robot-length M --robot-width M [--robot-offset M]]
+                                    [--margin M] [--set robot.FIELD=VALUE ...]
                                     [--workers K | --scheduler ADDR] [--out DIR]
+
+The robot is the default disc unless the robot options say otherwise: the same options, parsed and
+validated as ``plan`` and ``track`` parse them (:func:`studio.commands._params.params_from_args`,
+section ``robot`` only); a rectangle is planned with its heading and collided with as the oriented
+polygon, and records.csv, summary.csv and report.md name the footprint.
 
 Writes ``DIR`` (default ``./spraypath-results/robustness``): report.md, records.csv (one row per
 run), summary.csv and PNG plots. Not a subcommand of its own: :mod:`studio.commands.experiment`
@@ -31,6 +38,34 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "(default baseline,all)")
     g.add_argument("--no-pipeline", action="store_true",
                    help="robustness: plan with adaptive A* only (faster) instead of the full pipeline")
+    g.add_argument("--robot-radius", metavar="M", type=str, default=None,
+                   help="robustness: robot footprint radius [m] (default 0.4)")
+    g.add_argument("--robot-length", metavar="M", type=str, default=None,
+                   help="robustness: body length [m] along the heading: with --robot-width the robot is a rectangle "
+                        "with a heading instead of the disc of --robot-radius")
+    g.add_argument("--robot-width", metavar="M", type=str, default=None,
+                   help="robustness: body width [m] across the heading (with --robot-length)")
+    g.add_argument("--robot-offset", metavar="M", type=str, default=None,
+                   help="robustness: where the rotation centre sits along the heading from the body centre [m] "
+                        "(default 0; with --robot-length/--robot-width)")
+    g.add_argument("--margin", metavar="M", type=str, default=None,
+                   help="robustness: safety margin on top of the footprint [m] (default 0.1), the plans' margin")
+    g.add_argument("--set", metavar="robot.FIELD=VALUE", action="append", default=[], dest="set_params",
+                   help="robustness: set a robot parameter, repeatable (e.g. robot.v_max_mps=1.0; see "
+                        "`spraypath track --list-params`)")
+    p.set_defaults(safety=None, unknown=None)
+
+
+def robot_from_args(args: argparse.Namespace):
+    """The :class:`~core.robot.RobotParams` the robot options give (as ``plan``/``track`` parse
+    them), or None when none is given (the sweep's default disc); ValueError (one line) otherwise."""
+    given = any(getattr(args, o, None) is not None for o in ("robot_radius", "robot_length", "robot_width",
+                                                             "robot_offset", "margin"))
+    if not given and not getattr(args, "set_params", None):
+        return None
+    from ._params import params_from_args
+
+    return params_from_args(args, "robustness")["robot"]
 
 
 def _names(text: str | None, allowed, what: str, default, *, files: bool = False):
@@ -52,7 +87,9 @@ def run(args: argparse.Namespace) -> int:
 
     from spraypath.core.experiments.robustness import (CONDITIONS, DEFAULT_MAPS, DEFAULT_SEEDS, DEFAULT_VARIANTS, MAPS,
                                                        VARIANTS, available_maps, build_robust_tasks, map_label)
+    from spraypath.core.experiments.robustness import PLAN_MARGIN_M
     from spraypath.core.experiments.robustness_report import RobustRunInfo, write_robustness_report
+    from spraypath.core.robot import RobotParams
     from spraypath.core.experiments.sweep import run_sweep
 
     for opt in ("sizes", "densities"):
@@ -70,8 +107,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"spraypath experiment robustness: {n}", file=sys.stderr)
     if not usable:
         raise ValueError(f"--maps {','.join(maps)}: none of these maps is available here")
+    robot = robot_from_args(args)
     tasks = build_robust_tasks(seeds=seeds, conditions=conditions, maps=usable, variants=variants,
-                               use_pipeline=not args.no_pipeline)
+                               use_pipeline=not args.no_pipeline, robot=robot)
     from spraypath.studio.commands._common import check_out_dir
 
     out = check_out_dir(args.out or "spraypath-results/robustness")  # fail now, not after the sweep
@@ -90,6 +128,8 @@ def run(args: argparse.Namespace) -> int:
         else "spraypath experiment robustness",
         wall_s=wall, executor=executor, n_tasks=len(tasks), seeds=tuple(seeds),
         maps=tuple(map_label(m) for m in usable), notes=notes,
+        robot=(robot.describe_footprint() + f", margin {robot.margin_m:g} m") if robot is not None
+        else f"the default disc ({RobotParams().describe_footprint()}, margin {PLAN_MARGIN_M:g} m)",
         load=f"1-minute load average {load0:.2f} at the start, {load1:.2f} at the end, on {os.cpu_count()} cores",
     )
     with internal_errors("writing the robustness report"):
