@@ -433,3 +433,50 @@ def test_a_robot_frozen_by_a_mover_gets_out_of_its_way():
     assert off.v_mps == 0.0 and not (off.filter_flags == 2).any()
     assert on.filter_flags[np.flatnonzero(on.filter_flags == 2)].size == 1 and on.v_mps > 0.0
     _assert_evasive(g, xy, 0.0, on.v_mps, on.omega_radps, mv, DwaParams().filter, FilterContext())
+
+
+def test_a_robot_held_inside_the_static_barrier_turns_toward_a_way_out():
+    """A robot at rest 5 mm inside the filter's static barrier beside a wall, facing along it: the
+    slip tube grows along any translation, so every forward command is refused and it stands. With
+    ``filter_unstick_static`` it turns on the spot away from the wall (no translation: it drives into
+    nothing); from the heading it turns to a forward command passes the full check. Off: it stands."""
+    from spraypath.core.control.safety_filter import slack_of, unstick
+
+    g = _corridor()
+    fb = SafetyFilterParams(pose_error_m=0.03, yaw_error_rad=0.02, v_slip=0.05, omega_slip=0.1, v_slip_sigma=0.1,
+                            omega_slip_sigma=0.1)
+    y = 0.1 + R.radius_m + fb.margin_m + fb.pose_error_m - 0.005  # the wall's face is at y = 0.1 m
+    st = RobotState(3.0, y, 0.0, 0.0, 0.0)
+    path = np.array([[3.0, y], [8.0, y]])
+    f = clearance_field(g)
+    f.ensure_disc(np.array([3.0, y]), 2.0)
+    fa = f.kernel_args()
+    none = np.zeros((0, 5))
+    assert slack_of(R.accel_mps2 * 0.1, 0.0, x0=3.0, y0=y, th0=0.0, dt=0.1, robot=R, fa=fa, movers=none, params=fb) < 0
+    runs = {}
+    for on in (True, False):
+        p = DwaParams(filter_unstick_static=on).with_filter(replace(fb, unstick_static=on))
+        runs[on] = dwa_step(st, path, None, params=p, clearance=g)
+    assert runs[False].v_mps == 0.0 and runs[False].omega_radps == 0.0
+    on = runs[True]
+    assert on.v_mps == 0.0 and on.omega_radps > 0.0  # on the spot, turning away from the wall below
+    assert (on.filter_flags == 2).sum() == 1
+    # the heading unstick aims at: the nearest to the target from which the slowest straight command passes
+    heads = [k * 2 * np.pi / 36 for k in range(36)]
+    ok = [slack_of(R.accel_mps2 * 0.1, 0.0, x0=3.0, y0=y, th0=h, dt=0.1, robot=R, fa=fa, movers=none, params=fb) >= 0
+          for h in heads]
+    assert not ok[0] and any(ok)
+    want = min((h for h, k in zip(heads, ok) if k), key=lambda h: abs(np.remainder(h + np.pi, 2 * np.pi) - np.pi))
+    assert 0.0 < want < np.pi  # away from the wall
+    # outside the barrier nothing changes: the robot drives on
+    st2 = RobotState(3.0, y + 0.03, 0.0, 0.0, 0.0)
+    p = DwaParams(filter_unstick_static=True).with_filter(replace(fb, unstick_static=True))
+    d = dwa_step(st2, np.array([[3.0, y + 0.03], [8.0, y + 0.03]]), None, params=p, clearance=g)
+    assert d.v_mps > 0.0 and not (d.filter_flags == 2).any()
+    # a robot still moving, or with commands pending that move it, is left to brake
+    flags = np.full(len(on.samples), -1, np.int8)
+    order = np.flatnonzero(on.admissible)
+    best = int(np.flatnonzero((on.samples[:, 0] == 0.0) & (on.samples[:, 1] == 0.0))[0])
+    i, ch = unstick(best, order[:0], flags, on.samples[:, 0], on.samples[:, 1], x0=3.0, y0=y, th0=0.0, v0=0.05,
+                    target=np.array([8.0, y]), dt=0.1, robot=R, fa=fa, movers=none, params=fb)
+    assert (i, ch) == (best, False)

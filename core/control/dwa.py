@@ -232,6 +232,9 @@ class DwaParams:
         take an evasive one (:func:`~core.control.safety_filter.evade`, flag 2). False: passive safety only.""")
     filter_face_away: bool = param(False, doc="""Safety filter: with filter_evade_movers, a robot at rest with no evasive
         command turns on the spot to face away from the nearest mover (off: it made the robot weave).""")
+    filter_unstick_static: bool = param(False, doc="""Safety filter: a robot at rest held by the static barrier turns on
+        the spot toward a heading it can drive out along (:func:`~core.control.safety_filter.unstick`, flag 2). Off:
+        it stands (under the combined disturbances the EKF's pose bound does not hold, docs/robustness.md).""")
     w_speed_change: float = param(
         0.0, lo=0.0, hi=1e6,
         doc="""Weight of the speed-change penalty (Sec 4.6.2's robust-RL idea, penalising abrupt speed

@@ -65,7 +65,7 @@ from numba import njit
 from ..clearance.field import static_clearance_pair
 from ..params import param, validate_params
 
-__all__ = ["SafetyFilterParams", "FilterContext", "pick_safe", "pick_evasive", "evasive_slack", "evade", "filter_pick", "command_slack", "pending_context", "bounds_for",
+__all__ = ["SafetyFilterParams", "FilterContext", "pick_safe", "pick_evasive", "evasive_slack", "evade", "unstick", "filter_pick", "command_slack", "pending_context", "bounds_for",
            "backup_plan", "tube_radii"]
 
 
@@ -149,6 +149,18 @@ class SafetyFilterParams:
         doc="""With ``evade_movers``: a robot at rest with no evasive command turns on the spot to face away from
         the nearest mover (:func:`evade`). Off by default: it unfreezes sooner but made the robot weave among
         the robustness sweep's wandering pedestrians (docs/robustness.md).""")
+
+    unstick_static: bool = param(
+        False,
+        doc="""When the robot at rest wants to move and the pick stands still: first any admissible moving command
+        the cost-ordered check never reached (the pick stopped at the standing one) that passes the full check;
+        with none, and every moving command refused by the *static* barrier alone, a turn on the spot toward the
+        heading nearest the target from which the slowest straight command passes the static check
+        (:func:`unstick`). A robot that sensing or a grown pose bound left inside the static barrier can then
+        turn away from the wall and drive out, instead of standing until the run gives up: the barrier's tube
+        grows along any translation, so only a heading that gains clearance faster restores it. Off by default:
+        it gives up no safety the filter's bounds promise, but under the combined disturbances the EKF's pose
+        bound does not hold (docs/robustness.md), and robots it freed hit walls the bound said they cleared.""")
 
     def __post_init__(self) -> None:
         validate_params(self)
@@ -538,18 +550,81 @@ AWAY_RAD = 0.2
 """How far [rad] inside the half-plane facing away from a mover a frozen robot turns (:func:`evade`)."""
 
 
+UNSTICK_HEADINGS = 36
+"""Headings (evenly spaced, the current one first) :func:`unstick` probes for a way out of the static barrier."""
+
+
+def unstick(best: int, order: np.ndarray, flags: np.ndarray, vs: np.ndarray, ws: np.ndarray, *, x0: float, y0: float,
+            th0: float, v0: float, target: np.ndarray, dt: float, robot, fa: tuple, movers: np.ndarray,
+            params: SafetyFilterParams, ctx: FilterContext | None = None) -> tuple[int, bool]:
+    """A robot that wants to move but whose pick ``best`` stands still (``unstick_static``):
+
+    1. the admissible moving commands of ``order`` after ``best`` (the cost-ordered check stopped at
+       ``best`` and never reached them), the first that passes the full check (:func:`pick_safe`);
+    2. with none, the robot at rest (``v0``) and nothing pending moving it, and the slowest straight
+       command from the current heading refused by the static barrier alone (no mover in the check):
+       the headings from which that command passes the static check; the one nearest the
+       ``target``'s direction is turned toward on the spot (the still commands of the window that
+       bring the heading nearest it, checked like any command). Turning on the spot drives into
+       nothing, so this gives up no safety; it only lets a robot inside the static barrier (new
+       cells sensed, a grown pose bound) face a way out.
+
+    ``(index, changed?)``."""
+    moving = vs > 1e-9
+    ctx = ctx if ctx is not None else FilterContext()
+    after = order[moving[order] & (flags[order] == -1)]
+    if len(after):
+        i, f2 = pick_safe(after, vs, ws, x0=x0, y0=y0, th0=th0, dt=dt, robot=robot, fa=fa, movers=movers, params=params,
+                          ctx=ctx)
+        checked = after[f2[after] >= 0]
+        flags[checked] = f2[checked]
+        if i >= 0:
+            return i, True
+    still = np.flatnonzero(~moving)
+    if v0 > 1e-9 or ctx.travel_m > 1e-12 or not len(still):
+        return best, False
+    from dataclasses import replace
+
+    none = np.zeros((0, 5))
+    c0 = replace(ctx, movers=none)
+    v_probe = float(min(robot.v_max_mps, robot.accel_mps2 * dt))
+    heads = th0 + np.arange(UNSTICK_HEADINGS) * (2.0 * math.pi / UNSTICK_HEADINGS)
+    ok = np.array([slack_of(v_probe, 0.0, x0=x0, y0=y0, th0=float(h), dt=dt, robot=robot, fa=fa, movers=none,
+                            params=params, ctx=c0) >= 0.0 for h in heads])
+    if ok[0] or not ok.any():
+        return best, False  # the static barrier does not hold the robot here, or no heading gets out
+    a_tgt = math.atan2(float(target[1]) - y0, float(target[0]) - x0)
+    miss_h = np.abs(np.remainder(heads - a_tgt + math.pi, 2.0 * math.pi) - math.pi)
+    want = float(heads[np.flatnonzero(ok)[np.argmin(miss_h[ok])]])
+    err = np.abs(np.remainder(th0 + ws[still] * dt - want + math.pi, 2.0 * math.pi) - math.pi)
+    now = abs(math.remainder(th0 - want, 2.0 * math.pi))
+    still = still[err < now - 1e-9]
+    if not len(still):
+        return best, False
+    i, _f = pick_safe(still[np.argsort(err[err < now - 1e-9], kind="stable")], vs, ws, x0=x0, y0=y0, th0=th0, dt=dt,
+                      robot=robot, fa=fa, movers=movers, params=params, ctx=ctx)
+    return (i, True) if i >= 0 and i != best else (best, False)
+
+
 def filter_pick(order: np.ndarray, adm: np.ndarray, vs: np.ndarray, ws: np.ndarray, *, state, dt: float, robot,
                 fa: tuple, movers: np.ndarray, params: SafetyFilterParams, ctx: FilterContext | None,
                 target: np.ndarray, wants_to_move: bool) -> tuple[int, np.ndarray]:
     """The DWA's pick through the filter: :func:`pick_safe` over ``order`` (the admissible ``adm``
     commands in cost order), then, with ``evade_movers``, when the robot ``wants_to_move`` (it wants
-    speed and can stop this period) but the pick stands still, :func:`evade` (its pick flagged 2)."""
+    speed and can stop this period) but the pick stands still, :func:`evade` (its pick flagged 2),
+    and with ``unstick_static``, if the pick still stands, :func:`unstick` (flagged 2 too)."""
     best, flags = pick_safe(order, vs, ws, x0=state.x_m, y0=state.y_m, th0=state.yaw_rad, dt=dt, robot=robot,
                             fa=fa, movers=movers, params=params, ctx=ctx)
     if params.evade_movers and wants_to_move and (best < 0 or vs[best] <= 1e-9):
         b, ev = evade(best, order, flags, adm, vs, ws, x0=state.x_m, y0=state.y_m, th0=state.yaw_rad,
                       v0=state.v_mps, target=target, dt=dt, robot=robot, fa=fa, movers=movers, params=params, ctx=ctx)
         if ev:
+            best = b
+            flags[b] = 2
+    if params.unstick_static and wants_to_move and (best < 0 or vs[best] <= 1e-9):
+        b, ch = unstick(best, order, flags, vs, ws, x0=state.x_m, y0=state.y_m, th0=state.yaw_rad, v0=state.v_mps,
+                        target=target, dt=dt, robot=robot, fa=fa, movers=movers, params=params, ctx=ctx)
+        if ch:
             best = b
             flags[b] = 2
     return best, flags
