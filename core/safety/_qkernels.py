@@ -36,6 +36,17 @@ def _splitmix64(x):
     return z ^ (z >> np.uint64(31))
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _bits(x):
+    """xorshift64* as :func:`_rand`, the draw as its 53-bit integer ``k``: :func:`_rand`'s float is
+    exactly ``k / 2**53``, so ``u < eps`` is ``k < ceil(eps * 2**53)`` and ``int(u * 8)`` is
+    ``k >> 50`` (scaling by powers of 2 is exact)."""
+    x ^= x >> np.uint64(12)
+    x ^= x << np.uint64(25)
+    x ^= x >> np.uint64(27)
+    return x, (x * np.uint64(0x2545F4914F6CDD1D)) >> np.uint64(11)
+
+
 @njit(cache=True, nogil=True)
 def _rand(x):
     """xorshift64*: the next state after the uint64 ``x`` and a float in [0, 1) drawn from it."""
@@ -190,18 +201,41 @@ def safe_route_exists(blocked, clear, thr, sx, sy, gx, gy, required, dx, dy, rin
 
 
 @njit(cache=True, nogil=True)
-def _greedy(amax, nxt, start, goal, seen, out):
-    """Greedy rollout from ``start`` along the first best action of each state (``amax``, kept by
-    :func:`_learn`), into the caller's buffers: ``out[:m]`` is the route. Returns ``(m, status)``:
-    0 reached the goal, 1 collision, 2 revisited a cell. ``seen`` must be all False and is left so."""
+def _learning_tables(nxt, rew, goal, r_goal):
+    """:func:`transitions`' tables as :func:`_learn` reads them: ``step[8 s + a]`` the state action
+    ``a`` leads to from ``s``, a collision staying at ``s`` (Eq 13: a legal move never stays, so
+    ``step == s`` is a collision), and ``enter[t]`` the reward of entering cell ``t`` by a legal move
+    (Eq 14: it depends on the cell entered only, ``rew[s, a]`` for every legal ``(s, a)`` into ``t``;
+    ``r_goal`` for the goal). One flat ``int32`` table and one per cell instead of two ``(n, 8)`` ones."""
+    n = nxt.shape[0]
+    step = np.empty(n * 8, np.int32)
+    enter = np.zeros(n, np.float64)
+    for s in range(n):
+        for a in range(8):
+            t = nxt[s, a]
+            if t < 0:
+                step[s * 8 + a] = s
+            else:
+                step[s * 8 + a] = t
+                enter[t] = rew[s, a]
+    enter[goal] = r_goal
+    return step, enter
+
+
+@njit(cache=True, nogil=True)
+def _greedy(code, step, start, goal, seen, out):
+    """Greedy rollout from ``start`` along the first best action of each state (``code[s] & 7``,
+    kept by :func:`_learn`; ``step`` from :func:`_learning_tables`), into the caller's buffers:
+    ``out[:m]`` is the route. Returns ``(m, status)``: 0 reached the goal, 1 collision, 2 revisited a
+    cell. ``seen`` must be all False and is left so."""
     s = start
     out[0] = s
     m = 1
     seen[s] = True
     status = 0
     while s != goal:
-        t = nxt[s, amax[s]]
-        if t < 0:
+        t = step[s * 8 + (code[s] & 7)]
+        if t == s:
             status = 1
             break
         if seen[t]:
@@ -275,11 +309,14 @@ def _cells(ids, lens, n, width, x0, y0):
 # actions, the first action holding it, and whether any value equals the running maximum of the
 # values before it (a *tie*, where the greedy choice has to draw from the generator). It is a numba
 # intrinsic written in LLVM IR: the row (8 doubles) is loaded once as a vector *before* the store,
-# the new value is inserted into the register, and the maximum and the tie test are a 3-step prefix
-# maximum over the lanes. The plain loop (store, then reload and scan the row element by element)
-# gives the same values; this form avoids reloading a row just written (a wide load the processor
-# cannot forward from the narrower store) and some 50 scalar instructions per learning step: on the
-# learning runs of the 10 paper maps, 20 ns per step became 15 ns. ``tests/test_qlearning.py``
+# the new value is blended into the register (a lane mask from comparing the action with the lane
+# numbers: no variable-index insert, which x86 code generation does through the stack, a narrow
+# store and a wide reload that cannot be forwarded), and the maximum and the tie test are a 3-step
+# prefix maximum over the lanes. The plain loop (store, then reload and scan the row element by
+# element) gives the same values; this form avoids reloading a row just written (a wide load the
+# processor cannot forward from the narrower store) and some 50 scalar instructions per learning
+# step: on the learning runs of the 10 paper maps, 20 ns per step became 15 ns (insert through the
+# stack), then 0.73x of that with the blend (same run, interleaved). ``tests/test_qlearning.py``
 # checks it against the plain loop, :func:`update_row_reference`, on random rows, ties included; the
 # repairs stay the same bit for bit.
 #
@@ -312,11 +349,19 @@ def _update_row(typingctx, q, s, a, alpha, target):
         i8 = ir.IntType(8)
         base = builder.gep(ary.data, [builder.mul(row, ir.Constant(row.type, 8))])
         v = builder.load(builder.bitcast(base, v8.as_pointer()), align=8)
-        lane = builder.trunc(col, i32)
-        old = builder.extract_element(v, lane)
+        cell = builder.gep(base, [col])
+        old = builder.load(cell)
         new = builder.fadd(old, builder.fmul(al, builder.fsub(tg, old)))  # Eq 15, same operations
-        builder.store(new, builder.gep(base, [col]))
-        v = builder.insert_element(v, new, lane)
+        builder.store(new, cell)
+
+        def splat(x, vty):  # every lane x
+            und = ir.Constant(vty, ir.Undefined)
+            return builder.shuffle_vector(builder.insert_element(und, x, ir.Constant(i32, 0)), und,
+                                          ir.Constant(ir.VectorType(i32, 8), [0] * 8))
+
+        vcol = ir.VectorType(col.type, 8)  # lane a <- new, by a mask (lane number == a), not a variable insert
+        lane = builder.icmp_unsigned("==", ir.Constant(vcol, list(range(8))), splat(col, vcol))
+        v = builder.select(lane, splat(new, v8), v)
 
         ninf = ir.Constant(v8, [float("-inf")] * 8)
 
@@ -330,9 +375,7 @@ def _update_row(typingctx, q, s, a, alpha, target):
         before = shift(pre, 1)  # maximum of the lanes before each lane (-inf for lane 0)
         tie = builder.icmp_unsigned("!=", builder.bitcast(builder.fcmp_ordered("==", v, before), i8), ir.Constant(i8, 0))
         best = builder.extract_element(pre, ir.Constant(i32, 7))
-        splat = builder.shuffle_vector(builder.insert_element(ir.Constant(v8, ir.Undefined), best, ir.Constant(i32, 0)),
-                                       ir.Constant(v8, ir.Undefined), ir.Constant(ir.VectorType(i32, 8), [0] * 8))
-        hits = builder.bitcast(builder.fcmp_ordered("==", v, splat), i8)
+        hits = builder.bitcast(builder.fcmp_ordered("==", v, splat(best, v8)), i8)
         cttz = builder.module.declare_intrinsic("llvm.cttz", [i8], fnty=ir.FunctionType(i8, [i8, ir.IntType(1)]))
         first = builder.zext(builder.call(cttz, [hits, ir.Constant(ir.IntType(1), 0)]), ir.IntType(64))
         return context.make_tuple(builder, signature.return_type, [best, first, tie])
@@ -376,11 +419,12 @@ def update_row_reference(q, s, a, alpha, target):
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _scan(q, s, vmax, amax, tie):
+def _scan(q, s, vmax, code):
     """Row ``s`` of ``q``: its maximum, the first action holding it (the greedy rollout's choice, and
     the learning step's when no value ties), and whether any value equals the running maximum of the
-    values before it (a tie, where :func:`_learn`'s greedy choice draws from the generator). The
-    initial summary; each update then comes from :func:`update_row`."""
+    values before it (a tie, where :func:`_learn`'s greedy choice draws from the generator), as
+    ``vmax[s]`` and ``code[s]`` = the action + 8 for a tie. The initial summary; each update then
+    comes from :func:`update_row`."""
     best = q[s, 0]
     a = 0
     t = False
@@ -391,19 +435,19 @@ def _scan(q, s, vmax, amax, tie):
         a = b if gt else a
         best = v if gt else best
     vmax[s] = best
-    amax[s] = a
-    tie[s] = t
+    code[s] = a + (8 if t else 0)
 
 
 @njit(cache=True, nogil=True)
 def _learn(
-    nxt, rew, start, goal, episodes, max_steps, alpha, gamma, eps0, eps_decay, eps_min,
+    step, enter, start, goal, episodes, max_steps, alpha, gamma, eps0, eps_decay, eps_min,
     r_goal, r_col, seed, n_keep, max_pts, width, x0, y0, check_every, patience, q0, n_gkeep,
 ):
-    """Eq 15 over at most ``episodes`` episodes from ``start``.
+    """Eq 15 over at most ``episodes`` episodes from ``start``, on the tables of
+    :func:`_learning_tables` (``step``, ``enter``).
 
     ``q0`` is the initial Q-table (updated in place). Returns ``(q, returns, lengths, tr_pts, tr_len,
-    tr_ep, n_tr, ran, g_pts, g_len, g_ep, vmax, amax)``. Every ``check_every``
+    tr_ep, n_tr, ran, g_pts, g_len, g_ep, vmax, code)``. Every ``check_every``
     episodes (0 = never) the greedy route is rolled out; learning stops once it has reached the
     goal along the same route at ``patience`` checks in a row (``ran`` episodes were run). The
     trace keeps at most ``n_keep`` evenly spaced episodes: every ``stride``-th one, and when the
@@ -411,19 +455,18 @@ def _learn(
     always kept. Trajectories are written as grid cells (window offset ``x0, y0`` added). The
     greedy routes of the checks are kept the same way (at most ``n_gkeep``, the last check always
     kept), each with the index of the episode after which it was rolled out: ``(g_pts, g_len, g_ep)``
-    are returned after ``ran``. ``vmax``/``amax`` are the final table's maximum and first best
-    action per state (what the greedy rollout and the policy read).
+    are returned after ``ran``. ``vmax`` is the final table's maximum per state and ``code & 7`` its
+    first best action (what the greedy rollout and the policy read).
     """
     q = q0
     # Per state, kept up to date with q (only row s changes at a step, and it is rescanned then):
-    # vmax = max_a Q(s, a); amax = the first action with that value; tie = some Q(s, b) equals the
-    # maximum of Q(s, 0..b-1), so the greedy choice must draw (see _scan). The greedy step then
-    # reads one cached action instead of scanning the row on the path from one state to the next.
+    # vmax = max_a Q(s, a); code = the first action with that value, + 8 when some Q(s, b) equals
+    # the maximum of Q(s, 0..b-1) (a tie: the greedy choice must draw, see _scan). The greedy step
+    # then reads one byte instead of scanning the row on the path from one state to the next.
     vmax = np.empty(q.shape[0], np.float64)
-    amax = np.empty(q.shape[0], np.int64)
-    tie = np.empty(q.shape[0], np.bool_)
+    code = np.empty(q.shape[0], np.uint8)
     for s in range(q.shape[0]):
-        _scan(q, s, vmax, amax, tie)
+        _scan(q, s, vmax, code)
     returns = np.zeros(episodes, np.float64)
     lengths = np.zeros(episodes, np.int32)
     n_keep = min(n_keep, episodes)
@@ -461,16 +504,16 @@ def _learn(
         # the trajectory is kept only if this episode is stored, or may be the last one (learning
         # stops only after a check, or at the cap)
         rec = n_keep > 0 and (e % stride == 0 or e == episodes - 1 or (check_every > 0 and (e + 1) % check_every == 0))
+        explore = np.uint64(math.ceil(eps * 9007199254740992.0))  # u < eps  <=>  k < explore (_bits)
         for _t in range(max_steps):
             # epsilon-greedy action, ties broken uniformly at random
-            state, u = _rand(state)
-            if u < eps:
-                state, u = _rand(state)
-                a = int(u * 8.0)
-                if a > 7:
-                    a = 7
-            elif not tie[s]:
-                a = amax[s]
+            state, draw = _bits(state)
+            byte = code[s]
+            if draw < explore:
+                state, draw = _bits(state)
+                a = np.int64(draw >> np.uint64(50))  # int(u * 8)
+            elif byte < 8:
+                a = np.int64(byte)
             else:  # the rare row with equal values: scan it again, drawing as the tie-break says
                 best = q[s, 0]
                 a = 0
@@ -486,25 +529,16 @@ def _learn(
                         state, u = _rand(state)
                         if u * ties < 1.0:
                             a = b
-            t = nxt[s, a]
-            done = False
-            if t < 0:  # collision: stay, pay
-                r = r_col
-                t = s
-            elif t == goal:
-                r = r_goal
-                done = True
-            else:
-                r = rew[s, a]
-            if done:
-                target = r
-            else:
-                target = r + gamma * vmax[t]
+            t = step[s * 8 + a]
+            col = t == s  # collision: stay, pay
+            done = t == goal and not col
+            r = r_col if col else enter[t]  # enter[goal] = r_goal
+            boot = 0.0 if done else vmax[t]  # no bootstrap from the terminal sub-goal: r + gamma * 0 = r
+            target = r + gamma * boot
             # Eq 15, q[s, a] += alpha * (target - q[s, a]), and the row's summary (update_row)
             mq, best_a, has_tie = update_row(q, s, a, alpha, target)
             vmax[s] = mq
-            amax[s] = best_a
-            tie[s] = has_tie
+            code[s] = np.uint8(best_a + (8 if has_tie else 0))
             g += r
             s = t
             if rec:
@@ -525,7 +559,7 @@ def _learn(
         if eps < eps_min:
             eps = eps_min
         if check_every > 0 and (e + 1) % check_every == 0:
-            m_r, status = _greedy(amax, nxt, start, goal, g_seen, g_cur)
+            m_r, status = _greedy(code, step, start, goal, g_seen, g_cur)
             route = g_cur[:m_r]
             c = (e + 1) // check_every - 1
             if n_gkeep > 0:
@@ -562,7 +596,7 @@ def _learn(
         n_g = k + 1
     return (q, returns[:ran], lengths[:ran], _cells(tr_ids, tr_len, n_tr, width, x0, y0), tr_len[:n_tr],
             tr_ep[:n_tr], n_tr, ran, _cells(g_ids, g_len, n_g, width, x0, y0), g_len[:n_g], g_ep[:n_g],
-            vmax, amax)
+            vmax, code)
 
 
 @njit(cache=True, nogil=True)
@@ -593,14 +627,15 @@ def solve(blocked, clear, sx, sy, gx, gy, x0, y0, step_cost, distance_weight, cl
         q = _init_q(nxt, rew, s1, w, gamma, step_cost, distance_weight, reward_goal, reward_collision)
     else:
         q = np.zeros((h * w, 8), np.float64)
-    q, returns, lengths, tr_pts, tr_len, tr_ep, _n, _ran, g_pts, g_len, g_ep, vmax, amax = _learn(
-        nxt, rew, s0, s1, episodes, max_steps, alpha, gamma, epsilon, epsilon_decay, epsilon_min,
+    step, enter = _learning_tables(nxt, rew, s1, reward_goal)
+    q, returns, lengths, tr_pts, tr_len, tr_ep, _n, _ran, g_pts, g_len, g_ep, vmax, code = _learn(
+        step, enter, s0, s1, episodes, max_steps, alpha, gamma, epsilon, epsilon_decay, epsilon_min,
         reward_goal, reward_collision, seed, trace_max_episodes, trace_max_points, w, x0, y0,
         check_every, patience, q, trace_max_greedy,
     )
     # the greedy route and policy from the learner's per-state summary (first best action, maximum)
     states = np.empty(h * w + 1, np.int32)
-    m, status = _greedy(amax, nxt, s0, s1, np.zeros(h * w, np.bool_), states)
+    m, status = _greedy(code, step, s0, s1, np.zeros(h * w, np.bool_), states)
     route = np.empty((m, 2), np.int64)  # grid cells [x, y]
     for i in range(m):
         route[i, 0] = states[i] % w + x0
@@ -617,7 +652,7 @@ def solve(blocked, clear, sx, sy, gx, gy, x0, y0, step_cost, distance_weight, cl
             if blocked[y, x]:
                 continue
             s = y * w + x
-            policy[y, x] = amax[s]
+            policy[y, x] = code[s] & 7
             max_q[y, x] = vmax[s]
     return (True, policy, max_q, returns.astype(np.float32), lengths, tr_pts, tr_len, tr_ep, route, status, g_pts,
             g_len, g_ep, new_min)
