@@ -23,7 +23,7 @@ from spraypath.core.safety import (
     replan_segment,
 )
 from spraypath.core.planners.neighbourhoods import is_legal_move
-from spraypath.core.safety.qlearning import _transitions, remove_loops
+from spraypath.core.safety.qlearning import _solve, _transitions, remove_loops
 
 
 def legal_steps(g: GridMap, cells) -> np.ndarray:
@@ -679,3 +679,133 @@ def test_threads_cap_limits_the_default_only():
     with pytest.raises(ValueError, match="n must be an int >= 1"):
         with repair_threads_cap(0):
             pass
+
+
+def test_integer_draws_equal_the_float_draws():
+    """_learn's exploration test and random action on the draw's 53-bit integer ``k`` (``_bits``) are
+    _rand's float tests: ``u = k / 2**53``, so ``u < eps`` iff ``k < ceil(eps * 2**53)`` and
+    ``int(u * 8) == k >> 50``; checked at the threshold itself, for edge and random eps, and along a
+    generator's stream (the same states)."""
+    from numba import njit
+
+    from spraypath.core.safety._qkernels import _bits, _rand
+
+    @njit(cache=False)
+    def both(x):
+        x1, u = _rand(x)
+        x2, k = _bits(x)
+        return x1, u, x2, k
+
+    two53 = 2.0**53
+    rng = np.random.default_rng(53)
+    for eps in [0.0, 1.0, 0.2, 0.5, 1e-300, 5e-324, 2.0**-53, 3 * 2.0**-54, 1 - 2.0**-53, *rng.uniform(0, 1, 50)]:
+        thr = math.ceil(eps * two53)
+        for k in {max(thr - 1, 0), thr, min(thr + 1, 2**53 - 1), 0, 2**53 - 1}:
+            assert (k < thr) == (k * (1.0 / 9007199254740992.0) < eps), (eps, k)
+    x = np.uint64(0x9E3779B97F4A7C15)
+    for _ in range(2000):
+        x1, u, x2, k = both(x)
+        assert x1 == x2 and 0.0 <= u < 1.0 and float(k) * (1.0 / two53) == u and int(u * 8.0) == int(k) >> 50
+        x = np.uint64(x1)  # the kernels' state is a uint64 (a Python int would type as int64)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_learning_tables_are_the_transitions(seed):
+    """_learning_tables: a legal move's next state, a collision's own state (Eq 13), and per cell the
+    reward of entering it (Eq 14: the same for every legal move into it; the goal's reward_goal)."""
+    from spraypath.core.safety._qkernels import _learning_tables
+
+    rng = np.random.default_rng(seed)
+    occ = rng.random((9, 11)) < 0.25
+    occ[4, 5] = False
+    clear = rng.uniform(0.5, 4.0, occ.shape)
+    nxt, rew = _transitions(np.ascontiguousarray(occ), clear, 5, 4, 1.0, 0.2, 1.5, 3.0)
+    goal = 4 * 11 + 5
+    step, enter = _learning_tables(nxt, rew, goal, 100.0)
+    s = np.repeat(np.arange(nxt.shape[0]), 8).reshape(nxt.shape)
+    assert np.array_equal(step.reshape(nxt.shape), np.where(nxt < 0, s, nxt))
+    legal = (nxt >= 0) & (nxt != goal)
+    assert legal.any() and np.array_equal(enter[nxt[legal]], rew[legal])
+    assert enter[goal] == 100.0
+
+
+def test_learner_equals_the_textbook_loop_on_the_two_tables():
+    """The compiled learner (fused tables, integer draws, update_row) against the plain loop it
+    replaced, written out here on transitions' (n, 8) tables with the float draws: epsilon-greedy
+    with random tie-breaks, a collision stays and pays, no bootstrap from the sub-goal, Eq 15. Same
+    generator, so the same episodes: returns, lengths, greedy policy and max Q equal bit for bit."""
+    from numba import njit
+
+    from spraypath.core.safety._qkernels import _init_q, _rand, _splitmix64
+
+    @njit(cache=False)
+    def textbook(nxt, rew, q, start, goal, episodes, max_steps, alpha, gamma, eps, eps_decay, eps_min,
+                 r_goal, r_col, seed):
+        state = _splitmix64(np.uint64(seed))
+        if state == np.uint64(0):
+            state = np.uint64(0x9E3779B97F4A7C15)
+        returns = np.zeros(episodes)
+        lengths = np.zeros(episodes, np.int32)
+        for e in range(episodes):
+            s, g, m = start, 0.0, 0
+            for _t in range(max_steps):
+                state, u = _rand(state)
+                if u < eps:
+                    state, u = _rand(state)
+                    a = min(int(u * 8.0), 7)
+                else:
+                    best, a, ties = q[s, 0], 0, 1
+                    for b in range(1, 8):
+                        if q[s, b] > best:
+                            best, a, ties = q[s, b], b, 1
+                        elif q[s, b] == best:
+                            ties += 1
+                            state, u = _rand(state)
+                            if u * ties < 1.0:
+                                a = b
+                t, done = nxt[s, a], False
+                if t < 0:
+                    r, t = r_col, s
+                elif t == goal:
+                    r, done = r_goal, True
+                else:
+                    r = rew[s, a]
+                target = r if done else r + gamma * q[t].max()
+                q[s, a] = q[s, a] + alpha * (target - q[s, a])  # Eq 15
+                g += r
+                s = t
+                m += 1
+                if done:
+                    break
+            returns[e], lengths[e] = g, m
+            eps = max(eps * eps_decay, eps_min)
+        return returns, lengths
+
+    rng = np.random.default_rng(7)
+    checked = 0
+    for case in range(6):
+        occ = rng.random((12, 14)) < 0.2
+        occ[1, 1] = occ[10, 12] = False
+        clear = np.ascontiguousarray(rng.integers(1, 5, occ.shape).astype(float))  # whole values: ties
+        kw = dict(step_cost=1.0, distance_weight=0.2, clearance_weight=1.0, clearance_target=3.0, gamma=0.9,
+                  reward_goal=100.0, reward_collision=-50.0, alpha=0.1, epsilon=0.2 if case % 2 else 0.6,
+                  epsilon_decay=1.0 if case < 3 else 0.99, epsilon_min=0.05, episodes=150, max_steps=80,
+                  seed=case, check_every=0, patience=1, heuristic_init=case % 3 != 2, trace_max_episodes=0,
+                  trace_max_points=2, trace_max_greedy=0)
+        out = _solve(np.ascontiguousarray(occ), clear, 1, 1, 12, 10, x0=0, y0=0, **kw)
+        if not out[0]:
+            continue
+        nxt, rew = _transitions(np.ascontiguousarray(occ), clear, 12, 10, 1.0, 0.2, 1.0, 3.0)
+        s0, s1 = 1 * 14 + 1, 10 * 14 + 12
+        q = (_init_q(nxt, rew, s1, 14, 0.9, 1.0, 0.2, 100.0, -50.0) if kw["heuristic_init"]
+             else np.zeros((nxt.shape[0], 8)))
+        returns, lengths = textbook(nxt, rew, q, s0, s1, 150, 80, 0.1, 0.9, kw["epsilon"], kw["epsilon_decay"], 0.05,
+                                    100.0, -50.0, case)
+        assert np.array_equal(out[3], returns.astype(np.float32)) and np.array_equal(out[4], lengths), case
+        free = ~occ.ravel()
+        best = q.max(axis=1)
+        first = np.argmax(q == best[:, None], axis=1)
+        assert np.array_equal(out[1].ravel()[free], first[free]), case
+        assert np.array_equal(out[2].ravel()[free], best[free].astype(np.float32)), case
+        checked += 1
+    assert checked >= 4

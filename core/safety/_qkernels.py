@@ -2,9 +2,9 @@
 
 :mod:`core.safety.qlearning` describes the method; this file holds what runs without the GIL:
 Eq 13-14 tabulated (:func:`transitions`), the optimistic initial table, the learning loop with
-Eq 15 (:func:`_learn`, its row update :func:`update_row`), the greedy rollout, the reachability
-and safe-route checks, one segment start to finish (:func:`solve`) and the loop cutter of
-:func:`~core.safety.qlearning.remove_loops` (:func:`kept_nodes`).
+Eq 15 (:func:`_learn` on the tables of :func:`_learning_tables`, its row update :func:`update_row`),
+the greedy rollout, the reachability and safe-route checks, one segment start to finish
+(:func:`solve`) and the loop cutter of :func:`~core.safety.qlearning.remove_loops` (:func:`kept_nodes`).
 
 **No tables as globals.** The move tables a kernel needs (which inner-ring cells a move requires
 free, the moves' offsets, the inner ring's offsets; :class:`core.safety._qparams.MoveTables`) are
