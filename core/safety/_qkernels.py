@@ -516,19 +516,19 @@ def _learn(
                 a = np.int64(byte)
             else:  # the rare row with equal values: scan it again, drawing as the tie-break says
                 best = q[s, 0]
-                a = 0
+                a = np.int64(0)
                 ties = 1
                 for b in range(1, 8):
                     v = q[s, b]
                     if v > best:
                         best = v
-                        a = b
+                        a = np.int64(b)
                         ties = 1
                     elif v == best:
                         ties += 1
                         state, u = _rand(state)
                         if u * ties < 1.0:
-                            a = b
+                            a = np.int64(b)
             t = step[s * 8 + a]
             col = t == s  # collision: stay, pay
             done = t == goal and not col
