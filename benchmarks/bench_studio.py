@@ -12,7 +12,10 @@ msgpack plus raw binary buffers, exactly what a browser downloads):
    median and max of 20 toggles at random free cells, and the worst case for a 32 x 32 chunk (a
    checkerboard, where no two cells merge). Peer: re-sending every obstacle (the naive layout).
 3. **Toggle to new plan** on 200 x 200 / 10% (re-plan on, each planner): wall time from sending
-   the click until the session holds the plan of the edited map, median of 20. Target < 150 ms.
+   the click until the session has drawn and announced the plan of the edited map (its path,
+   markers and panels; the footprint texture follows off that path, timed apart), median of 40
+   clicks. Peer, interleaved click by click: the same studio planning on a thread in its own
+   process (``run_plan``, as before every plan ran in a child). Target < 150 ms.
 4. **2000 x 2000** (random, 10%): load + scene build time on the server, bytes, first plan.
 
 Run: ``python benchmarks/bench_studio.py`` (about a minute; ``--quick`` skips 2000 x 2000).
@@ -21,6 +24,7 @@ Run: ``python benchmarks/bench_studio.py`` (about a minute; ``--quick`` skips 20
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -171,28 +175,51 @@ def checkerboard_chunk_bytes(ws: Path) -> int:
         app.stop()
 
 
-def replan_times(spec: str, ws: Path, planner: str, n: int = 20) -> list[float]:
+def replan_times(spec: str, ws: Path, planner: str, n: int = 20, *, peer: bool = False) -> dict[str, list[float]]:
+    """Toggle -> new plan, ``n`` clicks at free cells (each clicked twice: on, then off again).
+    ``child``: the studio as shipped (every plan in a planning child); with ``peer``, every other
+    click plans on a thread in the studio's process instead (``run_plan``, as before 3e3de44),
+    interleaved so both see the same edits and the same load: ``thread``. ``texture``: click ->
+    the plan's footprint texture drawn (it follows the plan, off its path); ``run_plan``: the
+    thread runs' own planning time."""
     app, c, s, _ = start(spec, ws)
     try:
         s.planner = planner
         s.request_plan()
         s.worker.wait_idle(60)
-        out = []
+        out: dict[str, list[float]] = {"child": [], "thread": [], "texture": [], "run_plan": []}
         got: dict[str, float] = {}
         s.on("plan", lambda outcome: got.__setitem__("t", time.perf_counter()) if outcome.grid is s.grid else None)
+        child_cells = s.worker.process_threshold_cells
+        k = 0
         for cell in free_cells(s, n + 5, seed=7)[:n]:
-            got.clear()
-            t0 = time.perf_counter()
-            c.click_cell(s.grid, cell)
-            while "t" not in got and time.perf_counter() - t0 < 10:
-                time.sleep(0.001)
-            out.append(got.get("t", float("nan")) - t0)
-            s.worker.wait_idle(30)
-            c.wait_quiet(0.2)
+            for _ in range(2):
+                mode = "thread" if peer and k % 2 else "child"
+                k += 1
+                s.worker.process_threshold_cells = 1 << 62 if mode == "thread" else child_cells
+                got.clear()
+                t0 = time.perf_counter()
+                c.click_cell(s.grid, cell)
+                while "t" not in got and time.perf_counter() - t0 < 10:
+                    time.sleep(0.001)
+                out[mode].append(got.get("t", float("nan")) - t0)
+                s.layer.wait_footprint(30)
+                if mode == "child":
+                    out["texture"].append(time.perf_counter() - t0)
+                else:
+                    out["run_plan"].append(s.plan.elapsed_s if s.plan is not None else float("nan"))
+                s.worker.wait_idle(30)
+                c.wait_quiet(0.2)
+        s.worker.process_threshold_cells = child_cells
         return out
     finally:
         c.close()
         app.stop()
+
+
+def _ms(v: list[float]) -> tuple[float, float, float]:
+    t = sorted(1e3 * x for x in v)
+    return statistics.median(t), t[int(0.9 * (len(t) - 1))], t[-1]
 
 
 def main() -> None:
@@ -227,13 +254,15 @@ def main() -> None:
     print(f"worst-case chunk (32 x 32 checkerboard, 511 unmergeable cells): one toggle = {checkerboard_chunk_bytes(tmp) / 1024:.1f} KiB (limit 32 KiB)")
 
     print("\n## toggle -> new plan of the edited map (200 x 200, 10%, seed 1), re-plan on edit")
-    print("| planner | median [ms] | p90 [ms] | max [ms] | target |")
-    print("|---|---|---|---|---|")
+    print(f"load average before: {os.getloadavg()[0]:.1f}; {2 * args.toggles} clicks per planner, every other one planned on a thread (the peer)")
+    print("| planner | child: median [ms] | p90 [ms] | max [ms] | texture drawn, median [ms] | peer: plan on a thread, median [ms] | its `run_plan` [ms] | target |")
+    print("|---|---|---|---|---|---|---|---|")
     for planner in ("adaptive", "traditional", "pipeline"):
-        t = replan_times("random:200:0.1:1", tmp / f"rp-{planner}", planner, args.toggles)
-        t_ms = sorted(1e3 * v for v in t)
-        p90 = t_ms[int(0.9 * (len(t_ms) - 1))]
-        print(f"| {planner} | {statistics.median(t_ms):.1f} | {p90:.1f} | {max(t_ms):.1f} | < 150 ms |")
+        t = replan_times("random:200:0.1:1", tmp / f"rp-{planner}", planner, args.toggles, peer=True)
+        med, p90, mx = _ms(t["child"])
+        print(f"| {planner} | {med:.1f} | {p90:.1f} | {mx:.1f} | {_ms(t['texture'])[0]:.1f} | {_ms(t['thread'])[0]:.1f} | "
+              f"{_ms(t['run_plan'])[0]:.1f} | < 150 ms |")
+    print(f"load average after: {os.getloadavg()[0]:.1f}")
 
     if not args.quick:
         print("\n## 2000 x 2000 (random:2000:0.1:1)")

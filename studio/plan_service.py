@@ -484,36 +484,53 @@ def _die_with_parent() -> None:  # pragma: no cover - runs in a child process
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
-def _child_main(conn, req: PlanRequest, target: Callable[..., Any] | None = None, *, guard: bool = True) -> None:  # pragma: no cover
-    if guard:
-        _die_with_parent()
+def _send_outcome(conn, req: PlanRequest, target: Callable[..., Any] | None = None) -> None:  # pragma: no cover
+    """Run ``req`` in this child and send its progress and result on ``conn``. The outcome goes
+    without its map (the parent holds that very map and puts it back: half the bytes)."""
 
     def progress(fraction: float, stage: str) -> None:  # to the parent, which shows it
         conn.send(("progress", (float(fraction), str(stage))))
 
     try:
-        conn.send(("ok", target(req) if target is not None else run_plan(req, progress)))
+        out = target(req) if target is not None else run_plan(req, progress)
+        if isinstance(out, PlanOutcome):
+            out = dataclasses.replace(out, grid=None)  # type: ignore[arg-type]  # the parent puts its map back
+        conn.send(("ok", out))
     except BaseException as exc:
         try:
             conn.send(("err", f"{type(exc).__name__}: {exc}"))
         except Exception:
             pass
+
+
+def _child_main(conn, req: PlanRequest, target: Callable[..., Any] | None = None, *, guard: bool = True) -> None:  # pragma: no cover
+    if guard:
+        _die_with_parent()
+    try:
+        _send_outcome(conn, req, target)
     finally:
         conn.close()
 
 
 def _spare_main(requests, conn) -> None:  # pragma: no cover - a spare planning child
     """A planning child forked ahead of time (:func:`refill_spare`): guarded like every child,
-    it waits for its one request on ``requests`` and runs it as :func:`_child_main` would."""
+    it waits for a request on ``requests`` and runs it as :func:`_child_main` would; then it waits
+    for the next one (the worker hands a child that delivered back as the spare, so a toggle pays
+    neither a fork nor a cold child). It exits when ``requests`` is closed, and like every planning
+    child it is killed, not asked, when its run is cancelled."""
     _die_with_parent()
     try:
-        req = requests.recv()
-    except (EOFError, OSError):
-        return
+        while True:
+            try:
+                req = requests.recv()
+            except (EOFError, OSError):
+                return
+            if not isinstance(req, PlanRequest):
+                return
+            _send_outcome(conn, req)
     finally:
         requests.close()
-    if isinstance(req, PlanRequest):
-        _child_main(conn, req, guard=False)
+        conn.close()
 
 
 def _context() -> Any:
@@ -588,9 +605,9 @@ def refill_spare_async() -> None:
     threading.Thread(target=refill_spare, name="plan-spare", daemon=True).start()
 
 
-def _take_spare(req: PlanRequest) -> tuple[Any, Any] | None:
-    """Hand ``req`` to the spare child; ``(process, result connection)``, None if there is no
-    live spare."""
+def _take_spare(req: PlanRequest) -> tuple[Any, Any, Any] | None:
+    """Hand ``req`` to the spare child; ``(process, result connection, request connection)``,
+    None if there is no live spare."""
     global _spare
     with _spare_lock:
         sp, _spare = _spare, None
@@ -601,11 +618,24 @@ def _take_spare(req: PlanRequest) -> tuple[Any, Any] | None:
         if not proc.is_alive():
             raise BrokenPipeError
         requests.send(req)
-        requests.close()
     except (OSError, ValueError):
         _close_spare(sp)
         return None
-    return proc, results
+    return proc, results, requests
+
+
+def _give_back(proc: Any, results: Any, requests: Any) -> bool:
+    """Make a child that has just delivered its result the spare again (it waits for the next
+    request, with every kernel it ran already loaded; a colder spare forked meanwhile is ended);
+    False (the caller ends it) if it is gone or something is left in its pipe."""
+    global _spare
+    if not proc.is_alive() or results.poll(0):
+        return False
+    with _spare_lock:
+        old, _spare = _spare, (proc, requests, results)
+    if old is not None:
+        _close_spare(old)
+    return True
 
 
 def start_child(req: PlanRequest, target: Callable[[PlanRequest], Any] | None = None) -> tuple[Any, Any]:
@@ -615,7 +645,11 @@ def start_child(req: PlanRequest, target: Callable[[PlanRequest], Any] | None = 
     if target is None:
         got = _take_spare(req)
         if got is not None:
-            return got
+            proc, results, requests = got
+            # the spare waits for another request after this one: the caller either hands it back
+            # (:func:`_give_back`, with this connection) or ends it
+            proc.spraypath_requests = requests
+            return proc, results
     ctx = _context()
     parent, child = ctx.Pipe(duplex=False)
     proc = ctx.Process(target=_child_main, args=(child, req, target), daemon=True, name="spraypath-plan")
@@ -770,6 +804,7 @@ class PlanWorker:
             if self._is_cancelled_locked(job):
                 self._kill_child()
         stage: tuple[float, str] | None = None
+        delivered = False
         try:
             while True:
                 if self._is_cancelled(job):
@@ -789,6 +824,7 @@ class PlanWorker:
                     if self._is_cancelled(job):
                         return None
                     if kind == "ok":
+                        delivered = True
                         # the child's copy of the map is this map: give the outcome the session's own
                         # object, as a plan made on a thread has (panels compare them by identity)
                         return dataclasses.replace(payload, grid=req.grid) if isinstance(payload, PlanOutcome) else payload
@@ -801,13 +837,19 @@ class PlanWorker:
         finally:
             with self._cv:
                 self._proc = None
-            if proc.is_alive():
-                proc.terminate()
-            proc.join(1.0)
-            if proc.is_alive():  # it ignored SIGTERM: it must not go on computing
-                proc.kill()
+                reuse = delivered and not self._is_cancelled_locked(job)
+            requests = getattr(proc, "spraypath_requests", None)
+            # the child that delivered waits for the next request as the spare; any other is ended
+            if not (reuse and requests is not None and _give_back(proc, parent, requests)):
+                if requests is not None:
+                    requests.close()
+                if proc.is_alive():
+                    proc.terminate()
                 proc.join(1.0)
-            parent.close()
+                if proc.is_alive():  # it ignored SIGTERM: it must not go on computing
+                    proc.kill()
+                    proc.join(1.0)
+                parent.close()
 
     def _tick(self, req: PlanRequest, t0: float, stage: tuple[float, str] | None = None) -> None:
         dt = time.perf_counter() - t0

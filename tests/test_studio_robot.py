@@ -277,6 +277,7 @@ def test_footprint_is_drawn_along_the_smoothed_curve_red_where_tight():
     layer = SceneLayer(scene, sess)
     layer.draw_all()
     sess.set_plan(out)
+    assert layer.wait_footprint()  # drawn after the plan, on the layer's painter thread
     node = scene.nodes["/sp/plan/footprint"]
     assert node.kind == "image" and node.kw["position"][2] < 0.1
     img = node.args[0]

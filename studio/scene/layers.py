@@ -11,7 +11,8 @@ The scene is the map frame, metres, +z up (``docs/conventions.md``). Node names:
     /sp/placed/{i}            placed moving / unknown static obstacles
     /sp/unknown               unknown (unmapped) space: a flat dim floor texture, never walls
     /sp/plan/{raw,raw_nodes,repaired,smoothed,unsafe_nodes,unsafe_segments}
-    /sp/plan/footprint        the robot's swept footprint (a floor texture: a ribbon of its width)
+    /sp/plan/footprint        the robot's swept footprint (a floor texture: a ribbon of its width,
+                              drawn after the plan by :class:`footprint.FootprintPainter`)
     /sp/overlay/{connectivity,entropy,clearance,open_closed}   floor textures
 
 The scene is drawn in the grid frame (the map frame when the map's origin has no yaw); only
@@ -37,12 +38,13 @@ from spraypath.core.grid import GridMap
 
 from . import overlays as ov
 from .camera import auto_wall_height_m, marker_size_m
+from .footprint import FootprintPainter, add_index_image, footprint_poses_rgba, footprint_rgba
 from .lod import BLOCKS, FLAT, CameraView, LodParams, choose_blocks, chunk_costs, chunk_rgba
 from .meshing import (arch_mesh, chunk_size_for, cone_mesh, cylinder_mesh, greedy_boxes, polyline_segments, robot_parts,
                       unit_box, visible_robot_radius_m, yaw_quat)
 from ..session import MapState, Session
 
-__all__ = ["setup_lighting", "SceneLayer", "footprint_rgba", "unknown_rgba", "ROOT"]
+__all__ = ["setup_lighting", "SceneLayer", "footprint_rgba", "footprint_poses_rgba", "unknown_rgba", "ROOT"]
 
 ROOT = "/sp"
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
@@ -59,77 +61,6 @@ def unknown_rgba(grid: GridMap) -> np.ndarray:
     img = np.zeros((grid.height, grid.width, 4), np.uint8)
     img[grid.unknown] = UNKNOWN_RGBA
     return img
-
-
-def footprint_poses_rgba(poses_m: np.ndarray, clearance_m: np.ndarray, footprint: Any, margin_m: float, *,
-                         pixel_m: float, max_px: int = 1024) -> tuple[np.ndarray, tuple[float, float, float, float]]:
-    """A rectangular robot's footprint swept along its poses ``(M, 3)`` (grid frame [m, rad]) as a
-    floor texture, as :func:`footprint_rgba`: the union of the oriented polygon at every pose
-    (:func:`core.clearance.polygon.polygons_raster`), red (:data:`FOOTPRINT_UNSAFE_RGB`) where a pose
-    whose polygon keeps less than ``margin_m`` (``clearance_m[i]``) covers the pixel."""
-    from spraypath.core.clearance.polygon import polygons_raster
-
-    q = np.ascontiguousarray(np.asarray(poses_m, dtype=np.float64).reshape(-1, 3))
-    c = np.asarray(clearance_m, dtype=np.float64).reshape(-1)
-    r = float(footprint.circumscribed_radius_m)
-    lo, hi = q[:, :2].min(axis=0) - r - 2 * pixel_m, q[:, :2].max(axis=0) + r + 2 * pixel_m
-    px = float(max(pixel_m, (hi - lo).max() / max_px))
-    w, h = (int(math.ceil(v)) for v in (hi - lo) / px)
-    tight = np.ascontiguousarray(c < float(margin_m) - 1e-9) if len(c) == len(q) else np.zeros(len(q), bool)
-    cover = polygons_raster(np.ascontiguousarray(footprint.vertices_m, np.float64), q, float(lo[0]), float(lo[1]),
-                            px, w, h, tight)
-    img = np.zeros((h, w, 4), np.uint8)
-    img[cover == 1] = (*FOOTPRINT_RGB, 92)
-    img[cover == 2] = (*FOOTPRINT_UNSAFE_RGB, 150)
-    return img, (float(lo[0]), float(lo[1]), float(lo[0] + w * px), float(lo[1] + h * px))
-
-
-def footprint_rgba(points_m: np.ndarray, clearance_m: np.ndarray, radius_m: float, bound_m: float, *,
-                   pixel_m: float, max_px: int = 1024) -> tuple[np.ndarray, tuple[float, float, float, float]]:
-    """The robot's disc swept along the polyline ``points_m`` (grid frame [m]) as a floor texture:
-    ``(rgba [h, w, 4] in grid order (row 0 at -y), (x0, y0, x1, y1) [m] it covers)``. A pixel is
-    covered when its centre lies within ``radius_m`` of the polyline (the exact swept disc, up to
-    one pixel); it is red (:data:`FOOTPRINT_UNSAFE_RGB`) when the nearest stretch of the path keeps
-    less than ``bound_m`` (radius + margin; the smaller clearance of the stretch's two samples),
-    else :data:`FOOTPRINT_RGB`. Pixels are ``pixel_m`` wide, coarser if the texture would exceed
-    ``max_px`` a side."""
-    from scipy import ndimage
-
-    p = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
-    c = np.asarray(clearance_m, dtype=np.float64).reshape(-1)
-    r = float(radius_m)
-    lo, hi = p.min(axis=0) - r - 2 * pixel_m, p.max(axis=0) + r + 2 * pixel_m
-    px = float(max(pixel_m, (hi - lo).max() / max_px))
-    w, h = (int(math.ceil(v)) for v in (hi - lo) / px)
-    # the polyline, densified to half a pixel; each point carries its stretch's clearance
-    pts, cl = [p[:1]], [c[:1]]
-    for i in range(len(p) - 1):
-        L = float(np.hypot(*(p[i + 1] - p[i])))
-        k = max(1, int(math.ceil(L / (0.5 * px))))
-        t = np.arange(1, k + 1)[:, None] / k
-        pts.append(p[i] + (p[i + 1] - p[i]) * t)
-        cl.append(np.full(k, min(c[i], c[i + 1])))
-    q, qc = np.concatenate(pts), np.concatenate(cl)
-    ij = np.clip(np.floor((q - lo) / px).astype(np.int64), 0, [w - 1, h - 1])
-    seed_c = np.full((h, w), np.inf)
-    np.minimum.at(seed_c, (ij[:, 1], ij[:, 0]), qc)
-    seeds = np.isfinite(seed_c)
-    # nearest seed of each pixel within the radius: only the band round the path is searched
-    # (a square dilation of k pixels covers every pixel within k pixels), not the whole texture
-    from scipy.spatial import cKDTree
-
-    k = int(math.ceil(r / px)) + 1
-    band = ndimage.maximum_filter(seeds, size=2 * k + 1)
-    by, bx = np.nonzero(band)
-    sy, sx = np.nonzero(seeds)
-    dist, idx = cKDTree(np.column_stack([sx, sy])).query(np.column_stack([bx, by]), distance_upper_bound=r / px + 1e-9)
-    inside_b = np.isfinite(dist) & (dist * px <= r)
-    bx, by, idx = bx[inside_b], by[inside_b], idx[inside_b]
-    tight = seed_c[sy[idx], sx[idx]] < bound_m - 1e-9
-    img = np.zeros((h, w, 4), np.uint8)
-    img[by[~tight], bx[~tight]] = (*FOOTPRINT_RGB, 92)
-    img[by[tight], bx[tight]] = (*FOOTPRINT_UNSAFE_RGB, 150)
-    return img, (float(lo[0]), float(lo[1]), float(lo[0] + w * px), float(lo[1] + h * px))
 
 
 def setup_lighting(scene: Any) -> None:
@@ -174,6 +105,10 @@ class SceneLayer:
         self._robot_parts: dict[tuple, list] = {}
         self._robot_key: tuple | None = None
         self.outcome: Any = None
+        self._plan_gen = 0
+        """Plans drawn so far: a footprint texture is drawn only for the newest."""
+        self._painter = FootprintPainter(self._paint_footprint, lambda: self._plan_gen,
+                                         name=f"footprint-{getattr(session, 'id', '?')}")
         self.closed = False
         self._unsubs: list[Callable[[], None]] = []
         if subscribe:
@@ -186,6 +121,7 @@ class SceneLayer:
 
     def close(self) -> None:
         self.closed = True
+        self._painter.stop()
         for off in self._unsubs:
             off()
         self._unsubs.clear()
@@ -608,11 +544,13 @@ class SceneLayer:
 
     # ------------------------------------------------------------------ plan
     def draw_plan(self, outcome: Any, *, footprint: bool = True) -> None:
-        """Draw a :class:`studio.plan_service.PlanOutcome` (None clears the plan layers); without
-        ``footprint`` the swept-footprint texture is left out (a live drag: its PNG costs more
-        than the plan)."""
+        """Draw a :class:`studio.plan_service.PlanOutcome` (None clears the plan layers). The
+        swept-footprint texture follows on the layer's painter thread (:class:`FootprintPainter`:
+        its raster and PNG cost more than the plan's lines), and only if no newer plan was drawn
+        meanwhile; without ``footprint`` it is left out (a live drag)."""
         with self.lock:
             self.outcome = outcome
+            self._plan_gen += 1
             for k in list(self._plan_nodes):
                 self._drop(self._plan_nodes, k)
             self._overlay_key.pop("connectivity", None)
@@ -646,8 +584,8 @@ class SceneLayer:
                 self._plan_nodes["unsafe_segments"] = sc.add_line_segments(
                     f"{ROOT}/plan/unsafe_segments", segs, ov.PATH_COLOURS["unsafe"], thickness=9.0, thickness_units="screen",
                     visible=view.unsafe)
-            if footprint:
-                self._draw_footprint(outcome, z0 * 0.6)
+            if footprint:  # the texture comes after the plan, off its path (:class:`FootprintPainter`)
+                self._painter.submit(self._plan_gen, outcome)
             un = outcome.unsafe_nodes_m
             if un is not None and len(un):
                 pts = np.column_stack([un, np.full(len(un), z0 * 2.4)]).astype(np.float32)
@@ -659,31 +597,22 @@ class SceneLayer:
             if st.start is not None and "robot" in self._nodes:
                 self._nodes["robot"].wxyz = yaw_quat(self._robot_yaw(st))
 
-    def _draw_footprint(self, outcome: Any, z: float) -> None:
-        """The robot's disc swept along the smoothed curve (or the cell path): a translucent
-        ribbon of the robot's width on the floor, red where the exact clearance is below radius +
-        margin (:func:`footprint_rgba`; a texture, so tight turns draw the true swept area). A
-        rectangular robot: the union of its oriented rectangles at the plan's poses, red where the
-        polygon keeps less than the margin (:func:`footprint_poses_rgba`)."""
-        robot = getattr(outcome, "robot", None)
-        pts = getattr(outcome, "footprint_path_m", None)
-        clr = getattr(outcome, "footprint_clearance_m", None)
-        poses = getattr(outcome, "footprint_poses_m", None)
-        if robot is None or pts is None or clr is None or len(pts) < 1 or not outcome.success:
-            return
-        g = outcome.grid
-        if robot.footprint is not None and poses is not None and len(poses):
-            img, (x0, y0, x1, y1) = footprint_poses_rgba(poses, clr, robot.footprint, robot.margin_m,
-                                                         pixel_m=min(0.5 * g.resolution, robot.inscribed_radius_m / 6))
-        elif len(pts) < 2:
-            return
-        else:
-            img, (x0, y0, x1, y1) = footprint_rgba(pts, clr, robot.radius_m, robot.bound_m,
-                                                   pixel_m=min(0.5 * g.resolution, robot.radius_m / 6))
-        self._plan_nodes["footprint"] = self.scene.add_image(
-            f"{ROOT}/plan/footprint", img, render_width=x1 - x0, render_height=y1 - y0, format="png",
-            position=((x0 + x1) / 2, (y0 + y1) / 2, z), cast_shadow=False, receive_shadow=False,
-            visible=bool(self.session.view.footprint))
+    def _paint_footprint(self, gen: int, index: np.ndarray, box: tuple[float, float, float, float], png: bytes) -> None:
+        """The painter's texture for plan number ``gen``: drawn only if that plan is still the one
+        shown (checked under the lock that :meth:`draw_plan` holds, so a newer plan's drawing
+        either comes first and this is dropped, or comes after and removes it)."""
+        with self.lock:
+            if self.closed or gen != self._plan_gen or self.outcome is None:
+                self._painter.dropped += 1
+                return
+            z = 0.6 * max(0.02, 0.08 * self.outcome.grid.resolution)
+            self._drop(self._plan_nodes, "footprint")
+            self._plan_nodes["footprint"] = add_index_image(self.scene, f"{ROOT}/plan/footprint", index, box, z=z,
+                                                            visible=bool(self.session.view.footprint), png=png)
+
+    def wait_footprint(self, timeout: float = 30.0) -> bool:
+        """Block until the newest plan's footprint texture is drawn or dropped (tests, benchmarks)."""
+        return self._painter.wait_idle(timeout)
 
     # ------------------------------------------------------------------ overlays
     _OVERLAYS = ("connectivity", "entropy", "clearance", "open_closed")
