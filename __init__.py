@@ -12,6 +12,7 @@ The front door (the same entry points the CLI and every studio tab call)::
     report = spraypath.plan(grid)           # the default 0.4 m robot: its footprint is kept clear
     run = spraypath.track(grid, seed=1)     # the same robot driven by the DWA among obstacles
     sprayed = spraypath.spray(grid)         # rib and roof coverage, spray stations
+    scanned = spraypath.spray_scan("roadway.ply")  # a 3-D scan: its grid, route, real surface, shotcrete
 
 Sub-packages: :mod:`spraypath.core` (the algorithms, headless: numpy, scipy, numba; never viser)
 and :mod:`spraypath.studio` (the viser app and the ``spraypath`` command line).
@@ -22,7 +23,8 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-__all__ = ["load_map", "plan", "track", "spray", "Problem", "PlanReport", "TrackReport", "SprayReport",
+__all__ = ["load_map", "plan", "track", "spray", "spray_scan", "Problem", "PlanReport", "TrackReport", "SprayReport",
+           "ScanReport",
            "GridMap", "RobotParams", "SafetyParams", "PipelineParams", "core", "studio", "__version__"]
 
 # name -> the module it lives in; imported when first used, so `spraypath --help` stays quick
@@ -31,6 +33,8 @@ _LAZY = {
     "plan": "spraypath.core.api",
     "track": "spraypath.core.api",
     "spray": "spraypath.core.api",
+    "spray_scan": "spraypath.core.api",
+    "ScanReport": "spraypath.core.api",
     "Problem": "spraypath.core.api",
     "PlanReport": "spraypath.core.api",
     "TrackReport": "spraypath.core.api",
@@ -42,7 +46,7 @@ _LAZY = {
 }
 
 if TYPE_CHECKING:
-    from .core.api import PlanReport, Problem, SprayReport, TrackReport, plan, spray, track
+    from .core.api import PlanReport, Problem, ScanReport, SprayReport, TrackReport, plan, spray, spray_scan, track
     from .core.grid import GridMap
     from .core.io import load_map
     from .core.robot import RobotParams

@@ -16,6 +16,11 @@ The peer is plain numpy Moller-Trumbore vectorised over every face, one ray at a
 ``--peer-rays`` of the coverage's rays and scaled up to all of them (stated in the table); the
 table gives how often the two agree on the first face hit.
 
+``door``: the front door users call, ``spraypath.spray_scan`` (:func:`core.api.spray_scan`), beside
+the inner figures: on the prepared scan with the same path and design (against the inner
+thickness + coverage + stations, interleaved run by run; ``door / inner`` is what the door adds),
+and from the PLY file itself (load, grid, surface, spray: against the mesh total).
+
 Also printed: the machine's load average before and after (other jobs share the machine), and
 the total of the mesh case against the 10 s target on 2 cores.
 
@@ -36,6 +41,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from spraypath.core.api import spray_scan  # noqa: E402
 from spraypath.core.scan import load_scan, prepare_scan, thickness  # noqa: E402
 from spraypath.core.scan import synthetic as syn  # noqa: E402
 from spraypath.core.scan.coverage import face_nozzle_heights, scan_coverage, scan_stations  # noqa: E402
@@ -138,6 +144,30 @@ def main() -> None:
                  ("mesh: coverage (3-D rays)", t_cov, f"{cov.rays:,} rays ({cov.engine}), {cov.area_coverage:.1%} covered"),
                  ("mesh: stations", t_st, f"{len(plan.stations)} stations, {plan.time_s / 60:.0f} min"),
                  ("mesh: total", total, "target < 10 s on 2 cores")]
+        # the front door on the same prepared scan, path and design, interleaved with the inner steps
+        t_in, t_door, cpu_in, cpu_door = [], [], [], []
+        for i in range(args.repeats):
+            for which in (("inner", "door") if i % 2 == 0 else ("door", "inner")):
+                c0, w0 = time.process_time(), time.perf_counter()
+                if which == "inner":
+                    th_i = thickness(pr.surface, s.profile)
+                    scan_stations(scan_coverage(pr.surface, path, params=params), th_i.volume_m3)
+                    t_in.append(time.perf_counter() - w0)
+                    cpu_in.append(time.process_time() - c0)
+                else:
+                    door = spray_scan(pr, path_m=path, design=s.profile, params=params)
+                    t_door.append(time.perf_counter() - w0)
+                    cpu_door.append(time.process_time() - c0)
+        m_in, m_door = statistics.median(t_in), statistics.median(t_door)
+        t_file, door_file = median_time(lambda: spray_scan(mesh_path, path_m=path, design=s.profile, params=params),
+                                        args.repeats)
+        rows += [("mesh: inner thickness + coverage + stations", m_in, f"CPU {statistics.median(cpu_in):.3f} s"),
+                 ("mesh: door spray_scan(prepared, path_m)", m_door,
+                  f"door / inner {m_door / m_in:.2f} (CPU {statistics.median(cpu_door):.3f} s); "
+                  f"{len(door.stations.stations)} stations, {door.coverage.area_coverage:.1%} covered"),
+                 ("mesh: door spray_scan(PLY file, path_m)", t_file,
+                  f"door / mesh total {t_file / total:.2f}; grid {door_file.prepared.grid.width} x "
+                  f"{door_file.prepared.grid.height}")]
         # the peer on a sample of the coverage's rays
         rc = RayCaster(pr.surface.vertices, pr.surface.faces)
         o, d, tm, sk = coverage_rays(pr.surface, path, params, args.peer_rays)

@@ -25,10 +25,12 @@ from .io import save_map as save_map
 # --- the front door (core.api): one Problem; plan / track / spray, robot-safe by default ---
 from .api import PlanReport as PlanReport
 from .api import Problem as Problem
+from .api import ScanReport as ScanReport
 from .api import SprayReport as SprayReport
 from .api import TrackReport as TrackReport
 from .api import plan as plan
 from .api import spray as spray
+from .api import spray_scan as spray_scan
 from .api import track as track
 
 # --- planners (core.planners): the grid searches themselves; core.planners.plan is the raw search ---

@@ -44,7 +44,7 @@ import functools
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 
@@ -59,7 +59,17 @@ from .safety.profile import SafetyModel, SafetyParams
 from .safety.segments import UnsafeSegment
 from .safety.stages import AStarFigures
 
-__all__ = ["Problem", "Path", "StageMetrics", "PlanReport", "TrackReport", "SprayReport", "plan", "track", "spray"]
+if TYPE_CHECKING:
+    from os import PathLike
+
+    from .scan.pipeline import PreparedScan, ScanSpray
+    from .scan.load import Scan
+    from .scan.profile import DesignProfile
+    from .scan.thickness import ThicknessParams
+    from .spray.params import SprayParams
+
+__all__ = ["Problem", "Path", "StageMetrics", "PlanReport", "TrackReport", "SprayReport", "ScanReport", "plan", "track",
+           "spray", "spray_scan"]
 
 
 @functools.cache
@@ -573,3 +583,112 @@ def spray(problem: Problem | GridMap, start: Cell | None = None, goal: Cell | No
                            route="standoff", passed=res, transit_stations=spray_plan(res.transit))
     cov = spray_coverage(pb.grid, path, params=sp)
     return SprayReport(problem=pb, plan=report, coverage=cov, stations=spray_plan(cov))
+
+
+# ------------------------------------------------------------------------------------ spraying a scan
+@dataclass(frozen=True, eq=False)
+class ScanReport:
+    """What :func:`spray_scan` gives: the problem on the scan's grid, the prepared scan and its
+    spray plan (:class:`core.scan.pipeline.ScanSpray`). Metres in the roadway frame (the grid's
+    map frame) throughout."""
+
+    problem: Problem
+    """The scan's grid, the endpoints, the robot and the safety profile the route was planned for."""
+    prepared: PreparedScan
+    """:class:`core.scan.pipeline.PreparedScan`: the roadway frame, the grid and the surface."""
+    result: ScanSpray
+    """:class:`core.scan.pipeline.ScanSpray`: route, coverage, thickness, stations."""
+
+    @property
+    def plan(self) -> PlanReport | None:
+        """The plan of the route (None when a path was given)."""
+        return self.result.plan
+
+    @property
+    def path_m(self) -> np.ndarray:
+        """``(N, 2)`` the route driven [m] (roadway frame)."""
+        return self.result.path_m
+
+    @property
+    def coverage(self) -> Any:
+        """:class:`core.scan.coverage.ScanCoverage` of the real rib and roof."""
+        return self.result.coverage
+
+    @property
+    def thickness(self) -> Any:
+        """:class:`core.scan.thickness.Thickness` to the design profile."""
+        return self.result.thickness
+
+    @property
+    def stations(self) -> Any:
+        """:class:`core.spray.plan.SprayPlan`: the stations, their time and material."""
+        return self.result.stations
+
+    @property
+    def design_note(self) -> str:
+        return self.result.design_note
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON ``spraypath spray SCAN --out`` writes (:meth:`core.scan.pipeline.ScanSpray.to_dict`)."""
+        return self.result.to_dict()
+
+    def stations_csv(self) -> str:
+        return self.result.stations_csv()
+
+
+def spray_scan(scan: str | PathLike[str] | Scan | PreparedScan, start: Cell | None = None, goal: Cell | None = None, *,
+               path_m: np.ndarray | None = None, params: SprayParams | None = None,
+               design: DesignProfile | str | PathLike[str] | None = None, thickness: ThicknessParams | None = None,
+               robot: RobotParams | None = None, safety: SafetyParams | None = None,
+               stages: PipelineParams | None = None, resolution_m: float = 0.1, unit: str = "m", up: str = "z",
+               seed: int = 0, engine: str = "auto") -> ScanReport:
+    """Spray a scanned roadway: the route, the coverage of its real surface, the shotcrete to
+    the design profile and the stations (:mod:`core.scan`).
+
+    ``scan``: a scan file (a mesh or a point cloud; read with ``unit`` and ``up``, gridded at
+    ``resolution_m`` [m/cell] with RANSAC ``seed``), a loaded :class:`core.scan.load.Scan`, or a
+    :class:`core.scan.pipeline.PreparedScan`. Without ``path_m`` (roadway frame [m]) the route is
+    the fused pipeline's (Fig 1) on the scan's grid from ``start`` to ``goal`` (None: two
+    far-apart cells the footprint fits), for ``robot`` (default the 0.4 m disc) in ``safety``'s
+    profile (default ``robot``) with ``stages``' parameters. ``design``: a
+    :class:`core.scan.profile.DesignProfile` or a profile file; None: the roadway's median
+    cross-section. ``thickness`` None: the layer of ``params`` (default
+    :class:`core.spray.params.SprayParams`) and the default tolerance. Raises
+    :class:`core.errors.NoPath` when there is no route, ValueError for a bad argument."""
+    from pathlib import Path as FilePath
+
+    from .limits import max_cells
+    from .scan.load import Scan, load_scan
+    from .scan.occupancy import GridParams
+    from .scan.pipeline import PreparedScan, prepare_scan
+    from .scan.pipeline import spray_scan as spray_prepared
+    from .scan.profile import DesignProfile, load_profile
+    from .spray.params import SprayParams
+
+    if path_m is not None and (start is not None or goal is not None):
+        raise ValueError("give either path_m or start/goal, not both")
+    if isinstance(scan, PreparedScan):
+        prepared = scan
+    else:
+        if not (isinstance(resolution_m, (int, float)) and math.isfinite(resolution_m) and resolution_m > 0):
+            raise ValueError(f"resolution_m must be a positive number of metres, got {resolution_m!r}")
+        loaded = scan if isinstance(scan, Scan) else load_scan(FilePath(scan), unit=unit, up=up)
+        prepared = prepare_scan(loaded, grid=GridParams(resolution_m=float(resolution_m)), seed=int(seed),
+                                max_cells=max_cells())
+    if design is not None and not isinstance(design, DesignProfile):
+        design = load_profile(FilePath(design))
+    sp = params if params is not None else _default(SprayParams)
+    fields: dict[str, Any] = {k: v for k, v in (("robot", robot), ("safety", safety), ("params", stages)) if v is not None}
+    report = None
+    if path_m is not None:
+        path = np.asarray(path_m, dtype=np.float64).reshape(-1, 2)
+        pb = Problem.for_path(prepared.grid, path, planner="pipeline", **fields)
+    else:
+        pb = Problem(prepared.grid, start, goal, planner="pipeline", **fields)
+        report = plan(pb)
+        if not report.success:
+            raise NoPath(f"nothing to spray: no path through the scan's grid ({report.reason})", reason=report.reason)
+        path = report.followed_m
+    result = spray_prepared(prepared, path, design=design, params=sp, thickness_params=thickness, plan=report,
+                            engine=engine)
+    return ScanReport(problem=pb, prepared=prepared, result=result)

@@ -5,9 +5,10 @@
   surface first) and its surface (a mesh's faces, or a point cloud's tube mesh);
 * :func:`scan_grid`: a scan file straight to a :class:`~core.grid.GridMap` (what
   :func:`core.io.load_map` does with a scan file);
-* :func:`spray_scan`: the path (the fused pipeline on the grid, :func:`core.api.plan`, unless one
-  is given), the coverage of the real surface, the thickness to the design profile (the given
-  one, else the roadway's median cross-section) and the stations with their time and material.
+* :func:`spray_scan`: along a path (the front door :func:`core.api.spray_scan` plans it with the
+  fused pipeline on the grid unless one is given), the coverage of the real surface, the thickness
+  to the design profile (the given one, else the roadway's median cross-section) and the stations
+  with their time and material.
 """
 
 from __future__ import annotations
@@ -168,23 +169,14 @@ class ScanSpray:
         return buf.getvalue()
 
 
-def spray_scan(prepared: PreparedScan, *, design: DesignProfile | None = None, params: SprayParams = SprayParams(),
-               thickness_params: ThicknessParams | None = None, path_m: np.ndarray | None = None, problem: Any = None,
+def spray_scan(prepared: PreparedScan, path_m: np.ndarray, *, design: DesignProfile | None = None,
+               params: SprayParams = SprayParams(), thickness_params: ThicknessParams | None = None, plan: Any = None,
                engine: str = "auto") -> ScanSpray:
-    """The spray plan of ``prepared`` (see the module docstring). ``problem``: a
-    :class:`core.api.Problem` on ``prepared.grid`` (the robot, the endpoints); None: the default
-    robot between the grid's far-apart free cells. ``thickness_params`` None: the layer of
-    ``params`` and the default tolerance."""
-    from ..api import Problem, plan
-    from ..errors import NoPath
-
-    report = None
-    if path_m is None:
-        pb = problem if problem is not None else Problem(prepared.grid)
-        report = plan(pb.with_(planner="pipeline"))
-        if not report.success:
-            raise NoPath(f"nothing to spray: no path through the scan's grid ({report.reason})", reason=report.reason)
-        path_m = report.followed_m
+    """The spray plan of ``prepared`` along ``path_m`` (roadway frame [m]; see the module
+    docstring). ``plan``: the :class:`core.api.PlanReport` the path came from, kept in the result
+    (the front door, :func:`core.api.spray_scan`, plans the route for the robot when none is
+    given). ``thickness_params`` None: the layer of ``params`` and the default tolerance."""
+    report = plan
     path = np.asarray(path_m, np.float64).reshape(-1, 2)
     if not np.isfinite(path).all() or len(path) == 0:
         raise ScanFormatError("the path must be finite points [m] in the roadway frame")

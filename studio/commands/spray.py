@@ -224,7 +224,8 @@ def _run_scan(args: argparse.Namespace, params, sec: dict) -> int:
     from spraypath.core.export import document_to_json as to_json
     from spraypath.core.io.limits import max_cells
     from spraypath.core.io.plan_file import read_plan_path
-    from spraypath.core.scan import GridParams, ThicknessParams, load_profile, load_scan, prepare_scan, spray_scan
+    from spraypath.core.api import spray_scan
+    from spraypath.core.scan import GridParams, ThicknessParams, load_profile, load_scan, prepare_scan
     from spraypath.core.warmup import warmup
 
     from ._params import endpoints_for_cli
@@ -250,7 +251,8 @@ def _run_scan(args: argparse.Namespace, params, sec: dict) -> int:
         print(f"(compiled the numba kernels in {t_warm:.0f} s; later runs load them from the cache)", file=sys.stderr)
     if args.plan:
         path = read_plan_path(args.plan, grid, what=f"--plan {args.plan}")
-        result = spray_scan(prepared, design=design, params=params, thickness_params=tparams, path_m=path)
+        result = spray_scan(prepared, design=design, params=params, thickness=tparams, path_m=path,
+                            robot=sec["robot"], safety=sec["safety"])
         source = f"plan {args.plan}"
     else:
         start, goal, note = endpoints_for_cli(grid, args.start, args.goal, robot=sec["robot"], parse_cell=parse_cell)
@@ -258,7 +260,8 @@ def _run_scan(args: argparse.Namespace, params, sec: dict) -> int:
             print(note, file=sys.stderr)
         problem = problem_from_sections(grid, start, goal, sec, planner="pipeline")
         try:
-            result = spray_scan(prepared, design=design, params=params, thickness_params=tparams, problem=problem)
+            result = spray_scan(prepared, problem.start, problem.goal, design=design, params=params, thickness=tparams,
+                                robot=problem.robot, safety=problem.safety, stages=problem.params)
         except NoPath as exc:
             print(f"no path: {exc.reason}", file=sys.stderr)
             return 1

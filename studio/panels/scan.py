@@ -10,7 +10,7 @@ When the tab's map came from a scan (``spraypath studio SCAN``, the Map tab's bu
   median cross-section, with under-break to scale first) or *coverage quality* (what the planned
   path lets the nozzle spray of the real surface: good, fair, uncovered; the floor is not sprayed);
 * the legend (areas of the whole scan), the figures (fill, layer, under-break, coverage, stations,
-  time, material; :func:`core.scan.spray_scan`) and the report as JSON / the stations as CSV.
+  time, material; :func:`core.api.spray_scan`) and the report as JSON / the stations as CSV.
 
 The thickness shows first (it needs no path); the coverage follows each successful plan of the tab
 (the Plan tab; re-planned after edits) or *Compute coverage* (the fused pipeline's own path when
@@ -271,7 +271,7 @@ class ScanPanel:
         return np.asarray(out.path_m, dtype=np.float64).reshape(-1, 2)
 
     def compute_coverage(self, *, use_plan: bool = True, quiet: bool = False) -> BackgroundTask | None:
-        """Spray the scan's surface (:func:`core.scan.spray_scan`) off the event loop, from the tab's
+        """Spray the scan's surface (:func:`core.api.spray_scan`) off the event loop, from the tab's
         plan (else the fused pipeline's own path on the scan's grid)."""
         doc = self.doc
         if doc is None:
@@ -282,11 +282,14 @@ class ScanPanel:
         if self.cov_task is not None:
             self.cov_task.cancel()
 
+        robot, safety = self.session.robot, self.session.safety
+
         def job(_t: BackgroundTask) -> ScanSpray:
-            from spraypath.core.scan import spray_scan
+            from spraypath.core.api import spray_scan
 
             design = doc.thickness()[0] if not self.thickness_error else None
-            return spray_scan(doc.prepared, design=design, path_m=path)
+            # the front door, for the tab's robot (the plan's route, else the pipeline's on the scan's grid)
+            return spray_scan(doc.prepared, path_m=path, design=design, robot=robot, safety=safety).result
 
         self.progress.visible = True
         self.status.content = f"… Spraying the scanned surface of {_md(doc.label)}"
