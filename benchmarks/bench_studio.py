@@ -13,9 +13,10 @@ msgpack plus raw binary buffers, exactly what a browser downloads):
    checkerboard, where no two cells merge). Peer: re-sending every obstacle (the naive layout).
 3. **Toggle to new plan** on 200 x 200 / 10% (re-plan on, each planner): wall time from sending
    the click until the session has drawn and announced the plan of the edited map (its path,
-   markers and panels; the footprint texture follows off that path, timed apart), median of 40
-   clicks. Peer, interleaved click by click: the same studio planning on a thread in its own
-   process (``run_plan``, as before every plan ran in a child). Target < 150 ms.
+   markers and panels; the footprint texture follows off that path, timed apart): 2 x
+   ``--toggles`` clicks, every other one planned by the peer, interleaved click by click: the
+   same studio planning on a thread in its own process (``run_plan``, as before every plan ran in
+   a child). Medians of each mode's clicks. Target < 150 ms.
 4. **2000 x 2000** (random, 10%): load + scene build time on the server, bytes, first plan.
 
 Run: ``python benchmarks/bench_studio.py`` (about a minute; ``--quick`` skips 2000 x 2000).
