@@ -633,8 +633,8 @@ def _give_back(proc: Any, results: Any, requests: Any) -> bool:
         return False
     with _spare_lock:
         old, _spare = _spare, (proc, requests, results)
-    if old is not None:
-        _close_spare(old)
+    if old is not None:  # off the worker's path: the plan is delivered first
+        threading.Thread(target=_close_spare, args=(old,), name="plan-spare-close", daemon=True).start()
     return True
 
 
