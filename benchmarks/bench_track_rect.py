@@ -7,7 +7,13 @@ Scenes: the robot on the rectangle's planned path, at the tightest point of the 
 (heading along it, 0.8 m/s), two movers near it: the ROS ``depot`` map (0.05 m/cell), the bundled
 ``tunnel:11`` (0.2 m/cell) and a generated 2.5 m roadway with a 60 degree bend (0.1 m/cell).
 
-Printed: medians [ms] over the repetitions and rectangle / disc, with the load average.
+Each scene runs with the two movers and without them. Printed: medians [ms] over the repetitions
+and rectangle / disc, the CPU time of the whole run, the load average, and the worst ratio beside
+the target (the rectangle's step within 5x the disc's).
+
+The rectangle's step is fast because the polygon is rarely measured exactly: the clearance field's
+covering and inscribed discs settle most poses (core/control/footprint_bounds.py), the safety
+filter's manoeuvre is asked first (it refuses cheaply) and the movers are walked by sphere tracing.
 
 Run: ``python benchmarks/bench_track_rect.py [--repeats N]``.
 """
@@ -93,9 +99,13 @@ def main() -> None:
     p = DwaParams()
     print(f"DWA step, {p.n_v * p.n_omega} samples, safety filter on; x{args.repeats} interleaved; "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    print(f"{'scene':<7} {'res':>5} {'disc [ms]':>9} {'rect [ms]':>9} {'rect/disc':>9}  disc (v, w)    rect (v, w)")
-    for name in ("depot", "tunnel", "bend"):
+    print(f"{'scene':<14} {'res':>5} {'disc [ms]':>9} {'rect [ms]':>9} {'rect/disc':>9}  disc (v, w)    rect (v, w)")
+    cpu0 = time.process_time()
+    worst = 0.0
+    for name, movers_on in [(n, m) for n in ("depot", "tunnel", "bend") for m in (True, False)]:
         g, path, at, state, movers = scene(name)
+        if not movers_on:
+            movers = movers[:0]
         f = clearance_field(g, exact_m=max(1.0, exact_clearance_needed_m(params=p, robot=RECT)))
         dd = dwa_step(state, path, movers, clearance=f, progress_s=at, robot=DISC)  # warm-up
         dr = dwa_step(state, path, movers, clearance=f, progress_s=at, robot=RECT)
@@ -108,9 +118,12 @@ def main() -> None:
             dwa_step(state, path, movers, clearance=f, progress_s=at, robot=RECT)
             tr.append(time.perf_counter() - t0)
         md, mr = statistics.median(td) * 1e3, statistics.median(tr) * 1e3
-        print(f"{name:<7} {g.resolution:>5g} {md:>9.3f} {mr:>9.3f} {mr / md:>8.1f}x  ({dd.v_mps:.2f}, {dd.omega_radps:+.2f})"
+        worst = max(worst, mr / md)
+        label = f"{name}{'' if movers_on else ' (no mv)'}"
+        print(f"{label:<14} {g.resolution:>5g} {md:>9.3f} {mr:>9.3f} {mr / md:>8.1f}x  ({dd.v_mps:.2f}, {dd.omega_radps:+.2f})"
               f"   ({dr.v_mps:.2f}, {dr.omega_radps:+.2f})  centre clearance {float(f.at(state.xy)):.2f} m")
-    print(f"load average after: {os.getloadavg()[0]:.1f}")
+    print(f"worst rect/disc {worst:.1f}x (target <= 5x); CPU {time.process_time() - cpu0:.1f} s; "
+          f"load average after: {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":

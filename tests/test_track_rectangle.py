@@ -58,10 +58,13 @@ def test_the_paper_scenario_with_the_carrier_never_touches_the_rib():
     rep = core.track(grid, s, g, robot=CARRIER, seed=1)
     r = rep.run.result
     assert r is not None and r.metrics.collisions == 0
+    # the unknown obstacle leaves the body a way round (the scenario checks it with the heading-aware
+    # lattice, not the inscribed disc) and the carrier gets there
+    assert r.metrics.success, r.metrics.reason
     true_grid = rep.run.scenario.world.true_grid
     poses = _trajectory_poses(r)
     assert len(poses) > 20 and np.hypot(*(poses[-1, :2] - poses[0, :2])) > 3.0  # it went somewhere
-    assert min(oracle_pose_clearance(true_grid, CARRIER, p) for p in poses[::2]) > 0.0
+    assert min(oracle_pose_clearance(true_grid, CARRIER, p) for p in poses) > 0.0
     d = rep.to_dict()
     want = np.c_[grid.to_map_frame(poses[:, :2]), grid.yaw_to_map_frame(poses[:, 2])]
     assert np.allclose(np.asarray(d["poses_m"]), want, atol=1e-4)
@@ -150,3 +153,25 @@ def test_a_mover_touching_only_the_corner_is_a_contact():
     assert disc.metrics.collisions == 0 and disc.metrics.min_clearance_moving_m > 0.0
     rect = simulate(grid, world, path, st, goal, robot=CARRIER, sim=sim)
     assert rect.metrics.reason == "collision" and rect.contacts and rect.contacts[0].kind in ("mover", "struck")
+
+
+def test_the_scenario_leaves_the_body_a_way_past_its_unknown_obstacle():
+    """On the 2.5 m bend roadway the unknown obstacle the scenario places leaves the inscribed disc
+    room on every try; the scenario keeps only a placement where the 1 m x 2 m body has a
+    heading-aware path on the true map that keeps the DWA's margin (the planner's own exact check)."""
+    from spraypath.core.control import DwaParams
+    from spraypath.core.control.scenario import paper_scenario, plan_for_tracking
+    from spraypath.core.safety.oriented import plan_oriented
+    from spraypath.core.safety.profile import SafetyParams
+
+    grid, s, g = bend_roadway(width_m=2.5)
+    pp = plan_for_tracking(grid, s, g, robot=CARRIER)
+    placed = 0
+    for seed in (1, 2):
+        sc = paper_scenario(grid, pp.path_m, seed=seed, robot=CARRIER)
+        if not len(sc.static_cells):
+            continue
+        placed += 1
+        op = plan_oriented(sc.world.true_grid, s, g, robot=CARRIER, safety=SafetyParams(profile="robot"))
+        assert op.success and op.min_clearance_m >= DwaParams().safety_margin_m
+    assert placed >= 1

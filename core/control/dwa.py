@@ -758,8 +758,10 @@ def dwa_step(
     xy = np.array([state.x_m, state.y_m])
     if progress_s is None:
         progress_s, _ = path.project(xy)
-    # the tiles every query below reads: the rollouts (horizon and braking tail) around the robot
-    clearance.ensure_disc(xy, rollout_reach_m(params=params, robot=robot))
+    # the tiles every query below reads: the rollouts (horizon and braking tail) around the robot,
+    # for a rectangle the body's discs along them (core.control.footprint_bounds)
+    body_m = body.circumscribed_radius_m if body is not robot else 0.0
+    clearance.ensure_disc(xy, rollout_reach_m(params=params, robot=robot) + body_m)
     fa = clearance.kernel_args()
 
     # the safety bar: radius + margin, lowered toward the current clearance when already inside it

@@ -45,14 +45,15 @@ from dataclasses import replace
 import numpy as np
 from numba import njit
 
-from ..clearance.field import static_clearance_pair
-from ..clearance.polygon import polygon_box_distance, pose_vertices, poses_clearance_m
-from ..clearance.squares import point_box_distance, point_segment_distance
+from ..clearance.field import _clearance3
+from ..clearance.polygon import pose_vertices, poses_clearance_m
+from ..clearance.squares import point_segment_distance
+from .footprint_bounds import clearance_at_least, cover_array, poly_static_clearance
 from .robot import RobotParams
 from .safety_filter import braking_pieces
 
 __all__ = ["stand_in", "decide", "poly_point_distance", "poly_static_clearance", "rollout_clear", "manoeuvre_slack",
-           "pick_polygon", "PolygonContacts", "polygon_step_m"]
+           "pick_polygon", "PolygonContacts", "polygon_step_m", "blocked_by_new"]
 
 
 def polygon_step_m(params) -> float:
@@ -84,51 +85,6 @@ def poly_point_distance(pv, px, py):
         if d < best:
             best = d
     return 0.0 if inside else best
-
-
-@njit(cache=True)
-def poly_static_clearance(vb, r_circ, x, y, yaw, fa, cap):
-    """Exact clearance [m] of the footprint ``vb`` (body frame [m]) at the grid-frame pose ``(x, y,
-    yaw)`` to the obstacle squares and the edge of the map of ``fa`` (a
-    :meth:`~core.clearance.ClearanceField.kernel_args`), capped at ``cap``; 0 where it meets one.
-    The squares come from the field's occupancy, the field's lower bound only skips far poses."""
-    occ = fa[4]
-    w, h, res, ox, oy = fa[7], fa[8], fa[9], fa[10], fa[11]
-    pv = pose_vertices(vb, x, y, yaw)
-    best = cap
-    xmin, xmax, ymin, ymax = pv[0, 0], pv[0, 0], pv[0, 1], pv[0, 1]
-    for i in range(pv.shape[0]):
-        px, py = pv[i, 0], pv[i, 1]
-        xmin = min(xmin, px)
-        xmax = max(xmax, px)
-        ymin = min(ymin, py)
-        ymax = max(ymax, py)
-        bd = min(px - ox, ox + w * res - px, py - oy, oy + h * res - py)  # a convex set: its vertices
-        if bd <= 0.0:
-            return 0.0
-        if bd < best:
-            best = bd
-    _c, c_lo = static_clearance_pair(x, y, fa, best + r_circ)
-    if c_lo - r_circ >= best:
-        return best
-    lo_x = max(0, int(math.floor((xmin - best - ox) / res)))
-    hi_x = min(w - 1, int(math.floor((xmax + best - ox) / res)))
-    lo_y = max(0, int(math.floor((ymin - best - oy) / res)))
-    hi_y = min(h - 1, int(math.floor((ymax + best - oy) / res)))
-    for yy in range(lo_y, hi_y + 1):
-        y0 = oy + yy * res
-        for xx in range(lo_x, hi_x + 1):
-            if not occ[yy, xx]:
-                continue
-            x0 = ox + xx * res
-            if point_box_distance(x, y, x0, y0, x0 + res, y0 + res) - r_circ >= best:
-                continue
-            d = polygon_box_distance(pv, x0, y0, x0 + res, y0 + res)
-            if d < best:
-                best = d
-                if best <= 0.0:
-                    return 0.0
-    return best
 
 
 @njit(cache=True)
@@ -164,27 +120,44 @@ def _arc_pose(x0, y0, th0, s, kappa):
 
 
 @njit(cache=True)
-def rollout_clear(vb, r_circ, x0, y0, th0, v, om, horizon, tail, a_brake, fa, movers, growth, bar, step):
+def rollout_clear(vb, r_circ, cov, c0, c0cap, x0, y0, th0, v, om, horizon, tail, a_brake, fa, movers, growth, bar,
+                  step):
     """True when the DWA rollout ``(v, om)`` held for ``horizon`` from ``(x0, y0, th0)`` (then, with
     ``tail``, braking at ``a_brake`` along the same curvature) keeps ``bar`` [m] with the polygon:
     poses at most ``step`` apart in body-point displacement, each measured exactly (static and the
     DWA's mover discs) less ``step / 2``. Sphere tracing: the polygon's clearance is 1-Lipschitz in
     body-point displacement, so a pose with static clearance ``c`` proves the next ``c - bar - step / 2``
-    of displacement; the poses there skip the static measurement."""
+    of displacement; the poses there skip the static measurement. Likewise the movers: their gap
+    falls by at most the body-point displacement plus ``(mover speed + growth)`` times the time, so
+    a measured gap ``g`` proves the poses until that budget reaches ``g - bar - step / 2`` (the answer
+    is the one of measuring every pose). ``c0`` is the static clearance at
+    the start pose capped at ``c0cap`` (:func:`poly_static_clearance`; ``c0cap < 0``: not known).
+    The static clearance is tested with :func:`~core.control.footprint_bounds.clearance_at_least`."""
     disp = (abs(v) + r_circ * abs(om)) * horizon
     n = max(1, int(math.ceil(disp / step - 1e-12)))
     need = bar + 0.5 * step
     cap = need + 0.25
-    # cheap refusals first: a rollout that fails usually fails where it ends (horizon, braking tail)
+    # cheap refusals first: a rollout that fails usually fails where it ends (horizon, braking tail),
+    # the same tests as the walk below makes there
     if abs(v) > 1e-12:
         ex, ey, eth = _arc_pose(x0, y0, th0, v * horizon, om / v)
-        if poly_static_clearance(vb, r_circ, ex, ey, eth, fa, need) < need:
+        if clearance_at_least(vb, r_circ, cov, ex, ey, eth, fa, need, need) < need:
+            return False
+        if movers.shape[0] > 0 and _movers_gap(pose_vertices(vb, ex, ey, eth), horizon, movers, growth, -1.0,
+                                               0.0) < need:
             return False
         if tail:
             fx, fy, fth = _arc_pose(ex, ey, eth, v * v / (2.0 * a_brake), om / v)
-            if poly_static_clearance(vb, r_circ, fx, fy, fth, fa, need) < need:
+            if clearance_at_least(vb, r_circ, cov, fx, fy, fth, fa, need, need) < need:
+                return False
+            if movers.shape[0] > 0 and _movers_gap(pose_vertices(vb, fx, fy, fth), horizon + v / a_brake, movers,
+                                                   growth, -1.0, 0.0) < need:
                 return False
     proven = -1.0  # body-point displacement up to which the static clearance is proven >= need
+    mv_rate = growth  # the fastest a mover's gap closes by its own motion [m/s]
+    for q in range(movers.shape[0]):
+        mv_rate = max(mv_rate, math.hypot(movers[q, 2], movers[q, 3]) + growth)
+    m_slack, m_dk, m_t = -1.0, 0.0, 0.0  # the movers' excess over need at the last measured pose
     for k in range(0, n + 1):
         t = horizon * k / n
         dk = disp * k / n
@@ -192,12 +165,16 @@ def rollout_clear(vb, r_circ, x0, y0, th0, v, om, horizon, tail, a_brake, fa, mo
             x, y, th = _arc_pose(x0, y0, th0, v * t, om / v)
         else:
             x, y, th = x0, y0, th0 + om * t
-        if movers.shape[0] > 0:
-            pv = pose_vertices(vb, x, y, th)
-            if _movers_gap(pv, t, movers, growth, -1.0, 0.0) < need:
+        if movers.shape[0] > 0 and m_slack - (dk - m_dk) - mv_rate * (t - m_t) < 0.0:
+            g = _movers_gap(pose_vertices(vb, x, y, th), t, movers, growth, -1.0, 0.0)
+            if g < need:
                 return False
+            m_slack, m_dk, m_t = g - need, dk, t
         if dk > proven:
-            c = poly_static_clearance(vb, r_circ, x, y, th, fa, cap)
+            if k == 0 and cap <= c0cap:
+                c = min(c0, cap)
+            else:
+                c = clearance_at_least(vb, r_circ, cov, x, y, th, fa, need, cap)
             if c < need:
                 return False
             proven = dk + (c - need)
@@ -213,12 +190,14 @@ def rollout_clear(vb, r_circ, x0, y0, th0, v, om, horizon, tail, a_brake, fa, mo
             disc = v * v - 2.0 * a_brake * sj
             tj = (v - math.sqrt(max(disc, 0.0))) / a_brake
             x, y, th = _arc_pose(ex, ey, eth, sj, kappa)
-            if movers.shape[0] > 0:
-                pv = pose_vertices(vb, x, y, th)
-                if _movers_gap(pv, horizon + tj, movers, growth, -1.0, 0.0) < need:
+            tt = horizon + tj
+            if movers.shape[0] > 0 and m_slack - (dk - m_dk) - mv_rate * (tt - m_t) < 0.0:
+                g = _movers_gap(pose_vertices(vb, x, y, th), tt, movers, growth, -1.0, 0.0)
+                if g < need:
                     return False
+                m_slack, m_dk, m_t = g - need, dk, tt
             if dk > proven:
-                c = poly_static_clearance(vb, r_circ, x, y, th, fa, cap)
+                c = clearance_at_least(vb, r_circ, cov, x, y, th, fa, need, cap)
                 if c < need:
                     return False
                 proven = dk + (c - need)
@@ -226,7 +205,7 @@ def rollout_clear(vb, r_circ, x0, y0, th0, v, om, horizon, tail, a_brake, fa, mo
 
 
 @njit(cache=True)
-def manoeuvre_slack(vb, r_circ, x0, y0, th0, v, om, dt, a_brake, alpha, fa, movers, t0, e_pred, yaw_pred, pose_e,
+def manoeuvre_slack(vb, r_circ, cov, c0, c0cap, x0, y0, th0, v, om, dt, a_brake, alpha, fa, movers, t0, e_pred, yaw_pred, pose_e,
                     yaw_pose, bv, bw, k_sv, k_sw, margin_s, range_e, margin_m, s_mover, mover_e, blind, travel0,
                     rest, step):
     """The polygon's slack [m] along the safety filter's backup manoeuvre of ``(v, om)`` (>= 0:
@@ -235,7 +214,13 @@ def manoeuvre_slack(vb, r_circ, x0, y0, th0, v, om, dt, a_brake, alpha, fa, move
     ``step`` (body-point displacement between two measured poses). Each pose keeps the static bar
     ``margin_s + range_e`` and the movers' ``margin_m + mover_e`` beyond the tube and ``R`` times the
     heading error bound; where the manoeuvre ends it keeps ``rest`` more, and a robot already inside
-    the barrier may only end up better off (as the disc filter)."""
+    the barrier may only end up better off (as the disc filter).
+
+    Only the sign is exact (the callers ask ``>= 0``): the static clearance away from the start pose is
+    tested with :func:`~core.control.footprint_bounds.clearance_at_least`, and the end pose is probed
+    first, with the looser test of the pose alone (without the allowance for the motion to it): a
+    failure there is a failure of the whole walk. ``c0`` is the static clearance at the start pose
+    capped at ``c0cap`` (``c0cap < 0``: not known)."""
     bar_s = margin_s + range_e
     bar_m = margin_m + mover_e
     half = 0.5 * step
@@ -257,18 +242,26 @@ def manoeuvre_slack(vb, r_circ, x0, y0, th0, v, om, dt, a_brake, alpha, fa, move
         worst = math.inf
         f_int = 0.0
         f_end = rest
-        for k in range(n + 1):
+        cap = bar_s + extra + rest + half + 1.0
+        for q in range(n + 2):  # the start, a probe of the end pose alone, then the walk
+            k = 0 if q == 0 else (n if q == 1 else q - 1)
+            hw = 0.0 if q == 1 else half  # the allowance for the motion from the previous pose
             th = th0 + sgn * sweep * k / n
             pv = pose_vertices(vb, x0, y0, th)
-            raw = poly_static_clearance(vb, r_circ, x0, y0, th, fa, bar_s + extra + rest + half + 1.0) - extra - half
+            if k == 0:
+                raw = (min(c0, cap) if cap <= c0cap else poly_static_clearance(vb, r_circ, x0, y0, th, fa, cap)) \
+                    - extra - half
+            else:  # only whether e >= 0 matters: the bounds settle most poses (exact near the threshold)
+                need_k = extra + hw + max(bar_s + (f_end if k == n else f_int), 0.0)
+                raw = clearance_at_least(vb, r_circ, cov, x0, y0, th, fa, need_k, cap) - extra - hw
             e = raw - bar_s
             if k == 0:  # a robot inside the barrier may only end up better off (as the disc filter)
                 f_int = min(0.0, e - 0.002)
                 f_end = min(rest, e + 0.002)
             e = min(e - (f_end if k == n else f_int), raw)  # never a contact, whatever the barrier
             if movers.shape[0] > 0:
-                em = _movers_gap(pv, t_end * k / n, movers, 0.0, s_mover, t0) - bar_m - extra + pose_e - half \
-                    - s_mover * t_end / n
+                em = _movers_gap(pv, t_end * k / n, movers, 0.0, s_mover, t0) - bar_m - extra + pose_e - hw \
+                    - (0.0 if q == 1 else s_mover * t_end / n)
                 e = min(e, em)
             worst = min(worst, e)
             if worst < 0.0:
@@ -285,13 +278,20 @@ def manoeuvre_slack(vb, r_circ, x0, y0, th0, v, om, dt, a_brake, alpha, fa, move
     worst = math.inf
     f_int = 0.0
     f_end = rest
-    prev_tau = 0.0
     # sphere tracing: the static excess falls by at most ``rate`` per metre of arc (body points move
     # 1 + R |kappa| per metre, the tube grows by at most g_s, as the disc filter's bound)
     g_s = bv + k_sv + yaw_pred + nw_end + L * ak * (k_sw + bw) + yaw_pose
     rate = 1.0 + r_circ * ak + g_s
     proven = -1.0
-    for k in range(n + 1):
+    if blind > 0.0:  # the blind range first: it needs no pose
+        tube_end = (e_pred + bv * L + k_sv * math.sqrt(acc_v) + L * (yaw_pred + nw_end + yaw_pose)
+                    + 0.5 * bw * ak * L * L + pose_e)
+        worst = min(worst, blind - r_circ - margin_s - v * dt - (travel0 + L + tube_end))
+        if worst < 0.0:
+            return worst
+    for q in range(n + 2):  # the start, a probe of the end pose alone, then the walk
+        k = 0 if q == 0 else (n if q == 1 else q - 1)
+        hw = 0.0 if q == 1 else half  # the allowance for the motion from the previous pose
         sig = L * k / n
         j = 0
         while j < n_used - 1 and sig >= sp[j + 1]:
@@ -306,30 +306,67 @@ def manoeuvre_slack(vb, r_circ, x0, y0, th0, v, om, dt, a_brake, alpha, fa, move
         x, y, th = _arc_pose(x0, y0, th0, sig, kappa)
         if k == 0 or k == n or sig > proven:
             cap = bar_s + tube_s + rot + rest + half + 0.5
-            raw = poly_static_clearance(vb, r_circ, x, y, th, fa, cap) - (tube_s + rot + half)
+            if k == 0:
+                raw = (min(c0, cap) if cap <= c0cap else poly_static_clearance(vb, r_circ, x, y, th, fa, cap)) \
+                    - (tube_s + rot + half)
+            else:  # only whether e >= 0 matters: the bounds settle most poses (exact near the threshold)
+                need_k = tube_s + rot + hw + max(bar_s + (f_end if k == n else f_int), 0.0)
+                raw = clearance_at_least(vb, r_circ, cov, x, y, th, fa, need_k, cap) - (tube_s + rot + hw)
             e = raw - bar_s
             if k == 0:  # a robot inside the barrier may only end up better off (as the disc filter)
                 f_int = min(0.0, e - 0.002)
                 f_end = min(rest, e + 0.002)
             e = min(e - (f_end if k == n else f_int), raw)  # never a contact, whatever the barrier
-            if e > 0.0:
+            if e > 0.0 and q != 1:
                 proven = sig + e / rate
         else:
             e = 0.0  # proven >= 0 by the last measured pose (the static part; the movers below)
-        if movers.shape[0] > 0:
-            pv = pose_vertices(vb, x, y, th)
-            em = _movers_gap(pv, tau, movers, 0.0, s_mover, t0) - (bar_m + tube_m + rot) - half \
-                - s_mover * (tau - prev_tau)
+        if movers.shape[0] > 0 and q == 1:  # the end pose's movers (the walk in time below does the rest)
+            em = _movers_gap(pose_vertices(vb, x, y, th), tau, movers, 0.0, s_mover, t0) - (bar_m + tube_m + rot)
             e = min(e, em)
-        prev_tau = tau
         worst = min(worst, e)
         if worst < 0.0:
             return worst
-    if blind > 0.0:
-        tube_end = (e_pred + bv * L + k_sv * math.sqrt(acc_v) + L * (yaw_pred + nw_end + yaw_pose)
-                    + 0.5 * bw * ak * L * L + pose_e)
-        worst = min(worst, blind - r_circ - margin_s - v * dt - (travel0 + L + tube_end))
+        if q == 1 and movers.shape[0] > 0:
+            em = _movers_walk(vb, r_circ, x0, y0, th0, kappa, sp, sv, s2v, s2w, n_used, dt, movers, s_mover, t0,
+                              bar_m + rot, e_pred, bv, k_sv, k_sw, yaw_pred, bw, g_s, step)
+            worst = min(worst, em)
+            if worst < 0.0:
+                return worst
     return worst
+
+
+@njit(cache=True)
+def _movers_walk(vb, r_circ, x0, y0, th0, kappa, sp, sv, s2v, s2w, n_used, dt, movers, s_mover, t0, bar, e_pred, bv,
+                 k_sv, k_sw, yaw_pred, bw, g_s, step):
+    """The movers' part of :func:`manoeuvre_slack` along the braking manoeuvre (the pieces of
+    :func:`~core.control.safety_filter.braking_pieces`), walked in time by sphere tracing: the excess
+    ``em`` (the polygon's gap to each mover's worst-case disc, less ``bar`` and the slip tube) falls
+    at most at ``sv_j (1 + R |kappa|) + s_mover + g_s sv_j`` per second in period ``j`` (body points,
+    the mover's disc, the tube; the speeds only fall), so a time with excess ``em`` proves the next
+    ``em / rate`` seconds. Steps shorter than ``step / rate`` are not taken: a time with ``em < step``
+    is a failure (the check is conservative by ``step`` [m]). The smallest excess met (negative: the
+    first failure)."""
+    ak = abs(kappa)
+    t_end = n_used * dt
+    tau = 0.0
+    worst = math.inf
+    while True:
+        j = min(int(tau / dt), n_used - 1)
+        u = min(sv[j] * (tau - j * dt), sv[j] * dt)
+        sig = sp[j] + u
+        along = bv * sig + k_sv * math.sqrt(s2v[j] + u * u)
+        nw = k_sw * math.sqrt(s2w[j] + (kappa * u) ** 2)
+        tube_m = e_pred + along + sig * (yaw_pred + nw) + 0.5 * bw * ak * sig * sig
+        x, y, th = _arc_pose(x0, y0, th0, sig, kappa)
+        em = _movers_gap(pose_vertices(vb, x, y, th), tau, movers, 0.0, s_mover, t0) - (bar + tube_m)
+        if tau >= t_end:
+            return min(worst, em)
+        if em < step:
+            return min(worst, em - step)
+        worst = min(worst, em)
+        rate = sv[j] * (1.0 + r_circ * ak + g_s) + s_mover
+        tau = min(tau + em / rate, t_end)
 
 
 def pick_polygon(order: np.ndarray, vs: np.ndarray, ws: np.ndarray, *, x0: float, y0: float, th0: float,
@@ -338,7 +375,10 @@ def pick_polygon(order: np.ndarray, vs: np.ndarray, ws: np.ndarray, *, x0: float
     """The first command of ``order`` (indices into ``vs``/``ws``, cheapest first) whose rollout keeps
     ``bar`` [m] with the polygon (:func:`rollout_clear`) and, with ``safety_filter``, whose backup
     manoeuvre is safe for the polygon (:func:`manoeuvre_slack`), or -1. Also ``(S,)`` int8 filter
-    flags (1 safe, 0 not, -1 not checked) and ``(S,)`` bool: refused by the polygon's rollout check."""
+    flags (1 safe, 0 not, -1 not checked or refused by the rollout check) and ``(S,)`` bool: refused
+    by the polygon's rollout check. The filter is asked first; a candidate it refuses is rolled out
+    only when no candidate passes (so with a pick, some the filter refused may be rollout-unsafe too
+    and still count as admissible)."""
     from .safety_filter import FilterContext
 
     fp = robot.footprint
@@ -355,7 +395,7 @@ def pick_polygon(order: np.ndarray, vs: np.ndarray, ws: np.ndarray, *, x0: float
     pose_e = fpar.pose_error_m if c.pose_error_m is None else float(c.pose_error_m)
     yaw_e = fpar.yaw_error_rad if c.yaw_error_rad is None else float(c.yaw_error_rad)
     i = _pick(np.ascontiguousarray(order, np.int64), np.ascontiguousarray(vs, np.float64),
-              np.ascontiguousarray(ws, np.float64), flags, refused, vb, r_circ, float(x0), float(y0), float(th0),
+              np.ascontiguousarray(ws, np.float64), flags, refused, vb, r_circ, cover_array(vb), float(x0), float(y0), float(th0),
               params.horizon_s, params.braking_tail, robot.accel_mps2, fa, mv, params.mover_growth_mps, float(bar), step,
               bool(safety_filter), params.dt_s, robot.alpha_radps2, mvf, float(c.t0_s), float(c.tube_m),
               float(c.yaw_rad), pose_e, yaw_e, fpar.v_slip, fpar.omega_slip, fpar.sigmas * fpar.v_slip_sigma,
@@ -365,23 +405,40 @@ def pick_polygon(order: np.ndarray, vs: np.ndarray, ws: np.ndarray, *, x0: float
 
 
 @njit(cache=True)
-def _pick(order, vs, ws, flags, refused, vb, r_circ, x0, y0, th0, horizon, tail, a_brake, fa, mv, growth, bar, step,
+def _pick(order, vs, ws, flags, refused, vb, r_circ, cov, x0, y0, th0, horizon, tail, a_brake, fa, mv, growth, bar, step,
           use_filter, dt, alpha, mvf, t0, e_pred, yaw_pred, pose_e, yaw_pose, bv, bw, k_sv, k_sw, margin_s, range_e,
           margin_m, s_mover, mover_e, blind, travel0, rest):
+    # the start pose's static clearance, once for every candidate (capped above what they ask of it
+    # unless a manoeuvre's heading error bound exceeds half a radian)
+    c0cap = max(bar + step + 0.25, margin_s + range_e + e_pred + pose_e + r_circ * (yaw_pred + yaw_pose + 0.5) + rest
+                + step + 0.5)
+    c0 = poly_static_clearance(vb, r_circ, x0, y0, th0, fa, c0cap)
+    # the filter's manoeuvre first (it refuses most of what it refuses cheaply, where a rollout that
+    # passes costs its whole walk); the pick is the same either way
     for q in range(order.shape[0]):
         i = order[q]
-        if not rollout_clear(vb, r_circ, x0, y0, th0, vs[i], ws[i], horizon, tail, a_brake, fa, mv, growth, bar, step):
+        if use_filter:
+            sl = manoeuvre_slack(vb, r_circ, cov, c0, c0cap, x0, y0, th0, vs[i], ws[i], dt, a_brake, alpha, fa, mvf, t0,
+                                 e_pred, yaw_pred, pose_e, yaw_pose, bv, bw, k_sv, k_sw, margin_s, range_e, margin_m,
+                                 s_mover, mover_e, blind, travel0, rest, step)
+            if sl < 0.0:
+                flags[i] = 0
+                continue
+        if not rollout_clear(vb, r_circ, cov, c0, c0cap, x0, y0, th0, vs[i], ws[i], horizon, tail, a_brake, fa, mv,
+                             growth, bar, step):
             refused[i] = True
             continue
-        if not use_filter:
-            return i
-        sl = manoeuvre_slack(vb, r_circ, x0, y0, th0, vs[i], ws[i], dt, a_brake, alpha, fa, mvf, t0, e_pred, yaw_pred,
-                             pose_e, yaw_pose, bv, bw, k_sv, k_sw, margin_s, range_e, margin_m, s_mover, mover_e, blind,
-                             travel0, rest, step)
-        if sl >= 0.0:
+        if use_filter:
             flags[i] = 1
-            return i
-        flags[i] = 0
+        return i
+    # nothing passes: the rollouts of what the filter refused decide what stays admissible (as when
+    # every candidate is rolled out first)
+    for q in range(order.shape[0]):
+        i = order[q]
+        if flags[i] == 0 and not rollout_clear(vb, r_circ, cov, c0, c0cap, x0, y0, th0, vs[i], ws[i], horizon, tail,
+                                               a_brake, fa, mv, growth, bar, step):
+            refused[i] = True
+            flags[i] = -1
     return -1
 
 
@@ -401,11 +458,16 @@ def decide(adm: np.ndarray, cost: np.ndarray, vs: np.ndarray, ws: np.ndarray, *,
 
 
 def polygon_now(robot: RobotParams, x: float, y: float, yaw: float, fa: tuple, movers: np.ndarray) -> float:
-    """The polygon's clearance [m] now (static, exact, and to the movers' current discs)."""
+    """The polygon's clearance [m] now (static, exact, and to the movers' current discs), capped at
+    the centre's static clearance less the inscribed radius: the polygon's never exceeds that when
+    the centre's is exact (the field's exact reach; elsewhere no cap), so the value is the exact one
+    and the scan of the squares stays near the robot."""
     fp = robot.footprint
     assert fp is not None
     vb = np.ascontiguousarray(fp.vertices_m)
-    c = poly_static_clearance(vb, fp.circumscribed_radius_m, x, y, yaw, fa, math.inf)
+    est, _lo, exact = _clearance3(x, y, fa, math.inf)
+    cap = max(0.0, est - fp.inscribed_radius_m) + 1e-9 if exact else math.inf
+    c = poly_static_clearance(vb, fp.circumscribed_radius_m, x, y, yaw, fa, cap)
     mv = np.ascontiguousarray(np.asarray(movers, np.float64).reshape(-1, 5))
     if len(mv):
         c = min(c, _movers_gap(pose_vertices(vb, x, y, yaw), 0.0, mv, 0.0, -1.0, 0.0))
@@ -422,7 +484,7 @@ def rotation_clear(robot: RobotParams, x: float, y: float, yaw: float, omega: fl
     assert fp is not None
     vb = np.ascontiguousarray(fp.vertices_m)
     mv = np.ascontiguousarray(np.asarray(movers, np.float64).reshape(-1, 5))
-    sl = manoeuvre_slack(vb, fp.circumscribed_radius_m, x, y, yaw, 0.0, float(omega), dt, robot.accel_mps2,
+    sl = manoeuvre_slack(vb, fp.circumscribed_radius_m, cover_array(vb), 0.0, -1.0, x, y, yaw, 0.0, float(omega), dt, robot.accel_mps2,
                          robot.alpha_radps2, fa, mv, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
                          float(margin_m), 0.0, float(margin_m), 0.0, 0.0, 0.0, 0.0, 0.0, float(step_m))
     return bool(sl >= 0.0)
@@ -505,3 +567,49 @@ class PolygonContacts:
             stack.append((um, u1, sm, s1, mm, mb))
             stack.append((u0, um, s0, sm, ma, mm))
         return None, math.inf, math.inf
+
+
+@njit(cache=True)
+def _poses_pulled_below(vb, r_circ, poses, fa_old, fa_new, margin):
+    for k in range(poses.shape[0]):
+        x, y, th = poses[k, 0], poses[k, 1], poses[k, 2]
+        c_new = poly_static_clearance(vb, r_circ, x, y, th, fa_new, margin)
+        if c_new < margin and c_new < poly_static_clearance(vb, r_circ, x, y, th, fa_old, margin) - 1e-12:
+            return True
+    return False
+
+
+def blocked_by_new(path, s_from: float, old, new, robot: RobotParams, margin_m: float, cells: np.ndarray) -> bool:
+    """The polygon's version of the simulator's test whether newly sensed ``cells`` block the path:
+    True when they pull the exact clearance of the footprint at a remaining path pose (heading along
+    the path) below ``margin_m`` [m]. Only poses within the circumscribed radius + ``margin_m`` of
+    a new cell's square can be (elsewhere the clearance is the old one). ``old``/``new`` are the
+    :class:`~core.clearance.ClearanceField` before and after."""
+    fp = robot.footprint
+    assert fp is not None
+    res = new.grid.resolution
+    step = 0.5 * res
+    s = np.arange(max(0.0, s_from), path.length_m + step, step)
+    if len(s) < 2:
+        return False
+    pts = path.points_at_exact(s) if len(s) < 5000 else path.points_m
+    d = np.gradient(pts, axis=0)
+    yaw = np.arctan2(d[:, 1], d[:, 0])
+    c = new.grid.cell_to_grid_m(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
+    reach = fp.circumscribed_radius_m + float(margin_m)
+    half = 0.5 * res
+    lo, hi = c.min(axis=0) - half - reach, c.max(axis=0) + half + reach
+    keep = ((pts >= lo) & (pts <= hi)).all(axis=1)
+    pts, yaw = pts[keep], yaw[keep]
+    if len(pts):
+        dd = np.maximum(np.abs(pts[:, None, :] - c[None, :, :]) - half, 0.0)
+        near = np.hypot(dd[..., 0], dd[..., 1]).min(axis=1) < reach + 1e-9
+        pts, yaw = pts[near], yaw[near]
+    if not len(pts):
+        return False
+    box_lo, box_hi = pts.min(axis=0) - reach, pts.max(axis=0) + reach
+    old.ensure_box(box_lo, box_hi)
+    new.ensure_box(box_lo, box_hi)
+    poses = np.ascontiguousarray(np.c_[pts, yaw], np.float64)
+    return bool(_poses_pulled_below(np.ascontiguousarray(fp.vertices_m), fp.circumscribed_radius_m, poses,
+                                    old.kernel_args(), new.kernel_args(), float(margin_m)))

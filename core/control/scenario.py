@@ -6,8 +6,9 @@ no placement, so :func:`paper_scenario` places both deterministically from a see
 path (docs/paper-notes.md, "Sec 4.4 scenario"):
 
 * the **unknown static obstacle** is a disc of cells centred on the path at 40-70 % of its length,
-  absent from the planning map; it must leave the goal reachable for the robot's footprint and
-  stay clear of start and goal (otherwise another spot, then a smaller disc, is tried);
+  absent from the planning map; it must leave the goal reachable for the robot's footprint (for a
+  rectangle, a heading-aware path keeping the DWA's safety margin) and stay clear of start and goal
+  (otherwise another spot, then a smaller disc, is tried);
 * the **moving obstacle** goes back and forth across the path, along the path's normal at 20-40 %
   of its length, between the walls (or ``mover_span_m`` each side), timed to be on the path when
   the robot, at ``arrival_speed_mps``, would get there.
@@ -190,7 +191,8 @@ def _repair(cells: np.ndarray, cs: GridMap, grid: GridMap, min_m: float) -> np.n
 
 def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotParams(),
                       margin_m: float = DwaParams().safety_margin_m, use_pipeline: bool = True,
-                      planner: str = "adaptive", unknown: str = "obstacle", planner_params: Any = None) -> PlannedPath:
+                      planner: str = "adaptive", unknown: str = "obstacle", planner_params: Any = None,
+                      start_yaw_rad: float | None = None) -> PlannedPath:
     """Plan a path the disc robot can follow: on the map inflated by radius + margin.
 
     Uses ``core.safety.pipeline.run_pipeline`` (adaptive A* + Q-learning + B-spline) when present
@@ -202,12 +204,15 @@ def plan_for_tracking(grid: GridMap, start, goal, *, robot: RobotParams = RobotP
     ``unknown="free"``. Cell paths are then *repaired*:
     every segment passing closer than radius + margin/2 to an obstacle (a 16-neighbourhood knight
     move past a corner is the usual one) is replaced by the 8-connected A* path between its ends.
-    ``planner_params`` parameterises ``planner`` (None: its defaults).
+    ``planner_params`` parameterises ``planner`` (None: its defaults). ``start_yaw_rad`` (grid frame)
+    is the heading a rectangular robot starts at: its heading-aware plan begins that way (the disc
+    has no heading to keep).
     """
     from ..safety.profile import SafetyParams, no_footprint_path_reason, safety_model
 
     if robot.footprint is not None:
-        return _plan_rectangle(grid, start, goal, robot=robot, use_pipeline=use_pipeline, unknown=unknown)
+        return _plan_rectangle(grid, start, goal, robot=robot, use_pipeline=use_pipeline, unknown=unknown,
+                               start_yaw_rad=start_yaw_rad)
     model = safety_model(grid, safety=SafetyParams(profile="robot", unknown=unknown), robot=robot)
     s = model.check_endpoint(start, name="start", grid=grid if unknown == "obstacle" else model.map_grid)
     g = model.check_endpoint(goal, name="goal", grid=grid if unknown == "obstacle" else model.map_grid)
@@ -272,17 +277,18 @@ def _replan_margins(margin_m: float) -> list[float]:
 
 
 def _plan_rectangle(grid: GridMap, start, goal, *, robot: RobotParams, use_pipeline: bool,
-                    unknown: str) -> PlannedPath:
+                    unknown: str, start_yaw_rad: float | None = None) -> PlannedPath:
     """A rectangular robot's path for tracking: the heading-aware lattice with the exact polygon
     clearance (:func:`core.safety.oriented.plan_oriented`, keeping ``robot.margin_m``), smoothed by
     the B-spline when ``use_pipeline`` and the polygon along the curve checks out. The path is the
-    poses' positions (an in-place turn's repeats dropped); ``details`` has the plan's figures."""
+    poses' positions (an in-place turn's repeats dropped); ``details`` has the plan's figures.
+    ``start_yaw_rad``: the heading the robot starts at (see ``plan_oriented``)."""
     from ..safety.bspline import BSplineParams
     from ..safety.oriented import plan_oriented
     from ..safety.profile import SafetyParams
 
     op = plan_oriented(grid, start, goal, robot=robot, safety=SafetyParams(profile="robot", unknown=unknown),
-                       smooth=BSplineParams() if use_pipeline else None)
+                       smooth=BSplineParams() if use_pipeline else None, start_yaw_rad=start_yaw_rad)
     details: dict[str, Any] = {"footprint": robot.describe_footprint(), "notes": list(op.notes)}
     if not op.success:
         return PlannedPath(False, np.zeros((0, 2)), "", f"no path for the {robot.describe_footprint()}: "
@@ -302,10 +308,13 @@ def make_replanner(*, robot: RobotParams = RobotParams(), margin_m: float = DwaP
     Re-plans use adaptive A* on the inflated known map by default (fast); the path starts at the
     robot's position. The simulator may advise it (``takes_advice``): ``heading_beta`` multiplies
     the heading cost of Eq 6 (C'(n) = beta C(n), Sec 4.6.1) and ``stage_gain`` sets the stage
-    weight 1 + gain r/R (Sec 4.6.1: 1.2 at the start when the sensors' confidence is low).
+    weight 1 + gain r/R (Sec 4.6.1: 1.2 at the start when the sensors' confidence is low). It also
+    takes the robot's heading (``takes_yaw``, ``yaw_rad``, grid frame): a rectangular robot's
+    re-plan starts the way its body points (a path that began behind it would need a turn in place
+    where there may be no room for one).
     """
     def replan(known: GridMap, xy_m: np.ndarray, goal_m: np.ndarray, *, heading_beta: float = 1.0,
-               stage_gain: float = 1.0):
+               stage_gain: float = 1.0, yaw_rad: float | None = None):
         s = tuple(int(v) for v in known.world_to_cell(xy_m))
         g = tuple(int(v) for v in known.world_to_cell(goal_m))
         if not (known.is_free(s) and known.is_free(g)):
@@ -320,7 +329,8 @@ def make_replanner(*, robot: RobotParams = RobotParams(), margin_m: float = DwaP
         for m in _replan_margins(margin_m):  # the widest margin a path exists with
             try:
                 pp = plan_for_tracking(known, s, g, robot=robot, margin_m=m, use_pipeline=use_pipeline,
-                                       planner=planner, planner_params=pparams)
+                                       planner=planner, planner_params=pparams,
+                                       start_yaw_rad=yaw_rad if robot.footprint is not None else None)
             except PlanningError:
                 if robot.footprint is None:
                     raise
@@ -332,6 +342,7 @@ def make_replanner(*, robot: RobotParams = RobotParams(), margin_m: float = DwaP
         # from the robot itself to its cell centre, then on (dropping that centre could cut a corner)
         return np.vstack([np.asarray(xy_m, dtype=np.float64).reshape(1, 2), pp.path_m])
     replan.takes_advice = True  # type: ignore[attr-defined]
+    replan.takes_yaw = True  # type: ignore[attr-defined]
     return replan
 
 
@@ -353,6 +364,23 @@ def _reachable(grid: GridMap, cells: np.ndarray, start: tuple[int, int], goal: t
     free[start[1], start[0]] = free[goal[1], goal[0]] = True
     lab, _ = ndimage.label(free)
     return bool(lab[start[1], start[0]] == lab[goal[1], goal[0]] != 0)
+
+
+def _footprint_reachable(grid: GridMap, cells: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
+                         robot: RobotParams) -> bool:
+    """With ``cells`` added as obstacles, does the heading-aware lattice find the rectangular
+    footprint of ``robot`` a path from ``start`` to ``goal`` keeping the DWA's safety margin by the
+    exact polygon clearance (:func:`core.safety.oriented.plan_oriented`)? The inscribed disc's
+    corridor (:func:`_reachable`) is necessary only: a body longer than it is wide may not get past
+    an obstacle that leaves the disc room."""
+    from ..safety.oriented import plan_oriented
+    from ..safety.profile import SafetyParams
+
+    try:
+        op = plan_oriented(grid.with_obstacles(cells), start, goal, robot=robot, safety=SafetyParams(profile="robot"))
+    except PlanningError:
+        return False
+    return bool(op.success and op.min_clearance_m >= DwaParams().safety_margin_m)
 
 
 def _disc_cells(grid: GridMap, centre: np.ndarray, radius_m: float) -> np.ndarray:
@@ -423,6 +451,8 @@ def paper_scenario(grid: GridMap, path_m: np.ndarray, *, seed: int, params: Scen
         if not len(cells):
             continue
         if not _reachable(grid, cells, start_c, goal_c, bar):
+            continue
+        if robot.footprint is not None and not _footprint_reachable(grid, cells, start_c, goal_c, robot):
             continue
         static_cells, static_centre = cells, centre
         notes.append(f"unknown static obstacle: {len(cells)} cell(s), radius {radius:.2f} m, at "

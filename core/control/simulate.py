@@ -514,6 +514,8 @@ def simulate(
             if adv.low_confidence and pose_b + fb.range_error_m >= adv.confidence_threshold_m:
                 kw["stage_gain"] = adv.low_confidence_gain
                 low_used[0] = True
+        if getattr(planner, "takes_yaw", False):  # a heading-aware re-plan starts the way the body points
+            kw["yaw_rad"] = belief.yaw_rad
         try:
             new_path = planner(known, belief.xy, goal, **kw)
         except ValueError as exc:  # e.g. a noisy pose estimate inside an obstacle cell
@@ -599,7 +601,14 @@ def simulate(
             sensed_t.append(np.full(len(new_cells), t))
             centre = known.cell_to_grid_m(new_cells).mean(axis=0)
             ev("sensed", f"{len(new_cells)} unknown cell(s) around ({centre[0]:.2f}, {centre[1]:.2f}) m")
-            if _blocked_by_new(tracker.path, tracker.progress_s, old_field, field_, bar, new_cells):
+            if robot.footprint is not None:  # the body along the path (exact), core.control.footprint_check
+                from .footprint_check import blocked_by_new
+
+                blocked = blocked_by_new(tracker.path, tracker.progress_s, old_field, field_, robot,
+                                         dwa.safety_margin_m, new_cells)
+            else:
+                blocked = _blocked_by_new(tracker.path, tracker.progress_s, old_field, field_, bar, new_cells)
+            if blocked:
                 replan("sensed obstacle blocks the path", est)
         # 2. decide
         visible = ws.visible_movers(state.xy)

@@ -79,6 +79,7 @@ class DwaTracker:
         self._stuck_at: float | None = None
         self._stuck_s = 0.0
         self._escape_yaw = 0.0
+        self._rotate_sign = 0.0  # a rectangle turning the long way round (+1 / -1), 0: the short way
         self._escape_to: np.ndarray | None = None
         self._pending: list[tuple[float, float]] = [(0.0, 0.0)] * params.latency_steps  # issued, not applied yet
         self._ctx: FilterContext | None = None
@@ -172,6 +173,7 @@ class DwaTracker:
                 if stage == "escape":
                     self._plan_escape(state, obstacles, clearance)
                     self._mode, self._mode_until = "rotate", t_s + rp.rotate_timeout_s
+                    self._rotate_sign = 0.0
                 elif stage == "lookahead":
                     self._mode, self._mode_until = "lookahead", t_s + rp.lookahead_boost_s
                 else:
@@ -188,6 +190,8 @@ class DwaTracker:
 
         if self._mode == "rotate":
             err = float(wrap_angle(self._escape_yaw - state.yaw_rad))
+            if self._rotate_sign and err * self._rotate_sign < 0.0 and abs(err) >= rp.rotate_tolerance_rad:
+                err += math.copysign(2.0 * math.pi, self._rotate_sign)  # what is left the long way round
             v_lo, _, w_lo, w_hi = dynamic_window(state, self.robot, self.params.dt_s)
             if abs(err) < rp.rotate_tolerance_rad and state.v_mps <= 1e-9:
                 if self._escape_to is not None:
@@ -206,11 +210,24 @@ class DwaTracker:
 
                     # a rectangle sweeps its corners round as it turns: turn only where the polygon stays clear
                     clearance.ensure_disc(state.xy, self.robot.circumscribed_radius_m + 1.0)
-                    if not rotation_clear(self.robot, state.x_m, state.y_m, state.yaw_rad, min(max(w_want, w_lo), w_hi),
-                                          self.params.dt_s, clearance.kernel_args(), _as_obstacles(obstacles),
-                                          margin_m=self.params.hard_margin_m, step_m=polygon_step_m(self.params)):
-                        w_want = 0.0
-                        self._mode = "dwa"
+
+                    def clear(w: float) -> bool:
+                        return rotation_clear(self.robot, state.x_m, state.y_m, state.yaw_rad, min(max(w, w_lo), w_hi),
+                                              self.params.dt_s, clearance.kernel_args(), _as_obstacles(obstacles),
+                                              margin_m=self.params.hard_margin_m, step_m=polygon_step_m(self.params))
+
+                    if not clear(w_want):
+                        # the short way round is blocked: the long way, if that is clear (only once
+                        # the robot stands: a turn in place)
+                        err_long = err - math.copysign(2.0 * math.pi, err)
+                        w_long = math.copysign(min(self.robot.omega_max_radps,
+                                                   math.sqrt(2.0 * self.robot.alpha_radps2 * abs(err_long))), err_long)
+                        if not self._rotate_sign and state.v_mps <= 1e-9 and clear(w_long):
+                            self._rotate_sign, w_want = math.copysign(1.0, err_long), w_long
+                        else:
+                            w_want = 0.0
+                            self._mode = "dwa"
+                            self._rotate_sign = 0.0
                 return TrackerOutput(v_lo, min(max(w_want, w_lo), w_hi), "rotate", None, tuple(events), replan,
                                      self.progress_s)
         if self._mode == "escape":

@@ -241,7 +241,8 @@ def _measure(grid: GridMap, robot: RobotParams, poses: np.ndarray, step: float) 
 
 def plan_oriented(grid: GridMap, start, goal, *, robot: RobotParams, safety: SafetyParams = SafetyParams(),
                   params: LatticeParams = LatticeParams(), notes: tuple[str, ...] = (),
-                  smooth: BSplineParams | None = None, repair: QLearningParams | None = None) -> OrientedPlan:
+                  smooth: BSplineParams | None = None, repair: QLearningParams | None = None,
+                  start_yaw_rad: float | None = None) -> OrientedPlan:
     """Plan ``start`` -> ``goal`` (cells) for the rectangular footprint of ``robot`` and measure it
     (see the module doc). With ``repair`` (the pipeline's Q-learning, Eq 11-15), the lattice path's
     unsafe poses are re-planned over (cell, heading) states (:mod:`core.safety.qlearning_oriented`).
@@ -249,7 +250,10 @@ def plan_oriented(grid: GridMap, start, goal, *, robot: RobotParams, safety: Saf
     (:func:`core.safety.bspline.smooth_bspline`, keeping the inscribed disc's radius + margin) and
     the curve kept only when the rectangle heading along its tangent is proven clear along all of
     it and keeps at least ``min(margin, the path's clearance)``; a path with turns in place stays
-    the lattice path (its turns in place stay such). Raises the named
+    the lattice path (its turns in place stay such). With ``start_yaw_rad`` (grid frame [rad]: a
+    robot re-planning from where it stands) the search starts at the two heading bins either side of
+    it (the one nearest when it is on a bin), so the path begins the way the body points (turning in
+    place only where the lattice finds room); at every clear bin when neither fits there. Raises the named
     :class:`~core.errors.PlanningError` for a start or goal where the footprint fits at no heading;
     no path is a failed plan with its reason."""
     fp = robot.footprint
@@ -260,7 +264,17 @@ def plan_oriented(grid: GridMap, start, goal, *, robot: RobotParams, safety: Saf
     s = check_footprint_endpoint(model, robot, start, name="start", grid=on, params=params)
     g = check_footprint_endpoint(model, robot, goal, name="goal", grid=on, params=params)
     mg = model.map_grid
-    lat = plan_lattice(mg, s, g, footprint=fp, margin_m=robot.margin_m, params=params)
+    lat = None
+    if start_yaw_rad is not None:
+        u = (float(start_yaw_rad) / (2.0 * math.pi) * params.heading_bins) % params.heading_bins
+        lo = int(math.floor(u + 1e-9)) % params.heading_bins
+        near = [lo] if abs(u - round(u)) < 1e-9 else [lo, (lo + 1) % params.heading_bins]
+        lat = plan_lattice(mg, s, g, footprint=fp, margin_m=robot.margin_m, params=params,
+                           start_bins=np.array(near, np.int64))
+        if not lat.success and lat.reason.startswith("the footprint fits at no heading at the start"):
+            lat = None
+    if lat is None:
+        lat = plan_lattice(mg, s, g, footprint=fp, margin_m=robot.margin_m, params=params)
     trace = SearchTrace(expanded_cells=lat.order)
     if not lat.success:
         pr = PlanResult.from_path("lattice", mg, s, g, None, expanded=lat.expanded, time_s=lat.time_s,
