@@ -51,7 +51,7 @@ cheaper than windows with their margins: a 1674 x 1006 SLAM map at 3 cm has 6.7 
 
 
 # ====================================================================== kernels
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _dist_at(table, pdist, shift, ii, jj):
     """Lattice distance [cells] at (ii, jj) >= 0; -1 when its tile is not built. Tiles are
     ``2**shift`` lattice points a side (shifts and masks, not divisions, in the inner loops)."""
@@ -146,7 +146,7 @@ def _squares_of_feature(gx, gy, q, occ, lw, w, h, sub):
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clearance3(px, py, fa, far_m):
     """``(estimate, lower, exact)`` distance [m] from (px, py) to the nearest obstacle square
     (see :func:`static_clearance_pair`); ``exact`` is False where the value is only a lower bound
@@ -222,7 +222,7 @@ def _clearance3(px, py, fa, far_m):
     return d, d, True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def static_clearance_pair(px, py, fa, far_m):
     """``(estimate, lower)`` distance [m] from (px, py) to the nearest obstacle square; 0 off the map.
 
@@ -239,14 +239,14 @@ def static_clearance_pair(px, py, fa, far_m):
     return e, lo
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def border_distance(px, py, fa):
     """Distance [m] from (px, py) to the map's edge (negative off the map)."""
     w, h, res, ox, oy = fa[7], fa[8], fa[9], fa[10], fa[11]
     return min(px - ox, ox + w * res - px, py - oy, oy + h * res - py)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def static_clearance(px, py, fa, far_m):
     """Distance [m] from (px, py) to the nearest obstacle square (0 off the map); exact up to
     ``far_m`` (and ``exact_m``), an interpolated value above (see :func:`static_clearance_pair`)."""
@@ -409,7 +409,7 @@ class _Tiles:
     point, -1 where the value is only the lower bound ``reach``).
     """
 
-    __slots__ = ("occ", "sub", "shift", "tl", "lh", "lw", "reach", "exact_m", "table", "pool", "__weakref__")
+    __slots__ = ("occ", "sub", "shift", "tl", "lh", "lw", "reach", "exact_m", "table", "pool", "full", "__weakref__")
 
     def __init__(self, occ: np.ndarray, sub: int, reach: int, exact_m: float, pool: _Pool | None = None) -> None:
         h, w = occ.shape
@@ -422,6 +422,7 @@ class _Tiles:
         self.exact_m = exact_m
         self.table = np.full((-(-self.lh // self.tl), -(-self.lw // self.tl)), -1, np.int32)
         self.pool = pool if pool is not None else _Pool(self.tl, np.int32 if self.lh * self.lw < 2**31 else np.int64)
+        self.full = False  # every tile built (tiles are never unbuilt): ensure_box has nothing to check
 
     @property
     def dist(self) -> np.ndarray:
@@ -499,6 +500,7 @@ class _Tiles:
     def build_all_from_full(self) -> None:
         """Every tile, from one EDT of the whole lattice (exact everywhere)."""
         self.build(0, self.table.shape[0] - 1, 0, self.table.shape[1] - 1)
+        self.full = True
 
     def derived(self, occ: np.ndarray, cells: np.ndarray) -> "_Tiles":
         """The tiles of ``occ`` (these tiles' occupancy with ``cells`` added): every built tile is
@@ -508,6 +510,7 @@ class _Tiles:
         nearer)."""
         out = _Tiles(occ, self.sub, self.reach, self.exact_m, pool=self.pool)
         out.table[:] = self.table
+        out.full = self.full  # the same tiles built (some of them lowered)
         built = np.argwhere(self.table >= 0)
         if not len(built):
             return out
@@ -648,6 +651,11 @@ class ClearanceField:
         """Bytes held by the built tiles."""
         return self.tiles.nbytes
 
+    @property
+    def complete(self) -> bool:
+        """True once every tile is built (:meth:`ensure_box` then has nothing to do)."""
+        return self.tiles.full
+
     def kernel_args(self) -> tuple:
         """The tuple the numba kernels (:func:`static_clearance_pair`, :func:`static_clearance`,
         :func:`border_distance`) take for this field. Build the tiles they will read first
@@ -659,9 +667,11 @@ class ClearanceField:
     def ensure_box(self, lo_m, hi_m) -> None:
         """Build the tiles a query anywhere in the grid-frame box ``lo_m``..``hi_m`` [m] reads."""
         g, t = self.grid, self.tiles
-        res = g.resolution
-        j = t.sub * ((np.array([lo_m[0], hi_m[0]], dtype=np.float64) - g.origin[0]) / res)
-        i = t.sub * ((np.array([lo_m[1], hi_m[1]], dtype=np.float64) - g.origin[1]) / res)
+        if t.full:
+            return
+        res, ox, oy = g.resolution, float(g.origin[0]), float(g.origin[1])
+        j = (t.sub * ((float(lo_m[0]) - ox) / res), t.sub * ((float(hi_m[0]) - ox) / res))
+        i = (t.sub * ((float(lo_m[1]) - oy) / res), t.sub * ((float(hi_m[1]) - oy) / res))
         ny, nx = t.table.shape
         ty0, ty1 = (int(min(max(math.floor(v), 0), t.lh - 1)) // t.tl for v in (i[0] - 2, i[1] + 3))
         tx0, tx1 = (int(min(max(math.floor(v), 0), t.lw - 1)) // t.tl for v in (j[0] - 2, j[1] + 3))

@@ -53,6 +53,7 @@ from ..params import check_number, param, validate_params
 from .path import TrackPath
 from .robot import RobotParams, RobotState
 from .recovery import RECOVERY_STAGES, RecoveryParams  # re-exported: they lived here
+from .rollout_kernels import clear_moving_below, obstacles_bad, path_boxes, path_distance2
 from .safety_filter import FilterContext, SafetyFilterParams, filter_pick
 
 __all__ = [
@@ -341,7 +342,7 @@ def _pose_on_arc(x0, y0, th0, s, kappa):
     return x0 + s * (c0 * f - s0 * g), y0 + s * (s0 * f + c0 * g), th0 + phi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _arc_xy(x0, y0, c0, s0, s, phi, cphi, sphi):
     """Position after arc length s with heading change phi, given cos/sin of the start heading
     and of phi (the closed form of :func:`_pose_on_arc` without its trigonometry)."""
@@ -354,7 +355,7 @@ def _arc_xy(x0, y0, c0, s0, s, phi, cphi, sphi):
     return x0 + s * (c0 * f - s0 * g), y0 + s * (s0 * f + c0 * g)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clear_moving(px, py, t, movers, growth):
     """Clearance [m] from (px, py) at rollout time t to the known movers.
 
@@ -381,8 +382,19 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
               fa,
               movers, growth, path_pts, tx, ty, bar, radius, influence, v_des, v_max,
               w_head, w_clear, w_speed, w_path, path_scale,
-              out_cost, out_adm, out_end, out_minc):
+              out_cost, out_adm, out_end, out_minc, n_w):
     n_s = vs.shape[0]
+    # per omega (``n_w`` samples apart, the grid is v-major): the last (omega, n), its step's cosine
+    # and sine and those of the heading at the horizon (the same for every v with that point
+    # count), reused rather than recomputed (the same values)
+    w_key = np.full(n_w, math.nan)
+    n_key = np.full(n_w, -1, np.int64)
+    w_cd = np.empty(n_w)
+    w_sd = np.empty(n_w)
+    w_ce = np.full(n_w, math.nan)
+    w_se = np.empty(n_w)
+    boxes = path_boxes(path_pts)
+    near = 0
     # exact square distances only where admissibility is in doubt (the lattice's lower bound is
     # below the bar); above it the interpolated lattice is good enough for the clearance cost
     far = bar
@@ -400,8 +412,18 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
         # poses at equal time steps: the heading change phi_k grows by a fixed step, so its cosine
         # and sine follow by rotation (one sin/cos per rollout instead of one per point)
         dphi = om * horizon / n
-        cd = math.cos(dphi)
-        sd = math.sin(dphi)
+        slot = i % n_w
+        if w_key[slot] == om and n_key[slot] == n:
+            cd = w_cd[slot]
+            sd = w_sd[slot]
+        else:
+            cd = math.cos(dphi)
+            sd = math.sin(dphi)
+            w_key[slot] = om
+            n_key[slot] = n
+            w_cd[slot] = cd
+            w_sd[slot] = sd
+            w_ce[slot] = math.nan
         cp = 1.0
         sp = 0.0
         minc = math.inf
@@ -438,9 +460,7 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
                     c = 0.0
                 s_cost = sk + min(c_lo - bar - influence, bd)
                 s_adm = sk + min(c_lo - bar, bd)
-            cm = _clear_moving(px, py, t, movers, growth)
-            if cm < c:
-                c = cm
+            c = clear_moving_below(px, py, t, movers, growth, c)  # min(c, _clear_moving(...))
             if c < minc:
                 minc = c
             if c < bar:
@@ -462,8 +482,11 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
             slack_t = abs(kappa) * (L / nt) ** 2 / 8.0
             if border_distance(ex, ey, fa) < slack_t:
                 adm = False
-            ce = math.cos(eth)
-            se = math.sin(eth)
+            if w_ce[slot] != w_ce[slot]:  # eth = th0 + n dphi: known for this slot's key once computed
+                w_ce[slot] = math.cos(eth)
+                w_se[slot] = math.sin(eth)
+            ce = w_ce[slot]
+            se = w_se[slot]
             dphi = kappa * L / nt
             cd = math.cos(dphi)
             sd = math.sin(dphi)
@@ -486,9 +509,7 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
                     if bd < 0.0:
                         c = 0.0
                     s_adm = sk + min(c_lo - bar, bd)
-                cm = _clear_moving(px, py, horizon + tj, movers, growth)
-                if cm < c:
-                    c = cm
+                c = clear_moving_below(px, py, horizon + tj, movers, growth, c)
                 if c < bar:
                     adm = False
                     break
@@ -516,25 +537,10 @@ def _evaluate(x0, y0, th0, vs, ws, horizon, dt, check_ds, tail, a_brake,
         # speed
         c_speed = abs(v_des - v) / v_max
         # distance from the end to the path window
-        best = math.inf
         if n_seg < 1:
             best = math.sqrt((ex - path_pts[0, 0]) ** 2 + (ey - path_pts[0, 1]) ** 2)
-        for sgi in range(n_seg):
-            ax = path_pts[sgi, 0]
-            ay = path_pts[sgi, 1]
-            bx = path_pts[sgi + 1, 0] - ax
-            by = path_pts[sgi + 1, 1] - ay
-            l2 = bx * bx + by * by
-            u = 0.0
-            if l2 > 0.0:
-                u = ((ex - ax) * bx + (ey - ay) * by) / l2
-                if u < 0.0:
-                    u = 0.0
-                elif u > 1.0:
-                    u = 1.0
-            d2 = (ex - ax - u * bx) ** 2 + (ey - ay - u * by) ** 2
-            if d2 < best:
-                best = d2
+        else:  # the smallest over the segments, the last sample's nearest first
+            best, near = path_distance2(ex, ey, path_pts, boxes, near)
         c_path = math.sqrt(best) / path_scale
         out_cost[i] = w_head * c_head + w_clear * c_clear + w_speed * c_speed + w_path * c_path
 
@@ -610,6 +616,24 @@ def _unit(n: int) -> np.ndarray:
 
 
 @lru_cache(maxsize=64)
+def _far_to_near(k: int) -> np.ndarray:
+    """``1 - arange(k) / k``: the look-ahead candidates' fractions of the look-ahead, far to near."""
+    u = 1.0 - np.arange(k) / k
+    u.setflags(write=False)
+    return u
+
+
+@lru_cache(maxsize=64)
+def _sample_units(n_v: int, n_omega: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_unit` of each axis repeated over the ``n_v x n_omega`` sample grid (v-major)."""
+    uv = np.repeat(_unit(n_v), n_omega)
+    uw = np.tile(_unit(n_omega), n_v)
+    uv.setflags(write=False)
+    uw.setflags(write=False)
+    return uv, uw
+
+
+@lru_cache(maxsize=64)
 def _fan_pick(n_s: int, k: int) -> np.ndarray:
     out = np.unique(np.linspace(0, n_s - 1, k).round().astype(np.int64))
     out.setflags(write=False)
@@ -624,11 +648,13 @@ def _as_obstacles(obstacles) -> np.ndarray:
         return np.zeros((0, 5))
     if o.ndim != 2 or o.shape[1] != 5:
         raise ValueError(f"obstacles must be a (K, 5) array [x_m, y_m, vx_mps, vy_mps, radius_m], got shape {o.shape}")
-    if not np.isfinite(o).all():
+    o = np.ascontiguousarray(o)
+    bad = obstacles_bad(o)
+    if bad == 1:
         raise ValueError("obstacles must be finite")
-    if (o[:, 4] < 0).any():
+    if bad == 2:
         raise ValueError("obstacle radius_m must be >= 0")
-    return np.ascontiguousarray(o)
+    return o
 
 
 def desired_speed(remaining_m: float, *, params: DwaParams, robot: RobotParams) -> float:
@@ -704,10 +730,11 @@ def visible_target(path: TrackPath, xy_m: np.ndarray, progress_s: float, lookahe
     """
     step = max(0.5 * clearance.grid.resolution, 0.05)
     k = int(min(40, max(2, math.ceil(lookahead_m / step))))
-    s_c = progress_s + lookahead_m * (1.0 - np.arange(k) / k)  # far to near
+    s_c = progress_s + lookahead_m * _far_to_near(k)
     cand = np.ascontiguousarray(path.points_at(s_c))
-    box = np.vstack([cand, np.asarray(xy_m, dtype=np.float64).reshape(1, 2)])
-    clearance.ensure_box(box.min(axis=0), box.max(axis=0))
+    if not clearance.complete:
+        box = np.vstack([cand, np.asarray(xy_m, dtype=np.float64).reshape(1, 2)])
+        clearance.ensure_box(box.min(axis=0), box.max(axis=0))
     i = _first_visible(float(xy_m[0]), float(xy_m[1]), cand, clearance.kernel_args(), float(bar), step)
     if i < 0:
         return cand[0], float(s_c[0])
@@ -786,14 +813,14 @@ def dwa_step(
         stride = int(math.ceil((len(window) - 1) / 16))
         window = np.vstack([window[:-1:stride], window[-1:]])
     window = np.ascontiguousarray(window)
-    remaining = max(path.length_m - progress_s, float(np.hypot(*(path.goal_m - xy))))
+    to_goal = path.goal_m - xy
+    remaining = max(path.length_m - progress_s, float(np.hypot(to_goal[0], to_goal[1])))
     v_des = desired_speed(remaining, params=params, robot=robot)
 
     v_lo, v_hi, w_lo, w_hi = dynamic_window(state, robot, params.dt_s)
-    vs1 = v_lo + (v_hi - v_lo) * _unit(params.n_v) if params.n_v > 1 else np.array([v_hi])
-    ws1 = w_lo + (w_hi - w_lo) * _unit(params.n_omega)
-    vs = np.repeat(vs1, len(ws1))
-    ws = np.tile(ws1, len(vs1))
+    uv, uw = _sample_units(params.n_v, params.n_omega)  # the v x omega grid, v-major
+    vs = v_lo + (v_hi - v_lo) * uv if params.n_v > 1 else np.full(params.n_omega, v_hi)
+    ws = w_lo + (w_hi - w_lo) * uw
     n_s = len(vs)
 
     cost = np.empty(n_s)
@@ -804,7 +831,7 @@ def dwa_step(
               params.braking_tail, robot.accel_mps2, fa, movers, params.mover_growth_mps, window, float(target[0]), float(target[1]),
               bar, robot.radius_m, params.clearance_influence_m, v_des, robot.v_max_mps,
               params.w_heading, params.w_clearance, params.w_speed, params.w_path, params.path_distance_scale_m,
-              cost, adm, end, minc)
+              cost, adm, end, minc, max(1, params.n_omega))
     if params.w_speed_change > 0.0 and abs(state.omega_radps) >= 0.05:
         # a turn the other way than the robot turns now costs in proportion to how hard it turns
         pen = np.maximum(-math.copysign(1.0, state.omega_radps) * ws, 0.0) / robot.omega_max_radps
@@ -819,7 +846,7 @@ def dwa_step(
     elif params.safety_filter and body is robot:  # (evasive commands are checked for the disc only)
         cand = np.flatnonzero(adm)
         best, flags = filter_pick(cand[np.argsort(cost[cand], kind="stable")], adm, vs, ws, state=state, dt=params.dt_s,
-                                  robot=robot, fa=fa, movers=movers, params=params.filter, ctx=filter_context,
+                                  robot=robot, fa=fa, movers=movers, params=fp, ctx=filter_context,
                                   target=target, wants_to_move=v_des > 1e-9 and v_lo <= 1e-9)
         filter_stop = best < 0 and bool(adm.any())
     elif adm.any():

@@ -175,6 +175,10 @@ class FilterContext:
     """Heading error bound [rad] for this step (from a state estimator); None: the params'."""
 
 
+_NO_CONTEXT = FilterContext()
+"""The context of a decision from the measured pose (frozen: shared)."""
+
+
 # ------------------------------------------------------------------------------ the kernel
 @njit(cache=True)
 def _mover_gap(x, y, tau, movers, s_mover, t0):
@@ -190,8 +194,10 @@ def _mover_gap(x, y, tau, movers, s_mover, t0):
 
 @njit(cache=True)
 def _excess_at(sig, L, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, fa, movers, t0, e_pred, yaw_pred,
-               pose_e, yaw_pose, bv, bw, k_sv, k_sw, bar_s, bar_m, s_mover):
-    """The excesses [m] (clearance less bar and tube) at arc length ``sig``: (static, movers)."""
+               pose_e, yaw_pose, bv, bw, k_sv, k_sw, bar_s, bar_m, s_mover, sign_only=False):
+    """The excesses [m] (clearance less bar and tube) at arc length ``sig``: (static, movers).
+    ``sign_only``: a negative mover excess is returned with the static one as ``inf`` (not looked
+    up: the caller's minimum is negative either way)."""
     j = 0
     while j < n_used - 1 and sig >= sp[j + 1]:
         j += 1
@@ -210,11 +216,13 @@ def _excess_at(sig, L, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, fa, 
     nw = k_sw * math.sqrt(s2w[j] + (kappa * u) ** 2)
     tube_m = e_pred + along + sig * (yaw_pred + nw) + 0.5 * bw * abs(kappa) * sig * sig
     tube_s = tube_m + pose_e + sig * yaw_pose
-    c, c_lo = static_clearance_pair(x, y, fa, bar_s + tube_s + 0.5)
-    es = c_lo - (bar_s + tube_s)
     em = math.inf
     if movers.shape[0] > 0:
         em = _mover_gap(x, y, tau, movers, s_mover, t0) - (bar_m + tube_m)
+        if sign_only and em < 0.0:
+            return math.inf, em
+    c, c_lo = static_clearance_pair(x, y, fa, bar_s + tube_s + 0.5)
+    es = c_lo - (bar_s + tube_s)
     return es, em
 
 
@@ -225,11 +233,26 @@ def braking_pieces(v, kappa, a_brake, dt):
     ``s2w[j]`` sum ``(v_i dt)^2`` and ``(kappa v_i dt)^2`` over the earlier periods (the slip
     tube's growth). Returns ``(sp, sv, s2v, s2w, L, acc_v, acc_w, n_used)``: ``L`` the length [m],
     ``acc_*`` the sums over all periods, ``n_used`` how many periods move."""
-    n_p = 1 + int(math.ceil(v / (a_brake * dt) + 1e-9))
+    n_p = braking_periods(v, a_brake, dt)
     sp = np.zeros(n_p)
     sv = np.zeros(n_p)
     s2v = np.zeros(n_p)
     s2w = np.zeros(n_p)
+    L, acc_v, acc_w, n_used = braking_pieces_into(v, kappa, a_brake, dt, sp, sv, s2v, s2w)
+    return sp, sv, s2v, s2w, L, acc_v, acc_w, n_used
+
+
+@njit(cache=True, inline="always")
+def braking_periods(v, a_brake, dt):
+    """How many control periods :func:`braking_pieces` sizes its arrays for (from speed ``v``)."""
+    return 1 + int(math.ceil(v / (a_brake * dt) + 1e-9))
+
+
+@njit(cache=True)
+def braking_pieces_into(v, kappa, a_brake, dt, sp, sv, s2v, s2w):
+    """:func:`braking_pieces` into given arrays of at least :func:`braking_periods` entries (only
+    the first ``n_used`` are written, and read by the callers); returns ``(L, acc_v, acc_w, n_used)``."""
+    n_p = braking_periods(v, a_brake, dt)
     L = 0.0
     acc_v = 0.0
     acc_w = 0.0
@@ -246,7 +269,7 @@ def braking_pieces(v, kappa, a_brake, dt):
         acc_v += (vj * dt) ** 2
         acc_w += (kappa * vj * dt) ** 2
         n_used = j + 1
-    return sp, sv, s2v, s2w, L, acc_v, acc_w, n_used
+    return L, acc_v, acc_w, n_used
 
 
 @njit(cache=True)
@@ -264,12 +287,29 @@ def command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_p
     s_mover / v`` per metre at speed ``v``). A walk that needs more than ``max_checks`` steps
     (grazing the margin) is refused. Where the manoeuvre ends (the robot stands) it must keep
     ``rest`` more: a robot parked right on the barrier could prove no move away from it."""
+    n_p = braking_periods(v, a_brake, dt) if v > 1e-12 else 1
+    buf = np.zeros((4, n_p))
+    return _slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e, yaw_pose, bv, bw, k_sv,
+                  k_sw, radius, margin_s, range_e, margin_m, s_mover, mover_e, max_checks, blind, travel0, rest,
+                  buf[0], buf[1], buf[2], buf[3], math.nan, False)[0]
+
+
+@njit(cache=True)
+def _slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e, yaw_pose, bv, bw, k_sv, k_sw,
+           radius, margin_s, range_e, margin_m, s_mover, mover_e, max_checks, blind, travel0, rest,
+           sp, sv, s2v, s2w, es0, sign_only):
+    """:func:`command_slack` as ``(slack, es0)``, the braking pieces written into ``sp``, ``sv``,
+    ``s2v``, ``s2w`` (:func:`braking_pieces_into`). ``es0`` is the static excess where the manoeuvre
+    starts, the same for every command from this pose (NaN: not known yet; the one found is
+    returned for the next command). ``sign_only``: only the slack's sign is wanted (:func:`_pick`),
+    so a negative mover excess ends the check before the static look-up at the same point (the
+    value returned is then that excess, not the smallest)."""
     k_m = movers.shape[0]
     bar_s = radius + margin_s + range_e
     bar_m = radius + margin_m + mover_e
     if v <= 1e-12:
         if travel0 <= 1e-12:
-            return math.inf  # a robot that does not translate drives into nothing
+            return math.inf, es0  # a robot that does not translate drives into nothing
         # the pipeline still moves the robot, the candidate does not: only where it ends up is left
         c, c_lo = static_clearance_pair(x0, y0, fa, bar_s + pose_e + e_pred + 1.0)
         worst = c_lo - (bar_s + pose_e + e_pred + rest)
@@ -277,10 +317,10 @@ def command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_p
             g = _mover_gap(x0, y0, 0.0, movers, s_mover, t0) - bar_m - e_pred
             if g < worst:
                 worst = g
-        return worst
+        return worst, es0
     kappa = om / v
     # the pieces: period j at speed v_j from arc length S_j
-    sp, sv, s2v, s2w, L, acc_v, acc_w, n_used = braking_pieces(v, kappa, a_brake, dt)
+    L, acc_v, acc_w, n_used = braking_pieces_into(v, kappa, a_brake, dt, sp, sv, s2v, s2w)
     ak = abs(kappa)
     nw_end = k_sw * math.sqrt(acc_w)
     g_lat_m = yaw_pred + nw_end + L * ak * (k_sw + bw)
@@ -292,8 +332,9 @@ def command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_p
     # the static barrier a manoeuvre keeps: 0 along it and ``rest`` where it ends; a robot already
     # inside (new obstacles sensed, the pose bound grown) may move only to end up better off than
     # now, dipping at most ``eps`` on the way (h >= 0 is restored, never given up further)
-    es0, _em0 = _excess_at(0.0, L, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, fa, movers, t0, e_pred,
-                           yaw_pred, pose_e, yaw_pose, bv, bw, k_sv, k_sw, bar_s, bar_m, s_mover)
+    if es0 != es0:  # at sig = 0 the tube is e_pred + pose_e whatever the command
+        es0, _em0 = _excess_at(0.0, L, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, fa, movers, t0, e_pred,
+                               yaw_pred, pose_e, yaw_pose, bv, bw, k_sv, k_sw, bar_s, bar_m, s_mover)
     eps = 0.002
     f_int = 0.0
     f_end = rest
@@ -305,10 +346,10 @@ def command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_p
     # discs are largest, at its end, or half-way
     for probe in (L, 0.5 * L):
         es, em = _excess_at(probe, L, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, fa, movers, t0, e_pred,
-                            yaw_pred, pose_e, yaw_pose, bv, bw, k_sv, k_sw, bar_s, bar_m, s_mover)
+                            yaw_pred, pose_e, yaw_pose, bv, bw, k_sv, k_sw, bar_s, bar_m, s_mover, sign_only)
         e = min(es - (f_end if probe == L else f_int), em)
         if e < 0.0:
-            return e
+            return e, es0
     sig = 0.0
     j = 0
     checks = 0
@@ -333,11 +374,15 @@ def command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_p
         lat_m = sig * (yaw_pred + nw) + 0.5 * bw * ak * sig * sig
         tube_m = e_pred + along + lat_m
         tube_s = tube_m + pose_e + sig * yaw_pose
+        em = math.inf
+        if k_m > 0:
+            em = _mover_gap(x, y, tau, movers, s_mover, t0) - (bar_m + tube_m)
+            if sign_only and em < 0.0:
+                return em, es0
         c, c_lo = static_clearance_pair(x, y, fa, bar_s + tube_s + 0.5)
         e = c_lo - (bar_s + tube_s) - (f_end if sig >= L else f_int)
         step = e / (1.0 + g_s)
         if k_m > 0:
-            em = _mover_gap(x, y, tau, movers, s_mover, t0) - (bar_m + tube_m)
             if em < e:
                 e = em
             st = em / (1.0 + s_mover / sv[j] + g_m)
@@ -346,19 +391,19 @@ def command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_p
         if e < worst:
             worst = e
         if e < 0.0:
-            return e
+            return e, es0
         if sig >= L:
             break
         checks += 1
         if checks >= max_checks:
-            return -1e-3  # grazing the margin for too long to prove: refused
+            return -1e-3, es0  # grazing the margin for too long to prove: refused
         nxt = sig + step
         if j < n_used - 1 and nxt > sp[j + 1]:
             nxt = sp[j + 1]  # re-evaluate at the piece boundary (the speed drops there)
         if nxt > L:
             nxt = L
         if nxt <= sig:
-            return -1e-3
+            return -1e-3, es0
         sig = nxt
     if blind > 0.0:
         tube_end = (e_pred + bv * L + k_sv * math.sqrt(acc_v) + L * (yaw_pred + nw_end + yaw_pose)
@@ -366,18 +411,25 @@ def command_slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_p
         sl_b = blind - radius - margin_s - v * dt - (travel0 + L + tube_end)
         if sl_b < worst:
             worst = sl_b
-    return worst
+    return worst, es0
 
 
 @njit(cache=True)
 def _pick(order, vs, ws, flags, x0, y0, th0, dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e, yaw_pose,
           bv, bw, k_sv, k_sw, radius, margin_s, range_e, margin_m, s_mover, mover_e, max_checks, blind, travel0,
           rest):
+    # one set of braking-piece arrays for every command (sized for the fastest), the start's
+    # static excess looked up once (:func:`_slack`), and only each slack's sign computed
+    v_top = 0.0
+    for q in range(order.shape[0]):
+        v_top = max(v_top, vs[order[q]])
+    buf = np.zeros((4, braking_periods(v_top, a_brake, dt) if v_top > 1e-12 else 1))
+    es0 = math.nan
     for q in range(order.shape[0]):
         i = order[q]
-        sl = command_slack(x0, y0, th0, vs[i], ws[i], dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e,
-                           yaw_pose, bv, bw, k_sv, k_sw, radius, margin_s, range_e, margin_m, s_mover, mover_e,
-                           max_checks, blind, travel0, rest)
+        sl, es0 = _slack(x0, y0, th0, vs[i], ws[i], dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e,
+                         yaw_pose, bv, bw, k_sv, k_sw, radius, margin_s, range_e, margin_m, s_mover, mover_e,
+                         max_checks, blind, travel0, rest, buf[0], buf[1], buf[2], buf[3], es0, True)
         if sl >= 0.0:
             flags[i] = 1
             return i
@@ -470,7 +522,7 @@ def pick_safe(order: np.ndarray, vs: np.ndarray, ws: np.ndarray, *, x0: float, y
     """The first command of ``order`` (indices into ``vs``/``ws``) whose backup manoeuvre is safe,
     or -1; and ``(S,)`` int8 flags: 1 safe, 0 not, -1 not checked (2: :func:`filter_pick`'s evasive pick). The static field's tiles around
     the robot must be built (the DWA's rollouts reach further than the manoeuvre)."""
-    ctx = ctx if ctx is not None else FilterContext()
+    ctx = ctx if ctx is not None else _NO_CONTEXT
     flags = np.full(len(vs), -1, np.int8)
     mv = movers if ctx.movers is None else ctx.movers
     mv = np.ascontiguousarray(np.asarray(mv, dtype=np.float64).reshape(-1, 5))
