@@ -53,7 +53,7 @@ from ..params import check_number, param, validate_params
 from .path import TrackPath
 from .robot import RobotParams, RobotState
 from .recovery import RECOVERY_STAGES, RecoveryParams  # re-exported: they lived here
-from .rollout_kernels import clear_moving_below, obstacles_bad, path_boxes, path_distance2
+from .rollout_kernels import clear_moving_below, cost_order, obstacles_bad, path_boxes, path_distance2
 from .safety_filter import FilterContext, SafetyFilterParams, filter_pick
 
 __all__ = [
@@ -844,8 +844,11 @@ def dwa_step(
         best, flags, filter_stop = fpc.decide(adm, cost, vs, ws, state=state, robot=body, params=params, fa=fa,
                                               movers=movers, bar=bar - robot.radius_m, ctx=filter_context)
     elif params.safety_filter and body is robot:  # (evasive commands are checked for the disc only)
-        cand = np.flatnonzero(adm)
-        best, flags = filter_pick(cand[np.argsort(cost[cand], kind="stable")], adm, vs, ws, state=state, dt=params.dt_s,
+        order, no_nan = cost_order(cost, adm)
+        if not no_nan:
+            cand = np.flatnonzero(adm)
+            order = cand[np.argsort(cost[cand], kind="stable")]
+        best, flags = filter_pick(order, adm, vs, ws, state=state, dt=params.dt_s,
                                   robot=robot, fa=fa, movers=movers, params=fp, ctx=filter_context,
                                   target=target, wants_to_move=v_des > 1e-9 and v_lo <= 1e-9)
         filter_stop = best < 0 and bool(adm.any())

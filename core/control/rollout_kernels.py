@@ -10,7 +10,8 @@ with a margin far above the rounding of those terms:
   distance already shows it is farther than ``c``;
 * :func:`path_distance2`: the smallest squared distance from a point to a polyline's segments,
   starting at the segment nearest to the previous query and leaving out a segment whose bounding
-  box is already farther (the minimum of a set does not depend on the order it is taken in).
+  box is already farther (the minimum of a set does not depend on the order it is taken in);
+* :func:`cost_order`: the admissible samples in cost order, as numpy's stable argsort gives them.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["clear_moving_below", "path_boxes", "path_distance2", "obstacles_bad", "SKIP_MARGIN_M", "SKIP_MARGIN_M2"]
+__all__ = ["clear_moving_below", "path_boxes", "path_distance2", "obstacles_bad", "cost_order", "SKIP_MARGIN_M", "SKIP_MARGIN_M2"]
 
 SKIP_MARGIN_M = 1e-9
 """A mover term is left out only when it is provably above ``c`` by this much [m] (rounding of
@@ -129,3 +130,25 @@ def obstacles_bad(o):
         if o[k, 4] < 0.0:
             return 2
     return 0
+
+
+@njit(cache=True)
+def cost_order(cost, adm):
+    """``(order, ok)``: the indices of the ``adm`` samples in increasing ``cost``, ties in index order
+    (``cand[np.argsort(cost[cand], kind="stable")]`` with ``cand = np.flatnonzero(adm)``: a stable
+    sort's order is unique without NaN); ``ok`` False, and no order, when one of those costs is NaN."""
+    n = 0
+    for i in range(adm.shape[0]):
+        if adm[i]:
+            n += 1
+    cand = np.empty(n, np.int64)
+    c = np.empty(n)
+    k = 0
+    for i in range(adm.shape[0]):
+        if adm[i]:
+            if cost[i] != cost[i]:
+                return cand[:0], False
+            cand[k] = i
+            c[k] = cost[i]
+            k += 1
+    return cand[np.argsort(c, kind="mergesort")], True

@@ -180,7 +180,7 @@ _NO_CONTEXT = FilterContext()
 
 
 # ------------------------------------------------------------------------------ the kernel
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _mover_gap(x, y, tau, movers, s_mover, t0):
     """Smallest distance [m] from (x, y) to where a mover may be at manoeuvre time ``tau``."""
     best = math.inf
@@ -192,12 +192,29 @@ def _mover_gap(x, y, tau, movers, s_mover, t0):
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _excess_at(sig, L, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, fa, movers, t0, e_pred, yaw_pred,
-               pose_e, yaw_pose, bv, bw, k_sv, k_sw, bar_s, bar_m, s_mover, sign_only=False):
+               pose_e, yaw_pose, bv, bw, k_sv, k_sw, bar_s, bar_m, s_mover, sign_only):
     """The excesses [m] (clearance less bar and tube) at arc length ``sig``: (static, movers).
     ``sign_only``: a negative mover excess is returned with the static one as ``inf`` (not looked
     up: the caller's minimum is negative either way)."""
+    x, y, tau, tube_m, tube_s = _point_at(sig, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, e_pred, yaw_pred,
+                                          pose_e, yaw_pose, bv, bw, k_sv, k_sw)
+    em = math.inf
+    if movers.shape[0] > 0:
+        em = _mover_gap(x, y, tau, movers, s_mover, t0) - (bar_m + tube_m)
+        if sign_only and em < 0.0:
+            return math.inf, em
+    c, c_lo = static_clearance_pair(x, y, fa, bar_s + tube_s + 0.5)
+    es = c_lo - (bar_s + tube_s)
+    return es, em
+
+
+@njit(cache=True, inline="always")
+def _point_at(sig, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, e_pred, yaw_pred, pose_e, yaw_pose, bv, bw,
+              k_sv, k_sw):
+    """``(x, y, tau, tube_m, tube_s)`` at arc length ``sig`` of the manoeuvre: the centre [m], the
+    manoeuvre time [s] and the tube [m] against movers and against the static map."""
     j = 0
     while j < n_used - 1 and sig >= sp[j + 1]:
         j += 1
@@ -216,14 +233,7 @@ def _excess_at(sig, L, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, fa, 
     nw = k_sw * math.sqrt(s2w[j] + (kappa * u) ** 2)
     tube_m = e_pred + along + sig * (yaw_pred + nw) + 0.5 * bw * abs(kappa) * sig * sig
     tube_s = tube_m + pose_e + sig * yaw_pose
-    em = math.inf
-    if movers.shape[0] > 0:
-        em = _mover_gap(x, y, tau, movers, s_mover, t0) - (bar_m + tube_m)
-        if sign_only and em < 0.0:
-            return math.inf, em
-    c, c_lo = static_clearance_pair(x, y, fa, bar_s + tube_s + 0.5)
-    es = c_lo - (bar_s + tube_s)
-    return es, em
+    return x, y, tau, tube_m, tube_s
 
 
 @njit(cache=True)
@@ -248,7 +258,7 @@ def braking_periods(v, a_brake, dt):
     return 1 + int(math.ceil(v / (a_brake * dt) + 1e-9))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def braking_pieces_into(v, kappa, a_brake, dt, sp, sv, s2v, s2w):
     """:func:`braking_pieces` into given arrays of at least :func:`braking_periods` entries (only
     the first ``n_used`` are written, and read by the callers); returns ``(L, acc_v, acc_w, n_used)``."""
@@ -334,7 +344,7 @@ def _slack(x0, y0, th0, v, om, dt, a_brake, fa, movers, t0, e_pred, yaw_pred, po
     # now, dipping at most ``eps`` on the way (h >= 0 is restored, never given up further)
     if es0 != es0:  # at sig = 0 the tube is e_pred + pose_e whatever the command
         es0, _em0 = _excess_at(0.0, L, n_used, sp, sv, s2v, s2w, dt, kappa, x0, y0, c0, s0, fa, movers, t0, e_pred,
-                               yaw_pred, pose_e, yaw_pose, bv, bw, k_sv, k_sw, bar_s, bar_m, s_mover)
+                               yaw_pred, pose_e, yaw_pose, bv, bw, k_sv, k_sw, bar_s, bar_m, s_mover, False)
     eps = 0.002
     f_int = 0.0
     f_end = rest
@@ -425,8 +435,21 @@ def _pick(order, vs, ws, flags, x0, y0, th0, dt, a_brake, fa, movers, t0, e_pred
         v_top = max(v_top, vs[order[q]])
     buf = np.zeros((4, braking_periods(v_top, a_brake, dt) if v_top > 1e-12 else 1))
     es0 = math.nan
+    c0 = math.cos(th0)
+    s0 = math.sin(th0)
+    bar_m = radius + margin_m + mover_e
     for q in range(order.shape[0]):
         i = order[q]
+        v = vs[i]
+        if movers.shape[0] > 0 and v > 1e-12:
+            # _slack's first refusal test, its mover part, here: where the manoeuvre ends a mover may be
+            kappa = ws[i] / v
+            L, _acc_v, _acc_w, n_used = braking_pieces_into(v, kappa, a_brake, dt, buf[0], buf[1], buf[2], buf[3])
+            x, y, tau, tube_m, _tube_s = _point_at(L, n_used, buf[0], buf[1], buf[2], buf[3], dt, kappa, x0, y0, c0,
+                                                   s0, e_pred, yaw_pred, pose_e, yaw_pose, bv, bw, k_sv, k_sw)
+            if _mover_gap(x, y, tau, movers, s_mover, t0) - (bar_m + tube_m) < 0.0:
+                flags[i] = 0
+                continue
         sl, es0 = _slack(x0, y0, th0, vs[i], ws[i], dt, a_brake, fa, movers, t0, e_pred, yaw_pred, pose_e,
                          yaw_pose, bv, bw, k_sv, k_sw, radius, margin_s, range_e, margin_m, s_mover, mover_e,
                          max_checks, blind, travel0, rest, buf[0], buf[1], buf[2], buf[3], es0, True)
