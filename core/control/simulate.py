@@ -29,6 +29,7 @@ Everything is deterministic: the same inputs (and disturbance seed) give the sam
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections import deque
@@ -300,6 +301,8 @@ class TrackResult:
     """With an estimator: the largest such distance [m]."""
     bound_exceeded_steps: int = 0
     """With an estimator: control steps at which that distance exceeded the estimator's bound."""
+    estimate_log: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
+    """With an estimator: ``(steps, 3)`` position error [m], bound [m] and position NEES per step."""
     low_confidence: bool = False
     """A re-plan used the lowered heuristic weight (``ReplanAdvice.low_confidence`` and a pose +
     range error bound at or above its threshold then)."""
@@ -570,10 +573,9 @@ def simulate(
                             pn.sigma_yaw_rad if pn is not None else 0.0)
             est = RobotState(float(ekf.x[0]), float(ekf.x[1]), float((ekf.x[2] + math.pi) % (2 * math.pi) - math.pi),
                              state.v_mps, state.omega_radps)
-            bound = ekf.pose_error_bound_m()
+            err, bound = ekf.check(state.xy)
             tracker.pose_error_m = bound
             tracker.yaw_error_rad = ekf.yaw_error_bound_rad()
-            err = float(math.hypot(est.x_m - state.x_m, est.y_m - state.y_m))
             ekf_stats[0] += 1
             ekf_stats[1] += err > bound
             ekf_stats[2] = max(ekf_stats[2], err)
@@ -807,6 +809,7 @@ def simulate(
         estimate_error_mean_m=ekf_stats[3] / ekf_stats[0] if ekf_stats[0] else math.nan,
         estimate_error_max_m=ekf_stats[2] if ekf_stats[0] else math.nan,
         bound_exceeded_steps=int(ekf_stats[1]),
+        estimate_log=np.array(ekf.history, dtype=np.float64).reshape(-1, 3) if ekf is not None else np.zeros((0, 3)),
         turn_deviation_m=turns.mean_m,
         low_confidence=bool(low_used[0]),
     )

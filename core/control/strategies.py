@@ -116,15 +116,15 @@ def coping_setup(disturbances: Any, *, resolution_m: float, dwa: Any = None) -> 
 
     Without ``dwa``: every Sec 4.6 strategy (the robustness sweep's ``all`` variant): the safety
     filter with the disturbances' bounds and the known actuation delay compensated, the
-    speed-change penalty, beta and the lower heuristic weight for re-plans, and the EKF
-    (:class:`~core.control.estimation.EkfParams`; it replaces only a noisy localiser). With
+    speed-change penalty, beta and the lower heuristic weight for re-plans, and the EKF told the
+    disturbances' slip and localiser bounds (:func:`~core.control.estimation.ekf_for`; it replaces only a noisy localiser). With
     ``dwa``: that DWA, its safety filter's bounds widened to the disturbances' (:func:`widen_filter`),
     the paper's re-plans and the localiser as it is."""
     if dwa is None:
         from .dwa import DwaParams
-        from .estimation import EkfParams
+        from .estimation import ekf_for
 
         base = DwaParams(latency_steps=int(disturbances.actuation.delay_steps), w_speed_change=SPEED_CHANGE_WEIGHT)
         return (widen_filter(base, disturbances, resolution_m=resolution_m),
-                ReplanAdvice(beta=True, low_confidence=True), EkfParams())
+                ReplanAdvice(beta=True, low_confidence=True), ekf_for(disturbances))
     return widen_filter(dwa, disturbances, resolution_m=resolution_m), ReplanAdvice(), None

@@ -485,19 +485,22 @@ def variant_advice(variant: str):
 
 
 def run_condition(grid, scenario, *, condition: str, seed: int, variant: str = "baseline", record_fan: bool = False,
-                  dwa_overrides: dict | None = None, robot: Any = None):
+                  dwa_overrides: dict | None = None, robot: Any = None, ekf_params: Any = None):
     """Track ``scenario`` under ``condition`` (run ``seed``) with ``variant`` and ``robot`` (None:
     the default disc): ``(TrackResult, world)`` (the world with the condition's pedestrians and
-    small obstacles)."""
+    small obstacles). The EKF variants' filter is told the condition's slip and localiser bounds
+    (:func:`~core.control.estimation.ekf_for`) unless ``ekf_params`` (an
+    :class:`~core.control.estimation.EkfParams`) is given."""
     from ..control.tracking_run import simulate_disturbed
 
-    from ..control.estimation import EkfParams
+    from ..control.estimation import ekf_for
 
     rb, margin = _robot(robot)
-    return simulate_disturbed(grid, scenario, disturbances=condition_disturbances(condition, seed),
+    dist = condition_disturbances(condition, seed)
+    return simulate_disturbed(grid, scenario, disturbances=dist,
                               dwa=dwa_params(variant, condition, dwa_overrides, resolution_m=grid.resolution),
                               record_fan=record_fan, advice=variant_advice(variant), robot=rb,
-                              estimator=EkfParams() if VARIANTS[variant].ekf else None, replan_margin_m=margin)
+                              estimator=(ekf_params if ekf_params is not None else ekf_for(dist)) if VARIANTS[variant].ekf else None, replan_margin_m=margin)
 
 
 def _f(v: Any) -> Any:
