@@ -27,7 +27,8 @@ def test_ekf_for_takes_the_disturbance_bounds():
                      actuation=Actuation(v_slip_sigma=0.1, omega_slip_sigma=0.3, v_bias=0.05, omega_bias=0.11))
     p = ekf_for(d)
     assert (p.slip_v_bias, p.slip_omega_bias) == (0.05, 0.11)
-    assert p.odom_omega_sigma == 0.3 and p.odom_v_sigma == EkfParams().odom_v_sigma  # at least the slip's
+    assert p.odom_omega_sigma == 0.3 and p.odom_v_sigma == 0.1  # the slip's
+    assert ekf_for(Disturbances(pose=PoseNoise(sigma_xy_m=0.05))).odom_v_sigma == 0.05  # the floor
     assert (p.vision_correlation_s, p.vision_inflation) == (1.0, 1.0)
     assert ekf_for(None) == EkfParams() and ekf_for(Disturbances()) == EkfParams()
 

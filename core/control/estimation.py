@@ -382,18 +382,23 @@ class Ekf:
         return err, bound
 
 
+ODOM_SIGMA_FLOOR = 0.05
+"""The smallest white odometry deviation [fraction] :func:`ekf_for` gives (ours: the slip's per-period
+deviation when larger; the bias is a state then, so the defaults' 15 % / 20 %, which had to cover it, are not needed)."""
+
+
 def ekf_for(disturbances, base: EkfParams = EkfParams()) -> EkfParams:
     """``base`` told the disturbance bounds a robot knows of itself (as the safety filter is,
-    :func:`~core.control.safety_filter.bounds_for`): the slip's per-run bias bounds and per-period
-    deviations (odometry's white deviation at least the slip's), and the localiser's error
+    :func:`~core.control.safety_filter.bounds_for`): the slip's per-run bias bounds (states) and
+    per-period deviations (odometry's white deviation the slip's, at least :data:`ODOM_SIGMA_FLOOR`), and the localiser's error
     correlation time (then modelled as a state, with no inflation). ``disturbances`` None: ``base``."""
-    if disturbances is None:
-        return base
+    if disturbances is None or not disturbances.pose.active:
+        return base  # the EKF replaces only a noisy localiser
     a, pn = disturbances.actuation, disturbances.pose
     kw: dict = dict(slip_v_bias=max(base.slip_v_bias, float(a.v_bias)),
                     slip_omega_bias=max(base.slip_omega_bias, float(a.omega_bias)),
-                    odom_v_sigma=max(base.odom_v_sigma, float(a.v_slip_sigma)),
-                    odom_omega_sigma=max(base.odom_omega_sigma, float(a.omega_slip_sigma)))
+                    odom_v_sigma=max(ODOM_SIGMA_FLOOR, float(a.v_slip_sigma)),
+                    odom_omega_sigma=max(ODOM_SIGMA_FLOOR, float(a.omega_slip_sigma)))
     if pn.active and pn.correlation_s > 0:
         kw.update(vision_correlation_s=float(pn.correlation_s), vision_inflation=1.0)
     return dataclasses.replace(base, **kw)
