@@ -146,3 +146,18 @@ def test_an_edit_re_runs_the_coverage(studio):
     s.toggle((int(target[1]), int(target[0])))
     assert _wait(lambda: p.run is not None and p.run is not run and p.run.grid is s.grid, 90)
     assert p.run.grid.occupancy[target[0], target[1]]
+
+
+def test_the_boom_setback_input_reaches_the_spray_parameters_and_bad_values_are_refused(studio):
+    _app, _client, s = studio
+    p = s.extras["spray"]
+    before = p.run
+    try:
+        p.h.setback.value = 0.8
+        assert p.params().boom_setback_m == 0.8
+        p.h.setback.value = -0.5  # a value the page's own min would stop, sent anyway
+        assert p.start() is None
+        assert "boom\\_setback\\_m" in p.h.status.content or "boom_setback_m" in p.h.status.content, p.h.status.content
+        assert p.run is before
+    finally:
+        p.h.setback.value = 0.3

@@ -191,6 +191,7 @@ class SprayHandles:
     incidence: GuiSliderHandle
     wall: GuiNumberHandle
     rate: GuiNumberHandle
+    setback: GuiNumberHandle
     raise_walls: GuiCheckboxHandle
     auto: GuiCheckboxHandle
     roof: GuiCheckboxHandle
@@ -256,6 +257,9 @@ class SprayPanel:
             h.wall = gui.add_number("Rib height [m]", d.wall_height_m, min=0.1, max=20.0, step=0.1,
                                        hint="Floor to the roof's spring line; the arch of a generated roadway sits on top.")
             h.rate = gui.add_number("Spray rate [m²/min]", d.spray_rate_m2pmin, min=0.01, max=100.0, step=0.1)
+            h.setback = gui.add_number("Boom setback [m]", d.boom_setback_m, min=0.0, max=100.0, step=0.05,
+                                       hint="A rectangular robot's boom pivot: this far behind the body's front edge, on its "
+                                            "centreline, turned with the heading (a disc robot's pivot does not use it).")
             h.raise_walls = gui.add_checkbox("Draw the walls at the rib height", True,
                                           hint="Sets the 3D walls' height to the rib height so the coverage sits on them.")
             h.auto = gui.add_checkbox("Re-run when the plan changes", True)
@@ -285,7 +289,7 @@ class SprayPanel:
             if self.active and self.run is not None and h.auto.value:
                 self.start(quiet=True)
 
-        for key in ("route", "reach", "standoff", "incidence", "wall", "rate"):
+        for key in ("route", "reach", "standoff", "incidence", "wall", "rate", "setback"):
             getattr(h, key).on_update(rerun)
 
         @h.roof.on_update
@@ -313,7 +317,8 @@ class SprayPanel:
         return SprayParams(reach_m=pair(h.reach.value, "Reach"), standoff_m=pair(h.standoff.value, "Best stand-off"),
                            max_incidence_deg=float(h.incidence.value),
                            good_incidence_deg=min(15.0, float(h.incidence.value)),
-                           wall_height_m=float(h.wall.value), spray_rate_m2pmin=float(h.rate.value))
+                           wall_height_m=float(h.wall.value), spray_rate_m2pmin=float(h.rate.value),
+                           boom_setback_m=float(h.setback.value))
 
     def _route(self) -> str:
         v = self.h.route.value
