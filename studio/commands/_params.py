@@ -61,6 +61,24 @@ def sections_for(command: str) -> tuple[str, ...]:
     return base + (("dwa", "sim", "scenario") if command == "track" else ())
 
 
+def add_robot_options(g: Any, *, prefix: str = "") -> None:
+    """The robot's footprint and margin options (``--robot-radius/-length/-width/-offset``,
+    ``--margin``), shared by ``plan``/``track``/``spray`` and ``experiment robustness``; ``prefix``
+    starts each help text (e.g. ``"robustness: "``)."""
+    g.add_argument("--robot-radius", metavar="M", type=str, default=None,
+                   help=prefix + "robot footprint radius [m] (default 0.4)")
+    g.add_argument("--robot-length", metavar="M", type=str, default=None,
+                   help=prefix + "body length [m] along the heading: with --robot-width the robot is a rectangle "
+                        "with a heading, planned in (x, y, heading) instead of as the disc of --robot-radius")
+    g.add_argument("--robot-width", metavar="M", type=str, default=None,
+                   help=prefix + "body width [m] across the heading (with --robot-length)")
+    g.add_argument("--robot-offset", metavar="M", type=str, default=None,
+                   help=prefix + "where the rotation centre sits along the heading from the body centre [m]: "
+                        "+ ahead, - behind (default 0; with --robot-length/--robot-width)")
+    g.add_argument("--margin", metavar="M", type=str, default=None,
+                   help=prefix + "safety margin on top of the footprint [m] (default 0.1)")
+
+
 def add_param_options(p: argparse.ArgumentParser, command: str) -> None:
     """Add the safety/robot/parameter options to a subcommand's parser."""
     g = p.add_argument_group("robot and safety")
@@ -68,18 +86,7 @@ def add_param_options(p: argparse.ArgumentParser, command: str) -> None:
                    help="safety profile: robot (default: configuration space of the robot's footprint, "
                         "unsafe = clearance < radius + margin, in metres) or paper (the paper's grid-cell "
                         "definitions, as the Table 4/5 reproduction uses)")
-    g.add_argument("--robot-radius", metavar="M", type=str, default=None,
-                   help="robot footprint radius [m] (default 0.4)")
-    g.add_argument("--robot-length", metavar="M", type=str, default=None,
-                   help="body length [m] along the heading: with --robot-width the robot is a rectangle with a "
-                        "heading, planned in (x, y, heading) instead of as the disc of --robot-radius")
-    g.add_argument("--robot-width", metavar="M", type=str, default=None,
-                   help="body width [m] across the heading (with --robot-length)")
-    g.add_argument("--robot-offset", metavar="M", type=str, default=None,
-                   help="where the rotation centre sits along the heading from the body centre [m]: + ahead, "
-                        "- behind (default 0; with --robot-length/--robot-width)")
-    g.add_argument("--margin", metavar="M", type=str, default=None,
-                   help="safety margin on top of the radius [m] (default 0.1)")
+    add_robot_options(g)
     g.add_argument("--unknown", choices=("obstacle", "free"), default=None,
                    help="plan unknown (unmapped) cells as obstacles (default) or as free space")
     add_unknown_value_option(g)

@@ -22,6 +22,8 @@ import shlex
 import sys
 import time
 
+from ._params import add_robot_options
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options only ``robustness`` takes (``--seeds``, ``--workers``, ``--scheduler``, ``--out``
@@ -38,18 +40,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "(default baseline,all)")
     g.add_argument("--no-pipeline", action="store_true",
                    help="robustness: plan with adaptive A* only (faster) instead of the full pipeline")
-    g.add_argument("--robot-radius", metavar="M", type=str, default=None,
-                   help="robustness: robot footprint radius [m] (default 0.4)")
-    g.add_argument("--robot-length", metavar="M", type=str, default=None,
-                   help="robustness: body length [m] along the heading: with --robot-width the robot is a rectangle "
-                        "with a heading instead of the disc of --robot-radius")
-    g.add_argument("--robot-width", metavar="M", type=str, default=None,
-                   help="robustness: body width [m] across the heading (with --robot-length)")
-    g.add_argument("--robot-offset", metavar="M", type=str, default=None,
-                   help="robustness: where the rotation centre sits along the heading from the body centre [m] "
-                        "(default 0; with --robot-length/--robot-width)")
-    g.add_argument("--margin", metavar="M", type=str, default=None,
-                   help="robustness: safety margin on top of the footprint [m] (default 0.1), the plans' margin")
+    add_robot_options(g, prefix="robustness: ")
     g.add_argument("--set", metavar="robot.FIELD=VALUE", action="append", default=[], dest="set_params",
                    help="robustness: set a robot parameter, repeatable (e.g. robot.v_max_mps=1.0; see "
                         "`spraypath track --list-params`)")
